@@ -1,0 +1,83 @@
+"""Independent reference models of the flexspine 12-DOF planar quadruped.
+
+These modules rebuild the model of ``MODEL.md`` (sections 1-4) without using any
+flexspine code, so that the Rust core can be checked against them:
+
+* :mod:`tests.reference.sympy_model`     - Lagrange's equations from L = T - V (SymPy).
+* :mod:`tests.reference.pinocchio_model` - the same multibody in Pinocchio.
+* :mod:`tests.reference.mujoco_model`    - the same multibody as MJCF (benchmark peer).
+
+A parameter set is a plain ``dict`` with exactly the keys of :data:`PARAM_NAMES`.
+``c_*`` is the centre of mass's distance from the body's proximal joint along the
+body axis (rod default ``l / 2``), ``J_*`` the inertia about the centre of mass
+(rod default ``m l^2 / 12``). All four legs share ``m1, m2, l1, l2, c1, c2, J1, J2``.
+:func:`bqr3_params` fills the BQR3 values of the paper's Table 4.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict, List, Mapping, Optional
+
+PARAM_NAMES = (
+    "m_bB", "m_bF", "m1", "m2",
+    "l_bB", "l_bF", "l1", "l2",
+    "g", "k_s",
+    "c_bB", "c_bF", "c1", "c2",
+    "J_bB", "J_bF", "J1", "J2",
+)
+
+#: BQR3, paper Table 4 (MODEL.md section 3).
+BQR3_TABLE4 = {
+    "m_bB": 10.72, "m_bF": 16.08, "m1": 2.6, "m2": 0.81,
+    "l_bB": 0.24, "l_bF": 0.36, "l1": 0.42, "l2": 0.42,
+}
+
+#: (mass key, length key, CoM-offset key, inertia key) of the four body kinds.
+BODY_KINDS = (
+    ("m_bB", "l_bB", "c_bB", "J_bB"),
+    ("m_bF", "l_bF", "c_bF", "J_bF"),
+    ("m1", "l1", "c1", "J1"),
+    ("m2", "l2", "c2", "J2"),
+)
+
+
+def make_params(base: Mapping[str, float], **overrides: Optional[float]) -> Dict[str, float]:
+    """Complete a parameter set: fill ``g`` (9.81), ``k_s`` (0) and the rod defaults.
+
+    ``base`` must hold the eight masses and lengths; ``overrides`` may set any key
+    of :data:`PARAM_NAMES` (``None`` means "use the default").
+    """
+    p: Dict[str, Optional[float]] = {k: None for k in PARAM_NAMES}
+    p.update({"g": 9.81, "k_s": 0.0})
+    for key, value in list(base.items()) + list(overrides.items()):
+        if key not in PARAM_NAMES:
+            raise ValueError(f"unknown parameter {key!r}; valid names are {PARAM_NAMES}")
+        if value is not None:
+            p[key] = float(value)
+    for mkey, lkey, ckey, jkey in BODY_KINDS:
+        m, length = p[mkey], p[lkey]
+        if m is None or length is None:
+            raise ValueError(f"parameters {mkey!r} and {lkey!r} are required")
+        if p[ckey] is None:
+            p[ckey] = length / 2.0
+        if p[jkey] is None:
+            p[jkey] = m * length ** 2 / 12.0
+    out = {k: float(v) for k, v in p.items()}  # type: ignore[arg-type]
+    for k, v in out.items():
+        if not math.isfinite(v):
+            raise ValueError(f"parameter {k!r} must be finite, got {v}")
+    return out
+
+
+def bqr3_params(**overrides: Optional[float]) -> Dict[str, float]:
+    """BQR3 of Table 4 with rod defaults, ``g = 9.81``, ``k_s = 0`` unless overridden."""
+    return make_params(BQR3_TABLE4, **overrides)
+
+
+def as_vector(params: Mapping[str, float]) -> List[float]:
+    """The parameter values in the order of :data:`PARAM_NAMES`."""
+    missing = [k for k in PARAM_NAMES if k not in params]
+    if missing:
+        raise ValueError(f"parameter set lacks {missing}")
+    return [float(params[k]) for k in PARAM_NAMES]
