@@ -197,6 +197,13 @@ def com(params: Mapping[str, float], q) -> np.ndarray:
     return pin.centerOfMass(pm.model, pm.data, _vec(q, "q")).copy()[:2]
 
 
+def momentum(params: Mapping[str, float], q, qd) -> np.ndarray:
+    """(p_x, p_y, angular momentum about the whole-robot CoM) by computeCentroidalMomentum."""
+    pm = get(params)
+    h = pin.computeCentroidalMomentum(pm.model, pm.data, _vec(q, "q"), _vec(qd, "qd"))
+    return np.array([h.linear[0], h.linear[1], h.angular[2]])
+
+
 def energy(params: Mapping[str, float], q, qd) -> Tuple[float, float]:
     """(T, V) with V = Pinocchio's potential energy + k_s phi_S^2 / 2."""
     pm = get(params)
