@@ -1,0 +1,439 @@
+#!/usr/bin/env python
+"""flexspine against Pinocchio and MuJoCo on the same states, in one run (issue 2).
+
+Usage (from the repository root, after ``maturin develop --release``)::
+
+    /work/venv/bin/python benches/compare_peers.py                 # 20,000 states
+    /work/venv/bin/python benches/compare_peers.py --quick         # small smoke run
+    /work/venv/bin/python benches/compare_peers.py --json out.json
+
+Pairs timed (model: BQR3 of Table 4 with a spine spring, the same model in every
+library; see tests/reference/ for the Pinocchio and MuJoCo builds and their checks):
+
+1. ``mcg``: flexspine batched M + C + G (``robot.mass_matrix(Q)``,
+   ``robot.coriolis(Q, QD)``, ``robot.gravity(Q)`` on (N, 12) stacks) vs Pinocchio's
+   ``crba``, ``nonLinearEffects`` and ``computeGeneralizedGravity`` called state by
+   state from Python. Target >= 25x.
+2. ``inverse_dynamics``: ``robot.inverse_dynamics(Q, QD, QDD)`` vs
+   ``pin.rneaInParallel(threads, ModelPool, q, v, a)``. Target >= 4x.
+3. ``forward_dynamics``: ``robot.forward_dynamics(Q, QD, U)`` vs
+   ``pin.abaInParallel(threads, ModelPool, q, v, tau)``. Target >= 4x.
+4. ``rollout``: RK4 free-model rollouts, 64 initial states x 2,000 steps of 1e-4 s:
+   ``robot.simulate(Q0, QD0, t_end=0.2, dt=1e-4, events=())`` vs
+   ``mujoco.rollout.Rollout(nthread=threads).rollout(...)`` with integrator RK4.
+   Steps per second (runs x steps / wall time). Target >= 5x.
+5. ``takeoff``: the constrained take-off's steps per second (back toes held with
+   ToeContact, front legs JointLock, spine following eq. 22, a back-leg torque table),
+   64 runs x 2,000 steps, reported beside the rollout (no peer, no target).
+
+Pinocchio has no spine spring: its inputs get the spring force k_s phi_S added or
+subtracted outside the timed region (this favours Pinocchio slightly). The MuJoCo
+model carries it as joint stiffness. flexspine is run with RAYON_NUM_THREADS set to
+``--threads`` (default 2), the same thread count as the peers.
+
+Every time is the best (minimum) wall time of ``--repeat`` runs after one warm-up run.
+The ``agree`` column is the worst per-state norm-wise relative difference between
+flexspine's and the peer's outputs (a benchmark of different answers would mean
+nothing).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Dict, List, Tuple
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "tests"))
+
+TARGETS = {"mcg": 25.0, "inverse_dynamics": 4.0, "forward_dynamics": 4.0, "rollout": 5.0}
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--states", type=int, default=20000,
+                    help="states per batched benchmark (default 20000)")
+    ap.add_argument("--runs", type=int, default=64, help="rollout initial states (default 64)")
+    ap.add_argument("--steps", type=int, default=2000, help="RK4 steps per rollout (default 2000)")
+    ap.add_argument("--dt", type=float, default=1e-4, help="RK4 step [s] (default 1e-4)")
+    ap.add_argument("--threads", type=int, default=2, help="threads for every library (default 2)")
+    ap.add_argument("--repeat", type=int, default=5, help="timed repetitions, best kept (default 5)")
+    ap.add_argument("--seed", type=int, default=2, help="random seed (default 2)")
+    ap.add_argument("--k-s", type=float, default=120.0, dest="k_s",
+                    help="spine spring constant of the benchmark model [N m/rad] (default 120)")
+    ap.add_argument("--quick", action="store_true",
+                    help="smoke run: 2000 states, 8 runs x 200 steps, 2 repeats")
+    ap.add_argument("--json", type=Path, default=None, metavar="PATH",
+                    help="also write the results as JSON to PATH")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.states, args.runs, args.steps, args.repeat = 2000, 8, 200, 2
+    for name in ("states", "runs", "steps", "threads", "repeat"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if not (args.dt > 0.0):
+        ap.error(f"--dt must be > 0, got {args.dt}")
+    if not (args.k_s >= 0.0):
+        ap.error(f"--k-s must be >= 0, got {args.k_s}")
+    return args
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def best_time(fn: Callable[[], object], repeat: int) -> Tuple[float, object]:
+    """Run fn once to warm up, then `repeat` times; return (best seconds, last result)."""
+    out = fn()
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def worst_rel(a, b) -> float:
+    """Worst over the leading axis of ||a_i - b_i||_F / ||b_i||_F."""
+    import numpy as np
+
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if a.shape != b.shape:
+        raise AssertionError(f"shape mismatch {a.shape} vs {b.shape}")
+    axes = tuple(range(1, a.ndim))
+    num = np.sqrt(np.sum((a - b) ** 2, axis=axes))
+    den = np.sqrt(np.sum(b ** 2, axis=axes))
+    return float(np.max(num / den))
+
+
+def _run(cmd: List[str]) -> str:
+    try:
+        return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=30).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def machine_info(threads: int) -> Dict[str, object]:
+    import mujoco
+    import numpy
+    import pinocchio
+
+    import flexspine
+
+    cpu = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        cpu = platform.processor()
+    try:
+        from importlib.metadata import version
+
+        fs_version = getattr(flexspine, "__version__", None) or version("flexspine")
+    except Exception:  # noqa: BLE001 - report whatever is known
+        fs_version = getattr(flexspine, "__version__", "unknown")
+    commit = _run(["git", "rev-parse", "HEAD"])
+    dirty = bool(_run(["git", "status", "--porcelain", "--untracked-files=no"]))
+    return {
+        "nproc": os.cpu_count(),
+        "affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "cpu": cpu,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "threads": threads,
+        "RAYON_NUM_THREADS": os.environ.get("RAYON_NUM_THREADS"),
+        "versions": {
+            "flexspine": fs_version,
+            "pinocchio": pinocchio.__version__,
+            "mujoco": mujoco.__version__,
+            "numpy": numpy.__version__,
+            "rustc": _run(["rustc", "--version"]),
+        },
+        "git_commit": commit + ("-dirty" if dirty else ""),
+    }
+
+
+# -------------------------------------------------------------------------- benchmarks
+
+
+def random_states(n: int, seed: int):
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    Q = np.empty((n, 12))
+    Q[:, :2] = rng.uniform(-1.0, 1.0, (n, 2))
+    Q[:, 2:] = rng.uniform(-np.pi, np.pi, (n, 10))
+    QD = rng.uniform(-5.0, 5.0, (n, 12))
+    QDD = rng.uniform(-20.0, 20.0, (n, 12))
+    U = rng.uniform(-50.0, 50.0, (n, 8))
+    return Q, QD, QDD, U
+
+
+def bench_batched(robot, p, args) -> List[Dict[str, object]]:
+    import numpy as np
+    import pinocchio as pin
+
+    from reference import pinocchio_model as pinm
+
+    n = args.states
+    Q, QD, QDD, U = random_states(n, args.seed)
+    pm = pinm.get(p)
+    model, data = pm.model, pm.data
+    spring = np.zeros((n, 12))
+    spring[:, 3] = p["k_s"] * Q[:, 3]
+    results = []
+
+    # 1. M + C + G
+    def ours_mcg():
+        return robot.mass_matrix(Q), robot.coriolis(Q, QD), robot.gravity(Q)
+
+    qs, vs = list(Q), list(QD)
+
+    def pin_mcg():
+        Ms, Ns, Gs = [], [], []
+        for q, v in zip(qs, vs):
+            Ms.append(pin.crba(model, data, q).copy())
+            Ns.append(pin.nonLinearEffects(model, data, q, v).copy())
+            Gs.append(pin.computeGeneralizedGravity(model, data, q).copy())
+        return Ms, Ns, Gs
+
+    t_ours, (M, C, G) = best_time(ours_mcg, args.repeat)
+    t_pin, (Ms, Ns, Gs) = best_time(pin_mcg, args.repeat)
+    Mp = np.array(Ms)
+    Mp = np.triu(Mp) + np.swapaxes(np.triu(Mp, 1), 1, 2)
+    Gp = np.array(Gs) + spring
+    Cp = np.array(Ns) - np.array(Gs)
+    agree = max(worst_rel(M, Mp), worst_rel(C, Cp), worst_rel(G, Gp))
+    results.append(_row("mcg", "flexspine batched M+C+G",
+                        "pin crba+nonLinearEffects+computeGeneralizedGravity, per state from Python",
+                        t_ours / n, t_pin / n, agree, n))
+
+    pool = pin.ModelPool(model, args.threads)
+    qT, vT, aT = Q.T, QD.T, QDD.T
+
+    # 2. inverse dynamics
+    def ours_id():
+        return robot.inverse_dynamics(Q, QD, QDD)
+
+    tau_out = np.zeros((12, n), order="F")
+
+    def pin_id():
+        pin.rneaInParallel(args.threads, pool, qT, vT, aT, tau_out)
+        return tau_out
+
+    t_ours, tau = best_time(ours_id, args.repeat)
+    t_pin, tau_p = best_time(pin_id, args.repeat)
+    agree = worst_rel(tau, tau_p.T + spring)
+    results.append(_row("inverse_dynamics", "flexspine batched inverse_dynamics",
+                        f"pin.rneaInParallel, {args.threads} threads", t_ours / n, t_pin / n, agree, n))
+
+    # 3. forward dynamics (unconstrained), tau = B u; Pinocchio gets B u - spring
+    tau_fd = np.zeros((n, 12))
+    tau_fd[:, 4:] = U
+    tau_fd_T = np.asfortranarray((tau_fd - spring).T)
+    qdd_out = np.zeros((12, n), order="F")
+
+    def ours_fd():
+        return robot.forward_dynamics(Q, QD, U)
+
+    def pin_fd():
+        pin.abaInParallel(args.threads, pool, qT, vT, tau_fd_T, qdd_out)
+        return qdd_out
+
+    t_ours, qdd = best_time(ours_fd, args.repeat)
+    t_pin, qdd_p = best_time(pin_fd, args.repeat)
+    agree = worst_rel(qdd, qdd_p.T)
+    results.append(_row("forward_dynamics", "flexspine batched forward_dynamics",
+                        f"pin.abaInParallel, {args.threads} threads", t_ours / n, t_pin / n, agree, n))
+    return results
+
+
+def bench_rollout(robot, p, args) -> List[Dict[str, object]]:
+    import mujoco
+    import numpy as np
+    from mujoco import rollout as mj_rollout
+
+    import flexspine
+    from reference import mujoco_model as mjm
+
+    runs, steps, dt = args.runs, args.steps, args.dt
+    t_end = steps * dt
+    rng = np.random.default_rng(args.seed + 1)
+    Q0 = np.empty((runs, 12))
+    Q0[:, :2] = rng.uniform(-1.0, 1.0, (runs, 2))
+    Q0[:, 2:] = rng.uniform(-np.pi, np.pi, (runs, 10))
+    QD0 = rng.uniform(-2.0, 2.0, (runs, 12))
+
+    def ours():
+        return robot.simulate(Q0, QD0, t_end=t_end, dt=dt, events=())
+
+    model = mjm.build(p, timestep=dt)
+    datas = [mujoco.MjData(model) for _ in range(args.threads)]
+    s0 = mjm.full_physics_state(model, Q0, QD0)
+    out = np.zeros((runs, steps, s0.shape[1]))
+    with mj_rollout.Rollout(nthread=args.threads) as pool:
+        def peer():
+            pool.rollout(model, datas, s0, nstep=steps, state=out)
+            return out
+
+        t_ours, trajs = best_time(ours, args.repeat)
+        t_peer, _ = best_time(peer, args.repeat)
+    for tr in trajs:
+        if tr.q.shape[0] != steps + 1 or tr.event not in (None, "t_end"):
+            raise AssertionError(f"flexspine rollout ended early: {tr.q.shape[0]} rows, event {tr.event}")
+    q_mj, qd_mj = mjm.state_qpos_qvel(model, out[:, -1, :])
+    q_fs = np.array([tr.q[-1] for tr in trajs])
+    qd_fs = np.array([tr.qd[-1] for tr in trajs])
+    agree = max(worst_rel(q_fs, q_mj), worst_rel(qd_fs, qd_mj))
+    total = runs * steps
+    rows = [_row("rollout", f"flexspine simulate RK4 ({runs} x {steps} steps of {dt:g} s)",
+                 f"mujoco rollout RK4, {args.threads} threads",
+                 t_ours / total, t_peer / total, agree, total, steps_per_s=True)]
+
+    # constrained take-off: back toes held, front legs locked, spine on eq. 22
+    q_start, toe_point, phi_s0, T_to = takeoff_pose(p)
+    cons = [
+        flexspine.ToeContact("BL", point=toe_point),
+        flexspine.ToeContact("BR", point=toe_point),
+        flexspine.JointLock("a_hFL", angle=10 * np.pi / 9),
+        flexspine.JointLock("a_kFL", angle=7 * np.pi / 9),
+        flexspine.JointLock("a_hFR", angle=10 * np.pi / 9),
+        flexspine.JointLock("a_kFR", angle=7 * np.pi / 9),
+        flexspine.JointTrajectory.harmonic("phi_S", offset=0.0, amplitude=phi_s0,
+                                           omega=np.pi / T_to, phase=0.0),
+    ]
+    Qc = np.tile(q_start, (runs, 1))
+    QDc = robot.impact(Qc, rng.uniform(-0.5, 0.5, (runs, 12)), cons)
+    times = np.linspace(0.0, t_end, 11)
+    torque_values = np.zeros((11, 8))
+    torque_values[:, 4] = np.linspace(60.0, 0.0, 11)    # a_hBL
+    torque_values[:, 6] = np.linspace(60.0, 0.0, 11)    # a_hBR
+
+    def ours_takeoff():
+        return robot.simulate(Qc, QDc, t_end=t_end, dt=dt, constraints=cons,
+                              torques=(times, torque_values), events=())
+
+    t_c, trajs_c = best_time(ours_takeoff, args.repeat)
+    drift = max(float(np.max(np.abs(robot.toe_positions(tr.q)[:, 2:, :] - np.asarray(toe_point))))
+                for tr in trajs_c)
+    rows.append({
+        "name": "takeoff", "ours": f"flexspine simulate RK4, constrained take-off "
+                                   f"({runs} x {steps} steps, 9 constraint rows)",
+        "peer": None, "ours_s_per_item": t_c / total, "peer_s_per_item": None,
+        "ratio": None, "target": None, "status": "info", "agree": None,
+        "items": total, "steps_per_s": total / t_c, "peer_steps_per_s": None,
+        "max_toe_drift_m": drift,
+    })
+    return rows
+
+
+def takeoff_pose(p) -> Tuple["object", Tuple[float, float], float, float]:
+    """Start pose of a take-off (MODEL.md section 6, steps 6 and 9), Table 5 case 3:
+    trunk CoM at (0, 0.45) m, level rear trunk, H_B = r_c - d_c e(0), front legs at
+    a_h = 10 pi/9, a_k = 7 pi/9 (eq. 23), back toes at (c, 0) = (0.161, 0) by two-link
+    inverse kinematics with the knee ahead of the hip-toe line (a_k < 0), spine at
+    phi_s0 = -25 deg; T_TO = 0.2 s for the spine's eq. 22 (benchmark only, not the
+    paper's gait law)."""
+    import numpy as np
+
+    m0 = p["m_bB"] + p["m_bF"]
+    d_c = (p["m_bB"] * p["c_bB"] + p["m_bF"] * (p["l_bB"] + p["c_bF"])) / m0
+    hip = np.array([0.0 - d_c, 0.45])
+    toe = np.array([0.161, 0.0])
+    d = toe - hip
+    r = float(np.hypot(*d))
+    l1, l2 = p["l1"], p["l2"]
+    cos_k = (r * r - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    a_k = -float(np.arccos(np.clip(cos_k, -1.0, 1.0)))            # knee ahead: a_k < 0
+    psi1 = float(np.arctan2(d[1], d[0]) - np.arctan2(l2 * np.sin(a_k), l1 + l2 * np.cos(a_k)))
+    phi_s0 = -25 * np.pi / 180
+    q = np.zeros(12)
+    q[0:2] = hip
+    q[2] = 0.0
+    q[3] = phi_s0
+    q[4:8] = [10 * np.pi / 9, 7 * np.pi / 9, 10 * np.pi / 9, 7 * np.pi / 9]
+    q[8:12] = [psi1, a_k, psi1, a_k]
+    return q, (float(toe[0]), float(toe[1])), phi_s0, 0.2
+
+
+def _row(name, ours, peer, t_ours, t_peer, agree, items, steps_per_s=False) -> Dict[str, object]:
+    ratio = t_peer / t_ours
+    target = TARGETS[name]
+    row = {"name": name, "ours": ours, "peer": peer, "ours_s_per_item": t_ours,
+           "peer_s_per_item": t_peer, "ratio": ratio, "target": target,
+           "status": "PASS" if ratio >= target else "MISS", "agree": agree, "items": items}
+    if steps_per_s:
+        row["steps_per_s"] = 1.0 / t_ours
+        row["peer_steps_per_s"] = 1.0 / t_peer
+    return row
+
+
+def print_report(info, args, rows) -> None:
+    print("flexspine vs peers" + ("  (QUICK run: sizes reduced, ratios indicative only)" if args.quick else ""))
+    print(f"machine: nproc {info['nproc']} (affinity {info['affinity']}), CPU {info['cpu']}")
+    print(f"platform: {info['platform']}, python {info['python']}")
+    v = info["versions"]
+    print(f"versions: flexspine {v['flexspine']}, pinocchio {v['pinocchio']}, mujoco {v['mujoco']}, "
+          f"numpy {v['numpy']}, {v['rustc']}")
+    print(f"git commit: {info['git_commit']}")
+    print(f"threads: {args.threads} for every library (RAYON_NUM_THREADS={info['RAYON_NUM_THREADS']}); "
+          f"states {args.states}; rollouts {args.runs} x {args.steps} steps of {args.dt:g} s; "
+          f"best of {args.repeat} after a warm-up; k_s = {args.k_s}")
+    print(f"command: {' '.join([Path(sys.executable).name] + sys.argv)}")
+    print()
+    hdr = f"{'benchmark':<18}{'flexspine':>14}{'peer':>14}{'ratio':>9}{'target':>8}  {'result':<6}{'agree':>10}"
+    print(hdr)
+    print("-" * len(hdr))
+    for r in rows:
+        if r.get("steps_per_s") is not None:
+            ours = f"{r['steps_per_s'] / 1e6:.3f} Mst/s"
+            peer = "-" if r["peer_steps_per_s"] is None else f"{r['peer_steps_per_s'] / 1e6:.3f} Mst/s"
+        else:
+            ours = f"{r['ours_s_per_item'] * 1e6:.4f} us"
+            peer = f"{r['peer_s_per_item'] * 1e6:.4f} us"
+        ratio = "-" if r["ratio"] is None else f"{r['ratio']:.2f}x"
+        target = "-" if r["target"] is None else f"{r['target']:g}x"
+        agree = "-" if r["agree"] is None else f"{r['agree']:.1e}"
+        print(f"{r['name']:<18}{ours:>14}{peer:>14}{ratio:>9}{target:>8}  {r['status']:<6}{agree:>10}")
+    print()
+    for r in rows:
+        print(f"  {r['name']}: {r['ours']}  vs  {r['peer'] or '(no peer)'}")
+        if "max_toe_drift_m" in r:
+            print(f"    back-toe constraint drift over the runs: {r['max_toe_drift_m']:.2e} m")
+    print("  times are per state (batched rows) or per RK4 step (rollouts, shown as steps/s);")
+    print("  ratio = peer time / flexspine time; agree = worst per-state relative difference of the outputs")
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    os.environ["RAYON_NUM_THREADS"] = str(args.threads)   # before flexspine starts its pool
+
+    import flexspine
+    from reference import PARAM_NAMES, bqr3_params
+
+    p = bqr3_params(k_s=args.k_s)
+    robot = flexspine.Robot(**{k: p[k] for k in PARAM_NAMES})
+    info = machine_info(args.threads)
+    rows = bench_batched(robot, p, args) + bench_rollout(robot, p, args)
+    print_report(info, args, rows)
+    if args.json is not None:
+        payload = {"machine": info, "args": {k: (str(v) if isinstance(v, Path) else v)
+                                             for k, v in vars(args).items()},
+                   "command": sys.argv, "results": rows}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(payload, indent=2) + "\n")
+        print(f"\nwrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
