@@ -1,0 +1,24 @@
+"""flexspine: planar multi-body dynamics of quadruped robots with a flexible spine, and
+the gallop take-off / flight analysis of Jiang et al.
+
+Layers (see docs/architecture.md):
+
+- :class:`Robot` - parameters (Table 4) and the 12-DOF dynamics of eq. 7-8 (Rust core)
+- :mod:`flexspine.constraints` - held toes, locked and prescribed joints (MODEL.md 5)
+- :mod:`flexspine.models` - the mass point (eq. 1-2) and single rigid body (eq. 3-6)
+- :mod:`flexspine.paper` - the paper's flight-phase parameterisation and experiments
+"""
+
+from ._core import ConstraintError, SimulationError, __version__
+from .constraints import COORDINATE_NAMES, TOE_NAMES, JointLock, JointTrajectory, ToeContact
+from .robot import BQR3, Robot
+from .trajectory import Trajectory
+
+BODY_NAMES = ("bB", "bF", "thigh_FL", "shank_FL", "thigh_FR", "shank_FR",
+              "thigh_BL", "shank_BL", "thigh_BR", "shank_BR")
+
+__all__ = [
+    "Robot", "BQR3", "Trajectory", "ToeContact", "JointLock", "JointTrajectory",
+    "ConstraintError", "SimulationError", "COORDINATE_NAMES", "TOE_NAMES", "BODY_NAMES",
+    "__version__",
+]

@@ -1,0 +1,286 @@
+"""``flexspine.Robot``: the parameters of the planar 12-DOF quadruped (paper Table 4)
+and the dynamics of eq. 7-8 / Appendix A, computed by the Rust core.
+
+Every state method accepts one state (``q`` of shape ``(12,)``) or a stack (``(N, 12)``)
+and returns the matching shape; stacks run in Rust with the GIL released, on all cores.
+See ``docs/api.md`` for the table of methods and shapes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any, Dict, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _core
+from ._validate import as_array, as_finite
+from .constraints import Constraint, specs, toe_index
+from .trajectory import Trajectory
+
+_PARAMETERS = ("m_bB", "m_bF", "m1", "m2", "l_bB", "l_bF", "l1", "l2", "g", "k_s",
+               "c_bB", "c_bF", "c1", "c2", "J_bB", "J_bF", "J1", "J2")
+
+#: BQR3, paper Table 4.
+BQR3 = dict(m_bB=10.72, m_bF=16.08, m1=2.6, m2=0.81, l_bB=0.24, l_bF=0.36, l1=0.42, l2=0.42)
+
+
+@dataclass(frozen=True)
+class Robot:
+    """Planar quadruped with a torsion-spring spine.
+
+    Parameters (paper notation, SI units)
+    ----------
+    m_bB, m_bF : rear and front trunk masses [kg]
+    m1, m2 : thigh and shank masses [kg] (each of the four legs)
+    l_bB, l_bF : rear (H_B -> S) and front (S -> H_F) trunk lengths [m]
+    l1, l2 : thigh and shank lengths [m]
+    g : gravity [m/s^2] along -y (default 9.81)
+    k_s : spine torsion-spring stiffness [N m / rad], potential ``k_s phi_S^2 / 2`` (default 0)
+    c_bB, c_bF, c1, c2 : CoM distance from the body's proximal joint along the body
+        (default: half the length, a uniform rod)
+    J_bB, J_bF, J1, J2 : inertia about the CoM [kg m^2] (default ``m l^2 / 12``)
+    """
+
+    m_bB: float
+    m_bF: float
+    m1: float
+    m2: float
+    l_bB: float
+    l_bF: float
+    l1: float
+    l2: float
+    g: float = 9.81
+    k_s: float = 0.0
+    c_bB: Optional[float] = None
+    c_bF: Optional[float] = None
+    c1: Optional[float] = None
+    c2: Optional[float] = None
+    J_bB: Optional[float] = None
+    J_bF: Optional[float] = None
+    J1: Optional[float] = None
+    J2: Optional[float] = None
+    _model: Any = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for name in _PARAMETERS[:8]:
+            object.__setattr__(self, name, as_finite(name, getattr(self, name), positive=True))
+        object.__setattr__(self, "g", as_finite("g", self.g))
+        object.__setattr__(self, "k_s", as_finite("k_s", self.k_s, nonnegative=True))
+        pairs = (("c_bB", "J_bB", "m_bB", "l_bB"), ("c_bF", "J_bF", "m_bF", "l_bF"),
+                 ("c1", "J1", "m1", "l1"), ("c2", "J2", "m2", "l2"))
+        for c, j, m, l in pairs:
+            length, mass = getattr(self, l), getattr(self, m)
+            cv = getattr(self, c)
+            object.__setattr__(self, c, length / 2 if cv is None else as_finite(c, cv))
+            jv = getattr(self, j)
+            object.__setattr__(self, j, mass * length**2 / 12 if jv is None else as_finite(j, jv, positive=True))
+        model = _core.Model(**{k: getattr(self, k) for k in _PARAMETERS})
+        object.__setattr__(self, "_model", model)
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def bqr3(cls, **overrides: float) -> "Robot":
+        """BQR3 of the paper's Table 4 (k_s = 0, g = 9.81), any parameter overridden."""
+        unknown = set(overrides) - set(_PARAMETERS)
+        if unknown:
+            raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_PARAMETERS}")
+        return cls(**{**BQR3, **overrides})
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, float]) -> "Robot":
+        """Inverse of :meth:`to_dict`."""
+        unknown = set(d) - set(_PARAMETERS)
+        if unknown:
+            raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_PARAMETERS}")
+        return cls(**d)
+
+    def to_dict(self) -> Dict[str, float]:
+        """All eighteen parameters (defaults resolved)."""
+        return {k: getattr(self, k) for k in _PARAMETERS}
+
+    def replace(self, **changes: float) -> "Robot":
+        """A copy with some parameters changed. Changing a mass or length does not keep a
+        previously derived default CoM offset or inertia: give those again if needed."""
+        return Robot.from_dict({**self.to_dict(), **changes})
+
+    # ----------------------------------------------------------------- derived constants
+    @property
+    def m0(self) -> float:
+        """Trunk mass m0 = m_bB + m_bF (eq. 1)."""
+        return self.m_bB + self.m_bF
+
+    @property
+    def total_mass(self) -> float:
+        """Whole-robot mass, legs included."""
+        return self.m0 + 4 * (self.m1 + self.m2)
+
+    @property
+    def d_c(self) -> float:
+        """Distance from H_B to the trunk CoM r_c with a straight spine."""
+        return (self.m_bB * self.c_bB + self.m_bF * (self.l_bB + self.c_bF)) / self.m0
+
+    # ----------------------------------------------------------------- dynamics (eq. 8)
+    def mass_matrix(self, q) -> np.ndarray:
+        """M(q) of eq. 8: (12, 12) or (N, 12, 12), symmetric positive definite."""
+        return self._model.mass_matrix(as_array("q", q))
+
+    def coriolis(self, q, qd) -> np.ndarray:
+        """C(q, qd): the Coriolis and centrifugal vector, (12,) or (N, 12); C(q, 0) = 0."""
+        return self._model.coriolis(as_array("q", q), as_array("qd", qd))
+
+    def gravity(self, q) -> np.ndarray:
+        """G(q) = dV/dq with V = sum m g y + k_s phi_S^2 / 2: (12,) or (N, 12)."""
+        return self._model.gravity(as_array("q", q))
+
+    def inverse_dynamics(self, q, qd, qdd, toe_forces=None) -> np.ndarray:
+        """Generalised force ``M qdd + C + G - sum_i J_i^T lambda_i`` (12,) / (N, 12).
+
+        Rows 4..11 are the joint torques u that produce qdd; rows 0..3 the residual on
+        the base (x_hB, y_hB, phi_B) and the spine, zero only if the toe forces and the
+        spine torque are consistent with the motion. ``toe_forces`` is (4, 2) / (N, 4, 2),
+        toes FL, FR, BL, BR, zero rows for toes off the ground.
+        """
+        f = None if toe_forces is None else as_array("toe_forces", toe_forces)
+        return self._model.inverse_dynamics(as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f)
+
+    def forward_dynamics(self, q, qd, u, toe_forces=None) -> np.ndarray:
+        """qdd of the unconstrained model: ``M^-1 (B u + sum J^T lambda - C - G)``;
+        u is (8,) / (N, 8) (coordinates 4..11)."""
+        f = None if toe_forces is None else as_array("toe_forces", toe_forces)
+        return self._model.forward_dynamics(as_array("q", q), as_array("qd", qd), as_array("u", u), f)
+
+    def constrained_dynamics(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
+                             stabilization: float = 0.0) -> Tuple[np.ndarray, np.ndarray]:
+        """One KKT solve (MODEL.md section 5): returns ``(qdd, multipliers)``.
+
+        ``M qdd + C + G = B u + sum A_k^T mu_k`` with the rows of ``constraints`` imposed
+        at acceleration level (``stabilization`` is the Baumgarte frequency, 0 = none).
+        Raises :class:`flexspine.ConstraintError` if the rows are dependent."""
+        return self._model.constrained_dynamics(as_array("q", q), as_array("qd", qd), as_array("u", u),
+                                                specs(constraints), as_finite("t", t),
+                                                as_finite("stabilization", stabilization, nonnegative=True))
+
+    def impact(self, q, qd, constraints: Sequence[Constraint], t: float = 0.0) -> np.ndarray:
+        """Plastic impact onto ``constraints``: qd projected M-orthogonally onto
+        ``A qd = db/dt`` (momentum of the base kept for joint rows, kinetic energy lost)."""
+        qd_plus, _ = self._model.impact(as_array("q", q), as_array("qd", qd), specs(constraints), as_finite("t", t))
+        return qd_plus
+
+    # ----------------------------------------------------------------- kinematics
+    def _kin(self, what: str, q, qd=None) -> np.ndarray:
+        return self._model.kinematics(what, as_array("q", q), None if qd is None else as_array("qd", qd))
+
+    def toe_positions(self, q) -> np.ndarray:
+        """Toe positions P_i, (4, 2) / (N, 4, 2), order FL, FR, BL, BR."""
+        return self._kin("toe_positions", q)
+
+    def toe_velocities(self, q, qd) -> np.ndarray:
+        """Toe velocities J_i qd, (4, 2) / (N, 4, 2)."""
+        return self._kin("toe_velocities", q, qd)
+
+    def toe_jacobians(self, q) -> np.ndarray:
+        """J_i = dP_i/dq, (4, 2, 12) / (N, 4, 2, 12) (Appendix A, eq. f)."""
+        return self._kin("toe_jacobians", q)
+
+    def toe_jdot_qd(self, q, qd) -> np.ndarray:
+        """Jdot_i qd (toe accelerations at qdd = 0), (4, 2) / (N, 4, 2)."""
+        return self._kin("toe_jdot_qd", q, qd)
+
+    def body_positions(self, q) -> np.ndarray:
+        """CoM x, y and absolute angle of each body (BODY_NAMES order), (10, 3) / (N, 10, 3)."""
+        return self._kin("body_positions", q)
+
+    def body_velocities(self, q, qd) -> np.ndarray:
+        """CoM vx, vy and angular velocity of each body, (10, 3) / (N, 10, 3)."""
+        return self._kin("body_velocities", q, qd)
+
+    def joint_positions(self, q) -> np.ndarray:
+        """Proximal joint of each body (H_B, S, H_F, K_FL, H_F, K_FR, H_B, K_BL, H_B, K_BR), (10, 2)."""
+        return self._kin("joint_positions", q)
+
+    def trunk_com(self, q) -> np.ndarray:
+        """Trunk CoM r_c of eq. 1 (the two trunk segments), (2,) / (N, 2)."""
+        return self._kin("trunk_com", q)
+
+    def trunk_com_velocity(self, q, qd) -> np.ndarray:
+        """d r_c / dt, (2,) / (N, 2)."""
+        return self._kin("trunk_com_velocity", q, qd)
+
+    def com(self, q) -> np.ndarray:
+        """Whole-robot CoM (legs included), (2,) / (N, 2)."""
+        return self._kin("com", q)
+
+    def com_velocity(self, q, qd) -> np.ndarray:
+        """Whole-robot CoM velocity, (2,) / (N, 2)."""
+        return self._kin("com_velocity", q, qd)
+
+    def momentum(self, q, qd) -> np.ndarray:
+        """(p_x, p_y, L): linear momentum and angular momentum about the whole-robot CoM."""
+        return self._kin("momentum", q, qd)
+
+    def energy_terms(self, q, qd) -> Dict[str, Union[float, np.ndarray]]:
+        """Translational and rotational kinetic, gravitational and spring energy [J]."""
+        e = self._kin("energy_terms", q, qd)
+        keys = ("translational", "rotational", "gravity", "spring")
+        if e.ndim == 1:
+            return {k: float(e[i]) for i, k in enumerate(keys)}
+        return {k: e[:, i] for i, k in enumerate(keys)}
+
+    def energy(self, q, qd):
+        """(kinetic, potential): T of Appendix A eq. a and V of eq. b."""
+        e = self._kin("energy_terms", q, qd)
+        if e.ndim == 1:
+            return float(e[0] + e[1]), float(e[2] + e[3])
+        return e[:, 0] + e[:, 1], e[:, 2] + e[:, 3]
+
+    # ----------------------------------------------------------------- simulation
+    def simulate(self, q0, qd0, *, t_end: float, dt: float = 1e-4, t0: float = 0.0,
+                 constraints: Sequence[Constraint] = (), torques=None,
+                 events: Sequence[str] = (), event_toes: Sequence = ("FL", "FR", "BL", "BR"),
+                 stabilization: Optional[float] = None, record_every: int = 1):
+        """Fixed-step RK4 of the constrained system (MODEL.md section 5).
+
+        Parameters
+        ----------
+        q0, qd0 : (12,) or (N, 12) initial state(s); a stack runs in parallel and returns a list
+        t_end, t0 : phase ends at t_end unless an event comes first [s]
+        dt : largest step [s]; shrunk so a whole number of steps ends on t_end
+        constraints : ToeContact / JointLock / JointTrajectory rows (default: free motion)
+        torques : None (u = 0), or ``(times (K,), values (K, 8))``: linear in t, held outside
+        events : any of ``"touchdown"`` (a free toe of ``event_toes`` crosses height 0
+            downwards) and ``"liftoff"`` (the normal force of a held toe falls to 0)
+        stabilization : Baumgarte natural frequency [rad/s]; None = ``min(0.05 / h, 500)``
+        record_every : record every k-th step (first and last always)
+
+        Returns
+        -------
+        :class:`Trajectory` (or a list of them for a stack of initial states)
+        """
+        events = (events,) if isinstance(events, str) else tuple(events)
+        for ev in events:
+            if ev not in ("touchdown", "liftoff"):
+                raise ValueError(f"events: unknown event {ev!r}; expected 'touchdown' and/or 'liftoff'")
+        if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+            raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
+        times = values = None
+        if torques is not None:
+            try:
+                times, values = torques
+            except (TypeError, ValueError):
+                raise ValueError("torques must be None or a pair (times (K,), values (K, 8))") from None
+            times, values = as_array("torques times", times), as_array("torques values", values)
+            if times.ndim != 1 or values.shape != (times.shape[0], 8):
+                raise ValueError(f"torques: times must be (K,) and values (K, 8); got {times.shape} and {values.shape}")
+        cons = list(constraints)
+        spec = specs(cons)
+        stab = None if stabilization is None else as_finite("stabilization", stabilization, nonnegative=True)
+        out = self._model.simulate(
+            as_array("q0", q0), as_array("qd0", qd0), spec, times, values,
+            as_finite("t0", t0), as_finite("t_end", t_end), as_finite("dt", dt, positive=True), stab,
+            "touchdown" in events, "liftoff" in events, [toe_index(t) for t in event_toes], int(record_every),
+        )
+        if isinstance(out, list):
+            return [Trajectory._from_core(d, cons) for d in out]
+        return Trajectory._from_core(out, cons)

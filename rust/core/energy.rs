@@ -1,0 +1,57 @@
+//! Energy and momentum of the whole robot (Appendix A, eq. a and b).
+//!
+//! ```text
+//! T = sum_b 1/2 m_b |v_b|^2 + 1/2 J_b omega_b^2,   V = sum_b m_b g y_b + 1/2 k_s phi_S^2
+//! ```
+
+use crate::kinematics::{cross, Kinematics, V2};
+use crate::model::{Model, NB};
+
+/// The parts of the mechanical energy [J].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EnergyTerms {
+    /// Translational kinetic energy of the ten CoMs.
+    pub translational: f64,
+    /// Rotational kinetic energy.
+    pub rotational: f64,
+    /// Gravitational potential energy (zero at y = 0).
+    pub gravity: f64,
+    /// Spine spring energy k_s phi_S^2 / 2.
+    pub spring: f64,
+}
+
+impl EnergyTerms {
+    /// T.
+    pub fn kinetic(&self) -> f64 {
+        self.translational + self.rotational
+    }
+    /// V.
+    pub fn potential(&self) -> f64 {
+        self.gravity + self.spring
+    }
+}
+
+/// Energy terms from kinematics with current positions and velocities.
+pub fn energy_terms(model: &Model, kin: &Kinematics, phi_s: f64) -> EnergyTerms {
+    let mut e = EnergyTerms::default();
+    for b in 0..NB {
+        e.translational += 0.5 * model.mass[b] * kin.v_com[b].norm_squared();
+        e.rotational += 0.5 * model.inertia[b] * kin.omega[b] * kin.omega[b];
+        e.gravity += model.mass[b] * model.params.g * kin.com[b].y;
+    }
+    e.spring = 0.5 * model.params.k_s * phi_s * phi_s;
+    e
+}
+
+/// Linear momentum `(p_x, p_y)` and angular momentum about the whole-robot CoM.
+pub fn momentum(model: &Model, kin: &Kinematics) -> (V2, f64) {
+    let c = kin.com(model);
+    let mut p = V2::zeros();
+    let mut l = 0.0;
+    for b in 0..NB {
+        let pb = model.mass[b] * kin.v_com[b];
+        p += pb;
+        l += cross(kin.com[b] - c, pb) + model.inertia[b] * kin.omega[b];
+    }
+    (p, l)
+}

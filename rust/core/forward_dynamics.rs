@@ -1,0 +1,225 @@
+//! Forward dynamics: unconstrained (eq. 8 solved for qdd) and constrained (eq. 8 with
+//! the rows of [`crate::constraints`], one KKT system, MODEL.md section 5).
+//!
+//! Unconstrained: `qdd = M^-1 (B u + sum J_i^T lambda_i - C - G)`.
+//!
+//! Constrained, with `h = C + G`, `tau = B u`:
+//!
+//! ```text
+//! [ M  -A^T ] [ qdd ]   [ tau - h ]
+//! [ A   0   ] [ mu  ] = [ gamma   ],   gamma = b'' - Adot qd - 2 w dPhi/dt - w^2 Phi
+//! ```
+//! (Baumgarte stabilisation with natural frequency `w`, critically damped). It is
+//! solved through the Schur complement `S = A M^-1 A^T`:
+//! `mu = S^-1 (gamma - A qdd_free)`, `qdd = qdd_free + M^-1 A^T mu`, with
+//! `qdd_free = M^-1 (tau - h)`. The multipliers `mu` are the generalised constraint
+//! forces: for a toe, the ground force (lambda_x, lambda_y); for a joint row, the extra
+//! torque the joint needs. A row that is (nearly) a combination of earlier rows makes
+//! `S` singular and is reported as [`Error::SingularConstraints`].
+
+use nalgebra::{Cholesky, Const, SVector};
+
+use crate::bias::bias_from_kinematics;
+use crate::constraints::{ConstraintRows, ConstraintSet};
+use crate::error::{Error, Result};
+use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
+use crate::mass_matrix::mass_matrix_into;
+use crate::model::{Model, COORDINATE_NAMES, NQ, NTOE, NU};
+
+/// The eight joint torques u (coordinates 4..11).
+pub type VecU = SVector<f64, NU>;
+
+/// Smallest accepted `sin^2` of the angle between a constraint row and the span of the
+/// rows before it (in the M^-1 metric). Below it the set is called singular.
+pub const SINGULARITY_TOLERANCE: f64 = 1e-12;
+
+/// `B u` with `B = [0_(4x8); I_8]`.
+#[inline]
+pub fn generalized_torque(u: &VecU) -> VecQ {
+    let mut tau = VecQ::zeros();
+    for k in 0..NU {
+        tau[4 + k] = u[k];
+    }
+    tau
+}
+
+fn cholesky_of_mass(m: MatQ) -> Result<Cholesky<f64, Const<NQ>>> {
+    Cholesky::new(m).ok_or_else(|| {
+        Error::arg("q", "the mass matrix is not positive definite at this state (check the robot parameters)")
+    })
+}
+
+/// qdd of the unconstrained model for torques `u` and optional toe forces.
+pub fn forward_dynamics(
+    model: &Model,
+    q: &VecQ,
+    qd: &VecQ,
+    u: &VecU,
+    toe_forces: Option<&[V2; NTOE]>,
+) -> Result<VecQ> {
+    let mut kin = Kinematics::at_velocity(model, q, qd);
+    let h = bias_from_kinematics(model, &mut kin, q[3]);
+    let mut m = MatQ::zeros();
+    mass_matrix_into(model, &kin, &mut m);
+    let mut rhs = generalized_torque(u) - h;
+    if let Some(f) = toe_forces {
+        for (t, ft) in f.iter().enumerate() {
+            rhs += kin.toe_jacobian(model, t).transpose() * ft;
+        }
+    }
+    Ok(cholesky_of_mass(m)?.solve(&rhs))
+}
+
+/// Reusable buffers of one constrained evaluation (stack-only, no heap).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Workspace {
+    /// Kinematics at the evaluated state (positions, velocities, `qdd = 0` accelerations).
+    pub kin: Kinematics,
+    /// The constraint rows at the evaluated state.
+    pub rows: ConstraintRows,
+    /// M(q).
+    pub mass: MatQ,
+}
+
+/// Result of one constrained evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConstrainedAcceleration {
+    /// qdd.
+    pub qdd: VecQ,
+    /// Multipliers, first `n` entries used, in the order of the constraint set's rows.
+    pub multipliers: VecQ,
+    /// Number of multipliers.
+    pub n: usize,
+}
+
+/// The Schur complement pieces: `X = M^-1 A^T` (columns 0..n) and `S = A X` (padded
+/// with the identity beyond n), factored.
+fn schur(
+    chol: &Cholesky<f64, Const<NQ>>,
+    rows: &ConstraintRows,
+) -> Result<(MatQ, Cholesky<f64, Const<NQ>>)> {
+    let n = rows.n;
+    let mut x = MatQ::zeros();
+    for k in 0..n {
+        let col = chol.solve(&rows.a.row(k).transpose());
+        x.set_column(k, &col);
+    }
+    let mut s = MatQ::identity();
+    for i in 0..n {
+        for j in 0..n {
+            s[(i, j)] = rows.a.row(i).dot(&x.column(j).transpose());
+        }
+    }
+    let diag: VecQ = s.diagonal();
+    let cs = Cholesky::new(s).ok_or_else(|| singular(rows, 0))?;
+    let l = cs.l();
+    for k in 0..n {
+        if !(diag[k] > 0.0) || l[(k, k)] * l[(k, k)] < SINGULARITY_TOLERANCE * diag[k] {
+            return Err(singular(rows, k));
+        }
+    }
+    Ok((x, cs))
+}
+
+fn singular(rows: &ConstraintRows, k: usize) -> Error {
+    let dofs: Vec<&str> = (0..NQ)
+        .filter(|&c| rows.a[(k, c)] != 0.0)
+        .map(|c| COORDINATE_NAMES[c])
+        .collect();
+    Error::SingularConstraints(format!(
+        "row {k} of {} (acting on {}) is a combination of the rows before it; \
+         remove a redundant constraint or move away from the singular pose \
+         (e.g. a fully stretched leg whose toe is held)",
+        rows.n,
+        dofs.join(", ")
+    ))
+}
+
+/// One KKT solve at `(t, q, qd)` for the generalised input force `tau` (usually `B u`).
+/// `stabilization` is the Baumgarte natural frequency w [rad/s] (0 = none).
+pub fn constrained_into(
+    model: &Model,
+    set: &ConstraintSet,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    tau: &VecQ,
+    stabilization: f64,
+    ws: &mut Workspace,
+) -> Result<ConstrainedAcceleration> {
+    ws.kin.update_positions(model, q);
+    ws.kin.update_velocities(model, qd);
+    let h = bias_from_kinematics(model, &mut ws.kin, q[3]);
+    mass_matrix_into(model, &ws.kin, &mut ws.mass);
+    let chol = cholesky_of_mass(ws.mass)?;
+    let qdd_free = chol.solve(&(tau - h));
+    let n = set.n_rows();
+    if n == 0 {
+        return Ok(ConstrainedAcceleration { qdd: qdd_free, multipliers: VecQ::zeros(), n: 0 });
+    }
+    set.evaluate(model, &ws.kin, t, q, qd, &mut ws.rows);
+    let (x, cs) = schur(&chol, &ws.rows)?;
+    let w = stabilization;
+    let mut rhs = VecQ::zeros();
+    for k in 0..n {
+        let gamma = ws.rows.acc[k] - 2.0 * w * ws.rows.err_rate[k] - w * w * ws.rows.err[k];
+        rhs[k] = gamma - ws.rows.a.row(k).dot(&qdd_free.transpose());
+    }
+    let mu = cs.solve(&rhs);
+    let mut multipliers = VecQ::zeros();
+    for k in 0..n {
+        multipliers[k] = mu[k];
+    }
+    let qdd = qdd_free + x * multipliers;
+    Ok(ConstrainedAcceleration { qdd, multipliers, n })
+}
+
+/// Constrained forward dynamics for joint torques `u` (allocating wrapper).
+pub fn constrained_dynamics(
+    model: &Model,
+    set: &ConstraintSet,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    u: &VecU,
+    stabilization: f64,
+) -> Result<ConstrainedAcceleration> {
+    let mut ws = Workspace::default();
+    constrained_into(model, set, t, q, qd, &generalized_torque(u), stabilization, &mut ws)
+}
+
+/// Plastic impact onto the constraint set: the velocity after the impact is the
+/// M-orthogonal projection of `qd` onto `{A qd = db/dt}`,
+/// `qd+ = qd - M^-1 A^T S^-1 (A qd - db/dt)`. The impulse `-S^-1 (A qd - db/dt)` acts only
+/// through the constraint rows, so for joint rows alone the base momentum is kept while
+/// kinetic energy is lost. Returns `(qd+, impulses)`.
+pub fn impact(
+    model: &Model,
+    set: &ConstraintSet,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+) -> Result<(VecQ, VecQ)> {
+    let mut ws = Workspace::default();
+    ws.kin.update_positions(model, q);
+    ws.kin.update_velocities(model, qd);
+    let _ = bias_from_kinematics(model, &mut ws.kin, q[3]);
+    mass_matrix_into(model, &ws.kin, &mut ws.mass);
+    let chol = cholesky_of_mass(ws.mass)?;
+    let n = set.n_rows();
+    if n == 0 {
+        return Ok((*qd, VecQ::zeros()));
+    }
+    set.evaluate(model, &ws.kin, t, q, qd, &mut ws.rows);
+    let (x, cs) = schur(&chol, &ws.rows)?;
+    let mut rhs = VecQ::zeros();
+    for k in 0..n {
+        rhs[k] = -ws.rows.err_rate[k];
+    }
+    let imp = cs.solve(&rhs);
+    let mut impulses = VecQ::zeros();
+    for k in 0..n {
+        impulses[k] = imp[k];
+    }
+    Ok((qd + x * impulses, impulses))
+}

@@ -1,0 +1,442 @@
+//! Fixed-step RK4 for the constrained system, with phase-ending events.
+//!
+//! State `x = (q, qd)`, `x' = (qd, qdd(t, q, qd))` with `qdd` from
+//! [`crate::forward_dynamics::constrained_into`]. The step is
+//!
+//! ```text
+//! k1 = f(t, x), k2 = f(t + h/2, x + h/2 k1), k3 = f(t + h/2, x + h/2 k2), k4 = f(t + h, x + h k3)
+//! x(t + h) = x + h/6 (k1 + 2 k2 + 2 k3 + k4)
+//! ```
+//! (global error O(h^4)). `k1` of a step is the evaluation recorded at its start, so a
+//! step costs four KKT solves. Events end the phase early:
+//! - touchdown: a toe that is not held crosses from height > 0 to height <= 0;
+//! - lift-off: the normal force lambda_y of a held toe falls from > 0 to <= 0.
+//!
+//! The step in which an event fires is re-taken with the step size found by a
+//! safeguarded secant (Illinois) search, so the phase ends on the event to ~1e-12.
+//! Nothing is allocated on the heap inside a step: the record buffers are reserved
+//! before the loop.
+
+use crate::constraints::ConstraintSet;
+use crate::error::{check_finite, Error, Result};
+use crate::forward_dynamics::{constrained_into, generalized_torque, ConstrainedAcceleration, VecU, Workspace};
+use crate::kinematics::VecQ;
+use crate::model::{Model, NQ, NTOE, NU};
+
+/// Joint torques u(t) during a simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Torques {
+    /// u = 0.
+    Zero,
+    /// A constant u.
+    Constant(VecU),
+    /// Piecewise-linear in time through `(times[k], values[k])`, held constant outside.
+    Table {
+        /// Strictly increasing times.
+        times: Vec<f64>,
+        /// One row of eight torques per time.
+        values: Vec<[f64; NU]>,
+    },
+}
+
+impl Torques {
+    /// A validated time table.
+    pub fn table(times: Vec<f64>, values: Vec<[f64; NU]>) -> Result<Self> {
+        if times.is_empty() {
+            return Err(Error::arg("torques", "the time table is empty"));
+        }
+        if values.len() != times.len() {
+            return Err(Error::arg(
+                "torques",
+                format!("{} torque rows for {} times", values.len(), times.len()),
+            ));
+        }
+        check_finite("torque times", &times)?;
+        for (k, row) in values.iter().enumerate() {
+            check_finite(&format!("torque values (row {k})"), row)?;
+        }
+        if let Some(k) = times.windows(2).position(|w| w[1] <= w[0]) {
+            return Err(Error::arg(
+                "torque times",
+                format!("must be strictly increasing (times[{}] >= times[{}])", k, k + 1),
+            ));
+        }
+        Ok(Torques::Table { times, values })
+    }
+
+    /// u(t).
+    pub fn at(&self, t: f64) -> VecU {
+        match self {
+            Torques::Zero => VecU::zeros(),
+            Torques::Constant(u) => *u,
+            Torques::Table { times, values } => {
+                let n = times.len();
+                if n == 1 || t <= times[0] {
+                    return VecU::from_column_slice(&values[0]);
+                }
+                if t >= times[n - 1] {
+                    return VecU::from_column_slice(&values[n - 1]);
+                }
+                let k = times.partition_point(|&tk| tk <= t) - 1;
+                let s = (t - times[k]) / (times[k + 1] - times[k]);
+                let a = VecU::from_column_slice(&values[k]);
+                let b = VecU::from_column_slice(&values[k + 1]);
+                a + (b - a) * s
+            }
+        }
+    }
+}
+
+/// What ended a phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EventKind {
+    /// The end time was reached.
+    End,
+    /// A free toe reached the ground.
+    Touchdown,
+    /// A held toe's normal force reached zero.
+    Liftoff,
+}
+
+/// The event that ended a phase.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Event {
+    /// Kind.
+    pub kind: EventKind,
+    /// Toe index for touchdown / lift-off.
+    pub toe: Option<usize>,
+    /// Time [s].
+    pub t: f64,
+}
+
+/// Settings of one simulated phase.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimOptions {
+    /// Start time [s].
+    pub t0: f64,
+    /// End time [s] (the phase ends here unless an event comes first).
+    pub t_end: f64,
+    /// Largest step [s]; the step used is `(t_end - t0) / ceil((t_end - t0) / dt)`.
+    pub dt: f64,
+    /// Baumgarte natural frequency [rad/s]; `None` = [`SimOptions::default_stabilization`].
+    pub stabilization: Option<f64>,
+    /// End on touchdown of a free toe in `event_toes`.
+    pub touchdown: bool,
+    /// End on lift-off of a held toe in `event_toes`.
+    pub liftoff: bool,
+    /// Which toes the events watch.
+    pub event_toes: [bool; NTOE],
+    /// Record every k-th step (the first and last state are always recorded).
+    pub record_every: usize,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions {
+            t0: 0.0,
+            t_end: 1.0,
+            dt: 1e-4,
+            stabilization: None,
+            touchdown: false,
+            liftoff: false,
+            event_toes: [true; NTOE],
+            record_every: 1,
+        }
+    }
+}
+
+impl SimOptions {
+    /// Default Baumgarte frequency for step `h`: `w = 0.05 / h`, capped at 500 rad/s.
+    /// With RK4 the stabilised error dynamics stay well inside the stable region
+    /// (`w h <= 0.05`), and drift decays on a time scale of about 20 steps.
+    pub fn default_stabilization(h: f64) -> f64 {
+        (0.05 / h).min(500.0)
+    }
+
+    fn validate(&self) -> Result<()> {
+        for (name, v) in [("t0", self.t0), ("t_end", self.t_end), ("dt", self.dt)] {
+            if !v.is_finite() {
+                return Err(Error::arg(name, format!("must be finite, got {v}")));
+            }
+        }
+        if !(self.dt > 0.0) {
+            return Err(Error::arg("dt", format!("must be > 0, got {}", self.dt)));
+        }
+        if !(self.t_end > self.t0) {
+            return Err(Error::arg(
+                "t_end",
+                format!("must be greater than t0 = {}, got {}", self.t0, self.t_end),
+            ));
+        }
+        let n = ((self.t_end - self.t0) / self.dt).ceil();
+        if n > 1e8 {
+            return Err(Error::arg(
+                "dt",
+                format!("{} steps is too many (at most 1e8); use a larger dt", n),
+            ));
+        }
+        if let Some(w) = self.stabilization {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(Error::arg("stabilization", format!("must be finite and >= 0, got {w}")));
+            }
+        }
+        if self.record_every == 0 {
+            return Err(Error::arg("record_every", "must be >= 1"));
+        }
+        Ok(())
+    }
+}
+
+/// A recorded phase. Arrays are row-major, one row per recorded state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    /// Times, `n`.
+    pub t: Vec<f64>,
+    /// `n x 12`.
+    pub q: Vec<f64>,
+    /// `n x 12`.
+    pub qd: Vec<f64>,
+    /// `n x 12`.
+    pub qdd: Vec<f64>,
+    /// `n x 8` joint torques applied.
+    pub u: Vec<f64>,
+    /// `n x rows` multipliers of the constraint set.
+    pub multipliers: Vec<f64>,
+    /// Number of multipliers per row.
+    pub rows: usize,
+    /// The event that ended the phase.
+    pub event: Event,
+    /// Step size used.
+    pub h: f64,
+}
+
+impl Trajectory {
+    /// Number of recorded states.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+    /// True if nothing was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+    /// Last recorded (q, qd).
+    pub fn last_state(&self) -> (VecQ, VecQ) {
+        let n = self.len();
+        (
+            VecQ::from_column_slice(&self.q[(n - 1) * NQ..n * NQ]),
+            VecQ::from_column_slice(&self.qd[(n - 1) * NQ..n * NQ]),
+        )
+    }
+}
+
+struct Stepper<'a> {
+    model: &'a Model,
+    set: &'a ConstraintSet,
+    torques: &'a Torques,
+    w: f64,
+    ws: Workspace,
+}
+
+impl Stepper<'_> {
+    fn eval(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<ConstrainedAcceleration> {
+        let tau = generalized_torque(&self.torques.at(t));
+        constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)
+    }
+
+    /// One RK4 step of size h from (t, q, qd) whose derivative k1 is `a0`.
+    fn step(&mut self, t: f64, q: &VecQ, qd: &VecQ, a0: &VecQ, h: f64) -> Result<(VecQ, VecQ)> {
+        let (k1q, k1v) = (*qd, *a0);
+        let q2 = q + k1q * (h / 2.0);
+        let v2 = qd + k1v * (h / 2.0);
+        let k2v = self.eval(t + h / 2.0, &q2, &v2)?.qdd;
+        let k2q = v2;
+        let q3 = q + k2q * (h / 2.0);
+        let v3 = qd + k2v * (h / 2.0);
+        let k3v = self.eval(t + h / 2.0, &q3, &v3)?.qdd;
+        let k3q = v3;
+        let q4 = q + k3q * h;
+        let v4 = qd + k3v * h;
+        let k4v = self.eval(t + h, &q4, &v4)?.qdd;
+        let k4q = v4;
+        let qn = q + (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
+        let vn = qd + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
+        if qn.iter().chain(vn.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::Diverged { t: t + h });
+        }
+        Ok((qn, vn))
+    }
+}
+
+/// Event watch: which values are tracked and the smallest one (a root of it ends the phase).
+#[derive(Clone, Copy)]
+struct Watch {
+    touchdown: [bool; NTOE],
+    liftoff: [Option<usize>; NTOE], // normal-force row per watched held toe
+}
+
+impl Watch {
+    fn new(set: &ConstraintSet, opts: &SimOptions) -> Self {
+        let mut w = Watch { touchdown: [false; NTOE], liftoff: [None; NTOE] };
+        for t in 0..NTOE {
+            if !opts.event_toes[t] {
+                continue;
+            }
+            match set.toe_row(t) {
+                None => w.touchdown[t] = opts.touchdown,
+                Some(r) => {
+                    if opts.liftoff {
+                        w.liftoff[t] = Some(r + 1)
+                    }
+                }
+            }
+        }
+        w
+    }
+
+    /// Values of the watched functions (toe heights, normal forces); NaN for unwatched.
+    fn values(&self, ws: &Workspace, a: &ConstrainedAcceleration) -> [f64; 2 * NTOE] {
+        let mut v = [f64::NAN; 2 * NTOE];
+        for t in 0..NTOE {
+            if self.touchdown[t] {
+                v[t] = ws.kin.toe[t].y;
+            }
+            if let Some(r) = self.liftoff[t] {
+                v[NTOE + t] = a.multipliers[r];
+            }
+        }
+        v
+    }
+}
+
+/// Index of the first watched function that is armed at `prev` (> 0) and fired at `now` (<= 0),
+/// taking the one that went deepest relative to its change.
+fn fired(prev: &[f64; 2 * NTOE], now: &[f64; 2 * NTOE]) -> Option<usize> {
+    let mut best: Option<(usize, f64)> = None;
+    for k in 0..2 * NTOE {
+        if prev[k] > 0.0 && now[k] <= 0.0 {
+            let frac = prev[k] / (prev[k] - now[k]); // linear estimate of the crossing within the step
+            if best.map_or(true, |(_, f)| frac < f) {
+                best = Some((k, frac));
+            }
+        }
+    }
+    best.map(|(k, _)| k)
+}
+
+/// Simulate one phase from `(q0, qd0)` at `opts.t0`.
+pub fn simulate(
+    model: &Model,
+    set: &ConstraintSet,
+    q0: &VecQ,
+    qd0: &VecQ,
+    torques: &Torques,
+    opts: &SimOptions,
+) -> Result<Trajectory> {
+    opts.validate()?;
+    check_finite("q0", q0.as_slice())?;
+    check_finite("qd0", qd0.as_slice())?;
+    let span = opts.t_end - opts.t0;
+    let n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
+    let h = span / n_steps as f64;
+    let w = opts.stabilization.unwrap_or_else(|| SimOptions::default_stabilization(h));
+    let rows = set.n_rows();
+    let cap = n_steps / opts.record_every + 2;
+    let mut tr = Trajectory {
+        t: Vec::with_capacity(cap),
+        q: Vec::with_capacity(cap * NQ),
+        qd: Vec::with_capacity(cap * NQ),
+        qdd: Vec::with_capacity(cap * NQ),
+        u: Vec::with_capacity(cap * NU),
+        multipliers: Vec::with_capacity(cap * rows),
+        rows,
+        event: Event { kind: EventKind::End, toe: None, t: opts.t_end },
+        h,
+    };
+    let mut st = Stepper { model, set, torques, w, ws: Workspace::default() };
+    let watch = Watch::new(set, opts);
+    let record = |tr: &mut Trajectory, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration, torques: &Torques| {
+        tr.t.push(t);
+        tr.q.extend_from_slice(q.as_slice());
+        tr.qd.extend_from_slice(qd.as_slice());
+        tr.qdd.extend_from_slice(a.qdd.as_slice());
+        tr.u.extend_from_slice(torques.at(t).as_slice());
+        tr.multipliers.extend_from_slice(&a.multipliers.as_slice()[..a.n]);
+    };
+
+    let (mut q, mut qd) = (*q0, *qd0);
+    let mut t = opts.t0;
+    let mut acc = st.eval(t, &q, &qd)?;
+    let mut vals = watch.values(&st.ws, &acc);
+    record(&mut tr, t, &q, &qd, &acc, torques);
+    for k in 1..=n_steps {
+        let t_new = opts.t0 + k as f64 * h;
+        let (qn, vn) = st.step(t, &q, &qd, &acc.qdd, t_new - t)?;
+        let acc_new = st.eval(t_new, &qn, &vn)?;
+        let vals_new = watch.values(&st.ws, &acc_new);
+        if let Some(idx) = fired(&vals, &vals_new) {
+            let (s, qe, ve, ae) = refine(&mut st, &watch, idx, t, &q, &qd, &acc.qdd, t_new - t, vals[idx], vals_new[idx])?;
+            record(&mut tr, t + s, &qe, &ve, &ae, torques);
+            let kind = if idx < NTOE { EventKind::Touchdown } else { EventKind::Liftoff };
+            tr.event = Event { kind, toe: Some(idx % NTOE), t: t + s };
+            return Ok(tr);
+        }
+        q = qn;
+        qd = vn;
+        t = t_new;
+        acc = acc_new;
+        vals = vals_new;
+        if k % opts.record_every == 0 || k == n_steps {
+            record(&mut tr, t, &q, &qd, &acc, torques);
+        }
+    }
+    Ok(tr)
+}
+
+/// Find the step size `s` in (0, h] at which watched function `idx` reaches zero, by the
+/// Illinois variant of regula falsi on `s` (each trial is one RK4 step of size s).
+#[allow(clippy::too_many_arguments)]
+fn refine(
+    st: &mut Stepper<'_>,
+    watch: &Watch,
+    idx: usize,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    a0: &VecQ,
+    h: f64,
+    f_lo: f64,
+    f_hi: f64,
+) -> Result<(f64, VecQ, VecQ, ConstrainedAcceleration)> {
+    let (mut lo, mut hi) = (0.0, h);
+    let (mut flo, mut fhi) = (f_lo, f_hi);
+    let mut side = 0i8;
+    let tol = 1e-13 * f_lo.abs().max(1.0);
+    let mut best = None;
+    for _ in 0..100 {
+        let s = if fhi != flo { (lo * fhi - hi * flo) / (fhi - flo) } else { 0.5 * (lo + hi) };
+        let s = if s > lo && s < hi { s } else { 0.5 * (lo + hi) };
+        let (qn, vn) = st.step(t, q, qd, a0, s)?;
+        let an = st.eval(t + s, &qn, &vn)?;
+        let f = watch.values(&st.ws, &an)[idx];
+        best = Some((s, qn, vn, an));
+        if f.abs() < tol || (hi - lo) < 1e-15 * h.max(1e-300) {
+            break;
+        }
+        if f > 0.0 {
+            lo = s;
+            flo = f;
+            if side == 1 {
+                fhi *= 0.5;
+            }
+            side = 1;
+        } else {
+            hi = s;
+            fhi = f;
+            if side == -1 {
+                flo *= 0.5;
+            }
+            side = -1;
+        }
+    }
+    Ok(best.expect("at least one refinement trial ran"))
+}

@@ -1,0 +1,50 @@
+//! # flexspine-core
+//!
+//! Planar multi-body dynamics of a quadruped with a torsion-spring spine: the 12-DOF
+//! model of Jiang et al. (eq. 7-8 and Appendix A), with the conventions of
+//! `MODEL.md`. The crate is free of Python; the `flexspine._core` extension wraps it.
+//!
+//! | module | what | paper |
+//! |---|---|---|
+//! | [`model`] | parameters (Table 4) and the constant planar tree | Table 4, Fig. 3 |
+//! | [`kinematics`] | positions, velocities, accelerations, toe Jacobians | Appendix A (f) |
+//! | [`mass_matrix`] | M(q) by composite rigid bodies | eq. 8, Appendix A (a) |
+//! | [`bias`] | C(q, qd), G(q) | eq. 8, Appendix A (a, b) |
+//! | [`inverse_dynamics`] | M qdd + C + G - sum J^T lambda by Newton-Euler | eq. 7-8 |
+//! | [`energy`] | kinetic/potential energy, momentum | Appendix A (a, b) |
+//! | [`constraints`] | held toes, locked and prescribed joints | MODEL.md 5, eq. 22 |
+//! | [`forward_dynamics`] | unconstrained and KKT forward dynamics, plastic impact | MODEL.md 5 |
+//! | [`integrator`] | fixed-step RK4 with events | MODEL.md 5-6 |
+//! | [`batch`] | the above over stacks of states, on all cores | |
+//!
+//! ```
+//! use flexspine_core::{Model, VecQ, mass_matrix, Kinematics};
+//! let model = Model::bqr3();
+//! let q = VecQ::zeros();
+//! let m = mass_matrix(&model, &Kinematics::at(&model, &q));
+//! assert!((m[(0, 0)] - 40.44).abs() < 1e-12);
+//! ```
+#![warn(missing_docs)]
+
+pub mod batch;
+pub mod bias;
+pub mod constraints;
+pub mod energy;
+pub mod error;
+pub mod forward_dynamics;
+pub mod integrator;
+pub mod inverse_dynamics;
+pub mod kinematics;
+pub mod mass_matrix;
+pub mod model;
+
+pub use bias::{coriolis, gravity};
+pub use constraints::{Constraint, ConstraintSet, HermiteTable, JointPath};
+pub use energy::{energy_terms, momentum, EnergyTerms};
+pub use error::{Error, Result};
+pub use forward_dynamics::{constrained_dynamics, forward_dynamics, generalized_torque, impact, ConstrainedAcceleration, VecU};
+pub use integrator::{simulate, Event, EventKind, SimOptions, Torques, Trajectory};
+pub use inverse_dynamics::inverse_dynamics;
+pub use kinematics::{Jac2, Kinematics, MatQ, VecQ, V2};
+pub use mass_matrix::mass_matrix;
+pub use model::{Model, RobotParams, BODY_NAMES, COORDINATE_NAMES, NB, NQ, NTOE, NU, TOE_NAMES};

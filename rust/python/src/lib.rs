@@ -1,0 +1,474 @@
+//! `flexspine._core`: the pyo3 binding of `flexspine-core`.
+//!
+//! This layer only converts types (numpy <-> core, in `convert.rs`) and errors (in
+//! `errors.rs`); all dynamics live in the pyo3-free core. Every state method accepts
+//! one state or a stack with a leading N axis; stacks are evaluated with the GIL
+//! released, spread over all cores.
+
+mod convert;
+mod errors;
+
+use flexspine_core::batch::{for_each_row, try_for_each_row};
+use flexspine_core::constraints::{Constraint, ConstraintSet, HermiteTable, JointPath};
+use flexspine_core::energy::{energy_terms, momentum};
+use flexspine_core::forward_dynamics::{constrained_into, generalized_torque, impact, Workspace};
+use flexspine_core::integrator::{simulate, EventKind, SimOptions, Torques, Trajectory};
+use flexspine_core::{
+    bias, forward_dynamics, inverse_dynamics, mass_matrix::mass_matrix_into, Kinematics, MatQ,
+    Model, RobotParams, VecQ, VecU, V2, NB, NQ, NTOE, NU, TOE_NAMES,
+};
+use numpy::PyArrayDyn;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList, PyTuple};
+
+use convert::{common_batch, to_numpy, StateArg};
+use errors::{arg_error, to_py, ConstraintError, SimulationError};
+
+type Out<'py> = PyResult<Bound<'py, PyArrayDyn<f64>>>;
+
+/// Evaluate `f(i, out_row)` for every state of the common batch of `args`, with the GIL
+/// released (in parallel for stacks), into an array of shape `(N,)? + out_tail`.
+fn run<'py, F>(py: Python<'py>, args: &[&StateArg<'py>], out_tail: &[usize], f: F) -> Out<'py>
+where
+    F: Fn(usize, &mut [f64]) + Sync + Send,
+{
+    let batch = common_batch(args)?;
+    let n = batch.unwrap_or(1);
+    let width: usize = out_tail.iter().product();
+    let mut out = vec![0.0; n * width];
+    match batch {
+        None => f(0, &mut out),
+        Some(_) => py.allow_threads(|| for_each_row(&mut out, width, &f)),
+    }
+    to_numpy(py, batch, out_tail, out)
+}
+
+#[inline]
+fn row(x: &[f64], i: usize) -> VecQ {
+    VecQ::from_column_slice(&x[i * NQ..(i + 1) * NQ])
+}
+
+fn toe_forces_row(x: &[f64], i: usize) -> [V2; NTOE] {
+    let r = &x[i * 2 * NTOE..(i + 1) * 2 * NTOE];
+    [V2::new(r[0], r[1]), V2::new(r[2], r[3]), V2::new(r[4], r[5]), V2::new(r[6], r[7])]
+}
+
+fn parse_constraints(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ConstraintSet> {
+    let Some(obj) = obj else { return Ok(ConstraintSet::empty()) };
+    let list: Vec<Bound<'_, PyAny>> = obj
+        .extract()
+        .map_err(|_| arg_error("constraints", "expected a sequence of constraint specs"))?;
+    let mut items = Vec::with_capacity(list.len());
+    for (k, item) in list.iter().enumerate() {
+        let tup = item.downcast::<PyTuple>().map_err(|_| {
+            arg_error("constraints", format!("item {k} is not a constraint spec tuple; build constraints with flexspine.ToeContact / JointLock / JointTrajectory"))
+        })?;
+        let bad = |what: &str| arg_error("constraints", format!("item {k}: {what}"));
+        let kind: String = tup.get_item(0)?.extract().map_err(|_| bad("first entry must be the kind"))?;
+        let c = match (kind.as_str(), tup.len()) {
+            ("toe", 4) => Constraint::Toe {
+                toe: tup.get_item(1)?.extract().map_err(|_| bad("toe index must be an int"))?,
+                point: V2::new(tup.get_item(2)?.extract()?, tup.get_item(3)?.extract()?),
+            },
+            ("lock", 3) => Constraint::Lock {
+                dof: tup.get_item(1)?.extract().map_err(|_| bad("coordinate index must be an int"))?,
+                angle: tup.get_item(2)?.extract()?,
+            },
+            ("harmonic", 6) => Constraint::Path {
+                dof: tup.get_item(1)?.extract().map_err(|_| bad("coordinate index must be an int"))?,
+                path: JointPath::Harmonic {
+                    offset: tup.get_item(2)?.extract()?,
+                    amplitude: tup.get_item(3)?.extract()?,
+                    omega: tup.get_item(4)?.extract()?,
+                    phase: tup.get_item(5)?.extract()?,
+                },
+            },
+            ("table", 5) => {
+                let t: Vec<f64> = tup.get_item(2)?.extract().map_err(|_| bad("t must be a 1-D float array"))?;
+                let y: Vec<f64> = tup.get_item(3)?.extract().map_err(|_| bad("angle must be a 1-D float array"))?;
+                let yd: Vec<f64> = tup.get_item(4)?.extract().map_err(|_| bad("rate must be a 1-D float array"))?;
+                Constraint::Path {
+                    dof: tup.get_item(1)?.extract().map_err(|_| bad("coordinate index must be an int"))?,
+                    path: JointPath::Table(HermiteTable::new(t, y, yd).map_err(to_py)?),
+                }
+            }
+            _ => return Err(bad(&format!("unknown constraint spec ({kind:?} with {} entries)", tup.len()))),
+        };
+        items.push(c);
+    }
+    ConstraintSet::new(items).map_err(to_py)
+}
+
+fn parse_torques(times: Option<&Bound<'_, PyAny>>, values: Option<&Bound<'_, PyAny>>) -> PyResult<Torques> {
+    match (times, values) {
+        (None, None) => Ok(Torques::Zero),
+        (Some(t), Some(v)) => {
+            let t: Vec<f64> = t.extract().map_err(|_| arg_error("torques", "times must be a 1-D float array"))?;
+            let v: Vec<[f64; NU]> = v
+                .extract::<Vec<Vec<f64>>>()
+                .map_err(|_| arg_error("torques", "values must be a (K, 8) float array"))?
+                .into_iter()
+                .enumerate()
+                .map(|(k, r)| {
+                    <[f64; NU]>::try_from(r.as_slice()).map_err(|_| arg_error("torques", format!("row {k} of values has {} entries, expected 8", r.len())))
+                })
+                .collect::<PyResult<_>>()?;
+            Torques::table(t, v).map_err(to_py)
+        }
+        _ => Err(arg_error("torques", "give both times and values, or neither")),
+    }
+}
+
+fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, PyDict>> {
+    let n = tr.len();
+    let d = PyDict::new(py);
+    d.set_item("t", to_numpy(py, None, &[n], tr.t)?)?;
+    d.set_item("q", to_numpy(py, None, &[n, NQ], tr.q)?)?;
+    d.set_item("qd", to_numpy(py, None, &[n, NQ], tr.qd)?)?;
+    d.set_item("qdd", to_numpy(py, None, &[n, NQ], tr.qdd)?)?;
+    d.set_item("u", to_numpy(py, None, &[n, NU], tr.u)?)?;
+    d.set_item("multipliers", to_numpy(py, None, &[n, tr.rows], tr.multipliers)?)?;
+    let kind = match tr.event.kind {
+        EventKind::End => "t_end",
+        EventKind::Touchdown => "touchdown",
+        EventKind::Liftoff => "liftoff",
+    };
+    d.set_item("event", kind)?;
+    d.set_item("event_toe", tr.event.toe.map(|t| TOE_NAMES[t]))?;
+    d.set_item("event_time", tr.event.t)?;
+    d.set_item("h", tr.h)?;
+    Ok(d)
+}
+
+/// The constant robot model (parameters of `flexspine.Robot`). Use `flexspine.Robot`;
+/// this class is its engine.
+#[pyclass(frozen, module = "flexspine._core", name = "Model")]
+struct PyModel {
+    inner: Model,
+}
+
+#[allow(non_snake_case, clippy::too_many_arguments)]
+#[pymethods]
+impl PyModel {
+    #[new]
+    #[pyo3(signature = (*, m_bB, m_bF, m1, m2, l_bB, l_bF, l1, l2, g, k_s, c_bB, c_bF, c1, c2, J_bB, J_bF, J1, J2))]
+    fn new(
+        m_bB: f64, m_bF: f64, m1: f64, m2: f64, l_bB: f64, l_bF: f64, l1: f64, l2: f64, g: f64,
+        k_s: f64, c_bB: f64, c_bF: f64, c1: f64, c2: f64, J_bB: f64, J_bF: f64, J1: f64, J2: f64,
+    ) -> PyResult<Self> {
+        let p = RobotParams { m_bB, m_bF, m1, m2, l_bB, l_bF, l1, l2, g, k_s, c_bB, c_bF, c1, c2, J_bB, J_bF, J1, J2 };
+        Ok(PyModel { inner: Model::new(p).map_err(to_py)? })
+    }
+
+    /// Whole-robot mass [kg].
+    #[getter]
+    fn total_mass(&self) -> f64 {
+        self.inner.total_mass()
+    }
+
+    fn mass_matrix<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> Out<'py> {
+        let qa = StateArg::new("q", q, &[NQ])?;
+        let qs = qa.slice()?;
+        let m = &self.inner;
+        run(py, &[&qa], &[NQ, NQ], |i, out| {
+            let kin = Kinematics::at(m, &row(qs, i));
+            let mut mm = MatQ::zeros();
+            mass_matrix_into(m, &kin, &mut mm);
+            out.copy_from_slice(mm.as_slice()); // symmetric: column-major == row-major
+        })
+    }
+
+    fn coriolis<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>) -> Out<'py> {
+        let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
+        let (qs, vs) = (qa.slice()?, va.slice()?);
+        let m = &self.inner;
+        run(py, &[&qa, &va], &[NQ], |i, out| {
+            out.copy_from_slice(bias::coriolis(m, &row(qs, i), &row(vs, i)).as_slice())
+        })
+    }
+
+    fn gravity<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> Out<'py> {
+        let qa = StateArg::new("q", q, &[NQ])?;
+        let qs = qa.slice()?;
+        let m = &self.inner;
+        run(py, &[&qa], &[NQ], |i, out| out.copy_from_slice(bias::gravity(m, &row(qs, i)).as_slice()))
+    }
+
+    /// Per-state kinematic quantities, selected by `what`.
+    #[pyo3(signature = (what, q, qd=None))]
+    fn kinematics<'py>(&self, py: Python<'py>, what: &str, q: &Bound<'py, PyAny>, qd: Option<&Bound<'py, PyAny>>) -> Out<'py> {
+        let qa = StateArg::new("q", q, &[NQ])?;
+        let va = match qd {
+            Some(v) => Some(StateArg::new("qd", v, &[NQ])?),
+            None => None,
+        };
+        let needs_v = matches!(what, "toe_velocities" | "toe_jdot_qd" | "body_velocities" | "trunk_com_velocity" | "com_velocity" | "momentum" | "energy_terms");
+        if needs_v && va.is_none() {
+            return Err(arg_error("qd", format!("{what} needs the velocities qd")));
+        }
+        let tail: Vec<usize> = match what {
+            "toe_positions" | "toe_velocities" | "toe_jdot_qd" => vec![NTOE, 2],
+            "toe_jacobians" => vec![NTOE, 2, NQ],
+            "body_positions" | "body_velocities" => vec![NB, 3],
+            "joint_positions" => vec![NB, 2],
+            "trunk_com" | "trunk_com_velocity" | "com" | "com_velocity" => vec![2],
+            "momentum" => vec![3],
+            "energy_terms" => vec![4],
+            _ => return Err(PyValueError::new_err(format!("unknown kinematic quantity {what:?}"))),
+        };
+        let qs = qa.slice()?;
+        let vs = match &va {
+            Some(v) => Some(v.slice()?),
+            None => None,
+        };
+        let mut args = vec![&qa];
+        if let Some(v) = &va {
+            args.push(v);
+        }
+        let m = &self.inner;
+        let what = what.to_string();
+        run(py, &args, &tail, move |i, out| {
+            let q = row(qs, i);
+            let mut kin = Kinematics::at(m, &q);
+            if let Some(vs) = vs {
+                kin.update_velocities(m, &row(vs, i));
+            }
+            match what.as_str() {
+                "toe_positions" => (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.toe[t].as_slice())),
+                "toe_velocities" => (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.v_toe[t].as_slice())),
+                "toe_jdot_qd" => {
+                    kin.update_accelerations(m, &VecQ::zeros());
+                    (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.a_toe[t].as_slice()))
+                }
+                "toe_jacobians" => {
+                    for t in 0..NTOE {
+                        let j = kin.toe_jacobian(m, t);
+                        for r in 0..2 {
+                            for c in 0..NQ {
+                                out[(t * 2 + r) * NQ + c] = j[(r, c)];
+                            }
+                        }
+                    }
+                }
+                "body_positions" => (0..NB).for_each(|b| {
+                    out[3 * b] = kin.com[b].x;
+                    out[3 * b + 1] = kin.com[b].y;
+                    out[3 * b + 2] = kin.psi[b];
+                }),
+                "body_velocities" => (0..NB).for_each(|b| {
+                    out[3 * b] = kin.v_com[b].x;
+                    out[3 * b + 1] = kin.v_com[b].y;
+                    out[3 * b + 2] = kin.omega[b];
+                }),
+                "joint_positions" => (0..NB).for_each(|b| out[2 * b..2 * b + 2].copy_from_slice(kin.origin[b].as_slice())),
+                "trunk_com" => out.copy_from_slice(kin.trunk_com(m).as_slice()),
+                "trunk_com_velocity" => out.copy_from_slice(kin.trunk_com_velocity(m).as_slice()),
+                "com" => out.copy_from_slice(kin.com(m).as_slice()),
+                "com_velocity" => out.copy_from_slice(kin.com_velocity(m).as_slice()),
+                "momentum" => {
+                    let (p, l) = momentum(m, &kin);
+                    out.copy_from_slice(&[p.x, p.y, l]);
+                }
+                "energy_terms" => {
+                    let e = energy_terms(m, &kin, q[3]);
+                    out.copy_from_slice(&[e.translational, e.rotational, e.gravity, e.spring]);
+                }
+                _ => {}
+            }
+        })
+    }
+
+    #[pyo3(signature = (q, qd, qdd, toe_forces=None))]
+    fn inverse_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, qdd: &Bound<'py, PyAny>, toe_forces: Option<&Bound<'py, PyAny>>) -> Out<'py> {
+        let (qa, va, aa) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("qdd", qdd, &[NQ])?);
+        let fa = match toe_forces {
+            Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
+            None => None,
+        };
+        let (qs, vs, as_) = (qa.slice()?, va.slice()?, aa.slice()?);
+        let fs = match &fa {
+            Some(f) => Some(f.slice()?),
+            None => None,
+        };
+        let mut args = vec![&qa, &va, &aa];
+        if let Some(f) = &fa {
+            args.push(f);
+        }
+        let m = &self.inner;
+        run(py, &args, &[NQ], |i, out| {
+            let f = fs.map(|f| toe_forces_row(f, i));
+            let tau = inverse_dynamics(m, &row(qs, i), &row(vs, i), &row(as_, i), f.as_ref());
+            out.copy_from_slice(tau.as_slice());
+        })
+    }
+
+    #[pyo3(signature = (q, qd, u, toe_forces=None))]
+    fn forward_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>, toe_forces: Option<&Bound<'py, PyAny>>) -> Out<'py> {
+        let (qa, va, ua) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("u", u, &[NU])?);
+        let fa = match toe_forces {
+            Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
+            None => None,
+        };
+        let mut args = vec![&qa, &va, &ua];
+        if let Some(f) = &fa {
+            args.push(f);
+        }
+        let batch = common_batch(&args)?;
+        let (qs, vs, us) = (qa.slice()?, va.slice()?, ua.slice()?);
+        let fs = match &fa {
+            Some(f) => Some(f.slice()?),
+            None => None,
+        };
+        let m = &self.inner;
+        let n = batch.unwrap_or(1);
+        let mut out = vec![0.0; n * NQ];
+        let f = |i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
+            let ui = VecU::from_column_slice(&us[i * NU..(i + 1) * NU]);
+            let tf = fs.map(|f| toe_forces_row(f, i));
+            o.copy_from_slice(forward_dynamics(m, &row(qs, i), &row(vs, i), &ui, tf.as_ref())?.as_slice());
+            Ok(())
+        };
+        match batch {
+            None => f(0, &mut out),
+            Some(_) => py.allow_threads(|| try_for_each_row(&mut out, NQ, f)),
+        }
+        .map_err(to_py)?;
+        to_numpy(py, batch, &[NQ], out)
+    }
+
+    /// One KKT solve per state: returns (qdd, multipliers).
+    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0))]
+    fn constrained_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>, constraints: &Bound<'py, PyAny>, t: f64, stabilization: f64) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
+        let set = parse_constraints(Some(constraints))?;
+        if !t.is_finite() {
+            return Err(arg_error("t", "must be finite"));
+        }
+        if !(stabilization.is_finite() && stabilization >= 0.0) {
+            return Err(arg_error("stabilization", "must be finite and >= 0"));
+        }
+        let (qa, va, ua) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("u", u, &[NU])?);
+        let batch = common_batch(&[&qa, &va, &ua])?;
+        let (qs, vs, us) = (qa.slice()?, va.slice()?, ua.slice()?);
+        let nr = set.n_rows();
+        let n = batch.unwrap_or(1);
+        let mut out = vec![0.0; n * (NQ + nr)];
+        let m = &self.inner;
+        let f = |i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
+            let mut ws = Workspace::default();
+            let tau = generalized_torque(&VecU::from_column_slice(&us[i * NU..(i + 1) * NU]));
+            let a = constrained_into(m, &set, t, &row(qs, i), &row(vs, i), &tau, stabilization, &mut ws)?;
+            o[..NQ].copy_from_slice(a.qdd.as_slice());
+            o[NQ..].copy_from_slice(&a.multipliers.as_slice()[..nr]);
+            Ok(())
+        };
+        match batch {
+            None => f(0, &mut out),
+            Some(_) => py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, f)),
+        }
+        .map_err(to_py)?;
+        split_pair(py, batch, out, NQ, nr)
+    }
+
+    /// Plastic impact onto the constraint set: returns (qd_plus, impulses).
+    #[pyo3(signature = (q, qd, constraints, t=0.0))]
+    fn impact<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, constraints: &Bound<'py, PyAny>, t: f64) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
+        let set = parse_constraints(Some(constraints))?;
+        if !t.is_finite() {
+            return Err(arg_error("t", "must be finite"));
+        }
+        let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
+        let batch = common_batch(&[&qa, &va])?;
+        let (qs, vs) = (qa.slice()?, va.slice()?);
+        let nr = set.n_rows();
+        let n = batch.unwrap_or(1);
+        let mut out = vec![0.0; n * (NQ + nr)];
+        let m = &self.inner;
+        let f = |i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
+            let (v, imp) = impact(m, &set, t, &row(qs, i), &row(vs, i))?;
+            o[..NQ].copy_from_slice(v.as_slice());
+            o[NQ..].copy_from_slice(&imp.as_slice()[..nr]);
+            Ok(())
+        };
+        match batch {
+            None => f(0, &mut out),
+            Some(_) => py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, f)),
+        }
+        .map_err(to_py)?;
+        split_pair(py, batch, out, NQ, nr)
+    }
+
+    /// RK4 simulation of one phase; a dict of arrays, or a list of dicts for a stack.
+    #[pyo3(signature = (q0, qd0, constraints=None, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, touchdown=false, liftoff=false, event_toes=None, record_every=1))]
+    fn simulate<'py>(
+        &self, py: Python<'py>, q0: &Bound<'py, PyAny>, qd0: &Bound<'py, PyAny>,
+        constraints: Option<&Bound<'py, PyAny>>, torque_times: Option<&Bound<'py, PyAny>>,
+        torque_values: Option<&Bound<'py, PyAny>>, t0: f64, t_end: f64, dt: f64,
+        stabilization: Option<f64>, touchdown: bool, liftoff: bool, event_toes: Option<Vec<usize>>,
+        record_every: usize,
+    ) -> PyResult<PyObject> {
+        let set = parse_constraints(constraints)?;
+        let torques = parse_torques(torque_times, torque_values)?;
+        let mut toes = [event_toes.is_none(); NTOE];
+        if let Some(list) = event_toes {
+            for t in list {
+                if t >= NTOE {
+                    return Err(arg_error("event_toes", format!("toe index {t} out of range 0..4")));
+                }
+                toes[t] = true;
+            }
+        }
+        let opts = SimOptions { t0, t_end, dt, stabilization, touchdown, liftoff, event_toes: toes, record_every };
+        let (qa, va) = (StateArg::new("q0", q0, &[NQ])?, StateArg::new("qd0", qd0, &[NQ])?);
+        let batch = common_batch(&[&qa, &va])?;
+        let (qs, vs) = (qa.slice()?, va.slice()?);
+        let m = &self.inner;
+        match batch {
+            None => {
+                let tr = py.allow_threads(|| simulate(m, &set, &row(qs, 0), &row(vs, 0), &torques, &opts)).map_err(to_py)?;
+                Ok(trajectory_dict(py, tr)?.into_any().unbind())
+            }
+            Some(_) => {
+                let results = py.allow_threads(|| flexspine_core::batch::simulate_batch(m, &set, qs, vs, &torques, &opts));
+                let list = PyList::empty(py);
+                for (i, r) in results.into_iter().enumerate() {
+                    let tr = r.map_err(|e| {
+                        let err = to_py(e);
+                        let msg = format!("initial state {i}: {}", err.value(py));
+                        if err.is_instance_of::<SimulationError>(py) { SimulationError::new_err(msg) } else if err.is_instance_of::<ConstraintError>(py) { ConstraintError::new_err(msg) } else { PyValueError::new_err(msg) }
+                    })?;
+                    list.append(trajectory_dict(py, tr)?)?;
+                }
+                Ok(list.into_any().unbind())
+            }
+        }
+    }
+}
+
+fn split_pair<'py>(py: Python<'py>, batch: Option<usize>, out: Vec<f64>, a: usize, b: usize) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
+    let n = batch.unwrap_or(1);
+    let mut x = Vec::with_capacity(n * a);
+    let mut y = Vec::with_capacity(n * b);
+    for i in 0..n {
+        let r = &out[i * (a + b)..(i + 1) * (a + b)];
+        x.extend_from_slice(&r[..a]);
+        y.extend_from_slice(&r[a..]);
+    }
+    Ok((to_numpy(py, batch, &[a], x)?, to_numpy(py, batch, &[b], y)?))
+}
+
+/// The extension module.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add_class::<PyModel>()?;
+    m.add("ConstraintError", py.get_type::<ConstraintError>())?;
+    m.add("SimulationError", py.get_type::<SimulationError>())?;
+    m.add("NQ", NQ)?;
+    m.add("NU", NU)?;
+    m.add("COORDINATE_NAMES", flexspine_core::COORDINATE_NAMES.to_vec())?;
+    m.add("BODY_NAMES", flexspine_core::BODY_NAMES.to_vec())?;
+    m.add("TOE_NAMES", TOE_NAMES.to_vec())?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
