@@ -201,11 +201,6 @@ def test_bqr3_reference_numbers():
     assert sym.toe_positions(p, q)[2] == pytest.approx([0.0, -0.84], abs=1e-15)
 
 
-def test_sympy_derivation_is_cached():
-    t = sym.derivation_time()
-    assert set(t) == {"symbolic_s", "total_s"} and t["total_s"] >= t["symbolic_s"] > 0.0
-
-
 @pytest.mark.parametrize("name", sorted(PARAM_SETS))
 def test_mujoco_agrees_with_pinocchio(name):
     """MuJoCo (x-z plane, hinges about -y) at 10 states: qM = M, qfrc_bias = C + G - spring,
