@@ -1,0 +1,597 @@
+"""The three robot models of the paper's section 2.1, each driven by a given ground-force history.
+
+* :class:`MassPoint` -- eq. 1-2: the trunk CoM r_c (eq. 1) as a point of mass m0,
+  ``m0 r_c'' = m0 g + sum lambda_i``.
+* :class:`SingleRigidBody` -- eq. 3-6: the trunk as one rigid body of mass m0 and
+  inertia ``J = m0 (l_bB + l_bF)^2 / 12`` about its CoM; translation as eq. 3 (the
+  same as the mass point), rotation ``J theta'' = sum (p_i - r_c) x lambda_i`` (eq. 4-6)
+  with p_i the point where force lambda_i acts.
+* :class:`FullModel` -- eq. 7-8: the planar 12-DOF multi-body model of the Rust core
+  (``flexspine.Robot``), the ground force applied at the toes as an external force
+  (``J_i^T lambda_i``), joint torques u(t) given, and any set of joints locked.
+
+A ground-force history is either a callable ``force(t) -> (2,)`` [N] (total force;
+evaluated at scalar t) or a table ``(times (K,), values (K, 2))`` interpolated
+linearly (integration outside the table's time span raises ``ValueError``).
+Every model integrates with classical RK4 on the requested output grid ``t``
+(``substeps`` RK4 steps between consecutive output times).
+
+:func:`compare_models` runs all three on the same force -- the ground force of the
+rigid take-off plan of a Table 5 case -- and reports how far the simpler models
+drift from the full one (see its docstring for what exactly is compared).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+ForceLike = Union[Callable[[float], Sequence[float]], Tuple[np.ndarray, np.ndarray]]
+
+#: Coordinate names in the order of MODEL.md section 2.
+COORDINATES = (
+    "x_hB",
+    "y_hB",
+    "phi_B",
+    "phi_S",
+    "a_hFL",
+    "a_kFL",
+    "a_hFR",
+    "a_kFR",
+    "a_hBL",
+    "a_kBL",
+    "a_hBR",
+    "a_kBR",
+)
+TOES = ("FL", "FR", "BL", "BR")
+
+
+# --------------------------------------------------------------------------- helpers
+def _finite_array(name: str, value, shape: Optional[Tuple[int, ...]] = None) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if shape is not None and arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape} (got {arr.shape})")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite")
+    return arr
+
+
+def _positive(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number (got {value!r})") from None
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"{name} must be finite and > 0 (got {value!r})")
+    return v
+
+
+def _time_grid(t) -> np.ndarray:
+    arr = _finite_array("t", t)
+    arr = arr.reshape(-1)
+    if arr.size < 2:
+        raise ValueError("t must hold at least 2 output times")
+    if np.any(np.diff(arr) <= 0.0):
+        raise ValueError("t must be strictly increasing")
+    return arr
+
+
+def _substeps(n) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"substeps must be an integer >= 1 (got {n!r})")
+    return int(n)
+
+
+def _table(name: str, table, width: int) -> Callable[[float], np.ndarray]:
+    times, values = table
+    times = _finite_array(f"{name} times", times).reshape(-1)
+    values = _finite_array(f"{name} values", values)
+    if values.shape != (times.size, width):
+        raise ValueError(f"{name} values must have shape ({times.size}, {width}) (got {values.shape})")
+    if times.size < 2 or np.any(np.diff(times) <= 0.0):
+        raise ValueError(f"{name} times must be strictly increasing with at least 2 entries")
+    t_lo, t_hi = float(times[0]), float(times[-1])
+    tol = 1e-12 * max(1.0, abs(t_hi))
+
+    def f(t: float) -> np.ndarray:
+        if t < t_lo - tol or t > t_hi + tol:
+            raise ValueError(f"{name} table covers [{t_lo:.6g}, {t_hi:.6g}] s; asked for t = {t:.6g} s")
+        return np.array([np.interp(t, times, values[:, j]) for j in range(width)])
+
+    return f
+
+
+def as_history(name: str, value, width: int) -> Callable[[float], np.ndarray]:
+    """Normalise a callable or ``(times, values)`` table to ``f(t) -> (width,)`` with checks."""
+    if callable(value):
+
+        def f(t: float) -> np.ndarray:
+            out = np.asarray(value(t), dtype=float).reshape(-1)
+            if out.shape != (width,):
+                raise ValueError(f"{name}(t) must return {width} values (got shape {out.shape})")
+            if not np.all(np.isfinite(out)):
+                raise ValueError(f"{name}(t) returned non-finite values at t = {t!r}")
+            return out
+
+        return f
+    if isinstance(value, (tuple, list)) and len(value) == 2:
+        return _table(name, value, width)
+    raise ValueError(f"{name} must be a callable f(t) or a (times, values) table")
+
+
+def _rk4(rhs: Callable[[float, np.ndarray], np.ndarray], y0: np.ndarray, t: np.ndarray, substeps: int):
+    """Classical RK4; returns states (n, m) at the output times and rhs there (n, m)."""
+    ys = np.empty((t.size, y0.size))
+    ds = np.empty((t.size, y0.size))
+    y = y0.astype(float).copy()
+    ys[0] = y
+    for i in range(t.size - 1):
+        h = (t[i + 1] - t[i]) / substeps
+        tau = t[i]
+        for _ in range(substeps):
+            k1 = rhs(tau, y)
+            k2 = rhs(tau + 0.5 * h, y + 0.5 * h * k1)
+            k3 = rhs(tau + 0.5 * h, y + 0.5 * h * k2)
+            k4 = rhs(tau + h, y + h * k3)
+            y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            tau = tau + h
+        ys[i + 1] = y
+        if not np.all(np.isfinite(y)):
+            raise ValueError(f"integration diverged (non-finite state) at t = {t[i + 1]:.6g} s")
+    for i in range(t.size):
+        ds[i] = rhs(float(t[i]), ys[i])
+    return ys, ds
+
+
+# --------------------------------------------------------------------------- mass point
+@dataclass(frozen=True)
+class TranslationResult:
+    """CoM motion: ``t`` (n,), ``com``, ``com_vel``, ``com_acc``, ``force`` (n, 2)."""
+
+    t: np.ndarray
+    com: np.ndarray
+    com_vel: np.ndarray
+    com_acc: np.ndarray
+    force: np.ndarray
+
+
+@dataclass(frozen=True)
+class MassPoint:
+    """Mass-point model (eq. 1-2): ``m r'' = m (0, -g) + lambda(t)``.
+
+    ``m`` [kg] (the paper's m0, the trunk mass), ``g`` [m/s^2].
+    """
+
+    m: float
+    g: float = 9.81
+
+    def __post_init__(self) -> None:
+        _positive("m", self.m)
+        _positive("g", self.g)
+
+    @classmethod
+    def from_robot(cls, robot: Any) -> "MassPoint":
+        """m = robot.m0 (trunk mass, as eq. 2), g = robot.g."""
+        return cls(m=float(robot.m0), g=float(robot.g))
+
+    def simulate(self, force: ForceLike, t, r0, v0, substeps: int = 4) -> TranslationResult:
+        """Integrate from CoM position r0 (2,) and velocity v0 (2,) over output times t (n,)."""
+        t = _time_grid(t)
+        fh = as_history("force", force, 2)
+        r0 = _finite_array("r0", r0, (2,))
+        v0 = _finite_array("v0", v0, (2,))
+        grav = np.array([0.0, -self.g])
+
+        def rhs(tau: float, y: np.ndarray) -> np.ndarray:
+            return np.concatenate([y[2:], fh(tau) / self.m + grav])
+
+        ys, ds = _rk4(rhs, np.concatenate([r0, v0]), t, _substeps(substeps))
+        forces = np.array([fh(float(tau)) for tau in t])
+        return TranslationResult(t, ys[:, :2], ys[:, 2:], ds[:, 2:], forces)
+
+
+# --------------------------------------------------------------------------- single rigid body
+@dataclass(frozen=True)
+class RigidBodyResult:
+    """Rigid-body motion: TranslationResult fields plus ``theta``, ``omega``, ``alpha`` (n,), ``moment`` (n,) about the CoM [N m]."""
+
+    t: np.ndarray
+    com: np.ndarray
+    com_vel: np.ndarray
+    com_acc: np.ndarray
+    force: np.ndarray
+    theta: np.ndarray
+    omega: np.ndarray
+    alpha: np.ndarray
+    moment: np.ndarray
+
+
+@dataclass(frozen=True)
+class SingleRigidBody:
+    """Single-rigid-body model (eq. 3-6).
+
+    ``m r'' = m (0, -g) + lambda`` (eq. 3); ``J theta'' = (p - r) x lambda`` (eq. 4-6,
+    planar cross product ``a x b = a_x b_y - a_y b_x``), p the point where the total
+    ground force acts. ``m`` [kg], ``J`` [kg m^2] about the CoM, ``g`` [m/s^2].
+    """
+
+    m: float
+    J: float
+    g: float = 9.81
+
+    def __post_init__(self) -> None:
+        _positive("m", self.m)
+        _positive("J", self.J)
+        _positive("g", self.g)
+
+    @classmethod
+    def from_robot(cls, robot: Any) -> "SingleRigidBody":
+        """m = robot.m0, J = m0 (l_bB + l_bF)^2 / 12 (section 2.1.2), g = robot.g."""
+        m0 = float(robot.m0)
+        return cls(m=m0, J=m0 * (float(robot.l_bB) + float(robot.l_bF)) ** 2 / 12.0, g=float(robot.g))
+
+    def simulate(
+        self,
+        force: ForceLike,
+        t,
+        r0,
+        v0,
+        theta0: float = 0.0,
+        omega0: float = 0.0,
+        contact: Union[Sequence[float], Callable[[float], Sequence[float]]] = (0.0, 0.0),
+        substeps: int = 4,
+    ) -> RigidBodyResult:
+        """Integrate from (r0, v0, theta0, omega0); ``contact`` is the force's point of action:
+        a fixed world point (2,) (e.g. the rear toe (c, 0)) or a callable ``p(t) -> (2,)``."""
+        t = _time_grid(t)
+        fh = as_history("force", force, 2)
+        if callable(contact):
+            ph = as_history("contact", contact, 2)
+        else:
+            p_fixed = _finite_array("contact", contact, (2,))
+
+            def ph(tau: float) -> np.ndarray:
+                return p_fixed
+
+        r0 = _finite_array("r0", r0, (2,))
+        v0 = _finite_array("v0", v0, (2,))
+        th0 = float(_finite_array("theta0", theta0, ()))
+        om0 = float(_finite_array("omega0", omega0, ()))
+        grav = np.array([0.0, -self.g])
+
+        def moment(tau: float, r: np.ndarray) -> float:
+            lam = fh(tau)
+            arm = ph(tau) - r
+            return float(arm[0] * lam[1] - arm[1] * lam[0])
+
+        def rhs(tau: float, y: np.ndarray) -> np.ndarray:
+            acc = fh(tau) / self.m + grav
+            return np.array([y[3], y[4], y[5], acc[0], acc[1], moment(tau, y[:2]) / self.J])
+
+        y0 = np.array([r0[0], r0[1], th0, v0[0], v0[1], om0])
+        ys, ds = _rk4(rhs, y0, t, _substeps(substeps))
+        forces = np.array([fh(float(tau)) for tau in t])
+        moments = np.array([moment(float(tau), ys[i, :2]) for i, tau in enumerate(t)])
+        return RigidBodyResult(t, ys[:, :2], ys[:, 3:5], ds[:, 3:5], forces, ys[:, 2], ys[:, 5], ds[:, 5], moments)
+
+
+# --------------------------------------------------------------------------- full model
+@dataclass(frozen=True)
+class FullModelResult:
+    """12-DOF motion. Shapes: ``t`` (n,); ``q``, ``qd``, ``qdd`` (n, 12); ``trunk_com``,
+    ``trunk_com_vel`` (n, 2) (eq. 1); ``com``, ``com_vel`` (n, 2) whole robot; ``pitch``
+    (n,) = phi_B; ``toes`` (n, 4, 2) toe positions FL, FR, BL, BR; ``force`` (n, 2) the
+    total applied ground force; ``locked`` and ``prescribed`` the coordinate indices
+    held fixed or made to follow a given motion."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    trunk_com: np.ndarray
+    trunk_com_vel: np.ndarray
+    com: np.ndarray
+    com_vel: np.ndarray
+    pitch: np.ndarray
+    toes: np.ndarray
+    force: np.ndarray
+    locked: Tuple[int, ...]
+    prescribed: Tuple[int, ...] = ()
+
+
+def _coordinate_index(name_or_index) -> int:
+    if isinstance(name_or_index, str):
+        if name_or_index not in COORDINATES:
+            raise ValueError(f"unknown coordinate {name_or_index!r}; expected one of {COORDINATES}")
+        idx = COORDINATES.index(name_or_index)
+    else:
+        idx = int(name_or_index)
+    if not 3 <= idx <= 11:
+        raise ValueError(f"only joints (coordinates 3..11: phi_S and the leg joints) can be locked (got {name_or_index!r})")
+    return idx
+
+
+@dataclass(frozen=True)
+class FullModel:
+    """The planar 12-DOF model (eq. 7-8) of ``robot`` (a ``flexspine.Robot``), free-floating.
+
+    ``M qdd + C + G = B u(t) + sum_{i in toes} J_i^T lambda(t) / len(toes)`` with the
+    total ground force lambda(t) split equally over ``toes`` and applied where those
+    toes are (nothing holds them to the ground). Joints can be
+
+    * *locked*: kept at their initial angle (qdd = 0);
+    * *prescribed*: made to follow a given motion angle(t), rate(t), accel(t) (as a
+      position-controlled servo would: whatever torque it takes);
+    * free: driven by the torques u(t).
+
+    Locked and prescribed coordinates are eliminated exactly (their rows carry the
+    joint's reaction torque; the remaining rows are solved with
+    ``M_ff qdd_f = rhs_f - M_fp qdd_p``), so they do not drift.
+    """
+
+    robot: Any
+
+    def simulate(
+        self,
+        force: ForceLike,
+        t,
+        q0,
+        qd0,
+        torques: Optional[ForceLike] = None,
+        toes: Sequence[str] = ("BL", "BR"),
+        locked: Sequence[Union[str, int]] = ("phi_S",),
+        prescribed: Optional[Tuple[Sequence[Union[str, int]], ForceLike]] = None,
+        substeps: int = 1,
+    ) -> FullModelResult:
+        """Integrate from (q0, qd0) (12,) over output times t (n,).
+
+        ``torques``: joint torques u (8,) as a callable ``u(t)`` or a ``(times, values (K, 8))``
+        table (None = zero); only the free joints feel them. ``toes``: which toes carry
+        the force. ``locked``: joint names or indices 3..11 held at their q0 value
+        (their entries of qd0 must be 0). ``prescribed``: ``(joints, motion)`` with
+        ``motion(t) -> (3 * p,)`` = (angles, rates, accelerations) of the p joints, or a
+        table ``(times (K,), values (K, 3 * p))``; q0 and qd0 are overwritten there by
+        the motion at t[0].
+        """
+        t = _time_grid(t)
+        fh = as_history("force", force, 2)
+        uh = (lambda tau: np.zeros(8)) if torques is None else as_history("torques", torques, 8)
+        q0 = np.array(_finite_array("q0", q0, (12,)))
+        qd0 = np.array(_finite_array("qd0", qd0, (12,)))
+        toe_idx = []
+        for name in toes:
+            if name not in TOES:
+                raise ValueError(f"unknown toe {name!r}; expected some of {TOES}")
+            toe_idx.append(TOES.index(name))
+        if not toe_idx:
+            raise ValueError("toes must name at least one toe")
+        lock = tuple(sorted({_coordinate_index(j) for j in locked}))
+        if lock and np.any(qd0[list(lock)] != 0.0):
+            raise ValueError(f"qd0 must be 0 for the locked coordinates {[COORDINATES[i] for i in lock]}")
+        if prescribed is None:
+            pres: Tuple[int, ...] = ()
+
+            def motion(tau: float) -> np.ndarray:
+                return np.zeros(0)
+
+        else:
+            joints, mot = prescribed
+            pres = tuple(_coordinate_index(j) for j in joints)
+            if len(set(pres)) != len(pres) or set(pres) & set(lock):
+                raise ValueError("prescribed joints must be distinct and not locked")
+            motion = as_history("prescribed motion", mot, 3 * len(pres))
+        pres_idx = np.array(pres, dtype=int)
+        npres = len(pres)
+        if npres:
+            m0 = motion(float(t[0]))
+            q0[pres_idx] = m0[:npres]
+            qd0[pres_idx] = m0[npres : 2 * npres]
+        free = np.array([i for i in range(12) if i not in lock and i not in pres], dtype=int)
+        robot = self.robot
+
+        def toe_forces(tau: float) -> np.ndarray:
+            lam = fh(tau) / len(toe_idx)
+            tf = np.zeros((4, 2))
+            for i in toe_idx:
+                tf[i] = lam
+            return tf
+
+        def full_state(tau: float, y: np.ndarray):
+            q, qd, qdd = np.array(q0), np.zeros(12), np.zeros(12)
+            nf = free.size
+            q[free], qd[free] = y[:nf], y[nf:]
+            if npres:
+                m = motion(tau)
+                q[pres_idx], qd[pres_idx], qdd[pres_idx] = m[:npres], m[npres : 2 * npres], m[2 * npres :]
+            return q, qd, qdd
+
+        def accel(tau: float, y: np.ndarray) -> np.ndarray:
+            q, qd, qdd = full_state(tau, y)
+            M = np.asarray(robot.mass_matrix(q), dtype=float)
+            # inverse dynamics with the prescribed accelerations only: M qdd_p + C + G - sum J^T lambda
+            bias = np.asarray(robot.inverse_dynamics(q, qd, qdd, toe_forces(tau)), dtype=float)
+            rhs = -bias
+            rhs[4:] += uh(tau)
+            return np.linalg.solve(M[np.ix_(free, free)], rhs[free])
+
+        def rhs(tau: float, y: np.ndarray) -> np.ndarray:
+            return np.concatenate([y[free.size :], accel(tau, y)])
+
+        y0 = np.concatenate([q0[free], qd0[free]])
+        ys, ds = _rk4(rhs, y0, t, _substeps(substeps))
+        n = t.size
+        q, qd, qdd = np.empty((n, 12)), np.empty((n, 12)), np.empty((n, 12))
+        for i in range(n):
+            q[i], qd[i], qdd[i] = full_state(float(t[i]), ys[i])
+            qdd[i, free] = ds[i, free.size :]
+        trunk = np.asarray(robot.trunk_com(q), dtype=float).reshape(n, 2)
+        trunk_v = np.asarray(robot.trunk_com_velocity(q, qd), dtype=float).reshape(n, 2)
+        com = np.asarray(robot.com(q), dtype=float).reshape(n, 2)
+        com_v = np.asarray(robot.com_velocity(q, qd), dtype=float).reshape(n, 2)
+        toes_pos = np.asarray(robot.toe_positions(q), dtype=float).reshape(n, 4, 2)
+        forces = np.array([fh(float(tau)) for tau in t])
+        return FullModelResult(t, q, qd, qdd, trunk, trunk_v, com, com_v, q[:, 2].copy(), toes_pos, forces, lock, pres)
+
+
+# --------------------------------------------------------------------------- comparison
+@dataclass(frozen=True)
+class ModelComparison:
+    """Outcome of :func:`compare_models`.
+
+    ``mass_point``, ``rigid_body``, ``full``: the three runs on the same output times
+    ``t`` (n,). Drift series (n,): ``com_drift`` = |trunk CoM of mass point - of full
+    model| [m], ``vel_drift`` the same for the CoM velocity [m/s], ``pitch_drift`` =
+    theta (single rigid body) - phi_B (full) [rad], ``toe_drift`` = largest distance of
+    a loaded toe of the full model from (c, 0) [m]. ``newton_error``: largest
+    |whole-robot CoM of the full model - a mass point of mass m_tot under the same
+    force| [m], a check of the integration (Newton's law holds for the whole robot
+    whatever the joints do). ``rigid_body_translation_error``: largest |CoM of the
+    single rigid body - of the mass point| [m] (eq. 3 = eq. 2: should be round-off).
+    """
+
+    case: Any
+    variant: str
+    legs: str
+    t: np.ndarray
+    mass_point: TranslationResult
+    rigid_body: RigidBodyResult
+    full: FullModelResult
+    com_drift: np.ndarray
+    vel_drift: np.ndarray
+    pitch_drift: np.ndarray
+    toe_drift: np.ndarray
+    newton_error: float
+    rigid_body_translation_error: float
+
+    def summary(self) -> Dict[str, float]:
+        """Drift numbers at lift-off (last sample) and their maxima over the take-off."""
+        return {
+            "com_drift_liftoff": float(self.com_drift[-1]),
+            "com_drift_max": float(np.max(self.com_drift)),
+            "vel_drift_liftoff": float(self.vel_drift[-1]),
+            "pitch_drift_liftoff": float(self.pitch_drift[-1]),
+            "pitch_drift_max": float(np.max(np.abs(self.pitch_drift))),
+            "toe_drift_max": float(np.max(self.toe_drift)),
+            "newton_error": float(self.newton_error),
+            "rigid_body_translation_error": float(self.rigid_body_translation_error),
+        }
+
+
+LEG_MODES = ("prescribed", "torques")
+
+
+def compare_models(
+    case: Any,
+    robot: Any = None,
+    variant: str = "fourier",
+    legs: str = "prescribed",
+    steps: int = 400,
+    knee: str = "forward",
+) -> ModelComparison:
+    """Mass point, single rigid body and 12-DOF model under one ground-force history.
+
+    All three start from the rigid plan's touch-down state of ``case`` (a
+    ``flexspine.paper.Table5Case``) and feel the same ground force over the take-off
+    0 <= t <= T_TO:
+
+    * the force: the rigid plan's ground force of ``variant`` -- "fourier" = the
+      fitted lambda(t) of eq. 14-15 (the paper's), "newton" = m_tot (a_G + g) along
+      the planned motion (see :func:`flexspine.paper.rigid_torques`);
+    * mass point (m0) and single rigid body (m0, J = m0 (l_bB + l_bF)^2 / 12, force
+      acting at the toe (c, 0));
+    * the full model from the plan's q(0), qd(0) (MODEL.md step 6), spine and front
+      legs locked (rigid trunk, eq. 23), the force split over the back toes wherever
+      they are, and the back legs either
+
+      - ``legs="prescribed"`` (default): following the plan's joint angles a_h(t),
+        a_k(t) exactly. Only the base (x_hB, y_hB, phi_B) is free: this isolates what
+        the simple models neglect -- the legs' mass and inertia (40.44 vs 26.8 kg) and
+        the real trunk's inertia -- under the very same force and leg motion; or
+      - ``legs="torques"``: driven open-loop by the inverse-dynamics torques
+        u_rigid(t) of the same variant (MODEL.md step 7). This adds the feed-forward's
+        own inconsistency (the base residual) and the open-loop instability of a leg
+        pushed at an unheld toe; expect large drifts.
+
+    Time grids: output every T_TO / steps, one RK4 step per output interval; force,
+    torques and prescribed motion come exactly from the plan at every RK4 stage time
+    (tabulated at T_TO / (2 steps), the stage times are table nodes).
+
+    If the simple models were exact, the full model would follow the plan: its
+    trunk CoM would equal the mass point's, its phi_B the rigid body's theta, and its
+    back toes would stay at (c, 0). The drift numbers measure how far that fails.
+    ``newton_error`` checks the integration itself (the whole robot obeys Newton's
+    law under the same force whatever its joints do).
+    """
+    from flexspine.paper import rigid_flight, rigid_torques  # local import: paper builds on models' peers
+
+    if legs not in LEG_MODES:
+        raise ValueError(f"legs must be one of {LEG_MODES} (got {legs!r})")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 2:
+        raise ValueError(f"steps must be an integer >= 2 (got {steps!r})")
+    rf = rigid_flight(case, robot)
+    robot = rf.robot
+    T = rf.T_TO
+    t = np.linspace(0.0, T, int(steps) + 1)
+    t_fine = np.linspace(0.0, T, 2 * int(steps) + 1)  # holds every RK4 stage time of grid t
+    tq = rigid_torques(rf, variant=variant, t=t_fine, knee=knee)
+    force_table = (t_fine, tq.ground_force)
+
+    mp = MassPoint(m=rf.m0, g=rf.g).simulate(force_table, t, rf.takeoff.com[0], rf.takeoff.com_vel[0], substeps=1)
+    srb = SingleRigidBody(m=rf.m0, J=rf.J, g=rf.g).simulate(
+        force_table,
+        t,
+        rf.takeoff.com[0],
+        rf.takeoff.com_vel[0],
+        theta0=rf.takeoff.theta[0],
+        omega0=rf.takeoff.omega[0],
+        contact=(rf.case.c, 0.0),
+        substeps=1,
+    )
+    front_locks = ("phi_S", "a_hFL", "a_kFL", "a_hFR", "a_kFR")
+    back = (8, 9, 10, 11)
+    if legs == "prescribed":
+        motion = np.concatenate([tq.q[:, back], tq.qd[:, back], tq.qdd[:, back]], axis=1)
+        full = FullModel(robot).simulate(
+            force_table,
+            t,
+            tq.q[0],
+            tq.qd[0],
+            toes=("BL", "BR"),
+            locked=front_locks,
+            prescribed=(back, (t_fine, motion)),
+            substeps=1,
+        )
+    else:
+        full = FullModel(robot).simulate(
+            force_table,
+            t,
+            tq.q[0],
+            tq.qd[0],
+            torques=(t_fine, tq.u),
+            toes=("BL", "BR"),
+            locked=front_locks,
+            substeps=1,
+        )
+    heavy = MassPoint(m=float(robot.total_mass), g=rf.g).simulate(
+        force_table, t, full.com[0], full.com_vel[0], substeps=1
+    )
+    toe = np.array([rf.case.c, 0.0])
+    toe_drift = np.max(np.linalg.norm(full.toes[:, 2:4, :] - toe[None, None, :], axis=2), axis=1)
+    return ModelComparison(
+        case=rf.case,
+        variant=variant,
+        legs=legs,
+        t=t,
+        mass_point=mp,
+        rigid_body=srb,
+        full=full,
+        com_drift=np.linalg.norm(mp.com - full.trunk_com, axis=1),
+        vel_drift=np.linalg.norm(mp.com_vel - full.trunk_com_vel, axis=1),
+        pitch_drift=srb.theta - full.pitch,
+        toe_drift=toe_drift,
+        newton_error=float(np.max(np.linalg.norm(heavy.com - full.com, axis=1))),
+        rigid_body_translation_error=float(np.max(np.linalg.norm(srb.com - mp.com, axis=1))),
+    )

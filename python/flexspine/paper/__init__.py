@@ -1,0 +1,74 @@
+"""The paper's flight-phase parameterisation (Jiang et al., section 3), as MODEL.md section 6 reads it.
+
+One module per step, named after the paper's equations:
+
+========================  ==========================================================
+module                    equations
+========================  ==========================================================
+``table5``                Table 5 (the four cases, spine angles)
+``gait``                  eq. 10-11 (gait laws, take-off duration)
+``flight``                eq. 9 (ballistic flight), eq. 12-13 (impulses)
+``fourier``               eq. 14-15 (Fourier fits of the ground force) + exact calculus
+``rigid``                 eq. 16 (take-off CoM and attitude), eq. 9 (flight, landing attitude)
+``coordinates``           section 3.3.2, Fig. 9a, eq. 23 (generalised coordinates)
+``torques``               section 3.3.2 (rear-leg torques u_rigid by inverse dynamics)
+========================  ==========================================================
+
+Typical use::
+
+    from flexspine.paper import table5, rigid_flight, rigid_torques
+    rf = rigid_flight(table5()[0])
+    tq = rigid_torques(rf, variant="fourier")
+"""
+
+from .coordinates import FRONT_HIP, FRONT_KNEE, Coordinates, reachable_toe_range, rigid_coordinates
+from .flight import FlightPlan, ballistic, flight_duration, flight_plan, impulses
+from .fourier import FourierFit, QuasiPolynomial, fit_lambda_x, fit_lambda_y, singular_betas
+from .gait import GaitLaws, gait_laws, speed_range
+from .rigid import (
+    Phase,
+    RigidFlight,
+    State,
+    TakeoffSeries,
+    landing_attitude,
+    rigid_flight,
+    solve_toe_position,
+    trunk_inertia,
+)
+from .table5 import SPINE_ANGLES, Table5Case, table5, validate_case
+from .torques import RigidTorques, rigid_torques
+
+__all__ = [
+    "Coordinates",
+    "FRONT_HIP",
+    "FRONT_KNEE",
+    "FlightPlan",
+    "FourierFit",
+    "GaitLaws",
+    "Phase",
+    "QuasiPolynomial",
+    "RigidFlight",
+    "RigidTorques",
+    "SPINE_ANGLES",
+    "State",
+    "Table5Case",
+    "TakeoffSeries",
+    "ballistic",
+    "fit_lambda_x",
+    "fit_lambda_y",
+    "flight_duration",
+    "flight_plan",
+    "gait_laws",
+    "impulses",
+    "landing_attitude",
+    "reachable_toe_range",
+    "rigid_coordinates",
+    "rigid_flight",
+    "rigid_torques",
+    "singular_betas",
+    "solve_toe_position",
+    "speed_range",
+    "table5",
+    "trunk_inertia",
+    "validate_case",
+]

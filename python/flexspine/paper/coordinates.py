@@ -1,0 +1,178 @@
+"""Generalised coordinates of the 12-DOF model along the rigid take-off (paper section 3.3.2, Fig. 9a, eq. 23).
+
+MODEL.md section 6 step 6, for 0 <= t <= T_TO:
+
+* trunk: phi_B = theta(t), phi_S = 0, back hip H_B = r_c(t) - d_c e(theta(t))
+  (d_c = distance from H_B to the trunk CoM with a straight spine, ``robot.d_c``);
+* front legs fixed (eq. 23): a_h = 10 pi / 9, a_k = 7 pi / 9 (both sides);
+* rear legs (left = right): two-link inverse kinematics from H_B to the toe held
+  at P = (c, 0). With D = P - H_B, d = |D|, gamma = atan2(D_y, D_x)::
+
+      kappa = acos((d^2 - l1^2 - l2^2) / (2 l1 l2))            (knee bend, 0..pi)
+      a_k   = -s kappa,   psi1 = gamma + s acos((l1^2 + d^2 - l2^2) / (2 l1 d))
+      a_h   = psi1 - phi_B
+
+  with s = +1 for ``knee="forward"`` (knee ahead of the hip-toe line, a_k < 0) and
+  s = -1 for ``knee="backward"``.
+
+Derivatives are exact. The trunk's come from the closed-form series of
+:func:`~flexspine.paper.rigid_flight`; the hip's by the chain rule
+(H' = r_c' - d_c theta' e_perp, H'' = r_c'' - d_c (theta'' e_perp - theta'^2 e));
+the legs' from differentiating the loop closure P = H + l1 e(psi1) + l2 e(psi2)
+(constant P) twice:
+
+    [l1 e_perp(psi1), l2 e_perp(psi2)] [psi1', psi2']   = -H'
+    [l1 e_perp(psi1), l2 e_perp(psi2)] [psi1'', psi2''] = -H'' + l1 psi1'^2 e(psi1) + l2 psi2'^2 e(psi2)
+
+(the 2x2 matrix has determinant l1 l2 sin(a_k), regular while the knee is bent).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Optional, Tuple
+
+import numpy as np
+
+from .rigid import RigidFlight, _check_takeoff_times, _param
+
+#: Front-leg joint angles held throughout (eq. 23) [rad].
+FRONT_HIP = 10.0 * math.pi / 9.0
+FRONT_KNEE = 7.0 * math.pi / 9.0
+
+KNEE_BRANCHES = ("forward", "backward")
+
+#: A bent knee is required: |sin(a_k)| below this (knee straight or folded flat) is
+#: treated as out of reach, since the leg Jacobian is then singular.
+MIN_KNEE_SIN = 1e-6
+
+
+@dataclass(frozen=True)
+class Coordinates:
+    """q(t), qd(t), qdd(t) of the 12-DOF model along the rigid take-off.
+
+    Shapes: ``t`` (n,); ``q``, ``qd``, ``qdd`` (n, 12) in the order of MODEL.md
+    section 2 (``flexspine.COORDINATE_NAMES``). ``knee`` is the rear-knee branch,
+    ``c`` the toe position [m]; ``hip`` (n, 2) the back hip H_B and ``toe`` (2,) the
+    held toe point (c, 0).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    knee: str
+    c: float
+    hip: np.ndarray
+    toe: np.ndarray
+
+
+def _e(psi: np.ndarray) -> np.ndarray:
+    return np.stack([np.cos(psi), np.sin(psi)], axis=-1)
+
+
+def _e_perp(psi: np.ndarray) -> np.ndarray:
+    return np.stack([-np.sin(psi), np.cos(psi)], axis=-1)
+
+
+def leg_geometry(robot: Any) -> Tuple[float, float, float]:
+    """(d_c, l1, l2) [m] from ``robot``."""
+    return _param(robot, "d_c"), _param(robot, "l1"), _param(robot, "l2")
+
+
+def reachable_toe_range(hip: np.ndarray, l1: float, l2: float) -> Tuple[float, float]:
+    """Interval of toe x on the ground the leg reaches from every hip position in ``hip`` (n, 2).
+
+    Only the outer reach l1 + l2 is used (for l1 = l2 the inner limit is 0). Returns
+    (nan, nan)-free bounds; an empty interval comes back with lo > hi.
+    """
+    reach = l1 + l2
+    y = hip[:, 1]
+    if np.any(np.abs(y) >= reach):
+        return (math.inf, -math.inf)
+    half = np.sqrt(reach * reach - y * y)
+    return (float(np.max(hip[:, 0] - half)), float(np.min(hip[:, 0] + half)))
+
+
+def rigid_coordinates(rf: RigidFlight, t: Optional[np.ndarray] = None, knee: str = "forward") -> Coordinates:
+    """Generalised coordinates and their exact derivatives along the rigid take-off (MODEL.md step 6).
+
+    Parameters
+    ----------
+    rf : RigidFlight
+        From :func:`~flexspine.paper.rigid_flight`; its ``robot`` supplies d_c, l1, l2.
+    t : array (n,), optional
+        Times in [0, T_TO] (default ``rf.takeoff.t``).
+    knee : "forward" (default, a_k < 0) or "backward"
+
+    Raises ``ValueError`` if ``knee`` is unknown, a time lies outside the take-off,
+    or the rear toe (c, 0) is out of the leg's reach (the message names c and the
+    reachable range along this trunk motion).
+    """
+    if knee not in KNEE_BRANCHES:
+        raise ValueError(f"knee must be one of {KNEE_BRANCHES} (got {knee!r})")
+    s = 1.0 if knee == "forward" else -1.0
+    t_arr = rf.takeoff.t if t is None else _check_takeoff_times(t, rf.T_TO)
+    t_arr = np.asarray(t_arr, dtype=float).reshape(-1)
+    d_c, l1, l2 = leg_geometry(rf.robot)
+    c = float(rf.case.c)
+    toe = np.array([c, 0.0])
+
+    com, vel, acc, th, om, al = rf.takeoff_state(t_arr)
+    e_th, ep_th = _e(th), _e_perp(th)
+    hip = com - d_c * e_th
+    hip_d = vel - d_c * om[:, None] * ep_th
+    hip_dd = acc - d_c * (al[:, None] * ep_th - (om * om)[:, None] * e_th)
+
+    D = toe[None, :] - hip
+    d2 = np.einsum("ij,ij->i", D, D)
+    d = np.sqrt(d2)
+    cos_k = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+    reach_lo, reach_hi = abs(l1 - l2), l1 + l2
+    bad = (np.abs(cos_k) > 1.0) | (np.sqrt(np.clip(1.0 - cos_k * cos_k, 0.0, None)) < MIN_KNEE_SIN)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        lo, hi = reachable_toe_range(hip, l1, l2)
+        rng = f"c in [{lo:.6g}, {hi:.6g}] m" if lo <= hi else "no c (the hip rises beyond the leg's reach)"
+        raise ValueError(
+            f"c = {c!r} m: the rear toe (c, 0) is out of reach of the back hip at t = {t_arr[i]:.6g} s "
+            f"(hip-toe distance {d[i]:.6g} m, the leg reaches {reach_lo:.6g} < d < {reach_hi:.6g} m "
+            f"with a bent knee); along this take-off the reachable range is {rng}"
+        )
+    kappa = np.arccos(cos_k)
+    a_k = -s * kappa
+    gamma = np.arctan2(D[:, 1], D[:, 0])
+    cos_b = np.clip((l1 * l1 + d2 - l2 * l2) / (2.0 * l1 * d), -1.0, 1.0)
+    psi1 = gamma + s * np.arccos(cos_b)
+    psi2 = psi1 + a_k
+
+    # Loop-closure derivatives: A [psi1', psi2'] = -H'
+    e1, e2 = _e(psi1), _e(psi2)
+    p1, p2 = l1 * _e_perp(psi1), l2 * _e_perp(psi2)
+    det = p1[:, 0] * p2[:, 1] - p1[:, 1] * p2[:, 0]  # = l1 l2 sin(psi2 - psi1)
+
+    def solve(rhs: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        x1 = (rhs[:, 0] * p2[:, 1] - rhs[:, 1] * p2[:, 0]) / det
+        x2 = (p1[:, 0] * rhs[:, 1] - p1[:, 1] * rhs[:, 0]) / det
+        return x1, x2
+
+    psi1_d, psi2_d = solve(-hip_d)
+    rhs2 = -hip_dd + l1 * (psi1_d**2)[:, None] * e1 + l2 * (psi2_d**2)[:, None] * e2
+    psi1_dd, psi2_dd = solve(rhs2)
+
+    n = t_arr.size
+    q = np.zeros((n, 12))
+    qd = np.zeros((n, 12))
+    qdd = np.zeros((n, 12))
+    q[:, 0:2], qd[:, 0:2], qdd[:, 0:2] = hip, hip_d, hip_dd
+    q[:, 2], qd[:, 2], qdd[:, 2] = th, om, al
+    q[:, 4] = q[:, 6] = FRONT_HIP
+    q[:, 5] = q[:, 7] = FRONT_KNEE
+    a_h = psi1 - th
+    for col in (8, 10):
+        q[:, col], qd[:, col], qdd[:, col] = a_h, psi1_d - om, psi1_dd - al
+        q[:, col + 1], qd[:, col + 1], qdd[:, col + 1] = a_k, psi2_d - psi1_d, psi2_dd - psi1_dd
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.all(np.isfinite(qdd))):
+        raise ValueError(f"rigid_coordinates: non-finite coordinates for c = {c!r} m (leg near a singular pose)")
+    return Coordinates(t=t_arr.copy(), q=q, qd=qd, qdd=qdd, knee=knee, c=c, hip=hip, toe=toe)

@@ -1,0 +1,441 @@
+"""Fourier fits of the take-off ground force (paper eq. 14, 15) and exact calculus on them.
+
+Two pieces live here:
+
+* :class:`QuasiPolynomial` -- the exact algebra the rigid take-off needs. Every
+  quantity of section 3.2 (ground force, CoM position, the moment about the CoM
+  and the trunk attitude) is a finite sum ``Re sum_{k, n} C[k, n] t^k exp(i n w t)``
+  with ``w = 2 pi f``: the force is a trigonometric polynomial, integrating it adds
+  powers of ``t``, and the moment ``M = (c - x_c) lambda_y + y_c lambda_x`` is a
+  product of two such sums. The class adds, multiplies, differentiates and
+  integrates these sums in closed form, so eq. 16 (including the attitude's double
+  integral) is evaluated without quadrature; the only error is floating-point
+  round-off (about 1e-15 relative to the size of the terms).
+* :func:`fit_lambda_y` / :func:`fit_lambda_x` -- the two small linear systems of
+  MODEL.md section 6 step 4, returning a :class:`FourierFit`.
+
+The fits, as this project reads eq. 14-15 (omega = 2 pi f, T = T_TO = beta / f):
+
+    lambda_y(t) = a1 sin(w t) + a2 sin(2 w t)                                (eq. 14)
+        lambda_y(0.4 T) = lambda_y*,  lambda_y(T) = 0,  int_0^T lambda_y = I_y
+        unknowns (a1, a2, lambda_y*); lambda_y(0) = 0 holds for any a1, a2.
+    lambda_x(t) = b1 sin(w t) + ... + b4 sin(4 w t) + b5 cos(5 w t)          (eq. 15)
+        lambda_x(0) = 0, lambda_x(0.14 T) = -lambda_x*, lambda_x(0.28 T) = 0,
+        lambda_x(0.8 T) = 0.3 lambda_x*, lambda_x(T) = 0, int_0^T lambda_x = I_x
+        unknowns (b1..b5, lambda_x*); the point (0, 0) forces b5 = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Tuple, Union
+
+import numpy as np
+
+ArrayLike = Union[float, np.ndarray]
+
+#: Largest condition number (of the column-scaled system) accepted for a fit.
+#: Beyond it the coefficients are dominated by round-off and grow without bound
+#: (the fitted force becomes meaningless), so the fit is reported as singular.
+MAX_CONDITION = 1e10
+
+#: Fitting points of eq. 14 as fractions of T_TO: (fraction, value in units of lambda_y*).
+LAMBDA_Y_POINTS: Tuple[Tuple[float, float], ...] = ((0.0, 0.0), (0.4, 1.0), (1.0, 0.0))
+#: Fitting points of eq. 15 as fractions of T_TO: (fraction, value in units of lambda_x*).
+LAMBDA_X_POINTS: Tuple[Tuple[float, float], ...] = (
+    (0.0, 0.0),
+    (0.14, -1.0),
+    (0.28, 0.0),
+    (0.8, 0.3),
+    (1.0, 0.0),
+)
+
+
+def _as_time(t: ArrayLike, name: str = "t") -> np.ndarray:
+    arr = np.asarray(t, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (got non-finite values)")
+    return arr
+
+
+class QuasiPolynomial:
+    """Exact real function ``f(t) = Re sum_{k=0}^{K} sum_{n=-N}^{N} C[k, n+N] t^k exp(i n w t)``.
+
+    ``coefficients`` is a complex array of shape ``(K + 1, 2 N + 1)``; ``omega`` the
+    base angular frequency ``w`` [rad/s]. Instances are immutable values; ``+``,
+    ``-``, ``*`` (with another instance of the same ``omega`` or a scalar),
+    :meth:`derivative` and :meth:`integral` (from 0) return new instances and are
+    exact (no discretisation). Evaluating returns ``numpy`` arrays of the shape of
+    ``t``.
+    """
+
+    __slots__ = ("_c", "_omega")
+
+    def __init__(self, coefficients: np.ndarray, omega: float):
+        c = np.array(coefficients, dtype=complex)
+        if c.ndim != 2 or c.shape[1] % 2 != 1:
+            raise ValueError("coefficients must have shape (K + 1, 2 N + 1)")
+        if not np.all(np.isfinite(c)):
+            raise ValueError("coefficients must be finite")
+        if not (math.isfinite(omega) and omega > 0.0):
+            raise ValueError(f"omega must be finite and > 0 (got {omega!r})")
+        c.setflags(write=False)
+        self._c = c
+        self._omega = float(omega)
+
+    # ----- constructors -------------------------------------------------
+    @classmethod
+    def zero(cls, omega: float) -> "QuasiPolynomial":
+        return cls(np.zeros((1, 1), dtype=complex), omega)
+
+    @classmethod
+    def polynomial(cls, coefficients, omega: float) -> "QuasiPolynomial":
+        """``sum_k coefficients[k] t^k`` (real coefficients, lowest power first)."""
+        p = np.asarray(coefficients, dtype=float).reshape(-1, 1)
+        return cls(p.astype(complex), omega)
+
+    @classmethod
+    def trig(cls, sin=(), cos=(), omega: float = 1.0) -> "QuasiPolynomial":
+        """``sum_n sin[n-1] sin(n w t) + sum_n cos[n-1] cos(n w t)`` (n = 1, 2, ...)."""
+        sin = np.asarray(sin, dtype=float).ravel()
+        cos = np.asarray(cos, dtype=float).ravel()
+        n_max = max(len(sin), len(cos), 0)
+        c = np.zeros((1, 2 * n_max + 1), dtype=complex)
+        for n, b in enumerate(sin, start=1):
+            # sin(x) = (e^{ix} - e^{-ix}) / (2i)
+            c[0, n_max + n] += b / 2j
+            c[0, n_max - n] -= b / 2j
+        for n, a in enumerate(cos, start=1):
+            c[0, n_max + n] += a / 2.0
+            c[0, n_max - n] += a / 2.0
+        return cls(c, omega)
+
+    # ----- properties ---------------------------------------------------
+    @property
+    def coefficients(self) -> np.ndarray:
+        return self._c
+
+    @property
+    def omega(self) -> float:
+        return self._omega
+
+    @property
+    def degree(self) -> int:
+        """Highest power of t."""
+        return self._c.shape[0] - 1
+
+    @property
+    def harmonics(self) -> int:
+        """Highest harmonic N."""
+        return (self._c.shape[1] - 1) // 2
+
+    # ----- algebra ------------------------------------------------------
+    def _padded(self, k: int, n: int) -> np.ndarray:
+        c = self._c
+        out = np.zeros((k + 1, 2 * n + 1), dtype=complex)
+        n0 = self.harmonics
+        out[: c.shape[0], n - n0 : n + n0 + 1] = c
+        return out
+
+    def _check_other(self, other: "QuasiPolynomial") -> None:
+        if abs(other._omega - self._omega) > 1e-14 * self._omega:
+            raise ValueError("QuasiPolynomial operands must share omega")
+
+    def __add__(self, other):
+        if isinstance(other, QuasiPolynomial):
+            self._check_other(other)
+            k = max(self.degree, other.degree)
+            n = max(self.harmonics, other.harmonics)
+            return QuasiPolynomial(self._padded(k, n) + other._padded(k, n), self._omega)
+        other = float(other)
+        c = np.array(self._c)
+        c[0, self.harmonics] += other
+        return QuasiPolynomial(c, self._omega)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return QuasiPolynomial(-self._c, self._omega)
+
+    def __sub__(self, other):
+        return self + (-other)
+
+    def __rsub__(self, other):
+        return (-self) + other
+
+    def __mul__(self, other):
+        if isinstance(other, QuasiPolynomial):
+            self._check_other(other)
+            a, b = self._c, other._c
+            k = a.shape[0] + b.shape[0] - 2
+            n = self.harmonics + other.harmonics
+            out = np.zeros((k + 1, 2 * n + 1), dtype=complex)
+            for ka in range(a.shape[0]):
+                for kb in range(b.shape[0]):
+                    out[ka + kb] += np.convolve(a[ka], b[kb])
+            return QuasiPolynomial(out, self._omega)
+        return QuasiPolynomial(self._c * float(other), self._omega)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, other: float):
+        return QuasiPolynomial(self._c / float(other), self._omega)
+
+    def derivative(self) -> "QuasiPolynomial":
+        """Exact time derivative."""
+        c = self._c
+        kk, nn = c.shape
+        n_idx = np.arange(nn) - self.harmonics
+        out = np.zeros((max(kk, 1), nn), dtype=complex)
+        out[:kk] += c * (1j * n_idx * self._omega)[None, :]
+        for k in range(1, kk):
+            out[k - 1] += k * c[k]
+        return QuasiPolynomial(out, self._omega)
+
+    def integral(self) -> "QuasiPolynomial":
+        """Exact antiderivative ``F(t) = int_0^t f(s) ds`` (so ``F(0) = 0``).
+
+        For ``t^k e^{iat}`` with ``a != 0``:
+        ``e^{iat} sum_{j=0}^{k} (-1)^j k!/(k-j)! t^{k-j} / (ia)^{j+1}`` minus its value at 0;
+        for ``a = 0``: ``t^{k+1} / (k + 1)``.
+        """
+        c = self._c
+        kk, nn = c.shape
+        N = self.harmonics
+        out = np.zeros((kk + 1, nn), dtype=complex)
+        for idx in range(nn):
+            n = idx - N
+            col = c[:, idx]
+            if n == 0:
+                for k in range(kk):
+                    out[k + 1, idx] += col[k] / (k + 1)
+                continue
+            ia = 1j * n * self._omega
+            for k in range(kk):
+                ck = col[k]
+                if ck == 0:
+                    continue
+                fall = 1.0  # k! / (k - j)!
+                for j in range(k + 1):
+                    out[k - j, idx] += ck * ((-1) ** j) * fall / ia ** (j + 1)
+                    fall *= k - j
+                # subtract the value at t = 0: (-1)^k k! / (ia)^{k+1}
+                out[0, N] -= ck * ((-1) ** k) * math.factorial(k) / ia ** (k + 1)
+        return QuasiPolynomial(out, self._omega)
+
+    # ----- evaluation ---------------------------------------------------
+    def __call__(self, t: ArrayLike) -> np.ndarray:
+        t_arr = _as_time(t)
+        flat = t_arr.reshape(-1)
+        N = self.harmonics
+        n_idx = np.arange(-N, N + 1)
+        phase = np.exp(1j * self._omega * np.outer(flat, n_idx))  # (m, 2N+1)
+        powers = flat[:, None] ** np.arange(self.degree + 1)[None, :]  # (m, K+1)
+        val = np.einsum("mk,kn,mn->m", powers, self._c, phase).real
+        if t_arr.ndim == 0:
+            return np.float64(val[0])
+        return val.reshape(t_arr.shape)
+
+    def __repr__(self) -> str:
+        return f"QuasiPolynomial(degree={self.degree}, harmonics={self.harmonics}, omega={self._omega:.6g})"
+
+
+@dataclass(frozen=True)
+class FourierFit:
+    """One fitted ground-force component, eq. 14 (``component = "y"``) or 15 (``"x"``).
+
+    Attributes
+    ----------
+    component : "x" or "y"
+    coefficients : ndarray
+        ``(a1, a2)`` for eq. 14; ``(b1, b2, b3, b4, b5)`` for eq. 15 (b5 multiplies
+        ``cos(5 w t)``).
+    lambda_star : float
+        The fitted peak parameter lambda_y* or lambda_x* [N].
+    omega : float
+        ``2 pi f`` [rad/s].
+    duration : float
+        The take-off duration T_TO = beta / f [s] the fit was made for.
+    impulse : float
+        The impulse condition ``int_0^T lambda dt`` [N s] the fit meets.
+    condition : float
+        Condition number of the (column-scaled) linear system that was solved.
+    series : QuasiPolynomial
+        The force as an exact series (used for the closed-form integrals).
+    """
+
+    component: str
+    coefficients: np.ndarray
+    lambda_star: float
+    omega: float
+    duration: float
+    impulse: float
+    condition: float
+    series: QuasiPolynomial
+
+    def __call__(self, t: ArrayLike) -> np.ndarray:
+        """Force [N] at time(s) t (eq. 14 / 15)."""
+        return self.series(t)
+
+    def integral(self, t: ArrayLike) -> np.ndarray:
+        """``int_0^t lambda(s) ds`` [N s], closed form."""
+        return self.series.integral()(t)
+
+    def double_integral(self, t: ArrayLike) -> np.ndarray:
+        """``int_0^t int_0^s lambda(u) du ds`` [N s^2], closed form."""
+        return self.series.integral().integral()(t)
+
+    def derivative(self, t: ArrayLike) -> np.ndarray:
+        """``d lambda / dt`` [N/s], closed form."""
+        return self.series.derivative()(t)
+
+    @property
+    def points(self) -> Tuple[Tuple[float, float], ...]:
+        """The fitting points ``(t, value)`` (absolute time, newtons) this fit meets."""
+        table = LAMBDA_Y_POINTS if self.component == "y" else LAMBDA_X_POINTS
+        return tuple((frac * self.duration, val * self.lambda_star) for frac, val in table)
+
+
+def _sin_rows(n_harm: int, w: float, t: float) -> np.ndarray:
+    return np.array([math.sin(n * w * t) for n in range(1, n_harm + 1)])
+
+
+def _sin_int(n_harm: int, w: float, T: float) -> np.ndarray:
+    # int_0^T sin(n w t) dt = (1 - cos(n w T)) / (n w)
+    return np.array([(1.0 - math.cos(n * w * T)) / (n * w) for n in range(1, n_harm + 1)])
+
+
+def _solve(A: np.ndarray, rhs: np.ndarray, what: str, f: float, T: float) -> Tuple[np.ndarray, float]:
+    """Solve with column scaling and a conditioning check."""
+    scale = np.max(np.abs(A), axis=0)
+    scale[scale == 0.0] = 1.0
+    As = A / scale[None, :]
+    cond = float(np.linalg.cond(As))
+    if not math.isfinite(cond) or cond > MAX_CONDITION:
+        beta = f * T
+        raise ValueError(
+            f"the {what} Fourier fit is singular at beta = {beta:.6g} (f = {f:.6g} Hz, "
+            f"T_TO = {T:.6g} s): condition number {cond:.3g} exceeds {MAX_CONDITION:.0e}; "
+            f"the speed v_STx that gives this beta has no usable fit -- choose v_STx away "
+            f"from it (see flexspine.paper.fourier.singular_betas)"
+        )
+    x = np.linalg.solve(As, rhs) / scale
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"the {what} Fourier fit produced non-finite coefficients (beta = {f * T:.6g})")
+    return x, cond
+
+
+def _check_fit_args(f: float, T: float, impulse: float, name: str) -> None:
+    for arg, val in (("f", f), ("T_TO", T), (name, impulse)):
+        if not math.isfinite(val):
+            raise ValueError(f"{arg} must be finite (got {val!r})")
+    if f <= 0.0:
+        raise ValueError(f"f must be > 0 Hz (got {f!r})")
+    if T <= 0.0:
+        raise ValueError(f"T_TO must be > 0 s (got {T!r})")
+
+
+def fit_lambda_y(f: float, T_TO: float, I_y: float) -> FourierFit:
+    """Fit eq. 14: ``lambda_y = a1 sin(w t) + a2 sin(2 w t)``, w = 2 pi f.
+
+    Solves the 3x3 system in (a1, a2, lambda_y*)::
+
+        [sin(0.4 wT)  sin(0.8 wT)   -1] [a1 ]   [0  ]
+        [sin(wT)      sin(2 wT)      0] [a2 ] = [0  ]
+        [int sin(wt)  int sin(2wt)   0] [ly*]   [I_y]
+
+    Its determinant is proportional to ``sin(2 pi beta) (1 - cos(2 pi beta))^2``:
+    the fit is singular at beta = 0.5 and 1 (raises ``ValueError``).
+    """
+    _check_fit_args(f, T_TO, I_y, "I_y")
+    w = 2.0 * math.pi * f
+    A = np.zeros((3, 3))
+    A[0, :2] = _sin_rows(2, w, 0.4 * T_TO)
+    A[0, 2] = -1.0
+    A[1, :2] = _sin_rows(2, w, T_TO)
+    A[2, :2] = _sin_int(2, w, T_TO)
+    rhs = np.array([0.0, 0.0, I_y])
+    x, cond = _solve(A, rhs, "lambda_y (eq. 14)", f, T_TO)
+    coeffs = x[:2].copy()
+    coeffs.setflags(write=False)
+    series = QuasiPolynomial.trig(sin=coeffs, omega=w)
+    return FourierFit("y", coeffs, float(x[2]), w, float(T_TO), float(I_y), cond, series)
+
+
+def fit_lambda_x(f: float, T_TO: float, I_x: float) -> FourierFit:
+    """Fit eq. 15: ``lambda_x = sum_{n=1}^{4} b_n sin(n w t) + b5 cos(5 w t)``.
+
+    Six unknowns (b1..b5, lambda_x*), six linear conditions: the five points
+    (0, 0), (0.14 T, -lambda_x*), (0.28 T, 0), (0.8 T, 0.3 lambda_x*), (T, 0) and
+    the impulse I_x. The first row reads b5 = 0, so eq. 15's cosine term drops out
+    (it is kept in the system so that the conditions are exactly the paper's).
+    """
+    _check_fit_args(f, T_TO, I_x, "I_x")
+    w = 2.0 * math.pi * f
+    A = np.zeros((6, 6))
+    rhs = np.zeros(6)
+    for row, (frac, val) in enumerate(LAMBDA_X_POINTS):
+        t = frac * T_TO
+        A[row, :4] = _sin_rows(4, w, t)
+        A[row, 4] = math.cos(5.0 * w * t)
+        A[row, 5] = -val  # lambda(t) - val * lambda_x* = 0
+    A[5, :4] = _sin_int(4, w, T_TO)
+    A[5, 4] = math.sin(5.0 * w * T_TO) / (5.0 * w)
+    rhs[5] = I_x
+    x, cond = _solve(A, rhs, "lambda_x (eq. 15)", f, T_TO)
+    coeffs = x[:5].copy()
+    coeffs.setflags(write=False)
+    series = QuasiPolynomial.trig(sin=coeffs[:4], cos=[0.0, 0.0, 0.0, 0.0, coeffs[4]], omega=w)
+    return FourierFit("x", coeffs, float(x[5]), w, float(T_TO), float(I_x), cond, series)
+
+
+def singular_betas(component: str, lo: float = 0.02, hi: float = 1.02, samples: int = 20001) -> Tuple[float, ...]:
+    """Load factors beta in (lo, hi) at which fit ``component`` ("x" or "y") is singular.
+
+    The conditions depend on f and T only through ``w T = 2 pi beta`` (up to column
+    scale), so singularity is a property of beta alone. Found as sign changes of the
+    determinant of the scaled system on a fine grid, refined by bisection.
+    """
+    if component not in ("x", "y"):
+        raise ValueError(f"component must be 'x' or 'y' (got {component!r})")
+
+    def det(beta: float) -> float:
+        f, T = 1.0, beta  # w T = 2 pi beta
+        w = 2.0 * math.pi * f
+        if component == "y":
+            A = np.zeros((3, 3))
+            A[0, :2] = _sin_rows(2, w, 0.4 * T)
+            A[0, 2] = -1.0
+            A[1, :2] = _sin_rows(2, w, T)
+            A[2, :2] = _sin_int(2, w, T) / T
+        else:
+            A = np.zeros((6, 6))
+            for row, (frac, val) in enumerate(LAMBDA_X_POINTS):
+                t = frac * T
+                A[row, :4] = _sin_rows(4, w, t)
+                A[row, 4] = math.cos(5.0 * w * t)
+                A[row, 5] = -val
+            A[5, :4] = _sin_int(4, w, T) / T
+            A[5, 4] = math.sin(5.0 * w * T) / (5.0 * w) / T
+        return float(np.linalg.det(A))
+
+    grid = np.linspace(lo, hi, samples)[1:-1]
+    vals = np.array([det(b) for b in grid])
+    roots = []
+    for i in range(len(grid) - 1):
+        a, b = grid[i], grid[i + 1]
+        fa, fb = vals[i], vals[i + 1]
+        if fa == 0.0:
+            roots.append(a)
+            continue
+        if fa * fb < 0.0:
+            for _ in range(60):
+                m = 0.5 * (a + b)
+                fm = det(m)
+                if fa * fm <= 0.0:
+                    b = m
+                else:
+                    a, fa = m, fm
+            roots.append(0.5 * (a + b))
+    return tuple(float(r) for r in roots)

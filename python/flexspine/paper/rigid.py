@@ -1,0 +1,392 @@
+"""Rigid-trunk take-off and flight (paper section 3.2, eq. 9-16; MODEL.md section 6 steps 1-5).
+
+Pipeline of :func:`rigid_flight` for one :class:`~flexspine.paper.table5.Table5Case`
+(m = m0, the trunk mass, throughout):
+
+1. gait laws at v_STx (eq. 10-11)                          -> f, beta, T_TO
+2. flight (eq. 9): v_LOy = sqrt(2 g h), Dt_FL, v_LOx = x_LA / Dt_FL
+3. impulses (eq. 12-13)                                    -> I_x, I_y
+4. Fourier fits (eq. 14-15)                                -> lambda_x(t), lambda_y(t)
+5. take-off (eq. 16): r_c(t) = r_ST + v_ST t + int int (lambda / m0 - (0, g));
+   attitude J theta'' = M(t) = (c - x_c) lambda_y + y_c lambda_x,
+   J = m0 (l_bB + l_bF)^2 / 12, theta(0) = theta_ST, theta'(0) = omega_ST;
+   then the ballistic flight of eq. 9 from the lift-off state for Dt_FL, and
+   theta_LA = theta_LO + omega_LO Dt_FL.
+
+All of step 5 is evaluated in closed form: the CoM and M(t) are sums of
+``t^k exp(i n w t)`` (see :class:`~flexspine.paper.fourier.QuasiPolynomial`), so the
+double integral of M is exact up to round-off (~1e-15 relative), not a quadrature.
+
+Because M is affine in c, theta_LA(c) = A + B c with B = int_0^T (T + Dt_FL - u)
+lambda_y(u) du / J; :func:`landing_attitude` evaluates it and
+:func:`solve_toe_position` inverts it exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import numpy as np
+
+from .flight import ballistic, flight_plan, impulses
+from .fourier import FourierFit, QuasiPolynomial, fit_lambda_x, fit_lambda_y
+from .gait import GaitLaws, gait_laws, speed_range
+from .table5 import Table5Case, validate_case
+
+#: Fewest samples per phase accepted by :func:`rigid_flight`.
+MIN_SAMPLES = 3
+
+
+def default_robot() -> Any:
+    """``flexspine.Robot.bqr3()`` (imported lazily so this module loads without the core)."""
+    from flexspine import Robot  # noqa: WPS433 (lazy: the Rust core may be absent while developing)
+
+    return Robot.bqr3()
+
+
+def _robot_or_default(robot: Any) -> Any:
+    return default_robot() if robot is None else robot
+
+
+def _param(robot: Any, name: str) -> float:
+    try:
+        val = float(getattr(robot, name))
+    except AttributeError:
+        raise ValueError(f"robot has no parameter {name!r} (expected a flexspine.Robot)") from None
+    if not math.isfinite(val):
+        raise ValueError(f"robot.{name} must be finite (got {val!r})")
+    return val
+
+
+def trunk_inertia(robot: Any) -> float:
+    """J = m0 (l_bB + l_bF)^2 / 12 of the single rigid body (section 2.1.2, MODEL.md step 5) [kg m^2]."""
+    m0 = _param(robot, "m0")
+    return m0 * (_param(robot, "l_bB") + _param(robot, "l_bF")) ** 2 / 12.0
+
+
+@dataclass(frozen=True)
+class Phase:
+    """Sampled trunk motion over one phase.
+
+    Shapes: ``t`` (n,) [s, absolute time from touch-down]; ``com``, ``com_vel``,
+    ``com_acc`` (n, 2) trunk CoM [m, m/s, m/s^2]; ``theta``, ``omega``, ``alpha`` (n,)
+    trunk pitch and its rates [rad, rad/s, rad/s^2]; ``force`` (n, 2) total ground
+    force on the rear toes [N] (zeros in flight).
+    """
+
+    t: np.ndarray
+    com: np.ndarray
+    com_vel: np.ndarray
+    com_acc: np.ndarray
+    theta: np.ndarray
+    omega: np.ndarray
+    alpha: np.ndarray
+    force: np.ndarray
+
+
+@dataclass(frozen=True)
+class State:
+    """Trunk state at one instant: ``t`` [s], ``com`` (2,) [m], ``com_vel`` (2,) [m/s], ``theta`` [rad], ``omega`` [rad/s]."""
+
+    t: float
+    com: np.ndarray
+    com_vel: np.ndarray
+    theta: float
+    omega: float
+
+
+@dataclass(frozen=True)
+class TakeoffSeries:
+    """The take-off in closed form (valid on 0 <= t <= T_TO).
+
+    ``x``, ``y``: trunk CoM coordinates; ``theta``: pitch; ``lambda_x``,
+    ``lambda_y``: the fitted ground force; ``moment``: M(t) of eq. 16. Each is a
+    :class:`QuasiPolynomial`, so any derivative is exact: ``series.x.derivative()``.
+    """
+
+    x: QuasiPolynomial
+    y: QuasiPolynomial
+    theta: QuasiPolynomial
+    lambda_x: QuasiPolynomial
+    lambda_y: QuasiPolynomial
+    moment: QuasiPolynomial
+
+
+@dataclass(frozen=True)
+class RigidFlight:
+    """Result of :func:`rigid_flight` (see the module docstring for the equations).
+
+    Scalars: ``f`` [Hz], ``beta`` [-], ``T_TO``, ``Dt_FL`` [s], ``m0`` [kg], ``J``
+    [kg m^2], ``g`` [m/s^2], ``theta_LA`` (landing pitch reached) [rad],
+    ``apex_height`` (highest CoM y in flight, world frame) and ``apex_rise``
+    (apex above lift-off, = h by design), ``flight_distance`` (landing x minus
+    lift-off x, = x_LA by design) [m].
+    Vectors: ``v_LO`` (2,) designed lift-off velocity (eq. 9); ``impulse`` (2,) =
+    (I_x, I_y) (eq. 12-13).
+    Fits: ``fit_x``, ``fit_y`` (:class:`FourierFit`). Phases: ``takeoff`` (t from 0
+    to T_TO), ``flight`` (t from T_TO to T_TO + Dt_FL). Summaries: ``liftoff``,
+    ``apex``, ``landing`` (:class:`State`). ``series``: the exact take-off
+    (:class:`TakeoffSeries`). ``gait``: the :class:`GaitLaws` record.
+    """
+
+    case: Table5Case
+    robot: Any
+    gait: GaitLaws
+    f: float
+    beta: float
+    T_TO: float
+    Dt_FL: float
+    v_LO: np.ndarray
+    impulse: np.ndarray
+    m0: float
+    J: float
+    g: float
+    fit_x: FourierFit
+    fit_y: FourierFit
+    series: TakeoffSeries
+    takeoff: Phase
+    flight: Phase
+    liftoff: State
+    apex: State
+    landing: State
+    theta_LA: float
+    apex_height: float
+    apex_rise: float
+    flight_distance: float
+
+    def takeoff_state(self, t, order: int = 2):
+        """Exact trunk CoM and pitch with derivatives at take-off times ``t`` (0 <= t <= T_TO).
+
+        Returns ``(com, com_vel, com_acc, theta, omega, alpha)`` with shapes
+        (n, 2), (n, 2), (n, 2), (n,), (n,), (n,). ``order`` is accepted for symmetry
+        and must be 2.
+        """
+        if order != 2:
+            raise ValueError("order must be 2")
+        t = _check_takeoff_times(t, self.T_TO)
+        return _evaluate_takeoff(self.series, t)
+
+
+def _check_takeoff_times(t, T_TO: float) -> np.ndarray:
+    arr = np.asarray(t, dtype=float).reshape(-1)
+    if arr.size == 0:
+        raise ValueError("t must hold at least one time")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("t must be finite")
+    tol = 1e-12 * max(1.0, T_TO)
+    if arr.min() < -tol or arr.max() > T_TO + tol:
+        raise ValueError(f"t must lie in the take-off [0, T_TO] = [0, {T_TO:.9g}] s (got {arr.min():.9g} .. {arr.max():.9g})")
+    return np.clip(arr, 0.0, T_TO)
+
+
+def _evaluate_takeoff(series: TakeoffSeries, t: np.ndarray):
+    x, y, th = series.x, series.y, series.theta
+    dx, dy, dth = x.derivative(), y.derivative(), th.derivative()
+    com = np.column_stack([x(t), y(t)])
+    vel = np.column_stack([dx(t), dy(t)])
+    acc = np.column_stack([dx.derivative()(t), dy.derivative()(t)])
+    return com, vel, acc, th(t), dth(t), dth.derivative()(t)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Steps 1-4 plus the c-independent pieces of step 5."""
+
+    gait: GaitLaws
+    v_LO: np.ndarray
+    Dt_FL: float
+    impulse: np.ndarray
+    fit_x: FourierFit
+    fit_y: FourierFit
+    x: QuasiPolynomial
+    y: QuasiPolynomial
+    m0: float
+    J: float
+    g: float
+    moment0: QuasiPolynomial  # M(t) without the c lambda_y term
+
+
+def _plan(case: Table5Case, robot: Any) -> _Plan:
+    if not isinstance(case, Table5Case):
+        raise ValueError(f"case must be a Table5Case (got {type(case).__name__})")
+    validate_case(case)
+    m0 = _param(robot, "m0")
+    g = _param(robot, "g")
+    if m0 <= 0.0:
+        raise ValueError(f"robot.m0 must be > 0 kg (got {m0!r})")
+    if g <= 0.0:
+        raise ValueError(f"robot.g must be > 0 m/s^2 (got {g!r})")
+    J = trunk_inertia(robot)
+    try:
+        gl = gait_laws(case.v_STx)
+    except ValueError:
+        lo, hi = speed_range()
+        raise ValueError(
+            f"v_STx = {case.v_STx!r} m/s is outside the range of the gait laws (eq. 10): "
+            f"need {lo:.6g} < v_STx < {hi:.6g} m/s so that f > 0 and beta > 0"
+        ) from None
+    fp = flight_plan(case.h, case.x_LA, case.y_LA, g)
+    imp = impulses(m0, (case.v_STx, case.v_STy), fp.v_LO, gl.T_TO, g)
+    try:
+        fit_y = fit_lambda_y(gl.f, gl.T_TO, float(imp[1]))
+        fit_x = fit_lambda_x(gl.f, gl.T_TO, float(imp[0]))
+    except ValueError as err:
+        raise ValueError(f"v_STx = {case.v_STx!r} m/s: {err}") from err
+    w = gl.omega
+    t = QuasiPolynomial.polynomial([0.0, 1.0], w)
+    lx, ly = fit_x.series, fit_y.series
+    x = case.x_ST + case.v_STx * t + lx.integral().integral() / m0
+    y = case.y_ST + case.v_STy * t - 0.5 * g * t * t + ly.integral().integral() / m0
+    moment0 = -x * ly + y * lx
+    return _Plan(gl, fp.v_LO, fp.Dt_FL, imp, fit_x, fit_y, x, y, m0, J, g, moment0)
+
+
+def _attitude_affine(case: Table5Case, plan: _Plan):
+    """theta_LA = A + B c (exact)."""
+    T, Dt, J = plan.gait.T_TO, plan.Dt_FL, plan.J
+    ly = plan.fit_y.series
+    m0_int = plan.moment0.integral()
+    a = case.theta_ST + case.omega_ST * (T + Dt) + (m0_int.integral()(T) + Dt * m0_int(T)) / J
+    ly_int = ly.integral()
+    b = (ly_int.integral()(T) + Dt * ly_int(T)) / J
+    return float(a), float(b)
+
+
+def _check_finite_result(name: str, arrays) -> None:
+    for arr in arrays:
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name}: the computation produced non-finite values (check the inputs)")
+
+
+def rigid_flight(case: Table5Case, robot: Any = None, samples: int = 401) -> RigidFlight:
+    """Rigid-trunk take-off and flight for one case (paper section 3.2, eq. 9-16).
+
+    Parameters
+    ----------
+    case : Table5Case
+        Targets and start state (``flexspine.paper.table5()[k]`` or a modified copy).
+    robot : flexspine.Robot, optional
+        Supplies m0, l_bB, l_bF and g (default ``flexspine.Robot.bqr3()``).
+    samples : int
+        Samples per phase (>= 3); the take-off is sampled uniformly on [0, T_TO],
+        the flight on [T_TO, T_TO + Dt_FL].
+
+    Raises ``ValueError`` (naming the parameter and its valid range) for speeds
+    outside the gait laws, y_LA >= h, h <= 0, x_LA <= 0, non-finite input, a
+    singular Fourier fit, or too few samples.
+    """
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < MIN_SAMPLES:
+        raise ValueError(f"samples must be an integer >= {MIN_SAMPLES} (got {samples!r})")
+    robot = _robot_or_default(robot)
+    plan = _plan(case, robot)
+    T, Dt, m0, J, g = plan.gait.T_TO, plan.Dt_FL, plan.m0, plan.J, plan.g
+    ly, lx = plan.fit_y.series, plan.fit_x.series
+    moment = plan.moment0 + case.c * ly
+    theta = case.theta_ST + case.omega_ST * QuasiPolynomial.polynomial([0.0, 1.0], plan.gait.omega)
+    theta = theta + moment.integral().integral() / J
+    series = TakeoffSeries(plan.x, plan.y, theta, lx, ly, moment)
+
+    t_to = np.linspace(0.0, T, int(samples))
+    com, vel, acc, th, om, al = _evaluate_takeoff(series, t_to)
+    force = np.column_stack([lx(t_to), ly(t_to)])
+    takeoff = Phase(t_to, com, vel, acc, th, om, al, force)
+
+    lo_com, lo_vel = com[-1].copy(), vel[-1].copy()
+    lo_theta, lo_omega = float(th[-1]), float(om[-1])
+    liftoff = State(float(T), lo_com, lo_vel, lo_theta, lo_omega)
+
+    tau = np.linspace(0.0, Dt, int(samples))
+    f_com, f_vel, f_acc = ballistic(tau, lo_com, lo_vel, g)
+    f_theta = lo_theta + lo_omega * tau
+    flight = Phase(
+        T + tau,
+        f_com,
+        f_vel,
+        f_acc,
+        f_theta,
+        np.full(tau.shape, lo_omega),
+        np.zeros(tau.shape),
+        np.zeros((tau.size, 2)),
+    )
+    (la_com,), (la_vel,), _ = ballistic([Dt], lo_com, lo_vel, g)
+    theta_la = lo_theta + lo_omega * Dt
+    landing = State(float(T + Dt), la_com, la_vel, float(theta_la), lo_omega)
+
+    t_apex = min(max(lo_vel[1] / g, 0.0), Dt)
+    (ap_com,), (ap_vel,), _ = ballistic([t_apex], lo_com, lo_vel, g)
+    apex = State(float(T + t_apex), ap_com, ap_vel, float(lo_theta + lo_omega * t_apex), lo_omega)
+
+    _check_finite_result(
+        "rigid_flight",
+        [com, vel, acc, th, om, al, force, f_com, f_vel, la_com, la_vel, ap_com, np.array([theta_la])],
+    )
+    return RigidFlight(
+        case=case,
+        robot=robot,
+        gait=plan.gait,
+        f=plan.gait.f,
+        beta=plan.gait.beta,
+        T_TO=T,
+        Dt_FL=Dt,
+        v_LO=plan.v_LO,
+        impulse=plan.impulse,
+        m0=m0,
+        J=J,
+        g=g,
+        fit_x=plan.fit_x,
+        fit_y=plan.fit_y,
+        series=series,
+        takeoff=takeoff,
+        flight=flight,
+        liftoff=liftoff,
+        apex=apex,
+        landing=landing,
+        theta_LA=float(theta_la),
+        apex_height=float(ap_com[1]),
+        apex_rise=float(ap_com[1] - lo_com[1]),
+        flight_distance=float(la_com[0] - lo_com[0]),
+    )
+
+
+def landing_attitude(case: Table5Case, c: Optional[float] = None, robot: Any = None) -> float:
+    """Trunk pitch at landing theta_LA = theta_LO + omega_LO Dt_FL [rad] for toe position c.
+
+    ``c`` defaults to ``case.c``. Uses theta_ST and omega_ST of the case (MODEL.md step 5).
+    """
+    c_val = case.c if c is None else c
+    try:
+        c_val = float(c_val)
+    except (TypeError, ValueError):
+        raise ValueError(f"c must be a real number (got {c!r})") from None
+    if not math.isfinite(c_val):
+        raise ValueError(f"c must be finite (got {c!r})")
+    plan = _plan(case, _robot_or_default(robot))
+    a, b = _attitude_affine(case, plan)
+    return a + b * c_val
+
+
+def solve_toe_position(case: Table5Case, theta_la: Optional[float] = None, robot: Any = None) -> float:
+    """Toe position c [m] at which the trunk lands at pitch ``theta_la`` (default ``case.theta_LA``).
+
+    Exact: theta_LA is affine in c (slope B = int_0^T (T + Dt_FL - u) lambda_y du / J).
+    Raises ``ValueError`` if theta_la is not finite or the slope vanishes (lambda_y
+    gives no lever). The leg's reach is not checked here (see
+    :func:`flexspine.paper.rigid_coordinates`).
+    """
+    target = case.theta_LA if theta_la is None else theta_la
+    try:
+        target = float(target)
+    except (TypeError, ValueError):
+        raise ValueError(f"theta_la must be a real number in radians (got {theta_la!r})") from None
+    if not math.isfinite(target):
+        raise ValueError(f"theta_la must be finite (got {theta_la!r})")
+    plan = _plan(case, _robot_or_default(robot))
+    a, b = _attitude_affine(case, plan)
+    if not math.isfinite(b) or abs(b) < 1e-12:
+        raise ValueError(
+            f"the landing attitude does not depend on c for this case (slope {b!r} rad/m): "
+            f"no toe position reaches theta_la"
+        )
+    return (target - a) / b

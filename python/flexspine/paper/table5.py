@@ -1,0 +1,95 @@
+"""Table 5 of the paper as data (MODEL.md section 6).
+
+Case k pairs the k-th start velocity, landing point and toe position:
+
+    k   (v_STx, v_STy) [m/s]   (x_LA, y_LA) [m]   c [m]
+    1   (2.5, -1)              (1.0, -0.05)       0.155
+    2   (3.5, -1)              (1.5, -0.05)       0.132
+    3   (5.2, -1)              (2.0, -0.05)       0.161
+    4   (7.0, -1)              (2.5, -0.05)       0.182
+
+Common values: h = 0.1 m, (x_ST, y_ST) = (0, 0.45) m, omega_ST = 0,
+theta_LA = -15 deg, and (this project's reading, MODEL.md step 5) theta_ST = 0.
+Angles are stored in radians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Tuple
+
+#: Initial spine angles phi_s0 of Table 5 [rad]: -5, -15, ..., -55 deg.
+SPINE_ANGLES: Tuple[float, ...] = tuple(math.radians(d) for d in (-5.0, -15.0, -25.0, -35.0, -45.0, -55.0))
+
+
+@dataclass(frozen=True)
+class Table5Case:
+    """One case of Table 5: the targets of the rigid take-off and flight.
+
+    Attributes (SI units, radians)
+    ----------
+    index : int        case number k (1..4 for the paper's cases; any int for user cases)
+    v_STx, v_STy       CoM velocity at touch-down (start of take-off) [m/s]
+    x_LA, y_LA         landing point of the CoM measured from the lift-off point [m]
+    c                  x of the rear toe on the ground, (c, 0) [m]
+    h                  flight height: apex of the CoM above the lift-off point [m]
+    x_ST, y_ST         CoM at touch-down [m]
+    omega_ST           trunk angular velocity at touch-down [rad/s]
+    theta_ST           trunk pitch at touch-down [rad] (not in the paper; 0 here)
+    theta_LA           target trunk pitch at landing [rad]
+
+    Frozen: copy-and-change with ``dataclasses.replace(case, v_STx=3.0)``. Values are
+    checked on construction (finite; h > 0; y_LA < h; x_LA > 0) and again by
+    :func:`flexspine.paper.rigid_flight`; ``ValueError`` names the field.
+    """
+
+    index: int
+    v_STx: float
+    v_STy: float
+    x_LA: float
+    y_LA: float
+    c: float
+    h: float = 0.1
+    x_ST: float = 0.0
+    y_ST: float = 0.45
+    omega_ST: float = 0.0
+    theta_ST: float = 0.0
+    theta_LA: float = math.radians(-15.0)
+
+    def __post_init__(self) -> None:
+        validate_case(self)
+
+
+def validate_case(case: Table5Case) -> None:
+    """Check finiteness and the flight conditions of MODEL.md step 2 (ValueError names the field)."""
+    for fld in fields(case):
+        if fld.name == "index":
+            continue
+        val = getattr(case, fld.name)
+        try:
+            num = float(val)
+        except (TypeError, ValueError):
+            raise ValueError(f"{fld.name} must be a real number (got {val!r})") from None
+        if not math.isfinite(num):
+            raise ValueError(f"{fld.name} must be finite (got {val!r})")
+    if not case.h > 0.0:
+        raise ValueError(f"h must be > 0 m (got {case.h!r}): the flight must rise above lift-off")
+    if not case.y_LA < case.h:
+        raise ValueError(
+            f"y_LA must be < h = {case.h!r} m (got y_LA = {case.y_LA!r}): "
+            f"the CoM cannot land above its apex"
+        )
+    if not case.x_LA > 0.0:
+        raise ValueError(f"x_LA must be > 0 m (got {case.x_LA!r}): the landing point lies ahead of lift-off")
+
+
+def table5() -> Tuple[Table5Case, ...]:
+    """The four cases of Table 5, in the paper's order (index 1..4)."""
+    speeds = (2.5, 3.5, 5.2, 7.0)
+    landings = (1.0, 1.5, 2.0, 2.5)
+    toes = (0.155, 0.132, 0.161, 0.182)
+    return tuple(
+        Table5Case(index=k + 1, v_STx=v, v_STy=-1.0, x_LA=x, y_LA=-0.05, c=c)
+        for k, (v, x, c) in enumerate(zip(speeds, landings, toes))
+    )

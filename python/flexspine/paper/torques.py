@@ -1,0 +1,127 @@
+"""Rear-leg torques u_rigid(t) by inverse dynamics (paper section 3.3.2; MODEL.md section 6 step 7, section 7).
+
+Along the planned motion q(t), qd(t), qdd(t) of :func:`~flexspine.paper.rigid_coordinates`
+the equations of motion (eq. 8) are solved for the joint torques:
+
+    tau(t) = M(q) qdd + C(q, qd) + G(q) - sum_{toes} J_i(q)^T lambda_i(t)      (12,)
+
+(``robot.inverse_dynamics``). Rows 4..11 are the eight joint torques u (front legs
+in u[:, :4] -- the torques that hold them at eq. 23 -- back legs in u[:, 4:], the
+paper's u_rigid); rows 0..3 have no actuator and form the *base residual*:
+rows 0, 1 the net force and row 2 the pitch moment (about the back hip) the given
+ground force fails to supply, row 3 the torque the locked spine joint carries
+(the rigid trunk holds phi_S = 0, so row 3 is a lock torque, not an inconsistency).
+
+Two ways to choose the ground force lambda (split equally between BL and BR,
+front toes unloaded):
+
+* ``variant="fourier"``: the paper's -- lambda(t) = (lambda_x, lambda_y) of the
+  Fourier fits (eq. 14-15). These are sized for the 26.8 kg trunk alone, so the
+  base rows do not balance (the legs' mass and inertia are ignored).
+* ``variant="newton"``: lambda = m_tot (a_G + (0, g)), the whole robot's Newton law
+  along the planned motion, a_G the whole-robot CoM acceleration. It is computed
+  exactly from the model: rows 0 and 1 of M qdd + C + G are d/dt of the total
+  momentum plus the total weight (x_hB, y_hB translate every body), i.e.
+  m_tot (a_G + (0, g)). Rows 0, 1 of the residual then vanish; row 2 remains,
+  because a force through a fixed toe cannot also supply the pitch moment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .coordinates import rigid_coordinates
+from .rigid import RigidFlight
+
+VARIANTS = ("fourier", "newton")
+
+#: Toe rows of ``toe_forces`` (flexspine.TOE_NAMES = FL, FR, BL, BR).
+BACK_TOES = (2, 3)
+
+
+@dataclass(frozen=True)
+class RigidTorques:
+    """Inverse dynamics along the rigid take-off.
+
+    Shapes: ``t`` (n,); ``q``, ``qd``, ``qdd`` (n, 12); ``toe_forces`` (n, 4, 2)
+    (FL, FR, BL, BR; [N]); ``generalized`` (n, 12) = M qdd + C + G - sum J^T lambda;
+    ``u`` (n, 8) = generalized[:, 4:] [N m] (u[:, :4] front legs, u[:, 4:] back legs
+    BL hip, BL knee, BR hip, BR knee); ``base_residual`` (n, 4) = generalized[:, :4]
+    ([N, N, N m, N m]: x, y, pitch about H_B, spine lock). ``ground_force`` (n, 2) is
+    the total force on the back toes; ``variant`` "fourier" or "newton"; ``knee`` the
+    rear-knee branch.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    toe_forces: np.ndarray
+    generalized: np.ndarray
+    u: np.ndarray
+    base_residual: np.ndarray
+    ground_force: np.ndarray
+    variant: str
+    knee: str
+
+    @property
+    def u_back(self) -> np.ndarray:
+        """Back-leg torques u_rigid (n, 4): BL hip, BL knee, BR hip, BR knee [N m]."""
+        return self.u[:, 4:]
+
+    @property
+    def u_front(self) -> np.ndarray:
+        """Front-leg holding torques (n, 4): FL hip, FL knee, FR hip, FR knee [N m]."""
+        return self.u[:, :4]
+
+    @property
+    def spine_torque(self) -> np.ndarray:
+        """Torque the locked spine carries (n,) [N m] (row 3 of the residual)."""
+        return self.base_residual[:, 3]
+
+
+def _split(force: np.ndarray) -> np.ndarray:
+    out = np.zeros((force.shape[0], 4, 2))
+    for i in BACK_TOES:
+        out[:, i, :] = 0.5 * force
+    return out
+
+
+def rigid_torques(
+    rf: RigidFlight, variant: str = "fourier", t: Optional[np.ndarray] = None, knee: str = "forward"
+) -> RigidTorques:
+    """Joint torques and base residual along the rigid take-off (MODEL.md step 7, section 7).
+
+    ``variant``: "fourier" (ground force from eq. 14-15) or "newton" (whole-robot
+    Newton law). ``t``: times in [0, T_TO] (default ``rf.takeoff.t``). ``knee``:
+    rear-knee branch of :func:`rigid_coordinates`.
+    """
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS} (got {variant!r})")
+    co = rigid_coordinates(rf, t=t, knee=knee)
+    robot = rf.robot
+    if variant == "fourier":
+        force = np.column_stack([rf.fit_x(co.t), rf.fit_y(co.t)])
+    else:
+        free = np.asarray(robot.inverse_dynamics(co.q, co.qd, co.qdd, np.zeros((co.t.size, 4, 2))), dtype=float)
+        force = free.reshape(co.t.size, 12)[:, :2].copy()
+    toe_forces = _split(force)
+    gen = np.asarray(robot.inverse_dynamics(co.q, co.qd, co.qdd, toe_forces), dtype=float).reshape(co.t.size, 12)
+    if not np.all(np.isfinite(gen)):
+        raise ValueError("rigid_torques: inverse dynamics returned non-finite values")
+    return RigidTorques(
+        t=co.t,
+        q=co.q,
+        qd=co.qd,
+        qdd=co.qdd,
+        toe_forces=toe_forces,
+        generalized=gen,
+        u=gen[:, 4:].copy(),
+        base_residual=gen[:, :4].copy(),
+        ground_force=force,
+        variant=variant,
+        knee=knee,
+    )
