@@ -1,0 +1,198 @@
+"""Energy over time, for the paper's trunk model and the full 12-DOF model (issue 4, item 5).
+
+Terms (all [J], arrays of shape (n,) on the phase's time grid ``t``):
+
+* ``translational`` kinetic energy sum 1/2 m v^2, ``rotational`` sum 1/2 J omega^2,
+* ``gravity`` sum m g y, ``spring`` k_s phi_S^2 / 2,
+* ``work_torques`` = integral of u . qd_joints dt (the joint torques' work),
+* ``work_constraints`` = integral of the constraint forces' power, sum_k mu_k (A_k qd)
+  (held toes and locked joints do none; a prescribed spine does; the plastic impact at
+  lift-off is booked here as the negative work -Delta T),
+* ``work_ground`` = the ground force's work on the paper's trunk model (its CoM moves,
+  the toe does not); 0 in the full model, whose toes are held.
+
+Balance (checked by the tests): ``total - reference - sum(works in in_balance) = residual``,
+with ``in_balance = ("work_torques", "work_constraints")`` for the full model (eq. 8:
+dE/dt = qd . (B u + sum A_k^T mu_k)) and ``("work_ground",)`` for the paper's trunk model
+(point mass m0 with the rigid body's rotation: dE/dt = lambda . v_c + M omega).  The paper's
+flexible synthesis (eq. 24-26) does not close that balance: its residual is the energy of
+the momentum eq. 26 adds without an impulse, and is reported as such.
+
+Integrals are cumulative and third-order accurate (a quadratic through three neighbouring
+samples per interval; non-uniform grids allowed), so the balance residual measures the
+simulation, not the quadrature.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence, Tuple
+
+import numpy as np
+
+__all__ = ["EnergySeries", "cumulative_integral", "full_model_energy", "point_mass_energy"]
+
+
+def cumulative_integral(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Cumulative integral of samples ``y`` (n,) over ``t`` (n,), 0 at t[0].
+
+    Each interval [t_i, t_i+1] is integrated exactly for the quadratic through
+    t_i-1 (or t_i+2 at the start), t_i, t_i+1: error O(h^3) per interval for smooth y.
+    Falls back to the trapezoid with fewer than three samples.  ``t`` must increase.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or y.shape != t.shape:
+        raise ValueError(f"t and y must be 1-D of equal length, got {t.shape} and {y.shape}")
+    n = len(t)
+    out = np.zeros(n)
+    if n < 2:
+        return out
+    h = np.diff(t)
+    if np.any(h <= 0.0):
+        keep = h > 0.0
+        # repeated sample times (an event refined onto a step): integrate over distinct times only
+        idx = np.concatenate([[0], np.nonzero(keep)[0] + 1])
+        sub = cumulative_integral(t[idx], y[idx])
+        out = np.interp(np.arange(n), idx, sub)
+        return out
+    if n == 2:
+        out[1] = 0.5 * h[0] * (y[0] + y[1])
+        return out
+    pieces = np.empty(n - 1)
+    # interval i in [1, n-2]: points (i-1, i, i+1), integrate over [t_i, t_i+1]  (mirrored formula)
+    h1 = h[1:]          # t_i+1 - t_i  (the interval), i = 1..n-2
+    h2 = h[:-1]         # t_i - t_i-1
+    w_far = h1 * (2 * h1 + 3 * h2) / (6 * (h1 + h2))      # weight of t_i+1 (end of interval)
+    w_mid = h1 * (h1 + 3 * h2) / (6 * h2)                  # weight of t_i
+    w_back = -h1 ** 3 / (6 * h2 * (h1 + h2))               # weight of t_i-1
+    pieces[1:] = w_far * y[2:] + w_mid * y[1:-1] + w_back * y[:-2]
+    # first interval [t0, t1] with points (0, 1, 2)
+    a, b = h[0], h[1]
+    w0 = a * (2 * a + 3 * b) / (6 * (a + b))
+    w1 = a * (a + 3 * b) / (6 * b)
+    w2 = -a ** 3 / (6 * b * (a + b))
+    pieces[0] = w0 * y[0] + w1 * y[1] + w2 * y[2]
+    out[1:] = np.cumsum(pieces)
+    return out
+
+
+@dataclass(frozen=True)
+class EnergySeries:
+    """Energy terms of one phase on its time grid (see the module docstring).
+
+    ``reference`` is the energy the balance starts from (E(t0) minus the works already
+    done before t0, so a flight continues its take-off's books).  ``residual`` =
+    total - reference - the works named in ``in_balance``.
+    """
+
+    t: np.ndarray
+    translational: np.ndarray
+    rotational: np.ndarray
+    gravity: np.ndarray
+    spring: np.ndarray
+    work_torques: np.ndarray
+    work_constraints: np.ndarray
+    work_ground: np.ndarray
+    reference: float
+    in_balance: Tuple[str, ...]
+
+    @property
+    def kinetic(self) -> np.ndarray:
+        return self.translational + self.rotational
+
+    @property
+    def potential(self) -> np.ndarray:
+        return self.gravity + self.spring
+
+    @property
+    def total(self) -> np.ndarray:
+        return self.kinetic + self.potential
+
+    @property
+    def work_in_balance(self) -> np.ndarray:
+        w = np.zeros_like(self.t, dtype=float)
+        for name in self.in_balance:
+            w = w + getattr(self, name)
+        return w
+
+    @property
+    def residual(self) -> np.ndarray:
+        return self.total - self.reference - self.work_in_balance
+
+    def as_columns(self) -> dict:
+        """Flat dict of (n,) arrays named E_* / W_* for tables."""
+        return {
+            "E_translational": self.translational, "E_rotational": self.rotational,
+            "E_gravity": self.gravity, "E_spring": self.spring, "E_total": self.total,
+            "W_torques": self.work_torques, "W_constraints": self.work_constraints,
+            "W_ground": self.work_ground, "E_residual": self.residual,
+        }
+
+
+def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, u: np.ndarray,
+                      multipliers: np.ndarray, rows: Sequence[Tuple[str, Any]],
+                      work0: Tuple[float, float] = (0.0, 0.0)) -> EnergySeries:
+    """Energy terms of a full-model phase from its recorded states.
+
+    ``q, qd`` (n, 12), ``u`` (n, 8), ``multipliers`` (n, m); ``rows`` names each multiplier
+    column: ("toe", (toe index, axis)) or ("joint", coordinate index).  ``work0`` =
+    (work of torques, work of constraints) already done at t[0].
+    """
+    q = np.asarray(q, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    terms = robot.energy_terms(q, qd)
+    n = len(t)
+    power_u = np.einsum("ij,ij->i", np.asarray(u, dtype=float).reshape(n, 8), qd[:, 4:])
+    power_c = np.zeros(n)
+    mult = np.asarray(multipliers, dtype=float).reshape(n, -1)
+    if len(rows) != mult.shape[1]:
+        raise ValueError(f"rows names {len(rows)} multipliers, the trajectory has {mult.shape[1]}")
+    toe_vel = None
+    for k, (kind, where) in enumerate(rows):
+        if kind == "toe":
+            if toe_vel is None:
+                toe_vel = np.asarray(robot.toe_velocities(q, qd), dtype=float).reshape(n, 4, 2)
+            power_c += mult[:, k] * toe_vel[:, where[0], where[1]]
+        elif kind == "joint":
+            power_c += mult[:, k] * qd[:, int(where)]
+        else:
+            raise ValueError(f"unknown constraint row kind {kind!r}")
+    w_u = work0[0] + cumulative_integral(t, power_u)
+    w_c = work0[1] + cumulative_integral(t, power_c)
+    trans = np.asarray(terms["translational"], dtype=float).reshape(n)
+    rot = np.asarray(terms["rotational"], dtype=float).reshape(n)
+    grav = np.asarray(terms["gravity"], dtype=float).reshape(n)
+    spring = np.asarray(terms["spring"], dtype=float).reshape(n)
+    total0 = trans[0] + rot[0] + grav[0] + spring[0]
+    return EnergySeries(t=np.asarray(t, dtype=float), translational=trans, rotational=rot, gravity=grav,
+                        spring=spring, work_torques=w_u, work_constraints=w_c, work_ground=np.zeros(n),
+                        reference=float(total0 - work0[0] - work0[1]),
+                        in_balance=("work_torques", "work_constraints"))
+
+
+def point_mass_energy(t: np.ndarray, com: np.ndarray, com_vel: np.ndarray, force: np.ndarray, *, m0: float,
+                      g: float, rotational: np.ndarray, moment_power: np.ndarray, spring: np.ndarray,
+                      work_torques: np.ndarray, work0: float = 0.0, reference: float = None) -> EnergySeries:  # type: ignore[assignment]
+    """Energy of the paper's trunk model: point mass m0 at the trunk CoM plus rotation.
+
+    ``com, com_vel, force`` (n, 2); ``rotational`` (n,) the rotational kinetic energy the
+    model implies; ``moment_power`` (n,) the power of the moment driving that rotation
+    (M omega); ``spring`` (n,) k_s phi_s^2 / 2; ``work_torques`` (n,) the joint torques' work
+    along the planned leg motion (information: the trunk model is driven by the ground
+    force, whose work ``work_ground`` = integral of (lambda . v_c + M omega) closes the
+    balance for the rigid trunk).  ``work0`` the ground work done before t[0].
+    """
+    t = np.asarray(t, dtype=float)
+    v = np.asarray(com_vel, dtype=float)
+    trans = 0.5 * m0 * np.einsum("ij,ij->i", v, v)
+    grav = m0 * g * np.asarray(com, dtype=float)[:, 1]
+    power = np.einsum("ij,ij->i", np.asarray(force, dtype=float), v) + np.asarray(moment_power, dtype=float)
+    w_g = work0 + cumulative_integral(t, power)
+    rot = np.asarray(rotational, dtype=float)
+    spr = np.asarray(spring, dtype=float)
+    total0 = trans[0] + rot[0] + grav[0] + spr[0]
+    ref = float(total0 - work0) if reference is None else float(reference)
+    return EnergySeries(t=t, translational=trans, rotational=rot, gravity=grav, spring=spr,
+                        work_torques=np.asarray(work_torques, dtype=float), work_constraints=np.zeros(len(t)),
+                        work_ground=w_g, reference=ref, in_balance=("work_ground",))

@@ -1,0 +1,389 @@
+"""The flexible trunk's flight, by the paper's method and by the full model (section 3.3.3).
+
+**The paper's method** (eq. 24 to 26, then eq. 9; MODEL.md step 11).  From the ground force
+``lambda_flex(t)`` of the full-model take-off (step 10):
+
+    v_bB(t) = v'_bF(t) = v_ST_flex + int_0^t (lambda_flex - m0 g) / m0 dt          (eq. 24)
+    v*_bF(t) = 1/2 phidot_s l_bF (-sin(phi_s + phi_b_rigid), cos(phi_s + phi_b_rigid))  (eq. 25)
+    v_c_flex = (m_bB v_bB + m_bF (v'_bF + v*_bF)) / m0,  r_c = r_ST_flex + int v_c   (eq. 26)
+
+with ``phi_s`` from eq. 22 and ``phi_b_rigid`` the rigid plan's attitude (eq. 16).  The
+flight is the ballistic parabola of eq. 9 from the lift-off state until the trunk CoM is
+back at ``y_LO + y_LA``; the rear trunk keeps rotating at the rigid plan's lift-off rate,
+the spine locked at ``-phi_s0``.  MODEL.md section 7: this is the paper's method, not
+physics -- ``(m_bF / m0) v*_bF`` is momentum no external impulse supplies, and the rear
+trunk of the full model does not keep the rigid attitude.  Every output labels it.
+
+For the rigid trunk the paper's method is the rigid plan itself (eq. 16 and eq. 9,
+``flexspine.paper.rigid_flight``).
+
+**The full model** is ``fullmodel.simulate_full_model`` (take-off, plastic lift-off,
+simulated flight to touch-down).
+
+``flexible_flight(case, phi_s0, ...)`` returns both for one case and start spine angle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Dict, Optional, Union
+
+import numpy as np
+
+from .coordinates import rigid_coordinates
+from .energy import EnergySeries, cumulative_integral, point_mass_energy
+from .fullmodel import (SPINE_MODES, TORQUE_VARIANTS, FullModelResult, check_dt, peak_friction_ratio,
+                        simulate_full_model, takeoff_plan)
+from .rigid import rigid_flight as _rigid_flight
+from .rigid import trunk_inertia
+from .torques import rigid_torques
+from .spine import FlexibleStart, SpineMotion, check_spine_angle, flexible_start, spine_inertia, spine_motion
+
+__all__ = [
+    "PAPER_LABEL",
+    "PAPER_LABEL_RIGID",
+    "FULL_LABEL",
+    "PaperPhase",
+    "MethodResult",
+    "FlexibleFlightResult",
+    "paper_synthesis",
+    "paper_rigid",
+    "full_method",
+    "flexible_flight",
+    "normalize_spine_angle",
+    "DEFAULT_DT",
+]
+
+PAPER_LABEL = "paper's method (eq. 24-26, eq. 9)"
+PAPER_LABEL_RIGID = "paper's method (rigid plan, eq. 16, eq. 9)"
+FULL_LABEL = "full 12-DOF model (simulated)"
+#: Default RK4 step [s]: 174 to 456 steps over the Table 5 take-offs.
+DEFAULT_DT = 5e-4
+
+SpineAngle = Union[None, str, float]
+
+
+def normalize_spine_angle(phi_s0: SpineAngle) -> Optional[float]:
+    """None / "rigid" -> None (rigid trunk); otherwise a checked angle in radians."""
+    if phi_s0 is None:
+        return None
+    if isinstance(phi_s0, str):
+        if phi_s0.strip().lower() == "rigid":
+            return None
+        raise ValueError(f"phi_s0 must be an angle in radians, None or 'rigid', got {phi_s0!r}")
+    return check_spine_angle(phi_s0)
+
+
+@dataclass(frozen=True)
+class PaperPhase:
+    """One phase of the paper's trunk model; n samples.
+
+    t (n,) absolute; com, com_vel (n, 2) trunk CoM; phi_B, omega_B (n,) rear trunk pitch and
+    rate (the rigid plan's, eq. 25's assumption); phi_F (n,) front trunk pitch;
+    spine_angle, spine_rate (n,) eq. 22; force (n, 2) ground force (0 in flight);
+    energy: EnergySeries of the point-mass trunk model.
+    """
+
+    t: np.ndarray
+    com: np.ndarray
+    com_vel: np.ndarray
+    phi_B: np.ndarray
+    omega_B: np.ndarray
+    phi_F: np.ndarray
+    spine_angle: np.ndarray
+    spine_rate: np.ndarray
+    force: np.ndarray
+    energy: EnergySeries
+
+
+@dataclass(frozen=True)
+class MethodResult:
+    """One method's answer (the paper's or the full model's) in a common shape.
+
+    ``takeoff`` and ``flight`` have at least t, com, com_vel, phi_B, phi_F, omega_B, force,
+    energy.  ``summary`` holds the scalars of the report (see ``method_summary``).
+    ``detail`` is the underlying object (PaperPhase pair / RigidFlight / FullModelResult).
+    """
+
+    method: str            # "paper" or "full"
+    label: str
+    takeoff: Any
+    flight: Any
+    summary: Dict[str, Any]
+    detail: Any = None
+
+
+def _flight_grid(duration: float, dt: float) -> np.ndarray:
+    n = max(2, int(math.ceil(duration / dt - 1e-9)) + 1)
+    return np.linspace(0.0, duration, n)
+
+
+def _ballistic(t0: float, com0: np.ndarray, vel0: np.ndarray, y_LA: float, g: float, dt: float):
+    """Eq. 9 from a lift-off state: returns (tau grid, com (n,2), vel (n,2), duration)."""
+    vy = float(vel0[1])
+    disc = vy * vy - 2.0 * g * y_LA
+    if disc < 0.0:
+        raise ValueError(f"the trunk CoM never reaches y_LO + y_LA (v_LOy = {vy:g} m/s, y_LA = {y_LA:g} m)")
+    duration = (vy + math.sqrt(disc)) / g
+    if duration <= 0.0:
+        raise ValueError(f"y_LA = {y_LA:g} m must lie below the lift-off point (y_LA < 0 or v_LOy > 0)")
+    tau = _flight_grid(duration, dt)
+    com = np.column_stack([com0[0] + vel0[0] * tau, com0[1] + vy * tau - 0.5 * g * tau ** 2])
+    vel = np.column_stack([np.full_like(tau, vel0[0]), vy - g * tau])
+    return tau, com, vel, duration
+
+
+def paper_synthesis(rigid_flight: Any, full: FullModelResult, motion: SpineMotion, start: FlexibleStart,
+                    *, dt: float, robot: Any = None, rigid_grid: Any = None, torque_grid: Any = None) -> MethodResult:
+    """Eq. 24-26 from lambda_flex of ``full`` (on its take-off grid), then eq. 9.
+
+    ``rigid_grid`` / ``torque_grid``: ``rigid_coordinates`` / ``rigid_torques`` on the
+    take-off grid, if the caller has them (one per case); computed otherwise.
+    """
+    robot = rigid_flight.robot if robot is None else robot
+    case = rigid_flight.case
+    t = np.asarray(full.takeoff.t, dtype=float)
+    lam = np.asarray(full.takeoff.force, dtype=float)
+    m0, mB, mF, lF, g = float(robot.m0), float(robot.m_bB), float(robot.m_bF), float(robot.l_bF), float(robot.g)
+    if rigid_grid is None:
+        rigid_grid = rigid_coordinates(rigid_flight, t=t)
+    phi_b = np.asarray(rigid_grid.q, dtype=float)[:, 2]
+    omega_b = np.asarray(rigid_grid.qd, dtype=float)[:, 2]
+    alpha_b = np.asarray(rigid_grid.qdd, dtype=float)[:, 2]
+    phi_s = motion.angle(t)
+    rate_s = motion.rate(t)
+    v_st = np.array([float(case.v_STx), float(case.v_STy)])
+
+    # eq. 24: rear trunk (and the force-driven part of the front trunk)
+    acc = lam / m0 - np.array([0.0, g])
+    v_bB = v_st + np.column_stack([cumulative_integral(t, acc[:, 0]), cumulative_integral(t, acc[:, 1])])
+    # eq. 25: the front trunk's swing about the spine joint, rear trunk at the rigid attitude
+    psi = phi_s + phi_b
+    v_star = 0.5 * rate_s[:, None] * lF * np.column_stack([-np.sin(psi), np.cos(psi)])
+    v_bF = v_bB + v_star
+    # eq. 26
+    v_c = (mB * v_bB + mF * v_bF) / m0
+    com = start.com + np.column_stack([cumulative_integral(t, v_c[:, 0]), cumulative_integral(t, v_c[:, 1])])
+
+    J = trunk_inertia(robot)
+    J_S = spine_inertia(robot)
+    if torque_grid is None:
+        torque_grid = rigid_torques(rigid_flight, variant=full.torques, t=t)
+    p_u = np.einsum("ij,ij->i", np.asarray(torque_grid.u, dtype=float), np.asarray(torque_grid.qd, dtype=float)[:, 4:])
+    w_u = cumulative_integral(t, p_u)
+    rot = 0.5 * J * omega_b ** 2 + 0.5 * J_S * rate_s ** 2
+    spring = 0.5 * motion.k_s * phi_s ** 2
+    # the swing's power J_S phidot phidd balances the spring's (eq. 17) -- the oscillator is closed
+    e_to = point_mass_energy(t, com, v_c, lam, m0=m0, g=g, rotational=rot, moment_power=J * omega_b * alpha_b,
+                             spring=spring, work_torques=w_u)
+    takeoff = PaperPhase(t=t, com=com, com_vel=v_c, phi_B=phi_b, omega_B=omega_b, phi_F=phi_b + phi_s,
+                         spine_angle=phi_s, spine_rate=rate_s, force=lam, energy=e_to)
+
+    # eq. 9 from the synthesised lift-off state; the spine locked at -phi_s0, the rear trunk spinning on
+    t_lo = float(t[-1])
+    tau, f_com, f_vel, duration = _ballistic(t_lo, com[-1], v_c[-1], float(case.y_LA), g, dt)
+    theta = phi_b[-1] + omega_b[-1] * tau
+    n = len(tau)
+    phi_lock = float(phi_s[-1])
+    e_fl = point_mass_energy(t_lo + tau, f_com, f_vel, np.zeros((n, 2)), m0=m0, g=g,
+                             rotational=np.full(n, 0.5 * J * omega_b[-1] ** 2), moment_power=np.zeros(n),
+                             spring=np.full(n, 0.5 * motion.k_s * phi_lock ** 2), work_torques=np.full(n, w_u[-1]),
+                             work0=float(e_to.work_ground[-1]), reference=e_to.reference)
+    flight = PaperPhase(t=t_lo + tau, com=f_com, com_vel=f_vel, phi_B=theta, omega_B=np.full(n, omega_b[-1]),
+                        phi_F=theta + phi_lock, spine_angle=np.full(n, phi_lock), spine_rate=np.zeros(n),
+                        force=np.zeros((n, 2)), energy=e_fl)
+    summary = method_summary(takeoff, flight, m0=m0, g=g)
+    summary.update({"flight_end": "com_criterion", "momentum_added": mF * v_star[-1] - mF * v_star[0]})
+    return MethodResult(method="paper", label=PAPER_LABEL, takeoff=takeoff, flight=flight, summary=summary,
+                        detail={"v_bB": v_bB, "v_star_bF": v_star, "v_bF": v_bF})
+
+
+def paper_rigid(rigid_flight: Any, *, torques: str = "fourier", robot: Any = None) -> MethodResult:
+    """The rigid trunk's paper's method: the rigid plan (eq. 16, eq. 9) in MethodResult form."""
+    robot = rigid_flight.robot if robot is None else robot
+    m0, g = float(robot.m0), float(robot.g)
+    J = trunk_inertia(robot)
+    phases = []
+    to = rigid_flight.takeoff
+    tq = rigid_torques(rigid_flight, variant=torques, t=np.asarray(to.t, dtype=float))
+    p_u = np.einsum("ij,ij->i", np.asarray(tq.u, dtype=float), np.asarray(tq.qd, dtype=float)[:, 4:])
+    w_u = cumulative_integral(np.asarray(to.t, dtype=float), p_u)
+    reference = None
+    work0 = 0.0
+    for ph, is_takeoff in ((rigid_flight.takeoff, True), (rigid_flight.flight, False)):
+        t = np.asarray(ph.t, dtype=float)
+        n = len(t)
+        omega = np.asarray(ph.omega, dtype=float)
+        alpha = np.asarray(ph.alpha, dtype=float)
+        force = np.asarray(ph.force, dtype=float) if is_takeoff else np.zeros((n, 2))
+        energy = point_mass_energy(t, np.asarray(ph.com, dtype=float), np.asarray(ph.com_vel, dtype=float), force,
+                                   m0=m0, g=g, rotational=0.5 * J * omega ** 2, moment_power=J * omega * alpha,
+                                   spring=np.zeros(n), work_torques=w_u if is_takeoff else np.full(n, w_u[-1]),
+                                   work0=work0, reference=reference)
+        reference = energy.reference
+        work0 = float(energy.work_ground[-1])
+        theta = np.asarray(ph.theta, dtype=float)
+        phases.append(PaperPhase(t=t, com=np.asarray(ph.com, dtype=float), com_vel=np.asarray(ph.com_vel, dtype=float),
+                                 phi_B=theta, omega_B=omega, phi_F=theta.copy(), spine_angle=np.zeros(n),
+                                 spine_rate=np.zeros(n), force=force, energy=energy))
+    summary = method_summary(phases[0], phases[1], m0=m0, g=g)
+    summary.update({"flight_end": "com_criterion", "momentum_added": np.zeros(2)})
+    return MethodResult(method="paper", label=PAPER_LABEL_RIGID, takeoff=phases[0], flight=phases[1],
+                        summary=summary, detail=rigid_flight)
+
+
+def method_summary(takeoff: Any, flight: Any, *, m0: float, g: float) -> Dict[str, Any]:
+    """Scalars of one method: lift-off, apex, distances, landing attitude, peak forces, energies.
+
+    Forces are normalised by the trunk's weight m0 g (as the paper's Fig. 13).  Angles in
+    degrees.  Energies in J at lift-off (end of take-off) and landing (end of flight).
+    """
+    w = m0 * g
+    t_to = np.asarray(takeoff.t, dtype=float)
+    force = np.asarray(takeoff.force, dtype=float)
+    ratio, _ = peak_friction_ratio(force)
+    e_to, e_fl = takeoff.energy, flight.energy
+    com_all_y = np.concatenate([takeoff.com[:, 1], flight.com[:, 1]])
+    return {
+        "T_TO": float(t_to[-1] - t_to[0]),
+        "x_ST": float(takeoff.com[0, 0]), "y_ST": float(takeoff.com[0, 1]),
+        "x_LO": float(takeoff.com[-1, 0]), "y_LO": float(takeoff.com[-1, 1]),
+        "v_LOx": float(flight.com_vel[0, 0]), "v_LOy": float(flight.com_vel[0, 1]),
+        "apex_height": float(np.max(com_all_y)),
+        "takeoff_distance": float(takeoff.com[-1, 0] - takeoff.com[0, 0]),
+        "flight_distance": float(flight.com[-1, 0] - flight.com[0, 0]),
+        "flight_duration": float(flight.t[-1] - flight.t[0]),
+        "landing_x": float(flight.com[-1, 0]), "landing_y": float(flight.com[-1, 1]),
+        "landing_phi_B_deg": math.degrees(float(flight.phi_B[-1])),
+        "landing_phi_F_deg": math.degrees(float(flight.phi_F[-1])),
+        "liftoff_phi_B_deg": math.degrees(float(takeoff.phi_B[-1])),
+        "peak_lambda_x_pos": float(np.max(force[:, 0]) / w), "peak_lambda_x_neg": float(np.min(force[:, 0]) / w),
+        "peak_lambda_y": float(np.max(force[:, 1]) / w), "min_lambda_y": float(np.min(force[:, 1]) / w),
+        "impulse_x": float(cumulative_integral(t_to, force[:, 0])[-1]),
+        "impulse_y": float(cumulative_integral(t_to, force[:, 1])[-1]),
+        "friction_ratio": ratio,
+        "min_vx_takeoff": float(np.min(takeoff.com_vel[:, 0])),
+        "E_kin_ST": float(e_to.kinetic[0]), "E_kin_LO": float(e_to.kinetic[-1]),
+        "E_total_ST": float(e_to.total[0]), "E_total_LO": float(e_to.total[-1]),
+        "E_total_end": float(e_fl.total[-1]),
+        "E_spring_ST": float(e_to.spring[0]),
+        "W_torques": float(e_to.work_torques[-1]),
+        "W_constraints": float(e_to.work_constraints[-1]),
+        "W_ground": float(e_to.work_ground[-1]),
+        "energy_residual_LO": float(e_to.residual[-1]),
+        "energy_residual_max": float(max(np.max(np.abs(e_to.residual)), np.max(np.abs(e_fl.residual)))),
+    }
+
+
+def full_method(full: FullModelResult, robot: Any) -> MethodResult:
+    """The full model's result in MethodResult form (summary includes the full-model extras)."""
+    m0, g = float(robot.m0), float(robot.g)
+    s = method_summary(full.takeoff, full.flight, m0=m0, g=g)
+    # lift-off velocity of the full model: after the plastic impact (the flight's first sample)
+    s.update({
+        "v_LOx_before_impact": float(full.liftoff_com_vel_before[0]),
+        "v_LOy_before_impact": float(full.liftoff_com_vel_before[1]),
+        "impact_energy_loss": float(full.impact_energy_loss),
+        "flight_end": full.flight_end, "touchdown_toe": full.touchdown_toe,
+        "touchdown_time": float(full.touchdown_time),
+        "com_criterion_time": float(full.com_criterion_time),
+        "front_toe_below": bool(full.front_toe_ever_below),
+        "front_toe_min_height": float(full.front_toe_min_height),
+        "front_toe_below_at_start": bool(full.front_toe_below[0]),
+        "front_toe_below_fraction": float(np.mean(full.front_toe_below)),
+        "toe_drift": float(full.toe_drift), "spine_error": float(full.spine_error),
+        "peak_spine_torque": float(np.max(np.abs(full.takeoff.spine_torque))),
+        "spine_angle_LO_deg": math.degrees(float(full.takeoff.q[-1, 3])),
+        "spine": full.spine, "torques": full.torques,
+        "energy_residual_max": float(full.energy_residual),
+    })
+    return MethodResult(method="full", label=FULL_LABEL, takeoff=full.takeoff, flight=full.flight, summary=s,
+                        detail=full)
+
+
+@dataclass(frozen=True)
+class FlexibleFlightResult:
+    """Both methods for one Table 5 case and one trunk.
+
+    ``phi_s0`` [rad] or None (rigid trunk); ``paper`` and ``full`` are MethodResult;
+    ``rigid`` the case's rigid plan; ``motion`` the SpineMotion (None for rigid);
+    ``start`` the FlexibleStart (step 9); ``k_s`` eq. 21 (nan for rigid); ``spine`` and
+    ``torques`` the options used.
+    """
+
+    case: Any
+    phi_s0: Optional[float]
+    spine: str
+    torques: str
+    dt: float
+    k_s: float
+    start: FlexibleStart
+    motion: Optional[SpineMotion]
+    rigid: Any
+    paper: MethodResult
+    full: MethodResult
+
+    @property
+    def is_rigid(self) -> bool:
+        return self.phi_s0 is None
+
+    @property
+    def spine_angle_deg(self) -> float:
+        return float("nan") if self.phi_s0 is None else math.degrees(self.phi_s0)
+
+    @property
+    def trunk(self) -> str:
+        return "rigid" if self.phi_s0 is None else f"{self.spine_angle_deg:g} deg"
+
+    def methods(self):
+        return (self.paper, self.full)
+
+
+def _assemble(rigid_flight: Any, phi: Optional[float], full: FullModelResult, *, dt: float, robot: Any,
+              rigid_grid: Any = None, torque_grid: Any = None, paper_rigid_result: Optional[MethodResult] = None,
+              knee: str = "forward") -> FlexibleFlightResult:
+    plan = full.plan
+    start = plan.start if plan.start is not None else flexible_start(rigid_flight, phi, robot=robot, knee=knee)
+    if phi is None:
+        paper = paper_rigid_result if paper_rigid_result is not None else paper_rigid(rigid_flight, torques=plan.torques,
+                                                                                      robot=robot)
+        k_s = float("nan")
+    else:
+        paper = paper_synthesis(rigid_flight, full, plan.spine_motion, start, dt=dt, robot=robot,
+                                rigid_grid=rigid_grid, torque_grid=torque_grid)
+        k_s = plan.k_s
+    return FlexibleFlightResult(case=rigid_flight.case, phi_s0=phi, spine=plan.spine, torques=plan.torques, dt=dt,
+                                k_s=k_s, start=start, motion=plan.spine_motion, rigid=rigid_flight, paper=paper,
+                                full=full_method(full, plan.robot))
+
+
+def flexible_flight(case: Any, phi_s0: SpineAngle, robot: Any = None, dt: float = DEFAULT_DT, *,
+                    spine: str = "prescribed", torques: str = "fourier", knee: str = "forward",
+                    flight_cap: float = 1.0, rigid: Any = None) -> FlexibleFlightResult:
+    """The take-off and flight of one Table 5 case with start spine angle ``phi_s0``.
+
+    ``phi_s0`` [rad] in (-pi/2, pi/2), or None / "rigid" for the rigid trunk.
+    ``robot`` default BQR3 (k_s is set by eq. 21).  ``dt`` [s] RK4 step, at least 50 steps
+    per take-off.  ``spine``: "prescribed" (eq. 22, with the actuator torque it needs beyond
+    the spring) or "passive" (the spring alone).  ``torques``: u_rigid from the "fourier"
+    or the "newton" inverse dynamics.  ``flight_cap`` [s] longest simulated flight.
+    ``rigid`` a precomputed ``rigid_flight(case, robot)`` to reuse.
+
+    Returns FlexibleFlightResult with ``.paper`` (the paper's method: eq. 24-26 + eq. 9, or
+    the rigid plan for the rigid trunk) and ``.full`` (the simulated 12-DOF model).
+    """
+    from flexspine import Robot
+
+    phi = normalize_spine_angle(phi_s0)
+    if spine not in SPINE_MODES:
+        raise ValueError(f"spine must be one of {SPINE_MODES}, got {spine!r}")
+    if torques not in TORQUE_VARIANTS:
+        raise ValueError(f"torques must be one of {TORQUE_VARIANTS}, got {torques!r}")
+    if robot is None:
+        robot = Robot.bqr3() if rigid is None else rigid.robot
+    rf = rigid if rigid is not None else _rigid_flight(case, robot=robot)
+    dt = check_dt(dt, float(rf.T_TO))
+    plan = takeoff_plan(rf, phi, spine=spine, torques=torques, robot=robot, knee=knee)
+    full = simulate_full_model(plan, dt, flight_cap=flight_cap, y_LA=float(case.y_LA))
+    return _assemble(rf, phi, full, dt=dt, robot=robot, knee=knee)

@@ -1,0 +1,420 @@
+"""The 12-DOF model's own answer to the take-off and flight (MODEL.md step 10 and section 6 end).
+
+Take-off (step 10): forward simulation (RK4, ``robot.simulate``) of eq. 8 with
+
+* the two back toes held at ``(c, 0)`` (``ToeContact`` BL, BR; their multipliers are the
+  ground forces, ``lambda_flex`` = their sum),
+* the front legs locked at eq. 23 (``JointLock`` on the four front joints),
+* the spine either following eq. 22 (``JointTrajectory.harmonic``; its multiplier is the
+  actuator torque beyond the spring ``-k_s phi_S``), or driven by the spring alone
+  (``spine="passive"``, no spine row), or locked at 0 (the rigid trunk),
+* the back joints driven by ``u_rigid(t)`` (``flexspine.paper.rigid_torques``, variant
+  ``"fourier"`` or ``"newton"``) as a linearly interpolated torque table,
+
+from the flexible start pose (step 9) with the rigid plan's velocities at t = 0, until
+``T_TO``.
+
+Lift-off: every joint 3..11 is locked (``robot.impact``, a plastic impact: velocities
+projected onto the locked set, momentum kept, kinetic energy lost), the toes released.
+
+Flight: the locked robot falls freely (``robot.simulate`` with the nine locks, no toe
+rows) until a toe that is above the ground reaches it (event ``"touchdown"``), or a time
+cap.  The paper's end criterion (trunk CoM at ``y_LO + y_LA``) is reported beside it.
+
+Everything here is the full model, not the paper's method: see ``flexible.py`` for eq. 24-26.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .coordinates import FRONT_HIP, FRONT_KNEE
+from .energy import EnergySeries, full_model_energy
+from .torques import rigid_torques
+
+__all__ = [
+    "SPINE_MODES",
+    "TORQUE_VARIANTS",
+    "TakeoffPlan",
+    "FullPhase",
+    "FullModelResult",
+    "takeoff_plan",
+    "simulate_full_model",
+    "run_full_models",
+    "peak_friction_ratio",
+    "check_dt",
+    "MIN_TAKEOFF_STEPS",
+]
+
+#: Spine options of the take-off simulation.
+SPINE_MODES = ("prescribed", "passive")
+#: Inverse-dynamics variants for u_rigid (MODEL.md section 6 step 7 and section 7).
+TORQUE_VARIANTS = ("fourier", "newton")
+#: Fewest RK4 steps accepted over a take-off (dt validation).
+MIN_TAKEOFF_STEPS = 50
+
+_FRONT_JOINTS = ("a_hFL", "a_kFL", "a_hFR", "a_kFR")
+_LOCKED_IN_FLIGHT = tuple(range(3, 12))
+_FRONT_TOES = (0, 1)
+_BACK_TOES = (2, 3)
+
+
+def check_dt(dt: float, T_TO: float, name: str = "dt") -> float:
+    """Validate the RK4 step: finite, > 0 and at least MIN_TAKEOFF_STEPS steps per take-off."""
+    try:
+        value = float(dt)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number of seconds, got {dt!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name} must be a finite time step > 0 s, got {dt!r}")
+    limit = T_TO / MIN_TAKEOFF_STEPS
+    if value > limit:
+        raise ValueError(
+            f"{name} = {value:g} s is too large to resolve the take-off of {T_TO:.4f} s: "
+            f"need at least {MIN_TAKEOFF_STEPS} steps, i.e. {name} <= {limit:.3g} s"
+        )
+    return value
+
+
+def peak_friction_ratio(force: np.ndarray) -> Tuple[float, float]:
+    """Peak |lambda_x| / lambda_y over the samples with lambda_y > 0, and the time index.
+
+    ``force`` (n, 2).  Returns (ratio, index); (nan, -1) when lambda_y is never > 0.
+    """
+    f = np.asarray(force, dtype=float)
+    pos = f[:, 1] > 0.0
+    if not np.any(pos):
+        return float("nan"), -1
+    ratio = np.full(f.shape[0], -np.inf)
+    ratio[pos] = np.abs(f[pos, 0]) / f[pos, 1]
+    i = int(np.argmax(ratio))
+    return float(ratio[i]), i
+
+
+@dataclass(frozen=True)
+class TakeoffPlan:
+    """What a take-off simulation needs: robot, start state, constraint rows, torque table.
+
+    ``constraints`` are in the order: ToeContact BL, ToeContact BR (multipliers 0..3),
+    the four front JointLocks (4..7), then the spine row if any (8).
+    """
+
+    robot: Any
+    q0: np.ndarray
+    qd0: np.ndarray
+    T_TO: float
+    constraints: Tuple[Any, ...]
+    torque_times: np.ndarray
+    torque_values: np.ndarray
+    spine: str            # "prescribed", "passive" or "locked" (rigid trunk)
+    torques: str          # "fourier" or "newton"
+    k_s: float
+    phi_s0: Optional[float]
+    start: Any = None            # spine.FlexibleStart (step 9)
+    spine_motion: Any = None
+
+
+def takeoff_plan(rigid_flight: Any, phi_s0: Optional[float], *, spine: str = "prescribed",
+                 torques: str = "fourier", robot: Any = None, knee: str = "forward",
+                 rigid_torques_result: Any = None) -> TakeoffPlan:
+    """Assemble the step-10 simulation for one case and start spine angle.
+
+    ``phi_s0`` [rad] or None for the rigid trunk (spine locked at 0, spring irrelevant).
+    ``spine`` in SPINE_MODES, ``torques`` in TORQUE_VARIANTS.  ``robot`` defaults to
+    ``rigid_flight.robot``; its ``k_s`` is replaced by eq. 21 for the flexible trunk.
+    ``rigid_torques_result`` lets a caller reuse one ``rigid_torques`` answer per case.
+    """
+    from flexspine import JointLock, ToeContact
+
+    from .spine import flexible_start, spine_motion
+
+    if spine not in SPINE_MODES:
+        raise ValueError(f"spine must be one of {SPINE_MODES}, got {spine!r}")
+    if torques not in TORQUE_VARIANTS:
+        raise ValueError(f"torques must be one of {TORQUE_VARIANTS}, got {torques!r}")
+    base = rigid_flight.robot if robot is None else robot
+    case = rigid_flight.case
+    T_TO = float(rigid_flight.T_TO)
+    start = flexible_start(rigid_flight, phi_s0, robot=base, knee=knee)
+    if rigid_torques_result is None:
+        rigid_torques_result = rigid_torques(rigid_flight, variant=torques, knee=knee)
+    times = np.asarray(rigid_torques_result.t, dtype=float)
+    values = np.array(rigid_torques_result.u, dtype=float)
+    values[:, 0:4] = 0.0   # front joints are locked: their torque only moves the lock multiplier
+
+    rows: List[Any] = [ToeContact("BL", point=(float(case.c), 0.0)), ToeContact("BR", point=(float(case.c), 0.0))]
+    for name, index in zip(_FRONT_JOINTS, range(4, 8)):
+        rows.append(JointLock(name, angle=float(start.q[index])))
+    motion = None
+    if phi_s0 is None:
+        mode = "locked"
+        k_s = float(getattr(base, "k_s", 0.0))
+        sim_robot = base
+        rows.append(JointLock("phi_S", angle=0.0))
+    else:
+        motion = spine_motion(case, start.phi_s0, robot=base)
+        k_s = motion.k_s
+        sim_robot = base.replace(k_s=k_s)
+        mode = spine
+        if spine == "prescribed":
+            rows.append(motion.constraint())
+    return TakeoffPlan(robot=sim_robot, q0=start.q, qd0=start.qd, T_TO=T_TO, constraints=tuple(rows),
+                       torque_times=times, torque_values=values, spine=mode, torques=torques, k_s=k_s,
+                       phi_s0=None if phi_s0 is None else start.phi_s0, start=start,
+                       spine_motion=motion)
+
+
+@dataclass(frozen=True)
+class FullPhase:
+    """Recorded full-model time series of one phase; n samples.
+
+    t (n,) absolute time; q, qd, qdd (n, 12); u (n, 8) joint torques;
+    com, com_vel (n, 2) trunk CoM (eq. 1) and its velocity; phi_B, phi_F (n,) rear and
+    front trunk pitch; omega_B (n,); force (n, 2) total ground force on the robot (sum over
+    toes: lambda_flex in the take-off, 0 in flight); toe_forces (n, 4, 2);
+    toe_height (n, 4) (FL, FR, BL, BR); spine_torque (n,) the spine row's multiplier (the
+    actuator torque beyond the spring; for the rigid trunk the locking torque; 0 when
+    passive or in flight); spring_torque (n,) = -k_s phi_S; multipliers (n, m);
+    energy: EnergySeries (kinetic split, gravity, spring, work of torques and constraints).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    u: np.ndarray
+    com: np.ndarray
+    com_vel: np.ndarray
+    phi_B: np.ndarray
+    phi_F: np.ndarray
+    omega_B: np.ndarray
+    force: np.ndarray
+    toe_forces: np.ndarray
+    toe_height: np.ndarray
+    spine_torque: np.ndarray
+    spring_torque: np.ndarray
+    multipliers: np.ndarray
+    energy: EnergySeries
+
+
+@dataclass(frozen=True)
+class FullModelResult:
+    """The full model's take-off, lift-off impact and flight for one case and trunk.
+
+    Scalars: ``impact_energy_loss`` [J] (kinetic energy lost locking all joints at
+    lift-off, >= 0); ``liftoff_com_vel_before`` / ``liftoff_com_vel`` (2,) trunk CoM
+    velocity before / after the impact; ``touchdown_toe`` (name or None),
+    ``touchdown_time`` (absolute, nan if the cap ended the flight); ``flight_end`` one of
+    "touchdown", "cap"; ``com_criterion_time`` the time the trunk CoM descends to
+    ``y_LO + y_LA`` (nan if not reached); ``front_toe_below`` (n,) bool over the take-off
+    and its summaries; ``toe_drift`` max distance of a held toe from (c, 0) [m];
+    ``spine_error`` max |phi_S - eq. 22| [rad] (prescribed only, else nan);
+    ``energy_residual`` max |E - E0 - W| over both phases [J].
+    """
+
+    plan: TakeoffPlan
+    takeoff: FullPhase
+    flight: FullPhase
+    impact_energy_loss: float
+    liftoff_com_vel_before: np.ndarray
+    liftoff_com_vel: np.ndarray
+    qd_after_impact: np.ndarray
+    flight_end: str
+    touchdown_toe: Optional[str]
+    touchdown_time: float
+    com_criterion_time: float
+    front_toe_below: np.ndarray
+    toe_drift: float
+    spine_error: float
+    energy_residual: float
+    takeoff_event: Optional[str] = None
+
+    @property
+    def spine(self) -> str:
+        return self.plan.spine
+
+    @property
+    def torques(self) -> str:
+        return self.plan.torques
+
+    @property
+    def front_toe_ever_below(self) -> bool:
+        """True when a front toe is below the ground at some instant of the take-off."""
+        return bool(np.any(self.front_toe_below))
+
+    @property
+    def front_toe_min_height(self) -> float:
+        """Lowest front-toe height over the take-off [m] (negative = below the ground)."""
+        return float(np.min(self.takeoff.toe_height[:, list(_FRONT_TOES)]))
+
+    @property
+    def lambda_flex(self) -> np.ndarray:
+        """(n, 2) sum of the two back toes' constraint forces over the take-off (step 10)."""
+        return self.takeoff.force
+
+    @property
+    def friction_ratio(self) -> float:
+        """Peak |lambda_x| / lambda_y over the take-off samples with lambda_y > 0."""
+        return peak_friction_ratio(self.takeoff.force)[0]
+
+
+def _record(robot: Any, traj: Any, k_s: float, spine_row: Optional[int], work0: Tuple[float, float] = (0.0, 0.0),
+            constraint_rows: Sequence[Tuple[str, Any]] = ()) -> FullPhase:
+    t = np.asarray(traj.t, dtype=float)
+    q = np.asarray(traj.q, dtype=float)
+    qd = np.asarray(traj.qd, dtype=float)
+    qdd = np.asarray(traj.qdd, dtype=float)
+    u = np.asarray(traj.u, dtype=float)
+    mult = np.asarray(traj.multipliers, dtype=float).reshape(len(t), -1)
+    toe_forces = np.asarray(traj.toe_forces, dtype=float)
+    com = np.asarray(robot.trunk_com(q), dtype=float)
+    com_vel = np.asarray(robot.trunk_com_velocity(q, qd), dtype=float)
+    toes = np.asarray(robot.toe_positions(q), dtype=float)
+    spine_torque = mult[:, spine_row] if spine_row is not None else np.zeros(len(t))
+    energy = full_model_energy(robot, t, q, qd, u, mult, constraint_rows, work0=work0)
+    return FullPhase(
+        t=t, q=q, qd=qd, qdd=qdd, u=u, com=com, com_vel=com_vel,
+        phi_B=q[:, 2].copy(), phi_F=q[:, 2] + q[:, 3], omega_B=qd[:, 2].copy(),
+        force=toe_forces.sum(axis=1), toe_forces=toe_forces, toe_height=toes[:, :, 1].copy(),
+        spine_torque=np.asarray(spine_torque, dtype=float), spring_torque=-k_s * q[:, 3],
+        multipliers=mult, energy=energy,
+    )
+
+
+def _crossing_time(t: np.ndarray, y: np.ndarray, level: float) -> float:
+    """First time after the maximum of y where y falls to ``level`` (linear interpolation)."""
+    if len(t) < 2:
+        return float("nan")
+    top = int(np.argmax(y))
+    below = np.nonzero(y[top:] <= level)[0]
+    if len(below) == 0:
+        return float("nan")
+    j = top + int(below[0])
+    if j == 0:
+        return float(t[0])
+    y0, y1 = y[j - 1], y[j]
+    s = 0.0 if y1 == y0 else (y0 - level) / (y0 - y1)
+    return float(t[j - 1] + s * (t[j] - t[j - 1]))
+
+
+def _takeoff_rows(plan: TakeoffPlan) -> List[Tuple[str, Any]]:
+    """(kind, index) per multiplier: ("toe", toe index) x2 per toe, ("joint", q index)."""
+    rows: List[Tuple[str, Any]] = [("toe", (2, 0)), ("toe", (2, 1)), ("toe", (3, 0)), ("toe", (3, 1))]
+    rows += [("joint", i) for i in range(4, 8)]
+    if plan.spine in ("prescribed", "locked"):
+        rows.append(("joint", 3))
+    return rows
+
+
+def simulate_full_model(plan: TakeoffPlan, dt: float, *, flight_cap: float = 1.0, y_LA: Optional[float] = None,
+                        stabilization: Optional[float] = None, takeoff_traj: Any = None) -> FullModelResult:
+    """Run take-off, lift-off impact and flight of the full model for one TakeoffPlan.
+
+    ``dt`` [s] RK4 step (checked with ``check_dt``); ``flight_cap`` [s] longest flight
+    simulated; ``y_LA`` the landing height of the paper's criterion (measured from the
+    lift-off trunk CoM; default: none reported).  ``takeoff_traj`` lets a batched caller
+    pass an already simulated take-off Trajectory.
+    """
+    from flexspine import JointLock
+
+    dt = check_dt(dt, plan.T_TO)
+    if not (math.isfinite(flight_cap) and flight_cap > 0.0):
+        raise ValueError(f"flight_cap must be a finite time > 0 s, got {flight_cap!r}")
+    robot = plan.robot
+    if takeoff_traj is None:
+        takeoff_traj = robot.simulate(plan.q0, plan.qd0, t_end=plan.T_TO, dt=dt, t0=0.0,
+                                      constraints=list(plan.constraints),
+                                      torques=(plan.torque_times, plan.torque_values),
+                                      events=(), stabilization=stabilization)
+    spine_row = 8 if plan.spine in ("prescribed", "locked") else None
+    rows = _takeoff_rows(plan)
+    takeoff = _record(robot, takeoff_traj, plan.k_s, spine_row, constraint_rows=rows)
+
+    # lift-off: lock every joint (plastic impact), release the toes
+    q_lo = takeoff.q[-1].copy()
+    qd_before = takeoff.qd[-1].copy()
+    t_lo = float(takeoff.t[-1])
+    locks = [JointLock(i, angle=float(q_lo[i])) for i in _LOCKED_IN_FLIGHT]
+    qd_after = np.asarray(robot.impact(q_lo, qd_before, locks, t=t_lo), dtype=float)
+    ke_before = float(robot.energy(q_lo, qd_before)[0])
+    ke_after = float(robot.energy(q_lo, qd_after)[0])
+    loss = ke_before - ke_after
+
+    # flight: locked robot, no toe rows, until a toe reaches the ground
+    flight_traj = robot.simulate(q_lo, qd_after, t_end=t_lo + flight_cap, dt=dt, t0=t_lo, constraints=locks,
+                                 torques=None, events=("touchdown",), stabilization=stabilization)
+    e_end = takeoff.energy
+    work0 = (float(e_end.work_torques[-1]), float(e_end.work_constraints[-1]) - loss)
+    flight = _record(robot, flight_traj, plan.k_s, None,
+                     work0=work0, constraint_rows=[("joint", i) for i in _LOCKED_IN_FLIGHT])
+    # the flight continues the take-off's books: the impact loss is booked as (negative) constraint
+    # work at the lift-off instant, so total - reference - works stays the take-off's residual scale
+
+    event = getattr(flight_traj, "event", None)
+    if event == "touchdown":
+        end, toe, t_td = "touchdown", getattr(flight_traj, "event_toe", None), float(flight_traj.event_time)
+    else:
+        end, toe, t_td = "cap", None, float("nan")
+    y_lo = float(takeoff.com[-1, 1])
+    t_com = _crossing_time(flight.t, flight.com[:, 1], y_lo + y_LA) if y_LA is not None else float("nan")
+
+    front = takeoff.toe_height[:, list(_FRONT_TOES)].min(axis=1) < 0.0
+    held = takeoff.toe_height[:, list(_BACK_TOES)]
+    toes_xy = np.asarray(robot.toe_positions(takeoff.q), dtype=float)[:, list(_BACK_TOES), :]
+    c = float(plan.constraints[0].point[0]) if hasattr(plan.constraints[0], "point") else float("nan")
+    target = np.array([c, 0.0])
+    drift = float(np.max(np.linalg.norm(toes_xy - target, axis=2))) if math.isfinite(c) else float(np.max(np.abs(held)))
+    if plan.spine == "prescribed" and plan.spine_motion is not None:
+        spine_error = float(np.max(np.abs(takeoff.q[:, 3] - plan.spine_motion.angle(takeoff.t))))
+    elif plan.spine == "locked":
+        spine_error = float(np.max(np.abs(takeoff.q[:, 3])))
+    else:
+        spine_error = float("nan")
+    residual = max(float(np.max(np.abs(takeoff.energy.residual))), float(np.max(np.abs(flight.energy.residual))))
+    return FullModelResult(
+        plan=plan, takeoff=takeoff, flight=flight, impact_energy_loss=loss,
+        liftoff_com_vel_before=takeoff.com_vel[-1].copy(),
+        liftoff_com_vel=np.asarray(robot.trunk_com_velocity(q_lo, qd_after), dtype=float),
+        qd_after_impact=qd_after, flight_end=end, touchdown_toe=toe, touchdown_time=t_td,
+        com_criterion_time=t_com, front_toe_below=front, toe_drift=drift, spine_error=spine_error,
+        energy_residual=residual, takeoff_event=getattr(takeoff_traj, "event", None),
+    )
+
+
+def run_full_models(plans: Sequence[TakeoffPlan], dt: float, *, flight_cap: float = 1.0,
+                    y_LA: Optional[Sequence[Optional[float]]] = None, workers: Optional[int] = None,
+                    stabilization: Optional[float] = None,
+                    progress: Optional[Callable[[int, int], None]] = None) -> List[FullModelResult]:
+    """simulate_full_model for many plans, in a thread pool (the Rust core releases the GIL).
+
+    ``workers`` defaults to the number of CPUs; 1 runs sequentially.  ``progress(done,
+    total)`` is called from the calling thread as runs finish.  Results keep the plans' order.
+    """
+    import os
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    ys = list(y_LA) if y_LA is not None else [None] * len(plans)
+    if len(ys) != len(plans):
+        raise ValueError(f"y_LA must have one entry per plan ({len(plans)}), got {len(ys)}")
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    total = len(plans)
+    if n <= 1 or total <= 1:
+        out = []
+        for k, (p, y) in enumerate(zip(plans, ys)):
+            out.append(simulate_full_model(p, dt, flight_cap=flight_cap, y_LA=y, stabilization=stabilization))
+            if progress is not None:
+                progress(k + 1, total)
+        return out
+    results: List[Optional[FullModelResult]] = [None] * total
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        futures = {pool.submit(simulate_full_model, p, dt, flight_cap=flight_cap, y_LA=y,
+                               stabilization=stabilization): k for k, (p, y) in enumerate(zip(plans, ys))}
+        for done, fut in enumerate(as_completed(futures), start=1):
+            results[futures[fut]] = fut.result()
+            if progress is not None:
+                progress(done, total)
+    return [r for r in results if r is not None]

@@ -1,0 +1,357 @@
+"""Figures of the flight-phase experiment, in the paper's layout (the only matplotlib import).
+
+Every figure draws the rigid trunk (black) and each start spine angle (a viridis colour
+from small to large |phi_s0|); the take-off is dashed and the flight solid, as in the
+paper's Fig. 11-13.  ``method`` selects the paper's method (eq. 24-26 + eq. 9; the rigid
+plan for the rigid trunk) or the simulated full model; every title says which.
+
+* :func:`fig11_trajectory` -- trunk CoM trajectory y(x), one panel per speed (2 x 2).
+* :func:`fig12_velocity`   -- horizontal and vertical CoM velocity over time (4 x 2).
+* :func:`fig13_ground_force` -- ground force / (m0 g) over the take-off (4 x 2).
+* :func:`fig_energy`       -- kinetic, potential, work and balance residual (4 x n speeds).
+* :func:`fig_comparison`   -- the paper's method beside the full model.
+* :func:`save_figures`     -- all of them as PNG into a folder.
+
+Each function returns the ``matplotlib.figure.Figure``; callers (and tests) can inspect
+its axes, lines and labels.  The functions take an ``ExperimentResult``
+(``flexspine.paper.experiment``) or anything with its ``cases`` and ``runs``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+__all__ = [
+    "METHOD_TITLES",
+    "trunk_style",
+    "fig11_trajectory",
+    "fig12_velocity",
+    "fig13_ground_force",
+    "fig_energy",
+    "fig_comparison",
+    "save_figures",
+    "FIGURE_FILES",
+]
+
+METHOD_TITLES = {
+    "paper": "paper's method (eq. 24-26 + eq. 9; rigid trunk: rigid plan, eq. 16)",
+    "full": "full 12-DOF model (simulated take-off, plastic lift-off, simulated flight)",
+}
+TAKEOFF_STYLE = "--"
+FLIGHT_STYLE = "-"
+_PANEL = "abcdefghijklmnop"
+
+#: File names written by save_figures, per figure key.
+FIGURE_FILES = {
+    "fig11_paper": "fig11_com_trajectory_paper.png",
+    "fig11_full": "fig11_com_trajectory_full.png",
+    "fig12_paper": "fig12_com_velocity_paper.png",
+    "fig12_full": "fig12_com_velocity_full.png",
+    "fig13_paper": "fig13_ground_force_paper.png",
+    "fig13_full": "fig13_ground_force_full.png",
+    "energy_paper": "energy_paper.png",
+    "energy_full": "energy_full.png",
+    "comparison": "comparison_paper_vs_full.png",
+}
+
+
+def _check_method(method: str) -> str:
+    if method not in METHOD_TITLES:
+        raise ValueError(f"method must be one of {tuple(METHOD_TITLES)}, got {method!r}")
+    return method
+
+
+def _angles(result: Any) -> List[Optional[float]]:
+    seen: List[Optional[float]] = []
+    for r in result.runs:
+        if r.phi_s0 is None:
+            if None not in seen:
+                seen.insert(0, None)
+        elif not any(s is not None and abs(s - r.phi_s0) < 1e-12 for s in seen):
+            seen.append(r.phi_s0)
+    flex = sorted([s for s in seen if s is not None], key=abs)
+    return ([None] if None in seen else []) + flex
+
+
+def trunk_style(phi: Optional[float], angles: Sequence[Optional[float]]) -> Dict[str, Any]:
+    """Colour, label and line width of a trunk among ``angles`` (None = rigid)."""
+    if phi is None:
+        return {"color": "black", "label": "rigid trunk", "lw": 1.9, "zorder": 5}
+    flex = sorted([a for a in angles if a is not None], key=abs)
+    k = next(i for i, a in enumerate(flex) if abs(a - phi) < 1e-12)
+    frac = 0.0 if len(flex) == 1 else k / (len(flex) - 1)
+    color = plt.get_cmap("viridis")(0.08 + 0.8 * frac)
+    return {"color": color, "label": f"$\\varphi_{{s0}}$ = {math.degrees(phi):g}°", "lw": 1.4, "zorder": 3}
+
+
+def _runs_by_case(result: Any) -> List[Tuple[Any, List[Any]]]:
+    out = []
+    for case in result.cases:
+        runs = [r for r in result.runs if r.case.index == case.index]
+        runs.sort(key=lambda r: -1.0 if r.phi_s0 is None else abs(r.phi_s0))
+        out.append((case, runs))
+    return out
+
+
+def _legend(fig: Figure, angles: Sequence[Optional[float]], *, phases: bool = True, ncol: Optional[int] = None,
+            extra: Sequence[Line2D] = ()) -> None:
+    handles = []
+    for a in angles:
+        st = trunk_style(a, angles)
+        handles.append(Line2D([], [], color=st["color"], lw=2.2, label=st["label"]))
+    if phases:
+        handles.append(Line2D([], [], color="0.35", ls=TAKEOFF_STYLE, lw=1.4, label="take-off"))
+        handles.append(Line2D([], [], color="0.35", ls=FLIGHT_STYLE, lw=1.4, label="flight"))
+    handles.extend(extra)
+    fig.legend(handles=handles, loc="lower center", ncol=ncol or min(len(handles), 5), frameon=False,
+               fontsize=9, bbox_to_anchor=(0.5, 0.0))
+
+
+def _title(fig: Figure, text: str, method: Optional[str]) -> None:
+    sub = f"\n{METHOD_TITLES[method]}" if method is not None else ""
+    fig.suptitle(text + sub, fontsize=11)
+
+
+def _method(run: Any, method: str) -> Any:
+    return run.paper if method == "paper" else run.full
+
+
+def _new(nrows: int, ncols: int, size: Tuple[float, float]) -> Tuple[Figure, np.ndarray]:
+    fig, axes = plt.subplots(nrows, ncols, figsize=size, squeeze=False)
+    return fig, axes
+
+
+def _finish(fig: Figure, n_legend_rows: int, top: float = 0.90) -> Figure:
+    bottom = 0.05 + 0.028 * n_legend_rows
+    fig.tight_layout(rect=(0.0, bottom, 1.0, top))
+    return fig
+
+
+def _legend_rows(angles: Sequence[Optional[float]], phases: bool = True, extra: int = 0, ncol: int = 5) -> int:
+    n = len(angles) + (2 if phases else 0) + extra
+    return int(math.ceil(n / ncol))
+
+
+def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
+    """Fig. 11: trunk CoM trajectory y(x) per initial speed (2 x 2 panels; fewer speeds, fewer panels)."""
+    _check_method(method)
+    groups = _runs_by_case(result)
+    angles = _angles(result)
+    n = len(groups)
+    ncols = 2 if n > 1 else 1
+    nrows = int(math.ceil(n / ncols))
+    fig, axes = _new(nrows, ncols, (11.0, 4.0 * nrows + 1.4))
+    for k, (case, runs) in enumerate(groups):
+        ax = axes[k // ncols][k % ncols]
+        for r in runs:
+            m = _method(r, method)
+            st = trunk_style(r.phi_s0, angles)
+            ax.plot(m.takeoff.com[:, 0], m.takeoff.com[:, 1], ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
+                    zorder=st["zorder"])
+            ax.plot(m.flight.com[:, 0], m.flight.com[:, 1], ls=FLIGHT_STYLE, color=st["color"], lw=st["lw"],
+                    zorder=st["zorder"])
+        ax.set_title(f"({_PANEL[k]}) initial velocity {case.v_STx:g} m/s", fontsize=10)
+        ax.set_xlabel("trunk CoM x [m]")
+        ax.set_ylabel("trunk CoM y [m]")
+        ax.grid(True, alpha=0.3)
+    for k in range(n, nrows * ncols):
+        axes[k // ncols][k % ncols].set_visible(False)
+    _title(fig, "Fig. 11 - trunk centre-of-mass trajectory", method)
+    _legend(fig, angles)
+    return _finish(fig, _legend_rows(angles), top=0.90 if nrows > 1 else 0.84)
+
+
+def fig12_velocity(result: Any, method: str = "paper") -> Figure:
+    """Fig. 12: horizontal (left) and vertical (right) trunk CoM velocity over time, one row per speed."""
+    _check_method(method)
+    groups = _runs_by_case(result)
+    angles = _angles(result)
+    n = len(groups)
+    fig, axes = _new(n, 2, (11.0, 2.7 * n + 1.6))
+    k = 0
+    for row, (case, runs) in enumerate(groups):
+        for col, (comp, name) in enumerate(((0, "horizontal velocity $v_x$"), (1, "vertical velocity $v_y$"))):
+            ax = axes[row][col]
+            for r in runs:
+                m = _method(r, method)
+                st = trunk_style(r.phi_s0, angles)
+                ax.plot(m.takeoff.t, m.takeoff.com_vel[:, comp], ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
+                        zorder=st["zorder"])
+                ax.plot(m.flight.t, m.flight.com_vel[:, comp], ls=FLIGHT_STYLE, color=st["color"], lw=st["lw"],
+                        zorder=st["zorder"])
+            ax.set_title(f"({_PANEL[k]}) {name}, {case.v_STx:g} m/s", fontsize=10)
+            k += 1
+            ax.set_xlabel("time t [s]")
+            ax.set_ylabel("$v_x$ [m/s]" if comp == 0 else "$v_y$ [m/s]")
+            ax.grid(True, alpha=0.3)
+    _title(fig, "Fig. 12 - trunk centre-of-mass velocity", method)
+    _legend(fig, angles)
+    return _finish(fig, _legend_rows(angles), top=0.92 if n > 2 else 0.86)
+
+
+def fig13_ground_force(result: Any, method: str = "paper") -> Figure:
+    """Fig. 13: ground force over the take-off divided by the trunk's weight m0 g, one row per speed."""
+    _check_method(method)
+    groups = _runs_by_case(result)
+    angles = _angles(result)
+    n = len(groups)
+    fig, axes = _new(n, 2, (11.0, 2.7 * n + 1.6))
+    k = 0
+    for row, (case, runs) in enumerate(groups):
+        for col, name in enumerate(("horizontal force", "vertical force")):
+            ax = axes[row][col]
+            for r in runs:
+                m = _method(r, method)
+                robot = r.rigid.robot
+                w = float(robot.m0) * float(robot.g)
+                st = trunk_style(r.phi_s0, angles)
+                ax.plot(m.takeoff.t, m.takeoff.force[:, col] / w, ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
+                        zorder=st["zorder"])
+            ax.axhline(0.0, color="0.6", lw=0.8, zorder=1)
+            ax.set_title(f"({_PANEL[k]}) {name} in y direction, {case.v_STx:g} m/s" if col == 1 else
+                         f"({_PANEL[k]}) {name} in x direction, {case.v_STx:g} m/s", fontsize=10)
+            k += 1
+            ax.set_xlabel("time t [s]")
+            ax.set_ylabel("$\\lambda_x / (m_0 g)$ [-]" if col == 0 else "$\\lambda_y / (m_0 g)$ [-]")
+            ax.grid(True, alpha=0.3)
+    _title(fig, "Fig. 13 - ground reaction force during the take-off, normalised by the trunk weight $m_0 g$", method)
+    _legend(fig, angles, phases=False, extra=[Line2D([], [], color="0.35", ls=TAKEOFF_STYLE, lw=1.4, label="take-off")])
+    return _finish(fig, _legend_rows(angles, phases=False, extra=1), top=0.92 if n > 2 else 0.86)
+
+
+def fig_energy(result: Any, method: str = "full") -> Figure:
+    """Energy over time: kinetic, potential (gravity + spring), the work that should account for the
+    change (full model: joint torques + prescribed spine; paper's trunk model: ground force) and the
+    balance residual E - E(0) - W.  Columns: speeds; rows: those four quantities.
+    """
+    _check_method(method)
+    groups = _runs_by_case(result)
+    angles = _angles(result)
+    n = len(groups)
+    rows = (
+        ("kinetic", "kinetic energy [J]"),
+        ("potential", "gravity + spring [J]"),
+        ("work", "work of torques and\nprescribed joints [J]" if method == "full" else "work of the ground\nforce on the trunk [J]"),
+        ("residual", "balance residual\n$E - E_0 - W$ [J]"),
+    )
+    fig, axes = _new(len(rows), n, (3.3 * n + 1.4, 10.5))
+    for col, (case, runs) in enumerate(groups):
+        for row, (key, label) in enumerate(rows):
+            ax = axes[row][col]
+            for r in runs:
+                m = _method(r, method)
+                st = trunk_style(r.phi_s0, angles)
+                for ph, ls in ((m.takeoff, TAKEOFF_STYLE), (m.flight, FLIGHT_STYLE)):
+                    e = ph.energy
+                    y = {"kinetic": e.kinetic, "potential": e.potential, "work": e.work_in_balance,
+                         "residual": e.residual}[key]
+                    ax.plot(ph.t, y, ls=ls, color=st["color"], lw=st["lw"] * 0.9, zorder=st["zorder"])
+            if row == 0:
+                ax.set_title(f"{case.v_STx:g} m/s", fontsize=10)
+            if row == len(rows) - 1:
+                ax.set_xlabel("time t [s]")
+            if col == 0:
+                ax.set_ylabel(label, fontsize=9)
+            ax.grid(True, alpha=0.3)
+            ax.tick_params(labelsize=8)
+    what = "full model: joint torques and the spine actuator; the plastic impact at lift-off is booked as negative work" \
+        if method == "full" else "paper's trunk model (point mass m0 + rigid-plan rotation + spine swing): the residual is energy eq. 26 adds without work"
+    fig.suptitle(f"Energy over the take-off and flight - {METHOD_TITLES[method]}\n({what})", fontsize=10)
+    _legend(fig, angles)
+    return _finish(fig, _legend_rows(angles), top=0.91)
+
+
+def _liftoff_metric(run: Any, method: str, key: str) -> float:
+    return float(_method(run, method).summary[key])
+
+
+def fig_comparison(result: Any) -> Figure:
+    """The paper's method beside the full model: CoM trajectories of both (columns 1, 2) and, against
+    the start spine angle, the lift-off vertical velocity and the flight distance of both (columns 3, 4;
+    the rigid trunk as horizontal lines)."""
+    groups = _runs_by_case(result)
+    angles = _angles(result)
+    n = len(groups)
+    fig, axes = _new(n, 4, (17.0, 3.2 * n + 1.8))
+    for row, (case, runs) in enumerate(groups):
+        for col, method in enumerate(("paper", "full")):
+            ax = axes[row][col]
+            for r in runs:
+                m = _method(r, method)
+                st = trunk_style(r.phi_s0, angles)
+                ax.plot(m.takeoff.com[:, 0], m.takeoff.com[:, 1], ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
+                        zorder=st["zorder"])
+                ax.plot(m.flight.com[:, 0], m.flight.com[:, 1], ls=FLIGHT_STYLE, color=st["color"], lw=st["lw"],
+                        zorder=st["zorder"])
+            ax.set_title(f"{case.v_STx:g} m/s - {'paper' if method == 'paper' else 'full model'}: CoM path",
+                         fontsize=10)
+            ax.set_xlabel("trunk CoM x [m]")
+            ax.set_ylabel("trunk CoM y [m]")
+            ax.grid(True, alpha=0.3)
+        # shared y range for the two trajectory panels of a row
+        lo = min(axes[row][0].get_ylim()[0], axes[row][1].get_ylim()[0])
+        hi = max(axes[row][0].get_ylim()[1], axes[row][1].get_ylim()[1])
+        for c in (0, 1):
+            axes[row][c].set_ylim(lo, hi)
+        flex = [r for r in runs if r.phi_s0 is not None]
+        rigid = [r for r in runs if r.phi_s0 is None]
+        xs = [math.degrees(r.phi_s0) for r in flex]
+        for col, (key, label) in enumerate((("v_LOy", "lift-off $v_y$ [m/s]"),
+                                            ("flight_distance", "flight distance [m]")), start=2):
+            ax = axes[row][col]
+            for method, marker, color in (("paper", "o", "tab:blue"), ("full", "s", "tab:red")):
+                if flex:
+                    ax.plot(xs, [_liftoff_metric(r, method, key) for r in flex], marker=marker, color=color, lw=1.4)
+                for r in rigid:
+                    ax.axhline(_liftoff_metric(r, method, key), color=color, ls=":", lw=1.4)
+            ax.set_xlabel("start spine angle $\\varphi_{s0}$ [deg]")
+            ax.set_ylabel(label)
+            ax.set_title(f"{case.v_STx:g} m/s - {label.split(' [')[0]}", fontsize=10)
+            ax.grid(True, alpha=0.3)
+    extra = [Line2D([], [], color="tab:blue", marker="o", lw=1.4, label="paper's method"),
+             Line2D([], [], color="tab:red", marker="s", lw=1.4, label="full model"),
+             Line2D([], [], color="0.3", ls=":", lw=1.4, label="rigid trunk (dotted)")]
+    fig.suptitle("The paper's method (eq. 24-26 + eq. 9) beside the full 12-DOF model", fontsize=11)
+    _legend(fig, angles, extra=extra, ncol=6)
+    return _finish(fig, _legend_rows(angles, extra=3, ncol=6), top=0.94 if n > 2 else 0.90)
+
+
+def save_figures(result: Any, out_dir: str, *, dpi: int = 110, progress: Any = None) -> Dict[str, str]:
+    """Write every figure of FIGURE_FILES as PNG into ``out_dir``; returns {key: path}.
+
+    ``progress(done, total, label)`` is called after each file.
+    """
+    if not os.path.isdir(out_dir):
+        raise ValueError(f"out_dir {out_dir!r} is not a directory")
+    makers = {
+        "fig11_paper": lambda: fig11_trajectory(result, "paper"),
+        "fig11_full": lambda: fig11_trajectory(result, "full"),
+        "fig12_paper": lambda: fig12_velocity(result, "paper"),
+        "fig12_full": lambda: fig12_velocity(result, "full"),
+        "fig13_paper": lambda: fig13_ground_force(result, "paper"),
+        "fig13_full": lambda: fig13_ground_force(result, "full"),
+        "energy_paper": lambda: fig_energy(result, "paper"),
+        "energy_full": lambda: fig_energy(result, "full"),
+        "comparison": lambda: fig_comparison(result),
+    }
+    paths = {}
+    for k, (key, make) in enumerate(makers.items(), start=1):
+        fig = make()
+        path = os.path.join(out_dir, FIGURE_FILES[key])
+        fig.savefig(path, dpi=dpi)
+        plt.close(fig)
+        paths[key] = path
+        if progress is not None:
+            progress(k, len(makers), FIGURE_FILES[key])
+    return paths
