@@ -1,1 +1,425 @@
+//! Physics identities of the core, checked without Python (plain `cargo test`).
+//!
+//! Tolerances: identities that are exact in exact arithmetic (symmetry, ID(FD(u)) = u,
+//! C(q, 0) = 0) are checked to a few hundred ulps of the involved magnitudes (1e-10
+//! relative); finite-difference checks to the FD truncation error (central differences
+//! with eps = 1e-6: error ~ eps^2 * |third derivative| ~ 1e-8 relative).
 
+use flexspine_core::*;
+
+/// Small deterministic generator (splitmix64) so the tests need no extra crate.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+    fn vec(&mut self, lo: f64, hi: f64) -> VecQ {
+        VecQ::from_fn(|_, _| self.uniform(lo, hi))
+    }
+}
+
+fn model(k_s: f64) -> Model {
+    let mut p = RobotParams::bqr3();
+    p.k_s = k_s;
+    Model::new(p).unwrap()
+}
+
+fn total_energy(m: &Model, q: &VecQ, qd: &VecQ) -> f64 {
+    let e = energy_terms(m, &Kinematics::at_velocity(m, q, qd), q[3]);
+    e.kinetic() + e.potential()
+}
+
+#[test]
+fn mass_matrix_is_symmetric_positive_definite_and_matches_kinetic_energy() {
+    let m = model(0.0);
+    let mut rng = Rng(1);
+    for _ in 0..200 {
+        let q = rng.vec(-3.0, 3.0);
+        let qd = rng.vec(-5.0, 5.0);
+        let mm = mass_matrix(&m, &Kinematics::at(&m, &q));
+        assert!((mm - mm.transpose()).abs().max() == 0.0, "M must be exactly symmetric");
+        let eig = mm.symmetric_eigenvalues();
+        assert!(eig.min() > 0.0, "M must be positive definite, min eigenvalue {}", eig.min());
+        // T = 1/2 qd^T M qd, against T summed body by body from velocities.
+        let t = energy_terms(&m, &Kinematics::at_velocity(&m, &q, &qd), q[3]).kinetic();
+        let tm = 0.5 * (qd.transpose() * mm * qd)[(0, 0)];
+        assert!((t - tm).abs() <= 1e-12 * t.max(1.0), "T {t} vs qd'Mqd/2 {tm}");
+        assert!((mm[(0, 0)] - 40.44).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn coriolis_vanishes_at_rest_and_matches_christoffel_symbols_of_m() {
+    let m = model(0.0);
+    let mut rng = Rng(2);
+    let eps = 1e-6;
+    for _ in 0..20 {
+        let q = rng.vec(-3.0, 3.0);
+        let qd = rng.vec(-3.0, 3.0);
+        assert_eq!(coriolis(&m, &q, &VecQ::zeros()).abs().max(), 0.0);
+        // C_i = sum_jk (dM_ij/dq_k - 1/2 dM_jk/dq_i) qd_j qd_k by central differences of M.
+        let dm: Vec<MatQ> = (0..NQ)
+            .map(|k| {
+                let mut qp = q;
+                let mut qm = q;
+                qp[k] += eps;
+                qm[k] -= eps;
+                (mass_matrix(&m, &Kinematics::at(&m, &qp)) - mass_matrix(&m, &Kinematics::at(&m, &qm))) / (2.0 * eps)
+            })
+            .collect();
+        let mut c = VecQ::zeros();
+        for i in 0..NQ {
+            for j in 0..NQ {
+                for k in 0..NQ {
+                    c[i] += (dm[k][(i, j)] - 0.5 * dm[i][(j, k)]) * qd[j] * qd[k];
+                }
+            }
+        }
+        let cr = coriolis(&m, &q, &qd);
+        assert!((c - cr).abs().max() < 1e-7 * cr.abs().max().max(1.0), "C mismatch {}", (c - cr).abs().max());
+    }
+}
+
+#[test]
+fn gravity_is_the_gradient_of_the_potential_including_the_spring() {
+    let m = model(120.0);
+    let mut rng = Rng(3);
+    let eps = 1e-6;
+    for _ in 0..50 {
+        let q = rng.vec(-3.0, 3.0);
+        let g = gravity(&m, &q);
+        for k in 0..NQ {
+            let mut qp = q;
+            let mut qm = q;
+            qp[k] += eps;
+            qm[k] -= eps;
+            let v = |x: &VecQ| energy_terms(&m, &Kinematics::at(&m, x), x[3]).potential();
+            let fd = (v(&qp) - v(&qm)) / (2.0 * eps);
+            assert!((fd - g[k]).abs() < 1e-6 * g.abs().max(), "G[{k}] {} vs dV/dq {fd}", g[k]);
+        }
+    }
+}
+
+#[test]
+fn toe_jacobian_and_jdot_qd_match_finite_differences() {
+    let m = model(0.0);
+    let mut rng = Rng(4);
+    let eps = 1e-6;
+    for _ in 0..50 {
+        let q = rng.vec(-3.0, 3.0);
+        let qd = rng.vec(-3.0, 3.0);
+        let mut kin = Kinematics::at_velocity(&m, &q, &qd);
+        kin.update_accelerations(&m, &VecQ::zeros());
+        for t in 0..NTOE {
+            let j = kin.toe_jacobian(&m, t);
+            for k in 0..NQ {
+                let (mut qp, mut qm) = (q, q);
+                qp[k] += eps;
+                qm[k] -= eps;
+                let fd = (Kinematics::at(&m, &qp).toe[t] - Kinematics::at(&m, &qm).toe[t]) / (2.0 * eps);
+                assert!((fd - j.column(k)).norm() < 1e-8);
+            }
+            // Jdot qd = d/dt (J qd) at fixed qd along q + s qd.
+            let (qp, qm) = (q + qd * eps, q - qd * eps);
+            let jp = Kinematics::at(&m, &qp).toe_jacobian(&m, t) * qd;
+            let jm = Kinematics::at(&m, &qm).toe_jacobian(&m, t) * qd;
+            let fd = (jp - jm) / (2.0 * eps);
+            assert!((fd - kin.a_toe[t]).norm() < 1e-6 * fd.norm().max(1.0));
+        }
+    }
+}
+
+#[test]
+fn inverse_dynamics_of_forward_dynamics_returns_the_torques() {
+    let m = model(40.0);
+    let mut rng = Rng(5);
+    for _ in 0..200 {
+        let q = rng.vec(-3.0, 3.0);
+        let qd = rng.vec(-5.0, 5.0);
+        let u = VecU::from_fn(|_, _| rng.uniform(-50.0, 50.0));
+        let f = [V2::new(rng.uniform(-300.0, 300.0), rng.uniform(0.0, 600.0)); NTOE];
+        let qdd = forward_dynamics(&m, &q, &qd, &u, Some(&f)).unwrap();
+        let tau = inverse_dynamics(&m, &q, &qd, &qdd, Some(&f));
+        let scale = generalized_torque(&u).abs().max().max(1.0) * 1e-10;
+        assert!(tau.rows(0, 4).abs().max() < scale * 100.0, "base rows {:?}", tau.rows(0, 4));
+        assert!((tau.rows(4, 8) - u).abs().max() < scale * 100.0);
+        // and M qdd + C + G - J^T f = tau directly
+        let kin = Kinematics::at(&m, &q);
+        let mut direct = mass_matrix(&m, &kin) * qdd + coriolis(&m, &q, &qd) + gravity(&m, &q);
+        for (t, ft) in f.iter().enumerate() {
+            direct -= kin.toe_jacobian(&m, t).transpose() * ft;
+        }
+        assert!((direct - tau).abs().max() < 1e-9 * direct.abs().max().max(1.0));
+    }
+}
+
+#[test]
+fn power_balance_de_dt_equals_input_power() {
+    // dE/dt = qd . (B u + sum J^T lambda) for the unconstrained model with applied toe forces.
+    let m = model(60.0);
+    let mut rng = Rng(6);
+    for _ in 0..20 {
+        let q = rng.vec(-2.0, 2.0);
+        let qd = rng.vec(-2.0, 2.0);
+        let u = VecU::from_fn(|_, _| rng.uniform(-20.0, 20.0));
+        let f = [V2::new(10.0, 200.0), V2::new(-5.0, 100.0), V2::zeros(), V2::new(1.0, 2.0)];
+        let qdd = forward_dynamics(&m, &q, &qd, &u, Some(&f)).unwrap();
+        let kin = Kinematics::at(&m, &q);
+        let mut gen = generalized_torque(&u);
+        for (t, ft) in f.iter().enumerate() {
+            gen += kin.toe_jacobian(&m, t).transpose() * ft;
+        }
+        let power = qd.dot(&gen);
+        let h = 1e-6;
+        let de = (total_energy(&m, &(q + qd * h + qdd * (h * h / 2.0)), &(qd + qdd * h))
+            - total_energy(&m, &(q - qd * h + qdd * (h * h / 2.0)), &(qd - qdd * h)))
+            / (2.0 * h);
+        assert!((de - power).abs() < 1e-5 * power.abs().max(1.0), "dE/dt {de} vs power {power}");
+    }
+}
+
+fn free_run(m: &Model, q0: &VecQ, qd0: &VecQ, dt: f64, t_end: f64) -> Trajectory {
+    let opts = SimOptions { t_end, dt, ..SimOptions::default() };
+    simulate(m, &ConstraintSet::empty(), q0, qd0, &Torques::Zero, &opts).unwrap()
+}
+
+#[test]
+fn rk4_conserves_energy_and_converges_at_fourth_order() {
+    let m = model(80.0);
+    let mut rng = Rng(7);
+    let q0 = rng.vec(-1.0, 1.0);
+    let qd0 = rng.vec(-2.0, 2.0);
+    let e0 = total_energy(&m, &q0, &qd0);
+    let run = |dt: f64| {
+        let tr = free_run(&m, &q0, &qd0, dt, 1.0);
+        let mut worst: f64 = 0.0;
+        for k in 0..tr.len() {
+            let q = VecQ::from_column_slice(&tr.q[k * NQ..(k + 1) * NQ]);
+            let qd = VecQ::from_column_slice(&tr.qd[k * NQ..(k + 1) * NQ]);
+            worst = worst.max((total_energy(&m, &q, &qd) - e0).abs());
+        }
+        (worst / e0.abs(), tr.last_state())
+    };
+    let (drift, _) = run(1e-4);
+    assert!(drift < 1e-10, "energy drift {drift} over 1 s at dt = 1e-4");
+    // Convergence: compare with a dt/8 reference; error ratio when halving ~ 16.
+    let (_, (qr, _)) = run(1e-3 / 8.0);
+    let (_, (q1, _)) = run(1e-3);
+    let (_, (q2, _)) = run(1e-3 / 2.0);
+    let ratio = (q1 - qr).norm() / (q2 - qr).norm();
+    assert!(ratio > 13.0 && ratio < 19.0, "error ratio {ratio}, expected ~16 for RK4");
+}
+
+#[test]
+fn free_flight_keeps_horizontal_and_angular_momentum() {
+    let m = model(50.0);
+    let mut rng = Rng(8);
+    let q0 = rng.vec(-1.0, 1.0);
+    let qd0 = rng.vec(-3.0, 3.0);
+    let tr = free_run(&m, &q0, &qd0, 1e-4, 0.5);
+    let mom = |k: usize| {
+        let q = VecQ::from_column_slice(&tr.q[k * NQ..(k + 1) * NQ]);
+        let qd = VecQ::from_column_slice(&tr.qd[k * NQ..(k + 1) * NQ]);
+        momentum(&m, &Kinematics::at_velocity(&m, &q, &qd))
+    };
+    let (p0, l0) = mom(0);
+    let t_end = tr.t[tr.len() - 1];
+    for k in (0..tr.len()).step_by(100) {
+        let (p, l) = mom(k);
+        assert!((p.x - p0.x).abs() < 1e-9 * p0.norm().max(1.0));
+        // vertical momentum changes by -m g t exactly
+        let expect = p0.y - m.total_mass() * m.params.g * tr.t[k];
+        assert!((p.y - expect).abs() < 1e-9 * expect.abs().max(1.0));
+        assert!((l - l0).abs() < 1e-9 * l0.abs().max(1.0), "L {l} vs {l0} at t = {}", tr.t[k]);
+    }
+    assert!((t_end - 0.5).abs() < 1e-12);
+}
+
+fn stance_pose() -> VecQ {
+    use std::f64::consts::PI;
+    VecQ::from_column_slice(&[0.0, 0.5, 0.05, -0.3, 10.0 * PI / 9.0, 7.0 * PI / 9.0, 10.0 * PI / 9.0, 7.0 * PI / 9.0, -1.9, -0.8, -1.9, -0.8])
+}
+
+#[test]
+fn held_toes_drift_less_than_a_nanometre_and_locks_hold() {
+    let m = model(30.0);
+    let q0 = stance_pose();
+    let kin = Kinematics::at(&m, &q0);
+    let (p_bl, p_br) = (kin.toe[2], kin.toe[3]);
+    let mut items = vec![Constraint::Toe { toe: 2, point: p_bl }, Constraint::Toe { toe: 3, point: p_br }];
+    for d in 4..8 {
+        items.push(Constraint::Lock { dof: d, angle: q0[d] });
+    }
+    items.push(Constraint::Path { dof: 3, path: JointPath::Harmonic { offset: 0.0, amplitude: -0.3, omega: 10.0, phase: 0.0 } });
+    let set = ConstraintSet::new(items).unwrap();
+    let torques = Torques::table(vec![0.0, 0.3], vec![[0.0, 0.0, 0.0, 0.0, 30.0, 10.0, 30.0, 10.0], [0.0, 0.0, 0.0, 0.0, -20.0, 5.0, -20.0, 5.0]]).unwrap();
+    let opts = SimOptions { t_end: 0.3, dt: 1e-4, ..SimOptions::default() };
+    let tr = simulate(&m, &set, &q0, &VecQ::zeros(), &torques, &opts).unwrap();
+    let mut worst: f64 = 0.0;
+    let mut worst_lock: f64 = 0.0;
+    let mut worst_path: f64 = 0.0;
+    for k in 0..tr.len() {
+        let q = VecQ::from_column_slice(&tr.q[k * NQ..(k + 1) * NQ]);
+        let kin = Kinematics::at(&m, &q);
+        worst = worst.max((kin.toe[2] - p_bl).norm()).max((kin.toe[3] - p_br).norm());
+        for d in 4..8 {
+            worst_lock = worst_lock.max((q[d] - q0[d]).abs());
+        }
+        worst_path = worst_path.max((q[3] - (-0.3 * (10.0 * tr.t[k]).cos())).abs());
+    }
+    assert!(worst < 1e-9, "toe drift {worst} m over 0.3 s");
+    assert!(worst_lock < 1e-9, "lock drift {worst_lock} rad");
+    assert!(worst_path < 1e-9, "path error {worst_path} rad");
+    // Multipliers are the ground forces: the two toes carry (almost) symmetric loads here.
+    let n = tr.len() - 1;
+    let mu = &tr.multipliers[n * tr.rows..(n + 1) * tr.rows];
+    assert!((mu[0] - mu[2]).abs() < 1e-6 * mu[1].abs() && (mu[1] - mu[3]).abs() < 1e-6 * mu[1].abs());
+}
+
+#[test]
+fn energy_balance_closes_with_constraint_work() {
+    // With held toes (no work), locked joints (no work) and torques, dE = work of u.
+    let m = model(30.0);
+    let q0 = stance_pose();
+    let kin = Kinematics::at(&m, &q0);
+    let mut items = vec![Constraint::Toe { toe: 2, point: kin.toe[2] }, Constraint::Toe { toe: 3, point: kin.toe[3] }];
+    for d in 3..8 {
+        items.push(Constraint::Lock { dof: d, angle: q0[d] });
+    }
+    let set = ConstraintSet::new(items).unwrap();
+    let u = VecU::from_column_slice(&[0.0, 0.0, 0.0, 0.0, 40.0, 15.0, 40.0, 15.0]);
+    let opts = SimOptions { t_end: 0.1, dt: 1e-4, ..SimOptions::default() };
+    let tr = simulate(&m, &set, &q0, &VecQ::zeros(), &Torques::Constant(u), &opts).unwrap();
+    let mut work = 0.0;
+    let n = tr.len();
+    let e = |k: usize| total_energy(&m, &VecQ::from_column_slice(&tr.q[k * NQ..(k + 1) * NQ]), &VecQ::from_column_slice(&tr.qd[k * NQ..(k + 1) * NQ]));
+    let power = |k: usize| (0..NU).map(|j| tr.u[k * NU + j] * tr.qd[k * NQ + 4 + j]).sum::<f64>();
+    for k in 1..n {
+        work += 0.5 * (power(k) + power(k - 1)) * (tr.t[k] - tr.t[k - 1]);
+    }
+    let de = e(n - 1) - e(0);
+    assert!((de - work).abs() < 1e-6 * work.abs().max(1.0), "dE {de} vs work {work}");
+}
+
+#[test]
+fn redundant_and_malformed_constraint_sets_are_errors_not_panics() {
+    let m = model(0.0);
+    let q0 = stance_pose();
+    // same toe twice
+    assert!(matches!(
+        ConstraintSet::new(vec![Constraint::Toe { toe: 2, point: V2::zeros() }, Constraint::Toe { toe: 2, point: V2::zeros() }]),
+        Err(Error::InvalidConstraint(_))
+    ));
+    assert!(matches!(ConstraintSet::new(vec![Constraint::Lock { dof: 12, angle: 0.0 }]), Err(Error::InvalidConstraint(_))));
+    assert!(matches!(ConstraintSet::new(vec![Constraint::Toe { toe: 4, point: V2::zeros() }]), Err(Error::InvalidConstraint(_))));
+    // toe held while both its leg joints and the whole trunk are locked: 2 + 2 + 1 + ... dependent rows
+    let kin = Kinematics::at(&m, &q0);
+    let set = ConstraintSet::new(vec![
+        Constraint::Toe { toe: 2, point: kin.toe[2] },
+        Constraint::Lock { dof: 0, angle: q0[0] },
+        Constraint::Lock { dof: 1, angle: q0[1] },
+        Constraint::Lock { dof: 2, angle: q0[2] },
+        Constraint::Lock { dof: 8, angle: q0[8] },
+        Constraint::Lock { dof: 9, angle: q0[9] },
+    ])
+    .unwrap();
+    let r = constrained_dynamics(&m, &set, 0.0, &q0, &VecQ::zeros(), &VecU::zeros(), 0.0);
+    assert!(matches!(r, Err(Error::SingularConstraints(_))), "{r:?}");
+    // a stretched leg (knee 0) with the toe held and the base locked: singular too
+    let mut q = q0;
+    q[9] = 0.0;
+    let kin = Kinematics::at(&m, &q);
+    let set = ConstraintSet::new(vec![
+        Constraint::Toe { toe: 2, point: kin.toe[2] },
+        Constraint::Lock { dof: 0, angle: q[0] },
+        Constraint::Lock { dof: 1, angle: q[1] },
+        Constraint::Lock { dof: 2, angle: q[2] },
+    ])
+    .unwrap();
+    assert!(matches!(constrained_dynamics(&m, &set, 0.0, &q, &VecQ::zeros(), &VecU::zeros(), 0.0), Err(Error::SingularConstraints(_))));
+    // non-finite input and bad options
+    let mut bad = q0;
+    bad[3] = f64::NAN;
+    let opts = SimOptions { t_end: 0.01, ..SimOptions::default() };
+    assert!(matches!(simulate(&m, &ConstraintSet::empty(), &bad, &VecQ::zeros(), &Torques::Zero, &opts), Err(Error::InvalidArgument { .. })));
+    let opts = SimOptions { t_end: 0.0, ..SimOptions::default() };
+    assert!(simulate(&m, &ConstraintSet::empty(), &q0, &VecQ::zeros(), &Torques::Zero, &opts).is_err());
+    assert!(Torques::table(vec![0.0, 0.0], vec![[0.0; NU]; 2]).is_err());
+    let mut p = RobotParams::bqr3();
+    p.m1 = -1.0;
+    assert!(matches!(Model::new(p), Err(Error::InvalidParameter { name: "m1", .. })));
+}
+
+#[test]
+fn touchdown_event_lands_on_the_ground() {
+    let m = model(0.0);
+    let mut q0 = stance_pose();
+    q0[1] = 1.2; // well above the ground
+    let mut items = vec![];
+    for d in 3..NQ {
+        items.push(Constraint::Lock { dof: d, angle: q0[d] });
+    }
+    let set = ConstraintSet::new(items).unwrap();
+    let opts = SimOptions { t_end: 2.0, dt: 1e-3, touchdown: true, ..SimOptions::default() };
+    let tr = simulate(&m, &set, &q0, &VecQ::zeros(), &Torques::Zero, &opts).unwrap();
+    assert_eq!(tr.event.kind, EventKind::Touchdown);
+    let (q, _) = tr.last_state();
+    let kin = Kinematics::at(&m, &q);
+    let toe = tr.event.toe.unwrap();
+    assert!(kin.toe[toe].y.abs() < 1e-12, "toe height at touchdown {}", kin.toe[toe].y);
+    // free fall: lowest toe height h0 reached at t = sqrt(2 h0 / g)
+    let kin0 = Kinematics::at(&m, &q0);
+    let h0 = kin0.toe.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+    let expect = (2.0 * h0 / m.params.g).sqrt();
+    assert!((tr.event.t - expect).abs() < 1e-9, "touchdown at {} vs {expect}", tr.event.t);
+}
+
+#[test]
+fn liftoff_event_when_the_normal_force_vanishes() {
+    // Hold one toe and pull the robot up with strong hip/knee torques: lambda_y falls to 0.
+    let m = model(0.0);
+    let q0 = stance_pose();
+    let kin = Kinematics::at(&m, &q0);
+    let mut items = vec![Constraint::Toe { toe: 2, point: kin.toe[2] }];
+    for d in 3..8 {
+        items.push(Constraint::Lock { dof: d, angle: q0[d] });
+    }
+    items.push(Constraint::Lock { dof: 10, angle: q0[10] });
+    items.push(Constraint::Lock { dof: 11, angle: q0[11] });
+    let set = ConstraintSet::new(items).unwrap();
+    let opts = SimOptions { t_end: 2.0, dt: 1e-4, liftoff: true, ..SimOptions::default() };
+    let tr = simulate(&m, &set, &q0, &VecQ::zeros(), &Torques::Zero, &opts).unwrap();
+    assert_eq!(tr.event.kind, EventKind::Liftoff, "the unpowered robot falls and pulls on the toe");
+    let n = tr.len() - 1;
+    let lam_y = tr.multipliers[n * tr.rows + 1];
+    assert!(lam_y.abs() < 1e-6, "normal force at lift-off {lam_y}");
+}
+
+#[test]
+fn impact_projects_velocities_keeps_momentum_and_loses_energy() {
+    let m = model(0.0);
+    let mut rng = Rng(9);
+    let q = stance_pose();
+    let qd = rng.vec(-2.0, 2.0);
+    let set = ConstraintSet::new((3..NQ).map(|d| Constraint::Lock { dof: d, angle: q[d] }).collect()).unwrap();
+    let (qp, _) = impact(&m, &set, 0.0, &q, &qd).unwrap();
+    for d in 3..NQ {
+        assert!(qp[d].abs() < 1e-12);
+    }
+    let k0 = Kinematics::at_velocity(&m, &q, &qd);
+    let k1 = Kinematics::at_velocity(&m, &q, &qp);
+    let (p0, l0) = momentum(&m, &k0);
+    let (p1, l1) = momentum(&m, &k1);
+    assert!((p0 - p1).norm() < 1e-10 && (l0 - l1).abs() < 1e-10);
+    let t0 = energy_terms(&m, &k0, q[3]).kinetic();
+    let t1 = energy_terms(&m, &k1, q[3]).kinetic();
+    assert!(t1 < t0);
+}
