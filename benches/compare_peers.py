@@ -13,7 +13,9 @@ library; see tests/reference/ for the Pinocchio and MuJoCo builds and their chec
 1. ``mcg``: flexspine batched M + C + G (``robot.mass_matrix(Q)``,
    ``robot.coriolis(Q, QD)``, ``robot.gravity(Q)`` on (N, 12) stacks) vs Pinocchio's
    ``crba``, ``nonLinearEffects`` and ``computeGeneralizedGravity`` called state by
-   state from Python. Target >= 25x.
+   state from Python. Target >= 25x. The ratio is taken against the strict loop (the
+   three calls only, results left in Pinocchio's data); ``mcg_kept`` reports beside it
+   the same loop keeping a copy of each result, as flexspine's batched call does.
 2. ``inverse_dynamics``: ``robot.inverse_dynamics(Q, QD, QDD)`` vs
    ``pin.rneaInParallel(threads, ModelPool, q, v, a)``. Target >= 4x.
 3. ``forward_dynamics``: ``robot.forward_dynamics(Q, QD, U)`` vs
@@ -31,7 +33,10 @@ subtracted outside the timed region (this favours Pinocchio slightly). The MuJoC
 model carries it as joint stiffness. flexspine is run with RAYON_NUM_THREADS set to
 ``--threads`` (default 2), the same thread count as the peers.
 
-Every time is the best (minimum) wall time of ``--repeat`` runs after one warm-up run.
+Every time is the best (minimum) wall time of ``--repeat`` runs after one warm-up run;
+the runs of flexspine and its peer alternate, so both see the same machine load. The
+1-minute load average before and after is printed: on a busy machine the ratios are
+not trustworthy.
 The ``agree`` column is the worst per-state norm-wise relative difference between
 flexspine's and the peer's outputs (a benchmark of different answers would mean
 nothing).
@@ -88,15 +93,18 @@ def parse_args(argv=None) -> argparse.Namespace:
 # ----------------------------------------------------------------------------- helpers
 
 
-def best_time(fn: Callable[[], object], repeat: int) -> Tuple[float, object]:
-    """Run fn once to warm up, then `repeat` times; return (best seconds, last result)."""
-    out = fn()
-    best = float("inf")
+def best_times(fns: List[Callable[[], object]], repeat: int) -> Tuple[List[float], List[object]]:
+    """Run each fn once to warm up, then `repeat` rounds in which every fn runs once
+    (interleaved, so that a change in machine load hits all of them alike); return
+    (best seconds of each, last result of each)."""
+    outs = [fn() for fn in fns]
+    best = [float("inf")] * len(fns)
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            outs[k] = fn()
+            best[k] = min(best[k], time.perf_counter() - t0)
+    return best, outs
 
 
 def worst_rel(a, b) -> float:
@@ -150,6 +158,7 @@ def machine_info(threads: int) -> Dict[str, object]:
         "platform": platform.platform(),
         "python": platform.python_version(),
         "threads": threads,
+        "loadavg_start": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
         "RAYON_NUM_THREADS": os.environ.get("RAYON_NUM_THREADS"),
         "versions": {
             "flexspine": fs_version,
@@ -199,6 +208,15 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
     qs, vs = list(Q), list(QD)
 
     def pin_mcg():
+        # strict baseline: the three calls only; Pinocchio overwrites data.M, data.nle,
+        # data.g in place, so nothing is kept (the cheapest way to call it)
+        for q, v in zip(qs, vs):
+            pin.crba(model, data, q)
+            pin.nonLinearEffects(model, data, q, v)
+            pin.computeGeneralizedGravity(model, data, q)
+
+    def pin_mcg_kept():
+        # the same calls keeping every result (what flexspine's batched call returns)
         Ms, Ns, Gs = [], [], []
         for q, v in zip(qs, vs):
             Ms.append(pin.crba(model, data, q).copy())
@@ -206,16 +224,20 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
             Gs.append(pin.computeGeneralizedGravity(model, data, q).copy())
         return Ms, Ns, Gs
 
-    t_ours, (M, C, G) = best_time(ours_mcg, args.repeat)
-    t_pin, (Ms, Ns, Gs) = best_time(pin_mcg, args.repeat)
+    (t_ours, t_pin, t_pin_kept), ((M, C, G), _, (Ms, Ns, Gs)) = best_times(
+        [ours_mcg, pin_mcg, pin_mcg_kept], args.repeat)
     Mp = np.array(Ms)
     Mp = np.triu(Mp) + np.swapaxes(np.triu(Mp, 1), 1, 2)
     Gp = np.array(Gs) + spring
     Cp = np.array(Ns) - np.array(Gs)
     agree = max(worst_rel(M, Mp), worst_rel(C, Cp), worst_rel(G, Gp))
     results.append(_row("mcg", "flexspine batched M+C+G",
-                        "pin crba+nonLinearEffects+computeGeneralizedGravity, per state from Python",
-                        t_ours / n, t_pin / n, agree, n))
+                        "pin crba+nonLinearEffects+computeGeneralizedGravity, per state from Python "
+                        "(results not kept)", t_ours / n, t_pin / n, agree, n))
+    kept = _row("mcg", "flexspine batched M+C+G",
+                "the same Pinocchio loop keeping a copy of every result", t_ours / n, t_pin_kept / n, agree, n)
+    kept.update(name="mcg_kept", target=None, status="info")
+    results.append(kept)
 
     pool = pin.ModelPool(model, args.threads)
     qT, vT, aT = Q.T, QD.T, QDD.T
@@ -230,8 +252,7 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
         pin.rneaInParallel(args.threads, pool, qT, vT, aT, tau_out)
         return tau_out
 
-    t_ours, tau = best_time(ours_id, args.repeat)
-    t_pin, tau_p = best_time(pin_id, args.repeat)
+    (t_ours, t_pin), (tau, tau_p) = best_times([ours_id, pin_id], args.repeat)
     agree = worst_rel(tau, tau_p.T + spring)
     results.append(_row("inverse_dynamics", "flexspine batched inverse_dynamics",
                         f"pin.rneaInParallel, {args.threads} threads", t_ours / n, t_pin / n, agree, n))
@@ -249,8 +270,7 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
         pin.abaInParallel(args.threads, pool, qT, vT, tau_fd_T, qdd_out)
         return qdd_out
 
-    t_ours, qdd = best_time(ours_fd, args.repeat)
-    t_pin, qdd_p = best_time(pin_fd, args.repeat)
+    (t_ours, t_pin), (qdd, qdd_p) = best_times([ours_fd, pin_fd], args.repeat)
     agree = worst_rel(qdd, qdd_p.T)
     results.append(_row("forward_dynamics", "flexspine batched forward_dynamics",
                         f"pin.abaInParallel, {args.threads} threads", t_ours / n, t_pin / n, agree, n))
@@ -285,8 +305,7 @@ def bench_rollout(robot, p, args) -> List[Dict[str, object]]:
             pool.rollout(model, datas, s0, nstep=steps, state=out)
             return out
 
-        t_ours, trajs = best_time(ours, args.repeat)
-        t_peer, _ = best_time(peer, args.repeat)
+        (t_ours, t_peer), (trajs, _) = best_times([ours, peer], args.repeat)
     for tr in trajs:
         if tr.q.shape[0] != steps + 1 or tr.event not in (None, "t_end"):
             raise AssertionError(f"flexspine rollout ended early: {tr.q.shape[0]} rows, event {tr.event}")
@@ -322,7 +341,7 @@ def bench_rollout(robot, p, args) -> List[Dict[str, object]]:
         return robot.simulate(Qc, QDc, t_end=t_end, dt=dt, constraints=cons,
                               torques=(times, torque_values), events=())
 
-    t_c, trajs_c = best_time(ours_takeoff, args.repeat)
+    (t_c,), (trajs_c,) = best_times([ours_takeoff], args.repeat)
     drift = max(float(np.max(np.abs(robot.toe_positions(tr.q)[:, 2:, :] - np.asarray(toe_point))))
                 for tr in trajs_c)
     rows.append({
@@ -385,6 +404,7 @@ def print_report(info, args, rows) -> None:
     print(f"versions: flexspine {v['flexspine']}, pinocchio {v['pinocchio']}, mujoco {v['mujoco']}, "
           f"numpy {v['numpy']}, {v['rustc']}")
     print(f"git commit: {info['git_commit']}")
+    print(f"load average (1 min): {info['loadavg_start']} at start, {info.get('loadavg_end')} at end")
     print(f"threads: {args.threads} for every library (RAYON_NUM_THREADS={info['RAYON_NUM_THREADS']}); "
           f"states {args.states}; rollouts {args.runs} x {args.steps} steps of {args.dt:g} s; "
           f"best of {args.repeat} after a warm-up; k_s = {args.k_s}")
@@ -424,6 +444,7 @@ def main(argv=None) -> int:
     robot = flexspine.Robot(**{k: p[k] for k in PARAM_NAMES})
     info = machine_info(args.threads)
     rows = bench_batched(robot, p, args) + bench_rollout(robot, p, args)
+    info["loadavg_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     print_report(info, args, rows)
     if args.json is not None:
         payload = {"machine": info, "args": {k: (str(v) if isinstance(v, Path) else v)
