@@ -21,7 +21,7 @@ Typical use::
     tq = rigid_torques(rf, variant="fourier")
 """
 
-from .coordinates import FRONT_HIP, FRONT_KNEE, Coordinates, reachable_toe_range, rigid_coordinates
+from .coordinates import FRONT_HIP, FRONT_KNEE, Coordinates, reachable_toe_positions, rigid_coordinates
 from .flight import FlightPlan, ballistic, flight_duration, flight_plan, impulses
 from .fourier import FourierFit, QuasiPolynomial, fit_lambda_x, fit_lambda_y, singular_betas
 from .gait import GaitLaws, gait_laws, speed_range
@@ -61,7 +61,7 @@ __all__ = [
     "gait_laws",
     "impulses",
     "landing_attitude",
-    "reachable_toe_range",
+    "reachable_toe_positions",
     "rigid_coordinates",
     "rigid_flight",
     "rigid_torques",

@@ -81,18 +81,45 @@ def leg_geometry(robot: Any) -> Tuple[float, float, float]:
     return _param(robot, "d_c"), _param(robot, "l1"), _param(robot, "l2")
 
 
-def reachable_toe_range(hip: np.ndarray, l1: float, l2: float) -> Tuple[float, float]:
-    """Interval of toe x on the ground the leg reaches from every hip position in ``hip`` (n, 2).
+def reachable_toe_positions(rf: RigidFlight, resolution: float = 1e-3, samples: int = 201) -> Tuple[Tuple[float, float], ...]:
+    """Toe positions c [m] whose take-off keeps the rear toe (c, 0) within the leg's reach.
 
-    Only the outer reach l1 + l2 is used (for l1 = l2 the inner limit is 0). Returns
-    (nan, nan)-free bounds; an empty interval comes back with lo > hi.
+    The trunk's pitch depends on c (theta(t; c) = theta_0(t) + c theta_1(t), eq. 16),
+    so each candidate c gets its own hip path H_B(t; c); c is reachable when
+    |l1 - l2| < |(c, 0) - H_B(t; c)| < l1 + l2 with a bent knee at every one of
+    ``samples`` times of the take-off. Scans c with step ``resolution`` and returns
+    the reachable intervals ``((lo, hi), ...)`` (accurate to the step; empty if none).
     """
+    d_c, l1, l2 = leg_geometry(rf.robot)
+    t = np.linspace(0.0, rf.T_TO, int(samples))
+    com, _, _, th, _, _ = rf.takeoff_state(t)
+    theta_1 = (rf.fit_y.series.integral().integral() / rf.J)(t)
+    theta_0 = th - rf.case.c * theta_1
     reach = l1 + l2
-    y = hip[:, 1]
-    if np.any(np.abs(y) >= reach):
-        return (math.inf, -math.inf)
-    half = np.sqrt(reach * reach - y * y)
-    return (float(np.max(hip[:, 0] - half)), float(np.min(hip[:, 0] + half)))
+    lo = float(np.min(com[:, 0]) - d_c - reach)
+    hi = float(np.max(com[:, 0]) + d_c + reach)
+    cs = np.arange(lo, hi + resolution, resolution)
+    ok = np.ones(cs.size, dtype=bool)
+    for i in range(t.size):
+        theta = theta_0[i] + cs * theta_1[i]
+        hx = com[i, 0] - d_c * np.cos(theta)
+        hy = com[i, 1] - d_c * np.sin(theta)
+        d2 = (cs - hx) ** 2 + hy**2
+        cos_k = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        ok &= np.sqrt(np.clip(1.0 - cos_k * cos_k, 0.0, None)) >= MIN_KNEE_SIN
+        ok &= np.abs(cos_k) < 1.0
+    intervals = []
+    i = 0
+    while i < cs.size:
+        if ok[i]:
+            j = i
+            while j + 1 < cs.size and ok[j + 1]:
+                j += 1
+            intervals.append((float(cs[i]), float(cs[j])))
+            i = j + 1
+        else:
+            i += 1
+    return tuple(intervals)
 
 
 def rigid_coordinates(rf: RigidFlight, t: Optional[np.ndarray] = None, knee: str = "forward") -> Coordinates:
@@ -133,12 +160,12 @@ def rigid_coordinates(rf: RigidFlight, t: Optional[np.ndarray] = None, knee: str
     bad = (np.abs(cos_k) > 1.0) | (np.sqrt(np.clip(1.0 - cos_k * cos_k, 0.0, None)) < MIN_KNEE_SIN)
     if np.any(bad):
         i = int(np.argmax(bad))
-        lo, hi = reachable_toe_range(hip, l1, l2)
-        rng = f"c in [{lo:.6g}, {hi:.6g}] m" if lo <= hi else "no c (the hip rises beyond the leg's reach)"
+        spans = reachable_toe_positions(rf)
+        rng = " or ".join(f"[{a:.3f}, {b:.3f}]" for a, b in spans) if spans else "empty"
         raise ValueError(
             f"c = {c!r} m: the rear toe (c, 0) is out of reach of the back hip at t = {t_arr[i]:.6g} s "
             f"(hip-toe distance {d[i]:.6g} m, the leg reaches {reach_lo:.6g} < d < {reach_hi:.6g} m "
-            f"with a bent knee); along this take-off the reachable range is {rng}"
+            f"with a bent knee); the reachable range for this case is c in {rng} m (to 1 mm)"
         )
     kappa = np.arccos(cos_k)
     a_k = -s * kappa
