@@ -239,6 +239,9 @@ struct Stepper<'a> {
 
 impl Stepper<'_> {
     fn eval(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<ConstrainedAcceleration> {
+        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::Diverged { t });
+        }
         let tau = generalized_torque(&self.torques.at(t));
         constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)
     }

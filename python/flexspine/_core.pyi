@@ -1,0 +1,64 @@
+"""Type stubs of the Rust extension ``flexspine._core`` (see rust/python/src/lib.rs).
+
+Use :class:`flexspine.Robot`; ``Model`` is its engine. Every state method takes one
+state (``(12,)``) or a stack (``(N, 12)``) of C-contiguous float64 arrays.
+"""
+
+from typing import Any, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import numpy.typing as npt
+from typing_extensions import final
+
+__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "__version__"]
+
+__version__: str
+NQ: int
+NU: int
+COORDINATE_NAMES: List[str]
+BODY_NAMES: List[str]
+TOE_NAMES: List[str]
+
+_Array = npt.NDArray[np.float64]
+
+class ConstraintError(ValueError): ...
+class SimulationError(RuntimeError): ...
+
+@final
+class Model:
+    def __new__(
+        cls,
+        *,
+        m_bB: float, m_bF: float, m1: float, m2: float, l_bB: float, l_bF: float,
+        l1: float, l2: float, g: float, k_s: float, c_bB: float, c_bF: float,
+        c1: float, c2: float, J_bB: float, J_bF: float, J1: float, J2: float,
+    ) -> "Model": ...
+    @property
+    def total_mass(self) -> float: ...
+    def mass_matrix(self, q: _Array) -> _Array: ...
+    def coriolis(self, q: _Array, qd: _Array) -> _Array: ...
+    def gravity(self, q: _Array) -> _Array: ...
+    def kinematics(self, what: str, q: _Array, qd: Optional[_Array] = None) -> _Array: ...
+    def inverse_dynamics(self, q: _Array, qd: _Array, qdd: _Array, toe_forces: Optional[_Array] = None) -> _Array: ...
+    def forward_dynamics(self, q: _Array, qd: _Array, u: _Array, toe_forces: Optional[_Array] = None) -> _Array: ...
+    def constrained_dynamics(
+        self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,
+        stabilization: float = 0.0,
+    ) -> Tuple[_Array, _Array]: ...
+    def impact(self, q: _Array, qd: _Array, constraints: Sequence[tuple], t: float = 0.0) -> Tuple[_Array, _Array]: ...
+    def simulate(
+        self,
+        q0: _Array,
+        qd0: _Array,
+        constraints: Optional[Sequence[tuple]] = None,
+        torque_times: Optional[_Array] = None,
+        torque_values: Optional[_Array] = None,
+        t0: float = 0.0,
+        t_end: float = 1.0,
+        dt: float = 1e-4,
+        stabilization: Optional[float] = None,
+        touchdown: bool = False,
+        liftoff: bool = False,
+        event_toes: Optional[Sequence[int]] = None,
+        record_every: int = 1,
+    ) -> Union[dict[str, Any], List[dict[str, Any]]]: ...

@@ -1,0 +1,262 @@
+"""The Python dynamics API: shapes, stacks, parameters, and bad input.
+
+Physics identities of the core are in tests/core.rs (cargo test) and the comparison
+with SymPy / Pinocchio in tests/test_reference.py; this file checks what the Python
+layer adds: one-state vs stack consistency, parameter handling, error messages, and
+that no input reaches Rust unchecked.
+"""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import flexspine
+from flexspine import ConstraintError, JointLock, JointTrajectory, Robot, ToeContact
+
+RNG = np.random.default_rng(12)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return Robot.bqr3(k_s=55.0)
+
+
+def states(n):
+    q = RNG.uniform(-np.pi, np.pi, (n, 12))
+    q[:, :2] = RNG.uniform(-1, 1, (n, 2))
+    return q, RNG.uniform(-5, 5, (n, 12))
+
+
+def test_bqr3_parameters_and_derived_constants():
+    r = Robot.bqr3()
+    assert (r.m_bB, r.m_bF, r.m1, r.m2) == (10.72, 16.08, 2.6, 0.81)
+    assert (r.l_bB, r.l_bF, r.l1, r.l2) == (0.24, 0.36, 0.42, 0.42)
+    assert r.k_s == 0.0 and r.g == 9.81
+    assert math.isclose(r.m0, 26.8) and math.isclose(r.total_mass, 40.44)
+    assert math.isclose(r.d_c, 0.30, abs_tol=1e-12)  # MODEL.md section 3
+    assert math.isclose(r.J_bF, 16.08 * 0.36**2 / 12) and r.c1 == 0.21
+    # the trunk CoM of a straight, level trunk is d_c ahead of H_B
+    q = np.zeros(12)
+    assert np.allclose(r.trunk_com(q), [0.30, 0.0], atol=1e-15)
+    assert math.isclose(r.mass_matrix(q)[0, 0], r.total_mass)
+
+
+def test_round_trip_and_overrides():
+    r = Robot.bqr3(k_s=12.0, c1=0.1, J2=0.05)
+    assert Robot.from_dict(r.to_dict()) == r
+    assert r.replace(k_s=3.0).k_s == 3.0
+    with pytest.raises(ValueError, match="unknown Robot parameter"):
+        Robot.bqr3(mass=3)
+    with pytest.raises(ValueError, match="unknown Robot parameter"):
+        Robot.from_dict({**r.to_dict(), "x": 1})
+
+
+@pytest.mark.parametrize("name,value,msg", [
+    ("m_bB", 0.0, "m_bB must be > 0"), ("l1", -0.4, "l1 must be > 0"), ("m2", float("nan"), "m2 must be finite"),
+    ("k_s", -1.0, "k_s must be >= 0"), ("g", float("inf"), "g must be finite"), ("J1", 0.0, "J1 must be > 0"),
+    ("c2", float("nan"), "c2 must be finite"), ("l_bF", "long", "l_bF must be a number"),
+])
+def test_invalid_parameters_name_the_parameter(name, value, msg):
+    with pytest.raises(ValueError, match=msg):
+        Robot.bqr3(**{name: value})
+
+
+def test_single_state_and_stack_agree(robot):
+    q, qd = states(7)
+    qdd = RNG.normal(size=(7, 12))
+    u = RNG.normal(size=(7, 8))
+    f = RNG.normal(size=(7, 4, 2))
+    pairs = [
+        (robot.mass_matrix, (q,), (12, 12)),
+        (robot.coriolis, (q, qd), (12,)),
+        (robot.gravity, (q,), (12,)),
+        (robot.toe_positions, (q,), (4, 2)),
+        (robot.toe_velocities, (q, qd), (4, 2)),
+        (robot.toe_jacobians, (q,), (4, 2, 12)),
+        (robot.toe_jdot_qd, (q, qd), (4, 2)),
+        (robot.body_positions, (q,), (10, 3)),
+        (robot.body_velocities, (q, qd), (10, 3)),
+        (robot.joint_positions, (q,), (10, 2)),
+        (robot.trunk_com, (q,), (2,)),
+        (robot.trunk_com_velocity, (q, qd), (2,)),
+        (robot.com, (q,), (2,)),
+        (robot.com_velocity, (q, qd), (2,)),
+        (robot.momentum, (q, qd), (3,)),
+        (robot.inverse_dynamics, (q, qd, qdd, f), (12,)),
+        (robot.forward_dynamics, (q, qd, u, f), (12,)),
+    ]
+    for fn, args, shape in pairs:
+        stacked = fn(*args)
+        assert stacked.shape == (7,) + shape, fn.__name__
+        for i in (0, 6):
+            single = fn(*(a[i] for a in args))
+            assert single.shape == shape
+            np.testing.assert_array_equal(single, stacked[i], err_msg=fn.__name__)
+    ke, pe = robot.energy(q, qd)
+    assert ke.shape == (7,) and isinstance(robot.energy(q[0], qd[0])[0], float)
+    terms = robot.energy_terms(q[0], qd[0])
+    assert math.isclose(terms["translational"] + terms["rotational"], robot.energy(q[0], qd[0])[0])
+    assert math.isclose(terms["spring"], 0.5 * robot.k_s * q[0, 3] ** 2)
+
+
+def test_large_stack_runs_in_parallel_and_matches_serial(robot):
+    q, qd = states(5000)
+    m = robot.mass_matrix(q)
+    for i in (0, 2500, 4999):
+        np.testing.assert_array_equal(m[i], robot.mass_matrix(q[i]))
+
+
+def test_inverse_dynamics_splits_into_torques_and_base_residual(robot):
+    q, qd = states(1)
+    u = RNG.normal(size=8) * 20
+    qdd = robot.forward_dynamics(q[0], qd[0], u)
+    tau = robot.inverse_dynamics(q[0], qd[0], qdd)
+    np.testing.assert_allclose(tau[4:], u, atol=1e-10)
+    np.testing.assert_allclose(tau[:4], 0, atol=1e-10)
+
+
+@pytest.mark.parametrize("bad,msg", [
+    (np.zeros(11), r"argument q: expected shape \(12,\) or \(N, 12\), got \(11,\)"),
+    (np.zeros((3, 13)), r"argument q: expected shape \(12,\) or \(N, 12\), got \(3, 13\)"),
+    (np.zeros((2, 3, 12)), r"argument q: expected shape"),
+    (np.full(12, np.nan), r"argument q: entry 0 is NaN"),
+    (np.r_[np.zeros(11), np.inf], r"argument q: entry 11 is inf"),
+    ("not an array", r"argument q: expected an array of numbers"),
+    ([[1, 2], [3]], r"argument q: expected an array of numbers"),
+])
+def test_bad_state_arrays_raise_value_error_naming_the_argument(robot, bad, msg):
+    with pytest.raises(ValueError, match=msg):
+        robot.mass_matrix(bad)
+
+
+def test_bad_stack_entries_and_mismatched_stacks(robot):
+    q, qd = states(4)
+    q[2, 5] = np.nan
+    with pytest.raises(ValueError, match="argument q: row 2, entry 5 is NaN"):
+        robot.gravity(q)
+    q, qd = states(4)
+    with pytest.raises(ValueError, match="argument qd: is a stack of 3"):
+        robot.coriolis(q, qd[:3])
+    with pytest.raises(ValueError, match="argument qd: is a single state"):
+        robot.coriolis(q, qd[0])
+    with pytest.raises(ValueError, match=r"argument toe_forces: expected shape \(4, 2\)"):
+        robot.inverse_dynamics(q[0], qd[0], qd[0], np.zeros(8))
+    with pytest.raises(ValueError, match=r"argument u: expected shape \(8,\)"):
+        robot.forward_dynamics(q[0], qd[0], np.zeros(12))
+    # non-contiguous and integer input are converted, not rejected
+    qf = np.asfortranarray(q)
+    np.testing.assert_array_equal(robot.gravity(qf), robot.gravity(q))
+    assert robot.gravity(np.zeros(12, dtype=int)).shape == (12,)
+
+
+def stance(robot):
+    q = np.array([0, 0.5, 0.05, -0.3, 10 * np.pi / 9, 7 * np.pi / 9, 10 * np.pi / 9, 7 * np.pi / 9, -1.9, -0.8, -1.9, -0.8])
+    return q
+
+
+def test_constraint_specs_validate_names_and_values(robot):
+    q = stance(robot)
+    with pytest.raises(ValueError, match="toe 'XX' is not a toe name"):
+        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [ToeContact("XX")])
+    with pytest.raises(ValueError, match="joint 'spine' is not a coordinate name"):
+        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [JointLock("spine", 0.0)])
+    with pytest.raises(ValueError, match="angle must be finite"):
+        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [JointLock("phi_S", np.nan)])
+    with pytest.raises(ConstraintError, match="toe BL is held twice"):
+        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [ToeContact("BL"), ToeContact(2)])
+    with pytest.raises(ConstraintError, match="phi_S is constrained twice"):
+        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [JointLock("phi_S", 0), JointTrajectory.harmonic("phi_S", amplitude=1, omega=1)])
+    with pytest.raises(ValueError, match="must be a ToeContact, JointLock or JointTrajectory"):
+        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), ["lock"])
+    with pytest.raises(ValueError, match="strictly increasing"):
+        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [JointTrajectory.table("phi_S", [0, 0], [0, 1], [0, 0])])
+
+
+def test_singular_constraint_set_raises_constraint_error(robot):
+    q = stance(robot)
+    q[9] = 0.0  # stretched back-left leg
+    p = robot.toe_positions(q)[2]
+    cons = [ToeContact("BL", p), JointLock("x_hB", q[0]), JointLock("y_hB", q[1]), JointLock("phi_B", q[2])]
+    with pytest.raises(ConstraintError, match="singular constraint set"):
+        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), cons)
+    with pytest.raises(ConstraintError, match="singular constraint set"):
+        robot.simulate(q, np.zeros(12), t_end=0.01, constraints=cons)
+
+
+def test_constrained_multipliers_are_the_ground_forces(robot):
+    """A robot standing on its back toes with every joint locked: the two toe forces
+    carry the whole weight and the KKT solution satisfies eq. 8 with them."""
+    q = stance(robot)
+    P = robot.toe_positions(q)
+    cons = [ToeContact("BL", P[2]), ToeContact("BR", P[3])] + [JointLock(k, q[k]) for k in range(3, 8)]
+    qdd, mu = robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), cons)
+    assert mu.shape == (2 * 2 + 5,)
+    f = np.zeros((4, 2))
+    f[2], f[3] = mu[0:2], mu[2:4]
+    tau = robot.inverse_dynamics(q, np.zeros(12), qdd, f)
+    # base rows balanced; locked rows carry the lock multipliers; free back joints need no torque
+    np.testing.assert_allclose(tau[:3], 0, atol=1e-9)
+    np.testing.assert_allclose(tau[3:8], mu[4:], atol=1e-9)
+    np.testing.assert_allclose(tau[8:], 0, atol=1e-9)
+    # the robot falls (free back joints), so the toes carry less than its weight but push up
+    assert 0 < mu[1] + mu[3] < robot.total_mass * robot.g
+
+
+def test_simulate_returns_trajectory_and_validates_options(robot):
+    q = stance(robot)
+    P = robot.toe_positions(q)
+    cons = [ToeContact("BL", P[2]), ToeContact("BR", P[3])] + [JointLock(k, q[k]) for k in range(3, 8)]
+    times = np.linspace(0, 0.05, 11)
+    vals = np.tile([0, 0, 0, 0, 30.0, 10.0, 30.0, 10.0], (11, 1))
+    tr = robot.simulate(q, np.zeros(12), t_end=0.05, dt=1e-3, constraints=cons, torques=(times, vals))
+    assert isinstance(tr, flexspine.Trajectory)
+    assert tr.q.shape == (51, 12) and tr.multipliers.shape == (51, 9) and tr.toe_forces.shape == (51, 4, 2)
+    np.testing.assert_array_equal(tr.toe_forces[:, 2], tr.multipliers[:, 0:2])
+    assert np.all(tr.toe_forces[:, :2] == 0) and tr.event == "t_end"
+    np.testing.assert_allclose(tr.u[:, 4:], np.broadcast_to(vals[0, 4:], (51, 4)))
+    for kwargs, msg in [
+        (dict(t_end=0.05, dt=-1e-3), "dt must be > 0"),
+        (dict(t_end=np.nan), "t_end must be finite"),
+        (dict(t_end=-1.0), "t_end: must be greater than t0"),
+        (dict(t_end=0.05, events=("landing",)), "unknown event 'landing'"),
+        (dict(t_end=0.05, torques=(times, vals[:, :7])), r"values \(K, 8\)"),
+        (dict(t_end=0.05, torques=(times[::-1], vals)), "strictly increasing"),
+        (dict(t_end=0.05, record_every=0), "record_every must be an integer >= 1"),
+        (dict(t_end=0.05, stabilization=-3), "stabilization must be >= 0"),
+        (dict(t_end=0.05, event_toes=("XX",)), "toe 'XX'"),
+    ]:
+        with pytest.raises(ValueError, match=msg):
+            robot.simulate(q, np.zeros(12), **kwargs)
+
+
+def test_simulate_stack_runs_each_initial_state(robot):
+    q = stance(robot)
+    q0 = np.tile(q, (5, 1))
+    q0[:, 1] += np.linspace(0.5, 1.0, 5)
+    trs = robot.simulate(q0, np.zeros((5, 12)), t_end=2.0, dt=1e-3,
+                         constraints=[JointLock(k, q[k]) for k in range(3, 12)], events="touchdown")
+    assert len(trs) == 5
+    t_hit = np.array([tr.event_time for tr in trs])
+    assert all(tr.event == "touchdown" for tr in trs)
+    assert np.all(np.diff(t_hit) > 0)  # dropped from higher, lands later
+    single = robot.simulate(q0[3], np.zeros(12), t_end=2.0, dt=1e-3,
+                            constraints=[JointLock(k, q[k]) for k in range(3, 12)], events="touchdown")
+    np.testing.assert_array_equal(single.q, trs[3].q)
+
+
+def test_diverging_simulation_raises_simulation_error(robot):
+    q = stance(robot)
+    times = np.array([0.0, 1.0])
+    vals = np.full((2, 8), 1e200)
+    with pytest.raises(flexspine.SimulationError, match="diverged"):
+        robot.simulate(q, np.zeros(12), t_end=1.0, dt=1e-2, torques=(times, vals))
+
+
+def test_type_stubs_match_the_extension():
+    """mypy.stubtest compares _core.pyi with the compiled module."""
+    out = subprocess.run([sys.executable, "-m", "mypy.stubtest", "flexspine._core"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
