@@ -262,7 +262,7 @@ def test_landing_attitude_and_toe_position_are_inverse(case, flights, robot):
     # the full flight with the solved c lands at -15 deg
     rf15 = rigid_flight(dataclasses.replace(case, c=c15), robot)
     assert rf15.landing.theta == pytest.approx(math.radians(-15.0), abs=1e-12)
-    # finding under this reading (theta_ST = 0): the -15 deg toe lies 1.5 to 3.4 mm ahead of
+    # finding under this reading (theta_ST = 0): the -15 deg toe lies 2.0 to 3.4 mm ahead of
     # the paper's c in every case (the paper's c lands the trunk 5 to 11 deg steeper)
     assert 0.0 < c15 - case.c < 4e-3
     assert landing_attitude(case, case.c, robot) < math.radians(-15.0)
