@@ -371,10 +371,11 @@ class FullModel:
         lock = tuple(sorted({_coordinate_index(j) for j in locked}))
         if lock and np.any(qd0[list(lock)] != 0.0):
             raise ValueError(f"qd0 must be 0 for the locked coordinates {[COORDINATES[i] for i in lock]}")
+        motion: Callable[[float], np.ndarray]
         if prescribed is None:
             pres: Tuple[int, ...] = ()
 
-            def motion(tau: float) -> np.ndarray:
+            def motion(tau: float) -> np.ndarray:  # noqa: F811
                 return np.zeros(0)
 
         else:

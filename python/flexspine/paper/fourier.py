@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Tuple, Union
+from typing import Any, Tuple, Union
 
 import numpy as np
 
@@ -225,7 +225,8 @@ class QuasiPolynomial:
         return QuasiPolynomial(out, self._omega)
 
     # ----- evaluation ---------------------------------------------------
-    def __call__(self, t: ArrayLike) -> np.ndarray:
+    def __call__(self, t: ArrayLike) -> Any:
+        """Value(s) at t: a numpy float for scalar t, else an array of t's shape."""
         t_arr = _as_time(t)
         flat = t_arr.reshape(-1)
         N = self.harmonics
