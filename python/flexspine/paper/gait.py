@@ -32,14 +32,15 @@ def speed_range() -> Tuple[float, float]:
 class GaitLaws:
     """Result of eq. 10-11 at one speed.
 
-    Attributes: ``v_x`` [m/s], ``f`` stride frequency [Hz], ``beta`` load factor [-],
-    ``T_TO`` take-off duration beta / f [s]; property ``omega`` = 2 pi f [rad/s].
+    Attributes: ``f`` stride frequency [Hz], ``beta`` load factor [-], ``T_TO``
+    take-off duration beta / f [s], ``v_x`` the speed they were evaluated at [m/s];
+    property ``omega`` = 2 pi f [rad/s].
     """
 
-    v_x: float
     f: float
     beta: float
     T_TO: float
+    v_x: float
 
     @property
     def omega(self) -> float:
@@ -65,4 +66,4 @@ def gait_laws(v_x: float) -> GaitLaws:
     ln_v = math.log(v)
     f = F0 + F1 * ln_v
     beta = B0 + B1 * ln_v
-    return GaitLaws(v_x=v, f=f, beta=beta, T_TO=beta / f)
+    return GaitLaws(f=f, beta=beta, T_TO=beta / f, v_x=v)
