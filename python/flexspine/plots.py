@@ -114,8 +114,8 @@ def _legend(fig: Figure, angles: Sequence[Optional[float]], *, phases: bool = Tr
         handles.append(Line2D([], [], color="0.35", ls=TAKEOFF_STYLE, lw=1.4, label="take-off"))
         handles.append(Line2D([], [], color="0.35", ls=FLIGHT_STYLE, lw=1.4, label="flight"))
     handles.extend(extra)
-    fig.legend(handles=handles, loc="lower center", ncol=ncol or min(len(handles), 5), frameon=False,
-               fontsize=9, bbox_to_anchor=(0.5, 0.0))
+    fig.legend(handles=handles, loc="outside lower center", ncol=ncol or min(len(handles), 5), frameon=False,
+               fontsize=9)
 
 
 def _title(fig: Figure, text: str, method: Optional[str]) -> None:
@@ -128,19 +128,8 @@ def _method(run: Any, method: str) -> Any:
 
 
 def _new(nrows: int, ncols: int, size: Tuple[float, float]) -> Tuple[Figure, np.ndarray]:
-    fig, axes = plt.subplots(nrows, ncols, figsize=size, squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=size, squeeze=False, layout="constrained")
     return fig, axes
-
-
-def _finish(fig: Figure, n_legend_rows: int, top: float = 0.90) -> Figure:
-    bottom = 0.05 + 0.028 * n_legend_rows
-    fig.tight_layout(rect=(0.0, bottom, 1.0, top))
-    return fig
-
-
-def _legend_rows(angles: Sequence[Optional[float]], phases: bool = True, extra: int = 0, ncol: int = 5) -> int:
-    n = len(angles) + (2 if phases else 0) + extra
-    return int(math.ceil(n / ncol))
 
 
 def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
@@ -168,8 +157,8 @@ def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
     for k in range(n, nrows * ncols):
         axes[k // ncols][k % ncols].set_visible(False)
     _title(fig, "Fig. 11 - trunk centre-of-mass trajectory", method)
-    _legend(fig, angles)
-    return _finish(fig, _legend_rows(angles), top=0.90 if nrows > 1 else 0.84)
+    _legend(fig, angles, ncol=5)
+    return fig
 
 
 def fig12_velocity(result: Any, method: str = "paper") -> Figure:
@@ -196,8 +185,8 @@ def fig12_velocity(result: Any, method: str = "paper") -> Figure:
             ax.set_ylabel("$v_x$ [m/s]" if comp == 0 else "$v_y$ [m/s]")
             ax.grid(True, alpha=0.3)
     _title(fig, "Fig. 12 - trunk centre-of-mass velocity", method)
-    _legend(fig, angles)
-    return _finish(fig, _legend_rows(angles), top=0.92 if n > 2 else 0.86)
+    _legend(fig, angles, ncol=5)
+    return fig
 
 
 def fig13_ground_force(result: Any, method: str = "paper") -> Figure:
@@ -227,7 +216,7 @@ def fig13_ground_force(result: Any, method: str = "paper") -> Figure:
             ax.grid(True, alpha=0.3)
     _title(fig, "Fig. 13 - ground reaction force during the take-off, normalised by the trunk weight $m_0 g$", method)
     _legend(fig, angles, phases=False, extra=[Line2D([], [], color="0.35", ls=TAKEOFF_STYLE, lw=1.4, label="take-off")])
-    return _finish(fig, _legend_rows(angles, phases=False, extra=1), top=0.92 if n > 2 else 0.86)
+    return fig
 
 
 def fig_energy(result: Any, method: str = "full") -> Figure:
@@ -268,8 +257,8 @@ def fig_energy(result: Any, method: str = "full") -> Figure:
     what = "full model: joint torques and the spine actuator; the plastic impact at lift-off is booked as negative work" \
         if method == "full" else "paper's trunk model (point mass m0 + rigid-plan rotation + spine swing): the residual is energy eq. 26 adds without work"
     fig.suptitle(f"Energy over the take-off and flight - {METHOD_TITLES[method]}\n({what})", fontsize=10)
-    _legend(fig, angles)
-    return _finish(fig, _legend_rows(angles), top=0.91)
+    _legend(fig, angles, ncol=5)
+    return fig
 
 
 def _liftoff_metric(run: Any, method: str, key: str) -> float:
@@ -324,7 +313,7 @@ def fig_comparison(result: Any) -> Figure:
              Line2D([], [], color="0.3", ls=":", lw=1.4, label="rigid trunk (dotted)")]
     fig.suptitle("The paper's method (eq. 24-26 + eq. 9) beside the full 12-DOF model", fontsize=11)
     _legend(fig, angles, extra=extra, ncol=6)
-    return _finish(fig, _legend_rows(angles, extra=3, ncol=6), top=0.94 if n > 2 else 0.90)
+    return fig
 
 
 def save_figures(result: Any, out_dir: str, *, dpi: int = 110, progress: Any = None) -> Dict[str, str]:

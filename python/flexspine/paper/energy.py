@@ -18,7 +18,7 @@ dE/dt = qd . (B u + sum A_k^T mu_k)) and ``("work_ground",)`` for the paper's tr
 flexible synthesis (eq. 24-26) does not close that balance: its residual is the energy of
 the momentum eq. 26 adds without an impulse, and is reported as such.
 
-Integrals are cumulative and third-order accurate (a quadratic through three neighbouring
+Integrals are cumulative and fourth-order accurate (a cubic through four neighbouring
 samples per interval; non-uniform grids allowed), so the balance residual measures the
 simulation, not the quadrature.
 """
@@ -36,9 +36,10 @@ __all__ = ["EnergySeries", "cumulative_integral", "full_model_energy", "point_ma
 def cumulative_integral(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Cumulative integral of samples ``y`` (n,) over ``t`` (n,), 0 at t[0].
 
-    Each interval [t_i, t_i+1] is integrated exactly for the quadratic through
-    t_i-1 (or t_i+2 at the start), t_i, t_i+1: error O(h^3) per interval for smooth y.
-    Falls back to the trapezoid with fewer than three samples.  ``t`` must increase.
+    Each interval [t_i, t_i+1] is integrated exactly for the cubic through four
+    neighbouring samples (i-1 .. i+2; one-sided at the ends), so the error is O(h^4)
+    overall for smooth y on any increasing grid.  Three samples: the quadratic; two: the
+    trapezoid.  Repeated times (an event refined onto a step) are merged.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -49,30 +50,28 @@ def cumulative_integral(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     if n < 2:
         return out
     h = np.diff(t)
-    if np.any(h <= 0.0):
-        keep = h > 0.0
-        # repeated sample times (an event refined onto a step): integrate over distinct times only
-        idx = np.concatenate([[0], np.nonzero(keep)[0] + 1])
+    if np.any(h < 0.0):
+        raise ValueError("t must not decrease")
+    if np.any(h == 0.0):
+        idx = np.concatenate([[0], np.nonzero(h > 0.0)[0] + 1])
         sub = cumulative_integral(t[idx], y[idx])
-        out = np.interp(np.arange(n), idx, sub)
-        return out
-    if n == 2:
+        # a repeated time adds nothing: carry the integral at the first occurrence forward
+        pos = np.searchsorted(idx, np.arange(n), side="right") - 1
+        return sub[pos]
+    m = min(n, 4)
+    if m == 2:
         out[1] = 0.5 * h[0] * (y[0] + y[1])
         return out
-    pieces = np.empty(n - 1)
-    # interval i in [1, n-2]: points (i-1, i, i+1), integrate over [t_i, t_i+1]  (mirrored formula)
-    h1 = h[1:]          # t_i+1 - t_i  (the interval), i = 1..n-2
-    h2 = h[:-1]         # t_i - t_i-1
-    w_far = h1 * (2 * h1 + 3 * h2) / (6 * (h1 + h2))      # weight of t_i+1 (end of interval)
-    w_mid = h1 * (h1 + 3 * h2) / (6 * h2)                  # weight of t_i
-    w_back = -h1 ** 3 / (6 * h2 * (h1 + h2))               # weight of t_i-1
-    pieces[1:] = w_far * y[2:] + w_mid * y[1:-1] + w_back * y[:-2]
-    # first interval [t0, t1] with points (0, 1, 2)
-    a, b = h[0], h[1]
-    w0 = a * (2 * a + 3 * b) / (6 * (a + b))
-    w1 = a * (a + 3 * b) / (6 * b)
-    w2 = -a ** 3 / (6 * b * (a + b))
-    pieces[0] = w0 * y[0] + w1 * y[1] + w2 * y[2]
+    # nodes per interval i: first node index s_i, m consecutive samples
+    i = np.arange(n - 1)
+    first = np.clip(i - (m // 2 - 1), 0, n - m)
+    nodes = first[:, None] + np.arange(m)[None, :]                      # (n-1, m)
+    x = (t[nodes] - t[i][:, None]) / h[:, None]                           # nodes scaled to the interval [0, 1]
+    powers = np.arange(m)
+    vt = np.transpose(x[:, :, None] ** powers[None, None, :], (0, 2, 1))  # (n-1, m, m): row k = x_j^k
+    moments = 1.0 / (powers + 1.0)                                        # int_0^1 x^k dx
+    w = np.linalg.solve(vt, np.broadcast_to(moments, (n - 1, m))[..., None])[..., 0]
+    pieces = h * np.einsum("ij,ij->i", w, y[nodes])
     out[1:] = np.cumsum(pieces)
     return out
 

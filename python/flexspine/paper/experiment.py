@@ -29,7 +29,7 @@ from .table5 import SPINE_ANGLES, table5
 from .torques import rigid_torques
 from .flexible import (DEFAULT_DT, FlexibleFlightResult, MethodResult, _assemble, full_method,
                        normalize_spine_angle, paper_rigid)
-from .fullmodel import (SPINE_MODES, TORQUE_VARIANTS, FullModelResult, check_dt, peak_friction_ratio,
+from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, stage_times, FullModelResult, check_dt, loaded_friction_ratio, peak_friction_ratio,
                         run_full_models, takeoff_plan)
 
 __all__ = ["ExperimentResult", "experiment", "TIDY_COLUMNS", "Progress"]
@@ -115,6 +115,8 @@ class ExperimentResult:
                 "impulse_y_sim": float(cumulative_integral(t, sim[:, 1])[-1]),
                 "friction_fourier": peak_friction_ratio(fourier)[0],
                 "friction_sim": peak_friction_ratio(sim)[0],
+                "friction_fourier_loaded": loaded_friction_ratio(fourier),
+                "friction_sim_loaded": loaded_friction_ratio(sim),
             })
         return rows
 
@@ -266,6 +268,7 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
                dt: float = DEFAULT_DT, *, spine: str = "prescribed", torques: str = "fourier", robot: Any = None,
                knee: str = "forward", flight_cap: float = 1.0, include_rigid: bool = True,
                compare_variants: bool = True, workers: Optional[int] = None,
+               stabilization: float = DEFAULT_STABILIZATION,
                progress: Optional[Progress] = None) -> ExperimentResult:
     """Run the section-4 experiment.
 
@@ -313,14 +316,14 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
     for i, rf in enumerate(rigids):
         variants = [torques] + (other if (compare_variants and include_rigid) else [])
         for v in variants:
-            tq_cache[(i, v)] = rigid_torques(rf, variant=v, knee=knee)
+            tq_cache[(i, v)] = rigid_torques(rf, variant=v, t=stage_times(float(rf.T_TO), dt), knee=knee)
         for phi in trunks:
-            plans.append(takeoff_plan(rf, phi, spine=spine, torques=torques, robot=robot, knee=knee,
+            plans.append(takeoff_plan(rf, phi, dt=dt, spine=spine, torques=torques, robot=robot, knee=knee,
                                       rigid_torques_result=tq_cache[(i, torques)]))
             keys.append((i, phi, torques))
         if compare_variants and include_rigid:
             for v in other:
-                plans.append(takeoff_plan(rf, None, spine=spine, torques=v, robot=robot, knee=knee,
+                plans.append(takeoff_plan(rf, None, dt=dt, spine=spine, torques=v, robot=robot, knee=knee,
                                           rigid_torques_result=tq_cache[(i, v)]))
                 keys.append((i, None, v))
     y_la = [float(cases[i].y_LA) for i, _, _ in keys]
@@ -333,7 +336,8 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
             progress(done, total, f"simulated {done}/{len(plans)} take-offs and flights")
 
     t_sim = time.perf_counter()
-    fulls = run_full_models(plans, dt, flight_cap=flight_cap, y_LA=y_la, workers=workers, progress=_sim_progress)
+    fulls = run_full_models(plans, flight_cap=flight_cap, y_LA=y_la, workers=workers, stabilization=stabilization,
+                            progress=_sim_progress)
     sim_time = time.perf_counter() - t_sim
 
     runs: List[FlexibleFlightResult] = []

@@ -33,7 +33,7 @@ import numpy as np
 
 from .coordinates import rigid_coordinates
 from .energy import EnergySeries, cumulative_integral, point_mass_energy
-from .fullmodel import (SPINE_MODES, TORQUE_VARIANTS, FullModelResult, check_dt, peak_friction_ratio,
+from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, FullModelResult, check_dt, loaded_friction_ratio, peak_friction_ratio,
                         simulate_full_model, takeoff_plan)
 from .rigid import rigid_flight as _rigid_flight
 from .rigid import trunk_inertia
@@ -194,7 +194,14 @@ def paper_synthesis(rigid_flight: Any, full: FullModelResult, motion: SpineMotio
                         phi_F=theta + phi_lock, spine_angle=np.full(n, phi_lock), spine_rate=np.zeros(n),
                         force=np.zeros((n, 2)), energy=e_fl)
     summary = method_summary(takeoff, flight, m0=m0, g=g)
-    summary.update({"flight_end": "com_criterion", "momentum_added": mF * v_star[-1] - mF * v_star[0]})
+    shift = np.column_stack([cumulative_integral(t, mF / m0 * v_star[:, 0]),
+                             cumulative_integral(t, mF / m0 * v_star[:, 1])])
+    speed_star = np.linalg.norm(v_star, axis=1)
+    summary.update({"flight_end": "com_criterion",
+                    # eq. 26's swing term: momentum m_bF v*_bF without an external impulse (peak over the
+                    # take-off; 0 at both ends since phidot_s = 0 there) and the CoM shift it adds by lift-off
+                    "swing_momentum_peak": float(mF * np.max(speed_star)),
+                    "swing_shift_x": float(shift[-1, 0]), "swing_shift_y": float(shift[-1, 1])})
     return MethodResult(method="paper", label=PAPER_LABEL, takeoff=takeoff, flight=flight, summary=summary,
                         detail={"v_bB": v_bB, "v_star_bF": v_star, "v_bF": v_bF})
 
@@ -228,7 +235,8 @@ def paper_rigid(rigid_flight: Any, *, torques: str = "fourier", robot: Any = Non
                                  phi_B=theta, omega_B=omega, phi_F=theta.copy(), spine_angle=np.zeros(n),
                                  spine_rate=np.zeros(n), force=force, energy=energy))
     summary = method_summary(phases[0], phases[1], m0=m0, g=g)
-    summary.update({"flight_end": "com_criterion", "momentum_added": np.zeros(2)})
+    summary.update({"flight_end": "com_criterion", "swing_momentum_peak": 0.0, "swing_shift_x": 0.0,
+                    "swing_shift_y": 0.0})
     return MethodResult(method="paper", label=PAPER_LABEL_RIGID, takeoff=phases[0], flight=phases[1],
                         summary=summary, detail=rigid_flight)
 
@@ -237,12 +245,15 @@ def method_summary(takeoff: Any, flight: Any, *, m0: float, g: float) -> Dict[st
     """Scalars of one method: lift-off, apex, distances, landing attitude, peak forces, energies.
 
     Forces are normalised by the trunk's weight m0 g (as the paper's Fig. 13).  Angles in
-    degrees.  Energies in J at lift-off (end of take-off) and landing (end of flight).
+    degrees.  ``friction_ratio`` is the peak |lambda_x| / lambda_y over lambda_y > 0 (it grows
+    without bound where lambda_y passes through 0 with lambda_x != 0, i.e. the foot slips
+    before lift-off); ``friction_ratio_loaded`` the same over lambda_y >= 10 % of its peak.  Energies in J at lift-off (end of take-off) and landing (end of flight).
     """
     w = m0 * g
     t_to = np.asarray(takeoff.t, dtype=float)
     force = np.asarray(takeoff.force, dtype=float)
     ratio, _ = peak_friction_ratio(force)
+    ratio_loaded = loaded_friction_ratio(force)
     e_to, e_fl = takeoff.energy, flight.energy
     com_all_y = np.concatenate([takeoff.com[:, 1], flight.com[:, 1]])
     return {
@@ -263,7 +274,12 @@ def method_summary(takeoff: Any, flight: Any, *, m0: float, g: float) -> Dict[st
         "impulse_x": float(cumulative_integral(t_to, force[:, 0])[-1]),
         "impulse_y": float(cumulative_integral(t_to, force[:, 1])[-1]),
         "friction_ratio": ratio,
+        "friction_ratio_loaded": ratio_loaded,
         "min_vx_takeoff": float(np.min(takeoff.com_vel[:, 0])),
+        # the loss of horizontal velocity after touch-down (paper 4.2, 5): v_STx minus the lowest v_x
+        "vx_dip": float(max(0.0, takeoff.com_vel[0, 0] - np.min(takeoff.com_vel[:, 0]))),
+        "peak_vy_takeoff": float(np.max(takeoff.com_vel[:, 1])),
+        "peak_force_norm": float(np.max(np.linalg.norm(force, axis=1)) / w),
         "E_kin_ST": float(e_to.kinetic[0]), "E_kin_LO": float(e_to.kinetic[-1]),
         "E_total_ST": float(e_to.total[0]), "E_total_LO": float(e_to.total[-1]),
         "E_total_end": float(e_fl.total[-1]),
@@ -292,6 +308,10 @@ def full_method(full: FullModelResult, robot: Any) -> MethodResult:
         "front_toe_min_height": float(full.front_toe_min_height),
         "front_toe_below_at_start": bool(full.front_toe_below[0]),
         "front_toe_below_fraction": float(np.mean(full.front_toe_below)),
+        "front_toe_below_at_liftoff": bool(full.front_toe_below[-1]),
+        "front_toe_below_flight": bool(full.front_toe_below_flight),
+        "left_ground": bool(full.left_ground),
+        "back_toe_vy_after_impact": float(full.back_toe_vy_after_impact),
         "toe_drift": float(full.toe_drift), "spine_error": float(full.spine_error),
         "peak_spine_torque": float(np.max(np.abs(full.takeoff.spine_torque))),
         "spine_angle_LO_deg": math.degrees(float(full.takeoff.q[-1, 3])),
@@ -360,7 +380,8 @@ def _assemble(rigid_flight: Any, phi: Optional[float], full: FullModelResult, *,
 
 def flexible_flight(case: Any, phi_s0: SpineAngle, robot: Any = None, dt: float = DEFAULT_DT, *,
                     spine: str = "prescribed", torques: str = "fourier", knee: str = "forward",
-                    flight_cap: float = 1.0, rigid: Any = None) -> FlexibleFlightResult:
+                    flight_cap: float = 1.0, stabilization: float = DEFAULT_STABILIZATION,
+                    rigid: Any = None) -> FlexibleFlightResult:
     """The take-off and flight of one Table 5 case with start spine angle ``phi_s0``.
 
     ``phi_s0`` [rad] in (-pi/2, pi/2), or None / "rigid" for the rigid trunk.
@@ -368,6 +389,7 @@ def flexible_flight(case: Any, phi_s0: SpineAngle, robot: Any = None, dt: float 
     per take-off.  ``spine``: "prescribed" (eq. 22, with the actuator torque it needs beyond
     the spring) or "passive" (the spring alone).  ``torques``: u_rigid from the "fourier"
     or the "newton" inverse dynamics.  ``flight_cap`` [s] longest simulated flight.
+    ``stabilization`` Baumgarte frequency [rad/s] of the simulations.
     ``rigid`` a precomputed ``rigid_flight(case, robot)`` to reuse.
 
     Returns FlexibleFlightResult with ``.paper`` (the paper's method: eq. 24-26 + eq. 9, or
@@ -384,6 +406,6 @@ def flexible_flight(case: Any, phi_s0: SpineAngle, robot: Any = None, dt: float 
         robot = Robot.bqr3() if rigid is None else rigid.robot
     rf = rigid if rigid is not None else _rigid_flight(case, robot=robot)
     dt = check_dt(dt, float(rf.T_TO))
-    plan = takeoff_plan(rf, phi, spine=spine, torques=torques, robot=robot, knee=knee)
-    full = simulate_full_model(plan, dt, flight_cap=flight_cap, y_LA=float(case.y_LA))
+    plan = takeoff_plan(rf, phi, dt=dt, spine=spine, torques=torques, robot=robot, knee=knee)
+    full = simulate_full_model(plan, flight_cap=flight_cap, y_LA=float(case.y_LA), stabilization=stabilization)
     return _assemble(rf, phi, full, dt=dt, robot=robot, knee=knee)

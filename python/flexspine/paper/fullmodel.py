@@ -47,7 +47,11 @@ __all__ = [
     "run_full_models",
     "peak_friction_ratio",
     "check_dt",
+    "stage_times",
     "MIN_TAKEOFF_STEPS",
+    "DEFAULT_STABILIZATION",
+    "BELOW_GROUND_TOL",
+    "loaded_friction_ratio",
 ]
 
 #: Spine options of the take-off simulation.
@@ -56,6 +60,16 @@ SPINE_MODES = ("prescribed", "passive")
 TORQUE_VARIANTS = ("fourier", "newton")
 #: Fewest RK4 steps accepted over a take-off (dt validation).
 MIN_TAKEOFF_STEPS = 50
+#: Baumgarte natural frequency [rad/s] used for every phase.  RK4's intermediate stages lie
+#: O(h^2) off the constraint manifold and a stiff Baumgarte term reacts to that artefact: in
+#: these take-offs the toe drift and the spine error grow about as w^2 above ~20 rad/s (at
+#: dt = 5e-4 s, w = 100 rad/s -- the core's default -- gives 1.7e-9 m and 1.1e-8 rad; 5 to 20
+#: rad/s give <= 4e-10).  See docs/paper-flexible.md.
+DEFAULT_STABILIZATION = 10.0
+
+#: A toe counts as below the ground when its height is below -BELOW_GROUND_TOL [m] (a toe at a
+#: touch-down event or a held toe sits at |height| ~ 1e-12).
+BELOW_GROUND_TOL = 1e-6
 
 _FRONT_JOINTS = ("a_hFL", "a_kFL", "a_hFR", "a_kFR")
 _LOCKED_IN_FLIGHT = tuple(range(3, 12))
@@ -80,6 +94,17 @@ def check_dt(dt: float, T_TO: float, name: str = "dt") -> float:
     return value
 
 
+def stage_times(T: float, dt: float) -> np.ndarray:
+    """Times at which RK4 samples the torques over [0, T]: t_k and t_k + h/2, (2 n + 1,).
+
+    ``n = ceil(T / dt - 1e-9)`` steps of ``h = T / n``, the step rule of ``robot.simulate``
+    (rust/core/integrator.rs).  A torque table on these knots makes the linear interpolation
+    exact at every stage, so RK4 integrates the smooth u_rigid(t) at full order.
+    """
+    n = max(1, int(math.ceil(T / dt - 1e-9)))
+    return np.linspace(0.0, T, 2 * n + 1)
+
+
 def peak_friction_ratio(force: np.ndarray) -> Tuple[float, float]:
     """Peak |lambda_x| / lambda_y over the samples with lambda_y > 0, and the time index.
 
@@ -93,6 +118,16 @@ def peak_friction_ratio(force: np.ndarray) -> Tuple[float, float]:
     ratio[pos] = np.abs(f[pos, 0]) / f[pos, 1]
     i = int(np.argmax(ratio))
     return float(ratio[i]), i
+
+
+def loaded_friction_ratio(force: np.ndarray, share: float = 0.1) -> float:
+    """Peak |lambda_x| / lambda_y over the samples with lambda_y >= share * max lambda_y (> 0)."""
+    f = np.asarray(force, dtype=float)
+    top = float(np.max(f[:, 1]))
+    if not top > 0.0:
+        return float("nan")
+    keep = f[:, 1] >= share * top
+    return float(np.max(np.abs(f[keep, 0]) / f[keep, 1]))
 
 
 @dataclass(frozen=True)
@@ -110,6 +145,7 @@ class TakeoffPlan:
     constraints: Tuple[Any, ...]
     torque_times: np.ndarray
     torque_values: np.ndarray
+    dt: float
     spine: str            # "prescribed", "passive" or "locked" (rigid trunk)
     torques: str          # "fourier" or "newton"
     k_s: float
@@ -118,15 +154,18 @@ class TakeoffPlan:
     spine_motion: Any = None
 
 
-def takeoff_plan(rigid_flight: Any, phi_s0: Optional[float], *, spine: str = "prescribed",
+def takeoff_plan(rigid_flight: Any, phi_s0: Optional[float], *, dt: float, spine: str = "prescribed",
                  torques: str = "fourier", robot: Any = None, knee: str = "forward",
                  rigid_torques_result: Any = None) -> TakeoffPlan:
     """Assemble the step-10 simulation for one case and start spine angle.
 
     ``phi_s0`` [rad] or None for the rigid trunk (spine locked at 0, spring irrelevant).
+    ``dt`` [s] the RK4 step (checked: at least MIN_TAKEOFF_STEPS per take-off); the torque
+    table holds u_rigid at the RK4 stage times (``stage_times``).
     ``spine`` in SPINE_MODES, ``torques`` in TORQUE_VARIANTS.  ``robot`` defaults to
     ``rigid_flight.robot``; its ``k_s`` is replaced by eq. 21 for the flexible trunk.
-    ``rigid_torques_result`` lets a caller reuse one ``rigid_torques`` answer per case.
+    ``rigid_torques_result`` lets a caller reuse one ``rigid_torques`` answer per case (it
+    should be evaluated at ``stage_times(T_TO, dt)``).
     """
     from flexspine import JointLock, ToeContact
 
@@ -139,9 +178,10 @@ def takeoff_plan(rigid_flight: Any, phi_s0: Optional[float], *, spine: str = "pr
     base = rigid_flight.robot if robot is None else robot
     case = rigid_flight.case
     T_TO = float(rigid_flight.T_TO)
+    dt = check_dt(dt, T_TO)
     start = flexible_start(rigid_flight, phi_s0, robot=base, knee=knee)
     if rigid_torques_result is None:
-        rigid_torques_result = rigid_torques(rigid_flight, variant=torques, knee=knee)
+        rigid_torques_result = rigid_torques(rigid_flight, variant=torques, t=stage_times(T_TO, dt), knee=knee)
     times = np.asarray(rigid_torques_result.t, dtype=float)
     values = np.array(rigid_torques_result.u, dtype=float)
     values[:, 0:4] = 0.0   # front joints are locked: their torque only moves the lock multiplier
@@ -163,7 +203,7 @@ def takeoff_plan(rigid_flight: Any, phi_s0: Optional[float], *, spine: str = "pr
         if spine == "prescribed":
             rows.append(motion.constraint())
     return TakeoffPlan(robot=sim_robot, q0=start.q, qd0=start.qd, T_TO=T_TO, constraints=tuple(rows),
-                       torque_times=times, torque_values=values, spine=mode, torques=torques, k_s=k_s,
+                       torque_times=times, torque_values=values, dt=dt, spine=mode, torques=torques, k_s=k_s,
                        phi_s0=None if phi_s0 is None else start.phi_s0, start=start,
                        spine_motion=motion)
 
@@ -209,11 +249,15 @@ class FullModelResult:
     lift-off, >= 0); ``liftoff_com_vel_before`` / ``liftoff_com_vel`` (2,) trunk CoM
     velocity before / after the impact; ``touchdown_toe`` (name or None),
     ``touchdown_time`` (absolute, nan if the cap ended the flight); ``flight_end`` one of
-    "touchdown", "cap"; ``com_criterion_time`` the time the trunk CoM descends to
+    "touchdown", "cap", "no_liftoff" (the impact leaves the back toes moving into the
+    ground: the robot does not leave it, the flight is one sample; ``left_ground`` False); ``com_criterion_time`` the time the trunk CoM descends to
     ``y_LO + y_LA`` (nan if not reached); ``front_toe_below`` (n,) bool over the take-off
     and its summaries; ``toe_drift`` max distance of a held toe from (c, 0) [m];
     ``spine_error`` max |phi_S - eq. 22| [rad] (prescribed only, else nan);
-    ``energy_residual`` max |E - E0 - W| over both phases [J].
+    ``energy_residual`` max |E - E0 - W| over both phases [J];
+    ``back_toe_vy_after_impact`` [m/s]; ``front_toe_below_flight`` a front toe below the
+    ground at some instant of the flight (the touchdown event only sees toes coming from
+    above, so such a flight is unphysical and flagged).
     """
 
     plan: TakeoffPlan
@@ -232,6 +276,9 @@ class FullModelResult:
     spine_error: float
     energy_residual: float
     takeoff_event: Optional[str] = None
+    left_ground: bool = True
+    back_toe_vy_after_impact: float = float("nan")
+    front_toe_below_flight: bool = False
 
     @property
     def spine(self) -> str:
@@ -310,18 +357,18 @@ def _takeoff_rows(plan: TakeoffPlan) -> List[Tuple[str, Any]]:
     return rows
 
 
-def simulate_full_model(plan: TakeoffPlan, dt: float, *, flight_cap: float = 1.0, y_LA: Optional[float] = None,
-                        stabilization: Optional[float] = None, takeoff_traj: Any = None) -> FullModelResult:
+def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Optional[float] = None,
+                        stabilization: float = DEFAULT_STABILIZATION, takeoff_traj: Any = None) -> FullModelResult:
     """Run take-off, lift-off impact and flight of the full model for one TakeoffPlan.
 
-    ``dt`` [s] RK4 step (checked with ``check_dt``); ``flight_cap`` [s] longest flight
-    simulated; ``y_LA`` the landing height of the paper's criterion (measured from the
-    lift-off trunk CoM; default: none reported).  ``takeoff_traj`` lets a batched caller
-    pass an already simulated take-off Trajectory.
+    The RK4 step is ``plan.dt``; ``flight_cap`` [s] longest flight simulated; ``y_LA`` the
+    landing height of the paper's criterion (measured from the lift-off trunk CoM; default:
+    none reported); ``stabilization`` the Baumgarte frequency [rad/s] of both phases.
+    ``takeoff_traj`` lets a batched caller pass an already simulated take-off Trajectory.
     """
     from flexspine import JointLock
 
-    dt = check_dt(dt, plan.T_TO)
+    dt = plan.dt
     if not (math.isfinite(flight_cap) and flight_cap > 0.0):
         raise ValueError(f"flight_cap must be a finite time > 0 s, got {flight_cap!r}")
     robot = plan.robot
@@ -344,9 +391,15 @@ def simulate_full_model(plan: TakeoffPlan, dt: float, *, flight_cap: float = 1.0
     ke_after = float(robot.energy(q_lo, qd_after)[0])
     loss = ke_before - ke_after
 
-    # flight: locked robot, no toe rows, until a toe reaches the ground
-    flight_traj = robot.simulate(q_lo, qd_after, t_end=t_lo + flight_cap, dt=dt, t0=t_lo, constraints=locks,
-                                 torques=None, events=("touchdown",), stabilization=stabilization)
+    # flight: locked robot, no toe rows, until a toe reaches the ground.  If the impact leaves the
+    # back toes moving into the ground, the robot does not lift off: the flight is empty.
+    toe_v = np.asarray(robot.toe_velocities(q_lo, qd_after), dtype=float)
+    lifts = bool(np.max(toe_v[list(_BACK_TOES), 1]) > 0.0)
+    if lifts:
+        flight_traj = robot.simulate(q_lo, qd_after, t_end=t_lo + flight_cap, dt=dt, t0=t_lo, constraints=locks,
+                                     torques=None, events=("touchdown",), stabilization=stabilization)
+    else:
+        flight_traj = _still(t_lo, q_lo, qd_after, len(locks))
     e_end = takeoff.energy
     work0 = (float(e_end.work_torques[-1]), float(e_end.work_constraints[-1]) - loss)
     flight = _record(robot, flight_traj, plan.k_s, None,
@@ -355,14 +408,16 @@ def simulate_full_model(plan: TakeoffPlan, dt: float, *, flight_cap: float = 1.0
     # work at the lift-off instant, so total - reference - works stays the take-off's residual scale
 
     event = getattr(flight_traj, "event", None)
-    if event == "touchdown":
+    if not lifts:
+        end, toe, t_td = "no_liftoff", None, t_lo
+    elif event == "touchdown":
         end, toe, t_td = "touchdown", getattr(flight_traj, "event_toe", None), float(flight_traj.event_time)
     else:
         end, toe, t_td = "cap", None, float("nan")
     y_lo = float(takeoff.com[-1, 1])
     t_com = _crossing_time(flight.t, flight.com[:, 1], y_lo + y_LA) if y_LA is not None else float("nan")
 
-    front = takeoff.toe_height[:, list(_FRONT_TOES)].min(axis=1) < 0.0
+    front = takeoff.toe_height[:, list(_FRONT_TOES)].min(axis=1) < -BELOW_GROUND_TOL
     held = takeoff.toe_height[:, list(_BACK_TOES)]
     toes_xy = np.asarray(robot.toe_positions(takeoff.q), dtype=float)[:, list(_BACK_TOES), :]
     c = float(plan.constraints[0].point[0]) if hasattr(plan.constraints[0], "point") else float("nan")
@@ -382,12 +437,34 @@ def simulate_full_model(plan: TakeoffPlan, dt: float, *, flight_cap: float = 1.0
         qd_after_impact=qd_after, flight_end=end, touchdown_toe=toe, touchdown_time=t_td,
         com_criterion_time=t_com, front_toe_below=front, toe_drift=drift, spine_error=spine_error,
         energy_residual=residual, takeoff_event=getattr(takeoff_traj, "event", None),
+        left_ground=lifts, back_toe_vy_after_impact=float(np.max(toe_v[list(_BACK_TOES), 1])),
+        front_toe_below_flight=bool(np.any(flight.toe_height[:, list(_FRONT_TOES)] < -BELOW_GROUND_TOL)),
     )
 
 
-def run_full_models(plans: Sequence[TakeoffPlan], dt: float, *, flight_cap: float = 1.0,
+class _Still:
+    """A one-sample 'trajectory' at lift-off, for a robot that does not leave the ground."""
+
+    def __init__(self, t: float, q: np.ndarray, qd: np.ndarray, rows: int) -> None:
+        self.t = np.array([t])
+        self.q = q[None, :].copy()
+        self.qd = qd[None, :].copy()
+        self.qdd = np.zeros((1, 12))
+        self.u = np.zeros((1, 8))
+        self.multipliers = np.zeros((1, rows))
+        self.toe_forces = np.zeros((1, 4, 2))
+        self.event = "no_liftoff"
+        self.event_toe = None
+        self.event_time = t
+
+
+def _still(t: float, q: np.ndarray, qd: np.ndarray, rows: int) -> _Still:
+    return _Still(t, q, qd, rows)
+
+
+def run_full_models(plans: Sequence[TakeoffPlan], *, flight_cap: float = 1.0,
                     y_LA: Optional[Sequence[Optional[float]]] = None, workers: Optional[int] = None,
-                    stabilization: Optional[float] = None,
+                    stabilization: float = DEFAULT_STABILIZATION,
                     progress: Optional[Callable[[int, int], None]] = None) -> List[FullModelResult]:
     """simulate_full_model for many plans, in a thread pool (the Rust core releases the GIL).
 
@@ -405,13 +482,13 @@ def run_full_models(plans: Sequence[TakeoffPlan], dt: float, *, flight_cap: floa
     if n <= 1 or total <= 1:
         out = []
         for k, (p, y) in enumerate(zip(plans, ys)):
-            out.append(simulate_full_model(p, dt, flight_cap=flight_cap, y_LA=y, stabilization=stabilization))
+            out.append(simulate_full_model(p, flight_cap=flight_cap, y_LA=y, stabilization=stabilization))
             if progress is not None:
                 progress(k + 1, total)
         return out
     results: List[Optional[FullModelResult]] = [None] * total
     with ThreadPoolExecutor(max_workers=n) as pool:
-        futures = {pool.submit(simulate_full_model, p, dt, flight_cap=flight_cap, y_LA=y,
+        futures = {pool.submit(simulate_full_model, p, flight_cap=flight_cap, y_LA=y,
                                stabilization=stabilization): k for k, (p, y) in enumerate(zip(plans, ys))}
         for done, fut in enumerate(as_completed(futures), start=1):
             results[futures[fut]] = fut.result()

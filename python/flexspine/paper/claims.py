@@ -1,0 +1,540 @@
+"""The paper's claims (sections 4.1-4.3 and 5) and MODEL.md section 7, evaluated from our results.
+
+:func:`evaluate_claims` returns one :class:`ClaimResult` per claim with a verdict for each
+method -- the paper's method (eq. 24-26 + eq. 9) and the full 12-DOF model -- and the
+numbers behind it.  Verdicts:
+
+* ``"borne out"``: the stated effect holds in every case it speaks about,
+* ``"not borne out"``: it holds in none,
+* ``"mixed"``: in some,
+* ``"not testable"``: the experiment lacks what the claim needs (e.g. one speed only).
+
+"Low speed" means v_STx < 4.5 m/s (Table 5 cases 1, 2), "high speed" v_STx > 4.5 m/s
+(cases 3, 4; the stiffer springs of eq. 21).  A trend "the larger |phi_s0|, the larger X"
+holds in a case when X increases strictly from each spine angle to the next larger |phi_s0|.
+
+:func:`section7_findings` sets each statement of MODEL.md section 7 (an independent
+prototype's findings) beside our numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+__all__ = ["ClaimResult", "Finding", "CLAIMS", "evaluate_claims", "section7_findings", "LOW_HIGH_SPEED",
+           "VERDICTS"]
+
+VERDICTS = ("borne out", "not borne out", "mixed", "not testable")
+#: Speed [m/s] separating "low" from "high" speed in the paper's wording.
+LOW_HIGH_SPEED = 4.5
+METHODS = ("paper", "full")
+
+
+@dataclass(frozen=True)
+class ClaimResult:
+    """A claim of the paper and what each method says about it.
+
+    ``verdicts[method]`` in VERDICTS; ``evidence[method]`` a list of lines with the numbers.
+    """
+
+    id: str
+    section: str
+    claim: str
+    test: str
+    verdicts: Dict[str, str]
+    evidence: Dict[str, List[str]]
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One statement of MODEL.md section 7 beside our result: ``agrees`` in ("yes", "no", "partly")."""
+
+    id: str
+    statement: str
+    ours: List[str]
+    agrees: str
+    note: str = ""
+
+
+# ----------------------------------------------------------------------------- data access
+class _Table:
+    """Summaries of an ExperimentResult indexed by (method, case index, phi or None)."""
+
+    def __init__(self, result: Any) -> None:
+        self.result = result
+        self.cases = list(result.cases)
+        self.rows: Dict[Tuple[str, int, Optional[float]], Dict[str, Any]] = {}
+        self.runs: Dict[Tuple[int, Optional[float]], Any] = {}
+        for r in result.runs:
+            key = None if r.phi_s0 is None else round(r.phi_s0, 12)
+            self.runs[(r.case.index, key)] = r
+            self.rows[("paper", r.case.index, key)] = r.paper.summary
+            self.rows[("full", r.case.index, key)] = r.full.summary
+        self.angles = sorted({k[1] for k in self.runs if k[1] is not None}, key=abs)
+        self.has_rigid = any(k[1] is None for k in self.runs)
+
+    def value(self, method: str, case: Any, phi: Optional[float], key: str) -> float:
+        return float(self.rows[(method, case.index, phi)][key])
+
+    def flex(self, method: str, case: Any, key: str) -> List[float]:
+        return [self.value(method, case, a, key) for a in self.angles]
+
+    def rigid(self, method: str, case: Any, key: str) -> float:
+        return self.value(method, case, None, key) if self.has_rigid else float("nan")
+
+    def speeds(self, which: str) -> List[Any]:
+        if which == "low":
+            return [c for c in self.cases if c.v_STx < LOW_HIGH_SPEED]
+        if which == "high":
+            return [c for c in self.cases if c.v_STx > LOW_HIGH_SPEED]
+        return list(self.cases)
+
+
+def _fmt(x: float) -> str:
+    if not math.isfinite(x):
+        return "n/a"
+    return f"{x:.3g}" if abs(x) < 1000 else f"{x:.4g}"
+
+
+def _deg(a: float) -> str:
+    return f"{math.degrees(a):g}°"
+
+
+def _row(t: _Table, method: str, case: Any, key: str, unit: str = "") -> str:
+    parts = []
+    if t.has_rigid:
+        parts.append(f"rigid {_fmt(t.rigid(method, case, key))}")
+    parts += [f"{_deg(a)} {_fmt(v)}" for a, v in zip(t.angles, t.flex(method, case, key))]
+    return f"{case.v_STx:g} m/s: " + ", ".join(parts) + (f" {unit}" if unit else "")
+
+
+def _increasing(values: Sequence[float]) -> bool:
+    return len(values) >= 2 and all(b > a for a, b in zip(values, values[1:]))
+
+
+def _decreasing(values: Sequence[float]) -> bool:
+    return len(values) >= 2 and all(b < a for a, b in zip(values, values[1:]))
+
+
+def _verdict(holds: Sequence[bool]) -> str:
+    if not holds:
+        return "not testable"
+    n = sum(bool(h) for h in holds)
+    if n == len(holds):
+        return "borne out"
+    if n == 0:
+        return "not borne out"
+    return "mixed"
+
+
+CaseTest = Callable[[_Table, str, Any], Tuple[bool, str]]
+
+
+def _per_case(t: _Table, method: str, cases: Sequence[Any], test: CaseTest, need_rigid: bool = False,
+              need_trend: bool = False) -> Tuple[str, List[str]]:
+    if (need_rigid and not t.has_rigid) or (need_trend and len(t.angles) < 2) or not t.angles or not cases:
+        return "not testable", ["the experiment lacks the cases, spine angles or rigid trunk this claim needs"]
+    holds, lines = [], []
+    for case in cases:
+        ok, line = test(t, method, case)
+        holds.append(ok)
+        lines.append(("holds - " if ok else "fails - ") + line)
+    return _verdict(holds), lines
+
+
+def _trend_test(key: str, *, up: bool, vs_rigid: Optional[str] = None, unit: str = "") -> CaseTest:
+    """Monotone in |phi_s0| (``up``: increasing); vs_rigid: "above"/"below" every flexible value."""
+
+    def test(t: _Table, method: str, case: Any) -> Tuple[bool, str]:
+        vals = t.flex(method, case, key)
+        ok = _increasing(vals) if up else _decreasing(vals)
+        if vs_rigid is not None:
+            r = t.rigid(method, case, key)
+            ok = ok and all((v > r) if vs_rigid == "above" else (v < r) for v in vals)
+        return ok, _row(t, method, case, key, unit)
+
+    return test
+
+
+def _vs_rigid_test(key: str, *, above: bool, which: str = "all", angles: Optional[Sequence[float]] = None,
+                   unit: str = "", magnitude: bool = False) -> CaseTest:
+    """Every (which="all") or some (which="any") flexible value above (or below) the rigid trunk's."""
+
+    def test(t: _Table, method: str, case: Any) -> Tuple[bool, str]:
+        sel = t.angles if angles is None else [a for a in t.angles if any(abs(a - b) < 1e-9 for b in angles)]
+        vals = [t.value(method, case, a, key) for a in sel]
+        r = t.rigid(method, case, key)
+        if magnitude:
+            vals, r = [abs(v) for v in vals], abs(r)
+        cmp = [(v > r) if above else (v < r) for v in vals]
+        ok = bool(cmp) and (all(cmp) if which == "all" else any(cmp))
+        return ok, _row(t, method, case, key, unit)
+
+    return test
+
+
+# ----------------------------------------------------------------------------- the claims
+def _claim_takeoff_vs_flight_distance(t: _Table, method: str) -> Tuple[str, List[str]]:
+    if len(t.cases) < 2:
+        return "not testable", ["needs at least two speeds"]
+    trunks = ([None] if t.has_rigid else []) + list(t.angles)
+    holds, lines = [], []
+    for a in trunks:
+        to = [t.value(method, c, a, "takeoff_distance") for c in t.cases]
+        fl = [t.value(method, c, a, "flight_distance") for c in t.cases]
+        rel_to = (max(to) - min(to)) / max(abs(float(np.mean(to))), 1e-12)
+        rel_fl = (max(fl) - min(fl)) / max(abs(float(np.mean(fl))), 1e-12)
+        ok = _increasing(fl) and rel_to < 0.5 * rel_fl
+        holds.append(ok)
+        name = "rigid" if a is None else _deg(a)
+        lines.append(("holds - " if ok else "fails - ") +
+                     f"{name}: take-off distance {', '.join(_fmt(v) for v in to)} m (spread {100 * rel_to:.0f} %), "
+                     f"flight distance {', '.join(_fmt(v) for v in fl)} m (spread {100 * rel_fl:.0f} %)")
+    return _verdict(holds), lines
+
+
+def _claim_lambda_y_fluctuates(t: _Table, method: str) -> Tuple[str, List[str]]:
+    cases = t.speeds("low")
+    if not cases or not t.has_rigid or not t.angles:
+        return "not testable", ["needs a low-speed case, the rigid trunk and a spine angle"]
+    holds, lines = [], []
+    for case in cases:
+        rigid = t.runs[(case.index, None)]
+        m_r = rigid.paper if method == "paper" else rigid.full
+        w = float(rigid.rigid.robot.m0) * float(rigid.rigid.robot.g)
+        parts, ok_all = [], True
+        for a in t.angles:
+            run = t.runs[(case.index, a)]
+            m = run.paper if method == "paper" else run.full
+            tt = np.asarray(m.takeoff.t)
+            ref = np.interp(tt, np.asarray(m_r.takeoff.t), np.asarray(m_r.takeoff.force)[:, 1])
+            d = (np.asarray(m.takeoff.force)[:, 1] - ref) / w
+            ok = bool(d.max() > 0.01 and d.min() < -0.01)
+            ok_all = ok_all and ok
+            parts.append(f"{_deg(a)} [{_fmt(d.min())}, {_fmt(d.max())}]")
+        holds.append(ok_all)
+        lines.append(("holds - " if ok_all else "fails - ") +
+                     f"{case.v_STx:g} m/s: lambda_y - lambda_y,rigid in m0 g: " + ", ".join(parts))
+    return _verdict(holds), lines
+
+
+def _claim_generally_larger_forces(t: _Table, method: str) -> Tuple[str, List[str]]:
+    if not t.has_rigid or not t.angles:
+        return "not testable", ["needs the rigid trunk and a spine angle"]
+    n = above = 0
+    lines = []
+    for case in t.cases:
+        for key in ("peak_lambda_y", "peak_lambda_x_pos", "peak_lambda_x_neg"):
+            r = abs(t.rigid(method, case, key))
+            for v in t.flex(method, case, key):
+                n += 1
+                above += abs(v) > r
+        lines.append(_row(t, method, case, "peak_force_norm", "m0 g (peak |lambda|)"))
+    frac = above / n
+    verdict = "borne out" if frac >= 2 / 3 else ("not borne out" if frac <= 1 / 3 else "mixed")
+    lines.insert(0, f"{above} of {n} (case, angle, peak) comparisons exceed the rigid trunk ({100 * frac:.0f} %)")
+    return verdict, lines
+
+
+def _claim_high_speed_velocity_gain(t: _Table, method: str) -> Tuple[str, List[str]]:
+    def test(t: _Table, method: str, case: Any) -> Tuple[bool, str]:
+        ok = True
+        for key in ("v_LOx", "v_LOy"):
+            vals = t.flex(method, case, key)
+            ok = ok and _increasing(vals) and all(v > t.rigid(method, case, key) for v in vals)
+        return ok, _row(t, method, case, "v_LOx", "m/s (v_LOx)") + "; " + _row(t, method, case, "v_LOy", "m/s (v_LOy)")
+
+    return _per_case(t, method, t.speeds("high"), test, need_rigid=True, need_trend=True)
+
+
+def _claim_horizontal_peaks(t: _Table, method: str) -> Tuple[str, List[str]]:
+    def test(t: _Table, method: str, case: Any) -> Tuple[bool, str]:
+        pos = t.flex(method, case, "peak_lambda_x_pos")
+        neg = [abs(v) for v in t.flex(method, case, "peak_lambda_x_neg")]
+        ok = _increasing(pos) and _increasing(neg)
+        return ok, (_row(t, method, case, "peak_lambda_x_pos", "m0 g (max lambda_x)") + "; "
+                    + _row(t, method, case, "peak_lambda_x_neg", "m0 g (min lambda_x)"))
+
+    return _per_case(t, method, t.cases, test, need_trend=True)
+
+
+def _claim_high_speed_impulses(t: _Table, method: str) -> Tuple[str, List[str]]:
+    def test(t: _Table, method: str, case: Any) -> Tuple[bool, str]:
+        ok = _increasing(t.flex(method, case, "impulse_y")) and _increasing(t.flex(method, case, "impulse_x"))
+        return ok, _row(t, method, case, "impulse_y", "N s (I_y)") + "; " + _row(t, method, case, "impulse_x", "N s (I_x)")
+
+    return _per_case(t, method, t.speeds("high"), test, need_trend=True)
+
+
+def _claim_larger_forces_with_angle(t: _Table, method: str) -> Tuple[str, List[str]]:
+    def test(t: _Table, method: str, case: Any) -> Tuple[bool, str]:
+        vals = t.flex(method, case, "peak_force_norm")
+        r = t.rigid(method, case, "peak_force_norm")
+        return _increasing(vals) and all(v > r for v in vals), _row(t, method, case, "peak_force_norm", "m0 g")
+
+    return _per_case(t, method, t.cases, test, need_rigid=True, need_trend=True)
+
+
+def _moderate(t: _Table) -> List[float]:
+    return [a for a in t.angles if math.radians(15.0) - 1e-9 <= abs(a) <= math.radians(35.0) + 1e-9]
+
+
+def _claim_moderate_dip(t: _Table, method: str) -> Tuple[str, List[str]]:
+    mods = _moderate(t)
+    if not mods:
+        return "not testable", ["needs a moderate spine angle (15 to 35 deg)"]
+    return _per_case(t, method, t.cases, _vs_rigid_test("vx_dip", above=False, angles=mods, unit="m/s"),
+                     need_rigid=True)
+
+
+def _fastest(t: _Table) -> List[Any]:
+    return [max(t.cases, key=lambda c: c.v_STx)] if t.cases and max(c.v_STx for c in t.cases) > LOW_HIGH_SPEED else []
+
+
+Evaluator = Callable[[_Table, str], Tuple[str, List[str]]]
+
+
+def _simple(cases: str, test: CaseTest, *, need_rigid: bool = False, need_trend: bool = False) -> Evaluator:
+    def run(t: _Table, method: str) -> Tuple[str, List[str]]:
+        chosen = _fastest(t) if cases == "fastest" else t.speeds(cases)
+        return _per_case(t, method, chosen, test, need_rigid=need_rigid, need_trend=need_trend)
+
+    return run
+
+
+#: (id, section, the paper's claim, how we test it, evaluator)
+CLAIMS: Tuple[Tuple[str, str, str, str, Evaluator], ...] = (
+    ("4.1a", "4.1", "The larger |phi_s0|, the lower the trunk CoM at the start (touch-down) point.",
+     "y_ST falls strictly with |phi_s0| and lies below the rigid trunk's, in every case.",
+     _simple("all", _trend_test("y_ST", up=False, vs_rigid="below", unit="m"), need_rigid=True, need_trend=True)),
+    ("4.1b", "4.1", "The larger |phi_s0|, the faster the CoM rises during the take-off.",
+     "The rise y_LO - y_ST over the (common) take-off time grows strictly with |phi_s0|.",
+     _simple("all", lambda t, m, c: (_increasing([t.value(m, c, a, "y_LO") - t.value(m, c, a, "y_ST") for a in t.angles]),
+                                     f"{c.v_STx:g} m/s: rise " + ", ".join(
+                                         ([f"rigid {_fmt(t.rigid(m, c, 'y_LO') - t.rigid(m, c, 'y_ST'))}"] if t.has_rigid else [])
+                                         + [f"{_deg(a)} {_fmt(t.value(m, c, a, 'y_LO') - t.value(m, c, a, 'y_ST'))}" for a in t.angles]) + " m"),
+             need_trend=True)),
+    ("4.1c", "4.1", "The larger |phi_s0|, the higher the lift-off (take-off) point.",
+     "y_LO grows strictly with |phi_s0|.",
+     _simple("all", _trend_test("y_LO", up=True, unit="m"), need_trend=True)),
+    ("4.1d", "4.1", "The larger |phi_s0|, the higher the highest CoM position of the whole motion.",
+     "The apex (highest trunk CoM y over take-off and flight) grows strictly with |phi_s0|.",
+     _simple("all", _trend_test("apex_height", up=True, unit="m"), need_trend=True)),
+    ("4.1e", "4.1", "For the same spine angle the take-off's horizontal distance hardly changes with speed, "
+                    "while the flight's horizontal distance increases significantly.",
+     "Per trunk: flight distance increases strictly with speed, and the relative spread of the take-off "
+     "distance over the speeds is below half that of the flight distance.",
+     _claim_takeoff_vs_flight_distance),
+    ("4.1f", "4.1", "At larger speed a flexible spine increases the horizontal distance of the flight.",
+     "High-speed cases: every spine angle's flight distance exceeds the rigid trunk's.",
+     _simple("high", _vs_rigid_test("flight_distance", above=True, unit="m"), need_rigid=True)),
+    ("4.2a", "4.2", "An appropriate spine angle reduces the horizontal-velocity fluctuation caused by touch-down.",
+     "In every case some spine angle has a smaller horizontal-velocity dip (v_STx minus the lowest v_x "
+     "before its take-off maximum) than the rigid trunk.",
+     _simple("all", _vs_rigid_test("vx_dip", above=False, which="any", unit="m/s"), need_rigid=True)),
+    ("4.2b", "4.2", "At low speed an appropriate spine angle raises the horizontal CoM velocity at lift-off above "
+                    "the rigid trunk's.",
+     "Low-speed cases: some spine angle's v_LOx exceeds the rigid trunk's.",
+     _simple("low", _vs_rigid_test("v_LOx", above=True, which="any", unit="m/s"), need_rigid=True)),
+    ("4.2c", "4.2", "At high speed, the larger the spine angle, the larger the gain in horizontal and vertical "
+                    "lift-off velocity.",
+     "High-speed cases: v_LOx and v_LOy both grow strictly with |phi_s0| and exceed the rigid trunk's.",
+     _claim_high_speed_velocity_gain),
+    ("4.3a", "4.3", "The larger the spine angle, the larger the peak horizontal ground force in both directions.",
+     "In every case max lambda_x and |min lambda_x| grow strictly with |phi_s0|.",
+     _claim_horizontal_peaks),
+    ("4.3b", "4.3", "At low speed the vertical ground force fluctuates about the rigid trunk's curve as the spine "
+                    "angle grows.",
+     "Low-speed cases: for every spine angle lambda_y - lambda_y,rigid takes both signs beyond 1 % of m0 g "
+     "(rigid curve: the Fourier force for the paper's method, the rigid simulation for the full model).",
+     _claim_lambda_y_fluctuates),
+    ("4.3c", "4.3", "At high speed the vertical impulse grows with the spine angle; so does the horizontal one.",
+     "High-speed cases: I_y and I_x (integrals of lambda over the take-off) grow strictly with |phi_s0|.",
+     _claim_high_speed_impulses),
+    ("4.3d", "4.3", "A flexible spine gives larger foot-ground forces than a rigid one, the more so the larger the "
+                    "angle.",
+     "In every case the peak |lambda| exceeds the rigid trunk's for every angle and grows strictly with |phi_s0|.",
+     _claim_larger_forces_with_angle),
+    ("5a", "5", "A flexible spine increases the upward speed during the transition (take-off).",
+     "In every case every spine angle's peak v_y over the take-off exceeds the rigid trunk's.",
+     _simple("all", _vs_rigid_test("peak_vy_takeoff", above=True, unit="m/s"), need_rigid=True)),
+    ("5b", "5", "A flexible spine achieves a higher vertical position at the take-off (lift-off) point.",
+     "In every case every spine angle's y_LO exceeds the rigid trunk's.",
+     _simple("all", _vs_rigid_test("y_LO", above=True, unit="m"), need_rigid=True)),
+    ("5c", "5", "A flexible spine gives a higher maximum height in the aerial phase.",
+     "In every case every spine angle's apex exceeds the rigid trunk's.",
+     _simple("all", _vs_rigid_test("apex_height", above=True, unit="m"), need_rigid=True)),
+    ("5d", "5", "At high speed with high spine stiffness the flexible spine covers a longer horizontal distance in "
+                "the aerial phase.",
+     "Fastest case (stiffest spring of eq. 21): every spine angle's flight distance exceeds the rigid trunk's.",
+     _simple("fastest", _vs_rigid_test("flight_distance", above=True, unit="m"), need_rigid=True)),
+    ("5e", "5", "For moderate spine angles the flexible spine reduces the loss of horizontal velocity at the "
+                "beginning of touch-down.",
+     "In every case the horizontal-velocity dip of every moderate angle (15 to 35 deg) is below the rigid trunk's.",
+     _claim_moderate_dip),
+    ("5f", "5", "A flexible spine generally leads to larger ground reaction forces.",
+     "Share of (case, angle, peak max lambda_y / max lambda_x / min lambda_x) comparisons in which the flexible "
+     "magnitude exceeds the rigid one: >= 2/3 borne out, <= 1/3 not borne out.",
+     _claim_generally_larger_forces),
+)
+
+
+def evaluate_claims(result: Any) -> List[ClaimResult]:
+    """Every claim of CLAIMS evaluated for the paper's method and the full model."""
+    t = _Table(result)
+    out = []
+    for cid, section, text, test, fn in CLAIMS:
+        verdicts, evidence = {}, {}
+        for method in METHODS:
+            v, lines = fn(t, method)
+            verdicts[method], evidence[method] = v, lines
+        out.append(ClaimResult(id=cid, section=section, claim=text, test=test, verdicts=verdicts, evidence=evidence))
+    return out
+
+
+# ----------------------------------------------------------------------------- MODEL.md section 7
+def section7_findings(result: Any) -> List[Finding]:
+    """MODEL.md section 7 statement by statement, with our numbers and whether they agree."""
+    t = _Table(result)
+    out: List[Finding] = []
+    fulls = [(r, r.full.summary) for r in result.runs]
+
+    drift = max(s["toe_drift"] for _, s in fulls)
+    spine_err = max((s["spine_error"] for r, s in fulls if r.phi_s0 is not None and r.spine == "prescribed"), default=float("nan"))
+    rel_res = max(s["energy_residual_max"] / max(abs(s["E_total_ST"]), 1.0) for _, s in fulls)
+    ok = drift <= 1e-9 and (not math.isfinite(spine_err) or spine_err <= 1e-9) and rel_res < 1e-6
+    out.append(Finding(
+        "7.1", "The reading is well-posed: the KKT system is regular, toes and spine can be held to ~1e-12, energy balances.",
+        [f"every take-off solved without a singular KKT system ({len(fulls)} runs)",
+         f"largest held-toe drift {drift:.2g} m, largest spine error from eq. 22 {spine_err:.2g} rad",
+         f"largest energy-balance residual {rel_res:.2g} of the start energy"],
+        "yes" if ok else "partly",
+        f"the drift is RK4's (fourth order in dt, here dt = {result.dt:g} s, Baumgarte {10:g} rad/s); ~1e-12 needs "
+        "dt of about 1e-4 s" if drift > 1e-11 else ""))
+
+    if t.has_rigid:
+        lines, barely = [], []
+        for case in t.cases:
+            r = t.runs[(case.index, None)]
+            s = r.full.summary
+            plan_vy = float(r.rigid.v_LO[1])
+            barely.append(s["v_LOy"] < 0.5 * plan_vy)
+            lines.append(f"{case.v_STx:g} m/s: full-model lift-off v_y {_fmt(s['v_LOy'])} m/s (plan {_fmt(plan_vy)}), "
+                         f"CoM rises {_fmt(s['apex_height'] - s['y_LO'])} m above lift-off (plan {_fmt(float(r.rigid.apex_rise))}), "
+                         f"flight {_fmt(s['flight_duration'])} s (plan {_fmt(float(r.rigid.Dt_FL))}), "
+                         f"y_LO {_fmt(s['y_LO'])} m (plan {_fmt(float(r.rigid.liftoff.com[1]))})")
+        out.append(Finding(
+            "7.2", "u_rigid is not a consistent feed-forward: driven by it, the full rigid-trunk robot barely leaves the ground.",
+            lines, "yes" if all(barely) else ("partly" if any(barely) else "no"),
+            f"torque variant of this run: {result.torques}"))
+
+    if t.angles:
+        lines = []
+        counter = []
+        for case in t.cases:
+            for a in (t.angles[0], t.angles[-1]):
+                r = t.runs[(case.index, a)]
+                sp = r.paper.summary
+                # the rear trunk's pitch at lift-off against the rigid trunk's in the same (full) model
+                ref = (t.rigid("full", case, "liftoff_phi_B_deg") if t.has_rigid
+                       else math.degrees(float(r.rigid.liftoff.theta)))
+                d_phi = r.full.summary["liftoff_phi_B_deg"] - ref
+                counter.append(d_phi * (-a) < 0)   # spine opens by -2 phi_s0: the rear trunk turns the other way
+                lines.append(f"{case.v_STx:g} m/s, {_deg(a)}: eq. 26 swing term peaks at {_fmt(sp['swing_momentum_peak'])} N s "
+                             f"and shifts the lift-off CoM by ({_fmt(sp['swing_shift_x'])}, {_fmt(sp['swing_shift_y'])}) m; "
+                             f"full-model rear trunk at lift-off {_fmt(r.full.summary['liftoff_phi_B_deg'])}° against "
+                             f"{_fmt(ref)}° for the rigid trunk (eq. 25 assumes the rigid plan's "
+                             f"{_fmt(math.degrees(float(r.rigid.liftoff.theta)))}°)")
+        out.append(Finding(
+            "7.3", "Eq. 24-26 are the paper's method, not physics: (m_bF/m0) v*_bF adds momentum no impulse supplies, and the "
+                   "rear trunk of the full model counter-rotates instead of keeping the rigid attitude.",
+            lines, "yes" if all(counter) else "partly",
+            "v*_bF vanishes at both ends of the take-off (phidot_s = 0 there), so the added momentum is transient; what "
+            "remains at lift-off is the CoM shift it integrates to"))
+
+        pres = [r for r in result.runs if r.phi_s0 is not None and r.spine == "prescribed"]
+        if pres:
+            lines = []
+            for case in t.cases:
+                rs = [r for r in pres if r.case.index == case.index]
+                if not rs:
+                    continue
+                act = max(float(np.max(np.abs(r.full.takeoff.spine_torque))) for r in rs)
+                spr = max(float(np.max(np.abs(r.full.takeoff.spring_torque))) for r in rs)
+                lines.append(f"{case.v_STx:g} m/s (k_s = {_fmt(rs[0].k_s)} N m/rad): peak actuator torque beyond the "
+                             f"spring {_fmt(act)} N m, peak spring torque {_fmt(spr)} N m")
+            out.append(Finding("7.4", "Following eq. 22 exactly needs a spine actuator beyond the spring.", lines,
+                               "yes" if all(float(np.max(np.abs(r.full.takeoff.spine_torque))) > 1.0 for r in pres) else "no",
+                               "the passive alternative is flexspine reproduce --spine passive"))
+        else:
+            lines = [f"{r.case.v_STx:g} m/s, {r.trunk}: spine at lift-off {_fmt(r.full.summary['spine_angle_LO_deg'])}° "
+                     f"(eq. 22: {_fmt(-math.degrees(r.phi_s0))}°)" for r in result.runs if r.phi_s0 is not None]
+            out.append(Finding("7.4", "Following eq. 22 needs a spine actuator; the spring alone is the alternative.",
+                               lines, "yes", "spine driven by the spring alone in this run"))
+
+    losses = [s["impact_energy_loss"] for _, s in fulls]
+    out.append(Finding("7.5", "Locking the joints at lift-off is a plastic impact: momentum kept, energy lost.",
+                       [f"energy lost at lift-off: {_fmt(min(losses))} to {_fmt(max(losses))} J over {len(losses)} runs"],
+                       "yes" if min(losses) > 0 else "no"))
+
+    flagged = [(r.case.v_STx, r.phi_s0) for r, s in fulls if s["front_toe_below"]]
+    lines = [f"front toe below the ground during the take-off: "
+             + (", ".join(f"{v:g} m/s {('rigid' if a is None else _deg(a))}" for v, a in flagged) or "none")]
+    lines += [f"front toe below the ground at touch-down (start pose): "
+              + (", ".join(f"{r.case.v_STx:g} m/s {r.trunk}" for r, s in fulls if s["front_toe_below_at_start"]) or "none")]
+    lines += [f"front toe below the ground in the flight: "
+              + (", ".join(f"{r.case.v_STx:g} m/s {r.trunk}" for r, s in fulls if s["front_toe_below_flight"]) or "none")]
+    lines += [f"robot does not leave the ground (back toes driven into it by the lift-off impact): "
+              + (", ".join(f"{r.case.v_STx:g} m/s {r.trunk}" for r, s in fulls if not s["left_ground"]) or "none")]
+    big_flag = any(a is not None and abs(a) >= math.radians(35.0) - 1e-9 for _, a in flagged)
+    small_flag = any(a is None or abs(a) <= math.radians(5.0) + 1e-9 for _, a in flagged)
+    out.append(Finding("7.6", "With large |phi_s0| the front toes start or pass below the ground during take-off: flag them.",
+                       lines, "yes" if big_flag and not small_flag else ("no" if not flagged else "partly")))
+
+    rows = result.variant_comparison()
+    if rows:
+        by_case: Dict[int, Dict[str, Dict[str, Any]]] = {}
+        for row in rows:
+            by_case.setdefault(row["case"], {})[row["variant"]] = row
+        lines, closer = [], []
+        for idx, d in sorted(by_case.items()):
+            if "fourier" in d and "newton" in d:
+                closer.append(d["newton"]["v_LO_error"] < d["fourier"]["v_LO_error"])
+                lines.append(f"{d['fourier']['speed']:g} m/s: planned v_LO ({_fmt(d['fourier']['plan_v_LOx'])}, "
+                             f"{_fmt(d['fourier']['plan_v_LOy'])}) m/s; fourier ({_fmt(d['fourier']['v_LOx'])}, "
+                             f"{_fmt(d['fourier']['v_LOy'])}), error {_fmt(d['fourier']['v_LO_error'])}; newton "
+                             f"({_fmt(d['newton']['v_LOx'])}, {_fmt(d['newton']['v_LOy'])}), error {_fmt(d['newton']['v_LO_error'])} m/s")
+        if closer:
+            out.append(Finding("7.7", "The 'newton' inverse dynamics (lambda = m_tot (a_G + g)) lifts the full model much closer to "
+                                      "the planned lift-off velocity than the Fourier force.", lines,
+                               "yes" if all(closer) else ("partly" if any(closer) else "no")))
+
+    lines, high = [], []
+    for row in result.lambda_rigid_comparison():
+        lines.append(f"{row['speed']:g} m/s: peak |lambda_x|/lambda_y of the Fourier force {_fmt(row['friction_fourier'])} "
+                     f"over lambda_y > 0, {_fmt(row['friction_fourier_loaded'])} while lambda_y >= 10 % of its peak; "
+                     f"of the rigid-trunk simulation {_fmt(row['friction_sim'])} and {_fmt(row['friction_sim_loaded'])}")
+        if row["speed"] > LOW_HIGH_SPEED:
+            high.append(row["friction_fourier_loaded"])
+    for case in t.cases:
+        vals = [t.value("full", case, a, "friction_ratio_loaded") for a in ([None] if t.has_rigid else []) + t.angles]
+        lines.append(f"{case.v_STx:g} m/s: full model, while lambda_y >= 10 % of its peak: "
+                     f"{_fmt(min(vals))} to {_fmt(max(vals))}")
+    out.append(Finding("7.8", "Friction: at high speed the paper's force shape asks far more than any real foot has.",
+                       lines, "yes" if high and min(high) > 1.0 else ("no" if high else "partly"),
+                       "a real foot has a friction coefficient of about 0.5 to 1; the ratio over lambda_y > 0 is unbounded "
+                       "wherever lambda_y passes through zero with lambda_x != 0 (the foot slips before lift-off)"))
+
+    lines = []
+    for r, s in fulls:
+        lines.append(f"{r.case.v_STx:g} m/s {r.trunk}: flight ends by {s['flight_end']}"
+                     + (f" of {s['touchdown_toe']}" if s["touchdown_toe"] else "")
+                     + f" at {_fmt(s['touchdown_time'])} s; CoM reaches y_LO + y_LA at "
+                     + (f"{_fmt(s['com_criterion_time'])} s" if math.isfinite(s["com_criterion_time"]) else "- (not before the flight ends)"))
+    out.append(Finding("7.9", "End of flight: the paper's method at the CoM criterion; the full model at the first toe to "
+                              "reach the ground after leaving it, the CoM criterion beside it.", lines, "yes"))
+    return out
