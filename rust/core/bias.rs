@@ -4,7 +4,7 @@
 
 use crate::inverse_dynamics::{rnea_from_kinematics, RneaTerms};
 use crate::kinematics::{Kinematics, VecQ};
-use crate::model::Model;
+use crate::model::{Model, NB};
 
 /// C(q, qd): `M qdd + C` is the inertial generalised force.
 pub fn coriolis(model: &Model, q: &VecQ, qd: &VecQ) -> VecQ {
@@ -14,10 +14,34 @@ pub fn coriolis(model: &Model, q: &VecQ, qd: &VecQ) -> VecQ {
 }
 
 /// G(q) = dV/dq: gravity of the ten bodies plus `k_s phi_S` in row 3.
+///
+/// Gravity `-m_k g e_y` acting at the CoMs gives, for an angle coordinate of body j,
+/// `G_j = g sum_{k in sub(j)} m_k (x_k - O_j.x)` (the moment of the subtree's weight
+/// about its joint), `G_x = 0`, `G_y = m_tot g`: one backward sweep of first moments.
 pub fn gravity(model: &Model, q: &VecQ) -> VecQ {
-    let mut kin = Kinematics::at_velocity(model, q, &VecQ::zeros());
-    kin.update_accelerations(model, &VecQ::zeros());
-    rnea_from_kinematics(model, &kin, q[3], None, RneaTerms { gravity: true, spring: true })
+    gravity_from_kinematics(model, &Kinematics::at(model, q), q[3])
+}
+
+/// G from kinematics with current positions.
+pub fn gravity_from_kinematics(model: &Model, kin: &Kinematics, phi_s: f64) -> VecQ {
+    let mut mass = model.mass;
+    let mut first_x = [0.0; NB]; // sum m_k (x_k - O_b.x) over the subtree of b
+    for b in 0..NB {
+        first_x[b] = model.mass[b] * (kin.com[b].x - kin.origin[b].x);
+    }
+    for b in (1..NB).rev() {
+        let p = model.parent[b];
+        first_x[p] += first_x[b] + mass[b] * (kin.origin[b].x - kin.origin[p].x);
+        mass[p] += mass[b];
+    }
+    let g = model.params.g;
+    let mut out = VecQ::zeros();
+    out[1] = mass[0] * g;
+    for b in 0..NB {
+        out[Model::dof_of_body(b)] = g * first_x[b];
+    }
+    out[3] += model.params.k_s * phi_s;
+    out
 }
 
 /// The whole bias `h = C(q, qd) + G(q)` from kinematics with current velocities

@@ -10,19 +10,21 @@
 //! [ A   0   ] [ mu  ] = [ gamma   ],   gamma = b'' - Adot qd - 2 w dPhi/dt - w^2 Phi
 //! ```
 //! (Baumgarte stabilisation with natural frequency `w`, critically damped). It is
-//! solved through the Schur complement `S = A M^-1 A^T`:
+//! solved through the Schur complement `S = A M^-1 A^T` (M factored by the
+//! sparse `L^T D L` of [`crate::linalg::TreeLdl`]):
 //! `mu = S^-1 (gamma - A qdd_free)`, `qdd = qdd_free + M^-1 A^T mu`, with
 //! `qdd_free = M^-1 (tau - h)`. The multipliers `mu` are the generalised constraint
 //! forces: for a toe, the ground force (lambda_x, lambda_y); for a joint row, the extra
 //! torque the joint needs. A row that is (nearly) a combination of earlier rows makes
 //! `S` singular and is reported as [`Error::SingularConstraints`].
 
-use nalgebra::{Cholesky, Const, SVector};
+use nalgebra::SVector;
 
 use crate::bias::bias_from_kinematics;
 use crate::constraints::{ConstraintRows, ConstraintSet};
 use crate::error::{Error, Result};
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
+use crate::linalg::{SmallCholesky, TreeLdl};
 use crate::mass_matrix::mass_matrix_into;
 use crate::model::{Model, COORDINATE_NAMES, NQ, NTOE, NU};
 
@@ -43,8 +45,8 @@ pub fn generalized_torque(u: &VecU) -> VecQ {
     tau
 }
 
-fn cholesky_of_mass(m: MatQ) -> Result<Cholesky<f64, Const<NQ>>> {
-    Cholesky::new(m).ok_or_else(|| {
+fn factor_mass(model: &Model, m: &MatQ) -> Result<TreeLdl> {
+    TreeLdl::factor(m, &model.dof_parent).ok_or_else(|| {
         Error::arg("q", "the mass matrix is not positive definite at this state (check the robot parameters)")
     })
 }
@@ -67,7 +69,7 @@ pub fn forward_dynamics(
             rhs += kin.toe_jacobian(model, t).transpose() * ft;
         }
     }
-    Ok(cholesky_of_mass(m)?.solve(&rhs))
+    Ok(factor_mass(model, &m)?.solve(&rhs))
 }
 
 /// Reusable buffers of one constrained evaluation (stack-only, no heap).
@@ -92,32 +94,28 @@ pub struct ConstrainedAcceleration {
     pub n: usize,
 }
 
-/// The Schur complement pieces: `X = M^-1 A^T` (columns 0..n) and `S = A X` (padded
-/// with the identity beyond n), factored.
-fn schur(
-    chol: &Cholesky<f64, Const<NQ>>,
-    rows: &ConstraintRows,
-) -> Result<(MatQ, Cholesky<f64, Const<NQ>>)> {
+/// The Schur complement pieces: `X = M^-1 A^T` (columns 0..n) and the Cholesky factor
+/// of `S = A X` (leading n x n block).
+fn schur(ldl: &TreeLdl, rows: &ConstraintRows) -> Result<(MatQ, SmallCholesky)> {
     let n = rows.n;
     let mut x = MatQ::zeros();
     for k in 0..n {
-        let col = chol.solve(&rows.a.row(k).transpose());
+        let mut col: VecQ = rows.a.row(k).transpose();
+        ldl.solve_in_place(&mut col);
         x.set_column(k, &col);
     }
-    let mut s = MatQ::identity();
+    let mut s = MatQ::zeros();
     for i in 0..n {
-        for j in 0..n {
-            s[(i, j)] = rows.a.row(i).dot(&x.column(j).transpose());
+        for j in 0..=i {
+            let mut v = 0.0;
+            for c in 0..NQ {
+                v += rows.a[(i, c)] * x[(c, j)];
+            }
+            s[(i, j)] = v;
+            s[(j, i)] = v;
         }
     }
-    let diag: VecQ = s.diagonal();
-    let cs = Cholesky::new(s).ok_or_else(|| singular(rows, 0))?;
-    let l = cs.l();
-    for k in 0..n {
-        if !(diag[k] > 0.0) || l[(k, k)] * l[(k, k)] < SINGULARITY_TOLERANCE * diag[k] {
-            return Err(singular(rows, k));
-        }
-    }
+    let cs = SmallCholesky::factor(&s, n, SINGULARITY_TOLERANCE).map_err(|k| singular(rows, k))?;
     Ok((x, cs))
 }
 
@@ -151,26 +149,25 @@ pub fn constrained_into(
     ws.kin.update_velocities(model, qd);
     let h = bias_from_kinematics(model, &mut ws.kin, q[3]);
     mass_matrix_into(model, &ws.kin, &mut ws.mass);
-    let chol = cholesky_of_mass(ws.mass)?;
-    let qdd_free = chol.solve(&(tau - h));
+    let ldl = factor_mass(model, &ws.mass)?;
+    let qdd_free = ldl.solve(&(tau - h));
     let n = set.n_rows();
     if n == 0 {
         return Ok(ConstrainedAcceleration { qdd: qdd_free, multipliers: VecQ::zeros(), n: 0 });
     }
     set.evaluate(model, &ws.kin, t, q, qd, &mut ws.rows);
-    let (x, cs) = schur(&chol, &ws.rows)?;
+    let (x, cs) = schur(&ldl, &ws.rows)?;
     let w = stabilization;
-    let mut rhs = VecQ::zeros();
-    for k in 0..n {
-        let gamma = ws.rows.acc[k] - 2.0 * w * ws.rows.err_rate[k] - w * w * ws.rows.err[k];
-        rhs[k] = gamma - ws.rows.a.row(k).dot(&qdd_free.transpose());
-    }
-    let mu = cs.solve(&rhs);
     let mut multipliers = VecQ::zeros();
     for k in 0..n {
-        multipliers[k] = mu[k];
+        let gamma = ws.rows.acc[k] - 2.0 * w * ws.rows.err_rate[k] - w * w * ws.rows.err[k];
+        multipliers[k] = gamma - ws.rows.a.row(k).dot(&qdd_free.transpose());
     }
-    let qdd = qdd_free + x * multipliers;
+    cs.solve_in_place(&mut multipliers);
+    let mut qdd = qdd_free;
+    for k in 0..n {
+        qdd += x.column(k) * multipliers[k];
+    }
     Ok(ConstrainedAcceleration { qdd, multipliers, n })
 }
 
@@ -205,21 +202,21 @@ pub fn impact(
     ws.kin.update_velocities(model, qd);
     let _ = bias_from_kinematics(model, &mut ws.kin, q[3]);
     mass_matrix_into(model, &ws.kin, &mut ws.mass);
-    let chol = cholesky_of_mass(ws.mass)?;
+    let ldl = factor_mass(model, &ws.mass)?;
     let n = set.n_rows();
     if n == 0 {
         return Ok((*qd, VecQ::zeros()));
     }
     set.evaluate(model, &ws.kin, t, q, qd, &mut ws.rows);
-    let (x, cs) = schur(&chol, &ws.rows)?;
-    let mut rhs = VecQ::zeros();
-    for k in 0..n {
-        rhs[k] = -ws.rows.err_rate[k];
-    }
-    let imp = cs.solve(&rhs);
+    let (x, cs) = schur(&ldl, &ws.rows)?;
     let mut impulses = VecQ::zeros();
     for k in 0..n {
-        impulses[k] = imp[k];
+        impulses[k] = -ws.rows.err_rate[k];
     }
-    Ok((qd + x * impulses, impulses))
+    cs.solve_in_place(&mut impulses);
+    let mut qd_plus = *qd;
+    for k in 0..n {
+        qd_plus += x.column(k) * impulses[k];
+    }
+    Ok((qd_plus, impulses))
 }

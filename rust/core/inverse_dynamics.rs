@@ -10,7 +10,7 @@
 //! `tau_angle(j) = N^c_j` (the planar `J^T F` with Jacobian columns `perp(r - O_j)`),
 //! and the spine spring adds `k_s phi_S` to row 3 (`G = dV/dq`).
 
-use crate::kinematics::{cross, Kinematics, VecQ, V2};
+use crate::kinematics::{Kinematics, VecQ, V2};
 use crate::model::{Model, NB, NTOE, ROOT};
 
 /// Which parts of eq. 8 to include in one Newton-Euler pass.
@@ -32,32 +32,39 @@ pub fn rnea_from_kinematics(
     terms: RneaTerms,
 ) -> VecQ {
     let g = if terms.gravity { model.params.g } else { 0.0 };
-    let mut force = [V2::zeros(); NB];
-    let mut moment = [0.0; NB]; // about each body's own origin
+    let mut fx = [0.0; NB];
+    let mut fy = [0.0; NB];
+    let mut n = [0.0; NB]; // moment about each body's own origin
     for b in 0..NB {
-        let f = model.mass[b] * (kin.a_com[b] + V2::new(0.0, g));
-        force[b] = f;
-        moment[b] = cross(kin.com[b] - kin.origin[b], f) + model.inertia[b] * kin.alpha[b];
+        let m = model.mass[b];
+        fx[b] = m * kin.a_com[b].x;
+        fy[b] = m * (kin.a_com[b].y + g);
+        let (rx, ry) = (kin.com[b].x - kin.origin[b].x, kin.com[b].y - kin.origin[b].y);
+        n[b] = rx * fy[b] - ry * fx[b] + model.inertia[b] * kin.alpha[b];
     }
     if let Some(tf) = toe_forces {
         for t in 0..NTOE {
             let b = model.toe_body[t];
-            force[b] -= tf[t];
-            moment[b] -= cross(kin.toe[t] - kin.origin[b], tf[t]);
+            let (lx, ly) = (tf[t].x, tf[t].y);
+            fx[b] -= lx;
+            fy[b] -= ly;
+            let (rx, ry) = (kin.toe[t].x - kin.origin[b].x, kin.toe[t].y - kin.origin[b].y);
+            n[b] -= rx * ly - ry * lx;
         }
     }
     for b in (1..NB).rev() {
         let p = model.parent[b];
         debug_assert!(p != ROOT);
-        let (fb, nb) = (force[b], moment[b]);
-        force[p] += fb;
-        moment[p] += nb + cross(kin.origin[b] - kin.origin[p], fb);
+        let (dx, dy) = (kin.origin[b].x - kin.origin[p].x, kin.origin[b].y - kin.origin[p].y);
+        n[p] += n[b] + dx * fy[b] - dy * fx[b];
+        fx[p] += fx[b];
+        fy[p] += fy[b];
     }
     let mut tau = VecQ::zeros();
-    tau[0] = force[0].x;
-    tau[1] = force[0].y;
+    tau[0] = fx[0];
+    tau[1] = fy[0];
     for b in 0..NB {
-        tau[Model::dof_of_body(b)] = moment[b];
+        tau[Model::dof_of_body(b)] = n[b];
     }
     if terms.spring {
         tau[3] += model.params.k_s * phi_s;

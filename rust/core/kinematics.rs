@@ -29,7 +29,7 @@ pub type Jac2 = SMatrix<f64, 2, NQ>;
 /// `e(psi) = (cos psi, sin psi)`.
 #[inline]
 pub fn e(psi: f64) -> V2 {
-    let (s, c) = psi.sin_cos();
+    let (s, c) = crate::trig::sin_cos(psi);
     V2::new(c, s)
 }
 
@@ -106,21 +106,32 @@ impl Kinematics {
 
     /// Fill angles, origins, CoMs and toes.
     pub fn update_positions(&mut self, model: &Model, q: &VecQ) {
+        // Angles first (additions only), then all sines and cosines in one
+        // branch-free, vectorisable pass, then the points.
         for b in 0..NB {
             let p = model.parent[b];
-            if p == ROOT {
-                self.psi[b] = q[2];
-                self.origin[b] = V2::new(q[0], q[1]);
+            self.psi[b] = if p == ROOT { q[2] } else { self.psi[p] + q[Model::dof_of_body(b)] };
+        }
+        let mut sn = [0.0; NB];
+        let mut cs = [0.0; NB];
+        crate::trig::sin_cos_array(&self.psi, &mut sn, &mut cs);
+        for b in 0..NB {
+            let p = model.parent[b];
+            let (ox, oy) = if p == ROOT {
+                (q[0], q[1])
             } else {
-                self.psi[b] = self.psi[p] + q[Model::dof_of_body(b)];
-                self.origin[b] = self.origin[p] + model.joint_offset[b] * self.axis[p];
-            }
-            self.axis[b] = e(self.psi[b]);
-            self.com[b] = self.origin[b] + model.com_offset[b] * self.axis[b];
+                let o = model.joint_offset[b];
+                (self.origin[p].x + o * cs[p], self.origin[p].y + o * sn[p])
+            };
+            self.axis[b] = V2::new(cs[b], sn[b]);
+            self.origin[b] = V2::new(ox, oy);
+            let c = model.com_offset[b];
+            self.com[b] = V2::new(ox + c * cs[b], oy + c * sn[b]);
         }
         for t in 0..NTOE {
             let b = model.toe_body[t];
-            self.toe[t] = self.origin[b] + model.toe_offset[t] * self.axis[b];
+            let l = model.toe_offset[t];
+            self.toe[t] = V2::new(self.origin[b].x + l * cs[b], self.origin[b].y + l * sn[b]);
         }
     }
 
@@ -128,21 +139,23 @@ impl Kinematics {
     pub fn update_velocities(&mut self, model: &Model, qd: &VecQ) {
         for b in 0..NB {
             let p = model.parent[b];
-            if p == ROOT {
+            let (vx, vy) = if p == ROOT {
                 self.omega[b] = qd[2];
-                self.v_origin[b] = V2::new(qd[0], qd[1]);
+                (qd[0], qd[1])
             } else {
                 self.omega[b] = self.omega[p] + qd[Model::dof_of_body(b)];
-                self.v_origin[b] =
-                    self.v_origin[p] + (model.joint_offset[b] * self.omega[p]) * perp(self.axis[p]);
-            }
-            self.v_com[b] =
-                self.v_origin[b] + (model.com_offset[b] * self.omega[b]) * perp(self.axis[b]);
+                let ow = model.joint_offset[b] * self.omega[p];
+                // perp(axis) = (-sin, cos)
+                (self.v_origin[p].x - ow * self.axis[p].y, self.v_origin[p].y + ow * self.axis[p].x)
+            };
+            self.v_origin[b] = V2::new(vx, vy);
+            let cw = model.com_offset[b] * self.omega[b];
+            self.v_com[b] = V2::new(vx - cw * self.axis[b].y, vy + cw * self.axis[b].x);
         }
         for t in 0..NTOE {
             let b = model.toe_body[t];
-            self.v_toe[t] =
-                self.v_origin[b] + (model.toe_offset[t] * self.omega[b]) * perp(self.axis[b]);
+            let lw = model.toe_offset[t] * self.omega[b];
+            self.v_toe[t] = V2::new(self.v_origin[b].x - lw * self.axis[b].y, self.v_origin[b].y + lw * self.axis[b].x);
         }
     }
 
@@ -151,21 +164,22 @@ impl Kinematics {
     pub fn update_accelerations(&mut self, model: &Model, qdd: &VecQ) {
         for b in 0..NB {
             let p = model.parent[b];
-            if p == ROOT {
+            let (ax, ay) = if p == ROOT {
                 self.alpha[b] = qdd[2];
-                self.a_origin[b] = V2::new(qdd[0], qdd[1]);
+                (qdd[0], qdd[1])
             } else {
                 self.alpha[b] = self.alpha[p] + qdd[Model::dof_of_body(b)];
-                self.a_origin[b] = self.a_origin[p]
-                    + model.joint_offset[b] * point_acc(self.axis[p], self.omega[p], self.alpha[p]);
-            }
-            self.a_com[b] = self.a_origin[b]
-                + model.com_offset[b] * point_acc(self.axis[b], self.omega[b], self.alpha[b]);
+                let (px, py) = point_acc(self.axis[p], self.omega[p], self.alpha[p], model.joint_offset[b]);
+                (self.a_origin[p].x + px, self.a_origin[p].y + py)
+            };
+            self.a_origin[b] = V2::new(ax, ay);
+            let (cx, cy) = point_acc(self.axis[b], self.omega[b], self.alpha[b], model.com_offset[b]);
+            self.a_com[b] = V2::new(ax + cx, ay + cy);
         }
         for t in 0..NTOE {
             let b = model.toe_body[t];
-            self.a_toe[t] = self.a_origin[b]
-                + model.toe_offset[t] * point_acc(self.axis[b], self.omega[b], self.alpha[b]);
+            let (tx, ty) = point_acc(self.axis[b], self.omega[b], self.alpha[b], model.toe_offset[t]);
+            self.a_toe[t] = V2::new(self.a_origin[b].x + tx, self.a_origin[b].y + ty);
         }
     }
 
@@ -217,11 +231,13 @@ impl Kinematics {
     }
 }
 
-/// Acceleration of the unit-distance point along `axis` of a body turning at
-/// (omega, alpha), relative to its origin: `alpha perp(axis) - omega^2 axis`.
+/// Acceleration, relative to the body's origin, of the point at distance `d` along
+/// `axis` of a body turning at (omega, alpha): `d (alpha perp(axis) - omega^2 axis)`.
 #[inline]
-fn point_acc(axis: V2, omega: f64, alpha: f64) -> V2 {
-    alpha * perp(axis) - (omega * omega) * axis
+fn point_acc(axis: V2, omega: f64, alpha: f64, d: f64) -> (f64, f64) {
+    let (c, s) = (axis.x, axis.y);
+    let w2 = omega * omega;
+    (d * (-alpha * s - w2 * c), d * (alpha * c - w2 * s))
 }
 
 /// Mass-weighted mean of `x` over the bodies in `mask`.

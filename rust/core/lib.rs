@@ -35,8 +35,10 @@ pub mod forward_dynamics;
 pub mod integrator;
 pub mod inverse_dynamics;
 pub mod kinematics;
+pub mod linalg;
 pub mod mass_matrix;
 pub mod model;
+pub mod trig;
 
 pub use bias::{coriolis, gravity};
 pub use constraints::{Constraint, ConstraintSet, HermiteTable, JointPath};

@@ -13,62 +13,58 @@
 //! `M_00 = M_11 = m_tot`, `M_0j = -h_j.y`, `M_1j = h_j.x`; bodies on different
 //! branches couple through zero.
 
-use crate::kinematics::{Kinematics, MatQ, V2};
+use crate::kinematics::{Kinematics, MatQ};
+use crate::model::NQ;
 use crate::model::{Model, NB, ROOT};
 
-/// Composite (subtree) moments of every body about its own origin.
-#[derive(Debug, Clone, Copy)]
-struct Composite {
-    mass: [f64; NB],
-    first: [V2; NB],
-    second: [f64; NB],
-}
-
-fn composites(model: &Model, kin: &Kinematics) -> Composite {
-    let mut c = Composite { mass: [0.0; NB], first: [V2::zeros(); NB], second: [0.0; NB] };
+/// Write M(q) into `m` (positions of `kin` must be current).
+pub fn mass_matrix_into(model: &Model, kin: &Kinematics, m: &mut MatQ) {
+    // Subtree mass, first moment (x, y) and second moment of each body about its origin.
+    let mut mass = [0.0; NB];
+    let mut hx = [0.0; NB];
+    let mut hy = [0.0; NB];
+    let mut second = [0.0; NB];
     for b in 0..NB {
         let r = kin.com[b] - kin.origin[b];
-        c.mass[b] = model.mass[b];
-        c.first[b] = model.mass[b] * r;
-        c.second[b] = model.mass[b] * r.norm_squared() + model.inertia[b];
+        mass[b] = model.mass[b];
+        hx[b] = model.mass[b] * r.x;
+        hy[b] = model.mass[b] * r.y;
+        second[b] = model.mass[b] * (r.x * r.x + r.y * r.y) + model.inertia[b];
     }
     // Bodies are numbered parents first, so a reverse sweep sees children before parents.
     for b in (1..NB).rev() {
         let p = model.parent[b];
-        debug_assert!(p != ROOT);
-        let d = kin.origin[b] - kin.origin[p];
-        let (mb, hb, ib) = (c.mass[b], c.first[b], c.second[b]);
-        c.mass[p] += mb;
-        c.first[p] += hb + mb * d;
-        c.second[p] += ib + 2.0 * d.dot(&hb) + mb * d.norm_squared();
+        let dx = kin.origin[b].x - kin.origin[p].x;
+        let dy = kin.origin[b].y - kin.origin[p].y;
+        let mb = mass[b];
+        mass[p] += mb;
+        second[p] += second[b] + 2.0 * (dx * hx[b] + dy * hy[b]) + mb * (dx * dx + dy * dy);
+        hx[p] += hx[b] + mb * dx;
+        hy[p] += hy[b] + mb * dy;
     }
-    c
-}
-
-/// Write M(q) into `m` (positions of `kin` must be current).
-pub fn mass_matrix_into(model: &Model, kin: &Kinematics, m: &mut MatQ) {
-    let c = composites(model, kin);
-    m.fill(0.0);
-    m[(0, 0)] = c.mass[0];
-    m[(1, 1)] = c.mass[0];
+    let out = m.as_mut_slice(); // column-major 12 x 12; M is symmetric, so (i, j) and (j, i) both get v
+    out.fill(0.0);
+    out[0] = mass[0];
+    out[NQ + 1] = mass[0];
     for j in 0..NB {
         let dj = Model::dof_of_body(j);
-        let h = c.first[j];
-        m[(0, dj)] = -h.y;
-        m[(1, dj)] = h.x;
-        m[(dj, 0)] = -h.y;
-        m[(dj, 1)] = h.x;
-        // Walk from j up to the root: every ancestor angle couples with j.
+        out[dj * NQ] = -hy[j];
+        out[dj] = -hy[j];
+        out[dj * NQ + 1] = hx[j];
+        out[NQ + dj] = hx[j];
+        // Every ancestor angle i of j couples with j: I_j + (O_j - O_i) . h_j.
+        let (ox, oy) = (kin.origin[j].x, kin.origin[j].y);
         let mut i = j;
         loop {
             let di = Model::dof_of_body(i);
-            let v = c.second[j] + (kin.origin[j] - kin.origin[i]).dot(&h);
-            m[(di, dj)] = v;
-            m[(dj, di)] = v;
-            if model.parent[i] == ROOT {
+            let v = second[j] + (ox - kin.origin[i].x) * hx[j] + (oy - kin.origin[i].y) * hy[j];
+            out[dj * NQ + di] = v;
+            out[di * NQ + dj] = v;
+            let p = model.parent[i];
+            if p == ROOT {
                 break;
             }
-            i = model.parent[i];
+            i = p;
         }
     }
 }

@@ -171,6 +171,9 @@ pub struct Model {
     pub toe_offset: [f64; NTOE],
     /// `ancestors[b]`: bitmask of the bodies on the path from the root to `b` (b included).
     pub ancestors: [u16; NB],
+    /// Parent of each coordinate in the coordinate tree (x_hB -> y_hB -> phi_B -> ...),
+    /// `crate::linalg::NO_PARENT` for x_hB: the sparsity pattern of M.
+    pub dof_parent: [usize; NQ],
 }
 
 impl Model {
@@ -187,7 +190,14 @@ impl Model {
         for b in 0..NB {
             ancestors[b] = (1 << b) | if parent[b] == ROOT { 0 } else { ancestors[parent[b]] };
         }
+        let mut dof_parent = [crate::linalg::NO_PARENT; NQ];
+        dof_parent[1] = 0;
+        dof_parent[2] = 1;
+        for b in 1..NB {
+            dof_parent[Self::dof_of_body(b)] = Self::dof_of_body(parent[b]);
+        }
         Ok(Model {
+            dof_parent,
             params,
             parent,
             joint_offset,

@@ -1,0 +1,187 @@
+//! Small fixed-size linear algebra for the hot path, with no heap allocation.
+//!
+//! - [`TreeLdl`]: the `M = L^T D L` factorisation of a joint-space inertia matrix that
+//!   exploits its branch-induced sparsity (Featherstone, *Rigid Body Dynamics
+//!   Algorithms*, section 6.5, "LTDL"): `M_ij` is non-zero only when coordinate i is an
+//!   ancestor of j or the reverse, and the factor keeps that pattern (no fill-in).
+//!   Cost O(n d^2) with d the tree depth (here 6), against O(n^3) for dense Cholesky.
+//! - [`SmallCholesky`]: dense Cholesky of the `n x n` Schur complement (n <= 12),
+//!   with the pivot test that decides whether a constraint set is singular.
+
+use crate::kinematics::{MatQ, VecQ};
+use crate::model::NQ;
+
+/// "No parent" in a coordinate parent array.
+pub const NO_PARENT: usize = usize::MAX;
+
+/// `M = L^T D L` with unit lower-triangular L sharing M's sparsity pattern.
+#[derive(Debug, Clone, Copy)]
+pub struct TreeLdl {
+    /// Strictly lower part holds L, diagonal holds D.
+    h: MatQ,
+    parent: [usize; NQ],
+}
+
+impl TreeLdl {
+    /// Factor `m` (only its lower triangle and diagonal are read) for the coordinate
+    /// tree `parent` (`parent[i] < i`, or [`NO_PARENT`]). Returns `None` if M is not
+    /// positive definite (a pivot is not > 0 or not finite).
+    #[inline]
+    pub fn factor(m: &MatQ, parent: &[usize; NQ]) -> Option<Self> {
+        let mut h = *m;
+        for k in (0..NQ).rev() {
+            let hkk = h[(k, k)];
+            if !(hkk > 0.0 && hkk.is_finite()) {
+                return None;
+            }
+            let mut i = parent[k];
+            while i != NO_PARENT {
+                let a = h[(k, i)] / hkk;
+                let mut j = i;
+                while j != NO_PARENT {
+                    h[(i, j)] -= a * h[(k, j)];
+                    j = parent[j];
+                }
+                h[(k, i)] = a;
+                i = parent[i];
+            }
+        }
+        Some(TreeLdl { h, parent: *parent })
+    }
+
+    /// Overwrite `b` with `M^-1 b`.
+    #[inline]
+    pub fn solve_in_place(&self, b: &mut VecQ) {
+        let (h, p) = (&self.h, &self.parent);
+        // L^T y = b
+        for i in (0..NQ).rev() {
+            let bi = b[i];
+            let mut j = p[i];
+            while j != NO_PARENT {
+                b[j] -= h[(i, j)] * bi;
+                j = p[j];
+            }
+        }
+        for i in 0..NQ {
+            b[i] /= h[(i, i)];
+        }
+        // L x = D^-1 y
+        for i in 0..NQ {
+            let mut j = p[i];
+            let mut bi = b[i];
+            while j != NO_PARENT {
+                bi -= h[(i, j)] * b[j];
+                j = p[j];
+            }
+            b[i] = bi;
+        }
+    }
+
+    /// `M^-1 b`.
+    #[inline]
+    pub fn solve(&self, b: &VecQ) -> VecQ {
+        let mut x = *b;
+        self.solve_in_place(&mut x);
+        x
+    }
+}
+
+/// Dense Cholesky `S = L L^T` of the leading `n x n` block of a 12 x 12 matrix.
+#[derive(Debug, Clone, Copy)]
+pub struct SmallCholesky {
+    l: MatQ,
+    n: usize,
+}
+
+impl SmallCholesky {
+    /// Factor the leading `n x n` block of `s`. A pivot whose square is below
+    /// `tol * S_kk` (the squared sine between row k and the span of the rows before
+    /// it, in the metric that S stands for) fails with `Err(k)`.
+    #[inline]
+    pub fn factor(s: &MatQ, n: usize, tol: f64) -> Result<Self, usize> {
+        let mut l = MatQ::zeros();
+        for j in 0..n {
+            let mut d = s[(j, j)];
+            for k in 0..j {
+                d -= l[(j, k)] * l[(j, k)];
+            }
+            if !(s[(j, j)] > 0.0) || !(d > tol * s[(j, j)]) || !d.is_finite() {
+                return Err(j);
+            }
+            let djj = d.sqrt();
+            l[(j, j)] = djj;
+            for i in j + 1..n {
+                let mut v = s[(i, j)];
+                for k in 0..j {
+                    v -= l[(i, k)] * l[(j, k)];
+                }
+                l[(i, j)] = v / djj;
+            }
+        }
+        Ok(SmallCholesky { l, n })
+    }
+
+    /// Overwrite the first `n` entries of `b` with `S^-1 b`.
+    #[inline]
+    pub fn solve_in_place(&self, b: &mut VecQ) {
+        let (l, n) = (&self.l, self.n);
+        for i in 0..n {
+            let mut v = b[i];
+            for k in 0..i {
+                v -= l[(i, k)] * b[k];
+            }
+            b[i] = v / l[(i, i)];
+        }
+        for i in (0..n).rev() {
+            let mut v = b[i];
+            for k in i + 1..n {
+                v -= l[(k, i)] * b[k];
+            }
+            b[i] = v / l[(i, i)];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::Kinematics;
+    use crate::mass_matrix::mass_matrix;
+    use crate::model::Model;
+
+    #[test]
+    fn tree_ldl_solves_like_dense_cholesky() {
+        let model = Model::bqr3();
+        let mut seed = 3u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 6.0
+        };
+        for _ in 0..100 {
+            let q = VecQ::from_fn(|_, _| rnd());
+            let b = VecQ::from_fn(|_, _| rnd());
+            let m = mass_matrix(&model, &Kinematics::at(&model, &q));
+            let x = TreeLdl::factor(&m, &model.dof_parent).unwrap().solve(&b);
+            let x0 = m.cholesky().unwrap().solve(&b);
+            assert!((x - x0).norm() < 1e-10 * x0.norm().max(1.0));
+            assert!((m * x - b).norm() < 1e-10 * b.norm().max(1.0));
+        }
+    }
+
+    #[test]
+    fn small_cholesky_solves_and_flags_dependent_rows() {
+        let mut s = MatQ::identity();
+        s[(0, 0)] = 4.0;
+        s[(0, 1)] = 2.0;
+        s[(1, 0)] = 2.0;
+        s[(1, 1)] = 3.0;
+        let c = SmallCholesky::factor(&s, 2, 1e-12).unwrap();
+        let mut b = VecQ::zeros();
+        b[0] = 1.0;
+        b[1] = 2.0;
+        c.solve_in_place(&mut b);
+        assert!((4.0 * b[0] + 2.0 * b[1] - 1.0).abs() < 1e-14 && (2.0 * b[0] + 3.0 * b[1] - 2.0).abs() < 1e-14);
+        s[(1, 1)] = 1.0; // rank 1: row 1 = row 0 / 2
+        assert_eq!(SmallCholesky::factor(&s, 2, 1e-12).unwrap_err(), 1);
+    }
+}
