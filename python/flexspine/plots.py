@@ -105,7 +105,8 @@ def _runs_by_case(result: Any) -> List[Tuple[Any, List[Any]]]:
 
 
 def _legend(fig: Figure, angles: Sequence[Optional[float]], *, phases: bool = True, ncol: Optional[int] = None,
-            extra: Sequence[Line2D] = ()) -> None:
+            extra: Sequence[Line2D] = ()) -> int:
+    """Figure legend below the panels; returns its number of rows."""
     handles = []
     for a in angles:
         st = trunk_style(a, angles)
@@ -114,22 +115,78 @@ def _legend(fig: Figure, angles: Sequence[Optional[float]], *, phases: bool = Tr
         handles.append(Line2D([], [], color="0.35", ls=TAKEOFF_STYLE, lw=1.4, label="take-off"))
         handles.append(Line2D([], [], color="0.35", ls=FLIGHT_STYLE, lw=1.4, label="flight"))
     handles.extend(extra)
-    fig.legend(handles=handles, loc="outside lower center", ncol=ncol or min(len(handles), 5), frameon=False,
-               fontsize=9)
+    ncol = ncol or min(len(handles), 5)
+    fig.legend(handles=handles, loc="lower center", ncol=ncol, frameon=False, fontsize=9,
+               bbox_to_anchor=(0.5, 0.005))
+    return int(math.ceil(len(handles) / ncol))
+
+
+def _suptitle(fig: Figure, text: str, fontsize: float = 11) -> None:
+    """Figure title 0.1 in below the top edge (the margins of _layout leave room for it)."""
+    h = fig.get_size_inches()[1]
+    fig.suptitle(text, fontsize=fontsize, y=1.0 - 0.1 / h, va="top")
 
 
 def _title(fig: Figure, text: str, method: Optional[str]) -> None:
     sub = f"\n{METHOD_TITLES[method]}" if method is not None else ""
-    fig.suptitle(text + sub, fontsize=11)
+    _suptitle(fig, text + sub)
 
 
 def _method(run: Any, method: str) -> Any:
     return run.paper if method == "paper" else run.full
 
 
+FLAG_BELOW = "v"     # marker at lift-off: a front toe went below the ground during the take-off
+FLAG_STUCK = "X"     # marker at lift-off: the robot does not leave the ground
+
+
+def _mark_flags(ax: Any, run: Any, color: Any) -> List[str]:
+    """Full-model flags at the lift-off point of ``run``; returns the flag kinds drawn."""
+    s = run.full.summary
+    x, y = float(run.full.takeoff.com[-1, 0]), float(run.full.takeoff.com[-1, 1])
+    kinds = []
+    if not s.get("left_ground", True):
+        ax.plot([x], [y], marker=FLAG_STUCK, ms=9, color=color, mec="black", mew=0.6, ls="none", zorder=6)
+        kinds.append("stuck")
+    elif s.get("front_toe_below", False):
+        ax.plot([x], [y], marker=FLAG_BELOW, ms=7, color=color, mec="black", mew=0.6, ls="none", zorder=6)
+        kinds.append("below")
+    return kinds
+
+
+def _flag_handles(kinds: Sequence[str]) -> List[Line2D]:
+    out = []
+    if "below" in kinds or "stuck" in kinds:
+        out.append(Line2D([], [], marker=FLAG_BELOW, color="0.6", mec="black", ls="none", ms=7,
+                          label="front toe below ground in take-off"))
+    if "stuck" in kinds:
+        out.append(Line2D([], [], marker=FLAG_STUCK, color="0.6", mec="black", ls="none", ms=8,
+                          label="no lift-off"))
+    return out
+
+
 def _new(nrows: int, ncols: int, size: Tuple[float, float]) -> Tuple[Figure, np.ndarray]:
-    fig, axes = plt.subplots(nrows, ncols, figsize=size, squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(nrows, ncols, figsize=size, squeeze=False)
     return fig, axes
+
+
+def _layout(fig: Figure, *, title_lines: int, legend_rows: int, left: float = 0.8, right: float = 0.2,
+            hspace: float = 0.75, wspace: float = 0.95) -> Figure:
+    """Margins in inches (fixed, not iterated like constrained layout: figures render twice as fast).
+
+    ``hspace`` / ``wspace`` are the gaps between panels in inches (room for a panel title and
+    the x label of the panel above, or the y label of the panel on the right).
+    """
+    w, h = fig.get_size_inches()
+    top = 0.15 + 0.22 * title_lines + 0.35        # title lines, then the panel titles
+    bottom = 0.5 + 0.22 * legend_rows + 0.1       # x label and ticks, then the legend rows
+    gs = fig.axes[0].get_gridspec() if fig.axes else None
+    nrows, ncols = (gs.nrows, gs.ncols) if gs is not None else (1, 1)
+    ax_h = (h - top - bottom - hspace * (nrows - 1)) / nrows
+    ax_w = (w - left - right - wspace * (ncols - 1)) / ncols
+    fig.subplots_adjust(left=left / w, right=1.0 - right / w, top=1.0 - top / h, bottom=bottom / h,
+                        hspace=hspace / max(ax_h, 1e-3), wspace=wspace / max(ax_w, 1e-3))
+    return fig
 
 
 def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
@@ -141,6 +198,7 @@ def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
     ncols = 2 if n > 1 else 1
     nrows = int(math.ceil(n / ncols))
     fig, axes = _new(nrows, ncols, (11.0, 4.0 * nrows + 1.4))
+    kinds: List[str] = []
     for k, (case, runs) in enumerate(groups):
         ax = axes[k // ncols][k % ncols]
         for r in runs:
@@ -150,6 +208,8 @@ def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
                     zorder=st["zorder"])
             ax.plot(m.flight.com[:, 0], m.flight.com[:, 1], ls=FLIGHT_STYLE, color=st["color"], lw=st["lw"],
                     zorder=st["zorder"])
+            if method == "full":
+                kinds += _mark_flags(ax, r, st["color"])
         ax.set_title(f"({_PANEL[k]}) initial velocity {case.v_STx:g} m/s", fontsize=10)
         ax.set_xlabel("trunk CoM x [m]")
         ax.set_ylabel("trunk CoM y [m]")
@@ -157,8 +217,8 @@ def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
     for k in range(n, nrows * ncols):
         axes[k // ncols][k % ncols].set_visible(False)
     _title(fig, "Fig. 11 - trunk centre-of-mass trajectory", method)
-    _legend(fig, angles, ncol=5)
-    return fig
+    rows = _legend(fig, angles, ncol=5, extra=_flag_handles(kinds))
+    return _layout(fig, title_lines=2, legend_rows=rows)
 
 
 def fig12_velocity(result: Any, method: str = "paper") -> Figure:
@@ -185,8 +245,8 @@ def fig12_velocity(result: Any, method: str = "paper") -> Figure:
             ax.set_ylabel("$v_x$ [m/s]" if comp == 0 else "$v_y$ [m/s]")
             ax.grid(True, alpha=0.3)
     _title(fig, "Fig. 12 - trunk centre-of-mass velocity", method)
-    _legend(fig, angles, ncol=5)
-    return fig
+    rows = _legend(fig, angles, ncol=5)
+    return _layout(fig, title_lines=2, legend_rows=rows)
 
 
 def fig13_ground_force(result: Any, method: str = "paper") -> Figure:
@@ -215,8 +275,9 @@ def fig13_ground_force(result: Any, method: str = "paper") -> Figure:
             ax.set_ylabel("$\\lambda_x / (m_0 g)$ [-]" if col == 0 else "$\\lambda_y / (m_0 g)$ [-]")
             ax.grid(True, alpha=0.3)
     _title(fig, "Fig. 13 - ground reaction force during the take-off, normalised by the trunk weight $m_0 g$", method)
-    _legend(fig, angles, phases=False, extra=[Line2D([], [], color="0.35", ls=TAKEOFF_STYLE, lw=1.4, label="take-off")])
-    return fig
+    rows = _legend(fig, angles, phases=False, extra=[Line2D([], [], color="0.35", ls=TAKEOFF_STYLE, lw=1.4,
+                                                             label="take-off")])
+    return _layout(fig, title_lines=2, legend_rows=rows)
 
 
 def fig_energy(result: Any, method: str = "full") -> Figure:
@@ -256,9 +317,9 @@ def fig_energy(result: Any, method: str = "full") -> Figure:
             ax.tick_params(labelsize=8)
     what = "full model: joint torques and the spine actuator; the plastic impact at lift-off is booked as negative work" \
         if method == "full" else "paper's trunk model (point mass m0 + rigid-plan rotation + spine swing): the residual is energy eq. 26 adds without work"
-    fig.suptitle(f"Energy over the take-off and flight - {METHOD_TITLES[method]}\n({what})", fontsize=10)
-    _legend(fig, angles, ncol=5)
-    return fig
+    _suptitle(fig, f"Energy over the take-off and flight - {METHOD_TITLES[method]}\n({what})", fontsize=10)
+    rows = _legend(fig, angles, ncol=5)
+    return _layout(fig, title_lines=2, legend_rows=rows, left=1.0, hspace=0.35, wspace=0.75)
 
 
 def _liftoff_metric(run: Any, method: str, key: str) -> float:
@@ -273,6 +334,7 @@ def fig_comparison(result: Any) -> Figure:
     angles = _angles(result)
     n = len(groups)
     fig, axes = _new(n, 4, (17.0, 3.2 * n + 1.8))
+    kinds: List[str] = []
     for row, (case, runs) in enumerate(groups):
         for col, method in enumerate(("paper", "full")):
             ax = axes[row][col]
@@ -283,6 +345,8 @@ def fig_comparison(result: Any) -> Figure:
                         zorder=st["zorder"])
                 ax.plot(m.flight.com[:, 0], m.flight.com[:, 1], ls=FLIGHT_STYLE, color=st["color"], lw=st["lw"],
                         zorder=st["zorder"])
+                if method == "full":
+                    kinds += _mark_flags(ax, r, st["color"])
             ax.set_title(f"{case.v_STx:g} m/s - {'paper' if method == 'paper' else 'full model'}: CoM path",
                          fontsize=10)
             ax.set_xlabel("trunk CoM x [m]")
@@ -310,20 +374,14 @@ def fig_comparison(result: Any) -> Figure:
             ax.grid(True, alpha=0.3)
     extra = [Line2D([], [], color="tab:blue", marker="o", lw=1.4, label="paper's method"),
              Line2D([], [], color="tab:red", marker="s", lw=1.4, label="full model"),
-             Line2D([], [], color="0.3", ls=":", lw=1.4, label="rigid trunk (dotted)")]
-    fig.suptitle("The paper's method (eq. 24-26 + eq. 9) beside the full 12-DOF model", fontsize=11)
-    _legend(fig, angles, extra=extra, ncol=6)
-    return fig
+             Line2D([], [], color="0.3", ls=":", lw=1.4, label="rigid trunk (dotted)")] + _flag_handles(kinds)
+    _suptitle(fig, "The paper's method (eq. 24-26 + eq. 9) beside the full 12-DOF model")
+    rows = _legend(fig, angles, extra=extra, ncol=6)
+    return _layout(fig, title_lines=1, legend_rows=rows)
 
 
-def save_figures(result: Any, out_dir: str, *, dpi: int = 110, progress: Any = None) -> Dict[str, str]:
-    """Write every figure of FIGURE_FILES as PNG into ``out_dir``; returns {key: path}.
-
-    ``progress(done, total, label)`` is called after each file.
-    """
-    if not os.path.isdir(out_dir):
-        raise ValueError(f"out_dir {out_dir!r} is not a directory")
-    makers = {
+def _makers(result: Any) -> Dict[str, Any]:
+    return {
         "fig11_paper": lambda: fig11_trajectory(result, "paper"),
         "fig11_full": lambda: fig11_trajectory(result, "full"),
         "fig12_paper": lambda: fig12_velocity(result, "paper"),
@@ -334,13 +392,89 @@ def save_figures(result: Any, out_dir: str, *, dpi: int = 110, progress: Any = N
         "energy_full": lambda: fig_energy(result, "full"),
         "comparison": lambda: fig_comparison(result),
     }
-    paths = {}
-    for k, (key, make) in enumerate(makers.items(), start=1):
-        fig = make()
-        path = os.path.join(out_dir, FIGURE_FILES[key])
-        fig.savefig(path, dpi=dpi)
-        plt.close(fig)
-        paths[key] = path
-        if progress is not None:
-            progress(k, len(makers), FIGURE_FILES[key])
+
+
+def _render(result: Any, key: str, out_dir: str, dpi: int) -> str:
+    fig = _makers(result)[key]()
+    path = os.path.join(out_dir, FIGURE_FILES[key])
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def _render_group(result: Any, keys: Sequence[str], out_dir: str, dpi: int, queue: Any) -> None:
+    import traceback
+
+    for key in keys:
+        try:
+            _render(result, key, out_dir, dpi)
+        except BaseException:  # report to the parent, which raises
+            queue.put(("error", key, traceback.format_exc()))
+            raise SystemExit(1)
+        queue.put(("ok", key, ""))
+
+
+#: Rough relative cost of each figure, to balance the worker processes.
+_COST = {"comparison": 3, "energy_paper": 3, "energy_full": 3, "fig12_paper": 2, "fig12_full": 2,
+         "fig13_paper": 2, "fig13_full": 2, "fig11_paper": 1, "fig11_full": 1}
+
+
+def save_figures(result: Any, out_dir: str, *, dpi: int = 110, progress: Any = None,
+                 workers: Optional[int] = None) -> Dict[str, str]:
+    """Write every figure of FIGURE_FILES as PNG into ``out_dir``; returns {key: path}.
+
+    ``workers`` processes render in parallel (default: min(2, CPUs); forked, so the result
+    is not copied; sequential where fork is unavailable or workers = 1).
+    ``progress(done, total, label)`` is called after each file.
+    """
+    import multiprocessing
+
+    if not os.path.isdir(out_dir):
+        raise ValueError(f"out_dir {out_dir!r} is not a directory")
+    if isinstance(dpi, bool) or not isinstance(dpi, int) or not 20 <= dpi <= 600:
+        raise ValueError(f"dpi must be an integer in 20..600, got {dpi!r}")
+    keys = list(FIGURE_FILES)
+    n = min(2, os.cpu_count() or 1) if workers is None else int(workers)
+    if n < 1:
+        raise ValueError(f"workers must be >= 1, got {workers!r}")
+    paths = {k: os.path.join(out_dir, FIGURE_FILES[k]) for k in keys}
+    if n == 1 or "fork" not in multiprocessing.get_all_start_methods():
+        for done, key in enumerate(keys, start=1):
+            _render(result, key, out_dir, dpi)
+            if progress is not None:
+                progress(done, len(keys), FIGURE_FILES[key])
+        return paths
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    groups: List[List[str]] = [[] for _ in range(n)]
+    load = [0] * n
+    for key in sorted(keys, key=lambda k: -_COST.get(k, 1)):
+        i = load.index(min(load))
+        groups[i].append(key)
+        load[i] += _COST.get(key, 1)
+    procs = [ctx.Process(target=_render_group, args=(result, g, out_dir, dpi, queue)) for g in groups if g]
+    for p in procs:
+        p.start()
+    done = 0
+    try:
+        while done < len(keys):
+            try:
+                status, key, text = queue.get(timeout=120.0)
+            except Exception:
+                if not any(p.is_alive() for p in procs):
+                    raise RuntimeError("a figure process died without reporting") from None
+                continue
+            if status == "error":
+                raise RuntimeError(f"rendering {FIGURE_FILES[key]} failed:\n{text}")
+            done += 1
+            if progress is not None:
+                progress(done, len(keys), FIGURE_FILES[key])
+    finally:
+        for p in procs:
+            if p.is_alive() and done < len(keys):
+                p.terminate()
+            p.join()
+    bad = [p.exitcode for p in procs if p.exitcode != 0]
+    if bad:
+        raise RuntimeError(f"figure processes exited with codes {bad}")
     return paths

@@ -137,6 +137,7 @@ class ExperimentResult:
                     "flight_duration": float(res.flight.t[-1] - res.flight.t[0]),
                     "flight_end": res.flight_end,
                     "friction_ratio": float(res.friction_ratio),
+                    "friction_ratio_loaded": loaded_friction_ratio(res.takeoff.force),
                     "impact_energy_loss": float(res.impact_energy_loss),
                 })
         return rows

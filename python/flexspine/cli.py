@@ -1,0 +1,347 @@
+"""Command line: ``flexspine reproduce`` (also ``python -m flexspine reproduce``).
+
+Runs the flight-phase experiment of the paper for Table 5 (rigid trunk and six start
+spine angles, the paper's method and the full model), and writes into ``--out``
+(default ``flexspine-out/``):
+
+* ``summary.md``  -- the report (tables per case and trunk, the paper's claims, MODEL.md
+  section 7 against our numbers),
+* ``results.csv`` -- the tidy table (one row per case, trunk, method, phase and time step),
+* ``results.npz`` -- every array (states, forces, energies) and the summaries as JSON,
+* ``fig11_*.png``, ``fig12_*.png``, ``fig13_*.png``, ``energy_*.png``,
+  ``comparison_paper_vs_full.png`` -- the figures,
+* ``run.json``    -- the settings and timings of the run.
+
+All input is checked before any work (exit code 2 with a message naming the option).
+The files are written into a temporary folder beside ``--out`` and moved into place at
+the end, so a run that fails half-way leaves no half-written files (exit code 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from typing import Any, Dict, List, Optional, Sequence, TextIO, Tuple
+
+__all__ = ["main", "build_parser", "ReproduceSettings", "validate", "reproduce", "ProgressBar", "UsageError",
+           "QUICK"]
+
+#: What --quick runs: two speeds, two spine angles (so trends can be evaluated), a coarse step.
+QUICK = {"speeds": (2.5, 7.0), "spine_angles": (-15.0, -55.0), "dt": 1e-3, "dpi": 60}
+DEFAULT_OUT = "flexspine-out"
+DEFAULT_DPI = 110
+#: Smallest step accepted [s] (below it a run takes minutes and gains nothing).
+MIN_DT = 1e-5
+
+OUTPUT_FILES = ("summary.md", "results.csv", "results.npz", "run.json")
+
+
+class UsageError(ValueError):
+    """Bad command-line input (exit code 2)."""
+
+
+class ProgressBar:
+    """A small text progress bar on ``stream`` (stderr): ``[#####.....]  50% label``.
+
+    On a terminal it redraws one line; otherwise it prints a line whenever another tenth
+    is done, so logs stay short.  ``enabled=False`` prints nothing.
+    """
+
+    def __init__(self, stream: Optional[TextIO] = None, width: int = 30, enabled: bool = True) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.width = width
+        self.enabled = enabled
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last_tenth = -1
+        self._fraction = 0.0
+
+    def update(self, fraction: float, label: str = "") -> None:
+        """Show ``fraction`` (0..1) done with ``label``."""
+        f = min(max(float(fraction), 0.0), 1.0)
+        self._fraction = f
+        if not self.enabled:
+            return
+        filled = int(round(f * self.width))
+        bar = "#" * filled + "." * (self.width - filled)
+        text = f"[{bar}] {100 * f:3.0f}% {label}"
+        if self.tty:
+            self.stream.write("\r" + text[:100].ljust(100))
+            if f >= 1.0:
+                self.stream.write("\n")
+            self.stream.flush()
+        else:
+            tenth = int(f * 10 + 1e-9)
+            if tenth > self._last_tenth:
+                self._last_tenth = tenth
+                self.stream.write(text + "\n")
+                self.stream.flush()
+
+    def stage(self, start: float, end: float):
+        """A callback ``(done, total, label)`` mapping a stage's progress onto [start, end]."""
+        def cb(done: int, total: int, label: str = "") -> None:
+            self.update(start + (end - start) * (done / max(total, 1)), label)
+        return cb
+
+
+class ReproduceSettings:
+    """Validated settings of one ``reproduce`` run."""
+
+    def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
+                 spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int]) -> None:
+        self.out = out
+        self.cases = cases
+        self.spine_angles_deg = spine_angles_deg
+        self.dt = dt
+        self.spine = spine
+        self.torques = torques
+        self.dpi = dpi
+        self.quick = quick
+        self.progress = progress
+        self.workers = workers
+
+    def as_dict(self) -> Dict[str, Any]:
+        return {"out": self.out, "speeds": [c.v_STx for c in self.cases], "cases": [c.index for c in self.cases],
+                "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
+                "torques": self.torques, "dpi": self.dpi, "quick": self.quick, "workers": self.workers}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from flexspine.paper.fullmodel import SPINE_MODES, TORQUE_VARIANTS
+
+    parser = argparse.ArgumentParser(prog="flexspine", description="Flexible-spine quadruped dynamics and the "
+                                     "flight-phase experiment of Jiang et al.")
+    parser.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", metavar="command")
+    rep = sub.add_parser("reproduce", help="run the Table 5 experiment: data, figures and report",
+                         description="Run the paper's flight-phase experiment (Table 5 x rigid + spine angles, the "
+                                     "paper's method and the full model) and write data, figures and summary.md.")
+    rep.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT}/)")
+    rep.add_argument("--speeds", type=float, nargs="+", metavar="V",
+                     help="Table 5 start speeds v_STx to run [m/s] (default: all of 2.5 3.5 5.2 7)")
+    rep.add_argument("--spine-angles", type=float, nargs="+", metavar="DEG",
+                     help="start spine angles phi_s0 [deg], in (-90, 90), not 0 (default: -5 -15 -25 -35 -45 -55); "
+                          "the rigid trunk is always included")
+    rep.add_argument("--dt", type=float, help="RK4 step [s] (default 5e-4; at least 50 steps per take-off)")
+    rep.add_argument("--quick", action="store_true",
+                     help=f"small run for tests: speeds {QUICK['speeds']}, angles {QUICK['spine_angles']} deg, "
+                          f"dt {QUICK['dt']:g} s, low-resolution figures (explicit options win)")
+    rep.add_argument("--spine", choices=SPINE_MODES, default="prescribed",
+                     help="spine during take-off: eq. 22 imposed (prescribed, default) or the spring alone (passive)")
+    rep.add_argument("--torques", choices=TORQUE_VARIANTS, default="fourier",
+                     help="inverse dynamics for u_rigid: the Fourier ground force (default) or the whole robot's "
+                          "Newton law")
+    rep.add_argument("--dpi", type=int, help=f"figure resolution (default {DEFAULT_DPI})")
+    rep.add_argument("--workers", type=int, help="simulation threads (default: number of CPUs)")
+    rep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def _writable_target(out: str) -> str:
+    """Absolute output path after checking it can be created and written; UsageError otherwise."""
+    if not out or not out.strip():
+        raise UsageError("--out must be a folder path, got an empty string")
+    path = os.path.abspath(os.path.expanduser(out))
+    if os.path.exists(path):
+        if not os.path.isdir(path):
+            raise UsageError(f"--out {out!r} exists and is not a folder")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise UsageError(f"--out {out!r} is not writable")
+    ancestor = os.path.dirname(path)
+    while ancestor and not os.path.exists(ancestor):
+        parent = os.path.dirname(ancestor)
+        if parent == ancestor:
+            break
+        ancestor = parent
+    if not os.path.isdir(ancestor):
+        raise UsageError(f"--out {out!r}: {ancestor!r} is not a folder, so the output folder cannot be created")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out!r} cannot be written: no write permission in {ancestor!r}")
+    # the temporary folder goes beside the target: probe that it can be made there
+    try:
+        probe = tempfile.mkdtemp(prefix=".flexspine-probe-", dir=ancestor)
+    except OSError as err:
+        raise UsageError(f"--out {out!r} cannot be written: {err}") from None
+    os.rmdir(probe)
+    return path
+
+
+def validate(args: argparse.Namespace) -> ReproduceSettings:
+    """Check every option of ``reproduce`` before any work; UsageError naming the option otherwise."""
+    from flexspine.paper import table5
+    from flexspine.paper.fullmodel import MIN_TAKEOFF_STEPS
+    from flexspine.paper.gait import gait_laws
+    from flexspine.paper.spine import MAX_SPINE_ANGLE
+
+    all_cases = table5()
+    valid_speeds = [c.v_STx for c in all_cases]
+    speeds = args.speeds if args.speeds is not None else (QUICK["speeds"] if args.quick else valid_speeds)
+    chosen = []
+    for v in speeds:
+        if not math.isfinite(v):
+            raise UsageError(f"--speeds: {v!r} is not a finite speed")
+        match = [c for c in all_cases if abs(c.v_STx - v) < 1e-9]
+        if not match:
+            raise UsageError(f"--speeds: {v:g} m/s is not a Table 5 case; valid speeds are "
+                             + ", ".join(f"{s:g}" for s in valid_speeds) + " m/s")
+        if match[0] in chosen:
+            raise UsageError(f"--speeds: {v:g} m/s is given twice")
+        chosen.append(match[0])
+    chosen.sort(key=lambda c: c.index)
+
+    angles = args.spine_angles if args.spine_angles is not None else (
+        QUICK["spine_angles"] if args.quick else (-5.0, -15.0, -25.0, -35.0, -45.0, -55.0))
+    limit = math.degrees(MAX_SPINE_ANGLE)
+    seen: List[float] = []
+    for a in angles:
+        if not math.isfinite(a) or not (-limit < a < limit):
+            raise UsageError(f"--spine-angles: {a:g} deg is out of range; start spine angles must lie in "
+                             f"(-{limit:g}, {limit:g}) deg")
+        if a == 0.0:
+            raise UsageError("--spine-angles: 0 deg is the rigid trunk, which is always included; give non-zero angles")
+        if any(abs(a - b) < 1e-9 for b in seen):
+            raise UsageError(f"--spine-angles: {a:g} deg is given twice")
+        seen.append(a)
+
+    dt = args.dt if args.dt is not None else (QUICK["dt"] if args.quick else 5e-4)
+    if not math.isfinite(dt) or dt <= 0.0:
+        raise UsageError(f"--dt must be a finite step > 0 s, got {dt!r}")
+    if dt < MIN_DT:
+        raise UsageError(f"--dt {dt:g} s is below {MIN_DT:g} s: the run would take very long for no gain")
+    shortest = min(chosen, key=lambda c: gait_laws(c.v_STx).T_TO)
+    T = gait_laws(shortest.v_STx).T_TO
+    if dt > T / MIN_TAKEOFF_STEPS:
+        raise UsageError(f"--dt {dt:g} s is too large to resolve the take-off: the {shortest.v_STx:g} m/s case lasts "
+                         f"{T:.4f} s and needs at least {MIN_TAKEOFF_STEPS} steps, i.e. --dt <= {T / MIN_TAKEOFF_STEPS:.3g} s")
+
+    dpi = args.dpi if args.dpi is not None else (QUICK["dpi"] if args.quick else DEFAULT_DPI)
+    if not 20 <= dpi <= 600:
+        raise UsageError(f"--dpi must lie in 20..600, got {dpi}")
+    if args.workers is not None and not 1 <= args.workers <= 256:
+        raise UsageError(f"--workers must lie in 1..256, got {args.workers}")
+    out = _writable_target(args.out)
+    return ReproduceSettings(out=out, cases=tuple(chosen), spine_angles_deg=tuple(seen), dt=float(dt),
+                             spine=args.spine, torques=args.torques, dpi=int(dpi), quick=bool(args.quick),
+                             progress=not args.no_progress, workers=args.workers)
+
+
+def _git_commit() -> Optional[str]:
+    here = os.path.dirname(os.path.abspath(__file__))
+    head = os.path.join(here, "..", "..", ".git", "HEAD")
+    try:
+        with open(head) as fh:
+            ref = fh.read().strip()
+        if ref.startswith("ref: "):
+            with open(os.path.join(os.path.dirname(head), ref[5:])) as fh:
+                return fh.read().strip()
+        return ref
+    except OSError:
+        return None
+
+
+def _move_into_place(tmp: str, out: str) -> List[str]:
+    """Move the files of ``tmp`` into ``out`` (created if missing); returns the final paths."""
+    if not os.path.exists(out):
+        os.makedirs(os.path.dirname(out), exist_ok=True)
+        os.replace(tmp, out)
+        return [os.path.join(out, f) for f in sorted(os.listdir(out))]
+    moved = []
+    for name in sorted(os.listdir(tmp)):
+        dest = os.path.join(out, name)
+        os.replace(os.path.join(tmp, name), dest)
+        moved.append(dest)
+    os.rmdir(tmp)
+    return moved
+
+
+def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -> Dict[str, Any]:
+    """Run the experiment and write every output of the module docstring into ``settings.out``.
+
+    Returns a dict with the ExperimentResult (``result``), the written paths (``files``)
+    and timings [s].  On failure nothing is left in ``settings.out`` from this run.
+    """
+    import math as _math
+
+    from flexspine import __version__
+    from flexspine import plots
+    from flexspine.paper.experiment import experiment
+    from flexspine.report import write_summary
+
+    t0 = time.perf_counter()
+    bar = ProgressBar(stream=stderr, enabled=settings.progress)
+    parent = os.path.dirname(settings.out)
+    anc = parent
+    while not os.path.exists(anc):
+        anc = os.path.dirname(anc)
+    tmp = tempfile.mkdtemp(prefix=".flexspine-tmp-", dir=anc)
+    try:
+        bar.update(0.0, "starting")
+        result = experiment(cases=settings.cases, spine_angles=[_math.radians(a) for a in settings.spine_angles_deg],
+                            dt=settings.dt, spine=settings.spine, torques=settings.torques, workers=settings.workers,
+                            progress=bar.stage(0.0, 0.25))
+        t_exp = time.perf_counter()
+        bar.update(0.25, "writing results.npz")
+        result.save_npz(os.path.join(tmp, "results.npz"))
+        bar.update(0.30, "writing results.csv")
+        result.save_csv(os.path.join(tmp, "results.csv"))
+        t_data = time.perf_counter()
+        figures = plots.save_figures(result, tmp, dpi=settings.dpi, progress=bar.stage(0.35, 0.95))
+        t_fig = time.perf_counter()
+        timings = dict(result.timings)
+        timings.update({"data_files": t_data - t_exp, "figures": t_fig - t_data})
+        run = {"flexspine_version": __version__, "commit": _git_commit(), "settings": settings.as_dict(),
+               "timings": timings}
+        bar.update(0.95, "writing summary.md")
+        timings["run"] = time.perf_counter() - t0
+        result.timings["run"] = timings["run"]
+        write_summary(result, os.path.join(tmp, "summary.md"), figures=figures,
+                      files=[os.path.join(tmp, f) for f in ("results.csv", "results.npz", "run.json")])
+        with open(os.path.join(tmp, "run.json"), "w") as fh:
+            json.dump(run, fh, indent=2)
+        files = _move_into_place(tmp, settings.out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    bar.update(1.0, f"done: {settings.out}")
+    return {"result": result, "files": files, "timings": timings}
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of the ``flexspine`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.version:
+        from flexspine import __version__
+
+        print(f"flexspine {__version__}")
+        return 0
+    if args.command != "reproduce":
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        settings = validate(args)
+    except UsageError as err:
+        print(f"flexspine reproduce: error: {err}", file=sys.stderr)
+        return 2
+    try:
+        out = reproduce(settings)
+    except KeyboardInterrupt:
+        print("flexspine reproduce: interrupted; no output written", file=sys.stderr)
+        return 130
+    except Exception as err:  # a failure half-way: nothing was moved into --out
+        print(f"flexspine reproduce: failed: {type(err).__name__}: {err} (no output written to {settings.out})",
+              file=sys.stderr)
+        return 1
+    t = out["timings"]
+    print(f"wrote {len(out['files'])} files to {settings.out} in {t['run']:.1f} s "
+          f"(simulations {t['simulations']:.2f} s, figures {t['figures']:.1f} s); see summary.md")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

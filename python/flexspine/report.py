@@ -1,0 +1,236 @@
+"""The Markdown summary of a flight-phase experiment (``summary.md`` of ``flexspine reproduce``).
+
+:func:`summary_markdown` turns an ``ExperimentResult`` into one Markdown document:
+
+1. settings and run time;
+2. the paper's method, one row per case and trunk (take-off duration, lift-off height and
+   velocity, apex, distances, landing attitude, peak ground forces, friction, energies);
+3. the full model, the same plus the lift-off impact, the end of flight and the flags
+   (front toe below the ground, no lift-off);
+4. the rigid-trunk simulation's ground force against the Fourier lambda_rigid;
+5. the two inverse-dynamics variants (fourier / newton) for the rigid trunk;
+6. the paper's claims (sections 4.1-4.3, 5), each with a verdict per method and the numbers;
+7. MODEL.md section 7 beside our numbers, and where we differ, why.
+
+Every number is computed from the result passed in.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, Dict, List, Optional, Sequence
+
+from .paper.claims import evaluate_claims, section7_findings
+
+__all__ = ["summary_markdown", "write_summary", "PAPER_COLUMNS", "FULL_COLUMNS"]
+
+#: (summary key, column header, scale, format) of the paper's-method table.
+PAPER_COLUMNS = (
+    ("T_TO", "T_TO [s]", 1.0, ".3f"),
+    ("y_ST", "y_ST [m]", 1.0, ".3f"),
+    ("y_LO", "y_LO [m]", 1.0, ".3f"),
+    ("v_LOx", "v_LOx [m/s]", 1.0, ".3f"),
+    ("v_LOy", "v_LOy [m/s]", 1.0, ".3f"),
+    ("apex_height", "apex [m]", 1.0, ".3f"),
+    ("takeoff_distance", "x take-off [m]", 1.0, ".3f"),
+    ("flight_distance", "x flight [m]", 1.0, ".3f"),
+    ("flight_duration", "flight [s]", 1.0, ".3f"),
+    ("landing_phi_B_deg", "landing phi_B [deg]", 1.0, ".1f"),
+    ("peak_lambda_x_pos", "max lx/m0g", 1.0, ".2f"),
+    ("peak_lambda_x_neg", "min lx/m0g", 1.0, ".2f"),
+    ("peak_lambda_y", "max ly/m0g", 1.0, ".2f"),
+    ("friction_ratio_loaded", "mu needed", 1.0, ".2f"),
+    ("E_kin_LO", "E_kin LO [J]", 1.0, ".1f"),
+    ("E_total_LO", "E LO [J]", 1.0, ".1f"),
+    ("W_ground", "W ground [J]", 1.0, ".1f"),
+    ("energy_residual_LO", "E not from work [J]", 1.0, ".1f"),
+)
+
+#: The full-model table.
+FULL_COLUMNS = (
+    ("y_ST", "y_ST [m]", 1.0, ".3f"),
+    ("y_LO", "y_LO [m]", 1.0, ".3f"),
+    ("v_LOx", "v_LOx [m/s]", 1.0, ".3f"),
+    ("v_LOy", "v_LOy [m/s]", 1.0, ".3f"),
+    ("apex_height", "apex [m]", 1.0, ".3f"),
+    ("takeoff_distance", "x take-off [m]", 1.0, ".3f"),
+    ("flight_distance", "x flight [m]", 1.0, ".3f"),
+    ("flight_duration", "flight [s]", 1.0, ".3f"),
+    ("landing_phi_B_deg", "landing phi_B [deg]", 1.0, ".1f"),
+    ("peak_lambda_x_pos", "max lx/m0g", 1.0, ".2f"),
+    ("peak_lambda_x_neg", "min lx/m0g", 1.0, ".2f"),
+    ("peak_lambda_y", "max ly/m0g", 1.0, ".2f"),
+    ("min_lambda_y", "min ly/m0g", 1.0, ".3f"),
+    ("friction_ratio_loaded", "mu needed", 1.0, ".2f"),
+    ("E_kin_LO", "E_kin LO [J]", 1.0, ".1f"),
+    ("W_torques", "W torques [J]", 1.0, ".1f"),
+    ("W_constraints", "W spine [J]", 1.0, ".1f"),
+    ("impact_energy_loss", "impact loss [J]", 1.0, ".1f"),
+    ("peak_spine_torque", "spine torque [N m]", 1.0, ".0f"),
+)
+
+
+def _num(x: Any, fmt: str) -> str:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    if not math.isfinite(v):
+        return "-"
+    return format(v, fmt)
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> List[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return out
+
+
+def _trunk(run: Any) -> str:
+    return "rigid" if run.phi_s0 is None else f"{math.degrees(run.phi_s0):g}°"
+
+
+def _flags(s: Dict[str, Any]) -> str:
+    flags = []
+    if not s.get("left_ground", True):
+        flags.append("no lift-off")
+    if s.get("front_toe_below_at_start"):
+        flags.append("front toe below ground at touch-down")
+    elif s.get("front_toe_below"):
+        flags.append(f"front toe below ground {100 * s['front_toe_below_fraction']:.0f} % of take-off")
+    if s.get("front_toe_below_flight"):
+        flags.append("front toe below ground in flight")
+    if s.get("min_lambda_y", 0.0) < 0.0:
+        flags.append("ground pulls (lambda_y < 0)")
+    if s.get("flight_end") == "cap":
+        flags.append("flight capped")
+    return "; ".join(flags) or "-"
+
+
+def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, files: Sequence[str] = (),
+                     title: str = "flexspine reproduce: the flight-phase experiment of Jiang et al. (Table 5)") -> str:
+    """The whole summary as a Markdown string (see the module docstring)."""
+    lines: List[str] = [f"# {title}", ""]
+    speeds = ", ".join(f"{c.v_STx:g}" for c in result.cases)
+    angles = ", ".join(f"{math.degrees(a):g}" for a in result.spine_angles)
+    lines += [
+        f"- cases (v_STx): {speeds} m/s; start spine angles phi_s0: {angles} deg, plus the rigid trunk",
+        f"- RK4 step dt = {result.dt:g} s; spine during take-off: {result.spine}"
+        + (" (eq. 22 imposed; its multiplier is the actuator torque beyond the spring)" if result.spine == "prescribed"
+           else " (driven by the spring of eq. 21 alone)")
+        + f"; back-leg torques u_rigid: '{result.torques}' inverse dynamics",
+        f"- run time: simulations {result.timings.get('simulations', float('nan')):.2f} s, experiment "
+        f"{result.timings.get('total', float('nan')):.2f} s"
+        + (f", whole run {result.timings['run']:.2f} s" if "run" in result.timings else ""),
+        "",
+        "Two methods, side by side throughout:",
+        "",
+        "- **paper's method**: the paper's own synthesis, eq. 24-26 with the ground force lambda_flex of the "
+        "full-model take-off and the rigid plan's attitude, then the ballistic flight of eq. 9 until the trunk CoM "
+        "is back at y_LO + y_LA. For the rigid trunk it is the rigid plan (eq. 16, eq. 9). MODEL.md section 7: this "
+        "is the paper's method, not physics.",
+        "- **full model**: the 12-DOF model of eq. 8 simulated (RK4) over the take-off with the back toes held at "
+        "(c, 0), the front legs locked (eq. 23), the spine as above and the back joints driven by u_rigid; all joints "
+        "locked at lift-off through a plastic impact; the locked robot's flight simulated until a toe that is above "
+        "the ground reaches it.",
+        "",
+        "Forces are divided by the trunk's weight m0 g (as Fig. 13). 'mu needed' is the peak |lambda_x| / lambda_y "
+        "while lambda_y >= 10 % of its peak; 'E not from work' is the trunk model's energy at lift-off that no work "
+        "accounts for (0 for the rigid plan; for eq. 24-26 the energy the swing term adds). Heights and distances "
+        "are of the trunk CoM (eq. 1).",
+        "",
+    ]
+
+    lines += ["## 1. The paper's method (eq. 24-26 + eq. 9), one row per case and trunk", ""]
+    header = ["v_STx [m/s]", "trunk", "k_s [N m/rad]"] + [c[1] for c in PAPER_COLUMNS]
+    rows = []
+    for r in result.runs:
+        s = r.paper.summary
+        rows.append([f"{r.case.v_STx:g}", _trunk(r), _num(r.k_s, ".0f")] + [_num(s[k], f) for k, _, _, f in PAPER_COLUMNS])
+    lines += _table(header, rows) + [""]
+
+    lines += ["## 2. The full model, one row per case and trunk", ""]
+    header = ["v_STx [m/s]", "trunk"] + [c[1] for c in FULL_COLUMNS] + ["flight end", "flags"]
+    rows = []
+    for r in result.runs:
+        s = r.full.summary
+        end = s["flight_end"] + (f" ({s['touchdown_toe']})" if s.get("touchdown_toe") else "")
+        rows.append([f"{r.case.v_STx:g}", _trunk(r)] + [_num(s[k], f) for k, _, _, f in FULL_COLUMNS] + [end, _flags(s)])
+    lines += _table(header, rows) + [""]
+    lines += ["The full model's lift-off velocity is the trunk CoM's after the plastic impact; 'W spine' is the work of "
+              "the prescribed spine's actuator (beyond the spring), 'spine torque' its peak. Held toes do no work.", ""]
+
+    lines += ["## 3. lambda_flex of the rigid-trunk simulation against the Fourier lambda_rigid", "",
+              "The rigid trunk simulated exactly as the flexible ones (spine locked at 0) gives the full model's "
+              "baseline force. Differences over the take-off, in m0 g, and the impulses [N s]:", ""]
+    header = ["v_STx [m/s]", "max |d lambda_x|", "max |d lambda_y|", "I_x Fourier", "I_x simulated", "I_y Fourier",
+              "I_y simulated", "mu needed Fourier", "mu needed simulated"]
+    rows = [[f"{d['speed']:g}", _num(d["max_dx_norm"], ".3f"), _num(d["max_dy_norm"], ".3f"),
+             _num(d["impulse_x_fourier"], ".2f"), _num(d["impulse_x_sim"], ".2f"), _num(d["impulse_y_fourier"], ".2f"),
+             _num(d["impulse_y_sim"], ".2f"), _num(d["friction_fourier_loaded"], ".2f"),
+             _num(d["friction_sim_loaded"], ".2f")] for d in result.lambda_rigid_comparison()]
+    lines += _table(header, rows) + [""]
+
+    rows_v = result.variant_comparison()
+    if rows_v:
+        lines += ["## 4. Inverse-dynamics variants for u_rigid (rigid trunk, full model)", "",
+                  "'fourier': ground force of eq. 14-15 split over the back toes (the paper's); 'newton': the whole "
+                  "robot's Newton law along the planned motion, lambda = m_tot (a_G + g).", ""]
+        header = ["v_STx [m/s]", "variant", "planned v_LO [m/s]", "simulated v_LO [m/s]", "|error| [m/s]", "y_LO [m]",
+                  "flight [s]", "mu needed", "impact loss [J]"]
+        rows = [[f"{d['speed']:g}", d["variant"], f"({d['plan_v_LOx']:.3f}, {d['plan_v_LOy']:.3f})",
+                 f"({d['v_LOx']:.3f}, {d['v_LOy']:.3f})", _num(d["v_LO_error"], ".3f"), _num(d["y_LO"], ".3f"),
+                 _num(d["flight_duration"], ".3f"), _num(d["friction_ratio_loaded"], ".2f"),
+                 _num(d["impact_energy_loss"], ".1f")] for d in rows_v]
+        lines += _table(header, rows) + [""]
+
+    claims = evaluate_claims(result)
+    lines += ["## 5. The paper's claims (sections 4.1-4.3 and 5)", "",
+              "Each claim is tested as stated in the 'test' line, for both methods. 'borne out': holds in every case it "
+              "speaks about; 'not borne out': in none; 'mixed': in some. Low speed: v_STx < 4.5 m/s.", ""]
+    lines += _table(["claim", "section", "paper's method", "full model"],
+                    [[f"{c.id}: {c.claim}", c.section, c.verdicts["paper"], c.verdicts["full"]] for c in claims])
+    lines += [""]
+    for c in claims:
+        lines += [f"### {c.id} ({c.section}) {c.claim}", "", f"Test: {c.test}", ""]
+        for method, label in (("paper", "paper's method"), ("full", "full model")):
+            lines += [f"- {label}: **{c.verdicts[method]}**"]
+            lines += [f"  - {e}" for e in c.evidence[method]]
+        lines += [""]
+
+    findings = section7_findings(result)
+    lines += ["## 6. MODEL.md section 7 against our results", ""]
+    lines += _table(["#", "MODEL.md section 7", "ours agrees"], [[f.id, f.statement, f.agrees] for f in findings])
+    lines += [""]
+    for f in findings:
+        lines += [f"### {f.id} {f.statement}", "", f"Agrees: **{f.agrees}**.", ""]
+        lines += [f"- {o}" for o in f.ours]
+        if f.note:
+            lines += ["", f"Note: {f.note}."]
+        lines += [""]
+    differ = [f for f in findings if f.agrees != "yes"]
+    lines += ["## 7. Where we differ from MODEL.md section 7", ""]
+    if differ:
+        for f in differ:
+            lines += [f"- {f.id} ({f.agrees}): {f.statement} {f.note}".rstrip()]
+    else:
+        lines += ["Every statement of MODEL.md section 7 is reproduced in direction by this run (numbers above)."]
+    lines += [""]
+
+    if figures or files:
+        lines += ["## Files", ""]
+        for key, path in (figures or {}).items():
+            lines += [f"- `{os.path.basename(path)}` ({key})"]
+        for path in files:
+            lines += [f"- `{os.path.basename(path)}`"]
+        lines += [""]
+    return "\n".join(lines)
+
+
+def write_summary(result: Any, path: str, **kwargs: Any) -> str:
+    """Write :func:`summary_markdown` to ``path``; return the path."""
+    text = summary_markdown(result, **kwargs)
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    return path
