@@ -72,3 +72,21 @@ __all__ = [
     "trunk_inertia",
     "validate_case",
 ]
+
+# ---- issue 4 (flexible spine, full-model simulation, experiment): appended by the issue-4 helper ----
+# spine (eq. 17-22), flexible (eq. 24-26 + eq. 9 and the full model side by side), fullmodel (step 10 and
+# the simulated flight), energy, experiment (section 4), claims (sections 4.1-4.3, 5 and MODEL.md section 7).
+from .claims import ClaimResult, Finding, evaluate_claims, section7_findings  # noqa: E402
+from .energy import EnergySeries, cumulative_integral  # noqa: E402
+from .experiment import ExperimentResult, experiment  # noqa: E402
+from .flexible import FlexibleFlightResult, MethodResult, flexible_flight, paper_synthesis  # noqa: E402
+from .fullmodel import FullModelResult, simulate_full_model, takeoff_plan  # noqa: E402
+from .spine import FlexibleStart, SpineMotion, flexible_start, spine_motion, spine_stiffness  # noqa: E402
+
+__all__ += [
+    "ClaimResult", "EnergySeries", "ExperimentResult", "Finding", "FlexibleFlightResult", "FlexibleStart",
+    "FullModelResult", "MethodResult", "SpineMotion", "cumulative_integral", "evaluate_claims", "experiment",
+    "flexible_flight", "flexible_start", "paper_synthesis", "section7_findings", "simulate_full_model",
+    "spine_motion", "spine_stiffness", "takeoff_plan",
+]
+# ---- end of issue 4 block ----
