@@ -95,6 +95,10 @@ def test_single_state_and_stack_agree(robot):
             single = fn(*(a[i] for a in args))
             assert single.shape == shape
             np.testing.assert_array_equal(single, stacked[i], err_msg=fn.__name__)
+    m, c, g = robot.dynamics_terms(q, qd)
+    np.testing.assert_array_equal(m, robot.mass_matrix(q))
+    np.testing.assert_array_equal(c, robot.coriolis(q, qd))
+    np.testing.assert_array_equal(g, robot.gravity(q))
     ke, pe = robot.energy(q, qd)
     assert ke.shape == (7,) and isinstance(robot.energy(q[0], qd[0])[0], float)
     terms = robot.energy_terms(q[0], qd[0])

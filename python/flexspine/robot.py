@@ -134,6 +134,11 @@ class Robot:
         """G(q) = dV/dq with V = sum m g y + k_s phi_S^2 / 2: (12,) or (N, 12)."""
         return self._model.gravity(as_array("q", q))
 
+    def dynamics_terms(self, q, qd) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(M, C, G)`` of eq. 8 in one pass over each state (the kinematics computed
+        once): the fastest way to get all three for a stack."""
+        return self._model.dynamics_terms(as_array("q", q), as_array("qd", qd))
+
     def inverse_dynamics(self, q, qd, qdd, toe_forces=None) -> np.ndarray:
         """Generalised force ``M qdd + C + G - sum_i J_i^T lambda_i`` (12,) / (N, 12).
 

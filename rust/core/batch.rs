@@ -3,42 +3,61 @@
 
 use rayon::prelude::*;
 
-use crate::bias::{coriolis, gravity};
+use crate::bias::gravity_from_kinematics;
 use crate::constraints::ConstraintSet;
 use crate::error::Result;
-use crate::forward_dynamics::{forward_dynamics, VecU};
+use crate::forward_dynamics::{forward_dynamics_into, VecU, Workspace};
 use crate::integrator::{simulate, SimOptions, Torques, Trajectory};
-use crate::inverse_dynamics::inverse_dynamics;
-use crate::kinematics::{Kinematics, VecQ, V2};
+use crate::inverse_dynamics::{rnea_from_kinematics, RneaTerms};
+use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
 use crate::mass_matrix::mass_matrix_into;
 use crate::model::{Model, NQ, NTOE, NU};
 
 /// Rows handed to one rayon task at least (amortises scheduling).
 const MIN_ROWS_PER_TASK: usize = 64;
 
-/// Call `f(i, out_row)` for each of the `out.len() / width` rows of `out`, in parallel.
-pub fn for_each_row<F>(out: &mut [f64], width: usize, f: F)
+/// Below this many rows a batch runs on the calling thread.
+const SERIAL_BELOW: usize = 2 * MIN_ROWS_PER_TASK;
+
+/// Call `f(scratch, i, out_row)` for each of the `out.len() / width` rows of `out`, in
+/// parallel for large batches; `init` makes one scratch value per worker task.
+pub fn for_each_row<W, I, F>(out: &mut [f64], width: usize, init: I, f: F)
 where
-    F: Fn(usize, &mut [f64]) + Sync + Send,
+    I: Fn() -> W + Sync + Send,
+    F: Fn(&mut W, usize, &mut [f64]) + Sync + Send,
 {
+    if out.len() < SERIAL_BELOW * width {
+        let mut w = init();
+        for (i, row) in out.chunks_mut(width).enumerate() {
+            f(&mut w, i, row);
+        }
+        return;
+    }
     out.par_chunks_mut(width)
         .with_min_len(MIN_ROWS_PER_TASK)
         .enumerate()
-        .for_each(|(i, row)| f(i, row));
+        .for_each_init(init, |w, (i, row)| f(w, i, row));
 }
 
-/// Like [`for_each_row`] but each row can fail; the first error (lowest row) is returned.
-pub fn try_for_each_row<F>(out: &mut [f64], width: usize, f: F) -> Result<()>
+/// Like [`for_each_row`] but each row can fail; the error of the lowest failing row is returned.
+pub fn try_for_each_row<W, I, F>(out: &mut [f64], width: usize, init: I, f: F) -> Result<()>
 where
-    F: Fn(usize, &mut [f64]) -> Result<()> + Sync + Send,
+    I: Fn() -> W + Sync + Send,
+    F: Fn(&mut W, usize, &mut [f64]) -> Result<()> + Sync + Send,
 {
-    let errors: Vec<(usize, crate::error::Error)> = out
-        .par_chunks_mut(width)
-        .with_min_len(MIN_ROWS_PER_TASK)
-        .enumerate()
-        .filter_map(|(i, row)| f(i, row).err().map(|e| (i, e)))
-        .collect();
-    match errors.into_iter().min_by_key(|(i, _)| *i) {
+    let first_error = std::sync::Mutex::new(None::<(usize, crate::error::Error)>);
+    let record = |i: usize, e: crate::error::Error| {
+        let mut g = first_error.lock().unwrap_or_else(|p| p.into_inner());
+        if g.as_ref().map_or(true, |(j, _)| i < *j) {
+            *g = Some((i, e));
+        }
+    };
+    for_each_row(out, width, init, |w, i, row| {
+        if let Err(e) = f(w, i, row) {
+            record(i, e);
+        }
+    });
+    match first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
         None => Ok(()),
         Some((_, e)) => Err(e),
     }
@@ -52,26 +71,67 @@ fn state(x: &[f64], i: usize) -> VecQ {
 /// M(q) for each row of `q` (N x 12) into `out` (N x 144, each block symmetric so
 /// row- and column-major agree).
 pub fn mass_matrix_batch(model: &Model, q: &[f64], out: &mut [f64]) {
-    for_each_row(out, NQ * NQ, |i, row| {
-        let kin = Kinematics::at(model, &state(q, i));
-        let mut m = crate::kinematics::MatQ::zeros();
-        mass_matrix_into(model, &kin, &mut m);
+    for_each_row(out, NQ * NQ, || (Kinematics::default(), MatQ::zeros()), |(kin, m), i, row| {
+        kin.update_positions(model, &state(q, i));
+        mass_matrix_into(model, kin, m);
         row.copy_from_slice(m.as_slice());
     });
 }
 
 /// C(q, qd) for each row into `out` (N x 12).
 pub fn coriolis_batch(model: &Model, q: &[f64], qd: &[f64], out: &mut [f64]) {
-    for_each_row(out, NQ, |i, row| {
-        row.copy_from_slice(coriolis(model, &state(q, i), &state(qd, i)).as_slice());
+    for_each_row(out, NQ, Kinematics::default, |kin, i, row| {
+        let qi = state(q, i);
+        kin.update_positions(model, &qi);
+        kin.update_velocities(model, &state(qd, i));
+        kin.update_accelerations(model, &VecQ::zeros());
+        let c = rnea_from_kinematics(model, kin, qi[3], None, RneaTerms { gravity: false, spring: false });
+        row.copy_from_slice(c.as_slice());
     });
 }
 
 /// G(q) for each row into `out` (N x 12).
 pub fn gravity_batch(model: &Model, q: &[f64], out: &mut [f64]) {
-    for_each_row(out, NQ, |i, row| {
-        row.copy_from_slice(gravity(model, &state(q, i)).as_slice());
+    for_each_row(out, NQ, Kinematics::default, |kin, i, row| {
+        let qi = state(q, i);
+        kin.update_positions(model, &qi);
+        row.copy_from_slice(gravity_from_kinematics(model, kin, qi[3]).as_slice());
     });
+}
+
+/// M, C and G of each row in one pass (kinematics computed once): `m_out` N x 144,
+/// `c_out` and `g_out` N x 12.
+pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f64], c_out: &mut [f64], g_out: &mut [f64]) {
+    let n = q.len() / NQ;
+    let one = |kin: &mut Kinematics, mm: &mut MatQ, i: usize, m_row: &mut [f64], c_row: &mut [f64], g_row: &mut [f64]| {
+        let qi = state(q, i);
+        kin.update_positions(model, &qi);
+        mass_matrix_into(model, kin, mm);
+        m_row.copy_from_slice(mm.as_slice());
+        g_row.copy_from_slice(gravity_from_kinematics(model, kin, qi[3]).as_slice());
+        kin.update_velocities(model, &state(qd, i));
+        kin.update_accelerations(model, &VecQ::zeros());
+        let c = rnea_from_kinematics(model, kin, qi[3], None, RneaTerms { gravity: false, spring: false });
+        c_row.copy_from_slice(c.as_slice());
+    };
+    if n < SERIAL_BELOW {
+        let (mut kin, mut mm) = (Kinematics::default(), MatQ::zeros());
+        for i in 0..n {
+            let (a, b, c) = (&mut m_out[i * NQ * NQ..(i + 1) * NQ * NQ], &mut c_out[i * NQ..(i + 1) * NQ], &mut g_out[i * NQ..(i + 1) * NQ]);
+            one(&mut kin, &mut mm, i, a, b, c);
+        }
+        return;
+    }
+    m_out
+        .par_chunks_mut(NQ * NQ)
+        .zip(c_out.par_chunks_mut(NQ))
+        .zip(g_out.par_chunks_mut(NQ))
+        .with_min_len(MIN_ROWS_PER_TASK)
+        .enumerate()
+        .for_each_init(
+            || (Kinematics::default(), MatQ::zeros()),
+            |(kin, mm), (i, ((a, b), c))| one(kin, mm, i, a, b, c),
+        );
 }
 
 fn toe_forces(f: Option<&[f64]>, i: usize) -> Option<[V2; NTOE]> {
@@ -90,9 +150,13 @@ pub fn inverse_dynamics_batch(
     forces: Option<&[f64]>,
     out: &mut [f64],
 ) {
-    for_each_row(out, NQ, |i, row| {
+    for_each_row(out, NQ, Kinematics::default, |kin, i, row| {
+        let qi = state(q, i);
+        kin.update_positions(model, &qi);
+        kin.update_velocities(model, &state(qd, i));
+        kin.update_accelerations(model, &state(qdd, i));
         let f = toe_forces(forces, i);
-        let tau = inverse_dynamics(model, &state(q, i), &state(qd, i), &state(qdd, i), f.as_ref());
+        let tau = rnea_from_kinematics(model, kin, qi[3], f.as_ref(), RneaTerms { gravity: true, spring: true });
         row.copy_from_slice(tau.as_slice());
     });
 }
@@ -106,10 +170,10 @@ pub fn forward_dynamics_batch(
     forces: Option<&[f64]>,
     out: &mut [f64],
 ) -> Result<()> {
-    try_for_each_row(out, NQ, |i, row| {
+    try_for_each_row(out, NQ, Workspace::default, |ws, i, row| {
         let ui = VecU::from_column_slice(&u[i * NU..(i + 1) * NU]);
         let f = toe_forces(forces, i);
-        let qdd = forward_dynamics(model, &state(q, i), &state(qd, i), &ui, f.as_ref())?;
+        let qdd = forward_dynamics_into(model, &state(q, i), &state(qd, i), &ui, f.as_ref(), ws)?;
         row.copy_from_slice(qdd.as_slice());
         Ok(())
     })

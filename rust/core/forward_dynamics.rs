@@ -24,7 +24,7 @@ use crate::bias::bias_from_kinematics;
 use crate::constraints::{ConstraintRows, ConstraintSet};
 use crate::error::{Error, Result};
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
-use crate::linalg::{SmallCholesky, TreeLdl};
+use crate::linalg::{factor_in_place, solve_in_place, SmallCholesky};
 use crate::mass_matrix::mass_matrix_into;
 use crate::model::{Model, COORDINATE_NAMES, NQ, NTOE, NU};
 
@@ -45,10 +45,8 @@ pub fn generalized_torque(u: &VecU) -> VecQ {
     tau
 }
 
-fn factor_mass(model: &Model, m: &MatQ) -> Result<TreeLdl> {
-    TreeLdl::factor(m, &model.dof_parent).ok_or_else(|| {
-        Error::arg("q", "the mass matrix is not positive definite at this state (check the robot parameters)")
-    })
+fn not_positive_definite() -> Error {
+    Error::arg("q", "the mass matrix is not positive definite at this state (check the robot parameters)")
 }
 
 /// qdd of the unconstrained model for torques `u` and optional toe forces.
@@ -59,17 +57,35 @@ pub fn forward_dynamics(
     u: &VecU,
     toe_forces: Option<&[V2; NTOE]>,
 ) -> Result<VecQ> {
-    let mut kin = Kinematics::at_velocity(model, q, qd);
-    let h = bias_from_kinematics(model, &mut kin, q[3]);
-    let mut m = MatQ::zeros();
-    mass_matrix_into(model, &kin, &mut m);
+    let mut ws = Workspace::default();
+    forward_dynamics_into(model, q, qd, u, toe_forces, &mut ws)
+}
+
+/// [`forward_dynamics`] with caller-provided scratch space (no allocation, no zeroing).
+pub fn forward_dynamics_into(
+    model: &Model,
+    q: &VecQ,
+    qd: &VecQ,
+    u: &VecU,
+    toe_forces: Option<&[V2; NTOE]>,
+    ws: &mut Workspace,
+) -> Result<VecQ> {
+    let kin = &mut ws.kin;
+    kin.update_positions(model, q);
+    kin.update_velocities(model, qd);
+    let h = bias_from_kinematics(model, kin, q[3]);
+    mass_matrix_into(model, kin, &mut ws.mass);
     let mut rhs = generalized_torque(u) - h;
     if let Some(f) = toe_forces {
         for (t, ft) in f.iter().enumerate() {
             rhs += kin.toe_jacobian(model, t).transpose() * ft;
         }
     }
-    Ok(factor_mass(model, &m)?.solve(&rhs))
+    if !factor_in_place(&mut ws.mass) {
+        return Err(not_positive_definite());
+    }
+    solve_in_place(&ws.mass, &mut rhs);
+    Ok(rhs)
 }
 
 /// Reusable buffers of one constrained evaluation (stack-only, no heap).
@@ -79,7 +95,7 @@ pub struct Workspace {
     pub kin: Kinematics,
     /// The constraint rows at the evaluated state.
     pub rows: ConstraintRows,
-    /// M(q).
+    /// M(q), overwritten by its `L^T D L` factor during a solve.
     pub mass: MatQ,
 }
 
@@ -96,12 +112,12 @@ pub struct ConstrainedAcceleration {
 
 /// The Schur complement pieces: `X = M^-1 A^T` (columns 0..n) and the Cholesky factor
 /// of `S = A X` (leading n x n block).
-fn schur(ldl: &TreeLdl, rows: &ConstraintRows) -> Result<(MatQ, SmallCholesky)> {
+fn schur(ldl: &MatQ, rows: &ConstraintRows) -> Result<(MatQ, SmallCholesky)> {
     let n = rows.n;
     let mut x = MatQ::zeros();
     for k in 0..n {
         let mut col: VecQ = rows.a.row(k).transpose();
-        ldl.solve_in_place(&mut col);
+        solve_in_place(ldl, &mut col);
         x.set_column(k, &col);
     }
     let mut s = MatQ::zeros();
@@ -149,14 +165,17 @@ pub fn constrained_into(
     ws.kin.update_velocities(model, qd);
     let h = bias_from_kinematics(model, &mut ws.kin, q[3]);
     mass_matrix_into(model, &ws.kin, &mut ws.mass);
-    let ldl = factor_mass(model, &ws.mass)?;
-    let qdd_free = ldl.solve(&(tau - h));
+    if !factor_in_place(&mut ws.mass) {
+        return Err(not_positive_definite());
+    }
+    let mut qdd_free = tau - h;
+    solve_in_place(&ws.mass, &mut qdd_free);
     let n = set.n_rows();
     if n == 0 {
         return Ok(ConstrainedAcceleration { qdd: qdd_free, multipliers: VecQ::zeros(), n: 0 });
     }
     set.evaluate(model, &ws.kin, t, q, qd, &mut ws.rows);
-    let (x, cs) = schur(&ldl, &ws.rows)?;
+    let (x, cs) = schur(&ws.mass, &ws.rows)?;
     let w = stabilization;
     let mut multipliers = VecQ::zeros();
     for k in 0..n {
@@ -202,13 +221,15 @@ pub fn impact(
     ws.kin.update_velocities(model, qd);
     let _ = bias_from_kinematics(model, &mut ws.kin, q[3]);
     mass_matrix_into(model, &ws.kin, &mut ws.mass);
-    let ldl = factor_mass(model, &ws.mass)?;
+    if !factor_in_place(&mut ws.mass) {
+        return Err(not_positive_definite());
+    }
     let n = set.n_rows();
     if n == 0 {
         return Ok((*qd, VecQ::zeros()));
     }
     set.evaluate(model, &ws.kin, t, q, qd, &mut ws.rows);
-    let (x, cs) = schur(&ldl, &ws.rows)?;
+    let (x, cs) = schur(&ws.mass, &ws.rows)?;
     let mut impulses = VecQ::zeros();
     for k in 0..n {
         impulses[k] = -ws.rows.err_rate[k];

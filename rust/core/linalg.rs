@@ -14,67 +14,40 @@ use crate::model::NQ;
 /// "No parent" in a coordinate parent array.
 pub const NO_PARENT: usize = usize::MAX;
 
-/// `M = L^T D L` with unit lower-triangular L sharing M's sparsity pattern.
+/// Parent of each coordinate in the coordinate tree of the model (x_hB -> y_hB ->
+/// phi_B -> {phi_S -> front legs, back legs}): M_ij != 0 only for i an ancestor of j or
+/// the reverse. A constant, so the factorisation loops unroll at compile time.
+pub const DOF_PARENT: [usize; NQ] = [NO_PARENT, 0, 1, 2, 3, 4, 3, 6, 2, 8, 2, 10];
+
+/// `M = L^T D L` with unit lower-triangular L sharing M's sparsity pattern, factored
+/// in place: the strictly lower part of `h` becomes L, its diagonal D.
 #[derive(Debug, Clone, Copy)]
 pub struct TreeLdl {
-    /// Strictly lower part holds L, diagonal holds D.
     h: MatQ,
-    parent: [usize; NQ],
+}
+
+#[inline(always)]
+fn at(i: usize, j: usize) -> usize {
+    j * NQ + i // column-major
 }
 
 impl TreeLdl {
-    /// Factor `m` (only its lower triangle and diagonal are read) for the coordinate
-    /// tree `parent` (`parent[i] < i`, or [`NO_PARENT`]). Returns `None` if M is not
-    /// positive definite (a pivot is not > 0 or not finite).
+    /// Factor `m` (only its lower triangle and diagonal are read). Returns `None` if M
+    /// is not positive definite (a pivot is not > 0 or not finite).
     #[inline]
-    pub fn factor(m: &MatQ, parent: &[usize; NQ]) -> Option<Self> {
+    pub fn factor(m: &MatQ) -> Option<Self> {
         let mut h = *m;
-        for k in (0..NQ).rev() {
-            let hkk = h[(k, k)];
-            if !(hkk > 0.0 && hkk.is_finite()) {
-                return None;
-            }
-            let mut i = parent[k];
-            while i != NO_PARENT {
-                let a = h[(k, i)] / hkk;
-                let mut j = i;
-                while j != NO_PARENT {
-                    h[(i, j)] -= a * h[(k, j)];
-                    j = parent[j];
-                }
-                h[(k, i)] = a;
-                i = parent[i];
-            }
+        if factor_in_place(&mut h) {
+            Some(TreeLdl { h })
+        } else {
+            None
         }
-        Some(TreeLdl { h, parent: *parent })
     }
 
     /// Overwrite `b` with `M^-1 b`.
     #[inline]
     pub fn solve_in_place(&self, b: &mut VecQ) {
-        let (h, p) = (&self.h, &self.parent);
-        // L^T y = b
-        for i in (0..NQ).rev() {
-            let bi = b[i];
-            let mut j = p[i];
-            while j != NO_PARENT {
-                b[j] -= h[(i, j)] * bi;
-                j = p[j];
-            }
-        }
-        for i in 0..NQ {
-            b[i] /= h[(i, i)];
-        }
-        // L x = D^-1 y
-        for i in 0..NQ {
-            let mut j = p[i];
-            let mut bi = b[i];
-            while j != NO_PARENT {
-                bi -= h[(i, j)] * b[j];
-                j = p[j];
-            }
-            b[i] = bi;
-        }
+        solve_in_place(&self.h, b)
     }
 
     /// `M^-1 b`.
@@ -83,6 +56,94 @@ impl TreeLdl {
         let mut x = *b;
         self.solve_in_place(&mut x);
         x
+    }
+}
+
+/// Ancestors of each coordinate in [`DOF_PARENT`], nearest first (padded with 0),
+/// and their number: the factorisation's loops run over these constant lists.
+const ANCESTORS: [[usize; 5]; NQ] = ancestors();
+const DEPTH: [usize; NQ] = depths();
+
+const fn ancestors() -> [[usize; 5]; NQ] {
+    let mut out = [[0; 5]; NQ];
+    let mut k = 0;
+    while k < NQ {
+        let mut i = DOF_PARENT[k];
+        let mut n = 0;
+        while i != NO_PARENT {
+            out[k][n] = i;
+            n += 1;
+            i = DOF_PARENT[i];
+        }
+        k += 1;
+    }
+    out
+}
+
+const fn depths() -> [usize; NQ] {
+    let mut out = [0; NQ];
+    let mut k = 0;
+    while k < NQ {
+        let mut i = DOF_PARENT[k];
+        while i != NO_PARENT {
+            out[k] += 1;
+            i = DOF_PARENT[i];
+        }
+        k += 1;
+    }
+    out
+}
+
+/// Factor `h` in place (see [`TreeLdl`]); false if M is not positive definite.
+#[inline]
+pub fn factor_in_place(h: &mut MatQ) -> bool {
+    let h: &mut [f64; NQ * NQ] = h.as_mut_slice().try_into().expect("12 x 12");
+    for k in (0..NQ).rev() {
+        let hkk = h[at(k, k)];
+        if !(hkk > 0.0 && hkk.is_finite()) {
+            return false;
+        }
+        let inv = 1.0 / hkk;
+        let anc = &ANCESTORS[k];
+        let d = DEPTH[k];
+        for a_idx in 0..d {
+            let i = anc[a_idx];
+            let a = h[at(k, i)] * inv;
+            // i itself and every ancestor of i (= the rest of k's list)
+            for j_idx in a_idx..d {
+                let j = anc[j_idx];
+                h[at(i, j)] -= a * h[at(k, j)];
+            }
+            h[at(k, i)] = a;
+        }
+    }
+    true
+}
+
+/// Overwrite `b` with `M^-1 b` given the in-place factor `h` of [`factor_in_place`].
+#[inline]
+pub fn solve_in_place(h: &MatQ, b: &mut VecQ) {
+    let h: &[f64; NQ * NQ] = h.as_slice().try_into().expect("12 x 12");
+    let b: &mut [f64; NQ] = b.as_mut_slice().try_into().expect("12");
+    // L^T y = b
+    for i in (0..NQ).rev() {
+        let bi = b[i];
+        for a_idx in 0..DEPTH[i] {
+            let j = ANCESTORS[i][a_idx];
+            b[j] -= h[at(i, j)] * bi;
+        }
+    }
+    for i in 0..NQ {
+        b[i] /= h[at(i, i)];
+    }
+    // L x = D^-1 y
+    for i in 0..NQ {
+        let mut bi = b[i];
+        for a_idx in 0..DEPTH[i] {
+            let j = ANCESTORS[i][a_idx];
+            bi -= h[at(i, j)] * b[j];
+        }
+        b[i] = bi;
     }
 }
 
@@ -161,7 +222,8 @@ mod tests {
             let q = VecQ::from_fn(|_, _| rnd());
             let b = VecQ::from_fn(|_, _| rnd());
             let m = mass_matrix(&model, &Kinematics::at(&model, &q));
-            let x = TreeLdl::factor(&m, &model.dof_parent).unwrap().solve(&b);
+            assert_eq!(model.dof_parent, DOF_PARENT);
+            let x = TreeLdl::factor(&m).unwrap().solve(&b);
             let x0 = m.cholesky().unwrap().solve(&b);
             assert!((x - x0).norm() < 1e-10 * x0.norm().max(1.0));
             assert!((m * x - b).norm() < 1e-10 * b.norm().max(1.0));

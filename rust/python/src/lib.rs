@@ -8,15 +8,12 @@
 mod convert;
 mod errors;
 
-use flexspine_core::batch::{for_each_row, try_for_each_row};
+use flexspine_core::batch::{self, for_each_row, try_for_each_row};
 use flexspine_core::constraints::{Constraint, ConstraintSet, HermiteTable, JointPath};
 use flexspine_core::energy::{energy_terms, momentum};
 use flexspine_core::forward_dynamics::{constrained_into, generalized_torque, impact, Workspace};
 use flexspine_core::integrator::{simulate, EventKind, SimOptions, Torques, Trajectory};
-use flexspine_core::{
-    bias, forward_dynamics, inverse_dynamics, mass_matrix::mass_matrix_into, Kinematics, MatQ,
-    Model, RobotParams, VecQ, VecU, V2, NB, NQ, NTOE, NU, TOE_NAMES,
-};
+use flexspine_core::{Kinematics, Model, RobotParams, VecQ, VecU, V2, NB, NQ, NTOE, NU, TOE_NAMES};
 use numpy::PyArrayDyn;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -39,19 +36,25 @@ where
     let mut out = vec![0.0; n * width];
     match batch {
         None => f(0, &mut out),
-        Some(_) => py.allow_threads(|| for_each_row(&mut out, width, &f)),
+        Some(_) => py.allow_threads(|| for_each_row(&mut out, width, || (), |_, i, row| f(i, row))),
     }
     to_numpy(py, batch, out_tail, out)
+}
+
+/// Allocate `(N,)? + tail` outputs, fill them with `f` with the GIL released.
+fn filled<'py, F>(py: Python<'py>, batch: Option<usize>, tail: &[usize], f: F) -> Out<'py>
+where
+    F: FnOnce(&mut [f64]) + Send,
+{
+    let width: usize = tail.iter().product();
+    let mut out = vec![0.0; batch.unwrap_or(1) * width];
+    py.allow_threads(|| f(&mut out));
+    to_numpy(py, batch, tail, out)
 }
 
 #[inline]
 fn row(x: &[f64], i: usize) -> VecQ {
     VecQ::from_column_slice(&x[i * NQ..(i + 1) * NQ])
-}
-
-fn toe_forces_row(x: &[f64], i: usize) -> [V2; NTOE] {
-    let r = &x[i * 2 * NTOE..(i + 1) * 2 * NTOE];
-    [V2::new(r[0], r[1]), V2::new(r[2], r[3]), V2::new(r[4], r[5]), V2::new(r[6], r[7])]
 }
 
 fn parse_constraints(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ConstraintSet> {
@@ -171,28 +174,34 @@ impl PyModel {
         let qa = StateArg::new("q", q, &[NQ])?;
         let qs = qa.slice()?;
         let m = &self.inner;
-        run(py, &[&qa], &[NQ, NQ], |i, out| {
-            let kin = Kinematics::at(m, &row(qs, i));
-            let mut mm = MatQ::zeros();
-            mass_matrix_into(m, &kin, &mut mm);
-            out.copy_from_slice(mm.as_slice()); // symmetric: column-major == row-major
-        })
+        filled(py, qa.batch, &[NQ, NQ], |out| batch::mass_matrix_batch(m, qs, out))
     }
 
     fn coriolis<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>) -> Out<'py> {
         let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
+        let b = common_batch(&[&qa, &va])?;
         let (qs, vs) = (qa.slice()?, va.slice()?);
         let m = &self.inner;
-        run(py, &[&qa, &va], &[NQ], |i, out| {
-            out.copy_from_slice(bias::coriolis(m, &row(qs, i), &row(vs, i)).as_slice())
-        })
+        filled(py, b, &[NQ], |out| batch::coriolis_batch(m, qs, vs, out))
     }
 
     fn gravity<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> Out<'py> {
         let qa = StateArg::new("q", q, &[NQ])?;
         let qs = qa.slice()?;
         let m = &self.inner;
-        run(py, &[&qa], &[NQ], |i, out| out.copy_from_slice(bias::gravity(m, &row(qs, i)).as_slice()))
+        filled(py, qa.batch, &[NQ], |out| batch::gravity_batch(m, qs, out))
+    }
+
+    /// (M, C, G) in one pass over each state.
+    fn dynamics_terms<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
+        let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
+        let b = common_batch(&[&qa, &va])?;
+        let (qs, vs) = (qa.slice()?, va.slice()?);
+        let n = b.unwrap_or(1);
+        let (mut mo, mut co, mut go) = (vec![0.0; n * NQ * NQ], vec![0.0; n * NQ], vec![0.0; n * NQ]);
+        let m = &self.inner;
+        py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go));
+        Ok((to_numpy(py, b, &[NQ, NQ], mo)?, to_numpy(py, b, &[NQ], co)?, to_numpy(py, b, &[NQ], go)?))
     }
 
     /// Per-state kinematic quantities, selected by `what`.
@@ -295,12 +304,9 @@ impl PyModel {
         if let Some(f) = &fa {
             args.push(f);
         }
+        let bt = common_batch(&args)?;
         let m = &self.inner;
-        run(py, &args, &[NQ], |i, out| {
-            let f = fs.map(|f| toe_forces_row(f, i));
-            let tau = inverse_dynamics(m, &row(qs, i), &row(vs, i), &row(as_, i), f.as_ref());
-            out.copy_from_slice(tau.as_slice());
-        })
+        filled(py, bt, &[NQ], |out| batch::inverse_dynamics_batch(m, qs, vs, as_, fs, out))
     }
 
     #[pyo3(signature = (q, qd, u, toe_forces=None))]
@@ -321,19 +327,8 @@ impl PyModel {
             None => None,
         };
         let m = &self.inner;
-        let n = batch.unwrap_or(1);
-        let mut out = vec![0.0; n * NQ];
-        let f = |i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
-            let ui = VecU::from_column_slice(&us[i * NU..(i + 1) * NU]);
-            let tf = fs.map(|f| toe_forces_row(f, i));
-            o.copy_from_slice(forward_dynamics(m, &row(qs, i), &row(vs, i), &ui, tf.as_ref())?.as_slice());
-            Ok(())
-        };
-        match batch {
-            None => f(0, &mut out),
-            Some(_) => py.allow_threads(|| try_for_each_row(&mut out, NQ, f)),
-        }
-        .map_err(to_py)?;
+        let mut out = vec![0.0; batch.unwrap_or(1) * NQ];
+        py.allow_threads(|| batch::forward_dynamics_batch(m, qs, vs, us, fs, &mut out)).map_err(to_py)?;
         to_numpy(py, batch, &[NQ], out)
     }
 
@@ -354,19 +349,14 @@ impl PyModel {
         let n = batch.unwrap_or(1);
         let mut out = vec![0.0; n * (NQ + nr)];
         let m = &self.inner;
-        let f = |i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
-            let mut ws = Workspace::default();
+        let f = |ws: &mut Workspace, i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
             let tau = generalized_torque(&VecU::from_column_slice(&us[i * NU..(i + 1) * NU]));
-            let a = constrained_into(m, &set, t, &row(qs, i), &row(vs, i), &tau, stabilization, &mut ws)?;
+            let a = constrained_into(m, &set, t, &row(qs, i), &row(vs, i), &tau, stabilization, ws)?;
             o[..NQ].copy_from_slice(a.qdd.as_slice());
             o[NQ..].copy_from_slice(&a.multipliers.as_slice()[..nr]);
             Ok(())
         };
-        match batch {
-            None => f(0, &mut out),
-            Some(_) => py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, f)),
-        }
-        .map_err(to_py)?;
+        py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, Workspace::default, f)).map_err(to_py)?;
         split_pair(py, batch, out, NQ, nr)
     }
 
@@ -384,17 +374,13 @@ impl PyModel {
         let n = batch.unwrap_or(1);
         let mut out = vec![0.0; n * (NQ + nr)];
         let m = &self.inner;
-        let f = |i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
+        let f = |_: &mut (), i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
             let (v, imp) = impact(m, &set, t, &row(qs, i), &row(vs, i))?;
             o[..NQ].copy_from_slice(v.as_slice());
             o[NQ..].copy_from_slice(&imp.as_slice()[..nr]);
             Ok(())
         };
-        match batch {
-            None => f(0, &mut out),
-            Some(_) => py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, f)),
-        }
-        .map_err(to_py)?;
+        py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, || (), f)).map_err(to_py)?;
         split_pair(py, batch, out, NQ, nr)
     }
 
