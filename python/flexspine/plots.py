@@ -146,10 +146,12 @@ def _mark_flags(ax: Any, run: Any, color: Any) -> List[str]:
     x, y = float(run.full.takeoff.com[-1, 0]), float(run.full.takeoff.com[-1, 1])
     kinds = []
     if not s.get("left_ground", True):
-        ax.plot([x], [y], marker=FLAG_STUCK, ms=9, color=color, mec="black", mew=0.6, ls="none", zorder=6)
+        ax.plot([x], [y], marker=FLAG_STUCK, ms=9, color=color, mec="black", mew=0.6, ls="none", zorder=6,
+                gid="flag")
         kinds.append("stuck")
     elif s.get("front_toe_below", False):
-        ax.plot([x], [y], marker=FLAG_BELOW, ms=7, color=color, mec="black", mew=0.6, ls="none", zorder=6)
+        ax.plot([x], [y], marker=FLAG_BELOW, ms=7, color=color, mec="black", mew=0.6, ls="none", zorder=6,
+                gid="flag")
         kinds.append("below")
     return kinds
 
@@ -205,9 +207,9 @@ def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
             m = _method(r, method)
             st = trunk_style(r.phi_s0, angles)
             ax.plot(m.takeoff.com[:, 0], m.takeoff.com[:, 1], ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
-                    zorder=st["zorder"])
+                    zorder=st["zorder"], gid="takeoff")
             ax.plot(m.flight.com[:, 0], m.flight.com[:, 1], ls=FLIGHT_STYLE, color=st["color"], lw=st["lw"],
-                    zorder=st["zorder"])
+                    zorder=st["zorder"], gid="flight")
             if method == "full":
                 kinds += _mark_flags(ax, r, st["color"])
         ax.set_title(f"({_PANEL[k]}) initial velocity {case.v_STx:g} m/s", fontsize=10)
@@ -236,9 +238,9 @@ def fig12_velocity(result: Any, method: str = "paper") -> Figure:
                 m = _method(r, method)
                 st = trunk_style(r.phi_s0, angles)
                 ax.plot(m.takeoff.t, m.takeoff.com_vel[:, comp], ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
-                        zorder=st["zorder"])
+                        zorder=st["zorder"], gid="takeoff")
                 ax.plot(m.flight.t, m.flight.com_vel[:, comp], ls=FLIGHT_STYLE, color=st["color"], lw=st["lw"],
-                        zorder=st["zorder"])
+                        zorder=st["zorder"], gid="flight")
             ax.set_title(f"({_PANEL[k]}) {name}, {case.v_STx:g} m/s", fontsize=10)
             k += 1
             ax.set_xlabel("time t [s]")
@@ -266,8 +268,8 @@ def fig13_ground_force(result: Any, method: str = "paper") -> Figure:
                 w = float(robot.m0) * float(robot.g)
                 st = trunk_style(r.phi_s0, angles)
                 ax.plot(m.takeoff.t, m.takeoff.force[:, col] / w, ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
-                        zorder=st["zorder"])
-            ax.axhline(0.0, color="0.6", lw=0.8, zorder=1)
+                        zorder=st["zorder"], gid="takeoff")
+            ax.axhline(0.0, color="0.6", lw=0.8, zorder=1, gid="reference")
             ax.set_title(f"({_PANEL[k]}) {name} in y direction, {case.v_STx:g} m/s" if col == 1 else
                          f"({_PANEL[k]}) {name} in x direction, {case.v_STx:g} m/s", fontsize=10)
             k += 1
@@ -306,7 +308,8 @@ def fig_energy(result: Any, method: str = "full") -> Figure:
                     e = ph.energy
                     y = {"kinetic": e.kinetic, "potential": e.potential, "work": e.work_in_balance,
                          "residual": e.residual}[key]
-                    ax.plot(ph.t, y, ls=ls, color=st["color"], lw=st["lw"] * 0.9, zorder=st["zorder"])
+                    ax.plot(ph.t, y, ls=ls, color=st["color"], lw=st["lw"] * 0.9, zorder=st["zorder"],
+                            gid="takeoff" if ph is m.takeoff else "flight")
             if row == 0:
                 ax.set_title(f"{case.v_STx:g} m/s", fontsize=10)
             if row == len(rows) - 1:
@@ -342,9 +345,9 @@ def fig_comparison(result: Any) -> Figure:
                 m = _method(r, method)
                 st = trunk_style(r.phi_s0, angles)
                 ax.plot(m.takeoff.com[:, 0], m.takeoff.com[:, 1], ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
-                        zorder=st["zorder"])
+                        zorder=st["zorder"], gid="takeoff")
                 ax.plot(m.flight.com[:, 0], m.flight.com[:, 1], ls=FLIGHT_STYLE, color=st["color"], lw=st["lw"],
-                        zorder=st["zorder"])
+                        zorder=st["zorder"], gid="flight")
                 if method == "full":
                     kinds += _mark_flags(ax, r, st["color"])
             ax.set_title(f"{case.v_STx:g} m/s - {'paper' if method == 'paper' else 'full model'}: CoM path",
@@ -365,9 +368,10 @@ def fig_comparison(result: Any) -> Figure:
             ax = axes[row][col]
             for method, marker, color in (("paper", "o", "tab:blue"), ("full", "s", "tab:red")):
                 if flex:
-                    ax.plot(xs, [_liftoff_metric(r, method, key) for r in flex], marker=marker, color=color, lw=1.4)
+                    ax.plot(xs, [_liftoff_metric(r, method, key) for r in flex], marker=marker, color=color, lw=1.4,
+                            gid=method)
                 for r in rigid:
-                    ax.axhline(_liftoff_metric(r, method, key), color=color, ls=":", lw=1.4)
+                    ax.axhline(_liftoff_metric(r, method, key), color=color, ls=":", lw=1.4, gid=f"rigid-{method}")
             ax.set_xlabel("start spine angle $\\varphi_{s0}$ [deg]")
             ax.set_ylabel(label)
             ax.set_title(f"{case.v_STx:g} m/s - {label.split(' [')[0]}", fontsize=10)

@@ -1,0 +1,166 @@
+"""flexspine reproduce: the whole run at --quick size, input validation before any work, and no
+half-written output after a failure."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from flexspine import cli, plots
+from flexspine.cli import QUICK, ProgressBar, UsageError, build_parser, main, validate
+
+EXPECTED = {"summary.md", "results.csv", "results.npz", "run.json", *plots.FIGURE_FILES.values()}
+
+
+def _leftovers(folder):
+    return [n for n in os.listdir(folder) if n.startswith(".flexspine-")]
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("reproduce")
+    out = base / "nested" / "out"
+    code = main(["reproduce", "--quick", "--out", str(out), "--no-progress"])
+    return code, out, base
+
+
+def test_quick_reproduce_writes_everything(quick_run):
+    code, out, base = quick_run
+    assert code == 0
+    assert set(os.listdir(out)) == EXPECTED
+    assert _leftovers(base / "nested") == [] and _leftovers(base) == []
+    run = json.load(open(out / "run.json"))
+    assert run["settings"]["speeds"] == list(QUICK["speeds"])
+    assert run["settings"]["spine_angles_deg"] == list(QUICK["spine_angles"])
+    assert run["settings"]["dt"] == QUICK["dt"] and run["settings"]["quick"] is True
+    assert run["timings"]["simulations"] > 0 and run["timings"]["figures"] > 0
+    df = pd.read_csv(out / "results.csv")
+    assert set(df["speed"]) == set(QUICK["speeds"])
+    assert set(df["spine_angle_deg"].dropna().round(6)) == set(QUICK["spine_angles"])
+    text = open(out / "summary.md").read()
+    assert "## 5. The paper's claims" in text and "## 6. MODEL.md section 7" in text
+    for name in plots.FIGURE_FILES.values():
+        assert f"`{name}`" in text                  # the report lists every figure
+        assert os.path.getsize(out / name) > 5000
+
+
+def test_rerun_into_an_existing_folder_replaces_our_files(quick_run, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "mine.txt").write_text("keep me")
+    (out / "summary.md").write_text("old")
+    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress", "--speeds", "7",
+                 "--spine-angles", "-25"]) == 0
+    assert (out / "mine.txt").read_text() == "keep me"
+    assert (out / "summary.md").read_text() != "old"
+    assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--speeds", "9"], "--speeds: 9 m/s is not a Table 5 case"),
+    (["--speeds", "2.5", "2.5"], "given twice"),
+    (["--spine-angles", "95"], "--spine-angles: 95 deg is out of range"),
+    (["--spine-angles", "-90"], "out of range"),
+    (["--spine-angles", "0"], "0 deg is the rigid trunk"),
+    (["--spine-angles", "nan"], "out of range"),
+    (["--dt", "0.01"], "--dt 0.01 s is too large to resolve the take-off"),
+    (["--dt", "0"], "--dt must be a finite step > 0"),
+    (["--dt", "1e-7"], "below"),
+    (["--dpi", "5"], "--dpi"),
+    (["--workers", "0"], "--workers"),
+])
+def test_bad_input_exits_2_before_any_work(argv, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "error" in err
+    assert not out.exists() and _leftovers(tmp_path) == []
+
+
+def test_unwritable_output_path_exits_2(tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    assert main(["reproduce", "--quick", "--out", str(blocker / "out")]) == 2
+    assert "cannot be created" in capsys.readouterr().err
+    assert main(["reproduce", "--quick", "--out", str(blocker)]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+    assert main(["reproduce", "--quick", "--out", "/proc/flexspine-out"]) == 2     # /proc refuses new folders
+    assert "cannot be written" in capsys.readouterr().err
+    assert main(["reproduce", "--quick", "--out", ""]) == 2
+
+
+def test_argparse_errors_exit_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["reproduce", "--spine", "stiff"])
+    assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        main(["reproduce", "--speeds", "fast"])
+    assert e.value.code == 2
+    assert main([]) == 2                         # no command: help on stderr
+
+
+def test_failure_half_way_leaves_nothing(tmp_path, monkeypatch, capsys):
+    def broken(result, out_dir, **kwargs):
+        with open(os.path.join(out_dir, plots.FIGURE_FILES["fig11_paper"]), "wb") as fh:
+            fh.write(b"half")
+        raise RuntimeError("figure failed")
+
+    monkeypatch.setattr(plots, "save_figures", broken)
+    out = tmp_path / "new"
+    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 1
+    assert "figure failed" in capsys.readouterr().err
+    assert not out.exists() and _leftovers(tmp_path) == []
+    # an existing folder keeps its old content untouched
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "summary.md").write_text("previous run")
+    assert main(["reproduce", "--quick", "--out", str(old), "--no-progress"]) == 1
+    assert os.listdir(old) == ["summary.md"] and (old / "summary.md").read_text() == "previous run"
+    assert _leftovers(tmp_path) == []
+
+
+def test_validate_resolves_quick_and_explicit_options(tmp_path):
+    args = build_parser().parse_args(["reproduce", "--quick", "--out", str(tmp_path / "o"), "--dt", "5e-4"])
+    s = validate(args)
+    assert [c.v_STx for c in s.cases] == list(QUICK["speeds"]) and s.dt == 5e-4     # explicit --dt wins
+    args = build_parser().parse_args(["reproduce", "--out", str(tmp_path / "o"), "--speeds", "7", "2.5"])
+    s = validate(args)
+    assert [c.index for c in s.cases] == [1, 4] and s.spine_angles_deg == (-5.0, -15.0, -25.0, -35.0, -45.0, -55.0)
+    assert s.dt == 5e-4 and s.spine == "prescribed" and s.torques == "fourier"
+    with pytest.raises(UsageError, match="--speeds"):
+        validate(build_parser().parse_args(["reproduce", "--speeds", "-1", "--out", str(tmp_path)]))
+
+
+def test_progress_bar():
+    buf = io.StringIO()
+    bar = ProgressBar(stream=buf)
+    cb = bar.stage(0.5, 1.0)
+    bar.update(0.0, "start")
+    for k in range(1, 21):
+        cb(k, 20, f"step {k}")
+    lines = buf.getvalue().splitlines()
+    assert lines[0].startswith("[") and "0% start" in lines[0]
+    assert "100% step 20" in lines[-1] and "#" * 30 in lines[-1]
+    assert len(lines) <= 12                      # not a tty: one line per tenth
+    quiet = io.StringIO()
+    ProgressBar(stream=quiet, enabled=False).update(0.5, "x")
+    assert quiet.getvalue() == ""
+
+
+def test_python_dash_m(tmp_path):
+    env = dict(os.environ, PYTHONPATH=os.path.join(os.path.dirname(__file__), "..", "python"))
+    p = subprocess.run([sys.executable, "-m", "flexspine", "reproduce", "--help"], capture_output=True, text=True,
+                       env=env, timeout=60)
+    assert p.returncode == 0 and "--spine-angles" in p.stdout and "--quick" in p.stdout
+    p = subprocess.run([sys.executable, "-m", "flexspine", "reproduce", "--speeds", "4", "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, env=env, timeout=60)
+    assert p.returncode == 2 and "not a Table 5 case" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "flexspine", "--version"], capture_output=True, text=True, env=env,
+                       timeout=60)
+    assert p.returncode == 0 and p.stdout.startswith("flexspine ")

@@ -1,0 +1,275 @@
+"""The experiment (section 4) at --quick size: result objects, tidy CSV and NPZ, every figure,
+the report and the claims -- their content, not only that files exist."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from flexspine import plots
+from flexspine.paper import SPINE_ANGLES, table5
+from flexspine.paper.claims import CLAIMS, VERDICTS, evaluate_claims, section7_findings
+from flexspine.paper.experiment import TIDY_COLUMNS, experiment
+from flexspine.report import summary_markdown, write_summary
+
+QUICK_CASES = (table5()[0], table5()[3])                       # 2.5 and 7 m/s
+QUICK_ANGLES = (math.radians(-15.0), math.radians(-55.0))
+DT = 1e-3
+
+
+PROGRESS = []
+
+
+@pytest.fixture(scope="module")
+def result():
+    PROGRESS.clear()
+    return experiment(cases=QUICK_CASES, spine_angles=QUICK_ANGLES, dt=DT,
+                      progress=lambda done, total, label: PROGRESS.append((done, total, label)))
+
+
+def test_runs_and_lookup(result):
+    assert len(result.runs) == len(QUICK_CASES) * (1 + len(QUICK_ANGLES))
+    assert [r.phi_s0 for r in result.case_runs(1)] == [None, *QUICK_ANGLES]
+    r = result.run(4, QUICK_ANGLES[1])
+    assert r.case.v_STx == 7.0 and r.spine_angle_deg == pytest.approx(-55.0)
+    assert result.run(1, "rigid").is_rigid
+    with pytest.raises(KeyError):
+        result.run(2, None)
+    # both methods carry time arrays over take-off and flight
+    for run in result.runs:
+        for m in run.methods():
+            for ph in (m.takeoff, m.flight):
+                assert ph.t.ndim == 1 and ph.com.shape == (len(ph.t), 2) and ph.com_vel.shape == (len(ph.t), 2)
+            assert m.takeoff.t[0] == 0.0
+            assert m.flight.t[0] == pytest.approx(m.takeoff.t[-1])
+    # progress: every simulation and every run reported, ending at total
+    calls = PROGRESS
+    # total = simulations (every trunk, plus the other torque variant of the rigid trunk) + runs
+    assert calls[-1][0] == calls[-1][1] == 2 * len(result.runs) + len(QUICK_CASES)
+    assert [c[0] for c in calls] == sorted(c[0] for c in calls)
+
+
+def test_both_torque_variants_of_the_rigid_baseline(result):
+    rows = result.variant_comparison()
+    assert {(d["case"], d["variant"]) for d in rows} == {(c.index, v) for c in QUICK_CASES for v in ("fourier", "newton")}
+    for d in rows:
+        assert d["v_LO_error"] == pytest.approx(math.hypot(d["v_LOx"] - d["plan_v_LOx"], d["v_LOy"] - d["plan_v_LOy"]))
+
+
+def test_tidy_csv_opens_in_pandas(result, tmp_path):
+    path = result.save_csv(str(tmp_path / "results.csv"))
+    df = pd.read_csv(path)
+    assert tuple(df.columns) == TIDY_COLUMNS
+    tidy = result.tidy()
+    assert len(df) == len(tidy["t"]) == sum(len(m.takeoff.t) + len(m.flight.t) for r in result.runs for m in r.methods())
+    for col in TIDY_COLUMNS:
+        if col not in ("trunk", "method", "phase", "spine_mode", "torque_variant"):
+            assert pd.api.types.is_numeric_dtype(df[col]), col
+    assert set(df["method"]) == {"paper_method", "full_model"}
+    assert set(df["phase"]) == {"takeoff", "flight"}
+    assert set(df["trunk"]) == {"rigid", "flexible"}
+    assert df.loc[df["trunk"] == "rigid", "spine_angle_deg"].isna().all()
+    assert set(df.loc[df["trunk"] == "flexible", "spine_angle_deg"].round(6)) == {-15.0, -55.0}
+    # one row per case, trunk, method, phase and time step
+    keys = ["case", "trunk", "spine_angle_deg", "method", "phase", "t"]
+    assert not df.fillna({"spine_angle_deg": 0.0}).duplicated(keys).any()
+    # values are the result's: lift-off height and velocity of a run
+    r = result.run(4, QUICK_ANGLES[1])
+    sel = df[(df.case == 4) & (df.spine_angle_deg.round(6) == -55.0) & (df.method == "full_model") & (df.phase == "takeoff")]
+    assert sel["y"].iloc[-1] == pytest.approx(r.full.summary["y_LO"], rel=1e-9)
+    assert sel["lambda_y_norm"].max() == pytest.approx(r.full.summary["peak_lambda_y"], rel=1e-9)
+    assert sel["front_toe_below"].max() == 1.0
+    paper = df[(df.case == 4) & (df.method == "paper_method") & (df.trunk == "flexible")]
+    assert paper["toe_height_FL"].isna().all() and paper["spine_torque"].isna().all()
+    fl = df[(df.case == 1) & (df.trunk == "rigid") & (df.method == "paper_method") & (df.phase == "flight")]
+    assert fl["lambda_x"].eq(0).all() and fl["vx"].nunique() == 1
+
+
+def test_npz_holds_the_arrays_and_summaries(result, tmp_path):
+    path = result.save_npz(str(tmp_path / "results.npz"))
+    with np.load(path) as z:
+        r = result.run(1, QUICK_ANGLES[0])
+        np.testing.assert_array_equal(z["c1_s-15_full_takeoff_q"], r.full.takeoff.q)
+        np.testing.assert_array_equal(z["c1_s-15_paper_flight_com"], r.paper.flight.com)
+        np.testing.assert_array_equal(z["c4_rigid_full_takeoff_force"], result.run(4, None).full.takeoff.force)
+        summary = json.loads(str(z["summary_json"]))
+    assert summary["settings"]["dt"] == DT
+    assert len(summary["rows"]) == 2 * len(result.runs)
+    assert {row["method"] for row in summary["rows"]} == {"paper", "full"}
+    assert len(summary["lambda_rigid_comparison"]) == len(QUICK_CASES)
+
+
+# ----------------------------------------------------------------------------- figures
+def _lines(ax, *gids):
+    """The data lines of an axes (plots tags them with gid "takeoff", "flight", "paper", ...)."""
+    gids = gids or ("takeoff", "flight")
+    return [ln for ln in ax.get_lines() if ln.get_gid() in gids]
+
+
+def _labels_have_units(ax):
+    return "[" in ax.get_xlabel() and "]" in ax.get_xlabel() and "[" in ax.get_ylabel() and "]" in ax.get_ylabel()
+
+
+@pytest.mark.parametrize("method", ["paper", "full"])
+def test_fig11_content(result, method):
+    fig = plots.fig11_trajectory(result, method)
+    axes = [a for a in fig.axes if a.get_visible()]
+    assert len(axes) == len(QUICK_CASES)
+    n_trunks = 1 + len(QUICK_ANGLES)
+    for ax, case in zip(axes, QUICK_CASES):
+        assert f"{case.v_STx:g} m/s" in ax.get_title()
+        assert _labels_have_units(ax)
+        lines = _lines(ax)
+        assert len(lines) == 2 * n_trunks
+        styles = [ln.get_linestyle() for ln in lines]
+        assert styles.count("--") == n_trunks and styles.count("-") == n_trunks       # take-off dashed, flight solid
+        # the plotted data are the result's CoM paths
+        runs = result.case_runs(case.index)
+        m = runs[0].paper if method == "paper" else runs[0].full
+        np.testing.assert_array_equal(lines[0].get_ydata(), m.takeoff.com[:, 1])
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "rigid trunk" in labels and any("-55" in t for t in labels) and "take-off" in labels and "flight" in labels
+    flags = [ln for ax in axes for ln in ax.get_lines() if ln.get_gid() == "flag"]
+    if method == "full":     # -55 deg puts a front toe below the ground in both cases: flagged on the figure
+        assert len(flags) >= len(QUICK_CASES) and "front toe below ground in take-off" in labels
+    else:
+        assert not flags
+    assert ("paper's method" if method == "paper" else "full 12-DOF model") in fig._suptitle.get_text()
+
+
+def test_fig12_fig13_content(result):
+    fig = plots.fig12_velocity(result, "full")
+    assert len(fig.axes) == 2 * len(QUICK_CASES)
+    assert all(_labels_have_units(ax) for ax in fig.axes)
+    ax = fig.axes[1]                                      # vertical velocity, 2.5 m/s
+    assert "vertical" in ax.get_title() and "2.5 m/s" in ax.get_title()
+    r = result.run(1, None)
+    np.testing.assert_array_equal(_lines(ax)[0].get_ydata(), r.full.takeoff.com_vel[:, 1])
+
+    fig = plots.fig13_ground_force(result, "paper")
+    assert len(fig.axes) == 2 * len(QUICK_CASES)
+    ax = fig.axes[3]                                      # vertical force, 7 m/s
+    assert "y direction" in ax.get_title() and "7 m/s" in ax.get_title()
+    assert "m_0 g" in ax.get_ylabel()
+    lines = _lines(ax)
+    assert len(lines) == 1 + len(QUICK_ANGLES) and all(ln.get_linestyle() == "--" for ln in lines)
+    r = result.run(4, None)
+    w = r.rigid.robot.m0 * r.rigid.robot.g
+    np.testing.assert_allclose(lines[0].get_ydata(), r.paper.takeoff.force[:, 1] / w)
+    assert max(lines[0].get_ydata()) == pytest.approx(r.paper.summary["peak_lambda_y"])
+
+
+def test_energy_and_comparison_figures(result):
+    fig = plots.fig_energy(result, "full")
+    assert len(fig.axes) == 4 * len(QUICK_CASES)
+    residual_axes = fig.axes[3 * len(QUICK_CASES):]
+    for ax in residual_axes:
+        top = max(np.max(np.abs(ln.get_ydata())) for ln in _lines(ax))
+        assert top < 1e-2                                  # the full model's books close (J)
+    paper = plots.fig_energy(result, "paper")
+    tops = [max(np.max(np.abs(ln.get_ydata())) for ln in _lines(ax)) for ax in paper.axes[3 * len(QUICK_CASES):]]
+    assert min(tops) > 1.0                                 # eq. 26 adds energy without work
+
+    fig = plots.fig_comparison(result)
+    assert len(fig.axes) == 4 * len(QUICK_CASES)
+    ax = fig.axes[2]                                        # lift-off v_y against phi_s0, 2.5 m/s
+    assert "start spine angle" in ax.get_xlabel() and "[m/s]" in ax.get_ylabel()
+    (full,) = _lines(ax, "full")
+    np.testing.assert_allclose(full.get_xdata(), [-15.0, -55.0])
+    np.testing.assert_allclose(full.get_ydata(), [result.run(1, a).full.summary["v_LOy"] for a in QUICK_ANGLES])
+    (paper,) = _lines(ax, "paper")
+    np.testing.assert_allclose(paper.get_ydata(), [result.run(1, a).paper.summary["v_LOy"] for a in QUICK_ANGLES])
+    (rigid,) = _lines(ax, "rigid-full")
+    assert rigid.get_ydata()[0] == pytest.approx(result.run(1, None).full.summary["v_LOy"])
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "paper's method" in labels and "full model" in labels and "front toe below ground in take-off" in labels
+
+
+def _png_size(path):
+    with open(path, "rb") as fh:
+        head = fh.read(24)
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", head[16:24])
+
+
+def test_save_figures_writes_every_png(result, tmp_path):
+    seen = []
+    paths = plots.save_figures(result, str(tmp_path), dpi=40, progress=lambda d, n, l: seen.append((d, n, l)))
+    assert set(paths) == set(plots.FIGURE_FILES)
+    for key, path in paths.items():
+        w, h = _png_size(path)
+        fig_w, fig_h = {"fig11": (11.0, 4.0 * 1 + 1.4)}.get(key[:5], (None, None))
+        assert w > 200 and h > 150
+        if fig_w is not None:
+            assert (w, h) == (round(fig_w * 40), round(fig_h * 40))
+        assert os.path.getsize(path) > 5000
+    assert seen[-1][0] == seen[-1][1] == len(plots.FIGURE_FILES)
+    with pytest.raises(ValueError, match="dpi"):
+        plots.save_figures(result, str(tmp_path), dpi=5)
+
+
+# ----------------------------------------------------------------------------- report and claims
+def test_claims_have_verdicts_and_numbers(result):
+    claims = evaluate_claims(result)
+    assert [c.id for c in claims] == [c[0] for c in CLAIMS]
+    for c in claims:
+        for method in ("paper", "full"):
+            assert c.verdicts[method] in VERDICTS
+            assert c.evidence[method]
+    by_id = {c.id: c for c in claims}
+    # geometry: the start CoM falls with |phi_s0| for both methods
+    assert by_id["4.1a"].verdicts == {"paper": "borne out", "full": "borne out"}
+    # the full model's rigid trunk stays higher than the flexible ones at lift-off (MODEL.md section 7)
+    assert by_id["5b"].verdicts["full"] == "not borne out"
+    # numbers in the evidence are the summaries'
+    y = result.run(1, QUICK_ANGLES[1]).paper.summary["y_LO"]
+    assert any(f"{y:.3g}" in line for line in by_id["4.1c"].evidence["paper"])
+
+
+def test_claims_not_testable_with_one_angle():
+    res = experiment(cases=QUICK_CASES[:1], spine_angles=QUICK_ANGLES[:1], dt=DT, compare_variants=False)
+    by_id = {c.id: c for c in evaluate_claims(res)}
+    assert by_id["4.1c"].verdicts["paper"] == "not testable"       # a trend needs two angles
+    assert by_id["4.1e"].verdicts["full"] == "not testable"        # needs two speeds
+    assert by_id["5b"].verdicts["full"] in VERDICTS
+
+
+def test_section7_findings(result):
+    findings = {f.id: f for f in section7_findings(result)}
+    assert {"7.1", "7.2", "7.3", "7.4", "7.5", "7.6", "7.7", "7.8", "7.9"} <= set(findings)
+    assert findings["7.2"].agrees == "yes"        # u_rigid barely lifts the rigid robot
+    assert findings["7.5"].agrees == "yes"        # impact energy loss > 0
+    assert findings["7.6"].agrees == "yes"        # front toes flagged for -55 deg
+    assert findings["7.7"].agrees == "yes"        # newton closer to the plan
+    assert all(f.agrees in ("yes", "no", "partly") and f.ours for f in findings.values())
+
+
+def test_summary_report_content(result, tmp_path):
+    text = summary_markdown(result)
+    path = write_summary(result, str(tmp_path / "summary.md"))
+    assert open(path).read() == text
+    for heading in ("## 1. The paper's method", "## 2. The full model", "## 3. lambda_flex of the rigid-trunk",
+                    "## 4. Inverse-dynamics variants", "## 5. The paper's claims", "## 6. MODEL.md section 7",
+                    "## 7. Where we differ"):
+        assert heading in text
+    sec1 = text.split("## 1.")[1].split("## 2.")[0]
+    sec2 = text.split("## 2.")[1].split("## 3.")[0]
+    for sec in (sec1, sec2):
+        rows = [ln for ln in sec.splitlines() if ln.startswith("| 2.5 ") or ln.startswith("| 7 ")]
+        assert len(rows) == len(result.runs)                  # one row per case and trunk
+    # a full-model row carries its numbers and flags
+    r = result.run(4, QUICK_ANGLES[1])
+    row = next(ln for ln in sec2.splitlines() if ln.startswith("| 7 | -55° |"))
+    assert f"{r.full.summary['y_LO']:.3f}" in row and f"{r.full.summary['impact_energy_loss']:.1f}" in row
+    assert "front toe below ground" in row
+    comp = result.lambda_rigid_comparison()[0]
+    assert f"{comp['max_dy_norm']:.3f}" in text.split("## 3.")[1].split("## 4.")[0]
+    for c in CLAIMS:
+        assert f"### {c[0]} " in text
+    assert "paper's method" in text and "not physics" in text
