@@ -33,7 +33,7 @@ __all__ = ["main", "build_parser", "ReproduceSettings", "validate", "reproduce",
            "QUICK"]
 
 #: What --quick runs: two speeds, two spine angles (so trends can be evaluated), a coarse step.
-QUICK = {"speeds": (2.5, 7.0), "spine_angles": (-15.0, -55.0), "dt": 1e-3, "dpi": 60}
+QUICK: Dict[str, Any] = {"speeds": (2.5, 7.0), "spine_angles": (-15.0, -55.0), "dt": 1e-3, "dpi": 60}
 DEFAULT_OUT = "flexspine-out"
 DEFAULT_DPI = 110
 #: Smallest step accepted [s] (below it a run takes minutes and gains nothing).

@@ -291,15 +291,15 @@ def fig_energy(result: Any, method: str = "full") -> Figure:
     groups = _runs_by_case(result)
     angles = _angles(result)
     n = len(groups)
-    rows = (
+    quantities = (
         ("kinetic", "kinetic energy [J]"),
         ("potential", "gravity + spring [J]"),
         ("work", "work of torques and\nprescribed joints [J]" if method == "full" else "work of the ground\nforce on the trunk [J]"),
         ("residual", "balance residual\n$E - E_0 - W$ [J]"),
     )
-    fig, axes = _new(len(rows), n, (3.3 * n + 1.4, 10.5))
+    fig, axes = _new(len(quantities), n, (3.3 * n + 1.4, 10.5))
     for col, (case, runs) in enumerate(groups):
-        for row, (key, label) in enumerate(rows):
+        for row, (key, label) in enumerate(quantities):
             ax = axes[row][col]
             for r in runs:
                 m = _method(r, method)
@@ -312,7 +312,7 @@ def fig_energy(result: Any, method: str = "full") -> Figure:
                             gid="takeoff" if ph is m.takeoff else "flight")
             if row == 0:
                 ax.set_title(f"{case.v_STx:g} m/s", fontsize=10)
-            if row == len(rows) - 1:
+            if row == len(quantities) - 1:
                 ax.set_xlabel("time t [s]")
             if col == 0:
                 ax.set_ylabel(label, fontsize=9)

@@ -26,7 +26,7 @@ simulation, not the quadrature.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Sequence, Tuple
+from typing import Any, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -172,7 +172,8 @@ def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, 
 
 def point_mass_energy(t: np.ndarray, com: np.ndarray, com_vel: np.ndarray, force: np.ndarray, *, m0: float,
                       g: float, rotational: np.ndarray, moment_power: np.ndarray, spring: np.ndarray,
-                      work_torques: np.ndarray, work0: float = 0.0, reference: float = None) -> EnergySeries:  # type: ignore[assignment]
+                      work_torques: np.ndarray, work0: float = 0.0,
+                      reference: Optional[float] = None) -> EnergySeries:
     """Energy of the paper's trunk model: point mass m0 at the trunk CoM plus rotation.
 
     ``com, com_vel, force`` (n, 2); ``rotational`` (n,) the rotational kinetic energy the

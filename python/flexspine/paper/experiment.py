@@ -157,7 +157,7 @@ class ExperimentResult:
                         "spine_angle_deg": np.full(n, r.spine_angle_deg),
                         "t": ph.t, "x": ph.com[:, 0], "y": ph.com[:, 1], "vx": ph.com_vel[:, 0], "vy": ph.com_vel[:, 1],
                         "phi_B": ph.phi_B, "phi_F": ph.phi_F, "omega_B": ph.omega_B,
-                        "spine_angle": getattr(ph, "spine_angle", None) if m.method == "paper" else ph.q[:, 3],
+                        "spine_angle": np.asarray(ph.spine_angle if m.method == "paper" else ph.q[:, 3]),
                         "lambda_x": ph.force[:, 0], "lambda_y": ph.force[:, 1],
                         "lambda_x_norm": ph.force[:, 0] / w, "lambda_y_norm": ph.force[:, 1] / w,
                     }
@@ -226,7 +226,7 @@ class ExperimentResult:
                     for name, col in ph.energy.as_columns().items():
                         data[f"{key}_{name}"] = np.asarray(col)
         data["summary_json"] = np.array(json.dumps(self.summary_dict(), default=_json_default))
-        np.savez_compressed(path, **data)
+        np.savez_compressed(path, **data)  # type: ignore[arg-type]
         return path
 
     def summary_rows(self) -> List[Dict[str, Any]]:
@@ -293,10 +293,12 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
     if not cases:
         raise ValueError("cases must hold at least one Table 5 case")
     angles_in = tuple(SPINE_ANGLES if spine_angles is None else spine_angles)
-    angles = tuple(normalize_spine_angle(a) for a in angles_in)
-    if any(a is None for a in angles):
+    checked = [normalize_spine_angle(a) for a in angles_in]
+    angles: Tuple[float, ...] = tuple(a for a in checked if a is not None)
+    if len(angles) != len(checked):
         raise ValueError("spine_angles must be angles in radians; the rigid trunk is added by include_rigid=True")
-    trunks: List[Optional[float]] = ([None] if include_rigid else []) + list(angles)  # type: ignore[arg-type]
+    trunks: List[Optional[float]] = [None] if include_rigid else []
+    trunks += list(angles)
     if not trunks:
         raise ValueError("nothing to run: no spine angles and include_rigid=False")
     if robot is None:

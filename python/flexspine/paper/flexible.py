@@ -216,7 +216,7 @@ def paper_rigid(rigid_flight: Any, *, torques: str = "fourier", robot: Any = Non
     tq = rigid_torques(rigid_flight, variant=torques, t=np.asarray(to.t, dtype=float))
     p_u = np.einsum("ij,ij->i", np.asarray(tq.u, dtype=float), np.asarray(tq.qd, dtype=float)[:, 4:])
     w_u = cumulative_integral(np.asarray(to.t, dtype=float), p_u)
-    reference = None
+    reference: Optional[float] = None
     work0 = 0.0
     for ph, is_takeoff in ((rigid_flight.takeoff, True), (rigid_flight.flight, False)):
         t = np.asarray(ph.t, dtype=float)
