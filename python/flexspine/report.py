@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from .paper.claims import evaluate_claims, section7_findings
 
@@ -81,9 +81,14 @@ def _num(x: Any, fmt: str) -> str:
     return format(v, fmt)
 
 
+def _cell(text: Any) -> str:
+    """A table cell: '|' escaped (the claims write |phi_s0|), no line breaks."""
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> List[str]:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
+    out = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(_cell(c) for c in r) + " |" for r in rows]
     return out
 
 
@@ -233,4 +238,96 @@ def write_summary(result: Any, path: str, **kwargs: Any) -> str:
     text = summary_markdown(result, **kwargs)
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(text)
+    return path
+
+
+# ----------------------------------------------------------------------------- docs/paper-flexible.md
+BEGIN_MARK = "<!-- BEGIN GENERATED: python -c 'from flexspine.report import refresh_doc; refresh_doc()' -->"
+END_MARK = "<!-- END GENERATED -->"
+
+
+def precision_table(cases: Optional[Sequence[Any]] = None,
+                    settings: Sequence[Tuple[str, float, float]] = (("prescribed", 1e-3, 10.0), ("prescribed", 5e-4, 10.0),
+                                                                    ("prescribed", 2.5e-4, 10.0), ("prescribed", 5e-4, 0.0),
+                                                                    ("prescribed", 5e-4, 100.0), ("passive", 5e-4, 10.0),
+                                                                    ("passive", 2.5e-4, 10.0), ("passive", 2.5e-4, 50.0))
+                    ) -> List[str]:
+    """Markdown table: largest held-toe drift, spine error and relative energy residual over the
+    Table 5 take-offs (rigid + six angles) per (spine mode, dt, Baumgarte frequency)."""
+    from flexspine import Robot
+    from flexspine.paper import SPINE_ANGLES, rigid_flight, table5
+    from flexspine.paper.fullmodel import simulate_full_model, takeoff_plan
+
+    robot = Robot.bqr3()
+    rfs = [rigid_flight(c, robot=robot) for c in (table5() if cases is None else cases)]
+    rows = []
+    for spine, dt, stab in settings:
+        drift = err = res = 0.0
+        for rf in rfs:
+            for phi in (None,) + tuple(SPINE_ANGLES):
+                f = simulate_full_model(takeoff_plan(rf, phi, dt=dt, spine=spine, robot=robot), y_LA=rf.case.y_LA,
+                                        stabilization=stab)
+                drift = max(drift, f.toe_drift)
+                if phi is not None and spine == "prescribed":
+                    err = max(err, f.spine_error)
+                e = f.takeoff.energy
+                res = max(res, float(max(abs(e.residual))) / float(max(abs(e.total))))
+        rows.append([spine, f"{dt:g}", f"{stab:g}", f"{drift:.1e}", f"{err:.1e}" if spine == "prescribed" else "-",
+                     f"{res:.1e}"])
+    return _table(["spine", "dt [s]", "Baumgarte [rad/s]", "max toe drift [m]", "max spine error [rad]",
+                   "max energy residual / E"], rows)
+
+
+def findings_markdown(result: Any, *, precision: bool = True) -> str:
+    """The generated findings section of docs/paper-flexible.md (numbers from ``result``)."""
+    lines: List[str] = []
+    lines += [f"Generated from `experiment()` with dt = {result.dt:g} s, spine '{result.spine}', torques "
+              f"'{result.torques}' (the defaults of `flexspine reproduce`).", ""]
+    lines += ["### Lift-off and flight, both methods", ""]
+    header = ["v_STx", "trunk", "paper: y_LO [m]", "v_LOy [m/s]", "apex [m]", "x flight [m]",
+              "full: y_LO [m]", "v_LOy [m/s]", "apex [m]", "x flight [m]", "impact loss [J]", "flags"]
+    rows = []
+    for r in result.runs:
+        p, f = r.paper.summary, r.full.summary
+        rows.append([f"{r.case.v_STx:g}", _trunk(r), _num(p["y_LO"], ".3f"), _num(p["v_LOy"], ".3f"),
+                     _num(p["apex_height"], ".3f"), _num(p["flight_distance"], ".3f"), _num(f["y_LO"], ".3f"),
+                     _num(f["v_LOy"], ".3f"), _num(f["apex_height"], ".3f"), _num(f["flight_distance"], ".3f"),
+                     _num(f["impact_energy_loss"], ".1f"), _flags(f)])
+    lines += _table(header, rows) + [""]
+    lines += ["### The paper's claims", ""]
+    lines += _table(["claim", "paper's method", "full model"],
+                    [[f"{c.id}: {c.claim}", c.verdicts["paper"], c.verdicts["full"]] for c in evaluate_claims(result)])
+    lines += ["", "### MODEL.md section 7", ""]
+    lines += _table(["#", "statement", "agrees", "our numbers (first lines)"],
+                    [[f.id, f.statement, f.agrees, "; ".join(f.ours[:2])] for f in section7_findings(result)])
+    lines += ["", "### lambda_flex of the rigid-trunk simulation against the Fourier lambda_rigid", ""]
+    lines += _table(["v_STx", "max |d lambda_x| / m0 g", "max |d lambda_y| / m0 g", "I_y Fourier [N s]",
+                     "I_y simulated [N s]", "mu needed Fourier", "mu needed simulated"],
+                    [[f"{d['speed']:g}", _num(d["max_dx_norm"], ".3f"), _num(d["max_dy_norm"], ".3f"),
+                      _num(d["impulse_y_fourier"], ".2f"), _num(d["impulse_y_sim"], ".2f"),
+                      _num(d["friction_fourier_loaded"], ".2f"), _num(d["friction_sim_loaded"], ".2f")]
+                     for d in result.lambda_rigid_comparison()])
+    if precision:
+        lines += ["", "### Precision of the simulations (Table 5, rigid + six angles, take-off)", ""]
+        lines += precision_table()
+    lines += ["", f"Experiment run time: simulations {result.timings['simulations']:.2f} s, whole experiment "
+                  f"{result.timings['total']:.2f} s (figures and files not included; see benches/bench_reproduce.py)."]
+    return "\n".join(lines)
+
+
+def refresh_doc(path: Optional[str] = None, result: Any = None) -> str:
+    """Rewrite the generated section of docs/paper-flexible.md between BEGIN_MARK and END_MARK."""
+    from flexspine.paper.experiment import experiment
+
+    if path is None:
+        path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "docs", "paper-flexible.md")
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    if BEGIN_MARK not in text or END_MARK not in text:
+        raise ValueError(f"{path} has no generated section ({BEGIN_MARK!r} ... {END_MARK!r})")
+    head, rest = text.split(BEGIN_MARK, 1)
+    _, tail = rest.split(END_MARK, 1)
+    body = findings_markdown(experiment() if result is None else result)
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(head + BEGIN_MARK + "\n\n" + body + "\n\n" + END_MARK + tail)
     return path
