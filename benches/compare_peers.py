@@ -10,15 +10,19 @@ Usage (from the repository root, after ``maturin develop --release``)::
 Pairs timed (model: BQR3 of Table 4 with a spine spring, the same model in every
 library; see tests/reference/ for the Pinocchio and MuJoCo builds and their checks):
 
-1. ``mcg``: flexspine batched M + C + G (``robot.mass_matrix(Q)``,
-   ``robot.coriolis(Q, QD)``, ``robot.gravity(Q)`` on (N, 12) stacks) vs Pinocchio's
+1. ``mcg``: flexspine batched M + C + G (``robot.dynamics_terms(Q, QD, out=...)``, the
+   fused call that fills all three for (N, 12) stacks into preallocated arrays, as
+   Pinocchio fills its ``data``; ``mcg_alloc`` reports the same call returning new
+   arrays, ``mcg_separate``
+   the three separate calls ``robot.mass_matrix(Q)``, ``robot.coriolis(Q, QD)``,
+   ``robot.gravity(Q)``) vs Pinocchio's
    ``crba``, ``nonLinearEffects`` and ``computeGeneralizedGravity`` called state by
    state from Python. Target >= 25x. The ratio is taken against the strict loop (the
    three calls only, results left in Pinocchio's data); ``mcg_kept`` reports beside it
    the same loop keeping a copy of each result, as flexspine's batched call does.
-2. ``inverse_dynamics``: ``robot.inverse_dynamics(Q, QD, QDD)`` vs
+2. ``inverse_dynamics``: ``robot.inverse_dynamics(Q, QD, QDD, out=...)`` vs
    ``pin.rneaInParallel(threads, ModelPool, q, v, a)``. Target >= 4x.
-3. ``forward_dynamics``: ``robot.forward_dynamics(Q, QD, U)`` vs
+3. ``forward_dynamics``: ``robot.forward_dynamics(Q, QD, U, out=...)`` vs
    ``pin.abaInParallel(threads, ModelPool, q, v, tau)``. Target >= 4x.
 4. ``rollout``: RK4 free-model rollouts, 64 initial states x 2,000 steps of 1e-4 s:
    ``robot.simulate(Q0, QD0, t_end=0.2, dt=1e-4, events=())`` vs
@@ -202,7 +206,16 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
     results = []
 
     # 1. M + C + G
+    outs = (np.empty((n, 12, 12)), np.empty((n, 12)), np.empty((n, 12)))
+
     def ours_mcg():
+        # written into preallocated arrays, as Pinocchio writes into its data
+        return robot.dynamics_terms(Q, QD, out=outs)
+
+    def ours_mcg_alloc():
+        return robot.dynamics_terms(Q, QD)
+
+    def ours_mcg_separate():
         return robot.mass_matrix(Q), robot.coriolis(Q, QD), robot.gravity(Q)
 
     qs, vs = list(Q), list(QD)
@@ -224,8 +237,10 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
             Gs.append(pin.computeGeneralizedGravity(model, data, q).copy())
         return Ms, Ns, Gs
 
-    (t_ours, t_pin, t_pin_kept), ((M, C, G), _, (Ms, Ns, Gs)) = best_times(
-        [ours_mcg, pin_mcg, pin_mcg_kept], args.repeat)
+    (t_ours, t_alloc, t_sep, t_pin, t_pin_kept), ((M, C, G), (M1, C1, G1), (M2, C2, G2), _, (Ms, Ns, Gs)) = best_times(
+        [ours_mcg, ours_mcg_alloc, ours_mcg_separate, pin_mcg, pin_mcg_kept], args.repeat)
+    assert np.array_equal(M, M2) and np.array_equal(C, C2) and np.array_equal(G, G2)
+    assert np.array_equal(M, M1) and np.array_equal(C, C1) and np.array_equal(G, G1)
     Mp = np.array(Ms)
     Mp = np.triu(Mp) + np.swapaxes(np.triu(Mp, 1), 1, 2)
     Gp = np.array(Gs) + spring
@@ -238,13 +253,25 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
                 "the same Pinocchio loop keeping a copy of every result", t_ours / n, t_pin_kept / n, agree, n)
     kept.update(name="mcg_kept", target=None, status="info")
     results.append(kept)
+    alloc = _row("mcg", "flexspine batched M+C+G returning new arrays",
+                 "pin crba+nonLinearEffects+computeGeneralizedGravity, per state from Python "
+                 "(results not kept)", t_alloc / n, t_pin / n, agree, n)
+    alloc.update(name="mcg_alloc", target=None, status="info")
+    results.append(alloc)
+    sep = _row("mcg", "flexspine M, C, G as three separate batched calls (new arrays)",
+               "pin crba+nonLinearEffects+computeGeneralizedGravity, per state from Python "
+               "(results not kept)", t_sep / n, t_pin / n, agree, n)
+    sep.update(name="mcg_separate", target=None, status="info")
+    results.append(sep)
 
     pool = pin.ModelPool(model, args.threads)
     qT, vT, aT = Q.T, QD.T, QDD.T
 
     # 2. inverse dynamics
+    id_out = np.empty((n, 12))
+
     def ours_id():
-        return robot.inverse_dynamics(Q, QD, QDD)
+        return robot.inverse_dynamics(Q, QD, QDD, out=id_out)
 
     tau_out = np.zeros((12, n), order="F")
 
@@ -263,8 +290,10 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
     tau_fd_T = np.asfortranarray((tau_fd - spring).T)
     qdd_out = np.zeros((12, n), order="F")
 
+    fd_out = np.empty((n, 12))
+
     def ours_fd():
-        return robot.forward_dynamics(Q, QD, U)
+        return robot.forward_dynamics(Q, QD, U, out=fd_out)
 
     def pin_fd():
         pin.abaInParallel(args.threads, pool, qT, vT, tau_fd_T, qdd_out)

@@ -113,6 +113,38 @@ def test_large_stack_runs_in_parallel_and_matches_serial(robot):
         np.testing.assert_array_equal(m[i], robot.mass_matrix(q[i]))
 
 
+def test_out_arguments_are_filled_in_place_and_checked(robot):
+    q, qd = states(300)
+    m = np.empty((300, 12, 12))
+    assert robot.mass_matrix(q, out=m) is m
+    np.testing.assert_array_equal(m, robot.mass_matrix(q))
+    c, g = np.empty((300, 12)), np.empty((300, 12))
+    mm = np.empty((300, 12, 12))
+    res = robot.dynamics_terms(q, qd, out=(mm, c, g))
+    assert res[0] is mm and res[1] is c and res[2] is g
+    np.testing.assert_array_equal(c, robot.coriolis(q, qd))
+    tau = np.empty((300, 12))
+    robot.inverse_dynamics(q, qd, qd, out=tau)
+    np.testing.assert_array_equal(tau, robot.inverse_dynamics(q, qd, qd))
+    qdd = np.empty(12)
+    robot.forward_dynamics(q[0], qd[0], np.zeros(8), out=qdd)
+    np.testing.assert_array_equal(qdd, robot.forward_dynamics(q[0], qd[0], np.zeros(8)))
+    with pytest.raises(ValueError, match=r"argument out: expected shape \[300, 12\]"):
+        robot.gravity(q, out=np.empty((300, 11)))
+    with pytest.raises(ValueError, match="argument out: must be a float64 numpy array"):
+        robot.gravity(q, out=np.empty((300, 12), dtype=np.float32))
+    with pytest.raises(ValueError, match="argument out: must be C-contiguous"):
+        robot.gravity(q, out=np.empty((12, 300)).T)
+    ro = np.empty((300, 12))
+    ro.flags.writeable = False
+    with pytest.raises(ValueError, match="argument out: must be writeable"):
+        robot.gravity(q, out=ro)
+    with pytest.raises(ValueError, match="must not share memory with an input"):
+        robot.coriolis(q, qd, out=q)
+    with pytest.raises(ValueError, match="tuple of three arrays"):
+        robot.dynamics_terms(q, qd, out=m)
+
+
 def test_inverse_dynamics_splits_into_torques_and_base_residual(robot):
     q, qd = states(1)
     u = RNG.normal(size=8) * 20

@@ -122,24 +122,30 @@ class Robot:
         return (self.m_bB * self.c_bB + self.m_bF * (self.l_bB + self.c_bF)) / self.m0
 
     # ----------------------------------------------------------------- dynamics (eq. 8)
-    def mass_matrix(self, q) -> np.ndarray:
-        """M(q) of eq. 8: (12, 12) or (N, 12, 12), symmetric positive definite."""
-        return self._model.mass_matrix(as_array("q", q))
+    def mass_matrix(self, q, out: Optional[np.ndarray] = None) -> np.ndarray:
+        """M(q) of eq. 8: (12, 12) or (N, 12, 12), symmetric positive definite.
 
-    def coriolis(self, q, qd) -> np.ndarray:
+        ``out``: optional C-contiguous float64 array of the result's shape to write into
+        (no allocation; the same for every dynamics method below)."""
+        return self._model.mass_matrix(as_array("q", q), out)
+
+    def coriolis(self, q, qd, out: Optional[np.ndarray] = None) -> np.ndarray:
         """C(q, qd): the Coriolis and centrifugal vector, (12,) or (N, 12); C(q, 0) = 0."""
-        return self._model.coriolis(as_array("q", q), as_array("qd", qd))
+        return self._model.coriolis(as_array("q", q), as_array("qd", qd), out)
 
-    def gravity(self, q) -> np.ndarray:
+    def gravity(self, q, out: Optional[np.ndarray] = None) -> np.ndarray:
         """G(q) = dV/dq with V = sum m g y + k_s phi_S^2 / 2: (12,) or (N, 12)."""
-        return self._model.gravity(as_array("q", q))
+        return self._model.gravity(as_array("q", q), out)
 
-    def dynamics_terms(self, q, qd) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def dynamics_terms(self, q, qd, out: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+                       ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(M, C, G)`` of eq. 8 in one pass over each state (the kinematics computed
         once): the fastest way to get all three for a stack."""
-        return self._model.dynamics_terms(as_array("q", q), as_array("qd", qd))
+        if out is not None and (not isinstance(out, tuple) or len(out) != 3):
+            raise ValueError("argument out: expected a tuple of three arrays (M, C, G)")
+        return self._model.dynamics_terms(as_array("q", q), as_array("qd", qd), out)
 
-    def inverse_dynamics(self, q, qd, qdd, toe_forces=None) -> np.ndarray:
+    def inverse_dynamics(self, q, qd, qdd, toe_forces=None, out: Optional[np.ndarray] = None) -> np.ndarray:
         """Generalised force ``M qdd + C + G - sum_i J_i^T lambda_i`` (12,) / (N, 12).
 
         Rows 4..11 are the joint torques u that produce qdd; rows 0..3 the residual on
@@ -148,13 +154,13 @@ class Robot:
         toes FL, FR, BL, BR, zero rows for toes off the ground.
         """
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.inverse_dynamics(as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f)
+        return self._model.inverse_dynamics(as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f, out)
 
-    def forward_dynamics(self, q, qd, u, toe_forces=None) -> np.ndarray:
+    def forward_dynamics(self, q, qd, u, toe_forces=None, out: Optional[np.ndarray] = None) -> np.ndarray:
         """qdd of the unconstrained model: ``M^-1 (B u + sum J^T lambda - C - G)``;
         u is (8,) / (N, 8) (coordinates 4..11)."""
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.forward_dynamics(as_array("q", q), as_array("qd", qd), as_array("u", u), f)
+        return self._model.forward_dynamics(as_array("q", q), as_array("qd", qd), as_array("u", u), f, out)
 
     def constrained_dynamics(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
                              stabilization: float = 0.0) -> Tuple[np.ndarray, np.ndarray]:

@@ -9,8 +9,8 @@ use crate::error::Result;
 use crate::forward_dynamics::{forward_dynamics_into, VecU, Workspace};
 use crate::integrator::{simulate, SimOptions, Torques, Trajectory};
 use crate::inverse_dynamics::{rnea_from_kinematics, RneaTerms};
-use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
-use crate::mass_matrix::mass_matrix_into;
+use crate::kinematics::{Kinematics, VecQ, V2};
+use crate::mass_matrix::mass_matrix_into_slice;
 use crate::model::{Model, NQ, NTOE, NU};
 
 /// Rows handed to one rayon task at least (amortises scheduling).
@@ -71,10 +71,9 @@ fn state(x: &[f64], i: usize) -> VecQ {
 /// M(q) for each row of `q` (N x 12) into `out` (N x 144, each block symmetric so
 /// row- and column-major agree).
 pub fn mass_matrix_batch(model: &Model, q: &[f64], out: &mut [f64]) {
-    for_each_row(out, NQ * NQ, || (Kinematics::default(), MatQ::zeros()), |(kin, m), i, row| {
+    for_each_row(out, NQ * NQ, Kinematics::default, |kin, i, row| {
         kin.update_positions(model, &state(q, i));
-        mass_matrix_into(model, kin, m);
-        row.copy_from_slice(m.as_slice());
+        mass_matrix_into_slice(model, kin, row);
     });
 }
 
@@ -103,11 +102,10 @@ pub fn gravity_batch(model: &Model, q: &[f64], out: &mut [f64]) {
 /// `c_out` and `g_out` N x 12.
 pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f64], c_out: &mut [f64], g_out: &mut [f64]) {
     let n = q.len() / NQ;
-    let one = |kin: &mut Kinematics, mm: &mut MatQ, i: usize, m_row: &mut [f64], c_row: &mut [f64], g_row: &mut [f64]| {
+    let one = |kin: &mut Kinematics, i: usize, m_row: &mut [f64], c_row: &mut [f64], g_row: &mut [f64]| {
         let qi = state(q, i);
         kin.update_positions(model, &qi);
-        mass_matrix_into(model, kin, mm);
-        m_row.copy_from_slice(mm.as_slice());
+        mass_matrix_into_slice(model, kin, m_row);
         g_row.copy_from_slice(gravity_from_kinematics(model, kin, qi[3]).as_slice());
         kin.update_velocities(model, &state(qd, i));
         kin.update_accelerations(model, &VecQ::zeros());
@@ -115,23 +113,26 @@ pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f
         c_row.copy_from_slice(c.as_slice());
     };
     if n < SERIAL_BELOW {
-        let (mut kin, mut mm) = (Kinematics::default(), MatQ::zeros());
+        let mut kin = Kinematics::default();
         for i in 0..n {
             let (a, b, c) = (&mut m_out[i * NQ * NQ..(i + 1) * NQ * NQ], &mut c_out[i * NQ..(i + 1) * NQ], &mut g_out[i * NQ..(i + 1) * NQ]);
-            one(&mut kin, &mut mm, i, a, b, c);
+            one(&mut kin, i, a, b, c);
         }
         return;
     }
+    let rows = MIN_ROWS_PER_TASK;
     m_out
-        .par_chunks_mut(NQ * NQ)
-        .zip(c_out.par_chunks_mut(NQ))
-        .zip(g_out.par_chunks_mut(NQ))
-        .with_min_len(MIN_ROWS_PER_TASK)
+        .par_chunks_mut(rows * NQ * NQ)
+        .zip(c_out.par_chunks_mut(rows * NQ))
+        .zip(g_out.par_chunks_mut(rows * NQ))
         .enumerate()
-        .for_each_init(
-            || (Kinematics::default(), MatQ::zeros()),
-            |(kin, mm), (i, ((a, b), c))| one(kin, mm, i, a, b, c),
-        );
+        .for_each(|(chunk, ((a, b), c))| {
+            let mut kin = Kinematics::default();
+            for r in 0..b.len() / NQ {
+                let i = chunk * rows + r;
+                one(&mut kin, i, &mut a[r * NQ * NQ..(r + 1) * NQ * NQ], &mut b[r * NQ..(r + 1) * NQ], &mut c[r * NQ..(r + 1) * NQ]);
+            }
+        });
 }
 
 fn toe_forces(f: Option<&[f64]>, i: usize) -> Option<[V2; NTOE]> {

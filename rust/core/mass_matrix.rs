@@ -19,6 +19,16 @@ use crate::model::{Model, NB, ROOT};
 
 /// Write M(q) into `m` (positions of `kin` must be current).
 pub fn mass_matrix_into(model: &Model, kin: &Kinematics, m: &mut MatQ) {
+    mass_matrix_into_slice(model, kin, m.as_mut_slice());
+}
+
+/// Write M(q) into a slice of 144 entries (M is symmetric, so row- and column-major
+/// storage are the same).
+///
+/// # Panics
+/// If `out.len() != 144`.
+pub fn mass_matrix_into_slice(model: &Model, kin: &Kinematics, out: &mut [f64]) {
+    assert_eq!(out.len(), NQ * NQ, "mass matrix storage must have 144 entries");
     // Subtree mass, first moment (x, y) and second moment of each body about its origin.
     let mut mass = [0.0; NB];
     let mut hx = [0.0; NB];
@@ -42,7 +52,6 @@ pub fn mass_matrix_into(model: &Model, kin: &Kinematics, m: &mut MatQ) {
         hx[p] += hx[b] + mb * dx;
         hy[p] += hy[b] + mb * dy;
     }
-    let out = m.as_mut_slice(); // column-major 12 x 12; M is symmetric, so (i, j) and (j, i) both get v
     out.fill(0.0);
     out[0] = mass[0];
     out[NQ + 1] = mass[0];

@@ -59,6 +59,9 @@ impl<'py> StateArg<'py> {
     }
 
     pub fn slice(&self) -> PyResult<&[f64]> {
+        if !self.array.is_c_contiguous() {
+            return Err(arg_error(self.name, "must be a C-contiguous array (use numpy.ascontiguousarray)"));
+        }
         self.array
             .as_slice()
             .map_err(|_| arg_error(self.name, "must be a C-contiguous array (use numpy.ascontiguousarray)"))

@@ -14,7 +14,7 @@ use flexspine_core::energy::{energy_terms, momentum};
 use flexspine_core::forward_dynamics::{constrained_into, generalized_torque, impact, Workspace};
 use flexspine_core::integrator::{simulate, EventKind, SimOptions, Torques, Trajectory};
 use flexspine_core::{Kinematics, Model, RobotParams, VecQ, VecU, V2, NB, NQ, NTOE, NU, TOE_NAMES};
-use numpy::PyArrayDyn;
+use numpy::{PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
@@ -39,6 +39,36 @@ where
         Some(_) => py.allow_threads(|| for_each_row(&mut out, width, || (), |_, i, row| f(i, row))),
     }
     to_numpy(py, batch, out_tail, out)
+}
+
+/// Fill `out` (a caller's float64 array of shape `(N,)? + tail`, C-contiguous,
+/// writeable, not sharing memory with an input) or a new array with `f`, with the GIL
+/// released; returns the array written.
+fn into_out<'py, F>(py: Python<'py>, out: Option<&Bound<'py, PyAny>>, name: &str, batch: Option<usize>, tail: &[usize], f: F) -> Out<'py>
+where
+    F: FnOnce(&mut [f64]) + Send,
+{
+    let Some(o) = out else { return filled(py, batch, tail, f) };
+    let arr = o
+        .downcast::<PyArrayDyn<f64>>()
+        .map_err(|_| arg_error(name, "must be a float64 numpy array"))?
+        .clone();
+    let mut expected: Vec<usize> = batch.into_iter().collect();
+    expected.extend_from_slice(tail);
+    if arr.shape() != expected.as_slice() {
+        return Err(arg_error(name, format!("expected shape {:?}, got {:?}", expected, arr.shape())));
+    }
+    if !arr.is_c_contiguous() {
+        return Err(arg_error(name, "must be C-contiguous"));
+    }
+    {
+        let mut rw = arr
+            .try_readwrite()
+            .map_err(|_| arg_error(name, "must be writeable and must not share memory with an input"))?;
+        let sl = rw.as_slice_mut().map_err(|_| arg_error(name, "must be C-contiguous"))?;
+        py.allow_threads(|| f(sl));
+    }
+    Ok(arr)
 }
 
 /// Allocate `(N,)? + tail` outputs, fill them with `f` with the GIL released.
@@ -170,38 +200,55 @@ impl PyModel {
         self.inner.total_mass()
     }
 
-    fn mass_matrix<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> Out<'py> {
+    #[pyo3(signature = (q, out=None))]
+    fn mass_matrix<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> Out<'py> {
         let qa = StateArg::new("q", q, &[NQ])?;
         let qs = qa.slice()?;
         let m = &self.inner;
-        filled(py, qa.batch, &[NQ, NQ], |out| batch::mass_matrix_batch(m, qs, out))
+        into_out(py, out, "out", qa.batch, &[NQ, NQ], |o| batch::mass_matrix_batch(m, qs, o))
     }
 
-    fn coriolis<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>) -> Out<'py> {
+    #[pyo3(signature = (q, qd, out=None))]
+    fn coriolis<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> Out<'py> {
         let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
         let b = common_batch(&[&qa, &va])?;
         let (qs, vs) = (qa.slice()?, va.slice()?);
         let m = &self.inner;
-        filled(py, b, &[NQ], |out| batch::coriolis_batch(m, qs, vs, out))
+        into_out(py, out, "out", b, &[NQ], |o| batch::coriolis_batch(m, qs, vs, o))
     }
 
-    fn gravity<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> Out<'py> {
+    #[pyo3(signature = (q, out=None))]
+    fn gravity<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> Out<'py> {
         let qa = StateArg::new("q", q, &[NQ])?;
         let qs = qa.slice()?;
         let m = &self.inner;
-        filled(py, qa.batch, &[NQ], |out| batch::gravity_batch(m, qs, out))
+        into_out(py, out, "out", qa.batch, &[NQ], |o| batch::gravity_batch(m, qs, o))
     }
 
-    /// (M, C, G) in one pass over each state.
-    fn dynamics_terms<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
+    /// (M, C, G) in one pass over each state; `out` optionally three arrays to fill.
+    #[pyo3(signature = (q, qd, out=None))]
+    fn dynamics_terms<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, out: Option<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
         let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
         let b = common_batch(&[&qa, &va])?;
         let (qs, vs) = (qa.slice()?, va.slice()?);
-        let n = b.unwrap_or(1);
-        let (mut mo, mut co, mut go) = (vec![0.0; n * NQ * NQ], vec![0.0; n * NQ], vec![0.0; n * NQ]);
         let m = &self.inner;
-        py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go));
-        Ok((to_numpy(py, b, &[NQ, NQ], mo)?, to_numpy(py, b, &[NQ], co)?, to_numpy(py, b, &[NQ], go)?))
+        match out {
+            None => {
+                let n = b.unwrap_or(1);
+                let (mut mo, mut co, mut go) = (vec![0.0; n * NQ * NQ], vec![0.0; n * NQ], vec![0.0; n * NQ]);
+                py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go));
+                Ok((to_numpy(py, b, &[NQ, NQ], mo)?, to_numpy(py, b, &[NQ], co)?, to_numpy(py, b, &[NQ], go)?))
+            }
+            Some((om, oc, og)) => {
+                // Fill C and G first into the caller's arrays, then M with the fused pass's values.
+                let n = b.unwrap_or(1);
+                let (mut co, mut go) = (vec![0.0; n * NQ], vec![0.0; n * NQ]);
+                let mm = into_out(py, Some(&om), "out[0]", b, &[NQ, NQ], |o| batch::dynamics_terms_batch(m, qs, vs, o, &mut co, &mut go))?;
+                let cc = into_out(py, Some(&oc), "out[1]", b, &[NQ], |o| o.copy_from_slice(&co))?;
+                let gg = into_out(py, Some(&og), "out[2]", b, &[NQ], |o| o.copy_from_slice(&go))?;
+                Ok((mm, cc, gg))
+            }
+        }
     }
 
     /// Per-state kinematic quantities, selected by `what`.
@@ -288,8 +335,8 @@ impl PyModel {
         })
     }
 
-    #[pyo3(signature = (q, qd, qdd, toe_forces=None))]
-    fn inverse_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, qdd: &Bound<'py, PyAny>, toe_forces: Option<&Bound<'py, PyAny>>) -> Out<'py> {
+    #[pyo3(signature = (q, qd, qdd, toe_forces=None, out=None))]
+    fn inverse_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, qdd: &Bound<'py, PyAny>, toe_forces: Option<&Bound<'py, PyAny>>, out: Option<&Bound<'py, PyAny>>) -> Out<'py> {
         let (qa, va, aa) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("qdd", qdd, &[NQ])?);
         let fa = match toe_forces {
             Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
@@ -306,11 +353,11 @@ impl PyModel {
         }
         let bt = common_batch(&args)?;
         let m = &self.inner;
-        filled(py, bt, &[NQ], |out| batch::inverse_dynamics_batch(m, qs, vs, as_, fs, out))
+        into_out(py, out, "out", bt, &[NQ], |o| batch::inverse_dynamics_batch(m, qs, vs, as_, fs, o))
     }
 
-    #[pyo3(signature = (q, qd, u, toe_forces=None))]
-    fn forward_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>, toe_forces: Option<&Bound<'py, PyAny>>) -> Out<'py> {
+    #[pyo3(signature = (q, qd, u, toe_forces=None, out=None))]
+    fn forward_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>, toe_forces: Option<&Bound<'py, PyAny>>, out: Option<&Bound<'py, PyAny>>) -> Out<'py> {
         let (qa, va, ua) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("u", u, &[NU])?);
         let fa = match toe_forces {
             Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
@@ -327,9 +374,10 @@ impl PyModel {
             None => None,
         };
         let m = &self.inner;
-        let mut out = vec![0.0; batch.unwrap_or(1) * NQ];
-        py.allow_threads(|| batch::forward_dynamics_batch(m, qs, vs, us, fs, &mut out)).map_err(to_py)?;
-        to_numpy(py, batch, &[NQ], out)
+        let mut result = Ok(());
+        let arr = into_out(py, out, "out", batch, &[NQ], |o| result = batch::forward_dynamics_batch(m, qs, vs, us, fs, o))?;
+        result.map_err(to_py)?;
+        Ok(arr)
     }
 
     /// One KKT solve per state: returns (qdd, multipliers).
