@@ -353,3 +353,22 @@ def test_bad_input_is_rejected(rigids):
     with pytest.raises(ValueError, match="dt"):
         check_dt(float("nan"), 0.1)
     assert DEFAULT_STABILIZATION == 10.0
+
+
+def test_paper_baseline_is_the_point_mass_under_the_rigid_simulation(runs):
+    from flexspine.paper.flexible import paper_baseline
+
+    for (idx, phi), r in runs.items():
+        if phi is not None:
+            with pytest.raises(ValueError, match="rigid-trunk run"):
+                paper_baseline(r)
+            continue
+        b = paper_baseline(r)
+        to = b.takeoff
+        np.testing.assert_array_equal(to.force, r.full.takeoff.force)
+        np.testing.assert_allclose(to.spine_rate, 0.0)
+        # no swing term: v_c is eq. 24 alone, i.e. the point mass m0 under lambda of the rigid simulation
+        np.testing.assert_allclose(to.com_vel, b.detail["v_bB"], atol=1e-15)
+        assert b.summary["swing_momentum_peak"] == 0.0
+        assert np.max(np.abs(to.energy.residual)) < 1e-6 * np.max(np.abs(to.energy.total))
+        assert "rigid-trunk simulation" in b.label and b.label.startswith("paper's method")

@@ -177,6 +177,24 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
              _num(d["friction_sim_loaded"], ".2f")] for d in result.lambda_rigid_comparison()]
     lines += _table(header, rows) + [""]
 
+    if any(r.phi_s0 is None for r in result.runs):
+        lines += ["### The paper's method's rigid reference", "",
+                  "The paper compares its flexible trunks (eq. 24-26, driven by the simulated lambda_flex) with the "
+                  "rigid plan (driven by the Fourier force). Driven by the rigid-trunk simulation's force instead "
+                  "(eq. 24-26 at phi_s0 = 0), the same synthesis gives the 'baseline' rows; the flexible runs' range "
+                  "follows. What separates the flexible runs from the baseline is eq. 26's swing term and the spine's "
+                  "effect on lambda_flex; what separates the baseline from the plan is the plan-versus-simulation "
+                  "force.", ""]
+        header = ["v_STx [m/s]", "quantity", "rigid plan", "baseline (eq. 24-26, phi_s0 = 0)", "flexible min",
+                  "flexible max"]
+        rows = []
+        for d in result.paper_baselines():
+            for k, name in (("y_LO", "y_LO [m]"), ("v_LOy", "v_LOy [m/s]"), ("v_LOx", "v_LOx [m/s]"),
+                            ("apex_height", "apex [m]"), ("flight_distance", "x flight [m]")):
+                rows.append([f"{d['speed']:g}", name, _num(d[f"plan_{k}"], ".3f"), _num(d[f"baseline_{k}"], ".3f"),
+                             _num(d[f"flex_min_{k}"], ".3f"), _num(d[f"flex_max_{k}"], ".3f")])
+        lines += _table(header, rows) + [""]
+
     rows_v = result.variant_comparison()
     if rows_v:
         lines += ["## 4. Inverse-dynamics variants for u_rigid (rigid trunk, full model)", "",
@@ -300,6 +318,13 @@ def findings_markdown(result: Any, *, precision: bool = True) -> str:
     lines += ["", "### MODEL.md section 7", ""]
     lines += _table(["#", "statement", "agrees", "our numbers (first lines)"],
                     [[f.id, f.statement, f.agrees, "; ".join(f.ours[:2])] for f in section7_findings(result)])
+    lines += ["", "### The paper's method: rigid plan, baseline from the rigid simulation, flexible range", ""]
+    lines += _table(["v_STx", "y_LO plan / baseline / flexible [m]", "v_LOy plan / baseline / flexible [m/s]",
+                     "apex plan / baseline / flexible [m]"],
+                    [[f"{d['speed']:g}"] + [f"{_num(d[f'plan_{k}'], '.3f')} / {_num(d[f'baseline_{k}'], '.3f')} / "
+                                            f"{_num(d[f'flex_min_{k}'], '.3f')} to {_num(d[f'flex_max_{k}'], '.3f')}"
+                                            for k in ("y_LO", "v_LOy", "apex_height")]
+                     for d in result.paper_baselines()])
     lines += ["", "### lambda_flex of the rigid-trunk simulation against the Fourier lambda_rigid", ""]
     lines += _table(["v_STx", "max |d lambda_x| / m0 g", "max |d lambda_y| / m0 g", "I_y Fourier [N s]",
                      "I_y simulated [N s]", "mu needed Fourier", "mu needed simulated"],

@@ -120,6 +120,27 @@ class ExperimentResult:
             })
         return rows
 
+    def paper_baselines(self) -> List[Dict[str, Any]]:
+        """Per case: the paper's method for the rigid trunk two ways -- the rigid plan (Fourier force,
+        what the paper compares against) and eq. 24-26 at phi_s0 = 0 with the rigid-trunk simulation's
+        force (``flexible.paper_baseline``) -- and the flexible runs' range."""
+        from .flexible import paper_baseline
+
+        keys = ("y_LO", "v_LOx", "v_LOy", "apex_height", "flight_distance")
+        rows = []
+        for case in self.cases:
+            rigid = self.run(case.index, None)
+            base = paper_baseline(rigid).summary
+            flex = [r.paper.summary for r in self.case_runs(case.index) if r.phi_s0 is not None]
+            row: Dict[str, Any] = {"case": case.index, "speed": float(case.v_STx)}
+            for k in keys:
+                row[f"plan_{k}"] = float(rigid.paper.summary[k])
+                row[f"baseline_{k}"] = float(base[k])
+                row[f"flex_min_{k}"] = float(min(s[k] for s in flex)) if flex else float("nan")
+                row[f"flex_max_{k}"] = float(max(s[k] for s in flex)) if flex else float("nan")
+            rows.append(row)
+        return rows
+
     def variant_comparison(self) -> List[Dict[str, Any]]:
         """Per case and torque variant: the rigid trunk's full-model lift-off against the plan."""
         rows = []
@@ -251,6 +272,7 @@ class ExperimentResult:
             "timings": self.timings,
             "rows": self.summary_rows(),
             "lambda_rigid_comparison": self.lambda_rigid_comparison(),
+            "paper_baselines": self.paper_baselines() if any(r.phi_s0 is None for r in self.runs) else [],
             "variant_comparison": self.variant_comparison(),
         }
 

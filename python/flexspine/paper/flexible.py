@@ -49,6 +49,7 @@ __all__ = [
     "FlexibleFlightResult",
     "paper_synthesis",
     "paper_rigid",
+    "paper_baseline",
     "full_method",
     "flexible_flight",
     "normalize_spine_angle",
@@ -204,6 +205,23 @@ def paper_synthesis(rigid_flight: Any, full: FullModelResult, motion: SpineMotio
                     "swing_shift_x": float(shift[-1, 0]), "swing_shift_y": float(shift[-1, 1])})
     return MethodResult(method="paper", label=PAPER_LABEL, takeoff=takeoff, flight=flight, summary=summary,
                         detail={"v_bB": v_bB, "v_star_bF": v_star, "v_bF": v_bF})
+
+
+def paper_baseline(run: "FlexibleFlightResult") -> MethodResult:
+    """Eq. 24-26 at phi_s0 = 0 driven by the rigid-trunk *simulation*'s force (``run`` is a rigid run).
+
+    The paper's own comparison sets flexible trunks (driven by simulated forces) against the
+    rigid plan (driven by the Fourier force).  This baseline is the paper's point-mass synthesis
+    with the full model's rigid-trunk force: the difference to it isolates eq. 26's swing term
+    and the spine's effect on lambda_flex from the plan-versus-simulation difference.
+    """
+    if not run.is_rigid:
+        raise ValueError("paper_baseline needs the rigid-trunk run of a case (phi_s0 None)")
+    full = run.full.detail
+    motion = SpineMotion(phi_s0=0.0, f_flex=float(run.rigid.f), beta_flex=float(run.rigid.beta), k_s=0.0)
+    res = paper_synthesis(run.rigid, full, motion, run.start, dt=run.dt, robot=run.rigid.robot)
+    return MethodResult(method="paper", label=PAPER_LABEL + " at phi_s0 = 0, rigid-trunk simulation's force",
+                        takeoff=res.takeoff, flight=res.flight, summary=res.summary, detail=res.detail)
 
 
 def paper_rigid(rigid_flight: Any, *, torques: str = "fourier", robot: Any = None) -> MethodResult:
