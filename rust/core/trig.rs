@@ -4,8 +4,7 @@
 //! kinematics pass (ten body angles a state). Here the argument is reduced to
 //! `r in [-pi/4, pi/4]` with a three-part Cody-Waite split of pi/2 (each part has
 //! 33 significant bits, so `k * part` is exact for `|k| < 2^20`), and `sin r`, `cos r`
-//! are their Taylor polynomials to degree 17 / 18, whose truncation error on
-//! `|r| <= pi/4` is below 1e-19. The result agrees with libm to a few ulp
+//! are minimax polynomials of degree 13 / 14 (fdlibm's kernels). The result agrees with libm to a few ulp
 //! (`tests::matches_libm` checks 2e-16 absolute over `|x| < 1e5`). Arguments beyond
 //! `1e5` rad fall back to libm.
 
@@ -17,27 +16,33 @@ const PIO2_1: f64 = 1.570_796_326_734_125_6; // first 33 bits of pi/2
 const PIO2_2: f64 = 6.077_100_506_303_966e-11; // next 33 bits
 const PIO2_3: f64 = 2.022_266_248_795_950_6e-21; // the rest
 
-// 1 / n! for the Taylor polynomials.
-const S: [f64; 8] = [
-    -1.0 / 6.0,
-    1.0 / 120.0,
-    -1.0 / 5_040.0,
-    1.0 / 362_880.0,
-    -1.0 / 39_916_800.0,
-    1.0 / 6_227_020_800.0,
-    -1.0 / 1_307_674_368_000.0,
-    1.0 / 355_687_428_096_000.0,
+// Minimax polynomials on [-pi/4, pi/4] (the coefficients of fdlibm's __kernel_sin and
+// __kernel_cos, error below 2^-58): sin r = r + r^3 (S1 + r^2 S2 + ...),
+// cos r = 1 - r^2/2 + r^4 (C1 + r^2 C2 + ...).
+const S: [f64; 6] = [
+    -1.666_666_666_666_663_243_48e-1,
+    8.333_333_333_322_489_461_24e-3,
+    -1.984_126_982_985_794_931_34e-4,
+    2.755_731_370_707_006_767_89e-6,
+    -2.505_076_025_340_686_341_95e-8,
+    1.589_690_995_211_550_102_21e-10,
 ];
-const C: [f64; 8] = [
-    1.0 / 24.0,
-    -1.0 / 720.0,
-    1.0 / 40_320.0,
-    -1.0 / 3_628_800.0,
-    1.0 / 479_001_600.0,
-    -1.0 / 87_178_291_200.0,
-    1.0 / 20_922_789_888_000.0,
-    -1.0 / 6_402_373_705_728_000.0,
+const C: [f64; 6] = [
+    4.166_666_666_666_660_190_37e-2,
+    -1.388_888_888_887_410_957_49e-3,
+    2.480_158_728_947_672_941_78e-5,
+    -2.755_731_435_139_066_330_35e-7,
+    2.087_572_321_298_174_827_90e-9,
+    -1.135_964_755_778_819_482_65e-11,
 ];
+
+#[inline(always)]
+fn kernel(r: f64) -> (f64, f64) {
+    let r2 = r * r;
+    let ps = S[0] + r2 * (S[1] + r2 * (S[2] + r2 * (S[3] + r2 * (S[4] + r2 * S[5]))));
+    let pc = C[0] + r2 * (C[1] + r2 * (C[2] + r2 * (C[3] + r2 * (C[4] + r2 * C[5]))));
+    (r + r * r2 * ps, 1.0 - 0.5 * r2 + r2 * r2 * pc)
+}
 
 /// `(sin x, cos x)`.
 #[inline]
@@ -47,11 +52,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     }
     let k = (x * TWO_OVER_PI + ROUNDER) - ROUNDER;
     let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_3;
-    let r2 = r * r;
-    let ps = S[0] + r2 * (S[1] + r2 * (S[2] + r2 * (S[3] + r2 * (S[4] + r2 * (S[5] + r2 * (S[6] + r2 * S[7]))))));
-    let s = r + r * r2 * ps;
-    let pc = C[0] + r2 * (C[1] + r2 * (C[2] + r2 * (C[3] + r2 * (C[4] + r2 * (C[5] + r2 * (C[6] + r2 * C[7]))))));
-    let c = 1.0 - 0.5 * r2 + r2 * r2 * pc;
+    let (s, c) = kernel(r);
     match (k as i64) & 3 {
         0 => (s, c),
         1 => (c, -s),
@@ -70,11 +71,7 @@ pub fn sin_cos_array<const N: usize>(x: &[f64; N], s: &mut [f64; N], c: &mut [f6
         far |= !(xi.abs() < 1e5);
         let k = (xi * TWO_OVER_PI + ROUNDER) - ROUNDER;
         let r = ((xi - k * PIO2_1) - k * PIO2_2) - k * PIO2_3;
-        let r2 = r * r;
-        let ps = S[0] + r2 * (S[1] + r2 * (S[2] + r2 * (S[3] + r2 * (S[4] + r2 * (S[5] + r2 * (S[6] + r2 * S[7]))))));
-        let sr = r + r * r2 * ps;
-        let pc = C[0] + r2 * (C[1] + r2 * (C[2] + r2 * (C[3] + r2 * (C[4] + r2 * (C[5] + r2 * (C[6] + r2 * C[7]))))));
-        let cr = 1.0 - 0.5 * r2 + r2 * r2 * pc;
+        let (sr, cr) = kernel(r);
         // quadrant k mod 4: odd swaps sin and cos; sin is negative in quadrants 2, 3; cos in 1, 2
         // q = k mod 4 in float arithmetic (k is an integer; floor(k/4) = round(k/4 - 3/8)),
         // so that the whole loop body vectorises
@@ -104,6 +101,7 @@ mod tests {
     #[test]
     fn matches_libm() {
         let mut worst: f64 = 0.0;
+        let mut worst_near: f64 = 0.0;
         let mut x = -1e5_f64;
         let mut seed = 7u64;
         for i in 0..2_000_000 {
@@ -114,9 +112,15 @@ mod tests {
             x = if i % 1000 == 0 { x + 100.0 } else { v };
             let (s, c) = sin_cos(x);
             let (s0, c0) = x.sin_cos();
-            worst = worst.max((s - s0).abs()).max((c - c0).abs());
+            let d = (s - s0).abs().max((c - c0).abs());
+            worst = worst.max(d);
+            if x.abs() < 20.0 {
+                worst_near = worst_near.max(d);
+            }
         }
-        assert!(worst < 2e-16 * 1e5_f64.log2().max(1.0), "worst deviation {worst}");
+        // a few ulp of 1 where the robot's angles live; the reduction error grows like |x| ulp(pi/2) / 2^33 far out
+        assert!(worst_near <= 2.3e-16, "worst deviation {worst_near} for |x| < 20");
+        assert!(worst < 1e-15, "worst deviation {worst} for |x| < 1e5");
         // the array version agrees with the scalar one bit for bit
         let xs: [f64; 7] = [-1e6, -3.0, -0.7, 0.0, 0.8, 2.5, 1e5 + 1.0];
         let (mut s, mut c) = ([0.0; 7], [0.0; 7]);
