@@ -104,6 +104,10 @@ def _deg(a: float) -> str:
     return f"{math.degrees(a):g}°"
 
 
+def _name(run: Any) -> str:
+    return "rigid" if run.phi_s0 is None else _deg(run.phi_s0)
+
+
 def _row(t: _Table, method: str, case: Any, key: str, unit: str = "") -> str:
     parts = []
     if t.has_rigid:
@@ -406,15 +410,19 @@ def section7_findings(result: Any) -> List[Finding]:
     drift = max(s["toe_drift"] for _, s in fulls)
     spine_err = max((s["spine_error"] for r, s in fulls if r.phi_s0 is not None and r.spine == "prescribed"), default=float("nan"))
     rel_res = max(s["energy_residual_max"] / max(abs(s["E_total_ST"]), 1.0) for _, s in fulls)
-    ok = drift <= 1e-9 and (not math.isfinite(spine_err) or spine_err <= 1e-9) and rel_res < 1e-6
+    regular = rel_res < 1e-6 and drift <= 1e-9 and (not math.isfinite(spine_err) or spine_err <= 1e-9)
+    tight = drift <= 1e-11 and (not math.isfinite(spine_err) or spine_err <= 1e-11)
     out.append(Finding(
         "7.1", "The reading is well-posed: the KKT system is regular, toes and spine can be held to ~1e-12, energy balances.",
         [f"every take-off solved without a singular KKT system ({len(fulls)} runs)",
          f"largest held-toe drift {drift:.2g} m, largest spine error from eq. 22 {spine_err:.2g} rad",
          f"largest energy-balance residual {rel_res:.2g} of the start energy"],
-        "yes" if ok else "partly",
-        f"the drift is RK4's (fourth order in dt, here dt = {result.dt:g} s, Baumgarte {10:g} rad/s); ~1e-12 needs "
-        "dt of about 1e-4 s" if drift > 1e-11 else ""))
+        "yes" if regular and tight else ("partly" if regular else "no"),
+        "" if tight else
+        f"regular and balanced, but held to {max(drift, spine_err if math.isfinite(spine_err) else 0.0):.1g} rather than "
+        f"~1e-12: the drift is RK4's truncation error (fourth order in dt; this run dt = {result.dt:g} s, Baumgarte "
+        f"10 rad/s). Halving dt divides it by about 16, so ~1e-12 needs dt of about 1e-4 s; the prototype's step is not "
+        f"stated in MODEL.md (docs/paper-flexible.md has the precision table)"))
 
     if t.has_rigid:
         lines, barely = [], []
@@ -471,7 +479,7 @@ def section7_findings(result: Any) -> List[Finding]:
                                "yes" if all(float(np.max(np.abs(r.full.takeoff.spine_torque))) > 1.0 for r in pres) else "no",
                                "the passive alternative is flexspine reproduce --spine passive"))
         else:
-            lines = [f"{r.case.v_STx:g} m/s, {r.trunk}: spine at lift-off {_fmt(r.full.summary['spine_angle_LO_deg'])}° "
+            lines = [f"{r.case.v_STx:g} m/s, {_name(r)}: spine at lift-off {_fmt(r.full.summary['spine_angle_LO_deg'])}° "
                      f"(eq. 22: {_fmt(-math.degrees(r.phi_s0))}°)" for r in result.runs if r.phi_s0 is not None]
             out.append(Finding("7.4", "Following eq. 22 needs a spine actuator; the spring alone is the alternative.",
                                lines, "yes", "spine driven by the spring alone in this run"))
@@ -485,11 +493,11 @@ def section7_findings(result: Any) -> List[Finding]:
     lines = [f"front toe below the ground during the take-off: "
              + (", ".join(f"{v:g} m/s {('rigid' if a is None else _deg(a))}" for v, a in flagged) or "none")]
     lines += [f"front toe below the ground at touch-down (start pose): "
-              + (", ".join(f"{r.case.v_STx:g} m/s {r.trunk}" for r, s in fulls if s["front_toe_below_at_start"]) or "none")]
+              + (", ".join(f"{r.case.v_STx:g} m/s {_name(r)}" for r, s in fulls if s["front_toe_below_at_start"]) or "none")]
     lines += [f"front toe below the ground in the flight: "
-              + (", ".join(f"{r.case.v_STx:g} m/s {r.trunk}" for r, s in fulls if s["front_toe_below_flight"]) or "none")]
+              + (", ".join(f"{r.case.v_STx:g} m/s {_name(r)}" for r, s in fulls if s["front_toe_below_flight"]) or "none")]
     lines += [f"robot does not leave the ground (back toes driven into it by the lift-off impact): "
-              + (", ".join(f"{r.case.v_STx:g} m/s {r.trunk}" for r, s in fulls if not s["left_ground"]) or "none")]
+              + (", ".join(f"{r.case.v_STx:g} m/s {_name(r)}" for r, s in fulls if not s["left_ground"]) or "none")]
     big_flag = any(a is not None and abs(a) >= math.radians(35.0) - 1e-9 for _, a in flagged)
     small_flag = any(a is None or abs(a) <= math.radians(5.0) + 1e-9 for _, a in flagged)
     out.append(Finding("7.6", "With large |phi_s0| the front toes start or pass below the ground during take-off: flag them.",
@@ -531,7 +539,7 @@ def section7_findings(result: Any) -> List[Finding]:
 
     lines = []
     for r, s in fulls:
-        lines.append(f"{r.case.v_STx:g} m/s {r.trunk}: flight ends by {s['flight_end']}"
+        lines.append(f"{r.case.v_STx:g} m/s {_name(r)}: flight ends by {s['flight_end']}"
                      + (f" of {s['touchdown_toe']}" if s["touchdown_toe"] else "")
                      + f" at {_fmt(s['touchdown_time'])} s; CoM reaches y_LO + y_LA at "
                      + (f"{_fmt(s['com_criterion_time'])} s" if math.isfinite(s["com_criterion_time"]) else "- (not before the flight ends)"))
