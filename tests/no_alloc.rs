@@ -1,0 +1,57 @@
+//! "No heap allocation inside a step": a counting global allocator shows that the
+//! number of allocations of a simulation does not grow with its number of steps
+//! (the record buffers are reserved once, before the loop).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use flexspine_core::*;
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        System.alloc(layout)
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        System.dealloc(ptr, layout)
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        System.realloc(ptr, layout, new_size)
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_of(steps: usize) -> usize {
+    use std::f64::consts::PI;
+    let model = Model::bqr3();
+    let q0 = VecQ::from_column_slice(&[0.0, 0.5, 0.05, -0.3, 10.0 * PI / 9.0, 7.0 * PI / 9.0, 10.0 * PI / 9.0, 7.0 * PI / 9.0, -1.9, -0.8, -1.9, -0.8]);
+    let kin = Kinematics::at(&model, &q0);
+    let mut items = vec![Constraint::Toe { toe: 2, point: kin.toe[2] }, Constraint::Toe { toe: 3, point: kin.toe[3] }];
+    for d in 4..8 {
+        items.push(Constraint::Lock { dof: d, angle: q0[d] });
+    }
+    let table = HermiteTable::new(vec![0.0, 0.05, 0.1], vec![-0.3, 0.0, 0.3], vec![0.0, 6.0, 0.0]).unwrap();
+    items.push(Constraint::Path { dof: 3, path: JointPath::Table(table) });
+    let set = ConstraintSet::new(items).unwrap();
+    let torques = Torques::table(vec![0.0, 0.1], vec![[0.0, 0.0, 0.0, 0.0, 30.0, 10.0, 30.0, 10.0]; 2]).unwrap();
+    let opts = SimOptions { t_end: steps as f64 * 1e-4, dt: 1e-4, ..SimOptions::default() };
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let tr = simulate(&model, &set, &q0, &VecQ::zeros(), &torques, &opts).unwrap();
+    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    assert_eq!(tr.len(), steps + 1, "the run must not end early on an event");
+    after - before
+}
+
+#[test]
+fn simulation_allocations_do_not_grow_with_the_number_of_steps() {
+    let short = allocations_of(100);
+    let long = allocations_of(1000);
+    assert_eq!(short, long, "allocations: {short} for 100 steps, {long} for 1000 steps");
+    assert!(short <= 8, "only the record buffers are allocated, got {short}");
+}
