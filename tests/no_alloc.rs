@@ -3,23 +3,35 @@
 //! (the record buffers are reserved once, before the loop).
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use flexspine_core::*;
 
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // Allocations of this thread only: the test harness's own threads allocate too.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(|c| c.get())
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         System.alloc(layout)
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         System.dealloc(ptr, layout)
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         System.realloc(ptr, layout, new_size)
     }
 }
@@ -41,9 +53,9 @@ fn allocations_of(steps: usize) -> usize {
     let set = ConstraintSet::new(items).unwrap();
     let torques = Torques::table(vec![0.0, 0.1], vec![[0.0, 0.0, 0.0, 0.0, 30.0, 10.0, 30.0, 10.0]; 2]).unwrap();
     let opts = SimOptions { t_end: steps as f64 * 1e-4, dt: 1e-4, ..SimOptions::default() };
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     let tr = simulate(&model, &set, &q0, &VecQ::zeros(), &torques, &opts).unwrap();
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let after = allocations();
     assert_eq!(tr.len(), steps + 1, "the run must not end early on an event");
     after - before
 }
