@@ -261,7 +261,10 @@ fn held_toes_drift_less_than_a_nanometre_and_locks_hold() {
     items.push(Constraint::Path { dof: 3, path: JointPath::Harmonic { offset: 0.0, amplitude: -0.3, omega: 10.0, phase: 0.0 } });
     let set = ConstraintSet::new(items).unwrap();
     let torques = Torques::table(vec![0.0, 0.3], vec![[0.0, 0.0, 0.0, 0.0, 30.0, 10.0, 30.0, 10.0], [0.0, 0.0, 0.0, 0.0, -20.0, 5.0, -20.0, 5.0]]).unwrap();
-    let opts = SimOptions { t_end: 0.3, dt: 1e-4, ..SimOptions::default() };
+    // Both drift controls: projection (default, round-off) and Baumgarte alone (RK4's
+    // truncation error of the constraint, ~1e-12 at dt = 1e-4).
+    for (project, bound) in [(true, 1e-13), (false, 1e-9)] {
+    let opts = SimOptions { t_end: 0.3, dt: 1e-4, project, ..SimOptions::default() };
     let tr = simulate(&m, &set, &q0, &VecQ::zeros(), &torques, &opts).unwrap();
     let mut worst: f64 = 0.0;
     let mut worst_lock: f64 = 0.0;
@@ -275,13 +278,41 @@ fn held_toes_drift_less_than_a_nanometre_and_locks_hold() {
         }
         worst_path = worst_path.max((q[3] - (-0.3 * (10.0 * tr.t[k]).cos())).abs());
     }
-    assert!(worst < 1e-9, "toe drift {worst} m over 0.3 s");
-    assert!(worst_lock < 1e-9, "lock drift {worst_lock} rad");
-    assert!(worst_path < 1e-9, "path error {worst_path} rad");
+    assert!(worst < bound, "toe drift {worst} m over 0.3 s (project = {project})");
+    assert!(worst_lock < bound, "lock drift {worst_lock} rad (project = {project})");
+    assert!(worst_path < bound, "path error {worst_path} rad (project = {project})");
     // Multipliers are the ground forces: the two toes carry (almost) symmetric loads here.
     let n = tr.len() - 1;
     let mu = &tr.multipliers[n * tr.rows..(n + 1) * tr.rows];
     assert!((mu[0] - mu[2]).abs() < 1e-6 * mu[1].abs() && (mu[1] - mu[3]).abs() < 1e-6 * mu[1].abs());
+    }
+}
+
+#[test]
+fn touchdown_fires_only_after_the_toe_left_the_ground() {
+    // A toe starting exactly on the ground (round-off below or above) and moving down
+    // does not end the phase; after it rose above the clearance and came back, it does.
+    let m = model(0.0);
+    let mut q0 = stance_pose();
+    for d in 3..NQ {
+        q0[d] = stance_pose()[d];
+    }
+    let kin = Kinematics::at(&m, &q0);
+    let lowest = kin.toe.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+    q0[1] -= lowest - 1e-13; // lowest toe 1e-13 above the ground (a toe just released)
+    let set = ConstraintSet::new((3..NQ).map(|d| Constraint::Lock { dof: d, angle: q0[d] }).collect()).unwrap();
+    let opts = SimOptions { t_end: 0.05, dt: 1e-3, touchdown: true, ..SimOptions::default() };
+    let mut qd0 = VecQ::zeros();
+    qd0[1] = -0.01;
+    let tr = simulate(&m, &set, &q0, &qd0, &Torques::Zero, &opts).unwrap();
+    assert_eq!(tr.event.kind, EventKind::End, "a toe on the ground moving down is not a new touchdown");
+    // thrown upwards: leaves the ground, lands again at t = 2 v / g
+    qd0[1] = 1.0;
+    q0[1] -= 2e-13; // 1e-13 below the ground
+    let opts = SimOptions { t_end: 1.0, dt: 1e-3, touchdown: true, ..SimOptions::default() };
+    let tr = simulate(&m, &set, &q0, &qd0, &Torques::Zero, &opts).unwrap();
+    assert_eq!(tr.event.kind, EventKind::Touchdown);
+    assert!((tr.event.t - 2.0 / m.params.g).abs() < 1e-9, "landed at {}", tr.event.t);
 }
 
 #[test]

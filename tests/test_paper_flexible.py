@@ -18,7 +18,7 @@ from flexspine import JointLock, Robot
 from flexspine.paper import SPINE_ANGLES, gait_laws, rigid_flight, rigid_torques, table5
 from flexspine.paper.energy import cumulative_integral
 from flexspine.paper.flexible import FULL_LABEL, PAPER_LABEL, flexible_flight, normalize_spine_angle
-from flexspine.paper.fullmodel import (DEFAULT_STABILIZATION, check_dt, loaded_friction_ratio, peak_friction_ratio,
+from flexspine.paper.fullmodel import (check_dt, loaded_friction_ratio, peak_friction_ratio,
                                        simulate_full_model, stage_times, takeoff_plan)
 from flexspine.paper.spine import (SpineMotion, check_spine_angle, flexible_start, spine_inertia, spine_motion,
                                    spine_stiffness)
@@ -123,9 +123,13 @@ def test_held_toes_and_spine_to_1e9(runs, rigids):
             assert np.max(np.abs(f.takeoff.qd[:, 3] - r.motion.rate(t))) < 1e-7
         else:
             assert np.max(np.abs(f.takeoff.q[:, 3])) < 1e-9
-    # the drift is RK4's own: fourth order, so halving dt cuts it by about 16 (at least 8 here)
+    # with the core's projection the drift is round-off at any step; without it, it is RK4's
+    # own truncation error: fourth order, so halving dt cuts it by about 16 (at least 8 here)
     rf = rigids[3]
-    drifts = [simulate_full_model(takeoff_plan(rf, SPINE_ANGLES[-1], dt=dt, robot=ROBOT), y_LA=rf.case.y_LA).toe_drift
+    plan = takeoff_plan(rf, SPINE_ANGLES[-1], dt=1e-3, robot=ROBOT)
+    assert simulate_full_model(plan, y_LA=rf.case.y_LA).toe_drift < 1e-13
+    drifts = [simulate_full_model(takeoff_plan(rf, SPINE_ANGLES[-1], dt=dt, robot=ROBOT), y_LA=rf.case.y_LA,
+                                  project=False, stabilization=10.0).toe_drift
               for dt in (1e-3, 5e-4)]
     assert drifts[1] < drifts[0] / 8.0, drifts
 
@@ -164,11 +168,15 @@ def test_passive_spine_closes_its_balance_and_misses_eq22(rigids):
     assert np.max(np.abs(e.work_constraints)) < 1e-6 * np.max(np.abs(e.total))
     # the legs and the moving rear trunk load the spring: it does not reach -phi_s0 within T_TO
     assert abs(f.takeoff.q[-1, 3] - (-r.phi_s0)) > math.radians(5.0)
-    # the free spine makes RK4's truncation error larger than with eq. 22 imposed: 2e-8 m at dt = 5e-4 s
-    # for this case (docs/paper-flexible.md); it is fourth order, 1e-9 m needs dt = 2.5e-4 s
-    assert f.toe_drift < 1e-7
-    fine = flexible_flight(rf.case, SPINE_ANGLES[-1], robot=ROBOT, dt=DT / 2, spine="passive", rigid=rf).full.detail
-    assert fine.toe_drift < 1e-9 and fine.toe_drift < f.toe_drift / 8.0
+    # the core's projection holds the toes at round-off with the free spine too
+    assert f.toe_drift < 1e-13
+    # without it, the free spine makes RK4's truncation error larger than with eq. 22 imposed
+    # (2e-8 m at dt = 5e-4 s for this case, docs/paper-flexible.md); it is fourth order
+    from flexspine.paper.fullmodel import simulate_full_model, takeoff_plan
+    coarse, fine = (simulate_full_model(takeoff_plan(rf, SPINE_ANGLES[-1], dt=dt, spine="passive", robot=ROBOT),
+                                        y_LA=rf.case.y_LA, project=False, stabilization=10.0).toe_drift
+                    for dt in (DT, DT / 2))
+    assert coarse < 1e-7 and fine < 1e-8 and fine < coarse / 8.0, (coarse, fine)
 
 
 def test_cumulative_integral_is_fourth_order():
@@ -352,7 +360,6 @@ def test_bad_input_is_rejected(rigids):
         flexible_flight(case, 2.0)
     with pytest.raises(ValueError, match="dt"):
         check_dt(float("nan"), 0.1)
-    assert DEFAULT_STABILIZATION == 10.0
 
 
 def test_paper_baseline_is_the_point_mass_under_the_rigid_simulation(runs):

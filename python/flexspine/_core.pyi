@@ -68,4 +68,5 @@ class Model:
         liftoff: bool = False,
         event_toes: Optional[Sequence[int]] = None,
         record_every: int = 1,
+        project: bool = True,
     ) -> Union[dict[str, Any], List[dict[str, Any]]]: ...

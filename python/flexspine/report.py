@@ -265,13 +265,15 @@ END_MARK = "<!-- END GENERATED -->"
 
 
 def precision_table(cases: Optional[Sequence[Any]] = None,
-                    settings: Sequence[Tuple[str, float, float]] = (("prescribed", 1e-3, 10.0), ("prescribed", 5e-4, 10.0),
-                                                                    ("prescribed", 2.5e-4, 10.0), ("prescribed", 5e-4, 0.0),
-                                                                    ("prescribed", 5e-4, 100.0), ("passive", 5e-4, 10.0),
-                                                                    ("passive", 2.5e-4, 10.0), ("passive", 2.5e-4, 50.0))
+                    settings: Sequence[Tuple[str, float, float, bool]] = (
+                        ("prescribed", 1e-3, 0.0, True), ("prescribed", 5e-4, 0.0, True), ("passive", 5e-4, 0.0, True),
+                        ("prescribed", 1e-3, 10.0, False), ("prescribed", 5e-4, 10.0, False),
+                        ("prescribed", 2.5e-4, 10.0, False), ("prescribed", 5e-4, 0.0, False),
+                        ("prescribed", 5e-4, 100.0, False), ("passive", 5e-4, 10.0, False),
+                        ("passive", 2.5e-4, 10.0, False), ("passive", 2.5e-4, 50.0, False))
                     ) -> List[str]:
     """Markdown table: largest held-toe drift, spine error and relative energy residual over the
-    Table 5 take-offs (rigid + six angles) per (spine mode, dt, Baumgarte frequency)."""
+    Table 5 take-offs (rigid + six angles) per (spine mode, dt, Baumgarte frequency, projection)."""
     from flexspine import Robot
     from flexspine.paper import SPINE_ANGLES, rigid_flight, table5
     from flexspine.paper.fullmodel import simulate_full_model, takeoff_plan
@@ -279,20 +281,20 @@ def precision_table(cases: Optional[Sequence[Any]] = None,
     robot = Robot.bqr3()
     rfs = [rigid_flight(c, robot=robot) for c in (table5() if cases is None else cases)]
     rows = []
-    for spine, dt, stab in settings:
+    for spine, dt, stab, project in settings:
         drift = err = res = 0.0
         for rf in rfs:
             for phi in (None,) + tuple(SPINE_ANGLES):
                 f = simulate_full_model(takeoff_plan(rf, phi, dt=dt, spine=spine, robot=robot), y_LA=rf.case.y_LA,
-                                        stabilization=stab)
+                                        stabilization=stab, project=project)
                 drift = max(drift, f.toe_drift)
                 if phi is not None and spine == "prescribed":
                     err = max(err, f.spine_error)
                 e = f.takeoff.energy
                 res = max(res, float(max(abs(e.residual))) / float(max(abs(e.total))))
-        rows.append([spine, f"{dt:g}", f"{stab:g}", f"{drift:.1e}", f"{err:.1e}" if spine == "prescribed" else "-",
-                     f"{res:.1e}"])
-    return _table(["spine", "dt [s]", "Baumgarte [rad/s]", "max toe drift [m]", "max spine error [rad]",
+        rows.append([spine, f"{dt:g}", f"{stab:g}", "yes" if project else "no", f"{drift:.1e}",
+                     f"{err:.1e}" if spine == "prescribed" else "-", f"{res:.1e}"])
+    return _table(["spine", "dt [s]", "Baumgarte [rad/s]", "projection", "max toe drift [m]", "max spine error [rad]",
                    "max energy residual / E"], rows)
 
 

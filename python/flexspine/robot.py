@@ -250,7 +250,7 @@ class Robot:
     def simulate(self, q0, qd0, *, t_end: float, dt: float = 1e-4, t0: float = 0.0,
                  constraints: Sequence[Constraint] = (), torques=None,
                  events: Sequence[str] = (), event_toes: Sequence = ("FL", "FR", "BL", "BR"),
-                 stabilization: Optional[float] = None, record_every: int = 1):
+                 stabilization: Optional[float] = None, project: bool = True, record_every: int = 1):
         """Fixed-step RK4 of the constrained system (MODEL.md section 5).
 
         Parameters
@@ -260,9 +260,13 @@ class Robot:
         dt : largest step [s]; shrunk so a whole number of steps ends on t_end
         constraints : ToeContact / JointLock / JointTrajectory rows (default: free motion)
         torques : None (u = 0), or ``(times (K,), values (K, 8))``: linear in t, held outside
-        events : any of ``"touchdown"`` (a free toe of ``event_toes`` crosses height 0
-            downwards) and ``"liftoff"`` (the normal force of a held toe falls to 0)
-        stabilization : Baumgarte natural frequency [rad/s]; None = ``min(0.05 / h, 500)``
+        events : any of ``"touchdown"`` (a free toe of ``event_toes`` that has been higher
+            than 1e-6 m during the phase crosses height 0 downwards) and ``"liftoff"`` (the
+            normal force of a held toe falls to 0)
+        stabilization : Baumgarte natural frequency [rad/s]; None = 0 with projection,
+            ``min(0.025 / h, 50)`` without
+        project : after every step, project positions and rates back onto the
+            constraints (drift at round-off); False leaves drift control to Baumgarte
         record_every : record every k-th step (first and last always)
 
         Returns
@@ -291,6 +295,7 @@ class Robot:
             as_array("q0", q0), as_array("qd0", qd0), spec, times, values,
             as_finite("t0", t0), as_finite("t_end", t_end), as_finite("dt", dt, positive=True), stab,
             "touchdown" in events, "liftoff" in events, [toe_index(t) for t in event_toes], int(record_every),
+            bool(project),
         )
         if isinstance(out, list):
             return [Trajectory._from_core(d, cons) for d in out]

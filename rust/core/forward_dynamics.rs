@@ -241,3 +241,47 @@ pub fn impact(
     }
     Ok((qd_plus, impulses))
 }
+
+/// Project `(q, qd)` back onto the constraint manifold after an integration step:
+/// one Gauss-Newton step in the M^-1 metric for the positions and the velocity
+/// projection of [`impact`] for the rates,
+///
+/// ```text
+/// q  <- q  - M^-1 A^T S^-1 Phi(q, t),    qd <- qd - M^-1 A^T S^-1 (A qd - db/dt)
+/// ```
+/// with A, S evaluated once at the unprojected state. The position error falls from
+/// the step's truncation error e to O(e^2); the rate error to O(e |qd|).
+pub fn project_into(
+    model: &Model,
+    set: &ConstraintSet,
+    t: f64,
+    q: &mut VecQ,
+    qd: &mut VecQ,
+    ws: &mut Workspace,
+) -> Result<()> {
+    let n = set.n_rows();
+    if n == 0 {
+        return Ok(());
+    }
+    ws.kin.update_positions(model, q);
+    ws.kin.update_velocities(model, qd);
+    ws.kin.update_accelerations(model, &VecQ::zeros());
+    mass_matrix_into(model, &ws.kin, &mut ws.mass);
+    if !factor_in_place(&mut ws.mass) {
+        return Err(not_positive_definite());
+    }
+    set.evaluate(model, &ws.kin, t, q, qd, &mut ws.rows);
+    let (x, cs) = schur(&ws.mass, &ws.rows)?;
+    let (mut dq, mut dv) = (VecQ::zeros(), VecQ::zeros());
+    for k in 0..n {
+        dq[k] = ws.rows.err[k];
+        dv[k] = ws.rows.err_rate[k];
+    }
+    cs.solve_in_place(&mut dq);
+    cs.solve_in_place(&mut dv);
+    for k in 0..n {
+        *q -= x.column(k) * dq[k];
+        *qd -= x.column(k) * dv[k];
+    }
+    Ok(())
+}

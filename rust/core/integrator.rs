@@ -8,8 +8,10 @@
 //! x(t + h) = x + h/6 (k1 + 2 k2 + 2 k3 + k4)
 //! ```
 //! (global error O(h^4)). `k1` of a step is the evaluation recorded at its start, so a
-//! step costs four KKT solves. Events end the phase early:
-//! - touchdown: a toe that is not held crosses from height > 0 to height <= 0;
+//! step costs four KKT solves, plus one factorisation for the projection of the new
+//! state back onto the constraints (on by default; Baumgarte terms are the other option). Events end the phase early:
+//! - touchdown: a toe that is not held, and has been higher than
+//!   [`TOUCHDOWN_CLEARANCE`] during the phase, crosses from height > 0 to height <= 0;
 //! - lift-off: the normal force lambda_y of a held toe falls from > 0 to <= 0.
 //!
 //! The step in which an event fires is re-taken with the step size found by a
@@ -19,7 +21,7 @@
 
 use crate::constraints::ConstraintSet;
 use crate::error::{check_finite, Error, Result};
-use crate::forward_dynamics::{constrained_into, generalized_torque, ConstrainedAcceleration, VecU, Workspace};
+use crate::forward_dynamics::{constrained_into, generalized_torque, project_into, ConstrainedAcceleration, VecU, Workspace};
 use crate::kinematics::VecQ;
 use crate::model::{Model, NQ, NTOE, NU};
 
@@ -120,6 +122,9 @@ pub struct SimOptions {
     pub dt: f64,
     /// Baumgarte natural frequency [rad/s]; `None` = [`SimOptions::default_stabilization`].
     pub stabilization: Option<f64>,
+    /// Project positions and rates back onto the constraints after every step
+    /// ([`crate::forward_dynamics::project_into`]); drift then stays at round-off.
+    pub project: bool,
     /// End on touchdown of a free toe in `event_toes`.
     pub touchdown: bool,
     /// End on lift-off of a held toe in `event_toes`.
@@ -137,6 +142,7 @@ impl Default for SimOptions {
             t_end: 1.0,
             dt: 1e-4,
             stabilization: None,
+            project: true,
             touchdown: false,
             liftoff: false,
             event_toes: [true; NTOE],
@@ -146,11 +152,18 @@ impl Default for SimOptions {
 }
 
 impl SimOptions {
-    /// Default Baumgarte frequency for step `h`: `w = 0.05 / h`, capped at 500 rad/s.
-    /// With RK4 the stabilised error dynamics stay well inside the stable region
-    /// (`w h <= 0.05`), and drift decays on a time scale of about 20 steps.
-    pub fn default_stabilization(h: f64) -> f64 {
-        (0.05 / h).min(500.0)
+    /// Default Baumgarte frequency for step `h` and projection setting: 0 when the
+    /// step projects (projection alone holds the constraints at round-off), else
+    /// `min(0.025 / h, 50)` rad/s. Larger frequencies make the stabilised error
+    /// dynamics stiff and RK4's own truncation error of them grows (measured: at
+    /// h = 5e-4 s the toe drift over a take-off is 0.8e-9 m at 50 rad/s, 3e-9 at 100
+    /// and 6e-8 at 500; without stabilisation 2.3e-9).
+    pub fn default_stabilization(h: f64, project: bool) -> f64 {
+        if project {
+            0.0
+        } else {
+            (0.025 / h).min(50.0)
+        }
     }
 
     fn validate(&self) -> Result<()> {
@@ -234,6 +247,7 @@ struct Stepper<'a> {
     set: &'a ConstraintSet,
     torques: &'a Torques,
     w: f64,
+    project: bool,
     ws: Workspace,
 }
 
@@ -261,25 +275,34 @@ impl Stepper<'_> {
         let v4 = qd + k3v * h;
         let k4v = self.eval(t + h, &q4, &v4)?.qdd;
         let k4q = v4;
-        let qn = q + (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
-        let vn = qd + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
+        let mut qn = q + (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
+        let mut vn = qd + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
         if qn.iter().chain(vn.iter()).any(|v| !v.is_finite()) {
             return Err(Error::Diverged { t: t + h });
+        }
+        if self.project {
+            project_into(self.model, self.set, t + h, &mut qn, &mut vn, &mut self.ws)?;
         }
         Ok((qn, vn))
     }
 }
+
+/// Height a free toe must have reached (since the phase began) before its touchdown
+/// can fire: "the first toe to reach the ground after leaving it" (MODEL.md 7), robust
+/// to the round-off-level heights of a toe that was held on the ground until now.
+pub const TOUCHDOWN_CLEARANCE: f64 = 1e-6;
 
 /// Event watch: which values are tracked and the smallest one (a root of it ends the phase).
 #[derive(Clone, Copy)]
 struct Watch {
     touchdown: [bool; NTOE],
     liftoff: [Option<usize>; NTOE], // normal-force row per watched held toe
+    armed: [bool; NTOE],            // free toe has been above TOUCHDOWN_CLEARANCE
 }
 
 impl Watch {
     fn new(set: &ConstraintSet, opts: &SimOptions) -> Self {
-        let mut w = Watch { touchdown: [false; NTOE], liftoff: [None; NTOE] };
+        let mut w = Watch { touchdown: [false; NTOE], liftoff: [None; NTOE], armed: [false; NTOE] };
         for t in 0..NTOE {
             if !opts.event_toes[t] {
                 continue;
@@ -296,11 +319,21 @@ impl Watch {
         w
     }
 
-    /// Values of the watched functions (toe heights, normal forces); NaN for unwatched.
+    /// Arm the touchdown of every watched toe that is above the clearance now.
+    fn arm(&mut self, ws: &Workspace) {
+        for t in 0..NTOE {
+            if self.touchdown[t] && ws.kin.toe[t].y > TOUCHDOWN_CLEARANCE {
+                self.armed[t] = true;
+            }
+        }
+    }
+
+    /// Values of the watched functions (toe heights, normal forces); NaN for unwatched
+    /// or not yet armed ones.
     fn values(&self, ws: &Workspace, a: &ConstrainedAcceleration) -> [f64; 2 * NTOE] {
         let mut v = [f64::NAN; 2 * NTOE];
         for t in 0..NTOE {
-            if self.touchdown[t] {
+            if self.touchdown[t] && self.armed[t] {
                 v[t] = ws.kin.toe[t].y;
             }
             if let Some(r) = self.liftoff[t] {
@@ -341,7 +374,7 @@ pub fn simulate(
     let span = opts.t_end - opts.t0;
     let n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
     let h = span / n_steps as f64;
-    let w = opts.stabilization.unwrap_or_else(|| SimOptions::default_stabilization(h));
+    let w = opts.stabilization.unwrap_or_else(|| SimOptions::default_stabilization(h, opts.project));
     let rows = set.n_rows();
     let cap = n_steps / opts.record_every + 2;
     let mut tr = Trajectory {
@@ -355,8 +388,8 @@ pub fn simulate(
         event: Event { kind: EventKind::End, toe: None, t: opts.t_end },
         h,
     };
-    let mut st = Stepper { model, set, torques, w, ws: Workspace::default() };
-    let watch = Watch::new(set, opts);
+    let mut st = Stepper { model, set, torques, w, project: opts.project, ws: Workspace::default() };
+    let mut watch = Watch::new(set, opts);
     let record = |tr: &mut Trajectory, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration, torques: &Torques| {
         tr.t.push(t);
         tr.q.extend_from_slice(q.as_slice());
@@ -369,6 +402,7 @@ pub fn simulate(
     let (mut q, mut qd) = (*q0, *qd0);
     let mut t = opts.t0;
     let mut acc = st.eval(t, &q, &qd)?;
+    watch.arm(&st.ws);
     let mut vals = watch.values(&st.ws, &acc);
     record(&mut tr, t, &q, &qd, &acc, torques);
     for k in 1..=n_steps {
@@ -387,7 +421,8 @@ pub fn simulate(
         qd = vn;
         t = t_new;
         acc = acc_new;
-        vals = vals_new;
+        watch.arm(&st.ws);
+        vals = watch.values(&st.ws, &acc);
         if k % opts.record_every == 0 || k == n_steps {
             record(&mut tr, t, &q, &qd, &acc, torques);
         }

@@ -420,9 +420,9 @@ def section7_findings(result: Any) -> List[Finding]:
         "yes" if regular and tight else ("partly" if regular else "no"),
         "" if tight else
         f"regular and balanced, but held to {max(drift, spine_err if math.isfinite(spine_err) else 0.0):.1g} rather than "
-        f"~1e-12: the drift is RK4's truncation error (fourth order in dt; this run dt = {result.dt:g} s, Baumgarte "
-        f"10 rad/s). Halving dt divides it by about 16, so ~1e-12 needs dt of about 1e-4 s; the prototype's step is not "
-        f"stated in MODEL.md (docs/paper-flexible.md has the precision table)"))
+        f"~1e-12: without the core's projection step the drift is RK4's truncation error (fourth order in dt; this "
+        f"run dt = {result.dt:g} s). Halving dt divides it by about 16 (docs/paper-flexible.md has the precision "
+        f"table)"))
 
     if t.has_rigid:
         lines, barely = [], []

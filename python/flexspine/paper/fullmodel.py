@@ -60,12 +60,13 @@ SPINE_MODES = ("prescribed", "passive")
 TORQUE_VARIANTS = ("fourier", "newton")
 #: Fewest RK4 steps accepted over a take-off (dt validation).
 MIN_TAKEOFF_STEPS = 50
-#: Baumgarte natural frequency [rad/s] used for every phase.  RK4's intermediate stages lie
-#: O(h^2) off the constraint manifold and a stiff Baumgarte term reacts to that artefact: in
-#: these take-offs the toe drift and the spine error grow about as w^2 above ~20 rad/s (at
-#: dt = 5e-4 s, w = 100 rad/s -- the core's default -- gives 1.7e-9 m and 1.1e-8 rad; 5 to 20
-#: rad/s give <= 4e-10).  See docs/paper-flexible.md.
-DEFAULT_STABILIZATION = 10.0
+#: Baumgarte natural frequency [rad/s] used for every phase.  The core projects the state back
+#: onto the constraints after every RK4 step (``Robot.simulate(project=True)``), which holds
+#: toes and spine at round-off, so no Baumgarte term is needed.  Without projection, RK4's
+#: intermediate stages lie O(h^2) off the constraint manifold and a stiff Baumgarte term reacts
+#: to that artefact: the drift then grows about as w^2 above ~20 rad/s (docs/paper-flexible.md
+#: has the precision table of both).
+DEFAULT_STABILIZATION = 0.0
 
 #: A toe counts as below the ground when its height is below -BELOW_GROUND_TOL [m] (a toe at a
 #: touch-down event or a held toe sits at |height| ~ 1e-12).
@@ -358,12 +359,14 @@ def _takeoff_rows(plan: TakeoffPlan) -> List[Tuple[str, Any]]:
 
 
 def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Optional[float] = None,
-                        stabilization: float = DEFAULT_STABILIZATION, takeoff_traj: Any = None) -> FullModelResult:
+                        stabilization: float = DEFAULT_STABILIZATION, project: bool = True,
+                        takeoff_traj: Any = None) -> FullModelResult:
     """Run take-off, lift-off impact and flight of the full model for one TakeoffPlan.
 
     The RK4 step is ``plan.dt``; ``flight_cap`` [s] longest flight simulated; ``y_LA`` the
     landing height of the paper's criterion (measured from the lift-off trunk CoM; default:
-    none reported); ``stabilization`` the Baumgarte frequency [rad/s] of both phases.
+    none reported); ``stabilization`` the Baumgarte frequency [rad/s] of both phases;
+    ``project`` whether each RK4 step ends with a projection onto the constraints.
     ``takeoff_traj`` lets a batched caller pass an already simulated take-off Trajectory.
     """
     from flexspine import JointLock
@@ -376,7 +379,7 @@ def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Opt
         takeoff_traj = robot.simulate(plan.q0, plan.qd0, t_end=plan.T_TO, dt=dt, t0=0.0,
                                       constraints=list(plan.constraints),
                                       torques=(plan.torque_times, plan.torque_values),
-                                      events=(), stabilization=stabilization)
+                                      events=(), stabilization=stabilization, project=project)
     spine_row = 8 if plan.spine in ("prescribed", "locked") else None
     rows = _takeoff_rows(plan)
     takeoff = _record(robot, takeoff_traj, plan.k_s, spine_row, constraint_rows=rows)
@@ -397,7 +400,8 @@ def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Opt
     lifts = bool(np.max(toe_v[list(_BACK_TOES), 1]) > 0.0)
     if lifts:
         flight_traj = robot.simulate(q_lo, qd_after, t_end=t_lo + flight_cap, dt=dt, t0=t_lo, constraints=locks,
-                                     torques=None, events=("touchdown",), stabilization=stabilization)
+                                     torques=None, events=("touchdown",), stabilization=stabilization,
+                                     project=project)
     else:
         flight_traj = _still(t_lo, q_lo, qd_after, len(locks))
     e_end = takeoff.energy

@@ -433,13 +433,13 @@ impl PyModel {
     }
 
     /// RK4 simulation of one phase; a dict of arrays, or a list of dicts for a stack.
-    #[pyo3(signature = (q0, qd0, constraints=None, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, touchdown=false, liftoff=false, event_toes=None, record_every=1))]
+    #[pyo3(signature = (q0, qd0, constraints=None, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, touchdown=false, liftoff=false, event_toes=None, record_every=1, project=true))]
     fn simulate<'py>(
         &self, py: Python<'py>, q0: &Bound<'py, PyAny>, qd0: &Bound<'py, PyAny>,
         constraints: Option<&Bound<'py, PyAny>>, torque_times: Option<&Bound<'py, PyAny>>,
         torque_values: Option<&Bound<'py, PyAny>>, t0: f64, t_end: f64, dt: f64,
         stabilization: Option<f64>, touchdown: bool, liftoff: bool, event_toes: Option<Vec<usize>>,
-        record_every: usize,
+        record_every: usize, project: bool,
     ) -> PyResult<PyObject> {
         let set = parse_constraints(constraints)?;
         let torques = parse_torques(torque_times, torque_values)?;
@@ -452,7 +452,7 @@ impl PyModel {
                 toes[t] = true;
             }
         }
-        let opts = SimOptions { t0, t_end, dt, stabilization, touchdown, liftoff, event_toes: toes, record_every };
+        let opts = SimOptions { t0, t_end, dt, stabilization, project, touchdown, liftoff, event_toes: toes, record_every };
         let (qa, va) = (StateArg::new("q0", q0, &[NQ])?, StateArg::new("qd0", qd0, &[NQ])?);
         let batch = common_batch(&[&qa, &va])?;
         let (qs, vs) = (qa.slice()?, va.slice()?);
