@@ -60,7 +60,7 @@ def main(argv=None) -> None:
     times = timed(lambda: pipeline(robot), args.repeat)
     print(f"flexspine {flexspine.__version__}, Python {platform.python_version()}, {platform.machine()}, "
           f"{platform.processor() or 'cpu n/a'}")
-    print(f"rigid pipeline, 4 cases x (flight + coordinates + 2 torque variants + attitude both ways), 401 samples:")
+    print("rigid pipeline, 4 cases x (flight + coordinates + 2 torque variants + attitude both ways), 401 samples:")
     print(f"  median {statistics.median(times) * 1e3:.1f} ms, min {min(times) * 1e3:.1f} ms, "
           f"max {max(times) * 1e3:.1f} ms over {args.repeat} runs")
     stages = {

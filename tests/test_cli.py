@@ -12,7 +12,7 @@ import sys
 import pandas as pd
 import pytest
 
-from flexspine import cli, plots
+from flexspine import plots
 from flexspine.cli import QUICK, ProgressBar, UsageError, build_parser, main, validate
 
 EXPECTED = {"summary.md", "results.csv", "results.npz", "run.json", *plots.FIGURE_FILES.values()}

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from flexspine import plots
-from flexspine.paper import SPINE_ANGLES, table5
+from flexspine.paper import table5
 from flexspine.paper.claims import CLAIMS, VERDICTS, evaluate_claims, section7_findings
 from flexspine.paper.experiment import TIDY_COLUMNS, experiment
 from flexspine.report import summary_markdown, write_summary

@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from flexspine import JointLock, Robot
+from flexspine import Robot
 from flexspine.paper import SPINE_ANGLES, gait_laws, rigid_flight, rigid_torques, table5
 from flexspine.paper.energy import cumulative_integral
 from flexspine.paper.flexible import FULL_LABEL, PAPER_LABEL, flexible_flight, normalize_spine_angle

@@ -23,11 +23,11 @@ drift from the full one (see its docstring for what exactly is compared).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Optional, Sequence, Tuple, Union
 
 import numpy as np
+from ._validate import as_finite
 
 ForceLike = Union[Callable[[float], Sequence[float]], Tuple[np.ndarray, np.ndarray]]
 
@@ -60,13 +60,7 @@ def _finite_array(name: str, value, shape: Optional[Tuple[int, ...]] = None) -> 
 
 
 def _positive(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number (got {value!r})") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be finite and > 0 (got {value!r})")
-    return v
+    return as_finite(name, value, positive=True)
 
 
 def _time_grid(t) -> np.ndarray:

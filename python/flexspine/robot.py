@@ -8,9 +8,8 @@ See ``docs/api.md`` for the table of methods and shapes.
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass, field, fields, replace
-from typing import Any, Dict, Optional, Sequence, Tuple, Union
+from dataclasses import dataclass, field
+from typing import Any, Dict, Optional, Sequence, Tuple, Union, cast
 
 import numpy as np
 
@@ -119,7 +118,8 @@ class Robot:
     @property
     def d_c(self) -> float:
         """Distance from H_B to the trunk CoM r_c with a straight spine."""
-        return (self.m_bB * self.c_bB + self.m_bF * (self.l_bB + self.c_bF)) / self.m0
+        c_bB, c_bF = cast(float, self.c_bB), cast(float, self.c_bF)  # resolved in __post_init__
+        return (self.m_bB * c_bB + self.m_bF * (self.l_bB + c_bF)) / self.m0
 
     # ----------------------------------------------------------------- dynamics (eq. 8)
     def mass_matrix(self, q, out: Optional[np.ndarray] = None) -> np.ndarray:

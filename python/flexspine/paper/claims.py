@@ -20,7 +20,7 @@ prototype's findings) beside our numbers.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -490,13 +490,13 @@ def section7_findings(result: Any) -> List[Finding]:
                        "yes" if min(losses) > 0 else "no"))
 
     flagged = [(r.case.v_STx, r.phi_s0) for r, s in fulls if s["front_toe_below"]]
-    lines = [f"front toe below the ground during the take-off: "
+    lines = ["front toe below the ground during the take-off: "
              + (", ".join(f"{v:g} m/s {('rigid' if a is None else _deg(a))}" for v, a in flagged) or "none")]
-    lines += [f"front toe below the ground at touch-down (start pose): "
+    lines += ["front toe below the ground at touch-down (start pose): "
               + (", ".join(f"{r.case.v_STx:g} m/s {_name(r)}" for r, s in fulls if s["front_toe_below_at_start"]) or "none")]
-    lines += [f"front toe below the ground in the flight: "
+    lines += ["front toe below the ground in the flight: "
               + (", ".join(f"{r.case.v_STx:g} m/s {_name(r)}" for r, s in fulls if s["front_toe_below_flight"]) or "none")]
-    lines += [f"robot does not leave the ground (back toes driven into it by the lift-off impact): "
+    lines += ["robot does not leave the ground (back toes driven into it by the lift-off impact): "
               + (", ".join(f"{r.case.v_STx:g} m/s {_name(r)}" for r, s in fulls if not s["left_ground"]) or "none")]
     big_flag = any(a is not None and abs(a) >= math.radians(35.0) - 1e-9 for _, a in flagged)
     small_flag = any(a is None or abs(a) <= math.radians(5.0) + 1e-9 for _, a in flagged)

@@ -14,9 +14,8 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -27,7 +26,7 @@ from .gait import gait_laws
 from .rigid import rigid_flight
 from .table5 import SPINE_ANGLES, table5
 from .torques import rigid_torques
-from .flexible import (DEFAULT_DT, FlexibleFlightResult, MethodResult, _assemble, full_method,
+from .flexible import (DEFAULT_DT, FlexibleFlightResult, MethodResult, _assemble,
                        normalize_spine_angle, paper_rigid)
 from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, stage_times, FullModelResult, check_dt, loaded_friction_ratio, peak_friction_ratio,
                         run_full_models, takeoff_plan)

@@ -38,7 +38,7 @@ from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, Ful
 from .rigid import rigid_flight as _rigid_flight
 from .rigid import trunk_inertia
 from .torques import rigid_torques
-from .spine import FlexibleStart, SpineMotion, check_spine_angle, flexible_start, spine_inertia, spine_motion
+from .spine import FlexibleStart, SpineMotion, check_spine_angle, flexible_start, spine_inertia
 
 __all__ = [
     "PAPER_LABEL",

@@ -27,14 +27,14 @@ Everything here is the full model, not the paper's method: see ``flexible.py`` f
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from dataclasses import dataclass
+from typing import Any, Callable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .coordinates import FRONT_HIP, FRONT_KNEE
 from .energy import EnergySeries, full_model_energy
 from .torques import rigid_torques
+from .._validate import as_finite
 
 __all__ = [
     "SPINE_MODES",
@@ -80,12 +80,7 @@ _BACK_TOES = (2, 3)
 
 def check_dt(dt: float, T_TO: float, name: str = "dt") -> float:
     """Validate the RK4 step: finite, > 0 and at least MIN_TAKEOFF_STEPS steps per take-off."""
-    try:
-        value = float(dt)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number of seconds, got {dt!r}") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be a finite time step > 0 s, got {dt!r}")
+    value = as_finite(name, dt, positive=True)
     limit = T_TO / MIN_TAKEOFF_STEPS
     if value > limit:
         raise ValueError(

@@ -30,6 +30,7 @@ from typing import Any, Optional
 
 import numpy as np
 
+from .._validate import as_finite
 from .flight import ballistic, flight_plan, impulses
 from .fourier import FourierFit, QuasiPolynomial, fit_lambda_x, fit_lambda_y
 from .gait import GaitLaws, gait_laws, speed_range
@@ -355,13 +356,7 @@ def landing_attitude(case: Table5Case, c: Optional[float] = None, robot: Any = N
 
     ``c`` defaults to ``case.c``. Uses theta_ST and omega_ST of the case (MODEL.md step 5).
     """
-    c_val = case.c if c is None else c
-    try:
-        c_val = float(c_val)
-    except (TypeError, ValueError):
-        raise ValueError(f"c must be a real number (got {c!r})") from None
-    if not math.isfinite(c_val):
-        raise ValueError(f"c must be finite (got {c!r})")
+    c_val = as_finite("c", case.c if c is None else c)
     plan = _plan(case, _robot_or_default(robot))
     a, b = _attitude_affine(case, plan)
     return a + b * c_val

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 from typing import Tuple
+from .._validate import as_finite
 
 #: Initial spine angles phi_s0 of Table 5 [rad]: -5, -15, ..., -55 deg.
 SPINE_ANGLES: Tuple[float, ...] = tuple(math.radians(d) for d in (-5.0, -15.0, -25.0, -35.0, -45.0, -55.0))
@@ -66,13 +67,7 @@ def validate_case(case: Table5Case) -> None:
     for fld in fields(case):
         if fld.name == "index":
             continue
-        val = getattr(case, fld.name)
-        try:
-            num = float(val)
-        except (TypeError, ValueError):
-            raise ValueError(f"{fld.name} must be a real number (got {val!r})") from None
-        if not math.isfinite(num):
-            raise ValueError(f"{fld.name} must be finite (got {val!r})")
+        as_finite(fld.name, getattr(case, fld.name))
     if not case.h > 0.0:
         raise ValueError(f"h must be > 0 m (got {case.h!r}): the flight must rise above lift-off")
     if not case.y_LA < case.h:
