@@ -154,7 +154,8 @@ def test_progress_bar():
 
 
 def test_python_dash_m(tmp_path):
-    env = dict(os.environ, PYTHONPATH=os.path.join(os.path.dirname(__file__), "..", "python"))
+    # the installed package (the source tree's python/ has no compiled extension in a fresh clone)
+    env = dict(os.environ)
     p = subprocess.run([sys.executable, "-m", "flexspine", "reproduce", "--help"], capture_output=True, text=True,
                        env=env, timeout=60)
     assert p.returncode == 0 and "--spine-angles" in p.stdout and "--quick" in p.stdout
