@@ -12,13 +12,21 @@ module                    equations
 ``rigid``                 eq. 16 (take-off CoM and attitude), eq. 9 (flight, landing attitude)
 ``coordinates``           section 3.3.2, Fig. 9a, eq. 23 (generalised coordinates)
 ``torques``               section 3.3.2 (rear-leg torques u_rigid by inverse dynamics)
+``spine``                 eq. 17-22 (spine stiffness k_s, phi_s(t)), step 9 (start pose)
+``fullmodel``             step 10 and MODEL.md section 7: the 12-DOF take-off, impact, flight
+``flexible``              eq. 24-26 + eq. 9 (the paper's synthesis) beside the full model
+``energy``                the energy comparison (kinetic, potential, spring, work)
+``experiment``            section 4 (Table 5 x spine angles), CSV / NPZ output
+``claims``                the claims of sections 4.1-4.3 and 5, and MODEL.md section 7, checked
 ========================  ==========================================================
 
 Typical use::
 
-    from flexspine.paper import table5, rigid_flight, rigid_torques
+    from flexspine.paper import table5, rigid_flight, rigid_torques, flexible_flight, experiment
     rf = rigid_flight(table5()[0])
     tq = rigid_torques(rf, variant="fourier")
+    res = flexible_flight(table5()[0], -0.436)        # phi_s0 = -25 deg
+    ex = experiment()                                  # all of Table 5, both methods
 """
 
 from .coordinates import FRONT_HIP, FRONT_KNEE, Coordinates, reachable_toe_positions, rigid_coordinates
