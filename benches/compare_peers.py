@@ -164,6 +164,7 @@ def machine_info(threads: int) -> Dict[str, object]:
         "threads": threads,
         "loadavg_start": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
         "RAYON_NUM_THREADS": os.environ.get("RAYON_NUM_THREADS"),
+        "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
         "versions": {
             "flexspine": fs_version,
             "pinocchio": pinocchio.__version__,
@@ -434,7 +435,8 @@ def print_report(info, args, rows) -> None:
           f"numpy {v['numpy']}, {v['rustc']}")
     print(f"git commit: {info['git_commit']}")
     print(f"load average (1 min): {info['loadavg_start']} at start, {info.get('loadavg_end')} at end")
-    print(f"threads: {args.threads} for every library (RAYON_NUM_THREADS={info['RAYON_NUM_THREADS']}); "
+    print(f"threads: {args.threads} for every library (RAYON_NUM_THREADS={info['RAYON_NUM_THREADS']}, "
+          f"OMP_WAIT_POLICY={info['OMP_WAIT_POLICY']}); "
           f"states {args.states}; rollouts {args.runs} x {args.steps} steps of {args.dt:g} s; "
           f"best of {args.repeat} after a warm-up; k_s = {args.k_s}")
     print(f"command: {' '.join([Path(sys.executable).name] + sys.argv)}")
@@ -465,6 +467,11 @@ def print_report(info, args, rows) -> None:
 def main(argv=None) -> int:
     args = parse_args(argv)
     os.environ["RAYON_NUM_THREADS"] = str(args.threads)   # before flexspine starts its pool
+    # Pinocchio's *InParallel run on OpenMP, whose idle threads busy-wait after a parallel
+    # region by default; with the runs of the two libraries alternating, the spinning threads
+    # would take the cores from the next flexspine run. Passive waiting changes nothing in
+    # Pinocchio's own timed region (one large parallel call per run).
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
     import flexspine
     from reference import PARAM_NAMES, bqr3_params
