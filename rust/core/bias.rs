@@ -4,7 +4,7 @@
 
 use crate::inverse_dynamics::{rnea_from_kinematics, RneaTerms};
 use crate::kinematics::{Kinematics, VecQ};
-use crate::model::{Model, NB};
+use crate::model::{Model, NB, PARENT};
 
 /// C(q, qd): `M qdd + C` is the inertial generalised force.
 pub fn coriolis(model: &Model, q: &VecQ, qd: &VecQ) -> VecQ {
@@ -30,7 +30,7 @@ pub fn gravity_from_kinematics(model: &Model, kin: &Kinematics, phi_s: f64) -> V
         first_x[b] = model.mass[b] * (kin.com[b].x - kin.origin[b].x);
     }
     for b in (1..NB).rev() {
-        let p = model.parent[b];
+        let p = PARENT[b];
         first_x[p] += first_x[b] + mass[b] * (kin.origin[b].x - kin.origin[p].x);
         mass[p] += mass[b];
     }

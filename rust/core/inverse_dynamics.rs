@@ -11,7 +11,7 @@
 //! and the spine spring adds `k_s phi_S` to row 3 (`G = dV/dq`).
 
 use crate::kinematics::{Kinematics, VecQ, V2};
-use crate::model::{Model, NB, NTOE, ROOT};
+use crate::model::{Model, NB, NTOE, ROOT, PARENT};
 
 /// Which parts of eq. 8 to include in one Newton-Euler pass.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,7 +53,7 @@ pub fn rnea_from_kinematics(
         }
     }
     for b in (1..NB).rev() {
-        let p = model.parent[b];
+        let p = PARENT[b];
         debug_assert!(p != ROOT);
         let (dx, dy) = (kin.origin[b].x - kin.origin[p].x, kin.origin[b].y - kin.origin[p].y);
         n[p] += n[b] + dx * fy[b] - dy * fx[b];

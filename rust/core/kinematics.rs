@@ -15,7 +15,7 @@
 
 use nalgebra::{SMatrix, SVector, Vector2};
 
-use crate::model::{Model, NB, NQ, NTOE, ROOT};
+use crate::model::{Model, NB, NQ, NTOE, ROOT, PARENT};
 
 /// A planar vector.
 pub type V2 = Vector2<f64>;
@@ -109,14 +109,14 @@ impl Kinematics {
         // Angles first (additions only), then all sines and cosines in one
         // branch-free, vectorisable pass, then the points.
         for b in 0..NB {
-            let p = model.parent[b];
+            let p = PARENT[b];
             self.psi[b] = if p == ROOT { q[2] } else { self.psi[p] + q[Model::dof_of_body(b)] };
         }
         let mut sn = [0.0; NB];
         let mut cs = [0.0; NB];
         crate::trig::sin_cos_array(&self.psi, &mut sn, &mut cs);
         for b in 0..NB {
-            let p = model.parent[b];
+            let p = PARENT[b];
             let (ox, oy) = if p == ROOT {
                 (q[0], q[1])
             } else {
@@ -138,7 +138,7 @@ impl Kinematics {
     /// Fill angular velocities and point velocities (positions must be current).
     pub fn update_velocities(&mut self, model: &Model, qd: &VecQ) {
         for b in 0..NB {
-            let p = model.parent[b];
+            let p = PARENT[b];
             let (vx, vy) = if p == ROOT {
                 self.omega[b] = qd[2];
                 (qd[0], qd[1])
@@ -163,7 +163,7 @@ impl Kinematics {
     /// toe accelerations are `Jdot_i qd`.
     pub fn update_accelerations(&mut self, model: &Model, qdd: &VecQ) {
         for b in 0..NB {
-            let p = model.parent[b];
+            let p = PARENT[b];
             let (ax, ay) = if p == ROOT {
                 self.alpha[b] = qdd[2];
                 (qdd[0], qdd[1])

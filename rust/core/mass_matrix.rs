@@ -14,8 +14,7 @@
 //! branches couple through zero.
 
 use crate::kinematics::{Kinematics, MatQ};
-use crate::model::NQ;
-use crate::model::{Model, NB, ROOT};
+use crate::model::{Model, NB, NQ, PARENT, ROOT};
 
 /// Write M(q) into `m` (positions of `kin` must be current).
 pub fn mass_matrix_into(model: &Model, kin: &Kinematics, m: &mut MatQ) {
@@ -43,7 +42,7 @@ pub fn mass_matrix_into_slice(model: &Model, kin: &Kinematics, out: &mut [f64]) 
     }
     // Bodies are numbered parents first, so a reverse sweep sees children before parents.
     for b in (1..NB).rev() {
-        let p = model.parent[b];
+        let p = PARENT[b];
         let dx = kin.origin[b].x - kin.origin[p].x;
         let dy = kin.origin[b].y - kin.origin[p].y;
         let mb = mass[b];
@@ -69,7 +68,7 @@ pub fn mass_matrix_into_slice(model: &Model, kin: &Kinematics, out: &mut [f64]) 
             let v = second[j] + (ox - kin.origin[i].x) * hx[j] + (oy - kin.origin[i].y) * hy[j];
             out[dj * NQ + di] = v;
             out[di * NQ + dj] = v;
-            let p = model.parent[i];
+            let p = PARENT[i];
             if p == ROOT {
                 break;
             }

@@ -44,6 +44,10 @@ pub const TOE_NAMES: [&str; NTOE] = ["FL", "FR", "BL", "BR"];
 /// Marker for the root body's parent.
 pub const ROOT: usize = usize::MAX;
 
+/// Parent of each body (the tree of the table above), as a constant so that the sweeps
+/// over the tree compile with every index known.
+pub const PARENT: [usize; NB] = [ROOT, 0, 1, 2, 1, 4, 0, 6, 0, 8];
+
 /// Physical parameters of the robot. Names follow the paper (Table 4, eq. 17, Appendix A).
 #[allow(non_snake_case)]
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -181,7 +185,7 @@ impl Model {
     pub fn new(params: RobotParams) -> Result<Self> {
         params.validate()?;
         let p = &params;
-        let parent = [ROOT, 0, 1, 2, 1, 4, 0, 6, 0, 8];
+        let parent = PARENT;
         let joint_offset = [0.0, p.l_bB, p.l_bF, p.l1, p.l_bF, p.l1, 0.0, p.l1, 0.0, p.l1];
         let com_offset = [p.c_bB, p.c_bF, p.c1, p.c2, p.c1, p.c2, p.c1, p.c2, p.c1, p.c2];
         let mass = [p.m_bB, p.m_bF, p.m1, p.m2, p.m1, p.m2, p.m1, p.m2, p.m1, p.m2];
