@@ -14,7 +14,7 @@
 //! branches couple through zero.
 
 use crate::kinematics::{Kinematics, MatQ};
-use crate::model::{Model, NB, NQ, PARENT, ROOT};
+use crate::model::{Model, NB, NQ, PARENT};
 
 /// Write M(q) into `m` (positions of `kin` must be current).
 pub fn mass_matrix_into(model: &Model, kin: &Kinematics, m: &mut MatQ) {
@@ -60,20 +60,49 @@ pub fn mass_matrix_into_slice(model: &Model, kin: &Kinematics, out: &mut [f64]) 
         out[dj] = -hy[j];
         out[dj * NQ + 1] = hx[j];
         out[NQ + dj] = hx[j];
-        // Every ancestor angle i of j couples with j: I_j + (O_j - O_i) . h_j.
-        let (ox, oy) = (kin.origin[j].x, kin.origin[j].y);
-        let mut i = j;
-        loop {
-            let di = Model::dof_of_body(i);
-            let v = second[j] + (ox - kin.origin[i].x) * hx[j] + (oy - kin.origin[i].y) * hy[j];
-            out[dj * NQ + di] = v;
-            out[di * NQ + dj] = v;
-            let p = PARENT[i];
-            if p == ROOT {
-                break;
+    }
+    // Every ancestor angle i of j couples with j: I_j + (O_j - O_i) . h_j, written out
+    // for the 27 (ancestor-or-self, body) pairs of the constant tree so that every
+    // index is a constant (checked against PARENT by `ancestor_pairs_match_the_tree`).
+    macro_rules! couple {
+        ($(($i:literal, $j:literal)),*) => { $(
+            {
+                const DI: usize = Model::dof_of_body($i);
+                const DJ: usize = Model::dof_of_body($j);
+                let v = second[$j]
+                    + (kin.origin[$j].x - kin.origin[$i].x) * hx[$j]
+                    + (kin.origin[$j].y - kin.origin[$i].y) * hy[$j];
+                out[DJ * NQ + DI] = v;
+                out[DI * NQ + DJ] = v;
             }
-            i = p;
+        )* };
+    }
+    couple!((0, 0), (1, 1), (0, 1), (2, 2), (1, 2), (0, 2), (3, 3), (2, 3), (1, 3), (0, 3), (4, 4), (1, 4), (0, 4), (5, 5), (4, 5), (1, 5), (0, 5), (6, 6), (0, 6), (7, 7), (6, 7), (0, 7), (8, 8), (0, 8), (9, 9), (8, 9), (0, 9));
+}
+
+/// The pairs written out in [`mass_matrix_into_slice`], for the test that they match [`PARENT`].
+#[cfg(test)]
+const ANCESTOR_PAIRS: [(usize, usize); 27] = [(0, 0), (1, 1), (0, 1), (2, 2), (1, 2), (0, 2), (3, 3), (2, 3), (1, 3), (0, 3), (4, 4), (1, 4), (0, 4), (5, 5), (4, 5), (1, 5), (0, 5), (6, 6), (0, 6), (7, 7), (6, 7), (0, 7), (8, 8), (0, 8), (9, 9), (8, 9), (0, 9)];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ROOT;
+
+    #[test]
+    fn ancestor_pairs_match_the_tree() {
+        let mut expected = vec![];
+        for j in 0..NB {
+            let mut i = j;
+            loop {
+                expected.push((i, j));
+                if PARENT[i] == ROOT {
+                    break;
+                }
+                i = PARENT[i];
+            }
         }
+        assert_eq!(expected, ANCESTOR_PAIRS.to_vec());
     }
 }
 
