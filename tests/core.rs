@@ -454,3 +454,25 @@ fn impact_projects_velocities_keeps_momentum_and_loses_energy() {
     let t1 = energy_terms(&m, &k1, q[3]).kinetic();
     assert!(t1 < t0);
 }
+
+#[test]
+fn velocity_product_accelerations_equal_the_general_update_at_zero_qdd() {
+    let m = model(0.0);
+    let mut rng = Rng(10);
+    for _ in 0..100 {
+        let q = rng.vec(-3.0, 3.0);
+        let qd = rng.vec(-5.0, 5.0);
+        let mut a = Kinematics::at_velocity(&m, &q, &qd);
+        let mut b = a;
+        a.update_accelerations(&m, &VecQ::zeros());
+        b.update_velocity_product_accelerations(&m);
+        for k in 0..NB {
+            assert!((a.a_com[k] - b.a_com[k]).norm() <= 1e-13 * a.a_com[k].norm().max(1.0));
+            assert!((a.a_origin[k] - b.a_origin[k]).norm() <= 1e-13 * a.a_origin[k].norm().max(1.0));
+            assert_eq!(b.alpha[k], 0.0);
+        }
+        for t in 0..NTOE {
+            assert!((a.a_toe[t] - b.a_toe[t]).norm() <= 1e-13 * a.a_toe[t].norm().max(1.0));
+        }
+    }
+}

@@ -83,7 +83,7 @@ pub fn coriolis_batch(model: &Model, q: &[f64], qd: &[f64], out: &mut [f64]) {
         let qi = state(q, i);
         kin.update_positions(model, &qi);
         kin.update_velocities(model, &state(qd, i));
-        kin.update_accelerations(model, &VecQ::zeros());
+        kin.update_velocity_product_accelerations(model);
         let c = rnea_from_kinematics(model, kin, qi[3], None, RneaTerms { gravity: false, spring: false });
         row.copy_from_slice(c.as_slice());
     });
@@ -108,7 +108,7 @@ pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f
         mass_matrix_into_slice(model, kin, m_row);
         g_row.copy_from_slice(gravity_from_kinematics(model, kin, qi[3]).as_slice());
         kin.update_velocities(model, &state(qd, i));
-        kin.update_accelerations(model, &VecQ::zeros());
+        kin.update_velocity_product_accelerations(model);
         let c = rnea_from_kinematics(model, kin, qi[3], None, RneaTerms { gravity: false, spring: false });
         c_row.copy_from_slice(c.as_slice());
     };

@@ -9,7 +9,7 @@ use crate::model::{Model, NB, PARENT};
 /// C(q, qd): `M qdd + C` is the inertial generalised force.
 pub fn coriolis(model: &Model, q: &VecQ, qd: &VecQ) -> VecQ {
     let mut kin = Kinematics::at_velocity(model, q, qd);
-    kin.update_accelerations(model, &VecQ::zeros());
+    kin.update_velocity_product_accelerations(model);
     rnea_from_kinematics(model, &kin, q[3], None, RneaTerms { gravity: false, spring: false })
 }
 
@@ -47,6 +47,6 @@ pub fn gravity_from_kinematics(model: &Model, kin: &Kinematics, phi_s: f64) -> V
 /// The whole bias `h = C(q, qd) + G(q)` from kinematics with current velocities
 /// (accelerations are overwritten with the `qdd = 0` values).
 pub fn bias_from_kinematics(model: &Model, kin: &mut Kinematics, phi_s: f64) -> VecQ {
-    kin.update_accelerations(model, &VecQ::zeros());
+    kin.update_velocity_product_accelerations(model);
     rnea_from_kinematics(model, kin, phi_s, None, RneaTerms { gravity: true, spring: true })
 }

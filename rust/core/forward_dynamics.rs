@@ -265,7 +265,7 @@ pub fn project_into(
     }
     ws.kin.update_positions(model, q);
     ws.kin.update_velocities(model, qd);
-    ws.kin.update_accelerations(model, &VecQ::zeros());
+    ws.kin.update_velocity_product_accelerations(model);
     mass_matrix_into(model, &ws.kin, &mut ws.mass);
     if !factor_in_place(&mut ws.mass) {
         return Err(not_positive_definite());

@@ -183,6 +183,30 @@ impl Kinematics {
         }
     }
 
+    /// [`Kinematics::update_accelerations`] for `qdd = 0`: the velocity-product
+    /// accelerations (`alpha = 0`, only the `-omega^2` terms), which give `C(q, qd)` and the
+    /// toes' `Jdot_i qd`. The same numbers as the general update, with less work.
+    pub fn update_velocity_product_accelerations(&mut self, model: &Model) {
+        for b in 0..NB {
+            let p = PARENT[b];
+            self.alpha[b] = 0.0;
+            let (ax, ay) = if p == ROOT {
+                (0.0, 0.0)
+            } else {
+                let k = model.joint_offset[b] * self.omega[p] * self.omega[p];
+                (self.a_origin[p].x - k * self.axis[p].x, self.a_origin[p].y - k * self.axis[p].y)
+            };
+            self.a_origin[b] = V2::new(ax, ay);
+            let k = model.com_offset[b] * self.omega[b] * self.omega[b];
+            self.a_com[b] = V2::new(ax - k * self.axis[b].x, ay - k * self.axis[b].y);
+        }
+        for t in 0..NTOE {
+            let b = model.toe_body[t];
+            let k = model.toe_offset[t] * self.omega[b] * self.omega[b];
+            self.a_toe[t] = V2::new(self.a_origin[b].x - k * self.axis[b].x, self.a_origin[b].y - k * self.axis[b].y);
+        }
+    }
+
     /// Jacobian (2 x 12) of a point `p` rigidly attached to body `b`.
     pub fn point_jacobian(&self, model: &Model, b: usize, p: V2) -> Jac2 {
         let mut j = Jac2::zeros();

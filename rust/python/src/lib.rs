@@ -294,7 +294,7 @@ impl PyModel {
                 "toe_positions" => (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.toe[t].as_slice())),
                 "toe_velocities" => (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.v_toe[t].as_slice())),
                 "toe_jdot_qd" => {
-                    kin.update_accelerations(m, &VecQ::zeros());
+                    kin.update_velocity_product_accelerations(m);
                     (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.a_toe[t].as_slice()))
                 }
                 "toe_jacobians" => {
