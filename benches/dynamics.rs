@@ -15,8 +15,8 @@ use criterion::{criterion_group, criterion_main, BenchmarkGroup, Criterion, Thro
 use criterion::measurement::WallTime;
 
 use flexspine_core::batch::{
-    coriolis_batch, forward_dynamics_batch, gravity_batch, inverse_dynamics_batch,
-    mass_matrix_batch, simulate_batch,
+    coriolis_batch, dynamics_terms_batch, forward_dynamics_batch, gravity_batch,
+    inverse_dynamics_batch, mass_matrix_batch, simulate_batch,
 };
 use flexspine_core::{
     constrained_dynamics, coriolis, forward_dynamics, gravity, impact, inverse_dynamics,
@@ -237,7 +237,7 @@ fn bench_constrained_dynamics(c: &mut Criterion) {
         .iter()
         .map(|qd| impact(&m, &set, 0.0, &q, &(qd * 0.1)).expect("impact at the take-off pose").0)
         .collect();
-    let w = SimOptions::default_stabilization(1e-4);
+    let w = SimOptions::default_stabilization(1e-4, false); // a Baumgarte term in the KKT right-hand side
     let mut g = c.benchmark_group("constrained_dynamics");
     configure(&mut g);
     let mut i = 0;
@@ -301,6 +301,13 @@ fn bench_batch(c: &mut Criterion) {
             coriolis_batch(&m, &q, black_box(&qd), &mut out);
             gravity_batch(&m, &q, &mut out2);
             black_box((&out_m, &out, &out2));
+        })
+    });
+    let mut out3 = vec![0.0; BATCH * NQ];
+    g.bench_function("dynamics_terms_fused_20000", |b| {
+        b.iter(|| {
+            dynamics_terms_batch(&m, black_box(&q), black_box(&qd), &mut out_m, &mut out, &mut out3);
+            black_box((&out_m, &out, &out3));
         })
     });
     g.bench_function("inverse_dynamics_20000", |b| {
