@@ -296,3 +296,35 @@ def test_type_stubs_match_the_extension():
     out = subprocess.run([sys.executable, "-m", "mypy.stubtest", "flexspine._core"],
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_simulate_many_runs_each_its_own_constraints_and_times(robot):
+    """A sweep of prescribed spine amplitudes and take-off durations in one parallel call
+    gives exactly the runs made one by one."""
+    q = stance(robot)
+    P = robot.toe_positions(q)
+    base = [ToeContact("BL", P[2]), ToeContact("BR", P[3])] + [JointLock(k, q[k]) for k in range(4, 8)]
+    runs = []
+    for amp, T in [(-0.1, 0.1), (-0.3, 0.12), (-0.5, 0.15)]:
+        q0 = q.copy()
+        q0[3] = amp
+        cons = base + [JointTrajectory.harmonic("phi_S", amplitude=amp, omega=np.pi / T)]
+        runs.append(dict(q0=q0, qd0=np.zeros(12), t_end=T, constraints=cons,
+                         torques=(np.array([0.0, T]), np.tile([0, 0, 0, 0, 20.0, 5.0, 20.0, 5.0], (2, 1)))))
+    many = robot.simulate_many(runs, dt=1e-3)
+    assert len(many) == 3
+    for run, tr in zip(runs, many):
+        one = robot.simulate(run["q0"], run["qd0"], t_end=run["t_end"], dt=1e-3, constraints=run["constraints"],
+                             torques=run["torques"])
+        np.testing.assert_array_equal(tr.q, one.q)
+        np.testing.assert_array_equal(tr.toe_forces, one.toe_forces)
+        assert tr.t[-1] == pytest.approx(run["t_end"])
+        amp = run["q0"][3]
+        np.testing.assert_allclose(tr.q[-1, 3], -amp, atol=1e-12)   # half a period: phi_S -> -phi_s0
+    with pytest.raises(ValueError, match=r"runs\[1\]: missing keys \['t_end'\]"):
+        robot.simulate_many([runs[0], dict(q0=q, qd0=np.zeros(12))])
+    with pytest.raises(ValueError, match=r"runs\[0\]: argument q0: expected shape"):
+        robot.simulate_many([dict(q0=np.zeros(11), qd0=np.zeros(12), t_end=0.1)])
+    bad = dict(runs[1], constraints=base + [ToeContact("BL")])
+    with pytest.raises(ConstraintError, match=r"runs\[1\]: .*toe BL is held twice"):
+        robot.simulate_many([runs[0], bad])

@@ -70,3 +70,14 @@ class Model:
         record_every: int = 1,
         project: bool = True,
     ) -> Union[dict[str, Any], List[dict[str, Any]]]: ...
+    def simulate_many(
+        self,
+        runs: Sequence[tuple],
+        dt: float = 1e-4,
+        stabilization: Optional[float] = None,
+        touchdown: bool = False,
+        liftoff: bool = False,
+        event_toes: Optional[Sequence[int]] = None,
+        record_every: int = 1,
+        project: bool = True,
+    ) -> List[dict[str, Any]]: ...

@@ -9,7 +9,7 @@ See ``docs/api.md`` for the table of methods and shapes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Dict, Optional, Sequence, Tuple, Union, cast
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union, cast
 
 import numpy as np
 
@@ -273,30 +273,73 @@ class Robot:
         -------
         :class:`Trajectory` (or a list of them for a stack of initial states)
         """
-        events = (events,) if isinstance(events, str) else tuple(events)
-        for ev in events:
-            if ev not in ("touchdown", "liftoff"):
-                raise ValueError(f"events: unknown event {ev!r}; expected 'touchdown' and/or 'liftoff'")
-        if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
-            raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
-        times = values = None
-        if torques is not None:
-            try:
-                times, values = torques
-            except (TypeError, ValueError):
-                raise ValueError("torques must be None or a pair (times (K,), values (K, 8))") from None
-            times, values = as_array("torques times", times), as_array("torques values", values)
-            if times.ndim != 1 or values.shape != (times.shape[0], 8):
-                raise ValueError(f"torques: times must be (K,) and values (K, 8); got {times.shape} and {values.shape}")
+        events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
+        times, values = _torque_table(torques)
         cons = list(constraints)
         spec = specs(cons)
-        stab = None if stabilization is None else as_finite("stabilization", stabilization, nonnegative=True)
         out = self._model.simulate(
             as_array("q0", q0), as_array("qd0", qd0), spec, times, values,
             as_finite("t0", t0), as_finite("t_end", t_end), as_finite("dt", dt, positive=True), stab,
-            "touchdown" in events, "liftoff" in events, [toe_index(t) for t in event_toes], int(record_every),
+            "touchdown" in events, "liftoff" in events, [toe_index(t) for t in event_toes], record_every,
             bool(project),
         )
         if isinstance(out, list):
             return [Trajectory._from_core(d, cons) for d in out]
         return Trajectory._from_core(out, cons)
+
+    def simulate_many(self, runs: Sequence[Dict[str, Any]], *, dt: float = 1e-4, events: Sequence[str] = (),
+                      event_toes: Sequence = ("FL", "FR", "BL", "BR"), stabilization: Optional[float] = None,
+                      project: bool = True, record_every: int = 1) -> List[Trajectory]:
+        """Independent simulations, in parallel in Rust, each with its own constraints,
+        torques, initial state and times (a parameter sweep); the step, events and drift
+        control are shared. Each run is a dict with keys ``q0``, ``qd0`` ((12,) each),
+        ``t_end`` and optionally ``t0`` (0), ``constraints`` (none) and ``torques`` (None),
+        with the meanings of :meth:`simulate`. Errors name the run's index."""
+        events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
+        allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
+        packed, cons_per_run = [], []
+        for i, run in enumerate(runs):
+            if not isinstance(run, dict):
+                raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
+            unknown, missing = set(run) - allowed, {"q0", "qd0", "t_end"} - set(run)
+            if unknown or missing:
+                raise ValueError(f"runs[{i}]: unknown keys {sorted(unknown)}, missing keys {sorted(missing)}"
+                                 if unknown else f"runs[{i}]: missing keys {sorted(missing)}")
+            try:
+                times, values = _torque_table(run.get("torques"))
+                cons = list(run.get("constraints", ()))
+                packed.append((as_array("q0", run["q0"]), as_array("qd0", run["qd0"]), specs(cons), times, values,
+                               as_finite("t0", run.get("t0", 0.0)), as_finite("t_end", run["t_end"])))
+            except ValueError as exc:
+                raise type(exc)(f"runs[{i}]: {exc}") from None
+            cons_per_run.append(cons)
+        out = self._model.simulate_many(packed, as_finite("dt", dt, positive=True), stab, "touchdown" in events,
+                                        "liftoff" in events, [toe_index(t) for t in event_toes], record_every,
+                                        bool(project))
+        return [Trajectory._from_core(d, c) for d, c in zip(out, cons_per_run)]
+
+
+def _common_simulation_options(events, record_every, stabilization):
+    """Validate the options every simulation call shares."""
+    events = (events,) if isinstance(events, str) else tuple(events)
+    for ev in events:
+        if ev not in ("touchdown", "liftoff"):
+            raise ValueError(f"events: unknown event {ev!r}; expected 'touchdown' and/or 'liftoff'")
+    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+        raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
+    stab = None if stabilization is None else as_finite("stabilization", stabilization, nonnegative=True)
+    return events, stab, int(record_every)
+
+
+def _torque_table(torques):
+    """``None`` or a validated ``(times (K,), values (K, 8))`` pair."""
+    if torques is None:
+        return None, None
+    try:
+        times, values = torques
+    except (TypeError, ValueError):
+        raise ValueError("torques must be None or a pair (times (K,), values (K, 8))") from None
+    times, values = as_array("torques times", times), as_array("torques values", values)
+    if times.ndim != 1 or values.shape != (times.shape[0], 8):
+        raise ValueError(f"torques: times must be (K,) and values (K, 8); got {times.shape} and {values.shape}")
+    return times, values

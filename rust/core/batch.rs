@@ -195,3 +195,25 @@ pub fn simulate_batch(
         .map(|i| simulate(model, set, &state(q0, i), &state(qd0, i), torques, opts))
         .collect()
 }
+
+/// One run of [`simulate_runs`]: its own constraints, torques, initial state and times.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Run {
+    /// Constraint set of the run.
+    pub set: ConstraintSet,
+    /// Initial coordinates.
+    pub q0: VecQ,
+    /// Initial velocities.
+    pub qd0: VecQ,
+    /// Joint torques.
+    pub torques: Torques,
+    /// Times, step, events.
+    pub opts: SimOptions,
+}
+
+/// Simulate independent runs (each with its own constraints, torques and times), in parallel.
+pub fn simulate_runs(model: &Model, runs: &[Run]) -> Vec<Result<Trajectory>> {
+    runs.par_iter()
+        .map(|r| simulate(model, &r.set, &r.q0, &r.qd0, &r.torques, &r.opts))
+        .collect()
+}

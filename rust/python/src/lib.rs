@@ -443,15 +443,7 @@ impl PyModel {
     ) -> PyResult<PyObject> {
         let set = parse_constraints(constraints)?;
         let torques = parse_torques(torque_times, torque_values)?;
-        let mut toes = [event_toes.is_none(); NTOE];
-        if let Some(list) = event_toes {
-            for t in list {
-                if t >= NTOE {
-                    return Err(arg_error("event_toes", format!("toe index {t} out of range 0..4")));
-                }
-                toes[t] = true;
-            }
-        }
+        let toes = parse_event_toes(event_toes)?;
         let opts = SimOptions { t0, t_end, dt, stabilization, project, touchdown, liftoff, event_toes: toes, record_every };
         let (qa, va) = (StateArg::new("q0", q0, &[NQ])?, StateArg::new("qd0", qd0, &[NQ])?);
         let batch = common_batch(&[&qa, &va])?;
@@ -466,16 +458,83 @@ impl PyModel {
                 let results = py.allow_threads(|| flexspine_core::batch::simulate_batch(m, &set, qs, vs, &torques, &opts));
                 let list = PyList::empty(py);
                 for (i, r) in results.into_iter().enumerate() {
-                    let tr = r.map_err(|e| {
-                        let err = to_py(e);
-                        let msg = format!("initial state {i}: {}", err.value(py));
-                        if err.is_instance_of::<SimulationError>(py) { SimulationError::new_err(msg) } else if err.is_instance_of::<ConstraintError>(py) { ConstraintError::new_err(msg) } else { PyValueError::new_err(msg) }
-                    })?;
+                    let tr = r.map_err(|e| labelled(py, e, &format!("initial state {i}")))?;
                     list.append(trajectory_dict(py, tr)?)?;
                 }
                 Ok(list.into_any().unbind())
             }
         }
+    }
+
+    /// Independent runs in parallel, each a tuple (q0, qd0, constraints, torque_times,
+    /// torque_values, t0, t_end); the step, events and drift control are shared.
+    #[pyo3(signature = (runs, dt=1e-4, stabilization=None, touchdown=false, liftoff=false, event_toes=None, record_every=1, project=true))]
+    fn simulate_many<'py>(
+        &self, py: Python<'py>, runs: &Bound<'py, PyAny>, dt: f64, stabilization: Option<f64>,
+        touchdown: bool, liftoff: bool, event_toes: Option<Vec<usize>>, record_every: usize, project: bool,
+    ) -> PyResult<Bound<'py, PyList>> {
+        let toes = parse_event_toes(event_toes)?;
+        let items: Vec<Bound<'py, PyAny>> = runs.extract().map_err(|_| arg_error("runs", "expected a sequence of run tuples"))?;
+        let mut parsed = Vec::with_capacity(items.len());
+        for (i, item) in items.iter().enumerate() {
+            let run = (|| -> PyResult<batch::Run> {
+                let tup = item.downcast::<PyTuple>().map_err(|_| arg_error("runs", "each run must be a tuple"))?;
+                if tup.len() != 7 {
+                    return Err(arg_error("runs", format!("a run tuple has 7 entries, got {}", tup.len())));
+                }
+                let (q0, qd0) = (tup.get_item(0)?, tup.get_item(1)?);
+                let (qa, va) = (StateArg::new("q0", &q0, &[NQ])?, StateArg::new("qd0", &qd0, &[NQ])?);
+                if qa.batch.is_some() || va.batch.is_some() {
+                    return Err(arg_error("q0/qd0", "each run has one initial state of shape (12,)"));
+                }
+                let cons = tup.get_item(2)?;
+                let (tt, tv) = (tup.get_item(3)?, tup.get_item(4)?);
+                let set = parse_constraints(Some(&cons))?;
+                let torques = parse_torques(if tt.is_none() { None } else { Some(&tt) }, if tv.is_none() { None } else { Some(&tv) })?;
+                let (t0, t_end): (f64, f64) = (tup.get_item(5)?.extract()?, tup.get_item(6)?.extract()?);
+                let opts = SimOptions { t0, t_end, dt, stabilization, project, touchdown, liftoff, event_toes: toes, record_every };
+                Ok(batch::Run { set, q0: row(qa.slice()?, 0), qd0: row(va.slice()?, 0), torques, opts })
+            })()
+            .map_err(|e| {
+                let msg = format!("runs[{i}]: {}", e.value(py));
+                if e.is_instance_of::<ConstraintError>(py) { ConstraintError::new_err(msg) } else { PyValueError::new_err(msg) }
+            })?;
+            parsed.push(run);
+        }
+        let m = &self.inner;
+        let results = py.allow_threads(|| batch::simulate_runs(m, &parsed));
+        let list = PyList::empty(py);
+        for (i, r) in results.into_iter().enumerate() {
+            let tr = r.map_err(|e| labelled(py, e, &format!("runs[{i}]")))?;
+            list.append(trajectory_dict(py, tr)?)?;
+        }
+        Ok(list)
+    }
+}
+
+fn parse_event_toes(event_toes: Option<Vec<usize>>) -> PyResult<[bool; NTOE]> {
+    let mut toes = [event_toes.is_none(); NTOE];
+    if let Some(list) = event_toes {
+        for t in list {
+            if t >= NTOE {
+                return Err(arg_error("event_toes", format!("toe index {t} out of range 0..4")));
+            }
+            toes[t] = true;
+        }
+    }
+    Ok(toes)
+}
+
+/// A core error as its Python exception, its message prefixed with `what`.
+fn labelled(py: Python<'_>, e: flexspine_core::Error, what: &str) -> PyErr {
+    let err = to_py(e);
+    let msg = format!("{what}: {}", err.value(py));
+    if err.is_instance_of::<SimulationError>(py) {
+        SimulationError::new_err(msg)
+    } else if err.is_instance_of::<ConstraintError>(py) {
+        ConstraintError::new_err(msg)
+    } else {
+        PyValueError::new_err(msg)
     }
 }
 
