@@ -37,8 +37,13 @@ subtracted outside the timed region (this favours Pinocchio slightly). The MuJoC
 model carries it as joint stiffness. flexspine is run with RAYON_NUM_THREADS set to
 ``--threads`` (default 2), the same thread count as the peers.
 
-Every time is the best (minimum) wall time of ``--repeat`` runs after one warm-up run;
-the runs of flexspine and its peer alternate, so both see the same machine load. The
+Every time is the best (minimum) wall time of ``--repeat`` rounds of ``--inner``
+back-to-back calls (default 5 x 3) after one warm-up call; the rounds of flexspine and
+its peer alternate, so both see the same machine load, while within a round each
+library runs in steady state (its data warm in the caches, as in a loop that calls it
+repeatedly). ``--inner 1`` times each call right after the other library's, with cold
+caches: for M + C + G, whose output is 27 MB for 20,000 states, that costs flexspine
+about a third (benches/RESULTS.md reports both). The
 1-minute load average before and after is printed: on a busy machine the ratios are
 not trustworthy.
 The ``agree`` column is the worst per-state norm-wise relative difference between
@@ -73,7 +78,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--steps", type=int, default=2000, help="RK4 steps per rollout (default 2000)")
     ap.add_argument("--dt", type=float, default=1e-4, help="RK4 step [s] (default 1e-4)")
     ap.add_argument("--threads", type=int, default=2, help="threads for every library (default 2)")
-    ap.add_argument("--repeat", type=int, default=5, help="timed repetitions, best kept (default 5)")
+    ap.add_argument("--repeat", type=int, default=5, help="timed rounds, best kept (default 5)")
+    ap.add_argument("--inner", type=int, default=3,
+                    help="back-to-back calls of each function per round (default 3; 1 = cold caches)")
     ap.add_argument("--seed", type=int, default=2, help="random seed (default 2)")
     ap.add_argument("--k-s", type=float, default=120.0, dest="k_s",
                     help="spine spring constant of the benchmark model [N m/rad] (default 120)")
@@ -84,7 +91,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     args = ap.parse_args(argv)
     if args.quick:
         args.states, args.runs, args.steps, args.repeat = 2000, 8, 200, 2
-    for name in ("states", "runs", "steps", "threads", "repeat"):
+    for name in ("states", "runs", "steps", "threads", "repeat", "inner"):
         if getattr(args, name) < 1:
             ap.error(f"--{name} must be >= 1, got {getattr(args, name)}")
     if not (args.dt > 0.0):
@@ -97,17 +104,25 @@ def parse_args(argv=None) -> argparse.Namespace:
 # ----------------------------------------------------------------------------- helpers
 
 
+#: Back-to-back calls of each function within a round (set by --inner).
+INNER = 3
+
+
 def best_times(fns: List[Callable[[], object]], repeat: int) -> Tuple[List[float], List[object]]:
-    """Run each fn once to warm up, then `repeat` rounds in which every fn runs once
-    (interleaved, so that a change in machine load hits all of them alike); return
-    (best seconds of each, last result of each)."""
+    """Run each fn once to warm up, then `repeat` rounds in which every fn runs INNER
+    times back to back (the rounds interleave the functions, so that a change in machine
+    load hits all of them alike; within a round a function runs in steady state, its
+    data warm in the caches, as in a loop that calls it repeatedly); return (best seconds
+    of each, last result of each). With --inner 1 each call follows the other library's
+    and starts with cold caches."""
     outs = [fn() for fn in fns]
     best = [float("inf")] * len(fns)
     for _ in range(repeat):
         for k, fn in enumerate(fns):
-            t0 = time.perf_counter()
-            outs[k] = fn()
-            best[k] = min(best[k], time.perf_counter() - t0)
+            for _ in range(INNER):
+                t0 = time.perf_counter()
+                outs[k] = fn()
+                best[k] = min(best[k], time.perf_counter() - t0)
     return best, outs
 
 
@@ -438,7 +453,7 @@ def print_report(info, args, rows) -> None:
     print(f"threads: {args.threads} for every library (RAYON_NUM_THREADS={info['RAYON_NUM_THREADS']}, "
           f"OMP_WAIT_POLICY={info['OMP_WAIT_POLICY']}); "
           f"states {args.states}; rollouts {args.runs} x {args.steps} steps of {args.dt:g} s; "
-          f"best of {args.repeat} after a warm-up; k_s = {args.k_s}")
+          f"best of {args.repeat} rounds x {args.inner} calls after a warm-up; k_s = {args.k_s}")
     print(f"command: {' '.join([Path(sys.executable).name] + sys.argv)}")
     print()
     hdr = f"{'benchmark':<18}{'flexspine':>14}{'peer':>14}{'ratio':>9}{'target':>8}  {'result':<6}{'agree':>10}"
@@ -466,6 +481,8 @@ def print_report(info, args, rows) -> None:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    global INNER
+    INNER = args.inner
     os.environ["RAYON_NUM_THREADS"] = str(args.threads)   # before flexspine starts its pool
     # Pinocchio's *InParallel run on OpenMP, whose idle threads busy-wait after a parallel
     # region by default; with the runs of the two libraries alternating, the spinning threads
