@@ -16,6 +16,8 @@
 //! | [`forward_dynamics`] | unconstrained and KKT forward dynamics, plastic impact | MODEL.md 5 |
 //! | [`integrator`] | fixed-step RK4 with events | MODEL.md 5-6 |
 //! | [`batch`] | the above over stacks of states, on all cores | |
+//! | [`linalg`] | sparse `L^T D L` of M, small Cholesky of the Schur complement | |
+//! | [`trig`] | vectorisable `sin_cos` for the kinematics | |
 //!
 //! ```
 //! use flexspine_core::{Model, VecQ, mass_matrix, Kinematics};
