@@ -10,7 +10,7 @@
 //! | joint `k` on path `theta(t)` | 1 | `q_k - theta(t)` | `e_k^T` | `theta''(t)` |
 //!
 //! The drift of `Phi` and `dPhi/dt` is held down with Baumgarte terms (see
-//! [`crate::forward_dynamics`]).
+//! [`crate::forward_dynamics`](mod@crate::forward_dynamics)).
 
 use crate::error::{check_finite, Error, Result};
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
@@ -78,13 +78,13 @@ pub enum JointPath {
     /// `theta(t) = offset + amplitude cos(omega t + phase)`. Eq. 22 of the paper is
     /// `phi_s0 sin(pi t / T_TO + pi/2)` = amplitude `phi_s0`, omega `pi / T_TO`, phase 0.
     Harmonic {
-        /// Constant part [rad].
+        /// Constant part \[rad\].
         offset: f64,
-        /// Amplitude [rad].
+        /// Amplitude \[rad\].
         amplitude: f64,
-        /// Angular frequency [rad/s].
+        /// Angular frequency \[rad/s\].
         omega: f64,
-        /// Phase [rad].
+        /// Phase \[rad\].
         phase: f64,
     },
     /// A cubic Hermite table.
@@ -111,7 +111,7 @@ pub enum Constraint {
     Toe {
         /// Toe index.
         toe: usize,
-        /// World point [m].
+        /// World point \[m\].
         point: V2,
     },
     /// Coordinate `dof` locked at `angle`.

@@ -7,7 +7,7 @@
 use crate::kinematics::{cross, Kinematics, V2};
 use crate::model::{Model, NB};
 
-/// The parts of the mechanical energy [J].
+/// The parts of the mechanical energy \[J\].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EnergyTerms {
     /// Translational kinetic energy of the ten CoMs.

@@ -150,7 +150,7 @@ fn singular(rows: &ConstraintRows, k: usize) -> Error {
 }
 
 /// One KKT solve at `(t, q, qd)` for the generalised input force `tau` (usually `B u`).
-/// `stabilization` is the Baumgarte natural frequency w [rad/s] (0 = none).
+/// `stabilization` is the Baumgarte natural frequency w \[rad/s\] (0 = none).
 pub fn constrained_into(
     model: &Model,
     set: &ConstraintSet,

@@ -107,20 +107,20 @@ pub struct Event {
     pub kind: EventKind,
     /// Toe index for touchdown / lift-off.
     pub toe: Option<usize>,
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
 }
 
 /// Settings of one simulated phase.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimOptions {
-    /// Start time [s].
+    /// Start time \[s\].
     pub t0: f64,
-    /// End time [s] (the phase ends here unless an event comes first).
+    /// End time \[s\] (the phase ends here unless an event comes first).
     pub t_end: f64,
-    /// Largest step [s]; the step used is `(t_end - t0) / ceil((t_end - t0) / dt)`.
+    /// Largest step \[s\]; the step used is `(t_end - t0) / ceil((t_end - t0) / dt)`.
     pub dt: f64,
-    /// Baumgarte natural frequency [rad/s]; `None` = [`SimOptions::default_stabilization`].
+    /// Baumgarte natural frequency \[rad/s\]; `None` = [`SimOptions::default_stabilization`].
     pub stabilization: Option<f64>,
     /// Project positions and rates back onto the constraints after every step
     /// ([`crate::forward_dynamics::project_into`]); drift then stays at round-off.

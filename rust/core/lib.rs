@@ -8,12 +8,12 @@
 //! |---|---|---|
 //! | [`model`] | parameters (Table 4) and the constant planar tree | Table 4, Fig. 3 |
 //! | [`kinematics`] | positions, velocities, accelerations, toe Jacobians | Appendix A (f) |
-//! | [`mass_matrix`] | M(q) by composite rigid bodies | eq. 8, Appendix A (a) |
+//! | [`mass_matrix`](mod@mass_matrix) | M(q) by composite rigid bodies | eq. 8, Appendix A (a) |
 //! | [`bias`] | C(q, qd), G(q) | eq. 8, Appendix A (a, b) |
-//! | [`inverse_dynamics`] | M qdd + C + G - sum J^T lambda by Newton-Euler | eq. 7-8 |
+//! | [`inverse_dynamics`](mod@inverse_dynamics) | M qdd + C + G - sum J^T lambda by Newton-Euler | eq. 7-8 |
 //! | [`energy`] | kinetic/potential energy, momentum | Appendix A (a, b) |
 //! | [`constraints`] | held toes, locked and prescribed joints | MODEL.md 5, eq. 22 |
-//! | [`forward_dynamics`] | unconstrained and KKT forward dynamics, plastic impact | MODEL.md 5 |
+//! | [`forward_dynamics`](mod@forward_dynamics) | unconstrained and KKT forward dynamics, plastic impact | MODEL.md 5 |
 //! | [`integrator`] | fixed-step RK4 with events | MODEL.md 5-6 |
 //! | [`batch`] | the above over stacks of states, on all cores | |
 //! | [`linalg`] | sparse `L^T D L` of M, small Cholesky of the Schur complement | |

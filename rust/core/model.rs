@@ -52,41 +52,41 @@ pub const PARENT: [usize; NB] = [ROOT, 0, 1, 2, 1, 4, 0, 6, 0, 8];
 #[allow(non_snake_case)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobotParams {
-    /// Rear trunk mass [kg].
+    /// Rear trunk mass \[kg\].
     pub m_bB: f64,
-    /// Front trunk mass [kg].
+    /// Front trunk mass \[kg\].
     pub m_bF: f64,
-    /// Thigh mass [kg] (each of four).
+    /// Thigh mass \[kg\] (each of four).
     pub m1: f64,
-    /// Shank mass [kg] (each of four).
+    /// Shank mass \[kg\] (each of four).
     pub m2: f64,
-    /// Rear trunk length H_B -> S [m].
+    /// Rear trunk length H_B -> S \[m\].
     pub l_bB: f64,
-    /// Front trunk length S -> H_F [m].
+    /// Front trunk length S -> H_F \[m\].
     pub l_bF: f64,
-    /// Thigh length [m].
+    /// Thigh length \[m\].
     pub l1: f64,
-    /// Shank length [m].
+    /// Shank length \[m\].
     pub l2: f64,
-    /// Gravity [m/s^2], acting along -y.
+    /// Gravity \[m/s^2\], acting along -y.
     pub g: f64,
-    /// Spine torsion-spring stiffness k_s [N m/rad] (potential k_s phi_S^2 / 2).
+    /// Spine torsion-spring stiffness k_s \[N m/rad\] (potential k_s phi_S^2 / 2).
     pub k_s: f64,
-    /// CoM distance of the rear trunk from H_B along its axis [m] (default l_bB / 2).
+    /// CoM distance of the rear trunk from H_B along its axis \[m\] (default l_bB / 2).
     pub c_bB: f64,
-    /// CoM distance of the front trunk from S [m] (default l_bF / 2).
+    /// CoM distance of the front trunk from S \[m\] (default l_bF / 2).
     pub c_bF: f64,
-    /// CoM distance of a thigh from its hip [m] (default l1 / 2).
+    /// CoM distance of a thigh from its hip \[m\] (default l1 / 2).
     pub c1: f64,
-    /// CoM distance of a shank from its knee [m] (default l2 / 2).
+    /// CoM distance of a shank from its knee \[m\] (default l2 / 2).
     pub c2: f64,
-    /// Rear trunk inertia about its CoM [kg m^2] (default m l^2 / 12).
+    /// Rear trunk inertia about its CoM \[kg m^2\] (default m l^2 / 12).
     pub J_bB: f64,
-    /// Front trunk inertia about its CoM [kg m^2].
+    /// Front trunk inertia about its CoM \[kg m^2\].
     pub J_bF: f64,
-    /// Thigh inertia about its CoM [kg m^2].
+    /// Thigh inertia about its CoM \[kg m^2\].
     pub J1: f64,
-    /// Shank inertia about its CoM [kg m^2].
+    /// Shank inertia about its CoM \[kg m^2\].
     pub J2: f64,
 }
 
