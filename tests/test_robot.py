@@ -263,6 +263,8 @@ def test_simulate_returns_trajectory_and_validates_options(robot):
         (dict(t_end=0.05, record_every=0), "record_every must be an integer >= 1"),
         (dict(t_end=0.05, stabilization=-3), "stabilization must be >= 0"),
         (dict(t_end=0.05, event_toes=("XX",)), "toe 'XX'"),
+        (dict(t_end=1e3, dt=1e-5), "would need .* GB"),
+        (dict(t_end=1e3, dt=1e-9), "too many"),
     ]:
         with pytest.raises(ValueError, match=msg):
             robot.simulate(q, np.zeros(12), **kwargs)
@@ -278,6 +280,8 @@ def test_simulate_stack_runs_each_initial_state(robot):
     t_hit = np.array([tr.event_time for tr in trs])
     assert all(tr.event == "touchdown" for tr in trs)
     assert np.all(np.diff(t_hit) > 0)  # dropped from higher, lands later
+    with pytest.raises(ValueError, match="recording 5 runs would need"):
+        robot.simulate(q0, np.zeros((5, 12)), t_end=2000.0, dt=1e-4)
     single = robot.simulate(q0[3], np.zeros(12), t_end=2.0, dt=1e-3,
                             constraints=[JointLock(k, q[k]) for k in range(3, 12)], events="touchdown")
     np.testing.assert_array_equal(single.q, trs[3].q)

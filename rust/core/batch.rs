@@ -7,7 +7,7 @@ use crate::bias::gravity_from_kinematics;
 use crate::constraints::ConstraintSet;
 use crate::error::Result;
 use crate::forward_dynamics::{forward_dynamics_into, VecU, Workspace};
-use crate::integrator::{simulate, SimOptions, Torques, Trajectory};
+use crate::integrator::{check_record_budget, record_bytes, simulate, SimOptions, Torques, Trajectory};
 use crate::inverse_dynamics::{rnea_from_kinematics, RneaTerms};
 use crate::kinematics::{Kinematics, VecQ, V2};
 use crate::mass_matrix::mass_matrix_into_slice;
@@ -190,6 +190,9 @@ pub fn simulate_batch(
     opts: &SimOptions,
 ) -> Vec<Result<Trajectory>> {
     let n = q0.len() / NQ;
+    if let Err(e) = check_record_budget(n as f64 * record_bytes(set, opts), n) {
+        return vec![Err(e)];
+    }
     (0..n)
         .into_par_iter()
         .map(|i| simulate(model, set, &state(q0, i), &state(qd0, i), torques, opts))
@@ -213,6 +216,10 @@ pub struct Run {
 
 /// Simulate independent runs (each with its own constraints, torques and times), in parallel.
 pub fn simulate_runs(model: &Model, runs: &[Run]) -> Vec<Result<Trajectory>> {
+    let total: f64 = runs.iter().map(|r| record_bytes(&r.set, &r.opts)).sum();
+    if let Err(e) = check_record_budget(total, runs.len()) {
+        return vec![Err(e)];
+    }
     runs.par_iter()
         .map(|r| simulate(model, &r.set, &r.q0, &r.qd0, &r.torques, &r.opts))
         .collect()

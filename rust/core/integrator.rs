@@ -25,6 +25,10 @@ use crate::forward_dynamics::{constrained_into, generalized_torque, project_into
 use crate::kinematics::VecQ;
 use crate::model::{Model, NQ, NTOE, NU};
 
+/// Largest record one simulated phase may allocate [bytes]; past it [`simulate`] returns
+/// an error instead of letting the allocation fail (which would abort the process).
+pub const MAX_RECORD_BYTES: f64 = 4e9;
+
 /// Joint torques u(t) during a simulation.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Torques {
@@ -359,6 +363,29 @@ fn fired(prev: &[f64; 2 * NTOE], now: &[f64; 2 * NTOE]) -> Option<usize> {
     best.map(|(k, _)| k)
 }
 
+/// Bytes the record of one phase with these options needs (at most; an event may end it earlier).
+pub fn record_bytes(set: &ConstraintSet, opts: &SimOptions) -> f64 {
+    let steps = ((opts.t_end - opts.t0) / opts.dt).ceil().max(1.0);
+    let cap = (steps / opts.record_every.max(1) as f64).floor() + 2.0;
+    cap * (1 + 3 * NQ + NU + set.n_rows()) as f64 * 8.0
+}
+
+/// Check that `n` records of this size fit under [`MAX_RECORD_BYTES`] together.
+pub fn check_record_budget(total_bytes: f64, runs: usize) -> Result<()> {
+    if total_bytes > MAX_RECORD_BYTES {
+        return Err(Error::arg(
+            "record_every",
+            format!(
+                "recording {runs} runs would need {:.1} GB (more than {:.0} GB); record fewer states \
+                 (a larger record_every), fewer runs per call, or use a larger dt",
+                total_bytes / 1e9,
+                MAX_RECORD_BYTES / 1e9
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Simulate one phase from `(q0, qd0)` at `opts.t0`.
 pub fn simulate(
     model: &Model,
@@ -377,6 +404,18 @@ pub fn simulate(
     let w = opts.stabilization.unwrap_or_else(|| SimOptions::default_stabilization(h, opts.project));
     let rows = set.n_rows();
     let cap = n_steps / opts.record_every + 2;
+    let bytes = record_bytes(set, opts);
+    if bytes > MAX_RECORD_BYTES {
+        return Err(Error::arg(
+            "record_every",
+            format!(
+                "recording {cap} states would need {:.1} GB (more than {:.0} GB); record fewer states \
+                 (a larger record_every) or use a larger dt",
+                bytes / 1e9,
+                MAX_RECORD_BYTES / 1e9
+            ),
+        ));
+    }
     let mut tr = Trajectory {
         t: Vec::with_capacity(cap),
         q: Vec::with_capacity(cap * NQ),
