@@ -24,6 +24,20 @@ use errors::{arg_error, to_py, ConstraintError, SimulationError};
 
 type Out<'py> = PyResult<Bound<'py, PyArrayDyn<f64>>>;
 
+/// A zeroed output buffer, or `MemoryError` (instead of the process abort of a failed
+/// `vec!` allocation) when it cannot be had.
+fn zeros(len: usize) -> PyResult<Vec<f64>> {
+    let mut v: Vec<f64> = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| {
+        pyo3::exceptions::PyMemoryError::new_err(format!(
+            "cannot allocate the output ({:.1} GB); use a smaller stack of states",
+            len as f64 * 8.0 / 1e9
+        ))
+    })?;
+    v.resize(len, 0.0);
+    Ok(v)
+}
+
 /// Evaluate `f(i, out_row)` for every state of the common batch of `args`, with the GIL
 /// released (in parallel for stacks), into an array of shape `(N,)? + out_tail`.
 fn run<'py, F>(py: Python<'py>, args: &[&StateArg<'py>], out_tail: &[usize], f: F) -> Out<'py>
@@ -33,7 +47,7 @@ where
     let batch = common_batch(args)?;
     let n = batch.unwrap_or(1);
     let width: usize = out_tail.iter().product();
-    let mut out = vec![0.0; n * width];
+    let mut out = zeros(n * width)?;
     match batch {
         None => f(0, &mut out),
         Some(_) => py.allow_threads(|| for_each_row(&mut out, width, || (), |_, i, row| f(i, row))),
@@ -77,7 +91,7 @@ where
     F: FnOnce(&mut [f64]) + Send,
 {
     let width: usize = tail.iter().product();
-    let mut out = vec![0.0; batch.unwrap_or(1) * width];
+    let mut out = zeros(batch.unwrap_or(1) * width)?;
     py.allow_threads(|| f(&mut out));
     to_numpy(py, batch, tail, out)
 }
@@ -235,14 +249,14 @@ impl PyModel {
         match out {
             None => {
                 let n = b.unwrap_or(1);
-                let (mut mo, mut co, mut go) = (vec![0.0; n * NQ * NQ], vec![0.0; n * NQ], vec![0.0; n * NQ]);
+                let (mut mo, mut co, mut go) = (zeros(n * NQ * NQ)?, zeros(n * NQ)?, zeros(n * NQ)?);
                 py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go));
                 Ok((to_numpy(py, b, &[NQ, NQ], mo)?, to_numpy(py, b, &[NQ], co)?, to_numpy(py, b, &[NQ], go)?))
             }
             Some((om, oc, og)) => {
                 // Fill C and G first into the caller's arrays, then M with the fused pass's values.
                 let n = b.unwrap_or(1);
-                let (mut co, mut go) = (vec![0.0; n * NQ], vec![0.0; n * NQ]);
+                let (mut co, mut go) = (zeros(n * NQ)?, zeros(n * NQ)?);
                 let mm = into_out(py, Some(&om), "out[0]", b, &[NQ, NQ], |o| batch::dynamics_terms_batch(m, qs, vs, o, &mut co, &mut go))?;
                 let cc = into_out(py, Some(&oc), "out[1]", b, &[NQ], |o| o.copy_from_slice(&co))?;
                 let gg = into_out(py, Some(&og), "out[2]", b, &[NQ], |o| o.copy_from_slice(&go))?;
@@ -395,7 +409,7 @@ impl PyModel {
         let (qs, vs, us) = (qa.slice()?, va.slice()?, ua.slice()?);
         let nr = set.n_rows();
         let n = batch.unwrap_or(1);
-        let mut out = vec![0.0; n * (NQ + nr)];
+        let mut out = zeros(n * (NQ + nr))?;
         let m = &self.inner;
         let f = |ws: &mut Workspace, i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
             let tau = generalized_torque(&VecU::from_column_slice(&us[i * NU..(i + 1) * NU]));
@@ -420,7 +434,7 @@ impl PyModel {
         let (qs, vs) = (qa.slice()?, va.slice()?);
         let nr = set.n_rows();
         let n = batch.unwrap_or(1);
-        let mut out = vec![0.0; n * (NQ + nr)];
+        let mut out = zeros(n * (NQ + nr))?;
         let m = &self.inner;
         let f = |_: &mut (), i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
             let (v, imp) = impact(m, &set, t, &row(qs, i), &row(vs, i))?;
