@@ -180,6 +180,7 @@ def machine_info(threads: int) -> Dict[str, object]:
         "loadavg_start": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
         "RAYON_NUM_THREADS": os.environ.get("RAYON_NUM_THREADS"),
         "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
+        "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
         "versions": {
             "flexspine": fs_version,
             "pinocchio": pinocchio.__version__,
@@ -255,8 +256,9 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
 
     (t_ours, t_alloc, t_sep, t_pin, t_pin_kept), ((M, C, G), (M1, C1, G1), (M2, C2, G2), _, (Ms, Ns, Gs)) = best_times(
         [ours_mcg, ours_mcg_alloc, ours_mcg_separate, pin_mcg, pin_mcg_kept], args.repeat)
-    assert np.array_equal(M, M2) and np.array_equal(C, C2) and np.array_equal(G, G2)
     assert np.array_equal(M, M1) and np.array_equal(C, C1) and np.array_equal(G, G1)
+    # the separate calls run one state at a time: the same values to round-off
+    assert max(worst_rel(M, M2), worst_rel(C, C2), worst_rel(G, G2)) < 1e-12
     Mp = np.array(Ms)
     Mp = np.triu(Mp) + np.swapaxes(np.triu(Mp, 1), 1, 2)
     Gp = np.array(Gs) + spring
@@ -451,7 +453,7 @@ def print_report(info, args, rows) -> None:
     print(f"git commit: {info['git_commit']}")
     print(f"load average (1 min): {info['loadavg_start']} at start, {info.get('loadavg_end')} at end")
     print(f"threads: {args.threads} for every library (RAYON_NUM_THREADS={info['RAYON_NUM_THREADS']}, "
-          f"OMP_WAIT_POLICY={info['OMP_WAIT_POLICY']}); "
+          f"OMP_WAIT_POLICY={info['OMP_WAIT_POLICY']}, OPENBLAS_NUM_THREADS={info['OPENBLAS_NUM_THREADS']}); "
           f"states {args.states}; rollouts {args.runs} x {args.steps} steps of {args.dt:g} s; "
           f"best of {args.repeat} rounds x {args.inner} calls after a warm-up; k_s = {args.k_s}")
     print(f"command: {' '.join([Path(sys.executable).name] + sys.argv)}")
@@ -489,6 +491,10 @@ def main(argv=None) -> int:
     # would take the cores from the next flexspine run. Passive waiting changes nothing in
     # Pinocchio's own timed region (one large parallel call per run).
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    # numpy's OpenBLAS pool likewise spins after a BLAS call (the reference builds use
+    # numpy.linalg) and takes a core from every multi-threaded library timed after it; no
+    # timed region uses BLAS.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
     import flexspine
     from reference import PARAM_NAMES, bqr3_params

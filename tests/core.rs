@@ -476,3 +476,32 @@ fn velocity_product_accelerations_equal_the_general_update_at_zero_qdd() {
         }
     }
 }
+
+#[test]
+fn fused_lanes_kernel_matches_the_scalar_m_c_g() {
+    // dynamics_terms_batch (LANES states at a time, G from M's first moments, C from the
+    // centripetal sweep) against mass_matrix, coriolis and gravity one state at a time;
+    // the sums are grouped differently, so round-off: 1e-13 relative.
+    let m = model(75.0);
+    let mut rng = Rng(11);
+    for n in [1usize, 3, 4, 5, 9, 300] {
+        let q: Vec<f64> = (0..n * NQ).map(|_| rng.uniform(-3.0, 3.0)).collect();
+        let qd: Vec<f64> = (0..n * NQ).map(|_| rng.uniform(-5.0, 5.0)).collect();
+        // NaN-filled outputs: every entry must be written (the structural zeros too)
+        let (mut mo, mut co, mut go) = (vec![f64::NAN; n * NQ * NQ], vec![f64::NAN; n * NQ], vec![f64::NAN; n * NQ]);
+        batch::dynamics_terms_batch(&m, &q, &qd, &mut mo, &mut co, &mut go);
+        for i in 0..n {
+            let qi = VecQ::from_column_slice(&q[i * NQ..(i + 1) * NQ]);
+            let vi = VecQ::from_column_slice(&qd[i * NQ..(i + 1) * NQ]);
+            let mm = mass_matrix(&m, &Kinematics::at(&m, &qi));
+            let (c, g) = (coriolis(&m, &qi, &vi), gravity(&m, &qi));
+            let mb = MatQ::from_column_slice(&mo[i * NQ * NQ..(i + 1) * NQ * NQ]);
+            let cb = VecQ::from_column_slice(&co[i * NQ..(i + 1) * NQ]);
+            let gb = VecQ::from_column_slice(&go[i * NQ..(i + 1) * NQ]);
+            assert!((mb - mm).norm() <= 1e-13 * mm.norm(), "M, n = {n}, state {i}");
+            assert!((cb - c).norm() <= 1e-13 * c.norm().max(1.0), "C, n = {n}, state {i}: {}", (cb - c).norm());
+            assert!((gb - g).norm() <= 1e-13 * g.norm(), "G, n = {n}, state {i}");
+            assert_eq!(mb, mb.transpose());
+        }
+    }
+}

@@ -95,10 +95,14 @@ def test_single_state_and_stack_agree(robot):
             single = fn(*(a[i] for a in args))
             assert single.shape == shape
             np.testing.assert_array_equal(single, stacked[i], err_msg=fn.__name__)
+    # the fused call runs four states at once and groups its sums differently: round-off
     m, c, g = robot.dynamics_terms(q, qd)
-    np.testing.assert_array_equal(m, robot.mass_matrix(q))
-    np.testing.assert_array_equal(c, robot.coriolis(q, qd))
-    np.testing.assert_array_equal(g, robot.gravity(q))
+    np.testing.assert_allclose(m, robot.mass_matrix(q), rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(c, robot.coriolis(q, qd), rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(g, robot.gravity(q), rtol=1e-13, atol=1e-12)
+    for i in (0, 6):
+        for a, b in zip(robot.dynamics_terms(q[i], qd[i]), (m, c, g)):
+            np.testing.assert_array_equal(a, b[i])
     ke, pe = robot.energy(q, qd)
     assert ke.shape == (7,) and isinstance(robot.energy(q[0], qd[0])[0], float)
     terms = robot.energy_terms(q[0], qd[0])
@@ -122,7 +126,7 @@ def test_out_arguments_are_filled_in_place_and_checked(robot):
     mm = np.empty((300, 12, 12))
     res = robot.dynamics_terms(q, qd, out=(mm, c, g))
     assert res[0] is mm and res[1] is c and res[2] is g
-    np.testing.assert_array_equal(c, robot.coriolis(q, qd))
+    np.testing.assert_array_equal(c, robot.dynamics_terms(q, qd)[1])
     tau = np.empty((300, 12))
     robot.inverse_dynamics(q, qd, qd, out=tau)
     np.testing.assert_array_equal(tau, robot.inverse_dynamics(q, qd, qd))

@@ -9,6 +9,7 @@ use crate::error::Result;
 use crate::forward_dynamics::{forward_dynamics_into, VecU, Workspace};
 use crate::integrator::{check_record_budget, record_bytes, simulate, SimOptions, Torques, Trajectory};
 use crate::inverse_dynamics::{rnea_from_kinematics, RneaTerms};
+use crate::lanes::{dynamics_terms_lanes, LANES};
 use crate::kinematics::{Kinematics, VecQ, V2};
 use crate::mass_matrix::mass_matrix_into_slice;
 use crate::model::{Model, NQ, NTOE, NU};
@@ -98,26 +99,30 @@ pub fn gravity_batch(model: &Model, q: &[f64], out: &mut [f64]) {
     });
 }
 
-/// M, C and G of each row in one pass (kinematics computed once): `m_out` N x 144,
-/// `c_out` and `g_out` N x 12.
+/// M, C and G of each row in one pass (kinematics computed once, [`LANES`] states at a
+/// time by [`dynamics_terms_lanes`]): `m_out` N x 144, `c_out` and `g_out` N x 12.
 pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f64], c_out: &mut [f64], g_out: &mut [f64]) {
     let n = q.len() / NQ;
-    let one = |kin: &mut Kinematics, i: usize, m_row: &mut [f64], c_row: &mut [f64], g_row: &mut [f64]| {
-        let qi = state(q, i);
-        kin.update_positions(model, &qi);
-        mass_matrix_into_slice(model, kin, m_row);
-        g_row.copy_from_slice(gravity_from_kinematics(model, kin, qi[3]).as_slice());
-        kin.update_velocities(model, &state(qd, i));
-        kin.update_velocity_product_accelerations(model);
-        let c = rnea_from_kinematics(model, kin, qi[3], None, RneaTerms { gravity: false, spring: false });
-        c_row.copy_from_slice(c.as_slice());
+    // rows [start, start + len) of every array, LANES at a time
+    let run = |start: usize, m: &mut [f64], c: &mut [f64], g: &mut [f64]| {
+        let len = c.len() / NQ;
+        let mut k = 0;
+        while k < len {
+            let w = LANES.min(len - k);
+            let (r0, r1) = ((start + k) * NQ, (start + k + w) * NQ);
+            dynamics_terms_lanes(
+                model,
+                &q[r0..r1],
+                &qd[r0..r1],
+                &mut m[k * NQ * NQ..(k + w) * NQ * NQ],
+                &mut c[k * NQ..(k + w) * NQ],
+                &mut g[k * NQ..(k + w) * NQ],
+            );
+            k += w;
+        }
     };
     if n < SERIAL_BELOW {
-        let mut kin = Kinematics::default();
-        for i in 0..n {
-            let (a, b, c) = (&mut m_out[i * NQ * NQ..(i + 1) * NQ * NQ], &mut c_out[i * NQ..(i + 1) * NQ], &mut g_out[i * NQ..(i + 1) * NQ]);
-            one(&mut kin, i, a, b, c);
-        }
+        run(0, m_out, c_out, g_out);
         return;
     }
     let rows = MIN_ROWS_PER_TASK;
@@ -126,13 +131,7 @@ pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f
         .zip(c_out.par_chunks_mut(rows * NQ))
         .zip(g_out.par_chunks_mut(rows * NQ))
         .enumerate()
-        .for_each(|(chunk, ((a, b), c))| {
-            let mut kin = Kinematics::default();
-            for r in 0..b.len() / NQ {
-                let i = chunk * rows + r;
-                one(&mut kin, i, &mut a[r * NQ * NQ..(r + 1) * NQ * NQ], &mut b[r * NQ..(r + 1) * NQ], &mut c[r * NQ..(r + 1) * NQ]);
-            }
-        });
+        .for_each(|(chunk, ((a, b), c))| run(chunk * rows, a, b, c));
 }
 
 fn toe_forces(f: Option<&[f64]>, i: usize) -> Option<[V2; NTOE]> {

@@ -16,6 +16,7 @@
 //! | [`forward_dynamics`](mod@forward_dynamics) | unconstrained and KKT forward dynamics, plastic impact | MODEL.md 5 |
 //! | [`integrator`] | fixed-step RK4 with events | MODEL.md 5-6 |
 //! | [`batch`] | the above over stacks of states, on all cores | |
+//! | [`lanes`] | M, C, G of four states at once (structure of arrays) | eq. 8 |
 //! | [`linalg`] | sparse `L^T D L` of M, small Cholesky of the Schur complement | |
 //! | [`trig`] | vectorisable `sin_cos` for the kinematics | |
 //!
@@ -37,6 +38,7 @@ pub mod forward_dynamics;
 pub mod integrator;
 pub mod inverse_dynamics;
 pub mod kinematics;
+pub mod lanes;
 pub mod linalg;
 pub mod mass_matrix;
 pub mod model;

@@ -63,6 +63,17 @@ where
     F: FnOnce(&mut [f64]) + Send,
 {
     let Some(o) = out else { return filled(py, batch, tail, f) };
+    let arr = out_array(o, name, batch, tail)?;
+    {
+        let mut rw = writable(&arr, name)?;
+        let sl = rw.as_slice_mut().map_err(|_| arg_error(name, "must be C-contiguous"))?;
+        py.allow_threads(|| f(sl));
+    }
+    Ok(arr)
+}
+
+/// A caller's output array checked for dtype, shape `(N,)? + tail` and C order.
+fn out_array<'py>(o: &Bound<'py, PyAny>, name: &str, batch: Option<usize>, tail: &[usize]) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     let arr = o
         .downcast::<PyArrayDyn<f64>>()
         .map_err(|_| arg_error(name, "must be a float64 numpy array"))?
@@ -75,14 +86,14 @@ where
     if !arr.is_c_contiguous() {
         return Err(arg_error(name, "must be C-contiguous"));
     }
-    {
-        let mut rw = arr
-            .try_readwrite()
-            .map_err(|_| arg_error(name, "must be writeable and must not share memory with an input"))?;
-        let sl = rw.as_slice_mut().map_err(|_| arg_error(name, "must be C-contiguous"))?;
-        py.allow_threads(|| f(sl));
-    }
     Ok(arr)
+}
+
+/// Exclusive access to an output array (fails if it is read-only or shares memory with
+/// an argument already borrowed).
+fn writable<'py>(arr: &Bound<'py, PyArrayDyn<f64>>, name: &str) -> PyResult<numpy::PyReadwriteArrayDyn<'py, f64>> {
+    arr.try_readwrite()
+        .map_err(|_| arg_error(name, "must be writeable and must not share memory with an input or another output"))
 }
 
 /// Allocate `(N,)? + tail` outputs, fill them with `f` with the GIL released.
@@ -254,13 +265,18 @@ impl PyModel {
                 Ok((to_numpy(py, b, &[NQ, NQ], mo)?, to_numpy(py, b, &[NQ], co)?, to_numpy(py, b, &[NQ], go)?))
             }
             Some((om, oc, og)) => {
-                // Fill C and G first into the caller's arrays, then M with the fused pass's values.
-                let n = b.unwrap_or(1);
-                let (mut co, mut go) = (zeros(n * NQ)?, zeros(n * NQ)?);
-                let mm = into_out(py, Some(&om), "out[0]", b, &[NQ, NQ], |o| batch::dynamics_terms_batch(m, qs, vs, o, &mut co, &mut go))?;
-                let cc = into_out(py, Some(&oc), "out[1]", b, &[NQ], |o| o.copy_from_slice(&co))?;
-                let gg = into_out(py, Some(&og), "out[2]", b, &[NQ], |o| o.copy_from_slice(&go))?;
-                Ok((mm, cc, gg))
+                let am = out_array(&om, "out[0]", b, &[NQ, NQ])?;
+                let ac = out_array(&oc, "out[1]", b, &[NQ])?;
+                let ag = out_array(&og, "out[2]", b, &[NQ])?;
+                {
+                    let (mut wm, mut wc, mut wg) = (writable(&am, "out[0]")?, writable(&ac, "out[1]")?, writable(&ag, "out[2]")?);
+                    let contiguous = |name: &str| arg_error(name, "must be C-contiguous");
+                    let sm = wm.as_slice_mut().map_err(|_| contiguous("out[0]"))?;
+                    let sc = wc.as_slice_mut().map_err(|_| contiguous("out[1]"))?;
+                    let sg = wg.as_slice_mut().map_err(|_| contiguous("out[2]"))?;
+                    py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, sm, sc, sg));
+                }
+                Ok((am, ac, ag))
             }
         }
     }
