@@ -38,12 +38,13 @@ model carries it as joint stiffness. flexspine is run with RAYON_NUM_THREADS set
 ``--threads`` (default 2), the same thread count as the peers.
 
 Every time is the best (minimum) wall time of ``--repeat`` rounds of ``--inner``
-back-to-back calls (default 5 x 3) after one warm-up call; the rounds of flexspine and
+back-to-back calls (default 5 x 10) after one warm-up call; the rounds of flexspine and
 its peer alternate, so both see the same machine load, while within a round each
-library runs in steady state (its data warm in the caches, as in a loop that calls it
-repeatedly). ``--inner 1`` times each call right after the other library's, with cold
-caches: for M + C + G, whose output is 27 MB for 20,000 states, that costs flexspine
-about a third (benches/RESULTS.md reports both). The
+library runs in steady state: its data warm in the caches, and the machine's second
+core busy long enough to be at full speed. On this VM a core that was idle (as the
+second one is while the single-threaded Pinocchio loop runs) needs about ten calls of
+a few milliseconds to come back to full speed; ``--inner 1`` times each call right after
+the other library's, in that cold state (benches/RESULTS.md reports both). The
 1-minute load average before and after is printed: on a busy machine the ratios are
 not trustworthy.
 The ``agree`` column is the worst per-state norm-wise relative difference between
@@ -79,8 +80,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--dt", type=float, default=1e-4, help="RK4 step [s] (default 1e-4)")
     ap.add_argument("--threads", type=int, default=2, help="threads for every library (default 2)")
     ap.add_argument("--repeat", type=int, default=5, help="timed rounds, best kept (default 5)")
-    ap.add_argument("--inner", type=int, default=3,
-                    help="back-to-back calls of each function per round (default 3; 1 = cold caches)")
+    ap.add_argument("--inner", type=int, default=10,
+                    help="back-to-back calls of each function per round (default 10: sustained throughput; "
+                         "1 = each call right after the other library's)")
     ap.add_argument("--seed", type=int, default=2, help="random seed (default 2)")
     ap.add_argument("--k-s", type=float, default=120.0, dest="k_s",
                     help="spine spring constant of the benchmark model [N m/rad] (default 120)")
@@ -105,7 +107,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 #: Back-to-back calls of each function within a round (set by --inner).
-INNER = 3
+INNER = 10
 
 
 def best_times(fns: List[Callable[[], object]], repeat: int) -> Tuple[List[float], List[object]]:
