@@ -23,6 +23,7 @@ pub fn gravity(model: &Model, q: &VecQ) -> VecQ {
 }
 
 /// G from kinematics with current positions.
+#[inline]
 pub fn gravity_from_kinematics(model: &Model, kin: &Kinematics, phi_s: f64) -> VecQ {
     let mut mass = model.mass;
     let mut first_x = [0.0; NB]; // sum m_k (x_k - O_b.x) over the subtree of b
@@ -46,6 +47,7 @@ pub fn gravity_from_kinematics(model: &Model, kin: &Kinematics, phi_s: f64) -> V
 
 /// The whole bias `h = C(q, qd) + G(q)` from kinematics with current velocities
 /// (accelerations are overwritten with the `qdd = 0` values).
+#[inline]
 pub fn bias_from_kinematics(model: &Model, kin: &mut Kinematics, phi_s: f64) -> VecQ {
     kin.update_velocity_product_accelerations(model);
     rnea_from_kinematics(model, kin, phi_s, None, RneaTerms { gravity: true, spring: true })

@@ -24,6 +24,7 @@ pub struct RneaTerms {
 
 /// Newton-Euler pass on kinematics whose velocities and accelerations are current.
 /// `toe_forces[i]` is the ground force on toe i (zero for toes off the ground).
+#[inline]
 pub fn rnea_from_kinematics(
     model: &Model,
     kin: &Kinematics,

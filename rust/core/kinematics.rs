@@ -105,6 +105,7 @@ impl Kinematics {
     }
 
     /// Fill angles, origins, CoMs and toes.
+    #[inline]
     pub fn update_positions(&mut self, model: &Model, q: &VecQ) {
         // Angles first (additions only), then all sines and cosines in one
         // branch-free, vectorisable pass, then the points.
@@ -136,6 +137,7 @@ impl Kinematics {
     }
 
     /// Fill angular velocities and point velocities (positions must be current).
+    #[inline]
     pub fn update_velocities(&mut self, model: &Model, qd: &VecQ) {
         for b in 0..NB {
             let p = PARENT[b];
@@ -161,6 +163,7 @@ impl Kinematics {
 
     /// Fill accelerations for `qdd` (velocities must be current). With `qdd = 0` the
     /// toe accelerations are `Jdot_i qd`.
+    #[inline]
     pub fn update_accelerations(&mut self, model: &Model, qdd: &VecQ) {
         for b in 0..NB {
             let p = PARENT[b];
@@ -186,6 +189,7 @@ impl Kinematics {
     /// [`Kinematics::update_accelerations`] for `qdd = 0`: the velocity-product
     /// accelerations (`alpha = 0`, only the `-omega^2` terms), which give `C(q, qd)` and the
     /// toes' `Jdot_i qd`. The same numbers as the general update, with less work.
+    #[inline]
     pub fn update_velocity_product_accelerations(&mut self, model: &Model) {
         for b in 0..NB {
             let p = PARENT[b];
