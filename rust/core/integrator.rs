@@ -25,7 +25,7 @@ use crate::forward_dynamics::{constrained_into, generalized_torque, project_into
 use crate::kinematics::VecQ;
 use crate::model::{Model, NQ, NTOE, NU};
 
-/// Largest record one simulated phase may allocate [bytes]; past it [`simulate`] returns
+/// Largest record one simulated phase may allocate \[bytes\]; past it [`simulate`] returns
 /// an error instead of letting the allocation fail (which would abort the process).
 pub const MAX_RECORD_BYTES: f64 = 4e9;
 

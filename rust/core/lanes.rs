@@ -4,8 +4,8 @@
 //! chains of the tree sweeps of different states overlap. The batched
 //! [`crate::batch::dynamics_terms_batch`] runs on this kernel.
 //!
-//! The equations are those of [`crate::mass_matrix`], [`crate::bias`] and
-//! [`crate::inverse_dynamics`], specialised to what M, C and G need:
+//! The equations are those of [`crate::mass_matrix`](mod@crate::mass_matrix), [`crate::bias`] and
+//! [`crate::inverse_dynamics`](mod@crate::inverse_dynamics), specialised to what M, C and G need:
 //!
 //! - G is the subtree first moment that M already needs: `G_angle(b) = g h_b.x`,
 //!   `G_y = m_tot g`, `G_x = 0`, plus `k_s phi_S` in row 3.
@@ -16,7 +16,7 @@
 //! The results agree with the scalar functions to round-off (the sums are grouped
 //! differently); `tests/core.rs` checks it.
 
-use crate::model::{Model, NB, NQ, PARENT, ROOT};
+use crate::model::{with_ancestor_pairs, Model, NB, NQ, PARENT, ROOT};
 use crate::trig::sin_cos_array;
 
 /// States per kernel call.
@@ -243,8 +243,6 @@ pub fn dynamics_terms_lanes(
                 }
             )* };
         }
-        // the (ancestor-or-self, body) pairs of the tree, as in mass_matrix.rs
-        couple!((0, 0), (1, 1), (0, 1), (2, 2), (1, 2), (0, 2), (3, 3), (2, 3), (1, 3), (0, 3), (4, 4), (1, 4), (0, 4),
-                (5, 5), (4, 5), (1, 5), (0, 5), (6, 6), (0, 6), (7, 7), (6, 7), (0, 7), (8, 8), (0, 8), (9, 9), (8, 9), (0, 9));
+        with_ancestor_pairs!(couple);
     }
 }

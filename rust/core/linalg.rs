@@ -222,7 +222,6 @@ mod tests {
             let q = VecQ::from_fn(|_, _| rnd());
             let b = VecQ::from_fn(|_, _| rnd());
             let m = mass_matrix(&model, &Kinematics::at(&model, &q));
-            assert_eq!(model.dof_parent, DOF_PARENT);
             let x = TreeLdl::factor(&m).unwrap().solve(&b);
             let x0 = m.cholesky().unwrap().solve(&b);
             assert!((x - x0).norm() < 1e-10 * x0.norm().max(1.0));

@@ -14,7 +14,7 @@
 //! branches couple through zero.
 
 use crate::kinematics::{Kinematics, MatQ};
-use crate::model::{Model, NB, NQ, PARENT};
+use crate::model::{with_ancestor_pairs, Model, NB, NQ, PARENT};
 
 /// Write M(q) into `m` (positions of `kin` must be current).
 pub fn mass_matrix_into(model: &Model, kin: &Kinematics, m: &mut MatQ) {
@@ -64,7 +64,7 @@ pub fn mass_matrix_into_slice(model: &Model, kin: &Kinematics, out: &mut [f64]) 
     }
     // Every ancestor angle i of j couples with j: I_j + (O_j - O_i) . h_j, written out
     // for the 27 (ancestor-or-self, body) pairs of the constant tree so that every
-    // index is a constant (checked against PARENT by `ancestor_pairs_match_the_tree`).
+    // index is a constant.
     macro_rules! couple {
         ($(($i:literal, $j:literal)),*) => { $(
             {
@@ -78,33 +78,7 @@ pub fn mass_matrix_into_slice(model: &Model, kin: &Kinematics, out: &mut [f64]) 
             }
         )* };
     }
-    couple!((0, 0), (1, 1), (0, 1), (2, 2), (1, 2), (0, 2), (3, 3), (2, 3), (1, 3), (0, 3), (4, 4), (1, 4), (0, 4), (5, 5), (4, 5), (1, 5), (0, 5), (6, 6), (0, 6), (7, 7), (6, 7), (0, 7), (8, 8), (0, 8), (9, 9), (8, 9), (0, 9));
-}
-
-/// The pairs written out in [`mass_matrix_into_slice`], for the test that they match [`PARENT`].
-#[cfg(test)]
-const ANCESTOR_PAIRS: [(usize, usize); 27] = [(0, 0), (1, 1), (0, 1), (2, 2), (1, 2), (0, 2), (3, 3), (2, 3), (1, 3), (0, 3), (4, 4), (1, 4), (0, 4), (5, 5), (4, 5), (1, 5), (0, 5), (6, 6), (0, 6), (7, 7), (6, 7), (0, 7), (8, 8), (0, 8), (9, 9), (8, 9), (0, 9)];
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::model::ROOT;
-
-    #[test]
-    fn ancestor_pairs_match_the_tree() {
-        let mut expected = vec![];
-        for j in 0..NB {
-            let mut i = j;
-            loop {
-                expected.push((i, j));
-                if PARENT[i] == ROOT {
-                    break;
-                }
-                i = PARENT[i];
-            }
-        }
-        assert_eq!(expected, ANCESTOR_PAIRS.to_vec());
-    }
+    with_ancestor_pairs!(couple);
 }
 
 /// M(q), 12 x 12, symmetric positive definite.

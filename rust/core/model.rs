@@ -159,8 +159,6 @@ impl Default for RobotParams {
 pub struct Model {
     /// The parameters the tree was built from.
     pub params: RobotParams,
-    /// Parent body of each body ([`ROOT`] for the rear trunk).
-    pub parent: [usize; NB],
     /// Distance of the body's proximal joint from its parent's origin, along the parent's axis.
     pub joint_offset: [f64; NB],
     /// CoM distance from the body's origin along its axis.
@@ -175,9 +173,6 @@ pub struct Model {
     pub toe_offset: [f64; NTOE],
     /// `ancestors[b]`: bitmask of the bodies on the path from the root to `b` (b included).
     pub ancestors: [u16; NB],
-    /// Parent of each coordinate in the coordinate tree (x_hB -> y_hB -> phi_B -> ...),
-    /// `crate::linalg::NO_PARENT` for x_hB: the sparsity pattern of M.
-    pub dof_parent: [usize; NQ],
 }
 
 impl Model {
@@ -185,25 +180,16 @@ impl Model {
     pub fn new(params: RobotParams) -> Result<Self> {
         params.validate()?;
         let p = &params;
-        let parent = PARENT;
         let joint_offset = [0.0, p.l_bB, p.l_bF, p.l1, p.l_bF, p.l1, 0.0, p.l1, 0.0, p.l1];
         let com_offset = [p.c_bB, p.c_bF, p.c1, p.c2, p.c1, p.c2, p.c1, p.c2, p.c1, p.c2];
         let mass = [p.m_bB, p.m_bF, p.m1, p.m2, p.m1, p.m2, p.m1, p.m2, p.m1, p.m2];
         let inertia = [p.J_bB, p.J_bF, p.J1, p.J2, p.J1, p.J2, p.J1, p.J2, p.J1, p.J2];
         let mut ancestors = [0u16; NB];
         for b in 0..NB {
-            ancestors[b] = (1 << b) | if parent[b] == ROOT { 0 } else { ancestors[parent[b]] };
-        }
-        let mut dof_parent = [crate::linalg::NO_PARENT; NQ];
-        dof_parent[1] = 0;
-        dof_parent[2] = 1;
-        for b in 1..NB {
-            dof_parent[Self::dof_of_body(b)] = Self::dof_of_body(parent[b]);
+            ancestors[b] = (1 << b) | if PARENT[b] == ROOT { 0 } else { ancestors[PARENT[b]] };
         }
         Ok(Model {
-            dof_parent,
             params,
-            parent,
             joint_offset,
             com_offset,
             mass,
@@ -242,5 +228,54 @@ impl Model {
     /// Whole-robot mass.
     pub fn total_mass(&self) -> f64 {
         self.mass.iter().sum()
+    }
+}
+
+/// Calls the macro `$m!` with every pair `(i, j)` of bodies where `i` is on the path from
+/// the root to `j` (`i = j` included), as integer literals: the couplings of M written out
+/// for the constant tree (`mass_matrix.rs`, `lanes.rs`). Checked against [`PARENT`] by
+/// `tests::ancestor_pairs_match_the_tree`.
+macro_rules! with_ancestor_pairs {
+    ($m:ident) => {
+        $m!((0, 0), (1, 1), (0, 1), (2, 2), (1, 2), (0, 2), (3, 3), (2, 3), (1, 3), (0, 3), (4, 4), (1, 4), (0, 4),
+            (5, 5), (4, 5), (1, 5), (0, 5), (6, 6), (0, 6), (7, 7), (6, 7), (0, 7), (8, 8), (0, 8), (9, 9), (8, 9), (0, 9))
+    };
+}
+pub(crate) use with_ancestor_pairs;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ancestor_pairs_match_the_tree() {
+        let mut expected = vec![];
+        for j in 0..NB {
+            let mut i = j;
+            loop {
+                expected.push((i, j));
+                if PARENT[i] == ROOT {
+                    break;
+                }
+                i = PARENT[i];
+            }
+        }
+        macro_rules! collect {
+            ($(($i:literal, $j:literal)),*) => { vec![$(($i, $j)),*] };
+        }
+        let listed: Vec<(usize, usize)> = with_ancestor_pairs!(collect);
+        assert_eq!(expected, listed);
+    }
+
+    #[test]
+    fn coordinate_tree_is_the_body_tree() {
+        // linalg::DOF_PARENT (the sparsity pattern of M) follows from PARENT
+        let mut dof_parent = [crate::linalg::NO_PARENT; NQ];
+        dof_parent[1] = 0;
+        dof_parent[2] = 1;
+        for b in 1..NB {
+            dof_parent[Model::dof_of_body(b)] = Model::dof_of_body(PARENT[b]);
+        }
+        assert_eq!(dof_parent, crate::linalg::DOF_PARENT);
     }
 }
