@@ -197,19 +197,6 @@ def machine_info(threads: int) -> Dict[str, object]:
 # -------------------------------------------------------------------------- benchmarks
 
 
-def random_states(n: int, seed: int):
-    import numpy as np
-
-    rng = np.random.default_rng(seed)
-    Q = np.empty((n, 12))
-    Q[:, :2] = rng.uniform(-1.0, 1.0, (n, 2))
-    Q[:, 2:] = rng.uniform(-np.pi, np.pi, (n, 10))
-    QD = rng.uniform(-5.0, 5.0, (n, 12))
-    QDD = rng.uniform(-20.0, 20.0, (n, 12))
-    U = rng.uniform(-50.0, 50.0, (n, 8))
-    return Q, QD, QDD, U
-
-
 def bench_batched(robot, p, args) -> List[Dict[str, object]]:
     import numpy as np
     import pinocchio as pin
@@ -217,7 +204,9 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
     from reference import pinocchio_model as pinm
 
     n = args.states
-    Q, QD, QDD, U = random_states(n, args.seed)
+    from reference import random_states
+
+    Q, QD, QDD, U, _ = random_states(n, args.seed)
     pm = pinm.get(p)
     model, data = pm.model, pm.data
     spring = np.zeros((n, 12))

@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reference import PARAM_NAMES, bqr3_params, make_params
+from reference import PARAM_NAMES, bqr3_params, make_params, random_states
 from reference import mujoco_model as mjm
 from reference import pinocchio_model as pinm
 from reference import sympy_model as sym
@@ -51,18 +51,6 @@ PARAM_SETS = {
     ),
 }
 
-
-def random_states(n: int, seed: int):
-    """(Q, QD, QDD, U, F): n states as described in the module docstring."""
-    rng = np.random.default_rng(seed)
-    Q = np.empty((n, 12))
-    Q[:, :2] = rng.uniform(-1.0, 1.0, (n, 2))
-    Q[:, 2:] = rng.uniform(-np.pi, np.pi, (n, 10))
-    QD = rng.uniform(-5.0, 5.0, (n, 12))
-    QDD = rng.uniform(-20.0, 20.0, (n, 12))
-    U = rng.uniform(-50.0, 50.0, (n, 8))
-    F = rng.uniform(-300.0, 300.0, (n, 4, 2))
-    return Q, QD, QDD, U, F
 
 
 def rel_err(a, b, scale=None) -> float:

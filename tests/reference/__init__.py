@@ -81,3 +81,20 @@ def as_vector(params: Mapping[str, float]) -> List[float]:
     if missing:
         raise ValueError(f"parameter set lacks {missing}")
     return [float(params[k]) for k in PARAM_NAMES]
+
+
+def random_states(n: int, seed: int):
+    """(Q, QD, QDD, U, F): n seeded states shared by the reference tests and the peer
+    benchmark: base position uniform in [-1, 1] m, angles in [-pi, pi], rates in [-5, 5],
+    accelerations in [-20, 20], torques in [-50, 50] N m, toe forces in [-300, 300] N."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    Q = np.empty((n, 12))
+    Q[:, :2] = rng.uniform(-1.0, 1.0, (n, 2))
+    Q[:, 2:] = rng.uniform(-np.pi, np.pi, (n, 10))
+    QD = rng.uniform(-5.0, 5.0, (n, 12))
+    QDD = rng.uniform(-20.0, 20.0, (n, 12))
+    U = rng.uniform(-50.0, 50.0, (n, 8))
+    F = rng.uniform(-300.0, 300.0, (n, 4, 2))
+    return Q, QD, QDD, U, F
