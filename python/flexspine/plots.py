@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import matplotlib
 
@@ -223,8 +223,10 @@ def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
     return _layout(fig, title_lines=2, legend_rows=rows)
 
 
-def fig12_velocity(result: Any, method: str = "paper") -> Figure:
-    """Fig. 12: horizontal (left) and vertical (right) trunk CoM velocity over time, one row per speed."""
+def _per_speed_xy(result: Any, method: str, titles: Tuple[str, str], ylabels: Tuple[str, str],
+                  draw: Callable[[Any, Any, Any, int, dict], None], zero_line: bool = False) -> Tuple[Figure, Any]:
+    """The layout of Fig. 12 and 13: one row per speed, the x component left and the y
+    component right; ``draw(ax, run, method_result, component, style)`` plots one trunk."""
     _check_method(method)
     groups = _runs_by_case(result)
     angles = _angles(result)
@@ -232,20 +234,29 @@ def fig12_velocity(result: Any, method: str = "paper") -> Figure:
     fig, axes = _new(n, 2, (11.0, 2.7 * n + 1.6))
     k = 0
     for row, (case, runs) in enumerate(groups):
-        for col, (comp, name) in enumerate(((0, "horizontal velocity $v_x$"), (1, "vertical velocity $v_y$"))):
+        for col in (0, 1):
             ax = axes[row][col]
             for r in runs:
-                m = _method(r, method)
-                st = trunk_style(r.phi_s0, angles)
-                ax.plot(m.takeoff.t, m.takeoff.com_vel[:, comp], ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
-                        zorder=st["zorder"], gid="takeoff")
-                ax.plot(m.flight.t, m.flight.com_vel[:, comp], ls=FLIGHT_STYLE, color=st["color"], lw=st["lw"],
-                        zorder=st["zorder"], gid="flight")
-            ax.set_title(f"({_PANEL[k]}) {name}, {case.v_STx:g} m/s", fontsize=10)
+                draw(ax, r, _method(r, method), col, trunk_style(r.phi_s0, angles))
+            if zero_line:
+                ax.axhline(0.0, color="0.6", lw=0.8, zorder=1, gid="reference")
+            ax.set_title(f"({_PANEL[k]}) {titles[col]}, {case.v_STx:g} m/s", fontsize=10)
             k += 1
             ax.set_xlabel("time t [s]")
-            ax.set_ylabel("$v_x$ [m/s]" if comp == 0 else "$v_y$ [m/s]")
+            ax.set_ylabel(ylabels[col])
             ax.grid(True, alpha=0.3)
+    return fig, angles
+
+
+def fig12_velocity(result: Any, method: str = "paper") -> Figure:
+    """Fig. 12: horizontal (left) and vertical (right) trunk CoM velocity over time, one row per speed."""
+    def draw(ax, r, m, comp, st):
+        for phase, ls in ((m.takeoff, TAKEOFF_STYLE), (m.flight, FLIGHT_STYLE)):
+            ax.plot(phase.t, phase.com_vel[:, comp], ls=ls, color=st["color"], lw=st["lw"], zorder=st["zorder"],
+                    gid="takeoff" if phase is m.takeoff else "flight")
+
+    fig, angles = _per_speed_xy(result, method, ("horizontal velocity $v_x$", "vertical velocity $v_y$"),
+                                ("$v_x$ [m/s]", "$v_y$ [m/s]"), draw)
     _title(fig, "Fig. 12 - trunk centre-of-mass velocity", method)
     rows = _legend(fig, angles, ncol=5)
     return _layout(fig, title_lines=2, legend_rows=rows)
@@ -253,29 +264,13 @@ def fig12_velocity(result: Any, method: str = "paper") -> Figure:
 
 def fig13_ground_force(result: Any, method: str = "paper") -> Figure:
     """Fig. 13: ground force over the take-off divided by the trunk's weight m0 g, one row per speed."""
-    _check_method(method)
-    groups = _runs_by_case(result)
-    angles = _angles(result)
-    n = len(groups)
-    fig, axes = _new(n, 2, (11.0, 2.7 * n + 1.6))
-    k = 0
-    for row, (case, runs) in enumerate(groups):
-        for col, name in enumerate(("horizontal force", "vertical force")):
-            ax = axes[row][col]
-            for r in runs:
-                m = _method(r, method)
-                robot = r.rigid.robot
-                w = float(robot.m0) * float(robot.g)
-                st = trunk_style(r.phi_s0, angles)
-                ax.plot(m.takeoff.t, m.takeoff.force[:, col] / w, ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
-                        zorder=st["zorder"], gid="takeoff")
-            ax.axhline(0.0, color="0.6", lw=0.8, zorder=1, gid="reference")
-            ax.set_title(f"({_PANEL[k]}) {name} in y direction, {case.v_STx:g} m/s" if col == 1 else
-                         f"({_PANEL[k]}) {name} in x direction, {case.v_STx:g} m/s", fontsize=10)
-            k += 1
-            ax.set_xlabel("time t [s]")
-            ax.set_ylabel("$\\lambda_x / (m_0 g)$ [-]" if col == 0 else "$\\lambda_y / (m_0 g)$ [-]")
-            ax.grid(True, alpha=0.3)
+    def draw(ax, r, m, comp, st):
+        w = float(r.rigid.robot.m0) * float(r.rigid.robot.g)
+        ax.plot(m.takeoff.t, m.takeoff.force[:, comp] / w, ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
+                zorder=st["zorder"], gid="takeoff")
+
+    fig, angles = _per_speed_xy(result, method, ("horizontal force in x direction", "vertical force in y direction"),
+                                ("$\\lambda_x / (m_0 g)$ [-]", "$\\lambda_y / (m_0 g)$ [-]"), draw, zero_line=True)
     _title(fig, "Fig. 13 - ground reaction force during the take-off, normalised by the trunk weight $m_0 g$", method)
     rows = _legend(fig, angles, phases=False, extra=[Line2D([], [], color="0.35", ls=TAKEOFF_STYLE, lw=1.4,
                                                              label="take-off")])
