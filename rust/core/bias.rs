@@ -1,6 +1,7 @@
 //! The velocity and gravity terms of eq. 8: the Coriolis/centrifugal vector
 //! C(q, qd) (with C(q, 0) = 0) and G(q) = dV/dq, V = sum m_b g y_b + k_s phi_S^2 / 2
-//! (Appendix A, eq. b). Both are Newton-Euler passes with qdd = 0.
+//! (Appendix A, eq. b). C is a Newton-Euler pass with qdd = 0 and no gravity; G a
+//! backward sweep of the subtree first moments (the weight's moment about each joint).
 
 use crate::inverse_dynamics::{rnea_from_kinematics, RneaTerms};
 use crate::kinematics::{Kinematics, VecQ};

@@ -219,7 +219,7 @@ pub fn impact(
     let mut ws = Workspace::default();
     ws.kin.update_positions(model, q);
     ws.kin.update_velocities(model, qd);
-    let _ = bias_from_kinematics(model, &mut ws.kin, q[3]);
+    ws.kin.update_velocity_product_accelerations(model); // Jdot qd, read by the toe rows
     mass_matrix_into(model, &ws.kin, &mut ws.mass);
     if !factor_in_place(&mut ws.mass) {
         return Err(not_positive_definite());

@@ -215,16 +215,6 @@ impl Model {
         }
     }
 
-    /// Body moved by coordinate `dof` (2..=11), or `None` for the base translations.
-    #[inline]
-    pub const fn body_of_dof(dof: usize) -> Option<usize> {
-        match dof {
-            0 | 1 => None,
-            2 => Some(0),
-            d => Some(d - 2),
-        }
-    }
-
     /// Whole-robot mass.
     pub fn total_mass(&self) -> f64 {
         self.mass.iter().sum()
