@@ -139,8 +139,9 @@ class Robot:
 
     def dynamics_terms(self, q, qd, out: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
                        ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(M, C, G)`` of eq. 8 in one pass over each state (the kinematics computed
-        once): the fastest way to get all three for a stack."""
+        """``(M, C, G)`` of eq. 8 in one pass (kinematics once, four states at a time in
+        Rust): the fastest way to get all three for a stack. Equal to the separate calls to
+        round-off (the sums are grouped differently)."""
         if out is not None and (not isinstance(out, tuple) or len(out) != 3):
             raise ValueError("argument out: expected a tuple of three arrays (M, C, G)")
         return self._model.dynamics_terms(as_array("q", q), as_array("qd", qd), out)
