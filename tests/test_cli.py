@@ -6,6 +6,8 @@ from __future__ import annotations
 import io
 import json
 import os
+import shutil
+import signal
 import subprocess
 import sys
 
@@ -13,13 +15,14 @@ import pandas as pd
 import pytest
 
 from flexspine import plots
+from flexspine._atomic import MARKER, OLD_TAG, TMP_TAG
 from flexspine.cli import QUICK, ProgressBar, UsageError, build_parser, main, validate
 
 EXPECTED = {"summary.md", "results.csv", "results.npz", "run.json", *plots.FIGURE_FILES.values()}
 
 
 def _leftovers(folder):
-    return [n for n in os.listdir(folder) if n.startswith(".flexspine-")]
+    return [n for n in os.listdir(folder) if TMP_TAG in n or OLD_TAG in n]
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +36,7 @@ def quick_run(tmp_path_factory):
 def test_quick_reproduce_writes_everything(quick_run):
     code, out, base = quick_run
     assert code == 0
-    assert set(os.listdir(out)) == EXPECTED
+    assert set(os.listdir(out)) == EXPECTED | {MARKER}
     assert _leftovers(base / "nested") == [] and _leftovers(base) == []
     run = json.load(open(out / "run.json"))
     assert run["settings"]["speeds"] == list(QUICK["speeds"])
@@ -50,16 +53,36 @@ def test_quick_reproduce_writes_everything(quick_run):
         assert os.path.getsize(out / name) > 5000
 
 
-def test_rerun_into_an_existing_folder_replaces_our_files(quick_run, tmp_path):
+def test_rerun_replaces_a_previous_output_whole(quick_run, tmp_path):
+    _, first, _ = quick_run
+    out = tmp_path / "out"
+    shutil.copytree(first, out)
+    (out / "stale.txt").write_text("from an older version")
+    mode = 0o750
+    os.chmod(out, mode)
+    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress", "--speeds", "7",
+                 "--spine-angles", "-25"]) == 0
+    assert set(os.listdir(out)) == EXPECTED | {MARKER}             # no old file beside the new ones
+    assert json.load(open(out / "run.json"))["settings"]["speeds"] == [7.0]
+    assert os.stat(out).st_mode & 0o777 == mode
+    assert _leftovers(tmp_path) == []
+
+
+def test_a_folder_with_foreign_files_is_refused_before_any_work(tmp_path, capsys):
     out = tmp_path / "out"
     out.mkdir()
     (out / "mine.txt").write_text("keep me")
-    (out / "summary.md").write_text("old")
-    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress", "--speeds", "7",
-                 "--spine-angles", "-25"]) == 0
-    assert (out / "mine.txt").read_text() == "keep me"
-    assert (out / "summary.md").read_text() != "old"
-    assert _leftovers(tmp_path) == []
+    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 2
+    assert "did not write" in capsys.readouterr().err
+    assert os.listdir(out) == ["mine.txt"] and (out / "mine.txt").read_text() == "keep me"
+
+
+def test_new_output_folder_gets_the_umask(quick_run):
+    _, out, base = quick_run
+    umask = os.umask(0)
+    os.umask(umask)
+    assert os.stat(out).st_mode & 0o777 == 0o777 & ~umask          # not tempfile.mkdtemp's 0700
+    assert os.stat(out / "summary.md").st_mode & 0o777 == 0o666 & ~umask
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -105,6 +128,12 @@ def test_argparse_errors_exit_2(capsys):
     assert main([]) == 2                         # no command: help on stderr
 
 
+def _previous_output(folder):
+    folder.mkdir()
+    (folder / "summary.md").write_text("previous run")
+    (folder / MARKER).write_text("")
+
+
 def test_failure_half_way_leaves_nothing(tmp_path, monkeypatch, capsys):
     def broken(result, out_dir, **kwargs):
         with open(os.path.join(out_dir, plots.FIGURE_FILES["fig11_paper"]), "wb") as fh:
@@ -116,13 +145,32 @@ def test_failure_half_way_leaves_nothing(tmp_path, monkeypatch, capsys):
     assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 1
     assert "figure failed" in capsys.readouterr().err
     assert not out.exists() and _leftovers(tmp_path) == []
-    # an existing folder keeps its old content untouched
+    # an existing output keeps its old content untouched
     old = tmp_path / "old"
-    old.mkdir()
-    (old / "summary.md").write_text("previous run")
+    _previous_output(old)
     assert main(["reproduce", "--quick", "--out", str(old), "--no-progress"]) == 1
-    assert os.listdir(old) == ["summary.md"] and (old / "summary.md").read_text() == "previous run"
+    assert "is as before" in capsys.readouterr().err
+    assert sorted(os.listdir(old)) == sorted([MARKER, "summary.md"])
+    assert (old / "summary.md").read_text() == "previous run"
     assert _leftovers(tmp_path) == []
+
+
+def test_sigterm_half_way_cleans_up(tmp_path, monkeypatch, capsys):
+    def terminated(result, out_dir, **kwargs):
+        with open(os.path.join(out_dir, plots.FIGURE_FILES["fig11_paper"]), "wb") as fh:
+            fh.write(b"half")
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(10_000):
+            pass
+        pytest.fail("SIGTERM did not stop the run")
+
+    monkeypatch.setattr(plots, "save_figures", terminated)
+    old = tmp_path / "old"
+    _previous_output(old)
+    assert main(["reproduce", "--quick", "--out", str(old), "--no-progress", "--speeds", "7",
+                 "--spine-angles", "-25"]) == 128 + signal.SIGTERM
+    assert "terminated by signal" in capsys.readouterr().err
+    assert sorted(os.listdir(old)) == sorted([MARKER, "summary.md"]) and _leftovers(tmp_path) == []
 
 
 def test_validate_resolves_quick_and_explicit_options(tmp_path):

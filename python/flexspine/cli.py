@@ -13,8 +13,13 @@ spine angles, the paper's method and the full model), and writes into ``--out``
 * ``run.json``    -- the settings and timings of the run.
 
 All input is checked before any work (exit code 2 with a message naming the option).
-The files are written into a temporary folder beside ``--out`` and moved into place at
-the end, so a run that fails half-way leaves no half-written files (exit code 1).
+The output folder is replaced whole or not at all (``flexspine._atomic.atomic_output_dir``):
+the files are written into a temporary folder beside ``--out`` on the same filesystem and
+swapped in with renames when everything is written, so a run that fails half-way (exit
+code 1), is interrupted (130) or terminated (``SIGTERM``: 143) leaves the previous output
+exactly as it was. An existing ``--out`` must be empty or an earlier flexspine output
+(it holds the marker file ``.flexspine-output``); a folder with other files is refused,
+so that no file of the user's is ever deleted.
 """
 
 from __future__ import annotations
@@ -23,9 +28,7 @@ import argparse
 import json
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 from typing import Any, Dict, List, Optional, Sequence, TextIO, Tuple
 
@@ -143,32 +146,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _writable_target(out: str) -> str:
-    """Absolute output path after checking it can be created and written; UsageError otherwise."""
-    if not out or not out.strip():
-        raise UsageError("--out must be a folder path, got an empty string")
-    path = os.path.abspath(os.path.expanduser(out))
-    if os.path.exists(path):
-        if not os.path.isdir(path):
-            raise UsageError(f"--out {out!r} exists and is not a folder")
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise UsageError(f"--out {out!r} is not writable")
-    ancestor = os.path.dirname(path)
-    while ancestor and not os.path.exists(ancestor):
-        parent = os.path.dirname(ancestor)
-        if parent == ancestor:
-            break
-        ancestor = parent
-    if not os.path.isdir(ancestor):
-        raise UsageError(f"--out {out!r}: {ancestor!r} is not a folder, so the output folder cannot be created")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise UsageError(f"--out {out!r} cannot be written: no write permission in {ancestor!r}")
-    # the temporary folder goes beside the target: probe that it can be made there
+    """Absolute output path after checking it can be written (``_atomic.check_output_dir``); UsageError otherwise."""
+    from flexspine._atomic import OutputError, check_output_dir
+
     try:
-        probe = tempfile.mkdtemp(prefix=".flexspine-probe-", dir=ancestor)
-    except OSError as err:
-        raise UsageError(f"--out {out!r} cannot be written: {err}") from None
-    os.rmdir(probe)
-    return path
+        return check_output_dir(out)
+    except OutputError as err:
+        raise UsageError(f"--out {err}") from None
 
 
 def validate(args: argparse.Namespace) -> ReproduceSettings:
@@ -244,21 +228,6 @@ def _git_commit() -> Optional[str]:
         return None
 
 
-def _move_into_place(tmp: str, out: str) -> List[str]:
-    """Move the files of ``tmp`` into ``out`` (created if missing); returns the final paths."""
-    if not os.path.exists(out):
-        os.makedirs(os.path.dirname(out), exist_ok=True)
-        os.replace(tmp, out)
-        return [os.path.join(out, f) for f in sorted(os.listdir(out))]
-    moved = []
-    for name in sorted(os.listdir(tmp)):
-        dest = os.path.join(out, name)
-        os.replace(os.path.join(tmp, name), dest)
-        moved.append(dest)
-    os.rmdir(tmp)
-    return moved
-
-
 def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -> Dict[str, Any]:
     """Run the experiment and write every output of the module docstring into ``settings.out``.
 
@@ -269,17 +238,13 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
 
     from flexspine import __version__
     from flexspine import plots
+    from flexspine._atomic import MARKER, atomic_output_dir
     from flexspine.paper.experiment import experiment
     from flexspine.report import write_summary
 
     t0 = time.perf_counter()
     bar = ProgressBar(stream=stderr, enabled=settings.progress)
-    parent = os.path.dirname(settings.out)
-    anc = parent
-    while not os.path.exists(anc):
-        anc = os.path.dirname(anc)
-    tmp = tempfile.mkdtemp(prefix=".flexspine-tmp-", dir=anc)
-    try:
+    with atomic_output_dir(settings.out, what="flexspine reproduce") as tmp:
         bar.update(0.0, "starting")
         result = experiment(cases=settings.cases, spine_angles=[_math.radians(a) for a in settings.spine_angles_deg],
                             dt=settings.dt, spine=settings.spine, torques=settings.torques, workers=settings.workers,
@@ -303,10 +268,8 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
                       files=[os.path.join(tmp, f) for f in ("results.csv", "results.npz", "run.json")])
         with open(os.path.join(tmp, "run.json"), "w") as fh:
             json.dump(run, fh, indent=2)
-        files = _move_into_place(tmp, settings.out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        names = sorted(n for n in os.listdir(tmp) if n != MARKER)
+    files = [os.path.join(settings.out, n) for n in names]
     bar.update(1.0, f"done: {settings.out}")
     return {"result": result, "files": files, "timings": timings}
 
@@ -328,14 +291,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except UsageError as err:
         print(f"flexspine reproduce: error: {err}", file=sys.stderr)
         return 2
+    from flexspine._atomic import Terminated
+
+    kept = (f"{settings.out} is as before" if os.path.isdir(settings.out) else f"nothing was written to {settings.out}")
     try:
         out = reproduce(settings)
     except KeyboardInterrupt:
-        print("flexspine reproduce: interrupted; no output written", file=sys.stderr)
+        print(f"flexspine reproduce: interrupted; {kept}", file=sys.stderr)
         return 130
-    except Exception as err:  # a failure half-way: nothing was moved into --out
-        print(f"flexspine reproduce: failed: {type(err).__name__}: {err} (no output written to {settings.out})",
-              file=sys.stderr)
+    except Terminated as err:
+        print(f"flexspine reproduce: terminated by signal {err.signum}; {kept}", file=sys.stderr)
+        return 128 + err.signum
+    except Exception as err:  # a failure half-way: the temporary folder is removed, --out untouched
+        print(f"flexspine reproduce: failed: {type(err).__name__}: {err} ({kept})", file=sys.stderr)
         return 1
     t = out["timings"]
     print(f"wrote {len(out['files'])} files to {settings.out} in {t['run']:.1f} s "
