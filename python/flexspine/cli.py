@@ -93,7 +93,8 @@ class ReproduceSettings:
     """Validated settings of one ``reproduce`` run."""
 
     def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
-                 spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int]) -> None:
+                 spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int],
+                 robot: Any = None, robot_source: Optional[str] = None) -> None:
         self.out = out
         self.cases = cases
         self.spine_angles_deg = spine_angles_deg
@@ -104,15 +105,37 @@ class ReproduceSettings:
         self.quick = quick
         self.progress = progress
         self.workers = workers
+        self.robot = robot
+        self.robot_source = robot_source
 
     def as_dict(self) -> Dict[str, Any]:
         return {"out": self.out, "speeds": [c.v_STx for c in self.cases], "cases": [c.index for c in self.cases],
                 "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
-                "torques": self.torques, "dpi": self.dpi, "quick": self.quick, "workers": self.workers}
+                "torques": self.torques, "dpi": self.dpi, "quick": self.quick, "workers": self.workers,
+                "robot": _robot_record(self.robot, self.robot_source)}
+
+
+def _robot_record(robot: Any, source: Optional[str]) -> Optional[Dict[str, Any]]:
+    """The robot of a run for run.json: its source, name and all parameters."""
+    if robot is None:
+        return None
+    return {"source": source if source is not None else "bqr3 (built in)", "name": robot.name,
+            "parameters": robot.to_dict()}
+
+
+def _robot_option(args: argparse.Namespace) -> Any:
+    """The Robot of ``--robot`` (BQR3 when not given); UsageError naming the option otherwise."""
+    from flexspine.robot_file import RobotFileError, robot_from_args
+
+    try:
+        return robot_from_args(args)
+    except RobotFileError as err:
+        raise UsageError(f"--robot: {err}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
     from flexspine.paper.fullmodel import SPINE_MODES, TORQUE_VARIANTS
+    from flexspine.robot_file import add_robot_argument
 
     parser = argparse.ArgumentParser(prog="flexspine", description="Flexible-spine quadruped dynamics and the "
                                      "flight-phase experiment of Jiang et al.")
@@ -139,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--dpi", type=int, help=f"figure resolution (default {DEFAULT_DPI})")
     rep.add_argument("--workers", type=int, help="simulation threads (default: number of CPUs)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_robot_argument(rep)
     return parser
 
 
@@ -224,10 +248,12 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
         raise UsageError(f"--dpi must lie in 20..600, got {dpi}")
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers must lie in 1..256, got {args.workers}")
+    robot = _robot_option(args)
     out = _writable_target(args.out)
     return ReproduceSettings(out=out, cases=tuple(chosen), spine_angles_deg=tuple(seen), dt=float(dt),
                              spine=args.spine, torques=args.torques, dpi=int(dpi), quick=bool(args.quick),
-                             progress=not args.no_progress, workers=args.workers)
+                             progress=not args.no_progress, workers=args.workers, robot=robot,
+                             robot_source=getattr(args, "robot", None))
 
 
 def _git_commit() -> Optional[str]:
@@ -283,7 +309,7 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
         bar.update(0.0, "starting")
         result = experiment(cases=settings.cases, spine_angles=[_math.radians(a) for a in settings.spine_angles_deg],
                             dt=settings.dt, spine=settings.spine, torques=settings.torques, workers=settings.workers,
-                            progress=bar.stage(0.0, 0.25))
+                            robot=settings.robot, progress=bar.stage(0.0, 0.25))
         t_exp = time.perf_counter()
         bar.update(0.25, "writing results.npz")
         result.save_npz(os.path.join(tmp, "results.npz"))

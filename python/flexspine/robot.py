@@ -13,7 +13,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union, cast
 
 import numpy as np
 
-from . import _core
+from . import _core, robot_file
 from ._validate import as_array, as_finite
 from .constraints import Constraint, specs, toe_index
 from .trajectory import Trajectory
@@ -21,8 +21,9 @@ from .trajectory import Trajectory
 _PARAMETERS = ("m_bB", "m_bF", "m1", "m2", "l_bB", "l_bF", "l1", "l2", "g", "k_s",
                "c_bB", "c_bF", "c1", "c2", "J_bB", "J_bF", "J1", "J2")
 
-#: BQR3, paper Table 4.
-BQR3 = dict(m_bB=10.72, m_bF=16.08, m1=2.6, m2=0.81, l_bB=0.24, l_bF=0.36, l1=0.42, l2=0.42)
+#: BQR3, paper Table 4 (read from the shipped robot file ``robots/bqr3.toml``).
+_BQR3_FILE = robot_file.parameters_from_toml(robot_file.bundled_path("bqr3"))
+BQR3 = {k: _BQR3_FILE[0][k] for k in ("m_bB", "m_bF", "m1", "m2", "l_bB", "l_bF", "l1", "l2")}
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,7 @@ class Robot:
     c_bB, c_bF, c1, c2 : CoM distance from the body's proximal joint along the body
         (default: half the length, a uniform rod)
     J_bB, J_bF, J1, J2 : inertia about the CoM [kg m^2] (default ``m l^2 / 12``)
+    name, description : text carried into robot files and URDF / MJCF exports (not compared)
     """
 
     m_bB: float
@@ -61,8 +63,13 @@ class Robot:
     J1: Optional[float] = None
     J2: Optional[float] = None
     _model: Any = field(default=None, init=False, repr=False, compare=False)
+    name: str = field(default="robot", compare=False)
+    description: str = field(default="", repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        for key in ("name", "description"):
+            if not isinstance(getattr(self, key), str):
+                raise ValueError(f"{key} must be a string, got {getattr(self, key)!r}")
         for name in _PARAMETERS[:8]:
             object.__setattr__(self, name, as_finite(name, getattr(self, name), positive=True))
         object.__setattr__(self, "g", as_finite("g", self.g))
@@ -81,11 +88,39 @@ class Robot:
     # ----------------------------------------------------------------- construction
     @classmethod
     def bqr3(cls, **overrides: float) -> "Robot":
-        """BQR3 of the paper's Table 4 (k_s = 0, g = 9.81), any parameter overridden."""
+        """BQR3 of the paper's Table 4 (k_s = 0, g = 9.81), any parameter overridden.
+
+        The numbers are those of the shipped robot file ``robots/bqr3.toml``."""
         unknown = set(overrides) - set(_PARAMETERS)
         if unknown:
             raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_PARAMETERS}")
-        return cls(**{**BQR3, **overrides})
+        params, name, description = _BQR3_FILE
+        return cls(**{**params, **overrides}, name=name, description=description)
+
+    @classmethod
+    def from_toml(cls, source) -> "Robot":
+        """A robot from a robot file (path) or its TOML text: :func:`flexspine.robot_file.loads`.
+
+        Raises :class:`flexspine.robot_file.RobotFileError` (a ValueError) naming the file,
+        the line and the key of a bad entry. See ``docs/robot-files.md`` for the format."""
+        return robot_file.loads(source)
+
+    def to_toml(self) -> str:
+        """This robot as robot-file TOML text; ``Robot.from_toml(r.to_toml()) == r`` exactly."""
+        return robot_file.dumps(self)
+
+    def to_urdf(self) -> str:
+        """URDF text of this robot (planar base as three joints): :func:`flexspine.export.to_urdf`."""
+        from . import export
+
+        return export.to_urdf(self)
+
+    def to_mjcf(self, ground: bool = False, **options: Any) -> str:
+        """MJCF text of this robot; ``ground=True`` adds a floor and toe contact spheres
+        (options: :func:`flexspine.export.to_mjcf`)."""
+        from . import export
+
+        return export.to_mjcf(self, ground=ground, **options)
 
     @classmethod
     def from_dict(cls, d: Dict[str, float]) -> "Robot":
@@ -102,7 +137,10 @@ class Robot:
     def replace(self, **changes: float) -> "Robot":
         """A copy with some parameters changed. Changing a mass or length does not keep a
         previously derived default CoM offset or inertia: give those again if needed."""
-        return Robot.from_dict({**self.to_dict(), **changes})
+        unknown = set(changes) - set(_PARAMETERS)
+        if unknown:
+            raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_PARAMETERS}")
+        return Robot(**{**self.to_dict(), **changes}, name=self.name, description=self.description)
 
     # ----------------------------------------------------------------- derived constants
     @property

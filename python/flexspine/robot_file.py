@@ -1,0 +1,544 @@
+"""Robot files: the planar flexible-spine quadruped as a small TOML document.
+
+A robot file holds the paper's Table 4 parameters (masses and lengths of the four kinds
+of body), optional centre-of-mass offsets and inertias per kind of body, the spine's
+torsion-spring stiffness ``k_s``, gravity ``g``, a name and a description. Every
+quantity is a string ``"<number> <unit>"``, so a file says what its numbers mean::
+
+    format = 1
+    name = "BQR3"
+    description = "Jiang et al., Table 4"
+    gravity = "9.81 m/s^2"          # optional, default 9.81 m/s^2
+
+    [rear_trunk]                    # bB: back hip H_B -> spine joint S
+    mass = "10.72 kg"
+    length = "0.24 m"
+    # com_offset = "0.12 m"         # optional: CoM distance from H_B (default length / 2)
+    # inertia = "0.051456 kg m^2"   # optional: about the CoM (default m l^2 / 12)
+
+    [front_trunk]                   # bF: S -> front hip H_F
+    mass = "16.08 kg"
+    length = "0.36 m"
+
+    [thigh]                         # each of the four legs
+    mass = "2.6 kg"
+    length = "0.42 m"
+
+    [shank]
+    mass = "0.81 kg"
+    length = "0.42 m"
+
+    [spine]                         # optional table
+    stiffness = "0 N m/rad"         # k_s, potential k_s phi_S^2 / 2
+
+Units: mass ``kg``, ``g``; length ``m``, ``cm``, ``mm``; inertia ``kg m^2``, ``g cm^2``;
+stiffness ``N m/rad``; gravity ``m/s^2`` (spaces and ``*`` between unit factors are
+optional, ``m2`` and ``m^2`` are the same). :func:`dumps` writes SI units with the
+numbers in ``repr`` form, so ``loads(dumps(robot)) == robot`` exactly.
+
+A bad file raises :class:`RobotFileError` naming the file, the line and the key:
+unknown tables or keys, missing keys, a number without a unit or with the wrong one,
+a value of the wrong type, or a non-physical value (mass, length or inertia <= 0,
+stiffness or gravity < 0, anything not finite). The TOML itself is read by ``tomllib``
+(``tomli`` before Python 3.11); the writer below is small because the format is.
+
+The package ships ``bqr3.toml`` (the paper's robot, :meth:`flexspine.Robot.bqr3` reads
+it) and ``example-long-trunk.toml`` (a made-up robot of other proportions, an
+example of the format and a second test case, not a real machine); see
+:func:`bundled_robots` and ``docs/robot-files.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import sys
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Tuple, Union
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python < 3.11 only
+    import tomli as tomllib
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .robot import Robot
+
+__all__ = ["RobotFileError", "FORMAT_VERSION", "BODY_TABLES", "loads", "load", "dumps", "parameters_from_toml",
+           "load_robot", "bundled_robots", "bundled_path", "add_robot_argument", "robot_from_args"]
+
+#: The version of the file format this module reads and writes (key ``format``).
+FORMAT_VERSION = 1
+
+#: Table name -> (Robot parameter of mass, length, CoM offset, inertia), the four kinds of body.
+BODY_TABLES: Dict[str, Tuple[str, str, str, str]] = {
+    "rear_trunk": ("m_bB", "l_bB", "c_bB", "J_bB"),
+    "front_trunk": ("m_bF", "l_bF", "c_bF", "J_bF"),
+    "thigh": ("m1", "l1", "c1", "J1"),
+    "shank": ("m2", "l2", "c2", "J2"),
+}
+_BODY_KEYS = ("mass", "length", "com_offset", "inertia")
+_REQUIRED_BODY_KEYS = ("mass", "length")
+_TOP_KEYS = ("format", "name", "description", "gravity")
+_TABLE_COMMENTS = {
+    "rear_trunk": "bB: back hip H_B -> spine joint S",
+    "front_trunk": "bF: spine joint S -> front hip H_F",
+    "thigh": "each of the four legs: hip -> knee",
+    "shank": "each of the four legs: knee -> toe",
+    "spine": "torsion spring, potential k_s phi_S^2 / 2",
+}
+
+#: Quantity kind -> (SI unit as written, {accepted unit (normalised): factor to SI}).
+_UNITS: Dict[str, Tuple[str, Dict[str, float]]] = {
+    "mass": ("kg", {"kg": 1.0, "g": 1e-3}),
+    "length": ("m", {"m": 1.0, "cm": 1e-2, "mm": 1e-3}),
+    "inertia": ("kg m^2", {"kgm^2": 1.0, "gcm^2": 1e-7}),
+    "stiffness": ("N m/rad", {"nm/rad": 1.0}),
+    "gravity": ("m/s^2", {"m/s^2": 1.0}),
+}
+_KIND_OF_KEY = {"mass": "mass", "length": "length", "com_offset": "length", "inertia": "inertia",
+                "stiffness": "stiffness", "gravity": "gravity"}
+_NUMBER = re.compile(r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:inf|nan))\s*(.*?)\s*$", re.IGNORECASE)
+
+_PACKAGE_ROBOTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "robots")
+
+
+class RobotFileError(ValueError):
+    """A robot file that cannot be read: ``path``, ``line`` (1-based, or None), ``key``.
+
+    The message reads ``"<path>:<line>: <key>: <problem>"``, like a compiler's.
+    """
+
+    def __init__(self, path: str, line: Optional[int], key: Optional[str], problem: str) -> None:
+        self.path, self.line, self.key, self.problem = path, line, key, problem
+        where = path + (f":{line}" if line is not None else "")
+        super().__init__(f"{where}: {key}: {problem}" if key else f"{where}: {problem}")
+
+
+# --------------------------------------------------------------------------- locating keys
+def _key_lines(text: str) -> Dict[str, int]:
+    """Line (1-based) of each table header (``"table"``) and key (``"table.key"``, top-level
+    ``"key"``) in ``text``; only for error messages, the TOML itself is read by tomllib."""
+    lines: Dict[str, int] = {}
+    table = ""
+    header = re.compile(r"^\s*\[\s*([A-Za-z0-9_\-]+)\s*\]")
+    keyline = re.compile(r"^\s*([A-Za-z0-9_\-]+)\s*=")
+    for number, line in enumerate(text.splitlines(), start=1):
+        h = header.match(line)
+        if h:
+            table = h.group(1)
+            lines.setdefault(table, number)
+            continue
+        k = keyline.match(line)
+        if k:
+            lines.setdefault(f"{table}.{k.group(1)}" if table else k.group(1), number)
+    return lines
+
+
+class _Reader:
+    """Checks one parsed document and collects the Robot parameters."""
+
+    def __init__(self, path: str, text: str, doc: Dict[str, Any]) -> None:
+        self.path, self.doc = path, doc
+        self.lines = _key_lines(text)
+
+    def error(self, key: str, problem: str, *, line_of: Optional[str] = None) -> RobotFileError:
+        return RobotFileError(self.path, self.lines.get(line_of or key, self.lines.get(key.split(".")[0])),
+                              key, problem)
+
+    def quantity(self, key: str, value: Any, *, positive: bool = False, nonnegative: bool = False) -> float:
+        kind = _KIND_OF_KEY[key.split(".")[-1]]
+        si, accepted = _UNITS[kind]
+        example = f'"1.0 {si}"'
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise self.error(key, f"expected a {kind} as a string with its unit, e.g. {example}; "
+                                  f"got {type(value).__name__} {value!r}")
+        if not isinstance(value, str):
+            raise self.error(key, f"the number {value!r} has no unit; write it with its unit, e.g. "
+                                  f'"{value!r} {si}"')
+        m = _NUMBER.fullmatch(value)
+        if not m:
+            raise self.error(key, f"expected '<number> <unit>', e.g. {example}; got {value!r}")
+        number, unit = m.group(1), m.group(2)
+        if not unit:
+            raise self.error(key, f"{value!r} has no unit; expected {kind} in "
+                                  + ", ".join(repr(u) for u in _accepted_spellings(kind)))
+        norm = _normalise_unit(unit)
+        if norm not in accepted:
+            raise self.error(key, f"wrong unit {unit!r} for a {kind}; expected "
+                                  + ", ".join(repr(u) for u in _accepted_spellings(kind)))
+        x = float(number)
+        factor = accepted[norm]
+        x = x if factor == 1.0 else x * factor
+        if not math.isfinite(x):
+            raise self.error(key, f"must be finite, got {value!r}")
+        if positive and not x > 0.0:
+            raise self.error(key, f"must be > 0 (a physical {kind}), got {value!r}")
+        if nonnegative and not x >= 0.0:
+            raise self.error(key, f"must be >= 0, got {value!r}")
+        return x
+
+    def text(self, key: str, *, required: bool) -> str:
+        if key not in self.doc:
+            if required:
+                raise RobotFileError(self.path, None, key, f"missing key {key!r} (a string)")
+            return ""
+        value = self.doc[key]
+        if not isinstance(value, str):
+            raise self.error(key, f"expected a string, got {type(value).__name__} {value!r}")
+        if required and not value.strip():
+            raise self.error(key, "must not be empty")
+        return value
+
+    def read(self) -> Tuple[Dict[str, float], str, str]:
+        doc = self.doc
+        allowed = set(_TOP_KEYS) | set(BODY_TABLES) | {"spine"}
+        for key in doc:
+            if key not in allowed:
+                raise self.error(key, f"unknown key {key!r}; a robot file has the keys "
+                                      f"{', '.join(_TOP_KEYS)} and the tables "
+                                      f"{', '.join(list(BODY_TABLES) + ['spine'])}")
+        if "format" in doc:
+            fmt = doc["format"]
+            if isinstance(fmt, bool) or fmt != FORMAT_VERSION:
+                raise self.error("format", f"this flexspine reads robot file format {FORMAT_VERSION}, got {fmt!r}")
+        name = self.text("name", required=True)
+        description = self.text("description", required=False)
+        params: Dict[str, float] = {}
+        for table, names in BODY_TABLES.items():
+            if table not in doc:
+                raise RobotFileError(self.path, None, table,
+                                     f"missing table [{table}] (with keys mass and length)")
+            body = doc[table]
+            if not isinstance(body, dict):
+                raise self.error(table, f"expected a table [{table}], got {type(body).__name__}")
+            for key in body:
+                if key not in _BODY_KEYS:
+                    raise self.error(f"{table}.{key}", f"unknown key {key!r} in [{table}]; valid keys: "
+                                                       + ", ".join(_BODY_KEYS))
+            for key in _REQUIRED_BODY_KEYS:
+                if key not in body:
+                    raise self.error(f"{table}.{key}", f"missing key {key!r} in [{table}]", line_of=table)
+            for key, pname in zip(_BODY_KEYS, names):
+                if key in body:
+                    params[pname] = self.quantity(f"{table}.{key}", body[key], positive=(key != "com_offset"))
+        if "spine" in doc:
+            spine = doc["spine"]
+            if not isinstance(spine, dict):
+                raise self.error("spine", f"expected a table [spine], got {type(spine).__name__}")
+            for key in spine:
+                if key != "stiffness":
+                    raise self.error(f"spine.{key}", f"unknown key {key!r} in [spine]; valid keys: stiffness")
+            if "stiffness" in spine:
+                params["k_s"] = self.quantity("spine.stiffness", spine["stiffness"], nonnegative=True)
+        if "gravity" in doc:
+            params["g"] = self.quantity("gravity", doc["gravity"], nonnegative=True)
+        return params, name, description
+
+
+def _normalise_unit(unit: str) -> str:
+    u = unit.strip().lower().replace("\u00b2", "^2").replace("\u00b7", "").replace("*", "").replace(" ", "")
+    return re.sub(r"(?<=m)2$", "^2", u)
+
+
+def _accepted_spellings(kind: str) -> List[str]:
+    return {"mass": ["kg", "g"], "length": ["m", "cm", "mm"], "inertia": ["kg m^2", "g cm^2"],
+            "stiffness": ["N m/rad"], "gravity": ["m/s^2"]}[kind]
+
+
+# --------------------------------------------------------------------------- reading
+def _read_source(source: Union[str, "os.PathLike[str]"]) -> Tuple[str, str]:
+    """(label, text): ``source`` is a path unless it is a string that looks like TOML text
+    (it contains a newline or an ``=``)."""
+    if isinstance(source, str) and ("\n" in source or "=" in source):
+        return "<string>", source
+    if not isinstance(source, (str, os.PathLike)):
+        raise TypeError(f"expected a path or TOML text, got {type(source).__name__}")
+    path = os.fspath(source)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as err:
+        raise RobotFileError(path, None, None, f"cannot read the robot file: {err.strerror or err}") from None
+    try:
+        return path, data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise RobotFileError(path, None, None, f"not UTF-8 text ({err})") from None
+
+
+def parameters_from_toml(source: Union[str, "os.PathLike[str]"]) -> Tuple[Dict[str, float], str, str]:
+    """The Robot parameters, name and description of a robot file, without building a Robot.
+
+    Parameters
+    ----------
+    source : str or path-like
+        A path, or the TOML text itself (a string with a newline or an ``=``).
+
+    Returns
+    -------
+    params : dict
+        Robot parameter name -> value in SI units; only the keys present in the file
+        (plus nothing else: defaults are the Robot's).
+    name, description : str
+
+    Raises
+    ------
+    RobotFileError
+        The file cannot be read or is not a valid robot file (message: file, line, key).
+
+    Examples
+    --------
+    >>> params, name, _ = parameters_from_toml(bundled_path("bqr3"))
+    >>> name, params["m_bB"], params["l1"]
+    ('BQR3', 10.72, 0.42)
+    """
+    return _parse(source)[2:]
+
+
+def _parse(source: Union[str, "os.PathLike[str]"]) -> Tuple[str, str, Dict[str, float], str, str]:
+    label, text = _read_source(source)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        m = re.search(r"line (\d+)", str(err))
+        raise RobotFileError(label, int(m.group(1)) if m else None, None, f"not valid TOML: {err}") from None
+    return (label, text) + _Reader(label, text, doc).read()
+
+
+def loads(source: Union[str, "os.PathLike[str]"]) -> "Robot":
+    """A :class:`~flexspine.Robot` from a robot file's path or its TOML text.
+
+    Same as :meth:`flexspine.Robot.from_toml`; see the module docstring for the format.
+
+    Parameters
+    ----------
+    source : str or path-like
+        A path, or the TOML text itself (a string with a newline or an ``=``).
+
+    Returns
+    -------
+    Robot
+        With ``name`` and ``description`` from the file.
+
+    Raises
+    ------
+    RobotFileError
+        (a ValueError) naming the file, the line and the key.
+
+    Examples
+    --------
+    >>> robot = loads('''
+    ... name = "rod robot"
+    ... [rear_trunk]
+    ... mass = "10 kg"
+    ... length = "24 cm"
+    ... [front_trunk]
+    ... mass = "16 kg"
+    ... length = "0.36 m"
+    ... [thigh]
+    ... mass = "2.6 kg"
+    ... length = "0.42 m"
+    ... [shank]
+    ... mass = "810 g"
+    ... length = "0.42 m"
+    ... ''')
+    >>> robot.name, robot.l_bB, robot.m2, robot.k_s, robot.g
+    ('rod robot', 0.24, 0.81, 0.0, 9.81)
+    """
+    from .robot import Robot
+
+    label, text, params, name, description = _parse(source)
+    try:
+        return Robot(**params, name=name, description=description)
+    except ValueError as err:  # a check of Robot itself (e.g. a relation between parameters)
+        key = _key_of_parameter(str(err))
+        line = _key_lines(text).get(key) if key else None
+        raise RobotFileError(label, line, key, str(err)) from None
+
+
+def load(path: Union[str, "os.PathLike[str]"]) -> "Robot":
+    """A :class:`~flexspine.Robot` from the robot file at ``path`` (see :func:`loads`).
+
+    Examples
+    --------
+    >>> load(bundled_path("bqr3")).m_bF
+    16.08
+    """
+    if isinstance(path, str) and ("\n" in path or "=" in path) and not os.path.exists(path):
+        raise RobotFileError(path[:40], None, None, "not a file path (pass TOML text to loads)")
+    return loads(os.fspath(path))
+
+
+def _key_of_parameter(message: str) -> Optional[str]:
+    """The file key of the first Robot parameter named in an error message."""
+    for table, names in BODY_TABLES.items():
+        for key, pname in zip(_BODY_KEYS, names):
+            if re.search(rf"\b{re.escape(pname)}\b", message):
+                return f"{table}.{key}"
+    if re.search(r"\bk_s\b", message):
+        return "spine.stiffness"
+    if re.search(r"\bg\b", message):
+        return "gravity"
+    return None
+
+
+# --------------------------------------------------------------------------- writing
+def _toml_string(s: str) -> str:
+    """A TOML basic string (quotes, backslashes and control characters escaped)."""
+    out = ['"']
+    for ch in s:
+        if ch == '"':
+            out.append('\\"')
+        elif ch == "\\":
+            out.append("\\\\")
+        elif ch == "\n":
+            out.append("\\n")
+        elif ch == "\t":
+            out.append("\\t")
+        elif ch == "\r":
+            out.append("\\r")
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    out.append('"')
+    return "".join(out)
+
+
+def _quantity(x: float, kind: str) -> str:
+    return _toml_string(f"{float(x)!r} {_UNITS[kind][0]}")
+
+
+def dumps(robot: "Robot", *, name: Optional[str] = None, description: Optional[str] = None) -> str:
+    """The robot file (TOML text) of ``robot``; ``loads(dumps(robot)) == robot`` exactly.
+
+    Numbers are written in SI units with ``repr`` (the shortest text that reads back to the
+    same float). A CoM offset or inertia equal to its rod default (``l / 2``,
+    ``m l^2 / 12``) is left out, so a file stays as short as the robot's description.
+
+    Parameters
+    ----------
+    robot : Robot
+    name, description : str, optional
+        Override the robot's own ``name`` / ``description``.
+
+    Returns
+    -------
+    str
+        TOML text.
+
+    Examples
+    --------
+    >>> from flexspine import Robot
+    >>> text = dumps(Robot.bqr3(k_s=120.0))
+    >>> print(text.splitlines()[5])
+    gravity = "9.81 m/s^2"
+    >>> loads(text) == Robot.bqr3(k_s=120.0)
+    True
+    """
+    name = robot.name if name is None else name
+    description = robot.description if description is None else description
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"name must be a non-empty string, got {name!r}")
+    lines = [
+        "# flexspine robot file: planar quadruped, two trunk segments joined by a torsion-spring spine.",
+        "# Quantities are \"<number> <unit>\" strings; see docs/robot-files.md.",
+        f"format = {FORMAT_VERSION}",
+        f"name = {_toml_string(name)}",
+        f"description = {_toml_string(description)}",
+        f"gravity = {_quantity(robot.g, 'gravity')}",
+    ]
+    for table, (m, l, c, j) in BODY_TABLES.items():
+        mass, length = getattr(robot, m), getattr(robot, l)
+        lines += ["", f"[{table}]".ljust(16) + f"# {_TABLE_COMMENTS[table]}",
+                  f"mass = {_quantity(mass, 'mass')}", f"length = {_quantity(length, 'length')}"]
+        if getattr(robot, c) != length / 2:
+            lines.append(f"com_offset = {_quantity(getattr(robot, c), 'length')}")
+        if getattr(robot, j) != mass * length ** 2 / 12:
+            lines.append(f"inertia = {_quantity(getattr(robot, j), 'inertia')}")
+    lines += ["", "[spine]".ljust(16) + f"# {_TABLE_COMMENTS['spine']}",
+              f"stiffness = {_quantity(robot.k_s, 'stiffness')}", ""]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- bundled robots
+def bundled_robots() -> List[str]:
+    """Names of the robot files shipped with flexspine (``flexspine/robots/*.toml``).
+
+    Examples
+    --------
+    >>> bundled_robots()
+    ['bqr3', 'example-long-trunk']
+    """
+    return sorted(f[:-5] for f in os.listdir(_PACKAGE_ROBOTS) if f.endswith(".toml"))
+
+
+def bundled_path(name: str) -> str:
+    """Path of the shipped robot file ``name`` (see :func:`bundled_robots`).
+
+    Examples
+    --------
+    >>> os.path.basename(bundled_path("bqr3"))
+    'bqr3.toml'
+    """
+    names = bundled_robots()
+    if name not in names:
+        raise ValueError(f"no bundled robot {name!r}; bundled robots: {', '.join(names)}")
+    return os.path.join(_PACKAGE_ROBOTS, name + ".toml")
+
+
+def load_robot(path: Union[str, "os.PathLike[str]"]) -> "Robot":
+    """The robot of a ``--robot`` argument: a robot file's path, or the name of a bundled
+    robot (``bqr3``, ``example-long-trunk``) when no file of that name exists.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    Robot
+
+    Raises
+    ------
+    RobotFileError
+        Missing or invalid file (message: file, line, key).
+
+    Examples
+    --------
+    >>> load_robot("example-long-trunk").name
+    'example-long-trunk'
+    """
+    p = os.fspath(path)
+    if not os.path.exists(p) and p in bundled_robots():
+        return load(bundled_path(p))
+    if not os.path.exists(p):
+        raise RobotFileError(p, None, None, "no such robot file (bundled robots: "
+                                            + ", ".join(bundled_robots()) + ")")
+    return load(p)
+
+
+def add_robot_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--robot FILE`` to a command's parser; read it back with :func:`robot_from_args`.
+
+    Examples
+    --------
+    >>> p = argparse.ArgumentParser()
+    >>> add_robot_argument(p)
+    >>> robot_from_args(p.parse_args(["--robot", "bqr3"])).name
+    'BQR3'
+    >>> robot_from_args(p.parse_args([])).name
+    'BQR3'
+    """
+    parser.add_argument("--robot", metavar="FILE", default=None,
+                        help="robot file (TOML, see docs/robot-files.md) or a bundled robot's name ("
+                             + ", ".join(bundled_robots()) + "); default bqr3")
+
+
+def robot_from_args(args: argparse.Namespace) -> "Robot":
+    """The Robot named by ``args.robot`` (BQR3 when not given); RobotFileError if bad."""
+    from .robot import Robot
+
+    path = getattr(args, "robot", None)
+    return Robot.bqr3() if path is None else load_robot(path)
