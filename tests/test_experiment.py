@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flexspine import plots
+from flexspine import Robot, plots
 from flexspine.paper import table5
 from flexspine.paper.claims import CLAIMS, VERDICTS, evaluate_claims, section7_findings
 from flexspine.paper.experiment import TIDY_COLUMNS, experiment
@@ -273,3 +273,79 @@ def test_summary_report_content(result, tmp_path):
     for c in CLAIMS:
         assert f"### {c[0]} " in text
     assert "paper's method" in text and "not physics" in text
+
+
+def test_cases_sharing_an_index_are_kept_apart(tmp_path):
+    """A copy made with dataclasses.replace keeps its index: results are keyed by the case object."""
+    import dataclasses
+
+    a = table5()[3]                                        # 7 m/s, index 4
+    b = dataclasses.replace(a, c=0.17)                     # same index and speed, another toe position
+    res = experiment(cases=(a, b), spine_angles=(math.radians(-25.0),), dt=DT)
+    robot = Robot.bqr3()
+    assert res.case_label(a) == "4a" and res.case_label(b) == "4b"
+    ra, rb = res.run(a, None), res.run(b, None)
+    assert ra.case is a and rb.case is b and ra is not rb
+    assert ra.rigid.case.c == a.c and rb.rigid.case.c == b.c
+    # each case's own full-model baselines: the toe stands where that case puts it
+    for case in (a, b):
+        for variant, full in res.variant_baselines[case].items():
+            toes = robot.toe_positions(np.asarray(full.takeoff.q)[0])
+            assert full.plan.torques == variant and toes[2, 0] == pytest.approx(case.c, abs=1e-9)
+        np.testing.assert_array_equal(res.run(case, None).full.takeoff.com,
+                                      res.variant_baselines[case][res.torques].takeoff.com)
+    assert res.variant_baselines[a]["fourier"] is not res.variant_baselines[b]["fourier"]
+    assert ra.full.summary["y_LO"] != rb.full.summary["y_LO"]
+    with pytest.raises(KeyError, match="2 cases of this experiment have index 4"):
+        res.run(4, None)
+    assert [r.case for r in res.case_runs(b)] == [b, b]
+    # tables and files carry the labels; nothing of one case is reported under the other
+    rows = res.variant_comparison()
+    assert {(d["case_label"], d["variant"]) for d in rows} == {(x, v) for x in ("4a", "4b") for v in ("fourier", "newton")}
+    by = {(d["case_label"], d["variant"]): d for d in rows}
+    assert by[("4a", "fourier")]["y_LO"] == pytest.approx(ra.full.summary["y_LO"])
+    assert by[("4b", "fourier")]["y_LO"] == pytest.approx(rb.full.summary["y_LO"])
+    csv = tmp_path / "r.csv"
+    res.save_csv(str(csv))
+    df = pd.read_csv(csv, dtype={"case_label": str})
+    assert set(df["case_label"]) == {"4a", "4b"} and set(df["case"]) == {4}
+    sel = df[(df.case_label == "4b") & (df.method == "full_model") & (df.trunk == "rigid") & (df.phase == "takeoff")]
+    assert sel["y"].iloc[-1] == pytest.approx(rb.full.takeoff.com[-1, 1], rel=1e-9)
+    npz = np.load(res.save_npz(str(tmp_path / "r.npz")))
+    assert np.allclose(npz["c4a_rigid_full_takeoff_com"], ra.full.takeoff.com)
+    assert np.allclose(npz["c4b_rigid_full_takeoff_com"], rb.full.takeoff.com)
+    assert not any(k.startswith("c4_") for k in npz.files)
+    text = summary_markdown(res)
+    assert "7 (case 4a)" in text and "7 (case 4b)" in text
+    assert any("7 m/s (case 4b)" in line for f in section7_findings(res) for line in f.ours)
+    assert json.loads(str(npz["summary_json"]))["settings"]["case_labels"] == ["4a", "4b"]
+
+
+def test_equal_cases_and_bad_options_are_refused_before_any_work(monkeypatch):
+    import importlib
+
+    ex = importlib.import_module("flexspine.paper.experiment")
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("work started before the input was checked")
+
+    monkeypatch.setattr(ex, "rigid_flight", no_work)
+    a = table5()[0]
+    for kwargs, message in [
+        ({"cases": (a, table5()[0])}, r"cases\[1\] equals cases\[0\]"),
+        ({"cases": (a, "case 2")}, r"cases\[1\] must be a Table5Case"),
+        ({"cases": 3}, "cases must be a sequence"),
+        ({"workers": 0}, "workers must lie in 1..1024"),
+        ({"workers": 2.5}, "workers must be None or an integer"),
+        ({"workers": True}, "workers must be None or an integer"),
+        ({"progress": "yes"}, "progress must be None or a callable"),
+        ({"knee": "sideways"}, "knee must be one of"),
+        ({"include_rigid": "no"}, "include_rigid must be True or False"),
+        ({"compare_variants": None}, "compare_variants must be True or False"),
+        ({"stabilization": float("nan")}, "stabilization must be a finite rate"),
+        ({"flight_cap": 0.0}, "flight_cap must be a finite time"),
+        ({"spine_angles": 0.3}, "spine_angles must be a sequence"),
+    ]:
+        kwargs.setdefault("cases", (a,))
+        with pytest.raises(ValueError, match=message):
+            ex.experiment(dt=DT, **kwargs)

@@ -98,7 +98,7 @@ def trunk_style(phi: Optional[float], angles: Sequence[Optional[float]]) -> Dict
 def _runs_by_case(result: Any) -> List[Tuple[Any, List[Any]]]:
     out = []
     for case in result.cases:
-        runs = [r for r in result.runs if r.case.index == case.index]
+        runs = [r for r in result.runs if r.case == case]
         runs.sort(key=lambda r: -1.0 if r.phi_s0 is None else abs(r.phi_s0))
         out.append((case, runs))
     return out
@@ -212,7 +212,7 @@ def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
                     zorder=st["zorder"], gid="flight")
             if method == "full":
                 kinds += _mark_flags(ax, r, st["color"])
-        ax.set_title(f"({_PANEL[k]}) initial velocity {case.v_STx:g} m/s", fontsize=10)
+        ax.set_title(f"({_PANEL[k]}) initial velocity {result.case_name(case, unit=' m/s')}", fontsize=10)
         ax.set_xlabel("trunk CoM x [m]")
         ax.set_ylabel("trunk CoM y [m]")
         ax.grid(True, alpha=0.3)
@@ -240,7 +240,7 @@ def _per_speed_xy(result: Any, method: str, titles: Tuple[str, str], ylabels: Tu
                 draw(ax, r, _method(r, method), col, trunk_style(r.phi_s0, angles))
             if zero_line:
                 ax.axhline(0.0, color="0.6", lw=0.8, zorder=1, gid="reference")
-            ax.set_title(f"({_PANEL[k]}) {titles[col]}, {case.v_STx:g} m/s", fontsize=10)
+            ax.set_title(f"({_PANEL[k]}) {titles[col]}, {result.case_name(case, unit=' m/s')}", fontsize=10)
             k += 1
             ax.set_xlabel("time t [s]")
             ax.set_ylabel(ylabels[col])
@@ -306,7 +306,7 @@ def fig_energy(result: Any, method: str = "full") -> Figure:
                     ax.plot(ph.t, y, ls=ls, color=st["color"], lw=st["lw"] * 0.9, zorder=st["zorder"],
                             gid="takeoff" if ph is m.takeoff else "flight")
             if row == 0:
-                ax.set_title(f"{case.v_STx:g} m/s", fontsize=10)
+                ax.set_title(f"{result.case_name(case, unit=' m/s')}", fontsize=10)
             if row == len(quantities) - 1:
                 ax.set_xlabel("time t [s]")
             if col == 0:
@@ -345,7 +345,7 @@ def fig_comparison(result: Any) -> Figure:
                         zorder=st["zorder"], gid="flight")
                 if method == "full":
                     kinds += _mark_flags(ax, r, st["color"])
-            ax.set_title(f"{case.v_STx:g} m/s - {'paper' if method == 'paper' else 'full model'}: CoM path",
+            ax.set_title(f"{result.case_name(case, unit=' m/s')} - {'paper' if method == 'paper' else 'full model'}: CoM path",
                          fontsize=10)
             ax.set_xlabel("trunk CoM x [m]")
             ax.set_ylabel("trunk CoM y [m]")
@@ -369,7 +369,7 @@ def fig_comparison(result: Any) -> Figure:
                     ax.axhline(_liftoff_metric(r, method, key), color=color, ls=":", lw=1.4, gid=f"rigid-{method}")
             ax.set_xlabel("start spine angle $\\varphi_{s0}$ [deg]")
             ax.set_ylabel(label)
-            ax.set_title(f"{case.v_STx:g} m/s - {label.split(' [')[0]}", fontsize=10)
+            ax.set_title(f"{result.case_name(case, unit=' m/s')} - {label.split(' [')[0]}", fontsize=10)
             ax.grid(True, alpha=0.3)
     extra = [Line2D([], [], color="tab:blue", marker="o", lw=1.4, label="paper's method"),
              Line2D([], [], color="tab:red", marker="s", lw=1.4, label="full model"),

@@ -92,6 +92,12 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> List[str]:
     return out
 
 
+def _speed(result: Any, row: Dict[str, Any]) -> str:
+    """The first column of a per-case table row: the case's speed, its label where two cases share the speed."""
+    case = next(c for c in result.cases if result.case_label(c) == row["case_label"])
+    return str(result.case_name(case))
+
+
 def _trunk(run: Any) -> str:
     return "rigid" if run.phi_s0 is None else f"{math.degrees(run.phi_s0):g}°"
 
@@ -117,7 +123,7 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
                      title: str = "flexspine reproduce: the flight-phase experiment of Jiang et al. (Table 5)") -> str:
     """The whole summary as a Markdown string (see the module docstring)."""
     lines: List[str] = [f"# {title}", ""]
-    speeds = ", ".join(f"{c.v_STx:g}" for c in result.cases)
+    speeds = ", ".join(result.case_name(c) for c in result.cases)
     angles = ", ".join(f"{math.degrees(a):g}" for a in result.spine_angles)
     lines += [
         f"- cases (v_STx): {speeds} m/s; start spine angles phi_s0: {angles} deg, plus the rigid trunk",
@@ -152,7 +158,7 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
     rows = []
     for r in result.runs:
         s = r.paper.summary
-        rows.append([f"{r.case.v_STx:g}", _trunk(r), _num(r.k_s, ".0f")] + [_num(s[k], f) for k, _, _, f in PAPER_COLUMNS])
+        rows.append([result.case_name(r.case), _trunk(r), _num(r.k_s, ".0f")] + [_num(s[k], f) for k, _, _, f in PAPER_COLUMNS])
     lines += _table(header, rows) + [""]
 
     lines += ["## 2. The full model, one row per case and trunk", ""]
@@ -161,7 +167,7 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
     for r in result.runs:
         s = r.full.summary
         end = s["flight_end"] + (f" ({s['touchdown_toe']})" if s.get("touchdown_toe") else "")
-        rows.append([f"{r.case.v_STx:g}", _trunk(r)] + [_num(s[k], f) for k, _, _, f in FULL_COLUMNS] + [end, _flags(s)])
+        rows.append([result.case_name(r.case), _trunk(r)] + [_num(s[k], f) for k, _, _, f in FULL_COLUMNS] + [end, _flags(s)])
     lines += _table(header, rows) + [""]
     lines += ["The full model's lift-off velocity is the trunk CoM's after the plastic impact; 'W spine' is the work of "
               "the prescribed spine's actuator (beyond the spring), 'spine torque' its peak. Held toes do no work.", ""]
@@ -171,7 +177,7 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
               "baseline force. Differences over the take-off, in m0 g, and the impulses [N s]:", ""]
     header = ["v_STx [m/s]", "max |d lambda_x|", "max |d lambda_y|", "I_x Fourier", "I_x simulated", "I_y Fourier",
               "I_y simulated", "mu needed Fourier", "mu needed simulated"]
-    rows = [[f"{d['speed']:g}", _num(d["max_dx_norm"], ".3f"), _num(d["max_dy_norm"], ".3f"),
+    rows = [[_speed(result, d), _num(d["max_dx_norm"], ".3f"), _num(d["max_dy_norm"], ".3f"),
              _num(d["impulse_x_fourier"], ".2f"), _num(d["impulse_x_sim"], ".2f"), _num(d["impulse_y_fourier"], ".2f"),
              _num(d["impulse_y_sim"], ".2f"), _num(d["friction_fourier_loaded"], ".2f"),
              _num(d["friction_sim_loaded"], ".2f")] for d in result.lambda_rigid_comparison()]
@@ -191,7 +197,7 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
         for d in result.paper_baselines():
             for k, name in (("y_LO", "y_LO [m]"), ("v_LOy", "v_LOy [m/s]"), ("v_LOx", "v_LOx [m/s]"),
                             ("apex_height", "apex [m]"), ("flight_distance", "x flight [m]")):
-                rows.append([f"{d['speed']:g}", name, _num(d[f"plan_{k}"], ".3f"), _num(d[f"baseline_{k}"], ".3f"),
+                rows.append([_speed(result, d), name, _num(d[f"plan_{k}"], ".3f"), _num(d[f"baseline_{k}"], ".3f"),
                              _num(d[f"flex_min_{k}"], ".3f"), _num(d[f"flex_max_{k}"], ".3f")])
         lines += _table(header, rows) + [""]
 
@@ -202,7 +208,7 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
                   "robot's Newton law along the planned motion, lambda = m_tot (a_G + g).", ""]
         header = ["v_STx [m/s]", "variant", "planned v_LO [m/s]", "simulated v_LO [m/s]", "|error| [m/s]", "y_LO [m]",
                   "flight [s]", "mu needed", "impact loss [J]"]
-        rows = [[f"{d['speed']:g}", d["variant"], f"({d['plan_v_LOx']:.3f}, {d['plan_v_LOy']:.3f})",
+        rows = [[_speed(result, d), d["variant"], f"({d['plan_v_LOx']:.3f}, {d['plan_v_LOy']:.3f})",
                  f"({d['v_LOx']:.3f}, {d['v_LOy']:.3f})", _num(d["v_LO_error"], ".3f"), _num(d["y_LO"], ".3f"),
                  _num(d["flight_duration"], ".3f"), _num(d["friction_ratio_loaded"], ".2f"),
                  _num(d["impact_energy_loss"], ".1f")] for d in rows_v]
@@ -309,7 +315,7 @@ def findings_markdown(result: Any, *, precision: bool = True) -> str:
     rows = []
     for r in result.runs:
         p, f = r.paper.summary, r.full.summary
-        rows.append([f"{r.case.v_STx:g}", _trunk(r), _num(p["y_LO"], ".3f"), _num(p["v_LOy"], ".3f"),
+        rows.append([result.case_name(r.case), _trunk(r), _num(p["y_LO"], ".3f"), _num(p["v_LOy"], ".3f"),
                      _num(p["apex_height"], ".3f"), _num(p["flight_distance"], ".3f"), _num(f["y_LO"], ".3f"),
                      _num(f["v_LOy"], ".3f"), _num(f["apex_height"], ".3f"), _num(f["flight_distance"], ".3f"),
                      _num(f["impact_energy_loss"], ".1f"), _flags(f)])
@@ -323,14 +329,14 @@ def findings_markdown(result: Any, *, precision: bool = True) -> str:
     lines += ["", "### The paper's method: rigid plan, baseline from the rigid simulation, flexible range", ""]
     lines += _table(["v_STx", "y_LO plan / baseline / flexible [m]", "v_LOy plan / baseline / flexible [m/s]",
                      "apex plan / baseline / flexible [m]"],
-                    [[f"{d['speed']:g}"] + [f"{_num(d[f'plan_{k}'], '.3f')} / {_num(d[f'baseline_{k}'], '.3f')} / "
+                    [[_speed(result, d)] + [f"{_num(d[f'plan_{k}'], '.3f')} / {_num(d[f'baseline_{k}'], '.3f')} / "
                                             f"{_num(d[f'flex_min_{k}'], '.3f')} to {_num(d[f'flex_max_{k}'], '.3f')}"
                                             for k in ("y_LO", "v_LOy", "apex_height")]
                      for d in result.paper_baselines()])
     lines += ["", "### lambda_flex of the rigid-trunk simulation against the Fourier lambda_rigid", ""]
     lines += _table(["v_STx", "max |d lambda_x| / m0 g", "max |d lambda_y| / m0 g", "I_y Fourier [N s]",
                      "I_y simulated [N s]", "mu needed Fourier", "mu needed simulated"],
-                    [[f"{d['speed']:g}", _num(d["max_dx_norm"], ".3f"), _num(d["max_dy_norm"], ".3f"),
+                    [[_speed(result, d), _num(d["max_dx_norm"], ".3f"), _num(d["max_dy_norm"], ".3f"),
                       _num(d["impulse_y_fourier"], ".2f"), _num(d["impulse_y_sim"], ".2f"),
                       _num(d["friction_fourier_loaded"], ".2f"), _num(d["friction_sim_loaded"], ".2f")]
                      for d in result.lambda_rigid_comparison()])

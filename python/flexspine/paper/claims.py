@@ -62,23 +62,27 @@ class Finding:
 
 # ----------------------------------------------------------------------------- data access
 class _Table:
-    """Summaries of an ExperimentResult indexed by (method, case index, phi or None)."""
+    """Summaries of an ExperimentResult keyed by (method, case, phi or None); the case is the case object."""
 
     def __init__(self, result: Any) -> None:
         self.result = result
         self.cases = list(result.cases)
-        self.rows: Dict[Tuple[str, int, Optional[float]], Dict[str, Any]] = {}
-        self.runs: Dict[Tuple[int, Optional[float]], Any] = {}
+        self.rows: Dict[Tuple[str, Any, Optional[float]], Dict[str, Any]] = {}
+        self.runs: Dict[Tuple[Any, Optional[float]], Any] = {}
         for r in result.runs:
             key = None if r.phi_s0 is None else round(r.phi_s0, 12)
-            self.runs[(r.case.index, key)] = r
-            self.rows[("paper", r.case.index, key)] = r.paper.summary
-            self.rows[("full", r.case.index, key)] = r.full.summary
+            self.runs[(r.case, key)] = r
+            self.rows[("paper", r.case, key)] = r.paper.summary
+            self.rows[("full", r.case, key)] = r.full.summary
         self.angles = sorted({k[1] for k in self.runs if k[1] is not None}, key=abs)
         self.has_rigid = any(k[1] is None for k in self.runs)
 
     def value(self, method: str, case: Any, phi: Optional[float], key: str) -> float:
-        return float(self.rows[(method, case.index, phi)][key])
+        return float(self.rows[(method, case, phi)][key])
+
+    def name(self, case: Any) -> str:
+        """The case as the evidence names it: "2.5 m/s", or "2.5 m/s (case 1b)" where two cases share the speed."""
+        return str(self.result.case_name(case, unit=" m/s"))
 
     def flex(self, method: str, case: Any, key: str) -> List[float]:
         return [self.value(method, case, a, key) for a in self.angles]
@@ -113,7 +117,7 @@ def _row(t: _Table, method: str, case: Any, key: str, unit: str = "") -> str:
     if t.has_rigid:
         parts.append(f"rigid {_fmt(t.rigid(method, case, key))}")
     parts += [f"{_deg(a)} {_fmt(v)}" for a, v in zip(t.angles, t.flex(method, case, key))]
-    return f"{case.v_STx:g} m/s: " + ", ".join(parts) + (f" {unit}" if unit else "")
+    return f"{t.name(case)}: " + ", ".join(parts) + (f" {unit}" if unit else "")
 
 
 def _increasing(values: Sequence[float]) -> bool:
@@ -207,12 +211,12 @@ def _claim_lambda_y_fluctuates(t: _Table, method: str) -> Tuple[str, List[str]]:
         return "not testable", ["needs a low-speed case, the rigid trunk and a spine angle"]
     holds, lines = [], []
     for case in cases:
-        rigid = t.runs[(case.index, None)]
+        rigid = t.runs[(case, None)]
         m_r = rigid.paper if method == "paper" else rigid.full
         w = float(rigid.rigid.robot.m0) * float(rigid.rigid.robot.g)
         parts, ok_all = [], True
         for a in t.angles:
-            run = t.runs[(case.index, a)]
+            run = t.runs[(case, a)]
             m = run.paper if method == "paper" else run.full
             tt = np.asarray(m.takeoff.t)
             ref = np.interp(tt, np.asarray(m_r.takeoff.t), np.asarray(m_r.takeoff.force)[:, 1])
@@ -222,7 +226,7 @@ def _claim_lambda_y_fluctuates(t: _Table, method: str) -> Tuple[str, List[str]]:
             parts.append(f"{_deg(a)} [{_fmt(d.min())}, {_fmt(d.max())}]")
         holds.append(ok_all)
         lines.append(("holds - " if ok_all else "fails - ") +
-                     f"{case.v_STx:g} m/s: lambda_y - lambda_y,rigid in m0 g: " + ", ".join(parts))
+                     f"{t.name(case)}: lambda_y - lambda_y,rigid in m0 g: " + ", ".join(parts))
     return _verdict(holds), lines
 
 
@@ -318,7 +322,7 @@ CLAIMS: Tuple[Tuple[str, str, str, str, Evaluator], ...] = (
     ("4.1b", "4.1", "The larger |phi_s0|, the faster the CoM rises during the take-off.",
      "The rise y_LO - y_ST over the (common) take-off time grows strictly with |phi_s0|.",
      _simple("all", lambda t, m, c: (_increasing([t.value(m, c, a, "y_LO") - t.value(m, c, a, "y_ST") for a in t.angles]),
-                                     f"{c.v_STx:g} m/s: rise " + ", ".join(
+                                     f"{t.name(c)}: rise " + ", ".join(
                                          ([f"rigid {_fmt(t.rigid(m, c, 'y_LO') - t.rigid(m, c, 'y_ST'))}"] if t.has_rigid else [])
                                          + [f"{_deg(a)} {_fmt(t.value(m, c, a, 'y_LO') - t.value(m, c, a, 'y_ST'))}" for a in t.angles]) + " m"),
              need_trend=True)),
@@ -427,11 +431,11 @@ def section7_findings(result: Any) -> List[Finding]:
     if t.has_rigid:
         lines, barely = [], []
         for case in t.cases:
-            r = t.runs[(case.index, None)]
+            r = t.runs[(case, None)]
             s = r.full.summary
             plan_vy = float(r.rigid.v_LO[1])
             barely.append(s["v_LOy"] < 0.5 * plan_vy)
-            lines.append(f"{case.v_STx:g} m/s: full-model lift-off v_y {_fmt(s['v_LOy'])} m/s (plan {_fmt(plan_vy)}), "
+            lines.append(f"{t.name(case)}: full-model lift-off v_y {_fmt(s['v_LOy'])} m/s (plan {_fmt(plan_vy)}), "
                          f"CoM rises {_fmt(s['apex_height'] - s['y_LO'])} m above lift-off (plan {_fmt(float(r.rigid.apex_rise))}), "
                          f"flight {_fmt(s['flight_duration'])} s (plan {_fmt(float(r.rigid.Dt_FL))}), "
                          f"y_LO {_fmt(s['y_LO'])} m (plan {_fmt(float(r.rigid.liftoff.com[1]))})")
@@ -445,14 +449,14 @@ def section7_findings(result: Any) -> List[Finding]:
         counter = []
         for case in t.cases:
             for a in (t.angles[0], t.angles[-1]):
-                r = t.runs[(case.index, a)]
+                r = t.runs[(case, a)]
                 sp = r.paper.summary
                 # the rear trunk's pitch at lift-off against the rigid trunk's in the same (full) model
                 ref = (t.rigid("full", case, "liftoff_phi_B_deg") if t.has_rigid
                        else math.degrees(float(r.rigid.liftoff.theta)))
                 d_phi = r.full.summary["liftoff_phi_B_deg"] - ref
                 counter.append(d_phi * (-a) < 0)   # spine opens by -2 phi_s0: the rear trunk turns the other way
-                lines.append(f"{case.v_STx:g} m/s, {_deg(a)}: eq. 26 swing term peaks at {_fmt(sp['swing_momentum_peak'])} N s "
+                lines.append(f"{t.name(case)}, {_deg(a)}: eq. 26 swing term peaks at {_fmt(sp['swing_momentum_peak'])} N s "
                              f"and shifts the lift-off CoM by ({_fmt(sp['swing_shift_x'])}, {_fmt(sp['swing_shift_y'])}) m; "
                              f"full-model rear trunk at lift-off {_fmt(r.full.summary['liftoff_phi_B_deg'])}° against "
                              f"{_fmt(ref)}° for the rigid trunk (eq. 25 assumes the rigid plan's "
@@ -468,18 +472,18 @@ def section7_findings(result: Any) -> List[Finding]:
         if pres:
             lines = []
             for case in t.cases:
-                rs = [r for r in pres if r.case.index == case.index]
+                rs = [r for r in pres if r.case == case]
                 if not rs:
                     continue
                 act = max(float(np.max(np.abs(r.full.takeoff.spine_torque))) for r in rs)
                 spr = max(float(np.max(np.abs(r.full.takeoff.spring_torque))) for r in rs)
-                lines.append(f"{case.v_STx:g} m/s (k_s = {_fmt(rs[0].k_s)} N m/rad): peak actuator torque beyond the "
+                lines.append(f"{t.name(case)} (k_s = {_fmt(rs[0].k_s)} N m/rad): peak actuator torque beyond the "
                              f"spring {_fmt(act)} N m, peak spring torque {_fmt(spr)} N m")
             out.append(Finding("7.4", "Following eq. 22 exactly needs a spine actuator beyond the spring.", lines,
                                "yes" if all(float(np.max(np.abs(r.full.takeoff.spine_torque))) > 1.0 for r in pres) else "no",
                                "the passive alternative is flexspine reproduce --spine passive"))
         else:
-            lines = [f"{r.case.v_STx:g} m/s, {_name(r)}: spine at lift-off {_fmt(r.full.summary['spine_angle_LO_deg'])}° "
+            lines = [f"{t.name(r.case)}, {_name(r)}: spine at lift-off {_fmt(r.full.summary['spine_angle_LO_deg'])}° "
                      f"(eq. 22: {_fmt(-math.degrees(r.phi_s0))}°)" for r in result.runs if r.phi_s0 is not None]
             out.append(Finding("7.4", "Following eq. 22 needs a spine actuator; the spring alone is the alternative.",
                                lines, "yes", "spine driven by the spring alone in this run"))
@@ -489,15 +493,15 @@ def section7_findings(result: Any) -> List[Finding]:
                        [f"energy lost at lift-off: {_fmt(min(losses))} to {_fmt(max(losses))} J over {len(losses)} runs"],
                        "yes" if min(losses) > 0 else "no"))
 
-    flagged = [(r.case.v_STx, r.phi_s0) for r, s in fulls if s["front_toe_below"]]
+    flagged = [(r.case, r.phi_s0) for r, s in fulls if s["front_toe_below"]]
     lines = ["front toe below the ground during the take-off: "
-             + (", ".join(f"{v:g} m/s {('rigid' if a is None else _deg(a))}" for v, a in flagged) or "none")]
+             + (", ".join(f"{t.name(c)} {('rigid' if a is None else _deg(a))}" for c, a in flagged) or "none")]
     lines += ["front toe below the ground at touch-down (start pose): "
-              + (", ".join(f"{r.case.v_STx:g} m/s {_name(r)}" for r, s in fulls if s["front_toe_below_at_start"]) or "none")]
+              + (", ".join(f"{t.name(r.case)} {_name(r)}" for r, s in fulls if s["front_toe_below_at_start"]) or "none")]
     lines += ["front toe below the ground in the flight: "
-              + (", ".join(f"{r.case.v_STx:g} m/s {_name(r)}" for r, s in fulls if s["front_toe_below_flight"]) or "none")]
+              + (", ".join(f"{t.name(r.case)} {_name(r)}" for r, s in fulls if s["front_toe_below_flight"]) or "none")]
     lines += ["robot does not leave the ground (back toes driven into it by the lift-off impact): "
-              + (", ".join(f"{r.case.v_STx:g} m/s {_name(r)}" for r, s in fulls if not s["left_ground"]) or "none")]
+              + (", ".join(f"{t.name(r.case)} {_name(r)}" for r, s in fulls if not s["left_ground"]) or "none")]
     big_flag = any(a is not None and abs(a) >= math.radians(35.0) - 1e-9 for _, a in flagged)
     small_flag = any(a is None or abs(a) <= math.radians(5.0) + 1e-9 for _, a in flagged)
     out.append(Finding("7.6", "With large |phi_s0| the front toes start or pass below the ground during take-off: flag them.",
@@ -505,14 +509,15 @@ def section7_findings(result: Any) -> List[Finding]:
 
     rows = result.variant_comparison()
     if rows:
-        by_case: Dict[int, Dict[str, Dict[str, Any]]] = {}
+        by_case: Dict[str, Dict[str, Dict[str, Any]]] = {}
         for row in rows:
-            by_case.setdefault(row["case"], {})[row["variant"]] = row
+            by_case.setdefault(row["case_label"], {})[row["variant"]] = row
+        names = {result.case_label(c): t.name(c) for c in t.cases}
         lines, closer = [], []
-        for idx, d in sorted(by_case.items()):
+        for label, d in by_case.items():
             if "fourier" in d and "newton" in d:
                 closer.append(d["newton"]["v_LO_error"] < d["fourier"]["v_LO_error"])
-                lines.append(f"{d['fourier']['speed']:g} m/s: planned v_LO ({_fmt(d['fourier']['plan_v_LOx'])}, "
+                lines.append(f"{names[label]}: planned v_LO ({_fmt(d['fourier']['plan_v_LOx'])}, "
                              f"{_fmt(d['fourier']['plan_v_LOy'])}) m/s; fourier ({_fmt(d['fourier']['v_LOx'])}, "
                              f"{_fmt(d['fourier']['v_LOy'])}), error {_fmt(d['fourier']['v_LO_error'])}; newton "
                              f"({_fmt(d['newton']['v_LOx'])}, {_fmt(d['newton']['v_LOy'])}), error {_fmt(d['newton']['v_LO_error'])} m/s")
@@ -522,15 +527,16 @@ def section7_findings(result: Any) -> List[Finding]:
                                "yes" if all(closer) else ("partly" if any(closer) else "no")))
 
     lines, high = [], []
+    names = {result.case_label(c): t.name(c) for c in t.cases}
     for row in result.lambda_rigid_comparison():
-        lines.append(f"{row['speed']:g} m/s: peak |lambda_x|/lambda_y of the Fourier force {_fmt(row['friction_fourier'])} "
+        lines.append(f"{names[row['case_label']]}: peak |lambda_x|/lambda_y of the Fourier force {_fmt(row['friction_fourier'])} "
                      f"over lambda_y > 0, {_fmt(row['friction_fourier_loaded'])} while lambda_y >= 10 % of its peak; "
                      f"of the rigid-trunk simulation {_fmt(row['friction_sim'])} and {_fmt(row['friction_sim_loaded'])}")
         if row["speed"] > LOW_HIGH_SPEED:
             high.append(row["friction_fourier_loaded"])
     for case in t.cases:
         vals = [t.value("full", case, a, "friction_ratio_loaded") for a in ([None] if t.has_rigid else []) + t.angles]
-        lines.append(f"{case.v_STx:g} m/s: full model, while lambda_y >= 10 % of its peak: "
+        lines.append(f"{t.name(case)}: full model, while lambda_y >= 10 % of its peak: "
                      f"{_fmt(min(vals))} to {_fmt(max(vals))}")
     out.append(Finding("7.8", "Friction: at high speed the paper's force shape asks far more than any real foot has.",
                        lines, "yes" if high and min(high) > 1.0 else ("no" if high else "partly"),
@@ -539,7 +545,7 @@ def section7_findings(result: Any) -> List[Finding]:
 
     lines = []
     for r, s in fulls:
-        lines.append(f"{r.case.v_STx:g} m/s {_name(r)}: flight ends by {s['flight_end']}"
+        lines.append(f"{t.name(r.case)} {_name(r)}: flight ends by {s['flight_end']}"
                      + (f" of {s['touchdown_toe']}" if s["touchdown_toe"] else "")
                      + f" at {_fmt(s['touchdown_time'])} s; CoM reaches y_LO + y_LA at "
                      + (f"{_fmt(s['com_criterion_time'])} s" if math.isfinite(s["com_criterion_time"]) else "- (not before the flight ends)"))

@@ -24,32 +24,66 @@ from .coordinates import rigid_coordinates
 from .energy import cumulative_integral
 from .gait import gait_laws
 from .rigid import rigid_flight
-from .table5 import SPINE_ANGLES, table5
+from .coordinates import KNEE_BRANCHES as KNEES
+from .table5 import SPINE_ANGLES, Table5Case, table5
 from .torques import rigid_torques
 from .flexible import (DEFAULT_DT, FlexibleFlightResult, MethodResult, _assemble,
                        normalize_spine_angle, paper_rigid)
 from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, stage_times, FullModelResult, check_dt, loaded_friction_ratio, peak_friction_ratio,
                         run_full_models, takeoff_plan)
 
-__all__ = ["ExperimentResult", "experiment", "TIDY_COLUMNS", "Progress"]
+__all__ = ["ExperimentResult", "experiment", "case_labels", "check_workers", "TIDY_COLUMNS", "Progress", "MAX_WORKERS"]
 
 Progress = Callable[[int, int, str], None]
 
-#: Columns of the tidy table, in order.  Text columns first; every other column is numeric
+#: Columns of the tidy table, in order.  ``case`` is the Table 5 index, ``case_label`` tells apart
+#: cases that share it (:func:`case_labels`).  Text columns first; every other column is numeric
 #: (NaN where a quantity does not exist for that method, e.g. toe heights in the paper's method).
 TIDY_COLUMNS = (
-    "case", "speed", "trunk", "spine_angle_deg", "method", "phase", "spine_mode", "torque_variant",
+    "case", "case_label", "speed", "trunk", "spine_angle_deg", "method", "phase", "spine_mode", "torque_variant",
     "t", "x", "y", "vx", "vy", "phi_B", "phi_F", "omega_B", "spine_angle",
     "lambda_x", "lambda_y", "lambda_x_norm", "lambda_y_norm",
     "E_translational", "E_rotational", "E_gravity", "E_spring", "E_total",
     "W_torques", "W_constraints", "W_ground", "E_residual",
     "spine_torque", "toe_height_FL", "toe_height_FR", "toe_height_BL", "toe_height_BR", "front_toe_below",
 )
-_TEXT = ("trunk", "method", "phase", "spine_mode", "torque_variant")
+_TEXT = ("case_label", "trunk", "method", "phase", "spine_mode", "torque_variant")
 
 
 def _trunk_label(phi: Optional[float]) -> str:
     return "rigid" if phi is None else "flexible"
+
+
+def case_labels(cases: Sequence[Any]) -> Dict[Any, str]:
+    """A short unique label per case: its ``index`` ("1") where no other case shares it, else
+    the index and a letter in the given order ("1a", "1b", ...).
+
+    Cases are keyed by value (a :class:`~flexspine.paper.table5.Table5Case` is a frozen,
+    hashable dataclass), so a copy made with ``dataclasses.replace`` that keeps the index
+    but changes a field is a case of its own.
+    """
+    counts: Dict[int, int] = {}
+    for c in cases:
+        counts[c.index] = counts.get(c.index, 0) + 1
+    seen: Dict[int, int] = {}
+    labels: Dict[Any, str] = {}
+    for c in cases:
+        if counts[c.index] == 1:
+            labels[c] = str(c.index)
+        else:
+            k = seen.get(c.index, 0)
+            seen[c.index] = k + 1
+            labels[c] = f"{c.index}{_letters(k)}"
+    return labels
+
+
+def _letters(k: int) -> str:
+    out = ""
+    k += 1
+    while k > 0:
+        k, r = divmod(k - 1, 26)
+        out = chr(ord("a") + r) + out
+    return out
 
 
 @dataclass(frozen=True)
@@ -57,9 +91,14 @@ class ExperimentResult:
     """All runs of an experiment.
 
     ``runs``: FlexibleFlightResult per (case, trunk), cases in the given order, the rigid
-    trunk first in each case.  ``variant_baselines[case.index][variant]``: the rigid
-    trunk's FullModelResult per torque variant (both when compare_variants).  ``timings``
+    trunk first in each case; each run carries its ``case`` (the Table5Case object that was
+    passed in).  ``variant_baselines[case][variant]``: the rigid trunk's FullModelResult per
+    torque variant (both when compare_variants), keyed by the case object.  ``timings``
     [s]: "simulations" (wall time of the full-model simulations) and "total".
+
+    Results are keyed by the case itself, never by its ``index`` alone: two cases that share
+    an index (a copy made with ``dataclasses.replace``) are kept apart, and in the files they
+    carry the labels of :func:`case_labels` ("1a", "1b").
     """
 
     runs: Tuple[FlexibleFlightResult, ...]
@@ -68,24 +107,59 @@ class ExperimentResult:
     dt: float
     spine: str
     torques: str
-    variant_baselines: Dict[int, Dict[str, FullModelResult]]
+    variant_baselines: Dict[Any, Dict[str, FullModelResult]]
     timings: Dict[str, float]
 
     # ---------------------------------------------------------------- lookup
-    def run(self, case_index: int, phi_s0: Any = None) -> FlexibleFlightResult:
-        """The run of Table 5 case ``case_index`` (1-based) with ``phi_s0`` [rad] (None = rigid)."""
+    def _case(self, case: Any) -> Any:
+        """The case of this experiment meant by ``case`` (a case object, or an index that only one case has)."""
+        if isinstance(case, (int, np.integer)) and not isinstance(case, bool):
+            matches = [c for c in self.cases if c.index == case]
+            if len(matches) == 1:
+                return matches[0]
+            if not matches:
+                raise KeyError(f"no case with index {case} in this experiment "
+                               f"(indices: {sorted({c.index for c in self.cases})})")
+            raise KeyError(f"{len(matches)} cases of this experiment have index {case}: pass the case object "
+                           f"(labels {', '.join(self.case_label(c) for c in matches)})")
+        if case in self.case_label_map:
+            return case
+        raise KeyError(f"case {case!r} is not one of this experiment's cases")
+
+    @property
+    def case_label_map(self) -> Dict[Any, str]:
+        """``{case: label}`` (see :func:`case_labels`)."""
+        return case_labels(self.cases)
+
+    def case_label(self, case: Any) -> str:
+        """The case's label in this experiment's tables and files ("1", or "1a", "1b" for a shared index)."""
+        return self.case_label_map[self._case(case)]
+
+    def case_name(self, case: Any, unit: str = "") -> str:
+        """How tables and figures name a case: its speed ("2.5", with ``unit`` " m/s": "2.5 m/s"),
+        plus its label where another case of the experiment has the same speed ("2.5 m/s (case 1b)")."""
+        case = self._case(case)
+        same = [c for c in self.cases if c.v_STx == case.v_STx]
+        name = f"{case.v_STx:g}{unit}"
+        return name if len(same) == 1 else f"{name} (case {self.case_label(case)})"
+
+    def run(self, case: Any, phi_s0: Any = None) -> FlexibleFlightResult:
+        """The run of ``case`` (a case of ``cases``, or an index only one case has) with ``phi_s0`` [rad] (None = rigid)."""
+        case = self._case(case)
         phi = normalize_spine_angle(phi_s0)
         for r in self.runs:
-            if r.case.index != case_index:
+            if r.case != case:
                 continue
             if phi is None and r.phi_s0 is None:
                 return r
             if phi is not None and r.phi_s0 is not None and abs(r.phi_s0 - phi) < 1e-12:
                 return r
-        raise KeyError(f"no run for case {case_index} and phi_s0 {phi_s0!r}")
+        raise KeyError(f"no run for case {self.case_label(case)} and phi_s0 {phi_s0!r}")
 
-    def case_runs(self, case_index: int) -> List[FlexibleFlightResult]:
-        return [r for r in self.runs if r.case.index == case_index]
+    def case_runs(self, case: Any) -> List[FlexibleFlightResult]:
+        """Every run of ``case`` (a case object, or an index only one case has), the rigid trunk first."""
+        case = self._case(case)
+        return [r for r in self.runs if r.case == case]
 
     # ---------------------------------------------------------------- comparisons
     def lambda_rigid_comparison(self) -> List[Dict[str, float]]:
@@ -94,8 +168,9 @@ class ExperimentResult:
         Differences in units of the trunk's weight m0 g (max over the take-off) and impulses [N s].
         """
         rows = []
+        labels = self.case_label_map
         for case in self.cases:
-            r = self.run(case.index, None)
+            r = self.run(case, None)
             rf = r.rigid
             to = r.full.takeoff
             t = np.asarray(to.t, dtype=float)
@@ -105,7 +180,7 @@ class ExperimentResult:
             w = float(robot.m0) * float(robot.g)
             diff = sim - fourier
             rows.append({
-                "case": case.index, "speed": float(case.v_STx),
+                "case": case.index, "case_label": labels[case], "speed": float(case.v_STx),
                 "max_dx_norm": float(np.max(np.abs(diff[:, 0])) / w),
                 "max_dy_norm": float(np.max(np.abs(diff[:, 1])) / w),
                 "impulse_x_fourier": float(cumulative_integral(t, fourier[:, 0])[-1]),
@@ -127,11 +202,12 @@ class ExperimentResult:
 
         keys = ("y_LO", "v_LOx", "v_LOy", "apex_height", "flight_distance")
         rows = []
+        labels = self.case_label_map
         for case in self.cases:
-            rigid = self.run(case.index, None)
+            rigid = self.run(case, None)
             base = paper_baseline(rigid).summary
-            flex = [r.paper.summary for r in self.case_runs(case.index) if r.phi_s0 is not None]
-            row: Dict[str, Any] = {"case": case.index, "speed": float(case.v_STx)}
+            flex = [r.paper.summary for r in self.case_runs(case) if r.phi_s0 is not None]
+            row: Dict[str, Any] = {"case": case.index, "case_label": labels[case], "speed": float(case.v_STx)}
             for k in keys:
                 row[f"plan_{k}"] = float(rigid.paper.summary[k])
                 row[f"baseline_{k}"] = float(base[k])
@@ -143,13 +219,14 @@ class ExperimentResult:
     def variant_comparison(self) -> List[Dict[str, Any]]:
         """Per case and torque variant: the rigid trunk's full-model lift-off against the plan."""
         rows = []
+        labels = self.case_label_map
         for case in self.cases:
-            r = self.run(case.index, None)
+            r = self.run(case, None)
             plan_v = np.asarray(r.rigid.v_LO, dtype=float)
-            for variant, res in sorted(self.variant_baselines.get(case.index, {}).items()):
+            for variant, res in sorted(self.variant_baselines.get(case, {}).items()):
                 v = np.asarray(res.liftoff_com_vel, dtype=float)
                 rows.append({
-                    "case": case.index, "speed": float(case.v_STx), "variant": variant,
+                    "case": case.index, "case_label": labels[case], "speed": float(case.v_STx), "variant": variant,
                     "plan_v_LOx": float(plan_v[0]), "plan_v_LOy": float(plan_v[1]),
                     "v_LOx": float(v[0]), "v_LOy": float(v[1]),
                     "v_LO_error": float(np.linalg.norm(v - plan_v)),
@@ -164,6 +241,7 @@ class ExperimentResult:
 
     # ---------------------------------------------------------------- tidy table
     def _blocks(self) -> Iterable[Tuple[Dict[str, str], Dict[str, np.ndarray]]]:
+        labels = self.case_label_map
         for r in self.runs:
             robot = r.rigid.robot
             w = float(robot.m0) * float(robot.g)
@@ -191,7 +269,7 @@ class ExperimentResult:
                         for key in ("spine_torque", "toe_height_FL", "toe_height_FR", "toe_height_BL",
                                     "toe_height_BR", "front_toe_below"):
                             cols[key] = nan
-                    text = {"trunk": _trunk_label(r.phi_s0), "method": "paper_method" if m.method == "paper" else "full_model",
+                    text = {"case_label": labels[r.case], "trunk": _trunk_label(r.phi_s0), "method": "paper_method" if m.method == "paper" else "full_model",
                             "phase": phase_name, "spine_mode": r.spine if r.phi_s0 is not None else "locked",
                             "torque_variant": r.torques}
                     yield text, cols
@@ -225,17 +303,18 @@ class ExperimentResult:
     def save_npz(self, path: str) -> str:
         """Write every run's arrays and the summaries to ``path`` (compressed NPZ); return path.
 
-        Keys ``c{case}_{trunk}_{method}_{phase}_{field}`` with trunk ``rigid`` or
-        ``s{deg}`` (e.g. ``c1_s-15_full_takeoff_q``); ``summary_json`` holds the summaries and
+        Keys ``c{case label}_{trunk}_{method}_{phase}_{field}`` with trunk ``rigid`` or
+        ``s{deg}`` (e.g. ``c1_s-15_full_takeoff_q``, ``c1b_rigid_paper_flight_t``); ``summary_json`` holds the summaries and
         settings as JSON.
         """
         data: Dict[str, np.ndarray] = {}
+        labels = self.case_label_map
         for r in self.runs:
             trunk = "rigid" if r.phi_s0 is None else f"s{r.spine_angle_deg:g}"
             for m in r.methods():
                 for phase_name in ("takeoff", "flight"):
                     ph = getattr(m, phase_name)
-                    key = f"c{r.case.index}_{trunk}_{m.method}_{phase_name}"
+                    key = f"c{labels[r.case]}_{trunk}_{m.method}_{phase_name}"
                     fields = ["t", "com", "com_vel", "phi_B", "phi_F", "omega_B", "force"]
                     if m.method == "full":
                         fields += ["q", "qd", "qdd", "u", "toe_forces", "toe_height", "spine_torque", "multipliers"]
@@ -252,9 +331,10 @@ class ExperimentResult:
     def summary_rows(self) -> List[Dict[str, Any]]:
         """One dict per (case, trunk, method) with the report's scalars."""
         rows = []
+        labels = self.case_label_map
         for r in self.runs:
             for m in r.methods():
-                row = {"case": r.case.index, "speed": float(r.case.v_STx), "trunk": r.trunk,
+                row = {"case": r.case.index, "case_label": labels[r.case], "speed": float(r.case.v_STx), "trunk": r.trunk,
                        "spine_angle_deg": r.spine_angle_deg, "method": m.method, "label": m.label,
                        "k_s": r.k_s, "spine_mode": r.spine if r.phi_s0 is not None else "locked",
                        "torque_variant": r.torques}
@@ -266,6 +346,7 @@ class ExperimentResult:
         return {
             "settings": {"dt": self.dt, "spine": self.spine, "torques": self.torques,
                          "cases": [int(c.index) for c in self.cases],
+                         "case_labels": [self.case_label_map[c] for c in self.cases],
                          "speeds": [float(c.v_STx) for c in self.cases],
                          "spine_angles_deg": [math.degrees(a) for a in self.spine_angles]},
             "timings": self.timings,
@@ -286,6 +367,45 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj)}")
 
 
+#: Most simulation threads accepted (far beyond any machine's useful parallelism for these runs).
+MAX_WORKERS = 1024
+
+
+def _check_flag(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_workers(workers: Any) -> Optional[int]:
+    """``workers`` checked: None (one thread per CPU) or an integer in 1..MAX_WORKERS; ValueError otherwise."""
+    if workers is None:
+        return None
+    if isinstance(workers, (bool, np.bool_)) or not isinstance(workers, (int, np.integer)):
+        raise ValueError(f"workers must be None or an integer in 1..{MAX_WORKERS}, got {workers!r}")
+    if not 1 <= int(workers) <= MAX_WORKERS:
+        raise ValueError(f"workers must lie in 1..{MAX_WORKERS}, got {workers!r}")
+    return int(workers)
+
+
+@dataclass(frozen=True)
+class _CaseWork:
+    """One case through the stages of the experiment: the case, its rigid plan and its torques per variant."""
+
+    case: Any
+    rigid: Any
+    torques: Dict[str, Any]
+
+
+@dataclass(frozen=True)
+class _Job:
+    """One full-model simulation: which case (the _CaseWork itself), which trunk, which torque variant."""
+
+    work: _CaseWork
+    phi: Optional[float]
+    variant: str
+
+
 def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Sequence[float]] = None,
                dt: float = DEFAULT_DT, *, spine: str = "prescribed", torques: str = "fourier", robot: Any = None,
                knee: str = "forward", flight_cap: float = 1.0, include_rigid: bool = True,
@@ -294,14 +414,36 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
                progress: Optional[Progress] = None) -> ExperimentResult:
     """Run the section-4 experiment.
 
-    ``cases`` Table5Case sequence (default ``table5()``); ``spine_angles`` start spine
-    angles [rad] (default ``SPINE_ANGLES``, -5 ... -55 deg), each in (-pi/2, pi/2); the rigid
-    trunk is added first per case unless ``include_rigid=False``.  ``dt`` [s] RK4 step (at
-    least 50 steps per take-off of every case).  ``spine``/``torques`` as in
-    ``flexible_flight``.  ``workers`` threads for the simulations (default: CPU count).
-    ``progress(done, total, label)`` is called as each simulation finishes and each run is
-    assembled (total = simulations + runs).
-    All input is checked before any simulation starts.
+    Parameters
+    ----------
+    cases : sequence of Table5Case, optional
+        Default ``table5()``. Cases must differ from each other (in at least one field);
+        they may share an ``index`` (e.g. copies made with ``dataclasses.replace``):
+        results are keyed by the case object.
+    spine_angles : sequence of float, optional
+        Start spine angles [rad] (default ``SPINE_ANGLES``, -5 ... -55 deg), each in
+        (-pi/2, pi/2), non-zero; the rigid trunk is added first per case unless
+        ``include_rigid=False``.
+    dt : float
+        RK4 step [s] (at least 50 steps per take-off of every case).
+    spine, torques, knee, stabilization, flight_cap
+        As in ``flexible_flight`` (``flight_cap`` [s] > 0).
+    include_rigid, compare_variants : bool
+        Run the rigid trunk; also run it with the other torque variant.
+    workers : int, optional
+        Threads for the simulations, 1..MAX_WORKERS (default: CPU count).
+    progress : callable, optional
+        ``progress(done, total, label)``, called as each simulation finishes and each run
+        is assembled (total = simulations + runs).
+
+    Returns
+    -------
+    ExperimentResult
+
+    Raises
+    ------
+    ValueError
+        For any bad argument, naming it; all input is checked before any simulation starts.
     """
     from flexspine import Robot
 
@@ -310,9 +452,32 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
         raise ValueError(f"spine must be one of {SPINE_MODES}, got {spine!r}")
     if torques not in TORQUE_VARIANTS:
         raise ValueError(f"torques must be one of {TORQUE_VARIANTS}, got {torques!r}")
+    if knee not in KNEES:
+        raise ValueError(f"knee must be one of {KNEES}, got {knee!r}")
+    include_rigid = _check_flag("include_rigid", include_rigid)
+    compare_variants = _check_flag("compare_variants", compare_variants)
+    workers = check_workers(workers)
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress must be None or a callable progress(done, total, label), got {progress!r}")
+    try:
+        stabilization = float(stabilization)
+    except (TypeError, ValueError):
+        raise ValueError(f"stabilization must be a finite rate >= 0 rad/s, got {stabilization!r}") from None
+    if not (math.isfinite(stabilization) and stabilization >= 0.0):
+        raise ValueError(f"stabilization must be a finite rate >= 0 rad/s, got {stabilization!r}")
+    if isinstance(cases, (str, bytes)) or (cases is not None and not isinstance(cases, Iterable)):
+        raise ValueError(f"cases must be a sequence of Table5Case, got {cases!r}")
     cases = tuple(table5() if cases is None else cases)
     if not cases:
         raise ValueError("cases must hold at least one Table 5 case")
+    for k, c in enumerate(cases):
+        if not isinstance(c, Table5Case):
+            raise ValueError(f"cases[{k}] must be a Table5Case, got {type(c).__name__}")
+        for j in range(k):
+            if cases[j] == c:
+                raise ValueError(f"cases[{k}] equals cases[{j}]: every case must differ in at least one field")
+    if isinstance(spine_angles, (str, bytes)) or (spine_angles is not None and not isinstance(spine_angles, Iterable)):
+        raise ValueError(f"spine_angles must be a sequence of angles in radians, got {spine_angles!r}")
     angles_in = tuple(SPINE_ANGLES if spine_angles is None else spine_angles)
     checked = [normalize_spine_angle(a) for a in angles_in]
     angles: Tuple[float, ...] = tuple(a for a in checked if a is not None)
@@ -325,34 +490,27 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
     if robot is None:
         robot = Robot.bqr3()
     # validate every case and dt before any work
-    laws = [gait_laws(c.v_STx) for c in cases]
-    for c, g in zip(cases, laws):
+    for c in cases:
+        g = gait_laws(c.v_STx)
         check_dt(dt, float(g.beta) / float(g.f), name=f"dt (case {c.index}, v_STx = {c.v_STx:g} m/s)")
     if not (math.isfinite(flight_cap) and flight_cap > 0.0):
         raise ValueError(f"flight_cap must be a finite time > 0 s, got {flight_cap!r}")
 
-    # per case: the rigid plan, its torques (both variants if compared) and the plans of every run
-    rigids = [rigid_flight(c, robot=robot) for c in cases]
-    plans = []
-    keys = []           # (case position, phi or None, variant)
+    # per case: the rigid plan and its torques (both variants if compared), then one job per simulation
     other = [v for v in TORQUE_VARIANTS if v != torques]
-    tq_cache: Dict[Tuple[int, str], Any] = {}
-    for i, rf in enumerate(rigids):
-        variants = [torques] + (other if (compare_variants and include_rigid) else [])
-        for v in variants:
-            tq_cache[(i, v)] = rigid_torques(rf, variant=v, t=stage_times(float(rf.T_TO), dt), knee=knee)
-        for phi in trunks:
-            plans.append(takeoff_plan(rf, phi, dt=dt, spine=spine, torques=torques, robot=robot, knee=knee,
-                                      rigid_torques_result=tq_cache[(i, torques)]))
-            keys.append((i, phi, torques))
-        if compare_variants and include_rigid:
-            for v in other:
-                plans.append(takeoff_plan(rf, None, dt=dt, spine=spine, torques=v, robot=robot, knee=knee,
-                                          rigid_torques_result=tq_cache[(i, v)]))
-                keys.append((i, None, v))
-    y_la = [float(cases[i].y_LA) for i, _, _ in keys]
+    variants = [torques] + (other if (compare_variants and include_rigid) else [])
+    works = []
+    for c in cases:
+        rf = rigid_flight(c, robot=robot)
+        tq = {v: rigid_torques(rf, variant=v, t=stage_times(float(rf.T_TO), dt), knee=knee) for v in variants}
+        works.append(_CaseWork(c, rf, tq))
+    jobs = [_Job(w, phi, torques) for w in works for phi in trunks]
+    jobs += [_Job(w, None, v) for w in works for v in variants[1:]]
+    plans = [takeoff_plan(j.work.rigid, j.phi, dt=dt, spine=spine, torques=j.variant, robot=robot, knee=knee,
+                          rigid_torques_result=j.work.torques[j.variant]) for j in jobs]
+    y_la = [float(j.work.case.y_LA) for j in jobs]
 
-    n_runs = sum(1 for k in keys if k[2] == torques)
+    n_runs = sum(1 for j in jobs if j.variant == torques)
     total = len(plans) + n_runs
 
     def _sim_progress(done: int, _total: int) -> None:
@@ -364,31 +522,30 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
                             progress=_sim_progress)
     sim_time = time.perf_counter() - t_sim
 
+    baselines: Dict[Any, Dict[str, FullModelResult]] = {w.case: {} for w in works}
+    for j, full in zip(jobs, fulls):
+        if j.phi is None:
+            baselines[j.work.case][j.variant] = full
     runs: List[FlexibleFlightResult] = []
-    baselines: Dict[int, Dict[str, FullModelResult]] = {}
-    grid_cache: Dict[int, Tuple[Any, Any]] = {}
-    paper_rigid_cache: Dict[int, MethodResult] = {}
-    for (i, phi, v), full in zip(keys, fulls):
-        case = cases[i]
-        baselines.setdefault(case.index, {})
-        if phi is None:
-            baselines[case.index][v] = full
-        if v != torques:
-            continue
-        rf = rigids[i]
-        if phi is not None and i not in grid_cache:
-            t = np.asarray(full.takeoff.t, dtype=float)
-            grid_cache[i] = (rigid_coordinates(rf, t=t, knee=knee),
-                             rigid_torques(rf, variant=torques, t=t, knee=knee))
-        if phi is None and i not in paper_rigid_cache:
-            paper_rigid_cache[i] = paper_rigid(rf, torques=torques, robot=robot)
-        rg, tg = grid_cache.get(i, (None, None))
-        if rg is not None and len(rg.t) != len(full.takeoff.t):
-            rg, tg = None, None
-        runs.append(_assemble(rf, phi, full, dt=dt, robot=robot, rigid_grid=rg, torque_grid=tg,
-                              paper_rigid_result=paper_rigid_cache.get(i), knee=knee))
-        if progress is not None:
-            progress(len(plans) + len(runs), total, f"case {case.index} ({case.v_STx:g} m/s), {runs[-1].trunk}")
+    for w in works:
+        rf = w.rigid
+        grids: Optional[Tuple[Any, Any]] = None
+        paper_rigid_result: Optional[MethodResult] = None
+        for j, full in zip(jobs, fulls):
+            if j.work is not w or j.variant != torques:
+                continue
+            if j.phi is None:
+                paper_rigid_result = paper_rigid(rf, torques=torques, robot=robot)
+                rg, tg = None, None
+            else:
+                t = np.asarray(full.takeoff.t, dtype=float)
+                if grids is None or len(grids[0].t) != len(t):
+                    grids = (rigid_coordinates(rf, t=t, knee=knee), rigid_torques(rf, variant=torques, t=t, knee=knee))
+                rg, tg = grids
+            runs.append(_assemble(rf, j.phi, full, dt=dt, robot=robot, rigid_grid=rg, torque_grid=tg,
+                                  paper_rigid_result=paper_rigid_result, knee=knee))
+            if progress is not None:
+                progress(len(plans) + len(runs), total, f"case {w.case.index} ({w.case.v_STx:g} m/s), {runs[-1].trunk}")
     timings = {"simulations": sim_time, "total": time.perf_counter() - t_start}
     return ExperimentResult(runs=tuple(runs), cases=cases, spine_angles=angles, dt=dt, spine=spine,
                             torques=torques, variant_baselines=baselines, timings=timings)
