@@ -18,6 +18,7 @@ use flexspine_core::batch::{
     coriolis_batch, dynamics_terms_batch, forward_dynamics_batch, gravity_batch,
     inverse_dynamics_batch, mass_matrix_batch, simulate_batch,
 };
+use flexspine_core::lanes::{forward_dynamics_lanes, inverse_dynamics_lanes};
 use flexspine_core::{
     constrained_dynamics, coriolis, forward_dynamics, gravity, impact, inverse_dynamics,
     mass_matrix, simulate, Constraint, ConstraintSet, JointPath, Kinematics, Model, RobotParams,
@@ -209,6 +210,25 @@ fn bench_inverse_dynamics(c: &mut Criterion) {
             black_box(inverse_dynamics(&m, &s.q[i], &s.qd[i], &s.qdd[i], Some(black_box(&s.forces[i]))))
         })
     });
+    // four states: the scalar pass four times against one call of the four-lane kernel
+    let (fq, fqd, fqdd) = (flat(&s.q), flat(&s.qd), flat(&s.qdd));
+    let mut out = vec![0.0; 4 * NQ];
+    g.bench_function("rnea_4_states_scalar", |b| {
+        b.iter(|| {
+            i = (i + 4) % (POOL - 4);
+            for k in i..i + 4 {
+                black_box(inverse_dynamics(&m, black_box(&s.q[k]), black_box(&s.qd[k]), black_box(&s.qdd[k]), None));
+            }
+        })
+    });
+    g.bench_function("rnea_4_states_lanes", |b| {
+        b.iter(|| {
+            i = (i + 4) % (POOL - 4);
+            let r = i * NQ..(i + 4) * NQ;
+            inverse_dynamics_lanes(&m, black_box(&fq[r.clone()]), black_box(&fqd[r.clone()]), black_box(&fqdd[r]), None, &mut out);
+            black_box(&out);
+        })
+    });
     g.finish();
 }
 
@@ -222,6 +242,25 @@ fn bench_forward_dynamics(c: &mut Criterion) {
         b.iter(|| {
             i = (i + 1) % POOL;
             black_box(forward_dynamics(&m, black_box(&s.q[i]), black_box(&s.qd[i]), black_box(&s.u[i]), None))
+        })
+    });
+    let (fq, fqd) = (flat(&s.q), flat(&s.qd));
+    let fu: Vec<f64> = s.u.iter().flat_map(|x| x.iter().copied()).collect();
+    let mut out = vec![0.0; 4 * NQ];
+    g.bench_function("unconstrained_4_states_scalar", |b| {
+        b.iter(|| {
+            i = (i + 4) % (POOL - 4);
+            for k in i..i + 4 {
+                black_box(forward_dynamics(&m, black_box(&s.q[k]), black_box(&s.qd[k]), black_box(&s.u[k]), None)).ok();
+            }
+        })
+    });
+    g.bench_function("unconstrained_4_states_lanes", |b| {
+        b.iter(|| {
+            i = (i + 4) % (POOL - 4);
+            let r = i * NQ..(i + 4) * NQ;
+            let bad = forward_dynamics_lanes(&m, black_box(&fq[r.clone()]), black_box(&fqd[r]), black_box(&fu[i * NU..(i + 4) * NU]), None, &mut out);
+            black_box((bad, &out));
         })
     });
     g.finish();

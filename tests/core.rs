@@ -505,3 +505,84 @@ fn fused_lanes_kernel_matches_the_scalar_m_c_g() {
         }
     }
 }
+
+fn random_rows(rng: &mut Rng, n: usize, width: usize, lo: f64, hi: f64) -> Vec<f64> {
+    (0..n * width).map(|_| rng.uniform(lo, hi)).collect()
+}
+
+#[test]
+fn lanes_inverse_dynamics_matches_the_scalar_rnea() {
+    // inverse_dynamics_batch (LANES states at a time) against inverse_dynamics one state
+    // at a time, with and without toe forces, at counts with remainders: 1e-13 relative.
+    let m = model(75.0);
+    let mut rng = Rng(21);
+    for n in [1usize, 2, 3, 4, 5, 7, 9, 300] {
+        let q = random_rows(&mut rng, n, NQ, -3.0, 3.0);
+        let qd = random_rows(&mut rng, n, NQ, -5.0, 5.0);
+        let qdd = random_rows(&mut rng, n, NQ, -20.0, 20.0);
+        let f = random_rows(&mut rng, n, 2 * NTOE, -300.0, 300.0);
+        for forces in [None, Some(&f[..])] {
+            let mut out = vec![f64::NAN; n * NQ];
+            batch::inverse_dynamics_batch(&m, &q, &qd, &qdd, forces, &mut out);
+            for i in 0..n {
+                let r = |x: &[f64]| VecQ::from_column_slice(&x[i * NQ..(i + 1) * NQ]);
+                let tf = forces.map(|f| [0, 1, 2, 3].map(|t| V2::new(f[i * 8 + 2 * t], f[i * 8 + 2 * t + 1])));
+                let tau = inverse_dynamics(&m, &r(&q), &r(&qd), &r(&qdd), tf.as_ref());
+                let err = (r(&out) - tau).norm();
+                assert!(err <= 1e-13 * tau.norm().max(1.0), "n = {n}, state {i}, forces {}: {err}", forces.is_some());
+            }
+        }
+    }
+}
+
+#[test]
+fn lanes_forward_dynamics_matches_the_scalar_solve() {
+    // forward_dynamics_batch (M, C, G and the L^T D L in lanes) against forward_dynamics
+    // one state at a time. Both solve M qdd = rhs with the same factorisation order; the
+    // inputs of the solve agree to 1e-13 relative, the solution to that times M's
+    // condition number (below 1e4 at these states): 1e-10 relative. Each result is also
+    // checked against its own residual M qdd - rhs.
+    let m = model(75.0);
+    let mut rng = Rng(22);
+    for n in [1usize, 2, 3, 4, 5, 7, 9, 300] {
+        let q = random_rows(&mut rng, n, NQ, -3.0, 3.0);
+        let qd = random_rows(&mut rng, n, NQ, -5.0, 5.0);
+        let u = random_rows(&mut rng, n, NU, -50.0, 50.0);
+        let f = random_rows(&mut rng, n, 2 * NTOE, -300.0, 300.0);
+        for forces in [None, Some(&f[..])] {
+            let mut out = vec![f64::NAN; n * NQ];
+            batch::forward_dynamics_batch(&m, &q, &qd, &u, forces, &mut out).unwrap();
+            for i in 0..n {
+                let r = |x: &[f64]| VecQ::from_column_slice(&x[i * NQ..(i + 1) * NQ]);
+                let ui = VecU::from_column_slice(&u[i * NU..(i + 1) * NU]);
+                let tf = forces.map(|f| [0, 1, 2, 3].map(|t| V2::new(f[i * 8 + 2 * t], f[i * 8 + 2 * t + 1])));
+                let qdd = forward_dynamics(&m, &r(&q), &r(&qd), &ui, tf.as_ref()).unwrap();
+                let err = (r(&out) - qdd).norm();
+                assert!(err <= 1e-10 * qdd.norm().max(1.0), "n = {n}, state {i}, forces {}: {err}", forces.is_some());
+                // the lanes' qdd satisfies eq. 8: inverse dynamics gives back B u
+                let tau = inverse_dynamics(&m, &r(&q), &r(&qd), &r(&out), tf.as_ref());
+                let res = (tau - generalized_torque(&ui)).norm();
+                assert!(res <= 1e-9 * tau.norm().max(1.0), "residual {res}");
+            }
+        }
+    }
+}
+
+#[test]
+fn lanes_forward_dynamics_reports_the_failing_state() {
+    // a state whose M cannot be factored (NaN here, which the Python boundary rejects
+    // earlier) fails with the scalar path's error, for the lowest such row
+    let m = model(0.0);
+    let mut rng = Rng(23);
+    let n = 9;
+    let mut q = random_rows(&mut rng, n, NQ, -3.0, 3.0);
+    let qd = random_rows(&mut rng, n, NQ, -5.0, 5.0);
+    let u = random_rows(&mut rng, n, NU, -50.0, 50.0);
+    q[5 * NQ + 4] = f64::NAN;
+    q[7 * NQ + 2] = f64::NAN;
+    let mut out = vec![0.0; n * NQ];
+    let err = batch::forward_dynamics_batch(&m, &q, &qd, &u, None, &mut out).unwrap_err();
+    let r = |x: &[f64], i: usize| VecQ::from_column_slice(&x[i * NQ..(i + 1) * NQ]);
+    let scalar = forward_dynamics(&m, &r(&q, 5), &r(&qd, 5), &VecU::from_column_slice(&u[5 * NU..6 * NU]), None).unwrap_err();
+    assert_eq!(format!("{err}"), format!("{scalar}"));
+}

@@ -9,7 +9,7 @@ use crate::error::Result;
 use crate::forward_dynamics::{forward_dynamics_into, VecU, Workspace};
 use crate::integrator::{check_record_budget, record_bytes, simulate, SimOptions, Torques, Trajectory};
 use crate::inverse_dynamics::{rnea_from_kinematics, RneaTerms};
-use crate::lanes::{dynamics_terms_lanes, LANES};
+use crate::lanes::{dynamics_terms_lanes, forward_dynamics_lanes, inverse_dynamics_lanes, LANES};
 use crate::kinematics::{Kinematics, VecQ, V2};
 use crate::mass_matrix::mass_matrix_into_slice;
 use crate::model::{Model, NQ, NTOE, NU};
@@ -58,6 +58,37 @@ where
             record(i, e);
         }
     });
+    match first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        None => Ok(()),
+        Some((_, e)) => Err(e),
+    }
+}
+
+/// Call `f(first_row, block)` for the blocks of at most [`LANES`] rows of `out` (rows of
+/// `width`), in parallel over chunks of [`MIN_ROWS_PER_TASK`] rows for large batches;
+/// the error of the lowest failing row is returned.
+fn try_for_each_lane_block<F>(out: &mut [f64], width: usize, f: F) -> Result<()>
+where
+    F: Fn(usize, &mut [f64]) -> std::result::Result<(), (usize, crate::error::Error)> + Sync + Send,
+{
+    let first_error = std::sync::Mutex::new(None::<(usize, crate::error::Error)>);
+    let run = |start: usize, chunk: &mut [f64]| {
+        for (k, block) in chunk.chunks_mut(LANES * width).enumerate() {
+            if let Err((i, e)) = f(start + k * LANES, block) {
+                let mut g = first_error.lock().unwrap_or_else(|p| p.into_inner());
+                if g.as_ref().map_or(true, |(j, _)| i < *j) {
+                    *g = Some((i, e));
+                }
+            }
+        }
+    };
+    if out.len() < SERIAL_BELOW * width {
+        run(0, out);
+    } else {
+        out.par_chunks_mut(MIN_ROWS_PER_TASK * width)
+            .enumerate()
+            .for_each(|(c, chunk)| run(c * MIN_ROWS_PER_TASK, chunk));
+    }
     match first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
         None => Ok(()),
         Some((_, e)) => Err(e),
@@ -141,7 +172,8 @@ fn toe_forces(f: Option<&[f64]>, i: usize) -> Option<[V2; NTOE]> {
     })
 }
 
-/// Inverse dynamics for each row; `forces` is N x 8 (toes FL, FR, BL, BR, each (x, y)).
+/// Inverse dynamics for each row, [`LANES`] states at a time
+/// ([`inverse_dynamics_lanes`]); `forces` is N x 8 (toes FL, FR, BL, BR, each (x, y)).
 pub fn inverse_dynamics_batch(
     model: &Model,
     q: &[f64],
@@ -150,18 +182,18 @@ pub fn inverse_dynamics_batch(
     forces: Option<&[f64]>,
     out: &mut [f64],
 ) {
-    for_each_row(out, NQ, Kinematics::default, |kin, i, row| {
-        let qi = state(q, i);
-        kin.update_positions(model, &qi);
-        kin.update_velocities(model, &state(qd, i));
-        kin.update_accelerations(model, &state(qdd, i));
-        let f = toe_forces(forces, i);
-        let tau = rnea_from_kinematics(model, kin, qi[3], f.as_ref(), RneaTerms { gravity: true, spring: true });
-        row.copy_from_slice(tau.as_slice());
+    let _ = try_for_each_lane_block(out, NQ, |i, block| {
+        let (r0, r1) = (i * NQ, i * NQ + block.len());
+        let f = forces.map(|f| &f[i * 2 * NTOE..(i + block.len() / NQ) * 2 * NTOE]);
+        inverse_dynamics_lanes(model, &q[r0..r1], &qd[r0..r1], &qdd[r0..r1], f, block);
+        Ok(())
     });
 }
 
-/// Unconstrained forward dynamics for each row; `u` is N x 8.
+/// Unconstrained forward dynamics for each row, [`LANES`] states at a time
+/// ([`forward_dynamics_lanes`]); `u` is N x 8. A state whose M the kernel finds not
+/// positive definite is re-evaluated by the scalar [`forward_dynamics_into`], whose
+/// error is returned.
 pub fn forward_dynamics_batch(
     model: &Model,
     q: &[f64],
@@ -170,11 +202,22 @@ pub fn forward_dynamics_batch(
     forces: Option<&[f64]>,
     out: &mut [f64],
 ) -> Result<()> {
-    try_for_each_row(out, NQ, Workspace::default, |ws, i, row| {
-        let ui = VecU::from_column_slice(&u[i * NU..(i + 1) * NU]);
-        let f = toe_forces(forces, i);
-        let qdd = forward_dynamics_into(model, &state(q, i), &state(qd, i), &ui, f.as_ref(), ws)?;
-        row.copy_from_slice(qdd.as_slice());
+    try_for_each_lane_block(out, NQ, |i, block| {
+        let w = block.len() / NQ;
+        let (r0, r1) = (i * NQ, (i + w) * NQ);
+        let f = forces.map(|f| &f[i * 2 * NTOE..(i + w) * 2 * NTOE]);
+        let bad = forward_dynamics_lanes(model, &q[r0..r1], &qd[r0..r1], &u[i * NU..(i + w) * NU], f, block);
+        if bad == 0 {
+            return Ok(());
+        }
+        for l in (0..w).filter(|l| bad & (1 << l) != 0) {
+            let k = i + l;
+            let uk = VecU::from_column_slice(&u[k * NU..(k + 1) * NU]);
+            let fk = toe_forces(forces, k);
+            let mut ws = Workspace::default();
+            let qdd = forward_dynamics_into(model, &state(q, k), &state(qd, k), &uk, fk.as_ref(), &mut ws).map_err(|e| (k, e))?;
+            block[l * NQ..(l + 1) * NQ].copy_from_slice(qdd.as_slice());
+        }
         Ok(())
     })
 }

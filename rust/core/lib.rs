@@ -16,7 +16,7 @@
 //! | [`forward_dynamics`](mod@forward_dynamics) | unconstrained and KKT forward dynamics, plastic impact | MODEL.md 5 |
 //! | [`integrator`] | fixed-step RK4 with events | MODEL.md 5-6 |
 //! | [`batch`] | the above over stacks of states, on all cores | |
-//! | [`lanes`] | M, C, G of four states at once (structure of arrays) | eq. 8 |
+//! | [`lanes`] | four-state kernels (structure of arrays): M + C + G, inverse and forward dynamics | eq. 8 |
 //! | [`linalg`] | sparse `L^T D L` of M, small Cholesky of the Schur complement | |
 //! | [`trig`] | vectorisable `sin_cos` for the kinematics | |
 //!

@@ -61,11 +61,13 @@ impl TreeLdl {
 
 /// Ancestors of each coordinate in [`DOF_PARENT`], nearest first (padded with 0),
 /// and their number: the factorisation's loops run over these constant lists.
-const ANCESTORS: [[usize; 5]; NQ] = ancestors();
-const DEPTH: [usize; NQ] = depths();
+pub(crate) const ANCESTORS: [[usize; MAX_DEPTH]; NQ] = ancestors();
+pub(crate) const DEPTH: [usize; NQ] = depths();
+/// Largest number of ancestors of a coordinate in [`DOF_PARENT`].
+pub(crate) const MAX_DEPTH: usize = 5;
 
-const fn ancestors() -> [[usize; 5]; NQ] {
-    let mut out = [[0; 5]; NQ];
+const fn ancestors() -> [[usize; MAX_DEPTH]; NQ] {
+    let mut out = [[0; MAX_DEPTH]; NQ];
     let mut k = 0;
     while k < NQ {
         let mut i = DOF_PARENT[k];

@@ -16,11 +16,8 @@
 //! The results agree with the scalar functions to round-off (the sums are grouped
 //! differently); `tests/core.rs` checks it.
 
+use super::{splat, F, LANES};
 use crate::model::{with_ancestor_pairs, Model, NB, NQ, PARENT, ROOT};
-use crate::trig::sin_cos_array;
-
-/// States per kernel call.
-pub const LANES: usize = 4;
 
 /// Entries of M (row-major index) that are zero for every state: pairs of coordinates
 /// on different branches, and x_hB-y_hB. Written explicitly instead of clearing all 144.
@@ -70,36 +67,31 @@ const fn structural_zeros() -> [usize; N_ZEROS] {
     out
 }
 
-type F = [f64; LANES];
-
-#[inline(always)]
-fn splat(x: f64) -> F {
-    [x; LANES]
+/// The per-lane quantities M, C and G are read from: the joint origins, the axes, the
+/// subtree moments about each joint and the centripetal Newton-Euler sweep.
+pub(crate) struct Terms {
+    /// Whole-robot mass (the same for every lane).
+    pub mass: f64,
+    /// Joint origins.
+    pub ox: [F; NB],
+    pub oy: [F; NB],
+    /// Body axes `e(psi_b) = (cs, sn)`.
+    pub cs: [F; NB],
+    pub sn: [F; NB],
+    /// Subtree first moments `h_b` and second moments `I_b` about each body's origin.
+    pub hx: [F; NB],
+    pub hy: [F; NB],
+    pub second: [F; NB],
+    /// Subtree force and moment about each joint of the `qdd = 0`, no-gravity sweep:
+    /// `C_x = fx[0]`, `C_y = fy[0]`, `C_angle(b) = nm[b]`.
+    pub fx: [F; NB],
+    pub fy: [F; NB],
+    pub nm: [F; NB],
 }
 
-/// M, C, G for `n <= LANES` states: `q`, `qd` hold `n` rows of 12; `m_out` `n` blocks of
-/// 144, `c_out` and `g_out` `n` rows of 12. Unused lanes compute on copies of the first
-/// state and are not written.
-pub fn dynamics_terms_lanes(
-    model: &Model,
-    q: &[f64],
-    qd: &[f64],
-    m_out: &mut [f64],
-    c_out: &mut [f64],
-    g_out: &mut [f64],
-) {
-    let n = q.len() / NQ;
-    debug_assert!(n >= 1 && n <= LANES);
-    // transpose to coordinate-major lanes
-    let mut qv = [splat(0.0); NQ];
-    let mut vv = [splat(0.0); NQ];
-    for l in 0..LANES {
-        let src = if l < n { l } else { 0 };
-        for k in 0..NQ {
-            qv[k][l] = q[src * NQ + k];
-            vv[k][l] = qd[src * NQ + k];
-        }
-    }
+/// [`Terms`] of the lanes `qv`, `vv` (coordinate-major).
+#[inline(always)]
+pub(crate) fn terms(model: &Model, qv: &[F; NQ], vv: &[F; NQ]) -> Terms {
     // absolute angles and angular velocities
     let mut psi = [splat(0.0); NB];
     let mut om = [splat(0.0); NB];
@@ -116,34 +108,8 @@ pub fn dynamics_terms_lanes(
             }
         }
     }
-    let mut flat = [0.0; NB * LANES];
-    for b in 0..NB {
-        flat[b * LANES..(b + 1) * LANES].copy_from_slice(&psi[b]);
-    }
-    let (mut sf, mut cf) = ([0.0; NB * LANES], [0.0; NB * LANES]);
-    sin_cos_array(&flat, &mut sf, &mut cf);
-    let mut sn = [splat(0.0); NB];
-    let mut cs = [splat(0.0); NB];
-    for b in 0..NB {
-        sn[b].copy_from_slice(&sf[b * LANES..(b + 1) * LANES]);
-        cs[b].copy_from_slice(&cf[b * LANES..(b + 1) * LANES]);
-    }
-    // joint origins
-    let mut ox = [splat(0.0); NB];
-    let mut oy = [splat(0.0); NB];
-    for b in 0..NB {
-        let p = PARENT[b];
-        let o = model.joint_offset[b];
-        for l in 0..LANES {
-            if p == ROOT {
-                ox[b][l] = qv[0][l];
-                oy[b][l] = qv[1][l];
-            } else {
-                ox[b][l] = ox[p][l] + o * cs[p][l];
-                oy[b][l] = oy[p][l] + o * sn[p][l];
-            }
-        }
-    }
+    let (sn, cs) = super::sin_cos(&psi);
+    let (ox, oy) = super::origins(model, qv, &sn, &cs);
     // subtree mass, first and second moments about each body's origin (mass_matrix.rs)
     let mut mass = model.mass;
     let mut hx = [splat(0.0); NB];
@@ -206,38 +172,72 @@ pub fn dynamics_terms_lanes(
             fy[p][l] += fy[b][l];
         }
     }
-    // write the n real lanes
+    Terms { mass: mass[0], ox, oy, cs, sn, hx, hy, second, fx, fy, nm }
+}
+
+/// Calls `$f!(di, dj, i, j)` (coordinates and bodies) for every coupling of M between an
+/// ancestor-or-self body `i` and body `j`, `v = I_j + (O_j - O_i) . h_j` computed by the caller.
+macro_rules! coupling {
+    ($t:expr, $l:expr, $i:expr, $j:expr) => {
+        $t.second[$j][$l] + ($t.ox[$j][$l] - $t.ox[$i][$l]) * $t.hx[$j][$l] + ($t.oy[$j][$l] - $t.oy[$i][$l]) * $t.hy[$j][$l]
+    };
+}
+pub(super) use coupling;
+
+/// G of lane `l`: `g h_b.x` per angle, `m_tot g` for y_hB, `k_s phi_S` in row 3.
+#[inline(always)]
+pub(crate) fn gravity_lane(model: &Model, t: &Terms, phi_s: f64, l: usize, go: &mut [f64]) {
     let g = model.params.g;
-    let k_s = model.params.k_s;
+    go[0] = 0.0;
+    go[1] = t.mass * g;
+    for j in 0..NB {
+        go[Model::dof_of_body(j)] = g * t.hx[j][l];
+    }
+    go[3] += model.params.k_s * phi_s;
+}
+
+/// M, C, G for `n <= LANES` states: `q`, `qd` hold `n` rows of 12; `m_out` `n` blocks of
+/// 144, `c_out` and `g_out` `n` rows of 12. Unused lanes compute on copies of the first
+/// state and are not written.
+pub fn dynamics_terms_lanes(
+    model: &Model,
+    q: &[f64],
+    qd: &[f64],
+    m_out: &mut [f64],
+    c_out: &mut [f64],
+    g_out: &mut [f64],
+) {
+    let n = q.len() / NQ;
+    debug_assert!(n >= 1 && n <= LANES);
+    let qv: [F; NQ] = super::load(q, n);
+    let vv: [F; NQ] = super::load(qd, n);
+    let t = terms(model, &qv, &vv);
+    // write the n real lanes
     for l in 0..n {
         let mo = &mut m_out[l * NQ * NQ..(l + 1) * NQ * NQ];
         for &k in STRUCTURAL_ZEROS.iter() {
             mo[k] = 0.0;
         }
-        mo[0] = mass[0];
-        mo[NQ + 1] = mass[0];
+        mo[0] = t.mass;
+        mo[NQ + 1] = t.mass;
         let co = &mut c_out[l * NQ..(l + 1) * NQ];
-        let go = &mut g_out[l * NQ..(l + 1) * NQ];
-        co[0] = fx[0][l];
-        co[1] = fy[0][l];
-        go[0] = 0.0;
-        go[1] = mass[0] * g;
+        co[0] = t.fx[0][l];
+        co[1] = t.fy[0][l];
         for j in 0..NB {
             let dj = Model::dof_of_body(j);
-            mo[dj * NQ] = -hy[j][l];
-            mo[dj] = -hy[j][l];
-            mo[dj * NQ + 1] = hx[j][l];
-            mo[NQ + dj] = hx[j][l];
-            co[dj] = nm[j][l];
-            go[dj] = g * hx[j][l];
+            mo[dj * NQ] = -t.hy[j][l];
+            mo[dj] = -t.hy[j][l];
+            mo[dj * NQ + 1] = t.hx[j][l];
+            mo[NQ + dj] = t.hx[j][l];
+            co[dj] = t.nm[j][l];
         }
-        go[3] += k_s * qv[3][l];
+        gravity_lane(model, &t, qv[3][l], l, &mut g_out[l * NQ..(l + 1) * NQ]);
         macro_rules! couple {
             ($(($i:literal, $j:literal)),*) => { $(
                 {
                     const DI: usize = Model::dof_of_body($i);
                     const DJ: usize = Model::dof_of_body($j);
-                    let v = second[$j][l] + (ox[$j][l] - ox[$i][l]) * hx[$j][l] + (oy[$j][l] - oy[$i][l]) * hy[$j][l];
+                    let v = coupling!(t, l, $i, $j);
                     mo[DJ * NQ + DI] = v;
                     mo[DI * NQ + DJ] = v;
                 }

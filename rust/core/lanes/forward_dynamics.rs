@@ -1,0 +1,206 @@
+//! Unconstrained forward dynamics of [`LANES`] states at once,
+//! `qdd = M^-1 (B u + sum_i J_i^T lambda_i - C - G)` (the equations of
+//! [`crate::forward_dynamics`](mod@crate::forward_dynamics)): M, C and G from the fused
+//! kernel's subtree moments and centripetal sweep ([`super::dynamics_terms`]), then the
+//! tree-sparse `M = L^T D L` of [`crate::linalg`] and its two triangular solves, with
+//! every entry of the factor a lane vector.
+//!
+//! The factor is held compactly: `d[k]` the diagonal and `l[k][a]` the entry of row k in
+//! the column of its a-th ancestor (`linalg::ANCESTORS[k][a]`), the only non-zeros of L.
+
+use super::dynamics_terms::{coupling, terms, Terms};
+use super::{splat, F, LANES};
+use crate::linalg::{ANCESTORS, DEPTH, MAX_DEPTH};
+use crate::model::{with_ancestor_pairs, Model, NB, NQ, NTOE, NU, PARENT, ROOT};
+
+/// Position of coordinate `i` in the ancestor list of coordinate `k`.
+const fn ancestor_index(k: usize, i: usize) -> usize {
+    let mut a = 0;
+    while ANCESTORS[k][a] != i {
+        a += 1;
+    }
+    a
+}
+
+/// The tree-sparse `L^T D L` factor of the mass matrices of the lanes.
+pub(crate) struct LaneLdl {
+    d: [F; NQ],
+    l: [[F; MAX_DEPTH]; NQ],
+}
+
+impl LaneLdl {
+    /// M of the lanes (its lower triangle in the compact layout) from [`Terms`].
+    #[inline(always)]
+    pub(crate) fn mass_matrix(t: &Terms) -> Self {
+        let mut d = [splat(0.0); NQ];
+        let mut l = [[splat(0.0); MAX_DEPTH]; NQ];
+        d[0] = splat(t.mass);
+        d[1] = splat(t.mass);
+        for b in 0..NB {
+            let k = Model::dof_of_body(b);
+            let n = DEPTH[k];
+            // the last two ancestors of every angle are y_hB (1) and x_hB (0)
+            for ln in 0..LANES {
+                l[k][n - 2][ln] = t.hx[b][ln];
+                l[k][n - 1][ln] = -t.hy[b][ln];
+            }
+        }
+        macro_rules! couple {
+            ($(($i:literal, $j:literal)),*) => { $(
+                {
+                    const DI: usize = Model::dof_of_body($i);
+                    const DJ: usize = Model::dof_of_body($j);
+                    for ln in 0..LANES {
+                        let v = coupling!(t, ln, $i, $j);
+                        if DI == DJ {
+                            d[DJ][ln] = v;
+                        } else {
+                            l[DJ][ancestor_index(DJ, DI)][ln] = v;
+                        }
+                    }
+                }
+            )* };
+        }
+        with_ancestor_pairs!(couple);
+        LaneLdl { d, l }
+    }
+
+    /// Factor in place (the order of operations of [`crate::linalg::factor_in_place`]);
+    /// returns the mask of lanes whose M is not positive definite (a pivot not > 0 or not finite).
+    #[inline(always)]
+    pub(crate) fn factor(&mut self) -> u32 {
+        let (d, l) = (&mut self.d, &mut self.l);
+        let mut bad = 0u32;
+        for k in (0..NQ).rev() {
+            let mut inv = splat(0.0);
+            for ln in 0..LANES {
+                let hkk = d[k][ln];
+                if !(hkk > 0.0 && hkk.is_finite()) {
+                    bad |= 1 << ln;
+                }
+                inv[ln] = 1.0 / hkk;
+            }
+            let n = DEPTH[k];
+            for a in 0..n {
+                let i = ANCESTORS[k][a];
+                let mut s = splat(0.0);
+                for ln in 0..LANES {
+                    s[ln] = l[k][a][ln] * inv[ln];
+                }
+                for ln in 0..LANES {
+                    d[i][ln] -= s[ln] * l[k][a][ln];
+                }
+                for jj in a + 1..n {
+                    for ln in 0..LANES {
+                        l[i][jj - a - 1][ln] -= s[ln] * l[k][jj][ln];
+                    }
+                }
+                l[k][a] = s;
+            }
+        }
+        bad
+    }
+
+    /// Overwrite `b` with `M^-1 b` (the order of [`crate::linalg::solve_in_place`]).
+    #[inline(always)]
+    pub(crate) fn solve(&self, b: &mut [F; NQ]) {
+        let (d, l) = (&self.d, &self.l);
+        for i in (0..NQ).rev() {
+            for a in 0..DEPTH[i] {
+                let j = ANCESTORS[i][a];
+                for ln in 0..LANES {
+                    b[j][ln] -= l[i][a][ln] * b[i][ln];
+                }
+            }
+        }
+        for i in 0..NQ {
+            for ln in 0..LANES {
+                b[i][ln] /= d[i][ln];
+            }
+        }
+        for i in 0..NQ {
+            for a in 0..DEPTH[i] {
+                let j = ANCESTORS[i][a];
+                for ln in 0..LANES {
+                    b[i][ln] -= l[i][a][ln] * b[j][ln];
+                }
+            }
+        }
+    }
+}
+
+/// qdd of the lanes `qv`, `vv` (coordinate-major) for the generalised input force `tau`
+/// and optional toe forces `fv` (rows 2t, 2t + 1: toe t's (x, y)); returns qdd, the
+/// mask of lanes whose M is not positive definite, and the [`Terms`] (positions) of
+/// the lanes.
+#[inline(always)]
+pub(crate) fn accelerations(model: &Model, qv: &[F; NQ], vv: &[F; NQ], tau: &[F; NQ], fv: Option<&[F; 2 * NTOE]>) -> ([F; NQ], u32, Terms) {
+    let t = terms(model, qv, vv);
+    // rhs = tau - C - G (G: m_tot g for y_hB, g h_b.x per angle, k_s phi_S in row 3)
+    let g = model.params.g;
+    let mut rhs = [splat(0.0); NQ];
+    for ln in 0..LANES {
+        rhs[0][ln] = tau[0][ln] - t.fx[0][ln];
+        rhs[1][ln] = tau[1][ln] - t.fy[0][ln] - t.mass * g;
+    }
+    for b in 0..NB {
+        let k = Model::dof_of_body(b);
+        for ln in 0..LANES {
+            rhs[k][ln] = tau[k][ln] - t.nm[b][ln] - g * t.hx[b][ln];
+        }
+    }
+    for ln in 0..LANES {
+        rhs[3][ln] -= model.params.k_s * qv[3][ln];
+    }
+    if let Some(f) = fv {
+        // J_i^T lambda_i: (lambda_x, lambda_y) on the base rows, perp(P_i - O_a) . lambda_i
+        // on the angle of every body a on the path to the toe's shank
+        for toe in 0..NTOE {
+            let b = model.toe_body[toe];
+            let dl = model.toe_offset[toe];
+            for ln in 0..LANES {
+                let (fx, fy) = (f[2 * toe][ln], f[2 * toe + 1][ln]);
+                let px = t.ox[b][ln] + dl * t.cs[b][ln];
+                let py = t.oy[b][ln] + dl * t.sn[b][ln];
+                rhs[0][ln] += fx;
+                rhs[1][ln] += fy;
+                let mut a = b;
+                loop {
+                    let k = Model::dof_of_body(a);
+                    rhs[k][ln] += -(py - t.oy[a][ln]) * fx + (px - t.ox[a][ln]) * fy;
+                    if PARENT[a] == ROOT {
+                        break;
+                    }
+                    a = PARENT[a];
+                }
+            }
+        }
+    }
+    let mut ldl = LaneLdl::mass_matrix(&t);
+    let bad = ldl.factor();
+    ldl.solve(&mut rhs);
+    (rhs, bad, t)
+}
+
+/// `B u` of the lanes: `u` in rows 4..11.
+#[inline(always)]
+pub(crate) fn generalized_torque(uv: &[F; NU]) -> [F; NQ] {
+    let mut tau = [splat(0.0); NQ];
+    tau[4..].copy_from_slice(uv);
+    tau
+}
+
+/// qdd for `n <= LANES` states: `q`, `qd`, `out` hold `n` rows of 12, `u` `n` rows of
+/// 8, `forces` (if given) `n` rows of 8. Returns the mask of the states (bit l = row l)
+/// whose M is not positive definite; their rows of `out` are not meaningful.
+pub fn forward_dynamics_lanes(model: &Model, q: &[f64], qd: &[f64], u: &[f64], forces: Option<&[f64]>, out: &mut [f64]) -> u32 {
+    let n = q.len() / NQ;
+    debug_assert!(n >= 1 && n <= LANES);
+    let qv: [F; NQ] = super::load(q, n);
+    let vv: [F; NQ] = super::load(qd, n);
+    let uv: [F; NU] = super::load(u, n);
+    let fv: Option<[F; 2 * NTOE]> = forces.map(|f| super::load(f, n));
+    let (qdd, bad, _) = accelerations(model, &qv, &vv, &generalized_torque(&uv), fv.as_ref());
+    super::store(&qdd, n, out);
+    bad & ((1 << n) - 1)
+}

@@ -1,0 +1,116 @@
+//! Four-state kernels in structure-of-arrays form: every quantity of a scalar algorithm
+//! becomes a `[f64; LANES]` holding that quantity for [`LANES`] states, so each arithmetic
+//! operation runs on four states with vector instructions and the long dependency chains
+//! of the tree sweeps of different states overlap. One file per algorithm, mirroring the
+//! scalar files:
+//!
+//! | file | kernel | used by |
+//! |---|---|---|
+//! | [`dynamics_terms`](mod@dynamics_terms) | M, C and G in one pass | [`crate::batch::dynamics_terms_batch`] |
+//! | [`inverse_dynamics`](mod@inverse_dynamics) | recursive Newton-Euler | [`crate::batch::inverse_dynamics_batch`] |
+//! | [`forward_dynamics`](mod@forward_dynamics) | M, C, G, then the tree-sparse `L^T D L` factorisation and solve | [`crate::batch::forward_dynamics_batch`], [`crate::batch::simulate_batch`] (free runs) |
+//! | [`integrator`](mod@integrator) | RK4 of the free model, four runs at a time | [`crate::batch::simulate_batch`] |
+//!
+//! A kernel call takes `n <= LANES` states as `n` consecutive rows; the unused lanes
+//! compute on copies of the first state and are never written out. Every kernel agrees
+//! with its scalar counterpart to round-off (the sums are grouped differently);
+//! `tests/core.rs` checks each at random states and at remainder counts (n = 1, 3, 5, ...).
+
+pub mod dynamics_terms;
+pub mod forward_dynamics;
+pub mod inverse_dynamics;
+
+pub use dynamics_terms::dynamics_terms_lanes;
+pub use forward_dynamics::forward_dynamics_lanes;
+pub use inverse_dynamics::inverse_dynamics_lanes;
+
+use crate::model::{Model, NB, NQ, PARENT, ROOT};
+use crate::trig::sin_cos_array;
+
+/// States per kernel call.
+pub const LANES: usize = 4;
+
+/// One quantity of the [`LANES`] states.
+pub(crate) type F = [f64; LANES];
+
+#[inline(always)]
+pub(crate) fn splat(x: f64) -> F {
+    [x; LANES]
+}
+
+/// Transpose `n <= LANES` rows of width `W` (row-major) into `W` lanes; lanes `n..`
+/// repeat row 0.
+#[inline(always)]
+pub(crate) fn load<const W: usize>(x: &[f64], n: usize) -> [F; W] {
+    let mut v = [splat(0.0); W];
+    for l in 0..LANES {
+        let src = if l < n { l } else { 0 };
+        for k in 0..W {
+            v[k][l] = x[src * W + k];
+        }
+    }
+    v
+}
+
+/// Write lanes `0..n` of `v` as `n` rows of width `W`.
+#[inline(always)]
+pub(crate) fn store<const W: usize>(v: &[F; W], n: usize, out: &mut [f64]) {
+    for l in 0..n {
+        for k in 0..W {
+            out[l * W + k] = v[k][l];
+        }
+    }
+}
+
+/// `(sin, cos)` of every body angle of every lane (one vectorisable pass, [`crate::trig`]).
+#[inline(always)]
+pub(crate) fn sin_cos(psi: &[F; NB]) -> ([F; NB], [F; NB]) {
+    let mut flat = [0.0; NB * LANES];
+    for b in 0..NB {
+        flat[b * LANES..(b + 1) * LANES].copy_from_slice(&psi[b]);
+    }
+    let (mut sf, mut cf) = ([0.0; NB * LANES], [0.0; NB * LANES]);
+    sin_cos_array(&flat, &mut sf, &mut cf);
+    let mut sn = [splat(0.0); NB];
+    let mut cs = [splat(0.0); NB];
+    for b in 0..NB {
+        sn[b].copy_from_slice(&sf[b * LANES..(b + 1) * LANES]);
+        cs[b].copy_from_slice(&cf[b * LANES..(b + 1) * LANES]);
+    }
+    (sn, cs)
+}
+
+/// Absolute body angles `psi_b = psi_parent + q_dof(b)`.
+#[inline(always)]
+pub(crate) fn angles(qv: &[F; NQ]) -> [F; NB] {
+    let mut psi = [splat(0.0); NB];
+    for b in 0..NB {
+        let p = PARENT[b];
+        let d = Model::dof_of_body(b);
+        for l in 0..LANES {
+            psi[b][l] = if p == ROOT { qv[2][l] } else { psi[p][l] + qv[d][l] };
+        }
+    }
+    psi
+}
+
+/// Joint origins `O_b = O_parent + o_b e(psi_parent)`, `O_root = (x_hB, y_hB)`.
+#[inline(always)]
+pub(crate) fn origins(model: &Model, qv: &[F; NQ], sn: &[F; NB], cs: &[F; NB]) -> ([F; NB], [F; NB]) {
+    let mut ox = [splat(0.0); NB];
+    let mut oy = [splat(0.0); NB];
+    for b in 0..NB {
+        let p = PARENT[b];
+        let o = model.joint_offset[b];
+        for l in 0..LANES {
+            if p == ROOT {
+                ox[b][l] = qv[0][l];
+                oy[b][l] = qv[1][l];
+            } else {
+                ox[b][l] = ox[p][l] + o * cs[p][l];
+                oy[b][l] = oy[p][l] + o * sn[p][l];
+            }
+        }
+    }
+    (ox, oy)
+}
