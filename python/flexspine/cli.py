@@ -163,7 +163,56 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--workers", type=int, help="simulation threads (default: number of CPUs)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_robot_argument(rep)
+    _add_export_parser(sub)
     return parser
+
+
+def _add_export_parser(sub: Any) -> None:
+    """``flexspine export``: the robot as URDF or MJCF (flexspine.export)."""
+    from flexspine.export import FORMATS
+    from flexspine.robot_file import add_robot_argument
+
+    exp = sub.add_parser("export", help="write the robot as URDF or MJCF (for Pinocchio, MuJoCo, Drake)",
+                         description="Write the planar robot as URDF or MJCF: base as slide x, slide z, hinge; "
+                                     "joint qNN = generalised coordinate NN of MODEL.md; hinges about -y, so "
+                                     "angles equal the model's (see docs/robot-files.md).")
+    exp.add_argument("--format", required=True, choices=FORMATS, help="urdf or mjcf")
+    exp.add_argument("-o", "--output", required=True, metavar="PATH", help="file to write (replaced whole)")
+    exp.add_argument("--ground", action="store_true",
+                     help="mjcf only: add a floor and toe contact spheres (MuJoCo contact with friction)")
+    exp.add_argument("--friction", type=float, default=None, help="mjcf --ground: Coulomb friction mu (default 1)")
+    add_robot_argument(exp)
+
+
+def _writable_file(option: str, path: str) -> str:
+    """Absolute path of an output file whose folder exists and is writable; UsageError otherwise."""
+    if not path or not path.strip():
+        raise UsageError(f"{option} must be a file path, got an empty string")
+    full = os.path.abspath(os.path.expanduser(path))
+    folder = os.path.dirname(full)
+    if os.path.isdir(full):
+        raise UsageError(f"{option} {path!r} is a folder; give a file name")
+    if not os.path.isdir(folder):
+        raise UsageError(f"{option} {path!r}: the folder {folder!r} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {path!r}: no write permission in the folder {folder!r}")
+    return full
+
+
+def run_export(args: argparse.Namespace) -> str:
+    """Validate and run ``flexspine export``; returns the written path (UsageError on bad input)."""
+    from flexspine.export import export
+
+    options: Dict[str, Any] = {}
+    if args.format != "mjcf" and (args.ground or args.friction is not None):
+        raise UsageError("--ground and --friction apply to --format mjcf only")
+    if args.friction is not None:
+        if not (math.isfinite(args.friction) and args.friction > 0):
+            raise UsageError(f"--friction must be a finite coefficient > 0, got {args.friction!r}")
+        options["friction"] = args.friction
+    robot = _robot_option(args)
+    path = _writable_file("-o", args.output)
+    return export(robot, path, args.format, ground=args.ground, **options)
 
 
 def _writable_target(out: str) -> str:
@@ -345,6 +394,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         from flexspine import __version__
 
         print(f"flexspine {__version__}")
+        return 0
+    if args.command == "export":
+        try:
+            path = run_export(args)
+        except UsageError as err:
+            print(f"flexspine export: error: {err}", file=sys.stderr)
+            return 2
+        print(f"wrote {path}")
         return 0
     if args.command != "reproduce":
         parser.print_help(sys.stderr)
