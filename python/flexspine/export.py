@@ -58,14 +58,15 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from typing import TYPE_CHECKING, Dict, List, Tuple
 from xml.sax.saxutils import quoteattr
+
+from ._atomic import atomic_write_file
 
 if TYPE_CHECKING:  # pragma: no cover
     from .robot import Robot
 
-__all__ = ["JOINT_NAMES", "TOE_SITES", "FORMATS", "to_urdf", "to_mjcf", "export", "write_text_atomic"]
+__all__ = ["JOINT_NAMES", "TOE_SITES", "FORMATS", "to_urdf", "to_mjcf", "export"]
 
 #: Joint names of both files, in the order of MODEL.md section 2 (coordinate index first).
 JOINT_NAMES: Tuple[str, ...] = tuple(f"q{i:02d}_{n}" for i, n in enumerate(
@@ -321,27 +322,11 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: float = 1.0, toe_
 
 
 # --------------------------------------------------------------------------- files
-def write_text_atomic(path: str, text: str) -> str:
-    """Write ``text`` to ``path`` whole or not at all (temporary file in the same folder,
-    then ``os.replace``); returns the absolute path."""
-    path = os.path.abspath(path)
-    folder = os.path.dirname(path)
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
-
-
 def export(robot: "Robot", path: str, fmt: str, *, ground: bool = False, **mjcf_options: float) -> str:
-    """Write ``robot`` as ``fmt`` ("urdf" or "mjcf") to ``path`` (atomically); returns the path.
+    """Write ``robot`` as ``fmt`` ("urdf" or "mjcf") to ``path``; returns the absolute path.
+
+    The file is replaced whole or not at all (``flexspine._atomic.atomic_write_file``).
+    ``ground`` and ``mjcf_options`` are those of :func:`to_mjcf`.
 
     Examples
     --------
@@ -359,4 +344,7 @@ def export(robot: "Robot", path: str, fmt: str, *, ground: bool = False, **mjcf_
         text = to_urdf(robot)
     else:
         text = to_mjcf(robot, ground=ground, **mjcf_options)
-    return write_text_atomic(path, text)
+    with atomic_write_file(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    return os.path.abspath(path)
