@@ -13,8 +13,13 @@ spine angles, the paper's method and the full model), and writes into ``--out``
 * ``run.json``    -- the settings and timings of the run.
 
 All input is checked before any work (exit code 2 with a message naming the option).
-The files are written into a temporary folder beside ``--out`` and moved into place at
-the end, so a run that fails half-way leaves no half-written files (exit code 1).
+The output folder is replaced whole or not at all (``flexspine._atomic.atomic_output_dir``):
+the files are written into a temporary folder beside ``--out`` on the same filesystem and
+swapped in with renames when everything is written, so a run that fails half-way (exit
+code 1), is interrupted (130) or terminated (``SIGTERM``: 143) leaves the previous output
+exactly as it was. An existing ``--out`` must be empty or an earlier flexspine output
+(it holds the marker file ``.flexspine-output``); a folder with other files is refused,
+so that no file of the user's is ever deleted.
 """
 
 from __future__ import annotations
@@ -23,9 +28,7 @@ import argparse
 import json
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 from typing import Any, Dict, List, Optional, Sequence, TextIO, Tuple
 
@@ -93,7 +96,8 @@ class ReproduceSettings:
     """Validated settings of one ``reproduce`` run."""
 
     def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
-                 spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int]) -> None:
+                 spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int],
+                 robot: Any = None, robot_source: Optional[str] = None) -> None:
         self.out = out
         self.cases = cases
         self.spine_angles_deg = spine_angles_deg
@@ -104,15 +108,37 @@ class ReproduceSettings:
         self.quick = quick
         self.progress = progress
         self.workers = workers
+        self.robot = robot
+        self.robot_source = robot_source
 
     def as_dict(self) -> Dict[str, Any]:
         return {"out": self.out, "speeds": [c.v_STx for c in self.cases], "cases": [c.index for c in self.cases],
                 "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
-                "torques": self.torques, "dpi": self.dpi, "quick": self.quick, "workers": self.workers}
+                "torques": self.torques, "dpi": self.dpi, "quick": self.quick, "workers": self.workers,
+                "robot": _robot_record(self.robot, self.robot_source)}
+
+
+def _robot_record(robot: Any, source: Optional[str]) -> Optional[Dict[str, Any]]:
+    """The robot of a run for run.json: its source, name and all parameters."""
+    if robot is None:
+        return None
+    return {"source": source if source is not None else "bqr3 (built in)", "name": robot.name,
+            "parameters": robot.to_dict()}
+
+
+def _robot_option(args: argparse.Namespace) -> Any:
+    """The Robot of ``--robot`` (BQR3 when not given); UsageError naming the option otherwise."""
+    from flexspine.robot_file import RobotFileError, robot_from_args
+
+    try:
+        return robot_from_args(args)
+    except RobotFileError as err:
+        raise UsageError(f"--robot: {err}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
     from flexspine.paper.fullmodel import SPINE_MODES, TORQUE_VARIANTS
+    from flexspine.robot_file import add_robot_argument
 
     parser = argparse.ArgumentParser(prog="flexspine", description="Flexible-spine quadruped dynamics and the "
                                      "flight-phase experiment of Jiang et al.")
@@ -139,36 +165,67 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--dpi", type=int, help=f"figure resolution (default {DEFAULT_DPI})")
     rep.add_argument("--workers", type=int, help="simulation threads (default: number of CPUs)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_robot_argument(rep)
+    _add_export_parser(sub)
     return parser
 
 
+def _add_export_parser(sub: Any) -> None:
+    """``flexspine export``: the robot as URDF or MJCF (flexspine.export)."""
+    from flexspine.export import FORMATS
+    from flexspine.robot_file import add_robot_argument
+
+    exp = sub.add_parser("export", help="write the robot as URDF or MJCF (for Pinocchio, MuJoCo, Drake)",
+                         description="Write the planar robot as URDF or MJCF: base as slide x, slide z, hinge; "
+                                     "joint qNN = generalised coordinate NN of MODEL.md; hinges about -y, so "
+                                     "angles equal the model's (see docs/robot-files.md).")
+    exp.add_argument("--format", required=True, choices=FORMATS, help="urdf or mjcf")
+    exp.add_argument("-o", "--output", required=True, metavar="PATH", help="file to write (replaced whole)")
+    exp.add_argument("--ground", action="store_true",
+                     help="mjcf only: add a floor and toe contact spheres (MuJoCo contact with friction)")
+    exp.add_argument("--friction", type=float, default=None, help="mjcf --ground: Coulomb friction mu (default 1)")
+    add_robot_argument(exp)
+
+
+def _writable_file(option: str, path: str) -> str:
+    """Absolute path of an output file whose folder exists and is writable; UsageError otherwise."""
+    if not path or not path.strip():
+        raise UsageError(f"{option} must be a file path, got an empty string")
+    full = os.path.abspath(os.path.expanduser(path))
+    folder = os.path.dirname(full)
+    if os.path.isdir(full):
+        raise UsageError(f"{option} {path!r} is a folder; give a file name")
+    if not os.path.isdir(folder):
+        raise UsageError(f"{option} {path!r}: the folder {folder!r} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {path!r}: no write permission in the folder {folder!r}")
+    return full
+
+
+def run_export(args: argparse.Namespace) -> str:
+    """Validate and run ``flexspine export``; returns the written path (UsageError on bad input)."""
+    from flexspine.export import export
+
+    options: Dict[str, Any] = {}
+    if args.format != "mjcf" and (args.ground or args.friction is not None):
+        raise UsageError("--ground and --friction apply to --format mjcf only")
+    if args.friction is not None:
+        if not (math.isfinite(args.friction) and args.friction > 0):
+            raise UsageError(f"--friction must be a finite coefficient > 0, got {args.friction!r}")
+        options["friction"] = args.friction
+    robot = _robot_option(args)
+    path = _writable_file("-o", args.output)
+    return export(robot, path, args.format, ground=args.ground, **options)
+
+
 def _writable_target(out: str) -> str:
-    """Absolute output path after checking it can be created and written; UsageError otherwise."""
-    if not out or not out.strip():
-        raise UsageError("--out must be a folder path, got an empty string")
-    path = os.path.abspath(os.path.expanduser(out))
-    if os.path.exists(path):
-        if not os.path.isdir(path):
-            raise UsageError(f"--out {out!r} exists and is not a folder")
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise UsageError(f"--out {out!r} is not writable")
-    ancestor = os.path.dirname(path)
-    while ancestor and not os.path.exists(ancestor):
-        parent = os.path.dirname(ancestor)
-        if parent == ancestor:
-            break
-        ancestor = parent
-    if not os.path.isdir(ancestor):
-        raise UsageError(f"--out {out!r}: {ancestor!r} is not a folder, so the output folder cannot be created")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise UsageError(f"--out {out!r} cannot be written: no write permission in {ancestor!r}")
-    # the temporary folder goes beside the target: probe that it can be made there
+    """Absolute output path after checking it can be written (``_atomic.check_output_dir``); UsageError otherwise."""
+    from flexspine._atomic import OutputError, check_output_dir
+
     try:
-        probe = tempfile.mkdtemp(prefix=".flexspine-probe-", dir=ancestor)
-    except OSError as err:
-        raise UsageError(f"--out {out!r} cannot be written: {err}") from None
-    os.rmdir(probe)
-    return path
+        return check_output_dir(out)
+    except OutputError as err:
+        raise UsageError(f"--out {err}") from None
 
 
 def validate(args: argparse.Namespace) -> ReproduceSettings:
@@ -224,10 +281,12 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
         raise UsageError(f"--dpi must lie in 20..600, got {dpi}")
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers must lie in 1..256, got {args.workers}")
+    robot = _robot_option(args)
     out = _writable_target(args.out)
     return ReproduceSettings(out=out, cases=tuple(chosen), spine_angles_deg=tuple(seen), dt=float(dt),
                              spine=args.spine, torques=args.torques, dpi=int(dpi), quick=bool(args.quick),
-                             progress=not args.no_progress, workers=args.workers)
+                             progress=not args.no_progress, workers=args.workers, robot=robot,
+                             robot_source=getattr(args, "robot", None))
 
 
 def _git_commit() -> Optional[str]:
@@ -244,21 +303,6 @@ def _git_commit() -> Optional[str]:
         return None
 
 
-def _move_into_place(tmp: str, out: str) -> List[str]:
-    """Move the files of ``tmp`` into ``out`` (created if missing); returns the final paths."""
-    if not os.path.exists(out):
-        os.makedirs(os.path.dirname(out), exist_ok=True)
-        os.replace(tmp, out)
-        return [os.path.join(out, f) for f in sorted(os.listdir(out))]
-    moved = []
-    for name in sorted(os.listdir(tmp)):
-        dest = os.path.join(out, name)
-        os.replace(os.path.join(tmp, name), dest)
-        moved.append(dest)
-    os.rmdir(tmp)
-    return moved
-
-
 def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -> Dict[str, Any]:
     """Run the experiment and write every output of the module docstring into ``settings.out``.
 
@@ -269,21 +313,17 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
 
     from flexspine import __version__
     from flexspine import plots
+    from flexspine._atomic import MARKER, atomic_output_dir
     from flexspine.paper.experiment import experiment
     from flexspine.report import write_summary
 
     t0 = time.perf_counter()
     bar = ProgressBar(stream=stderr, enabled=settings.progress)
-    parent = os.path.dirname(settings.out)
-    anc = parent
-    while not os.path.exists(anc):
-        anc = os.path.dirname(anc)
-    tmp = tempfile.mkdtemp(prefix=".flexspine-tmp-", dir=anc)
-    try:
+    with atomic_output_dir(settings.out, what="flexspine reproduce") as tmp:
         bar.update(0.0, "starting")
         result = experiment(cases=settings.cases, spine_angles=[_math.radians(a) for a in settings.spine_angles_deg],
                             dt=settings.dt, spine=settings.spine, torques=settings.torques, workers=settings.workers,
-                            progress=bar.stage(0.0, 0.25))
+                            robot=settings.robot, progress=bar.stage(0.0, 0.25))
         t_exp = time.perf_counter()
         bar.update(0.25, "writing results.npz")
         result.save_npz(os.path.join(tmp, "results.npz"))
@@ -303,10 +343,8 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
                       files=[os.path.join(tmp, f) for f in ("results.csv", "results.npz", "run.json")])
         with open(os.path.join(tmp, "run.json"), "w") as fh:
             json.dump(run, fh, indent=2)
-        files = _move_into_place(tmp, settings.out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        names = sorted(n for n in os.listdir(tmp) if n != MARKER)
+    files = [os.path.join(settings.out, n) for n in names]
     bar.update(1.0, f"done: {settings.out}")
     return {"result": result, "files": files, "timings": timings}
 
@@ -320,6 +358,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
         print(f"flexspine {__version__}")
         return 0
+    if args.command == "export":
+        try:
+            path = run_export(args)
+        except UsageError as err:
+            print(f"flexspine export: error: {err}", file=sys.stderr)
+            return 2
+        print(f"wrote {path}")
+        return 0
     if args.command != "reproduce":
         parser.print_help(sys.stderr)
         return 2
@@ -328,14 +374,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except UsageError as err:
         print(f"flexspine reproduce: error: {err}", file=sys.stderr)
         return 2
+    from flexspine._atomic import Terminated
+
+    kept = (f"{settings.out} is as before" if os.path.isdir(settings.out) else f"nothing was written to {settings.out}")
     try:
         out = reproduce(settings)
     except KeyboardInterrupt:
-        print("flexspine reproduce: interrupted; no output written", file=sys.stderr)
+        print(f"flexspine reproduce: interrupted; {kept}", file=sys.stderr)
         return 130
-    except Exception as err:  # a failure half-way: nothing was moved into --out
-        print(f"flexspine reproduce: failed: {type(err).__name__}: {err} (no output written to {settings.out})",
-              file=sys.stderr)
+    except Terminated as err:
+        print(f"flexspine reproduce: terminated by signal {err.signum}; {kept}", file=sys.stderr)
+        return 128 + err.signum
+    except Exception as err:  # a failure half-way: the temporary folder is removed, --out untouched
+        print(f"flexspine reproduce: failed: {type(err).__name__}: {err} ({kept})", file=sys.stderr)
         return 1
     t = out["timings"]
     print(f"wrote {len(out['files'])} files to {settings.out} in {t['run']:.1f} s "
