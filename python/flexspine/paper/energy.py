@@ -25,6 +25,8 @@ simulation, not the quadrature.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence, Tuple
 
@@ -62,6 +64,32 @@ def cumulative_integral(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     if m == 2:
         out[1] = 0.5 * h[0] * (y[0] + y[1])
         return out
+    nodes, w = _cubic_weights(t)
+    pieces = h * np.einsum("ij,ij->i", w, y[nodes])
+    out[1:] = np.cumsum(pieces)
+    return out
+
+
+_WEIGHTS: "OrderedDict[bytes, Tuple[np.ndarray, np.ndarray]]" = OrderedDict()
+_WEIGHTS_KEPT = 64
+_WEIGHTS_LOCK = threading.Lock()
+
+
+def _cubic_weights(t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Node indices (n-1, m) and weights (n-1, m) of ``cumulative_integral`` on grid ``t``.
+
+    They depend on the grid only, so they are kept for the last few grids: a sweep
+    integrates many quantities of many cases on the same take-off grid.
+    """
+    key = t.tobytes()
+    with _WEIGHTS_LOCK:
+        hit = _WEIGHTS.get(key)
+        if hit is not None:
+            _WEIGHTS.move_to_end(key)
+            return hit
+    n = len(t)
+    m = min(n, 4)
+    h = np.diff(t)
     # nodes per interval i: first node index s_i, m consecutive samples
     i = np.arange(n - 1)
     first = np.clip(i - (m // 2 - 1), 0, n - m)
@@ -71,9 +99,13 @@ def cumulative_integral(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     vt = np.transpose(x[:, :, None] ** powers[None, None, :], (0, 2, 1))  # (n-1, m, m): row k = x_j^k
     moments = 1.0 / (powers + 1.0)                                        # int_0^1 x^k dx
     w = np.linalg.solve(vt, np.broadcast_to(moments, (n - 1, m))[..., None])[..., 0]
-    pieces = h * np.einsum("ij,ij->i", w, y[nodes])
-    out[1:] = np.cumsum(pieces)
-    return out
+    nodes.setflags(write=False)
+    w.setflags(write=False)
+    with _WEIGHTS_LOCK:
+        _WEIGHTS[key] = (nodes, w)
+        if len(_WEIGHTS) > _WEIGHTS_KEPT:
+            _WEIGHTS.popitem(last=False)
+    return nodes, w
 
 
 @dataclass(frozen=True)

@@ -33,12 +33,14 @@ from typing import Any, Callable, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .energy import EnergySeries, full_model_energy
+from .freeflight import free_flight
 from .torques import rigid_torques
 from .._validate import as_finite
 
 __all__ = [
     "SPINE_MODES",
     "TORQUE_VARIANTS",
+    "FLIGHT_METHODS",
     "TakeoffPlan",
     "FullPhase",
     "FullModelResult",
@@ -58,6 +60,8 @@ __all__ = [
 SPINE_MODES = ("prescribed", "passive")
 #: Inverse-dynamics variants for u_rigid (MODEL.md section 6 step 7 and section 7).
 TORQUE_VARIANTS = ("fourier", "newton")
+#: How the locked robot's flight is computed (``simulate_full_model(flight=...)``).
+FLIGHT_METHODS = ("rk4", "closed_form")
 #: Fewest RK4 steps accepted over a take-off (dt validation).
 MIN_TAKEOFF_STEPS = 50
 #: Baumgarte natural frequency [rad/s] used for every phase.  The core projects the state back
@@ -152,7 +156,7 @@ class TakeoffPlan:
 
 def takeoff_plan(rigid_flight: Any, phi_s0: Optional[float], *, dt: float, spine: str = "prescribed",
                  torques: str = "fourier", robot: Any = None, knee: str = "forward",
-                 rigid_torques_result: Any = None) -> TakeoffPlan:
+                 rigid_torques_result: Any = None, rigid_start: Any = None) -> TakeoffPlan:
     """Assemble the step-10 simulation for one case and start spine angle.
 
     ``phi_s0`` [rad] or None for the rigid trunk (spine locked at 0, spring irrelevant).
@@ -161,7 +165,8 @@ def takeoff_plan(rigid_flight: Any, phi_s0: Optional[float], *, dt: float, spine
     ``spine`` in SPINE_MODES, ``torques`` in TORQUE_VARIANTS.  ``robot`` defaults to
     ``rigid_flight.robot``; its ``k_s`` is replaced by eq. 21 for the flexible trunk.
     ``rigid_torques_result`` lets a caller reuse one ``rigid_torques`` answer per case (it
-    should be evaluated at ``stage_times(T_TO, dt)``).
+    should be evaluated at ``stage_times(T_TO, dt)``); ``rigid_start`` one
+    ``rigid_coordinates(rigid_flight, t=[0])`` (see ``spine.flexible_start``).
     """
     from flexspine import JointLock, ToeContact
 
@@ -175,7 +180,7 @@ def takeoff_plan(rigid_flight: Any, phi_s0: Optional[float], *, dt: float, spine
     case = rigid_flight.case
     T_TO = float(rigid_flight.T_TO)
     dt = check_dt(dt, T_TO)
-    start = flexible_start(rigid_flight, phi_s0, robot=base, knee=knee)
+    start = flexible_start(rigid_flight, phi_s0, robot=base, knee=knee, rigid_start=rigid_start)
     if rigid_torques_result is None:
         rigid_torques_result = rigid_torques(rigid_flight, variant=torques, t=stage_times(T_TO, dt), knee=knee)
     times = np.asarray(rigid_torques_result.t, dtype=float)
@@ -355,7 +360,7 @@ def _takeoff_rows(plan: TakeoffPlan) -> List[Tuple[str, Any]]:
 
 def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Optional[float] = None,
                         stabilization: float = DEFAULT_STABILIZATION, project: bool = True,
-                        takeoff_traj: Any = None) -> FullModelResult:
+                        takeoff_traj: Any = None, flight: str = "rk4") -> FullModelResult:
     """Run take-off, lift-off impact and flight of the full model for one TakeoffPlan.
 
     The RK4 step is ``plan.dt``; ``flight_cap`` [s] longest flight simulated; ``y_LA`` the
@@ -363,7 +368,12 @@ def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Opt
     none reported); ``stabilization`` the Baumgarte frequency [rad/s] of both phases;
     ``project`` whether each RK4 step ends with a projection onto the constraints.
     ``takeoff_traj`` lets a batched caller pass an already simulated take-off Trajectory.
+    ``flight`` in FLIGHT_METHODS: "rk4" simulates the locked robot's flight with
+    ``robot.simulate``; "closed_form" evaluates the rigid body's free flight exactly
+    (``freeflight.free_flight``: same grid and touchdown rule, states equal to RK4's error).
     """
+    if flight not in FLIGHT_METHODS:
+        raise ValueError(f"flight must be one of {FLIGHT_METHODS}, got {flight!r}")
     from flexspine import JointLock
 
     dt = plan.dt
@@ -393,7 +403,9 @@ def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Opt
     # back toes moving into the ground, the robot does not lift off: the flight is empty.
     toe_v = np.asarray(robot.toe_velocities(q_lo, qd_after), dtype=float)
     lifts = bool(np.max(toe_v[list(_BACK_TOES), 1]) > 0.0)
-    if lifts:
+    if lifts and flight == "closed_form":
+        flight_traj = free_flight(robot, q_lo, qd_after, t_lo, dt=dt, cap=flight_cap)
+    elif lifts:
         flight_traj = robot.simulate(q_lo, qd_after, t_end=t_lo + flight_cap, dt=dt, t0=t_lo, constraints=locks,
                                      torques=None, events=("touchdown",), stabilization=stabilization,
                                      project=project)

@@ -216,16 +216,18 @@ class FlexibleStart:
         return float(self.com[1])
 
 
-def flexible_start(rigid_flight: Any, phi_s0: Optional[float], robot: Any = None, knee: str = "forward") -> FlexibleStart:
+def flexible_start(rigid_flight: Any, phi_s0: Optional[float], robot: Any = None, knee: str = "forward",
+                   rigid_start: Any = None) -> FlexibleStart:
     """Start pose of step 9 from a rigid plan ``rigid_flight`` (``flexspine.paper.rigid_flight``).
 
     ``phi_s0`` [rad]; ``None`` (or 0) gives the rigid start itself.  ``robot`` defaults to
-    ``rigid_flight.robot``.
+    ``rigid_flight.robot``.  ``rigid_start``: ``rigid_coordinates(rigid_flight, t=[0], knee=knee)``
+    if the caller has it (many spine angles of one plan).
     """
     phi = 0.0 if phi_s0 is None else check_spine_angle(phi_s0)
     if robot is None:
         robot = rigid_flight.robot
-    co = rigid_coordinates(rigid_flight, t=np.array([0.0]), knee=knee)
+    co = rigid_coordinates(rigid_flight, t=np.array([0.0]), knee=knee) if rigid_start is None else rigid_start
     q_rigid = np.array(co.q[0], dtype=float)
     q = q_rigid.copy()
     q[3] = phi

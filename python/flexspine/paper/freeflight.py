@@ -1,0 +1,184 @@
+"""The flight of the locked robot in closed form (a rigid body in free flight needs no RK4).
+
+After the plastic lift-off impact every joint 3..11 is locked and no toe touches the
+ground, so the robot is one rigid body under gravity.  Its whole-robot centre of mass G
+moves on the parabola ``G(tau) = G0 + v_G0 tau - g tau^2 / 2 e_y`` and every body turns at
+the constant rate ``omega = qd[2]`` (angular momentum about G and the inertia about G are
+both constant, and all absolute body angles are ``phi_B`` plus a locked constant).  A point
+fixed on the robot at ``p0`` is at
+
+    p(tau) = G(tau) + R(omega tau) (p0 - G0)                                     (rigid motion)
+
+which gives the hip H_B (``q[0:2]``), its velocity ``v_G + omega e_z x (H_B - G)`` and
+acceleration ``-g e_y - omega^2 (H_B - G)``, and the toe heights in closed form.
+
+:func:`free_flight` samples this motion on the grid ``robot.simulate`` would use (step
+``h = cap / ceil(cap / dt)``) and ends it where ``robot.simulate``'s ``"touchdown"`` event
+would: the first toe that has been higher than ``TOUCHDOWN_CLEARANCE`` at a grid point and
+crosses height 0 downwards; the crossing is located by a safeguarded Newton search on the
+closed-form height (to ~1e-13 s).  The lock multipliers (the torques the locks carry) are
+rows 3..11 of ``M qdd + C + G`` (``robot.inverse_dynamics``), so the record has the fields
+of a :class:`flexspine.Trajectory`.  Against the RK4 flight of ``robot.simulate`` (dt =
+5e-4 s) the states agree to ~1e-10 (RK4's own error; docs/sweep.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+__all__ = ["FreeFlight", "free_flight", "TOUCHDOWN_CLEARANCE"]
+
+#: Height [m] a toe must have exceeded at a grid point before its touchdown counts
+#: (the value of the Rust integrator, ``rust/core/integrator.rs``).
+TOUCHDOWN_CLEARANCE = 1e-6
+_TOE_NAMES = ("FL", "FR", "BL", "BR")
+
+
+@dataclass(frozen=True)
+class FreeFlight:
+    """A closed-form flight with the fields of :class:`flexspine.Trajectory`.
+
+    ``t`` (n,) [s]; ``q``, ``qd``, ``qdd`` (n, 12); ``u`` (n, 8) zeros; ``multipliers``
+    (n, 9) the lock torques of joints 3..11 [N m]; ``toe_forces`` (n, 4, 2) zeros;
+    ``event`` "touchdown" or "t_end"; ``event_toe`` the toe name or None;
+    ``event_time`` [s]; ``h`` the grid step [s].
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    u: np.ndarray
+    multipliers: np.ndarray
+    toe_forces: np.ndarray
+    event: str
+    event_toe: Optional[str]
+    event_time: float
+    h: float
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+
+def free_flight(robot, q0, qd0, t0: float, *, dt: float, cap: float, touchdown: bool = True) -> FreeFlight:
+    """The locked robot's flight from ``(q0, qd0)`` at ``t0`` in closed form.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+    q0, qd0 : array (12,)
+        State right after the lift-off impact; ``qd0[3:]`` must be 0 (joints locked).
+    t0 : float
+        Lift-off time [s].
+    dt : float
+        Largest grid step [s]; the step is ``cap / ceil(cap / dt - 1e-9)`` as in
+        :meth:`flexspine.Robot.simulate`.
+    cap : float
+        Longest flight [s] (> 0).
+    touchdown : bool
+        End at the first toe touchdown (the ``"touchdown"`` event of ``simulate``).
+
+    Returns
+    -------
+    FreeFlight
+
+    Raises
+    ------
+    ValueError
+        If ``qd0`` moves a locked joint, or ``dt`` / ``cap`` are not finite and > 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from flexspine import Robot
+    >>> from flexspine.paper.freeflight import free_flight
+    >>> robot = Robot.bqr3()
+    >>> q = np.array([0, 0.5, 0, 0, 3.49, 2.44, 3.49, 2.44, 4.0, -1.0, 4.0, -1.0])
+    >>> qd = np.zeros(12); qd[:3] = (1.0, 1.0, 0.5)
+    >>> fl = free_flight(robot, q, qd, 0.0, dt=1e-3, cap=1.0)
+    >>> fl.event, round(fl.event_time, 3) > 0
+    ('touchdown', True)
+    """
+    q0 = np.asarray(q0, dtype=float).reshape(12)
+    qd0 = np.asarray(qd0, dtype=float).reshape(12)
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be a finite step > 0 s, got {dt!r}")
+    if not (math.isfinite(cap) and cap > 0.0):
+        raise ValueError(f"cap must be a finite time > 0 s, got {cap!r}")
+    if np.max(np.abs(qd0[3:])) > 1e-9 * max(1.0, float(np.max(np.abs(qd0)))):
+        raise ValueError("qd0[3:] must be 0: free_flight needs every joint locked (apply robot.impact first)")
+    g = float(robot.g)
+    n_steps = max(1, int(math.ceil(cap / dt - 1e-9)))
+    h = cap / n_steps
+    w = float(qd0[2])
+    G0 = np.asarray(robot.com(q0), dtype=float)
+    vG = np.asarray(robot.com_velocity(q0, qd0), dtype=float)
+    toes0 = np.asarray(robot.toe_positions(q0), dtype=float)            # (4, 2)
+    d = toes0 - G0[None, :]                                             # body-fixed offsets from G
+    r_hip = q0[0:2] - G0
+
+    def heights(tau: np.ndarray) -> np.ndarray:                         # (n,) -> (n, 4)
+        s, c = np.sin(w * tau)[:, None], np.cos(w * tau)[:, None]
+        return (G0[1] + vG[1] * tau - 0.5 * g * tau * tau)[:, None] + s * d[None, :, 0] + c * d[None, :, 1]
+
+    k = np.arange(n_steps + 1, dtype=float)
+    tau = k * h
+    tau[-1] = cap
+    event, toe, n_keep, tau_e = "t_end", None, n_steps + 1, cap
+    if touchdown:
+        y = heights(tau)                                                # (n, 4)
+        armed = np.maximum.accumulate(y > TOUCHDOWN_CLEARANCE, axis=0)
+        # step j -> j+1 fires for toe i if armed at j, y_j > 0 and y_{j+1} <= 0
+        fire = armed[:-1] & (y[:-1] > 0.0) & (y[1:] <= 0.0)
+        steps = np.nonzero(fire.any(axis=1))[0]
+        if steps.size:
+            j = int(steps[0])
+            cand = np.nonzero(fire[j])[0]
+            # the toe that went deepest relative to its change (the integrator's rule)
+            frac = y[j, cand] / (y[j, cand] - y[j + 1, cand])
+            i = int(cand[int(np.argmin(frac))])
+            tau_e = _root(lambda s: float(heights(np.array([s]))[0, i]),
+                          lambda s: float(vG[1] - g * s + w * (math.cos(w * s) * d[i, 0] - math.sin(w * s) * d[i, 1])),
+                          tau[j], tau[j + 1])
+            event, toe, n_keep = "touchdown", _TOE_NAMES[i], j + 2
+    tau = tau[:n_keep].copy()
+    tau[-1] = tau_e
+    n = tau.size
+    s, c = np.sin(w * tau), np.cos(w * tau)
+    G = np.column_stack([G0[0] + vG[0] * tau, G0[1] + vG[1] * tau - 0.5 * g * tau * tau])
+    rel = np.column_stack([c * r_hip[0] - s * r_hip[1], s * r_hip[0] + c * r_hip[1]])
+    q = np.tile(q0, (n, 1))
+    q[:, 0:2] = G + rel
+    q[:, 2] = q0[2] + w * tau
+    qd = np.zeros((n, 12))
+    qd[:, 0] = vG[0] - w * rel[:, 1]
+    qd[:, 1] = vG[1] - g * tau + w * rel[:, 0]
+    qd[:, 2] = w
+    qdd = np.zeros((n, 12))
+    qdd[:, 0:2] = -w * w * rel
+    qdd[:, 1] -= g
+    gen = np.asarray(robot.inverse_dynamics(q, qd, qdd), dtype=float).reshape(n, 12)
+    return FreeFlight(t=t0 + tau, q=q, qd=qd, qdd=qdd, u=np.zeros((n, 8)), multipliers=gen[:, 3:].copy(),
+                      toe_forces=np.zeros((n, 4, 2)), event=event, event_toe=toe, event_time=float(t0 + tau_e), h=h)
+
+
+def _root(f, df, lo: float, hi: float) -> float:
+    """Zero of f on [lo, hi] with f(lo) > 0 >= f(hi): Newton steps kept inside the bracket."""
+    f_lo = f(lo)
+    x = lo + (hi - lo) * f_lo / (f_lo - f(hi))
+    for _ in range(60):
+        fx = f(x)
+        if fx > 0.0:
+            lo = x
+        else:
+            hi = x
+        if abs(fx) < 1e-15 or hi - lo < 1e-15:
+            break
+        dfx = df(x)
+        x_new = x - fx / dfx if dfx != 0.0 else 0.5 * (lo + hi)
+        x = x_new if lo < x_new < hi else 0.5 * (lo + hi)
+    return x

@@ -1,0 +1,2 @@
+"""Design-space sweeps of the take-off and flight (``flexspine sweep``), on Dask.
+"""

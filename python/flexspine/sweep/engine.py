@@ -1,0 +1,249 @@
+"""Running a chunk of sweep cases: rigid plans shared, one batched take-off simulation, rows out.
+
+:func:`run_chunk` is the task a backend (Dask or a process pool) runs.  For the cases of
+one chunk it
+
+1. builds each case's robot and :class:`~flexspine.paper.Table5Case` and the rigid plan
+   (``rigid_flight``, the start pose and the torque table at the RK4 stage times), once
+   per distinct plan -- a chunk's cases are ordered so that they share plans;
+2. simulates every take-off of the chunk with :meth:`flexspine.Robot.simulate_many`
+   (one Rust call per robot, GIL released);
+3. finishes each case (plastic lift-off, the flight in closed form
+   (``flexspine.paper.freeflight``), the paper's synthesis) and runs the chosen methods.
+
+A case that fails (toe out of reach, singular Fourier fit, a simulation error, a
+synthesis that never lands) becomes rows with ``status = "failed"`` and the error as
+``reason``; a robot that does not leave the ground has ``status = "no_liftoff"``.  The
+rows are the same whichever backend runs the chunk (the computation is deterministic).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import traceback
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .grid import ROBOT_AXES, case_inputs, parse_stiffness
+from .methods import METHODS, CaseContext
+from .store import columns
+
+__all__ = ["SweepSettings", "run_chunk", "FLIGHT_CAP"]
+
+#: Longest simulated flight [s] (the default of ``flexible_flight``).
+FLIGHT_CAP = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSettings:
+    """What every case of a sweep shares.
+
+    ``methods`` names in :data:`flexspine.sweep.methods.METHODS`; ``robot`` base robot
+    parameters (dict; the grid's robot axes override them); ``flight``: "closed_form"
+    (default) or "rk4" for the locked robot's flight; ``flight_cap`` [s]; ``knee``.
+    """
+
+    methods: Tuple[str, ...] = ("paper", "full")
+    robot: Tuple[Tuple[str, float], ...] = ()
+    flight: str = "closed_form"
+    flight_cap: float = FLIGHT_CAP
+    knee: str = "forward"
+
+    def as_dict(self) -> Dict[str, Any]:
+        return {"methods": list(self.methods), "robot": dict(self.robot), "flight": self.flight,
+                "flight_cap": self.flight_cap, "knee": self.knee}
+
+
+_ROBOTS: Dict[Tuple[Tuple[str, float], ...], Any] = {}
+
+
+def _robot(params: Tuple[Tuple[str, float], ...]) -> Any:
+    from flexspine import Robot
+
+    if params not in _ROBOTS:
+        if len(_ROBOTS) > 256:
+            _ROBOTS.clear()
+        _ROBOTS[params] = Robot.bqr3(**dict(params))
+    return _ROBOTS[params]
+
+
+def _reason(err: BaseException) -> str:
+    return f"{type(err).__name__}: {err}"
+
+
+def _empty_columns(robot_axes: Sequence[str]) -> Dict[str, List[Any]]:
+    return {n: [] for n in columns(robot_axes)}
+
+
+def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSettings,
+              robot_axes: Sequence[str] = ()) -> Dict[str, List[Any]]:
+    """Rows (dict of columns, see ``store.columns``) of one chunk of grid rows.
+
+    Parameters
+    ----------
+    chunk : int
+        Chunk number (written into the rows).
+    rows : sequence of dict
+        Grid rows (``Grid.rows``): ``case_id`` and every axis.
+    settings : SweepSettings
+    robot_axes : sequence of str
+        The grid's robot-parameter axes (columns of the output).
+
+    Returns
+    -------
+    dict of lists, one entry per (case, method).
+
+    Examples
+    --------
+    >>> from flexspine.sweep.grid import Grid
+    >>> from flexspine.sweep.engine import run_chunk, SweepSettings
+    >>> g = Grid(speed=[3.5], phi_s0=[-25])
+    >>> out = run_chunk(0, g.rows(), SweepSettings())
+    >>> out["method"], out["status"]
+    (['paper', 'full'], ['ok', 'ok'])
+    """
+    from flexspine.paper.coordinates import rigid_coordinates
+    from flexspine.paper.fullmodel import simulate_full_model, stage_times, takeoff_plan
+    from flexspine.paper.rigid import rigid_flight, solve_toe_position
+    from flexspine.paper.table5 import Table5Case
+    from flexspine.paper.torques import rigid_torques
+
+    methods = [METHODS[m] for m in settings.methods]
+    base = dict(settings.robot)
+    cache: Dict[Any, Any] = {}
+    prepared: List[Tuple[Mapping[str, Any], Optional[CaseContext], Optional[str], Dict[str, Any]]] = []
+    for row in rows:
+        info: Dict[str, Any] = {}
+        try:
+            params = dict(base)
+            params.update({n: float(row[n]) for n in ROBOT_AXES if n in row})
+            robot = _robot(tuple(sorted(params.items())))
+            inputs = case_inputs(row)
+            info["c_spec"] = row["c"] if isinstance(row["c"], str) else "value"
+            rkey = ("rigid", tuple(sorted(params.items())), tuple(sorted((k, str(v)) for k, v in inputs.items())))
+            if rkey not in cache:
+                try:
+                    c = inputs["c"]
+                    if c == "solve":
+                        probe = Table5Case(index=0, **{**inputs, "c": 0.0})
+                        c = solve_toe_position(probe, robot=robot)
+                    case = Table5Case(index=0, **{**inputs, "c": float(c)})
+                    rf = rigid_flight(case, robot=robot)
+                    start = rigid_coordinates(rf, t=np.array([0.0]), knee=settings.knee)
+                    cache[rkey] = (case, rf, start, None)
+                except Exception as err:  # a case whose rigid plan does not exist
+                    cache[rkey] = (None, None, None, _reason(err))
+            case, rf, start, err = cache[rkey]
+            if err is not None:
+                raise ValueError(err)
+            info["c"] = float(case.c)
+            info["x_LA"] = float(case.x_LA)
+            dt = float(row["dt"])
+            tkey = ("torques", rkey, dt, row["torques"])
+            if tkey not in cache:
+                cache[tkey] = rigid_torques(rf, variant=row["torques"], t=stage_times(float(rf.T_TO), dt),
+                                            knee=settings.knee)
+            phi = None if float(row["phi_s0"]) == 0.0 else math.radians(float(row["phi_s0"]))
+            plan = takeoff_plan(rf, phi, dt=dt, spine=row["spine"], torques=row["torques"], robot=robot,
+                                knee=settings.knee, rigid_torques_result=cache[tkey], rigid_start=start)
+            kind, value = parse_stiffness(row["k_s"])
+            if phi is not None:
+                law_k = plan.k_s                                   # eq. 21
+                k_s = law_k * value if kind == "law" else value
+                if k_s != plan.k_s:
+                    motion = dataclasses.replace(plan.spine_motion, k_s=k_s)
+                    rkey_k = ("robot_k", id(robot), k_s)
+                    if rkey_k not in cache:
+                        cache[rkey_k] = robot.replace(k_s=k_s)
+                    plan = dataclasses.replace(plan, robot=cache[rkey_k], k_s=k_s, spine_motion=motion)
+                info["k_s"] = plan.k_s
+                info["k_s_factor"] = k_s / law_k
+            ctx = CaseContext(row=dict(row), case=case, robot=robot, rigid=rf, phi=phi, plan=plan, dt=dt,
+                              knee=settings.knee, cache=cache)
+            prepared.append((row, ctx, None, info))
+        except Exception as err:
+            prepared.append((row, None, _reason(err), info))
+
+    # one batched take-off simulation per robot model
+    needs_sim = any(m.needs_simulation for m in methods)
+    trajs: Dict[int, Any] = {}
+    if needs_sim:
+        groups: Dict[Tuple[int, float], List[int]] = {}
+        for i, (_, ctx, err, _) in enumerate(prepared):
+            if ctx is not None:
+                groups.setdefault((id(ctx.plan.robot), ctx.dt), []).append(i)
+        for (_, dt), idx in groups.items():
+            plans = [prepared[i][1].plan for i in idx]  # type: ignore[union-attr]
+            runs = [{"q0": p.q0, "qd0": p.qd0, "t_end": p.T_TO, "t0": 0.0, "constraints": list(p.constraints),
+                     "torques": (p.torque_times, p.torque_values)} for p in plans]
+            try:
+                out = plans[0].robot.simulate_many(runs, dt=dt, events=(), stabilization=0.0, project=True)
+                for i, tr in zip(idx, out):
+                    trajs[i] = tr
+            except Exception:
+                for i, run in zip(idx, runs):       # find the failing runs one by one
+                    try:
+                        trajs[i] = plans[0].robot.simulate_many([run], dt=dt, events=(), stabilization=0.0,
+                                                                project=True)[0]
+                    except Exception as err:
+                        row, ctx, _, info = prepared[i]
+                        prepared[i] = (row, None, _reason(err), info)
+
+    cols = _empty_columns(robot_axes)
+    for i, (row, ctx, err, info) in enumerate(prepared):
+        status_all = None
+        if ctx is not None and needs_sim:
+            try:
+                ctx.full = simulate_full_model(ctx.plan, flight_cap=settings.flight_cap, y_LA=float(ctx.case.y_LA),
+                                               stabilization=0.0, takeoff_traj=trajs[i], flight=settings.flight)
+                if not ctx.full.left_ground:
+                    status_all = ("no_liftoff", "the lift-off impact leaves the back toes moving into the ground")
+            except Exception as e:
+                err = _reason(e)
+        for m in methods:
+            metrics: Dict[str, Any] = {}
+            status, reason = "ok", ""
+            if err is not None or ctx is None:
+                status, reason = "failed", err or "not prepared"
+            else:
+                try:
+                    metrics = m.run(ctx)
+                    if status_all is not None:
+                        status, reason = status_all
+                except Exception as e:
+                    status, reason = "failed", _reason(e)
+            _append(cols, chunk, row, m.name, status, reason, info, metrics, robot_axes)
+    return cols
+
+
+def _append(cols: Dict[str, List[Any]], chunk: int, row: Mapping[str, Any], method: str, status: str, reason: str,
+            info: Mapping[str, Any], metrics: Mapping[str, Any], robot_axes: Sequence[str]) -> None:
+    phi = float(row["phi_s0"])
+    kind, value = parse_stiffness(row["k_s"])
+    ident = {
+        "case_id": int(row["case_id"]), "chunk": int(chunk), "method": method, "status": status, "reason": reason,
+        "speed": float(row["speed"]), "phi_s0": phi, "trunk": "rigid" if phi == 0.0 else "flexible",
+        "k_s_spec": str(row["k_s"]), "k_s_factor": float(info.get("k_s_factor", math.nan)),
+        "k_s": float(info.get("k_s", math.nan)), "c": float(info.get("c", math.nan)),
+        "c_spec": info.get("c_spec", str(row["c"])), "theta_LA": float(row["theta_LA"]),
+        "x_LA": float(info.get("x_LA", math.nan)), "y_LA": float(row["y_LA"]), "h": float(row["h"]),
+        "v_STy": float(row["v_STy"]), "dt": float(row["dt"]), "spine": "locked" if phi == 0.0 else row["spine"],
+        "torques": row["torques"],
+    }
+    for name, (typ, _) in columns(robot_axes).items():
+        if name in ident:
+            cols[name].append(ident[name])
+        elif name in robot_axes:
+            cols[name].append(float(row[name]))
+        else:
+            v = metrics.get(name)
+            if v is None:
+                cols[name].append(math.nan if typ == "f" else None)
+            elif typ == "f":
+                cols[name].append(float(v))
+            elif typ == "b":
+                cols[name].append(bool(v))
+            else:
+                cols[name].append(str(v))

@@ -1,0 +1,361 @@
+"""Sweep grids: the cartesian product of named axes, or an explicit table of cases.
+
+Axes (units; default when the axis is not given):
+
+=================  ==========  =================================================================
+axis               unit        meaning (default)
+=================  ==========  =================================================================
+``speed``          m/s         touch-down speed v_STx, inside the gait laws (Table 5 speeds)
+``phi_s0``         deg         start spine angle; 0 is the rigid trunk (-55 .. -5 by 10, and 0)
+``k_s``            --          "law" (eq. 21), "<f>x" (eq. 21 times f) or a number [N m/rad] ("law")
+``c``              m           rear toe position, a number, "table" (Table 5, interpolated in
+                               speed) or "solve" (eq. 16 solved for theta_LA) ("table")
+``theta_LA``       deg         target landing pitch, used by ``c = "solve"`` (-15)
+``x_LA``           m           landing distance, a number or "table" (interpolated) ("table")
+``y_LA``, ``h``    m           landing height and apex height of eq. 9 (-0.05, 0.1)
+``v_STy``          m/s         touch-down vertical speed (-1)
+``dt``             s           RK4 step, >= 50 steps per take-off (5e-4)
+``spine``          --          "prescribed" or "passive" ("prescribed")
+``torques``        --          "fourier" or "newton" ("fourier")
+robot parameters   SI          any :class:`flexspine.Robot` parameter but k_s: ``m_bF``, ``l1``, ...
+=================  ==========  =================================================================
+
+"table" values interpolate Table 5 linearly in speed between its four cases and hold
+the end values outside 2.5 .. 7 m/s, so the paper's four cases are reproduced exactly.
+Everything is checked when the grid is built (:class:`Grid`), before any work.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+__all__ = ["Grid", "GridError", "AXES", "ROBOT_AXES", "parse_range", "parse_list", "parse_stiffness", "DEFAULTS",
+           "TABLE5_SPEEDS"]
+
+
+class GridError(ValueError):
+    """A bad sweep grid (raised before any work); the message names the axis."""
+
+
+#: Robot parameters that can be axes (k_s is the ``k_s`` axis).
+ROBOT_AXES = ("m_bB", "m_bF", "m1", "m2", "l_bB", "l_bF", "l1", "l2", "g",
+              "c_bB", "c_bF", "c1", "c2", "J_bB", "J_bF", "J1", "J2")
+#: Table 5 (MODEL.md section 6), the source of the "table" values.
+TABLE5_SPEEDS = (2.5, 3.5, 5.2, 7.0)
+_TABLE5_X_LA = (1.0, 1.5, 2.0, 2.5)
+_TABLE5_C = (0.155, 0.132, 0.161, 0.182)
+
+#: Default value of every case axis.
+DEFAULTS: Dict[str, Any] = {
+    "speed": TABLE5_SPEEDS, "phi_s0": (0.0, -5.0, -15.0, -25.0, -35.0, -45.0, -55.0), "k_s": ("law",),
+    "c": ("table",), "theta_LA": (-15.0,), "x_LA": ("table",), "y_LA": (-0.05,), "h": (0.1,), "v_STy": (-1.0,),
+    "dt": (5e-4,), "spine": ("prescribed",), "torques": ("fourier",),
+}
+#: Case axes in the order of the product: the rigid plan's inputs vary slowest, so the cases
+#: of one chunk share rigid plans and torque tables.
+_CASE_ORDER = ("speed", "v_STy", "x_LA", "y_LA", "h", "c", "theta_LA", "dt", "torques", "phi_s0", "k_s", "spine")
+AXES = _CASE_ORDER + ROBOT_AXES
+UNITS: Dict[str, str] = {"speed": "m/s", "phi_s0": "deg", "k_s": "", "c": "m", "theta_LA": "deg", "x_LA": "m",
+                         "y_LA": "m", "h": "m", "v_STy": "m/s", "dt": "s", "spine": "", "torques": "", "g": "m/s^2"}
+for _n in ROBOT_AXES:
+    UNITS.setdefault(_n, "kg" if _n.startswith("m") else ("kg m^2" if _n.startswith("J") else "m"))
+_TEXT_CHOICES = {"spine": ("prescribed", "passive"), "torques": ("fourier", "newton")}
+
+
+def _table_value(speed: float, values: Sequence[float]) -> float:
+    return float(np.interp(speed, TABLE5_SPEEDS, values))
+
+
+# ----------------------------------------------------------------------------- parsing
+def parse_range(text: str, name: str) -> Tuple[float, ...]:
+    """Values of ``"start:stop:step"`` (stop included to 1e-9 of a step) or ``"a,b,c"``.
+
+    Examples
+    --------
+    >>> parse_range("2.5:3.5:0.5", "speeds")
+    (2.5, 3.0, 3.5)
+    >>> parse_range("-15,-5", "spine-angles")
+    (-15.0, -5.0)
+    """
+    text = str(text).strip()
+    if not text:
+        raise GridError(f"{name}: empty value")
+    if ":" in text:
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise GridError(f"{name}: a range is start:stop:step, got {text!r}")
+        try:
+            a, b, s = (float(p) for p in parts)
+        except ValueError:
+            raise GridError(f"{name}: start:stop:step must be numbers, got {text!r}") from None
+        if not all(math.isfinite(v) for v in (a, b, s)):
+            raise GridError(f"{name}: {text!r} holds a non-finite number")
+        if s == 0.0 or (b - a) * s < 0.0:
+            raise GridError(f"{name}: the range {text!r} is empty (step {s:g} does not lead from {a:g} to {b:g})")
+        n = int(math.floor((b - a) / s + 1e-9)) + 1
+        return tuple(float(round(a + k * s, 12)) for k in range(n))
+    return tuple(_number(p, name) for p in parse_list(text, name))
+
+
+def parse_list(text: str, name: str) -> Tuple[str, ...]:
+    """Comma-separated words, stripped; GridError on an empty list or an empty item."""
+    items = tuple(p.strip() for p in str(text).split(","))
+    if not items or any(not p for p in items):
+        raise GridError(f"{name}: expected a comma-separated list, got {text!r}")
+    return items
+
+
+def _number(value: Any, name: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise GridError(f"{name}: {value!r} is not a number") from None
+    if not math.isfinite(x):
+        raise GridError(f"{name}: {value!r} is not finite")
+    return x
+
+
+def parse_stiffness(value: Any) -> Tuple[str, float]:
+    """A k_s value as ``("law", factor)`` or ``("abs", k_s [N m/rad])``; both > 0.
+
+    Examples
+    --------
+    >>> parse_stiffness("law"), parse_stiffness("0.5x"), parse_stiffness(120)
+    (('law', 1.0), ('law', 0.5), ('abs', 120.0))
+    """
+    if isinstance(value, str):
+        v = value.strip().lower()
+        if v == "law":
+            return ("law", 1.0)
+        if v.endswith("x"):
+            f = _number(v[:-1], "k_s")
+            if not f > 0.0:
+                raise GridError(f"k_s: the factor of eq. 21 must be > 0, got {value!r}")
+            return ("law", f)
+    k = _number(value, "k_s")
+    if not k > 0.0:
+        raise GridError(f"k_s: a stiffness must be > 0 N m/rad, got {value!r} (use 'law' or '<factor>x' for eq. 21)")
+    return ("abs", k)
+
+
+def stiffness_label(spec: Tuple[str, float]) -> str:
+    kind, v = spec
+    if kind == "law":
+        return "law" if v == 1.0 else f"{v:g}x"
+    return f"{v:g}"
+
+
+# ----------------------------------------------------------------------------- checks
+def _check_value(name: str, value: Any) -> Any:
+    """One axis value, normalised (numbers as float, words lower-case); GridError if invalid."""
+    from flexspine.paper.gait import speed_range
+
+    if name == "k_s":
+        return stiffness_label(parse_stiffness(value))
+    if name in _TEXT_CHOICES:
+        v = str(value).strip().lower()
+        if v not in _TEXT_CHOICES[name]:
+            raise GridError(f"{name}: {value!r} is not one of {_TEXT_CHOICES[name]}")
+        return v
+    if name in ("c", "x_LA") and isinstance(value, str) and value.strip().lower() in (
+            ("table", "solve") if name == "c" else ("table",)):
+        return value.strip().lower()
+    x = _number(value, name)
+    if name == "speed":
+        lo, hi = speed_range()
+        if not lo < x < hi:
+            raise GridError(f"speed: {x:g} m/s is outside the gait laws (eq. 10): need {lo:.4g} < speed < {hi:.4g} m/s")
+    elif name == "phi_s0":
+        if not -90.0 < x < 90.0:
+            raise GridError(f"phi_s0: {x:g} deg must lie in (-90, 90) deg (0 is the rigid trunk)")
+    elif name == "dt":
+        if not x > 0.0:
+            raise GridError(f"dt: {x:g} s must be > 0")
+    elif name == "h":
+        if not x > 0.0:
+            raise GridError(f"h: {x:g} m must be > 0 (the flight must rise above lift-off)")
+    elif name == "x_LA":
+        if not x > 0.0:
+            raise GridError(f"x_LA: {x:g} m must be > 0")
+    elif name in ROBOT_AXES and not name.startswith("c"):
+        if not x > 0.0:
+            raise GridError(f"{name}: {x:g} must be > 0")
+    return x
+
+
+def _check_case(row: Mapping[str, Any], where: str) -> None:
+    """Checks that need several axes of one case: y_LA < h and the RK4 step against T_TO."""
+    from flexspine.paper.fullmodel import MIN_TAKEOFF_STEPS
+    from flexspine.paper.gait import gait_laws
+
+    if not row["y_LA"] < row["h"]:
+        raise GridError(f"{where}: y_LA = {row['y_LA']:g} m must be < h = {row['h']:g} m")
+    T = gait_laws(row["speed"]).T_TO
+    if row["dt"] > T / MIN_TAKEOFF_STEPS:
+        raise GridError(f"{where}: dt = {row['dt']:g} s is too large for the {row['speed']:g} m/s take-off of "
+                        f"{T:.4f} s: need dt <= {T / MIN_TAKEOFF_STEPS:.3g} s ({MIN_TAKEOFF_STEPS} steps)")
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A checked set of sweep cases.
+
+    Build with ``Grid(speed=..., phi_s0=..., ...)`` (the cartesian product of the given
+    axes, the other axes at their defaults; see the module docstring for names and units)
+    or :meth:`Grid.from_table`.  ``len(grid)`` is the number of cases; ``grid.rows(lo, hi)``
+    the cases ``lo .. hi-1`` as dicts (``case_id`` plus every axis).
+
+    Raises
+    ------
+    GridError
+        Unknown axis, empty axis, a value outside its range (speed outside the gait laws,
+        non-finite numbers, stiffness <= 0, ...), before any work.
+
+    Examples
+    --------
+    >>> g = Grid(speed=[2.5, 3.5], phi_s0=[0, -25], k_s=["law", "2x"])
+    >>> len(g), g.rows(0, 1)[0]["speed"], g.rows(0, 1)[0]["phi_s0"]
+    (8, 2.5, 0.0)
+    """
+
+    axes: Tuple[Tuple[str, Tuple[Any, ...]], ...]
+    table: Optional[Tuple[Tuple[Any, ...], ...]] = None
+    columns: Tuple[str, ...] = ()
+
+    def __init__(self, axes: Optional[Mapping[str, Iterable[Any]]] = None, **kwargs: Iterable[Any]) -> None:
+        given = dict(axes or {})
+        given.update(kwargs)
+        clean: Dict[str, Tuple[Any, ...]] = {}
+        for name, values in given.items():
+            if name not in AXES:
+                raise GridError(f"unknown axis {name!r}; valid axes: {', '.join(AXES)}")
+            vals = (values,) if isinstance(values, (str, int, float, np.number)) else tuple(values)
+            if not vals:
+                raise GridError(f"{name}: the axis is empty")
+            seen: List[Any] = []
+            for v in vals:
+                cv = _check_value(name, v)
+                if cv in seen:
+                    raise GridError(f"{name}: {v!r} is given twice")
+                seen.append(cv)
+            clean[name] = tuple(seen)
+        for name in _CASE_ORDER:
+            clean.setdefault(name, tuple(DEFAULTS[name]))
+        order = [n for n in _CASE_ORDER if n in clean]
+        robot = [n for n in ROBOT_AXES if n in clean]
+        object.__setattr__(self, "axes", tuple((n, clean[n]) for n in order[:8] + robot + order[8:]))
+        object.__setattr__(self, "table", None)
+        object.__setattr__(self, "columns", tuple(n for n, _ in self.axes))
+        self._check_all()
+
+    @classmethod
+    def from_table(cls, table: Any) -> "Grid":
+        """A grid of explicit cases: a pandas DataFrame, a CSV or Parquet path, or a dict of columns.
+
+        Columns are axis names; a missing axis takes its default's first value.
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> g = Grid.from_table(pd.DataFrame({"speed": [2.5, 7.0], "phi_s0": [-15, 0]}))
+        >>> len(g), g.rows(1, 2)[0]["phi_s0"]
+        (2, 0.0)
+        """
+        import pandas as pd
+
+        if isinstance(table, (str, os.PathLike)):
+            path = os.fspath(table)
+            if not os.path.isfile(path):
+                raise GridError(f"grid table {path!r} does not exist")
+            df = pd.read_parquet(path) if path.endswith((".parquet", ".pq")) else pd.read_csv(path)
+        elif isinstance(table, pd.DataFrame):
+            df = table
+        else:
+            df = pd.DataFrame(dict(table))
+        if len(df) == 0:
+            raise GridError("grid table: no cases (0 rows)")
+        for name in df.columns:
+            if name not in AXES:
+                raise GridError(f"grid table: unknown column {name!r}; valid axes: {', '.join(AXES)}")
+        cols = [n for n in AXES if n in df.columns or n in _CASE_ORDER]
+        rows = []
+        for i, rec in enumerate(df.to_dict("records")):
+            row = []
+            for n in cols:
+                v = rec[n] if n in df.columns else DEFAULTS[n][0]
+                try:
+                    row.append(_check_value(n, v))
+                except GridError as err:
+                    raise GridError(f"grid table row {i}: {err}") from None
+            rows.append(tuple(row))
+        self = cls.__new__(cls)
+        object.__setattr__(self, "axes", ())
+        object.__setattr__(self, "table", tuple(rows))
+        object.__setattr__(self, "columns", tuple(cols))
+        self._check_all()
+        return self
+
+    # ------------------------------------------------------------------ access
+    def __len__(self) -> int:
+        if self.table is not None:
+            return len(self.table)
+        n = 1
+        for _, vals in self.axes:
+            n *= len(vals)
+        return n
+
+    def _tuple(self, k: int) -> Tuple[Any, ...]:
+        if self.table is not None:
+            return self.table[k]
+        out = []
+        for _, vals in reversed(self.axes):
+            k, r = divmod(k, len(vals))
+            out.append(vals[r])
+        return tuple(reversed(out))
+
+    def rows(self, lo: int = 0, hi: Optional[int] = None) -> List[Dict[str, Any]]:
+        """Cases ``lo .. hi-1`` as dicts: ``case_id`` and every axis (see the module docstring)."""
+        hi = len(self) if hi is None else min(hi, len(self))
+        return [dict(zip(("case_id",) + self.columns, (k,) + self._tuple(k))) for k in range(lo, hi)]
+
+    @property
+    def robot_axes(self) -> Tuple[str, ...]:
+        return tuple(n for n in self.columns if n in ROBOT_AXES)
+
+    def describe(self) -> Dict[str, Any]:
+        """JSON-ready description (axes and values, or the explicit table)."""
+        if self.table is not None:
+            return {"kind": "table", "columns": list(self.columns), "rows": [list(r) for r in self.table]}
+        return {"kind": "product", "axes": {n: list(v) for n, v in self.axes}}
+
+    def fingerprint(self) -> str:
+        """sha256 of :meth:`describe` (canonical JSON): equal grids, equal fingerprints."""
+        return hashlib.sha256(json.dumps(self.describe(), sort_keys=True).encode()).hexdigest()
+
+    def _check_all(self) -> None:
+        if self.table is None:
+            sub = {n: v for n, v in self.axes if n in ("speed", "y_LA", "h", "dt")}
+            for combo in itertools.product(*sub.values()):
+                row = dict(zip(sub.keys(), combo))
+                _check_case(row, "grid (" + ", ".join(f"{k} = {v:g}" for k, v in row.items()) + ")")
+        else:
+            for i, r in enumerate(self.table):
+                _check_case(dict(zip(self.columns, r)), f"grid table row {i}")
+
+
+def case_inputs(row: Mapping[str, Any]) -> Dict[str, Any]:
+    """The Table5Case fields of one grid row (c may still be "solve"); angles in radians."""
+    speed = float(row["speed"])
+    x_la = _table_value(speed, _TABLE5_X_LA) if row["x_LA"] == "table" else float(row["x_LA"])
+    c = row["c"]
+    c_val: Union[str, float] = _table_value(speed, _TABLE5_C) if c == "table" else (c if c == "solve" else float(c))
+    return {"v_STx": speed, "v_STy": float(row["v_STy"]), "x_LA": x_la, "y_LA": float(row["y_LA"]), "c": c_val,
+            "h": float(row["h"]), "theta_LA": math.radians(float(row["theta_LA"]))}

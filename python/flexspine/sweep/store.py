@@ -1,0 +1,174 @@
+"""The sweep's Parquet dataset: one file per finished chunk, a manifest, atomic writes.
+
+Layout of an output folder::
+
+    sweep/
+      _sweep.json            manifest: grid, settings, flexspine version, git commit, fingerprint
+      part-00000.parquet     rows of chunk 0 (one row per case and method)
+      part-00001.parquet     ...
+
+Every part file carries the manifest and the column units in its Parquet key-value
+metadata (``flexspine.sweep``) and per column (``unit``).  A part is written under a
+temporary name in the same folder and renamed into place, so a part file is whole or
+absent; a re-run skips the chunks whose part exists.  ``pandas.read_parquet(folder)`` and
+``dask.dataframe.read_parquet(folder)`` open the folder as one table.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Set, Tuple
+
+__all__ = ["METRICS", "ID_COLUMNS", "schema", "write_part", "part_path", "finished_chunks", "Manifest",
+           "open_manifest", "StoreError", "MANIFEST"]
+
+MANIFEST = "_sweep.json"
+_PART = re.compile(r"^part-(\d{5,})\.parquet$")
+
+
+class StoreError(ValueError):
+    """An output folder that cannot take this sweep (another grid or version, not a sweep folder)."""
+
+
+#: Metric columns: name -> (type, unit).  Forces are in units of the trunk weight m0 g.
+METRICS: Dict[str, Tuple[str, str]] = {
+    "T_TO": ("f", "s"), "x_ST": ("f", "m"), "y_ST": ("f", "m"), "x_LO": ("f", "m"), "y_LO": ("f", "m"),
+    "v_LOx": ("f", "m/s"), "v_LOy": ("f", "m/s"), "apex_height": ("f", "m"), "takeoff_distance": ("f", "m"),
+    "flight_distance": ("f", "m"), "flight_duration": ("f", "s"), "landing_x": ("f", "m"), "landing_y": ("f", "m"),
+    "landing_phi_B_deg": ("f", "deg"), "landing_phi_F_deg": ("f", "deg"), "liftoff_phi_B_deg": ("f", "deg"),
+    "peak_lambda_x_pos": ("f", "m0 g"), "peak_lambda_x_neg": ("f", "m0 g"), "peak_lambda_y": ("f", "m0 g"),
+    "min_lambda_y": ("f", "m0 g"), "impulse_x": ("f", "N s"), "impulse_y": ("f", "N s"),
+    "friction_ratio": ("f", "1"), "friction_ratio_loaded": ("f", "1"), "min_vx_takeoff": ("f", "m/s"),
+    "vx_dip": ("f", "m/s"), "peak_vy_takeoff": ("f", "m/s"), "peak_force_norm": ("f", "m0 g"),
+    "E_kin_ST": ("f", "J"), "E_kin_LO": ("f", "J"), "E_total_ST": ("f", "J"), "E_total_LO": ("f", "J"),
+    "E_total_end": ("f", "J"), "E_spring_ST": ("f", "J"), "W_torques": ("f", "J"), "W_constraints": ("f", "J"),
+    "W_ground": ("f", "J"), "energy_residual_LO": ("f", "J"), "energy_residual_max": ("f", "J"),
+    "flight_end": ("s", ""),
+    # the paper's method
+    "swing_momentum_peak": ("f", "kg m/s"), "swing_shift_x": ("f", "m"), "swing_shift_y": ("f", "m"),
+    # the full model
+    "v_LOx_before_impact": ("f", "m/s"), "v_LOy_before_impact": ("f", "m/s"), "impact_energy_loss": ("f", "J"),
+    "touchdown_toe": ("s", ""), "touchdown_time": ("f", "s"), "com_criterion_time": ("f", "s"),
+    "front_toe_below": ("b", ""), "front_toe_min_height": ("f", "m"), "front_toe_below_at_start": ("b", ""),
+    "front_toe_below_fraction": ("f", "1"), "front_toe_below_at_liftoff": ("b", ""),
+    "front_toe_below_flight": ("b", ""), "left_ground": ("b", ""), "back_toe_vy_after_impact": ("f", "m/s"),
+    "toe_drift": ("f", "m"), "spine_error": ("f", "rad"), "peak_spine_torque": ("f", "N m"),
+    "spine_angle_LO_deg": ("f", "deg"), "peak_back_hip_torque": ("f", "N m"), "peak_back_knee_torque": ("f", "N m"),
+}
+
+#: Case columns (before the metrics): name -> (type, unit).
+ID_COLUMNS: Dict[str, Tuple[str, str]] = {
+    "case_id": ("i", ""), "chunk": ("i", ""), "method": ("s", ""), "status": ("s", ""), "reason": ("s", ""),
+    "speed": ("f", "m/s"), "phi_s0": ("f", "deg"), "trunk": ("s", ""), "k_s_spec": ("s", ""),
+    "k_s_factor": ("f", "1"), "k_s": ("f", "N m/rad"), "c": ("f", "m"), "c_spec": ("s", ""),
+    "theta_LA": ("f", "deg"), "x_LA": ("f", "m"), "y_LA": ("f", "m"), "h": ("f", "m"), "v_STy": ("f", "m/s"),
+    "dt": ("f", "s"), "spine": ("s", ""), "torques": ("s", ""),
+}
+
+
+def columns(robot_axes: Sequence[str]) -> Dict[str, Tuple[str, str]]:
+    """All columns of a sweep with these robot axes, in order: name -> (type, unit)."""
+    from .grid import UNITS
+
+    out = dict(ID_COLUMNS)
+    for n in robot_axes:
+        out[n] = ("f", UNITS[n])
+    out.update(METRICS)
+    return out
+
+
+def schema(robot_axes: Sequence[str], metadata: Optional[Mapping[str, Any]] = None):
+    """The pyarrow schema of a sweep's rows (units in each field's metadata)."""
+    import pyarrow as pa
+
+    types = {"f": pa.float64(), "i": pa.int64(), "s": pa.string(), "b": pa.bool_()}
+    fields = [pa.field(n, types[t], metadata={"unit": u} if u else None) for n, (t, u) in columns(robot_axes).items()]
+    meta = None
+    if metadata is not None:
+        meta = {b"flexspine.sweep": json.dumps(metadata, sort_keys=True).encode(),
+                b"flexspine.units": json.dumps({n: u for n, (_, u) in columns(robot_axes).items() if u}).encode()}
+    return pa.schema(fields, metadata=meta)
+
+
+def part_path(folder: str, chunk: int) -> str:
+    return os.path.join(folder, f"part-{chunk:05d}.parquet")
+
+
+def write_part(folder: str, chunk: int, rows: Dict[str, List[Any]], sch) -> str:
+    """Write one chunk's rows (dict of columns) atomically: temporary file, then rename."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pydict({f.name: rows[f.name] for f in sch}, schema=sch)
+    dest = part_path(folder, chunk)
+    fd, tmp = tempfile.mkstemp(prefix=f".part-{chunk:05d}-", suffix=".tmp", dir=folder)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp, compression="zstd")
+        os.replace(tmp, dest)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return dest
+
+
+def finished_chunks(folder: str) -> Set[int]:
+    """Chunk numbers whose part file exists in ``folder``."""
+    if not os.path.isdir(folder):
+        return set()
+    return {int(m.group(1)) for m in (_PART.match(f) for f in os.listdir(folder)) if m}
+
+
+class Manifest(dict):
+    """The ``_sweep.json`` content: grid, settings, version, commit, fingerprint, chunking."""
+
+
+def open_manifest(folder: str, manifest: Mapping[str, Any], *, overwrite: bool = False) -> Tuple[str, Set[int]]:
+    """Prepare ``folder`` for the sweep described by ``manifest``; return (folder, finished chunks).
+
+    A new or empty folder gets the manifest.  A folder of the same sweep (same
+    fingerprint and version) keeps its finished parts (resume).  Any other content raises
+    StoreError unless ``overwrite``, which deletes the old parts and manifest first.
+    """
+    folder = os.path.abspath(os.path.expanduser(folder))
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, MANIFEST)
+    existing = [f for f in os.listdir(folder) if not f.startswith(".")]
+    if os.path.exists(path):
+        with open(path) as fh:
+            old = json.load(fh)
+        same = (old.get("fingerprint") == manifest["fingerprint"]
+                and old.get("flexspine_version") == manifest["flexspine_version"])
+        if same and not overwrite:
+            return folder, finished_chunks(folder)
+        if not overwrite:
+            why = ("the grid, methods or settings differ" if old.get("fingerprint") != manifest["fingerprint"]
+                   else f"it was written by flexspine {old.get('flexspine_version')}, this is "
+                        f"{manifest['flexspine_version']}")
+            raise StoreError(f"{folder} holds another sweep ({why}); refusing to mix results: "
+                             f"use another --out or --overwrite to replace it")
+    elif existing and not overwrite:
+        raise StoreError(f"{folder} is not empty and holds no sweep ({MANIFEST} missing); "
+                         f"use an empty folder or --overwrite")
+    if overwrite:
+        for f in os.listdir(folder):
+            if _PART.match(f) or f == MANIFEST or (f.startswith(".part-") and f.endswith(".tmp")):
+                os.unlink(os.path.join(folder, f))
+    fd, tmp = tempfile.mkstemp(prefix=".sweep-", suffix=".tmp", dir=folder)
+    with os.fdopen(fd, "w") as fh:
+        json.dump(dict(manifest), fh, indent=1, sort_keys=True)
+    os.replace(tmp, path)
+    return folder, set()
+
+
+def read_manifest(folder: str) -> Dict[str, Any]:
+    """The manifest of a sweep folder; StoreError if there is none."""
+    path = os.path.join(os.path.abspath(os.path.expanduser(folder)), MANIFEST)
+    if not os.path.isfile(path):
+        raise StoreError(f"{folder} is not a sweep folder ({MANIFEST} missing)")
+    with open(path) as fh:
+        return json.load(fh)
