@@ -7,12 +7,15 @@ Layers (see docs/architecture.md):
 - :mod:`flexspine.constraints` - held toes, locked and prescribed joints (MODEL.md 5)
 - :mod:`flexspine.models` - the mass point (eq. 1-2) and single rigid body (eq. 3-6)
 - :mod:`flexspine.paper` - the paper's flight-phase parameterisation and experiments
+- :mod:`flexspine.sweep` - design-space sweeps on Dask into Parquet (``flexspine.sweep(grid, ...)``)
 """
 
 from ._core import ConstraintError, SimulationError, __version__
 from .constraints import COORDINATE_NAMES, TOE_NAMES, JointLock, JointTrajectory, ToeContact
 from .robot import BQR3, Robot
 from .trajectory import Trajectory
+from . import sweep  # noqa: E402  (callable: flexspine.sweep(grid, ...) runs a sweep)
+from .sweep import Grid as sweep_grid  # noqa: E402
 
 BODY_NAMES = ("bB", "bF", "thigh_FL", "shank_FL", "thigh_FR", "shank_FR",
               "thigh_BL", "shank_BL", "thigh_BR", "shank_BR")
@@ -20,5 +23,12 @@ BODY_NAMES = ("bB", "bF", "thigh_FL", "shank_FL", "thigh_FR", "shank_FR",
 __all__ = [
     "Robot", "BQR3", "Trajectory", "ToeContact", "JointLock", "JointTrajectory",
     "ConstraintError", "SimulationError", "COORDINATE_NAMES", "TOE_NAMES", "BODY_NAMES",
-    "__version__",
+    "__version__", "sweep", "sweep_grid", "plot_sweep",
 ]
+
+
+def plot_sweep(*args, **kwargs):
+    """Maps of a sweep folder: :func:`flexspine.sweep.plot.plot_sweep`."""
+    from .sweep.plot import plot_sweep as _plot
+
+    return _plot(*args, **kwargs)

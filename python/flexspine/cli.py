@@ -1,4 +1,5 @@
-"""Command line: ``flexspine reproduce`` (also ``python -m flexspine reproduce``).
+"""Command line: ``flexspine reproduce`` (also ``python -m flexspine reproduce``), ``flexspine sweep``
+and ``flexspine sweep-plot`` (design-space sweeps, docs/sweep.md).
 
 Runs the flight-phase experiment of the paper for Table 5 (rigid trunk and six start
 spine angles, the paper's method and the full model), and writes into ``--out``
@@ -139,7 +140,177 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--dpi", type=int, help=f"figure resolution (default {DEFAULT_DPI})")
     rep.add_argument("--workers", type=int, help="simulation threads (default: number of CPUs)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_sweep_parsers(sub)
     return parser
+
+
+def _add_sweep_parsers(sub: Any) -> None:
+    """The ``sweep`` and ``sweep-plot`` subcommands (flexspine.sweep)."""
+    sw = sub.add_parser("sweep", help="sweep the design space on Dask into a Parquet folder",
+                        description="Run every case of a grid (the cartesian product of the given axes, or --grid "
+                                    "FILE) by each method, in chunks on Dask (a LocalCluster unless --scheduler) or "
+                                    "a process pool, into a resumable Parquet folder (one file per chunk). "
+                                    "Ranges are start:stop:step (stop included) or comma lists.")
+    sw.add_argument("--speeds", metavar="RANGE", help="v_STx [m/s], e.g. 2.5:7.0:0.25 (default: the Table 5 speeds)")
+    sw.add_argument("--spine-angles", metavar="RANGE",
+                    help="phi_s0 [deg], e.g. -55:0:5; 0 is the rigid trunk (default: 0,-5,-15,...,-55)")
+    sw.add_argument("--k-s", metavar="LIST", help="spine stiffness: law (eq. 21), <f>x (eq. 21 times f) or N m/rad, "
+                                                 "e.g. law,0.5x,2x (default law)")
+    sw.add_argument("--c", metavar="LIST", help="rear toe position [m], 'table' (Table 5, interpolated in speed) or "
+                                               "'solve' (eq. 16 for theta_LA) (default table)")
+    sw.add_argument("--theta-la", metavar="RANGE", help="target landing pitch [deg] used by --c solve (default -15)")
+    sw.add_argument("--x-la", metavar="LIST", help="landing distance x_LA [m] or 'table' (default table)")
+    sw.add_argument("--dt", metavar="LIST", help="RK4 step [s] (default 5e-4)")
+    sw.add_argument("--spine", metavar="LIST", help="prescribed and/or passive (default prescribed)")
+    sw.add_argument("--torques", metavar="LIST", help="fourier and/or newton (default fourier)")
+    sw.add_argument("--param", action="append", default=[], metavar="NAME=RANGE",
+                    help="a robot parameter axis, e.g. --param m_bF=12:20:2 --param l1=0.40,0.42 (repeatable)")
+    sw.add_argument("--grid", metavar="FILE", help="explicit cases: a CSV or Parquet table whose columns are axes "
+                                                  "(instead of the axis options)")
+    sw.add_argument("--methods", default="paper,full", metavar="LIST", help="methods to run (default paper,full)")
+    sw.add_argument("--out", default="sweep", help="output folder (default sweep/)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler of an existing cluster, tcp://host:8786")
+    sw.add_argument("--backend", choices=("dask", "processes"), default="dask",
+                    help="dask (default; a LocalCluster unless --scheduler) or a plain process pool")
+    sw.add_argument("--workers", type=int, help="worker processes of the local cluster/pool (default: CPU count)")
+    sw.add_argument("--chunk-size", type=int, default=256, help="cases per task and per Parquet file (default 256)")
+    sw.add_argument("--flight", choices=("closed_form", "rk4"), default="closed_form",
+                    help="the locked robot's flight: exact rigid-body motion (default) or RK4")
+    sw.add_argument("--overwrite", action="store_true", help="replace a folder that holds another sweep")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    sp = sub.add_parser("sweep-plot", help="maps of a sweep folder (heatmaps; an overview page without --z)",
+                        description="Draw a metric of a sweep over two axes, flagged cases hatched and failed ones "
+                                    "grey; without --z a one-page overview of the standard metrics.")
+    sp.add_argument("folder", help="the sweep's output folder")
+    sp.add_argument("--x", default="speed", help="axis on x (default speed)")
+    sp.add_argument("--y", default="phi_s0", help="axis on y (default phi_s0)")
+    sp.add_argument("--z", help="metric to map (e.g. flight_distance); omitted: the overview page")
+    sp.add_argument("--method", default="full", help="method whose rows are drawn (default full)")
+    sp.add_argument("--where", action="append", default=[], metavar="COLUMN=VALUE",
+                    help="hold another axis at a value, e.g. --where k_s_spec=2x (repeatable)")
+    sp.add_argument("--mu", type=float, default=1.0, help="friction coefficient for the hatching (default 1.0)")
+    sp.add_argument("--kind", choices=("heatmap", "contour"), default="heatmap")
+    sp.add_argument("--out", help="PNG path (default FOLDER/map_<z>_<method>.png or FOLDER/overview_<method>.png)")
+    sp.add_argument("--dpi", type=int, default=110)
+
+
+def _join_negative_values(argv: List[str]) -> List[str]:
+    """``--spine-angles -55:0:5`` -> ``--spine-angles=-55:0:5`` (argparse takes "-55:0:5" for an option)."""
+    out: List[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if (tok.startswith("--") and "=" not in tok and len(nxt) > 1 and nxt[0] == "-"
+                and (nxt[1].isdigit() or nxt[1] == ".")):
+            out.append(f"{tok}={nxt}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+def _sweep_grid(args: argparse.Namespace) -> Any:
+    """The Grid of ``flexspine sweep``'s options (GridError naming the option)."""
+    from flexspine.sweep.grid import Grid, GridError, parse_list, parse_range
+
+    axes: Dict[str, Any] = {}
+    numeric = {"speeds": "speed", "spine_angles": "phi_s0", "theta_la": "theta_LA", "dt": "dt"}
+    words = {"k_s": "k_s", "spine": "spine", "torques": "torques"}
+    mixed = {"c": "c", "x_la": "x_LA"}
+    given = [o for o in list(numeric) + list(words) + list(mixed) if getattr(args, o) is not None]
+    if args.grid is not None:
+        if given or args.param:
+            raise GridError("--grid FILE gives the cases; do not combine it with axis options "
+                            f"({', '.join('--' + o.replace('_', '-') for o in given) or '--param'})")
+        return Grid.from_table(args.grid)
+    for opt, axis in numeric.items():
+        if getattr(args, opt) is not None:
+            axes[axis] = parse_range(getattr(args, opt), "--" + opt.replace("_", "-"))
+    for opt, axis in words.items():
+        if getattr(args, opt) is not None:
+            axes[axis] = parse_list(getattr(args, opt), "--" + opt.replace("_", "-"))
+    for opt, axis in mixed.items():
+        if getattr(args, opt) is not None:
+            vals = []
+            for w in parse_list(getattr(args, opt), "--" + opt.replace("_", "-")):
+                vals.append(w if w.lower() in ("table", "solve") else parse_range(w, "--" + opt.replace("_", "-"))[0])
+            axes[axis] = vals
+    for item in args.param:
+        if "=" not in item:
+            raise GridError(f"--param: expected NAME=RANGE, got {item!r}")
+        name, rng = item.split("=", 1)
+        name = name.strip()
+        if name in axes:
+            raise GridError(f"--param: {name} is given twice")
+        axes[name] = parse_range(rng, f"--param {name}")
+    return Grid(axes)
+
+
+def _sweep_command(args: argparse.Namespace) -> int:
+    """``flexspine sweep``: exit 0 done, 2 bad input (before any work), 1 failure, 130 interrupted."""
+    from flexspine.sweep import GridError, StoreError
+    from flexspine.sweep.grid import parse_list
+    from flexspine.sweep.runner import sweep
+
+    try:
+        grid = _sweep_grid(args)
+        methods = parse_list(args.methods, "--methods")
+        if args.workers is not None and not 1 <= args.workers <= 1024:
+            raise GridError(f"--workers must lie in 1..1024, got {args.workers}")
+        if args.chunk_size < 1:
+            raise GridError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+        if args.scheduler is not None and args.backend != "dask":
+            raise GridError("--scheduler needs --backend dask")
+        out = os.path.abspath(os.path.expanduser(args.out))
+        print(f"flexspine sweep: {len(grid)} cases x {len(methods)} methods into {out}", file=sys.stderr)
+        res = sweep(grid, methods=methods, out=out, scheduler=args.scheduler, backend=args.backend,
+                    workers=args.workers, chunk_size=args.chunk_size, overwrite=args.overwrite, flight=args.flight,
+                    progress=not args.no_progress)
+    except (GridError, StoreError) as err:
+        print(f"flexspine sweep: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("flexspine sweep: interrupted; finished chunks are kept, run the same command to resume",
+              file=sys.stderr)
+        return 130
+    except Exception as err:
+        print(f"flexspine sweep: failed: {type(err).__name__}: {err} (finished chunks are kept)", file=sys.stderr)
+        return 1
+    t = res.timings
+    rate = t["cases_run"] / t["run"] if t.get("run") else 0.0
+    print(f"wrote {len(res.files)} Parquet files ({res.manifest['n_cases']} cases) to {res.folder}; "
+          f"{t['cases_run']} cases run in {t['run']:.1f} s ({rate:.0f} cases/s)")
+    return 0
+
+
+def _sweep_plot_command(args: argparse.Namespace) -> int:
+    """``flexspine sweep-plot``: exit 0 written, 2 bad input."""
+    from flexspine.sweep import StoreError
+    from flexspine.sweep.plot import plot_sweep
+
+    where: Dict[str, str] = {}
+    for item in args.where:
+        if "=" not in item:
+            print(f"flexspine sweep-plot: error: --where expects COLUMN=VALUE, got {item!r}", file=sys.stderr)
+            return 2
+        k, v = item.split("=", 1)
+        where[k.strip()] = v.strip()
+    if not 20 <= args.dpi <= 600:
+        print(f"flexspine sweep-plot: error: --dpi must lie in 20..600, got {args.dpi}", file=sys.stderr)
+        return 2
+    name = f"map_{args.z}_{args.method}.png" if args.z else f"overview_{args.method}.png"
+    out = args.out or os.path.join(args.folder, name)
+    try:
+        plot_sweep(args.folder, x=args.x, y=args.y, z=args.z, method=args.method, where=where, mu=args.mu,
+                   kind=args.kind, out=out, dpi=args.dpi)
+    except (ValueError, StoreError) as err:
+        print(f"flexspine sweep-plot: error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    return 0
 
 
 def _writable_target(out: str) -> str:
@@ -314,12 +485,16 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the ``flexspine`` console script; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     if args.version:
         from flexspine import __version__
 
         print(f"flexspine {__version__}")
         return 0
+    if args.command == "sweep":
+        return _sweep_command(args)
+    if args.command == "sweep-plot":
+        return _sweep_plot_command(args)
     if args.command != "reproduce":
         parser.print_help(sys.stderr)
         return 2

@@ -1,4 +1,4 @@
-"""Figures of the flight-phase experiment, in the paper's layout (the only matplotlib import).
+"""Figures of the flight-phase experiment, in the paper's layout (sweep maps: flexspine.sweep.plot).
 
 Every figure draws the rigid trunk (black) and each start spine angle (a viridis colour
 from small to large |phi_s0|); the take-off is dashed and the flight solid, as in the

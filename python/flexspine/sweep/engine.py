@@ -193,13 +193,10 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
 
     cols = _empty_columns(robot_axes)
     for i, (row, ctx, err, info) in enumerate(prepared):
-        status_all = None
         if ctx is not None and needs_sim:
             try:
                 ctx.full = simulate_full_model(ctx.plan, flight_cap=settings.flight_cap, y_LA=float(ctx.case.y_LA),
                                                stabilization=0.0, takeoff_traj=trajs[i], flight=settings.flight)
-                if not ctx.full.left_ground:
-                    status_all = ("no_liftoff", "the lift-off impact leaves the back toes moving into the ground")
             except Exception as e:
                 err = _reason(e)
         for m in methods:
@@ -210,8 +207,8 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
             else:
                 try:
                     metrics = m.run(ctx)
-                    if status_all is not None:
-                        status, reason = status_all
+                    if m.status is not None:
+                        status, reason = m.status(ctx, metrics)
                 except Exception as e:
                     status, reason = "failed", _reason(e)
             _append(cols, chunk, row, m.name, status, reason, info, metrics, robot_axes)

@@ -43,12 +43,18 @@ class CaseContext:
 
 @dataclass(frozen=True)
 class Method:
-    """A named method: ``run(ctx) -> dict`` of scalar metrics (see store.METRICS)."""
+    """A named method: ``run(ctx) -> dict`` of scalar metrics (see store.METRICS).
+
+    ``status(ctx, metrics)`` returns ``(status, reason)`` of a result that exists but is
+    not a regular one (``("ok", "")`` when omitted); ``needs_simulation``: the method uses
+    ``ctx.full`` (the simulated take-off and flight).
+    """
 
     name: str
     label: str
     run: Callable[[CaseContext], Dict[str, Any]]
     needs_simulation: bool = True
+    status: Optional[Callable[[CaseContext, Dict[str, Any]], Tuple[str, str]]] = None
 
 
 METHODS: Dict[str, Method] = {}
@@ -99,4 +105,11 @@ def _full(ctx: CaseContext) -> Dict[str, Any]:
 
 
 register(Method("paper", "paper's method (eq. 24-26, eq. 9; the rigid plan for the rigid trunk)", _paper))
-register(Method("full", "full 12-DOF model (simulated take-off, plastic lift-off, free flight)", _full))
+def _full_status(ctx: CaseContext, metrics: Dict[str, Any]) -> Tuple[str, str]:
+    if not ctx.full.left_ground:
+        return "no_liftoff", "the lift-off impact leaves the back toes moving into the ground: no flight"
+    return "ok", ""
+
+
+register(Method("full", "full 12-DOF model (simulated take-off, plastic lift-off, free flight)", _full,
+                status=_full_status))

@@ -1,0 +1,381 @@
+"""``flexspine.sweep``: run a grid of cases on Dask (or a process pool) into a Parquet folder.
+
+The grid is cut into chunks of ``chunk_size`` consecutive cases; each chunk is one task
+(:func:`flexspine.sweep.engine.run_chunk`).  The client writes every finished chunk as
+one Parquet part (``store.write_part``: temporary name, then rename) and shows the
+progress over cases with rate and ETA.  A re-run with the same grid, methods, settings
+and flexspine version skips the chunks already written.
+
+Backends: ``"dask"`` (default) uses ``client`` if given, else connects to ``scheduler``
+(``tcp://host:8786``), else starts a ``distributed.LocalCluster`` with one single-threaded
+worker process per core.  ``"processes"`` uses ``concurrent.futures.ProcessPoolExecutor``.
+Both run the same task function, so their rows are identical.  A chunk whose worker
+dies is run again (Dask: by the scheduler; processes: on a new pool), up to
+``MAX_ATTEMPTS`` times; after that its cases are written as ``status = "failed"`` rows.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, TextIO, Tuple, Union
+
+from .engine import SweepSettings, run_chunk
+from .grid import Grid, GridError
+from .methods import METHODS
+from .store import (MANIFEST, StoreError, finished_chunks, open_manifest, part_path, read_manifest, schema,
+                    write_part, columns)
+
+__all__ = ["sweep", "SweepResult", "open_sweep", "SweepProgress", "DEFAULT_CHUNK_SIZE", "MAX_ATTEMPTS", "BACKENDS"]
+
+DEFAULT_CHUNK_SIZE = 256
+MAX_ATTEMPTS = 3
+BACKENDS = ("dask", "processes")
+#: Environment of a worker process: one thread per worker for Rust (rayon) and BLAS.
+WORKER_ENV = {"RAYON_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+class SweepProgress:
+    """Progress over cases on ``stream``: bar, count, rate [cases/s] and ETA.
+
+    On a terminal one line is redrawn; otherwise a line is printed every tenth.
+    """
+
+    def __init__(self, total: int, done: int = 0, stream: Optional[TextIO] = None, enabled: bool = True) -> None:
+        self.total, self.done, self.start_done = total, done, done
+        self.stream = sys.stderr if stream is None else stream
+        self.enabled = enabled
+        self.t0 = time.perf_counter()
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._tenth = -1
+
+    def rate(self) -> float:
+        el = time.perf_counter() - self.t0
+        return (self.done - self.start_done) / el if el > 0 else 0.0
+
+    def update(self, added: int) -> None:
+        self.done += added
+        if not self.enabled:
+            return
+        f = self.done / max(self.total, 1)
+        r = self.rate()
+        eta = (self.total - self.done) / r if r > 0 else float("nan")
+        eta_s = "--:--" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
+        bar = "#" * int(round(30 * f)) + "." * (30 - int(round(30 * f)))
+        text = f"[{bar}] {100 * f:5.1f}% {self.done}/{self.total} cases  {r:7.1f} cases/s  ETA {eta_s}"
+        if self.tty:
+            self.stream.write("\r" + text)
+            if self.done >= self.total:
+                self.stream.write("\n")
+            self.stream.flush()
+        elif int(f * 10 + 1e-9) > self._tenth:
+            self._tenth = int(f * 10 + 1e-9)
+            self.stream.write(text + "\n")
+            self.stream.flush()
+
+
+class SweepResult:
+    """Handle on a sweep folder: ``.to_pandas()``, ``.to_dask()``, ``.manifest``, ``.files``.
+
+    Examples
+    --------
+    >>> import tempfile, flexspine
+    >>> out = tempfile.mkdtemp()
+    >>> res = flexspine.sweep(flexspine.sweep_grid(speed=[3.5], phi_s0=[-25]), out=out,
+    ...                       backend="processes", workers=1, progress=False)
+    >>> df = res.to_pandas()
+    >>> list(df["method"]), list(df["status"])
+    (['paper', 'full'], ['ok', 'ok'])
+    """
+
+    def __init__(self, folder: str, timings: Optional[Dict[str, float]] = None) -> None:
+        self.folder = os.path.abspath(folder)
+        self.manifest = read_manifest(self.folder)
+        self.timings = dict(timings or {})
+
+    @property
+    def files(self) -> List[str]:
+        return [part_path(self.folder, k) for k in sorted(finished_chunks(self.folder))]
+
+    @property
+    def complete(self) -> bool:
+        return len(finished_chunks(self.folder)) == int(self.manifest["n_chunks"])
+
+    def to_pandas(self, columns: Optional[Sequence[str]] = None):
+        """All rows as a pandas DataFrame, sorted by case and method order (one row per case and method)."""
+        import pandas as pd
+        import pyarrow.parquet as pq
+
+        files = self.files
+        if not files:
+            return pd.DataFrame(columns=list(columns) if columns else None)
+        table = pq.ParquetDataset(files).read(columns=list(columns) if columns else None)
+        df = table.to_pandas()
+        if "case_id" in df.columns and "method" in df.columns:
+            order = {m: i for i, m in enumerate(self.manifest["settings"]["methods"])}
+            df = df.assign(_m=df["method"].map(order)).sort_values(["case_id", "_m"], kind="stable")
+            df = df.drop(columns="_m").reset_index(drop=True)
+        return df
+
+    def to_dask(self):
+        """The rows as a lazy ``dask.dataframe`` (one partition per part file)."""
+        import dask.dataframe as dd
+
+        return dd.read_parquet(self.files)
+
+    def __repr__(self) -> str:
+        return (f"SweepResult({self.folder!r}: {self.manifest['n_cases']} cases, "
+                f"{len(finished_chunks(self.folder))}/{self.manifest['n_chunks']} chunks)")
+
+
+def open_sweep(folder: str) -> SweepResult:
+    """The :class:`SweepResult` of an existing sweep folder."""
+    return SweepResult(folder)
+
+
+def _git_commit() -> Optional[str]:
+    from flexspine.cli import _git_commit as commit
+
+    return commit()
+
+
+def _task(chunk: int, rows: List[Dict[str, Any]], settings: SweepSettings, robot_axes: Tuple[str, ...]):
+    return chunk, run_chunk(chunk, rows, settings, robot_axes)
+
+
+def _failed_rows(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSettings,
+                 robot_axes: Sequence[str], reason: str) -> Dict[str, List[Any]]:
+    from .engine import _append, _empty_columns
+
+    cols = _empty_columns(robot_axes)
+    for row in rows:
+        for m in settings.methods:
+            _append(cols, chunk, row, m, "failed", reason, {}, {}, robot_axes)
+    return cols
+
+
+def _worker_init() -> None:
+    os.environ.update(WORKER_ENV)
+
+
+def sweep(grid: Union[Grid, Mapping[str, Any], Any], methods: Sequence[str] = ("paper", "full"), out: str = "sweep",
+          client: Any = None, *, scheduler: Optional[str] = None, backend: str = "dask",
+          workers: Optional[int] = None, chunk_size: int = DEFAULT_CHUNK_SIZE, overwrite: bool = False,
+          robot: Optional[Mapping[str, float]] = None, flight: str = "closed_form", progress: bool = True,
+          stream: Optional[TextIO] = None, max_chunks: Optional[int] = None) -> SweepResult:
+    """Run every case of ``grid`` by each of ``methods`` into the Parquet folder ``out``.
+
+    Parameters
+    ----------
+    grid : Grid, dict of axes, pandas DataFrame, or CSV / Parquet path
+        The cases (see :mod:`flexspine.sweep.grid` for axes and units).  A dict is the
+        cartesian product of its axes; a table is taken row by row.
+    methods : sequence of str
+        Names in :data:`flexspine.sweep.methods.METHODS` ("paper", "full", ...).
+    out : str
+        Output folder (created; see :mod:`flexspine.sweep.store`).
+    client : distributed.Client, optional
+        Run on this Dask client (``backend="dask"``).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:8786``) to connect to when no client.
+    backend : "dask" or "processes"
+    workers : int, optional
+        Worker processes of the LocalCluster / process pool (default: CPU count).
+    chunk_size : int
+        Cases per task and per Parquet part (part of the sweep's identity: a resume must
+        use the same value).
+    overwrite : bool
+        Replace a folder that holds another sweep (otherwise StoreError).
+    robot : dict, optional
+        Base robot parameters (BQR3 by default); the grid's robot axes override them.
+    flight : "closed_form" or "rk4"
+        The locked robot's flight: exact rigid-body motion, or the RK4 simulation.
+    progress : bool
+        Show a progress bar (cases, rate, ETA) on ``stream`` (stderr).
+    max_chunks : int, optional
+        Stop after this many newly written chunks (the rest stays for a resume).
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    GridError
+        A bad grid or option (before any work).
+    StoreError
+        ``out`` holds another sweep and ``overwrite`` is False.
+
+    Examples
+    --------
+    >>> import tempfile, flexspine
+    >>> res = flexspine.sweep({"speed": [2.5, 3.5], "phi_s0": [0, -25]}, out=tempfile.mkdtemp(),
+    ...                       backend="processes", workers=1, progress=False)
+    >>> len(res.to_pandas())
+    8
+    """
+    from flexspine import __version__
+    from flexspine.paper.fullmodel import FLIGHT_METHODS
+
+    t_start = time.perf_counter()
+    if not isinstance(grid, Grid):
+        grid = Grid(grid) if isinstance(grid, Mapping) else Grid.from_table(grid)
+    methods = tuple(methods)
+    if not methods:
+        raise GridError("methods: give at least one method")
+    for m in methods:
+        if m not in METHODS:
+            raise GridError(f"methods: unknown method {m!r}; valid: {', '.join(METHODS)}")
+    if len(set(methods)) != len(methods):
+        raise GridError(f"methods: {list(methods)} names a method twice")
+    if backend not in BACKENDS:
+        raise GridError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if flight not in FLIGHT_METHODS:
+        raise GridError(f"flight must be one of {FLIGHT_METHODS}, got {flight!r}")
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
+        raise GridError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 1024):
+        raise GridError(f"workers must be an integer in 1..1024, got {workers!r}")
+    base_robot: Dict[str, float] = {}
+    if robot:
+        from flexspine import Robot
+
+        Robot.bqr3(**dict(robot))            # checks names and values now
+        base_robot = {k: float(v) for k, v in dict(robot).items()}
+    settings = SweepSettings(methods=methods, robot=tuple(sorted(base_robot.items())), flight=flight)
+    robot_axes = grid.robot_axes
+    n = len(grid)
+    n_chunks = (n + chunk_size - 1) // chunk_size
+    import hashlib
+    import json
+
+    ident = {"grid": grid.fingerprint(), "settings": settings.as_dict(), "chunk_size": chunk_size}
+    fingerprint = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
+    desc = grid.describe()
+    manifest = {"fingerprint": fingerprint, "flexspine_version": __version__, "commit": _git_commit(),
+                "grid": desc, "grid_fingerprint": grid.fingerprint(), "settings": settings.as_dict(),
+                "chunk_size": chunk_size, "n_cases": n, "n_chunks": n_chunks,
+                "units": {k: u for k, (_, u) in columns(robot_axes).items() if u}}
+    folder, done = open_manifest(out, manifest, overwrite=overwrite)
+    part_meta = dict(manifest)
+    if desc["kind"] == "table":
+        part_meta["grid"] = {"kind": "table", "n_rows": n, "columns": desc["columns"]}
+    sch = schema(robot_axes, part_meta)
+
+    todo = [k for k in range(n_chunks) if k not in done]
+    if max_chunks is not None:
+        todo = todo[:max(0, int(max_chunks))]
+    done_cases = sum(min(chunk_size, n - k * chunk_size) for k in done)
+    bar = SweepProgress(n, done_cases, stream=stream, enabled=progress)
+    if progress:
+        bar.update(0)
+
+    def rows_of(k: int) -> List[Dict[str, Any]]:
+        return grid.rows(k * chunk_size, (k + 1) * chunk_size)
+
+    def finish(k: int, cols: Dict[str, List[Any]]) -> None:
+        write_part(folder, k, cols, sch)
+        bar.update(min(chunk_size, n - k * chunk_size))
+
+    t_run = time.perf_counter()
+    if todo:
+        if backend == "processes":
+            _run_processes(todo, rows_of, settings, robot_axes, workers, finish)
+        else:
+            _run_dask(todo, rows_of, settings, robot_axes, workers, finish, client, scheduler)
+    t_end = time.perf_counter()
+    return SweepResult(folder, timings={"run": t_end - t_run, "total": t_end - t_start,
+                                        "cases_run": sum(min(chunk_size, n - k * chunk_size) for k in todo)})
+
+
+def _run_processes(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]]], settings: SweepSettings,
+                   robot_axes: Tuple[str, ...], workers: Optional[int], finish: Callable[[int, Dict], None]) -> None:
+    import multiprocessing as mp
+
+    n_workers = workers or os.cpu_count() or 1
+    attempts: Dict[int, int] = {k: 0 for k in todo}
+    pending = list(todo)
+    ctx = mp.get_context("spawn")
+    while pending:
+        # after a worker died, the chunks that were running are run one at a time, so that a
+        # chunk that kills its worker again is the one blamed (and the others are not)
+        suspects = [k for k in pending if attempts[k] > 0]
+        batch, size = (suspects[:1], 1) if suspects else (list(pending), n_workers)
+        with ProcessPoolExecutor(max_workers=size, mp_context=ctx, initializer=_worker_init) as pool:
+            queue = list(batch)
+            running: Dict[Any, int] = {}
+            broken = False
+            while (queue or running) and not broken:
+                while queue and len(running) < 2 * size:           # a bounded window keeps memory flat
+                    k = queue.pop(0)
+                    running[pool.submit(_task, k, rows_of(k), settings, robot_axes)] = k
+                finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    k = running.pop(fut)
+                    try:
+                        _, cols = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        attempts[k] += 1
+                        continue
+                    finish(k, cols)
+                    pending.remove(k)
+            if broken:
+                for fut, k in running.items():
+                    fut.cancel()
+                    attempts[k] += 1
+        for k in list(pending):
+            if attempts[k] >= MAX_ATTEMPTS:
+                finish(k, _failed_rows(k, rows_of(k), settings, robot_axes,
+                                       f"worker process died {attempts[k]} times running this chunk"))
+                pending.remove(k)
+
+
+def _run_dask(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]]], settings: SweepSettings,
+              robot_axes: Tuple[str, ...], workers: Optional[int], finish: Callable[[int, Dict], None],
+              client: Any, scheduler: Optional[str]) -> None:
+    from distributed import Client, LocalCluster, as_completed
+    from distributed.scheduler import KilledWorker
+
+    own: List[Any] = []
+    if client is None:
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, env=dict(WORKER_ENV), silence_logs=40)
+            own.append(cluster)
+            client = Client(cluster)
+        own.insert(0, client)
+    try:
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
+        window = 3 * n_workers
+        queue = list(todo)
+        futures = as_completed()
+        keys: Dict[str, int] = {}
+
+        def submit(k: int) -> None:
+            fut = client.submit(_task, k, rows_of(k), settings, robot_axes, pure=False, key=f"flexspine-chunk-{k}-"
+                                f"{os.getpid()}-{time.monotonic_ns()}")
+            keys[fut.key] = k
+            futures.add(fut)
+
+        for _ in range(min(window, len(queue))):
+            submit(queue.pop(0))
+        for fut in futures:
+            k = keys.pop(fut.key)
+            try:
+                _, cols = fut.result()
+            except KilledWorker as err:
+                cols = _failed_rows(k, rows_of(k), settings, robot_axes, f"worker died running this chunk: {err}")
+            finish(k, cols)
+            fut.release()
+            if queue:
+                submit(queue.pop(0))
+    finally:
+        for obj in own:
+            obj.close()
