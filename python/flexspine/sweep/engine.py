@@ -69,8 +69,12 @@ def _robot(params: Tuple[Tuple[str, float], ...]) -> Any:
     return _ROBOTS[params]
 
 
+class _CaseFailure(Exception):
+    """A failure already described (its message is the row's reason)."""
+
+
 def _reason(err: BaseException) -> str:
-    return f"{type(err).__name__}: {err}"
+    return str(err) if isinstance(err, _CaseFailure) else f"{type(err).__name__}: {err}"
 
 
 def _empty_columns(robot_axes: Sequence[str]) -> Dict[str, List[Any]]:
@@ -137,7 +141,7 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
                     cache[rkey] = (None, None, None, _reason(err))
             case, rf, start, err = cache[rkey]
             if err is not None:
-                raise ValueError(err)
+                raise _CaseFailure(err)
             info["c"] = float(case.c)
             info["x_LA"] = float(case.x_LA)
             dt = float(row["dt"])

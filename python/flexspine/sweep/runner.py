@@ -143,7 +143,19 @@ def _git_commit() -> Optional[str]:
     return commit()
 
 
+#: Fault injection for the tests of the retry path: ``"<chunk>:<marker file>"`` makes the
+#: worker process that runs that chunk die (``os._exit``) if the marker file does not exist
+#: yet (it is created first, so the retried chunk runs normally).
+FAULT_ENV = "FLEXSPINE_SWEEP_FAULT"
+
+
 def _task(chunk: int, rows: List[Dict[str, Any]], settings: SweepSettings, robot_axes: Tuple[str, ...]):
+    fault = os.environ.get(FAULT_ENV)
+    if fault:
+        which, marker = fault.split(":", 1)
+        if int(which) == chunk and not os.path.exists(marker):
+            open(marker, "w").close()
+            os._exit(70)
     return chunk, run_chunk(chunk, rows, settings, robot_axes)
 
 

@@ -1,0 +1,285 @@
+"""flexspine.sweep: grids, the chunk engine, backends, the Parquet store, resume, failures, maps, CLI.
+
+Reference for the rows: direct ``flexspine.paper.flexible_flight`` calls (the per-case path
+of ``flexspine reproduce``).  With ``flight="rk4"`` a sweep runs the same computation
+and must agree to the bit; with the default closed-form flight (rigid-body motion instead of
+RK4) to 1e-9 relative (measured: 7e-12, RK4's own error).  The closed-form flight itself is
+checked against conservation laws (energy, angular momentum about the CoM).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+pd = pytest.importorskip("pandas")
+pytest.importorskip("pyarrow")
+pytest.importorskip("distributed")
+
+import flexspine  # noqa: E402
+from flexspine.paper import flexible_flight, table5  # noqa: E402
+from flexspine.sweep import Grid, GridError, StoreError  # noqa: E402
+from flexspine.sweep.engine import SweepSettings, run_chunk  # noqa: E402
+from flexspine.sweep.runner import FAULT_ENV  # noqa: E402
+from flexspine.sweep.store import METRICS  # noqa: E402
+
+SMALL = {"speed": [2.5, 7.0], "phi_s0": [0, -25]}
+
+
+@pytest.fixture(scope="module")
+def client():
+    from distributed import Client, LocalCluster
+
+    from flexspine.sweep.runner import WORKER_ENV
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                           env=dict(WORKER_ENV), silence_logs=40)
+    cl = Client(cluster)
+    yield cl
+    cl.close()
+    cluster.close()
+
+
+def _direct(speed: float, phi_deg: float, method: str, **kw):
+    case = {c.v_STx: c for c in table5()}[speed]
+    r = flexible_flight(case, None if phi_deg == 0 else math.radians(phi_deg), **kw)
+    return (r.paper if method == "paper" else r.full).summary
+
+
+def _compare(df, rtol: float) -> float:
+    worst = 0.0
+    for _, row in df.iterrows():
+        ref = _direct(row["speed"], row["phi_s0"], row["method"])
+        for k, (typ, _) in METRICS.items():
+            if k not in ref:
+                continue
+            if typ == "f":
+                a, b = float(row[k]), float(ref[k])
+                if math.isnan(b):
+                    assert math.isnan(a), k
+                    continue
+                d = abs(a - b) / max(1.0, abs(b))
+                assert d <= rtol, (k, a, b)
+                worst = max(worst, d)
+            else:
+                assert str(row[k]) == str(ref[k]), (k, row[k], ref[k])
+    return worst
+
+
+def test_dask_equals_process_pool_equals_direct_calls(tmp_path, client):
+    grid = Grid(SMALL)
+    a = flexspine.sweep(grid, out=str(tmp_path / "dask"), client=client, chunk_size=1, progress=False)
+    b = flexspine.sweep(grid, out=str(tmp_path / "proc"), backend="processes", workers=2, chunk_size=1,
+                        progress=False)
+    da, db = a.to_pandas(), b.to_pandas()
+    assert len(da) == 2 * len(grid) and list(da["method"][:2]) == ["paper", "full"]
+    pd.testing.assert_frame_equal(da, db)                   # bit-identical rows
+    assert (da["status"] == "ok").all()
+    assert _compare(da, rtol=1e-9) < 1e-9                   # closed-form flight vs RK4 flight
+
+
+def test_rk4_flight_rows_equal_direct_calls_to_the_bit():
+    grid = Grid(speed=[5.2], phi_s0=[0, -35], spine=["prescribed", "passive"], torques=["fourier", "newton"])
+    out = pd.DataFrame(run_chunk(0, grid.rows(), SweepSettings(flight="rk4")))
+    for _, row in out.iterrows():
+        phi = row["phi_s0"]
+        ref = _direct(row["speed"], phi, row["method"], spine=row["spine"] if phi else "prescribed",
+                      torques=row["torques"])
+        for k, (typ, _) in METRICS.items():
+            if k in ref and typ == "f":
+                assert row[k] == ref[k] or (math.isnan(row[k]) and math.isnan(ref[k])), k
+
+
+def test_closed_form_flight_conserves_energy_and_momentum():
+    from flexspine import Robot
+    from flexspine.paper import rigid_flight
+    from flexspine.paper.fullmodel import simulate_full_model, takeoff_plan
+
+    robot = Robot.bqr3()
+    case = table5()[2]
+    plan = takeoff_plan(rigid_flight(case, robot), math.radians(-25), dt=5e-4)
+    a = simulate_full_model(plan, y_LA=case.y_LA, flight="rk4")
+    b = simulate_full_model(plan, y_LA=case.y_LA, flight="closed_form")
+    assert a.flight_end == b.flight_end == "touchdown" and a.touchdown_toe == b.touchdown_toe
+    assert abs(a.touchdown_time - b.touchdown_time) < 1e-10
+    np.testing.assert_allclose(b.flight.q, a.flight.q, atol=1e-9)
+    np.testing.assert_allclose(b.flight.qd, a.flight.qd, atol=1e-8)
+    kin, pot = robot.replace(k_s=plan.k_s).energy(b.flight.q, b.flight.qd)
+    e = kin + pot
+    assert np.max(np.abs(e - e[0])) < 1e-9 * abs(e[0])
+    mom = np.asarray(robot.momentum(b.flight.q, b.flight.qd))
+    assert np.max(np.abs(mom[:, 2] - mom[0, 2])) < 1e-10                 # L about the CoM
+    assert np.max(np.abs(mom[:, 0] - mom[0, 0])) < 1e-10                 # p_x
+    # touchdown: the named toe is on the ground at the end
+    toes = np.asarray(robot.toe_positions(b.flight.q[-1]))
+    assert abs(toes[("FL", "FR", "BL", "BR").index(b.touchdown_toe), 1]) < 1e-12
+
+
+def test_resume_skips_finished_chunks(tmp_path, client):
+    out = str(tmp_path / "s")
+    grid = Grid(speed=[3.5], phi_s0=[0, -15, -35])
+    first = flexspine.sweep(grid, out=out, client=client, chunk_size=1, progress=False, max_chunks=1)
+    assert not first.complete and len(first.files) == 1
+    stamp = os.stat(first.files[0]).st_mtime_ns
+    # a half-written part of an interrupted run is a temporary file, never a part
+    open(os.path.join(out, ".part-00001-crash.tmp"), "w").close()
+    again = flexspine.sweep(grid, out=out, client=client, chunk_size=1, progress=False)
+    assert again.complete and again.timings["cases_run"] == 2
+    assert os.stat(first.files[0]).st_mtime_ns == stamp
+    assert len(again.to_pandas()) == 6
+    done = flexspine.sweep(grid, out=out, client=client, chunk_size=1, progress=False)
+    assert done.timings["cases_run"] == 0
+    # another grid or another version refuses to mix ...
+    with pytest.raises(StoreError, match="another sweep"):
+        flexspine.sweep(Grid(speed=[3.5], phi_s0=[0]), out=out, client=client, chunk_size=1, progress=False)
+    man = os.path.join(out, "_sweep.json")
+    with open(man) as fh:
+        m = json.load(fh)
+    m["flexspine_version"] = "0.0.1"
+    with open(man, "w") as fh:
+        json.dump(m, fh)
+    with pytest.raises(StoreError, match="written by flexspine 0.0.1"):
+        flexspine.sweep(grid, out=out, client=client, chunk_size=1, progress=False)
+    # ... unless overwrite
+    res = flexspine.sweep(Grid(speed=[3.5], phi_s0=[0]), out=out, client=client, chunk_size=1, progress=False,
+                          overwrite=True)
+    assert len(res.to_pandas()) == 2 and len(res.files) == 1
+
+
+def test_parquet_metadata_units_and_dask_dataframe(tmp_path, client):
+    import pyarrow.parquet as pq
+
+    res = flexspine.sweep({"speed": [2.5], "phi_s0": [-5], "m_bF": [15.0, 17.0]}, out=str(tmp_path / "m"),
+                          client=client, progress=False)
+    meta = pq.read_schema(res.files[0])
+    info = json.loads(meta.metadata[b"flexspine.sweep"])
+    assert info["flexspine_version"] == flexspine.__version__ and "commit" in info
+    assert info["grid"]["axes"]["m_bF"] == [15.0, 17.0] and info["settings"]["methods"] == ["paper", "full"]
+    assert meta.field("flight_distance").metadata[b"unit"] == b"m"
+    assert meta.field("k_s").metadata[b"unit"] == b"N m/rad"
+    ddf = res.to_dask().compute()
+    assert len(ddf) == 4 and set(ddf["m_bF"]) == {15.0, 17.0}
+    assert pd.read_parquet(res.folder).shape == ddf.shape
+    # the robot axis changes the answer
+    full = res.to_pandas().query("method == 'full'")
+    assert full["flight_distance"].nunique() == 2
+
+
+@pytest.mark.parametrize("axes, match", [
+    ({"speeed": [2.5]}, "unknown axis 'speeed'"),
+    ({"speed": []}, "speed: the axis is empty"),
+    ({"speed": [0.1]}, "outside the gait laws"),
+    ({"speed": [30.0]}, "outside the gait laws"),
+    ({"speed": [float("nan")]}, "not finite"),
+    ({"phi_s0": [float("inf")]}, "not finite"),
+    ({"k_s": [0.0]}, "must be > 0"),
+    ({"k_s": ["-2x"]}, "factor of eq. 21 must be > 0"),
+    ({"k_s": ["soft"]}, "not a number"),
+    ({"m_bF": [-1.0]}, "m_bF: -1 must be > 0"),
+    ({"phi_s0": [95]}, r"\(-90, 90\)"),
+    ({"dt": [0.01]}, "dt = 0.01 s is too large"),
+    ({"spine": ["floppy"]}, "not one of"),
+])
+def test_bad_grids_raise_before_any_work(tmp_path, axes, match):
+    out = tmp_path / "never"
+    with pytest.raises(GridError, match=match):
+        flexspine.sweep(axes, out=str(out), backend="processes", progress=False)
+    assert not out.exists()
+
+
+def test_bad_ranges_and_tables():
+    from flexspine.sweep.grid import parse_range
+
+    assert parse_range("2.5:7.0:0.25", "--speeds")[-1] == 7.0 and len(parse_range("2.5:7.0:0.25", "x")) == 19
+    with pytest.raises(GridError, match="empty"):
+        parse_range("5:1:1", "--speeds")
+    with pytest.raises(GridError, match="non-finite"):
+        parse_range("1:inf:1", "--speeds")
+    with pytest.raises(GridError, match="unknown column 'foo'"):
+        Grid.from_table(pd.DataFrame({"speed": [2.5], "foo": [1]}))
+    with pytest.raises(GridError, match="row 1: speed"):
+        Grid.from_table(pd.DataFrame({"speed": [2.5, 99.0]}))
+    with pytest.raises(GridError, match="unknown method"):
+        flexspine.sweep(SMALL, methods=["paper", "magic"], out="unused", progress=False)
+
+
+def test_failing_case_becomes_a_status_row():
+    grid = Grid.from_table(pd.DataFrame({"speed": [3.5, 3.5], "phi_s0": [-15.0, -15.0], "c": [0.5, 0.132]}))
+    out = pd.DataFrame(run_chunk(0, grid.rows(), SweepSettings()))
+    assert list(out["status"]) == ["failed", "failed", "ok", "ok"]
+    assert out["reason"][0].startswith("ValueError: c = 0.5 m: the rear toe (c, 0) is out of reach")
+    assert math.isnan(out["flight_distance"][0]) and out["flight_distance"][3] > 0
+    # a robot that does not leave the ground: the full model says so, the paper's method still answers
+    nl = pd.DataFrame(run_chunk(0, Grid(speed=[2.5], phi_s0=[-55]).rows(), SweepSettings()))
+    assert list(nl["status"]) == ["ok", "no_liftoff"] and "back toes" in nl["reason"][1]
+
+
+def test_crashed_worker_chunk_is_retried(tmp_path, monkeypatch):
+    marker = tmp_path / "crashed"
+    monkeypatch.setenv(FAULT_ENV, f"1:{marker}")
+    res = flexspine.sweep({"speed": [7.0], "phi_s0": [0, -45]}, out=str(tmp_path / "c"), backend="processes",
+                          workers=2, chunk_size=1, progress=False)
+    assert marker.exists()                      # the worker running chunk 1 died once
+    df = res.to_pandas()
+    assert res.complete and (df["status"] == "ok").all() and len(df) == 4
+
+
+def test_sweep_plot_masks_failed_and_hatches_flagged(tmp_path, client):
+    from flexspine.sweep.plot import flag_masks
+
+    res = flexspine.sweep({"speed": [2.5, 3.5], "phi_s0": [0, -55]}, out=str(tmp_path / "p"), client=client,
+                          progress=False)
+    df = res.to_pandas()
+    fig = flexspine.plot_sweep(res.folder, x="speed", y="phi_s0", z="flight_distance", method="full",
+                               out=str(tmp_path / "map.png"))
+    m = fig.sweep_map
+    full = df[df["method"] == "full"].set_index(["phi_s0", "speed"])
+    for i, y in enumerate(m["y"]):
+        for j, x in enumerate(m["x"]):
+            row = full.loc[(y, x)]
+            assert m["masked"][i, j] == (row["status"] != "ok")
+            flags = flag_masks(full.loc[[(y, x)]], 1.0)
+            assert m["flagged"][i, j] == any(v[0] for v in flags.values())
+    assert m["masked"].any()                    # 2.5 m/s at -55 deg does not lift off
+    assert (tmp_path / "map.png").stat().st_size > 1000
+    page = flexspine.plot_sweep(res.folder, z=None, method="paper", out=str(tmp_path / "overview.png"))
+    assert len([a for a in page.axes if a.get_title()]) >= 9
+    with pytest.raises(ValueError, match="not a column"):
+        flexspine.plot_sweep(df, z="nonsense")
+
+
+def test_cli_sweep_and_sweep_plot(tmp_path, capsys):
+    from flexspine.cli import main
+
+    out = tmp_path / "cli"
+    assert main(["sweep", "--speeds", "5.2:7.0:1.8", "--spine-angles", "-25:0:25", "--k-s", "law,2x",
+                 "--methods", "paper,full", "--out", str(out), "--backend", "processes", "--workers", "1",
+                 "--no-progress"]) == 0
+    df = pd.read_parquet(out)
+    assert len(df) == 2 * 2 * 2 * 2 and set(df["k_s_spec"]) == {"law", "2x"}
+    flex = df[(df["trunk"] == "flexible") & (df["method"] == "full")]
+    ratio = flex.groupby("speed")["k_s"].agg(lambda k: k.max() / k.min())
+    assert np.allclose(ratio, 2.0)
+    assert main(["sweep-plot", str(out), "--z", "flight_distance", "--method", "paper"]) == 0
+    assert (out / "map_flight_distance_paper.png").exists()
+    assert main(["sweep", "--speeds", "50", "--out", str(tmp_path / "bad"), "--no-progress"]) == 2
+    assert "outside the gait laws" in capsys.readouterr().err
+    assert main(["sweep", "--speeds", "5.2", "--spine-angles", "-25", "--out", str(out), "--backend",
+                 "processes", "--no-progress"]) == 2
+    assert "another sweep" in capsys.readouterr().err
+
+
+def test_cumulative_integral_weight_cache_changes_nothing():
+    from flexspine.paper import energy
+
+    t = np.sort(np.random.default_rng(3).uniform(0.0, 1.0, 57))
+    y = np.sin(3 * t)
+    energy._WEIGHTS.clear()
+    first = energy.cumulative_integral(t, y)
+    again = energy.cumulative_integral(t, y)                 # from the cache
+    assert np.array_equal(first, again)
+    assert abs(first[-1] - (1 - math.cos(3 * t[-1])) / 3 + (1 - math.cos(3 * t[0])) / 3) < 1e-6
