@@ -112,7 +112,7 @@ pub struct ConstrainedAcceleration {
 
 /// The Schur complement pieces: `X = M^-1 A^T` (columns 0..n) and the Cholesky factor
 /// of `S = A X` (leading n x n block).
-fn schur(ldl: &MatQ, rows: &ConstraintRows) -> Result<(MatQ, SmallCholesky)> {
+pub(crate) fn schur(ldl: &MatQ, rows: &ConstraintRows) -> Result<(MatQ, SmallCholesky)> {
     let n = rows.n;
     let mut x = MatQ::zeros();
     for k in 0..n {

@@ -21,6 +21,7 @@
 
 use crate::constraints::ConstraintSet;
 use crate::error::{check_finite, Error, Result};
+use crate::force_control::ToeForceLaw;
 use crate::forward_dynamics::{constrained_into, generalized_torque, project_into, ConstrainedAcceleration, VecU, Workspace};
 use crate::kinematics::VecQ;
 use crate::model::{Model, NQ, NTOE, NU};
@@ -43,6 +44,15 @@ pub enum Torques {
         /// One row of eight torques per time.
         values: Vec<[f64; NU]>,
     },
+    /// One row per dynamics evaluation of the stepper, in its order: the start, then
+    /// (k2, k3, k4, end of step) for every step, `1 + 4 n` rows for `n` steps. Replays a
+    /// [`Trajectory::stage_u`] record exactly (a feed-forward applied open loop). Needs a
+    /// phase without events (their step refinement re-evaluates stages).
+    Stages(Vec<[f64; NU]>),
+    /// State feedback: the back-leg torques of a toe-force law ([`crate::force_control`]),
+    /// chosen at every evaluation. Without events its torques are recorded in
+    /// [`Trajectory::stage_u`].
+    ToeForce(Box<ToeForceLaw>),
 }
 
 impl Torques {
@@ -70,10 +80,12 @@ impl Torques {
         Ok(Torques::Table { times, values })
     }
 
-    /// u(t).
+    /// u(t) of the time-based variants. [`Torques::Stages`] and [`Torques::ToeForce`]
+    /// depend on the stepper's state and evaluation order, not on t alone: the stepper
+    /// evaluates them itself, and `at` returns zeros for them.
     pub fn at(&self, t: f64) -> VecU {
         match self {
-            Torques::Zero => VecU::zeros(),
+            Torques::Zero | Torques::Stages(_) | Torques::ToeForce(_) => VecU::zeros(),
             Torques::Constant(u) => *u,
             Torques::Table { times, values } => {
                 let n = times.len();
@@ -225,6 +237,10 @@ pub struct Trajectory {
     pub event: Event,
     /// Step size used.
     pub h: f64,
+    /// `(1 + 4 n) x 8` torques of every dynamics evaluation in stepper order (see
+    /// [`Torques::Stages`]), recorded for a [`Torques::ToeForce`] drive in a phase without
+    /// events; empty otherwise.
+    pub stage_u: Vec<f64>,
 }
 
 impl Trajectory {
@@ -253,6 +269,12 @@ struct Stepper<'a> {
     w: f64,
     project: bool,
     ws: Workspace,
+    /// Torques of the latest evaluation.
+    u: VecU,
+    /// Evaluations made so far (the row of a [`Torques::Stages`] table).
+    evals: usize,
+    /// Where to append every evaluation's torques (capacity reserved before the loop).
+    stage_u: Option<Vec<f64>>,
 }
 
 impl Stepper<'_> {
@@ -260,8 +282,26 @@ impl Stepper<'_> {
         if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
             return Err(Error::Diverged { t });
         }
-        let tau = generalized_torque(&self.torques.at(t));
-        constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)
+        let acc = match self.torques {
+            Torques::ToeForce(law) => {
+                let (u, acc) = law.evaluate(self.model, self.set, t, q, qd, self.w, &mut self.ws)?;
+                self.u = u;
+                acc
+            }
+            other => {
+                self.u = match other {
+                    Torques::Stages(rows) => VecU::from_column_slice(&rows[self.evals.min(rows.len() - 1)]),
+                    _ => other.at(t),
+                };
+                let tau = generalized_torque(&self.u);
+                constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)?
+            }
+        };
+        self.evals += 1;
+        if let Some(rec) = self.stage_u.as_mut() {
+            rec.extend_from_slice(self.u.as_slice());
+        }
+        Ok(acc)
     }
 
     /// One RK4 step of size h from (t, q, qd) whose derivative k1 is `a0`.
@@ -404,6 +444,30 @@ pub fn simulate(
     let w = opts.stabilization.unwrap_or_else(|| SimOptions::default_stabilization(h, opts.project));
     let rows = set.n_rows();
     let cap = n_steps / opts.record_every + 2;
+    let evals = 1 + 4 * n_steps;
+    let has_events = opts.touchdown || opts.liftoff;
+    if let Torques::Stages(table) = torques {
+        if has_events {
+            return Err(Error::arg("torques", "a per-stage torque table needs a phase without events"));
+        }
+        if table.len() != evals {
+            return Err(Error::arg(
+                "torques",
+                format!("the per-stage table has {} rows; {n_steps} steps need 1 + 4 x {n_steps} = {evals}", table.len()),
+            ));
+        }
+        for (k, row) in table.iter().enumerate() {
+            check_finite(&format!("stage torques (row {k})"), row)?;
+        }
+    }
+    let stage_u = if matches!(torques, Torques::ToeForce(_)) && !has_events {
+        let mut v = Vec::new();
+        v.try_reserve_exact(evals * NU)
+            .map_err(|_| Error::arg("dt", "too many steps to record the stage torques; use a larger dt"))?;
+        Some(v)
+    } else {
+        None
+    };
     let bytes = record_bytes(set, opts);
     if bytes > MAX_RECORD_BYTES {
         return Err(Error::arg(
@@ -426,15 +490,18 @@ pub fn simulate(
         rows,
         event: Event { kind: EventKind::End, toe: None, t: opts.t_end },
         h,
+        stage_u: Vec::new(),
     };
-    let mut st = Stepper { model, set, torques, w, project: opts.project, ws: Workspace::default() };
+    let mut st = Stepper {
+        model, set, torques, w, project: opts.project, ws: Workspace::default(), u: VecU::zeros(), evals: 0, stage_u,
+    };
     let mut watch = Watch::new(set, opts);
-    let record = |tr: &mut Trajectory, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration, torques: &Torques| {
+    let record = |tr: &mut Trajectory, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration, u: &VecU| {
         tr.t.push(t);
         tr.q.extend_from_slice(q.as_slice());
         tr.qd.extend_from_slice(qd.as_slice());
         tr.qdd.extend_from_slice(a.qdd.as_slice());
-        tr.u.extend_from_slice(torques.at(t).as_slice());
+        tr.u.extend_from_slice(u.as_slice());
         tr.multipliers.extend_from_slice(&a.multipliers.as_slice()[..a.n]);
     };
 
@@ -443,7 +510,7 @@ pub fn simulate(
     let mut acc = st.eval(t, &q, &qd)?;
     watch.arm(&st.ws);
     let mut vals = watch.values(&st.ws, &acc);
-    record(&mut tr, t, &q, &qd, &acc, torques);
+    record(&mut tr, t, &q, &qd, &acc, &st.u);
     for k in 1..=n_steps {
         let t_new = opts.t0 + k as f64 * h;
         let (qn, vn) = st.step(t, &q, &qd, &acc.qdd, t_new - t)?;
@@ -451,7 +518,7 @@ pub fn simulate(
         let vals_new = watch.values(&st.ws, &acc_new);
         if let Some(idx) = fired(&vals, &vals_new) {
             let (s, qe, ve, ae) = refine(&mut st, &watch, idx, t, &q, &qd, &acc.qdd, t_new - t, vals[idx], vals_new[idx])?;
-            record(&mut tr, t + s, &qe, &ve, &ae, torques);
+            record(&mut tr, t + s, &qe, &ve, &ae, &st.u);
             let kind = if idx < NTOE { EventKind::Touchdown } else { EventKind::Liftoff };
             tr.event = Event { kind, toe: Some(idx % NTOE), t: t + s };
             return Ok(tr);
@@ -463,9 +530,10 @@ pub fn simulate(
         watch.arm(&st.ws);
         vals = watch.values(&st.ws, &acc);
         if k % opts.record_every == 0 || k == n_steps {
-            record(&mut tr, t, &q, &qd, &acc, torques);
+            record(&mut tr, t, &q, &qd, &acc, &st.u);
         }
     }
+    tr.stage_u = st.stage_u.take().unwrap_or_default();
     Ok(tr)
 }
 

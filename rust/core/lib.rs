@@ -14,6 +14,7 @@
 //! | [`energy`] | kinetic/potential energy, momentum | Appendix A (a, b) |
 //! | [`constraints`] | held toes, locked and prescribed joints | MODEL.md 5, eq. 22 |
 //! | [`forward_dynamics`](mod@forward_dynamics) | unconstrained and KKT forward dynamics, plastic impact | MODEL.md 5 |
+//! | [`force_control`] | back-leg torques that set the toe forces; the CoM law of the consistent take-off | MODEL.md 8 |
 //! | [`integrator`] | fixed-step RK4 with events | MODEL.md 5-6 |
 //! | [`batch`] | the above over stacks of states, on all cores | |
 //! | [`lanes`] | M, C, G of four states at once (structure of arrays) | eq. 8 |
@@ -34,6 +35,7 @@ pub mod bias;
 pub mod constraints;
 pub mod energy;
 pub mod error;
+pub mod force_control;
 pub mod forward_dynamics;
 pub mod integrator;
 pub mod inverse_dynamics;

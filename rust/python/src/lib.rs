@@ -11,6 +11,7 @@ mod errors;
 use flexspine_core::batch::{self, for_each_row, try_for_each_row};
 use flexspine_core::constraints::{Constraint, ConstraintSet, HermiteTable, JointPath};
 use flexspine_core::energy::{energy_terms, momentum};
+use flexspine_core::force_control::{ComReference, ForceSeries, ToeForceLaw};
 use flexspine_core::forward_dynamics::{constrained_into, generalized_torque, impact, Workspace};
 use flexspine_core::integrator::{simulate, EventKind, SimOptions, Torques, Trajectory};
 use flexspine_core::{Kinematics, Model, RobotParams, VecQ, VecU, V2, NB, NQ, NTOE, NU, TOE_NAMES};
@@ -196,7 +197,56 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, 
     d.set_item("event_toe", tr.event.toe.map(|t| TOE_NAMES[t]))?;
     d.set_item("event_time", tr.event.t)?;
     d.set_item("h", tr.h)?;
+    let ns = tr.stage_u.len() / NU;
+    d.set_item("stage_u", to_numpy(py, None, &[ns, NU], tr.stage_u)?)?;
     Ok(d)
+}
+
+fn pairs(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<V2>> {
+    let rows: Vec<Vec<f64>> = obj.extract().map_err(|_| arg_error(name, "must be an (H, 2) float array"))?;
+    rows.iter()
+        .map(|r| if r.len() == 2 { Ok(V2::new(r[0], r[1])) } else { Err(arg_error(name, "must be an (H, 2) float array")) })
+        .collect()
+}
+
+fn v2(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<V2> {
+    let r: Vec<f64> = obj.extract().map_err(|_| arg_error(name, "must be a float 2-vector"))?;
+    if r.len() != 2 {
+        return Err(arg_error(name, format!("must have 2 entries, got {}", r.len())));
+    }
+    Ok(V2::new(r[0], r[1]))
+}
+
+/// A drive spec: `("stages", values (K, 8))` or
+/// `("toe_force", omega, sin (H, 2), cos (H, 2), r0 (2,), v0 (2,), mass, g, kp, kd)`.
+fn parse_drive(obj: &Bound<'_, PyAny>) -> PyResult<Torques> {
+    let tup = obj.downcast::<PyTuple>().map_err(|_| arg_error("drive", "expected a drive spec tuple"))?;
+    let kind: String = tup.get_item(0)?.extract().map_err(|_| arg_error("drive", "first entry must be the kind"))?;
+    match (kind.as_str(), tup.len()) {
+        ("stages", 2) => {
+            let rows: Vec<Vec<f64>> = tup.get_item(1)?.extract().map_err(|_| arg_error("torques", "stage values must be a (K, 8) float array"))?;
+            let v = rows
+                .into_iter()
+                .enumerate()
+                .map(|(k, r)| <[f64; NU]>::try_from(r.as_slice()).map_err(|_| arg_error("torques", format!("stage row {k} has {} entries, expected 8", r.len()))))
+                .collect::<PyResult<Vec<_>>>()?;
+            Ok(Torques::Stages(v))
+        }
+        ("toe_force", 10) => {
+            let omega: f64 = tup.get_item(1)?.extract()?;
+            let force = ForceSeries::new(omega, pairs(&tup.get_item(2)?, "sin")?, pairs(&tup.get_item(3)?, "cos")?).map_err(to_py)?;
+            let reference = ComReference {
+                force,
+                r0: v2(&tup.get_item(4)?, "r0")?,
+                v0: v2(&tup.get_item(5)?, "v0")?,
+                mass: tup.get_item(6)?.extract()?,
+                g: tup.get_item(7)?.extract()?,
+            };
+            let law = ToeForceLaw::new(reference, tup.get_item(8)?.extract()?, tup.get_item(9)?.extract()?).map_err(to_py)?;
+            Ok(Torques::ToeForce(Box::new(law)))
+        }
+        _ => Err(arg_error("drive", format!("unknown drive spec ({kind:?} with {} entries)", tup.len()))),
+    }
 }
 
 /// The constant robot model (parameters of `flexspine.Robot`). Use `flexspine.Robot`;
@@ -494,6 +544,26 @@ impl PyModel {
                 Ok(list.into_any().unbind())
             }
         }
+    }
+
+    /// RK4 simulation of one phase driven by a per-stage torque table or a toe-force law
+    /// (`parse_drive`); the dict has `stage_u`, the torques of every evaluation.
+    #[pyo3(signature = (q0, qd0, constraints, drive, t0, t_end, dt, stabilization=None, project=true))]
+    fn simulate_driven<'py>(
+        &self, py: Python<'py>, q0: &Bound<'py, PyAny>, qd0: &Bound<'py, PyAny>, constraints: &Bound<'py, PyAny>,
+        drive: &Bound<'py, PyAny>, t0: f64, t_end: f64, dt: f64, stabilization: Option<f64>, project: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let set = parse_constraints(Some(constraints))?;
+        let torques = parse_drive(drive)?;
+        let opts = SimOptions { t0, t_end, dt, stabilization, project, touchdown: false, liftoff: false, event_toes: [false; NTOE], record_every: 1 };
+        let (qa, va) = (StateArg::new("q0", q0, &[NQ])?, StateArg::new("qd0", qd0, &[NQ])?);
+        if qa.batch.is_some() || va.batch.is_some() {
+            return Err(arg_error("q0/qd0", "one initial state of shape (12,)"));
+        }
+        let (q, qd) = (row(qa.slice()?, 0), row(va.slice()?, 0));
+        let m = &self.inner;
+        let tr = py.allow_threads(|| simulate(m, &set, &q, &qd, &torques, &opts)).map_err(to_py)?;
+        trajectory_dict(py, tr)
     }
 
     /// Independent runs in parallel, each a tuple (q0, qd0, constraints, torque_times,
