@@ -7,12 +7,14 @@ Layers (see docs/architecture.md):
 - :mod:`flexspine.constraints` - held toes, locked and prescribed joints (MODEL.md 5)
 - :mod:`flexspine.models` - the mass point (eq. 1-2) and single rigid body (eq. 3-6)
 - :mod:`flexspine.paper` - the paper's flight-phase parameterisation and experiments
+- :mod:`flexspine.takeoff` - a take-off the full robot can perform: whole-robot plan and CoM tracking
 """
 
 from ._core import ConstraintError, SimulationError, __version__
 from .constraints import COORDINATE_NAMES, TOE_NAMES, JointLock, JointTrajectory, ToeContact
 from .robot import BQR3, Robot
 from .trajectory import Trajectory
+from .takeoff import TakeoffPlan, TakeoffRun, open_loop_takeoff, plan_takeoff, plan_takeoff_for_case, track_takeoff
 
 BODY_NAMES = ("bB", "bF", "thigh_FL", "shank_FL", "thigh_FR", "shank_FR",
               "thigh_BL", "shank_BL", "thigh_BR", "shank_BR")
@@ -20,5 +22,6 @@ BODY_NAMES = ("bB", "bF", "thigh_FL", "shank_FL", "thigh_FR", "shank_FR",
 __all__ = [
     "Robot", "BQR3", "Trajectory", "ToeContact", "JointLock", "JointTrajectory",
     "ConstraintError", "SimulationError", "COORDINATE_NAMES", "TOE_NAMES", "BODY_NAMES",
-    "__version__",
+    "__version__", "plan_takeoff", "plan_takeoff_for_case", "track_takeoff", "open_loop_takeoff",
+    "TakeoffPlan", "TakeoffRun",
 ]
