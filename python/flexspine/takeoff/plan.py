@@ -375,8 +375,11 @@ def _solve_toe(make, c0: float, theta_la: float) -> Tuple[_Run, int]:
     return best[1], iterations
 
 
-def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
-    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+def _work(y: np.ndarray, t: np.ndarray) -> float:
+    """int y dt over the samples (piecewise cubic, O(h^4): flexspine.paper.energy.cumulative_integral)."""
+    from ..paper.energy import cumulative_integral
+
+    return float(cumulative_integral(t, y)[-1])
 
 
 def _assemble(robot: Any, run: _Run, *, c: float, T: float, dt: float, shape: str, target: np.ndarray,
@@ -409,9 +412,9 @@ def _assemble(robot: Any, run: _Run, *, c: float, T: float, dt: float, shape: st
         knee_margin=float(np.min(knees)),
         leg_reach=float(np.max(reach)),
         min_front_toe_height=float(np.min(toes[:, 0:2, 1])),
-        spine_work=_trapezoid(spine_torque * qd[:, 3], t),
+        spine_work=_work(spine_torque * qd[:, 3], t),
         spine_peak_torque=float(np.max(np.abs(spine_torque))),
-        leg_work=_trapezoid(leg_power, t),
+        leg_work=_work(leg_power, t),
         liftoff_energy_loss=lo.energy_loss,
         theta_LA=lo.theta_LA,
         phi_B_LA=lo.phi_B_LA,
@@ -481,12 +484,17 @@ def plan_takeoff(robot: Any, q0, qd0, target, *, duration: Optional[float] = Non
     Examples
     --------
     >>> import math, flexspine
-    >>> from flexspine.paper import table5
-    >>> plan = flexspine.plan_takeoff_for_case(table5()[0])
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> from flexspine.paper.spine import flexible_start
+    >>> rf = rigid_flight(table5()[0])                  # case 1: targets, T_TO, f
+    >>> start = flexible_start(rf, None)                # its touch-down state (step 9)
+    >>> plan = flexspine.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=rf.T_TO, frequency=rf.f)
     >>> bool(abs(math.degrees(plan.diagnostics.theta_LA) + 15.0) < 1e-4)
     True
-    >>> [round(v, 6) for v in plan.v_G_liftoff]
+    >>> [round(float(v), 6) for v in plan.v_G_liftoff]
     [3.148033, 1.400714]
+    >>> round(plan.diagnostics.mu_needed, 3), round(100 * plan.c, 2)
+    (0.435, 15.89)
     """
     from ..paper.gait import gait_laws
 

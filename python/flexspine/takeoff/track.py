@@ -35,7 +35,7 @@ import numpy as np
 from ..constraints import JointLock, JointTrajectory, ToeContact
 from .forces import FrictionDemand, sampled_friction_demand
 from .liftoff import Liftoff, lock_at_liftoff, simulate_flight
-from .plan import TakeoffPlan, _simulate, _spine_row, _state, _trapezoid
+from .plan import TakeoffPlan, _simulate, _spine_row, _state, _work
 from .pose import BACK_LEGS, place_back_legs
 
 __all__ = ["TakeoffRun", "RunDiagnostics", "track_takeoff", "open_loop_takeoff", "DEFAULT_GAINS", "SPINE_OPTIONS"]
@@ -210,9 +210,9 @@ def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[floa
         tracking_error=float(np.max(np.linalg.norm(r_G - r_ref, axis=1))),
         knee_margin=float(np.min(np.abs(q[:, [k for _, k in BACK_LEGS]]))),
         min_front_toe_height=float(np.min(toes[:, 0:2, 1])),
-        spine_work=_trapezoid(spine_torque * qd[:, 3], t),
+        spine_work=_work(spine_torque * qd[:, 3], t),
         spine_peak_torque=float(np.max(np.abs(spine_torque))),
-        leg_work=_trapezoid(np.sum(tr.u[:, 4:8] * qd[:, 8:12], axis=1), t),
+        leg_work=_work(np.sum(tr.u[:, 4:8] * qd[:, 8:12], axis=1), t),
         liftoff_energy_loss=lo.energy_loss,
         theta_LA=lo.theta_LA,
         phi_B_LA=lo.phi_B_LA,
