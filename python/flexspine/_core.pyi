@@ -70,6 +70,18 @@ class Model:
         record_every: int = 1,
         project: bool = True,
     ) -> Union[dict[str, Any], List[dict[str, Any]]]: ...
+    def simulate_driven(
+        self,
+        q0: _Array,
+        qd0: _Array,
+        constraints: Sequence[tuple],
+        drive: tuple,
+        t0: float,
+        t_end: float,
+        dt: float,
+        stabilization: Optional[float] = None,
+        project: bool = True,
+    ) -> dict[str, Any]: ...
     def simulate_many(
         self,
         runs: Sequence[tuple],
