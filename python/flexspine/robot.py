@@ -28,20 +28,38 @@ BQR3 = {k: _BQR3_FILE[0][k] for k in ("m_bB", "m_bF", "m1", "m2", "l_bB", "l_bF"
 
 @dataclass(frozen=True)
 class Robot:
-    """Planar quadruped with a torsion-spring spine.
+    """Planar quadruped with a torsion-spring spine (paper Table 4 notation, SI units).
 
-    Parameters (paper notation, SI units)
+    An immutable value object: the parameters are checked on construction (``ValueError``
+    naming the parameter and the valid range) and the Rust model is built once.
+
+    Parameters
     ----------
-    m_bB, m_bF : rear and front trunk masses [kg]
-    m1, m2 : thigh and shank masses [kg] (each of the four legs)
-    l_bB, l_bF : rear (H_B -> S) and front (S -> H_F) trunk lengths [m]
-    l1, l2 : thigh and shank lengths [m]
-    g : gravity [m/s^2] along -y (default 9.81)
-    k_s : spine torsion-spring stiffness [N m / rad], potential ``k_s phi_S^2 / 2`` (default 0)
-    c_bB, c_bF, c1, c2 : CoM distance from the body's proximal joint along the body
-        (default: half the length, a uniform rod)
-    J_bB, J_bF, J1, J2 : inertia about the CoM [kg m^2] (default ``m l^2 / 12``)
-    name, description : text carried into robot files and URDF / MJCF exports (not compared)
+    m_bB, m_bF : float
+        Rear and front trunk masses [kg].
+    m1, m2 : float
+        Thigh and shank masses [kg] (each of the four legs).
+    l_bB, l_bF : float
+        Rear (H_B -> S) and front (S -> H_F) trunk lengths [m].
+    l1, l2 : float
+        Thigh and shank lengths [m].
+    g : float, default 9.81
+        Gravity [m/s^2] along -y.
+    k_s : float, default 0
+        Spine torsion-spring stiffness [N m / rad], potential ``k_s phi_S^2 / 2``.
+    c_bB, c_bF, c1, c2 : float, optional
+        CoM distance from the body's proximal joint along the body [m] (default: half
+        the length, a uniform rod).
+    J_bB, J_bF, J1, J2 : float, optional
+        Inertia about the CoM [kg m^2] (default ``m l^2 / 12``).
+    name, description : str, optional
+        Text carried into robot files and URDF / MJCF exports (not compared).
+
+    Examples
+    --------
+    >>> robot = Robot.bqr3(k_s=120.0)
+    >>> round(robot.total_mass, 2), robot.k_s
+    (40.44, 120.0)
     """
 
     m_bB: float

@@ -26,23 +26,41 @@ SPINE_ANGLES: Tuple[float, ...] = tuple(math.radians(d) for d in (-5.0, -15.0, -
 
 @dataclass(frozen=True)
 class Table5Case:
-    """One case of Table 5: the targets of the rigid take-off and flight.
-
-    Attributes (SI units, radians)
-    ----------
-    index : int        case number k (1..4 for the paper's cases; any int for user cases)
-    v_STx, v_STy       CoM velocity at touch-down (start of take-off) [m/s]
-    x_LA, y_LA         landing point of the CoM measured from the lift-off point [m]
-    c                  x of the rear toe on the ground, (c, 0) [m]
-    h                  flight height: apex of the CoM above the lift-off point [m]
-    x_ST, y_ST         CoM at touch-down [m]
-    omega_ST           trunk angular velocity at touch-down [rad/s]
-    theta_ST           trunk pitch at touch-down [rad] (not in the paper; 0 here)
-    theta_LA           target trunk pitch at landing [rad]
+    """One case of Table 5: the targets of the rigid take-off and flight (SI units, radians).
 
     Frozen: copy-and-change with ``dataclasses.replace(case, v_STx=3.0)``. Values are
     checked on construction (finite; h > 0; y_LA < h; x_LA > 0) and again by
     :func:`flexspine.paper.rigid_flight`; ``ValueError`` names the field.
+
+    Attributes
+    ----------
+    index : int
+        Case number k (1..4 for the paper's cases; any int for user cases).
+    v_STx, v_STy : float
+        CoM velocity at touch-down (start of take-off) [m/s].
+    x_LA, y_LA : float
+        Landing point of the CoM measured from the lift-off point [m].
+    c : float
+        x of the rear toe on the ground, (c, 0) [m].
+    h : float
+        Flight height: apex of the CoM above the lift-off point [m] (default 0.1).
+    x_ST, y_ST : float
+        CoM at touch-down [m] (default (0, 0.45)).
+    omega_ST : float
+        Trunk angular velocity at touch-down [rad/s] (default 0).
+    theta_ST : float
+        Trunk pitch at touch-down [rad] (not in the paper; 0 here).
+    theta_LA : float
+        Target trunk pitch at landing [rad] (default -15 deg).
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> case = table5()[2]
+    >>> case.index, case.v_STx, case.c
+    (3, 5.2, 0.161)
+    >>> dataclasses.replace(case, v_STx=3.0).v_STx
+    3.0
     """
 
     index: int

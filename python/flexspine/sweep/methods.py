@@ -57,6 +57,7 @@ class Method:
     status: Optional[Callable[[CaseContext, Dict[str, Any]], Tuple[str, str]]] = None
 
 
+#: The registered methods by name (filled by :func:`register`).
 METHODS: Dict[str, Method] = {}
 
 
