@@ -1,4 +1,4 @@
-"""The rigid-trunk take-off and flight (issue 3): paper section 3.2, 3.3.2; MODEL.md section 6 steps 1-7.
+"""The rigid-trunk take-off and flight: paper section 3.2, 3.3.2; MODEL.md section 6 steps 1-7.
 
 Tolerances, and why:
 * Fourier fits meet their conditions to 1e-10 (absolute, newtons / newton-seconds),
@@ -30,6 +30,8 @@ from flexspine.paper import (
     SPINE_ANGLES,
     QuasiPolynomial,
     Table5Case,
+    FitError,
+    fit_conditioning,
     fit_lambda_x,
     fit_lambda_y,
     gait_laws,
@@ -38,11 +40,12 @@ from flexspine.paper import (
     rigid_coordinates,
     rigid_flight,
     rigid_torques,
-    singular_betas,
     solve_toe_position,
     speed_range,
     table5,
+    usable_speed_ranges,
 )
+from flexspine.paper.fourier import MAX_CONDITION, MAX_GAIN
 
 CASES = table5()
 IDS = [f"case{c.index}" for c in CASES]
@@ -136,14 +139,85 @@ def test_quasipolynomial_calculus():
     assert np.allclose(F.derivative()(t), p(t), rtol=0, atol=1e-12)
 
 
-def test_fourier_fit_singular_betas():
-    # eq. 14's determinant is proportional to sin(2 pi beta) (1 - cos(2 pi beta))^2
-    assert singular_betas("y") == pytest.approx((0.5, 1.0), abs=1e-9)
-    sx = singular_betas("x")
-    assert sx[0] == pytest.approx(0.5, abs=1e-9)
-    # the Table 5 speeds have beta in 0.24..0.46, below every singular beta
-    betas = [gait_laws(c.v_STx).beta for c in CASES]
-    assert max(betas) < min(sx) - 0.03
+def _speed(beta):
+    return math.exp((0.652 - beta) / 0.21)
+
+
+def _conditions_residual(fit, scale):
+    """Largest miss of the fit's point and impulse conditions, relative to ``scale`` [N]."""
+    res = [abs(float(fit(t)) - val) for t, val in fit.points]
+    res.append(abs(float(fit.integral(fit.duration)) - fit.impulse) / fit.duration)
+    return max(res) / scale
+
+
+def test_fourier_fits_where_the_determinant_vanishes():
+    # eq. 14's determinant ~ sin(2 pi beta)(1 - cos(2 pi beta))^2 vanishes at beta = 0.5, but there
+    # lambda_y(T) = 0 holds by itself: the force stays smooth and the equilibrated system regular.
+    # The same holds for eq. 15 at 0.5. At 25/32 eq. 15's conditions are dependent but consistent:
+    # the force is bounded, only the system is singular. Near 0.6466 they contradict each other:
+    # the gain (peak / mean force) grows like 1 / |beta - beta0|.
+    for comp in ("x", "y"):
+        gains = [fit_conditioning(comp, 0.5 + d).gain for d in (-1e-3, -1e-7, 0.0, 1e-7, 1e-3)]
+        assert max(gains) < 5.0 and max(gains) - min(gains) < 0.01
+        assert fit_conditioning(comp, 0.5).condition < 100
+    near = [fit_conditioning("x", 25 / 32 + d) for d in (-1e-4, -1e-6, 1e-6, 1e-4)]
+    assert all(q.usable and 6.0 < q.gain < 7.0 for q in near)
+    assert fit_conditioning("x", 25 / 32).condition > 1e12 and fit_conditioning("y", 25 / 32).usable
+    g1, g2 = (fit_conditioning("x", 0.64661 + d).gain for d in (1e-3, 1e-4))
+    assert g2 > 100 and g2 / g1 > 5                                     # ~ 1 / |beta - beta0|
+    # the Table 5 speeds are far inside the usable zone
+    for c in CASES:
+        beta = gait_laws(c.v_STx).beta
+        for comp in ("x", "y"):
+            q = fit_conditioning(comp, beta)
+            assert q.gain < 4.5 and q.condition < 200
+
+
+def test_fit_blowup_at_1026_raises(robot):
+    # at v_STx = 1.026 m/s the fit used to return forces of ~5e5 m0 g and a landing pitch of -2.4e8 deg
+    case = dataclasses.replace(table5()[0], v_STx=1.026)
+    with pytest.raises(ValueError, match=r"v_STx = 1.026 m/s: the lambda_x \(eq. 15\) Fourier fit is ill-conditioned"
+                                         r".*gain .*condition number .*usable for v_STx in \(0.53"):
+        rigid_flight(case, robot)
+    with pytest.raises(FitError, match="contradict"):
+        landing_attitude(case, 0.15, robot)
+    g = gait_laws(1.026)
+    with pytest.raises(FitError) as info:
+        fit_lambda_x(g.f, g.T_TO, 10.0)
+    assert info.value.conditioning.gain > 1000
+    fit_lambda_y(g.f, g.T_TO, 100.0)                                   # eq. 14 is fine there
+
+
+def test_documented_singular_speed_2_06_is_harmless(robot):
+    for v in (2.06, _speed(0.5), 2.0623):
+        rf = rigid_flight(dataclasses.replace(table5()[0], v_STx=v), robot)
+        w = rf.m0 * rf.g
+        assert abs(rf.fit_x.lambda_star) < 2 * w and 0 < rf.fit_y.lambda_star < 5 * w
+        assert np.max(np.abs(rf.takeoff.force)) < 5 * w
+        for fit in (rf.fit_x, rf.fit_y):
+            assert _conditions_residual(fit, w) < 1e-12
+
+
+def test_usable_speed_ranges(robot):
+    ranges = usable_speed_ranges()
+    lo, hi = speed_range()
+    # the documented zones (docs/paper-rigid.md)
+    assert [round(a, 4) for r in ranges for a in r] == [0.5375, 0.5404, 0.5404, 0.9365, 1.0814, 18.756]
+    assert lo < ranges[0][0] and ranges[-1][1] < hi
+    base = table5()[1]
+    for a, b in ranges:
+        for v, ok in ((a * (1 + 1e-6), True), (b * (1 - 1e-6), True)):
+            rigid_flight(dataclasses.replace(base, v_STx=v), robot)
+    for v in [lo * 1.001, 0.3, 0.5, 0.5374, 0.54038351, 0.937, 1.0, 1.026, 1.08, 18.76, 20.0, hi * 0.999]:
+        with pytest.raises(ValueError, match="usable for v_STx"):
+            rigid_flight(dataclasses.replace(base, v_STx=v), robot)
+    # a fine sweep of the whole gait range agrees with the intervals
+    v = np.exp(np.linspace(math.log(lo), math.log(hi), 1502)[1:-1])
+    inside = [any(a < x < b for a, b in ranges) for x in v]
+    usable = [fit_conditioning("x", gait_laws(x).beta).usable and fit_conditioning("y", gait_laws(x).beta).usable
+              for x in v]
+    assert inside == usable
+    assert MAX_GAIN == 10.0 and MAX_CONDITION == 1e8
 
 
 @pytest.mark.parametrize("case", CASES, ids=IDS)
@@ -399,20 +473,24 @@ def test_bad_speed(robot):
             landing_attitude(case, 0.15, robot)
 
 
-def test_singular_fit(robot):
-    v_singular = math.exp((0.652 - 0.5) / 0.21)  # beta = 0.5: both fits are singular
-    case = dataclasses.replace(table5()[0], v_STx=v_singular)
-    with pytest.raises(ValueError, match=r"v_STx .*singular.*beta"):
-        rigid_flight(case, robot)
-    with pytest.raises(ValueError, match="singular"):
-        fit_lambda_y(gait_laws(v_singular).f, gait_laws(v_singular).T_TO, 100.0)
-    with pytest.raises(ValueError, match="singular"):
-        fit_lambda_x(gait_laws(v_singular).f, gait_laws(v_singular).T_TO, 10.0)
-    # beta = 25/32 is a singular point of eq. 15 only
-    g = gait_laws(math.exp((0.652 - 25 / 32) / 0.21))
+def test_ill_conditioned_fit(robot):
+    # beta = 25/32: eq. 15's system is singular (dependent conditions), eq. 14's is regular
+    g = gait_laws(_speed(25 / 32))
     fit_lambda_y(g.f, g.T_TO, 100.0)
-    with pytest.raises(ValueError, match=r"lambda_x.*singular"):
+    with pytest.raises(ValueError, match=r"lambda_x.*ill-conditioned.*round-off"):
         fit_lambda_x(g.f, g.T_TO, 10.0)
+    # beta -> 1 (v -> 0.19 m/s): both fits contradict themselves
+    g = gait_laws(0.2)
+    for fit in (fit_lambda_x, fit_lambda_y):
+        with pytest.raises(ValueError, match=r"ill-conditioned at beta = 0.98"):
+            fit(g.f, g.T_TO, 10.0)
+    # beta -> 0 (v -> 22 m/s): the sines become collinear
+    g = gait_laws(21.0)
+    with pytest.raises(ValueError, match=r"lambda_x.*condition number of the equilibrated system"):
+        fit_lambda_x(g.f, g.T_TO, 10.0)
+    for bad in ("x", 0.0, -1.0, math.nan, "beta"):
+        with pytest.raises(ValueError, match="beta|component"):
+            fit_conditioning("x", bad) if bad != "x" else fit_conditioning("z", 0.3)
 
 
 def test_unreachable_toe(robot):

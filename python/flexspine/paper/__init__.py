@@ -31,7 +31,7 @@ Typical use::
 
 from .coordinates import FRONT_HIP, FRONT_KNEE, Coordinates, reachable_toe_positions, rigid_coordinates
 from .flight import FlightPlan, ballistic, flight_duration, flight_plan, impulses
-from .fourier import FourierFit, QuasiPolynomial, fit_lambda_x, fit_lambda_y, singular_betas
+from .fourier import FitConditioning, FitError, FourierFit, QuasiPolynomial, fit_conditioning, fit_lambda_x, fit_lambda_y
 from .gait import GaitLaws, gait_laws, speed_range
 from .rigid import (
     Phase,
@@ -42,6 +42,7 @@ from .rigid import (
     rigid_flight,
     solve_toe_position,
     trunk_inertia,
+    usable_speed_ranges,
 )
 from .table5 import SPINE_ANGLES, Table5Case, table5, validate_case
 from .torques import RigidTorques, rigid_torques
@@ -50,6 +51,8 @@ __all__ = [
     "Coordinates",
     "FRONT_HIP",
     "FRONT_KNEE",
+    "FitConditioning",
+    "FitError",
     "FlightPlan",
     "FourierFit",
     "GaitLaws",
@@ -62,6 +65,7 @@ __all__ = [
     "Table5Case",
     "TakeoffSeries",
     "ballistic",
+    "fit_conditioning",
     "fit_lambda_x",
     "fit_lambda_y",
     "flight_duration",
@@ -73,15 +77,14 @@ __all__ = [
     "rigid_coordinates",
     "rigid_flight",
     "rigid_torques",
-    "singular_betas",
     "solve_toe_position",
     "speed_range",
     "table5",
     "trunk_inertia",
+    "usable_speed_ranges",
     "validate_case",
 ]
 
-# ---- issue 4 (flexible spine, full-model simulation, experiment): appended by the issue-4 helper ----
 # spine (eq. 17-22), flexible (eq. 24-26 + eq. 9 and the full model side by side), fullmodel (step 10 and
 # the simulated flight), energy, experiment (section 4), claims (sections 4.1-4.3, 5 and MODEL.md section 7).
 from .claims import ClaimResult, Finding, evaluate_claims, section7_findings  # noqa: E402
@@ -97,4 +100,3 @@ __all__ += [
     "flexible_flight", "flexible_start", "paper_synthesis", "section7_findings", "simulate_full_model",
     "spine_motion", "spine_stiffness", "takeoff_plan",
 ]
-# ---- end of issue 4 block ----

@@ -1,4 +1,4 @@
-"""Energy over time, for the paper's trunk model and the full 12-DOF model (issue 4, item 5).
+"""Energy over time, for the paper's trunk model and the full 12-DOF model.
 
 Terms (all [J], arrays of shape (n,) on the phase's time grid ``t``):
 

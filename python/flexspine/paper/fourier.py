@@ -12,7 +12,8 @@ Two pieces live here:
   integral) is evaluated without quadrature; the only error is floating-point
   round-off (about 1e-15 relative to the size of the terms).
 * :func:`fit_lambda_y` / :func:`fit_lambda_x` -- the two small linear systems of
-  MODEL.md section 6 step 4, returning a :class:`FourierFit`.
+  MODEL.md section 6 step 4, returning a :class:`FourierFit`, and
+  :func:`fit_conditioning`, which says where they are ill-conditioned.
 
 The fits, as this project reads eq. 14-15 (omega = 2 pi f, T = T_TO = beta / f):
 
@@ -23,6 +24,16 @@ The fits, as this project reads eq. 14-15 (omega = 2 pi f, T = T_TO = beta / f):
         lambda_x(0) = 0, lambda_x(0.14 T) = -lambda_x*, lambda_x(0.28 T) = 0,
         lambda_x(0.8 T) = 0.3 lambda_x*, lambda_x(T) = 0, int_0^T lambda_x = I_x
         unknowns (b1..b5, lambda_x*); the point (0, 0) forces b5 = 0.
+
+How well posed a fit is depends on beta alone (:func:`fit_conditioning`): its *gain*
+(peak over mean force) grows without bound where the conditions contradict each other
+(eq. 15 near beta = 0.6466, both fits as beta -> 1), and the *condition number* of its
+equilibrated system grows where they are dependent (eq. 15 at beta = 25/32) or as
+beta -> 0 (the sines become collinear). A fit beyond :data:`MAX_GAIN` or
+:data:`MAX_CONDITION` raises :class:`FitError`. Where the determinants vanish but the
+conditions stay consistent (both fits at beta = 0.5) nothing is wrong: lambda(T) = 0
+holds by itself there and the equilibrated system stays regular. The numbers over the
+whole speed range are in ``docs/paper-rigid.md``.
 """
 
 from __future__ import annotations
@@ -35,10 +46,16 @@ import numpy as np
 
 ArrayLike = Union[float, np.ndarray]
 
-#: Largest condition number (of the column-scaled system) accepted for a fit.
-#: Beyond it the coefficients are dominated by round-off and grow without bound
-#: (the fitted force becomes meaningless), so the fit is reported as singular.
-MAX_CONDITION = 1e10
+#: Largest condition number of a fit's (row- and column-equilibrated) linear system
+#: accepted. Beyond it round-off in the coefficients, which grow and cancel as beta -> 0,
+#: spoils the fitting conditions (they are then met to worse than ~1e-9 of the peak).
+MAX_CONDITION = 1e8
+#: Largest gain accepted: peak of the fitted force over its mean over the take-off,
+#: ``max |lambda| T_TO / |I|``. The Table 5 fits have 1.5 to 4.3; near a load factor where
+#: the fitting conditions contradict each other the gain grows without bound.
+MAX_GAIN = 10.0
+#: Samples over [0, T_TO] on which the gain is measured.
+GAIN_SAMPLES = 1001
 
 #: Fitting points of eq. 14 as fractions of T_TO: (fraction, value in units of lambda_y*).
 LAMBDA_Y_POINTS: Tuple[Tuple[float, float], ...] = ((0.0, 0.0), (0.4, 1.0), (1.0, 0.0))
@@ -261,7 +278,10 @@ class FourierFit:
     impulse : float
         The impulse condition ``int_0^T lambda dt`` [N s] the fit meets.
     condition : float
-        Condition number of the (column-scaled) linear system that was solved.
+        Condition number of the (row- and column-equilibrated) linear system solved.
+    gain : float
+        Peak of the force for a unit impulse times T_TO: ``max |lambda| T_TO / |I|``
+        (see :class:`FitConditioning`).
     series : QuasiPolynomial
         The force as an exact series (used for the closed-form integrals).
     """
@@ -273,6 +293,7 @@ class FourierFit:
     duration: float
     impulse: float
     condition: float
+    gain: float
     series: QuasiPolynomial
 
     def __call__(self, t: ArrayLike) -> np.ndarray:
@@ -307,24 +328,140 @@ def _sin_int(n_harm: int, w: float, T: float) -> np.ndarray:
     return np.array([(1.0 - math.cos(n * w * T)) / (n * w) for n in range(1, n_harm + 1)])
 
 
-def _solve(A: np.ndarray, rhs: np.ndarray, what: str, f: float, T: float) -> Tuple[np.ndarray, float]:
-    """Solve with column scaling and a conditioning check."""
-    scale = np.max(np.abs(A), axis=0)
-    scale[scale == 0.0] = 1.0
-    As = A / scale[None, :]
-    cond = float(np.linalg.cond(As))
-    if not math.isfinite(cond) or cond > MAX_CONDITION:
-        beta = f * T
-        raise ValueError(
-            f"the {what} Fourier fit is singular at beta = {beta:.6g} (f = {f:.6g} Hz, "
-            f"T_TO = {T:.6g} s): condition number {cond:.3g} exceeds {MAX_CONDITION:.0e}; "
-            f"the speed v_STx that gives this beta has no usable fit -- choose v_STx away "
-            f"from it (see flexspine.paper.fourier.singular_betas)"
-        )
-    x = np.linalg.solve(As, rhs) / scale
-    if not np.all(np.isfinite(x)):
-        raise ValueError(f"the {what} Fourier fit produced non-finite coefficients (beta = {f * T:.6g})")
-    return x, cond
+def _system(component: str, w: float, T: float) -> Tuple[np.ndarray, int]:
+    """The fit's linear system A x = (0, ..., 0, I) and its number of sine terms.
+
+    eq. 14 (``"y"``): unknowns (a1, a2, lambda_y*); rows lambda_y(0.4 T) = lambda_y*,
+    lambda_y(T) = 0, int_0^T lambda_y = I_y.
+    eq. 15 (``"x"``): the point (0, 0) reads b5 cos 0 = 0, so b5 = 0 exactly and the
+    system is the remaining five conditions in (b1..b4, lambda_x*).
+    """
+    if component == "y":
+        A = np.zeros((3, 3))
+        A[0, :2] = _sin_rows(2, w, 0.4 * T)
+        A[0, 2] = -1.0
+        A[1, :2] = _sin_rows(2, w, T)
+        A[2, :2] = _sin_int(2, w, T)
+        return A, 2
+    A = np.zeros((5, 5))
+    for row, (frac, val) in enumerate(LAMBDA_X_POINTS[1:]):
+        A[row, :4] = _sin_rows(4, w, frac * T)
+        A[row, 4] = -val  # lambda(t) - val * lambda_x* = 0
+    A[4, :4] = _sin_int(4, w, T)
+    return A, 4
+
+
+def _equilibrated(A: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(R A C, r, c)`` with diagonal R = diag(r), C = diag(c) making every row and column max 1."""
+    B = np.array(A, dtype=float)
+    r_tot = np.ones(B.shape[0])
+    c_tot = np.ones(B.shape[1])
+    for _ in range(8):
+        r = np.max(np.abs(B), axis=1)
+        r[r == 0.0] = 1.0
+        B /= r[:, None]
+        r_tot /= r
+        c = np.max(np.abs(B), axis=0)
+        c[c == 0.0] = 1.0
+        B /= c[None, :]
+        c_tot /= c
+    return B, r_tot, c_tot
+
+
+@dataclass(frozen=True)
+class FitConditioning:
+    """How well posed a fit is at one load factor beta (independent of f and of the impulse).
+
+    ``condition``: 2-norm condition number of the fit's linear system after row and
+    column equilibration (how much relative round-off or a relative change of the
+    fitting conditions is amplified in the coefficients). ``gain``: the peak of the
+    fitted force over the take-off divided by its mean, ``max |lambda(t)| T_TO / |I|``
+    (the force for a unit impulse; a function of beta alone). Near a load factor where
+    the fitting conditions contradict each other the gain grows without bound, which
+    is what makes the fitted force meaningless; ``usable`` is True when both numbers
+    are within :data:`MAX_CONDITION` and :data:`MAX_GAIN`.
+    """
+
+    component: str
+    beta: float
+    condition: float
+    gain: float
+
+    @property
+    def usable(self) -> bool:
+        return bool(math.isfinite(self.condition) and self.condition <= MAX_CONDITION
+                    and math.isfinite(self.gain) and self.gain <= MAX_GAIN)
+
+
+def _unit_fit(component: str, w: float, T: float) -> Tuple[np.ndarray, FitConditioning]:
+    """Solution of the fit for a unit impulse (coefficients..., lambda*) and its conditioning."""
+    A, n_sin = _system(component, w, T)
+    B, r, c = _equilibrated(A)
+    rhs = np.zeros(A.shape[0])
+    rhs[-1] = 1.0
+    try:
+        cond = float(np.linalg.cond(B))
+        y = np.linalg.solve(B, rhs * r)
+    except np.linalg.LinAlgError:
+        cond, y = math.inf, np.full(A.shape[0], math.nan)
+    x = y * c
+    if math.isfinite(cond) and np.all(np.isfinite(x)):
+        t = np.linspace(0.0, T, GAIN_SAMPLES)
+        lam = np.sin(np.outer(t, np.arange(1, n_sin + 1)) * w) @ x[:n_sin]
+        gain = float(np.max(np.abs(lam)) * T)
+    else:
+        gain = math.inf
+    beta = w * T / (2.0 * math.pi)
+    return x, FitConditioning(component, float(beta), cond, gain)
+
+
+def fit_conditioning(component: str, beta: float) -> FitConditioning:
+    """Condition number and gain of fit ``component`` ("x": eq. 15, "y": eq. 14) at load factor ``beta``.
+
+    Parameters
+    ----------
+    component : {"x", "y"}
+    beta : float
+        Load factor, > 0 (the fits depend on f and T_TO only through w T = 2 pi beta).
+
+    Returns
+    -------
+    FitConditioning
+    """
+    if component not in ("x", "y"):
+        raise ValueError(f"component must be 'x' or 'y' (got {component!r})")
+    try:
+        b = float(beta)
+    except (TypeError, ValueError):
+        raise ValueError(f"beta must be a real number > 0 (got {beta!r})") from None
+    if not (math.isfinite(b) and b > 0.0):
+        raise ValueError(f"beta must be a finite load factor > 0 (got {beta!r})")
+    return _unit_fit(component, 2.0 * math.pi, b)[1]
+
+
+def _fit(component: str, f: float, T: float, impulse: float, what: str) -> Tuple[np.ndarray, float, FitConditioning]:
+    w = 2.0 * math.pi * f
+    x, q = _unit_fit(component, w, T)
+    if not q.usable:
+        if not (math.isfinite(q.gain) and q.gain <= MAX_GAIN):
+            why = (f"its peak force would be {q.gain:.3g} times its mean (at most {MAX_GAIN:g} accepted): the "
+                   f"fitting conditions nearly contradict each other at this load factor, so the force is meaningless")
+        else:
+            why = (f"its conditions are nearly dependent here, so round-off dominates the coefficients")
+        raise FitError(
+            f"the {what} Fourier fit is ill-conditioned at beta = {q.beta:.6g} (f = {f:.6g} Hz, T_TO = {T:.6g} s): "
+            f"{why} (gain {q.gain:.3g}, limit {MAX_GAIN:g}; condition number of the equilibrated system "
+            f"{q.condition:.3g}, limit {MAX_CONDITION:.0e})", q)
+    x = x * impulse
+    return x[:-1], float(x[-1]), q
+
+
+class FitError(ValueError):
+    """A Fourier fit is ill-conditioned at this load factor; ``conditioning`` holds the numbers."""
+
+    def __init__(self, message: str, conditioning: FitConditioning) -> None:
+        super().__init__(message)
+        self.conditioning = conditioning
 
 
 def _check_fit_args(f: float, T: float, impulse: float, name: str) -> None:
@@ -346,22 +483,38 @@ def fit_lambda_y(f: float, T_TO: float, I_y: float) -> FourierFit:
         [sin(wT)      sin(2 wT)      0] [a2 ] = [0  ]
         [int sin(wt)  int sin(2wt)   0] [ly*]   [I_y]
 
-    Its determinant is proportional to ``sin(2 pi beta) (1 - cos(2 pi beta))^2``:
-    the fit is singular at beta = 0.5 and 1 (raises ``ValueError``).
+    (row- and column-equilibrated). Its determinant is proportional to
+    ``sin(2 pi beta) (1 - cos(2 pi beta))^2``, but the zero at beta = 0.5 is harmless:
+    there lambda_y(T) = 0 holds by itself and the equilibrated system tends to
+    lambda_y'(T) = 0 instead, so the force stays smooth. Only near beta = 1 do the
+    conditions contradict each other.
+
+    Parameters
+    ----------
+    f : float
+        Stride frequency [Hz], > 0.
+    T_TO : float
+        Take-off duration [s], > 0 (beta = f T_TO).
+    I_y : float
+        Vertical impulse [N s].
+
+    Returns
+    -------
+    FourierFit
+
+    Raises
+    ------
+    ValueError
+        For non-finite or non-positive f, T_TO, non-finite I_y; :class:`FitError` (a
+        ``ValueError``) where the fit is ill-conditioned (:func:`fit_conditioning`).
     """
     _check_fit_args(f, T_TO, I_y, "I_y")
-    w = 2.0 * math.pi * f
-    A = np.zeros((3, 3))
-    A[0, :2] = _sin_rows(2, w, 0.4 * T_TO)
-    A[0, 2] = -1.0
-    A[1, :2] = _sin_rows(2, w, T_TO)
-    A[2, :2] = _sin_int(2, w, T_TO)
-    rhs = np.array([0.0, 0.0, I_y])
-    x, cond = _solve(A, rhs, "lambda_y (eq. 14)", f, T_TO)
-    coeffs = x[:2].copy()
+    coeffs, lam, q = _fit("y", f, T_TO, I_y, "lambda_y (eq. 14)")
+    coeffs = coeffs.copy()
     coeffs.setflags(write=False)
+    w = 2.0 * math.pi * f
     series = QuasiPolynomial.trig(sin=coeffs, omega=w)
-    return FourierFit("y", coeffs, float(x[2]), w, float(T_TO), float(I_y), cond, series)
+    return FourierFit("y", coeffs, lam, w, float(T_TO), float(I_y), q.condition, q.gain, series)
 
 
 def fit_lambda_x(f: float, T_TO: float, I_x: float) -> FourierFit:
@@ -369,74 +522,33 @@ def fit_lambda_x(f: float, T_TO: float, I_x: float) -> FourierFit:
 
     Six unknowns (b1..b5, lambda_x*), six linear conditions: the five points
     (0, 0), (0.14 T, -lambda_x*), (0.28 T, 0), (0.8 T, 0.3 lambda_x*), (T, 0) and
-    the impulse I_x. The first row reads b5 = 0, so eq. 15's cosine term drops out
-    (it is kept in the system so that the conditions are exactly the paper's).
+    the impulse I_x. The first condition reads b5 = 0 exactly, so eq. 15's cosine term
+    drops out and the remaining five conditions are solved for (b1..b4, lambda_x*)
+    (row- and column-equilibrated); ``coefficients[4]`` (b5) is 0.
+
+    Parameters
+    ----------
+    f : float
+        Stride frequency [Hz], > 0.
+    T_TO : float
+        Take-off duration [s], > 0 (beta = f T_TO).
+    I_x : float
+        Horizontal impulse [N s].
+
+    Returns
+    -------
+    FourierFit
+
+    Raises
+    ------
+    ValueError
+        For non-finite or non-positive f, T_TO, non-finite I_x; :class:`FitError` (a
+        ``ValueError``) where the fit is ill-conditioned (:func:`fit_conditioning`).
     """
     _check_fit_args(f, T_TO, I_x, "I_x")
-    w = 2.0 * math.pi * f
-    A = np.zeros((6, 6))
-    rhs = np.zeros(6)
-    for row, (frac, val) in enumerate(LAMBDA_X_POINTS):
-        t = frac * T_TO
-        A[row, :4] = _sin_rows(4, w, t)
-        A[row, 4] = math.cos(5.0 * w * t)
-        A[row, 5] = -val  # lambda(t) - val * lambda_x* = 0
-    A[5, :4] = _sin_int(4, w, T_TO)
-    A[5, 4] = math.sin(5.0 * w * T_TO) / (5.0 * w)
-    rhs[5] = I_x
-    x, cond = _solve(A, rhs, "lambda_x (eq. 15)", f, T_TO)
-    coeffs = x[:5].copy()
+    sines, lam, q = _fit("x", f, T_TO, I_x, "lambda_x (eq. 15)")
+    coeffs = np.concatenate([sines, [0.0]])
     coeffs.setflags(write=False)
-    series = QuasiPolynomial.trig(sin=coeffs[:4], cos=[0.0, 0.0, 0.0, 0.0, coeffs[4]], omega=w)
-    return FourierFit("x", coeffs, float(x[5]), w, float(T_TO), float(I_x), cond, series)
-
-
-def singular_betas(component: str, lo: float = 0.02, hi: float = 1.02, samples: int = 20001) -> Tuple[float, ...]:
-    """Load factors beta in (lo, hi) at which fit ``component`` ("x" or "y") is singular.
-
-    The conditions depend on f and T only through ``w T = 2 pi beta`` (up to column
-    scale), so singularity is a property of beta alone. Found as sign changes of the
-    determinant of the scaled system on a fine grid, refined by bisection.
-    """
-    if component not in ("x", "y"):
-        raise ValueError(f"component must be 'x' or 'y' (got {component!r})")
-
-    def det(beta: float) -> float:
-        f, T = 1.0, beta  # w T = 2 pi beta
-        w = 2.0 * math.pi * f
-        if component == "y":
-            A = np.zeros((3, 3))
-            A[0, :2] = _sin_rows(2, w, 0.4 * T)
-            A[0, 2] = -1.0
-            A[1, :2] = _sin_rows(2, w, T)
-            A[2, :2] = _sin_int(2, w, T) / T
-        else:
-            A = np.zeros((6, 6))
-            for row, (frac, val) in enumerate(LAMBDA_X_POINTS):
-                t = frac * T
-                A[row, :4] = _sin_rows(4, w, t)
-                A[row, 4] = math.cos(5.0 * w * t)
-                A[row, 5] = -val
-            A[5, :4] = _sin_int(4, w, T) / T
-            A[5, 4] = math.sin(5.0 * w * T) / (5.0 * w) / T
-        return float(np.linalg.det(A))
-
-    grid = np.linspace(lo, hi, samples)[1:-1]
-    vals = np.array([det(b) for b in grid])
-    roots = []
-    for i in range(len(grid) - 1):
-        a, b = grid[i], grid[i + 1]
-        fa, fb = vals[i], vals[i + 1]
-        if fa == 0.0:
-            roots.append(a)
-            continue
-        if fa * fb < 0.0:
-            for _ in range(60):
-                m = 0.5 * (a + b)
-                fm = det(m)
-                if fa * fm <= 0.0:
-                    b = m
-                else:
-                    a, fa = m, fm
-            roots.append(0.5 * (a + b))
-    return tuple(float(r) for r in roots)
+    w = 2.0 * math.pi * f
+    series = QuasiPolynomial.trig(sin=coeffs[:4], omega=w)
+    return FourierFit("x", coeffs, lam, w, float(T_TO), float(I_x), q.condition, q.gain, series)

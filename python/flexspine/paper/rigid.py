@@ -24,16 +24,17 @@ lambda_y(u) du / J; :func:`landing_attitude` evaluates it and
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any, Optional, Tuple
 
 import numpy as np
 
 from .._validate import as_finite
 from .flight import ballistic, flight_plan, impulses
-from .fourier import FourierFit, QuasiPolynomial, fit_lambda_x, fit_lambda_y
-from .gait import GaitLaws, gait_laws, speed_range
+from .fourier import FitError, FourierFit, QuasiPolynomial, fit_conditioning, fit_lambda_x, fit_lambda_y
+from .gait import B0, B1, GaitLaws, gait_laws, speed_range
 from .table5 import Table5Case, validate_case
 
 #: Fewest samples per phase accepted by :func:`rigid_flight`.
@@ -191,6 +192,122 @@ def _evaluate_takeoff(series: TakeoffSeries, t: np.ndarray):
     return com, vel, acc, th(t), dth(t), dth.derivative()(t)
 
 
+def _beta_usable(beta: float) -> bool:
+    if not beta > 0.0:
+        return False
+    return fit_conditioning("x", beta).usable and fit_conditioning("y", beta).usable
+
+
+def _beta_of(v: float) -> float:
+    return B0 + B1 * math.log(v)
+
+
+def _bisect(ok_at, v_ok: float, v_bad: float, tol: float = 1e-12) -> float:
+    """The usable end of [v_ok, v_bad] (or [v_bad, v_ok]) where ``ok_at`` changes, to ``tol`` relative."""
+    for _ in range(200):
+        if abs(v_ok - v_bad) <= tol * max(abs(v_ok), 1.0):
+            break
+        m = 0.5 * (v_ok + v_bad)
+        if ok_at(m):
+            v_ok = m
+        else:
+            v_bad = m
+    return v_ok
+
+
+@functools.lru_cache(maxsize=4)
+def usable_speed_ranges(samples: int = 2000) -> Tuple[Tuple[float, float], ...]:
+    """Speeds v_STx [m/s] at which both Fourier fits (eq. 14, 15) are usable, as open intervals.
+
+    The gait laws (eq. 10) hold on ``speed_range()`` (0.1783 to 22.30 m/s), but the fits
+    are ill-conditioned in parts of it (:func:`flexspine.paper.fit_conditioning`: gain
+    above ``MAX_GAIN`` or condition number above ``MAX_CONDITION``): below about 0.537
+    m/s, from about 0.937 to 1.081 m/s (around beta = 0.6466, where the five conditions
+    of eq. 15 contradict each other), within 3e-9 m/s of 0.540384 m/s (beta = 25/32,
+    where they are dependent but consistent: the force stays finite, the system is
+    singular) and above about 18.75 m/s (beta -> 0: the sines become collinear and
+    round-off spoils the fit). The ends are found on a grid of ``samples`` log-spaced
+    speeds plus the exact zeros of the fits' determinants, refined by bisection to 1e-12
+    relative; :func:`rigid_flight` raises ``ValueError`` outside these intervals.
+
+    Parameters
+    ----------
+    samples : int
+        Grid size for the search (default 2000; the zones are at least 0.01 m/s wide,
+        the grid spacing is 0.25 %).
+
+    Returns
+    -------
+    tuple of (v_lo, v_hi)
+        Disjoint open intervals [m/s], in increasing order.
+    """
+    from .fourier import _system
+
+    lo, hi = speed_range()
+    grid = [float(v) for v in np.exp(np.linspace(math.log(lo), math.log(hi), int(samples) + 2)[1:-1])]
+
+    def ok_at(v: float) -> bool:
+        return _beta_usable(_beta_of(v))
+
+    # exact zeros of the determinants: a singular point can be far narrower than the grid
+    points = set(grid)
+    for comp in ("x", "y"):
+        def det(v: float, comp: str = comp) -> float:
+            return float(np.linalg.det(_system(comp, 2.0 * math.pi, _beta_of(v))[0]))
+        vals = [det(v) for v in grid]
+        for k in range(1, len(grid)):
+            if vals[k - 1] * vals[k] < 0.0:
+                a, b, fa = grid[k - 1], grid[k], vals[k - 1]
+                for _ in range(200):
+                    m = 0.5 * (a + b)
+                    fm = det(m)
+                    if fa * fm > 0.0:
+                        a, fa = m, fm
+                    else:
+                        b = m
+                    if b - a <= 1e-15 * b:
+                        break
+                points.add(0.5 * (a + b))
+    pts = sorted(points)
+    flags = [ok_at(v) for v in pts]
+    ranges = []
+    start: Optional[float] = float(lo) if flags[0] else None
+    for k in range(1, len(pts)):
+        if flags[k] and not flags[k - 1]:
+            start = _bisect(ok_at, pts[k], pts[k - 1])
+        elif flags[k - 1] and not flags[k]:
+            ranges.append((float(lo) if start is None else start, _bisect(ok_at, pts[k - 1], pts[k])))
+            start = None
+    if flags[-1]:
+        ranges.append((float(lo) if start is None else start, float(hi)))
+    return tuple(ranges)
+
+
+def format_speed_ranges() -> str:
+    """:func:`usable_speed_ranges` as text: intervals joined by "or"; a gap narrower than
+    1e-6 m/s is written as an excluded point, e.g. ``(0.537484, 0.936547) except within
+    3e-09 of 0.540384, or (1.0814, 18.756)``."""
+    parts = []
+    cur_lo, cur_hi, holes = None, None, []
+    for a, b in usable_speed_ranges():
+        if cur_hi is not None and a - cur_hi < 1e-6:
+            holes.append((cur_hi, a))
+            cur_hi = b
+            continue
+        if cur_lo is not None:
+            parts.append((cur_lo, cur_hi, holes))
+        cur_lo, cur_hi, holes = a, b, []
+    if cur_lo is not None:
+        parts.append((cur_lo, cur_hi, holes))
+    out = []
+    for a, b, hs in parts:
+        text = f"({a:.6g}, {b:.6g})"
+        for h0, h1 in hs:
+            text += f" except within {0.5 * (h1 - h0):.1g} of {0.5 * (h0 + h1):.6g}"
+        out.append(text)
+    return ", or ".join(out)
+
+
 @dataclass(frozen=True)
 class _Plan:
     """Steps 1-4 plus the c-independent pieces of step 5."""
@@ -233,8 +350,10 @@ def _plan(case: Table5Case, robot: Any) -> _Plan:
     try:
         fit_y = fit_lambda_y(gl.f, gl.T_TO, float(imp[1]))
         fit_x = fit_lambda_x(gl.f, gl.T_TO, float(imp[0]))
-    except ValueError as err:
-        raise ValueError(f"v_STx = {case.v_STx!r} m/s: {err}") from err
+    except FitError as err:
+        raise FitError(f"v_STx = {case.v_STx!r} m/s: {err}. The fits are usable for v_STx in "
+                       f"{format_speed_ranges()} m/s (flexspine.paper.usable_speed_ranges())",
+                       err.conditioning) from None
     w = gl.omega
     t = QuasiPolynomial.polynomial([0.0, 1.0], w)
     lx, ly = fit_x.series, fit_y.series
@@ -274,9 +393,18 @@ def rigid_flight(case: Table5Case, robot: Any = None, samples: int = 401) -> Rig
         Samples per phase (>= 3); the take-off is sampled uniformly on [0, T_TO],
         the flight on [T_TO, T_TO + Dt_FL].
 
-    Raises ``ValueError`` (naming the parameter and its valid range) for speeds
-    outside the gait laws, y_LA >= h, h <= 0, x_LA <= 0, non-finite input, a
-    singular Fourier fit, or too few samples.
+    Returns
+    -------
+    RigidFlight
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter and its valid range, for speeds outside the gait laws,
+        y_LA >= h, h <= 0, x_LA <= 0, non-finite input or too few samples; and
+        :class:`~flexspine.paper.FitError` (a ``ValueError``) naming v_STx, the fit's
+        gain and condition number and :func:`usable_speed_ranges`, at speeds where a
+        Fourier fit is ill-conditioned.
     """
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < MIN_SAMPLES:
         raise ValueError(f"samples must be an integer >= {MIN_SAMPLES} (got {samples!r})")
