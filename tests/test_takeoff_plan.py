@@ -103,7 +103,7 @@ def test_friction_supremum_is_exact():
         ratio = np.abs(f.x(t)) / f.y(t)
         d = friction_demand(f.x, f.y, T)
         assert d.mu >= ratio.max() - 1e-12
-        if 0.0 < d.t_mu < T:
+        if 1e-12 * T < d.t_mu < T * (1.0 - 1e-12):   # a root found an ulp from an end is that end
             assert d.mu - ratio.max() < 1e-9
         else:  # the supremum is the lift-off limit lambda_x'(T) / lambda_y'(T)
             assert d.mu - ratio.max() < 1e-3 * d.mu
