@@ -97,7 +97,7 @@ class ReproduceSettings:
 
     def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
                  spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int],
-                 robot: Any = None, robot_source: Optional[str] = None) -> None:
+                 robot: Any = None, robot_source: Optional[str] = None, animate: bool = False) -> None:
         self.out = out
         self.cases = cases
         self.spine_angles_deg = spine_angles_deg
@@ -110,12 +110,13 @@ class ReproduceSettings:
         self.workers = workers
         self.robot = robot
         self.robot_source = robot_source
+        self.animate = animate
 
     def as_dict(self) -> Dict[str, Any]:
         return {"out": self.out, "speeds": [c.v_STx for c in self.cases], "cases": [c.index for c in self.cases],
                 "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
                 "torques": self.torques, "dpi": self.dpi, "quick": self.quick, "workers": self.workers,
-                "robot": _robot_record(self.robot, self.robot_source)}
+                "robot": _robot_record(self.robot, self.robot_source), "animate": self.animate}
 
 
 def _robot_record(robot: Any, source: Optional[str]) -> Optional[Dict[str, Any]]:
@@ -166,7 +167,11 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--workers", type=int, help="simulation threads (default: number of CPUs)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_robot_argument(rep)
+    rep.add_argument("--animate", action="store_true",
+                     help="also write animation_case<k>.gif per case: the full model's take-off and flight, one "
+                          "panel per trunk (rigid and every spine angle)")
     _add_export_parser(sub)
+    _add_animate_parser(sub)
     return parser
 
 
@@ -200,6 +205,60 @@ def _writable_file(option: str, path: str) -> str:
     if not os.access(folder, os.W_OK | os.X_OK):
         raise UsageError(f"{option} {path!r}: no write permission in the folder {folder!r}")
     return full
+
+
+def _add_animate_parser(sub: Any) -> None:
+    """``flexspine animate``: one take-off and flight as a GIF / MP4 (flexspine.animation)."""
+    from flexspine.animation import METHODS
+    from flexspine.paper.fullmodel import SPINE_MODES, TORQUE_VARIANTS
+    from flexspine.robot_file import add_robot_argument
+
+    ani = sub.add_parser("animate", help="animate one take-off and flight (stick figure, GIF or MP4)",
+                         description="Animate the take-off and flight of one Table 5 case and start spine angle: "
+                                     "the full model, the paper's method, or both on one time axis.")
+    ani.add_argument("--case", type=int, default=3, help="Table 5 case 1..4 (default 3: v_STx = 5.2 m/s)")
+    ani.add_argument("--spine-angle", type=float, default=0.0, metavar="DEG",
+                     help="start spine angle phi_s0 [deg] in (-90, 90); 0 = the rigid trunk (default)")
+    ani.add_argument("--method", choices=METHODS, default="all",
+                     help="full (simulated 12-DOF model), paper (eq. 24-26, eq. 9) or all (both; default)")
+    ani.add_argument("-o", "--output", required=True, metavar="PATH", help="output file, .gif or .mp4 (ffmpeg)")
+    ani.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    ani.add_argument("--speed", type=float, default=0.25,
+                     help="real-time factor: motion seconds per animation second (default 0.25, 4x slower)")
+    ani.add_argument("--dpi", type=int, default=80, help="resolution; the figure is 8 in wide (default 80)")
+    ani.add_argument("--dt", type=float, default=5e-4, help="RK4 step of the simulation [s] (default 5e-4)")
+    ani.add_argument("--spine", choices=SPINE_MODES, default="prescribed", help="as for reproduce")
+    ani.add_argument("--torques", choices=TORQUE_VARIANTS, default="fourier", help="as for reproduce")
+    add_robot_argument(ani)
+
+
+def run_animate(args: argparse.Namespace) -> Any:
+    """Validate every option of ``flexspine animate`` before any work, then simulate and write
+    the animation; returns the AnimationInfo (UsageError on bad input)."""
+    from flexspine.animation import animate, check_options
+    from flexspine.paper import flexible_flight, table5
+    from flexspine.paper.fullmodel import check_dt
+    from flexspine.paper.gait import gait_laws
+    from flexspine.paper.spine import MAX_SPINE_ANGLE
+
+    cases = table5()
+    if not 1 <= args.case <= len(cases):
+        raise UsageError(f"--case must be a Table 5 case 1..{len(cases)}, got {args.case}")
+    case = cases[args.case - 1]
+    limit = math.degrees(MAX_SPINE_ANGLE)
+    if not (math.isfinite(args.spine_angle) and -limit < args.spine_angle < limit):
+        raise UsageError(f"--spine-angle must lie in (-{limit:g}, {limit:g}) deg, got {args.spine_angle:g}")
+    try:
+        path, _, fps, speed, dpi = check_options(args.output, args.fps, args.speed, args.dpi)
+        check_dt(args.dt, float(gait_laws(case.v_STx).T_TO), name="--dt")
+    except ValueError as err:
+        raise UsageError(str(err).replace("path ", "-o ", 1).replace("fps ", "--fps ", 1)
+                         .replace("speed ", "--speed ", 1).replace("dpi ", "--dpi ", 1)) from None
+    path = _writable_file("-o", path)
+    robot = _robot_option(args)
+    phi = None if args.spine_angle == 0.0 else math.radians(args.spine_angle)
+    run = flexible_flight(case, phi, robot=robot, dt=args.dt, spine=args.spine, torques=args.torques)
+    return animate(run, path, method=args.method, fps=fps, speed=speed, dpi=dpi)
 
 
 def run_export(args: argparse.Namespace) -> str:
@@ -286,7 +345,7 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
     return ReproduceSettings(out=out, cases=tuple(chosen), spine_angles_deg=tuple(seen), dt=float(dt),
                              spine=args.spine, torques=args.torques, dpi=int(dpi), quick=bool(args.quick),
                              progress=not args.no_progress, workers=args.workers, robot=robot,
-                             robot_source=getattr(args, "robot", None))
+                             robot_source=getattr(args, "robot", None), animate=bool(getattr(args, "animate", False)))
 
 
 def _git_commit() -> Optional[str]:
@@ -330,17 +389,25 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
         bar.update(0.30, "writing results.csv")
         result.save_csv(os.path.join(tmp, "results.csv"))
         t_data = time.perf_counter()
-        figures = plots.save_figures(result, tmp, dpi=settings.dpi, progress=bar.stage(0.35, 0.95))
+        figures = plots.save_figures(result, tmp, dpi=settings.dpi, progress=bar.stage(0.35, 0.8 if settings.animate
+                                                                                         else 0.95))
         t_fig = time.perf_counter()
+        animations: List[str] = []
+        if settings.animate:
+            from flexspine.animation import save_case_animations
+
+            animations = list(save_case_animations(result, tmp, progress=bar.stage(0.8, 0.95)).values())
         timings = dict(result.timings)
         timings.update({"data_files": t_data - t_exp, "figures": t_fig - t_data})
+        if settings.animate:
+            timings["animations"] = time.perf_counter() - t_fig
         run = {"flexspine_version": __version__, "commit": _git_commit(), "settings": settings.as_dict(),
                "timings": timings}
         bar.update(0.95, "writing summary.md")
         timings["run"] = time.perf_counter() - t0
         result.timings["run"] = timings["run"]
         write_summary(result, os.path.join(tmp, "summary.md"), figures=figures,
-                      files=[os.path.join(tmp, f) for f in ("results.csv", "results.npz", "run.json")])
+                      files=[os.path.join(tmp, f) for f in ("results.csv", "results.npz", "run.json")] + animations)
         with open(os.path.join(tmp, "run.json"), "w") as fh:
             json.dump(run, fh, indent=2)
         names = sorted(n for n in os.listdir(tmp) if n != MARKER)
@@ -365,6 +432,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f"flexspine export: error: {err}", file=sys.stderr)
             return 2
         print(f"wrote {path}")
+        return 0
+    if args.command == "animate":
+        try:
+            info = run_animate(args)
+        except UsageError as err:
+            print(f"flexspine animate: error: {err}", file=sys.stderr)
+            return 2
+        print(f"wrote {info.path}: {info.frames} frames, {info.size[0]}x{info.size[1]} px, {info.fps:g} fps, "
+              f"{info.speed:g} x real time")
         return 0
     if args.command != "reproduce":
         parser.print_help(sys.stderr)

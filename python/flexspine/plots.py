@@ -1,4 +1,5 @@
-"""Figures of the flight-phase experiment, in the paper's layout (the only matplotlib import).
+"""Figures of the flight-phase experiment, in the paper's layout (this module and
+flexspine.animation are the only ones that import matplotlib).
 
 Every figure draws the rigid trunk (black) and each start spine angle (a viridis colour
 from small to large |phi_s0|); the take-off is dashed and the flight solid, as in the
@@ -11,6 +12,8 @@ plan for the rigid trunk) or the simulated full model; every title says which.
 * :func:`fig_energy`       -- kinetic, potential, work and balance residual (4 x n speeds).
 * :func:`fig_comparison`   -- the paper's method beside the full model.
 * :func:`save_figures`     -- all of them as PNG into a folder.
+* :func:`animate`, :func:`animate_case` -- GIF / MP4 animations of a take-off and flight
+  (``flexspine.animation``).
 
 Each function returns the ``matplotlib.figure.Figure``; callers (and tests) can inspect
 its axes, lines and labels.  The functions take an ``ExperimentResult``
@@ -32,6 +35,8 @@ from matplotlib.lines import Line2D  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from .animation import animate, animate_case  # noqa: E402  (the animations, re-exported)
+
 __all__ = [
     "METHOD_TITLES",
     "trunk_style",
@@ -42,6 +47,8 @@ __all__ = [
     "fig_comparison",
     "save_figures",
     "FIGURE_FILES",
+    "animate",
+    "animate_case",
 ]
 
 METHOD_TITLES = {
