@@ -1,5 +1,5 @@
-"""Figures of the flight-phase experiment, in the paper's layout (this module and
-flexspine.animation are the only ones that import matplotlib).
+"""Figures of the flight-phase experiment, in the paper's layout (animations: flexspine.animation;
+sweep maps: flexspine.sweep.plot).
 
 Every figure draws the rigid trunk (black) and each start spine angle (a viridis colour
 from small to large |phi_s0|); the take-off is dashed and the flight solid, as in the
