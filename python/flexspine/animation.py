@@ -100,7 +100,28 @@ class AnimationInfo:
 
 # --------------------------------------------------------------------------- motions
 def full_motion(run: Any) -> Motion:
-    """The full model's take-off and flight of a ``FlexibleFlightResult`` (or of its ``.full``)."""
+    """The full model's take-off and flight of a ``FlexibleFlightResult`` (or of its ``.full``).
+
+    Parameters
+    ----------
+    run : FlexibleFlightResult or MethodResult
+
+    Returns
+    -------
+    Motion
+        The simulated states' joints and toes (``Robot.joint_positions``, ``toe_positions``),
+        the trunk CoM and the ground force; the flight's first sample (lift-off) is not
+        repeated.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine import paper
+    >>> run = paper.flexible_flight(paper.table5()[2], math.radians(-25), dt=1e-3)
+    >>> m = full_motion(run)
+    >>> m.joints.shape[1:], m.toes.shape[1:], bool(m.takeoff[0]), bool(m.takeoff[-1])
+    ((10, 2), (4, 2), True, False)
+    """
     method = run.full if hasattr(run, "full") else run
     full = method.detail
     robot = full.plan.robot
@@ -120,7 +141,28 @@ def _e(psi: np.ndarray) -> np.ndarray:
 
 def paper_motion(run: Any) -> Motion:
     """The paper's method of a ``FlexibleFlightResult``: trunk from CoM and attitudes,
-    kinematic legs (see the module docstring)."""
+    kinematic legs (see the module docstring).
+
+    The back hip follows from eq. 1: ``H_B = r_c - (m_bB c_bB e(phi_B) + m_bF (l_bB e(phi_B)
+    + c_bF e(phi_F))) / m0``.
+
+    Parameters
+    ----------
+    run : FlexibleFlightResult
+
+    Returns
+    -------
+    Motion
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine import paper
+    >>> run = paper.flexible_flight(paper.table5()[2], math.radians(-25), dt=1e-3)
+    >>> m = paper_motion(run)
+    >>> bool(abs(m.toes[0, 2, 0] - run.case.c) < 1e-9), float(m.t[0])
+    (True, 0.0)
+    """
     rf = run.rigid
     robot = rf.robot
     mp = run.paper
@@ -165,7 +207,17 @@ def check_options(path: Any, fps: Any, speed: Any, dpi: Any) -> Tuple[str, str, 
     """Validate the options of :func:`animate`; returns ``(path, suffix, fps, speed, dpi)``.
 
     Raises ValueError naming the option and its valid range (the folder itself is checked
-    when the file is written)."""
+    when the file is written).
+
+    Examples
+    --------
+    >>> check_options("take-off.gif", 25, 0.25, 80)
+    ('take-off.gif', '.gif', 25.0, 0.25, 80)
+    >>> check_options("take-off.png", 25, 0.25, 80)
+    Traceback (most recent call last):
+    ...
+    ValueError: path 'take-off.png': unknown animation format '.png'; use .gif or .mp4
+    """
     if not isinstance(path, (str, os.PathLike)) or not os.fspath(path).strip():
         raise ValueError(f"path must be a file path ending in {' or '.join(FORMATS)}, got {path!r}")
     path = os.fspath(path)
@@ -430,6 +482,21 @@ def animate_case(result: Any, case_index: int, path: Any, *, method: str = "full
     Returns
     -------
     AnimationInfo
+
+    Raises
+    ------
+    ValueError
+        A case not in ``result``, a bad method or option.
+
+    Examples
+    --------
+    >>> import math, os, tempfile
+    >>> from flexspine import paper
+    >>> res = paper.experiment(cases=[paper.table5()[3]], spine_angles=[math.radians(-25)], dt=1e-3,
+    ...                        compare_variants=False)
+    >>> info = animate_case(res, 4, os.path.join(tempfile.mkdtemp(), "case4.gif"), fps=5, dpi=20)
+    >>> len(info.toe_pixels)          # rigid trunk and -25 deg
+    2
     """
     if method not in ("full", "paper"):
         raise ValueError(f"method must be 'full' or 'paper' for a case animation, got {method!r}")
@@ -448,7 +515,33 @@ def animate_case(result: Any, case_index: int, path: Any, *, method: str = "full
 def save_case_animations(result: Any, out_dir: str, *, method: str = "full", fps: float = 25.0, speed: float = 0.25,
                          dpi: int = 80, progress: Optional[Callable[[int, int, str], None]] = None) -> Dict[int, str]:
     """One :func:`animate_case` GIF per case of ``result`` into the folder ``out_dir``
-    (``animation_case<k>.gif``); returns {case index: path}."""
+    (``animation_case<k>.gif``, what ``flexspine reproduce --animate`` writes).
+
+    Parameters
+    ----------
+    result : ExperimentResult
+    out_dir : str
+        An existing folder.
+    method, fps, speed, dpi
+        As in :func:`animate_case`.
+    progress : callable, optional
+        ``progress(done, total, file name)`` after each case.
+
+    Returns
+    -------
+    dict
+        Case index -> path.
+
+    Examples
+    --------
+    >>> import math, os, tempfile
+    >>> from flexspine import paper
+    >>> res = paper.experiment(cases=[paper.table5()[3]], spine_angles=[math.radians(-25)], dt=1e-3,
+    ...                        compare_variants=False)
+    >>> paths = save_case_animations(res, tempfile.mkdtemp(), fps=5, dpi=20)
+    >>> {k: os.path.basename(v) for k, v in paths.items()}
+    {4: 'animation_case4.gif'}
+    """
     if not os.path.isdir(out_dir):
         raise ValueError(f"out_dir {out_dir!r} is not a folder")
     paths = {}

@@ -537,7 +537,28 @@ def add_robot_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def robot_from_args(args: argparse.Namespace) -> "Robot":
-    """The Robot named by ``args.robot`` (BQR3 when not given); RobotFileError if bad."""
+    """The Robot named by ``args.robot`` (BQR3 when not given).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        With the attribute ``robot`` of :func:`add_robot_argument` (a missing attribute
+        counts as not given).
+
+    Returns
+    -------
+    Robot
+
+    Raises
+    ------
+    RobotFileError
+        The file is missing or bad (file, line, key in the message).
+
+    Examples
+    --------
+    >>> robot_from_args(argparse.Namespace(robot="example-long-trunk")).k_s
+    150.0
+    """
     from .robot import Robot
 
     path = getattr(args, "robot", None)
