@@ -163,23 +163,26 @@ class EnergySeries:
 
 def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, u: np.ndarray,
                       multipliers: np.ndarray, rows: Sequence[Tuple[str, Any]],
-                      work0: Tuple[float, float] = (0.0, 0.0)) -> EnergySeries:
+                      work0: Tuple[float, float] = (0.0, 0.0), terms: Optional[dict] = None,
+                      toe_velocities: Optional[np.ndarray] = None) -> EnergySeries:
     """Energy terms of a full-model phase from its recorded states.
 
     ``q, qd`` (n, 12), ``u`` (n, 8), ``multipliers`` (n, m); ``rows`` names each multiplier
     column: ("toe", (toe index, axis)) or ("joint", coordinate index).  ``work0`` =
-    (work of torques, work of constraints) already done at t[0].
+    (work of torques, work of constraints) already done at t[0].  ``terms``
+    (``robot.energy_terms(q, qd)``) and ``toe_velocities`` ((n, 4, 2)) if the caller has them.
     """
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
-    terms = robot.energy_terms(q, qd)
+    if terms is None:
+        terms = robot.energy_terms(q, qd)
     n = len(t)
     power_u = np.einsum("ij,ij->i", np.asarray(u, dtype=float).reshape(n, 8), qd[:, 4:])
     power_c = np.zeros(n)
     mult = np.asarray(multipliers, dtype=float).reshape(n, -1)
     if len(rows) != mult.shape[1]:
         raise ValueError(f"rows names {len(rows)} multipliers, the trajectory has {mult.shape[1]}")
-    toe_vel = None
+    toe_vel = None if toe_velocities is None else np.asarray(toe_velocities, dtype=float).reshape(n, 4, 2)
     for k, (kind, where) in enumerate(rows):
         if kind == "toe":
             if toe_vel is None:

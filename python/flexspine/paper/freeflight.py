@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -45,7 +45,10 @@ class FreeFlight:
     ``t`` (n,) [s]; ``q``, ``qd``, ``qdd`` (n, 12); ``u`` (n, 8) zeros; ``multipliers``
     (n, 9) the lock torques of joints 3..11 [N m]; ``toe_forces`` (n, 4, 2) zeros;
     ``event`` "touchdown" or "t_end"; ``event_toe`` the toe name or None;
-    ``event_time`` [s]; ``h`` the grid step [s].
+    ``event_time`` [s]; ``h`` the grid step [s].  ``kinematics``: the record's kinematic
+    quantities in closed form (``fullmodel._record`` uses them instead of evaluating the
+    kinematics on every sample): "trunk_com", "trunk_com_velocity" (n, 2),
+    "toe_positions", "toe_velocities" (n, 4, 2), "energy_terms" (dict of (n,) arrays).
     """
 
     t: np.ndarray
@@ -59,6 +62,7 @@ class FreeFlight:
     event_toe: Optional[str]
     event_time: float
     h: float
+    kinematics: Optional[dict] = None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -162,8 +166,33 @@ def free_flight(robot, q0, qd0, t0: float, *, dt: float, cap: float, touchdown: 
     qdd[:, 0:2] = -w * w * rel
     qdd[:, 1] -= g
     gen = np.asarray(robot.inverse_dynamics(q, qd, qdd), dtype=float).reshape(n, 12)
+    # body-fixed points p move as p(tau) = G(tau) + R(w tau)(p0 - G0), with velocity v_G + w e_z x (p - G)
+    vGt = np.column_stack([np.full(n, vG[0]), vG[1] - g * tau])
+
+    def carried(p0: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:        # (k, 2) -> (n, k, 2) twice
+        r = p0 - G0[None, :]
+        rel_p = np.stack([c[:, None] * r[None, :, 0] - s[:, None] * r[None, :, 1],
+                          s[:, None] * r[None, :, 0] + c[:, None] * r[None, :, 1]], axis=-1)
+        pos = G[:, None, :] + rel_p
+        vel = vGt[:, None, :] + w * np.stack([-rel_p[..., 1], rel_p[..., 0]], axis=-1)
+        return pos, vel
+
+    tc, tcv = carried(np.asarray(robot.trunk_com(q0), dtype=float)[None, :])
+    toes, toe_v = carried(toes0)
+    # energy: translational = 1/2 M |v_G|^2 + const (the spin part), rotational, spring constant,
+    # gravity = M g G_y
+    e0 = robot.energy_terms(q0, qd0)
+    mass = float(robot.total_mass)
+    speed2 = vGt[:, 0] ** 2 + vGt[:, 1] ** 2
+    terms = {"translational": float(e0["translational"]) + 0.5 * mass * (speed2 - float(vG @ vG)),
+             "rotational": np.full(n, float(e0["rotational"])),
+             "gravity": float(e0["gravity"]) + mass * g * (G[:, 1] - G0[1]),
+             "spring": np.full(n, float(e0["spring"]))}
+    kin = {"trunk_com": tc[:, 0, :], "trunk_com_velocity": tcv[:, 0, :], "toe_positions": toes,
+           "toe_velocities": toe_v, "energy_terms": terms}
     return FreeFlight(t=t0 + tau, q=q, qd=qd, qdd=qdd, u=np.zeros((n, 8)), multipliers=gen[:, 3:].copy(),
-                      toe_forces=np.zeros((n, 4, 2)), event=event, event_toe=toe, event_time=float(t0 + tau_e), h=h)
+                      toe_forces=np.zeros((n, 4, 2)), event=event, event_toe=toe, event_time=float(t0 + tau_e), h=h,
+                      kinematics=kin)
 
 
 def _root(f, df, lo: float, hi: float) -> float:

@@ -240,6 +240,7 @@ class FullPhase:
     spring_torque: np.ndarray
     multipliers: np.ndarray
     energy: EnergySeries
+    toe_positions: Optional[np.ndarray] = None
 
 
 @dataclass(frozen=True)
@@ -319,17 +320,24 @@ def _record(robot: Any, traj: Any, k_s: float, spine_row: Optional[int], work0: 
     u = np.asarray(traj.u, dtype=float)
     mult = np.asarray(traj.multipliers, dtype=float).reshape(len(t), -1)
     toe_forces = np.asarray(traj.toe_forces, dtype=float)
-    com = np.asarray(robot.trunk_com(q), dtype=float)
-    com_vel = np.asarray(robot.trunk_com_velocity(q, qd), dtype=float)
-    toes = np.asarray(robot.toe_positions(q), dtype=float)
+    kin = getattr(traj, "kinematics", None)      # closed-form flights carry their kinematics
+    if kin is not None:
+        com, com_vel, toes = kin["trunk_com"], kin["trunk_com_velocity"], kin["toe_positions"]
+        terms, toe_vel = kin["energy_terms"], kin["toe_velocities"]
+    else:
+        com = np.asarray(robot.trunk_com(q), dtype=float)
+        com_vel = np.asarray(robot.trunk_com_velocity(q, qd), dtype=float)
+        toes = np.asarray(robot.toe_positions(q), dtype=float)
+        terms, toe_vel = None, None
     spine_torque = mult[:, spine_row] if spine_row is not None else np.zeros(len(t))
-    energy = full_model_energy(robot, t, q, qd, u, mult, constraint_rows, work0=work0)
+    energy = full_model_energy(robot, t, q, qd, u, mult, constraint_rows, work0=work0, terms=terms,
+                               toe_velocities=toe_vel)
     return FullPhase(
         t=t, q=q, qd=qd, qdd=qdd, u=u, com=com, com_vel=com_vel,
         phi_B=q[:, 2].copy(), phi_F=q[:, 2] + q[:, 3], omega_B=qd[:, 2].copy(),
         force=toe_forces.sum(axis=1), toe_forces=toe_forces, toe_height=toes[:, :, 1].copy(),
         spine_torque=np.asarray(spine_torque, dtype=float), spring_torque=-k_s * q[:, 3],
-        multipliers=mult, energy=energy,
+        multipliers=mult, energy=energy, toe_positions=toes,
     )
 
 
@@ -430,7 +438,7 @@ def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Opt
 
     front = takeoff.toe_height[:, list(_FRONT_TOES)].min(axis=1) < -BELOW_GROUND_TOL
     held = takeoff.toe_height[:, list(_BACK_TOES)]
-    toes_xy = np.asarray(robot.toe_positions(takeoff.q), dtype=float)[:, list(_BACK_TOES), :]
+    toes_xy = takeoff.toe_positions[:, list(_BACK_TOES), :]
     c = float(plan.constraints[0].point[0]) if hasattr(plan.constraints[0], "point") else float("nan")
     target = np.array([c, 0.0])
     drift = float(np.max(np.linalg.norm(toes_xy - target, axis=2))) if math.isfinite(c) else float(np.max(np.abs(held)))
