@@ -126,9 +126,11 @@ def test_resume_skips_finished_chunks(tmp_path, client):
     assert not first.complete and len(first.files) == 1
     stamp = os.stat(first.files[0]).st_mtime_ns
     # a half-written part of an interrupted run is a temporary file, never a part
-    open(os.path.join(out, ".part-00001-crash.tmp"), "w").close()
+    stale = os.path.join(out, ".part-00001.parquet.flexspine-tmp-999999-0.parquet")
+    open(stale, "w").close()
     again = flexspine.sweep(grid, out=out, client=client, chunk_size=1, progress=False)
     assert again.complete and again.timings["cases_run"] == 2
+    assert not os.path.exists(stale)            # a dead run's temporary is cleaned up
     assert os.stat(first.files[0]).st_mtime_ns == stamp
     assert len(again.to_pandas()) == 6
     done = flexspine.sweep(grid, out=out, client=client, chunk_size=1, progress=False)
@@ -226,6 +228,26 @@ def test_crashed_worker_chunk_is_retried(tmp_path, monkeypatch):
     assert marker.exists()                      # the worker running chunk 1 died once
     df = res.to_pandas()
     assert res.complete and (df["status"] == "ok").all() and len(df) == 4
+
+
+def test_consistent_takeoff_method_matches_the_planner():
+    from flexspine.takeoff import plan_takeoff_for_case
+
+    grid = Grid(speed=[3.5], phi_s0=[-35], c=["solve"])
+    out = pd.DataFrame(run_chunk(0, grid.rows(), SweepSettings(methods=("consistent",))))
+    assert list(out["status"]) == ["ok"], out["reason"][0]
+    case = {c.v_STx: c for c in table5()}[3.5]
+    import dataclasses
+
+    from flexspine.paper.rigid import solve_toe_position
+
+    case = dataclasses.replace(case, c=solve_toe_position(case))
+    plan = plan_takeoff_for_case(case, math.radians(-35))
+    assert out["c_planned"][0] == pytest.approx(plan.c, abs=1e-12)
+    assert out["friction_ratio"][0] == pytest.approx(plan.diagnostics.mu_needed, rel=1e-12)
+    assert out["impact_energy_loss"][0] == pytest.approx(plan.liftoff.energy_loss, rel=1e-12)
+    v = flexspine.Robot.bqr3().trunk_com_velocity(plan.liftoff.q, plan.liftoff.qd)
+    assert out["v_LOx"][0] == pytest.approx(v[0], rel=1e-12) and out["v_LOy"][0] == pytest.approx(v[1], rel=1e-12)
 
 
 def test_sweep_plot_masks_failed_and_hatches_flagged(tmp_path, client):

@@ -113,3 +113,61 @@ def _full_status(ctx: CaseContext, metrics: Dict[str, Any]) -> Tuple[str, str]:
 
 register(Method("full", "full 12-DOF model (simulated take-off, plastic lift-off, free flight)", _full,
                 status=_full_status))
+
+
+def _consistent(ctx: CaseContext) -> Dict[str, Any]:
+    """The consistent take-off (``flexspine.plan_takeoff_for_case``), its plastic lock and free flight."""
+    from flexspine.paper.freeflight import free_flight
+    from flexspine.paper.fullmodel import BELOW_GROUND_TOL, loaded_friction_ratio
+    from flexspine.takeoff import plan_takeoff_for_case
+
+    row, plan = ctx.row, ctx.plan
+    if ctx.phi is None:
+        spine: Any = None
+    elif plan.spine == "passive":
+        spine = "passive"
+    else:
+        spine = plan.spine_motion                      # eq. 22 with the case's k_s (the k_s axis)
+    toe = "solve" if row.get("c") == "solve" else float(ctx.case.c)
+    tp = plan_takeoff_for_case(ctx.case, ctx.phi, robot=plan.robot, knee=ctx.knee, spine=spine, toe=toe, dt=ctx.dt)
+    robot, d, lo = tp.robot, tp.diagnostics, tp.liftoff
+    m0, g = float(robot.m0), float(robot.g)
+    w = m0 * g
+    fl = free_flight(robot, lo.q, lo.qd, lo.t, dt=ctx.dt, cap=1.0)
+    com_to = np.asarray(robot.trunk_com(tp.q), dtype=float)
+    com_fl = fl.kinematics["trunk_com"]
+    v_lo = fl.kinematics["trunk_com_velocity"][0]
+    force = np.asarray(tp.force, dtype=float)
+    from flexspine.paper.energy import cumulative_integral
+
+    return {
+        "T_TO": float(tp.duration), "x_ST": float(com_to[0, 0]), "y_ST": float(com_to[0, 1]),
+        "x_LO": float(com_to[-1, 0]), "y_LO": float(com_to[-1, 1]),
+        "v_LOx": float(v_lo[0]), "v_LOy": float(v_lo[1]),
+        "apex_height": float(max(np.max(com_to[:, 1]), np.max(com_fl[:, 1]))),
+        "takeoff_distance": float(com_to[-1, 0] - com_to[0, 0]),
+        "flight_distance": float(com_fl[-1, 0] - com_fl[0, 0]), "flight_duration": float(fl.t[-1] - fl.t[0]),
+        "landing_x": float(com_fl[-1, 0]), "landing_y": float(com_fl[-1, 1]),
+        "landing_phi_B_deg": float(np.degrees(fl.q[-1, 2])), "landing_phi_F_deg": float(np.degrees(fl.q[-1, 2] + fl.q[-1, 3])),
+        "liftoff_phi_B_deg": float(np.degrees(lo.q[2])),
+        "peak_lambda_x_pos": float(np.max(force[:, 0]) / w), "peak_lambda_x_neg": float(np.min(force[:, 0]) / w),
+        "peak_lambda_y": float(np.max(force[:, 1]) / w), "min_lambda_y": float(np.min(force[:, 1]) / w),
+        "impulse_x": float(cumulative_integral(tp.t, force[:, 0])[-1]),
+        "impulse_y": float(cumulative_integral(tp.t, force[:, 1])[-1]),
+        "friction_ratio": float(d.mu_needed), "friction_ratio_loaded": loaded_friction_ratio(force),
+        "peak_force_norm": float(np.max(np.linalg.norm(force, axis=1)) / w),
+        "impact_energy_loss": float(lo.energy_loss), "flight_end": "touchdown" if fl.event == "touchdown" else "cap",
+        "touchdown_toe": fl.event_toe, "touchdown_time": float(fl.event_time),
+        "front_toe_min_height": float(d.min_front_toe_height),
+        "front_toe_below": bool(d.min_front_toe_height < -BELOW_GROUND_TOL),
+        "peak_spine_torque": float(d.spine_peak_torque), "spine_work": float(d.spine_work),
+        "leg_work": float(d.leg_work), "c_planned": float(tp.c), "mu_high_force": float(d.mu_high_force),
+        "base_residual_force": float(d.base_residual_force),
+        "peak_back_hip_torque": float(np.max(np.abs(tp.u_ff[:, [4, 6]]))),
+        "peak_back_knee_torque": float(np.max(np.abs(tp.u_ff[:, [5, 7]]))),
+        "spine_angle_LO_deg": float(np.degrees(lo.q[3])),
+    }
+
+
+register(Method("consistent", "consistent take-off (whole-robot plan, MODEL.md section 8), locked free flight",
+                _consistent, needs_simulation=False))

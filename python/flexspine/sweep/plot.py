@@ -7,9 +7,9 @@ at its first value, and the title says so).  Cells are
 
 * masked (grey) where the case failed or has no value (``status`` not "ok" for the map's
   purpose: "failed" and "no_liftoff"),
-* hatched where the case is flagged: a front toe below the ground during the take-off
-  (full model), a pulling ground (``min_lambda_y < 0``), or a friction ratio above ``mu``
-  (``friction_ratio_loaded > mu``).  Flags are those of the full model's row of the case
+* hatched where the case is flagged (one hatch per flag, :data:`HATCHES`): a front toe
+  below the ground during the take-off (full model), a pulling ground
+  (``min_lambda_y < 0``), or a friction ratio above ``mu`` (``friction_ratio_loaded > mu``).  Flags are those of the full model's row of the case
   where the sweep has one (the paper's method does not see toes), else the map's own.
 
 :func:`overview` puts the standard metrics of one method on one page.
@@ -32,6 +32,8 @@ OVERVIEW_METRICS = {
     "full": ("flight_distance", "v_LOx", "v_LOy", "apex_height", "friction_ratio_loaded", "peak_lambda_y",
              "peak_spine_torque", "W_constraints", "peak_back_hip_torque"),
 }
+#: Hatch of each flag: front toe below the ground, pulling ground, friction ratio above mu.
+HATCHES = {"front_toe_below": "////", "pulling_ground": "xx", "friction_above_mu": ".."}
 _LABELS = {"speed": "speed v_STx [m/s]", "phi_s0": "start spine angle phi_s0 [deg]"}
 
 
@@ -134,14 +136,14 @@ def _draw(ax: Any, df: Any, x: str, y: str, z: str, method: str, where: Mapping[
         raise ValueError(f"z = {z!r} is not a column of the sweep")
     sub, notes = _select(df, x, y, method, where)
     xs, ys, Z, ix, iy = _grid(sub, x, y, z)
-    F = np.zeros_like(Z, dtype=bool)
     M = np.ones_like(Z, dtype=bool)
+    kinds = ("front_toe_below", "pulling_ground", "friction_above_mu")
+    FL = {k: np.zeros_like(Z, dtype=bool) for k in kinds}
     full_flags = None
     if "full" in set(df["method"]) and method != "full":
         fs, _ = _select(df, x, y, "full", where)
         fl = flag_masks(fs, mu)
-        full_flags = {int(c): bool(fl["front_toe_below"][k] or fl["pulling_ground"][k] or fl["friction_above_mu"][k])
-                      for k, c in enumerate(fs["case_id"].to_numpy())}
+        full_flags = {int(c): {k: bool(fl[k][j]) for k in kinds} for j, c in enumerate(fs["case_id"].to_numpy())}
     own = flag_masks(sub, mu)
     vals = sub[z].to_numpy(dtype=float)
     status = sub["status"].to_numpy()
@@ -151,10 +153,10 @@ def _draw(ax: Any, df: Any, x: str, y: str, z: str, method: str, where: Mapping[
         if status[k] == "ok" and math.isfinite(vals[k]):
             Z[i, j] = vals[k]
             M[i, j] = False
-        flagged = own["front_toe_below"][k] or own["pulling_ground"][k] or own["friction_above_mu"][k]
-        if full_flags is not None:
-            flagged = flagged or full_flags.get(int(cases[k]), False)
-        F[i, j] = flagged
+        other = full_flags.get(int(cases[k]), {}) if full_flags is not None else {}
+        for name in kinds:
+            FL[name][i, j] |= bool(own[name][k] or other.get(name, False))
+    F = FL["front_toe_below"] | FL["pulling_ground"] | FL["friction_above_mu"]
     ax.set_facecolor("0.8")
     data = np.ma.array(Z, mask=M)
     xe, ye = _edges(xs), _edges(ys)
@@ -163,16 +165,25 @@ def _draw(ax: Any, df: Any, x: str, y: str, z: str, method: str, where: Mapping[
         ax.contour(xs, ys, data, levels=12, colors="k", linewidths=0.3)
     else:
         im = ax.pcolormesh(xe, ye, data, cmap=cmap, shading="flat")
-    for i in range(len(ys)):
-        for j in range(len(xs)):
-            if F[i, j] and not M[i, j]:
-                ax.add_patch(Rectangle((xe[j], ye[i]), xe[j + 1] - xe[j], ye[i + 1] - ye[i], fill=False,
-                                       hatch="///", edgecolor="white", linewidth=0.0))
+    for name, hatch in HATCHES.items():
+        for i, j in zip(*np.nonzero(FL[name] & ~M)):
+            ax.add_patch(Rectangle((xe[j], ye[i]), xe[j + 1] - xe[j], ye[i + 1] - ye[i], fill=False,
+                                   hatch=hatch, edgecolor="white", linewidth=0.0))
     ax.set_xlim(xe[0], xe[-1])
     ax.set_ylim(ye[0], ye[-1])
     ax.set_xlabel(_label(x, units))
     ax.set_ylabel(_label(y, units))
-    return {"image": im, "values": Z, "masked": M, "flagged": F, "notes": notes, "x": xs, "y": ys}
+    return {"image": im, "values": Z, "masked": M, "flagged": F, "flags": FL, "notes": notes, "x": xs, "y": ys}
+
+
+def _flag_legend(fig: Any, mu: float, y: float = 0.01) -> None:
+    from matplotlib.patches import Patch
+
+    labels = {"front_toe_below": "front toe below ground", "pulling_ground": "pulling ground (lambda_y < 0)",
+              "friction_above_mu": f"friction ratio > mu = {mu:g}"}
+    handles = [Patch(facecolor="0.45", edgecolor="white", hatch=h, label=labels[k]) for k, h in HATCHES.items()]
+    handles.append(Patch(facecolor="0.8", edgecolor="0.5", label="failed / no lift-off"))
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=7, frameon=False, bbox_to_anchor=(0.5, y))
 
 
 def plot_sweep(data: Any, x: str = "speed", y: str = "phi_s0", z: Optional[str] = "flight_distance", *,
@@ -233,9 +244,9 @@ def plot_sweep(data: Any, x: str = "speed", y: str = "phi_s0", z: Optional[str] 
     title = f"{z} -- {method}"
     if res["notes"]:
         title += "\n" + ", ".join(res["notes"])
-    ax.set_title(title + f"\nhatched: front toe below ground, pulling ground or mu > {mu:g}; grey: failed",
-                 fontsize=8)
-    fig.tight_layout()
+    ax.set_title(title, fontsize=8)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    _flag_legend(fig, mu)
     fig.sweep_map = res  # type: ignore[attr-defined]
     if out is not None:
         _save(fig, out, dpi)
@@ -275,28 +286,20 @@ def overview(data: Any, x: str = "speed", y: str = "phi_s0", *, method: str = "f
         notes = res["notes"]
     for ax in list(axes.flat)[len(names):]:
         ax.axis("off")
-    fig.suptitle(f"sweep overview -- {method}" + (f" ({', '.join(notes)})" if notes else "")
-                 + f"\nhatched: front toe below ground, pulling ground or mu > {mu:g}; grey: failed / no lift-off",
-                 fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.suptitle(f"sweep overview -- {method}" + (f" ({', '.join(notes)})" if notes else ""), fontsize=10)
+    fig.tight_layout(rect=(0, 0.03, 1, 0.97))
+    _flag_legend(fig, mu, y=0.0)
     if out is not None:
         _save(fig, out, dpi)
     return fig
 
 
 def _save(fig: Any, out: str, dpi: int) -> str:
-    """Write ``fig`` as PNG to ``out`` whole or not at all (temporary file, rename)."""
-    import tempfile
+    """Write ``fig`` as PNG to ``out`` whole or not at all (``flexspine._atomic``)."""
+    from flexspine._atomic import atomic_write_file
 
     folder = os.path.dirname(os.path.abspath(out)) or "."
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".plot-", suffix=".png", dir=folder)
-    os.close(fd)
-    try:
+    with atomic_write_file(out) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return out

@@ -9,8 +9,8 @@ Layout of an output folder::
 
 Every part file carries the manifest and the column units in its Parquet key-value
 metadata (``flexspine.sweep``) and per column (``unit``).  A part is written under a
-temporary name in the same folder and renamed into place, so a part file is whole or
-absent; a re-run skips the chunks whose part exists.  ``pandas.read_parquet(folder)`` and
+temporary name in the same folder and renamed into place (``flexspine._atomic``), so a
+part file is whole or absent; a re-run skips the chunks whose part exists.  ``pandas.read_parquet(folder)`` and
 ``dask.dataframe.read_parquet(folder)`` open the folder as one table.
 """
 
@@ -19,7 +19,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Set, Tuple
 
 __all__ = ["METRICS", "ID_COLUMNS", "schema", "write_part", "part_path", "finished_chunks", "Manifest",
@@ -57,6 +56,9 @@ METRICS: Dict[str, Tuple[str, str]] = {
     "front_toe_below_flight": ("b", ""), "left_ground": ("b", ""), "back_toe_vy_after_impact": ("f", "m/s"),
     "toe_drift": ("f", "m"), "spine_error": ("f", "rad"), "peak_spine_torque": ("f", "N m"),
     "spine_angle_LO_deg": ("f", "deg"), "peak_back_hip_torque": ("f", "N m"), "peak_back_knee_torque": ("f", "N m"),
+    # the consistent take-off
+    "spine_work": ("f", "J"), "leg_work": ("f", "J"), "c_planned": ("f", "m"), "mu_high_force": ("f", "1"),
+    "base_residual_force": ("f", "N"),
 }
 
 #: Case columns (before the metrics): name -> (type, unit).
@@ -102,17 +104,12 @@ def write_part(folder: str, chunk: int, rows: Dict[str, List[Any]], sch) -> str:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from flexspine._atomic import atomic_write_file
+
     table = pa.Table.from_pydict({f.name: rows[f.name] for f in sch}, schema=sch)
     dest = part_path(folder, chunk)
-    fd, tmp = tempfile.mkstemp(prefix=f".part-{chunk:05d}-", suffix=".tmp", dir=folder)
-    os.close(fd)
-    try:
+    with atomic_write_file(dest) as tmp:
         pq.write_table(table, tmp, compression="zstd")
-        os.replace(tmp, dest)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return dest
 
 
@@ -154,14 +151,15 @@ def open_manifest(folder: str, manifest: Mapping[str, Any], *, overwrite: bool =
     elif existing and not overwrite:
         raise StoreError(f"{folder} is not empty and holds no sweep ({MANIFEST} missing); "
                          f"use an empty folder or --overwrite")
+    from flexspine._atomic import TMP_TAG, atomic_write_file
+
     if overwrite:
         for f in os.listdir(folder):
-            if _PART.match(f) or f == MANIFEST or (f.startswith(".part-") and f.endswith(".tmp")):
+            if _PART.match(f) or f == MANIFEST or TMP_TAG in f:
                 os.unlink(os.path.join(folder, f))
-    fd, tmp = tempfile.mkstemp(prefix=".sweep-", suffix=".tmp", dir=folder)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(dict(manifest), fh, indent=1, sort_keys=True)
-    os.replace(tmp, path)
+    with atomic_write_file(path) as tmp:
+        with open(tmp, "w") as fh:
+            json.dump(dict(manifest), fh, indent=1, sort_keys=True)
     return folder, set()
 
 
