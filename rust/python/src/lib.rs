@@ -57,7 +57,8 @@ where
 
 /// Fill `out` (a caller's float64 array of shape `(N,)? + tail`, C-contiguous,
 /// writeable, not sharing memory with an input) or a new array with `f`, with the GIL
-/// released; returns the array written.
+/// released; returns the array written. `f` must write every element (a new array is
+/// not initialised).
 fn into_out<'py, F>(py: Python<'py>, out: Option<&Bound<'py, PyAny>>, name: &str, batch: Option<usize>, tail: &[usize], f: F) -> Out<'py>
 where
     F: FnOnce(&mut [f64]) + Send,
@@ -96,13 +97,41 @@ fn writable<'py>(arr: &Bound<'py, PyArrayDyn<f64>>, name: &str) -> PyResult<nump
         .map_err(|_| arg_error(name, "must be writeable and must not share memory with an input or another output"))
 }
 
-/// Allocate `(N,)? + tail` outputs, fill them with `f` with the GIL released.
+/// Outputs of at least this many bytes are new numpy arrays (see [`fresh`]).
+const NUMPY_OUTPUT_BYTES: usize = 1 << 20;
+
+/// A new float64 array of shape `(N,)? + tail` from `numpy.empty`, for a caller that
+/// writes every element (each batched kernel does: the same calls fill a user's `out=`).
+///
+/// A `Vec` zeroed in Rust (`resize`) was written twice, the first time on one thread
+/// into freshly faulted 4 KiB pages; numpy's allocator reuses the blocks of arrays freed
+/// earlier and asks for transparent huge pages for large new ones, so the kernels write
+/// the memory once, in parallel. A failed allocation is numpy's `MemoryError`.
+fn fresh<'py>(py: Python<'py>, batch: Option<usize>, tail: &[usize]) -> Out<'py> {
+    let mut shape: Vec<usize> = batch.into_iter().collect();
+    shape.extend_from_slice(tail);
+    let arr = py.import("numpy")?.getattr("empty")?.call1((PyTuple::new(py, &shape)?,))?;
+    Ok(arr.downcast_into::<PyArrayDyn<f64>>()?)
+}
+
+/// Allocate `(N,)? + tail` outputs, fill them with `f` (which writes every element)
+/// with the GIL released.
 fn filled<'py, F>(py: Python<'py>, batch: Option<usize>, tail: &[usize], f: F) -> Out<'py>
 where
     F: FnOnce(&mut [f64]) + Send,
 {
     let width: usize = tail.iter().product();
-    let mut out = zeros(batch.unwrap_or(1) * width)?;
+    let len = batch.unwrap_or(1) * width;
+    if len * 8 >= NUMPY_OUTPUT_BYTES {
+        let arr = fresh(py, batch, tail)?;
+        {
+            let mut rw = arr.try_readwrite()?;
+            let sl = rw.as_slice_mut().map_err(|_| arg_error("out", "internal: a new array is C-contiguous"))?;
+            py.allow_threads(|| f(sl));
+        }
+        return Ok(arr);
+    }
+    let mut out = zeros(len)?;
     py.allow_threads(|| f(&mut out));
     to_numpy(py, batch, tail, out)
 }
@@ -258,6 +287,18 @@ impl PyModel {
         let (qs, vs) = (qa.slice()?, va.slice()?);
         let m = &self.inner;
         match out {
+            None if b.unwrap_or(1) * NQ * NQ * 8 >= NUMPY_OUTPUT_BYTES => {
+                let (am, ac, ag) = (fresh(py, b, &[NQ, NQ])?, fresh(py, b, &[NQ])?, fresh(py, b, &[NQ])?);
+                {
+                    let (mut wm, mut wc, mut wg) = (am.try_readwrite()?, ac.try_readwrite()?, ag.try_readwrite()?);
+                    let internal = || arg_error("out", "internal: a new array is C-contiguous");
+                    let sm = wm.as_slice_mut().map_err(|_| internal())?;
+                    let sc = wc.as_slice_mut().map_err(|_| internal())?;
+                    let sg = wg.as_slice_mut().map_err(|_| internal())?;
+                    py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, sm, sc, sg));
+                }
+                Ok((am, ac, ag))
+            }
             None => {
                 let n = b.unwrap_or(1);
                 let (mut mo, mut co, mut go) = (zeros(n * NQ * NQ)?, zeros(n * NQ)?, zeros(n * NQ)?);
