@@ -586,3 +586,33 @@ fn lanes_forward_dynamics_reports_the_failing_state() {
     let scalar = forward_dynamics(&m, &r(&q, 5), &r(&qd, 5), &VecU::from_column_slice(&u[5 * NU..6 * NU]), None).unwrap_err();
     assert_eq!(format!("{err}"), format!("{scalar}"));
 }
+
+#[test]
+fn lanes_kernels_give_the_same_bits_in_both_builds() {
+    // the AVX2 build of the four-state kernels (chosen at run time) only widens the
+    // vectors: the results are bit-identical to the baseline x86-64 build
+    let m = model(75.0);
+    let mut rng = Rng(24);
+    let n = 13;
+    let q = random_rows(&mut rng, n, NQ, -3.0, 3.0);
+    let qd = random_rows(&mut rng, n, NQ, -5.0, 5.0);
+    let qdd = random_rows(&mut rng, n, NQ, -20.0, 20.0);
+    let u = random_rows(&mut rng, n, NU, -50.0, 50.0);
+    let f = random_rows(&mut rng, n, 2 * NTOE, -300.0, 300.0);
+    let run = || {
+        let (mut mo, mut co, mut go) = (vec![0.0; n * NQ * NQ], vec![0.0; n * NQ], vec![0.0; n * NQ]);
+        batch::dynamics_terms_batch(&m, &q, &qd, &mut mo, &mut co, &mut go);
+        let mut id = vec![0.0; n * NQ];
+        batch::inverse_dynamics_batch(&m, &q, &qd, &qdd, Some(&f), &mut id);
+        let mut fd = vec![0.0; n * NQ];
+        batch::forward_dynamics_batch(&m, &q, &qd, &u, Some(&f), &mut fd).unwrap();
+        [mo, co, go, id, fd].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>())
+    };
+    let default = lanes::wide_vectors();
+    lanes::set_wide_vectors(false);
+    let baseline = run();
+    let wide = lanes::set_wide_vectors(true);
+    let widest = run();
+    lanes::set_wide_vectors(default);
+    assert_eq!(baseline, widest, "AVX2 build used: {wide}");
+}

@@ -63,7 +63,7 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 
 /// `sin_cos` of every entry of `x` into `s` and `c`, branch-free so the loop
 /// vectorises (entries beyond 1e5 rad take the libm path afterwards).
-#[inline]
+#[inline(always)]
 pub fn sin_cos_array<const N: usize>(x: &[f64; N], s: &mut [f64; N], c: &mut [f64; N]) {
     let mut far = false;
     for i in 0..N {

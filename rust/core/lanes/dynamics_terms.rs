@@ -196,10 +196,15 @@ pub(crate) fn gravity_lane(model: &Model, t: &Terms, phi_s: f64, l: usize, go: &
     go[3] += model.params.k_s * phi_s;
 }
 
-/// M, C, G for `n <= LANES` states: `q`, `qd` hold `n` rows of 12; `m_out` `n` blocks of
-/// 144, `c_out` and `g_out` `n` rows of 12. Unused lanes compute on copies of the first
-/// state and are not written.
-pub fn dynamics_terms_lanes(
+super::dispatch! {
+    /// M, C, G for `n <= LANES` states: `q`, `qd` hold `n` rows of 12; `m_out` `n` blocks of
+    /// 144, `c_out` and `g_out` `n` rows of 12. Unused lanes compute on copies of the first
+    /// state and are not written.
+    dynamics_terms_lanes => kernel(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f64], c_out: &mut [f64], g_out: &mut [f64]) -> ()
+}
+
+#[inline(always)]
+fn kernel(
     model: &Model,
     q: &[f64],
     qd: &[f64],

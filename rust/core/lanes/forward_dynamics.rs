@@ -190,10 +190,15 @@ pub(crate) fn generalized_torque(uv: &[F; NU]) -> [F; NQ] {
     tau
 }
 
-/// qdd for `n <= LANES` states: `q`, `qd`, `out` hold `n` rows of 12, `u` `n` rows of
-/// 8, `forces` (if given) `n` rows of 8. Returns the mask of the states (bit l = row l)
-/// whose M is not positive definite; their rows of `out` are not meaningful.
-pub fn forward_dynamics_lanes(model: &Model, q: &[f64], qd: &[f64], u: &[f64], forces: Option<&[f64]>, out: &mut [f64]) -> u32 {
+super::dispatch! {
+    /// qdd for `n <= LANES` states: `q`, `qd`, `out` hold `n` rows of 12, `u` `n` rows of
+    /// 8, `forces` (if given) `n` rows of 8. Returns the mask of the states (bit l = row l)
+    /// whose M is not positive definite; their rows of `out` are not meaningful.
+    forward_dynamics_lanes => kernel(model: &Model, q: &[f64], qd: &[f64], u: &[f64], forces: Option<&[f64]>, out: &mut [f64]) -> u32
+}
+
+#[inline(always)]
+fn kernel(model: &Model, q: &[f64], qd: &[f64], u: &[f64], forces: Option<&[f64]>, out: &mut [f64]) -> u32 {
     let n = q.len() / NQ;
     debug_assert!(n >= 1 && n <= LANES);
     let qv: [F; NQ] = super::load(q, n);

@@ -24,8 +24,69 @@ pub use dynamics_terms::dynamics_terms_lanes;
 pub use forward_dynamics::forward_dynamics_lanes;
 pub use inverse_dynamics::inverse_dynamics_lanes;
 
+use std::sync::atomic::{AtomicU8, Ordering};
+
 use crate::model::{Model, NB, NQ, PARENT, ROOT};
 use crate::trig::sin_cos_array;
+
+/// Which instruction set the kernels use: 0 not decided yet, 1 baseline x86-64 (SSE2:
+/// two lanes per instruction), 2 AVX2 (all four lanes in one instruction).
+static WIDE: AtomicU8 = AtomicU8::new(0);
+
+/// True if the kernels run their AVX2 build: decided once from the CPU's features
+/// (`is_x86_feature_detected!`), so that the library built for baseline x86-64 uses
+/// wider vectors where the CPU has them. Only the vector width changes: every lane
+/// performs the same operations in the same order (no fused multiply-add), so both
+/// builds give bit-identical results (`tests/core.rs` checks it).
+#[inline]
+pub fn wide_vectors() -> bool {
+    match WIDE.load(Ordering::Relaxed) {
+        0 => {
+            #[cfg(target_arch = "x86_64")]
+            let wide = std::is_x86_feature_detected!("avx2");
+            #[cfg(not(target_arch = "x86_64"))]
+            let wide = false;
+            WIDE.store(if wide { 2 } else { 1 }, Ordering::Relaxed);
+            wide
+        }
+        v => v == 2,
+    }
+}
+
+/// Choose the kernels' build: `false` the baseline one, `true` the AVX2 one if the CPU
+/// has AVX2 (for comparing the two; the default is the widest the CPU has). Returns
+/// whether the AVX2 build is now used.
+pub fn set_wide_vectors(on: bool) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    let wide = on && std::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    let wide = { let _ = on; false };
+    WIDE.store(if wide { 2 } else { 1 }, Ordering::Relaxed);
+    wide
+}
+
+/// Define `pub fn $name` that runs `$kernel` (an `#[inline(always)]` function with the
+/// same arguments) compiled for AVX2 when [`wide_vectors`], else for the baseline.
+macro_rules! dispatch {
+    ($(#[$doc:meta])* $name:ident => $kernel:ident ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
+        $(#[$doc])*
+        pub fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                unsafe fn wide($($arg: $ty),*) -> $ret {
+                    $kernel($($arg),*)
+                }
+                if super::wide_vectors() {
+                    // SAFETY: wide_vectors() is true only if the CPU supports AVX2.
+                    return unsafe { wide($($arg),*) };
+                }
+            }
+            $kernel($($arg),*)
+        }
+    };
+}
+pub(crate) use dispatch;
 
 /// States per kernel call.
 pub const LANES: usize = 4;
