@@ -96,29 +96,41 @@ const fn depths() -> [usize; NQ] {
     out
 }
 
+/// Calls `$m!(K)` for every coordinate `K` as a constant, from 11 down to 0 (`rev`) or
+/// from 0 up to 11: the loops over the coordinate tree then have constant bounds
+/// (`DEPTH[K]`) and indices (`ANCESTORS[K][a]`), unroll completely and need no bounds
+/// checks.
+macro_rules! for_each_coordinate {
+    (rev $m:ident) => { $m!(11); $m!(10); $m!(9); $m!(8); $m!(7); $m!(6); $m!(5); $m!(4); $m!(3); $m!(2); $m!(1); $m!(0); };
+    (up $m:ident) => { $m!(0); $m!(1); $m!(2); $m!(3); $m!(4); $m!(5); $m!(6); $m!(7); $m!(8); $m!(9); $m!(10); $m!(11); };
+}
+
 /// Factor `h` in place (see [`TreeLdl`]); false if M is not positive definite.
 #[inline]
 pub fn factor_in_place(h: &mut MatQ) -> bool {
     let h: &mut [f64; NQ * NQ] = h.as_mut_slice().try_into().expect("12 x 12");
-    for k in (0..NQ).rev() {
-        let hkk = h[at(k, k)];
-        if !(hkk > 0.0 && hkk.is_finite()) {
-            return false;
-        }
-        let inv = 1.0 / hkk;
-        let anc = &ANCESTORS[k];
-        let d = DEPTH[k];
-        for a_idx in 0..d {
-            let i = anc[a_idx];
-            let a = h[at(k, i)] * inv;
-            // i itself and every ancestor of i (= the rest of k's list)
-            for j_idx in a_idx..d {
-                let j = anc[j_idx];
-                h[at(i, j)] -= a * h[at(k, j)];
+    macro_rules! eliminate {
+        ($k:literal) => {{
+            const K: usize = $k;
+            let hkk = h[at(K, K)];
+            if !(hkk > 0.0 && hkk.is_finite()) {
+                return false;
             }
-            h[at(k, i)] = a;
-        }
+            let inv = 1.0 / hkk;
+            const D: usize = DEPTH[K];
+            for a_idx in 0..D {
+                let i = ANCESTORS[K][a_idx];
+                let a = h[at(K, i)] * inv;
+                // i itself and every ancestor of i (= the rest of K's list)
+                for j_idx in a_idx..D {
+                    let j = ANCESTORS[K][j_idx];
+                    h[at(i, j)] -= a * h[at(K, j)];
+                }
+                h[at(K, i)] = a;
+            }
+        }};
     }
+    for_each_coordinate!(rev eliminate);
     true
 }
 
@@ -128,25 +140,33 @@ pub fn solve_in_place(h: &MatQ, b: &mut VecQ) {
     let h: &[f64; NQ * NQ] = h.as_slice().try_into().expect("12 x 12");
     let b: &mut [f64; NQ] = b.as_mut_slice().try_into().expect("12");
     // L^T y = b
-    for i in (0..NQ).rev() {
-        let bi = b[i];
-        for a_idx in 0..DEPTH[i] {
-            let j = ANCESTORS[i][a_idx];
-            b[j] -= h[at(i, j)] * bi;
-        }
+    macro_rules! back {
+        ($i:literal) => {{
+            const I: usize = $i;
+            let bi = b[I];
+            for a_idx in 0..DEPTH[I] {
+                let j = ANCESTORS[I][a_idx];
+                b[j] -= h[at(I, j)] * bi;
+            }
+        }};
     }
+    for_each_coordinate!(rev back);
     for i in 0..NQ {
         b[i] /= h[at(i, i)];
     }
     // L x = D^-1 y
-    for i in 0..NQ {
-        let mut bi = b[i];
-        for a_idx in 0..DEPTH[i] {
-            let j = ANCESTORS[i][a_idx];
-            bi -= h[at(i, j)] * b[j];
-        }
-        b[i] = bi;
+    macro_rules! forward {
+        ($i:literal) => {{
+            const I: usize = $i;
+            let mut bi = b[I];
+            for a_idx in 0..DEPTH[I] {
+                let j = ANCESTORS[I][a_idx];
+                bi -= h[at(I, j)] * b[j];
+            }
+            b[I] = bi;
+        }};
     }
+    for_each_coordinate!(up forward);
 }
 
 /// Dense Cholesky `S = L L^T` of the leading `n x n` block of a 12 x 12 matrix.
