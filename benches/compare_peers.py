@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""flexspine against Pinocchio and MuJoCo on the same states, in one run (issue 2).
+"""flexspine against Pinocchio and MuJoCo on the same states, in one run.
 
 Usage (from the repository root, after ``maturin develop --release``)::
 
@@ -12,8 +12,8 @@ library; see tests/reference/ for the Pinocchio and MuJoCo builds and their chec
 
 1. ``mcg``: flexspine batched M + C + G (``robot.dynamics_terms(Q, QD, out=...)``, the
    fused call that fills all three for (N, 12) stacks into preallocated arrays, as
-   Pinocchio fills its ``data``; ``mcg_alloc`` reports the same call returning new
-   arrays, ``mcg_separate``
+   Pinocchio fills its ``data``; ``mcg_alloc`` the same call returning new arrays
+   (target >= 25x as well), ``mcg_separate``
    the three separate calls ``robot.mass_matrix(Q)``, ``robot.coriolis(Q, QD)``,
    ``robot.gravity(Q)``) vs Pinocchio's
    ``crba``, ``nonLinearEffects`` and ``computeGeneralizedGravity`` called state by
@@ -21,16 +21,21 @@ library; see tests/reference/ for the Pinocchio and MuJoCo builds and their chec
    three calls only, results left in Pinocchio's data); ``mcg_kept`` reports beside it
    the same loop keeping a copy of each result, as flexspine's batched call does.
 2. ``inverse_dynamics``: ``robot.inverse_dynamics(Q, QD, QDD, out=...)`` vs
-   ``pin.rneaInParallel(threads, ModelPool, q, v, a)``. Target >= 4x.
+   ``pin.rneaInParallel(threads, ModelPool, q, v, a)``. Target >= 12x.
 3. ``forward_dynamics``: ``robot.forward_dynamics(Q, QD, U, out=...)`` vs
-   ``pin.abaInParallel(threads, ModelPool, q, v, tau)``. Target >= 4x.
+   ``pin.abaInParallel(threads, ModelPool, q, v, tau)``. Target >= 12x.
 4. ``rollout``: RK4 free-model rollouts, 64 initial states x 2,000 steps of 1e-4 s:
    ``robot.simulate(Q0, QD0, t_end=0.2, dt=1e-4, events=())`` vs
    ``mujoco.rollout.Rollout(nthread=threads).rollout(...)`` with integrator RK4.
-   Steps per second (runs x steps / wall time). Target >= 5x.
+   Steps per second (runs x steps / wall time). Target >= 12x.
 5. ``takeoff``: the constrained take-off's steps per second (back toes held with
    ToeContact, front legs JointLock, spine following eq. 22, a back-leg torque table),
-   64 runs x 2,000 steps, reported beside the rollout (no peer, no target).
+   64 runs x 2,000 steps, reported beside the rollout (no peer; target >= 0.8 M steps/s).
+6. ``call_id``, ``call_fd``: the latency of one single-state call from Python,
+   ``robot.inverse_dynamics(q, qd, qdd)`` vs ``pin.rnea(model, data, q, v, a)`` and
+   ``robot.forward_dynamics(q, qd, u)`` vs ``pin.aba(model, data, q, v, tau)``, over
+   the first 2,000 states one call at a time (no target: single-state calls must not
+   get slower than Pinocchio's).
 
 Pinocchio has no spine spring: its inputs get the spring force k_s phi_S added or
 subtracted outside the timed region (this favours Pinocchio slightly). The MuJoCo
@@ -67,7 +72,11 @@ from typing import Callable, Dict, List, Tuple
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "tests"))
 
-TARGETS = {"mcg": 25.0, "inverse_dynamics": 4.0, "forward_dynamics": 4.0, "rollout": 5.0}
+TARGETS = {"mcg": 25.0, "mcg_alloc": 25.0, "inverse_dynamics": 12.0, "forward_dynamics": 12.0, "rollout": 12.0,
+           "call_id": None, "call_fd": None}
+
+#: Target of the constrained take-off [steps/s] (no peer).
+TAKEOFF_TARGET = 0.8e6
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -265,7 +274,8 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
     alloc = _row("mcg", "flexspine batched M+C+G returning new arrays",
                  "pin crba+nonLinearEffects+computeGeneralizedGravity, per state from Python "
                  "(results not kept)", t_alloc / n, t_pin / n, agree, n)
-    alloc.update(name="mcg_alloc", target=None, status="info")
+    alloc.update(name="mcg_alloc", target=TARGETS["mcg_alloc"],
+                 status="PASS" if alloc["ratio"] >= TARGETS["mcg_alloc"] else "MISS")
     results.append(alloc)
     sep = _row("mcg", "flexspine M, C, G as three separate batched calls (new arrays)",
                "pin crba+nonLinearEffects+computeGeneralizedGravity, per state from Python "
@@ -312,6 +322,31 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
     agree = worst_rel(qdd, qdd_p.T)
     results.append(_row("forward_dynamics", "flexspine batched forward_dynamics",
                         f"pin.abaInParallel, {args.threads} threads", t_ours / n, t_pin / n, agree, n))
+
+    # 4. single-state calls, one at a time from Python (per-call latency)
+    m = min(n, 2000)
+    qs1, vs1, as1 = list(Q[:m]), list(QD[:m]), list(QDD[:m])
+    us1, sp1 = list(U[:m]), list(spring[:m])
+    taus1 = list((tau_fd - spring)[:m])
+
+    def ours_call_id():
+        return [robot.inverse_dynamics(q, v, a) for q, v, a in zip(qs1, vs1, as1)]
+
+    def pin_call_id():
+        return [pin.rnea(model, data, q, v, a).copy() for q, v, a in zip(qs1, vs1, as1)]
+
+    def ours_call_fd():
+        return [robot.forward_dynamics(q, v, u) for q, v, u in zip(qs1, vs1, us1)]
+
+    def pin_call_fd():
+        return [pin.aba(model, data, q, v, t).copy() for q, v, t in zip(qs1, vs1, taus1)]
+
+    (t_oi, t_pi, t_of, t_pf), (ti, tpi, fo, fp) = best_times([ours_call_id, pin_call_id, ours_call_fd, pin_call_fd],
+                                                             args.repeat)
+    results.append(_row("call_id", "flexspine inverse_dynamics, one state per call", "pin.rnea, one state per call",
+                        t_oi / m, t_pi / m, worst_rel(np.array(ti), np.array(tpi) + np.array(sp1)), m))
+    results.append(_row("call_fd", "flexspine forward_dynamics, one state per call", "pin.aba, one state per call",
+                        t_of / m, t_pf / m, worst_rel(np.array(fo), np.array(fp)), m))
     return results
 
 
@@ -386,8 +421,8 @@ def bench_rollout(robot, p, args) -> List[Dict[str, object]]:
         "name": "takeoff", "ours": f"flexspine simulate RK4, constrained take-off "
                                    f"({runs} x {steps} steps, 9 constraint rows)",
         "peer": None, "ours_s_per_item": t_c / total, "peer_s_per_item": None,
-        "ratio": None, "target": None, "status": "info", "agree": None,
-        "items": total, "steps_per_s": total / t_c, "peer_steps_per_s": None,
+        "ratio": None, "target": TAKEOFF_TARGET, "status": "PASS" if total / t_c >= TAKEOFF_TARGET else "MISS",
+        "agree": None, "items": total, "steps_per_s": total / t_c, "peer_steps_per_s": None,
         "max_toe_drift_m": drift,
     })
     return rows
@@ -425,9 +460,10 @@ def takeoff_pose(p) -> Tuple["object", Tuple[float, float], float, float]:
 def _row(name, ours, peer, t_ours, t_peer, agree, items, steps_per_s=False) -> Dict[str, object]:
     ratio = t_peer / t_ours
     target = TARGETS[name]
+    status = "info" if target is None else ("PASS" if ratio >= target else "MISS")
     row = {"name": name, "ours": ours, "peer": peer, "ours_s_per_item": t_ours,
            "peer_s_per_item": t_peer, "ratio": ratio, "target": target,
-           "status": "PASS" if ratio >= target else "MISS", "agree": agree, "items": items}
+           "status": status, "agree": agree, "items": items}
     if steps_per_s:
         row["steps_per_s"] = 1.0 / t_ours
         row["peer_steps_per_s"] = 1.0 / t_peer
@@ -460,7 +496,12 @@ def print_report(info, args, rows) -> None:
             ours = f"{r['ours_s_per_item'] * 1e6:.4f} us"
             peer = f"{r['peer_s_per_item'] * 1e6:.4f} us"
         ratio = "-" if r["ratio"] is None else f"{r['ratio']:.2f}x"
-        target = "-" if r["target"] is None else f"{r['target']:g}x"
+        if r["target"] is None:
+            target = "-"
+        elif r["ratio"] is None:
+            target = f"{r['target'] / 1e6:g}M/s"
+        else:
+            target = f"{r['target']:g}x"
         agree = "-" if r["agree"] is None else f"{r['agree']:.1e}"
         print(f"{r['name']:<18}{ours:>14}{peer:>14}{ratio:>9}{target:>8}  {r['status']:<6}{agree:>10}")
     print()
