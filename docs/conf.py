@@ -81,7 +81,7 @@ NUMPYDOC_IGNORED = {"GL01", "GL02", "ES01", "SA01", "SS03", "SS05", "SS06", "PR0
                     "YD01", "GL03", "PR08", "RT03"}
 #: modules whose docstrings are not yet in the numpydoc convention (shrinks to empty)
 NOT_YET_NUMPYDOC = [
-    "flexspine.cli", "flexspine.constraints", "flexspine.export", "flexspine.models", "flexspine.paper",
+    "flexspine.cli", "flexspine.constraints", "flexspine.export", "flexspine.paper",
     "flexspine.plots", "flexspine.report", "flexspine.robot", "flexspine.robot_file", "flexspine.trajectory",
     "flexspine.sweep", "flexspine.plot_sweep", "flexspine.takeoff", "flexspine.animation",
 ]
@@ -185,6 +185,8 @@ def _check_numpydoc(app, what, name, obj, options, lines) -> None:
         return
     if any(name == m or name.startswith(m + ".") for m in NOT_YET_NUMPYDOC):
         return
+    if not name.startswith(f"{getattr(obj, '__module__', None)}."):
+        return      # imported from elsewhere (autodoc looks at it, and leaves it out)
     ignored = set(NUMPYDOC_IGNORED)
     if what in ("class", "exception"):
         ignored |= {"EX01", "PR01", "PR02"}    # a class's parameters are its fields, documented as Attributes

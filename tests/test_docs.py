@@ -92,18 +92,14 @@ def test_docstring_examples(modname):
              if t.name.startswith(modname) and t.examples]
     old = np.get_printoptions()
     cwd = os.getcwd()
+    report: List[str] = []
     try:
         np.set_printoptions(precision=6, suppress=True)
         os.chdir(ROOT / "tests")           # examples that write files use temporary folders
         for test in tests:
-            runner.run(test, out=lambda s: None)
+            runner.run(test, out=report.append)
     finally:
         np.set_printoptions(**old)
         os.chdir(cwd)
     if runner.failures:
-        # rerun the failing ones to show their report
-        report: List[str] = []
-        verbose = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-        for test in tests:
-            verbose.run(test, out=report.append)
-        pytest.fail(f"{runner.failures} doctest failure(s) in {modname}:\n" + "".join(report)[-8000:])
+        pytest.fail(f"{runner.failures} doctest failure(s) in {modname}:\n" + "".join(report)[:8000])

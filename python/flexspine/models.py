@@ -99,7 +99,35 @@ def _table(name: str, table, width: int) -> Callable[[float], np.ndarray]:
 
 
 def as_history(name: str, value, width: int) -> Callable[[float], np.ndarray]:
-    """Normalise a callable or ``(times, values)`` table to ``f(t) -> (width,)`` with checks."""
+    """Normalise a callable or a ``(times, values)`` table to a checked ``f(t) -> (width,)``.
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, used in error messages.
+    value : callable or tuple
+        ``f(t)`` returning ``width`` numbers, or a table ``(times (K,), values (K, width))``
+        interpolated linearly (asking outside ``[times[0], times[-1]]`` raises).
+    width : int
+        Number of values per time.
+
+    Returns
+    -------
+    callable
+        ``f(t) -> ndarray (width,)``; raises ``ValueError`` naming ``name`` on a wrong
+        shape or a non-finite value.
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is neither a callable nor a two-element table.
+
+    Examples
+    --------
+    >>> f = as_history("force", (np.array([0.0, 1.0]), np.array([[0.0, 0.0], [2.0, 4.0]])), 2)
+    >>> f(0.5)
+    array([1., 2.])
+    """
     if callable(value):
 
         def f(t: float) -> np.ndarray:
@@ -143,7 +171,17 @@ def _rk4(rhs: Callable[[float, np.ndarray], np.ndarray], y0: np.ndarray, t: np.n
 # --------------------------------------------------------------------------- mass point
 @dataclass(frozen=True)
 class TranslationResult:
-    """CoM motion: ``t`` (n,), ``com``, ``com_vel``, ``com_acc``, ``force`` (n, 2)."""
+    """CoM motion of :meth:`MassPoint.simulate`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Output times [s].
+    com, com_vel, com_acc : ndarray, shape (n, 2)
+        CoM position [m], velocity [m/s] and acceleration [m/s^2].
+    force : ndarray, shape (n, 2)
+        The applied ground force [N].
+    """
 
     t: np.ndarray
     com: np.ndarray
@@ -156,7 +194,17 @@ class TranslationResult:
 class MassPoint:
     """Mass-point model (eq. 1-2): ``m r'' = m (0, -g) + lambda(t)``.
 
-    ``m`` [kg] (the paper's m0, the trunk mass), ``g`` [m/s^2].
+    Attributes
+    ----------
+    m : float
+        Mass [kg] (the paper's m0, the trunk mass).
+    g : float
+        Gravity [m/s^2] (default 9.81).
+
+    Examples
+    --------
+    >>> round(MassPoint.from_robot(flexspine.Robot.bqr3()).m, 6)
+    26.8
     """
 
     m: float
@@ -168,11 +216,52 @@ class MassPoint:
 
     @classmethod
     def from_robot(cls, robot: Any) -> "MassPoint":
-        """m = robot.m0 (trunk mass, as eq. 2), g = robot.g."""
+        """The mass point of a robot: m = robot.m0 (trunk mass, as eq. 2), g = robot.g.
+
+        Parameters
+        ----------
+        robot : flexspine.Robot
+            The robot.
+
+        Returns
+        -------
+        MassPoint
+
+        Examples
+        --------
+        >>> mp = MassPoint.from_robot(flexspine.Robot.bqr3())
+        >>> round(mp.m, 6), mp.g
+        (26.8, 9.81)
+        """
         return cls(m=float(robot.m0), g=float(robot.g))
 
     def simulate(self, force: ForceLike, t, r0, v0, substeps: int = 4) -> TranslationResult:
-        """Integrate from CoM position r0 (2,) and velocity v0 (2,) over output times t (n,)."""
+        """Integrate the CoM under ``force`` with RK4 on the output times ``t``.
+
+        Parameters
+        ----------
+        force : callable or tuple
+            Total ground force [N]: ``force(t) -> (2,)`` or a table
+            ``(times (K,), values (K, 2))`` (see :func:`as_history`).
+        t : array_like, shape (n,)
+            Increasing output times [s].
+        r0, v0 : array_like, shape (2,)
+            CoM position [m] and velocity [m/s] at ``t[0]``.
+        substeps : int, default 4
+            RK4 steps between consecutive output times.
+
+        Returns
+        -------
+        TranslationResult
+
+        Examples
+        --------
+        Free fall for 0.1 s:
+
+        >>> res = MassPoint(m=2.0).simulate(lambda t: (0.0, 0.0), np.linspace(0.0, 0.1, 3), (0, 1), (1, 0))
+        >>> res.com[-1].round(6)
+        array([0.1    , 0.95095])
+        """
         t = _time_grid(t)
         fh = as_history("force", force, 2)
         r0 = _finite_array("r0", r0, (2,))
@@ -190,7 +279,21 @@ class MassPoint:
 # --------------------------------------------------------------------------- single rigid body
 @dataclass(frozen=True)
 class RigidBodyResult:
-    """Rigid-body motion: TranslationResult fields plus ``theta``, ``omega``, ``alpha`` (n,), ``moment`` (n,) about the CoM [N m]."""
+    """Rigid-body motion of :meth:`SingleRigidBody.simulate`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Output times [s].
+    com, com_vel, com_acc : ndarray, shape (n, 2)
+        CoM position [m], velocity [m/s] and acceleration [m/s^2].
+    force : ndarray, shape (n, 2)
+        The applied ground force [N].
+    theta, omega, alpha : ndarray, shape (n,)
+        Pitch [rad], its rate [rad/s] and acceleration [rad/s^2].
+    moment : ndarray, shape (n,)
+        Moment of the force about the CoM [N m].
+    """
 
     t: np.ndarray
     com: np.ndarray
@@ -209,7 +312,22 @@ class SingleRigidBody:
 
     ``m r'' = m (0, -g) + lambda`` (eq. 3); ``J theta'' = (p - r) x lambda`` (eq. 4-6,
     planar cross product ``a x b = a_x b_y - a_y b_x``), p the point where the total
-    ground force acts. ``m`` [kg], ``J`` [kg m^2] about the CoM, ``g`` [m/s^2].
+    ground force acts.
+
+    Attributes
+    ----------
+    m : float
+        Mass [kg].
+    J : float
+        Inertia about the CoM [kg m^2].
+    g : float
+        Gravity [m/s^2] (default 9.81).
+
+    Examples
+    --------
+    >>> body = SingleRigidBody.from_robot(flexspine.Robot.bqr3())
+    >>> round(body.J, 4)
+    0.804
     """
 
     m: float
@@ -223,7 +341,23 @@ class SingleRigidBody:
 
     @classmethod
     def from_robot(cls, robot: Any) -> "SingleRigidBody":
-        """m = robot.m0, J = m0 (l_bB + l_bF)^2 / 12 (section 2.1.2), g = robot.g."""
+        """The trunk of a robot as one rigid body: m = m0, J = m0 (l_bB + l_bF)^2 / 12 (section 2.1.2).
+
+        Parameters
+        ----------
+        robot : flexspine.Robot
+            The robot (its g is used too).
+
+        Returns
+        -------
+        SingleRigidBody
+
+        Examples
+        --------
+        >>> body = SingleRigidBody.from_robot(flexspine.Robot.bqr3())
+        >>> round(body.m, 6), round(body.J, 3)
+        (26.8, 0.804)
+        """
         m0 = float(robot.m0)
         return cls(m=m0, J=m0 * (float(robot.l_bB) + float(robot.l_bF)) ** 2 / 12.0, g=float(robot.g))
 
@@ -238,8 +372,38 @@ class SingleRigidBody:
         contact: Union[Sequence[float], Callable[[float], Sequence[float]]] = (0.0, 0.0),
         substeps: int = 4,
     ) -> RigidBodyResult:
-        """Integrate from (r0, v0, theta0, omega0); ``contact`` is the force's point of action:
-        a fixed world point (2,) (e.g. the rear toe (c, 0)) or a callable ``p(t) -> (2,)``."""
+        """Integrate translation and pitch under ``force`` with RK4 on the output times ``t``.
+
+        Parameters
+        ----------
+        force : callable or tuple
+            Total ground force [N]: ``force(t) -> (2,)`` or a table
+            ``(times (K,), values (K, 2))`` (see :func:`as_history`).
+        t : array_like, shape (n,)
+            Increasing output times [s].
+        r0, v0 : array_like, shape (2,)
+            CoM position [m] and velocity [m/s] at ``t[0]``.
+        theta0, omega0 : float, default 0
+            Pitch [rad] and pitch rate [rad/s] at ``t[0]``.
+        contact : array_like, shape (2,), or callable
+            The force's point of action [m]: a fixed world point (e.g. the rear toe
+            (c, 0)) or ``p(t) -> (2,)``.
+        substeps : int, default 4
+            RK4 steps between consecutive output times.
+
+        Returns
+        -------
+        RigidBodyResult
+
+        Examples
+        --------
+        A vertical push 0.1 m behind the CoM pitches the body nose-down:
+
+        >>> body = SingleRigidBody(m=1.0, J=0.1)
+        >>> res = body.simulate(lambda t: (0.0, 1.0), [0.0, 0.1], (0, 0), (0, 0), contact=(-0.1, 0.0))
+        >>> round(float(res.omega[-1]), 6)
+        -0.1
+        """
         t = _time_grid(t)
         fh = as_history("force", force, 2)
         if callable(contact):
@@ -275,11 +439,27 @@ class SingleRigidBody:
 # --------------------------------------------------------------------------- full model
 @dataclass(frozen=True)
 class FullModelResult:
-    """12-DOF motion. Shapes: ``t`` (n,); ``q``, ``qd``, ``qdd`` (n, 12); ``trunk_com``,
-    ``trunk_com_vel`` (n, 2) (eq. 1); ``com``, ``com_vel`` (n, 2) whole robot; ``pitch``
-    (n,) = phi_B; ``toes`` (n, 4, 2) toe positions FL, FR, BL, BR; ``force`` (n, 2) the
-    total applied ground force; ``locked`` and ``prescribed`` the coordinate indices
-    held fixed or made to follow a given motion."""
+    """12-DOF motion of :meth:`FullModel.simulate`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Output times [s].
+    q, qd, qdd : ndarray, shape (n, 12)
+        Generalised coordinates, velocities and accelerations (MODEL.md section 2).
+    trunk_com, trunk_com_vel : ndarray, shape (n, 2)
+        Trunk CoM r_c (eq. 1) [m] and its velocity [m/s].
+    com, com_vel : ndarray, shape (n, 2)
+        Whole-robot CoM [m] and its velocity [m/s].
+    pitch : ndarray, shape (n,)
+        phi_B [rad].
+    toes : ndarray, shape (n, 4, 2)
+        Toe positions FL, FR, BL, BR [m].
+    force : ndarray, shape (n, 2)
+        The total applied ground force [N].
+    locked, prescribed : tuple of int
+        The coordinate indices held fixed, or made to follow a given motion.
+    """
 
     t: np.ndarray
     q: np.ndarray
@@ -324,6 +504,17 @@ class FullModel:
     Locked and prescribed coordinates are eliminated exactly (their rows carry the
     joint's reaction torque; the remaining rows are solved with
     ``M_ff qdd_f = rhs_f - M_fp qdd_p``), so they do not drift.
+
+    Attributes
+    ----------
+    robot : flexspine.Robot
+        The robot whose dynamics are integrated.
+
+    Examples
+    --------
+    >>> model = FullModel(flexspine.Robot.bqr3())
+    >>> model.robot.total_mass > model.robot.m0
+    True
     """
 
     robot: Any
@@ -340,15 +531,52 @@ class FullModel:
         prescribed: Optional[Tuple[Sequence[Union[str, int]], ForceLike]] = None,
         substeps: int = 1,
     ) -> FullModelResult:
-        """Integrate from (q0, qd0) (12,) over output times t (n,).
+        """Integrate the 12-DOF model under ``force`` with RK4 on the output times ``t``.
 
-        ``torques``: joint torques u (8,) as a callable ``u(t)`` or a ``(times, values (K, 8))``
-        table (None = zero); only the free joints feel them. ``toes``: which toes carry
-        the force. ``locked``: joint names or indices 3..11 held at their q0 value
-        (their entries of qd0 must be 0). ``prescribed``: ``(joints, motion)`` with
-        ``motion(t) -> (3 * p,)`` = (angles, rates, accelerations) of the p joints, or a
-        table ``(times (K,), values (K, 3 * p))``; q0 and qd0 are overwritten there by
-        the motion at t[0].
+        Parameters
+        ----------
+        force : callable or tuple
+            Total ground force [N], ``force(t) -> (2,)`` or a table
+            ``(times (K,), values (K, 2))``, split equally over ``toes``.
+        t : array_like, shape (n,)
+            Increasing output times [s].
+        q0, qd0 : array_like, shape (12,)
+            State at ``t[0]``.
+        torques : callable or tuple, optional
+            Joint torques u (8,) [N m] as ``u(t)`` or a table ``(times (K,), values (K, 8))``
+            (None = zero); only the free joints feel them.
+        toes : sequence of str, default ("BL", "BR")
+            Which toes carry the force.
+        locked : sequence of str or int, default ("phi_S",)
+            Joint names or indices 3..11 held at their q0 value (their entries of qd0
+            must be 0).
+        prescribed : tuple, optional
+            ``(joints, motion)`` with ``motion(t) -> (3 * p,)`` = (angles, rates,
+            accelerations) of the p joints, or a table ``(times (K,), values (K, 3 * p))``;
+            q0 and qd0 are overwritten there by the motion at ``t[0]``.
+        substeps : int, default 1
+            RK4 steps between consecutive output times.
+
+        Returns
+        -------
+        FullModelResult
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape, a non-finite value, an unknown toe or joint, or a locked
+            joint with a non-zero initial rate.
+
+        Examples
+        --------
+        With no ground force and every joint locked the robot falls freely:
+
+        >>> robot = flexspine.Robot.bqr3()
+        >>> q0 = np.array([0, 1, 0, 0, 3.5, 2.4, 3.5, 2.4, -1.9, -0.8, -1.9, -0.8])
+        >>> joints = [flexspine.COORDINATE_NAMES[k] for k in range(3, 12)]
+        >>> res = FullModel(robot).simulate(lambda t: (0, 0), [0.0, 0.1], q0, np.zeros(12), locked=joints)
+        >>> round(float(res.com[0, 1] - res.com[-1, 1]), 6)        # g t^2 / 2
+        0.04905
         """
         t = _time_grid(t)
         fh = as_history("force", force, 2)
@@ -436,15 +664,35 @@ class FullModel:
 class ModelComparison:
     """Outcome of :func:`compare_models`.
 
-    ``mass_point``, ``rigid_body``, ``full``: the three runs on the same output times
-    ``t`` (n,). Drift series (n,): ``com_drift`` = |trunk CoM of mass point - of full
-    model| [m], ``vel_drift`` the same for the CoM velocity [m/s], ``pitch_drift`` =
-    theta (single rigid body) - phi_B (full) [rad], ``toe_drift`` = largest distance of
-    a loaded toe of the full model from (c, 0) [m]. ``newton_error``: largest
-    |whole-robot CoM of the full model - a mass point of mass m_tot under the same
-    force| [m], a check of the integration (Newton's law holds for the whole robot
-    whatever the joints do). ``rigid_body_translation_error``: largest |CoM of the
-    single rigid body - of the mass point| [m] (eq. 3 = eq. 2: should be round-off).
+    Attributes
+    ----------
+    case : flexspine.paper.Table5Case
+        The case compared.
+    variant, legs : str
+        The force variant and leg mode of :func:`compare_models`.
+    t : ndarray, shape (n,)
+        Output times [s].
+    mass_point : TranslationResult
+        The mass point's run.
+    rigid_body : RigidBodyResult
+        The single rigid body's run.
+    full : FullModelResult
+        The 12-DOF model's run.
+    com_drift : ndarray, shape (n,)
+        |trunk CoM of the mass point - of the full model| [m].
+    vel_drift : ndarray, shape (n,)
+        The same for the CoM velocity [m/s].
+    pitch_drift : ndarray, shape (n,)
+        theta (single rigid body) - phi_B (full model) [rad].
+    toe_drift : ndarray, shape (n,)
+        Largest distance of a loaded toe of the full model from (c, 0) [m].
+    newton_error : float
+        Largest |whole-robot CoM of the full model - a mass point of mass m_tot under the
+        same force| [m]: a check of the integration (Newton's law holds for the whole
+        robot whatever the joints do).
+    rigid_body_translation_error : float
+        Largest |CoM of the single rigid body - of the mass point| [m] (eq. 3 = eq. 2:
+        round-off).
     """
 
     case: Any
@@ -462,7 +710,22 @@ class ModelComparison:
     rigid_body_translation_error: float
 
     def summary(self) -> Dict[str, float]:
-        """Drift numbers at lift-off (last sample) and their maxima over the take-off."""
+        """Drift numbers at lift-off (last sample) and their maxima over the take-off.
+
+        Returns
+        -------
+        dict of str to float
+            ``com_drift_liftoff``, ``com_drift_max`` [m], ``vel_drift_liftoff`` [m/s],
+            ``pitch_drift_liftoff``, ``pitch_drift_max`` [rad], ``toe_drift_max`` [m],
+            ``newton_error`` [m], ``rigid_body_translation_error`` [m].
+
+        Examples
+        --------
+        >>> from flexspine.paper import table5
+        >>> s = compare_models(table5()[0], steps=40).summary()
+        >>> s["rigid_body_translation_error"] < 1e-12, s["newton_error"] < 1e-6
+        (True, True)
+        """
         return {
             "com_drift_liftoff": float(self.com_drift[-1]),
             "com_drift_max": float(np.max(self.com_drift)),
@@ -519,6 +782,39 @@ def compare_models(
     back toes would stay at (c, 0). The drift numbers measure how far that fails.
     ``newton_error`` checks the integration itself (the whole robot obeys Newton's
     law under the same force whatever its joints do).
+
+    Parameters
+    ----------
+    case : flexspine.paper.Table5Case
+        The case whose rigid plan gives the force and the start state.
+    robot : flexspine.Robot, optional
+        The robot (default ``Robot.bqr3()``).
+    variant : {"fourier", "newton"}
+        The ground force of the plan.
+    legs : {"prescribed", "torques"}
+        How the full model's back legs move.
+    steps : int, default 400
+        Output intervals over the take-off (one RK4 step each), >= 2.
+    knee : str, default "forward"
+        Which way the back knees bend (see :func:`flexspine.paper.rigid_coordinates`).
+
+    Returns
+    -------
+    ModelComparison
+
+    Raises
+    ------
+    ValueError
+        If ``legs`` or ``steps`` is invalid, or the case cannot be planned.
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5
+    >>> cmp = compare_models(table5()[0], steps=40)
+    >>> cmp.t.shape, cmp.full.q.shape
+    ((41,), (41, 12))
+    >>> bool(cmp.com_drift[-1] > 0.0)          # the simple models ignore the legs
+    True
     """
     from flexspine.paper import rigid_flight, rigid_torques  # local import: paper builds on models' peers
 

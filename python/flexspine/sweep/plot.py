@@ -7,7 +7,7 @@ at its first value, and the title says so).  Cells are
 
 * masked (grey) where the case failed or has no value (``status`` not "ok" for the map's
   purpose: "failed" and "no_liftoff"),
-* hatched where the case is flagged (one hatch per flag, :data:`HATCHES`): a front toe
+* hatched where the case is flagged (one hatch per flag, ``HATCHES``): a front toe
   below the ground during the take-off (full model), a pulling ground
   (``min_lambda_y < 0``), or a friction ratio above ``mu`` (``friction_ratio_loaded > mu``).  Flags are those of the full model's row of the case
   where the sweep has one (the paper's method does not see toes), else the map's own.
