@@ -225,3 +225,40 @@ def test_docstring_examples_run():
 
     result = doctest.testmod(flexspine.animation)
     assert result.attempted >= 3 and result.failed == 0
+
+
+def test_toes_below_ground_are_flagged_in_red(tmp_path):
+    """At -55 deg the front toes pass below the ground during the take-off (MODEL.md 7): the frames
+    where the drawn motion has a toe below the ground carry red flags, the others none."""
+    run = paper.flexible_flight(paper.table5()[0], math.radians(-55), dt=DT)
+    motion = full_motion(run)
+    info = animate(run, tmp_path / "flags.gif", method="full", fps=10, speed=0.5, dpi=50)
+    frames, _ = _frames(tmp_path / "flags.gif")
+    below = []
+    for t in info.times:
+        k = int(np.clip(np.searchsorted(motion.t, t + 1e-12, side="right") - 1, 0, len(motion.t) - 1))
+        below.append(bool(np.any(motion.toes[k, :, 1] < -1e-6)))
+    assert any(below) and not all(below)
+
+    def red(f):
+        return int(np.count_nonzero((f[:, :, 0] > 200) & (f[:, :, 1] < 70) & (f[:, :, 2] < 70)))
+
+    counts = [red(f) for f in frames]
+    assert all(c > 20 for c, b in zip(counts, below) if b), counts
+    assert all(c < 20 for c, b in zip(counts, below) if not b), counts   # the spine joint's dot is not pure red
+
+
+def test_mp4_frames_are_piped_to_ffmpeg(run, tmp_path, monkeypatch):
+    """The MP4 path with a stand-in ffmpeg that stores the raw RGB stream it receives."""
+    bindir = tmp_path / "bin"
+    bindir.mkdir()
+    fake = bindir / "ffmpeg"
+    fake.write_text("#!/bin/sh\nfor last; do :; done\ncat > \"$last\"\necho \"$@\" > \"$last.args\"\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bindir}{os.pathsep}{os.environ['PATH']}")
+    out = tmp_path / "x.mp4"
+    info = animate(run, out, fps=10, speed=0.5, dpi=30)
+    w, h = info.size
+    assert os.path.getsize(out) == info.frames * w * h * 3
+    args = open(next(str(p) for p in tmp_path.iterdir() if p.name.endswith(".args"))).read()
+    assert f"-s {w}x{h}" in args and "-r 10" in args and "-pix_fmt yuv420p" in args

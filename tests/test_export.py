@@ -269,3 +269,20 @@ def test_mujoco_takeoff_example_agrees_with_flexspine_under_high_friction():
     assert abs(mj["last_contact"] - plan.T_TO) < 2e-3 and mj["slip"] < 0.01
     low = example.run_mujoco(plan.robot, plan, friction=0.5)
     assert low["mu_loaded"] <= 0.5 + 1e-6 and low["slip"] > 0.1   # Coulomb's bound holds; the toe slides
+
+
+def test_exported_mjcf_equals_the_hand_built_reference():
+    """The export and tests/reference/mujoco_model.py (built by hand from MODEL.md) give the same
+    MuJoCo dynamics: mass matrix, bias and passive forces at random states."""
+    from reference import make_params
+    from reference import mujoco_model as mjm
+
+    robot = load_robot("example-long-trunk")
+    ref = mjm.build(make_params(robot.to_dict()))
+    ours = mujoco.MjModel.from_xml_string(robot.to_mjcf())
+    d_ref, d_ours = mujoco.MjData(ref), mujoco.MjData(ours)
+    Q, QD, _, _, _ = random_states(10, seed=5)
+    for q, qd in zip(Q, QD):
+        assert rel(mjm.mass_matrix(ours, d_ours, q), mjm.mass_matrix(ref, d_ref, q)) <= RTOL
+        assert rel(mjm.bias(ours, d_ours, q, qd), mjm.bias(ref, d_ref, q, qd)) <= RTOL
+        assert rel(mjm.passive(ours, d_ours, q, qd), mjm.passive(ref, d_ref, q, qd)) <= RTOL

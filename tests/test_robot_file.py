@@ -262,3 +262,16 @@ def test_docstring_examples_run():
 
     result = doctest.testmod(flexspine.robot_file)
     assert result.attempted > 5 and result.failed == 0
+
+
+@pytest.mark.skipif(not os.environ.get("FLEXSPINE_DIST"), reason="set FLEXSPINE_DIST to the folder of "
+                    "scripts/build_dist.sh to check the built wheel")
+def test_built_wheel_ships_the_robot_files():
+    import glob
+    import zipfile
+
+    wheels = glob.glob(os.path.join(os.environ["FLEXSPINE_DIST"], "flexspine-*.whl"))
+    assert len(wheels) == 1
+    names = zipfile.ZipFile(wheels[0]).namelist()
+    for robot in bundled_robots():
+        assert f"flexspine/robots/{robot}.toml" in names
