@@ -349,3 +349,139 @@ def test_equal_cases_and_bad_options_are_refused_before_any_work(monkeypatch):
         kwargs.setdefault("cases", (a,))
         with pytest.raises(ValueError, match=message):
             ex.experiment(dt=DT, **kwargs)
+
+
+def test_front_toe_below_uses_the_ground_tolerance(result, tmp_path):
+    from flexspine import animation
+    from flexspine.paper import freeflight
+    from flexspine.paper.fullmodel import BELOW_GROUND_TOL, front_toe_below
+
+    h = np.array([[-1e-12, 0.2, 0.0, 0.0],      # a toe at a touch-down event: on the ground
+                  [0.1, -0.9e-6, 0.0, 0.0],     # within the tolerance
+                  [-2e-6, 0.1, 0.0, 0.0],       # below
+                  [0.1, 0.1, -1.0, -1.0]])      # back toes do not count
+    assert front_toe_below(h).tolist() == [False, False, True, False]
+    with pytest.raises(ValueError, match=r"toe_height must have shape \(n, 4\)"):
+        front_toe_below(np.zeros((3, 2)))
+    # one tolerance in the project: the core's touch-down clearance
+    assert BELOW_GROUND_TOL == freeflight.TOUCHDOWN_CLEARANCE == -animation.BELOW_GROUND == 1e-6
+    # the CSV column says what the summaries say, sample by sample
+    df = pd.read_csv(result.save_csv(str(tmp_path / "r.csv")), dtype={"case_label": str})
+    for r in result.runs:
+        rows = df[(df.case_label == result.case_label(r.case)) & (df.method == "full_model")]
+        if r.phi_s0 is None:
+            sel = rows[rows.trunk == "rigid"]
+        else:
+            sel = rows[(rows.trunk == "flexible") & (rows.spine_angle_deg.round(6) == round(r.spine_angle_deg, 6))]
+        to = sel[sel.phase == "takeoff"]["front_toe_below"].to_numpy().astype(bool)
+        fl = sel[sel.phase == "flight"]["front_toe_below"].to_numpy().astype(bool)
+        assert to.tolist() == front_toe_below(r.full.takeoff.toe_height).tolist()
+        assert fl.any() == r.full.summary["front_toe_below_flight"]
+        assert to.any() == r.full.summary["front_toe_below"]
+
+
+# ----------------------------------------------------------------------------- section 7 can say "no"
+@pytest.fixture
+def altered(result, monkeypatch):
+    """A deep copy of the quick result to alter (the core's Model is shared: it is constant)."""
+    import copy
+
+    from flexspine import _core
+
+    monkeypatch.setitem(copy._deepcopy_dispatch, _core.Model, lambda x, memo: x)
+    return copy.deepcopy(result)
+
+
+def _finding(res, fid):
+    return next(f for f in section7_findings(res) if f.id == fid)
+
+
+def _says_no(res, fid, reason):
+    f = _finding(res, fid)
+    assert f.agrees == "no", (fid, f.agrees, f.note)
+    assert reason in f.note, (fid, f.note)
+
+
+def test_section7_agrees_on_the_real_run(result):
+    assert {f.id: f.agrees for f in section7_findings(result)} == {
+        "7.1": "yes", "7.2": "yes", "7.3": "yes", "7.4": "yes", "7.5": "yes", "7.6": "yes", "7.7": "yes",
+        "7.8": "yes", "7.9": "yes"}
+
+
+def test_7_1_says_no_when_the_energy_does_not_balance(altered):
+    for r in altered.runs:
+        r.full.summary["energy_residual_max"] = 1e-3 * abs(r.full.summary["E_total_ST"]) + 1.0
+    _says_no(altered, "7.1", "energy balance misses")
+
+
+def test_7_2_says_no_when_the_robot_lifts_off_as_planned(altered):
+    for case in altered.cases:
+        r = altered.run(case, None)
+        r.full.summary["v_LOy"] = float(r.rigid.v_LO[1])
+    _says_no(altered, "7.2", "at least half the planned v_y in 2.5 m/s, 7 m/s")
+
+
+def test_7_3_says_no_when_the_rear_trunk_keeps_turning_with_the_spine(altered):
+    for r in altered.runs:
+        if r.phi_s0 is not None:
+            ref = altered.run(r.case, None).full.summary["liftoff_phi_B_deg"]
+            r.full.summary["liftoff_phi_B_deg"] = ref + 10.0 * math.copysign(1.0, -r.phi_s0)
+    _says_no(altered, "7.3", "does not counter-rotate")
+
+
+def test_7_4_says_no_when_the_spring_alone_follows_eq_22(altered):
+    for r in altered.runs:
+        if r.phi_s0 is not None:
+            r.full.takeoff.spine_torque[:] = 0.0
+    _says_no(altered, "7.4", "the spring alone follows eq. 22")
+    for r in altered.runs:                               # the passive spine: ends at eq. 22's angle
+        if r.phi_s0 is not None:
+            object.__setattr__(r, "spine", "passive")
+            r.full.summary["spine_angle_LO_deg"] = -math.degrees(r.phi_s0)
+    _says_no(altered, "7.4", "the spring alone ends within 1° of eq. 22")
+
+
+def test_7_5_says_no_without_energy_loss(altered):
+    for r in altered.runs:
+        r.full.summary["impact_energy_loss"] = 0.0
+    _says_no(altered, "7.5", "no energy is lost at lift-off")
+
+
+def test_7_6_says_no_when_no_front_toe_goes_below(altered):
+    for r in altered.runs:
+        r.full.summary["front_toe_below"] = False
+    _says_no(altered, "7.6", "has a front toe below the ground")
+
+
+def test_7_7_says_no_when_the_fourier_force_meets_the_plan(altered):
+    for case in altered.cases:
+        plan_v = np.asarray(altered.run(case, None).rigid.v_LO, dtype=float)
+        altered.variant_baselines[case]["fourier"].liftoff_com_vel[:] = plan_v
+    _says_no(altered, "7.7", "the Fourier force comes at least as close")
+
+
+def test_7_8_says_no_when_the_friction_demand_is_low(altered):
+    rows = altered.lambda_rigid_comparison()
+    for row in rows:
+        row["friction_fourier_loaded"] = 0.5
+    object.__setattr__(altered, "lambda_rigid_comparison", lambda: rows)
+    _says_no(altered, "7.8", "stays within a friction ratio of 1")
+
+
+def test_7_9_says_no_when_no_toe_lands(altered):
+    for r in altered.runs:
+        r.full.summary["flight_end"] = "cap"
+        r.full.summary["touchdown_toe"] = None
+    _says_no(altered, "7.9", "no toe reaches the ground before the flight cap")
+
+
+def test_a_verdict_other_than_yes_needs_its_reason():
+    from flexspine.paper.claims import ClaimResult, Finding
+
+    for agrees in ("no", "partly", "not testable"):
+        with pytest.raises(ValueError, match="without its reason"):
+            Finding("7.x", "statement", ["numbers"], agrees)
+    with pytest.raises(ValueError, match="agrees must be one of"):
+        Finding("7.x", "statement", ["numbers"], "maybe", "why")
+    with pytest.raises(ValueError, match="without its evidence"):
+        ClaimResult("4.1a", "4.1", "claim", "test", {"paper": "not borne out"}, {"paper": []})

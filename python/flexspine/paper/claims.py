@@ -25,10 +25,17 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .fullmodel import BELOW_GROUND_TOL
+
 __all__ = ["ClaimResult", "Finding", "CLAIMS", "evaluate_claims", "section7_findings", "LOW_HIGH_SPEED",
-           "VERDICTS"]
+           "VERDICTS", "AGREES"]
 
 VERDICTS = ("borne out", "not borne out", "mixed", "not testable")
+#: Peak spine torque beyond the spring [N m] above which following eq. 22 counts as needing an actuator.
+SPINE_ACTUATOR_MIN = 1.0
+#: With the spring alone, a lift-off spine angle further than this from eq. 22's -phi_s0 [deg] counts as
+#: not following eq. 22.
+SPINE_FOLLOW_TOL_DEG = 1.0
 #: Speed [m/s] separating "low" from "high" speed in the paper's wording.
 LOW_HIGH_SPEED = 4.5
 METHODS = ("paper", "full")
@@ -48,16 +55,47 @@ class ClaimResult:
     verdicts: Dict[str, str]
     evidence: Dict[str, List[str]]
 
+    def __post_init__(self) -> None:
+        for method, verdict in self.verdicts.items():
+            if verdict not in VERDICTS:
+                raise ValueError(f"claim {self.id}: verdict must be one of {VERDICTS}, got {verdict!r}")
+            if not self.evidence.get(method):
+                raise ValueError(f"claim {self.id}: the {method} verdict {verdict!r} comes without its evidence")
+
+
+#: Verdicts of a MODEL.md section 7 finding.
+AGREES = ("yes", "no", "partly", "not testable")
+
 
 @dataclass(frozen=True)
 class Finding:
-    """One statement of MODEL.md section 7 beside our result: ``agrees`` in ("yes", "no", "partly")."""
+    """One statement of MODEL.md section 7 beside our result.
+
+    ``agrees`` in AGREES; ``ours`` the lines with our numbers; ``note`` the reason whenever
+    ``agrees`` is not "yes" (required: a finding that does not agree says why).
+    """
 
     id: str
     statement: str
     ours: List[str]
     agrees: str
     note: str = ""
+
+    def __post_init__(self) -> None:
+        if self.agrees not in AGREES:
+            raise ValueError(f"finding {self.id}: agrees must be one of {AGREES}, got {self.agrees!r}")
+        if self.agrees != "yes" and not self.note.strip():
+            raise ValueError(f"finding {self.id}: the verdict {self.agrees!r} comes without its reason")
+        if not self.ours:
+            raise ValueError(f"finding {self.id}: no numbers")
+
+
+def _agreement(flags: Sequence[bool]) -> str:
+    """"yes" when every flag holds, "no" when none, "partly" in between, "not testable" without flags."""
+    if not flags:
+        return "not testable"
+    n = sum(bool(f) for f in flags)
+    return "yes" if n == len(flags) else ("no" if n == 0 else "partly")
 
 
 # ----------------------------------------------------------------------------- data access
@@ -414,15 +452,21 @@ def section7_findings(result: Any) -> List[Finding]:
     drift = max(s["toe_drift"] for _, s in fulls)
     spine_err = max((s["spine_error"] for r, s in fulls if r.phi_s0 is not None and r.spine == "prescribed"), default=float("nan"))
     rel_res = max(s["energy_residual_max"] / max(abs(s["E_total_ST"]), 1.0) for _, s in fulls)
-    regular = rel_res < 1e-6 and drift <= 1e-9 and (not math.isfinite(spine_err) or spine_err <= 1e-9)
+    held = drift <= 1e-9 and (not math.isfinite(spine_err) or spine_err <= 1e-9)
+    balanced = rel_res < 1e-6
+    regular = held and balanced
     tight = drift <= 1e-11 and (not math.isfinite(spine_err) or spine_err <= 1e-11)
+    why_not = "; ".join(([] if balanced else [f"the energy balance misses by {rel_res:.2g} of the start energy "
+                                              f"(more than 1e-6)"])
+                        + ([] if held else [f"the constraints drift by up to {max(drift, spine_err if math.isfinite(spine_err) else 0.0):.2g} "
+                                            f"(more than 1e-9)"]))
     out.append(Finding(
         "7.1", "The reading is well-posed: the KKT system is regular, toes and spine can be held to ~1e-12, energy balances.",
         [f"every take-off solved without a singular KKT system ({len(fulls)} runs)",
          f"largest held-toe drift {drift:.2g} m, largest spine error from eq. 22 {spine_err:.2g} rad",
          f"largest energy-balance residual {rel_res:.2g} of the start energy"],
         "yes" if regular and tight else ("partly" if regular else "no"),
-        "" if tight else
+        "" if regular and tight else why_not if not regular else
         f"regular and balanced, but held to {max(drift, spine_err if math.isfinite(spine_err) else 0.0):.1g} rather than "
         f"~1e-12: without the core's projection step the drift is RK4's truncation error (fourth order in dt; this "
         f"run dt = {result.dt:g} s). Halving dt divides it by about 16 (docs/paper-flexible.md has the precision "
@@ -441,12 +485,15 @@ def section7_findings(result: Any) -> List[Finding]:
                          f"y_LO {_fmt(s['y_LO'])} m (plan {_fmt(float(r.rigid.liftoff.com[1]))})")
         out.append(Finding(
             "7.2", "u_rigid is not a consistent feed-forward: driven by it, the full rigid-trunk robot barely leaves the ground.",
-            lines, "yes" if all(barely) else ("partly" if any(barely) else "no"),
-            f"torque variant of this run: {result.torques}"))
+            lines, _agreement(barely),
+            f"torque variant of this run: {result.torques}" + ("" if all(barely) else
+            f"; the full model lifts off with at least half the planned v_y in "
+            f"{', '.join(t.name(c) for c, b in zip(t.cases, barely) if not b)}")))
 
     if t.angles:
         lines = []
         counter = []
+        not_counter = []
         for case in t.cases:
             for a in (t.angles[0], t.angles[-1]):
                 r = t.runs[(case, a)]
@@ -456,6 +503,8 @@ def section7_findings(result: Any) -> List[Finding]:
                        else math.degrees(float(r.rigid.liftoff.theta)))
                 d_phi = r.full.summary["liftoff_phi_B_deg"] - ref
                 counter.append(d_phi * (-a) < 0)   # spine opens by -2 phi_s0: the rear trunk turns the other way
+                if not counter[-1]:
+                    not_counter.append(f"{t.name(case)} {_deg(a)} ({_fmt(d_phi)}°)")
                 lines.append(f"{t.name(case)}, {_deg(a)}: eq. 26 swing term peaks at {_fmt(sp['swing_momentum_peak'])} N s "
                              f"and shifts the lift-off CoM by ({_fmt(sp['swing_shift_x'])}, {_fmt(sp['swing_shift_y'])}) m; "
                              f"full-model rear trunk at lift-off {_fmt(r.full.summary['liftoff_phi_B_deg'])}° against "
@@ -464,9 +513,11 @@ def section7_findings(result: Any) -> List[Finding]:
         out.append(Finding(
             "7.3", "Eq. 24-26 are the paper's method, not physics: (m_bF/m0) v*_bF adds momentum no impulse supplies, and the "
                    "rear trunk of the full model counter-rotates instead of keeping the rigid attitude.",
-            lines, "yes" if all(counter) else "partly",
+            lines, _agreement(counter),
             "v*_bF vanishes at both ends of the take-off (phidot_s = 0 there), so the added momentum is transient; what "
-            "remains at lift-off is the CoM shift it integrates to"))
+            "remains at lift-off is the CoM shift it integrates to"
+            + ("" if all(counter) else "; the full model's rear trunk does not counter-rotate (pitch at lift-off minus the "
+               "rigid trunk's, against the spine's opening) in " + ", ".join(not_counter))))
 
         pres = [r for r in result.runs if r.phi_s0 is not None and r.spine == "prescribed"]
         if pres:
@@ -479,19 +530,36 @@ def section7_findings(result: Any) -> List[Finding]:
                 spr = max(float(np.max(np.abs(r.full.takeoff.spring_torque))) for r in rs)
                 lines.append(f"{t.name(case)} (k_s = {_fmt(rs[0].k_s)} N m/rad): peak actuator torque beyond the "
                              f"spring {_fmt(act)} N m, peak spring torque {_fmt(spr)} N m")
+            needs = [float(np.max(np.abs(r.full.takeoff.spine_torque))) > SPINE_ACTUATOR_MIN for r in pres]
+            agrees = _agreement(needs)
             out.append(Finding("7.4", "Following eq. 22 exactly needs a spine actuator beyond the spring.", lines,
-                               "yes" if all(float(np.max(np.abs(r.full.takeoff.spine_torque))) > 1.0 for r in pres) else "no",
-                               "the passive alternative is flexspine reproduce --spine passive"))
+                               agrees,
+                               "the passive alternative is flexspine reproduce --spine passive" + ("" if agrees == "yes" else
+                               f"; the spring alone follows eq. 22 (actuator torque <= {SPINE_ACTUATOR_MIN:g} N m) in "
+                               + ", ".join(f"{t.name(r.case)} {_name(r)}" for r, n in zip(pres, needs) if not n))))
         else:
-            lines = [f"{t.name(r.case)}, {_name(r)}: spine at lift-off {_fmt(r.full.summary['spine_angle_LO_deg'])}° "
-                     f"(eq. 22: {_fmt(-math.degrees(r.phi_s0))}°)" for r in result.runs if r.phi_s0 is not None]
-            out.append(Finding("7.4", "Following eq. 22 needs a spine actuator; the spring alone is the alternative.",
-                               lines, "yes", "spine driven by the spring alone in this run"))
+            flex = [r for r in result.runs if r.phi_s0 is not None]
+            lines, off = [], []
+            for r in flex:
+                miss = r.full.summary["spine_angle_LO_deg"] - (-math.degrees(r.phi_s0))
+                off.append(abs(miss) > SPINE_FOLLOW_TOL_DEG)
+                lines.append(f"{t.name(r.case)}, {_name(r)}: spine at lift-off {_fmt(r.full.summary['spine_angle_LO_deg'])}° "
+                             f"(eq. 22: {_fmt(-math.degrees(r.phi_s0))}°, off by {_fmt(miss)}°)")
+            agrees = _agreement(off)
+            out.append(Finding("7.4", "Following eq. 22 needs a spine actuator: the spring alone does not reach eq. 22's "
+                                      "lift-off angle -phi_s0.", lines, agrees,
+                               "spine driven by the spring alone in this run" + ("" if agrees == "yes" else
+                               f"; the spring alone ends within {SPINE_FOLLOW_TOL_DEG:g}° of eq. 22 in "
+                               + ", ".join(f"{t.name(r.case)} {_name(r)}" for r, o in zip(flex, off) if not o))))
 
     losses = [s["impact_energy_loss"] for _, s in fulls]
+    lossy = [x > 0 for x in losses]
+    agrees = _agreement(lossy)
     out.append(Finding("7.5", "Locking the joints at lift-off is a plastic impact: momentum kept, energy lost.",
                        [f"energy lost at lift-off: {_fmt(min(losses))} to {_fmt(max(losses))} J over {len(losses)} runs"],
-                       "yes" if min(losses) > 0 else "no"))
+                       agrees, "" if agrees == "yes" else
+                       "no energy is lost at lift-off in " + ", ".join(f"{t.name(r.case)} {_name(r)} ({_fmt(s['impact_energy_loss'])} J)"
+                                                                      for (r, s), x in zip(fulls, lossy) if not x)))
 
     flagged = [(r.case, r.phi_s0) for r, s in fulls if s["front_toe_below"]]
     lines = ["front toe below the ground during the take-off: "
@@ -504,8 +572,16 @@ def section7_findings(result: Any) -> List[Finding]:
               + (", ".join(f"{t.name(r.case)} {_name(r)}" for r, s in fulls if not s["left_ground"]) or "none")]
     big_flag = any(a is not None and abs(a) >= math.radians(35.0) - 1e-9 for _, a in flagged)
     small_flag = any(a is None or abs(a) <= math.radians(5.0) + 1e-9 for _, a in flagged)
+    big_run = any(r.phi_s0 is not None and abs(r.phi_s0) >= math.radians(35.0) - 1e-9 for r, _ in fulls)
+    agrees = "yes" if big_flag and not small_flag else ("no" if not big_flag else "partly")
+    if not big_run:
+        agrees = "not testable"
+    why = ("" if agrees == "yes" else "no run with |phi_s0| >= 35° in this experiment" if agrees == "not testable" else
+           f"no run with |phi_s0| >= 35° has a front toe below the ground (more than {BELOW_GROUND_TOL:g} m)"
+           if not big_flag else "front toes also pass below the ground with the rigid trunk or |phi_s0| <= 5°, "
+                                "so it is not a matter of a large spine angle alone")
     out.append(Finding("7.6", "With large |phi_s0| the front toes start or pass below the ground during take-off: flag them.",
-                       lines, "yes" if big_flag and not small_flag else ("no" if not flagged else "partly")))
+                       lines, agrees, why))
 
     rows = result.variant_comparison()
     if rows:
@@ -522,9 +598,14 @@ def section7_findings(result: Any) -> List[Finding]:
                              f"{_fmt(d['fourier']['v_LOy'])}), error {_fmt(d['fourier']['v_LO_error'])}; newton "
                              f"({_fmt(d['newton']['v_LOx'])}, {_fmt(d['newton']['v_LOy'])}), error {_fmt(d['newton']['v_LO_error'])} m/s")
         if closer:
+            agrees = _agreement(closer)
+            farther = [names[label] for label, d in by_case.items() if "fourier" in d and "newton" in d
+                       and not d["newton"]["v_LO_error"] < d["fourier"]["v_LO_error"]]
             out.append(Finding("7.7", "The 'newton' inverse dynamics (lambda = m_tot (a_G + g)) lifts the full model much closer to "
-                                      "the planned lift-off velocity than the Fourier force.", lines,
-                               "yes" if all(closer) else ("partly" if any(closer) else "no")))
+                                      "the planned lift-off velocity than the Fourier force.", lines, agrees,
+                               "" if agrees == "yes" else
+                               "the Fourier force comes at least as close to the planned lift-off velocity in "
+                               + ", ".join(farther)))
 
     lines, high = [], []
     names = {result.case_label(c): t.name(c) for c in t.cases}
@@ -538,10 +619,15 @@ def section7_findings(result: Any) -> List[Finding]:
         vals = [t.value("full", case, a, "friction_ratio_loaded") for a in ([None] if t.has_rigid else []) + t.angles]
         lines.append(f"{t.name(case)}: full model, while lambda_y >= 10 % of its peak: "
                      f"{_fmt(min(vals))} to {_fmt(max(vals))}")
+    agrees = _agreement([h > 1.0 for h in high])
+    why = {"yes": "", "not testable": f"no case above {LOW_HIGH_SPEED:g} m/s in this run",
+           "no": "at every high speed the Fourier force stays within a friction ratio of 1 while loaded",
+           "partly": "at some high speeds the Fourier force stays within a friction ratio of 1 while loaded"}[agrees]
     out.append(Finding("7.8", "Friction: at high speed the paper's force shape asks far more than any real foot has.",
-                       lines, "yes" if high and min(high) > 1.0 else ("no" if high else "partly"),
+                       lines, agrees,
                        "a real foot has a friction coefficient of about 0.5 to 1; the ratio over lambda_y > 0 is unbounded "
-                       "wherever lambda_y passes through zero with lambda_x != 0 (the foot slips before lift-off)"))
+                       "wherever lambda_y passes through zero with lambda_x != 0 (the foot slips before lift-off)"
+                       + (f"; {why}" if why else "")))
 
     lines = []
     for r, s in fulls:
@@ -549,6 +635,14 @@ def section7_findings(result: Any) -> List[Finding]:
                      + (f" of {s['touchdown_toe']}" if s["touchdown_toe"] else "")
                      + f" at {_fmt(s['touchdown_time'])} s; CoM reaches y_LO + y_LA at "
                      + (f"{_fmt(s['com_criterion_time'])} s" if math.isfinite(s["com_criterion_time"]) else "- (not before the flight ends)"))
+    flown = [(r, s) for r, s in fulls if s["flight_end"] != "no_liftoff"]
+    ended = [s["flight_end"] == "touchdown" and bool(s["touchdown_toe"]) for _, s in flown]
+    agrees = _agreement(ended)
+    why = {"yes": "",
+           "not testable": "the robot leaves the ground in no run, so no flight ends",
+           }.get(agrees, "no toe reaches the ground before the flight cap in "
+                 + ", ".join(f"{t.name(r.case)} {_name(r)} (ended by {s['flight_end']})"
+                             for (r, s), e in zip(flown, ended) if not e))
     out.append(Finding("7.9", "End of flight: the paper's method at the CoM criterion; the full model at the first toe to "
-                              "reach the ground after leaving it, the CoM criterion beside it.", lines, "yes"))
+                              "reach the ground after leaving it, the CoM criterion beside it.", lines, agrees, why))
     return out

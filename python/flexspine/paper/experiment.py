@@ -29,7 +29,7 @@ from .table5 import SPINE_ANGLES, Table5Case, table5
 from .torques import rigid_torques
 from .flexible import (DEFAULT_DT, FlexibleFlightResult, MethodResult, _assemble,
                        normalize_spine_angle, paper_rigid)
-from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, stage_times, FullModelResult, check_dt, loaded_friction_ratio, peak_friction_ratio,
+from .fullmodel import (DEFAULT_STABILIZATION, front_toe_below, SPINE_MODES, TORQUE_VARIANTS, stage_times, FullModelResult, check_dt, loaded_friction_ratio, peak_friction_ratio,
                         run_full_models, takeoff_plan)
 
 __all__ = ["ExperimentResult", "experiment", "case_labels", "check_workers", "TIDY_COLUMNS", "Progress", "MAX_WORKERS"]
@@ -264,7 +264,7 @@ class ExperimentResult:
                         cols["spine_torque"] = ph.spine_torque
                         for k, name in enumerate(("FL", "FR", "BL", "BR")):
                             cols[f"toe_height_{name}"] = ph.toe_height[:, k]
-                        cols["front_toe_below"] = (ph.toe_height[:, :2].min(axis=1) < 0.0).astype(float)
+                        cols["front_toe_below"] = front_toe_below(ph.toe_height).astype(float)
                     else:
                         for key in ("spine_torque", "toe_height_FL", "toe_height_FR", "toe_height_BL",
                                     "toe_height_BR", "front_toe_below"):

@@ -53,6 +53,7 @@ __all__ = [
     "MIN_TAKEOFF_STEPS",
     "DEFAULT_STABILIZATION",
     "BELOW_GROUND_TOL",
+    "front_toe_below",
     "loaded_friction_ratio",
 ]
 
@@ -72,9 +73,29 @@ MIN_TAKEOFF_STEPS = 50
 #: has the precision table of both).
 DEFAULT_STABILIZATION = 0.0
 
-#: A toe counts as below the ground when its height is below -BELOW_GROUND_TOL [m] (a toe at a
-#: touch-down event or a held toe sits at |height| ~ 1e-12).
+#: A toe counts as below the ground when its height is below -BELOW_GROUND_TOL [m]: the core's
+#: touch-down clearance (TOUCHDOWN_CLEARANCE in rust/core/integrator.rs), the one ground tolerance
+#: of the project. A toe at a touch-down event or a held toe sits at |height| ~ 1e-12: on the ground.
 BELOW_GROUND_TOL = 1e-6
+
+
+def front_toe_below(toe_height: np.ndarray) -> np.ndarray:
+    """Whether a front toe (FL or FR) is below the ground, per sample.
+
+    Parameters
+    ----------
+    toe_height : ndarray, shape (n, 4)
+        Toe heights [m], toes FL, FR, BL, BR.
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+        True where min(FL, FR) < -BELOW_GROUND_TOL.
+    """
+    h = np.asarray(toe_height, dtype=float)
+    if h.ndim != 2 or h.shape[1] != 4:
+        raise ValueError(f"toe_height must have shape (n, 4), got {h.shape}")
+    return h[:, list(_FRONT_TOES)].min(axis=1) < -BELOW_GROUND_TOL
 
 _FRONT_JOINTS = ("a_hFL", "a_kFL", "a_hFR", "a_kFR")
 _LOCKED_IN_FLIGHT = tuple(range(3, 12))
@@ -428,7 +449,7 @@ def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Opt
     y_lo = float(takeoff.com[-1, 1])
     t_com = _crossing_time(flight.t, flight.com[:, 1], y_lo + y_LA) if y_LA is not None else float("nan")
 
-    front = takeoff.toe_height[:, list(_FRONT_TOES)].min(axis=1) < -BELOW_GROUND_TOL
+    front = front_toe_below(takeoff.toe_height)
     held = takeoff.toe_height[:, list(_BACK_TOES)]
     toes_xy = np.asarray(robot.toe_positions(takeoff.q), dtype=float)[:, list(_BACK_TOES), :]
     c = float(plan.constraints[0].point[0]) if hasattr(plan.constraints[0], "point") else float("nan")
@@ -449,7 +470,7 @@ def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Opt
         com_criterion_time=t_com, front_toe_below=front, toe_drift=drift, spine_error=spine_error,
         energy_residual=residual, takeoff_event=getattr(takeoff_traj, "event", None),
         left_ground=lifts, back_toe_vy_after_impact=float(np.max(toe_v[list(_BACK_TOES), 1])),
-        front_toe_below_flight=bool(np.any(flight.toe_height[:, list(_FRONT_TOES)] < -BELOW_GROUND_TOL)),
+        front_toe_below_flight=bool(np.any(front_toe_below(flight.toe_height))),
     )
 
 
