@@ -10,6 +10,8 @@ plan for the rigid trunk) or the simulated full model; every title says which.
 * :func:`fig13_ground_force` -- ground force / (m0 g) over the take-off (4 x 2).
 * :func:`fig_energy`       -- kinetic, potential, work and balance residual (4 x n speeds).
 * :func:`fig_comparison`   -- the paper's method beside the full model.
+* :func:`fig_consistent`   -- the three methods side by side (paper, full model, the consistent
+  take-off of MODEL.md section 8): CoM paths, lift-off v_y and the friction each needs.
 * :func:`save_figures`     -- all of them as PNG into a folder.
 
 Each function returns the ``matplotlib.figure.Figure``; callers (and tests) can inspect
@@ -40,6 +42,7 @@ __all__ = [
     "fig13_ground_force",
     "fig_energy",
     "fig_comparison",
+    "fig_consistent",
     "save_figures",
     "FIGURE_FILES",
 ]
@@ -63,6 +66,7 @@ FIGURE_FILES = {
     "energy_paper": "energy_paper.png",
     "energy_full": "energy_full.png",
     "comparison": "comparison_paper_vs_full.png",
+    "consistent": "consistent_takeoff.png",
 }
 
 
@@ -379,6 +383,83 @@ def fig_comparison(result: Any) -> Figure:
     return _layout(fig, title_lines=1, legend_rows=rows)
 
 
+#: The methods of :func:`fig_consistent`: (name, legend label, colour, marker).
+CONSISTENT_STYLES = (
+    ("paper", "paper's method", "tab:blue", "o"),
+    ("full", "full model, u_rigid", "tab:red", "s"),
+    ("consistent_same_com", "consistent: same CoM plan (tracked)", "tab:green", "^"),
+    ("consistent_same_legs", "consistent: same leg torques, spine eq. 22", "tab:purple", "v"),
+    ("consistent_same_legs_passive", "consistent: same leg torques, passive spine", "tab:brown", "D"),
+)
+
+
+def _result_of(result: Any, run: Any, method: str) -> Any:
+    for m in result.method_results(run):
+        if m.method == method:
+            return m
+    if method.startswith("consistent_same_legs") and run.phi_s0 is None:
+        # the same-leg-torques variants start from the rigid trunk's tracked plan
+        return _result_of(result, run, "consistent_same_com")
+    return None
+
+
+def fig_consistent(result: Any) -> Figure:
+    """The three methods side by side, one row per speed: trunk CoM paths of the rigid trunk
+    (solid) and the largest |phi_s0| (dashed) per method; lift-off v_y of the trunk CoM against
+    the start spine angle (the rigid trunk at 0); and the friction each needs (mu needed, the
+    supremum of |lambda_x| / lambda_y, solid; the ratio while lambda_y >= half its peak, dotted;
+    log scale)."""
+    groups = _runs_by_case(result)
+    n = len(groups)
+    fig, axes = _new(n, 3, (15.0, 3.3 * n + 1.9))
+    for row, (case, runs) in enumerate(groups):
+        rigid = [r for r in runs if r.phi_s0 is None]
+        flex = [r for r in runs if r.phi_s0 is not None]
+        biggest = max(flex, key=lambda r: abs(r.phi_s0)) if flex else None
+        ax = axes[row][0]
+        for name, _, color, _ in CONSISTENT_STYLES:
+            for r, ls in ((rigid[0] if rigid else None, "-"), (biggest, "--")):
+                if r is not None and r.phi_s0 is None and name.startswith("consistent_same_legs"):
+                    continue  # its rigid reference is the same-CoM-plan path, drawn already
+                m = None if r is None else _result_of(result, r, name)
+                if m is None:
+                    continue
+                x = np.concatenate([m.takeoff.com[:, 0], m.flight.com[:, 0]])
+                y = np.concatenate([m.takeoff.com[:, 1], m.flight.com[:, 1]])
+                ax.plot(x, y, ls=ls, color=color, lw=1.3, gid=f"{name}-{'rigid' if r.phi_s0 is None else 'flex'}")
+        extra = f" and {math.degrees(biggest.phi_s0):g}° (dashed)" if biggest is not None else ""
+        ax.set_title(f"{result.case_name(case, unit=' m/s')}: trunk CoM, rigid (solid){extra}", fontsize=10)
+        ax.set_xlabel("trunk CoM x [m]")
+        ax.set_ylabel("trunk CoM y [m]")
+        ax.grid(True, alpha=0.3)
+        order = rigid + sorted(flex, key=lambda r: abs(r.phi_s0))
+        xs = [0.0 if r.phi_s0 is None else math.degrees(r.phi_s0) for r in order]
+        for col, key, title in ((1, "v_LOy", "lift-off $v_y$ of the trunk CoM [m/s]"),
+                                (2, "friction_ratio", "friction needed $\\mu$")):
+            ax = axes[row][col]
+            for name, _, color, marker in CONSISTENT_STYLES:
+                ms = [_result_of(result, r, name) for r in order]
+                if any(m is None for m in ms):
+                    continue
+                ax.plot(xs, [float(m.summary[key]) for m in ms], color=color, marker=marker, lw=1.3, ms=4, gid=name)
+                if key == "friction_ratio":
+                    ax.plot(xs, [float(m.summary["friction_ratio_high"]) for m in ms], color=color, ls=":", lw=1.1,
+                            gid=f"{name}-high")
+            if key == "friction_ratio":
+                ax.set_yscale("log")
+            ax.set_xlabel("start spine angle $\\varphi_{s0}$ [deg] (0 = rigid)")
+            ax.set_ylabel(title.split(" of ")[0] if col == 1 else "$\\mu$")
+            ax.set_title(f"{result.case_name(case, unit=' m/s')}: {title}", fontsize=10)
+            ax.grid(True, alpha=0.3, which="both")
+    handles = [Line2D([], [], color=c, marker=mk, lw=1.3, label=lab) for _, lab, c, mk in CONSISTENT_STYLES]
+    handles += [Line2D([], [], color="0.3", ls=":", lw=1.1, label="$\\mu$ while $\\lambda_y \\geq$ half its peak")]
+    _suptitle(fig, "Three methods side by side: the paper's method, the full model driven by u_rigid, and the "
+                   "consistent take-off (MODEL.md section 8)")
+    ncol = 3
+    fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=9, frameon=False)
+    return _layout(fig, title_lines=1, legend_rows=int(math.ceil(len(handles) / ncol)))
+
+
 def _makers(result: Any) -> Dict[str, Any]:
     return {
         "fig11_paper": lambda: fig11_trajectory(result, "paper"),
@@ -390,6 +471,7 @@ def _makers(result: Any) -> Dict[str, Any]:
         "energy_paper": lambda: fig_energy(result, "paper"),
         "energy_full": lambda: fig_energy(result, "full"),
         "comparison": lambda: fig_comparison(result),
+        "consistent": lambda: fig_consistent(result),
     }
 
 
@@ -414,7 +496,7 @@ def _render_group(result: Any, keys: Sequence[str], out_dir: str, dpi: int, queu
 
 
 #: Rough relative cost of each figure, to balance the worker processes.
-_COST = {"comparison": 3, "energy_paper": 3, "energy_full": 3, "fig12_paper": 2, "fig12_full": 2,
+_COST = {"consistent": 3, "comparison": 3, "energy_paper": 3, "energy_full": 3, "fig12_paper": 2, "fig12_full": 2,
          "fig13_paper": 2, "fig13_full": 2, "fig11_paper": 1, "fig11_full": 1}
 
 
@@ -432,7 +514,7 @@ def save_figures(result: Any, out_dir: str, *, dpi: int = 110, progress: Any = N
         raise ValueError(f"out_dir {out_dir!r} is not a directory")
     if isinstance(dpi, bool) or not isinstance(dpi, int) or not 20 <= dpi <= 600:
         raise ValueError(f"dpi must be an integer in 20..600, got {dpi!r}")
-    keys = list(FIGURE_FILES)
+    keys = [k for k in FIGURE_FILES if k != "consistent" or getattr(result, "consistent", ())]
     n = min(2, os.cpu_count() or 1) if workers is None else int(workers)
     if n < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")

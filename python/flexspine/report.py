@@ -10,7 +10,10 @@
 4. the rigid-trunk simulation's ground force against the Fourier lambda_rigid;
 5. the two inverse-dynamics variants (fourier / newton) for the rigid trunk;
 6. the paper's claims (sections 4.1-4.3, 5), each with a verdict per method and the numbers;
-7. MODEL.md section 7 beside our numbers, and where we differ, why.
+7. MODEL.md section 7 beside our numbers, and where we differ, why;
+8. the consistent take-off (MODEL.md section 8), the third method: same CoM plan and same leg
+   torques, one row per case, trunk and variant, and a paragraph on what a flexible spine does
+   and does not do under consistent physics.
 
 Every number is computed from the result passed in.
 """
@@ -21,7 +24,9 @@ import math
 import os
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-from .paper.claims import evaluate_claims, section7_findings
+import numpy as np
+
+from .paper.claims import METHOD_TITLES, evaluate_claims, section7_findings
 
 __all__ = ["summary_markdown", "write_summary", "PAPER_COLUMNS", "FULL_COLUMNS"]
 
@@ -40,7 +45,8 @@ PAPER_COLUMNS = (
     ("peak_lambda_x_pos", "max lx/m0g", 1.0, ".2f"),
     ("peak_lambda_x_neg", "min lx/m0g", 1.0, ".2f"),
     ("peak_lambda_y", "max ly/m0g", 1.0, ".2f"),
-    ("friction_ratio_loaded", "mu needed", 1.0, ".2f"),
+    ("friction_ratio", "mu needed", 1.0, ".2f"),
+    ("friction_ratio_high", "mu high force", 1.0, ".2f"),
     ("E_kin_LO", "E_kin LO [J]", 1.0, ".1f"),
     ("E_total_LO", "E LO [J]", 1.0, ".1f"),
     ("W_ground", "W ground [J]", 1.0, ".1f"),
@@ -62,7 +68,8 @@ FULL_COLUMNS = (
     ("peak_lambda_x_neg", "min lx/m0g", 1.0, ".2f"),
     ("peak_lambda_y", "max ly/m0g", 1.0, ".2f"),
     ("min_lambda_y", "min ly/m0g", 1.0, ".3f"),
-    ("friction_ratio_loaded", "mu needed", 1.0, ".2f"),
+    ("friction_ratio", "mu needed", 1.0, ".2f"),
+    ("friction_ratio_high", "mu high force", 1.0, ".2f"),
     ("E_kin_LO", "E_kin LO [J]", 1.0, ".1f"),
     ("W_torques", "W torques [J]", 1.0, ".1f"),
     ("W_constraints", "W spine [J]", 1.0, ".1f"),
@@ -146,8 +153,11 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
         "locked at lift-off through a plastic impact; the locked robot's flight simulated until a toe that is above "
         "the ground reaches it.",
         "",
-        "Forces are divided by the trunk's weight m0 g (as Fig. 13). 'mu needed' is the peak |lambda_x| / lambda_y "
-        "while lambda_y >= 10 % of its peak; 'E not from work' is the trunk model's energy at lift-off that no work "
+        "Forces are divided by the trunk's weight m0 g (as Fig. 13). 'mu needed' is the supremum of |lambda_x| / "
+        "lambda_y over the stance where lambda_y > 0, located between samples (exactly for the analytic forces: the "
+        "Fourier fits and the consistent plans), the same quantity for every method; it is unbounded where lambda_y "
+        "falls to zero with lambda_x != 0. 'mu high force' is the same ratio while lambda_y >= half its peak. "
+        "'E not from work' is the trunk model's energy at lift-off that no work "
         "accounts for (0 for the rigid plan; for eq. 24-26 the energy the swing term adds). Heights and distances "
         "are of the trunk CoM (eq. 1).",
         "",
@@ -179,8 +189,8 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
               "I_y simulated", "mu needed Fourier", "mu needed simulated"]
     rows = [[_speed(result, d), _num(d["max_dx_norm"], ".3f"), _num(d["max_dy_norm"], ".3f"),
              _num(d["impulse_x_fourier"], ".2f"), _num(d["impulse_x_sim"], ".2f"), _num(d["impulse_y_fourier"], ".2f"),
-             _num(d["impulse_y_sim"], ".2f"), _num(d["friction_fourier_loaded"], ".2f"),
-             _num(d["friction_sim_loaded"], ".2f")] for d in result.lambda_rigid_comparison()]
+             _num(d["impulse_y_sim"], ".2f"), _num(d["friction_fourier"], ".2f"),
+             _num(d["friction_sim"], ".2f")] for d in result.lambda_rigid_comparison()]
     lines += _table(header, rows) + [""]
 
     if any(r.phi_s0 is None for r in result.runs):
@@ -210,7 +220,7 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
                   "flight [s]", "mu needed", "impact loss [J]"]
         rows = [[_speed(result, d), d["variant"], f"({d['plan_v_LOx']:.3f}, {d['plan_v_LOy']:.3f})",
                  f"({d['v_LOx']:.3f}, {d['v_LOy']:.3f})", _num(d["v_LO_error"], ".3f"), _num(d["y_LO"], ".3f"),
-                 _num(d["flight_duration"], ".3f"), _num(d["friction_ratio_loaded"], ".2f"),
+                 _num(d["flight_duration"], ".3f"), _num(d["friction_ratio"], ".2f"),
                  _num(d["impact_energy_loss"], ".1f")] for d in rows_v]
         lines += _table(header, rows) + [""]
 
@@ -218,12 +228,19 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
     lines += ["## 5. The paper's claims (sections 4.1-4.3 and 5)", "",
               "Each claim is tested as stated in the 'test' line, for both methods. 'borne out': holds in every case it "
               "speaks about; 'not borne out': in none; 'mixed': in some. Low speed: v_STx < 4.5 m/s.", ""]
-    lines += _table(["claim", "section", "paper's method", "full model"],
-                    [[f"{c.id}: {c.claim}", c.section, c.verdicts["paper"], c.verdicts["full"]] for c in claims])
+    methods = [m for m in getattr(result, "methods", ("paper", "full"))]
+    lines += _table(["claim", "section"] + [METHOD_TITLES.get(m, m) for m in methods],
+                    [[f"{c.id}: {c.claim}", c.section] + [c.verdicts[m] for m in methods] for c in claims])
+    if len(methods) > 2:
+        lines += ["", "The last columns are the consistent take-off (MODEL.md section 8, section 8 below): 'same CoM "
+                  "plan' plans and tracks every trunk to the same lift-off velocity; 'same leg torques' drives every "
+                  "flexed trunk open loop with the rigid trunk's consistent feed-forward (spine on eq. 22, or "
+                  "passive), the rigid trunk's tracked plan as their rigid reference."]
     lines += [""]
     for c in claims:
         lines += [f"### {c.id} ({c.section}) {c.claim}", "", f"Test: {c.test}", ""]
-        for method, label in (("paper", "paper's method"), ("full", "full model")):
+        for method in methods:
+            label = METHOD_TITLES.get(method, method)
             lines += [f"- {label}: **{c.verdicts[method]}**"]
             lines += [f"  - {e}" for e in c.evidence[method]]
         lines += [""]
@@ -247,6 +264,9 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
         lines += ["Every statement of MODEL.md section 7 is reproduced in direction by this run (numbers above)."]
     lines += [""]
 
+    if getattr(result, "consistent", ()):
+        lines += consistent_section(result)
+
     if figures or files:
         lines += ["## Files", ""]
         for key, path in (figures or {}).items():
@@ -255,6 +275,130 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
             lines += [f"- `{os.path.basename(path)}`"]
         lines += [""]
     return "\n".join(lines)
+
+
+#: Columns of the consistent take-off's table.
+CONSISTENT_COLUMNS = (
+    ("v_GLOx", "v_G,LO x [m/s]", 1.0, ".3f"),
+    ("v_GLOy", "v_G,LO y [m/s]", 1.0, ".3f"),
+    ("y_G_ST", "y_G ST [m]", 1.0, ".3f"),
+    ("y_G_LO", "y_G LO [m]", 1.0, ".3f"),
+    ("apex_G", "apex G [m]", 1.0, ".3f"),
+    ("flight_distance", "x flight [m]", 1.0, ".3f"),
+    ("theta_LA_deg", "theta_LA [deg]", 1.0, ".1f"),
+    ("toe_c", "c [m]", 1.0, ".4f"),
+    ("friction_ratio", "mu needed", 1.0, ".2f"),
+    ("friction_ratio_high", "mu high force", 1.0, ".2f"),
+    ("leg_work", "W legs [J]", 1.0, ".0f"),
+    ("spine_work", "W spine [J]", 1.0, ".0f"),
+    ("spine_min_deg", "phi_S min [deg]", 1.0, ".0f"),
+    ("spine_max_deg", "phi_S max [deg]", 1.0, ".0f"),
+    ("impact_energy_loss", "lock loss [J]", 1.0, ".1f"),
+)
+
+_SHORT = {"consistent_same_com": "same CoM plan", "consistent_same_legs": "same legs, eq. 22",
+          "consistent_same_legs_passive": "same legs, passive"}
+
+
+def _consistent_flags(s: Dict[str, Any]) -> str:
+    flags = []
+    if s.get("front_toe_below"):
+        flags.append(f"front toe below ground (min {100 * s['front_toe_min_height']:.1f} cm)")
+    if s.get("ground_pull_time", 0.0) > 0.0:
+        flags.append(f"ground pulls {1e3 * s['ground_pull_time']:.1f} ms, up to {s['ground_max_pull']:.0f} N")
+    if s.get("flight_end") == "cap":
+        flags.append("flight capped")
+    return "; ".join(flags) or "-"
+
+
+def consistent_paragraph(result: Any) -> List[str]:
+    """What a flexible spine does and does not do under consistent physics, with this run's numbers."""
+    from .paper.consistent import consistent_findings
+
+    f = consistent_findings(result.summary_rows())
+    if not f:
+        return []
+    same_com = [abs(v) for e in f.values() for a in e["angles"].values() for v in a.get("same_com_dv_rel", [])]
+    lines = []
+    if same_com:
+        lines.append(f"- **Same CoM plan**: every trunk is planned for the same whole-robot impulse, so the spine cannot "
+                     f"change it: lift-off v_G differs from the rigid trunk's by at most {100 * max(same_com):.2g} %, "
+                     f"and with it the eq.-9 flight.")
+    drops: Dict[str, List[Tuple[float, float, float]]] = {}
+    for e in f.values():
+        for ang, a in e["angles"].items():
+            if "dG_ST" in a:
+                drops.setdefault(ang, []).append((a["dG_ST"], a["dG_LO"], a["d_apex"]))
+    if drops:
+        parts = [f"{ang}°: {100 * np.mean([d[0] for d in v]):.1f} cm (lift-off {100 * np.mean([d[1] for d in v]):.1f}, "
+                 f"apex {100 * np.mean([d[2] for d in v]):.1f})"
+                 for ang, v in sorted(drops.items(), key=lambda kv: -float(kv[0]))]
+        lines.append("  The flexed start lowers G at touch-down (mean over the cases, in cm), and lift-off height and "
+                     "apex drop by about the same: " + "; ".join(parts) + ".")
+    work = []
+    for e in f.values():
+        w = [a["leg_work"] for a in e["angles"].values() if "leg_work" in a]
+        sw = [a["spine_work"] for a in e["angles"].values() if "spine_work" in a]
+        if w:
+            work.append(f"{e['speed']:g} m/s: legs {e['rigid_leg_work']:.0f} J rigid, {min(w):.0f} to {max(w):.0f} J "
+                        f"flexed, spine actuator {min(sw):.0f} to {max(sw):.0f} J")
+    if work:
+        lines.append("  The spine actuator takes over part of the leg work: " + "; ".join(work) + ".")
+    gains = [(e["speed"], [a["same_legs_dv_rel"] for a in e["angles"].values() if "same_legs_dv_rel" in a])
+             for e in f.values()]
+    gains = [(sp, g) for sp, g in gains if g]
+    if gains:
+        parts = []
+        for sp, g in gains:
+            vy = [100 * d[1] for d in g]
+            vx = [100 * d[0] for d in g]
+            parts.append(f"{sp:g} m/s: v_y {min(vy):+.1f} to {max(vy):+.1f} %, v_x {min(vx):+.1f} to {max(vx):+.1f} %")
+        lines.append("- **Same leg torques** (the rigid trunk's consistent feed-forward, spine on eq. 22 by its "
+                     "actuator): against the rigid trunk the flexed robot gains lift-off v_y and loses v_x: "
+                     + "; ".join(parts) + ". The spine's actuator, not the spring, supplies that energy.")
+    passive = [([a["passive_spine_range_deg"] for a in e["angles"].values() if "passive_spine_range_deg" in a],
+                [a["passive_dv_rel"][1] for a in e["angles"].values() if "passive_dv_rel" in a]) for e in f.values()]
+    passive = [p for p in passive if p[0]]
+    if passive:
+        lo = min(r[0] for p in passive for r in p[0])
+        hi = max(r[1] for p in passive for r in p[0])
+        dvy = [100 * v for p in passive for v in p[1]]
+        lines.append(f"- **Passive spine** (the eq.-21 spring alone, same leg torques): far too soft to follow eq. 22 -- "
+                     f"phi_S runs over [{lo:.0f}°, {hi:.0f}°] -- and lift-off v_y changes by {min(dvy):+.0f} to "
+                     f"{max(dvy):+.0f} %.")
+    mus = [(e["speed"], e["mu_rigid"], e["mu_high_rigid"]) for e in f.values()]
+    lines.append("- **Friction** of the consistent rigid-trunk plan (whole-robot impulses): mu needed "
+                 + ", ".join(f"{sp:g} m/s {m:.2f} ({mh:.2f} while lambda_y >= half its peak)" for sp, m, mh in mus)
+                 + "; the supremum sits near lift-off, where the force is small.")
+    below = sorted({ang for e in f.values() for ang, a in e["angles"].items() if a.get("front_toe_below")},
+                   key=lambda a: -float(a))
+    if below:
+        lines.append(f"- Front toes go below the ground at {', '.join(b + '°' for b in below)} (flagged in the table).")
+    return lines
+
+
+def consistent_section(result: Any) -> List[str]:
+    """Section 8 of the summary: the consistent take-off, one row per case, trunk and variant."""
+    lines = ["## 8. The consistent take-off (MODEL.md section 8): a take-off the robot can perform", "",
+             "The plan is made for the whole robot (legs included): whole-robot impulses (eq. 12-13 with m_tot and "
+             "the touch-down v_G0), the " + str(getattr(result, "force_shape", "fourier")) + " force shape, the "
+             "motion consistent with that force (toes pinned, front legs locked, spine on its law) and the toe "
+             "position c solved so that the locked robot lands at the case's theta_LA (chord angle). 'same CoM plan': "
+             "every trunk planned for the case's lift-off velocity and tracked with feedback on the whole-robot CoM "
+             "(25 rad/s, critically damped; pitch open loop). 'same legs': the rigid trunk's consistent feed-forward "
+             "applied open loop to the flexed trunk, spine on eq. 22 (actuator) or passive (spring of eq. 21). v_G is "
+             "the whole-robot CoM after the lift-off lock; x flight is the trunk CoM's flight to the first toe "
+             "touch-down.", ""]
+    lines += consistent_paragraph(result) + [""]
+    header = ["v_STx [m/s]", "trunk", "variant"] + [c[1] for c in CONSISTENT_COLUMNS] + ["flags"]
+    rows = []
+    for r in result.runs:
+        for m in result.method_results(r)[2:]:
+            s = m.summary
+            rows.append([result.case_name(r.case), _trunk(r), _SHORT.get(m.method, m.method)]
+                        + [_num(s[k], f) for k, _, _, f in CONSISTENT_COLUMNS] + [_consistent_flags(s)])
+    lines += _table(header, rows) + [""]
+    return lines
 
 
 def write_summary(result: Any, path: str, **kwargs: Any) -> str:
@@ -338,7 +482,7 @@ def findings_markdown(result: Any, *, precision: bool = True) -> str:
                      "I_y simulated [N s]", "mu needed Fourier", "mu needed simulated"],
                     [[_speed(result, d), _num(d["max_dx_norm"], ".3f"), _num(d["max_dy_norm"], ".3f"),
                       _num(d["impulse_y_fourier"], ".2f"), _num(d["impulse_y_sim"], ".2f"),
-                      _num(d["friction_fourier_loaded"], ".2f"), _num(d["friction_sim_loaded"], ".2f")]
+                      _num(d["friction_fourier"], ".2f"), _num(d["friction_sim"], ".2f")]
                      for d in result.lambda_rigid_comparison()])
     if precision:
         lines += ["", "### Precision of the simulations (Table 5, rigid + six angles, take-off)", ""]

@@ -2,7 +2,10 @@
 
 :func:`evaluate_claims` returns one :class:`ClaimResult` per claim with a verdict for each
 method -- the paper's method (eq. 24-26 + eq. 9) and the full 12-DOF model -- and the
-numbers behind it.  Verdicts:
+numbers behind it -- and, when the experiment ran it, for each variant of the consistent
+method of MODEL.md section 8 (same CoM plan; same leg torques with the spine on eq. 22 or
+passive; their rigid reference is the rigid trunk's tracked consistent plan). The test of
+each claim is the same for every method.  Verdicts:
 
 * ``"borne out"``: the stated effect holds in every case it speaks about,
 * ``"not borne out"``: it holds in none,
@@ -32,6 +35,10 @@ VERDICTS = ("borne out", "not borne out", "mixed", "not testable")
 #: Speed [m/s] separating "low" from "high" speed in the paper's wording.
 LOW_HIGH_SPEED = 4.5
 METHODS = ("paper", "full")
+#: Column titles of the methods in the claims table.
+METHOD_TITLES = {"paper": "paper's method", "full": "full model", "consistent_same_com": "same CoM plan",
+                 "consistent_same_legs": "same leg torques (eq. 22)",
+                 "consistent_same_legs_passive": "same leg torques (passive)"}
 
 
 @dataclass(frozen=True)
@@ -68,12 +75,22 @@ class _Table:
         self.result = result
         self.cases = list(result.cases)
         self.rows: Dict[Tuple[str, Any, Optional[float]], Dict[str, Any]] = {}
+        self.results: Dict[Tuple[str, Any, Optional[float]], Any] = {}
         self.runs: Dict[Tuple[Any, Optional[float]], Any] = {}
+        methods_of = getattr(result, "method_results", lambda r: r.methods())
         for r in result.runs:
             key = None if r.phi_s0 is None else round(r.phi_s0, 12)
             self.runs[(r.case, key)] = r
-            self.rows[("paper", r.case, key)] = r.paper.summary
-            self.rows[("full", r.case, key)] = r.full.summary
+            for m in methods_of(r):
+                self.rows[(m.method, r.case, key)] = m.summary
+                self.results[(m.method, r.case, key)] = m
+        # the same-leg-torques variants start from the rigid trunk's consistent plan: that is their rigid reference
+        for (method, case, key), m in list(self.results.items()):
+            if method == "consistent_same_com" and key is None:
+                for other in ("consistent_same_legs", "consistent_same_legs_passive"):
+                    self.rows.setdefault((other, case, None), m.summary)
+                    self.results.setdefault((other, case, None), m)
+        self.methods = tuple(getattr(result, "methods", METHODS))
         self.angles = sorted({k[1] for k in self.runs if k[1] is not None}, key=abs)
         self.has_rigid = any(k[1] is None for k in self.runs)
 
@@ -212,12 +229,11 @@ def _claim_lambda_y_fluctuates(t: _Table, method: str) -> Tuple[str, List[str]]:
     holds, lines = [], []
     for case in cases:
         rigid = t.runs[(case, None)]
-        m_r = rigid.paper if method == "paper" else rigid.full
+        m_r = t.results[(method, case, None)]
         w = float(rigid.rigid.robot.m0) * float(rigid.rigid.robot.g)
         parts, ok_all = [], True
         for a in t.angles:
-            run = t.runs[(case, a)]
-            m = run.paper if method == "paper" else run.full
+            m = t.results[(method, case, a)]
             tt = np.asarray(m.takeoff.t)
             ref = np.interp(tt, np.asarray(m_r.takeoff.t), np.asarray(m_r.takeoff.force)[:, 1])
             d = (np.asarray(m.takeoff.force)[:, 1] - ref) / w
@@ -392,12 +408,12 @@ CLAIMS: Tuple[Tuple[str, str, str, str, Evaluator], ...] = (
 
 
 def evaluate_claims(result: Any) -> List[ClaimResult]:
-    """Every claim of CLAIMS evaluated for the paper's method and the full model."""
+    """Every claim of CLAIMS evaluated for every method of the result (``result.methods``)."""
     t = _Table(result)
     out = []
     for cid, section, text, test, fn in CLAIMS:
         verdicts, evidence = {}, {}
-        for method in METHODS:
+        for method in t.methods:
             v, lines = fn(t, method)
             verdicts[method], evidence[method] = v, lines
         out.append(ClaimResult(id=cid, section=section, claim=text, test=test, verdicts=verdicts, evidence=evidence))
@@ -529,14 +545,15 @@ def section7_findings(result: Any) -> List[Finding]:
     lines, high = [], []
     names = {result.case_label(c): t.name(c) for c in t.cases}
     for row in result.lambda_rigid_comparison():
-        lines.append(f"{names[row['case_label']]}: peak |lambda_x|/lambda_y of the Fourier force {_fmt(row['friction_fourier'])} "
-                     f"over lambda_y > 0, {_fmt(row['friction_fourier_loaded'])} while lambda_y >= 10 % of its peak; "
-                     f"of the rigid-trunk simulation {_fmt(row['friction_sim'])} and {_fmt(row['friction_sim_loaded'])}")
+        lines.append(f"{names[row['case_label']]}: mu needed (supremum of |lambda_x|/lambda_y over lambda_y > 0) of the "
+                     f"Fourier force {_fmt(row['friction_fourier'])}, {_fmt(row['friction_fourier_high'])} while "
+                     f"lambda_y >= half its peak; of the rigid-trunk simulation {_fmt(row['friction_sim'])} and "
+                     f"{_fmt(row['friction_sim_high'])}")
         if row["speed"] > LOW_HIGH_SPEED:
-            high.append(row["friction_fourier_loaded"])
+            high.append(row["friction_fourier"])
     for case in t.cases:
-        vals = [t.value("full", case, a, "friction_ratio_loaded") for a in ([None] if t.has_rigid else []) + t.angles]
-        lines.append(f"{t.name(case)}: full model, while lambda_y >= 10 % of its peak: "
+        vals = [t.value("full", case, a, "friction_ratio_high") for a in ([None] if t.has_rigid else []) + t.angles]
+        lines.append(f"{t.name(case)}: full model, while lambda_y >= half its peak: "
                      f"{_fmt(min(vals))} to {_fmt(max(vals))}")
     out.append(Finding("7.8", "Friction: at high speed the paper's force shape asks far more than any real foot has.",
                        lines, "yes" if high and min(high) > 1.0 else ("no" if high else "partly"),

@@ -8,6 +8,17 @@ the full-model simulations in a thread pool.  The result saves to NPZ and to a t
 The rigid trunk's full-model simulation is also run with the other inverse-dynamics
 variant (``compare_variants=True``, four extra take-offs) so that the report can set the
 "fourier" and "newton" feed-forwards side by side (MODEL.md section 7).
+
+The third method (``consistent=True``, MODEL.md section 8, :mod:`flexspine.paper.consistent`):
+every trunk planned for the whole robot and tracked to the same lift-off velocity ("same CoM
+plan"), and the rigid trunk's consistent feed-forward applied to every flexed trunk, spine on
+eq. 22 and passive ("same leg torques").
+
+Friction: every method's ``friction_ratio`` ("mu needed") is the supremum of |lambda_x| /
+lambda_y over the loaded stance, located between samples -- exactly for the analytic forces
+(the rigid plan's Fourier fits, the consistent plans), by refining the best sample for the
+simulated ones -- and ``friction_ratio_high`` the same over lambda_y >= half its peak
+(:mod:`flexspine.takeoff.forces`).
 """
 
 from __future__ import annotations
@@ -31,6 +42,22 @@ from .flexible import (DEFAULT_DT, FlexibleFlightResult, MethodResult, _assemble
                        normalize_spine_angle, paper_rigid)
 from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, stage_times, FullModelResult, check_dt, loaded_friction_ratio, peak_friction_ratio,
                         run_full_models, takeoff_plan)
+from .consistent import CONSISTENT_METHODS, DEFAULT_FORCE_SHAPE, consistent_findings, consistent_methods, rigid_consistent_plan
+
+
+def friction_demand(*args: Any, **kwargs: Any) -> Any:
+    """:func:`flexspine.takeoff.forces.friction_demand` (imported on use: flexspine.takeoff builds on this package)."""
+    from ..takeoff.forces import friction_demand as f
+
+    return f(*args, **kwargs)
+
+
+def sampled_friction_demand(*args: Any, **kwargs: Any) -> Any:
+    """:func:`flexspine.takeoff.forces.sampled_friction_demand` (imported on use)."""
+    from ..takeoff.forces import sampled_friction_demand as f
+
+    return f(*args, **kwargs)
+
 
 __all__ = ["ExperimentResult", "experiment", "case_labels", "check_workers", "TIDY_COLUMNS", "Progress", "MAX_WORKERS"]
 
@@ -109,6 +136,30 @@ class ExperimentResult:
     torques: str
     variant_baselines: Dict[Any, Dict[str, FullModelResult]]
     timings: Dict[str, float]
+    consistent: Tuple[Tuple[MethodResult, ...], ...] = ()
+    force_shape: str = DEFAULT_FORCE_SHAPE
+
+    def method_results(self, run: FlexibleFlightResult) -> Tuple[MethodResult, ...]:
+        """Every method's result for ``run``: the paper's method, the full model, then the
+        consistent method's (``consistent_same_com``, and for a flexed trunk
+        ``consistent_same_legs`` and ``consistent_same_legs_passive``) when run."""
+        extra: Tuple[MethodResult, ...] = ()
+        if self.consistent:
+            for r, c in zip(self.runs, self.consistent):
+                if r is run:
+                    extra = c
+                    break
+        return tuple(run.methods()) + extra
+
+    @property
+    def methods(self) -> Tuple[str, ...]:
+        """Method names present: "paper", "full" and the consistent ones that were run."""
+        names = ["paper", "full"]
+        for c in self.consistent:
+            for m in c:
+                if m.method not in names:
+                    names.append(m.method)
+        return tuple(names)
 
     # ---------------------------------------------------------------- lookup
     def _case(self, case: Any) -> Any:
@@ -179,6 +230,8 @@ class ExperimentResult:
             robot = rf.robot
             w = float(robot.m0) * float(robot.g)
             diff = sim - fourier
+            fourier_mu = friction_demand(rf.fit_x.series, rf.fit_y.series, float(rf.T_TO))
+            sim_mu = sampled_friction_demand(t, sim)
             rows.append({
                 "case": case.index, "case_label": labels[case], "speed": float(case.v_STx),
                 "max_dx_norm": float(np.max(np.abs(diff[:, 0])) / w),
@@ -187,8 +240,10 @@ class ExperimentResult:
                 "impulse_x_sim": float(cumulative_integral(t, sim[:, 0])[-1]),
                 "impulse_y_fourier": float(cumulative_integral(t, fourier[:, 1])[-1]),
                 "impulse_y_sim": float(cumulative_integral(t, sim[:, 1])[-1]),
-                "friction_fourier": peak_friction_ratio(fourier)[0],
-                "friction_sim": peak_friction_ratio(sim)[0],
+                "friction_fourier": fourier_mu.mu,
+                "friction_sim": sim_mu.mu,
+                "friction_fourier_high": fourier_mu.mu_high,
+                "friction_sim_high": sim_mu.mu_high,
                 "friction_fourier_loaded": loaded_friction_ratio(fourier),
                 "friction_sim_loaded": loaded_friction_ratio(sim),
             })
@@ -233,7 +288,8 @@ class ExperimentResult:
                     "y_LO": float(res.takeoff.com[-1, 1]),
                     "flight_duration": float(res.flight.t[-1] - res.flight.t[0]),
                     "flight_end": res.flight_end,
-                    "friction_ratio": float(res.friction_ratio),
+                    "friction_ratio": float(sampled_friction_demand(res.takeoff.t, res.takeoff.force).mu),
+                    "friction_ratio_high": float(sampled_friction_demand(res.takeoff.t, res.takeoff.force).mu_high),
                     "friction_ratio_loaded": loaded_friction_ratio(res.takeoff.force),
                     "impact_energy_loss": float(res.impact_energy_loss),
                 })
@@ -245,7 +301,7 @@ class ExperimentResult:
         for r in self.runs:
             robot = r.rigid.robot
             w = float(robot.m0) * float(robot.g)
-            for m in r.methods():
+            for m in self.method_results(r):
                 for phase_name in ("takeoff", "flight"):
                     ph = getattr(m, phase_name)
                     n = len(ph.t)
@@ -260,7 +316,7 @@ class ExperimentResult:
                         "lambda_x_norm": ph.force[:, 0] / w, "lambda_y_norm": ph.force[:, 1] / w,
                     }
                     cols.update(ph.energy.as_columns())
-                    if m.method == "full":
+                    if m.method != "paper":
                         cols["spine_torque"] = ph.spine_torque
                         for k, name in enumerate(("FL", "FR", "BL", "BR")):
                             cols[f"toe_height_{name}"] = ph.toe_height[:, k]
@@ -269,9 +325,10 @@ class ExperimentResult:
                         for key in ("spine_torque", "toe_height_FL", "toe_height_FR", "toe_height_BL",
                                     "toe_height_BR", "front_toe_below"):
                             cols[key] = nan
-                    text = {"case_label": labels[r.case], "trunk": _trunk_label(r.phi_s0), "method": "paper_method" if m.method == "paper" else "full_model",
-                            "phase": phase_name, "spine_mode": r.spine if r.phi_s0 is not None else "locked",
-                            "torque_variant": r.torques}
+                    text = {"case_label": labels[r.case], "trunk": _trunk_label(r.phi_s0),
+                            "method": _METHOD_COLUMN.get(m.method, m.method),
+                            "phase": phase_name, "spine_mode": _spine_mode(r, m.method),
+                            "torque_variant": r.torques if m.method in ("paper", "full") else "consistent"}
                     yield text, cols
 
     def tidy(self) -> Dict[str, np.ndarray]:
@@ -311,12 +368,12 @@ class ExperimentResult:
         labels = self.case_label_map
         for r in self.runs:
             trunk = "rigid" if r.phi_s0 is None else f"s{r.spine_angle_deg:g}"
-            for m in r.methods():
+            for m in self.method_results(r):
                 for phase_name in ("takeoff", "flight"):
                     ph = getattr(m, phase_name)
                     key = f"c{labels[r.case]}_{trunk}_{m.method}_{phase_name}"
                     fields = ["t", "com", "com_vel", "phi_B", "phi_F", "omega_B", "force"]
-                    if m.method == "full":
+                    if m.method != "paper":
                         fields += ["q", "qd", "qdd", "u", "toe_forces", "toe_height", "spine_torque", "multipliers"]
                     else:
                         fields += ["spine_angle", "spine_rate"]
@@ -333,11 +390,11 @@ class ExperimentResult:
         rows = []
         labels = self.case_label_map
         for r in self.runs:
-            for m in r.methods():
+            for m in self.method_results(r):
                 row = {"case": r.case.index, "case_label": labels[r.case], "speed": float(r.case.v_STx), "trunk": r.trunk,
                        "spine_angle_deg": r.spine_angle_deg, "method": m.method, "label": m.label,
-                       "k_s": r.k_s, "spine_mode": r.spine if r.phi_s0 is not None else "locked",
-                       "torque_variant": r.torques}
+                       "k_s": r.k_s, "spine_mode": _spine_mode(r, m.method),
+                       "torque_variant": r.torques if m.method in ("paper", "full") else "consistent"}
                 row.update(m.summary)
                 rows.append(row)
         return rows
@@ -345,6 +402,7 @@ class ExperimentResult:
     def summary_dict(self) -> Dict[str, Any]:
         return {
             "settings": {"dt": self.dt, "spine": self.spine, "torques": self.torques,
+                         "consistent_force_shape": self.force_shape if self.consistent else None,
                          "cases": [int(c.index) for c in self.cases],
                          "case_labels": [self.case_label_map[c] for c in self.cases],
                          "speeds": [float(c.v_STx) for c in self.cases],
@@ -354,7 +412,34 @@ class ExperimentResult:
             "lambda_rigid_comparison": self.lambda_rigid_comparison(),
             "paper_baselines": self.paper_baselines() if any(r.phi_s0 is None for r in self.runs) else [],
             "variant_comparison": self.variant_comparison(),
+            "consistent_findings": consistent_findings(self.summary_rows()) if self.consistent else {},
         }
+
+
+#: The ``method`` column of the tidy table per method name.
+_METHOD_COLUMN = {"paper": "paper_method", "full": "full_model"}
+
+
+def _spine_mode(run: FlexibleFlightResult, method: str) -> str:
+    if run.phi_s0 is None:
+        return "locked"
+    if method == "consistent_same_legs_passive":
+        return "passive"
+    if method.startswith("consistent"):
+        return "prescribed"
+    return run.spine
+
+
+def _set_friction(run: FlexibleFlightResult) -> None:
+    """Every method's "mu needed" as the supremum between samples (exact for the rigid plan's fits)."""
+    for m in run.methods():
+        if m.method == "paper" and run.phi_s0 is None:
+            rf = run.rigid
+            d = friction_demand(rf.fit_x.series, rf.fit_y.series, float(rf.T_TO))
+        else:
+            d = sampled_friction_demand(np.asarray(m.takeoff.t, dtype=float), np.asarray(m.takeoff.force, dtype=float))
+        m.summary["friction_ratio"] = float(d.mu)
+        m.summary["friction_ratio_high"] = float(d.mu_high)
 
 
 def _json_default(obj: Any) -> Any:
@@ -411,7 +496,8 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
                knee: str = "forward", flight_cap: float = 1.0, include_rigid: bool = True,
                compare_variants: bool = True, workers: Optional[int] = None,
                stabilization: float = DEFAULT_STABILIZATION,
-               progress: Optional[Progress] = None) -> ExperimentResult:
+               progress: Optional[Progress] = None, consistent: bool = True,
+               force_shape: str = DEFAULT_FORCE_SHAPE) -> ExperimentResult:
     """Run the section-4 experiment.
 
     Parameters
@@ -432,6 +518,12 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
         Run the rigid trunk; also run it with the other torque variant.
     workers : int, optional
         Threads for the simulations, 1..MAX_WORKERS (default: CPU count).
+    consistent : bool
+        Also run the consistent method (MODEL.md section 8): same CoM plan (tracked) for every
+        trunk, same leg torques (the rigid trunk's consistent feed-forward, spine eq. 22 and
+        passive) for every flexed trunk.
+    force_shape : {"fourier", "proportional"}
+        Ground-force shape of the consistent plans.
     progress : callable, optional
         ``progress(done, total, label)``, called as each simulation finishes and each run
         is assembled (total = simulations + runs).
@@ -456,6 +548,11 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
         raise ValueError(f"knee must be one of {KNEES}, got {knee!r}")
     include_rigid = _check_flag("include_rigid", include_rigid)
     compare_variants = _check_flag("compare_variants", compare_variants)
+    consistent = _check_flag("consistent", consistent)
+    from ..takeoff.forces import FORCE_SHAPES
+
+    if force_shape not in FORCE_SHAPES:
+        raise ValueError(f"force_shape must be one of {FORCE_SHAPES}, got {force_shape!r}")
     workers = check_workers(workers)
     if progress is not None and not callable(progress):
         raise ValueError(f"progress must be None or a callable progress(done, total, label), got {progress!r}")
@@ -546,6 +643,41 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
                                   paper_rigid_result=paper_rigid_result, knee=knee))
             if progress is not None:
                 progress(len(plans) + len(runs), total, f"case {w.case.index} ({w.case.v_STx:g} m/s), {runs[-1].trunk}")
-    timings = {"simulations": sim_time, "total": time.perf_counter() - t_start}
+    for r in runs:
+        _set_friction(r)
+    cons: Tuple[Tuple[MethodResult, ...], ...] = ()
+    t_cons = time.perf_counter()
+    if consistent:
+        cons = _consistent_runs(works, runs, robot=robot, dt=dt, knee=knee, force_shape=force_shape,
+                                workers=workers)
+    timings = {"simulations": sim_time, "consistent": time.perf_counter() - t_cons,
+               "total": time.perf_counter() - t_start}
     return ExperimentResult(runs=tuple(runs), cases=cases, spine_angles=angles, dt=dt, spine=spine,
-                            torques=torques, variant_baselines=baselines, timings=timings)
+                            torques=torques, variant_baselines=baselines, timings=timings, consistent=cons,
+                            force_shape=force_shape)
+
+
+def _consistent_runs(works: Sequence[_CaseWork], runs: Sequence[FlexibleFlightResult], *, robot: Any, dt: float,
+                     knee: str, force_shape: str, workers: Optional[int]) -> Tuple[Tuple[MethodResult, ...], ...]:
+    """The consistent method for every run (MODEL.md 8), per case in a thread pool (the core
+    releases the GIL while it integrates)."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one_case(w: _CaseWork) -> Dict[Optional[float], Tuple[MethodResult, ...]]:
+        plan = rigid_consistent_plan(w.case, robot=robot, dt=dt, knee=knee, force_shape=force_shape)
+        out = {}
+        for r in runs:
+            if r.case is w.case:
+                out[r.phi_s0] = consistent_methods(w.case, w.rigid, r.phi_s0, plan, robot=robot, dt=dt, knee=knee,
+                                                   force_shape=force_shape)
+        return out
+
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    if n <= 1 or len(works) <= 1:
+        per_case = [one_case(w) for w in works]
+    else:
+        with ThreadPoolExecutor(max_workers=min(n, len(works))) as pool:
+            per_case = list(pool.map(one_case, works))
+    table = {id(w.case): d for w, d in zip(works, per_case)}
+    return tuple(table[id(r.case)][r.phi_s0] for r in runs)

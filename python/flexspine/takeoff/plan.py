@@ -45,8 +45,8 @@ __all__ = ["TakeoffPlan", "PlanDiagnostics", "plan_takeoff", "plan_takeoff_for_c
 DEFAULT_DT = 5e-4
 #: Fewest RK4 steps accepted over a take-off.
 MIN_TAKEOFF_STEPS = 50
-#: ``toe="solve"`` stops when the landing attitude is within this of theta_la [rad].
-THETA_TOLERANCE = 1e-8
+#: ``toe="solve"`` stops when the landing attitude is within this of theta_la [rad] (6e-5 deg).
+THETA_TOLERANCE = 1e-6
 #: Largest number of secant iterations of the toe solve.
 MAX_TOE_ITERATIONS = 30
 _FRONT_JOINTS = (4, 5, 6, 7)
@@ -70,7 +70,8 @@ class PlanDiagnostics:
     spring; ``leg_work`` [J] of the four back-leg torques; ``liftoff_energy_loss`` [J];
     ``theta_LA``, ``phi_B_LA`` [rad] landing attitude reached (chord, rear trunk);
     ``v_G_error`` [m/s] |v_G(T_TO) of the integration - planned v_G,LO|; ``toe_iterations``
-    plans run by the toe solve (1 for a fixed c).
+    plans run by the toe solve (1 for a fixed c); ``theta_slope`` [rad/m] dtheta_LA/dc of
+    the solve's last secant step (nan for a fixed c).
     """
 
     base_residual_force: float
@@ -89,6 +90,7 @@ class PlanDiagnostics:
     phi_B_LA: float
     v_G_error: float
     toe_iterations: int
+    theta_slope: float = float("nan")
 
     @property
     def mu_needed(self) -> float:
@@ -287,7 +289,7 @@ def _simulate(robot: Any, q0, qd0, constraints: Sequence[Any], drive: tuple, T: 
 
 
 def _run(robot: Any, q0: np.ndarray, qd0: np.ndarray, c: float, knee: str, shape: str, frequency: float,
-         T: float, dt: float, target: np.ndarray, flight_time: float, spine: Any) -> _Run:
+         T: float, dt: float, target: np.ndarray, flight_time: float, spine: Any, check_force: bool = True) -> _Run:
     from .. import ConstraintError
 
     q0p, qd0p = place_back_legs(robot, q0, qd0, c, knee)
@@ -296,11 +298,8 @@ def _run(robot: Any, q0: np.ndarray, qd0: np.ndarray, c: float, knee: str, shape
     r0 = np.asarray(robot.com(q0p), dtype=float)
     impulse = m * (target - v0) + np.array([0.0, m * g * T])
     force = planned_force(shape, frequency, T, impulse)
-    lmin, tmin = series_minimum(force.y, T, interior=True)
-    peak = -series_minimum(-force.y, T)[0]
-    if lmin < -1e-9 * peak:
-        raise ValueError(f"the planned normal force lambda_y goes negative ({lmin:.4g} N at t = {tmin:.4g} s): the "
-                         f"ground cannot pull; choose another duration or target")
+    if check_force:
+        _check_normal_force(force)
     rows: List[Any] = [ToeContact("BL", point=(c, 0.0)), ToeContact("BR", point=(c, 0.0))]
     rows += [JointLock(i, angle=float(q0p[i])) for i in _FRONT_JOINTS]
     srow = _spine_row(spine, q0p, qd0p)
@@ -316,8 +315,20 @@ def _run(robot: Any, q0: np.ndarray, qd0: np.ndarray, c: float, knee: str, shape
     return _Run(traj, q0p, qd0p, force, tuple(rows), lo, r0, v0)
 
 
-def _solve_toe(make, c0: float, theta_la: float) -> Tuple[_Run, int]:
-    """Secant on c for theta_LA(c) = theta_la; ``make(c)`` plans at c (ValueError if it cannot)."""
+def _check_normal_force(force: PlannedForce) -> None:
+    """ValueError if the planned lambda_y goes negative inside the stance (the ground cannot pull)."""
+    T = force.duration
+    lmin, tmin = series_minimum(force.y, T, interior=True)
+    peak = -series_minimum(-force.y, T)[0]
+    if lmin < -1e-9 * peak:
+        raise ValueError(f"the planned normal force lambda_y goes negative ({lmin:.4g} N at t = {tmin:.4g} s): the "
+                         f"ground cannot pull; choose another duration or target")
+
+
+def _solve_toe(make, c0: float, theta_la: float, slope: Optional[float] = None) -> Tuple[_Run, int, float]:
+    """Secant on c for theta_LA(c) = theta_la; ``make(c)`` plans at c (ValueError if it cannot).
+    ``slope`` [rad/m] a guess of dtheta_LA/dc for the first step (else a 2 mm trial step).
+    Returns the best run, the number of plans made and the last secant slope."""
     tried: List[Tuple[float, float]] = []
 
     def f(c: float) -> Tuple[Optional[_Run], float]:
@@ -333,7 +344,13 @@ def _solve_toe(make, c0: float, theta_la: float) -> Tuple[_Run, int]:
     if run0 is None:
         raise ValueError(f"toe: the start toe position c = {c0:.6g} m cannot carry the take-off; give toe=c explicitly")
     best = (abs(e0), run0, c0)
+    if abs(e0) <= THETA_TOLERANCE:
+        return run0, 1, float("nan") if slope is None else float(slope)
     c1 = c0 + 2e-3
+    if slope is not None and math.isfinite(slope) and slope != 0.0:
+        c1 = c0 - e0 / slope
+        if abs(c1 - c0) > 0.05:
+            c1 = c0 + math.copysign(0.05, c1 - c0)
     run1, e1 = f(c1)
     if run1 is None:
         c1 = c0 - 2e-3
@@ -372,7 +389,8 @@ def _solve_toe(make, c0: float, theta_la: float) -> Tuple[_Run, int]:
             f"tried (c in [{reached[0][0]:.4g}, {reached[-1][0]:.4g}] m) land at theta_LA in "
             f"[{math.degrees(lo):.4g}, {math.degrees(hi):.4g}] deg"
         )
-    return best[1], iterations
+    last_slope = (eb - ea) / (cb - ca) if cb != ca else float("nan")
+    return best[1], iterations, float(last_slope)
 
 
 def _work(y: np.ndarray, t: np.ndarray) -> float:
@@ -383,7 +401,8 @@ def _work(y: np.ndarray, t: np.ndarray) -> float:
 
 
 def _assemble(robot: Any, run: _Run, *, c: float, T: float, dt: float, shape: str, target: np.ndarray,
-              flight_time: float, theta_la: Optional[float], spine: Any, knee: str, iterations: int) -> TakeoffPlan:
+              flight_time: float, theta_la: Optional[float], spine: Any, knee: str, iterations: int,
+              slope: float = float("nan")) -> TakeoffPlan:
     tr = run.traj
     t, q, qd, qdd = tr.t, tr.q, tr.qd, tr.qdd
     n = t.size
@@ -420,6 +439,7 @@ def _assemble(robot: Any, run: _Run, *, c: float, T: float, dt: float, shape: st
         phi_B_LA=lo.phi_B_LA,
         v_G_error=float(np.max(np.abs(lo.v_G - target))),
         toe_iterations=int(iterations),
+        theta_slope=float(slope),
     )
     return TakeoffPlan(
         robot=robot, t=t, q=q, qd=qd, qdd=qdd, u_ff=tr.u.copy(), spine_torque=spine_torque,
@@ -435,7 +455,8 @@ def _assemble(robot: Any, run: _Run, *, c: float, T: float, dt: float, shape: st
 def plan_takeoff(robot: Any, q0, qd0, target, *, duration: Optional[float] = None, force_shape: str = "fourier",
                  toe: Union[str, float] = "solve", theta_la: float = math.radians(-15.0), spine: Any = None,
                  mu_max: Optional[float] = None, frequency: Optional[float] = None, y_la: float = -0.05,
-                 knee: Optional[str] = None, dt: float = DEFAULT_DT) -> TakeoffPlan:
+                 knee: Optional[str] = None, dt: float = DEFAULT_DT, toe_start: Optional[float] = None,
+                 toe_slope: Optional[float] = None) -> TakeoffPlan:
     """Plan a take-off the whole robot can perform (MODEL.md section 8).
 
     Parameters
@@ -470,6 +491,11 @@ def plan_takeoff(robot: Any, q0, qd0, target, *, duration: Optional[float] = Non
         Back-knee branch (default: q0's).
     dt : float
         RK4 step [s] (at least 50 steps per take-off).
+    toe_start : float, optional
+        First c [m] of the toe solve (default: q0's back-toe x).
+    toe_slope : float, optional
+        A guess of dtheta_LA/dc [rad/m] for the solve's first step (e.g. another plan's
+        ``diagnostics.theta_slope``); default a 2 mm trial step.
 
     Returns
     -------
@@ -527,22 +553,26 @@ def plan_takeoff(robot: Any, q0, qd0, target, *, duration: Optional[float] = Non
         c0 = float(np.asarray(robot.toe_positions(q0), dtype=float)[2, 0])
 
         def make(c: float) -> _Run:
-            return _run(robot, q0, qd0, c, knee, force_shape, f, T, dt, v_lo, flight_time, spine)
+            # lambda_y is checked at the start and on the final plan (it hardly moves with c)
+            return _run(robot, q0, qd0, c, knee, force_shape, f, T, dt, v_lo, flight_time, spine,
+                        check_force=(c == c0))
 
+        c0 = c0 if toe_start is None else _number("toe_start", toe_start)
         # the spine law, the force shape and dt are checked once before the search
         try:
-            run, iterations = _solve_toe(make, c0, float(target_theta))
+            run, iterations, slope = _solve_toe(make, c0, float(target_theta), toe_slope)
         except ValueError:
             make(c0)  # re-raise the start's own error (bad spine law, negative lambda_y) if there is one
             raise
         c = float(run.constraints[0].point[0])
+        _check_normal_force(run.planned)
     else:
         c = _number("toe", toe)
         target_theta = None
         run = _run(robot, q0, qd0, c, knee, force_shape, f, T, dt, v_lo, flight_time, spine)
-        iterations = 1
+        iterations, slope = 1, float("nan")
     plan = _assemble(robot, run, c=c, T=T, dt=dt, shape=force_shape, target=v_lo, flight_time=flight_time,
-                     theta_la=target_theta, spine=spine, knee=knee, iterations=iterations)
+                     theta_la=target_theta, spine=spine, knee=knee, iterations=iterations, slope=slope)
     if mu_max is not None and plan.diagnostics.mu_needed > mu_max:
         raise ValueError(f"mu_max: the plan needs mu = {plan.diagnostics.mu_needed:.3f} (|lambda_x| / lambda_y at "
                          f"t = {plan.diagnostics.friction.t_mu:.4g} s) > mu_max = {mu_max:.3f}; the proportional "

@@ -108,6 +108,8 @@ class TakeoffRun:
     flight : flexspine.Trajectory of the locked flight; touchdown_time [s] (nan if the
     flight cap came first) and touchdown_toe (name or None)
     diagnostics : RunDiagnostics
+    takeoff_trajectory : the take-off's flexspine.Trajectory (multipliers in the order of
+    ``constraints``); constraints : the take-off's rows
     """
 
     mode: str
@@ -133,6 +135,8 @@ class TakeoffRun:
     touchdown_time: float
     touchdown_toe: Optional[str]
     diagnostics: RunDiagnostics
+    takeoff_trajectory: Any = None
+    constraints: Tuple[Any, ...] = ()
 
     @property
     def v_G_liftoff(self) -> np.ndarray:
@@ -222,7 +226,8 @@ def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[floa
     return TakeoffRun(mode=mode, plan=plan, robot=world, gains=gains, spine=spine, t=t, q=q, qd=qd, qdd=qdd,
                       u=tr.u.copy(), toe_forces=tr.toe_forces.copy(), force=force, spine_torque=spine_torque,
                       r_G=r_G, v_G=v_G, r_G_plan=r_ref, v_G_plan=v_ref, L_G=mom[:, 2].copy(), liftoff=lo, flight=fl,
-                      touchdown_time=td_time, touchdown_toe=td_toe, diagnostics=diag)
+                      touchdown_time=td_time, touchdown_toe=td_toe, diagnostics=diag, takeoff_trajectory=tr,
+                      constraints=tuple(rows))
 
 
 def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: Any = None,

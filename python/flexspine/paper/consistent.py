@@ -1,0 +1,162 @@
+"""The consistent take-off (MODEL.md section 8) as the experiment's third method.
+
+The paper's question -- what does a flexible spine do? -- asked of a take-off the full robot
+really performs (:mod:`flexspine.takeoff`), two ways per Table 5 case:
+
+* ``same_com`` ("same CoM plan"): every trunk (rigid, each start spine angle) is planned for
+  the case's lift-off velocity (eq. 9) with the whole-robot impulses and tracked with the CoM
+  feedback (:func:`flexspine.track_takeoff`; spine on eq. 22 for a flexed trunk);
+* ``same_legs`` / ``same_legs_passive`` ("same leg torques"): the rigid trunk's consistent
+  feed-forward applied open loop to every flexed trunk (:func:`flexspine.open_loop_takeoff`),
+  spine on eq. 22 (its actuator), or passive (the eq.-21 spring alone).
+
+Each run becomes a :class:`~flexspine.paper.flexible.MethodResult` with the full model's
+phases (:class:`~flexspine.paper.fullmodel.FullPhase`: trunk CoM, forces, toes, energy
+books), so the tidy CSV, the NPZ, the summaries and the figures treat it like the other two.
+Its summary adds the whole-robot CoM lift-off velocity (``v_GLOx``, ``v_GLOy``), the plan's
+toe position and landing attitude, and the exact friction demand.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .flexible import MethodResult, method_summary
+from .fullmodel import BELOW_GROUND_TOL, _record
+
+__all__ = ["CONSISTENT_METHODS", "CONSISTENT_LABELS", "consistent_methods", "consistent_method",
+           "rigid_consistent_plan", "DEFAULT_FORCE_SHAPE"]
+
+#: The consistent method's variants, as they appear in the ``method`` column.
+CONSISTENT_METHODS = ("consistent_same_com", "consistent_same_legs", "consistent_same_legs_passive")
+CONSISTENT_LABELS = {
+    "consistent_same_com": "consistent plan: same CoM plan, tracked (MODEL.md 8)",
+    "consistent_same_legs": "consistent plan: rigid trunk's leg torques, spine eq. 22 (open loop)",
+    "consistent_same_legs_passive": "consistent plan: rigid trunk's leg torques, passive spine (open loop)",
+}
+#: Force shape of the experiment's consistent plans (the paper's eq. 14-15 forms).
+DEFAULT_FORCE_SHAPE = "fourier"
+
+_TAKEOFF_ROWS = [("toe", (2, 0)), ("toe", (2, 1)), ("toe", (3, 0)), ("toe", (3, 1))] + [("joint", i) for i in range(4, 8)]
+_FLIGHT_ROWS = [("joint", i) for i in range(3, 12)]
+
+
+def rigid_consistent_plan(case: Any, *, robot: Any, dt: float, knee: str = "forward",
+                          force_shape: str = DEFAULT_FORCE_SHAPE) -> Any:
+    """The rigid trunk's consistent plan of ``case`` (toe solved for the case's theta_LA)."""
+    from ..takeoff import plan_takeoff_for_case
+
+    return plan_takeoff_for_case(case, None, robot=robot, knee=knee, dt=dt, force_shape=force_shape)
+
+
+def consistent_method(name: str, run: Any, *, m0: float, g: float) -> MethodResult:
+    """One :class:`~flexspine.takeoff.TakeoffRun` as a MethodResult (full-model phases and summary)."""
+    robot = run.robot
+    has_spine = len(run.constraints) > 6
+    rows = _TAKEOFF_ROWS + ([("joint", 3)] if has_spine else [])
+    k_s = float(robot.k_s)
+    takeoff = _record(robot, run.takeoff_trajectory, k_s, 8 if has_spine else None, constraint_rows=rows)
+    lo = run.liftoff
+    e = takeoff.energy
+    work0 = (float(e.work_torques[-1]), float(e.work_constraints[-1]) - lo.energy_loss)
+    flight = _record(robot, run.flight, k_s, None, work0=work0, constraint_rows=_FLIGHT_ROWS)
+    s = method_summary(takeoff, flight, m0=m0, g=g)
+    d = run.diagnostics
+    plan = run.plan
+    planned = plan.planned(run.t)
+    same_force = float(np.max(np.abs(run.force - planned))) <= 1e-6 * float(np.max(np.abs(planned)))
+    # the run's force is the plan's (its own robot and state): its friction demand is the plan's exact one
+    mu, mu_high = ((plan.diagnostics.mu_needed, plan.diagnostics.mu_high_force) if same_force
+                   else (d.mu_needed, d.mu_high_force))
+    front = takeoff.toe_height[:, :2].min(axis=1) < -BELOW_GROUND_TOL
+    s.update({
+        "v_GLOx": float(lo.v_G[0]), "v_GLOy": float(lo.v_G[1]),
+        "target_v_GLOx": float(plan.target[0]), "target_v_GLOy": float(plan.target[1]),
+        "y_G_ST": float(run.r_G[0, 1]), "y_G_LO": float(lo.r_G[1]),
+        "apex_G": float(lo.r_G[1] + max(0.0, lo.v_G[1]) ** 2 / (2.0 * float(robot.g))),
+        "toe_c": float(plan.c), "theta_LA_deg": math.degrees(d.theta_LA), "phi_B_LA_deg": math.degrees(d.phi_B_LA),
+        "friction_ratio": float(mu), "friction_ratio_high": float(mu_high),
+        "impact_energy_loss": float(lo.energy_loss), "min_lambda_y_N": float(d.min_lambda_y),
+        "ground_pull_time": float(d.pull_time), "ground_max_pull": float(d.max_pull),
+        "tracking_error": float(d.tracking_error), "knee_margin_deg": math.degrees(d.knee_margin),
+        "front_toe_below": bool(np.any(front)), "front_toe_min_height": float(d.min_front_toe_height),
+        "spine_min_deg": math.degrees(float(d.spine_range[0])), "spine_max_deg": math.degrees(float(d.spine_range[1])),
+        "spine_work": float(d.spine_work), "leg_work": float(d.leg_work),
+        "peak_spine_torque": float(d.spine_peak_torque),
+        "flight_end": "touchdown" if math.isfinite(run.touchdown_time) else "cap",
+        "touchdown_toe": run.touchdown_toe, "touchdown_time": float(run.touchdown_time),
+        "plan_mu_needed": float(plan.diagnostics.mu_needed), "plan_mu_high_force": float(plan.diagnostics.mu_high_force),
+    })
+    return MethodResult(method=name, label=CONSISTENT_LABELS[name], takeoff=takeoff, flight=flight, summary=s,
+                        detail=run)
+
+
+def consistent_methods(case: Any, rigid_flight: Any, phi: Optional[float], rigid_plan: Any, *, robot: Any,
+                       dt: float, knee: str = "forward", force_shape: str = DEFAULT_FORCE_SHAPE) -> Tuple[MethodResult, ...]:
+    """The consistent method's results for one case and trunk.
+
+    Rigid trunk (``phi`` None): the tracked rigid plan (``consistent_same_com``). Flexed
+    trunk: its own plan tracked (``consistent_same_com``), and the rigid plan's feed-forward
+    open loop with the spine on eq. 22 and passive (``consistent_same_legs[_passive]``).
+    """
+    from ..takeoff import open_loop_takeoff, plan_takeoff_for_case, track_takeoff
+    from .spine import flexible_start, spine_motion
+
+    m0, g = float(robot.m0), float(robot.g)
+    if phi is None:
+        return (consistent_method("consistent_same_com", track_takeoff(rigid_plan), m0=m0, g=g),)
+    plan = plan_takeoff_for_case(case, phi, robot=robot, knee=knee, dt=dt, force_shape=force_shape,
+                                 toe_start=rigid_plan.c, toe_slope=rigid_plan.diagnostics.theta_slope)
+    out: List[MethodResult] = [consistent_method("consistent_same_com", track_takeoff(plan), m0=m0, g=g)]
+    start = flexible_start(rigid_flight, phi, robot=robot, knee=knee)
+    motion = spine_motion(case, start.phi_s0, robot=robot)
+    world = robot.replace(k_s=motion.k_s)
+    for name, spine in (("consistent_same_legs", motion), ("consistent_same_legs_passive", "passive")):
+        run = open_loop_takeoff(rigid_plan, robot=world, q0=start.q, qd0=start.qd, spine=spine)
+        out.append(consistent_method(name, run, m0=m0, g=g))
+    return tuple(out)
+
+
+def consistent_findings(rows: List[Dict[str, Any]]) -> Dict[str, Any]:
+    """Numbers for the summary paragraph, from the summary rows of the consistent methods.
+
+    Per case (keyed by case label): rigid lift-off v_G; the largest relative change of v_G(LO)
+    under the same CoM plan; the drop of G at touch-down and of the lift-off height per spine
+    angle; the same-leg-torques change of v_G(LO) per spine angle (eq. 22 and passive); the
+    passive spine's range; the friction each needs.
+    """
+    out: Dict[str, Any] = {}
+    by_case: Dict[str, List[Dict[str, Any]]] = {}
+    for r in rows:
+        if str(r.get("method", "")).startswith("consistent"):
+            by_case.setdefault(str(r["case_label"]), []).append(r)
+    for label, rs in by_case.items():
+        rigid = next((r for r in rs if r["trunk"] == "rigid" and r["method"] == "consistent_same_com"), None)
+        if rigid is None:
+            continue
+        v0 = np.array([rigid["v_GLOx"], rigid["v_GLOy"]])
+        entry: Dict[str, Any] = {"speed": rigid["speed"], "v_GLO_rigid": v0.tolist(),
+                                 "mu_rigid": rigid["friction_ratio"], "mu_high_rigid": rigid["friction_ratio_high"],
+                                 "angles": {}}
+        for r in rs:
+            if r["trunk"] == "rigid":
+                continue
+            a = entry["angles"].setdefault(f"{r['spine_angle_deg']:g}", {})
+            v = np.array([r["v_GLOx"], r["v_GLOy"]])
+            rel = (v / v0 - 1.0).tolist()
+            if r["method"] == "consistent_same_com":
+                a.update({"same_com_dv_rel": rel, "dG_ST": rigid["y_G_ST"] - r["y_G_ST"],
+                          "dG_LO": rigid["y_G_LO"] - r["y_G_LO"], "d_apex": rigid["apex_G"] - r["apex_G"],
+                          "leg_work": r["leg_work"], "spine_work": r["spine_work"], "mu": r["friction_ratio"],
+                          "front_toe_below": r["front_toe_below"]})
+            elif r["method"] == "consistent_same_legs":
+                a.update({"same_legs_dv_rel": rel, "same_legs_mu": r["friction_ratio"]})
+            else:
+                a.update({"passive_dv_rel": rel, "passive_spine_range_deg": [r["spine_min_deg"], r["spine_max_deg"]]})
+        entry["rigid_leg_work"] = rigid["leg_work"]
+        out[label] = entry
+    return out
