@@ -51,7 +51,8 @@ def test_runs_and_lookup(result):
     # progress: every simulation and every run reported, ending at total
     calls = PROGRESS
     # total = simulations (every trunk, plus the other torque variant of the rigid trunk) + runs
-    assert calls[-1][0] == calls[-1][1] == 2 * len(result.runs) + len(QUICK_CASES)
+    # (and one step per case for the consistent take-off)
+    assert calls[-1][0] == calls[-1][1] == 2 * len(result.runs) + 2 * len(QUICK_CASES)
     assert [c[0] for c in calls] == sorted(c[0] for c in calls)
 
 
@@ -67,11 +68,13 @@ def test_tidy_csv_opens_in_pandas(result, tmp_path):
     df = pd.read_csv(path)
     assert tuple(df.columns) == TIDY_COLUMNS
     tidy = result.tidy()
-    assert len(df) == len(tidy["t"]) == sum(len(m.takeoff.t) + len(m.flight.t) for r in result.runs for m in r.methods())
+    assert len(df) == len(tidy["t"]) == sum(len(m.takeoff.t) + len(m.flight.t) for r in result.runs
+                                            for m in result.method_results(r))
     for col in TIDY_COLUMNS:
         if col not in ("trunk", "method", "phase", "spine_mode", "torque_variant"):
             assert pd.api.types.is_numeric_dtype(df[col]), col
-    assert set(df["method"]) == {"paper_method", "full_model"}
+    assert set(df["method"]) == {"paper_method", "full_model", "consistent_same_com", "consistent_same_legs",
+                                 "consistent_same_legs_passive"}
     assert set(df["phase"]) == {"takeoff", "flight"}
     assert set(df["trunk"]) == {"rigid", "flexible"}
     assert df.loc[df["trunk"] == "rigid", "spine_angle_deg"].isna().all()
@@ -98,10 +101,16 @@ def test_npz_holds_the_arrays_and_summaries(result, tmp_path):
         np.testing.assert_array_equal(z["c1_s-15_full_takeoff_q"], r.full.takeoff.q)
         np.testing.assert_array_equal(z["c1_s-15_paper_flight_com"], r.paper.flight.com)
         np.testing.assert_array_equal(z["c4_rigid_full_takeoff_force"], result.run(4, None).full.takeoff.force)
+        z_same_com = z["c1_s-15_consistent_same_com_takeoff_q"]
         summary = json.loads(str(z["summary_json"]))
     assert summary["settings"]["dt"] == DT
-    assert len(summary["rows"]) == 2 * len(result.runs)
-    assert {row["method"] for row in summary["rows"]} == {"paper", "full"}
+    n_flex = sum(r.phi_s0 is not None for r in result.runs)
+    assert len(summary["rows"]) == 3 * len(result.runs) + 2 * n_flex
+    assert {row["method"] for row in summary["rows"]} == {"paper", "full", "consistent_same_com",
+                                                          "consistent_same_legs", "consistent_same_legs_passive"}
+    m = result.method_results(r)[2]
+    np.testing.assert_array_equal(z_same_com, m.takeoff.q)
+    assert set(summary["consistent_findings"]) == {"1", "4"}
     assert len(summary["lambda_rigid_comparison"]) == len(QUICK_CASES)
 
 
@@ -223,8 +232,9 @@ def test_claims_have_verdicts_and_numbers(result):
             assert c.verdicts[method] in VERDICTS
             assert c.evidence[method]
     by_id = {c.id: c for c in claims}
-    # geometry: the start CoM falls with |phi_s0| for both methods
-    assert by_id["4.1a"].verdicts == {"paper": "borne out", "full": "borne out"}
+    # geometry: the start CoM falls with |phi_s0| for every method
+    assert set(by_id["4.1a"].verdicts.values()) == {"borne out"}
+    assert set(by_id["4.1a"].verdicts) == set(result.methods)
     # the full model's rigid trunk stays higher than the flexible ones at lift-off (MODEL.md section 7)
     assert by_id["5b"].verdicts["full"] == "not borne out"
     # numbers in the evidence are the summaries'
@@ -349,3 +359,45 @@ def test_equal_cases_and_bad_options_are_refused_before_any_work(monkeypatch):
         kwargs.setdefault("cases", (a,))
         with pytest.raises(ValueError, match=message):
             ex.experiment(dt=DT, **kwargs)
+
+
+# ----------------------------------------------------------------------------- the consistent method
+def test_consistent_method_answers_the_papers_question(result):
+    """MODEL.md 8 directions at --quick size: the same CoM plan keeps the lift-off velocity (within
+    1 %) and lowers G; the same leg torques with eq. 22 gain v_y; mu needed is one exact value per
+    method (the consistent rigid plan's supremum equals the plan's)."""
+    for case in QUICK_CASES:
+        rigid = result.method_results(result.run(case, None))[2].summary
+        for phi in QUICK_ANGLES:
+            same_com, legs, passive = (m.summary for m in result.method_results(result.run(case, phi))[2:])
+            assert abs(same_com["v_GLOy"] / rigid["v_GLOy"] - 1.0) < 0.01
+            assert abs(same_com["v_GLOx"] / rigid["v_GLOx"] - 1.0) < 0.01
+            assert same_com["y_G_ST"] < rigid["y_G_ST"] - 0.02
+            assert legs["v_GLOy"] > rigid["v_GLOy"] and legs["v_GLOx"] < rigid["v_GLOx"]
+            assert abs(math.degrees(math.radians(same_com["theta_LA_deg"])) + 15.0) < 0.05
+        plan = result.method_results(result.run(case, None))[2].detail.plan
+        assert rigid["friction_ratio"] == plan.diagnostics.mu_needed
+    md = summary_markdown(result)
+    assert "## 8. The consistent take-off" in md and "same CoM plan" in md and "Same leg torques" in md
+
+
+def test_consistent_figure_shows_the_three_methods(result):
+    fig = plots.fig_consistent(result)
+    try:
+        axes = fig.axes
+        vy = axes[1]                       # first case, lift-off v_y against the spine angle
+        gids = {ln.get_gid() for ln in vy.get_lines()}
+        assert {"paper", "full", "consistent_same_com", "consistent_same_legs"} <= gids
+        line = next(ln for ln in vy.get_lines() if ln.get_gid() == "consistent_same_com")
+        rigid = result.method_results(result.run(QUICK_CASES[0], None))[2].summary["v_LOy"]
+        assert line.get_ydata()[0] == pytest.approx(rigid)
+        mu = axes[2]
+        assert mu.get_yscale() == "log" and any(ln.get_gid() == "full-high" for ln in mu.get_lines())
+    finally:
+        plt_close(fig)
+
+
+def plt_close(fig):
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

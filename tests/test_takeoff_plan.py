@@ -2,7 +2,7 @@
 
 Tolerances:
 - open loop reproduces the planned v_G(T_TO) to 1e-6 relative (measured <= 2e-14: the replay
-  goes through the same RK4 arithmetic) and theta_LA to 0.05 deg (measured < 1e-6 deg);
+  goes through the same RK4 arithmetic) and theta_LA to 0.05 deg (the toe solve stops within 1e-6 rad);
 - the integrated v_G(T_TO) meets the target to 1e-7 relative at dt = 5e-4 s (RK4 truncation of
   the map q, qd -> v_G; measured <= 3e-9);
 - base-row residual of the inverse dynamics < 1e-8 N / N m (measured ~5e-11);
@@ -23,6 +23,7 @@ from flexspine import Robot
 from flexspine.paper import table5
 from flexspine.takeoff import friction_demand, planned_force
 from flexspine.takeoff.forces import sampled_friction_demand, series_minimum
+from flexspine.takeoff.plan import THETA_TOLERANCE
 
 CASES = table5()
 TRUNKS = (None, -15.0, -35.0, -55.0)
@@ -46,7 +47,7 @@ def test_open_loop_reproduces_the_plan(plans, k, deg, shape):
     plan = plans[(CASES[k].index, deg, shape)]
     d = plan.diagnostics
     assert np.max(np.abs(plan.v_G_liftoff / plan.target - 1.0)) < 1e-7
-    assert abs(math.degrees(d.theta_LA) + 15.0) < 1e-5
+    assert abs(d.theta_LA - math.radians(-15.0)) <= THETA_TOLERANCE
     assert d.base_residual_force < 1e-8 and d.base_residual_moment < 1e-8
     assert d.force_error < 1e-9
     run = flexspine.open_loop_takeoff(plan, flight=False)

@@ -1,7 +1,8 @@
 """Command line: ``flexspine reproduce`` (also ``python -m flexspine reproduce``).
 
 Runs the flight-phase experiment of the paper for Table 5 (rigid trunk and six start
-spine angles, the paper's method and the full model), and writes into ``--out``
+spine angles, the paper's method, the full model and the consistent take-off of MODEL.md
+section 8), and writes into ``--out``
 (default ``flexspine-out/``):
 
 * ``summary.md``  -- the report (tables per case and trunk, the paper's claims, MODEL.md
@@ -9,7 +10,8 @@ spine angles, the paper's method and the full model), and writes into ``--out``
 * ``results.csv`` -- the tidy table (one row per case, trunk, method, phase and time step),
 * ``results.npz`` -- every array (states, forces, energies) and the summaries as JSON,
 * ``fig11_*.png``, ``fig12_*.png``, ``fig13_*.png``, ``energy_*.png``,
-  ``comparison_paper_vs_full.png`` -- the figures,
+  ``comparison_paper_vs_full.png``, ``consistent_takeoff.png`` (the three methods side by
+  side) -- the figures,
 * ``run.json``    -- the settings and timings of the run.
 
 All input is checked before any work (exit code 2 with a message naming the option).
@@ -97,7 +99,7 @@ class ReproduceSettings:
 
     def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
                  spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int],
-                 robot: Any = None, robot_source: Optional[str] = None) -> None:
+                 robot: Any = None, robot_source: Optional[str] = None, force_shape: str = "fourier") -> None:
         self.out = out
         self.cases = cases
         self.spine_angles_deg = spine_angles_deg
@@ -110,11 +112,12 @@ class ReproduceSettings:
         self.workers = workers
         self.robot = robot
         self.robot_source = robot_source
+        self.force_shape = force_shape
 
     def as_dict(self) -> Dict[str, Any]:
         return {"out": self.out, "speeds": [c.v_STx for c in self.cases], "cases": [c.index for c in self.cases],
                 "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
-                "torques": self.torques, "dpi": self.dpi, "quick": self.quick, "workers": self.workers,
+                "torques": self.torques, "force_shape": self.force_shape, "dpi": self.dpi, "quick": self.quick, "workers": self.workers,
                 "robot": _robot_record(self.robot, self.robot_source)}
 
 
@@ -162,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--torques", choices=TORQUE_VARIANTS, default="fourier",
                      help="inverse dynamics for u_rigid: the Fourier ground force (default) or the whole robot's "
                           "Newton law")
+    rep.add_argument("--force-shape", choices=("fourier", "proportional"), default="fourier",
+                     help="ground-force shape of the consistent take-off (MODEL.md 8): the paper's eq. 14-15 "
+                          "forms (default) or lambda_x = (I_x / I_y) lambda_y")
     rep.add_argument("--dpi", type=int, help=f"figure resolution (default {DEFAULT_DPI})")
     rep.add_argument("--workers", type=int, help="simulation threads (default: number of CPUs)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -286,7 +292,7 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
     return ReproduceSettings(out=out, cases=tuple(chosen), spine_angles_deg=tuple(seen), dt=float(dt),
                              spine=args.spine, torques=args.torques, dpi=int(dpi), quick=bool(args.quick),
                              progress=not args.no_progress, workers=args.workers, robot=robot,
-                             robot_source=getattr(args, "robot", None))
+                             robot_source=getattr(args, "robot", None), force_shape=args.force_shape)
 
 
 def _git_commit() -> Optional[str]:
@@ -323,7 +329,8 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
         bar.update(0.0, "starting")
         result = experiment(cases=settings.cases, spine_angles=[_math.radians(a) for a in settings.spine_angles_deg],
                             dt=settings.dt, spine=settings.spine, torques=settings.torques, workers=settings.workers,
-                            robot=settings.robot, progress=bar.stage(0.0, 0.25))
+                            robot=settings.robot, progress=bar.stage(0.0, 0.25),
+                            force_shape=getattr(settings, "force_shape", "fourier"))
         t_exp = time.perf_counter()
         bar.update(0.25, "writing results.npz")
         result.save_npz(os.path.join(tmp, "results.npz"))

@@ -608,7 +608,7 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
     y_la = [float(j.work.case.y_LA) for j in jobs]
 
     n_runs = sum(1 for j in jobs if j.variant == torques)
-    total = len(plans) + n_runs
+    total = len(plans) + n_runs + (len(works) if consistent else 0)
 
     def _sim_progress(done: int, _total: int) -> None:
         if progress is not None:
@@ -648,8 +648,13 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
     cons: Tuple[Tuple[MethodResult, ...], ...] = ()
     t_cons = time.perf_counter()
     if consistent:
+        def _cons_progress(done: int, case: Any) -> None:
+            if progress is not None:
+                progress(len(plans) + len(runs) + done, total,
+                         f"consistent take-off, case {case.index} ({case.v_STx:g} m/s)")
+
         cons = _consistent_runs(works, runs, robot=robot, dt=dt, knee=knee, force_shape=force_shape,
-                                workers=workers)
+                                workers=workers, progress=_cons_progress)
     timings = {"simulations": sim_time, "consistent": time.perf_counter() - t_cons,
                "total": time.perf_counter() - t_start}
     return ExperimentResult(runs=tuple(runs), cases=cases, spine_angles=angles, dt=dt, spine=spine,
@@ -658,7 +663,8 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
 
 
 def _consistent_runs(works: Sequence[_CaseWork], runs: Sequence[FlexibleFlightResult], *, robot: Any, dt: float,
-                     knee: str, force_shape: str, workers: Optional[int]) -> Tuple[Tuple[MethodResult, ...], ...]:
+                     knee: str, force_shape: str, workers: Optional[int],
+                     progress: Optional[Callable[[int, Any], None]] = None) -> Tuple[Tuple[MethodResult, ...], ...]:
     """The consistent method for every run (MODEL.md 8), per case in a thread pool (the core
     releases the GIL while it integrates)."""
     import os
@@ -674,10 +680,17 @@ def _consistent_runs(works: Sequence[_CaseWork], runs: Sequence[FlexibleFlightRe
         return out
 
     n = workers if workers is not None else (os.cpu_count() or 1)
+    per_case = []
     if n <= 1 or len(works) <= 1:
-        per_case = [one_case(w) for w in works]
+        for k, w in enumerate(works, start=1):
+            per_case.append(one_case(w))
+            if progress is not None:
+                progress(k, w.case)
     else:
         with ThreadPoolExecutor(max_workers=min(n, len(works))) as pool:
-            per_case = list(pool.map(one_case, works))
+            for k, (w, d) in enumerate(zip(works, pool.map(one_case, works)), start=1):
+                per_case.append(d)
+                if progress is not None:
+                    progress(k, w.case)
     table = {id(w.case): d for w, d in zip(works, per_case)}
     return tuple(table[id(r.case)][r.phi_s0] for r in runs)
