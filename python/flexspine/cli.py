@@ -1,4 +1,5 @@
-"""Command line: ``flexspine reproduce`` (also ``python -m flexspine reproduce``).
+"""Command line: ``flexspine reproduce`` (also ``python -m flexspine reproduce``), ``flexspine sweep``
+and ``flexspine sweep-plot`` (design-space sweeps, docs/sweep.md).
 
 Runs the flight-phase experiment of the paper for Table 5 (rigid trunk and six start
 spine angles, the paper's method, the full model and the consistent take-off of MODEL.md
@@ -99,7 +100,8 @@ class ReproduceSettings:
 
     def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
                  spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int],
-                 robot: Any = None, robot_source: Optional[str] = None, force_shape: str = "fourier") -> None:
+                 robot: Any = None, robot_source: Optional[str] = None, animate: bool = False,
+                 force_shape: str = "fourier") -> None:
         self.out = out
         self.cases = cases
         self.spine_angles_deg = spine_angles_deg
@@ -112,13 +114,14 @@ class ReproduceSettings:
         self.workers = workers
         self.robot = robot
         self.robot_source = robot_source
+        self.animate = animate
         self.force_shape = force_shape
 
     def as_dict(self) -> Dict[str, Any]:
         return {"out": self.out, "speeds": [c.v_STx for c in self.cases], "cases": [c.index for c in self.cases],
                 "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
-                "torques": self.torques, "force_shape": self.force_shape, "dpi": self.dpi, "quick": self.quick, "workers": self.workers,
-                "robot": _robot_record(self.robot, self.robot_source)}
+                "torques": self.torques, "force_shape": self.force_shape, "dpi": self.dpi, "quick": self.quick,
+                "workers": self.workers, "robot": _robot_record(self.robot, self.robot_source), "animate": self.animate}
 
 
 def _robot_record(robot: Any, source: Optional[str]) -> Optional[Dict[str, Any]]:
@@ -172,7 +175,12 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--workers", type=int, help="simulation threads (default: number of CPUs)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_robot_argument(rep)
+    rep.add_argument("--animate", action="store_true",
+                     help="also write animation_case<k>.gif per case: the full model's take-off and flight, one "
+                          "panel per trunk (rigid and every spine angle)")
     _add_export_parser(sub)
+    _add_animate_parser(sub)
+    _add_sweep_parsers(sub)
     return parser
 
 
@@ -208,6 +216,60 @@ def _writable_file(option: str, path: str) -> str:
     return full
 
 
+def _add_animate_parser(sub: Any) -> None:
+    """``flexspine animate``: one take-off and flight as a GIF / MP4 (flexspine.animation)."""
+    from flexspine.animation import METHODS
+    from flexspine.paper.fullmodel import SPINE_MODES, TORQUE_VARIANTS
+    from flexspine.robot_file import add_robot_argument
+
+    ani = sub.add_parser("animate", help="animate one take-off and flight (stick figure, GIF or MP4)",
+                         description="Animate the take-off and flight of one Table 5 case and start spine angle: "
+                                     "the full model, the paper's method, or both on one time axis.")
+    ani.add_argument("--case", type=int, default=3, help="Table 5 case 1..4 (default 3: v_STx = 5.2 m/s)")
+    ani.add_argument("--spine-angle", type=float, default=0.0, metavar="DEG",
+                     help="start spine angle phi_s0 [deg] in (-90, 90); 0 = the rigid trunk (default)")
+    ani.add_argument("--method", choices=METHODS, default="all",
+                     help="full (simulated 12-DOF model), paper (eq. 24-26, eq. 9) or all (both; default)")
+    ani.add_argument("-o", "--output", required=True, metavar="PATH", help="output file, .gif or .mp4 (ffmpeg)")
+    ani.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    ani.add_argument("--speed", type=float, default=0.25,
+                     help="real-time factor: motion seconds per animation second (default 0.25, 4x slower)")
+    ani.add_argument("--dpi", type=int, default=80, help="resolution; the figure is 8 in wide (default 80)")
+    ani.add_argument("--dt", type=float, default=5e-4, help="RK4 step of the simulation [s] (default 5e-4)")
+    ani.add_argument("--spine", choices=SPINE_MODES, default="prescribed", help="as for reproduce")
+    ani.add_argument("--torques", choices=TORQUE_VARIANTS, default="fourier", help="as for reproduce")
+    add_robot_argument(ani)
+
+
+def run_animate(args: argparse.Namespace) -> Any:
+    """Validate every option of ``flexspine animate`` before any work, then simulate and write
+    the animation; returns the AnimationInfo (UsageError on bad input)."""
+    from flexspine.animation import animate, check_options
+    from flexspine.paper import flexible_flight, table5
+    from flexspine.paper.fullmodel import check_dt
+    from flexspine.paper.gait import gait_laws
+    from flexspine.paper.spine import MAX_SPINE_ANGLE
+
+    cases = table5()
+    if not 1 <= args.case <= len(cases):
+        raise UsageError(f"--case must be a Table 5 case 1..{len(cases)}, got {args.case}")
+    case = cases[args.case - 1]
+    limit = math.degrees(MAX_SPINE_ANGLE)
+    if not (math.isfinite(args.spine_angle) and -limit < args.spine_angle < limit):
+        raise UsageError(f"--spine-angle must lie in (-{limit:g}, {limit:g}) deg, got {args.spine_angle:g}")
+    try:
+        path, _, fps, speed, dpi = check_options(args.output, args.fps, args.speed, args.dpi)
+        check_dt(args.dt, float(gait_laws(case.v_STx).T_TO), name="--dt")
+    except ValueError as err:
+        raise UsageError(str(err).replace("path ", "-o ", 1).replace("fps ", "--fps ", 1)
+                         .replace("speed ", "--speed ", 1).replace("dpi ", "--dpi ", 1)) from None
+    path = _writable_file("-o", path)
+    robot = _robot_option(args)
+    phi = None if args.spine_angle == 0.0 else math.radians(args.spine_angle)
+    run = flexible_flight(case, phi, robot=robot, dt=args.dt, spine=args.spine, torques=args.torques)
+    return animate(run, path, method=args.method, fps=fps, speed=speed, dpi=dpi)
+
+
 def run_export(args: argparse.Namespace) -> str:
     """Validate and run ``flexspine export``; returns the written path (UsageError on bad input)."""
     from flexspine.export import export
@@ -222,6 +284,181 @@ def run_export(args: argparse.Namespace) -> str:
     robot = _robot_option(args)
     path = _writable_file("-o", args.output)
     return export(robot, path, args.format, ground=args.ground, **options)
+
+
+def _add_sweep_parsers(sub: Any) -> None:
+    """The ``sweep`` and ``sweep-plot`` subcommands (flexspine.sweep)."""
+    from flexspine.robot_file import add_robot_argument
+
+    sw = sub.add_parser("sweep", help="sweep the design space on Dask into a Parquet folder",
+                        description="Run every case of a grid (the cartesian product of the given axes, or --grid "
+                                    "FILE) by each method, in chunks on Dask (a LocalCluster unless --scheduler) or "
+                                    "a process pool, into a resumable Parquet folder (one file per chunk). "
+                                    "Ranges are start:stop:step (stop included) or comma lists.")
+    sw.add_argument("--speeds", metavar="RANGE", help="v_STx [m/s], e.g. 2.5:7.0:0.25 (default: the Table 5 speeds)")
+    sw.add_argument("--spine-angles", metavar="RANGE",
+                    help="phi_s0 [deg], e.g. -55:0:5; 0 is the rigid trunk (default: 0,-5,-15,...,-55)")
+    sw.add_argument("--k-s", metavar="LIST", help="spine stiffness: law (eq. 21), <f>x (eq. 21 times f) or N m/rad, "
+                                                 "e.g. law,0.5x,2x (default law)")
+    sw.add_argument("--c", metavar="LIST", help="rear toe position [m], 'table' (Table 5, interpolated in speed) or "
+                                               "'solve' (eq. 16 for theta_LA) (default table)")
+    sw.add_argument("--theta-la", metavar="RANGE", help="target landing pitch [deg] used by --c solve (default -15)")
+    sw.add_argument("--x-la", metavar="LIST", help="landing distance x_LA [m] or 'table' (default table)")
+    sw.add_argument("--dt", metavar="LIST", help="RK4 step [s] (default 5e-4)")
+    sw.add_argument("--spine", metavar="LIST", help="prescribed and/or passive (default prescribed)")
+    sw.add_argument("--torques", metavar="LIST", help="fourier and/or newton (default fourier)")
+    sw.add_argument("--param", action="append", default=[], metavar="NAME=RANGE",
+                    help="a robot parameter axis, e.g. --param m_bF=12:20:2 --param l1=0.40,0.42 (repeatable)")
+    sw.add_argument("--grid", metavar="FILE", help="explicit cases: a CSV or Parquet table whose columns are axes "
+                                                  "(instead of the axis options)")
+    sw.add_argument("--methods", default="paper,full", metavar="LIST", help="methods to run (default paper,full)")
+    sw.add_argument("--out", default="sweep", help="output folder (default sweep/)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler of an existing cluster, tcp://host:8786")
+    sw.add_argument("--backend", choices=("dask", "processes"), default="dask",
+                    help="dask (default; a LocalCluster unless --scheduler) or a plain process pool")
+    sw.add_argument("--workers", type=int, help="worker processes of the local cluster/pool (default: CPU count)")
+    sw.add_argument("--chunk-size", type=int, default=256, help="cases per task and per Parquet file (default 256)")
+    sw.add_argument("--flight", choices=("closed_form", "rk4"), default="closed_form",
+                    help="the locked robot's flight: exact rigid-body motion (default) or RK4")
+    sw.add_argument("--overwrite", action="store_true", help="replace a folder that holds another sweep")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_robot_argument(sw)
+
+    sp = sub.add_parser("sweep-plot", help="maps of a sweep folder (heatmaps; an overview page without --z)",
+                        description="Draw a metric of a sweep over two axes, flagged cases hatched and failed ones "
+                                    "grey; without --z a one-page overview of the standard metrics.")
+    sp.add_argument("folder", help="the sweep's output folder")
+    sp.add_argument("--x", default="speed", help="axis on x (default speed)")
+    sp.add_argument("--y", default="phi_s0", help="axis on y (default phi_s0)")
+    sp.add_argument("--z", help="metric to map (e.g. flight_distance); omitted: the overview page")
+    sp.add_argument("--method", default="full", help="method whose rows are drawn (default full)")
+    sp.add_argument("--where", action="append", default=[], metavar="COLUMN=VALUE",
+                    help="hold another axis at a value, e.g. --where k_s_spec=2x (repeatable)")
+    sp.add_argument("--mu", type=float, default=1.0, help="friction coefficient for the hatching (default 1.0)")
+    sp.add_argument("--kind", choices=("heatmap", "contour"), default="heatmap")
+    sp.add_argument("--out", help="PNG path (default FOLDER/map_<z>_<method>.png or FOLDER/overview_<method>.png)")
+    sp.add_argument("--dpi", type=int, default=110)
+
+
+def _join_negative_values(argv: List[str]) -> List[str]:
+    """``--spine-angles -55:0:5`` -> ``--spine-angles=-55:0:5`` (argparse takes "-55:0:5" for an option)."""
+    out: List[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if (tok.startswith("--") and "=" not in tok and len(nxt) > 1 and nxt[0] == "-"
+                and (nxt[1].isdigit() or nxt[1] == ".")):
+            out.append(f"{tok}={nxt}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+def _sweep_grid(args: argparse.Namespace) -> Any:
+    """The Grid of ``flexspine sweep``'s options (GridError naming the option)."""
+    from flexspine.sweep.grid import Grid, GridError, parse_list, parse_range
+
+    axes: Dict[str, Any] = {}
+    numeric = {"speeds": "speed", "spine_angles": "phi_s0", "theta_la": "theta_LA", "dt": "dt"}
+    words = {"k_s": "k_s", "spine": "spine", "torques": "torques"}
+    mixed = {"c": "c", "x_la": "x_LA"}
+    given = [o for o in list(numeric) + list(words) + list(mixed) if getattr(args, o) is not None]
+    if args.grid is not None:
+        if given or args.param:
+            raise GridError("--grid FILE gives the cases; do not combine it with axis options "
+                            f"({', '.join('--' + o.replace('_', '-') for o in given) or '--param'})")
+        return Grid.from_table(args.grid)
+    for opt, axis in numeric.items():
+        if getattr(args, opt) is not None:
+            axes[axis] = parse_range(getattr(args, opt), "--" + opt.replace("_", "-"))
+    for opt, axis in words.items():
+        if getattr(args, opt) is not None:
+            axes[axis] = parse_list(getattr(args, opt), "--" + opt.replace("_", "-"))
+    for opt, axis in mixed.items():
+        if getattr(args, opt) is not None:
+            vals = []
+            for w in parse_list(getattr(args, opt), "--" + opt.replace("_", "-")):
+                vals.append(w if w.lower() in ("table", "solve") else parse_range(w, "--" + opt.replace("_", "-"))[0])
+            axes[axis] = vals
+    for item in args.param:
+        if "=" not in item:
+            raise GridError(f"--param: expected NAME=RANGE, got {item!r}")
+        name, rng = item.split("=", 1)
+        name = name.strip()
+        if name in axes:
+            raise GridError(f"--param: {name} is given twice")
+        axes[name] = parse_range(rng, f"--param {name}")
+    return Grid(axes)
+
+
+def _sweep_command(args: argparse.Namespace) -> int:
+    """``flexspine sweep``: exit 0 done, 2 bad input (before any work), 1 failure, 130 interrupted."""
+    from flexspine.sweep import GridError, StoreError
+    from flexspine.sweep.grid import parse_list
+    from flexspine.sweep.runner import sweep
+
+    try:
+        grid = _sweep_grid(args)
+        methods = parse_list(args.methods, "--methods")
+        if args.workers is not None and not 1 <= args.workers <= 1024:
+            raise GridError(f"--workers must lie in 1..1024, got {args.workers}")
+        if args.chunk_size < 1:
+            raise GridError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+        if args.scheduler is not None and args.backend != "dask":
+            raise GridError("--scheduler needs --backend dask")
+        robot_params = None
+        if args.robot is not None:        # the file's parameters; the grid's robot axes override them
+            robot_params = {k: v for k, v in _robot_option(args).to_dict().items() if k != "k_s"}
+        out = os.path.abspath(os.path.expanduser(args.out))
+        print(f"flexspine sweep: {len(grid)} cases x {len(methods)} methods into {out}", file=sys.stderr)
+        res = sweep(grid, methods=methods, out=out, scheduler=args.scheduler, backend=args.backend,
+                    workers=args.workers, chunk_size=args.chunk_size, overwrite=args.overwrite, flight=args.flight,
+                    robot=robot_params, progress=not args.no_progress)
+    except (GridError, StoreError, UsageError) as err:
+        print(f"flexspine sweep: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("flexspine sweep: interrupted; finished chunks are kept, run the same command to resume",
+              file=sys.stderr)
+        return 130
+    except Exception as err:
+        print(f"flexspine sweep: failed: {type(err).__name__}: {err} (finished chunks are kept)", file=sys.stderr)
+        return 1
+    t = res.timings
+    rate = t["cases_run"] / t["run"] if t.get("run") else 0.0
+    print(f"wrote {len(res.files)} Parquet files ({res.manifest['n_cases']} cases) to {res.folder}; "
+          f"{t['cases_run']} cases run in {t['run']:.1f} s ({rate:.0f} cases/s)")
+    return 0
+
+
+def _sweep_plot_command(args: argparse.Namespace) -> int:
+    """``flexspine sweep-plot``: exit 0 written, 2 bad input."""
+    from flexspine.sweep import StoreError
+    from flexspine.sweep.plot import plot_sweep
+
+    where: Dict[str, str] = {}
+    for item in args.where:
+        if "=" not in item:
+            print(f"flexspine sweep-plot: error: --where expects COLUMN=VALUE, got {item!r}", file=sys.stderr)
+            return 2
+        k, v = item.split("=", 1)
+        where[k.strip()] = v.strip()
+    if not 20 <= args.dpi <= 600:
+        print(f"flexspine sweep-plot: error: --dpi must lie in 20..600, got {args.dpi}", file=sys.stderr)
+        return 2
+    name = f"map_{args.z}_{args.method}.png" if args.z else f"overview_{args.method}.png"
+    out = args.out or os.path.join(args.folder, name)
+    try:
+        plot_sweep(args.folder, x=args.x, y=args.y, z=args.z, method=args.method, where=where, mu=args.mu,
+                   kind=args.kind, out=out, dpi=args.dpi)
+    except (ValueError, StoreError) as err:
+        print(f"flexspine sweep-plot: error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    return 0
 
 
 def _writable_target(out: str) -> str:
@@ -292,7 +529,8 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
     return ReproduceSettings(out=out, cases=tuple(chosen), spine_angles_deg=tuple(seen), dt=float(dt),
                              spine=args.spine, torques=args.torques, dpi=int(dpi), quick=bool(args.quick),
                              progress=not args.no_progress, workers=args.workers, robot=robot,
-                             robot_source=getattr(args, "robot", None), force_shape=args.force_shape)
+                             robot_source=getattr(args, "robot", None), animate=bool(getattr(args, "animate", False)),
+                             force_shape=args.force_shape)
 
 
 def _git_commit() -> Optional[str]:
@@ -337,17 +575,25 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
         bar.update(0.30, "writing results.csv")
         result.save_csv(os.path.join(tmp, "results.csv"))
         t_data = time.perf_counter()
-        figures = plots.save_figures(result, tmp, dpi=settings.dpi, progress=bar.stage(0.35, 0.95))
+        figures = plots.save_figures(result, tmp, dpi=settings.dpi, progress=bar.stage(0.35, 0.8 if settings.animate
+                                                                                         else 0.95))
         t_fig = time.perf_counter()
+        animations: List[str] = []
+        if settings.animate:
+            from flexspine.animation import save_case_animations
+
+            animations = list(save_case_animations(result, tmp, progress=bar.stage(0.8, 0.95)).values())
         timings = dict(result.timings)
         timings.update({"data_files": t_data - t_exp, "figures": t_fig - t_data})
+        if settings.animate:
+            timings["animations"] = time.perf_counter() - t_fig
         run = {"flexspine_version": __version__, "commit": _git_commit(), "settings": settings.as_dict(),
                "timings": timings}
         bar.update(0.95, "writing summary.md")
         timings["run"] = time.perf_counter() - t0
         result.timings["run"] = timings["run"]
         write_summary(result, os.path.join(tmp, "summary.md"), figures=figures,
-                      files=[os.path.join(tmp, f) for f in ("results.csv", "results.npz", "run.json")])
+                      files=[os.path.join(tmp, f) for f in ("results.csv", "results.npz", "run.json")] + animations)
         with open(os.path.join(tmp, "run.json"), "w") as fh:
             json.dump(run, fh, indent=2)
         names = sorted(n for n in os.listdir(tmp) if n != MARKER)
@@ -359,12 +605,16 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the ``flexspine`` console script; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     if args.version:
         from flexspine import __version__
 
         print(f"flexspine {__version__}")
         return 0
+    if args.command == "sweep":
+        return _sweep_command(args)
+    if args.command == "sweep-plot":
+        return _sweep_plot_command(args)
     if args.command == "export":
         try:
             path = run_export(args)
@@ -372,6 +622,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f"flexspine export: error: {err}", file=sys.stderr)
             return 2
         print(f"wrote {path}")
+        return 0
+    if args.command == "animate":
+        try:
+            info = run_animate(args)
+        except UsageError as err:
+            print(f"flexspine animate: error: {err}", file=sys.stderr)
+            return 2
+        print(f"wrote {info.path}: {info.frames} frames, {info.size[0]}x{info.size[1]} px, {info.fps:g} fps, "
+              f"{info.speed:g} x real time")
         return 0
     if args.command != "reproduce":
         parser.print_help(sys.stderr)

@@ -1,4 +1,5 @@
-"""Figures of the flight-phase experiment, in the paper's layout (the only matplotlib import).
+"""Figures of the flight-phase experiment, in the paper's layout (animations: flexspine.animation;
+sweep maps: flexspine.sweep.plot).
 
 Every figure draws the rigid trunk (black) and each start spine angle (a viridis colour
 from small to large |phi_s0|); the take-off is dashed and the flight solid, as in the
@@ -13,6 +14,8 @@ plan for the rigid trunk) or the simulated full model; every title says which.
 * :func:`fig_consistent`   -- the three methods side by side (paper, full model, the consistent
   take-off of MODEL.md section 8): CoM paths, lift-off v_y and the friction each needs.
 * :func:`save_figures`     -- all of them as PNG into a folder.
+* :func:`animate`, :func:`animate_case` -- GIF / MP4 animations of a take-off and flight
+  (``flexspine.animation``).
 
 Each function returns the ``matplotlib.figure.Figure``; callers (and tests) can inspect
 its axes, lines and labels.  The functions take an ``ExperimentResult``
@@ -34,6 +37,8 @@ from matplotlib.lines import Line2D  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from .animation import animate, animate_case  # noqa: E402  (the animations, re-exported)
+
 __all__ = [
     "METHOD_TITLES",
     "trunk_style",
@@ -45,6 +50,8 @@ __all__ = [
     "fig_consistent",
     "save_figures",
     "FIGURE_FILES",
+    "animate",
+    "animate_case",
 ]
 
 METHOD_TITLES = {
