@@ -264,7 +264,7 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
         lines += ["Every statement of MODEL.md section 7 is reproduced in direction by this run (numbers above)."]
     lines += [""]
 
-    if getattr(result, "consistent", ()):
+    if getattr(result, "consistent", ()) or getattr(result, "consistent_failures", ()):
         lines += consistent_section(result)
 
     if figures or files:
@@ -389,6 +389,9 @@ def consistent_section(result: Any) -> List[str]:
              "applied open loop to the flexed trunk, spine on eq. 22 (actuator) or passive (spring of eq. 21). v_G is "
              "the whole-robot CoM after the lift-off lock; x flight is the trunk CoM's flight to the first toe "
              "touch-down.", ""]
+    for label, msg in getattr(result, "consistent_failures", ()):
+        lines += [f"- case {label}: no consistent plan: {msg}. Its consistent rows are missing, and the claims "
+                  "table has no consistent columns (every claim needs every case)."]
     lines += consistent_paragraph(result) + [""]
     header = ["v_STx [m/s]", "trunk", "variant"] + [c[1] for c in CONSISTENT_COLUMNS] + ["flags"]
     rows = []

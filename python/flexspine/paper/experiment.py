@@ -138,6 +138,7 @@ class ExperimentResult:
     timings: Dict[str, float]
     consistent: Tuple[Tuple[MethodResult, ...], ...] = ()
     force_shape: str = DEFAULT_FORCE_SHAPE
+    consistent_failures: Tuple[Tuple[str, str], ...] = ()
 
     def method_results(self, run: FlexibleFlightResult) -> Tuple[MethodResult, ...]:
         """Every method's result for ``run``: the paper's method, the full model, then the
@@ -153,8 +154,11 @@ class ExperimentResult:
 
     @property
     def methods(self) -> Tuple[str, ...]:
-        """Method names present: "paper", "full" and the consistent ones that were run."""
+        """Method names present for every case: "paper", "full" and the consistent ones that were
+        run (none of them when the consistent plan failed for some case: ``consistent_failures``)."""
         names = ["paper", "full"]
+        if self.consistent_failures:
+            return tuple(names)
         for c in self.consistent:
             for m in c:
                 if m.method not in names:
@@ -413,6 +417,7 @@ class ExperimentResult:
             "paper_baselines": self.paper_baselines() if any(r.phi_s0 is None for r in self.runs) else [],
             "variant_comparison": self.variant_comparison(),
             "consistent_findings": consistent_findings(self.summary_rows()) if self.consistent else {},
+            "consistent_failures": [list(f) for f in self.consistent_failures],
         }
 
 
@@ -646,6 +651,7 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
     for r in runs:
         _set_friction(r)
     cons: Tuple[Tuple[MethodResult, ...], ...] = ()
+    failures: Tuple[Tuple[str, str], ...] = ()
     t_cons = time.perf_counter()
     if consistent:
         def _cons_progress(done: int, case: Any) -> None:
@@ -653,31 +659,37 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
                 progress(len(plans) + len(runs) + done, total,
                          f"consistent take-off, case {case.index} ({case.v_STx:g} m/s)")
 
-        cons = _consistent_runs(works, runs, robot=robot, dt=dt, knee=knee, force_shape=force_shape,
-                                workers=workers, progress=_cons_progress)
+        cons, failures = _consistent_runs(works, runs, robot=robot, dt=dt, knee=knee, force_shape=force_shape,
+                                          workers=workers, progress=_cons_progress)
     timings = {"simulations": sim_time, "consistent": time.perf_counter() - t_cons,
                "total": time.perf_counter() - t_start}
     return ExperimentResult(runs=tuple(runs), cases=cases, spine_angles=angles, dt=dt, spine=spine,
                             torques=torques, variant_baselines=baselines, timings=timings, consistent=cons,
-                            force_shape=force_shape)
+                            force_shape=force_shape, consistent_failures=failures)
 
 
 def _consistent_runs(works: Sequence[_CaseWork], runs: Sequence[FlexibleFlightResult], *, robot: Any, dt: float,
                      knee: str, force_shape: str, workers: Optional[int],
-                     progress: Optional[Callable[[int, Any], None]] = None) -> Tuple[Tuple[MethodResult, ...], ...]:
+                     progress: Optional[Callable[[int, Any], None]] = None
+                     ) -> Tuple[Tuple[Tuple[MethodResult, ...], ...], Tuple[Tuple[str, str], ...]]:
     """The consistent method for every run (MODEL.md 8), per case in a thread pool (the core
-    releases the GIL while it integrates)."""
+    releases the GIL while it integrates). A case whose plans cannot be made (e.g. no reachable
+    toe position lands at theta_LA for another robot) gets no consistent results; it is listed
+    in the failures as (case label, reason)."""
     import os
     from concurrent.futures import ThreadPoolExecutor
 
-    def one_case(w: _CaseWork) -> Dict[Optional[float], Tuple[MethodResult, ...]]:
-        plan = rigid_consistent_plan(w.case, robot=robot, dt=dt, knee=knee, force_shape=force_shape)
-        out = {}
-        for r in runs:
-            if r.case is w.case:
-                out[r.phi_s0] = consistent_methods(w.case, w.rigid, r.phi_s0, plan, robot=robot, dt=dt, knee=knee,
-                                                   force_shape=force_shape)
-        return out
+    def one_case(w: _CaseWork) -> Tuple[Dict[Optional[float], Tuple[MethodResult, ...]], Optional[str]]:
+        out: Dict[Optional[float], Tuple[MethodResult, ...]] = {}
+        try:
+            plan = rigid_consistent_plan(w.case, robot=robot, dt=dt, knee=knee, force_shape=force_shape)
+            for r in runs:
+                if r.case is w.case:
+                    out[r.phi_s0] = consistent_methods(w.case, w.rigid, r.phi_s0, plan, robot=robot, dt=dt,
+                                                       knee=knee, force_shape=force_shape)
+        except ValueError as exc:
+            return {r.phi_s0: () for r in runs if r.case is w.case}, str(exc)
+        return out, None
 
     n = workers if workers is not None else (os.cpu_count() or 1)
     per_case = []
@@ -692,5 +704,7 @@ def _consistent_runs(works: Sequence[_CaseWork], runs: Sequence[FlexibleFlightRe
                 per_case.append(d)
                 if progress is not None:
                     progress(k, w.case)
-    table = {id(w.case): d for w, d in zip(works, per_case)}
-    return tuple(table[id(r.case)][r.phi_s0] for r in runs)
+    table = {id(w.case): d for w, (d, _) in zip(works, per_case)}
+    labels = case_labels([w.case for w in works])
+    failures = tuple((labels[w.case], msg) for w, (_, msg) in zip(works, per_case) if msg is not None)
+    return tuple(table[id(r.case)][r.phi_s0] for r in runs), failures
