@@ -53,6 +53,7 @@ __all__ = [
     "MIN_TAKEOFF_STEPS",
     "DEFAULT_STABILIZATION",
     "BELOW_GROUND_TOL",
+    "front_toe_below",
     "loaded_friction_ratio",
 ]
 
@@ -72,9 +73,29 @@ MIN_TAKEOFF_STEPS = 50
 #: has the precision table of both).
 DEFAULT_STABILIZATION = 0.0
 
-#: A toe counts as below the ground when its height is below -BELOW_GROUND_TOL [m] (a toe at a
-#: touch-down event or a held toe sits at |height| ~ 1e-12).
+#: A toe counts as below the ground when its height is below -BELOW_GROUND_TOL [m]: the core's
+#: touch-down clearance (TOUCHDOWN_CLEARANCE in rust/core/integrator.rs), the one ground tolerance
+#: of the project. A toe at a touch-down event or a held toe sits at |height| ~ 1e-12: on the ground.
 BELOW_GROUND_TOL = 1e-6
+
+
+def front_toe_below(toe_height: np.ndarray) -> np.ndarray:
+    """Whether a front toe (FL or FR) is below the ground, per sample.
+
+    Parameters
+    ----------
+    toe_height : ndarray, shape (n, 4)
+        Toe heights [m], toes FL, FR, BL, BR.
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+        True where min(FL, FR) < -BELOW_GROUND_TOL.
+    """
+    h = np.asarray(toe_height, dtype=float)
+    if h.ndim != 2 or h.shape[1] != 4:
+        raise ValueError(f"toe_height must have shape (n, 4), got {h.shape}")
+    return h[:, list(_FRONT_TOES)].min(axis=1) < -BELOW_GROUND_TOL
 
 _FRONT_JOINTS = ("a_hFL", "a_kFL", "a_hFR", "a_kFR")
 _LOCKED_IN_FLIGHT = tuple(range(3, 12))
@@ -240,6 +261,7 @@ class FullPhase:
     spring_torque: np.ndarray
     multipliers: np.ndarray
     energy: EnergySeries
+    toe_positions: Optional[np.ndarray] = None
 
 
 @dataclass(frozen=True)
@@ -319,17 +341,24 @@ def _record(robot: Any, traj: Any, k_s: float, spine_row: Optional[int], work0: 
     u = np.asarray(traj.u, dtype=float)
     mult = np.asarray(traj.multipliers, dtype=float).reshape(len(t), -1)
     toe_forces = np.asarray(traj.toe_forces, dtype=float)
-    com = np.asarray(robot.trunk_com(q), dtype=float)
-    com_vel = np.asarray(robot.trunk_com_velocity(q, qd), dtype=float)
-    toes = np.asarray(robot.toe_positions(q), dtype=float)
+    kin = getattr(traj, "kinematics", None)      # closed-form flights carry their kinematics
+    if kin is not None:
+        com, com_vel, toes = kin["trunk_com"], kin["trunk_com_velocity"], kin["toe_positions"]
+        terms, toe_vel = kin["energy_terms"], kin["toe_velocities"]
+    else:
+        com = np.asarray(robot.trunk_com(q), dtype=float)
+        com_vel = np.asarray(robot.trunk_com_velocity(q, qd), dtype=float)
+        toes = np.asarray(robot.toe_positions(q), dtype=float)
+        terms, toe_vel = None, None
     spine_torque = mult[:, spine_row] if spine_row is not None else np.zeros(len(t))
-    energy = full_model_energy(robot, t, q, qd, u, mult, constraint_rows, work0=work0)
+    energy = full_model_energy(robot, t, q, qd, u, mult, constraint_rows, work0=work0, terms=terms,
+                               toe_velocities=toe_vel)
     return FullPhase(
         t=t, q=q, qd=qd, qdd=qdd, u=u, com=com, com_vel=com_vel,
         phi_B=q[:, 2].copy(), phi_F=q[:, 2] + q[:, 3], omega_B=qd[:, 2].copy(),
         force=toe_forces.sum(axis=1), toe_forces=toe_forces, toe_height=toes[:, :, 1].copy(),
         spine_torque=np.asarray(spine_torque, dtype=float), spring_torque=-k_s * q[:, 3],
-        multipliers=mult, energy=energy,
+        multipliers=mult, energy=energy, toe_positions=toes,
     )
 
 
@@ -428,9 +457,9 @@ def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Opt
     y_lo = float(takeoff.com[-1, 1])
     t_com = _crossing_time(flight.t, flight.com[:, 1], y_lo + y_LA) if y_LA is not None else float("nan")
 
-    front = takeoff.toe_height[:, list(_FRONT_TOES)].min(axis=1) < -BELOW_GROUND_TOL
+    front = front_toe_below(takeoff.toe_height)
     held = takeoff.toe_height[:, list(_BACK_TOES)]
-    toes_xy = np.asarray(robot.toe_positions(takeoff.q), dtype=float)[:, list(_BACK_TOES), :]
+    toes_xy = takeoff.toe_positions[:, list(_BACK_TOES), :]
     c = float(plan.constraints[0].point[0]) if hasattr(plan.constraints[0], "point") else float("nan")
     target = np.array([c, 0.0])
     drift = float(np.max(np.linalg.norm(toes_xy - target, axis=2))) if math.isfinite(c) else float(np.max(np.abs(held)))
@@ -449,7 +478,7 @@ def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Opt
         com_criterion_time=t_com, front_toe_below=front, toe_drift=drift, spine_error=spine_error,
         energy_residual=residual, takeoff_event=getattr(takeoff_traj, "event", None),
         left_ground=lifts, back_toe_vy_after_impact=float(np.max(toe_v[list(_BACK_TOES), 1])),
-        front_toe_below_flight=bool(np.any(flight.toe_height[:, list(_FRONT_TOES)] < -BELOW_GROUND_TOL)),
+        front_toe_below_flight=bool(np.any(front_toe_below(flight.toe_height))),
     )
 
 
