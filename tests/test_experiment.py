@@ -514,7 +514,7 @@ def test_7_7_says_no_when_the_fourier_force_meets_the_plan(altered):
 def test_7_8_says_no_when_the_friction_demand_is_low(altered):
     rows = altered.lambda_rigid_comparison()
     for row in rows:
-        row["friction_fourier_loaded"] = 0.5
+        row["friction_fourier"] = row["friction_fourier_high"] = row["friction_fourier_loaded"] = 0.5
     object.__setattr__(altered, "lambda_rigid_comparison", lambda: rows)
     _says_no(altered, "7.8", "stays within a friction ratio of 1")
 
