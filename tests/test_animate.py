@@ -28,13 +28,20 @@ def run():
     return paper.flexible_flight(paper.table5()[2], math.radians(-25), dt=DT)
 
 
+class _Gif:
+    """What the tests read of a GIF besides its frames: size and info (the file is closed)."""
+
+    def __init__(self, im):
+        self.size, self.info = im.size, dict(im.info)
+
+
 def _frames(path):
-    im = Image.open(path)
-    out = []
-    for k in range(im.n_frames):
-        im.seek(k)
-        out.append(np.asarray(im.convert("RGB")).astype(int))
-    return out, im
+    with Image.open(path) as im:
+        out = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            out.append(np.asarray(im.convert("RGB")).astype(int))
+        return out, _Gif(im)
 
 
 def _dark(frame, xy, r=2):
@@ -215,7 +222,8 @@ def test_reproduce_animate_writes_one_animation_per_case(tmp_path):
     frames, im = _frames(out / "animation_case4.gif")
     assert len(frames) > 5
     assert "`animation_case4.gif`" in (out / "summary.md").read_text()
-    assert json.load(open(out / "run.json"))["settings"]["animate"] is True
+    with open(out / "run.json") as fh:
+        assert json.load(fh)["settings"]["animate"] is True
 
 
 def test_docstring_examples_run():
@@ -260,5 +268,6 @@ def test_mp4_frames_are_piped_to_ffmpeg(run, tmp_path, monkeypatch):
     info = animate(run, out, fps=10, speed=0.5, dpi=30)
     w, h = info.size
     assert os.path.getsize(out) == info.frames * w * h * 3
-    args = open(next(str(p) for p in tmp_path.iterdir() if p.name.endswith(".args"))).read()
+    with open(next(str(p) for p in tmp_path.iterdir() if p.name.endswith(".args"))) as fh:
+        args = fh.read()
     assert f"-s {w}x{h}" in args and "-r 10" in args and "-pix_fmt yuv420p" in args

@@ -239,7 +239,8 @@ def test_reproduce_takes_robot_file(tmp_path):
     out = tmp_path / "out"
     assert main(["reproduce", "--quick", "--speeds", "7", "--spine-angles", "-25", "--no-progress",
                  "--robot", "example-long-trunk", "--out", str(out)]) == 0
-    run = json.load(open(out / "run.json"))
+    with open(out / "run.json") as fh:
+        run = json.load(fh)
     assert run["settings"]["robot"]["name"] == "example-long-trunk"
     assert run["settings"]["robot"]["parameters"] == load_robot("example-long-trunk").to_dict()
 
