@@ -239,7 +239,8 @@ def test_reproduce_takes_robot_file(tmp_path):
     out = tmp_path / "out"
     assert main(["reproduce", "--quick", "--speeds", "7", "--spine-angles", "-25", "--no-progress",
                  "--robot", "example-long-trunk", "--out", str(out)]) == 0
-    run = json.load(open(out / "run.json"))
+    with open(out / "run.json") as fh:
+        run = json.load(fh)
     assert run["settings"]["robot"]["name"] == "example-long-trunk"
     assert run["settings"]["robot"]["parameters"] == load_robot("example-long-trunk").to_dict()
 
@@ -262,3 +263,16 @@ def test_docstring_examples_run():
 
     result = doctest.testmod(flexspine.robot_file)
     assert result.attempted > 5 and result.failed == 0
+
+
+@pytest.mark.skipif(not os.environ.get("FLEXSPINE_DIST"), reason="set FLEXSPINE_DIST to the folder of "
+                    "scripts/build_dist.sh to check the built wheel")
+def test_built_wheel_ships_the_robot_files():
+    import glob
+    import zipfile
+
+    wheels = glob.glob(os.path.join(os.environ["FLEXSPINE_DIST"], "flexspine-*.whl"))
+    assert len(wheels) == 1
+    names = zipfile.ZipFile(wheels[0]).namelist()
+    for robot in bundled_robots():
+        assert f"flexspine/robots/{robot}.toml" in names
