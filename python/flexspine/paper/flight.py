@@ -24,7 +24,25 @@ import numpy as np
 
 @dataclass(frozen=True)
 class FlightPlan:
-    """Eq. 9 for one target: ``v_LO = (v_LOx, v_LOy)`` [m/s], ``Dt_FL`` [s], ``h``, ``x_LA``, ``y_LA`` [m]."""
+    """Eq. 9 for one target: the lift-off velocity and the flight time.
+
+    Attributes
+    ----------
+    v_LOx, v_LOy : float
+        CoM velocity at lift-off [m/s].
+    Dt_FL : float
+        Flight duration [s].
+    h : float
+        Apex height above the lift-off point [m].
+    x_LA, y_LA : float
+        Landing point measured from the lift-off point [m].
+
+    Examples
+    --------
+    >>> plan = flight_plan(h=0.1, x_LA=1.0, y_LA=-0.05)
+    >>> plan.v_LO.round(6)
+    array([3.148033, 1.400714])
+    """
 
     v_LOx: float
     v_LOy: float
@@ -35,6 +53,7 @@ class FlightPlan:
 
     @property
     def v_LO(self) -> np.ndarray:
+        """(v_LOx, v_LOy) [m/s], shape (2,)."""
         return np.array([self.v_LOx, self.v_LOy])
 
 
@@ -46,7 +65,32 @@ def _finite(name: str, val: float) -> float:
 
 
 def flight_duration(h: float, y_LA: float, g: float = 9.81) -> float:
-    """Dt_FL of eq. 9 [s]; needs h > 0, y_LA < h, g > 0."""
+    """Flight duration Dt_FL of eq. 9.
+
+    Parameters
+    ----------
+    h : float
+        Apex height above the lift-off point [m], > 0.
+    y_LA : float
+        Landing height relative to the lift-off point [m], < h.
+    g : float, default 9.81
+        Gravity [m/s^2], > 0.
+
+    Returns
+    -------
+    float
+        Dt_FL = (sqrt(2 g h) + sqrt(2 g h - 2 g y_LA)) / g [s].
+
+    Raises
+    ------
+    ValueError
+        If an argument is not finite or out of its range (named in the message).
+
+    Examples
+    --------
+    >>> round(flight_duration(0.1, -0.05), 6)
+    0.317659
+    """
     h, y_LA, g = _finite("h", h), _finite("y_LA", y_LA), _finite("g", g)
     if g <= 0.0:
         raise ValueError(f"g must be > 0 m/s^2 (got {g!r})")
@@ -58,7 +102,34 @@ def flight_duration(h: float, y_LA: float, g: float = 9.81) -> float:
 
 
 def flight_plan(h: float, x_LA: float, y_LA: float, g: float = 9.81) -> FlightPlan:
-    """Lift-off velocity and flight time for apex height h and landing (x_LA, y_LA) (eq. 9)."""
+    """Lift-off velocity and flight time for apex height h and landing point (x_LA, y_LA) (eq. 9).
+
+    Parameters
+    ----------
+    h : float
+        Apex height above the lift-off point [m], > 0.
+    x_LA : float
+        Landing distance ahead of the lift-off point [m], > 0.
+    y_LA : float
+        Landing height relative to the lift-off point [m], < h.
+    g : float, default 9.81
+        Gravity [m/s^2].
+
+    Returns
+    -------
+    FlightPlan
+
+    Raises
+    ------
+    ValueError
+        If an argument is not finite or out of its range.
+
+    Examples
+    --------
+    >>> plan = flight_plan(0.1, 1.0, -0.05)
+    >>> round(plan.v_LOx, 6), round(plan.v_LOy, 6), round(plan.Dt_FL, 6)
+    (3.148033, 1.400714, 0.317659)
+    """
     x_LA = _finite("x_LA", x_LA)
     if x_LA <= 0.0:
         raise ValueError(f"x_LA must be > 0 m (got {x_LA!r})")
@@ -67,7 +138,34 @@ def flight_plan(h: float, x_LA: float, y_LA: float, g: float = 9.81) -> FlightPl
 
 
 def impulses(m: float, v_ST, v_LO, T_TO: float, g: float = 9.81) -> np.ndarray:
-    """Ground impulses (I_x, I_y) [N s] of eq. 12-13 for mass m over a take-off of T_TO."""
+    """Ground impulses (I_x, I_y) of eq. 12-13 for mass m over a take-off of T_TO.
+
+    Parameters
+    ----------
+    m : float
+        Mass [kg] (the paper's m0), > 0.
+    v_ST, v_LO : array_like, shape (2,)
+        CoM velocity at touch-down and at lift-off [m/s].
+    T_TO : float
+        Take-off duration [s], > 0.
+    g : float, default 9.81
+        Gravity [m/s^2].
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        I_x = m (v_LOx - v_STx), I_y = m g T_TO + m (v_LOy - v_STy) [N s].
+
+    Raises
+    ------
+    ValueError
+        If m or T_TO is not positive, or a velocity is not a finite 2-vector.
+
+    Examples
+    --------
+    >>> impulses(26.8, (2.5, -1.0), (3.148033, 1.400714), 0.2).round(3)
+    array([ 17.367, 116.921])
+    """
     m, T_TO = _finite("m", m), _finite("T_TO", T_TO)
     if m <= 0.0:
         raise ValueError(f"m must be > 0 kg (got {m!r})")
@@ -81,7 +179,28 @@ def impulses(m: float, v_ST, v_LO, T_TO: float, g: float = 9.81) -> np.ndarray:
 
 
 def ballistic(t, r0, v0, g: float = 9.81):
-    """Ballistic CoM from (r0, v0) at t = 0: returns position (n, 2), velocity (n, 2), acceleration (n, 2)."""
+    """Ballistic CoM motion from (r0, v0) at t = 0 (eq. 9).
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Times after the start [s].
+    r0, v0 : array_like, shape (2,)
+        Position [m] and velocity [m/s] at t = 0.
+    g : float, default 9.81
+        Gravity [m/s^2].
+
+    Returns
+    -------
+    position, velocity, acceleration : ndarray, shape (n, 2)
+        [m], [m/s], [m/s^2].
+
+    Examples
+    --------
+    >>> pos, vel, acc = ballistic([0.0, 0.1], (0, 0), (1, 1))
+    >>> pos[1].round(6), vel[1].round(6), acc[1]
+    (array([0.1    , 0.05095]), array([1.   , 0.019]), array([ 0.  , -9.81]))
+    """
     t = np.asarray(t, dtype=float).reshape(-1)
     r0 = np.asarray(r0, dtype=float)
     v0 = np.asarray(v0, dtype=float)

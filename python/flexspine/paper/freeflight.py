@@ -74,6 +74,7 @@ def free_flight(robot, q0, qd0, t0: float, *, dt: float, cap: float, touchdown: 
     Parameters
     ----------
     robot : flexspine.Robot
+        The robot (its masses, inertias and g).
     q0, qd0 : array (12,)
         State right after the lift-off impact; ``qd0[3:]`` must be 0 (joints locked).
     t0 : float

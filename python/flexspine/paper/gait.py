@@ -26,7 +26,18 @@ B0, B1 = 0.652, -0.21
 
 
 def speed_range() -> Tuple[float, float]:
-    """Open interval (v_min, v_max) [m/s] where eq. 10 gives f > 0 and beta > 0."""
+    """The speeds where the gait laws hold: eq. 10 gives f > 0 and beta > 0.
+
+    Returns
+    -------
+    tuple of float
+        The open interval (v_min, v_max) [m/s] = (exp(-1.314 / 0.762), exp(0.652 / 0.21)).
+
+    Examples
+    --------
+    >>> [round(v, 4) for v in speed_range()]
+    [0.1783, 22.3039]
+    """
     return (math.exp(-F0 / F1), math.exp(-B0 / B1))
 
 
@@ -34,9 +45,22 @@ def speed_range() -> Tuple[float, float]:
 class GaitLaws:
     """Result of eq. 10-11 at one speed.
 
-    Attributes: ``f`` stride frequency [Hz], ``beta`` load factor [-], ``T_TO``
-    take-off duration beta / f [s], ``v_x`` the speed they were evaluated at [m/s];
-    property ``omega`` = 2 pi f [rad/s].
+    Attributes
+    ----------
+    f : float
+        Stride frequency [Hz].
+    beta : float
+        Load (duty) factor [-].
+    T_TO : float
+        Take-off duration beta / f [s].
+    v_x : float
+        The speed they were evaluated at [m/s].
+
+    Examples
+    --------
+    >>> laws = gait_laws(5.2)
+    >>> round(laws.T_TO, 6), round(laws.omega, 4)
+    (0.118968, 16.1495)
     """
 
     f: float
@@ -46,14 +70,37 @@ class GaitLaws:
 
     @property
     def omega(self) -> float:
+        """Angular stride frequency 2 pi f [rad/s]."""
         return 2.0 * math.pi * self.f
 
 
 def gait_laws(v_x: float) -> GaitLaws:
     """Stride frequency, load factor and take-off duration at speed ``v_x`` (eq. 10, 11).
 
-    Raises ``ValueError`` naming ``v_x`` and the valid range when v_x is not finite or
-    lies outside the open interval of :func:`speed_range` (where f <= 0 or beta <= 0).
+    Parameters
+    ----------
+    v_x : float
+        Horizontal speed [m/s], inside the open interval of :func:`speed_range`.
+
+    Returns
+    -------
+    GaitLaws
+
+    Raises
+    ------
+    ValueError
+        Naming ``v_x`` and the valid range, when v_x is not finite or lies outside the
+        open interval of :func:`speed_range` (where f <= 0 or beta <= 0).
+
+    Examples
+    --------
+    >>> laws = gait_laws(5.2)
+    >>> round(laws.f, 6), round(laws.beta, 6)
+    (2.570278, 0.305782)
+    >>> gait_laws(30.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: v_x = 30.0 m/s is outside the range of the gait laws (eq. 10): need 0.178278 < v_x < 22.3039 m/s so that f > 0 and beta > 0
     """
     try:
         v = float(v_x)

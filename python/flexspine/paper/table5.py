@@ -81,7 +81,27 @@ class Table5Case:
 
 
 def validate_case(case: Table5Case) -> None:
-    """Check finiteness and the flight conditions of MODEL.md step 2 (ValueError names the field)."""
+    """Check a case: every field finite, and the flight conditions of MODEL.md step 2.
+
+    Parameters
+    ----------
+    case : Table5Case
+        The case to check.
+
+    Raises
+    ------
+    ValueError
+        Naming the field: not finite, h <= 0, y_LA >= h or x_LA <= 0.
+
+    Examples
+    --------
+    >>> validate_case(table5()[0])            # the paper's cases pass
+    >>> import dataclasses
+    >>> dataclasses.replace(table5()[0], h=-0.1)
+    Traceback (most recent call last):
+    ...
+    ValueError: h must be > 0 m (got -0.1): the flight must rise above lift-off
+    """
     for fld in fields(case):
         if fld.name == "index":
             continue
@@ -98,7 +118,19 @@ def validate_case(case: Table5Case) -> None:
 
 
 def table5() -> Tuple[Table5Case, ...]:
-    """The four cases of Table 5, in the paper's order (index 1..4)."""
+    """The four cases of Table 5, in the paper's order (index 1..4).
+
+    Returns
+    -------
+    tuple of Table5Case
+        Start speeds v_STx = 2.5, 3.5, 5.2, 7.0 m/s with their landing points and toe
+        positions.
+
+    Examples
+    --------
+    >>> [(case.index, case.v_STx, case.x_LA, case.c) for case in table5()]
+    [(1, 2.5, 1.0, 0.155), (2, 3.5, 1.5, 0.132), (3, 5.2, 2.0, 0.161), (4, 7.0, 2.5, 0.182)]
+    """
     speeds = (2.5, 3.5, 5.2, 7.0)
     landings = (1.0, 1.5, 2.0, 2.5)
     toes = (0.155, 0.132, 0.161, 0.182)
