@@ -83,7 +83,7 @@ NUMPYDOC_IGNORED = {"GL01", "GL02", "ES01", "SA01", "SS03", "SS05", "SS06", "PR0
 NOT_YET_NUMPYDOC = [
     "flexspine.cli", "flexspine.constraints", "flexspine.export",
     *(f"flexspine.paper.{m}" for m in ("claims", "coordinates", "energy", "experiment", "flexible", "fourier",
-                                       "fullmodel", "rigid", "spine", "torques")),
+                                       "fullmodel", "rigid", "spine", "torques", "consistent")),
     "flexspine.plots", "flexspine.report", "flexspine.robot", "flexspine.robot_file", "flexspine.trajectory",
     "flexspine.sweep", "flexspine.plot_sweep", "flexspine.takeoff", "flexspine.animation",
 ]
