@@ -616,3 +616,92 @@ fn lanes_kernels_give_the_same_bits_in_both_builds() {
     lanes::set_wide_vectors(default);
     assert_eq!(baseline, widest, "AVX2 build used: {wide}");
 }
+
+/// The KKT system solved densely by nalgebra's LU (the reference for the solver that
+/// eliminates the joint rows): returns (qdd, multipliers).
+fn dense_kkt(m: &Model, set: &ConstraintSet, t: f64, q: &VecQ, qd: &VecQ, tau: &VecQ, w: f64) -> (VecQ, Vec<f64>) {
+    let mut kin = Kinematics::at_velocity(m, q, qd);
+    kin.update_velocity_product_accelerations(m);
+    let mm = mass_matrix(m, &kin);
+    let h = coriolis(m, q, qd) + gravity(m, q);
+    let mut rows = constraints::ConstraintRows::default();
+    set.evaluate(m, &kin, t, q, qd, &mut rows);
+    let n = rows.n;
+    let mut k = nalgebra::DMatrix::<f64>::zeros(NQ + n, NQ + n);
+    let mut b = nalgebra::DVector::<f64>::zeros(NQ + n);
+    for i in 0..NQ {
+        for j in 0..NQ {
+            k[(i, j)] = mm[(i, j)];
+        }
+        b[i] = tau[i] - h[i];
+    }
+    for r in 0..n {
+        for c in 0..NQ {
+            k[(NQ + r, c)] = rows.a[(r, c)];
+            k[(c, NQ + r)] = -rows.a[(r, c)];
+        }
+        b[NQ + r] = rows.acc[r] - 2.0 * w * rows.err_rate[r] - w * w * rows.err[r];
+    }
+    let x = k.lu().solve(&b).expect("regular KKT system");
+    (VecQ::from_fn(|i, _| x[i]), (0..n).map(|r| x[NQ + r]).collect())
+}
+
+#[test]
+fn kkt_with_joint_rows_eliminated_matches_a_dense_solve() {
+    // constrained_dynamics (joint rows eliminated directly, M_FF by the tree L^T D L)
+    // against the dense LU of the whole KKT matrix, for sets of toes, locks and paths in
+    // several orders, at random states near the stance pose: 1e-9 relative (the KKT
+    // matrix's condition number is ~1e4 here)
+    let m = model(40.0);
+    let mut rng = Rng(31);
+    let path = JointPath::Harmonic { offset: 0.1, amplitude: 0.2, omega: 9.0, phase: 0.3 };
+    for case in 0..40 {
+        let mut q = stance_pose();
+        for k in 0..NQ {
+            q[k] += rng.uniform(-0.2, 0.2);
+        }
+        let qd = rng.vec(-1.0, 1.0);
+        let tau = generalized_torque(&VecU::from_fn(|_, _| rng.uniform(-30.0, 30.0)));
+        let kin = Kinematics::at(&m, &q);
+        let toe = |t: usize| Constraint::Toe { toe: t, point: kin.toe[t] + V2::new(1e-3, -2e-3) };
+        let lock = |d: usize| Constraint::Lock { dof: d, angle: q[d] + 1e-3 };
+        let items = match case % 4 {
+            0 => vec![toe(2), toe(3), lock(4), lock(5), lock(6), lock(7), Constraint::Path { dof: 3, path: path.clone() }],
+            1 => vec![lock(5), toe(2), Constraint::Path { dof: 3, path: path.clone() }, lock(6)],
+            2 => vec![lock(4), lock(5), lock(10)],
+            _ => vec![toe(0), lock(11), toe(3)],
+        };
+        let set = ConstraintSet::new(items).unwrap();
+        let w = 20.0;
+        let t = 0.01 * case as f64;
+        let a = forward_dynamics::constrained_into(&m, &set, t, &q, &qd, &tau, w, &mut forward_dynamics::Workspace::default()).unwrap();
+        let (qdd, mu) = dense_kkt(&m, &set, t, &q, &qd, &tau, w);
+        assert!((a.qdd - qdd).norm() <= 1e-9 * qdd.norm().max(1.0), "case {case}: {}", (a.qdd - qdd).norm());
+        let scale = mu.iter().fold(1.0f64, |s, v| s.max(v.abs()));
+        for r in 0..a.n {
+            assert!((a.multipliers[r] - mu[r]).abs() <= 1e-9 * scale, "case {case} row {r}: {} vs {}", a.multipliers[r], mu[r]);
+        }
+        // the projection is the same system with r = 0: q - dq satisfies A dq = Phi
+        let (mut qp, mut vp) = (q, qd);
+        forward_dynamics::project_into(&m, &set, t, &mut qp, &mut vp, &mut forward_dynamics::Workspace::default()).unwrap();
+        let mut rows = constraints::ConstraintRows::default();
+        let mut kq = Kinematics::at_velocity(&m, &q, &qd);
+        kq.update_velocity_product_accelerations(&m);
+        set.evaluate(&m, &kq, t, &q, &qd, &mut rows);
+        let (dq, dv) = (q - qp, qd - vp);
+        for r in 0..rows.n {
+            let (adq, adv) = (rows.a.row(r).dot(&dq.transpose()), rows.a.row(r).dot(&dv.transpose()));
+            assert!((adq - rows.err[r]).abs() <= 1e-12, "case {case} row {r}: A dq {adq} vs Phi {}", rows.err[r]);
+            assert!((adv - rows.err_rate[r]).abs() <= 1e-12, "case {case} row {r}");
+        }
+        // and the smallest such step in the M metric: dq = M^-1 A^T nu
+        let mm = mass_matrix(&m, &kq);
+        let md = mm * dq;
+        let an = nalgebra::DMatrix::from_fn(rows.n, NQ, |i, j| rows.a[(i, j)]);
+        let nu = (an.clone() * an.transpose()).lu().solve(&(an.clone() * nalgebra::DVector::from_column_slice(md.as_slice()))).unwrap();
+        let back = an.transpose() * nu;
+        for c in 0..NQ {
+            assert!((back[c] - md[c]).abs() <= 1e-10 * md.norm().max(1e-12), "case {case}: M dq not in the row space of A");
+        }
+    }
+}

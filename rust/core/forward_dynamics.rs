@@ -16,7 +16,11 @@
 //! `qdd_free = M^-1 (tau - h)`. The multipliers `mu` are the generalised constraint
 //! forces: for a toe, the ground force (lambda_x, lambda_y); for a joint row, the extra
 //! torque the joint needs. A row that is (nearly) a combination of earlier rows makes
-//! `S` singular and is reported as [`Error::SingularConstraints`].
+//! `S` singular and is reported as [`Error::SingularConstraints`]. When the set has joint
+//! rows (locks, prescribed joints) [`constrained_into`] and [`project_into`] eliminate
+//! them directly instead ([`crate::kkt`]: the joint accelerations are known, the rest is
+//! a smaller Schur complement of the toe rows); the general complement remains for
+//! sets of toes only and reports the errors.
 
 use nalgebra::SVector;
 
@@ -24,6 +28,7 @@ use crate::bias::bias_from_kinematics;
 use crate::constraints::{ConstraintRows, ConstraintSet};
 use crate::error::{Error, Result};
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
+use crate::kkt::ReducedKkt;
 use crate::linalg::{factor_in_place, solve_in_place, SmallCholesky};
 use crate::mass_matrix::mass_matrix_into;
 use crate::model::{Model, COORDINATE_NAMES, NQ, NTOE, NU};
@@ -97,6 +102,8 @@ pub struct Workspace {
     pub rows: ConstraintRows,
     /// M(q), overwritten by its `L^T D L` factor during a solve.
     pub mass: MatQ,
+    /// The KKT system with the joint rows eliminated ([`crate::kkt`]).
+    pub kkt: ReducedKkt,
 }
 
 /// Result of one constrained evaluation.
@@ -165,22 +172,35 @@ pub fn constrained_into(
     ws.kin.update_velocities(model, qd);
     let h = bias_from_kinematics(model, &mut ws.kin, q[3]);
     mass_matrix_into(model, &ws.kin, &mut ws.mass);
+    let n = set.n_rows();
+    if n > 0 {
+        ws.kkt.set_mass_matrix(&ws.mass);
+    }
     if !factor_in_place(&mut ws.mass) {
         return Err(not_positive_definite());
     }
-    let mut qdd_free = tau - h;
-    solve_in_place(&ws.mass, &mut qdd_free);
-    let n = set.n_rows();
     if n == 0 {
+        let mut qdd_free = tau - h;
+        solve_in_place(&ws.mass, &mut qdd_free);
         return Ok(ConstrainedAcceleration { qdd: qdd_free, multipliers: VecQ::zeros(), n: 0 });
     }
     set.evaluate(model, &ws.kin, t, q, qd, &mut ws.rows);
-    let (x, cs) = schur(&ws.mass, &ws.rows)?;
     let w = stabilization;
+    let mut gamma = VecQ::zeros();
+    for k in 0..n {
+        gamma[k] = ws.rows.acc[k] - 2.0 * w * ws.rows.err_rate[k] - w * w * ws.rows.err[k];
+    }
+    // joint rows eliminated directly (crate::kkt); the general Schur complement otherwise
+    if ws.kkt.factor(&ws.mass, set, &ws.rows, SINGULARITY_TOLERANCE) {
+        let (qdd, multipliers) = ws.kkt.solve(&ws.rows, &(tau - h), &gamma);
+        return Ok(ConstrainedAcceleration { qdd, multipliers, n });
+    }
+    let mut qdd_free = tau - h;
+    solve_in_place(&ws.mass, &mut qdd_free);
+    let (x, cs) = schur(&ws.mass, &ws.rows)?;
     let mut multipliers = VecQ::zeros();
     for k in 0..n {
-        let gamma = ws.rows.acc[k] - 2.0 * w * ws.rows.err_rate[k] - w * w * ws.rows.err[k];
-        multipliers[k] = gamma - ws.rows.a.row(k).dot(&qdd_free.transpose());
+        multipliers[k] = gamma[k] - ws.rows.a.row(k).dot(&qdd_free.transpose());
     }
     cs.solve_in_place(&mut multipliers);
     let mut qdd = qdd_free;
@@ -267,10 +287,20 @@ pub fn project_into(
     ws.kin.update_velocities(model, qd);
     ws.kin.update_velocity_product_accelerations(model);
     mass_matrix_into(model, &ws.kin, &mut ws.mass);
+    ws.kkt.set_mass_matrix(&ws.mass);
     if !factor_in_place(&mut ws.mass) {
         return Err(not_positive_definite());
     }
     set.evaluate(model, &ws.kin, t, q, qd, &mut ws.rows);
+    // both corrections from one factorisation, joint rows eliminated directly (crate::kkt)
+    if ws.kkt.factor(&ws.mass, set, &ws.rows, SINGULARITY_TOLERANCE) {
+        let zero = VecQ::zeros();
+        let (dq, _) = ws.kkt.solve(&ws.rows, &zero, &ws.rows.err);
+        let (dv, _) = ws.kkt.solve(&ws.rows, &zero, &ws.rows.err_rate);
+        *q -= dq;
+        *qd -= dv;
+        return Ok(());
+    }
     let (x, cs) = schur(&ws.mass, &ws.rows)?;
     let (mut dq, mut dv) = (VecQ::zeros(), VecQ::zeros());
     for k in 0..n {

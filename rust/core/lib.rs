@@ -18,6 +18,7 @@
 //! | [`integrator`] | fixed-step RK4 with events | MODEL.md 5-6 |
 //! | [`batch`] | the above over stacks of states, on all cores | |
 //! | [`lanes`] | four-state kernels (structure of arrays): M + C + G, inverse and forward dynamics | eq. 8 |
+//! | [`kkt`] | the KKT system with the joint rows eliminated directly | MODEL.md 5 |
 //! | [`linalg`] | sparse `L^T D L` of M, small Cholesky of the Schur complement | |
 //! | [`trig`] | vectorisable `sin_cos` for the kinematics | |
 //!
@@ -40,6 +41,7 @@ pub mod forward_dynamics;
 pub mod integrator;
 pub mod inverse_dynamics;
 pub mod kinematics;
+pub mod kkt;
 pub mod lanes;
 pub mod linalg;
 pub mod mass_matrix;

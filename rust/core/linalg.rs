@@ -169,11 +169,42 @@ pub fn solve_in_place(h: &MatQ, b: &mut VecQ) {
     for_each_coordinate!(up forward);
 }
 
+/// `a^T M^-1 a` from the in-place factor of [`factor_in_place`]: with `L^T y = a`,
+/// `sum_i y_i^2 / D_i` (half a solve).
+#[inline]
+pub fn inverse_quadratic_form(h: &MatQ, a: &VecQ) -> f64 {
+    let h: &[f64; NQ * NQ] = h.as_slice().try_into().expect("12 x 12");
+    let mut b: [f64; NQ] = a.as_slice().try_into().expect("12");
+    macro_rules! back {
+        ($i:literal) => {{
+            const I: usize = $i;
+            let bi = b[I];
+            for a_idx in 0..DEPTH[I] {
+                let j = ANCESTORS[I][a_idx];
+                b[j] -= h[at(I, j)] * bi;
+            }
+        }};
+    }
+    for_each_coordinate!(rev back);
+    let mut v = 0.0;
+    for i in 0..NQ {
+        v += b[i] * b[i] / h[at(i, i)];
+    }
+    v
+}
+
 /// Dense Cholesky `S = L L^T` of the leading `n x n` block of a 12 x 12 matrix.
 #[derive(Debug, Clone, Copy)]
 pub struct SmallCholesky {
     l: MatQ,
     n: usize,
+}
+
+impl Default for SmallCholesky {
+    /// The factor of the empty (0 x 0) block.
+    fn default() -> Self {
+        SmallCholesky { l: MatQ::zeros(), n: 0 }
+    }
 }
 
 impl SmallCholesky {
@@ -182,13 +213,26 @@ impl SmallCholesky {
     /// it, in the metric that S stands for) fails with `Err(k)`.
     #[inline]
     pub fn factor(s: &MatQ, n: usize, tol: f64) -> Result<Self, usize> {
+        let mut scale = [0.0; NQ];
+        for j in 0..n {
+            scale[j] = s[(j, j)];
+        }
+        Self::factor_scaled(s, n, tol, &scale)
+    }
+
+    /// [`SmallCholesky::factor`] with the pivot of row k compared with `tol * scale[k]`
+    /// instead of `tol * S_kk` (for an S that is itself a Schur complement, `scale` holds
+    /// the diagonal of the full one, so that the test still measures the angle to every
+    /// row eliminated before).
+    #[inline]
+    pub fn factor_scaled(s: &MatQ, n: usize, tol: f64, scale: &[f64; NQ]) -> Result<Self, usize> {
         let mut l = MatQ::zeros();
         for j in 0..n {
             let mut d = s[(j, j)];
             for k in 0..j {
                 d -= l[(j, k)] * l[(j, k)];
             }
-            if !(s[(j, j)] > 0.0) || !(d > tol * s[(j, j)]) || !d.is_finite() {
+            if !(s[(j, j)] > 0.0) || !(d > tol * scale[j]) || !d.is_finite() {
                 return Err(j);
             }
             let djj = d.sqrt();
