@@ -51,7 +51,8 @@ def test_runs_and_lookup(result):
     # progress: every simulation and every run reported, ending at total
     calls = PROGRESS
     # total = simulations (every trunk, plus the other torque variant of the rigid trunk) + runs
-    assert calls[-1][0] == calls[-1][1] == 2 * len(result.runs) + len(QUICK_CASES)
+    # (and one step per case for the consistent take-off)
+    assert calls[-1][0] == calls[-1][1] == 2 * len(result.runs) + 2 * len(QUICK_CASES)
     assert [c[0] for c in calls] == sorted(c[0] for c in calls)
 
 
@@ -67,11 +68,13 @@ def test_tidy_csv_opens_in_pandas(result, tmp_path):
     df = pd.read_csv(path)
     assert tuple(df.columns) == TIDY_COLUMNS
     tidy = result.tidy()
-    assert len(df) == len(tidy["t"]) == sum(len(m.takeoff.t) + len(m.flight.t) for r in result.runs for m in r.methods())
+    assert len(df) == len(tidy["t"]) == sum(len(m.takeoff.t) + len(m.flight.t) for r in result.runs
+                                            for m in result.method_results(r))
     for col in TIDY_COLUMNS:
         if col not in ("trunk", "method", "phase", "spine_mode", "torque_variant"):
             assert pd.api.types.is_numeric_dtype(df[col]), col
-    assert set(df["method"]) == {"paper_method", "full_model"}
+    assert set(df["method"]) == {"paper_method", "full_model", "consistent_same_com", "consistent_same_legs",
+                                 "consistent_same_legs_passive"}
     assert set(df["phase"]) == {"takeoff", "flight"}
     assert set(df["trunk"]) == {"rigid", "flexible"}
     assert df.loc[df["trunk"] == "rigid", "spine_angle_deg"].isna().all()
@@ -98,10 +101,16 @@ def test_npz_holds_the_arrays_and_summaries(result, tmp_path):
         np.testing.assert_array_equal(z["c1_s-15_full_takeoff_q"], r.full.takeoff.q)
         np.testing.assert_array_equal(z["c1_s-15_paper_flight_com"], r.paper.flight.com)
         np.testing.assert_array_equal(z["c4_rigid_full_takeoff_force"], result.run(4, None).full.takeoff.force)
+        z_same_com = z["c1_s-15_consistent_same_com_takeoff_q"]
         summary = json.loads(str(z["summary_json"]))
     assert summary["settings"]["dt"] == DT
-    assert len(summary["rows"]) == 2 * len(result.runs)
-    assert {row["method"] for row in summary["rows"]} == {"paper", "full"}
+    n_flex = sum(r.phi_s0 is not None for r in result.runs)
+    assert len(summary["rows"]) == 3 * len(result.runs) + 2 * n_flex
+    assert {row["method"] for row in summary["rows"]} == {"paper", "full", "consistent_same_com",
+                                                          "consistent_same_legs", "consistent_same_legs_passive"}
+    m = result.method_results(r)[2]
+    np.testing.assert_array_equal(z_same_com, m.takeoff.q)
+    assert set(summary["consistent_findings"]) == {"1", "4"}
     assert len(summary["lambda_rigid_comparison"]) == len(QUICK_CASES)
 
 
@@ -223,8 +232,9 @@ def test_claims_have_verdicts_and_numbers(result):
             assert c.verdicts[method] in VERDICTS
             assert c.evidence[method]
     by_id = {c.id: c for c in claims}
-    # geometry: the start CoM falls with |phi_s0| for both methods
-    assert by_id["4.1a"].verdicts == {"paper": "borne out", "full": "borne out"}
+    # geometry: the start CoM falls with |phi_s0| for every method
+    assert set(by_id["4.1a"].verdicts.values()) == {"borne out"}
+    assert set(by_id["4.1a"].verdicts) == set(result.methods)
     # the full model's rigid trunk stays higher than the flexible ones at lift-off (MODEL.md section 7)
     assert by_id["5b"].verdicts["full"] == "not borne out"
     # numbers in the evidence are the summaries'
@@ -349,3 +359,180 @@ def test_equal_cases_and_bad_options_are_refused_before_any_work(monkeypatch):
         kwargs.setdefault("cases", (a,))
         with pytest.raises(ValueError, match=message):
             ex.experiment(dt=DT, **kwargs)
+
+
+# ----------------------------------------------------------------------------- the consistent method
+def test_consistent_method_answers_the_papers_question(result):
+    """MODEL.md 8 directions at --quick size: the same CoM plan keeps the lift-off velocity (within
+    1 %) and lowers G; the same leg torques with eq. 22 gain v_y; mu needed is one exact value per
+    method (the consistent rigid plan's supremum equals the plan's)."""
+    for case in QUICK_CASES:
+        rigid = result.method_results(result.run(case, None))[2].summary
+        for phi in QUICK_ANGLES:
+            same_com, legs, passive = (m.summary for m in result.method_results(result.run(case, phi))[2:])
+            assert abs(same_com["v_GLOy"] / rigid["v_GLOy"] - 1.0) < 0.01
+            assert abs(same_com["v_GLOx"] / rigid["v_GLOx"] - 1.0) < 0.01
+            assert same_com["y_G_ST"] < rigid["y_G_ST"] - 0.02
+            assert legs["v_GLOy"] > rigid["v_GLOy"] and legs["v_GLOx"] < rigid["v_GLOx"]
+            assert abs(math.degrees(math.radians(same_com["theta_LA_deg"])) + 15.0) < 0.05
+        plan = result.method_results(result.run(case, None))[2].detail.plan
+        assert rigid["friction_ratio"] == plan.diagnostics.mu_needed
+    md = summary_markdown(result)
+    assert "## 8. The consistent take-off" in md and "same CoM plan" in md and "Same leg torques" in md
+
+
+def test_consistent_figure_shows_the_three_methods(result):
+    fig = plots.fig_consistent(result)
+    try:
+        axes = fig.axes
+        vy = axes[1]                       # first case, lift-off v_y against the spine angle
+        gids = {ln.get_gid() for ln in vy.get_lines()}
+        assert {"paper", "full", "consistent_same_com", "consistent_same_legs"} <= gids
+        line = next(ln for ln in vy.get_lines() if ln.get_gid() == "consistent_same_com")
+        rigid = result.method_results(result.run(QUICK_CASES[0], None))[2].summary["v_LOy"]
+        assert line.get_ydata()[0] == pytest.approx(rigid)
+        mu = axes[2]
+        assert mu.get_yscale() == "log" and any(ln.get_gid() == "full-high" for ln in mu.get_lines())
+    finally:
+        plt_close(fig)
+
+
+def plt_close(fig):
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+def test_front_toe_below_uses_the_ground_tolerance(result, tmp_path):
+    from flexspine import animation
+    from flexspine.paper import freeflight
+    from flexspine.paper.fullmodel import BELOW_GROUND_TOL, front_toe_below
+
+    h = np.array([[-1e-12, 0.2, 0.0, 0.0],      # a toe at a touch-down event: on the ground
+                  [0.1, -0.9e-6, 0.0, 0.0],     # within the tolerance
+                  [-2e-6, 0.1, 0.0, 0.0],       # below
+                  [0.1, 0.1, -1.0, -1.0]])      # back toes do not count
+    assert front_toe_below(h).tolist() == [False, False, True, False]
+    with pytest.raises(ValueError, match=r"toe_height must have shape \(n, 4\)"):
+        front_toe_below(np.zeros((3, 2)))
+    # one tolerance in the project: the core's touch-down clearance
+    assert BELOW_GROUND_TOL == freeflight.TOUCHDOWN_CLEARANCE == -animation.BELOW_GROUND == 1e-6
+    # the CSV column says what the summaries say, sample by sample
+    df = pd.read_csv(result.save_csv(str(tmp_path / "r.csv")), dtype={"case_label": str})
+    for r in result.runs:
+        rows = df[(df.case_label == result.case_label(r.case)) & (df.method == "full_model")]
+        if r.phi_s0 is None:
+            sel = rows[rows.trunk == "rigid"]
+        else:
+            sel = rows[(rows.trunk == "flexible") & (rows.spine_angle_deg.round(6) == round(r.spine_angle_deg, 6))]
+        to = sel[sel.phase == "takeoff"]["front_toe_below"].to_numpy().astype(bool)
+        fl = sel[sel.phase == "flight"]["front_toe_below"].to_numpy().astype(bool)
+        assert to.tolist() == front_toe_below(r.full.takeoff.toe_height).tolist()
+        assert fl.any() == r.full.summary["front_toe_below_flight"]
+        assert to.any() == r.full.summary["front_toe_below"]
+
+
+# ----------------------------------------------------------------------------- section 7 can say "no"
+@pytest.fixture
+def altered(result, monkeypatch):
+    """A deep copy of the quick result to alter (the core's Model is shared: it is constant)."""
+    import copy
+
+    from flexspine import _core
+
+    monkeypatch.setitem(copy._deepcopy_dispatch, _core.Model, lambda x, memo: x)
+    return copy.deepcopy(result)
+
+
+def _finding(res, fid):
+    return next(f for f in section7_findings(res) if f.id == fid)
+
+
+def _says_no(res, fid, reason):
+    f = _finding(res, fid)
+    assert f.agrees == "no", (fid, f.agrees, f.note)
+    assert reason in f.note, (fid, f.note)
+
+
+def test_section7_agrees_on_the_real_run(result):
+    assert {f.id: f.agrees for f in section7_findings(result)} == {
+        "7.1": "yes", "7.2": "yes", "7.3": "yes", "7.4": "yes", "7.5": "yes", "7.6": "yes", "7.7": "yes",
+        "7.8": "yes", "7.9": "yes"}
+
+
+def test_7_1_says_no_when_the_energy_does_not_balance(altered):
+    for r in altered.runs:
+        r.full.summary["energy_residual_max"] = 1e-3 * abs(r.full.summary["E_total_ST"]) + 1.0
+    _says_no(altered, "7.1", "energy balance misses")
+
+
+def test_7_2_says_no_when_the_robot_lifts_off_as_planned(altered):
+    for case in altered.cases:
+        r = altered.run(case, None)
+        r.full.summary["v_LOy"] = float(r.rigid.v_LO[1])
+    _says_no(altered, "7.2", "at least half the planned v_y in 2.5 m/s, 7 m/s")
+
+
+def test_7_3_says_no_when_the_rear_trunk_keeps_turning_with_the_spine(altered):
+    for r in altered.runs:
+        if r.phi_s0 is not None:
+            ref = altered.run(r.case, None).full.summary["liftoff_phi_B_deg"]
+            r.full.summary["liftoff_phi_B_deg"] = ref + 10.0 * math.copysign(1.0, -r.phi_s0)
+    _says_no(altered, "7.3", "does not counter-rotate")
+
+
+def test_7_4_says_no_when_the_spring_alone_follows_eq_22(altered):
+    for r in altered.runs:
+        if r.phi_s0 is not None:
+            r.full.takeoff.spine_torque[:] = 0.0
+    _says_no(altered, "7.4", "the spring alone follows eq. 22")
+    for r in altered.runs:                               # the passive spine: ends at eq. 22's angle
+        if r.phi_s0 is not None:
+            object.__setattr__(r, "spine", "passive")
+            r.full.summary["spine_angle_LO_deg"] = -math.degrees(r.phi_s0)
+    _says_no(altered, "7.4", "the spring alone ends within 1° of eq. 22")
+
+
+def test_7_5_says_no_without_energy_loss(altered):
+    for r in altered.runs:
+        r.full.summary["impact_energy_loss"] = 0.0
+    _says_no(altered, "7.5", "no energy is lost at lift-off")
+
+
+def test_7_6_says_no_when_no_front_toe_goes_below(altered):
+    for r in altered.runs:
+        r.full.summary["front_toe_below"] = False
+    _says_no(altered, "7.6", "has a front toe below the ground")
+
+
+def test_7_7_says_no_when_the_fourier_force_meets_the_plan(altered):
+    for case in altered.cases:
+        plan_v = np.asarray(altered.run(case, None).rigid.v_LO, dtype=float)
+        altered.variant_baselines[case]["fourier"].liftoff_com_vel[:] = plan_v
+    _says_no(altered, "7.7", "the Fourier force comes at least as close")
+
+
+def test_7_8_says_no_when_the_friction_demand_is_low(altered):
+    rows = altered.lambda_rigid_comparison()
+    for row in rows:
+        row["friction_fourier"] = row["friction_fourier_high"] = row["friction_fourier_loaded"] = 0.5
+    object.__setattr__(altered, "lambda_rigid_comparison", lambda: rows)
+    _says_no(altered, "7.8", "stays within a friction ratio of 1")
+
+
+def test_7_9_says_no_when_no_toe_lands(altered):
+    for r in altered.runs:
+        r.full.summary["flight_end"] = "cap"
+        r.full.summary["touchdown_toe"] = None
+    _says_no(altered, "7.9", "no toe reaches the ground before the flight cap")
+
+
+def test_a_verdict_other_than_yes_needs_its_reason():
+    from flexspine.paper.claims import ClaimResult, Finding
+
+    for agrees in ("no", "partly", "not testable"):
+        with pytest.raises(ValueError, match="without its reason"):
+            Finding("7.x", "statement", ["numbers"], agrees)
+    with pytest.raises(ValueError, match="agrees must be one of"):
+        Finding("7.x", "statement", ["numbers"], "maybe", "why")
+    with pytest.raises(ValueError, match="without its evidence"):
+        ClaimResult("4.1a", "4.1", "claim", "test", {"paper": "not borne out"}, {"paper": []})
