@@ -37,7 +37,7 @@ extensions = [
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
 templates_path = ["_templates"]
-exclude_patterns = ["_build", "api.md"]
+exclude_patterns = ["_build"]
 html_theme = "alabaster"
 html_static_path: list = []
 html_title = f"flexspine {release}"
@@ -81,10 +81,10 @@ NUMPYDOC_IGNORED = {"GL01", "GL02", "ES01", "SA01", "SS03", "SS05", "SS06", "PR0
                     "YD01", "GL03", "PR08", "RT03"}
 #: modules whose docstrings are not yet in the numpydoc convention (shrinks to empty)
 NOT_YET_NUMPYDOC = [
-    "flexspine.cli", "flexspine.constraints", "flexspine.export",
+    "flexspine.cli", "flexspine.export",
     *(f"flexspine.paper.{m}" for m in ("claims", "coordinates", "energy", "experiment", "flexible", "fourier",
                                        "fullmodel", "rigid", "spine", "torques", "consistent")),
-    "flexspine.plots", "flexspine.report", "flexspine.robot", "flexspine.robot_file", "flexspine.trajectory",
+    "flexspine.plots", "flexspine.report", "flexspine.robot_file",
     "flexspine.sweep", "flexspine.plot_sweep", "flexspine.takeoff", "flexspine.animation",
 ]
 

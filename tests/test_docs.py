@@ -81,6 +81,11 @@ def test_every_public_name_is_in_the_reference(html):
     assert not missing, f"public names missing from the API reference: {missing}"
 
 
+def test_api_md_is_gone():
+    # the hand-kept table of calls became the generated reference (docs/api/)
+    assert not (ROOT / "docs" / "api.md").exists()
+
+
 @pytest.mark.parametrize("modname", public_modules())
 def test_docstring_examples(modname):
     """The examples of every public docstring of the module run and print what they say."""

@@ -25,10 +25,12 @@ import numpy as np
 
 from ._validate import as_array, as_finite
 
+#: The generalised coordinates' names in the order of q (MODEL.md section 2).
 COORDINATE_NAMES: Tuple[str, ...] = (
     "x_hB", "y_hB", "phi_B", "phi_S", "a_hFL", "a_kFL", "a_hFR", "a_kFR",
     "a_hBL", "a_kBL", "a_hBR", "a_kBR",
 )
+#: Toe names in the order of every toe array.
 TOE_NAMES: Tuple[str, ...] = ("FL", "FR", "BL", "BR")
 
 Joint = Union[str, int]
@@ -36,7 +38,27 @@ Toe = Union[str, int]
 
 
 def coordinate_index(joint: Joint) -> int:
-    """Index 0..11 of a coordinate given by name or index."""
+    """Index 0..11 of a coordinate given by name or index.
+
+    Parameters
+    ----------
+    joint : str or int
+        A name of ``COORDINATE_NAMES`` or an index 0..11.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        On an unknown name or an index out of range.
+
+    Examples
+    --------
+    >>> coordinate_index("phi_S"), coordinate_index(7)
+    (3, 7)
+    """
     if isinstance(joint, str):
         if joint not in COORDINATE_NAMES:
             raise ValueError(f"joint {joint!r} is not a coordinate name; expected one of {COORDINATE_NAMES}")
@@ -47,7 +69,27 @@ def coordinate_index(joint: Joint) -> int:
 
 
 def toe_index(toe: Toe) -> int:
-    """Index 0..3 of a toe given by name (FL, FR, BL, BR) or index."""
+    """Index 0..3 of a toe given by name (FL, FR, BL, BR) or index.
+
+    Parameters
+    ----------
+    toe : str or int
+        A name of ``TOE_NAMES`` or an index 0..3.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        On an unknown name or an index out of range.
+
+    Examples
+    --------
+    >>> toe_index("BL"), toe_index(1)
+    (2, 1)
+    """
     if isinstance(toe, str):
         if toe not in TOE_NAMES:
             raise ValueError(f"toe {toe!r} is not a toe name; expected one of {TOE_NAMES}")
@@ -59,7 +101,20 @@ def toe_index(toe: Toe) -> int:
 
 @dataclass(frozen=True)
 class ToeContact:
-    """Toe ``toe`` held at the ground point ``point`` (2 rows; multipliers = ground force)."""
+    """Toe ``toe`` held at the ground point ``point`` (2 rows; multipliers = ground force).
+
+    Attributes
+    ----------
+    toe : str or int
+        FL, FR, BL, BR or 0..3.
+    point : tuple of float
+        The ground point (x, y) [m] (default (0, 0)).
+
+    Examples
+    --------
+    >>> ToeContact("BL", (0.155, 0.0)).spec()
+    ('toe', 2, 0.155, 0.0)
+    """
 
     toe: Toe
     point: Tuple[float, float] = (0.0, 0.0)
@@ -67,6 +122,23 @@ class ToeContact:
     rows = 2
 
     def spec(self) -> tuple:
+        """The row description the extension takes (validated).
+
+        Returns
+        -------
+        tuple
+            The kind, the toe or coordinate index and the numbers.
+
+        Raises
+        ------
+        ValueError
+            On an unknown toe or joint, or a non-finite number.
+
+        Examples
+        --------
+        >>> JointLock("phi_S", 0.0).spec()
+        ('lock', 3, 0.0)
+        """
         p = as_array("point", self.point)
         if p.shape != (2,):
             raise ValueError(f"ToeContact point must have shape (2,), got {p.shape}")
@@ -75,7 +147,20 @@ class ToeContact:
 
 @dataclass(frozen=True)
 class JointLock:
-    """Coordinate ``joint`` locked at ``angle`` (1 row; multiplier = holding torque)."""
+    """Coordinate ``joint`` locked at ``angle`` (1 row; multiplier = holding torque).
+
+    Attributes
+    ----------
+    joint : str or int
+        A coordinate name or index (3..11: the spine and the leg joints).
+    angle : float
+        The locked angle [rad].
+
+    Examples
+    --------
+    >>> JointLock("a_hFL", 3.49).spec()
+    ('lock', 4, 3.49)
+    """
 
     joint: Joint
     angle: float
@@ -83,17 +168,49 @@ class JointLock:
     rows = 1
 
     def spec(self) -> tuple:
+        """The row description the extension takes (validated).
+
+        Returns
+        -------
+        tuple
+            The kind, the toe or coordinate index and the numbers.
+
+        Raises
+        ------
+        ValueError
+            On an unknown toe or joint, or a non-finite number.
+
+        Examples
+        --------
+        >>> JointLock("phi_S", 0.0).spec()
+        ('lock', 3, 0.0)
+        """
         return ("lock", coordinate_index(self.joint), as_finite("angle", self.angle))
 
 
 @dataclass(frozen=True)
 class JointTrajectory:
-    """Coordinate ``joint`` following a prescribed trajectory (1 row; multiplier =
-    the actuator torque the trajectory needs beyond the passive terms).
+    """Coordinate ``joint`` following a prescribed trajectory (1 row).
 
+    The multiplier is the actuator torque the trajectory needs beyond the passive terms.
     Build with :meth:`harmonic` (``offset + amplitude cos(omega t + phase)``; the paper's
-    eq. 22 is ``harmonic("phi_S", 0, phi_s0, pi / T_TO, 0)``) or :meth:`table` (cubic
-    Hermite through given angles and rates).
+    eq. 22 is ``harmonic("phi_S", offset=0, amplitude=phi_s0, omega=pi / T_TO)``) or
+    :meth:`table` (cubic Hermite through given angles and rates).
+
+    Attributes
+    ----------
+    joint : str or int
+        A coordinate name or index.
+    kind : str
+        ``"harmonic"`` or ``"table"``.
+    params : tuple
+        The trajectory's numbers (see the two constructors).
+
+    Examples
+    --------
+    >>> traj = JointTrajectory.harmonic("phi_S", amplitude=-0.3, omega=np.pi / 0.2)
+    >>> traj.kind, traj.params
+    ('harmonic', (0.0, -0.3, 15.707963267948966, 0.0))
     """
 
     joint: Joint
@@ -104,11 +221,67 @@ class JointTrajectory:
 
     @classmethod
     def harmonic(cls, joint: Joint, *, offset: float = 0.0, amplitude: float, omega: float, phase: float = 0.0) -> "JointTrajectory":
+        """A harmonic path ``angle(t) = offset + amplitude cos(omega t + phase)``.
+
+        Parameters
+        ----------
+        joint : str or int
+            A coordinate name or index.
+        offset, amplitude : float
+            [rad] (offset default 0).
+        omega : float
+            Angular frequency [rad/s].
+        phase : float, default 0
+            [rad].
+
+        Returns
+        -------
+        JointTrajectory
+
+        Raises
+        ------
+        ValueError
+            If a number is not finite.
+
+        Examples
+        --------
+        >>> traj = JointTrajectory.harmonic("phi_S", amplitude=-0.5, omega=np.pi)
+        >>> [round(float(v), 6) for v in traj.evaluate(0.0)]          # angle, rate, acceleration
+        [-0.5, 0.0, 4.934802]
+        """
         vals = tuple(as_finite(n, v) for n, v in (("offset", offset), ("amplitude", amplitude), ("omega", omega), ("phase", phase)))
         return cls(joint, "harmonic", vals)
 
     @classmethod
     def table(cls, joint: Joint, t: Sequence[float], angle: Sequence[float], rate: Sequence[float]) -> "JointTrajectory":
+        """A path through tabulated angles and rates (cubic Hermite between the samples).
+
+        Parameters
+        ----------
+        joint : str or int
+            A coordinate name or index.
+        t : array_like, shape (K,)
+            Increasing sample times [s].
+        angle : array_like, shape (K,)
+            Angles at the samples [rad].
+        rate : array_like, shape (K,)
+            Rates at the samples [rad/s].
+
+        Returns
+        -------
+        JointTrajectory
+
+        Raises
+        ------
+        ValueError
+            If an array is not 1-D or not finite.
+
+        Examples
+        --------
+        >>> traj = JointTrajectory.table("phi_S", [0.0, 0.1], [0.0, 0.2], [0.0, 0.0])
+        >>> traj.kind, traj.spec()[1]
+        ('table', 3)
+        """
         arrs = tuple(as_array(n, v) for n, v in (("t", t), ("angle", angle), ("rate", rate)))
         for n, a in zip(("t", "angle", "rate"), arrs):
             if a.ndim != 1:
@@ -116,7 +289,30 @@ class JointTrajectory:
         return cls(joint, "table", arrs)
 
     def evaluate(self, t):
-        """(angle, rate, acceleration) at time(s) ``t`` (harmonic only)."""
+        """Angle, rate and acceleration at time(s) ``t`` (harmonic paths only).
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) [s].
+
+        Returns
+        -------
+        angle, rate, acceleration : float or ndarray
+            [rad], [rad/s], [rad/s^2], of the shape of ``t``.
+
+        Raises
+        ------
+        NotImplementedError
+            For a table path.
+
+        Examples
+        --------
+        >>> traj = JointTrajectory.harmonic("phi_S", amplitude=0.2, omega=np.pi)
+        >>> angle, rate, acc = traj.evaluate(np.array([0.0, 0.5]))
+        >>> angle.round(6).tolist(), rate.round(6).tolist()
+        ([0.2, 0.0], [-0.0, -0.628319])
+        """
         if self.kind != "harmonic":
             raise NotImplementedError("evaluate() is provided for harmonic trajectories")
         off, amp, om, ph = self.params
@@ -125,6 +321,23 @@ class JointTrajectory:
         return off + amp * c, -amp * om * s, -amp * om * om * c
 
     def spec(self) -> tuple:
+        """The row description the extension takes (validated).
+
+        Returns
+        -------
+        tuple
+            The kind, the toe or coordinate index and the numbers.
+
+        Raises
+        ------
+        ValueError
+            On an unknown toe or joint, or a non-finite number.
+
+        Examples
+        --------
+        >>> JointLock("phi_S", 0.0).spec()
+        ('lock', 3, 0.0)
+        """
         dof = coordinate_index(self.joint)
         if self.kind == "harmonic":
             return ("harmonic", dof, *self.params)
@@ -137,7 +350,27 @@ Constraint = Union[ToeContact, JointLock, JointTrajectory]
 
 
 def specs(constraints: Sequence[Constraint]) -> list:
-    """The tuples the extension takes, validating each constraint."""
+    """The row descriptions the extension takes, validating each constraint.
+
+    Parameters
+    ----------
+    constraints : Constraint or sequence of Constraint
+        ToeContact, JointLock and JointTrajectory rows.
+
+    Returns
+    -------
+    list of tuple
+
+    Raises
+    ------
+    ValueError
+        Naming the index of an entry that is not a constraint, or a bad entry.
+
+    Examples
+    --------
+    >>> specs([ToeContact("BR"), JointLock("phi_S", 0.0)])
+    [('toe', 3, 0.0, 0.0), ('lock', 3, 0.0)]
+    """
     if isinstance(constraints, (ToeContact, JointLock, JointTrajectory)):
         constraints = [constraints]
     out = []
@@ -149,7 +382,22 @@ def specs(constraints: Sequence[Constraint]) -> list:
 
 
 def toe_rows(constraints: Sequence[Constraint]) -> dict:
-    """Map toe index -> first multiplier row of its ToeContact."""
+    """Map toe index -> first multiplier row of its ToeContact.
+
+    Parameters
+    ----------
+    constraints : sequence of Constraint
+        The constraint set, in the order given to the solver.
+
+    Returns
+    -------
+    dict of int to int
+
+    Examples
+    --------
+    >>> toe_rows([JointLock("phi_S", 0.0), ToeContact("BL"), ToeContact("BR")])
+    {2: 1, 3: 3}
+    """
     rows, r = {}, 0
     for c in constraints:
         if isinstance(c, ToeContact):

@@ -3,7 +3,7 @@ and the dynamics of eq. 7-8 / Appendix A, computed by the Rust core.
 
 Every state method accepts one state (``q`` of shape ``(12,)``) or a stack (``(N, 12)``)
 and returns the matching shape; stacks run in Rust with the GIL released, on all cores.
-See ``docs/api.md`` for the table of methods and shapes.
+The dynamics methods take ``out=``, a preallocated array to fill.
 """
 
 from __future__ import annotations
@@ -108,7 +108,28 @@ class Robot:
     def bqr3(cls, **overrides: float) -> "Robot":
         """BQR3 of the paper's Table 4 (k_s = 0, g = 9.81), any parameter overridden.
 
-        The numbers are those of the shipped robot file ``robots/bqr3.toml``."""
+        The numbers are those of the shipped robot file ``robots/bqr3.toml``.
+
+        Parameters
+        ----------
+        **overrides : float
+            Any of the eighteen parameters of :class:`Robot` (e.g. ``k_s=120.0``).
+
+        Returns
+        -------
+        Robot
+
+        Raises
+        ------
+        ValueError
+            On an unknown parameter name or an invalid value.
+
+        Examples
+        --------
+        >>> robot = Robot.bqr3(k_s=120.0)
+        >>> robot.m_bB, robot.l_bF, robot.k_s
+        (10.72, 0.36, 120.0)
+        """
         unknown = set(overrides) - set(_PARAMETERS)
         if unknown:
             raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_PARAMETERS}")
@@ -117,44 +138,155 @@ class Robot:
 
     @classmethod
     def from_toml(cls, source) -> "Robot":
-        """A robot from a robot file (path) or its TOML text: :func:`flexspine.robot_file.loads`.
+        """A robot from a robot file (path) or its TOML text (:func:`flexspine.robot_file.loads`).
 
-        Raises :class:`flexspine.robot_file.RobotFileError` (a ValueError) naming the file,
-        the line and the key of a bad entry. See ``docs/robot-files.md`` for the format."""
+        See ``docs/robot-files.md`` for the format.
+
+        Parameters
+        ----------
+        source : str or os.PathLike
+            A path to a robot file, or TOML text.
+
+        Returns
+        -------
+        Robot
+
+        Raises
+        ------
+        flexspine.robot_file.RobotFileError
+            A ``ValueError`` naming the file, the line and the key of a bad entry.
+
+        Examples
+        --------
+        >>> robot = Robot.bqr3()
+        >>> Robot.from_toml(robot.to_toml()) == robot
+        True
+        """
         return robot_file.loads(source)
 
     def to_toml(self) -> str:
-        """This robot as robot-file TOML text; ``Robot.from_toml(r.to_toml()) == r`` exactly."""
+        """This robot as robot-file TOML text; ``Robot.from_toml(r.to_toml()) == r`` exactly.
+
+        Returns
+        -------
+        str
+
+        Examples
+        --------
+        >>> text = Robot.bqr3().to_toml()
+        >>> Robot.from_toml(text) == Robot.bqr3()
+        True
+        """
         return robot_file.dumps(self)
 
     def to_urdf(self) -> str:
-        """URDF text of this robot (planar base as three joints): :func:`flexspine.export.to_urdf`."""
+        """URDF text of this robot (planar base as three joints): :func:`flexspine.export.to_urdf`.
+
+        Returns
+        -------
+        str
+
+        Examples
+        --------
+        >>> Robot.bqr3().to_urdf().lstrip().startswith("<?xml")
+        True
+        """
         from . import export
 
         return export.to_urdf(self)
 
     def to_mjcf(self, ground: bool = False, **options: Any) -> str:
-        """MJCF text of this robot; ``ground=True`` adds a floor and toe contact spheres
-        (options: :func:`flexspine.export.to_mjcf`)."""
+        """MJCF text of this robot (:func:`flexspine.export.to_mjcf`).
+
+        Parameters
+        ----------
+        ground : bool, default False
+            Add a floor and toe contact spheres.
+        **options
+            Further options of :func:`flexspine.export.to_mjcf`.
+
+        Returns
+        -------
+        str
+
+        Examples
+        --------
+        >>> "<mujoco" in Robot.bqr3().to_mjcf(ground=True)
+        True
+        """
         from . import export
 
         return export.to_mjcf(self, ground=ground, **options)
 
     @classmethod
     def from_dict(cls, d: Dict[str, float]) -> "Robot":
-        """Inverse of :meth:`to_dict`."""
+        """A robot from the parameters of :meth:`to_dict` (the inverse of it).
+
+        Parameters
+        ----------
+        d : dict of str to float
+            Parameter names and values (missing optional ones take their defaults).
+
+        Returns
+        -------
+        Robot
+
+        Raises
+        ------
+        ValueError
+            On an unknown parameter name or an invalid value.
+
+        Examples
+        --------
+        >>> robot = Robot.bqr3()
+        >>> Robot.from_dict(robot.to_dict()) == robot
+        True
+        """
         unknown = set(d) - set(_PARAMETERS)
         if unknown:
             raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_PARAMETERS}")
         return cls(**d)
 
     def to_dict(self) -> Dict[str, float]:
-        """All eighteen parameters (defaults resolved)."""
+        """All eighteen parameters, defaults resolved.
+
+        Returns
+        -------
+        dict of str to float
+
+        Examples
+        --------
+        >>> d = Robot.bqr3().to_dict()
+        >>> len(d), d["c_bB"], round(d["J_bB"], 6)
+        (18, 0.12, 0.051456)
+        """
         return {k: getattr(self, k) for k in _PARAMETERS}
 
     def replace(self, **changes: float) -> "Robot":
-        """A copy with some parameters changed. Changing a mass or length does not keep a
-        previously derived default CoM offset or inertia: give those again if needed."""
+        """A copy with some parameters changed.
+
+        Changing a mass or length does not keep a previously derived default CoM offset or
+        inertia: give those again if needed.
+
+        Parameters
+        ----------
+        **changes : float
+            New values of any of the parameters.
+
+        Returns
+        -------
+        Robot
+
+        Raises
+        ------
+        ValueError
+            On an unknown parameter name or an invalid value.
+
+        Examples
+        --------
+        >>> Robot.bqr3().replace(k_s=50.0).k_s
+        50.0
+        """
         unknown = set(changes) - set(_PARAMETERS)
         if unknown:
             raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_PARAMETERS}")
@@ -163,76 +295,324 @@ class Robot:
     # ----------------------------------------------------------------- derived constants
     @property
     def m0(self) -> float:
-        """Trunk mass m0 = m_bB + m_bF (eq. 1)."""
+        """Trunk mass m0 = m_bB + m_bF (eq. 1) [kg].
+
+        Examples
+        --------
+        >>> round(Robot.bqr3().m0, 6)
+        26.8
+        """
         return self.m_bB + self.m_bF
 
     @property
     def total_mass(self) -> float:
-        """Whole-robot mass, legs included."""
+        """Whole-robot mass, legs included [kg].
+
+        Examples
+        --------
+        >>> round(Robot.bqr3().total_mass, 6)
+        40.44
+        """
         return self.m0 + 4 * (self.m1 + self.m2)
 
     @property
     def d_c(self) -> float:
-        """Distance from H_B to the trunk CoM r_c with a straight spine."""
+        """Distance from H_B to the trunk CoM r_c with a straight spine [m].
+
+        Examples
+        --------
+        >>> round(Robot.bqr3().d_c, 6)
+        0.3
+        """
         c_bB, c_bF = cast(float, self.c_bB), cast(float, self.c_bF)  # resolved in __post_init__
         return (self.m_bB * c_bB + self.m_bF * (self.l_bB + c_bF)) / self.m0
 
     # ----------------------------------------------------------------- dynamics (eq. 8)
     def mass_matrix(self, q, out: Optional[np.ndarray] = None) -> np.ndarray:
-        """M(q) of eq. 8: (12, 12) or (N, 12, 12), symmetric positive definite.
+        """M(q) of eq. 8, symmetric positive definite.
 
-        ``out``: optional C-contiguous float64 array of the result's shape to write into
-        (no allocation; the same for every dynamics method below)."""
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        out : ndarray, optional
+            C-contiguous float64 array of the result's shape to write into (no allocation).
+
+        Returns
+        -------
+        ndarray, shape (12, 12) or (N, 12, 12)
+            [kg, kg m, kg m^2].
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value (the message names the argument).
+
+        Examples
+        --------
+        >>> robot = Robot.bqr3()
+        >>> M = robot.mass_matrix(np.zeros(12))
+        >>> M.shape, round(float(M[0, 0]), 2)           # the whole mass on x_hB
+        ((12, 12), 40.44)
+        >>> robot.mass_matrix(np.zeros((5, 12))).shape
+        (5, 12, 12)
+        """
         return self._model.mass_matrix(as_array("q", q), out)
 
     def coriolis(self, q, qd, out: Optional[np.ndarray] = None) -> np.ndarray:
-        """C(q, qd): the Coriolis and centrifugal vector, (12,) or (N, 12); C(q, 0) = 0."""
+        """C(q, qd): the Coriolis and centrifugal vector of eq. 8; C(q, 0) = 0.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+        out : ndarray, optional
+            C-contiguous float64 array of the result's shape to write into (no allocation).
+
+        Returns
+        -------
+        ndarray, shape (12,) or (N, 12)
+            [N, N m].
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value (the message names the argument).
+
+        Examples
+        --------
+        >>> robot = Robot.bqr3()
+        >>> bool(robot.coriolis(np.zeros(12), np.zeros(12)).any())
+        False
+        """
         return self._model.coriolis(as_array("q", q), as_array("qd", qd), out)
 
     def gravity(self, q, out: Optional[np.ndarray] = None) -> np.ndarray:
-        """G(q) = dV/dq with V = sum m g y + k_s phi_S^2 / 2: (12,) or (N, 12)."""
+        """G(q) = dV/dq with V = sum m g y + k_s phi_S^2 / 2.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        out : ndarray, optional
+            C-contiguous float64 array of the result's shape to write into (no allocation).
+
+        Returns
+        -------
+        ndarray, shape (12,) or (N, 12)
+            [N, N m]; row 3 holds k_s phi_S.
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value (the message names the argument).
+
+        Examples
+        --------
+        >>> G = Robot.bqr3().gravity(np.zeros(12))
+        >>> round(float(G[1]), 4)                        # total weight on y_hB: 40.44 * 9.81
+        396.7164
+        """
         return self._model.gravity(as_array("q", q), out)
 
     def dynamics_terms(self, q, qd, out: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
                        ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(M, C, G)`` of eq. 8 in one pass (kinematics once, four states at a time in
-        Rust): the fastest way to get all three for a stack. Equal to the separate calls to
-        round-off (the sums are grouped differently)."""
+        """(M, C, G) of eq. 8 in one pass.
+
+        Kinematics once, four states at a time in Rust: the fastest way to get all three for a
+        stack. Equal to the separate calls to round-off (the sums are grouped differently).
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+        out : tuple of three ndarray, optional
+            Arrays of the shapes of M, C and G to write into.
+
+        Returns
+        -------
+        M : ndarray, shape (12, 12) or (N, 12, 12)
+        C, G : ndarray, shape (12,) or (N, 12)
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value (the message names the argument).
+
+        Examples
+        --------
+        >>> Q = np.random.default_rng(0).uniform(-1, 1, (8, 12))
+        >>> M, C, G = Robot.bqr3().dynamics_terms(Q, Q)
+        >>> M.shape, C.shape, G.shape
+        ((8, 12, 12), (8, 12), (8, 12))
+        """
         if out is not None and (not isinstance(out, tuple) or len(out) != 3):
             raise ValueError("argument out: expected a tuple of three arrays (M, C, G)")
         return self._model.dynamics_terms(as_array("q", q), as_array("qd", qd), out)
 
     def inverse_dynamics(self, q, qd, qdd, toe_forces=None, out: Optional[np.ndarray] = None) -> np.ndarray:
-        """Generalised force ``M qdd + C + G - sum_i J_i^T lambda_i`` (12,) / (N, 12).
+        """Generalised force ``M qdd + C + G - sum_i J_i^T lambda_i`` (eq. 8).
 
-        Rows 4..11 are the joint torques u that produce qdd; rows 0..3 the residual on
-        the base (x_hB, y_hB, phi_B) and the spine, zero only if the toe forces and the
-        spine torque are consistent with the motion. ``toe_forces`` is (4, 2) / (N, 4, 2),
-        toes FL, FR, BL, BR, zero rows for toes off the ground.
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+        qdd : array_like, shape of q
+            Generalised accelerations [m/s^2, rad/s^2].
+        toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
+            Ground forces lambda_i on the toes FL, FR, BL, BR [N]; zero rows for toes off the
+            ground (default: none).
+        out : ndarray, optional
+            C-contiguous float64 array of the result's shape to write into (no allocation).
+
+        Returns
+        -------
+        ndarray, shape (12,) or (N, 12)
+            Rows 4..11 are the joint torques u [N m] that produce qdd; rows 0..3 the residual on
+            the base (x_hB, y_hB, phi_B) and the spine, zero only if the toe forces and the spine
+            torque are consistent with the motion.
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value (the message names the argument).
+
+        Examples
+        --------
+        >>> robot = Robot.bqr3()
+        >>> q = np.zeros(12)
+        >>> tau = robot.inverse_dynamics(q, q, q)       # holding still against gravity
+        >>> np.allclose(tau, robot.gravity(q))
+        True
         """
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
         return self._model.inverse_dynamics(as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f, out)
 
     def forward_dynamics(self, q, qd, u, toe_forces=None, out: Optional[np.ndarray] = None) -> np.ndarray:
-        """qdd of the unconstrained model: ``M^-1 (B u + sum J^T lambda - C - G)``;
-        u is (8,) / (N, 8) (coordinates 4..11)."""
+        """Accelerations of the unconstrained model: ``qdd = M^-1 (B u + sum J^T lambda - C - G)``.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+        u : array_like, shape (8,) or (N, 8)
+            Joint torques [N m] in the order of coordinates 4..11.
+        toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
+            Ground forces on the toes FL, FR, BL, BR [N].
+        out : ndarray, optional
+            C-contiguous float64 array of the result's shape to write into (no allocation).
+
+        Returns
+        -------
+        ndarray, shape (12,) or (N, 12)
+            [m/s^2, rad/s^2].
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value (the message names the argument).
+
+        Examples
+        --------
+        >>> robot = Robot.bqr3()
+        >>> qdd = robot.forward_dynamics(np.zeros(12), np.zeros(12), np.zeros(8))
+        >>> round(float(qdd[1]), 6)                      # free fall
+        -9.81
+        """
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
         return self._model.forward_dynamics(as_array("q", q), as_array("qd", qd), as_array("u", u), f, out)
 
     def constrained_dynamics(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
                              stabilization: float = 0.0) -> Tuple[np.ndarray, np.ndarray]:
-        """One KKT solve (MODEL.md section 5): returns ``(qdd, multipliers)``.
+        """One KKT solve (MODEL.md section 5): accelerations and multipliers.
 
-        ``M qdd + C + G = B u + sum A_k^T mu_k`` with the rows of ``constraints`` imposed
-        at acceleration level (``stabilization`` is the Baumgarte frequency, 0 = none).
-        Raises :class:`flexspine.ConstraintError` if the rows are dependent."""
+        ``M qdd + C + G = B u + sum A_k^T mu_k`` with the rows of ``constraints`` imposed at
+        acceleration level.
+
+        Parameters
+        ----------
+        q, qd : array_like, shape (12,)
+            State.
+        u : array_like, shape (8,)
+            Joint torques [N m].
+        constraints : sequence of Constraint
+            :class:`~flexspine.constraints.ToeContact`, :class:`~flexspine.constraints.JointLock`
+            and :class:`~flexspine.constraints.JointTrajectory` rows.
+        t : float, default 0
+            Time [s] (for prescribed joint motions).
+        stabilization : float, default 0
+            Baumgarte natural frequency [rad/s] (0 = none).
+
+        Returns
+        -------
+        qdd : ndarray, shape (12,)
+            Accelerations.
+        multipliers : ndarray, shape (m,)
+            In the order of ``constraints`` (2 per toe: the ground force on it; 1 per joint: the
+            extra torque the joint needs).
+
+        Raises
+        ------
+        flexspine.ConstraintError
+            If the rows are dependent (a ``ValueError``).
+
+        Examples
+        --------
+        >>> from flexspine import ToeContact
+        >>> robot = Robot.bqr3()
+        >>> q = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+        >>> P = robot.toe_positions(q)
+        >>> qdd, mu = robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [ToeContact("BL", P[2])])
+        >>> mu.shape, np.allclose(robot.toe_jacobians(q)[2] @ qdd, 0.0)   # the toe does not move
+        ((2,), True)
+        """
         return self._model.constrained_dynamics(as_array("q", q), as_array("qd", qd), as_array("u", u),
                                                 specs(constraints), as_finite("t", t),
                                                 as_finite("stabilization", stabilization, nonnegative=True))
 
     def impact(self, q, qd, constraints: Sequence[Constraint], t: float = 0.0) -> np.ndarray:
-        """Plastic impact onto ``constraints``: qd projected M-orthogonally onto
-        ``A qd = db/dt`` (momentum of the base kept for joint rows, kinetic energy lost)."""
+        """Plastic impact onto ``constraints``: qd projected M-orthogonally onto ``A qd = db/dt``.
+
+        Momentum of the base is kept for joint rows; kinetic energy is lost.
+
+        Parameters
+        ----------
+        q, qd : array_like, shape (12,)
+            State just before the impact.
+        constraints : sequence of Constraint
+            The rows that hold after the impact.
+        t : float, default 0
+            Time [s].
+
+        Returns
+        -------
+        ndarray, shape (12,)
+            The velocities just after the impact.
+
+        Raises
+        ------
+        flexspine.ConstraintError
+            If the rows are dependent.
+
+        Examples
+        --------
+        >>> from flexspine import JointLock
+        >>> robot = Robot.bqr3()
+        >>> qd = np.zeros(12); qd[0] = 1.0; qd[3] = 2.0
+        >>> after = robot.impact(np.zeros(12), qd, [JointLock("phi_S", 0.0)])
+        >>> abs(float(after[3])) < 1e-12                 # the spine stopped
+        True
+        >>> np.allclose(robot.momentum(np.zeros(12), after), robot.momentum(np.zeros(12), qd))
+        True
+        """
         qd_plus, _ = self._model.impact(as_array("q", q), as_array("qd", qd), specs(constraints), as_finite("t", t))
         return qd_plus
 
@@ -241,55 +621,348 @@ class Robot:
         return self._model.kinematics(what, as_array("q", q), None if qd is None else as_array("qd", qd))
 
     def toe_positions(self, q) -> np.ndarray:
-        """Toe positions P_i, (4, 2) / (N, 4, 2), order FL, FR, BL, BR."""
+        """Toe positions P_i in the order FL, FR, BL, BR.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+
+        Returns
+        -------
+        ndarray, shape (4, 2) or (N, 4, 2)
+            [m]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> Robot.bqr3().toe_positions(np.zeros(12))[0]      # straight legs, level robot
+        array([1.44, 0.  ])
+        """
         return self._kin("toe_positions", q)
 
     def toe_velocities(self, q, qd) -> np.ndarray:
-        """Toe velocities J_i qd, (4, 2) / (N, 4, 2)."""
+        """Toe velocities J_i qd.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+
+        Returns
+        -------
+        ndarray, shape (4, 2) or (N, 4, 2)
+            [m/s]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> qd = np.zeros(12); qd[0] = 1.0
+        >>> Robot.bqr3().toe_velocities(np.zeros(12), qd)[3]
+        array([1., 0.])
+        """
         return self._kin("toe_velocities", q, qd)
 
     def toe_jacobians(self, q) -> np.ndarray:
-        """J_i = dP_i/dq, (4, 2, 12) / (N, 4, 2, 12) (Appendix A, eq. f)."""
+        """J_i = dP_i/dq (Appendix A, eq. f).
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+
+        Returns
+        -------
+        ndarray, shape (4, 2, 12) or (N, 4, 2, 12)
+            [m/m, m/rad]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> J = Robot.bqr3().toe_jacobians(np.zeros(12))
+        >>> J.shape, J[0, :, :2].tolist()
+        ((4, 2, 12), [[1.0, 0.0], [0.0, 1.0]])
+        """
         return self._kin("toe_jacobians", q)
 
     def toe_jdot_qd(self, q, qd) -> np.ndarray:
-        """Jdot_i qd (toe accelerations at qdd = 0), (4, 2) / (N, 4, 2)."""
+        """Jdot_i qd: the toe accelerations at qdd = 0.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+
+        Returns
+        -------
+        ndarray, shape (4, 2) or (N, 4, 2)
+            [m/s^2]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> qd = np.zeros(12); qd[2] = 1.0                 # pitching at 1 rad/s
+        >>> Robot.bqr3().toe_jdot_qd(np.zeros(12), qd)[2]     # centripetal toward H_B
+        array([-0.84,  0.  ])
+        """
         return self._kin("toe_jdot_qd", q, qd)
 
     def body_positions(self, q) -> np.ndarray:
-        """CoM x, y and absolute angle of each body (BODY_NAMES order), (10, 3) / (N, 10, 3)."""
+        """CoM x, y and absolute angle of each body, in the order of ``flexspine.BODY_NAMES``.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+
+        Returns
+        -------
+        ndarray, shape (10, 3) or (N, 10, 3)
+            [m, m, rad]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> Robot.bqr3().body_positions(np.zeros(12))[1]     # the front trunk
+        array([0.42, 0.  , 0.  ])
+        """
         return self._kin("body_positions", q)
 
     def body_velocities(self, q, qd) -> np.ndarray:
-        """CoM vx, vy and angular velocity of each body, (10, 3) / (N, 10, 3)."""
+        """CoM vx, vy and angular velocity of each body (``flexspine.BODY_NAMES``).
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+
+        Returns
+        -------
+        ndarray, shape (10, 3) or (N, 10, 3)
+            [m/s, m/s, rad/s]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> qd = np.zeros(12); qd[0] = 1.0
+        >>> Robot.bqr3().body_velocities(np.zeros(12), qd)[0]
+        array([1., 0., 0.])
+        """
         return self._kin("body_velocities", q, qd)
 
     def joint_positions(self, q) -> np.ndarray:
-        """Proximal joint of each body (H_B, S, H_F, K_FL, H_F, K_FR, H_B, K_BL, H_B, K_BR), (10, 2)."""
+        """Proximal joint of each body: H_B, S, H_F, K_FL, H_F, K_FR, H_B, K_BL, H_B, K_BR.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+
+        Returns
+        -------
+        ndarray, shape (10, 2) or (N, 10, 2)
+            [m]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> Robot.bqr3().joint_positions(np.zeros(12))[:3]   # H_B, S, H_F
+        array([[0.  , 0.  ],
+               [0.24, 0.  ],
+               [0.6 , 0.  ]])
+        """
         return self._kin("joint_positions", q)
 
     def trunk_com(self, q) -> np.ndarray:
-        """Trunk CoM r_c of eq. 1 (the two trunk segments), (2,) / (N, 2)."""
+        """Trunk CoM r_c of eq. 1 (the two trunk segments only).
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+
+        Returns
+        -------
+        ndarray, shape (2,) or (N, 2)
+            [m]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> Robot.bqr3().trunk_com(np.zeros(12))              # d_c = 0.30 m ahead of H_B
+        array([0.3, 0. ])
+        """
         return self._kin("trunk_com", q)
 
     def trunk_com_velocity(self, q, qd) -> np.ndarray:
-        """d r_c / dt, (2,) / (N, 2)."""
+        """Velocity of the trunk CoM, d r_c / dt.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+
+        Returns
+        -------
+        ndarray, shape (2,) or (N, 2)
+            [m/s]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> qd = np.zeros(12); qd[1] = -1.0
+        >>> Robot.bqr3().trunk_com_velocity(np.zeros(12), qd)
+        array([ 0., -1.])
+        """
         return self._kin("trunk_com_velocity", q, qd)
 
     def com(self, q) -> np.ndarray:
-        """Whole-robot CoM (legs included), (2,) / (N, 2)."""
+        """Whole-robot CoM (legs included).
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+
+        Returns
+        -------
+        ndarray, shape (2,) or (N, 2)
+            [m]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> Robot.bqr3().com(np.zeros(12))
+        array([0.404481, 0.      ])
+        """
         return self._kin("com", q)
 
     def com_velocity(self, q, qd) -> np.ndarray:
-        """Whole-robot CoM velocity, (2,) / (N, 2)."""
+        """Whole-robot CoM velocity.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+
+        Returns
+        -------
+        ndarray, shape (2,) or (N, 2)
+            [m/s]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> qd = np.zeros(12); qd[0] = 2.0
+        >>> Robot.bqr3().com_velocity(np.zeros(12), qd)
+        array([2., 0.])
+        """
         return self._kin("com_velocity", q, qd)
 
     def momentum(self, q, qd) -> np.ndarray:
-        """(p_x, p_y, L): linear momentum and angular momentum about the whole-robot CoM."""
+        """Linear momentum (p_x, p_y) and angular momentum L about the whole-robot CoM.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+
+        Returns
+        -------
+        ndarray, shape (3,) or (N, 3)
+            [N s, N s, N m s]
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape or a non-finite value.
+
+        Examples
+        --------
+        >>> qd = np.zeros(12); qd[0] = 1.0
+        >>> Robot.bqr3().momentum(np.zeros(12), qd)          # total mass 40.44 kg
+        array([40.44,  0.  ,  0.  ])
+        """
         return self._kin("momentum", q, qd)
 
     def energy_terms(self, q, qd) -> Dict[str, Union[float, np.ndarray]]:
-        """Translational and rotational kinetic, gravitational and spring energy [J]."""
+        """Translational and rotational kinetic, gravitational and spring energy.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+
+        Returns
+        -------
+        dict of str to float or ndarray
+            ``translational``, ``rotational``, ``gravity``, ``spring`` [J]: floats for one state,
+            (N,) arrays for a stack.
+
+        Examples
+        --------
+        >>> q = np.zeros(12); q[3] = 0.1
+        >>> round(Robot.bqr3(k_s=100.0).energy_terms(q, np.zeros(12))["spring"], 6)     # k_s phi_S^2 / 2
+        0.5
+        """
         e = self._kin("energy_terms", q, qd)
         keys = ("translational", "rotational", "gravity", "spring")
         if e.ndim == 1:
@@ -297,7 +970,27 @@ class Robot:
         return {k: e[:, i] for i, k in enumerate(keys)}
 
     def energy(self, q, qd):
-        """(kinetic, potential): T of Appendix A eq. a and V of eq. b."""
+        """Kinetic and potential energy: T of Appendix A eq. a and V of eq. b.
+
+        Parameters
+        ----------
+        q : array_like, shape (12,) or (N, 12)
+            Generalised coordinates (MODEL.md section 2) [m, rad].
+        qd : array_like, shape of q
+            Generalised velocities [m/s, rad/s].
+
+        Returns
+        -------
+        kinetic, potential : float or ndarray, shape (N,)
+            [J].
+
+        Examples
+        --------
+        >>> q = np.zeros(12); q[1] = 1.0
+        >>> T, V = Robot.bqr3().energy(q, np.zeros(12))
+        >>> T, round(V, 4)                                      # m g y of 40.44 kg at 1 m
+        (0.0, 396.7164)
+        """
         e = self._kin("energy_terms", q, qd)
         if e.ndim == 1:
             return float(e[0] + e[1]), float(e[2] + e[3])
@@ -308,27 +1001,66 @@ class Robot:
                  constraints: Sequence[Constraint] = (), torques=None,
                  events: Sequence[str] = (), event_toes: Sequence = ("FL", "FR", "BL", "BR"),
                  stabilization: Optional[float] = None, project: bool = True, record_every: int = 1):
-        """Fixed-step RK4 of the constrained system (MODEL.md section 5).
+        """Fixed-step RK4 of the constrained system (MODEL.md section 5), from ``t0`` to ``t_end``.
 
         Parameters
         ----------
-        q0, qd0 : (12,) or (N, 12) initial state(s); a stack runs in parallel and returns a list
-        t_end, t0 : phase ends at t_end unless an event comes first [s]
-        dt : largest step [s]; shrunk so a whole number of steps ends on t_end
-        constraints : ToeContact / JointLock / JointTrajectory rows (default: free motion)
-        torques : None (u = 0), or ``(times (K,), values (K, 8))``: linear in t, held outside
-        events : any of ``"touchdown"`` (a free toe of ``event_toes`` that has been higher
+        q0, qd0 : array_like, shape (12,) or (N, 12)
+            Initial state(s); a stack of N runs in parallel and returns a list.
+        t_end : float
+            End of the phase [s] (unless an event comes first).
+        dt : float, default 1e-4
+            Largest step [s]; shrunk so that a whole number of steps ends on ``t_end``.
+        t0 : float, default 0
+            Start time [s].
+        constraints : sequence of Constraint, default ()
+            :class:`~flexspine.constraints.ToeContact`, :class:`~flexspine.constraints.JointLock`
+            and :class:`~flexspine.constraints.JointTrajectory` rows (default: free motion).
+        torques : tuple, optional
+            None (u = 0), or ``(times (K,), values (K, 8))`` [s, N m], interpolated linearly in
+            Rust and held constant outside the table. A kink of the table inside an RK4 step
+            lowers the step's order: put the samples on the step times to keep fourth order.
+        events : sequence of str, default ()
+            Any of ``"touchdown"`` (a toe of ``event_toes`` that is not held and has been higher
             than 1e-6 m during the phase crosses height 0 downwards) and ``"liftoff"`` (the
-            normal force of a held toe falls to 0)
-        stabilization : Baumgarte natural frequency [rad/s]; None = 0 with projection,
-            ``min(0.025 / h, 50)`` without
-        project : after every step, project positions and rates back onto the
-            constraints (drift at round-off); False leaves drift control to Baumgarte
-        record_every : record every k-th step (first and last always)
+            normal force lambda_y of a held toe of ``event_toes`` falls to 0). The event step is
+            refined to hit the event to ~1e-12.
+        event_toes : sequence of str or int, default ("FL", "FR", "BL", "BR")
+            The toes the events watch.
+        stabilization : float, optional
+            Baumgarte natural frequency [rad/s]; None = 0 with projection,
+            ``min(0.025 / h, 50)`` without.
+        project : bool, default True
+            After every step, project positions and rates back onto the constraints (drift at
+            round-off, ~1e-15); False leaves drift control to the Baumgarte terms.
+        record_every : int, default 1
+            Record every k-th step (the first and last always).
 
         Returns
         -------
-        :class:`Trajectory` (or a list of them for a stack of initial states)
+        Trajectory or list of Trajectory
+            One per initial state.
+
+        Raises
+        ------
+        ValueError
+            On bad input (shapes, non-finite values, unknown events or toes).
+        flexspine.ConstraintError
+            If the constraint rows are dependent.
+        flexspine.SimulationError
+            If the simulation diverges.
+
+        Examples
+        --------
+        A level robot dropped from 0.5 m hits the ground with its front toes first:
+
+        >>> robot = Robot.bqr3()
+        >>> q0 = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+        >>> traj = robot.simulate(q0, np.zeros(12), t_end=1.0, dt=1e-3, events=("touchdown",))
+        >>> traj.event, traj.event_toe in ("FL", "FR")
+        ('touchdown', True)
+        >>> bool(abs(robot.toe_positions(traj.q[-1])[0, 1]) < 1e-9)
+        True
         """
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         times, values = _torque_table(torques)
@@ -347,11 +1079,37 @@ class Robot:
     def simulate_many(self, runs: Sequence[Dict[str, Any]], *, dt: float = 1e-4, events: Sequence[str] = (),
                       event_toes: Sequence = ("FL", "FR", "BL", "BR"), stabilization: Optional[float] = None,
                       project: bool = True, record_every: int = 1) -> List[Trajectory]:
-        """Independent simulations, in parallel in Rust, each with its own constraints,
-        torques, initial state and times (a parameter sweep); the step, events and drift
-        control are shared. Each run is a dict with keys ``q0``, ``qd0`` ((12,) each),
-        ``t_end`` and optionally ``t0`` (0), ``constraints`` (none) and ``torques`` (None),
-        with the meanings of :meth:`simulate`. Errors name the run's index."""
+        """Independent simulations in parallel in Rust, each with its own constraints, torques, state and times.
+
+        For parameter sweeps; the step, events and drift control are shared (see
+        :meth:`simulate` for their meaning).
+
+        Parameters
+        ----------
+        runs : sequence of dict
+            Each with keys ``q0``, ``qd0`` ((12,) each), ``t_end`` and optionally ``t0`` (0),
+            ``constraints`` (none) and ``torques`` (None).
+        dt, events, event_toes, stabilization, project, record_every : see :meth:`simulate`
+            As in :meth:`simulate`.
+
+        Returns
+        -------
+        list of Trajectory
+            In the order of ``runs``.
+
+        Raises
+        ------
+        ValueError
+            On a bad run (the message names its index) or a bad shared option.
+
+        Examples
+        --------
+        >>> robot = Robot.bqr3()
+        >>> q0 = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+        >>> runs = [dict(q0=q0, qd0=np.zeros(12), t_end=t) for t in (0.01, 0.02)]
+        >>> [round(float(tr.t[-1]), 6) for tr in robot.simulate_many(runs, dt=1e-3)]
+        [0.01, 0.02]
+        """
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
         packed, cons_per_run = [], []

@@ -12,21 +12,44 @@ from .constraints import Constraint, toe_rows
 
 @dataclass(frozen=True)
 class Trajectory:
-    """One RK4 phase. ``n`` recorded states; arrays row per state.
+    """The record of one RK4 phase: ``n`` recorded states, one row per state.
 
     Attributes
     ----------
-    t : (n,) times [s]
-    q, qd, qdd : (n, 12) coordinates, velocities, accelerations (MODEL.md section 2 order)
-    u : (n, 8) joint torques applied [N m]
-    multipliers : (n, m) constraint multipliers in the order of ``constraints`` (2 per toe,
-        1 per joint): ``M qdd + C + G = B u + sum A_k^T mu_k``
-    toe_forces : (n, 4, 2) ground force on each held toe (zero rows for free toes) [N]
-    event : ``"t_end"``, ``"touchdown"`` or ``"liftoff"``: what ended the phase
-    event_toe : the toe of a touchdown/lift-off event, else None
-    event_time : time the phase ended [s]
-    h : the RK4 step used [s]
-    constraints : the constraints the phase was simulated with
+    t : ndarray, shape (n,)
+        Times [s].
+    q, qd, qdd : ndarray, shape (n, 12)
+        Coordinates, velocities, accelerations (MODEL.md section 2 order).
+    u : ndarray, shape (n, 8)
+        Joint torques applied [N m].
+    multipliers : ndarray, shape (n, m)
+        Constraint multipliers in the order of ``constraints`` (2 per toe, 1 per joint),
+        signed so that ``M qdd + C + G = B u + sum A_k^T mu_k``: for a toe the ground
+        force on it [N], for a joint the extra torque it needs [N m] (for the spine, the
+        actuator torque beyond the spring).
+    toe_forces : ndarray, shape (n, 4, 2)
+        Ground force on each held toe, FL, FR, BL, BR (zero rows for free toes) [N].
+    event : str
+        What ended the phase: ``"t_end"``, ``"touchdown"`` or ``"liftoff"``.
+    event_toe : str or None
+        The toe of a touch-down or lift-off event.
+    event_time : float
+        Time the phase ended [s].
+    h : float
+        The RK4 step used [s].
+    constraints : tuple of Constraint
+        The constraints the phase was simulated with.
+
+    Examples
+    --------
+    >>> from flexspine import Robot, ToeContact
+    >>> robot = Robot.bqr3()
+    >>> q0 = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+    >>> P = robot.toe_positions(q0)
+    >>> traj = robot.simulate(q0, np.zeros(12), t_end=0.05, dt=1e-3,
+    ...                       constraints=[ToeContact("BL", P[2]), ToeContact("BR", P[3])])
+    >>> len(traj), traj.q.shape, traj.toe_forces.shape, traj.event
+    (51, (51, 12), (51, 4, 2), 't_end')
     """
 
     t: np.ndarray
@@ -60,5 +83,14 @@ class Trajectory:
 
     @property
     def final_state(self):
-        """(q, qd) at the end of the phase."""
+        """(q, qd) at the end of the phase, copies of shape (12,) each.
+
+        Examples
+        --------
+        >>> from flexspine import Robot
+        >>> traj = Robot.bqr3().simulate(np.zeros(12), np.zeros(12), t_end=0.1, dt=1e-2)
+        >>> q, qd = traj.final_state
+        >>> round(float(qd[1]), 6)                 # free fall for 0.1 s
+        -0.981
+        """
         return self.q[-1].copy(), self.qd[-1].copy()
