@@ -105,6 +105,8 @@ def full_motion(run: Any) -> Motion:
     Parameters
     ----------
     run : FlexibleFlightResult or MethodResult
+        One run of ``flexspine.paper.flexible_flight`` (or ``ExperimentResult.run``), or its
+        ``.full``.
 
     Returns
     -------
@@ -149,10 +151,12 @@ def paper_motion(run: Any) -> Motion:
     Parameters
     ----------
     run : FlexibleFlightResult
+        One run of ``flexspine.paper.flexible_flight`` (or ``ExperimentResult.run``).
 
     Returns
     -------
     Motion
+        Joints and toes of the drawn figure, the method's trunk CoM and ground force.
 
     Examples
     --------
@@ -206,8 +210,27 @@ def paper_motion(run: Any) -> Motion:
 def check_options(path: Any, fps: Any, speed: Any, dpi: Any) -> Tuple[str, str, float, float, int]:
     """Validate the options of :func:`animate`; returns ``(path, suffix, fps, speed, dpi)``.
 
-    Raises ValueError naming the option and its valid range (the folder itself is checked
-    when the file is written).
+    Parameters
+    ----------
+    path : str or path-like
+        Output file, ``.gif`` or ``.mp4`` (MP4 needs ffmpeg on the PATH); the folder is
+        checked when the file is written.
+    fps : float
+        Frames per second, in [1, 120].
+    speed : float
+        Real-time factor, in [0.001, 100].
+    dpi : int
+        Resolution, 20..600.
+
+    Returns
+    -------
+    tuple
+        ``(path, suffix, fps, speed, dpi)`` with ``fps``, ``speed`` as float and ``dpi`` as int.
+
+    Raises
+    ------
+    ValueError
+        Naming the option and its valid range.
 
     Examples
     --------
@@ -239,6 +262,22 @@ def check_options(path: Any, fps: Any, speed: Any, dpi: Any) -> Tuple[str, str, 
 def frame_times(end: float, fps: float, speed: float, start: float = 0.0) -> np.ndarray:
     """Motion times of the frames: ``start`` to ``end`` [s] in steps of ``speed / fps``,
     the last frame exactly at ``end``.
+
+    Parameters
+    ----------
+    end : float
+        Time of the last frame [s].
+    fps : float
+        Frames per second of the animation.
+    speed : float
+        Real-time factor (motion seconds per animation second).
+    start : float
+        Time of the first frame [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        (frames,) motion times [s].
 
     Examples
     --------
@@ -433,6 +472,7 @@ def animate(result: Any, path: Any, *, method: str = "full", fps: float = 25.0, 
     Returns
     -------
     AnimationInfo
+        The file, its frames and size, the frame times and the first frame's toe pixels.
 
     Raises
     ------
@@ -473,15 +513,26 @@ def animate_case(result: Any, case_index: int, path: Any, *, method: str = "full
     Parameters
     ----------
     result : ExperimentResult
+        From ``flexspine.paper.experiment``.
     case_index : int
         The case's 1-based Table 5 index.
-    path, fps, speed, dpi, progress
-        As in :func:`animate`.
+    path : str or path-like
+        Output file, ``.gif`` or ``.mp4``; replaced whole or not at all.
     method : {"full", "paper"}
+        The full model (default) or the paper's method.
+    fps : float
+        Frames per second, in [1, 120].
+    speed : float
+        Real-time factor, in [0.001, 100].
+    dpi : int
+        Resolution, 20..600 (each of the two columns is 5 in wide).
+    progress : callable, optional
+        ``progress(done, total)`` after each frame.
 
     Returns
     -------
     AnimationInfo
+        The file, its frames and size, the frame times and the first frame's toe pixels.
 
     Raises
     ------
@@ -520,10 +571,17 @@ def save_case_animations(result: Any, out_dir: str, *, method: str = "full", fps
     Parameters
     ----------
     result : ExperimentResult
+        From ``flexspine.paper.experiment``.
     out_dir : str
         An existing folder.
-    method, fps, speed, dpi
+    method : {"full", "paper"}
         As in :func:`animate_case`.
+    fps : float
+        Frames per second, in [1, 120].
+    speed : float
+        Real-time factor, in [0.001, 100].
+    dpi : int
+        Resolution, 20..600.
     progress : callable, optional
         ``progress(done, total, file name)`` after each case.
 

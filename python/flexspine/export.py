@@ -107,6 +107,7 @@ def to_urdf(robot: "Robot") -> str:
     Parameters
     ----------
     robot : Robot
+        The robot (its ``name`` becomes the URDF robot name).
 
     Returns
     -------
@@ -196,6 +197,7 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: float = 1.0, toe_
     Parameters
     ----------
     robot : Robot
+        The robot (its ``name`` becomes the MJCF model name).
     ground : bool
         Add a floor (plane at z = -toe_radius) and a contact sphere at each toe.
     friction : float
@@ -326,7 +328,31 @@ def export(robot: "Robot", path: str, fmt: str, *, ground: bool = False, **mjcf_
     """Write ``robot`` as ``fmt`` ("urdf" or "mjcf") to ``path``; returns the absolute path.
 
     The file is replaced whole or not at all (``flexspine._atomic.atomic_write_file``).
-    ``ground`` and ``mjcf_options`` are those of :func:`to_mjcf`.
+
+    Parameters
+    ----------
+    robot : Robot
+        The robot to write.
+    path : str
+        Output file; its folder must exist.
+    fmt : {"urdf", "mjcf"}
+        The format.
+    ground : bool
+        MJCF only: add a floor and toe contact spheres (:func:`to_mjcf`).
+    **mjcf_options
+        MJCF only: ``friction``, ``toe_radius``, ``timestep``, ``contact_timeconst`` of
+        :func:`to_mjcf`.
+
+    Returns
+    -------
+    str
+        The absolute path written.
+
+    Raises
+    ------
+    ValueError
+        An unknown format, MJCF options with ``fmt="urdf"``, a bad option, or a folder
+        that does not exist or cannot be written.
 
     Examples
     --------

@@ -99,25 +99,87 @@ class Robot:
 
     @classmethod
     def from_toml(cls, source) -> "Robot":
-        """A robot from a robot file (path) or its TOML text: :func:`flexspine.robot_file.loads`.
+        """A robot from a robot file (path) or its TOML text (``docs/robot-files.md``).
 
-        Raises :class:`flexspine.robot_file.RobotFileError` (a ValueError) naming the file,
-        the line and the key of a bad entry. See ``docs/robot-files.md`` for the format."""
+        Parameters
+        ----------
+        source : str or path-like
+            A path, or the TOML text itself (a string with a newline or an ``=``).
+
+        Returns
+        -------
+        Robot
+            With ``name`` and ``description`` from the file.
+
+        Raises
+        ------
+        flexspine.robot_file.RobotFileError
+            (a ValueError) naming the file, the line and the key of a bad entry.
+
+        Examples
+        --------
+        >>> from flexspine.robot_file import bundled_path
+        >>> Robot.from_toml(bundled_path("bqr3")) == Robot.bqr3()
+        True
+        """
         return robot_file.loads(source)
 
     def to_toml(self) -> str:
-        """This robot as robot-file TOML text; ``Robot.from_toml(r.to_toml()) == r`` exactly."""
+        """This robot as robot-file TOML text (SI units, numbers in ``repr`` form).
+
+        Returns
+        -------
+        str
+            ``Robot.from_toml(r.to_toml()) == r`` exactly.
+
+        Examples
+        --------
+        >>> r = Robot.bqr3(k_s=120.0)
+        >>> Robot.from_toml(r.to_toml()) == r
+        True
+        """
         return robot_file.dumps(self)
 
     def to_urdf(self) -> str:
-        """URDF text of this robot (planar base as three joints): :func:`flexspine.export.to_urdf`."""
+        """URDF text of this robot: the planar base as slide x, slide z, hinge, joint ``qNN``
+        = coordinate NN, hinges about -y (``flexspine.export``).
+
+        Returns
+        -------
+        str
+            The URDF document (the spine spring only as a comment: URDF has none).
+
+        Examples
+        --------
+        >>> Robot.bqr3().to_urdf().count("<joint ")
+        16
+        """
         from . import export
 
         return export.to_urdf(self)
 
     def to_mjcf(self, ground: bool = False, **options: Any) -> str:
-        """MJCF text of this robot; ``ground=True`` adds a floor and toe contact spheres
-        (options: :func:`flexspine.export.to_mjcf`)."""
+        """MJCF text of this robot (``flexspine.export.to_mjcf``), the spine spring as joint
+        stiffness.
+
+        Parameters
+        ----------
+        ground : bool
+            Add a floor and toe contact spheres.
+        **options
+            ``friction``, ``toe_radius``, ``timestep``, ``contact_timeconst`` of
+            ``flexspine.export.to_mjcf``.
+
+        Returns
+        -------
+        str
+            The MJCF document.
+
+        Examples
+        --------
+        >>> 'name="floor"' in Robot.bqr3().to_mjcf(ground=True)
+        True
+        """
         from . import export
 
         return export.to_mjcf(self, ground=ground, **options)

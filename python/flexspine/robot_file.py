@@ -360,6 +360,21 @@ def loads(source: Union[str, "os.PathLike[str]"]) -> "Robot":
 def load(path: Union[str, "os.PathLike[str]"]) -> "Robot":
     """A :class:`~flexspine.Robot` from the robot file at ``path`` (see :func:`loads`).
 
+    Parameters
+    ----------
+    path : str or path-like
+        The robot file.
+
+    Returns
+    -------
+    Robot
+        With ``name`` and ``description`` from the file.
+
+    Raises
+    ------
+    RobotFileError
+        The file cannot be read or is not a valid robot file.
+
     Examples
     --------
     >>> load(bundled_path("bqr3")).m_bF
@@ -420,6 +435,7 @@ def dumps(robot: "Robot", *, name: Optional[str] = None, description: Optional[s
     Parameters
     ----------
     robot : Robot
+        The robot to write.
     name, description : str, optional
         Override the robot's own ``name`` / ``description``.
 
@@ -466,6 +482,11 @@ def dumps(robot: "Robot", *, name: Optional[str] = None, description: Optional[s
 def bundled_robots() -> List[str]:
     """Names of the robot files shipped with flexspine (``flexspine/robots/*.toml``).
 
+    Returns
+    -------
+    list of str
+        Sorted names, without the ``.toml`` suffix.
+
     Examples
     --------
     >>> bundled_robots()
@@ -476,6 +497,21 @@ def bundled_robots() -> List[str]:
 
 def bundled_path(name: str) -> str:
     """Path of the shipped robot file ``name`` (see :func:`bundled_robots`).
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`bundled_robots`.
+
+    Returns
+    -------
+    str
+        The file's absolute path inside the installed package.
+
+    Raises
+    ------
+    ValueError
+        No shipped robot of that name.
 
     Examples
     --------
@@ -495,10 +531,12 @@ def load_robot(path: Union[str, "os.PathLike[str]"]) -> "Robot":
     Parameters
     ----------
     path : str or path-like
+        A robot file, or a shipped robot's name.
 
     Returns
     -------
     Robot
+        With ``name`` and ``description`` from the file.
 
     Raises
     ------
@@ -521,6 +559,11 @@ def load_robot(path: Union[str, "os.PathLike[str]"]) -> "Robot":
 
 def add_robot_argument(parser: argparse.ArgumentParser) -> None:
     """Add ``--robot FILE`` to a command's parser; read it back with :func:`robot_from_args`.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The command's parser (or subparser).
 
     Examples
     --------
@@ -548,6 +591,7 @@ def robot_from_args(args: argparse.Namespace) -> "Robot":
     Returns
     -------
     Robot
+        The robot of the file, or BQR3.
 
     Raises
     ------
