@@ -81,11 +81,11 @@ NUMPYDOC_IGNORED = {"GL01", "GL02", "ES01", "SA01", "SS03", "SS05", "SS06", "PR0
                     "YD01", "GL03", "PR08", "RT03"}
 #: modules whose docstrings are not yet in the numpydoc convention (shrinks to empty)
 NOT_YET_NUMPYDOC = [
-    "flexspine.cli", "flexspine.constraints", "flexspine.export",
+    "flexspine.cli", "flexspine.constraints",
     *(f"flexspine.paper.{m}" for m in ("claims", "coordinates", "energy", "experiment", "flexible", "fourier",
                                        "fullmodel", "rigid", "spine", "torques", "consistent")),
-    "flexspine.plots", "flexspine.report", "flexspine.robot", "flexspine.robot_file", "flexspine.trajectory",
-    "flexspine.sweep", "flexspine.plot_sweep", "flexspine.takeoff", "flexspine.animation",
+    "flexspine.plots", "flexspine.report", "flexspine.robot", "flexspine.trajectory",
+    "flexspine.sweep", "flexspine.plot_sweep", "flexspine.takeoff",
 ]
 
 
