@@ -78,12 +78,13 @@ numpydoc_validation_checks: set = set()    # checked by _check_numpydoc (by obje
 # section is a warning, an error with -W. Not required: an extended summary, See Also,
 # where the first/last lines start, the summary's verb and period, and names of returns.
 NUMPYDOC_IGNORED = {"GL01", "GL02", "ES01", "SA01", "SS03", "SS05", "SS06", "PR09", "RT05", "RT02", "PR06",
-                    "YD01", "GL03", "PR08", "RT03"}
+                    "YD01", "GL03", "PR08", "RT03",
+                    "SS02", "RT04"}   # a summary or description may start with a symbol (phi_s(t), k_s)
 #: modules whose docstrings are not yet in the numpydoc convention (shrinks to empty)
 NOT_YET_NUMPYDOC = [
     "flexspine.cli",
     *(f"flexspine.paper.{m}" for m in ("claims", "coordinates", "energy", "experiment", "flexible", "fourier",
-                                       "fullmodel", "rigid", "spine", "torques", "consistent")),
+                                       "fullmodel", "rigid", "torques", "consistent")),
     "flexspine.plots", "flexspine.report",
     "flexspine.sweep", "flexspine.plot_sweep", "flexspine.takeoff",
 ]

@@ -54,10 +54,33 @@ ArrayLike = Union[float, np.ndarray]
 
 
 def check_spine_angle(phi_s0: float, name: str = "phi_s0") -> float:
-    """Validate a start spine angle [rad]; return it as float.
+    """Validate a start spine angle and return it as a float.
 
-    Valid range: ``-pi/2 < phi_s0 < pi/2`` (finite).  Negative is flexion (the
-    paper's -5 ... -55 deg).  Raises ValueError naming the argument otherwise.
+    Parameters
+    ----------
+    phi_s0 : float
+        Start spine angle [rad], finite, ``-pi/2 < phi_s0 < pi/2``; negative is flexion (the
+        paper's -5 ... -55 deg).
+    name : str, default "phi_s0"
+        The argument's name in the error message.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        Naming the argument and the valid range.
+
+    Examples
+    --------
+    >>> check_spine_angle(-0.5)
+    -0.5
+    >>> check_spine_angle(2.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: phi_s0 must lie in (-90 deg, 90 deg) = (-1.570796, 1.570796) rad, got 2.0 rad (114.59155902616465 deg)
     """
     try:
         value = float(phi_s0)
@@ -77,10 +100,26 @@ def _param(robot: Any, name: str, default: float) -> float:
 
 
 def spine_inertia(robot: Any) -> float:
-    """Inertia of the front trunk about the spine joint, J_S [kg m^2] (eq. 17).
+    """Inertia of the front trunk about the spine joint, J_S (eq. 17).
 
-    ``J_bF + m_bF c_bF^2`` from the robot's parameters; ``m_bF l_bF^2 / 3`` for the
-    default uniform rod (the paper's value).
+    ``J_bF + m_bF c_bF^2`` from the robot's parameters; ``m_bF l_bF^2 / 3`` for the default
+    uniform rod (the paper's value).
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot (its front-trunk parameters).
+
+    Returns
+    -------
+    float
+        J_S [kg m^2].
+
+    Examples
+    --------
+    >>> from flexspine import Robot
+    >>> round(spine_inertia(Robot.bqr3()), 6)          # 16.08 * 0.36^2 / 3
+    0.694656
     """
     m = float(robot.m_bF)
     l = float(robot.l_bF)
@@ -90,11 +129,36 @@ def spine_inertia(robot: Any) -> float:
 
 
 def spine_stiffness(f_flex: float, beta_flex: float, robot: Any) -> float:
-    """Torsion-spring stiffness k_s [N m / rad] of eq. 21.
+    """Torsion-spring stiffness k_s of eq. 21.
 
-    ``k_s = pi^2 J_S f^2 / beta^2`` (``= pi^2 m_bF l_bF^2 f^2 / (3 beta^2)`` for the
-    uniform rod): the front trunk swinging on the spring completes half a period in
-    the take-off time ``beta / f`` (eq. 20).  ``f_flex > 0`` [Hz], ``beta_flex > 0``.
+    ``k_s = pi^2 J_S f^2 / beta^2`` (``= pi^2 m_bF l_bF^2 f^2 / (3 beta^2)`` for the uniform
+    rod): the front trunk swinging on the spring completes half a period in the take-off
+    time ``beta / f`` (eq. 20).
+
+    Parameters
+    ----------
+    f_flex : float
+        Gait frequency [Hz], > 0.
+    beta_flex : float
+        Load factor [-], > 0.
+    robot : flexspine.Robot
+        The robot (J_S of :func:`spine_inertia`).
+
+    Returns
+    -------
+    float
+        k_s [N m / rad].
+
+    Raises
+    ------
+    ValueError
+        If f_flex or beta_flex is not finite and positive.
+
+    Examples
+    --------
+    >>> from flexspine import Robot
+    >>> round(spine_stiffness(2.57, 0.3058, Robot.bqr3()), 2)
+    484.24
     """
     f = float(f_flex)
     b = float(beta_flex)
@@ -110,8 +174,25 @@ class SpineMotion:
     """The spine's planned motion, eq. 22.
 
     ``phi_s(t) = phi_s0 sin(pi t / T_TO + pi/2) = phi_s0 cos(pi t / T_TO)`` for
-    ``0 <= t <= T_TO``, and ``-phi_s0`` (locked, rate 0) afterwards; ``T_TO =
-    beta_flex / f_flex``.  ``k_s`` is eq. 21.  Times are absolute, take-off starting at 0.
+    ``0 <= t <= T_TO``, and ``-phi_s0`` (locked, rate 0) afterwards; ``T_TO = beta_flex /
+    f_flex``. Times are absolute, the take-off starting at 0.
+
+    Attributes
+    ----------
+    phi_s0 : float
+        Start spine angle [rad].
+    f_flex, beta_flex : float
+        Gait frequency [Hz] and load factor [-] of the take-off.
+    k_s : float
+        Spring stiffness of eq. 21 [N m / rad].
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> motion = spine_motion(table5()[2], math.radians(-25))
+    >>> round(motion.k_s, 3), round(motion.T_TO, 6)
+    (484.403, 0.118968)
     """
 
     phi_s0: float
@@ -138,7 +219,31 @@ class SpineMotion:
         return arr
 
     def angle(self, t: ArrayLike) -> np.ndarray:
-        """phi_s(t) [rad], eq. 22."""
+        """phi_s(t), eq. 22.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) since the start of the take-off [s], >= 0.
+
+        Returns
+        -------
+        ndarray
+            [rad], of the shape of ``t``.
+
+        Raises
+        ------
+        ValueError
+            If t is not finite or negative.
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> motion = spine_motion(table5()[2], math.radians(-25))
+        >>> motion.angle([0.0, motion.T_TO, 1.0]).round(6)      # locked at -phi_s0 after T_TO
+        array([-0.436332,  0.436332,  0.436332])
+        """
         arr = self._t(t)
         inside = arr <= self.T_TO
         value = np.where(inside, self.phi_s0 * np.sin(self.omega * np.minimum(arr, self.T_TO) + math.pi / 2.0),
@@ -146,27 +251,110 @@ class SpineMotion:
         return value
 
     def rate(self, t: ArrayLike) -> np.ndarray:
-        """d phi_s / dt [rad/s], eq. 22 (0 in flight)."""
+        """d phi_s / dt, eq. 22 (0 in flight).
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) since the start of the take-off [s], >= 0.
+
+        Returns
+        -------
+        ndarray
+            [rad/s], of the shape of ``t``.
+
+        Raises
+        ------
+        ValueError
+            If t is not finite or negative.
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> motion = spine_motion(table5()[2], math.radians(-25))
+        >>> float(motion.rate(motion.T_TO / 2).round(4))
+        11.5222
+        """
         arr = self._t(t)
         inside = arr <= self.T_TO
         return np.where(inside, self.phi_s0 * self.omega * np.cos(self.omega * np.minimum(arr, self.T_TO) + math.pi / 2.0),
                         0.0)
 
     def acceleration(self, t: ArrayLike) -> np.ndarray:
-        """d^2 phi_s / dt^2 [rad/s^2] (the derivative of eq. 22's rate; 0 in flight)."""
+        """d^2 phi_s / dt^2 (the derivative of eq. 22's rate; 0 in flight).
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) since the start of the take-off [s], >= 0.
+
+        Returns
+        -------
+        ndarray
+            [rad/s^2], of the shape of ``t``.
+
+        Raises
+        ------
+        ValueError
+            If t is not finite or negative.
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> motion = spine_motion(table5()[2], math.radians(-25))
+        >>> float(motion.acceleration(0.0).round(2))
+        304.27
+        """
         arr = self._t(t)
         inside = arr <= self.T_TO
         return np.where(inside, -self.phi_s0 * self.omega ** 2 * np.sin(self.omega * np.minimum(arr, self.T_TO) + math.pi / 2.0),
                         0.0)
 
     def spring_torque(self, t: ArrayLike) -> np.ndarray:
-        """The spring's torque on the front trunk, M_s = -k_s phi_s [N m] (eq. 17)."""
+        """The spring's torque on the front trunk, M_s = -k_s phi_s (eq. 17).
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) since the start of the take-off [s], >= 0.
+
+        Returns
+        -------
+        ndarray
+            [N m], of the shape of ``t``.
+
+        Raises
+        ------
+        ValueError
+            If t is not finite or negative.
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> motion = spine_motion(table5()[2], math.radians(-25))
+        >>> float(motion.spring_torque(0.0).round(3))
+        211.361
+        """
         return -self.k_s * self.angle(t)
 
     def constraint(self) -> Any:
-        """The take-off's spine row for robot.simulate: ``JointTrajectory.harmonic``.
+        """The take-off's spine row for ``Robot.simulate``: a harmonic ``JointTrajectory``.
 
         ``angle(t) = 0 + phi_s0 cos(pi t / T_TO + 0)``, identical to eq. 22 on the take-off.
+
+        Returns
+        -------
+        flexspine.constraints.JointTrajectory
+
+        Examples
+        --------
+        >>> from flexspine.paper import table5
+        >>> row = spine_motion(table5()[0], -0.3).constraint()
+        >>> row.joint, row.kind
+        ('phi_S', 'harmonic')
         """
         from flexspine import JointTrajectory
 
@@ -176,8 +364,30 @@ class SpineMotion:
 def spine_motion(case: Any, phi_s0: float, robot: Any = None) -> SpineMotion:
     """Eq. 21 and 22 for a Table 5 case: k_s and phi_s(t) at f, beta = gait laws at v_STx.
 
-    ``phi_s0`` [rad] in (-pi/2, pi/2).  ``robot`` defaults to BQR3 (only its front-trunk
-    parameters enter, through J_S).
+    Parameters
+    ----------
+    case : flexspine.paper.Table5Case
+        The case (its v_STx).
+    phi_s0 : float
+        Start spine angle [rad] in (-pi/2, pi/2).
+    robot : flexspine.Robot, optional
+        Default BQR3 (only its front-trunk parameters enter, through J_S).
+
+    Returns
+    -------
+    SpineMotion
+
+    Raises
+    ------
+    ValueError
+        On an invalid spine angle or a speed outside the gait laws.
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5
+    >>> motion = spine_motion(table5()[0], -0.26)
+    >>> round(motion.T_TO, 6), motion.phi_s0
+    (0.228395, -0.26)
     """
     phi = check_spine_angle(phi_s0)
     if robot is None:
@@ -193,10 +403,28 @@ def spine_motion(case: Any, phi_s0: float, robot: Any = None) -> SpineMotion:
 class FlexibleStart:
     """The flexible robot's state at touch-down (MODEL.md step 9).
 
-    ``q`` (12,), ``qd`` (12,): the rigid plan's pose and velocity at t = 0 with
-    ``q[3] = phi_s0`` and spine rate 0.  ``com`` (2,) = (x_ST_flex, y_ST_flex), the trunk
-    centre of mass (eq. 1) of that pose; ``rigid_com`` (2,) the same for the rigid pose.
-    ``com_vel`` (2,) the trunk CoM velocity of (q, qd).
+    Attributes
+    ----------
+    phi_s0 : float
+        Start spine angle [rad].
+    q, qd : ndarray, shape (12,)
+        The rigid plan's pose and velocity at t = 0 with ``q[3] = phi_s0`` and spine rate 0.
+    com : ndarray, shape (2,)
+        (x_ST_flex, y_ST_flex): the trunk centre of mass (eq. 1) of that pose [m].
+    com_vel : ndarray, shape (2,)
+        The trunk CoM velocity of (q, qd) [m/s].
+    rigid_q : ndarray, shape (12,)
+        The rigid pose.
+    rigid_com : ndarray, shape (2,)
+        The trunk CoM of the rigid pose [m].
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5, rigid_flight
+    >>> start = flexible_start(rigid_flight(table5()[0]), math.radians(-25))
+    >>> round(start.x_ST_flex, 6), round(start.y_ST_flex, 6)
+    (-0.010119, 0.404357)
     """
 
     phi_s0: float
@@ -209,20 +437,48 @@ class FlexibleStart:
 
     @property
     def x_ST_flex(self) -> float:
+        """x of the flexible start's trunk CoM [m]."""
         return float(self.com[0])
 
     @property
     def y_ST_flex(self) -> float:
+        """y of the flexible start's trunk CoM [m] (lower than the rigid 0.45 m for flexion)."""
         return float(self.com[1])
 
 
 def flexible_start(rigid_flight: Any, phi_s0: Optional[float], robot: Any = None, knee: str = "forward",
                    rigid_start: Any = None) -> FlexibleStart:
-    """Start pose of step 9 from a rigid plan ``rigid_flight`` (``flexspine.paper.rigid_flight``).
+    """Start pose of step 9 from a rigid plan.
 
-    ``phi_s0`` [rad]; ``None`` (or 0) gives the rigid start itself.  ``robot`` defaults to
-    ``rigid_flight.robot``.  ``rigid_start``: ``rigid_coordinates(rigid_flight, t=[0], knee=knee)``
-    if the caller has it (many spine angles of one plan).
+    Parameters
+    ----------
+    rigid_flight : flexspine.paper.RigidFlight
+        The rigid plan (:func:`flexspine.paper.rigid_flight`).
+    phi_s0 : float or None
+        Start spine angle [rad]; None (or 0) gives the rigid start itself.
+    robot : flexspine.Robot, optional
+        Default ``rigid_flight.robot``.
+    knee : str, default "forward"
+        Which way the back knees bend.
+    rigid_start : flexspine.paper.Coordinates, optional
+        ``rigid_coordinates(rigid_flight, t=[0], knee=knee)`` if the caller has it (many
+        spine angles of one plan).
+
+    Returns
+    -------
+    FlexibleStart
+
+    Raises
+    ------
+    ValueError
+        On an invalid spine angle.
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5, rigid_flight
+    >>> start = flexible_start(rigid_flight(table5()[0]), None)     # the rigid start
+    >>> (start.com.round(6) + 0.0).tolist()
+    [0.0, 0.45]
     """
     phi = 0.0 if phi_s0 is None else check_spine_angle(phi_s0)
     if robot is None:
