@@ -52,10 +52,27 @@ MIN_KNEE_SIN = 1e-6
 class Coordinates:
     """q(t), qd(t), qdd(t) of the 12-DOF model along the rigid take-off.
 
-    Shapes: ``t`` (n,); ``q``, ``qd``, ``qdd`` (n, 12) in the order of MODEL.md
-    section 2 (``flexspine.COORDINATE_NAMES``). ``knee`` is the rear-knee branch,
-    ``c`` the toe position [m]; ``hip`` (n, 2) the back hip H_B and ``toe`` (2,) the
-    held toe point (c, 0).
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Times [s].
+    q, qd, qdd : ndarray, shape (n, 12)
+        In the order of MODEL.md section 2 (``flexspine.COORDINATE_NAMES``).
+    knee : str
+        The rear-knee branch.
+    c : float
+        The toe position [m].
+    hip : ndarray, shape (n, 2)
+        The back hip H_B [m].
+    toe : ndarray, shape (2,)
+        The held toe point (c, 0) [m].
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5, rigid_flight
+    >>> co = rigid_coordinates(rigid_flight(table5()[0]), t=np.linspace(0.0, 0.2, 5))
+    >>> co.q.shape, co.toe.tolist()
+    ((5, 12), [0.155, 0.0])
     """
 
     t: np.ndarray
@@ -77,18 +94,54 @@ def _e_perp(psi: np.ndarray) -> np.ndarray:
 
 
 def leg_geometry(robot: Any) -> Tuple[float, float, float]:
-    """(d_c, l1, l2) [m] from ``robot``."""
+    """The lengths the take-off geometry needs: (d_c, l1, l2).
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot.
+
+    Returns
+    -------
+    tuple of float
+        d_c (H_B to the trunk CoM), l1 (thigh), l2 (shank) [m].
+
+    Examples
+    --------
+    >>> from flexspine import Robot
+    >>> [round(x, 6) for x in leg_geometry(Robot.bqr3())]
+    [0.3, 0.42, 0.42]
+    """
     return _param(robot, "d_c"), _param(robot, "l1"), _param(robot, "l2")
 
 
 def reachable_toe_positions(rf: RigidFlight, resolution: float = 1e-3, samples: int = 201) -> Tuple[Tuple[float, float], ...]:
-    """Toe positions c [m] whose take-off keeps the rear toe (c, 0) within the leg's reach.
+    """Toe positions c whose take-off keeps the rear toe (c, 0) within the leg's reach.
 
-    The trunk's pitch depends on c (theta(t; c) = theta_0(t) + c theta_1(t), eq. 16),
-    so each candidate c gets its own hip path H_B(t; c); c is reachable when
-    |l1 - l2| < |(c, 0) - H_B(t; c)| < l1 + l2 with a bent knee at every one of
-    ``samples`` times of the take-off. Scans c with step ``resolution`` and returns
-    the reachable intervals ``((lo, hi), ...)`` (accurate to the step; empty if none).
+    The trunk's pitch depends on c (theta(t; c) = theta_0(t) + c theta_1(t), eq. 16), so
+    each candidate c gets its own hip path H_B(t; c); c is reachable when
+    |l1 - l2| < |(c, 0) - H_B(t; c)| < l1 + l2 with a bent knee at every one of ``samples``
+    times of the take-off.
+
+    Parameters
+    ----------
+    rf : RigidFlight
+        The rigid plan (its case, robot and trunk motion).
+    resolution : float, default 1e-3
+        Step of the scan over c [m].
+    samples : int, default 201
+        Times of the take-off checked.
+
+    Returns
+    -------
+    tuple of tuple of float
+        The reachable intervals ``((lo, hi), ...)`` [m], accurate to the step; empty if none.
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5, rigid_flight
+    >>> [(round(lo, 2), round(hi, 2)) for lo, hi in reachable_toe_positions(rigid_flight(table5()[0]), 1e-2, 21)]
+    [(0.13, 0.3)]
     """
     d_c, l1, l2 = leg_geometry(rf.robot)
     t = np.linspace(0.0, rf.T_TO, int(samples))
@@ -129,13 +182,29 @@ def rigid_coordinates(rf: RigidFlight, t: Optional[np.ndarray] = None, knee: str
     ----------
     rf : RigidFlight
         From :func:`~flexspine.paper.rigid_flight`; its ``robot`` supplies d_c, l1, l2.
-    t : array (n,), optional
-        Times in [0, T_TO] (default ``rf.takeoff.t``).
-    knee : "forward" (default, a_k < 0) or "backward"
+    t : array_like, shape (n,), optional
+        Times in [0, T_TO] [s] (default ``rf.takeoff.t``).
+    knee : {"forward", "backward"}
+        Rear-knee branch: "forward" (default, a_k < 0) or "backward".
 
-    Raises ``ValueError`` if ``knee`` is unknown, a time lies outside the take-off,
-    or the rear toe (c, 0) is out of the leg's reach (the message names c and the
-    reachable range along this trunk motion).
+    Returns
+    -------
+    Coordinates
+
+    Raises
+    ------
+    ValueError
+        If ``knee`` is unknown, a time lies outside the take-off, or the rear toe (c, 0) is
+        out of the leg's reach (the message names c and the reachable range along this
+        trunk motion).
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5, rigid_flight
+    >>> rf = rigid_flight(table5()[0])
+    >>> co = rigid_coordinates(rf, t=[0.0])
+    >>> co.q[0, :4].round(6).tolist()                  # x_hB, y_hB, phi_B, phi_S at touch-down
+    [-0.3, 0.45, 0.0, 0.0]
     """
     if knee not in KNEE_BRANCHES:
         raise ValueError(f"knee must be one of {KNEE_BRANCHES} (got {knee!r})")

@@ -46,13 +46,34 @@ BACK_TOES = (2, 3)
 class RigidTorques:
     """Inverse dynamics along the rigid take-off.
 
-    Shapes: ``t`` (n,); ``q``, ``qd``, ``qdd`` (n, 12); ``toe_forces`` (n, 4, 2)
-    (FL, FR, BL, BR; [N]); ``generalized`` (n, 12) = M qdd + C + G - sum J^T lambda;
-    ``u`` (n, 8) = generalized[:, 4:] [N m] (u[:, :4] front legs, u[:, 4:] back legs
-    BL hip, BL knee, BR hip, BR knee); ``base_residual`` (n, 4) = generalized[:, :4]
-    ([N, N, N m, N m]: x, y, pitch about H_B, spine lock). ``ground_force`` (n, 2) is
-    the total force on the back toes; ``variant`` "fourier" or "newton"; ``knee`` the
-    rear-knee branch.
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Times [s].
+    q, qd, qdd : ndarray, shape (n, 12)
+        The rigid plan's coordinates and derivatives.
+    toe_forces : ndarray, shape (n, 4, 2)
+        Ground forces on the toes FL, FR, BL, BR [N] (the total split over the back toes).
+    generalized : ndarray, shape (n, 12)
+        ``M qdd + C + G - sum J^T lambda``.
+    u : ndarray, shape (n, 8)
+        ``generalized[:, 4:]`` [N m]: ``u[:, :4]`` front legs, ``u[:, 4:]`` back legs (BL hip,
+        BL knee, BR hip, BR knee).
+    base_residual : ndarray, shape (n, 4)
+        ``generalized[:, :4]`` [N, N, N m, N m]: x, y, pitch about H_B, spine lock.
+    ground_force : ndarray, shape (n, 2)
+        The total force on the back toes [N].
+    variant : str
+        "fourier" or "newton".
+    knee : str
+        The rear-knee branch.
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5, rigid_flight
+    >>> tq = rigid_torques(rigid_flight(table5()[0]), t=np.linspace(0.0, 0.2, 5))
+    >>> tq.u.shape, tq.base_residual.shape
+    ((5, 8), (5, 4))
     """
 
     t: np.ndarray
@@ -69,17 +90,53 @@ class RigidTorques:
 
     @property
     def u_back(self) -> np.ndarray:
-        """Back-leg torques u_rigid (n, 4): BL hip, BL knee, BR hip, BR knee [N m]."""
+        """Back-leg torques u_rigid: BL hip, BL knee, BR hip, BR knee [N m].
+
+        Returns
+        -------
+        ndarray, shape (n, 4)
+
+        Examples
+        --------
+        >>> from flexspine.paper import table5, rigid_flight
+        >>> tq = rigid_torques(rigid_flight(table5()[0]), t=np.linspace(0.0, 0.2, 5))
+        >>> tq.u_back.shape
+        (5, 4)
+        """
         return self.u[:, 4:]
 
     @property
     def u_front(self) -> np.ndarray:
-        """Front-leg holding torques (n, 4): FL hip, FL knee, FR hip, FR knee [N m]."""
+        """Front-leg holding torques: FL hip, FL knee, FR hip, FR knee [N m].
+
+        Returns
+        -------
+        ndarray, shape (n, 4)
+
+        Examples
+        --------
+        >>> from flexspine.paper import table5, rigid_flight
+        >>> tq = rigid_torques(rigid_flight(table5()[0]), t=np.linspace(0.0, 0.2, 5))
+        >>> tq.u_front.shape
+        (5, 4)
+        """
         return self.u[:, :4]
 
     @property
     def spine_torque(self) -> np.ndarray:
-        """Torque the locked spine carries (n,) [N m] (row 3 of the residual)."""
+        """Torque the locked spine carries (row 3 of the residual) [N m].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+
+        Examples
+        --------
+        >>> from flexspine.paper import table5, rigid_flight
+        >>> tq = rigid_torques(rigid_flight(table5()[0]), t=np.linspace(0.0, 0.2, 5))
+        >>> tq.spine_torque.shape
+        (5,)
+        """
         return self.base_residual[:, 3]
 
 
@@ -95,9 +152,36 @@ def rigid_torques(
 ) -> RigidTorques:
     """Joint torques and base residual along the rigid take-off (MODEL.md step 7, section 7).
 
-    ``variant``: "fourier" (ground force from eq. 14-15) or "newton" (whole-robot
-    Newton law). ``t``: times in [0, T_TO] (default ``rf.takeoff.t``). ``knee``:
-    rear-knee branch of :func:`rigid_coordinates`.
+    Parameters
+    ----------
+    rf : RigidFlight
+        The rigid plan.
+    variant : {"fourier", "newton"}
+        The ground force: "fourier" (eq. 14-15) or "newton" (the whole robot's Newton law
+        along the planned motion).
+    t : array_like, shape (n,), optional
+        Times in [0, T_TO] [s] (default ``rf.takeoff.t``).
+    knee : {"forward", "backward"}
+        Rear-knee branch of :func:`~flexspine.paper.coordinates.rigid_coordinates`.
+
+    Returns
+    -------
+    RigidTorques
+
+    Raises
+    ------
+    ValueError
+        On an unknown variant or knee, times outside the take-off, an unreachable toe, or a
+        non-finite result.
+
+    Examples
+    --------
+    With the whole robot's Newton law the base rows balance (the residual is round-off):
+
+    >>> from flexspine.paper import table5, rigid_flight
+    >>> tq = rigid_torques(rigid_flight(table5()[0]), variant="newton", t=np.linspace(0.0, 0.2, 5))
+    >>> bool(np.abs(tq.base_residual[:, :2]).max() < 1e-8)
+    True
     """
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS} (got {variant!r})")
