@@ -1,6 +1,10 @@
 """Benchmark of the full ``flexspine reproduce`` for Table 5 (4 speeds x 7 trunks, both methods, all figures).
 
-Targets (issue 4): the whole run under 15 s on a 2-core machine, the simulations under 1 s of that.
+Targets: the whole run under 15 s on a 2-core machine, the simulations under 1 s of that.
+
+It times the *installed* flexspine (after the README's ``python3 -m pip install .``, or an
+editable install); it never puts the source tree on the path, whose ``python/`` folder has no
+compiled extension.
 
 Two measurements:
 
@@ -9,7 +13,8 @@ Two measurements:
    experiment (rigid plans, paper's synthesis, summaries), data files (NPZ + CSV), figures, report;
 2. a fresh ``python -m flexspine reproduce`` process, imports included (what a user waits for).
 
-Usage:  python benches/bench_reproduce.py [--repeat N] [--workers N]
+Usage:  python benches/bench_reproduce.py [--repeat N] [--workers N] [--quick]
+(``--quick`` times ``reproduce --quick`` instead: a smoke run, no targets.)
 Prints the median and the best of N repeats and whether the targets are met.
 """
 
@@ -23,20 +28,22 @@ import subprocess
 import sys
 import tempfile
 import time
-
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "python"))
+from typing import Optional
 
 TARGET_TOTAL = 15.0
 TARGET_SIMULATIONS = 1.0
 
 
-def in_process(workers: int | None) -> dict:
+def _options(workers: Optional[int], quick: bool) -> list:
+    return ["--no-progress"] + (["--workers", str(workers)] if workers else []) + (["--quick"] if quick else [])
+
+
+def in_process(workers: Optional[int], quick: bool = False) -> dict:
     from flexspine import cli
 
     with tempfile.TemporaryDirectory() as tmp:
-        args = cli.build_parser().parse_args(["reproduce", "--out", os.path.join(tmp, "out"), "--no-progress"]
-                                             + (["--workers", str(workers)] if workers else []))
+        args = cli.build_parser().parse_args(["reproduce", "--out", os.path.join(tmp, "out")]
+                                             + _options(workers, quick))
         settings = cli.validate(args)
         t0 = time.perf_counter()
         out = cli.reproduce(settings)
@@ -49,12 +56,11 @@ def in_process(workers: int | None) -> dict:
             "runs": len(out["result"].runs)}
 
 
-def fresh_process() -> float:
-    env = dict(os.environ, PYTHONPATH=os.path.join(HERE, "..", "python"))
+def fresh_process(workers: Optional[int] = None, quick: bool = False) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        p = subprocess.run([sys.executable, "-m", "flexspine", "reproduce", "--out", os.path.join(tmp, "out"),
-                            "--no-progress"], env=env, capture_output=True, text=True)
+        p = subprocess.run([sys.executable, "-m", "flexspine", "reproduce", "--out", os.path.join(tmp, "out")]
+                           + _options(workers, quick), capture_output=True, text=True, cwd=tmp)
         wall = time.perf_counter() - t0
     if p.returncode != 0:
         raise SystemExit(f"reproduce failed:\n{p.stderr}")
@@ -65,22 +71,29 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--workers", type=int, default=None, help="simulation threads (default: CPUs)")
+    parser.add_argument("--quick", action="store_true", help="time reproduce --quick (a smoke run; no targets)")
     args = parser.parse_args()
 
     import flexspine
+    from flexspine._provenance import provenance
 
-    print(f"flexspine {flexspine.__version__}, Python {platform.python_version()}, {platform.machine()}, "
-          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
-    in_process(args.workers)           # warm-up (imports, first-touch of the extension)
-    runs = [in_process(args.workers) for _ in range(args.repeat)]
+    prov = provenance()
+    print(f"flexspine {flexspine.__version__} (commit {prov['commit'] or 'unknown'}"
+          f"{', modified' if prov['commit_dirty'] else ''}; {flexspine.__file__}), Python "
+          f"{platform.python_version()}, {platform.machine()}, {os.cpu_count()} CPUs, "
+          f"load average {os.getloadavg()[0]:.2f}")
+    in_process(args.workers, args.quick)           # warm-up (imports, first-touch of the extension)
+    runs = [in_process(args.workers, args.quick) for _ in range(args.repeat)]
     keys = ("total", "simulations", "experiment", "data_files", "figures", "report")
     print(f"\nin-process reproduce, {runs[0]['runs']} runs, {runs[0]['files']} files, {args.repeat} repeats [s]:")
     for k in keys:
         vals = [r[k] for r in runs]
         print(f"  {k:12s} median {statistics.median(vals):6.3f}   best {min(vals):6.3f}")
-    walls = [fresh_process() for _ in range(args.repeat)]
+    walls = [fresh_process(args.workers, args.quick) for _ in range(args.repeat)]
     print(f"\nfresh process (python -m flexspine reproduce, imports included) [s]: median "
           f"{statistics.median(walls):.2f}, best {min(walls):.2f}")
+    if args.quick:
+        return
     total = statistics.median(walls)
     sims = statistics.median(r["simulations"] for r in runs)
     print(f"\ntarget whole run < {TARGET_TOTAL:g} s: {'met' if total < TARGET_TOTAL else 'MISSED'} ({total:.2f} s); "

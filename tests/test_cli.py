@@ -39,6 +39,14 @@ def test_quick_reproduce_writes_everything(quick_run):
     assert set(os.listdir(out)) == EXPECTED | {MARKER}
     assert _leftovers(base / "nested") == [] and _leftovers(base) == []
     run = json.load(open(out / "run.json"))
+    import flexspine
+
+    assert run["flexspine_version"] == flexspine.__version__
+    head = subprocess.run(["git", "-C", os.path.dirname(flexspine.__file__), "rev-parse", "HEAD"],
+                          capture_output=True, text=True).stdout.strip()
+    if head:                                       # the tests run from a checkout (worktrees included)
+        assert run["commit"] == head and run["commit_source"] == "checkout"
+        assert isinstance(run["commit_dirty"], bool)
     assert run["settings"]["speeds"] == list(QUICK["speeds"])
     assert run["settings"]["spine_angles_deg"] == list(QUICK["spine_angles"])
     assert run["settings"]["dt"] == QUICK["dt"] and run["settings"]["quick"] is True
@@ -213,3 +221,53 @@ def test_python_dash_m(tmp_path):
     p = subprocess.run([sys.executable, "-m", "flexspine", "--version"], capture_output=True, text=True, env=env,
                        timeout=60)
     assert p.returncode == 0 and p.stdout.startswith("flexspine ")
+
+
+def test_provenance_of_an_installed_package(tmp_path, monkeypatch):
+    """pip install from a git URL records the commit; from a local checkout, its HEAD is used."""
+    from flexspine import _provenance
+
+    monkeypatch.setattr(_provenance, "git_commit", lambda folder: (None, None)
+                        if "site-packages" in folder or folder == os.path.dirname(_provenance.__file__)
+                        else ("a" * 40, False))
+    monkeypatch.setattr(_provenance, "_direct_url", lambda: {"url": "https://x/flexspine.git",
+                                                             "vcs_info": {"vcs": "git", "commit_id": "b" * 40}})
+    p = _provenance.provenance()
+    assert p["commit"] == "b" * 40 and p["commit_source"] == "pip vcs_info"
+    monkeypatch.setattr(_provenance, "_direct_url", lambda: {"url": f"file://{tmp_path}", "dir_info": {}})
+    p = _provenance.provenance()
+    assert p["commit"] == "a" * 40 and p["commit_source"] == f"install folder {tmp_path}"
+    monkeypatch.setattr(_provenance, "_direct_url", lambda: None)
+    p = _provenance.provenance()
+    assert p["commit"] is None and "no commit" in p["commit_source"] and p["flexspine_version"]
+
+
+def test_git_commit_of_a_folder(tmp_path):
+    from flexspine._provenance import git_commit
+
+    assert git_commit(str(tmp_path)) == (None, None)            # not a checkout
+    assert git_commit(str(tmp_path / "missing")) == (None, None)
+    if subprocess.run(["git", "--version"], capture_output=True).returncode != 0:
+        pytest.skip("no git")
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    env = dict(os.environ, GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t", GIT_COMMITTER_NAME="t",
+               GIT_COMMITTER_EMAIL="t@t")
+    for cmd in (["init", "-q"], ["commit", "-q", "--allow-empty", "-m", "x"]):
+        subprocess.run(["git", "-C", str(repo), *cmd], check=True, env=env, capture_output=True)
+    head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    (repo / "sub").mkdir()
+    assert git_commit(str(repo / "sub")) == (head, False)
+
+
+def test_bench_reproduce_runs_on_the_installed_package():
+    """benches/bench_reproduce.py must not put the source tree (no compiled extension) on the path."""
+    import runpy
+
+    path = os.path.join(os.path.dirname(__file__), "..", "benches", "bench_reproduce.py")
+    before = list(sys.path)
+    env_before = os.environ.get("PYTHONPATH")
+    ns = runpy.run_path(path, run_name="bench_reproduce")
+    assert sys.path == before and os.environ.get("PYTHONPATH") == env_before
+    assert "PYTHONPATH" not in open(path).read()
+    assert ns["_options"](2, True) == ["--no-progress", "--workers", "2", "--quick"]

@@ -525,20 +525,6 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
                              robot_source=getattr(args, "robot", None), animate=bool(getattr(args, "animate", False)))
 
 
-def _git_commit() -> Optional[str]:
-    here = os.path.dirname(os.path.abspath(__file__))
-    head = os.path.join(here, "..", "..", ".git", "HEAD")
-    try:
-        with open(head) as fh:
-            ref = fh.read().strip()
-        if ref.startswith("ref: "):
-            with open(os.path.join(os.path.dirname(head), ref[5:])) as fh:
-                return fh.read().strip()
-        return ref
-    except OSError:
-        return None
-
-
 def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -> Dict[str, Any]:
     """Run the experiment and write every output of the module docstring into ``settings.out``.
 
@@ -547,9 +533,9 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
     """
     import math as _math
 
-    from flexspine import __version__
     from flexspine import plots
     from flexspine._atomic import MARKER, atomic_output_dir
+    from flexspine._provenance import provenance
     from flexspine.paper.experiment import experiment
     from flexspine.report import write_summary
 
@@ -578,8 +564,8 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
         timings.update({"data_files": t_data - t_exp, "figures": t_fig - t_data})
         if settings.animate:
             timings["animations"] = time.perf_counter() - t_fig
-        run = {"flexspine_version": __version__, "commit": _git_commit(), "settings": settings.as_dict(),
-               "timings": timings}
+        run = dict(provenance())
+        run.update({"settings": settings.as_dict(), "timings": timings})
         bar.update(0.95, "writing summary.md")
         timings["run"] = time.perf_counter() - t0
         result.timings["run"] = timings["run"]
