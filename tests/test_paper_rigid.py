@@ -280,7 +280,8 @@ def test_liftoff_and_landing(case, flights):
     # start state, continuity at lift-off, phases' fields
     assert rf.takeoff.com[0] == pytest.approx([case.x_ST, case.y_ST], abs=1e-15)
     assert rf.takeoff.com_vel[0] == pytest.approx([case.v_STx, case.v_STy], abs=1e-12)
-    assert rf.takeoff.theta[0] == pytest.approx(case.theta_ST, abs=1e-15)
+    # theta(0) is a sum of closed-form terms (size ~1 rad) that cancel: round-off of a few eps
+    assert rf.takeoff.theta[0] == pytest.approx(case.theta_ST, abs=1e-14)
     assert rf.takeoff.omega[0] == pytest.approx(case.omega_ST, abs=1e-12)
     for name in ("com", "com_vel", "theta", "omega"):
         assert np.allclose(getattr(rf.flight, name)[0], getattr(rf.takeoff, name)[-1], atol=1e-12)

@@ -485,6 +485,9 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
         if match[0] in chosen:
             raise UsageError(f"--speeds: {v:g} m/s is given twice")
         chosen.append(match[0])
+    if not chosen:
+        raise UsageError("--speeds: give at least one Table 5 speed (" + ", ".join(f"{s:g}" for s in valid_speeds)
+                         + " m/s)")
     chosen.sort(key=lambda c: c.index)
 
     angles = args.spine_angles if args.spine_angles is not None else (

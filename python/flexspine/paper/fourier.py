@@ -324,8 +324,9 @@ def _sin_rows(n_harm: int, w: float, t: float) -> np.ndarray:
 
 
 def _sin_int(n_harm: int, w: float, T: float) -> np.ndarray:
-    # int_0^T sin(n w t) dt = (1 - cos(n w T)) / (n w)
-    return np.array([(1.0 - math.cos(n * w * T)) / (n * w) for n in range(1, n_harm + 1)])
+    # int_0^T sin(n w t) dt = (1 - cos(n w T)) / (n w) = 2 sin^2(n w T / 2) / (n w): the second form
+    # keeps full relative precision when n w T is small (short take-offs, beta -> 0)
+    return np.array([2.0 * math.sin(0.5 * n * w * T) ** 2 / (n * w) for n in range(1, n_harm + 1)])
 
 
 def _system(component: str, w: float, T: float) -> Tuple[np.ndarray, int]:
