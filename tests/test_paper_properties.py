@@ -10,7 +10,6 @@ database) with a small budget, so the file runs in a few seconds.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 
@@ -198,12 +197,13 @@ def test_spine_motion_finite_or_named(phi, case):
        dt=st.one_of(st.none(), finite), dpi=st.one_of(st.none(), st.integers(-10, 1000)),
        workers=st.one_of(st.none(), st.integers(-5, 2000)))
 def test_cli_options_are_checked_before_any_work(tmp_path_factory, speeds_, angles, dt, dpi, workers):
-    from flexspine.cli import UsageError, validate
+    from flexspine.cli import UsageError, build_parser, validate
 
     out = tmp_path_factory.mktemp("o") / "out"
-    args = argparse.Namespace(out=str(out), speeds=speeds_, spine_angles=angles, dt=dt, quick=True,
-                              spine="prescribed", torques="fourier", dpi=dpi, workers=workers, no_progress=True,
-                              robot=None)
+    args = build_parser().parse_args(["reproduce", "--quick", "--no-progress", "--out", str(out)])
+    for name, value in (("speeds", speeds_), ("spine_angles", angles), ("dt", dt), ("dpi", dpi),
+                        ("workers", workers)):
+        setattr(args, name, value)
     try:
         s = validate(args)
     except UsageError as err:
