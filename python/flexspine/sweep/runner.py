@@ -138,9 +138,9 @@ def open_sweep(folder: str) -> SweepResult:
 
 
 def _git_commit() -> Optional[str]:
-    from flexspine.cli import _git_commit as commit
+    from flexspine._provenance import provenance
 
-    return commit()
+    return provenance()["commit"]
 
 
 #: Fault injection for the tests of the retry path: ``"<chunk>:<marker file>"`` makes the
