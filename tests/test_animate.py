@@ -242,18 +242,34 @@ def test_toes_below_ground_are_flagged_in_red(tmp_path):
     motion = full_motion(run)
     info = animate(run, tmp_path / "flags.gif", method="full", fps=10, speed=0.5, dpi=50)
     frames, _ = _frames(tmp_path / "flags.gif")
-    below = []
-    for t in info.times:
+    below, k_prev = [], None
+    for t in info.times:       # flagged: a toe below the ground at a sample since the previous frame
         k = int(np.clip(np.searchsorted(motion.t, t + 1e-12, side="right") - 1, 0, len(motion.t) - 1))
-        below.append(bool(np.any(motion.toes[k, :, 1] < -1e-6)))
+        k0 = k if k_prev is None else min(k_prev + 1, k)
+        below.append(bool(np.any(motion.toes[k0:k + 1, :, 1] < -1e-6)))
+        k_prev = k
     assert any(below) and not all(below)
 
-    def red(f):
-        return int(np.count_nonzero((f[:, :, 0] > 200) & (f[:, :, 1] < 70) & (f[:, :, 2] < 70)))
+    def red(f):   # pure red: the flag's colour (the spine joint's dot is a darker red)
+        return int(np.count_nonzero((f[:, :, 0] > 240) & (f[:, :, 1] < 30) & (f[:, :, 2] < 30)))
 
     counts = [red(f) for f in frames]
     assert all(c > 20 for c, b in zip(counts, below) if b), counts
-    assert all(c < 20 for c, b in zip(counts, below) if not b), counts   # the spine joint's dot is not pure red
+    assert all(c == 0 for c, b in zip(counts, below) if not b), counts
+
+
+def test_a_dip_shorter_than_a_frame_is_flagged(tmp_path):
+    """Case 3 at -25 deg: the front toes are below the ground for about 5 ms only; with frames
+    every 20 ms of motion time the dip still shows in the frame after it."""
+    run = paper.flexible_flight(paper.table5()[2], math.radians(-25), dt=5e-4)
+    motion = full_motion(run)
+    dip = motion.t[np.any(motion.toes[:, :2, 1] < -1e-6, axis=1)]
+    assert 0 < dip[-1] - dip[0] < 0.01
+    info = animate(run, tmp_path / "dip.gif", method="full", fps=5, speed=0.1, dpi=50)
+    frames, _ = _frames(tmp_path / "dip.gif")
+    flagged = [t for t, f in zip(info.times, frames)
+               if np.count_nonzero((f[:, :, 0] > 240) & (f[:, :, 1] < 30) & (f[:, :, 2] < 30)) > 20]
+    assert len(flagged) == 1 and dip[0] <= flagged[0] < dip[-1] + 0.02
 
 
 def test_mp4_frames_are_piped_to_ffmpeg(run, tmp_path, monkeypatch):

@@ -4,8 +4,8 @@ Each panel shows one motion: the trunk segments (H_B -> S -> H_F) with the spine
 S, the four legs (left legs dark, right legs light: both lie in the same plane), the
 toes, the ground line, the ground force on the back toes as an arrow (length 0.15 m per
 trunk weight m0 g), the trunk CoM's trace (eq. 1) and a time stamp. A toe below the
-ground (height < -1e-6 m, the experiment's flag) is marked with a red triangle and a
-red note. Time runs at ``speed`` x real time (default 0.25: four times slower).
+ground (height < -1e-6 m, the experiment's flag) at any sample since the previous frame
+is marked with a red triangle and a red note, so that a dip shorter than a frame shows. Time runs at ``speed`` x real time (default 0.25: four times slower).
 
 * :func:`animate` -- one run (a ``FlexibleFlightResult``): the full model, the paper's
   method, or both (``method="all"``: one panel per method, one above the other, on one
@@ -335,9 +335,12 @@ class _Panel:
         for a in self.dynamic:
             self.ax.draw_artist(a)
 
-    def update(self, t: float) -> None:
+    def update(self, t: float, t_prev: Optional[float] = None) -> None:
+        """Draw the motion's state at time ``t``; toes below the ground at any sample since
+        ``t_prev`` (the previous frame) are flagged, so that a short dip is not missed."""
         m = self.m
-        k = int(np.clip(np.searchsorted(m.t, t + 1e-12, side="right") - 1, 0, len(m.t) - 1))
+        k = _sample_at(m, t)
+        k0 = k if t_prev is None else min(_sample_at(m, t_prev) + 1, k)
         j, p = m.joints[k], m.toes[k]
         self.trunk.set_data([j[0, 0], j[1, 0], j[2, 0]], [j[0, 1], j[1, 1], j[2, 1]])
         self.spine.set_data([j[1, 0]], [j[1, 1]])
@@ -347,7 +350,7 @@ class _Panel:
         for line, (hip, knee, toe) in zip(self.right, ((4, 5, 1), (8, 9, 3))):
             line.set_data([j[hip, 0], j[knee, 0], p[toe, 0]], [j[hip, 1], j[knee, 1], p[toe, 1]])
         self.toes.set_data(p[:, 0], p[:, 1])
-        low = p[:, 1] < BELOW_GROUND
+        low = np.any(m.toes[k0:k + 1, :, 1] < BELOW_GROUND, axis=0)
         self.below.set_data(p[low, 0], p[low, 1])
         names = [n for n, lo in zip(("FL", "FR", "BL", "BR"), low) if lo]
         self.flag.set_text(("toe " + ", ".join(names) + " below ground") if names else "")
@@ -359,6 +362,11 @@ class _Panel:
         self.arrow.set_UVC([f[0]], [f[1]])
         phase = "take-off" if m.takeoff[k] else ("flight" if t <= m.end + 1e-12 else "flight (ended)")
         self.stamp.set_text(f"t = {t:6.3f} s  {phase}")
+
+
+def _sample_at(m: Motion, t: float) -> int:
+    """Index of the last sample of ``m`` at or before ``t`` (the first sample before it)."""
+    return int(np.clip(np.searchsorted(m.t, t + 1e-12, side="right") - 1, 0, len(m.t) - 1))
 
 
 def _figure(motions: Sequence[Motion], titles: Sequence[str], dpi: int, ncols: int = 1):
@@ -402,6 +410,24 @@ def _toe_pixels(panel: _Panel, height: int) -> np.ndarray:
     return np.column_stack([xy[:, 0], height - xy[:, 1]])
 
 
+#: The drawing's colours (RGB), kept in every GIF palette however rarely they appear (a red
+#: below-ground flag may be on a single frame).
+_KEY_COLOURS = ((255, 0, 0), (214, 39, 40), (31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189),
+                (0, 0, 0), (77, 77, 77), (89, 89, 89), (224, 224, 224), (255, 255, 255))
+
+
+def _palette_sample(frames: Sequence[np.ndarray]) -> np.ndarray:
+    """Pixels to fit the GIF palette to: every frame (coarsely, at most 64 of them) and a
+    block of each key colour."""
+    step = max(1, len(frames) // 64)
+    sample = [f[::3, ::3] for f in frames[::step]]
+    width = sample[0].shape[1]
+    swatch = np.zeros((24 * len(_KEY_COLOURS), width, 3), dtype=np.uint8)
+    for i, c in enumerate(_KEY_COLOURS):
+        swatch[24 * i:24 * (i + 1)] = c
+    return np.concatenate(sample + [swatch], axis=0)
+
+
 def _render(motions: Sequence[Motion], titles: Sequence[str], path: Any, *, fps: Any, speed: Any, dpi: Any,
             ncols: int = 1, progress: Optional[Callable[[int, int], None]] = None) -> AnimationInfo:
     path, suffix, fps, speed, dpi = check_options(path, fps, speed, dpi)
@@ -417,7 +443,7 @@ def _render(motions: Sequence[Motion], titles: Sequence[str], path: Any, *, fps:
     for i, t in enumerate(times):
         canvas.restore_region(background)
         for p in panels:
-            p.update(float(t))
+            p.update(float(t), None if i == 0 else float(times[i - 1]))
             p.draw()
         if i == 0:
             toe_px = tuple(_toe_pixels(p, h) for p in panels)
@@ -426,9 +452,7 @@ def _render(motions: Sequence[Motion], titles: Sequence[str], path: Any, *, fps:
             progress(i + 1, len(times))
     with atomic_write_file(path) as tmp:
         if suffix == ".gif":
-            sample = np.concatenate([f[::2, ::2] for f in frames[:: max(1, len(frames) // 6)] + [frames[-1]]],
-                                    axis=0)
-            palette = Image.fromarray(sample).quantize(colors=64, method=Image.Quantize.MEDIANCUT)
+            palette = Image.fromarray(_palette_sample(frames)).quantize(colors=64, method=Image.Quantize.MEDIANCUT)
             images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
             images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(round(1000.0 / fps)),
                            loop=0, optimize=False, disposal=1)
