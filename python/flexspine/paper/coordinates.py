@@ -203,7 +203,7 @@ def rigid_coordinates(rf: RigidFlight, t: Optional[np.ndarray] = None, knee: str
     >>> from flexspine.paper import table5, rigid_flight
     >>> rf = rigid_flight(table5()[0])
     >>> co = rigid_coordinates(rf, t=[0.0])
-    >>> co.q[0, :4].round(6).tolist()                  # x_hB, y_hB, phi_B, phi_S at touch-down
+    >>> (co.q[0, :4].round(6) + 0.0).tolist()          # x_hB, y_hB, phi_B, phi_S at touch-down
     [-0.3, 0.45, 0.0, 0.0]
     """
     if knee not in KNEE_BRANCHES:
