@@ -18,7 +18,7 @@ use flexspine_core::batch::{
     coriolis_batch, dynamics_terms_batch, forward_dynamics_batch, gravity_batch,
     inverse_dynamics_batch, mass_matrix_batch, simulate_batch,
 };
-use flexspine_core::lanes::{forward_dynamics_lanes, inverse_dynamics_lanes};
+use flexspine_core::lanes::{dynamics_terms_lanes, forward_dynamics_lanes, inverse_dynamics_lanes};
 use flexspine_core::{
     constrained_dynamics, coriolis, forward_dynamics, gravity, impact, inverse_dynamics,
     mass_matrix, simulate, Constraint, ConstraintSet, JointPath, Kinematics, Model, RobotParams,
@@ -166,6 +166,26 @@ fn bench_mass_matrix(c: &mut Criterion) {
         b.iter(|| {
             i = (i + 1) % POOL;
             black_box(mass_matrix(&m, &Kinematics::at(&m, black_box(&s.q[i]))))
+        })
+    });
+    // four states: M, C and G by the scalar functions against the fused four-lane kernel
+    let (fq, fqd) = (flat(&s.q), flat(&s.qd));
+    let (mut mo, mut co, mut go) = (vec![0.0; 4 * NQ * NQ], vec![0.0; 4 * NQ], vec![0.0; 4 * NQ]);
+    g.bench_function("mcg_4_states_scalar", |b| {
+        b.iter(|| {
+            i = (i + 4) % (POOL - 4);
+            for k in i..i + 4 {
+                let q = black_box(&s.q[k]);
+                black_box((mass_matrix(&m, &Kinematics::at(&m, q)), coriolis(&m, q, black_box(&s.qd[k])), gravity(&m, q)));
+            }
+        })
+    });
+    g.bench_function("mcg_4_states_lanes", |b| {
+        b.iter(|| {
+            i = (i + 4) % (POOL - 4);
+            let r = i * NQ..(i + 4) * NQ;
+            dynamics_terms_lanes(&m, black_box(&fq[r.clone()]), black_box(&fqd[r]), &mut mo, &mut co, &mut go);
+            black_box((&mo, &co, &go));
         })
     });
     g.finish();

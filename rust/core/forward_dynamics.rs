@@ -62,8 +62,9 @@ pub fn forward_dynamics(
     u: &VecU,
     toe_forces: Option<&[V2; NTOE]>,
 ) -> Result<VecQ> {
-    let mut ws = Workspace::default();
-    forward_dynamics_into(model, q, qd, u, toe_forces, &mut ws)
+    // only the kinematics and M are needed: a whole Workspace would be zeroed for nothing
+    let (mut kin, mut mass) = (Kinematics::default(), MatQ::zeros());
+    unconstrained(model, q, qd, u, toe_forces, &mut kin, &mut mass)
 }
 
 /// [`forward_dynamics`] with caller-provided scratch space (no allocation, no zeroing).
@@ -75,21 +76,33 @@ pub fn forward_dynamics_into(
     toe_forces: Option<&[V2; NTOE]>,
     ws: &mut Workspace,
 ) -> Result<VecQ> {
-    let kin = &mut ws.kin;
+    unconstrained(model, q, qd, u, toe_forces, &mut ws.kin, &mut ws.mass)
+}
+
+#[inline]
+fn unconstrained(
+    model: &Model,
+    q: &VecQ,
+    qd: &VecQ,
+    u: &VecU,
+    toe_forces: Option<&[V2; NTOE]>,
+    kin: &mut Kinematics,
+    mass: &mut MatQ,
+) -> Result<VecQ> {
     kin.update_positions(model, q);
     kin.update_velocities(model, qd);
     let h = bias_from_kinematics(model, kin, q[3]);
-    mass_matrix_into(model, kin, &mut ws.mass);
+    mass_matrix_into(model, kin, mass);
     let mut rhs = generalized_torque(u) - h;
     if let Some(f) = toe_forces {
         for (t, ft) in f.iter().enumerate() {
             rhs += kin.toe_jacobian(model, t).transpose() * ft;
         }
     }
-    if !factor_in_place(&mut ws.mass) {
+    if !factor_in_place(mass) {
         return Err(not_positive_definite());
     }
-    solve_in_place(&ws.mass, &mut rhs);
+    solve_in_place(mass, &mut rhs);
     Ok(rhs)
 }
 

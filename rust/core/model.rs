@@ -223,7 +223,7 @@ impl Model {
 
 /// Calls the macro `$m!` with every pair `(i, j)` of bodies where `i` is on the path from
 /// the root to `j` (`i = j` included), as integer literals: the couplings of M written out
-/// for the constant tree (`mass_matrix.rs`, `lanes.rs`). Checked against [`PARENT`] by
+/// for the constant tree (`mass_matrix.rs`, `lanes/dynamics_terms.rs`). Checked against [`PARENT`] by
 /// `tests::ancestor_pairs_match_the_tree`.
 macro_rules! with_ancestor_pairs {
     ($m:ident) => {
