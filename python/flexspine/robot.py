@@ -28,20 +28,38 @@ BQR3 = {k: _BQR3_FILE[0][k] for k in ("m_bB", "m_bF", "m1", "m2", "l_bB", "l_bF"
 
 @dataclass(frozen=True)
 class Robot:
-    """Planar quadruped with a torsion-spring spine.
+    """Planar quadruped with a torsion-spring spine (paper Table 4 notation, SI units).
 
-    Parameters (paper notation, SI units)
+    An immutable value object: the parameters are checked on construction (``ValueError``
+    naming the parameter and the valid range) and the Rust model is built once.
+
+    Parameters
     ----------
-    m_bB, m_bF : rear and front trunk masses [kg]
-    m1, m2 : thigh and shank masses [kg] (each of the four legs)
-    l_bB, l_bF : rear (H_B -> S) and front (S -> H_F) trunk lengths [m]
-    l1, l2 : thigh and shank lengths [m]
-    g : gravity [m/s^2] along -y (default 9.81)
-    k_s : spine torsion-spring stiffness [N m / rad], potential ``k_s phi_S^2 / 2`` (default 0)
-    c_bB, c_bF, c1, c2 : CoM distance from the body's proximal joint along the body
-        (default: half the length, a uniform rod)
-    J_bB, J_bF, J1, J2 : inertia about the CoM [kg m^2] (default ``m l^2 / 12``)
-    name, description : text carried into robot files and URDF / MJCF exports (not compared)
+    m_bB, m_bF : float
+        Rear and front trunk masses [kg].
+    m1, m2 : float
+        Thigh and shank masses [kg] (each of the four legs).
+    l_bB, l_bF : float
+        Rear (H_B -> S) and front (S -> H_F) trunk lengths [m].
+    l1, l2 : float
+        Thigh and shank lengths [m].
+    g : float, default 9.81
+        Gravity [m/s^2] along -y.
+    k_s : float, default 0
+        Spine torsion-spring stiffness [N m / rad], potential ``k_s phi_S^2 / 2``.
+    c_bB, c_bF, c1, c2 : float, optional
+        CoM distance from the body's proximal joint along the body [m] (default: half
+        the length, a uniform rod).
+    J_bB, J_bF, J1, J2 : float, optional
+        Inertia about the CoM [kg m^2] (default ``m l^2 / 12``).
+    name, description : str, optional
+        Text carried into robot files and URDF / MJCF exports (not compared).
+
+    Examples
+    --------
+    >>> robot = Robot.bqr3(k_s=120.0)
+    >>> round(robot.total_mass, 2), robot.k_s
+    (40.44, 120.0)
     """
 
     m_bB: float
@@ -99,25 +117,87 @@ class Robot:
 
     @classmethod
     def from_toml(cls, source) -> "Robot":
-        """A robot from a robot file (path) or its TOML text: :func:`flexspine.robot_file.loads`.
+        """A robot from a robot file (path) or its TOML text (``docs/robot-files.md``).
 
-        Raises :class:`flexspine.robot_file.RobotFileError` (a ValueError) naming the file,
-        the line and the key of a bad entry. See ``docs/robot-files.md`` for the format."""
+        Parameters
+        ----------
+        source : str or path-like
+            A path, or the TOML text itself (a string with a newline or an ``=``).
+
+        Returns
+        -------
+        Robot
+            With ``name`` and ``description`` from the file.
+
+        Raises
+        ------
+        flexspine.robot_file.RobotFileError
+            (a ValueError) naming the file, the line and the key of a bad entry.
+
+        Examples
+        --------
+        >>> from flexspine.robot_file import bundled_path
+        >>> Robot.from_toml(bundled_path("bqr3")) == Robot.bqr3()
+        True
+        """
         return robot_file.loads(source)
 
     def to_toml(self) -> str:
-        """This robot as robot-file TOML text; ``Robot.from_toml(r.to_toml()) == r`` exactly."""
+        """This robot as robot-file TOML text (SI units, numbers in ``repr`` form).
+
+        Returns
+        -------
+        str
+            ``Robot.from_toml(r.to_toml()) == r`` exactly.
+
+        Examples
+        --------
+        >>> r = Robot.bqr3(k_s=120.0)
+        >>> Robot.from_toml(r.to_toml()) == r
+        True
+        """
         return robot_file.dumps(self)
 
     def to_urdf(self) -> str:
-        """URDF text of this robot (planar base as three joints): :func:`flexspine.export.to_urdf`."""
+        """URDF text of this robot: the planar base as slide x, slide z, hinge, joint ``qNN``
+        = coordinate NN, hinges about -y (``flexspine.export``).
+
+        Returns
+        -------
+        str
+            The URDF document (the spine spring only as a comment: URDF has none).
+
+        Examples
+        --------
+        >>> Robot.bqr3().to_urdf().count("<joint ")
+        16
+        """
         from . import export
 
         return export.to_urdf(self)
 
     def to_mjcf(self, ground: bool = False, **options: Any) -> str:
-        """MJCF text of this robot; ``ground=True`` adds a floor and toe contact spheres
-        (options: :func:`flexspine.export.to_mjcf`)."""
+        """MJCF text of this robot (``flexspine.export.to_mjcf``), the spine spring as joint
+        stiffness.
+
+        Parameters
+        ----------
+        ground : bool
+            Add a floor and toe contact spheres.
+        **options
+            ``friction``, ``toe_radius``, ``timestep``, ``contact_timeconst`` of
+            ``flexspine.export.to_mjcf``.
+
+        Returns
+        -------
+        str
+            The MJCF document.
+
+        Examples
+        --------
+        >>> 'name="floor"' in Robot.bqr3().to_mjcf(ground=True)
+        True
+        """
         from . import export
 
         return export.to_mjcf(self, ground=ground, **options)

@@ -26,23 +26,41 @@ SPINE_ANGLES: Tuple[float, ...] = tuple(math.radians(d) for d in (-5.0, -15.0, -
 
 @dataclass(frozen=True)
 class Table5Case:
-    """One case of Table 5: the targets of the rigid take-off and flight.
-
-    Attributes (SI units, radians)
-    ----------
-    index : int        case number k (1..4 for the paper's cases; any int for user cases)
-    v_STx, v_STy       CoM velocity at touch-down (start of take-off) [m/s]
-    x_LA, y_LA         landing point of the CoM measured from the lift-off point [m]
-    c                  x of the rear toe on the ground, (c, 0) [m]
-    h                  flight height: apex of the CoM above the lift-off point [m]
-    x_ST, y_ST         CoM at touch-down [m]
-    omega_ST           trunk angular velocity at touch-down [rad/s]
-    theta_ST           trunk pitch at touch-down [rad] (not in the paper; 0 here)
-    theta_LA           target trunk pitch at landing [rad]
+    """One case of Table 5: the targets of the rigid take-off and flight (SI units, radians).
 
     Frozen: copy-and-change with ``dataclasses.replace(case, v_STx=3.0)``. Values are
     checked on construction (finite; h > 0; y_LA < h; x_LA > 0) and again by
     :func:`flexspine.paper.rigid_flight`; ``ValueError`` names the field.
+
+    Attributes
+    ----------
+    index : int
+        Case number k (1..4 for the paper's cases; any int for user cases).
+    v_STx, v_STy : float
+        CoM velocity at touch-down (start of take-off) [m/s].
+    x_LA, y_LA : float
+        Landing point of the CoM measured from the lift-off point [m].
+    c : float
+        x of the rear toe on the ground, (c, 0) [m].
+    h : float
+        Flight height: apex of the CoM above the lift-off point [m] (default 0.1).
+    x_ST, y_ST : float
+        CoM at touch-down [m] (default (0, 0.45)).
+    omega_ST : float
+        Trunk angular velocity at touch-down [rad/s] (default 0).
+    theta_ST : float
+        Trunk pitch at touch-down [rad] (not in the paper; 0 here).
+    theta_LA : float
+        Target trunk pitch at landing [rad] (default -15 deg).
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> case = table5()[2]
+    >>> case.index, case.v_STx, case.c
+    (3, 5.2, 0.161)
+    >>> dataclasses.replace(case, v_STx=3.0).v_STx
+    3.0
     """
 
     index: int
@@ -63,7 +81,27 @@ class Table5Case:
 
 
 def validate_case(case: Table5Case) -> None:
-    """Check finiteness and the flight conditions of MODEL.md step 2 (ValueError names the field)."""
+    """Check a case: every field finite, and the flight conditions of MODEL.md step 2.
+
+    Parameters
+    ----------
+    case : Table5Case
+        The case to check.
+
+    Raises
+    ------
+    ValueError
+        Naming the field: not finite, h <= 0, y_LA >= h or x_LA <= 0.
+
+    Examples
+    --------
+    >>> validate_case(table5()[0])            # the paper's cases pass
+    >>> import dataclasses
+    >>> dataclasses.replace(table5()[0], h=-0.1)
+    Traceback (most recent call last):
+    ...
+    ValueError: h must be > 0 m (got -0.1): the flight must rise above lift-off
+    """
     for fld in fields(case):
         if fld.name == "index":
             continue
@@ -80,7 +118,19 @@ def validate_case(case: Table5Case) -> None:
 
 
 def table5() -> Tuple[Table5Case, ...]:
-    """The four cases of Table 5, in the paper's order (index 1..4)."""
+    """The four cases of Table 5, in the paper's order (index 1..4).
+
+    Returns
+    -------
+    tuple of Table5Case
+        Start speeds v_STx = 2.5, 3.5, 5.2, 7.0 m/s with their landing points and toe
+        positions.
+
+    Examples
+    --------
+    >>> [(case.index, case.v_STx, case.x_LA, case.c) for case in table5()]
+    [(1, 2.5, 1.0, 0.155), (2, 3.5, 1.5, 0.132), (3, 5.2, 2.0, 0.161), (4, 7.0, 2.5, 0.182)]
+    """
     speeds = (2.5, 3.5, 5.2, 7.0)
     landings = (1.0, 1.5, 2.0, 2.5)
     toes = (0.155, 0.132, 0.161, 0.182)
