@@ -36,12 +36,37 @@ __all__ = ["EnergySeries", "cumulative_integral", "full_model_energy", "point_ma
 
 
 def cumulative_integral(t: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Cumulative integral of samples ``y`` (n,) over ``t`` (n,), 0 at t[0].
+    """Cumulative integral of samples ``y`` over ``t``, 0 at ``t[0]``.
 
-    Each interval [t_i, t_i+1] is integrated exactly for the cubic through four
-    neighbouring samples (i-1 .. i+2; one-sided at the ends), so the error is O(h^4)
-    overall for smooth y on any increasing grid.  Three samples: the quadratic; two: the
-    trapezoid.  Repeated times (an event refined onto a step) are merged.
+    Each interval [t_i, t_i+1] is integrated exactly for the cubic through four neighbouring
+    samples (i-1 .. i+2; one-sided at the ends), so the error is O(h^4) overall for smooth y
+    on any increasing grid. Three samples: the quadratic; two: the trapezoid. Repeated times
+    (an event refined onto a step) are merged.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Non-decreasing times.
+    y : array_like, shape (n,)
+        Samples.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The integral from ``t[0]`` to each ``t[i]``.
+
+    Raises
+    ------
+    ValueError
+        If the shapes differ or ``t`` decreases.
+
+    Examples
+    --------
+    A cubic is integrated exactly, on an uneven grid too:
+
+    >>> t = np.array([0.0, 0.1, 0.35, 0.5, 1.0])
+    >>> round(float(cumulative_integral(t, t**3)[-1]), 12)      # integral of t^3 over [0, 1]
+    0.25
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -112,9 +137,29 @@ def _cubic_weights(t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
 class EnergySeries:
     """Energy terms of one phase on its time grid (see the module docstring).
 
-    ``reference`` is the energy the balance starts from (E(t0) minus the works already
-    done before t0, so a flight continues its take-off's books).  ``residual`` =
-    total - reference - the works named in ``in_balance``.
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Times [s].
+    translational, rotational, gravity, spring : ndarray, shape (n,)
+        Kinetic (translational, rotational) and potential (gravity, spring) energies [J].
+    work_torques, work_constraints, work_ground : ndarray, shape (n,)
+        Work done by the joint torques, the constraint forces and the ground force since the
+        phase's books began [J].
+    reference : float
+        The energy the balance starts from (E(t0) minus the works already done before t0, so
+        a flight continues its take-off's books) [J].
+    in_balance : tuple of str
+        The works that close the balance; ``residual`` = total - reference - those works.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 5)
+    >>> e = point_mass_energy(t, np.zeros((5, 2)), np.ones((5, 2)), np.zeros((5, 2)), m0=2.0, g=9.81,
+    ...                       rotational=np.zeros(5), moment_power=np.zeros(5), spring=np.zeros(5),
+    ...                       work_torques=np.zeros(5))
+    >>> e.kinetic.tolist(), float(abs(e.residual).max())
+    ([2.0, 2.0, 2.0, 2.0, 2.0], 0.0)
     """
 
     t: np.ndarray
@@ -130,18 +175,78 @@ class EnergySeries:
 
     @property
     def kinetic(self) -> np.ndarray:
+        """Kinetic energy, translational + rotational [J].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+
+        Examples
+        --------
+        >>> t = np.linspace(0.0, 1.0, 3)
+        >>> e = point_mass_energy(t, np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)), m0=1.0, g=9.81,
+        ...                       rotational=np.zeros(3), moment_power=np.zeros(3), spring=np.ones(3),
+        ...                       work_torques=np.zeros(3))
+        >>> e.kinetic.tolist()
+        [0.0, 0.0, 0.0]
+        """
         return self.translational + self.rotational
 
     @property
     def potential(self) -> np.ndarray:
+        """Potential energy, gravity + spring [J].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+
+        Examples
+        --------
+        >>> t = np.linspace(0.0, 1.0, 3)
+        >>> e = point_mass_energy(t, np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)), m0=1.0, g=9.81,
+        ...                       rotational=np.zeros(3), moment_power=np.zeros(3), spring=np.ones(3),
+        ...                       work_torques=np.zeros(3))
+        >>> e.potential.tolist()
+        [1.0, 1.0, 1.0]
+        """
         return self.gravity + self.spring
 
     @property
     def total(self) -> np.ndarray:
+        """Total energy, kinetic + potential [J].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+
+        Examples
+        --------
+        >>> t = np.linspace(0.0, 1.0, 3)
+        >>> e = point_mass_energy(t, np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)), m0=1.0, g=9.81,
+        ...                       rotational=np.zeros(3), moment_power=np.zeros(3), spring=np.ones(3),
+        ...                       work_torques=np.zeros(3))
+        >>> e.total.tolist()
+        [1.0, 1.0, 1.0]
+        """
         return self.kinetic + self.potential
 
     @property
     def work_in_balance(self) -> np.ndarray:
+        """The sum of the works named in ``in_balance`` [J].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+
+        Examples
+        --------
+        >>> t = np.linspace(0.0, 1.0, 3)
+        >>> e = point_mass_energy(t, np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)), m0=1.0, g=9.81,
+        ...                       rotational=np.zeros(3), moment_power=np.zeros(3), spring=np.ones(3),
+        ...                       work_torques=np.zeros(3))
+        >>> e.work_in_balance.tolist()
+        [0.0, 0.0, 0.0]
+        """
         w = np.zeros_like(self.t, dtype=float)
         for name in self.in_balance:
             w = w + getattr(self, name)
@@ -149,10 +254,41 @@ class EnergySeries:
 
     @property
     def residual(self) -> np.ndarray:
+        """Energy balance residual: total - reference - work_in_balance [J].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+
+        Examples
+        --------
+        >>> t = np.linspace(0.0, 1.0, 3)
+        >>> e = point_mass_energy(t, np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)), m0=1.0, g=9.81,
+        ...                       rotational=np.zeros(3), moment_power=np.zeros(3), spring=np.ones(3),
+        ...                       work_torques=np.zeros(3))
+        >>> e.residual.tolist()
+        [0.0, 0.0, 0.0]
+        """
         return self.total - self.reference - self.work_in_balance
 
     def as_columns(self) -> dict:
-        """Flat dict of (n,) arrays named E_* / W_* for tables."""
+        """Flat dict of the series named E_* / W_* for tables.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``E_translational``, ``E_rotational``, ``E_gravity``, ``E_spring``, ``E_total``,
+            ``W_torques``, ``W_constraints``, ``W_ground``, ``E_residual``, each (n,).
+
+        Examples
+        --------
+        >>> t = np.linspace(0.0, 1.0, 3)
+        >>> e = point_mass_energy(t, np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)), m0=1.0, g=9.81,
+        ...                       rotational=np.zeros(3), moment_power=np.zeros(3), spring=np.zeros(3),
+        ...                       work_torques=np.zeros(3))
+        >>> sorted(e.as_columns())[:3]
+        ['E_gravity', 'E_residual', 'E_rotational']
+        """
         return {
             "E_translational": self.translational, "E_rotational": self.rotational,
             "E_gravity": self.gravity, "E_spring": self.spring, "E_total": self.total,
@@ -167,10 +303,48 @@ def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, 
                       toe_velocities: Optional[np.ndarray] = None) -> EnergySeries:
     """Energy terms of a full-model phase from its recorded states.
 
-    ``q, qd`` (n, 12), ``u`` (n, 8), ``multipliers`` (n, m); ``rows`` names each multiplier
-    column: ("toe", (toe index, axis)) or ("joint", coordinate index).  ``work0`` =
-    (work of torques, work of constraints) already done at t[0].  ``terms``
-    (``robot.energy_terms(q, qd)``) and ``toe_velocities`` ((n, 4, 2)) if the caller has them.
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot simulated.
+    t : array_like, shape (n,)
+        Times [s].
+    q, qd : array_like, shape (n, 12)
+        Recorded states.
+    u : array_like, shape (n, 8)
+        Joint torques [N m].
+    multipliers : array_like, shape (n, m)
+        Constraint multipliers.
+    rows : sequence of tuple
+        What each multiplier column is: ("toe", (toe index, axis)) or ("joint", coordinate
+        index).
+    work0 : tuple of float, default (0, 0)
+        (work of torques, work of constraints) already done at ``t[0]`` [J].
+    terms : dict, optional
+        ``robot.energy_terms(q, qd)`` if the caller has it.
+    toe_velocities : array_like, shape (n, 4, 2), optional
+        If the caller has them.
+
+    Returns
+    -------
+    EnergySeries
+        Balanced by ``work_torques`` and ``work_constraints``.
+
+    Raises
+    ------
+    ValueError
+        If ``rows`` does not name every multiplier, or names an unknown kind.
+
+    Examples
+    --------
+    A free fall keeps its energy:
+
+    >>> from flexspine import Robot
+    >>> robot = Robot.bqr3()
+    >>> traj = robot.simulate(np.zeros(12), np.zeros(12), t_end=0.1, dt=1e-3)
+    >>> e = full_model_energy(robot, traj.t, traj.q, traj.qd, traj.u, traj.multipliers, rows=[])
+    >>> bool(abs(e.residual).max() < 1e-9)
+    True
     """
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
@@ -211,12 +385,48 @@ def point_mass_energy(t: np.ndarray, com: np.ndarray, com_vel: np.ndarray, force
                       reference: Optional[float] = None) -> EnergySeries:
     """Energy of the paper's trunk model: point mass m0 at the trunk CoM plus rotation.
 
-    ``com, com_vel, force`` (n, 2); ``rotational`` (n,) the rotational kinetic energy the
-    model implies; ``moment_power`` (n,) the power of the moment driving that rotation
-    (M omega); ``spring`` (n,) k_s phi_s^2 / 2; ``work_torques`` (n,) the joint torques' work
-    along the planned leg motion (information: the trunk model is driven by the ground
-    force, whose work ``work_ground`` = integral of (lambda . v_c + M omega) closes the
-    balance for the rigid trunk).  ``work0`` the ground work done before t[0].
+    The trunk model is driven by the ground force, whose work ``work_ground`` = integral of
+    (lambda . v_c + M omega) closes the balance for the rigid trunk.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Times [s].
+    com, com_vel, force : array_like, shape (n, 2)
+        Trunk CoM [m], its velocity [m/s] and the ground force [N].
+    m0 : float
+        Trunk mass [kg].
+    g : float
+        Gravity [m/s^2].
+    rotational : array_like, shape (n,)
+        The rotational kinetic energy the model implies [J].
+    moment_power : array_like, shape (n,)
+        The power of the moment driving that rotation, M omega [W].
+    spring : array_like, shape (n,)
+        k_s phi_s^2 / 2 [J].
+    work_torques : array_like, shape (n,)
+        The joint torques' work along the planned leg motion [J] (information only).
+    work0 : float, default 0
+        The ground work done before ``t[0]`` [J].
+    reference : float, optional
+        The energy the balance starts from (default: E(t[0]) - work0) [J].
+
+    Returns
+    -------
+    EnergySeries
+        Balanced by ``work_ground``.
+
+    Examples
+    --------
+    A constant force F on a mass at rest does work F x = F^2 t^2 / (2 m):
+
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> com = np.column_stack([t**2 / 2, np.zeros(11)]); vel = np.column_stack([t, np.zeros(11)])
+    >>> e = point_mass_energy(t, com, vel, np.tile([1.0, 0.0], (11, 1)), m0=1.0, g=9.81,
+    ...                       rotational=np.zeros(11), moment_power=np.zeros(11), spring=np.zeros(11),
+    ...                       work_torques=np.zeros(11))
+    >>> round(float(e.work_ground[-1]), 12), round(float(abs(e.residual).max()), 12)
+    (0.5, 0.0)
     """
     t = np.asarray(t, dtype=float)
     v = np.asarray(com_vel, dtype=float)
