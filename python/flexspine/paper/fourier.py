@@ -85,6 +85,24 @@ class QuasiPolynomial:
     :meth:`derivative` and :meth:`integral` (from 0) return new instances and are
     exact (no discretisation). Evaluating returns ``numpy`` arrays of the shape of
     ``t``.
+
+    Parameters
+    ----------
+    coefficients : array_like, shape (K + 1, 2 N + 1)
+        Complex coefficients C[k, n + N] of ``t^k exp(i n w t)``.
+    omega : float
+        Base angular frequency w [rad/s], > 0.
+
+    Raises
+    ------
+    ValueError
+        On a wrong shape, non-finite coefficients or omega <= 0.
+
+    Examples
+    --------
+    >>> f = QuasiPolynomial.polynomial([1.0, 0.0, 3.0], omega=1.0)     # 1 + 3 t^2
+    >>> float(f(2.0)), float(f.derivative()(2.0)), float(f.integral()(1.0))
+    (13.0, 12.0, 2.0)
     """
 
     __slots__ = ("_c", "_omega")
@@ -104,17 +122,68 @@ class QuasiPolynomial:
     # ----- constructors -------------------------------------------------
     @classmethod
     def zero(cls, omega: float) -> "QuasiPolynomial":
+        """The zero function.
+
+        Parameters
+        ----------
+        omega : float
+            Base angular frequency [rad/s].
+
+        Returns
+        -------
+        QuasiPolynomial
+
+        Examples
+        --------
+        >>> float(QuasiPolynomial.zero(1.0)(3.0))
+        0.0
+        """
         return cls(np.zeros((1, 1), dtype=complex), omega)
 
     @classmethod
     def polynomial(cls, coefficients, omega: float) -> "QuasiPolynomial":
-        """``sum_k coefficients[k] t^k`` (real coefficients, lowest power first)."""
+        """``sum_k coefficients[k] t^k`` (real coefficients, lowest power first).
+
+        Parameters
+        ----------
+        coefficients : array_like, shape (K + 1,)
+            Real coefficients, lowest power first.
+        omega : float
+            Base angular frequency [rad/s] (for combining with trigonometric terms).
+
+        Returns
+        -------
+        QuasiPolynomial
+
+        Examples
+        --------
+        >>> QuasiPolynomial.polynomial([1.0, 0.0, 3.0], omega=1.0).degree
+        2
+        """
         p = np.asarray(coefficients, dtype=float).reshape(-1, 1)
         return cls(p.astype(complex), omega)
 
     @classmethod
     def trig(cls, sin=(), cos=(), omega: float = 1.0) -> "QuasiPolynomial":
-        """``sum_n sin[n-1] sin(n w t) + sum_n cos[n-1] cos(n w t)`` (n = 1, 2, ...)."""
+        """``sum_n sin[n-1] sin(n w t) + sum_n cos[n-1] cos(n w t)`` (n = 1, 2, ...).
+
+        Parameters
+        ----------
+        sin, cos : array_like
+            Amplitudes of the sine and cosine harmonics (default none).
+        omega : float, default 1
+            Base angular frequency w [rad/s].
+
+        Returns
+        -------
+        QuasiPolynomial
+
+        Examples
+        --------
+        >>> f = QuasiPolynomial.trig(sin=[1.0], omega=2.0)                 # sin(2 t)
+        >>> round(float(f(np.pi / 4)), 12), round(float(f.integral()(np.pi / 2)), 12)
+        (1.0, 1.0)
+        """
         sin = np.asarray(sin, dtype=float).ravel()
         cos = np.asarray(cos, dtype=float).ravel()
         n_max = max(len(sin), len(cos), 0)
@@ -131,20 +200,62 @@ class QuasiPolynomial:
     # ----- properties ---------------------------------------------------
     @property
     def coefficients(self) -> np.ndarray:
+        """The complex coefficients, read-only.
+
+        Returns
+        -------
+        ndarray, shape (K + 1, 2 N + 1)
+
+        Examples
+        --------
+        >>> QuasiPolynomial.trig(sin=[1.0], omega=2.0).coefficients.shape
+        (1, 3)
+        """
         return self._c
 
     @property
     def omega(self) -> float:
+        """The base angular frequency w [rad/s].
+
+        Returns
+        -------
+        float
+
+        Examples
+        --------
+        >>> QuasiPolynomial.trig(sin=[1.0], omega=2.0).omega
+        2.0
+        """
         return self._omega
 
     @property
     def degree(self) -> int:
-        """Highest power of t."""
+        """Highest power of t.
+
+        Returns
+        -------
+        int
+
+        Examples
+        --------
+        >>> QuasiPolynomial.polynomial([1.0, 2.0], omega=1.0).degree
+        1
+        """
         return self._c.shape[0] - 1
 
     @property
     def harmonics(self) -> int:
-        """Highest harmonic N."""
+        """Highest harmonic N.
+
+        Returns
+        -------
+        int
+
+        Examples
+        --------
+        >>> QuasiPolynomial.trig(cos=[0.0, 1.0], omega=1.0).harmonics
+        2
+        """
         return (self._c.shape[1] - 1) // 2
 
     # ----- algebra ------------------------------------------------------
@@ -200,7 +311,18 @@ class QuasiPolynomial:
         return QuasiPolynomial(self._c / float(other), self._omega)
 
     def derivative(self) -> "QuasiPolynomial":
-        """Exact time derivative."""
+        """Exact time derivative.
+
+        Returns
+        -------
+        QuasiPolynomial
+
+        Examples
+        --------
+        >>> f = QuasiPolynomial.trig(sin=[1.0], omega=2.0)                 # sin(2 t)
+        >>> round(float(f.derivative()(0.0)), 12)                          # 2 cos(0)
+        2.0
+        """
         c = self._c
         kk, nn = c.shape
         n_idx = np.arange(nn) - self.harmonics
@@ -216,6 +338,16 @@ class QuasiPolynomial:
         For ``t^k e^{iat}`` with ``a != 0``:
         ``e^{iat} sum_{j=0}^{k} (-1)^j k!/(k-j)! t^{k-j} / (ia)^{j+1}`` minus its value at 0;
         for ``a = 0``: ``t^{k+1} / (k + 1)``.
+
+        Returns
+        -------
+        QuasiPolynomial
+
+        Examples
+        --------
+        >>> F = QuasiPolynomial.polynomial([0.0, 1.0], omega=1.0).integral()   # t^2 / 2
+        >>> float(F(0.0)), float(F(2.0))
+        (0.0, 2.0)
         """
         c = self._c
         kk, nn = c.shape
@@ -284,6 +416,12 @@ class FourierFit:
         (see :class:`FitConditioning`).
     series : QuasiPolynomial
         The force as an exact series (used for the closed-form integrals).
+
+    Examples
+    --------
+    >>> fit = fit_lambda_y(f=2.0, T_TO=0.3, I_y=100.0)
+    >>> round(float(fit.integral(0.3)), 9), round(abs(float(fit(0.3))), 9)   # impulse met, zero at T_TO
+    (100.0, 0.0)
     """
 
     component: str
@@ -301,20 +439,82 @@ class FourierFit:
         return self.series(t)
 
     def integral(self, t: ArrayLike) -> np.ndarray:
-        """``int_0^t lambda(s) ds`` [N s], closed form."""
+        """``int_0^t lambda(s) ds``, closed form.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) since the start of the take-off [s].
+
+        Returns
+        -------
+        ndarray
+            [N s], of the shape of ``t``.
+
+        Examples
+        --------
+        >>> fit = fit_lambda_y(f=2.0, T_TO=0.3, I_y=100.0)
+        >>> round(float(fit.integral(0.3)), 9)
+        100.0
+        """
         return self.series.integral()(t)
 
     def double_integral(self, t: ArrayLike) -> np.ndarray:
-        """``int_0^t int_0^s lambda(u) du ds`` [N s^2], closed form."""
+        """``int_0^t int_0^s lambda(u) du ds``, closed form.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) since the start of the take-off [s].
+
+        Returns
+        -------
+        ndarray
+            [N s^2], of the shape of ``t``.
+
+        Examples
+        --------
+        >>> fit = fit_lambda_y(f=2.0, T_TO=0.3, I_y=100.0)
+        >>> round(float(fit.double_integral(0.3)), 4)
+        21.1509
+        """
         return self.series.integral().integral()(t)
 
     def derivative(self, t: ArrayLike) -> np.ndarray:
-        """``d lambda / dt`` [N/s], closed form."""
+        """``d lambda / dt``, closed form.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) since the start of the take-off [s].
+
+        Returns
+        -------
+        ndarray
+            [N/s], of the shape of ``t``.
+
+        Examples
+        --------
+        >>> fit = fit_lambda_y(f=2.0, T_TO=0.3, I_y=100.0)
+        >>> round(float(fit.derivative(0.0)), 3)
+        17458.506
+        """
         return self.series.derivative()(t)
 
     @property
     def points(self) -> Tuple[Tuple[float, float], ...]:
-        """The fitting points ``(t, value)`` (absolute time, newtons) this fit meets."""
+        """The fitting points ``(t, value)`` (absolute time [s], newtons) this fit meets.
+
+        Returns
+        -------
+        tuple of tuple of float
+
+        Examples
+        --------
+        >>> fit = fit_lambda_y(f=2.0, T_TO=0.3, I_y=100.0)
+        >>> [(round(t, 6), round(v, 3)) for t, v in fit.points]          # lambda_y* at 0.4 T_TO
+        [(0.0, 0.0), (0.12, 668.217), (0.3, 0.0)]
+        """
         table = LAMBDA_Y_POINTS if self.component == "y" else LAMBDA_X_POINTS
         return tuple((frac * self.duration, val * self.lambda_star) for frac, val in table)
 
@@ -381,6 +581,23 @@ class FitConditioning:
     the fitting conditions contradict each other the gain grows without bound, which
     is what makes the fitted force meaningless; ``usable`` is True when both numbers
     are within :data:`MAX_CONDITION` and :data:`MAX_GAIN`.
+
+    Attributes
+    ----------
+    component : str
+        "x" (eq. 15) or "y" (eq. 14).
+    beta : float
+        The load factor.
+    condition : float
+        Condition number of the equilibrated system.
+    gain : float
+        ``max |lambda(t)| T_TO / |I|``.
+
+    Examples
+    --------
+    >>> q = fit_conditioning("y", 0.3)
+    >>> q.usable, round(q.condition, 3), round(q.gain, 3)
+    (True, 3.271, 1.604)
     """
 
     component: str
@@ -390,6 +607,17 @@ class FitConditioning:
 
     @property
     def usable(self) -> bool:
+        """Whether condition and gain are within ``MAX_CONDITION`` and ``MAX_GAIN``.
+
+        Returns
+        -------
+        bool
+
+        Examples
+        --------
+        >>> fit_conditioning("y", 0.999).usable                  # the conditions contradict near beta = 1
+        False
+        """
         return bool(math.isfinite(self.condition) and self.condition <= MAX_CONDITION
                     and math.isfinite(self.gain) and self.gain <= MAX_GAIN)
 
@@ -428,6 +656,16 @@ def fit_conditioning(component: str, beta: float) -> FitConditioning:
     Returns
     -------
     FitConditioning
+
+    Raises
+    ------
+    ValueError
+        On an unknown component or a beta that is not a finite number > 0.
+
+    Examples
+    --------
+    >>> fit_conditioning("x", 0.3).usable
+    True
     """
     if component not in ("x", "y"):
         raise ValueError(f"component must be 'x' or 'y' (got {component!r})")
@@ -458,7 +696,15 @@ def _fit(component: str, f: float, T: float, impulse: float, what: str) -> Tuple
 
 
 class FitError(ValueError):
-    """A Fourier fit is ill-conditioned at this load factor; ``conditioning`` holds the numbers."""
+    """A Fourier fit is ill-conditioned at this load factor; ``conditioning`` holds the numbers.
+
+    Parameters
+    ----------
+    message : str
+        What failed, with the numbers.
+    conditioning : FitConditioning
+        The conditioning of the failed fit.
+    """
 
     def __init__(self, message: str, conditioning: FitConditioning) -> None:
         super().__init__(message)
@@ -508,6 +754,12 @@ def fit_lambda_y(f: float, T_TO: float, I_y: float) -> FourierFit:
     ValueError
         For non-finite or non-positive f, T_TO, non-finite I_y; :class:`FitError` (a
         ``ValueError``) where the fit is ill-conditioned (:func:`fit_conditioning`).
+
+    Examples
+    --------
+    >>> fit = fit_lambda_y(f=2.0, T_TO=0.3, I_y=100.0)
+    >>> fit.coefficients.round(3), round(fit.lambda_star, 3)
+    (array([621.316, 383.994]), 668.217)
     """
     _check_fit_args(f, T_TO, I_y, "I_y")
     coeffs, lam, q = _fit("y", f, T_TO, I_y, "lambda_y (eq. 14)")
@@ -545,6 +797,14 @@ def fit_lambda_x(f: float, T_TO: float, I_x: float) -> FourierFit:
     ValueError
         For non-finite or non-positive f, T_TO, non-finite I_x; :class:`FitError` (a
         ``ValueError``) where the fit is ill-conditioned (:func:`fit_conditioning`).
+
+    Examples
+    --------
+    >>> fit = fit_lambda_x(f=2.0, T_TO=0.3, I_x=10.0)
+    >>> fit.coefficients.round(3), round(fit.lambda_star, 3)          # b5 = 0
+    (array([57.429, -3.316, -5.695, 53.58 ,  0.   ]), -66.288)
+    >>> round(float(fit.integral(0.3)), 9)
+    10.0
     """
     _check_fit_args(f, T_TO, I_x, "I_x")
     sines, lam, q = _fit("x", f, T_TO, I_x, "lambda_x (eq. 15)")
