@@ -536,3 +536,29 @@ def test_a_verdict_other_than_yes_needs_its_reason():
         Finding("7.x", "statement", ["numbers"], "maybe", "why")
     with pytest.raises(ValueError, match="without its evidence"):
         ClaimResult("4.1a", "4.1", "claim", "test", {"paper": "not borne out"}, {"paper": []})
+
+
+def test_data_files_are_replaced_whole_or_not_at_all(result, tmp_path, monkeypatch):
+    csv, npz, md = tmp_path / "r.csv", tmp_path / "r.npz", tmp_path / "s.md"
+    result.save_csv(str(csv))
+    result.save_npz(str(npz))
+    write_summary(result, str(md))
+    old = (csv.read_bytes(), npz.read_bytes(), md.read_bytes())
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(np, "savetxt", broken)
+    monkeypatch.setattr(np, "savez_compressed", broken)
+    import flexspine.report as report
+
+    monkeypatch.setattr(report, "summary_markdown", lambda *a, **k: "x" * 10 + broken())
+    for call in (lambda: result.save_csv(str(csv)), lambda: result.save_npz(str(npz)),
+                 lambda: write_summary(result, str(md))):
+        with pytest.raises(OSError, match="disk full"):
+            call()
+    assert (csv.read_bytes(), npz.read_bytes(), md.read_bytes()) == old
+    assert sorted(os.listdir(tmp_path)) == ["r.csv", "r.npz", "s.md"]
+    monkeypatch.undo()
+    assert result.save_npz(str(tmp_path / "noext")) == str(tmp_path / "noext.npz")
+    assert (tmp_path / "noext.npz").is_file()

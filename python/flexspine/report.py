@@ -405,10 +405,13 @@ def consistent_section(result: Any) -> List[str]:
 
 
 def write_summary(result: Any, path: str, **kwargs: Any) -> str:
-    """Write :func:`summary_markdown` to ``path``; return the path."""
+    """Write :func:`summary_markdown` to ``path`` (replaced whole or not at all); return the path."""
+    from ._atomic import atomic_write_file
+
     text = summary_markdown(result, **kwargs)
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(text)
+    with atomic_write_file(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
     return path
 
 
@@ -508,6 +511,9 @@ def refresh_doc(path: Optional[str] = None, result: Any = None) -> str:
     head, rest = text.split(BEGIN_MARK, 1)
     _, tail = rest.split(END_MARK, 1)
     body = findings_markdown(experiment() if result is None else result)
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(head + BEGIN_MARK + "\n\n" + body + "\n\n" + END_MARK + tail)
+    from ._atomic import atomic_write_file
+
+    with atomic_write_file(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(head + BEGIN_MARK + "\n\n" + body + "\n\n" + END_MARK + tail)
     return path

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
@@ -348,9 +349,12 @@ class ExperimentResult:
         return {c: np.concatenate(v) if v else np.array([]) for c, v in parts.items()}
 
     def save_csv(self, path: str) -> str:
-        """Write the tidy table to ``path`` (CSV, header TIDY_COLUMNS, NaN as 'nan'); return path."""
+        """Write the tidy table to ``path`` (CSV, header TIDY_COLUMNS, NaN as 'nan'; replaced whole or
+        not at all); return path."""
+        from .._atomic import atomic_write_file
+
         numeric = [c for c in TIDY_COLUMNS if c not in _TEXT]
-        with open(path, "w", newline="") as fh:
+        with atomic_write_file(path) as tmp, open(tmp, "w", newline="") as fh:
             fh.write(",".join(TIDY_COLUMNS) + "\n")
             for text, cols in self._blocks():
                 arr = np.column_stack([np.asarray(cols[c], dtype=float) for c in numeric])
@@ -366,7 +370,8 @@ class ExperimentResult:
 
         Keys ``c{case label}_{trunk}_{method}_{phase}_{field}`` with trunk ``rigid`` or
         ``s{deg}`` (e.g. ``c1_s-15_full_takeoff_q``, ``c1b_rigid_paper_flight_t``); ``summary_json`` holds the summaries and
-        settings as JSON.
+        settings as JSON. ``.npz`` is appended to a path without it (as numpy does); the file is
+        replaced whole or not at all.
         """
         data: Dict[str, np.ndarray] = {}
         labels = self.case_label_map
@@ -386,7 +391,14 @@ class ExperimentResult:
                     for name, col in ph.energy.as_columns().items():
                         data[f"{key}_{name}"] = np.asarray(col)
         data["summary_json"] = np.array(json.dumps(self.summary_dict(), default=_json_default))
-        np.savez_compressed(path, **data)  # type: ignore[arg-type]
+        from .._atomic import atomic_write_file
+
+        path = os.fspath(path)
+        if not path.endswith(".npz"):  # as numpy.savez_compressed names it
+            path += ".npz"
+
+        with atomic_write_file(path) as tmp:               # replaced whole or not at all
+            np.savez_compressed(tmp, **data)  # type: ignore[arg-type]
         return path
 
     def summary_rows(self) -> List[Dict[str, Any]]:
