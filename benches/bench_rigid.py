@@ -73,7 +73,7 @@ def main(argv=None) -> None:
         ts = timed(fn, args.repeat)
         print(f"  {name:22s} median {statistics.median(ts) * 1e3:.2f} ms (4 cases)")
     ts = timed(lambda: [compare_models(c, robot, steps=400) for c in table5()], 3)
-    print(f"compare_models (4 cases, 400 RK4 steps, Python loop): median {statistics.median(ts) * 1e3:.0f} ms")
+    print(f"compare_models (4 cases, 400 RK4 steps; 12-DOF model in the core): median {statistics.median(ts) * 1e3:.0f} ms")
 
 
 if __name__ == "__main__":

@@ -152,7 +152,9 @@ def test_full_model_prescribed_joints_follow_the_motion(rf, robot):
         prescribed=(back, (fine, motion)),
     )
     assert np.allclose(res.q[:, 8:], co.q[::2, 8:], rtol=0, atol=1e-12)
-    assert np.allclose(res.qdd[:, 8:], co.qdd[::2, 8:], rtol=0, atol=1e-9)
+    # the core's prescribed path is the cubic Hermite through the angles and rates at the RK4
+    # stage times: its acceleration is second order (measured 9e-5 of max |qdd| at 100 steps)
+    assert np.max(np.abs(res.qdd[:, 8:] - co.qdd[::2, 8:])) <= 1e-3 * np.max(np.abs(co.qdd[:, 8:]))
     assert res.prescribed == back
 
 
@@ -163,9 +165,10 @@ def test_compare_models(robot, variant, legs):
     s = cmp.summary()
     assert all(math.isfinite(v) for v in s.values())
     assert s["rigid_body_translation_error"] <= 1e-14
-    # RK4 error of the whole-robot CoM at 100 steps: ~1e-11 m with the smooth prescribed legs,
-    # ~2e-6 m with torque-driven legs (they whip round at up to ~100 rad/s)
-    assert s["newton_error"] <= (1e-8 if legs == "prescribed" else 1e-5)
+    # RK4 error of the whole-robot CoM at 100 steps: ~1e-8 m with the prescribed legs (their
+    # Hermite path has a piecewise-linear acceleration), ~2e-6 m with torque-driven legs (they
+    # whip round at up to ~100 rad/s)
+    assert s["newton_error"] <= (5e-8 if legs == "prescribed" else 1e-5)
     assert cmp.t.shape == (101,) and cmp.com_drift.shape == (101,)
     assert cmp.com_drift[0] <= 1e-12 and abs(cmp.pitch_drift[0]) <= 1e-12 and cmp.toe_drift[0] <= 1e-12
     if variant == "fourier" and legs == "prescribed":

@@ -8,13 +8,15 @@
   with p_i the point where force lambda_i acts.
 * :class:`FullModel` -- eq. 7-8: the planar 12-DOF multi-body model of the Rust core
   (``flexspine.Robot``), the ground force applied at the toes as an external force
-  (``J_i^T lambda_i``), joint torques u(t) given, and any set of joints locked.
+  (``J_i^T lambda_i``), joint torques u(t) given, and any set of joints locked; integrated
+  by the core's RK4.
 
 A ground-force history is either a callable ``force(t) -> (2,)`` [N] (total force;
 evaluated at scalar t) or a table ``(times (K,), values (K, 2))`` interpolated
 linearly (integration outside the table's time span raises ``ValueError``).
 Every model integrates with classical RK4 on the requested output grid ``t``
-(``substeps`` RK4 steps between consecutive output times).
+(``substeps`` RK4 steps between consecutive output times): the mass point and the single
+rigid body (two and three coordinates) in numpy, the 12-DOF model in the Rust core.
 
 :func:`compare_models` runs all three on the same force -- the ground force of the
 rigid take-off plan of a Table 5 case -- and reports how far the simpler models
@@ -496,14 +498,15 @@ class FullModel:
     total ground force lambda(t) split equally over ``toes`` and applied where those
     toes are (nothing holds them to the ground). Joints can be
 
-    * *locked*: kept at their initial angle (qdd = 0);
-    * *prescribed*: made to follow a given motion angle(t), rate(t), accel(t) (as a
-      position-controlled servo would: whatever torque it takes);
+    * *locked*: kept at their initial angle (a ``JointLock`` row);
+    * *prescribed*: made to follow a given motion angle(t), rate(t) (a ``JointTrajectory``
+      table row: cubic Hermite through the angles and rates at every RK4 stage time), as a
+      position-controlled servo would: whatever torque it takes;
     * free: driven by the torques u(t).
 
-    Locked and prescribed coordinates are eliminated exactly (their rows carry the
-    joint's reaction torque; the remaining rows are solved with
-    ``M_ff qdd_f = rhs_f - M_fp qdd_p``), so they do not drift.
+    Integrated by the core's RK4 (``rust/core/integrator.rs``; the applied toe forces are
+    ``rust/core/applied_forces.rs``), with the constraint rows projected after every step,
+    so locked and prescribed joints do not drift.
 
     Attributes
     ----------
@@ -531,7 +534,7 @@ class FullModel:
         prescribed: Optional[Tuple[Sequence[Union[str, int]], ForceLike]] = None,
         substeps: int = 1,
     ) -> FullModelResult:
-        """Integrate the 12-DOF model under ``force`` with RK4 on the output times ``t``.
+        """Integrate the 12-DOF model under ``force`` with the core's RK4 on the output times ``t``.
 
         Parameters
         ----------
@@ -539,7 +542,7 @@ class FullModel:
             Total ground force [N], ``force(t) -> (2,)`` or a table
             ``(times (K,), values (K, 2))``, split equally over ``toes``.
         t : array_like, shape (n,)
-            Increasing output times [s].
+            Uniformly spaced increasing output times [s] (the core's RK4 has a fixed step).
         q0, qd0 : array_like, shape (12,)
             State at ``t[0]``.
         torques : callable or tuple, optional
@@ -555,7 +558,9 @@ class FullModel:
             accelerations) of the p joints, or a table ``(times (K,), values (K, 3 * p))``;
             q0 and qd0 are overwritten there by the motion at ``t[0]``.
         substeps : int, default 1
-            RK4 steps between consecutive output times.
+            RK4 steps between consecutive output times. The force, the torques and the
+            motion are sampled at every RK4 stage time (so the core's linear tables are
+            exact there).
 
         Returns
         -------
@@ -564,8 +569,8 @@ class FullModel:
         Raises
         ------
         ValueError
-            On a wrong shape, a non-finite value, an unknown toe or joint, or a locked
-            joint with a non-zero initial rate.
+            On a wrong shape, a non-finite value, non-uniform times, an unknown toe or
+            joint, or a locked joint with a non-zero initial rate.
 
         Examples
         --------
@@ -578,9 +583,15 @@ class FullModel:
         >>> round(float(res.com[0, 1] - res.com[-1, 1]), 6)        # g t^2 / 2
         0.04905
         """
+        from .constraints import JointLock, JointTrajectory, specs
+
         t = _time_grid(t)
+        steps = _substeps(substeps)
+        h_out = np.diff(t)
+        if np.max(np.abs(h_out - h_out[0])) > 1e-9 * abs(h_out[0]):
+            raise ValueError("t must be uniformly spaced (the core integrates with a fixed RK4 step)")
         fh = as_history("force", force, 2)
-        uh = (lambda tau: np.zeros(8)) if torques is None else as_history("torques", torques, 8)
+        uh = None if torques is None else as_history("torques", torques, 8)
         q0 = np.array(_finite_array("q0", q0, (12,)))
         qd0 = np.array(_finite_array("qd0", qd0, (12,)))
         toe_idx = []
@@ -593,63 +604,41 @@ class FullModel:
         lock = tuple(sorted({_coordinate_index(j) for j in locked}))
         if lock and np.any(qd0[list(lock)] != 0.0):
             raise ValueError(f"qd0 must be 0 for the locked coordinates {[COORDINATES[i] for i in lock]}")
-        motion: Callable[[float], np.ndarray]
-        if prescribed is None:
-            pres: Tuple[int, ...] = ()
-
-            def motion(tau: float) -> np.ndarray:  # noqa: F811
-                return np.zeros(0)
-
-        else:
+        pres: Tuple[int, ...] = ()
+        n_steps = (t.size - 1) * steps
+        knots = np.linspace(t[0], t[-1], 2 * n_steps + 1)       # every RK4 stage time
+        rows: list = [JointLock(i, angle=float(q0[i])) for i in lock]
+        if prescribed is not None:
             joints, mot = prescribed
             pres = tuple(_coordinate_index(j) for j in joints)
             if len(set(pres)) != len(pres) or set(pres) & set(lock):
                 raise ValueError("prescribed joints must be distinct and not locked")
             motion = as_history("prescribed motion", mot, 3 * len(pres))
-        pres_idx = np.array(pres, dtype=int)
-        npres = len(pres)
-        if npres:
-            m0 = motion(float(t[0]))
-            q0[pres_idx] = m0[:npres]
-            qd0[pres_idx] = m0[npres : 2 * npres]
-        free = np.array([i for i in range(12) if i not in lock and i not in pres], dtype=int)
+            m = np.array([motion(float(tau)) for tau in knots])
+            npres = len(pres)
+            q0[list(pres)] = m[0, :npres]
+            qd0[list(pres)] = m[0, npres:2 * npres]
+            # one knot beyond each end (second-order Taylor from the motion's end accelerations): the
+            # core's Hermite table then has a cubic on both sides of t[0] and t[-1], not its linear
+            # continuation (which carries no acceleration)
+            dk = knots[1] - knots[0]
+            tk = np.concatenate([[knots[0] - dk], knots, [knots[-1] + dk]])
+            for k, j in enumerate(pres):
+                y, v, a = m[:, k], m[:, npres + k], m[:, 2 * npres + k]
+                ya = np.concatenate([[y[0] - v[0] * dk + 0.5 * a[0] * dk * dk], y, [y[-1] + v[-1] * dk + 0.5 * a[-1] * dk * dk]])
+                va = np.concatenate([[v[0] - a[0] * dk], v, [v[-1] + a[-1] * dk]])
+                rows.append(JointTrajectory.table(j, tk, ya, va))
+        split = np.array([fh(float(tau)) for tau in knots]) / len(toe_idx)
+        loads = np.zeros((knots.size, 8))
+        for i in toe_idx:
+            loads[:, 2 * i:2 * i + 2] = split
+        u_table = None if uh is None else np.array([uh(float(tau)) for tau in knots])
         robot = self.robot
-
-        def toe_forces(tau: float) -> np.ndarray:
-            lam = fh(tau) / len(toe_idx)
-            tf = np.zeros((4, 2))
-            for i in toe_idx:
-                tf[i] = lam
-            return tf
-
-        def full_state(tau: float, y: np.ndarray):
-            q, qd, qdd = np.array(q0), np.zeros(12), np.zeros(12)
-            nf = free.size
-            q[free], qd[free] = y[:nf], y[nf:]
-            if npres:
-                m = motion(tau)
-                q[pres_idx], qd[pres_idx], qdd[pres_idx] = m[:npres], m[npres : 2 * npres], m[2 * npres :]
-            return q, qd, qdd
-
-        def accel(tau: float, y: np.ndarray) -> np.ndarray:
-            q, qd, qdd = full_state(tau, y)
-            M = np.asarray(robot.mass_matrix(q), dtype=float)
-            # inverse dynamics with the prescribed accelerations only: M qdd_p + C + G - sum J^T lambda
-            bias = np.asarray(robot.inverse_dynamics(q, qd, qdd, toe_forces(tau)), dtype=float)
-            rhs = -bias
-            rhs[4:] += uh(tau)
-            return np.linalg.solve(M[np.ix_(free, free)], rhs[free])
-
-        def rhs(tau: float, y: np.ndarray) -> np.ndarray:
-            return np.concatenate([y[free.size :], accel(tau, y)])
-
-        y0 = np.concatenate([q0[free], qd0[free]])
-        ys, ds = _rk4(rhs, y0, t, _substeps(substeps))
+        drive = ("toe_loads", None if u_table is None else knots, u_table, knots, loads)
+        d = robot._model.simulate_driven(q0, qd0, specs(rows), drive, float(t[0]), float(t[-1]),
+                                         float((t[-1] - t[0]) / n_steps), None, True)
+        q, qd, qdd = (np.asarray(d[k], dtype=float)[::steps] for k in ("q", "qd", "qdd"))
         n = t.size
-        q, qd, qdd = np.empty((n, 12)), np.empty((n, 12)), np.empty((n, 12))
-        for i in range(n):
-            q[i], qd[i], qdd[i] = full_state(float(t[i]), ys[i])
-            qdd[i, free] = ds[i, free.size :]
         trunk = np.asarray(robot.trunk_com(q), dtype=float).reshape(n, 2)
         trunk_v = np.asarray(robot.trunk_com_velocity(q, qd), dtype=float).reshape(n, 2)
         com = np.asarray(robot.com(q), dtype=float).reshape(n, 2)

@@ -21,6 +21,7 @@
 
 use crate::constraints::ConstraintSet;
 use crate::error::{check_finite, Error, Result};
+use crate::applied_forces::AppliedToeForces;
 use crate::force_control::ToeForceLaw;
 use crate::forward_dynamics::{constrained_into, generalized_torque, project_into, ConstrainedAcceleration, VecU, Workspace};
 use crate::kinematics::VecQ;
@@ -53,6 +54,9 @@ pub enum Torques {
     /// chosen at every evaluation. Without events its torques are recorded in
     /// [`Trajectory::stage_u`].
     ToeForce(Box<ToeForceLaw>),
+    /// Time-based joint torques (`Zero`, `Constant` or `Table`) plus forces applied at the
+    /// toes from outside, `sum_i J_i^T f_i(t)` ([`crate::applied_forces`]).
+    Loaded(Box<Torques>, AppliedToeForces),
 }
 
 impl Torques {
@@ -86,6 +90,7 @@ impl Torques {
     pub fn at(&self, t: f64) -> VecU {
         match self {
             Torques::Zero | Torques::Stages(_) | Torques::ToeForce(_) => VecU::zeros(),
+            Torques::Loaded(inner, _) => inner.at(t),
             Torques::Constant(u) => *u,
             Torques::Table { times, values } => {
                 let n = times.len();
@@ -288,6 +293,12 @@ impl Stepper<'_> {
                 self.u = u;
                 acc
             }
+            Torques::Loaded(inner, loads) => {
+                self.u = inner.at(t);
+                self.ws.kin.update_positions(self.model, q);
+                let tau = generalized_torque(&self.u) + loads.generalized(self.model, &self.ws.kin, t);
+                constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)?
+            }
             other => {
                 self.u = match other {
                     Torques::Stages(rows) => VecU::from_column_slice(&rows[self.evals.min(rows.len() - 1)]),
@@ -446,6 +457,11 @@ pub fn simulate(
     let cap = n_steps / opts.record_every + 2;
     let evals = 1 + 4 * n_steps;
     let has_events = opts.touchdown || opts.liftoff;
+    if let Torques::Loaded(inner, _) = torques {
+        if !matches!(**inner, Torques::Zero | Torques::Constant(_) | Torques::Table { .. }) {
+            return Err(Error::arg("torques", "the joint torques beside applied toe forces must be a function of time"));
+        }
+    }
     if let Torques::Stages(table) = torques {
         if has_events {
             return Err(Error::arg("torques", "a per-stage torque table needs a phase without events"));

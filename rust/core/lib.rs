@@ -14,6 +14,7 @@
 //! | [`energy`] | kinetic/potential energy, momentum | Appendix A (a, b) |
 //! | [`constraints`] | held toes, locked and prescribed joints | MODEL.md 5, eq. 22 |
 //! | [`forward_dynamics`](mod@forward_dynamics) | unconstrained and KKT forward dynamics, plastic impact | MODEL.md 5 |
+//! | [`applied_forces`] | forces applied at the toes from outside, `sum J_i^T f_i(t)` | eq. 7-8, section 2.1 |
 //! | [`force_control`] | back-leg torques that set the toe forces; the CoM law of the consistent take-off | MODEL.md 8 |
 //! | [`integrator`] | fixed-step RK4 with events | MODEL.md 5-6 |
 //! | [`batch`] | the above over stacks of states, on all cores | |
@@ -31,6 +32,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod applied_forces;
 pub mod batch;
 pub mod bias;
 pub mod constraints;

@@ -11,6 +11,7 @@ mod errors;
 use flexspine_core::batch::{self, for_each_row, try_for_each_row};
 use flexspine_core::constraints::{Constraint, ConstraintSet, HermiteTable, JointPath};
 use flexspine_core::energy::{energy_terms, momentum};
+use flexspine_core::applied_forces::AppliedToeForces;
 use flexspine_core::force_control::{ComReference, ForceSeries, ToeForceLaw};
 use flexspine_core::forward_dynamics::{constrained_into, generalized_torque, impact, Workspace};
 use flexspine_core::integrator::{simulate, EventKind, SimOptions, Torques, Trajectory};
@@ -246,8 +247,9 @@ fn v2(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<V2> {
     Ok(V2::new(r[0], r[1]))
 }
 
-/// A drive spec: `("stages", values (K, 8))` or
-/// `("toe_force", omega, sin (H, 2), cos (H, 2), r0 (2,), v0 (2,), mass, g, kp, kd)`.
+/// A drive spec: `("stages", values (K, 8))`,
+/// `("toe_force", omega, sin (H, 2), cos (H, 2), r0 (2,), v0 (2,), mass, g, kp, kd)` or
+/// `("toe_loads", torque_times | None, torque_values | None, force_times (K,), forces (K, 8))`.
 fn parse_drive(obj: &Bound<'_, PyAny>) -> PyResult<Torques> {
     let tup = obj.downcast::<PyTuple>().map_err(|_| arg_error("drive", "expected a drive spec tuple"))?;
     let kind: String = tup.get_item(0)?.extract().map_err(|_| arg_error("drive", "first entry must be the kind"))?;
@@ -273,6 +275,19 @@ fn parse_drive(obj: &Bound<'_, PyAny>) -> PyResult<Torques> {
             };
             let law = ToeForceLaw::new(reference, tup.get_item(8)?.extract()?, tup.get_item(9)?.extract()?).map_err(to_py)?;
             Ok(Torques::ToeForce(Box::new(law)))
+        }
+        ("toe_loads", 5) => {
+            let (tt, tv) = (tup.get_item(1)?, tup.get_item(2)?);
+            let inner = parse_torques(if tt.is_none() { None } else { Some(&tt) }, if tv.is_none() { None } else { Some(&tv) })?;
+            let times: Vec<f64> = tup.get_item(3)?.extract().map_err(|_| arg_error("toe forces", "times must be a 1-D float array"))?;
+            let rows: Vec<Vec<f64>> = tup.get_item(4)?.extract().map_err(|_| arg_error("toe forces", "values must be a (K, 8) float array"))?;
+            let forces = rows
+                .into_iter()
+                .enumerate()
+                .map(|(k, r)| <[f64; 2 * NTOE]>::try_from(r.as_slice()).map_err(|_| arg_error("toe forces", format!("row {k} has {} entries, expected 8", r.len()))))
+                .collect::<PyResult<Vec<_>>>()?;
+            let loads = AppliedToeForces::new(times, forces).map_err(to_py)?;
+            Ok(Torques::Loaded(Box::new(inner), loads))
         }
         _ => Err(arg_error("drive", format!("unknown drive spec ({kind:?} with {} entries)", tup.len()))),
     }
