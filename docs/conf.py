@@ -84,7 +84,7 @@ NUMPYDOC_IGNORED = {"GL01", "GL02", "ES01", "SA01", "SS03", "SS05", "SS06", "PR0
 NOT_YET_NUMPYDOC = [
     "flexspine.cli",
     *(f"flexspine.paper.{m}" for m in ("claims", "experiment", "flexible",
-                                       "fullmodel", "rigid", "consistent")),
+                                       "fullmodel", "consistent")),
     "flexspine.plots", "flexspine.report",
     "flexspine.sweep", "flexspine.plot_sweep", "flexspine.takeoff",
 ]

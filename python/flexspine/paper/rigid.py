@@ -42,7 +42,17 @@ MIN_SAMPLES = 3
 
 
 def default_robot() -> Any:
-    """``flexspine.Robot.bqr3()`` (imported lazily so this module loads without the core)."""
+    """``flexspine.Robot.bqr3()``, imported lazily so this module loads without the core.
+
+    Returns
+    -------
+    flexspine.Robot
+
+    Examples
+    --------
+    >>> default_robot().m_bB
+    10.72
+    """
     from flexspine import Robot  # noqa: WPS433 (lazy: the Rust core may be absent while developing)
 
     return Robot.bqr3()
@@ -63,7 +73,28 @@ def _param(robot: Any, name: str) -> float:
 
 
 def trunk_inertia(robot: Any) -> float:
-    """J = m0 (l_bB + l_bF)^2 / 12 of the single rigid body (section 2.1.2, MODEL.md step 5) [kg m^2]."""
+    """J = m0 (l_bB + l_bF)^2 / 12 of the single rigid body (section 2.1.2, MODEL.md step 5).
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot (m0, l_bB, l_bF).
+
+    Returns
+    -------
+    float
+        J [kg m^2].
+
+    Raises
+    ------
+    ValueError
+        If the robot lacks a parameter or it is not finite.
+
+    Examples
+    --------
+    >>> round(trunk_inertia(default_robot()), 4)
+    0.804
+    """
     m0 = _param(robot, "m0")
     return m0 * (_param(robot, "l_bB") + _param(robot, "l_bF")) ** 2 / 12.0
 
@@ -72,10 +103,23 @@ def trunk_inertia(robot: Any) -> float:
 class Phase:
     """Sampled trunk motion over one phase.
 
-    Shapes: ``t`` (n,) [s, absolute time from touch-down]; ``com``, ``com_vel``,
-    ``com_acc`` (n, 2) trunk CoM [m, m/s, m/s^2]; ``theta``, ``omega``, ``alpha`` (n,)
-    trunk pitch and its rates [rad, rad/s, rad/s^2]; ``force`` (n, 2) total ground
-    force on the rear toes [N] (zeros in flight).
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Absolute time from touch-down [s].
+    com, com_vel, com_acc : ndarray, shape (n, 2)
+        Trunk CoM [m], velocity [m/s], acceleration [m/s^2].
+    theta, omega, alpha : ndarray, shape (n,)
+        Trunk pitch and its rates [rad, rad/s, rad/s^2].
+    force : ndarray, shape (n, 2)
+        Total ground force on the rear toes [N] (zeros in flight).
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5
+    >>> rf = rigid_flight(table5()[0], samples=11)
+    >>> rf.takeoff.t.shape, bool(rf.flight.force.any())
+    ((11,), False)
     """
 
     t: np.ndarray
@@ -90,7 +134,27 @@ class Phase:
 
 @dataclass(frozen=True)
 class State:
-    """Trunk state at one instant: ``t`` [s], ``com`` (2,) [m], ``com_vel`` (2,) [m/s], ``theta`` [rad], ``omega`` [rad/s]."""
+    """Trunk state at one instant.
+
+    Attributes
+    ----------
+    t : float
+        Time [s].
+    com : ndarray, shape (2,)
+        Trunk CoM [m].
+    com_vel : ndarray, shape (2,)
+        Its velocity [m/s].
+    theta : float
+        Pitch [rad].
+    omega : float
+        Pitch rate [rad/s].
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5
+    >>> rigid_flight(table5()[0], samples=11).liftoff.com_vel.round(6)    # v_LO of eq. 9
+    array([3.148033, 1.400714])
+    """
 
     t: float
     com: np.ndarray
@@ -103,9 +167,26 @@ class State:
 class TakeoffSeries:
     """The take-off in closed form (valid on 0 <= t <= T_TO).
 
-    ``x``, ``y``: trunk CoM coordinates; ``theta``: pitch; ``lambda_x``,
-    ``lambda_y``: the fitted ground force; ``moment``: M(t) of eq. 16. Each is a
-    :class:`QuasiPolynomial`, so any derivative is exact: ``series.x.derivative()``.
+    Each field is a :class:`~flexspine.paper.fourier.QuasiPolynomial`, so any derivative is
+    exact: ``series.x.derivative()``.
+
+    Attributes
+    ----------
+    x, y : QuasiPolynomial
+        Trunk CoM coordinates [m].
+    theta : QuasiPolynomial
+        Pitch [rad].
+    lambda_x, lambda_y : QuasiPolynomial
+        The fitted ground force [N].
+    moment : QuasiPolynomial
+        M(t) of eq. 16 [N m].
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5
+    >>> series = rigid_flight(table5()[0], samples=11).series
+    >>> float(series.x(0.0)), round(float(series.y.derivative()(0.0)), 6)   # (x_ST, v_STy)
+    (0.0, -1.0)
     """
 
     x: QuasiPolynomial
@@ -120,17 +201,47 @@ class TakeoffSeries:
 class RigidFlight:
     """Result of :func:`rigid_flight` (see the module docstring for the equations).
 
-    Scalars: ``f`` [Hz], ``beta`` [-], ``T_TO``, ``Dt_FL`` [s], ``m0`` [kg], ``J``
-    [kg m^2], ``g`` [m/s^2], ``theta_LA`` (landing pitch reached) [rad],
-    ``apex_height`` (highest CoM y in flight, world frame) and ``apex_rise``
-    (apex above lift-off, = h by design), ``flight_distance`` (landing x minus
-    lift-off x, = x_LA by design) [m].
-    Vectors: ``v_LO`` (2,) designed lift-off velocity (eq. 9); ``impulse`` (2,) =
-    (I_x, I_y) (eq. 12-13).
-    Fits: ``fit_x``, ``fit_y`` (:class:`FourierFit`). Phases: ``takeoff`` (t from 0
-    to T_TO), ``flight`` (t from T_TO to T_TO + Dt_FL). Summaries: ``liftoff``,
-    ``apex``, ``landing`` (:class:`State`). ``series``: the exact take-off
-    (:class:`TakeoffSeries`). ``gait``: the :class:`GaitLaws` record.
+    Attributes
+    ----------
+    case : Table5Case
+        The targets.
+    robot : flexspine.Robot
+        The robot (m0, l_bB, l_bF, g).
+    gait : GaitLaws
+        Eq. 10-11 at v_STx.
+    f, beta : float
+        Stride frequency [Hz] and load factor [-].
+    T_TO, Dt_FL : float
+        Take-off and flight durations [s].
+    v_LO : ndarray, shape (2,)
+        Designed lift-off velocity (eq. 9) [m/s].
+    impulse : ndarray, shape (2,)
+        (I_x, I_y) of eq. 12-13 [N s].
+    m0, J, g : float
+        Trunk mass [kg], inertia [kg m^2], gravity [m/s^2].
+    fit_x, fit_y : FourierFit
+        The ground-force fits of eq. 15 and 14.
+    series : TakeoffSeries
+        The exact take-off.
+    takeoff, flight : Phase
+        Sampled on [0, T_TO] and [T_TO, T_TO + Dt_FL].
+    liftoff, apex, landing : State
+        The three instants.
+    theta_LA : float
+        Landing pitch reached [rad].
+    apex_height : float
+        Highest CoM y in flight, world frame [m].
+    apex_rise : float
+        Apex above lift-off (= h by design) [m].
+    flight_distance : float
+        Landing x minus lift-off x (= x_LA by design) [m].
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5
+    >>> rf = rigid_flight(table5()[0], samples=11)
+    >>> round(rf.T_TO, 6), round(rf.apex_rise, 9), round(rf.flight_distance, 9)
+    (0.228395, 0.1, 1.0)
     """
 
     case: Table5Case
@@ -159,11 +270,34 @@ class RigidFlight:
     flight_distance: float
 
     def takeoff_state(self, t, order: int = 2):
-        """Exact trunk CoM and pitch with derivatives at take-off times ``t`` (0 <= t <= T_TO).
+        """Exact trunk CoM and pitch with derivatives at take-off times ``t``.
 
-        Returns ``(com, com_vel, com_acc, theta, omega, alpha)`` with shapes
-        (n, 2), (n, 2), (n, 2), (n,), (n,), (n,). ``order`` is accepted for symmetry
-        and must be 2.
+        Parameters
+        ----------
+        t : array_like, shape (n,)
+            Times in [0, T_TO] [s].
+        order : int, default 2
+            Accepted for symmetry; must be 2.
+
+        Returns
+        -------
+        com, com_vel, com_acc : ndarray, shape (n, 2)
+            [m], [m/s], [m/s^2].
+        theta, omega, alpha : ndarray, shape (n,)
+            [rad], [rad/s], [rad/s^2].
+
+        Raises
+        ------
+        ValueError
+            If order is not 2.
+
+        Examples
+        --------
+        >>> from flexspine.paper import table5
+        >>> rf = rigid_flight(table5()[0], samples=11)
+        >>> com, vel, acc, theta, omega, alpha = rf.takeoff_state([0.0, rf.T_TO])
+        >>> vel[1].round(6)                                    # the designed lift-off velocity
+        array([3.148033, 1.400714])
         """
         if order != 2:
             raise ValueError("order must be 2")
@@ -240,6 +374,11 @@ def usable_speed_ranges(samples: int = 2000) -> Tuple[Tuple[float, float], ...]:
     -------
     tuple of (v_lo, v_hi)
         Disjoint open intervals [m/s], in increasing order.
+
+    Examples
+    --------
+    >>> [(round(lo, 3), round(hi, 3)) for lo, hi in usable_speed_ranges(200)]
+    [(0.537, 0.54), (0.54, 0.937), (1.081, 18.756)]
     """
     from .fourier import _system
 
@@ -284,9 +423,20 @@ def usable_speed_ranges(samples: int = 2000) -> Tuple[Tuple[float, float], ...]:
 
 
 def format_speed_ranges() -> str:
-    """:func:`usable_speed_ranges` as text: intervals joined by "or"; a gap narrower than
-    1e-6 m/s is written as an excluded point, e.g. ``(0.537484, 0.936547) except within
-    3e-09 of 0.540384, or (1.0814, 18.756)``."""
+    """:func:`usable_speed_ranges` as text.
+
+    Intervals are joined by "or"; a gap narrower than 1e-6 m/s is written as an excluded
+    point.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> format_speed_ranges()
+    '(0.537484, 0.936547) except within 3e-09 of 0.540384, or (1.0814, 18.756)'
+    """
     parts = []
     cur_lo, cur_hi, holes = None, None, []
     for a, b in usable_speed_ranges():
@@ -405,6 +555,13 @@ def rigid_flight(case: Table5Case, robot: Any = None, samples: int = 401) -> Rig
         :class:`~flexspine.paper.FitError` (a ``ValueError``) naming v_STx, the fit's
         gain and condition number and :func:`usable_speed_ranges`, at speeds where a
         Fourier fit is ill-conditioned.
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5
+    >>> rf = rigid_flight(table5()[0])
+    >>> rf.v_LO.round(6), round(float(rf.impulse[1]), 3)
+    (array([3.148033, 1.400714]), 124.386)
     """
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < MIN_SAMPLES:
         raise ValueError(f"samples must be an integer >= {MIN_SAMPLES} (got {samples!r})")
@@ -480,9 +637,30 @@ def rigid_flight(case: Table5Case, robot: Any = None, samples: int = 401) -> Rig
 
 
 def landing_attitude(case: Table5Case, c: Optional[float] = None, robot: Any = None) -> float:
-    """Trunk pitch at landing theta_LA = theta_LO + omega_LO Dt_FL [rad] for toe position c.
+    """Trunk pitch at landing, theta_LA = theta_LO + omega_LO Dt_FL, for toe position c.
 
-    ``c`` defaults to ``case.c``. Uses theta_ST and omega_ST of the case (MODEL.md step 5).
+    Uses theta_ST and omega_ST of the case (MODEL.md step 5).
+
+    Parameters
+    ----------
+    case : Table5Case
+        The targets.
+    c : float, optional
+        Rear toe position [m] (default ``case.c``).
+    robot : flexspine.Robot, optional
+        Default BQR3.
+
+    Returns
+    -------
+    float
+        theta_LA [rad].
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> round(math.degrees(landing_attitude(table5()[0])), 3)      # the paper's c: not -15 deg
+    -25.154
     """
     c_val = as_finite("c", case.c if c is None else c)
     plan = _plan(case, _robot_or_default(robot))
@@ -491,12 +669,37 @@ def landing_attitude(case: Table5Case, c: Optional[float] = None, robot: Any = N
 
 
 def solve_toe_position(case: Table5Case, theta_la: Optional[float] = None, robot: Any = None) -> float:
-    """Toe position c [m] at which the trunk lands at pitch ``theta_la`` (default ``case.theta_LA``).
+    """Toe position c at which the trunk lands at pitch ``theta_la``.
 
-    Exact: theta_LA is affine in c (slope B = int_0^T (T + Dt_FL - u) lambda_y du / J).
-    Raises ``ValueError`` if theta_la is not finite or the slope vanishes (lambda_y
-    gives no lever). The leg's reach is not checked here (see
-    :func:`flexspine.paper.rigid_coordinates`).
+    Exact: theta_LA is affine in c (slope B = int_0^T (T + Dt_FL - u) lambda_y du / J). The
+    leg's reach is not checked here (see :func:`flexspine.paper.rigid_coordinates`).
+
+    Parameters
+    ----------
+    case : Table5Case
+        The targets.
+    theta_la : float, optional
+        Target landing pitch [rad] (default ``case.theta_LA``).
+    robot : flexspine.Robot, optional
+        Default BQR3.
+
+    Returns
+    -------
+    float
+        c [m].
+
+    Raises
+    ------
+    ValueError
+        If theta_la is not finite or the slope vanishes (lambda_y gives no lever).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> c = solve_toe_position(table5()[0])
+    >>> round(c, 4), round(math.degrees(landing_attitude(table5()[0], c)), 6)
+    (0.1575, -15.0)
     """
     target = case.theta_LA if theta_la is None else theta_la
     try:
