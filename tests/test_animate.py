@@ -130,9 +130,10 @@ def test_case_animation_has_one_panel_per_trunk(tmp_path):
     end = max(full_motion(r).end for r in res.runs)
     assert info.frames == len(frame_times(end, 8, 0.5))
     paths = save_case_animations(res, str(tmp_path), fps=8, speed=0.5, dpi=30)
-    assert list(paths) == [4] and os.path.basename(paths[4]) == "animation_case4.gif"
+    assert list(paths) == ["4"] and os.path.basename(paths["4"]) == "animation_case4.gif"
     with pytest.raises(ValueError, match="case_index 2 is not in the result"):
         animate_case(res, 2, tmp_path / "x.gif")
+    assert animate_case(res, res.cases[0], tmp_path / "obj.gif", fps=8, speed=0.5, dpi=30).frames == info.frames
     with pytest.raises(ValueError, match="method must be 'full' or 'paper'"):
         animate_case(res, 4, tmp_path / "x.gif", method="all")
 

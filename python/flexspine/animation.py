@@ -538,8 +538,9 @@ def animate_case(result: Any, case_index: int, path: Any, *, method: str = "full
     ----------
     result : ExperimentResult
         From ``flexspine.paper.experiment``.
-    case_index : int
-        The case's 1-based Table 5 index.
+    case_index : Table5Case or int
+        The case (one of ``result.cases``), or its 1-based Table 5 index when no other case of
+        the result shares it.
     path : str or path-like
         Output file, ``.gif`` or ``.mp4``; replaced whole or not at all.
     method : {"full", "paper"}
@@ -575,20 +576,22 @@ def animate_case(result: Any, case_index: int, path: Any, *, method: str = "full
     """
     if method not in ("full", "paper"):
         raise ValueError(f"method must be 'full' or 'paper' for a case animation, got {method!r}")
-    runs = [r for r in result.runs if r.case.index == case_index]
-    if not runs:
+    try:
+        case = result.find_case(case_index)              # a case object, or an index only one case has
+    except KeyError as err:
         raise ValueError(f"case_index {case_index!r} is not in the result (cases "
-                         + ", ".join(str(c.index) for c in result.cases) + ")")
+                         + ", ".join(result.case_label(c) for c in result.cases) + f"): {err.args[0]}") from None
+    runs = result.case_runs(case)
     runs.sort(key=lambda r: -1.0 if r.phi_s0 is None else abs(r.phi_s0))
     motions = [full_motion(r) if method == "full" else paper_motion(r) for r in runs]
     titles = [r.trunk for r in runs]
-    titles[0] = f"case {case_index} (v_STx = {runs[0].case.v_STx:g} m/s), {motions[0].label}: {titles[0]}"
+    titles[0] = f"case {result.case_label(case)} (v_STx = {case.v_STx:g} m/s), {motions[0].label}: {titles[0]}"
     return _render(motions, titles, path, fps=fps, speed=speed, dpi=dpi, ncols=2 if len(runs) > 1 else 1,
                    progress=progress)
 
 
 def save_case_animations(result: Any, out_dir: str, *, method: str = "full", fps: float = 25.0, speed: float = 0.25,
-                         dpi: int = 80, progress: Optional[Callable[[int, int, str], None]] = None) -> Dict[int, str]:
+                         dpi: int = 80, progress: Optional[Callable[[int, int, str], None]] = None) -> Dict[str, str]:
     """One :func:`animate_case` GIF per case of ``result`` into the folder ``out_dir``
     (``animation_case<k>.gif``, what ``flexspine reproduce --animate`` writes).
 
@@ -612,7 +615,7 @@ def save_case_animations(result: Any, out_dir: str, *, method: str = "full", fps
     Returns
     -------
     dict
-        Case index -> path.
+        Case label (``result.case_label``: "4", or "4a", "4b" for cases sharing an index) -> path.
 
     Examples
     --------
@@ -622,15 +625,16 @@ def save_case_animations(result: Any, out_dir: str, *, method: str = "full", fps
     ...                        compare_variants=False)
     >>> paths = save_case_animations(res, tempfile.mkdtemp(), fps=5, dpi=20)
     >>> {k: os.path.basename(v) for k, v in paths.items()}
-    {4: 'animation_case4.gif'}
+    {'4': 'animation_case4.gif'}
     """
     if not os.path.isdir(out_dir):
         raise ValueError(f"out_dir {out_dir!r} is not a folder")
     paths = {}
     for done, case in enumerate(result.cases, start=1):
-        path = os.path.join(out_dir, CASE_ANIMATION_FILE.format(index=case.index))
-        animate_case(result, case.index, path, method=method, fps=fps, speed=speed, dpi=dpi)
-        paths[case.index] = path
+        label = result.case_label(case)
+        path = os.path.join(out_dir, CASE_ANIMATION_FILE.format(index=label))
+        animate_case(result, case, path, method=method, fps=fps, speed=speed, dpi=dpi)
+        paths[label] = path
         if progress is not None:
             progress(done, len(result.cases), os.path.basename(path))
     return paths

@@ -167,8 +167,23 @@ class ExperimentResult:
         return tuple(names)
 
     # ---------------------------------------------------------------- lookup
-    def _case(self, case: Any) -> Any:
-        """The case of this experiment meant by ``case`` (a case object, or an index that only one case has)."""
+    def find_case(self, case: Any) -> Any:
+        """The case of this experiment meant by ``case``.
+
+        Parameters
+        ----------
+        case : Table5Case or int
+            One of ``cases``, or a Table 5 index that exactly one of them has.
+
+        Returns
+        -------
+        Table5Case
+
+        Raises
+        ------
+        KeyError
+            When no case matches, or several share the index (then the case object is needed).
+        """
         if isinstance(case, (int, np.integer)) and not isinstance(case, bool):
             matches = [c for c in self.cases if c.index == case]
             if len(matches) == 1:
@@ -189,19 +204,19 @@ class ExperimentResult:
 
     def case_label(self, case: Any) -> str:
         """The case's label in this experiment's tables and files ("1", or "1a", "1b" for a shared index)."""
-        return self.case_label_map[self._case(case)]
+        return self.case_label_map[self.find_case(case)]
 
     def case_name(self, case: Any, unit: str = "") -> str:
         """How tables and figures name a case: its speed ("2.5", with ``unit`` " m/s": "2.5 m/s"),
         plus its label where another case of the experiment has the same speed ("2.5 m/s (case 1b)")."""
-        case = self._case(case)
+        case = self.find_case(case)
         same = [c for c in self.cases if c.v_STx == case.v_STx]
         name = f"{case.v_STx:g}{unit}"
         return name if len(same) == 1 else f"{name} (case {self.case_label(case)})"
 
     def run(self, case: Any, phi_s0: Any = None) -> FlexibleFlightResult:
         """The run of ``case`` (a case of ``cases``, or an index only one case has) with ``phi_s0`` [rad] (None = rigid)."""
-        case = self._case(case)
+        case = self.find_case(case)
         phi = normalize_spine_angle(phi_s0)
         for r in self.runs:
             if r.case != case:
@@ -214,7 +229,7 @@ class ExperimentResult:
 
     def case_runs(self, case: Any) -> List[FlexibleFlightResult]:
         """Every run of ``case`` (a case object, or an index only one case has), the rigid trunk first."""
-        case = self._case(case)
+        case = self.find_case(case)
         return [r for r in self.runs if r.case == case]
 
     # ---------------------------------------------------------------- comparisons
