@@ -129,6 +129,9 @@ def test_case_animation_has_one_panel_per_trunk(tmp_path):
     assert len(info.toe_pixels) == 3
     end = max(full_motion(r).end for r in res.runs)
     assert info.frames == len(frame_times(end, 8, 0.5))
+    paper_info = animate_case(res, 4, tmp_path / "case4_paper.gif", method="paper", fps=8, speed=0.5, dpi=30)
+    assert len(paper_info.toe_pixels) == 3            # the rigid plan and both synthesised trunks
+    assert paper_info.frames == len(frame_times(max(paper_motion(r).end for r in res.runs), 8, 0.5))
     paths = save_case_animations(res, str(tmp_path), fps=8, speed=0.5, dpi=30)
     assert list(paths) == [4] and os.path.basename(paths[4]) == "animation_case4.gif"
     with pytest.raises(ValueError, match="case_index 2 is not in the result"):
