@@ -104,7 +104,7 @@ needs_dist = pytest.mark.skipif(DIST is None, reason="set FLEXSPINE_DIST to the 
 
 def _one(pattern: str) -> Path:
     assert DIST is not None
-    found = sorted(Path(DIST).glob(pattern))
+    found = sorted(Path(DIST).resolve().glob(pattern))     # absolute: the checks run in other folders
     assert len(found) == 1, f"expected one {pattern} in {DIST}, found {[f.name for f in found]}"
     return found[0]
 
