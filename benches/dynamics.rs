@@ -297,22 +297,22 @@ fn bench_batch(c: &mut Criterion) {
     g.throughput(Throughput::Elements(BATCH as u64));
     g.bench_function("mass_coriolis_gravity_20000", |b| {
         b.iter(|| {
-            mass_matrix_batch(&m, black_box(&q), &mut out_m);
-            coriolis_batch(&m, &q, black_box(&qd), &mut out);
-            gravity_batch(&m, &q, &mut out2);
+            mass_matrix_batch(&m, black_box(&q), &mut out_m).expect("batch shapes");
+            coriolis_batch(&m, &q, black_box(&qd), &mut out).expect("batch shapes");
+            gravity_batch(&m, &q, &mut out2).expect("batch shapes");
             black_box((&out_m, &out, &out2));
         })
     });
     let mut out3 = vec![0.0; BATCH * NQ];
     g.bench_function("dynamics_terms_fused_20000", |b| {
         b.iter(|| {
-            dynamics_terms_batch(&m, black_box(&q), black_box(&qd), &mut out_m, &mut out, &mut out3);
+            dynamics_terms_batch(&m, black_box(&q), black_box(&qd), &mut out_m, &mut out, &mut out3).expect("batch shapes");
             black_box((&out_m, &out, &out3));
         })
     });
     g.bench_function("inverse_dynamics_20000", |b| {
         b.iter(|| {
-            inverse_dynamics_batch(&m, black_box(&q), &qd, &qdd, None, &mut out);
+            inverse_dynamics_batch(&m, black_box(&q), &qd, &qdd, None, &mut out).expect("batch shapes");
             black_box(&out);
         })
     });

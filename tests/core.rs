@@ -505,3 +505,93 @@ fn fused_lanes_kernel_matches_the_scalar_m_c_g() {
         }
     }
 }
+
+#[test]
+fn batch_functions_return_an_error_for_mismatched_rows() {
+    // more output rows than input rows used to index past the input (a panic)
+    let m = model(0.0);
+    let q = vec![0.0; 2 * NQ];
+    let mut out = vec![0.0; 3 * NQ];
+    assert!(matches!(batch::gravity_batch(&m, &q, &mut out), Err(Error::InvalidArgument { .. })));
+    assert!(matches!(batch::coriolis_batch(&m, &q, &q[..NQ], &mut out[..2 * NQ]), Err(Error::InvalidArgument { .. })));
+    let mut mm = vec![0.0; 3 * NQ * NQ];
+    assert!(batch::mass_matrix_batch(&m, &q, &mut mm).is_err());
+    assert!(batch::inverse_dynamics_batch(&m, &q, &q, &q, None, &mut out).is_err());
+    assert!(batch::forward_dynamics_batch(&m, &q, &q, &vec![0.0; 2 * NU], None, &mut out).is_err());
+    let (mut c, mut g) = (vec![0.0; 3 * NQ], vec![0.0; 2 * NQ]);
+    assert!(batch::dynamics_terms_batch(&m, &q, &q, &mut mm, &mut c, &mut g).is_err());
+    assert!(batch::simulate_batch(&m, &ConstraintSet::empty(), &q, &q[..NQ], &Torques::Zero, &SimOptions::default())[0].is_err());
+    // matching rows work, and a failing row of a stack is named
+    let mut out = vec![0.0; 2 * NQ];
+    assert!(batch::gravity_batch(&m, &q, &mut out).is_ok());
+    let mut u = vec![0.0; 2 * NU];
+    u[NU] = 1e308;
+    u[NU + 1] = -1e308;
+    let qs: Vec<f64> = stance_pose().iter().chain(stance_pose().iter()).copied().collect();
+    let r = batch::forward_dynamics_batch(&m, &qs, &vec![0.0; 2 * NQ], &u, None, &mut out);
+    assert!(r.is_ok() || matches!(r, Err(Error::InRow { row: 1, .. })));
+}
+
+#[test]
+fn simulate_refuses_a_start_state_off_its_constraints() {
+    let m = model(0.0);
+    let q0 = stance_pose();
+    let kin = Kinematics::at(&m, &q0);
+    let far = ConstraintSet::new(vec![Constraint::Toe { toe: 2, point: kin.toe[2] + V2::new(5.0, 0.0) }]).unwrap();
+    let opts = SimOptions { t_end: 0.01, dt: 1e-3, ..SimOptions::default() };
+    match simulate(&m, &far, &q0, &VecQ::zeros(), &Torques::Zero, &opts) {
+        Err(Error::ConstraintViolated { what: "q0", error, .. }) => assert!((error - 5.0).abs() < 1e-12),
+        r => panic!("expected ConstraintViolated, got {r:?}"),
+    }
+    let on = ConstraintSet::new(vec![Constraint::Toe { toe: 2, point: kin.toe[2] }]).unwrap();
+    let mut qd0 = VecQ::zeros();
+    qd0[1] = -0.5;
+    assert!(matches!(simulate(&m, &on, &q0, &qd0, &Torques::Zero, &opts), Err(Error::ConstraintViolated { what: "qd0", .. })));
+    // a tolerance that accepts the start error lets the first projection remove it
+    let near = ConstraintSet::new(vec![Constraint::Toe { toe: 2, point: kin.toe[2] + V2::new(1e-4, 0.0) }]).unwrap();
+    assert!(matches!(simulate(&m, &near, &q0, &VecQ::zeros(), &Torques::Zero, &opts), Err(Error::ConstraintViolated { .. })));
+    let opts = SimOptions { constraint_tolerance: 1e-3, ..opts };
+    let r = simulate(&m, &near, &q0, &VecQ::zeros(), &Torques::Zero, &opts);
+    assert!(r.is_ok(), "{r:?}");
+}
+
+#[test]
+fn liftoff_fires_at_t0_when_the_ground_already_pulls() {
+    // gravity upwards: the held toes must be pulled down from the start
+    let mut p = RobotParams::bqr3();
+    p.g = -9.81;
+    let m = Model::new(p).unwrap();
+    let q0 = stance_pose();
+    let kin = Kinematics::at(&m, &q0);
+    let mut items = vec![Constraint::Toe { toe: 2, point: kin.toe[2] }, Constraint::Toe { toe: 3, point: kin.toe[3] }];
+    for d in 3..8 {
+        items.push(Constraint::Lock { dof: d, angle: q0[d] });
+    }
+    let set = ConstraintSet::new(items).unwrap();
+    let opts = SimOptions { t_end: 0.1, dt: 1e-3, liftoff: true, ..SimOptions::default() };
+    let tr = simulate(&m, &set, &q0, &VecQ::zeros(), &Torques::Zero, &opts).unwrap();
+    assert_eq!(tr.event.kind, EventKind::Liftoff);
+    assert_eq!(tr.event.t, 0.0);
+    assert_eq!(tr.len(), 1);
+    assert!(tr.multipliers[1] < 0.0 || tr.multipliers[3] < 0.0);
+}
+
+#[test]
+fn energy_balance_and_range_checks_stop_a_diverging_run() {
+    // the step guard refuses a spring too stiff for the step, giving the largest stable one
+    let m = model(1e6);
+    let mut q0 = VecQ::zeros();
+    q0[3] = 0.1;
+    let opts = SimOptions { t_end: 0.1, dt: 1e-3, ..SimOptions::default() };
+    match simulate(&m, &ConstraintSet::empty(), &q0, &VecQ::zeros(), &Torques::Zero, &opts) {
+        Err(Error::InvalidArgument { name, message }) => assert!(name == "dt" && message.contains("largest stable dt"), "{message}"),
+        r => panic!("expected the step guard, got {r:?}"),
+    }
+    // without the guard's help (the spin starts slow, torques spin it up far beyond what
+    // the step resolves) the energy balance or the range check ends the run
+    let m = model(0.0);
+    let torques = Torques::Constant(VecU::from_element(1e7));
+    let opts = SimOptions { t_end: 1.0, dt: 1e-3, ..SimOptions::default() };
+    let r = simulate(&m, &ConstraintSet::empty(), &stance_pose(), &VecQ::zeros(), &torques, &opts);
+    assert!(matches!(r, Err(Error::Unstable { .. }) | Err(Error::Diverged { .. })), "{r:?}");
+}

@@ -164,7 +164,7 @@ def test_inverse_dynamics_splits_into_torques_and_base_residual(robot):
     (np.zeros((2, 3, 12)), r"argument q: expected shape"),
     (np.full(12, np.nan), r"argument q: entry 0 is NaN"),
     (np.r_[np.zeros(11), np.inf], r"argument q: entry 11 is inf"),
-    ("not an array", r"argument q: expected an array of numbers"),
+    ("not an array", r"argument q: expected an array of real numbers, got a string"),
     ([[1, 2], [3]], r"argument q: expected an array of numbers"),
 ])
 def test_bad_state_arrays_raise_value_error_naming_the_argument(robot, bad, msg):
@@ -200,13 +200,13 @@ def stance(robot):
 def test_constraint_specs_validate_names_and_values(robot):
     q = stance(robot)
     with pytest.raises(ValueError, match="toe 'XX' is not a toe name"):
-        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [ToeContact("XX")])
+        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [ToeContact("XX", (0.0, 0.0))])
     with pytest.raises(ValueError, match="joint 'spine' is not a coordinate name"):
         robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [JointLock("spine", 0.0)])
     with pytest.raises(ValueError, match="angle must be finite"):
         robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [JointLock("phi_S", np.nan)])
     with pytest.raises(ConstraintError, match="toe BL is held twice"):
-        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [ToeContact("BL"), ToeContact(2)])
+        robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [ToeContact("BL", (0.0, 0.0)), ToeContact(2, (0.0, 0.0))])
     with pytest.raises(ConstraintError, match="phi_S is constrained twice"):
         robot.constrained_dynamics(q, np.zeros(12), np.zeros(8), [JointLock("phi_S", 0), JointTrajectory.harmonic("phi_S", amplitude=1, omega=1)])
     with pytest.raises(ValueError, match="must be a ToeContact, JointLock or JointTrajectory"):
@@ -296,7 +296,7 @@ def test_diverging_simulation_raises_simulation_error(robot):
     times = np.array([0.0, 1.0])
     vals = np.full((2, 8), 1e200)
     with pytest.raises(flexspine.SimulationError, match="diverged"):
-        robot.simulate(q, np.zeros(12), t_end=1.0, dt=1e-2, torques=(times, vals))
+        robot.simulate(q, np.zeros(12), t_end=1.0, dt=1e-3, torques=(times, vals))
 
 
 def test_type_stubs_match_the_extension():
@@ -333,6 +333,6 @@ def test_simulate_many_runs_each_its_own_constraints_and_times(robot):
         robot.simulate_many([runs[0], dict(q0=q, qd0=np.zeros(12))])
     with pytest.raises(ValueError, match=r"runs\[0\]: argument q0: expected shape"):
         robot.simulate_many([dict(q0=np.zeros(11), qd0=np.zeros(12), t_end=0.1)])
-    bad = dict(runs[1], constraints=base + [ToeContact("BL")])
+    bad = dict(runs[1], constraints=base + [ToeContact("BL", P[2])])
     with pytest.raises(ConstraintError, match=r"runs\[1\]: .*toe BL is held twice"):
         robot.simulate_many([runs[0], bad])

@@ -50,9 +50,11 @@ class Model:
     ) -> _Array: ...
     def constrained_dynamics(
         self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,
-        stabilization: float = 0.0,
+        stabilization: float = 0.0, tolerance: float = 1e-6,
     ) -> Tuple[_Array, _Array]: ...
-    def impact(self, q: _Array, qd: _Array, constraints: Sequence[tuple], t: float = 0.0) -> Tuple[_Array, _Array]: ...
+    def impact(
+        self, q: _Array, qd: _Array, constraints: Sequence[tuple], t: float = 0.0, tolerance: float = 1e-6
+    ) -> Tuple[_Array, _Array]: ...
     def simulate(
         self,
         q0: _Array,
@@ -69,6 +71,8 @@ class Model:
         event_toes: Optional[Sequence[int]] = None,
         record_every: int = 1,
         project: bool = True,
+        constraint_tol: float = 1e-6,
+        energy_tol: float = 0.01,
     ) -> Union[dict[str, Any], List[dict[str, Any]]]: ...
     def simulate_many(
         self,
@@ -80,4 +84,6 @@ class Model:
         event_toes: Optional[Sequence[int]] = None,
         record_every: int = 1,
         project: bool = True,
+        constraint_tol: float = 1e-6,
+        energy_tol: float = 0.01,
     ) -> List[dict[str, Any]]: ...

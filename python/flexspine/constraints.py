@@ -23,7 +23,7 @@ from typing import Sequence, Tuple, Union
 
 import numpy as np
 
-from ._validate import as_array, as_finite
+from ._validate import InputTypeError, as_array, as_finite
 
 COORDINATE_NAMES: Tuple[str, ...] = (
     "x_hB", "y_hB", "phi_B", "phi_S", "a_hFL", "a_kFL", "a_hFR", "a_kFR",
@@ -59,10 +59,20 @@ def toe_index(toe: Toe) -> int:
 
 @dataclass(frozen=True)
 class ToeContact:
-    """Toe ``toe`` held at the ground point ``point`` (2 rows; multipliers = ground force)."""
+    """Toe ``toe`` held at the ground point ``point`` (2 rows; multipliers = ground force).
+
+    Parameters
+    ----------
+    toe : str or int
+        ``"FL"``, ``"FR"``, ``"BL"``, ``"BR"`` or an index 0..3.
+    point : (2,) array_like
+        The world point (x, y) [m] the toe is held at. Required: there is no default
+        point, and the state a constraint is used with must have the toe there (to the
+        simulation's ``constraint_tol``), e.g. ``ToeContact("BL", robot.toe_positions(q)[2])``.
+    """
 
     toe: Toe
-    point: Tuple[float, float] = (0.0, 0.0)
+    point: Tuple[float, float]
 
     rows = 2
 
@@ -136,14 +146,24 @@ class JointTrajectory:
 Constraint = Union[ToeContact, JointLock, JointTrajectory]
 
 
+def as_constraint_list(constraints: Sequence[Constraint], name: str = "constraints") -> list:
+    """``constraints`` as a list, or :class:`InputTypeError` if it is not a sequence of
+    constraints (None, a single constraint, a string, a number ...)."""
+    if isinstance(constraints, (ToeContact, JointLock, JointTrajectory)):
+        raise InputTypeError(f"{name} must be a sequence of constraints; wrap a single constraint in a list: "
+                             f"[{type(constraints).__name__}(...)]")
+    if constraints is None or isinstance(constraints, (str, bytes, dict)) or not hasattr(constraints, "__iter__"):
+        raise InputTypeError(f"{name} must be a sequence of ToeContact / JointLock / JointTrajectory "
+                             f"(() for none), got {type(constraints).__name__}")
+    return list(constraints)
+
+
 def specs(constraints: Sequence[Constraint]) -> list:
     """The tuples the extension takes, validating each constraint."""
-    if isinstance(constraints, (ToeContact, JointLock, JointTrajectory)):
-        constraints = [constraints]
     out = []
-    for k, c in enumerate(constraints):
+    for k, c in enumerate(as_constraint_list(constraints)):
         if not isinstance(c, (ToeContact, JointLock, JointTrajectory)):
-            raise ValueError(f"constraints[{k}] must be a ToeContact, JointLock or JointTrajectory, got {type(c).__name__}")
+            raise InputTypeError(f"constraints[{k}] must be a ToeContact, JointLock or JointTrajectory, got {type(c).__name__}")
         out.append(c.spec())
     return out
 

@@ -14,12 +14,19 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union, cast
 import numpy as np
 
 from . import _core
-from ._validate import as_array, as_finite
-from .constraints import Constraint, specs, toe_index
+from ._validate import InputTypeError, as_array, as_bool, as_count, as_finite, as_tolerance
+from .constraints import Constraint, as_constraint_list, specs, toe_index
 from .trajectory import Trajectory
 
 _PARAMETERS = ("m_bB", "m_bF", "m1", "m2", "l_bB", "l_bF", "l1", "l2", "g", "k_s",
                "c_bB", "c_bF", "c1", "c2", "J_bB", "J_bF", "J1", "J2")
+
+#: Default largest constraint error of a state given to the constrained dynamics
+#: [m for toe rows, rad for joint rows; per second for the rates].
+CONSTRAINT_TOL = 1e-6
+
+#: Default relative tolerance of a simulation's energy balance (see ``Robot.simulate``).
+ENERGY_TOL = 1e-2
 
 #: BQR3, paper Table 4.
 BQR3 = dict(m_bB=10.72, m_bF=16.08, m1=2.6, m2=0.81, l_bB=0.24, l_bF=0.36, l1=0.42, l2=0.42)
@@ -74,7 +81,7 @@ class Robot:
             cv = getattr(self, c)
             object.__setattr__(self, c, length / 2 if cv is None else as_finite(c, cv))
             jv = getattr(self, j)
-            object.__setattr__(self, j, mass * length**2 / 12 if jv is None else as_finite(j, jv, positive=True))
+            object.__setattr__(self, j, mass * length * length / 12 if jv is None else as_finite(j, jv, positive=True))
         model = _core.Model(**{k: getattr(self, k) for k in _PARAMETERS})
         object.__setattr__(self, "_model", model)
 
@@ -164,20 +171,59 @@ class Robot:
         return self._model.forward_dynamics(as_array("q", q), as_array("qd", qd), as_array("u", u), f, out)
 
     def constrained_dynamics(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
-                             stabilization: float = 0.0) -> Tuple[np.ndarray, np.ndarray]:
+                             stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL
+                             ) -> Tuple[np.ndarray, np.ndarray]:
         """One KKT solve (MODEL.md section 5): returns ``(qdd, multipliers)``.
 
         ``M qdd + C + G = B u + sum A_k^T mu_k`` with the rows of ``constraints`` imposed
-        at acceleration level (``stabilization`` is the Baumgarte frequency, 0 = none).
-        Raises :class:`flexspine.ConstraintError` if the rows are dependent."""
+        at acceleration level.
+
+        Parameters
+        ----------
+        q, qd : (12,) or (N, 12)
+            State(s). ``q`` must satisfy the position constraints: ``|Phi(q, t)| <=
+            tolerance`` for every row (a toe within ``tolerance`` m of its point, a
+            joint within ``tolerance`` rad of its angle).
+        u : (8,) or (N, 8)
+            Joint torques [N m].
+        constraints : sequence of ToeContact / JointLock / JointTrajectory
+        t : float
+            Time [s] (for JointTrajectory rows).
+        stabilization : float
+            Baumgarte frequency [rad/s], 0 = none.
+        tolerance : float
+            Largest constraint error accepted in ``q`` [m, rad]; ``math.inf`` turns the
+            check off (e.g. to evaluate the Baumgarte-stabilised dynamics off the constraints).
+
+        Returns
+        -------
+        qdd : (12,) or (N, 12)
+        multipliers : (m,) or (N, m)
+            One per constraint row, in order (a toe's ground force, a joint's torque).
+
+        Raises
+        ------
+        ConstraintError
+            If ``q`` violates a row by more than ``tolerance`` (the row and the error
+            are named), or the rows are dependent at ``q`` (a singular set, tested
+            relative to the rows' scale). On a stack the message names the state.
+        ValueError
+            For a malformed argument, or a result that is not finite.
+        """
         return self._model.constrained_dynamics(as_array("q", q), as_array("qd", qd), as_array("u", u),
                                                 specs(constraints), as_finite("t", t),
-                                                as_finite("stabilization", stabilization, nonnegative=True))
+                                                as_finite("stabilization", stabilization, nonnegative=True),
+                                                as_tolerance("tolerance", tolerance))
 
-    def impact(self, q, qd, constraints: Sequence[Constraint], t: float = 0.0) -> np.ndarray:
+    def impact(self, q, qd, constraints: Sequence[Constraint], t: float = 0.0,
+               tolerance: float = CONSTRAINT_TOL) -> np.ndarray:
         """Plastic impact onto ``constraints``: qd projected M-orthogonally onto
-        ``A qd = db/dt`` (momentum of the base kept for joint rows, kinetic energy lost)."""
-        qd_plus, _ = self._model.impact(as_array("q", q), as_array("qd", qd), specs(constraints), as_finite("t", t))
+        ``A qd = db/dt`` (momentum of the base kept for joint rows, kinetic energy lost).
+
+        ``q`` ((12,) or (N, 12)) must satisfy the position constraints to ``tolerance``
+        [m, rad] (ConstraintError naming the row otherwise); returns qd+ of the shape of ``qd``."""
+        qd_plus, _ = self._model.impact(as_array("q", q), as_array("qd", qd), specs(constraints), as_finite("t", t),
+                                        as_tolerance("tolerance", tolerance))
         return qd_plus
 
     # ----------------------------------------------------------------- kinematics
@@ -251,7 +297,8 @@ class Robot:
     def simulate(self, q0, qd0, *, t_end: float, dt: float = 1e-4, t0: float = 0.0,
                  constraints: Sequence[Constraint] = (), torques=None,
                  events: Sequence[str] = (), event_toes: Sequence = ("FL", "FR", "BL", "BR"),
-                 stabilization: Optional[float] = None, project: bool = True, record_every: int = 1):
+                 stabilization: Optional[float] = None, project: bool = True, record_every: int = 1,
+                 constraint_tol: float = CONSTRAINT_TOL, energy_tol: float = ENERGY_TOL):
         """Fixed-step RK4 of the constrained system (MODEL.md section 5).
 
         Parameters
@@ -268,21 +315,53 @@ class Robot:
             ``min(0.025 / h, 50)`` without
         project : after every step, project positions and rates back onto the
             constraints (drift at round-off); False leaves drift control to Baumgarte
-        record_every : record every k-th step (first and last always)
+        record_every : record every k-th step (first and last always), an integer in [1, 2**53]
+        constraint_tol : largest constraint error [m, rad; m/s, rad/s for the rates]
+            accepted in the start state and, with ``project``, after every projection;
+            ``math.inf`` turns both checks off
+        energy_tol : relative tolerance of the energy balance ``E(t) - E(t0) = W(t)``
+            (W: work of the joint torques and constraint forces) checked after every
+            step; ``math.inf`` turns it off
 
         Returns
         -------
         :class:`Trajectory` (or a list of them for a stack of initial states)
+
+        Raises
+        ------
+        ConstraintError
+            If the start state does not satisfy the constraints (positions, or rates
+            ``A qd0 = db/dt``) to ``constraint_tol``; the row and the error are named.
+            Start velocities are never corrected silently: apply :meth:`impact` first
+            to start from a plastic impact (its energy loss is then yours to book).
+            Also for a singular constraint set.
+        ValueError
+            For a malformed argument, or a step ``dt`` too large for the fastest rate
+            of the model at the start state (spine spring, Baumgarte frequency,
+            harmonic trajectories: ``h omega <= 0.25``; body angular speeds: ``h omega <= 0.1``); the
+            message gives the largest stable dt.
+        SimulationError
+            If the run diverges: a non-finite state, a state beyond 1e8 (m, rad, m/s,
+            rad/s), an energy balance off by more than ``energy_tol`` of the run's
+            energy scale, or a projection that does not bring the state back onto the
+            constraints. The message gives the time.
+
+        Notes
+        -----
+        With ``events`` containing ``"liftoff"``, a watched held toe whose normal force
+        is already <= 0 at ``t0`` lifts off at ``t0`` (a one-sample trajectory).
+        Without it, a pulling ground is flagged by :attr:`Trajectory.ground_pulls`.
         """
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         times, values = _torque_table(torques)
-        cons = list(constraints)
+        cons = as_constraint_list(constraints)
         spec = specs(cons)
         out = self._model.simulate(
             as_array("q0", q0), as_array("qd0", qd0), spec, times, values,
             as_finite("t0", t0), as_finite("t_end", t_end), as_finite("dt", dt, positive=True), stab,
-            "touchdown" in events, "liftoff" in events, [toe_index(t) for t in event_toes], record_every,
-            bool(project),
+            "touchdown" in events, "liftoff" in events, _event_toes(event_toes), record_every,
+            as_bool("project", project), as_tolerance("constraint_tol", constraint_tol),
+            as_tolerance("energy_tol", energy_tol),
         )
         if isinstance(out, list):
             return [Trajectory._from_core(d, cons) for d in out]
@@ -290,15 +369,18 @@ class Robot:
 
     def simulate_many(self, runs: Sequence[Dict[str, Any]], *, dt: float = 1e-4, events: Sequence[str] = (),
                       event_toes: Sequence = ("FL", "FR", "BL", "BR"), stabilization: Optional[float] = None,
-                      project: bool = True, record_every: int = 1) -> List[Trajectory]:
+                      project: bool = True, record_every: int = 1, constraint_tol: float = CONSTRAINT_TOL,
+                      energy_tol: float = ENERGY_TOL) -> List[Trajectory]:
         """Independent simulations, in parallel in Rust, each with its own constraints,
         torques, initial state and times (a parameter sweep); the step, events and drift
         control are shared. Each run is a dict with keys ``q0``, ``qd0`` ((12,) each),
         ``t_end`` and optionally ``t0`` (0), ``constraints`` (none) and ``torques`` (None),
-        with the meanings of :meth:`simulate`. Errors name the run's index."""
+        with the meanings of :meth:`simulate` (and its checks). Errors name the run's index."""
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
         packed, cons_per_run = [], []
+        if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
+            raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
         for i, run in enumerate(runs):
             if not isinstance(run, dict):
                 raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
@@ -308,28 +390,44 @@ class Robot:
                                  if unknown else f"runs[{i}]: missing keys {sorted(missing)}")
             try:
                 times, values = _torque_table(run.get("torques"))
-                cons = list(run.get("constraints", ()))
+                cons = as_constraint_list(run.get("constraints", ()))
                 packed.append((as_array("q0", run["q0"]), as_array("qd0", run["qd0"]), specs(cons), times, values,
                                as_finite("t0", run.get("t0", 0.0)), as_finite("t_end", run["t_end"])))
-            except ValueError as exc:
+            except (TypeError, ValueError) as exc:
                 raise type(exc)(f"runs[{i}]: {exc}") from None
             cons_per_run.append(cons)
         out = self._model.simulate_many(packed, as_finite("dt", dt, positive=True), stab, "touchdown" in events,
-                                        "liftoff" in events, [toe_index(t) for t in event_toes], record_every,
-                                        bool(project))
+                                        "liftoff" in events, _event_toes(event_toes), record_every,
+                                        as_bool("project", project), as_tolerance("constraint_tol", constraint_tol),
+                                        as_tolerance("energy_tol", energy_tol))
         return [Trajectory._from_core(d, c) for d, c in zip(out, cons_per_run)]
+
+
+def _names(name: str, value, indices: bool = False) -> tuple:
+    """A string or a sequence of them (or of indices) as a tuple; InputTypeError otherwise."""
+    if isinstance(value, str) or (indices and isinstance(value, (int, np.integer)) and not isinstance(value, bool)):
+        return (value,)
+    if value is None or isinstance(value, (dict, bytes)) or not hasattr(value, "__iter__"):
+        raise InputTypeError(f"{name} must be a name or a sequence of names, got {value!r} ({type(value).__name__})")
+    return tuple(value)
+
+
+def _event_toes(event_toes) -> list:
+    """Toe indices of ``event_toes`` (names or indices)."""
+    return [toe_index(t) for t in _names("event_toes", event_toes, indices=True)]
 
 
 def _common_simulation_options(events, record_every, stabilization):
     """Validate the options every simulation call shares."""
-    events = (events,) if isinstance(events, str) else tuple(events)
+    events = _names("events", events)
     for ev in events:
         if ev not in ("touchdown", "liftoff"):
             raise ValueError(f"events: unknown event {ev!r}; expected 'touchdown' and/or 'liftoff'")
-    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+    if isinstance(record_every, (int, np.integer)) and not isinstance(record_every, bool) and record_every < 1:
         raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
+    record_every = as_count("record_every", record_every)
     stab = None if stabilization is None else as_finite("stabilization", stabilization, nonnegative=True)
-    return events, stab, int(record_every)
+    return events, stab, record_every
 
 
 def _torque_table(torques):

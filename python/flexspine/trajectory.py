@@ -27,6 +27,9 @@ class Trajectory:
     event_time : time the phase ended [s]
     h : the RK4 step used [s]
     constraints : the constraints the phase was simulated with
+    ground_pulls : True if the ground pulls a held toe down (normal force lambda_y < 0)
+        at some recorded state (see :attr:`pulling_toes`): the phase is then not a
+        physical stance (with ``events=("liftoff",)`` the toe would have lifted off)
     """
 
     t: np.ndarray
@@ -54,6 +57,29 @@ class Trajectory:
             event_toe=d["event_toe"], event_time=float(d["event_time"]), h=float(d["h"]),
             constraints=tuple(constraints),
         )
+
+    @property
+    def pulling_toes(self) -> tuple:
+        """Names of the held toes whose normal force is negative (beyond round-off:
+        below -1e-9 of the largest ground force of the phase) at some recorded state;
+        the lift-off state that ends a ``"liftoff"`` phase (lambda_y = 0) is not counted."""
+        from .constraints import TOE_NAMES
+
+        held = sorted(toe_rows(self.constraints))
+        if not held or len(self) == 0:
+            return ()
+        fy = self.toe_forces[:, :, 1]
+        if self.event == "liftoff":
+            fy = fy[:-1]
+        if fy.shape[0] == 0:
+            return ()
+        scale = max(1.0, float(np.max(np.abs(self.toe_forces))))
+        return tuple(TOE_NAMES[k] for k in held if bool(np.any(fy[:, k] < -1e-9 * scale)))
+
+    @property
+    def ground_pulls(self) -> bool:
+        """True if a held toe is pulled into the ground (see :attr:`pulling_toes`)."""
+        return bool(self.pulling_toes)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])

@@ -1,11 +1,12 @@
 //! Batched evaluation over stacks of states (row-major `(N, 12)` slices), spread over
-//! all cores with rayon. Each function writes into a caller-provided output slice.
+//! all cores with rayon. Each function writes into a caller-provided output slice and
+//! returns an error (never panics) if the slices do not hold the same number of rows.
 
 use rayon::prelude::*;
 
 use crate::bias::gravity_from_kinematics;
 use crate::constraints::ConstraintSet;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::forward_dynamics::{forward_dynamics_into, VecU, Workspace};
 use crate::integrator::{check_record_budget, record_bytes, simulate, SimOptions, Torques, Trajectory};
 use crate::inverse_dynamics::{rnea_from_kinematics, RneaTerms};
@@ -40,7 +41,27 @@ where
         .for_each_init(init, |w, (i, row)| f(w, i, row));
 }
 
-/// Like [`for_each_row`] but each row can fail; the error of the lowest failing row is returned.
+/// The number of rows `N` shared by `out` (width `out_width`) and every `(name, slice,
+/// width)` input; an error naming the first slice that disagrees.
+pub fn common_rows(out: &[f64], out_width: usize, inputs: &[(&str, &[f64], usize)]) -> Result<usize> {
+    let shape = |name: &str, len: usize, w: usize| -> Result<usize> {
+        if w == 0 || len % w != 0 {
+            return Err(Error::arg(name, format!("length {len} is not a whole number of rows of {w}")));
+        }
+        Ok(len / w)
+    };
+    let n = shape("out", out.len(), out_width)?;
+    for &(name, x, w) in inputs {
+        let m = shape(name, x.len(), w)?;
+        if m != n {
+            return Err(Error::arg(name, format!("has {m} rows but the output has {n}")));
+        }
+    }
+    Ok(n)
+}
+
+/// Like [`for_each_row`] but each row can fail; the error of the lowest failing row is
+/// returned, wrapped in [`Error::InRow`] with its index.
 pub fn try_for_each_row<W, I, F>(out: &mut [f64], width: usize, init: I, f: F) -> Result<()>
 where
     I: Fn() -> W + Sync + Send,
@@ -60,7 +81,7 @@ where
     });
     match first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
         None => Ok(()),
-        Some((_, e)) => Err(e),
+        Some((row, e)) => Err(Error::InRow { row, error: Box::new(e) }),
     }
 }
 
@@ -71,15 +92,18 @@ fn state(x: &[f64], i: usize) -> VecQ {
 
 /// M(q) for each row of `q` (N x 12) into `out` (N x 144, each block symmetric so
 /// row- and column-major agree).
-pub fn mass_matrix_batch(model: &Model, q: &[f64], out: &mut [f64]) {
+pub fn mass_matrix_batch(model: &Model, q: &[f64], out: &mut [f64]) -> Result<()> {
+    common_rows(out, NQ * NQ, &[("q", q, NQ)])?;
     for_each_row(out, NQ * NQ, Kinematics::default, |kin, i, row| {
         kin.update_positions(model, &state(q, i));
         mass_matrix_into_slice(model, kin, row);
     });
+    Ok(())
 }
 
 /// C(q, qd) for each row into `out` (N x 12).
-pub fn coriolis_batch(model: &Model, q: &[f64], qd: &[f64], out: &mut [f64]) {
+pub fn coriolis_batch(model: &Model, q: &[f64], qd: &[f64], out: &mut [f64]) -> Result<()> {
+    common_rows(out, NQ, &[("q", q, NQ), ("qd", qd, NQ)])?;
     for_each_row(out, NQ, Kinematics::default, |kin, i, row| {
         let qi = state(q, i);
         kin.update_positions(model, &qi);
@@ -88,21 +112,24 @@ pub fn coriolis_batch(model: &Model, q: &[f64], qd: &[f64], out: &mut [f64]) {
         let c = rnea_from_kinematics(model, kin, qi[3], None, RneaTerms { gravity: false, spring: false });
         row.copy_from_slice(c.as_slice());
     });
+    Ok(())
 }
 
 /// G(q) for each row into `out` (N x 12).
-pub fn gravity_batch(model: &Model, q: &[f64], out: &mut [f64]) {
+pub fn gravity_batch(model: &Model, q: &[f64], out: &mut [f64]) -> Result<()> {
+    common_rows(out, NQ, &[("q", q, NQ)])?;
     for_each_row(out, NQ, Kinematics::default, |kin, i, row| {
         let qi = state(q, i);
         kin.update_positions(model, &qi);
         row.copy_from_slice(gravity_from_kinematics(model, kin, qi[3]).as_slice());
     });
+    Ok(())
 }
 
 /// M, C and G of each row in one pass (kinematics computed once, [`LANES`] states at a
 /// time by [`dynamics_terms_lanes`]): `m_out` N x 144, `c_out` and `g_out` N x 12.
-pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f64], c_out: &mut [f64], g_out: &mut [f64]) {
-    let n = q.len() / NQ;
+pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f64], c_out: &mut [f64], g_out: &mut [f64]) -> Result<()> {
+    let n = common_rows(c_out, NQ, &[("q", q, NQ), ("qd", qd, NQ), ("m_out", m_out, NQ * NQ), ("g_out", g_out, NQ)])?;
     // rows [start, start + len) of every array, LANES at a time
     let run = |start: usize, m: &mut [f64], c: &mut [f64], g: &mut [f64]| {
         let len = c.len() / NQ;
@@ -123,7 +150,7 @@ pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f
     };
     if n < SERIAL_BELOW {
         run(0, m_out, c_out, g_out);
-        return;
+        return Ok(());
     }
     let rows = MIN_ROWS_PER_TASK;
     m_out
@@ -132,6 +159,7 @@ pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f
         .zip(g_out.par_chunks_mut(rows * NQ))
         .enumerate()
         .for_each(|(chunk, ((a, b), c))| run(chunk * rows, a, b, c));
+    Ok(())
 }
 
 fn toe_forces(f: Option<&[f64]>, i: usize) -> Option<[V2; NTOE]> {
@@ -149,7 +177,8 @@ pub fn inverse_dynamics_batch(
     qdd: &[f64],
     forces: Option<&[f64]>,
     out: &mut [f64],
-) {
+) -> Result<()> {
+    common_rows(out, NQ, &[("q", q, NQ), ("qd", qd, NQ), ("qdd", qdd, NQ), ("toe_forces", forces.unwrap_or(q), if forces.is_some() { 2 * NTOE } else { NQ })])?;
     for_each_row(out, NQ, Kinematics::default, |kin, i, row| {
         let qi = state(q, i);
         kin.update_positions(model, &qi);
@@ -159,6 +188,7 @@ pub fn inverse_dynamics_batch(
         let tau = rnea_from_kinematics(model, kin, qi[3], f.as_ref(), RneaTerms { gravity: true, spring: true });
         row.copy_from_slice(tau.as_slice());
     });
+    Ok(())
 }
 
 /// Unconstrained forward dynamics for each row; `u` is N x 8.
@@ -170,6 +200,7 @@ pub fn forward_dynamics_batch(
     forces: Option<&[f64]>,
     out: &mut [f64],
 ) -> Result<()> {
+    common_rows(out, NQ, &[("q", q, NQ), ("qd", qd, NQ), ("u", u, NU), ("toe_forces", forces.unwrap_or(q), if forces.is_some() { 2 * NTOE } else { NQ })])?;
     try_for_each_row(out, NQ, Workspace::default, |ws, i, row| {
         let ui = VecU::from_column_slice(&u[i * NU..(i + 1) * NU]);
         let f = toe_forces(forces, i);
@@ -188,6 +219,9 @@ pub fn simulate_batch(
     torques: &Torques,
     opts: &SimOptions,
 ) -> Vec<Result<Trajectory>> {
+    if q0.len() % NQ != 0 || qd0.len() != q0.len() {
+        return vec![Err(Error::arg("qd0", format!("q0 and qd0 must hold the same whole number of rows of {NQ}")))];
+    }
     let n = q0.len() / NQ;
     if let Err(e) = check_record_budget(n as f64 * record_bytes(set, opts), n) {
         return vec![Err(e)];

@@ -16,6 +16,13 @@ use crate::error::{check_finite, Error, Result};
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
 use crate::model::{Model, COORDINATE_NAMES, NQ, NTOE, TOE_NAMES};
 
+/// Largest angle magnitude a lock or prescribed path may ask for \[rad\].
+pub const MAX_ANGLE: f64 = 1e6;
+
+/// Largest acceleration amplitude of a harmonic path \[rad/s^2\] (beyond it the
+/// multiplier that drives the joint is not representable in any meaningful unit).
+pub const MAX_PATH_ACCELERATION: f64 = 1e12;
+
 /// A cubic Hermite spline through `(t_k, angle_k, rate_k)`; outside the table it
 /// continues linearly with the end rate.
 #[derive(Debug, Clone, PartialEq)]
@@ -197,9 +204,10 @@ impl ConstraintSet {
                 }
                 Constraint::Lock { dof, angle } => {
                     Self::check_dof(k, *dof, &mut dof_used)?;
-                    if !angle.is_finite() {
+                    if !(angle.is_finite() && angle.abs() <= MAX_ANGLE) {
                         return Err(Error::InvalidConstraint(format!(
-                            "constraint {k}: lock angle of {} must be finite", COORDINATE_NAMES[*dof]
+                            "constraint {k}: lock value of {} must be finite with magnitude at most {MAX_ANGLE:.0e}, got {angle}",
+                            COORDINATE_NAMES[*dof]
                         )));
                     }
                 }
@@ -210,6 +218,16 @@ impl ConstraintSet {
                             return Err(Error::InvalidConstraint(format!(
                                 "constraint {k}: harmonic path of {} must have finite parameters",
                                 COORDINATE_NAMES[*dof]
+                            )));
+                        }
+                        // the angle, rate and acceleration must stay finite: |a w^2| and |offset| + |a| bounded
+                        if !(offset.abs() + amplitude.abs() <= MAX_ANGLE && (amplitude * omega * omega).abs() <= MAX_PATH_ACCELERATION) {
+                            return Err(Error::InvalidConstraint(format!(
+                                "constraint {k}: harmonic path of {} out of range: |offset| + |amplitude| = {:.3e} rad \
+                                 (at most {MAX_ANGLE:.0e}) and |amplitude omega^2| = {:.3e} rad/s^2 (at most {MAX_PATH_ACCELERATION:.0e})",
+                                COORDINATE_NAMES[*dof],
+                                offset.abs() + amplitude.abs(),
+                                (amplitude * omega * omega).abs()
                             )));
                         }
                     }
@@ -258,6 +276,73 @@ impl ConstraintSet {
     /// First row of toe `i`'s two rows, if that toe is held.
     pub fn toe_row(&self, toe: usize) -> Option<usize> {
         self.toe_row[toe]
+    }
+
+    /// A description of row `r`, e.g. `"row 1 (constraint 0: ToeContact BL, y)"`.
+    pub fn row_label(&self, r: usize) -> String {
+        let mut first = 0;
+        for (k, c) in self.items.iter().enumerate() {
+            if r < first + c.rows() {
+                let what = match c {
+                    Constraint::Toe { toe, .. } => {
+                        format!("ToeContact {}, {}", TOE_NAMES[*toe], if r == first { "x" } else { "y" })
+                    }
+                    Constraint::Lock { dof, .. } => format!("JointLock {}", COORDINATE_NAMES[*dof]),
+                    Constraint::Path { dof, .. } => format!("JointTrajectory {}", COORDINATE_NAMES[*dof]),
+                };
+                return format!("row {r} (constraint {k}: {what})");
+            }
+            first += c.rows();
+        }
+        format!("row {r}")
+    }
+
+    /// The row of `values[..n]` with the largest magnitude and that magnitude (NaN wins).
+    pub fn worst_row(values: &VecQ, n: usize) -> Option<(usize, f64)> {
+        let mut worst: Option<(usize, f64)> = None;
+        for (r, v) in values.iter().take(n).enumerate() {
+            let a = v.abs();
+            if a.is_nan() {
+                return Some((r, a));
+            }
+            if worst.map_or(true, |(_, w)| a > w) {
+                worst = Some((r, a));
+            }
+        }
+        worst
+    }
+
+    /// `Err(ConstraintViolated)` naming the worst row if `|Phi| > tol` (and, with
+    /// `rate_tol`, if `|dPhi/dt| > rate_tol`) for rows evaluated into `rows`.
+    pub fn check_satisfied(&self, rows: &ConstraintRows, tol: f64, rate_tol: Option<f64>, names: (&'static str, &'static str)) -> Result<()> {
+        if let Some((r, e)) = Self::worst_row(&rows.err, rows.n) {
+            if !(e <= tol) {
+                return Err(Error::ConstraintViolated { what: names.0, row: self.row_label(r), error: e, tolerance: tol });
+            }
+        }
+        if let Some(rt) = rate_tol {
+            if let Some((r, e)) = Self::worst_row(&rows.err_rate, rows.n) {
+                if !(e <= rt) {
+                    return Err(Error::ConstraintViolated { what: names.1, row: self.row_label(r), error: e, tolerance: rt });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Check that `(q, qd)` satisfies the rows at time `t`: `|Phi| <= tol` and, if `qd`
+    /// is given, `|dPhi/dt| <= tol` (per second); the error names the worst row.
+    /// `names` are the words for the positions and the velocities in the message.
+    pub fn check_state(&self, model: &Model, t: f64, q: &VecQ, qd: Option<&VecQ>, tol: f64, names: (&'static str, &'static str)) -> Result<()> {
+        if self.rows == 0 {
+            return Ok(());
+        }
+        let zero = VecQ::zeros();
+        let v = qd.unwrap_or(&zero);
+        let kin = Kinematics::at_velocity(model, q, v);
+        let mut rows = ConstraintRows::default();
+        self.evaluate(model, &kin, t, q, v, &mut rows);
+        self.check_satisfied(&rows, tol, qd.map(|_| tol), names)
     }
 
     /// Evaluate every row. `kin` must hold positions, velocities and the `qdd = 0`

@@ -33,7 +33,11 @@ pub type VecU = SVector<f64, NU>;
 
 /// Smallest accepted `sin^2` of the angle between a constraint row and the span of the
 /// rows before it (in the M^-1 metric). Below it the set is called singular.
-pub const SINGULARITY_TOLERANCE: f64 = 1e-12;
+/// The test is relative (scale-free in the rows and in M); the round-off of the
+/// computed `sin^2` is about `eps cond(M)`, ~1e-12 for BQR3, so the threshold keeps
+/// three orders of magnitude above it (a stretched knee within ~3e-5 rad of straight
+/// whose toe is held is singular).
+pub const SINGULARITY_TOLERANCE: f64 = 1e-9;
 
 /// `B u` with `B = [0_(4x8); I_8]`.
 #[inline]
@@ -240,6 +244,32 @@ pub fn impact(
         qd_plus += x.column(k) * impulses[k];
     }
     Ok((qd_plus, impulses))
+}
+
+/// `e_k^T P e_k` for `P = M^-1 - X S^-1 X^T` (`X = M^-1 A^T`): the compliance of
+/// coordinate `k` of the constrained system, from a workspace that holds the factored
+/// M and the rows of the last [`constrained_into`] (the inverse of the inertia that a
+/// force on coordinate k meets; 0 if the constraints fix coordinate k).
+pub fn constrained_compliance(ws: &Workspace, k: usize) -> Result<f64> {
+    let mut col = VecQ::zeros();
+    col[k] = 1.0;
+    solve_in_place(&ws.mass, &mut col);
+    let n = ws.rows.n;
+    if n == 0 {
+        return Ok(col[k]);
+    }
+    let (x, cs) = schur(&ws.mass, &ws.rows)?;
+    let mut y = VecQ::zeros();
+    for r in 0..n {
+        y[r] = x[(k, r)];
+    }
+    let mut z = y;
+    cs.solve_in_place(&mut z);
+    let mut c = col[k];
+    for r in 0..n {
+        c -= y[r] * z[r];
+    }
+    Ok(c)
 }
 
 /// Project `(q, qd)` back onto the constraint manifold after an integration step:

@@ -19,11 +19,12 @@
 //! Nothing is allocated on the heap inside a step: the record buffers are reserved
 //! before the loop.
 
-use crate::constraints::ConstraintSet;
-use crate::error::{check_finite, Error, Result};
-use crate::forward_dynamics::{constrained_into, generalized_torque, project_into, ConstrainedAcceleration, VecU, Workspace};
+use crate::constraints::{ConstraintSet, JointPath, Constraint};
+use crate::energy::energy_terms;
+use crate::error::{check_finite, try_vec, Error, Result};
+use crate::forward_dynamics::{constrained_compliance, constrained_into, generalized_torque, project_into, ConstrainedAcceleration, VecU, Workspace};
 use crate::kinematics::VecQ;
-use crate::model::{Model, NQ, NTOE, NU};
+use crate::model::{Model, BODY_NAMES, NB, NQ, NTOE, NU};
 
 /// Largest record one simulated phase may allocate \[bytes\]; past it [`simulate`] returns
 /// an error instead of letting the allocation fail (which would abort the process).
@@ -137,7 +138,38 @@ pub struct SimOptions {
     pub event_toes: [bool; NTOE],
     /// Record every k-th step (the first and last state are always recorded).
     pub record_every: usize,
+    /// Largest constraint error \[m, rad; m/s, rad/s for the rates\] accepted in the
+    /// start state and, with `project`, after every projection (see [`simulate`]).
+    /// `f64::INFINITY` turns both checks off.
+    pub constraint_tolerance: f64,
+    /// Largest relative error of the energy balance `E(t) - E(t0) = W(t)` before the run
+    /// is stopped as diverging (see [`simulate`]); `f64::INFINITY` turns the check off.
+    pub energy_tolerance: f64,
 }
+
+/// Default [`SimOptions::constraint_tolerance`] \[m, rad\].
+pub const CONSTRAINT_TOLERANCE: f64 = 1e-6;
+
+/// Default [`SimOptions::energy_tolerance`] (relative to the energy scale of the run).
+pub const ENERGY_TOLERANCE: f64 = 1e-2;
+
+/// Largest `h omega` accepted for the fastest rate `omega` of the model at the start
+/// state (spine spring, Baumgarte frequency, prescribed harmonic paths, body angular
+/// speeds). RK4 loses a fraction `(h omega)^6 / 72` of an oscillation's energy per step,
+/// 8.5e-5 per period at `h omega = 0.25` (1 % after ~120 periods, where the energy
+/// check of [`SimOptions::energy_tolerance`] would stop the run), and is unstable
+/// beyond `h omega = 2.83`.
+pub const STABILITY_LIMIT: f64 = 0.25;
+
+/// Largest `h omega` accepted for the angular speed `omega` of a body at the start state:
+/// a spinning robot's legs swing at multiples of it (measured on BQR3 spinning about
+/// its base: relative energy error over 300 steps 6.7e-2 at `h omega = 0.25`, 1.6e-3
+/// at 0.1, 5.5e-5 at 0.05).
+pub const ROTATION_LIMIT: f64 = 0.1;
+
+/// Largest magnitude of any coordinate \[m, rad\] or rate \[m/s, rad/s\] a simulated
+/// state may reach; beyond it the run is stopped as diverging.
+pub const MAX_STATE: f64 = 1e8;
 
 impl Default for SimOptions {
     fn default() -> Self {
@@ -151,6 +183,8 @@ impl Default for SimOptions {
             liftoff: false,
             event_toes: [true; NTOE],
             record_every: 1,
+            constraint_tolerance: CONSTRAINT_TOLERANCE,
+            energy_tolerance: ENERGY_TOLERANCE,
         }
     }
 }
@@ -199,6 +233,11 @@ impl SimOptions {
         }
         if self.record_every == 0 {
             return Err(Error::arg("record_every", "must be >= 1"));
+        }
+        for (name, v) in [("constraint_tolerance", self.constraint_tolerance), ("energy_tolerance", self.energy_tolerance)] {
+            if !(v > 0.0) {
+                return Err(Error::arg(name, format!("must be > 0 (inf turns the check off), got {v}")));
+            }
         }
         Ok(())
     }
@@ -252,13 +291,14 @@ struct Stepper<'a> {
     torques: &'a Torques,
     w: f64,
     project: bool,
+    tol: f64,
     ws: Workspace,
 }
 
 impl Stepper<'_> {
     fn eval(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<ConstrainedAcceleration> {
-        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
-            return Err(Error::Diverged { t });
+        if q.iter().chain(qd.iter()).any(|v| !(v.abs() <= MAX_STATE)) {
+            return Err(out_of_range(t, q, qd));
         }
         let tau = generalized_torque(&self.torques.at(t));
         constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)
@@ -281,14 +321,187 @@ impl Stepper<'_> {
         let k4q = v4;
         let mut qn = q + (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
         let mut vn = qd + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
-        if qn.iter().chain(vn.iter()).any(|v| !v.is_finite()) {
-            return Err(Error::Diverged { t: t + h });
+        if qn.iter().chain(vn.iter()).any(|v| !(v.abs() <= MAX_STATE)) {
+            return Err(out_of_range(t + h, &qn, &vn));
         }
         if self.project {
             project_into(self.model, self.set, t + h, &mut qn, &mut vn, &mut self.ws)?;
         }
         Ok((qn, vn))
     }
+
+    /// [`Stepper::eval`] at a state that ends a step; with projection on, the remaining
+    /// constraint error (computed by the evaluation anyway) is checked against the
+    /// tolerance and the state re-projected (at most [`MAX_PROJECTIONS`] times in all)
+    /// until it holds, else the run ends with [`Error::Unstable`].
+    fn eval_projected(&mut self, t: f64, q: &mut VecQ, qd: &mut VecQ) -> Result<ConstrainedAcceleration> {
+        let mut a = self.eval(t, q, qd)?;
+        if !self.project || a.n == 0 {
+            return Ok(a);
+        }
+        let mut k = 1;
+        loop {
+            match self.set.check_satisfied(&self.ws.rows, self.tol, Some(self.tol), ("the projected position", "the projected velocity")) {
+                Ok(()) => return Ok(a),
+                Err(e) if k >= MAX_PROJECTIONS => {
+                    return Err(Error::Unstable {
+                        t,
+                        message: format!(
+                            "the projection onto the constraints did not converge in {MAX_PROJECTIONS} iterations ({e}); \
+                             the constraints cannot be held (out of reach, or a singular pose), or dt is too large"
+                        ),
+                    })
+                }
+                Err(_) => {}
+            }
+            project_into(self.model, self.set, t, q, qd, &mut self.ws)?;
+            a = self.eval(t, q, qd)?;
+            k += 1;
+        }
+    }
+
+    /// Mechanical energy T + V of the state last evaluated, the power
+    /// `u . qd_joints + mu . (A qd)` of the joint torques and constraint forces there, and T.
+    fn energy_and_power(&self, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration) -> (f64, f64, f64) {
+        let e = energy_terms(self.model, &self.ws.kin, q[3]);
+        let u = self.torques.at(t);
+        let mut p = 0.0;
+        for k in 0..NU {
+            p += u[k] * qd[4 + k];
+        }
+        for r in 0..a.n {
+            p += a.multipliers[r] * self.ws.rows.a.row(r).dot(&qd.transpose());
+        }
+        (e.kinetic() + e.potential(), p, e.kinetic())
+    }
+}
+
+/// Projections (the one of the step included) allowed to bring a state back onto the
+/// constraints before the run is stopped.
+pub const MAX_PROJECTIONS: usize = 4;
+
+fn out_of_range(t: f64, q: &VecQ, qd: &VecQ) -> Error {
+    if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
+        return Error::Diverged { t };
+    }
+    let (i, v, what) = match q.iter().position(|v| v.abs() > MAX_STATE) {
+        Some(i) => (i, q[i], "q"),
+        None => {
+            let i = qd.iter().position(|v| v.abs() > MAX_STATE).unwrap_or(0);
+            (i, qd[i], "qd")
+        }
+    };
+    Error::Unstable {
+        t,
+        message: format!(
+            "simulation diverged: {what}[{i}] ({}) = {v:.3e} left the range |x| <= {MAX_STATE:.0e}; use a smaller dt",
+            crate::model::COORDINATE_NAMES[i]
+        ),
+    }
+}
+
+/// Energy balance of a run: `E(t) - E(t0) - W(t)`, with the work `W` of the joint torques
+/// and constraint forces integrated by the trapezoidal rule over the steps, must stay
+/// below `tolerance * scale`, where the scale is the largest kinetic energy, potential
+/// energy change and total absolute work seen so far (plus 1 mJ).
+struct EnergyBook {
+    e0: f64,
+    kinetic0: f64,
+    work: f64,
+    abs_work: f64,
+    scale: f64,
+    p_prev: f64,
+    tolerance: f64,
+}
+
+/// Absolute floor of the energy scale \[J\]: a robot at rest has a balance of round-off.
+const ENERGY_FLOOR: f64 = 1e-3;
+
+impl EnergyBook {
+    fn new(e0: f64, p0: f64, t0_kinetic: f64, tolerance: f64) -> Self {
+        EnergyBook { e0, kinetic0: t0_kinetic, work: 0.0, abs_work: 0.0, scale: t0_kinetic + ENERGY_FLOOR, p_prev: p0, tolerance }
+    }
+
+    /// Book a step of size `h` ending in energy `e`, power `p`, kinetic energy `kin`;
+    /// an error if the balance is off.
+    fn step(&mut self, t: f64, h: f64, e: f64, p: f64, kin: f64) -> Result<()> {
+        self.work += 0.5 * h * (self.p_prev + p);
+        self.abs_work += 0.5 * h * (self.p_prev.abs() + p.abs());
+        self.p_prev = p;
+        let de = e - self.e0;
+        let dv = de - (kin - self.kinetic0);
+        self.scale = self.scale.max(kin + self.abs_work + dv.abs() + ENERGY_FLOOR);
+        let residual = de - self.work;
+        if !(residual.abs() <= self.tolerance * self.scale) {
+            return Err(Error::Unstable {
+                t,
+                message: format!(
+                    "simulation diverged: the energy changed by {de:.4e} J but the joint torques and constraint \
+                     forces did {:.4e} J of work (balance off by {residual:.3e} J, more than {:.1e} of the run's \
+                     energy scale {:.3e} J); the step is too large for this motion: use a smaller dt",
+                    self.work, self.tolerance, self.scale
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Before a run: the largest rate `omega` of the model at the start state (spine
+/// spring against its constrained inertia, Baumgarte frequency, harmonic paths, body
+/// angular speeds) must satisfy `h omega <= STABILITY_LIMIT`.
+fn stability_guard(model: &Model, set: &ConstraintSet, ws: &Workspace, h: f64, w: f64) -> Result<()> {
+    #[derive(Clone, Copy)]
+    enum Rate {
+        Spring,
+        Baumgarte,
+        Path(usize),
+        Body(usize),
+    }
+    let mut fastest: Option<(f64, Rate)> = None;
+    let mut consider = |omega: f64, what: Rate| {
+        if omega > fastest.map_or(0.0, |f| f.0) {
+            fastest = Some((omega, what));
+        }
+    };
+    if model.params.k_s > 0.0 {
+        let c = constrained_compliance(ws, 3)?;
+        consider((model.params.k_s * c.max(0.0)).sqrt(), Rate::Spring);
+    }
+    if set.n_rows() > 0 {
+        consider(w, Rate::Baumgarte);
+    }
+    for c in set.items() {
+        if let Constraint::Path { dof, path: JointPath::Harmonic { omega, .. } } = c {
+            consider(omega.abs(), Rate::Path(*dof));
+        }
+    }
+    for b in 0..NB {
+        // scaled so that the comparison with STABILITY_LIMIT below is with ROTATION_LIMIT
+        consider(ws.kin.omega[b].abs() * (STABILITY_LIMIT / ROTATION_LIMIT), Rate::Body(b));
+    }
+    let Some((omega, rate)) = fastest else { return Ok(()) };
+    let (omega, limit) = match rate {
+        Rate::Body(_) => (omega * (ROTATION_LIMIT / STABILITY_LIMIT), ROTATION_LIMIT),
+        _ => (omega, STABILITY_LIMIT),
+    };
+    if h * omega > limit {
+        let what = match rate {
+            Rate::Spring => format!("the spine spring k_s = {} N m/rad against the spine's inertia", model.params.k_s),
+            Rate::Baumgarte => "the Baumgarte stabilization frequency".to_string(),
+            Rate::Path(d) => format!("the harmonic trajectory of {}", crate::model::COORDINATE_NAMES[d]),
+            Rate::Body(b) => format!("the angular speed of body {}", BODY_NAMES[b]),
+        };
+        return Err(Error::arg(
+            "dt",
+            format!(
+                "the step h = {h:.3e} s is too large for {what} ({omega:.4e} rad/s): RK4 needs h omega <= {limit} \
+                 to stay stable and accurate; the largest stable dt is {:.3e} s",
+                limit / omega
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Height a free toe must have reached (since the phase began) before its touchdown
@@ -330,6 +543,11 @@ impl Watch {
                 self.armed[t] = true;
             }
         }
+    }
+
+    /// A watched held toe whose normal force is already <= 0 in `vals`.
+    fn pulling(&self, vals: &[f64; 2 * NTOE]) -> Option<usize> {
+        (0..NTOE).find(|&t| self.liftoff[t].is_some() && vals[NTOE + t] <= 0.0)
     }
 
     /// Values of the watched functions (toe heights, normal forces); NaN for unwatched
@@ -404,6 +622,7 @@ pub fn simulate(
     let w = opts.stabilization.unwrap_or_else(|| SimOptions::default_stabilization(h, opts.project));
     let rows = set.n_rows();
     let cap = n_steps / opts.record_every + 2;
+    let tol = opts.constraint_tolerance;
     let bytes = record_bytes(set, opts);
     if bytes > MAX_RECORD_BYTES {
         return Err(Error::arg(
@@ -416,18 +635,19 @@ pub fn simulate(
             ),
         ));
     }
+    let what = "simulation record";
     let mut tr = Trajectory {
-        t: Vec::with_capacity(cap),
-        q: Vec::with_capacity(cap * NQ),
-        qd: Vec::with_capacity(cap * NQ),
-        qdd: Vec::with_capacity(cap * NQ),
-        u: Vec::with_capacity(cap * NU),
-        multipliers: Vec::with_capacity(cap * rows),
+        t: try_vec(cap, what)?,
+        q: try_vec(cap * NQ, what)?,
+        qd: try_vec(cap * NQ, what)?,
+        qdd: try_vec(cap * NQ, what)?,
+        u: try_vec(cap * NU, what)?,
+        multipliers: try_vec(cap * rows, what)?,
         rows,
         event: Event { kind: EventKind::End, toe: None, t: opts.t_end },
         h,
     };
-    let mut st = Stepper { model, set, torques, w, project: opts.project, ws: Workspace::default() };
+    let mut st = Stepper { model, set, torques, w, project: opts.project, tol, ws: Workspace::default() };
     let mut watch = Watch::new(set, opts);
     let record = |tr: &mut Trajectory, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration, torques: &Torques| {
         tr.t.push(t);
@@ -441,21 +661,44 @@ pub fn simulate(
     let (mut q, mut qd) = (*q0, *qd0);
     let mut t = opts.t0;
     let mut acc = st.eval(t, &q, &qd)?;
+    // the start state must lie on the constraints (positions and rates); an error within
+    // the tolerance is projected away before the first step, so that the record and the
+    // energy balance start on the constraints
+    if rows > 0 {
+        set.check_satisfied(&st.ws.rows, tol, Some(tol), ("q0", "qd0"))?;
+        let r = &st.ws.rows;
+        if opts.project && (0..rows).any(|k| r.err[k] != 0.0 || r.err_rate[k] != 0.0) {
+            project_into(model, set, t, &mut q, &mut qd, &mut st.ws)?;
+            acc = st.eval(t, &q, &qd)?;
+        }
+    }
+    stability_guard(model, set, &st.ws, h, w)?;
+    let (e0, p0, kin0) = st.energy_and_power(t, &q, &qd, &acc);
+    let mut book = EnergyBook::new(e0, p0, kin0, opts.energy_tolerance);
     watch.arm(&st.ws);
     let mut vals = watch.values(&st.ws, &acc);
     record(&mut tr, t, &q, &qd, &acc, torques);
+    // a held toe that already pulls (lambda_y <= 0) lifts off at t0
+    if let Some(toe) = watch.pulling(&vals) {
+        tr.event = Event { kind: EventKind::Liftoff, toe: Some(toe), t };
+        return Ok(tr);
+    }
     for k in 1..=n_steps {
         let t_new = opts.t0 + k as f64 * h;
-        let (qn, vn) = st.step(t, &q, &qd, &acc.qdd, t_new - t)?;
-        let acc_new = st.eval(t_new, &qn, &vn)?;
+        let (mut qn, mut vn) = st.step(t, &q, &qd, &acc.qdd, t_new - t)?;
+        let acc_new = st.eval_projected(t_new, &mut qn, &mut vn)?;
         let vals_new = watch.values(&st.ws, &acc_new);
         if let Some(idx) = fired(&vals, &vals_new) {
             let (s, qe, ve, ae) = refine(&mut st, &watch, idx, t, &q, &qd, &acc.qdd, t_new - t, vals[idx], vals_new[idx])?;
+            let (e, p, kin) = st.energy_and_power(t + s, &qe, &ve, &ae);
+            book.step(t + s, s, e, p, kin)?;
             record(&mut tr, t + s, &qe, &ve, &ae, torques);
             let kind = if idx < NTOE { EventKind::Touchdown } else { EventKind::Liftoff };
             tr.event = Event { kind, toe: Some(idx % NTOE), t: t + s };
             return Ok(tr);
         }
+        let (e, p, kin) = st.energy_and_power(t_new, &qn, &vn, &acc_new);
+        book.step(t_new, t_new - t, e, p, kin)?;
         q = qn;
         qd = vn;
         t = t_new;
@@ -492,8 +735,8 @@ fn refine(
     for _ in 0..100 {
         let s = if fhi != flo { (lo * fhi - hi * flo) / (fhi - flo) } else { 0.5 * (lo + hi) };
         let s = if s > lo && s < hi { s } else { 0.5 * (lo + hi) };
-        let (qn, vn) = st.step(t, q, qd, a0, s)?;
-        let an = st.eval(t + s, &qn, &vn)?;
+        let (mut qn, mut vn) = st.step(t, q, qd, a0, s)?;
+        let an = st.eval_projected(t + s, &mut qn, &mut vn)?;
         let f = watch.values(&st.ws, &an)[idx];
         best = Some((s, qn, vn, an));
         if f.abs() < tol || (hi - lo) < 1e-15 * h.max(1e-300) {

@@ -48,6 +48,16 @@ pub const ROOT: usize = usize::MAX;
 /// over the tree compile with every index known.
 pub const PARENT: [usize; NB] = [ROOT, 0, 1, 2, 1, 4, 0, 6, 0, 8];
 
+/// Valid range `[lo, hi]` of each robot parameter, and the range in words.
+pub const PARAMETER_RANGES: [(&[&str], f64, f64, &str); 6] = [
+    (&["m_bB", "m_bF", "m1", "m2"], 1e-6, 1e6, "a mass in [1e-6, 1e6] kg"),
+    (&["l_bB", "l_bF", "l1", "l2"], 1e-6, 1e3, "a length in [1e-6, 1e3] m"),
+    (&["J_bB", "J_bF", "J1", "J2"], 1e-24, 1e12, "an inertia in [1e-24, 1e12] kg m^2"),
+    (&["c_bB", "c_bF", "c1", "c2"], -1e3, 1e3, "a CoM offset in [-1e3, 1e3] m"),
+    (&["g"], -1e3, 1e3, "a gravity in [-1e3, 1e3] m/s^2"),
+    (&["k_s"], 0.0, 1e12, "a stiffness in [0, 1e12] N m/rad"),
+];
+
 /// Physical parameters of the robot. Names follow the paper (Table 4, eq. 17, Appendix A).
 #[allow(non_snake_case)]
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -110,28 +120,22 @@ impl RobotParams {
         Self::uniform_rods(10.72, 16.08, 2.6, 0.81, 0.24, 0.36, 0.42, 0.42, 9.81, 0.0)
     }
 
-    /// Check every parameter; the error names the first bad one.
+    /// Check every parameter against its valid range ([`PARAMETER_RANGES`]); the error
+    /// names the first bad one. The ranges keep every product the dynamics forms (M,
+    /// C, G, energies) far inside float64 for states of the sane range.
     pub fn validate(&self) -> Result<()> {
-        let positive: [(&'static str, f64); 12] = [
+        let values = [
             ("m_bB", self.m_bB), ("m_bF", self.m_bF), ("m1", self.m1), ("m2", self.m2),
             ("l_bB", self.l_bB), ("l_bF", self.l_bF), ("l1", self.l1), ("l2", self.l2),
             ("J_bB", self.J_bB), ("J_bF", self.J_bF), ("J1", self.J1), ("J2", self.J2),
+            ("c_bB", self.c_bB), ("c_bF", self.c_bF), ("c1", self.c1), ("c2", self.c2),
+            ("g", self.g), ("k_s", self.k_s),
         ];
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(Error::InvalidParameter { name, value, expected: "a positive finite number" });
+        for (name, value) in values {
+            let range = PARAMETER_RANGES.iter().find(|r| r.0.contains(&name)).expect("every parameter has a range");
+            if !(value.is_finite() && value >= range.1 && value <= range.2) {
+                return Err(Error::InvalidParameter { name, value, expected: range.3 });
             }
-        }
-        for (name, value) in [("c_bB", self.c_bB), ("c_bF", self.c_bF), ("c1", self.c1), ("c2", self.c2)] {
-            if !value.is_finite() {
-                return Err(Error::InvalidParameter { name, value, expected: "a finite number" });
-            }
-        }
-        if !self.g.is_finite() {
-            return Err(Error::InvalidParameter { name: "g", value: self.g, expected: "a finite number" });
-        }
-        if !(self.k_s.is_finite() && self.k_s >= 0.0) {
-            return Err(Error::InvalidParameter { name: "k_s", value: self.k_s, expected: "a finite number >= 0" });
         }
         Ok(())
     }

@@ -4,7 +4,7 @@
 //! consecutive rows of 12.
 
 use numpy::ndarray::{ArrayD, IxDyn};
-use numpy::{IntoPyArray, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArrayDyn, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 use crate::errors::arg_error;
@@ -96,4 +96,30 @@ pub fn to_numpy<'py>(py: Python<'py>, batch: Option<usize>, tail: &[usize], data
     let arr = ArrayD::from_shape_vec(IxDyn(&shape), data)
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("internal shape error: {e}")))?;
     Ok(arr.into_pyarray(py))
+}
+
+/// A 1-D float64 array (or a sequence of floats) copied into a vector allocated
+/// fallibly: `Err(())` if `obj` is not one, `Ok(Err(MemoryError))` if the copy cannot be had.
+pub fn f64_vec(obj: &Bound<'_, PyAny>) -> Result<PyResult<Vec<f64>>, ()> {
+    if let Ok(a) = obj.extract::<PyReadonlyArray1<'_, f64>>() {
+        let a = a.as_array();
+        return Ok(copy_fallibly(a.len(), a.iter().copied()));
+    }
+    obj.extract::<Vec<f64>>().map(Ok).map_err(|_| ())
+}
+
+/// A `(K, width)` float64 array flattened row by row into a fallibly allocated vector.
+pub fn f64_vec_2d(obj: &Bound<'_, PyAny>, width: usize) -> Result<PyResult<Vec<f64>>, ()> {
+    let a = obj.extract::<PyReadonlyArray2<'_, f64>>().map_err(|_| ())?;
+    let a = a.as_array();
+    if a.ncols() != width {
+        return Err(());
+    }
+    Ok(copy_fallibly(a.len(), a.iter().copied()))
+}
+
+fn copy_fallibly(len: usize, it: impl Iterator<Item = f64>) -> PyResult<Vec<f64>> {
+    let mut v = flexspine_core::error::try_vec(len, "input copy").map_err(|_| crate::errors::memory_error(len))?;
+    v.extend(it);
+    Ok(v)
 }

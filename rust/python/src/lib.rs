@@ -4,11 +4,17 @@
 //! `errors.rs`); all dynamics live in the pyo3-free core. Every state method accepts
 //! one state or a stack with a leading N axis; stacks are evaluated with the GIL
 //! released, spread over all cores.
+//!
+//! What crosses the boundary is checked: every output array is checked to be finite
+//! (one pass over it; an error names the state), every allocation that can fail
+//! raises `MemoryError`, and every method body runs under `catch_unwind`, so that a
+//! panic (a bug) reaches Python as a `RuntimeError`, never as `PanicException`.
 
 mod convert;
 mod errors;
 
 use flexspine_core::batch::{self, for_each_row, try_for_each_row};
+use flexspine_core::error::try_vec;
 use flexspine_core::constraints::{Constraint, ConstraintSet, HermiteTable, JointPath};
 use flexspine_core::energy::{energy_terms, momentum};
 use flexspine_core::forward_dynamics::{constrained_into, generalized_torque, impact, Workspace};
@@ -20,20 +26,14 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
 use convert::{common_batch, to_numpy, StateArg};
-use errors::{arg_error, to_py, ConstraintError, SimulationError};
+use errors::{arg_error, check_output, guarded, memory_error, to_py, to_py_rows, ConstraintError, SimulationError};
 
 type Out<'py> = PyResult<Bound<'py, PyArrayDyn<f64>>>;
 
 /// A zeroed output buffer, or `MemoryError` (instead of the process abort of a failed
 /// `vec!` allocation) when it cannot be had.
 fn zeros(len: usize) -> PyResult<Vec<f64>> {
-    let mut v: Vec<f64> = Vec::new();
-    v.try_reserve_exact(len).map_err(|_| {
-        pyo3::exceptions::PyMemoryError::new_err(format!(
-            "cannot allocate the output ({:.1} GB); use a smaller stack of states",
-            len as f64 * 8.0 / 1e9
-        ))
-    })?;
+    let mut v: Vec<f64> = try_vec(len, "output").map_err(|_| memory_error(len))?;
     v.resize(len, 0.0);
     Ok(v)
 }
@@ -52,6 +52,7 @@ where
         None => f(0, &mut out),
         Some(_) => py.allow_threads(|| for_each_row(&mut out, width, || (), |_, i, row| f(i, row))),
     }
+    check_output("the result", batch, width, &out)?;
     to_numpy(py, batch, out_tail, out)
 }
 
@@ -60,14 +61,15 @@ where
 /// released; returns the array written.
 fn into_out<'py, F>(py: Python<'py>, out: Option<&Bound<'py, PyAny>>, name: &str, batch: Option<usize>, tail: &[usize], f: F) -> Out<'py>
 where
-    F: FnOnce(&mut [f64]) + Send,
+    F: FnOnce(&mut [f64]) -> flexspine_core::Result<()> + Send,
 {
     let Some(o) = out else { return filled(py, batch, tail, f) };
     let arr = out_array(o, name, batch, tail)?;
     {
         let mut rw = writable(&arr, name)?;
         let sl = rw.as_slice_mut().map_err(|_| arg_error(name, "must be C-contiguous"))?;
-        py.allow_threads(|| f(sl));
+        py.allow_threads(|| f(sl)).map_err(|e| to_py_rows(py, e, batch))?;
+        check_output("the result", batch, tail.iter().product(), sl)?;
     }
     Ok(arr)
 }
@@ -99,11 +101,12 @@ fn writable<'py>(arr: &Bound<'py, PyArrayDyn<f64>>, name: &str) -> PyResult<nump
 /// Allocate `(N,)? + tail` outputs, fill them with `f` with the GIL released.
 fn filled<'py, F>(py: Python<'py>, batch: Option<usize>, tail: &[usize], f: F) -> Out<'py>
 where
-    F: FnOnce(&mut [f64]) + Send,
+    F: FnOnce(&mut [f64]) -> flexspine_core::Result<()> + Send,
 {
     let width: usize = tail.iter().product();
     let mut out = zeros(batch.unwrap_or(1) * width)?;
-    py.allow_threads(|| f(&mut out));
+    py.allow_threads(|| f(&mut out)).map_err(|e| to_py_rows(py, e, batch))?;
+    check_output("the result", batch, width, &out)?;
     to_numpy(py, batch, tail, out)
 }
 
@@ -143,9 +146,9 @@ fn parse_constraints(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ConstraintSet> 
                 },
             },
             ("table", 5) => {
-                let t: Vec<f64> = tup.get_item(2)?.extract().map_err(|_| bad("t must be a 1-D float array"))?;
-                let y: Vec<f64> = tup.get_item(3)?.extract().map_err(|_| bad("angle must be a 1-D float array"))?;
-                let yd: Vec<f64> = tup.get_item(4)?.extract().map_err(|_| bad("rate must be a 1-D float array"))?;
+                let t = convert::f64_vec(&tup.get_item(2)?).map_err(|_| bad("t must be a 1-D float64 array"))??;
+                let y = convert::f64_vec(&tup.get_item(3)?).map_err(|_| bad("angle must be a 1-D float64 array"))??;
+                let yd = convert::f64_vec(&tup.get_item(4)?).map_err(|_| bad("rate must be a 1-D float64 array"))??;
                 Constraint::Path {
                     dof: tup.get_item(1)?.extract().map_err(|_| bad("coordinate index must be an int"))?,
                     path: JointPath::Table(HermiteTable::new(t, y, yd).map_err(to_py)?),
@@ -162,17 +165,11 @@ fn parse_torques(times: Option<&Bound<'_, PyAny>>, values: Option<&Bound<'_, PyA
     match (times, values) {
         (None, None) => Ok(Torques::Zero),
         (Some(t), Some(v)) => {
-            let t: Vec<f64> = t.extract().map_err(|_| arg_error("torques", "times must be a 1-D float array"))?;
-            let v: Vec<[f64; NU]> = v
-                .extract::<Vec<Vec<f64>>>()
-                .map_err(|_| arg_error("torques", "values must be a (K, 8) float array"))?
-                .into_iter()
-                .enumerate()
-                .map(|(k, r)| {
-                    <[f64; NU]>::try_from(r.as_slice()).map_err(|_| arg_error("torques", format!("row {k} of values has {} entries, expected 8", r.len())))
-                })
-                .collect::<PyResult<_>>()?;
-            Torques::table(t, v).map_err(to_py)
+            let t = convert::f64_vec(t).map_err(|_| arg_error("torques", "times must be a 1-D float64 array"))??;
+            let flat = convert::f64_vec_2d(v, NU).map_err(|_| arg_error("torques", "values must be a (K, 8) float64 array"))??;
+            let mut rows: Vec<[f64; NU]> = try_vec(flat.len() / NU, "torque table").map_err(to_py)?;
+            rows.extend(flat.chunks_exact(NU).map(|r| <[f64; NU]>::try_from(r).expect("chunks of NU")));
+            Torques::table(t, rows).map_err(to_py)
         }
         _ => Err(arg_error("torques", "give both times and values, or neither")),
     }
@@ -215,8 +212,10 @@ impl PyModel {
         m_bB: f64, m_bF: f64, m1: f64, m2: f64, l_bB: f64, l_bF: f64, l1: f64, l2: f64, g: f64,
         k_s: f64, c_bB: f64, c_bF: f64, c1: f64, c2: f64, J_bB: f64, J_bF: f64, J1: f64, J2: f64,
     ) -> PyResult<Self> {
-        let p = RobotParams { m_bB, m_bF, m1, m2, l_bB, l_bF, l1, l2, g, k_s, c_bB, c_bF, c1, c2, J_bB, J_bF, J1, J2 };
-        Ok(PyModel { inner: Model::new(p).map_err(to_py)? })
+        guarded(|| {
+            let p = RobotParams { m_bB, m_bF, m1, m2, l_bB, l_bF, l1, l2, g, k_s, c_bB, c_bF, c1, c2, J_bB, J_bF, J1, J2 };
+            Ok(PyModel { inner: Model::new(p).map_err(to_py)? })
+        })
     }
 
     /// Whole-robot mass [kg].
@@ -227,319 +226,358 @@ impl PyModel {
 
     #[pyo3(signature = (q, out=None))]
     fn mass_matrix<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> Out<'py> {
-        let qa = StateArg::new("q", q, &[NQ])?;
-        let qs = qa.slice()?;
-        let m = &self.inner;
-        into_out(py, out, "out", qa.batch, &[NQ, NQ], |o| batch::mass_matrix_batch(m, qs, o))
+        guarded(|| {
+            let qa = StateArg::new("q", q, &[NQ])?;
+            let qs = qa.slice()?;
+            let m = &self.inner;
+            into_out(py, out, "out", qa.batch, &[NQ, NQ], |o| batch::mass_matrix_batch(m, qs, o))
+        })
     }
 
     #[pyo3(signature = (q, qd, out=None))]
     fn coriolis<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> Out<'py> {
-        let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
-        let b = common_batch(&[&qa, &va])?;
-        let (qs, vs) = (qa.slice()?, va.slice()?);
-        let m = &self.inner;
-        into_out(py, out, "out", b, &[NQ], |o| batch::coriolis_batch(m, qs, vs, o))
+        guarded(|| {
+            let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
+            let b = common_batch(&[&qa, &va])?;
+            let (qs, vs) = (qa.slice()?, va.slice()?);
+            let m = &self.inner;
+            into_out(py, out, "out", b, &[NQ], |o| batch::coriolis_batch(m, qs, vs, o))
+        })
     }
 
     #[pyo3(signature = (q, out=None))]
     fn gravity<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, out: Option<&Bound<'py, PyAny>>) -> Out<'py> {
-        let qa = StateArg::new("q", q, &[NQ])?;
-        let qs = qa.slice()?;
-        let m = &self.inner;
-        into_out(py, out, "out", qa.batch, &[NQ], |o| batch::gravity_batch(m, qs, o))
+        guarded(|| {
+            let qa = StateArg::new("q", q, &[NQ])?;
+            let qs = qa.slice()?;
+            let m = &self.inner;
+            into_out(py, out, "out", qa.batch, &[NQ], |o| batch::gravity_batch(m, qs, o))
+        })
     }
 
     /// (M, C, G) in one pass over each state; `out` optionally three arrays to fill.
     #[pyo3(signature = (q, qd, out=None))]
     fn dynamics_terms<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, out: Option<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)>) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
-        let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
-        let b = common_batch(&[&qa, &va])?;
-        let (qs, vs) = (qa.slice()?, va.slice()?);
-        let m = &self.inner;
-        match out {
-            None => {
-                let n = b.unwrap_or(1);
-                let (mut mo, mut co, mut go) = (zeros(n * NQ * NQ)?, zeros(n * NQ)?, zeros(n * NQ)?);
-                py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go));
-                Ok((to_numpy(py, b, &[NQ, NQ], mo)?, to_numpy(py, b, &[NQ], co)?, to_numpy(py, b, &[NQ], go)?))
-            }
-            Some((om, oc, og)) => {
-                let am = out_array(&om, "out[0]", b, &[NQ, NQ])?;
-                let ac = out_array(&oc, "out[1]", b, &[NQ])?;
-                let ag = out_array(&og, "out[2]", b, &[NQ])?;
-                {
-                    let (mut wm, mut wc, mut wg) = (writable(&am, "out[0]")?, writable(&ac, "out[1]")?, writable(&ag, "out[2]")?);
-                    let contiguous = |name: &str| arg_error(name, "must be C-contiguous");
-                    let sm = wm.as_slice_mut().map_err(|_| contiguous("out[0]"))?;
-                    let sc = wc.as_slice_mut().map_err(|_| contiguous("out[1]"))?;
-                    let sg = wg.as_slice_mut().map_err(|_| contiguous("out[2]"))?;
-                    py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, sm, sc, sg));
+        guarded(|| {
+            let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
+            let b = common_batch(&[&qa, &va])?;
+            let (qs, vs) = (qa.slice()?, va.slice()?);
+            let m = &self.inner;
+            match out {
+                None => {
+                    let n = b.unwrap_or(1);
+                    let (mut mo, mut co, mut go) = (zeros(n * NQ * NQ)?, zeros(n * NQ)?, zeros(n * NQ)?);
+                    py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go)).map_err(to_py)?;
+                    check_output("M", b, NQ * NQ, &mo)?;
+                    check_output("C", b, NQ, &co)?;
+                    check_output("G", b, NQ, &go)?;
+                    Ok((to_numpy(py, b, &[NQ, NQ], mo)?, to_numpy(py, b, &[NQ], co)?, to_numpy(py, b, &[NQ], go)?))
                 }
-                Ok((am, ac, ag))
+                Some((om, oc, og)) => {
+                    let am = out_array(&om, "out[0]", b, &[NQ, NQ])?;
+                    let ac = out_array(&oc, "out[1]", b, &[NQ])?;
+                    let ag = out_array(&og, "out[2]", b, &[NQ])?;
+                    {
+                        let (mut wm, mut wc, mut wg) = (writable(&am, "out[0]")?, writable(&ac, "out[1]")?, writable(&ag, "out[2]")?);
+                        let contiguous = |name: &str| arg_error(name, "must be C-contiguous");
+                        let sm = wm.as_slice_mut().map_err(|_| contiguous("out[0]"))?;
+                        let sc = wc.as_slice_mut().map_err(|_| contiguous("out[1]"))?;
+                        let sg = wg.as_slice_mut().map_err(|_| contiguous("out[2]"))?;
+                        py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, sm, sc, sg)).map_err(to_py)?;
+                        check_output("M", b, NQ * NQ, sm)?;
+                        check_output("C", b, NQ, sc)?;
+                        check_output("G", b, NQ, sg)?;
+                    }
+                    Ok((am, ac, ag))
+                }
             }
-        }
+        })
     }
 
     /// Per-state kinematic quantities, selected by `what`.
     #[pyo3(signature = (what, q, qd=None))]
     fn kinematics<'py>(&self, py: Python<'py>, what: &str, q: &Bound<'py, PyAny>, qd: Option<&Bound<'py, PyAny>>) -> Out<'py> {
-        let qa = StateArg::new("q", q, &[NQ])?;
-        let va = match qd {
-            Some(v) => Some(StateArg::new("qd", v, &[NQ])?),
-            None => None,
-        };
-        let needs_v = matches!(what, "toe_velocities" | "toe_jdot_qd" | "body_velocities" | "trunk_com_velocity" | "com_velocity" | "momentum" | "energy_terms");
-        if needs_v && va.is_none() {
-            return Err(arg_error("qd", format!("{what} needs the velocities qd")));
-        }
-        let tail: Vec<usize> = match what {
-            "toe_positions" | "toe_velocities" | "toe_jdot_qd" => vec![NTOE, 2],
-            "toe_jacobians" => vec![NTOE, 2, NQ],
-            "body_positions" | "body_velocities" => vec![NB, 3],
-            "joint_positions" => vec![NB, 2],
-            "trunk_com" | "trunk_com_velocity" | "com" | "com_velocity" => vec![2],
-            "momentum" => vec![3],
-            "energy_terms" => vec![4],
-            _ => return Err(PyValueError::new_err(format!("unknown kinematic quantity {what:?}"))),
-        };
-        let qs = qa.slice()?;
-        let vs = match &va {
-            Some(v) => Some(v.slice()?),
-            None => None,
-        };
-        let mut args = vec![&qa];
-        if let Some(v) = &va {
-            args.push(v);
-        }
-        let m = &self.inner;
-        let what = what.to_string();
-        run(py, &args, &tail, move |i, out| {
-            let q = row(qs, i);
-            let mut kin = Kinematics::at(m, &q);
-            if let Some(vs) = vs {
-                kin.update_velocities(m, &row(vs, i));
+        guarded(|| {
+            let qa = StateArg::new("q", q, &[NQ])?;
+            let va = match qd {
+                Some(v) => Some(StateArg::new("qd", v, &[NQ])?),
+                None => None,
+            };
+            let needs_v = matches!(what, "toe_velocities" | "toe_jdot_qd" | "body_velocities" | "trunk_com_velocity" | "com_velocity" | "momentum" | "energy_terms");
+            if needs_v && va.is_none() {
+                return Err(arg_error("qd", format!("{what} needs the velocities qd")));
             }
-            match what.as_str() {
-                "toe_positions" => (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.toe[t].as_slice())),
-                "toe_velocities" => (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.v_toe[t].as_slice())),
-                "toe_jdot_qd" => {
-                    kin.update_velocity_product_accelerations(m);
-                    (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.a_toe[t].as_slice()))
+            let tail: Vec<usize> = match what {
+                "toe_positions" | "toe_velocities" | "toe_jdot_qd" => vec![NTOE, 2],
+                "toe_jacobians" => vec![NTOE, 2, NQ],
+                "body_positions" | "body_velocities" => vec![NB, 3],
+                "joint_positions" => vec![NB, 2],
+                "trunk_com" | "trunk_com_velocity" | "com" | "com_velocity" => vec![2],
+                "momentum" => vec![3],
+                "energy_terms" => vec![4],
+                _ => return Err(PyValueError::new_err(format!("unknown kinematic quantity {what:?}"))),
+            };
+            let qs = qa.slice()?;
+            let vs = match &va {
+                Some(v) => Some(v.slice()?),
+                None => None,
+            };
+            let mut args = vec![&qa];
+            if let Some(v) = &va {
+                args.push(v);
+            }
+            let m = &self.inner;
+            let what = what.to_string();
+            run(py, &args, &tail, move |i, out| {
+                let q = row(qs, i);
+                let mut kin = Kinematics::at(m, &q);
+                if let Some(vs) = vs {
+                    kin.update_velocities(m, &row(vs, i));
                 }
-                "toe_jacobians" => {
-                    for t in 0..NTOE {
-                        let j = kin.toe_jacobian(m, t);
-                        for r in 0..2 {
-                            for c in 0..NQ {
-                                out[(t * 2 + r) * NQ + c] = j[(r, c)];
+                match what.as_str() {
+                    "toe_positions" => (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.toe[t].as_slice())),
+                    "toe_velocities" => (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.v_toe[t].as_slice())),
+                    "toe_jdot_qd" => {
+                        kin.update_velocity_product_accelerations(m);
+                        (0..NTOE).for_each(|t| out[2 * t..2 * t + 2].copy_from_slice(kin.a_toe[t].as_slice()))
+                    }
+                    "toe_jacobians" => {
+                        for t in 0..NTOE {
+                            let j = kin.toe_jacobian(m, t);
+                            for r in 0..2 {
+                                for c in 0..NQ {
+                                    out[(t * 2 + r) * NQ + c] = j[(r, c)];
+                                }
                             }
                         }
                     }
+                    "body_positions" => (0..NB).for_each(|b| {
+                        out[3 * b] = kin.com[b].x;
+                        out[3 * b + 1] = kin.com[b].y;
+                        out[3 * b + 2] = kin.psi[b];
+                    }),
+                    "body_velocities" => (0..NB).for_each(|b| {
+                        out[3 * b] = kin.v_com[b].x;
+                        out[3 * b + 1] = kin.v_com[b].y;
+                        out[3 * b + 2] = kin.omega[b];
+                    }),
+                    "joint_positions" => (0..NB).for_each(|b| out[2 * b..2 * b + 2].copy_from_slice(kin.origin[b].as_slice())),
+                    "trunk_com" => out.copy_from_slice(kin.trunk_com(m).as_slice()),
+                    "trunk_com_velocity" => out.copy_from_slice(kin.trunk_com_velocity(m).as_slice()),
+                    "com" => out.copy_from_slice(kin.com(m).as_slice()),
+                    "com_velocity" => out.copy_from_slice(kin.com_velocity(m).as_slice()),
+                    "momentum" => {
+                        let (p, l) = momentum(m, &kin);
+                        out.copy_from_slice(&[p.x, p.y, l]);
+                    }
+                    "energy_terms" => {
+                        let e = energy_terms(m, &kin, q[3]);
+                        out.copy_from_slice(&[e.translational, e.rotational, e.gravity, e.spring]);
+                    }
+                    _ => {}
                 }
-                "body_positions" => (0..NB).for_each(|b| {
-                    out[3 * b] = kin.com[b].x;
-                    out[3 * b + 1] = kin.com[b].y;
-                    out[3 * b + 2] = kin.psi[b];
-                }),
-                "body_velocities" => (0..NB).for_each(|b| {
-                    out[3 * b] = kin.v_com[b].x;
-                    out[3 * b + 1] = kin.v_com[b].y;
-                    out[3 * b + 2] = kin.omega[b];
-                }),
-                "joint_positions" => (0..NB).for_each(|b| out[2 * b..2 * b + 2].copy_from_slice(kin.origin[b].as_slice())),
-                "trunk_com" => out.copy_from_slice(kin.trunk_com(m).as_slice()),
-                "trunk_com_velocity" => out.copy_from_slice(kin.trunk_com_velocity(m).as_slice()),
-                "com" => out.copy_from_slice(kin.com(m).as_slice()),
-                "com_velocity" => out.copy_from_slice(kin.com_velocity(m).as_slice()),
-                "momentum" => {
-                    let (p, l) = momentum(m, &kin);
-                    out.copy_from_slice(&[p.x, p.y, l]);
-                }
-                "energy_terms" => {
-                    let e = energy_terms(m, &kin, q[3]);
-                    out.copy_from_slice(&[e.translational, e.rotational, e.gravity, e.spring]);
-                }
-                _ => {}
-            }
+            })
         })
     }
 
     #[pyo3(signature = (q, qd, qdd, toe_forces=None, out=None))]
     fn inverse_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, qdd: &Bound<'py, PyAny>, toe_forces: Option<&Bound<'py, PyAny>>, out: Option<&Bound<'py, PyAny>>) -> Out<'py> {
-        let (qa, va, aa) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("qdd", qdd, &[NQ])?);
-        let fa = match toe_forces {
-            Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
-            None => None,
-        };
-        let (qs, vs, as_) = (qa.slice()?, va.slice()?, aa.slice()?);
-        let fs = match &fa {
-            Some(f) => Some(f.slice()?),
-            None => None,
-        };
-        let mut args = vec![&qa, &va, &aa];
-        if let Some(f) = &fa {
-            args.push(f);
-        }
-        let bt = common_batch(&args)?;
-        let m = &self.inner;
-        into_out(py, out, "out", bt, &[NQ], |o| batch::inverse_dynamics_batch(m, qs, vs, as_, fs, o))
+        guarded(|| {
+            let (qa, va, aa) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("qdd", qdd, &[NQ])?);
+            let fa = match toe_forces {
+                Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
+                None => None,
+            };
+            let (qs, vs, as_) = (qa.slice()?, va.slice()?, aa.slice()?);
+            let fs = match &fa {
+                Some(f) => Some(f.slice()?),
+                None => None,
+            };
+            let mut args = vec![&qa, &va, &aa];
+            if let Some(f) = &fa {
+                args.push(f);
+            }
+            let bt = common_batch(&args)?;
+            let m = &self.inner;
+            into_out(py, out, "out", bt, &[NQ], |o| batch::inverse_dynamics_batch(m, qs, vs, as_, fs, o))
+        })
     }
 
     #[pyo3(signature = (q, qd, u, toe_forces=None, out=None))]
     fn forward_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>, toe_forces: Option<&Bound<'py, PyAny>>, out: Option<&Bound<'py, PyAny>>) -> Out<'py> {
-        let (qa, va, ua) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("u", u, &[NU])?);
-        let fa = match toe_forces {
-            Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
-            None => None,
-        };
-        let mut args = vec![&qa, &va, &ua];
-        if let Some(f) = &fa {
-            args.push(f);
-        }
-        let batch = common_batch(&args)?;
-        let (qs, vs, us) = (qa.slice()?, va.slice()?, ua.slice()?);
-        let fs = match &fa {
-            Some(f) => Some(f.slice()?),
-            None => None,
-        };
-        let m = &self.inner;
-        let mut result = Ok(());
-        let arr = into_out(py, out, "out", batch, &[NQ], |o| result = batch::forward_dynamics_batch(m, qs, vs, us, fs, o))?;
-        result.map_err(to_py)?;
-        Ok(arr)
+        guarded(|| {
+            let (qa, va, ua) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("u", u, &[NU])?);
+            let fa = match toe_forces {
+                Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
+                None => None,
+            };
+            let mut args = vec![&qa, &va, &ua];
+            if let Some(f) = &fa {
+                args.push(f);
+            }
+            let batch = common_batch(&args)?;
+            let (qs, vs, us) = (qa.slice()?, va.slice()?, ua.slice()?);
+            let fs = match &fa {
+                Some(f) => Some(f.slice()?),
+                None => None,
+            };
+            let m = &self.inner;
+            into_out(py, out, "out", batch, &[NQ], |o| batch::forward_dynamics_batch(m, qs, vs, us, fs, o))
+        })
     }
 
     /// One KKT solve per state: returns (qdd, multipliers).
-    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0))]
-    fn constrained_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>, constraints: &Bound<'py, PyAny>, t: f64, stabilization: f64) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
-        let set = parse_constraints(Some(constraints))?;
-        if !t.is_finite() {
-            return Err(arg_error("t", "must be finite"));
-        }
-        if !(stabilization.is_finite() && stabilization >= 0.0) {
-            return Err(arg_error("stabilization", "must be finite and >= 0"));
-        }
-        let (qa, va, ua) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("u", u, &[NU])?);
-        let batch = common_batch(&[&qa, &va, &ua])?;
-        let (qs, vs, us) = (qa.slice()?, va.slice()?, ua.slice()?);
-        let nr = set.n_rows();
-        let n = batch.unwrap_or(1);
-        let mut out = zeros(n * (NQ + nr))?;
-        let m = &self.inner;
-        let f = |ws: &mut Workspace, i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
-            let tau = generalized_torque(&VecU::from_column_slice(&us[i * NU..(i + 1) * NU]));
-            let a = constrained_into(m, &set, t, &row(qs, i), &row(vs, i), &tau, stabilization, ws)?;
-            o[..NQ].copy_from_slice(a.qdd.as_slice());
-            o[NQ..].copy_from_slice(&a.multipliers.as_slice()[..nr]);
-            Ok(())
-        };
-        py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, Workspace::default, f)).map_err(to_py)?;
-        split_pair(py, batch, out, NQ, nr)
+    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6))]
+    fn constrained_dynamics<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>, constraints: &Bound<'py, PyAny>, t: f64, stabilization: f64, tolerance: f64) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
+        guarded(|| {
+            let set = parse_constraints(Some(constraints))?;
+            if !t.is_finite() {
+                return Err(arg_error("t", "must be finite"));
+            }
+            if !(stabilization.is_finite() && stabilization >= 0.0) {
+                return Err(arg_error("stabilization", "must be finite and >= 0"));
+            }
+            check_tolerance("tolerance", tolerance)?;
+            let (qa, va, ua) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?, StateArg::new("u", u, &[NU])?);
+            let batch = common_batch(&[&qa, &va, &ua])?;
+            let (qs, vs, us) = (qa.slice()?, va.slice()?, ua.slice()?);
+            let nr = set.n_rows();
+            let n = batch.unwrap_or(1);
+            let mut out = zeros(n * (NQ + nr))?;
+            let m = &self.inner;
+            let f = |ws: &mut Workspace, i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
+                let tau = generalized_torque(&VecU::from_column_slice(&us[i * NU..(i + 1) * NU]));
+                let a = constrained_into(m, &set, t, &row(qs, i), &row(vs, i), &tau, stabilization, ws)?;
+                set.check_satisfied(&ws.rows, tolerance, None, ("q", "qd"))?;
+                o[..NQ].copy_from_slice(a.qdd.as_slice());
+                o[NQ..].copy_from_slice(&a.multipliers.as_slice()[..nr]);
+                Ok(())
+            };
+            py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, Workspace::default, f)).map_err(|e| to_py_rows(py, e, batch))?;
+            check_output("the result", batch, NQ + nr, &out)?;
+            split_pair(py, batch, out, NQ, nr)
+        })
     }
 
     /// Plastic impact onto the constraint set: returns (qd_plus, impulses).
-    #[pyo3(signature = (q, qd, constraints, t=0.0))]
-    fn impact<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, constraints: &Bound<'py, PyAny>, t: f64) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
-        let set = parse_constraints(Some(constraints))?;
-        if !t.is_finite() {
-            return Err(arg_error("t", "must be finite"));
-        }
-        let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
-        let batch = common_batch(&[&qa, &va])?;
-        let (qs, vs) = (qa.slice()?, va.slice()?);
-        let nr = set.n_rows();
-        let n = batch.unwrap_or(1);
-        let mut out = zeros(n * (NQ + nr))?;
-        let m = &self.inner;
-        let f = |_: &mut (), i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
-            let (v, imp) = impact(m, &set, t, &row(qs, i), &row(vs, i))?;
-            o[..NQ].copy_from_slice(v.as_slice());
-            o[NQ..].copy_from_slice(&imp.as_slice()[..nr]);
-            Ok(())
-        };
-        py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, || (), f)).map_err(to_py)?;
-        split_pair(py, batch, out, NQ, nr)
+    #[pyo3(signature = (q, qd, constraints, t=0.0, tolerance=1e-6))]
+    fn impact<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>, constraints: &Bound<'py, PyAny>, t: f64, tolerance: f64) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
+        guarded(|| {
+            let set = parse_constraints(Some(constraints))?;
+            if !t.is_finite() {
+                return Err(arg_error("t", "must be finite"));
+            }
+            check_tolerance("tolerance", tolerance)?;
+            let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("qd", qd, &[NQ])?);
+            let batch = common_batch(&[&qa, &va])?;
+            let (qs, vs) = (qa.slice()?, va.slice()?);
+            let nr = set.n_rows();
+            let n = batch.unwrap_or(1);
+            let mut out = zeros(n * (NQ + nr))?;
+            let m = &self.inner;
+            let f = |_: &mut (), i: usize, o: &mut [f64]| -> flexspine_core::Result<()> {
+                set.check_state(m, t, &row(qs, i), None, tolerance, ("q", "qd"))?;
+                let (v, imp) = impact(m, &set, t, &row(qs, i), &row(vs, i))?;
+                o[..NQ].copy_from_slice(v.as_slice());
+                o[NQ..].copy_from_slice(&imp.as_slice()[..nr]);
+                Ok(())
+            };
+            py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, || (), f)).map_err(|e| to_py_rows(py, e, batch))?;
+            check_output("the result", batch, NQ + nr, &out)?;
+            split_pair(py, batch, out, NQ, nr)
+        })
     }
 
     /// RK4 simulation of one phase; a dict of arrays, or a list of dicts for a stack.
-    #[pyo3(signature = (q0, qd0, constraints=None, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, touchdown=false, liftoff=false, event_toes=None, record_every=1, project=true))]
+    #[pyo3(signature = (q0, qd0, constraints=None, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, touchdown=false, liftoff=false, event_toes=None, record_every=1, project=true, constraint_tol=1e-6, energy_tol=1e-2))]
     fn simulate<'py>(
         &self, py: Python<'py>, q0: &Bound<'py, PyAny>, qd0: &Bound<'py, PyAny>,
         constraints: Option<&Bound<'py, PyAny>>, torque_times: Option<&Bound<'py, PyAny>>,
         torque_values: Option<&Bound<'py, PyAny>>, t0: f64, t_end: f64, dt: f64,
         stabilization: Option<f64>, touchdown: bool, liftoff: bool, event_toes: Option<Vec<usize>>,
-        record_every: usize, project: bool,
+        record_every: usize, project: bool, constraint_tol: f64, energy_tol: f64,
     ) -> PyResult<PyObject> {
-        let set = parse_constraints(constraints)?;
-        let torques = parse_torques(torque_times, torque_values)?;
-        let toes = parse_event_toes(event_toes)?;
-        let opts = SimOptions { t0, t_end, dt, stabilization, project, touchdown, liftoff, event_toes: toes, record_every };
-        let (qa, va) = (StateArg::new("q0", q0, &[NQ])?, StateArg::new("qd0", qd0, &[NQ])?);
-        let batch = common_batch(&[&qa, &va])?;
-        let (qs, vs) = (qa.slice()?, va.slice()?);
-        let m = &self.inner;
-        match batch {
-            None => {
-                let tr = py.allow_threads(|| simulate(m, &set, &row(qs, 0), &row(vs, 0), &torques, &opts)).map_err(to_py)?;
-                Ok(trajectory_dict(py, tr)?.into_any().unbind())
-            }
-            Some(_) => {
-                let results = py.allow_threads(|| flexspine_core::batch::simulate_batch(m, &set, qs, vs, &torques, &opts));
-                let list = PyList::empty(py);
-                for (i, r) in results.into_iter().enumerate() {
-                    let tr = r.map_err(|e| labelled(py, e, &format!("initial state {i}")))?;
-                    list.append(trajectory_dict(py, tr)?)?;
+        guarded(|| {
+            let set = parse_constraints(constraints)?;
+            let torques = parse_torques(torque_times, torque_values)?;
+            let toes = parse_event_toes(event_toes)?;
+            let opts = SimOptions { t0, t_end, dt, stabilization, project, touchdown, liftoff, event_toes: toes, record_every, constraint_tolerance: constraint_tol, energy_tolerance: energy_tol };
+            let (qa, va) = (StateArg::new("q0", q0, &[NQ])?, StateArg::new("qd0", qd0, &[NQ])?);
+            let batch = common_batch(&[&qa, &va])?;
+            let (qs, vs) = (qa.slice()?, va.slice()?);
+            let m = &self.inner;
+            match batch {
+                None => {
+                    let tr = py.allow_threads(|| simulate(m, &set, &row(qs, 0), &row(vs, 0), &torques, &opts)).map_err(to_py)?;
+                    Ok(trajectory_dict(py, tr)?.into_any().unbind())
                 }
-                Ok(list.into_any().unbind())
+                Some(_) => {
+                    let results = py.allow_threads(|| flexspine_core::batch::simulate_batch(m, &set, qs, vs, &torques, &opts));
+                    let list = PyList::empty(py);
+                    for (i, r) in results.into_iter().enumerate() {
+                        let tr = r.map_err(|e| labelled(py, e, &format!("initial state {i}")))?;
+                        list.append(trajectory_dict(py, tr)?)?;
+                    }
+                    Ok(list.into_any().unbind())
+                }
             }
-        }
+        })
     }
 
     /// Independent runs in parallel, each a tuple (q0, qd0, constraints, torque_times,
     /// torque_values, t0, t_end); the step, events and drift control are shared.
-    #[pyo3(signature = (runs, dt=1e-4, stabilization=None, touchdown=false, liftoff=false, event_toes=None, record_every=1, project=true))]
+    #[pyo3(signature = (runs, dt=1e-4, stabilization=None, touchdown=false, liftoff=false, event_toes=None, record_every=1, project=true, constraint_tol=1e-6, energy_tol=1e-2))]
     fn simulate_many<'py>(
         &self, py: Python<'py>, runs: &Bound<'py, PyAny>, dt: f64, stabilization: Option<f64>,
         touchdown: bool, liftoff: bool, event_toes: Option<Vec<usize>>, record_every: usize, project: bool,
+        constraint_tol: f64, energy_tol: f64,
     ) -> PyResult<Bound<'py, PyList>> {
-        let toes = parse_event_toes(event_toes)?;
-        let items: Vec<Bound<'py, PyAny>> = runs.extract().map_err(|_| arg_error("runs", "expected a sequence of run tuples"))?;
-        let mut parsed = Vec::with_capacity(items.len());
-        for (i, item) in items.iter().enumerate() {
-            let run = (|| -> PyResult<batch::Run> {
-                let tup = item.downcast::<PyTuple>().map_err(|_| arg_error("runs", "each run must be a tuple"))?;
-                if tup.len() != 7 {
-                    return Err(arg_error("runs", format!("a run tuple has 7 entries, got {}", tup.len())));
-                }
-                let (q0, qd0) = (tup.get_item(0)?, tup.get_item(1)?);
-                let (qa, va) = (StateArg::new("q0", &q0, &[NQ])?, StateArg::new("qd0", &qd0, &[NQ])?);
-                if qa.batch.is_some() || va.batch.is_some() {
-                    return Err(arg_error("q0/qd0", "each run has one initial state of shape (12,)"));
-                }
-                let cons = tup.get_item(2)?;
-                let (tt, tv) = (tup.get_item(3)?, tup.get_item(4)?);
-                let set = parse_constraints(Some(&cons))?;
-                let torques = parse_torques(if tt.is_none() { None } else { Some(&tt) }, if tv.is_none() { None } else { Some(&tv) })?;
-                let (t0, t_end): (f64, f64) = (tup.get_item(5)?.extract()?, tup.get_item(6)?.extract()?);
-                let opts = SimOptions { t0, t_end, dt, stabilization, project, touchdown, liftoff, event_toes: toes, record_every };
-                Ok(batch::Run { set, q0: row(qa.slice()?, 0), qd0: row(va.slice()?, 0), torques, opts })
-            })()
-            .map_err(|e| {
-                let msg = format!("runs[{i}]: {}", e.value(py));
-                if e.is_instance_of::<ConstraintError>(py) { ConstraintError::new_err(msg) } else { PyValueError::new_err(msg) }
-            })?;
-            parsed.push(run);
-        }
-        let m = &self.inner;
-        let results = py.allow_threads(|| batch::simulate_runs(m, &parsed));
-        let list = PyList::empty(py);
-        for (i, r) in results.into_iter().enumerate() {
-            let tr = r.map_err(|e| labelled(py, e, &format!("runs[{i}]")))?;
-            list.append(trajectory_dict(py, tr)?)?;
-        }
-        Ok(list)
+        guarded(|| {
+            let toes = parse_event_toes(event_toes)?;
+            let items: Vec<Bound<'py, PyAny>> = runs.extract().map_err(|_| arg_error("runs", "expected a sequence of run tuples"))?;
+            let mut parsed = Vec::with_capacity(items.len());
+            for (i, item) in items.iter().enumerate() {
+                let run = (|| -> PyResult<batch::Run> {
+                    let tup = item.downcast::<PyTuple>().map_err(|_| arg_error("runs", "each run must be a tuple"))?;
+                    if tup.len() != 7 {
+                        return Err(arg_error("runs", format!("a run tuple has 7 entries, got {}", tup.len())));
+                    }
+                    let (q0, qd0) = (tup.get_item(0)?, tup.get_item(1)?);
+                    let (qa, va) = (StateArg::new("q0", &q0, &[NQ])?, StateArg::new("qd0", &qd0, &[NQ])?);
+                    if qa.batch.is_some() || va.batch.is_some() {
+                        return Err(arg_error("q0/qd0", "each run has one initial state of shape (12,)"));
+                    }
+                    let cons = tup.get_item(2)?;
+                    let (tt, tv) = (tup.get_item(3)?, tup.get_item(4)?);
+                    let set = parse_constraints(Some(&cons))?;
+                    let torques = parse_torques(if tt.is_none() { None } else { Some(&tt) }, if tv.is_none() { None } else { Some(&tv) })?;
+                    let (t0, t_end): (f64, f64) = (tup.get_item(5)?.extract()?, tup.get_item(6)?.extract()?);
+                    let opts = SimOptions { t0, t_end, dt, stabilization, project, touchdown, liftoff, event_toes: toes, record_every, constraint_tolerance: constraint_tol, energy_tolerance: energy_tol };
+                    Ok(batch::Run { set, q0: row(qa.slice()?, 0), qd0: row(va.slice()?, 0), torques, opts })
+                })()
+                .map_err(|e| {
+                    let msg = format!("runs[{i}]: {}", e.value(py));
+                    if e.is_instance_of::<ConstraintError>(py) { ConstraintError::new_err(msg) } else { PyValueError::new_err(msg) }
+                })?;
+                parsed.push(run);
+            }
+            let m = &self.inner;
+            let results = py.allow_threads(|| batch::simulate_runs(m, &parsed));
+            let list = PyList::empty(py);
+            for (i, r) in results.into_iter().enumerate() {
+                let tr = r.map_err(|e| labelled(py, e, &format!("runs[{i}]")))?;
+                list.append(trajectory_dict(py, tr)?)?;
+            }
+            Ok(list)
+        })
     }
+}
+
+fn check_tolerance(name: &str, v: f64) -> PyResult<()> {
+    if !(v > 0.0) {
+        return Err(arg_error(name, format!("must be > 0 (inf turns the check off), got {v}")));
+    }
+    Ok(())
 }
 
 fn parse_event_toes(event_toes: Option<Vec<usize>>) -> PyResult<[bool; NTOE]> {
@@ -570,8 +608,8 @@ fn labelled(py: Python<'_>, e: flexspine_core::Error, what: &str) -> PyErr {
 
 fn split_pair<'py>(py: Python<'py>, batch: Option<usize>, out: Vec<f64>, a: usize, b: usize) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
     let n = batch.unwrap_or(1);
-    let mut x = Vec::with_capacity(n * a);
-    let mut y = Vec::with_capacity(n * b);
+    let mut x: Vec<f64> = try_vec(n * a, "output").map_err(|_| memory_error(n * a))?;
+    let mut y: Vec<f64> = try_vec(n * b, "output").map_err(|_| memory_error(n * b))?;
     for i in 0..n {
         let r = &out[i * (a + b)..(i + 1) * (a + b)];
         x.extend_from_slice(&r[..a]);
@@ -580,10 +618,28 @@ fn split_pair<'py>(py: Python<'py>, batch: Option<usize>, out: Vec<f64>, a: usiz
     Ok((to_numpy(py, batch, &[a], x)?, to_numpy(py, batch, &[b], y)?))
 }
 
+/// Build rayon's global thread pool now, fallibly: with the size the environment asks
+/// for (`RAYON_NUM_THREADS`), else with the number of cores, else with one thread. A
+/// pool that cannot be built at all leaves the stack calls to fail with a normal
+/// exception (a panic caught at the boundary) instead of a `PanicException`.
+fn init_thread_pool() {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    for threads in [None, Some(cores), Some(1)] {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(k) = threads {
+            b = b.num_threads(k);
+        }
+        if b.build_global().is_ok() {
+            return;
+        }
+    }
+}
+
 /// The extension module.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
+    init_thread_pool();
     m.add_class::<PyModel>()?;
     m.add("ConstraintError", py.get_type::<ConstraintError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
