@@ -237,7 +237,7 @@ def test_finite_but_extreme_inputs_raise_instead_of_returning_nan(robot, call):
 def test_extreme_parameters_and_paths_are_refused(robot):
     with pytest.raises(ValueError, match=r"robot parameter g = 1e308 is invalid: expected a gravity in"):
         Robot.bqr3(g=1e308)
-    with pytest.raises(ValueError, match=r"robot parameter l1 = 1e300 is invalid: expected a length in \[1e-6, 1e3\] m"):
+    with pytest.raises(ValueError, match=r"robot parameter l1 = 1e300 is invalid: expected a length in \(0, 1e3\] m"):
         Robot.bqr3(l1=1e300)
     q = stance()
     with pytest.raises(ConstraintError, match="harmonic path of phi_S out of range"):

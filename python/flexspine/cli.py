@@ -1,4 +1,5 @@
-"""Command line: ``flexspine reproduce`` (also ``python -m flexspine reproduce``).
+"""Command line: ``flexspine reproduce`` (also ``python -m flexspine reproduce``), ``flexspine sweep``
+and ``flexspine sweep-plot`` (design-space sweeps, docs/sweep.md).
 
 Runs the flight-phase experiment of the paper for Table 5 (rigid trunk and six start
 spine angles, the paper's method and the full model), and writes into ``--out``
@@ -13,8 +14,13 @@ spine angles, the paper's method and the full model), and writes into ``--out``
 * ``run.json``    -- the settings and timings of the run.
 
 All input is checked before any work (exit code 2 with a message naming the option).
-The files are written into a temporary folder beside ``--out`` and moved into place at
-the end, so a run that fails half-way leaves no half-written files (exit code 1).
+The output folder is replaced whole or not at all (``flexspine._atomic.atomic_output_dir``):
+the files are written into a temporary folder beside ``--out`` on the same filesystem and
+swapped in with renames when everything is written, so a run that fails half-way (exit
+code 1), is interrupted (130) or terminated (``SIGTERM``: 143) leaves the previous output
+exactly as it was. An existing ``--out`` must be empty or an earlier flexspine output
+(it holds the marker file ``.flexspine-output``); a folder with other files is refused,
+so that no file of the user's is ever deleted.
 """
 
 from __future__ import annotations
@@ -23,9 +29,7 @@ import argparse
 import json
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 from typing import Any, Dict, List, Optional, Sequence, TextIO, Tuple
 
@@ -93,7 +97,8 @@ class ReproduceSettings:
     """Validated settings of one ``reproduce`` run."""
 
     def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
-                 spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int]) -> None:
+                 spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int],
+                 robot: Any = None, robot_source: Optional[str] = None) -> None:
         self.out = out
         self.cases = cases
         self.spine_angles_deg = spine_angles_deg
@@ -104,15 +109,37 @@ class ReproduceSettings:
         self.quick = quick
         self.progress = progress
         self.workers = workers
+        self.robot = robot
+        self.robot_source = robot_source
 
     def as_dict(self) -> Dict[str, Any]:
         return {"out": self.out, "speeds": [c.v_STx for c in self.cases], "cases": [c.index for c in self.cases],
                 "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
-                "torques": self.torques, "dpi": self.dpi, "quick": self.quick, "workers": self.workers}
+                "torques": self.torques, "dpi": self.dpi, "quick": self.quick, "workers": self.workers,
+                "robot": _robot_record(self.robot, self.robot_source)}
+
+
+def _robot_record(robot: Any, source: Optional[str]) -> Optional[Dict[str, Any]]:
+    """The robot of a run for run.json: its source, name and all parameters."""
+    if robot is None:
+        return None
+    return {"source": source if source is not None else "bqr3 (built in)", "name": robot.name,
+            "parameters": robot.to_dict()}
+
+
+def _robot_option(args: argparse.Namespace) -> Any:
+    """The Robot of ``--robot`` (BQR3 when not given); UsageError naming the option otherwise."""
+    from flexspine.robot_file import RobotFileError, robot_from_args
+
+    try:
+        return robot_from_args(args)
+    except RobotFileError as err:
+        raise UsageError(f"--robot: {err}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
     from flexspine.paper.fullmodel import SPINE_MODES, TORQUE_VARIANTS
+    from flexspine.robot_file import add_robot_argument
 
     parser = argparse.ArgumentParser(prog="flexspine", description="Flexible-spine quadruped dynamics and the "
                                      "flight-phase experiment of Jiang et al.")
@@ -139,36 +166,243 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--dpi", type=int, help=f"figure resolution (default {DEFAULT_DPI})")
     rep.add_argument("--workers", type=int, help="simulation threads (default: number of CPUs)")
     rep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_robot_argument(rep)
+    _add_export_parser(sub)
+    _add_sweep_parsers(sub)
     return parser
 
 
-def _writable_target(out: str) -> str:
-    """Absolute output path after checking it can be created and written; UsageError otherwise."""
-    if not out or not out.strip():
-        raise UsageError("--out must be a folder path, got an empty string")
-    path = os.path.abspath(os.path.expanduser(out))
-    if os.path.exists(path):
-        if not os.path.isdir(path):
-            raise UsageError(f"--out {out!r} exists and is not a folder")
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise UsageError(f"--out {out!r} is not writable")
-    ancestor = os.path.dirname(path)
-    while ancestor and not os.path.exists(ancestor):
-        parent = os.path.dirname(ancestor)
-        if parent == ancestor:
-            break
-        ancestor = parent
-    if not os.path.isdir(ancestor):
-        raise UsageError(f"--out {out!r}: {ancestor!r} is not a folder, so the output folder cannot be created")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise UsageError(f"--out {out!r} cannot be written: no write permission in {ancestor!r}")
-    # the temporary folder goes beside the target: probe that it can be made there
+def _add_export_parser(sub: Any) -> None:
+    """``flexspine export``: the robot as URDF or MJCF (flexspine.export)."""
+    from flexspine.export import FORMATS
+    from flexspine.robot_file import add_robot_argument
+
+    exp = sub.add_parser("export", help="write the robot as URDF or MJCF (for Pinocchio, MuJoCo, Drake)",
+                         description="Write the planar robot as URDF or MJCF: base as slide x, slide z, hinge; "
+                                     "joint qNN = generalised coordinate NN of MODEL.md; hinges about -y, so "
+                                     "angles equal the model's (see docs/robot-files.md).")
+    exp.add_argument("--format", required=True, choices=FORMATS, help="urdf or mjcf")
+    exp.add_argument("-o", "--output", required=True, metavar="PATH", help="file to write (replaced whole)")
+    exp.add_argument("--ground", action="store_true",
+                     help="mjcf only: add a floor and toe contact spheres (MuJoCo contact with friction)")
+    exp.add_argument("--friction", type=float, default=None, help="mjcf --ground: Coulomb friction mu (default 1)")
+    add_robot_argument(exp)
+
+
+def _writable_file(option: str, path: str) -> str:
+    """Absolute path of an output file whose folder exists and is writable; UsageError otherwise."""
+    if not path or not path.strip():
+        raise UsageError(f"{option} must be a file path, got an empty string")
+    full = os.path.abspath(os.path.expanduser(path))
+    folder = os.path.dirname(full)
+    if os.path.isdir(full):
+        raise UsageError(f"{option} {path!r} is a folder; give a file name")
+    if not os.path.isdir(folder):
+        raise UsageError(f"{option} {path!r}: the folder {folder!r} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {path!r}: no write permission in the folder {folder!r}")
+    return full
+
+
+def run_export(args: argparse.Namespace) -> str:
+    """Validate and run ``flexspine export``; returns the written path (UsageError on bad input)."""
+    from flexspine.export import export
+
+    options: Dict[str, Any] = {}
+    if args.format != "mjcf" and (args.ground or args.friction is not None):
+        raise UsageError("--ground and --friction apply to --format mjcf only")
+    if args.friction is not None:
+        if not (math.isfinite(args.friction) and args.friction > 0):
+            raise UsageError(f"--friction must be a finite coefficient > 0, got {args.friction!r}")
+        options["friction"] = args.friction
+    robot = _robot_option(args)
+    path = _writable_file("-o", args.output)
+    return export(robot, path, args.format, ground=args.ground, **options)
+
+
+def _add_sweep_parsers(sub: Any) -> None:
+    """The ``sweep`` and ``sweep-plot`` subcommands (flexspine.sweep)."""
+    from flexspine.robot_file import add_robot_argument
+
+    sw = sub.add_parser("sweep", help="sweep the design space on Dask into a Parquet folder",
+                        description="Run every case of a grid (the cartesian product of the given axes, or --grid "
+                                    "FILE) by each method, in chunks on Dask (a LocalCluster unless --scheduler) or "
+                                    "a process pool, into a resumable Parquet folder (one file per chunk). "
+                                    "Ranges are start:stop:step (stop included) or comma lists.")
+    sw.add_argument("--speeds", metavar="RANGE", help="v_STx [m/s], e.g. 2.5:7.0:0.25 (default: the Table 5 speeds)")
+    sw.add_argument("--spine-angles", metavar="RANGE",
+                    help="phi_s0 [deg], e.g. -55:0:5; 0 is the rigid trunk (default: 0,-5,-15,...,-55)")
+    sw.add_argument("--k-s", metavar="LIST", help="spine stiffness: law (eq. 21), <f>x (eq. 21 times f) or N m/rad, "
+                                                 "e.g. law,0.5x,2x (default law)")
+    sw.add_argument("--c", metavar="LIST", help="rear toe position [m], 'table' (Table 5, interpolated in speed) or "
+                                               "'solve' (eq. 16 for theta_LA) (default table)")
+    sw.add_argument("--theta-la", metavar="RANGE", help="target landing pitch [deg] used by --c solve (default -15)")
+    sw.add_argument("--x-la", metavar="LIST", help="landing distance x_LA [m] or 'table' (default table)")
+    sw.add_argument("--dt", metavar="LIST", help="RK4 step [s] (default 5e-4)")
+    sw.add_argument("--spine", metavar="LIST", help="prescribed and/or passive (default prescribed)")
+    sw.add_argument("--torques", metavar="LIST", help="fourier and/or newton (default fourier)")
+    sw.add_argument("--param", action="append", default=[], metavar="NAME=RANGE",
+                    help="a robot parameter axis, e.g. --param m_bF=12:20:2 --param l1=0.40,0.42 (repeatable)")
+    sw.add_argument("--grid", metavar="FILE", help="explicit cases: a CSV or Parquet table whose columns are axes "
+                                                  "(instead of the axis options)")
+    sw.add_argument("--methods", default="paper,full", metavar="LIST", help="methods to run (default paper,full)")
+    sw.add_argument("--out", default="sweep", help="output folder (default sweep/)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler of an existing cluster, tcp://host:8786")
+    sw.add_argument("--backend", choices=("dask", "processes"), default="dask",
+                    help="dask (default; a LocalCluster unless --scheduler) or a plain process pool")
+    sw.add_argument("--workers", type=int, help="worker processes of the local cluster/pool (default: CPU count)")
+    sw.add_argument("--chunk-size", type=int, default=256, help="cases per task and per Parquet file (default 256)")
+    sw.add_argument("--flight", choices=("closed_form", "rk4"), default="closed_form",
+                    help="the locked robot's flight: exact rigid-body motion (default) or RK4")
+    sw.add_argument("--overwrite", action="store_true", help="replace a folder that holds another sweep")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_robot_argument(sw)
+
+    sp = sub.add_parser("sweep-plot", help="maps of a sweep folder (heatmaps; an overview page without --z)",
+                        description="Draw a metric of a sweep over two axes, flagged cases hatched and failed ones "
+                                    "grey; without --z a one-page overview of the standard metrics.")
+    sp.add_argument("folder", help="the sweep's output folder")
+    sp.add_argument("--x", default="speed", help="axis on x (default speed)")
+    sp.add_argument("--y", default="phi_s0", help="axis on y (default phi_s0)")
+    sp.add_argument("--z", help="metric to map (e.g. flight_distance); omitted: the overview page")
+    sp.add_argument("--method", default="full", help="method whose rows are drawn (default full)")
+    sp.add_argument("--where", action="append", default=[], metavar="COLUMN=VALUE",
+                    help="hold another axis at a value, e.g. --where k_s_spec=2x (repeatable)")
+    sp.add_argument("--mu", type=float, default=1.0, help="friction coefficient for the hatching (default 1.0)")
+    sp.add_argument("--kind", choices=("heatmap", "contour"), default="heatmap")
+    sp.add_argument("--out", help="PNG path (default FOLDER/map_<z>_<method>.png or FOLDER/overview_<method>.png)")
+    sp.add_argument("--dpi", type=int, default=110)
+
+
+def _join_negative_values(argv: List[str]) -> List[str]:
+    """``--spine-angles -55:0:5`` -> ``--spine-angles=-55:0:5`` (argparse takes "-55:0:5" for an option)."""
+    out: List[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if (tok.startswith("--") and "=" not in tok and len(nxt) > 1 and nxt[0] == "-"
+                and (nxt[1].isdigit() or nxt[1] == ".")):
+            out.append(f"{tok}={nxt}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+def _sweep_grid(args: argparse.Namespace) -> Any:
+    """The Grid of ``flexspine sweep``'s options (GridError naming the option)."""
+    from flexspine.sweep.grid import Grid, GridError, parse_list, parse_range
+
+    axes: Dict[str, Any] = {}
+    numeric = {"speeds": "speed", "spine_angles": "phi_s0", "theta_la": "theta_LA", "dt": "dt"}
+    words = {"k_s": "k_s", "spine": "spine", "torques": "torques"}
+    mixed = {"c": "c", "x_la": "x_LA"}
+    given = [o for o in list(numeric) + list(words) + list(mixed) if getattr(args, o) is not None]
+    if args.grid is not None:
+        if given or args.param:
+            raise GridError("--grid FILE gives the cases; do not combine it with axis options "
+                            f"({', '.join('--' + o.replace('_', '-') for o in given) or '--param'})")
+        return Grid.from_table(args.grid)
+    for opt, axis in numeric.items():
+        if getattr(args, opt) is not None:
+            axes[axis] = parse_range(getattr(args, opt), "--" + opt.replace("_", "-"))
+    for opt, axis in words.items():
+        if getattr(args, opt) is not None:
+            axes[axis] = parse_list(getattr(args, opt), "--" + opt.replace("_", "-"))
+    for opt, axis in mixed.items():
+        if getattr(args, opt) is not None:
+            vals = []
+            for w in parse_list(getattr(args, opt), "--" + opt.replace("_", "-")):
+                vals.append(w if w.lower() in ("table", "solve") else parse_range(w, "--" + opt.replace("_", "-"))[0])
+            axes[axis] = vals
+    for item in args.param:
+        if "=" not in item:
+            raise GridError(f"--param: expected NAME=RANGE, got {item!r}")
+        name, rng = item.split("=", 1)
+        name = name.strip()
+        if name in axes:
+            raise GridError(f"--param: {name} is given twice")
+        axes[name] = parse_range(rng, f"--param {name}")
+    return Grid(axes)
+
+
+def _sweep_command(args: argparse.Namespace) -> int:
+    """``flexspine sweep``: exit 0 done, 2 bad input (before any work), 1 failure, 130 interrupted."""
+    from flexspine.sweep import GridError, StoreError
+    from flexspine.sweep.grid import parse_list
+    from flexspine.sweep.runner import sweep
+
     try:
-        probe = tempfile.mkdtemp(prefix=".flexspine-probe-", dir=ancestor)
-    except OSError as err:
-        raise UsageError(f"--out {out!r} cannot be written: {err}") from None
-    os.rmdir(probe)
-    return path
+        grid = _sweep_grid(args)
+        methods = parse_list(args.methods, "--methods")
+        if args.workers is not None and not 1 <= args.workers <= 1024:
+            raise GridError(f"--workers must lie in 1..1024, got {args.workers}")
+        if args.chunk_size < 1:
+            raise GridError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+        if args.scheduler is not None and args.backend != "dask":
+            raise GridError("--scheduler needs --backend dask")
+        robot_params = None
+        if args.robot is not None:        # the file's parameters; the grid's robot axes override them
+            robot_params = {k: v for k, v in _robot_option(args).to_dict().items() if k != "k_s"}
+        out = os.path.abspath(os.path.expanduser(args.out))
+        print(f"flexspine sweep: {len(grid)} cases x {len(methods)} methods into {out}", file=sys.stderr)
+        res = sweep(grid, methods=methods, out=out, scheduler=args.scheduler, backend=args.backend,
+                    workers=args.workers, chunk_size=args.chunk_size, overwrite=args.overwrite, flight=args.flight,
+                    robot=robot_params, progress=not args.no_progress)
+    except (GridError, StoreError, UsageError) as err:
+        print(f"flexspine sweep: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("flexspine sweep: interrupted; finished chunks are kept, run the same command to resume",
+              file=sys.stderr)
+        return 130
+    except Exception as err:
+        print(f"flexspine sweep: failed: {type(err).__name__}: {err} (finished chunks are kept)", file=sys.stderr)
+        return 1
+    t = res.timings
+    rate = t["cases_run"] / t["run"] if t.get("run") else 0.0
+    print(f"wrote {len(res.files)} Parquet files ({res.manifest['n_cases']} cases) to {res.folder}; "
+          f"{t['cases_run']} cases run in {t['run']:.1f} s ({rate:.0f} cases/s)")
+    return 0
+
+
+def _sweep_plot_command(args: argparse.Namespace) -> int:
+    """``flexspine sweep-plot``: exit 0 written, 2 bad input."""
+    from flexspine.sweep import StoreError
+    from flexspine.sweep.plot import plot_sweep
+
+    where: Dict[str, str] = {}
+    for item in args.where:
+        if "=" not in item:
+            print(f"flexspine sweep-plot: error: --where expects COLUMN=VALUE, got {item!r}", file=sys.stderr)
+            return 2
+        k, v = item.split("=", 1)
+        where[k.strip()] = v.strip()
+    if not 20 <= args.dpi <= 600:
+        print(f"flexspine sweep-plot: error: --dpi must lie in 20..600, got {args.dpi}", file=sys.stderr)
+        return 2
+    name = f"map_{args.z}_{args.method}.png" if args.z else f"overview_{args.method}.png"
+    out = args.out or os.path.join(args.folder, name)
+    try:
+        plot_sweep(args.folder, x=args.x, y=args.y, z=args.z, method=args.method, where=where, mu=args.mu,
+                   kind=args.kind, out=out, dpi=args.dpi)
+    except (ValueError, StoreError) as err:
+        print(f"flexspine sweep-plot: error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    return 0
+
+
+def _writable_target(out: str) -> str:
+    """Absolute output path after checking it can be written (``_atomic.check_output_dir``); UsageError otherwise."""
+    from flexspine._atomic import OutputError, check_output_dir
+
+    try:
+        return check_output_dir(out)
+    except OutputError as err:
+        raise UsageError(f"--out {err}") from None
 
 
 def validate(args: argparse.Namespace) -> ReproduceSettings:
@@ -224,10 +458,12 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
         raise UsageError(f"--dpi must lie in 20..600, got {dpi}")
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UsageError(f"--workers must lie in 1..256, got {args.workers}")
+    robot = _robot_option(args)
     out = _writable_target(args.out)
     return ReproduceSettings(out=out, cases=tuple(chosen), spine_angles_deg=tuple(seen), dt=float(dt),
                              spine=args.spine, torques=args.torques, dpi=int(dpi), quick=bool(args.quick),
-                             progress=not args.no_progress, workers=args.workers)
+                             progress=not args.no_progress, workers=args.workers, robot=robot,
+                             robot_source=getattr(args, "robot", None))
 
 
 def _git_commit() -> Optional[str]:
@@ -244,21 +480,6 @@ def _git_commit() -> Optional[str]:
         return None
 
 
-def _move_into_place(tmp: str, out: str) -> List[str]:
-    """Move the files of ``tmp`` into ``out`` (created if missing); returns the final paths."""
-    if not os.path.exists(out):
-        os.makedirs(os.path.dirname(out), exist_ok=True)
-        os.replace(tmp, out)
-        return [os.path.join(out, f) for f in sorted(os.listdir(out))]
-    moved = []
-    for name in sorted(os.listdir(tmp)):
-        dest = os.path.join(out, name)
-        os.replace(os.path.join(tmp, name), dest)
-        moved.append(dest)
-    os.rmdir(tmp)
-    return moved
-
-
 def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -> Dict[str, Any]:
     """Run the experiment and write every output of the module docstring into ``settings.out``.
 
@@ -269,21 +490,17 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
 
     from flexspine import __version__
     from flexspine import plots
+    from flexspine._atomic import MARKER, atomic_output_dir
     from flexspine.paper.experiment import experiment
     from flexspine.report import write_summary
 
     t0 = time.perf_counter()
     bar = ProgressBar(stream=stderr, enabled=settings.progress)
-    parent = os.path.dirname(settings.out)
-    anc = parent
-    while not os.path.exists(anc):
-        anc = os.path.dirname(anc)
-    tmp = tempfile.mkdtemp(prefix=".flexspine-tmp-", dir=anc)
-    try:
+    with atomic_output_dir(settings.out, what="flexspine reproduce") as tmp:
         bar.update(0.0, "starting")
         result = experiment(cases=settings.cases, spine_angles=[_math.radians(a) for a in settings.spine_angles_deg],
                             dt=settings.dt, spine=settings.spine, torques=settings.torques, workers=settings.workers,
-                            progress=bar.stage(0.0, 0.25))
+                            robot=settings.robot, progress=bar.stage(0.0, 0.25))
         t_exp = time.perf_counter()
         bar.update(0.25, "writing results.npz")
         result.save_npz(os.path.join(tmp, "results.npz"))
@@ -303,10 +520,8 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
                       files=[os.path.join(tmp, f) for f in ("results.csv", "results.npz", "run.json")])
         with open(os.path.join(tmp, "run.json"), "w") as fh:
             json.dump(run, fh, indent=2)
-        files = _move_into_place(tmp, settings.out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        names = sorted(n for n in os.listdir(tmp) if n != MARKER)
+    files = [os.path.join(settings.out, n) for n in names]
     bar.update(1.0, f"done: {settings.out}")
     return {"result": result, "files": files, "timings": timings}
 
@@ -314,11 +529,23 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the ``flexspine`` console script; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     if args.version:
         from flexspine import __version__
 
         print(f"flexspine {__version__}")
+        return 0
+    if args.command == "sweep":
+        return _sweep_command(args)
+    if args.command == "sweep-plot":
+        return _sweep_plot_command(args)
+    if args.command == "export":
+        try:
+            path = run_export(args)
+        except UsageError as err:
+            print(f"flexspine export: error: {err}", file=sys.stderr)
+            return 2
+        print(f"wrote {path}")
         return 0
     if args.command != "reproduce":
         parser.print_help(sys.stderr)
@@ -328,14 +555,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except UsageError as err:
         print(f"flexspine reproduce: error: {err}", file=sys.stderr)
         return 2
+    from flexspine._atomic import Terminated
+
+    kept = (f"{settings.out} is as before" if os.path.isdir(settings.out) else f"nothing was written to {settings.out}")
     try:
         out = reproduce(settings)
     except KeyboardInterrupt:
-        print("flexspine reproduce: interrupted; no output written", file=sys.stderr)
+        print(f"flexspine reproduce: interrupted; {kept}", file=sys.stderr)
         return 130
-    except Exception as err:  # a failure half-way: nothing was moved into --out
-        print(f"flexspine reproduce: failed: {type(err).__name__}: {err} (no output written to {settings.out})",
-              file=sys.stderr)
+    except Terminated as err:
+        print(f"flexspine reproduce: terminated by signal {err.signum}; {kept}", file=sys.stderr)
+        return 128 + err.signum
+    except Exception as err:  # a failure half-way: the temporary folder is removed, --out untouched
+        print(f"flexspine reproduce: failed: {type(err).__name__}: {err} ({kept})", file=sys.stderr)
         return 1
     t = out["timings"]
     print(f"wrote {len(out['files'])} files to {settings.out} in {t['run']:.1f} s "

@@ -19,9 +19,10 @@
 //! Nothing is allocated on the heap inside a step: the record buffers are reserved
 //! before the loop.
 
-use crate::constraints::{ConstraintSet, JointPath, Constraint};
+use crate::constraints::{Constraint, ConstraintSet, JointPath};
 use crate::energy::energy_terms;
 use crate::error::{check_finite, try_vec, Error, Result};
+use crate::force_control::ToeForceLaw;
 use crate::forward_dynamics::{constrained_compliance, constrained_into, generalized_torque, project_into, ConstrainedAcceleration, VecU, Workspace};
 use crate::kinematics::VecQ;
 use crate::model::{Model, BODY_NAMES, NB, NQ, NTOE, NU};
@@ -44,6 +45,15 @@ pub enum Torques {
         /// One row of eight torques per time.
         values: Vec<[f64; NU]>,
     },
+    /// One row per dynamics evaluation of the stepper, in its order: the start, then
+    /// (k2, k3, k4, end of step) for every step, `1 + 4 n` rows for `n` steps. Replays a
+    /// [`Trajectory::stage_u`] record exactly (a feed-forward applied open loop). Needs a
+    /// phase without events (their step refinement re-evaluates stages).
+    Stages(Vec<[f64; NU]>),
+    /// State feedback: the back-leg torques of a toe-force law ([`crate::force_control`]),
+    /// chosen at every evaluation. Without events its torques are recorded in
+    /// [`Trajectory::stage_u`].
+    ToeForce(Box<ToeForceLaw>),
 }
 
 impl Torques {
@@ -71,10 +81,12 @@ impl Torques {
         Ok(Torques::Table { times, values })
     }
 
-    /// u(t).
+    /// u(t) of the time-based variants. [`Torques::Stages`] and [`Torques::ToeForce`]
+    /// depend on the stepper's state and evaluation order, not on t alone: the stepper
+    /// evaluates them itself, and `at` returns zeros for them.
     pub fn at(&self, t: f64) -> VecU {
         match self {
-            Torques::Zero => VecU::zeros(),
+            Torques::Zero | Torques::Stages(_) | Torques::ToeForce(_) => VecU::zeros(),
             Torques::Constant(u) => *u,
             Torques::Table { times, values } => {
                 let n = times.len();
@@ -264,6 +276,10 @@ pub struct Trajectory {
     pub event: Event,
     /// Step size used.
     pub h: f64,
+    /// `(1 + 4 n) x 8` torques of every dynamics evaluation in stepper order (see
+    /// [`Torques::Stages`]), recorded for a [`Torques::ToeForce`] drive in a phase without
+    /// events; empty otherwise.
+    pub stage_u: Vec<f64>,
 }
 
 impl Trajectory {
@@ -293,6 +309,12 @@ struct Stepper<'a> {
     project: bool,
     tol: f64,
     ws: Workspace,
+    /// Torques of the latest evaluation.
+    u: VecU,
+    /// Evaluations made so far (the row of a [`Torques::Stages`] table).
+    evals: usize,
+    /// Where to append every evaluation's torques (capacity reserved before the loop).
+    stage_u: Option<Vec<f64>>,
 }
 
 impl Stepper<'_> {
@@ -300,8 +322,26 @@ impl Stepper<'_> {
         if q.iter().chain(qd.iter()).any(|v| !(v.abs() <= MAX_STATE)) {
             return Err(out_of_range(t, q, qd));
         }
-        let tau = generalized_torque(&self.torques.at(t));
-        constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)
+        let acc = match self.torques {
+            Torques::ToeForce(law) => {
+                let (u, acc) = law.evaluate(self.model, self.set, t, q, qd, self.w, &mut self.ws)?;
+                self.u = u;
+                acc
+            }
+            other => {
+                self.u = match other {
+                    Torques::Stages(rows) => VecU::from_column_slice(&rows[self.evals.min(rows.len() - 1)]),
+                    _ => other.at(t),
+                };
+                let tau = generalized_torque(&self.u);
+                constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)?
+            }
+        };
+        self.evals += 1;
+        if let Some(rec) = self.stage_u.as_mut() {
+            rec.extend_from_slice(self.u.as_slice());
+        }
+        Ok(acc)
     }
 
     /// One RK4 step of size h from (t, q, qd) whose derivative k1 is `a0`.
@@ -355,16 +395,26 @@ impl Stepper<'_> {
                 Err(_) => {}
             }
             project_into(self.model, self.set, t, q, qd, &mut self.ws)?;
+            self.uncount();
             a = self.eval(t, q, qd)?;
             k += 1;
         }
     }
 
+    /// Forget the latest evaluation in the stage count and the stage torque record: the
+    /// next one re-evaluates the same stage (at a re-projected state).
+    fn uncount(&mut self) {
+        self.evals -= 1;
+        if let Some(rec) = self.stage_u.as_mut() {
+            rec.truncate(rec.len().saturating_sub(NU));
+        }
+    }
+
     /// Mechanical energy T + V of the state last evaluated, the power
     /// `u . qd_joints + mu . (A qd)` of the joint torques and constraint forces there, and T.
-    fn energy_and_power(&self, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration) -> (f64, f64, f64) {
+    fn energy_and_power(&self, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration) -> (f64, f64, f64) {
         let e = energy_terms(self.model, &self.ws.kin, q[3]);
-        let u = self.torques.at(t);
+        let u = self.u;
         let mut p = 0.0;
         for k in 0..NU {
             p += u[k] * qd[4 + k];
@@ -623,6 +673,27 @@ pub fn simulate(
     let rows = set.n_rows();
     let cap = n_steps / opts.record_every + 2;
     let tol = opts.constraint_tolerance;
+    let evals = 1 + 4 * n_steps;
+    let has_events = opts.touchdown || opts.liftoff;
+    if let Torques::Stages(table) = torques {
+        if has_events {
+            return Err(Error::arg("torques", "a per-stage torque table needs a phase without events"));
+        }
+        if table.len() != evals {
+            return Err(Error::arg(
+                "torques",
+                format!("the per-stage table has {} rows; {n_steps} steps need 1 + 4 x {n_steps} = {evals}", table.len()),
+            ));
+        }
+        for (k, row) in table.iter().enumerate() {
+            check_finite(&format!("stage torques (row {k})"), row)?;
+        }
+    }
+    let stage_u = if matches!(torques, Torques::ToeForce(_)) && !has_events {
+        Some(try_vec(evals * NU, "stage torque record")?)
+    } else {
+        None
+    };
     let bytes = record_bytes(set, opts);
     if bytes > MAX_RECORD_BYTES {
         return Err(Error::arg(
@@ -646,15 +717,18 @@ pub fn simulate(
         rows,
         event: Event { kind: EventKind::End, toe: None, t: opts.t_end },
         h,
+        stage_u: Vec::new(),
     };
-    let mut st = Stepper { model, set, torques, w, project: opts.project, tol, ws: Workspace::default() };
+    let mut st = Stepper {
+        model, set, torques, w, project: opts.project, tol, ws: Workspace::default(), u: VecU::zeros(), evals: 0, stage_u,
+    };
     let mut watch = Watch::new(set, opts);
-    let record = |tr: &mut Trajectory, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration, torques: &Torques| {
+    let record = |tr: &mut Trajectory, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration, u: &VecU| {
         tr.t.push(t);
         tr.q.extend_from_slice(q.as_slice());
         tr.qd.extend_from_slice(qd.as_slice());
         tr.qdd.extend_from_slice(a.qdd.as_slice());
-        tr.u.extend_from_slice(torques.at(t).as_slice());
+        tr.u.extend_from_slice(u.as_slice());
         tr.multipliers.extend_from_slice(&a.multipliers.as_slice()[..a.n]);
     };
 
@@ -669,15 +743,16 @@ pub fn simulate(
         let r = &st.ws.rows;
         if opts.project && (0..rows).any(|k| r.err[k] != 0.0 || r.err_rate[k] != 0.0) {
             project_into(model, set, t, &mut q, &mut qd, &mut st.ws)?;
+            st.uncount();
             acc = st.eval(t, &q, &qd)?;
         }
     }
     stability_guard(model, set, &st.ws, h, w)?;
-    let (e0, p0, kin0) = st.energy_and_power(t, &q, &qd, &acc);
+    let (e0, p0, kin0) = st.energy_and_power(&q, &qd, &acc);
     let mut book = EnergyBook::new(e0, p0, kin0, opts.energy_tolerance);
     watch.arm(&st.ws);
     let mut vals = watch.values(&st.ws, &acc);
-    record(&mut tr, t, &q, &qd, &acc, torques);
+    record(&mut tr, t, &q, &qd, &acc, &st.u);
     // a held toe that already pulls (lambda_y <= 0) lifts off at t0
     if let Some(toe) = watch.pulling(&vals) {
         tr.event = Event { kind: EventKind::Liftoff, toe: Some(toe), t };
@@ -690,14 +765,14 @@ pub fn simulate(
         let vals_new = watch.values(&st.ws, &acc_new);
         if let Some(idx) = fired(&vals, &vals_new) {
             let (s, qe, ve, ae) = refine(&mut st, &watch, idx, t, &q, &qd, &acc.qdd, t_new - t, vals[idx], vals_new[idx])?;
-            let (e, p, kin) = st.energy_and_power(t + s, &qe, &ve, &ae);
+            let (e, p, kin) = st.energy_and_power(&qe, &ve, &ae);
             book.step(t + s, s, e, p, kin)?;
-            record(&mut tr, t + s, &qe, &ve, &ae, torques);
+            record(&mut tr, t + s, &qe, &ve, &ae, &st.u);
             let kind = if idx < NTOE { EventKind::Touchdown } else { EventKind::Liftoff };
             tr.event = Event { kind, toe: Some(idx % NTOE), t: t + s };
             return Ok(tr);
         }
-        let (e, p, kin) = st.energy_and_power(t_new, &qn, &vn, &acc_new);
+        let (e, p, kin) = st.energy_and_power(&qn, &vn, &acc_new);
         book.step(t_new, t_new - t, e, p, kin)?;
         q = qn;
         qd = vn;
@@ -706,9 +781,10 @@ pub fn simulate(
         watch.arm(&st.ws);
         vals = watch.values(&st.ws, &acc);
         if k % opts.record_every == 0 || k == n_steps {
-            record(&mut tr, t, &q, &qd, &acc, torques);
+            record(&mut tr, t, &q, &qd, &acc, &st.u);
         }
     }
+    tr.stage_u = st.stage_u.take().unwrap_or_default();
     Ok(tr)
 }
 

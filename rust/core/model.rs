@@ -50,9 +50,9 @@ pub const PARENT: [usize; NB] = [ROOT, 0, 1, 2, 1, 4, 0, 6, 0, 8];
 
 /// Valid range `[lo, hi]` of each robot parameter, and the range in words.
 pub const PARAMETER_RANGES: [(&[&str], f64, f64, &str); 6] = [
-    (&["m_bB", "m_bF", "m1", "m2"], 1e-6, 1e6, "a mass in [1e-6, 1e6] kg"),
-    (&["l_bB", "l_bF", "l1", "l2"], 1e-6, 1e3, "a length in [1e-6, 1e3] m"),
-    (&["J_bB", "J_bF", "J1", "J2"], 1e-24, 1e12, "an inertia in [1e-24, 1e12] kg m^2"),
+    (&["m_bB", "m_bF", "m1", "m2"], f64::MIN_POSITIVE, 1e6, "a mass in (0, 1e6] kg"),
+    (&["l_bB", "l_bF", "l1", "l2"], f64::MIN_POSITIVE, 1e3, "a length in (0, 1e3] m"),
+    (&["J_bB", "J_bF", "J1", "J2"], f64::MIN_POSITIVE, 1e12, "an inertia in (0, 1e12] kg m^2"),
     (&["c_bB", "c_bF", "c1", "c2"], -1e3, 1e3, "a CoM offset in [-1e3, 1e3] m"),
     (&["g"], -1e3, 1e3, "a gravity in [-1e3, 1e3] m/s^2"),
     (&["k_s"], 0.0, 1e12, "a stiffness in [0, 1e12] N m/rad"),
