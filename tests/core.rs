@@ -489,7 +489,7 @@ fn fused_lanes_kernel_matches_the_scalar_m_c_g() {
         let qd: Vec<f64> = (0..n * NQ).map(|_| rng.uniform(-5.0, 5.0)).collect();
         // NaN-filled outputs: every entry must be written (the structural zeros too)
         let (mut mo, mut co, mut go) = (vec![f64::NAN; n * NQ * NQ], vec![f64::NAN; n * NQ], vec![f64::NAN; n * NQ]);
-        batch::dynamics_terms_batch(&m, &q, &qd, &mut mo, &mut co, &mut go);
+        batch::dynamics_terms_batch(&m, &q, &qd, &mut mo, &mut co, &mut go).unwrap();
         for i in 0..n {
             let qi = VecQ::from_column_slice(&q[i * NQ..(i + 1) * NQ]);
             let vi = VecQ::from_column_slice(&qd[i * NQ..(i + 1) * NQ]);
@@ -613,7 +613,7 @@ fn lanes_inverse_dynamics_matches_the_scalar_rnea() {
         let f = random_rows(&mut rng, n, 2 * NTOE, -300.0, 300.0);
         for forces in [None, Some(&f[..])] {
             let mut out = vec![f64::NAN; n * NQ];
-            batch::inverse_dynamics_batch(&m, &q, &qd, &qdd, forces, &mut out);
+            batch::inverse_dynamics_batch(&m, &q, &qd, &qdd, forces, &mut out).unwrap();
             for i in 0..n {
                 let r = |x: &[f64]| VecQ::from_column_slice(&x[i * NQ..(i + 1) * NQ]);
                 let tf = forces.map(|f| [0, 1, 2, 3].map(|t| V2::new(f[i * 8 + 2 * t], f[i * 8 + 2 * t + 1])));
@@ -682,4 +682,34 @@ fn lanes_forward_dynamics_reports_the_failing_state() {
         }
         e => panic!("expected the error of state 5, got {e:?}"),
     }
+}
+
+#[test]
+fn lanes_kernels_give_the_same_bits_in_both_builds() {
+    // the AVX2 build of the four-state kernels (chosen at run time) only widens the
+    // vectors: the results are bit-identical to the baseline x86-64 build
+    let m = model(75.0);
+    let mut rng = Rng(24);
+    let n = 13;
+    let q = random_rows(&mut rng, n, NQ, -3.0, 3.0);
+    let qd = random_rows(&mut rng, n, NQ, -5.0, 5.0);
+    let qdd = random_rows(&mut rng, n, NQ, -20.0, 20.0);
+    let u = random_rows(&mut rng, n, NU, -50.0, 50.0);
+    let f = random_rows(&mut rng, n, 2 * NTOE, -300.0, 300.0);
+    let run = || {
+        let (mut mo, mut co, mut go) = (vec![0.0; n * NQ * NQ], vec![0.0; n * NQ], vec![0.0; n * NQ]);
+        batch::dynamics_terms_batch(&m, &q, &qd, &mut mo, &mut co, &mut go).unwrap();
+        let mut id = vec![0.0; n * NQ];
+        batch::inverse_dynamics_batch(&m, &q, &qd, &qdd, Some(&f), &mut id).unwrap();
+        let mut fd = vec![0.0; n * NQ];
+        batch::forward_dynamics_batch(&m, &q, &qd, &u, Some(&f), &mut fd).unwrap();
+        [mo, co, go, id, fd].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>())
+    };
+    let default = lanes::wide_vectors();
+    lanes::set_wide_vectors(false);
+    let baseline = run();
+    let wide = lanes::set_wide_vectors(true);
+    let widest = run();
+    lanes::set_wide_vectors(default);
+    assert_eq!(baseline, widest, "AVX2 build used: {wide}");
 }
