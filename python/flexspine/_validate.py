@@ -3,7 +3,7 @@ C-contiguous float64 numpy array, or an exception that names the argument.
 
 Only real numbers are accepted: float and integer arrays (and Python numbers and
 sequences of them). Complex, bool, string, datetime/timedelta and object arrays raise
-:class:`InputTypeError` naming the argument and the dtype, instead of being cast
+``InputTypeError`` (a ``TypeError``) naming the argument and the dtype, instead of being cast
 (complex to its real part, ``True`` to 1, ``"1.5"`` to 1.5). Shape and finiteness are
 checked in Rust (``rust/python/src/convert.rs``).
 """
@@ -53,7 +53,7 @@ def as_array(name: str, value: Any) -> np.ndarray:
 
 def as_real(name: str, value: Any) -> float:
     """``value`` as a float if it is a real number (int, float, numpy integer or
-    floating, or a 0-d array of one); :class:`InputTypeError` naming ``name`` otherwise
+    floating, or a 0-d array of one); ``InputTypeError`` (a ``TypeError``) naming ``name`` otherwise
     (bool, complex, str, None, ...)."""
     if isinstance(value, np.ndarray) and value.ndim == 0:
         if value.dtype.kind not in REAL_KINDS:
@@ -107,7 +107,7 @@ def as_count(name: str, value: Any, *, lo: int = 1, hi: int = 2**53) -> int:
 
 
 def as_bool(name: str, value: Any) -> bool:
-    """``value`` if it is a bool (or numpy bool); :class:`InputTypeError` otherwise."""
+    """``value`` if it is a bool (or numpy bool); ``InputTypeError`` (a ``TypeError``) otherwise."""
     if not isinstance(value, (bool, np.bool_)):
         raise InputTypeError(f"{name} must be True or False, got {value!r} ({type(value).__name__})")
     return bool(value)

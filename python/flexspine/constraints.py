@@ -147,7 +147,7 @@ Constraint = Union[ToeContact, JointLock, JointTrajectory]
 
 
 def as_constraint_list(constraints: Sequence[Constraint], name: str = "constraints") -> list:
-    """``constraints`` as a list, or :class:`InputTypeError` if it is not a sequence of
+    """``constraints`` as a list, or ``InputTypeError`` (a ``TypeError``) if it is not a sequence of
     constraints (None, a single constraint, a string, a number ...)."""
     if isinstance(constraints, (ToeContact, JointLock, JointTrajectory)):
         raise InputTypeError(f"{name} must be a sequence of constraints; wrap a single constraint in a list: "
