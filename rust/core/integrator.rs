@@ -19,6 +19,7 @@
 //! Nothing is allocated on the heap inside a step: the record buffers are reserved
 //! before the loop.
 
+use crate::applied_forces::AppliedToeForces;
 use crate::constraints::{Constraint, ConstraintSet, JointPath};
 use crate::energy::energy_terms;
 use crate::error::{check_finite, try_vec, Error, Result};
@@ -54,6 +55,9 @@ pub enum Torques {
     /// chosen at every evaluation. Without events its torques are recorded in
     /// [`Trajectory::stage_u`].
     ToeForce(Box<ToeForceLaw>),
+    /// Time-based joint torques (`Zero`, `Constant` or `Table`) plus forces applied at the
+    /// toes from outside, `sum_i J_i^T f_i(t)` ([`crate::applied_forces`]).
+    Loaded(Box<Torques>, AppliedToeForces),
 }
 
 impl Torques {
@@ -87,6 +91,7 @@ impl Torques {
     pub fn at(&self, t: f64) -> VecU {
         match self {
             Torques::Zero | Torques::Stages(_) | Torques::ToeForce(_) => VecU::zeros(),
+            Torques::Loaded(inner, _) => inner.at(t),
             Torques::Constant(u) => *u,
             Torques::Table { times, values } => {
                 let n = times.len();
@@ -311,6 +316,9 @@ struct Stepper<'a> {
     ws: Workspace,
     /// Torques of the latest evaluation.
     u: VecU,
+    /// Generalised force of the applied toe forces of the latest evaluation (zero unless
+    /// [`Torques::Loaded`]).
+    applied: VecQ,
     /// Evaluations made so far (the row of a [`Torques::Stages`] table).
     evals: usize,
     /// Where to append every evaluation's torques (capacity reserved before the loop).
@@ -327,6 +335,13 @@ impl Stepper<'_> {
                 let (u, acc) = law.evaluate(self.model, self.set, t, q, qd, self.w, &mut self.ws)?;
                 self.u = u;
                 acc
+            }
+            Torques::Loaded(inner, loads) => {
+                self.u = inner.at(t);
+                self.ws.kin.update_positions(self.model, q);
+                self.applied = loads.generalized(self.model, &self.ws.kin, t);
+                let tau = generalized_torque(&self.u) + self.applied;
+                constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)?
             }
             other => {
                 self.u = match other {
@@ -411,7 +426,8 @@ impl Stepper<'_> {
     }
 
     /// Mechanical energy T + V of the state last evaluated, the power
-    /// `u . qd_joints + mu . (A qd)` of the joint torques and constraint forces there, and T.
+    /// `u . qd_joints + f_applied . qd + mu . (A qd)` of the joint torques, the applied toe
+    /// forces and the constraint forces there, and T.
     fn energy_and_power(&self, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration) -> (f64, f64, f64) {
         let e = energy_terms(self.model, &self.ws.kin, q[3]);
         let u = self.u;
@@ -419,6 +435,7 @@ impl Stepper<'_> {
         for k in 0..NU {
             p += u[k] * qd[4 + k];
         }
+        p += self.applied.dot(qd);
         for r in 0..a.n {
             p += a.multipliers[r] * self.ws.rows.a.row(r).dot(&qd.transpose());
         }
@@ -675,6 +692,11 @@ pub fn simulate(
     let tol = opts.constraint_tolerance;
     let evals = 1 + 4 * n_steps;
     let has_events = opts.touchdown || opts.liftoff;
+    if let Torques::Loaded(inner, _) = torques {
+        if !matches!(**inner, Torques::Zero | Torques::Constant(_) | Torques::Table { .. }) {
+            return Err(Error::arg("torques", "the joint torques beside applied toe forces must be a function of time"));
+        }
+    }
     if let Torques::Stages(table) = torques {
         if has_events {
             return Err(Error::arg("torques", "a per-stage torque table needs a phase without events"));
@@ -720,7 +742,7 @@ pub fn simulate(
         stage_u: Vec::new(),
     };
     let mut st = Stepper {
-        model, set, torques, w, project: opts.project, tol, ws: Workspace::default(), u: VecU::zeros(), evals: 0, stage_u,
+        model, set, torques, w, project: opts.project, tol, ws: Workspace::default(), u: VecU::zeros(), applied: VecQ::zeros(), evals: 0, stage_u,
     };
     let mut watch = Watch::new(set, opts);
     let record = |tr: &mut Trajectory, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration, u: &VecU| {
