@@ -66,7 +66,27 @@ SpineAngle = Union[None, str, float]
 
 
 def normalize_spine_angle(phi_s0: SpineAngle) -> Optional[float]:
-    """None / "rigid" -> None (rigid trunk); otherwise a checked angle in radians."""
+    """A spine-angle argument as the code uses it: None for the rigid trunk, else radians.
+
+    Parameters
+    ----------
+    phi_s0 : float, str or None
+        An angle [rad] in (-pi/2, pi/2), or None / "rigid".
+
+    Returns
+    -------
+    float or None
+
+    Raises
+    ------
+    ValueError
+        On another string or an angle out of range.
+
+    Examples
+    --------
+    >>> normalize_spine_angle("rigid") is None, normalize_spine_angle(-0.2)
+    (True, -0.2)
+    """
     if phi_s0 is None:
         return None
     if isinstance(phi_s0, str):
@@ -80,10 +100,30 @@ def normalize_spine_angle(phi_s0: SpineAngle) -> Optional[float]:
 class PaperPhase:
     """One phase of the paper's trunk model; n samples.
 
-    t (n,) absolute; com, com_vel (n, 2) trunk CoM; phi_B, omega_B (n,) rear trunk pitch and
-    rate (the rigid plan's, eq. 25's assumption); phi_F (n,) front trunk pitch;
-    spine_angle, spine_rate (n,) eq. 22; force (n, 2) ground force (0 in flight);
-    energy: EnergySeries of the point-mass trunk model.
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Absolute time [s].
+    com, com_vel : ndarray, shape (n, 2)
+        Trunk CoM [m] and velocity [m/s].
+    phi_B, omega_B : ndarray, shape (n,)
+        Rear trunk pitch [rad] and rate [rad/s] (the rigid plan's, eq. 25's assumption).
+    phi_F : ndarray, shape (n,)
+        Front trunk pitch [rad].
+    spine_angle, spine_rate : ndarray, shape (n,)
+        Eq. 22 [rad, rad/s].
+    force : ndarray, shape (n, 2)
+        Ground force [N] (0 in flight).
+    energy : EnergySeries
+        Of the point-mass trunk model.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> type(res.paper.takeoff).__name__, res.paper.takeoff.com.shape[1]
+    ('PaperPhase', 2)
     """
 
     t: np.ndarray
@@ -102,9 +142,27 @@ class PaperPhase:
 class MethodResult:
     """One method's answer (the paper's or the full model's) in a common shape.
 
-    ``takeoff`` and ``flight`` have at least t, com, com_vel, phi_B, phi_F, omega_B, force,
-    energy.  ``summary`` holds the scalars of the report (see ``method_summary``).
-    ``detail`` is the underlying object (PaperPhase pair / RigidFlight / FullModelResult).
+    Attributes
+    ----------
+    method : str
+        "paper" or "full".
+    label : str
+        The method's name in reports.
+    takeoff, flight : PaperPhase or FullModelResult phases
+        With at least t, com, com_vel, phi_B, phi_F, omega_B, force, energy.
+    summary : dict
+        The scalars of the report (lift-off, apex, distances, landing attitude, peak
+        forces, energies).
+    detail : object
+        The underlying object (PaperPhase pair / RigidFlight / FullModelResult).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> [m.method for m in res.methods()], "E_total_LO" in res.full.summary
+    (['paper', 'full'], True)
     """
 
     method: str            # "paper" or "full"
@@ -139,8 +197,42 @@ def paper_synthesis(rigid_flight: Any, full: FullModelResult, motion: SpineMotio
                     *, dt: float, robot: Any = None, rigid_grid: Any = None, torque_grid: Any = None) -> MethodResult:
     """Eq. 24-26 from lambda_flex of ``full`` (on its take-off grid), then eq. 9.
 
-    ``rigid_grid`` / ``torque_grid``: ``rigid_coordinates`` / ``rigid_torques`` on the
-    take-off grid, if the caller has them (one per case); computed otherwise.
+    Parameters
+    ----------
+    rigid_flight : RigidFlight
+        The case's rigid plan.
+    full : FullModelResult
+        The full model's simulated take-off (its ground force lambda_flex).
+    motion : SpineMotion
+        Eq. 22.
+    start : FlexibleStart
+        The step-9 start.
+    dt : float
+        Step of the flight's grid [s].
+    robot : flexspine.Robot, optional
+        Default ``rigid_flight.robot``.
+    rigid_grid, torque_grid : optional
+        ``rigid_coordinates`` / ``rigid_torques`` on the take-off grid, if the caller has
+        them (one per case); computed otherwise.
+
+    Returns
+    -------
+    MethodResult
+        The paper's method.
+
+    Raises
+    ------
+    ValueError
+        If the synthesised CoM never reaches the landing height.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> again = paper_synthesis(res.rigid, res.full.detail, res.motion, res.start, dt=1e-3)
+    >>> again.summary["y_LO"] == res.paper.summary["y_LO"]
+    True
     """
     robot = rigid_flight.robot if robot is None else robot
     case = rigid_flight.case
@@ -208,12 +300,33 @@ def paper_synthesis(rigid_flight: Any, full: FullModelResult, motion: SpineMotio
 
 
 def paper_baseline(run: "FlexibleFlightResult") -> MethodResult:
-    """Eq. 24-26 at phi_s0 = 0 driven by the rigid-trunk *simulation*'s force (``run`` is a rigid run).
+    """Eq. 24-26 at phi_s0 = 0 driven by the rigid-trunk *simulation*'s force.
 
     The paper's own comparison sets flexible trunks (driven by simulated forces) against the
-    rigid plan (driven by the Fourier force).  This baseline is the paper's point-mass synthesis
-    with the full model's rigid-trunk force: the difference to it isolates eq. 26's swing term
-    and the spine's effect on lambda_flex from the plan-versus-simulation difference.
+    rigid plan (driven by the Fourier force). This baseline is the paper's point-mass
+    synthesis with the full model's rigid-trunk force: the difference to it isolates eq.
+    26's swing term and the spine's effect on lambda_flex from the plan-versus-simulation
+    difference.
+
+    Parameters
+    ----------
+    run : FlexibleFlightResult
+        The rigid-trunk run of a case (phi_s0 None).
+
+    Returns
+    -------
+    MethodResult
+
+    Raises
+    ------
+    ValueError
+        If ``run`` is not a rigid-trunk run.
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5
+    >>> paper_baseline(flexible_flight(table5()[0], None, dt=1e-3)).method
+    'paper'
     """
     if not run.is_rigid:
         raise ValueError("paper_baseline needs the rigid-trunk run of a case (phi_s0 None)")
@@ -225,7 +338,27 @@ def paper_baseline(run: "FlexibleFlightResult") -> MethodResult:
 
 
 def paper_rigid(rigid_flight: Any, *, torques: str = "fourier", robot: Any = None) -> MethodResult:
-    """The rigid trunk's paper's method: the rigid plan (eq. 16, eq. 9) in MethodResult form."""
+    """The rigid trunk's paper's method: the rigid plan (eq. 16, eq. 9) in MethodResult form.
+
+    Parameters
+    ----------
+    rigid_flight : RigidFlight
+        The rigid plan.
+    torques : {"fourier", "newton"}
+        The inverse-dynamics variant whose joint work is reported.
+    robot : flexspine.Robot, optional
+        Default ``rigid_flight.robot``.
+
+    Returns
+    -------
+    MethodResult
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5, rigid_flight
+    >>> paper_rigid(rigid_flight(table5()[0])).label == PAPER_LABEL_RIGID
+    True
+    """
     robot = rigid_flight.robot if robot is None else robot
     m0, g = float(robot.m0), float(robot.g)
     J = trunk_inertia(robot)
@@ -311,7 +444,27 @@ def method_summary(takeoff: Any, flight: Any, *, m0: float, g: float) -> Dict[st
 
 
 def full_method(full: FullModelResult, robot: Any) -> MethodResult:
-    """The full model's result in MethodResult form (summary includes the full-model extras)."""
+    """The full model's result in MethodResult form (the summary includes the full-model extras).
+
+    Parameters
+    ----------
+    full : FullModelResult
+        The simulated take-off and flight.
+    robot : flexspine.Robot
+        The robot simulated.
+
+    Returns
+    -------
+    MethodResult
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> full_method(res.full.detail, res.rigid.robot).label == FULL_LABEL
+    True
+    """
     m0, g = float(robot.m0), float(robot.g)
     s = method_summary(full.takeoff, full.flight, m0=m0, g=g)
     # lift-off velocity of the full model: after the plastic impact (the flight's first sample)
@@ -344,10 +497,34 @@ def full_method(full: FullModelResult, robot: Any) -> MethodResult:
 class FlexibleFlightResult:
     """Both methods for one Table 5 case and one trunk.
 
-    ``phi_s0`` [rad] or None (rigid trunk); ``paper`` and ``full`` are MethodResult;
-    ``rigid`` the case's rigid plan; ``motion`` the SpineMotion (None for rigid);
-    ``start`` the FlexibleStart (step 9); ``k_s`` eq. 21 (nan for rigid); ``spine`` and
-    ``torques`` the options used.
+    Attributes
+    ----------
+    case : Table5Case
+        The case.
+    phi_s0 : float or None
+        Start spine angle [rad]; None for the rigid trunk.
+    spine, torques : str
+        The options used.
+    dt : float
+        RK4 step [s].
+    k_s : float
+        Eq. 21 [N m / rad] (nan for the rigid trunk).
+    start : FlexibleStart
+        Step 9.
+    motion : SpineMotion or None
+        Eq. 22 (None for the rigid trunk).
+    rigid : RigidFlight
+        The case's rigid plan.
+    paper, full : MethodResult
+        The paper's method and the simulated 12-DOF model.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> res.trunk, round(res.k_s, 3)
+    ('-25 deg', 131.431)
     """
 
     case: Any
@@ -364,17 +541,73 @@ class FlexibleFlightResult:
 
     @property
     def is_rigid(self) -> bool:
+        """Whether this is the rigid trunk.
+
+        Returns
+        -------
+        bool
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+        >>> res.is_rigid
+        False
+        """
         return self.phi_s0 is None
 
     @property
     def spine_angle_deg(self) -> float:
+        """phi_s0 in degrees (nan for the rigid trunk).
+
+        Returns
+        -------
+        float
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+        >>> round(res.spine_angle_deg, 6)
+        -25.0
+        """
         return float("nan") if self.phi_s0 is None else math.degrees(self.phi_s0)
 
     @property
     def trunk(self) -> str:
+        """Label of the trunk: ``rigid`` or ``-25 deg``.
+
+        Returns
+        -------
+        str
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+        >>> res.trunk
+        '-25 deg'
+        """
         return "rigid" if self.phi_s0 is None else f"{self.spine_angle_deg:g} deg"
 
     def methods(self):
+        """The two methods, paper first.
+
+        Returns
+        -------
+        tuple of MethodResult
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+        >>> [m.method for m in res.methods()]
+        ['paper', 'full']
+        """
         return (self.paper, self.full)
 
 
@@ -410,8 +643,47 @@ def flexible_flight(case: Any, phi_s0: SpineAngle, robot: Any = None, dt: float 
     ``stabilization`` Baumgarte frequency [rad/s] of the simulations.
     ``rigid`` a precomputed ``rigid_flight(case, robot)`` to reuse.
 
-    Returns FlexibleFlightResult with ``.paper`` (the paper's method: eq. 24-26 + eq. 9, or
-    the rigid plan for the rigid trunk) and ``.full`` (the simulated 12-DOF model).
+    Parameters
+    ----------
+    case : Table5Case
+        The case.
+    phi_s0 : float, str or None
+        See above.
+    robot : flexspine.Robot, optional
+        Default BQR3.
+    dt : float, default DEFAULT_DT
+        RK4 step [s].
+    spine : {"prescribed", "passive"}
+        How the spine moves during take-off.
+    torques : {"fourier", "newton"}
+        The inverse dynamics of u_rigid.
+    knee : {"forward", "backward"}
+        Rear-knee branch.
+    flight_cap : float, default 1
+        Longest simulated flight [s].
+    stabilization : float
+        Baumgarte frequency [rad/s].
+    rigid : RigidFlight, optional
+        A precomputed rigid plan.
+
+    Returns
+    -------
+    FlexibleFlightResult
+        ``.paper`` (the paper's method: eq. 24-26 + eq. 9, or the rigid plan for the rigid
+        trunk) and ``.full`` (the simulated 12-DOF model).
+
+    Raises
+    ------
+    ValueError
+        On an invalid option, spine angle or step.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> bool(res.full.summary["y_LO"] < res.paper.summary["y_LO"])     # the full model lifts off lower
+    True
     """
     from flexspine import Robot
 
