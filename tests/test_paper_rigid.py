@@ -202,13 +202,13 @@ def test_usable_speed_ranges(robot):
     ranges = usable_speed_ranges()
     lo, hi = speed_range()
     # the documented zones (docs/paper-rigid.md)
-    assert [round(a, 4) for r in ranges for a in r] == [0.5375, 0.5404, 0.5404, 0.9365, 1.0814, 18.756]
+    assert [round(a, 4) for r in ranges for a in r] == [0.5375, 0.5404, 0.5404, 0.9365, 1.0814, 14.7777]
     assert lo < ranges[0][0] and ranges[-1][1] < hi
     base = table5()[1]
     for a, b in ranges:
         for v, ok in ((a * (1 + 1e-6), True), (b * (1 - 1e-6), True)):
             rigid_flight(dataclasses.replace(base, v_STx=v), robot)
-    for v in [lo * 1.001, 0.3, 0.5, 0.5374, 0.54038351, 0.937, 1.0, 1.026, 1.08, 18.76, 20.0, hi * 0.999]:
+    for v in [lo * 1.001, 0.3, 0.5, 0.5374, 0.5403835, 0.937, 1.0, 1.026, 1.08, 14.78, 18.76, 20.0, hi * 0.999]:
         with pytest.raises(ValueError, match="usable for v_STx"):
             rigid_flight(dataclasses.replace(base, v_STx=v), robot)
     # a fine sweep of the whole gait range agrees with the intervals
@@ -217,7 +217,7 @@ def test_usable_speed_ranges(robot):
     usable = [fit_conditioning("x", gait_laws(x).beta).usable and fit_conditioning("y", gait_laws(x).beta).usable
               for x in v]
     assert inside == usable
-    assert MAX_GAIN == 10.0 and MAX_CONDITION == 1e8
+    assert MAX_GAIN == 10.0 and MAX_CONDITION == 5e5
 
 
 @pytest.mark.parametrize("case", CASES, ids=IDS)

@@ -47,9 +47,10 @@ import numpy as np
 ArrayLike = Union[float, np.ndarray]
 
 #: Largest condition number of a fit's (row- and column-equilibrated) linear system
-#: accepted. Beyond it round-off in the coefficients, which grow and cancel as beta -> 0,
-#: spoils the fitting conditions (they are then met to worse than ~1e-9 of the peak).
-MAX_CONDITION = 1e8
+#: accepted. The coefficients grow and cancel as beta -> 0, and round-off grows with the
+#: condition number: beyond 5e5 the closed-form take-off (eq. 16) no longer delivers the
+#: designed lift-off velocity and landing point to 1e-9 (m/s, m).
+MAX_CONDITION = 5e5
 #: Largest gain accepted: peak of the fitted force over its mean over the take-off,
 #: ``max |lambda| T_TO / |I|``. The Table 5 fits have 1.5 to 4.3; near a load factor where
 #: the fitting conditions contradict each other the gain grows without bound.

@@ -223,9 +223,9 @@ def usable_speed_ranges(samples: int = 2000) -> Tuple[Tuple[float, float], ...]:
     are ill-conditioned in parts of it (:func:`flexspine.paper.fit_conditioning`: gain
     above ``MAX_GAIN`` or condition number above ``MAX_CONDITION``): below about 0.537
     m/s, from about 0.937 to 1.081 m/s (around beta = 0.6466, where the five conditions
-    of eq. 15 contradict each other), within 3e-9 m/s of 0.540384 m/s (beta = 25/32,
+    of eq. 15 contradict each other), within 5e-7 m/s of 0.540384 m/s (beta = 25/32,
     where they are dependent but consistent: the force stays finite, the system is
-    singular) and above about 18.75 m/s (beta -> 0: the sines become collinear and
+    singular) and above about 14.78 m/s (beta -> 0: the sines become collinear and
     round-off spoils the fit). The ends are found on a grid of ``samples`` log-spaced
     speeds plus the exact zeros of the fits' determinants, refined by bisection to 1e-12
     relative; :func:`rigid_flight` raises ``ValueError`` outside these intervals.
@@ -285,12 +285,12 @@ def usable_speed_ranges(samples: int = 2000) -> Tuple[Tuple[float, float], ...]:
 
 def format_speed_ranges() -> str:
     """:func:`usable_speed_ranges` as text: intervals joined by "or"; a gap narrower than
-    1e-6 m/s is written as an excluded point, e.g. ``(0.537484, 0.936547) except within
-    3e-09 of 0.540384, or (1.0814, 18.756)``."""
+    1e-4 m/s is written as an excluded point, e.g. ``(0.537484, 0.936547) except within
+    5e-07 of 0.540384, or (1.0814, 14.7777)``."""
     parts = []
     cur_lo, cur_hi, holes = None, None, []
     for a, b in usable_speed_ranges():
-        if cur_hi is not None and a - cur_hi < 1e-6:
+        if cur_hi is not None and a - cur_hi < 1e-4:
             holes.append((cur_hi, a))
             cur_hi = b
             continue
