@@ -14,12 +14,19 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union, cast
 import numpy as np
 
 from . import _core, robot_file
-from ._validate import as_array, as_finite
-from .constraints import Constraint, specs, toe_index
+from ._validate import InputTypeError, as_array, as_bool, as_count, as_finite, as_tolerance
+from .constraints import Constraint, as_constraint_list, specs, toe_index
 from .trajectory import Trajectory
 
 _PARAMETERS = ("m_bB", "m_bF", "m1", "m2", "l_bB", "l_bF", "l1", "l2", "g", "k_s",
                "c_bB", "c_bF", "c1", "c2", "J_bB", "J_bF", "J1", "J2")
+
+#: Default largest constraint error of a state given to the constrained dynamics
+#: [m for toe rows, rad for joint rows; per second for the rates].
+CONSTRAINT_TOL = 1e-6
+
+#: Default relative tolerance of a simulation's energy balance (see ``Robot.simulate``).
+ENERGY_TOL = 1e-2
 
 #: BQR3, paper Table 4 (read from the shipped robot file ``robots/bqr3.toml``).
 _BQR3_FILE = robot_file.parameters_from_toml(robot_file.bundled_path("bqr3"))
@@ -99,7 +106,7 @@ class Robot:
             cv = getattr(self, c)
             object.__setattr__(self, c, length / 2 if cv is None else as_finite(c, cv))
             jv = getattr(self, j)
-            object.__setattr__(self, j, mass * length**2 / 12 if jv is None else as_finite(j, jv, positive=True))
+            object.__setattr__(self, j, mass * length * length / 12 if jv is None else as_finite(j, jv, positive=True))
         model = _core.Model(**{k: getattr(self, k) for k in _PARAMETERS})
         object.__setattr__(self, "_model", model)
 
@@ -536,7 +543,8 @@ class Robot:
         return self._model.forward_dynamics(as_array("q", q), as_array("qd", qd), as_array("u", u), f, out)
 
     def constrained_dynamics(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
-                             stabilization: float = 0.0) -> Tuple[np.ndarray, np.ndarray]:
+                             stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL
+                             ) -> Tuple[np.ndarray, np.ndarray]:
         """One KKT solve (MODEL.md section 5): accelerations and multipliers.
 
         ``M qdd + C + G = B u + sum A_k^T mu_k`` with the rows of ``constraints`` imposed at
@@ -544,9 +552,11 @@ class Robot:
 
         Parameters
         ----------
-        q, qd : array_like, shape (12,)
-            State.
-        u : array_like, shape (8,)
+        q, qd : array_like, shape (12,) or (N, 12)
+            State(s). ``q`` must satisfy the position constraints: ``|Phi(q, t)| <=
+            tolerance`` for every row (a toe within ``tolerance`` m of its point, a joint
+            within ``tolerance`` rad of its angle).
+        u : array_like, shape (8,) or (N, 8)
             Joint torques [N m].
         constraints : sequence of Constraint
             :class:`~flexspine.constraints.ToeContact`, :class:`~flexspine.constraints.JointLock`
@@ -555,19 +565,26 @@ class Robot:
             Time [s] (for prescribed joint motions).
         stabilization : float, default 0
             Baumgarte natural frequency [rad/s] (0 = none).
+        tolerance : float, default 1e-6
+            Largest constraint error accepted in ``q`` [m, rad]; ``math.inf`` turns the check
+            off (e.g. to evaluate the Baumgarte-stabilised dynamics off the constraints).
 
         Returns
         -------
-        qdd : ndarray, shape (12,)
+        qdd : ndarray, shape (12,) or (N, 12)
             Accelerations.
-        multipliers : ndarray, shape (m,)
+        multipliers : ndarray, shape (m,) or (N, m)
             In the order of ``constraints`` (2 per toe: the ground force on it; 1 per joint: the
             extra torque the joint needs).
 
         Raises
         ------
         flexspine.ConstraintError
-            If the rows are dependent (a ``ValueError``).
+            If ``q`` violates a row by more than ``tolerance`` (the row and the error are
+            named), or the rows are dependent at ``q`` (a singular set, tested relative to the
+            rows' scale); a ``ValueError``. On a stack the message names the state.
+        ValueError
+            For a malformed argument, or a result that is not finite.
 
         Examples
         --------
@@ -581,31 +598,36 @@ class Robot:
         """
         return self._model.constrained_dynamics(as_array("q", q), as_array("qd", qd), as_array("u", u),
                                                 specs(constraints), as_finite("t", t),
-                                                as_finite("stabilization", stabilization, nonnegative=True))
+                                                as_finite("stabilization", stabilization, nonnegative=True),
+                                                as_tolerance("tolerance", tolerance))
 
-    def impact(self, q, qd, constraints: Sequence[Constraint], t: float = 0.0) -> np.ndarray:
+    def impact(self, q, qd, constraints: Sequence[Constraint], t: float = 0.0,
+               tolerance: float = CONSTRAINT_TOL) -> np.ndarray:
         """Plastic impact onto ``constraints``: qd projected M-orthogonally onto ``A qd = db/dt``.
 
         Momentum of the base is kept for joint rows; kinetic energy is lost.
 
         Parameters
         ----------
-        q, qd : array_like, shape (12,)
-            State just before the impact.
+        q, qd : array_like, shape (12,) or (N, 12)
+            State just before the impact; ``q`` must satisfy the position constraints to
+            ``tolerance``.
         constraints : sequence of Constraint
             The rows that hold after the impact.
         t : float, default 0
             Time [s].
+        tolerance : float, default 1e-6
+            Largest constraint error accepted in ``q`` [m, rad].
 
         Returns
         -------
-        ndarray, shape (12,)
+        ndarray, shape (12,) or (N, 12)
             The velocities just after the impact.
 
         Raises
         ------
         flexspine.ConstraintError
-            If the rows are dependent.
+            If ``q`` violates a row by more than ``tolerance`` (named), or the rows are dependent.
 
         Examples
         --------
@@ -618,7 +640,8 @@ class Robot:
         >>> np.allclose(robot.momentum(np.zeros(12), after), robot.momentum(np.zeros(12), qd))
         True
         """
-        qd_plus, _ = self._model.impact(as_array("q", q), as_array("qd", qd), specs(constraints), as_finite("t", t))
+        qd_plus, _ = self._model.impact(as_array("q", q), as_array("qd", qd), specs(constraints), as_finite("t", t),
+                                        as_tolerance("tolerance", tolerance))
         return qd_plus
 
     # ----------------------------------------------------------------- kinematics
@@ -1005,7 +1028,8 @@ class Robot:
     def simulate(self, q0, qd0, *, t_end: float, dt: float = 1e-4, t0: float = 0.0,
                  constraints: Sequence[Constraint] = (), torques=None,
                  events: Sequence[str] = (), event_toes: Sequence = ("FL", "FR", "BL", "BR"),
-                 stabilization: Optional[float] = None, project: bool = True, record_every: int = 1):
+                 stabilization: Optional[float] = None, project: bool = True, record_every: int = 1,
+                 constraint_tol: float = CONSTRAINT_TOL, energy_tol: float = ENERGY_TOL):
         """Fixed-step RK4 of the constrained system (MODEL.md section 5), from ``t0`` to ``t_end``.
 
         Parameters
@@ -1028,9 +1052,10 @@ class Robot:
         events : sequence of str, default ()
             Any of ``"touchdown"`` (a toe of ``event_toes`` that is not held and has been higher
             than 1e-6 m during the phase crosses height 0 downwards) and ``"liftoff"`` (the
-            normal force lambda_y of a held toe of ``event_toes`` falls to 0). The event step is
-            refined to hit the event to ~1e-12.
-        event_toes : sequence of str or int, default ("FL", "FR", "BL", "BR")
+            normal force lambda_y of a held toe of ``event_toes`` falls to 0; at ``t0`` already
+            if it is <= 0 there, a one-sample phase). The event step is refined to hit the
+            event to ~1e-12.
+        event_toes : str or int or sequence of them, default ("FL", "FR", "BL", "BR")
             The toes the events watch.
         stabilization : float, optional
             Baumgarte natural frequency [rad/s]; None = 0 with projection,
@@ -1039,7 +1064,14 @@ class Robot:
             After every step, project positions and rates back onto the constraints (drift at
             round-off, ~1e-15); False leaves drift control to the Baumgarte terms.
         record_every : int, default 1
-            Record every k-th step (the first and last always).
+            Record every k-th step (the first and last always), an integer in [1, 2**53].
+        constraint_tol : float, default 1e-6
+            Largest constraint error [m, rad; m/s, rad/s for the rates] accepted in the start
+            state and, with ``project``, after every projection; ``math.inf`` turns both off.
+        energy_tol : float, default 1e-2
+            Relative tolerance of the energy balance ``E(t) - E(t0) = W(t)`` (W: work of the
+            joint torques and constraint forces), checked after every step; ``math.inf``
+            turns it off.
 
         Returns
         -------
@@ -1048,12 +1080,29 @@ class Robot:
 
         Raises
         ------
+        TypeError
+            For an argument of the wrong type (complex, bool, string arrays; None or a single
+            constraint as ``constraints``; a non-bool ``project`` ...), naming it.
         ValueError
-            On bad input (shapes, non-finite values, unknown events or toes).
+            On bad input (shapes, non-finite values, unknown events or toes), or a step ``dt``
+            too large for the fastest rate of the model at the start state (spine spring,
+            Baumgarte frequency, harmonic trajectories: ``h omega <= 0.25``; body angular
+            speeds: ``h omega <= 0.1``); the message gives the largest stable dt.
         flexspine.ConstraintError
-            If the constraint rows are dependent.
+            If the start state does not satisfy the constraints (positions, or rates
+            ``A qd0 = db/dt``) to ``constraint_tol`` (the row and the error are named; start
+            velocities are never corrected silently: apply :meth:`impact` first to start from
+            a plastic impact, and book its energy loss), or the rows are dependent.
         flexspine.SimulationError
-            If the simulation diverges.
+            If the run diverges: a non-finite state, a state beyond 1e8 (m, rad, m/s, rad/s),
+            an energy balance off by more than ``energy_tol`` of the run's energy scale, or a
+            projection that does not bring the state back onto the constraints. The message
+            gives the time.
+
+        Notes
+        -----
+        Without a ``"liftoff"`` event a ground that pulls a held toe is flagged by
+        ``Trajectory.ground_pulls``.
 
         Examples
         --------
@@ -1069,13 +1118,14 @@ class Robot:
         """
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         times, values = _torque_table(torques)
-        cons = list(constraints)
+        cons = as_constraint_list(constraints)
         spec = specs(cons)
         out = self._model.simulate(
             as_array("q0", q0), as_array("qd0", qd0), spec, times, values,
             as_finite("t0", t0), as_finite("t_end", t_end), as_finite("dt", dt, positive=True), stab,
-            "touchdown" in events, "liftoff" in events, [toe_index(t) for t in event_toes], record_every,
-            bool(project),
+            "touchdown" in events, "liftoff" in events, _event_toes(event_toes), record_every,
+            as_bool("project", project), as_tolerance("constraint_tol", constraint_tol),
+            as_tolerance("energy_tol", energy_tol),
         )
         if isinstance(out, list):
             return [Trajectory._from_core(d, cons) for d in out]
@@ -1083,7 +1133,8 @@ class Robot:
 
     def simulate_many(self, runs: Sequence[Dict[str, Any]], *, dt: float = 1e-4, events: Sequence[str] = (),
                       event_toes: Sequence = ("FL", "FR", "BL", "BR"), stabilization: Optional[float] = None,
-                      project: bool = True, record_every: int = 1) -> List[Trajectory]:
+                      project: bool = True, record_every: int = 1, constraint_tol: float = CONSTRAINT_TOL,
+                      energy_tol: float = ENERGY_TOL) -> List[Trajectory]:
         """Independent simulations in parallel in Rust, each with its own constraints, torques, state and times.
 
         For parameter sweeps; the step, events and drift control are shared (see
@@ -1094,8 +1145,8 @@ class Robot:
         runs : sequence of dict
             Each with keys ``q0``, ``qd0`` ((12,) each), ``t_end`` and optionally ``t0`` (0),
             ``constraints`` (none) and ``torques`` (None).
-        dt, events, event_toes, stabilization, project, record_every : see :meth:`simulate`
-            As in :meth:`simulate`.
+        dt, events, event_toes, stabilization, project, record_every, constraint_tol, energy_tol : see :meth:`simulate`
+            As in :meth:`simulate` (with its checks of every run).
 
         Returns
         -------
@@ -1105,7 +1156,9 @@ class Robot:
         Raises
         ------
         ValueError
-            On a bad run (the message names its index) or a bad shared option.
+            On a bad run (the message names its index, ``runs[i]``, also for the
+            ``TypeError``, ``ConstraintError`` and ``SimulationError`` of a run) or a bad
+            shared option.
 
         Examples
         --------
@@ -1118,6 +1171,8 @@ class Robot:
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
         packed, cons_per_run = [], []
+        if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
+            raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
         for i, run in enumerate(runs):
             if not isinstance(run, dict):
                 raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
@@ -1127,28 +1182,44 @@ class Robot:
                                  if unknown else f"runs[{i}]: missing keys {sorted(missing)}")
             try:
                 times, values = _torque_table(run.get("torques"))
-                cons = list(run.get("constraints", ()))
+                cons = as_constraint_list(run.get("constraints", ()))
                 packed.append((as_array("q0", run["q0"]), as_array("qd0", run["qd0"]), specs(cons), times, values,
                                as_finite("t0", run.get("t0", 0.0)), as_finite("t_end", run["t_end"])))
-            except ValueError as exc:
+            except (TypeError, ValueError) as exc:
                 raise type(exc)(f"runs[{i}]: {exc}") from None
             cons_per_run.append(cons)
         out = self._model.simulate_many(packed, as_finite("dt", dt, positive=True), stab, "touchdown" in events,
-                                        "liftoff" in events, [toe_index(t) for t in event_toes], record_every,
-                                        bool(project))
+                                        "liftoff" in events, _event_toes(event_toes), record_every,
+                                        as_bool("project", project), as_tolerance("constraint_tol", constraint_tol),
+                                        as_tolerance("energy_tol", energy_tol))
         return [Trajectory._from_core(d, c) for d, c in zip(out, cons_per_run)]
+
+
+def _names(name: str, value, indices: bool = False) -> tuple:
+    """A string or a sequence of them (or of indices) as a tuple; InputTypeError otherwise."""
+    if isinstance(value, str) or (indices and isinstance(value, (int, np.integer)) and not isinstance(value, bool)):
+        return (value,)
+    if value is None or isinstance(value, (dict, bytes)) or not hasattr(value, "__iter__"):
+        raise InputTypeError(f"{name} must be a name or a sequence of names, got {value!r} ({type(value).__name__})")
+    return tuple(value)
+
+
+def _event_toes(event_toes) -> list:
+    """Toe indices of ``event_toes`` (names or indices)."""
+    return [toe_index(t) for t in _names("event_toes", event_toes, indices=True)]
 
 
 def _common_simulation_options(events, record_every, stabilization):
     """Validate the options every simulation call shares."""
-    events = (events,) if isinstance(events, str) else tuple(events)
+    events = _names("events", events)
     for ev in events:
         if ev not in ("touchdown", "liftoff"):
             raise ValueError(f"events: unknown event {ev!r}; expected 'touchdown' and/or 'liftoff'")
-    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+    if isinstance(record_every, (int, np.integer)) and not isinstance(record_every, bool) and record_every < 1:
         raise ValueError(f"record_every must be an integer >= 1, got {record_every!r}")
+    record_every = as_count("record_every", record_every)
     stab = None if stabilization is None else as_finite("stabilization", stabilization, nonnegative=True)
-    return events, stab, int(record_every)
+    return events, stab, record_every
 
 
 def _torque_table(torques):
