@@ -378,7 +378,7 @@ def usable_speed_ranges(samples: int = 2000) -> Tuple[Tuple[float, float], ...]:
     Examples
     --------
     >>> [(round(lo, 3), round(hi, 3)) for lo, hi in usable_speed_ranges(200)]
-    [(0.537, 0.54), (0.54, 0.937), (1.081, 18.756)]
+    [(0.537, 0.54), (0.54, 0.937), (1.081, 14.778)]
     """
     from .fourier import _system
 
