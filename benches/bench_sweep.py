@@ -146,16 +146,21 @@ def cmd_throughput(args: argparse.Namespace) -> Dict[str, Any]:
     base = tempfile.mkdtemp(prefix="bench-sweep-")
     runs: List[Dict[str, Any]] = []
     try:
-        for backend, workers in (("processes", 2), ("dask", 2), ("dask", 1)):
+        for item in args.runs.split(","):
+            backend, workers_s = item.split(":")
+            workers = int(workers_s)
             r = _run(grid, backend, workers, os.path.join(base, f"{backend}{workers}"))
             print(json.dumps(r), file=sys.stderr)
             runs.append(r)
     finally:
         shutil.rmtree(base, ignore_errors=True)
-    pool, dask2, dask1 = runs
-    return {"what": f"{len(grid)}-case sweep, paper + full, dt 5e-4", **_env(), "runs": runs,
-            "dask_over_pool": dask2["wall_s"] / pool["wall_s"],
-            "scaling_1_to_2_workers": dask1["wall_s"] / dask2["wall_s"]}
+    rec: Dict[str, Any] = {"what": f"{len(grid)}-case sweep, paper + full, dt 5e-4", **_env(), "runs": runs}
+    by = {(r["backend"], r["workers"]): r for r in runs}
+    if ("processes", 2) in by and ("dask", 2) in by:
+        rec["dask_over_pool"] = by[("dask", 2)]["wall_s"] / by[("processes", 2)]["wall_s"]
+    if ("dask", 1) in by and ("dask", 2) in by:
+        rec["scaling_1_to_2_workers"] = by[("dask", 1)]["wall_s"] / by[("dask", 2)]["wall_s"]
+    return rec
 
 
 def cmd_resume(args: argparse.Namespace) -> Dict[str, Any]:
@@ -232,6 +237,8 @@ def main() -> int:
     ap.add_argument("command", choices=("profile", "throughput", "resume"))
     ap.add_argument("--cases", type=int, default=20000)
     ap.add_argument("--backend", default="dask", choices=("dask", "processes"))
+    ap.add_argument("--runs", default="processes:2,dask:2,dask:1",
+                    help="throughput: backend:workers runs, in order (default processes:2,dask:2,dask:1)")
     ap.add_argument("--out", help="resume: output folder (default a temporary one)")
     ap.add_argument("--keep", action="store_true", help="resume: keep the folder")
     ap.add_argument("--json", help="also write the record to this file")

@@ -36,7 +36,7 @@ def client():
 
     from flexspine.sweep.runner import WORKER_ENV
 
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                            env=dict(WORKER_ENV), silence_logs=40)
     cl = Client(cluster)
     yield cl
@@ -270,6 +270,8 @@ def test_sweep_plot_masks_failed_and_hatches_flagged(tmp_path, client):
     assert (tmp_path / "map.png").stat().st_size > 1000
     page = flexspine.plot_sweep(res.folder, z=None, method="paper", out=str(tmp_path / "overview.png"))
     assert len([a for a in page.axes if a.get_title()]) >= 9
+    contour = flexspine.plot_sweep(df, z="v_LOy", method="paper", kind="contour")
+    assert np.isfinite(contour.sweep_map["values"]).all()
     with pytest.raises(ValueError, match="not a column"):
         flexspine.plot_sweep(df, z="nonsense")
 
@@ -305,3 +307,13 @@ def test_cumulative_integral_weight_cache_changes_nothing():
     again = energy.cumulative_integral(t, y)                 # from the cache
     assert np.array_equal(first, again)
     assert abs(first[-1] - (1 - math.cos(3 * t[-1])) / 3 + (1 - math.cos(3 * t[0])) / 3) < 1e-6
+
+
+@pytest.mark.parametrize("module", ["flexspine.sweep.grid", "flexspine.sweep.engine", "flexspine.sweep.plot",
+                                    "flexspine.paper.freeflight"])
+def test_docstring_examples_run(module):
+    import doctest
+    import importlib
+
+    res = doctest.testmod(importlib.import_module(module))
+    assert res.attempted > 0 and res.failed == 0

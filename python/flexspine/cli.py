@@ -423,7 +423,7 @@ def _sweep_command(args: argparse.Namespace) -> int:
     t = res.timings
     rate = t["cases_run"] / t["run"] if t.get("run") else 0.0
     print(f"wrote {len(res.files)} Parquet files ({res.manifest['n_cases']} cases) to {res.folder}; "
-          f"{t['cases_run']} cases run in {t['run']:.1f} s ({rate:.0f} cases/s)")
+          f"{t['cases_run']} cases run in {t['run']:.1f} s ({rate:.1f} cases/s)")
     return 0
 
 

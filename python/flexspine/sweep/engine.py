@@ -20,6 +20,7 @@ rows are the same whichever backend runs the chunk (the computation is determini
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import traceback
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
@@ -77,8 +78,13 @@ def _reason(err: BaseException) -> str:
     return str(err) if isinstance(err, _CaseFailure) else f"{type(err).__name__}: {err}"
 
 
+@functools.lru_cache(maxsize=16)
+def _columns(robot_axes: Tuple[str, ...]) -> Dict[str, Tuple[str, str]]:
+    return columns(robot_axes)
+
+
 def _empty_columns(robot_axes: Sequence[str]) -> Dict[str, List[Any]]:
-    return {n: [] for n in columns(robot_axes)}
+    return {n: [] for n in _columns(tuple(robot_axes))}
 
 
 def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSettings,
@@ -233,7 +239,7 @@ def _append(cols: Dict[str, List[Any]], chunk: int, row: Mapping[str, Any], meth
         "v_STy": float(row["v_STy"]), "dt": float(row["dt"]), "spine": "locked" if phi == 0.0 else row["spine"],
         "torques": row["torques"],
     }
-    for name, (typ, _) in columns(robot_axes).items():
+    for name, (typ, _) in _columns(tuple(robot_axes)).items():
         if name in ident:
             cols[name].append(ident[name])
         elif name in robot_axes:

@@ -16,6 +16,8 @@ dies is run again (Dask: by the scheduler; processes: on a new pool), up to
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 import sys
@@ -262,9 +264,6 @@ def sweep(grid: Union[Grid, Mapping[str, Any], Any], methods: Sequence[str] = ("
     robot_axes = grid.robot_axes
     n = len(grid)
     n_chunks = (n + chunk_size - 1) // chunk_size
-    import hashlib
-    import json
-
     ident = {"grid": grid.fingerprint(), "settings": settings.as_dict(), "chunk_size": chunk_size}
     fingerprint = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
     desc = grid.describe()
@@ -359,7 +358,7 @@ def _run_dask(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]]], s
             client = Client(scheduler)
         else:
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, env=dict(WORKER_ENV), silence_logs=40)
+                                   dashboard_address=":0", env=dict(WORKER_ENV), silence_logs=40)
             own.append(cluster)
             client = Client(cluster)
         own.insert(0, client)
