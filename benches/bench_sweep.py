@@ -14,7 +14,9 @@ Subcommands (each prints a JSON record and, with ``--json FILE``, writes it):
                 second run must only run the rest; then the folder is opened in pandas and
                 in Dask DataFrame; peak RSS of each run.
 
-Run with an otherwise idle machine; the load average is recorded with every result.
+Run with an otherwise idle machine; the load average is recorded with every result, and
+the CPU time per case (workers + client, from getrusage) beside the wall time: on a
+shared machine the CPU time is the figure that does not depend on the other load.
 """
 
 from __future__ import annotations
@@ -128,14 +130,26 @@ def cmd_profile(args: argparse.Namespace) -> Dict[str, Any]:
 def _run(grid: Any, backend: str, workers: int, out: str) -> Dict[str, Any]:
     import flexspine
 
+    import resource
+
     shutil.rmtree(out, ignore_errors=True)
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    s0 = resource.getrusage(resource.RUSAGE_SELF)
     with PeakRSS() as mem:
         t0 = time.perf_counter()
         res = flexspine.sweep(grid, out=out, backend=backend, workers=workers, progress=False)
         wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    s1 = resource.getrusage(resource.RUSAGE_SELF)
+    # CPU time of the worker processes (reaped children, their children included) and of the client
+    workers_cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    client_cpu = (s1.ru_utime - s0.ru_utime) + (s1.ru_stime - s0.ru_stime)
     df = res.to_pandas(columns=["status"])
     return {"backend": backend, "workers": workers, "cases": len(grid), "wall_s": wall,
             "run_s": res.timings["run"], "cases_per_s": len(grid) / wall, "peak_rss_mb": mem.peak,
+            "workers_cpu_s": workers_cpu, "client_cpu_s": client_cpu,
+            "cpu_ms_per_case": 1e3 * (workers_cpu + client_cpu) / len(grid),
+            "cores_used": (workers_cpu + client_cpu) / wall,
             "status": df["status"].value_counts().to_dict()}
 
 
@@ -158,6 +172,7 @@ def cmd_throughput(args: argparse.Namespace) -> Dict[str, Any]:
     by = {(r["backend"], r["workers"]): r for r in runs}
     if ("processes", 2) in by and ("dask", 2) in by:
         rec["dask_over_pool"] = by[("dask", 2)]["wall_s"] / by[("processes", 2)]["wall_s"]
+        rec["dask_over_pool_cpu"] = by[("dask", 2)]["cpu_ms_per_case"] / by[("processes", 2)]["cpu_ms_per_case"]
     if ("dask", 1) in by and ("dask", 2) in by:
         rec["scaling_1_to_2_workers"] = by[("dask", 1)]["wall_s"] / by[("dask", 2)]["wall_s"]
     return rec

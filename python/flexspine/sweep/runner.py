@@ -29,8 +29,8 @@ from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Seque
 from .engine import SweepSettings, run_chunk
 from .grid import Grid, GridError
 from .methods import METHODS
-from .store import (MANIFEST, StoreError, finished_chunks, open_manifest, part_path, read_manifest, schema,
-                    write_part, columns)
+from .store import (MANIFEST, StoreError, columns, finished_chunks, open_manifest, part_path, read_manifest, schema,
+                    to_table, write_part)
 
 __all__ = ["sweep", "SweepResult", "open_sweep", "SweepProgress", "DEFAULT_CHUNK_SIZE", "MAX_ATTEMPTS", "BACKENDS"]
 
@@ -158,7 +158,8 @@ def _task(chunk: int, rows: List[Dict[str, Any]], settings: SweepSettings, robot
         if int(which) == chunk and not os.path.exists(marker):
             open(marker, "w").close()
             os._exit(70)
-    return chunk, run_chunk(chunk, rows, settings, robot_axes)
+    # an Arrow table travels between processes as a few buffers, not as many Python objects
+    return chunk, to_table(run_chunk(chunk, rows, settings, robot_axes), schema(robot_axes))
 
 
 def _failed_rows(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSettings,

@@ -99,14 +99,22 @@ def part_path(folder: str, chunk: int) -> str:
     return os.path.join(folder, f"part-{chunk:05d}.parquet")
 
 
-def write_part(folder: str, chunk: int, rows: Dict[str, List[Any]], sch) -> str:
-    """Write one chunk's rows (dict of columns) atomically: temporary file, then rename."""
+def to_table(rows: Any, sch):
+    """A chunk's rows (dict of columns, or a pyarrow Table of the same fields) as a Table of schema ``sch``."""
     import pyarrow as pa
+
+    if isinstance(rows, pa.Table):
+        return rows.select([f.name for f in sch]).cast(sch)
+    return pa.Table.from_pydict({f.name: rows[f.name] for f in sch}, schema=sch)
+
+
+def write_part(folder: str, chunk: int, rows: Any, sch) -> str:
+    """Write one chunk's rows (dict of columns or pyarrow Table) atomically: temporary file, then rename."""
     import pyarrow.parquet as pq
 
     from flexspine._atomic import atomic_write_file
 
-    table = pa.Table.from_pydict({f.name: rows[f.name] for f in sch}, schema=sch)
+    table = to_table(rows, sch)
     dest = part_path(folder, chunk)
     with atomic_write_file(dest) as tmp:
         pq.write_table(table, tmp, compression="zstd")
