@@ -304,7 +304,8 @@ def _add_sweep_parsers(sub: Any) -> None:
                     help="a robot parameter axis, e.g. --param m_bF=12:20:2 --param l1=0.40,0.42 (repeatable)")
     sw.add_argument("--grid", metavar="FILE", help="explicit cases: a CSV or Parquet table whose columns are axes "
                                                   "(instead of the axis options)")
-    sw.add_argument("--methods", default="paper,full", metavar="LIST", help="methods to run (default paper,full)")
+    sw.add_argument("--methods", default="paper,full", metavar="LIST",
+                    help="methods to run: paper, full, consistent (default paper,full)")
     sw.add_argument("--out", default="sweep", help="output folder (default sweep/)")
     sw.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler of an existing cluster, tcp://host:8786")
     sw.add_argument("--backend", choices=("dask", "processes"), default="dask",
