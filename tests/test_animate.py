@@ -28,13 +28,20 @@ def run():
     return paper.flexible_flight(paper.table5()[2], math.radians(-25), dt=DT)
 
 
+class _Gif:
+    """What the tests read of a GIF besides its frames: size and info (the file is closed)."""
+
+    def __init__(self, im):
+        self.size, self.info = im.size, dict(im.info)
+
+
 def _frames(path):
-    im = Image.open(path)
-    out = []
-    for k in range(im.n_frames):
-        im.seek(k)
-        out.append(np.asarray(im.convert("RGB")).astype(int))
-    return out, im
+    with Image.open(path) as im:
+        out = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            out.append(np.asarray(im.convert("RGB")).astype(int))
+        return out, _Gif(im)
 
 
 def _dark(frame, xy, r=2):
@@ -122,10 +129,14 @@ def test_case_animation_has_one_panel_per_trunk(tmp_path):
     assert len(info.toe_pixels) == 3
     end = max(full_motion(r).end for r in res.runs)
     assert info.frames == len(frame_times(end, 8, 0.5))
+    paper_info = animate_case(res, 4, tmp_path / "case4_paper.gif", method="paper", fps=8, speed=0.5, dpi=30)
+    assert len(paper_info.toe_pixels) == 3            # the rigid plan and both synthesised trunks
+    assert paper_info.frames == len(frame_times(max(paper_motion(r).end for r in res.runs), 8, 0.5))
     paths = save_case_animations(res, str(tmp_path), fps=8, speed=0.5, dpi=30)
-    assert list(paths) == [4] and os.path.basename(paths[4]) == "animation_case4.gif"
+    assert list(paths) == ["4"] and os.path.basename(paths["4"]) == "animation_case4.gif"
     with pytest.raises(ValueError, match="case_index 2 is not in the result"):
         animate_case(res, 2, tmp_path / "x.gif")
+    assert animate_case(res, res.cases[0], tmp_path / "obj.gif", fps=8, speed=0.5, dpi=30).frames == info.frames
     with pytest.raises(ValueError, match="method must be 'full' or 'paper'"):
         animate_case(res, 4, tmp_path / "x.gif", method="all")
 
@@ -215,7 +226,8 @@ def test_reproduce_animate_writes_one_animation_per_case(tmp_path):
     frames, im = _frames(out / "animation_case4.gif")
     assert len(frames) > 5
     assert "`animation_case4.gif`" in (out / "summary.md").read_text()
-    assert json.load(open(out / "run.json"))["settings"]["animate"] is True
+    with open(out / "run.json") as fh:
+        assert json.load(fh)["settings"]["animate"] is True
 
 
 def test_docstring_examples_run():
@@ -225,3 +237,57 @@ def test_docstring_examples_run():
 
     result = doctest.testmod(flexspine.animation)
     assert result.attempted >= 3 and result.failed == 0
+
+
+def test_toes_below_ground_are_flagged_in_red(tmp_path):
+    """At -55 deg the front toes pass below the ground during the take-off (MODEL.md 7): the frames
+    where the drawn motion has a toe below the ground carry red flags, the others none."""
+    run = paper.flexible_flight(paper.table5()[0], math.radians(-55), dt=DT)
+    motion = full_motion(run)
+    info = animate(run, tmp_path / "flags.gif", method="full", fps=10, speed=0.5, dpi=50)
+    frames, _ = _frames(tmp_path / "flags.gif")
+    below, k_prev = [], None
+    for t in info.times:       # flagged: a toe below the ground at a sample since the previous frame
+        k = int(np.clip(np.searchsorted(motion.t, t + 1e-12, side="right") - 1, 0, len(motion.t) - 1))
+        k0 = k if k_prev is None else min(k_prev + 1, k)
+        below.append(bool(np.any(motion.toes[k0:k + 1, :, 1] < -1e-6)))
+        k_prev = k
+    assert any(below) and not all(below)
+
+    def red(f):   # pure red: the flag's colour (the spine joint's dot is a darker red)
+        return int(np.count_nonzero((f[:, :, 0] > 240) & (f[:, :, 1] < 30) & (f[:, :, 2] < 30)))
+
+    counts = [red(f) for f in frames]
+    assert all(c > 20 for c, b in zip(counts, below) if b), counts
+    assert all(c == 0 for c, b in zip(counts, below) if not b), counts
+
+
+def test_a_dip_shorter_than_a_frame_is_flagged(tmp_path):
+    """Case 3 at -25 deg: the front toes are below the ground for about 5 ms only; with frames
+    every 20 ms of motion time the dip still shows in the frame after it."""
+    run = paper.flexible_flight(paper.table5()[2], math.radians(-25), dt=5e-4)
+    motion = full_motion(run)
+    dip = motion.t[np.any(motion.toes[:, :2, 1] < -1e-6, axis=1)]
+    assert 0 < dip[-1] - dip[0] < 0.01
+    info = animate(run, tmp_path / "dip.gif", method="full", fps=5, speed=0.1, dpi=50)
+    frames, _ = _frames(tmp_path / "dip.gif")
+    flagged = [t for t, f in zip(info.times, frames)
+               if np.count_nonzero((f[:, :, 0] > 240) & (f[:, :, 1] < 30) & (f[:, :, 2] < 30)) > 20]
+    assert len(flagged) == 1 and dip[0] <= flagged[0] < dip[-1] + 0.02
+
+
+def test_mp4_frames_are_piped_to_ffmpeg(run, tmp_path, monkeypatch):
+    """The MP4 path with a stand-in ffmpeg that stores the raw RGB stream it receives."""
+    bindir = tmp_path / "bin"
+    bindir.mkdir()
+    fake = bindir / "ffmpeg"
+    fake.write_text("#!/bin/sh\nfor last; do :; done\ncat > \"$last\"\necho \"$@\" > \"$last.args\"\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bindir}{os.pathsep}{os.environ['PATH']}")
+    out = tmp_path / "x.mp4"
+    info = animate(run, out, fps=10, speed=0.5, dpi=30)
+    w, h = info.size
+    assert os.path.getsize(out) == info.frames * w * h * 3
+    with open(next(str(p) for p in tmp_path.iterdir() if p.name.endswith(".args"))) as fh:
+        args = fh.read()
+    assert f"-s {w}x{h}" in args and "-r 10" in args and "-pix_fmt yuv420p" in args

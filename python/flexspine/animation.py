@@ -4,8 +4,8 @@ Each panel shows one motion: the trunk segments (H_B -> S -> H_F) with the spine
 S, the four legs (left legs dark, right legs light: both lie in the same plane), the
 toes, the ground line, the ground force on the back toes as an arrow (length 0.15 m per
 trunk weight m0 g), the trunk CoM's trace (eq. 1) and a time stamp. A toe below the
-ground (height < -1e-6 m, the experiment's flag) is marked with a red triangle and a
-red note. Time runs at ``speed`` x real time (default 0.25: four times slower).
+ground (height < -1e-6 m, the experiment's flag) at any sample since the previous frame
+is marked with a red triangle and a red note, so that a dip shorter than a frame shows. Time runs at ``speed`` x real time (default 0.25: four times slower).
 
 * :func:`animate` -- one run (a ``FlexibleFlightResult``): the full model, the paper's
   method, or both (``method="all"``: one panel per method, one above the other, on one
@@ -105,6 +105,8 @@ def full_motion(run: Any) -> Motion:
     Parameters
     ----------
     run : FlexibleFlightResult or MethodResult
+        One run of ``flexspine.paper.flexible_flight`` (or ``ExperimentResult.run``), or its
+        ``.full``.
 
     Returns
     -------
@@ -149,10 +151,12 @@ def paper_motion(run: Any) -> Motion:
     Parameters
     ----------
     run : FlexibleFlightResult
+        One run of ``flexspine.paper.flexible_flight`` (or ``ExperimentResult.run``).
 
     Returns
     -------
     Motion
+        Joints and toes of the drawn figure, the method's trunk CoM and ground force.
 
     Examples
     --------
@@ -206,8 +210,27 @@ def paper_motion(run: Any) -> Motion:
 def check_options(path: Any, fps: Any, speed: Any, dpi: Any) -> Tuple[str, str, float, float, int]:
     """Validate the options of :func:`animate`; returns ``(path, suffix, fps, speed, dpi)``.
 
-    Raises ValueError naming the option and its valid range (the folder itself is checked
-    when the file is written).
+    Parameters
+    ----------
+    path : str or path-like
+        Output file, ``.gif`` or ``.mp4`` (MP4 needs ffmpeg on the PATH); the folder is
+        checked when the file is written.
+    fps : float
+        Frames per second, in [1, 120].
+    speed : float
+        Real-time factor, in [0.001, 100].
+    dpi : int
+        Resolution, 20..600.
+
+    Returns
+    -------
+    tuple
+        ``(path, suffix, fps, speed, dpi)`` with ``fps``, ``speed`` as float and ``dpi`` as int.
+
+    Raises
+    ------
+    ValueError
+        Naming the option and its valid range.
 
     Examples
     --------
@@ -239,6 +262,22 @@ def check_options(path: Any, fps: Any, speed: Any, dpi: Any) -> Tuple[str, str, 
 def frame_times(end: float, fps: float, speed: float, start: float = 0.0) -> np.ndarray:
     """Motion times of the frames: ``start`` to ``end`` [s] in steps of ``speed / fps``,
     the last frame exactly at ``end``.
+
+    Parameters
+    ----------
+    end : float
+        Time of the last frame [s].
+    fps : float
+        Frames per second of the animation.
+    speed : float
+        Real-time factor (motion seconds per animation second).
+    start : float
+        Time of the first frame [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        (frames,) motion times [s].
 
     Examples
     --------
@@ -296,9 +335,12 @@ class _Panel:
         for a in self.dynamic:
             self.ax.draw_artist(a)
 
-    def update(self, t: float) -> None:
+    def update(self, t: float, t_prev: Optional[float] = None) -> None:
+        """Draw the motion's state at time ``t``; toes below the ground at any sample since
+        ``t_prev`` (the previous frame) are flagged, so that a short dip is not missed."""
         m = self.m
-        k = int(np.clip(np.searchsorted(m.t, t + 1e-12, side="right") - 1, 0, len(m.t) - 1))
+        k = _sample_at(m, t)
+        k0 = k if t_prev is None else min(_sample_at(m, t_prev) + 1, k)
         j, p = m.joints[k], m.toes[k]
         self.trunk.set_data([j[0, 0], j[1, 0], j[2, 0]], [j[0, 1], j[1, 1], j[2, 1]])
         self.spine.set_data([j[1, 0]], [j[1, 1]])
@@ -308,7 +350,7 @@ class _Panel:
         for line, (hip, knee, toe) in zip(self.right, ((4, 5, 1), (8, 9, 3))):
             line.set_data([j[hip, 0], j[knee, 0], p[toe, 0]], [j[hip, 1], j[knee, 1], p[toe, 1]])
         self.toes.set_data(p[:, 0], p[:, 1])
-        low = p[:, 1] < BELOW_GROUND
+        low = np.any(m.toes[k0:k + 1, :, 1] < BELOW_GROUND, axis=0)
         self.below.set_data(p[low, 0], p[low, 1])
         names = [n for n, lo in zip(("FL", "FR", "BL", "BR"), low) if lo]
         self.flag.set_text(("toe " + ", ".join(names) + " below ground") if names else "")
@@ -320,6 +362,11 @@ class _Panel:
         self.arrow.set_UVC([f[0]], [f[1]])
         phase = "take-off" if m.takeoff[k] else ("flight" if t <= m.end + 1e-12 else "flight (ended)")
         self.stamp.set_text(f"t = {t:6.3f} s  {phase}")
+
+
+def _sample_at(m: Motion, t: float) -> int:
+    """Index of the last sample of ``m`` at or before ``t`` (the first sample before it)."""
+    return int(np.clip(np.searchsorted(m.t, t + 1e-12, side="right") - 1, 0, len(m.t) - 1))
 
 
 def _figure(motions: Sequence[Motion], titles: Sequence[str], dpi: int, ncols: int = 1):
@@ -363,6 +410,24 @@ def _toe_pixels(panel: _Panel, height: int) -> np.ndarray:
     return np.column_stack([xy[:, 0], height - xy[:, 1]])
 
 
+#: The drawing's colours (RGB), kept in every GIF palette however rarely they appear (a red
+#: below-ground flag may be on a single frame).
+_KEY_COLOURS = ((255, 0, 0), (214, 39, 40), (31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189),
+                (0, 0, 0), (77, 77, 77), (89, 89, 89), (224, 224, 224), (255, 255, 255))
+
+
+def _palette_sample(frames: Sequence[np.ndarray]) -> np.ndarray:
+    """Pixels to fit the GIF palette to: every frame (coarsely, at most 64 of them) and a
+    block of each key colour."""
+    step = max(1, len(frames) // 64)
+    sample = [f[::3, ::3] for f in frames[::step]]
+    width = sample[0].shape[1]
+    swatch = np.zeros((24 * len(_KEY_COLOURS), width, 3), dtype=np.uint8)
+    for i, c in enumerate(_KEY_COLOURS):
+        swatch[24 * i:24 * (i + 1)] = c
+    return np.concatenate(sample + [swatch], axis=0)
+
+
 def _render(motions: Sequence[Motion], titles: Sequence[str], path: Any, *, fps: Any, speed: Any, dpi: Any,
             ncols: int = 1, progress: Optional[Callable[[int, int], None]] = None) -> AnimationInfo:
     path, suffix, fps, speed, dpi = check_options(path, fps, speed, dpi)
@@ -378,7 +443,7 @@ def _render(motions: Sequence[Motion], titles: Sequence[str], path: Any, *, fps:
     for i, t in enumerate(times):
         canvas.restore_region(background)
         for p in panels:
-            p.update(float(t))
+            p.update(float(t), None if i == 0 else float(times[i - 1]))
             p.draw()
         if i == 0:
             toe_px = tuple(_toe_pixels(p, h) for p in panels)
@@ -387,9 +452,7 @@ def _render(motions: Sequence[Motion], titles: Sequence[str], path: Any, *, fps:
             progress(i + 1, len(times))
     with atomic_write_file(path) as tmp:
         if suffix == ".gif":
-            sample = np.concatenate([f[::2, ::2] for f in frames[:: max(1, len(frames) // 6)] + [frames[-1]]],
-                                    axis=0)
-            palette = Image.fromarray(sample).quantize(colors=64, method=Image.Quantize.MEDIANCUT)
+            palette = Image.fromarray(_palette_sample(frames)).quantize(colors=64, method=Image.Quantize.MEDIANCUT)
             images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
             images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(round(1000.0 / fps)),
                            loop=0, optimize=False, disposal=1)
@@ -433,6 +496,7 @@ def animate(result: Any, path: Any, *, method: str = "full", fps: float = 25.0, 
     Returns
     -------
     AnimationInfo
+        The file, its frames and size, the frame times and the first frame's toe pixels.
 
     Raises
     ------
@@ -473,15 +537,27 @@ def animate_case(result: Any, case_index: int, path: Any, *, method: str = "full
     Parameters
     ----------
     result : ExperimentResult
-    case_index : int
-        The case's 1-based Table 5 index.
-    path, fps, speed, dpi, progress
-        As in :func:`animate`.
+        From ``flexspine.paper.experiment``.
+    case_index : Table5Case or int
+        The case (one of ``result.cases``), or its 1-based Table 5 index when no other case of
+        the result shares it.
+    path : str or path-like
+        Output file, ``.gif`` or ``.mp4``; replaced whole or not at all.
     method : {"full", "paper"}
+        The full model (default) or the paper's method.
+    fps : float
+        Frames per second, in [1, 120].
+    speed : float
+        Real-time factor, in [0.001, 100].
+    dpi : int
+        Resolution, 20..600 (each of the two columns is 5 in wide).
+    progress : callable, optional
+        ``progress(done, total)`` after each frame.
 
     Returns
     -------
     AnimationInfo
+        The file, its frames and size, the frame times and the first frame's toe pixels.
 
     Raises
     ------
@@ -500,37 +576,46 @@ def animate_case(result: Any, case_index: int, path: Any, *, method: str = "full
     """
     if method not in ("full", "paper"):
         raise ValueError(f"method must be 'full' or 'paper' for a case animation, got {method!r}")
-    runs = [r for r in result.runs if r.case.index == case_index]
-    if not runs:
+    try:
+        case = result.find_case(case_index)              # a case object, or an index only one case has
+    except KeyError as err:
         raise ValueError(f"case_index {case_index!r} is not in the result (cases "
-                         + ", ".join(str(c.index) for c in result.cases) + ")")
+                         + ", ".join(result.case_label(c) for c in result.cases) + f"): {err.args[0]}") from None
+    runs = result.case_runs(case)
     runs.sort(key=lambda r: -1.0 if r.phi_s0 is None else abs(r.phi_s0))
     motions = [full_motion(r) if method == "full" else paper_motion(r) for r in runs]
     titles = [r.trunk for r in runs]
-    titles[0] = f"case {case_index} (v_STx = {runs[0].case.v_STx:g} m/s), {motions[0].label}: {titles[0]}"
+    titles[0] = f"case {result.case_label(case)} (v_STx = {case.v_STx:g} m/s), {motions[0].label}: {titles[0]}"
     return _render(motions, titles, path, fps=fps, speed=speed, dpi=dpi, ncols=2 if len(runs) > 1 else 1,
                    progress=progress)
 
 
 def save_case_animations(result: Any, out_dir: str, *, method: str = "full", fps: float = 25.0, speed: float = 0.25,
-                         dpi: int = 80, progress: Optional[Callable[[int, int, str], None]] = None) -> Dict[int, str]:
+                         dpi: int = 80, progress: Optional[Callable[[int, int, str], None]] = None) -> Dict[str, str]:
     """One :func:`animate_case` GIF per case of ``result`` into the folder ``out_dir``
     (``animation_case<k>.gif``, what ``flexspine reproduce --animate`` writes).
 
     Parameters
     ----------
     result : ExperimentResult
+        From ``flexspine.paper.experiment``.
     out_dir : str
         An existing folder.
-    method, fps, speed, dpi
+    method : {"full", "paper"}
         As in :func:`animate_case`.
+    fps : float
+        Frames per second, in [1, 120].
+    speed : float
+        Real-time factor, in [0.001, 100].
+    dpi : int
+        Resolution, 20..600.
     progress : callable, optional
         ``progress(done, total, file name)`` after each case.
 
     Returns
     -------
     dict
-        Case index -> path.
+        Case label (``result.case_label``: "4", or "4a", "4b" for cases sharing an index) -> path.
 
     Examples
     --------
@@ -540,15 +625,16 @@ def save_case_animations(result: Any, out_dir: str, *, method: str = "full", fps
     ...                        compare_variants=False)
     >>> paths = save_case_animations(res, tempfile.mkdtemp(), fps=5, dpi=20)
     >>> {k: os.path.basename(v) for k, v in paths.items()}
-    {4: 'animation_case4.gif'}
+    {'4': 'animation_case4.gif'}
     """
     if not os.path.isdir(out_dir):
         raise ValueError(f"out_dir {out_dir!r} is not a folder")
     paths = {}
     for done, case in enumerate(result.cases, start=1):
-        path = os.path.join(out_dir, CASE_ANIMATION_FILE.format(index=case.index))
-        animate_case(result, case.index, path, method=method, fps=fps, speed=speed, dpi=dpi)
-        paths[case.index] = path
+        label = result.case_label(case)
+        path = os.path.join(out_dir, CASE_ANIMATION_FILE.format(index=label))
+        animate_case(result, case, path, method=method, fps=fps, speed=speed, dpi=dpi)
+        paths[label] = path
         if progress is not None:
             progress(done, len(result.cases), os.path.basename(path))
     return paths

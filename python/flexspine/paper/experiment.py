@@ -8,12 +8,24 @@ the full-model simulations in a thread pool.  The result saves to NPZ and to a t
 The rigid trunk's full-model simulation is also run with the other inverse-dynamics
 variant (``compare_variants=True``, four extra take-offs) so that the report can set the
 "fourier" and "newton" feed-forwards side by side (MODEL.md section 7).
+
+The third method (``consistent=True``, MODEL.md section 8, :mod:`flexspine.paper.consistent`):
+every trunk planned for the whole robot and tracked to the same lift-off velocity ("same CoM
+plan"), and the rigid trunk's consistent feed-forward applied to every flexed trunk, spine on
+eq. 22 and passive ("same leg torques").
+
+Friction: every method's ``friction_ratio`` ("mu needed") is the supremum of |lambda_x| /
+lambda_y over the loaded stance, located between samples -- exactly for the analytic forces
+(the rigid plan's Fourier fits, the consistent plans), by refining the best sample for the
+simulated ones -- and ``friction_ratio_high`` the same over lambda_y >= half its peak
+(:mod:`flexspine.takeoff.forces`).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
@@ -29,8 +41,24 @@ from .table5 import SPINE_ANGLES, Table5Case, table5
 from .torques import rigid_torques
 from .flexible import (DEFAULT_DT, FlexibleFlightResult, MethodResult, _assemble,
                        normalize_spine_angle, paper_rigid)
-from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, stage_times, FullModelResult, check_dt, loaded_friction_ratio, peak_friction_ratio,
+from .fullmodel import (DEFAULT_STABILIZATION, front_toe_below, SPINE_MODES, TORQUE_VARIANTS, stage_times, FullModelResult, check_dt, loaded_friction_ratio, peak_friction_ratio,
                         run_full_models, takeoff_plan)
+from .consistent import CONSISTENT_METHODS, DEFAULT_FORCE_SHAPE, consistent_findings, consistent_methods, rigid_consistent_plan
+
+
+def friction_demand(*args: Any, **kwargs: Any) -> Any:
+    """:func:`flexspine.takeoff.forces.friction_demand` (imported on use: flexspine.takeoff builds on this package)."""
+    from ..takeoff.forces import friction_demand as f
+
+    return f(*args, **kwargs)
+
+
+def sampled_friction_demand(*args: Any, **kwargs: Any) -> Any:
+    """:func:`flexspine.takeoff.forces.sampled_friction_demand` (imported on use)."""
+    from ..takeoff.forces import sampled_friction_demand as f
+
+    return f(*args, **kwargs)
+
 
 __all__ = ["ExperimentResult", "experiment", "case_labels", "check_workers", "TIDY_COLUMNS", "Progress", "MAX_WORKERS"]
 
@@ -109,10 +137,53 @@ class ExperimentResult:
     torques: str
     variant_baselines: Dict[Any, Dict[str, FullModelResult]]
     timings: Dict[str, float]
+    consistent: Tuple[Tuple[MethodResult, ...], ...] = ()
+    force_shape: str = DEFAULT_FORCE_SHAPE
+    consistent_failures: Tuple[Tuple[str, str], ...] = ()
+
+    def method_results(self, run: FlexibleFlightResult) -> Tuple[MethodResult, ...]:
+        """Every method's result for ``run``: the paper's method, the full model, then the
+        consistent method's (``consistent_same_com``, and for a flexed trunk
+        ``consistent_same_legs`` and ``consistent_same_legs_passive``) when run."""
+        extra: Tuple[MethodResult, ...] = ()
+        if self.consistent:
+            for r, c in zip(self.runs, self.consistent):
+                if r is run:
+                    extra = c
+                    break
+        return tuple(run.methods()) + extra
+
+    @property
+    def methods(self) -> Tuple[str, ...]:
+        """Method names present for every case: "paper", "full" and the consistent ones that were
+        run (none of them when the consistent plan failed for some case: ``consistent_failures``)."""
+        names = ["paper", "full"]
+        if self.consistent_failures:
+            return tuple(names)
+        for c in self.consistent:
+            for m in c:
+                if m.method not in names:
+                    names.append(m.method)
+        return tuple(names)
 
     # ---------------------------------------------------------------- lookup
-    def _case(self, case: Any) -> Any:
-        """The case of this experiment meant by ``case`` (a case object, or an index that only one case has)."""
+    def find_case(self, case: Any) -> Any:
+        """The case of this experiment meant by ``case``.
+
+        Parameters
+        ----------
+        case : Table5Case or int
+            One of ``cases``, or a Table 5 index that exactly one of them has.
+
+        Returns
+        -------
+        Table5Case
+
+        Raises
+        ------
+        KeyError
+            When no case matches, or several share the index (then the case object is needed).
+        """
         if isinstance(case, (int, np.integer)) and not isinstance(case, bool):
             matches = [c for c in self.cases if c.index == case]
             if len(matches) == 1:
@@ -133,19 +204,19 @@ class ExperimentResult:
 
     def case_label(self, case: Any) -> str:
         """The case's label in this experiment's tables and files ("1", or "1a", "1b" for a shared index)."""
-        return self.case_label_map[self._case(case)]
+        return self.case_label_map[self.find_case(case)]
 
     def case_name(self, case: Any, unit: str = "") -> str:
         """How tables and figures name a case: its speed ("2.5", with ``unit`` " m/s": "2.5 m/s"),
         plus its label where another case of the experiment has the same speed ("2.5 m/s (case 1b)")."""
-        case = self._case(case)
+        case = self.find_case(case)
         same = [c for c in self.cases if c.v_STx == case.v_STx]
         name = f"{case.v_STx:g}{unit}"
         return name if len(same) == 1 else f"{name} (case {self.case_label(case)})"
 
     def run(self, case: Any, phi_s0: Any = None) -> FlexibleFlightResult:
         """The run of ``case`` (a case of ``cases``, or an index only one case has) with ``phi_s0`` [rad] (None = rigid)."""
-        case = self._case(case)
+        case = self.find_case(case)
         phi = normalize_spine_angle(phi_s0)
         for r in self.runs:
             if r.case != case:
@@ -158,7 +229,7 @@ class ExperimentResult:
 
     def case_runs(self, case: Any) -> List[FlexibleFlightResult]:
         """Every run of ``case`` (a case object, or an index only one case has), the rigid trunk first."""
-        case = self._case(case)
+        case = self.find_case(case)
         return [r for r in self.runs if r.case == case]
 
     # ---------------------------------------------------------------- comparisons
@@ -179,6 +250,8 @@ class ExperimentResult:
             robot = rf.robot
             w = float(robot.m0) * float(robot.g)
             diff = sim - fourier
+            fourier_mu = friction_demand(rf.fit_x.series, rf.fit_y.series, float(rf.T_TO))
+            sim_mu = sampled_friction_demand(t, sim)
             rows.append({
                 "case": case.index, "case_label": labels[case], "speed": float(case.v_STx),
                 "max_dx_norm": float(np.max(np.abs(diff[:, 0])) / w),
@@ -187,8 +260,10 @@ class ExperimentResult:
                 "impulse_x_sim": float(cumulative_integral(t, sim[:, 0])[-1]),
                 "impulse_y_fourier": float(cumulative_integral(t, fourier[:, 1])[-1]),
                 "impulse_y_sim": float(cumulative_integral(t, sim[:, 1])[-1]),
-                "friction_fourier": peak_friction_ratio(fourier)[0],
-                "friction_sim": peak_friction_ratio(sim)[0],
+                "friction_fourier": fourier_mu.mu,
+                "friction_sim": sim_mu.mu,
+                "friction_fourier_high": fourier_mu.mu_high,
+                "friction_sim_high": sim_mu.mu_high,
                 "friction_fourier_loaded": loaded_friction_ratio(fourier),
                 "friction_sim_loaded": loaded_friction_ratio(sim),
             })
@@ -233,7 +308,8 @@ class ExperimentResult:
                     "y_LO": float(res.takeoff.com[-1, 1]),
                     "flight_duration": float(res.flight.t[-1] - res.flight.t[0]),
                     "flight_end": res.flight_end,
-                    "friction_ratio": float(res.friction_ratio),
+                    "friction_ratio": float(sampled_friction_demand(res.takeoff.t, res.takeoff.force).mu),
+                    "friction_ratio_high": float(sampled_friction_demand(res.takeoff.t, res.takeoff.force).mu_high),
                     "friction_ratio_loaded": loaded_friction_ratio(res.takeoff.force),
                     "impact_energy_loss": float(res.impact_energy_loss),
                 })
@@ -245,7 +321,7 @@ class ExperimentResult:
         for r in self.runs:
             robot = r.rigid.robot
             w = float(robot.m0) * float(robot.g)
-            for m in r.methods():
+            for m in self.method_results(r):
                 for phase_name in ("takeoff", "flight"):
                     ph = getattr(m, phase_name)
                     n = len(ph.t)
@@ -260,18 +336,19 @@ class ExperimentResult:
                         "lambda_x_norm": ph.force[:, 0] / w, "lambda_y_norm": ph.force[:, 1] / w,
                     }
                     cols.update(ph.energy.as_columns())
-                    if m.method == "full":
+                    if m.method != "paper":
                         cols["spine_torque"] = ph.spine_torque
                         for k, name in enumerate(("FL", "FR", "BL", "BR")):
                             cols[f"toe_height_{name}"] = ph.toe_height[:, k]
-                        cols["front_toe_below"] = (ph.toe_height[:, :2].min(axis=1) < 0.0).astype(float)
+                        cols["front_toe_below"] = front_toe_below(ph.toe_height).astype(float)
                     else:
                         for key in ("spine_torque", "toe_height_FL", "toe_height_FR", "toe_height_BL",
                                     "toe_height_BR", "front_toe_below"):
                             cols[key] = nan
-                    text = {"case_label": labels[r.case], "trunk": _trunk_label(r.phi_s0), "method": "paper_method" if m.method == "paper" else "full_model",
-                            "phase": phase_name, "spine_mode": r.spine if r.phi_s0 is not None else "locked",
-                            "torque_variant": r.torques}
+                    text = {"case_label": labels[r.case], "trunk": _trunk_label(r.phi_s0),
+                            "method": _METHOD_COLUMN.get(m.method, m.method),
+                            "phase": phase_name, "spine_mode": _spine_mode(r, m.method),
+                            "torque_variant": r.torques if m.method in ("paper", "full") else "consistent"}
                     yield text, cols
 
     def tidy(self) -> Dict[str, np.ndarray]:
@@ -287,9 +364,12 @@ class ExperimentResult:
         return {c: np.concatenate(v) if v else np.array([]) for c, v in parts.items()}
 
     def save_csv(self, path: str) -> str:
-        """Write the tidy table to ``path`` (CSV, header TIDY_COLUMNS, NaN as 'nan'); return path."""
+        """Write the tidy table to ``path`` (CSV, header TIDY_COLUMNS, NaN as 'nan'; replaced whole or
+        not at all); return path."""
+        from .._atomic import atomic_write_file
+
         numeric = [c for c in TIDY_COLUMNS if c not in _TEXT]
-        with open(path, "w", newline="") as fh:
+        with atomic_write_file(path) as tmp, open(tmp, "w", newline="") as fh:
             fh.write(",".join(TIDY_COLUMNS) + "\n")
             for text, cols in self._blocks():
                 arr = np.column_stack([np.asarray(cols[c], dtype=float) for c in numeric])
@@ -305,18 +385,19 @@ class ExperimentResult:
 
         Keys ``c{case label}_{trunk}_{method}_{phase}_{field}`` with trunk ``rigid`` or
         ``s{deg}`` (e.g. ``c1_s-15_full_takeoff_q``, ``c1b_rigid_paper_flight_t``); ``summary_json`` holds the summaries and
-        settings as JSON.
+        settings as JSON. ``.npz`` is appended to a path without it (as numpy does); the file is
+        replaced whole or not at all.
         """
         data: Dict[str, np.ndarray] = {}
         labels = self.case_label_map
         for r in self.runs:
             trunk = "rigid" if r.phi_s0 is None else f"s{r.spine_angle_deg:g}"
-            for m in r.methods():
+            for m in self.method_results(r):
                 for phase_name in ("takeoff", "flight"):
                     ph = getattr(m, phase_name)
                     key = f"c{labels[r.case]}_{trunk}_{m.method}_{phase_name}"
                     fields = ["t", "com", "com_vel", "phi_B", "phi_F", "omega_B", "force"]
-                    if m.method == "full":
+                    if m.method != "paper":
                         fields += ["q", "qd", "qdd", "u", "toe_forces", "toe_height", "spine_torque", "multipliers"]
                     else:
                         fields += ["spine_angle", "spine_rate"]
@@ -325,7 +406,14 @@ class ExperimentResult:
                     for name, col in ph.energy.as_columns().items():
                         data[f"{key}_{name}"] = np.asarray(col)
         data["summary_json"] = np.array(json.dumps(self.summary_dict(), default=_json_default))
-        np.savez_compressed(path, **data)  # type: ignore[arg-type]
+        from .._atomic import atomic_write_file
+
+        path = os.fspath(path)
+        if not path.endswith(".npz"):  # as numpy.savez_compressed names it
+            path += ".npz"
+
+        with atomic_write_file(path) as tmp:               # replaced whole or not at all
+            np.savez_compressed(tmp, **data)  # type: ignore[arg-type]
         return path
 
     def summary_rows(self) -> List[Dict[str, Any]]:
@@ -333,11 +421,11 @@ class ExperimentResult:
         rows = []
         labels = self.case_label_map
         for r in self.runs:
-            for m in r.methods():
+            for m in self.method_results(r):
                 row = {"case": r.case.index, "case_label": labels[r.case], "speed": float(r.case.v_STx), "trunk": r.trunk,
                        "spine_angle_deg": r.spine_angle_deg, "method": m.method, "label": m.label,
-                       "k_s": r.k_s, "spine_mode": r.spine if r.phi_s0 is not None else "locked",
-                       "torque_variant": r.torques}
+                       "k_s": r.k_s, "spine_mode": _spine_mode(r, m.method),
+                       "torque_variant": r.torques if m.method in ("paper", "full") else "consistent"}
                 row.update(m.summary)
                 rows.append(row)
         return rows
@@ -345,6 +433,7 @@ class ExperimentResult:
     def summary_dict(self) -> Dict[str, Any]:
         return {
             "settings": {"dt": self.dt, "spine": self.spine, "torques": self.torques,
+                         "consistent_force_shape": self.force_shape if self.consistent else None,
                          "cases": [int(c.index) for c in self.cases],
                          "case_labels": [self.case_label_map[c] for c in self.cases],
                          "speeds": [float(c.v_STx) for c in self.cases],
@@ -354,7 +443,35 @@ class ExperimentResult:
             "lambda_rigid_comparison": self.lambda_rigid_comparison(),
             "paper_baselines": self.paper_baselines() if any(r.phi_s0 is None for r in self.runs) else [],
             "variant_comparison": self.variant_comparison(),
+            "consistent_findings": consistent_findings(self.summary_rows()) if self.consistent else {},
+            "consistent_failures": [list(f) for f in self.consistent_failures],
         }
+
+
+#: The ``method`` column of the tidy table per method name.
+_METHOD_COLUMN = {"paper": "paper_method", "full": "full_model"}
+
+
+def _spine_mode(run: FlexibleFlightResult, method: str) -> str:
+    if run.phi_s0 is None:
+        return "locked"
+    if method == "consistent_same_legs_passive":
+        return "passive"
+    if method.startswith("consistent"):
+        return "prescribed"
+    return run.spine
+
+
+def _set_friction(run: FlexibleFlightResult) -> None:
+    """Every method's "mu needed" as the supremum between samples (exact for the rigid plan's fits)."""
+    for m in run.methods():
+        if m.method == "paper" and run.phi_s0 is None:
+            rf = run.rigid
+            d = friction_demand(rf.fit_x.series, rf.fit_y.series, float(rf.T_TO))
+        else:
+            d = sampled_friction_demand(np.asarray(m.takeoff.t, dtype=float), np.asarray(m.takeoff.force, dtype=float))
+        m.summary["friction_ratio"] = float(d.mu)
+        m.summary["friction_ratio_high"] = float(d.mu_high)
 
 
 def _json_default(obj: Any) -> Any:
@@ -411,7 +528,8 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
                knee: str = "forward", flight_cap: float = 1.0, include_rigid: bool = True,
                compare_variants: bool = True, workers: Optional[int] = None,
                stabilization: float = DEFAULT_STABILIZATION,
-               progress: Optional[Progress] = None) -> ExperimentResult:
+               progress: Optional[Progress] = None, consistent: bool = True,
+               force_shape: str = DEFAULT_FORCE_SHAPE) -> ExperimentResult:
     """Run the section-4 experiment.
 
     Parameters
@@ -432,6 +550,12 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
         Run the rigid trunk; also run it with the other torque variant.
     workers : int, optional
         Threads for the simulations, 1..MAX_WORKERS (default: CPU count).
+    consistent : bool
+        Also run the consistent method (MODEL.md section 8): same CoM plan (tracked) for every
+        trunk, same leg torques (the rigid trunk's consistent feed-forward, spine eq. 22 and
+        passive) for every flexed trunk.
+    force_shape : {"fourier", "proportional"}
+        Ground-force shape of the consistent plans.
     progress : callable, optional
         ``progress(done, total, label)``, called as each simulation finishes and each run
         is assembled (total = simulations + runs).
@@ -456,6 +580,11 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
         raise ValueError(f"knee must be one of {KNEES}, got {knee!r}")
     include_rigid = _check_flag("include_rigid", include_rigid)
     compare_variants = _check_flag("compare_variants", compare_variants)
+    consistent = _check_flag("consistent", consistent)
+    from ..takeoff.forces import FORCE_SHAPES
+
+    if force_shape not in FORCE_SHAPES:
+        raise ValueError(f"force_shape must be one of {FORCE_SHAPES}, got {force_shape!r}")
     workers = check_workers(workers)
     if progress is not None and not callable(progress):
         raise ValueError(f"progress must be None or a callable progress(done, total, label), got {progress!r}")
@@ -511,7 +640,7 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
     y_la = [float(j.work.case.y_LA) for j in jobs]
 
     n_runs = sum(1 for j in jobs if j.variant == torques)
-    total = len(plans) + n_runs
+    total = len(plans) + n_runs + (len(works) if consistent else 0)
 
     def _sim_progress(done: int, _total: int) -> None:
         if progress is not None:
@@ -546,6 +675,63 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
                                   paper_rigid_result=paper_rigid_result, knee=knee))
             if progress is not None:
                 progress(len(plans) + len(runs), total, f"case {w.case.index} ({w.case.v_STx:g} m/s), {runs[-1].trunk}")
-    timings = {"simulations": sim_time, "total": time.perf_counter() - t_start}
+    for r in runs:
+        _set_friction(r)
+    cons: Tuple[Tuple[MethodResult, ...], ...] = ()
+    failures: Tuple[Tuple[str, str], ...] = ()
+    t_cons = time.perf_counter()
+    if consistent:
+        def _cons_progress(done: int, case: Any) -> None:
+            if progress is not None:
+                progress(len(plans) + len(runs) + done, total,
+                         f"consistent take-off, case {case.index} ({case.v_STx:g} m/s)")
+
+        cons, failures = _consistent_runs(works, runs, robot=robot, dt=dt, knee=knee, force_shape=force_shape,
+                                          workers=workers, progress=_cons_progress)
+    timings = {"simulations": sim_time, "consistent": time.perf_counter() - t_cons,
+               "total": time.perf_counter() - t_start}
     return ExperimentResult(runs=tuple(runs), cases=cases, spine_angles=angles, dt=dt, spine=spine,
-                            torques=torques, variant_baselines=baselines, timings=timings)
+                            torques=torques, variant_baselines=baselines, timings=timings, consistent=cons,
+                            force_shape=force_shape, consistent_failures=failures)
+
+
+def _consistent_runs(works: Sequence[_CaseWork], runs: Sequence[FlexibleFlightResult], *, robot: Any, dt: float,
+                     knee: str, force_shape: str, workers: Optional[int],
+                     progress: Optional[Callable[[int, Any], None]] = None
+                     ) -> Tuple[Tuple[Tuple[MethodResult, ...], ...], Tuple[Tuple[str, str], ...]]:
+    """The consistent method for every run (MODEL.md 8), per case in a thread pool (the core
+    releases the GIL while it integrates). A case whose plans cannot be made (e.g. no reachable
+    toe position lands at theta_LA for another robot) gets no consistent results; it is listed
+    in the failures as (case label, reason)."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one_case(w: _CaseWork) -> Tuple[Dict[Optional[float], Tuple[MethodResult, ...]], Optional[str]]:
+        out: Dict[Optional[float], Tuple[MethodResult, ...]] = {}
+        try:
+            plan = rigid_consistent_plan(w.case, robot=robot, dt=dt, knee=knee, force_shape=force_shape)
+            for r in runs:
+                if r.case is w.case:
+                    out[r.phi_s0] = consistent_methods(w.case, w.rigid, r.phi_s0, plan, robot=robot, dt=dt,
+                                                       knee=knee, force_shape=force_shape)
+        except ValueError as exc:
+            return {r.phi_s0: () for r in runs if r.case is w.case}, str(exc)
+        return out, None
+
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    per_case = []
+    if n <= 1 or len(works) <= 1:
+        for k, w in enumerate(works, start=1):
+            per_case.append(one_case(w))
+            if progress is not None:
+                progress(k, w.case)
+    else:
+        with ThreadPoolExecutor(max_workers=min(n, len(works))) as pool:
+            for k, (w, d) in enumerate(zip(works, pool.map(one_case, works)), start=1):
+                per_case.append(d)
+                if progress is not None:
+                    progress(k, w.case)
+    table = {id(w.case): d for w, (d, _) in zip(works, per_case)}
+    labels = case_labels([w.case for w in works])
+    failures = tuple((labels[w.case], msg) for w, (_, msg) in zip(works, per_case) if msg is not None)
+    return tuple(table[id(r.case)][r.phi_s0] for r in runs), failures
