@@ -286,3 +286,29 @@ def test_exported_mjcf_equals_the_hand_built_reference():
         assert rel(mjm.mass_matrix(ours, d_ours, q), mjm.mass_matrix(ref, d_ref, q)) <= RTOL
         assert rel(mjm.bias(ours, d_ours, q, qd), mjm.bias(ref, d_ref, q, qd)) <= RTOL
         assert rel(mjm.passive(ours, d_ours, q, qd), mjm.passive(ref, d_ref, q, qd)) <= RTOL
+
+
+def test_mujoco_takeoff_consistent_plan_lifts_off_as_planned_with_ample_friction():
+    """The consistent rigid-trunk plan (MODEL.md 8) driven open loop in MuJoCo, real unilateral Coulomb
+    contact, 1 mm toe spheres, stiff contact (case 4, mu = 2 > the high-force demand 0.91): v_G at T_TO
+    within 1 % of plan.v_G_liftoff (measured 0.13 %), the toes stick (< 5 mm of travel: rolling of the
+    sphere), let go within 2 ms of T_TO, and the spine lock carries the plan's spine_torque (RMS within
+    5 % of its peak). With mu = 0.5 the toe slides and v_G,y is lost (MODEL.md 8: ~40 %)."""
+    import importlib.util
+
+    here = os.path.join(os.path.dirname(__file__), "..", "examples", "mujoco_takeoff.py")
+    spec = importlib.util.spec_from_file_location("mujoco_takeoff", here)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    from flexspine import paper
+
+    plan = example.TORQUE_SOURCES["consistent"](paper.table5()[3], Robot.bqr3(), 1e-4)
+    v_plan = plan.v_G_liftoff
+    mj = example.run_mujoco(plan.robot, plan, friction=2.0)
+    assert np.linalg.norm(mj["v_G"] - v_plan) <= 0.01 * np.linalg.norm(v_plan), (mj["v_G"], v_plan)
+    assert mj["slip"] < 5e-3 and abs(mj["last_contact"] - plan.duration) < 2e-3
+    assert mj["mu_half_peak"] <= 2.0 + 1e-9
+    assert abs(mj["mu_half_peak"] - plan.diagnostics.mu_high_force) < 0.02   # the plan's push-off ratio
+    assert mj["spine_lock_rms"] < 0.05 * np.max(np.abs(plan.spine_torque))
+    low = example.run_mujoco(plan.robot, plan, friction=0.5)
+    assert low["mu_loaded"] <= 0.5 + 1e-6 and low["slip"] > 0.1 and low["v_G"][1] < 0.7 * v_plan[1]
