@@ -23,7 +23,7 @@ from typing import Sequence, Tuple, Union
 
 import numpy as np
 
-from ._validate import as_array, as_finite
+from ._validate import InputTypeError, as_array, as_finite
 
 #: The generalised coordinates' names in the order of q (MODEL.md section 2).
 COORDINATE_NAMES: Tuple[str, ...] = (
@@ -108,7 +108,9 @@ class ToeContact:
     toe : str or int
         FL, FR, BL, BR or 0..3.
     point : tuple of float
-        The ground point (x, y) [m] (default (0, 0)).
+        The ground point (x, y) [m]. Required: there is no default point, and a state
+        used with the constraint must have the toe there (to the simulation's
+        ``constraint_tol``), e.g. ``ToeContact("BL", robot.toe_positions(q)[2])``.
 
     Examples
     --------
@@ -117,7 +119,7 @@ class ToeContact:
     """
 
     toe: Toe
-    point: Tuple[float, float] = (0.0, 0.0)
+    point: Tuple[float, float]
 
     rows = 2
 
@@ -349,13 +351,51 @@ class JointTrajectory:
 Constraint = Union[ToeContact, JointLock, JointTrajectory]
 
 
+def as_constraint_list(constraints: Sequence[Constraint], name: str = "constraints") -> list:
+    """The constraints of a sequence as a list, refusing what is not a sequence of them.
+
+    Parameters
+    ----------
+    constraints : sequence of Constraint
+        ToeContact, JointLock and JointTrajectory rows (``()`` for none).
+    name : str, default "constraints"
+        The argument's name, for the message.
+
+    Returns
+    -------
+    list of Constraint
+
+    Raises
+    ------
+    TypeError
+        (``InputTypeError``, also a ``ValueError``) for None, a single constraint, a string,
+        a number or a dict.
+
+    Examples
+    --------
+    >>> as_constraint_list((JointLock("phi_S", 0.0),))
+    [JointLock(joint='phi_S', angle=0.0)]
+    >>> as_constraint_list(JointLock("phi_S", 0.0))
+    Traceback (most recent call last):
+    ...
+    flexspine._validate.InputTypeError: constraints must be a sequence of constraints; wrap a single constraint in a list: [JointLock(...)]
+    """
+    if isinstance(constraints, (ToeContact, JointLock, JointTrajectory)):
+        raise InputTypeError(f"{name} must be a sequence of constraints; wrap a single constraint in a list: "
+                             f"[{type(constraints).__name__}(...)]")
+    if constraints is None or isinstance(constraints, (str, bytes, dict)) or not hasattr(constraints, "__iter__"):
+        raise InputTypeError(f"{name} must be a sequence of ToeContact / JointLock / JointTrajectory "
+                             f"(() for none), got {type(constraints).__name__}")
+    return list(constraints)
+
+
 def specs(constraints: Sequence[Constraint]) -> list:
     """The row descriptions the extension takes, validating each constraint.
 
     Parameters
     ----------
-    constraints : Constraint or sequence of Constraint
-        ToeContact, JointLock and JointTrajectory rows.
+    constraints : sequence of Constraint
+        ToeContact, JointLock and JointTrajectory rows (``()`` for none).
 
     Returns
     -------
@@ -363,20 +403,21 @@ def specs(constraints: Sequence[Constraint]) -> list:
 
     Raises
     ------
+    TypeError
+        (``InputTypeError``, also a ``ValueError``) if ``constraints`` is not a sequence
+        (None, a single constraint) or an entry is not a constraint (its index named).
     ValueError
-        Naming the index of an entry that is not a constraint, or a bad entry.
+        For a bad entry.
 
     Examples
     --------
-    >>> specs([ToeContact("BR"), JointLock("phi_S", 0.0)])
-    [('toe', 3, 0.0, 0.0), ('lock', 3, 0.0)]
+    >>> specs([ToeContact("BR", (0.2, 0.0)), JointLock("phi_S", 0.0)])
+    [('toe', 3, 0.2, 0.0), ('lock', 3, 0.0)]
     """
-    if isinstance(constraints, (ToeContact, JointLock, JointTrajectory)):
-        constraints = [constraints]
     out = []
-    for k, c in enumerate(constraints):
+    for k, c in enumerate(as_constraint_list(constraints)):
         if not isinstance(c, (ToeContact, JointLock, JointTrajectory)):
-            raise ValueError(f"constraints[{k}] must be a ToeContact, JointLock or JointTrajectory, got {type(c).__name__}")
+            raise InputTypeError(f"constraints[{k}] must be a ToeContact, JointLock or JointTrajectory, got {type(c).__name__}")
         out.append(c.spec())
     return out
 
@@ -395,7 +436,7 @@ def toe_rows(constraints: Sequence[Constraint]) -> dict:
 
     Examples
     --------
-    >>> toe_rows([JointLock("phi_S", 0.0), ToeContact("BL"), ToeContact("BR")])
+    >>> toe_rows([JointLock("phi_S", 0.0), ToeContact("BL", (0.1, 0.0)), ToeContact("BR", (0.1, 0.0))])
     {2: 1, 3: 3}
     """
     rows, r = {}, 0
