@@ -16,6 +16,8 @@ dies is run again (Dask: by the scheduler; processes: on a new pool), up to
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 import sys
@@ -27,8 +29,8 @@ from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Seque
 from .engine import SweepSettings, run_chunk
 from .grid import Grid, GridError
 from .methods import METHODS
-from .store import (MANIFEST, StoreError, finished_chunks, open_manifest, part_path, read_manifest, schema,
-                    write_part, columns)
+from .store import (MANIFEST, StoreError, columns, finished_chunks, open_manifest, part_path, read_manifest, schema,
+                    to_table, write_part)
 
 __all__ = ["sweep", "SweepResult", "open_sweep", "SweepProgress", "DEFAULT_CHUNK_SIZE", "MAX_ATTEMPTS", "BACKENDS"]
 
@@ -156,7 +158,8 @@ def _task(chunk: int, rows: List[Dict[str, Any]], settings: SweepSettings, robot
         if int(which) == chunk and not os.path.exists(marker):
             open(marker, "w").close()
             os._exit(70)
-    return chunk, run_chunk(chunk, rows, settings, robot_axes)
+    # an Arrow table travels between processes as a few buffers, not as many Python objects
+    return chunk, to_table(run_chunk(chunk, rows, settings, robot_axes), schema(robot_axes))
 
 
 def _failed_rows(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSettings,
@@ -262,9 +265,6 @@ def sweep(grid: Union[Grid, Mapping[str, Any], Any], methods: Sequence[str] = ("
     robot_axes = grid.robot_axes
     n = len(grid)
     n_chunks = (n + chunk_size - 1) // chunk_size
-    import hashlib
-    import json
-
     ident = {"grid": grid.fingerprint(), "settings": settings.as_dict(), "chunk_size": chunk_size}
     fingerprint = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
     desc = grid.describe()
@@ -359,7 +359,7 @@ def _run_dask(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]]], s
             client = Client(scheduler)
         else:
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, env=dict(WORKER_ENV), silence_logs=40)
+                                   dashboard_address=":0", env=dict(WORKER_ENV), silence_logs=40)
             own.append(cluster)
             client = Client(cluster)
         own.insert(0, client)
