@@ -802,3 +802,23 @@ fn kkt_with_joint_rows_eliminated_matches_a_dense_solve() {
         }
     }
 }
+
+#[test]
+fn energy_balance_books_the_work_of_applied_toe_forces() {
+    // a free robot pushed at its back toes by a force table gains tens of joules: the energy
+    // balance (default tolerance, 1 %) closes only because the applied forces' work is booked
+    use flexspine_core::applied_forces::AppliedToeForces;
+    let m = model(40.0);
+    let mut row = [0.0; 2 * NTOE];
+    row[4] = 30.0;
+    row[5] = 300.0;
+    row[6] = 30.0;
+    row[7] = 300.0;
+    let loads = AppliedToeForces::new(vec![0.0, 0.2], vec![row, [0.0; 2 * NTOE]]).unwrap();
+    let torques = Torques::Loaded(Box::new(Torques::Constant(VecU::from_element(2.0))), loads);
+    let opts = SimOptions { t_end: 0.2, dt: 1e-3, ..SimOptions::default() };
+    let tr = simulate(&m, &ConstraintSet::empty(), &stance_pose(), &VecQ::zeros(), &torques, &opts).unwrap();
+    let (q, qd) = tr.last_state();
+    let gained = total_energy(&m, &q, &qd) - total_energy(&m, &stance_pose(), &VecQ::zeros());
+    assert!(gained > 10.0, "the pushes did work: {gained} J");
+}
