@@ -86,7 +86,7 @@ NOT_YET_NUMPYDOC = [
     *(f"flexspine.paper.{m}" for m in ("claims", "experiment",
                                        "fullmodel", "consistent")),
     "flexspine.plots", "flexspine.report",
-    "flexspine.sweep", "flexspine.plot_sweep", "flexspine.takeoff",
+    "flexspine.sweep", "flexspine.plot_sweep",
 ]
 
 

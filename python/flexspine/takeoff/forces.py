@@ -43,6 +43,27 @@ class PlannedForce:
     lambda_x, lambda_y [N]; ``sin``, ``cos`` (H, 2) coefficients of harmonic n = 1..H
     (``lambda(t) = sum sin[n-1] sin(n w t) + cos[n-1] cos(n w t)``), the form the core's
     toe-force law takes.
+
+    Attributes
+    ----------
+    shape : str
+        ``"fourier"`` or ``"proportional"`` (:data:`FORCE_SHAPES`).
+    omega : float
+        Base frequency of the series, ``2 pi f`` [rad/s].
+    duration : float
+        Take-off duration T_TO [s].
+    impulse : numpy.ndarray
+        (2,) impulse (I_x, I_y) the force meets [N s].
+    x, y : flexspine.paper.fourier.QuasiPolynomial
+        Exact series of lambda_x(t) and lambda_y(t) [N], t in [s].
+    sin, cos : numpy.ndarray
+        (H, 2) coefficients [N] of harmonic n = 1..H, columns (x, y).
+
+    Examples
+    --------
+    >>> force = planned_force("proportional", 1.5, 0.25, [10.0, 50.0])
+    >>> force.sin.shape, round(force.omega, 6)
+    ((2, 2), 9.424778)
     """
 
     shape: str
@@ -55,28 +76,124 @@ class PlannedForce:
     cos: np.ndarray
 
     def __call__(self, t) -> np.ndarray:
-        """lambda(t) [N], shape ``t.shape + (2,)``."""
+        """lambda(t) [N], shape ``t.shape + (2,)``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times since touch-down [s], any shape.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``t.shape + (2,)``: (lambda_x, lambda_y) [N].
+
+        Examples
+        --------
+        >>> force = planned_force("proportional", 1.5, 0.25, [10.0, 50.0])
+        >>> force(np.array([0.0, 0.125, 0.25]))
+        array([[  0.      ,   0.      ],
+               [ 65.12354 , 325.617698],
+               [  0.      ,   0.      ]])
+        """
         return np.stack([np.asarray(self.x(t)), np.asarray(self.y(t))], axis=-1)
 
     def integral(self, t) -> np.ndarray:
-        """``int_0^t lambda`` [N s], shape ``t.shape + (2,)``."""
+        """``int_0^t lambda`` [N s], shape ``t.shape + (2,)``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Upper limits [s], any shape.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``t.shape + (2,)``: the impulse delivered up to t [N s].
+
+        Examples
+        --------
+        >>> force = planned_force("fourier", 1.5, 0.25, [10.0, 50.0])
+        >>> force.integral(0.25)                 # the impulse, met exactly at T_TO
+        array([10., 50.])
+        """
         return np.stack([np.asarray(self.x.integral()(t)), np.asarray(self.y.integral()(t))], axis=-1)
 
     def double_integral(self, t) -> np.ndarray:
-        """``int_0^t int_0^s lambda`` [N s^2], shape ``t.shape + (2,)``."""
+        """``int_0^t int_0^s lambda`` [N s^2], shape ``t.shape + (2,)``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Upper limits [s], any shape.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``t.shape + (2,)``: the double integral [N s^2] (m_tot times the force's
+            share of the CoM displacement).
+
+        Examples
+        --------
+        >>> force = planned_force("proportional", 1.5, 0.25, [10.0, 50.0])
+        >>> force.double_integral(np.array([0.25]))
+        array([[1.369069, 6.845345]])
+        """
         return np.stack([np.asarray(self.x.integral().integral()(t)),
                          np.asarray(self.y.integral().integral()(t))], axis=-1)
 
     def spec(self) -> Tuple[float, list, list]:
-        """(omega, sin rows, cos rows) for the core."""
+        """(omega, sin rows, cos rows) for the core.
+
+        Returns
+        -------
+        omega : float
+            Base frequency [rad/s].
+        sin, cos : list
+            H rows of ``[x, y]`` coefficients [N] (``sin.tolist()``, ``cos.tolist()``).
+
+        Examples
+        --------
+        >>> omega, sin, cos = planned_force("proportional", 1.5, 0.25, [10.0, 50.0]).spec()
+        >>> round(omega, 6), len(sin), len(cos[0])
+        (9.424778, 2, 2)
+        """
         return float(self.omega), self.sin.tolist(), self.cos.tolist()
 
 
 def planned_force(shape: str, frequency: float, duration: float, impulse) -> PlannedForce:
     """The force of ``shape`` meeting ``impulse`` = (I_x, I_y) [N s] over ``duration`` [s].
 
-    ``frequency`` f [Hz] sets eq. 14-15's ``omega = 2 pi f``. Raises ``ValueError`` for an
-    unknown shape, a singular fit, or I_y <= 0 with the proportional shape.
+    Parameters
+    ----------
+    shape : str
+        One of :data:`FORCE_SHAPES`: ``"fourier"`` (eq. 14-15 fitted to I_y and I_x) or
+        ``"proportional"`` (eq. 14, ``lambda_x = (I_x / I_y) lambda_y``).
+    frequency : float
+        f [Hz]; sets eq. 14-15's ``omega = 2 pi f``.
+    duration : float
+        T_TO [s]; the force vanishes at 0 and T_TO.
+    impulse : array_like
+        (2,) (I_x, I_y) [N s], finite, I_y > 0.
+
+    Returns
+    -------
+    PlannedForce
+
+    Raises
+    ------
+    ValueError
+        For an unknown shape, an impulse that is not a finite 2-vector, or I_y <= 0.
+    flexspine.paper.fourier.FitError
+        (a ``ValueError``) where the Fourier fit is ill-conditioned at (f, T_TO).
+
+    Examples
+    --------
+    >>> force = planned_force("fourier", 1.5, 0.25, [10.0, 50.0])
+    >>> force.sin.shape, force.cos.shape
+    ((5, 2), (5, 2))
+    >>> force.integral(0.25)
+    array([10., 50.])
     """
     if shape not in FORCE_SHAPES:
         raise ValueError(f"force_shape must be one of {FORCE_SHAPES}, got {shape!r}")
@@ -155,8 +272,33 @@ def _grid(p: QuasiPolynomial, T: float) -> int:
 
 
 def series_minimum(p: QuasiPolynomial, T: float, *, interior: bool = False) -> Tuple[float, float]:
-    """Exact minimum of p on [0, T] (``interior``: on (0, T), endpoints excluded):
-    (value, time), from the roots of p'."""
+    """Exact minimum of p on [0, T] (``interior``: on (0, T), endpoints excluded), from the roots of p'.
+
+    Parameters
+    ----------
+    p : flexspine.paper.fourier.QuasiPolynomial
+        The series, in time [s].
+    T : float
+        End of the interval [s].
+    interior : bool, optional
+        Leave out the endpoints 0 and T (default False).
+
+    Returns
+    -------
+    value : float
+        The minimum of p (p's unit).
+    time : float
+        Where it is attained [s] (``T / 2`` when ``interior`` and p' has no root in (0, T)).
+
+    Examples
+    --------
+    >>> lam_y = planned_force("proportional", 1.5, 0.25, [10.0, 50.0]).y
+    >>> series_minimum(lam_y, 0.25)
+    (0.0, 0.0)
+    >>> value, time = series_minimum(lam_y, 0.25, interior=True)   # the dip between the peaks
+    >>> round(value, 3), round(time, 4)
+    (339.545, 0.1046)
+    """
     dp = p.derivative()
     cand = [t for t in _roots(lambda s: dp(s), 0.0, T, _grid(dp, T)) if 0.0 < t < T]
     if not interior:
@@ -175,6 +317,20 @@ class FrictionDemand:
     ``mu`` the supremum of ``|lambda_x| / lambda_y`` over the loaded part (lambda_y > 0)
     of the stance, at time ``t_mu`` [s]; ``mu_high`` the same over the high-force part
     (lambda_y >= ``share`` x its peak), at ``t_high``; ``share`` that fraction.
+
+    Attributes
+    ----------
+    mu : float
+        sup ``|lambda_x| / lambda_y`` over the loaded part (dimensionless; inf where
+        lambda_y vanishes with lambda_x not; nan for a force that never pushes).
+    t_mu : float
+        Where ``mu`` is attained [s].
+    mu_high : float
+        The same over the high-force part.
+    t_high : float
+        Where ``mu_high`` is attained [s].
+    share : float
+        The high-force fraction of the peak lambda_y (:data:`HIGH_FORCE_SHARE`).
     """
 
     mu: float
@@ -192,6 +348,29 @@ def friction_demand(fx: QuasiPolynomial, fy: QuasiPolynomial, T: float, share: f
     series: its roots are found by bisection), at the edges of the loaded intervals
     (where fy = 0: the limit fx' / fy' by l'Hopital when fx vanishes there too, else
     infinity) and at the edges of the high-force part (fy = share x peak).
+
+    Parameters
+    ----------
+    fx, fy : flexspine.paper.fourier.QuasiPolynomial
+        lambda_x(t), lambda_y(t) [N], t in [s].
+    T : float
+        Stance duration [s].
+    share : float, optional
+        High-force fraction of the peak lambda_y (default :data:`HIGH_FORCE_SHARE`).
+    rel_tol : float, optional
+        fy below ``rel_tol`` x its peak counts as an edge of a loaded interval.
+
+    Returns
+    -------
+    FrictionDemand
+        All nan when fy never exceeds 0.
+
+    Examples
+    --------
+    >>> force = planned_force("fourier", 1.5, 0.25, [10.0, 50.0])
+    >>> demand = friction_demand(force.x, force.y, 0.25)
+    >>> round(demand.mu, 6), demand.t_mu, round(demand.mu_high, 6)
+    (0.716556, 0.25, 0.523981)
     """
     num = fx.derivative() * fy - fx * fy.derivative()
     ny = _grid(num, T)
@@ -246,6 +425,28 @@ def sampled_friction_demand(t: np.ndarray, force: np.ndarray, share: float = HIG
     through the best sample and its two neighbours (exact for a locally quadratic ratio).
     Samples where lambda_y <= 1e-9 x its peak (the ends of the stance, where both
     components vanish) are left out: there the ratio of two round-off values means nothing.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (n,) sample times [s], increasing.
+    force : numpy.ndarray
+        (n, 2) total ground force (lambda_x, lambda_y) [N] at ``t``.
+    share : float, optional
+        High-force fraction of the peak lambda_y (default :data:`HIGH_FORCE_SHARE`).
+
+    Returns
+    -------
+    FrictionDemand
+        All nan when lambda_y is never > 0.
+
+    Examples
+    --------
+    >>> force = planned_force("proportional", 1.5, 0.25, [10.0, 50.0])
+    >>> t = np.linspace(0.0, 0.25, 101)
+    >>> demand = sampled_friction_demand(t, force(t))
+    >>> round(demand.mu, 6), round(demand.mu_high, 6)     # I_x / I_y
+    (0.2, 0.2)
     """
     t = np.asarray(t, dtype=float)
     f = np.asarray(force, dtype=float)

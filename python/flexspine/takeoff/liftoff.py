@@ -38,6 +38,42 @@ class Liftoff:
     [kg m^2]; ``omega`` = L_G / I_G [rad/s]; ``energy_loss`` kinetic energy the lock
     dissipates [J] (>= 0); ``theta`` chord angle at lift-off; ``flight_time`` Dt_FL [s];
     ``theta_LA``, ``phi_B_LA`` chord angle and rear-trunk pitch at landing [rad].
+
+    Attributes
+    ----------
+    t : float
+        Lift-off time [s].
+    q : numpy.ndarray
+        (12,) lift-off pose (the lock keeps it) [m, rad].
+    qd_before, qd : numpy.ndarray
+        (12,) rates before and after the lock [m/s, rad/s].
+    r_G, v_G : numpy.ndarray
+        (2,) whole-robot CoM [m] and its velocity [m/s] (the lock keeps v_G).
+    L_G : float
+        Angular momentum about G [kg m^2/s].
+    I_G : float
+        The locked robot's inertia about G [kg m^2] (nan for omega = 0).
+    omega : float
+        L_G / I_G [rad/s].
+    energy_loss : float
+        Kinetic energy the lock dissipates [J] (>= 0).
+    theta : float
+        Chord angle at lift-off [rad].
+    flight_time : float
+        Dt_FL [s] (eq. 9).
+    theta_LA, phi_B_LA : float
+        Chord angle and rear-trunk pitch at landing [rad].
+
+    Examples
+    --------
+    >>> import math, flexspine
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> from flexspine.paper.spine import flexible_start
+    >>> rf = rigid_flight(table5()[0])
+    >>> start = flexible_start(rf, None)
+    >>> plan = flexspine.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=rf.T_TO, frequency=rf.f)
+    >>> round(math.degrees(plan.liftoff.theta_LA), 3), round(plan.liftoff.energy_loss, 3)
+    (-15.0, 21.339)
     """
 
     t: float
@@ -57,7 +93,37 @@ class Liftoff:
 
 
 def lock_at_liftoff(robot: Any, t: float, q, qd, flight_time: float) -> Liftoff:
-    """Lock joints 3..11 at ``(q, qd)`` (time ``t``) and predict the landing attitude after ``flight_time``."""
+    """Lock joints 3..11 at ``(q, qd)`` (time ``t``) and predict the landing attitude after ``flight_time``.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot (its ``impact``, ``energy`` and ``momentum``).
+    t : float
+        Lift-off time [s].
+    q, qd : array_like
+        (12,) state just before the lock [m, rad; m/s, rad/s].
+    flight_time : float
+        Dt_FL [s] until landing (eq. 9).
+
+    Returns
+    -------
+    Liftoff
+
+    Examples
+    --------
+    >>> import math, flexspine
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> from flexspine.paper.spine import flexible_start
+    >>> rf = rigid_flight(table5()[0])
+    >>> start = flexible_start(rf, None)
+    >>> plan = flexspine.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=rf.T_TO, frequency=rf.f)
+    >>> lo = lock_at_liftoff(plan.robot, plan.t[-1], plan.q[-1], plan.qd[-1], plan.flight_time)
+    >>> bool(lo.theta_LA == plan.liftoff.theta_LA), bool(lo.energy_loss > 0.0)
+    (True, True)
+    >>> lo.v_G                                  # the lock keeps the CoM velocity
+    array([3.148033, 1.400714])
+    """
     from flexspine import JointLock
 
     q = np.asarray(q, dtype=float)
@@ -77,9 +143,43 @@ def lock_at_liftoff(robot: Any, t: float, q, qd, flight_time: float) -> Liftoff:
 
 
 def simulate_flight(robot: Any, lo: Liftoff, *, dt: float, cap: Optional[float] = None) -> Any:
-    """The locked robot's flight from ``lo`` until a toe reaches the ground (``Robot.simulate``
-    with the nine locks and the touchdown event); ``cap`` [s] longest flight (default
-    ``2 Dt_FL + 0.5`` s). Returns the :class:`flexspine.Trajectory`."""
+    """The locked robot's flight from ``lo`` until a toe reaches the ground.
+
+    ``Robot.simulate`` with the nine locks of :data:`LOCKED_IN_FLIGHT` and the touchdown event.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot that lifted off.
+    lo : Liftoff
+        The state after the lift-off lock.
+    dt : float
+        Integration step [s].
+    cap : float, optional
+        Longest flight [s] (default ``2 Dt_FL + 0.5`` s).
+
+    Returns
+    -------
+    flexspine.Trajectory
+        From ``lo.t``; ``event == "touchdown"`` where a toe reached the ground before the cap.
+
+    Raises
+    ------
+    ValueError
+        If ``cap`` is not a finite time > 0 (and for a bad ``dt``, from ``Robot.simulate``).
+
+    Examples
+    --------
+    >>> import math, flexspine
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> from flexspine.paper.spine import flexible_start
+    >>> rf = rigid_flight(table5()[0])
+    >>> start = flexible_start(rf, None)
+    >>> plan = flexspine.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=rf.T_TO, frequency=rf.f)
+    >>> flight = simulate_flight(plan.robot, plan.liftoff, dt=1e-3)
+    >>> flight.event, flight.event_toe
+    ('touchdown', 'BL')
+    """
     from flexspine import JointLock
 
     locks = [JointLock(i, angle=float(lo.q[i])) for i in LOCKED_IN_FLIGHT]

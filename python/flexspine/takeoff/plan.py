@@ -170,7 +170,32 @@ class TakeoffPlan:
         return float(self.robot.total_mass)
 
     def reference(self, t) -> Tuple[np.ndarray, np.ndarray]:
-        """Planned (r_G, v_G) at times ``t`` (exact), shapes ``t.shape + (2,)``."""
+        """Planned (r_G, v_G) at times ``t`` (exact), shapes ``t.shape + (2,)``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times since touch-down [s], any shape (0 .. T_TO for the stance).
+
+        Returns
+        -------
+        r_G : numpy.ndarray
+            ``t.shape + (2,)`` planned whole-robot CoM [m].
+        v_G : numpy.ndarray
+            ``t.shape + (2,)`` its velocity [m/s].
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.paper import rigid_flight, table5
+        >>> from flexspine.paper.spine import flexible_start
+        >>> rf = rigid_flight(table5()[0])
+        >>> start = flexible_start(rf, None)
+        >>> plan = flexspine.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=rf.T_TO, frequency=rf.f)
+        >>> r, v = plan.reference(np.array([0.0, plan.duration]))
+        >>> r.shape, bool(np.allclose(v[-1], plan.target, atol=1e-9))
+        ((2, 2), True)
+        """
         t = np.asarray(t, dtype=float)
         m, g = self.mass, float(self.robot.g)
         r0, v0 = self.r_G[0], self.v_G[0]
@@ -181,7 +206,33 @@ class TakeoffPlan:
         return r, v
 
     def drive(self, kp: float = 0.0, kd: float = 0.0) -> tuple:
-        """The core's toe-force law tracking this plan with gains kp [1/s^2], kd [1/s]."""
+        """The core's toe-force law tracking this plan with gains kp [1/s^2], kd [1/s].
+
+        Parameters
+        ----------
+        kp : float, optional
+            CoM position gain [1/s^2] (default 0: the planned force alone).
+        kd : float, optional
+            CoM velocity gain [1/s] (default 0).
+
+        Returns
+        -------
+        tuple
+            ``("toe_force", omega, sin, cos, r_G0, v_G0, m_tot, g, kp, kd)``, the drive
+            ``Robot``'s core takes (see :meth:`PlannedForce.spec`).
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.paper import rigid_flight, table5
+        >>> from flexspine.paper.spine import flexible_start
+        >>> rf = rigid_flight(table5()[0])
+        >>> start = flexible_start(rf, None)
+        >>> plan = flexspine.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=rf.T_TO, frequency=rf.f)
+        >>> law = plan.drive(kp=625.0, kd=50.0)
+        >>> law[0], law[-2:]
+        ('toe_force', (625.0, 50.0))
+        """
         omega, sin, cos = self.planned.spec()
         return ("toe_force", omega, sin, cos, self.r_G[0].tolist(), self.v_G[0].tolist(), self.mass,
                 float(self.robot.g), float(kp), float(kd))
@@ -587,6 +638,7 @@ def plan_takeoff_for_case(case: Any, phi_s0: Optional[float] = None, *, robot: A
     Parameters
     ----------
     case : flexspine.paper.Table5Case
+        The case (h, x_LA, y_LA, theta_LA, v_STx).
     phi_s0 : float, optional
         Start spine angle [rad]; None: the rigid trunk. A flexed trunk follows eq. 22 with
         k_s from eq. 21 (the robot's k_s is replaced), unless ``spine=`` is given.

@@ -31,14 +31,58 @@ BACK_LEGS = ((8, 9), (10, 11))
 
 
 def chord_angle(robot: Any, q) -> np.ndarray:
-    """Direction of the trunk chord H_B -> H_F [rad]; q (12,) or (n, 12) -> scalar or (n,)."""
+    """Direction of the trunk chord H_B -> H_F [rad].
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        Gives l_bB, l_bF [m].
+    q : array_like
+        (12,) or (n, 12) poses [m, rad].
+
+    Returns
+    -------
+    numpy.ndarray
+        theta [rad]: a 0-d array for one pose, (n,) for n.
+
+    Examples
+    --------
+    >>> import math, flexspine
+    >>> robot = flexspine.Robot.bqr3()
+    >>> q = np.zeros(12)
+    >>> q[2], q[3] = 0.1, 0.2                          # phi_B, phi_S
+    >>> round(float(chord_angle(robot, q)), 6)
+    0.220064
+    >>> chord_angle(robot, np.zeros((3, 12))).shape
+    (3,)
+    """
     q = np.asarray(q, dtype=float)
     phi_b, phi_s = q[..., 2], q[..., 3]
     return phi_b + np.arctan2(robot.l_bF * np.sin(phi_s), robot.l_bB + robot.l_bF * np.cos(phi_s))
 
 
 def knee_branch(q) -> str:
-    """The back-knee branch of a pose: "forward" (a_k < 0, also for a straight knee) or "backward"."""
+    """The back-knee branch of a pose: "forward" (a_k < 0, also for a straight knee) or "backward".
+
+    Parameters
+    ----------
+    q : array_like
+        (12,) pose; its BL knee angle q[9] [rad] decides.
+
+    Returns
+    -------
+    str
+        ``"forward"`` or ``"backward"``.
+
+    Examples
+    --------
+    >>> q = np.zeros(12)
+    >>> knee_branch(q)
+    'forward'
+    >>> q[9] = 0.3
+    >>> knee_branch(q)
+    'backward'
+    """
     return "backward" if float(np.asarray(q, dtype=float)[9]) > 0.0 else "forward"
 
 
@@ -48,8 +92,9 @@ def place_back_legs(robot: Any, q, qd, c: float, knee: Optional[str] = None) -> 
     Parameters
     ----------
     robot : flexspine.Robot
-    q, qd : array (12,)
-        Touch-down state; its trunk, trunk rates and front legs are kept.
+        Gives the leg lengths l1, l2 [m].
+    q, qd : array_like
+        (12,) touch-down state [m, rad; m/s, rad/s]; its trunk, trunk rates and front legs are kept.
     c : float
         Toe position [m] on the ground.
     knee : {"forward", "backward"}, optional
@@ -57,12 +102,29 @@ def place_back_legs(robot: Any, q, qd, c: float, knee: Optional[str] = None) -> 
 
     Returns
     -------
-    q, qd : ndarray (12,)
+    q, qd : numpy.ndarray
+        (12,) the state with the back legs placed (new arrays).
 
     Raises
     ------
     ValueError
-        If ``c`` is out of the leg's reach from the hip (the message gives the reach).
+        If ``c`` is out of the leg's reach from the hip (the message gives the reach), or
+        ``knee`` is not a knee branch.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> robot = flexspine.Robot.bqr3()
+    >>> q0 = np.zeros(12)
+    >>> q0[0:2] = -0.3, 0.45                            # back hip H_B [m]
+    >>> qd0 = np.zeros(12)
+    >>> qd0[0] = 3.0                                    # the hip moves forward [m/s]
+    >>> q, qd = place_back_legs(robot, q0, qd0, c=-0.2)
+    >>> toes = np.asarray(robot.toe_positions(q))[2:]           # BL, BR
+    >>> bool(np.allclose(toes, [[-0.2, 0.0], [-0.2, 0.0]], atol=1e-12))   # at (c, 0) ...
+    True
+    >>> bool(np.allclose(robot.toe_velocities(q, qd)[2:], 0.0, atol=1e-12))  # ... and at rest
+    True
     """
     q = np.array(q, dtype=float)
     qd = np.array(qd, dtype=float)

@@ -242,10 +242,11 @@ def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: 
     Parameters
     ----------
     plan : TakeoffPlan
+        The plan tracked.
     robot : flexspine.Robot, optional
         The world robot (default the plan's): may differ from the plan's (model error).
-    q0, qd0 : array_like (12,), optional
-        World touch-down state (default the plan's); the back legs are placed on the
+    q0, qd0 : array_like, optional
+        (12,) world touch-down state [m, rad; m/s, rad/s] (default the plan's); the back legs are placed on the
         plan's toe point with the toes at rest.
     gains : (float, float)
         Natural frequency omega_n [rad/s] and damping ratio zeta of the CoM feedback
@@ -294,12 +295,24 @@ def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, q
     Parameters
     ----------
     plan : TakeoffPlan
-    robot, q0, qd0, spine, flight
+        The plan replayed (its ``stage_u`` and ``dt``).
+    robot : flexspine.Robot, optional
+        The world robot (default the plan's).
+    q0, qd0 : array_like, optional
+        (12,) world touch-down state (default the plan's), as in :func:`track_takeoff`.
+    spine : "prescribed", "passive", or a spine law
         As in :func:`track_takeoff`.
+    flight : bool
+        Also simulate the locked flight until a toe reaches the ground.
 
     Returns
     -------
     TakeoffRun
+
+    Raises
+    ------
+    ValueError
+        A malformed plan, robot, state or spine option; a non-finite input.
 
     Examples
     --------
