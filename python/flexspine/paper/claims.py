@@ -52,7 +52,32 @@ METHOD_TITLES = {"paper": "paper's method", "full": "full model", "consistent_sa
 class ClaimResult:
     """A claim of the paper and what each method says about it.
 
-    ``verdicts[method]`` in VERDICTS; ``evidence[method]`` a list of lines with the numbers.
+    Attributes
+    ----------
+    id : str
+        Claim id, e.g. ``"4.1a"``.
+    section : str
+        Section of the paper that states it.
+    claim : str
+        The claim in the paper's words.
+    test : str
+        How it is tested (the same for every method).
+    verdicts : dict of str to str
+        ``verdicts[method]``, one of VERDICTS.
+    evidence : dict of str to list of str
+        ``evidence[method]``: the lines with the numbers behind the verdict (required for
+        every verdict).
+
+    Raises
+    ------
+    ValueError
+        If a verdict is not in VERDICTS or comes without evidence.
+
+    Examples
+    --------
+    >>> c = ClaimResult("x", "4.1", "claim", "test", {"paper": "mixed"}, {"paper": ["case 1: 1 < 2"]})
+    >>> c.verdicts["paper"]
+    'mixed'
     """
 
     id: str
@@ -78,8 +103,34 @@ AGREES = ("yes", "no", "partly", "not testable")
 class Finding:
     """One statement of MODEL.md section 7 beside our result.
 
-    ``agrees`` in AGREES; ``ours`` the lines with our numbers; ``note`` the reason whenever
-    ``agrees`` is not "yes" (required: a finding that does not agree says why).
+    Attributes
+    ----------
+    id : str
+        Finding id, e.g. ``"7.1"``.
+    statement : str
+        The statement of MODEL.md section 7.
+    ours : list of str
+        The lines with our numbers (at least one).
+    agrees : str
+        One of AGREES.
+    note : str
+        The reason whenever ``agrees`` is not ``"yes"`` (required: a finding that does not
+        agree says why).
+
+    Raises
+    ------
+    ValueError
+        If ``agrees`` is not in AGREES, ``ours`` is empty, or a finding that does not agree
+        has no note.
+
+    Examples
+    --------
+    >>> Finding("7.5", "energy is lost", ["0.1 J lost"], "yes").agrees
+    'yes'
+    >>> Finding("7.5", "energy is lost", ["0 J lost"], "no")
+    Traceback (most recent call last):
+    ...
+    ValueError: finding 7.5: the verdict 'no' comes without its reason
     """
 
     id: str
@@ -446,7 +497,34 @@ CLAIMS: Tuple[Tuple[str, str, str, str, Evaluator], ...] = (
 
 
 def evaluate_claims(result: Any) -> List[ClaimResult]:
-    """Every claim of CLAIMS evaluated for every method of the result (``result.methods``)."""
+    """Every claim of CLAIMS evaluated for every method of the result (``result.methods``).
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The section-4 experiment (any cases and spine angles; a claim whose cases or
+        trends the experiment lacks is ``"not testable"``).
+
+    Returns
+    -------
+    list of ClaimResult
+        One per entry of CLAIMS, in that order, with a verdict (one of VERDICTS) and the
+        evidence lines for every method of the result.
+
+    Examples
+    --------
+    One case, one spine angle, coarse dt: the trends of section 4 are not testable.
+
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> claims = evaluate_claims(res)
+    >>> len(claims) == len(CLAIMS)
+    True
+    >>> claims[0].id, claims[0].verdicts["paper"]
+    ('4.1a', 'not testable')
+    """
     t = _Table(result)
     out = []
     for cid, section, text, test, fn in CLAIMS:
@@ -460,7 +538,32 @@ def evaluate_claims(result: Any) -> List[ClaimResult]:
 
 # ----------------------------------------------------------------------------- MODEL.md section 7
 def section7_findings(result: Any) -> List[Finding]:
-    """MODEL.md section 7 statement by statement, with our numbers and whether they agree."""
+    """MODEL.md section 7 statement by statement, with our numbers and whether they agree.
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The section-4 experiment; statements it cannot test (e.g. no |phi_s0| >= 35 deg,
+        no case above LOW_HIGH_SPEED) get ``agrees == "not testable"``.
+
+    Returns
+    -------
+    list of Finding
+        Findings 7.1, 7.2, ... in the order of MODEL.md section 7 (7.2 needs the rigid
+        trunk, 7.3 and 7.4 a flexed one, 7.7 both torque variants).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> findings = section7_findings(res)
+    >>> [f.id for f in findings]
+    ['7.1', '7.2', '7.3', '7.4', '7.5', '7.6', '7.8', '7.9']
+    >>> all(f.agrees in AGREES for f in findings)
+    True
+    """
     t = _Table(result)
     out: List[Finding] = []
     fulls = [(r, r.full.summary) for r in result.runs]
