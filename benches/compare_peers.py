@@ -97,6 +97,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="spine spring constant of the benchmark model [N m/rad] (default 120)")
     ap.add_argument("--quick", action="store_true",
                     help="smoke run: 2000 states, 8 runs x 200 steps, 2 repeats")
+    ap.add_argument("--ramp", action="store_true",
+                    help="instead of the comparison: time the 1st, 2nd, ... 10th back-to-back flexspine call "
+                         "after 0.2 s idle (median over 15 repetitions), to show the cold-start cost")
     ap.add_argument("--json", type=Path, default=None, metavar="PATH",
                     help="also write the results as JSON to PATH")
     args = ap.parse_args(argv)
@@ -428,6 +431,37 @@ def bench_rollout(robot, p, args) -> List[Dict[str, object]]:
     return rows
 
 
+def ramp(robot, args) -> None:
+    """Median time of the k-th back-to-back call (k = 1..10) after the machine idled 0.2 s:
+    the first calls pay for waking the worker threads, warming the caches and the idle
+    core's return to full speed; the later ones are the sustained rate."""
+    import numpy as np
+
+    from reference import random_states
+
+    n = args.states
+    Q, QD, QDD, U, _ = random_states(n, args.seed)
+    outs = (np.empty((n, 12, 12)), np.empty((n, 12)), np.empty((n, 12)))
+    o12 = np.empty((n, 12))
+    fns = {"mcg": lambda: robot.dynamics_terms(Q, QD, out=outs),
+           "inverse_dynamics": lambda: robot.inverse_dynamics(Q, QD, QDD, out=o12),
+           "forward_dynamics": lambda: robot.forward_dynamics(Q, QD, U, out=o12)}
+    print(f"time per state [us] of the k-th call after 0.2 s idle, median of 15 ({n} states, "
+          f"{args.threads} threads); load average {os.getloadavg()[0]:.2f}")
+    print(f"{'call':<18}" + "".join(f"{k:>8}" for k in range(1, 11)))
+    for name, fn in fns.items():
+        fn()
+        times = np.empty((15, 10))
+        for r in range(15):
+            time.sleep(0.2)
+            for k in range(10):
+                t0 = time.perf_counter()
+                fn()
+                times[r, k] = time.perf_counter() - t0
+        med = np.median(times, axis=0) / n * 1e6
+        print(f"{name:<18}" + "".join(f"{v:8.4f}" for v in med))
+
+
 def takeoff_pose(p) -> Tuple["object", Tuple[float, float], float, float]:
     """Start pose of a take-off (MODEL.md section 6, steps 6 and 9), Table 5 case 3:
     trunk CoM at (0, 0.45) m, level rear trunk, H_B = r_c - d_c e(0), front legs at
@@ -533,6 +567,9 @@ def main(argv=None) -> int:
 
     p = bqr3_params(k_s=args.k_s)
     robot = flexspine.Robot(**{k: p[k] for k in PARAM_NAMES})
+    if args.ramp:
+        ramp(robot, args)
+        return 0
     info = machine_info(args.threads)
     rows = bench_batched(robot, p, args) + bench_rollout(robot, p, args)
     info["loadavg_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
