@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
@@ -166,8 +167,23 @@ class ExperimentResult:
         return tuple(names)
 
     # ---------------------------------------------------------------- lookup
-    def _case(self, case: Any) -> Any:
-        """The case of this experiment meant by ``case`` (a case object, or an index that only one case has)."""
+    def find_case(self, case: Any) -> Any:
+        """The case of this experiment meant by ``case``.
+
+        Parameters
+        ----------
+        case : Table5Case or int
+            One of ``cases``, or a Table 5 index that exactly one of them has.
+
+        Returns
+        -------
+        Table5Case
+
+        Raises
+        ------
+        KeyError
+            When no case matches, or several share the index (then the case object is needed).
+        """
         if isinstance(case, (int, np.integer)) and not isinstance(case, bool):
             matches = [c for c in self.cases if c.index == case]
             if len(matches) == 1:
@@ -188,19 +204,19 @@ class ExperimentResult:
 
     def case_label(self, case: Any) -> str:
         """The case's label in this experiment's tables and files ("1", or "1a", "1b" for a shared index)."""
-        return self.case_label_map[self._case(case)]
+        return self.case_label_map[self.find_case(case)]
 
     def case_name(self, case: Any, unit: str = "") -> str:
         """How tables and figures name a case: its speed ("2.5", with ``unit`` " m/s": "2.5 m/s"),
         plus its label where another case of the experiment has the same speed ("2.5 m/s (case 1b)")."""
-        case = self._case(case)
+        case = self.find_case(case)
         same = [c for c in self.cases if c.v_STx == case.v_STx]
         name = f"{case.v_STx:g}{unit}"
         return name if len(same) == 1 else f"{name} (case {self.case_label(case)})"
 
     def run(self, case: Any, phi_s0: Any = None) -> FlexibleFlightResult:
         """The run of ``case`` (a case of ``cases``, or an index only one case has) with ``phi_s0`` [rad] (None = rigid)."""
-        case = self._case(case)
+        case = self.find_case(case)
         phi = normalize_spine_angle(phi_s0)
         for r in self.runs:
             if r.case != case:
@@ -213,7 +229,7 @@ class ExperimentResult:
 
     def case_runs(self, case: Any) -> List[FlexibleFlightResult]:
         """Every run of ``case`` (a case object, or an index only one case has), the rigid trunk first."""
-        case = self._case(case)
+        case = self.find_case(case)
         return [r for r in self.runs if r.case == case]
 
     # ---------------------------------------------------------------- comparisons
@@ -348,9 +364,12 @@ class ExperimentResult:
         return {c: np.concatenate(v) if v else np.array([]) for c, v in parts.items()}
 
     def save_csv(self, path: str) -> str:
-        """Write the tidy table to ``path`` (CSV, header TIDY_COLUMNS, NaN as 'nan'); return path."""
+        """Write the tidy table to ``path`` (CSV, header TIDY_COLUMNS, NaN as 'nan'; replaced whole or
+        not at all); return path."""
+        from .._atomic import atomic_write_file
+
         numeric = [c for c in TIDY_COLUMNS if c not in _TEXT]
-        with open(path, "w", newline="") as fh:
+        with atomic_write_file(path) as tmp, open(tmp, "w", newline="") as fh:
             fh.write(",".join(TIDY_COLUMNS) + "\n")
             for text, cols in self._blocks():
                 arr = np.column_stack([np.asarray(cols[c], dtype=float) for c in numeric])
@@ -366,7 +385,8 @@ class ExperimentResult:
 
         Keys ``c{case label}_{trunk}_{method}_{phase}_{field}`` with trunk ``rigid`` or
         ``s{deg}`` (e.g. ``c1_s-15_full_takeoff_q``, ``c1b_rigid_paper_flight_t``); ``summary_json`` holds the summaries and
-        settings as JSON.
+        settings as JSON. ``.npz`` is appended to a path without it (as numpy does); the file is
+        replaced whole or not at all.
         """
         data: Dict[str, np.ndarray] = {}
         labels = self.case_label_map
@@ -386,7 +406,14 @@ class ExperimentResult:
                     for name, col in ph.energy.as_columns().items():
                         data[f"{key}_{name}"] = np.asarray(col)
         data["summary_json"] = np.array(json.dumps(self.summary_dict(), default=_json_default))
-        np.savez_compressed(path, **data)  # type: ignore[arg-type]
+        from .._atomic import atomic_write_file
+
+        path = os.fspath(path)
+        if not path.endswith(".npz"):  # as numpy.savez_compressed names it
+            path += ".npz"
+
+        with atomic_write_file(path) as tmp:               # replaced whole or not at all
+            np.savez_compressed(tmp, **data)  # type: ignore[arg-type]
         return path
 
     def summary_rows(self) -> List[Dict[str, Any]]:
