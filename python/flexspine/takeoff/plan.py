@@ -290,7 +290,7 @@ def _simulate(robot: Any, q0, qd0, constraints: Sequence[Any], drive: tuple, T: 
 
 def _run(robot: Any, q0: np.ndarray, qd0: np.ndarray, c: float, knee: str, shape: str, frequency: float,
          T: float, dt: float, target: np.ndarray, flight_time: float, spine: Any, check_force: bool = True) -> _Run:
-    from .. import ConstraintError
+    from .. import ConstraintError, SimulationError
 
     q0p, qd0p = place_back_legs(robot, q0, qd0, c, knee)
     m, g = float(robot.total_mass), float(robot.g)
@@ -309,7 +309,7 @@ def _run(robot: Any, q0: np.ndarray, qd0: np.ndarray, c: float, knee: str, shape
     drive = ("toe_force", omega, sin, cos, r0.tolist(), v0.tolist(), m, g, 0.0, 0.0)
     try:
         traj = _simulate(robot, q0p, qd0p, rows, drive, T, dt)
-    except ConstraintError as exc:
+    except (ConstraintError, SimulationError) as exc:
         raise ValueError(f"toe: with c = {c:.6g} m the back legs cannot carry the planned force ({exc})") from None
     lo = lock_at_liftoff(robot, float(traj.t[-1]), traj.q[-1], traj.qd[-1], flight_time)
     return _Run(traj, q0p, qd0p, force, tuple(rows), lo, r0, v0)
