@@ -47,14 +47,75 @@ _FLIGHT_ROWS = [("joint", i) for i in range(3, 12)]
 
 def rigid_consistent_plan(case: Any, *, robot: Any, dt: float, knee: str = "forward",
                           force_shape: str = DEFAULT_FORCE_SHAPE) -> Any:
-    """The rigid trunk's consistent plan of ``case`` (toe solved for the case's theta_LA)."""
+    """The rigid trunk's consistent plan of ``case`` (toe solved for the case's theta_LA).
+
+    Parameters
+    ----------
+    case : flexspine.paper.Table5Case
+        The case (its flight, eq. 9, is the target; its T_TO, f and theta_LA are used).
+    robot : flexspine.Robot
+        The robot planned for.
+    dt : float
+        RK4 step [s] (at least 50 steps per take-off).
+    knee : {"forward", "backward"}
+        Back-knee branch.
+    force_shape : {"fourier", "proportional"}
+        Shape of the planned ground force (default :data:`DEFAULT_FORCE_SHAPE`).
+
+    Returns
+    -------
+    flexspine.takeoff.TakeoffPlan
+
+    Raises
+    ------
+    ValueError
+        As :func:`flexspine.plan_takeoff_for_case` (bad ``dt``, unreachable toe, ...).
+
+    Examples
+    --------
+    >>> import math, flexspine
+    >>> from flexspine.paper import table5
+    >>> case, robot = table5()[0], flexspine.Robot.bqr3()
+    >>> plan = rigid_consistent_plan(case, robot=robot, dt=1e-3)
+    >>> round(math.degrees(plan.diagnostics.theta_LA), 4), round(plan.c, 4)
+    (-15.0, 0.1589)
+    """
     from ..takeoff import plan_takeoff_for_case
 
     return plan_takeoff_for_case(case, None, robot=robot, knee=knee, dt=dt, force_shape=force_shape)
 
 
 def consistent_method(name: str, run: Any, *, m0: float, g: float) -> MethodResult:
-    """One :class:`~flexspine.takeoff.TakeoffRun` as a MethodResult (full-model phases and summary)."""
+    """One :class:`~flexspine.takeoff.TakeoffRun` as a MethodResult (full-model phases and summary).
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`CONSISTENT_METHODS` (the ``method`` column).
+    run : flexspine.takeoff.TakeoffRun
+        A tracked or open-loop take-off with its flight.
+    m0 : float
+        Trunk mass [kg] (the summaries' normalisation, as for the other methods).
+    g : float
+        Gravity [m/s^2].
+
+    Returns
+    -------
+    flexspine.paper.flexible.MethodResult
+        Take-off and flight phases of the full model; the summary adds ``v_GLOx``,
+        ``v_GLOy`` [m/s], ``toe_c`` [m], ``theta_LA_deg``, the exact friction demand
+        and the plan's diagnostics.
+
+    Examples
+    --------
+    >>> import math, flexspine
+    >>> from flexspine.paper import table5
+    >>> case, robot = table5()[0], flexspine.Robot.bqr3()
+    >>> plan = rigid_consistent_plan(case, robot=robot, dt=1e-3)
+    >>> res = consistent_method("consistent_same_com", flexspine.track_takeoff(plan), m0=robot.m0, g=robot.g)
+    >>> res.summary["flight_end"], round(res.summary["v_GLOy"], 5), round(float(plan.target[1]), 5)
+    ('touchdown', 1.40071, 1.40071)
+    """
     robot = run.robot
     has_spine = len(run.constraints) > 6
     rows = _TAKEOFF_ROWS + ([("joint", 3)] if has_spine else [])
@@ -102,6 +163,47 @@ def consistent_methods(case: Any, rigid_flight: Any, phi: Optional[float], rigid
     Rigid trunk (``phi`` None): the tracked rigid plan (``consistent_same_com``). Flexed
     trunk: its own plan tracked (``consistent_same_com``), and the rigid plan's feed-forward
     open loop with the spine on eq. 22 and passive (``consistent_same_legs[_passive]``).
+
+    Parameters
+    ----------
+    case : flexspine.paper.Table5Case
+        The case.
+    rigid_flight : flexspine.paper.RigidFlight
+        The case's rigid-trunk solution (:func:`flexspine.paper.rigid_flight`): the touch-down state.
+    phi : float or None
+        Start spine angle [rad]; None for the rigid trunk.
+    rigid_plan : flexspine.takeoff.TakeoffPlan
+        The rigid trunk's plan (:func:`rigid_consistent_plan`): tracked for ``phi`` None,
+        replayed open loop otherwise; it also starts the flexed trunk's toe solve.
+    robot : flexspine.Robot
+        The robot (for a flexed trunk its k_s is replaced by eq. 21's).
+    dt : float
+        RK4 step [s].
+    knee : {"forward", "backward"}
+        Back-knee branch.
+    force_shape : {"fourier", "proportional"}
+        Shape of the flexed trunk's planned ground force.
+
+    Returns
+    -------
+    tuple of flexspine.paper.flexible.MethodResult
+        One result (rigid trunk) or three (flexed trunk), in :data:`CONSISTENT_METHODS` order.
+
+    Raises
+    ------
+    ValueError
+        Where a plan cannot be made (unreachable toe, negative lambda_y, ...).
+
+    Examples
+    --------
+    >>> import math, flexspine
+    >>> from flexspine.paper import table5
+    >>> case, robot = table5()[0], flexspine.Robot.bqr3()
+    >>> plan = rigid_consistent_plan(case, robot=robot, dt=1e-3)
+    >>> from flexspine.paper import rigid_flight
+    >>> results = consistent_methods(case, rigid_flight(case, robot), math.radians(-20), plan, robot=robot, dt=1e-3)
+    >>> [r.method for r in results] == list(CONSISTENT_METHODS)
+    True
     """
     from ..takeoff import open_loop_takeoff, plan_takeoff_for_case, track_takeoff
     from .spine import flexible_start, spine_motion
