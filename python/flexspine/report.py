@@ -128,7 +128,38 @@ def _flags(s: Dict[str, Any]) -> str:
 
 def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, files: Sequence[str] = (),
                      title: str = "flexspine reproduce: the flight-phase experiment of Jiang et al. (Table 5)") -> str:
-    """The whole summary as a Markdown string (see the module docstring)."""
+    """The whole summary as a Markdown string (see the module docstring).
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment; every number of the summary is computed from it.
+    figures : dict of str to str, optional
+        Figure name -> path of the figures written beside the summary (listed under
+        "Files" by base name).
+    files : sequence of str
+        Further files written beside the summary (listed under "Files" by base name).
+    title : str
+        The level-1 heading.
+
+    Returns
+    -------
+    str
+        The Markdown document (sections 1-7, section 8 when the experiment ran the
+        consistent method, and the files).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> md = summary_markdown(res, files=["/tmp/out/runs.csv"], title="quick run")
+    >>> md.splitlines()[0]
+    '# quick run'
+    >>> "- `runs.csv`" in md
+    True
+    """
     lines: List[str] = [f"# {title}", ""]
     speeds = ", ".join(result.case_name(c) for c in result.cases)
     angles = ", ".join(f"{math.degrees(a):g}" for a in result.spine_angles)
@@ -312,7 +343,28 @@ def _consistent_flags(s: Dict[str, Any]) -> str:
 
 
 def consistent_paragraph(result: Any) -> List[str]:
-    """What a flexible spine does and does not do under consistent physics, with this run's numbers."""
+    """What a flexible spine does and does not do under consistent physics, with this run's numbers.
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment, run with ``consistent=True`` (otherwise there is nothing to say).
+
+    Returns
+    -------
+    list of str
+        Markdown lines (bullets on the same CoM plan, the same leg torques, the passive
+        spine, friction and front toes below the ground); empty without consistent runs.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, workers=1)
+    >>> consistent_paragraph(res)[0].startswith("- **Same CoM plan**")
+    True
+    """
     from .paper.consistent import consistent_findings
 
     f = consistent_findings(result.summary_rows())
@@ -378,7 +430,29 @@ def consistent_paragraph(result: Any) -> List[str]:
 
 
 def consistent_section(result: Any) -> List[str]:
-    """Section 8 of the summary: the consistent take-off, one row per case, trunk and variant."""
+    """Section 8 of the summary: the consistent take-off, one row per case, trunk and variant.
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment, run with ``consistent=True``.
+
+    Returns
+    -------
+    list of str
+        Markdown lines: heading, explanation, :func:`consistent_paragraph` and the table
+        (CONSISTENT_COLUMNS plus flags).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, workers=1)
+    >>> lines = consistent_section(res)
+    >>> lines[0]
+    '## 8. The consistent take-off (MODEL.md section 8): a take-off the robot can perform'
+    """
     lines = ["## 8. The consistent take-off (MODEL.md section 8): a take-off the robot can perform", "",
              "The plan is made for the whole robot (legs included): whole-robot impulses (eq. 12-13 with m_tot and "
              "the touch-down v_G0), the " + str(getattr(result, "force_shape", "fourier")) + " force shape, the "
@@ -405,7 +479,39 @@ def consistent_section(result: Any) -> List[str]:
 
 
 def write_summary(result: Any, path: str, **kwargs: Any) -> str:
-    """Write :func:`summary_markdown` to ``path`` (replaced whole or not at all); return the path."""
+    """Write :func:`summary_markdown` to ``path`` (replaced whole or not at all); return the path.
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment.
+    path : str
+        The Markdown file to write (its folder must exist).
+    **kwargs
+        Passed on to :func:`summary_markdown` (``figures``, ``files``, ``title``).
+
+    Returns
+    -------
+    str
+        ``path``.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written (an existing file is then left as it was).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     out = write_summary(res, os.path.join(d, "summary.md"))
+    ...     print(open(out, encoding="utf-8").readline().strip())
+    # flexspine reproduce: the flight-phase experiment of Jiang et al. (Table 5)
+    """
     from ._atomic import atomic_write_file
 
     text = summary_markdown(result, **kwargs)
@@ -429,7 +535,30 @@ def precision_table(cases: Optional[Sequence[Any]] = None,
                         ("passive", 2.5e-4, 10.0, False), ("passive", 2.5e-4, 50.0, False))
                     ) -> List[str]:
     """Markdown table: largest held-toe drift, spine error and relative energy residual over the
-    Table 5 take-offs (rigid + six angles) per (spine mode, dt, Baumgarte frequency, projection)."""
+    Table 5 take-offs (rigid + six angles) per (spine mode, dt, Baumgarte frequency, projection).
+
+    Parameters
+    ----------
+    cases : sequence of Table5Case, optional
+        The cases (default ``table5()``); each is simulated with the rigid trunk and every
+        angle of SPINE_ANGLES.
+    settings : sequence of (str, float, float, bool)
+        One row per ``(spine, dt [s], Baumgarte frequency [rad/s], projection)``; the
+        default is the table of docs/paper-flexible.md (several hundred take-offs).
+
+    Returns
+    -------
+    list of str
+        Markdown table lines: header, rule, one row per setting (drift [m], spine error
+        [rad] for ``"prescribed"``, largest energy residual over the largest total energy).
+
+    Examples
+    --------
+    >>> from flexspine.paper import table5
+    >>> rows = precision_table(cases=[table5()[0]], settings=[("prescribed", 2e-3, 0.0, True)])
+    >>> len(rows), rows[2].split(" | ")[:4]
+    (3, ['| prescribed', '0.002', '0', 'yes'])
+    """
     from flexspine import Robot
     from flexspine.paper import SPINE_ANGLES, rigid_flight, table5
     from flexspine.paper.fullmodel import simulate_full_model, takeoff_plan
@@ -455,7 +584,32 @@ def precision_table(cases: Optional[Sequence[Any]] = None,
 
 
 def findings_markdown(result: Any, *, precision: bool = True) -> str:
-    """The generated findings section of docs/paper-flexible.md (numbers from ``result``)."""
+    """The generated findings section of docs/paper-flexible.md (numbers from ``result``).
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment (docs/paper-flexible.md uses the defaults of ``flexspine reproduce``).
+    precision : bool
+        Also the precision table (:func:`precision_table` with its defaults: slow, several
+        hundred take-offs).
+
+    Returns
+    -------
+    str
+        Markdown: lift-off and flight of both methods, the claims, MODEL.md section 7, the
+        baselines, lambda_rigid against the simulation, [precision], run time.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> md = findings_markdown(res, precision=False)
+    >>> md.splitlines()[2]
+    '### Lift-off and flight, both methods'
+    """
     lines: List[str] = []
     lines += [f"Generated from `experiment()` with dt = {result.dt:g} s, spine '{result.spine}', torques "
               f"'{result.torques}' (the defaults of `flexspine reproduce`).", ""]
@@ -499,7 +653,43 @@ def findings_markdown(result: Any, *, precision: bool = True) -> str:
 
 
 def refresh_doc(path: Optional[str] = None, result: Any = None) -> str:
-    """Rewrite the generated section of docs/paper-flexible.md between BEGIN_MARK and END_MARK."""
+    """Rewrite the generated section of docs/paper-flexible.md between BEGIN_MARK and END_MARK.
+
+    The section is :func:`findings_markdown` with the precision table (slow: the default
+    experiment and several hundred take-offs when ``result`` is None). The file is
+    replaced whole or not at all.
+
+    Parameters
+    ----------
+    path : str, optional
+        The Markdown file (default: docs/paper-flexible.md of the source tree).
+    result : flexspine.paper.experiment.ExperimentResult, optional
+        The experiment (default: ``experiment()`` with its defaults).
+
+    Returns
+    -------
+    str
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        If the file lacks BEGIN_MARK or END_MARK (checked before anything is computed).
+
+    Examples
+    --------
+    A file without the markers is refused before any simulation runs:
+
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     p = os.path.join(d, "notes.md")
+    ...     with open(p, "w") as fh:
+    ...         _ = fh.write("# notes")
+    ...     refresh_doc(p)
+    Traceback (most recent call last):
+    ...
+    ValueError: ... has no generated section (...)
+    """
     from flexspine.paper.experiment import experiment
 
     if path is None:
