@@ -86,7 +86,8 @@ NOT_YET_NUMPYDOC = [
     *(f"flexspine.paper.{m}" for m in ("experiment",
                                        "fullmodel", "consistent")),
     "flexspine.plots",
-    "flexspine.sweep", "flexspine.plot_sweep", "flexspine.takeoff",
+    "flexspine.sweep",
+    "flexspine.plot_sweep",
 ]
 
 
