@@ -312,6 +312,22 @@ def _run_processes(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]
     attempts: Dict[int, int] = {k: 0 for k in todo}
     pending = list(todo)
     ctx = mp.get_context("spawn")
+    # the workers inherit WORKER_ENV at spawn, before they import numpy (OpenBLAS) or start rayon
+    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+    os.environ.update(WORKER_ENV)
+    try:
+        _pool_rounds(pending, attempts, n_workers, ctx, rows_of, settings, robot_axes, finish)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _pool_rounds(pending: List[int], attempts: Dict[int, int], n_workers: int, ctx: Any,
+                 rows_of: Callable[[int], List[Dict[str, Any]]], settings: SweepSettings,
+                 robot_axes: Tuple[str, ...], finish: Callable[[int, Dict], None]) -> None:
     while pending:
         # after a worker died, the chunks that were running are run one at a time, so that a
         # chunk that kills its worker again is the one blamed (and the others are not)
