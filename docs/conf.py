@@ -83,7 +83,7 @@ NUMPYDOC_IGNORED = {"GL01", "GL02", "ES01", "SA01", "SS03", "SS05", "SS06", "PR0
 #: modules whose docstrings are not yet in the numpydoc convention (shrinks to empty)
 NOT_YET_NUMPYDOC = [
     "flexspine.cli",
-    *(f"flexspine.paper.{m}" for m in ("experiment", "fullmodel")),
+    "flexspine.paper.experiment",
     "flexspine.plots",
     "flexspine.sweep",
     "flexspine.plot_sweep",

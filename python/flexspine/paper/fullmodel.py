@@ -91,6 +91,16 @@ def front_toe_below(toe_height: np.ndarray) -> np.ndarray:
     -------
     ndarray of bool, shape (n,)
         True where min(FL, FR) < -BELOW_GROUND_TOL.
+
+    Raises
+    ------
+    ValueError
+        If ``toe_height`` is not of shape (n, 4).
+
+    Examples
+    --------
+    >>> front_toe_below(np.array([[0.0, 0.0, 0.0, 0.0], [-1e-3, 0.0, 0.0, 0.0]]))
+    array([False,  True])
     """
     h = np.asarray(toe_height, dtype=float)
     if h.ndim != 2 or h.shape[1] != 4:
@@ -104,7 +114,37 @@ _BACK_TOES = (2, 3)
 
 
 def check_dt(dt: float, T_TO: float, name: str = "dt") -> float:
-    """Validate the RK4 step: finite, > 0 and at least MIN_TAKEOFF_STEPS steps per take-off."""
+    """Validate the RK4 step: finite, > 0 and at least MIN_TAKEOFF_STEPS steps per take-off.
+
+    Parameters
+    ----------
+    dt : float
+        RK4 step [s].
+    T_TO : float
+        Take-off duration [s].
+    name : str, optional
+        Argument name for the error message.
+
+    Returns
+    -------
+    float
+        ``dt`` as a float.
+
+    Raises
+    ------
+    ValueError
+        If ``dt`` is not finite, not > 0, or above ``T_TO / MIN_TAKEOFF_STEPS`` (the
+        message names the limit).
+
+    Examples
+    --------
+    >>> check_dt(1e-3, 0.2)
+    0.001
+    >>> check_dt(0.01, 0.2)
+    Traceback (most recent call last):
+    ...
+    ValueError: dt = 0.01 s is too large to resolve the take-off of 0.2000 s: need at least 50 steps, i.e. dt <= 0.004 s
+    """
     value = as_finite(name, dt, positive=True)
     limit = T_TO / MIN_TAKEOFF_STEPS
     if value > limit:
@@ -121,6 +161,23 @@ def stage_times(T: float, dt: float) -> np.ndarray:
     ``n = ceil(T / dt - 1e-9)`` steps of ``h = T / n``, the step rule of ``robot.simulate``
     (rust/core/integrator.rs).  A torque table on these knots makes the linear interpolation
     exact at every stage, so RK4 integrates the smooth u_rigid(t) at full order.
+
+    Parameters
+    ----------
+    T : float
+        Take-off duration [s].
+    dt : float
+        Requested RK4 step [s] (> 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        (2 n + 1,) knot times [s], 0 .. T.
+
+    Examples
+    --------
+    >>> stage_times(0.1, 0.03)                    # n = 4 steps of h = 0.025 s
+    array([0.    , 0.0125, 0.025 , 0.0375, 0.05  , 0.0625, 0.075 , 0.0875, 0.1   ])
     """
     n = max(1, int(math.ceil(T / dt - 1e-9)))
     return np.linspace(0.0, T, 2 * n + 1)
@@ -129,7 +186,22 @@ def stage_times(T: float, dt: float) -> np.ndarray:
 def peak_friction_ratio(force: np.ndarray) -> Tuple[float, float]:
     """Peak |lambda_x| / lambda_y over the samples with lambda_y > 0, and the time index.
 
-    ``force`` (n, 2).  Returns (ratio, index); (nan, -1) when lambda_y is never > 0.
+    Parameters
+    ----------
+    force : numpy.ndarray
+        (n, 2) total ground force (lambda_x, lambda_y) [N] per sample.
+
+    Returns
+    -------
+    ratio : float
+        Peak |lambda_x| / lambda_y (dimensionless); nan when lambda_y is never > 0.
+    index : int
+        Sample where it is attained; -1 when lambda_y is never > 0.
+
+    Examples
+    --------
+    >>> peak_friction_ratio(np.array([[1.0, 2.0], [3.0, 4.0], [1.0, -1.0]]))
+    (0.75, 1)
     """
     f = np.asarray(force, dtype=float)
     pos = f[:, 1] > 0.0
@@ -142,7 +214,26 @@ def peak_friction_ratio(force: np.ndarray) -> Tuple[float, float]:
 
 
 def loaded_friction_ratio(force: np.ndarray, share: float = 0.1) -> float:
-    """Peak |lambda_x| / lambda_y over the samples with lambda_y >= share * max lambda_y (> 0)."""
+    """Peak |lambda_x| / lambda_y over the samples with lambda_y >= share * max lambda_y (> 0).
+
+    Parameters
+    ----------
+    force : numpy.ndarray
+        (n, 2) total ground force (lambda_x, lambda_y) [N] per sample.
+    share : float, optional
+        Fraction of the peak lambda_y that counts as loaded (default 0.1).
+
+    Returns
+    -------
+    float
+        The ratio (dimensionless); nan when lambda_y is never > 0.
+
+    Examples
+    --------
+    >>> force = np.array([[1.0, 2.0], [3.0, 4.0], [1.0, 0.1]])
+    >>> loaded_friction_ratio(force)              # the last sample (0.1 N < 0.4 N) is left out
+    0.75
+    """
     f = np.asarray(force, dtype=float)
     top = float(np.max(f[:, 1]))
     if not top > 0.0:
@@ -157,6 +248,35 @@ class TakeoffPlan:
 
     ``constraints`` are in the order: ToeContact BL, ToeContact BR (multipliers 0..3),
     the four front JointLocks (4..7), then the spine row if any (8).
+
+    Attributes
+    ----------
+    robot : flexspine.Robot
+        The simulated robot (eq. 21's k_s for a flexed trunk).
+    q0, qd0 : numpy.ndarray
+        (12,) start state (step 9) [m, rad; m/s, rad/s].
+    T_TO : float
+        Take-off duration [s].
+    constraints : tuple
+        The take-off's constraint rows (order above).
+    torque_times : numpy.ndarray
+        (k,) knots of the torque table [s] (:func:`stage_times`).
+    torque_values : numpy.ndarray
+        (k, 8) u_rigid at the knots, joints 4..11 [N m] (front joints 0: locked).
+    dt : float
+        RK4 step [s].
+    spine : str
+        ``"prescribed"``, ``"passive"`` or ``"locked"`` (rigid trunk).
+    torques : str
+        ``"fourier"`` or ``"newton"`` (:data:`TORQUE_VARIANTS`).
+    k_s : float
+        Spine stiffness [N m/rad].
+    phi_s0 : float or None
+        Start spine angle [rad]; None for the rigid trunk.
+    start : flexspine.paper.spine.FlexibleStart
+        The step-9 start.
+    spine_motion : flexspine.paper.spine.SpineMotion or None
+        Eq. 22's law for a flexed trunk.
     """
 
     robot: Any
@@ -188,6 +308,45 @@ def takeoff_plan(rigid_flight: Any, phi_s0: Optional[float], *, dt: float, spine
     ``rigid_torques_result`` lets a caller reuse one ``rigid_torques`` answer per case (it
     should be evaluated at ``stage_times(T_TO, dt)``); ``rigid_start`` one
     ``rigid_coordinates(rigid_flight, t=[0])`` (see ``spine.flexible_start``).
+
+    Parameters
+    ----------
+    rigid_flight : flexspine.paper.RigidFlight
+        The case's rigid-trunk solution (its T_TO, toe c and velocities).
+    phi_s0 : float or None
+        Start spine angle [rad]; None for the rigid trunk.
+    dt : float
+        RK4 step [s] (at least MIN_TAKEOFF_STEPS per take-off).
+    spine : {"prescribed", "passive"}
+        Spine on eq. 22 (actuator) or the spring alone (:data:`SPINE_MODES`).
+    torques : {"fourier", "newton"}
+        Inverse-dynamics variant of u_rigid (:data:`TORQUE_VARIANTS`).
+    robot : flexspine.Robot, optional
+        Default ``rigid_flight.robot``.
+    knee : {"forward", "backward"}
+        Back-knee branch.
+    rigid_torques_result : flexspine.paper.RigidTorques, optional
+        A precomputed ``rigid_torques`` answer at ``stage_times(T_TO, dt)``.
+    rigid_start : optional
+        A precomputed ``rigid_coordinates(rigid_flight, t=[0])``.
+
+    Returns
+    -------
+    TakeoffPlan
+
+    Raises
+    ------
+    ValueError
+        An unknown ``spine`` or ``torques``, a bad ``dt``, or a start pose out of reach.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> rf = rigid_flight(table5()[0])
+    >>> plan = takeoff_plan(rf, math.radians(-20), dt=1e-3)
+    >>> plan.spine, len(plan.constraints), plan.torque_values.shape
+    ('prescribed', 7, (459, 8))
     """
     from flexspine import JointLock, ToeContact
 
@@ -242,6 +401,33 @@ class FullPhase:
     actuator torque beyond the spring; for the rigid trunk the locking torque; 0 when
     passive or in flight); spring_torque (n,) = -k_s phi_S; multipliers (n, m);
     energy: EnergySeries (kinetic split, gravity, spring, work of torques and constraints).
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        (n,) absolute time [s].
+    q, qd, qdd : numpy.ndarray
+        (n, 12) coordinates, rates and accelerations [m, rad; /s; /s^2].
+    u : numpy.ndarray
+        (n, 8) joint torques, joints 4..11 [N m].
+    com, com_vel : numpy.ndarray
+        (n, 2) trunk CoM (eq. 1) [m] and its velocity [m/s].
+    phi_B, phi_F, omega_B : numpy.ndarray
+        (n,) rear and front trunk pitch [rad], rear pitch rate [rad/s].
+    force : numpy.ndarray
+        (n, 2) total ground force on the robot [N].
+    toe_forces : numpy.ndarray
+        (n, 4, 2) ground force per toe FL, FR, BL, BR [N].
+    toe_height : numpy.ndarray
+        (n, 4) toe heights [m].
+    spine_torque, spring_torque : numpy.ndarray
+        (n,) spine actuator torque beyond the spring and -k_s phi_S [N m].
+    multipliers : numpy.ndarray
+        (n, m) constraint multipliers [N or N m].
+    energy : flexspine.paper.energy.EnergySeries
+        Energy books of the phase [J].
+    toe_positions : numpy.ndarray or None
+        (n, 4, 2) toe positions [m].
     """
 
     t: np.ndarray
@@ -281,6 +467,43 @@ class FullModelResult:
     ``back_toe_vy_after_impact`` [m/s]; ``front_toe_below_flight`` a front toe below the
     ground at some instant of the flight (the touchdown event only sees toes coming from
     above, so such a flight is unphysical and flagged).
+
+    Attributes
+    ----------
+    plan : TakeoffPlan
+        The simulated plan.
+    takeoff, flight : FullPhase
+        The two phases.
+    impact_energy_loss : float
+        Kinetic energy lost in the lift-off lock [J] (>= 0).
+    liftoff_com_vel_before, liftoff_com_vel : numpy.ndarray
+        (2,) trunk CoM velocity before / after the lock [m/s].
+    qd_after_impact : numpy.ndarray
+        (12,) rates after the lock.
+    flight_end : str
+        ``"touchdown"``, ``"cap"`` or ``"no_liftoff"``.
+    touchdown_toe : str or None
+        The toe that touched down.
+    touchdown_time : float
+        Absolute touch-down time [s] (nan if the cap ended the flight).
+    com_criterion_time : float
+        When the trunk CoM reaches ``y_LO + y_LA`` [s] (nan if not).
+    front_toe_below : numpy.ndarray
+        (n,) bool per take-off sample.
+    toe_drift : float
+        Largest distance of a held toe from (c, 0) [m].
+    spine_error : float
+        Largest |phi_S - eq. 22| [rad] (prescribed only, else nan).
+    energy_residual : float
+        Largest |E - E0 - W| over both phases [J].
+    takeoff_event : str or None
+        An event that ended the take-off early, if any.
+    left_ground : bool
+        False for ``flight_end == "no_liftoff"``.
+    back_toe_vy_after_impact : float
+        Vertical back-toe velocity after the lock [m/s].
+    front_toe_below_flight : bool
+        A front toe below the ground at some instant of the flight.
     """
 
     plan: TakeoffPlan
@@ -305,10 +528,12 @@ class FullModelResult:
 
     @property
     def spine(self) -> str:
+        """The plan's spine mode: "prescribed", "passive" or "locked"."""
         return self.plan.spine
 
     @property
     def torques(self) -> str:
+        """The plan's u_rigid variant: "fourier" or "newton"."""
         return self.plan.torques
 
     @property
@@ -400,6 +625,44 @@ def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Opt
     ``flight`` in FLIGHT_METHODS: "rk4" simulates the locked robot's flight with
     ``robot.simulate``; "closed_form" evaluates the rigid body's free flight exactly
     (``freeflight.free_flight``: same grid and touchdown rule, states equal to RK4's error).
+
+    Parameters
+    ----------
+    plan : TakeoffPlan
+        The take-off to simulate (its ``dt`` is the RK4 step).
+    flight_cap : float
+        Longest flight [s] (finite, > 0).
+    y_LA : float, optional
+        Landing height of the paper's criterion below the lift-off trunk CoM [m].
+    stabilization : float
+        Baumgarte frequency [rad/s] of both phases (default :data:`DEFAULT_STABILIZATION`).
+    project : bool
+        End each RK4 step with a projection onto the constraints.
+    takeoff_traj : flexspine.Trajectory, optional
+        An already simulated take-off of ``plan``.
+    flight : {"rk4", "closed_form"}
+        How the locked flight is computed (:data:`FLIGHT_METHODS`).
+
+    Returns
+    -------
+    FullModelResult
+
+    Raises
+    ------
+    ValueError
+        An unknown ``flight`` or a bad ``flight_cap`` (and the core's errors for bad inputs).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> rf = rigid_flight(table5()[0])
+    >>> plan = takeoff_plan(rf, math.radians(-20), dt=1e-3)
+    >>> result = simulate_full_model(plan, y_LA=rf.case.y_LA)
+    >>> result.flight_end, result.touchdown_toe, round(result.impact_energy_loss, 3)
+    ('touchdown', 'FL', 11.138)
+    >>> bool(result.toe_drift < 1e-12 and result.energy_residual < 1e-4)
+    True
     """
     if flight not in FLIGHT_METHODS:
         raise ValueError(f"flight must be one of {FLIGHT_METHODS}, got {flight!r}")
@@ -510,6 +773,41 @@ def run_full_models(plans: Sequence[TakeoffPlan], *, flight_cap: float = 1.0,
 
     ``workers`` defaults to the number of CPUs; 1 runs sequentially.  ``progress(done,
     total)`` is called from the calling thread as runs finish.  Results keep the plans' order.
+
+    Parameters
+    ----------
+    plans : sequence of TakeoffPlan
+        The take-offs.
+    flight_cap : float
+        Longest flight [s].
+    y_LA : sequence of float or None, optional
+        One landing height [m] (or None) per plan.
+    workers : int, optional
+        Threads (default the number of CPUs; 1 runs sequentially).
+    stabilization : float
+        Baumgarte frequency [rad/s].
+    progress : callable, optional
+        ``progress(done, total)``.
+
+    Returns
+    -------
+    list of FullModelResult
+        In the order of ``plans``.
+
+    Raises
+    ------
+    ValueError
+        If ``y_LA`` has not one entry per plan (and as :func:`simulate_full_model`).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> rf = rigid_flight(table5()[0])
+    >>> plan = takeoff_plan(rf, math.radians(-20), dt=1e-3)
+    >>> results = run_full_models([takeoff_plan(rf, None, dt=1e-3), plan], workers=1)
+    >>> [r.spine for r in results]
+    ['locked', 'prescribed']
     """
     import os
     from concurrent.futures import ThreadPoolExecutor, as_completed
