@@ -85,7 +85,6 @@ NOT_YET_NUMPYDOC = [
     "flexspine.cli",
     *(f"flexspine.paper.{m}" for m in ("experiment",
                                        "fullmodel", "consistent")),
-    "flexspine.plots",
     "flexspine.sweep",
     "flexspine.plot_sweep",
 ]

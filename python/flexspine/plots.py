@@ -96,7 +96,29 @@ def _angles(result: Any) -> List[Optional[float]]:
 
 
 def trunk_style(phi: Optional[float], angles: Sequence[Optional[float]]) -> Dict[str, Any]:
-    """Colour, label and line width of a trunk among ``angles`` (None = rigid)."""
+    """Colour, label and line width of a trunk among ``angles`` (None = rigid).
+
+    Parameters
+    ----------
+    phi : float or None
+        Start spine angle phi_s0 [rad] of the trunk, None for the rigid trunk; must be one
+        of ``angles``.
+    angles : sequence of float or None
+        Every trunk of the figure [rad] (None = rigid); the flexed ones get viridis colours
+        from small to large |phi_s0|.
+
+    Returns
+    -------
+    dict
+        Keyword arguments for ``Axes.plot``: ``color``, ``label``, ``lw``, ``zorder``.
+
+    Examples
+    --------
+    >>> trunk_style(None, [None, -0.4])
+    {'color': 'black', 'label': 'rigid trunk', 'lw': 1.9, 'zorder': 5}
+    >>> print(trunk_style(math.radians(-25), [None, math.radians(-25)])["label"])
+    $\\varphi_{s0}$ = -25°
+    """
     if phi is None:
         return {"color": "black", "label": "rigid trunk", "lw": 1.9, "zorder": 5}
     flex = sorted([a for a in angles if a is not None], key=abs)
@@ -203,7 +225,36 @@ def _layout(fig: Figure, *, title_lines: int, legend_rows: int, left: float = 0.
 
 
 def fig11_trajectory(result: Any, method: str = "paper") -> Figure:
-    """Fig. 11: trunk CoM trajectory y(x) per initial speed (2 x 2 panels; fewer speeds, fewer panels)."""
+    """Fig. 11: trunk CoM trajectory y(x) per initial speed (2 x 2 panels; fewer speeds, fewer panels).
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment (or anything with its ``cases``, ``runs`` and ``case_name``).
+    method : {"paper", "full"}
+        The paper's method (eq. 24-26 + eq. 9; the rigid plan for the rigid trunk) or the
+        simulated full model (with its flags marked).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per case: trunk CoM y [m] against x [m], take-off dashed, flight solid.
+
+    Raises
+    ------
+    ValueError
+        If ``method`` is not one of METHOD_TITLES.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> fig = fig11_trajectory(res, "full")
+    >>> [ax.get_title() for ax in fig.axes]
+    ['(a) initial velocity 2.5 m/s']
+    """
     _check_method(method)
     groups = _runs_by_case(result)
     angles = _angles(result)
@@ -260,7 +311,36 @@ def _per_speed_xy(result: Any, method: str, titles: Tuple[str, str], ylabels: Tu
 
 
 def fig12_velocity(result: Any, method: str = "paper") -> Figure:
-    """Fig. 12: horizontal (left) and vertical (right) trunk CoM velocity over time, one row per speed."""
+    """Fig. 12: horizontal (left) and vertical (right) trunk CoM velocity over time, one row per speed.
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment (or anything with its ``cases``, ``runs`` and ``case_name``).
+    method : {"paper", "full"}
+        The paper's method (eq. 24-26 + eq. 9; the rigid plan for the rigid trunk) or the
+        simulated full model (with its flags marked).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two panels per case: v_x and v_y [m/s] against time t [s].
+
+    Raises
+    ------
+    ValueError
+        If ``method`` is not one of METHOD_TITLES.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> fig = fig12_velocity(res)
+    >>> [ax.get_ylabel() for ax in fig.axes]
+    ['$v_x$ [m/s]', '$v_y$ [m/s]']
+    """
     def draw(ax, r, m, comp, st):
         for phase, ls in ((m.takeoff, TAKEOFF_STYLE), (m.flight, FLIGHT_STYLE)):
             ax.plot(phase.t, phase.com_vel[:, comp], ls=ls, color=st["color"], lw=st["lw"], zorder=st["zorder"],
@@ -274,7 +354,36 @@ def fig12_velocity(result: Any, method: str = "paper") -> Figure:
 
 
 def fig13_ground_force(result: Any, method: str = "paper") -> Figure:
-    """Fig. 13: ground force over the take-off divided by the trunk's weight m0 g, one row per speed."""
+    """Fig. 13: ground force over the take-off divided by the trunk's weight m0 g, one row per speed.
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment (or anything with its ``cases``, ``runs`` and ``case_name``).
+    method : {"paper", "full"}
+        The paper's method (eq. 24-26 + eq. 9; the rigid plan for the rigid trunk) or the
+        simulated full model (with its flags marked).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two panels per case: lambda_x / (m0 g) and lambda_y / (m0 g) [-] against time t [s].
+
+    Raises
+    ------
+    ValueError
+        If ``method`` is not one of METHOD_TITLES.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> fig = fig13_ground_force(res)
+    >>> len(fig.axes), fig.axes[1].get_title()
+    (2, '(b) vertical force in y direction, 2.5 m/s')
+    """
     def draw(ax, r, m, comp, st):
         w = float(r.rigid.robot.m0) * float(r.rigid.robot.g)
         ax.plot(m.takeoff.t, m.takeoff.force[:, comp] / w, ls=TAKEOFF_STYLE, color=st["color"], lw=st["lw"],
@@ -292,6 +401,34 @@ def fig_energy(result: Any, method: str = "full") -> Figure:
     """Energy over time: kinetic, potential (gravity + spring), the work that should account for the
     change (full model: joint torques + prescribed spine; paper's trunk model: ground force) and the
     balance residual E - E(0) - W.  Columns: speeds; rows: those four quantities.
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment (or anything with its ``cases``, ``runs`` and ``case_name``).
+    method : {"paper", "full"}
+        The paper's method (eq. 24-26 + eq. 9; the rigid plan for the rigid trunk) or the
+        simulated full model (with its flags marked).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Four panels per case (energies [J] against time t [s]).
+
+    Raises
+    ------
+    ValueError
+        If ``method`` is not one of METHOD_TITLES.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> fig = fig_energy(res, "full")
+    >>> len(fig.axes)
+    4
     """
     _check_method(method)
     groups = _runs_by_case(result)
@@ -338,7 +475,28 @@ def _liftoff_metric(run: Any, method: str, key: str) -> float:
 def fig_comparison(result: Any) -> Figure:
     """The paper's method beside the full model: CoM trajectories of both (columns 1, 2) and, against
     the start spine angle, the lift-off vertical velocity and the flight distance of both (columns 3, 4;
-    the rigid trunk as horizontal lines)."""
+    the rigid trunk as horizontal lines).
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment (or anything with its ``cases``, ``runs`` and ``case_name``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Four panels per case.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> fig = fig_comparison(res)
+    >>> fig.axes[0].get_title()
+    '2.5 m/s - paper: CoM path'
+    """
     groups = _runs_by_case(result)
     angles = _angles(result)
     n = len(groups)
@@ -415,7 +573,29 @@ def fig_consistent(result: Any) -> Figure:
     (solid) and the largest |phi_s0| (dashed) per method; lift-off v_y of the trunk CoM against
     the start spine angle (the rigid trunk at 0); and the friction each needs (mu needed, the
     supremum of |lambda_x| / lambda_y, solid; the ratio while lambda_y >= half its peak, dotted;
-    log scale)."""
+    log scale).
+
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment, run with ``consistent=True`` (the consistent method of MODEL.md
+        section 8).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Three panels per case.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, workers=1)
+    >>> fig = fig_consistent(res)
+    >>> fig.axes[0].get_title()
+    '2.5 m/s: trunk CoM, rigid (solid) and -25° (dashed)'
+    """
     groups = _runs_by_case(result)
     n = len(groups)
     fig, axes = _new(n, 3, (15.0, 3.3 * n + 1.9))
@@ -511,9 +691,45 @@ def save_figures(result: Any, out_dir: str, *, dpi: int = 110, progress: Any = N
                  workers: Optional[int] = None) -> Dict[str, str]:
     """Write every figure of FIGURE_FILES as PNG into ``out_dir``; returns {key: path}.
 
-    ``workers`` processes render in parallel (default: min(2, CPUs); forked, so the result
-    is not copied; sequential where fork is unavailable or workers = 1).
-    ``progress(done, total, label)`` is called after each file.
+    Parameters
+    ----------
+    result : flexspine.paper.experiment.ExperimentResult
+        The experiment (or anything with its ``cases``, ``runs`` and ``case_name``).
+        Without consistent runs the ``"consistent"`` figure is left out.
+    out_dir : str
+        Existing folder; files of the same names are overwritten.
+    dpi : int
+        Resolution of the PNGs, 20..600.
+    progress : callable, optional
+        ``progress(done, total, label)``, called after each file (label: its file name).
+    workers : int, optional
+        Processes rendering in parallel, >= 1 (default: min(2, CPUs); forked, so the result
+        is not copied; sequential where fork is unavailable or workers = 1).
+
+    Returns
+    -------
+    dict of str to str
+        Figure key -> path of its PNG.
+
+    Raises
+    ------
+    ValueError
+        If ``out_dir`` is not a directory, ``dpi`` is not an integer in 20..600 or
+        ``workers`` < 1.
+    RuntimeError
+        If rendering a figure fails in a worker process (with its traceback).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import experiment, table5
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     paths = save_figures(res, d, dpi=20, workers=1)
+    ...     print(len(paths), os.path.basename(paths["fig11_full"]), os.path.isfile(paths["fig11_full"]))
+    9 fig11_com_trajectory_full.png True
     """
     import multiprocessing
 
