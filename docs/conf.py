@@ -84,7 +84,6 @@ NUMPYDOC_IGNORED = {"GL01", "GL02", "ES01", "SA01", "SS03", "SS05", "SS06", "PR0
 NOT_YET_NUMPYDOC = [
     "flexspine.cli",
     "flexspine.paper.experiment",
-    "flexspine.plots",
     "flexspine.sweep",
     "flexspine.plot_sweep",
 ]
