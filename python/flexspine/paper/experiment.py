@@ -89,6 +89,24 @@ def case_labels(cases: Sequence[Any]) -> Dict[Any, str]:
     Cases are keyed by value (a :class:`~flexspine.paper.table5.Table5Case` is a frozen,
     hashable dataclass), so a copy made with ``dataclasses.replace`` that keeps the index
     but changes a field is a case of its own.
+
+    Parameters
+    ----------
+    cases : sequence of Table5Case
+        The cases, in order.
+
+    Returns
+    -------
+    dict
+        ``{case: label}``, in the order of ``cases``.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> from flexspine.paper import table5
+    >>> one, two = table5()[0], table5()[1]
+    >>> list(case_labels([one, dataclasses.replace(one, h=0.2), two]).values())
+    ['1a', '1b', '2']
     """
     counts: Dict[int, int] = {}
     for c in cases:
@@ -127,6 +145,39 @@ class ExperimentResult:
     Results are keyed by the case itself, never by its ``index`` alone: two cases that share
     an index (a copy made with ``dataclasses.replace``) are kept apart, and in the files they
     carry the labels of :func:`case_labels` ("1a", "1b").
+
+    Attributes
+    ----------
+    runs : tuple of flexspine.paper.flexible.FlexibleFlightResult
+        Per (case, trunk), the rigid trunk first in each case.
+    cases : tuple of Table5Case
+        The cases, in the given order.
+    spine_angles : tuple of float
+        Start spine angles [rad] of the flexed trunks.
+    dt : float
+        RK4 step [s].
+    spine : str
+        Spine mode of the full model (``"prescribed"`` or ``"passive"``).
+    torques : str
+        Torque variant of the full model (``"fourier"`` or ``"newton"``).
+    variant_baselines : dict
+        ``{case: {variant: FullModelResult}}`` of the rigid trunk.
+    timings : dict
+        Wall times [s]: ``"simulations"`` and ``"total"``.
+    consistent : tuple
+        Per run, the consistent method's MethodResults (empty when not run).
+    force_shape : str
+        Ground-force shape of the consistent plans.
+    consistent_failures : tuple of (str, str)
+        (case label, message) where the consistent plan could not be made.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+    >>> len(ex.runs), ex.methods
+    (2, ('paper', 'full'))
     """
 
     runs: Tuple[FlexibleFlightResult, ...]
@@ -144,7 +195,25 @@ class ExperimentResult:
     def method_results(self, run: FlexibleFlightResult) -> Tuple[MethodResult, ...]:
         """Every method's result for ``run``: the paper's method, the full model, then the
         consistent method's (``consistent_same_com``, and for a flexed trunk
-        ``consistent_same_legs`` and ``consistent_same_legs_passive``) when run."""
+        ``consistent_same_legs`` and ``consistent_same_legs_passive``) when run.
+
+        Parameters
+        ----------
+        run : flexspine.paper.flexible.FlexibleFlightResult
+            One of ``runs``.
+
+        Returns
+        -------
+        tuple of flexspine.paper.flexible.MethodResult
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1)
+        >>> [m.method for m in ex.method_results(ex.run(1, math.radians(-20)))]
+        ['paper', 'full', 'consistent_same_com', 'consistent_same_legs', 'consistent_same_legs_passive']
+        """
         extra: Tuple[MethodResult, ...] = ()
         if self.consistent:
             for r, c in zip(self.runs, self.consistent):
@@ -183,6 +252,14 @@ class ExperimentResult:
         ------
         KeyError
             When no case matches, or several share the index (then the case object is needed).
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> ex.find_case(1) is ex.cases[0]
+        True
         """
         if isinstance(case, (int, np.integer)) and not isinstance(case, bool):
             matches = [c for c in self.cases if c.index == case]
@@ -203,19 +280,82 @@ class ExperimentResult:
         return case_labels(self.cases)
 
     def case_label(self, case: Any) -> str:
-        """The case's label in this experiment's tables and files ("1", or "1a", "1b" for a shared index)."""
+        """The case's label in this experiment's tables and files ("1", or "1a", "1b" for a shared index).
+
+        Parameters
+        ----------
+        case : Table5Case or int
+            As in :meth:`find_case`.
+
+        Returns
+        -------
+        str
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> ex.case_label(1)
+        '1'
+        """
         return self.case_label_map[self.find_case(case)]
 
     def case_name(self, case: Any, unit: str = "") -> str:
         """How tables and figures name a case: its speed ("2.5", with ``unit`` " m/s": "2.5 m/s"),
-        plus its label where another case of the experiment has the same speed ("2.5 m/s (case 1b)")."""
+        plus its label where another case of the experiment has the same speed ("2.5 m/s (case 1b)").
+
+        Parameters
+        ----------
+        case : Table5Case or int
+            As in :meth:`find_case`.
+        unit : str, optional
+            Appended to the speed, e.g. ``" m/s"``.
+
+        Returns
+        -------
+        str
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> ex.case_name(1, " m/s")
+        '2.5 m/s'
+        """
         case = self.find_case(case)
         same = [c for c in self.cases if c.v_STx == case.v_STx]
         name = f"{case.v_STx:g}{unit}"
         return name if len(same) == 1 else f"{name} (case {self.case_label(case)})"
 
     def run(self, case: Any, phi_s0: Any = None) -> FlexibleFlightResult:
-        """The run of ``case`` (a case of ``cases``, or an index only one case has) with ``phi_s0`` [rad] (None = rigid)."""
+        """The run of ``case`` (a case of ``cases``, or an index only one case has) with ``phi_s0`` [rad] (None = rigid).
+
+        Parameters
+        ----------
+        case : Table5Case or int
+            As in :meth:`find_case`.
+        phi_s0 : float, optional
+            Start spine angle [rad]; None for the rigid trunk.
+
+        Returns
+        -------
+        flexspine.paper.flexible.FlexibleFlightResult
+
+        Raises
+        ------
+        KeyError
+            When the case is unknown or has no run at ``phi_s0``.
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> ex.run(1).trunk, round(ex.run(1, math.radians(-20)).spine_angle_deg, 6)
+        ('rigid', -20.0)
+        """
         case = self.find_case(case)
         phi = normalize_spine_angle(phi_s0)
         for r in self.runs:
@@ -228,7 +368,25 @@ class ExperimentResult:
         raise KeyError(f"no run for case {self.case_label(case)} and phi_s0 {phi_s0!r}")
 
     def case_runs(self, case: Any) -> List[FlexibleFlightResult]:
-        """Every run of ``case`` (a case object, or an index only one case has), the rigid trunk first."""
+        """Every run of ``case`` (a case object, or an index only one case has), the rigid trunk first.
+
+        Parameters
+        ----------
+        case : Table5Case or int
+            As in :meth:`find_case`.
+
+        Returns
+        -------
+        list of flexspine.paper.flexible.FlexibleFlightResult
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> [r.trunk for r in ex.case_runs(1)]
+        ['rigid', '-20 deg']
+        """
         case = self.find_case(case)
         return [r for r in self.runs if r.case == case]
 
@@ -237,6 +395,21 @@ class ExperimentResult:
         """Per case: the rigid-trunk simulation's lambda_flex against the Fourier lambda_rigid.
 
         Differences in units of the trunk's weight m0 g (max over the take-off) and impulses [N s].
+
+        Returns
+        -------
+        list of dict
+            One row per case: ``max_dx_norm``, ``max_dy_norm`` (in m0 g), ``impulse_*`` [N s]
+            of both forces, and their friction demands (``friction_*``, dimensionless).
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> row = ex.lambda_rigid_comparison()[0]
+        >>> row["case_label"], sorted(k for k in row if k.startswith("impulse_y"))
+        ('1', ['impulse_y_fourier', 'impulse_y_sim'])
         """
         rows = []
         labels = self.case_label_map
@@ -272,7 +445,23 @@ class ExperimentResult:
     def paper_baselines(self) -> List[Dict[str, Any]]:
         """Per case: the paper's method for the rigid trunk two ways -- the rigid plan (Fourier force,
         what the paper compares against) and eq. 24-26 at phi_s0 = 0 with the rigid-trunk simulation's
-        force (``flexible.paper_baseline``) -- and the flexible runs' range."""
+        force (``flexible.paper_baseline``) -- and the flexible runs' range.
+
+        Returns
+        -------
+        list of dict
+            One row per case: ``plan_*``, ``baseline_*``, ``flex_min_*`` and ``flex_max_*`` of
+            ``y_LO`` [m], ``v_LOx``, ``v_LOy`` [m/s], ``apex_height`` and ``flight_distance`` [m].
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> row = ex.paper_baselines()[0]
+        >>> bool(row["flex_min_v_LOx"] <= row["flex_max_v_LOx"])
+        True
+        """
         from .flexible import paper_baseline
 
         keys = ("y_LO", "v_LOx", "v_LOy", "apex_height", "flight_distance")
@@ -292,7 +481,23 @@ class ExperimentResult:
         return rows
 
     def variant_comparison(self) -> List[Dict[str, Any]]:
-        """Per case and torque variant: the rigid trunk's full-model lift-off against the plan."""
+        """Per case and torque variant: the rigid trunk's full-model lift-off against the plan.
+
+        Returns
+        -------
+        list of dict
+            One row per (case, variant): planned and simulated ``v_LO`` [m/s], ``v_LO_error``
+            [m/s], ``y_LO`` [m], ``flight_duration`` [s], ``flight_end``, friction demands and
+            ``impact_energy_loss`` [J].
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1)
+        >>> [row["variant"] for row in ex.variant_comparison()]
+        ['fourier', 'newton']
+        """
         rows = []
         labels = self.case_label_map
         for case in self.cases:
@@ -352,7 +557,23 @@ class ExperimentResult:
                     yield text, cols
 
     def tidy(self) -> Dict[str, np.ndarray]:
-        """The tidy table as a dict of columns (TIDY_COLUMNS), numpy arrays of equal length."""
+        """The tidy table as a dict of columns (TIDY_COLUMNS), numpy arrays of equal length.
+
+        Returns
+        -------
+        dict
+            ``{column: numpy.ndarray}`` in :data:`TIDY_COLUMNS` order; text columns are object
+            arrays, the others float (SI units: s, m, m/s, rad, N, J; ``*_norm`` in m0 g).
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> table = ex.tidy()
+        >>> tuple(table) == TIDY_COLUMNS, sorted(set(table["method"]))
+        (True, ['full_model', 'paper_method'])
+        """
         parts: Dict[str, List[np.ndarray]] = {c: [] for c in TIDY_COLUMNS}
         for text, cols in self._blocks():
             n = len(cols["t"])
@@ -365,7 +586,30 @@ class ExperimentResult:
 
     def save_csv(self, path: str) -> str:
         """Write the tidy table to ``path`` (CSV, header TIDY_COLUMNS, NaN as 'nan'; replaced whole or
-        not at all); return path."""
+        not at all); return path.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The CSV file.
+
+        Returns
+        -------
+        str
+            ``path``.
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> import os, tempfile
+        >>> with tempfile.TemporaryDirectory() as folder:
+        ...     path = ex.save_csv(os.path.join(folder, "experiment.csv"))
+        ...     header = open(path).readline()
+        >>> header.startswith("case,case_label,speed,trunk")
+        True
+        """
         from .._atomic import atomic_write_file
 
         numeric = [c for c in TIDY_COLUMNS if c not in _TEXT]
@@ -387,6 +631,28 @@ class ExperimentResult:
         ``s{deg}`` (e.g. ``c1_s-15_full_takeoff_q``, ``c1b_rigid_paper_flight_t``); ``summary_json`` holds the summaries and
         settings as JSON. ``.npz`` is appended to a path without it (as numpy does); the file is
         replaced whole or not at all.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The NPZ file (``.npz`` appended where missing).
+
+        Returns
+        -------
+        str
+            The path written.
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> import os, tempfile
+        >>> with tempfile.TemporaryDirectory() as folder:
+        ...     path = ex.save_npz(os.path.join(folder, "experiment"))
+        ...     keys = np.load(path).files
+        >>> os.path.basename(path), "c1_rigid_full_takeoff_q" in keys, "summary_json" in keys
+        ('experiment.npz', True, True)
         """
         data: Dict[str, np.ndarray] = {}
         labels = self.case_label_map
@@ -417,7 +683,23 @@ class ExperimentResult:
         return path
 
     def summary_rows(self) -> List[Dict[str, Any]]:
-        """One dict per (case, trunk, method) with the report's scalars."""
+        """One dict per (case, trunk, method) with the report's scalars.
+
+        Returns
+        -------
+        list of dict
+            Keys ``case``, ``case_label``, ``speed`` [m/s], ``trunk``, ``spine_angle_deg``,
+            ``method``, ``label``, ``k_s`` [N m/rad], ``spine_mode``, ``torque_variant`` and
+            the method's summary.
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> [(r["trunk"], r["method"]) for r in ex.summary_rows()]
+        [('rigid', 'paper'), ('rigid', 'full'), ('-20 deg', 'paper'), ('-20 deg', 'full')]
+        """
         rows = []
         labels = self.case_label_map
         for r in self.runs:
@@ -431,6 +713,24 @@ class ExperimentResult:
         return rows
 
     def summary_dict(self) -> Dict[str, Any]:
+        """Settings, timings, summary rows and comparisons: what ``save_npz`` stores as ``summary_json``.
+
+        Returns
+        -------
+        dict
+            Keys ``settings``, ``timings``, ``rows`` (:meth:`summary_rows`),
+            ``lambda_rigid_comparison``, ``paper_baselines``, ``variant_comparison``,
+            ``consistent_findings`` and ``consistent_failures``.
+
+        Examples
+        --------
+        >>> import math
+        >>> from flexspine.paper import table5
+        >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1, consistent=False, compare_variants=False)
+        >>> summary = ex.summary_dict()
+        >>> summary["settings"]["cases"], summary["settings"]["dt"]
+        ([1], 0.001)
+        """
         return {
             "settings": {"dt": self.dt, "spine": self.spine, "torques": self.torques,
                          "consistent_force_shape": self.force_shape if self.consistent else None,
@@ -495,7 +795,32 @@ def _check_flag(name: str, value: Any) -> bool:
 
 
 def check_workers(workers: Any) -> Optional[int]:
-    """``workers`` checked: None (one thread per CPU) or an integer in 1..MAX_WORKERS; ValueError otherwise."""
+    """``workers`` checked: None (one thread per CPU) or an integer in 1..MAX_WORKERS.
+
+    Parameters
+    ----------
+    workers : int or None
+        Threads requested.
+
+    Returns
+    -------
+    int or None
+        ``workers`` as an int, or None.
+
+    Raises
+    ------
+    ValueError
+        For anything else (a bool, a float, a number out of 1..MAX_WORKERS).
+
+    Examples
+    --------
+    >>> check_workers(None), check_workers(4)
+    (None, 4)
+    >>> check_workers(0)
+    Traceback (most recent call last):
+    ...
+    ValueError: workers must lie in 1..1024, got 0
+    """
     if workers is None:
         return None
     if isinstance(workers, (bool, np.bool_)) or not isinstance(workers, (int, np.integer)):
@@ -544,21 +869,31 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
         ``include_rigid=False``.
     dt : float
         RK4 step [s] (at least 50 steps per take-off of every case).
-    spine, torques, knee, stabilization, flight_cap
-        As in ``flexible_flight`` (``flight_cap`` [s] > 0).
+    spine : {"prescribed", "passive"}
+        Spine of the flexed trunk's full model: eq. 22 (actuator) or the spring alone.
+    torques : {"fourier", "newton"}
+        Inverse-dynamics variant of the rigid torques u_rigid.
+    robot : flexspine.Robot, optional
+        Default BQR3.
+    knee : {"forward", "backward"}
+        Back-knee branch.
+    flight_cap : float
+        Longest flight simulated [s] (> 0).
     include_rigid, compare_variants : bool
         Run the rigid trunk; also run it with the other torque variant.
     workers : int, optional
         Threads for the simulations, 1..MAX_WORKERS (default: CPU count).
+    stabilization : float
+        Baumgarte frequency [rad/s] (>= 0) of every phase.
+    progress : callable, optional
+        ``progress(done, total, label)``, called as each simulation finishes and each run
+        is assembled (total = simulations + runs).
     consistent : bool
         Also run the consistent method (MODEL.md section 8): same CoM plan (tracked) for every
         trunk, same leg torques (the rigid trunk's consistent feed-forward, spine eq. 22 and
         passive) for every flexed trunk.
     force_shape : {"fourier", "proportional"}
         Ground-force shape of the consistent plans.
-    progress : callable, optional
-        ``progress(done, total, label)``, called as each simulation finishes and each run
-        is assembled (total = simulations + runs).
 
     Returns
     -------
@@ -568,6 +903,16 @@ def experiment(cases: Optional[Sequence[Any]] = None, spine_angles: Optional[Seq
     ------
     ValueError
         For any bad argument, naming it; all input is checked before any simulation starts.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> ex = experiment([table5()[0]], [math.radians(-20)], dt=1e-3, workers=1)
+    >>> [r.trunk for r in ex.runs], len(ex.methods)
+    (['rigid', '-20 deg'], 5)
+    >>> sorted(ex.variant_baselines[ex.cases[0]])
+    ['fourier', 'newton']
     """
     from flexspine import Robot
 
