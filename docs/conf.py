@@ -82,7 +82,6 @@ NUMPYDOC_IGNORED = {"GL01", "GL02", "ES01", "SA01", "SS03", "SS05", "SS06", "PR0
                     "SS02", "RT04"}   # a summary or description may start with a symbol (phi_s(t), k_s)
 #: modules whose docstrings are not yet in the numpydoc convention (shrinks to empty)
 NOT_YET_NUMPYDOC = [
-    "flexspine.cli",
     *(f"flexspine.paper.{m}" for m in ("experiment", "fullmodel")),
     "flexspine.sweep",
     "flexspine.plot_sweep",

@@ -57,6 +57,24 @@ class ProgressBar:
 
     On a terminal it redraws one line; otherwise it prints a line whenever another tenth
     is done, so logs stay short.  ``enabled=False`` prints nothing.
+
+    Parameters
+    ----------
+    stream : file-like, optional
+        Where to write (default ``sys.stderr``).
+    width : int
+        Characters of the bar.
+    enabled : bool
+        False: print nothing.
+
+    Examples
+    --------
+    >>> import io
+    >>> out = io.StringIO()
+    >>> bar = ProgressBar(stream=out, width=10)
+    >>> bar.update(0.5, "half")
+    >>> out.getvalue()
+    '[#####.....]  50% half\\n'
     """
 
     def __init__(self, stream: Optional[TextIO] = None, width: int = 30, enabled: bool = True) -> None:
@@ -68,7 +86,29 @@ class ProgressBar:
         self._fraction = 0.0
 
     def update(self, fraction: float, label: str = "") -> None:
-        """Show ``fraction`` (0..1) done with ``label``."""
+        """Show ``fraction`` (0..1) done with ``label``.
+
+        Parameters
+        ----------
+        fraction : float
+            Share done, clipped to [0, 1].
+        label : str
+            Text after the percentage (what is being done).
+
+        Examples
+        --------
+        Off a terminal, a line is printed only when another tenth is done:
+
+        >>> import io
+        >>> out = io.StringIO()
+        >>> bar = ProgressBar(stream=out, width=4)
+        >>> for f in (0.1, 0.12, 0.5, 1.0):
+        ...     bar.update(f, "run")
+        >>> print(out.getvalue(), end="")
+        [....]  10% run
+        [##..]  50% run
+        [####] 100% run
+        """
         f = min(max(float(fraction), 0.0), 1.0)
         self._fraction = f
         if not self.enabled:
@@ -89,14 +129,63 @@ class ProgressBar:
                 self.stream.flush()
 
     def stage(self, start: float, end: float):
-        """A callback ``(done, total, label)`` mapping a stage's progress onto [start, end]."""
+        """A callback ``(done, total, label)`` mapping a stage's progress onto [start, end].
+
+        Parameters
+        ----------
+        start, end : float
+            The share of the whole run (0..1) at the stage's beginning and end.
+
+        Returns
+        -------
+        callable
+            ``cb(done, total, label="")``: updates the bar to
+            ``start + (end - start) * done / total``.
+
+        Examples
+        --------
+        >>> import io
+        >>> out = io.StringIO()
+        >>> cb = ProgressBar(stream=out, width=10).stage(0.5, 1.0)
+        >>> cb(1, 2, "figures")
+        >>> out.getvalue()
+        '[########..]  75% figures\\n'
+        """
         def cb(done: int, total: int, label: str = "") -> None:
             self.update(start + (end - start) * (done / max(total, 1)), label)
         return cb
 
 
 class ReproduceSettings:
-    """Validated settings of one ``reproduce`` run."""
+    """Validated settings of one ``reproduce`` run (made by :func:`validate`).
+
+    Parameters
+    ----------
+    out : str
+        Absolute output folder.
+    cases : tuple of Table5Case
+        The cases, in Table 5 order.
+    spine_angles_deg : tuple of float
+        Start spine angles phi_s0 [deg] (the rigid trunk is always added).
+    dt : float
+        RK4 step [s].
+    spine, torques : str
+        As for ``flexspine.paper.experiment``.
+    dpi : int
+        Figure resolution.
+    quick, progress : bool
+        ``--quick`` given; show the progress bar.
+    workers : int or None
+        Simulation threads (None: number of CPUs).
+    robot : flexspine.Robot, optional
+        The robot of ``--robot`` (None: BQR3).
+    robot_source : str, optional
+        Where the robot came from (recorded in run.json).
+    animate : bool
+        Also write the animations.
+    force_shape : str
+        As for ``flexspine.paper.experiment``.
+    """
 
     def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
                  spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int],
@@ -118,6 +207,21 @@ class ReproduceSettings:
         self.force_shape = force_shape
 
     def as_dict(self) -> Dict[str, Any]:
+        """The settings as JSON-ready data (``run.json``'s ``settings``).
+
+        Returns
+        -------
+        dict
+            Output folder, speeds [m/s] and case numbers, spine angles [deg], dt [s], modes,
+            dpi, flags, workers and the robot (source, name, parameters).
+
+        Examples
+        --------
+        >>> args = build_parser().parse_args(["reproduce", "--quick", "--out", "quick-out"])
+        >>> d = validate(args).as_dict()
+        >>> d["speeds"], d["spine_angles_deg"], d["dt"]
+        ([2.5, 7.0], [-15.0, -55.0], 0.001)
+        """
         return {"out": self.out, "speeds": [c.v_STx for c in self.cases], "cases": [c.index for c in self.cases],
                 "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
                 "torques": self.torques, "force_shape": self.force_shape, "dpi": self.dpi, "quick": self.quick,
@@ -143,6 +247,20 @@ def _robot_option(args: argparse.Namespace) -> Any:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``flexspine`` command and its subcommands.
+
+    Subcommands: ``reproduce``, ``export``, ``animate``, ``sweep``, ``sweep-plot``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+
+    Examples
+    --------
+    >>> args = build_parser().parse_args(["reproduce", "--speeds", "2.5", "--dt", "1e-3"])
+    >>> args.command, args.speeds, args.dt, args.spine
+    ('reproduce', [2.5], 0.001, 'prescribed')
+    """
     from flexspine.paper.fullmodel import SPINE_MODES, TORQUE_VARIANTS
     from flexspine.robot_file import add_robot_argument
 
@@ -243,7 +361,34 @@ def _add_animate_parser(sub: Any) -> None:
 
 def run_animate(args: argparse.Namespace) -> Any:
     """Validate every option of ``flexspine animate`` before any work, then simulate and write
-    the animation; returns the AnimationInfo (UsageError on bad input)."""
+    the animation; returns the AnimationInfo (UsageError on bad input).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``animate`` options (:func:`build_parser`).
+
+    Returns
+    -------
+    flexspine.animation.AnimationInfo
+        Path, frames, size [px], fps and real-time factor of the written file.
+
+    Raises
+    ------
+    UsageError
+        Naming the option, for a bad case, spine angle, output path, fps, speed, dpi or dt.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     args = build_parser().parse_args(["animate", "--case", "1", "--method", "full", "--fps", "2",
+    ...                                       "--speed", "1", "--dpi", "20", "--dt", "2e-3",
+    ...                                       "-o", os.path.join(d, "takeoff.gif")])
+    ...     info = run_animate(args)
+    ...     print(os.path.basename(info.path), info.frames)
+    takeoff.gif 2
+    """
     from flexspine.animation import animate, check_options
     from flexspine.paper import flexible_flight, table5
     from flexspine.paper.fullmodel import check_dt
@@ -271,7 +416,37 @@ def run_animate(args: argparse.Namespace) -> Any:
 
 
 def run_export(args: argparse.Namespace) -> str:
-    """Validate and run ``flexspine export``; returns the written path (UsageError on bad input)."""
+    """Validate and run ``flexspine export``; returns the written path (UsageError on bad input).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``export`` options (:func:`build_parser`).
+
+    Returns
+    -------
+    str
+        Absolute path of the written URDF or MJCF file.
+
+    Raises
+    ------
+    UsageError
+        For ``--ground`` / ``--friction`` without ``--format mjcf``, a friction that is not
+        finite and > 0, a bad ``--robot`` or an output path that cannot be written.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     path = run_export(build_parser().parse_args(["export", "--format", "urdf",
+    ...                                                  "-o", os.path.join(d, "bqr3.urdf")]))
+    ...     print(os.path.basename(path), os.path.getsize(path) > 0)
+    bqr3.urdf True
+    >>> run_export(build_parser().parse_args(["export", "--format", "urdf", "--ground", "-o", "x.urdf"]))
+    Traceback (most recent call last):
+    ...
+    flexspine.cli.UsageError: --ground and --friction apply to --format mjcf only
+    """
     from flexspine.export import export
 
     options: Dict[str, Any] = {}
@@ -473,7 +648,36 @@ def _writable_target(out: str) -> str:
 
 
 def validate(args: argparse.Namespace) -> ReproduceSettings:
-    """Check every option of ``reproduce`` before any work; UsageError naming the option otherwise."""
+    """Check every option of ``reproduce`` before any work; UsageError naming the option otherwise.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed ``reproduce`` options (:func:`build_parser`); ``--quick`` fills in the
+        options not given from QUICK.
+
+    Returns
+    -------
+    ReproduceSettings
+
+    Raises
+    ------
+    UsageError
+        Naming the option: a speed not of Table 5 or given twice, a spine angle outside
+        (-90, 90) deg, zero or given twice, dt not finite, below MIN_DT or too coarse for
+        50 steps per take-off, dpi outside 20..600, workers outside 1..256, a bad
+        ``--robot``, or an ``--out`` that cannot be written.
+
+    Examples
+    --------
+    >>> s = validate(build_parser().parse_args(["reproduce", "--speeds", "7", "2.5", "--dt", "1e-3"]))
+    >>> [c.v_STx for c in s.cases], s.spine_angles_deg
+    ([2.5, 7.0], (-5.0, -15.0, -25.0, -35.0, -45.0, -55.0))
+    >>> validate(build_parser().parse_args(["reproduce", "--speeds", "3"]))
+    Traceback (most recent call last):
+    ...
+    flexspine.cli.UsageError: --speeds: 3 m/s is not a Table 5 case; valid speeds are 2.5, 3.5, 5.2, 7 m/s
+    """
     from flexspine.paper import table5
     from flexspine.paper.fullmodel import MIN_TAKEOFF_STEPS
     from flexspine.paper.gait import gait_laws
@@ -540,8 +744,39 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
 def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -> Dict[str, Any]:
     """Run the experiment and write every output of the module docstring into ``settings.out``.
 
-    Returns a dict with the ExperimentResult (``result``), the written paths (``files``)
-    and timings [s].  On failure nothing is left in ``settings.out`` from this run.
+    The folder is replaced whole or not at all: on failure nothing is left in
+    ``settings.out`` from this run.
+
+    Parameters
+    ----------
+    settings : ReproduceSettings
+        From :func:`validate`.
+    stderr : file-like, optional
+        Stream of the progress bar (default ``sys.stderr``).
+
+    Returns
+    -------
+    dict
+        ``result`` (the ExperimentResult), ``files`` (the written paths, sorted by name)
+        and ``timings`` (seconds per stage).
+
+    Raises
+    ------
+    flexspine._atomic.OutputError
+        If ``settings.out`` cannot be replaced (e.g. it filled with other files meanwhile).
+
+    Examples
+    --------
+    One case, one spine angle, a coarse step and small figures:
+
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     s = validate(build_parser().parse_args(["reproduce", "--speeds", "2.5", "--spine-angles", "-25",
+    ...                                             "--dt", "2e-3", "--dpi", "20", "--workers", "1",
+    ...                                             "--no-progress", "--out", os.path.join(d, "out")]))
+    ...     out = reproduce(s)
+    ...     print(len(out["files"]), sorted(os.listdir(s.out))[-4:])
+    14 ['results.csv', 'results.npz', 'run.json', 'summary.md']
     """
     import math as _math
 
@@ -593,7 +828,27 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Entry point of the ``flexspine`` console script; returns the exit code."""
+    """Entry point of the ``flexspine`` console script; returns the exit code.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments after the program name (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 for bad input (the message on stderr names the option), 1 when a
+        run fails half-way, 130 when interrupted, 128 + signal when terminated.
+
+    Examples
+    --------
+    >>> main(["--version"])
+    flexspine ...
+    0
+    >>> main(["reproduce", "--speeds", "3"])      # the message goes to stderr
+    2
+    """
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(list(sys.argv[1:] if argv is None else argv)))
     if args.version:
