@@ -109,25 +109,66 @@ class TakeoffPlan:
 
     Attributes
     ----------
-    robot : flexspine.Robot the plan was made for
-    t : (n,) times [s], 0 .. T_TO
-    q, qd, qdd : (n, 12) the consistent motion
-    u_ff : (n, 8) feed-forward joint torques, joints 4..11 [N m] (front legs 0: locked)
-    spine_torque : (n,) spine actuator torque beyond the spring -k_s phi_S [N m]
-        (the locking torque for a rigid trunk; 0 for a passive spine)
-    toe_forces : (n, 4, 2) ground force per toe FL, FR, BL, BR [N] (front rows 0)
-    force : (n, 2) planned total ground force lambda(t) [N]
-    r_G, v_G : (n, 2) whole-robot CoM and its velocity; L_G : (n,) angular momentum about G
-    c : toe position [m]; duration : T_TO [s]; dt : RK4 step [s]
-    force_shape : "fourier" or "proportional"; planned : the PlannedForce
-    target : (2,) planned lift-off velocity v_G,LO [m/s]; flight_time : Dt_FL [s] (eq. 9)
-    theta_la : target landing chord angle [rad] (``toe="solve"``) or None
-    spine : None (rigid), "passive", or the spine law (SpineMotion / JointTrajectory)
-    knee : back-knee branch; q0, qd0 : (12,) touch-down state with the back legs placed
-    constraints : the take-off's rows (BL, BR toes; four front locks; spine row if any)
-    stage_u : (1 + 4 n_steps, 8) torques of every RK4 evaluation (open-loop replay)
-    liftoff : :class:`~flexspine.takeoff.liftoff.Liftoff` (after the plastic lock)
-    diagnostics : :class:`PlanDiagnostics`
+    robot : flexspine.Robot
+        The robot the plan was made for.
+    t : numpy.ndarray
+        (n,) times [s], 0 .. T_TO.
+    q, qd, qdd : numpy.ndarray
+        (n, 12) the consistent motion [m, rad; /s; /s^2].
+    u_ff : numpy.ndarray
+        (n, 8) feed-forward joint torques, joints 4..11 [N m] (front legs 0: locked).
+    spine_torque : numpy.ndarray
+        (n,) spine actuator torque beyond the spring -k_s phi_S [N m] (the locking torque
+        for a rigid trunk; 0 for a passive spine).
+    toe_forces : numpy.ndarray
+        (n, 4, 2) ground force per toe FL, FR, BL, BR [N] (front rows 0).
+    force : numpy.ndarray
+        (n, 2) planned total ground force lambda(t) [N].
+    r_G, v_G : numpy.ndarray
+        (n, 2) whole-robot CoM [m] and its velocity [m/s].
+    L_G : numpy.ndarray
+        (n,) angular momentum about G [kg m^2/s].
+    c : float
+        Toe position [m].
+    duration : float
+        T_TO [s].
+    dt : float
+        RK4 step [s].
+    force_shape : str
+        ``"fourier"`` or ``"proportional"``.
+    planned : PlannedForce
+        The planned force.
+    target : numpy.ndarray
+        (2,) planned lift-off velocity v_G,LO [m/s].
+    flight_time : float
+        Dt_FL [s] (eq. 9).
+    theta_la : float or None
+        Target landing chord angle [rad] (``toe="solve"``), else None.
+    spine : None, str, SpineMotion or JointTrajectory
+        None (rigid), ``"passive"``, or the spine law.
+    knee : str
+        Back-knee branch.
+    q0, qd0 : numpy.ndarray
+        (12,) touch-down state with the back legs placed.
+    constraints : tuple
+        The take-off's rows (BL, BR toes; four front locks; spine row if any).
+    stage_u : numpy.ndarray
+        (1 + 4 n_steps, 8) torques of every RK4 evaluation [N m] (open-loop replay).
+    liftoff : flexspine.takeoff.liftoff.Liftoff
+        The state after the plastic lock.
+    diagnostics : PlanDiagnostics
+        What the plan asks of the robot.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> from flexspine.paper.spine import flexible_start
+    >>> rf = rigid_flight(table5()[0])
+    >>> start = flexible_start(rf, None)
+    >>> plan = flexspine.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=rf.T_TO, frequency=rf.f)
+    >>> plan.q.shape == (len(plan.t), 12), plan.u_ff.shape[1], plan.force_shape
+    (True, 8, 'fourier')
     """
 
     robot: Any

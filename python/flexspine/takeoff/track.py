@@ -95,21 +95,60 @@ class RunDiagnostics:
 class TakeoffRun:
     """A simulated take-off ("tracked" or "open_loop"), its lift-off lock and its flight.
 
+    n recorded states (the RK4 steps of the take-off).
+
     Attributes
     ----------
-    mode : "tracked" or "open_loop"; plan : the TakeoffPlan; robot : the world robot
-    gains : (omega_n [rad/s], zeta) of the CoM feedback (None open loop); spine : the spine option
-    t : (n,); q, qd, qdd : (n, 12); u : (n, 8) joint torques applied [N m]
-    toe_forces : (n, 4, 2) [N]; force : (n, 2) total ground force [N]
-    spine_torque : (n,) spine actuator torque beyond the spring [N m] (0 when passive)
-    r_G, v_G : (n, 2) whole-robot CoM, velocity; r_G_plan, v_G_plan : (n, 2) the plan's
-    L_G : (n,) angular momentum about G
-    liftoff : Liftoff (after the plastic lock at T_TO)
-    flight : flexspine.Trajectory of the locked flight; touchdown_time [s] (nan if the
-    flight cap came first) and touchdown_toe (name or None)
+    mode : str
+        ``"tracked"`` or ``"open_loop"``.
+    plan : TakeoffPlan
+        The plan performed.
+    robot : flexspine.Robot
+        The world robot.
+    gains : (float, float) or None
+        (omega_n [rad/s], zeta) of the CoM feedback; None open loop.
+    spine : str or spine law
+        The spine option.
+    t : numpy.ndarray
+        (n,) times [s].
+    q, qd, qdd : numpy.ndarray
+        (n, 12) motion [m, rad; /s; /s^2].
+    u : numpy.ndarray
+        (n, 8) joint torques applied, joints 4..11 [N m].
+    toe_forces : numpy.ndarray
+        (n, 4, 2) ground force per toe [N].
+    force : numpy.ndarray
+        (n, 2) total ground force [N].
+    spine_torque : numpy.ndarray
+        (n,) spine actuator torque beyond the spring [N m] (0 when passive).
+    r_G, v_G : numpy.ndarray
+        (n, 2) whole-robot CoM [m] and velocity [m/s].
+    r_G_plan, v_G_plan : numpy.ndarray
+        (n, 2) the plan's, at the same times.
+    L_G : numpy.ndarray
+        (n,) angular momentum about G [kg m^2/s].
+    liftoff : flexspine.takeoff.liftoff.Liftoff
+        After the plastic lock at T_TO.
+    flight : flexspine.Trajectory
+        The locked flight.
+    touchdown_time : float
+        [s]; nan if the flight cap came first.
+    touchdown_toe : str or None
+        The toe that touched down.
     diagnostics : RunDiagnostics
-    takeoff_trajectory : the take-off's flexspine.Trajectory (multipliers in the order of
-    ``constraints``); constraints : the take-off's rows
+        What the run asked of the robot.
+    takeoff_trajectory : flexspine.Trajectory
+        The take-off (multipliers in the order of ``constraints``).
+    constraints : tuple
+        The take-off's rows.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.paper import table5
+    >>> run = flexspine.track_takeoff(flexspine.plan_takeoff_for_case(table5()[0]))
+    >>> run.mode, run.q.shape[1], run.touchdown_toe
+    ('tracked', 12, 'BL')
     """
 
     mode: str
