@@ -1,4 +1,4 @@
-"""Benchmark: the whole rigid-trunk pipeline of issue 3 for all four Table 5 cases.
+"""Benchmark: the whole rigid-trunk pipeline (section 3.2) for all four Table 5 cases.
 
 Per case: rigid_flight (eq. 9-16, 401 samples per phase), rigid_coordinates (step 6),
 rigid_torques for both variants (step 7, inverse dynamics in the Rust core),

@@ -117,6 +117,21 @@ def test_friction_supremum_is_exact():
         assert d.mu >= s.mu - 1e-9
 
 
+def test_friction_limit_at_a_double_zero_of_lambda_y():
+    """omega T = pi: lambda_y and lambda_x both end with a double zero; the limit is taken
+    through the second derivatives (the proportional shape keeps I_x / I_y throughout)."""
+    for f, T in ((2.0, 0.25), (4.0, 0.125), (1.5, 0.25)):
+        force = planned_force("proportional", f, T, [10.0, 50.0])
+        d = friction_demand(force.x, force.y, T)
+        assert abs(d.mu - 0.2) < 1e-9 and abs(d.mu_high - 0.2) < 1e-12
+
+
+def test_consistent_method_refuses_an_unknown_name():
+    from flexspine.paper.consistent import consistent_method
+    with pytest.raises(ValueError, match="name must be one of"):
+        consistent_method("consistent_same_cmo", None, m0=26.8, g=9.81)
+
+
 def test_friction_directions_of_model_md():
     """MODEL.md 8: Fourier lambda_x needs far more friction at speed; proportional <= 0.35."""
     mus = {}

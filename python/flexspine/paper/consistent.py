@@ -116,6 +116,8 @@ def consistent_method(name: str, run: Any, *, m0: float, g: float) -> MethodResu
     >>> res.summary["flight_end"], round(res.summary["v_GLOy"], 5), round(float(plan.target[1]), 5)
     ('touchdown', 1.40071, 1.40071)
     """
+    if name not in CONSISTENT_LABELS:
+        raise ValueError(f"name must be one of {sorted(CONSISTENT_LABELS)}, got {name!r}")
     robot = run.robot
     has_spine = len(run.constraints) > 6
     rows = _TAKEOFF_ROWS + ([("joint", 3)] if has_spine else [])

@@ -383,6 +383,23 @@ def friction_demand(fx: QuasiPolynomial, fy: QuasiPolynomial, T: float, share: f
     dfx, dfy = fx.derivative(), fy.derivative()
     scale_x = max(1e-300, float(np.max(np.abs(fx(np.linspace(0.0, T, 257))))))
 
+    grid = np.linspace(0.0, T, 257)
+
+    def edge_limit(t: float) -> float:
+        # fy(t) = 0 and fx(t) = 0: the limit of |fx| / fy by l'Hopital, through as many
+        # derivatives as both vanish (a double zero of fy, as at omega T = pi, needs two)
+        gx, gy = dfx, dfy
+        for _ in range(4):
+            sx = max(1e-300, float(np.max(np.abs(gx(grid)))))
+            sy = max(1e-300, float(np.max(np.abs(gy(grid)))))
+            x, y = float(gx(t)), float(gy(t))
+            if abs(y) > rel_tol * sy:
+                return abs(x / y)
+            if abs(x) > rel_tol * sx:
+                return float("inf")
+            gx, gy = gx.derivative(), gy.derivative()
+        return float("inf")
+
     def ratio_at(t: float) -> float:
         y = float(fy(t))
         x = float(fx(t))
@@ -390,8 +407,7 @@ def friction_demand(fx: QuasiPolynomial, fy: QuasiPolynomial, T: float, share: f
             return abs(x) / y
         # an edge of a loaded interval
         if abs(x) <= rel_tol * scale_x:
-            dy = float(dfy(t))
-            return abs(float(dfx(t)) / dy) if dy != 0.0 else float("inf")
+            return edge_limit(t)
         return float("inf")
 
     best, t_best = -1.0, float("nan")
