@@ -822,3 +822,24 @@ fn energy_balance_books_the_work_of_applied_toe_forces() {
     let gained = total_energy(&m, &q, &qd) - total_energy(&m, &stance_pose(), &VecQ::zeros());
     assert!(gained > 10.0, "the pushes did work: {gained} J");
 }
+
+#[test]
+fn all_finite_finds_every_non_finite_entry() {
+    use flexspine_core::error::{all_finite, check_result};
+    for &n in &[0usize, 1, 7, 8, 9, 100, 1 << 17, (1 << 17) + 5] {
+        let mut x: Vec<f64> = (0..n).map(|i| (i as f64 - 3.0) * 1e300).collect();
+        assert!(all_finite(&x), "n = {n}");
+        for &at in &[0usize, n / 3, n.saturating_sub(1)] {
+            if at >= n {
+                continue;
+            }
+            for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+                let keep = x[at];
+                x[at] = bad;
+                assert!(!all_finite(&x), "n = {n}, entry {at} = {bad}");
+                assert!(check_result("x", &x).is_err());
+                x[at] = keep;
+            }
+        }
+    }
+}

@@ -102,14 +102,42 @@ pub fn try_vec<T>(len: usize, what: &'static str) -> Result<Vec<T>> {
 /// `Err(NonFinite)` if an entry of the result `x` is not finite.
 #[inline]
 pub fn check_result(what: &'static str, x: &[f64]) -> Result<()> {
-    // the sum is non-finite iff some entry is (or the sum overflows, which is as bad)
-    if x.iter().sum::<f64>().is_finite() {
+    if all_finite(x) {
         return Ok(());
     }
     match x.iter().position(|v| !v.is_finite()) {
         Some(entry) => Err(Error::NonFinite { what, entry }),
         None => Ok(()),
     }
+}
+
+/// True when every entry of `x` is finite. `v - v` is 0 for a finite `v` and NaN for an
+/// infinite or NaN one, so eight independent sums of it (which vectorise, and cannot
+/// overflow) are 0 exactly when all entries are finite; long slices (a batched call's
+/// whole output) are checked in chunks on the thread pool, so that the check costs a
+/// small fraction of the kernels that wrote them.
+pub fn all_finite(x: &[f64]) -> bool {
+    const CHUNK: usize = 1 << 15;
+    if x.len() >= 4 * CHUNK {
+        use rayon::prelude::*;
+        return x.par_chunks(CHUNK).all(all_finite_serial);
+    }
+    all_finite_serial(x)
+}
+
+fn all_finite_serial(x: &[f64]) -> bool {
+    let mut acc = [0.0f64; 8];
+    let mut chunks = x.chunks_exact(8);
+    for c in &mut chunks {
+        for k in 0..8 {
+            acc[k] += c[k] - c[k];
+        }
+    }
+    let mut s: f64 = acc.iter().sum();
+    for v in chunks.remainder() {
+        s += v - v;
+    }
+    s == 0.0
 }
 
 impl fmt::Display for Error {
