@@ -78,6 +78,23 @@ def _table_value(speed: float, values: Sequence[float]) -> float:
 def parse_range(text: str, name: str) -> Tuple[float, ...]:
     """Values of ``"start:stop:step"`` (stop included to 1e-9 of a step) or ``"a,b,c"``.
 
+    Parameters
+    ----------
+    text : str
+        The range or the comma-separated numbers.
+    name : str
+        What the values are (named in the error message, e.g. the command-line option).
+
+    Returns
+    -------
+    tuple of float
+
+    Raises
+    ------
+    GridError
+        For an empty value, a malformed or empty range, or an item that is not a finite
+        number.
+
     Examples
     --------
     >>> parse_range("2.5:3.5:0.5", "speeds")
@@ -106,7 +123,33 @@ def parse_range(text: str, name: str) -> Tuple[float, ...]:
 
 
 def parse_list(text: str, name: str) -> Tuple[str, ...]:
-    """Comma-separated words, stripped; GridError on an empty list or an empty item."""
+    """Comma-separated words, stripped; GridError on an empty list or an empty item.
+
+    Parameters
+    ----------
+    text : str
+        The list, e.g. ``"law, 2x"``.
+    name : str
+        What the items are (named in the error message).
+
+    Returns
+    -------
+    tuple of str
+
+    Raises
+    ------
+    GridError
+        If the list or an item is empty.
+
+    Examples
+    --------
+    >>> parse_list("law, 2x", "k_s")
+    ('law', '2x')
+    >>> parse_list("law,,2x", "k_s")
+    Traceback (most recent call last):
+    ...
+    flexspine.sweep.grid.GridError: k_s: expected a comma-separated list, got 'law,,2x'
+    """
     items = tuple(p.strip() for p in str(text).split(","))
     if not items or any(not p for p in items):
         raise GridError(f"{name}: expected a comma-separated list, got {text!r}")
@@ -125,6 +168,21 @@ def _number(value: Any, name: str) -> float:
 
 def parse_stiffness(value: Any) -> Tuple[str, float]:
     """A k_s value as ``("law", factor)`` or ``("abs", k_s [N m/rad])``; both > 0.
+
+    Parameters
+    ----------
+    value : str or float
+        ``"law"`` (eq. 21), ``"<f>x"`` (eq. 21 times f > 0) or a stiffness > 0 [N m/rad].
+
+    Returns
+    -------
+    tuple of (str, float)
+        ``("law", factor)`` or ``("abs", k_s)``.
+
+    Raises
+    ------
+    GridError
+        If the value is not a number, or the factor or stiffness is not > 0.
 
     Examples
     --------
@@ -147,6 +205,23 @@ def parse_stiffness(value: Any) -> Tuple[str, float]:
 
 
 def stiffness_label(spec: Tuple[str, float]) -> str:
+    """The k_s axis value of a :func:`parse_stiffness` result (its inverse).
+
+    Parameters
+    ----------
+    spec : tuple of (str, float)
+        ``("law", factor)`` or ``("abs", k_s [N m/rad])``.
+
+    Returns
+    -------
+    str
+        ``"law"``, ``"<f>x"`` or the stiffness.
+
+    Examples
+    --------
+    >>> stiffness_label(("law", 1.0)), stiffness_label(("law", 2.0)), stiffness_label(("abs", 120.0))
+    ('law', '2x', '120')
+    """
     kind, v = spec
     if kind == "law":
         return "law" if v == 1.0 else f"{v:g}x"
@@ -262,6 +337,22 @@ class Grid:
 
         Columns are axis names; a missing axis takes its default's first value.
 
+        Parameters
+        ----------
+        table : pandas.DataFrame, str, os.PathLike or dict
+            One row per case; a path ending in ``.parquet`` / ``.pq`` is read as Parquet,
+            any other as CSV.
+
+        Returns
+        -------
+        Grid
+
+        Raises
+        ------
+        GridError
+            If the file does not exist, the table has no rows, a column is not an axis,
+            or a value is invalid (the message names the row).
+
         Examples
         --------
         >>> import pandas as pd
@@ -322,7 +413,27 @@ class Grid:
         return tuple(reversed(out))
 
     def rows(self, lo: int = 0, hi: Optional[int] = None) -> List[Dict[str, Any]]:
-        """Cases ``lo .. hi-1`` as dicts: ``case_id`` and every axis (see the module docstring)."""
+        """Cases ``lo .. hi-1`` as dicts: ``case_id`` and every axis (see the module docstring).
+
+        Parameters
+        ----------
+        lo : int
+            First case.
+        hi : int, optional
+            One past the last case (default and at most ``len(self)``).
+
+        Returns
+        -------
+        list of dict
+            ``case_id`` (the case's index) and every axis, in the units of the module
+            docstring (degrees for the angles).
+
+        Examples
+        --------
+        >>> g = Grid(speed=[2.5], phi_s0=[0, -25])
+        >>> [(r["case_id"], r["phi_s0"], r["k_s"]) for r in g.rows()]
+        [(0, 0.0, 'law'), (1, -25.0, 'law')]
+        """
         hi = len(self) if hi is None else min(hi, len(self))
         return [dict(zip(("case_id",) + self.columns, (k,) + self._tuple(k))) for k in range(lo, hi)]
 
@@ -331,13 +442,39 @@ class Grid:
         return tuple(n for n in self.columns if n in ROBOT_AXES)
 
     def describe(self) -> Dict[str, Any]:
-        """JSON-ready description (axes and values, or the explicit table)."""
+        """JSON-ready description (axes and values, or the explicit table).
+
+        Returns
+        -------
+        dict
+            ``{"kind": "product", "axes": {name: values}}`` or ``{"kind": "table",
+            "columns": [...], "rows": [...]}``.
+
+        Examples
+        --------
+        >>> d = Grid(speed=[2.5], phi_s0=[0, -25]).describe()
+        >>> d["kind"], d["axes"]["phi_s0"], d["axes"]["dt"]
+        ('product', [0.0, -25.0], [0.0005])
+        """
         if self.table is not None:
             return {"kind": "table", "columns": list(self.columns), "rows": [list(r) for r in self.table]}
         return {"kind": "product", "axes": {n: list(v) for n, v in self.axes}}
 
     def fingerprint(self) -> str:
-        """sha256 of :meth:`describe` (canonical JSON): equal grids, equal fingerprints."""
+        """sha256 of :meth:`describe` (canonical JSON): equal grids, equal fingerprints.
+
+        Returns
+        -------
+        str
+            64 hexadecimal digits.
+
+        Examples
+        --------
+        >>> Grid(speed=[2.5], k_s=["law"]).fingerprint() == Grid(speed=[2.5]).fingerprint()
+        True
+        >>> len(Grid(speed=[2.5]).fingerprint())
+        64
+        """
         return hashlib.sha256(json.dumps(self.describe(), sort_keys=True).encode()).hexdigest()
 
     def _check_all(self) -> None:
@@ -352,7 +489,25 @@ class Grid:
 
 
 def case_inputs(row: Mapping[str, Any]) -> Dict[str, Any]:
-    """The Table5Case fields of one grid row (c may still be "solve"); angles in radians."""
+    """The Table5Case fields of one grid row (c may still be "solve"); angles in radians.
+
+    Parameters
+    ----------
+    row : mapping
+        One case of :meth:`Grid.rows`.
+
+    Returns
+    -------
+    dict
+        ``v_STx``, ``v_STy`` [m/s], ``x_LA``, ``y_LA``, ``h`` [m], ``c`` [m] (or
+        ``"solve"``), ``theta_LA`` [rad]; "table" values interpolated in speed.
+
+    Examples
+    --------
+    >>> inp = case_inputs(Grid(speed=[3.0]).rows(0, 1)[0])
+    >>> inp["x_LA"], round(inp["c"], 4), round(inp["theta_LA"], 6)
+    (1.25, 0.1435, -0.261799)
+    """
     speed = float(row["speed"])
     x_la = _table_value(speed, _TABLE5_X_LA) if row["x_LA"] == "table" else float(row["x_LA"])
     c = row["c"]
