@@ -62,7 +62,36 @@ METHODS: Dict[str, Method] = {}
 
 
 def register(method: Method) -> Method:
-    """Add ``method`` to :data:`METHODS` (its name must be new)."""
+    """Add ``method`` to :data:`METHODS` (its name must be new).
+
+    Parameters
+    ----------
+    method : Method
+        The method; its ``name`` is what ``sweep(methods=...)`` and the ``method`` column
+        of the results use.
+
+    Returns
+    -------
+    Method
+        ``method`` itself.
+
+    Raises
+    ------
+    ValueError
+        If a method of that name is already registered.
+
+    Examples
+    --------
+    >>> m = register(Method("start_height", "trunk CoM height at touch-down", needs_simulation=False,
+    ...                     run=lambda ctx: {"y_ST": float(ctx.rigid.takeoff.com[0, 1])}))
+    >>> method_names()[-1]
+    'start_height'
+    >>> del METHODS["start_height"]              # (leave the registry as it was)
+    >>> register(METHODS["paper"])
+    Traceback (most recent call last):
+    ...
+    ValueError: method 'paper' is already registered
+    """
     if method.name in METHODS:
         raise ValueError(f"method {method.name!r} is already registered")
     METHODS[method.name] = method
@@ -70,7 +99,17 @@ def register(method: Method) -> Method:
 
 
 def method_names() -> Tuple[str, ...]:
-    """Names of the registered methods, in registration order."""
+    """Names of the registered methods, in registration order.
+
+    Returns
+    -------
+    tuple of str
+
+    Examples
+    --------
+    >>> method_names()
+    ('paper', 'full', 'consistent')
+    """
     return tuple(METHODS)
 
 
