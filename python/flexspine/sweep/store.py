@@ -72,7 +72,25 @@ ID_COLUMNS: Dict[str, Tuple[str, str]] = {
 
 
 def columns(robot_axes: Sequence[str]) -> Dict[str, Tuple[str, str]]:
-    """All columns of a sweep with these robot axes, in order: name -> (type, unit)."""
+    """All columns of a sweep with these robot axes, in order: name -> (type, unit).
+
+    Parameters
+    ----------
+    robot_axes : sequence of str
+        The grid's robot-parameter axes (``Grid.robot_axes``), placed between ID_COLUMNS
+        and METRICS.
+
+    Returns
+    -------
+    dict of str to (str, str)
+        Column name -> (type ``"f"``, ``"i"``, ``"s"`` or ``"b"``; unit, ``""`` if none).
+
+    Examples
+    --------
+    >>> c = columns(["m_bF"])
+    >>> list(c)[:3], c["m_bF"], c["v_LOy"]
+    (['case_id', 'chunk', 'method'], ('f', 'kg'), ('f', 'm/s'))
+    """
     from .grid import UNITS
 
     out = dict(ID_COLUMNS)
@@ -83,7 +101,27 @@ def columns(robot_axes: Sequence[str]) -> Dict[str, Tuple[str, str]]:
 
 
 def schema(robot_axes: Sequence[str], metadata: Optional[Mapping[str, Any]] = None):
-    """The pyarrow schema of a sweep's rows (units in each field's metadata)."""
+    """The pyarrow schema of a sweep's rows (units in each field's metadata).
+
+    Parameters
+    ----------
+    robot_axes : sequence of str
+        The grid's robot-parameter axes.
+    metadata : mapping, optional
+        The manifest, stored as JSON under the schema's ``flexspine.sweep`` key (with the
+        units under ``flexspine.units``).
+
+    Returns
+    -------
+    pyarrow.Schema
+        One field per column of :func:`columns`.
+
+    Examples
+    --------
+    >>> sch = schema([], {"fingerprint": "abc"})
+    >>> sch.field("speed").metadata, sorted(sch.metadata)
+    ({b'unit': b'm/s'}, [b'flexspine.sweep', b'flexspine.units'])
+    """
     import pyarrow as pa
 
     types = {"f": pa.float64(), "i": pa.int64(), "s": pa.string(), "b": pa.bool_()}
@@ -96,11 +134,50 @@ def schema(robot_axes: Sequence[str], metadata: Optional[Mapping[str, Any]] = No
 
 
 def part_path(folder: str, chunk: int) -> str:
+    """Path of chunk ``chunk``'s part file in ``folder``.
+
+    Parameters
+    ----------
+    folder : str
+        The sweep folder.
+    chunk : int
+        Chunk number, >= 0.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> part_path("sweep", 3)
+    'sweep/part-00003.parquet'
+    """
     return os.path.join(folder, f"part-{chunk:05d}.parquet")
 
 
 def to_table(rows: Any, sch):
-    """A chunk's rows (dict of columns, or a pyarrow Table of the same fields) as a Table of schema ``sch``."""
+    """A chunk's rows (dict of columns, or a pyarrow Table of the same fields) as a Table of schema ``sch``.
+
+    Parameters
+    ----------
+    rows : dict of str to list, or pyarrow.Table
+        Every field of ``sch`` (extra columns are left out).
+    sch : pyarrow.Schema
+        From :func:`schema`.
+
+    Returns
+    -------
+    pyarrow.Table
+
+    Examples
+    --------
+    >>> sch = schema([])
+    >>> rows = {f.name: [None] for f in sch}          # one row; the metrics missing
+    >>> rows.update(case_id=[0], chunk=[0], method=["paper"], speed=[2.5])
+    >>> t = to_table(rows, sch)
+    >>> t.num_rows, t.column("speed").to_pylist(), t.schema == sch
+    (1, [2.5], True)
+    """
     import pyarrow as pa
 
     if isinstance(rows, pa.Table):
@@ -109,7 +186,34 @@ def to_table(rows: Any, sch):
 
 
 def write_part(folder: str, chunk: int, rows: Any, sch) -> str:
-    """Write one chunk's rows (dict of columns or pyarrow Table) atomically: temporary file, then rename."""
+    """Write one chunk's rows (dict of columns or pyarrow Table) atomically: temporary file, then rename.
+
+    Parameters
+    ----------
+    folder : str
+        The sweep folder (existing).
+    chunk : int
+        Chunk number.
+    rows : dict of str to list, or pyarrow.Table
+        As for :func:`to_table`.
+    sch : pyarrow.Schema
+        From :func:`schema`.
+
+    Returns
+    -------
+    str
+        The part file's path (:func:`part_path`), zstd-compressed Parquet.
+
+    Examples
+    --------
+    >>> sch = schema([])
+    >>> rows = {f.name: [None] for f in sch}          # one row; the metrics missing
+    >>> rows.update(case_id=[0], chunk=[0], method=["paper"], speed=[2.5])
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     print(os.path.basename(write_part(d, 3, rows, sch)), finished_chunks(d))
+    part-00003.parquet {3}
+    """
     import pyarrow.parquet as pq
 
     from flexspine._atomic import atomic_write_file
@@ -122,7 +226,26 @@ def write_part(folder: str, chunk: int, rows: Any, sch) -> str:
 
 
 def finished_chunks(folder: str) -> Set[int]:
-    """Chunk numbers whose part file exists in ``folder``."""
+    """Chunk numbers whose part file exists in ``folder``.
+
+    Parameters
+    ----------
+    folder : str
+        The sweep folder (a missing folder has none).
+
+    Returns
+    -------
+    set of int
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     for name in ("part-00000.parquet", "part-00002.parquet", "notes.txt"):
+    ...         _ = open(os.path.join(d, name), "w").close()
+    ...     print(sorted(finished_chunks(d)))
+    [0, 2]
+    """
     if not os.path.isdir(folder):
         return set()
     return {int(m.group(1)) for m in (_PART.match(f) for f in os.listdir(folder)) if m}
@@ -138,6 +261,38 @@ def open_manifest(folder: str, manifest: Mapping[str, Any], *, overwrite: bool =
     A new or empty folder gets the manifest.  A folder of the same sweep (same
     fingerprint and version) keeps its finished parts (resume).  Any other content raises
     StoreError unless ``overwrite``, which deletes the old parts and manifest first.
+
+    Parameters
+    ----------
+    folder : str
+        The sweep folder (created if missing).
+    manifest : mapping
+        JSON-ready; at least ``fingerprint`` and ``flexspine_version``.
+    overwrite : bool
+        Replace another sweep or foreign content instead of refusing.
+
+    Returns
+    -------
+    tuple of (str, set of int)
+        The absolute folder and the chunks already finished there.
+
+    Raises
+    ------
+    StoreError
+        If the folder holds another sweep (other fingerprint or version) or other files,
+        and ``overwrite`` is False.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     m = {"fingerprint": "abc", "flexspine_version": "0.1.0"}
+    ...     folder, done = open_manifest(os.path.join(d, "sweep"), m)
+    ...     print(done, open_manifest(folder, m)[1], read_manifest(folder)["fingerprint"])
+    ...     open_manifest(folder, dict(m, fingerprint="xyz"))
+    Traceback (most recent call last):
+    ...
+    flexspine.sweep.store.StoreError: ... holds another sweep (the grid, methods or settings differ); ...
     """
     folder = os.path.abspath(os.path.expanduser(folder))
     os.makedirs(folder, exist_ok=True)
@@ -172,7 +327,32 @@ def open_manifest(folder: str, manifest: Mapping[str, Any], *, overwrite: bool =
 
 
 def read_manifest(folder: str) -> Dict[str, Any]:
-    """The manifest of a sweep folder; StoreError if there is none."""
+    """The manifest of a sweep folder; StoreError if there is none.
+
+    Parameters
+    ----------
+    folder : str
+        The sweep folder.
+
+    Returns
+    -------
+    dict
+        The content of its ``_sweep.json``.
+
+    Raises
+    ------
+    StoreError
+        If the folder has no manifest.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     read_manifest(d)
+    Traceback (most recent call last):
+    ...
+    flexspine.sweep.store.StoreError: ... is not a sweep folder (_sweep.json missing)
+    """
     path = os.path.join(os.path.abspath(os.path.expanduser(folder)), MANIFEST)
     if not os.path.isfile(path):
         raise StoreError(f"{folder} is not a sweep folder ({MANIFEST} missing)")
