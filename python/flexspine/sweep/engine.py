@@ -53,6 +53,19 @@ class SweepSettings:
     knee: str = "forward"
 
     def as_dict(self) -> Dict[str, Any]:
+        """JSON-ready settings (the manifest's ``settings``).
+
+        Returns
+        -------
+        dict
+            ``methods``, ``robot`` (parameter -> value), ``flight``, ``flight_cap`` [s],
+            ``knee``.
+
+        Examples
+        --------
+        >>> SweepSettings(methods=("full",)).as_dict()
+        {'methods': ['full'], 'robot': {}, 'flight': 'closed_form', 'flight_cap': 1.0, 'knee': 'forward'}
+        """
         return {"methods": list(self.methods), "robot": dict(self.robot), "flight": self.flight,
                 "flight_cap": self.flight_cap, "knee": self.knee}
 
@@ -98,6 +111,7 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
     rows : sequence of dict
         Grid rows (``Grid.rows``): ``case_id`` and every axis.
     settings : SweepSettings
+        Methods, base robot, flight and knee shared by every case.
     robot_axes : sequence of str
         The grid's robot-parameter axes (columns of the output).
 
