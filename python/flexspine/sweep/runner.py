@@ -45,6 +45,26 @@ class SweepProgress:
     """Progress over cases on ``stream``: bar, count, rate [cases/s] and ETA.
 
     On a terminal one line is redrawn; otherwise a line is printed every tenth.
+
+    Parameters
+    ----------
+    total : int
+        Cases of the sweep.
+    done : int
+        Cases already done (a resume); the rate counts only the new ones.
+    stream : file-like, optional
+        Where to write (default ``sys.stderr``).
+    enabled : bool
+        False: count, print nothing.
+
+    Examples
+    --------
+    >>> import io
+    >>> out = io.StringIO()
+    >>> bar = SweepProgress(4, stream=out)
+    >>> bar.update(2)
+    >>> print(out.getvalue(), end="")
+    [###############...............]  50.0% 2/4 cases  ... cases/s  ETA 00:00:00
     """
 
     def __init__(self, total: int, done: int = 0, stream: Optional[TextIO] = None, enabled: bool = True) -> None:
@@ -56,10 +76,42 @@ class SweepProgress:
         self._tenth = -1
 
     def rate(self) -> float:
+        """Cases per second since the start (cases done before it not counted).
+
+        Returns
+        -------
+        float
+            [cases/s]; 0 before any time has passed.
+
+        Examples
+        --------
+        >>> bar = SweepProgress(10, done=5, enabled=False)
+        >>> bar.rate()
+        0.0
+        >>> bar.update(5)
+        >>> bar.rate() > 0
+        True
+        """
         el = time.perf_counter() - self.t0
         return (self.done - self.start_done) / el if el > 0 else 0.0
 
     def update(self, added: int) -> None:
+        """Count ``added`` more finished cases and redraw.
+
+        Parameters
+        ----------
+        added : int
+            Cases finished since the last call (0: just draw).
+
+        Examples
+        --------
+        >>> import io
+        >>> out = io.StringIO()
+        >>> bar = SweepProgress(2, stream=out)
+        >>> bar.update(2)
+        >>> bar.done, "100.0% 2/2 cases" in out.getvalue()
+        (2, True)
+        """
         self.done += added
         if not self.enabled:
             return
@@ -108,7 +160,28 @@ class SweepResult:
         return len(finished_chunks(self.folder)) == int(self.manifest["n_chunks"])
 
     def to_pandas(self, columns: Optional[Sequence[str]] = None):
-        """All rows as a pandas DataFrame, sorted by case and method order (one row per case and method)."""
+        """All rows as a pandas DataFrame, sorted by case and method order (one row per case and method).
+
+        Parameters
+        ----------
+        columns : sequence of str, optional
+            Read only these columns (default: all; see ``flexspine.sweep.store.columns``).
+
+        Returns
+        -------
+        pandas.DataFrame
+            The rows of the finished chunks (empty if none), units as in METRICS.
+
+        Examples
+        --------
+        >>> import tempfile, flexspine
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     res = flexspine.sweep({"speed": [3.5], "phi_s0": [-25]}, methods=["paper", "full"], out=d,
+        ...                           backend="processes", workers=1, progress=False)
+        ...     df = res.to_pandas(columns=["case_id", "method", "status"])
+        >>> df.values.tolist()
+        [[0, 'paper', 'ok'], [0, 'full', 'ok']]
+        """
         import pandas as pd
         import pyarrow.parquet as pq
 
@@ -124,7 +197,22 @@ class SweepResult:
         return df
 
     def to_dask(self):
-        """The rows as a lazy ``dask.dataframe`` (one partition per part file)."""
+        """The rows as a lazy ``dask.dataframe`` (one partition per part file).
+
+        Returns
+        -------
+        dask.dataframe.DataFrame
+
+        Examples
+        --------
+        >>> import tempfile, flexspine
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     res = flexspine.sweep({"speed": [3.5], "phi_s0": [-25]}, methods=["paper"], out=d,
+        ...                           backend="processes", workers=1, progress=False)
+        ...     ddf = res.to_dask()
+        ...     print(ddf.npartitions, len(ddf))
+        1 1
+        """
         import dask.dataframe as dd
 
         return dd.read_parquet(self.files)
@@ -135,7 +223,32 @@ class SweepResult:
 
 
 def open_sweep(folder: str) -> SweepResult:
-    """The :class:`SweepResult` of an existing sweep folder."""
+    """The :class:`SweepResult` of an existing sweep folder.
+
+    Parameters
+    ----------
+    folder : str
+        A folder written by :func:`sweep` (complete or not).
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    flexspine.sweep.store.StoreError
+        If the folder holds no sweep manifest.
+
+    Examples
+    --------
+    >>> import tempfile, flexspine
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     _ = flexspine.sweep({"speed": [3.5], "phi_s0": [-25]}, methods=["paper"], out=d,
+    ...                         backend="processes", workers=1, progress=False)
+    ...     res = open_sweep(d)
+    ...     print(res.complete, res.manifest["n_cases"])
+    True 1
+    """
     return SweepResult(folder)
 
 
@@ -198,6 +311,8 @@ def sweep(grid: Union[Grid, Mapping[str, Any], Any], methods: Sequence[str] = ("
     scheduler : str, optional
         Address of a Dask scheduler (``tcp://host:8786``) to connect to when no client.
     backend : "dask" or "processes"
+        A Dask cluster (the client, the scheduler, or a LocalCluster started for the
+        run) or a pool of spawned processes.
     workers : int, optional
         Worker processes of the LocalCluster / process pool (default: CPU count).
     chunk_size : int
@@ -210,7 +325,9 @@ def sweep(grid: Union[Grid, Mapping[str, Any], Any], methods: Sequence[str] = ("
     flight : "closed_form" or "rk4"
         The locked robot's flight: exact rigid-body motion, or the RK4 simulation.
     progress : bool
-        Show a progress bar (cases, rate, ETA) on ``stream`` (stderr).
+        Show a progress bar (cases, rate, ETA) on ``stream``.
+    stream : file-like, optional
+        Where the progress bar goes (default ``sys.stderr``).
     max_chunks : int, optional
         Stop after this many newly written chunks (the rest stays for a resume).
 
