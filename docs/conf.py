@@ -83,8 +83,6 @@ NUMPYDOC_IGNORED = {"GL01", "GL02", "ES01", "SA01", "SS03", "SS05", "SS06", "PR0
 #: modules whose docstrings are not yet in the numpydoc convention (shrinks to empty)
 NOT_YET_NUMPYDOC = [
     "flexspine.paper.experiment",
-    "flexspine.sweep",
-    "flexspine.plot_sweep",
 ]
 
 

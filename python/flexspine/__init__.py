@@ -31,7 +31,27 @@ __all__ = [
 
 
 def plot_sweep(*args, **kwargs):
-    """Maps of a sweep folder: :func:`flexspine.sweep.plot.plot_sweep`."""
+    """Maps of a sweep folder: :func:`flexspine.sweep.plot.plot_sweep`.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        As for :func:`flexspine.sweep.plot.plot_sweep` (``data``, ``x``, ``y``, ``z``,
+        ``method``, ``where``, ``mu``, ``kind``, ``out``, ``dpi``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> df = pd.DataFrame({"case_id": [0, 1], "method": "full", "status": "ok", "speed": [2.5, 3.5],
+    ...                    "phi_s0": [-15.0, -15.0], "flight_distance": [0.3, 0.5]})
+    >>> fig = flexspine.plot_sweep(df, z="flight_distance")
+    >>> fig.sweep_map["values"].shape
+    (1, 2)
+    """
     from .sweep.plot import plot_sweep as _plot
 
     return _plot(*args, **kwargs)

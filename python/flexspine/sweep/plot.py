@@ -56,7 +56,29 @@ def _label(name: str, units: Mapping[str, str]) -> str:
 
 
 def flag_masks(df: Any, mu: float = 1.0) -> Dict[str, np.ndarray]:
-    """Boolean flags per row of ``df``: "front_toe_below", "pulling_ground", "friction_above_mu"."""
+    """Boolean flags per row of ``df``: "front_toe_below", "pulling_ground", "friction_above_mu".
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Sweep rows; a missing column (``front_toe_below``, ``min_lambda_y``,
+        ``friction_ratio_loaded``) flags no row.
+    mu : float
+        Friction coefficient: rows with ``friction_ratio_loaded > mu`` are flagged.
+
+    Returns
+    -------
+    dict of str to ndarray
+        One boolean array of shape (len(df),) per flag (the keys of HATCHES): front toe
+        below the ground, ground pulling (min lambda_y < 0), friction ratio above ``mu``.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> df = pd.DataFrame({"min_lambda_y": [0.1, -0.2], "friction_ratio_loaded": [0.5, 1.5]})
+    >>> {k: v.tolist() for k, v in flag_masks(df, mu=1.0).items()}
+    {'front_toe_below': [False, False], 'pulling_ground': [False, True], 'friction_above_mu': [False, True]}
+    """
     ftb = df["front_toe_below"].astype("boolean").fillna(False).to_numpy(dtype=bool) \
         if "front_toe_below" in df else np.zeros(len(df), bool)
     pull = (df["min_lambda_y"].to_numpy(dtype=float) < 0.0) if "min_lambda_y" in df else np.zeros(len(df), bool)
@@ -206,9 +228,11 @@ def plot_sweep(data: Any, x: str = "speed", y: str = "phi_s0", z: Optional[str] 
     mu : float
         Friction coefficient: cases with ``friction_ratio_loaded > mu`` are hatched.
     kind : "heatmap" or "contour"
+        Cells coloured by value, or filled contours.
     out : str, optional
         Write the figure to this PNG path (atomically).
     dpi : int
+        Resolution of the PNG written to ``out``.
 
     Returns
     -------
@@ -258,8 +282,30 @@ def overview(data: Any, x: str = "speed", y: str = "phi_s0", *, method: str = "f
              units: Optional[Mapping[str, str]] = None):
     """One page (3 x 3 maps) of :data:`OVERVIEW_METRICS` of ``method`` over ``x`` and ``y``.
 
-    Parameters as :func:`plot_sweep`.  Returns the matplotlib Figure (written to ``out``
-    if given).
+    Parameters
+    ----------
+    data : str, SweepResult or pandas.DataFrame
+        A sweep folder, its handle, or its rows.
+    x, y : str
+        Axis columns.
+    method : str
+        Which method's rows (its metrics of OVERVIEW_METRICS; the ``"full"`` list for
+        other methods); metrics missing from the rows are left out.
+    where : dict, optional
+        Values at which the other axes are held.
+    mu : float
+        Friction coefficient of the hatching.
+    out : str, optional
+        Write the page to this PNG path (atomically).
+    dpi : int
+        Resolution of the PNG.
+    units : dict, optional
+        Column -> unit for the titles (default: the sweep manifest's units, none for a
+        DataFrame).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
 
     Examples
     --------

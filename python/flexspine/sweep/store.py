@@ -114,7 +114,7 @@ def schema(robot_axes: Sequence[str], metadata: Optional[Mapping[str, Any]] = No
     Returns
     -------
     pyarrow.Schema
-        One field per column of :func:`columns`.
+        One field per column of ``columns(robot_axes)``.
 
     Examples
     --------
@@ -195,7 +195,7 @@ def write_part(folder: str, chunk: int, rows: Any, sch) -> str:
     chunk : int
         Chunk number.
     rows : dict of str to list, or pyarrow.Table
-        As for :func:`to_table`.
+        As for ``to_table``.
     sch : pyarrow.Schema
         From :func:`schema`.
 
