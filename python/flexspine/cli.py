@@ -628,11 +628,14 @@ def _sweep_plot_command(args: argparse.Namespace) -> int:
     name = f"map_{args.z}_{args.method}.png" if args.z else f"overview_{args.method}.png"
     out = args.out or os.path.join(args.folder, name)
     try:
-        plot_sweep(args.folder, x=args.x, y=args.y, z=args.z, method=args.method, where=where, mu=args.mu,
-                   kind=args.kind, out=out, dpi=args.dpi)
+        fig = plot_sweep(args.folder, x=args.x, y=args.y, z=args.z, method=args.method, where=where, mu=args.mu,
+                         kind=args.kind, out=out, dpi=args.dpi)
     except (ValueError, StoreError) as err:
         print(f"flexspine sweep-plot: error: {err}", file=sys.stderr)
         return 2
+    import matplotlib.pyplot as plt  # the figure is written: release it (pyplot keeps every open figure)
+
+    plt.close(fig)
     print(f"wrote {out}")
     return 0
 
