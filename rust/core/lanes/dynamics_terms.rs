@@ -93,21 +93,8 @@ pub(crate) struct Terms {
 #[inline(always)]
 pub(crate) fn terms(model: &Model, qv: &[F; NQ], vv: &[F; NQ]) -> Terms {
     // absolute angles and angular velocities
-    let mut psi = [splat(0.0); NB];
-    let mut om = [splat(0.0); NB];
-    for b in 0..NB {
-        let p = PARENT[b];
-        let d = Model::dof_of_body(b);
-        for l in 0..LANES {
-            if p == ROOT {
-                psi[b][l] = qv[2][l];
-                om[b][l] = vv[2][l];
-            } else {
-                psi[b][l] = psi[p][l] + qv[d][l];
-                om[b][l] = om[p][l] + vv[d][l];
-            }
-        }
-    }
+    let psi = super::absolute(qv);
+    let om = super::absolute(vv);
     let (sn, cs) = super::sin_cos(&psi);
     let (ox, oy) = super::origins(model, qv, &sn, &cs);
     // subtree mass, first and second moments about each body's origin (mass_matrix.rs)

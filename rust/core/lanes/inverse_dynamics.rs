@@ -32,22 +32,9 @@ fn kernel(
     let qv: [F; NQ] = super::load(q, n);
     let vv: [F; NQ] = super::load(qd, n);
     let av: [F; NQ] = super::load(qdd, n);
-    let psi = super::angles(&qv);
-    let mut om = [splat(0.0); NB];
-    let mut al = [splat(0.0); NB];
-    for b in 0..NB {
-        let p = PARENT[b];
-        let d = Model::dof_of_body(b);
-        for l in 0..LANES {
-            if p == ROOT {
-                om[b][l] = vv[2][l];
-                al[b][l] = av[2][l];
-            } else {
-                om[b][l] = om[p][l] + vv[d][l];
-                al[b][l] = al[p][l] + av[d][l];
-            }
-        }
-    }
+    let psi = super::absolute(&qv);
+    let om = super::absolute(&vv);
+    let al = super::absolute(&av);
     let (sn, cs) = super::sin_cos(&psi);
     let (ox, oy) = super::origins(model, &qv, &sn, &cs);
     // origin accelerations, body forces and moments about the own origin

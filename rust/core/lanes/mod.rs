@@ -141,9 +141,11 @@ pub(crate) fn sin_cos(psi: &[F; NB]) -> ([F; NB], [F; NB]) {
     (sn, cs)
 }
 
-/// Absolute body angles `psi_b = psi_parent + q_dof(b)`.
+/// Absolute body angles `psi_b = psi_parent + q_dof(b)` (the root's is `q_2`); of the
+/// velocities or accelerations, the bodies' angular velocities or accelerations (every
+/// body's angle is its parent's plus one coordinate).
 #[inline(always)]
-pub(crate) fn angles(qv: &[F; NQ]) -> [F; NB] {
+pub(crate) fn absolute(qv: &[F; NQ]) -> [F; NB] {
     let mut psi = [splat(0.0); NB];
     for b in 0..NB {
         let p = PARENT[b];
