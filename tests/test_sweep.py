@@ -310,6 +310,7 @@ def test_cumulative_integral_weight_cache_changes_nothing():
 
 
 @pytest.mark.parametrize("module", ["flexspine.sweep.grid", "flexspine.sweep.engine", "flexspine.sweep.plot",
+                                    "flexspine.sweep.batch",
                                     "flexspine.paper.freeflight"])
 def test_docstring_examples_run(module):
     import doctest
@@ -317,3 +318,25 @@ def test_docstring_examples_run(module):
 
     res = doctest.testmod(importlib.import_module(module))
     assert res.attempted > 0 and res.failed == 0
+
+
+def test_batched_finish_equals_the_per_case_functions_to_the_bit(monkeypatch):
+    from flexspine.paper import fullmodel
+    from flexspine.sweep import engine
+
+    grid = Grid(speed=[2.5, 5.2], phi_s0=[0, -25, -55], k_s=["law", "2x"], spine=["prescribed", "passive"],
+                torques=["fourier", "newton"])
+    batched = pd.DataFrame(run_chunk(0, grid.rows(), SweepSettings()))
+    monkeypatch.setattr(engine, "BATCH_ENABLED", False)
+    per_case = pd.DataFrame(run_chunk(0, grid.rows(), SweepSettings()))
+    assert set(batched["status"]) == {"ok", "no_liftoff"}        # both kinds of full-model rows are covered
+    pd.testing.assert_frame_equal(batched, per_case, check_exact=True)
+    # and the batch really ran: no per-case simulate_full_model with it on
+    monkeypatch.setattr(engine, "BATCH_ENABLED", True)
+
+    def forbidden(*a, **k):
+        raise AssertionError("per-case path used")
+
+    monkeypatch.setattr(fullmodel, "simulate_full_model", forbidden)
+    again = pd.DataFrame(run_chunk(0, grid.rows()[:12], SweepSettings()))
+    pd.testing.assert_frame_equal(again, batched.iloc[:24].reset_index(drop=True), check_exact=True)

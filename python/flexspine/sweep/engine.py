@@ -7,9 +7,12 @@ one chunk it
    (``rigid_flight``, the start pose and the torque table at the RK4 stage times), once
    per distinct plan -- a chunk's cases are ordered so that they share plans;
 2. simulates every take-off of the chunk with :meth:`flexspine.Robot.simulate_many`
-   (one Rust call per robot, GIL released);
-3. finishes each case (plastic lift-off, the flight in closed form
-   (``flexspine.paper.freeflight``), the paper's synthesis) and runs the chosen methods.
+   (one Rust call per robot, GIL released; cases sharing a plan -- the rigid trunk's --
+   are simulated once);
+3. finishes the cases (plastic lift-off, the flight in closed form, the paper's
+   synthesis, the summaries): the ``"paper"`` and ``"full"`` rows of the cases that
+   share a take-off grid in one numpy pass (:func:`flexspine.sweep.batch.finish_group`),
+   any other method case by case (``flexspine.paper.fullmodel.simulate_full_model``).
 
 A case that fails (toe out of reach, singular Fourier fit, a simulation error, a
 synthesis that never lands) becomes rows with ``status = "failed"`` and the error as
@@ -170,8 +173,14 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
                 cache[tkey] = rigid_torques(rf, variant=row["torques"], t=stage_times(float(rf.T_TO), dt),
                                             knee=settings.knee)
             phi = None if float(row["phi_s0"]) == 0.0 else math.radians(float(row["phi_s0"]))
-            plan = takeoff_plan(rf, phi, dt=dt, spine=row["spine"], torques=row["torques"], robot=robot,
-                                knee=settings.knee, rigid_torques_result=cache[tkey], rigid_start=start)
+            # one plan per start angle and spine mode (eq. 21's k_s; the k_s axis replaces it below); the
+            # rigid trunk's plan does not depend on the spine mode either: its cases share one plan
+            # object, simulated and finished once
+            pkey = ("plan", tkey, phi, row["spine"] if phi is not None else "locked")
+            if pkey not in cache:
+                cache[pkey] = takeoff_plan(rf, phi, dt=dt, spine=row["spine"], torques=row["torques"], robot=robot,
+                                           knee=settings.knee, rigid_torques_result=cache[tkey], rigid_start=start)
+            plan = cache[pkey]
             kind, value = parse_stiffness(row["k_s"])
             if phi is not None:
                 law_k = plan.k_s                                   # eq. 21
@@ -198,10 +207,16 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
         for i, (_, ctx, err, _) in enumerate(prepared):
             if ctx is not None:
                 groups.setdefault((id(ctx.plan.robot), ctx.dt), []).append(i)
-        for (_, dt), idx in groups.items():
+        for (_, dt), idx_all in groups.items():
+            # cases that share a plan object (the rigid trunk's) are simulated once
+            first: Dict[int, int] = {}
+            for i in idx_all:
+                first.setdefault(id(prepared[i][1].plan), i)  # type: ignore[union-attr]
+            idx = list(first.values())
             plans = [prepared[i][1].plan for i in idx]  # type: ignore[union-attr]
             runs = [{"q0": p.q0, "qd0": p.qd0, "t_end": p.T_TO, "t0": 0.0, "constraints": list(p.constraints),
                      "torques": (p.torque_times, p.torque_values)} for p in plans]
+            failed: Dict[int, str] = {}
             try:
                 out = plans[0].robot.simulate_many(runs, dt=dt, events=(), stabilization=0.0, project=True)
                 for i, tr in zip(idx, out):
@@ -212,12 +227,24 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
                         trajs[i] = plans[0].robot.simulate_many([run], dt=dt, events=(), stabilization=0.0,
                                                                 project=True)[0]
                     except Exception as err:
-                        row, ctx, _, info = prepared[i]
-                        prepared[i] = (row, None, _reason(err), info)
+                        failed[i] = _reason(err)
+            for i in idx_all:
+                j = first[id(prepared[i][1].plan)]  # type: ignore[union-attr]
+                if j in failed:
+                    row, ctx, _, info = prepared[i]
+                    prepared[i] = (row, None, failed[j], info)
+                else:
+                    trajs[i] = trajs[j]
+
+    # the batched methods of the cases that share a take-off grid, in one pass (batch.finish_group)
+    batched = _finish_batched(prepared, trajs, methods, settings) if needs_sim else {}
+    per_case = [m for m in methods if m.name not in _BATCH_NAMES]
+    needs_full = any(m.needs_simulation for m in per_case)
 
     cols = _empty_columns(robot_axes)
     for i, (row, ctx, err, info) in enumerate(prepared):
-        if ctx is not None and needs_sim:
+        done = batched.get(i)
+        if ctx is not None and needs_sim and (done is None or needs_full):
             try:
                 ctx.full = simulate_full_model(ctx.plan, flight_cap=settings.flight_cap, y_LA=float(ctx.case.y_LA),
                                                stabilization=0.0, takeoff_traj=trajs[i], flight=settings.flight)
@@ -226,7 +253,9 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
         for m in methods:
             metrics: Dict[str, Any] = {}
             status, reason = "ok", ""
-            if err is not None or ctx is None:
+            if done is not None and m.name in done:
+                metrics, status, reason = done[m.name]
+            elif err is not None or ctx is None:
                 status, reason = "failed", err or "not prepared"
             else:
                 try:
@@ -237,6 +266,49 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
                     status, reason = "failed", _reason(e)
             _append(cols, chunk, row, m.name, status, reason, info, metrics, robot_axes)
     return cols
+
+
+#: Methods that :func:`flexspine.sweep.batch.finish_group` computes for a whole group of cases.
+_BATCH_NAMES = ("paper", "full")
+
+
+def _finish_batched(prepared: List[Tuple[Mapping[str, Any], Optional[CaseContext], Optional[str], Dict[str, Any]]],
+                    trajs: Mapping[int, Any], methods: Sequence[Any], settings: SweepSettings
+                    ) -> Dict[int, Dict[str, Tuple[Dict[str, Any], str, str]]]:
+    """(metrics, status, reason) of the batched methods per prepared case index.
+
+    Cases are grouped by robot, rigid plan and RK4 step (one take-off grid); a case whose
+    plan object another case shares (the rigid trunk's) is computed once.  A group that
+    :func:`~flexspine.sweep.batch.finish_group` cannot take is left out (its cases run
+    through the per-case functions, which also name a failing case's error).
+    """
+    from .batch import finish_group
+
+    names = [m.name for m in methods if m.name in _BATCH_NAMES and id(METHODS.get(m.name)) == id(m)]
+    if not names or settings.flight != "closed_form" or not BATCH_ENABLED:
+        return {}
+    groups: Dict[Tuple[int, int, float], Dict[int, List[int]]] = {}
+    for i, (_, ctx, err, _) in enumerate(prepared):
+        if ctx is not None and err is None and i in trajs:
+            g = groups.setdefault((id(ctx.robot), id(ctx.rigid), float(ctx.dt)), {})
+            g.setdefault(id(ctx.plan), []).append(i)
+    out: Dict[int, Dict[str, Tuple[Dict[str, Any], str, str]]] = {}
+    for g in groups.values():
+        heads = [idx[0] for idx in g.values()]
+        try:
+            res = finish_group([prepared[i][1] for i in heads], [trajs[i] for i in heads], names,
+                               flight_cap=settings.flight_cap)
+        except Exception:  # the per-case path runs these cases (and reports their errors)
+            continue
+        for idx, r in zip(g.values(), res):
+            for i in idx:
+                out[i] = r
+    return out
+
+
+#: Switch for the batched finish (False: every case through the per-case functions; the
+#: tests compare both).
+BATCH_ENABLED = True
 
 
 def _append(cols: Dict[str, List[Any]], chunk: int, row: Mapping[str, Any], method: str, status: str, reason: str,

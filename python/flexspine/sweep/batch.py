@@ -1,0 +1,705 @@
+"""The scalar metrics of many simulated take-offs at once: one numpy pass per take-off grid.
+
+:func:`finish_group` computes, for the cases of one chunk that share a take-off time grid
+and a robot (one rigid plan and RK4 step; the spine stiffness may differ), the summary
+rows of the ``"paper"`` and ``"full"`` methods from their simulated take-offs
+(``Robot.simulate_many``), without building the per-case time-series objects
+(``FullPhase``, ``PaperPhase``, ``EnergySeries``).  The arithmetic is the one of the
+per-case functions, in the same order:
+
+* ``fullmodel.simulate_full_model`` (``flight="closed_form"``): the recorded take-off,
+  its energy books, the plastic lift-off lock (``Robot.impact`` on the stack of lift-off
+  states), the locked robot's free flight in closed form (``freeflight.free_flight``:
+  the same grid, touch-down rule and root search) or the one-sample record of a robot
+  that does not leave the ground;
+* ``flexible.full_method`` and ``flexible.method_summary``;
+* ``flexible.paper_synthesis`` (eq. 24-26 and eq. 9) for the flexible trunk (the rigid
+  trunk's paper method is the rigid plan, shared by the cases of the plan).
+
+The kinematics run once per group on the stack of all its states (``Robot`` methods take
+``(N, 12)`` stacks); the cumulative integrals of all cases and quantities are one matrix
+pass on the shared grid (the weights of ``energy.cumulative_integral``).  The rows equal
+the per-case path to round-off (tests/test_sweep.py compares them; docs/sweep.md).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, List, Sequence, Tuple
+
+import numpy as np
+
+__all__ = ["finish_group", "cumulative_integral_rows", "BatchUnsupported"]
+
+_LOCKED = tuple(range(3, 12))
+_TOE_NAMES = ("FL", "FR", "BL", "BR")
+#: Flight grid steps evaluated per pass of the touch-down search (the search stops at the
+#: first block in which every case has touched down).
+_BLOCK = 512
+
+
+class BatchUnsupported(Exception):
+    """The group cannot be finished in one pass (the caller runs its cases one by one)."""
+
+
+def cumulative_integral_rows(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``energy.cumulative_integral(t, row)`` of every row of ``y``, in one pass.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Increasing times [s] (n >= 3).
+    y : ndarray, shape (r, n)
+        Samples, one quantity per row.
+
+    Returns
+    -------
+    ndarray, shape (r, n)
+        The integral from ``t[0]`` to each ``t[i]``, row by row; equal bit for bit to
+        ``cumulative_integral`` of each row.
+
+    Raises
+    ------
+    BatchUnsupported
+        For a grid with fewer than 3 samples or repeated times.
+
+    Examples
+    --------
+    >>> from flexspine.paper.energy import cumulative_integral
+    >>> t = np.linspace(0.0, 1.0, 9)
+    >>> y = np.vstack([t ** 3, np.cos(t)])
+    >>> out = cumulative_integral_rows(t, y)
+    >>> bool(np.array_equal(out[1], cumulative_integral(t, y[1])))
+    True
+    """
+    from flexspine.paper.energy import _cubic_weights
+
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    h = np.diff(t)
+    if t.ndim != 1 or len(t) < 3 or not np.all(h > 0.0):
+        raise BatchUnsupported("the take-off grid must have >= 3 increasing samples")
+    nodes, w = _cubic_weights(t)
+    pieces = np.empty((y.shape[0], len(h)))
+    for r in range(y.shape[0]):            # the per-case call's einsum on each row (same summation)
+        pieces[r] = np.einsum("ij,ij->i", w, y[r][nodes])
+    out = np.zeros(y.shape)
+    out[:, 1:] = np.cumsum(h * pieces, axis=1)
+    return out
+
+
+def _dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``einsum("ij,ij->i")`` over the last axis of stacks of any shape.
+
+    The stacks are flattened to two contiguous (N, m) operands, the layout of the
+    per-case calls, so that einsum sums in the same order (bit for bit).
+    """
+    m = a.shape[-1]
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    a2 = np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, m)
+    b2 = np.ascontiguousarray(np.broadcast_to(b, shape)).reshape(-1, m)
+    return np.einsum("ij,ij->i", a2, b2).reshape(shape[:-1])
+
+
+def _crossing_times(t: np.ndarray, y: np.ndarray, level: float) -> float:
+    from flexspine.paper.fullmodel import _crossing_time
+
+    return _crossing_time(t, y, level)
+
+
+def _root(y0: float, vy: float, g: float, w: float, d0: float, d1: float, lo: float, hi: float) -> float:
+    """``freeflight._root`` on the closed-form toe height (scalar arithmetic)."""
+    def f(s: float) -> float:
+        return y0 + vy * s - 0.5 * g * s * s + math.sin(w * s) * d0 + math.cos(w * s) * d1
+
+    f_lo = f(lo)
+    x = lo + (hi - lo) * f_lo / (f_lo - f(hi))
+    for _ in range(60):
+        fx = f(x)
+        if fx > 0.0:
+            lo = x
+        else:
+            hi = x
+        if abs(fx) < 1e-15 or hi - lo < 1e-15:
+            break
+        dfx = vy - g * x + w * (math.cos(w * x) * d0 - math.sin(w * x) * d1)
+        x_new = x - fx / dfx if dfx != 0.0 else 0.5 * (lo + hi)
+        x = x_new if lo < x_new < hi else 0.5 * (lo + hi)
+    return x
+
+
+def _touchdown(G0y: np.ndarray, vGy: np.ndarray, w: np.ndarray, d: np.ndarray, tau: np.ndarray, g: float):
+    """First touch-down step per case on the flight grid ``tau`` (``free_flight``'s rule).
+
+    Returns (j (L,) int, -1 when none; toe (L,) int; tau_e (L,) float).
+    """
+    from flexspine.paper.freeflight import TOUCHDOWN_CLEARANCE
+
+    L = len(w)
+    N = len(tau)
+    j_out = np.full(L, -1)
+    toe_out = np.full(L, -1)
+    tau_e = np.full(L, float(tau[-1]))
+    fall = 0.5 * g * tau * tau
+    active = np.arange(L)
+    armed = np.zeros((L, 4), dtype=bool)
+    last = np.zeros((L, 4))
+    start = 0
+    while start < N and active.size:
+        stop = min(N, start + _BLOCK)
+        tb = tau[start:stop]
+        a = active
+        base = G0y[a, None] + vGy[a, None] * tb[None, :] - fall[None, start:stop]
+        wt = w[a, None] * tb[None, :]
+        s, c = np.sin(wt)[:, :, None], np.cos(wt)[:, :, None]
+        y = base[:, :, None] + s * d[a, None, :, 0] + c * d[a, None, :, 1]          # (A, S, 4)
+        if start > 0:
+            y = np.concatenate([last[a, None, :], y], axis=1)
+            arm = np.maximum.accumulate(y > TOUCHDOWN_CLEARANCE, axis=1) | armed[a, None, :]
+            first = start - 1
+        else:
+            arm = np.maximum.accumulate(y > TOUCHDOWN_CLEARANCE, axis=1)
+            first = 0
+        fire = arm[:, :-1] & (y[:, :-1] > 0.0) & (y[:, 1:] <= 0.0)                  # (A, S-1, 4)
+        any_step = fire.any(axis=2)
+        hit = any_step.any(axis=1)
+        for k in np.nonzero(hit)[0]:
+            jl = int(np.argmax(any_step[k]))
+            cand = np.nonzero(fire[k, jl])[0]
+            frac = y[k, jl, cand] / (y[k, jl, cand] - y[k, jl + 1, cand])
+            i = int(cand[int(np.argmin(frac))])
+            b = int(a[k])
+            j = first + jl
+            j_out[b], toe_out[b] = j, i
+            tau_e[b] = _root(float(G0y[b]), float(vGy[b]), g, float(w[b]), float(d[b, i, 0]), float(d[b, i, 1]),
+                             float(tau[j]), float(tau[j + 1]))
+        armed[a] = arm[:, -1]
+        last[a] = y[:, -1]
+        active = a[~hit]
+        start = stop
+    return j_out, toe_out, tau_e
+
+
+def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str], *,
+                 flight_cap: float) -> List[Dict[str, Tuple[Dict[str, Any], str, str]]]:
+    """The ``"paper"`` and ``"full"`` rows of cases sharing one take-off grid and robot.
+
+    Parameters
+    ----------
+    ctxs : sequence of flexspine.sweep.methods.CaseContext
+        The cases (one rigid plan and RK4 step; the spine mode, start angle and
+        stiffness may differ).
+    trajs : sequence of flexspine.Trajectory
+        Their simulated take-offs, in the order of ``ctxs``.
+    names : sequence of str
+        The methods wanted, a subset of ``("paper", "full")``.
+    flight_cap : float
+        Longest flight [s] (``simulate_full_model(flight_cap=...)``).
+
+    Returns
+    -------
+    list of dict
+        Per case: method name -> ``(metrics, status, reason)`` as ``Method.run`` and
+        ``Method.status`` give them.
+
+    Raises
+    ------
+    BatchUnsupported
+        If the cases do not share a grid and robot, or a case needs the per-case path
+        (its error message is the per-case one).
+
+    Examples
+    --------
+    >>> from flexspine.sweep.grid import Grid
+    >>> from flexspine.sweep.engine import SweepSettings, run_chunk
+    >>> rows = run_chunk(0, Grid(speed=[3.5], phi_s0=[-25]).rows(), SweepSettings())
+    >>> rows["method"], rows["status"]                    # run_chunk finishes through finish_group
+    (['paper', 'full'], ['ok', 'ok'])
+    """
+    from flexspine import JointLock
+    from flexspine.paper.fullmodel import BELOW_GROUND_TOL, _FRONT_TOES
+    from flexspine.paper.rigid import trunk_inertia
+    from flexspine.paper.spine import spine_inertia
+
+    B = len(ctxs)
+    if B == 0:
+        return []
+    robot = ctxs[0].robot
+    dt = float(ctxs[0].dt)
+    t = np.asarray(trajs[0].t, dtype=float)
+    n = len(t)
+    for ctx, tr in zip(ctxs, trajs):
+        if ctx.robot is not robot or float(ctx.dt) != dt or ctx.rigid is not ctxs[0].rigid:
+            raise BatchUnsupported("the cases of a group must share the robot, the rigid plan and dt")
+        tt = np.asarray(tr.t)
+        if len(tt) != n or not np.array_equal(tt, t) or getattr(tr, "event", "t_end") != "t_end":
+            raise BatchUnsupported("the take-offs of a group must share their time grid")
+    plans = [c.plan for c in ctxs]
+    k_s = np.array([float(p.robot.k_s) for p in plans])
+    spine = [p.spine for p in plans]
+    has_row = np.array([s in ("prescribed", "locked") for s in spine])
+    for p, tr in zip(plans, trajs):
+        m = np.asarray(tr.multipliers).reshape(n, -1).shape[1]
+        if m != (9 if p.spine in ("prescribed", "locked") else 8):
+            raise BatchUnsupported("unexpected constraint rows")
+
+    Q = np.stack([np.asarray(tr.q, dtype=float) for tr in trajs])                   # (B, n, 12)
+    QD = np.stack([np.asarray(tr.qd, dtype=float) for tr in trajs])
+    U = np.stack([np.asarray(tr.u, dtype=float).reshape(n, 8) for tr in trajs])     # (B, n, 8)
+    M = np.zeros((B, n, 9))
+    for b, tr in enumerate(trajs):
+        mb = np.asarray(tr.multipliers, dtype=float).reshape(n, -1)
+        M[b, :, :mb.shape[1]] = mb
+    TF = np.stack([np.asarray(tr.toe_forces, dtype=float) for tr in trajs])         # (B, n, 4, 2)
+    force = TF.sum(axis=2)                                                          # (B, n, 2)
+
+    # --- the take-off record (fullmodel._record): kinematics on the stack of all states
+    Qf, QDf = Q.reshape(B * n, 12), QD.reshape(B * n, 12)
+    com = np.asarray(robot.trunk_com(Qf), dtype=float).reshape(B, n, 2)
+    com_vel = np.asarray(robot.trunk_com_velocity(Qf, QDf), dtype=float).reshape(B, n, 2)
+    toes = np.asarray(robot.toe_positions(Qf), dtype=float).reshape(B, n, 4, 2)
+    toe_vel = np.asarray(robot.toe_velocities(Qf, QDf), dtype=float).reshape(B, n, 4, 2)
+    terms = robot.energy_terms(Qf, QDf)
+    trans = np.asarray(terms["translational"], dtype=float).reshape(B, n)
+    rot = np.asarray(terms["rotational"], dtype=float).reshape(B, n)
+    grav = np.asarray(terms["gravity"], dtype=float).reshape(B, n)
+    spring = 0.5 * k_s[:, None] * Q[:, :, 3] * Q[:, :, 3]                           # k_s phi_S^2 / 2, as the core
+
+    # energy books (energy.full_model_energy), rows: toes BL x, BL y, BR x, BR y, joints 4..7, spine
+    power_u = _dot_rows(U, QD[:, :, 4:])
+    power_c = np.zeros((B, n))
+    for k, (toe, ax) in enumerate(((2, 0), (2, 1), (3, 0), (3, 1))):
+        power_c += M[:, :, k] * toe_vel[:, :, toe, ax]
+    for k in range(4, 8):
+        power_c += M[:, :, k] * QD[:, :, k]
+    power_c = np.where(has_row[:, None], power_c + M[:, :, 8] * QD[:, :, 3], power_c)
+
+    # every cumulative integral on the take-off grid in one pass
+    want_paper = "paper" in names
+    flex = [b for b in range(B) if ctxs[b].phi is not None]
+    rows = [power_u, power_c, force[:, :, 0], force[:, :, 1]]
+    m0, g = float(robot.m0), float(robot.g)
+    if want_paper and flex:
+        P = _paper_takeoff(ctxs, flex, t, force, robot)
+        rows += [P["acc"][:, :, 0], P["acc"][:, :, 1]]
+    ints = cumulative_integral_rows(t, np.concatenate(rows, axis=0))
+    w_u, w_c = 0.0 + ints[0:B], 0.0 + ints[B:2 * B]
+    impulse = ints[2 * B:4 * B, -1]
+
+    kin = trans + rot
+    total = kin + (grav + spring)
+    total0 = trans[:, 0] + rot[:, 0] + grav[:, 0] + spring[:, 0]
+    reference = total0 - 0.0 - 0.0
+    residual_to = total - reference[:, None] - ((0.0 + w_u) + w_c)
+
+    # --- lift-off: lock joints 3..11 (a plastic impact), release the toes
+    q_lo, qd_before = Q[:, -1].copy(), QD[:, -1].copy()
+    t_lo = float(t[-1])
+    locks = [JointLock(i, angle=0.0) for i in _LOCKED]
+    # the lock angles only enter the position check, which holds by construction (angle = q_lo)
+    qd_after = np.asarray(robot.impact(q_lo, qd_before, locks, t=t_lo, tolerance=math.inf), dtype=float).reshape(B, 12)
+    ke_before = np.asarray(robot.energy(q_lo, qd_before)[0], dtype=float).reshape(B)
+    ke_after = np.asarray(robot.energy(q_lo, qd_after)[0], dtype=float).reshape(B)
+    loss = ke_before - ke_after
+    toe_v = np.asarray(robot.toe_velocities(q_lo, qd_after), dtype=float).reshape(B, 4, 2)
+    back_vy = np.max(toe_v[:, 2:4, 1], axis=1)
+    lifts = back_vy > 0.0
+    lift_idx = np.nonzero(lifts)[0]
+    if lift_idx.size:
+        q0c = qd_after[lift_idx]
+        if np.any(np.max(np.abs(q0c[:, 3:]), axis=1) > 1e-9 * np.maximum(1.0, np.max(np.abs(q0c), axis=1))):
+            raise BatchUnsupported("a lift-off leaves a locked joint moving")
+
+    # --- the flight
+    fl = _flight(robot, q_lo, qd_after, t_lo, lifts, k_s, dt, flight_cap)
+    work0_u = w_u[:, -1]
+    work0_c = w_c[:, -1] - loss
+    fl_total = fl["total"]                                           # (B, K) padded
+    fl_ref = fl["total0"] - work0_u - work0_c
+    fl_res = fl_total - fl_ref[:, None] - (work0_u + work0_c)[:, None]
+    valid = fl["valid"]
+    fl_res_max = np.max(np.where(valid, np.abs(fl_res), -np.inf), axis=1)
+    res_to_max = np.max(np.abs(residual_to), axis=1)
+    energy_residual = np.maximum(res_to_max, fl_res_max)
+    last = fl["last"]                                                  # index of the last flight sample
+    ar = np.arange(B)
+
+    # --- shared take-off scalars (method_summary of the full model)
+    wgt = m0 * g
+    fy, fx = force[:, :, 1], force[:, :, 0]
+    pos = fy > 0.0
+    ratio = np.max(np.where(pos, np.abs(fx) / np.where(pos, fy, 1.0), -np.inf), axis=1)
+    ratio = np.where(pos.any(axis=1), ratio, np.nan)
+    top = np.max(fy, axis=1)
+    keep = fy >= (0.1 * top)[:, None]
+    loaded = np.max(np.where(keep, np.abs(fx) / np.where(keep, fy, 1.0), -np.inf), axis=1)
+    loaded = np.where(top > 0.0, loaded, np.nan)
+    fnorm = np.max(np.linalg.norm(force, axis=2), axis=1) / wgt
+    force_stats = {"peak_lambda_x_pos": np.max(fx, axis=1) / wgt, "peak_lambda_x_neg": np.min(fx, axis=1) / wgt,
+                   "peak_lambda_y": np.max(fy, axis=1) / wgt, "min_lambda_y": np.min(fy, axis=1) / wgt,
+                   "impulse_x": impulse[:B], "impulse_y": impulse[B:], "friction_ratio": ratio,
+                   "friction_ratio_loaded": loaded, "peak_force_norm": fnorm}
+
+    out: List[Dict[str, Tuple[Dict[str, Any], str, str]]] = [dict() for _ in range(B)]
+    if "full" in names:
+        front_h = toes[:, :, list(_FRONT_TOES), 1]                    # (B, n, 2)
+        front_below = np.min(front_h, axis=2) < -BELOW_GROUND_TOL
+        c_toe = np.array([float(p.constraints[0].point[0]) for p in plans])
+        back = toes[:, :, 2:4, :]
+        dx = back[..., 0] - c_toe[:, None, None]
+        dy = back[..., 1] - 0.0
+        drift = np.max(np.sqrt(dx * dx + dy * dy).reshape(B, -1), axis=1)
+        vmin = np.min(com_vel[:, :, 0], axis=1)
+        # spine error against eq. 22 (prescribed), 0 (locked); nan when passive
+        target = np.zeros((B, n))
+        for b, p in enumerate(plans):
+            if p.spine == "prescribed" and p.spine_motion is not None:
+                target[b] = _angles(p.spine_motion, t)[0]
+        spine_error = np.max(np.abs(Q[:, :, 3] - target), axis=1)
+        spine_error = np.where([p.spine == "prescribed" and p.spine_motion is not None or p.spine == "locked"
+                                for p in plans], spine_error, np.nan)
+        kb = last
+        y_lo = com[:, -1, 1]
+        values = {
+            "T_TO": np.full(B, t[-1] - t[0]),
+            "x_ST": com[:, 0, 0], "y_ST": com[:, 0, 1], "x_LO": com[:, -1, 0], "y_LO": y_lo,
+            "v_LOx": fl["com_vel0"][:, 0], "v_LOy": fl["com_vel0"][:, 1],
+            "apex_height": np.maximum(np.max(com[:, :, 1], axis=1), fl["com_y_max"]),
+            "takeoff_distance": com[:, -1, 0] - com[:, 0, 0],
+            "flight_distance": fl["com_x"][ar, kb] - fl["com_x"][:, 0],
+            "flight_duration": fl["t"][ar, kb] - fl["t"][:, 0],
+            "landing_x": fl["com_x"][ar, kb], "landing_y": fl["com_y"][ar, kb],
+            **force_stats,
+            "min_vx_takeoff": vmin,
+            "vx_dip": np.maximum(0.0, com_vel[:, 0, 0] - vmin),
+            "peak_vy_takeoff": np.max(com_vel[:, :, 1], axis=1),
+            "E_kin_ST": kin[:, 0], "E_kin_LO": kin[:, -1], "E_total_ST": total[:, 0], "E_total_LO": total[:, -1],
+            "E_total_end": fl_total[ar, kb], "E_spring_ST": spring[:, 0],
+            "W_torques": w_u[:, -1], "W_constraints": w_c[:, -1], "W_ground": np.zeros(B),
+            "energy_residual_LO": residual_to[:, -1],
+            "v_LOx_before_impact": com_vel[:, -1, 0], "v_LOy_before_impact": com_vel[:, -1, 1],
+            "impact_energy_loss": loss,
+            "touchdown_time": np.asarray(fl["t_td"], dtype=float),
+            "front_toe_min_height": np.min(front_h.reshape(B, -1), axis=1),
+            "front_toe_below_fraction": np.mean(front_below, axis=1),
+            "back_toe_vy_after_impact": back_vy,
+            "toe_drift": drift, "spine_error": spine_error,
+            "peak_spine_torque": np.where(has_row, np.max(np.abs(M[:, :, 8]), axis=1), 0.0),
+            "energy_residual_max": energy_residual,
+            "peak_back_hip_torque": np.max(np.abs(U[:, :, [4, 6]]).reshape(B, -1), axis=1),
+            "peak_back_knee_torque": np.max(np.abs(U[:, :, [5, 7]]).reshape(B, -1), axis=1),
+        }
+        lists = {k: np.asarray(v, dtype=float).tolist() for k, v in values.items()}
+        flags = {"front_toe_below": np.any(front_below, axis=1).tolist(),
+                 "front_toe_below_at_start": front_below[:, 0].tolist(),
+                 "front_toe_below_at_liftoff": front_below[:, -1].tolist(),
+                 "front_toe_below_flight": fl["front_below"].tolist(), "left_ground": lifts.tolist()}
+        phi_b_end, phi_f_end = fl["phi_B"][ar, kb].tolist(), fl["phi_F"][ar, kb].tolist()
+        phi_b_lo, phi_s_lo = Q[:, -1, 2].tolist(), Q[:, -1, 3].tolist()
+        for b in range(B):
+            p = plans[b]
+            s = {k: v[b] for k, v in lists.items()}
+            s.update({k: v[b] for k, v in flags.items()})
+            k1 = int(kb[b]) + 1
+            s.update({
+                "landing_phi_B_deg": math.degrees(phi_b_end[b]), "landing_phi_F_deg": math.degrees(phi_f_end[b]),
+                "liftoff_phi_B_deg": math.degrees(phi_b_lo[b]), "spine_angle_LO_deg": math.degrees(phi_s_lo[b]),
+                "flight_end": fl["end"][b], "touchdown_toe": fl["toe"][b],
+                "com_criterion_time": _crossing_times(fl["t"][b, :k1], fl["com_y"][b, :k1],
+                                                      float(y_lo[b]) + float(ctxs[b].case.y_LA)),
+                "spine": p.spine, "torques": p.torques,
+            })
+            if lifts[b]:
+                out[b]["full"] = (s, "ok", "")
+            else:
+                out[b]["full"] = (s, "no_liftoff",
+                                  "the lift-off impact leaves the back toes moving into the ground: no flight")
+    if want_paper:
+        for b in range(B):
+            if ctxs[b].phi is None:
+                from .methods import METHODS
+
+                out[b]["paper"] = (METHODS["paper"].run(ctxs[b]), "ok", "")
+        if flex:
+            _paper_finish(ctxs, flex, t, force, robot, P, ints[4 * B:], force_stats, out, m0, g,
+                          trunk_inertia(robot), spine_inertia(robot))
+    return out
+
+
+_ANGLES: Dict[Tuple[float, float, float, bytes], Tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _angles(motion: Any, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """``(motion.angle(t), motion.rate(t))`` (eq. 22), kept for the grids of a chunk."""
+    key = (motion.phi_s0, motion.f_flex, motion.beta_flex, t.tobytes())
+    hit = _ANGLES.get(key)
+    if hit is None:
+        if len(_ANGLES) > 256:
+            _ANGLES.clear()
+        hit = _ANGLES[key] = (motion.angle(t), motion.rate(t))
+    return hit
+
+
+def _paper_takeoff(ctxs: Sequence[Any], flex: List[int], t: np.ndarray, force: np.ndarray, robot: Any) -> Dict[str, Any]:
+    """The parts of ``paper_synthesis`` before the first integrals (eq. 24's acceleration, eq. 22)."""
+    m0, g = float(robot.m0), float(robot.g)
+    lam = force[flex]
+    acc = lam / m0 - np.array([0.0, g])
+    phi_s, rate_s = [], []
+    for b in flex:
+        a, r = _angles(ctxs[b].plan.spine_motion, t)
+        phi_s.append(a)
+        rate_s.append(r)
+    return {"acc": acc, "phi_s": np.stack(phi_s), "rate_s": np.stack(rate_s)}
+
+
+def _paper_finish(ctxs, flex, t, force, robot, P, ints, force_stats, out, m0, g, J, J_S) -> None:
+    """``paper_synthesis`` and ``method_summary`` for the flexible cases ``flex`` of a group."""
+    from flexspine.paper.coordinates import rigid_coordinates
+    from flexspine.paper.energy import cumulative_integral
+    from flexspine.paper.torques import rigid_torques
+
+    F = len(flex)
+    ctx0 = ctxs[flex[0]]
+    rf, case = ctx0.rigid, ctx0.case
+    mB, mF, lF = float(robot.m_bB), float(robot.m_bF), float(robot.l_bF)
+    lam = force[flex]
+    torques = {ctxs[b].plan.torques for b in flex}
+    grids = {}
+    for tq in torques:
+        key = ("grid", id(rf), tq, len(t), float(t[-1]))
+        if key not in ctx0.cache:
+            ctx0.cache[key] = (rigid_coordinates(rf, t=t, knee=ctx0.knee),
+                               rigid_torques(rf, variant=tq, t=t, knee=ctx0.knee))
+        rg, tg = ctx0.cache[key]
+        wkey = ("paper_w_u", key)
+        if wkey not in ctx0.cache:
+            p_u = np.einsum("ij,ij->i", np.asarray(tg.u, dtype=float), np.asarray(tg.qd, dtype=float)[:, 4:])
+            ctx0.cache[wkey] = cumulative_integral(t, p_u)
+        grids[tq] = (rg, ctx0.cache[wkey])
+    rg = grids[ctx0.plan.torques][0]
+    phi_b = np.asarray(rg.q, dtype=float)[:, 2]
+    omega_b = np.asarray(rg.qd, dtype=float)[:, 2]
+    alpha_b = np.asarray(rg.qdd, dtype=float)[:, 2]
+    w_u = np.stack([grids[ctxs[b].plan.torques][1] for b in flex])                 # (F, n)
+    phi_s, rate_s = P["phi_s"], P["rate_s"]
+    v_st = np.array([float(case.v_STx), float(case.v_STy)])
+    ia = ints                                                                       # acc x (F), acc y (F)
+    v_bB = v_st + np.stack([ia[0:F], ia[F:2 * F]], axis=-1)                         # (F, n, 2)
+    psi = phi_s + phi_b
+    v_star = 0.5 * rate_s[:, :, None] * lF * np.stack([-np.sin(psi), np.cos(psi)], axis=-1)
+    v_bF = v_bB + v_star
+    v_c = (mB * v_bB + mF * v_bF) / m0
+    ratio_mF = mF / m0
+    second = cumulative_integral_rows(t, np.concatenate([v_c[:, :, 0], v_c[:, :, 1],
+                                                         ratio_mF * v_star[:, :, 0], ratio_mF * v_star[:, :, 1]]))
+    start_com = np.stack([np.asarray(ctxs[b].plan.start.com, dtype=float) for b in flex])
+    com = start_com[:, None, :] + np.stack([second[0:F], second[F:2 * F]], axis=-1)
+    shift_x, shift_y = second[2 * F:3 * F, -1], second[3 * F:4 * F, -1]
+    k_s = np.array([float(ctxs[b].plan.spine_motion.k_s) for b in flex])
+    rot = 0.5 * J * omega_b ** 2 + 0.5 * J_S * rate_s ** 2
+    spring = 0.5 * k_s[:, None] * phi_s ** 2
+    # point_mass_energy of the take-off
+    trans = 0.5 * m0 * _dot_rows(v_c, v_c)
+    grav = m0 * g * com[:, :, 1]
+    power = _dot_rows(lam, v_c) + J * omega_b * alpha_b
+    w_g = 0.0 + cumulative_integral_rows(t, power)
+    total = (trans + rot) + (grav + spring)
+    ref = trans[:, 0] + rot[:, 0] + grav[:, 0] + spring[:, 0] - 0.0
+    res_to = total - ref[:, None] - (0.0 + w_g)
+
+    # eq. 9 from the synthesised lift-off state (flexible._ballistic), on padded flight grids
+    dt = float(ctx0.dt)
+    y_LA = float(case.y_LA)
+    vy = v_c[:, -1, 1]
+    vx = v_c[:, -1, 0]
+    disc = vy * vy - 2.0 * g * y_LA
+    errors: Dict[int, str] = {}
+    duration = np.full(F, np.nan)
+    for i in range(F):
+        if disc[i] < 0.0:
+            errors[i] = (f"ValueError: the trunk CoM never reaches y_LO + y_LA (v_LOy = {float(vy[i]):g} m/s, "
+                         f"y_LA = {y_LA:g} m)")
+            continue
+        d = (float(vy[i]) + math.sqrt(float(disc[i]))) / g
+        if d <= 0.0:
+            errors[i] = f"ValueError: y_LA = {y_LA:g} m must lie below the lift-off point (y_LA < 0 or v_LOy > 0)"
+            continue
+        duration[i] = d
+    ok = np.array([i not in errors for i in range(F)])
+    nfl = np.where(ok, np.maximum(2, np.ceil(np.where(ok, duration, 0.0) / dt - 1e-9).astype(int) + 1), 2)
+    K = int(np.max(nfl))
+    kk = np.arange(K, dtype=float)
+    dur = np.where(ok, duration, 1.0)
+    step = dur / (nfl - 1)
+    tau = kk[None, :] * step[:, None]                                   # numpy.linspace: k * step + 0, last = stop
+    tau[np.arange(F), nfl - 1] = dur
+    valid = kk[None, :] < nfl[:, None]
+    com_lo = com[:, -1, :]
+    f_x = com_lo[:, 0:1] + vx[:, None] * tau
+    f_y = com_lo[:, 1:2] + vy[:, None] * tau - 0.5 * g * tau ** 2
+    f_vy = vy[:, None] - g * tau
+    f_vx = np.broadcast_to(vx[:, None], tau.shape)
+    f_vel = np.stack([f_vx, f_vy], axis=-1)
+    e_trans = 0.5 * m0 * _dot_rows(f_vel, f_vel)
+    e_grav = m0 * g * f_y
+    e_rot = 0.5 * J * omega_b[-1] ** 2
+    phi_lock = phi_s[:, -1]
+    e_spring = 0.5 * k_s * phi_lock ** 2
+    work0 = w_g[:, -1]
+    e_total = (e_trans + e_rot) + (e_grav + e_spring[:, None])
+    res_fl = e_total - ref[:, None] - (0.0 + (work0[:, None] + 0.0))
+    res_fl_max = np.max(np.where(valid, np.abs(res_fl), -np.inf), axis=1)
+    fy_max = np.max(np.where(valid, f_y, -np.inf), axis=1)
+    speed_star = np.linalg.norm(v_star, axis=2)
+    vmin = np.min(v_c[:, :, 0], axis=1)
+    ai = np.arange(F)
+    kb = nfl - 1
+    theta_end = phi_b[-1] + omega_b[-1] * tau[ai, kb]
+    t_end = t[-1]
+    values = {
+        "T_TO": np.full(F, t[-1] - t[0]),
+        "x_ST": com[:, 0, 0], "y_ST": com[:, 0, 1], "x_LO": com[:, -1, 0], "y_LO": com[:, -1, 1],
+        "v_LOx": f_vx[:, 0], "v_LOy": f_vy[:, 0],
+        "apex_height": np.maximum(np.max(com[:, :, 1], axis=1), fy_max),
+        "takeoff_distance": com[:, -1, 0] - com[:, 0, 0],
+        "flight_distance": f_x[ai, kb] - f_x[:, 0],
+        "flight_duration": (t_end + tau[ai, kb]) - (t_end + tau[:, 0]),
+        "landing_x": f_x[ai, kb], "landing_y": f_y[ai, kb],
+        **{k: v[flex] for k, v in force_stats.items()},
+        "min_vx_takeoff": vmin,
+        "vx_dip": np.maximum(0.0, v_c[:, 0, 0] - vmin),
+        "peak_vy_takeoff": np.max(v_c[:, :, 1], axis=1),
+        "E_kin_ST": trans[:, 0] + rot[:, 0], "E_kin_LO": trans[:, -1] + rot[:, -1],
+        "E_total_ST": total[:, 0], "E_total_LO": total[:, -1], "E_total_end": e_total[ai, kb],
+        "E_spring_ST": spring[:, 0],
+        "W_torques": w_u[:, -1], "W_constraints": np.zeros(F), "W_ground": w_g[:, -1],
+        "energy_residual_LO": res_to[:, -1],
+        "energy_residual_max": np.maximum(np.max(np.abs(res_to), axis=1), res_fl_max),
+        "swing_momentum_peak": mF * np.max(speed_star, axis=1),
+        "swing_shift_x": shift_x, "swing_shift_y": shift_y,
+    }
+    lists = {k: np.asarray(v, dtype=float).tolist() for k, v in values.items()}
+    th, thf = theta_end.tolist(), (theta_end + phi_lock).tolist()
+    phi_b_lo = math.degrees(float(phi_b[-1]))
+    for i, b in enumerate(flex):
+        if i in errors:
+            out[b]["paper"] = ({}, "failed", errors[i])
+            continue
+        s = {k: v[i] for k, v in lists.items()}
+        s.update({"landing_phi_B_deg": math.degrees(th[i]), "landing_phi_F_deg": math.degrees(thf[i]),
+                  "liftoff_phi_B_deg": phi_b_lo, "flight_end": "com_criterion"})
+        out[b]["paper"] = (s, "ok", "")
+
+
+def _flight(robot: Any, q_lo: np.ndarray, qd_after: np.ndarray, t_lo: float, lifts: np.ndarray, k_s: np.ndarray,
+            dt: float, cap: float) -> Dict[str, Any]:
+    """The flight record's summaries per case, padded to the longest flight.
+
+    Lifting cases: ``free_flight``'s closed form; the others the one-sample record at
+    lift-off (``fullmodel._Still``).  Returns arrays (B, K) ``t``, ``com_x``, ``com_y``,
+    ``phi_B``, ``phi_F``, ``total`` and ``valid``; (B,) ``last``, ``total0``,
+    ``com_y_max``, ``front_below``; (B, 2) ``com_vel0``; lists ``end``, ``toe``, ``t_td``.
+    """
+    from flexspine.paper.fullmodel import BELOW_GROUND_TOL
+
+    B = len(q_lo)
+    g = float(robot.g)
+    n_steps = max(1, int(math.ceil(cap / dt - 1e-9)))
+    h = cap / n_steps
+    tau_grid = np.arange(n_steps + 1, dtype=float) * h
+    tau_grid[-1] = cap
+    L_idx = np.nonzero(lifts)[0]
+    S_idx = np.nonzero(~lifts)[0]
+    res: Dict[str, Any] = {"end": [None] * B, "toe": [None] * B, "t_td": [math.nan] * B}
+    nkeep = np.ones(B, dtype=int)
+    tau_e_all = np.zeros(B)
+    if L_idx.size:
+        q0, qd0 = q_lo[L_idx], qd_after[L_idx]
+        w = qd0[:, 2].copy()
+        G0 = np.asarray(robot.com(q0), dtype=float).reshape(-1, 2)
+        vG = np.asarray(robot.com_velocity(q0, qd0), dtype=float).reshape(-1, 2)
+        toes0 = np.asarray(robot.toe_positions(q0), dtype=float).reshape(-1, 4, 2)
+        tc0 = np.asarray(robot.trunk_com(q0), dtype=float).reshape(-1, 2)
+        e0 = robot.energy_terms(q0, qd0)
+        d = toes0 - G0[:, None, :]
+        j, toe, tau_e = _touchdown(G0[:, 1], vG[:, 1], w, d, tau_grid, g)
+        for k, b in enumerate(L_idx):
+            if j[k] >= 0:
+                res["end"][b], res["toe"][b] = "touchdown", _TOE_NAMES[int(toe[k])]
+                res["t_td"][b] = float(t_lo + tau_e[k])
+                nkeep[b] = int(j[k]) + 2
+            else:
+                res["end"][b] = "cap"
+                nkeep[b] = n_steps + 1
+            tau_e_all[b] = tau_e[k]
+    K = int(np.max(nkeep))
+    kidx = np.arange(K)
+    tau = np.broadcast_to(tau_grid[:K], (B, K)).copy()
+    tau[np.arange(B), nkeep - 1] = tau_e_all
+    valid = kidx[None, :] < nkeep[:, None]
+    out_t = t_lo + tau
+    com_x = np.zeros((B, K))
+    com_y = np.zeros((B, K))
+    phi_B = np.zeros((B, K))
+    phi_F = np.zeros((B, K))
+    total = np.zeros((B, K))
+    total0 = np.zeros(B)
+    com_vel0 = np.zeros((B, 2))
+    front_below = np.zeros(B, dtype=bool)
+    if L_idx.size:
+        tl = tau[L_idx]
+        s, c = np.sin(w[:, None] * tl), np.cos(w[:, None] * tl)
+        Gx = G0[:, 0:1] + vG[:, 0:1] * tl
+        Gy = G0[:, 1:2] + vG[:, 1:2] * tl - 0.5 * g * tl * tl
+        vGy_t = vG[:, 1:2] - g * tl
+        r = tc0 - G0
+        rel_x = c * r[:, 0:1] - s * r[:, 1:2]
+        rel_y = s * r[:, 0:1] + c * r[:, 1:2]
+        com_x[L_idx] = Gx + rel_x
+        com_y[L_idx] = Gy + rel_y
+        com_vel0[L_idx, 0] = vG[:, 0] + w * (-rel_y[:, 0])
+        com_vel0[L_idx, 1] = vGy_t[:, 0] + w * rel_x[:, 0]
+        pb = q0[:, 2:3] + w[:, None] * tl
+        phi_B[L_idx] = pb
+        phi_F[L_idx] = pb + q0[:, 3:4]
+        rt = toes0[:, 0:2, :] - G0[:, None, :]                               # front toes
+        toe_y = Gy[:, :, None] + (s[:, :, None] * rt[:, None, :, 0] + c[:, :, None] * rt[:, None, :, 1])
+        lv = valid[L_idx]
+        front_below[L_idx] = np.any((np.min(toe_y, axis=2) < -BELOW_GROUND_TOL) & lv, axis=1)
+        mass = float(robot.total_mass)
+        vx_t = np.broadcast_to(vG[:, 0:1], tl.shape)
+        speed2 = vx_t ** 2 + vGy_t ** 2
+        vGvG = np.array([float(v @ v) for v in vG])
+        tr = np.asarray(e0["translational"], dtype=float).reshape(-1)
+        ro = np.asarray(e0["rotational"], dtype=float).reshape(-1)
+        gr = np.asarray(e0["gravity"], dtype=float).reshape(-1)
+        sp = 0.5 * k_s[L_idx] * q0[:, 3] * q0[:, 3]
+        e_trans = tr[:, None] + 0.5 * mass * (speed2 - vGvG[:, None])
+        e_grav = gr[:, None] + mass * g * (Gy - G0[:, 1:2])
+        total[L_idx] = (e_trans + ro[:, None]) + (e_grav + sp[:, None])
+        total0[L_idx] = e_trans[:, 0] + ro + e_grav[:, 0] + sp
+    if S_idx.size:
+        qs, qds = q_lo[S_idx], qd_after[S_idx]
+        cs = np.asarray(robot.trunk_com(qs), dtype=float).reshape(-1, 2)
+        cvs = np.asarray(robot.trunk_com_velocity(qs, qds), dtype=float).reshape(-1, 2)
+        ts = np.asarray(robot.toe_positions(qs), dtype=float).reshape(-1, 4, 2)
+        es = robot.energy_terms(qs, qds)
+        tr = np.asarray(es["translational"], dtype=float).reshape(-1)
+        ro = np.asarray(es["rotational"], dtype=float).reshape(-1)
+        gr = np.asarray(es["gravity"], dtype=float).reshape(-1)
+        sp = 0.5 * k_s[S_idx] * qs[:, 3] * qs[:, 3]
+        com_x[S_idx, 0], com_y[S_idx, 0] = cs[:, 0], cs[:, 1]
+        com_vel0[S_idx] = cvs
+        phi_B[S_idx, 0] = qs[:, 2]
+        phi_F[S_idx, 0] = qs[:, 2] + qs[:, 3]
+        total[S_idx, 0] = (tr + ro) + (gr + sp)
+        total0[S_idx] = tr + ro + gr + sp
+        front_below[S_idx] = np.min(ts[:, 0:2, 1], axis=1) < -BELOW_GROUND_TOL
+        for b in S_idx:
+            res["end"][b], res["toe"][b], res["t_td"][b] = "no_liftoff", None, t_lo
+        out_t[S_idx, 0] = t_lo
+    res.update({"t": out_t, "com_x": com_x, "com_y": com_y, "phi_B": phi_B, "phi_F": phi_F, "total": total,
+                "total0": total0, "valid": valid, "last": nkeep - 1, "com_vel0": com_vel0,
+                "com_y_max": np.max(np.where(valid, com_y, -np.inf), axis=1), "front_below": front_below})
+    return res
