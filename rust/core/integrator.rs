@@ -306,16 +306,18 @@ impl Trajectory {
     }
 }
 
-struct Stepper<'a> {
-    model: &'a Model,
-    set: &'a ConstraintSet,
-    torques: &'a Torques,
-    w: f64,
-    project: bool,
-    tol: f64,
-    ws: Workspace,
+/// The evaluations of one run: its model, constraints, torques and scratch space.
+pub(crate) struct Stepper<'a> {
+    pub(crate) model: &'a Model,
+    pub(crate) set: &'a ConstraintSet,
+    pub(crate) torques: &'a Torques,
+    /// Baumgarte frequency \[rad/s\].
+    pub(crate) w: f64,
+    pub(crate) project: bool,
+    pub(crate) tol: f64,
+    pub(crate) ws: Workspace,
     /// Torques of the latest evaluation.
-    u: VecU,
+    pub(crate) u: VecU,
     /// Generalised force of the applied toe forces of the latest evaluation (zero unless
     /// [`Torques::Loaded`]).
     applied: VecQ,
@@ -325,8 +327,46 @@ struct Stepper<'a> {
     stage_u: Option<Vec<f64>>,
 }
 
+/// What the integrator reads of an evaluation besides qdd and the multipliers: the toe
+/// heights (events) and the energy balance's terms at the evaluated state.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct EvalInfo {
+    /// Heights of the four toes \[m\].
+    pub(crate) toe_y: [f64; NTOE],
+    /// Mechanical energy T + V \[J\].
+    pub(crate) energy: f64,
+    /// Power of the joint torques, applied toe forces and constraint forces \[W\].
+    pub(crate) power: f64,
+    /// Kinetic energy T \[J\].
+    pub(crate) kinetic: f64,
+}
+
+/// Torques that are a function of time and of the evaluation count alone (not of the
+/// state): the runs the four-lane integrator can evaluate together.
+pub(crate) fn time_based(torques: &Torques) -> bool {
+    matches!(torques, Torques::Zero | Torques::Constant(_) | Torques::Table { .. } | Torques::Stages(_))
+}
+
 impl Stepper<'_> {
-    fn eval(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<ConstrainedAcceleration> {
+    /// Before an evaluation of time-based torques ([`time_based`]) made elsewhere (the
+    /// four-lane kernels): the range check of the state, and the torques of the
+    /// evaluation, counted and recorded as [`Stepper::eval`] does.
+    pub(crate) fn pre_eval(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<VecU> {
+        if q.iter().chain(qd.iter()).any(|v| !(v.abs() <= MAX_STATE)) {
+            return Err(out_of_range(t, q, qd));
+        }
+        self.u = match self.torques {
+            Torques::Stages(rows) => VecU::from_column_slice(&rows[self.evals.min(rows.len() - 1)]),
+            other => other.at(t),
+        };
+        self.evals += 1;
+        if let Some(rec) = self.stage_u.as_mut() {
+            rec.extend_from_slice(self.u.as_slice());
+        }
+        Ok(self.u)
+    }
+
+    pub(crate) fn eval(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<ConstrainedAcceleration> {
         if q.iter().chain(qd.iter()).any(|v| !(v.abs() <= MAX_STATE)) {
             return Err(out_of_range(t, q, qd));
         }
@@ -360,7 +400,7 @@ impl Stepper<'_> {
     }
 
     /// One RK4 step of size h from (t, q, qd) whose derivative k1 is `a0`.
-    fn step(&mut self, t: f64, q: &VecQ, qd: &VecQ, a0: &VecQ, h: f64) -> Result<(VecQ, VecQ)> {
+    pub(crate) fn step(&mut self, t: f64, q: &VecQ, qd: &VecQ, a0: &VecQ, h: f64) -> Result<(VecQ, VecQ)> {
         let (k1q, k1v) = (*qd, *a0);
         let q2 = q + k1q * (h / 2.0);
         let v2 = qd + k1v * (h / 2.0);
@@ -389,7 +429,7 @@ impl Stepper<'_> {
     /// constraint error (computed by the evaluation anyway) is checked against the
     /// tolerance and the state re-projected (at most [`MAX_PROJECTIONS`] times in all)
     /// until it holds, else the run ends with [`Error::Unstable`].
-    fn eval_projected(&mut self, t: f64, q: &mut VecQ, qd: &mut VecQ) -> Result<ConstrainedAcceleration> {
+    pub(crate) fn eval_projected(&mut self, t: f64, q: &mut VecQ, qd: &mut VecQ) -> Result<ConstrainedAcceleration> {
         let mut a = self.eval(t, q, qd)?;
         if !self.project || a.n == 0 {
             return Ok(a);
@@ -418,17 +458,17 @@ impl Stepper<'_> {
 
     /// Forget the latest evaluation in the stage count and the stage torque record: the
     /// next one re-evaluates the same stage (at a re-projected state).
-    fn uncount(&mut self) {
+    pub(crate) fn uncount(&mut self) {
         self.evals -= 1;
         if let Some(rec) = self.stage_u.as_mut() {
             rec.truncate(rec.len().saturating_sub(NU));
         }
     }
 
-    /// Mechanical energy T + V of the state last evaluated, the power
-    /// `u . qd_joints + f_applied . qd + mu . (A qd)` of the joint torques, the applied toe
-    /// forces and the constraint forces there, and T.
-    fn energy_and_power(&self, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration) -> (f64, f64, f64) {
+    /// [`EvalInfo`] of the state last evaluated: the toe heights, the mechanical energy
+    /// T + V, the power `u . qd_joints + f_applied . qd + mu . (A qd)` of the joint
+    /// torques, the applied toe forces and the constraint forces there, and T.
+    pub(crate) fn info(&self, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration) -> EvalInfo {
         let e = energy_terms(self.model, &self.ws.kin, q[3]);
         let u = self.u;
         let mut p = 0.0;
@@ -439,7 +479,8 @@ impl Stepper<'_> {
         for r in 0..a.n {
             p += a.multipliers[r] * self.ws.rows.a.row(r).dot(&qd.transpose());
         }
-        (e.kinetic() + e.potential(), p, e.kinetic())
+        let toe_y = std::array::from_fn(|t| self.ws.kin.toe[t].y);
+        EvalInfo { toe_y, energy: e.kinetic() + e.potential(), power: p, kinetic: e.kinetic() }
     }
 }
 
@@ -447,7 +488,7 @@ impl Stepper<'_> {
 /// constraints before the run is stopped.
 pub const MAX_PROJECTIONS: usize = 4;
 
-fn out_of_range(t: f64, q: &VecQ, qd: &VecQ) -> Error {
+pub(crate) fn out_of_range(t: f64, q: &VecQ, qd: &VecQ) -> Error {
     if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
         return Error::Diverged { t };
     }
@@ -489,9 +530,9 @@ impl EnergyBook {
         EnergyBook { e0, kinetic0: t0_kinetic, work: 0.0, abs_work: 0.0, scale: t0_kinetic + ENERGY_FLOOR, p_prev: p0, tolerance }
     }
 
-    /// Book a step of size `h` ending in energy `e`, power `p`, kinetic energy `kin`;
-    /// an error if the balance is off.
-    fn step(&mut self, t: f64, h: f64, e: f64, p: f64, kin: f64) -> Result<()> {
+    /// Book a step of size `h` ending in the state of `info`; an error if the balance is off.
+    fn step(&mut self, t: f64, h: f64, info: &EvalInfo) -> Result<()> {
+        let (e, p, kin) = (info.energy, info.power, info.kinetic);
         self.work += 0.5 * h * (self.p_prev + p);
         self.abs_work += 0.5 * h * (self.p_prev.abs() + p.abs());
         self.p_prev = p;
@@ -604,9 +645,9 @@ impl Watch {
     }
 
     /// Arm the touchdown of every watched toe that is above the clearance now.
-    fn arm(&mut self, ws: &Workspace) {
+    fn arm(&mut self, toe_y: &[f64; NTOE]) {
         for t in 0..NTOE {
-            if self.touchdown[t] && ws.kin.toe[t].y > TOUCHDOWN_CLEARANCE {
+            if self.touchdown[t] && toe_y[t] > TOUCHDOWN_CLEARANCE {
                 self.armed[t] = true;
             }
         }
@@ -619,11 +660,11 @@ impl Watch {
 
     /// Values of the watched functions (toe heights, normal forces); NaN for unwatched
     /// or not yet armed ones.
-    fn values(&self, ws: &Workspace, a: &ConstrainedAcceleration) -> [f64; 2 * NTOE] {
+    fn values(&self, toe_y: &[f64; NTOE], a: &ConstrainedAcceleration) -> [f64; 2 * NTOE] {
         let mut v = [f64::NAN; 2 * NTOE];
         for t in 0..NTOE {
             if self.touchdown[t] && self.armed[t] {
-                v[t] = ws.kin.toe[t].y;
+                v[t] = toe_y[t];
             }
             if let Some(r) = self.liftoff[t] {
                 v[NTOE + t] = a.multipliers[r];
@@ -680,134 +721,212 @@ pub fn simulate(
     torques: &Torques,
     opts: &SimOptions,
 ) -> Result<Trajectory> {
-    opts.validate()?;
-    check_finite("q0", q0.as_slice())?;
-    check_finite("qd0", qd0.as_slice())?;
-    let span = opts.t_end - opts.t0;
-    let n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
-    let h = span / n_steps as f64;
-    let w = opts.stabilization.unwrap_or_else(|| SimOptions::default_stabilization(h, opts.project));
-    let rows = set.n_rows();
-    let cap = n_steps / opts.record_every + 2;
-    let tol = opts.constraint_tolerance;
-    let evals = 1 + 4 * n_steps;
-    let has_events = opts.touchdown || opts.liftoff;
-    if let Torques::Loaded(inner, _) = torques {
-        if !matches!(**inner, Torques::Zero | Torques::Constant(_) | Torques::Table { .. }) {
-            return Err(Error::arg("torques", "the joint torques beside applied toe forces must be a function of time"));
-        }
+    let mut phase = Phase::start(model, set, q0, qd0, torques, opts)?;
+    while !phase.done {
+        phase.step()?;
     }
-    if let Torques::Stages(table) = torques {
-        if has_events {
-            return Err(Error::arg("torques", "a per-stage torque table needs a phase without events"));
+    Ok(phase.finish())
+}
+
+/// One run in progress: its stepper, the state at the start of the next step, the
+/// energy book, the event watch and the record. [`simulate`] drives it one step at a
+/// time; the four-lane integrator ([`crate::lanes::integrator`]) computes the
+/// evaluations of a regular step for four runs together and hands them to
+/// [`Phase::accept`].
+pub(crate) struct Phase<'a> {
+    pub(crate) st: Stepper<'a>,
+    opts: &'a SimOptions,
+    /// Step size \[s\].
+    pub(crate) h: f64,
+    n_steps: usize,
+    /// Steps taken.
+    k: usize,
+    /// Time, coordinates and rates at the start of the next step, and their evaluation
+    /// (its qdd is the next step's k1).
+    pub(crate) t: f64,
+    pub(crate) q: VecQ,
+    pub(crate) qd: VecQ,
+    pub(crate) acc: ConstrainedAcceleration,
+    book: EnergyBook,
+    watch: Watch,
+    vals: [f64; 2 * NTOE],
+    tr: Trajectory,
+    /// The phase has ended (end time or event).
+    pub(crate) done: bool,
+}
+
+impl<'a> Phase<'a> {
+    /// Validate the inputs, evaluate and check the start state (projected onto the
+    /// constraints within the tolerance), check the step against the model's fastest
+    /// rate and record the start; `done` at once if a held toe already pulls.
+    pub(crate) fn start(
+        model: &'a Model,
+        set: &'a ConstraintSet,
+        q0: &VecQ,
+        qd0: &VecQ,
+        torques: &'a Torques,
+        opts: &'a SimOptions,
+    ) -> Result<Self> {
+        opts.validate()?;
+        check_finite("q0", q0.as_slice())?;
+        check_finite("qd0", qd0.as_slice())?;
+        let span = opts.t_end - opts.t0;
+        let n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
+        let h = span / n_steps as f64;
+        let w = opts.stabilization.unwrap_or_else(|| SimOptions::default_stabilization(h, opts.project));
+        let rows = set.n_rows();
+        let cap = n_steps / opts.record_every + 2;
+        let tol = opts.constraint_tolerance;
+        let evals = 1 + 4 * n_steps;
+        let has_events = opts.touchdown || opts.liftoff;
+        if let Torques::Loaded(inner, _) = torques {
+            if !matches!(**inner, Torques::Zero | Torques::Constant(_) | Torques::Table { .. }) {
+                return Err(Error::arg("torques", "the joint torques beside applied toe forces must be a function of time"));
+            }
         }
-        if table.len() != evals {
+        if let Torques::Stages(table) = torques {
+            if has_events {
+                return Err(Error::arg("torques", "a per-stage torque table needs a phase without events"));
+            }
+            if table.len() != evals {
+                return Err(Error::arg(
+                    "torques",
+                    format!("the per-stage table has {} rows; {n_steps} steps need 1 + 4 x {n_steps} = {evals}", table.len()),
+                ));
+            }
+            for (k, row) in table.iter().enumerate() {
+                check_finite(&format!("stage torques (row {k})"), row)?;
+            }
+        }
+        let stage_u = if matches!(torques, Torques::ToeForce(_)) && !has_events {
+            Some(try_vec(evals * NU, "stage torque record")?)
+        } else {
+            None
+        };
+        let bytes = record_bytes(set, opts);
+        if bytes > MAX_RECORD_BYTES {
             return Err(Error::arg(
-                "torques",
-                format!("the per-stage table has {} rows; {n_steps} steps need 1 + 4 x {n_steps} = {evals}", table.len()),
+                "record_every",
+                format!(
+                    "recording {cap} states would need {:.1} GB (more than {:.0} GB); record fewer states \
+                     (a larger record_every) or use a larger dt",
+                    bytes / 1e9,
+                    MAX_RECORD_BYTES / 1e9
+                ),
             ));
         }
-        for (k, row) in table.iter().enumerate() {
-            check_finite(&format!("stage torques (row {k})"), row)?;
+        let what = "simulation record";
+        let tr = Trajectory {
+            t: try_vec(cap, what)?,
+            q: try_vec(cap * NQ, what)?,
+            qd: try_vec(cap * NQ, what)?,
+            qdd: try_vec(cap * NQ, what)?,
+            u: try_vec(cap * NU, what)?,
+            multipliers: try_vec(cap * rows, what)?,
+            rows,
+            event: Event { kind: EventKind::End, toe: None, t: opts.t_end },
+            h,
+            stage_u: Vec::new(),
+        };
+        let mut st = Stepper {
+            model, set, torques, w, project: opts.project, tol, ws: Workspace::default(), u: VecU::zeros(), applied: VecQ::zeros(), evals: 0, stage_u,
+        };
+        let (mut q, mut qd) = (*q0, *qd0);
+        let t = opts.t0;
+        let mut acc = st.eval(t, &q, &qd)?;
+        // the start state must lie on the constraints (positions and rates); an error within
+        // the tolerance is projected away before the first step, so that the record and the
+        // energy balance start on the constraints
+        if rows > 0 {
+            set.check_satisfied(&st.ws.rows, tol, Some(tol), ("q0", "qd0"))?;
+            let r = &st.ws.rows;
+            if opts.project && (0..rows).any(|k| r.err[k] != 0.0 || r.err_rate[k] != 0.0) {
+                project_into(model, set, t, &mut q, &mut qd, &mut st.ws)?;
+                st.uncount();
+                acc = st.eval(t, &q, &qd)?;
+            }
         }
+        stability_guard(model, set, &st.ws, h, w)?;
+        let info = st.info(&q, &qd, &acc);
+        let book = EnergyBook::new(info.energy, info.power, info.kinetic, opts.energy_tolerance);
+        let mut watch = Watch::new(set, opts);
+        watch.arm(&info.toe_y);
+        let vals = watch.values(&info.toe_y, &acc);
+        let mut phase = Phase { st, opts, h, n_steps, k: 0, t, q, qd, acc, book, watch, vals, tr, done: false };
+        phase.record_state();
+        // a held toe that already pulls (lambda_y <= 0) lifts off at t0
+        if let Some(toe) = phase.watch.pulling(&phase.vals) {
+            phase.tr.event = Event { kind: EventKind::Liftoff, toe: Some(toe), t };
+            phase.done = true;
+        }
+        Ok(phase)
     }
-    let stage_u = if matches!(torques, Torques::ToeForce(_)) && !has_events {
-        Some(try_vec(evals * NU, "stage torque record")?)
-    } else {
-        None
-    };
-    let bytes = record_bytes(set, opts);
-    if bytes > MAX_RECORD_BYTES {
-        return Err(Error::arg(
-            "record_every",
-            format!(
-                "recording {cap} states would need {:.1} GB (more than {:.0} GB); record fewer states \
-                 (a larger record_every) or use a larger dt",
-                bytes / 1e9,
-                MAX_RECORD_BYTES / 1e9
-            ),
-        ));
-    }
-    let what = "simulation record";
-    let mut tr = Trajectory {
-        t: try_vec(cap, what)?,
-        q: try_vec(cap * NQ, what)?,
-        qd: try_vec(cap * NQ, what)?,
-        qdd: try_vec(cap * NQ, what)?,
-        u: try_vec(cap * NU, what)?,
-        multipliers: try_vec(cap * rows, what)?,
-        rows,
-        event: Event { kind: EventKind::End, toe: None, t: opts.t_end },
-        h,
-        stage_u: Vec::new(),
-    };
-    let mut st = Stepper {
-        model, set, torques, w, project: opts.project, tol, ws: Workspace::default(), u: VecU::zeros(), applied: VecQ::zeros(), evals: 0, stage_u,
-    };
-    let mut watch = Watch::new(set, opts);
-    let record = |tr: &mut Trajectory, t: f64, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration, u: &VecU| {
-        tr.t.push(t);
-        tr.q.extend_from_slice(q.as_slice());
-        tr.qd.extend_from_slice(qd.as_slice());
-        tr.qdd.extend_from_slice(a.qdd.as_slice());
-        tr.u.extend_from_slice(u.as_slice());
-        tr.multipliers.extend_from_slice(&a.multipliers.as_slice()[..a.n]);
-    };
 
-    let (mut q, mut qd) = (*q0, *qd0);
-    let mut t = opts.t0;
-    let mut acc = st.eval(t, &q, &qd)?;
-    // the start state must lie on the constraints (positions and rates); an error within
-    // the tolerance is projected away before the first step, so that the record and the
-    // energy balance start on the constraints
-    if rows > 0 {
-        set.check_satisfied(&st.ws.rows, tol, Some(tol), ("q0", "qd0"))?;
-        let r = &st.ws.rows;
-        if opts.project && (0..rows).any(|k| r.err[k] != 0.0 || r.err_rate[k] != 0.0) {
-            project_into(model, set, t, &mut q, &mut qd, &mut st.ws)?;
-            st.uncount();
-            acc = st.eval(t, &q, &qd)?;
-        }
+    /// End time of the next step.
+    #[inline]
+    pub(crate) fn next_time(&self) -> f64 {
+        self.opts.t0 + (self.k + 1) as f64 * self.h
     }
-    stability_guard(model, set, &st.ws, h, w)?;
-    let (e0, p0, kin0) = st.energy_and_power(&q, &qd, &acc);
-    let mut book = EnergyBook::new(e0, p0, kin0, opts.energy_tolerance);
-    watch.arm(&st.ws);
-    let mut vals = watch.values(&st.ws, &acc);
-    record(&mut tr, t, &q, &qd, &acc, &st.u);
-    // a held toe that already pulls (lambda_y <= 0) lifts off at t0
-    if let Some(toe) = watch.pulling(&vals) {
-        tr.event = Event { kind: EventKind::Liftoff, toe: Some(toe), t };
-        return Ok(tr);
+
+    fn record_state(&mut self) {
+        let st = &self.st;
+        let tr = &mut self.tr;
+        tr.t.push(self.t);
+        tr.q.extend_from_slice(self.q.as_slice());
+        tr.qd.extend_from_slice(self.qd.as_slice());
+        tr.qdd.extend_from_slice(self.acc.qdd.as_slice());
+        tr.u.extend_from_slice(st.u.as_slice());
+        tr.multipliers.extend_from_slice(&self.acc.multipliers.as_slice()[..self.acc.n]);
     }
-    for k in 1..=n_steps {
-        let t_new = opts.t0 + k as f64 * h;
-        let (mut qn, mut vn) = st.step(t, &q, &qd, &acc.qdd, t_new - t)?;
-        let acc_new = st.eval_projected(t_new, &mut qn, &mut vn)?;
-        let vals_new = watch.values(&st.ws, &acc_new);
-        if let Some(idx) = fired(&vals, &vals_new) {
-            let (s, qe, ve, ae) = refine(&mut st, &watch, idx, t, &q, &qd, &acc.qdd, t_new - t, vals[idx], vals_new[idx])?;
-            let (e, p, kin) = st.energy_and_power(&qe, &ve, &ae);
-            book.step(t + s, s, e, p, kin)?;
-            record(&mut tr, t + s, &qe, &ve, &ae, &st.u);
+
+    /// Take the next step on this thread (the scalar evaluations).
+    pub(crate) fn step(&mut self) -> Result<()> {
+        let t_new = self.next_time();
+        let (mut qn, mut vn) = self.st.step(self.t, &self.q, &self.qd, &self.acc.qdd, t_new - self.t)?;
+        let acc_new = self.st.eval_projected(t_new, &mut qn, &mut vn)?;
+        let info = self.st.info(&qn, &vn, &acc_new);
+        self.accept(qn, vn, acc_new, &info)
+    }
+
+    /// Finish the step ending at [`Phase::next_time`] in `(qn, vn)` (projected and
+    /// checked), evaluated as `acc_new` with `info` (the stepper's torques `u` are those
+    /// of that evaluation): an event within the step re-takes it with the step size
+    /// that ends on the event; the energy balance is booked and the state recorded.
+    pub(crate) fn accept(&mut self, qn: VecQ, vn: VecQ, acc_new: ConstrainedAcceleration, info: &EvalInfo) -> Result<()> {
+        let t_new = self.next_time();
+        let t = self.t;
+        let vals_new = self.watch.values(&info.toe_y, &acc_new);
+        if let Some(idx) = fired(&self.vals, &vals_new) {
+            let (s, qe, ve, ae) =
+                refine(&mut self.st, &self.watch, idx, t, &self.q, &self.qd, &self.acc.qdd, t_new - t, self.vals[idx], vals_new[idx])?;
+            let info = self.st.info(&qe, &ve, &ae);
+            self.book.step(t + s, s, &info)?;
+            (self.t, self.q, self.qd, self.acc) = (t + s, qe, ve, ae);
+            self.record_state();
             let kind = if idx < NTOE { EventKind::Touchdown } else { EventKind::Liftoff };
-            tr.event = Event { kind, toe: Some(idx % NTOE), t: t + s };
-            return Ok(tr);
+            self.tr.event = Event { kind, toe: Some(idx % NTOE), t: t + s };
+            self.done = true;
+            return Ok(());
         }
-        let (e, p, kin) = st.energy_and_power(&qn, &vn, &acc_new);
-        book.step(t_new, t_new - t, e, p, kin)?;
-        q = qn;
-        qd = vn;
-        t = t_new;
-        acc = acc_new;
-        watch.arm(&st.ws);
-        vals = watch.values(&st.ws, &acc);
-        if k % opts.record_every == 0 || k == n_steps {
-            record(&mut tr, t, &q, &qd, &acc, &st.u);
+        self.book.step(t_new, t_new - t, info)?;
+        self.k += 1;
+        (self.t, self.q, self.qd, self.acc) = (t_new, qn, vn, acc_new);
+        self.watch.arm(&info.toe_y);
+        self.vals = self.watch.values(&info.toe_y, &self.acc);
+        if self.k % self.opts.record_every == 0 || self.k == self.n_steps {
+            self.record_state();
         }
+        if self.k == self.n_steps {
+            self.done = true;
+        }
+        Ok(())
     }
-    tr.stage_u = st.stage_u.take().unwrap_or_default();
-    Ok(tr)
+
+    /// The record of the phase.
+    pub(crate) fn finish(mut self) -> Trajectory {
+        self.tr.stage_u = self.st.stage_u.take().unwrap_or_default();
+        self.tr
+    }
 }
 
 /// Find the step size `s` in (0, h] at which watched function `idx` reaches zero, by the
@@ -835,7 +954,8 @@ fn refine(
         let s = if s > lo && s < hi { s } else { 0.5 * (lo + hi) };
         let (mut qn, mut vn) = st.step(t, q, qd, a0, s)?;
         let an = st.eval_projected(t + s, &mut qn, &mut vn)?;
-        let f = watch.values(&st.ws, &an)[idx];
+        let toe_y = std::array::from_fn(|k| st.ws.kin.toe[k].y);
+        let f = watch.values(&toe_y, &an)[idx];
         best = Some((s, qn, vn, an));
         if f.abs() < tol || (hi - lo) < 1e-15 * h.max(1e-300) {
             break;
