@@ -1,10 +1,13 @@
 """``flexspine.sweep``: run a grid of cases on Dask (or a process pool) into a Parquet folder.
 
 The grid is cut into chunks of ``chunk_size`` consecutive cases; each chunk is one task
-(:func:`flexspine.sweep.engine.run_chunk`).  The client writes every finished chunk as
-one Parquet part (``store.write_part``: temporary name, then rename) and shows the
-progress over cases with rate and ETA.  A re-run with the same grid, methods, settings
-and flexspine version skips the chunks already written.
+(:func:`flexspine.sweep.engine.run_chunk`).  Every finished chunk is one Parquet part
+(``store.write_part``: temporary name, then rename), written by the worker that ran it
+when the workers are processes of this machine (the process pool, a LocalCluster the
+sweep starts) and by the client otherwise (a given ``client`` or ``scheduler``: its
+workers may not see ``out``); the client shows the progress over cases with rate and
+ETA.  A re-run with the same grid, methods, settings and flexspine version skips the
+chunks already written.
 
 Backends: ``"dask"`` (default) uses ``client`` if given, else connects to ``scheduler``
 (``tcp://host:8786``), else starts a ``distributed.LocalCluster`` with one single-threaded
@@ -39,6 +42,15 @@ MAX_ATTEMPTS = 3
 BACKENDS = ("dask", "processes")
 #: Environment of a worker process: one thread per worker for Rust (rayon) and BLAS.
 WORKER_ENV = {"RAYON_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: Dask configuration of a LocalCluster the sweep starts itself (scheduler, nannies, workers).
+#: The workers' statistical profiler samples the running task's stack every 10 ms (~10 % of a
+#: worker's CPU on these tasks); the event-loop ticks (20 ms), the memory monitors (100 ms) and
+#: the system monitor (0.5 s) keep an idle cluster at ~3 % of a core in the client process and
+#: ~1.5 % in each worker, ~1 % and ~0.4 % at the intervals below.  The sweep shows its own
+#: progress and needs none of these samples.
+WORKER_DASK_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                      "distributed.worker.memory.monitor-interval": "1s",
+                      "distributed.admin.system-monitor.interval": "5s"}
 
 
 class SweepProgress:
@@ -264,15 +276,22 @@ def _git_commit() -> Optional[str]:
 FAULT_ENV = "FLEXSPINE_SWEEP_FAULT"
 
 
-def _task(chunk: int, rows: List[Dict[str, Any]], settings: SweepSettings, robot_axes: Tuple[str, ...]):
+def _task(chunk: int, rows: List[Dict[str, Any]], settings: SweepSettings, robot_axes: Tuple[str, ...],
+          write_to: Optional[Tuple[str, Any]] = None):
+    """Run one chunk; write its part file here (``write_to = (folder, schema)``) or return its rows."""
     fault = os.environ.get(FAULT_ENV)
     if fault:
         which, marker = fault.split(":", 1)
         if int(which) == chunk and not os.path.exists(marker):
             open(marker, "w").close()
             os._exit(70)
+    cols = run_chunk(chunk, rows, settings, robot_axes)
+    if write_to is not None:
+        # a worker on this machine writes the part itself (atomic rename): the client only counts
+        write_part(write_to[0], chunk, cols, write_to[1])
+        return chunk, None
     # an Arrow table travels between processes as a few buffers, not as many Python objects
-    return chunk, to_table(run_chunk(chunk, rows, settings, robot_axes), schema(robot_axes))
+    return chunk, to_table(cols, schema(robot_axes))
 
 
 def _failed_rows(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSettings,
@@ -406,23 +425,25 @@ def sweep(grid: Union[Grid, Mapping[str, Any], Any], methods: Sequence[str] = ("
     def rows_of(k: int) -> List[Dict[str, Any]]:
         return grid.rows(k * chunk_size, (k + 1) * chunk_size)
 
-    def finish(k: int, cols: Dict[str, List[Any]]) -> None:
-        write_part(folder, k, cols, sch)
+    def finish(k: int, cols: Optional[Any]) -> None:
+        if cols is not None:              # rows returned by the task (else its worker wrote the part)
+            write_part(folder, k, cols, sch)
         bar.update(min(chunk_size, n - k * chunk_size))
 
     t_run = time.perf_counter()
     if todo:
         if backend == "processes":
-            _run_processes(todo, rows_of, settings, robot_axes, workers, finish)
+            _run_processes(todo, rows_of, settings, robot_axes, workers, finish, (folder, sch))
         else:
-            _run_dask(todo, rows_of, settings, robot_axes, workers, finish, client, scheduler)
+            _run_dask(todo, rows_of, settings, robot_axes, workers, finish, client, scheduler, (folder, sch))
     t_end = time.perf_counter()
     return SweepResult(folder, timings={"run": t_end - t_run, "total": t_end - t_start,
                                         "cases_run": sum(min(chunk_size, n - k * chunk_size) for k in todo)})
 
 
 def _run_processes(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]]], settings: SweepSettings,
-                   robot_axes: Tuple[str, ...], workers: Optional[int], finish: Callable[[int, Dict], None]) -> None:
+                   robot_axes: Tuple[str, ...], workers: Optional[int], finish: Callable[[int, Any], None],
+                   write_to: Optional[Tuple[str, Any]] = None) -> None:
     import multiprocessing as mp
 
     n_workers = workers or os.cpu_count() or 1
@@ -433,7 +454,7 @@ def _run_processes(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]
     saved = {k: os.environ.get(k) for k in WORKER_ENV}
     os.environ.update(WORKER_ENV)
     try:
-        _pool_rounds(pending, attempts, n_workers, ctx, rows_of, settings, robot_axes, finish)
+        _pool_rounds(pending, attempts, n_workers, ctx, rows_of, settings, robot_axes, finish, write_to)
     finally:
         for k, v in saved.items():
             if v is None:
@@ -444,7 +465,8 @@ def _run_processes(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]
 
 def _pool_rounds(pending: List[int], attempts: Dict[int, int], n_workers: int, ctx: Any,
                  rows_of: Callable[[int], List[Dict[str, Any]]], settings: SweepSettings,
-                 robot_axes: Tuple[str, ...], finish: Callable[[int, Dict], None]) -> None:
+                 robot_axes: Tuple[str, ...], finish: Callable[[int, Any], None],
+                 write_to: Optional[Tuple[str, Any]] = None) -> None:
     while pending:
         # after a worker died, the chunks that were running are run one at a time, so that a
         # chunk that kills its worker again is the one blamed (and the others are not)
@@ -457,7 +479,7 @@ def _pool_rounds(pending: List[int], attempts: Dict[int, int], n_workers: int, c
             while (queue or running) and not broken:
                 while queue and len(running) < 2 * size:           # a bounded window keeps memory flat
                     k = queue.pop(0)
-                    running[pool.submit(_task, k, rows_of(k), settings, robot_axes)] = k
+                    running[pool.submit(_task, k, rows_of(k), settings, robot_axes, write_to)] = k
                 finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
                 for fut in finished:
                     k = running.pop(fut)
@@ -481,20 +503,27 @@ def _pool_rounds(pending: List[int], attempts: Dict[int, int], n_workers: int, c
 
 
 def _run_dask(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]]], settings: SweepSettings,
-              robot_axes: Tuple[str, ...], workers: Optional[int], finish: Callable[[int, Dict], None],
-              client: Any, scheduler: Optional[str]) -> None:
+              robot_axes: Tuple[str, ...], workers: Optional[int], finish: Callable[[int, Any], None],
+              client: Any, scheduler: Optional[str], write_to: Optional[Tuple[str, Any]] = None) -> None:
     from distributed import Client, LocalCluster, as_completed
     from distributed.scheduler import KilledWorker
 
     own: List[Any] = []
+    local = client is None and not scheduler       # a LocalCluster of our own: its workers share our disk
     if client is None:
         if scheduler:
             client = Client(scheduler)
         else:
-            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", env=dict(WORKER_ENV), silence_logs=40)
-            own.append(cluster)
-            client = Client(cluster)
+            import dask
+
+            # the scheduler and the nannies read WORKER_DASK_CONFIG when they start; the nannies
+            # hand it to their workers
+            with dask.config.set(WORKER_DASK_CONFIG):
+                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                       processes=True, dashboard_address=":0", env=dict(WORKER_ENV),
+                                       silence_logs=40)
+                own.append(cluster)
+                client = Client(cluster)
         own.insert(0, client)
     try:
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
@@ -504,8 +533,8 @@ def _run_dask(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]]], s
         keys: Dict[str, int] = {}
 
         def submit(k: int) -> None:
-            fut = client.submit(_task, k, rows_of(k), settings, robot_axes, pure=False, key=f"flexspine-chunk-{k}-"
-                                f"{os.getpid()}-{time.monotonic_ns()}")
+            fut = client.submit(_task, k, rows_of(k), settings, robot_axes, write_to if local else None, pure=False,
+                                key=f"flexspine-chunk-{k}-{os.getpid()}-{time.monotonic_ns()}")
             keys[fut.key] = k
             futures.add(fut)
 
