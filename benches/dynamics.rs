@@ -339,6 +339,34 @@ fn bench_rk4(c: &mut Criterion) {
     g.bench_function("takeoff_rollout_200_steps", |b| {
         b.iter(|| black_box(simulate(&m, &set_to, &q_to, &qd_to, &torques, &opts).expect("take-off rollout")))
     });
+    // four take-offs on one thread: one at a time, and four at a time in lanes
+    let qd4: Vec<VecQ> = (0..4)
+        .map(|k| impact(&m, &set_to, 0.0, &q_to, &(s.qd[k] * 0.1)).expect("impact").0)
+        .collect();
+    let (q4, qd4f) = (flat(&[q_to; 4]), flat(&qd4));
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a one-thread pool");
+    g.throughput(Throughput::Elements(4 * steps as u64));
+    g.bench_function("takeoff_4_runs_scalar", |b| {
+        b.iter(|| {
+            for qd in &qd4 {
+                black_box(simulate(&m, &set_to, &q_to, qd, &torques, &opts).expect("take-off rollout"));
+            }
+        })
+    });
+    g.bench_function("takeoff_4_runs_lanes", |b| {
+        b.iter(|| one.install(|| black_box(simulate_batch(&m, &set_to, &q4, &qd4f, &torques, &opts))))
+    });
+    let free4 = (flat(&s.q[..4]), flat(&s.qd[..4]));
+    g.bench_function("free_4_runs_scalar", |b| {
+        b.iter(|| {
+            for k in 0..4 {
+                black_box(simulate(&m, &free, &s.q[k], &s.qd[k], &Torques::Zero, &opts).expect("free rollout"));
+            }
+        })
+    });
+    g.bench_function("free_4_runs_lanes", |b| {
+        b.iter(|| one.install(|| black_box(simulate_batch(&m, &free, &free4.0, &free4.1, &Torques::Zero, &opts))))
+    });
     g.finish();
 }
 

@@ -843,3 +843,112 @@ fn all_finite_finds_every_non_finite_entry() {
         }
     }
 }
+
+/// Runs of one take-off layout (two back toes held, front legs locked, spine on a
+/// harmonic path), each with its own ground points, lock angles, path, torques, times
+/// and start velocity: the inputs of the four-run integrator tests.
+fn takeoff_runs(m: &Model, rng: &mut Rng, n: usize) -> Vec<batch::Run> {
+    let q0 = stance_pose();
+    let kin = Kinematics::at(m, &q0);
+    (0..n)
+        .map(|i| {
+            let mut items = vec![Constraint::Toe { toe: 2, point: kin.toe[2] }, Constraint::Toe { toe: 3, point: kin.toe[3] }];
+            for d in 4..8 {
+                items.push(Constraint::Lock { dof: d, angle: q0[d] });
+            }
+            let amplitude = -0.3 + 0.02 * rng.uniform(-1.0, 1.0);
+            let mut q = q0;
+            q[3] = amplitude;
+            items.push(Constraint::Path { dof: 3, path: JointPath::Harmonic { offset: 0.0, amplitude, omega: rng.uniform(8.0, 12.0), phase: 0.0 } });
+            let set = ConstraintSet::new(items).unwrap();
+            let qd0 = impact(m, &set, 0.0, &q, &(rng.vec(-1.0, 1.0) * 0.3)).unwrap().0;
+            let push = rng.uniform(20.0, 60.0);
+            let torques = Torques::table(vec![0.0, 0.2], vec![[0.0, 0.0, 0.0, 0.0, push, 10.0, push, 10.0], [0.0; NU]]).unwrap();
+            // different lengths (lanes are refilled as runs end), steps and events
+            let opts = SimOptions { t_end: 0.05 + 0.01 * (i % 5) as f64, dt: 1e-4 * (1.0 + (i % 3) as f64), liftoff: i % 2 == 0, ..SimOptions::default() };
+            batch::Run { set, q0: q, qd0, torques, opts }
+        })
+        .collect()
+}
+
+fn assert_same_runs(lanes: &[Result<Trajectory>], runs: &[batch::Run], m: &Model, tol: f64) {
+    for (i, (got, r)) in lanes.iter().zip(runs).enumerate() {
+        let want = simulate(m, &r.set, &r.q0, &r.qd0, &r.torques, &r.opts);
+        match (got, &want) {
+            (Ok(a), Ok(b)) => {
+                assert_eq!(a.len(), b.len(), "run {i}: record lengths");
+                assert_eq!((a.event.kind, a.event.toe), (b.event.kind, b.event.toe), "run {i}: events");
+                assert!((a.event.t - b.event.t).abs() <= 1e-12, "run {i}: event time {} vs {}", a.event.t, b.event.t);
+                for (name, x, y) in [("t", &a.t, &b.t), ("q", &a.q, &b.q), ("qd", &a.qd, &b.qd), ("qdd", &a.qdd, &b.qdd), ("u", &a.u, &b.u), ("multipliers", &a.multipliers, &b.multipliers)] {
+                    let scale = y.iter().fold(1.0f64, |s, v| s.max(v.abs()));
+                    let err = x.iter().zip(y.iter()).fold(0.0f64, |e, (p, q)| e.max((p - q).abs()));
+                    assert!(err <= tol * scale, "run {i}: {name} differs by {err:.3e} (scale {scale:.3e})");
+                }
+            }
+            (Err(a), Err(b)) => assert_eq!(std::mem::discriminant(a), std::mem::discriminant(b), "run {i}: {a} vs {b}"),
+            (a, b) => panic!("run {i}: four at a time {:?}, one at a time {:?}", a.as_ref().map(|t| t.event), b.as_ref().map(|t| t.event)),
+        }
+    }
+}
+
+#[test]
+fn four_run_integrator_matches_one_run_at_a_time() {
+    // simulate_runs groups runs of one layout four at a time; every run must agree with
+    // simulate to round-off (1e-11 of each array's scale over up to 1,500 steps), with
+    // its events, lengths and errors; 7 runs leave a lane empty, runs of different
+    // lengths refill lanes, and a free run and a time-independent set join the batch.
+    let m = model(40.0);
+    let mut rng = Rng(31);
+    let mut runs = takeoff_runs(&m, &mut rng, 7);
+    // a run whose start is off its constraints (an error) and a free run with touchdown
+    let mut bad = runs[1].clone();
+    bad.q0[8] += 1e-3;
+    runs.push(bad);
+    let mut q = stance_pose();
+    q[1] += 0.05;
+    runs.push(batch::Run { set: ConstraintSet::empty(), q0: q, qd0: rng.vec(-1.0, 1.0), torques: Torques::Zero, opts: SimOptions { t_end: 0.5, dt: 1e-3, touchdown: true, ..SimOptions::default() } });
+    let out = batch::simulate_runs(&m, &runs);
+    assert!(out[7].is_err(), "a start off the constraints is an error");
+    let kinds: Vec<EventKind> = out.iter().flatten().map(|t| t.event.kind).collect();
+    for kind in [EventKind::End, EventKind::Liftoff, EventKind::Touchdown] {
+        assert!(kinds.contains(&kind), "no run ended by {kind:?}: {kinds:?}");
+    }
+    assert_same_runs(&out, &runs, &m, 1e-11);
+    // free runs (stacks, one set): lanes against one at a time, 5 runs
+    let free = ConstraintSet::empty();
+    let (q0, qd0) = (random_rows(&mut rng, 5, NQ, -1.0, 1.0), random_rows(&mut rng, 5, NQ, -2.0, 2.0));
+    let opts = SimOptions { t_end: 0.1, dt: 1e-4, ..SimOptions::default() };
+    let stack = batch::simulate_batch(&m, &free, &q0, &qd0, &Torques::Zero, &opts);
+    let as_runs: Vec<batch::Run> = (0..5)
+        .map(|i| batch::Run { set: free.clone(), q0: VecQ::from_column_slice(&q0[i * NQ..(i + 1) * NQ]), qd0: VecQ::from_column_slice(&qd0[i * NQ..(i + 1) * NQ]), torques: Torques::Zero, opts: opts.clone() })
+        .collect();
+    assert_same_runs(&stack, &as_runs, &m, 1e-11);
+}
+
+#[test]
+fn four_run_integrator_reports_the_errors_of_one_run_at_a_time() {
+    // a constraint tolerance no projection can meet: every run stops after the
+    // re-projections (the scalar path the lanes fall back to) with the same error;
+    // a step too large for a prescribed path's frequency is refused before the first step
+    let m = model(40.0);
+    let mut rng = Rng(32);
+    let mut runs = takeoff_runs(&m, &mut rng, 5);
+    for r in runs.iter_mut().take(3) {
+        r.opts.constraint_tolerance = 1e-300;
+        r.opts.liftoff = false;
+        r.qd0 = VecQ::zeros(); // a start exactly on the constraints passes the check
+    }
+    for r in runs.iter_mut().skip(3) {
+        let items = r.set.items().iter().map(|c| match c {
+            Constraint::Path { dof, path: JointPath::Harmonic { offset, amplitude, .. } } => {
+                Constraint::Path { dof: *dof, path: JointPath::Harmonic { offset: *offset, amplitude: *amplitude, omega: 5000.0, phase: 0.0 } }
+            }
+            other => other.clone(),
+        });
+        r.set = ConstraintSet::new(items.collect()).unwrap();
+    }
+    let out = batch::simulate_runs(&m, &runs);
+    assert!(out[..3].iter().all(|r| matches!(r, Err(Error::Unstable { .. }))), "{:?}", out[..3].iter().map(|r| r.as_ref().err().map(|e| e.to_string())).collect::<Vec<_>>());
+    assert!(out[3..].iter().all(|r| matches!(r, Err(Error::InvalidArgument { .. }))), "h omega of the path above the stability limit");
+    assert_same_runs(&out, &runs, &m, 1e-11);
+}

@@ -286,9 +286,13 @@ def test_simulate_stack_runs_each_initial_state(robot):
     assert np.all(np.diff(t_hit) > 0)  # dropped from higher, lands later
     with pytest.raises(ValueError, match="recording 5 runs would need"):
         robot.simulate(q0, np.zeros((5, 12)), t_end=2000.0, dt=1e-4)
+    # a stack's runs go four at a time through the lane integrator, a single run one at a
+    # time: the same run agrees to round-off
     single = robot.simulate(q0[3], np.zeros(12), t_end=2.0, dt=1e-3,
                             constraints=[JointLock(k, q[k]) for k in range(3, 12)], events="touchdown")
-    np.testing.assert_array_equal(single.q, trs[3].q)
+    assert single.q.shape == trs[3].q.shape and single.event == trs[3].event
+    assert abs(single.event_time - trs[3].event_time) < 1e-12
+    np.testing.assert_allclose(single.q, trs[3].q, rtol=0, atol=1e-12)
 
 
 def test_diverging_simulation_raises_simulation_error(robot):
@@ -308,7 +312,8 @@ def test_type_stubs_match_the_extension():
 
 def test_simulate_many_runs_each_its_own_constraints_and_times(robot):
     """A sweep of prescribed spine amplitudes and take-off durations in one parallel call
-    gives exactly the runs made one by one."""
+    gives the runs made one by one (to round-off: the runs of one call go four at a time
+    through the lane integrator)."""
     q = stance(robot)
     P = robot.toe_positions(q)
     base = [ToeContact("BL", P[2]), ToeContact("BR", P[3])] + [JointLock(k, q[k]) for k in range(4, 8)]
@@ -324,8 +329,9 @@ def test_simulate_many_runs_each_its_own_constraints_and_times(robot):
     for run, tr in zip(runs, many):
         one = robot.simulate(run["q0"], run["qd0"], t_end=run["t_end"], dt=1e-3, constraints=run["constraints"],
                              torques=run["torques"])
-        np.testing.assert_array_equal(tr.q, one.q)
-        np.testing.assert_array_equal(tr.toe_forces, one.toe_forces)
+        assert tr.q.shape == one.q.shape
+        np.testing.assert_allclose(tr.q, one.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(tr.toe_forces, one.toe_forces, rtol=0, atol=1e-12 * np.abs(one.toe_forces).max())
         assert tr.t[-1] == pytest.approx(run["t_end"])
         amp = run["q0"][3]
         np.testing.assert_allclose(tr.q[-1, 3], -amp, atol=1e-12)   # half a period: phi_S -> -phi_s0

@@ -1,9 +1,10 @@
 """flexspine.sweep: grids, the chunk engine, backends, the Parquet store, resume, failures, maps, CLI.
 
 Reference for the rows: direct ``flexspine.paper.flexible_flight`` calls (the per-case path
-of ``flexspine reproduce``).  With ``flight="rk4"`` a sweep runs the same computation
-and must agree to the bit; with the default closed-form flight (rigid-body motion instead of
-RK4) to 1e-9 relative (measured: 7e-12, RK4's own error).  The closed-form flight itself is
+of ``flexspine reproduce``).  With ``flight="rk4"`` a sweep runs the same computation, its
+take-offs four at a time in lanes instead of one at a time, and must agree to round-off
+(1e-10 relative); with the default closed-form flight (rigid-body motion instead of RK4)
+to 1e-9 relative (measured: 7e-12, RK4's own error).  The closed-form flight itself is
 checked against conservation laws (energy, angular momentum about the CoM).
 """
 
@@ -82,16 +83,24 @@ def test_dask_equals_process_pool_equals_direct_calls(tmp_path, client):
     assert _compare(da, rtol=1e-9) < 1e-9                   # closed-form flight vs RK4 flight
 
 
-def test_rk4_flight_rows_equal_direct_calls_to_the_bit():
+def test_rk4_flight_rows_equal_direct_calls_to_round_off():
     grid = Grid(speed=[5.2], phi_s0=[0, -35], spine=["prescribed", "passive"], torques=["fourier", "newton"])
     out = pd.DataFrame(run_chunk(0, grid.rows(), SweepSettings(flight="rk4")))
+    worst = 0.0
     for _, row in out.iterrows():
         phi = row["phi_s0"]
         ref = _direct(row["speed"], phi, row["method"], spine=row["spine"] if phi else "prescribed",
                       torques=row["torques"])
         for k, (typ, _) in METRICS.items():
             if k in ref and typ == "f":
-                assert row[k] == ref[k] or (math.isnan(row[k]) and math.isnan(ref[k])), k
+                a, b = float(row[k]), float(ref[k])
+                if math.isnan(b):
+                    assert math.isnan(a), k
+                    continue
+                d = abs(a - b) / max(1.0, abs(b))
+                assert d <= 1e-10, (k, a, b)
+                worst = max(worst, d)
+    print("worst relative difference", worst)
 
 
 def test_closed_form_flight_conserves_energy_and_momentum():

@@ -9,7 +9,9 @@ use crate::bias::gravity_from_kinematics;
 use crate::constraints::ConstraintSet;
 use crate::error::{Error, Result};
 use crate::forward_dynamics::{forward_dynamics_into, VecU, Workspace};
-use crate::integrator::{check_record_budget, record_bytes, simulate, SimOptions, Torques, Trajectory};
+use crate::integrator::{check_record_budget, record_bytes, simulate, time_based, Phase, SimOptions, Torques, Trajectory};
+use crate::lanes::constrained::Layout;
+use crate::lanes::integrator::simulate_lanes;
 use crate::inverse_dynamics::{rnea_from_kinematics, RneaTerms};
 use crate::lanes::{dynamics_terms_lanes, forward_dynamics_lanes, inverse_dynamics_lanes, LANES};
 use crate::kinematics::{Kinematics, VecQ, V2};
@@ -253,7 +255,21 @@ pub fn forward_dynamics_batch(
     })
 }
 
+/// Runs of one constraint layout given to one task of the four-lane integrator (a
+/// multiple of [`LANES`]; smaller batches are split so that every thread gets work).
+const RUNS_PER_TASK: usize = 4 * LANES;
+
+/// Split `n` runs into tasks for the four-lane integrator: at most [`RUNS_PER_TASK`] runs,
+/// a multiple of [`LANES`], and at least two tasks per thread when there are enough runs.
+fn lane_tasks(n: usize) -> usize {
+    let threads = rayon::current_num_threads().max(1);
+    let per = n.div_ceil(2 * threads).div_ceil(LANES) * LANES;
+    per.clamp(LANES, RUNS_PER_TASK)
+}
+
 /// Simulate one phase from each of N initial states (rows of `q0`, `qd0`), in parallel.
+/// With time-based torques ([`crate::integrator::time_based`]) the runs go four at a
+/// time through [`crate::lanes::integrator`]; otherwise one at a time.
 pub fn simulate_batch(
     model: &Model,
     set: &ConstraintSet,
@@ -268,6 +284,18 @@ pub fn simulate_batch(
     let n = q0.len() / NQ;
     if let Err(e) = check_record_budget(n as f64 * record_bytes(set, opts), n) {
         return vec![Err(e)];
+    }
+    if n > 1 && time_based(torques) {
+        let layout = Layout::of(set);
+        let per = lane_tasks(n);
+        let starts: Vec<usize> = (0..n).step_by(per).collect();
+        return starts
+            .into_par_iter()
+            .flat_map_iter(|s| {
+                let m = per.min(n - s);
+                simulate_lanes(model, &layout, m, |k| Phase::start(model, set, &state(q0, s + k), &state(qd0, s + k), torques, opts))
+            })
+            .collect();
     }
     (0..n)
         .into_par_iter()
@@ -290,13 +318,51 @@ pub struct Run {
     pub opts: SimOptions,
 }
 
-/// Simulate independent runs (each with its own constraints, torques and times), in parallel.
+/// Simulate independent runs (each with its own constraints, torques and times), in
+/// parallel. Runs with time-based torques and constraint sets of one layout go four at a
+/// time through [`crate::lanes::integrator`]; the others one at a time.
 pub fn simulate_runs(model: &Model, runs: &[Run]) -> Vec<Result<Trajectory>> {
     let total: f64 = runs.iter().map(|r| record_bytes(&r.set, &r.opts)).sum();
     if let Err(e) = check_record_budget(total, runs.len()) {
         return vec![Err(e)];
     }
-    runs.par_iter()
-        .map(|r| simulate(model, &r.set, &r.q0, &r.qd0, &r.torques, &r.opts))
-        .collect()
+    // tasks: runs of one layout (in the order given), or single runs for the scalar path
+    let mut groups: Vec<(Option<Layout>, Vec<usize>)> = Vec::new();
+    for (i, r) in runs.iter().enumerate() {
+        if !time_based(&r.torques) {
+            groups.push((None, vec![i]));
+            continue;
+        }
+        let layout = Layout::of(&r.set);
+        match groups.iter_mut().find(|(l, _)| *l == Some(layout)) {
+            Some((_, idx)) => idx.push(i),
+            None => groups.push((Some(layout), vec![i])),
+        }
+    }
+    let mut tasks: Vec<(Option<Layout>, &[usize])> = Vec::new();
+    for (layout, idx) in &groups {
+        let per = if layout.is_some() { lane_tasks(idx.len()) } else { 1 };
+        tasks.extend(idx.chunks(per).map(|c| (*layout, c)));
+    }
+    let done: Vec<(usize, Result<Trajectory>)> = tasks
+        .into_par_iter()
+        .flat_map_iter(|(layout, idx)| {
+            let results = match layout {
+                Some(layout) if idx.len() > 1 => simulate_lanes(model, &layout, idx.len(), |k| {
+                    let r = &runs[idx[k]];
+                    Phase::start(model, &r.set, &r.q0, &r.qd0, &r.torques, &r.opts)
+                }),
+                _ => idx.iter().map(|&i| {
+                    let r = &runs[i];
+                    simulate(model, &r.set, &r.q0, &r.qd0, &r.torques, &r.opts)
+                }).collect(),
+            };
+            idx.iter().copied().zip(results)
+        })
+        .collect();
+    let mut out: Vec<Option<Result<Trajectory>>> = (0..runs.len()).map(|_| None).collect();
+    for (i, r) in done {
+        out[i] = Some(r);
+    }
+    out.into_iter().map(|r| r.expect("every run was simulated")).collect()
 }

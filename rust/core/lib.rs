@@ -18,7 +18,7 @@
 //! | [`force_control`] | back-leg torques that set the toe forces; the CoM law of the consistent take-off | MODEL.md 8 |
 //! | [`integrator`] | fixed-step RK4 with events | MODEL.md 5-6 |
 //! | [`batch`] | the above over stacks of states, on all cores | |
-//! | [`lanes`] | four-state kernels (structure of arrays): M + C + G, inverse and forward dynamics | eq. 8 |
+//! | [`lanes`] | four-state kernels (structure of arrays): M + C + G, inverse, forward and constrained dynamics, RK4 of four runs | eq. 8, MODEL.md 5 |
 //! | [`kkt`] | the KKT system with the joint rows eliminated directly | MODEL.md 5 |
 //! | [`linalg`] | sparse `L^T D L` of M, small Cholesky of the Schur complement | |
 //! | [`trig`] | vectorisable `sin_cos` for the kinematics | |

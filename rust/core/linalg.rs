@@ -104,6 +104,7 @@ macro_rules! for_each_coordinate {
     (rev $m:ident) => { $m!(11); $m!(10); $m!(9); $m!(8); $m!(7); $m!(6); $m!(5); $m!(4); $m!(3); $m!(2); $m!(1); $m!(0); };
     (up $m:ident) => { $m!(0); $m!(1); $m!(2); $m!(3); $m!(4); $m!(5); $m!(6); $m!(7); $m!(8); $m!(9); $m!(10); $m!(11); };
 }
+pub(crate) use for_each_coordinate;
 
 /// Factor `h` in place (see [`TreeLdl`]); false if M is not positive definite.
 #[inline]

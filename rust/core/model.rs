@@ -41,6 +41,9 @@ pub const BODY_NAMES: [&str; NB] = [
 /// Names of the toes, in the order of every toe array.
 pub const TOE_NAMES: [&str; NTOE] = ["FL", "FR", "BL", "BR"];
 
+/// The shank each toe is on ([`Model::toe_body`]).
+pub const TOE_BODY: [usize; NTOE] = [3, 5, 7, 9];
+
 /// Marker for the root body's parent.
 pub const ROOT: usize = usize::MAX;
 
@@ -198,7 +201,7 @@ impl Model {
             com_offset,
             mass,
             inertia,
-            toe_body: [3, 5, 7, 9],
+            toe_body: TOE_BODY,
             toe_offset: [p.l2; NTOE],
             ancestors,
         })

@@ -92,9 +92,15 @@ pub(crate) struct Terms {
 /// [`Terms`] of the lanes `qv`, `vv` (coordinate-major).
 #[inline(always)]
 pub(crate) fn terms(model: &Model, qv: &[F; NQ], vv: &[F; NQ]) -> Terms {
-    // absolute angles and angular velocities
+    terms_of(model, qv, vv, true)
+}
+
+/// [`Terms`] of the lanes `qv`, `vv`; without `with_velocities` only the positions and
+/// moments (what M needs), with `fx`, `fy`, `nm` left zero.
+#[inline(always)]
+pub(crate) fn terms_of(model: &Model, qv: &[F; NQ], vv: &[F; NQ], with_velocities: bool) -> Terms {
+    // absolute angles
     let psi = super::absolute(qv);
-    let om = super::absolute(vv);
     let (sn, cs) = super::sin_cos(&psi);
     let (ox, oy) = super::origins(model, qv, &sn, &cs);
     // subtree mass, first and second moments about each body's origin (mass_matrix.rs)
@@ -123,12 +129,23 @@ pub(crate) fn terms(model: &Model, qv: &[F; NQ], vv: &[F; NQ]) -> Terms {
             hy[p][l] += hy[b][l] + mb * dy;
         }
     }
+    let mut t = Terms { mass: mass[0], ox, oy, cs, sn, hx, hy, second, fx: [splat(0.0); NB], fy: [splat(0.0); NB], nm: [splat(0.0); NB] };
+    if with_velocities {
+        centripetal(model, vv, &mut t);
+    }
+    t
+}
+
+/// The `qdd = 0`, no-gravity Newton-Euler sweep of the lanes' velocities `vv` into the
+/// `fx`, `fy`, `nm` of `t` (whose positions are current): the centripetal accelerations
+/// `-omega_a^2 (P - O_a)` of the bodies above each body, their forces and moments.
+#[inline(always)]
+fn centripetal(model: &Model, vv: &[F; NQ], t: &mut Terms) {
+    let om = super::absolute(vv);
+    let Terms { ox, oy, cs, sn, fx, fy, nm, .. } = t;
     // centripetal accelerations (qdd = 0) and the Newton-Euler sweep for C
     let mut ax = [splat(0.0); NB];
     let mut ay = [splat(0.0); NB];
-    let mut fx = [splat(0.0); NB];
-    let mut fy = [splat(0.0); NB];
-    let mut nm = [splat(0.0); NB];
     for b in 0..NB {
         let p = PARENT[b];
         let (o, c, m) = (model.joint_offset[b], model.com_offset[b], model.mass[b]);
@@ -159,7 +176,6 @@ pub(crate) fn terms(model: &Model, qv: &[F; NQ], vv: &[F; NQ]) -> Terms {
             fy[p][l] += fy[b][l];
         }
     }
-    Terms { mass: mass[0], ox, oy, cs, sn, hx, hy, second, fx, fy, nm }
 }
 
 /// Calls `$f!(di, dj, i, j)` (coordinates and bodies) for every coupling of M between an
@@ -187,7 +203,7 @@ super::dispatch! {
     /// M, C, G for `n <= LANES` states: `q`, `qd` hold `n` rows of 12; `m_out` `n` blocks of
     /// 144, `c_out` and `g_out` `n` rows of 12. Unused lanes compute on copies of the first
     /// state and are not written.
-    dynamics_terms_lanes => kernel(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f64], c_out: &mut [f64], g_out: &mut [f64]) -> ()
+    pub fn dynamics_terms_lanes => kernel(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f64], c_out: &mut [f64], g_out: &mut [f64]) -> ()
 }
 
 #[inline(always)]

@@ -10,7 +10,7 @@
 
 use super::dynamics_terms::{coupling, terms, Terms};
 use super::{splat, F, LANES};
-use crate::linalg::{ANCESTORS, DEPTH, MAX_DEPTH};
+use crate::linalg::{for_each_coordinate, ANCESTORS, DEPTH, MAX_DEPTH};
 use crate::model::{with_ancestor_pairs, Model, NB, NQ, NTOE, NU, PARENT, ROOT};
 
 /// Position of coordinate `i` in the ancestor list of coordinate `k`.
@@ -22,10 +22,12 @@ const fn ancestor_index(k: usize, i: usize) -> usize {
     a
 }
 
-/// The tree-sparse `L^T D L` factor of the mass matrices of the lanes.
+/// The tree-sparse `L^T D L` factor of the mass matrices of the lanes (before
+/// [`LaneLdl::factor`], M itself in the same compact layout).
+#[derive(Clone, Copy)]
 pub(crate) struct LaneLdl {
-    d: [F; NQ],
-    l: [[F; MAX_DEPTH]; NQ],
+    pub(crate) d: [F; NQ],
+    pub(crate) l: [[F; MAX_DEPTH]; NQ],
 }
 
 impl LaneLdl {
@@ -71,72 +73,103 @@ impl LaneLdl {
     pub(crate) fn factor(&mut self) -> u32 {
         let (d, l) = (&mut self.d, &mut self.l);
         let mut bad = 0u32;
-        for k in (0..NQ).rev() {
-            let mut inv = splat(0.0);
-            for ln in 0..LANES {
-                let hkk = d[k][ln];
-                if !(hkk > 0.0 && hkk.is_finite()) {
-                    bad |= 1 << ln;
-                }
-                inv[ln] = 1.0 / hkk;
-            }
-            let n = DEPTH[k];
-            for a in 0..n {
-                let i = ANCESTORS[k][a];
-                let mut s = splat(0.0);
+        macro_rules! eliminate {
+            ($k:literal) => {{
+                const K: usize = $k;
+                const N: usize = DEPTH[K];
+                let mut inv = splat(0.0);
                 for ln in 0..LANES {
-                    s[ln] = l[k][a][ln] * inv[ln];
-                }
-                for ln in 0..LANES {
-                    d[i][ln] -= s[ln] * l[k][a][ln];
-                }
-                for jj in a + 1..n {
-                    for ln in 0..LANES {
-                        l[i][jj - a - 1][ln] -= s[ln] * l[k][jj][ln];
+                    let hkk = d[K][ln];
+                    if !(hkk > 0.0 && hkk.is_finite()) {
+                        bad |= 1 << ln;
                     }
+                    inv[ln] = 1.0 / hkk;
                 }
-                l[k][a] = s;
+                for a in 0..N {
+                    let i = ANCESTORS[K][a];
+                    let mut s = splat(0.0);
+                    for ln in 0..LANES {
+                        s[ln] = l[K][a][ln] * inv[ln];
+                    }
+                    for ln in 0..LANES {
+                        d[i][ln] -= s[ln] * l[K][a][ln];
+                    }
+                    // the ancestors of i are the rest of K's list
+                    for jj in a + 1..N {
+                        for ln in 0..LANES {
+                            l[i][jj - a - 1][ln] -= s[ln] * l[K][jj][ln];
+                        }
+                    }
+                    l[K][a] = s;
+                }
+            }};
+        }
+        for_each_coordinate!(rev eliminate);
+        bad
+    }
+
+    /// `a^T M^-1 a` of every lane (the order of [`crate::linalg::inverse_quadratic_form`]:
+    /// half a solve, then `sum_i y_i^2 / D_i`).
+    #[inline(always)]
+    pub(crate) fn quadratic_form(&self, a: &[F; NQ]) -> F {
+        let mut b = *a;
+        self.back(&mut b);
+        let mut v = splat(0.0);
+        for i in 0..NQ {
+            for ln in 0..LANES {
+                v[ln] += b[i][ln] * b[i][ln] / self.d[i][ln];
             }
         }
-        bad
+        v
+    }
+
+    /// `b <- L^-T b`.
+    #[inline(always)]
+    fn back(&self, b: &mut [F; NQ]) {
+        let l = &self.l;
+        macro_rules! back {
+            ($i:literal) => {{
+                const I: usize = $i;
+                for a in 0..DEPTH[I] {
+                    let j = ANCESTORS[I][a];
+                    for ln in 0..LANES {
+                        b[j][ln] -= l[I][a][ln] * b[I][ln];
+                    }
+                }
+            }};
+        }
+        for_each_coordinate!(rev back);
     }
 
     /// Overwrite `b` with `M^-1 b` (the order of [`crate::linalg::solve_in_place`]).
     #[inline(always)]
     pub(crate) fn solve(&self, b: &mut [F; NQ]) {
         let (d, l) = (&self.d, &self.l);
-        for i in (0..NQ).rev() {
-            for a in 0..DEPTH[i] {
-                let j = ANCESTORS[i][a];
-                for ln in 0..LANES {
-                    b[j][ln] -= l[i][a][ln] * b[i][ln];
-                }
-            }
-        }
+        self.back(b);
         for i in 0..NQ {
             for ln in 0..LANES {
                 b[i][ln] /= d[i][ln];
             }
         }
-        for i in 0..NQ {
-            for a in 0..DEPTH[i] {
-                let j = ANCESTORS[i][a];
-                for ln in 0..LANES {
-                    b[i][ln] -= l[i][a][ln] * b[j][ln];
+        macro_rules! forward {
+            ($i:literal) => {{
+                const I: usize = $i;
+                for a in 0..DEPTH[I] {
+                    let j = ANCESTORS[I][a];
+                    for ln in 0..LANES {
+                        b[I][ln] -= l[I][a][ln] * b[j][ln];
+                    }
                 }
-            }
+            }};
         }
+        for_each_coordinate!(up forward);
     }
 }
 
-/// qdd of the lanes `qv`, `vv` (coordinate-major) for the generalised input force `tau`
-/// and optional toe forces `fv` (rows 2t, 2t + 1: toe t's (x, y)); returns qdd, the
-/// mask of lanes whose M is not positive definite, and the [`Terms`] (positions) of
-/// the lanes.
+/// `tau - C - G` of the lanes from their [`Terms`] (G: `m_tot g` for y_hB, `g h_b.x` per
+/// angle, `k_s phi_S` in row 3).
 #[inline(always)]
-pub(crate) fn accelerations(model: &Model, qv: &[F; NQ], vv: &[F; NQ], tau: &[F; NQ], fv: Option<&[F; 2 * NTOE]>) -> ([F; NQ], u32, Terms) {
-    let t = terms(model, qv, vv);
-    // rhs = tau - C - G (G: m_tot g for y_hB, g h_b.x per angle, k_s phi_S in row 3)
+pub(crate) fn bias_rhs(model: &Model, t: &Terms, qv: &[F; NQ], tau: &[F; NQ]) -> [F; NQ] {
     let g = model.params.g;
     let mut rhs = [splat(0.0); NQ];
     for ln in 0..LANES {
@@ -152,6 +185,17 @@ pub(crate) fn accelerations(model: &Model, qv: &[F; NQ], vv: &[F; NQ], tau: &[F;
     for ln in 0..LANES {
         rhs[3][ln] -= model.params.k_s * qv[3][ln];
     }
+    rhs
+}
+
+/// qdd of the lanes `qv`, `vv` (coordinate-major) for the generalised input force `tau`
+/// and optional toe forces `fv` (rows 2t, 2t + 1: toe t's (x, y)); returns qdd, the
+/// mask of lanes whose M is not positive definite, and the [`Terms`] (positions) of
+/// the lanes.
+#[inline(always)]
+pub(crate) fn accelerations(model: &Model, qv: &[F; NQ], vv: &[F; NQ], tau: &[F; NQ], fv: Option<&[F; 2 * NTOE]>) -> ([F; NQ], u32, Terms) {
+    let t = terms(model, qv, vv);
+    let mut rhs = bias_rhs(model, &t, qv, tau);
     if let Some(f) = fv {
         // J_i^T lambda_i: (lambda_x, lambda_y) on the base rows, perp(P_i - O_a) . lambda_i
         // on the angle of every body a on the path to the toe's shank
@@ -194,7 +238,7 @@ super::dispatch! {
     /// qdd for `n <= LANES` states: `q`, `qd`, `out` hold `n` rows of 12, `u` `n` rows of
     /// 8, `forces` (if given) `n` rows of 8. Returns the mask of the states (bit l = row l)
     /// whose M is not positive definite; their rows of `out` are not meaningful.
-    forward_dynamics_lanes => kernel(model: &Model, q: &[f64], qd: &[f64], u: &[f64], forces: Option<&[f64]>, out: &mut [f64]) -> u32
+    pub fn forward_dynamics_lanes => kernel(model: &Model, q: &[f64], qd: &[f64], u: &[f64], forces: Option<&[f64]>, out: &mut [f64]) -> u32
 }
 
 #[inline(always)]

@@ -15,7 +15,7 @@ use crate::model::{Model, NB, NQ, NTOE, PARENT, ROOT};
 super::dispatch! {
     /// `tau` for `n <= LANES` states: `q`, `qd`, `qdd` and `out` hold `n` rows of 12,
     /// `forces` (if given) `n` rows of 8 (toes FL, FR, BL, BR, each (x, y)).
-    inverse_dynamics_lanes => kernel(model: &Model, q: &[f64], qd: &[f64], qdd: &[f64], forces: Option<&[f64]>, out: &mut [f64]) -> ()
+    pub fn inverse_dynamics_lanes => kernel(model: &Model, q: &[f64], qd: &[f64], qdd: &[f64], forces: Option<&[f64]>, out: &mut [f64]) -> ()
 }
 
 #[inline(always)]

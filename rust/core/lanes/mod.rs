@@ -8,16 +8,19 @@
 //! |---|---|---|
 //! | [`dynamics_terms`](mod@dynamics_terms) | M, C and G in one pass | [`crate::batch::dynamics_terms_batch`] |
 //! | [`inverse_dynamics`](mod@inverse_dynamics) | recursive Newton-Euler | [`crate::batch::inverse_dynamics_batch`] |
-//! | [`forward_dynamics`](mod@forward_dynamics) | M, C, G, then the tree-sparse `L^T D L` factorisation and solve | [`crate::batch::forward_dynamics_batch`], [`crate::batch::simulate_batch`] (free runs) |
-//! | [`integrator`](mod@integrator) | RK4 of the free model, four runs at a time | [`crate::batch::simulate_batch`] |
+//! | [`forward_dynamics`](mod@forward_dynamics) | M, C, G, then the tree-sparse `L^T D L` factorisation and solve | [`crate::batch::forward_dynamics_batch`] |
+//! | `constrained` | constrained forward dynamics and the projection, joint rows eliminated | the four-run integrator |
+//! | `integrator` | RK4 of four runs at a time, each with its own constraint set, torques and times | [`crate::batch::simulate_batch`], [`crate::batch::simulate_runs`] |
 //!
 //! A kernel call takes `n <= LANES` states as `n` consecutive rows; the unused lanes
 //! compute on copies of the first state and are never written out. Every kernel agrees
 //! with its scalar counterpart to round-off (the sums are grouped differently);
 //! `tests/core.rs` checks each at random states and at remainder counts (n = 1, 3, 5, ...).
 
+pub(crate) mod constrained;
 pub mod dynamics_terms;
 pub mod forward_dynamics;
+pub(crate) mod integrator;
 pub mod inverse_dynamics;
 
 pub use dynamics_terms::dynamics_terms_lanes;
@@ -65,12 +68,12 @@ pub fn set_wide_vectors(on: bool) -> bool {
     wide
 }
 
-/// Define `pub fn $name` that runs `$kernel` (an `#[inline(always)]` function with the
+/// Define `$vis fn $name` that runs `$kernel` (an `#[inline(always)]` function with the
 /// same arguments) compiled for AVX2 when [`wide_vectors`], else for the baseline.
 macro_rules! dispatch {
-    ($(#[$doc:meta])* $name:ident => $kernel:ident ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
+    ($(#[$doc:meta])* $vis:vis fn $name:ident => $kernel:ident ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
         $(#[$doc])*
-        pub fn $name($($arg: $ty),*) -> $ret {
+        $vis fn $name($($arg: $ty),*) -> $ret {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx2")]
