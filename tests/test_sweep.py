@@ -347,5 +347,5 @@ def test_batched_finish_equals_the_per_case_functions_to_the_bit(monkeypatch):
         raise AssertionError("per-case path used")
 
     monkeypatch.setattr(fullmodel, "simulate_full_model", forbidden)
-    again = pd.DataFrame(run_chunk(0, grid.rows()[:12], SweepSettings()))
-    pd.testing.assert_frame_equal(again, batched.iloc[:24].reset_index(drop=True), check_exact=True)
+    again = pd.DataFrame(run_chunk(0, grid.rows(), SweepSettings()))      # the same chunk: the same simulations
+    pd.testing.assert_frame_equal(again, batched, check_exact=True)
