@@ -6,6 +6,8 @@
 //! ```
 //! The set of `tests/no_alloc.rs`: back toes held, front legs locked, spine on a path
 //! (9 rows), a torque table, projection on; the argument is the number of 1e-4 s steps.
+//! A second argument N > 1 runs N take-offs as one stack (four at a time in lanes; set
+//! `RAYON_NUM_THREADS=1` to count one thread's work), e.g. `... callgrind_takeoff 200 4`.
 use flexspine_core::*;
 use std::f64::consts::PI;
 fn main() {
@@ -21,7 +23,15 @@ fn main() {
     let torques = Torques::table(vec![0.0, 0.1], vec![[0.0, 0.0, 0.0, 0.0, 30.0, 10.0, 30.0, 10.0]; 2]).unwrap();
     let steps: usize = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(500);
     let opts = SimOptions { t_end: steps as f64 * 1e-4, dt: 1e-4, ..SimOptions::default() };
+    let runs: usize = std::env::args().nth(2).map(|s| s.parse().unwrap()).unwrap_or(1);
     let t0 = std::time::Instant::now();
-    let tr = simulate(&model, &set, &q0, &VecQ::zeros(), &torques, &opts).unwrap();
-    eprintln!("{} states, {:.3} us/step, last q {:?}", tr.len(), t0.elapsed().as_secs_f64() / steps as f64 * 1e6, &tr.q[tr.q.len() - 12..tr.q.len() - 6]);
+    let tr = if runs > 1 {
+        let q = q0.as_slice().repeat(runs);
+        let qd = vec![0.0; runs * NQ];
+        let trs = batch::simulate_batch(&model, &set, &q, &qd, &torques, &opts);
+        trs.into_iter().last().unwrap().unwrap()
+    } else {
+        simulate(&model, &set, &q0, &VecQ::zeros(), &torques, &opts).unwrap()
+    };
+    eprintln!("{} states, {:.3} us/step, last q {:?}", tr.len(), t0.elapsed().as_secs_f64() / (steps * runs) as f64 * 1e6, &tr.q[tr.q.len() - 12..tr.q.len() - 6]);
 }

@@ -93,6 +93,9 @@ pub(crate) struct Layout {
     n_unit: usize,
     toes: [(usize, usize); NTOE],
     n_toes: usize,
+    /// Index in the set's items of each joint row and each held toe.
+    unit_item: [usize; NQ],
+    toe_item: [usize; NTOE],
     /// The coordinates a held toe's rows depend on (base x, y and the angles of the
     /// bodies above the toe): the only non-zeros of its Jacobian.
     path: [[usize; NQ]; NTOE],
@@ -109,16 +112,19 @@ impl Layout {
             n_unit: 0,
             toes: [(0, 0); NTOE],
             n_toes: 0,
+            unit_item: [0; NQ],
+            toe_item: [0; NTOE],
             path: [[0; NQ]; NTOE],
             path_len: [0; NTOE],
             free: [true; NQ],
         };
         let mut r = 0;
-        for c in set.items() {
+        for (item, c) in set.items().iter().enumerate() {
             match c {
                 Constraint::Toe { toe, .. } => {
                     let (k, body) = (lay.n_toes, TOE_BODY[*toe]);
                     lay.toes[k] = (r, *toe);
+                    lay.toe_item[k] = item;
                     lay.path[k][..2].copy_from_slice(&[0, 1]);
                     lay.path_len[k] = 2;
                     let mut a = body;
@@ -134,6 +140,7 @@ impl Layout {
                 }
                 Constraint::Lock { dof, .. } | Constraint::Path { dof, .. } => {
                     lay.unit[lay.n_unit] = (r, *dof);
+                    lay.unit_item[lay.n_unit] = item;
                     lay.free[*dof] = false;
                     lay.n_unit += 1;
                 }
@@ -196,8 +203,22 @@ super::dispatch! {
     pub(crate) fn evaluate_lanes => kernel(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut LaneEval) -> ()
 }
 
+/// [`kernel_rows`] for the number of toe rows of the layout (a constant in each
+/// instance, so that the loops over the toe rows unroll and their arrays have the size used).
 #[inline(always)]
 fn kernel(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut LaneEval) {
+    match layout.n_toes {
+        0 => kernel_rows::<0>(model, layout, inp, mode, out),
+        1 => kernel_rows::<2>(model, layout, inp, mode, out),
+        2 => kernel_rows::<4>(model, layout, inp, mode, out),
+        3 => kernel_rows::<6>(model, layout, inp, mode, out),
+        _ => kernel_rows::<8>(model, layout, inp, mode, out),
+    }
+}
+
+/// The evaluation with `NG = 2 n_toes` toe rows.
+#[inline(always)]
+fn kernel_rows<const NG: usize>(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut LaneEval) {
     let (q, qd) = (&inp.q, &inp.qd);
     let tm = terms_of(model, q, qd, mode == Mode::Dynamics);
     let m = LaneLdl::mass_matrix(&tm);
@@ -243,8 +264,9 @@ fn kernel(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut
 
     // the rows: A of the toes (dense lane rows), Phi, dPhi/dt, b'' - Adot qd, A qd
     let om = super::absolute(qd);
-    let ng = 2 * layout.n_toes;
-    let mut ga = [[splat(0.0); NQ]; 2 * NTOE];
+    let ng = NG;
+    debug_assert_eq!(NG, 2 * layout.n_toes);
+    let mut ga = [[splat(0.0); NQ]; NG];
     let mut acc = [splat(0.0); NQ];
     for (g, &(row, toe)) in layout.toes[..layout.n_toes].iter().enumerate() {
         let (b, dl) = (model.toe_body[toe], model.toe_offset[toe]);
@@ -283,8 +305,8 @@ fn kernel(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut
             a = p;
         }
         for ln in 0..LANES {
-            let point = match inp.sets[ln].items().iter().find(|c| matches!(c, Constraint::Toe { toe: t, .. } if *t == toe)) {
-                Some(Constraint::Toe { point, .. }) => *point,
+            let point = match &inp.sets[ln].items()[layout.toe_item[g]] {
+                Constraint::Toe { point, .. } => *point,
                 _ => unreachable!("the lanes share the layout"),
             };
             out.err[row][ln] = px[ln] - point.x;
@@ -297,15 +319,12 @@ fn kernel(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut
             acc[row + 1][ln] = -jy[ln];
         }
     }
-    for &(row, dof) in &layout.unit[..layout.n_unit] {
+    for (k, &(row, dof)) in layout.unit[..layout.n_unit].iter().enumerate() {
         for ln in 0..LANES {
-            let (target, rate, accel) = match inp.sets[ln].items().iter().find(|c| match c {
-                Constraint::Lock { dof: d, .. } | Constraint::Path { dof: d, .. } => *d == dof,
-                Constraint::Toe { .. } => false,
-            }) {
-                Some(Constraint::Lock { angle, .. }) => (*angle, 0.0, 0.0),
-                Some(Constraint::Path { path, .. }) => path.eval(inp.t[ln]),
-                _ => unreachable!("the lanes share the layout"),
+            let (target, rate, accel) = match &inp.sets[ln].items()[layout.unit_item[k]] {
+                Constraint::Lock { angle, .. } => (*angle, 0.0, 0.0),
+                Constraint::Path { path, .. } => path.eval(inp.t[ln]),
+                Constraint::Toe { .. } => unreachable!("the lanes share the layout"),
             };
             out.err[row][ln] = q[dof][ln] - target;
             out.err_rate[row][ln] = qd[dof][ln] - rate;
@@ -330,19 +349,17 @@ fn kernel(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut
         }
     }
     bad |= mf.factor();
-    let mut xg = [[splat(0.0); NQ]; 2 * NTOE];
-    let mut scale = [splat(0.0); 2 * NTOE];
-    for g in 0..ng {
+    let mut scale = [splat(0.0); NG];
+    let mut xg = ga;
+    for g in 0..NG {
         scale[g] = full.quadratic_form(&ga[g]);
-        let mut col = ga[g];
         for &(_, u) in &layout.unit[..layout.n_unit] {
-            col[u] = splat(0.0);
+            xg[g][u] = splat(0.0);
         }
-        mf.solve(&mut col);
-        xg[g] = col;
+        mf.solve(&mut xg[g]);
     }
     // Cholesky of S = A_GF X_G with the scaled pivot test
-    let mut l = [[splat(0.0); 2 * NTOE]; 2 * NTOE];
+    let mut l = [[splat(0.0); NG]; NG];
     for j in 0..ng {
         let pj = &layout.path[j / 2][..layout.path_len[j / 2]];
         let sjj = dot(pj, &ga[j], &xg[j]);
@@ -372,7 +389,7 @@ fn kernel(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut
             }
         }
     }
-    let sys = Reduced { layout, m: &m, mf: &mf, ga: &ga, xg: &xg, l: &l, ng };
+    let sys = Reduced { layout, m: &m, mf: &mf, ga: &ga, xg: &xg, l: &l };
     match mode {
         Mode::Dynamics => {
             let mut gamma = [splat(0.0); NQ];
@@ -407,25 +424,24 @@ fn forced_bad() -> u32 {
 }
 
 /// The factored reduced KKT system of the lanes (see the module).
-struct Reduced<'a> {
+struct Reduced<'a, const NG: usize> {
     layout: &'a Layout,
     /// M, unfactored.
     m: &'a LaneLdl,
     /// `M_FF`, factored.
     mf: &'a LaneLdl,
     /// Toe rows `A_G` and `X_G = M_FF^-1 A_GF^T`.
-    ga: &'a [[F; NQ]; 2 * NTOE],
-    xg: &'a [[F; NQ]; 2 * NTOE],
+    ga: &'a [[F; NQ]; NG],
+    xg: &'a [[F; NQ]; NG],
     /// Cholesky factor of `S = A_GF X_G`.
-    l: &'a [[F; 2 * NTOE]; 2 * NTOE],
-    ng: usize,
+    l: &'a [[F; NG]; NG],
 }
 
-impl Reduced<'_> {
+impl<const NG: usize> Reduced<'_, NG> {
     /// `(x, mu)` for the right-hand sides `r` (12) and `gamma` (one per row of the set).
     #[inline(always)]
     fn solve(&self, r: &[F; NQ], gamma: &[F; NQ]) -> ([F; NQ], [F; NQ]) {
-        let (layout, m, mf, ga, xg, l, ng) = (self.layout, self.m, self.mf, self.ga, self.xg, self.l, self.ng);
+        let (layout, m, mf, ga, xg, l, ng) = (self.layout, self.m, self.mf, self.ga, self.xg, self.l, NG);
         let unit = &layout.unit[..layout.n_unit];
         // y = M_FF^-1 (r_F - M_FU x_U), then x_U into its joint entries
         let mut y = *r;
@@ -448,7 +464,7 @@ impl Reduced<'_> {
             y[u] = gamma[row];
         }
         // S mu_G = gamma_G - A_G y
-        let mut mu_g = [splat(0.0); 2 * NTOE];
+        let mut mu_g = [splat(0.0); NG];
         for g in 0..ng {
             let row = layout.toes[g / 2].0 + g % 2;
             let ay = dot(&layout.path[g / 2][..layout.path_len[g / 2]], &ga[g], &y);
