@@ -914,6 +914,16 @@ fn four_run_integrator_matches_one_run_at_a_time() {
         assert!(kinds.contains(&kind), "no run ended by {kind:?}: {kinds:?}");
     }
     assert_same_runs(&out, &runs, &m, 1e-11);
+    // a run's bits do not depend on the runs that share its call (or its lane)
+    for k in [0, 3, 6, 8] {
+        let alone = batch::simulate_runs(&m, &runs[k..k + 1]);
+        assert_eq!(alone[0].as_ref().ok(), out[k].as_ref().ok(), "run {k} alone");
+    }
+    let reversed: Vec<batch::Run> = runs.iter().rev().cloned().collect();
+    let back = batch::simulate_runs(&m, &reversed);
+    for (k, r) in back.iter().rev().enumerate() {
+        assert_eq!(r.as_ref().ok(), out[k].as_ref().ok(), "run {k} in reversed order");
+    }
     // free runs (stacks, one set): lanes against one at a time, 5 runs
     let free = ConstraintSet::empty();
     let (q0, qd0) = (random_rows(&mut rng, 5, NQ, -1.0, 1.0), random_rows(&mut rng, 5, NQ, -2.0, 2.0));

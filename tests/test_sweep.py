@@ -329,7 +329,9 @@ def test_docstring_examples_run(module):
     assert res.attempted > 0 and res.failed == 0
 
 
-def test_batched_finish_equals_the_per_case_functions_to_the_bit(monkeypatch):
+def test_batched_finish_equals_the_per_case_functions(monkeypatch):
+    # the batched chunk simulates its take-offs four at a time in lanes, the per-case path
+    # one at a time: the rows agree to round-off (1e-10 relative)
     from flexspine.paper import fullmodel
     from flexspine.sweep import engine
 
@@ -339,7 +341,7 @@ def test_batched_finish_equals_the_per_case_functions_to_the_bit(monkeypatch):
     monkeypatch.setattr(engine, "BATCH_ENABLED", False)
     per_case = pd.DataFrame(run_chunk(0, grid.rows(), SweepSettings()))
     assert set(batched["status"]) == {"ok", "no_liftoff"}        # both kinds of full-model rows are covered
-    pd.testing.assert_frame_equal(batched, per_case, check_exact=True)
+    pd.testing.assert_frame_equal(batched, per_case, check_exact=False, rtol=1e-10, atol=1e-12)
     # and the batch really ran: no per-case simulate_full_model with it on
     monkeypatch.setattr(engine, "BATCH_ENABLED", True)
 

@@ -269,7 +269,8 @@ fn lane_tasks(n: usize) -> usize {
 
 /// Simulate one phase from each of N initial states (rows of `q0`, `qd0`), in parallel.
 /// With time-based torques ([`crate::integrator::time_based`]) the runs go four at a
-/// time through [`crate::lanes::integrator`]; otherwise one at a time.
+/// time through [`crate::lanes::integrator`] (each run's bits do not depend on the
+/// others); otherwise one at a time.
 pub fn simulate_batch(
     model: &Model,
     set: &ConstraintSet,
@@ -285,7 +286,7 @@ pub fn simulate_batch(
     if let Err(e) = check_record_budget(n as f64 * record_bytes(set, opts), n) {
         return vec![Err(e)];
     }
-    if n > 1 && time_based(torques) {
+    if time_based(torques) {
         let layout = Layout::of(set);
         let per = lane_tasks(n);
         let starts: Vec<usize> = (0..n).step_by(per).collect();
@@ -319,8 +320,10 @@ pub struct Run {
 }
 
 /// Simulate independent runs (each with its own constraints, torques and times), in
-/// parallel. Runs with time-based torques and constraint sets of one layout go four at a
-/// time through [`crate::lanes::integrator`]; the others one at a time.
+/// parallel. Runs with time-based torques go four at a time through
+/// [`crate::lanes::integrator`] (runs of one constraint layout share the lanes; a run
+/// gives the same bits whichever runs it shares them with, alone included); the others
+/// one at a time.
 pub fn simulate_runs(model: &Model, runs: &[Run]) -> Vec<Result<Trajectory>> {
     let total: f64 = runs.iter().map(|r| record_bytes(&r.set, &r.opts)).sum();
     if let Err(e) = check_record_budget(total, runs.len()) {
@@ -348,7 +351,7 @@ pub fn simulate_runs(model: &Model, runs: &[Run]) -> Vec<Result<Trajectory>> {
         .into_par_iter()
         .flat_map_iter(|(layout, idx)| {
             let results = match layout {
-                Some(layout) if idx.len() > 1 => simulate_lanes(model, &layout, idx.len(), |k| {
+                Some(layout) => simulate_lanes(model, &layout, idx.len(), |k| {
                     let r = &runs[idx[k]];
                     Phase::start(model, &r.set, &r.q0, &r.qd0, &r.torques, &r.opts)
                 }),
