@@ -329,9 +329,10 @@ def test_docstring_examples_run(module):
     assert res.attempted > 0 and res.failed == 0
 
 
-def test_batched_finish_equals_the_per_case_functions(monkeypatch):
-    # the batched chunk simulates its take-offs four at a time in lanes, the per-case path
-    # one at a time: the rows agree to round-off (1e-10 relative)
+def test_batched_finish_equals_the_per_case_functions_to_the_bit(monkeypatch):
+    # both paths finish the same simulate_many take-offs: the batch (sweep.batch) in one numpy
+    # pass per take-off grid, the other case by case (simulate_full_model, full_method,
+    # paper_synthesis); same operations in the same order, so the rows are equal bit for bit
     from flexspine.paper import fullmodel
     from flexspine.sweep import engine
 
@@ -341,7 +342,7 @@ def test_batched_finish_equals_the_per_case_functions(monkeypatch):
     monkeypatch.setattr(engine, "BATCH_ENABLED", False)
     per_case = pd.DataFrame(run_chunk(0, grid.rows(), SweepSettings()))
     assert set(batched["status"]) == {"ok", "no_liftoff"}        # both kinds of full-model rows are covered
-    pd.testing.assert_frame_equal(batched, per_case, check_exact=False, rtol=1e-10, atol=1e-12)
+    pd.testing.assert_frame_equal(batched, per_case, check_exact=True)
     # and the batch really ran: no per-case simulate_full_model with it on
     monkeypatch.setattr(engine, "BATCH_ENABLED", True)
 
@@ -349,5 +350,5 @@ def test_batched_finish_equals_the_per_case_functions(monkeypatch):
         raise AssertionError("per-case path used")
 
     monkeypatch.setattr(fullmodel, "simulate_full_model", forbidden)
-    again = pd.DataFrame(run_chunk(0, grid.rows(), SweepSettings()))      # the same chunk: the same simulations
-    pd.testing.assert_frame_equal(again, batched, check_exact=True)
+    again = pd.DataFrame(run_chunk(0, grid.rows()[:12], SweepSettings()))  # a run's bits do not depend on its chunk
+    pd.testing.assert_frame_equal(again, batched.iloc[:24].reset_index(drop=True), check_exact=True)
