@@ -342,3 +342,27 @@ def test_simulate_many_runs_each_its_own_constraints_and_times(robot):
     bad = dict(runs[1], constraints=base + [ToeContact("BL", P[2])])
     with pytest.raises(ConstraintError, match=r"runs\[1\]: .*toe BL is held twice"):
         robot.simulate_many([runs[0], bad])
+
+
+def test_new_arrays_of_batched_calls_recycle_their_memory(robot):
+    """Batched calls without ``out=`` return ordinary writeable arrays that own their
+    memory; a released array's memory serves a later call (no fresh page faults)."""
+    rng = np.random.default_rng(11)
+    n = 20011                                   # a size no other test uses
+    Q, QD = rng.uniform(-3, 3, (n, 12)), rng.uniform(-3, 3, (n, 12))
+    ref = (np.empty((n, 12, 12)), np.empty((n, 12)), np.empty((n, 12)))
+    robot.dynamics_terms(Q, QD, out=ref)
+    M, C, G = robot.dynamics_terms(Q, QD)
+    M2, _, _ = robot.dynamics_terms(Q, QD)
+    assert M.flags.writeable and M.flags.c_contiguous and M.shape == (n, 12, 12)
+    assert not np.shares_memory(M, M2)
+    for a, b in zip((M, C, G), ref):
+        np.testing.assert_array_equal(a, b)
+    M[0, 0, 0] = -1.0                           # arrays alive at the same time are independent
+    assert M2[0, 0, 0] == ref[0][0, 0, 0]
+    address = M.__array_interface__["data"][0]
+    del M, C, G
+    M3, C3, G3 = robot.dynamics_terms(Q, QD)
+    assert M3.__array_interface__["data"][0] == address      # the released buffer, reused
+    np.testing.assert_array_equal(M3, ref[0])                # and fully rewritten
+    np.testing.assert_array_equal(G3, ref[2])

@@ -12,6 +12,7 @@
 
 mod convert;
 mod errors;
+mod pool;
 
 use flexspine_core::batch::{self, for_each_row, try_for_each_row};
 use flexspine_core::error::try_vec;
@@ -101,22 +102,8 @@ fn writable<'py>(arr: &Bound<'py, PyArrayDyn<f64>>, name: &str) -> PyResult<nump
         .map_err(|_| arg_error(name, "must be writeable and must not share memory with an input or another output"))
 }
 
-/// Outputs of at least this many bytes are new numpy arrays (see [`fresh`]).
+/// Outputs of at least this many bytes live in recycled buffers ([`pool`]).
 const NUMPY_OUTPUT_BYTES: usize = 1 << 20;
-
-/// A new float64 array of shape `(N,)? + tail` from `numpy.empty`, for a caller that
-/// writes every element (each batched kernel does: the same calls fill a user's `out=`).
-///
-/// A `Vec` zeroed in Rust (`resize`) was written twice, the first time on one thread
-/// into freshly faulted 4 KiB pages; numpy's allocator reuses the blocks of arrays freed
-/// earlier and asks for transparent huge pages for large new ones, so the kernels write
-/// the memory once, in parallel. A failed allocation is numpy's `MemoryError`.
-fn fresh<'py>(py: Python<'py>, batch: Option<usize>, tail: &[usize]) -> Out<'py> {
-    let mut shape: Vec<usize> = batch.into_iter().collect();
-    shape.extend_from_slice(tail);
-    let arr = py.import("numpy")?.getattr("empty")?.call1((PyTuple::new(py, &shape)?,))?;
-    Ok(arr.downcast_into::<PyArrayDyn<f64>>()?)
-}
 
 /// Allocate `(N,)? + tail` outputs, fill them with `f` (which writes every element)
 /// with the GIL released.
@@ -127,14 +114,10 @@ where
     let width: usize = tail.iter().product();
     let len = batch.unwrap_or(1) * width;
     if len * 8 >= NUMPY_OUTPUT_BYTES {
-        let arr = fresh(py, batch, tail)?;
-        {
-            let mut rw = arr.try_readwrite()?;
-            let sl = rw.as_slice_mut().map_err(|_| arg_error("out", "internal: a new array is C-contiguous"))?;
-            py.allow_threads(|| f(sl)).map_err(|e| to_py_rows(py, e, batch))?;
-            check_output("the result", batch, width, sl)?;
-        }
-        return Ok(arr);
+        let mut buf = pool::take(len)?;
+        py.allow_threads(|| f(&mut buf)).map_err(|e| to_py_rows(py, e, batch))?;
+        check_output("the result", batch, width, &buf)?;
+        return pool::into_numpy(py, batch, tail, buf);
     }
     let mut out = zeros(len)?;
     py.allow_threads(|| f(&mut out)).map_err(|e| to_py_rows(py, e, batch))?;
@@ -365,17 +348,11 @@ impl PyModel {
             };
             match out {
                 None if b.unwrap_or(1) * NQ * NQ * 8 >= NUMPY_OUTPUT_BYTES => {
-                    let (am, ac, ag) = (fresh(py, b, &[NQ, NQ])?, fresh(py, b, &[NQ])?, fresh(py, b, &[NQ])?);
-                    {
-                        let (mut wm, mut wc, mut wg) = (am.try_readwrite()?, ac.try_readwrite()?, ag.try_readwrite()?);
-                        let internal = || arg_error("out", "internal: a new array is C-contiguous");
-                        let sm = wm.as_slice_mut().map_err(|_| internal())?;
-                        let sc = wc.as_slice_mut().map_err(|_| internal())?;
-                        let sg = wg.as_slice_mut().map_err(|_| internal())?;
-                        py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, sm, sc, sg)).map_err(to_py)?;
-                        check(sm, sc, sg)?;
-                    }
-                    Ok((am, ac, ag))
+                    let n = b.unwrap_or(1);
+                    let (mut mo, mut co, mut go) = (pool::take(n * NQ * NQ)?, pool::take(n * NQ)?, pool::take(n * NQ)?);
+                    py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go)).map_err(to_py)?;
+                    check(&mo, &co, &go)?;
+                    Ok((pool::into_numpy(py, b, &[NQ, NQ], mo)?, pool::into_numpy(py, b, &[NQ], co)?, pool::into_numpy(py, b, &[NQ], go)?))
                 }
                 None => {
                     let n = b.unwrap_or(1);
