@@ -7,7 +7,8 @@
 //! The set of `tests/no_alloc.rs`: back toes held, front legs locked, spine on a path
 //! (9 rows), a torque table, projection on; the argument is the number of 1e-4 s steps.
 //! A second argument N > 1 runs N take-offs as one stack (four at a time in lanes; set
-//! `RAYON_NUM_THREADS=1` to count one thread's work), e.g. `... callgrind_takeoff 200 4`.
+//! `RAYON_NUM_THREADS=1` to count one thread's work), e.g. `... callgrind_takeoff 200 4`;
+//! with `FREE=1` the runs are free (no constraints, no torques) from the same state.
 use flexspine_core::*;
 use std::f64::consts::PI;
 fn main() {
@@ -19,8 +20,9 @@ fn main() {
         items.push(Constraint::Lock { dof: d, angle: q0[d] });
     }
     items.push(Constraint::Path { dof: 3, path: JointPath::Harmonic { offset: -0.3, amplitude: 0.0, omega: 15.0, phase: 0.0 } });
-    let set = ConstraintSet::new(items).unwrap();
-    let torques = Torques::table(vec![0.0, 0.1], vec![[0.0, 0.0, 0.0, 0.0, 30.0, 10.0, 30.0, 10.0]; 2]).unwrap();
+    let free = std::env::var("FREE").is_ok_and(|v| v == "1");
+    let set = if free { ConstraintSet::empty() } else { ConstraintSet::new(items).unwrap() };
+    let torques = if free { Torques::Zero } else { Torques::table(vec![0.0, 0.1], vec![[0.0, 0.0, 0.0, 0.0, 30.0, 10.0, 30.0, 10.0]; 2]).unwrap() };
     let steps: usize = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(500);
     let opts = SimOptions { t_end: steps as f64 * 1e-4, dt: 1e-4, ..SimOptions::default() };
     let runs: usize = std::env::args().nth(2).map(|s| s.parse().unwrap()).unwrap_or(1);
