@@ -455,7 +455,6 @@ def _paper_takeoff(ctxs: Sequence[Any], flex: List[int], t: np.ndarray, force: n
 
 def _paper_finish(ctxs, flex, t, force, robot, P, ints, force_stats, out, m0, g, J, J_S) -> None:
     """``paper_synthesis`` and ``method_summary`` for the flexible cases ``flex`` of a group."""
-    from flexspine.paper.coordinates import rigid_coordinates
     from flexspine.paper.energy import cumulative_integral
     from flexspine.paper.torques import rigid_torques
 
@@ -468,9 +467,9 @@ def _paper_finish(ctxs, flex, t, force, robot, P, ints, force_stats, out, m0, g,
     grids = {}
     for tq in torques:
         key = ("grid", id(rf), tq, len(t), float(t[-1]))
-        if key not in ctx0.cache:
-            ctx0.cache[key] = (rigid_coordinates(rf, t=t, knee=ctx0.knee),
-                               rigid_torques(rf, variant=tq, t=t, knee=ctx0.knee))
+        if key not in ctx0.cache:        # the key and value of methods._paper's cache
+            tqr = rigid_torques(rf, variant=tq, t=t, knee=ctx0.knee)
+            ctx0.cache[key] = (tqr, tqr)
         rg, tg = ctx0.cache[key]
         wkey = ("paper_w_u", key)
         if wkey not in ctx0.cache:

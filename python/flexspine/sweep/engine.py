@@ -203,11 +203,14 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
     needs_sim = any(m.needs_simulation for m in methods)
     trajs: Dict[int, Any] = {}
     if needs_sim:
-        groups: Dict[Tuple[int, float], List[int]] = {}
+        # grouped by robot model (base robot and k_s, not the Robot object: eq. 21's k_s is the same
+        # for every start angle of a rigid plan, and takeoff_plan makes one Robot per plan), so that
+        # simulate_many gets many runs and fills its four-run lanes
+        groups: Dict[Tuple[int, float, float], List[int]] = {}
         for i, (_, ctx, err, _) in enumerate(prepared):
             if ctx is not None:
-                groups.setdefault((id(ctx.plan.robot), ctx.dt), []).append(i)
-        for (_, dt), idx_all in groups.items():
+                groups.setdefault((id(ctx.robot), float(ctx.plan.robot.k_s), ctx.dt), []).append(i)
+        for (_, _, dt), idx_all in groups.items():
             # cases that share a plan object (the rigid trunk's) are simulated once
             first: Dict[int, int] = {}
             for i in idx_all:

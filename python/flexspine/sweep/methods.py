@@ -114,7 +114,6 @@ def method_names() -> Tuple[str, ...]:
 
 
 def _paper(ctx: CaseContext) -> Dict[str, Any]:
-    from flexspine.paper.coordinates import rigid_coordinates
     from flexspine.paper.flexible import paper_rigid, paper_synthesis
     from flexspine.paper.torques import rigid_torques
 
@@ -127,8 +126,8 @@ def _paper(ctx: CaseContext) -> Dict[str, Any]:
     t = np.asarray(ctx.full.takeoff.t, dtype=float)
     key = ("grid", id(ctx.rigid), plan.torques, len(t), float(t[-1]))
     if key not in ctx.cache:
-        ctx.cache[key] = (rigid_coordinates(ctx.rigid, t=t, knee=ctx.knee),
-                          rigid_torques(ctx.rigid, variant=plan.torques, t=t, knee=ctx.knee))
+        tq = rigid_torques(ctx.rigid, variant=plan.torques, t=t, knee=ctx.knee)
+        ctx.cache[key] = (tq, tq)           # its q, qd, qdd are rigid_coordinates(rigid, t, knee)
     rg, tg = ctx.cache[key]
     return paper_synthesis(ctx.rigid, ctx.full, plan.spine_motion, plan.start, dt=ctx.dt, robot=ctx.robot,
                            rigid_grid=rg, torque_grid=tg).summary
