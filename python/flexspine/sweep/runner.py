@@ -294,6 +294,12 @@ def _task(chunk: int, rows: List[Dict[str, Any]], settings: SweepSettings, robot
     return chunk, to_table(cols, schema(robot_axes))
 
 
+def _grid_task(chunk: int, job: Tuple[Grid, int, SweepSettings, Tuple[str, ...], Optional[Tuple[str, Any]]]):
+    """:func:`_task` of chunk ``chunk`` of ``job = (grid, chunk_size, settings, robot_axes, write_to)``."""
+    grid, size, settings, robot_axes, write_to = job
+    return _task(chunk, grid.rows(chunk * size, (chunk + 1) * size), settings, robot_axes, write_to)
+
+
 def _failed_rows(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSettings,
                  robot_axes: Sequence[str], reason: str) -> Dict[str, List[Any]]:
     from .engine import _append, _empty_columns
@@ -435,7 +441,8 @@ def sweep(grid: Union[Grid, Mapping[str, Any], Any], methods: Sequence[str] = ("
         if backend == "processes":
             _run_processes(todo, rows_of, settings, robot_axes, workers, finish, (folder, sch))
         else:
-            _run_dask(todo, rows_of, settings, robot_axes, workers, finish, client, scheduler, (folder, sch))
+            _run_dask(todo, rows_of, settings, robot_axes, workers, finish, client, scheduler, (folder, sch),
+                      grid=grid, chunk_size=chunk_size)
     t_end = time.perf_counter()
     return SweepResult(folder, timings={"run": t_end - t_run, "total": t_end - t_start,
                                         "cases_run": sum(min(chunk_size, n - k * chunk_size) for k in todo)})
@@ -504,7 +511,8 @@ def _pool_rounds(pending: List[int], attempts: Dict[int, int], n_workers: int, c
 
 def _run_dask(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]]], settings: SweepSettings,
               robot_axes: Tuple[str, ...], workers: Optional[int], finish: Callable[[int, Any], None],
-              client: Any, scheduler: Optional[str], write_to: Optional[Tuple[str, Any]] = None) -> None:
+              client: Any, scheduler: Optional[str], write_to: Optional[Tuple[str, Any]] = None, *,
+              grid: Grid, chunk_size: int) -> None:
     from distributed import Client, LocalCluster, as_completed
     from distributed.scheduler import KilledWorker
 
@@ -532,8 +540,14 @@ def _run_dask(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]]], s
         futures = as_completed()
         keys: Dict[str, int] = {}
 
+        # what every task shares goes to the workers once; a task is then (chunk, job): the scheduler
+        # keeps memory for the arguments of every task it has seen (~200 kB for 256 rows), which made
+        # the client grow with the number of chunks
+        job = client.scatter((grid, chunk_size, settings, robot_axes, write_to if local else None), broadcast=True,
+                             hash=False)
+
         def submit(k: int) -> None:
-            fut = client.submit(_task, k, rows_of(k), settings, robot_axes, write_to if local else None, pure=False,
+            fut = client.submit(_grid_task, k, job, pure=False,
                                 key=f"flexspine-chunk-{k}-{os.getpid()}-{time.monotonic_ns()}")
             keys[fut.key] = k
             futures.add(fut)
