@@ -22,7 +22,7 @@
 //! which fall back to the general Schur complement or report the error. The results
 //! agree with the scalar functions to round-off.
 
-use super::dynamics_terms::terms_of;
+use super::dynamics_terms::{terms_of, Terms};
 use super::forward_dynamics::{bias_rhs, LaneLdl};
 use super::{splat, F, LANES};
 use crate::constraints::{Constraint, ConstraintSet};
@@ -189,11 +189,13 @@ pub(crate) struct LaneEval {
     pub(crate) bad: u32,
 }
 
-/// The two uses of the kernel.
+/// The uses of the kernel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Mode {
-    /// qdd and the multipliers.
+    /// qdd, the multipliers and the energy (the evaluation that ends a step).
     Dynamics,
+    /// qdd alone (the stages k2, k3, k4 of a step): no multipliers, no energy.
+    Stage,
     /// The projection's corrections of q and qd (one factorisation, two solves).
     Projection,
 }
@@ -220,9 +222,29 @@ fn kernel(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut
 #[inline(always)]
 fn kernel_rows<const NG: usize>(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut LaneEval) {
     let (q, qd) = (&inp.q, &inp.qd);
-    let tm = terms_of(model, q, qd, mode == Mode::Dynamics);
+    let tm = terms_of(model, q, qd, mode != Mode::Projection);
     let m = LaneLdl::mass_matrix(&tm);
-    // energy: T = qd^T M qd / 2 from the compact lower triangle, V = g sum m_b y_b + k_s phi^2 / 2
+    if mode == Mode::Dynamics {
+        energy(model, &tm, &m, q, qd, out);
+    }
+    let mut toe_x = [splat(0.0); NTOE];
+    for toe in 0..NTOE {
+        let (b, dl) = (model.toe_body[toe], model.toe_offset[toe]);
+        for ln in 0..LANES {
+            toe_x[toe][ln] = tm.ox[b][ln] + dl * tm.cs[b][ln];
+            out.toe_y[toe][ln] = tm.oy[b][ln] + dl * tm.sn[b][ln];
+        }
+    }
+    let r = match mode {
+        Mode::Dynamics | Mode::Stage => bias_rhs(model, &tm, q, &inp.tau),
+        Mode::Projection => [splat(0.0); NQ],
+    };
+    rows_and_solve::<NG>(model, layout, inp, mode, &tm, &m, &toe_x, &r, out);
+}
+
+/// T = qd^T M qd / 2 from the compact lower triangle of M, V = g sum m_b y_b + k_s phi_S^2 / 2.
+#[inline(always)]
+fn energy(model: &Model, tm: &Terms, m: &LaneLdl, q: &[F; NQ], qd: &[F; NQ], out: &mut LaneEval) {
     let mut twice_t = splat(0.0);
     for i in 0..NQ {
         for ln in 0..LANES {
@@ -240,18 +262,25 @@ fn kernel_rows<const NG: usize>(model: &Model, layout: &Layout, inp: &LaneInput,
         out.kinetic[ln] = 0.5 * twice_t[ln];
         out.potential[ln] = g * (tm.mass * tm.oy[0][ln] + tm.hy[0][ln]) + 0.5 * model.params.k_s * q[3][ln] * q[3][ln];
     }
-    let mut toe_x = [splat(0.0); NTOE];
-    for toe in 0..NTOE {
-        let (b, dl) = (model.toe_body[toe], model.toe_offset[toe]);
-        for ln in 0..LANES {
-            toe_x[toe][ln] = tm.ox[b][ln] + dl * tm.cs[b][ln];
-            out.toe_y[toe][ln] = tm.oy[b][ln] + dl * tm.sn[b][ln];
-        }
-    }
-    let r = match mode {
-        Mode::Dynamics => bias_rhs(model, &tm, q, &inp.tau),
-        Mode::Projection => [splat(0.0); NQ],
-    };
+}
+
+/// The constraint rows, the factorisations and the solve of the evaluation.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn rows_and_solve<const NG: usize>(
+    model: &Model,
+    layout: &Layout,
+    inp: &LaneInput,
+    mode: Mode,
+    tm: &Terms,
+    m: &LaneLdl,
+    toe_x: &[F; NTOE],
+    r: &[F; NQ],
+    out: &mut LaneEval,
+) {
+    let (q, qd) = (&inp.q, &inp.qd);
+    let m = *m;
+    let r = *r;
     if layout.n == 0 {
         let mut m = m;
         out.bad = m.factor() | forced_bad();
@@ -391,7 +420,7 @@ fn kernel_rows<const NG: usize>(model: &Model, layout: &Layout, inp: &LaneInput,
     }
     let sys = Reduced { layout, m: &m, mf: &mf, ga: &ga, xg: &xg, l: &l };
     match mode {
-        Mode::Dynamics => {
+        Mode::Dynamics | Mode::Stage => {
             let mut gamma = [splat(0.0); NQ];
             for k in 0..layout.n {
                 for ln in 0..LANES {
@@ -399,11 +428,11 @@ fn kernel_rows<const NG: usize>(model: &Model, layout: &Layout, inp: &LaneInput,
                     gamma[k][ln] = acc[k][ln] - 2.0 * w * out.err_rate[k][ln] - w * w * out.err[k][ln];
                 }
             }
-            (out.x, out.y) = sys.solve(&r, &gamma);
+            (out.x, out.y) = sys.solve(&r, &gamma, mode == Mode::Dynamics);
         }
         Mode::Projection => {
-            out.x = sys.solve(&r, &out.err).0;
-            out.y = sys.solve(&r, &out.err_rate).0;
+            out.x = sys.solve(&r, &out.err, false).0;
+            out.y = sys.solve(&r, &out.err_rate, false).0;
         }
     }
     out.bad = bad | forced_bad();
@@ -438,9 +467,10 @@ struct Reduced<'a, const NG: usize> {
 }
 
 impl<const NG: usize> Reduced<'_, NG> {
-    /// `(x, mu)` for the right-hand sides `r` (12) and `gamma` (one per row of the set).
+    /// `(x, mu)` for the right-hand sides `r` (12) and `gamma` (one per row of the set);
+    /// without `multipliers`, `mu` is left zero.
     #[inline(always)]
-    fn solve(&self, r: &[F; NQ], gamma: &[F; NQ]) -> ([F; NQ], [F; NQ]) {
+    fn solve(&self, r: &[F; NQ], gamma: &[F; NQ], multipliers: bool) -> ([F; NQ], [F; NQ]) {
         let (layout, m, mf, ga, xg, l, ng) = (self.layout, self.m, self.mf, self.ga, self.xg, self.l, NG);
         let unit = &layout.unit[..layout.n_unit];
         // y = M_FF^-1 (r_F - M_FU x_U), then x_U into its joint entries
@@ -504,6 +534,9 @@ impl<const NG: usize> Reduced<'_, NG> {
         }
         // multipliers in the order of the set's rows: mu_U = (M x - r - A_G^T mu_G)_U
         let mut mu = [splat(0.0); NQ];
+        if !multipliers {
+            return (x, mu);
+        }
         for g in 0..ng {
             mu[layout.toes[g / 2].0 + g % 2] = mu_g[g];
         }

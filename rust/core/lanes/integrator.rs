@@ -135,7 +135,7 @@ fn stage<'s>(
     if !inputs(slots, live, errors, t, q, qd, true, inp) {
         return qdd;
     }
-    evaluate_lanes(model, layout, inp, Mode::Dynamics, ev);
+    evaluate_lanes(model, layout, inp, Mode::Stage, ev);
     for l in 0..LANES {
         if !live[l] {
             continue;
