@@ -349,12 +349,9 @@ pub(crate) fn time_based(torques: &Torques) -> bool {
 
 impl Stepper<'_> {
     /// Before an evaluation of time-based torques ([`time_based`]) made elsewhere (the
-    /// four-lane kernels): the range check of the state, and the torques of the
-    /// evaluation, counted and recorded as [`Stepper::eval`] does.
-    pub(crate) fn pre_eval(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<VecU> {
-        if q.iter().chain(qd.iter()).any(|v| !(v.abs() <= MAX_STATE)) {
-            return Err(out_of_range(t, q, qd));
-        }
+    /// four-lane kernels, which check the state's range themselves): the torques of the
+    /// evaluation at `t`, counted and recorded as [`Stepper::eval`] does.
+    pub(crate) fn stage_torques(&mut self, t: f64) -> VecU {
         self.u = match self.torques {
             Torques::Stages(rows) => VecU::from_column_slice(&rows[self.evals.min(rows.len() - 1)]),
             other => other.at(t),
@@ -363,7 +360,7 @@ impl Stepper<'_> {
         if let Some(rec) = self.stage_u.as_mut() {
             rec.extend_from_slice(self.u.as_slice());
         }
-        Ok(self.u)
+        self.u
     }
 
     pub(crate) fn eval(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<ConstrainedAcceleration> {

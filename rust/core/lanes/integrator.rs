@@ -18,7 +18,7 @@
 use super::constrained::{evaluate_lanes, LaneEval, LaneInput, Layout, Mode};
 use super::{F, LANES};
 use crate::error::{Error, Result};
-use crate::forward_dynamics::{generalized_torque, project_into, ConstrainedAcceleration};
+use crate::forward_dynamics::{project_into, ConstrainedAcceleration};
 use crate::integrator::{out_of_range, EvalInfo, Phase, Trajectory, MAX_STATE};
 use crate::kinematics::VecQ;
 use crate::model::{Model, NQ, NTOE, NU};
@@ -70,8 +70,9 @@ fn column(v: &[F; NQ], l: usize) -> VecQ {
 }
 
 /// The inputs of the live lanes (`live[l]`); the other lanes repeat the first live one.
-/// With `torques`, each live lane's [`crate::integrator::Stepper::pre_eval`] runs first
-/// (range check, torques, evaluation count); a lane whose check fails dies with its error.
+/// With `torques`, each live lane's state is range-checked as by
+/// [`crate::integrator::Stepper::eval`] (a lane out of range dies with its error) and its
+/// torques evaluated and counted ([`crate::integrator::Stepper::stage_torques`]).
 #[allow(clippy::too_many_arguments)]
 fn inputs<'s>(
     slots: &mut [Option<(usize, Phase<'s>)>; LANES],
@@ -83,19 +84,37 @@ fn inputs<'s>(
     torques: bool,
     inp: &mut LaneInput<'s>,
 ) -> bool {
-    let mut u = [crate::forward_dynamics::VecU::zeros(); LANES];
+    let Some(first) = (0..LANES).find(|&l| live[l]) else { return false };
     for l in 0..LANES {
-        if !live[l] {
-            continue;
+        let src = if live[l] { l } else { first };
+        for i in 0..NQ {
+            inp.q[i][l] = q[src][i];
+            inp.qd[i][l] = qd[src][i];
         }
-        let (_, phase) = slots[l].as_mut().expect("a live lane holds a run");
-        if torques {
-            match phase.st.pre_eval(t[l], &q[l], &qd[l]) {
-                Ok(ul) => u[l] = ul,
-                Err(e) => {
-                    errors[l] = Some(e);
-                    live[l] = false;
-                }
+    }
+    if torques {
+        // the range check of Stepper::eval, for the four lanes at once
+        let mut out_of = [false; LANES];
+        for i in 0..NQ {
+            for l in 0..LANES {
+                out_of[l] |= !(inp.q[i][l].abs() <= MAX_STATE) | !(inp.qd[i][l].abs() <= MAX_STATE);
+            }
+        }
+        for l in 0..LANES {
+            if !live[l] {
+                continue;
+            }
+            if out_of[l] {
+                errors[l] = Some(out_of_range(t[l], &q[l], &qd[l]));
+                live[l] = false;
+                continue;
+            }
+            let u = slots[l].as_mut().expect("a live lane holds a run").1.st.stage_torques(t[l]);
+            for i in 0..4 {
+                inp.tau[i][l] = 0.0;
+            }
+            for k in 0..NU {
+                inp.tau[4 + k][l] = u[k];
             }
         }
     }
@@ -106,11 +125,12 @@ fn inputs<'s>(
         inp.t[l] = t[src];
         inp.w[l] = st.w;
         inp.sets[l] = st.set;
-        let tau = generalized_torque(&u[src]);
-        for i in 0..NQ {
-            inp.q[i][l] = q[src][i];
-            inp.qd[i][l] = qd[src][i];
-            inp.tau[i][l] = tau[i];
+        if src != l {
+            for i in 0..NQ {
+                inp.q[i][l] = q[src][i];
+                inp.qd[i][l] = qd[src][i];
+                inp.tau[i][l] = inp.tau[i][src];
+            }
         }
     }
     true
