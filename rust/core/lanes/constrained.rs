@@ -279,16 +279,14 @@ fn rows_and_solve<const NG: usize>(
     out: &mut LaneEval,
 ) {
     let (q, qd) = (&inp.q, &inp.qd);
-    let m = *m;
-    let r = *r;
     if layout.n == 0 {
-        let mut m = m;
-        out.bad = m.factor() | forced_bad();
-        out.x = r;
-        m.solve(&mut out.x);
+        let mut full = *m;
+        out.bad = full.factor() | forced_bad();
+        out.x = *r;
+        full.solve(&mut out.x);
         return;
     }
-    let mut full = m;
+    let mut full = *m;
     let mut bad = full.factor();
 
     // the rows: A of the toes (dense lane rows), Phi, dPhi/dt, b'' - Adot qd, A qd
@@ -363,7 +361,7 @@ fn rows_and_solve<const NG: usize>(
     }
 
     // M_FF with the joint coordinates decoupled, and the toe rows' X_G, S
-    let mut mf = m;
+    let mut mf = *m;
     for &(_, u) in &layout.unit[..layout.n_unit] {
         mf.d[u] = splat(1.0);
         for a in 0..DEPTH[u] {
@@ -418,7 +416,7 @@ fn rows_and_solve<const NG: usize>(
             }
         }
     }
-    let sys = Reduced { layout, m: &m, mf: &mf, ga: &ga, xg: &xg, l: &l };
+    let sys = Reduced { layout, m, mf: &mf, ga: &ga, xg: &xg, l: &l };
     match mode {
         Mode::Dynamics | Mode::Stage => {
             let mut gamma = [splat(0.0); NQ];
@@ -428,11 +426,11 @@ fn rows_and_solve<const NG: usize>(
                     gamma[k][ln] = acc[k][ln] - 2.0 * w * out.err_rate[k][ln] - w * w * out.err[k][ln];
                 }
             }
-            (out.x, out.y) = sys.solve(&r, &gamma, mode == Mode::Dynamics);
+            (out.x, out.y) = sys.solve(r, &gamma, mode == Mode::Dynamics);
         }
         Mode::Projection => {
-            out.x = sys.solve(&r, &out.err, false).0;
-            out.y = sys.solve(&r, &out.err_rate, false).0;
+            out.x = sys.solve(r, &out.err, false).0;
+            out.y = sys.solve(r, &out.err_rate, false).0;
         }
     }
     out.bad = bad | forced_bad();
