@@ -1035,7 +1035,9 @@ class Robot:
         Parameters
         ----------
         q0, qd0 : array_like, shape (12,) or (N, 12)
-            Initial state(s); a stack of N runs in parallel and returns a list.
+            Initial state(s); a stack of N runs in parallel and returns a list (with
+            torques that are a function of time, four runs at a time: see
+            :meth:`simulate_many`).
         t_end : float
             End of the phase [s] (unless an event comes first).
         dt : float, default 1e-4
@@ -1138,7 +1140,11 @@ class Robot:
         """Independent simulations in parallel in Rust, each with its own constraints, torques, state and times.
 
         For parameter sweeps; the step, events and drift control are shared (see
-        :meth:`simulate` for their meaning).
+        :meth:`simulate` for their meaning). Runs whose torques are a function of time
+        (none, a constant, a time table, a per-stage table) are integrated four at a
+        time (the four-lane RK4 of the core, every check of :meth:`simulate` kept per
+        run): each run gives the same bits whichever runs share the call, and agrees
+        with the same run simulated alone by :meth:`simulate` to round-off.
 
         Parameters
         ----------
