@@ -19,6 +19,7 @@ dies is run again (Dask: by the scheduler; processes: on a new pool), up to
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -27,7 +28,7 @@ import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, TextIO, Tuple, Union
+from typing import Any, Callable, Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, TextIO, Tuple, Union
 
 from .engine import SweepSettings, run_chunk
 from .grid import Grid, GridError
@@ -42,6 +43,12 @@ MAX_ATTEMPTS = 3
 BACKENDS = ("dask", "processes")
 #: Environment of a worker process: one thread per worker for Rust (rayon) and BLAS.
 WORKER_ENV = {"RAYON_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: Environment variables removed from a worker process's environment.  MALLOC_TRIM_THRESHOLD_
+#: (Dask sets it to 64 kB for its workers, and into the parent's environment when it spawns
+#: them): setting it turns off glibc's dynamic mmap threshold, so that every numpy array above
+#: 128 kB is a fresh mmap and its pages are faulted in and zeroed again on every use (4.4x the
+#: page faults on these tasks and 4-12 % more CPU).
+UNSET_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
 #: Dask configuration of a LocalCluster the sweep starts itself (scheduler, nannies, workers).
 #: The workers' statistical profiler samples the running task's stack every 10 ms (~10 % of a
 #: worker's CPU on these tasks); the event-loop ticks (20 ms), the memory monitors (100 ms) and
@@ -50,7 +57,30 @@ WORKER_ENV = {"RAYON_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_TH
 #: progress and needs none of these samples.
 WORKER_DASK_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
                       "distributed.worker.memory.monitor-interval": "1s",
-                      "distributed.admin.system-monitor.interval": "5s"}
+                      "distributed.admin.system-monitor.interval": "5s",
+                      **{f"distributed.nanny.pre-spawn-environ.{k}": None for k in UNSET_IN_WORKERS}}
+
+
+@contextlib.contextmanager
+def _spawn_environ() -> Iterator[None]:
+    """``os.environ`` for spawning worker processes: WORKER_ENV set, UNSET_IN_WORKERS removed.
+
+    The worker processes inherit it at spawn, before they import numpy (OpenBLAS) or start
+    rayon; the previous environment is restored afterwards.
+    """
+    keys = list(WORKER_ENV) + list(UNSET_IN_WORKERS)
+    saved = {k: os.environ.get(k) for k in keys}
+    os.environ.update(WORKER_ENV)
+    for k in UNSET_IN_WORKERS:
+        os.environ.pop(k, None)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 class SweepProgress:
@@ -457,17 +487,8 @@ def _run_processes(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]
     attempts: Dict[int, int] = {k: 0 for k in todo}
     pending = list(todo)
     ctx = mp.get_context("spawn")
-    # the workers inherit WORKER_ENV at spawn, before they import numpy (OpenBLAS) or start rayon
-    saved = {k: os.environ.get(k) for k in WORKER_ENV}
-    os.environ.update(WORKER_ENV)
-    try:
+    with _spawn_environ():              # the pool (and a rebuilt one) spawns its workers in here
         _pool_rounds(pending, attempts, n_workers, ctx, rows_of, settings, robot_axes, finish, write_to)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def _pool_rounds(pending: List[int], attempts: Dict[int, int], n_workers: int, ctx: Any,
@@ -526,7 +547,7 @@ def _run_dask(todo: List[int], rows_of: Callable[[int], List[Dict[str, Any]]], s
 
             # the scheduler and the nannies read WORKER_DASK_CONFIG when they start; the nannies
             # hand it to their workers
-            with dask.config.set(WORKER_DASK_CONFIG):
+            with dask.config.set(WORKER_DASK_CONFIG), _spawn_environ():
                 cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                        processes=True, dashboard_address=":0", env=dict(WORKER_ENV),
                                        silence_logs=40)
