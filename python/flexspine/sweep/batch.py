@@ -101,12 +101,6 @@ def _dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", a2, b2).reshape(shape[:-1])
 
 
-def _crossing_times(t: np.ndarray, y: np.ndarray, level: float) -> float:
-    from flexspine.paper.fullmodel import _crossing_time
-
-    return _crossing_time(t, y, level)
-
-
 def _root(y0: float, vy: float, g: float, w: float, d0: float, d1: float, lo: float, hi: float) -> float:
     """``freeflight._root`` on the closed-form toe height (scalar arithmetic)."""
     def f(s: float) -> float:
@@ -217,7 +211,7 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
     (['paper', 'full'], ['ok', 'ok'])
     """
     from flexspine import JointLock
-    from flexspine.paper.fullmodel import BELOW_GROUND_TOL, _FRONT_TOES
+    from flexspine.paper.fullmodel import BELOW_GROUND_TOL, _FRONT_TOES, _crossing_time
     from flexspine.paper.rigid import trunk_inertia
     from flexspine.paper.spine import spine_inertia
 
@@ -405,8 +399,8 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
                 "landing_phi_B_deg": math.degrees(phi_b_end[b]), "landing_phi_F_deg": math.degrees(phi_f_end[b]),
                 "liftoff_phi_B_deg": math.degrees(phi_b_lo[b]), "spine_angle_LO_deg": math.degrees(phi_s_lo[b]),
                 "flight_end": fl["end"][b], "touchdown_toe": fl["toe"][b],
-                "com_criterion_time": _crossing_times(fl["t"][b, :k1], fl["com_y"][b, :k1],
-                                                      float(y_lo[b]) + float(ctxs[b].case.y_LA)),
+                "com_criterion_time": _crossing_time(fl["t"][b, :k1], fl["com_y"][b, :k1],
+                                                     float(y_lo[b]) + float(ctxs[b].case.y_LA)),
                 "spine": p.spine, "torques": p.torques,
             })
             if lifts[b]:
