@@ -352,3 +352,16 @@ def test_batched_finish_equals_the_per_case_functions_to_the_bit(monkeypatch):
     monkeypatch.setattr(fullmodel, "simulate_full_model", forbidden)
     again = pd.DataFrame(run_chunk(0, grid.rows()[:12], SweepSettings()))  # a run's bits do not depend on its chunk
     pd.testing.assert_frame_equal(again, batched.iloc[:24].reset_index(drop=True), check_exact=True)
+
+
+def test_worker_environment_is_set_for_spawning_and_restored(monkeypatch):
+    from flexspine.sweep.runner import UNSET_IN_WORKERS, WORKER_DASK_CONFIG, WORKER_ENV, _spawn_environ
+
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")           # as a LocalCluster leaves it
+    monkeypatch.delenv("RAYON_NUM_THREADS", raising=False)
+    with _spawn_environ():
+        assert all(os.environ[k] == v for k, v in WORKER_ENV.items())
+        assert not any(k in os.environ for k in UNSET_IN_WORKERS)
+    assert os.environ["MALLOC_TRIM_THRESHOLD_"] == "65536" and "RAYON_NUM_THREADS" not in os.environ
+    assert WORKER_DASK_CONFIG["distributed.worker.profile.enabled"] is False
+    assert WORKER_DASK_CONFIG["distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"] is None
