@@ -24,7 +24,7 @@ use crate::errors::memory_error;
 pub const POOL_BYTES: usize = 256 << 20;
 
 /// Most buffers the pool keeps.
-pub const MAX_BUFFERS: usize = 8;
+pub const MAX_BUFFERS: usize = 32;
 
 /// Buffers below this size \[bytes\] are not kept (the allocator reuses small blocks).
 const MIN_POOLED_BYTES: usize = 1 << 20;
@@ -64,7 +64,34 @@ pub fn take(len: usize) -> PyResult<Vec<f64>> {
     if ptr.is_null() {
         return Err(memory_error(len));
     }
+    advise_huge_pages(ptr, layout.size());
     Ok(unsafe { Vec::from_raw_parts(ptr, len, len) })
+}
+
+/// Ask for transparent huge pages for a new block of at least 4 MiB before its first
+/// write, as numpy does for its large arrays: a kernel writing 23 MiB of M into 4 KiB
+/// pages spent ~25 % more time than into numpy's arrays (TLB misses), and faulted
+/// 6,500 pages in instead of a dozen. Advice only: without it (or on other systems)
+/// the memory is the same.
+fn advise_huge_pages(ptr: *mut f64, bytes: usize) {
+    #[cfg(target_os = "linux")]
+    {
+        const PAGE: usize = 4096;
+        if bytes < (4 << 20) {
+            return;
+        }
+        let start = (ptr as usize).div_ceil(PAGE) * PAGE;
+        let end = ptr as usize + bytes;
+        if end > start {
+            // SAFETY: [start, end) lies inside the block just allocated; MADV_HUGEPAGE
+            // changes no contents and its failure is harmless.
+            unsafe {
+                libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = (ptr, bytes);
 }
 
 /// Keep `v` for a later [`take`] if it is large enough; the oldest buffers leave the
