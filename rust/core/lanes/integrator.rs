@@ -118,6 +118,7 @@ fn inputs<'s>(
             }
         }
     }
+    // the first live lane again (one may have died in its range check)
     let Some(first) = (0..LANES).find(|&l| live[l]) else { return false };
     for l in 0..LANES {
         let src = if live[l] { l } else { first };
