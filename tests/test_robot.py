@@ -366,3 +366,15 @@ def test_new_arrays_of_batched_calls_recycle_their_memory(robot):
     assert M3.__array_interface__["data"][0] == address      # the released buffer, reused
     np.testing.assert_array_equal(M3, ref[0])                # and fully rewritten
     np.testing.assert_array_equal(G3, ref[2])
+
+
+def test_motion_samples_equal_the_separate_kinematics_calls_to_the_bit(robot):
+    rng = np.random.default_rng(12)
+    Q, QD = rng.uniform(-3, 3, (37, 12)), rng.uniform(-3, 3, (37, 12))
+    s = robot._motion_samples(Q, QD)
+    np.testing.assert_array_equal(s["trunk_com"], robot.trunk_com(Q))
+    np.testing.assert_array_equal(s["trunk_com_velocity"], robot.trunk_com_velocity(Q, QD))
+    np.testing.assert_array_equal(s["toe_positions"], robot.toe_positions(Q))
+    np.testing.assert_array_equal(s["toe_velocities"], robot.toe_velocities(Q, QD))
+    for k, v in robot.energy_terms(Q, QD).items():
+        np.testing.assert_array_equal(s[k], v)

@@ -997,6 +997,30 @@ class Robot:
             return {k: float(e[i]) for i, k in enumerate(keys)}
         return {k: e[:, i] for i, k in enumerate(keys)}
 
+    def _motion_samples(self, q, qd) -> Dict[str, np.ndarray]:
+        """The trunk CoM and its velocity, the toe positions and velocities and the energy
+        terms of a stack of states, from one kinematics pass per state (what a take-off
+        record reads; the same numbers, to the bit, as :meth:`trunk_com`,
+        :meth:`trunk_com_velocity`, :meth:`toe_positions`, :meth:`toe_velocities` and
+        :meth:`energy_terms`).
+
+        Parameters
+        ----------
+        q, qd : array_like, shape (N, 12)
+            Coordinates [m, rad] and velocities [m/s, rad/s].
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``trunk_com``, ``trunk_com_velocity`` (N, 2); ``toe_positions``,
+            ``toe_velocities`` (N, 4, 2); ``translational``, ``rotational``, ``gravity``,
+            ``spring`` (N,) [m, m/s, J].
+        """
+        s = self._kin("motion_samples", q, qd).reshape(-1, 24)
+        return {"trunk_com": s[:, 0:2], "trunk_com_velocity": s[:, 2:4],
+                "toe_positions": s[:, 4:12].reshape(-1, 4, 2), "toe_velocities": s[:, 12:20].reshape(-1, 4, 2),
+                "translational": s[:, 20], "rotational": s[:, 21], "gravity": s[:, 22], "spring": s[:, 23]}
+
     def energy(self, q, qd):
         """Kinetic and potential energy: T of Appendix A eq. a and V of eq. b.
 

@@ -249,11 +249,11 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
 
     # --- the take-off record (fullmodel._record): kinematics on the stack of all states
     Qf, QDf = Q.reshape(B * n, 12), QD.reshape(B * n, 12)
-    com = np.asarray(robot.trunk_com(Qf), dtype=float).reshape(B, n, 2)
-    com_vel = np.asarray(robot.trunk_com_velocity(Qf, QDf), dtype=float).reshape(B, n, 2)
-    toes = np.asarray(robot.toe_positions(Qf), dtype=float).reshape(B, n, 4, 2)
-    toe_vel = np.asarray(robot.toe_velocities(Qf, QDf), dtype=float).reshape(B, n, 4, 2)
-    terms = robot.energy_terms(Qf, QDf)
+    terms = robot._motion_samples(Qf, QDf)                                          # one kinematics pass
+    com = terms["trunk_com"].reshape(B, n, 2)
+    com_vel = terms["trunk_com_velocity"].reshape(B, n, 2)
+    toes = terms["toe_positions"].reshape(B, n, 4, 2)
+    toe_vel = terms["toe_velocities"].reshape(B, n, 4, 2)
     trans = np.asarray(terms["translational"], dtype=float).reshape(B, n)
     rot = np.asarray(terms["rotational"], dtype=float).reshape(B, n)
     grav = np.asarray(terms["gravity"], dtype=float).reshape(B, n)

@@ -102,6 +102,10 @@ fn writable<'py>(arr: &Bound<'py, PyArrayDyn<f64>>, name: &str) -> PyResult<nump
         .map_err(|_| arg_error(name, "must be writeable and must not share memory with an input or another output"))
 }
 
+/// Values per state of the `motion_samples` kinematics: trunk CoM (2), its velocity (2),
+/// toe positions (8) and velocities (8), energy terms (4).
+const MOTION_SAMPLES: usize = 24;
+
 /// Outputs of at least this many bytes live in recycled buffers ([`pool`]).
 const NUMPY_OUTPUT_BYTES: usize = 1 << 20;
 
@@ -389,7 +393,7 @@ impl PyModel {
                 Some(v) => Some(StateArg::new("qd", v, &[NQ])?),
                 None => None,
             };
-            let needs_v = matches!(what, "toe_velocities" | "toe_jdot_qd" | "body_velocities" | "trunk_com_velocity" | "com_velocity" | "momentum" | "energy_terms");
+            let needs_v = matches!(what, "toe_velocities" | "toe_jdot_qd" | "body_velocities" | "trunk_com_velocity" | "com_velocity" | "momentum" | "energy_terms" | "motion_samples");
             if needs_v && va.is_none() {
                 return Err(arg_error("qd", format!("{what} needs the velocities qd")));
             }
@@ -401,6 +405,7 @@ impl PyModel {
                 "trunk_com" | "trunk_com_velocity" | "com" | "com_velocity" => vec![2],
                 "momentum" => vec![3],
                 "energy_terms" => vec![4],
+                "motion_samples" => vec![MOTION_SAMPLES],
                 _ => return Err(PyValueError::new_err(format!("unknown kinematic quantity {what:?}"))),
             };
             let qs = qa.slice()?;
@@ -459,6 +464,17 @@ impl PyModel {
                     "energy_terms" => {
                         let e = energy_terms(m, &kin, q[3]);
                         out.copy_from_slice(&[e.translational, e.rotational, e.gravity, e.spring]);
+                    }
+                    "motion_samples" => {
+                        // trunk CoM and its velocity, toe positions and velocities, energy terms
+                        out[0..2].copy_from_slice(kin.trunk_com(m).as_slice());
+                        out[2..4].copy_from_slice(kin.trunk_com_velocity(m).as_slice());
+                        for t in 0..NTOE {
+                            out[4 + 2 * t..6 + 2 * t].copy_from_slice(kin.toe[t].as_slice());
+                            out[12 + 2 * t..14 + 2 * t].copy_from_slice(kin.v_toe[t].as_slice());
+                        }
+                        let e = energy_terms(m, &kin, q[3]);
+                        out[20..24].copy_from_slice(&[e.translational, e.rotational, e.gravity, e.spring]);
                     }
                     _ => {}
                 }
