@@ -37,18 +37,20 @@ fn pool() -> std::sync::MutexGuard<'static, Vec<Vec<f64>>> {
 }
 
 /// A buffer of `len` initialised values (contents unspecified): the smallest pooled one
-/// of at least `len` and at most `2 len` values, else a new zeroed one.
+/// of at least `len` and at most `2 len` values, of those the most recently freed (whose
+/// memory is likeliest still in the caches), else a new zeroed one.
 pub fn take(len: usize) -> PyResult<Vec<f64>> {
     {
         let mut free = pool();
         let best = free
             .iter()
             .enumerate()
+            .rev()
             .filter(|(_, b)| b.len() >= len && b.len() <= 2 * len)
             .min_by_key(|(_, b)| b.len())
             .map(|(i, _)| i);
         if let Some(i) = best {
-            let mut v = free.swap_remove(i);
+            let mut v = free.remove(i);
             v.truncate(len);
             return Ok(v);
         }
