@@ -352,15 +352,28 @@ impl Stepper<'_> {
     /// four-lane kernels, which check the state's range themselves): the torques of the
     /// evaluation at `t`, counted and recorded as [`Stepper::eval`] does.
     pub(crate) fn stage_torques(&mut self, t: f64) -> VecU {
-        self.u = match self.torques {
+        self.u = self.time_torques(t);
+        self.count();
+        self.u
+    }
+
+    /// u of the time-based variants at `t`: the row of the evaluation count in a
+    /// [`Torques::Stages`] table, else [`Torques::at`].
+    #[inline]
+    fn time_torques(&self, t: f64) -> VecU {
+        match self.torques {
             Torques::Stages(rows) => VecU::from_column_slice(&rows[self.evals.min(rows.len() - 1)]),
             other => other.at(t),
-        };
+        }
+    }
+
+    /// Count the evaluation just made and record its torques (see [`Stepper::uncount`]).
+    #[inline]
+    fn count(&mut self) {
         self.evals += 1;
         if let Some(rec) = self.stage_u.as_mut() {
             rec.extend_from_slice(self.u.as_slice());
         }
-        self.u
     }
 
     pub(crate) fn eval(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<ConstrainedAcceleration> {
@@ -380,19 +393,13 @@ impl Stepper<'_> {
                 let tau = generalized_torque(&self.u) + self.applied;
                 constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)?
             }
-            other => {
-                self.u = match other {
-                    Torques::Stages(rows) => VecU::from_column_slice(&rows[self.evals.min(rows.len() - 1)]),
-                    _ => other.at(t),
-                };
+            _ => {
+                self.u = self.time_torques(t);
                 let tau = generalized_torque(&self.u);
                 constrained_into(self.model, self.set, t, q, qd, &tau, self.w, &mut self.ws)?
             }
         };
-        self.evals += 1;
-        if let Some(rec) = self.stage_u.as_mut() {
-            rec.extend_from_slice(self.u.as_slice());
-        }
+        self.count();
         Ok(acc)
     }
 
