@@ -612,9 +612,8 @@ def _flight(robot: Any, q_lo: np.ndarray, qd_after: np.ndarray, t_lo: float, lif
         w = qd0[:, 2].copy()
         G0 = np.asarray(robot.com(q0), dtype=float).reshape(-1, 2)
         vG = np.asarray(robot.com_velocity(q0, qd0), dtype=float).reshape(-1, 2)
-        toes0 = np.asarray(robot.toe_positions(q0), dtype=float).reshape(-1, 4, 2)
-        tc0 = np.asarray(robot.trunk_com(q0), dtype=float).reshape(-1, 2)
-        e0 = robot.energy_terms(q0, qd0)
+        e0 = robot._motion_samples(q0, qd0)                                     # one kinematics pass
+        toes0, tc0 = e0["toe_positions"], e0["trunk_com"]
         d = toes0 - G0[:, None, :]
         j, toe, tau_e = _touchdown(G0[:, 1], vG[:, 1], w, d, tau_grid, g)
         for k, b in enumerate(L_idx):
@@ -674,10 +673,8 @@ def _flight(robot: Any, q_lo: np.ndarray, qd_after: np.ndarray, t_lo: float, lif
         total0[L_idx] = e_trans[:, 0] + ro + e_grav[:, 0] + sp
     if S_idx.size:
         qs, qds = q_lo[S_idx], qd_after[S_idx]
-        cs = np.asarray(robot.trunk_com(qs), dtype=float).reshape(-1, 2)
-        cvs = np.asarray(robot.trunk_com_velocity(qs, qds), dtype=float).reshape(-1, 2)
-        ts = np.asarray(robot.toe_positions(qs), dtype=float).reshape(-1, 4, 2)
-        es = robot.energy_terms(qs, qds)
+        es = robot._motion_samples(qs, qds)                                     # one kinematics pass
+        cs, cvs, ts = es["trunk_com"], es["trunk_com_velocity"], es["toe_positions"]
         tr = np.asarray(es["translational"], dtype=float).reshape(-1)
         ro = np.asarray(es["rotational"], dtype=float).reshape(-1)
         gr = np.asarray(es["gravity"], dtype=float).reshape(-1)
