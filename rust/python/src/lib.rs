@@ -351,19 +351,13 @@ impl PyModel {
                 check_output("G", b, NQ, sg)
             };
             match out {
-                None if b.unwrap_or(1) * NQ * NQ * 8 >= NUMPY_OUTPUT_BYTES => {
+                None => {
+                    // new arrays in recycled buffers (pool.rs keeps only the large ones)
                     let n = b.unwrap_or(1);
                     let (mut mo, mut co, mut go) = (pool::take(n * NQ * NQ)?, pool::take(n * NQ)?, pool::take(n * NQ)?);
                     py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go)).map_err(to_py)?;
                     check(&mo, &co, &go)?;
                     Ok((pool::into_numpy(py, b, &[NQ, NQ], mo)?, pool::into_numpy(py, b, &[NQ], co)?, pool::into_numpy(py, b, &[NQ], go)?))
-                }
-                None => {
-                    let n = b.unwrap_or(1);
-                    let (mut mo, mut co, mut go) = (zeros(n * NQ * NQ)?, zeros(n * NQ)?, zeros(n * NQ)?);
-                    py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go)).map_err(to_py)?;
-                    check(&mo, &co, &go)?;
-                    Ok((to_numpy(py, b, &[NQ, NQ], mo)?, to_numpy(py, b, &[NQ], co)?, to_numpy(py, b, &[NQ], go)?))
                 }
                 Some((om, oc, og)) => {
                     let am = out_array(&om, "out[0]", b, &[NQ, NQ])?;
