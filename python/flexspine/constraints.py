@@ -59,13 +59,8 @@ def coordinate_index(joint: Joint) -> int:
     >>> coordinate_index("phi_S"), coordinate_index(7)
     (3, 7)
     """
-    if isinstance(joint, str):
-        if joint not in COORDINATE_NAMES:
-            raise ValueError(f"joint {joint!r} is not a coordinate name; expected one of {COORDINATE_NAMES}")
-        return COORDINATE_NAMES.index(joint)
-    if isinstance(joint, (int, np.integer)) and not isinstance(joint, bool) and 0 <= int(joint) < 12:
-        return int(joint)
-    raise ValueError(f"joint must be a coordinate name or an index in 0..11, got {joint!r}")
+    return _index(joint, COORDINATE_NAMES, f"joint {joint!r} is not a coordinate name",
+                  f"joint must be a coordinate name or an index in 0..11, got {joint!r}")
 
 
 def toe_index(toe: Toe) -> int:
@@ -90,13 +85,20 @@ def toe_index(toe: Toe) -> int:
     >>> toe_index("BL"), toe_index(1)
     (2, 1)
     """
-    if isinstance(toe, str):
-        if toe not in TOE_NAMES:
-            raise ValueError(f"toe {toe!r} is not a toe name; expected one of {TOE_NAMES}")
-        return TOE_NAMES.index(toe)
-    if isinstance(toe, (int, np.integer)) and not isinstance(toe, bool) and 0 <= int(toe) < 4:
-        return int(toe)
-    raise ValueError(f"toe must be one of {TOE_NAMES} or an index in 0..3, got {toe!r}")
+    return _index(toe, TOE_NAMES, f"toe {toe!r} is not a toe name",
+                  f"toe must be one of {TOE_NAMES} or an index in 0..3, got {toe!r}")
+
+
+def _index(value, names, unknown: str, bad: str) -> int:
+    """Index of ``value`` in ``names`` (a name, or an index into them); ``ValueError`` with
+    ``unknown`` (plus the names) for an unknown name, ``bad`` for anything else."""
+    if isinstance(value, str):
+        if value not in names:
+            raise ValueError(f"{unknown}; expected one of {names}")
+        return names.index(value)
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and 0 <= int(value) < len(names):
+        return int(value)
+    raise ValueError(bad)
 
 
 @dataclass(frozen=True)
