@@ -844,6 +844,49 @@ fn all_finite_finds_every_non_finite_entry() {
     }
 }
 
+/// Every batched evaluation checks the rows it writes: finite inputs too large for
+/// float64 arithmetic in one row give `InRow { row, NonFinite }` naming that row, on the
+/// calling thread (small stacks) and on the pool (large ones), and in the remainder
+/// block of the lanes.
+#[test]
+fn batched_calls_name_the_first_row_whose_result_is_not_finite() {
+    let m = Model::bqr3();
+    let q0 = stance_pose();
+    for &(n, bad) in &[(9usize, 8usize), (10, 5), (300, 201), (300, 299)] {
+        let q: Vec<f64> = (0..n).flat_map(|_| q0.iter().copied()).collect();
+        let mut qd = vec![0.0; n * NQ];
+        let mut u = vec![0.0; n * NU];
+        for k in 0..NQ {
+            qd[bad * NQ + k] = 1e200;
+        }
+        for k in 0..NU {
+            u[(bad + 1).min(n - 1) * NU + k] = 1e308;
+        }
+        let row_of = |r: flexspine_core::Result<()>, what: &str| match r {
+            Err(Error::InRow { row, error }) => {
+                assert!(matches!(*error, Error::NonFinite { .. }), "{error}");
+                assert!(error.to_string().starts_with(what), "{error}");
+                row
+            }
+            other => panic!("expected a non-finite row, got {other:?}"),
+        };
+        let (mut mo, mut co, mut go) = (vec![0.0; n * NQ * NQ], vec![0.0; n * NQ], vec![0.0; n * NQ]);
+        assert_eq!(row_of(batch::dynamics_terms_batch(&m, &q, &qd, &mut mo, &mut co, &mut go), "C"), bad, "n = {n}");
+        assert_eq!(row_of(batch::coriolis_batch(&m, &q, &qd, &mut co), "C"), bad, "n = {n}");
+        let mut out = vec![0.0; n * NQ];
+        assert_eq!(row_of(batch::inverse_dynamics_batch(&m, &q, &qd, &qd, None, &mut out), "the inverse dynamics"), bad, "n = {n}");
+        let zeros = vec![0.0; n * NQ];
+        assert_eq!(
+            row_of(batch::forward_dynamics_batch(&m, &q, &zeros, &u, None, &mut out), "the forward dynamics"),
+            (bad + 1).min(n - 1),
+            "n = {n}"
+        );
+        // the same stacks without the bad rows are finite and pass
+        assert!(batch::dynamics_terms_batch(&m, &q, &zeros, &mut mo, &mut co, &mut go).is_ok());
+        assert!(batch::forward_dynamics_batch(&m, &q, &zeros, &zeros[..n * NU], None, &mut out).is_ok());
+    }
+}
+
 /// Runs of one take-off layout (two back toes held, front legs locked, spine on a
 /// harmonic path), each with its own ground points, lock angles, path, torques, times
 /// and start velocity: the inputs of the four-run integrator tests.

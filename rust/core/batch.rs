@@ -2,6 +2,13 @@
 //! all cores with rayon. Each function writes into a caller-provided output slice and
 //! returns an error (never panics) if the slices do not hold the same number of rows;
 //! the error of a failing row is wrapped in [`Error::InRow`] with its index.
+//!
+//! Every function that evaluates the dynamics checks each row (or block of [`LANES`]
+//! rows) of its output for finiteness right after writing it, while it is still in
+//! the cache: with finite inputs, a non-finite entry means inputs too large for
+//! float64 arithmetic, and is returned as [`Error::NonFinite`] in its row. A separate
+//! pass over a large output afterwards would read it all back from memory, about a
+//! third of the time of the M + C + G kernel on a 20,000-state stack.
 
 use rayon::prelude::*;
 
@@ -63,46 +70,77 @@ pub fn common_rows(out: &[f64], out_width: usize, inputs: &[(&str, &[f64], usize
     Ok(n)
 }
 
-/// Like [`for_each_row`] but each row can fail; the error of the lowest failing row is
-/// returned, wrapped in [`Error::InRow`] with its index.
+/// `Err((row, NonFinite))` for the first non-finite entry of `block`, rows `first_row..`
+/// of `width` values each.
+#[inline]
+fn check_rows(what: &'static str, first_row: usize, width: usize, block: &[f64]) -> std::result::Result<(), (usize, Error)> {
+    if crate::error::all_finite(block) {
+        return Ok(());
+    }
+    let entry = block.iter().position(|v| !v.is_finite()).unwrap_or(0);
+    Err((first_row + entry / width, Error::NonFinite { what, entry: entry % width }))
+}
+
+/// The lowest-row error of a batch, collected from parallel tasks.
+#[derive(Default)]
+struct FirstError(std::sync::Mutex<Option<(usize, Error)>>);
+
+impl FirstError {
+    fn record(&self, (row, e): (usize, Error)) {
+        let mut g = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        if g.as_ref().map_or(true, |(j, _)| row < *j) {
+            *g = Some((row, e));
+        }
+    }
+
+    fn into_result(self) -> Result<()> {
+        match self.0.into_inner().unwrap_or_else(|p| p.into_inner()) {
+            None => Ok(()),
+            Some((row, e)) => Err(Error::InRow { row, error: Box::new(e) }),
+        }
+    }
+}
+
+/// Like [`for_each_row`] but each row can fail, and each row written is checked for
+/// finiteness (a non-finite entry is [`Error::NonFinite`] of "the result"); the error
+/// of the lowest failing row is returned, wrapped in [`Error::InRow`] with its index.
 pub fn try_for_each_row<W, I, F>(out: &mut [f64], width: usize, init: I, f: F) -> Result<()>
 where
     I: Fn() -> W + Sync + Send,
     F: Fn(&mut W, usize, &mut [f64]) -> Result<()> + Sync + Send,
 {
-    let first_error = std::sync::Mutex::new(None::<(usize, crate::error::Error)>);
-    let record = |i: usize, e: crate::error::Error| {
-        let mut g = first_error.lock().unwrap_or_else(|p| p.into_inner());
-        if g.as_ref().map_or(true, |(j, _)| i < *j) {
-            *g = Some((i, e));
-        }
-    };
+    checked_rows("the result", out, width, init, f)
+}
+
+/// [`try_for_each_row`] with the name of the result in the non-finite error.
+fn checked_rows<W, I, F>(what: &'static str, out: &mut [f64], width: usize, init: I, f: F) -> Result<()>
+where
+    I: Fn() -> W + Sync + Send,
+    F: Fn(&mut W, usize, &mut [f64]) -> Result<()> + Sync + Send,
+{
+    let first = FirstError::default();
     for_each_row(out, width, init, |w, i, row| {
-        if let Err(e) = f(w, i, row) {
-            record(i, e);
+        if let Err(e) = f(w, i, row).map_err(|e| (i, e)).and_then(|()| check_rows(what, i, width, row)) {
+            first.record(e);
         }
     });
-    match first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        None => Ok(()),
-        Some((row, e)) => Err(Error::InRow { row, error: Box::new(e) }),
-    }
+    first.into_result()
 }
 
 /// Call `f(first_row, block)` for the blocks of at most [`LANES`] rows of `out` (rows of
-/// `width`), in parallel over chunks of [`MIN_ROWS_PER_TASK`] rows for large batches;
-/// the error of the lowest failing row is returned.
-fn try_for_each_lane_block<F>(out: &mut [f64], width: usize, f: F) -> Result<()>
+/// `width`), in parallel over chunks of [`MIN_ROWS_PER_TASK`] rows for large batches,
+/// and check each block written for finiteness ([`Error::NonFinite`] of `what`); the
+/// error of the lowest failing row is returned.
+fn try_for_each_lane_block<F>(what: &'static str, out: &mut [f64], width: usize, f: F) -> Result<()>
 where
-    F: Fn(usize, &mut [f64]) -> std::result::Result<(), (usize, crate::error::Error)> + Sync + Send,
+    F: Fn(usize, &mut [f64]) -> std::result::Result<(), (usize, Error)> + Sync + Send,
 {
-    let first_error = std::sync::Mutex::new(None::<(usize, crate::error::Error)>);
+    let first = FirstError::default();
     let run = |start: usize, chunk: &mut [f64]| {
         for (k, block) in chunk.chunks_mut(LANES * width).enumerate() {
-            if let Err((i, e)) = f(start + k * LANES, block) {
-                let mut g = first_error.lock().unwrap_or_else(|p| p.into_inner());
-                if g.as_ref().map_or(true, |(j, _)| i < *j) {
-                    *g = Some((i, e));
-                }
+            let i = start + k * LANES;
+            if let Err(e) = f(i, block).and_then(|()| check_rows(what, i, width, block)) {
+                first.record(e);
             }
         }
     };
@@ -113,10 +151,7 @@ where
             .enumerate()
             .for_each(|(c, chunk)| run(c * MIN_ROWS_PER_TASK, chunk));
     }
-    match first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        None => Ok(()),
-        Some((row, e)) => Err(Error::InRow { row, error: Box::new(e) }),
-    }
+    first.into_result()
 }
 
 #[inline]
@@ -128,42 +163,43 @@ fn state(x: &[f64], i: usize) -> VecQ {
 /// row- and column-major agree).
 pub fn mass_matrix_batch(model: &Model, q: &[f64], out: &mut [f64]) -> Result<()> {
     common_rows(out, NQ * NQ, &[("q", q, NQ)])?;
-    for_each_row(out, NQ * NQ, Kinematics::default, |kin, i, row| {
+    checked_rows("M", out, NQ * NQ, Kinematics::default, |kin, i, row| {
         kin.update_positions(model, &state(q, i));
         mass_matrix_into_slice(model, kin, row);
-    });
-    Ok(())
+        Ok(())
+    })
 }
 
 /// C(q, qd) for each row into `out` (N x 12).
 pub fn coriolis_batch(model: &Model, q: &[f64], qd: &[f64], out: &mut [f64]) -> Result<()> {
     common_rows(out, NQ, &[("q", q, NQ), ("qd", qd, NQ)])?;
-    for_each_row(out, NQ, Kinematics::default, |kin, i, row| {
+    checked_rows("C", out, NQ, Kinematics::default, |kin, i, row| {
         let qi = state(q, i);
         kin.update_positions(model, &qi);
         kin.update_velocities(model, &state(qd, i));
         kin.update_velocity_product_accelerations(model);
         let c = rnea_from_kinematics(model, kin, qi[3], None, RneaTerms { gravity: false, spring: false });
         row.copy_from_slice(c.as_slice());
-    });
-    Ok(())
+        Ok(())
+    })
 }
 
 /// G(q) for each row into `out` (N x 12).
 pub fn gravity_batch(model: &Model, q: &[f64], out: &mut [f64]) -> Result<()> {
     common_rows(out, NQ, &[("q", q, NQ)])?;
-    for_each_row(out, NQ, Kinematics::default, |kin, i, row| {
+    checked_rows("G", out, NQ, Kinematics::default, |kin, i, row| {
         let qi = state(q, i);
         kin.update_positions(model, &qi);
         row.copy_from_slice(gravity_from_kinematics(model, kin, qi[3]).as_slice());
-    });
-    Ok(())
+        Ok(())
+    })
 }
 
 /// M, C and G of each row in one pass (kinematics computed once, [`LANES`] states at a
 /// time by [`dynamics_terms_lanes`]): `m_out` N x 144, `c_out` and `g_out` N x 12.
 pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f64], c_out: &mut [f64], g_out: &mut [f64]) -> Result<()> {
     let n = common_rows(c_out, NQ, &[("q", q, NQ), ("qd", qd, NQ), ("m_out", m_out, NQ * NQ), ("g_out", g_out, NQ)])?;
+    let first = FirstError::default();
     // rows [start, start + len) of every array, LANES at a time
     let run = |start: usize, m: &mut [f64], c: &mut [f64], g: &mut [f64]| {
         let len = c.len() / NQ;
@@ -171,29 +207,28 @@ pub fn dynamics_terms_batch(model: &Model, q: &[f64], qd: &[f64], m_out: &mut [f
         while k < len {
             let w = LANES.min(len - k);
             let (r0, r1) = ((start + k) * NQ, (start + k + w) * NQ);
-            dynamics_terms_lanes(
-                model,
-                &q[r0..r1],
-                &qd[r0..r1],
-                &mut m[k * NQ * NQ..(k + w) * NQ * NQ],
-                &mut c[k * NQ..(k + w) * NQ],
-                &mut g[k * NQ..(k + w) * NQ],
-            );
+            let (mb, cb, gb) = (&mut m[k * NQ * NQ..(k + w) * NQ * NQ], &mut c[k * NQ..(k + w) * NQ], &mut g[k * NQ..(k + w) * NQ]);
+            dynamics_terms_lanes(model, &q[r0..r1], &qd[r0..r1], mb, cb, gb);
+            for checked in [check_rows("M", start + k, NQ * NQ, mb), check_rows("C", start + k, NQ, cb), check_rows("G", start + k, NQ, gb)] {
+                if let Err(e) = checked {
+                    first.record(e);
+                }
+            }
             k += w;
         }
     };
     if n < SERIAL_BELOW {
         run(0, m_out, c_out, g_out);
-        return Ok(());
+    } else {
+        let rows = MIN_ROWS_PER_TASK;
+        m_out
+            .par_chunks_mut(rows * NQ * NQ)
+            .zip(c_out.par_chunks_mut(rows * NQ))
+            .zip(g_out.par_chunks_mut(rows * NQ))
+            .enumerate()
+            .for_each(|(chunk, ((a, b), c))| run(chunk * rows, a, b, c));
     }
-    let rows = MIN_ROWS_PER_TASK;
-    m_out
-        .par_chunks_mut(rows * NQ * NQ)
-        .zip(c_out.par_chunks_mut(rows * NQ))
-        .zip(g_out.par_chunks_mut(rows * NQ))
-        .enumerate()
-        .for_each(|(chunk, ((a, b), c))| run(chunk * rows, a, b, c));
-    Ok(())
+    first.into_result()
 }
 
 fn toe_forces(f: Option<&[f64]>, i: usize) -> Option<[V2; NTOE]> {
@@ -214,7 +249,7 @@ pub fn inverse_dynamics_batch(
     out: &mut [f64],
 ) -> Result<()> {
     common_rows(out, NQ, &[("q", q, NQ), ("qd", qd, NQ), ("qdd", qdd, NQ), ("toe_forces", forces.unwrap_or(q), if forces.is_some() { 2 * NTOE } else { NQ })])?;
-    try_for_each_lane_block(out, NQ, |i, block| {
+    try_for_each_lane_block("the inverse dynamics", out, NQ, |i, block| {
         let (r0, r1) = (i * NQ, i * NQ + block.len());
         let f = forces.map(|f| &f[i * 2 * NTOE..(i + block.len() / NQ) * 2 * NTOE]);
         inverse_dynamics_lanes(model, &q[r0..r1], &qd[r0..r1], &qdd[r0..r1], f, block);
@@ -235,7 +270,7 @@ pub fn forward_dynamics_batch(
     out: &mut [f64],
 ) -> Result<()> {
     common_rows(out, NQ, &[("q", q, NQ), ("qd", qd, NQ), ("u", u, NU), ("toe_forces", forces.unwrap_or(q), if forces.is_some() { 2 * NTOE } else { NQ })])?;
-    try_for_each_lane_block(out, NQ, |i, block| {
+    try_for_each_lane_block("the forward dynamics", out, NQ, |i, block| {
         let w = block.len() / NQ;
         let (r0, r1) = (i * NQ, (i + w) * NQ);
         let f = forces.map(|f| &f[i * 2 * NTOE..(i + w) * 2 * NTOE]);

@@ -168,8 +168,9 @@ impl fmt::Display for Error {
             }
             Error::NonFinite { what, entry } => write!(
                 f,
-                "{what}: entry {entry} of the result is not finite although every input is; \
-                 the inputs are too large for float64 arithmetic"
+                "{what} is not finite (entry {entry}) although every input is finite: the inputs are too \
+                 large for float64 arithmetic (velocities, accelerations, torques, forces or stabilization \
+                 beyond ~1e150)"
             ),
             Error::InRow { row, error } => write!(f, "state {row}: {error}"),
         }

@@ -50,6 +50,9 @@ impl<'py> StateArg<'py> {
         };
         let arg = StateArg { name, array, batch };
         let data = arg.slice()?;
+        if flexspine_core::error::all_finite(data) {
+            return Ok(arg);
+        }
         if let Some(i) = data.iter().position(|v| !v.is_finite()) {
             let (row, col) = (i / width.max(1), i % width.max(1));
             let at = if batch.is_some() { format!("row {row}, entry {col}") } else { format!("entry {col}") };

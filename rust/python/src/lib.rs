@@ -62,7 +62,8 @@ where
 /// Fill `out` (a caller's float64 array of shape `(N,)? + tail`, C-contiguous,
 /// writeable, not sharing memory with an input) or a new array with `f`, with the GIL
 /// released; returns the array written. `f` must write every element (a new array is
-/// not initialised).
+/// not initialised) and check what it writes for finiteness, as the core's batched
+/// functions do (`flexspine_core::batch`).
 fn into_out<'py, F>(py: Python<'py>, out: Option<&Bound<'py, PyAny>>, name: &str, batch: Option<usize>, tail: &[usize], f: F) -> Out<'py>
 where
     F: FnOnce(&mut [f64]) -> flexspine_core::Result<()> + Send,
@@ -73,7 +74,6 @@ where
         let mut rw = writable(&arr, name)?;
         let sl = rw.as_slice_mut().map_err(|_| arg_error(name, "must be C-contiguous"))?;
         py.allow_threads(|| f(sl)).map_err(|e| to_py_rows(py, e, batch))?;
-        check_output("the result", batch, tail.iter().product(), sl)?;
     }
     Ok(arr)
 }
@@ -109,8 +109,8 @@ const MOTION_SAMPLES: usize = 24;
 /// Outputs of at least this many bytes live in recycled buffers ([`pool`]).
 const NUMPY_OUTPUT_BYTES: usize = 1 << 20;
 
-/// Allocate `(N,)? + tail` outputs, fill them with `f` (which writes every element)
-/// with the GIL released.
+/// Allocate `(N,)? + tail` outputs, fill them with `f` (which writes every element and
+/// checks it for finiteness) with the GIL released.
 fn filled<'py, F>(py: Python<'py>, batch: Option<usize>, tail: &[usize], f: F) -> Out<'py>
 where
     F: FnOnce(&mut [f64]) -> flexspine_core::Result<()> + Send,
@@ -120,12 +120,10 @@ where
     if len * 8 >= NUMPY_OUTPUT_BYTES {
         let mut buf = pool::take(len)?;
         py.allow_threads(|| f(&mut buf)).map_err(|e| to_py_rows(py, e, batch))?;
-        check_output("the result", batch, width, &buf)?;
         return pool::into_numpy(py, batch, tail, buf);
     }
     let mut out = zeros(len)?;
     py.allow_threads(|| f(&mut out)).map_err(|e| to_py_rows(py, e, batch))?;
-    check_output("the result", batch, width, &out)?;
     to_numpy(py, batch, tail, out)
 }
 
@@ -345,18 +343,12 @@ impl PyModel {
             let b = common_batch(&[&qa, &va])?;
             let (qs, vs) = (qa.slice()?, va.slice()?);
             let m = &self.inner;
-            let check = |sm: &[f64], sc: &[f64], sg: &[f64]| -> PyResult<()> {
-                check_output("M", b, NQ * NQ, sm)?;
-                check_output("C", b, NQ, sc)?;
-                check_output("G", b, NQ, sg)
-            };
             match out {
                 None => {
                     // new arrays in recycled buffers (pool.rs keeps only the large ones)
                     let n = b.unwrap_or(1);
                     let (mut mo, mut co, mut go) = (pool::take(n * NQ * NQ)?, pool::take(n * NQ)?, pool::take(n * NQ)?);
-                    py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go)).map_err(to_py)?;
-                    check(&mo, &co, &go)?;
+                    py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, &mut mo, &mut co, &mut go)).map_err(|e| to_py_rows(py, e, b))?;
                     Ok((pool::into_numpy(py, b, &[NQ, NQ], mo)?, pool::into_numpy(py, b, &[NQ], co)?, pool::into_numpy(py, b, &[NQ], go)?))
                 }
                 Some((om, oc, og)) => {
@@ -369,8 +361,7 @@ impl PyModel {
                         let sm = wm.as_slice_mut().map_err(|_| contiguous("out[0]"))?;
                         let sc = wc.as_slice_mut().map_err(|_| contiguous("out[1]"))?;
                         let sg = wg.as_slice_mut().map_err(|_| contiguous("out[2]"))?;
-                        py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, sm, sc, sg)).map_err(to_py)?;
-                        check(sm, sc, sg)?;
+                        py.allow_threads(|| batch::dynamics_terms_batch(m, qs, vs, sm, sc, sg)).map_err(|e| to_py_rows(py, e, b))?;
                     }
                     Ok((am, ac, ag))
                 }
@@ -550,7 +541,6 @@ impl PyModel {
                 Ok(())
             };
             py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, Workspace::default, f)).map_err(|e| to_py_rows(py, e, batch))?;
-            check_output("the result", batch, NQ + nr, &out)?;
             split_pair(py, batch, out, NQ, nr)
         })
     }
@@ -579,7 +569,6 @@ impl PyModel {
                 Ok(())
             };
             py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, || (), f)).map_err(|e| to_py_rows(py, e, batch))?;
-            check_output("the result", batch, NQ + nr, &out)?;
             split_pair(py, batch, out, NQ, nr)
         })
     }
