@@ -19,6 +19,9 @@ import numpy as np
 #: numpy dtype kinds accepted as real numbers: float, signed and unsigned integer.
 REAL_KINDS = "fiu"
 
+#: numpy's native float64 dtype (one shared object; a byte-swapped float64 is another).
+_FLOAT64 = np.dtype(np.float64)
+
 
 class InputTypeError(TypeError, ValueError):
     """An argument of the wrong type (complex, bool, string, date, object, ...).
@@ -38,6 +41,8 @@ def as_array(name: str, value: Any) -> np.ndarray:
     ValueError
         If it cannot be made an array at all (e.g. ragged nested lists).
     """
+    if type(value) is np.ndarray and value.dtype is _FLOAT64 and value.flags.c_contiguous:
+        return value  # already what the core reads: the common case, kept cheap for single states
     if isinstance(value, (str, bytes)):
         raise InputTypeError(f"argument {name}: expected an array of real numbers, got a string {value!r}")
     try:
