@@ -63,22 +63,6 @@ pub fn memory_error(len: usize) -> PyErr {
     ))
 }
 
-/// `ValueError` if an entry of `out` (rows of `width` for a stack) is not finite: every
-/// input was checked finite, so the inputs are too large for float64 arithmetic.
-pub fn check_output(what: &str, batch: Option<usize>, width: usize, out: &[f64]) -> PyResult<()> {
-    if flexspine_core::error::check_result("output", out).is_ok() {
-        return Ok(());
-    }
-    let i = out.iter().position(|v| !v.is_finite()).unwrap_or(0);
-    let (row, col) = (i / width.max(1), i % width.max(1));
-    let at = if batch.is_some() { format!("state {row}, entry {col}") } else { format!("entry {col}") };
-    Err(PyValueError::new_err(format!(
-        "{what} is not finite ({at} is {}) although every input is finite: the inputs are too large \
-         for float64 arithmetic (velocities, accelerations, torques, forces or stabilization beyond ~1e150)",
-        out[i]
-    )))
-}
-
 /// Run a method body; a panic (a bug of the extension, or of a library under it, e.g. a
 /// thread pool that cannot start) becomes a `RuntimeError` instead of a
 /// `PanicException`, which is not an `Exception`.

@@ -14,7 +14,7 @@ mod convert;
 mod errors;
 mod pool;
 
-use flexspine_core::batch::{self, for_each_row, try_for_each_row};
+use flexspine_core::batch::{self, try_for_each_row};
 use flexspine_core::error::try_vec;
 use flexspine_core::constraints::{Constraint, ConstraintSet, HermiteTable, JointPath};
 use flexspine_core::energy::{energy_terms, momentum};
@@ -29,7 +29,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
 use convert::{common_batch, to_numpy, StateArg};
-use errors::{arg_error, check_output, guarded, memory_error, to_py, to_py_rows, ConstraintError, SimulationError};
+use errors::{arg_error, guarded, memory_error, to_py, to_py_rows, ConstraintError, SimulationError};
 
 type Out<'py> = PyResult<Bound<'py, PyArrayDyn<f64>>>;
 
@@ -51,11 +51,18 @@ where
     let n = batch.unwrap_or(1);
     let width: usize = out_tail.iter().product();
     let mut out = zeros(n * width)?;
+    // each row checked for finiteness as it is written
+    let each = |out: &mut [f64]| {
+        try_for_each_row(out, width, || (), |_, i, row| {
+            f(i, row);
+            Ok(())
+        })
+    };
     match batch {
-        None => f(0, &mut out),
-        Some(_) => py.allow_threads(|| for_each_row(&mut out, width, || (), |_, i, row| f(i, row))),
+        None => each(&mut out),
+        Some(_) => py.allow_threads(|| each(&mut out)),
     }
-    check_output("the result", batch, width, &out)?;
+    .map_err(|e| to_py_rows(py, e, batch))?;
     to_numpy(py, batch, out_tail, out)
 }
 
