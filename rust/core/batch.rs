@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use crate::bias::gravity_from_kinematics;
 use crate::constraints::ConstraintSet;
-use crate::error::{Error, Result};
+use crate::error::{check_result, Error, Result};
 use crate::forward_dynamics::{forward_dynamics_into, VecU, Workspace};
 use crate::integrator::{check_record_budget, record_bytes, simulate, time_based, Phase, SimOptions, Torques, Trajectory};
 use crate::lanes::constrained::Layout;
@@ -70,15 +70,14 @@ pub fn common_rows(out: &[f64], out_width: usize, inputs: &[(&str, &[f64], usize
     Ok(n)
 }
 
-/// `Err((row, NonFinite))` for the first non-finite entry of `block`, rows `first_row..`
-/// of `width` values each.
+/// [`check_result`] of `block`, rows `first_row..` of `width` values each: the error
+/// is `(row, NonFinite)` with the entry counted within its row.
 #[inline]
 fn check_rows(what: &'static str, first_row: usize, width: usize, block: &[f64]) -> std::result::Result<(), (usize, Error)> {
-    if crate::error::all_finite(block) {
-        return Ok(());
+    match check_result(what, block) {
+        Err(Error::NonFinite { entry, .. }) => Err((first_row + entry / width, Error::NonFinite { what, entry: entry % width })),
+        _ => Ok(()),
     }
-    let entry = block.iter().position(|v| !v.is_finite()).unwrap_or(0);
-    Err((first_row + entry / width, Error::NonFinite { what, entry: entry % width }))
 }
 
 /// The lowest-row error of a batch, collected from parallel tasks.
@@ -102,18 +101,9 @@ impl FirstError {
 }
 
 /// Like [`for_each_row`] but each row can fail, and each row written is checked for
-/// finiteness (a non-finite entry is [`Error::NonFinite`] of "the result"); the error
-/// of the lowest failing row is returned, wrapped in [`Error::InRow`] with its index.
-pub fn try_for_each_row<W, I, F>(out: &mut [f64], width: usize, init: I, f: F) -> Result<()>
-where
-    I: Fn() -> W + Sync + Send,
-    F: Fn(&mut W, usize, &mut [f64]) -> Result<()> + Sync + Send,
-{
-    checked_rows("the result", out, width, init, f)
-}
-
-/// [`try_for_each_row`] with the name of the result in the non-finite error.
-fn checked_rows<W, I, F>(what: &'static str, out: &mut [f64], width: usize, init: I, f: F) -> Result<()>
+/// finiteness (a non-finite entry is [`Error::NonFinite`] of `what`); the error of the
+/// lowest failing row is returned, wrapped in [`Error::InRow`] with its index.
+pub fn try_for_each_row<W, I, F>(what: &'static str, out: &mut [f64], width: usize, init: I, f: F) -> Result<()>
 where
     I: Fn() -> W + Sync + Send,
     F: Fn(&mut W, usize, &mut [f64]) -> Result<()> + Sync + Send,
@@ -163,7 +153,7 @@ fn state(x: &[f64], i: usize) -> VecQ {
 /// row- and column-major agree).
 pub fn mass_matrix_batch(model: &Model, q: &[f64], out: &mut [f64]) -> Result<()> {
     common_rows(out, NQ * NQ, &[("q", q, NQ)])?;
-    checked_rows("M", out, NQ * NQ, Kinematics::default, |kin, i, row| {
+    try_for_each_row("M", out, NQ * NQ, Kinematics::default, |kin, i, row| {
         kin.update_positions(model, &state(q, i));
         mass_matrix_into_slice(model, kin, row);
         Ok(())
@@ -173,7 +163,7 @@ pub fn mass_matrix_batch(model: &Model, q: &[f64], out: &mut [f64]) -> Result<()
 /// C(q, qd) for each row into `out` (N x 12).
 pub fn coriolis_batch(model: &Model, q: &[f64], qd: &[f64], out: &mut [f64]) -> Result<()> {
     common_rows(out, NQ, &[("q", q, NQ), ("qd", qd, NQ)])?;
-    checked_rows("C", out, NQ, Kinematics::default, |kin, i, row| {
+    try_for_each_row("C", out, NQ, Kinematics::default, |kin, i, row| {
         let qi = state(q, i);
         kin.update_positions(model, &qi);
         kin.update_velocities(model, &state(qd, i));
@@ -187,7 +177,7 @@ pub fn coriolis_batch(model: &Model, q: &[f64], qd: &[f64], out: &mut [f64]) -> 
 /// G(q) for each row into `out` (N x 12).
 pub fn gravity_batch(model: &Model, q: &[f64], out: &mut [f64]) -> Result<()> {
     common_rows(out, NQ, &[("q", q, NQ)])?;
-    checked_rows("G", out, NQ, Kinematics::default, |kin, i, row| {
+    try_for_each_row("G", out, NQ, Kinematics::default, |kin, i, row| {
         let qi = state(q, i);
         kin.update_positions(model, &qi);
         row.copy_from_slice(gravity_from_kinematics(model, kin, qi[3]).as_slice());

@@ -7,6 +7,8 @@ use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::{IntoPyArray, PyArrayDyn, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
+use flexspine_core::error::{check_result, Error};
+
 use crate::errors::arg_error;
 
 /// A float64 array argument with a fixed per-state shape `tail`, given either as one
@@ -50,10 +52,7 @@ impl<'py> StateArg<'py> {
         };
         let arg = StateArg { name, array, batch };
         let data = arg.slice()?;
-        if flexspine_core::error::all_finite(data) {
-            return Ok(arg);
-        }
-        if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        if let Err(Error::NonFinite { entry: i, .. }) = check_result(name, data) {
             let (row, col) = (i / width.max(1), i % width.max(1));
             let at = if batch.is_some() { format!("row {row}, entry {col}") } else { format!("entry {col}") };
             return Err(arg_error(name, format!("{at} is {} (every entry must be finite)", data[i])));

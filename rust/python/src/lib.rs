@@ -53,7 +53,7 @@ where
     let mut out = zeros(n * width)?;
     // each row checked for finiteness as it is written
     let each = |out: &mut [f64]| {
-        try_for_each_row(out, width, || (), |_, i, row| {
+        try_for_each_row("the result", out, width, || (), |_, i, row| {
             f(i, row);
             Ok(())
         })
@@ -547,7 +547,7 @@ impl PyModel {
                 o[NQ..].copy_from_slice(&a.multipliers.as_slice()[..nr]);
                 Ok(())
             };
-            py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, Workspace::default, f)).map_err(|e| to_py_rows(py, e, batch))?;
+            py.allow_threads(|| try_for_each_row("the constrained dynamics", &mut out, NQ + nr, Workspace::default, f)).map_err(|e| to_py_rows(py, e, batch))?;
             split_pair(py, batch, out, NQ, nr)
         })
     }
@@ -575,7 +575,7 @@ impl PyModel {
                 o[NQ..].copy_from_slice(&imp.as_slice()[..nr]);
                 Ok(())
             };
-            py.allow_threads(|| try_for_each_row(&mut out, NQ + nr, || (), f)).map_err(|e| to_py_rows(py, e, batch))?;
+            py.allow_threads(|| try_for_each_row("the impact", &mut out, NQ + nr, || (), f)).map_err(|e| to_py_rows(py, e, batch))?;
             split_pair(py, batch, out, NQ, nr)
         })
     }
