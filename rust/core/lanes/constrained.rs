@@ -24,7 +24,7 @@
 
 use super::dynamics_terms::{terms_of, Terms};
 use super::forward_dynamics::{bias_rhs, LaneLdl};
-use super::{splat, F, LANES};
+use super::{lane_mask, splat, F, LANES};
 use crate::constraints::{Constraint, ConstraintSet};
 use crate::forward_dynamics::SINGULARITY_TOLERANCE;
 use crate::linalg::{ANCESTORS, DEPTH};
@@ -397,12 +397,13 @@ fn rows_and_solve<const NG: usize>(
             }
         }
         let mut djj = splat(0.0);
+        let mut ok = splat(1.0);
         for ln in 0..LANES {
-            if !(sjj[ln] > 0.0) || !(d[ln] > SINGULARITY_TOLERANCE * scale[j][ln]) || !d[ln].is_finite() {
-                bad |= 1 << ln;
-            }
+            let fine = (sjj[ln] > 0.0) & (d[ln] > SINGULARITY_TOLERANCE * scale[j][ln]) & (d[ln] < f64::INFINITY);
+            ok[ln] = if fine { 1.0 } else { 0.0 };
             djj[ln] = d[ln].sqrt();
         }
+        bad |= lane_mask(&ok);
         l[j][j] = djj;
         for i in j + 1..ng {
             let mut v = dot(&layout.path[i / 2][..layout.path_len[i / 2]], &ga[i], &xg[j]);

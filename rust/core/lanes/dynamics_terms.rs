@@ -129,20 +129,28 @@ pub(crate) fn terms_of(model: &Model, qv: &[F; NQ], vv: &[F; NQ], with_velocitie
             hy[p][l] += hy[b][l] + mb * dy;
         }
     }
-    let mut t = Terms { mass: mass[0], ox, oy, cs, sn, hx, hy, second, fx: [splat(0.0); NB], fy: [splat(0.0); NB], nm: [splat(0.0); NB] };
+    let (mut fx, mut fy, mut nm) = ([splat(0.0); NB], [splat(0.0); NB], [splat(0.0); NB]);
     if with_velocities {
-        centripetal(model, vv, &mut t);
+        centripetal(model, vv, (&ox, &oy, &cs, &sn), (&mut fx, &mut fy, &mut nm));
     }
-    t
+    // built as the last expression, in the caller's slot (a Terms assembled first and then
+    // mutated was copied whole, 3 kB a call)
+    Terms { mass: mass[0], ox, oy, cs, sn, hx, hy, second, fx, fy, nm }
 }
 
 /// The `qdd = 0`, no-gravity Newton-Euler sweep of the lanes' velocities `vv` into the
-/// `fx`, `fy`, `nm` of `t` (whose positions are current): the centripetal accelerations
-/// `-omega_a^2 (P - O_a)` of the bodies above each body, their forces and moments.
+/// `fx`, `fy`, `nm` of [`Terms`] at the joint origins and axes `(ox, oy, cs, sn)`: the
+/// centripetal accelerations `-omega_a^2 (P - O_a)` of the bodies above each body, their
+/// forces and moments.
+#[allow(clippy::type_complexity)]
 #[inline(always)]
-fn centripetal(model: &Model, vv: &[F; NQ], t: &mut Terms) {
+fn centripetal(
+    model: &Model,
+    vv: &[F; NQ],
+    (ox, oy, cs, sn): (&[F; NB], &[F; NB], &[F; NB], &[F; NB]),
+    (fx, fy, nm): (&mut [F; NB], &mut [F; NB], &mut [F; NB]),
+) {
     let om = super::absolute(vv);
-    let Terms { ox, oy, cs, sn, fx, fy, nm, .. } = t;
     // centripetal accelerations (qdd = 0) and the Newton-Euler sweep for C
     let mut ax = [splat(0.0); NB];
     let mut ay = [splat(0.0); NB];

@@ -72,7 +72,6 @@ impl LaneLdl {
     #[inline(always)]
     pub(crate) fn factor(&mut self) -> u32 {
         let (d, l) = (&mut self.d, &mut self.l);
-        let mut bad = 0u32;
         macro_rules! eliminate {
             ($k:literal) => {{
                 const K: usize = $k;
@@ -80,9 +79,6 @@ impl LaneLdl {
                 let mut inv = splat(0.0);
                 for ln in 0..LANES {
                     let hkk = d[K][ln];
-                    if !(hkk > 0.0 && hkk.is_finite()) {
-                        bad |= 1 << ln;
-                    }
                     inv[ln] = 1.0 / hkk;
                 }
                 for a in 0..N {
@@ -105,6 +101,24 @@ impl LaneLdl {
             }};
         }
         for_each_coordinate!(rev eliminate);
+        // the pivots are the final d (a coordinate's entry is not changed after its
+        // elimination: only its ancestors', eliminated later), tested once after the sweep
+        // with two reductions that vectorise (per-lane tests inside the sweep were a fifth of
+        // the kernel): the smallest pivot must be > 0 and their sum finite (a NaN or an
+        // infinite pivot makes the sum NaN or infinite; a sum that overflows only flags the
+        // lane for the scalar path)
+        let (mut lo, mut sum) = (splat(f64::INFINITY), splat(0.0));
+        for k in 0..NQ {
+            for ln in 0..LANES {
+                let pivot = d[k][ln];
+                lo[ln] = if pivot < lo[ln] { pivot } else { lo[ln] };
+                sum[ln] += pivot;
+            }
+        }
+        let mut bad = 0;
+        for ln in 0..LANES {
+            bad |= u32::from(!(lo[ln] > 0.0 && sum[ln] < f64::INFINITY)) << ln;
+        }
         bad
     }
 

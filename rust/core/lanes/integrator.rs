@@ -16,7 +16,7 @@
 //! to round-off.
 
 use super::constrained::{evaluate_lanes, LaneEval, LaneInput, Layout, Mode};
-use super::{F, LANES};
+use super::{splat, F, LANES};
 use crate::error::{Error, Result};
 use crate::forward_dynamics::{project_into, ConstrainedAcceleration};
 use crate::integrator::{out_of_range, EvalInfo, Phase, Trajectory, MAX_STATE};
@@ -69,29 +69,34 @@ fn column(v: &[F; NQ], l: usize) -> VecQ {
     VecQ::from_fn(|i, _| v[i][l])
 }
 
-/// The inputs of the live lanes (`live[l]`); the other lanes repeat the first live one.
-/// With `torques`, each live lane's state is range-checked as by
+#[inline(always)]
+fn set_column(v: &mut [F; NQ], l: usize, x: &VecQ) {
+    for i in 0..NQ {
+        v[i][l] = x[i];
+    }
+}
+
+/// The first live lane, if any.
+#[inline(always)]
+fn first_live(live: &[bool; LANES]) -> Option<usize> {
+    (0..LANES).find(|&l| live[l])
+}
+
+/// Fill the per-lane inputs of an evaluation at the times `t` of the state already in
+/// `inp.q`, `inp.qd`: with `torques`, each live lane's state is range-checked as by
 /// [`crate::integrator::Stepper::eval`] (a lane out of range dies with its error) and its
-/// torques evaluated and counted ([`crate::integrator::Stepper::stage_torques`]).
-#[allow(clippy::too_many_arguments)]
+/// torques evaluated and counted ([`crate::integrator::Stepper::stage_torques`]). The
+/// lanes that are not live take the first live lane's time, torques and set. False if no
+/// lane is live.
+#[inline(always)]
 fn inputs<'s>(
     slots: &mut [Option<(usize, Phase<'s>)>; LANES],
     live: &mut [bool; LANES],
     errors: &mut [Option<Error>; LANES],
     t: &[f64; LANES],
-    q: &[VecQ; LANES],
-    qd: &[VecQ; LANES],
     torques: bool,
     inp: &mut LaneInput<'s>,
 ) -> bool {
-    let Some(first) = (0..LANES).find(|&l| live[l]) else { return false };
-    for l in 0..LANES {
-        let src = if live[l] { l } else { first };
-        for i in 0..NQ {
-            inp.q[i][l] = q[src][i];
-            inp.qd[i][l] = qd[src][i];
-        }
-    }
     if torques {
         // the range check of Stepper::eval, for the four lanes at once
         let mut out_of = [false; LANES];
@@ -105,7 +110,7 @@ fn inputs<'s>(
                 continue;
             }
             if out_of[l] {
-                errors[l] = Some(out_of_range(t[l], &q[l], &qd[l]));
+                errors[l] = Some(out_of_range(t[l], &column(&inp.q, l), &column(&inp.qd, l)));
                 live[l] = false;
                 continue;
             }
@@ -118,8 +123,8 @@ fn inputs<'s>(
             }
         }
     }
-    // the first live lane again (one may have died in its range check)
-    let Some(first) = (0..LANES).find(|&l| live[l]) else { return false };
+    // the first live lane after the range check
+    let Some(first) = first_live(live) else { return false };
     for l in 0..LANES {
         let src = if live[l] { l } else { first };
         let st = &slots[src].as_ref().expect("live").1.st;
@@ -128,8 +133,8 @@ fn inputs<'s>(
         inp.sets[l] = st.set;
         if src != l {
             for i in 0..NQ {
-                inp.q[i][l] = q[src][i];
-                inp.qd[i][l] = qd[src][i];
+                inp.q[i][l] = inp.q[i][src];
+                inp.qd[i][l] = inp.qd[i][src];
                 inp.tau[i][l] = inp.tau[i][src];
             }
         }
@@ -137,9 +142,11 @@ fn inputs<'s>(
     true
 }
 
-/// qdd of a stage of the live lanes; a lane the kernel flags is evaluated by the scalar
-/// [`crate::integrator::Stepper::eval`] (a failure there ends its run).
+/// qdd of a stage of the live lanes at the state in `inp.q`, `inp.qd` into `qdd`; a lane
+/// the kernel flags is evaluated by the scalar [`crate::integrator::Stepper::eval`] (a
+/// failure there ends its run). False if no lane is live.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn stage<'s>(
     model: &Model,
     layout: &Layout,
@@ -147,40 +154,48 @@ fn stage<'s>(
     live: &mut [bool; LANES],
     errors: &mut [Option<Error>; LANES],
     t: &[f64; LANES],
-    q: &[VecQ; LANES],
-    qd: &[VecQ; LANES],
     inp: &mut LaneInput<'s>,
     ev: &mut LaneEval,
-) -> [VecQ; LANES] {
-    let mut qdd = [VecQ::zeros(); LANES];
-    if !inputs(slots, live, errors, t, q, qd, true, inp) {
-        return qdd;
+    qdd: &mut [F; NQ],
+) -> bool {
+    if !inputs(slots, live, errors, t, true, inp) {
+        return false;
     }
     evaluate_lanes(model, layout, inp, Mode::Stage, ev);
+    *qdd = ev.x;
     for l in 0..LANES {
-        if !live[l] {
-            continue;
-        }
-        if ev.bad & (1 << l) == 0 {
-            qdd[l] = column(&ev.x, l);
+        if !live[l] || ev.bad & (1 << l) == 0 {
             continue;
         }
         let st = &mut slots[l].as_mut().expect("live").1.st;
         st.uncount();
-        match st.eval(t[l], &q[l], &qd[l]) {
-            Ok(a) => qdd[l] = a.qdd,
+        match st.eval(t[l], &column(&inp.q, l), &column(&inp.qd, l)) {
+            Ok(a) => set_column(qdd, l, &a.qdd),
             Err(e) => {
                 errors[l] = Some(e);
                 live[l] = false;
             }
         }
     }
-    qdd
+    first_live(live).is_some()
 }
 
-/// One step of every run in `slots` that has not ended; returns the error of each lane
-/// whose run failed in it.
-fn step_lanes<'s>(
+super::dispatch! {
+    /// One step of every run in `slots` that has not ended; returns the error of each lane
+    /// whose run failed in it. The RK4 sums of [`crate::integrator::Stepper::step`] are
+    /// formed for the four lanes at once, in the lane layout the kernel reads, with the
+    /// same operations in the same order (so a lane's state has the bits of the scalar step).
+    fn step_lanes<'s> => step_kernel(
+        model: &Model,
+        layout: &Layout,
+        slots: &mut [Option<(usize, Phase<'s>)>; LANES],
+        inp: &mut LaneInput<'s>,
+        ev: &mut LaneEval
+    ) -> [Option<Error>; LANES]
+}
+
+#[inline(always)]
+fn step_kernel<'s>(
     model: &Model,
     layout: &Layout,
     slots: &mut [Option<(usize, Phase<'s>)>; LANES],
@@ -190,85 +205,125 @@ fn step_lanes<'s>(
     let mut errors: [Option<Error>; LANES] = [None, None, None, None];
     let mut live = [false; LANES];
     let (mut t0, mut h, mut t_new) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
-    let (mut q, mut qd, mut k1v) = ([VecQ::zeros(); LANES], [VecQ::zeros(); LANES], [VecQ::zeros(); LANES]);
+    let z = [splat(0.0); NQ];
+    // the start of the step (k1q = qd0, k1v) and the stage rates k2q, k3q, k4q
+    let (mut q0, mut qd0, mut k1v) = (z, z, z);
     for l in 0..LANES {
         if let Some((_, p)) = slots[l].as_ref() {
             live[l] = !p.done;
             t0[l] = p.t;
             t_new[l] = p.next_time();
             h[l] = t_new[l] - p.t;
-            (q[l], qd[l], k1v[l]) = (p.q, p.qd, p.acc.qdd);
+            set_column(&mut q0, l, &p.q);
+            set_column(&mut qd0, l, &p.qd);
+            set_column(&mut k1v, l, &p.acc.qdd);
         }
     }
-    let (mut ts, mut qs, mut vs) = ([0.0; LANES], [VecQ::zeros(); LANES], [VecQ::zeros(); LANES]);
-    // k2, k3, k4 as in Stepper::step
-    let k1q = qd;
+    let mut ts = [0.0; LANES];
+    let (mut k2v, mut k3v, mut k4v) = (z, z, z);
+    // k2: q + k1q h/2, qd + k1v h/2 at t + h/2
     for l in 0..LANES {
         ts[l] = t0[l] + h[l] / 2.0;
-        qs[l] = q[l] + k1q[l] * (h[l] / 2.0);
-        vs[l] = qd[l] + k1v[l] * (h[l] / 2.0);
     }
-    let k2v = stage(model, layout, slots, &mut live, &mut errors, &ts, &qs, &vs, inp, ev);
-    let k2q = vs;
-    for l in 0..LANES {
-        qs[l] = q[l] + k2q[l] * (h[l] / 2.0);
-        vs[l] = qd[l] + k2v[l] * (h[l] / 2.0);
+    for i in 0..NQ {
+        for l in 0..LANES {
+            inp.q[i][l] = q0[i][l] + qd0[i][l] * (h[l] / 2.0);
+            inp.qd[i][l] = qd0[i][l] + k1v[i][l] * (h[l] / 2.0);
+        }
     }
-    let k3v = stage(model, layout, slots, &mut live, &mut errors, &ts, &qs, &vs, inp, ev);
-    let k3q = vs;
+    let k2q = inp.qd;
+    if !stage(model, layout, slots, &mut live, &mut errors, &ts, inp, ev, &mut k2v) {
+        return errors;
+    }
+    // k3: q + k2q h/2, qd + k2v h/2 at t + h/2
+    for i in 0..NQ {
+        for l in 0..LANES {
+            inp.q[i][l] = q0[i][l] + k2q[i][l] * (h[l] / 2.0);
+            inp.qd[i][l] = qd0[i][l] + k2v[i][l] * (h[l] / 2.0);
+        }
+    }
+    let k3q = inp.qd;
+    if !stage(model, layout, slots, &mut live, &mut errors, &ts, inp, ev, &mut k3v) {
+        return errors;
+    }
+    // k4: q + k3q h, qd + k3v h at t + h
     for l in 0..LANES {
         ts[l] = t0[l] + h[l];
-        qs[l] = q[l] + k3q[l] * h[l];
-        vs[l] = qd[l] + k3v[l] * h[l];
     }
-    let k4v = stage(model, layout, slots, &mut live, &mut errors, &ts, &qs, &vs, inp, ev);
-    let k4q = vs;
-    let (mut qn, mut vn) = ([VecQ::zeros(); LANES], [VecQ::zeros(); LANES]);
+    for i in 0..NQ {
+        for l in 0..LANES {
+            inp.q[i][l] = q0[i][l] + k3q[i][l] * h[l];
+            inp.qd[i][l] = qd0[i][l] + k3v[i][l] * h[l];
+        }
+    }
+    let k4q = inp.qd;
+    if !stage(model, layout, slots, &mut live, &mut errors, &ts, inp, ev, &mut k4v) {
+        return errors;
+    }
+    // the new state, range-checked
+    let (mut qn, mut vn) = (z, z);
+    for i in 0..NQ {
+        for l in 0..LANES {
+            qn[i][l] = q0[i][l] + (((qd0[i][l] + k2q[i][l] * 2.0) + k3q[i][l] * 2.0) + k4q[i][l]) * (h[l] / 6.0);
+            vn[i][l] = qd0[i][l] + (((k1v[i][l] + k2v[i][l] * 2.0) + k3v[i][l] * 2.0) + k4v[i][l]) * (h[l] / 6.0);
+        }
+    }
+    let mut out_of = [false; LANES];
+    for i in 0..NQ {
+        for l in 0..LANES {
+            out_of[l] |= !(qn[i][l].abs() <= MAX_STATE) | !(vn[i][l].abs() <= MAX_STATE);
+        }
+    }
     for l in 0..LANES {
-        if !live[l] {
+        if !(live[l] && out_of[l]) {
             continue;
         }
-        qn[l] = q[l] + (k1q[l] + k2q[l] * 2.0 + k3q[l] * 2.0 + k4q[l]) * (h[l] / 6.0);
-        vn[l] = qd[l] + (k1v[l] + k2v[l] * 2.0 + k3v[l] * 2.0 + k4v[l]) * (h[l] / 6.0);
-        if qn[l].iter().chain(vn[l].iter()).any(|v| !(v.abs() <= MAX_STATE)) {
-            errors[l] = Some(out_of_range(ts[l], &qn[l], &vn[l]));
-            live[l] = false;
-        }
+        errors[l] = Some(out_of_range(ts[l], &column(&qn, l), &column(&vn, l)));
+        live[l] = false;
     }
     // the projection onto the constraints at t + h
     let project: [bool; LANES] = std::array::from_fn(|l| live[l] && layout.n > 0 && slots[l].as_ref().is_some_and(|(_, p)| p.st.project));
     if project.iter().any(|&p| p) {
-        if inputs(slots, &mut live, &mut errors, &ts, &qn, &vn, false, inp) {
+        (inp.q, inp.qd) = (qn, vn);
+        if inputs(slots, &mut live, &mut errors, &ts, false, inp) {
             evaluate_lanes(model, layout, inp, Mode::Projection, ev);
             for l in 0..LANES {
                 if !(project[l] && live[l]) {
                     continue;
                 }
                 if ev.bad & (1 << l) == 0 {
-                    qn[l] -= column(&ev.x, l);
-                    vn[l] -= column(&ev.y, l);
+                    for i in 0..NQ {
+                        qn[i][l] -= ev.x[i][l];
+                        vn[i][l] -= ev.y[i][l];
+                    }
                     continue;
                 }
                 let st = &mut slots[l].as_mut().expect("live").1.st;
-                if let Err(e) = project_into(model, st.set, ts[l], &mut qn[l], &mut vn[l], &mut st.ws) {
-                    errors[l] = Some(e);
-                    live[l] = false;
+                let (mut ql, mut vl) = (column(&qn, l), column(&vn, l));
+                match project_into(model, st.set, ts[l], &mut ql, &mut vl, &mut st.ws) {
+                    Ok(()) => {
+                        set_column(&mut qn, l, &ql);
+                        set_column(&mut vn, l, &vl);
+                    }
+                    Err(e) => {
+                        errors[l] = Some(e);
+                        live[l] = false;
+                    }
                 }
             }
         }
     }
     // the evaluation of the new state (the next step's k1), its check and the step's end
-    if !inputs(slots, &mut live, &mut errors, &t_new, &qn, &vn, true, inp) {
+    (inp.q, inp.qd) = (qn, vn);
+    if !inputs(slots, &mut live, &mut errors, &t_new, true, inp) {
         return errors;
     }
     evaluate_lanes(model, layout, inp, Mode::Dynamics, ev);
-    for l in 0..LANES {
-        if !live[l] {
-            continue;
-        }
+    for l in (0..LANES).filter(|&l| live[l]) {
         let phase = &mut slots[l].as_mut().expect("live").1;
         let tol = phase.st.tol;
         let n = layout.n;
+        let (mut ql, mut vl) = (column(&qn, l), column(&vn, l));
         let fine = ev.bad & (1 << l) == 0
             && !(project[l] && (0..n).any(|r| !(ev.err[r][l].abs() <= tol) || !(ev.err_rate[r][l].abs() <= tol)));
         let result = if fine {
@@ -279,20 +334,20 @@ fn step_lanes<'s>(
             let u = phase.st.u;
             let mut power = 0.0;
             for k in 0..NU {
-                power += u[k] * vn[l][4 + k];
+                power += u[k] * vl[4 + k];
             }
             for r in 0..n {
                 power += acc.multipliers[r] * ev.a_qd[r][l];
             }
             let toe_y: [f64; NTOE] = std::array::from_fn(|k| ev.toe_y[k][l]);
             let info = EvalInfo { toe_y, energy: ev.kinetic[l] + ev.potential[l], power, kinetic: ev.kinetic[l] };
-            phase.accept(qn[l], vn[l], acc, &info)
+            phase.accept(ql, vl, acc, &info)
         } else {
             // re-evaluated (and re-projected until it holds) by the scalar path
             phase.st.uncount();
-            phase.st.eval_projected(t_new[l], &mut qn[l], &mut vn[l]).and_then(|acc| {
-                let info = phase.st.info(&qn[l], &vn[l], &acc);
-                phase.accept(qn[l], vn[l], acc, &info)
+            phase.st.eval_projected(t_new[l], &mut ql, &mut vl).and_then(|acc| {
+                let info = phase.st.info(&ql, &vl, &acc);
+                phase.accept(ql, vl, acc, &info)
             })
         };
         if let Err(e) = result {

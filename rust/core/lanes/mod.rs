@@ -71,13 +71,13 @@ pub fn set_wide_vectors(on: bool) -> bool {
 /// Define `$vis fn $name` that runs `$kernel` (an `#[inline(always)]` function with the
 /// same arguments) compiled for AVX2 when [`wide_vectors`], else for the baseline.
 macro_rules! dispatch {
-    ($(#[$doc:meta])* $vis:vis fn $name:ident => $kernel:ident ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
+    ($(#[$doc:meta])* $vis:vis fn $name:ident $(<$($lt:lifetime),*>)? => $kernel:ident ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
         $(#[$doc])*
-        $vis fn $name($($arg: $ty),*) -> $ret {
+        $vis fn $name $(<$($lt),*>)? ($($arg: $ty),*) -> $ret {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx2")]
-                unsafe fn wide($($arg: $ty),*) -> $ret {
+                unsafe fn wide $(<$($lt),*>)? ($($arg: $ty),*) -> $ret {
                     $kernel($($arg),*)
                 }
                 if super::wide_vectors() {
@@ -100,6 +100,17 @@ pub(crate) type F = [f64; LANES];
 #[inline(always)]
 pub(crate) fn splat(x: f64) -> F {
     [x; LANES]
+}
+
+/// The mask (bit l) of the lanes whose `ok[l]` is 0 (a test passed is 1, failed 0: a
+/// lane vector, so that the tests are combined with vector selects).
+#[inline(always)]
+pub(crate) fn lane_mask(ok: &F) -> u32 {
+    let mut bad = 0;
+    for (l, &fine) in ok.iter().enumerate() {
+        bad |= u32::from(fine == 0.0) << l;
+    }
+    bad
 }
 
 /// Transpose `n <= LANES` rows of width `W` (row-major) into `W` lanes; lanes `n..`
