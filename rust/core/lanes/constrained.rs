@@ -293,13 +293,18 @@ fn rows_and_solve<const NG: usize>(
     let om = super::absolute(qd);
     let ng = NG;
     debug_assert_eq!(NG, 2 * layout.n_toes);
+    // A_G, and X_G's right-hand sides A_GF^T (A_G without the joint coordinates) written
+    // beside it rather than copied from it afterwards
     let mut ga = [[splat(0.0); NQ]; NG];
+    let mut xg = [[splat(0.0); NQ]; NG];
     let mut acc = [splat(0.0); NQ];
     for (g, &(row, toe)) in layout.toes[..layout.n_toes].iter().enumerate() {
         let (b, dl) = (model.toe_body[toe], model.toe_offset[toe]);
         let (px, py) = (toe_x[toe], out.toe_y[toe]);
         ga[2 * g][0] = splat(1.0);
         ga[2 * g + 1][1] = splat(1.0);
+        xg[2 * g][0] = splat(1.0);
+        xg[2 * g + 1][1] = splat(1.0);
         let (mut vx, mut vy) = (qd[0], qd[1]);
         // -Jdot qd: the centripetal terms, from the toe up to the root
         let (mut jx, mut jy) = (splat(0.0), splat(0.0));
@@ -316,6 +321,8 @@ fn rows_and_solve<const NG: usize>(
                 let cy = px[ln] - tm.ox[a][ln];
                 ga[2 * g][d][ln] = cx;
                 ga[2 * g + 1][d][ln] = cy;
+                xg[2 * g][d][ln] = cx;
+                xg[2 * g + 1][d][ln] = cy;
                 vx[ln] += cx * qd[d][ln];
                 vy[ln] += cy * qd[d][ln];
             }
@@ -377,7 +384,6 @@ fn rows_and_solve<const NG: usize>(
     }
     bad |= mf.factor();
     let mut scale = [splat(0.0); NG];
-    let mut xg = ga;
     for g in 0..NG {
         scale[g] = full.quadratic_form(&ga[g]);
         for &(_, u) in &layout.unit[..layout.n_unit] {
@@ -387,6 +393,7 @@ fn rows_and_solve<const NG: usize>(
     }
     // Cholesky of S = A_GF X_G with the scaled pivot test
     let mut l = [[splat(0.0); NG]; NG];
+    let mut linv = [splat(0.0); NG];
     for j in 0..ng {
         let pj = &layout.path[j / 2][..layout.path_len[j / 2]];
         let sjj = dot(pj, &ga[j], &xg[j]);
@@ -405,6 +412,9 @@ fn rows_and_solve<const NG: usize>(
         }
         bad |= lane_mask(&ok);
         l[j][j] = djj;
+        for ln in 0..LANES {
+            linv[j][ln] = 1.0 / djj[ln];
+        }
         for i in j + 1..ng {
             let mut v = dot(&layout.path[i / 2][..layout.path_len[i / 2]], &ga[i], &xg[j]);
             for k in 0..j {
@@ -413,11 +423,11 @@ fn rows_and_solve<const NG: usize>(
                 }
             }
             for ln in 0..LANES {
-                l[i][j][ln] = v[ln] / djj[ln];
+                l[i][j][ln] = v[ln] * linv[j][ln];
             }
         }
     }
-    let sys = Reduced { layout, m, mf: &mf, ga: &ga, xg: &xg, l: &l };
+    let sys = Reduced { layout, m, mf: &mf, ga: &ga, xg: &xg, l: &l, linv: &linv };
     match mode {
         Mode::Dynamics | Mode::Stage => {
             let mut gamma = [splat(0.0); NQ];
@@ -461,8 +471,10 @@ struct Reduced<'a, const NG: usize> {
     /// Toe rows `A_G` and `X_G = M_FF^-1 A_GF^T`.
     ga: &'a [[F; NQ]; NG],
     xg: &'a [[F; NQ]; NG],
-    /// Cholesky factor of `S = A_GF X_G`.
+    /// Cholesky factor of `S = A_GF X_G`, and the reciprocals of its diagonal (the
+    /// solves multiply by them instead of dividing).
     l: &'a [[F; NG]; NG],
+    linv: &'a [F; NG],
 }
 
 impl<const NG: usize> Reduced<'_, NG> {
@@ -470,7 +482,7 @@ impl<const NG: usize> Reduced<'_, NG> {
     /// without `multipliers`, `mu` is left zero.
     #[inline(always)]
     fn solve(&self, r: &[F; NQ], gamma: &[F; NQ], multipliers: bool) -> ([F; NQ], [F; NQ]) {
-        let (layout, m, mf, ga, xg, l, ng) = (self.layout, self.m, self.mf, self.ga, self.xg, self.l, NG);
+        let (layout, m, mf, ga, xg, l, linv, ng) = (self.layout, self.m, self.mf, self.ga, self.xg, self.l, self.linv, NG);
         let unit = &layout.unit[..layout.n_unit];
         // y = M_FF^-1 (r_F - M_FU x_U), then x_U into its joint entries
         let mut y = *r;
@@ -509,7 +521,7 @@ impl<const NG: usize> Reduced<'_, NG> {
                 }
             }
             for ln in 0..LANES {
-                mu_g[i][ln] = v[ln] / l[i][i][ln];
+                mu_g[i][ln] = v[ln] * linv[i][ln];
             }
         }
         for i in (0..ng).rev() {
@@ -520,7 +532,7 @@ impl<const NG: usize> Reduced<'_, NG> {
                 }
             }
             for ln in 0..LANES {
-                mu_g[i][ln] = v[ln] / l[i][i][ln];
+                mu_g[i][ln] = v[ln] * linv[i][ln];
             }
         }
         let mut x = y;

@@ -28,6 +28,10 @@ const fn ancestor_index(k: usize, i: usize) -> usize {
 pub(crate) struct LaneLdl {
     pub(crate) d: [F; NQ],
     pub(crate) l: [[F; MAX_DEPTH]; NQ],
+    /// `1 / d` after [`LaneLdl::factor`] (the factorisation's own reciprocals): the
+    /// solves multiply by them instead of dividing, a vector division being about ten
+    /// times a multiplication's cost, some 120 of them in a constrained evaluation.
+    dinv: [F; NQ],
 }
 
 impl LaneLdl {
@@ -64,14 +68,14 @@ impl LaneLdl {
             )* };
         }
         with_ancestor_pairs!(couple);
-        LaneLdl { d, l }
+        LaneLdl { d, l, dinv: [splat(0.0); NQ] }
     }
 
     /// Factor in place (the order of operations of [`crate::linalg::factor_in_place`]);
     /// returns the mask of lanes whose M is not positive definite (a pivot not > 0 or not finite).
     #[inline(always)]
     pub(crate) fn factor(&mut self) -> u32 {
-        let (d, l) = (&mut self.d, &mut self.l);
+        let (d, l, dinv) = (&mut self.d, &mut self.l, &mut self.dinv);
         macro_rules! eliminate {
             ($k:literal) => {{
                 const K: usize = $k;
@@ -81,6 +85,7 @@ impl LaneLdl {
                     let hkk = d[K][ln];
                     inv[ln] = 1.0 / hkk;
                 }
+                dinv[K] = inv;
                 for a in 0..N {
                     let i = ANCESTORS[K][a];
                     let mut s = splat(0.0);
@@ -122,8 +127,8 @@ impl LaneLdl {
         bad
     }
 
-    /// `a^T M^-1 a` of every lane (the order of [`crate::linalg::inverse_quadratic_form`]:
-    /// half a solve, then `sum_i y_i^2 / D_i`).
+    /// `a^T M^-1 a` of every lane (as [`crate::linalg::inverse_quadratic_form`]: half a
+    /// solve, then `sum_i y_i^2 / D_i`, with the reciprocals of the factorisation).
     #[inline(always)]
     pub(crate) fn quadratic_form(&self, a: &[F; NQ]) -> F {
         let mut b = *a;
@@ -131,7 +136,7 @@ impl LaneLdl {
         let mut v = splat(0.0);
         for i in 0..NQ {
             for ln in 0..LANES {
-                v[ln] += b[i][ln] * b[i][ln] / self.d[i][ln];
+                v[ln] += b[i][ln] * b[i][ln] * self.dinv[i][ln];
             }
         }
         v
@@ -155,14 +160,15 @@ impl LaneLdl {
         for_each_coordinate!(rev back);
     }
 
-    /// Overwrite `b` with `M^-1 b` (the order of [`crate::linalg::solve_in_place`]).
+    /// Overwrite `b` with `M^-1 b` (the order of [`crate::linalg::solve_in_place`], with
+    /// `* (1 / D_i)` for its `/ D_i`: within an ulp of it per entry).
     #[inline(always)]
     pub(crate) fn solve(&self, b: &mut [F; NQ]) {
-        let (d, l) = (&self.d, &self.l);
+        let (dinv, l) = (&self.dinv, &self.l);
         self.back(b);
         for i in 0..NQ {
             for ln in 0..LANES {
-                b[i][ln] /= d[i][ln];
+                b[i][ln] *= dinv[i][ln];
             }
         }
         macro_rules! forward {
