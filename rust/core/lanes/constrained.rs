@@ -223,7 +223,7 @@ fn kernel(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut
 fn kernel_rows<const NG: usize>(model: &Model, layout: &Layout, inp: &LaneInput, mode: Mode, out: &mut LaneEval) {
     let (q, qd) = (&inp.q, &inp.qd);
     let tm = terms_of(model, q, qd, mode != Mode::Projection);
-    let m = LaneLdl::mass_matrix(&tm);
+    let mut m = LaneLdl::mass_matrix(&tm);
     if mode == Mode::Dynamics {
         energy(model, &tm, &m, q, qd, out);
     }
@@ -234,6 +234,14 @@ fn kernel_rows<const NG: usize>(model: &Model, layout: &Layout, inp: &LaneInput,
             toe_x[toe][ln] = tm.ox[b][ln] + dl * tm.cs[b][ln];
             out.toe_y[toe][ln] = tm.oy[b][ln] + dl * tm.sn[b][ln];
         }
+    }
+    if layout.n == 0 {
+        // free dynamics: nothing else needs M, so it is factored in place and the
+        // right-hand side solved where it is written
+        out.x = bias_rhs(model, &tm, q, &inp.tau);
+        out.bad = m.factor() | forced_bad();
+        m.solve(&mut out.x);
+        return;
     }
     let r = match mode {
         Mode::Dynamics | Mode::Stage => bias_rhs(model, &tm, q, &inp.tau),
@@ -279,13 +287,7 @@ fn rows_and_solve<const NG: usize>(
     out: &mut LaneEval,
 ) {
     let (q, qd) = (&inp.q, &inp.qd);
-    if layout.n == 0 {
-        let mut full = *m;
-        out.bad = full.factor() | forced_bad();
-        out.x = *r;
-        full.solve(&mut out.x);
-        return;
-    }
+    debug_assert!(layout.n > 0, "a free evaluation is solved by kernel_rows");
     let mut full = *m;
     let mut bad = full.factor();
 
