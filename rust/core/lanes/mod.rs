@@ -140,18 +140,14 @@ pub(crate) fn store<const W: usize>(v: &[F; W], n: usize, out: &mut [f64]) {
 /// `(sin, cos)` of every body angle of every lane (one vectorisable pass, [`crate::trig`]).
 #[inline(always)]
 pub(crate) fn sin_cos(psi: &[F; NB]) -> ([F; NB], [F; NB]) {
-    let mut flat = [0.0; NB * LANES];
-    for b in 0..NB {
-        flat[b * LANES..(b + 1) * LANES].copy_from_slice(&psi[b]);
-    }
-    let (mut sf, mut cf) = ([0.0; NB * LANES], [0.0; NB * LANES]);
-    sin_cos_array(&flat, &mut sf, &mut cf);
+    // the lanes of the bodies are NB * LANES contiguous values: computed where they lie
+    const FLAT: &str = "NB lanes are NB * LANES values";
     let mut sn = [splat(0.0); NB];
     let mut cs = [splat(0.0); NB];
-    for b in 0..NB {
-        sn[b].copy_from_slice(&sf[b * LANES..(b + 1) * LANES]);
-        cs[b].copy_from_slice(&cf[b * LANES..(b + 1) * LANES]);
-    }
+    let x: &[f64; NB * LANES] = psi.as_flattened().try_into().expect(FLAT);
+    let s: &mut [f64; NB * LANES] = sn.as_flattened_mut().try_into().expect(FLAT);
+    let c: &mut [f64; NB * LANES] = cs.as_flattened_mut().try_into().expect(FLAT);
+    sin_cos_array(x, s, c);
     (sn, cs)
 }
 
