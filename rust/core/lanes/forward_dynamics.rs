@@ -6,7 +6,8 @@
 //! every entry of the factor a lane vector.
 //!
 //! The factor is held compactly: `d[k]` the diagonal and `l[k][a]` the entry of row k in
-//! the column of its a-th ancestor (`linalg::ANCESTORS[k][a]`), the only non-zeros of L.
+//! the column of its a-th ancestor (`linalg::ANCESTORS[k][a]`), the only non-zeros of L,
+//! with the reciprocals `1 / d[k]` the solves multiply by.
 
 use super::dynamics_terms::{coupling, terms, Terms};
 use super::{splat, F, LANES};
