@@ -24,7 +24,7 @@
 
 use super::dynamics_terms::{terms_of, Terms};
 use super::forward_dynamics::{bias_rhs, LaneLdl};
-use super::{lane_mask, splat, F, LANES};
+use super::{failed_lanes, splat, F, LANES};
 use crate::constraints::{Constraint, ConstraintSet};
 use crate::forward_dynamics::SINGULARITY_TOLERANCE;
 use crate::linalg::{ANCESTORS, DEPTH};
@@ -405,14 +405,13 @@ fn rows_and_solve<const NG: usize>(
                 d[ln] -= l[j][k][ln] * l[j][k][ln];
             }
         }
+        bad |= failed_lanes(std::array::from_fn(|ln| {
+            sjj[ln] > 0.0 && d[ln] > SINGULARITY_TOLERANCE * scale[j][ln] && d[ln] < f64::INFINITY
+        }));
         let mut djj = splat(0.0);
-        let mut ok = splat(1.0);
         for ln in 0..LANES {
-            let fine = (sjj[ln] > 0.0) & (d[ln] > SINGULARITY_TOLERANCE * scale[j][ln]) & (d[ln] < f64::INFINITY);
-            ok[ln] = if fine { 1.0 } else { 0.0 };
             djj[ln] = d[ln].sqrt();
         }
-        bad |= lane_mask(&ok);
         l[j][j] = djj;
         for ln in 0..LANES {
             linv[j][ln] = 1.0 / djj[ln];

@@ -10,7 +10,7 @@
 //! with the reciprocals `1 / d[k]` the solves multiply by.
 
 use super::dynamics_terms::{coupling, terms, Terms};
-use super::{splat, F, LANES};
+use super::{failed_lanes, splat, F, LANES};
 use crate::linalg::{for_each_coordinate, ANCESTORS, DEPTH, MAX_DEPTH};
 use crate::model::{with_ancestor_pairs, Model, NB, NQ, NTOE, NU, PARENT, ROOT};
 
@@ -73,7 +73,8 @@ impl LaneLdl {
     }
 
     /// Factor in place (the order of operations of [`crate::linalg::factor_in_place`]);
-    /// returns the mask of lanes whose M is not positive definite (a pivot not > 0 or not finite).
+    /// returns the mask of lanes whose M is not positive definite (a pivot not > 0 or not
+    /// finite; also a lane whose pivots' sum overflows, left to the scalar path).
     #[inline(always)]
     pub(crate) fn factor(&mut self) -> u32 {
         let (d, l, dinv) = (&mut self.d, &mut self.l, &mut self.dinv);
@@ -121,11 +122,7 @@ impl LaneLdl {
                 sum[ln] += pivot;
             }
         }
-        let mut bad = 0;
-        for ln in 0..LANES {
-            bad |= u32::from(!(lo[ln] > 0.0 && sum[ln] < f64::INFINITY)) << ln;
-        }
-        bad
+        failed_lanes(std::array::from_fn(|ln| lo[ln] > 0.0 && sum[ln] < f64::INFINITY))
     }
 
     /// `a^T M^-1 a` of every lane (as [`crate::linalg::inverse_quadratic_form`]: half a

@@ -86,8 +86,8 @@ fn first_live(live: &[bool; LANES]) -> Option<usize> {
 /// `inp.q`, `inp.qd`: with `torques`, each live lane's state is range-checked as by
 /// [`crate::integrator::Stepper::eval`] (a lane out of range dies with its error) and its
 /// torques evaluated and counted ([`crate::integrator::Stepper::stage_torques`]). The
-/// lanes that are not live take the first live lane's time, torques and set. False if no
-/// lane is live.
+/// lanes that are not live take the first live lane's time, state, torques and set.
+/// False if no lane is live.
 #[inline(always)]
 fn inputs<'s>(
     slots: &mut [Option<(usize, Phase<'s>)>; LANES],
@@ -180,6 +180,20 @@ fn stage<'s>(
     first_live(live).is_some()
 }
 
+/// The state of an RK4 stage, `q0 + kq c` and `qd0 + kv c` (the products and sums of
+/// [`crate::integrator::Stepper::step`]), into `inp.q` and `inp.qd`; returns its rates
+/// (the next stage's `kq`).
+#[inline(always)]
+fn stage_state(inp: &mut LaneInput, q0: &[F; NQ], qd0: &[F; NQ], kq: &[F; NQ], kv: &[F; NQ], c: &[f64; LANES]) -> [F; NQ] {
+    for i in 0..NQ {
+        for l in 0..LANES {
+            inp.q[i][l] = q0[i][l] + kq[i][l] * c[l];
+            inp.qd[i][l] = qd0[i][l] + kv[i][l] * c[l];
+        }
+    }
+    inp.qd
+}
+
 super::dispatch! {
     /// One step of every run in `slots` that has not ended; returns the error of each lane
     /// whose run failed in it. The RK4 sums of [`crate::integrator::Stepper::step`] are
@@ -206,7 +220,7 @@ fn step_kernel<'s>(
     let mut live = [false; LANES];
     let (mut t0, mut h, mut t_new) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
     let z = [splat(0.0); NQ];
-    // the start of the step (k1q = qd0, k1v) and the stage rates k2q, k3q, k4q
+    // the start of the step and its evaluation (k1)
     let (mut q0, mut qd0, mut k1v) = (z, z, z);
     for l in 0..LANES {
         if let Some((_, p)) = slots[l].as_ref() {
@@ -221,42 +235,25 @@ fn step_kernel<'s>(
     }
     let mut ts = [0.0; LANES];
     let (mut k2v, mut k3v, mut k4v) = (z, z, z);
-    // k2: q + k1q h/2, qd + k1v h/2 at t + h/2
+    let half: [f64; LANES] = std::array::from_fn(|l| h[l] / 2.0);
+    // k2 at t + h/2 from (q + k1q h/2, qd + k1v h/2), with k1q = qd
     for l in 0..LANES {
         ts[l] = t0[l] + h[l] / 2.0;
     }
-    for i in 0..NQ {
-        for l in 0..LANES {
-            inp.q[i][l] = q0[i][l] + qd0[i][l] * (h[l] / 2.0);
-            inp.qd[i][l] = qd0[i][l] + k1v[i][l] * (h[l] / 2.0);
-        }
-    }
-    let k2q = inp.qd;
+    let k2q = stage_state(inp, &q0, &qd0, &qd0, &k1v, &half);
     if !stage(model, layout, slots, &mut live, &mut errors, &ts, inp, ev, &mut k2v) {
         return errors;
     }
-    // k3: q + k2q h/2, qd + k2v h/2 at t + h/2
-    for i in 0..NQ {
-        for l in 0..LANES {
-            inp.q[i][l] = q0[i][l] + k2q[i][l] * (h[l] / 2.0);
-            inp.qd[i][l] = qd0[i][l] + k2v[i][l] * (h[l] / 2.0);
-        }
-    }
-    let k3q = inp.qd;
+    // k3 at t + h/2 from (q + k2q h/2, qd + k2v h/2)
+    let k3q = stage_state(inp, &q0, &qd0, &k2q, &k2v, &half);
     if !stage(model, layout, slots, &mut live, &mut errors, &ts, inp, ev, &mut k3v) {
         return errors;
     }
-    // k4: q + k3q h, qd + k3v h at t + h
+    // k4 at t + h from (q + k3q h, qd + k3v h)
     for l in 0..LANES {
         ts[l] = t0[l] + h[l];
     }
-    for i in 0..NQ {
-        for l in 0..LANES {
-            inp.q[i][l] = q0[i][l] + k3q[i][l] * h[l];
-            inp.qd[i][l] = qd0[i][l] + k3v[i][l] * h[l];
-        }
-    }
-    let k4q = inp.qd;
+    let k4q = stage_state(inp, &q0, &qd0, &k3q, &k3v, &h);
     if !stage(model, layout, slots, &mut live, &mut errors, &ts, inp, ev, &mut k4v) {
         return errors;
     }

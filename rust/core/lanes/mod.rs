@@ -102,13 +102,12 @@ pub(crate) fn splat(x: f64) -> F {
     [x; LANES]
 }
 
-/// The mask (bit l) of the lanes whose `ok[l]` is 0 (a test passed is 1, failed 0: a
-/// lane vector, so that the tests are combined with vector selects).
+/// The mask (bit l) of the lanes whose test `ok[l]` failed.
 #[inline(always)]
-pub(crate) fn lane_mask(ok: &F) -> u32 {
+pub(crate) fn failed_lanes(ok: [bool; LANES]) -> u32 {
     let mut bad = 0;
-    for (l, &fine) in ok.iter().enumerate() {
-        bad |= u32::from(fine == 0.0) << l;
+    for (l, fine) in ok.into_iter().enumerate() {
+        bad |= u32::from(!fine) << l;
     }
     bad
 }
