@@ -40,7 +40,8 @@ from ..trajectory import Trajectory
 from .record import ACTUATORS, EnergyBook, ImpactRecord, PhaseRecord, StanceRecord, StrideRecord
 from .state import SectionState, StrideParams
 
-__all__ = ["stride_map", "StrideMap", "SPINE_MODES", "FLIGHT_CAP", "BELOW_GROUND_TOL", "DT_RANGE"]
+__all__ = ["stride_map", "StrideMap", "SPINE_MODES", "FLIGHT_CAP", "BELOW_GROUND_TOL", "DT_RANGE", "SWING_LAWS",
+           "RETRACTION_RANGE"]
 
 #: Spine modes given by name (an actuated spine is given by its law, a JointTrajectory on phi_S).
 SPINE_MODES = ("passive", "rigid")
@@ -52,6 +53,12 @@ BELOW_GROUND_TOL = 1e-6
 DT_RANGE = (1e-6, 5e-3)
 #: Smallest |sin a_k| of a knee: closer to straight the stride is infeasible.
 MIN_KNEE_SIN = 1e-3
+#: Swing laws (docs/stride.md, "The swing law"): ``"hermite"`` (one piece per swing, from the
+#: lift-off to the touch-down angles at rest, held after) and ``"retract"`` (a lift piece that
+#: folds the knee from the lift-off, then a reach piece that ends with leg retraction).
+SWING_LAWS = ("hermite", "retract")
+#: Accepted range of the retraction factor kappa of the ``"retract"`` swing law.
+RETRACTION_RANGE = (0.0, 2.0)
 
 #: Knots closer than this [s] to a run's boundary are merged with it.
 _KNOT_MERGE = 1e-9
@@ -134,6 +141,48 @@ class _Piece(_Path):
         super().__init__(dofs, [float(t0), float(t0) + 0.5 * float(s), float(t0) + float(s)], y, yd)
 
 
+class _Reach(_Path):
+    """The reach piece of the ``"retract"`` swing law (stride time): a C1 cubic Hermite from
+    (angle, rate) at ``t0`` to the touch-down angles at ``t0 + s``, arriving with the hip
+    rate ``hip_rate`` (the retraction) and the knee at rest; after ``t0 + s`` the hip
+    continues on the line of that rate, the knee is held."""
+
+    def __init__(self, pair: str, t0: float, q: np.ndarray, qd: np.ndarray, target: Tuple[float, float], s: float,
+                 hip_rate: float):
+        self.pair = pair
+        dofs = _PAIR_JOINTS[pair]
+        th4 = (float(target[0]), float(target[1]), float(target[0]), float(target[1]))
+        end_rate = (float(hip_rate), 0.0, float(hip_rate), 0.0)
+        y = [(float(q[j]), th) for j, th in zip(dofs, th4)]
+        yd = [(float(qd[j]), w) for j, w in zip(dofs, end_rate)]
+        super().__init__(dofs, [float(t0), float(t0) + float(s)], y, yd)
+
+
+def _retraction_rate(robot: Any, pair: str, q: np.ndarray, qd: np.ndarray, target: Tuple[float, float],
+                     impulse_x: float, kappa: float) -> float:
+    """The hip rate at the end of a reach piece (the ``"retract"`` law, docs/stride.md):
+    the leg at its touch-down angles, turning about its hip at the absolute rate
+    ``w = kappa v_x / r_y`` (``r`` the toe from the hip at the trunk pitch of the reach's
+    start), moves its toe backwards relative to the hip at ``kappa v_x``; ``v_x`` is the CoM's
+    horizontal velocity at the reach's start plus ``impulse_x / m_tot``, the planned horizontal
+    impulse of the stance in between. The hip rate is ``w`` less the trunk segment's pitch rate
+    predicted at the touch-down, ``-omega_0``: a bound's pitch rate reverses between consecutive
+    touch-downs (nose up at the back one, nose down at the front one)."""
+    if kappa == 0.0:
+        return 0.0
+    v = float(np.asarray(robot.com_velocity(q, qd))[0]) + impulse_x / float(robot.total_mass)
+    front = pair == "front"
+    pitch = float(q[2] + (q[3] if front else 0.0))
+    rate = float(qd[2] + (qd[3] if front else 0.0))
+    psi1 = pitch + float(target[0])
+    psi2 = psi1 + float(target[1])
+    ry = float(robot.l1) * math.sin(psi1) + float(robot.l2) * math.sin(psi2)
+    if ry > -1e-3:
+        raise InfeasibleStep(f"the {pair} leg's touch-down angles do not put the toe below the hip "
+                             f"(toe {ry:.4g} m from the hip vertically): no retraction can be planned")
+    return kappa * v / ry + rate
+
+
 class _Spine:
     """The spine for the whole stride: ``"passive"`` (no row), ``"rigid"`` (locked at 0) or
     ``"actuated"`` (a JointTrajectory on phi_S in stride time, its torque the row's
@@ -191,7 +240,7 @@ class _Segments:
         return np.concatenate([getattr(tr, attr) for tr in self.runs], axis=0)
 
 
-def _knots(pieces: Sequence[Union["_Piece", "_Spine"]], shift: float, end: float) -> List[float]:
+def _knots(pieces: Sequence[Union["_Path", "_Spine"]], shift: float, end: float) -> List[float]:
     """The pieces' knot times inside (0, end) in the local time of a phase starting at ``shift``."""
     out: List[float] = []
     for k in sorted(k - shift for pc in pieces for k in pc.knots()):
@@ -327,7 +376,7 @@ def _check_phase(robot: Any, ph: PhaseRecord, signs: np.ndarray, phase: str, toe
 
 
 def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarray, duration: float,
-            impulse: np.ndarray, frequency: float, shape: str, swing: "_Piece", spine: "_Spine",
+            impulse: np.ndarray, frequency: float, shape: str, swing: "_Path", spine: "_Spine",
             dt: float) -> Tuple[_Segments, StanceRecord]:
     from .. import ConstraintError, SimulationError
     from ..stance import stance_drive
@@ -374,7 +423,7 @@ def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarr
 
 
 def _flight(robot: Any, name: str, arriving: str, t_start: float, q0: np.ndarray, qd0: np.ndarray,
-            pieces: Sequence["_Piece"], spine: "_Spine", dt: float) -> _Segments:
+            pieces: Sequence["_Path"], spine: "_Spine", dt: float) -> _Segments:
     from .. import ConstraintError, SimulationError
 
     phase = f"flight {name}"
@@ -413,7 +462,7 @@ def _flight(robot: Any, name: str, arriving: str, t_start: float, q0: np.ndarray
     return seg
 
 
-def _impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarray, pieces: Sequence[_Piece],
+def _impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarray, pieces: Sequence[_Path],
             spine: "_Spine") -> ImpactRecord:
     from .. import ConstraintError
 
@@ -478,6 +527,16 @@ def _check_options(robot: Any, spine: Any, force_shape: Any, dt: Any) -> Tuple[A
     return spine, force_shape, dt
 
 
+def _check_swing(swing: Any, retraction: Any) -> Tuple[str, float]:
+    if not isinstance(swing, str) or swing not in SWING_LAWS:
+        raise ValueError(f"swing must be one of {SWING_LAWS}, got {swing!r}")
+    if isinstance(retraction, bool) or not isinstance(retraction, (int, float, np.floating, np.integer)) \
+            or not RETRACTION_RANGE[0] <= float(retraction) <= RETRACTION_RANGE[1]:
+        raise ValueError(f"retraction must be a number in [{RETRACTION_RANGE[0]:g}, {RETRACTION_RANGE[1]:g}], "
+                         f"got {retraction!r}")
+    return swing, float(retraction)
+
+
 def _spine_for(spine: Any, z: Optional[SectionState]) -> _Spine:
     """The stride's spine, checked against the section state."""
     if isinstance(spine, JointTrajectory):
@@ -527,7 +586,8 @@ def _as_params(p: Any) -> StrideParams:
 
 # --------------------------------------------------------------------------- the map
 def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force_shape: str = "proportional",
-               dt: float = 5e-4) -> Tuple[SectionState, StrideRecord]:
+               dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
+               half_wave: bool = False) -> Tuple[SectionState, StrideRecord]:
     """One stride from the section state ``z``: the next section state and the record.
 
     Parameters
@@ -549,6 +609,21 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
         :func:`flexspine.takeoff.forces.planned_force`).
     dt : float, default 5e-4
         Largest RK4 step [s], in :data:`DT_RANGE`.
+    swing : str, default "hermite"
+        The swing law (:data:`SWING_LAWS`, docs/stride.md): ``"hermite"``, one piece from
+        each lift-off to the touch-down angles at rest (and one from the section for the
+        front legs); ``"retract"``, a lift piece from each lift-off that folds the knee by
+        the pair's ``swing_fold`` toward its touch-down hip angle, and a reach piece started
+        at the other pair's touch-down (the section for the front legs) that arrives at the
+        touch-down angles after the pair's ``swing_time`` with the hip retracting.
+    retraction : float, default 1
+        ``"retract"`` only: the factor kappa (in :data:`RETRACTION_RANGE`) of the planned
+        toe speed backwards relative to the hip at the end of a reach piece, in units of the
+        CoM's predicted horizontal speed (1: the toe arrives at about zero ground speed).
+    half_wave : bool, default False
+        If True each stance's force shape takes ``f = 1 / (2 T)`` from its own duration T (one
+        half-wave of eq. 14, the planned normal force never negative) and ``params.frequency``
+        is not used; the durations can then change freely.
 
     Returns
     -------
@@ -582,6 +657,7 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     True
     """
     spine, force_shape, dt = _check_options(robot, spine, force_shape, dt)
+    swing, kappa = _check_swing(swing, retraction)
     z = _as_state(z)
     p = _as_params(params)
     spine_law = _spine_for(spine, z)
@@ -596,32 +672,54 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     front_td = (p.a_hF_td, p.a_kF_td)
     back_td = (p.a_hB_td, p.a_kB_td)
 
+    retract = swing == "retract"
+
+    def lift(pair: str, t0: float, q: np.ndarray, qd: np.ndarray) -> _Piece:
+        td, s, fold = (front_td, p.front_swing_time, p.front_swing_fold) if pair == "front" else \
+            (back_td, p.back_swing_time, p.back_swing_fold)
+        if not retract:
+            return _Piece(pair, t0, q, qd, td, s, fold)
+        k = _PAIR_JOINTS[pair][1]
+        tucked = (td[0], td[1] + fold * (1.0 if math.sin(float(q[k])) >= 0.0 else -1.0))
+        return _Piece(pair, t0, q, qd, tucked, s)
+
+    def reach(pair: str, t0: float, q: np.ndarray, qd: np.ndarray, impulse_x: float) -> _Path:
+        td, s = (front_td, p.front_swing_time) if pair == "front" else (back_td, p.back_swing_time)
+        if not retract:
+            return _Piece(pair, t0, q, qd, td, s)
+        return _Reach(pair, t0, q, qd, td, s, _retraction_rate(robot, pair, q, qd, td, impulse_x, kappa))
+
     # 1. back stance
-    f1 = _Piece("front", 0.0, q0, qd0, front_td, p.front_swing_time)
+    if not isinstance(half_wave, (bool, np.bool_)):
+        raise ValueError(f"half_wave must be True or False, got {half_wave!r}")
+    freq_b = 0.5 / p.back_duration if half_wave else p.frequency
+    freq_f = 0.5 / p.front_duration if half_wave else p.frequency
+    f1 = reach("front", 0.0, q0, qd0, p.back_impulse_x)
     s1, st_b = _stance(robot, "back", 0.0, q0, qd0, p.back_duration, np.array([p.back_impulse_x, p.back_impulse_y]),
-                       p.frequency, force_shape, f1, spine_law, dt)
+                       freq_b, force_shape, f1, spine_law, dt)
     ph1, *w1 = _phase(robot, "back_stance", 0.0, s1, spine_law.mode)
     _check_phase(robot, ph1, signs, "back stance", _PAIR_TOES["front"], touching_is_footfall=True)
     t = float(ph1.t[-1])
     # 2. flight A
     qa, qda = ph1.q[-1], ph1.qd[-1]
-    b1 = _Piece("back", t, qa, qda, back_td, p.back_swing_time, p.back_swing_fold)
+    b1 = lift("back", t, qa, qda)
     s2 = _flight(robot, "A", "front", t, qa, qda, (f1, b1), spine_law, dt)
     ph2, *w2 = _phase(robot, "flight_a", t, s2, spine_law.mode)
     _check_phase(robot, ph2, signs, "flight A", (), touching_is_footfall=False)
     t = float(ph2.t[-1])
     # 3. front touch-down
     imp_f = _impact(robot, "front", t, ph2.q[-1], ph2.qd[-1], (b1,), spine_law)
-    # 4. front stance
+    # 4. front stance (with "retract", the back legs' reach piece starts at the front touch-down)
+    b2 = reach("back", t, imp_f.q, imp_f.qd_plus, p.front_impulse_x) if retract else b1
     s3, st_f = _stance(robot, "front", t, imp_f.q, imp_f.qd_plus, p.front_duration,
-                       np.array([p.front_impulse_x, p.front_impulse_y]), p.frequency, force_shape, b1, spine_law, dt)
+                       np.array([p.front_impulse_x, p.front_impulse_y]), freq_f, force_shape, b2, spine_law, dt)
     ph3, *w3 = _phase(robot, "front_stance", t, s3, spine_law.mode)
     _check_phase(robot, ph3, signs, "front stance", _PAIR_TOES["back"], touching_is_footfall=True)
     t = float(ph3.t[-1])
     # 5. flight B
     qb, qdb = ph3.q[-1], ph3.qd[-1]
-    f2 = _Piece("front", t, qb, qdb, front_td, p.front_swing_time, p.front_swing_fold)
-    s4 = _flight(robot, "B", "back", t, qb, qdb, (b1, f2), spine_law, dt)
+    f2 = lift("front", t, qb, qdb)
+    s4 = _flight(robot, "B", "back", t, qb, qdb, (b2, f2), spine_law, dt)
     ph4, *w4 = _phase(robot, "flight_b", t, s4, spine_law.mode)
     _check_phase(robot, ph4, signs, "flight B", (), touching_is_footfall=False)
     t = float(ph4.t[-1])
@@ -713,6 +811,12 @@ class StrideMap:
         As in :func:`stride_map`.
     dt : float, default 5e-4
         As in :func:`stride_map` [s].
+    swing : str, default "hermite"
+        As in :func:`stride_map`.
+    retraction : float, default 1
+        As in :func:`stride_map`.
+    half_wave : bool, default False
+        As in :func:`stride_map`.
 
     Attributes
     ----------
@@ -742,8 +846,13 @@ class StrideMap:
 
     parameters = StrideParams.FIELDS
 
-    def __init__(self, robot: Any, *, spine: Any = "passive", force_shape: str = "proportional", dt: float = 5e-4):
+    def __init__(self, robot: Any, *, spine: Any = "passive", force_shape: str = "proportional", dt: float = 5e-4,
+                 swing: str = "hermite", retraction: float = 1.0, half_wave: bool = False):
         self.spine, self.force_shape, self.dt = _check_options(robot, spine, force_shape, dt)
+        self.swing, self.retraction = _check_swing(swing, retraction)
+        if not isinstance(half_wave, (bool, np.bool_)):
+            raise ValueError(f"half_wave must be True or False, got {half_wave!r}")
+        self.half_wave = bool(half_wave)
         self.robot = robot
         self.last_record: Optional[StrideRecord] = None
         if isinstance(self.spine, str) and self.spine == "passive":
@@ -808,9 +917,11 @@ class StrideMap:
 
     def __call__(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
         z_next, rec = stride_map(self.robot, self.state(z), StrideParams.from_vector(p),
-                                 spine=self.spine, force_shape=self.force_shape, dt=self.dt)
+                                 spine=self.spine, force_shape=self.force_shape, dt=self.dt, swing=self.swing,
+                                 retraction=self.retraction, half_wave=self.half_wave)
         self.last_record = rec
         return self.vector(z_next)
 
     def __repr__(self) -> str:
-        return f"StrideMap(robot={self.robot.name!r}, spine={self.spine!r}, force_shape={self.force_shape!r}, dt={self.dt:g})"
+        return (f"StrideMap(robot={self.robot.name!r}, spine={self.spine!r}, force_shape={self.force_shape!r}, "
+                f"dt={self.dt:g}, swing={self.swing!r}, retraction={self.retraction:g})")
