@@ -861,9 +861,83 @@ def _orbit(shooting: _Shooting, x: np.ndarray, r: np.ndarray, a: np.ndarray, it:
                          infeasible_trials=shooting.infeasible, map=shooting.map, fd_step=shooting.fd_step)
 
 
+def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
+                    jacobian: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                    x0: np.ndarray, scale: np.ndarray, tol: float, max_iter: int,
+                    describe: Callable[[np.ndarray], Dict[str, Any]]) -> Tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Minimum-norm Gauss-Newton / Levenberg-Marquardt on an underdetermined ``F(x) = 0``
+    (docs/periodic-orbits.md, eq. 8b): in the scaled unknowns ``y = x / D`` the step is
+
+        delta_y = -J_D^T (J_D J_D^T + mu I)^{-1} r,   J_D = J diag(D),
+
+    the shortest step (in the scaled norm) that solves the linearised equations when
+    ``mu = 0`` (then taken by least squares, rank-deficient rows allowed). From a guess on
+    a manifold of roots it converges quadratically to a nearby root. Trial points that are
+    infeasible or do not reduce ``|r|`` raise the damping, as in :func:`_lm_solve`."""
+    x = x0.copy()
+    try:
+        r = residual(x)
+    except InfeasibleStep as exc:
+        raise PeriodicOrbitError(f"the initial guess is infeasible: {exc.reason}", **describe(x)) from exc
+    norm = float(np.linalg.norm(r))
+    mu = 0.0
+    it = 0
+    infeasible, last_reason = 0, ""
+    while True:
+        try:
+            J = jacobian(x, r)
+        except InfeasibleStep as exc:
+            raise PeriodicOrbitError(f"the Jacobian cannot be evaluated: {exc.reason}", **describe(x),
+                                     residual_norm=norm, iterations=it) from exc
+        if norm <= tol:
+            return x, r, J, it
+        if it >= max_iter:
+            seen = (f"; {infeasible} trial points were infeasible (the last: {last_reason})" if infeasible else "")
+            raise PeriodicOrbitError(f"no convergence to tol = {tol:g} in max_iter = {max_iter} iterations{seen}",
+                                     **describe(x), residual_norm=norm, iterations=it)
+        it += 1
+        JD = J * scale
+        G = JD @ JD.T
+        big = max(float(np.max(np.diag(G))), 1e-300)
+        last_infeasible: Optional[str] = None
+        accepted = False
+        for _ in range(40):
+            if mu == 0.0:
+                dy = np.linalg.lstsq(JD, -r, rcond=None)[0]
+            else:
+                dy = -JD.T @ np.linalg.solve(G + mu * np.eye(len(r)), r)
+            delta = scale * dy
+            if not np.all(np.isfinite(delta)):
+                mu = max(10.0 * mu, 1e-6 * big)
+                continue
+            if float(np.linalg.norm(delta)) <= 1e-15 * max(1.0, float(np.linalg.norm(x))):
+                break
+            trial = x + delta
+            try:
+                r_new = residual(trial)
+            except InfeasibleStep as exc:
+                last_infeasible = last_reason = exc.reason
+                infeasible += 1
+                mu = max(10.0 * mu, 1e-6 * big)
+                continue
+            n_new = float(np.linalg.norm(r_new))
+            if n_new < norm:
+                x, r, norm = trial, r_new, n_new
+                mu = 0.0 if mu <= 1e-9 * big else mu / 10.0
+                accepted = True
+                break
+            mu = max(10.0 * mu, 1e-6 * big)
+        if not accepted:
+            why = (f"the last shorter step was infeasible: {last_infeasible}" if last_infeasible
+                   else "no step reduces the residual: a local minimum of |r| that is not a root, or a tolerance "
+                        "below the map's round-off")
+            raise PeriodicOrbitError(f"the iteration stalled ({why})", **describe(x), residual_norm=norm,
+                                     iterations=it)
+
+
 def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), constraints: Optional[Callable] = None,
                         jacobian: str = "auto", tol: float = 1e-10, max_iter: int = 50,
-                        fd_step: float = 1e-6) -> PeriodicOrbit:
+                        fd_step: float = 1e-6, minimum_norm: bool = False, scale: Any = None) -> PeriodicOrbit:
     """A fixed point ``z* = P(z*, p)`` of a return map by Newton / Levenberg-Marquardt
     shooting (docs/periodic-orbits.md, eq. 2, 6-8), with its Floquet multipliers.
 
@@ -893,6 +967,14 @@ def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), const
         Iteration limit, 1 to 10000.
     fd_step : float
         Relative step of the central differences, in (0, 0.1].
+    minimum_norm : bool, default False
+        If True, ``constraints`` may have fewer equations than ``free`` has parameters (an
+        underdetermined problem: a manifold of orbits); the solve takes the minimum-norm
+        Gauss-Newton / Levenberg-Marquardt step in the unknowns scaled by ``scale``
+        (docs/periodic-orbits.md, eq. 8b) and returns a root near the guess.
+    scale : array_like, shape (n + len(free),), optional
+        Typical sizes D of the unknowns ``(z, p[free])`` (positive, finite): the minimum-norm
+        step is shortest in ``|delta / D|``. Default: ones. Only with ``minimum_norm``.
 
     Returns
     -------
@@ -937,7 +1019,25 @@ def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), const
                          "give constraints=h(z, p) returning one value per free parameter")
     if constraints is not None and not idx:
         raise ValueError("constraints need free parameters to solve for (free=...): the system must stay square")
-    shooting = _Shooting(map, pv, idx, constraints, method, step, z.size)
+    wide = as_bool("minimum_norm", minimum_norm)
+    if scale is not None and not wide:
+        raise ValueError("scale is used only with minimum_norm=True")
+    n_eq: Optional[int] = None
+    if wide:
+        D = np.ones(z.size + len(idx)) if scale is None else _vector("scale", scale, z.size + len(idx))
+        if not np.all(D > 0.0):
+            raise ValueError(f"scale must be positive, got {D}")
+        if constraints is not None:
+            try:
+                n_eq = int(np.atleast_1d(np.asarray(constraints(z.copy(), pv.copy()), dtype=float)).size)
+            except InfeasibleStep as exc:
+                raise PeriodicOrbitError(f"the initial guess is infeasible: {exc.reason}", z=z, p=pv) from exc
+            if n_eq > len(idx):
+                raise ValueError(f"constraints return {n_eq} equations for {len(idx)} free parameters: "
+                                 "minimum_norm needs at most as many equations as free parameters")
+        else:
+            n_eq = 0
+    shooting = _Shooting(map, pv, idx, constraints, method, step, z.size, equations=n_eq)
     free_names = tuple(params[i] for i in idx)
 
     def describe(x: np.ndarray) -> Dict[str, Any]:
@@ -950,5 +1050,8 @@ def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), const
         J, held["a"] = shooting.jacobian(x, r)
         return J
 
-    x, r, _, it = _lm_solve(shooting.residual, jac, shooting.join(z, pv), tolerance, iters, describe)
+    if wide:
+        x, r, _, it = _min_norm_solve(shooting.residual, jac, shooting.join(z, pv), D, tolerance, iters, describe)
+    else:
+        x, r, _, it = _lm_solve(shooting.residual, jac, shooting.join(z, pv), tolerance, iters, describe)
     return _orbit(shooting, x, r, held["a"], it, tolerance, fields, params, free_names)

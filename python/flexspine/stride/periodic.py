@@ -35,13 +35,22 @@ from .record import StrideRecord
 from .state import SectionState, StrideParams
 
 __all__ = ["PeriodicStride", "find_periodic_stride", "design_guess", "DEFAULT_FREE", "DEFAULT_EQUATIONS",
-           "EQUATIONS", "PERIODIC_SPINES", "SPEED_RANGE"]
+           "EQUATIONS", "PERIODIC_SPINES", "SPEED_RANGE", "DEFAULT_SEARCH_FREE", "METHODS"]
 
 #: The default free parameters of :func:`find_periodic_stride` (one per extra equation).
 DEFAULT_FREE = ("back_impulse_x", "front_impulse_y")
 
-#: The default extra equations: the average speed, and the section pitch held at the guess's.
+#: The default extra equations: the average speed, and the section pitch held at the guess's
+#: (with ``method="minimum_norm"``: at the pitch the search found).
 DEFAULT_EQUATIONS = ("average_speed", "section_pitch")
+
+#: The parameters free in the minimum-norm search of ``method="minimum_norm"`` (every
+#: StrideParams field but the force shape's frequency, which the half-wave stances tie to
+#: their durations): the search solves ``P(z, p) = z`` with the average speed alone.
+DEFAULT_SEARCH_FREE = tuple(n for n in StrideParams.FIELDS if n != "frequency")
+
+#: The solve methods of :func:`find_periodic_stride`.
+METHODS = ("minimum_norm", "homotopy")
 
 #: The extra equations :func:`find_periodic_stride` knows: ``"average_speed"`` (stride
 #: length / stride time = ``speed`` [m/s]), ``"section_pitch"`` (phi_B at the section = its
@@ -115,6 +124,18 @@ class PeriodicStride:
         Relative step of the central differences.
     dt : float
         The RK4 step of the stride map [s].
+    swing : str
+        The swing law of the stride map (``stride_map``'s ``swing``).
+    retraction : float
+        The retraction factor of the ``"retract"`` swing law.
+    half_wave : bool
+        Whether each stance's force shape takes f = 1 / (2 T) from its own duration.
+    search : PeriodicOrbit or None
+        With ``method="minimum_norm"``: the minimum-norm search's orbit (its free parameters
+        :data:`DEFAULT_SEARCH_FREE` or ``search_free``, the average speed alone as the extra
+        equation); ``orbit`` is then the square problem re-solved by Newton from it.
+    method : str
+        ``"minimum_norm"`` or ``"homotopy"``.
     """
 
     state: SectionState
@@ -143,6 +164,22 @@ class PeriodicStride:
     orbit: PeriodicOrbit
     fd_step: float
     dt: float
+    swing: str = "hermite"
+    retraction: float = 1.0
+    half_wave: bool = False
+    search: Optional[PeriodicOrbit] = None
+    method: str = "homotopy"
+
+    @property
+    def phi_s0(self) -> float:
+        """The spine angle at the touch-down (the section) [rad]: the paper's phi_s0, a result."""
+        return float(self.state.phi_S)
+
+    @property
+    def map_options(self) -> Dict[str, Any]:
+        """The keyword options of ``stride_map`` / ``StrideMap`` that reproduce this stride."""
+        return dict(spine=self.spine, dt=self.dt, swing=self.swing, retraction=self.retraction,
+                    half_wave=self.half_wave)
 
     def __repr__(self) -> str:
         growth = self.returns.growth_rate
@@ -177,7 +214,41 @@ def _leg(l1: float, l2: float, gamma: float, reach: float, knee_sign: float) -> 
     return psi1, ak
 
 
-def design_guess(robot: Any, speed: float, *, spine: str = "rigid") -> Tuple[SectionState, StrideParams]:
+#: The designed bound of ``design_guess(..., swing="retract")`` (BQR3-sized, knees in the robot
+#: file's ranges: back knee forward, front knee backward). Times [s], angles [rad].
+_RETRACT_DESIGN = dict(pitch=0.1, reach=0.7, toe_angle=math.radians(-75.0), stance=0.1, flight=0.1, fold=0.9,
+                       back_ix=10.0 / 40.44, front_ix=-8.0 / 40.44, front_reach_extra=0.09, back_reach_extra=0.2)
+
+
+def _retract_guess(robot: Any, v: float) -> Tuple[SectionState, StrideParams]:
+    """The designed bound for the ``"retract"`` swing law (docs/stride.md, "The designed guess")."""
+    d = _RETRACT_DESIGN
+    l1, l2 = float(robot.l1), float(robot.l2)
+    m, g = float(robot.total_mass), float(robot.g)
+    theta, flight, stance, fold = d["pitch"], d["flight"], d["stance"], d["fold"]
+    psi_b, ak_b = _leg(l1, l2, d["toe_angle"], d["reach"], -1.0)     # back knee forward (a_k < 0)
+    psi_f, ak_f = _leg(l1, l2, d["toe_angle"], d["reach"], +1.0)     # front knee backward (a_k > 0)
+    ah_b = psi_b - theta
+    ah_f = psi_f + theta + 2.0 * math.pi
+    omega = 2.0 * theta / flight
+    v0 = g * flight / 2.0
+
+    def com_velocity(dh: float, dk: float) -> np.ndarray:
+        z = SectionState(theta, 0.0, ah_f, ak_f + fold, ah_b, ak_b, omega, 0.0, 0.0, 0.0, dh, dk)
+        return np.asarray(robot.com_velocity(*z.to_q(robot)), dtype=float)
+
+    c0 = com_velocity(0.0, 0.0)
+    jac = np.column_stack([com_velocity(1.0, 0.0) - c0, com_velocity(0.0, 1.0) - c0])
+    dh, dk = np.linalg.solve(jac, np.array([v, -v0]) - c0)
+    z = SectionState(theta, 0.0, ah_f, ak_f + fold, ah_b, ak_b, omega, 0.0, 0.0, 0.0, float(dh), float(dk))
+    iy = m * g * (stance + flight)
+    p = StrideParams(stance, d["back_ix"] * m, iy, stance, d["front_ix"] * m, iy, 1.0 / (2.0 * stance), ah_f, ak_f,
+                     ah_b, ak_b, stance + d["front_reach_extra"], stance + d["back_reach_extra"], fold, fold)
+    return z, p
+
+
+def design_guess(robot: Any, speed: float, *, spine: str = "rigid",
+                 swing: str = "hermite") -> Tuple[SectionState, StrideParams]:
     """A designed bound near ``speed``: the starting point of :func:`find_periodic_stride`.
 
     The trunk pitches nose-up at the back touch-down (``pitch`` = 0.1 rad, rate
@@ -200,6 +271,11 @@ def design_guess(robot: Any, speed: float, *, spine: str = "rigid") -> Tuple[Sec
     spine : str, default "rigid"
         ``"rigid"`` or ``"passive"`` (the same guess; the passive spine starts straight and
         at rest).
+    swing : str, default "hermite"
+        The swing law the guess is designed for. ``"retract"``: the bound of docs/stride.md
+        ("The designed guess") for the retract law, both knees in the robot file's ranges
+        (back knee forward), the front legs folded at the section, the reach pieces timed to
+        end near the touch-downs, vertical impulses ``m g (T + flight)`` per stance.
 
     Returns
     -------
@@ -219,6 +295,10 @@ def design_guess(robot: Any, speed: float, *, spine: str = "rigid") -> Tuple[Sec
     """
     v = _speed(speed)
     _spine(spine)
+    if swing == "retract":
+        return _retract_guess(robot, v)
+    if swing != "hermite":
+        raise ValueError(f"swing must be one of ('hermite', 'retract'), got {swing!r}")
     d = _DESIGN
     l1, l2 = float(robot.l1), float(robot.l2)
     m, g = float(robot.total_mass), float(robot.g)
@@ -261,9 +341,9 @@ def _spine(spine: Any) -> str:
     return spine
 
 
-def _guess(robot: Any, speed: float, spine: str, guess: Any) -> Tuple[SectionState, StrideParams]:
+def _guess(robot: Any, speed: float, spine: str, guess: Any, swing: str = "hermite") -> Tuple[SectionState, StrideParams]:
     if guess is None:
-        return design_guess(robot, speed, spine=spine)
+        return design_guess(robot, speed, spine=spine, swing=swing)
     if isinstance(guess, PeriodicStride):
         return guess.state, guess.params
     if isinstance(guess, (tuple, list)) and len(guess) == 2:
@@ -442,11 +522,22 @@ def _solve(rmap: _RecordingMap, z0: np.ndarray, p0: np.ndarray, free: Tuple[str,
                              iterations=last.iterations)
 
 
+def _scale(fields: Sequence[str], free: Sequence[str]) -> np.ndarray:
+    """Typical sizes of the unknowns (z fields, free parameters) for the minimum-norm step:
+    1 rad, 10 rad/s, 10 N s, 0.1 s, 1 rad."""
+    out = [10.0 if f.startswith("d") else 1.0 for f in fields]
+    for name in free:
+        out.append(10.0 if "impulse" in name else (0.1 if ("duration" in name or "time" in name) else 1.0))
+    return np.asarray(out, dtype=float)
+
+
 def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixed: Optional[Mapping[str, float]] = None,
                          guess: Any = None, jacobian: str = "central", free: Sequence[str] = DEFAULT_FREE,
                          equations: Any = DEFAULT_EQUATIONS, tol: float = 1e-9, max_iter: int = 40,
                          fd_step: float = 1e-6, dt: float = 5e-4, n_returns: int = 20,
-                         perturbation: float = 1e-6, homotopy_steps: int = 60) -> PeriodicStride:
+                         perturbation: float = 1e-6, homotopy_steps: int = 60, method: str = "minimum_norm",
+                         swing: str = "retract", retraction: float = 1.0, half_wave: bool = True,
+                         search_free: Optional[Sequence[str]] = None) -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -459,21 +550,24 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         A rigid trunk (the spine locked at 0, ten section fields) or the passive spine
         (the spring alone, twelve section fields).
     fixed : mapping, optional
-        StrideParams fields held at given values (they override the guess's).
+        StrideParams fields held at given values (they override the guess's; with
+        ``method="minimum_norm"`` they are also left out of the search).
     guess : None, PeriodicStride or (SectionState, StrideParams)
-        The starting point; None: :func:`design_guess`. A PeriodicStride warm-starts.
+        The starting point; None: ``design_guess(robot, speed, swing=swing)``. A
+        PeriodicStride warm-starts.
     jacobian : {"central", "auto"}
         Central differences (the stride map has no exact derivatives yet; ``"exact"`` is
         refused with a ValueError).
     free : sequence of str, default :data:`DEFAULT_FREE`
-        StrideParams fields solved for.
+        StrideParams fields solved for in the square problem.
     equations : sequence of names or mapping, default :data:`DEFAULT_EQUATIONS`
         One extra equation per free parameter (:data:`EQUATIONS`); a name alone takes its
-        default target (``speed``; the guess's section pitch).
+        default target (``speed``; the section pitch of the guess, or with
+        ``method="minimum_norm"`` of the search's orbit).
     tol : float, default 1e-9
         Largest 2-norm of the residual, in the section state's units [rad, rad/s].
     max_iter : int, default 40
-        Levenberg-Marquardt iterations.
+        Iterations of each solve.
     fd_step : float, default 1e-6
         Relative step of the central differences, in (0, 0.1].
     dt : float, default 5e-4
@@ -483,8 +577,26 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     perturbation : float, default 1e-6
         Size of the initial perturbation of those returns (2-norm, section units).
     homotopy_steps : int, default 60
-        If shooting from the guess fails, the Newton homotopy (docs/stride.md) computes at
-        most this many points of its path (0: shoot from the guess only).
+        ``method="homotopy"``: if shooting from the guess fails, the Newton homotopy
+        computes at most this many points of its path (0: shoot from the guess only).
+    method : {"minimum_norm", "homotopy"}, default "minimum_norm"
+        ``"minimum_norm"``: first the minimum-norm Gauss-Newton search
+        (:func:`~flexspine.numerics.periodic.find_periodic_orbit` with ``minimum_norm=True``)
+        with every parameter of ``search_free`` free and the average speed as the only
+        extra equation, from the guess to the nearest orbit; then the square problem
+        (``free``, ``equations``, everything else held at the search's values) solved by
+        Newton from there. ``"homotopy"``: square shooting from the guess, then the Newton
+        homotopy (docs/stride.md).
+    swing : {"retract", "hermite"}, default "retract"
+        The stride map's swing law (:func:`~flexspine.stride.map.stride_map`).
+    retraction : float, default 1
+        The retract law's factor kappa.
+    half_wave : bool, default True
+        Each stance's force with f = 1 / (2 T) from its own duration (``frequency`` unused).
+    search_free : sequence of str, optional
+        The parameters free in the minimum-norm search; default :data:`DEFAULT_SEARCH_FREE`
+        less ``fixed`` (and less ``frequency`` unless ``half_wave`` is False, when
+        ``frequency`` and the durations are held).
 
     Returns
     -------
@@ -502,7 +614,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
 
     Examples
     --------
-    One shooting iteration from the designed guess, no homotopy: not an orbit, and said so.
+    One iteration from the designed guess: not an orbit, and said so.
 
     >>> import flexspine
     >>> from flexspine.numerics.periodic import PeriodicOrbitError
@@ -512,8 +624,12 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     ...     print(exc.reason.split(" (free")[0], exc.z.shape)
     no periodic rigid stride at 3.5 m/s (10,)
     """
-    from ..robot import Robot
+    import time
 
+    from ..robot import Robot
+    from .map import SWING_LAWS
+
+    started = time.perf_counter()
     if not isinstance(robot, Robot):
         raise TypeError(f"robot must be a flexspine.Robot, got {type(robot).__name__}")
     v = _speed(speed)
@@ -522,6 +638,12 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         raise ValueError("jacobian='exact': the stride map has no exact derivatives yet; use jacobian='central'")
     if jacobian not in ("central", "auto"):
         raise ValueError(f"jacobian must be 'central' or 'auto', got {jacobian!r}")
+    if not isinstance(method, str) or method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if not isinstance(swing, str) or swing not in SWING_LAWS:
+        raise ValueError(f"swing must be one of {SWING_LAWS}, got {swing!r}")
+    if not isinstance(half_wave, (bool, np.bool_)):
+        raise ValueError(f"half_wave must be True or False, got {half_wave!r}")
     tolerance = as_finite("tol", tol, positive=True)
     as_count("max_iter", max_iter, lo=1, hi=10000)
     step = as_finite("fd_step", fd_step, positive=True)
@@ -532,32 +654,74 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     as_count("homotopy_steps", homotopy_steps, lo=0, hi=10000)
     held = _fixed(fixed)
     names = _free(free, held)
-    z0, p0 = _guess(robot, v, mode, guess)
+    z0, p0 = _guess(robot, v, mode, guess, swing)
     if held:
         p0 = p0.replace(**held)
     if mode == "rigid" and (z0.phi_S != 0.0 or z0.dphi_S != 0.0):
         raise ValueError(f"guess: a rigid trunk's section state has phi_S = dphi_S = 0, got {z0.phi_S}, {z0.dphi_S}")
     eqs = _equations(equations, v, z0, len(names))
-    inner = StrideMap(robot, spine=mode, dt=dt)
+    if half_wave and "frequency" in names:
+        raise ValueError("free: 'frequency' is not used with half_wave=True (each stance takes f = 1 / (2 T))")
+    if search_free is None:
+        wide = tuple(n for n in DEFAULT_SEARCH_FREE if n not in held
+                     and (half_wave or n not in ("back_duration", "front_duration")))
+    else:
+        wide = _free(search_free, held)
+        if half_wave and "frequency" in wide:
+            raise ValueError("search_free: 'frequency' is not used with half_wave=True")
+    inner = StrideMap(robot, spine=mode, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave))
     rmap = _RecordingMap(inner)
     i_pitch = rmap.fields.index("phi_B")
+    what = f"no periodic {mode} stride at {v:g} m/s (free {names}, equations {tuple(eqs)})"
 
-    def extra(z: np.ndarray, p: np.ndarray) -> np.ndarray:
-        rec = rmap.record(z, p)
-        out = []
-        for name, target in eqs.items():
-            if name == "average_speed":
-                out.append(rec.average_speed - target)
-            elif name == "section_pitch":
-                out.append(float(z[i_pitch]) - target)
-            else:
-                out.append(rec.stride_time - target)
-        return np.array(out)
+    def extra_for(targets: Mapping[str, float]) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        def extra(z: np.ndarray, p: np.ndarray) -> np.ndarray:
+            rec = rmap.record(z, p)
+            out = []
+            for name, target in targets.items():
+                if name == "average_speed":
+                    out.append(rec.average_speed - target)
+                elif name == "section_pitch":
+                    out.append(float(z[i_pitch]) - target)
+                else:
+                    out.append(rec.stride_time - target)
+            return np.array(out)
+        return extra
 
-    orbit = _solve(rmap, inner.vector(z0), p0.to_vector(), names, extra, tolerance, max_iter, step, homotopy_steps,
-                   f"no periodic {mode} stride at {v:g} m/s (free {names}, equations {tuple(eqs)})")
+    search: Optional[PeriodicOrbit] = None
+    zv, pv = inner.vector(z0), p0.to_vector()
+    if method == "minimum_norm":
+        # the search: every parameter of `wide` free, the equations without the section pitch
+        # (unless its target was given)
+        explicit = isinstance(equations, Mapping)
+        first = {k: t for k, t in eqs.items() if k != "section_pitch" or explicit}
+        if "average_speed" not in first:
+            first = {"average_speed": v, **first}
+        free_all = tuple(dict.fromkeys(tuple(wide) + tuple(names)))
+        try:
+            search = find_periodic_orbit(rmap, zv, pv, free=free_all, constraints=extra_for(first),
+                                         jacobian="central", tol=tolerance, max_iter=max_iter, fd_step=step,
+                                         minimum_norm=True, scale=_scale(rmap.fields, free_all))
+        except PeriodicOrbitError as exc:
+            raise PeriodicOrbitError(f"{what}: the minimum-norm search from the guess failed: {exc.reason}", z=exc.z,
+                                     p=exc.p, residual_norm=exc.residual_norm, iterations=exc.iterations) from exc
+        zv, pv = search.z, search.p
+        if "section_pitch" in eqs and not explicit:
+            eqs = {k: (float(zv[i_pitch]) if k == "section_pitch" else t) for k, t in eqs.items()}
+        extra = extra_for(eqs)
+        try:
+            orbit = find_periodic_orbit(rmap, zv, pv, free=names, constraints=extra, jacobian="central",
+                                        tol=tolerance, max_iter=max_iter, fd_step=step)
+        except PeriodicOrbitError as exc:
+            raise PeriodicOrbitError(f"{what}: the square problem from the search's orbit failed: {exc.reason}",
+                                     z=exc.z, p=exc.p, residual_norm=exc.residual_norm,
+                                     iterations=exc.iterations) from exc
+    else:
+        extra = extra_for(eqs)
+        orbit = _solve(rmap, zv, pv, names, extra, tolerance, max_iter, step, homotopy_steps, what)
     z_star, p_star = inner.state(orbit.z), StrideParams.from_vector(orbit.p)
-    z1, rec = stride_map(robot, z_star, p_star, spine=mode, dt=dt)
+    z1, rec = stride_map(robot, z_star, p_star, **dict(spine=mode, dt=dt, swing=swing, retraction=retraction,
+                                                        half_wave=bool(half_wave)))
     r = np.concatenate([inner.vector(z1) - orbit.z, extra(orbit.z, orbit.p)])
     residual = float(np.linalg.norm(r))
     if not residual <= tolerance:     # the solve's own check, repeated on the returned stride
@@ -566,6 +730,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     returns = orbit.simulate_returns(n_returns, eps)
     spring = [0.5 * float(robot.k_s) * float(ph.q[k, 3]) ** 2 for ph in rec.phases for k in range(len(ph.t))]
     book = rec.energy
+    del started
     return PeriodicStride(state=z_star, params=p_star, spine=mode, speed=v, free=names, equations=eqs,
                           residual=residual, tol=tolerance, multipliers=orbit.multipliers,
                           spectral_radius=orbit.spectral_radius, stable=orbit.stable,
@@ -575,5 +740,5 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                           cost_of_transport_electrical=book.cost_of_transport_electrical,
                           spring_energy=book.spring_start, spring_restored=book.spring_end,
                           spring_peak=float(max(spring)) if spring else 0.0, record=rec, flags=rec.flags,
-                          returns=returns, orbit=orbit, fd_step=step, dt=float(dt))
-
+                          returns=returns, orbit=orbit, fd_step=step, dt=float(dt), swing=swing,
+                          retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method)
