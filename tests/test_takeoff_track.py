@@ -125,3 +125,95 @@ def test_bad_arguments(rigid_plans):
         flexspine.open_loop_takeoff(plan, qd0=bad)
     with pytest.raises(ValueError, match=r"q0 must have shape \(12,\)"):
         flexspine.track_takeoff(plan, q0=np.zeros(3))
+
+
+# ----------------------------------------------------------------------------- the pitch loop
+# Measured (docs/consistent-takeoff.md, "The pitch loop"): over the 16 consistent plans and both
+# perturbations the attitude at the real touch-down is within 7.5e-6 deg of theta_la and v_G(LO)
+# within 1.1e-6 relative of the target; without the loop 3-22 deg off. Tested to 0.01 deg and 1e-4.
+def _perturbed(plan, which):
+    if which == "faster":
+        qd0 = plan.qd0.copy()
+        qd0[1] -= 0.2
+        return {"qd0": qd0}
+    return {"robot": plan.robot.replace(m_bB=1.1 * plan.robot.m_bB, m_bF=1.1 * plan.robot.m_bF)}
+
+
+@pytest.mark.parametrize("k", range(4))
+@pytest.mark.parametrize("which", ["faster", "heavier"])
+def test_pitch_loop_lands_at_the_target_attitude(rigid_plans, k, which):
+    plan = rigid_plans[k]
+    kw = _perturbed(plan, which)
+    free = flexspine.track_takeoff(plan, **kw)
+    run = flexspine.track_takeoff(plan, pitch=True, **kw)
+    assert run.feasible, run.infeasible_reason
+    assert run.touchdown_toe is not None
+    assert abs(math.degrees(run.diagnostics.theta_TD - plan.theta_la)) < 0.01
+    assert np.all(np.abs(_rel(run, plan)) < 1e-4)
+    # the CoM loop alone lands 0.8-11 deg off (at the real touch-down, not the eq.-9 time)
+    assert abs(math.degrees(free.diagnostics.theta_TD - plan.theta_la)) > 0.5
+    # the ground does not pull more than under the CoM loop alone
+    assert run.diagnostics.max_pull <= free.diagnostics.max_pull + 1e-6 * np.max(plan.force[:, 1])
+
+
+def test_pitch_loop_on_a_flexed_trunk():
+    case = CASES[1]
+    rigid = flexspine.plan_takeoff_for_case(case)
+    plan = flexspine.plan_takeoff_for_case(case, math.radians(-15), toe_start=rigid.c,
+                                           toe_slope=rigid.diagnostics.theta_slope)
+    for which in ("faster", "heavier"):
+        run = flexspine.track_takeoff(plan, pitch=True, **_perturbed(plan, which))
+        assert abs(math.degrees(run.diagnostics.theta_TD - plan.theta_la)) < 0.01
+        assert np.all(np.abs(_rel(run, plan)) < 1e-4)
+
+
+def test_pitch_loop_identifies_the_world(rigid_plans):
+    """The controller's six scales (masses, inertias of rear trunk, front trunk, legs) from the
+    measured CoM, the toes' impulse and the angular-momentum balance."""
+    plan = rigid_plans[2]
+    run = flexspine.track_takeoff(plan, pitch=True, **_perturbed(plan, "heavier"))
+    scales = run.pitch_loop.mass_scales
+    assert np.allclose(scales[0], 1.0)                       # nothing measured at touch-down
+    assert np.allclose(scales[-1], [1.1, 1.1, 1.0, 1.0, 1.0, 1.0], atol=1e-4)
+    own = flexspine.track_takeoff(plan, pitch=True)
+    assert np.allclose(own.pitch_loop.mass_scales, 1.0, atol=1e-5)
+    # its last prediction is what the world did
+    assert abs(run.pitch_loop.predicted[-1, 2] - run.diagnostics.theta_TD) < 1e-6
+    assert run.pitch_loop.coefficients.shape == (8, 3) and run.pitch_loop.times[0] == 0.0
+
+
+def test_pitch_modes_vanish_at_touchdown_and_liftoff(rigid_plans):
+    from flexspine.takeoff.track import _pitch_modes, _sine_integrals
+
+    for plan in rigid_plans:
+        modes = _pitch_modes(plan)
+        w, T = plan.planned.omega, plan.duration
+        n = np.arange(1, modes.shape[1] + 1)
+        for j, mode in enumerate(modes):
+            at_T = np.sum(mode * np.sin(n * w * T)[:, None], axis=0)
+            assert np.all(np.abs(at_T) < 1e-9 * np.max(np.abs(mode)))
+            one, _ = _sine_integrals(w, mode, T)
+            expected = np.array([1.0, 0.0]) if j == 0 else np.array([0.0, 1.0]) if j == 1 else np.zeros(2)
+            assert np.allclose(one, expected, atol=1e-12)       # unit impulse, or none for the turn
+
+
+def test_touchdown_attitude_matches_the_simulated_flight(rigid_plans):
+    from flexspine.takeoff.liftoff import simulate_flight
+    from flexspine.takeoff.pose import chord_angle
+
+    for plan in rigid_plans:
+        th, tau, toe = flexspine.takeoff.track.touchdown_attitude(plan.robot, plan.liftoff)
+        fl = simulate_flight(plan.robot, plan.liftoff, dt=plan.dt)
+        assert fl.event == "touchdown"
+        assert abs(tau - (fl.t[-1] - fl.t[0])) < 1e-9
+        assert abs(th - float(chord_angle(plan.robot, fl.q[-1]))) < 1e-9
+        assert ("FL", "FR", "BL", "BR")[toe] == fl.event_toe
+
+
+def test_pitch_loop_bad_arguments(rigid_plans):
+    plan = rigid_plans[0]
+    with pytest.raises(ValueError, match="pitch must be True or False"):
+        flexspine.track_takeoff(plan, pitch="yes")
+    for bad in (0, 65, 2.5, True):
+        with pytest.raises(ValueError, match="pitch_updates"):
+            flexspine.track_takeoff(plan, pitch=True, pitch_updates=bad)

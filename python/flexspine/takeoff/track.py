@@ -14,6 +14,20 @@ another. Pitch stays open loop: the two leg actuators of the plane (left = right
 the two force components, and the trunk's attitude follows from the dynamics; only the
 toe position of the plan (solved for the landing attitude) shapes it.
 
+With ``pitch=True`` a pitch loop (docs/consistent-takeoff.md, "The pitch loop") adds to
+the planned force three modes of zero value at touch-down and lift-off,
+
+    lambda_plan(t) + p_x s(t) e_x + p_y s(t) e_y + p_th s(t) (cos(w t) - c_w) e_y,
+    s = lambda_y,plan / I_y,   c_w = int_0^T s(t) cos(w t) dt,
+
+(the first two move the impulse, the third moves none and turns the robot about G) and
+re-solves their coefficients p at ``pitch_updates`` instants of the stance so that the
+robot's predicted lift-off velocity and attitude at the real touch-down (the first toe
+to reach the ground in the locked flight) equal the plan's target velocity and
+``theta_la``. The prediction runs the rest of the take-off on the controller's model
+from the measured state; the model's three mass scales (rear trunk, front trunk, legs)
+are identified from the measured CoM and the impulse the toes gave.
+
 :func:`open_loop_takeoff` applies the plan's feed-forward torques ``u_ff`` as they were
 at every RK4 evaluation of the plan (the per-stage table ``plan.stage_u``), through the
 same integrator: on the plan's own robot and state it reproduces the plan to round-off.
@@ -32,18 +46,26 @@ from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..constraints import JointLock, ToeContact
+from ..constraints import JointLock, ToeContact, specs
 from ..ground import InfeasibleRunError, below_ground
+from ..numerics.integrals import cumulative_integral
 from .forces import FrictionDemand, sampled_friction_demand
 from .liftoff import Liftoff, lock_at_liftoff, simulate_flight
 from .plan import MAX_TAKEOFF_STEPS, TakeoffPlan, _simulate, _spine_row, _state, _work
-from .pose import BACK_LEGS, place_back_legs
+from .pose import BACK_LEGS, chord_angle, place_back_legs
 
-__all__ = ["TakeoffRun", "RunDiagnostics", "track_takeoff", "open_loop_takeoff", "DEFAULT_GAINS", "SPINE_OPTIONS",
-           "InfeasibleRunError"]
+__all__ = ["TakeoffRun", "RunDiagnostics", "PitchLoop", "track_takeoff", "open_loop_takeoff", "touchdown_attitude",
+           "DEFAULT_GAINS", "DEFAULT_PITCH_UPDATES", "SPINE_OPTIONS", "InfeasibleRunError"]
 
 #: Default CoM feedback: natural frequency [rad/s] and damping ratio (critically damped).
 DEFAULT_GAINS = (25.0, 1.0)
+#: Default number of pitch-loop updates over the take-off (at t = k T_TO / n, k = 0 .. n - 1).
+DEFAULT_PITCH_UPDATES = 8
+#: Most pitch-loop updates accepted.
+MAX_PITCH_UPDATES = 64
+#: The pitch loop corrects all three modes while the share of the impulse still to come is at least this;
+#: afterwards only the turning mode (the CoM loop holds v_G).
+PITCH_FULL_SHARE = 0.25
 #: Spine options of a simulated take-off (or a spine law: SpineMotion / JointTrajectory).
 SPINE_OPTIONS = ("prescribed", "passive")
 _FRONT_JOINTS = (4, 5, 6, 7)
@@ -63,7 +85,10 @@ class RunDiagnostics:
     ``min_front_toe_height`` [m]; ``spine_work`` [J], ``spine_peak_torque`` [N m] of the
     spine actuator; ``leg_work`` [J]; ``liftoff_energy_loss`` [J]; ``theta_LA``,
     ``phi_B_LA`` [rad] landing attitude after the plan's Dt_FL; ``v_G_error`` (2,) [m/s]
-    v_G(LO) - planned target; ``spine_range`` (2,) [rad] min and max phi_S over the take-off.
+    v_G(LO) - planned target; ``spine_range`` (2,) [rad] min and max phi_S over the take-off;
+    ``theta_TD``, ``phi_B_TD`` [rad] chord angle and rear-trunk pitch at the real touch-down
+    (the first toe to reach the ground in the simulated flight; nan without a flight or a
+    touch-down); ``peak_leg_torque`` [N m] largest |u| of the back-leg joints.
     """
 
     friction: FrictionDemand
@@ -81,6 +106,9 @@ class RunDiagnostics:
     phi_B_LA: float
     v_G_error: np.ndarray
     spine_range: np.ndarray
+    theta_TD: float = float("nan")
+    phi_B_TD: float = float("nan")
+    peak_leg_torque: float = float("nan")
 
     @property
     def mu_needed(self) -> float:
@@ -152,6 +180,8 @@ class TakeoffRun:
         event only sees toes coming from above), a flight ended by its cap; each names the
         toe, its depth and the time. ``feasible`` is its negation; ``require_feasible()``
         raises :class:`InfeasibleRunError` with it.
+    pitch_loop : PitchLoop or None
+        The pitch loop's record (``track_takeoff(..., pitch=True)``), else None.
 
     Examples
     --------
@@ -189,6 +219,7 @@ class TakeoffRun:
     constraints: Tuple[Any, ...] = ()
     flight_end: Optional[str] = None
     infeasible_reason: str = ""
+    pitch_loop: Optional["PitchLoop"] = None
 
     def __repr__(self) -> str:
         from .._repr import short_repr
@@ -284,7 +315,7 @@ def _gains(gains: Any) -> Tuple[float, float]:
 
 
 def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[float, float]], spine: Any, tr: Any,
-            rows: Sequence[Any], dt: float, flight: bool) -> TakeoffRun:
+            rows: Sequence[Any], dt: float, flight: bool, pitch_loop: Optional["PitchLoop"] = None) -> TakeoffRun:
     t, q, qd, qdd = tr.t, tr.q, tr.qd, tr.qdd
     n = t.size
     force = tr.toe_forces.sum(axis=1)
@@ -322,6 +353,9 @@ def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[floa
     else:
         fl, td_time, td_toe = None, float("nan"), None
         end = None if lifts else "no_liftoff"
+    theta_td = phi_b_td = float("nan")
+    if fl is not None and fl.event == "touchdown":
+        theta_td, phi_b_td = float(chord_angle(world, fl.q[-1])), float(fl.q[-1][2])
     ly = force[:, 1]
     neg = ly < 0.0
     dts = np.gradient(t) if n > 1 else np.zeros(n)
@@ -341,22 +375,353 @@ def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[floa
         phi_B_LA=lo.phi_B_LA,
         v_G_error=lo.v_G - plan.target,
         spine_range=np.array([float(np.min(q[:, 3])), float(np.max(q[:, 3]))]),
+        theta_TD=theta_td,
+        phi_B_TD=phi_b_td,
+        peak_leg_torque=float(np.max(np.abs(tr.u[:, 4:8]))),
     )
     return TakeoffRun(mode=mode, plan=plan, robot=world, gains=gains, spine=spine, t=t, q=q, qd=qd, qdd=qdd,
                       u=tr.u.copy(), toe_forces=tr.toe_forces.copy(), force=force, spine_torque=spine_torque,
                       r_G=r_G, v_G=v_G, r_G_plan=r_ref, v_G_plan=v_ref, L_G=mom[:, 2].copy(), liftoff=lo, flight=fl,
                       touchdown_time=td_time, touchdown_toe=td_toe, diagnostics=diag, takeoff_trajectory=tr,
-                      constraints=tuple(rows), flight_end=end, infeasible_reason="; ".join(reasons))
+                      constraints=tuple(rows), flight_end=end, infeasible_reason="; ".join(reasons),
+                      pitch_loop=pitch_loop)
+
+
+# ----------------------------------------------------------------------------- the pitch loop
+@dataclass(frozen=True)
+class PitchLoop:
+    """What the pitch loop did: K updates at times ``times``.
+
+    Attributes
+    ----------
+    times : numpy.ndarray
+        (K,) update times [s] (RK4 step boundaries, k T_TO / K).
+    coefficients : numpy.ndarray
+        (K, 3) mode coefficients (p_x, p_y, p_th) [N s] in force after each update.
+    mass_scales : numpy.ndarray
+        (K, 6) the controller's scales of the masses (rear trunk, front trunk, legs) and of
+        the inertias (same groups) at each update (1 at the first: nothing measured yet).
+    predicted : numpy.ndarray
+        (K, 3) predicted (v_Gx [m/s], v_Gy [m/s], theta_TD [rad]) after each update.
+    target : numpy.ndarray
+        (3,) the targets: the plan's v_G,LO and its landing attitude (``theta_la``, or the
+        plan's theta_LA for a fixed toe).
+    modes : numpy.ndarray
+        (3, H, 2) sine coefficients [N per N s] of the three modes (harmonics n w, n = 1..H).
+    """
+
+    times: np.ndarray
+    coefficients: np.ndarray
+    mass_scales: np.ndarray
+    predicted: np.ndarray
+    target: np.ndarray
+    modes: np.ndarray
+
+
+def touchdown_attitude(robot: Any, lo: Liftoff) -> Tuple[float, float, int]:
+    """The locked robot's first touch-down after ``lo``, in closed form.
+
+    The locked robot is one rigid body: G flies ballistically and every point turns about
+    it at ``omega``, so a toe at ``p_i`` from G at lift-off is at height
+    ``y_G + v_y tau - g tau^2 / 2 + sin(omega tau) p_ix + cos(omega tau) p_iy``. The first
+    toe to come down to 0 after having been above the ground by 1e-6 m (the core's
+    touch-down event) ends the flight; its time is bisected to round-off.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot that lifted off.
+    lo : Liftoff
+        The state after the lift-off lock.
+
+    Returns
+    -------
+    theta_TD : float
+        Chord angle at the touch-down [rad] (nan if no toe lands within ``2 Dt_FL + 0.5`` s).
+    tau : float
+        Flight time [s] (nan likewise).
+    toe : int
+        Index of the landing toe (FL, FR, BL, BR = 0..3; -1 likewise).
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.paper import table5
+    >>> from flexspine.takeoff.liftoff import simulate_flight
+    >>> plan = flexspine.plan_takeoff_for_case(table5()[1])
+    >>> th, tau, toe = touchdown_attitude(plan.robot, plan.liftoff)
+    >>> fl = simulate_flight(plan.robot, plan.liftoff, dt=plan.dt)
+    >>> bool(abs(tau - (fl.t[-1] - fl.t[0])) < 1e-9), toe, fl.event_toe
+    (True, 0, 'FL')
+    """
+    from ..numerics.roots import bisect_sign
+
+    P = np.asarray(robot.toe_positions(lo.q), dtype=float) - lo.r_G
+    g, w = float(robot.g), float(lo.omega)
+    y0, vy = float(lo.r_G[1]), float(lo.v_G[1])
+    cap = 2.0 * lo.flight_time + 0.5
+    tau = np.linspace(0.0, cap, 4001)
+    ang = w * tau
+    y = (y0 + vy * tau - 0.5 * g * tau * tau)[:, None] + np.sin(ang)[:, None] * P[None, :, 0] \
+        + np.cos(ang)[:, None] * P[None, :, 1]
+    armed = np.maximum.accumulate(y > 1e-6, axis=0)
+    hit = armed & (y <= 0.0)
+    best: Tuple[float, int] = (float("nan"), -1)
+    for i in range(4):
+        if not hit[:, i].any():
+            continue
+        j = int(np.argmax(hit[:, i]))
+
+        def height(x: float, i: int = i) -> float:
+            return y0 + vy * x - 0.5 * g * x * x + math.sin(w * x) * P[i, 0] + math.cos(w * x) * P[i, 1]
+
+        a = float(tau[j - 1])
+        x = bisect_sign(height, a, float(tau[j]), height(a)) if a > 0.0 else float(tau[j])
+        if best[1] < 0 or x < best[0]:
+            best = (x, i)
+    if best[1] < 0:
+        return float("nan"), float("nan"), -1
+    return float(lo.theta + w * best[0]), best[0], best[1]
+
+
+def _pitch_modes(plan: TakeoffPlan) -> np.ndarray:
+    """(3, H, 2) sine coefficients of the modes s e_x, s e_y and s (cos w t - c_w) e_y."""
+    a = np.asarray(plan.planned.sin, dtype=float)[:2, 1] / float(plan.planned.impulse[1])
+    w, T = float(plan.planned.omega), float(plan.duration)
+    H = max(3, int(plan.planned.sin.shape[0]))
+    modes = np.zeros((3, H, 2))
+    modes[0, :2, 0] = a
+    modes[1, :2, 1] = a
+    # s cos(w t) = a1/2 sin 2wt + a2/2 (sin wt + sin 3wt)   (sin(nx) cos x = (sin (n+1)x + sin (n-1)x) / 2)
+    b = np.array([0.5 * a[1], 0.5 * a[0], 0.5 * a[1]])
+    c_w = sum(b[n] * (1.0 - math.cos((n + 1) * w * T)) / ((n + 1) * w) for n in range(3))  # int s = 1
+    modes[2, :3, 1] = b
+    modes[2, :2, 1] -= c_w * a
+    return modes
+
+
+def _sine_integrals(omega: float, sin: np.ndarray, t: float) -> Tuple[np.ndarray, np.ndarray]:
+    """(int_0^t, int_0^t int_0^s) of ``sum sin[n-1] sin(n omega t)``, each (2,)."""
+    n = np.arange(1, sin.shape[0] + 1, dtype=float)[:, None] * omega
+    one = np.sum(sin * (1.0 - np.cos(n * t)) / n, axis=0)
+    two = np.sum(sin * (t / n - np.sin(n * t) / (n * n)), axis=0)
+    return one, two
+
+
+#: The controller's mass groups: rear trunk, front trunk, the eight leg links (bodies of docs/model.md 3).
+_GROUPS = ((0,), (1,), tuple(range(2, 10)))
+
+
+def _group_masses(robot: Any) -> np.ndarray:
+    return np.array([float(robot.m_bB), float(robot.m_bF), 4.0 * (float(robot.m1) + float(robot.m2))])
+
+
+def _body_params(robot: Any) -> Tuple[np.ndarray, np.ndarray]:
+    """(10,) masses and (10,) inertias of the bodies (docs/model.md 3 order)."""
+    m = [float(robot.m_bB), float(robot.m_bF)] + [float(robot.m1), float(robot.m2)] * 4
+    J = [float(robot.J_bB), float(robot.J_bF)] + [float(robot.J1), float(robot.J2)] * 4
+    return np.array(m), np.array(J)
+
+
+def _scaled(robot: Any, s: np.ndarray) -> Any:
+    """``robot`` with the masses (s[0:3]) and inertias (s[3:6]) of rear trunk, front trunk, legs scaled."""
+    return robot.replace(m_bB=s[0] * robot.m_bB, m_bF=s[1] * robot.m_bF, m1=s[2] * robot.m1, m2=s[2] * robot.m2,
+                         J_bB=s[3] * robot.J_bB, J_bF=s[4] * robot.J_bF, J1=s[5] * robot.J1, J2=s[5] * robot.J2)
+
+
+#: Weight of the prior (scale 1) in the identification, against rows normalised to O(1).
+_PRIOR_WEIGHT = 1e-3
+
+
+def _identify(model: Any, measured: Sequence[Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]],
+              impulse: np.ndarray, dv: np.ndarray) -> np.ndarray:
+    """Mass and inertia scales s (6,) of the model's groups from what the controller measures.
+
+    ``measured``: per update pose (q, qd, r_G, v_G, Delta L_G) with the measured CoM, its
+    velocity and the change of the angular momentum about G since touch-down, integrated
+    from the toe forces (``L_G' = sum (P_toe - r_G) x lambda_toe``). Rows (least squares,
+    normalised, with a weak prior s = 1):
+
+    - total mass: ``sum_i s_i m_i = (a . I) / (a . a)``, ``a = v_G(t) - v_G(0) + g t e_y``;
+    - CoM at every pose: ``sum_i s_i sum_(b in i) m_b (r_b(q) - r_G) = 0``;
+    - angular momentum about the measured G at every pose, less its value at touch-down:
+      ``sum_i s_i sum_b m_b (r_b - r_G) x (v_b - v_G) + s_(3+i) sum_b J_b omega_b = Delta L_G``.
+    """
+    mb, Jb = _body_params(model)
+    m_tot = float(mb.sum())
+    m_hat = float(dv @ impulse) / float(dv @ dv)
+    rows: List[np.ndarray] = [np.concatenate([_group_masses(model), np.zeros(3)]) / m_tot]
+    rhs: List[float] = [m_hat / m_tot]
+    ang0: Optional[np.ndarray] = None
+    for q, qd, g, vg, dL in measured:
+        body = np.asarray(model.body_positions(q), dtype=float)
+        vel = np.asarray(model.body_velocities(q, qd), dtype=float)
+        rel, vrel = body[:, :2] - g, vel[:, :2] - vg
+        for axis in range(2):
+            row = np.zeros(6)
+            for i, grp in enumerate(_GROUPS):
+                row[i] = sum(mb[b] * rel[b, axis] for b in grp)
+            rows.append(row / (0.01 * m_tot))
+            rhs.append(0.0)
+        cross = rel[:, 0] * vrel[:, 1] - rel[:, 1] * vrel[:, 0]
+        ang = np.zeros(6)
+        for i, grp in enumerate(_GROUPS):
+            ang[i] = sum(mb[b] * cross[b] for b in grp)
+            ang[3 + i] = sum(Jb[b] * vel[b, 2] for b in grp)
+        if ang0 is None:
+            ang0 = ang
+            continue
+        rows.append((ang - ang0) / 0.01)
+        rhs.append(dL / 0.01)
+    A = np.vstack(rows + [_PRIOR_WEIGHT * np.eye(6)])
+    y = np.concatenate([np.array(rhs), _PRIOR_WEIGHT * np.ones(6)])
+    x, *_ = np.linalg.lstsq(A, y, rcond=None)
+    if not (np.all(np.isfinite(x)) and np.all(x > 0.2) and np.all(x < 5.0)):
+        # an ill-posed estimate: one scale for the whole robot, from the total mass
+        x = np.full(6, m_hat / m_tot)
+    return x
+
+
+def _pitch_check(pitch: Any, updates: Any) -> Tuple[bool, int]:
+    pitch = _flag("pitch", pitch)
+    if isinstance(updates, (bool, np.bool_)) or not isinstance(updates, (int, np.integer)):
+        raise ValueError(f"pitch_updates must be an integer in [1, {MAX_PITCH_UPDATES}], got {updates!r}")
+    if not 1 <= int(updates) <= MAX_PITCH_UPDATES:
+        raise ValueError(f"pitch_updates must be in [1, {MAX_PITCH_UPDATES}], got {updates}")
+    return pitch, int(updates)
+
+
+def _merge(segments: List[dict], rows: Sequence[Any]) -> Any:
+    """One take-off Trajectory from consecutive core segments (a segment's first row is the previous one's last)."""
+    from ..trajectory import Trajectory
+
+    keys = ("t", "q", "qd", "qdd", "u", "multipliers")
+    d = dict(segments[-1])
+    for key in keys:
+        d[key] = np.concatenate([segments[0][key]] + [seg[key][1:] for seg in segments[1:]])
+    stage = np.concatenate([segments[0]["stage_u"]] + [seg["stage_u"][1:] for seg in segments[1:]])
+    tr = Trajectory._from_core(d, list(rows))
+    object.__setattr__(tr, "stage_u", stage)
+    return tr
+
+
+def _pitch_track(plan: TakeoffPlan, world: Any, q: np.ndarray, qd: np.ndarray, rows: List[Any], kp: float,
+                 kd: float, step: float, updates: int) -> Tuple[Any, PitchLoop]:
+    """The take-off under the CoM loop and the pitch loop (module docstring)."""
+    from .. import ConstraintError, SimulationError
+
+    T = float(plan.duration)
+    n = max(1, int(math.ceil(T / step - 1e-9)))
+    h = T / n
+    idx = sorted({int(round(k * n / updates)) for k in range(updates)}) + [n]
+    modes = _pitch_modes(plan)
+    H = modes.shape[1]
+    base = np.zeros((H, 2))
+    base[:plan.planned.sin.shape[0]] = plan.planned.sin
+    cos = np.zeros((H, 2))
+    cos[:plan.planned.cos.shape[0]] = plan.planned.cos
+    omega, m_plan, g = float(plan.planned.omega), float(plan.mass), float(plan.robot.g)
+    target = np.array([plan.target[0], plan.target[1],
+                       plan.theta_la if plan.theta_la is not None else plan.liftoff.theta_LA])
+    ey = np.array([0.0, 1.0])
+    spec = specs(list(rows))
+    p = np.zeros(3)
+    s = np.ones(6)
+    r0, v0 = plan.r_G[0].copy(), plan.v_G[0].copy()
+    model = plan.robot
+    qk, qdk = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+    v_start = np.asarray(world.com_velocity(qk, qdk), dtype=float)
+    measured = [(qk, qdk, np.asarray(world.com(qk), dtype=float), v_start, 0.0)]
+    impulse = np.zeros(2)
+    d_L = 0.0
+    toe_point = np.array([plan.c, 0.0])
+    share = np.asarray(plan.planned.sin, dtype=float)[:2, 1] / float(plan.planned.impulse[1])
+    segments: List[dict] = []
+    rec_t, rec_p, rec_s, rec_y = [], [], [], []
+
+    def drive(pp: np.ndarray, r_0: np.ndarray, v_0: np.ndarray, scale: float) -> tuple:
+        sin = base + np.tensordot(pp, modes, axes=1)
+        return ("toe_force", omega, (scale * sin).tolist(), (scale * cos).tolist(), r_0.tolist(), v_0.tolist(),
+                scale * m_plan, g, kp, kd)
+
+    def rebase(dp: np.ndarray, tk: float, r_0: np.ndarray, v_0: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        # keep the reference continuous at tk: r_ref, v_ref unchanged there by the new modes
+        one, two = _sine_integrals(omega, np.tensordot(dp, modes, axes=1), tk)
+        return r_0 - two / m_plan + one * tk / m_plan, v_0 - one / m_plan
+
+    for k in range(len(idx) - 1):
+        tk, t_next = idx[k] * h, idx[k + 1] * h
+        if k > 0:
+            dv = np.asarray(world.com_velocity(qk, qdk), dtype=float) - v_start + g * tk * ey
+            s = _identify(plan.robot, measured, impulse, dv)
+            model = _scaled(plan.robot, s)
+        scale = float(_group_masses(model).sum() / _group_masses(plan.robot).sum())
+        left = 1.0 - float(_sine_integrals(omega, np.column_stack([share, share]), tk)[0][0])
+        free = (0, 1, 2) if left >= PITCH_FULL_SHARE else (2,)
+
+        def predict(pp: np.ndarray, now: Tuple[np.ndarray, np.ndarray, np.ndarray], t_k: float = tk,
+                    mdl: Any = model, q_k: np.ndarray = qk, qd_k: np.ndarray = qdk,
+                    sc: float = scale) -> Tuple[np.ndarray, Tuple[np.ndarray, np.ndarray]]:
+            """Predicted (v_Gx, v_Gy, theta_TD) with modes pp from t_k on (modes ``now`` = (p, r0, v0) in
+            force so far), and the reference that keeps continuous."""
+            ref = rebase(pp - now[0], t_k, now[1], now[2])
+            d = mdl._model.simulate_driven(q_k, qd_k, spec, drive(pp, ref[0], ref[1], sc), t_k, T, h, None, True)
+            lo = lock_at_liftoff(mdl, T, d["q"][-1], d["qd"][-1], plan.flight_time)
+            return np.array([lo.v_G[0], lo.v_G[1], touchdown_attitude(mdl, lo)[0]]), ref
+
+        y = target
+        try:
+            for _ in range(3 if k == 0 else 1):
+                now = (p, r0, v0)
+                y, _ = predict(p, now)
+                if not np.all(np.isfinite(y)):
+                    break
+                J = np.empty((3, len(free)))
+                for c, j in enumerate(free):
+                    e = p.copy()
+                    e[j] += 1.0
+                    J[:, c] = predict(e, now)[0] - y
+                if len(free) == 3:
+                    dp_free = np.linalg.solve(J, target - y)
+                else:
+                    dp_free = np.array([(target[2] - y[2]) / J[2, 0]])
+                if not np.all(np.isfinite(dp_free)):
+                    break
+                p_new = p.copy()
+                p_new[list(free)] += dp_free
+                y, (r0, v0) = predict(p_new, now)
+                p = p_new
+                if abs(y[2] - target[2]) < 1e-7 and len(free) == 1:
+                    break
+        except (ConstraintError, SimulationError, np.linalg.LinAlgError):
+            pass      # no usable prediction here: keep the modes in force
+        rec_t.append(tk)
+        rec_p.append(p.copy())
+        rec_s.append(s.copy())
+        rec_y.append(np.asarray(y, dtype=float).copy())
+        seg = world._model.simulate_driven(qk, qdk, spec, drive(p, r0, v0, scale), tk, t_next, h, None, True)
+        segments.append(seg)
+        lam = seg["multipliers"][:, 0:2] + seg["multipliers"][:, 2:4]
+        impulse = impulse + np.array([cumulative_integral(seg["t"], lam[:, i])[-1] for i in range(2)])
+        arm = toe_point - np.asarray(world.com(seg["q"]), dtype=float)
+        d_L += float(cumulative_integral(seg["t"], arm[:, 0] * lam[:, 1] - arm[:, 1] * lam[:, 0])[-1])
+        qk, qdk = np.ascontiguousarray(seg["q"][-1]), np.ascontiguousarray(seg["qd"][-1])
+        measured.append((qk, qdk, np.asarray(world.com(qk), dtype=float),
+                         np.asarray(world.com_velocity(qk, qdk), dtype=float), d_L))
+    loop = PitchLoop(times=np.array(rec_t), coefficients=np.array(rec_p), mass_scales=np.array(rec_s),
+                     predicted=np.array(rec_y), target=target, modes=modes)
+    return _merge(segments, rows), loop
 
 
 def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: Any = None,
                   gains: Sequence[float] = DEFAULT_GAINS, spine: Any = "prescribed", dt: Optional[float] = None,
-                  flight: bool = True) -> TakeoffRun:
+                  flight: bool = True, pitch: bool = False, pitch_updates: int = DEFAULT_PITCH_UPDATES) -> TakeoffRun:
     """Simulate a take-off plan with feedback on the whole-robot CoM (docs/model.md section 8).
 
     The back-leg torques are chosen at every RK4 stage so that the toe force equals the
-    planned force plus a PD term on the CoM error (module docstring). Pitch stays open
-    loop: nothing feeds back the trunk's attitude.
+    planned force plus a PD term on the CoM error (module docstring). Without ``pitch``
+    nothing feeds back the trunk's attitude; with it the pitch loop re-shapes the planned
+    force so that the robot lands at the plan's attitude at the real touch-down.
 
     Parameters
     ----------
@@ -378,6 +743,14 @@ def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: 
         RK4 step [s] (default the plan's).
     flight : bool
         Also simulate the locked flight until a toe reaches the ground.
+    pitch : bool
+        Add the pitch loop (module docstring; docs/consistent-takeoff.md): the planned
+        force's three modes re-solved at ``pitch_updates`` instants for the plan's v_G,LO
+        and its landing attitude (``theta_la``) at the real touch-down. The run's
+        ``pitch_loop`` records it.
+    pitch_updates : int
+        Number of pitch-loop updates, at t = k T_TO / n (k = 0 .. n - 1), 1 to
+        MAX_PITCH_UPDATES (64).
 
     Returns
     -------
@@ -387,7 +760,8 @@ def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: 
     ------
     ValueError
         A malformed plan, robot, state, gain or spine option; a non-finite input; a ``dt``
-        outside [T_TO / MAX_TAKEOFF_STEPS, T_TO / 50]; ``flight`` not a bool.
+        outside [T_TO / MAX_TAKEOFF_STEPS, T_TO / 50]; ``flight`` or ``pitch`` not a bool;
+        ``pitch_updates`` not an integer in [1, 64].
 
     A run that leaves the model's validity is returned marked (``feasible`` False,
     ``infeasible_reason``; :meth:`TakeoffRun.require_feasible` raises).
@@ -413,6 +787,10 @@ def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: 
     if not (math.isfinite(step) and lo_dt <= step <= plan.duration / 50):
         raise ValueError(f"dt must be finite and in [T_TO / {MAX_TAKEOFF_STEPS}, T_TO / 50] = [{lo_dt:.3g}, "
                          f"{plan.duration / 50:.3g}] s (MAX_TAKEOFF_STEPS to 50 RK4 steps), got {dt!r}")
+    use_pitch, updates = _pitch_check(pitch, pitch_updates)
+    if use_pitch:
+        tr, loop = _pitch_track(plan, world, q, qd, rows, wn * wn, 2.0 * zeta * wn, step, updates)
+        return _finish("tracked", plan, world, (wn, zeta), spine, tr, rows, step, flight, loop)
     tr = _simulate(world, q, qd, rows, plan.drive(wn * wn, 2.0 * zeta * wn), plan.duration, step)
     return _finish("tracked", plan, world, (wn, zeta), spine, tr, rows, step, flight)
 
