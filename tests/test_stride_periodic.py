@@ -65,7 +65,7 @@ def test_infeasible_guess_is_named(robot, guess):
 
 def test_passive_design_guess_at_bqr3_own_spring_is_refused_with_its_reason(robot):
     with pytest.raises(PeriodicOrbitError, match="initial guess is infeasible: the back stance cannot be simulated"):
-        find_periodic_stride(robot, 3.5, spine="passive")
+        find_periodic_stride(robot, 3.5, spine="passive", swing="hermite", half_wave=False, method="homotopy")
 
 
 def test_homotopy_map_starts_at_the_guess(robot, guess):
