@@ -864,7 +864,8 @@ def _orbit(shooting: _Shooting, x: np.ndarray, r: np.ndarray, a: np.ndarray, it:
 def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
                     jacobian: Callable[[np.ndarray, np.ndarray], np.ndarray],
                     x0: np.ndarray, scale: np.ndarray, tol: float, max_iter: int,
-                    describe: Callable[[np.ndarray], Dict[str, Any]]) -> Tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+                    describe: Callable[[np.ndarray], Dict[str, Any]],
+                    broyden: bool = False) -> Tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Minimum-norm Gauss-Newton / Levenberg-Marquardt on an underdetermined ``F(x) = 0``
     (docs/periodic-orbits.md, eq. 8b): in the scaled unknowns ``y = x / D`` the step is
 
@@ -873,7 +874,14 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
     the shortest step (in the scaled norm) that solves the linearised equations when
     ``mu = 0`` (then taken by least squares, rank-deficient rows allowed). From a guess on
     a manifold of roots it converges quadratically to a nearby root. Trial points that are
-    infeasible or do not reduce ``|r|`` raise the damping, as in :func:`_lm_solve`."""
+    infeasible or do not reduce ``|r|`` raise the damping, as in :func:`_lm_solve`.
+
+    With ``broyden`` the Jacobian is evaluated once and then corrected by Broyden's rank-one
+    update after each accepted step, ``J += (r_new - r - J delta) delta^T / (delta^T delta)``
+    (one map evaluation per iteration instead of one per unknown, superlinear convergence);
+    it is evaluated again when no damped step reduces ``|r|`` or a step reduces it by less
+    than a factor 4. The returned Jacobian is then
+    the last updated one (not evaluated at the root): ``None`` is returned in its place."""
     x = x0.copy()
     try:
         r = residual(x)
@@ -883,12 +891,18 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
     mu = 0.0
     it = 0
     infeasible, last_reason = 0, ""
+    J: Optional[np.ndarray] = None
+    fresh = False
     while True:
-        try:
-            J = jacobian(x, r)
-        except InfeasibleStep as exc:
-            raise PeriodicOrbitError(f"the Jacobian cannot be evaluated: {exc.reason}", **describe(x),
-                                     residual_norm=norm, iterations=it) from exc
+        if broyden and norm <= tol:
+            return x, r, None, it   # type: ignore[return-value]
+        if J is None or not broyden:
+            try:
+                J = jacobian(x, r)
+            except InfeasibleStep as exc:
+                raise PeriodicOrbitError(f"the Jacobian cannot be evaluated: {exc.reason}", **describe(x),
+                                         residual_norm=norm, iterations=it) from exc
+            fresh = True
         if norm <= tol:
             return x, r, J, it
         if it >= max_iter:
@@ -896,12 +910,12 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
             raise PeriodicOrbitError(f"no convergence to tol = {tol:g} in max_iter = {max_iter} iterations{seen}",
                                      **describe(x), residual_norm=norm, iterations=it)
         it += 1
-        JD = J * scale
-        G = JD @ JD.T
-        big = max(float(np.max(np.diag(G))), 1e-300)
         last_infeasible: Optional[str] = None
         accepted = False
         for _ in range(40):
+            JD = J * scale
+            G = JD @ JD.T
+            big = max(float(np.max(np.diag(G))), 1e-300)
             if mu == 0.0:
                 dy = np.linalg.lstsq(JD, -r, rcond=None)[0]
             else:
@@ -921,12 +935,21 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
                 mu = max(10.0 * mu, 1e-6 * big)
                 continue
             n_new = float(np.linalg.norm(r_new))
+            if broyden:
+                J = J + np.outer(r_new - r - J @ delta, delta) / float(delta @ delta)
+                fresh = False
             if n_new < norm:
+                if broyden and n_new > 0.25 * norm:
+                    J = None    # a poor step: the updated Jacobian is not good enough, evaluate it again
                 x, r, norm = trial, r_new, n_new
                 mu = 0.0 if mu <= 1e-9 * big else mu / 10.0
                 accepted = True
                 break
             mu = max(10.0 * mu, 1e-6 * big)
+        if broyden and not accepted and not fresh:
+            J = None        # no step with the updated Jacobian: evaluate it again
+            mu = 0.0
+            continue
         if not accepted:
             why = (f"the last shorter step was infeasible: {last_infeasible}" if last_infeasible
                    else "no step reduces the residual: a local minimum of |r| that is not a root, or a tolerance "
@@ -937,7 +960,8 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
 
 def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), constraints: Optional[Callable] = None,
                         jacobian: str = "auto", tol: float = 1e-10, max_iter: int = 50,
-                        fd_step: float = 1e-6, minimum_norm: bool = False, scale: Any = None) -> PeriodicOrbit:
+                        fd_step: float = 1e-6, minimum_norm: bool = False, scale: Any = None,
+                        update: str = "newton") -> PeriodicOrbit:
     """A fixed point ``z* = P(z*, p)`` of a return map by Newton / Levenberg-Marquardt
     shooting (docs/periodic-orbits.md, eq. 2, 6-8), with its Floquet multipliers.
 
@@ -975,6 +999,11 @@ def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), const
     scale : array_like, shape (n + len(free),), optional
         Typical sizes D of the unknowns ``(z, p[free])`` (positive, finite): the minimum-norm
         step is shortest in ``|delta / D|``. Default: ones. Only with ``minimum_norm``.
+    update : {"newton", "broyden"}, default "newton"
+        Only with ``minimum_norm``: ``"broyden"`` evaluates the Jacobian (by ``jacobian``)
+        once and corrects it by Broyden's rank-one update after each step (evaluated again
+        only when no damped step helps), one map evaluation per iteration; the returned
+        orbit's ``jacobian`` (and multipliers) are then evaluated once at the root.
 
     Returns
     -------
@@ -1050,8 +1079,18 @@ def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), const
         J, held["a"] = shooting.jacobian(x, r)
         return J
 
+    if not isinstance(update, str) or update not in ("newton", "broyden"):
+        raise ValueError(f"update must be 'newton' or 'broyden', got {update!r}")
+    if update == "broyden" and not wide:
+        raise ValueError("update='broyden' is used only with minimum_norm=True")
     if wide:
-        x, r, _, it = _min_norm_solve(shooting.residual, jac, shooting.join(z, pv), D, tolerance, iters, describe)
+        x, r, _, it = _min_norm_solve(shooting.residual, jac, shooting.join(z, pv), D, tolerance, iters, describe,
+                                      broyden=update == "broyden")
+        if update == "broyden":     # dP/dz at the root (z columns only), for the multipliers
+            zr, pr = shooting.split(x)
+            at_root = _Shooting(map, pr, [], None, method, step, z.size, equations=0)
+            held["a"] = at_root.jacobian(zr, r[:z.size])[1]
+            shooting.evaluations += at_root.evaluations
     else:
         x, r, _, it = _lm_solve(shooting.residual, jac, shooting.join(z, pv), tolerance, iters, describe)
     return _orbit(shooting, x, r, held["a"], it, tolerance, fields, params, free_names)

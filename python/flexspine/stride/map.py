@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike
 from ..constraints import JointLock, JointTrajectory, ToeContact, specs
 from ..numerics.periodic import InfeasibleStep
 from ..numerics.integrals import cumulative_integral
-from ..takeoff.forces import FORCE_SHAPES, friction_demand, planned_force, series_minimum
+from ..takeoff.forces import FORCE_SHAPES, HIGH_FORCE_SHARE, FrictionDemand, friction_demand, planned_force, series_minimum
 from ..trajectory import Trajectory
 from .record import ACTUATORS, EnergyBook, ImpactRecord, PhaseRecord, StanceRecord, StrideRecord
 from .state import SectionState, StrideParams
@@ -387,7 +387,8 @@ def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarr
     except ValueError as exc:
         raise InfeasibleStep(f"the {phase}'s force cannot be planned: {exc}") from None
     lmin, tmin = series_minimum(force.y, duration, interior=True)
-    peak = -series_minimum(-force.y, duration)[0]
+    top, t_peak = series_minimum(-force.y, duration)
+    peak = -top
     if lmin < -1e-9 * peak:
         raise InfeasibleStep(f"a ground that pulls: the {phase}'s planned normal force is {lmin:.4g} N at "
                              f"t = {t_start + tmin:.6g} s")
@@ -418,8 +419,18 @@ def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarr
                                  f"{tr.toe_forces[k, list(toes), 1].min():.4g} N at t = {t_start + tr.t[k]:.6g} s)")
     rec = StanceRecord(pair=pair, t_touchdown=float(t_start), t_liftoff=float(t_start + seg.last.t[-1]),
                        impulse=np.asarray(impulse, dtype=float).copy(), planned=force,
-                       friction=friction_demand(force.x, force.y, duration), peak_normal_force=float(peak))
+                       friction=_friction(force, duration, t_peak), peak_normal_force=float(peak))
     return seg, rec
+
+
+def _friction(force: Any, duration: float, t_peak: float) -> Any:
+    """The planned force's friction demand: exact by :func:`friction_demand`; for the
+    proportional shape ``lambda_x = (I_x / I_y) lambda_y`` the ratio is ``|I_x / I_y|``
+    wherever the force pushes (attained everywhere; reported at the peak)."""
+    if force.shape != "proportional":
+        return friction_demand(force.x, force.y, duration)
+    ratio = abs(float(force.impulse[0]) / float(force.impulse[1]))
+    return FrictionDemand(ratio, float(t_peak), ratio, float(t_peak), HIGH_FORCE_SHARE)
 
 
 def _flight(robot: Any, name: str, arriving: str, t_start: float, q0: np.ndarray, qd0: np.ndarray,

@@ -49,6 +49,10 @@ DEFAULT_EQUATIONS = ("average_speed", "section_pitch")
 #: their durations): the search solves ``P(z, p) = z`` with the average speed alone.
 DEFAULT_SEARCH_FREE = tuple(n for n in StrideParams.FIELDS if n != "frequency")
 
+#: The residual [section units] at which the minimum-norm search hands over to the square
+#: problem's Newton iteration (which converges quadratically from there).
+SEARCH_TOL = 1e-7
+
 #: The solve methods of :func:`find_periodic_stride`.
 METHODS = ("minimum_norm", "homotopy")
 
@@ -537,7 +541,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                          fd_step: float = 1e-6, dt: float = 5e-4, n_returns: int = 20,
                          perturbation: float = 1e-6, homotopy_steps: int = 60, method: str = "minimum_norm",
                          swing: str = "retract", retraction: float = 1.0, half_wave: bool = True,
-                         search_free: Optional[Sequence[str]] = None) -> PeriodicStride:
+                         search_free: Optional[Sequence[str]] = None, update: str = "broyden") -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -597,6 +601,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         The parameters free in the minimum-norm search; default :data:`DEFAULT_SEARCH_FREE`
         less ``fixed`` (and less ``frequency`` unless ``half_wave`` is False, when
         ``frequency`` and the durations are held).
+    update : {"broyden", "newton"}, default "broyden"
+        The search's Jacobian: evaluated once by central differences and corrected by
+        Broyden's rank-one update after each step (``"broyden"``), or evaluated at every
+        iterate (``"newton"``).
 
     Returns
     -------
@@ -699,9 +707,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
             first = {"average_speed": v, **first}
         free_all = tuple(dict.fromkeys(tuple(wide) + tuple(names)))
         try:
+            # the search stops at SEARCH_TOL; the square problem's Newton step finishes the job
             search = find_periodic_orbit(rmap, zv, pv, free=free_all, constraints=extra_for(first),
-                                         jacobian="central", tol=tolerance, max_iter=max_iter, fd_step=step,
-                                         minimum_norm=True, scale=_scale(rmap.fields, free_all))
+                                         jacobian="central", tol=max(tolerance, SEARCH_TOL), max_iter=max_iter, fd_step=step,
+                                         minimum_norm=True, scale=_scale(rmap.fields, free_all), update=update)
         except PeriodicOrbitError as exc:
             raise PeriodicOrbitError(f"{what}: the minimum-norm search from the guess failed: {exc.reason}", z=exc.z,
                                      p=exc.p, residual_norm=exc.residual_norm, iterations=exc.iterations) from exc
