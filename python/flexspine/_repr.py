@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, List
+from typing import Any, List, Sequence, Tuple
 
 import numpy as np
 
@@ -69,8 +69,34 @@ def short_repr(obj: Any, **extra: Any) -> str:
     """
     parts = [f"{f.name}={_value(getattr(obj, f.name, None))}" for f in dataclasses.fields(obj) if f.repr]
     parts += [f"{k}={_value(v)}" for k, v in extra.items()]
+    return _wrap(type(obj).__name__, parts)
+
+
+def short_repr_items(name: str, items: Sequence[Tuple[str, Any]]) -> str:
+    """``name(key=value, ...)`` of the given items, in the notation and wrapping of :func:`short_repr`.
+
+    Parameters
+    ----------
+    name : str
+        The type's name.
+    items : sequence of (str, object)
+        The labels and values shown.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> short_repr_items("Summary", [("v_LOy", 1.4000001), ("flight_end", "touchdown")])
+    "Summary(v_LOy=1.4, flight_end='touchdown')"
+    """
+    return _wrap(name, [f"{k}={_value(v)}" for k, v in items])
+
+
+def _wrap(name: str, parts: List[str]) -> str:
     lines: List[str] = []
-    line = f"{type(obj).__name__}("
+    line = f"{name}("
     for i, part in enumerate(parts):
         piece = part + ("," if i < len(parts) - 1 else ")")
         if len(line) + 1 + len(piece) > _WIDTH and line.strip():

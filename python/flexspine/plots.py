@@ -198,7 +198,7 @@ def _points(ax: Any, xs: Sequence[float], results: Sequence[Any], key: str, *, c
     """``key`` of each result against xs: the feasible ones on a line of ``color`` (NaN elsewhere), the
     infeasible ones as hollow grey markers of the same shape, unconnected (gid ``<gid>-infeasible``); an
     unbounded friction demand is not drawn."""
-    ys = [float(m.summary[key]) for m in results]
+    ys = [float(getattr(m.summary, key)) for m in results]
     if key == "friction_ratio":
         ys = [y if m.summary.get("friction_bounded", True) else math.nan for y, m in zip(ys, results)]
     ok = [_feasible(m) for m in results]
@@ -522,7 +522,7 @@ def fig_energy(result: Any, method: str = "full") -> Figure:
 
 
 def _liftoff_metric(run: Any, method: str, key: str) -> float:
-    return float(_method(run, method).summary[key])
+    return float(getattr(_method(run, method).summary, key))
 
 
 def fig_comparison(result: Any) -> Figure:

@@ -27,17 +27,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, Optional, Union
+from typing import Any, Dict, List, Mapping, Optional, Union
 
 import numpy as np
 
 from .coordinates import rigid_coordinates
 from ..numerics.integrals import cumulative_integral
 from .energy import EnergySeries, point_mass_energy
-from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, FullModelResult, check_dt, loaded_friction_ratio, peak_friction_ratio,
+from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, FullModelResult, check_dt,
                         simulate_full_model, takeoff_plan)
 from .rigid import rigid_flight as _rigid_flight
 from .rigid import trunk_inertia
+from .records import FullModelSummary, PaperSummary
 from .torques import rigid_torques
 from .spine import FlexibleStart, SpineMotion, check_spine_angle, flexible_start, spine_inertia
 
@@ -52,6 +53,10 @@ __all__ = [
     "paper_rigid",
     "paper_baseline",
     "full_method",
+    "full_model_summary",
+    "method_summary",
+    "summary_columns",
+    "summary_rows",
     "flexible_flight",
     "normalize_spine_angle",
     "DEFAULT_DT",
@@ -151,9 +156,9 @@ class MethodResult:
         The method's name in reports.
     takeoff, flight : PaperPhase or FullModelResult phases
         With at least t, com, com_vel, phi_B, phi_F, omega_B, force, energy.
-    summary : dict
-        The scalars of the report (lift-off, apex, distances, landing attitude, peak
-        forces, energies).
+    summary : PaperSummary, FullModelSummary or ConsistentSummary
+        The method's summary record (lift-off, apex, distances, landing attitude, peak
+        forces, energies; flexspine.paper.records, flexspine.studies.records).
     detail : object
         The underlying object (PaperPhase pair / RigidFlight / FullModelResult).
 
@@ -170,7 +175,7 @@ class MethodResult:
     label: str
     takeoff: Any
     flight: Any
-    summary: Dict[str, Any]
+    summary: Any
     detail: Any = None
 
 
@@ -232,7 +237,7 @@ def paper_synthesis(rigid_flight: Any, full: FullModelResult, motion: SpineMotio
     >>> from flexspine.paper import table5
     >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
     >>> again = paper_synthesis(res.rigid, res.full.detail, res.motion, res.start, dt=1e-3)
-    >>> again.summary["y_LO"] == res.paper.summary["y_LO"]
+    >>> again.summary.y_LO == res.paper.summary.y_LO
     True
     """
     robot = rigid_flight.robot if robot is None else robot
@@ -287,15 +292,14 @@ def paper_synthesis(rigid_flight: Any, full: FullModelResult, motion: SpineMotio
     flight = PaperPhase(t=t_lo + tau, com=f_com, com_vel=f_vel, phi_B=theta, omega_B=np.full(n, omega_b[-1]),
                         phi_F=theta + phi_lock, spine_angle=np.full(n, phi_lock), spine_rate=np.zeros(n),
                         force=np.zeros((n, 2)), energy=e_fl)
-    summary = method_summary(takeoff, flight, m0=m0, g=g)
     shift = np.column_stack([cumulative_integral(t, mF / m0 * v_star[:, 0]),
                              cumulative_integral(t, mF / m0 * v_star[:, 1])])
     speed_star = np.linalg.norm(v_star, axis=1)
-    summary.update({"flight_end": "com_criterion",
-                    # eq. 26's swing term: momentum m_bF v*_bF without an external impulse (peak over the
-                    # take-off; 0 at both ends since phidot_s = 0 there) and the CoM shift it adds by lift-off
-                    "swing_momentum_peak": float(mF * np.max(speed_star)),
-                    "swing_shift_x": float(shift[-1, 0]), "swing_shift_y": float(shift[-1, 1])})
+    # eq. 26's swing term: momentum m_bF v*_bF without an external impulse (peak over the take-off; 0 at
+    # both ends since phidot_s = 0 there) and the CoM shift it adds by lift-off
+    summary = PaperSummary(**method_summary(takeoff, flight, m0=m0, g=g), flight_end="com_criterion",
+                           swing_momentum_peak=float(mF * np.max(speed_star)),
+                           swing_shift_x=float(shift[-1, 0]), swing_shift_y=float(shift[-1, 1]))
     return MethodResult(method="paper", label=PAPER_LABEL, takeoff=takeoff, flight=flight, summary=summary,
                         detail={"v_bB": v_bB, "v_star_bF": v_star, "v_bF": v_bF})
 
@@ -386,62 +390,198 @@ def paper_rigid(rigid_flight: Any, *, torques: str = "fourier", robot: Any = Non
         phases.append(PaperPhase(t=t, com=np.asarray(ph.com, dtype=float), com_vel=np.asarray(ph.com_vel, dtype=float),
                                  phi_B=theta, omega_B=omega, phi_F=theta.copy(), spine_angle=np.zeros(n),
                                  spine_rate=np.zeros(n), force=force, energy=energy))
-    summary = method_summary(phases[0], phases[1], m0=m0, g=g)
-    summary.update({"flight_end": "com_criterion", "swing_momentum_peak": 0.0, "swing_shift_x": 0.0,
-                    "swing_shift_y": 0.0})
+    summary = PaperSummary(**method_summary(phases[0], phases[1], m0=m0, g=g), flight_end="com_criterion",
+                           swing_momentum_peak=0.0, swing_shift_x=0.0, swing_shift_y=0.0)
     return MethodResult(method="paper", label=PAPER_LABEL_RIGID, takeoff=phases[0], flight=phases[1],
                         summary=summary, detail=rigid_flight)
 
 
-def method_summary(takeoff: Any, flight: Any, *, m0: float, g: float) -> Dict[str, Any]:
-    """Scalars of one method: lift-off, apex, distances, landing attitude, peak forces, energies.
+def summary_columns(t: np.ndarray, takeoff: Mapping[str, np.ndarray], flight: Mapping[str, np.ndarray], *,
+                    m0: float, g: float) -> Dict[str, np.ndarray]:
+    """The :class:`~flexspine._record.FlightSummary` scalars of B runs that share one take-off grid.
 
-    Forces are normalised by the trunk's weight m0 g (as the paper's Fig. 13).  Angles in
-    degrees.  ``friction_ratio`` is the peak |lambda_x| / lambda_y over lambda_y > 0 (it grows
-    without bound where lambda_y passes through 0 with lambda_x != 0, i.e. the foot slips
-    before lift-off); ``friction_ratio_loaded`` the same over lambda_y >= 10 % of its peak.  Energies in J at lift-off (end of take-off) and landing (end of flight).
+    The one implementation of the summary: :func:`method_summary` calls it for one run
+    (B = 1), the sweep's batch (``flexspine.sweep.batch``) for the runs of a take-off grid.
+    Forces are normalised by the trunk's weight m0 g (as the paper's Fig. 13);
+    ``friction_ratio`` is the peak |lambda_x| / lambda_y over lambda_y > 0 (it grows without
+    bound where lambda_y passes through 0 with lambda_x != 0, i.e. the foot slips before
+    lift-off; nan where lambda_y is never > 0), ``friction_ratio_loaded`` the same over
+    lambda_y >= 10 % of its peak.  Energies in J at touch-down, lift-off and the end of
+    the flight.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        The take-off grid [s].
+    takeoff : mapping of str to ndarray
+        ``com``, ``com_vel``, ``force`` (B, n, 2) [m, m/s, N]; ``impulse`` (B, 2) [N s];
+        ``phi_B_LO`` (B,) [rad]; ``kinetic``, ``total``, ``residual`` (B, n) and
+        ``spring_ST``, ``work_torques``, ``work_constraints``, ``work_ground`` (B,) [J]
+        (the works at lift-off).
+    flight : mapping of str to ndarray
+        Padded to K samples: ``t``, ``com_x``, ``com_y``, ``residual`` (B, K), ``valid``
+        (B, K) bool; ``last`` (B,) int (the last sample); ``com_vel0`` (B, 2) [m/s] (the
+        first sample's velocity); ``phi_B_end``, ``phi_F_end`` [rad], ``total_end`` [J] (B,).
+
+    Returns
+    -------
+    dict of str to ndarray, shape (B,)
+        The float fields of ``FlightSummary`` (``flight_end`` and the verdict aside); the
+        three pitch angles in radians under ``liftoff_phi_B``, ``landing_phi_B``,
+        ``landing_phi_F`` (:func:`summary_rows` turns them into the ``_deg`` fields).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> robot = res.rigid.robot
+    >>> cols = summary_columns(np.asarray(res.paper.takeoff.t), _takeoff_stack(res.paper.takeoff),
+    ...                        _flight_stack(res.paper.flight), m0=robot.m0, g=robot.g)
+    >>> float(cols["v_LOy"][0]) == res.paper.summary.v_LOy
+    True
     """
+    com, vel, force = takeoff["com"], takeoff["com_vel"], takeoff["force"]
+    B = com.shape[0]
+    ar = np.arange(B)
+    last = np.asarray(flight["last"], dtype=int)
+    valid = flight["valid"]
     w = m0 * g
-    t_to = np.asarray(takeoff.t, dtype=float)
-    force = np.asarray(takeoff.force, dtype=float)
-    ratio, _ = peak_friction_ratio(force)
-    ratio_loaded = loaded_friction_ratio(force)
-    e_to, e_fl = takeoff.energy, flight.energy
-    com_all_y = np.concatenate([takeoff.com[:, 1], flight.com[:, 1]])
+    fx, fy = force[:, :, 0], force[:, :, 1]
+    pos = fy > 0.0
+    ratio = np.max(np.where(pos, np.abs(fx) / np.where(pos, fy, 1.0), -np.inf), axis=1)
+    ratio = np.where(pos.any(axis=1), ratio, np.nan)
+    top = np.max(fy, axis=1)
+    keep = fy >= (0.1 * top)[:, None]
+    loaded = np.max(np.where(keep, np.abs(fx) / np.where(keep, fy, 1.0), -np.inf), axis=1)
+    loaded = np.where(top > 0.0, loaded, np.nan)
+    vmin = np.min(vel[:, :, 0], axis=1)
+    fl_t, fl_x, fl_y = flight["t"], flight["com_x"], flight["com_y"]
+    res_to, res_fl = takeoff["residual"], flight["residual"]
     return {
-        "T_TO": float(t_to[-1] - t_to[0]),
-        "x_ST": float(takeoff.com[0, 0]), "y_ST": float(takeoff.com[0, 1]),
-        "x_LO": float(takeoff.com[-1, 0]), "y_LO": float(takeoff.com[-1, 1]),
-        "v_LOx": float(flight.com_vel[0, 0]), "v_LOy": float(flight.com_vel[0, 1]),
-        "apex_height": float(np.max(com_all_y)),
-        "takeoff_distance": float(takeoff.com[-1, 0] - takeoff.com[0, 0]),
-        "flight_distance": float(flight.com[-1, 0] - flight.com[0, 0]),
-        "flight_duration": float(flight.t[-1] - flight.t[0]),
-        "landing_x": float(flight.com[-1, 0]), "landing_y": float(flight.com[-1, 1]),
-        "landing_phi_B_deg": math.degrees(float(flight.phi_B[-1])),
-        "landing_phi_F_deg": math.degrees(float(flight.phi_F[-1])),
-        "liftoff_phi_B_deg": math.degrees(float(takeoff.phi_B[-1])),
-        "peak_lambda_x_pos": float(np.max(force[:, 0]) / w), "peak_lambda_x_neg": float(np.min(force[:, 0]) / w),
-        "peak_lambda_y": float(np.max(force[:, 1]) / w), "min_lambda_y": float(np.min(force[:, 1]) / w),
-        "impulse_x": float(cumulative_integral(t_to, force[:, 0])[-1]),
-        "impulse_y": float(cumulative_integral(t_to, force[:, 1])[-1]),
-        "friction_ratio": ratio,
-        "friction_ratio_loaded": ratio_loaded,
-        "min_vx_takeoff": float(np.min(takeoff.com_vel[:, 0])),
+        "T_TO": np.full(B, t[-1] - t[0]),
+        "x_ST": com[:, 0, 0], "y_ST": com[:, 0, 1], "x_LO": com[:, -1, 0], "y_LO": com[:, -1, 1],
+        "v_LOx": flight["com_vel0"][:, 0], "v_LOy": flight["com_vel0"][:, 1],
+        "apex_height": np.maximum(np.max(com[:, :, 1], axis=1), np.max(np.where(valid, fl_y, -np.inf), axis=1)),
+        "takeoff_distance": com[:, -1, 0] - com[:, 0, 0],
+        "flight_distance": fl_x[ar, last] - fl_x[:, 0],
+        "flight_duration": fl_t[ar, last] - fl_t[:, 0],
+        "landing_x": fl_x[ar, last], "landing_y": fl_y[ar, last],
+        "landing_phi_B": flight["phi_B_end"], "landing_phi_F": flight["phi_F_end"],
+        "liftoff_phi_B": takeoff["phi_B_LO"],
+        "peak_lambda_x_pos": np.max(fx, axis=1) / w, "peak_lambda_x_neg": np.min(fx, axis=1) / w,
+        "peak_lambda_y": np.max(fy, axis=1) / w, "min_lambda_y": np.min(fy, axis=1) / w,
+        "impulse_x": takeoff["impulse"][:, 0], "impulse_y": takeoff["impulse"][:, 1],
+        "friction_ratio": ratio, "friction_ratio_loaded": loaded,
+        "min_vx_takeoff": vmin,
         # the loss of horizontal velocity after touch-down (paper 4.2, 5): v_STx minus the lowest v_x
-        "vx_dip": float(max(0.0, takeoff.com_vel[0, 0] - np.min(takeoff.com_vel[:, 0]))),
-        "peak_vy_takeoff": float(np.max(takeoff.com_vel[:, 1])),
-        "peak_force_norm": float(np.max(np.linalg.norm(force, axis=1)) / w),
-        "E_kin_ST": float(e_to.kinetic[0]), "E_kin_LO": float(e_to.kinetic[-1]),
-        "E_total_ST": float(e_to.total[0]), "E_total_LO": float(e_to.total[-1]),
-        "E_total_end": float(e_fl.total[-1]),
-        "E_spring_ST": float(e_to.spring[0]),
-        "W_torques": float(e_to.work_torques[-1]),
-        "W_constraints": float(e_to.work_constraints[-1]),
-        "W_ground": float(e_to.work_ground[-1]),
-        "energy_residual_LO": float(e_to.residual[-1]),
-        "energy_residual_max": float(max(np.max(np.abs(e_to.residual)), np.max(np.abs(e_fl.residual)))),
+        "vx_dip": np.maximum(0.0, vel[:, 0, 0] - vmin),
+        "peak_vy_takeoff": np.max(vel[:, :, 1], axis=1),
+        "peak_force_norm": np.max(np.linalg.norm(force, axis=2), axis=1) / w,
+        "E_kin_ST": takeoff["kinetic"][:, 0], "E_kin_LO": takeoff["kinetic"][:, -1],
+        "E_total_ST": takeoff["total"][:, 0], "E_total_LO": takeoff["total"][:, -1],
+        "E_total_end": flight["total_end"], "E_spring_ST": takeoff["spring_ST"],
+        "W_torques": takeoff["work_torques"], "W_constraints": takeoff["work_constraints"],
+        "W_ground": takeoff["work_ground"],
+        "energy_residual_LO": res_to[:, -1],
+        "energy_residual_max": np.maximum(np.max(np.abs(res_to), axis=1),
+                                          np.max(np.where(valid, np.abs(res_fl), -np.inf), axis=1)),
     }
+
+
+#: The pitch angles of :func:`summary_columns` [rad] and their fields in degrees.
+_DEGREES = (("liftoff_phi_B", "liftoff_phi_B_deg"), ("landing_phi_B", "landing_phi_B_deg"),
+            ("landing_phi_F", "landing_phi_F_deg"))
+
+
+def summary_rows(columns: Mapping[str, Any]) -> List[Dict[str, Any]]:
+    """One dict of Python scalars per run from columns of (B,) arrays (:func:`summary_columns`).
+
+    The angles of :data:`_DEGREES` are converted to degrees (``math.degrees``).
+
+    Parameters
+    ----------
+    columns : mapping of str to array_like, shape (B,)
+
+    Returns
+    -------
+    list of dict
+
+    Examples
+    --------
+    >>> summary_rows({"v_LOy": np.array([1.0, 2.0]), "liftoff_phi_B": np.array([0.0, math.pi])})
+    [{'v_LOy': 1.0, 'liftoff_phi_B_deg': 0.0}, {'v_LOy': 2.0, 'liftoff_phi_B_deg': 180.0}]
+    """
+    lists = {k: np.asarray(v).tolist() for k, v in columns.items()}
+    B = len(next(iter(lists.values()))) if lists else 0
+    rows = []
+    for b in range(B):
+        row = {}
+        for k, v in lists.items():
+            row[k] = v[b]
+        for rad, deg in _DEGREES:
+            if rad in row:
+                row[deg] = math.degrees(row.pop(rad))
+        rows.append(row)
+    return rows
+
+
+def _takeoff_stack(takeoff: Any) -> Dict[str, np.ndarray]:
+    """One phase object's take-off fields for :func:`summary_columns` (B = 1)."""
+    t = np.asarray(takeoff.t, dtype=float)
+    force = np.asarray(takeoff.force, dtype=float)
+    e = takeoff.energy
+    impulse = np.array([[cumulative_integral(t, force[:, 0])[-1], cumulative_integral(t, force[:, 1])[-1]]])
+    return {"com": np.asarray(takeoff.com, dtype=float)[None], "com_vel": np.asarray(takeoff.com_vel, dtype=float)[None],
+            "force": force[None], "impulse": impulse, "phi_B_LO": np.array([float(takeoff.phi_B[-1])]),
+            "kinetic": np.asarray(e.kinetic, dtype=float)[None], "total": np.asarray(e.total, dtype=float)[None],
+            "residual": np.asarray(e.residual, dtype=float)[None], "spring_ST": np.array([float(e.spring[0])]),
+            "work_torques": np.array([float(e.work_torques[-1])]),
+            "work_constraints": np.array([float(e.work_constraints[-1])]),
+            "work_ground": np.array([float(e.work_ground[-1])])}
+
+
+def _flight_stack(flight: Any) -> Dict[str, np.ndarray]:
+    """One phase object's flight fields for :func:`summary_columns` (B = 1, K = its samples)."""
+    t = np.asarray(flight.t, dtype=float)
+    com = np.asarray(flight.com, dtype=float)
+    return {"t": t[None], "com_x": com[None, :, 0], "com_y": com[None, :, 1],
+            "residual": np.asarray(flight.energy.residual, dtype=float)[None], "valid": np.ones((1, len(t)), bool),
+            "last": np.array([len(t) - 1]), "com_vel0": np.asarray(flight.com_vel, dtype=float)[None, 0],
+            "phi_B_end": np.array([float(flight.phi_B[-1])]), "phi_F_end": np.array([float(flight.phi_F[-1])]),
+            "total_end": np.array([float(flight.energy.total[-1])])}
+
+
+def method_summary(takeoff: Any, flight: Any, *, m0: float, g: float) -> Dict[str, Any]:
+    """The :class:`~flexspine._record.FlightSummary` scalars of one method's take-off and flight.
+
+    :func:`summary_columns` of the one run (its definitions); ``flight_end`` and the
+    verdict are the caller's.
+
+    Parameters
+    ----------
+    takeoff, flight : phase objects
+        With ``t``, ``com``, ``com_vel``, ``phi_B``, ``phi_F`` (flight), ``force``
+        (take-off) and ``energy`` (an ``EnergySeries``).
+    m0, g : float
+        Trunk mass [kg] and gravity [m/s^2].
+
+    Returns
+    -------
+    dict of str to float
+        The keyword arguments of a ``FlightSummary`` (subclass).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> s = method_summary(res.paper.takeoff, res.paper.flight, m0=res.rigid.robot.m0, g=res.rigid.robot.g)
+    >>> s["y_LO"] == res.paper.summary.y_LO, len(s)
+    (True, 39)
+    """
+    t = np.asarray(takeoff.t, dtype=float)
+    return summary_rows(summary_columns(t, _takeoff_stack(takeoff), _flight_stack(flight), m0=m0, g=g))[0]
 
 
 def full_method(full: FullModelResult, robot: Any) -> MethodResult:
@@ -467,31 +607,59 @@ def full_method(full: FullModelResult, robot: Any) -> MethodResult:
     True
     """
     m0, g = float(robot.m0), float(robot.g)
-    s = method_summary(full.takeoff, full.flight, m0=m0, g=g)
-    # lift-off velocity of the full model: after the plastic impact (the flight's first sample)
-    s.update({
-        "v_LOx_before_impact": float(full.liftoff_com_vel_before[0]),
-        "v_LOy_before_impact": float(full.liftoff_com_vel_before[1]),
-        "impact_energy_loss": float(full.impact_energy_loss),
-        "flight_end": full.flight_end, "touchdown_toe": full.touchdown_toe,
-        "touchdown_time": float(full.touchdown_time),
-        "com_criterion_time": float(full.com_criterion_time),
-        "front_toe_below": bool(full.front_toe_ever_below),
-        "front_toe_min_height": float(full.front_toe_min_height),
-        "front_toe_below_at_start": bool(full.front_toe_below[0]),
-        "front_toe_below_fraction": float(np.mean(full.front_toe_below)),
-        "front_toe_below_at_liftoff": bool(full.front_toe_below[-1]),
-        "front_toe_below_flight": bool(full.front_toe_below_flight),
-        "left_ground": bool(full.left_ground),
-        "back_toe_vy_after_impact": float(full.back_toe_vy_after_impact),
-        "toe_drift": float(full.toe_drift), "spine_error": float(full.spine_error),
-        "peak_spine_torque": float(np.max(np.abs(full.takeoff.spine_torque))),
-        "spine_angle_LO_deg": math.degrees(float(full.takeoff.q[-1, 3])),
-        "spine": full.spine, "torques": full.torques,
-        "energy_residual_max": float(full.energy_residual),
-    })
-    return MethodResult(method="full", label=FULL_LABEL, takeoff=full.takeoff, flight=full.flight, summary=s,
-                        detail=full)
+    return MethodResult(method="full", label=FULL_LABEL, takeoff=full.takeoff, flight=full.flight,
+                        summary=full_model_summary(full, m0=m0, g=g), detail=full)
+
+
+def full_model_summary(full: FullModelResult, *, m0: float, g: float) -> FullModelSummary:
+    """The :class:`~flexspine.paper.records.FullModelSummary` of a simulated run.
+
+    Parameters
+    ----------
+    full : FullModelResult
+        The simulated take-off and flight.
+    m0, g : float
+        Trunk mass [kg] (the forces' normalisation) and gravity [m/s^2].
+
+    Returns
+    -------
+    FullModelSummary
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> s = full_model_summary(res.full.detail, m0=res.rigid.robot.m0, g=res.rigid.robot.g)
+    >>> s == res.full.summary
+    True
+    """
+    u = np.asarray(full.takeoff.u, dtype=float)
+    # v_LOx, v_LOy of the full model: after the plastic impact (the flight's first sample)
+    fields = method_summary(full.takeoff, full.flight, m0=m0, g=g)
+    fields["energy_residual_max"] = float(full.energy_residual)
+    return FullModelSummary(
+        **fields,
+        v_LOx_before_impact=float(full.liftoff_com_vel_before[0]),
+        v_LOy_before_impact=float(full.liftoff_com_vel_before[1]),
+        impact_energy_loss=float(full.impact_energy_loss),
+        flight_end=full.flight_end, touchdown_toe=full.touchdown_toe,
+        touchdown_time=float(full.touchdown_time),
+        com_criterion_time=float(full.com_criterion_time),
+        front_toe_below=bool(full.front_toe_ever_below),
+        front_toe_min_height=float(full.front_toe_min_height),
+        front_toe_below_at_start=bool(full.front_toe_below[0]),
+        front_toe_below_fraction=float(np.mean(full.front_toe_below)),
+        front_toe_below_at_liftoff=bool(full.front_toe_below[-1]),
+        front_toe_below_flight=bool(full.front_toe_below_flight),
+        left_ground=bool(full.left_ground),
+        back_toe_vy_after_impact=float(full.back_toe_vy_after_impact),
+        toe_drift=float(full.toe_drift), spine_error=float(full.spine_error),
+        peak_spine_torque=float(np.max(np.abs(full.takeoff.spine_torque))),
+        spine_angle_LO_deg=math.degrees(float(full.takeoff.q[-1, 3])),
+        peak_back_hip_torque=float(np.max(np.abs(u[:, [4, 6]]))) if u.size else float("nan"),
+        peak_back_knee_torque=float(np.max(np.abs(u[:, [5, 7]]))) if u.size else float("nan"),
+        spine=full.spine, torques=full.torques)
 
 
 @dataclass(frozen=True)
@@ -545,7 +713,7 @@ class FlexibleFlightResult:
 
         keys = ("v_LOx", "v_LOy", "flight_distance", "apex_height")
         return short_repr(self, trunk=self.trunk,
-                          **{f"{m.method}.{k}": m.summary.get(k) for m in (self.paper, self.full) for k in keys})
+                          **{f"{m.method}.{k}": getattr(m.summary, k) for m in (self.paper, self.full) for k in keys})
 
     @property
     def is_rigid(self) -> bool:
@@ -690,7 +858,7 @@ def flexible_flight(case: Any, phi_s0: SpineAngle, robot: Any = None, dt: float 
     >>> import math
     >>> from flexspine.paper import table5
     >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
-    >>> bool(res.full.summary["y_LO"] < res.paper.summary["y_LO"])     # the full model lifts off lower
+    >>> bool(res.full.summary.y_LO < res.paper.summary.y_LO)     # the full model lifts off lower
     True
     """
     from flexspine import Robot

@@ -236,7 +236,7 @@ class _Table:
                 for r in self.result.runs for m in getattr(self.result, "method_results", lambda r: r.methods())(r)}
 
     def value(self, method: str, case: Any, phi: Optional[float], key: str) -> float:
-        return float(self.rows[(method, case, phi)][key])
+        return float(getattr(self.rows[(method, case, phi)], key))
 
     def name(self, case: Any) -> str:
         """The case as the evidence names it: "2.5 m/s", or "2.5 m/s (case 1b)" where two cases share the speed."""
@@ -647,9 +647,9 @@ def section7_findings(result: Any) -> List[Finding]:
     out: List[Finding] = []
     fulls = [(r, r.full.summary) for r in result.runs]
 
-    drift = max(s["toe_drift"] for _, s in fulls)
-    spine_err = max((s["spine_error"] for r, s in fulls if r.phi_s0 is not None and r.spine == "prescribed"), default=float("nan"))
-    rel_res = max(s["energy_residual_max"] / max(abs(s["E_total_ST"]), 1.0) for _, s in fulls)
+    drift = max(s.toe_drift for _, s in fulls)
+    spine_err = max((s.spine_error for r, s in fulls if r.phi_s0 is not None and r.spine == "prescribed"), default=float("nan"))
+    rel_res = max(s.energy_residual_max / max(abs(s.E_total_ST), 1.0) for _, s in fulls)
     held = drift <= 1e-9 and (not math.isfinite(spine_err) or spine_err <= 1e-9)
     balanced = rel_res < 1e-6
     regular = held and balanced
@@ -676,11 +676,11 @@ def section7_findings(result: Any) -> List[Finding]:
             r = t.runs[(case, None)]
             s = r.full.summary
             plan_vy = float(r.rigid.v_LO[1])
-            barely.append(s["v_LOy"] < 0.5 * plan_vy)
-            lines.append(f"{t.name(case)}: full-model lift-off v_y {_fmt(s['v_LOy'])} m/s (plan {_fmt(plan_vy)}), "
-                         f"CoM rises {_fmt(s['apex_height'] - s['y_LO'])} m above lift-off (plan {_fmt(float(r.rigid.apex_rise))}), "
-                         f"flight {_fmt(s['flight_duration'])} s (plan {_fmt(float(r.rigid.Dt_FL))}), "
-                         f"y_LO {_fmt(s['y_LO'])} m (plan {_fmt(float(r.rigid.liftoff.com[1]))})")
+            barely.append(s.v_LOy < 0.5 * plan_vy)
+            lines.append(f"{t.name(case)}: full-model lift-off v_y {_fmt(s.v_LOy)} m/s (plan {_fmt(plan_vy)}), "
+                         f"CoM rises {_fmt(s.apex_height - s.y_LO)} m above lift-off (plan {_fmt(float(r.rigid.apex_rise))}), "
+                         f"flight {_fmt(s.flight_duration)} s (plan {_fmt(float(r.rigid.Dt_FL))}), "
+                         f"y_LO {_fmt(s.y_LO)} m (plan {_fmt(float(r.rigid.liftoff.com[1]))})")
         out.append(Finding(
             "7.2", "u_rigid is not a consistent feed-forward: driven by it, the full rigid-trunk robot barely leaves the ground.",
             lines, _agreement(barely),
@@ -699,13 +699,13 @@ def section7_findings(result: Any) -> List[Finding]:
                 # the rear trunk's pitch at lift-off against the rigid trunk's in the same (full) model
                 ref = (t.rigid("full", case, "liftoff_phi_B_deg") if t.has_rigid
                        else math.degrees(float(r.rigid.liftoff.theta)))
-                d_phi = r.full.summary["liftoff_phi_B_deg"] - ref
+                d_phi = r.full.summary.liftoff_phi_B_deg - ref
                 counter.append(d_phi * (-a) < 0)   # spine opens by -2 phi_s0: the rear trunk turns the other way
                 if not counter[-1]:
                     not_counter.append(f"{t.name(case)} {_deg(a)} ({_fmt(d_phi)}°)")
-                lines.append(f"{t.name(case)}, {_deg(a)}: eq. 26 swing term peaks at {_fmt(sp['swing_momentum_peak'])} N s "
-                             f"and shifts the lift-off CoM by ({_fmt(sp['swing_shift_x'])}, {_fmt(sp['swing_shift_y'])}) m; "
-                             f"full-model rear trunk at lift-off {_fmt(r.full.summary['liftoff_phi_B_deg'])}° against "
+                lines.append(f"{t.name(case)}, {_deg(a)}: eq. 26 swing term peaks at {_fmt(sp.swing_momentum_peak)} N s "
+                             f"and shifts the lift-off CoM by ({_fmt(sp.swing_shift_x)}, {_fmt(sp.swing_shift_y)}) m; "
+                             f"full-model rear trunk at lift-off {_fmt(r.full.summary.liftoff_phi_B_deg)}° against "
                              f"{_fmt(ref)}° for the rigid trunk (eq. 25 assumes the rigid plan's "
                              f"{_fmt(math.degrees(float(r.rigid.liftoff.theta)))}°)")
         out.append(Finding(
@@ -739,9 +739,9 @@ def section7_findings(result: Any) -> List[Finding]:
             flex = [r for r in result.runs if r.phi_s0 is not None]
             lines, off = [], []
             for r in flex:
-                miss = r.full.summary["spine_angle_LO_deg"] - (-math.degrees(r.phi_s0))
+                miss = r.full.summary.spine_angle_LO_deg - (-math.degrees(r.phi_s0))
                 off.append(abs(miss) > SPINE_FOLLOW_TOL_DEG)
-                lines.append(f"{t.name(r.case)}, {_name(r)}: spine at lift-off {_fmt(r.full.summary['spine_angle_LO_deg'])}° "
+                lines.append(f"{t.name(r.case)}, {_name(r)}: spine at lift-off {_fmt(r.full.summary.spine_angle_LO_deg)}° "
                              f"(eq. 22: {_fmt(-math.degrees(r.phi_s0))}°, off by {_fmt(miss)}°)")
             agrees = _agreement(off)
             out.append(Finding("7.4", "Following eq. 22 needs a spine actuator: the spring alone does not reach eq. 22's "
@@ -750,24 +750,24 @@ def section7_findings(result: Any) -> List[Finding]:
                                f"; the spring alone ends within {SPINE_FOLLOW_TOL_DEG:g}° of eq. 22 in "
                                + ", ".join(f"{t.name(r.case)} {_name(r)}" for r, o in zip(flex, off) if not o))))
 
-    losses = [s["impact_energy_loss"] for _, s in fulls]
+    losses = [s.impact_energy_loss for _, s in fulls]
     lossy = [x > 0 for x in losses]
     agrees = _agreement(lossy)
     out.append(Finding("7.5", "Locking the joints at lift-off is a plastic impact: momentum kept, energy lost.",
                        [f"energy lost at lift-off: {_fmt(min(losses))} to {_fmt(max(losses))} J over {len(losses)} runs"],
                        agrees, "" if agrees == "yes" else
-                       "no energy is lost at lift-off in " + ", ".join(f"{t.name(r.case)} {_name(r)} ({_fmt(s['impact_energy_loss'])} J)"
+                       "no energy is lost at lift-off in " + ", ".join(f"{t.name(r.case)} {_name(r)} ({_fmt(s.impact_energy_loss)} J)"
                                                                       for (r, s), x in zip(fulls, lossy) if not x)))
 
-    flagged = [(r.case, r.phi_s0) for r, s in fulls if s["front_toe_below"]]
+    flagged = [(r.case, r.phi_s0) for r, s in fulls if s.front_toe_below]
     lines = ["front toe below the ground during the take-off: "
              + (", ".join(f"{t.name(c)} {('rigid' if a is None else _deg(a))}" for c, a in flagged) or "none")]
     lines += ["front toe below the ground at touch-down (start pose): "
-              + (", ".join(f"{t.name(r.case)} {_name(r)}" for r, s in fulls if s["front_toe_below_at_start"]) or "none")]
+              + (", ".join(f"{t.name(r.case)} {_name(r)}" for r, s in fulls if s.front_toe_below_at_start) or "none")]
     lines += ["front toe below the ground in the flight: "
-              + (", ".join(f"{t.name(r.case)} {_name(r)}" for r, s in fulls if s["front_toe_below_flight"]) or "none")]
+              + (", ".join(f"{t.name(r.case)} {_name(r)}" for r, s in fulls if s.front_toe_below_flight) or "none")]
     lines += ["robot does not leave the ground (back toes driven into it by the lift-off impact): "
-              + (", ".join(f"{t.name(r.case)} {_name(r)}" for r, s in fulls if not s["left_ground"]) or "none")]
+              + (", ".join(f"{t.name(r.case)} {_name(r)}" for r, s in fulls if not s.left_ground) or "none")]
     big_flag = any(a is not None and abs(a) >= math.radians(35.0) - 1e-9 for _, a in flagged)
     small_flag = any(a is None or abs(a) <= math.radians(5.0) + 1e-9 for _, a in flagged)
     big_run = any(r.phi_s0 is not None and abs(r.phi_s0) >= math.radians(35.0) - 1e-9 for r, _ in fulls)
@@ -830,17 +830,17 @@ def section7_findings(result: Any) -> List[Finding]:
 
     lines = []
     for r, s in fulls:
-        lines.append(f"{t.name(r.case)} {_name(r)}: flight ends by {s['flight_end']}"
-                     + (f" of {s['touchdown_toe']}" if s["touchdown_toe"] else "")
-                     + f" at {_fmt(s['touchdown_time'])} s; CoM reaches y_LO + y_LA at "
-                     + (f"{_fmt(s['com_criterion_time'])} s" if math.isfinite(s["com_criterion_time"]) else "- (not before the flight ends)"))
-    flown = [(r, s) for r, s in fulls if s["flight_end"] != "no_liftoff"]
-    ended = [s["flight_end"] == "touchdown" and bool(s["touchdown_toe"]) for _, s in flown]
+        lines.append(f"{t.name(r.case)} {_name(r)}: flight ends by {s.flight_end}"
+                     + (f" of {s.touchdown_toe}" if s.touchdown_toe else "")
+                     + f" at {_fmt(s.touchdown_time)} s; CoM reaches y_LO + y_LA at "
+                     + (f"{_fmt(s.com_criterion_time)} s" if math.isfinite(s.com_criterion_time) else "- (not before the flight ends)"))
+    flown = [(r, s) for r, s in fulls if s.flight_end != "no_liftoff"]
+    ended = [s.flight_end == "touchdown" and bool(s.touchdown_toe) for _, s in flown]
     agrees = _agreement(ended)
     why = {"yes": "",
            "not testable": "the robot leaves the ground in no run, so no flight ends",
            }.get(agrees, "no toe reaches the ground before the flight cap in "
-                 + ", ".join(f"{t.name(r.case)} {_name(r)} (ended by {s['flight_end']})"
+                 + ", ".join(f"{t.name(r.case)} {_name(r)} (ended by {s.flight_end})"
                              for (r, s), e in zip(flown, ended) if not e))
     out.append(Finding("7.9", "End of flight: the paper's method at the CoM criterion; the full model at the first toe to "
                               "reach the ground after leaving it, the CoM criterion beside it.", lines, agrees, why))

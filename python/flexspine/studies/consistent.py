@@ -26,6 +26,7 @@ import numpy as np
 
 from ..ground import BELOW_GROUND_TOL
 from ..paper.flexible import MethodResult, method_summary
+from .records import ConsistentSummary
 from ..paper.flight import flight_plan
 from ..paper.fullmodel import _record
 from ..paper.rigid import rigid_flight
@@ -117,7 +118,7 @@ def consistent_method(name: str, run: Any, *, m0: float, g: float) -> MethodResu
     >>> case, robot = table5()[0], flexspine.Robot.bqr3()
     >>> plan = rigid_consistent_plan(case, robot=robot, dt=1e-3)
     >>> res = consistent_method("consistent_same_com", flexspine.track_takeoff(plan), m0=robot.m0, g=robot.g)
-    >>> res.summary["flight_end"], round(res.summary["v_GLOy"], 5), round(float(plan.target[1]), 5)
+    >>> res.summary.flight_end, round(res.summary.v_GLOy, 5), round(float(plan.target[1]), 5)
     ('touchdown', 1.40071, 1.40071)
     """
     if name not in CONSISTENT_LABELS:
@@ -131,7 +132,7 @@ def consistent_method(name: str, run: Any, *, m0: float, g: float) -> MethodResu
     e = takeoff.energy
     work0 = (float(e.work_torques[-1]), float(e.work_constraints[-1]) - lo.energy_loss)
     flight = _record(robot, run.flight, k_s, None, work0=work0, constraint_rows=_FLIGHT_ROWS)
-    s = method_summary(takeoff, flight, m0=m0, g=g)
+    s = ConsistentSummary(**method_summary(takeoff, flight, m0=m0, g=g))
     d = run.diagnostics
     plan = run.plan
     planned = plan.planned(run.t)

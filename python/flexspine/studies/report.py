@@ -396,7 +396,7 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
     notes: List[Tuple[str, str]] = []
     for r in result.runs:
         s = r.paper.summary
-        cells = [_mu(s) if k == "friction_ratio" else _num(s[k], f) for k, _, _, f in PAPER_COLUMNS]
+        cells = [_mu(s) if k == "friction_ratio" else _num(getattr(s, k), f) for k, _, _, f in PAPER_COLUMNS]
         rows.append([result.case_name(r.case), _trunk(r), _num(r.k_s, ".0f")] + _marked(cells, _ok(s)))
         if not _ok(s):
             notes.append((f"{result.case_name(r.case)} m/s, {_trunk(r)}", str(s.get("infeasible_reason", ""))))
@@ -408,8 +408,8 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
     notes = []
     for r in result.runs:
         s = r.full.summary
-        end = s["flight_end"] + (f" ({s['touchdown_toe']})" if s.get("touchdown_toe") else "")
-        cells = [_mu(s) if k == "friction_ratio" else _num(s[k], f) for k, _, _, f in FULL_COLUMNS]
+        end = s.flight_end + (f" ({s.touchdown_toe})" if s.get("touchdown_toe") else "")
+        cells = [_mu(s) if k == "friction_ratio" else _num(getattr(s, k), f) for k, _, _, f in FULL_COLUMNS]
         rows.append([result.case_name(r.case), _trunk(r)] + _marked(cells, _ok(s)) + [end, _flags(s)])
         if not _ok(s):
             notes.append((f"{result.case_name(r.case)} m/s, {_trunk(r)}", str(s.get("infeasible_reason", ""))))
@@ -724,7 +724,7 @@ def consistent_section(result: Any) -> List[str]:
     for r in result.runs:
         for m in result.method_results(r)[2:]:
             s = m.summary
-            cells = [_mu(s) if k == "friction_ratio" else _num(s[k], f) for k, _, _, f in CONSISTENT_COLUMNS]
+            cells = [_mu(s) if k == "friction_ratio" else _num(getattr(s, k), f) for k, _, _, f in CONSISTENT_COLUMNS]
             rows.append([result.case_name(r.case), _trunk(r), _SHORT.get(m.method, m.method)]
                         + _marked(cells, _ok(s)) + [_consistent_flags(s)])
             if not _ok(s):
@@ -877,10 +877,10 @@ def findings_markdown(result: Any, *, precision: bool = True) -> str:
     rows = []
     for r in result.runs:
         p, f = r.paper.summary, r.full.summary
-        rows.append([result.case_name(r.case), _trunk(r), _num(p["y_LO"], ".3f"), _num(p["v_LOy"], ".3f"),
-                     _num(p["apex_height"], ".3f"), _num(p["flight_distance"], ".3f"), _num(f["y_LO"], ".3f"),
-                     _num(f["v_LOy"], ".3f"), _num(f["apex_height"], ".3f"), _num(f["flight_distance"], ".3f"),
-                     _num(f["impact_energy_loss"], ".1f"), _flags(f)])
+        rows.append([result.case_name(r.case), _trunk(r), _num(p.y_LO, ".3f"), _num(p.v_LOy, ".3f"),
+                     _num(p.apex_height, ".3f"), _num(p.flight_distance, ".3f"), _num(f.y_LO, ".3f"),
+                     _num(f.v_LOy, ".3f"), _num(f.apex_height, ".3f"), _num(f.flight_distance, ".3f"),
+                     _num(f.impact_energy_loss, ".1f"), _flags(f)])
     lines += _table(header, rows) + [""]
     lines += ["### The paper's claims", ""]
     lines += _table(["claim", "paper's method", "full model"],

@@ -573,10 +573,10 @@ class ExperimentResult:
                                    "baseline_feasible": bool(rigid.full.summary.get("feasible", True)),
                                    "baseline_infeasible_reason": str(rigid.full.summary.get("infeasible_reason", ""))}
             for k in keys:
-                row[f"plan_{k}"] = float(rigid.paper.summary[k])
-                row[f"baseline_{k}"] = float(base[k])
-                row[f"flex_min_{k}"] = float(min(s[k] for s in flex)) if flex else float("nan")
-                row[f"flex_max_{k}"] = float(max(s[k] for s in flex)) if flex else float("nan")
+                row[f"plan_{k}"] = float(getattr(rigid.paper.summary, k))
+                row[f"baseline_{k}"] = float(getattr(base, k))
+                row[f"flex_min_{k}"] = float(min(getattr(s, k) for s in flex)) if flex else float("nan")
+                row[f"flex_max_{k}"] = float(max(getattr(s, k) for s in flex)) if flex else float("nan")
             rows.append(row)
         return rows
 
@@ -885,7 +885,7 @@ class ExperimentResult:
                        "trunk": _trunk_label(r.phi_s0), "phi_s0": _phi_s0_deg(r), "method": m.method,
                        "label": m.label, "k_s": r.k_s, "spine": _spine_mode(r, m.method),
                        "torques": r.torques if m.method in ("paper", "full") else "consistent"}
-                row.update(m.summary)
+                row.update(m.summary.as_dict())
                 rows.append(row)
         return rows
 
@@ -950,8 +950,8 @@ def _set_friction(run: FlexibleFlightResult) -> None:
             d = friction_demand(rf.fit_x.series, rf.fit_y.series, float(rf.T_TO))
         else:
             d = sampled_friction_demand(np.asarray(m.takeoff.t, dtype=float), np.asarray(m.takeoff.force, dtype=float))
-        m.summary["friction_ratio"] = float(d.mu)
-        m.summary["friction_ratio_high"] = float(d.mu_high)
+        m.summary.friction_ratio = float(d.mu)
+        m.summary.friction_ratio_high = float(d.mu_high)
 
 
 def _set_verdicts(runs: Sequence[FlexibleFlightResult], cons: Sequence[Tuple[MethodResult, ...]], robot: Any) -> None:

@@ -180,14 +180,14 @@ def compact_reasons(violations: Any) -> List[str]:
     return out
 
 
-def _force_reasons(summary: Dict[str, Any], robot: Any, m0g: float) -> List[str]:
+def _force_reasons(summary: Any, robot: Any, m0g: float) -> List[str]:
     """The ground-force reasons of a method without simulated joints (the paper's)."""
     out = []
-    lo = float(summary.get("min_lambda_y", math.nan))
+    lo = float(summary.min_lambda_y)
     if lo < 0.0:
         out.append(f"ground_pulls: lambda_y {lo * m0g:.4g} N < 0 N")
     lim = _limits(robot)
-    mu = float(summary.get("friction_ratio", math.nan))
+    mu = float(summary.friction_ratio)
     if lim is not None and summary.get("friction_bounded", True) and math.isfinite(mu) and mu > lim.mu:
         out.append(f"friction: |lambda_x| / lambda_y {mu:.4g} > mu {lim.mu:.4g}")
     return out
@@ -299,12 +299,12 @@ def set_verdict(method: Any, run: Any, robot: Any, exact_friction: bool) -> None
     ...                  compare_variants=False)      # experiment() has set every verdict already
     >>> run = res.run(1, math.radians(-15))
     >>> set_verdict(run.full, run, flexspine.Robot.bqr3(), exact_friction=False)
-    >>> run.full.summary["feasible"], run.full.summary["infeasible_reason"].split(":")[0]
+    >>> run.full.summary.feasible, run.full.summary.infeasible_reason.split(":")[0]
     (False, 'ground_pulls BL, BR')
     """
 
     s = method.summary
-    mu = float(s.get("friction_ratio", math.nan))
+    mu = float(s.friction_ratio)
     if exact_friction:
         bounded, note = (True, "") if math.isfinite(mu) else (False, "unbounded: lambda_y reaches 0 with lambda_x != 0")
     else:
@@ -312,9 +312,9 @@ def set_verdict(method: Any, run: Any, robot: Any, exact_friction: bool) -> None
         force = np.asarray(method.takeoff.force, dtype=float)
         d = sampled_friction_demand(t, force)
         bounded, note = friction_bound(t, force, float(d.mu), float(d.t_mu))
-    s["friction_bounded"], s["friction_note"] = bool(bounded), note
+    s.friction_bounded, s.friction_note = bool(bounded), note
     ok, reason = method_verdict(method, run, robot)
-    s["feasible"], s["infeasible_reason"] = bool(ok), reason
+    s.feasible, s.infeasible_reason = bool(ok), reason
 
 
 def short_reason(reason: str) -> str:

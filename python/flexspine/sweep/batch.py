@@ -32,6 +32,8 @@ from typing import Any, Dict, List, Sequence, Tuple
 import numpy as np
 
 from ..numerics.roots import newton_in_bracket
+from ..paper.flexible import summary_columns, summary_rows
+from ..paper.records import FullModelSummary, PaperSummary
 
 __all__ = ["finish_group", "cumulative_integral_rows", "BatchUnsupported"]
 
@@ -170,7 +172,7 @@ def _touchdown(G0y: np.ndarray, vGy: np.ndarray, w: np.ndarray, d: np.ndarray, t
 
 
 def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str], *,
-                 flight_cap: float) -> List[Dict[str, Tuple[Dict[str, Any], str, str]]]:
+                 flight_cap: float) -> List[Dict[str, Tuple[Any, str, str]]]:
     """The ``"paper"`` and ``"full"`` rows of cases sharing one take-off grid and robot.
 
     Parameters
@@ -316,23 +318,9 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
     last = fl["last"]                                                  # index of the last flight sample
     ar = np.arange(B)
 
-    # --- shared take-off scalars (method_summary of the full model)
-    wgt = m0 * g
-    fy, fx = force[:, :, 1], force[:, :, 0]
-    pos = fy > 0.0
-    ratio = np.max(np.where(pos, np.abs(fx) / np.where(pos, fy, 1.0), -np.inf), axis=1)
-    ratio = np.where(pos.any(axis=1), ratio, np.nan)
-    top = np.max(fy, axis=1)
-    keep = fy >= (0.1 * top)[:, None]
-    loaded = np.max(np.where(keep, np.abs(fx) / np.where(keep, fy, 1.0), -np.inf), axis=1)
-    loaded = np.where(top > 0.0, loaded, np.nan)
-    fnorm = np.max(np.linalg.norm(force, axis=2), axis=1) / wgt
-    force_stats = {"peak_lambda_x_pos": np.max(fx, axis=1) / wgt, "peak_lambda_x_neg": np.min(fx, axis=1) / wgt,
-                   "peak_lambda_y": np.max(fy, axis=1) / wgt, "min_lambda_y": np.min(fy, axis=1) / wgt,
-                   "impulse_x": impulse[:B], "impulse_y": impulse[B:], "friction_ratio": ratio,
-                   "friction_ratio_loaded": loaded, "peak_force_norm": fnorm}
+    impulse_xy = np.stack([impulse[:B], impulse[B:]], axis=1)                      # (B, 2) [N s]
 
-    out: List[Dict[str, Tuple[Dict[str, Any], str, str]]] = [dict() for _ in range(B)]
+    out: List[Dict[str, Tuple[Any, str, str]]] = [dict() for _ in range(B)]
     if "full" in names:
         front_h = toes[:, :, list(_FRONT_TOES), 1]                    # (B, n, 2)
         front_below = np.min(front_h, axis=2) < -BELOW_GROUND_TOL
@@ -341,7 +329,6 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
         dx = back[..., 0] - c_toe[:, None, None]
         dy = back[..., 1] - 0.0
         drift = np.max(np.sqrt(dx * dx + dy * dy).reshape(B, -1), axis=1)
-        vmin = np.min(com_vel[:, :, 0], axis=1)
         # spine error against eq. 22 (prescribed), 0 (locked); nan when passive
         target = np.zeros((B, n))
         for b, p in enumerate(plans):
@@ -352,23 +339,16 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
                                 for p in plans], spine_error, np.nan)
         kb = last
         y_lo = com[:, -1, 1]
-        values = {
-            "T_TO": np.full(B, t[-1] - t[0]),
-            "x_ST": com[:, 0, 0], "y_ST": com[:, 0, 1], "x_LO": com[:, -1, 0], "y_LO": y_lo,
-            "v_LOx": fl["com_vel0"][:, 0], "v_LOy": fl["com_vel0"][:, 1],
-            "apex_height": np.maximum(np.max(com[:, :, 1], axis=1), fl["com_y_max"]),
-            "takeoff_distance": com[:, -1, 0] - com[:, 0, 0],
-            "flight_distance": fl["com_x"][ar, kb] - fl["com_x"][:, 0],
-            "flight_duration": fl["t"][ar, kb] - fl["t"][:, 0],
-            "landing_x": fl["com_x"][ar, kb], "landing_y": fl["com_y"][ar, kb],
-            **force_stats,
-            "min_vx_takeoff": vmin,
-            "vx_dip": np.maximum(0.0, com_vel[:, 0, 0] - vmin),
-            "peak_vy_takeoff": np.max(com_vel[:, :, 1], axis=1),
-            "E_kin_ST": kin[:, 0], "E_kin_LO": kin[:, -1], "E_total_ST": total[:, 0], "E_total_LO": total[:, -1],
-            "E_total_end": fl_total[ar, kb], "E_spring_ST": spring[:, 0],
-            "W_torques": w_u[:, -1], "W_constraints": w_c[:, -1], "W_ground": np.zeros(B),
-            "energy_residual_LO": residual_to[:, -1],
+        # the summary's definitions (flexible.summary_columns), then the full model's own scalars
+        values = summary_columns(
+            t, {"com": com, "com_vel": com_vel, "force": force, "impulse": impulse_xy, "phi_B_LO": Q[:, -1, 2],
+                "kinetic": kin, "total": total, "residual": residual_to, "spring_ST": spring[:, 0],
+                "work_torques": w_u[:, -1], "work_constraints": w_c[:, -1], "work_ground": np.zeros(B)},
+            {"t": fl["t"], "com_x": fl["com_x"], "com_y": fl["com_y"], "residual": fl_res, "valid": valid,
+             "last": kb, "com_vel0": fl["com_vel0"], "phi_B_end": fl["phi_B"][ar, kb], "phi_F_end": fl["phi_F"][ar, kb],
+             "total_end": fl_total[ar, kb]}, m0=m0, g=g)
+        values.update({
+            "spine_angle_LO": Q[:, -1, 3],
             "v_LOx_before_impact": com_vel[:, -1, 0], "v_LOy_before_impact": com_vel[:, -1, 1],
             "impact_energy_loss": loss,
             "touchdown_time": np.asarray(fl["t_td"], dtype=float),
@@ -380,29 +360,25 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
             "energy_residual_max": energy_residual,
             "peak_back_hip_torque": np.max(np.abs(U[:, :, [4, 6]]).reshape(B, -1), axis=1),
             "peak_back_knee_torque": np.max(np.abs(U[:, :, [5, 7]]).reshape(B, -1), axis=1),
-        }
-        lists = {k: np.asarray(v, dtype=float).tolist() for k, v in values.items()}
+        })
+        summaries = summary_rows(values)
         flags = {"front_toe_below": np.any(front_below, axis=1).tolist(),
                  "front_toe_below_at_start": front_below[:, 0].tolist(),
                  "front_toe_below_at_liftoff": front_below[:, -1].tolist(),
                  "front_toe_below_flight": fl["front_below"].tolist(), "left_ground": lifts.tolist()}
-        phi_b_end, phi_f_end = fl["phi_B"][ar, kb].tolist(), fl["phi_F"][ar, kb].tolist()
-        phi_b_lo, phi_s_lo = Q[:, -1, 2].tolist(), Q[:, -1, 3].tolist()
         for b in range(B):
             p = plans[b]
-            s = {k: v[b] for k, v in lists.items()}
-            s.update({k: v[b] for k, v in flags.items()})
             k1 = int(kb[b]) + 1
-            s.update({
-                "infeasible_reason": run_verdict(t, toes[b, :, :, 1], fl["end"][b], float(back_vy[b]),
-                                                 fl["t"][b, :k1], fl["toe_y"][b, :k1]),
-                "landing_phi_B_deg": math.degrees(phi_b_end[b]), "landing_phi_F_deg": math.degrees(phi_f_end[b]),
-                "liftoff_phi_B_deg": math.degrees(phi_b_lo[b]), "spine_angle_LO_deg": math.degrees(phi_s_lo[b]),
-                "flight_end": fl["end"][b], "touchdown_toe": fl["toe"][b],
-                "com_criterion_time": _crossing_time(fl["t"][b, :k1], fl["com_y"][b, :k1],
-                                                     float(y_lo[b]) + float(ctxs[b].case.y_LA)),
-                "spine": p.spine, "torques": p.torques,
-            })
+            row = summaries[b]
+            row["spine_angle_LO_deg"] = math.degrees(row.pop("spine_angle_LO"))
+            s = FullModelSummary(
+                **row, **{k: v[b] for k, v in flags.items()},
+                infeasible_reason=run_verdict(t, toes[b, :, :, 1], fl["end"][b], float(back_vy[b]),
+                                              fl["t"][b, :k1], fl["toe_y"][b, :k1]),
+                flight_end=fl["end"][b], touchdown_toe=fl["toe"][b],
+                com_criterion_time=_crossing_time(fl["t"][b, :k1], fl["com_y"][b, :k1],
+                                                  float(y_lo[b]) + float(ctxs[b].case.y_LA)),
+                spine=p.spine, torques=p.torques)
             if lifts[b]:
                 out[b]["full"] = (s, "ok", "")
             else:
@@ -415,12 +391,12 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
 
                 out[b]["paper"] = (METHODS["paper"].run(ctxs[b]), "ok", "")
         if flex:
-            _paper_finish(ctxs, flex, t, force, robot, P, ints[4 * B:], force_stats, out, m0, g,
+            _paper_finish(ctxs, flex, t, force, robot, P, ints[4 * B:], impulse_xy, out, m0, g,
                           trunk_inertia(robot), spine_inertia(robot))
             for b in flex:                  # the verdict of the take-off whose ground force it uses
                 metrics, status, _ = out[b]["paper"]
                 if status == "ok":
-                    metrics["infeasible_reason"] = takeoff_verdict(t, toes[b, :, :, 1])
+                    metrics.infeasible_reason = takeoff_verdict(t, toes[b, :, :, 1])
     return out
 
 
@@ -451,7 +427,7 @@ def _paper_takeoff(ctxs: Sequence[Any], flex: List[int], t: np.ndarray, force: n
     return {"acc": acc, "phi_s": np.stack(phi_s), "rate_s": np.stack(rate_s)}
 
 
-def _paper_finish(ctxs, flex, t, force, robot, P, ints, force_stats, out, m0, g, J, J_S) -> None:
+def _paper_finish(ctxs, flex, t, force, robot, P, ints, impulse_xy, out, m0, g, J, J_S) -> None:
     """``paper_synthesis`` and ``method_summary`` for the flexible cases ``flex`` of a group."""
     from flexspine.numerics.integrals import cumulative_integral
     from flexspine.paper.torques import rigid_torques
@@ -546,47 +522,27 @@ def _paper_finish(ctxs, flex, t, force, robot, P, ints, force_stats, out, m0, g,
     work0 = w_g[:, -1]
     e_total = (e_trans + e_rot) + (e_grav + e_spring[:, None])
     res_fl = e_total - ref[:, None] - (0.0 + (work0[:, None] + 0.0))
-    res_fl_max = np.max(np.where(valid, np.abs(res_fl), -np.inf), axis=1)
-    fy_max = np.max(np.where(valid, f_y, -np.inf), axis=1)
     speed_star = np.linalg.norm(v_star, axis=2)
-    vmin = np.min(v_c[:, :, 0], axis=1)
     ai = np.arange(F)
     kb = nfl - 1
     theta_end = phi_b[-1] + omega_b[-1] * tau[ai, kb]
     t_end = t[-1]
-    values = {
-        "T_TO": np.full(F, t[-1] - t[0]),
-        "x_ST": com[:, 0, 0], "y_ST": com[:, 0, 1], "x_LO": com[:, -1, 0], "y_LO": com[:, -1, 1],
-        "v_LOx": f_vx[:, 0], "v_LOy": f_vy[:, 0],
-        "apex_height": np.maximum(np.max(com[:, :, 1], axis=1), fy_max),
-        "takeoff_distance": com[:, -1, 0] - com[:, 0, 0],
-        "flight_distance": f_x[ai, kb] - f_x[:, 0],
-        "flight_duration": (t_end + tau[ai, kb]) - (t_end + tau[:, 0]),
-        "landing_x": f_x[ai, kb], "landing_y": f_y[ai, kb],
-        **{k: v[flex] for k, v in force_stats.items()},
-        "min_vx_takeoff": vmin,
-        "vx_dip": np.maximum(0.0, v_c[:, 0, 0] - vmin),
-        "peak_vy_takeoff": np.max(v_c[:, :, 1], axis=1),
-        "E_kin_ST": trans[:, 0] + rot[:, 0], "E_kin_LO": trans[:, -1] + rot[:, -1],
-        "E_total_ST": total[:, 0], "E_total_LO": total[:, -1], "E_total_end": e_total[ai, kb],
-        "E_spring_ST": spring[:, 0],
-        "W_torques": w_u[:, -1], "W_constraints": np.zeros(F), "W_ground": w_g[:, -1],
-        "energy_residual_LO": res_to[:, -1],
-        "energy_residual_max": np.maximum(np.max(np.abs(res_to), axis=1), res_fl_max),
-        "swing_momentum_peak": mF * np.max(speed_star, axis=1),
-        "swing_shift_x": shift_x, "swing_shift_y": shift_y,
-    }
-    lists = {k: np.asarray(v, dtype=float).tolist() for k, v in values.items()}
-    th, thf = theta_end.tolist(), (theta_end + phi_lock).tolist()
-    phi_b_lo = math.degrees(float(phi_b[-1]))
+    # the summary's definitions (flexible.summary_columns) on the synthesised take-off and eq. 9's flight
+    values = summary_columns(
+        t, {"com": com, "com_vel": v_c, "force": lam, "impulse": impulse_xy[flex], "phi_B_LO": np.full(F, phi_b[-1]),
+            "kinetic": trans + rot, "total": total, "residual": res_to, "spring_ST": spring[:, 0],
+            "work_torques": w_u[:, -1], "work_constraints": np.zeros(F), "work_ground": w_g[:, -1]},
+        {"t": t_end + tau, "com_x": f_x, "com_y": f_y, "residual": res_fl, "valid": valid, "last": kb,
+         "com_vel0": f_vel[:, 0], "phi_B_end": theta_end, "phi_F_end": theta_end + phi_lock,
+         "total_end": e_total[ai, kb]}, m0=m0, g=g)
+    values.update({"swing_momentum_peak": mF * np.max(speed_star, axis=1), "swing_shift_x": shift_x,
+                   "swing_shift_y": shift_y})
+    summaries = summary_rows(values)
     for i, b in enumerate(flex):
         if i in errors:
             out[b]["paper"] = ({}, "failed", errors[i])
             continue
-        s = {k: v[i] for k, v in lists.items()}
-        s.update({"landing_phi_B_deg": math.degrees(th[i]), "landing_phi_F_deg": math.degrees(thf[i]),
-                  "liftoff_phi_B_deg": phi_b_lo, "flight_end": "com_criterion"})
-        out[b]["paper"] = (s, "ok", "")
+        out[b]["paper"] = (PaperSummary(**summaries[i], flight_end="com_criterion"), "ok", "")
 
 
 def _flight(robot: Any, q_lo: np.ndarray, qd_after: np.ndarray, t_lo: float, lifts: np.ndarray, k_s: np.ndarray,

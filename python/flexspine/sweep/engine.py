@@ -33,6 +33,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .._record import SummaryRecord
 from .grid import ROBOT_AXES, case_inputs, parse_stiffness
 from .methods import METHODS, CaseContext
 from .store import columns
@@ -264,7 +265,7 @@ def run_chunk(chunk: int, rows: Sequence[Mapping[str, Any]], settings: SweepSett
             except Exception as e:
                 failure = _reason(e)
         for m in methods:
-            metrics: Dict[str, Any] = {}
+            metrics: Mapping[str, Any] = {}
             status, reason = "ok", ""
             if done is not None and m.name in done:
                 metrics, status, reason = done[m.name]
@@ -287,7 +288,7 @@ _BATCH_NAMES = ("paper", "full")
 
 def _finish_batched(prepared: List[Tuple[Mapping[str, Any], Optional[CaseContext], Optional[str], Dict[str, Any]]],
                     trajs: Mapping[int, Any], methods: Sequence[Any], settings: SweepSettings
-                    ) -> Dict[int, Dict[str, Tuple[Dict[str, Any], str, str]]]:
+                    ) -> Dict[int, Dict[str, Tuple[Mapping[str, Any], str, str]]]:
     """(metrics, status, reason) of the batched methods per prepared case index.
 
     Cases are grouped by robot, rigid plan and RK4 step (one take-off grid); a case whose
@@ -305,7 +306,7 @@ def _finish_batched(prepared: List[Tuple[Mapping[str, Any], Optional[CaseContext
         if ctx is not None and err is None and i in trajs:
             g = groups.setdefault((id(ctx.robot), id(ctx.rigid), float(ctx.dt)), {})
             g.setdefault(id(ctx.plan), []).append(i)
-    out: Dict[int, Dict[str, Tuple[Dict[str, Any], str, str]]] = {}
+    out: Dict[int, Dict[str, Tuple[Mapping[str, Any], str, str]]] = {}
     for g in groups.values():
         heads = [idx[0] for idx in g.values()]
         try:
@@ -326,6 +327,8 @@ BATCH_ENABLED = True
 
 def _append(cols: Dict[str, List[Any]], chunk: int, row: Mapping[str, Any], method: str, status: str, reason: str,
             info: Mapping[str, Any], metrics: Mapping[str, Any], robot_axes: Sequence[str]) -> None:
+    if isinstance(metrics, SummaryRecord):
+        metrics = metrics.as_dict()
     phi = float(row["phi_s0"])
     kind, value = parse_stiffness(row["k_s"])
     # the verdict: a failed case has no valid result; otherwise the method's own (None: it gives none)

@@ -12,9 +12,12 @@ one :func:`register` call::
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, Optional, Tuple
+from typing import Any, Callable, Dict, Mapping, Optional, Tuple
 
 import numpy as np
+
+from ..paper.records import FullModelSummary, PaperSummary
+from ..studies.records import ConsistentSummary
 
 __all__ = ["Method", "CaseContext", "METHODS", "register", "method_names", "takeoff_verdict",
            "run_verdict"]
@@ -44,11 +47,13 @@ class CaseContext:
 
 @dataclass(frozen=True)
 class Method:
-    """A named method: ``run(ctx) -> dict`` of scalar metrics (see store.METRICS).
+    """A named method: ``run(ctx)`` gives its summary record (or a mapping of the same names).
 
-    The dict's ``"infeasible_reason"`` (str, "" when the result stays in the model's
-    validity) is the row's verdict (``feasible``, ``infeasible_reason``); a method that
-    does not give it leaves both null.
+    ``record`` is the summary record's class (a :class:`flexspine._record.SummaryRecord`
+    subclass): its fields are the method's columns of the sweep (``store.columns``).  The
+    result's ``infeasible_reason`` (str, "" when the result stays in the model's validity)
+    is the row's verdict (``feasible``, ``infeasible_reason``); a method that does not give
+    it leaves both null.
 
     ``status(ctx, metrics)`` returns ``(status, reason)`` of a result that exists but is
     not a regular one (``("ok", "")`` when omitted); ``needs_simulation``: the method uses
@@ -57,9 +62,10 @@ class Method:
 
     name: str
     label: str
-    run: Callable[[CaseContext], Dict[str, Any]]
+    run: Callable[[CaseContext], Mapping[str, Any]]
     needs_simulation: bool = True
-    status: Optional[Callable[[CaseContext, Dict[str, Any]], Tuple[str, str]]] = None
+    status: Optional[Callable[[CaseContext, Mapping[str, Any]], Tuple[str, str]]] = None
+    record: Optional[type] = None
 
 
 #: The registered methods by name (filled by :func:`register`).
@@ -191,7 +197,9 @@ def run_verdict(takeoff_t: np.ndarray, takeoff_toe_height: np.ndarray, flight_en
     return FullModelResult.infeasible_reason.fget(view)  # type: ignore[attr-defined]
 
 
-def _paper(ctx: CaseContext) -> Dict[str, Any]:
+def _paper(ctx: CaseContext) -> Any:
+    import dataclasses
+
     from flexspine.paper.flexible import paper_rigid, paper_synthesis
     from flexspine.paper.torques import rigid_torques
 
@@ -200,44 +208,43 @@ def _paper(ctx: CaseContext) -> Dict[str, Any]:
         key = ("paper_rigid", id(ctx.rigid), plan.torques)
         if key not in ctx.cache:
             ctx.cache[key] = paper_rigid(ctx.rigid, torques=plan.torques, robot=ctx.robot)
-        s = dict(ctx.cache[key].summary)
-        s["infeasible_reason"] = ""         # the rigid plan: no simulated toe, nothing leaves the model
-        return s
+        # the rigid plan: no simulated toe, nothing leaves the model
+        return dataclasses.replace(ctx.cache[key].summary, infeasible_reason="")
     t = np.asarray(ctx.full.takeoff.t, dtype=float)
     grid_key = ("grid", id(ctx.rigid), plan.torques, len(t), float(t[-1]))
     if grid_key not in ctx.cache:
         tq = rigid_torques(ctx.rigid, variant=plan.torques, t=t, knee=ctx.knee)
         ctx.cache[grid_key] = (tq, tq)      # its q, qd, qdd are rigid_coordinates(rigid, t, knee)
     rg, tg = ctx.cache[grid_key]
-    s = dict(paper_synthesis(ctx.rigid, ctx.full, plan.spine_motion, plan.start, dt=ctx.dt, robot=ctx.robot,
-                             rigid_grid=rg, torque_grid=tg).summary)
-    s["infeasible_reason"] = takeoff_verdict(ctx.full.takeoff.t, ctx.full.takeoff.toe_height)
+    s = paper_synthesis(ctx.rigid, ctx.full, plan.spine_motion, plan.start, dt=ctx.dt, robot=ctx.robot,
+                        rigid_grid=rg, torque_grid=tg).summary
+    s.infeasible_reason = takeoff_verdict(ctx.full.takeoff.t, ctx.full.takeoff.toe_height)
     return s
 
 
-def _full(ctx: CaseContext) -> Dict[str, Any]:
+def _full(ctx: CaseContext) -> Any:
     from flexspine.paper.flexible import full_method
 
     s = full_method(ctx.full, ctx.plan.robot).summary
-    u = np.asarray(ctx.full.takeoff.u, dtype=float)
-    s["peak_back_hip_torque"] = float(np.max(np.abs(u[:, [4, 6]]))) if u.size else float("nan")
-    s["peak_back_knee_torque"] = float(np.max(np.abs(u[:, [5, 7]]))) if u.size else float("nan")
-    s["infeasible_reason"] = ctx.full.infeasible_reason
+    s.infeasible_reason = ctx.full.infeasible_reason
     return s
 
 
-register(Method("paper", "paper's method (eq. 24-26, eq. 9; the rigid plan for the rigid trunk)", _paper))
-def _full_status(ctx: CaseContext, metrics: Dict[str, Any]) -> Tuple[str, str]:
+register(Method("paper", "paper's method (eq. 24-26, eq. 9; the rigid plan for the rigid trunk)", _paper,
+                record=PaperSummary))
+
+
+def _full_status(ctx: CaseContext, metrics: Mapping[str, Any]) -> Tuple[str, str]:
     if not ctx.full.left_ground:
         return "no_liftoff", "the lift-off impact leaves the back toes moving into the ground: no flight"
     return "ok", ""
 
 
 register(Method("full", "full 12-DOF model (simulated take-off, plastic lift-off, free flight)", _full,
-                status=_full_status))
+                status=_full_status, record=FullModelSummary))
 
 
-def _consistent(ctx: CaseContext) -> Dict[str, Any]:
+def _consistent(ctx: CaseContext) -> ConsistentSummary:
     """The consistent take-off (``flexspine.plan_takeoff_for_case``), its plastic lock and free flight."""
     from flexspine.paper.freeflight import free_flight
     from flexspine.ground import BELOW_GROUND_TOL
@@ -271,7 +278,7 @@ def _consistent(ctx: CaseContext) -> Dict[str, Any]:
                           "touchdown" if fl.event == "touchdown" else ("cap" if back_vy > 0.0 else "no_liftoff"),
                           back_vy, fl.t, kin["toe_positions"][:, :, 1])
 
-    return {
+    fields: Dict[str, Any] = {
         "infeasible_reason": verdict,
         "T_TO": float(tp.duration), "x_ST": float(com_to[0, 0]), "y_ST": float(com_to[0, 1]),
         "x_LO": float(com_to[-1, 0]), "y_LO": float(com_to[-1, 1]),
@@ -299,7 +306,8 @@ def _consistent(ctx: CaseContext) -> Dict[str, Any]:
         "peak_back_knee_torque": float(np.max(np.abs(tp.u_ff[:, [5, 7]]))),
         "spine_angle_LO_deg": float(np.degrees(lo.q[3])),
     }
+    return ConsistentSummary(**fields)
 
 
 register(Method("consistent", "consistent take-off (whole-robot plan, docs/model.md section 8), locked free flight",
-                _consistent, needs_simulation=False))
+                _consistent, needs_simulation=False, record=ConsistentSummary))

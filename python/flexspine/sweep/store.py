@@ -22,8 +22,9 @@ import re
 from typing import Any, Dict, Mapping, Optional, Sequence, Set, Tuple
 
 from .._extras import require
+from .._record import FlightSummary, record_columns
 
-__all__ = ["METRICS", "ID_COLUMNS", "schema", "write_part", "part_path", "finished_chunks", "Manifest",
+__all__ = ["METRICS", "ID_COLUMNS", "metric_columns", "columns", "schema", "write_part", "part_path", "finished_chunks", "Manifest",
            "open_manifest", "StoreError", "MANIFEST", "check_folder"]
 
 MANIFEST = "_sweep.json"
@@ -34,42 +35,40 @@ class StoreError(ValueError):
     """An output folder that cannot take this sweep (another grid or version, not a sweep folder)."""
 
 
-#: Metric columns: name -> (type, unit).  Forces are in units of the trunk weight m0 g.
-METRICS: Dict[str, Tuple[str, str]] = {
-    "T_TO": ("f", "s"), "x_ST": ("f", "m"), "y_ST": ("f", "m"), "x_LO": ("f", "m"), "y_LO": ("f", "m"),
-    "v_LOx": ("f", "m/s"), "v_LOy": ("f", "m/s"), "apex_height": ("f", "m"), "takeoff_distance": ("f", "m"),
-    "flight_distance": ("f", "m"), "flight_duration": ("f", "s"), "landing_x": ("f", "m"), "landing_y": ("f", "m"),
-    "landing_phi_B_deg": ("f", "deg"), "landing_phi_F_deg": ("f", "deg"), "liftoff_phi_B_deg": ("f", "deg"),
-    "peak_lambda_x_pos": ("f", "m0 g"), "peak_lambda_x_neg": ("f", "m0 g"), "peak_lambda_y": ("f", "m0 g"),
-    "min_lambda_y": ("f", "m0 g"), "impulse_x": ("f", "N s"), "impulse_y": ("f", "N s"),
-    "friction_ratio": ("f", "1"), "friction_ratio_loaded": ("f", "1"), "min_vx_takeoff": ("f", "m/s"),
-    "vx_dip": ("f", "m/s"), "peak_vy_takeoff": ("f", "m/s"), "peak_force_norm": ("f", "m0 g"),
-    "E_kin_ST": ("f", "J"), "E_kin_LO": ("f", "J"), "E_total_ST": ("f", "J"), "E_total_LO": ("f", "J"),
-    "E_total_end": ("f", "J"), "E_spring_ST": ("f", "J"), "W_torques": ("f", "J"), "W_constraints": ("f", "J"),
-    "W_ground": ("f", "J"), "energy_residual_LO": ("f", "J"), "energy_residual_max": ("f", "J"),
-    "flight_end": ("s", ""),
-    # the paper's method
-    "swing_momentum_peak": ("f", "kg m/s"), "swing_shift_x": ("f", "m"), "swing_shift_y": ("f", "m"),
-    # the full model
-    "v_LOx_before_impact": ("f", "m/s"), "v_LOy_before_impact": ("f", "m/s"), "impact_energy_loss": ("f", "J"),
-    "touchdown_toe": ("s", ""), "touchdown_time": ("f", "s"), "com_criterion_time": ("f", "s"),
-    "front_toe_below": ("b", ""), "front_toe_min_height": ("f", "m"), "front_toe_below_at_start": ("b", ""),
-    "front_toe_below_fraction": ("f", "1"), "front_toe_below_at_liftoff": ("b", ""),
-    "front_toe_below_flight": ("b", ""), "left_ground": ("b", ""), "back_toe_vy_after_impact": ("f", "m/s"),
-    "toe_drift": ("f", "m"), "spine_error": ("f", "rad"), "peak_spine_torque": ("f", "N m"),
-    "spine_angle_LO_deg": ("f", "deg"), "peak_back_hip_torque": ("f", "N m"), "peak_back_knee_torque": ("f", "N m"),
-    # the consistent take-off
-    "spine_work": ("f", "J"), "leg_work": ("f", "J"), "c_planned": ("f", "m"), "mu_high_force": ("f", "1"),
-    "base_residual_force": ("f", "N"),
-}
+def metric_columns() -> Dict[str, Tuple[str, str]]:
+    """The metric columns, name -> (type, unit): the fields of the registered methods' records.
+
+    Derived from the summary records (``Method.record``, :func:`flexspine._record.record_columns`):
+    the fields of the first method's record in declaration order, then each further
+    record's new ones; the verdict fields are case columns (:data:`ID_COLUMNS`).  Forces
+    are in units of the trunk weight m0 g.
+
+    Returns
+    -------
+    dict of str to (str, str)
+
+    Examples
+    --------
+    >>> m = metric_columns()
+    >>> list(m)[:3], m["peak_lambda_y"], m["spine_work"]
+    (['T_TO', 'x_ST', 'y_ST'], ('f', 'm0 g'), ('f', 'J'))
+    """
+    from .methods import METHODS
+
+    return record_columns([m.record for m in METHODS.values() if m.record is not None])
+
+
+#: Metric columns of the built-in methods (paper, full, consistent): name -> (type, unit).
+METRICS: Dict[str, Tuple[str, str]] = metric_columns()
 
 #: Case columns (before the metrics): name -> (type, unit).  ``status`` / ``reason`` say whether
-#: the method gave a result; ``feasible`` / ``infeasible_reason`` whether that result stayed in the
-#: model's validity (no toe below the ground, a lift-off, a flight ended by a touch-down: the
-#: verdict of ``FullModelResult.infeasible_reason``; null where a method gives no verdict).
+#: the method gave a result; ``feasible`` / ``infeasible_reason`` (the records' verdict fields)
+#: whether that result stayed in the model's validity (no toe below the ground, a lift-off, a
+#: flight ended by a touch-down: the verdict of ``FullModelResult.infeasible_reason``; null where a
+#: method gives no verdict).
 ID_COLUMNS: Dict[str, Tuple[str, str]] = {
     "case_id": ("i", ""), "chunk": ("i", ""), "method": ("s", ""), "status": ("s", ""), "reason": ("s", ""),
-    "feasible": ("b", ""), "infeasible_reason": ("s", ""),
+    **record_columns([FlightSummary], "verdict"),
     "speed": ("f", "m/s"), "phi_s0": ("f", "deg"), "trunk": ("s", ""), "k_s_spec": ("s", ""),
     "k_s_factor": ("f", "1"), "k_s": ("f", "N m/rad"), "c": ("f", "m"), "c_spec": ("s", ""),
     "theta_LA": ("f", "deg"), "x_LA": ("f", "m"), "y_LA": ("f", "m"), "h": ("f", "m"), "v_STy": ("f", "m/s"),
@@ -102,7 +101,7 @@ def columns(robot_axes: Sequence[str]) -> Dict[str, Tuple[str, str]]:
     out = dict(ID_COLUMNS)
     for n in robot_axes:
         out[n] = ("f", UNITS[n])
-    out.update(METRICS)
+    out.update(metric_columns())
     return out
 
 
