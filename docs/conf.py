@@ -186,6 +186,10 @@ API_LAYERS = [
      "A stride the robot can repeat: the stride map of a periodic bound, its periodic orbits "
      "(docs/model.md section 9).",
      ["flexspine.stride", "flexspine.stride."]),
+    ("Methods: optimisation under equal limits",
+     "Each design's best motion under the same limits: the take-off that flies farthest, the stride of least "
+     "cost of transport, by IPOPT (docs/model.md section 10).",
+     ["flexspine.optimize", "flexspine.optimize."]),
     ("Studies: reproduce, sweeps, claims, reports",
      "What runs the methods over many cases: the section-4 experiment, the claims, the summary, the figures "
      "and animations, the design-space sweeps.",

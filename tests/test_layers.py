@@ -27,15 +27,16 @@ PLACES = {
     "models": "core", "limits": "core", "limits_sim": "core", "feasibility": "core", "sensitivities": "core",
     "stance": "core", "ground": "core", "gait": "core", "_core": "core",
     "numerics": "numerics",
-    "paper": "methods", "takeoff": "methods", "stride": "methods",
+    "paper": "methods", "takeoff": "methods", "stride": "methods", "optimize": "methods",
     "studies": "studies", "sweep": "studies", "plots": "studies", "animation": "studies",
     "_figure_worker": "studies",          # the figure pool of plots.py
     "cli": "cli", "__main__": "cli",
 }
-METHODS = ("paper", "takeoff", "stride")
+METHODS = ("paper", "takeoff", "stride", "optimize")
 #: Imports between methods that are allowed, with the reason (docs/architecture.md):
-#: the stride's stance phases are driven by the consistent take-off's planned ground force.
-PEER_EDGES = {("stride", "takeoff")}
+#: the stride's stance phases are driven by the consistent take-off's planned ground force;
+#: the optimisation's problems are the consistent take-off's plan and the stride map.
+PEER_EDGES = {("stride", "takeoff"), ("optimize", "takeoff")}
 
 
 def _module_name(path: pathlib.Path) -> str:

@@ -1,0 +1,18 @@
+"""Each design's best motion under equal limits (docs/optimize.md, docs/model.md section 10).
+
+- :mod:`~flexspine.optimize.nlp` - the nonlinear program, IPOPT through CasADi Callbacks,
+  pluggable gradients (central differences of whole runs, or exact ones), the KKT check
+- :mod:`~flexspine.optimize.takeoff` - :func:`optimize_takeoff`: the consistent take-off
+  (docs/model.md 8) that flies farthest (or highest, or fastest) from a touch-down of given
+  total energy, for the rigid, passive and actuated trunks
+- :mod:`~flexspine.optimize.stride` - :func:`optimize_stride`: the periodic stride
+  (docs/model.md 9) of least cost of transport at a speed
+- :mod:`~flexspine.optimize.result` - :class:`OptimizationResult`, the one result record
+"""
+
+from .nlp import NLProblem, NLPSolution, OptimizationError, solve_nlp
+from .result import OptimizationResult
+from .takeoff import DESIGNS, TAKEOFF_OBJECTIVES, TakeoffProblem, design_robot, optimize_takeoff
+
+__all__ = ["NLProblem", "NLPSolution", "OptimizationError", "solve_nlp", "OptimizationResult", "DESIGNS",
+           "TAKEOFF_OBJECTIVES", "TakeoffProblem", "design_robot", "optimize_takeoff"]

@@ -1,0 +1,648 @@
+"""The best consistent take-off of a design under the limits (docs/optimize.md, docs/model.md 8, 10).
+
+Variables (own units; the solver sees them divided by ``SCALES``):
+
+* every design: the lift-off CoM velocity ``v_x, v_y`` [m/s] (with the touch-down state and
+  T_TO it fixes the whole-robot impulses ``I = m (v_LO - v_G0) + m g T_TO e_y``), the stance
+  duration ``T`` [s], the force shape ``beta = f T`` (eq. 14's frequency f relative to the
+  stance; the proportional shape ``lambda_x = (I_x / I_y) lambda_y``), the toe position ``c`` [m];
+* ``"passive"``: the touch-down spine angle ``phi_s0`` [rad] and ``log10 k_s`` [N m/rad];
+* ``"actuated"``: ``phi_s0`` and the spine law's end angle and rate ``phi_LO`` [rad],
+  ``dphi_LO`` [rad/s] (a cubic Hermite ``JointTrajectory`` from the touch-down's angle and
+  rate to them over T), the spine motor's torque beyond the spring.
+
+Touch-down state: the given one's rear trunk and front legs, the spine bent to ``phi_s0``,
+the back legs placed on ``(c, 0)`` at rest, and every rate scaled by one factor s so that
+the total energy (kinetic + gravity + spring) equals ``energy`` (default: the given state's):
+``s^2 T(q, qd) + V(q) = E``. Designs compared from one touch-down therefore start with equal
+total energy, exactly.
+
+Constraints (all on the recorded RK4 samples of the plan, a fixed number of steps): the
+landing chord angle ``theta_LA = theta_la`` (eq. 9's flight of the locked robot); friction
+``|I_x / I_y| <= mu`` (the proportional shape's ratio, exact); ``min lambda_y >= 0`` over the
+open stance (exact); the back toes rise after the lift-off lock; the front toes above the
+ground; every joint in its range; every motor's torque inside its envelope
+(``|tau| <= tau_p``, ``tau <= tau_s max(0, 1 - omega/omega_0)``, ``-tau <= tau_s max(0, 1 + omega/omega_0)``),
+the actuator torques being the inverse dynamics' joint rows (legs, front locks, the spine
+motor of an actuated spine).
+
+Objectives (maximised): ``"distance"`` the CoM's horizontal travel from lift-off to the first
+toe touch-down of the locked robot (a rigid body: closed form, root of the lowest toe's
+height), ``"apex"`` the CoM's apex height, ``"speed"`` the lift-off CoM speed v_x.
+
+The optimum is re-simulated by :func:`flexspine.takeoff.track_takeoff` (the full model under
+CoM feedback, the core's RK4 flight to the touch-down event) and checked by
+:func:`flexspine.feasibility.check_feasibility`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from ..constraints import JointTrajectory
+from ..feasibility import check_feasibility
+from ..gait import gait_laws
+from ..limits import Limits
+from ..takeoff.forces import series_minimum
+from ..takeoff.plan import TakeoffPlan, plan_takeoff
+from ..takeoff.plan import _run as _single_plan
+from ..takeoff.pose import knee_branch, place_back_legs
+from ..takeoff.track import open_loop_takeoff, track_takeoff
+from .nlp import NLProblem, NLPSolution, OptimizationError, solve_nlp
+from .result import KKT_TOLERANCE, START_AGREEMENT, VIOLATION_TOLERANCE, OptimizationResult
+
+__all__ = ["optimize_takeoff", "TakeoffProblem", "DESIGNS", "TAKEOFF_OBJECTIVES", "K_S_BOUNDS",
+           "DEFAULT_STEPS", "design_robot"]
+
+#: The trunk designs.
+DESIGNS = ("rigid", "passive", "actuated")
+#: Objectives of a take-off.
+TAKEOFF_OBJECTIVES = ("distance", "apex", "speed")
+#: Bounds of a passive spine's stiffness k_s [N m/rad] (the variable is log10 k_s).
+K_S_BOUNDS = (10.0, 1e5)
+#: RK4 steps per take-off (dt = T / DEFAULT_STEPS: the samples move smoothly with T).
+DEFAULT_STEPS = 120
+#: Margins kept inside the limits so that the re-simulation's round-off cannot cross them.
+ANGLE_MARGIN = 1e-7
+TORQUE_MARGIN = 1e-6
+HEIGHT_MARGIN = 1e-7
+#: The default start's lift-off v_x over the trunk's touch-down speed (Table 5's targets: 1.12 .. 1.35).
+START_SPEEDUP = 1.2
+#: Landing height of G below lift-off [m] for eq. 9's flight time (Table 5's).
+Y_LA = -0.05
+
+_BOUNDS = {"v_x": (0.3, 15.0), "v_y": (0.5, 4.0), "T": (0.05, 0.4), "beta": (0.15, 0.85),
+           "phi_LO_rate": (-30.0, 30.0), "log10_k_s": (math.log10(K_S_BOUNDS[0]), math.log10(K_S_BOUNDS[1]))}
+SCALES = {"v_x": 1.0, "v_y": 1.0, "T": 0.1, "beta": 0.1, "c": 0.1, "phi_s0": 0.5, "log10_k_s": 1.0,
+          "phi_LO": 0.5, "phi_LO_rate": 5.0}
+_MOTOR_JOINTS = (("a_hFL", 4), ("a_kFL", 5), ("a_hBL", 8), ("a_kBL", 9))
+
+
+def design_robot(robot: Any, design: str, *, k_s: Optional[float] = None, spine_motor_mass: float = 0.0) -> Any:
+    """The robot of a design: its limits (a spine motor only for ``"actuated"``) and its k_s.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot, with limits.
+    design : {"rigid", "passive", "actuated"}
+        The trunk design.
+    k_s : float, optional
+        The passive spine's stiffness [N m/rad] (default the robot's).
+    spine_motor_mass : float, optional
+        Mass [kg] of the spine motor, added to the rear trunk of the actuated design
+        (default 0: the limits' source gives no actuator mass).
+
+    Returns
+    -------
+    flexspine.Robot
+
+    Raises
+    ------
+    ValueError
+        An unknown design, a robot without limits, an actuated design whose limits have
+        no spine motor, a negative or non-finite mass or k_s.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> rigid = design_robot(flexspine.Robot.bqr3(), "rigid")
+    >>> rigid.limits["phi_S"].motor is None, design_robot(flexspine.Robot.bqr3(), "actuated").limits["phi_S"].motor is None
+    (True, False)
+    """
+    if design not in DESIGNS:
+        raise ValueError(f"design must be one of {DESIGNS}, got {design!r}")
+    if not hasattr(robot, "limits") or not hasattr(robot, "total_mass"):
+        raise ValueError(f"robot must be a flexspine.Robot, got {type(robot).__name__}")
+    lim = robot.limits
+    if not isinstance(lim, Limits):
+        raise ValueError("robot has no limits: the designs are compared under equal limits (docs/limits.md); "
+                         "give a robot with limits (Robot.bqr3() or robot.replace(limits=...))")
+    mass = _real("spine_motor_mass", spine_motor_mass)
+    if mass < 0.0:
+        raise ValueError(f"spine_motor_mass must be >= 0 kg, got {mass}")
+    if design == "actuated":
+        if lim["phi_S"].motor is None:
+            raise ValueError("design 'actuated' needs a spine motor in robot.limits['phi_S'].motor")
+        return robot.replace(m_bB=robot.m_bB + mass)
+    out = robot.replace(limits=lim.replace_joint("phi_S", motor=None))
+    if k_s is not None:
+        k = _real("k_s", k_s)
+        if not k >= 0.0:
+            raise ValueError(f"k_s must be >= 0 N m/rad, got {k}")
+        out = out.replace(k_s=k)
+    return out
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    return v
+
+
+def _touchdown(touchdown: Any) -> Tuple[np.ndarray, np.ndarray]:
+    if hasattr(touchdown, "q") and hasattr(touchdown, "qd"):
+        q, qd = touchdown.q, touchdown.qd
+    elif isinstance(touchdown, (tuple, list)) and len(touchdown) == 2:
+        q, qd = touchdown
+    else:
+        raise ValueError("touchdown must be a pair (q0, qd0) of 12-vectors or a state with .q and .qd, "
+                         f"got {type(touchdown).__name__}")
+    out = []
+    for name, v in (("touchdown q0", q), ("touchdown qd0", qd)):
+        try:
+            a = np.array(v, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be 12 numbers, got {v!r}") from None
+        if a.shape != (12,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be 12 finite numbers, got shape {a.shape}")
+        out.append(a)
+    return out[0], out[1]
+
+
+@dataclass(frozen=True)
+class _Eval:
+    run: Any
+    robot: Any
+    value: float
+    g: np.ndarray
+    touchdown_time: float
+
+
+class TakeoffProblem:
+    """The take-off NLP of one design from one touch-down state (module docstring).
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot with its limits.
+    touchdown : (q0, qd0) or a state with ``.q``, ``.qd``
+        The touch-down state.
+    design : {"rigid", "passive", "actuated"}
+    objective : {"distance", "apex", "speed"}
+    limits : flexspine.limits.Limits, optional
+        Other limits than ``robot.limits``.
+    theta_la : float or None
+        Landing chord angle [rad] (default -15 deg); None leaves it free.
+    energy : float, optional
+        Touch-down total energy [J] (default the given state's on ``robot``).
+    steps : int
+        RK4 steps per take-off (default :data:`DEFAULT_STEPS`, 50 .. 20000).
+    k_s : float, optional
+        Fix a passive spine's k_s [N m/rad] instead of optimising it.
+    spine_motor_mass : float
+        See :func:`design_robot`.
+    """
+
+    def __init__(self, robot: Any, touchdown: Any, *, design: str = "rigid", objective: str = "distance",
+                 limits: Optional[Limits] = None, theta_la: Optional[float] = math.radians(-15.0),
+                 energy: Optional[float] = None, steps: int = DEFAULT_STEPS, k_s: Optional[float] = None,
+                 spine_motor_mass: float = 0.0):
+        if not hasattr(robot, "_model") or not hasattr(robot, "total_mass"):
+            raise ValueError(f"robot must be a flexspine.Robot, got {type(robot).__name__}")
+        if limits is not None:
+            if not isinstance(limits, Limits):
+                raise ValueError(f"limits must be a flexspine.limits.Limits, got {type(limits).__name__}")
+            robot = robot.replace(limits=limits)
+        if design not in DESIGNS:
+            raise ValueError(f"design must be one of {DESIGNS}, got {design!r}")
+        if objective not in TAKEOFF_OBJECTIVES:
+            raise ValueError(f"objective must be one of {TAKEOFF_OBJECTIVES} for a take-off, got {objective!r}")
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 50 <= int(steps) <= 20000:
+            raise ValueError(f"steps must be an int in 50 .. 20000, got {steps!r}")
+        self.theta_la = None if theta_la is None else _real("theta_la", theta_la)
+        if k_s is not None and design != "passive":
+            raise ValueError(f"k_s fixes a passive spine's stiffness; design {design!r} has none")
+        self.k_fixed = None if k_s is None else _real("k_s", k_s)
+        if self.k_fixed is not None and not self.k_fixed > 0.0:
+            raise ValueError(f"k_s must be > 0 N m/rad, got {self.k_fixed}")
+        self.robot = design_robot(robot, design, spine_motor_mass=spine_motor_mass)
+        self.q0, self.qd0 = _touchdown(touchdown)
+        self.knee = knee_branch(self.q0)
+        e_given = float(sum(robot.energy(self.q0, self.qd0)))
+        self.energy = e_given if energy is None else _real("energy", energy)
+        self.design, self.objective, self.steps = design, objective, int(steps)
+        lim = self.robot.limits
+        self.mu = float(lim.mu)
+        spine = lim["phi_S"]
+        reach = 0.9 * float(self.robot.l1 + self.robot.l2)
+        x_hip = float(self.q0[0])
+        bounds: Dict[str, Tuple[float, float]] = {k: _BOUNDS[k] for k in ("v_x", "v_y", "T", "beta")}
+        bounds["c"] = (x_hip - reach, x_hip + reach)
+        names = ["v_x", "v_y", "T", "beta", "c"]
+        if design in ("passive", "actuated"):
+            names.append("phi_s0")
+            bounds["phi_s0"] = (spine.lo + ANGLE_MARGIN, spine.hi - ANGLE_MARGIN)
+        if design == "passive" and self.k_fixed is None:
+            names.append("log10_k_s")
+            bounds["log10_k_s"] = _BOUNDS["log10_k_s"]
+        if design == "actuated":
+            names += ["phi_LO", "phi_LO_rate"]
+            bounds["phi_LO"] = (spine.lo + ANGLE_MARGIN, spine.hi - ANGLE_MARGIN)
+            bounds["phi_LO_rate"] = _BOUNDS["phi_LO_rate"]
+        self.names = tuple(names)
+        self.lower = np.array([bounds[n][0] for n in names])
+        self.upper = np.array([bounds[n][1] for n in names])
+        self.scale = np.array([SCALES[n] for n in names])
+        self._moving = [(j.joint, j.index, j) for j in lim]
+        self.evaluations = 0
+
+    # ------------------------------------------------------------------ one evaluation
+    def unpack(self, x: Sequence[float]) -> Dict[str, float]:
+        """The variables by name."""
+        return dict(zip(self.names, (float(v) for v in x)))
+
+    def robot_at(self, v: Dict[str, float]) -> Any:
+        """The design's robot at the variables (a passive spine's k_s)."""
+        if self.design != "passive":
+            return self.robot
+        k = self.k_fixed if self.k_fixed is not None else 10.0 ** v["log10_k_s"]
+        return self.robot.replace(k_s=float(k))
+
+    def touchdown_state(self, v: Dict[str, float], robot: Any) -> Tuple[np.ndarray, np.ndarray]:
+        """(q0, qd0) of the variables: spine at phi_s0, back legs on c, rates scaled to the energy."""
+        q = self.q0.copy()
+        if "phi_s0" in v:
+            q[3] = v["phi_s0"]
+        qp, qdp = place_back_legs(robot, q, self.qd0, v["c"], self.knee)
+        kin, pot = (float(e) for e in robot.energy(qp, qdp))
+        if not kin > 0.0 or not self.energy - pot > 0.0:
+            raise ValueError(f"energy: the touch-down pose has V = {pot:.6g} J, not below E = {self.energy:.6g} J "
+                             "(the spring and gravity take all of it)")
+        return qp, qdp * math.sqrt((self.energy - pot) / kin)
+
+    def _spine(self, v: Dict[str, float], q0: np.ndarray, qd0: np.ndarray) -> Any:
+        if self.design == "passive":
+            return "passive"
+        if self.design == "actuated":
+            return JointTrajectory.table("phi_S", [0.0, v["T"]], [q0[3], v["phi_LO"]], [qd0[3], v["phi_LO_rate"]])
+        return None
+
+    def plan(self, x: Sequence[float]) -> Tuple[TakeoffPlan, Any]:
+        """The consistent plan at x (:func:`flexspine.plan_takeoff`, toe at c) and the robot it was planned for."""
+        v = self.unpack(x)
+        robot = self.robot_at(v)
+        q0, qd0 = self.touchdown_state(v, robot)
+        T = v["T"]
+        plan = plan_takeoff(robot, q0, qd0, (v["v_x"], v["v_y"]), duration=T, frequency=v["beta"] / T,
+                            force_shape="proportional", toe=v["c"], spine=self._spine(v, q0, qd0), y_la=Y_LA,
+                            knee=self.knee, dt=T / self.steps)
+        return plan, robot
+
+    def _motion(self, x: Sequence[float]) -> Tuple[Any, Any]:
+        """The planner's one motion at x without its diagnostics (the NLP's inner evaluation):
+        the same RK4 run as :meth:`plan` (``flexspine.takeoff.plan``'s single plan at c)."""
+        v = self.unpack(x)
+        robot = self.robot_at(v)
+        q0, qd0 = self.touchdown_state(v, robot)
+        T = v["T"]
+        target = np.array([v["v_x"], v["v_y"]])
+        g = float(robot.g)
+        flight_time = (v["v_y"] + math.sqrt(v["v_y"] ** 2 - 2.0 * g * Y_LA)) / g
+        run = _single_plan(robot, q0, qd0, v["c"], self.knee, "proportional", v["beta"] / T, T, T / self.steps,
+                           target, flight_time, self._spine(v, q0, qd0), check_force=False)
+        return run, robot
+
+    def evaluate(self, x: Sequence[float]) -> _Eval:
+        """Objective and constraint rows at x (ValueError where the model cannot run)."""
+        self.evaluations += 1
+        run, robot = self._motion(x)
+        lo = run.liftoff
+        tr = run.traj
+        m_tot = float(robot.total_mass)
+        g_acc = float(robot.g)
+        rows: List[np.ndarray] = []
+        if self.theta_la is not None:
+            rows.append(np.array([lo.theta_LA - self.theta_la]))
+        imp = run.planned.impulse
+        rows.append(np.array([imp[0] / imp[1]]))
+        lmin = series_minimum(run.planned.y, run.planned.duration, interior=True)[0]
+        rows.append(np.array([lmin / (m_tot * g_acc)]))
+        back_vy = np.asarray(robot.toe_velocities(lo.q, lo.qd), dtype=float)[2:4, 1]
+        rows.append(np.array([float(np.min(back_vy))]))
+        q, qd = tr.q, tr.qd
+        if q.shape[0] != self.steps + 1:
+            raise ValueError(f"the take-off took {q.shape[0] - 1} steps, not {self.steps}")
+        toes = np.asarray(robot.toe_positions(q), dtype=float)
+        rows.append(toes[:, 0, 1])
+        for _, k, _j in self._moving:
+            rows.append(q[:, k])
+        tau = np.asarray(robot.inverse_dynamics(q, qd, tr.qdd, tr.toe_forces), dtype=float)
+        for row in self._motor_rows(robot):
+            name, k, motor = row
+            t_k, w = tau[:, k], qd[:, k]
+            stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
+            p = motor.peak_torque
+            rows.append(t_k / p)
+            rows.append((t_k - stall * np.maximum(0.0, 1.0 - w / motor.no_load_speed)) / p)
+            rows.append((-t_k - stall * np.maximum(0.0, 1.0 + w / motor.no_load_speed)) / p)
+        g = np.concatenate(rows)
+        t_td = math.nan
+        if self.objective == "distance":
+            t_td = _touchdown_time(robot, lo)
+            value = float(lo.v_G[0]) * t_td
+        elif self.objective == "apex":
+            value = float(lo.r_G[1]) + max(0.0, float(lo.v_G[1])) ** 2 / (2.0 * g_acc)
+        else:
+            value = float(lo.v_G[0])
+        return _Eval(run=run, robot=robot, value=value, g=g, touchdown_time=t_td)
+
+    def _motor_rows(self, robot: Any) -> List[Tuple[str, int, Any]]:
+        lim = robot.limits
+        out = [(name, k, lim[name].motor) for name, k in _MOTOR_JOINTS if lim[name].motor is not None]
+        if self.design == "actuated":
+            out.append(("phi_S", 3, lim["phi_S"].motor))
+        return out
+
+    def bounds_of_g(self) -> Tuple[np.ndarray, np.ndarray, Tuple[str, ...]]:
+        """(g_lower, g_upper, row names) of :meth:`evaluate`'s rows."""
+        n = self.steps + 1
+        lo: List[np.ndarray] = []
+        hi: List[np.ndarray] = []
+        names: List[str] = []
+
+        def add(name: str, count: int, a: float, b: float) -> None:
+            lo.append(np.full(count, a))
+            hi.append(np.full(count, b))
+            names.extend([name] * count)
+
+        if self.theta_la is not None:
+            add("theta_LA", 1, 0.0, 0.0)
+        add("friction", 1, -self.mu, self.mu)
+        add("lambda_y_min", 1, 0.0, math.inf)
+        add("back_toes_rise", 1, 0.0, math.inf)
+        add("front_toe_height", n, HEIGHT_MARGIN, math.inf)
+        for name, _, j in self._moving:
+            add(f"range_{name}", n, j.lo + ANGLE_MARGIN, j.hi - ANGLE_MARGIN)
+        for name, _, _m in self._motor_rows(self.robot):
+            add(f"torque_{name}", n, -1.0 + TORQUE_MARGIN, 1.0 - TORQUE_MARGIN)
+            add(f"driving_{name}", n, -math.inf, -TORQUE_MARGIN)
+            add(f"driving_{name}", n, -math.inf, -TORQUE_MARGIN)
+        return np.concatenate(lo), np.concatenate(hi), tuple(names)
+
+    def nlp(self, gradient: Union[str, Callable[..., Any]] = "central") -> NLProblem:
+        """The problem in :func:`flexspine.optimize.nlp.solve_nlp`'s form (objective: minus the value)."""
+        glo, ghi, gnames = self.bounds_of_g()
+
+        def fun(x: np.ndarray) -> Tuple[float, np.ndarray]:
+            ev = self.evaluate(x)
+            return -ev.value, ev.g
+
+        return NLProblem(self.names, self.lower, self.upper, self.scale, fun, glo, ghi, gradient=gradient,
+                         constraint_names=gnames)
+
+    def default_start(self) -> np.ndarray:
+        """The start: v_x = START_SPEEDUP x the trunk's touch-down speed, v_y = 1.4 m/s, the gait laws' T and
+        f at the trunk's speed, and the c at which the planner's toe solve lands at theta_la."""
+        robot = self.robot_at({"log10_k_s": 3.0})
+        v_trunk = float(np.asarray(robot.trunk_com_velocity(self.q0, self.qd0), dtype=float)[0])
+        vx = float(np.clip(START_SPEEDUP * v_trunk, *_BOUNDS["v_x"]))
+        try:
+            laws = gait_laws(v_trunk)
+            T, beta = float(laws.T_TO), float(laws.f * laws.T_TO)
+        except ValueError:
+            T, beta = 0.15, 0.35
+        start = {"v_x": vx, "v_y": 1.4, "T": T, "beta": beta, "c": float(np.asarray(robot.toe_positions(self.q0))[2, 0]),
+                 "phi_s0": float(self.q0[3]), "log10_k_s": 3.0, "phi_LO": float(self.q0[3]), "phi_LO_rate": 0.0}
+        return self._with_solved_toe(start)
+
+    def _with_solved_toe(self, start: Dict[str, float]) -> np.ndarray:
+        x = np.array([start[n] for n in self.names])
+        if self.theta_la is None:
+            return np.clip(x, self.lower, self.upper)
+        v = self.unpack(x)
+        robot = self.robot_at(v)
+        try:
+            q0, qd0 = self.touchdown_state(v, robot)
+            plan = plan_takeoff(robot, q0, qd0, (v["v_x"], v["v_y"]), duration=v["T"], frequency=v["beta"] / v["T"],
+                                force_shape="proportional", toe="solve", theta_la=self.theta_la,
+                                spine=self._spine(v, q0, qd0),
+                                y_la=Y_LA, knee=self.knee, dt=v["T"] / self.steps, toe_start=v["c"])
+            x[self.names.index("c")] = plan.c
+        except ValueError:
+            pass
+        return np.clip(x, self.lower, self.upper)
+
+    def starts(self, count: int, seed: int = 0) -> List[np.ndarray]:
+        """``count`` starts: the default one, then seeded perturbations of it (+-15 % in v, T, beta)."""
+        base = self.default_start()
+        out = [base]
+        rng = np.random.default_rng(seed)
+        for _ in range(count - 1):
+            v = self.unpack(base)
+            for k in ("v_x", "v_y", "T", "beta"):
+                v[k] *= float(rng.uniform(0.85, 1.15))
+            if "phi_s0" in v:
+                v["phi_s0"] = float(rng.uniform(-0.3, 0.3))
+                if "phi_LO" in v:
+                    v["phi_LO"] = v["phi_s0"]
+            if "log10_k_s" in v:
+                v["log10_k_s"] = float(rng.uniform(2.0, 4.8))
+            out.append(self._with_solved_toe(v))
+        return out
+
+    def resimulate(self, x: Sequence[float]) -> Dict[str, Any]:
+        """The optimum run again, two ways, each with its own flight (the core's RK4 to the
+        touch-down event): the full model under the plan's feed-forward torques at every RK4
+        stage (:func:`flexspine.takeoff.open_loop_takeoff`), checked against the limits by
+        :func:`flexspine.feasibility.check_feasibility`; and the CoM tracker
+        (:func:`flexspine.takeoff.track_takeoff`), whose objective is the reported
+        re-simulation. Returns ``{"value", "open_loop_value", "run", "tracked", "feasibility",
+        "tracked_feasibility"}``."""
+        plan, robot = self.plan(x)
+        run = open_loop_takeoff(plan)
+        tracked = track_takeoff(plan)
+        return {"value": self._run_value(robot, tracked), "open_loop_value": self._run_value(robot, run),
+                "run": run, "tracked": tracked, "feasibility": check_feasibility(robot, run),
+                "tracked_feasibility": check_feasibility(robot, tracked)}
+
+    def _run_value(self, robot: Any, run: Any) -> float:
+        com = np.asarray(robot.com(run.flight.q), dtype=float)
+        if self.objective == "distance":
+            return float(com[-1, 0] - com[0, 0])
+        if self.objective == "apex":
+            return float(np.max(com[:, 1]))
+        return float(run.v_G_liftoff[0])
+
+
+def _touchdown_time(robot: Any, lo: Any) -> float:
+    """First time after lift-off at which a toe of the locked (rigid) robot reaches the ground.
+
+    G flies ballistically, every body turns at omega: toe i's height is
+    ``y_G + v_y t - g t^2 / 2 + d_x sin(omega t) + d_y cos(omega t)`` with d its offset from G
+    at lift-off. A toe counts once it has risen above the core's clearance (1e-6 m)."""
+    from scipy.optimize import brentq
+
+    toes = np.asarray(robot.toe_positions(lo.q), dtype=float)
+    d = toes - lo.r_G[None, :]
+    g, w = float(robot.g), float(lo.omega)
+    yg, vy = float(lo.r_G[1]), float(lo.v_G[1])
+
+    def height(t: np.ndarray, i: int) -> np.ndarray:
+        return yg + vy * t - 0.5 * g * t * t + d[i, 0] * np.sin(w * t) + d[i, 1] * np.cos(w * t)
+
+    cap = 2.0 * (vy + math.sqrt(vy * vy + 2.0 * g * max(yg, 0.0) + 1e-12)) / g + 0.5
+    t = np.linspace(0.0, cap, 1201)
+    best = math.inf
+    for i in range(4):
+        h = height(t, i)
+        up = np.nonzero(h > 1e-6)[0]
+        if up.size == 0:
+            continue
+        k0 = int(up[0])
+        down = np.nonzero(h[k0:] <= 0.0)[0]
+        if down.size == 0:
+            continue
+        k = k0 + int(down[0])
+        root = float(brentq(lambda s: float(height(np.array(s), i)), t[k - 1], t[k], xtol=1e-15, rtol=1e-15))
+        best = min(best, root)
+    if not math.isfinite(best):
+        raise ValueError("the locked robot does not land within the flight cap")
+    return best
+
+
+def _spread(values: Sequence[float]) -> float:
+    ok = [v for v in values if math.isfinite(v)]
+    if len(ok) < 2:
+        return 0.0
+    return (max(ok) - min(ok)) / max(abs(max(ok)), 1e-12)
+
+
+def _converged(sol: NLPSolution) -> bool:
+    return bool(sol.success and sol.kkt_residual <= KKT_TOLERANCE and sol.constraint_violation <= VIOLATION_TOLERANCE)
+
+
+def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objective: str = "distance",
+                     limits: Optional[Limits] = None, theta_la: Optional[float] = math.radians(-15.0),
+                     energy: Optional[float] = None, starts: int = 3, seed: int = 0, steps: int = DEFAULT_STEPS,
+                     k_s: Optional[float] = None, spine_motor_mass: float = 0.0,
+                     gradient: Union[str, Callable[..., Any]] = "central", max_iter: int = 300,
+                     start: Optional[Sequence[float]] = None) -> OptimizationResult:
+    """The consistent take-off of ``design`` that maximises ``objective`` under the limits.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot, with limits (``Robot.bqr3()`` carries the MIT Cheetah 3's).
+    touchdown : (q0, qd0) or a state with ``.q``, ``.qd``
+        The touch-down state (its rear trunk, front legs and rate direction are kept).
+    design : {"rigid", "passive", "actuated"}
+        The trunk (docs/model.md section 10).
+    objective : {"distance", "apex", "speed"}
+        Flight distance of the CoM to the first toe touch-down [m], the CoM's apex [m], or
+        the lift-off CoM speed v_x [m/s]; maximised.
+    limits : flexspine.limits.Limits, optional
+        Other limits than ``robot.limits``.
+    theta_la : float or None
+        Landing chord angle [rad] (default -15 deg, Table 5's); None: free.
+    energy : float, optional
+        Touch-down total energy [J]; default the given state's (kinetic + potential +
+        spring on ``robot``): pass one value to compare designs from equal energy.
+    starts : int
+        Number of starts (>= 1; default 3): the default start and seeded perturbations.
+    seed : int
+        Seed of the perturbed starts.
+    steps : int
+        RK4 steps per take-off (50 .. 20000).
+    k_s : float, optional
+        Fix the passive spine's k_s [N m/rad] (default: a variable in :data:`K_S_BOUNDS`).
+    spine_motor_mass : float
+        Mass of the actuated design's spine motor [kg] (:func:`design_robot`).
+    gradient : "central" or callable
+        The gradient source (:class:`flexspine.optimize.nlp.NLProblem`).
+    max_iter : int
+        IPOPT's iteration limit per start.
+    start : sequence of float, optional
+        One start of your own (the variables of docs/optimize.md in order) before the others.
+
+    Returns
+    -------
+    OptimizationResult
+        ``variables``, ``value``, the checks (KKT, violation, starts, re-simulation,
+        feasibility); ``detail``: ``"plan"`` (the optimal :class:`~flexspine.takeoff.TakeoffPlan`),
+        ``"run"`` / ``"feasibility"`` (open loop), ``"tracked"`` / ``"tracked_feasibility"``
+        (CoM tracker), ``"open_loop_value"``, ``"solutions"`` (per start), ``"problem"``.
+
+    Raises
+    ------
+    ValueError
+        Bad arguments (each names itself and its valid range).
+
+    Examples
+    --------
+    >>> import flexspine                                               # doctest: +SKIP
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> from flexspine.paper.spine import flexible_start
+    >>> robot = flexspine.Robot.bqr3()
+    >>> start = flexible_start(rigid_flight(table5()[0], robot), None, robot=robot)
+    >>> best = flexspine.optimize_takeoff(robot, start, design="rigid")
+    >>> best.ok, round(best.value, 3)
+    """
+    if isinstance(starts, bool) or not isinstance(starts, (int, np.integer)) or not 1 <= int(starts) <= 50:
+        raise ValueError(f"starts must be an int in 1 .. 50, got {starts!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an int, got {seed!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or not int(max_iter) >= 1:
+        raise ValueError(f"max_iter must be an int >= 1, got {max_iter!r}")
+    problem = TakeoffProblem(robot, touchdown, design=design, objective=objective, limits=limits, theta_la=theta_la,
+                             energy=energy, steps=steps, k_s=k_s, spine_motor_mass=spine_motor_mass)
+    nlp = problem.nlp(gradient)
+    t0 = time.perf_counter()
+    points = problem.starts(int(starts), int(seed))
+    if start is not None:
+        s = np.asarray(start, dtype=float).reshape(-1)
+        if s.shape != (len(problem.names),) or not np.all(np.isfinite(s)):
+            raise ValueError(f"start must be {len(problem.names)} finite numbers ({', '.join(problem.names)})")
+        points = [s] + points[: max(1, int(starts) - 1)]
+    sols: List[Optional[NLPSolution]] = []
+    reasons: List[str] = []
+    for p in points:
+        try:
+            sols.append(solve_nlp(nlp, p, max_iter=int(max_iter)))
+        except OptimizationError as exc:
+            sols.append(None)
+            reasons.append(str(exc))
+    values = tuple(-s.f if s is not None and _converged(s) else math.nan for s in sols)
+    seconds = time.perf_counter() - t0
+    good = [s for s in sols if s is not None and _converged(s)]
+    gname = gradient if isinstance(gradient, str) else getattr(gradient, "__name__", "callable")
+    if not good:
+        tried = [s for s in sols if s is not None]
+        best_try = min(tried, key=lambda s: s.constraint_violation) if tried else None
+        status = best_try.status if best_try is not None else "; ".join(reasons)
+        why = (f"no start converged ({status}; smallest violation "
+               f"{best_try.constraint_violation:.3g})" if best_try is not None else f"no start could be evaluated: {status}")
+        return OptimizationResult(
+            problem="takeoff", design=design, objective=objective, value=math.nan,
+            variables=problem.unpack(best_try.x) if best_try is not None else {}, status=status, converged=False,
+            kkt_residual=best_try.kkt_residual if best_try is not None else math.inf,
+            constraint_violation=best_try.constraint_violation if best_try is not None else math.inf,
+            iterations=best_try.iterations if best_try is not None else 0,
+            evaluations=problem.evaluations, start_values=values, start_spread=math.nan, starts_agree=False,
+            resimulated=math.nan, resimulation_error=math.inf, feasible=False, infeasible_reason=why,
+            energy=problem.energy, gradient=gname, seconds=seconds,
+            detail={"solutions": sols, "problem": problem})
+    best = min(good, key=lambda s: s.f)
+    spread = _spread(values)
+    ev = problem.evaluate(best.x)
+    plan, _robot = problem.plan(best.x)
+    again = problem.resimulate(best.x)
+    run, feas, resim = again["run"], again["feasibility"], again["value"]
+    value = ev.value
+    reason = "" if feas.feasible and run.feasible else "; ".join(r for r in (run.infeasible_reason, feas.summary()) if r)
+    return OptimizationResult(
+        problem="takeoff", design=design, objective=objective, value=value, variables=problem.unpack(best.x),
+        status=best.status, converged=True, kkt_residual=best.kkt_residual,
+        constraint_violation=best.constraint_violation, iterations=best.iterations, evaluations=problem.evaluations,
+        start_values=values, start_spread=spread, starts_agree=spread <= START_AGREEMENT, resimulated=resim,
+        resimulation_error=abs(resim - value) / max(abs(value), 1e-12), feasible=bool(feas.feasible and run.feasible),
+        infeasible_reason=reason, energy=problem.energy, gradient=gname, seconds=seconds,
+        detail={"plan": plan, "solutions": sols, "problem": problem, **again})
