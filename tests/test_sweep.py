@@ -592,3 +592,20 @@ def test_rows_carry_the_feasibility_verdict_of_the_per_case_path(tmp_path, monke
     m = flexspine.plot_sweep(df, x="speed", y="phi_s0", z="flight_distance", method="full",
                              where={"spine": "prescribed"}).sweep_map
     assert m["flags"]["front_toe_below"][i, j] and not m["flags"]["infeasible"][i, j]
+
+
+def test_the_sweep_progress_is_the_package_bar_with_a_count():
+    import io
+
+    from flexspine._progress import CaseProgress, ProgressBar
+    from flexspine.sweep.runner import SweepProgress
+
+    assert SweepProgress is CaseProgress
+    out = io.StringIO()
+    bar = SweepProgress(20, stream=out)
+    assert isinstance(bar.bar, ProgressBar)
+    for _ in range(20):
+        bar.update(1)
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 11 and lines[-1].startswith("[" + "#" * 30 + "] 100.0% 20/20 cases")   # one line a tenth
+    assert "   5.0% 1/20 cases" in lines[0] and "  10.0% 2/20 cases" in lines[1] and "15.0%" not in out.getvalue()

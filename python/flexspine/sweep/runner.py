@@ -25,7 +25,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import math
 import os
 import sys
 import time
@@ -33,6 +32,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, TextIO, Tuple, Union
 
+from .._progress import CaseProgress
 from .._extras import require
 from .engine import SweepSettings, run_chunk
 from .grid import RIGID_INDEPENDENT, Grid, GridError
@@ -94,95 +94,8 @@ def _spawn_environ() -> Iterator[None]:
                 os.environ[k] = v
 
 
-class SweepProgress:
-    """Progress over cases on ``stream``: bar, count, rate [cases/s] and ETA.
-
-    On a terminal one line is redrawn; otherwise a line is printed every tenth.
-
-    Parameters
-    ----------
-    total : int
-        Cases of the sweep.
-    done : int
-        Cases already done (a resume); the rate counts only the new ones.
-    stream : file-like, optional
-        Where to write (default ``sys.stderr``).
-    enabled : bool
-        False: count, print nothing.
-
-    Examples
-    --------
-    >>> import io
-    >>> out = io.StringIO()
-    >>> bar = SweepProgress(4, stream=out)
-    >>> bar.update(2)
-    >>> print(out.getvalue(), end="")
-    [###############...............]  50.0% 2/4 cases  ... cases/s  ETA 00:00:00
-    """
-
-    def __init__(self, total: int, done: int = 0, stream: Optional[TextIO] = None, enabled: bool = True) -> None:
-        self.total, self.done, self.start_done = total, done, done
-        self.stream = sys.stderr if stream is None else stream
-        self.enabled = enabled
-        self.t0 = time.perf_counter()
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._tenth = -1
-
-    def rate(self) -> float:
-        """Cases per second since the start (cases done before it not counted).
-
-        Returns
-        -------
-        float
-            [cases/s]; 0 before any time has passed.
-
-        Examples
-        --------
-        >>> bar = SweepProgress(10, done=5, enabled=False)
-        >>> bar.rate()
-        0.0
-        >>> bar.update(5)
-        >>> bar.rate() > 0
-        True
-        """
-        el = time.perf_counter() - self.t0
-        return (self.done - self.start_done) / el if el > 0 else 0.0
-
-    def update(self, added: int) -> None:
-        """Count ``added`` more finished cases and redraw.
-
-        Parameters
-        ----------
-        added : int
-            Cases finished since the last call (0: just draw).
-
-        Examples
-        --------
-        >>> import io
-        >>> out = io.StringIO()
-        >>> bar = SweepProgress(2, stream=out)
-        >>> bar.update(2)
-        >>> bar.done, "100.0% 2/2 cases" in out.getvalue()
-        (2, True)
-        """
-        self.done += added
-        if not self.enabled:
-            return
-        f = self.done / max(self.total, 1)
-        r = self.rate()
-        eta = (self.total - self.done) / r if r > 0 else float("nan")
-        eta_s = "--:--" if not math.isfinite(eta) else time.strftime("%H:%M:%S", time.gmtime(eta))
-        bar = "#" * int(round(30 * f)) + "." * (30 - int(round(30 * f)))
-        text = f"[{bar}] {100 * f:5.1f}% {self.done}/{self.total} cases  {r:7.1f} cases/s  ETA {eta_s}"
-        if self.tty:
-            self.stream.write("\r" + text)
-            if self.done >= self.total:
-                self.stream.write("\n")
-            self.stream.flush()
-        elif int(f * 10 + 1e-9) > self._tenth:
-            self._tenth = int(f * 10 + 1e-9)
-            self.stream.write(text + "\n")
-            self.stream.flush()
+#: The sweep's progress over cases (the package's one bar, :mod:`flexspine._progress`).
+SweepProgress = CaseProgress
 
 
 class SweepResult:
