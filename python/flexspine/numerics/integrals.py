@@ -13,7 +13,7 @@ from typing import Tuple
 
 import numpy as np
 
-__all__ = ["cumulative_integral"]
+__all__ = ["cumulative_integral", "cumulative_integral_rows"]
 
 
 def cumulative_integral(t: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -73,6 +73,52 @@ def cumulative_integral(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     nodes, w = _cubic_weights(t)
     pieces = h * np.einsum("ij,ij->i", w, y[nodes])
     out[1:] = np.cumsum(pieces)
+    return out
+
+
+def cumulative_integral_rows(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """:func:`cumulative_integral` of every row of ``y`` on one grid ``t``, the weights formed once.
+
+    Each row's result equals ``cumulative_integral(t, row)`` bit for bit (the same weights,
+    the same per-interval sums and the same running sum).
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Non-decreasing times.
+    y : array_like, shape (r, n)
+        Samples, one quantity per row.
+
+    Returns
+    -------
+    ndarray, shape (r, n)
+
+    Raises
+    ------
+    ValueError
+        If ``y`` is not (r, n) or ``t`` decreases.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 9)
+    >>> y = np.vstack([t ** 3, np.cos(t)])
+    >>> out = cumulative_integral_rows(t, y)
+    >>> bool(np.array_equal(out[1], cumulative_integral(t, y[1]))), float(out[0, -1])
+    (True, 0.25)
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or y.ndim != 2 or y.shape[1] != len(t):
+        raise ValueError(f"t must be 1-D and y 2-D with len(t) columns, got {t.shape} and {y.shape}")
+    h = np.diff(t)
+    if len(t) < 3 or not np.all(h > 0.0):              # short grids and repeated times: row by row
+        return np.array([cumulative_integral(t, row) for row in y]).reshape(y.shape)
+    nodes, w = _cubic_weights(t)
+    pieces = np.empty((y.shape[0], len(h)))
+    for r in range(y.shape[0]):                         # the 1-D call's einsum on each row (same summation)
+        pieces[r] = np.einsum("ij,ij->i", w, y[r][nodes])
+    out = np.zeros(y.shape)
+    out[:, 1:] = np.cumsum(h * pieces, axis=1)
     return out
 
 
