@@ -141,6 +141,35 @@ class _Piece(_Path):
         super().__init__(dofs, [float(t0), float(t0) + 0.5 * float(s), float(t0) + float(s)], y, yd)
 
 
+class _Lift(_Path):
+    """The lift piece of the ``"retract"`` swing law (stride time), knee first: the knees
+    reach the tucked angle (touch-down knee + fold, in the knee's bend direction) at rest at
+    ``t0 + share s`` (``share`` in (0, 1]) and hold it, while the hips follow one C1 cubic
+    from (angle, rate) at ``t0`` to their touch-down angle at rest at ``t0 + s`` (an interior
+    knot on the same cubic when ``share < 1``)."""
+
+    def __init__(self, pair: str, t0: float, q: np.ndarray, qd: np.ndarray, target: Tuple[float, float], s: float,
+                 fold: float, share: float = 1.0):
+        self.pair = pair
+        dofs = _PAIR_JOINTS[pair]
+        s = float(s)
+        one = share >= 1.0
+        y, yd = [], []
+        for k, j in enumerate(dofs):
+            a, w = float(q[j]), float(qd[j])
+            if k % 2 == 0:
+                th = float(target[0])
+                mid, rate = _hermite(np.array([0.0, s]), np.array([a, th]), np.array([w, 0.0]), share * s)
+                y.append((a, th) if one else (a, mid, th))
+                yd.append((w, 0.0) if one else (w, rate, 0.0))
+            else:
+                tuck = float(target[1]) + float(fold) * (1.0 if math.sin(a) >= 0.0 else -1.0)
+                y.append((a, tuck) if one else (a, tuck, tuck))
+                yd.append((w, 0.0) if one else (w, 0.0, 0.0))
+        knots = [float(t0), float(t0) + s] if one else [float(t0), float(t0) + share * s, float(t0) + s]
+        super().__init__(dofs, knots, y, yd)
+
+
 class _Reach(_Path):
     """The reach piece of the ``"retract"`` swing law (stride time): a C1 cubic Hermite from
     (angle, rate) at ``t0`` to the touch-down angles at ``t0 + s``, arriving with the hip
@@ -538,6 +567,13 @@ def _check_options(robot: Any, spine: Any, force_shape: Any, dt: Any) -> Tuple[A
     return spine, force_shape, dt
 
 
+def _check_lift(lift: Any) -> float:
+    if isinstance(lift, bool) or not isinstance(lift, (int, float, np.floating, np.integer)) \
+            or not 0.05 <= float(lift) <= 1.0:
+        raise ValueError(f"lift must be a number in [0.05, 1] (a share of the swing time), got {lift!r}")
+    return float(lift)
+
+
 def _check_swing(swing: Any, retraction: Any) -> Tuple[str, float]:
     if not isinstance(swing, str) or swing not in SWING_LAWS:
         raise ValueError(f"swing must be one of {SWING_LAWS}, got {swing!r}")
@@ -598,7 +634,7 @@ def _as_params(p: Any) -> StrideParams:
 # --------------------------------------------------------------------------- the map
 def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force_shape: str = "proportional",
                dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
-               half_wave: bool = False) -> Tuple[SectionState, StrideRecord]:
+               half_wave: bool = False, lift: float = 1.0) -> Tuple[SectionState, StrideRecord]:
     """One stride from the section state ``z``: the next section state and the record.
 
     Parameters
@@ -635,6 +671,10 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
         If True each stance's force shape takes ``f = 1 / (2 T)`` from its own duration T (one
         half-wave of eq. 14, the planned normal force never negative) and ``params.frequency``
         is not used; the durations can then change freely.
+    lift : float, default 1
+        ``"retract"`` only: the share (in (0, 1]) of the swing time at which a lift piece's
+        knee is tucked (knee first: smaller values fold the knee faster after the lift-off,
+        so that the toe clears the ground at once; 1: knee and hip on one cubic each).
 
     Returns
     -------
@@ -669,6 +709,7 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     """
     spine, force_shape, dt = _check_options(robot, spine, force_shape, dt)
     swing, kappa = _check_swing(swing, retraction)
+    lift = _check_lift(lift)
     z = _as_state(z)
     p = _as_params(params)
     spine_law = _spine_for(spine, z)
@@ -685,14 +726,12 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
 
     retract = swing == "retract"
 
-    def lift(pair: str, t0: float, q: np.ndarray, qd: np.ndarray) -> _Piece:
+    def lift_piece(pair: str, t0: float, q: np.ndarray, qd: np.ndarray) -> _Path:
         td, s, fold = (front_td, p.front_swing_time, p.front_swing_fold) if pair == "front" else \
             (back_td, p.back_swing_time, p.back_swing_fold)
         if not retract:
             return _Piece(pair, t0, q, qd, td, s, fold)
-        k = _PAIR_JOINTS[pair][1]
-        tucked = (td[0], td[1] + fold * (1.0 if math.sin(float(q[k])) >= 0.0 else -1.0))
-        return _Piece(pair, t0, q, qd, tucked, s)
+        return _Lift(pair, t0, q, qd, td, s, fold, lift)
 
     def reach(pair: str, t0: float, q: np.ndarray, qd: np.ndarray, impulse_x: float) -> _Path:
         td, s = (front_td, p.front_swing_time) if pair == "front" else (back_td, p.back_swing_time)
@@ -713,7 +752,7 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     t = float(ph1.t[-1])
     # 2. flight A
     qa, qda = ph1.q[-1], ph1.qd[-1]
-    b1 = lift("back", t, qa, qda)
+    b1 = lift_piece("back", t, qa, qda)
     s2 = _flight(robot, "A", "front", t, qa, qda, (f1, b1), spine_law, dt)
     ph2, *w2 = _phase(robot, "flight_a", t, s2, spine_law.mode)
     _check_phase(robot, ph2, signs, "flight A", (), touching_is_footfall=False)
@@ -729,7 +768,7 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     t = float(ph3.t[-1])
     # 5. flight B
     qb, qdb = ph3.q[-1], ph3.qd[-1]
-    f2 = lift("front", t, qb, qdb)
+    f2 = lift_piece("front", t, qb, qdb)
     s4 = _flight(robot, "B", "back", t, qb, qdb, (b2, f2), spine_law, dt)
     ph4, *w4 = _phase(robot, "flight_b", t, s4, spine_law.mode)
     _check_phase(robot, ph4, signs, "flight B", (), touching_is_footfall=False)
@@ -828,6 +867,8 @@ class StrideMap:
         As in :func:`stride_map`.
     half_wave : bool, default False
         As in :func:`stride_map`.
+    lift : float, default 1
+        As in :func:`stride_map`.
 
     Attributes
     ----------
@@ -858,12 +899,13 @@ class StrideMap:
     parameters = StrideParams.FIELDS
 
     def __init__(self, robot: Any, *, spine: Any = "passive", force_shape: str = "proportional", dt: float = 5e-4,
-                 swing: str = "hermite", retraction: float = 1.0, half_wave: bool = False):
+                 swing: str = "hermite", retraction: float = 1.0, half_wave: bool = False, lift: float = 1.0):
         self.spine, self.force_shape, self.dt = _check_options(robot, spine, force_shape, dt)
         self.swing, self.retraction = _check_swing(swing, retraction)
         if not isinstance(half_wave, (bool, np.bool_)):
             raise ValueError(f"half_wave must be True or False, got {half_wave!r}")
         self.half_wave = bool(half_wave)
+        self.lift = _check_lift(lift)
         self.robot = robot
         self.last_record: Optional[StrideRecord] = None
         if isinstance(self.spine, str) and self.spine == "passive":
@@ -929,7 +971,7 @@ class StrideMap:
     def __call__(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
         z_next, rec = stride_map(self.robot, self.state(z), StrideParams.from_vector(p),
                                  spine=self.spine, force_shape=self.force_shape, dt=self.dt, swing=self.swing,
-                                 retraction=self.retraction, half_wave=self.half_wave)
+                                 retraction=self.retraction, half_wave=self.half_wave, lift=self.lift)
         self.last_record = rec
         return self.vector(z_next)
 

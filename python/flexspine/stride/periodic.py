@@ -140,6 +140,8 @@ class PeriodicStride:
         equation); ``orbit`` is then the square problem re-solved by Newton from it.
     method : str
         ``"minimum_norm"`` or ``"homotopy"``.
+    lift : float
+        The retract law's knee-first share of a lift piece.
     """
 
     state: SectionState
@@ -173,6 +175,7 @@ class PeriodicStride:
     half_wave: bool = False
     search: Optional[PeriodicOrbit] = None
     method: str = "homotopy"
+    lift: float = 1.0
 
     @property
     def phi_s0(self) -> float:
@@ -183,7 +186,7 @@ class PeriodicStride:
     def map_options(self) -> Dict[str, Any]:
         """The keyword options of ``stride_map`` / ``StrideMap`` that reproduce this stride."""
         return dict(spine=self.spine, dt=self.dt, swing=self.swing, retraction=self.retraction,
-                    half_wave=self.half_wave)
+                    half_wave=self.half_wave, lift=self.lift)
 
     def __repr__(self) -> str:
         growth = self.returns.growth_rate
@@ -220,7 +223,7 @@ def _leg(l1: float, l2: float, gamma: float, reach: float, knee_sign: float) -> 
 
 #: The designed bound of ``design_guess(..., swing="retract")`` (BQR3-sized, knees in the robot
 #: file's ranges: back knee forward, front knee backward). Times [s], angles [rad].
-_RETRACT_DESIGN = dict(pitch=0.1, reach=0.7, toe_angle=math.radians(-75.0), stance=0.1, flight=0.1, fold=0.9,
+_RETRACT_DESIGN = dict(pitch=0.1, reach=0.7, toe_angle=math.radians(-75.0), stance=0.1, sweep=0.35, flight=0.1, fold=0.9,
                        back_ix=10.0 / 40.44, front_ix=-8.0 / 40.44, front_reach_extra=0.09, back_reach_extra=0.2)
 
 
@@ -229,7 +232,10 @@ def _retract_guess(robot: Any, v: float) -> Tuple[SectionState, StrideParams]:
     d = _RETRACT_DESIGN
     l1, l2 = float(robot.l1), float(robot.l2)
     m, g = float(robot.total_mass), float(robot.g)
-    theta, flight, stance, fold = d["pitch"], d["flight"], d["stance"], d["fold"]
+    theta, flight, fold = d["pitch"], d["flight"], d["fold"]
+    # the stance: the toe sweeps about sweep = 0.35 m under the hip (a 0.7 m leg from 75 deg ahead to
+    # 75 deg behind): T = sweep / v, at most 0.1 s
+    stance = min(d["stance"], d["sweep"] / v)
     psi_b, ak_b = _leg(l1, l2, d["toe_angle"], d["reach"], -1.0)     # back knee forward (a_k < 0)
     psi_f, ak_f = _leg(l1, l2, d["toe_angle"], d["reach"], +1.0)     # front knee backward (a_k > 0)
     ah_b = psi_b - theta
@@ -541,7 +547,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                          fd_step: float = 1e-6, dt: float = 5e-4, n_returns: int = 20,
                          perturbation: float = 1e-6, homotopy_steps: int = 60, method: str = "minimum_norm",
                          swing: str = "retract", retraction: float = 1.0, half_wave: bool = True,
-                         search_free: Optional[Sequence[str]] = None, update: str = "broyden") -> PeriodicStride:
+                         search_free: Optional[Sequence[str]] = None, update: str = "broyden",
+                         lift: float = 1.0) -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -601,6 +608,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         The parameters free in the minimum-norm search; default :data:`DEFAULT_SEARCH_FREE`
         less ``fixed`` (and less ``frequency`` unless ``half_wave`` is False, when
         ``frequency`` and the durations are held).
+    lift : float, default 1
+        The retract law's knee-first share of the lift piece (``stride_map``'s ``lift``).
     update : {"broyden", "newton"}, default "broyden"
         The search's Jacobian: evaluated once by central differences and corrected by
         Broyden's rank-one update after each step (``"broyden"``), or evaluated at every
@@ -677,7 +686,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         wide = _free(search_free, held)
         if half_wave and "frequency" in wide:
             raise ValueError("search_free: 'frequency' is not used with half_wave=True")
-    inner = StrideMap(robot, spine=mode, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave))
+    inner = StrideMap(robot, spine=mode, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
+                      lift=lift)
     rmap = _RecordingMap(inner)
     i_pitch = rmap.fields.index("phi_B")
     what = f"no periodic {mode} stride at {v:g} m/s (free {names}, equations {tuple(eqs)})"
@@ -729,8 +739,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         extra = extra_for(eqs)
         orbit = _solve(rmap, zv, pv, names, extra, tolerance, max_iter, step, homotopy_steps, what)
     z_star, p_star = inner.state(orbit.z), StrideParams.from_vector(orbit.p)
-    z1, rec = stride_map(robot, z_star, p_star, **dict(spine=mode, dt=dt, swing=swing, retraction=retraction,
-                                                        half_wave=bool(half_wave)))
+    z1, rec = stride_map(robot, z_star, p_star, spine=mode, dt=dt, swing=swing, retraction=retraction,
+                         half_wave=bool(half_wave), lift=inner.lift)
     r = np.concatenate([inner.vector(z1) - orbit.z, extra(orbit.z, orbit.p)])
     residual = float(np.linalg.norm(r))
     if not residual <= tolerance:     # the solve's own check, repeated on the returned stride
@@ -750,4 +760,5 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                           spring_energy=book.spring_start, spring_restored=book.spring_end,
                           spring_peak=float(max(spring)) if spring else 0.0, record=rec, flags=rec.flags,
                           returns=returns, orbit=orbit, fd_step=step, dt=float(dt), swing=swing,
-                          retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method)
+                          retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method,
+                          lift=inner.lift)
