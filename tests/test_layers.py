@@ -36,7 +36,7 @@ METHODS = ("paper", "takeoff", "stride", "optimize")
 #: Imports between methods that are allowed, with the reason (docs/architecture.md):
 #: the stride's stance phases are driven by the consistent take-off's planned ground force;
 #: the optimisation's problems are the consistent take-off's plan and the stride map.
-PEER_EDGES = {("stride", "takeoff"), ("optimize", "takeoff")}
+PEER_EDGES = {("stride", "takeoff"), ("optimize", "takeoff"), ("optimize", "stride")}
 
 
 def _module_name(path: pathlib.Path) -> str:

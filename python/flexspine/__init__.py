@@ -31,7 +31,7 @@ from .feasibility import Feasibility, check_feasibility
 from . import numerics
 from .numerics import InfeasibleStep, PeriodicOrbit, PeriodicOrbitError, find_periodic_orbit
 from .stride import PeriodicStride, SectionState, StrideMap, StrideParams, StrideRecord, find_periodic_stride, stride_map
-from .optimize import OptimizationResult, optimize_takeoff
+from .optimize import OptimizationResult, optimize_stride, optimize_takeoff
 from .studies.consistent import plan_takeoff_for_case  # noqa: E402  (a Table 5 case's take-off: a study)
 from . import sweep  # noqa: E402  (callable: flexspine.sweep(grid, ...) runs a sweep)
 from .sweep import Grid as sweep_grid  # noqa: E402
@@ -47,7 +47,7 @@ __all__ = [
     "Limits", "JointLimits", "Motor", "LimitsError", "Feasibility", "check_feasibility",
     "numerics", "find_periodic_orbit", "PeriodicOrbit", "PeriodicOrbitError", "InfeasibleStep",
     "stride_map", "StrideMap", "SectionState", "StrideParams", "StrideRecord", "find_periodic_stride",
-    "PeriodicStride", "optimize_takeoff", "OptimizationResult",
+    "PeriodicStride", "optimize_takeoff", "optimize_stride", "OptimizationResult",
 ]
 
 

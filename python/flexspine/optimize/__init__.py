@@ -13,6 +13,8 @@
 from .nlp import NLProblem, NLPSolution, OptimizationError, solve_nlp
 from .result import OptimizationResult
 from .takeoff import DESIGNS, TAKEOFF_OBJECTIVES, TakeoffProblem, design_robot, optimize_takeoff
+from .stride import STRIDE_DESIGNS, StrideProblem, optimize_stride
 
 __all__ = ["NLProblem", "NLPSolution", "OptimizationError", "solve_nlp", "OptimizationResult", "DESIGNS",
-           "TAKEOFF_OBJECTIVES", "TakeoffProblem", "design_robot", "optimize_takeoff"]
+           "TAKEOFF_OBJECTIVES", "TakeoffProblem", "design_robot", "optimize_takeoff", "STRIDE_DESIGNS", "StrideProblem",
+           "optimize_stride"]

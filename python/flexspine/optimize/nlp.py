@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["NLProblem", "NLPSolution", "solve_nlp", "central_differences", "GRADIENT_SOURCES",
            "DEFAULT_TOL", "DEFAULT_MAX_ITER", "OptimizationError"]
@@ -324,7 +325,7 @@ def _violation(problem: NLProblem, x: np.ndarray, g: np.ndarray) -> float:
     return max(0.0, max(parts))
 
 
-def solve_nlp(problem: NLProblem, start: Sequence[float], *, tol: float = DEFAULT_TOL,
+def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
               max_iter: int = DEFAULT_MAX_ITER, print_level: int = 0, options: Optional[Dict[str, Any]] = None) -> NLPSolution:
     """Solve ``problem`` from ``start`` with CasADi's IPOPT (module docstring).
 

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..constraints import JointTrajectory
 from ..feasibility import check_feasibility
@@ -256,9 +257,9 @@ class TakeoffProblem:
         self.evaluations = 0
 
     # ------------------------------------------------------------------ one evaluation
-    def unpack(self, x: Sequence[float]) -> Dict[str, float]:
+    def unpack(self, x: ArrayLike) -> Dict[str, float]:
         """The variables by name."""
-        return dict(zip(self.names, (float(v) for v in x)))
+        return dict(zip(self.names, np.asarray(x, dtype=float).reshape(-1).tolist()))
 
     def robot_at(self, v: Dict[str, float]) -> Any:
         """The design's robot at the variables (a passive spine's k_s)."""
@@ -286,7 +287,7 @@ class TakeoffProblem:
             return JointTrajectory.table("phi_S", [0.0, v["T"]], [q0[3], v["phi_LO"]], [qd0[3], v["phi_LO_rate"]])
         return None
 
-    def plan(self, x: Sequence[float]) -> Tuple[TakeoffPlan, Any]:
+    def plan(self, x: ArrayLike) -> Tuple[TakeoffPlan, Any]:
         """The consistent plan at x (:func:`flexspine.plan_takeoff`, toe at c) and the robot it was planned for."""
         v = self.unpack(x)
         robot = self.robot_at(v)
@@ -297,7 +298,7 @@ class TakeoffProblem:
                             knee=self.knee, dt=T / self.steps)
         return plan, robot
 
-    def _motion(self, x: Sequence[float]) -> Tuple[Any, Any]:
+    def _motion(self, x: ArrayLike) -> Tuple[Any, Any]:
         """The planner's one motion at x without its diagnostics (the NLP's inner evaluation):
         the same RK4 run as :meth:`plan` (``flexspine.takeoff.plan``'s single plan at c)."""
         v = self.unpack(x)
@@ -311,7 +312,7 @@ class TakeoffProblem:
                            target, flight_time, self._spine(v, q0, qd0), check_force=False)
         return run, robot
 
-    def evaluate(self, x: Sequence[float]) -> _Eval:
+    def evaluate(self, x: ArrayLike) -> _Eval:
         """Objective and constraint rows at x (ValueError where the model cannot run)."""
         self.evaluations += 1
         run, robot = self._motion(x)
@@ -449,7 +450,7 @@ class TakeoffProblem:
             out.append(self._with_solved_toe(v))
         return out
 
-    def resimulate(self, x: Sequence[float]) -> Dict[str, Any]:
+    def resimulate(self, x: ArrayLike) -> Dict[str, Any]:
         """The optimum run again, two ways, each with its own flight (the core's RK4 to the
         touch-down event): the full model under the plan's feed-forward torques at every RK4
         stage (:func:`flexspine.takeoff.open_loop_takeoff`), checked against the limits by
@@ -502,7 +503,7 @@ def _touchdown_time(robot: Any, lo: Any) -> float:
         if down.size == 0:
             continue
         k = k0 + int(down[0])
-        root = float(brentq(lambda s: float(height(np.array(s), i)), t[k - 1], t[k], xtol=1e-15, rtol=1e-15))
+        root = float(brentq(lambda s, i=i: float(height(np.array(s), i)), t[k - 1], t[k], xtol=1e-15, rtol=1e-15))
         best = min(best, root)
     if not math.isfinite(best):
         raise ValueError("the locked robot does not land within the flight cap")
@@ -525,7 +526,7 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
                      energy: Optional[float] = None, starts: int = 3, seed: int = 0, steps: int = DEFAULT_STEPS,
                      k_s: Optional[float] = None, spine_motor_mass: float = 0.0,
                      gradient: Union[str, Callable[..., Any]] = "central", max_iter: int = 300,
-                     start: Optional[Sequence[float]] = None) -> OptimizationResult:
+                     start: Optional[ArrayLike] = None) -> OptimizationResult:
     """The consistent take-off of ``design`` that maximises ``objective`` under the limits.
 
     Parameters

@@ -1,0 +1,548 @@
+"""Does a flexible spine help? Each design's best motion under equal limits (docs/optimize.md, docs/model.md 10).
+
+Per speed (a Table 5 case's touch-down) and design (rigid, passive, actuated):
+
+* the take-off's longest flight (:func:`flexspine.optimize.optimize_takeoff`, objective
+  ``"distance"``) from touch-down states of equal total energy: every design starts from the
+  rigid trunk's Table 5 touch-down energy (kinetic + potential + spring);
+* with ``stride=True``: the least cost of transport of a periodic stride
+  (:func:`flexspine.optimize.optimize_stride`), where a periodic orbit exists.
+
+Over random robots (parameters drawn uniformly around BQR3 within :data:`RANDOM_RANGES`,
+seeded; BQR3's limits kept) the paired difference of each flexible design against the rigid
+one, with a percentile-bootstrap confidence interval of its mean and the share of robots
+for which the flexible design is better. A problem that does not converge, whose optimum does
+not re-simulate to 1e-3, or whose re-simulated run breaks a limit is reported with its reason
+and enters no difference.
+
+``flexspine compare-spines --speeds 2.5,3.5,5.2,7 --designs rigid,passive,actuated --robots 100 --out DIR``
+(:func:`add_parser`, :func:`run`) writes ``results.csv`` (and ``results.parquet`` with pyarrow),
+``differences.csv``, ``summary.md`` and the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ..optimize.result import OptimizationResult
+from ..optimize.takeoff import DESIGNS, optimize_takeoff
+from ..robot import Robot
+
+__all__ = ["compare_spines", "random_robots", "paired_differences", "bootstrap_mean_ci", "equal_limits_verdicts",
+           "add_parser", "run", "RANDOM_RANGES", "SPEEDS", "write_outputs"]
+
+#: The Table 5 speeds v_STx [m/s].
+SPEEDS = (2.5, 3.5, 5.2, 7.0)
+#: Relative half-ranges of the random robots' parameters around BQR3 (uniform): masses +-20 %,
+#: lengths +-10 %; the CoM offsets scale with their body's length, the inertias as m l^2.
+RANDOM_RANGES = {"m_bB": 0.2, "m_bF": 0.2, "m1": 0.2, "m2": 0.2, "l_bB": 0.1, "l_bF": 0.1, "l1": 0.1, "l2": 0.1}
+_BODIES = (("bB", "m_bB", "l_bB"), ("bF", "m_bF", "l_bF"), ("1", "m1", "l1"), ("2", "m2", "l2"))
+#: Bootstrap resamples.
+BOOTSTRAP = 2000
+#: Objectives: name -> (column, +1 if larger is better).
+OBJECTIVES = {"distance": ("flight_distance", +1.0), "cot": ("cot", -1.0)}
+
+
+# ----------------------------------------------------------------------------- robots
+def random_robots(count: int, *, seed: int = 0, base: Optional[Any] = None) -> List[Any]:
+    """``count`` robots: BQR3 first, then ``count - 1`` drawn around it (:data:`RANDOM_RANGES`).
+
+    Parameters
+    ----------
+    count : int
+        Number of robots, >= 1.
+    seed : int
+        Seed of the draws.
+    base : flexspine.Robot, optional
+        The robot drawn around (default BQR3 with its limits); its limits are kept.
+
+    Returns
+    -------
+    list of flexspine.Robot
+
+    Examples
+    --------
+    >>> robots = random_robots(3, seed=1)
+    >>> len(robots), robots[0] == Robot.bqr3(), robots[1] == robots[2]
+    (3, True, False)
+    """
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not count >= 1:
+        raise ValueError(f"count (--robots) must be an int >= 1, got {count!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an int, got {seed!r}")
+    base = Robot.bqr3() if base is None else base
+    rng = np.random.default_rng(int(seed))
+    out = [base]
+    d0 = base.to_dict()
+    for i in range(1, int(count)):
+        d = dict(d0)
+        factor = {k: float(rng.uniform(1.0 - r, 1.0 + r)) for k, r in RANDOM_RANGES.items()}
+        for body, m, length in _BODIES:
+            d[m] = d0[m] * factor[m]
+            d[length] = d0[length] * factor[length]
+            if d0.get(f"c_{body}" if body in ("bB", "bF") else f"c{body}") is not None:
+                key = f"c_{body}" if body in ("bB", "bF") else f"c{body}"
+                d[key] = d0[key] * factor[length]
+            jkey = f"J_{body}" if body in ("bB", "bF") else f"J{body}"
+            if d0.get(jkey) is not None:
+                d[jkey] = d0[jkey] * factor[m] * factor[length] ** 2
+        out.append(Robot.from_dict(d).replace(limits=base.limits, name=f"random-{i}"))
+    return out
+
+
+def _case(speed: float) -> Any:
+    from ..paper import table5
+
+    for case in table5():
+        if abs(case.v_STx - speed) < 1e-9:
+            return case
+    raise ValueError(f"speeds: {speed:g} m/s is not a Table 5 speed (one of {', '.join(f'{v:g}' for v in SPEEDS)})")
+
+
+def touchdown_state(robot: Any, speed: float) -> Tuple[np.ndarray, np.ndarray]:
+    """The rigid trunk's Table 5 touch-down state at ``speed`` on ``robot`` (docs/model.md 6 step 9)."""
+    from ..paper import rigid_flight
+    from ..paper.spine import flexible_start
+
+    start = flexible_start(rigid_flight(_case(speed), robot), None, robot=robot)
+    return np.asarray(start.q, dtype=float), np.asarray(start.qd, dtype=float)
+
+
+# ----------------------------------------------------------------------------- one robot
+def _row(robot_id: int, speed: float, res: OptimizationResult, robot: Any, td: Tuple[np.ndarray, np.ndarray]) -> Dict[str, Any]:
+    v = res.variables
+    row: Dict[str, Any] = {
+        "robot_id": robot_id, "speed": speed, "design": res.design, "problem": res.problem,
+        "objective": res.objective, "value": res.value, "ok": res.ok, "converged": res.converged,
+        "feasible": res.feasible, "status": res.status, "kkt_residual": res.kkt_residual,
+        "constraint_violation": res.constraint_violation, "start_spread": res.start_spread,
+        "starts_agree": res.starts_agree, "resimulated": res.resimulated,
+        "resimulation_error": res.resimulation_error, "energy": res.energy, "seconds": res.seconds,
+        "iterations": res.iterations, "reason": res.infeasible_reason,
+        "k_s": 10.0 ** v["log10_k_s"] if "log10_k_s" in v else (float(robot.k_s) if res.design != "rigid" else math.nan),
+        "phi_s0_deg": math.degrees(v.get("phi_s0", float(td[0][3]))),
+    }
+    for k in ("v_x", "v_y", "T", "beta", "c", "phi_LO", "phi_LO_rate"):
+        row[k] = float(v.get(k, math.nan))
+    row["flight_distance"] = res.value if res.problem == "takeoff" and res.objective == "distance" else math.nan
+    row["cot"] = res.value if res.problem == "stride" else math.nan
+    plan = res.detail.get("plan") if isinstance(res.detail, dict) else None
+    if plan is not None:
+        row["y_G_ST"] = float(plan.r_G[0, 1])
+        row["apex_G"] = float(plan.liftoff.r_G[1] + max(0.0, plan.liftoff.v_G[1]) ** 2 / (2.0 * float(plan.robot.g)))
+        row["v_GLOx"], row["v_GLOy"] = (float(x) for x in plan.liftoff.v_G)
+        row["peak_force"] = float(np.max(np.linalg.norm(plan.force, axis=1)))
+        row["mu_needed"] = float(plan.diagnostics.mu_needed)
+    return row
+
+
+def _from_rigid(res: OptimizationResult, design: str, names: Sequence[str]) -> Optional[np.ndarray]:
+    """A start of a flexible design at the rigid optimum (a stiff passive spine, a spine law at rest)."""
+    if not res.converged:
+        return None
+    v = dict(res.variables)
+    v.update({"phi_s0": 0.0, "log10_k_s": 4.8, "phi_LO": 0.0, "phi_LO_rate": 0.0})
+    return np.array([v[n] for n in names])
+
+
+def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Sequence[str], *, starts: int = 3,
+                seed: int = 0, stride: bool = False, max_iter: int = 300) -> List[Dict[str, Any]]:
+    """Every (speed, design) problem of one robot, as table rows (failures included, with their reason)."""
+    from ..optimize.takeoff import TakeoffProblem
+
+    rows: List[Dict[str, Any]] = []
+    for speed in speeds:
+        try:
+            td = touchdown_state(robot, speed)
+        except ValueError as exc:
+            for design in designs:
+                rows.append({"robot_id": robot_id, "speed": speed, "design": design, "problem": "takeoff",
+                             "ok": False, "converged": False, "feasible": False, "reason": f"no touch-down: {exc}",
+                             "value": math.nan, "flight_distance": math.nan, "cot": math.nan})
+            continue
+        energy = float(sum(robot.energy(*td)))
+        rigid: Optional[OptimizationResult] = None
+        for design in ("rigid",) + tuple(d for d in designs if d != "rigid"):
+            t0 = time.perf_counter()
+            try:
+                start = None
+                if design != "rigid" and rigid is not None:
+                    names = TakeoffProblem(robot, td, design=design).names
+                    start = _from_rigid(rigid, design, names)
+                res = optimize_takeoff(robot, td, design=design, energy=energy, starts=starts, seed=seed,
+                                       start=start, max_iter=max_iter)
+            except ValueError as exc:
+                rows.append({"robot_id": robot_id, "speed": speed, "design": design, "problem": "takeoff",
+                             "ok": False, "converged": False, "feasible": False, "reason": str(exc),
+                             "value": math.nan, "flight_distance": math.nan, "cot": math.nan,
+                             "seconds": time.perf_counter() - t0})
+                continue
+            if design == "rigid":
+                rigid = res
+            rows.append(_row(robot_id, speed, res, robot, td))
+        if stride:
+            rows += _stride_rows(robot_id, robot, speed, designs, max_iter=max_iter)
+    return rows
+
+
+def _stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *, max_iter: int) -> List[Dict[str, Any]]:
+    from ..optimize.stride import optimize_stride
+
+    rows = []
+    for design in designs:
+        t0 = time.perf_counter()
+        try:
+            res = optimize_stride(robot, speed, design=design, max_iter=max_iter)
+        except ValueError as exc:
+            rows.append({"robot_id": robot_id, "speed": speed, "design": design, "problem": "stride", "ok": False,
+                         "converged": False, "feasible": False, "reason": str(exc), "value": math.nan,
+                         "flight_distance": math.nan, "cot": math.nan, "seconds": time.perf_counter() - t0})
+            continue
+        row = _row(robot_id, speed, res, robot, (np.zeros(12), np.zeros(12)))
+        row["phi_s0_deg"] = math.degrees(res.variables.get("phi_S", 0.0))
+        rows.append(row)
+    return rows
+
+
+def _task(args: Tuple[int, Dict[str, Any], Any, Sequence[float], Sequence[str], int, int, bool, int]) -> List[Dict[str, Any]]:
+    robot_id, params, limits, speeds, designs, starts, seed, stride, max_iter = args
+    robot = Robot.from_dict(params).replace(limits=limits)
+    return solve_robot(robot_id, robot, speeds, designs, starts=starts, seed=seed, stride=stride, max_iter=max_iter)
+
+
+def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DESIGNS, *, robots: int = 1,
+                   seed: int = 0, starts: int = 3, workers: int = 1, stride: bool = False, max_iter: int = 300,
+                   base: Optional[Any] = None) -> Any:
+    """The study's table: one row per robot, speed, design and problem (module docstring).
+
+    Parameters
+    ----------
+    speeds : sequence of float
+        Table 5 speeds [m/s] (default all four).
+    designs : sequence of str
+        Designs (default rigid, passive, actuated); the rigid trunk is always solved (the
+        reference of the differences and the start of the flexible designs).
+    robots : int
+        Number of robots: BQR3 and ``robots - 1`` random ones (:func:`random_robots`).
+    seed : int
+        Seed of the random robots and of the perturbed starts.
+    starts : int
+        Starts per problem (>= 3 for the agreement check).
+    workers : int
+        Processes (spawned) over robots; 1: in this process.
+    stride : bool
+        Also the least-cost periodic stride per speed and design.
+    max_iter : int
+        IPOPT's iteration limit per start.
+    base : flexspine.Robot, optional
+        The robot drawn around (default BQR3).
+
+    Returns
+    -------
+    pandas.DataFrame
+
+    Raises
+    ------
+    ValueError
+        A speed that is not a Table 5 speed, an unknown design, bad counts.
+    """
+    import pandas as pd
+
+    speeds = [float(v) for v in speeds]
+    for v in speeds:
+        _case(v)
+    designs = list(designs)
+    for d in designs:
+        if d not in DESIGNS:
+            raise ValueError(f"designs: {d!r} is not one of {DESIGNS}")
+    if not designs or not speeds:
+        raise ValueError("speeds and designs must not be empty")
+    for name, value, low in (("workers", workers, 1), ("starts", starts, 1), ("max_iter", max_iter, 1)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
+    bots = random_robots(robots, seed=seed, base=base)
+    tasks = [(i, r.to_dict(), r.limits, speeds, designs, starts, seed, bool(stride), max_iter) for i, r in enumerate(bots)]
+    rows: List[Dict[str, Any]] = []
+    if workers == 1 or len(tasks) == 1:
+        for t in tasks:
+            rows += _task(t)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=int(workers), mp_context=multiprocessing.get_context("spawn")) as pool:
+            for part in pool.map(_task, tasks):
+                rows += part
+    return pd.DataFrame(rows)
+
+
+# ----------------------------------------------------------------------------- statistics
+def bootstrap_mean_ci(values: Any, *, level: float = 0.95, resamples: int = BOOTSTRAP,
+                      seed: int = 0) -> Tuple[float, float, float]:
+    """(mean, lower, upper): the percentile-bootstrap confidence interval of the mean.
+
+    Examples
+    --------
+    >>> m, lo, hi = bootstrap_mean_ci([1.0, 2.0, 3.0, 4.0])
+    >>> m, lo <= m <= hi
+    (2.5, True)
+    >>> bootstrap_mean_ci([0.7])
+    (0.7, 0.7, 0.7)
+    """
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan, math.nan, math.nan
+    if x.size == 1:
+        return float(x[0]), float(x[0]), float(x[0])
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, x.size, size=(int(resamples), x.size))].mean(axis=1)
+    a = (1.0 - level) / 2.0
+    return float(x.mean()), float(np.quantile(means, a)), float(np.quantile(means, 1.0 - a))
+
+
+def paired_differences(table: Any, *, seed: int = 0) -> Any:
+    """Per problem, speed and flexible design: the paired difference to the rigid trunk over the
+    robots where both are ``ok`` (mean, 95 % bootstrap CI, P(better), counts).
+
+    ``difference = value_flexible - value_rigid`` (flight distance [m]: larger is better; cost of
+    transport: smaller is better), ``relative`` the same over the rigid value."""
+    import pandas as pd
+
+    out: List[Dict[str, Any]] = []
+    if table is None or len(table) == 0:
+        return pd.DataFrame(out)
+    for (problem, speed), grp in table.groupby(["problem", "speed"]):
+        sign = -1.0 if problem == "stride" else 1.0
+        rig = grp[grp["design"] == "rigid"].set_index("robot_id")
+        for design in sorted(set(grp["design"]) - {"rigid"}):
+            flex = grp[grp["design"] == design].set_index("robot_id")
+            both = [i for i in flex.index if i in rig.index and bool(flex.at[i, "ok"]) and bool(rig.at[i, "ok"])]
+            d = np.array([float(flex.at[i, "value"]) - float(rig.at[i, "value"]) for i in both])
+            rel = np.array([float(flex.at[i, "value"]) / float(rig.at[i, "value"]) - 1.0 for i in both])
+            m, lo, hi = bootstrap_mean_ci(d, seed=seed)
+            mr, lor, hir = bootstrap_mean_ci(rel, seed=seed)
+            out.append({"problem": problem, "speed": speed, "design": design, "pairs": len(both),
+                        "excluded": int(len(set(flex.index) | set(rig.index)) - len(both)),
+                        "mean_difference": m, "ci_low": lo, "ci_high": hi, "mean_relative": mr,
+                        "relative_ci_low": lor, "relative_ci_high": hir,
+                        "p_better": float(np.mean(sign * d > 0.0)) if d.size else math.nan})
+    return pd.DataFrame(out)
+
+
+# ----------------------------------------------------------------------------- claims
+def equal_limits_verdicts(table: Any, *, speeds_high: float = 4.5) -> Dict[str, Tuple[str, str]]:
+    """The paper's claims tested on the equal-limits optima: claim id -> (verdict, evidence).
+
+    Verdicts as :data:`flexspine.studies.claims.VERDICTS`. On optima each design has one
+    motion (and one spine angle), so the claims about trends in |phi_s0| are "not testable";
+    the claims comparing a flexible spine with the rigid trunk are tested on the take-off's
+    longest flights (BQR3, robot 0; every ``ok`` pair): 4.1a (touch-down CoM lower), 4.1d
+    (apex higher), 4.1f (high speed: flight distance larger), 4.2b (low speed: lift-off v_x
+    larger), 4.3d (peak ground force larger).
+    """
+    from .claims import CLAIMS
+
+    t = table[(table["problem"] == "takeoff") & (table["robot_id"] == 0)] if len(table) else table
+    tests = {"4.1a": ("y_G_ST", -1.0, None), "4.1d": ("apex_G", +1.0, None),
+             "4.1f": ("flight_distance", +1.0, "high"), "4.2b": ("v_GLOx", +1.0, "low"),
+             "4.3d": ("peak_force", +1.0, None)}
+    out: Dict[str, Tuple[str, str]] = {}
+    for claim in CLAIMS:
+        cid = claim[0]
+        if cid not in tests:
+            out[cid] = ("not testable", "a trend in |phi_s0|: each design's optimum has one spine angle")
+            continue
+        key, sign, which = tests[cid]
+        holds: List[bool] = []
+        notes: List[str] = []
+        for speed, grp in t.groupby("speed") if len(t) else []:
+            if which == "high" and speed < speeds_high or which == "low" and speed >= speeds_high:
+                continue
+            rig = grp[(grp["design"] == "rigid") & grp["ok"].astype(bool)]
+            if rig.empty or key not in grp:
+                continue
+            r = float(rig.iloc[0][key])
+            for _, row in grp[(grp["design"] != "rigid") & grp["ok"].astype(bool)].iterrows():
+                holds.append(bool(sign * (float(row[key]) - r) > 0.0))
+                notes.append(f"{speed:g} m/s {row['design']}: {float(row[key]):.4g} vs rigid {r:.4g}")
+        if not holds:
+            out[cid] = ("not testable", "no feasible optimum pair")
+        else:
+            verdict = "borne out" if all(holds) else "not borne out" if not any(holds) else "mixed"
+            out[cid] = (verdict, "; ".join(notes))
+    return out
+
+
+# ----------------------------------------------------------------------------- outputs
+def _answer(table: Any, diffs: Any) -> str:
+    """The summary's opening: a plain answer with the numbers and the conditions."""
+    tk = diffs[diffs["problem"] == "takeoff"] if len(diffs) else diffs
+    if len(tk) == 0:
+        return ("**Does a flexible spine help the flight phase?** Not answerable from this run: no flexible design "
+                "and rigid trunk both reached a feasible, converged optimum.")
+    parts = []
+    for design in sorted(set(tk["design"])):
+        d = tk[tk["design"] == design]
+        better = [f"{r.speed:g} m/s: {100 * r.mean_relative:+.1f} % (CI {100 * r.relative_ci_low:+.1f} .. "
+                  f"{100 * r.relative_ci_high:+.1f} %, P(better) {r.p_better:.2f}, {r.pairs} robots)"
+                  for r in d.itertuples()]
+        parts.append(f"the {design} spine's longest flight against the rigid trunk's: " + "; ".join(better))
+    helps = tk["mean_relative"] > 0.0
+    lead = ("yes, under these limits" if bool(helps.all()) else "no, not under these limits" if not bool(helps.any())
+            else "it depends on the design and the speed")
+    n_ok = int(table["ok"].astype(bool).sum())
+    return (f"**Does a flexible spine help the flight phase?** For the take-off's longest flight from a touch-down "
+            f"of equal total energy, each design with its own best motion under BQR3's limits (MIT Cheetah 3 "
+            f"motors, mu = 0.8, joint ranges; docs/limits.md): {lead}. " + ". ".join(parts) + ". "
+            f"{n_ok} of {len(table)} problems reached a converged, re-simulated, feasible optimum; the others are "
+            "listed below and excluded.")
+
+
+def write_outputs(table: Any, out: str, *, seed: int = 0, dpi: int = 120) -> List[str]:
+    """Write results.csv (+ .parquet), differences.csv, summary.md and the figures into ``out``
+    (replaced whole: :func:`flexspine._atomic.atomic_output_dir`). Returns the file names."""
+    from .._atomic import atomic_output_dir
+
+    diffs = paired_differences(table, seed=seed)
+    written: List[str] = []
+    with atomic_output_dir(out, what="flexspine compare-spines") as tmp:
+        table.to_csv(os.path.join(tmp, "results.csv"), index=False)
+        written.append("results.csv")
+        try:
+            table.to_parquet(os.path.join(tmp, "results.parquet"), index=False)
+            written.append("results.parquet")
+        except (ImportError, ValueError):
+            pass
+        diffs.to_csv(os.path.join(tmp, "differences.csv"), index=False)
+        written.append("differences.csv")
+        written += _figures(table, tmp, dpi=dpi, seed=seed)
+        with open(os.path.join(tmp, "summary.md"), "w") as fh:
+            fh.write(_summary(table, diffs))
+        written.append("summary.md")
+    return written
+
+
+def _summary(table: Any, diffs: Any) -> str:
+    lines = ["# Rigid, passive and actuated trunks under equal limits", "", _answer(table, diffs), "",
+             "Each number is an optimum of docs/optimize.md: IPOPT (CasADi), KKT residual <= 1e-6, constraint "
+             "violation <= 1e-8, at least three starts, the optimum re-simulated by the CoM tracker to 1e-3 and its "
+             "open-loop run checked against every limit (flexspine.feasibility).", ""]
+    if len(diffs):
+        lines += ["## Paired differences against the rigid trunk", "",
+                  "| problem | speed [m/s] | design | pairs | mean difference | 95 % CI | relative | P(better) |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in diffs.itertuples():
+            lines.append(f"| {r.problem} | {r.speed:g} | {r.design} | {r.pairs} | {r.mean_difference:.4g} | "
+                         f"{r.ci_low:.4g} .. {r.ci_high:.4g} | {100 * r.mean_relative:+.2f} % | {r.p_better:.2f} |")
+        lines.append("")
+    bq = table[table["robot_id"] == 0]
+    lines += ["## BQR3", "", "| problem | speed | design | value | ok | k_s [N m/rad] | phi_s0 [deg] | starts spread | "
+              "resim. error | reason |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in bq.to_dict("records"):
+        lines.append(f"| {r.get('problem')} | {r.get('speed'):g} | {r.get('design')} | {r.get('value', math.nan):.5g} | "
+                     f"{r.get('ok')} | {r.get('k_s', math.nan):.4g} | {r.get('phi_s0_deg', math.nan):.3g} | "
+                     f"{r.get('start_spread', math.nan):.2g} | {r.get('resimulation_error', math.nan):.2g} | "
+                     f"{str(r.get('reason', '') or '')[:160]} |")
+    failed = table[~table["ok"].astype(bool)]
+    lines += ["", f"## Excluded problems ({len(failed)})", ""]
+    for r in failed.to_dict("records"):
+        lines.append(f"- robot {r['robot_id']}, {r['speed']:g} m/s, {r['design']} ({r.get('problem')}): "
+                     f"{str(r.get('reason', '') or r.get('status', ''))[:300]}")
+    verdicts = equal_limits_verdicts(table) if len(table) else {}
+    if verdicts:
+        lines += ["", "## The paper's claims on these optima (\"equal limits\")", "", "| claim | verdict | evidence |",
+                  "|---|---|---|"]
+        for cid, (verdict, ev) in verdicts.items():
+            lines.append(f"| {cid} | {verdict} | {ev[:300]} |")
+    return "\n".join(lines) + "\n"
+
+
+def _figures(table: Any, out: str, *, dpi: int, seed: int) -> List[str]:
+    from matplotlib.figure import Figure
+
+    files = []
+    ok = table[table["ok"].astype(bool)] if len(table) else table
+    colours = {"rigid": "black", "passive": "tab:blue", "actuated": "tab:red"}
+    for problem, column, label, fname in (("takeoff", "flight_distance", "longest flight distance [m]",
+                                           "takeoff_flight_distance.png"),
+                                          ("stride", "cot", "least cost of transport", "cot_vs_speed.png")):
+        sub = ok[ok["problem"] == problem] if len(ok) else ok
+        if len(sub) == 0:
+            continue
+        fig = Figure(figsize=(6, 4))
+        ax = fig.subplots()
+        for design, grp in sub.groupby("design"):
+            stats = [(s,) + bootstrap_mean_ci(g[column].to_numpy(), seed=seed) for s, g in grp.groupby("speed")]
+            s, m, lo, hi = (np.array(c) for c in zip(*stats))
+            ax.plot(s, m, "o-", color=colours.get(design), label=design)
+            ax.fill_between(s, lo, hi, color=colours.get(design), alpha=0.2, linewidth=0)
+        ax.set_xlabel("touch-down speed v_STx [m/s]")
+        ax.set_ylabel(label)
+        ax.set_title("mean over robots, 95 % bootstrap band" if table["robot_id"].nunique() > 1 else "BQR3")
+        ax.legend()
+        fig.savefig(os.path.join(out, fname), dpi=dpi, bbox_inches="tight")
+        files.append(fname)
+    pas = ok[(ok["design"] == "passive")] if len(ok) else ok
+    if len(pas) and "k_s" in pas:
+        fig = Figure(figsize=(6, 4))
+        ax = fig.subplots()
+        for problem, grp in pas.groupby("problem"):
+            ax.semilogy(grp["speed"], grp["k_s"], "o", label=problem, alpha=0.6)
+        ax.set_xlabel("touch-down speed v_STx [m/s]")
+        ax.set_ylabel("optimal passive k_s [N m/rad]")
+        ax.legend()
+        fig.savefig(os.path.join(out, "optimal_k_s.png"), dpi=dpi, bbox_inches="tight")
+        files.append("optimal_k_s.png")
+    return files
+
+
+# ----------------------------------------------------------------------------- command line
+def _floats(text: str) -> List[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
+
+
+def _names(text: str) -> List[str]:
+    names = [v.strip() for v in text.split(",") if v.strip()]
+    for n in names:
+        if n not in DESIGNS:
+            raise argparse.ArgumentTypeError(f"design {n!r} is not one of {', '.join(DESIGNS)}")
+    return names
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``compare-spines`` to an ``argparse`` subparsers object; returns its parser
+    (``set_defaults(func=run)``)."""
+    p = subparsers.add_parser("compare-spines", help="each trunk design's best take-off (and stride) under equal limits",
+                              description="Rigid, passive and actuated trunks, each with its best motion under the same "
+                                          "limits (docs/optimize.md): take-off flight distance from equal touch-down "
+                                          "energy, optionally the periodic stride's cost of transport; paired "
+                                          "differences over random robots with bootstrap confidence intervals.")
+    p.add_argument("--speeds", type=_floats, default=list(SPEEDS), help="Table 5 speeds, comma list (default all)")
+    p.add_argument("--designs", type=_names, default=list(DESIGNS), help="comma list of rigid, passive, actuated")
+    p.add_argument("--robots", type=int, default=1, help="BQR3 plus robots-1 random robots (default 1: BQR3 alone)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random robots and starts")
+    p.add_argument("--starts", type=int, default=3, help="starts per problem (default 3)")
+    p.add_argument("--workers", type=int, default=1, help="processes over robots (default 1)")
+    p.add_argument("--stride", action="store_true", help="also the least cost of transport of a periodic stride")
+    p.add_argument("--max-iter", type=int, default=300, help="IPOPT iterations per start")
+    p.add_argument("--dpi", type=int, default=120, help="figure resolution")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced whole)")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> List[str]:
+    """Run ``flexspine compare-spines`` from parsed arguments; returns the files written."""
+    table = compare_spines(args.speeds, args.designs, robots=args.robots, seed=args.seed, starts=args.starts,
+                           workers=args.workers, stride=args.stride, max_iter=args.max_iter)
+    return write_outputs(table, args.out, seed=args.seed, dpi=args.dpi)
