@@ -92,7 +92,7 @@ def random_robots(count: int, *, seed: int = 0, base: Optional[Any] = None) -> L
             jkey = f"J_{body}" if body in ("bB", "bF") else f"J{body}"
             if d0.get(jkey) is not None:
                 d[jkey] = d0[jkey] * factor[m] * factor[length] ** 2
-        out.append(Robot.from_dict(d).replace(limits=base.limits, name=f"random-{i}"))
+        out.append(Robot.from_dict(d).replace(limits=base.limits))
     return out
 
 

@@ -1,0 +1,130 @@
+"""flexspine.studies.compare_spines: robots, statistics, verdicts, outputs and the command's parser,
+on synthetic tables (the optimisations themselves are tested in tests/test_optimize.py)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import flexspine
+from flexspine.studies import compare_spines as cs
+
+
+def _table(values):
+    """robot_id x speed x design rows with given flight distances (nan: not ok)."""
+    rows = []
+    for (rid, speed, design), v in values.items():
+        ok = math.isfinite(v)
+        rows.append({"robot_id": rid, "speed": speed, "design": design, "problem": "takeoff", "objective": "distance",
+                     "value": v, "flight_distance": v, "cot": math.nan, "ok": ok, "converged": ok, "feasible": ok,
+                     "reason": "" if ok else "no start converged (Infeasible_Problem_Detected)", "k_s": 1e3,
+                     "phi_s0_deg": 0.0, "start_spread": 0.0, "resimulation_error": 1e-9, "y_G_ST": 0.5,
+                     "apex_G": 0.7 + (0.1 if design != "rigid" else 0.0), "v_GLOx": 3.0, "peak_force": 900.0})
+    return pd.DataFrame(rows)
+
+
+def test_random_robots_are_seeded_and_within_their_ranges():
+    bots = cs.random_robots(20, seed=3)
+    again = cs.random_robots(20, seed=3)
+    base = flexspine.Robot.bqr3()
+    assert bots[0] == base and all(a == b for a, b in zip(bots, again))
+    assert cs.random_robots(3, seed=4)[1] != bots[1]
+    d0 = base.to_dict()
+    for r in bots[1:]:
+        d = r.to_dict()
+        for k, half in cs.RANDOM_RANGES.items():
+            assert abs(d[k] / d0[k] - 1.0) <= half + 1e-12
+        # CoM offset moves with its length, inertia as m l^2
+        assert abs(d["c1"] / d0["c1"] - d["l1"] / d0["l1"]) < 1e-12
+        assert abs(d["J1"] / d0["J1"] - (d["m1"] / d0["m1"]) * (d["l1"] / d0["l1"]) ** 2) < 1e-12
+        assert r.limits == base.limits
+    with pytest.raises(ValueError, match="count"):
+        cs.random_robots(0)
+    with pytest.raises(ValueError, match="seed"):
+        cs.random_robots(2, seed=0.5)
+
+
+def test_bootstrap_interval_covers_the_mean_of_a_normal_sample():
+    """For n = 400 draws of N(1, 1), the 95 % interval is about +-1.96 / 20 around the sample mean."""
+    x = np.random.default_rng(7).normal(1.0, 1.0, 400)
+    m, lo, hi = cs.bootstrap_mean_ci(x, seed=1)
+    assert m == pytest.approx(float(x.mean()))
+    assert lo < m < hi
+    assert (hi - lo) == pytest.approx(2 * 1.96 * x.std(ddof=1) / 20.0, rel=0.15)
+    assert all(math.isnan(v) for v in cs.bootstrap_mean_ci([math.nan]))
+
+
+def test_paired_differences_pair_robots_and_exclude_failures():
+    vals = {}
+    for rid in range(5):
+        vals[(rid, 2.5, "rigid")] = 1.0 + 0.1 * rid
+        vals[(rid, 2.5, "passive")] = 1.0 + 0.1 * rid + (0.05 if rid != 3 else -0.02)
+        vals[(rid, 2.5, "actuated")] = math.nan if rid == 0 else 1.0 + 0.1 * rid + 0.2
+    d = cs.paired_differences(_table(vals)).set_index("design")
+    assert d.at["passive", "pairs"] == 5 and d.at["passive", "excluded"] == 0
+    assert d.at["passive", "mean_difference"] == pytest.approx((4 * 0.05 - 0.02) / 5)
+    assert d.at["passive", "p_better"] == pytest.approx(0.8)
+    assert d.at["actuated", "pairs"] == 4 and d.at["actuated", "excluded"] == 1
+    assert d.at["actuated", "ci_low"] == pytest.approx(0.2) and d.at["actuated", "ci_high"] == pytest.approx(0.2)
+    assert d.at["actuated", "p_better"] == 1.0
+
+
+def test_equal_limits_verdicts():
+    vals = {(0, 2.5, "rigid"): 1.0, (0, 2.5, "passive"): 1.1, (0, 7.0, "rigid"): 2.0, (0, 7.0, "passive"): 1.9,
+            (0, 7.0, "actuated"): 2.5}
+    v = cs.equal_limits_verdicts(_table(vals))
+    from flexspine.studies.claims import CLAIMS, VERDICTS
+
+    assert set(v) == {c[0] for c in CLAIMS}
+    assert all(verdict in VERDICTS for verdict, _ in v.values())
+    assert v["4.1f"][0] == "mixed"                       # 7 m/s: passive below, actuated above the rigid trunk
+    assert v["4.1d"][0] == "borne out"                   # every flexible apex above
+    assert v["4.1a"][0] == "not borne out"               # equal touch-down heights are not lower
+    assert v["4.1b"][0] == "not testable"
+
+
+def test_outputs_open_with_the_answer(tmp_path):
+    vals = {(rid, s, d): (1.0 + 0.1 * s + (0.05 if d == "actuated" else -0.01 if d == "passive" else 0.0))
+            for rid in range(3) for s in (2.5, 3.5) for d in ("rigid", "passive", "actuated")}
+    vals[(2, 3.5, "passive")] = math.nan
+    out = str(tmp_path / "cmp")
+    files = cs.write_outputs(_table(vals), out)
+    for name in ("results.csv", "differences.csv", "summary.md", "takeoff_flight_distance.png"):
+        assert name in files and os.path.exists(os.path.join(out, name))
+    text = open(os.path.join(out, "summary.md")).read()
+    first = text.split("\n\n")[1]
+    assert first.startswith("**Does a flexible spine help the flight phase?**")
+    assert "it depends on the design and the speed" in first and "P(better)" in first
+    assert "Excluded problems (1)" in text and "Infeasible_Problem_Detected" in text
+
+
+def test_the_command_parser():
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command")
+    cs.add_parser(sub)
+    args = parser.parse_args(["compare-spines", "--speeds", "2.5,7", "--designs", "rigid,actuated", "--robots", "4",
+                              "--out", "x"])
+    assert args.speeds == [2.5, 7.0] and args.designs == ["rigid", "actuated"] and args.robots == 4
+    assert args.func is cs.run
+    with pytest.raises(SystemExit):
+        parser.parse_args(["compare-spines", "--designs", "bent", "--out", "x"])
+    with pytest.raises(SystemExit):
+        parser.parse_args(["compare-spines", "--speeds", "fast", "--out", "x"])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"speeds": [3.0]}, "not a Table 5 speed"),
+    ({"designs": ["bent"]}, "is not one of"),
+    ({"designs": []}, "must not be empty"),
+    ({"robots": 0}, "count"),
+    ({"workers": 0}, "workers must be an int"),
+    ({"starts": 0}, "starts must be an int"),
+])
+def test_compare_spines_refuses_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        cs.compare_spines(**kwargs)
