@@ -26,13 +26,13 @@ simulation, not the quadrature (:func:`flexspine.numerics.integrals.cumulative_i
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..numerics.integrals import cumulative_integral
+from ..numerics.integrals import cumulative_integral, cumulative_integral_rows
 
-__all__ = ["EnergySeries", "full_model_energy", "point_mass_energy"]
+__all__ = ["EnergySeries", "full_model_energy", "point_mass_energy", "point_mass_energy_rows", "dot_rows"]
 
 
 @dataclass(frozen=True)
@@ -331,15 +331,97 @@ def point_mass_energy(t: np.ndarray, com: np.ndarray, com_vel: np.ndarray, force
     (0.5, 0.0)
     """
     t = np.asarray(t, dtype=float)
-    v = np.asarray(com_vel, dtype=float)
-    trans = 0.5 * m0 * np.einsum("ij,ij->i", v, v)
-    grav = m0 * g * np.asarray(com, dtype=float)[:, 1]
-    power = np.einsum("ij,ij->i", np.asarray(force, dtype=float), v) + np.asarray(moment_power, dtype=float)
-    w_g = work0 + cumulative_integral(t, power)
     rot = np.asarray(rotational, dtype=float)
     spr = np.asarray(spring, dtype=float)
-    total0 = trans[0] + rot[0] + grav[0] + spr[0]
-    ref = float(total0 - work0) if reference is None else float(reference)
-    return EnergySeries(t=t, translational=trans, rotational=rot, gravity=grav, spring=spr,
+    rows = point_mass_energy_rows(t, np.asarray(com, dtype=float)[None], np.asarray(com_vel, dtype=float)[None],
+                                  np.asarray(force, dtype=float)[None], m0=m0, g=g, rotational=rot[None],
+                                  moment_power=np.asarray(moment_power, dtype=float)[None], spring=spr[None],
+                                  work0=np.array([float(work0)]),
+                                  reference=None if reference is None else np.array([float(reference)]))
+    return EnergySeries(t=t, translational=rows["translational"][0], rotational=rot, gravity=rows["gravity"][0],
+                        spring=spr,
                         work_torques=np.asarray(work_torques, dtype=float), work_constraints=np.zeros(len(t)),
-                        work_ground=w_g, reference=ref, in_balance=("work_ground",))
+                        work_ground=rows["work_ground"][0], reference=float(rows["reference"][0]),
+                        in_balance=("work_ground",))
+
+
+def dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``einsum("ij,ij->i")`` over the last axis of stacks of any shape.
+
+    The stacks are flattened to two contiguous (N, m) operands, the layout of a single
+    series, so that einsum sums in the same order: each row equals the 2-D call bit for bit.
+
+    Parameters
+    ----------
+    a, b : ndarray, broadcastable, shape (..., m)
+
+    Returns
+    -------
+    ndarray, shape (...)
+
+    Examples
+    --------
+    >>> a = np.arange(12.0).reshape(2, 3, 2)
+    >>> bool(np.array_equal(dot_rows(a, a)[1], np.einsum("ij,ij->i", a[1], a[1])))
+    True
+    """
+    m = a.shape[-1]
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    a2 = np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, m)
+    b2 = np.ascontiguousarray(np.broadcast_to(b, shape)).reshape(-1, m)
+    return np.einsum("ij,ij->i", a2, b2).reshape(shape[:-1])
+
+
+def point_mass_energy_rows(t: np.ndarray, com: np.ndarray, com_vel: np.ndarray, force: np.ndarray, *, m0: float,
+                           g: float, rotational: np.ndarray, moment_power: np.ndarray, spring: np.ndarray,
+                           work0: np.ndarray, reference: Optional[np.ndarray] = None) -> Dict[str, np.ndarray]:
+    """:func:`point_mass_energy` of F series on one grid: the one implementation of its books.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Times [s].
+    com, com_vel, force : ndarray, shape (F, n, 2)
+        As for :func:`point_mass_energy`, one series per row.
+    m0, g : float
+        Trunk mass [kg], gravity [m/s^2].
+    rotational, moment_power, spring : ndarray, broadcastable to (F, n)
+        [J], [W], [J].
+    work0 : ndarray, shape (F,)
+        The ground work done before ``t[0]`` [J].
+    reference : ndarray, shape (F,), optional
+        The energies the balances start from (default: E(t[0]) - work0) [J].
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``translational``, ``rotational``, ``gravity``, ``spring``, ``work_ground``, ``total``,
+        ``residual`` (F, n) and ``reference`` (F,); row f equals :func:`point_mass_energy` of
+        series f bit for bit (``total`` and ``residual`` as ``EnergySeries`` forms them).
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> com = np.column_stack([t**2 / 2, np.zeros(11)]); vel = np.column_stack([t, np.zeros(11)])
+    >>> z = np.zeros((2, 11))
+    >>> e = point_mass_energy_rows(t, np.stack([com, 2 * com]), np.stack([vel, 2 * vel]),
+    ...                            np.array([1.0, 2.0])[:, None, None] * [1.0, 0.0], m0=1.0, g=9.81,
+    ...                            rotational=z, moment_power=z, spring=z, work0=np.zeros(2))
+    >>> [round(float(w), 12) for w in e["work_ground"][:, -1]], round(float(np.abs(e["residual"]).max()), 12)
+    ([0.5, 2.0], 0.0)
+    """
+    v = com_vel
+    F, n = com.shape[0], com.shape[1]
+    trans = 0.5 * m0 * dot_rows(v, v)
+    grav = m0 * g * com[:, :, 1]
+    power = dot_rows(force, v) + np.asarray(moment_power, dtype=float)
+    w_g = np.asarray(work0, dtype=float)[:, None] + cumulative_integral_rows(t, power)
+    rot = np.broadcast_to(np.asarray(rotational, dtype=float), (F, n))
+    spr = np.broadcast_to(np.asarray(spring, dtype=float), (F, n))
+    total0 = trans[:, 0] + rot[:, 0] + grav[:, 0] + spr[:, 0]
+    ref = total0 - work0 if reference is None else np.asarray(reference, dtype=float)
+    # EnergySeries.total and .residual (kinetic + potential; total - reference - (0 + work_ground))
+    total = (trans + rot) + (grav + spr)
+    residual = total - ref[:, None] - (0.0 + w_g)
+    return {"translational": trans, "rotational": rot, "gravity": grav, "spring": spr, "work_ground": w_g,
+            "total": total, "residual": residual, "reference": ref}

@@ -27,13 +27,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, Optional, Union
+from typing import Any, Dict, List, Mapping, Optional, Tuple, Union
 
 import numpy as np
 
 from .coordinates import rigid_coordinates
-from ..numerics.integrals import cumulative_integral
-from .energy import EnergySeries, point_mass_energy
+from ..numerics.integrals import cumulative_integral, cumulative_integral_rows
+from .energy import EnergySeries, dot_rows, point_mass_energy, point_mass_energy_rows
 from .fullmodel import (DEFAULT_STABILIZATION, SPINE_MODES, TORQUE_VARIANTS, FullModelResult, check_dt,
                         simulate_full_model, takeoff_plan)
 from .rigid import rigid_flight as _rigid_flight
@@ -57,6 +57,9 @@ __all__ = [
     "method_summary",
     "summary_columns",
     "summary_rows",
+    "synthesis_rows",
+    "synthesis_summaries",
+    "synthesis_phases",
     "flexible_flight",
     "normalize_spine_angle",
     "DEFAULT_DT",
@@ -179,26 +182,6 @@ class MethodResult:
     detail: Any = None
 
 
-def _flight_grid(duration: float, dt: float) -> np.ndarray:
-    n = max(2, int(math.ceil(duration / dt - 1e-9)) + 1)
-    return np.linspace(0.0, duration, n)
-
-
-def _ballistic(t0: float, com0: np.ndarray, vel0: np.ndarray, y_LA: float, g: float, dt: float):
-    """Eq. 9 from a lift-off state: returns (tau grid, com (n,2), vel (n,2), duration)."""
-    vy = float(vel0[1])
-    disc = vy * vy - 2.0 * g * y_LA
-    if disc < 0.0:
-        raise ValueError(f"the trunk CoM never reaches y_LO + y_LA (v_LOy = {vy:g} m/s, y_LA = {y_LA:g} m)")
-    duration = (vy + math.sqrt(disc)) / g
-    if duration <= 0.0:
-        raise ValueError(f"y_LA = {y_LA:g} m must lie below the lift-off point (y_LA < 0 or v_LOy > 0)")
-    tau = _flight_grid(duration, dt)
-    com = np.column_stack([com0[0] + vel0[0] * tau, com0[1] + vy * tau - 0.5 * g * tau ** 2])
-    vel = np.column_stack([np.full_like(tau, vel0[0]), vy - g * tau])
-    return tau, com, vel, duration
-
-
 def paper_synthesis(rigid_flight: Any, full: FullModelResult, motion: SpineMotion, start: FlexibleStart,
                     *, dt: float, robot: Any = None, rigid_grid: Any = None, torque_grid: Any = None) -> MethodResult:
     """Eq. 24-26 from lambda_flex of ``full`` (on its take-off grid), then eq. 9.
@@ -244,64 +227,265 @@ def paper_synthesis(rigid_flight: Any, full: FullModelResult, motion: SpineMotio
     case = rigid_flight.case
     t = np.asarray(full.takeoff.t, dtype=float)
     lam = np.asarray(full.takeoff.force, dtype=float)
-    m0, mB, mF, lF, g = float(robot.m0), float(robot.m_bB), float(robot.m_bF), float(robot.l_bF), float(robot.g)
     if rigid_grid is None:
         rigid_grid = rigid_coordinates(rigid_flight, t=t)
-    phi_b = np.asarray(rigid_grid.q, dtype=float)[:, 2]
-    omega_b = np.asarray(rigid_grid.qd, dtype=float)[:, 2]
-    alpha_b = np.asarray(rigid_grid.qdd, dtype=float)[:, 2]
-    phi_s = motion.angle(t)
-    rate_s = motion.rate(t)
-    v_st = np.array([float(case.v_STx), float(case.v_STy)])
-
-    # eq. 24: rear trunk (and the force-driven part of the front trunk)
-    acc = lam / m0 - np.array([0.0, g])
-    v_bB = v_st + np.column_stack([cumulative_integral(t, acc[:, 0]), cumulative_integral(t, acc[:, 1])])
-    # eq. 25: the front trunk's swing about the spine joint, rear trunk at the rigid attitude
-    psi = phi_s + phi_b
-    v_star = 0.5 * rate_s[:, None] * lF * np.column_stack([-np.sin(psi), np.cos(psi)])
-    v_bF = v_bB + v_star
-    # eq. 26
-    v_c = (mB * v_bB + mF * v_bF) / m0
-    com = start.com + np.column_stack([cumulative_integral(t, v_c[:, 0]), cumulative_integral(t, v_c[:, 1])])
-
-    J = trunk_inertia(robot)
-    J_S = spine_inertia(robot)
     if torque_grid is None:
         torque_grid = rigid_torques(rigid_flight, variant=full.torques, t=t)
     p_u = np.einsum("ij,ij->i", np.asarray(torque_grid.u, dtype=float), np.asarray(torque_grid.qd, dtype=float)[:, 4:])
     w_u = cumulative_integral(t, p_u)
+    phi_s = motion.angle(t)
+    rate_s = motion.rate(t)
+    rows = synthesis_rows(t, lam[None], phi_s[None], rate_s[None], rigid_grid, w_u[None],
+                          np.asarray(start.com, dtype=float)[None], np.array([float(motion.k_s)]), case=case,
+                          dt=dt, robot=robot)
+    if 0 in rows["errors"]:
+        raise ValueError(rows["errors"][0])
+    summary = synthesis_summaries(t, lam[None], rows, m0=float(robot.m0), g=float(robot.g))[0]
+    takeoff, flight = synthesis_phases(t, lam, phi_s, rate_s, w_u, rows, 0)
+    return MethodResult(method="paper", label=PAPER_LABEL, takeoff=takeoff, flight=flight, summary=summary,
+                        detail={"v_bB": rows["v_bB"][0], "v_star_bF": rows["v_star"][0], "v_bF": rows["v_bF"][0]})
+
+
+def synthesis_rows(t: np.ndarray, lam: np.ndarray, phi_s: np.ndarray, rate_s: np.ndarray, rigid_grid: Any,
+                   w_u: np.ndarray, start_com: np.ndarray, k_s: np.ndarray, *, case: Any, dt: float,
+                   robot: Any) -> Dict[str, Any]:
+    """Eq. 24-26 on the take-off and eq. 9's flight of F runs of one case on one take-off grid.
+
+    The one implementation of the paper's synthesis: :func:`paper_synthesis` runs it for one
+    run (F = 1) and builds the phases from it (:func:`synthesis_phases`), the sweep's batch
+    for the flexible trunks of a case; :func:`synthesis_summaries` gives both their
+    summaries.  The rear trunk is at the rigid plan's attitude (``rigid_grid``: q, qd, qdd on
+    the grid ``t``); the flights are padded to the longest (``valid``, ``nfl``).
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        The take-off grid [s].
+    lam : ndarray, shape (F, n, 2)
+        lambda_flex, the full model's ground force on it [N].
+    phi_s, rate_s : ndarray, shape (F, n)
+        Eq. 22 [rad, rad/s].
+    rigid_grid : RigidCoordinates-like
+        ``q``, ``qd``, ``qdd`` (n, 12) of the rigid plan on ``t``.
+    w_u : ndarray, shape (F, n)
+        The joint torques' work along the plan [J] (information only).
+    start_com : ndarray, shape (F, 2)
+        The trunk CoM at touch-down (step 9) [m].
+    k_s : ndarray, shape (F,)
+        Eq. 21 [N m / rad].
+    case : Table5Case
+        ``v_STx``, ``v_STy``, ``y_LA``.
+    dt : float
+        Step of the flight grids [s].
+    robot : flexspine.Robot
+        Masses, lengths, gravity.
+
+    Returns
+    -------
+    dict
+        Take-off (F, n[, 2]): ``v_bB``, ``v_star``, ``v_bF``, ``v_c``, ``com``, ``energy``
+        (:func:`~flexspine.paper.energy.point_mass_energy_rows`), ``phi_b``, ``omega_b``
+        (n,); ``shift`` (F, 2), ``speed_star`` (F, n); flight (F, K[, 2]): ``tau``, ``f_x``,
+        ``f_y``, ``f_vel``, ``theta``, ``e_trans``, ``e_grav``, ``e_total``, ``res_fl``,
+        ``valid``, ``nfl`` (F,), ``e_rot`` (float), ``e_spring``, ``phi_lock``, ``work0`` (F,);
+        ``errors``: row -> message of a synthesis that never reaches the landing height.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> from flexspine.paper.coordinates import rigid_coordinates
+    >>> t, m = np.asarray(res.full.takeoff.t), res.motion
+    >>> two = lambda x: np.stack([x, x])
+    >>> rows = synthesis_rows(t, two(res.full.takeoff.force), two(m.angle(t)), two(m.rate(t)),
+    ...                       rigid_coordinates(res.rigid, t=t), np.zeros((2, len(t))), two(res.start.com),
+    ...                       np.array([m.k_s, m.k_s]), case=res.case, dt=1e-3, robot=res.rigid.robot)
+    >>> bool(np.array_equal(rows["com"][1], res.paper.takeoff.com)), rows["errors"]
+    (True, {})
+    """
+    m0, mB, mF, lF, g = float(robot.m0), float(robot.m_bB), float(robot.m_bF), float(robot.l_bF), float(robot.g)
+    F = lam.shape[0]
+    phi_b = np.asarray(rigid_grid.q, dtype=float)[:, 2]
+    omega_b = np.asarray(rigid_grid.qd, dtype=float)[:, 2]
+    alpha_b = np.asarray(rigid_grid.qdd, dtype=float)[:, 2]
+    v_st = np.array([float(case.v_STx), float(case.v_STy)])
+
+    # eq. 24: rear trunk (and the force-driven part of the front trunk)
+    acc = lam / m0 - np.array([0.0, g])
+    ia = cumulative_integral_rows(t, np.concatenate([acc[:, :, 0], acc[:, :, 1]]))
+    v_bB = v_st + np.stack([ia[0:F], ia[F:2 * F]], axis=-1)                        # (F, n, 2)
+    # eq. 25: the front trunk's swing about the spine joint, rear trunk at the rigid attitude
+    psi = phi_s + phi_b
+    v_star = 0.5 * rate_s[:, :, None] * lF * np.stack([-np.sin(psi), np.cos(psi)], axis=-1)
+    v_bF = v_bB + v_star
+    # eq. 26
+    v_c = (mB * v_bB + mF * v_bF) / m0
+    ratio_mF = mF / m0
+    second = cumulative_integral_rows(t, np.concatenate([v_c[:, :, 0], v_c[:, :, 1],
+                                                         ratio_mF * v_star[:, :, 0], ratio_mF * v_star[:, :, 1]]))
+    com = start_com[:, None, :] + np.stack([second[0:F], second[F:2 * F]], axis=-1)
+    shift = np.stack([second[2 * F:3 * F, -1], second[3 * F:4 * F, -1]], axis=1)
+    J = trunk_inertia(robot)
+    J_S = spine_inertia(robot)
     rot = 0.5 * J * omega_b ** 2 + 0.5 * J_S * rate_s ** 2
-    spring = 0.5 * motion.k_s * phi_s ** 2
+    spring = 0.5 * k_s[:, None] * phi_s ** 2
     # the swing's power J_S phidot phidd balances the spring's (eq. 17) -- the oscillator is closed
-    e_to = point_mass_energy(t, com, v_c, lam, m0=m0, g=g, rotational=rot, moment_power=J * omega_b * alpha_b,
-                             spring=spring, work_torques=w_u)
-    takeoff = PaperPhase(t=t, com=com, com_vel=v_c, phi_B=phi_b, omega_B=omega_b, phi_F=phi_b + phi_s,
-                         spine_angle=phi_s, spine_rate=rate_s, force=lam, energy=e_to)
+    energy = point_mass_energy_rows(t, com, v_c, lam, m0=m0, g=g, rotational=rot, moment_power=J * omega_b * alpha_b,
+                                    spring=spring, work0=np.zeros(F))
 
     # eq. 9 from the synthesised lift-off state; the spine locked at -phi_s0, the rear trunk spinning on
-    t_lo = float(t[-1])
-    tau, f_com, f_vel, duration = _ballistic(t_lo, com[-1], v_c[-1], float(case.y_LA), g, dt)
+    y_LA = float(case.y_LA)
+    vy = v_c[:, -1, 1]
+    vx = v_c[:, -1, 0]
+    disc = vy * vy - 2.0 * g * y_LA
+    errors: Dict[int, str] = {}
+    duration = np.full(F, np.nan)
+    for i in range(F):
+        if disc[i] < 0.0:
+            errors[i] = (f"the trunk CoM never reaches y_LO + y_LA (v_LOy = {float(vy[i]):g} m/s, "
+                         f"y_LA = {y_LA:g} m)")
+            continue
+        d = (float(vy[i]) + math.sqrt(float(disc[i]))) / g
+        if d <= 0.0:
+            errors[i] = f"y_LA = {y_LA:g} m must lie below the lift-off point (y_LA < 0 or v_LOy > 0)"
+            continue
+        duration[i] = d
+    ok = np.array([i not in errors for i in range(F)], dtype=bool)
+    # the grid of each flight: numpy.linspace(0, duration, nfl) (k * step, the last sample the duration)
+    nfl = np.where(ok, np.maximum(2, np.ceil(np.where(ok, duration, 0.0) / dt - 1e-9).astype(int) + 1), 2)
+    K = int(np.max(nfl))
+    kk = np.arange(K, dtype=float)
+    dur = np.where(ok, duration, 1.0)
+    step = dur / (nfl - 1)
+    tau = kk[None, :] * step[:, None]
+    tau[np.arange(F), nfl - 1] = dur
+    valid = kk[None, :] < nfl[:, None]
+    com_lo = com[:, -1, :]
+    f_x = com_lo[:, 0:1] + vx[:, None] * tau
+    f_y = com_lo[:, 1:2] + vy[:, None] * tau - 0.5 * g * tau ** 2
+    f_vy = vy[:, None] - g * tau
+    f_vx = np.broadcast_to(vx[:, None], tau.shape)
+    f_vel = np.stack([f_vx, f_vy], axis=-1)
     theta = phi_b[-1] + omega_b[-1] * tau
-    n = len(tau)
-    phi_lock = float(phi_s[-1])
-    e_fl = point_mass_energy(t_lo + tau, f_com, f_vel, np.zeros((n, 2)), m0=m0, g=g,
-                             rotational=np.full(n, 0.5 * J * omega_b[-1] ** 2), moment_power=np.zeros(n),
-                             spring=np.full(n, 0.5 * motion.k_s * phi_lock ** 2), work_torques=np.full(n, w_u[-1]),
-                             work0=float(e_to.work_ground[-1]), reference=e_to.reference)
-    flight = PaperPhase(t=t_lo + tau, com=f_com, com_vel=f_vel, phi_B=theta, omega_B=np.full(n, omega_b[-1]),
-                        phi_F=theta + phi_lock, spine_angle=np.full(n, phi_lock), spine_rate=np.zeros(n),
-                        force=np.zeros((n, 2)), energy=e_fl)
-    shift = np.column_stack([cumulative_integral(t, mF / m0 * v_star[:, 0]),
-                             cumulative_integral(t, mF / m0 * v_star[:, 1])])
-    speed_star = np.linalg.norm(v_star, axis=1)
+    # point_mass_energy of the flight: no force and no moment, so the ground's work stays at lift-off's
+    e_trans = 0.5 * m0 * dot_rows(f_vel, f_vel)
+    e_grav = m0 * g * f_y
+    e_rot = 0.5 * J * omega_b[-1] ** 2
+    phi_lock = phi_s[:, -1]
+    e_spring = 0.5 * k_s * phi_lock ** 2
+    work0 = energy["work_ground"][:, -1]
+    ref = energy["reference"]
+    e_total = (e_trans + e_rot) + (e_grav + e_spring[:, None])
+    res_fl = e_total - ref[:, None] - (0.0 + (work0[:, None] + 0.0))
+    return {"phi_b": phi_b, "omega_b": omega_b, "v_bB": v_bB, "v_star": v_star, "v_bF": v_bF, "v_c": v_c,
+            "com": com, "shift": shift, "speed_star": np.linalg.norm(v_star, axis=2), "energy": energy,
+            "errors": errors, "nfl": nfl, "tau": tau, "valid": valid, "f_x": f_x, "f_y": f_y, "f_vel": f_vel,
+            "theta": theta, "e_trans": e_trans, "e_grav": e_grav, "e_rot": e_rot, "e_spring": e_spring,
+            "phi_lock": phi_lock, "work0": work0, "e_total": e_total, "res_fl": res_fl, "w_u": w_u, "swing_mass": mF}
+
+
+def synthesis_summaries(t: np.ndarray, lam: np.ndarray, rows: Mapping[str, Any], *, m0: float,
+                        g: float) -> List[PaperSummary]:
+    """The :class:`PaperSummary` of each run of :func:`synthesis_rows` (:func:`summary_columns`).
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        The take-off grid [s].
+    lam : ndarray, shape (F, n, 2)
+        The ground force [N].
+    rows : dict
+        :func:`synthesis_rows`.
+    m0, g : float
+        Trunk mass [kg], gravity [m/s^2].
+
+    Returns
+    -------
+    list of PaperSummary
+        One per run (a run of ``rows["errors"]`` has a meaningless one).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> res.paper.summary.flight_end
+    'com_criterion'
+    """
+    F = lam.shape[0]
+    e = rows["energy"]
+    tau, kb = rows["tau"], rows["nfl"] - 1
+    ai = np.arange(F)
+    imp = cumulative_integral_rows(t, np.concatenate([lam[:, :, 0], lam[:, :, 1]]))[:, -1]
+    theta_end = rows["theta"][ai, kb]
+    values = summary_columns(
+        t, {"com": rows["com"], "com_vel": rows["v_c"], "force": lam, "impulse": np.stack([imp[:F], imp[F:]], axis=1),
+            "phi_B_LO": np.full(F, rows["phi_b"][-1]), "kinetic": e["translational"] + e["rotational"],
+            "total": e["total"], "residual": e["residual"], "spring_ST": e["spring"][:, 0],
+            "work_torques": rows["w_u"][:, -1], "work_constraints": np.zeros(F), "work_ground": e["work_ground"][:, -1]},
+        {"t": float(t[-1]) + tau, "com_x": rows["f_x"], "com_y": rows["f_y"], "residual": rows["res_fl"],
+         "valid": rows["valid"], "last": kb, "com_vel0": rows["f_vel"][:, 0], "phi_B_end": theta_end,
+         "phi_F_end": theta_end + rows["phi_lock"], "total_end": rows["e_total"][ai, kb]}, m0=m0, g=g)
     # eq. 26's swing term: momentum m_bF v*_bF without an external impulse (peak over the take-off; 0 at
     # both ends since phidot_s = 0 there) and the CoM shift it adds by lift-off
-    summary = PaperSummary(**method_summary(takeoff, flight, m0=m0, g=g), flight_end="com_criterion",
-                           swing_momentum_peak=float(mF * np.max(speed_star)),
-                           swing_shift_x=float(shift[-1, 0]), swing_shift_y=float(shift[-1, 1]))
-    return MethodResult(method="paper", label=PAPER_LABEL, takeoff=takeoff, flight=flight, summary=summary,
-                        detail={"v_bB": v_bB, "v_star_bF": v_star, "v_bF": v_bF})
+    values.update({"swing_momentum_peak": rows["swing_mass"] * np.max(rows["speed_star"], axis=1),
+                   "swing_shift_x": rows["shift"][:, 0], "swing_shift_y": rows["shift"][:, 1]})
+    return [PaperSummary(**r, flight_end="com_criterion") for r in summary_rows(values)]
+
+
+def synthesis_phases(t: np.ndarray, lam: np.ndarray, phi_s: np.ndarray, rate_s: np.ndarray, w_u: np.ndarray,
+                     rows: Mapping[str, Any], i: int) -> Tuple[PaperPhase, PaperPhase]:
+    """The take-off and flight :class:`PaperPhase` of run ``i`` of :func:`synthesis_rows`.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        The take-off grid [s].
+    lam : ndarray, shape (n, 2)
+        Run i's ground force [N].
+    phi_s, rate_s, w_u : ndarray, shape (n,)
+        Run i's eq. 22 and joint work.
+    rows : dict
+        :func:`synthesis_rows`.
+    i : int
+        The run.
+
+    Returns
+    -------
+    (PaperPhase, PaperPhase)
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> res = flexible_flight(table5()[0], math.radians(-25), dt=1e-3)
+    >>> bool(res.paper.flight.t[0] == res.paper.takeoff.t[-1])
+    True
+    """
+    e = rows["energy"]
+    n = len(t)
+    phi_b, omega_b = rows["phi_b"], rows["omega_b"]
+    e_to = EnergySeries(t=t, translational=e["translational"][i], rotational=np.array(e["rotational"][i]),
+                        gravity=e["gravity"][i], spring=np.array(e["spring"][i]), work_torques=w_u,
+                        work_constraints=np.zeros(n), work_ground=e["work_ground"][i],
+                        reference=float(e["reference"][i]), in_balance=("work_ground",))
+    takeoff = PaperPhase(t=t, com=rows["com"][i], com_vel=rows["v_c"][i], phi_B=phi_b, omega_B=omega_b,
+                         phi_F=phi_b + phi_s, spine_angle=phi_s, spine_rate=rate_s, force=lam, energy=e_to)
+    k = int(rows["nfl"][i])
+    t_fl = float(t[-1]) + rows["tau"][i, :k]
+    phi_lock = float(rows["phi_lock"][i])
+    theta = rows["theta"][i, :k]
+    e_fl = EnergySeries(t=t_fl, translational=rows["e_trans"][i, :k], rotational=np.full(k, rows["e_rot"]),
+                        gravity=rows["e_grav"][i, :k], spring=np.full(k, rows["e_spring"][i]),
+                        work_torques=np.full(k, w_u[-1]), work_constraints=np.zeros(k),
+                        work_ground=float(rows["work0"][i]) + np.zeros(k), reference=float(e["reference"][i]),
+                        in_balance=("work_ground",))
+    flight = PaperPhase(t=t_fl, com=np.column_stack([rows["f_x"][i, :k], rows["f_y"][i, :k]]),
+                        com_vel=np.array(rows["f_vel"][i, :k]), phi_B=theta, omega_B=np.full(k, omega_b[-1]),
+                        phi_F=theta + phi_lock, spine_angle=np.full(k, phi_lock), spine_rate=np.zeros(k),
+                        force=np.zeros((k, 2)), energy=e_fl)
+    return takeoff, flight
 
 
 def paper_baseline(run: "FlexibleFlightResult") -> MethodResult:

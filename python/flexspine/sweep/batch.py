@@ -32,8 +32,9 @@ from typing import Any, Dict, List, Sequence, Tuple
 import numpy as np
 
 from ..numerics.roots import newton_in_bracket
-from ..paper.flexible import summary_columns, summary_rows
-from ..paper.records import FullModelSummary, PaperSummary
+from ..paper.energy import dot_rows
+from ..paper.flexible import summary_columns, summary_rows, synthesis_rows, synthesis_summaries
+from ..paper.records import FullModelSummary
 
 __all__ = ["finish_group", "cumulative_integral_rows", "BatchUnsupported"]
 
@@ -78,33 +79,17 @@ def cumulative_integral_rows(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     >>> bool(np.array_equal(out[1], cumulative_integral(t, y[1])))
     True
     """
-    from flexspine.numerics.integrals import _cubic_weights
+    from flexspine.numerics.integrals import cumulative_integral_rows as rows
 
     t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
     h = np.diff(t)
     if t.ndim != 1 or len(t) < 3 or not np.all(h > 0.0):
         raise BatchUnsupported("the take-off grid must have >= 3 increasing samples")
-    nodes, w = _cubic_weights(t)
-    pieces = np.empty((y.shape[0], len(h)))
-    for r in range(y.shape[0]):            # the per-case call's einsum on each row (same summation)
-        pieces[r] = np.einsum("ij,ij->i", w, y[r][nodes])
-    out = np.zeros(y.shape)
-    out[:, 1:] = np.cumsum(h * pieces, axis=1)
-    return out
+    return rows(t, y)
 
 
-def _dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``einsum("ij,ij->i")`` over the last axis of stacks of any shape.
-
-    The stacks are flattened to two contiguous (N, m) operands, the layout of the
-    per-case calls, so that einsum sums in the same order (bit for bit).
-    """
-    m = a.shape[-1]
-    shape = np.broadcast_shapes(a.shape, b.shape)
-    a2 = np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, m)
-    b2 = np.ascontiguousarray(np.broadcast_to(b, shape)).reshape(-1, m)
-    return np.einsum("ij,ij->i", a2, b2).reshape(shape[:-1])
+#: ``einsum("ij,ij->i")`` over the last axis of stacks, each row as the 2-D call (bit for bit).
+_dot_rows = dot_rows
 
 
 def _root(y0: float, vy: float, g: float, w: float, d0: float, d1: float, lo: float, hi: float) -> float:
@@ -210,8 +195,6 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
     from flexspine import JointLock
     from flexspine.ground import BELOW_GROUND_TOL
     from flexspine.paper.fullmodel import _FRONT_TOES, _crossing_time
-    from flexspine.paper.rigid import trunk_inertia
-    from flexspine.paper.spine import spine_inertia
 
     from .methods import run_verdict, takeoff_verdict
 
@@ -274,8 +257,7 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
     rows = [power_u, power_c, force[:, :, 0], force[:, :, 1]]
     m0, g = float(robot.m0), float(robot.g)
     if want_paper and flex:
-        P = _paper_takeoff(ctxs, flex, t, force, robot)
-        rows += [P["acc"][:, :, 0], P["acc"][:, :, 1]]
+        P = _paper_takeoff(ctxs, flex, t)
     ints = cumulative_integral_rows(t, np.concatenate(rows, axis=0))
     w_u, w_c = 0.0 + ints[0:B], 0.0 + ints[B:2 * B]
     impulse = ints[2 * B:4 * B, -1]
@@ -391,8 +373,7 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
 
                 out[b]["paper"] = (METHODS["paper"].run(ctxs[b]), "ok", "")
         if flex:
-            _paper_finish(ctxs, flex, t, force, robot, P, ints[4 * B:], impulse_xy, out, m0, g,
-                          trunk_inertia(robot), spine_inertia(robot))
+            _paper_finish(ctxs, flex, t, force, robot, P, out, m0, g)
             for b in flex:                  # the verdict of the take-off whose ground force it uses
                 metrics, status, _ = out[b]["paper"]
                 if status == "ok":
@@ -414,28 +395,24 @@ def _angles(motion: Any, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     return hit
 
 
-def _paper_takeoff(ctxs: Sequence[Any], flex: List[int], t: np.ndarray, force: np.ndarray, robot: Any) -> Dict[str, Any]:
-    """The parts of ``paper_synthesis`` before the first integrals (eq. 24's acceleration, eq. 22)."""
-    m0, g = float(robot.m0), float(robot.g)
-    lam = force[flex]
-    acc = lam / m0 - np.array([0.0, g])
+def _paper_takeoff(ctxs: Sequence[Any], flex: List[int], t: np.ndarray) -> Dict[str, Any]:
+    """Eq. 22 of the flexible cases ``flex`` on the take-off grid (kept per chunk, :func:`_angles`)."""
     phi_s, rate_s = [], []
     for b in flex:
         a, r = _angles(ctxs[b].plan.spine_motion, t)
         phi_s.append(a)
         rate_s.append(r)
-    return {"acc": acc, "phi_s": np.stack(phi_s), "rate_s": np.stack(rate_s)}
+    return {"phi_s": np.stack(phi_s), "rate_s": np.stack(rate_s)}
 
 
-def _paper_finish(ctxs, flex, t, force, robot, P, ints, impulse_xy, out, m0, g, J, J_S) -> None:
-    """``paper_synthesis`` and ``method_summary`` for the flexible cases ``flex`` of a group."""
+def _paper_finish(ctxs, flex, t, force, robot, P, out, m0, g) -> None:
+    """The paper's method of the flexible cases ``flex`` of a group: ``flexible.synthesis_rows`` and
+    ``synthesis_summaries``, the functions ``paper_synthesis`` runs for one case."""
     from flexspine.numerics.integrals import cumulative_integral
     from flexspine.paper.torques import rigid_torques
 
-    F = len(flex)
     ctx0 = ctxs[flex[0]]
     rf, case = ctx0.rigid, ctx0.case
-    mB, mF, lF = float(robot.m_bB), float(robot.m_bF), float(robot.l_bF)
     lam = force[flex]
     torques = {ctxs[b].plan.torques for b in flex}
     grids = {}
@@ -451,98 +428,17 @@ def _paper_finish(ctxs, flex, t, force, robot, P, ints, impulse_xy, out, m0, g, 
             ctx0.cache[wkey] = cumulative_integral(t, p_u)
         grids[tq] = (rg, ctx0.cache[wkey])
     rg = grids[ctx0.plan.torques][0]
-    phi_b = np.asarray(rg.q, dtype=float)[:, 2]
-    omega_b = np.asarray(rg.qd, dtype=float)[:, 2]
-    alpha_b = np.asarray(rg.qdd, dtype=float)[:, 2]
     w_u = np.stack([grids[ctxs[b].plan.torques][1] for b in flex])                 # (F, n)
-    phi_s, rate_s = P["phi_s"], P["rate_s"]
-    v_st = np.array([float(case.v_STx), float(case.v_STy)])
-    ia = ints                                                                       # acc x (F), acc y (F)
-    v_bB = v_st + np.stack([ia[0:F], ia[F:2 * F]], axis=-1)                         # (F, n, 2)
-    psi = phi_s + phi_b
-    v_star = 0.5 * rate_s[:, :, None] * lF * np.stack([-np.sin(psi), np.cos(psi)], axis=-1)
-    v_bF = v_bB + v_star
-    v_c = (mB * v_bB + mF * v_bF) / m0
-    ratio_mF = mF / m0
-    second = cumulative_integral_rows(t, np.concatenate([v_c[:, :, 0], v_c[:, :, 1],
-                                                         ratio_mF * v_star[:, :, 0], ratio_mF * v_star[:, :, 1]]))
     start_com = np.stack([np.asarray(ctxs[b].plan.start.com, dtype=float) for b in flex])
-    com = start_com[:, None, :] + np.stack([second[0:F], second[F:2 * F]], axis=-1)
-    shift_x, shift_y = second[2 * F:3 * F, -1], second[3 * F:4 * F, -1]
     k_s = np.array([float(ctxs[b].plan.spine_motion.k_s) for b in flex])
-    rot = 0.5 * J * omega_b ** 2 + 0.5 * J_S * rate_s ** 2
-    spring = 0.5 * k_s[:, None] * phi_s ** 2
-    # point_mass_energy of the take-off
-    trans = 0.5 * m0 * _dot_rows(v_c, v_c)
-    grav = m0 * g * com[:, :, 1]
-    power = _dot_rows(lam, v_c) + J * omega_b * alpha_b
-    w_g = 0.0 + cumulative_integral_rows(t, power)
-    total = (trans + rot) + (grav + spring)
-    ref = trans[:, 0] + rot[:, 0] + grav[:, 0] + spring[:, 0] - 0.0
-    res_to = total - ref[:, None] - (0.0 + w_g)
-
-    # eq. 9 from the synthesised lift-off state (flexible._ballistic), on padded flight grids
-    dt = float(ctx0.dt)
-    y_LA = float(case.y_LA)
-    vy = v_c[:, -1, 1]
-    vx = v_c[:, -1, 0]
-    disc = vy * vy - 2.0 * g * y_LA
-    errors: Dict[int, str] = {}
-    duration = np.full(F, np.nan)
-    for i in range(F):
-        if disc[i] < 0.0:
-            errors[i] = (f"ValueError: the trunk CoM never reaches y_LO + y_LA (v_LOy = {float(vy[i]):g} m/s, "
-                         f"y_LA = {y_LA:g} m)")
-            continue
-        d = (float(vy[i]) + math.sqrt(float(disc[i]))) / g
-        if d <= 0.0:
-            errors[i] = f"ValueError: y_LA = {y_LA:g} m must lie below the lift-off point (y_LA < 0 or v_LOy > 0)"
-            continue
-        duration[i] = d
-    ok = np.array([i not in errors for i in range(F)])
-    nfl = np.where(ok, np.maximum(2, np.ceil(np.where(ok, duration, 0.0) / dt - 1e-9).astype(int) + 1), 2)
-    K = int(np.max(nfl))
-    kk = np.arange(K, dtype=float)
-    dur = np.where(ok, duration, 1.0)
-    step = dur / (nfl - 1)
-    tau = kk[None, :] * step[:, None]                                   # numpy.linspace: k * step + 0, last = stop
-    tau[np.arange(F), nfl - 1] = dur
-    valid = kk[None, :] < nfl[:, None]
-    com_lo = com[:, -1, :]
-    f_x = com_lo[:, 0:1] + vx[:, None] * tau
-    f_y = com_lo[:, 1:2] + vy[:, None] * tau - 0.5 * g * tau ** 2
-    f_vy = vy[:, None] - g * tau
-    f_vx = np.broadcast_to(vx[:, None], tau.shape)
-    f_vel = np.stack([f_vx, f_vy], axis=-1)
-    e_trans = 0.5 * m0 * _dot_rows(f_vel, f_vel)
-    e_grav = m0 * g * f_y
-    e_rot = 0.5 * J * omega_b[-1] ** 2
-    phi_lock = phi_s[:, -1]
-    e_spring = 0.5 * k_s * phi_lock ** 2
-    work0 = w_g[:, -1]
-    e_total = (e_trans + e_rot) + (e_grav + e_spring[:, None])
-    res_fl = e_total - ref[:, None] - (0.0 + (work0[:, None] + 0.0))
-    speed_star = np.linalg.norm(v_star, axis=2)
-    ai = np.arange(F)
-    kb = nfl - 1
-    theta_end = phi_b[-1] + omega_b[-1] * tau[ai, kb]
-    t_end = t[-1]
-    # the summary's definitions (flexible.summary_columns) on the synthesised take-off and eq. 9's flight
-    values = summary_columns(
-        t, {"com": com, "com_vel": v_c, "force": lam, "impulse": impulse_xy[flex], "phi_B_LO": np.full(F, phi_b[-1]),
-            "kinetic": trans + rot, "total": total, "residual": res_to, "spring_ST": spring[:, 0],
-            "work_torques": w_u[:, -1], "work_constraints": np.zeros(F), "work_ground": w_g[:, -1]},
-        {"t": t_end + tau, "com_x": f_x, "com_y": f_y, "residual": res_fl, "valid": valid, "last": kb,
-         "com_vel0": f_vel[:, 0], "phi_B_end": theta_end, "phi_F_end": theta_end + phi_lock,
-         "total_end": e_total[ai, kb]}, m0=m0, g=g)
-    values.update({"swing_momentum_peak": mF * np.max(speed_star, axis=1), "swing_shift_x": shift_x,
-                   "swing_shift_y": shift_y})
-    summaries = summary_rows(values)
+    rows = synthesis_rows(t, lam, P["phi_s"], P["rate_s"], rg, w_u, start_com, k_s, case=case, dt=float(ctx0.dt),
+                          robot=robot)
+    summaries = synthesis_summaries(t, lam, rows, m0=m0, g=g)
     for i, b in enumerate(flex):
-        if i in errors:
-            out[b]["paper"] = ({}, "failed", errors[i])
-            continue
-        out[b]["paper"] = (PaperSummary(**summaries[i], flight_end="com_criterion"), "ok", "")
+        if i in rows["errors"]:
+            out[b]["paper"] = ({}, "failed", f"ValueError: {rows['errors'][i]}")
+        else:
+            out[b]["paper"] = (summaries[i], "ok", "")
 
 
 def _flight(robot: Any, q_lo: np.ndarray, qd_after: np.ndarray, t_lo: float, lifts: np.ndarray, k_s: np.ndarray,
