@@ -218,24 +218,25 @@ def dlqr(A: Any, B: Any, Q: Any = None, R: Any = None, *, tol: float = 1e-12, ma
     Ak, Gk, Hk = a.copy(), b @ np.linalg.solve(r, b.T), q.copy()
     eye = np.eye(n)
     converged = False
-    for _ in range(max_iter):
-        W = eye + Gk @ Hk
-        try:
-            WA = np.linalg.solve(W, Ak)
-            WG = np.linalg.solve(W, Gk)
-        except np.linalg.LinAlgError:
-            raise FeedbackError("the Riccati doubling met a singular matrix: (A, B) is not stabilisable "
-                                "or (A, Q) not detectable") from None
-        H_next = Hk + Ak.T @ Hk @ WA
-        G_next = Gk + Ak @ WG @ Ak.T
-        Ak = Ak @ WA
-        change = float(np.max(np.abs(H_next - Hk)))
-        Hk, Gk = 0.5 * (H_next + H_next.T), 0.5 * (G_next + G_next.T)
-        if not np.all(np.isfinite(Hk)):
-            break
-        if change <= tol * max(1.0, float(np.max(np.abs(Hk)))):
-            converged = True
-            break
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(max_iter):
+            W = eye + Gk @ Hk
+            try:
+                WA = np.linalg.solve(W, Ak)
+                WG = np.linalg.solve(W, Gk)
+            except np.linalg.LinAlgError:
+                raise FeedbackError("the Riccati doubling met a singular matrix: (A, B) is not stabilisable "
+                                    "or (A, Q) not detectable") from None
+            H_next = Hk + Ak.T @ Hk @ WA
+            G_next = Gk + Ak @ WG @ Ak.T
+            Ak = Ak @ WA
+            change = float(np.max(np.abs(H_next - Hk)))
+            Hk, Gk = 0.5 * (H_next + H_next.T), 0.5 * (G_next + G_next.T)
+            if not np.all(np.isfinite(Hk)):
+                break
+            if change <= tol * max(1.0, float(np.max(np.abs(Hk)))):
+                converged = True
+                break
     if not converged:
         raise FeedbackError(f"the Riccati doubling did not converge in {max_iter} steps: (A, B) is not stabilisable "
                             "or (A, Q) has an unstable mode Q does not see")
@@ -462,6 +463,9 @@ class FeedbackRun:
         Returns made.
     stopped : str or None
         Why the returns stopped early (an infeasible return, an input leaving its bounds), or None.
+    unpredicted : int
+        With ``disturbance``: returns the model could not predict (infeasible for the model);
+        the disturbance estimate of the previous return was kept for them.
     """
 
     states: np.ndarray
@@ -471,6 +475,7 @@ class FeedbackRun:
     outputs: np.ndarray
     returns: int
     stopped: Optional[str]
+    unpredicted: int = 0
 
     def __repr__(self) -> str:
         from .._repr import short_repr
@@ -561,6 +566,7 @@ def feedback_returns(map: Any, z_star: Any, p_star: Any, inputs: Sequence[Any], 
     if disturbance and not isinstance(gain, LinearFeedback):
         raise ValueError("disturbance=True needs gain as a LinearFeedback (its A and B give the target)")
     dz_t, du_t = np.zeros(zs.size), np.zeros(len(idx))
+    unpredicted = 0
     xi = np.zeros(0 if KI is None else KI.shape[1])
     states, applied, outs = [z.copy()], [], []
     stopped: Optional[str] = None
@@ -586,12 +592,10 @@ def feedback_returns(map: Any, z_star: Any, p_star: Any, inputs: Sequence[Any], 
             assert isinstance(gain, LinearFeedback)
             try:
                 predicted = np.asarray(map(z.copy(), p.copy()), dtype=float)
-            except InfeasibleStep as exc:
-                stopped = f"return {k + 1}: the model's prediction is infeasible: {exc.reason}"
-                z = z_next
-                states.append(z.copy())
-                break
-            dz_t, du_t = offset_target(gain.A, gain.B, z_next - predicted)
+            except InfeasibleStep:
+                unpredicted += 1     # the model cannot follow this return: keep the last estimate
+            else:
+                dz_t, du_t = offset_target(gain.A, gain.B, z_next - predicted)
         if output is not None:
             y = np.atleast_1d(np.asarray(output(z_next.copy(), p.copy(), target), dtype=float))
             outs.append(y)
@@ -606,4 +610,4 @@ def feedback_returns(map: Any, z_star: Any, p_star: Any, inputs: Sequence[Any], 
     return FeedbackRun(states=st, inputs=np.array(applied).reshape(-1, m),
                        deviations=np.linalg.norm(st - zs, axis=1), changes=np.linalg.norm(np.diff(st, axis=0), axis=1),
                        outputs=np.array(outs).reshape(len(outs), -1) if outs else np.zeros((len(applied), 0)),
-                       returns=len(applied), stopped=stopped)
+                       returns=len(applied), stopped=stopped, unpredicted=unpredicted)
