@@ -112,3 +112,14 @@ def test_a_flexible_flight_gives_short_typed_summaries():
     assert len(text) < 300 and text.startswith("FullModelSummary(v_LOx=") and "fields=" in text
     assert len(repr(res)) < 1000
     assert res.full.summary.peak_back_hip_torque == float(np.max(np.abs(res.full.detail.takeoff.u[:, [4, 6]])))
+
+
+def test_the_field_tables_of_docs_outputs_are_the_records():
+    from pathlib import Path
+
+    from flexspine._record import field_table
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "outputs.md").read_text()
+    for cls, own in ((FlightSummary, False), (PaperSummary, True), (FullModelSummary, True), (ConsistentSummary, True)):
+        table = "\n".join(field_table(cls, own=own))
+        assert table in text, f"docs/outputs.md lacks the field table of {cls.__name__}"
