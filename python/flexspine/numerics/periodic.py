@@ -880,7 +880,7 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
     update after each accepted step, ``J += (r_new - r - J delta) delta^T / (delta^T delta)``
     (one map evaluation per iteration instead of one per unknown, superlinear convergence);
     it is evaluated again when no damped step reduces ``|r|`` or a step reduces it by less
-    than a factor 4. The returned Jacobian is then
+    than a factor 10. The returned Jacobian is then
     the last updated one (not evaluated at the root): ``None`` is returned in its place."""
     x = x0.copy()
     try:
@@ -939,7 +939,7 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
                 J = J + np.outer(r_new - r - J @ delta, delta) / float(delta @ delta)
                 fresh = False
             if n_new < norm:
-                if broyden and n_new > 0.25 * norm:
+                if broyden and n_new > 0.1 * norm:
                     J = None    # a poor step: the updated Jacobian is not good enough, evaluate it again
                 x, r, norm = trial, r_new, n_new
                 mu = 0.0 if mu <= 1e-9 * big else mu / 10.0
