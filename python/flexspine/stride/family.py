@@ -1,0 +1,273 @@
+"""Families of periodic strides over speed and spine stiffness (docs/stride-families.md).
+
+:func:`stride_family` solves a periodic stride (:func:`flexspine.stride.find_periodic_stride`)
+at every point of a (speed, k_s) grid by natural-parameter continuation: along each k_s
+line the speeds are taken in increasing order and every solve starts from the previous
+point's orbit (``guess=orbit``: the search starts at it, with the square problem's two
+free parameters); when that fails the point is solved again from the designed guess. The first point of a line starts
+from the previous line's orbit at the same speed, else from the designed guess. A point
+whose solve fails is a row with ``status = "infeasible"`` and the solver's reason, never
+values; the next point then starts again from the designed guess.
+
+The spine: ``"rigid"`` (k_s plays no part: one row per speed, ``k_s`` nan), ``"passive"``
+(the spring k_s of the grid), ``"actuated"`` (no periodic solve exists for an actuated spine
+yet: every row is infeasible and says so). The stiffness axis is given in N m / rad
+(``k_s``) or as factors of eq. 21's stiffness at each speed (``k_s_factors``):
+
+    k_s,law(v) = pi^2 J_S f(v)^2 / beta(v)^2,   J_S = J_bF + m_bF c_bF^2           (eq. 21)
+
+with f, beta the gait laws (eq. 10) at the speed.
+
+:func:`write_family` writes the rows as one Parquet file (pyarrow), replaced whole or not at
+all. Large grids run their k_s lines in worker processes (``workers``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+
+from ..gait import gait_laws
+from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
+from .periodic import DEFAULT_FREE, PERIODIC_SPINES, SPEED_RANGE, find_periodic_stride
+
+__all__ = ["stride_family", "write_family", "k_s_law", "FAMILY_SPINES", "FAMILY_COLUMNS", "MAP_QUANTITIES"]
+
+#: The spines of a family.
+FAMILY_SPINES = ("rigid", "passive", "actuated")
+#: The columns of a family's table, with units.
+FAMILY_COLUMNS = {
+    "spine": "", "speed": "m/s", "k_s": "N m/rad", "k_s_factor": "1 (of eq. 21)", "status": "", "reason": "",
+    "warm_start": "", "average_speed": "m/s", "stride_length": "m", "stride_time": "s", "residual": "",
+    "cost_of_transport": "1", "spectral_radius": "1", "stable": "", "phi_s0": "rad", "phi_s0_deg": "deg",
+    "phi_B": "rad", "spring_energy": "J", "spring_peak": "J", "peak_ground_force": "N",
+    "peak_ground_force_weights": "1", "friction_demand": "1", "flags": "", "solve_time": "s",
+}
+#: The quantities of the family's maps (column, label).
+MAP_QUANTITIES = (("cost_of_transport", "cost of transport"), ("spectral_radius", "largest |multiplier|"),
+                  ("phi_s0_deg", "phi_s0 at touch-down [deg]"),
+                  ("peak_ground_force_weights", "peak ground force [weights]"),
+                  ("friction_demand", "friction demand |lambda_x| / lambda_y"))
+
+
+def k_s_law(robot: Any, speed: float) -> float:
+    """Eq. 21's spine stiffness at ``speed`` [N m / rad] (gait laws f, beta of eq. 10).
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        Its front trunk gives J_S = J_bF + m_bF c_bF^2.
+    speed : float
+        [m/s].
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> round(k_s_law(flexspine.Robot.bqr3(), 3.5), 3)
+    233.275
+    """
+    laws = gait_laws(float(speed))
+    J_S = float(robot.J_bF) + float(robot.m_bF) * float(robot.c_bF) ** 2
+    return math.pi ** 2 * J_S * float(laws.f) ** 2 / float(laws.beta) ** 2
+
+
+def _stance_peaks(orbit: Any, robot: Any) -> Dict[str, float]:
+    stances = orbit.record.stances
+    peak = max(float(s.peak_normal_force) for s in stances)
+    mu = max(float(s.friction.mu) for s in stances)
+    weight = float(robot.total_mass) * float(robot.g)
+    return {"peak_ground_force": peak, "peak_ground_force_weights": peak / weight, "friction_demand": mu}
+
+
+def _row(spine: str, speed: float, k_s: float, factor: float) -> Dict[str, Any]:
+    row: Dict[str, Any] = {c: math.nan for c in FAMILY_COLUMNS}
+    row.update(spine=spine, speed=float(speed), k_s=float(k_s), k_s_factor=float(factor), status="infeasible",
+               reason="", warm_start=False, stable=False, flags="")
+    return row
+
+
+def _solve(robot: Any, spine: str, speed: float, guess: Any, options: Dict[str, Any]) -> Any:
+    """A cold solve from the designed guess, or a warm one from the previous orbit: then the search's free
+    parameters are the square problem's (DEFAULT_FREE), the step of natural-parameter continuation."""
+    opts = dict(options)
+    if guess is not None:
+        opts.setdefault("search_free", DEFAULT_FREE)
+    return find_periodic_stride(robot, speed, spine=spine, guess=guess, **opts)
+
+
+def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
+          options: Dict[str, Any]) -> List[Dict[str, Any]]:
+    """One line of the grid: the speeds in order at one stiffness (or one factor of eq. 21)."""
+    from ..robot import Robot
+
+    base = Robot.from_dict(robot_dict)
+    rows = []
+    previous = None
+    for speed, factor in zip(speeds, factors):
+        ks = float(k_s) if math.isnan(factor) else factor * k_s_law(base, speed)
+        row = _row(spine, speed, ks if spine != "rigid" else math.nan, factor)
+        if spine == "actuated":
+            row["reason"] = ("no periodic solve for an actuated spine: find_periodic_stride solves the spines "
+                             f"{PERIODIC_SPINES}")
+            rows.append(row)
+            continue
+        robot = base if spine == "rigid" else base.replace(k_s=ks)
+        t0 = time.perf_counter()
+        orbit = None
+        guesses: tuple = (previous, None) if previous is not None else (None,)
+        for guess in guesses:
+            try:
+                orbit = _solve(robot, spine, speed, guess, options)
+                row["warm_start"] = guess is not None
+                break
+            except (PeriodicOrbitError, InfeasibleStep, ValueError) as exc:
+                row["reason"] = f"{type(exc).__name__}: {exc}"
+        row["solve_time"] = time.perf_counter() - t0
+        if orbit is None:
+            previous = None
+            rows.append(row)
+            continue
+        previous = orbit
+        row.update(status="ok", reason="", average_speed=orbit.average_speed, stride_length=orbit.stride_length,
+                   stride_time=orbit.stride_time, residual=orbit.residual, cost_of_transport=orbit.cost_of_transport,
+                   spectral_radius=orbit.spectral_radius, stable=bool(orbit.stable), phi_s0=orbit.phi_s0,
+                   phi_s0_deg=math.degrees(orbit.phi_s0), phi_B=float(orbit.state.phi_B),
+                   spring_energy=orbit.spring_energy, spring_peak=orbit.spring_peak,
+                   flags="; ".join(orbit.flags), **_stance_peaks(orbit, robot))
+        rows.append(row)
+    return rows
+
+
+def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence[float]] = None,
+                  k_s_factors: Optional[Sequence[float]] = None, spine: str = "passive", workers: int = 1,
+                  n_returns: int = 1, **options: Any) -> List[Dict[str, Any]]:
+    """Periodic strides over a (speed, k_s) grid by natural-parameter continuation.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot (its k_s is replaced by the grid's for a passive spine).
+    speeds : sequence of float
+        Average speeds [m/s] in :data:`~flexspine.stride.periodic.SPEED_RANGE`, at least one.
+    k_s : sequence of float, optional
+        Spring stiffnesses [N m / rad], >= 0.
+    k_s_factors : sequence of float, optional
+        Stiffnesses as factors (> 0) of eq. 21's at each speed (:func:`k_s_law`); default
+        (neither given) the robot's own k_s. Not both.
+    spine : {"rigid", "passive", "actuated"}
+        The spine (:data:`FAMILY_SPINES`).
+    workers : int
+        Processes for the k_s lines (1: this process).
+    n_returns : int
+        Strides re-simulated per orbit for the observed growth (``find_periodic_stride``).
+    **options
+        Passed to :func:`~flexspine.stride.find_periodic_stride` (``dt``, ``tol``, ...).
+
+    Returns
+    -------
+    list of dict
+        One row per grid point (rigid: per speed), columns :data:`FAMILY_COLUMNS`; a point
+        without a periodic stride has ``status = "infeasible"`` and its ``reason``, its values nan.
+
+    Raises
+    ------
+    ValueError
+        Bad speeds, stiffnesses, spine or workers.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> rows = stride_family(flexspine.Robot.bqr3(), [3.5], spine="actuated", k_s_factors=[1.0])
+    >>> rows[0]["status"], rows[0]["reason"][:39]
+    ('infeasible', 'no periodic solve for an actuated spine')
+    """
+    if spine not in FAMILY_SPINES:
+        raise ValueError(f"spine must be one of {FAMILY_SPINES}, got {spine!r}")
+    if not hasattr(robot, "to_dict") or not hasattr(robot, "total_mass"):
+        raise ValueError(f"robot must be a flexspine.Robot, got {type(robot).__name__}")
+    try:
+        v = np.array(speeds, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"speeds must be numbers [m/s], got {speeds!r}") from None
+    if v.size == 0 or not np.all(np.isfinite(v)) or np.any(v < SPEED_RANGE[0]) or np.any(v > SPEED_RANGE[1]):
+        raise ValueError(f"speeds must be finite, at least one, in [{SPEED_RANGE[0]}, {SPEED_RANGE[1]}] m/s, got {speeds!r}")
+    v = np.sort(v)
+    if k_s is not None and k_s_factors is not None:
+        raise ValueError("give k_s or k_s_factors, not both")
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not 1 <= int(workers) <= 256:
+        raise ValueError(f"workers must be an integer in [1, 256], got {workers!r}")
+    lines: List[tuple] = []
+    if spine == "rigid":
+        lines.append((math.nan, [math.nan] * v.size))
+    elif k_s_factors is not None:
+        f = np.array(k_s_factors, dtype=float).reshape(-1)
+        if f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0.0):
+            raise ValueError(f"k_s_factors must be finite numbers > 0, at least one, got {k_s_factors!r}")
+        lines += [(math.nan, [float(x)] * v.size) for x in f]
+    else:
+        ks = np.array([robot.k_s] if k_s is None else k_s, dtype=float).reshape(-1)
+        if ks.size == 0 or not np.all(np.isfinite(ks)) or np.any(ks < 0.0):
+            raise ValueError(f"k_s must be finite stiffnesses >= 0 N m/rad, at least one, got {k_s!r}")
+        lines += [(float(x), [math.nan] * v.size) for x in ks]
+    opts = dict(options, n_returns=n_returns)
+    speeds_list = [float(x) for x in v]
+    data = robot.to_dict()
+    if int(workers) == 1 or len(lines) == 1:
+        out: List[Dict[str, Any]] = []
+        for ks_value, factors in lines:
+            out += _line(data, spine, speeds_list, ks_value, factors, opts)
+        return out
+    with ProcessPoolExecutor(max_workers=min(int(workers), len(lines))) as pool:
+        futures = [pool.submit(_line, data, spine, speeds_list, ks_value, factors, opts) for ks_value, factors in lines]
+        out = []
+        for fut in futures:
+            out += fut.result()
+    return out
+
+
+def write_family(rows: Sequence[Dict[str, Any]], path: str) -> str:
+    """Write a family's rows as one Parquet file (replaced whole or not at all).
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        From :func:`stride_family`.
+    path : str
+        The ``.parquet`` file.
+
+    Returns
+    -------
+    str
+        The path written.
+
+    Raises
+    ------
+    ValueError
+        No rows, or rows without the family's columns.
+    ImportError
+        Without pyarrow (the ``sweep`` extra).
+    """
+    from .._atomic import atomic_write_file
+    from .._extras import require
+
+    pa = require("pyarrow", "sweep", user="flexspine.stride.family")
+    pq = require("pyarrow.parquet", "sweep", user="flexspine.stride.family")
+    if not rows:
+        raise ValueError("rows must hold at least one row")
+    missing = [c for c in FAMILY_COLUMNS if c not in rows[0]]
+    if missing:
+        raise ValueError(f"rows miss the family columns {missing}")
+    columns = {c: [r[c] for r in rows] for c in FAMILY_COLUMNS}
+    table = pa.table(columns)
+    table = table.replace_schema_metadata({f"unit:{c}": u for c, u in FAMILY_COLUMNS.items() if u})
+    with atomic_write_file(path) as tmp:
+        pq.write_table(table, tmp)
+    return str(path)
