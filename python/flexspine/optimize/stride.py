@@ -46,6 +46,8 @@ __all__ = ["optimize_stride", "StrideProblem", "STRIDE_DESIGNS", "STRIDE_OBJECTI
 STRIDE_DESIGNS = ("rigid", "passive")
 #: Objectives of a stride.
 STRIDE_OBJECTIVES = ("cot",)
+#: Motor usage rows are capped here (a driving torque beyond the no-load speed has usage inf).
+USAGE_CAP = 10.0
 #: Largest periodicity residual of the half-step re-simulation.
 PERIODIC_RESIM_TOL = 1e-6
 _FIXED = ("frequency", "front_swing_fold", "back_swing_fold")
@@ -70,30 +72,39 @@ class StrideProblem:
         The robot with limits.
     speed : float
         Average speed [m/s].
-    orbit : flexspine.stride.PeriodicStride
+    orbit : flexspine.stride.PeriodicStride or (SectionState, StrideParams)
         The warm start (a rigid-trunk orbit also starts a passive spine: phi_S = 0 at rest).
     design : {"rigid", "passive"}
+        The trunk.
     k_s : float, optional
         Fix the passive spine's k_s (default: a variable).
+    map_options : dict, optional
+        ``StrideMap`` options for a (state, params) start (a PeriodicStride carries its own).
     """
 
-    def __init__(self, robot: Any, speed: float, orbit: Any, *, design: str = "rigid", k_s: Optional[float] = None):
+    def __init__(self, robot: Any, speed: float, orbit: Any, *, design: str = "rigid", k_s: Optional[float] = None,
+                 map_options: Optional[Dict[str, Any]] = None):
         if design not in STRIDE_DESIGNS:
             raise ValueError(f"design must be one of {STRIDE_DESIGNS} for a stride (an actuated spine's law must be "
                              f"periodic in the stride time, which the stride map does not pose yet), got {design!r}")
         self.design, self.speed = design, float(speed)
         self.robot = design_robot(robot, design)
-        self.options = dict(orbit.map_options)
+        if isinstance(orbit, tuple) and len(orbit) == 2:
+            state, params = orbit
+            self.options = dict(map_options or {})
+        else:
+            state, params = orbit.state, orbit.params
+            self.options = dict(orbit.map_options)
         self.options["spine"] = design
         self.k_fixed = k_s
         self.map = StrideMap(self.robot, **self.options)
-        z0 = orbit.state.to_vector()
-        full = dict(zip(orbit.state.FIELDS, z0))
+        z0 = state.to_vector()
+        full = dict(zip(state.FIELDS, z0))
         self.z_names = self.map.fields
         self.p_names = tuple(n for n in StrideParams.FIELDS if n not in _FIXED)
-        self.p_fixed = orbit.params
+        self.p_fixed = params
         names = list(self.z_names) + list(self.p_names)
-        x0 = [full[n] for n in self.z_names] + [float(getattr(orbit.params, n)) for n in self.p_names]
+        x0 = [full[n] for n in self.z_names] + [float(getattr(params, n)) for n in self.p_names]
         if design == "passive" and k_s is None:
             names.append("log10_k_s")
             x0.append(4.0)
@@ -112,7 +123,26 @@ class StrideProblem:
         self.evaluations = 0
 
     def unpack(self, x: ArrayLike) -> Dict[str, float]:
-        """The variables by name."""
+        """The variables by name.
+
+        Parameters
+        ----------
+        x : array_like
+            The variables in :attr:`names` order.
+
+        Returns
+        -------
+        dict of str to float
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.stride.periodic import design_guess
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = StrideProblem(robot, 3.5, design_guess(robot, 3.5, spine="rigid"))
+        >>> list(problem.unpack(problem.x0))[:3]
+        ['phi_B', 'a_hF', 'a_kF']
+        """
         return dict(zip(self.names, np.asarray(x, dtype=float).reshape(-1).tolist()))
 
     def _map(self, v: Dict[str, float], dt: Optional[float] = None) -> StrideMap:
@@ -127,7 +157,37 @@ class StrideProblem:
         return StrideMap(robot, **opts)
 
     def stride(self, x: ArrayLike, dt: Optional[float] = None) -> Tuple[np.ndarray, Any, Any]:
-        """(z_next - z, record, map) of one stride at x."""
+        """(z_next - z, record, map) of one stride at x.
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+        dt : float, optional
+            Another RK4 step [s] (the re-simulation's).
+
+        Returns
+        -------
+        residual : numpy.ndarray
+            ``P(z, p) - z`` over the free section fields.
+        record : flexspine.stride.StrideRecord
+        stride_map : flexspine.stride.StrideMap
+
+        Raises
+        ------
+        ValueError
+            An infeasible stride (the map's :class:`~flexspine.numerics.periodic.InfeasibleStep`).
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.stride.periodic import design_guess
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = StrideProblem(robot, 3.5, design_guess(robot, 3.5, spine="rigid"))
+        >>> residual, record, _ = problem.stride(problem.x0)
+        >>> residual.shape, record.stride_length > 0
+        ((10,), True)
+        """
         v = self.unpack(x)
         m = self._map(v, dt)
         z = np.array([v[n] for n in self.z_names])
@@ -139,12 +199,38 @@ class StrideProblem:
         return z_next - z, m.last_record, m
 
     def evaluate(self, x: ArrayLike) -> Tuple[float, np.ndarray]:
-        """(cost of transport, constraint rows) at x."""
+        """(cost of transport, constraint rows) at x.
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+
+        Returns
+        -------
+        cot : float
+            Positive actuator work / (m_tot g L).
+        g : numpy.ndarray
+            The constraint rows (bounds: :meth:`bounds_of_g`).
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.stride.periodic import design_guess
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = StrideProblem(robot, 3.5, design_guess(robot, 3.5, spine="rigid"))
+        >>> cot, g = problem.evaluate(problem.x0)
+        >>> bool(cot > 0), g.shape == problem.bounds_of_g()[0].shape
+        (True, True)
+        """
         self.evaluations += 1
         resid, rec, _ = self.stride(x)
         rows = [resid / np.array([_scale(n) for n in self.z_names]), [rec.average_speed - self.speed]]
         rows.append([st.friction.mu for st in rec.stances])
-        usage = np.nan_to_num(np.asarray(rec.torque_usage, dtype=float)[self.motors], nan=0.0)
+        # a driving torque at or beyond the no-load speed has usage inf: capped (still a violation) so
+        # that the rows stay finite for the differences
+        usage = np.minimum(np.nan_to_num(np.asarray(rec.torque_usage, dtype=float)[self.motors], nan=0.0,
+                                         posinf=USAGE_CAP), USAGE_CAP)
         rows.append(usage)
         q = np.vstack([ph.q for ph in rec.phases])
         rows.append([float(np.min(q[:, j.index])) for j in self.joints])
@@ -152,7 +238,22 @@ class StrideProblem:
         return float(rec.energy.cost_of_transport), np.concatenate([np.asarray(r, dtype=float) for r in rows])
 
     def bounds_of_g(self) -> Tuple[np.ndarray, np.ndarray]:
-        """(g_lower, g_upper) of :meth:`evaluate`'s rows."""
+        """(g_lower, g_upper) of :meth:`evaluate`'s rows.
+
+        Returns
+        -------
+        g_lower, g_upper : numpy.ndarray
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.stride.periodic import design_guess
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = StrideProblem(robot, 3.5, design_guess(robot, 3.5, spine="rigid"))
+        >>> lo, hi = problem.bounds_of_g()
+        >>> float(hi[len(problem.z_names) + 1])                     # the back stance's friction: mu
+        0.8
+        """
         nz, nj = len(self.z_names), len(self.joints)
         lo = np.concatenate([np.zeros(nz + 1), np.full(2, -np.inf), np.full(len(self.motors), -np.inf),
                              [j.lo + 1e-7 for j in self.joints], np.full(nj, -np.inf)])
@@ -161,7 +262,26 @@ class StrideProblem:
         return lo, hi
 
     def nlp(self, gradient: Any = "central") -> NLProblem:
-        """The problem in :func:`flexspine.optimize.nlp.solve_nlp`'s form."""
+        """The problem in :func:`flexspine.optimize.nlp.solve_nlp`'s form.
+
+        Parameters
+        ----------
+        gradient : "central" or callable
+            The gradient source.
+
+        Returns
+        -------
+        flexspine.optimize.nlp.NLProblem
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.stride.periodic import design_guess
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = StrideProblem(robot, 3.5, design_guess(robot, 3.5, spine="rigid"))
+        >>> problem.nlp().n == len(problem.names)
+        True
+        """
         lo, hi = self.bounds_of_g()
         return NLProblem(self.names, self.lower, self.upper, self.scale, self.evaluate, lo, hi, gradient=gradient)
 
@@ -216,6 +336,12 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     ValueError
         Bad arguments; :class:`flexspine.numerics.PeriodicOrbitError` (a ValueError) when no
         periodic orbit warm-starts the problem.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> best = flexspine.optimize_stride(flexspine.Robot.bqr3(), 3.5, design="rigid")   # doctest: +SKIP
+    >>> best.ok, round(best.value, 3)                                                     # doctest: +SKIP
     """
     v = _speed(speed)
     if objective not in STRIDE_OBJECTIVES:

@@ -6,7 +6,8 @@ Variables (own units; the solver sees them divided by ``SCALES``):
   T_TO it fixes the whole-robot impulses ``I = m (v_LO - v_G0) + m g T_TO e_y``), the stance
   duration ``T`` [s], the force shape ``beta = f T`` (eq. 14's frequency f relative to the
   stance; the proportional shape ``lambda_x = (I_x / I_y) lambda_y``), the toe position ``c`` [m];
-* ``"passive"``: the touch-down spine angle ``phi_s0`` [rad] and ``log10 k_s`` [N m/rad];
+* ``"passive"``: the touch-down spine angle ``phi_s0`` [rad] and ``log10 k_s`` [N m/rad]
+  (the RK4 steps grow so that the stiffest spring stays stable: ``h sqrt(k_s (M^-1)_33) <= 0.2``);
 * ``"actuated"``: ``phi_s0`` and the spine law's end angle and rate ``phi_LO`` [rad],
   ``dphi_LO`` [rad/s] (a cubic Hermite ``JointTrajectory`` from the touch-down's angle and
   rate to them over T), the spine motor's torque beyond the spring.
@@ -65,7 +66,7 @@ DESIGNS = ("rigid", "passive", "actuated")
 #: Objectives of a take-off.
 TAKEOFF_OBJECTIVES = ("distance", "apex", "speed")
 #: Bounds of a passive spine's stiffness k_s [N m/rad] (the variable is log10 k_s).
-K_S_BOUNDS = (10.0, 1e5)
+K_S_BOUNDS = (10.0, 1e4)
 #: RK4 steps per take-off (dt = T / DEFAULT_STEPS: the samples move smoothly with T).
 DEFAULT_STEPS = 120
 #: Margins kept inside the limits so that the re-simulation's round-off cannot cross them.
@@ -77,7 +78,7 @@ START_SPEEDUP = 1.2
 #: Landing height of G below lift-off [m] for eq. 9's flight time (Table 5's).
 Y_LA = -0.05
 
-_BOUNDS = {"v_x": (0.3, 15.0), "v_y": (0.5, 4.0), "T": (0.05, 0.4), "beta": (0.15, 0.85),
+_BOUNDS = {"v_x": (0.3, 15.0), "v_y": (0.5, 4.0), "T": (0.05, 0.3), "beta": (0.15, 0.85),
            "phi_LO_rate": (-30.0, 30.0), "log10_k_s": (math.log10(K_S_BOUNDS[0]), math.log10(K_S_BOUNDS[1]))}
 SCALES = {"v_x": 1.0, "v_y": 1.0, "T": 0.1, "beta": 0.1, "c": 0.1, "phi_s0": 0.5, "log10_k_s": 1.0,
           "phi_LO": 0.5, "phi_LO_rate": 5.0}
@@ -249,6 +250,15 @@ class TakeoffProblem:
             names += ["phi_LO", "phi_LO_rate"]
             bounds["phi_LO"] = (spine.lo + ANGLE_MARGIN, spine.hi - ANGLE_MARGIN)
             bounds["phi_LO_rate"] = _BOUNDS["phi_LO_rate"]
+        if design == "passive":
+            # RK4 needs h omega <= 0.25 for the spring (the core refuses larger steps):
+            # omega^2 ~ k_s (M^-1)_33, at the stiffest k_s and the longest stance
+            k_max = self.k_fixed if self.k_fixed is not None else K_S_BOUNDS[1]
+            inv33 = float(np.linalg.inv(np.asarray(self.robot.mass_matrix(self.q0), dtype=float))[3, 3])
+            need = math.ceil(1.25 * bounds["T"][1] * math.sqrt(k_max * inv33) / 0.25)
+            self.steps = max(self.steps, int(need))
+            if self.steps > 20000:
+                raise ValueError(f"k_s = {k_max:g} N m/rad needs {self.steps} RK4 steps per take-off, more than 20000")
         self.names = tuple(names)
         self.lower = np.array([bounds[n][0] for n in names])
         self.upper = np.array([bounds[n][1] for n in names])
@@ -258,18 +268,84 @@ class TakeoffProblem:
 
     # ------------------------------------------------------------------ one evaluation
     def unpack(self, x: ArrayLike) -> Dict[str, float]:
-        """The variables by name."""
+        """The variables by name.
+
+        Parameters
+        ----------
+        x : array_like
+            The variables in :attr:`names` order.
+
+        Returns
+        -------
+        dict of str to float
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> problem.unpack([3.0, 1.4, 0.2, 0.4, 0.17])
+        {'v_x': 3.0, 'v_y': 1.4, 'T': 0.2, 'beta': 0.4, 'c': 0.17}
+        """
         return dict(zip(self.names, np.asarray(x, dtype=float).reshape(-1).tolist()))
 
     def robot_at(self, v: Dict[str, float]) -> Any:
-        """The design's robot at the variables (a passive spine's k_s)."""
+        """The design's robot at the variables (a passive spine's k_s).
+
+        Parameters
+        ----------
+        v : dict of str to float
+            The variables by name (:meth:`unpack`).
+
+        Returns
+        -------
+        flexspine.Robot
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> problem.robot_at({}).limits["phi_S"].motor is None       # the rigid trunk has no spine motor
+        True
+        """
         if self.design != "passive":
             return self.robot
         k = self.k_fixed if self.k_fixed is not None else 10.0 ** v["log10_k_s"]
         return self.robot.replace(k_s=float(k))
 
     def touchdown_state(self, v: Dict[str, float], robot: Any) -> Tuple[np.ndarray, np.ndarray]:
-        """(q0, qd0) of the variables: spine at phi_s0, back legs on c, rates scaled to the energy."""
+        """(q0, qd0) of the variables: spine at phi_s0, back legs on c, rates scaled to the energy.
+
+        Parameters
+        ----------
+        v : dict of str to float
+            The variables by name (``c``, and ``phi_s0`` for a flexible design).
+        robot : flexspine.Robot
+            The design's robot (:meth:`robot_at`).
+
+        Returns
+        -------
+        q0, qd0 : numpy.ndarray
+            (12,) the touch-down state; its total energy is :attr:`energy`.
+
+        Raises
+        ------
+        ValueError
+            If c is out of reach, or the pose's potential and spring energy reach the total.
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> q, qd = problem.touchdown_state({"c": 0.17}, problem.robot)
+        >>> bool(abs(sum(problem.robot.energy(q, qd)) - problem.energy) < 1e-9 * problem.energy)
+        True
+        """
         q = self.q0.copy()
         if "phi_s0" in v:
             q[3] = v["phi_s0"]
@@ -288,7 +364,28 @@ class TakeoffProblem:
         return None
 
     def plan(self, x: ArrayLike) -> Tuple[TakeoffPlan, Any]:
-        """The consistent plan at x (:func:`flexspine.plan_takeoff`, toe at c) and the robot it was planned for."""
+        """The consistent plan at x (:func:`flexspine.plan_takeoff`, toe at c) and the robot it was planned for.
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+
+        Returns
+        -------
+        plan : flexspine.takeoff.TakeoffPlan
+        robot : flexspine.Robot
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> plan, _ = problem.plan([3.0, 1.4, 0.2284, 0.4596, 0.1777])
+        >>> len(plan.t) == problem.steps + 1, plan.force_shape
+        (True, 'proportional')
+        """
         v = self.unpack(x)
         robot = self.robot_at(v)
         q0, qd0 = self.touchdown_state(v, robot)
@@ -313,7 +410,34 @@ class TakeoffProblem:
         return run, robot
 
     def evaluate(self, x: ArrayLike) -> _Eval:
-        """Objective and constraint rows at x (ValueError where the model cannot run)."""
+        """Objective and constraint rows at x.
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+
+        Returns
+        -------
+        result
+            ``.value`` the objective (maximised), ``.g`` the constraint rows (bounds:
+            :meth:`bounds_of_g`), ``.run`` the planner's motion, ``.robot``, ``.touchdown_time``.
+
+        Raises
+        ------
+        ValueError
+            Where the model cannot run (toe out of reach, a take-off the planner cannot follow).
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> ev = problem.evaluate([3.0, 1.4, 0.2284, 0.4596, 0.1777])
+        >>> round(ev.value, 4), ev.g.shape == problem.bounds_of_g()[0].shape
+        (1.2054, True)
+        """
         self.evaluations += 1
         run, robot = self._motion(x)
         lo = run.liftoff
@@ -364,7 +488,25 @@ class TakeoffProblem:
         return out
 
     def bounds_of_g(self) -> Tuple[np.ndarray, np.ndarray, Tuple[str, ...]]:
-        """(g_lower, g_upper, row names) of :meth:`evaluate`'s rows."""
+        """(g_lower, g_upper, row names) of :meth:`evaluate`'s rows.
+
+        Returns
+        -------
+        g_lower, g_upper : numpy.ndarray
+            The rows' bounds (equal for an equality).
+        names : tuple of str
+            Each row's name (``"theta_LA"``, ``"friction"``, ``"torque_a_hBL"``, ...).
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> lo, hi, names = problem.bounds_of_g()
+        >>> names[:3], float(hi[1])
+        (('theta_LA', 'friction', 'lambda_y_min'), 0.8)
+        """
         n = self.steps + 1
         lo: List[np.ndarray] = []
         hi: List[np.ndarray] = []
@@ -390,7 +532,26 @@ class TakeoffProblem:
         return np.concatenate(lo), np.concatenate(hi), tuple(names)
 
     def nlp(self, gradient: Union[str, Callable[..., Any]] = "central") -> NLProblem:
-        """The problem in :func:`flexspine.optimize.nlp.solve_nlp`'s form (objective: minus the value)."""
+        """The problem in :func:`flexspine.optimize.nlp.solve_nlp`'s form (objective: minus the value).
+
+        Parameters
+        ----------
+        gradient : "central" or callable
+            The gradient source (:class:`~flexspine.optimize.nlp.NLProblem`).
+
+        Returns
+        -------
+        flexspine.optimize.nlp.NLProblem
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> problem.nlp().names
+        ('v_x', 'v_y', 'T', 'beta', 'c')
+        """
         glo, ghi, gnames = self.bounds_of_g()
 
         def fun(x: np.ndarray) -> Tuple[float, np.ndarray]:
@@ -402,7 +563,22 @@ class TakeoffProblem:
 
     def default_start(self) -> np.ndarray:
         """The start: v_x = START_SPEEDUP x the trunk's touch-down speed, v_y = 1.4 m/s, the gait laws' T and
-        f at the trunk's speed, and the c at which the planner's toe solve lands at theta_la."""
+        f at the trunk's speed, and the c at which the planner's toe solve lands at theta_la.
+
+        Returns
+        -------
+        numpy.ndarray
+            The start, in :attr:`names` order, inside the bounds.
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> [round(float(v), 3) for v in problem.default_start()[:2]]
+        [3.0, 1.4]
+        """
         robot = self.robot_at({"log10_k_s": 3.0})
         v_trunk = float(np.asarray(robot.trunk_com_velocity(self.q0, self.qd0), dtype=float)[0])
         vx = float(np.clip(START_SPEEDUP * v_trunk, *_BOUNDS["v_x"]))
@@ -433,7 +609,28 @@ class TakeoffProblem:
         return np.clip(x, self.lower, self.upper)
 
     def starts(self, count: int, seed: int = 0) -> List[np.ndarray]:
-        """``count`` starts: the default one, then seeded perturbations of it (+-15 % in v, T, beta)."""
+        """``count`` starts: the default one, then seeded perturbations of it (+-15 % in v, T, beta).
+
+        Parameters
+        ----------
+        count : int
+            Number of starts.
+        seed : int, optional
+            Seed of the perturbations.
+
+        Returns
+        -------
+        list of numpy.ndarray
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> len(problem.starts(2, seed=1))
+        2
+        """
         base = self.default_start()
         out = [base]
         rng = np.random.default_rng(seed)
@@ -446,7 +643,7 @@ class TakeoffProblem:
                 if "phi_LO" in v:
                     v["phi_LO"] = v["phi_s0"]
             if "log10_k_s" in v:
-                v["log10_k_s"] = float(rng.uniform(2.0, 4.8))
+                v["log10_k_s"] = float(rng.uniform(2.0, 3.9))
             out.append(self._with_solved_toe(v))
         return out
 
@@ -456,8 +653,28 @@ class TakeoffProblem:
         stage (:func:`flexspine.takeoff.open_loop_takeoff`), checked against the limits by
         :func:`flexspine.feasibility.check_feasibility`; and the CoM tracker
         (:func:`flexspine.takeoff.track_takeoff`), whose objective is the reported
-        re-simulation. Returns ``{"value", "open_loop_value", "run", "tracked", "feasibility",
-        "tracked_feasibility"}``."""
+        re-simulation.
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+
+        Returns
+        -------
+        dict
+            ``{"value", "open_loop_value", "run", "tracked", "feasibility", "tracked_feasibility"}``.
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> again = problem.resimulate([3.0, 1.4, 0.2284, 0.4596, 0.1777])
+        >>> bool(abs(again["value"] - problem.evaluate([3.0, 1.4, 0.2284, 0.4596, 0.1777]).value) < 1e-3)
+        True
+        """
         plan, robot = self.plan(x)
         run = open_loop_takeoff(plan)
         tracked = track_takeoff(plan)
@@ -579,13 +796,12 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
 
     Examples
     --------
-    >>> import flexspine                                               # doctest: +SKIP
-    >>> from flexspine.paper import rigid_flight, table5
-    >>> from flexspine.paper.spine import flexible_start
+    >>> import flexspine
+    >>> from flexspine.studies.compare_spines import touchdown_state
     >>> robot = flexspine.Robot.bqr3()
-    >>> start = flexible_start(rigid_flight(table5()[0], robot), None, robot=robot)
-    >>> best = flexspine.optimize_takeoff(robot, start, design="rigid")
-    >>> best.ok, round(best.value, 3)
+    >>> best = flexspine.optimize_takeoff(robot, touchdown_state(robot, 2.5), starts=1)   # doctest: +SKIP
+    >>> best.ok, round(best.value, 4)                                                    # doctest: +SKIP
+    (True, 1.076)
     """
     if isinstance(starts, bool) or not isinstance(starts, (int, np.integer)) or not 1 <= int(starts) <= 50:
         raise ValueError(f"starts must be an int in 1 .. 50, got {starts!r}")

@@ -80,7 +80,7 @@ def random_robots(count: int, *, seed: int = 0, base: Optional[Any] = None) -> L
     rng = np.random.default_rng(int(seed))
     out = [base]
     d0 = base.to_dict()
-    for i in range(1, int(count)):
+    for _ in range(1, int(count)):
         d = dict(d0)
         factor = {k: float(rng.uniform(1.0 - r, 1.0 + r)) for k, r in RANDOM_RANGES.items()}
         for body, m, length in _BODIES:
@@ -106,7 +106,31 @@ def _case(speed: float) -> Any:
 
 
 def touchdown_state(robot: Any, speed: float) -> Tuple[np.ndarray, np.ndarray]:
-    """The rigid trunk's Table 5 touch-down state at ``speed`` on ``robot`` (docs/model.md 6 step 9)."""
+    """The rigid trunk's Table 5 touch-down state at ``speed`` on ``robot`` (docs/model.md 6 step 9).
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot.
+    speed : float
+        A Table 5 speed v_STx [m/s] (:data:`SPEEDS`).
+
+    Returns
+    -------
+    q0, qd0 : numpy.ndarray
+        (12,) the touch-down state.
+
+    Raises
+    ------
+    ValueError
+        For a speed that is not a Table 5 speed.
+
+    Examples
+    --------
+    >>> q0, qd0 = touchdown_state(Robot.bqr3(), 2.5)
+    >>> q0.shape, round(float(q0[3]), 6)
+    ((12,), 0.0)
+    """
     from ..paper import rigid_flight
     from ..paper.spine import flexible_start
 
@@ -147,13 +171,44 @@ def _from_rigid(res: OptimizationResult, design: str, names: Sequence[str]) -> O
     if not res.converged:
         return None
     v = dict(res.variables)
-    v.update({"phi_s0": 0.0, "log10_k_s": 4.8, "phi_LO": 0.0, "phi_LO_rate": 0.0})
+    v.update({"phi_s0": 0.0, "log10_k_s": 3.95, "phi_LO": 0.0, "phi_LO_rate": 0.0})
     return np.array([v[n] for n in names])
 
 
 def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Sequence[str], *, starts: int = 3,
                 seed: int = 0, stride: bool = False, max_iter: int = 300) -> List[Dict[str, Any]]:
-    """Every (speed, design) problem of one robot, as table rows (failures included, with their reason)."""
+    """Every (speed, design) problem of one robot, as table rows (failures included, with their reason).
+
+    Parameters
+    ----------
+    robot_id : int
+        The robot's number in the table (0: BQR3).
+    robot : flexspine.Robot
+        The robot, with limits.
+    speeds : sequence of float
+        Table 5 speeds [m/s].
+    designs : sequence of str
+        Designs; the rigid trunk is always solved (the flexible designs also start from its optimum).
+    starts : int, optional
+        Starts per problem.
+    seed : int, optional
+        Seed of the perturbed starts.
+    stride : bool, optional
+        Also the least-cost periodic stride.
+    max_iter : int, optional
+        IPOPT iterations per start.
+
+    Returns
+    -------
+    list of dict
+        One row per (speed, design, problem).
+
+    Examples
+    --------
+    >>> rows = solve_robot(0, Robot.bqr3(), [2.5], ["rigid"], starts=1)   # doctest: +SKIP
+    >>> rows[0]["design"], rows[0]["ok"]                                   # doctest: +SKIP
+    ('rigid', True)
+    """
     from ..optimize.takeoff import TakeoffProblem
 
     rows: List[Dict[str, Any]] = []
@@ -251,6 +306,12 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     ------
     ValueError
         A speed that is not a Table 5 speed, an unknown design, bad counts.
+
+    Examples
+    --------
+    >>> table = compare_spines([2.5], ["rigid", "actuated"], starts=1)     # doctest: +SKIP
+    >>> sorted(table["design"])                                           # doctest: +SKIP
+    ['actuated', 'rigid']
     """
     import pandas as pd
 
@@ -287,6 +348,22 @@ def bootstrap_mean_ci(values: Any, *, level: float = 0.95, resamples: int = BOOT
                       seed: int = 0) -> Tuple[float, float, float]:
     """(mean, lower, upper): the percentile-bootstrap confidence interval of the mean.
 
+    Parameters
+    ----------
+    values : array_like
+        The sample (non-finite entries are left out).
+    level : float, optional
+        Confidence level (default 0.95).
+    resamples : int, optional
+        Bootstrap resamples.
+    seed : int, optional
+        Seed of the resampling.
+
+    Returns
+    -------
+    mean, lower, upper : float
+        nan for an empty sample; all three the value for a sample of one.
+
     Examples
     --------
     >>> m, lo, hi = bootstrap_mean_ci([1.0, 2.0, 3.0, 4.0])
@@ -312,7 +389,30 @@ def paired_differences(table: Any, *, seed: int = 0) -> Any:
     robots where both are ``ok`` (mean, 95 % bootstrap CI, P(better), counts).
 
     ``difference = value_flexible - value_rigid`` (flight distance [m]: larger is better; cost of
-    transport: smaller is better), ``relative`` the same over the rigid value."""
+    transport: smaller is better), ``relative`` the same over the rigid value.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        The study's table (:func:`compare_spines`).
+    seed : int, optional
+        Seed of the bootstrap.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``problem, speed, design, pairs, excluded, mean_difference, ci_low, ci_high,
+        mean_relative, relative_ci_low, relative_ci_high, p_better``.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> t = pd.DataFrame({"problem": "takeoff", "speed": 2.5, "robot_id": [0, 0, 1, 1],
+    ...                   "design": ["rigid", "actuated"] * 2, "value": [1.0, 1.5, 1.2, 1.6], "ok": True})
+    >>> d = paired_differences(t)
+    >>> int(d.loc[0, "pairs"]), round(float(d.loc[0, "mean_difference"]), 3), float(d.loc[0, "p_better"])
+    (2, 0.45, 1.0)
+    """
     import pandas as pd
 
     out: List[Dict[str, Any]] = []
@@ -346,6 +446,27 @@ def equal_limits_verdicts(table: Any, *, speeds_high: float = 4.5) -> Dict[str, 
     longest flights (BQR3, robot 0; every ``ok`` pair): 4.1a (touch-down CoM lower), 4.1d
     (apex higher), 4.1f (high speed: flight distance larger), 4.2b (low speed: lift-off v_x
     larger), 4.3d (peak ground force larger).
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        The study's table (:func:`compare_spines`).
+    speeds_high : float, optional
+        Speeds at and above this are "high" [m/s] (the claims table's 4.5).
+
+    Returns
+    -------
+    dict of str to (str, str)
+        Every claim id of :data:`flexspine.studies.claims.CLAIMS` -> (verdict, evidence).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> t = pd.DataFrame({"problem": "takeoff", "robot_id": 0, "speed": 7.0, "design": ["rigid", "actuated"],
+    ...                   "ok": True, "flight_distance": [2.0, 2.4], "y_G_ST": 0.5, "apex_G": 0.7,
+    ...                   "v_GLOx": 7.0, "peak_force": 1000.0})
+    >>> equal_limits_verdicts(t)["4.1f"][0]
+    'borne out'
     """
     from .claims import CLAIMS
 
@@ -407,7 +528,32 @@ def _answer(table: Any, diffs: Any) -> str:
 
 def write_outputs(table: Any, out: str, *, seed: int = 0, dpi: int = 120) -> List[str]:
     """Write results.csv (+ .parquet), differences.csv, summary.md and the figures into ``out``
-    (replaced whole: :func:`flexspine._atomic.atomic_output_dir`). Returns the file names."""
+    (replaced whole: :func:`flexspine._atomic.atomic_output_dir`).
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        The study's table (:func:`compare_spines`).
+    out : str
+        Output folder.
+    seed : int, optional
+        Seed of the bootstrap.
+    dpi : int, optional
+        Figure resolution.
+
+    Returns
+    -------
+    list of str
+        The files written.
+
+    Examples
+    --------
+    >>> import os, tempfile, pandas as pd
+    >>> t = pd.DataFrame({"problem": "takeoff", "robot_id": 0, "speed": 2.5, "design": ["rigid", "actuated"],
+    ...                   "ok": True, "value": [1.0, 1.2], "flight_distance": [1.0, 1.2], "reason": ""})
+    >>> "summary.md" in write_outputs(t, os.path.join(tempfile.mkdtemp(), "out"))
+    True
+    """
     from .._atomic import atomic_output_dir
 
     diffs = paired_differences(table, seed=seed)
@@ -520,8 +666,25 @@ def _names(text: str) -> List[str]:
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``compare-spines`` to an ``argparse`` subparsers object; returns its parser
-    (``set_defaults(func=run)``)."""
+    """Add ``compare-spines`` to an ``argparse`` subparsers object (``set_defaults(func=run)``).
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+        ``parser.add_subparsers(...)``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        The subcommand's parser.
+
+    Examples
+    --------
+    >>> parser = argparse.ArgumentParser()
+    >>> _ = add_parser(parser.add_subparsers(dest="command"))
+    >>> parser.parse_args(["compare-spines", "--speeds", "2.5,7", "--out", "x"]).speeds
+    [2.5, 7.0]
+    """
     p = subparsers.add_parser("compare-spines", help="each trunk design's best take-off (and stride) under equal limits",
                               description="Rigid, passive and actuated trunks, each with its best motion under the same "
                                           "limits (docs/optimize.md): take-off flight distance from equal touch-down "
@@ -542,7 +705,26 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> List[str]:
-    """Run ``flexspine compare-spines`` from parsed arguments; returns the files written."""
+    """Run ``flexspine compare-spines`` from parsed arguments.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        From :func:`add_parser`'s parser.
+
+    Returns
+    -------
+    list of str
+        The files written into ``args.out``.
+
+    Examples
+    --------
+    >>> parser = argparse.ArgumentParser()
+    >>> _ = add_parser(parser.add_subparsers(dest="command"))
+    >>> args = parser.parse_args(["compare-spines", "--speeds", "2.5", "--designs", "rigid", "--out", "o"])
+    >>> run(args)                                                     # doctest: +SKIP
+    ['results.csv', 'results.parquet', 'differences.csv', 'takeoff_flight_distance.png', 'summary.md']
+    """
     table = compare_spines(args.speeds, args.designs, robots=args.robots, seed=args.seed, starts=args.starts,
                            workers=args.workers, stride=args.stride, max_iter=args.max_iter)
     return write_outputs(table, args.out, seed=args.seed, dpi=args.dpi)
