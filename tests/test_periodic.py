@@ -330,3 +330,49 @@ def test_continuation_carries_free_parameters_and_their_equations():
         continue_orbits(m, start, "c", [0.1])
     with pytest.raises(ValueError, match="is one of the free parameters"):
         continue_orbits(m, start, "q", [0.1], constraints=fix_y)
+
+
+def test_minimum_norm_step_projects_onto_a_linear_manifold_of_orbits():
+    # z -> 0.5 z + c + 2 q: every (z, c, q) with -0.5 z + c + 2 q = 0 is an orbit. From x0 the
+    # minimum-norm step in the metric of D is the D-orthogonal projection onto that plane:
+    # x* = x0 - D^2 a (a . x0) / (a . D^2 a), a = (-0.5, 1, 2); one step, exactly.
+    m = as_return_map(lambda z, p: np.array([0.5 * z[0] + p[0] + 2.0 * p[1]]), fields=("x",), parameters=("c", "q"))
+    x0 = np.array([1.0, 0.3, -0.2])
+    a = np.array([-0.5, 1.0, 2.0])
+    for D in (np.ones(3), np.array([2.0, 0.5, 1.0])):
+        want = x0 - D ** 2 * a * (a @ x0) / (a @ (D ** 2 * a))
+        for update in ("newton", "broyden"):
+            o = find_periodic_orbit(m, x0[:1], x0[1:], free=("c", "q"), minimum_norm=True, scale=D, update=update,
+                                    constraints=lambda z, p: np.zeros(0), tol=1e-9)
+            assert np.r_[o.z, o.p] == pytest.approx(want, abs=1e-9)
+            assert o.iterations == 1 and o.multipliers[0] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_minimum_norm_solve_of_a_nonlinear_problem_with_an_extra_equation():
+    # z -> z^2 + c + q (x* = 0.3 asked): a curve of (c, q) with c + q = 0.21
+    m = as_return_map(lambda z, p: np.array([z[0] ** 2 + p[0] + p[1]]), fields=("x",), parameters=("c", "q"))
+    fix = lambda z, p: [z[0] - 0.3]                                             # noqa: E731
+    for update in ("newton", "broyden"):
+        o = find_periodic_orbit(m, [0.1], [0.5, 0.5], free=("c", "q"), constraints=fix, minimum_norm=True,
+                                update=update, tol=1e-12)
+        assert o.z[0] == pytest.approx(0.3, abs=1e-12) and o.p.sum() == pytest.approx(0.21, abs=1e-12)
+        assert o.p[0] == pytest.approx(o.p[1], abs=1e-9)        # the symmetric (minimum-norm) split
+        assert o.multipliers[0] == pytest.approx(0.6, abs=1e-6)
+
+
+def test_minimum_norm_input_checks():
+    m = as_return_map(lambda z, p: np.array([0.5 * z[0] + p[0]]), fields=("x",), parameters=("c",))
+    with pytest.raises(ValueError, match="scale is used only with minimum_norm"):
+        find_periodic_orbit(m, [0.0], [0.0], scale=[1.0])
+    with pytest.raises(ValueError, match="update='broyden' is used only with minimum_norm"):
+        find_periodic_orbit(m, [0.0], [0.0], update="broyden")
+    with pytest.raises(ValueError, match="update must be"):
+        find_periodic_orbit(m, [0.0], [0.0], update="secant")
+    with pytest.raises(ValueError, match=r"scale must have shape \(2,\)"):
+        find_periodic_orbit(m, [0.0], [0.0], free="c", constraints=lambda z, p: [z[0]], minimum_norm=True,
+                            scale=[1.0])
+    with pytest.raises(ValueError, match="scale must be positive"):
+        find_periodic_orbit(m, [0.0], [0.0], free="c", constraints=lambda z, p: [z[0]], minimum_norm=True,
+                            scale=[1.0, -1.0])
+    with pytest.raises(ValueError, match="at most as many equations as free parameters"):
+        find_periodic_orbit(m, [0.0], [0.0], free="c", constraints=lambda z, p: [z[0], z[0]], minimum_norm=True)
