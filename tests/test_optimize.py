@@ -213,3 +213,45 @@ def test_optimize_takeoff_refuses_bad_robot_and_touchdown(touchdown):
         optimize_takeoff(ROBOT, (np.zeros(12), np.full(12, math.nan)))
     with pytest.raises(ValueError, match="no limits"):
         optimize_takeoff(ROBOT.replace(limits=None), touchdown)
+
+
+# ----------------------------------------------------------------------------- the stride problem
+def test_stride_problem_rows_at_a_designed_bound():
+    """The stride NLP's rows at a designed (not periodic) bound: the periodicity rows are the map's
+    residual, the speed row its average speed less the target, friction rows the stances' demand."""
+    from flexspine.optimize import StrideProblem
+    from flexspine.stride.periodic import design_guess
+
+    guess = design_guess(ROBOT, 3.5, spine="rigid")
+    problem = StrideProblem(ROBOT, 3.5, guess)
+    cot, g = problem.evaluate(problem.x0)
+    resid, rec, _ = problem.stride(problem.x0)
+    nz = len(problem.z_names)
+    assert nz == 10 and "frequency" not in problem.names
+    assert np.allclose(g[:nz] * np.array([10.0 if n.startswith("d") else 1.0 for n in problem.z_names]), resid)
+    assert g[nz] == pytest.approx(rec.average_speed - 3.5)
+    assert np.allclose(g[nz + 1:nz + 3], [st.friction.mu for st in rec.stances])
+    assert cot == pytest.approx(rec.energy.cost_of_transport)
+    lo, hi = problem.bounds_of_g()
+    assert lo.shape == hi.shape == g.shape
+    passive = StrideProblem(ROBOT, 3.5, guess, design="passive")
+    assert len(passive.z_names) == 12 and passive.names[-1] == "log10_k_s"
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"speed": 0.1}, "speed must lie in 0.5 .. 10"),
+    ({"speed": "fast"}, "speed must be a number"),
+    ({"objective": "distance"}, "objective must be one of"),
+    ({"design": "bent"}, "design must be one of"),
+    ({"design": "actuated"}, "periodic in the stride time"),
+    ({"starts": 0}, "starts must be an int"),
+    ({"max_iter": 1.5}, "max_iter must be an int"),
+    ({"limits": 0.8}, "limits must be a flexspine.limits.Limits"),
+])
+def test_optimize_stride_refuses_bad_input(kwargs, match):
+    from flexspine.optimize import optimize_stride
+
+    args = {"speed": 3.5, **kwargs}
+    speed = args.pop("speed")
+    with pytest.raises(ValueError, match=match):
+        optimize_stride(ROBOT, speed, **args)
