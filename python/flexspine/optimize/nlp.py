@@ -26,6 +26,8 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._core import SimulationError
+
 __all__ = ["NLProblem", "NLPSolution", "solve_nlp", "central_differences", "GRADIENT_SOURCES",
            "DEFAULT_TOL", "DEFAULT_MAX_ITER", "OptimizationError"]
 
@@ -219,9 +221,9 @@ class _Model:
             return float(f), g
         except OptimizationError:
             raise
-        except (ValueError, ArithmeticError):
-            # a point the model cannot run (out of reach, a plan that fails): IPOPT's line
-            # search backs off from a non-finite value
+        except (ValueError, ArithmeticError, SimulationError):
+            # a point the model cannot run (out of reach, a plan that fails, a simulation the
+            # core stops): IPOPT's line search backs off from a non-finite value
             return math.nan, np.full(self.p.m, math.nan)
 
     def value(self, y: np.ndarray) -> Tuple[float, np.ndarray]:
