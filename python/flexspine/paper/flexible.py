@@ -385,8 +385,8 @@ def synthesis_rows(t: np.ndarray, lam: np.ndarray, phi_s: np.ndarray, rate_s: np
             "phi_lock": phi_lock, "work0": work0, "e_total": e_total, "res_fl": res_fl, "w_u": w_u, "swing_mass": mF}
 
 
-def synthesis_summaries(t: np.ndarray, lam: np.ndarray, rows: Mapping[str, Any], *, m0: float,
-                        g: float) -> List[PaperSummary]:
+def synthesis_summaries(t: np.ndarray, lam: np.ndarray, rows: Mapping[str, Any], *, m0: float, g: float,
+                        impulse: Optional[np.ndarray] = None) -> List[PaperSummary]:
     """The :class:`PaperSummary` of each run of :func:`synthesis_rows` (:func:`summary_columns`).
 
     Parameters
@@ -399,6 +399,8 @@ def synthesis_summaries(t: np.ndarray, lam: np.ndarray, rows: Mapping[str, Any],
         :func:`synthesis_rows`.
     m0, g : float
         Trunk mass [kg], gravity [m/s^2].
+    impulse : ndarray, shape (F, 2), optional
+        The ground impulses [N s] where the caller has them (the integrals of ``lam``).
 
     Returns
     -------
@@ -417,10 +419,12 @@ def synthesis_summaries(t: np.ndarray, lam: np.ndarray, rows: Mapping[str, Any],
     e = rows["energy"]
     tau, kb = rows["tau"], rows["nfl"] - 1
     ai = np.arange(F)
-    imp = cumulative_integral_rows(t, np.concatenate([lam[:, :, 0], lam[:, :, 1]]))[:, -1]
+    if impulse is None:
+        imp = cumulative_integral_rows(t, np.concatenate([lam[:, :, 0], lam[:, :, 1]]))[:, -1]
+        impulse = np.stack([imp[:F], imp[F:]], axis=1)
     theta_end = rows["theta"][ai, kb]
     values = summary_columns(
-        t, {"com": rows["com"], "com_vel": rows["v_c"], "force": lam, "impulse": np.stack([imp[:F], imp[F:]], axis=1),
+        t, {"com": rows["com"], "com_vel": rows["v_c"], "force": lam, "impulse": impulse,
             "phi_B_LO": np.full(F, rows["phi_b"][-1]), "kinetic": e["translational"] + e["rotational"],
             "total": e["total"], "residual": e["residual"], "spring_ST": e["spring"][:, 0],
             "work_torques": rows["w_u"][:, -1], "work_constraints": np.zeros(F), "work_ground": e["work_ground"][:, -1]},
@@ -681,7 +685,8 @@ _DEGREES = (("liftoff_phi_B", "liftoff_phi_B_deg"), ("landing_phi_B", "landing_p
 def summary_rows(columns: Mapping[str, Any]) -> List[Dict[str, Any]]:
     """One dict of Python scalars per run from columns of (B,) arrays (:func:`summary_columns`).
 
-    The angles of :data:`_DEGREES` are converted to degrees (``math.degrees``).
+    The angles of :data:`_DEGREES` are converted to degrees (``numpy.degrees``, which is
+    ``math.degrees``' multiplication by 180 / pi).
 
     Parameters
     ----------
@@ -696,17 +701,12 @@ def summary_rows(columns: Mapping[str, Any]) -> List[Dict[str, Any]]:
     >>> summary_rows({"v_LOy": np.array([1.0, 2.0]), "liftoff_phi_B": np.array([0.0, math.pi])})
     [{'v_LOy': 1.0, 'liftoff_phi_B_deg': 0.0}, {'v_LOy': 2.0, 'liftoff_phi_B_deg': 180.0}]
     """
-    lists = {k: np.asarray(v).tolist() for k, v in columns.items()}
-    B = len(next(iter(lists.values()))) if lists else 0
-    rows = []
-    for b in range(B):
-        row = {}
-        for k, v in lists.items():
-            row[k] = v[b]
-        for rad, deg in _DEGREES:
-            if rad in row:
-                row[deg] = math.degrees(row.pop(rad))
-        rows.append(row)
+    cols = dict(columns)
+    for rad, deg in _DEGREES:                  # numpy's rad2deg is math.degrees' x * (180 / pi), bit for bit
+        if rad in cols:
+            cols[deg] = np.degrees(np.asarray(cols.pop(rad), dtype=float))
+    keys = list(cols)
+    rows = [dict(zip(keys, values)) for values in zip(*(np.asarray(cols[k]).tolist() for k in keys))]
     return rows
 
 

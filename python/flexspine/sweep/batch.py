@@ -330,7 +330,7 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
              "last": kb, "com_vel0": fl["com_vel0"], "phi_B_end": fl["phi_B"][ar, kb], "phi_F_end": fl["phi_F"][ar, kb],
              "total_end": fl_total[ar, kb]}, m0=m0, g=g)
         values.update({
-            "spine_angle_LO": Q[:, -1, 3],
+            "spine_angle_LO_deg": np.degrees(Q[:, -1, 3]),
             "v_LOx_before_impact": com_vel[:, -1, 0], "v_LOy_before_impact": com_vel[:, -1, 1],
             "impact_energy_loss": loss,
             "touchdown_time": np.asarray(fl["t_td"], dtype=float),
@@ -352,7 +352,6 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
             p = plans[b]
             k1 = int(kb[b]) + 1
             row = summaries[b]
-            row["spine_angle_LO_deg"] = math.degrees(row.pop("spine_angle_LO"))
             s = FullModelSummary(
                 **row, **{k: v[b] for k, v in flags.items()},
                 infeasible_reason=run_verdict(t, toes[b, :, :, 1], fl["end"][b], float(back_vy[b]),
@@ -373,7 +372,7 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
 
                 out[b]["paper"] = (METHODS["paper"].run(ctxs[b]), "ok", "")
         if flex:
-            _paper_finish(ctxs, flex, t, force, robot, P, out, m0, g)
+            _paper_finish(ctxs, flex, t, force, robot, P, impulse_xy, out, m0, g)
             for b in flex:                  # the verdict of the take-off whose ground force it uses
                 metrics, status, _ = out[b]["paper"]
                 if status == "ok":
@@ -405,7 +404,7 @@ def _paper_takeoff(ctxs: Sequence[Any], flex: List[int], t: np.ndarray) -> Dict[
     return {"phi_s": np.stack(phi_s), "rate_s": np.stack(rate_s)}
 
 
-def _paper_finish(ctxs, flex, t, force, robot, P, out, m0, g) -> None:
+def _paper_finish(ctxs, flex, t, force, robot, P, impulse_xy, out, m0, g) -> None:
     """The paper's method of the flexible cases ``flex`` of a group: ``flexible.synthesis_rows`` and
     ``synthesis_summaries``, the functions ``paper_synthesis`` runs for one case."""
     from flexspine.numerics.integrals import cumulative_integral
@@ -433,7 +432,7 @@ def _paper_finish(ctxs, flex, t, force, robot, P, out, m0, g) -> None:
     k_s = np.array([float(ctxs[b].plan.spine_motion.k_s) for b in flex])
     rows = synthesis_rows(t, lam, P["phi_s"], P["rate_s"], rg, w_u, start_com, k_s, case=case, dt=float(ctx0.dt),
                           robot=robot)
-    summaries = synthesis_summaries(t, lam, rows, m0=m0, g=g)
+    summaries = synthesis_summaries(t, lam, rows, m0=m0, g=g, impulse=impulse_xy[flex])
     for i, b in enumerate(flex):
         if i in rows["errors"]:
             out[b]["paper"] = ({}, "failed", f"ValueError: {rows['errors'][i]}")
