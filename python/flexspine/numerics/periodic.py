@@ -422,6 +422,23 @@ class _Shooting:
         z, p = self.split(x)
         return np.concatenate([self.value(z, p) - z, self.extra(z, p)])
 
+    def forward_jacobian(self, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """J of eq. 7 by forward differences (one evaluation per unknown; backward next to an
+        infeasible side): the starting Jacobian of the Broyden-updated search."""
+        J = np.zeros((len(r), len(x)))
+        for j in range(len(x)):
+            h = self.fd_step * max(1.0, abs(float(x[j])))
+            for sign in (1.0, -1.0):
+                xx = x.copy()
+                xx[j] += sign * h
+                try:
+                    J[:, j] = sign * (self.residual(xx) - r) / h
+                    break
+                except InfeasibleStep:
+                    if sign < 0.0:
+                        raise
+        return J
+
     def jacobian(self, x: np.ndarray, r: np.ndarray, extra_columns: Sequence[int] = ()) -> Tuple[np.ndarray, np.ndarray]:
         """``(J, dP/dz)``: J of eq. 7 (rows: n map rows, then the extra equations; columns:
         z, then p[free]); ``dP/dz`` at ``x``. ``extra_columns`` are parameter indices whose
@@ -1000,9 +1017,10 @@ def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), const
         Typical sizes D of the unknowns ``(z, p[free])`` (positive, finite): the minimum-norm
         step is shortest in ``|delta / D|``. Default: ones. Only with ``minimum_norm``.
     update : {"newton", "broyden"}, default "newton"
-        Only with ``minimum_norm``: ``"broyden"`` evaluates the Jacobian (by ``jacobian``)
-        once and corrects it by Broyden's rank-one update after each step (evaluated again
-        only when no damped step helps), one map evaluation per iteration; the returned
+        Only with ``minimum_norm``: ``"broyden"`` evaluates the Jacobian once (by forward
+        differences, or exactly with ``jacobian="exact"``) and corrects it by Broyden's
+        rank-one update after each step (evaluated again only when a step does not reduce
+        ``|r|`` tenfold), about one map evaluation per iteration; the returned
         orbit's ``jacobian`` (and multipliers) are then evaluated once at the root.
 
     Returns
@@ -1084,7 +1102,8 @@ def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), const
     if update == "broyden" and not wide:
         raise ValueError("update='broyden' is used only with minimum_norm=True")
     if wide:
-        x, r, _, it = _min_norm_solve(shooting.residual, jac, shooting.join(z, pv), D, tolerance, iters, describe,
+        first = jac if update == "newton" or method == "exact" else (lambda xx, rr: shooting.forward_jacobian(xx, rr))
+        x, r, _, it = _min_norm_solve(shooting.residual, first, shooting.join(z, pv), D, tolerance, iters, describe,
                                       broyden=update == "broyden")
         if update == "broyden":     # dP/dz at the root (z columns only), for the multipliers
             zr, pr = shooting.split(x)
