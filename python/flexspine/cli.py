@@ -309,7 +309,7 @@ def _flat(values: Optional[Sequence[Any]]) -> Optional[List[float]]:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``flexspine`` command and its subcommands.
 
-    Subcommands: ``reproduce``, ``export``, ``animate``, ``sweep``, ``sweep-plot``.
+    Subcommands: ``reproduce``, ``export``, ``animate``, ``sweep``, ``sweep-plot``, ``stride``, ``stride-map``.
 
     Returns
     -------
@@ -363,6 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_export_parser(sub)
     _add_animate_parser(sub)
     _add_sweep_parsers(sub)
+    _add_stride_parsers(sub)
     parser.subcommands = dict(sub.choices)          # type: ignore[attr-defined]  # for main's required-option check
     return parser
 
@@ -976,6 +977,279 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
     return {"result": result, "files": files, "timings": timings}
 
 
+# ----------------------------------------------------------------------------- stride commands
+#: Spines of the stride commands.
+STRIDE_SPINES = ("rigid", "passive", "actuated")
+#: Default output folders of the stride commands.
+DEFAULT_STRIDE_OUT = "flexspine-stride"
+DEFAULT_STRIDE_MAP_OUT = "flexspine-stride-map"
+
+
+def _add_stride_parsers(sub: Any) -> None:
+    """``flexspine stride`` (one periodic stride) and ``flexspine stride-map`` (a family over speed and k_s)."""
+    from flexspine.robot_file import add_robot_argument
+
+    st = sub.add_parser("stride", help="find one periodic bound and draw it (figures, a GIF of several strides)",
+                        description="Find the periodic bound of the planar model at an average speed (section just "
+                                    "after the back touch-down) and write its figures, a GIF of several strides and "
+                                    "stride.json. No periodic stride: exit 1 with the solver's reason, nothing written.")
+    st.add_argument("--speed", type=float, default=3.5, help="average speed [m/s] (default 3.5)")
+    st.add_argument("--spine", choices=STRIDE_SPINES, default="passive",
+                    help="rigid (locked at 0), passive (spring k_s) or actuated (default passive)")
+    st.add_argument("--k-s", default="law", metavar="K",
+                    help="passive spring: 'law' (eq. 21 at the speed, default), a factor of it ('2x'), or N m/rad")
+    _add_out(st, default=DEFAULT_STRIDE_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_STRIDE_OUT}/)")
+    st.add_argument("--strides", type=int, default=3, help="strides in the GIF, 1..50 (default 3; 0: no GIF)")
+    st.add_argument("--dt", type=float, default=5e-4, help="RK4 step [s] (default 5e-4)")
+    st.add_argument("--dpi", type=int, default=DEFAULT_DPI, help=f"figure resolution (default {DEFAULT_DPI})")
+    add_robot_argument(st)
+    sm = sub.add_parser("stride-map", help="periodic bounds over speed and spine stiffness: Parquet table and maps",
+                        description="Solve periodic bounds over a (speed, k_s) grid by natural-parameter "
+                                    "continuation for each spine; write family.parquet (infeasible points as rows "
+                                    "with their reason) and one map figure per spine.")
+    sm.add_argument("--speeds", type=_values_type("--speeds"), nargs="+", metavar="V",
+                    help="average speeds [m/s]: numbers, comma lists or start:stop:step ranges (default 2.5:7:0.5)")
+    sm.add_argument("--k-s", default="0.25x:4x:9", metavar="K",
+                    help="stiffnesses: factors of eq. 21 ('Ax:Bx:N' N factors log-spaced, '1x,2x', 'law') or N m/rad "
+                         "('200,400'); default 0.25x:4x:9")
+    sm.add_argument("--spine", default="passive,actuated,rigid", metavar="S",
+                    help="comma list of rigid, passive, actuated (default all three)")
+    _add_out(sm, default=DEFAULT_STRIDE_MAP_OUT, metavar="DIR",
+             help=f"output folder (default {DEFAULT_STRIDE_MAP_OUT}/)")
+    sm.add_argument("--workers", type=int, default=1, help="processes for the k_s lines (default 1)")
+    sm.add_argument("--dt", type=float, default=5e-4, help="RK4 step [s] (default 5e-4)")
+    sm.add_argument("--dpi", type=int, default=DEFAULT_DPI, help=f"figure resolution (default {DEFAULT_DPI})")
+    add_robot_argument(sm)
+
+
+def parse_k_s(text: str, option: str = "--k-s") -> Tuple[str, List[float]]:
+    """``("factor", [...])`` (of eq. 21) or ``("absolute", [...])`` [N m/rad] from a --k-s value.
+
+    Parameters
+    ----------
+    text : str
+        ``law``, ``2x``, ``Ax:Bx:N`` (N factors from A to B, log-spaced), a comma list of
+        factors (``1x,2x``) or of stiffnesses (``200,400``).
+    option : str
+        The option's name, for messages.
+
+    Returns
+    -------
+    (str, list of float)
+
+    Raises
+    ------
+    UsageError
+        A value that is none of these, not finite, or not > 0 (factors) / >= 0 (stiffnesses).
+
+    Examples
+    --------
+    >>> parse_k_s("0.25x:4x:5")
+    ('factor', [0.25, 0.5, 1.0, 2.0, 4.0])
+    >>> parse_k_s("law"), parse_k_s("300,500")
+    (('factor', [1.0]), ('absolute', [300.0, 500.0]))
+    """
+    t = str(text).strip().lower()
+    if t == "law":
+        return "factor", [1.0]
+    parts = t.split(":")
+    try:
+        if len(parts) == 3 and parts[0].endswith("x") and parts[1].endswith("x"):
+            a, b = float(parts[0][:-1]), float(parts[1][:-1])
+            n = int(parts[2])
+            if not (math.isfinite(a) and math.isfinite(b) and a > 0.0 and b > 0.0 and 1 <= n <= 1000):
+                raise ValueError
+            vals = [a] if n == 1 else [round(a * (b / a) ** (k / (n - 1)), 12) for k in range(n)]
+            return "factor", vals
+        items = [s.strip() for s in t.split(",") if s.strip()]
+        if not items or len(parts) != 1:
+            raise ValueError
+        if all(s.endswith("x") for s in items):
+            vals = [float(s[:-1]) for s in items]
+            if not all(math.isfinite(v) and v > 0.0 for v in vals):
+                raise ValueError
+            return "factor", vals
+        vals = [float(s) for s in items]
+        if not all(math.isfinite(v) and v >= 0.0 for v in vals):
+            raise ValueError
+        return "absolute", vals
+    except ValueError:
+        raise UsageError(f"{option}: expected 'law', a factor of eq. 21 ('2x'), 'Ax:Bx:N' (A, B > 0, N in 1..1000), "
+                         f"a comma list of factors ('1x,2x') or of stiffnesses >= 0 N m/rad ('200,400'), got {text!r}") \
+            from None
+
+
+def _stride_common(args: argparse.Namespace) -> Any:
+    if not (math.isfinite(args.dt) and 1e-6 <= args.dt <= 5e-3):
+        raise UsageError(f"--dt must be in [1e-06, 0.005] s, got {args.dt:g}")
+    if not 20 <= args.dpi <= 600:
+        raise UsageError(f"--dpi must be in 20..600, got {args.dpi}")
+    return _robot_option(args)
+
+
+def run_stride(args: argparse.Namespace) -> Dict[str, Any]:
+    """``flexspine stride``: validate, solve the periodic stride, write its folder.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        From :func:`build_parser`.
+
+    Returns
+    -------
+    dict
+        ``orbit``, ``files`` (paths written), ``k_s``.
+
+    Raises
+    ------
+    UsageError
+        A bad option (named).
+    RuntimeError
+        No periodic stride (the solver's reason); nothing written.
+    """
+    from flexspine._atomic import atomic_output_dir, check_output_dir
+    from flexspine.numerics.periodic import PeriodicOrbitError
+    from flexspine.stride import StrideMap, find_periodic_stride
+    from flexspine.stride.family import k_s_law
+    from flexspine.stride.periodic import SPEED_RANGE
+
+    robot = _stride_common(args)
+    if not (math.isfinite(args.speed) and SPEED_RANGE[0] <= args.speed <= SPEED_RANGE[1]):
+        raise UsageError(f"--speed must be in [{SPEED_RANGE[0]}, {SPEED_RANGE[1]}] m/s, got {args.speed:g}")
+    if not 0 <= args.strides <= 50:
+        raise UsageError(f"--strides must be in 0..50, got {args.strides}")
+    kind, values = parse_k_s(args.k_s)
+    if len(values) != 1:
+        raise UsageError(f"--k-s: one stiffness for a single stride, got {len(values)} ({args.k_s!r})")
+    check_output_dir(args.out, "--out")
+    k_s = values[0] * k_s_law(robot, args.speed) if kind == "factor" else values[0]
+    if args.spine == "actuated":
+        raise RuntimeError("no periodic stride: find_periodic_stride solves rigid and passive spines; an actuated "
+                           "spine's periodic solve is not available")
+    model = robot if args.spine == "rigid" else robot.replace(k_s=k_s)
+    try:
+        orbit = find_periodic_stride(model, args.speed, spine=args.spine, dt=args.dt)
+    except PeriodicOrbitError as err:
+        raise RuntimeError(f"no periodic stride at {args.speed:g} m/s ({args.spine} spine"
+                           f"{'' if args.spine == 'rigid' else f', k_s = {k_s:.4g} N m/rad'}): {err}") from None
+    from flexspine.studies.stride_plots import save_stride_figures, stride_animation
+
+    with atomic_output_dir(args.out, what="flexspine stride") as tmp:
+        figures = save_stride_figures(orbit, model, tmp, dpi=args.dpi)
+        files = list(figures.values())
+        if args.strides:
+            smap = StrideMap(model, **orbit.map_options)
+            z, p, records = smap.vector(orbit.state), orbit.params.to_vector(), []
+            for _ in range(args.strides):
+                z = smap(z, p)
+                records.append(smap.last_record)
+            stride_animation(model, records, os.path.join(tmp, "strides.gif"), dpi=max(20, min(args.dpi, 80)))
+            files.append(os.path.join(tmp, "strides.gif"))
+        summary = {
+            "speed": orbit.average_speed, "spine": orbit.spine, "k_s": float(model.k_s),
+            "state": {k: float(v) for k, v in zip(orbit.state.FIELDS, orbit.state.to_vector())},
+            "params": {k: float(v) for k, v in zip(orbit.params.FIELDS, orbit.params.to_vector())},
+            "residual": orbit.residual, "multipliers_abs": [float(abs(m)) for m in orbit.multipliers],
+            "spectral_radius": orbit.spectral_radius, "stable": orbit.stable, "stride_length": orbit.stride_length,
+            "stride_time": orbit.stride_time, "cost_of_transport": orbit.cost_of_transport,
+            "phi_s0_deg": math.degrees(orbit.phi_s0), "spring_energy": orbit.spring_energy,
+            "spring_restored": orbit.spring_restored, "flags": list(orbit.flags),
+            "observed_growth": orbit.returns.growth_rate,
+        }
+        with open(os.path.join(tmp, "stride.json"), "w") as fh:
+            json.dump(summary, fh, indent=2)
+        files.append(os.path.join(tmp, "stride.json"))
+        names = [os.path.basename(f) for f in files]
+    return {"orbit": orbit, "files": [os.path.join(args.out, n) for n in names], "k_s": float(model.k_s)}
+
+
+def run_stride_map(args: argparse.Namespace) -> Dict[str, Any]:
+    """``flexspine stride-map``: validate, solve the families, write family.parquet and the maps.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        From :func:`build_parser`.
+
+    Returns
+    -------
+    dict
+        ``rows`` (every spine's), ``files``.
+
+    Raises
+    ------
+    UsageError
+        A bad option (named).
+    """
+    from flexspine._atomic import atomic_output_dir, check_output_dir
+    from flexspine.stride.family import stride_family, write_family
+    from flexspine.stride.periodic import SPEED_RANGE
+
+    robot = _stride_common(args)
+    speeds = _flat(args.speeds) if args.speeds is not None else [2.5 + 0.5 * k for k in range(10)]
+    if not speeds or not all(math.isfinite(v) and SPEED_RANGE[0] <= v <= SPEED_RANGE[1] for v in speeds):
+        raise UsageError(f"--speeds must be in [{SPEED_RANGE[0]}, {SPEED_RANGE[1]}] m/s, got {speeds}")
+    if len(set(speeds)) != len(speeds):
+        raise UsageError(f"--speeds names a speed twice: {speeds}")
+    spines = [s.strip() for s in str(args.spine).split(",") if s.strip()]
+    bad = [s for s in spines if s not in STRIDE_SPINES]
+    if not spines or bad or len(set(spines)) != len(spines):
+        raise UsageError(f"--spine must be a comma list of distinct {STRIDE_SPINES}, got {args.spine!r}")
+    kind, values = parse_k_s(args.k_s)
+    if not 1 <= args.workers <= 256:
+        raise UsageError(f"--workers must be in 1..256, got {args.workers}")
+    check_output_dir(args.out, "--out")
+    from flexspine.studies.stride_plots import fig_family_maps
+
+    rows: List[Dict[str, Any]] = []
+    with atomic_output_dir(args.out, what="flexspine stride-map") as tmp:
+        files = []
+        for spine in spines:
+            kw: Dict[str, Any] = {"k_s_factors": values} if kind == "factor" else {"k_s": values}
+            part = stride_family(robot, speeds, spine=spine, workers=args.workers, dt=args.dt, **kw)
+            rows += part
+            fig = fig_family_maps(part, title=f"{spine} spine: {sum(r['status'] == 'ok' for r in part)} of "
+                                              f"{len(part)} points periodic")
+            path = os.path.join(tmp, f"maps_{spine}.png")
+            fig.savefig(path, dpi=args.dpi)
+            files.append(path)
+        write_family(rows, os.path.join(tmp, "family.parquet"))
+        files.append(os.path.join(tmp, "family.parquet"))
+        names = [os.path.basename(f) for f in files]
+    return {"rows": rows, "files": [os.path.join(args.out, n) for n in names]}
+
+
+def _stride_command(args: argparse.Namespace) -> int:
+    """Run ``stride`` or ``stride-map`` with the exit codes of the other commands."""
+    from flexspine._atomic import Terminated
+
+    name = args.command
+    kept = f"{args.out} is as before" if os.path.isdir(args.out) else f"nothing was written to {args.out}"
+    try:
+        out = run_stride(args) if name == "stride" else run_stride_map(args)
+    except UsageError as err:
+        print(f"flexspine {name}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"flexspine {name}: interrupted; {kept}", file=sys.stderr)
+        return 130
+    except Terminated as err:
+        print(f"flexspine {name}: terminated by signal {err.signum}; {kept}", file=sys.stderr)
+        return 128 + err.signum
+    except Exception as err:
+        print(f"flexspine {name}: failed: {type(err).__name__}: {err} ({kept})", file=sys.stderr)
+        return 1
+    if name == "stride":
+        o = out["orbit"]
+        print(f"periodic stride: {o.average_speed:.4g} m/s, {o.spine} spine, phi_s0 = {math.degrees(o.phi_s0):.4g} deg, "
+              f"|lambda|max {o.spectral_radius:.4g}, CoT {o.cost_of_transport:.4g}; wrote {len(out['files'])} files to "
+              f"{args.out}")
+    else:
+        ok = sum(r["status"] == "ok" for r in out["rows"])
+        print(f"stride map: {ok} of {len(out['rows'])} points periodic; wrote {len(out['files'])} files to {args.out}")
+    return 0
+
+
 @cli_signal_handling()  # SIGTERM / SIGHUP raise Terminated during the command's run only
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the ``flexspine`` console script; returns the exit code.
@@ -1013,6 +1287,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return _sweep_command(args)
     if args.command == "sweep-plot":
         return _sweep_plot_command(args)
+    if args.command in ("stride", "stride-map"):
+        return _stride_command(args)
     if args.command == "export":
         from flexspine._atomic import Terminated
 
