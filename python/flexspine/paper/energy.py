@@ -26,13 +26,13 @@ simulation, not the quadrature (:func:`flexspine.numerics.integrals.cumulative_i
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Dict, Optional, Sequence, Tuple
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..numerics.integrals import cumulative_integral, cumulative_integral_rows
+from ..numerics.integrals import cumulative_integral_rows
 
-__all__ = ["EnergySeries", "full_model_energy", "point_mass_energy", "point_mass_energy_rows", "dot_rows"]
+__all__ = ["EnergySeries", "full_model_energy", "point_mass_energy", "point_mass_energy_rows", "full_model_energy_rows", "dot_rows"]
 
 
 @dataclass(frozen=True)
@@ -253,32 +253,102 @@ def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, 
     if terms is None:
         terms = robot.energy_terms(q, qd)
     n = len(t)
-    power_u = np.einsum("ij,ij->i", np.asarray(u, dtype=float).reshape(n, 8), qd[:, 4:])
-    power_c = np.zeros(n)
     mult = np.asarray(multipliers, dtype=float).reshape(n, -1)
     if len(rows) != mult.shape[1]:
         raise ValueError(f"rows names {len(rows)} multipliers, the trajectory has {mult.shape[1]}")
     toe_vel = None if toe_velocities is None else np.asarray(toe_velocities, dtype=float).reshape(n, 4, 2)
+    if toe_vel is None and any(kind == "toe" for kind, _ in rows):
+        toe_vel = np.asarray(robot.toe_velocities(q, qd), dtype=float).reshape(n, 4, 2)
+    parts = {k: np.asarray(terms[k], dtype=float).reshape(n) for k in ("translational", "rotational", "gravity", "spring")}
+    books = full_model_energy_rows(np.asarray(t, dtype=float), qd[None], np.asarray(u, dtype=float).reshape(1, n, 8),
+                                   mult[None], rows, terms={k: v[None] for k, v in parts.items()},
+                                   toe_velocities=None if toe_vel is None else toe_vel[None],
+                                   work0=np.array([[float(work0[0]), float(work0[1])]]))
+    return EnergySeries(t=np.asarray(t, dtype=float), translational=parts["translational"],
+                        rotational=parts["rotational"], gravity=parts["gravity"], spring=parts["spring"],
+                        work_torques=books["work_torques"][0], work_constraints=books["work_constraints"][0],
+                        work_ground=np.zeros(n), reference=float(books["reference"][0]),
+                        in_balance=("work_torques", "work_constraints"))
+
+
+def full_model_energy_rows(t: np.ndarray, qd: np.ndarray, u: np.ndarray, multipliers: np.ndarray,
+                           rows: Sequence[Tuple[str, Any]], *, terms: Mapping[str, np.ndarray],
+                           toe_velocities: Optional[np.ndarray] = None, present: Optional[np.ndarray] = None,
+                           work0: Optional[np.ndarray] = None) -> Dict[str, np.ndarray]:
+    """:func:`full_model_energy`'s books of B runs on one grid: the one implementation of them.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Times [s].
+    qd : ndarray, shape (B, n, 12)
+        Recorded rates.
+    u : ndarray, shape (B, n, 8)
+        Joint torques [N m].
+    multipliers : ndarray, shape (B, n, m)
+        Constraint multipliers, their columns as ``rows`` names them.
+    rows : sequence of tuple
+        ("toe", (toe index, axis)) or ("joint", coordinate index) per column.
+    terms : mapping
+        ``translational``, ``rotational``, ``gravity``, ``spring`` (B, n) [J].
+    toe_velocities : ndarray, shape (B, n, 4, 2), optional
+        Needed where ``rows`` has toe rows.
+    present : ndarray of bool, shape (B, m), optional
+        Which columns each run has (the others, zero-padded, add nothing); default all.
+    work0 : ndarray, shape (B, 2), optional
+        (torques, constraints) work done before ``t[0]`` [J]; default 0.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``work_torques``, ``work_constraints``, ``total``, ``residual`` (B, n) and
+        ``reference`` (B,); row b equals :func:`full_model_energy` of run b bit for bit
+        (``total`` and ``residual`` as ``EnergySeries`` forms them).
+
+    Raises
+    ------
+    ValueError
+        For an unknown row kind, or toe rows without ``toe_velocities``.
+
+    Examples
+    --------
+    A free fall keeps its energy, as :func:`full_model_energy` books it:
+
+    >>> from flexspine import Robot
+    >>> robot = Robot.bqr3()
+    >>> traj = robot.simulate(np.zeros(12), np.zeros(12), t_end=0.1, dt=1e-3)
+    >>> terms = {k: v[None] for k, v in robot.energy_terms(traj.q, traj.qd).items()}
+    >>> books = full_model_energy_rows(traj.t, traj.qd[None], traj.u[None], np.zeros((1, len(traj.t), 0)), [],
+    ...                                terms=terms)
+    >>> e = full_model_energy(robot, traj.t, traj.q, traj.qd, traj.u, traj.multipliers, rows=[])
+    >>> bool(np.array_equal(books["residual"][0], e.residual)), bool(abs(e.residual).max() < 1e-9)
+    (True, True)
+    """
+    B, n = qd.shape[0], qd.shape[1]
+    power_u = dot_rows(u, qd[:, :, 4:])
+    power_c = np.zeros((B, n))
     for k, (kind, where) in enumerate(rows):
         if kind == "toe":
-            if toe_vel is None:
-                toe_vel = np.asarray(robot.toe_velocities(q, qd), dtype=float).reshape(n, 4, 2)
-            power_c += mult[:, k] * toe_vel[:, where[0], where[1]]
+            if toe_velocities is None:
+                raise ValueError("toe rows need toe_velocities")
+            term = multipliers[:, :, k] * toe_velocities[:, :, where[0], where[1]]
         elif kind == "joint":
-            power_c += mult[:, k] * qd[:, int(where)]
+            term = multipliers[:, :, k] * qd[:, :, int(where)]
         else:
             raise ValueError(f"unknown constraint row kind {kind!r}")
-    w_u = work0[0] + cumulative_integral(t, power_u)
-    w_c = work0[1] + cumulative_integral(t, power_c)
-    trans = np.asarray(terms["translational"], dtype=float).reshape(n)
-    rot = np.asarray(terms["rotational"], dtype=float).reshape(n)
-    grav = np.asarray(terms["gravity"], dtype=float).reshape(n)
-    spring = np.asarray(terms["spring"], dtype=float).reshape(n)
-    total0 = trans[0] + rot[0] + grav[0] + spring[0]
-    return EnergySeries(t=np.asarray(t, dtype=float), translational=trans, rotational=rot, gravity=grav,
-                        spring=spring, work_torques=w_u, work_constraints=w_c, work_ground=np.zeros(n),
-                        reference=float(total0 - work0[0] - work0[1]),
-                        in_balance=("work_torques", "work_constraints"))
+        power_c = power_c + term if present is None else np.where(present[:, k, None], power_c + term, power_c)
+    w0 = np.zeros((B, 2)) if work0 is None else np.asarray(work0, dtype=float)
+    ints = cumulative_integral_rows(t, np.concatenate([power_u, power_c]))
+    w_u = w0[:, 0:1] + ints[0:B]
+    w_c = w0[:, 1:2] + ints[B:2 * B]
+    trans, rot, grav, spring = (np.asarray(terms[k], dtype=float) for k in ("translational", "rotational", "gravity",
+                                                                             "spring"))
+    total0 = trans[:, 0] + rot[:, 0] + grav[:, 0] + spring[:, 0]
+    ref = total0 - w0[:, 0] - w0[:, 1]
+    # EnergySeries.total and .residual (kinetic + potential; total - reference - (0 + w_u + w_c))
+    total = (trans + rot) + (grav + spring)
+    residual = total - ref[:, None] - ((0.0 + w_u) + w_c)
+    return {"work_torques": w_u, "work_constraints": w_c, "total": total, "residual": residual, "reference": ref}
 
 
 def point_mass_energy(t: np.ndarray, com: np.ndarray, com_vel: np.ndarray, force: np.ndarray, *, m0: float,

@@ -623,13 +623,15 @@ def _crossing_time(t: np.ndarray, y: np.ndarray, level: float) -> float:
     return float(t[j - 1] + s * (t[j] - t[j - 1]))
 
 
+#: The take-off's multipliers, (kind, index) each: ("toe", (toe, axis)) for the back toes, ("joint", q index)
+#: for the back legs' joints and, last, the spine where it is held (prescribed or locked).
+TAKEOFF_ROWS: Tuple[Tuple[str, Any], ...] = (("toe", (2, 0)), ("toe", (2, 1)), ("toe", (3, 0)), ("toe", (3, 1)),
+                                             ("joint", 4), ("joint", 5), ("joint", 6), ("joint", 7), ("joint", 3))
+
+
 def _takeoff_rows(plan: TakeoffPlan) -> List[Tuple[str, Any]]:
-    """(kind, index) per multiplier: ("toe", toe index) x2 per toe, ("joint", q index)."""
-    rows: List[Tuple[str, Any]] = [("toe", (2, 0)), ("toe", (2, 1)), ("toe", (3, 0)), ("toe", (3, 1))]
-    rows += [("joint", i) for i in range(4, 8)]
-    if plan.spine in ("prescribed", "locked"):
-        rows.append(("joint", 3))
-    return rows
+    """(kind, index) per multiplier of the plan's take-off (:data:`TAKEOFF_ROWS`, the spine's where held)."""
+    return list(TAKEOFF_ROWS if plan.spine in ("prescribed", "locked") else TAKEOFF_ROWS[:-1])
 
 
 def simulate_full_model(plan: TakeoffPlan, *, flight_cap: float = 1.0, y_LA: Optional[float] = None,

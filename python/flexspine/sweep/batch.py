@@ -32,7 +32,8 @@ from typing import Any, Dict, List, Sequence, Tuple
 import numpy as np
 
 from ..numerics.roots import newton_in_bracket
-from ..paper.energy import dot_rows
+from ..paper.energy import dot_rows, full_model_energy_rows
+from ..paper.fullmodel import TAKEOFF_ROWS
 from ..paper.flexible import summary_columns, summary_rows, synthesis_rows, synthesis_summaries
 from ..paper.records import FullModelSummary
 
@@ -242,31 +243,21 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
     grav = np.asarray(terms["gravity"], dtype=float).reshape(B, n)
     spring = 0.5 * k_s[:, None] * Q[:, :, 3] * Q[:, :, 3]                           # k_s phi_S^2 / 2, as the core
 
-    # energy books (energy.full_model_energy), rows: toes BL x, BL y, BR x, BR y, joints 4..7, spine
-    power_u = _dot_rows(U, QD[:, :, 4:])
-    power_c = np.zeros((B, n))
-    for k, (toe, ax) in enumerate(((2, 0), (2, 1), (3, 0), (3, 1))):
-        power_c += M[:, :, k] * toe_vel[:, :, toe, ax]
-    for k in range(4, 8):
-        power_c += M[:, :, k] * QD[:, :, k]
-    power_c = np.where(has_row[:, None], power_c + M[:, :, 8] * QD[:, :, 3], power_c)
-
-    # every cumulative integral on the take-off grid in one pass
+    # the energy books of the take-off (energy.full_model_energy_rows, the per-case function's own), rows:
+    # toes BL x, BL y, BR x, BR y, joints 4..7 and the spine where it is held
+    present = np.ones((B, 9), dtype=bool)
+    present[:, 8] = has_row
+    books = full_model_energy_rows(t, QD, U, M, TAKEOFF_ROWS, present=present, toe_velocities=toe_vel,
+                                   terms={"translational": trans, "rotational": rot, "gravity": grav, "spring": spring})
+    w_u, w_c = books["work_torques"], books["work_constraints"]
+    total, residual_to = books["total"], books["residual"]
+    kin = trans + rot
+    impulse = cumulative_integral_rows(t, np.concatenate([force[:, :, 0], force[:, :, 1]]))[:, -1]
     want_paper = "paper" in names
     flex = [b for b in range(B) if ctxs[b].phi is not None]
-    rows = [power_u, power_c, force[:, :, 0], force[:, :, 1]]
     m0, g = float(robot.m0), float(robot.g)
     if want_paper and flex:
         P = _paper_takeoff(ctxs, flex, t)
-    ints = cumulative_integral_rows(t, np.concatenate(rows, axis=0))
-    w_u, w_c = 0.0 + ints[0:B], 0.0 + ints[B:2 * B]
-    impulse = ints[2 * B:4 * B, -1]
-
-    kin = trans + rot
-    total = kin + (grav + spring)
-    total0 = trans[:, 0] + rot[:, 0] + grav[:, 0] + spring[:, 0]
-    reference = total0 - 0.0 - 0.0
-    residual_to = total - reference[:, None] - ((0.0 + w_u) + w_c)
 
     # --- lift-off: lock joints 3..11 (a plastic impact), release the toes
     q_lo, qd_before = Q[:, -1].copy(), QD[:, -1].copy()
