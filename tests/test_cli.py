@@ -384,3 +384,54 @@ def test_sweep_size_is_bounded_before_any_work(tmp_path, capsys):
     assert main(["sweep", "--speeds", "2.5:7:0.0001", "--out", str(out), "--no-progress"]) == 2
     assert "315,007 cases, more than the limit of 100,000" in capsys.readouterr().err
     assert not out.exists()
+
+
+# ----------------------------------------------------------------------------- stride commands
+def test_parse_k_s():
+    from flexspine.cli import parse_k_s
+
+    assert parse_k_s("law") == ("factor", [1.0])
+    kind, vals = parse_k_s("0.25x:4x:9")
+    assert kind == "factor" and len(vals) == 9 and vals[0] == 0.25 and vals[4] == 1.0 and vals[-1] == 4.0
+    assert parse_k_s("2x") == ("factor", [2.0])
+    assert parse_k_s("200, 400") == ("absolute", [200.0, 400.0])
+    for bad in ("x", "0x", "1x:2x:0", "-5", "1:2:3", "nanx", ""):
+        with pytest.raises(UsageError, match="--k-s"):
+            parse_k_s(bad)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["stride", "--speed", "30"], "--speed must be in"),
+    (["stride", "--k-s", "abc"], "--k-s"),
+    (["stride", "--strides", "99"], "--strides must be in"),
+    (["stride", "--dt", "1"], "--dt must be in"),
+    (["stride", "--k-s", "1x,2x"], "one stiffness"),
+    (["stride-map", "--spine", "rigid,floppy"], "--spine must be a comma list"),
+    (["stride-map", "--speeds", "30"], "--speeds must be in"),
+    (["stride-map", "--workers", "0"], "--workers must be in"),
+])
+def test_stride_commands_refuse_bad_input(argv, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(argv + ["--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_stride_without_a_periodic_solve_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "stride"
+    assert main(["stride", "--spine", "actuated", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "no periodic stride" in err and "nothing was written" in err
+    assert not out.exists()
+
+
+def test_stride_map_writes_the_table_and_maps(tmp_path, capsys):
+    pq = pytest.importorskip("pyarrow.parquet")
+    out = tmp_path / "map"
+    assert main(["stride-map", "--speeds", "3.5,5.2", "--k-s", "1x,2x", "--spine", "actuated", "--out", str(out),
+                 "--dpi", "30"]) == 0
+    assert "0 of 4 points periodic" in capsys.readouterr().out
+    table = pq.read_table(str(out / "family.parquet")).to_pylist()
+    assert len(table) == 4 and {r["status"] for r in table} == {"infeasible"}
+    assert sorted({r["k_s_factor"] for r in table}) == [1.0, 2.0]
+    assert (out / "maps_actuated.png").stat().st_size > 0 and (out / MARKER).exists()

@@ -105,3 +105,26 @@ def test_bad_arguments(orbit, controller):
         run_strides(controller, 2, z0=np.zeros(10))
     with pytest.raises(ValueError, match="dv must be finite"):
         touchdown_faster(ROBOT, orbit.state, float("nan"))
+
+
+def test_stride_figures_and_animation(orbit, tmp_path):
+    """The stride's four figures and a GIF of two strides (flexspine.studies.stride_plots)."""
+    from flexspine.stride import StrideMap
+    from flexspine.studies.stride_plots import STRIDE_FIGURE_FILES, fig_ground_forces, save_stride_figures, \
+        stride_animation
+
+    files = save_stride_figures(orbit, ROBOT, str(tmp_path), dpi=30)
+    assert sorted(files) == sorted(STRIDE_FIGURE_FILES)
+    assert all((tmp_path / STRIDE_FIGURE_FILES[k]).stat().st_size > 1000 for k in files)
+    fig = fig_ground_forces(orbit, ROBOT)
+    back = fig.axes[0]
+    lam_y = back.lines[0].get_ydata()
+    assert np.max(lam_y) == pytest.approx(orbit.record.stances[0].peak_normal_force, rel=0.02)
+    smap = StrideMap(ROBOT, **orbit.map_options)
+    z, records = smap.vector(orbit.state), []
+    for _ in range(2):
+        z = smap(z, orbit.params.to_vector())
+        records.append(smap.last_record)
+    info = stride_animation(ROBOT, records, str(tmp_path / "strides.gif"), fps=5, dpi=20)
+    assert info.frames >= 2 and (tmp_path / "strides.gif").stat().st_size > 0
+    assert abs(info.times[-1] - 2 * orbit.stride_time) < 1.0 / 5 * 0.25 + 1e-9

@@ -21,8 +21,11 @@ __all__ = ["stride_section", "PAPER_PHI_S0_RANGE_DEG"]
 PAPER_PHI_S0_RANGE_DEG = (-55.0, -5.0)
 
 
-def _short(reason: str, n: int = 160) -> str:
+def _short(reason: str, n: int = 200) -> str:
+    """The solver's own words on why it stopped (after its last "failed: "), at most n characters."""
     reason = " ".join(reason.split())
+    if "failed: " in reason:
+        reason = reason.rsplit("failed: ", 1)[1]
     return reason if len(reason) <= n else reason[: n - 3] + "..."
 
 

@@ -1,0 +1,116 @@
+"""Families of periodic strides (flexspine.stride.family; docs/stride-families.md).
+
+The rigid bound at 3.5 and 3.6 m/s by natural-parameter continuation (the second from the
+first's orbit), rows that say why where no periodic stride is found, eq. 21's stiffness against
+the paper module's, the Parquet table read back, and the maps.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import flexspine
+from flexspine.stride.family import FAMILY_COLUMNS, MAP_QUANTITIES, k_s_law, stride_family, write_family
+
+ROBOT = flexspine.Robot.bqr3()
+
+
+@pytest.fixture(scope="module")
+def rigid_rows():
+    return stride_family(ROBOT, [3.6, 3.5], spine="rigid")
+
+
+def test_rigid_family_by_continuation(rigid_rows):
+    assert [r["speed"] for r in rigid_rows] == [3.5, 3.6]           # sorted, one row per speed
+    assert all(r["status"] == "ok" and r["reason"] == "" for r in rigid_rows), [r["reason"] for r in rigid_rows]
+    assert not rigid_rows[0]["warm_start"] and rigid_rows[1]["warm_start"]
+    for r in rigid_rows:
+        assert abs(r["average_speed"] - r["speed"]) < 1e-9
+        assert r["residual"] < 1e-9 and math.isnan(r["k_s"]) and r["phi_s0"] == 0.0
+        assert r["spectral_radius"] > 1.0 and not r["stable"]        # open loop unstable (docs/stride-feedback.md)
+        assert 0.0 < r["cost_of_transport"] < 2.0 and 0.0 < r["friction_demand"] < 1.0
+        assert r["peak_ground_force_weights"] == pytest.approx(r["peak_ground_force"] /
+                                                               (ROBOT.total_mass * ROBOT.g), rel=1e-12)
+        assert abs(r["stride_length"] / r["stride_time"] - r["speed"]) < 1e-9
+    assert set(FAMILY_COLUMNS) <= set(rigid_rows[0])
+
+
+def test_points_without_a_periodic_stride_are_rows_with_their_reason():
+    rows = stride_family(ROBOT, [3.5], spine="passive", k_s_factors=[1.0], max_iter=1)
+    (r,) = rows
+    assert r["status"] == "infeasible" and "PeriodicOrbitError" in r["reason"]
+    assert all(math.isnan(r[c]) for c in ("cost_of_transport", "spectral_radius", "phi_s0", "friction_demand"))
+    assert r["k_s"] == pytest.approx(k_s_law(ROBOT, 3.5), rel=1e-12)
+    act = stride_family(ROBOT, [3.5, 5.2], spine="actuated", k_s=[100.0])
+    assert [a["status"] for a in act] == ["infeasible"] * 2 and "actuated" in act[0]["reason"]
+
+
+def test_eq21_stiffness_is_the_paper_modules():
+    from flexspine.paper import table5
+    from flexspine.paper.spine import spine_motion
+
+    for case in table5():
+        assert k_s_law(ROBOT, case.v_STx) == pytest.approx(spine_motion(case, -0.3).k_s, rel=1e-12)
+
+
+def test_parquet_table_round_trip(rigid_rows, tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet")
+    rows = rigid_rows + stride_family(ROBOT, [3.5], spine="actuated", k_s_factors=[0.5, 2.0])
+    path = str(tmp_path / "family.parquet")
+    write_family(rows, path)
+    table = pq.read_table(path)
+    assert table.num_rows == len(rows) and table.column_names == list(FAMILY_COLUMNS)
+    back = table.to_pylist()
+    for a, b in zip(rows, back):
+        for c in FAMILY_COLUMNS:
+            if isinstance(a[c], float) and math.isnan(a[c]):
+                assert math.isnan(b[c])
+            else:
+                assert a[c] == b[c]
+    assert table.schema.metadata[b"unit:speed"] == b"m/s"
+    write_family(rows[:1], path)                                  # replaced whole
+    assert pq.read_table(path).num_rows == 1
+
+
+def test_family_maps(rigid_rows):
+    from flexspine.studies.stride_plots import fig_family_maps
+
+    fig = fig_family_maps(rigid_rows)
+    assert len(fig.axes) == len(MAP_QUANTITIES)
+    # a two-dimensional grid: squares where periodic, grey crosses elsewhere
+    grid = []
+    for k, f in enumerate((0.5, 1.0, 2.0)):
+        for r in rigid_rows:
+            g = dict(r, k_s_factor=f, k_s=f * 200.0)
+            if k == 2:
+                g.update(status="infeasible", reason="test", cost_of_transport=math.nan)
+            grid.append(g)
+    fig2 = fig_family_maps(grid)
+    assert len(fig2.axes) == 2 * len(MAP_QUANTITIES)              # each map with its colour bar
+    with pytest.raises(ValueError, match="at least one family row"):
+        fig_family_maps([])
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="spine must be one of"):
+        stride_family(ROBOT, [3.5], spine="floppy")
+    with pytest.raises(ValueError, match="speeds must be finite"):
+        stride_family(ROBOT, [30.0], spine="rigid")
+    with pytest.raises(ValueError, match="speeds must be finite"):
+        stride_family(ROBOT, [], spine="rigid")
+    with pytest.raises(ValueError, match="not both"):
+        stride_family(ROBOT, [3.5], k_s=[1.0], k_s_factors=[1.0])
+    with pytest.raises(ValueError, match="k_s_factors must be"):
+        stride_family(ROBOT, [3.5], k_s_factors=[0.0])
+    with pytest.raises(ValueError, match="k_s must be"):
+        stride_family(ROBOT, [3.5], k_s=[-1.0])
+    with pytest.raises(ValueError, match="workers must be"):
+        stride_family(ROBOT, [3.5], workers=0)
+    with pytest.raises(ValueError, match="robot must be"):
+        stride_family("bqr3", [3.5])
+    with pytest.raises(ValueError, match="rows must hold"):
+        write_family([], "x.parquet")
+    assert np.isfinite(k_s_law(ROBOT, 5.2))
