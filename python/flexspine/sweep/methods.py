@@ -1,12 +1,13 @@
 """The methods a sweep can run, by name: one function per method from a prepared case.
 
 A method turns a :class:`CaseContext` (the case's rigid plan, take-off plan and, where
-``needs_simulation``, the full model's simulated take-off and flight) into the scalar
-summary of ``flexspine reproduce``'s ``results.csv`` summary rows.  Adding a method is
-one :func:`register` call::
+``needs_simulation``, the full model's simulated take-off and flight) into its summary
+record (``flexspine.paper.records``, ``flexspine.studies.records``: the summary rows of
+``flexspine reproduce`` and the sweep's metric columns).  Adding a method is one
+:func:`register` call; its ``record`` class adds its fields as columns::
 
-    register(Method("consistent", "consistent take-off", needs_simulation=False,
-                    run=lambda ctx: my_summary(ctx)))
+    register(Method("my_method", "my take-off", needs_simulation=False,
+                    run=lambda ctx: MySummary(...), record=MySummary))
 """
 
 from __future__ import annotations
