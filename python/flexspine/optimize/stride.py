@@ -8,7 +8,8 @@ spine, ``log10 k_s``. They move in a box around the warm start (a periodic orbit
 
 Constraints: periodicity ``P(z, p) - z = 0`` (the stride map, :func:`flexspine.stride.stride_map`);
 the average speed ``L / T = speed``; each stance's friction demand ``<= mu`` (exact); every
-motor's torque inside its envelope (the record's largest usage ``<= 1``); every joint inside
+motor's torque inside its envelope (per motor the largest of ``|tau| / tau_p`` and of the two
+voltage-line rows of docs/optimize.md over the stride's samples); every joint inside
 its range over the stride (the spine too). The footfall order, toes below the ground, a
 ground that pulls and a straight knee make the map raise
 :class:`~flexspine.numerics.periodic.InfeasibleStep`: the NLP sees no value there and
@@ -46,8 +47,6 @@ __all__ = ["optimize_stride", "StrideProblem", "STRIDE_DESIGNS", "STRIDE_OBJECTI
 STRIDE_DESIGNS = ("rigid", "passive")
 #: Objectives of a stride.
 STRIDE_OBJECTIVES = ("cot",)
-#: Motor usage rows are capped here (a driving torque beyond the no-load speed has usage inf).
-USAGE_CAP = 10.0
 #: Largest periodicity residual of the half-step re-simulation.
 PERIODIC_RESIM_TOL = 1e-6
 _FIXED = ("frequency", "front_swing_fold", "back_swing_fold")
@@ -227,12 +226,18 @@ class StrideProblem:
         resid, rec, _ = self.stride(x)
         rows = [resid / np.array([_scale(n) for n in self.z_names]), [rec.average_speed - self.speed]]
         rows.append([st.friction.mu for st in rec.stances])
-        # a driving torque at or beyond the no-load speed has usage inf: capped (still a violation) so
-        # that the rows stay finite for the differences
-        usage = np.minimum(np.nan_to_num(np.asarray(rec.torque_usage, dtype=float)[self.motors], nan=0.0,
-                                         posinf=USAGE_CAP), USAGE_CAP)
-        rows.append(usage)
         q = np.vstack([ph.q for ph in rec.phases])
+        qd = np.vstack([ph.qd for ph in rec.phases])
+        tau = np.vstack([ph.torques for ph in rec.phases])
+        grow = 1.0 + 1e-6
+        for k in self.motors:
+            motor = self.robot.limits[ACTUATORS[k]].motor
+            j = self.robot.limits[ACTUATORS[k]].index
+            t_k, w = tau[:, k], qd[:, j]
+            stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
+            rows.append([float(np.max(np.abs(t_k))) / motor.peak_torque,
+                         float(np.max(grow * t_k - stall * np.maximum(0.0, 1.0 - w / motor.no_load_speed))) / motor.peak_torque,
+                         float(np.max(-grow * t_k - stall * np.maximum(0.0, 1.0 + w / motor.no_load_speed))) / motor.peak_torque])
         rows.append([float(np.min(q[:, j.index])) for j in self.joints])
         rows.append([float(np.max(q[:, j.index])) for j in self.joints])
         return float(rec.energy.cost_of_transport), np.concatenate([np.asarray(r, dtype=float) for r in rows])
@@ -255,9 +260,10 @@ class StrideProblem:
         0.8
         """
         nz, nj = len(self.z_names), len(self.joints)
-        lo = np.concatenate([np.zeros(nz + 1), np.full(2, -np.inf), np.full(len(self.motors), -np.inf),
+        nm = len(self.motors)
+        lo = np.concatenate([np.zeros(nz + 1), np.full(2, -np.inf), np.full(3 * nm, -np.inf),
                              [j.lo + 1e-7 for j in self.joints], np.full(nj, -np.inf)])
-        hi = np.concatenate([np.zeros(nz + 1), np.full(2, self.mu), np.full(len(self.motors), 1.0 - 1e-6),
+        hi = np.concatenate([np.zeros(nz + 1), np.full(2, self.mu), np.tile([1.0 - 1e-6, 0.0, 0.0], nm),
                              np.full(nj, np.inf), [j.hi - 1e-7 for j in self.joints]])
         return lo, hi
 

@@ -23,7 +23,8 @@ landing chord angle ``theta_LA = theta_la`` (eq. 9's flight of the locked robot)
 ``|I_x / I_y| <= mu`` (the proportional shape's ratio, exact); ``min lambda_y >= 0`` over the
 open stance (exact); the back toes rise after the lift-off lock; the front toes above the
 ground; every joint in its range; every motor's torque inside its envelope
-(``|tau| <= tau_p``, ``tau <= tau_s max(0, 1 - omega/omega_0)``, ``-tau <= tau_s max(0, 1 + omega/omega_0)``),
+(``|tau| <= tau_p``, ``tau <= tau_s max(0, 1 - omega/omega_0)``, ``-tau <= tau_s max(0, 1 + omega/omega_0)``,
+each with a margin of TORQUE_MARGIN of the torque; zero torque beyond the no-load speed is allowed),
 the actuator torques being the inverse dynamics' joint rows (legs, front locks, the spine
 motor of an actuated spine).
 
@@ -467,8 +468,9 @@ class TakeoffProblem:
             stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
             p = motor.peak_torque
             rows.append(t_k / p)
-            rows.append((t_k - stall * np.maximum(0.0, 1.0 - w / motor.no_load_speed)) / p)
-            rows.append((-t_k - stall * np.maximum(0.0, 1.0 + w / motor.no_load_speed)) / p)
+            grow = 1.0 + TORQUE_MARGIN
+            rows.append((grow * t_k - stall * np.maximum(0.0, 1.0 - w / motor.no_load_speed)) / p)
+            rows.append((-grow * t_k - stall * np.maximum(0.0, 1.0 + w / motor.no_load_speed)) / p)
         g = np.concatenate(rows)
         t_td = math.nan
         if self.objective == "distance":
@@ -527,8 +529,8 @@ class TakeoffProblem:
             add(f"range_{name}", n, j.lo + ANGLE_MARGIN, j.hi - ANGLE_MARGIN)
         for name, _, _m in self._motor_rows(self.robot):
             add(f"torque_{name}", n, -1.0 + TORQUE_MARGIN, 1.0 - TORQUE_MARGIN)
-            add(f"driving_{name}", n, -math.inf, -TORQUE_MARGIN)
-            add(f"driving_{name}", n, -math.inf, -TORQUE_MARGIN)
+            add(f"driving_{name}", n, -math.inf, 0.0)
+            add(f"driving_{name}", n, -math.inf, 0.0)
         return np.concatenate(lo), np.concatenate(hi), tuple(names)
 
     def nlp(self, gradient: Union[str, Callable[..., Any]] = "central") -> NLProblem:
