@@ -4,10 +4,13 @@
 at every point of a (speed, k_s) grid by natural-parameter continuation: along each k_s
 line the speeds are taken in increasing order and every solve starts from the previous
 point's orbit (``guess=orbit``: the search starts at it, with the square problem's two
-free parameters); when that fails the point is solved again from the designed guess. The first point of a line starts
-from the previous line's orbit at the same speed, else from the designed guess. A point
-whose solve fails is a row with ``status = "infeasible"`` and the solver's reason, never
-values; the next point then starts again from the designed guess.
+free parameters, at most WARM_MAX_ITER iterations); a step that fails is halved (up to
+MAX_HALVINGS times: the branch is followed through intermediate speeds that are not rows),
+and when that fails too the point is solved again from the designed guess. The first point
+of a line starts from the previous line's first orbit (continuation in k_s, in one
+process), else from the designed guess. A point whose solves all fail is a row with
+``status = "infeasible"`` and the solver's reason, never values; the next point then starts
+again from the designed guess.
 
 The spine: ``"rigid"`` (k_s plays no part: one row per speed, ``k_s`` nan), ``"passive"``
 (the spring k_s of the grid), ``"actuated"`` (no periodic solve exists for an actuated spine
@@ -27,7 +30,7 @@ from __future__ import annotations
 import math
 import time
 from concurrent.futures import ProcessPoolExecutor
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -103,15 +106,46 @@ def _solve(robot: Any, spine: str, speed: float, guess: Any, options: Dict[str, 
     return find_periodic_stride(robot, speed, spine=spine, guess=guess, **opts)
 
 
+#: Iterations of a warm solve (a continuation step converges in a few; a failing one is cut short).
+WARM_MAX_ITER = 12
+#: Times a failed continuation step is halved (speed steps down to 1/4) before the cold solve.
+MAX_HALVINGS = 2
+_SOLVE_ERRORS = (PeriodicOrbitError, InfeasibleStep, ValueError)
+
+
+def _warm(make: Any, spine: str, v_from: float, orbit: Any, v_to: float, options: Dict[str, Any],
+          depth: int = 0) -> Any:
+    """Continue ``orbit`` (at v_from) to v_to: one warm solve, else through the midpoint (halved steps)."""
+    opts = dict(options)
+    opts["max_iter"] = min(int(opts.get("max_iter", 40)), WARM_MAX_ITER)
+    try:
+        return _solve(make(v_to), spine, v_to, orbit, opts)
+    except _SOLVE_ERRORS:
+        if depth >= MAX_HALVINGS:
+            raise
+    mid = 0.5 * (v_from + v_to)
+    between = _warm(make, spine, v_from, orbit, mid, options, depth + 1)
+    return _warm(make, spine, mid, between, v_to, options, depth + 1)
+
+
 def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
-          options: Dict[str, Any]) -> List[Dict[str, Any]]:
-    """One line of the grid: the speeds in order at one stiffness (or one factor of eq. 21)."""
+          options: Dict[str, Any], seed: Any = None) -> Tuple[List[Dict[str, Any]], Any]:
+    """One line of the grid: the speeds in order at one stiffness (or one factor of eq. 21).
+
+    Returns the rows and the orbit of the line's first speed (the next line's seed), or None."""
     from ..robot import Robot
 
     base = Robot.from_dict(robot_dict)
     rows = []
-    previous = None
-    for speed, factor in zip(speeds, factors):
+    previous: Any = seed          # (speed, orbit) to continue from
+    first: Any = None
+
+    def make(v: float, factor: float) -> Any:
+        if spine == "rigid":
+            return base
+        return base.replace(k_s=float(k_s) if math.isnan(factor) else factor * k_s_law(base, v))
+
+    for k, (speed, factor) in enumerate(zip(speeds, factors)):
         ks = float(k_s) if math.isnan(factor) else factor * k_s_law(base, speed)
         row = _row(spine, speed, ks if spine != "rigid" else math.nan, factor)
         if spine == "actuated":
@@ -119,23 +153,28 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
                              f"{PERIODIC_SPINES}")
             rows.append(row)
             continue
-        robot = base if spine == "rigid" else base.replace(k_s=ks)
+        robot = make(speed, factor)
         t0 = time.perf_counter()
         orbit = None
-        guesses: tuple = (previous, None) if previous is not None else (None,)
-        for guess in guesses:
+        if previous is not None:
             try:
-                orbit = _solve(robot, spine, speed, guess, options)
-                row["warm_start"] = guess is not None
-                break
-            except (PeriodicOrbitError, InfeasibleStep, ValueError) as exc:
+                orbit = _warm(lambda v, f=factor: make(v, f), spine, previous[0], previous[1], speed, options)
+                row["warm_start"] = True
+            except _SOLVE_ERRORS as exc:
+                row["reason"] = f"{type(exc).__name__}: {exc}"
+        if orbit is None:
+            try:
+                orbit = _solve(robot, spine, speed, None, options)
+            except _SOLVE_ERRORS as exc:
                 row["reason"] = f"{type(exc).__name__}: {exc}"
         row["solve_time"] = time.perf_counter() - t0
         if orbit is None:
             previous = None
             rows.append(row)
             continue
-        previous = orbit
+        previous = (speed, orbit)
+        if k == 0:
+            first = previous
         row.update(status="ok", reason="", average_speed=orbit.average_speed, stride_length=orbit.stride_length,
                    stride_time=orbit.stride_time, residual=orbit.residual, cost_of_transport=orbit.cost_of_transport,
                    spectral_radius=orbit.spectral_radius, stable=bool(orbit.stable), phi_s0=orbit.phi_s0,
@@ -143,7 +182,12 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
                    spring_energy=orbit.spring_energy, spring_peak=orbit.spring_peak,
                    flags="; ".join(orbit.flags), **_stance_peaks(orbit, robot))
         rows.append(row)
-    return rows
+    return rows, first
+
+
+def _line_rows(*args: Any) -> List[Dict[str, Any]]:
+    """:func:`_line`'s rows (for a worker process: an orbit does not cross processes)."""
+    return _line(*args)[0]
 
 
 def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence[float]] = None,
@@ -222,11 +266,15 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
     data = robot.to_dict()
     if int(workers) == 1 or len(lines) == 1:
         out: List[Dict[str, Any]] = []
+        seed = None
         for ks_value, factors in lines:
-            out += _line(data, spine, speeds_list, ks_value, factors, opts)
+            rows, first = _line(data, spine, speeds_list, ks_value, factors, opts, seed)
+            out += rows
+            seed = first if first is not None else seed
         return out
     with ProcessPoolExecutor(max_workers=min(int(workers), len(lines))) as pool:
-        futures = [pool.submit(_line, data, spine, speeds_list, ks_value, factors, opts) for ks_value, factors in lines]
+        futures = [pool.submit(_line_rows, data, spine, speeds_list, ks_value, factors, opts)
+                   for ks_value, factors in lines]
         out = []
         for fut in futures:
             out += fut.result()
