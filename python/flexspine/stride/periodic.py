@@ -80,7 +80,7 @@ class PeriodicStride:
     params : StrideParams
         The orbit's parameters p* (the free ones as solved).
     spine : str
-        ``"rigid"`` or ``"passive"``.
+        ``"rigid"``, ``"passive"`` or ``"actuated"``.
     speed : float
         The average speed asked for [m/s].
     free : tuple of str
@@ -142,6 +142,8 @@ class PeriodicStride:
         ``"minimum_norm"`` or ``"homotopy"``.
     lift : float
         The retract law's knee-first share of a lift piece.
+    spine_law : JointTrajectory or None
+        The actuated spine's harmonic law on phi_S (``spine == "actuated"``), else None.
     """
 
     state: SectionState
@@ -176,6 +178,7 @@ class PeriodicStride:
     search: Optional[PeriodicOrbit] = None
     method: str = "homotopy"
     lift: float = 1.0
+    spine_law: Any = None
 
     @property
     def phi_s0(self) -> float:
@@ -185,8 +188,8 @@ class PeriodicStride:
     @property
     def map_options(self) -> Dict[str, Any]:
         """The keyword options of ``stride_map`` / ``StrideMap`` that reproduce this stride."""
-        return dict(spine=self.spine, dt=self.dt, swing=self.swing, retraction=self.retraction,
-                    half_wave=self.half_wave, lift=self.lift)
+        return dict(spine=self.spine_law if self.spine_law is not None else self.spine, dt=self.dt, swing=self.swing,
+                    retraction=self.retraction, half_wave=self.half_wave, lift=self.lift)
 
     def __repr__(self) -> str:
         growth = self.returns.growth_rate
@@ -346,9 +349,25 @@ def _speed(speed: Any) -> float:
 
 
 def _spine(spine: Any) -> str:
+    from ..constraints import JointTrajectory, coordinate_index
+
+    if isinstance(spine, JointTrajectory):
+        if coordinate_index(spine.joint) != 3 or spine.kind != "harmonic":
+            raise ValueError(f"spine: an actuated spine of a periodic stride is a harmonic JointTrajectory on phi_S "
+                             f"(periodic in stride time), got {spine!r}")
+        return "actuated"
     if not isinstance(spine, str) or spine not in PERIODIC_SPINES:
-        raise ValueError(f"spine must be one of {PERIODIC_SPINES}, got {spine!r}")
+        raise ValueError(f"spine must be one of {PERIODIC_SPINES} or a harmonic JointTrajectory on phi_S, got {spine!r}")
     return spine
+
+
+def _law_period(spine: Any) -> Optional[float]:
+    """The period 2 pi / omega [s] of an actuated spine's harmonic law; None for a law that
+    stands still (amplitude or omega 0: any stride time is periodic)."""
+    off, amp, om, ph = (float(v) for v in spine.params)
+    if amp == 0.0 or om == 0.0:
+        return None
+    return 2.0 * math.pi / abs(om)
 
 
 def _guess(robot: Any, speed: float, spine: str, guess: Any, swing: str = "hermite") -> Tuple[SectionState, StrideParams]:
@@ -557,9 +576,14 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         The robot (its ``k_s`` is the passive spine's spring).
     speed : float
         Average speed of the stride [m/s], in :data:`SPEED_RANGE`.
-    spine : {"rigid", "passive"}
-        A rigid trunk (the spine locked at 0, ten section fields) or the passive spine
-        (the spring alone, twelve section fields).
+    spine : {"rigid", "passive"} or JointTrajectory
+        A rigid trunk (the spine locked at 0, ten section fields), the passive spine (the
+        spring alone, twelve section fields), or an actuated spine: a harmonic
+        ``JointTrajectory`` on phi_S in stride time, followed exactly beside the spring (ten
+        section fields; the section's spine angle and rate are the law's at t = 0). A law
+        that moves repeats only if the stride lasts its period ``2 pi / omega``: the
+        equation ``stride_time`` = that period is added (and, with the default ``free``,
+        ``back_impulse_y`` is freed for it).
     fixed : mapping, optional
         StrideParams fields held at given values (they override the guess's; with
         ``method="minimum_norm"`` they are also left out of the search).
@@ -651,6 +675,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         raise TypeError(f"robot must be a flexspine.Robot, got {type(robot).__name__}")
     v = _speed(speed)
     mode = _spine(spine)
+    law = spine if mode == "actuated" else None
     if jacobian == "exact":
         raise ValueError("jacobian='exact': the stride map has no exact derivatives yet; use jacobian='central'")
     if jacobian not in ("central", "auto"):
@@ -671,11 +696,22 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     as_count("homotopy_steps", homotopy_steps, lo=0, hi=10000)
     held = _fixed(fixed)
     names = _free(free, held)
-    z0, p0 = _guess(robot, v, mode, guess, swing)
+    z0, p0 = _guess(robot, v, "rigid" if mode == "actuated" else mode, guess, swing)
     if held:
         p0 = p0.replace(**held)
     if mode == "rigid" and (z0.phi_S != 0.0 or z0.dphi_S != 0.0):
         raise ValueError(f"guess: a rigid trunk's section state has phi_S = dphi_S = 0, got {z0.phi_S}, {z0.dphi_S}")
+    if law is not None and _law_period(law) is not None:
+        # the spine's law repeats only if the stride lasts its period: one more equation, and
+        # (with the default free parameters) the back stance's vertical impulse to meet it
+        period = _law_period(law)
+        if isinstance(equations, Mapping):
+            equations = dict(equations)
+        else:
+            equations = {name: None for name in ((equations,) if isinstance(equations, str) else equations)}
+        equations.setdefault("stride_time", period)
+        if tuple(names) == DEFAULT_FREE and "back_impulse_y" not in held:
+            names = names + ("back_impulse_y",)
     eqs = _equations(equations, v, z0, len(names))
     if half_wave and "frequency" in names:
         raise ValueError("free: 'frequency' is not used with half_wave=True (each stance takes f = 1 / (2 T))")
@@ -686,7 +722,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         wide = _free(search_free, held)
         if half_wave and "frequency" in wide:
             raise ValueError("search_free: 'frequency' is not used with half_wave=True")
-    inner = StrideMap(robot, spine=mode, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
+    map_spine = law if law is not None else mode
+    inner = StrideMap(robot, spine=map_spine, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
                       lift=lift)
     rmap = _RecordingMap(inner)
     i_pitch = rmap.fields.index("phi_B")
@@ -711,7 +748,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     if method == "minimum_norm":
         # the search: every parameter of `wide` free, the equations without the section pitch
         # (unless its target was given)
-        explicit = isinstance(equations, Mapping)
+        explicit = isinstance(equations, Mapping) and equations.get("section_pitch") is not None
         first = {k: t for k, t in eqs.items() if k != "section_pitch" or explicit}
         if "average_speed" not in first:
             first = {"average_speed": v, **first}
@@ -739,7 +776,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         extra = extra_for(eqs)
         orbit = _solve(rmap, zv, pv, names, extra, tolerance, max_iter, step, homotopy_steps, what)
     z_star, p_star = inner.state(orbit.z), StrideParams.from_vector(orbit.p)
-    z1, rec = stride_map(robot, z_star, p_star, spine=mode, dt=dt, swing=swing, retraction=retraction,
+    z1, rec = stride_map(robot, z_star, p_star, spine=map_spine, dt=dt, swing=swing, retraction=retraction,
                          half_wave=bool(half_wave), lift=inner.lift)
     r = np.concatenate([inner.vector(z1) - orbit.z, extra(orbit.z, orbit.p)])
     residual = float(np.linalg.norm(r))
@@ -761,4 +798,4 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                           spring_peak=float(max(spring)) if spring else 0.0, record=rec, flags=rec.flags,
                           returns=returns, orbit=orbit, fd_step=step, dt=float(dt), swing=swing,
                           retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method,
-                          lift=inner.lift)
+                          lift=inner.lift, spine_law=law)
