@@ -333,9 +333,18 @@ def _electrical(robot: Any, spine_mode: str, t: np.ndarray, tau: np.ndarray, ome
     return float(np.sum(_work(t, np.maximum(p, 0.0))))
 
 
-def _phase(robot: Any, name: str, t0: float, seg: _Segments, spine_mode: str) -> Tuple[PhaseRecord, float, float, float]:
-    """The phase record, its positive, absolute and electrical actuator work [J]."""
+def _phase(robot: Any, name: str, t0: float, seg: _Segments, spine_mode: str,
+           book: bool = True) -> Tuple[PhaseRecord, float, float, float]:
+    """The phase record, its positive, absolute and electrical actuator work [J]. Without
+    ``book`` (a solver's evaluation, docs/stride.md) the work and energy are nan."""
     taus, works, pos, ab, el = [], [], 0.0, 0.0, 0.0
+    if not book:
+        q, qd = seg.cat("q"), seg.cat("qd")
+        nan = math.nan
+        rec = PhaseRecord(name=name, t=t0 + seg.cat("t"), q=q, qd=qd,
+                          torques=np.concatenate([_torques(tr) for tr in seg.runs], axis=0),
+                          toe_forces=seg.cat("toe_forces"), energy=np.full(len(q), nan), work=np.full(9, nan))
+        return rec, nan, nan, nan
     for tr in seg.runs:
         tau = _torques(tr)
         rates = _rates(tr.qd)
@@ -707,6 +716,16 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     >>> abs(rec.energy.residual) < 1e-8 * rec.energy.scale       # the energy book closes
     True
     """
+    return _stride_map(robot, z, params, spine=spine, force_shape=force_shape, dt=dt, swing=swing,
+                       retraction=retraction, half_wave=half_wave, lift=lift)
+
+
+def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", force_shape: str = "proportional",
+                dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
+                half_wave: bool = False, lift: float = 1.0, book: bool = True) -> Tuple[SectionState, StrideRecord]:
+    """:func:`stride_map`; without ``book`` the energy book's work terms, the peak torques,
+    the motor usage and the limit flags are left out (nan, no flags): the cheaper
+    evaluation the periodic solves iterate on (their orbit is re-evaluated with the book)."""
     spine, force_shape, dt = _check_options(robot, spine, force_shape, dt)
     swing, kappa = _check_swing(swing, retraction)
     lift = _check_lift(lift)
@@ -747,14 +766,14 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     f1 = reach("front", 0.0, q0, qd0, p.back_impulse_x)
     s1, st_b = _stance(robot, "back", 0.0, q0, qd0, p.back_duration, np.array([p.back_impulse_x, p.back_impulse_y]),
                        freq_b, force_shape, f1, spine_law, dt)
-    ph1, *w1 = _phase(robot, "back_stance", 0.0, s1, spine_law.mode)
+    ph1, *w1 = _phase(robot, "back_stance", 0.0, s1, spine_law.mode, book)
     _check_phase(robot, ph1, signs, "back stance", _PAIR_TOES["front"], touching_is_footfall=True)
     t = float(ph1.t[-1])
     # 2. flight A
     qa, qda = ph1.q[-1], ph1.qd[-1]
     b1 = lift_piece("back", t, qa, qda)
     s2 = _flight(robot, "A", "front", t, qa, qda, (f1, b1), spine_law, dt)
-    ph2, *w2 = _phase(robot, "flight_a", t, s2, spine_law.mode)
+    ph2, *w2 = _phase(robot, "flight_a", t, s2, spine_law.mode, book)
     _check_phase(robot, ph2, signs, "flight A", (), touching_is_footfall=False)
     t = float(ph2.t[-1])
     # 3. front touch-down
@@ -763,14 +782,14 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     b2 = reach("back", t, imp_f.q, imp_f.qd_plus, p.front_impulse_x) if retract else b1
     s3, st_f = _stance(robot, "front", t, imp_f.q, imp_f.qd_plus, p.front_duration,
                        np.array([p.front_impulse_x, p.front_impulse_y]), freq_f, force_shape, b2, spine_law, dt)
-    ph3, *w3 = _phase(robot, "front_stance", t, s3, spine_law.mode)
+    ph3, *w3 = _phase(robot, "front_stance", t, s3, spine_law.mode, book)
     _check_phase(robot, ph3, signs, "front stance", _PAIR_TOES["back"], touching_is_footfall=True)
     t = float(ph3.t[-1])
     # 5. flight B
     qb, qdb = ph3.q[-1], ph3.qd[-1]
     f2 = lift_piece("front", t, qb, qdb)
     s4 = _flight(robot, "B", "back", t, qb, qdb, (b2, f2), spine_law, dt)
-    ph4, *w4 = _phase(robot, "flight_b", t, s4, spine_law.mode)
+    ph4, *w4 = _phase(robot, "flight_b", t, s4, spine_law.mode, book)
     _check_phase(robot, ph4, signs, "flight B", (), touching_is_footfall=False)
     t = float(ph4.t[-1])
     # 6. back touch-down: the next section
@@ -782,6 +801,18 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
 
     phases = (ph1, ph2, ph3, ph4)
     length = float(np.asarray(robot.toe_positions(imp_b.q))[2, 0] - P0[2, 0])
+    T = float(t)
+    if not book:
+        nan = math.nan
+        light = EnergyBook(E_start=nan, E_end=nan, actuator_work=np.full(9, nan), positive_work=nan, absolute_work=nan,
+                           impact_servo_work=float(imp_f.servo_work + imp_b.servo_work),
+                           impact_loss=float(imp_f.toe_work + imp_b.toe_work), damping=0.0, spring_start=nan,
+                           spring_end=nan, residual=nan, cost_of_transport=nan, cost_of_transport_absolute=nan,
+                           electrical_work=nan, cost_of_transport_electrical=nan)
+        return z_next, StrideRecord(z_start=z, z_end=z_next, phases=phases, impacts=(imp_f, imp_b),
+                                    stances=(st_b, st_f), energy=light, stride_length=length, stride_time=T,
+                                    average_speed=length / T, peak_torques=np.full(9, nan), spine=spine_law.mode,
+                                    dt=dt, torque_usage=np.full(9, nan), flags=())
     work = np.sum([ph.work for ph in phases], axis=0)
     pos_abs = [w1, w2, w3, w4]
     kin0, pot0 = robot.energy(q0, qd0)
@@ -797,7 +828,7 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     cot = pos / (weight * length) if length > 0 else math.inf
     cot_abs = ab / (weight * length) if length > 0 else math.inf
     cot_el = (el / (weight * length) if length > 0 else math.inf) if math.isfinite(el) else math.nan
-    book = EnergyBook(E_start=E0, E_end=E1, actuator_work=work, positive_work=pos, absolute_work=ab,
+    energy_book = EnergyBook(E_start=E0, E_end=E1, actuator_work=work, positive_work=pos, absolute_work=ab,
                       impact_servo_work=float(servo), impact_loss=float(loss), damping=0.0,
                       spring_start=spring(z.phi_S), spring_end=spring(z_next.phi_S),
                       residual=float(E1 - E0 - (float(np.sum(work)) + servo + loss)),
@@ -832,9 +863,8 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
             if lo < jl.lo or hi > jl.hi:
                 flags.append(f"{jl.joint} leaves its range [{jl.lo:.4g}, {jl.hi:.4g}] rad (reaches "
                              f"{lo:.4g} .. {hi:.4g} rad)")
-    T = float(t)
     rec = StrideRecord(z_start=z, z_end=z_next, phases=phases, impacts=(imp_f, imp_b), stances=(st_b, st_f),
-                       energy=book, stride_length=length, stride_time=T, average_speed=length / T,
+                       energy=energy_book, stride_length=length, stride_time=T, average_speed=length / T,
                        peak_torques=peak, spine=spine_law.mode, dt=dt, torque_usage=usage, flags=tuple(flags))
     return z_next, rec
 
@@ -906,6 +936,9 @@ class StrideMap:
             raise ValueError(f"half_wave must be True or False, got {half_wave!r}")
         self.half_wave = bool(half_wave)
         self.lift = _check_lift(lift)
+        #: Whether each evaluation computes the energy book and the limit flags (``last_record``);
+        #: the periodic solves set it to False while they iterate (about a third cheaper).
+        self.book = True
         self.robot = robot
         self.last_record: Optional[StrideRecord] = None
         if isinstance(self.spine, str) and self.spine == "passive":
@@ -969,7 +1002,7 @@ class StrideMap:
         return z.to_vector()[self._index]
 
     def __call__(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
-        z_next, rec = stride_map(self.robot, self.state(z), StrideParams.from_vector(p),
+        z_next, rec = _stride_map(self.robot, self.state(z), StrideParams.from_vector(p), book=self.book,
                                  spine=self.spine, force_shape=self.force_shape, dt=self.dt, swing=self.swing,
                                  retraction=self.retraction, half_wave=self.half_wave, lift=self.lift)
         self.last_record = rec

@@ -725,6 +725,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     map_spine = law if law is not None else mode
     inner = StrideMap(robot, spine=map_spine, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
                       lift=lift)
+    inner.book = False      # the solves iterate without the energy book; the orbit is re-evaluated with it
     rmap = _RecordingMap(inner)
     i_pitch = rmap.fields.index("phi_B")
     what = f"no periodic {mode} stride at {v:g} m/s (free {names}, equations {tuple(eqs)})"
