@@ -166,7 +166,9 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
             try:
                 orbit = _solve(robot, spine, speed, None, options)
             except _SOLVE_ERRORS as exc:
-                row["reason"] = f"{type(exc).__name__}: {exc}"
+                cold = f"{type(exc).__name__}: {exc}"
+                row["reason"] = (f"continued from {previous[0]:g} m/s: {row['reason']}; from the designed guess: {cold}"
+                                 if previous is not None else cold)
         row["solve_time"] = time.perf_counter() - t0
         if orbit is None:
             previous = None
