@@ -7,8 +7,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from flexspine._record import NOT_GIVEN, FlightSummary, SummaryRecord, record_columns
-from flexspine.paper.records import FullModelSummary, PaperSummary
+from flexspine.numerics.records import NOT_GIVEN, SummaryRecord, record_columns
+from flexspine.paper.records import FlightSummary, FullModelSummary, PaperSummary
 from flexspine.studies.records import ConsistentSummary
 
 RECORDS = (PaperSummary, FullModelSummary, ConsistentSummary)
@@ -117,7 +117,7 @@ def test_a_flexible_flight_gives_short_typed_summaries():
 def test_the_field_tables_of_docs_outputs_are_the_records():
     from pathlib import Path
 
-    from flexspine._record import field_table
+    from flexspine.numerics.records import field_table
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "outputs.md").read_text()
     for cls, own in ((FlightSummary, False), (PaperSummary, True), (FullModelSummary, True), (ConsistentSummary, True)):

@@ -129,7 +129,7 @@ class ProgressBar:
 
 
 class CaseProgress:
-    """Progress over cases: the :class:`ProgressBar` with a count, a rate [cases/s] and an ETA.
+    """Progress over cases: the package's ``ProgressBar`` with a count, a rate [cases/s] and an ETA.
 
     Parameters
     ----------

@@ -91,11 +91,12 @@ __all__ = [
 from .energy import EnergySeries  # noqa: E402
 from .flexible import FlexibleFlightResult, MethodResult, flexible_flight, paper_synthesis  # noqa: E402
 from .fullmodel import FullModelResult, simulate_full_model, takeoff_plan  # noqa: E402
-from .records import FullModelSummary, PaperSummary  # noqa: E402
+from .records import FlightSummary, FullModelSummary, PaperSummary  # noqa: E402
 from .spine import FlexibleStart, SpineMotion, flexible_start, spine_motion, spine_stiffness  # noqa: E402
 
 __all__ += [
-    "EnergySeries", "FlexibleFlightResult", "FlexibleStart", "FullModelResult", "FullModelSummary", "MethodResult",
+    "EnergySeries", "FlexibleFlightResult", "FlexibleStart", "FlightSummary", "FullModelResult", "FullModelSummary",
+    "MethodResult",
     "PaperSummary", "SpineMotion",
     "flexible_flight", "flexible_start", "paper_synthesis", "simulate_full_model",
     "spine_motion", "spine_stiffness", "takeoff_plan",

@@ -423,11 +423,13 @@ def dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    a, b : ndarray, broadcastable, shape (..., m)
+    a, b : ndarray, shape (..., m)
+        The stacks (broadcastable to one shape).
 
     Returns
     -------
     ndarray, shape (...)
+        The dot product of each row.
 
     Examples
     --------

@@ -586,7 +586,7 @@ def paper_rigid(rigid_flight: Any, *, torques: str = "fourier", robot: Any = Non
 
 def summary_columns(t: np.ndarray, takeoff: Mapping[str, np.ndarray], flight: Mapping[str, np.ndarray], *,
                     m0: float, g: float) -> Dict[str, np.ndarray]:
-    """The :class:`~flexspine._record.FlightSummary` scalars of B runs that share one take-off grid.
+    """The :class:`~flexspine.paper.records.FlightSummary` scalars of B runs that share one take-off grid.
 
     The one implementation of the summary: :func:`method_summary` calls it for one run
     (B = 1), the sweep's batch (``flexspine.sweep.batch``) for the runs of a take-off grid.
@@ -610,6 +610,8 @@ def summary_columns(t: np.ndarray, takeoff: Mapping[str, np.ndarray], flight: Ma
         Padded to K samples: ``t``, ``com_x``, ``com_y``, ``residual`` (B, K), ``valid``
         (B, K) bool; ``last`` (B,) int (the last sample); ``com_vel0`` (B, 2) [m/s] (the
         first sample's velocity); ``phi_B_end``, ``phi_F_end`` [rad], ``total_end`` [J] (B,).
+    m0, g : float
+        Trunk mass [kg] (the forces' normalisation m0 g) and gravity [m/s^2].
 
     Returns
     -------
@@ -685,12 +687,13 @@ _DEGREES = (("liftoff_phi_B", "liftoff_phi_B_deg"), ("landing_phi_B", "landing_p
 def summary_rows(columns: Mapping[str, Any]) -> List[Dict[str, Any]]:
     """One dict of Python scalars per run from columns of (B,) arrays (:func:`summary_columns`).
 
-    The angles of :data:`_DEGREES` are converted to degrees (``numpy.degrees``, which is
+    The pitch angles (``liftoff_phi_B``, ``landing_phi_B``, ``landing_phi_F`` [rad]) are converted to degrees (``numpy.degrees``, which is
     ``math.degrees``' multiplication by 180 / pi).
 
     Parameters
     ----------
     columns : mapping of str to array_like, shape (B,)
+        One array per field (:func:`summary_columns`).
 
     Returns
     -------
@@ -737,7 +740,7 @@ def _flight_stack(flight: Any) -> Dict[str, np.ndarray]:
 
 
 def method_summary(takeoff: Any, flight: Any, *, m0: float, g: float) -> Dict[str, Any]:
-    """The :class:`~flexspine._record.FlightSummary` scalars of one method's take-off and flight.
+    """The :class:`~flexspine.paper.records.FlightSummary` scalars of one method's take-off and flight.
 
     :func:`summary_columns` of the one run (its definitions); ``flight_end`` and the
     verdict are the caller's.

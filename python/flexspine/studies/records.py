@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .._record import quantity
+from ..numerics.records import quantity
 from ..paper.records import FullModelSummary
 
 __all__ = ["ConsistentSummary"]

@@ -33,7 +33,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .._record import SummaryRecord
+from ..numerics.records import SummaryRecord
 from .grid import ROBOT_AXES, case_inputs, parse_stiffness
 from .methods import METHODS, CaseContext
 from .store import columns

@@ -50,7 +50,7 @@ class CaseContext:
 class Method:
     """A named method: ``run(ctx)`` gives its summary record (or a mapping of the same names).
 
-    ``record`` is the summary record's class (a :class:`flexspine._record.SummaryRecord`
+    ``record`` is the summary record's class (a :class:`flexspine.numerics.records.SummaryRecord`
     subclass): its fields are the method's columns of the sweep (``store.columns``).  The
     result's ``infeasible_reason`` (str, "" when the result stays in the model's validity)
     is the row's verdict (``feasible``, ``infeasible_reason``); a method that does not give

@@ -94,7 +94,7 @@ def _spawn_environ() -> Iterator[None]:
                 os.environ[k] = v
 
 
-#: The sweep's progress over cases (the package's one bar, :mod:`flexspine._progress`).
+#: The sweep's progress over cases (the package's one bar, ``flexspine._progress``).
 SweepProgress = CaseProgress
 
 

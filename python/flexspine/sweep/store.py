@@ -22,7 +22,8 @@ import re
 from typing import Any, Dict, Mapping, Optional, Sequence, Set, Tuple
 
 from .._extras import require
-from .._record import FlightSummary, record_columns
+from ..numerics.records import record_columns
+from ..paper.records import FlightSummary
 
 __all__ = ["METRICS", "ID_COLUMNS", "metric_columns", "columns", "schema", "write_part", "part_path", "finished_chunks", "Manifest",
            "open_manifest", "StoreError", "MANIFEST", "check_folder"]
@@ -38,7 +39,7 @@ class StoreError(ValueError):
 def metric_columns() -> Dict[str, Tuple[str, str]]:
     """The metric columns, name -> (type, unit): the fields of the registered methods' records.
 
-    Derived from the summary records (``Method.record``, :func:`flexspine._record.record_columns`):
+    Derived from the summary records (``Method.record``, ``flexspine.numerics.records.record_columns``):
     the fields of the first method's record in declaration order, then each further
     record's new ones; the verdict fields are case columns (:data:`ID_COLUMNS`).  Forces
     are in units of the trunk weight m0 g.

@@ -1,10 +1,11 @@
-"""The typed summary record of a method's result: one dataclass per method, fields with units.
+"""Typed summary records: dataclasses whose fields carry their unit and meaning.
 
-A method (the paper's, the full model, the consistent take-off) reduces its take-off and
-flight to a few dozen scalars: lift-off state, apex, distances, peak forces, energies.
-Those scalars are one dataclass per method, built on :class:`FlightSummary`; every field
-is declared once with :func:`quantity`, which stores its unit and meaning in the field's
-metadata.  Everything else is derived from the declarations:
+A method (the paper's, the full model, the consistent take-off, ...) reduces a run to a
+few dozen scalars: lift-off state, apex, distances, peak forces, energies.  Those scalars
+are one dataclass per method, a :class:`SummaryRecord` (the paper's and the full model's
+build on ``flexspine.paper.records.FlightSummary``); every field is declared once with
+:func:`quantity`, which stores its unit and meaning in the field's metadata.  Everything
+else is derived from the declarations:
 
 * the sweep's Parquet columns (``flexspine.sweep.store.columns``: name, Arrow type from
   the annotation, unit) -- :func:`record_columns`;
@@ -30,7 +31,7 @@ from collections.abc import MutableMapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Dict, Iterator, List, Optional, Sequence, Tuple, Type
 
-__all__ = ["NOT_GIVEN", "quantity", "SummaryRecord", "FlightSummary", "record_columns", "field_table", "finite_or_nan"]
+__all__ = ["NOT_GIVEN", "quantity", "SummaryRecord", "record_columns", "field_table", "finite_or_nan"]
 
 
 class _NotGiven:
@@ -168,6 +169,7 @@ class SummaryRecord(MutableMapping):
 
         Examples
         --------
+        >>> from flexspine.paper.records import FlightSummary
         >>> FlightSummary(T_TO=0.2, v_LOy=1.4).as_dict()
         {'T_TO': 0.2, 'v_LOy': 1.4}
         """
@@ -175,7 +177,7 @@ class SummaryRecord(MutableMapping):
         return {k: v for k, v in self.__dict__.items() if v is not NOT_GIVEN}
 
     def __repr__(self) -> str:
-        from ._repr import short_repr_items
+        from .._repr import short_repr_items
 
         shown = [(k, getattr(self, k)) for k in _REPR_KEYS if k in self]
         return short_repr_items(type(self).__name__, shown + [("fields", f"{len(self)} of {len(self._names())}")])
@@ -190,6 +192,7 @@ class SummaryRecord(MutableMapping):
 
         Examples
         --------
+        >>> from flexspine.paper.records import FlightSummary
         >>> FlightSummary.units()["peak_lambda_y"]
         'm0 g'
         """
@@ -220,6 +223,7 @@ def record_columns(classes: Sequence[Type[SummaryRecord]], column: Any = True) -
 
     Examples
     --------
+    >>> from flexspine.paper.records import FlightSummary
     >>> c = record_columns([FlightSummary])
     >>> c["v_LOy"], c["flight_end"], list(record_columns([FlightSummary], "verdict"))
     (('f', 'm/s'), ('s', ''), ['feasible', 'infeasible_reason'])
@@ -243,6 +247,7 @@ def field_table(cls: Type[SummaryRecord], *, own: bool = False) -> List[str]:
     Parameters
     ----------
     cls : SummaryRecord subclass
+        The record.
     own : bool
         Only the fields ``cls`` declares beyond its bases.
 
@@ -252,6 +257,7 @@ def field_table(cls: Type[SummaryRecord], *, own: bool = False) -> List[str]:
 
     Examples
     --------
+    >>> from flexspine.paper.records import FlightSummary
     >>> field_table(FlightSummary)[2]
     '| `T_TO` | s | take-off duration |'
     """
@@ -265,75 +271,6 @@ def field_table(cls: Type[SummaryRecord], *, own: bool = False) -> List[str]:
         if f.name not in inherited:
             rows.append(f"| `{f.name}` | {f.metadata['unit'] or '-'} | {f.metadata['doc']} |")
     return rows
-
-
-@dataclass(repr=False, eq=True)
-class FlightSummary(SummaryRecord):
-    """The scalars every method gives of its take-off and flight (``method_summary``).
-
-    Forces are in units of the trunk weight m0 g (as the paper's Fig. 13), angles in
-    degrees, energies in J at the start of the take-off (``_ST``), at lift-off (``_LO``)
-    and at the end of the flight (``_end``).  The CoM is the trunk's (eq. 1).  Each field's
-    unit and meaning are in its metadata (:meth:`SummaryRecord.units`, docs/outputs.md).
-
-    Examples
-    --------
-    >>> s = FlightSummary(v_LOx=4.7, v_LOy=1.4, apex_height=0.62)
-    >>> s.v_LOy, s["apex_height"], "T_TO" in s
-    (1.4, 0.62, False)
-    >>> s
-    FlightSummary(v_LOx=4.7, v_LOy=1.4, apex_height=0.62, fields='3 of 45')
-    """
-
-    T_TO: float = quantity("s", "take-off duration")
-    x_ST: float = quantity("m", "trunk CoM at touch-down, x")
-    y_ST: float = quantity("m", "trunk CoM at touch-down, y")
-    x_LO: float = quantity("m", "trunk CoM at lift-off, x")
-    y_LO: float = quantity("m", "trunk CoM at lift-off, y")
-    v_LOx: float = quantity("m/s", "trunk CoM velocity at lift-off (the flight's first sample), x")
-    v_LOy: float = quantity("m/s", "trunk CoM velocity at lift-off (the flight's first sample), y")
-    apex_height: float = quantity("m", "highest trunk CoM over take-off and flight")
-    takeoff_distance: float = quantity("m", "trunk CoM travel in x during the take-off")
-    flight_distance: float = quantity("m", "trunk CoM travel in x during the flight")
-    flight_duration: float = quantity("s", "flight duration")
-    landing_x: float = quantity("m", "trunk CoM at the end of the flight, x")
-    landing_y: float = quantity("m", "trunk CoM at the end of the flight, y")
-    landing_phi_B_deg: float = quantity("deg", "rear trunk pitch at the end of the flight")
-    landing_phi_F_deg: float = quantity("deg", "front trunk pitch at the end of the flight")
-    liftoff_phi_B_deg: float = quantity("deg", "rear trunk pitch at lift-off")
-    peak_lambda_x_pos: float = quantity("m0 g", "largest ground force lambda_x")
-    peak_lambda_x_neg: float = quantity("m0 g", "smallest ground force lambda_x")
-    peak_lambda_y: float = quantity("m0 g", "largest ground force lambda_y")
-    min_lambda_y: float = quantity("m0 g", "smallest ground force lambda_y (< 0: the ground pulls)")
-    impulse_x: float = quantity("N s", "ground impulse over the take-off, x")
-    impulse_y: float = quantity("N s", "ground impulse over the take-off, y")
-    friction_ratio: float = quantity("1", "friction needed: peak |lambda_x| / lambda_y over lambda_y > 0")
-    friction_ratio_loaded: float = quantity("1", "the same over lambda_y >= 10 % of its peak")
-    min_vx_takeoff: float = quantity("m/s", "lowest trunk CoM v_x during the take-off")
-    vx_dip: float = quantity("m/s", "v_STx minus the lowest v_x (the loss after touch-down, paper 4.2)")
-    peak_vy_takeoff: float = quantity("m/s", "largest trunk CoM v_y during the take-off")
-    peak_force_norm: float = quantity("m0 g", "largest |lambda|")
-    E_kin_ST: float = quantity("J", "kinetic energy at touch-down")
-    E_kin_LO: float = quantity("J", "kinetic energy at lift-off")
-    E_total_ST: float = quantity("J", "total energy at touch-down")
-    E_total_LO: float = quantity("J", "total energy at lift-off")
-    E_total_end: float = quantity("J", "total energy at the end of the flight")
-    E_spring_ST: float = quantity("J", "spine spring energy at touch-down")
-    W_torques: float = quantity("J", "work of the joint torques over the take-off")
-    W_constraints: float = quantity("J", "work of the constraint forces over the take-off")
-    W_ground: float = quantity("J", "work of the ground force over the take-off")
-    energy_residual_LO: float = quantity("J", "energy balance residual at lift-off")
-    energy_residual_max: float = quantity("J", "largest |energy balance residual| over take-off and flight")
-    flight_end: str = quantity("", "what ended the flight: com_criterion, touchdown, cap or no_liftoff")
-    # the verdict (docs/model.md section 10): set by the study that checks the run
-    feasible: Optional[bool] = quantity("", "the run stays in the model's validity and the robot's limits",
-                                        column="verdict")
-    infeasible_reason: Optional[str] = quantity("", "why not ('' when feasible)", column="verdict")
-    friction_ratio_high: float = quantity("1", "friction needed over the high-force part of the take-off",
-                                          column=False)
-    friction_bounded: bool = quantity("", "the friction needed is bounded (lambda_y stays > 0 where it counts)",
-                                      column=False)
-    friction_note: str = quantity("", "why the friction needed is unbounded ('' when bounded)", column=False)
 
 
 def finite_or_nan(value: Any) -> float:
