@@ -23,8 +23,10 @@ envelope:
   still bounds it.
 
 Optional: the rotor inertia reflected to the joint, ``N^2 J_rotor`` [kg m^2] (MuJoCo's
-``armature``), and the joint-side torque constant ``K_t`` [N m/A] with the winding
-resistance ``R`` [ohm], which give the electrical power ``P = (tau / K_t)^2 R + tau omega``.
+``armature``; a robot adds it to the joint's diagonal of M, ``Robot.armature``), and the
+joint-side torque constant ``K_t`` [N m/A] with the winding resistance ``R`` [ohm], which
+give the electrical power ``P = (tau / K_t)^2 R + tau omega``
+(:meth:`Motor.electrical_power`; the energy of a run: :func:`electrical_energy`).
 A joint without a motor is passive (the spine of a passive design): any torque asked of
 it is beyond its envelope.
 
@@ -36,14 +38,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Iterator, Optional, Tuple, Union
+from typing import Any, Dict, Iterator, Mapping, Optional, Tuple, Union
 
 import numpy as np
 
 from ._validate import InputTypeError
 from .constraints import COORDINATE_NAMES
 
-__all__ = ["Motor", "JointLimits", "Limits", "JOINT_NAMES", "LimitsError"]
+__all__ = ["Motor", "JointLimits", "Limits", "JOINT_NAMES", "LimitsError", "CHEETAH3_ROTORS",
+           "cheetah3_rotor_inertias", "ElectricalEnergy", "electrical_energy"]
 
 #: The joints that have limits, in the order of q[3:] (docs/model.md section 2).
 JOINT_NAMES: Tuple[str, ...] = COORDINATE_NAMES[3:]
@@ -406,6 +409,57 @@ class Limits:
         """
         return cls(tuple(JointLimits(n, lo, hi, motor) for n in JOINT_NAMES), mu, source)
 
+    def with_rotor_inertia(self, values: Union[float, Mapping[str, float]]) -> "Limits":
+        """A copy whose motors have the reflected rotor inertias ``values`` [kg m^2].
+
+        Parameters
+        ----------
+        values : float or mapping of joint name to float
+            ``N^2 J_rotor`` at the joint (MuJoCo's ``armature``), >= 0: one number for every
+            joint with a motor, or per joint (joints not named keep theirs). A passive joint
+            (no motor) takes only 0.
+
+        Returns
+        -------
+        Limits
+
+        Raises
+        ------
+        LimitsError
+            An unknown joint, a negative or non-finite value, or a non-zero value for a
+            joint without a motor.
+
+        Examples
+        --------
+        >>> lim = Limits.uniform(-1.0, 1.0, mu=0.5, motor=Motor(100.0, 10.0)).with_rotor_inertia({"a_hFL": 0.06})
+        >>> lim["a_hFL"].motor.rotor_inertia, lim.rotor_inertia[0]
+        (0.06, 0.0)
+        """
+        if isinstance(values, Mapping):
+            unknown = sorted((str(k) for k in values if k not in JOINT_NAMES))
+            if unknown:
+                raise LimitsError(f"with_rotor_inertia: unknown joint(s) {unknown}; joints: {JOINT_NAMES}")
+            chosen: Dict[str, Any] = dict(values)
+        else:
+            chosen = {j.joint: values for j in self.joints if j.motor is not None}
+        joints = []
+        for j in self.joints:
+            if j.joint not in chosen:
+                joints.append(j)
+                continue
+            value = _number(f"with_rotor_inertia[{j.joint}]", "rotor_inertia", chosen[j.joint], nonnegative=True)
+            if j.motor is None:
+                if value != 0.0:
+                    raise LimitsError(f"with_rotor_inertia: joint {j.joint} has no motor, so no rotor; got "
+                                      f"rotor_inertia = {value!r}")
+                joints.append(j)
+                continue
+            m = j.motor
+            motor = Motor(m.peak_torque, m.no_load_speed, m.stall_torque, value, m.torque_constant,
+                          m.winding_resistance)
+            joints.append(JointLimits(j.joint, j.lo, j.hi, motor, j.note))
+        return Limits(tuple(joints), self.mu, self.source)
+
     def replace_joint(self, joint: str, **changes) -> "Limits":
         """A copy with one joint's fields changed (``lo``, ``hi``, ``motor``, ``note``).
 
@@ -470,3 +524,157 @@ class Limits:
     def rotor_inertia(self) -> np.ndarray:
         """(9,) reflected rotor inertias [kg m^2] (0 for a passive joint or none given)."""
         return np.array([0.0 if j.motor is None else j.motor.rotor_inertia for j in self.joints])
+
+
+#: The rotors of the MIT Cheetah 3's actuators, as published in MIT's Cheetah-Software
+#: (``common/include/Dynamics/Cheetah3.h``, ``buildCheetah3``): per actuator class, the
+#: rotor's inertia about its spin axis [kg m^2] (the ``Iyy`` of ``hipRotorMassProperties``
+#: and ``kneeRotorMassProperties``, whose joints turn about y) and the gear ratio N
+#: (``_hipGearRatio``, ``_kneeGearRatio``).
+CHEETAH3_ROTORS: Dict[str, Tuple[float, float]] = {
+    "hip": (1.015373256571613e-03, 7.66666666667),
+    "knee": (8.693209041255046e-04, 8.846),
+}
+
+
+def cheetah3_rotor_inertias() -> Dict[str, float]:
+    """BQR3's reflected rotor inertias ``N^2 J_rotor`` [kg m^2] with the MIT Cheetah 3's actuators.
+
+    The hips and the spine (a motor of the hip's class, as in ``robots/bqr3.toml``) take
+    the hip rotor, the knees the knee rotor (:data:`CHEETAH3_ROTORS`): 0.05968 and
+    0.06803 kg m^2. Not in BQR3's default limits (docs/decisions.md: the paper's model has
+    no rotors); apply them with :meth:`Limits.with_rotor_inertia`.
+
+    Returns
+    -------
+    dict of str to float
+        Joint name -> reflected rotor inertia, all nine joints.
+
+    Examples
+    --------
+    >>> r = cheetah3_rotor_inertias()
+    >>> round(r["a_hFL"], 5), round(r["a_kBR"], 5), r["phi_S"] == r["a_hBL"]
+    (0.05968, 0.06803, True)
+    """
+    out = {}
+    for name in JOINT_NAMES:
+        j, n = CHEETAH3_ROTORS["knee" if name.startswith("a_k") else "hip"]
+        out[name] = n * n * j
+    return out
+
+
+@dataclass(frozen=True)
+class ElectricalEnergy:
+    """The electrical energy of a run's motors (:func:`electrical_energy`).
+
+    Attributes
+    ----------
+    per_joint : dict of str to float
+        Joint -> ``int P dt`` [J] with ``P = (tau / K_t)^2 R + tau omega`` (negative power,
+        regeneration, counts against it).
+    copper_loss : dict of str to float
+        Joint -> ``int (tau / K_t)^2 R dt`` [J], the heat in the windings.
+    drawn : dict of str to float
+        Joint -> ``int max(P, 0) dt`` [J]: what a supply that cannot take energy back gives.
+    total : float
+        Sum of ``per_joint`` [J].
+    """
+
+    per_joint: Dict[str, float]
+    copper_loss: Dict[str, float]
+    drawn: Dict[str, float]
+    total: float
+
+    @property
+    def total_drawn(self) -> float:
+        """Sum of ``drawn`` [J]."""
+        return float(sum(self.drawn.values()))
+
+    @property
+    def total_copper_loss(self) -> float:
+        """Sum of ``copper_loss`` [J]."""
+        return float(sum(self.copper_loss.values()))
+
+
+def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t))) if t.size > 1 else 0.0
+
+
+def electrical_energy(limits: Limits, t, tau, omega, joints=None) -> ElectricalEnergy:
+    """The electrical energy the motors of ``limits`` take over a run (trapezoidal rule in t).
+
+    ``P_k = (tau_k / K_t,k)^2 R_k + tau_k omega_k`` per motor (:meth:`Motor.electrical_power`)
+    integrated over the recorded samples; for a :class:`flexspine.Trajectory` pass
+    ``tr.t``, the actuator torques and ``tr.qd[:, 3:]`` (or the columns of the joints named
+    in ``joints``).
+
+    Parameters
+    ----------
+    limits : Limits
+        The motors (each joint integrated must have a torque constant and a resistance).
+    t : array_like, shape (K,)
+        Sample times [s], non-decreasing.
+    tau, omega : array_like, shape (K, J)
+        Joint torques [N m] and speeds [rad/s] at the samples, one column per joint of
+        ``joints``.
+    joints : sequence of str, optional
+        The columns' joints; default the nine of :data:`JOINT_NAMES` when J = 9, the eight
+        leg joints (``a_hFL`` ... ``a_kBR``, the columns of ``Trajectory.u``) when J = 8.
+
+    Returns
+    -------
+    ElectricalEnergy
+
+    Raises
+    ------
+    LimitsError
+        A joint without a motor or without the electrical model, shapes that do not
+        agree, non-finite values or decreasing times.
+
+    Examples
+    --------
+    >>> m = Motor(100.0, 10.0, torque_constant=2.0, winding_resistance=0.5)
+    >>> lim = Limits.uniform(-1.0, 1.0, mu=1.0, motor=m)
+    >>> e = electrical_energy(lim, [0.0, 1.0], [[10.0], [10.0]], [[3.0], [3.0]], joints=["a_hFL"])
+    >>> e.total, e.copper_loss["a_hFL"]                # (10/2)^2 0.5 + 10 3 = 42.5 W for 1 s
+    (42.5, 12.5)
+    """
+    if not isinstance(limits, Limits):
+        raise InputTypeError(f"limits must be a flexspine.limits.Limits, got {type(limits).__name__}")
+    tt = np.asarray(t, dtype=float)
+    ta = np.asarray(tau, dtype=float)
+    wa = np.asarray(omega, dtype=float)
+    if ta.ndim == 1:
+        ta = ta[:, None]
+    if wa.ndim == 1:
+        wa = wa[:, None]
+    if tt.ndim != 1 or ta.shape != wa.shape or ta.ndim != 2 or ta.shape[0] != tt.size:
+        raise LimitsError(f"electrical_energy: t must be (K,) and tau, omega (K, J) of the same shape; got t "
+                          f"{tt.shape}, tau {ta.shape}, omega {wa.shape}")
+    if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(ta)) and np.all(np.isfinite(wa))):
+        raise LimitsError("electrical_energy: t, tau and omega must be finite")
+    if np.any(np.diff(tt) < 0.0):
+        raise LimitsError("electrical_energy: t must be non-decreasing")
+    if joints is None:
+        if ta.shape[1] == 9:
+            joints = JOINT_NAMES
+        elif ta.shape[1] == 8:
+            joints = JOINT_NAMES[1:]
+        else:
+            raise LimitsError(f"electrical_energy: {ta.shape[1]} columns; give joints= (9 or 8 columns name "
+                              "themselves)")
+    joints = tuple(joints)
+    if len(joints) != ta.shape[1]:
+        raise LimitsError(f"electrical_energy: {len(joints)} joints for {ta.shape[1]} columns")
+    per, loss, drawn = {}, {}, {}
+    for c, name in enumerate(joints):
+        m = limits[name].motor
+        if m is None or not m.has_electrical_model:
+            raise LimitsError(f"electrical_energy: joint {name} has "
+                              f"{'no motor' if m is None else 'no torque_constant and winding_resistance'}")
+        p = np.asarray(m.electrical_power(ta[:, c], wa[:, c]), dtype=float)
+        heat = (ta[:, c] / m.torque_constant) ** 2 * m.winding_resistance
+        per[name] = _trapezoid(p, tt)
+        loss[name] = _trapezoid(heat, tt)
+        drawn[name] = _trapezoid(np.maximum(p, 0.0), tt)
+    return ElectricalEnergy(per, loss, drawn, float(sum(per.values())))

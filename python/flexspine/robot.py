@@ -71,8 +71,10 @@ class Robot:
         Joint ranges, motors and toe friction (docs/limits.md); None: no limits, which a
         robot made from its parameters alone has. ``Robot.bqr3()`` and robot files with a
         ``[limits]`` table carry theirs. Carried by ``replace`` and robot files, not
-        compared by ``==`` (compare ``a.limits == b.limits``): the dynamics M, C, G do not
-        depend on them. Nothing saturates or stops yet; :func:`flexspine.feasibility.check_feasibility`
+        compared by ``==`` (compare ``a.limits == b.limits``) except for the motors' rotor
+        inertias, which are dynamics: added to M's diagonal (:attr:`armature`, docs/limits.md
+        "Rotor inertia"), so two robots that differ in them differ. ``simulate(limits=...)``
+        applies the ranges and envelopes; :func:`flexspine.feasibility.check_feasibility`
         checks a run against them.
 
     Examples
@@ -106,6 +108,9 @@ class Robot:
     name: str = field(default="robot", compare=False)
     description: str = field(default="", repr=False, compare=False)
     limits: Optional[Limits] = field(default=None, repr=False, compare=False)
+    #: The nine joints' reflected rotor inertias [kg m^2] from ``limits`` (docs/limits.md,
+    #: "Rotor inertia"); they are dynamics, so they enter ``==``.
+    _armature: Tuple[float, ...] = field(default=(0.0,) * 9, init=False, repr=False, compare=True)
 
     def __post_init__(self) -> None:
         for key in ("name", "description"):
@@ -126,7 +131,10 @@ class Robot:
             object.__setattr__(self, c, length / 2 if cv is None else as_finite(c, cv))
             jv = getattr(self, j)
             object.__setattr__(self, j, mass * length * length / 12 if jv is None else as_finite(j, jv, positive=True))
-        model = _core.Model(**{k: getattr(self, k) for k in _PARAMETERS})
+        armature = (0.0,) * 9 if self.limits is None else tuple(float(a) for a in self.limits.rotor_inertia)
+        object.__setattr__(self, "_armature", armature)
+        rotors = {"armature": list(armature)} if any(a != 0.0 for a in armature) else {}
+        model = _core.Model(**{k: getattr(self, k) for k in _PARAMETERS}, **rotors)
         object.__setattr__(self, "_model", model)
 
     # ----------------------------------------------------------------- construction
@@ -396,6 +404,23 @@ class Robot:
         40.44
         """
         return self.m0 + 4 * (self.m1 + self.m2)
+
+    @property
+    def armature(self) -> np.ndarray:
+        """(12,) reflected rotor inertia of each coordinate [kg m^2], MuJoCo's ``armature``.
+
+        ``N^2 J_rotor`` of the motor of each joint (``robot.limits``,
+        :attr:`flexspine.limits.Motor.rotor_inertia`), 0 for the base coordinates, for a
+        passive joint and for a robot without limits. Added to the diagonal of M, so
+        inverse dynamics gains ``a_k qdd_k`` and the kinetic energy ``a_k qd_k^2 / 2``
+        (docs/limits.md, "Rotor inertia").
+
+        Examples
+        --------
+        >>> Robot.bqr3().armature.max()          # BQR3's default: no rotors (the paper's model)
+        0.0
+        """
+        return np.concatenate([np.zeros(3), np.asarray(self._armature, dtype=float)])
 
     @property
     def d_c(self) -> float:

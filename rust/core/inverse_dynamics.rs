@@ -8,10 +8,12 @@
 //! applied at P_i is subtracted. Backward sweep: subtree force `F^c` and moment about
 //! each joint `N^c_j = sum (r_k - O_j) x F_k + n_k`; then `tau_0, tau_1 = F^c_root`,
 //! `tau_angle(j) = N^c_j` (the planar `J^T F` with Jacobian columns `perp(r - O_j)`),
-//! and the spine spring adds `k_s phi_S` to row 3 (`G = dV/dq`).
+//! and the spine spring adds `k_s phi_S` to row 3 (`G = dV/dq`). A joint's reflected
+//! rotor inertia `a_k` ([`Model::armature`], the diagonal it adds to M) adds `a_k qdd_k`
+//! to row k ([`inverse_dynamics`]; the pass itself is the bodies' part).
 
 use crate::kinematics::{Kinematics, VecQ, V2};
-use crate::model::{Model, NB, NTOE, PARENT, ROOT};
+use crate::model::{Model, NB, NQ, NTOE, PARENT, ROOT};
 
 /// Which parts of eq. 8 to include in one Newton-Euler pass.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -93,7 +95,7 @@ pub fn inverse_dynamics(
 ) -> VecQ {
     let mut kin = Kinematics::at_velocity(model, q, qd);
     kin.update_accelerations(model, qdd);
-    rnea_from_kinematics(
+    let mut tau = rnea_from_kinematics(
         model,
         &kin,
         q[3],
@@ -102,5 +104,20 @@ pub fn inverse_dynamics(
             gravity: true,
             spring: true,
         },
-    )
+    );
+    add_rotor_torques(model, qdd.as_slice(), tau.as_mut_slice());
+    tau
+}
+
+/// Add the rotor inertias' torques `a_k qdd_k` ([`Model::armature`]) to `tau` (12
+/// entries): `(M_bodies + diag a) qdd`. A zero `a_k` adds nothing (not even a signed
+/// zero), so a model without rotors keeps every bit.
+#[inline]
+pub fn add_rotor_torques(model: &Model, qdd: &[f64], tau: &mut [f64]) {
+    for k in 3..NQ {
+        let a = model.armature[k];
+        if a != 0.0 {
+            tau[k] += a * qdd[k];
+        }
+    }
 }

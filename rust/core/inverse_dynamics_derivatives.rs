@@ -379,6 +379,8 @@ pub fn inverse_dynamics_derivatives(
             out.dqd[(i, k)] = r.tau[i].d[NQ - 2 + k - 2];
         }
     }
+    // rotor inertias: a_k qdd_k is constant in q and qd (dtau/dqdd = M holds them)
+    crate::inverse_dynamics::add_rotor_torques(model, qdd.as_slice(), out.tau.as_mut_slice());
     out
 }
 

@@ -11,7 +11,8 @@
 //! where `h_j = sum m_k (r_k - O_j)` and `I_j = sum m_k |r_k - O_j|^2 + J_k` are the
 //! subtree's first and second moments about its joint O_j. The base rows are
 //! `M_00 = M_11 = m_tot`, `M_0j = -h_j.y`, `M_1j = h_j.x`; bodies on different
-//! branches couple through zero.
+//! branches couple through zero. A joint's reflected rotor inertia (MuJoCo's
+//! `armature`, [`Model::armature`]) adds to its diagonal entry only: `M_kk += a_k`.
 
 use crate::kinematics::{Kinematics, MatQ};
 use crate::model::{with_ancestor_pairs, Model, NB, NQ, PARENT};
@@ -83,6 +84,10 @@ pub fn mass_matrix_into_slice(model: &Model, kin: &Kinematics, out: &mut [f64]) 
         )* };
     }
     with_ancestor_pairs!(couple);
+    // rotor inertias on the diagonal (adding 0.0 to a positive entry leaves its bits)
+    for k in 3..NQ {
+        out[k * NQ + k] += model.armature[k];
+    }
 }
 
 /// M(q), 12 x 12, symmetric positive definite.

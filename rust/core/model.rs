@@ -51,6 +51,23 @@ pub const ROOT: usize = usize::MAX;
 /// over the tree compile with every index known.
 pub const PARENT: [usize; NB] = [ROOT, 0, 1, 2, 1, 4, 0, 6, 0, 8];
 
+/// Names of the rotor inertias (armatures) of the nine joints in errors: `armature_`
+/// and the joint's coordinate name, coordinates 3..11.
+pub const ARMATURE_NAMES: [&str; NQ - 3] = [
+    "armature_phi_S",
+    "armature_a_hFL",
+    "armature_a_kFL",
+    "armature_a_hFR",
+    "armature_a_kFR",
+    "armature_a_hBL",
+    "armature_a_kBL",
+    "armature_a_hBR",
+    "armature_a_kBR",
+];
+
+/// Largest rotor inertia (armature) accepted \[kg m^2\], the bound of the body inertias.
+pub const ARMATURE_MAX: f64 = 1e12;
+
 /// Valid range `[lo, hi]` of each robot parameter, and the range in words.
 pub const PARAMETER_RANGES: [(&[&str], f64, f64, &str); 6] = [
     (
@@ -242,6 +259,13 @@ pub struct Model {
     pub toe_offset: [f64; NTOE],
     /// `ancestors[b]`: bitmask of the bodies on the path from the root to `b` (b included).
     pub ancestors: [u16; NB],
+    /// Rotor inertia reflected to each coordinate, `a_k = N_k^2 J_rotor,k` \[kg m^2\]
+    /// (MuJoCo's `armature`): added to the diagonal of M, `M_kk += a_k`, so inverse
+    /// dynamics gains `a_k qdd_k` and the kinetic energy `a_k qd_k^2 / 2`
+    /// (docs/limits.md, "Rotor inertia"). Zero for the base coordinates 0..2 always and,
+    /// unless [`Model::with_armature`] sets them, for the joints; with every entry zero
+    /// every result is bit for bit the model without rotors.
+    pub armature: [f64; NQ],
 }
 
 impl Model {
@@ -279,7 +303,32 @@ impl Model {
             toe_body: TOE_BODY,
             toe_offset: [p.l2; NTOE],
             ancestors,
+            armature: [0.0; NQ],
         })
+    }
+
+    /// The model with the reflected rotor inertias `armature` of the nine joints
+    /// (coordinates 3..11, in the order of [`COORDINATE_NAMES`]\[3..\]) \[kg m^2\]; fails
+    /// (naming the joint, [`ARMATURE_NAMES`]) unless each is finite and in
+    /// `[0, ARMATURE_MAX]`.
+    pub fn with_armature(mut self, armature: [f64; NQ - 3]) -> Result<Self> {
+        for (k, &a) in armature.iter().enumerate() {
+            if !(a.is_finite() && (0.0..=ARMATURE_MAX).contains(&a)) {
+                return Err(Error::InvalidParameter {
+                    name: ARMATURE_NAMES[k],
+                    value: a,
+                    expected: "a reflected rotor inertia in [0, 1e12] kg m^2",
+                });
+            }
+            self.armature[k + 3] = a;
+        }
+        Ok(self)
+    }
+
+    /// True if some joint has a non-zero rotor inertia ([`Model::armature`]).
+    #[inline]
+    pub fn has_armature(&self) -> bool {
+        self.armature.iter().any(|&a| a != 0.0)
     }
 
     /// BQR3 (Table 4) with k_s = 0.

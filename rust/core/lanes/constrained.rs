@@ -237,7 +237,7 @@ fn kernel_rows<const NG: usize>(
 ) {
     let (q, qd) = (&inp.q, &inp.qd);
     let tm = terms_of(model, q, qd, mode != Mode::Projection);
-    let mut m = LaneLdl::mass_matrix(&tm);
+    let mut m = LaneLdl::mass_matrix(model, &tm);
     if mode == Mode::Dynamics {
         energy(model, &tm, &m, q, qd, out);
     }
@@ -264,7 +264,7 @@ fn kernel_rows<const NG: usize>(
     rows_and_solve::<NG>(model, layout, inp, mode, &tm, &m, &toe_x, &r, out);
 }
 
-/// T = qd^T M qd / 2 from the compact lower triangle of M, V = g sum m_b y_b + k_s phi_S^2 / 2.
+/// T = qd^T M qd / 2 from the compact lower triangle of M (rotor inertias included), V = g sum m_b y_b + k_s phi_S^2 / 2.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // index-heavy numeric kernel: the index form follows the equations
 fn energy(model: &Model, tm: &Terms, m: &LaneLdl, q: &[F; NQ], qd: &[F; NQ], out: &mut LaneEval) {

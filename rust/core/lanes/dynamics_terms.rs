@@ -13,6 +13,8 @@
 //!   centripetal terms `-omega_a^2 (P - O_a)` of the bodies above it, and the Newton-Euler
 //!   backward sweep of those forces gives `C`.
 //!
+//! - M's diagonal holds the joints' rotor inertias ([`Model::armature`]).
+//!
 //! The results agree with the scalar functions to round-off (the sums are grouped
 //! differently); `tests/core.rs` checks it.
 
@@ -275,5 +277,9 @@ fn kernel(
             )* };
         }
         with_ancestor_pairs!(couple);
+        // rotor inertias on the diagonal (adding 0.0 to a positive entry leaves its bits)
+        for k in 3..NQ {
+            mo[k * NQ + k] += model.armature[k];
+        }
     }
 }

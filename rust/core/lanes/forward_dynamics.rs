@@ -36,10 +36,11 @@ pub(crate) struct LaneLdl {
 }
 
 impl LaneLdl {
-    /// M of the lanes (its lower triangle in the compact layout) from [`Terms`].
+    /// M of the lanes (its lower triangle in the compact layout) from [`Terms`], the
+    /// joints' rotor inertias ([`Model::armature`]) on its diagonal.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // index-heavy numeric kernel: the index form follows the equations
-    pub(crate) fn mass_matrix(t: &Terms) -> Self {
+    pub(crate) fn mass_matrix(model: &Model, t: &Terms) -> Self {
         let mut d = [splat(0.0); NQ];
         let mut l = [[splat(0.0); MAX_DEPTH]; NQ];
         d[0] = splat(t.mass);
@@ -70,6 +71,13 @@ impl LaneLdl {
             )* };
         }
         with_ancestor_pairs!(couple);
+        // rotor inertias (adding 0.0 to a positive pivot leaves its bits)
+        for k in 3..NQ {
+            let a = model.armature[k];
+            for ln in 0..LANES {
+                d[k][ln] += a;
+            }
+        }
         LaneLdl {
             d,
             l,
@@ -253,7 +261,7 @@ pub(crate) fn accelerations(
             }
         }
     }
-    let mut ldl = LaneLdl::mass_matrix(&t);
+    let mut ldl = LaneLdl::mass_matrix(model, &t);
     let bad = ldl.factor();
     ldl.solve(&mut rhs);
     (rhs, bad, t)

@@ -8,6 +8,7 @@
 //! Forward sweep: angles, rates, angular accelerations, joint origins and the origin
 //! accelerations `a_O_b = a_O_p + o_b (alpha_p perp(e_p) - omega_p^2 e_p)` (no linear
 //! velocities are needed). Backward sweep: subtree force and moment about each joint.
+//! The joints' rotor inertias add `a_k qdd_k` ([`Model::armature`]).
 
 use super::{splat, F, LANES};
 use crate::model::{Model, NB, NQ, NTOE, PARENT, ROOT};
@@ -104,6 +105,15 @@ fn kernel(
     let k_s = model.params.k_s;
     for l in 0..LANES {
         tau[3][l] += k_s * qv[3][l];
+    }
+    // rotor inertias: a_k qdd_k (skipped when zero, as the scalar pass does)
+    for k in 3..NQ {
+        let a = model.armature[k];
+        if a != 0.0 {
+            for l in 0..LANES {
+                tau[k][l] += a * av[k][l];
+            }
+        }
     }
     super::store(&tau, n, out);
 }

@@ -653,7 +653,7 @@ struct PyModel {
 #[pymethods]
 impl PyModel {
     #[new]
-    #[pyo3(signature = (*, m_bB, m_bF, m1, m2, l_bB, l_bF, l1, l2, g, k_s, c_bB, c_bF, c1, c2, J_bB, J_bF, J1, J2))]
+    #[pyo3(signature = (*, m_bB, m_bF, m1, m2, l_bB, l_bF, l1, l2, g, k_s, c_bB, c_bF, c1, c2, J_bB, J_bF, J1, J2, armature=None))]
     fn new(
         m_bB: f64,
         m_bF: f64,
@@ -673,6 +673,7 @@ impl PyModel {
         J_bF: f64,
         J1: f64,
         J2: f64,
+        armature: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         guarded(|| {
             let p = RobotParams {
@@ -695,9 +696,17 @@ impl PyModel {
                 J1,
                 J2,
             };
-            Ok(PyModel {
-                inner: Model::new(p).map_err(to_py)?,
-            })
+            let mut inner = Model::new(p).map_err(to_py)?;
+            if let Some(a) = armature {
+                let a = <[f64; NQ - 3]>::try_from(a.as_slice()).map_err(|_| {
+                    arg_error(
+                        "armature",
+                        format!("expected 9 rotor inertias (joints phi_S .. a_kBR), got {}", a.len()),
+                    )
+                })?;
+                inner = inner.with_armature(a).map_err(to_py)?;
+            }
+            Ok(PyModel { inner })
         })
     }
 
@@ -705,6 +714,12 @@ impl PyModel {
     #[getter]
     fn total_mass(&self) -> f64 {
         self.inner.total_mass()
+    }
+
+    /// The nine joints' reflected rotor inertias [kg m^2] (joints phi_S .. a_kBR).
+    #[getter]
+    fn armature(&self) -> Vec<f64> {
+        self.inner.armature[3..].to_vec()
     }
 
     #[pyo3(signature = (q, out=None))]
