@@ -1654,3 +1654,171 @@ fn four_run_integrator_reports_the_errors_of_one_run_at_a_time() {
     );
     assert_same_runs(&out, &runs, &m, 1e-11);
 }
+
+// ---------------------------------------------------------------- rotor inertia (armature)
+
+/// BQR3 (k_s = 40) with the reflected rotor inertias of the MIT Cheetah 3's actuators
+/// (hip class 0.0597, knee 0.0680 kg m^2) and a spine rotor of 0.03.
+fn rotor_model() -> Model {
+    let (h, k) = (1.015373256571613e-3 * (23.0f64 / 3.0).powi(2), 8.693209041255046e-4 * 8.846 * 8.846);
+    model(40.0).with_armature([0.03, h, k, h, k, h, k, h, k]).unwrap()
+}
+
+#[test]
+fn armature_adds_to_the_diagonal_of_m_and_a_qdd_to_inverse_dynamics() {
+    // M_a = M + diag(0, 0, 0, a_3 .. a_11): off the diagonal the same bits, on it a to
+    // round-off; ID_a(qdd) = ID(qdd) + a qdd; T_a = qd' M_a qd / 2 = T + sum a qd^2 / 2;
+    // ID(FD(u)) = u and the derivatives' tau equal the pass with the rotors.
+    let (plain, m) = (model(40.0), rotor_model());
+    assert!(m.has_armature() && !plain.has_armature());
+    assert_eq!(m.armature[..3], [0.0; 3]);
+    let mut rng = Rng(41);
+    for _ in 0..100 {
+        let q = rng.vec(-3.0, 3.0);
+        let qd = rng.vec(-5.0, 5.0);
+        let qdd = rng.vec(-20.0, 20.0);
+        let (m0, m1) = (
+            mass_matrix(&plain, &Kinematics::at(&plain, &q)),
+            mass_matrix(&m, &Kinematics::at(&m, &q)),
+        );
+        for i in 0..NQ {
+            for j in 0..NQ {
+                if i == j {
+                    let d = m1[(i, i)] - m0[(i, i)] - m.armature[i];
+                    assert!(d.abs() <= 1e-15 * m1[(i, i)], "M[{i},{i}]: {d}");
+                } else {
+                    assert_eq!(m1[(i, j)].to_bits(), m0[(i, j)].to_bits(), "M[{i},{j}]");
+                }
+            }
+        }
+        let f = [V2::new(rng.uniform(-300.0, 300.0), rng.uniform(0.0, 600.0)); NTOE];
+        let (t0, t1) = (
+            inverse_dynamics(&plain, &q, &qd, &qdd, Some(&f)),
+            inverse_dynamics(&m, &q, &qd, &qdd, Some(&f)),
+        );
+        let want = t0 + VecQ::from_fn(|i, _| m.armature[i] * qdd[i]);
+        assert!((t1 - want).norm() <= 1e-13 * want.norm());
+        let direct = m1 * qdd + coriolis(&m, &q, &qd) + gravity(&m, &q) - {
+            let kin = Kinematics::at(&m, &q);
+            (0..NTOE).fold(VecQ::zeros(), |s, t| s + kin.toe_jacobian(&m, t).transpose() * f[t])
+        };
+        assert!((direct - t1).norm() <= 1e-12 * t1.norm());
+        let kinetic = energy_terms(&m, &Kinematics::at_velocity(&m, &q, &qd), q[3]).kinetic();
+        let quad = 0.5 * (qd.transpose() * m1 * qd)[(0, 0)];
+        assert!((kinetic - quad).abs() <= 1e-12 * quad, "T {kinetic} vs {quad}");
+        let u = VecU::from_fn(|_, _| rng.uniform(-50.0, 50.0));
+        let a = forward_dynamics(&m, &q, &qd, &u, Some(&f)).unwrap();
+        let back = inverse_dynamics(&m, &q, &qd, &a, Some(&f));
+        assert!((back - generalized_torque(&u)).norm() <= 1e-9 * back.norm().max(1.0));
+        let d = inverse_dynamics_derivatives::inverse_dynamics_derivatives(&m, &q, &qd, &qdd, Some(&f));
+        assert!((d.tau - t1).norm() <= 1e-12 * t1.norm());
+    }
+}
+
+#[test]
+fn armature_in_the_lane_kernels_matches_the_scalar_path() {
+    // M (fused kernel), inverse and forward dynamics four states at a time against the
+    // scalar functions with the rotors: the tolerances of the lane tests without them.
+    let m = rotor_model();
+    let mut rng = Rng(42);
+    for n in [1usize, 3, 4, 5, 9] {
+        let q = random_rows(&mut rng, n, NQ, -3.0, 3.0);
+        let qd = random_rows(&mut rng, n, NQ, -5.0, 5.0);
+        let qdd = random_rows(&mut rng, n, NQ, -20.0, 20.0);
+        let u = random_rows(&mut rng, n, NU, -50.0, 50.0);
+        let (mut mo, mut co, mut go) = (
+            vec![f64::NAN; n * NQ * NQ],
+            vec![f64::NAN; n * NQ],
+            vec![f64::NAN; n * NQ],
+        );
+        batch::dynamics_terms_batch(&m, &q, &qd, &mut mo, &mut co, &mut go).unwrap();
+        let mut tau = vec![f64::NAN; n * NQ];
+        batch::inverse_dynamics_batch(&m, &q, &qd, &qdd, None, &mut tau).unwrap();
+        let mut acc = vec![f64::NAN; n * NQ];
+        batch::forward_dynamics_batch(&m, &q, &qd, &u, None, &mut acc).unwrap();
+        for i in 0..n {
+            let r = |x: &[f64]| VecQ::from_column_slice(&x[i * NQ..(i + 1) * NQ]);
+            let mm = mass_matrix(&m, &Kinematics::at(&m, &r(&q)));
+            let mb = MatQ::from_column_slice(&mo[i * NQ * NQ..(i + 1) * NQ * NQ]);
+            assert!((mb - mm).norm() <= 1e-13 * mm.norm(), "M, state {i}");
+            let t = inverse_dynamics(&m, &r(&q), &r(&qd), &r(&qdd), None);
+            assert!((r(&tau) - t).norm() <= 1e-13 * t.norm(), "ID, state {i}");
+            let ui = VecU::from_column_slice(&u[i * NU..(i + 1) * NU]);
+            let a = forward_dynamics(&m, &r(&q), &r(&qd), &ui, None).unwrap();
+            assert!((r(&acc) - a).norm() <= 1e-10 * a.norm().max(1.0), "FD, state {i}");
+        }
+    }
+}
+
+#[test]
+fn zero_armature_keeps_every_bit() {
+    // with_armature of nine zeros is the model without rotors, result for result
+    let plain = model(40.0);
+    let zero = model(40.0).with_armature([0.0; NQ - 3]).unwrap();
+    assert_eq!(plain, zero);
+    let mut rng = Rng(43);
+    let q = random_rows(&mut rng, 5, NQ, -3.0, 3.0);
+    let qd = random_rows(&mut rng, 5, NQ, -5.0, 5.0);
+    let qdd = random_rows(&mut rng, 5, NQ, -20.0, 20.0);
+    let (mut a, mut b) = (vec![0.0; 5 * NQ], vec![0.0; 5 * NQ]);
+    batch::inverse_dynamics_batch(&plain, &q, &qd, &qdd, None, &mut a).unwrap();
+    batch::inverse_dynamics_batch(&zero, &q, &qd, &qdd, None, &mut b).unwrap();
+    assert_eq!(a, b);
+    let (q0, qd0) = (rng.vec(-1.0, 1.0), rng.vec(-2.0, 2.0));
+    let (r0, r1) = (
+        free_run(&plain, &q0, &qd0, 1e-3, 0.05),
+        free_run(&zero, &q0, &qd0, 1e-3, 0.05),
+    );
+    assert_eq!(r0.q, r1.q);
+    assert_eq!(r0.qd, r1.qd);
+}
+
+#[test]
+fn armature_out_of_range_is_an_error_naming_the_joint() {
+    for (k, bad) in [(0usize, -1e-3), (4, f64::NAN), (8, f64::INFINITY), (2, 2e12)] {
+        let mut a = [0.0; NQ - 3];
+        a[k] = bad;
+        match model(0.0).with_armature(a) {
+            Err(Error::InvalidParameter { name, .. }) => {
+                assert_eq!(name, model::ARMATURE_NAMES[k]);
+                assert!(name.ends_with(COORDINATE_NAMES[k + 3]));
+            }
+            other => panic!("armature[{k}] = {bad}: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn free_flight_with_rotors_conserves_energy_and_the_bodies_momenta() {
+    // the rotors add inertia, no force: energy stays (RK4, dt = 1e-4: 1e-10 relative over
+    // 0.5 s), and the base rows of M, which hold no armature, keep the horizontal and
+    // angular momentum of the bodies
+    let m = rotor_model();
+    let mut rng = Rng(44);
+    let (q0, qd0) = (rng.vec(-1.0, 1.0), rng.vec(-3.0, 3.0));
+    let tr = free_run(&m, &q0, &qd0, 1e-4, 0.5);
+    let e0 = total_energy(&m, &q0, &qd0);
+    let (p0, l0) = momentum(&m, &Kinematics::at_velocity(&m, &q0, &qd0));
+    for k in (0..tr.len()).step_by(250) {
+        let q = VecQ::from_column_slice(&tr.q[k * NQ..(k + 1) * NQ]);
+        let qd = VecQ::from_column_slice(&tr.qd[k * NQ..(k + 1) * NQ]);
+        let e = total_energy(&m, &q, &qd);
+        assert!((e - e0).abs() <= 1e-10 * e0.abs(), "E {e} vs {e0}");
+        let (p, l) = momentum(&m, &Kinematics::at_velocity(&m, &q, &qd));
+        assert!((p.x - p0.x).abs() < 1e-9 * p0.norm().max(1.0));
+        assert!((l - l0).abs() < 1e-9 * l0.abs().max(1.0), "L {l} vs {l0}");
+    }
+    // and the plain model's run differs (the rotors act)
+    let plain = free_run(&model(40.0), &q0, &qd0, 1e-4, 0.5);
+    let diff = tr.q.iter().zip(&plain.q).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
+    assert!(diff > 1e-3, "rotor inertia changed the run by only {diff}");
+}
+
+#[test]
+fn four_run_integrator_with_rotors_matches_one_run_at_a_time() {
+    let m = rotor_model();
+    let mut rng = Rng(45);
+    let runs = takeoff_runs(&m, &mut rng, 5);
+    let out = batch::simulate_runs(&m, &runs);
+    assert_same_runs(&out, &runs, &m, 1e-11);
+}
