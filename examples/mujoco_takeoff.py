@@ -115,7 +115,8 @@ def mujoco_model(robot: Robot, plan: Any, friction: float, timestep: float,
     mujoco.MjModel
     """
     tc = CONTACT_STEPS * timestep if contact_timeconst is None else max(contact_timeconst, 2 * timestep)
-    xml = robot.to_mjcf(ground=True, friction=friction, timestep=timestep, contact_timeconst=tc)
+    # limits=False: the flexspine runs compared here are unlimited (no stops, no clipping)
+    xml = robot.to_mjcf(ground=True, friction=friction, timestep=timestep, contact_timeconst=tc, limits=False)
     locks = [(3, float(plan.q0[3]))] + [(k, float(plan.q0[k])) for k in range(4, 8)]
     eq = "\n".join(f'    <joint joint1="{JOINT_NAMES[k]}" polycoef="{a!r} 0 0 0 0" solref="{2 * timestep!r} 1"/>'
                    for k, a in locks)
