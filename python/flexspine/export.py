@@ -39,8 +39,24 @@ The spine spring is the MJCF joint ``stiffness`` k_s with ``springref = 0``: MuJ
 reports it in ``qfrc_passive = -k_s phi_S`` (not in ``qfrc_bias``), so the model's
 G = ``qfrc_bias - qfrc_passive`` (at zero velocity). URDF has no springs: the spine's
 stiffness is written in a comment and tools reading URDF must add ``k_s phi_S`` to row
-3 of G themselves. Joint limits in URDF are required by the format; they are wide
-(angles +-2 pi, slides +-1000 m) and not part of the model. MJCF joints have no limits.
+3 of G themselves.
+
+Limits and rotors
+-----------------
+A robot with limits (``robot.limits``, docs/limits.md) exports them: each of the nine
+joints' ``[lo, hi]`` is the URDF ``<limit lower upper>`` and the MJCF joint ``range``
+(MuJoCo's joint-limit constraint, so a MuJoCo run has the stops), a motor's peak torque
+the URDF ``effort`` and the MJCF actuator's ``ctrlrange`` and ``forcerange``
+(``-tau_peak .. tau_peak``: MuJoCo clips to the peak torque; it has no torque-speed
+line, so the envelope's speed dependence is not in the file), its no-load speed the URDF
+``velocity``; a joint without a motor has URDF effort 0 and no MJCF actuator. With
+``ground=True`` the toes' friction is the limits' mu unless ``friction`` is given. A
+motor's reflected rotor inertia is the MJCF joint ``armature`` (the same diagonal term
+of M as the model's, docs/limits.md "Rotor inertia"; written whenever it is non-zero,
+with or without ``limits``); URDF has no rotor inertia, the values are stated in a
+comment. Without limits (or with ``limits=False``) URDF's required limits are wide
+placeholders (angles +-2 pi, slides +-1000 m, not part of the model) and MJCF joints have
+no range; the base's slides and hinge never have one.
 
 Visual geometry: capsules along each link in MJCF (URDF has no capsule: cylinders),
 ``contype = conaffinity = 0`` so they never collide. Actuators: MJCF ``motor`` on the
@@ -75,7 +91,7 @@ import math
 import os
 import re
 import xml.etree.ElementTree as ET
-from typing import TYPE_CHECKING, Any, Dict, List, Tuple
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Tuple
 
 from ._atomic import atomic_write_file
 
@@ -293,13 +309,29 @@ def _robot_summary(robot: "Robot", fmt: str) -> Tuple[Any, ...]:
     return "mujoco", robot.name, bodies, joints, ["actuator", "compiler", "default", "option", "worldbody"]
 
 
+def _limits_of(robot: "Robot", limits: Any) -> Any:
+    """The robot's :class:`~flexspine.limits.Limits` to export, or None (``limits`` a bool)."""
+    from ._validate import as_bool
+
+    return robot.limits if as_bool("limits", limits) else None
+
+
+def _rotor_comment(robot: "Robot") -> str:
+    """The reflected rotor inertias in words ('' without any)."""
+    a = robot.armature
+    if not a.any():
+        return ""
+    parts = [f"{JOINT_NAMES[k]} {_f(a[k])}" for k in range(3, 12) if a[k] != 0.0]
+    return "Reflected rotor inertias (armature, added to M's diagonal) [kg m^2]: " + ", ".join(parts) + "."
+
+
 def _checked_robot(robot: "Robot") -> None:
     check_name(robot.name)
     check_description(robot.description)
 
 
 # --------------------------------------------------------------------------- URDF
-def to_urdf(robot: "Robot") -> str:
+def to_urdf(robot: "Robot", *, limits: bool = True) -> str:
     """URDF text of ``robot``: the planar base as three joints, the model's joint order.
 
     See the module docstring for the mapping of coordinates (no sign change: hinges about
@@ -310,6 +342,9 @@ def to_urdf(robot: "Robot") -> str:
     ----------
     robot : Robot
         The robot (its ``name`` becomes the URDF robot name; its description a comment).
+    limits : bool, default True
+        Write the robot's joint ranges, peak torques and no-load speeds as the joints'
+        ``<limit>`` (when it has limits); False: the wide placeholders.
 
     Returns
     -------
@@ -331,6 +366,7 @@ def to_urdf(robot: "Robot") -> str:
     (16, 10)
     """
     _checked_robot(robot)
+    lim = _limits_of(robot, limits)
     p = _params(robot)
     two_pi = _f(2 * math.pi)
     root = ET.Element("robot", {"name": robot.name})
@@ -340,17 +376,29 @@ def to_urdf(robot: "Robot") -> str:
     _comment(root, "The model's plane x-y (y up) is this file's x-z plane (z up); hinges turn about -y, so joint "
                    "angles equal the model's. Joint qNN is generalised coordinate NN of the model. "
                    f"Spine spring (not expressible in URDF): k_s = {_f(p['k_s'])} N m/rad on q03_phi_S, "
-                   "potential k_s phi_S^2 / 2. Joint limits are placeholders, not part of the model.")
+                   "potential k_s phi_S^2 / 2. " + (
+                       "Joints q03 .. q11: the robot's ranges [rad], peak torques (effort) [N m] and no-load speeds "
+                       "(velocity) [rad/s] at the joint; the base's limits are placeholders. "
+                       f"Toe friction mu = {_f(lim.mu)}." if lim is not None else
+                       "Joint limits are placeholders, not part of the model.") + (
+                       " " + _rotor_comment(robot) if robot.armature.any() else ""))
     _sub(root, "link", name="world")
 
     def joint(name: str, kind: str, parent: str, child: str, x: float, axis: str, effort: float) -> None:
-        lim = ("-1000.0", "1000.0") if kind == "prismatic" else ("-" + two_pi, two_pi)
+        bounds = ("-1000.0", "1000.0") if kind == "prismatic" else ("-" + two_pi, two_pi)
+        velocity = "1000.0"
+        k = JOINT_NAMES.index(name)
+        if lim is not None and k >= 3:
+            jl = lim[k]
+            bounds = (_f(jl.lo), _f(jl.hi))
+            effort = 0.0 if jl.motor is None else jl.motor.peak_torque
+            velocity = "0.0" if jl.motor is None else _f(jl.motor.no_load_speed)
         j = _sub(root, "joint", name=name, type=kind)
         _sub(j, "parent", link=parent)
         _sub(j, "child", link=child)
         _sub(j, "origin", xyz=f"{_f(x)} 0 0", rpy="0 0 0")
         _sub(j, "axis", xyz=axis)
-        _sub(j, "limit", lower=lim[0], upper=lim[1], effort=_f(effort), velocity="1000.0")
+        _sub(j, "limit", lower=bounds[0], upper=bounds[1], effort=_f(effort), velocity=velocity)
 
     def link(name: str, m: float, c: float, J: float, length: float, radius: float) -> None:
         el = _sub(root, "link", name=name)
@@ -385,8 +433,8 @@ def to_urdf(robot: "Robot") -> str:
 
 
 # --------------------------------------------------------------------------- MJCF
-def to_mjcf(robot: "Robot", ground: bool = False, *, friction: float = 1.0, toe_radius: float = 0.001,
-            timestep: float = 1e-4, contact_timeconst: float = 0.002) -> str:
+def to_mjcf(robot: "Robot", ground: bool = False, *, friction: Optional[float] = None, toe_radius: float = 0.001,
+            timestep: float = 1e-4, contact_timeconst: float = 0.002, limits: bool = True) -> str:
     """MJCF text of ``robot`` (MuJoCo), optionally with a floor and toe contact spheres.
 
     Parameters
@@ -395,8 +443,9 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: float = 1.0, toe_
         The robot (its ``name`` becomes the MJCF model name; its description a comment).
     ground : bool
         Add a floor (plane at z = -toe_radius) and a contact sphere at each toe.
-    friction : float
+    friction : float, optional
         Coulomb friction coefficient mu of the toe-floor contact (> 0; ground only).
+        Default: the robot's limits' mu (with ``limits``), else 1.
     toe_radius : float
         Radius of the toe spheres [m] (> 0; ground only).
     timestep : float
@@ -404,6 +453,11 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: float = 1.0, toe_
     contact_timeconst : float
         Time constant of the contact's spring-damper [s] (``solref``, critically damped;
         MuJoCo wants at least two steps; ground only).
+    limits : bool, default True
+        Write the robot's limits (when it has them): the joint ranges as MuJoCo joint
+        limits, actuators only on joints with a motor, ``ctrlrange`` = ``forcerange`` =
+        the peak torque. False: no ranges and no clipping (the model without limits; the
+        rotor inertias, dynamics, stay).
 
     Returns
     -------
@@ -428,6 +482,9 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: float = 1.0, toe_
     from ._validate import as_bool, as_finite
 
     ground = as_bool("ground", ground)
+    lim = _limits_of(robot, limits)
+    if friction is None:
+        friction = 1.0 if lim is None else lim.mu
     friction = as_finite("friction", friction, positive=True)
     toe_radius = as_finite("toe_radius", toe_radius, positive=True)
     timestep = as_finite("timestep", timestep, positive=True)
@@ -444,14 +501,25 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: float = 1.0, toe_
     def capsule(parent: ET.Element, name: str, length: float, radius: float, rgba: str) -> None:
         _sub(parent, "geom", name=name, type="capsule", fromto=f"0 0 0 {_f(length)} 0 0", size=_f(radius), rgba=rgba)
 
+    armature = robot.armature
+
+    def hinge(body: ET.Element, k: int, **extra: str) -> None:
+        """Joint k (3..11): its range with limits, its rotor inertia when non-zero."""
+        attrib = dict(name=JOINT_NAMES[k], type="hinge", axis="0 -1 0", **extra)
+        if lim is not None:
+            attrib["range"] = f"{_f(lim[k].lo)} {_f(lim[k].hi)}"
+        if armature[k] != 0.0:
+            attrib["armature"] = _f(armature[k])
+        _sub(body, "joint", **attrib)
+
     def leg(parent: ET.Element, side: str, k: int, hip_x: float) -> None:
         rgba = "0.2 0.4 0.8 1" if side.endswith("L") else "0.8 0.4 0.2 1"
         thigh = _sub(parent, "body", name=f"thigh_{side}", pos=f"{_f(hip_x)} 0 0")
-        _sub(thigh, "joint", name=JOINT_NAMES[k], type="hinge", axis="0 -1 0")
+        hinge(thigh, k)
         inertial(thigh, p["m1"], p["c1"], p["J1"])
         capsule(thigh, "thigh_" + side, p["l1"], LEG_RADIUS, rgba)
         shank = _sub(thigh, "body", name=f"shank_{side}", pos=f"{_f(p['l1'])} 0 0")
-        _sub(shank, "joint", name=JOINT_NAMES[k + 1], type="hinge", axis="0 -1 0")
+        hinge(shank, k + 1)
         inertial(shank, p["m2"], p["c2"], p["J2"])
         capsule(shank, "shank_" + side, p["l2"], LEG_RADIUS, rgba)
         _sub(shank, "site", name=f"toe_{side}", pos=f"{_f(p['l2'])} 0 0")
@@ -466,7 +534,10 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: float = 1.0, toe_
     _comment(root, "The model's plane x-y (y up) is the x-z plane here; hinges turn about -y, so qpos, qvel and "
                    "generalised forces are the model's coordinates in docs/model.md order "
                    "(joint qNN = coordinate NN). "
-                   "Spine spring: joint stiffness (qfrc_passive = -k_s phi_S). ctrl of u_* = joint torque [N m].")
+                   "Spine spring: joint stiffness (qfrc_passive = -k_s phi_S). ctrl of u_* = joint torque [N m]." + (
+                       " Joint ranges [rad] and the motors' peak torques (ctrlrange, forcerange) are the robot's "
+                       "limits; MuJoCo has no torque-speed line." if lim is not None else "") + (
+                       " " + _rotor_comment(robot) if armature.any() else ""))
     _sub(root, "compiler", angle="radian", autolimits="true", inertiafromgeom="false", balanceinertia="false")
     option = _sub(root, "option", timestep=_f(timestep), integrator="RK4", gravity=f"0 0 {_f(-p['g'])}")
     if ground:
@@ -490,7 +561,7 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: float = 1.0, toe_
     inertial(bB, p["m_bB"], p["c_bB"], p["J_bB"])
     capsule(bB, "bB", p["l_bB"], TRUNK_RADIUS, "0.5 0.5 0.5 1")
     bF = _sub(bB, "body", name="bF", pos=f"{_f(p['l_bB'])} 0 0")
-    _sub(bF, "joint", name=JOINT_NAMES[3], type="hinge", axis="0 -1 0", stiffness=_f(p["k_s"]), springref="0")
+    hinge(bF, 3, stiffness=_f(p["k_s"]), springref="0")
     inertial(bF, p["m_bF"], p["c_bF"], p["J_bF"])
     capsule(bF, "bF", p["l_bF"], TRUNK_RADIUS, "0.6 0.6 0.6 1")
     leg(bF, "FL", 4, p["l_bF"])
@@ -499,12 +570,18 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: float = 1.0, toe_
     leg(bB, "BR", 10, 0.0)
     actuator = _sub(root, "actuator")
     for k in range(3, 12):
-        _sub(actuator, "motor", name=f"u_{JOINT_NAMES[k][4:]}", joint=JOINT_NAMES[k], gear="1")
+        if lim is None:
+            _sub(actuator, "motor", name=f"u_{JOINT_NAMES[k][4:]}", joint=JOINT_NAMES[k], gear="1")
+        elif lim[k].motor is not None:
+            peak = lim[k].motor.peak_torque
+            _sub(actuator, "motor", name=f"u_{JOINT_NAMES[k][4:]}", joint=JOINT_NAMES[k], gear="1",
+                 ctrlrange=f"{_f(-peak)} {_f(peak)}", forcerange=f"{_f(-peak)} {_f(peak)}")
     return _checked_text(root, robot, "mjcf")
 
 
 # --------------------------------------------------------------------------- files
-def export(robot: "Robot", path: str, fmt: str, *, ground: bool = False, **mjcf_options: float) -> str:
+def export(robot: "Robot", path: str, fmt: str, *, ground: bool = False, limits: bool = True,
+           **mjcf_options: float) -> str:
     """Write ``robot`` as ``fmt`` ("urdf" or "mjcf") to ``path``; returns the absolute path.
 
     The file is replaced whole or not at all (``flexspine._atomic.atomic_write_file``).
@@ -520,6 +597,8 @@ def export(robot: "Robot", path: str, fmt: str, *, ground: bool = False, **mjcf_
         The format.
     ground : bool
         MJCF only: add a floor and toe contact spheres (:func:`to_mjcf`).
+    limits : bool, default True
+        Write the robot's limits (:func:`to_urdf`, :func:`to_mjcf`).
     **mjcf_options
         MJCF only: ``friction``, ``toe_radius``, ``timestep``, ``contact_timeconst`` of
         :func:`to_mjcf`.
@@ -554,9 +633,9 @@ def export(robot: "Robot", path: str, fmt: str, *, ground: bool = False, **mjcf_
     if fmt == "urdf":
         if ground or mjcf_options:
             raise ValueError("ground and MJCF options apply to the mjcf format only")
-        text = to_urdf(robot)
+        text = to_urdf(robot, limits=limits)
     else:
-        text = to_mjcf(robot, ground=ground, **mjcf_options)
+        text = to_mjcf(robot, ground=ground, limits=limits, **mjcf_options)
     with atomic_write_file(path) as tmp:
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(text)

@@ -1278,6 +1278,9 @@ class Robot:
             from .limits_sim import core_limit_args
 
             limit_args, held = core_limit_args(limits, apply_limits, held_stops)
+            if tuple(float(a) for a in limits.rotor_inertia) != self._armature:
+                raise ValueError("limits: its motors' rotor inertias differ from the robot's (robot.armature[3:]); "
+                                 "the rotors are the robot's dynamics: simulate robot.replace(limits=...) instead")
         elif held_stops:
             raise ValueError("held_stops needs limits= (the ranges of the stops)")
         out = self._model.simulate(

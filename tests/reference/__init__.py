@@ -42,6 +42,18 @@ BODY_KINDS = (
 )
 
 
+#: Optional keys of a parameter set: the reflected rotor inertia (MuJoCo's ``armature``)
+#: of each joint, coordinates 3..11 [kg m^2], default 0. It adds ``a_k`` to M's diagonal
+#: and ``a_k qd_k^2 / 2`` to T (the rotor turning with the joint rate, geared).
+ARMATURE_NAMES = tuple("armature_" + n for n in (
+    "phi_S", "a_hFL", "a_kFL", "a_hFR", "a_kFR", "a_hBL", "a_kBL", "a_hBR", "a_kBR"))
+
+
+def armature_vector(params: Mapping[str, float]) -> List[float]:
+    """The nine rotor inertias of ``params`` in the order of :data:`ARMATURE_NAMES` (0 if absent)."""
+    return [float(params.get(k, 0.0)) for k in ARMATURE_NAMES]
+
+
 def make_params(base: Mapping[str, float], **overrides: Optional[float]) -> Dict[str, float]:
     """Complete a parameter set: fill ``g`` (9.81), ``k_s`` (0) and the rod defaults.
 

@@ -16,7 +16,8 @@ MuJoCo's gravity points along -z, so the model lives in MuJoCo's x-z plane:
   without the spring.
 
 The spine spring is a joint ``stiffness`` (spring reference 0) on the spine hinge, so it
-appears in ``qfrc_passive = -k_s phi_S`` (not in ``qfrc_bias``). No damping, armature,
+appears in ``qfrc_passive = -k_s phi_S`` (not in ``qfrc_bias``). A joint's rotor inertia
+(the optional ``armature_*`` keys of the parameter set) is its ``armature``. No damping,
 friction loss, joint limits, geoms or contacts; integrator RK4; contact and constraint
 stages disabled.
 
@@ -31,7 +32,7 @@ from typing import Mapping
 import mujoco
 import numpy as np
 
-from . import PARAM_NAMES
+from . import ARMATURE_NAMES, PARAM_NAMES
 
 NQ = 12
 
@@ -43,14 +44,18 @@ def _inertial(m: float, c: float, J: float) -> str:
 def mjcf(params: Mapping[str, float], timestep: float = 1e-4) -> str:
     """The MJCF text of the model (see the module docstring for the mapping)."""
     p = {k: float(params[k]) for k in PARAM_NAMES}
+    arm = {k[len("armature_"):]: float(params.get(k, 0.0)) for k in ARMATURE_NAMES}
+
+    def a(joint: str) -> str:
+        return f' armature="{arm[joint]!r}"' if arm[joint] else ""
 
     def leg(side: str, hip_x: float, indent: str) -> str:
         return (
             f'{indent}<body name="thigh_{side}" pos="{hip_x!r} 0 0">\n'
-            f'{indent}  <joint name="a_h{side}" type="hinge" axis="0 -1 0"/>\n'
+            f'{indent}  <joint name="a_h{side}" type="hinge" axis="0 -1 0"{a("a_h" + side)}/>\n'
             f'{indent}  {_inertial(p["m1"], p["c1"], p["J1"])}\n'
             f'{indent}  <body name="shank_{side}" pos="{p["l1"]!r} 0 0">\n'
-            f'{indent}    <joint name="a_k{side}" type="hinge" axis="0 -1 0"/>\n'
+            f'{indent}    <joint name="a_k{side}" type="hinge" axis="0 -1 0"{a("a_k" + side)}/>\n'
             f'{indent}    {_inertial(p["m2"], p["c2"], p["J2"])}\n'
             f'{indent}    <site name="toe_{side}" pos="{p["l2"]!r} 0 0"/>\n'
             f'{indent}  </body>\n'
@@ -70,7 +75,7 @@ def mjcf(params: Mapping[str, float], timestep: float = 1e-4) -> str:
       <joint name="phi_B" type="hinge" axis="0 -1 0"/>
       {_inertial(p["m_bB"], p["c_bB"], p["J_bB"])}
       <body name="bF" pos="{p['l_bB']!r} 0 0">
-        <joint name="phi_S" type="hinge" axis="0 -1 0" stiffness="{p['k_s']!r}" springref="0"/>
+        <joint name="phi_S" type="hinge" axis="0 -1 0" stiffness="{p['k_s']!r}" springref="0"{a("phi_S")}/>
         {_inertial(p["m_bF"], p["c_bF"], p["J_bF"])}
 {leg("FL", p["l_bF"], "        ")}{leg("FR", p["l_bF"], "        ")}      </body>
 {leg("BL", 0.0, "      ")}{leg("BR", 0.0, "      ")}    </body>
