@@ -319,3 +319,91 @@ def test_mujoco_takeoff_consistent_plan_lifts_off_as_planned_with_ample_friction
     assert mj["spine_lock_rms"] < 0.05 * np.max(np.abs(plan.spine_torque))
     low = example.run_mujoco(plan.robot, plan, friction=0.5)
     assert low["mu_loaded"] <= 0.5 + 1e-6 and low["slip"] > 0.1 and low["v_G"][1] < 0.7 * v_plan[1]
+
+
+# --------------------------------------------------------------------------- limits and rotors
+def _limited_robot():
+    """BQR3 with its limits, a passive spine and per-joint rotor inertias."""
+    from flexspine.limits import cheetah3_rotor_inertias
+
+    base = Robot.bqr3(k_s=120.0)
+    lim = base.limits.replace_joint("phi_S", motor=None).with_rotor_inertia(
+        {k: v for k, v in cheetah3_rotor_inertias().items() if k != "phi_S"})
+    return base.replace(limits=lim)
+
+
+def test_mjcf_round_trips_the_ranges_motors_and_rotors():
+    robot = _limited_robot()
+    lim = robot.limits
+    m = mujoco.MjModel.from_xml_string(robot.to_mjcf(ground=True))
+    assert m.jnt_limited.tolist() == [0, 0, 0] + [1] * 9
+    assert m.jnt_range[3:].tolist() == [[j.lo, j.hi] for j in lim.joints]            # exact doubles
+    assert m.dof_armature.tolist() == robot.armature.tolist()
+    # actuators only where a motor is, clipped to its peak torque
+    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(m.nu)]
+    assert names == [f"u_{n[4:]}" for n in JOINT_NAMES[4:]] and m.nu == 8
+    peaks = [j.motor.peak_torque for j in lim.joints[1:]]
+    assert m.actuator_ctrlrange.tolist() == [[-p, p] for p in peaks]
+    assert m.actuator_forcerange.tolist() == [[-p, p] for p in peaks]
+    assert m.actuator_trnid[:, 0].tolist() == list(range(4, 12))
+    floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    assert m.geom_friction[floor, 0] == lim.mu                                  # the limits' mu
+    # the limits off: no ranges, no clipping, nine actuators; the rotors stay (dynamics)
+    free = mujoco.MjModel.from_xml_string(robot.to_mjcf(limits=False))
+    assert not free.jnt_limited.any() and free.nu == 9 and not free.actuator_ctrllimited.any()
+    assert free.dof_armature.tolist() == robot.armature.tolist()
+
+
+def test_mjcf_ranges_act_as_stops_in_mujoco():
+    # the spine driven at 3 rad/s towards its upper end (+60 deg) stops there: MuJoCo's soft
+    # joint limit (solreflimit 2 ms) lets it pass by 2.3 mrad (the default 0.02 s by 22 mrad),
+    # the unlimited file by 210 mrad
+    robot = Robot.bqr3()
+    hi = robot.limits["phi_S"].hi
+    out = {}
+    for limited in (True, False):
+        m = mujoco.MjModel.from_xml_string(robot.to_mjcf(limits=limited, timestep=1e-4))
+        m.opt.gravity[:] = 0.0
+        d = mujoco.MjData(m)
+        d.qpos[:] = [0, .5, 0, hi - 0.05, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8]
+        d.qvel[3] = 3.0
+        peak = -np.inf
+        for _ in range(1000):
+            mujoco.mj_step(m, d)
+            peak = max(peak, d.qpos[3])
+        out[limited] = peak
+    assert out[True] < hi + 0.005 and out[False] > hi + 0.1, out
+
+
+def test_urdf_round_trips_the_ranges_and_motors():
+    import xml.etree.ElementTree as ET
+
+    robot = _limited_robot()
+    lim = robot.limits
+    text = robot.to_urdf()
+    limits = {j.get("name"): j.find("limit") for j in ET.fromstring(text).iter("joint") if j.find("limit") is not None}
+    for k, name in enumerate(JOINT_NAMES[3:], start=3):
+        el, jl = limits[name], lim[k]
+        assert (float(el.get("lower")), float(el.get("upper"))) == (jl.lo, jl.hi)
+        want = (0.0, 0.0) if jl.motor is None else (jl.motor.peak_torque, jl.motor.no_load_speed)
+        assert (float(el.get("effort")), float(el.get("velocity"))) == want
+    model = pin.buildModelFromXML(text)
+    assert model.lowerPositionLimit[3:].tolist() == lim.lo.tolist()
+    assert model.upperPositionLimit[3:].tolist() == lim.hi.tolist()
+    assert model.effortLimit[4:].tolist() == [j.motor.peak_torque for j in lim.joints[1:]]
+    assert model.velocityLimit[4:].tolist() == [j.motor.no_load_speed for j in lim.joints[1:]]
+    assert "armature" in text and "q05_a_kFL 0.0680258525024922" in text            # rotors in words
+    # without limits: the placeholders, as the format needs some
+    bare = pin.buildModelFromXML(to_urdf(robot, limits=False))
+    assert bare.upperPositionLimit[3:].tolist() == [2 * np.pi] * 9
+    assert pin.buildModelFromXML(robot.replace(limits=None).to_urdf()).upperPositionLimit[3:].tolist() == \
+        [2 * np.pi] * 9
+
+
+def test_export_limits_option_is_checked(tmp_path):
+    with pytest.raises(ValueError, match="limits"):
+        to_mjcf(Robot.bqr3(), limits="yes")
+    with pytest.raises(ValueError, match="limits"):
+        to_urdf(Robot.bqr3(), limits=None)
+    path = export(Robot.bqr3(), str(tmp_path / "r.xml"), "mjcf", limits=False)
+    assert "range=" not in open(path).read()

@@ -282,3 +282,114 @@ def test_limits_change_no_simulated_number():
     for name in ("q", "qd", "u", "toe_forces", "spine_torque"):
         np.testing.assert_array_equal(getattr(runs[0], name), getattr(runs[1], name))
     np.testing.assert_array_equal(runs[0].flight.q, runs[1].flight.q)
+
+
+# --------------------------------------------------------------------------- rotors and electrical energy
+def test_cheetah3_rotor_inertias_are_the_published_rotors_times_the_gear_squared():
+    from flexspine.limits import CHEETAH3_ROTORS, cheetah3_rotor_inertias
+
+    r = cheetah3_rotor_inertias()
+    assert set(r) == set(JOINT_NAMES)
+    # Cheetah-Software Cheetah3.h: Iyy of the hip and knee rotors, gears 7.667 and 8.846
+    assert CHEETAH3_ROTORS["hip"] == (1.015373256571613e-03, 7.66666666667)
+    assert CHEETAH3_ROTORS["knee"] == (8.693209041255046e-04, 8.846)
+    assert r["a_hBL"] == pytest.approx(0.0596814, rel=1e-6) and r["a_kFR"] == pytest.approx(0.0680259, rel=1e-6)
+    assert r["phi_S"] == r["a_hFL"]
+    # BQR3's default limits carry none (docs/decisions.md): the paper's model
+    assert Robot.bqr3().limits.rotor_inertia.tolist() == [0.0] * 9
+
+
+def test_electrical_energy_integrates_the_power_of_each_motor():
+    from flexspine.limits import electrical_energy
+
+    m = Motor(100.0, 10.0, torque_constant=2.0, winding_resistance=0.5)
+    lim = Limits.uniform(-1.0, 1.0, mu=1.0, motor=m)
+    t = np.linspace(0.0, 2.0, 2001)
+    tau = np.column_stack([10.0 * np.ones_like(t), 4.0 * np.sin(np.pi * t)])
+    omega = np.column_stack([3.0 * np.ones_like(t), -np.ones_like(t)])
+    e = electrical_energy(lim, t, tau, omega, joints=["a_hFL", "a_kBR"])
+    # constant: P = 25 * 0.5 + 30 = 42.5 W for 2 s; sine: int (2 sin)^2 0.5 - 4 sin dt = 2 - 0 over [0, 2]
+    assert e.per_joint["a_hFL"] == pytest.approx(85.0, rel=1e-12)
+    assert e.per_joint["a_kBR"] == pytest.approx(2.0, rel=1e-5)
+    assert e.copper_loss["a_kBR"] == pytest.approx(2.0, rel=1e-5)
+    assert e.drawn["a_kBR"] > e.per_joint["a_kBR"]        # the supply gives, the motor gives back
+    assert e.total == pytest.approx(87.0, rel=1e-5) and e.total_copper_loss == pytest.approx(27.0, rel=1e-5)
+    # on a run: the eight columns of Trajectory.u name themselves
+    robot = Robot.bqr3()
+    q0 = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+    u = np.full(8, 20.0)
+    tr = robot.simulate(q0, np.zeros(12), t_end=0.05, dt=1e-3, torques=([0.0], [u]))
+    run = electrical_energy(robot.limits, tr.t, tr.u, tr.qd[:, 4:])
+    p = [robot.limits[n].motor.electrical_power(tr.u[:, k], tr.qd[:, 4 + k]) for k, n in enumerate(JOINT_NAMES[1:])]
+    assert run.total == pytest.approx(float(np.sum([np.trapezoid(pk, tr.t) for pk in p])), rel=1e-12)
+    with pytest.raises(LimitsError, match="joint phi_S has no motor"):
+        electrical_energy(lim.replace_joint("phi_S", motor=None), t, tau[:, 0], omega[:, 0], joints=["phi_S"])
+    with pytest.raises(LimitsError, match="no torque_constant"):
+        electrical_energy(Limits.uniform(-1.0, 1.0, mu=1.0, motor=Motor(1.0, 1.0)), t, tau, omega,
+                          joints=["a_hFL", "a_kFL"])
+    with pytest.raises(LimitsError, match="non-decreasing"):
+        electrical_energy(lim, t[::-1], tau, omega, joints=["a_hFL", "a_kBR"])
+    with pytest.raises(LimitsError, match="same shape"):
+        electrical_energy(lim, t, tau, omega[:, :1], joints=["a_hFL", "a_kBR"])
+    with pytest.raises(LimitsError, match="give joints="):
+        electrical_energy(lim, t, tau, omega)
+
+
+# --------------------------------------------------------------------------- limits in many runs and stage tables
+Q0 = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+
+
+def test_simulate_many_with_limits_is_simulate_with_limits_run_by_run():
+    from flexspine.limits_sim import LimitedTrajectory
+
+    robot = Robot.bqr3()
+    lim = robot.limits.replace_joint("a_kFL", lo=2.3, hi=2.6)
+    strong, weak = np.zeros(8), np.zeros(8)
+    strong[1], weak[1] = -300.0, -5.0                    # the knee beyond its 240.6 N m, and gently
+    runs = [dict(q0=Q0, qd0=np.zeros(12), t_end=0.03, torques=([0.0], [u])) for u in (strong, weak)]
+    many = robot.simulate_many(runs, dt=1e-4, limits=lim)
+    for run, tr in zip(runs, many):
+        alone = robot.simulate(run["q0"], run["qd0"], t_end=0.03, dt=1e-4, torques=run["torques"], limits=lim)
+        assert isinstance(tr, LimitedTrajectory)
+        np.testing.assert_array_equal(tr.q, alone.q)
+        assert (tr.event, tr.event_joint, tr.event_end) == (alone.event, alone.event_joint, alone.event_end)
+    assert many[0].event == "stop" and many[0].event_joint == "a_kFL" and many[0].event_end == "lo"
+    assert many[0].saturation.joints == ("a_kFL",) and float(many[0].u_demand[0, 1]) == -300.0
+    assert not many[1].saturation.saturated
+    with pytest.raises(ValueError, match=r"runs\[1\]: .*q0"):
+        robot.simulate_many([runs[0], dict(runs[0], q0=np.zeros(3))], dt=1e-4, limits=lim)
+    # without limits nothing changes
+    plain = robot.simulate_many(runs, dt=1e-4)
+    assert plain[0].event == "t_end" and not hasattr(plain[0], "saturation")
+
+
+def test_stage_tables_saturate_and_mark_a_range_left_as_infeasible():
+    from flexspine.limits_sim import mark_range_exits, range_exits, simulate_stages
+
+    robot = Robot.bqr3()
+    n = 50
+    table = np.zeros((1 + 4 * n, 8))
+    table[:, 0] = np.linspace(150.0, 400.0, 1 + 4 * n)             # the front-left hip, past 208.5 N m
+    tr = simulate_stages(robot, Q0, np.zeros(12), table, t_end=0.005, dt=1e-4)
+    env = robot.limits["a_hFL"].motor
+    bound = env.torque_limit(tr.qd[:, 4], tr.u_demand[:, 0])
+    np.testing.assert_allclose(tr.u[:, 0], np.minimum(tr.u_demand[:, 0], bound), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(tr.u_demand[:, 0], table[::4, 0])    # the recorded states are the step ends
+    assert tr.saturation.joints == ("a_hFL",) and tr.saturation.time[0] > 0.0 and tr.feasible
+    free = simulate_stages(robot, Q0, np.zeros(12), table, t_end=0.005, dt=1e-4, saturate=False)
+    np.testing.assert_array_equal(free.u[:, 0], table[::4, 0])
+    assert free.saturation is None
+    # a range the run leaves: marked, with the joint, end and time, not stopped
+    tight = robot.limits.replace_joint("a_hFL", lo=3.48, hi=3.495)
+    out = simulate_stages(robot.replace(limits=tight), Q0, np.zeros(12), table, t_end=0.005, dt=1e-4)
+    assert not out.feasible and "a_hFL beyond its upper end" in out.infeasible_reason
+    (joint, end, t_first, worst), = range_exits(out, tight)
+    assert (joint, end) == ("a_hFL", "hi") and worst > 3.495 and 0.0 < t_first <= 0.005
+    assert out.q.shape == free.q.shape and out.event == "t_end"
+    assert mark_range_exits(tr, robot.limits) is tr
+    with pytest.raises(ValueError, match="per-stage table has"):
+        simulate_stages(robot, Q0, np.zeros(12), table[:-1], t_end=0.005, dt=1e-4)
+    with pytest.raises(ValueError, match="stage_u must be"):
+        simulate_stages(robot, Q0, np.zeros(12), table[:, :7], t_end=0.005, dt=1e-4)
+    with pytest.raises(ValueError, match="needs limits"):
+        simulate_stages(robot.replace(limits=None), Q0, np.zeros(12), table, t_end=0.005, dt=1e-4)

@@ -110,8 +110,13 @@ class Model:
         dt: float,
         stabilization: Optional[float] = None,
         project: bool = True,
+        motors: Optional[Sequence[Optional[Tuple[float, float, Optional[float]]]]] = None,
     ) -> dict[str, Any]:
         """One phase under ``drive`` (no events); the dict has ``stage_u`` too.
+
+        With ``motors`` (eight entries as in ``simulate``) every evaluation clips the
+        torques to the envelopes; the dict then has ``u_demand``, ``saturated`` and
+        ``saturation_time``.
 
         ``drive`` is one of
 

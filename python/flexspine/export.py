@@ -45,7 +45,9 @@ Limits and rotors
 -----------------
 A robot with limits (``robot.limits``, docs/limits.md) exports them: each of the nine
 joints' ``[lo, hi]`` is the URDF ``<limit lower upper>`` and the MJCF joint ``range``
-(MuJoCo's joint-limit constraint, so a MuJoCo run has the stops), a motor's peak torque
+(MuJoCo's joint-limit constraint, so a MuJoCo run has the stops, with the contact's time
+constant ``solreflimit = max(contact_timeconst, 2 timestep)``, critically damped: MuJoCo's
+default 0.02 s lets a joint pass its end by degrees), a motor's peak torque
 the URDF ``effort`` and the MJCF actuator's ``ctrlrange`` and ``forcerange``
 (``-tau_peak .. tau_peak``: MuJoCo clips to the peak torque; it has no torque-speed
 line, so the envelope's speed dependence is not in the file), its no-load speed the URDF
@@ -502,12 +504,15 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: Optional[float] =
         _sub(parent, "geom", name=name, type="capsule", fromto=f"0 0 0 {_f(length)} 0 0", size=_f(radius), rgba=rgba)
 
     armature = robot.armature
+    # the stops as stiff as the contact (MuJoCo's default 0.02 s lets a joint pass by degrees)
+    limit_solref = f"{_f(max(contact_timeconst, 2 * timestep))} 1"
 
     def hinge(body: ET.Element, k: int, **extra: str) -> None:
         """Joint k (3..11): its range with limits, its rotor inertia when non-zero."""
         attrib = dict(name=JOINT_NAMES[k], type="hinge", axis="0 -1 0", **extra)
         if lim is not None:
             attrib["range"] = f"{_f(lim[k].lo)} {_f(lim[k].hi)}"
+            attrib["solreflimit"] = limit_solref
         if armature[k] != 0.0:
             attrib["armature"] = _f(armature[k])
         _sub(body, "joint", **attrib)

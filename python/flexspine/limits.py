@@ -432,7 +432,7 @@ class Limits:
         Examples
         --------
         >>> lim = Limits.uniform(-1.0, 1.0, mu=0.5, motor=Motor(100.0, 10.0)).with_rotor_inertia({"a_hFL": 0.06})
-        >>> lim["a_hFL"].motor.rotor_inertia, lim.rotor_inertia[0]
+        >>> lim["a_hFL"].motor.rotor_inertia, float(lim.rotor_inertia[0])
         (0.06, 0.0)
         """
         if isinstance(values, Mapping):

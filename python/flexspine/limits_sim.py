@@ -16,6 +16,14 @@ applies them inside the Rust integrator:
   torque). ``Trajectory.u`` is the torque applied, ``u_demand`` the torque asked for,
   ``saturation`` (:class:`Saturation`) where and how long each joint was clipped.
 
+A run whose torques are a per-stage table (the planner's open loop: one row per RK4
+evaluation, replayed exactly) cannot have stop events: refining an event's time would
+re-evaluate stages the table does not hold, and a stopped joint no longer follows the
+motion the stages were planned for. :func:`simulate_stages` therefore saturates the
+table's torques to the envelopes (recorded as above) and checks the joint ranges after the
+run (:func:`mark_range_exits`): a joint beyond an end marks the run infeasible with the
+joint, the end and the time, never a stop the run did not have.
+
 :func:`simulate_with_stops` chains the phases of one run through its stops: at a stop,
 the plastic impact onto the limit (:meth:`flexspine.Robot.impact` with the phase's
 constraints and a ``JointLock`` at the end: the joint's rate becomes zero, linear and
@@ -35,7 +43,8 @@ import numpy as np
 from .limits import JOINT_NAMES, Limits
 from .trajectory import Trajectory
 
-__all__ = ["LimitedTrajectory", "Saturation", "StopInterval", "StopRun", "simulate_with_stops", "APPLY_LIMITS"]
+__all__ = ["LimitedTrajectory", "Saturation", "StopInterval", "StopRun", "simulate_with_stops", "APPLY_LIMITS",
+           "range_exits", "mark_range_exits", "simulate_stages"]
 
 #: What ``Robot.simulate(limits=...)`` may apply.
 APPLY_LIMITS = ("stops", "torques")
@@ -468,3 +477,156 @@ def simulate_with_stops(robot: Any, q0: Any, qd0: Any, *, t_end: float, dt: floa
                                   f"the joints chatter at their stops; use a smaller dt or other limits")
         if t_end - t <= 1e-12 * max(1.0, abs(t_end)):
             return StopRun(tuple(phases), tuple(stops), "t_end")
+
+
+#: Angle [rad] by which a recorded joint may pass an end of its range before
+#: :func:`range_exits` counts it (the event location's round-off, as ``STOP_TOLERANCE``).
+RANGE_TOLERANCE = 1e-9
+
+
+def range_exits(tr: Any, limits: Limits, tol: float = RANGE_TOLERANCE) -> List[Tuple[str, str, float, float]]:
+    """The joints of a recorded run that leave their ranges: ``(joint, end, first time, worst angle)``.
+
+    Parameters
+    ----------
+    tr : Trajectory
+        A recorded run (``tr.t``, ``tr.q``).
+    limits : Limits
+        The ranges.
+    tol : float, default 1e-9
+        An angle counts when beyond ``lo - tol`` or ``hi + tol`` [rad].
+
+    Returns
+    -------
+    list of (str, str, float, float)
+        Per joint and end left: the joint, ``"lo"``/``"hi"``, the first recorded time beyond
+        it [s] and the farthest angle [rad]; in the order of :data:`flexspine.limits.JOINT_NAMES`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from flexspine.limits import Limits
+    >>> class Run: t = np.array([0.0, 0.1]); q = np.zeros((2, 12)); q[1, 3] = 0.7
+    >>> range_exits(Run, Limits.uniform(-0.5, 0.5, mu=1.0))
+    [('phi_S', 'hi', 0.1, 0.7)]
+    """
+    if not isinstance(limits, Limits):
+        raise ValueError(f"limits must be a flexspine.limits.Limits, got {type(limits).__name__}")
+    t = np.asarray(tr.t, dtype=float)
+    q = np.asarray(tr.q, dtype=float)
+    out = []
+    for j in limits.joints:
+        a = q[:, j.index]
+        for end, beyond, worst in (("lo", a < j.lo - tol, np.min), ("hi", a > j.hi + tol, np.max)):
+            if np.any(beyond):
+                k = int(np.argmax(beyond))
+                out.append((j.joint, end, float(t[k]), float(worst(a))))
+    return out
+
+
+def mark_range_exits(tr: Any, limits: Limits, tol: float = RANGE_TOLERANCE) -> Any:
+    """``tr`` marked infeasible (``infeasible_reason``) when a joint leaves its range; else ``tr``.
+
+    For runs that cannot stop at the ranges (a per-stage torque table, a run simulated
+    without ``limits=``): the reason names each joint, the end, when it was first passed
+    and the farthest angle. A reason already there is kept (the new one is appended).
+
+    Parameters
+    ----------
+    tr : Trajectory
+    limits : Limits
+    tol : float, default 1e-9
+        [rad], as :func:`range_exits`.
+
+    Returns
+    -------
+    Trajectory
+        The same type as ``tr``.
+    """
+    import dataclasses
+
+    exits = range_exits(tr, limits, tol)
+    if not exits:
+        return tr
+    words = "; ".join(f"{j} beyond its {'lower' if e == 'lo' else 'upper'} end "
+                      f"{math.degrees(getattr(limits[j], e)):.4g} deg from t = {t:.6g} s "
+                      f"(to {math.degrees(a):.4g} deg)" for j, e, t, a in exits)
+    reason = f"joint range left, no stop possible in this run: {words}"
+    if tr.infeasible_reason:
+        reason = f"{tr.infeasible_reason}; {reason}"
+    return dataclasses.replace(tr, infeasible_reason=reason)
+
+
+def simulate_stages(robot: Any, q0: Any, qd0: Any, stage_u: Any, *, t_end: float, dt: float, t0: float = 0.0,
+                    constraints: Sequence[Any] = (), limits: Any = None, saturate: bool = True,
+                    stabilization: Optional[float] = None, project: bool = True) -> LimitedTrajectory:
+    """A run driven by a per-stage torque table, with the robot's motors and ranges.
+
+    The torques of every RK4 evaluation (``stage_u``: the start, then four rows per step,
+    ``1 + 4 n`` rows for ``n`` steps; the planner's ``stage_u``) are clipped at each
+    evaluation to the motors' envelopes at the evaluated joint speeds (``saturate``; the
+    result's ``u_demand`` and ``saturation`` record it). The ranges cannot be stops here
+    (module text): the run is marked infeasible (:func:`mark_range_exits`) when a joint
+    leaves its range.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+    q0, qd0 : array_like
+        (12,) start state, consistent with ``constraints``.
+    stage_u : array_like
+        (1 + 4 n, 8) torques of every evaluation [N m].
+    t_end, dt, t0 : float
+        The span [s] and the step (``n = ceil((t_end - t0) / dt)`` steps).
+    constraints : sequence of Constraint
+    limits : Limits, optional
+        Default ``robot.limits``; their rotor inertias must be the robot's.
+    saturate : bool, default True
+        Clip to the envelopes; False only checks the ranges.
+    stabilization, project
+        As in :meth:`flexspine.Robot.simulate`.
+
+    Returns
+    -------
+    LimitedTrajectory
+
+    Raises
+    ------
+    ValueError
+        No limits, other rotors than the robot's, a table of the wrong length or a bad
+        argument (the core's message names it).
+
+    Examples
+    --------
+    >>> import numpy as np, flexspine
+    >>> robot = flexspine.Robot.bqr3()
+    >>> q0 = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+    >>> stages = np.zeros((1 + 4 * 50, 8)); stages[:, 0] = 300.0       # beyond the hip's 208.5 N m
+    >>> tr = simulate_stages(robot, q0, np.zeros(12), stages, t_end=0.005, dt=1e-4)
+    >>> tr.saturation.joints, float(tr.u[0, 0]), tr.feasible
+    (('a_hFL',), 208.5, True)
+    """
+    from .constraints import as_constraint_list, specs
+    from ._validate import as_array, as_finite
+
+    lim = robot.limits if limits is None else limits
+    if lim is None:
+        raise ValueError("simulate_stages needs limits: the robot has none (robot.limits is None); pass limits=")
+    if not isinstance(lim, Limits):
+        raise ValueError(f"limits must be a flexspine.limits.Limits, got {type(lim).__name__}")
+    if tuple(float(a) for a in lim.rotor_inertia) != tuple(robot.armature[3:].tolist()):
+        raise ValueError("limits: its motors' rotor inertias differ from the robot's (robot.armature[3:]); "
+                         "simulate robot.replace(limits=...) instead")
+    if not isinstance(saturate, (bool, np.bool_)):
+        raise ValueError(f"saturate must be True or False, got {saturate!r}")
+    cons = as_constraint_list(constraints)
+    table = as_array("stage_u", stage_u)
+    if table.ndim != 2 or table.shape[1] != 8:
+        raise ValueError(f"stage_u must be a (1 + 4 n, 8) array, got shape {table.shape}")
+    motors = core_limit_args(lim, ("torques",), None)[0]["motors"] if saturate else None
+    d = robot._model.simulate_driven(as_array("q0", q0), as_array("qd0", qd0), specs(cons), ("stages", table),
+                                     as_finite("t0", t0), as_finite("t_end", t_end),
+                                     as_finite("dt", dt, positive=True), stabilization, bool(project), motors)
+    tr = LimitedTrajectory._from_core_limited(d, cons, {})
+    object.__setattr__(tr, "stage_u", d["stage_u"])
+    return mark_range_exits(tr, lim)

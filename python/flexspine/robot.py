@@ -417,7 +417,7 @@ class Robot:
 
         Examples
         --------
-        >>> Robot.bqr3().armature.max()          # BQR3's default: no rotors (the paper's model)
+        >>> float(Robot.bqr3().armature.max())          # BQR3's default: no rotors (the paper's model)
         0.0
         """
         return np.concatenate([np.zeros(3), np.asarray(self._armature, dtype=float)])
@@ -1305,7 +1305,8 @@ class Robot:
     def simulate_many(self, runs: Sequence[Dict[str, Any]], *, dt: float = 1e-4, events: Sequence[str] = (),
                       event_toes: Sequence = ("FL", "FR", "BL", "BR"), stabilization: Optional[float] = None,
                       project: bool = True, record_every: int = 1, constraint_tol: float = CONSTRAINT_TOL,
-                      energy_tol: float = ENERGY_TOL) -> List[Trajectory]:
+                      energy_tol: float = ENERGY_TOL, limits: Optional[Limits] = None,
+                      apply_limits: Sequence[str] = ("stops", "torques")) -> List[Trajectory]:
         """Independent simulations in parallel in Rust, each with its own constraints, torques, state and times.
 
         For parameter sweeps; the step, events and drift control are shared (see
@@ -1322,6 +1323,11 @@ class Robot:
             ``constraints`` (none) and ``torques`` (None).
         dt, events, event_toes, stabilization, project, record_every, constraint_tol, energy_tol : see :meth:`simulate`
             As in :meth:`simulate` (with its checks of every run).
+        limits, apply_limits : see :meth:`simulate`
+            With ``limits`` every run is :meth:`simulate` with them, one after the other
+            (the scalar integrator: stops are events, torques saturate), and returns a
+            :class:`flexspine.limits_sim.LimitedTrajectory`; chain a run through its stops
+            with :func:`flexspine.limits_sim.simulate_with_stops`.
 
         Returns
         -------
@@ -1345,11 +1351,16 @@ class Robot:
         >>> [round(float(tr.t[-1]), 6) for tr in robot.simulate_many(runs, dt=1e-3)]
         [0.01, 0.02]
         """
+        if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
+            raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
+        if limits is not None:
+            return self._simulate_many_limited(list(runs), dict(
+                dt=dt, events=events, event_toes=event_toes, stabilization=stabilization, project=project,
+                record_every=record_every, constraint_tol=constraint_tol, energy_tol=energy_tol, limits=limits,
+                apply_limits=apply_limits))
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
         packed, cons_per_run = [], []
-        if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
-            raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
         for i, run in enumerate(runs):
             if not isinstance(run, dict):
                 raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
@@ -1374,6 +1385,25 @@ class Robot:
             toes = _event_toes(event_toes)
             trajs = [tr._checked_for_touchdown(self, toes) for tr in trajs]
         return trajs
+
+    def _simulate_many_limited(self, runs: List[Any], options: Dict[str, Any]) -> List[Trajectory]:
+        """:meth:`simulate_many` with limits: each run by :meth:`simulate`, errors named by run."""
+        out: List[Trajectory] = []
+        allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
+        for i, run in enumerate(runs):
+            if not isinstance(run, dict):
+                raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
+            unknown, missing = set(run) - allowed, {"q0", "qd0", "t_end"} - set(run)
+            if unknown or missing:
+                raise ValueError(f"runs[{i}]: unknown keys {sorted(unknown)}, missing keys {sorted(missing)}"
+                                 if unknown else f"runs[{i}]: missing keys {sorted(missing)}")
+            try:
+                tr = self.simulate(run["q0"], run["qd0"], t_end=run["t_end"], t0=run.get("t0", 0.0),
+                                   constraints=run.get("constraints", ()), torques=run.get("torques"), **options)
+            except (TypeError, ValueError, _core.SimulationError) as exc:
+                raise type(exc)(f"runs[{i}]: {exc}") from None
+            out.append(cast(Trajectory, tr))
+        return out
 
     # ----------------------------------------------------- exact derivatives (eq. 8)
     def inverse_dynamics_derivatives(self, q, qd, qdd, toe_forces=None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:

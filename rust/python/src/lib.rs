@@ -1389,8 +1389,10 @@ impl PyModel {
     }
 
     /// RK4 simulation of one phase driven by a per-stage torque table or a toe-force law
-    /// (`parse_drive`); the dict has `stage_u`, the torques of every evaluation.
-    #[pyo3(signature = (q0, qd0, constraints, drive, t0, t_end, dt, stabilization=None, project=true))]
+    /// (`parse_drive`); the dict has `stage_u`, the torques of every evaluation. With
+    /// `motors` (as in `simulate`) every evaluation clips the torques to the envelopes
+    /// (a phase without events: no stops).
+    #[pyo3(signature = (q0, qd0, constraints, drive, t0, t_end, dt, stabilization=None, project=true, motors=None))]
     fn simulate_driven<'py>(
         &self,
         py: Python<'py>,
@@ -1403,10 +1405,12 @@ impl PyModel {
         dt: f64,
         stabilization: Option<f64>,
         project: bool,
+        motors: Option<Vec<MotorSpec>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         guarded(|| {
             let set = parse_constraints(Some(constraints))?;
             let torques = parse_drive(drive)?;
+            let limits = parse_limits(None, None, motors)?;
             let opts = SimOptions {
                 t0,
                 t_end,
@@ -1429,7 +1433,13 @@ impl PyModel {
             let (q, qd) = (row(qa.slice()?, 0), row(va.slice()?, 0));
             let m = &self.inner;
             let tr = py
-                .allow_threads(|| simulate(m, &set, &q, &qd, &torques, &opts))
+                .allow_threads(|| {
+                    if limits.is_empty() {
+                        simulate(m, &set, &q, &qd, &torques, &opts)
+                    } else {
+                        simulate_limited(m, &set, &q, &qd, &torques, &opts, &limits)
+                    }
+                })
                 .map_err(to_py)?;
             trajectory_dict(py, tr)
         })
