@@ -1660,8 +1660,13 @@ fn four_run_integrator_reports_the_errors_of_one_run_at_a_time() {
 /// BQR3 (k_s = 40) with the reflected rotor inertias of the MIT Cheetah 3's actuators
 /// (hip class 0.0597, knee 0.0680 kg m^2) and a spine rotor of 0.03.
 fn rotor_model() -> Model {
-    let (h, k) = (1.015373256571613e-3 * (23.0f64 / 3.0).powi(2), 8.693209041255046e-4 * 8.846 * 8.846);
-    model(40.0).with_armature([0.03, h, k, h, k, h, k, h, k]).unwrap()
+    let (h, k) = (
+        1.015373256571613e-3 * (23.0f64 / 3.0).powi(2),
+        8.693209041255046e-4 * 8.846 * 8.846,
+    );
+    model(40.0)
+        .with_armature([0.03, h, k, h, k, h, k, h, k])
+        .unwrap()
 }
 
 #[test]
@@ -1700,17 +1705,23 @@ fn armature_adds_to_the_diagonal_of_m_and_a_qdd_to_inverse_dynamics() {
         assert!((t1 - want).norm() <= 1e-13 * want.norm());
         let direct = m1 * qdd + coriolis(&m, &q, &qd) + gravity(&m, &q) - {
             let kin = Kinematics::at(&m, &q);
-            (0..NTOE).fold(VecQ::zeros(), |s, t| s + kin.toe_jacobian(&m, t).transpose() * f[t])
+            (0..NTOE).fold(VecQ::zeros(), |s, t| {
+                s + kin.toe_jacobian(&m, t).transpose() * f[t]
+            })
         };
         assert!((direct - t1).norm() <= 1e-12 * t1.norm());
         let kinetic = energy_terms(&m, &Kinematics::at_velocity(&m, &q, &qd), q[3]).kinetic();
         let quad = 0.5 * (qd.transpose() * m1 * qd)[(0, 0)];
-        assert!((kinetic - quad).abs() <= 1e-12 * quad, "T {kinetic} vs {quad}");
+        assert!(
+            (kinetic - quad).abs() <= 1e-12 * quad,
+            "T {kinetic} vs {quad}"
+        );
         let u = VecU::from_fn(|_, _| rng.uniform(-50.0, 50.0));
         let a = forward_dynamics(&m, &q, &qd, &u, Some(&f)).unwrap();
         let back = inverse_dynamics(&m, &q, &qd, &a, Some(&f));
         assert!((back - generalized_torque(&u)).norm() <= 1e-9 * back.norm().max(1.0));
-        let d = inverse_dynamics_derivatives::inverse_dynamics_derivatives(&m, &q, &qd, &qdd, Some(&f));
+        let d =
+            inverse_dynamics_derivatives::inverse_dynamics_derivatives(&m, &q, &qd, &qdd, Some(&f));
         assert!((d.tau - t1).norm() <= 1e-12 * t1.norm());
     }
 }
@@ -1745,7 +1756,10 @@ fn armature_in_the_lane_kernels_matches_the_scalar_path() {
             assert!((r(&tau) - t).norm() <= 1e-13 * t.norm(), "ID, state {i}");
             let ui = VecU::from_column_slice(&u[i * NU..(i + 1) * NU]);
             let a = forward_dynamics(&m, &r(&q), &r(&qd), &ui, None).unwrap();
-            assert!((r(&acc) - a).norm() <= 1e-10 * a.norm().max(1.0), "FD, state {i}");
+            assert!(
+                (r(&acc) - a).norm() <= 1e-10 * a.norm().max(1.0),
+                "FD, state {i}"
+            );
         }
     }
 }
@@ -1775,7 +1789,12 @@ fn zero_armature_keeps_every_bit() {
 
 #[test]
 fn armature_out_of_range_is_an_error_naming_the_joint() {
-    for (k, bad) in [(0usize, -1e-3), (4, f64::NAN), (8, f64::INFINITY), (2, 2e12)] {
+    for (k, bad) in [
+        (0usize, -1e-3),
+        (4, f64::NAN),
+        (8, f64::INFINITY),
+        (2, 2e12),
+    ] {
         let mut a = [0.0; NQ - 3];
         a[k] = bad;
         match model(0.0).with_armature(a) {
@@ -1810,7 +1829,10 @@ fn free_flight_with_rotors_conserves_energy_and_the_bodies_momenta() {
     }
     // and the plain model's run differs (the rotors act)
     let plain = free_run(&model(40.0), &q0, &qd0, 1e-4, 0.5);
-    let diff = tr.q.iter().zip(&plain.q).fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
+    let diff =
+        tr.q.iter()
+            .zip(&plain.q)
+            .fold(0.0f64, |s, (a, b)| s.max((a - b).abs()));
     assert!(diff > 1e-3, "rotor inertia changed the run by only {diff}");
 }
 

@@ -447,7 +447,8 @@ class Limits:
             if j.joint not in chosen:
                 joints.append(j)
                 continue
-            value = _number(f"with_rotor_inertia[{j.joint}]", "rotor_inertia", chosen[j.joint], nonnegative=True)
+            value = float(_number(f"with_rotor_inertia[{j.joint}]", "rotor_inertia", chosen[j.joint],  # type: ignore[arg-type]
+                                  nonnegative=True))
             if j.motor is None:
                 if value != 0.0:
                     raise LimitsError(f"with_rotor_inertia: joint {j.joint} has no motor, so no rotor; got "

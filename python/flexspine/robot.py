@@ -133,8 +133,11 @@ class Robot:
             object.__setattr__(self, j, mass * length * length / 12 if jv is None else as_finite(j, jv, positive=True))
         armature = (0.0,) * 9 if self.limits is None else tuple(float(a) for a in self.limits.rotor_inertia)
         object.__setattr__(self, "_armature", armature)
-        rotors = {"armature": list(armature)} if any(a != 0.0 for a in armature) else {}
-        model = _core.Model(**{k: getattr(self, k) for k in _PARAMETERS}, **rotors)
+        params = {k: getattr(self, k) for k in _PARAMETERS}
+        if any(a != 0.0 for a in armature):
+            model = _core.Model(**params, armature=list(armature))
+        else:
+            model = _core.Model(**params)
         object.__setattr__(self, "_model", model)
 
     # ----------------------------------------------------------------- construction

@@ -47,11 +47,11 @@ pub fn energy_terms(model: &Model, kin: &Kinematics, phi_s: f64) -> EnergyTerms 
         e.rotational += 0.5 * model.inertia[b] * kin.omega[b] * kin.omega[b];
         e.gravity += model.mass[b] * model.params.g * kin.com[b].y;
     }
-    for b in 1..NB {
+    for (b, &parent) in PARENT.iter().enumerate().skip(1) {
         let k = Model::dof_of_body(b);
         let a = model.armature[k];
         if a != 0.0 {
-            let rate = kin.omega[b] - kin.omega[PARENT[b]];
+            let rate = kin.omega[b] - kin.omega[parent];
             e.rotational += 0.5 * a * rate * rate;
         }
     }

@@ -701,7 +701,10 @@ impl PyModel {
                 let a = <[f64; NQ - 3]>::try_from(a.as_slice()).map_err(|_| {
                     arg_error(
                         "armature",
-                        format!("expected 9 rotor inertias (joints phi_S .. a_kBR), got {}", a.len()),
+                        format!(
+                            "expected 9 rotor inertias (joints phi_S .. a_kBR), got {}",
+                            a.len()
+                        ),
                     )
                 })?;
                 inner = inner.with_armature(a).map_err(to_py)?;
