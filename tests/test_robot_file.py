@@ -449,3 +449,24 @@ def test_line_numbers_count_only_newlines():
     with pytest.raises(RobotFileError, match=r"wrong unit 'lb'") as info:
         Robot.from_toml(text)
     assert info.value.line == text.split("\n").index('mass = "10.72 lb"') + 1 == 7
+
+
+def test_rotor_inertia_in_a_file_is_the_robots_armature():
+    """``rotor_inertia`` (reflected N^2 J_rotor, any inertia unit) is read into the motors and
+    becomes the robot's armature (M's diagonal); written back exactly; different rotors, other robots."""
+    text = Robot.bqr3().to_toml()
+    hip = 'note = "MIT Cheetah 3 hip actuator'
+    assert text.count(hip) == 4
+    marked = text.replace(hip, 'rotor_inertia = "596800 g cm^2"\n' + hip, 1)      # the first hip: a_hFL
+    robot = Robot.from_toml_text(marked)
+    assert robot.limits["a_hFL"].motor.rotor_inertia == pytest.approx(0.05968, rel=1e-12)
+    assert robot.armature[4] == robot.limits["a_hFL"].motor.rotor_inertia
+    assert np.count_nonzero(robot.armature) == 1
+    back = Robot.from_toml_text(robot.to_toml())
+    assert back == robot and back.limits == robot.limits and back.to_toml() == robot.to_toml()
+    assert 'rotor_inertia = "0.05968 kg m^2"' in robot.to_toml()
+    assert robot != Robot.bqr3()
+    q = np.zeros(12)
+    assert robot.mass_matrix(q)[4, 4] - Robot.bqr3().mass_matrix(q)[4, 4] == pytest.approx(0.05968, rel=1e-12)
+    with pytest.raises(RobotFileError, match="rotor_inertia"):
+        Robot.from_toml_text(text.replace(hip, 'rotor_inertia = "-1 kg m^2"\n' + hip, 1))
