@@ -152,6 +152,45 @@ def test_impact_matches_the_sympy_mass_matrix(robot, states):
         assert sym.energy(p, q, plus)[0] <= sym.energy(p, q, qd)[0]
 
 
+def test_constrained_dynamics_matches_the_sympy_kkt_system(robot, states):
+    # M qdd + C + G = B u + A^T mu, A qdd = -Adot qd (toes BL, BR held, the front-left knee locked)
+    p = _params(robot)
+    Q, QD, _, U, _ = states
+    worst = 0.0
+    for q, qd, u in list(zip(Q, QD, U))[:8]:
+        toes = robot.toe_positions(q)
+        cons = [ToeContact("BL", point=tuple(toes[2])), ToeContact("BR", point=tuple(toes[3])),
+                JointLock("a_kFL", angle=float(q[5]))]
+        qd = robot.impact(q, qd, cons)                          # rates on the constraints
+        qdd, mu = robot.constrained_dynamics(q, qd, u, cons)
+        M, h = sym.mass_matrix(p, q), sym.coriolis(p, q, qd) + sym.gravity(p, q)
+        J, jd = sym.toe_jacobians(p, q), sym.toe_jdot_qd(p, q, qd)
+        A = np.vstack([J[2], J[3], np.eye(12)[5]])
+        kkt = np.block([[M, -A.T], [A, np.zeros((5, 5))]])
+        rhs = np.concatenate([_b(u) - h, -np.concatenate([jd[2], jd[3], [0.0]])])
+        want = np.linalg.solve(kkt, rhs)
+        worst = max(worst, rel(np.concatenate([qdd, mu]), want))
+    assert worst <= 1e-10, worst
+
+
+def test_a_driven_run_with_rotors_closes_its_energy_book():
+    # E(t) - E(0) = int u . qd_legs dt (Simpson's rule on the 1e-4 s record: 1e-9 relative); without
+    # the rotors' energy in T (the rotors carry up to a third of it here) the balance is off by 1e-1
+    robot = ROBOTS["cheetah3"]
+    q0 = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+    qd0 = np.array([0.5, 0.2, 0.3, -1.0, 2.0, -3.0, 1.0, 2.0, -2.0, 3.0, 2.0, -1.0])
+    u = np.array([30.0, -20.0, 25.0, -10.0, 40.0, 15.0, -30.0, 20.0])
+    tr = robot.simulate(q0, qd0, t_end=0.05, dt=1e-4, torques=([0.0], [u]), energy_tol=1e-4)
+    T, V = robot.energy(tr.q, tr.qd)
+    power, h = tr.qd[:, 4:] @ u, float(tr.t[1] - tr.t[0])
+    assert len(power) % 2 == 1 and np.allclose(np.diff(tr.t), h, rtol=1e-9)
+    work = h / 3.0 * (power[0] + power[-1] + 4.0 * power[1:-1:2].sum() + 2.0 * power[2:-1:2].sum())
+    change = (T[-1] + V[-1]) - (T[0] + V[0])
+    assert abs(change - work) <= 1e-9 * (abs(work) + T.max()), (change, work)
+    rotor = 0.5 * np.einsum("ij,j,ij->i", tr.qd, robot.armature, tr.qd)
+    assert rotor.max() > 0.1 * T.max()                        # the rotors matter in this run
+
+
 # --------------------------------------------------------------------------- MuJoCo
 def _exported(robot):
     m = mujoco.MjModel.from_xml_string(robot.to_mjcf())

@@ -9,19 +9,22 @@ Derived from docs/model.md sections 1-4 alone (no flexspine code is used):
 * points H_B = (x_hB, y_hB), S = H_B + l_bB e(psi_bB), H_F = S + l_bF e(psi_bF),
   K = H + l1 e(psi_1), P = K + l2 e(psi_2), e(psi) = (cos psi, sin psi);
 * body b's centre of mass r_b = (proximal joint) + c_b e(psi_b), inertia J_b about it;
-* T = sum_b (m_b |r_b'|^2 + J_b psi_b'^2) / 2 + sum_k a_k qd_k^2 / 2 (a_k: joint k's
-  reflected rotor inertia, MuJoCo's ``armature``, keys ``armature_*`` of the parameter
-  set, default 0), V = sum_b m_b g y_b + k_s phi_S^2 / 2.
+* T = sum_b (m_b |r_b'|^2 + J_b psi_b'^2) / 2, V = sum_b m_b g y_b + k_s phi_S^2 / 2;
+* with rotors (the optional keys ``armature_*`` of a parameter set: joint k's reflected
+  rotor inertia a_k, MuJoCo's ``armature``) T gains sum_k a_k qd_k^2 / 2.
 
 With T = qd^T M(q) qd / 2, Lagrange's equations d/dt dL/dqd - dL/dq = Q give
 M qdd + C + G = Q with
 
-    M = sum_b m_b Jr_b^T Jr_b + J_b s_b s_b^T + diag(0, 0, 0, a_3 .. a_11)
-                                                   (Jr_b = dr_b/dq, s_b = dpsi_b/dq)
+    M = sum_b m_b Jr_b^T Jr_b + J_b s_b s_b^T     (Jr_b = dr_b/dq, s_b = dpsi_b/dq)
     C = (d/dt M) qd - dT/dq = jacobian(M qd, q) qd - grad_q(qd^T M qd) / 2
     G = grad_q V.
 
 T is also formed directly from the body velocities (not from M) for the energy check.
+The rotors' term T_R = qd^T R qd / 2, R = diag(0, 0, 0, a_3 .. a_11), goes through the
+same Lagrange operator: M_R = M + R, C_R = C + jacobian(R qd, q) qd - grad_q T_R, T_R
+added to the direct T; the functions ``*_rotors`` take the rotor inertias after the 18
+parameters, and the public functions use them when a parameter set has ``armature_*`` keys.
 All symbolic work happens once per process (``functools.lru_cache``); the results are
 ``sympy.lambdify``-ed with common-subexpression elimination.
 """
@@ -56,8 +59,7 @@ def _derive() -> Dict[str, Callable]:
     q = sp.Matrix(sp.symbols("q0:12", real=True))
     qd = sp.Matrix(sp.symbols("qd0:12", real=True))
     P = dict(zip(PARAM_NAMES, sp.symbols(" ".join(PARAM_NAMES), real=True)))
-    rotors = sp.symbols(" ".join(ARMATURE_NAMES), real=True)
-    pvec = [P[k] for k in PARAM_NAMES] + list(rotors)
+    pvec = [P[k] for k in PARAM_NAMES]
 
     psi_bB = q[2]
     psi_bF = q[2] + q[3]
@@ -94,14 +96,19 @@ def _derive() -> Dict[str, Callable]:
         T_direct += m * (v[0] ** 2 + v[1] ** 2) / 2 + J * w ** 2 / 2
         V += m * P["g"] * r[1]
 
-    for k, a in enumerate(rotors, start=3):     # the rotors: a_k qd_k^2 / 2 of kinetic energy
-        M[k, k] += a
-        T_direct += a * qd[k] ** 2 / 2
-
     Mqd = M * qd
     T_quad = (qd.T * Mqd)[0] / 2
     C = Mqd.jacobian(q) * qd - sp.Matrix([sp.diff(T_quad, qi) for qi in q])
     G = sp.Matrix([sp.diff(V, qi) for qi in q])
+
+    # the rotors: T_R = qd^T R qd / 2 through the same Lagrange operator
+    rotors = sp.symbols(" ".join(ARMATURE_NAMES), real=True)
+    R = sp.diag(0, 0, 0, *rotors)
+    Rqd = R * qd
+    T_R = (qd.T * Rqd)[0] / 2
+    M_R = M + R
+    C_R = C + Rqd.jacobian(q) * qd - sp.Matrix([sp.diff(T_R, qi) for qi in q])
+    T_direct_R = T_direct + sum(a * qd[k] ** 2 / 2 for k, a in enumerate(rotors, start=3))
 
     toe_pos = sp.Matrix([[toe[0], toe[1]] for toe in toes])              # 4 x 2
     toe_stack = sp.Matrix([c for toe in toes for c in toe])              # 8 x 1
@@ -114,9 +121,12 @@ def _derive() -> Dict[str, Callable]:
     body_pos = sp.Matrix([[b[0][0], b[0][1], b[1]] for b in bodies])     # 10 x 3
     t_sym = time.perf_counter() - t0
 
-    def lam(expr, with_qd: bool) -> Callable:
-        args = (pvec, list(q), list(qd)) if with_qd else (pvec, list(q))
+    def lam(expr, with_qd: bool, params=None) -> Callable:
+        p = pvec if params is None else params
+        args = (p, list(q), list(qd)) if with_qd else (p, list(q))
         return sp.lambdify(args, expr, modules="numpy", cse=True)
+
+    with_rotors = pvec + list(rotors)
 
     funcs = {
         "mass_matrix": lam(M, False),
@@ -130,6 +140,9 @@ def _derive() -> Dict[str, Callable]:
         "body_positions": lam(body_pos, False),
         "kinetic": lam(T_direct, True),
         "potential": lam(V, False),
+        "mass_matrix_rotors": lam(M_R, False, with_rotors),
+        "coriolis_rotors": lam(C_R, True, with_rotors),
+        "kinetic_rotors": lam(T_direct_R, True, with_rotors),
     }
     _TIMING["symbolic_s"] = t_sym
     _TIMING["total_s"] = time.perf_counter() - t0
@@ -146,8 +159,12 @@ def derivation_time() -> Dict[str, float]:
     return dict(_TIMING)
 
 
-def _pv(params: Mapping[str, float]) -> list:
-    """The numeric arguments: the parameters, then the rotor inertias (0 when absent)."""
+def _rotors(params: Mapping[str, float]) -> bool:
+    return any(k in params for k in ARMATURE_NAMES)
+
+
+def _pv_rotors(params: Mapping[str, float]) -> list:
+    """The 18 parameters, then the nine rotor inertias (0 when absent)."""
     return as_vector(params) + armature_vector(params)
 
 
@@ -161,56 +178,62 @@ def _state(x, name: str) -> list:
 
 
 def mass_matrix(params: Mapping[str, float], q) -> np.ndarray:
-    """M(q), (12, 12)."""
-    return np.array(_derive()["mass_matrix"](_pv(params), _state(q, "q")), dtype=float)
+    """M(q), (12, 12) (with the rotors' diagonal when ``params`` has ``armature_*`` keys)."""
+    if _rotors(params):
+        return np.array(_derive()["mass_matrix_rotors"](_pv_rotors(params), _state(q, "q")), dtype=float)
+    return np.array(_derive()["mass_matrix"](as_vector(params), _state(q, "q")), dtype=float)
 
 
 def coriolis(params: Mapping[str, float], q, qd) -> np.ndarray:
     """C(q, qd), (12,): Coriolis and centrifugal vector, C(q, 0) = 0."""
+    if _rotors(params):
+        f = _derive()["coriolis_rotors"]
+        return np.array(f(_pv_rotors(params), _state(q, "q"), _state(qd, "qd")), dtype=float).reshape(NQ)
     f = _derive()["coriolis"]
-    return np.array(f(_pv(params), _state(q, "q"), _state(qd, "qd")), dtype=float).reshape(NQ)
+    return np.array(f(as_vector(params), _state(q, "q"), _state(qd, "qd")), dtype=float).reshape(NQ)
 
 
 def gravity(params: Mapping[str, float], q) -> np.ndarray:
     """G(q) = dV/dq, (12,), spring k_s phi_S included in row 3."""
-    return np.array(_derive()["gravity"](_pv(params), _state(q, "q")), dtype=float).reshape(NQ)
+    return np.array(_derive()["gravity"](as_vector(params), _state(q, "q")), dtype=float).reshape(NQ)
 
 
 def toe_positions(params: Mapping[str, float], q) -> np.ndarray:
     """Toes FL, FR, BL, BR, (4, 2)."""
-    return np.array(_derive()["toe_positions"](_pv(params), _state(q, "q")), dtype=float)
+    return np.array(_derive()["toe_positions"](as_vector(params), _state(q, "q")), dtype=float)
 
 
 def toe_jacobians(params: Mapping[str, float], q) -> np.ndarray:
     """J_i = dP_i/dq, (4, 2, 12)."""
-    j = np.array(_derive()["toe_jacobians"](_pv(params), _state(q, "q")), dtype=float)
+    j = np.array(_derive()["toe_jacobians"](as_vector(params), _state(q, "q")), dtype=float)
     return j.reshape(4, 2, NQ)
 
 
 def toe_jdot_qd(params: Mapping[str, float], q, qd) -> np.ndarray:
     """Jdot_i qd, (4, 2): toe acceleration at qdd = 0."""
     f = _derive()["toe_jdot_qd"]
-    return np.array(f(_pv(params), _state(q, "q"), _state(qd, "qd")), dtype=float).reshape(4, 2)
+    return np.array(f(as_vector(params), _state(q, "q"), _state(qd, "qd")), dtype=float).reshape(4, 2)
 
 
 def trunk_com(params: Mapping[str, float], q) -> np.ndarray:
     """r_c of eq. 1 (the two trunk segments only), (2,)."""
-    return np.array(_derive()["trunk_com"](_pv(params), _state(q, "q")), dtype=float).reshape(2)
+    return np.array(_derive()["trunk_com"](as_vector(params), _state(q, "q")), dtype=float).reshape(2)
 
 
 def com(params: Mapping[str, float], q) -> np.ndarray:
     """Whole-robot centre of mass (legs included), (2,)."""
-    return np.array(_derive()["com"](_pv(params), _state(q, "q")), dtype=float).reshape(2)
+    return np.array(_derive()["com"](as_vector(params), _state(q, "q")), dtype=float).reshape(2)
 
 
 def body_positions(params: Mapping[str, float], q) -> np.ndarray:
     """CoM x, y and absolute angle of each body in BODY_NAMES order, (10, 3)."""
-    return np.array(_derive()["body_positions"](_pv(params), _state(q, "q")), dtype=float)
+    return np.array(_derive()["body_positions"](as_vector(params), _state(q, "q")), dtype=float)
 
 
 def energy(params: Mapping[str, float], q, qd) -> Tuple[float, float]:
     """(T, V): kinetic energy from the body velocities, potential incl. the spring."""
     d = _derive()
-    pv = _pv(params)
-    return (float(d["kinetic"](pv, _state(q, "q"), _state(qd, "qd"))),
-            float(d["potential"](pv, _state(q, "q"))))
+    pv = as_vector(params)
+    kinetic = (d["kinetic_rotors"](_pv_rotors(params), _state(q, "q"), _state(qd, "qd")) if _rotors(params)
+               else d["kinetic"](pv, _state(q, "q"), _state(qd, "qd")))
+    return float(kinetic), float(d["potential"](pv, _state(q, "q")))
