@@ -1081,7 +1081,8 @@ class Robot:
         -------
         dict of str to float or ndarray
             ``translational``, ``rotational``, ``gravity``, ``spring`` [J]: floats for one state,
-            (N,) arrays for a stack.
+            (N,) arrays for a stack. ``rotational`` holds the rotors' ``a_k qd_k^2 / 2``
+            too (:attr:`armature`).
 
         Examples
         --------
