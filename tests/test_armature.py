@@ -134,6 +134,23 @@ def test_inverse_dynamics_derivatives_hold_the_rotors(robot, states):
         assert rel(fu, num_u) <= 1e-7 and rel(fq, num_q) <= 1e-6
 
 
+def test_parameter_derivatives_with_rotors_match_central_differences(robot, states):
+    # the rotor inertias are not among the 18 parameters: d qdd / d p of the robot with rotors
+    # against central differences of robot.replace(p = p +- h), which keeps the rotors
+    from reference import PARAM_NAMES
+
+    Q, QD, _, U, _ = states
+    q, qd, u = Q[0], QD[0], U[0]
+    d = robot.forward_dynamics_parameter_derivatives(q, qd, u)
+    for k, name in enumerate(PARAM_NAMES):
+        x = getattr(robot, name)
+        h = 1e-6 * max(abs(x), 1e-2)
+        up, down = robot.replace(**{name: x + h}), robot.replace(**{name: x - h})
+        assert up.armature.tolist() == robot.armature.tolist()
+        num = (up.forward_dynamics(q, qd, u) - down.forward_dynamics(q, qd, u)) / (2 * h)
+        assert np.linalg.norm(d[:, k] - num) <= 1e-6 * max(np.linalg.norm(num), 1.0), name
+
+
 def test_impact_matches_the_sympy_mass_matrix(robot, states):
     # plastic impact onto two held toes and a locked knee: qd+ = qd- - M^-1 A^T (A M^-1 A^T)^-1 A qd-
     p = _params(robot)
