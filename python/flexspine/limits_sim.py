@@ -534,7 +534,9 @@ def mark_range_exits(tr: Any, limits: Limits, tol: float = RANGE_TOLERANCE) -> A
     Parameters
     ----------
     tr : Trajectory
+        A recorded run.
     limits : Limits
+        The ranges.
     tol : float, default 1e-9
         [rad], as :func:`range_exits`.
 
@@ -542,6 +544,17 @@ def mark_range_exits(tr: Any, limits: Limits, tol: float = RANGE_TOLERANCE) -> A
     -------
     Trajectory
         The same type as ``tr``.
+
+    Examples
+    --------
+    >>> import numpy as np, flexspine
+    >>> from flexspine.limits import Limits
+    >>> robot = flexspine.Robot.bqr3()
+    >>> q0 = np.array([0, .5, 0, 0.4, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+    >>> tr = robot.simulate(q0, np.zeros(12), t_end=0.01, dt=1e-3)
+    >>> marked = mark_range_exits(tr, Limits.uniform(-4.0, 4.0, mu=1.0).replace_joint("phi_S", lo=-0.3, hi=0.3))
+    >>> marked.feasible, marked.infeasible_reason[48:]
+    (False, 'phi_S beyond its upper end 17.19 deg from t = 0 s (to 22.92 deg)')
     """
     import dataclasses
 
@@ -572,6 +585,7 @@ def simulate_stages(robot: Any, q0: Any, qd0: Any, stage_u: Any, *, t_end: float
     Parameters
     ----------
     robot : flexspine.Robot
+        The robot (its rotor inertias in M).
     q0, qd0 : array_like
         (12,) start state, consistent with ``constraints``.
     stage_u : array_like
@@ -579,12 +593,15 @@ def simulate_stages(robot: Any, q0: Any, qd0: Any, stage_u: Any, *, t_end: float
     t_end, dt, t0 : float
         The span [s] and the step (``n = ceil((t_end - t0) / dt)`` steps).
     constraints : sequence of Constraint
+        The run's rows (toes, locks, paths).
     limits : Limits, optional
         Default ``robot.limits``; their rotor inertias must be the robot's.
     saturate : bool, default True
         Clip to the envelopes; False only checks the ranges.
-    stabilization, project
-        As in :meth:`flexspine.Robot.simulate`.
+    stabilization : float, optional
+        Baumgarte frequency, as in :meth:`flexspine.Robot.simulate`.
+    project : bool, default True
+        Project onto the constraints after each step, as in :meth:`flexspine.Robot.simulate`.
 
     Returns
     -------
