@@ -33,9 +33,12 @@ class Model:
         m_bB: float, m_bF: float, m1: float, m2: float, l_bB: float, l_bF: float,
         l1: float, l2: float, g: float, k_s: float, c_bB: float, c_bF: float,
         c1: float, c2: float, J_bB: float, J_bF: float, J1: float, J2: float,
+        armature: Optional[Sequence[float]] = None,
     ) -> "Model": ...
     @property
     def total_mass(self) -> float: ...
+    @property
+    def armature(self) -> List[float]: ...
     def mass_matrix(self, q: _Array, out: Optional[_Array] = None) -> _Array: ...
     def coriolis(self, q: _Array, qd: _Array, out: Optional[_Array] = None) -> _Array: ...
     def gravity(self, q: _Array, out: Optional[_Array] = None) -> _Array: ...
@@ -107,8 +110,13 @@ class Model:
         dt: float,
         stabilization: Optional[float] = None,
         project: bool = True,
+        motors: Optional[Sequence[Optional[Tuple[float, float, Optional[float]]]]] = None,
     ) -> dict[str, Any]:
         """One phase under ``drive`` (no events); the dict has ``stage_u`` too.
+
+        With ``motors`` (eight entries as in ``simulate``) every evaluation clips the
+        torques to the envelopes; the dict then has ``u_demand``, ``saturated`` and
+        ``saturation_time``.
 
         ``drive`` is one of
 
