@@ -52,8 +52,9 @@ def test_dependencies_are_numpy_alone_and_the_extras_are_split():
     names = {k: [d.split(">")[0].split("[")[0].split("<")[0].strip() for d in v] for k, v in extras.items()}
     assert set(names["plot"]) == {"matplotlib", "Pillow"}
     assert set(names["sweep"]) == {"dask", "pyarrow", "pandas"} and "dask[distributed]" in extras["sweep"][0]
-    assert extras["all"] == ["flexspine[plot,sweep,numerics]"]
+    assert extras["all"] == ["flexspine[plot,sweep,numerics,optimize]"]
     assert set(names["numerics"]) == {"scipy"}
+    assert set(names["optimize"]) == {"casadi", "scipy"}
     assert set(names["docs"]) == {"sphinx", "numpydoc", "myst-parser"}
     assert set(names["dist"]) == {"maturin", "ziglang", "auditwheel", "packaging"}
     for name, entries in names.items():
