@@ -1,8 +1,8 @@
 """Periodic bounds of BQR3 at other speeds (docs/stride.md, "What the solve finds").
 
 2.5 m/s (Table 5 case 1), rigid trunk: the solve starts from a nearby stride (an orbit of an
-earlier form of the lift piece, rounded to four decimals) and must find the orbit; 2.5 m/s is
-also reached from its own designed guess (measured, not tested: a slower solve).
+earlier form of the lift piece, rounded to four decimals) and must find the orbit. (2.5 m/s is
+also reached by warm starts from the 3.5 m/s orbit in 0.25 m/s steps: measured, not tested.)
 """
 
 import numpy as np
