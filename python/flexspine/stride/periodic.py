@@ -2,17 +2,19 @@
 
 A periodic stride is a fixed point ``z* = P(z*, p*)`` of the stride map (docs/model.md
 section 9): the section state after the next back touch-down is the one the stride started
-from. :func:`find_periodic_stride` solves it by Levenberg-Marquardt shooting
-(:func:`flexspine.numerics.periodic.find_periodic_orbit`) on :class:`StrideMap`, with the
-Jacobian by central differences (the stride map has no exact derivatives yet), and
-squares the problem at a given average speed:
+from. :func:`find_periodic_stride` (default ``method="minimum_norm"``) first searches the
+orbit nearest the guess with most parameters free and the average speed as the one extra
+equation (the minimum-norm Gauss-Newton step of
+:func:`flexspine.numerics.periodic.find_periodic_orbit`, Broyden-updated), then solves the
+square problem by Newton from there, with the Jacobian by central differences (the stride
+map has no exact derivatives yet):
 
-* unknowns: the section state's fields (ten for a rigid trunk, twelve for a passive spine)
-  and the free parameters (default :data:`DEFAULT_FREE`: the back stance's horizontal
-  impulse and the front stance's vertical impulse);
+* unknowns: the section state's fields (ten for a rigid trunk or an actuated spine, twelve
+  for a passive spine) and the free parameters (default :data:`DEFAULT_FREE`: the back
+  stance's horizontal impulse and the front stance's vertical impulse);
 * equations: ``P(z, p) - z = 0`` and one extra equation per free parameter (default
   :data:`DEFAULT_EQUATIONS`: the stride's average speed equals ``speed``, and the section
-  pitch phi_B equals the guess's).
+  pitch phi_B equals the search's).
 
 The default guess (:func:`design_guess`) is a designed bound whose every toe and knee stays
 above the ground (docs/stride.md, "Periodic strides"). A solve that does not reach the
