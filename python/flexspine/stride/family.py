@@ -304,6 +304,15 @@ def write_family(rows: Sequence[Dict[str, Any]], path: str) -> str:
         No rows, or rows without the family's columns.
     ImportError
         Without pyarrow (the ``sweep`` extra).
+
+    Examples
+    --------
+    >>> import os, tempfile, flexspine
+    >>> import pyarrow.parquet as pq
+    >>> rows = stride_family(flexspine.Robot.bqr3(), [3.5], spine="actuated", k_s_factors=[1.0])
+    >>> path = write_family(rows, os.path.join(tempfile.mkdtemp(), "family.parquet"))
+    >>> pq.read_table(path).column("status").to_pylist()
+    ['infeasible']
     """
     from .._atomic import atomic_write_file
     from .._extras import require

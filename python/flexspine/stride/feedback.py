@@ -87,6 +87,13 @@ class StrideController:
         Returns
         -------
         StrideParams
+
+        Examples
+        --------
+        At the orbit the feedback gives the orbit's parameters (the solve takes seconds):
+
+        >>> ctrl.params_for(ctrl.orbit.state) == ctrl.orbit.params       # doctest: +SKIP
+        True
         """
         v = self.map.vector(z) if isinstance(z, SectionState) else np.asarray(z, dtype=float)
         idx = [StrideParams.FIELDS.index(n) for n in self.inputs]
@@ -197,6 +204,22 @@ def stride_controller(orbit: Any, *, robot: Any = None, inputs: Sequence[str] = 
         If the inputs cannot stabilise the orbit.
     flexspine.numerics.periodic.InfeasibleStep
         If a difference point of the linearisation is an infeasible stride.
+
+    Examples
+    --------
+    The rigid bound at 3.5 m/s (a few seconds to solve and linearise; docs/stride-feedback.md runs it):
+
+    >>> import flexspine
+    >>> from flexspine.stride import find_periodic_stride
+    >>> robot = flexspine.Robot.bqr3()
+    >>> orbit = find_periodic_stride(robot, 3.5, spine="rigid")            # doctest: +SKIP
+    >>> ctrl = stride_controller(orbit, robot=robot)                        # doctest: +SKIP
+    >>> ctrl.gain.spectral_radius < 1.0 < orbit.spectral_radius             # doctest: +SKIP
+    True
+    >>> stride_controller("orbit")
+    Traceback (most recent call last):
+    ...
+    ValueError: orbit must be a PeriodicStride (flexspine.find_periodic_stride), got str
     """
     from ..robot import Robot
 
@@ -310,6 +333,18 @@ def run_strides(controller: StrideController, n: int = 20, *, z0: Optional[Secti
     ------
     ValueError
         Bad arguments.
+
+    Examples
+    --------
+    Twenty strides from a touch-down 0.2 m/s faster downwards (``ctrl`` from :func:`stride_controller`):
+
+    >>> run = run_strides(ctrl, 20, z0=touchdown_faster(robot, orbit.state))   # doctest: +SKIP
+    >>> run.deviations[-1] < 1e-6                                              # doctest: +SKIP
+    True
+    >>> run_strides("ctrl")
+    Traceback (most recent call last):
+    ...
+    ValueError: controller must be a StrideController (stride_controller), got str
     """
     if not isinstance(controller, StrideController):
         raise ValueError(f"controller must be a StrideController (stride_controller), got {type(controller).__name__}")

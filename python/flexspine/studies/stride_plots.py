@@ -63,26 +63,48 @@ def _title(fig: Figure, text: str) -> None:
     fig.suptitle(text, fontsize=10)
 
 
-def _describe(orbit: Any) -> str:
-    return (f"periodic stride, {orbit.spine} spine, {orbit.average_speed:.3g} m/s: {orbit.stride_length:.3g} m in "
-            f"{orbit.stride_time:.3g} s, |lambda|max {orbit.spectral_radius:.3g}, CoT {orbit.cost_of_transport:.3g}")
+def _record(stride: Any) -> Any:
+    """The StrideRecord of a PeriodicStride (its ``record``) or the record itself."""
+    rec = getattr(stride, "record", stride)
+    if not hasattr(rec, "phases") or not hasattr(rec, "energy"):
+        raise ValueError(f"stride must be a PeriodicStride or a StrideRecord, got {type(stride).__name__}")
+    return rec
 
 
-def fig_stride_state(orbit: Any, robot: Any) -> Figure:
+def _describe(stride: Any) -> str:
+    rec = _record(stride)
+    text = (f"{rec.spine} spine, {rec.average_speed:.3g} m/s: {rec.stride_length:.3g} m in {rec.stride_time:.3g} s, "
+            f"CoT {rec.energy.cost_of_transport:.3g}")
+    if hasattr(stride, "spectral_radius"):
+        return f"periodic stride, {text}, |lambda|max {stride.spectral_radius:.3g}"
+    return f"one stride, {text}"
+
+
+def fig_stride_state(stride: Any, robot: Any) -> Figure:
     """The state over one stride: pitch, CoM, velocity, leg angles (stances shaded).
 
     Parameters
     ----------
-    orbit : PeriodicStride
-        The stride (its ``record``).
+    stride : PeriodicStride or StrideRecord
+        The stride.
     robot : flexspine.Robot
         The robot.
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.stride import design_guess, stride_map
+    >>> robot = flexspine.Robot.bqr3()
+    >>> z, p = design_guess(robot, 3.5, spine="rigid", swing="retract")
+    >>> _, rec = stride_map(robot, z, p, spine="rigid", swing="retract", half_wave=True)
+    >>> len(fig_stride_state(rec, robot).axes)
+    4
     """
-    rec = orbit.record
+    rec = _record(stride)
     s = _series(rec)
     t, q, qd = s["t"], s["q"], s["qd"]
     G = np.asarray(robot.com(q))
@@ -110,17 +132,17 @@ def fig_stride_state(orbit: Any, robot: Any) -> Figure:
         _shade(a, rec)
         a.set_xlabel("stride time [s]")
         a.grid(alpha=0.3)
-    _title(fig, _describe(orbit) + " (stances shaded: back blue, front orange)")
+    _title(fig, _describe(stride) + " (stances shaded: back blue, front orange)")
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     return fig
 
 
-def fig_spine(orbit: Any, robot: Any) -> Figure:
+def fig_spine(stride: Any, robot: Any) -> Figure:
     """The spine angle phi_S and the spring energy ``k_s phi_S^2 / 2`` over one stride.
 
     Parameters
     ----------
-    orbit : PeriodicStride
+    stride : PeriodicStride or StrideRecord
         The stride.
     robot : flexspine.Robot
         The robot (its k_s).
@@ -128,8 +150,18 @@ def fig_spine(orbit: Any, robot: Any) -> Figure:
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.stride import design_guess, stride_map
+    >>> robot = flexspine.Robot.bqr3()
+    >>> z, p = design_guess(robot, 3.5, spine="rigid", swing="retract")
+    >>> _, rec = stride_map(robot, z, p, spine="rigid", swing="retract", half_wave=True)
+    >>> len(fig_spine(rec, robot).axes)
+    2
     """
-    rec = orbit.record
+    rec = _record(stride)
     s = _series(rec)
     t, phi = s["t"], s["q"][:, 3]
     fig, ax = _new(2, 1, (8.0, 5.5))
@@ -141,19 +173,19 @@ def fig_spine(orbit: Any, robot: Any) -> Figure:
         _shade(a, rec)
         a.set_xlabel("stride time [s]")
         a.grid(alpha=0.3)
-    _title(fig, f"spine over the stride: phi_s0 at touch-down {math.degrees(orbit.phi_s0):.3g} deg, "
-                f"spring {orbit.spring_energy:.3g} J at the section, {orbit.spring_restored:.3g} J re-stored, "
+    _title(fig, f"spine over the stride: phi_s0 at touch-down {math.degrees(float(phi[0])):.3g} deg, "
+                f"spring {rec.energy.spring_start:.3g} J at the section, {rec.energy.spring_end:.3g} J at the next, "
                 f"k_s = {float(robot.k_s):.4g} N m/rad")
     fig.tight_layout(rect=(0, 0, 1, 0.94))
     return fig
 
 
-def fig_ground_forces(orbit: Any, robot: Any) -> Figure:
+def fig_ground_forces(stride: Any, robot: Any) -> Figure:
     """Each pair's ground force (sum of its two toes) and the friction cone ``+-mu lambda_y``.
 
     Parameters
     ----------
-    orbit : PeriodicStride
+    stride : PeriodicStride or StrideRecord
         The stride.
     robot : flexspine.Robot
         The robot (``robot.limits.mu``; 1 without limits).
@@ -161,8 +193,19 @@ def fig_ground_forces(orbit: Any, robot: Any) -> Figure:
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.stride import design_guess, stride_map
+    >>> robot = flexspine.Robot.bqr3()
+    >>> z, p = design_guess(robot, 3.5, spine="rigid", swing="retract")
+    >>> _, rec = stride_map(robot, z, p, spine="rigid", swing="retract", half_wave=True)
+    >>> fig = fig_ground_forces(rec, robot)
+    >>> [line.get_label() for line in fig.axes[0].lines]
+    ['lambda_y', 'lambda_x']
     """
-    rec = orbit.record
+    rec = _record(stride)
     s = _series(rec)
     t, f = s["t"], s["toe_forces"]
     mu = float(robot.limits.mu) if getattr(robot, "limits", None) is not None else 1.0
@@ -187,21 +230,31 @@ def fig_ground_forces(orbit: Any, robot: Any) -> Figure:
     return fig
 
 
-def fig_energy_book(orbit: Any) -> Figure:
+def fig_energy_book(stride: Any) -> Figure:
     """The stride's energy book as bars: each actuator's work, the impacts, E_end - E_start, residual.
 
     Parameters
     ----------
-    orbit : PeriodicStride
+    stride : PeriodicStride or StrideRecord
         The stride.
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.stride import design_guess, stride_map
+    >>> robot = flexspine.Robot.bqr3()
+    >>> z, p = design_guess(robot, 3.5, spine="rigid", swing="retract")
+    >>> _, rec = stride_map(robot, z, p, spine="rigid", swing="retract", half_wave=True)
+    >>> len(fig_energy_book(rec).axes[0].patches)
+    14
     """
     from ..stride.record import ACTUATORS
 
-    book = orbit.record.energy
+    book = _record(stride).energy
     names = list(ACTUATORS) + ["impact servos", "impact loss", "damping", "E_end - E_start", "residual"]
     values = list(np.asarray(book.actuator_work, dtype=float)) + [book.impact_servo_work, book.impact_loss,
                                                                   book.damping, book.E_end - book.E_start,
@@ -236,6 +289,14 @@ def fig_family_maps(rows: Sequence[Dict[str, Any]], *, title: str = "") -> Figur
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.stride.family import stride_family
+    >>> rows = stride_family(flexspine.Robot.bqr3(), [3.5, 5.2], spine="actuated", k_s_factors=[1.0, 2.0])
+    >>> len(fig_family_maps(rows).axes)
+    10
     """
     from ..stride.family import MAP_QUANTITIES
 
@@ -283,12 +344,28 @@ def stride_animation(robot: Any, records: Sequence[Any], path: str, *, fps: floa
         stride's length).
     path : str
         ``.gif`` or ``.mp4``; replaced whole or not at all.
-    fps, speed, dpi
-        As :func:`flexspine.animation.animate`.
+    fps : float
+        Frames per second, as :func:`flexspine.animation.animate`.
+    speed : float
+        Real-time factor, as :func:`flexspine.animation.animate`.
+    dpi : int
+        Resolution, as :func:`flexspine.animation.animate`.
 
     Returns
     -------
     flexspine.animation.AnimationInfo
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.stride import design_guess, stride_map
+    >>> robot = flexspine.Robot.bqr3()
+    >>> z, p = design_guess(robot, 3.5, spine="rigid", swing="retract")
+    >>> _, rec = stride_map(robot, z, p, spine="rigid", swing="retract", half_wave=True)
+    >>> import os, tempfile
+    >>> info = stride_animation(robot, [rec], os.path.join(tempfile.mkdtemp(), "stride.gif"), fps=4, dpi=20)
+    >>> info.frames > 1
+    True
     """
     from ..animation import Motion, _render
 
@@ -314,12 +391,12 @@ def stride_animation(robot: Any, records: Sequence[Any], path: str, *, fps: floa
     return _render([motion], [f"{len(records)} strides"], path, fps=fps, speed=speed, dpi=dpi)
 
 
-def save_stride_figures(orbit: Any, robot: Any, out_dir: str, *, dpi: int = 110) -> Dict[str, str]:
+def save_stride_figures(stride: Any, robot: Any, out_dir: str, *, dpi: int = 110) -> Dict[str, str]:
     """The four stride figures as PNG files in ``out_dir`` (each replaced whole or not at all).
 
     Parameters
     ----------
-    orbit : PeriodicStride
+    stride : PeriodicStride or StrideRecord
         The stride.
     robot : flexspine.Robot
         The robot.
@@ -332,11 +409,22 @@ def save_stride_figures(orbit: Any, robot: Any, out_dir: str, *, dpi: int = 110)
     -------
     dict
         Figure key -> path (:data:`STRIDE_FIGURE_FILES`).
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.stride import design_guess, stride_map
+    >>> robot = flexspine.Robot.bqr3()
+    >>> z, p = design_guess(robot, 3.5, spine="rigid", swing="retract")
+    >>> _, rec = stride_map(robot, z, p, spine="rigid", swing="retract", half_wave=True)
+    >>> import tempfile
+    >>> sorted(save_stride_figures(rec, robot, tempfile.mkdtemp(), dpi=20))
+    ['energy', 'forces', 'spine', 'state']
     """
     from .._atomic import atomic_write_file
 
-    makers = {"state": lambda: fig_stride_state(orbit, robot), "spine": lambda: fig_spine(orbit, robot),
-              "forces": lambda: fig_ground_forces(orbit, robot), "energy": lambda: fig_energy_book(orbit)}
+    makers = {"state": lambda: fig_stride_state(stride, robot), "spine": lambda: fig_spine(stride, robot),
+              "forces": lambda: fig_ground_forces(stride, robot), "energy": lambda: fig_energy_book(stride)}
     out: Dict[str, str] = {}
     for key, make in makers.items():
         path = os.path.join(out_dir, STRIDE_FIGURE_FILES[key])
