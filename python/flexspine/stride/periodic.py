@@ -634,12 +634,12 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         The parameters free in the minimum-norm search; default :data:`DEFAULT_SEARCH_FREE`
         less ``fixed`` (and less ``frequency`` unless ``half_wave`` is False, when
         ``frequency`` and the durations are held).
-    lift : float, default 1
-        The retract law's knee-first share of the lift piece (``stride_map``'s ``lift``).
     update : {"broyden", "newton"}, default "broyden"
-        The search's Jacobian: evaluated once by central differences and corrected by
+        The search's Jacobian: evaluated once by forward differences and corrected by
         Broyden's rank-one update after each step (``"broyden"``), or evaluated at every
         iterate (``"newton"``).
+    lift : float, default 1
+        The retract law's knee-first share of the lift piece (``stride_map``'s ``lift``).
 
     Returns
     -------
