@@ -679,7 +679,9 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     mode = _spine(spine)
     law = spine if mode == "actuated" else None
     if jacobian == "exact":
-        raise ValueError("jacobian='exact': the stride map has no exact derivatives yet; use jacobian='central'")
+        raise ValueError("jacobian='exact': the stride map has no exact derivatives yet (the core's run sensitivities "
+                         "cover the flights, not the driven stances under the toe-force law nor the touch-down "
+                         "impacts); use jacobian='central'")
     if jacobian not in ("central", "auto"):
         raise ValueError(f"jacobian must be 'central' or 'auto', got {jacobian!r}")
     if not isinstance(method, str) or method not in METHODS:
