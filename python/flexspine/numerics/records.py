@@ -25,13 +25,12 @@ unknown key is a ``KeyError``.  The package itself reads attributes (``summary.v
 from __future__ import annotations
 
 import dataclasses
-import math
 import typing
 from collections.abc import MutableMapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Dict, Iterator, List, Optional, Sequence, Tuple, Type
 
-__all__ = ["NOT_GIVEN", "quantity", "SummaryRecord", "record_columns", "field_table", "finite_or_nan"]
+__all__ = ["NOT_GIVEN", "quantity", "SummaryRecord", "record_columns", "field_table"]
 
 
 class _NotGiven:
@@ -271,14 +270,3 @@ def field_table(cls: Type[SummaryRecord], *, own: bool = False) -> List[str]:
         if f.name not in inherited:
             rows.append(f"| `{f.name}` | {f.metadata['unit'] or '-'} | {f.metadata['doc']} |")
     return rows
-
-
-def finite_or_nan(value: Any) -> float:
-    """``float(value)``, NaN for a value not given.
-
-    Examples
-    --------
-    >>> finite_or_nan(NOT_GIVEN), finite_or_nan(2)
-    (nan, 2.0)
-    """
-    return math.nan if value is NOT_GIVEN or value is None else float(value)
