@@ -123,3 +123,12 @@ def test_the_field_tables_of_docs_outputs_are_the_records():
     for cls, own in ((FlightSummary, False), (PaperSummary, True), (FullModelSummary, True), (ConsistentSummary, True)):
         table = "\n".join(field_table(cls, own=own))
         assert table in text, f"docs/outputs.md lacks the field table of {cls.__name__}"
+
+
+def test_a_record_survives_pickling_and_copying_with_its_not_given_fields():
+    import copy
+    import pickle
+
+    s = FullModelSummary(v_LOy=1.0, touchdown_toe=None)
+    for other in (pickle.loads(pickle.dumps(s)), copy.deepcopy(s)):
+        assert other == s and other.v_LOx is NOT_GIVEN and other.as_dict() == {"v_LOy": 1.0, "touchdown_toe": None}
