@@ -11,9 +11,9 @@ section 7).  The fields, their units and meanings are declared once here
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Tuple
 
-from ..numerics.records import SummaryRecord, quantity
+from ..numerics.records import NOT_GIVEN, SummaryRecord, quantity
 
 __all__ = ["FlightSummary", "PaperSummary", "FullModelSummary"]
 
@@ -85,6 +85,22 @@ class FlightSummary(SummaryRecord):
     friction_bounded: bool = quantity("", "the friction needed is bounded (lambda_y stays > 0 where it counts)",
                                       column=False)
     friction_note: str = quantity("", "why the friction needed is unbounded ('' when bounded)", column=False)
+
+    @property
+    def verdict(self) -> Tuple[bool, str]:
+        """``(feasible, infeasible_reason)``: a run without a verdict counts as feasible, with no reason.
+
+        Returns
+        -------
+        (bool, str)
+
+        Examples
+        --------
+        >>> FlightSummary().verdict, FlightSummary(feasible=False, infeasible_reason="cap").verdict
+        ((True, ''), (False, 'cap'))
+        """
+        ok = True if self.feasible is NOT_GIVEN else bool(self.feasible)
+        return ok, ("" if self.infeasible_reason is NOT_GIVEN else str(self.infeasible_reason))
 
 
 @dataclass(repr=False, eq=True)

@@ -212,8 +212,7 @@ class _Table:
             for m in methods_of(r):
                 self.rows[(m.method, r.case, key)] = m.summary
                 self.results[(m.method, r.case, key)] = m
-                self.verdicts[(m.method, r.case, key)] = (bool(m.summary.get("feasible", True)),
-                                                          str(m.summary.get("infeasible_reason", "")))
+                self.verdicts[(m.method, r.case, key)] = m.summary.verdict
         # the same-leg-torques variants start from the rigid trunk's consistent plan: that is their rigid reference
         for (method, case, key), m in list(self.results.items()):
             if method == "consistent_same_com" and key is None:

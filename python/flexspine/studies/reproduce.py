@@ -526,8 +526,8 @@ class ExperimentResult:
                 "friction_fourier_loaded": loaded_friction_ratio(fourier),
                 "friction_sim_loaded": loaded_friction_ratio(sim),
                 "friction_sim_bounded": bool(bounded),
-                "sim_feasible": bool(r.full.summary.get("feasible", True)),
-                "sim_infeasible_reason": str(r.full.summary.get("infeasible_reason", "")),
+                "sim_feasible": r.full.summary.verdict[0],
+                "sim_infeasible_reason": r.full.summary.verdict[1],
             })
         return rows
 
@@ -565,13 +565,13 @@ class ExperimentResult:
             rigid = self.run(case, None)
             base = paper_baseline(rigid).summary
             every = [r.paper.summary for r in self.case_runs(case) if r.phi_s0 is not None]
-            flex = [s for s in every if s.get("feasible", True)]
+            flex = [s for s in every if s.verdict[0]]
             row: Dict[str, Any] = {"case": case.index, "case_label": labels[case], "speed": float(case.v_STx),
                                    "flex_runs": len(flex), "flex_excluded": len(every) - len(flex),
-                                   "plan_feasible": bool(rigid.paper.summary.get("feasible", True)),
-                                   "plan_infeasible_reason": str(rigid.paper.summary.get("infeasible_reason", "")),
-                                   "baseline_feasible": bool(rigid.full.summary.get("feasible", True)),
-                                   "baseline_infeasible_reason": str(rigid.full.summary.get("infeasible_reason", ""))}
+                                   "plan_feasible": rigid.paper.summary.verdict[0],
+                                   "plan_infeasible_reason": rigid.paper.summary.verdict[1],
+                                   "baseline_feasible": rigid.full.summary.verdict[0],
+                                   "baseline_infeasible_reason": rigid.full.summary.verdict[1]}
             for k in keys:
                 row[f"plan_{k}"] = float(getattr(rigid.paper.summary, k))
                 row[f"baseline_{k}"] = float(getattr(base, k))
@@ -659,8 +659,8 @@ class ExperimentResult:
                     text = {"case_label": labels[r.case], "trunk": _trunk_label(r.phi_s0), "method": m.method,
                             "phase": phase_name, "spine": _spine_mode(r, m.method),
                             "torques": r.torques if m.method in ("paper", "full") else "consistent",
-                            "feasible": str(bool(m.summary.get("feasible", True))),
-                            "infeasible_reason": str(m.summary.get("infeasible_reason", ""))}
+                            "feasible": str(m.summary.verdict[0]),
+                            "infeasible_reason": m.summary.verdict[1]}
                     yield text, cols
 
     def tidy(self) -> Dict[str, np.ndarray]:
@@ -825,8 +825,8 @@ class ExperimentResult:
                                  ("trunk", _trunk_label(r.phi_s0)), ("phi_s0", _phi_s0_deg(r)), ("method", m.method),
                                  ("phase", phase_name), ("spine", _spine_mode(r, m.method)),
                                  ("torques", r.torques if m.method in ("paper", "full") else "consistent"),
-                                 ("feasible", bool(m.summary.get("feasible", True))),
-                                 ("infeasible_reason", str(m.summary.get("infeasible_reason", "")))):
+                                 ("feasible", m.summary.verdict[0]),
+                                 ("infeasible_reason", m.summary.verdict[1])):
                         index[k].append(v)
         fields: List[str] = []
         for b in blocks:
@@ -967,7 +967,7 @@ def _set_verdicts(runs: Sequence[FlexibleFlightResult], cons: Sequence[Tuple[Met
             elif m.method == "full":
                 exact = False
             else:                                                 # a consistent run: the plan's force, or sampled
-                exact = m.summary.get("friction_ratio") == m.summary.get("plan_mu_needed")
+                exact = m.summary.friction_ratio == m.summary.plan_mu_needed
             set_verdict(m, r, robot, exact)
 
 
