@@ -43,6 +43,9 @@ SPEEDS = (2.5, 3.5, 5.2, 7.0)
 #: lengths +-10 %; the CoM offsets scale with their body's length, the inertias as m l^2.
 RANDOM_RANGES = {"m_bB": 0.2, "m_bF": 0.2, "m1": 0.2, "m2": 0.2, "l_bB": 0.1, "l_bF": 0.1, "l1": 0.1, "l2": 0.1}
 _BODIES = (("bB", "m_bB", "l_bB"), ("bF", "m_bF", "l_bF"), ("1", "m1", "l1"), ("2", "m2", "l2"))
+#: Fixed stiffnesses [N m/rad] at which the passive spine is also solved (the free-k_s problem
+#: converges slowly where the flight distance hardly changes with a stiff k_s).
+PASSIVE_GRID = (1e3, 1e4)
 #: Bootstrap resamples.
 BOOTSTRAP = 2000
 #: Objectives: name -> (column, +1 if larger is better).
@@ -176,7 +179,8 @@ def _from_rigid(res: OptimizationResult, design: str, names: Sequence[str]) -> O
 
 
 def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Sequence[str], *, starts: int = 3,
-                seed: int = 0, stride: bool = False, max_iter: int = 300) -> List[Dict[str, Any]]:
+                seed: int = 0, stride: bool = False, max_iter: int = 300, passive_free: bool = True,
+                passive_grid: Sequence[float] = PASSIVE_GRID) -> List[Dict[str, Any]]:
     """Every (speed, design) problem of one robot, as table rows (failures included, with their reason).
 
     Parameters
@@ -197,6 +201,11 @@ def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Seq
         Also the least-cost periodic stride.
     max_iter : int, optional
         IPOPT iterations per start.
+    passive_free : bool, optional
+        Solve the passive spine with k_s a variable.
+    passive_grid : sequence of float, optional
+        Also solve it at each of these fixed k_s [N m/rad]; the passive row is the best
+        ``ok`` of these problems (``k_s_mode`` "free" or "fixed").
 
     Returns
     -------
@@ -226,12 +235,21 @@ def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Seq
         for design in ("rigid",) + tuple(d for d in designs if d != "rigid"):
             t0 = time.perf_counter()
             try:
-                start = None
-                if design != "rigid" and rigid is not None:
-                    names = TakeoffProblem(robot, td, design=design).names
-                    start = _from_rigid(rigid, design, names)
-                res = optimize_takeoff(robot, td, design=design, energy=energy, starts=starts, seed=seed,
-                                       start=start, max_iter=max_iter)
+                variants: List[Optional[float]] = [None]
+                if design == "passive":
+                    variants = ([None] if passive_free else []) + [float(k) for k in passive_grid]
+                    if not variants:
+                        raise ValueError("passive: neither a free k_s nor a grid of k_s to solve")
+                found: List[Tuple[OptimizationResult, Optional[float]]] = []
+                for k in variants:
+                    start = None
+                    if design != "rigid" and rigid is not None:
+                        names = TakeoffProblem(robot, td, design=design, k_s=k).names
+                        start = _from_rigid(rigid, design, names)
+                    found.append((optimize_takeoff(robot, td, design=design, energy=energy, starts=starts, seed=seed,
+                                                   start=start, max_iter=max_iter, k_s=k), k))
+                good = [f for f in found if f[0].ok]
+                res, k_fixed = max(good, key=lambda f: f[0].value) if good else found[0]
             except ValueError as exc:
                 rows.append({"robot_id": robot_id, "speed": speed, "design": design, "problem": "takeoff",
                              "ok": False, "converged": False, "feasible": False, "reason": str(exc),
@@ -240,7 +258,16 @@ def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Seq
                 continue
             if design == "rigid":
                 rigid = res
-            rows.append(_row(robot_id, speed, res, robot, td))
+            row = _row(robot_id, speed, res, robot, td)
+            row["seconds"] = time.perf_counter() - t0
+            if design == "passive":
+                row["k_s_mode"] = "free" if k_fixed is None else "fixed"
+                if k_fixed is not None:
+                    row["k_s"] = k_fixed
+                row["passive_tried"] = "; ".join(
+                    f"{'free' if k is None else f'k_s={k:g}'}: {r.value:.5g}{'' if r.ok else ' (not ok: ' + r.status + ')'}"
+                    for r, k in found)
+            rows.append(row)
         if stride:
             rows += _stride_rows(robot_id, robot, speed, designs, max_iter=max_iter)
     return rows
@@ -265,15 +292,17 @@ def _stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str]
     return rows
 
 
-def _task(args: Tuple[int, Dict[str, Any], Any, Sequence[float], Sequence[str], int, int, bool, int]) -> List[Dict[str, Any]]:
-    robot_id, params, limits, speeds, designs, starts, seed, stride, max_iter = args
+def _task(args: Tuple[Any, ...]) -> List[Dict[str, Any]]:
+    robot_id, params, limits, speeds, designs, starts, seed, stride, max_iter, passive_free, passive_grid = args
     robot = Robot.from_dict(params).replace(limits=limits)
-    return solve_robot(robot_id, robot, speeds, designs, starts=starts, seed=seed, stride=stride, max_iter=max_iter)
+    return solve_robot(robot_id, robot, speeds, designs, starts=starts, seed=seed, stride=stride, max_iter=max_iter,
+                       passive_free=passive_free, passive_grid=passive_grid)
 
 
 def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DESIGNS, *, robots: int = 1,
                    seed: int = 0, starts: int = 3, workers: int = 1, stride: bool = False, max_iter: int = 300,
-                   base: Optional[Any] = None) -> Any:
+                   base: Optional[Any] = None, passive_free: bool = True,
+                   passive_grid: Sequence[float] = PASSIVE_GRID) -> Any:
     """The study's table: one row per robot, speed, design and problem (module docstring).
 
     Parameters
@@ -297,6 +326,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
         IPOPT's iteration limit per start.
     base : flexspine.Robot, optional
         The robot drawn around (default BQR3).
+    passive_free, passive_grid : bool, sequence of float
+        How the passive spine is solved (:func:`solve_robot`).
 
     Returns
     -------
@@ -328,7 +359,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     bots = random_robots(robots, seed=seed, base=base)
-    tasks = [(i, r.to_dict(), r.limits, speeds, designs, starts, seed, bool(stride), max_iter) for i, r in enumerate(bots)]
+    tasks = [(i, r.to_dict(), r.limits, speeds, designs, starts, seed, bool(stride), max_iter, bool(passive_free),
+              tuple(float(k) for k in passive_grid)) for i, r in enumerate(bots)]
     rows: List[Dict[str, Any]] = []
     if workers == 1 or len(tasks) == 1:
         for t in tasks:
@@ -698,6 +730,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="processes over robots (default 1)")
     p.add_argument("--stride", action="store_true", help="also the least cost of transport of a periodic stride")
     p.add_argument("--max-iter", type=int, default=300, help="IPOPT iterations per start")
+    p.add_argument("--passive-grid", type=_floats, default=list(PASSIVE_GRID),
+                   help="fixed k_s [N m/rad] at which the passive spine is also solved (comma list; default 1000,10000)")
+    p.add_argument("--no-passive-free", action="store_true", help="do not solve the passive spine with k_s free")
     p.add_argument("--dpi", type=int, default=120, help="figure resolution")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced whole)")
     p.set_defaults(func=run)
@@ -726,5 +761,6 @@ def run(args: argparse.Namespace) -> List[str]:
     ['results.csv', 'results.parquet', 'differences.csv', 'takeoff_flight_distance.png', 'summary.md']
     """
     table = compare_spines(args.speeds, args.designs, robots=args.robots, seed=args.seed, starts=args.starts,
-                           workers=args.workers, stride=args.stride, max_iter=args.max_iter)
+                           workers=args.workers, stride=args.stride, max_iter=args.max_iter,
+                           passive_free=not args.no_passive_free, passive_grid=args.passive_grid)
     return write_outputs(table, args.out, seed=args.seed, dpi=args.dpi)
