@@ -32,12 +32,114 @@ import numpy as np
 
 from ..numerics.roots import newton_in_bracket
 
-__all__ = ["FreeFlight", "free_flight", "TOUCHDOWN_CLEARANCE"]
+__all__ = ["FreeFlight", "free_flight", "touchdown_rows", "TOUCHDOWN_CLEARANCE"]
 
 #: Height [m] a toe must have exceeded at a grid point before its touchdown counts
 #: (the value of the Rust integrator, ``rust/core/integrator.rs``).
 TOUCHDOWN_CLEARANCE = 1e-6
 _TOE_NAMES = ("FL", "FR", "BL", "BR")
+#: Flight grid steps evaluated per pass of the touch-down search (the search stops at the
+#: first block in which every robot has touched down).
+_BLOCK = 512
+
+
+def _root(y0: float, vy: float, g: float, w: float, d0: float, d1: float, lo: float, hi: float) -> float:
+    """The touch-down root (:func:`~flexspine.numerics.roots.newton_in_bracket`) on the closed-form
+    toe height ``y0 + vy s - g s^2 / 2 + sin(w s) d0 + cos(w s) d1`` (scalar arithmetic)."""
+    def f(s: float) -> float:
+        return y0 + vy * s - 0.5 * g * s * s + math.sin(w * s) * d0 + math.cos(w * s) * d1
+
+    def df(x: float) -> float:
+        return vy - g * x + w * (math.cos(w * x) * d0 - math.sin(w * x) * d1)
+
+    return newton_in_bracket(f, df, lo, hi)
+
+
+def touchdown_rows(G0y: np.ndarray, vGy: np.ndarray, w: np.ndarray, d: np.ndarray, tau: np.ndarray,
+                   g: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The touch-down of L locked robots on one flight grid: the one implementation of the search.
+
+    :func:`free_flight` runs it for one robot (L = 1), the sweep's batch for the robots of a
+    take-off grid.  A toe touches down in the first step ``tau[j] -> tau[j+1]`` in which it
+    crosses height 0 downwards after having been higher than :data:`TOUCHDOWN_CLEARANCE` at a
+    grid point (``robot.simulate``'s ``"touchdown"`` rule); of several toes in that step, the
+    one that crosses first by linear interpolation; the crossing is refined by
+    :func:`~flexspine.numerics.roots.newton_in_bracket` on the closed-form height.  The grid is
+    walked in blocks, stopping at the first block in which every robot has touched down.
+
+    Parameters
+    ----------
+    G0y, vGy : ndarray, shape (L,)
+        Whole-robot CoM height [m] and vertical velocity [m/s] at lift-off.
+    w : ndarray, shape (L,)
+        The constant pitch rate qd[2] [rad/s].
+    d : ndarray, shape (L, 4, 2)
+        The toes' offsets from the CoM at lift-off [m] (FL, FR, BL, BR).
+    tau : ndarray, shape (N,)
+        The flight grid, time since lift-off [s].
+    g : float
+        Gravity [m/s^2].
+
+    Returns
+    -------
+    (ndarray, ndarray, ndarray)
+        Per robot: the step j (-1 when none touches down), the toe (0..3, -1 when none) and
+        the touch-down time since lift-off (``tau[-1]`` when none) [s].
+
+    Examples
+    --------
+    A point 0.5 m below a CoM that falls from 1 m at rest lands at sqrt(2 * 0.5 / g):
+
+    >>> d = np.zeros((1, 4, 2)); d[0, :, 1] = -0.5
+    >>> j, toe, t = touchdown_rows(np.array([1.0]), np.array([0.0]), np.array([0.0]), d,
+    ...                            np.linspace(0.0, 1.0, 101), 9.81)
+    >>> int(toe[0]), bool(abs(t[0] - math.sqrt(1.0 / 9.81)) < 1e-12)
+    (0, True)
+    """
+    L = len(w)
+    N = len(tau)
+    j_out = np.full(L, -1)
+    toe_out = np.full(L, -1)
+    tau_e = np.full(L, float(tau[-1]))
+    fall = 0.5 * g * tau * tau
+    active = np.arange(L)
+    armed = np.zeros((L, 4), dtype=bool)
+    last = np.zeros((L, 4))
+    start = 0
+    while start < N and active.size:
+        stop = min(N, start + _BLOCK)
+        tb = tau[start:stop]
+        a = active
+        base = G0y[a, None] + vGy[a, None] * tb[None, :] - fall[None, start:stop]
+        wt = w[a, None] * tb[None, :]
+        s, c = np.sin(wt)[:, :, None], np.cos(wt)[:, :, None]
+        y = base[:, :, None] + s * d[a, None, :, 0] + c * d[a, None, :, 1]          # (A, S, 4)
+        if start > 0:
+            y = np.concatenate([last[a, None, :], y], axis=1)
+            arm = np.maximum.accumulate(y > TOUCHDOWN_CLEARANCE, axis=1) | armed[a, None, :]
+            first = start - 1
+        else:
+            arm = np.maximum.accumulate(y > TOUCHDOWN_CLEARANCE, axis=1)
+            first = 0
+        fire = arm[:, :-1] & (y[:, :-1] > 0.0) & (y[:, 1:] <= 0.0)                  # (A, S-1, 4)
+        any_step = fire.any(axis=2)
+        hit = any_step.any(axis=1)
+        for k in np.nonzero(hit)[0]:
+            jl = int(np.argmax(any_step[k]))
+            cand = np.nonzero(fire[k, jl])[0]
+            frac = y[k, jl, cand] / (y[k, jl, cand] - y[k, jl + 1, cand])
+            i = int(cand[int(np.argmin(frac))])
+            b = int(a[k])
+            j = first + jl
+            j_out[b], toe_out[b] = j, i
+            tau_e[b] = _root(float(G0y[b]), float(vGy[b]), g, float(w[b]), float(d[b, i, 0]), float(d[b, i, 1]),
+                             float(tau[j]), float(tau[j + 1]))
+        armed[a] = arm[:, -1]
+        last[a] = y[:, -1]
+        active = a[~hit]
+        start = stop
+    return j_out, toe_out, tau_e
+
 
 
 @dataclass(frozen=True)
@@ -128,29 +230,14 @@ def free_flight(robot, q0, qd0, t0: float, *, dt: float, cap: float, touchdown: 
     d = toes0 - G0[None, :]                                             # body-fixed offsets from G
     r_hip = q0[0:2] - G0
 
-    def heights(tau: np.ndarray) -> np.ndarray:                         # (n,) -> (n, 4)
-        s, c = np.sin(w * tau)[:, None], np.cos(w * tau)[:, None]
-        return (G0[1] + vG[1] * tau - 0.5 * g * tau * tau)[:, None] + s * d[None, :, 0] + c * d[None, :, 1]
-
     k = np.arange(n_steps + 1, dtype=float)
     tau = k * h
     tau[-1] = cap
     event, toe, n_keep, tau_e = "t_end", None, n_steps + 1, cap
     if touchdown:
-        y = heights(tau)                                                # (n, 4)
-        armed = np.maximum.accumulate(y > TOUCHDOWN_CLEARANCE, axis=0)
-        # step j -> j+1 fires for toe i if armed at j, y_j > 0 and y_{j+1} <= 0
-        fire = armed[:-1] & (y[:-1] > 0.0) & (y[1:] <= 0.0)
-        steps = np.nonzero(fire.any(axis=1))[0]
-        if steps.size:
-            j = int(steps[0])
-            cand = np.nonzero(fire[j])[0]
-            # the toe that went deepest relative to its change (the integrator's rule)
-            frac = y[j, cand] / (y[j, cand] - y[j + 1, cand])
-            i = int(cand[int(np.argmin(frac))])
-            tau_e = newton_in_bracket(lambda s: float(heights(np.array([s]))[0, i]),
-                          lambda s: float(vG[1] - g * s + w * (math.cos(w * s) * d[i, 0] - math.sin(w * s) * d[i, 1])),
-                          tau[j], tau[j + 1])
+        js, toes_hit, taus = touchdown_rows(np.array([G0[1]]), np.array([vG[1]]), np.array([w]), d[None], tau, g)
+        if js[0] >= 0:
+            j, i, tau_e = int(js[0]), int(toes_hit[0]), float(taus[0])
             event, toe, n_keep = "touchdown", _TOE_NAMES[i], j + 2
     tau = tau[:n_keep].copy()
     tau[-1] = tau_e

@@ -31,8 +31,8 @@ from typing import Any, Dict, List, Sequence, Tuple
 
 import numpy as np
 
-from ..numerics.roots import newton_in_bracket
 from ..paper.energy import dot_rows, full_model_energy_rows
+from ..paper.freeflight import touchdown_rows
 from ..paper.fullmodel import TAKEOFF_ROWS
 from ..paper.flexible import summary_columns, summary_rows, synthesis_rows, synthesis_summaries
 from ..paper.records import FullModelSummary
@@ -41,9 +41,6 @@ __all__ = ["finish_group", "cumulative_integral_rows", "BatchUnsupported"]
 
 _LOCKED = tuple(range(3, 12))
 _TOE_NAMES = ("FL", "FR", "BL", "BR")
-#: Flight grid steps evaluated per pass of the touch-down search (the search stops at the
-#: first block in which every case has touched down).
-_BLOCK = 512
 
 
 class BatchUnsupported(Exception):
@@ -91,70 +88,6 @@ def cumulative_integral_rows(t: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 #: ``einsum("ij,ij->i")`` over the last axis of stacks, each row as the 2-D call (bit for bit).
 _dot_rows = dot_rows
-
-
-def _root(y0: float, vy: float, g: float, w: float, d0: float, d1: float, lo: float, hi: float) -> float:
-    """``freeflight``'s touch-down root (:func:`~flexspine.numerics.roots.newton_in_bracket`) on the
-    closed-form toe height (scalar arithmetic)."""
-    def f(s: float) -> float:
-        return y0 + vy * s - 0.5 * g * s * s + math.sin(w * s) * d0 + math.cos(w * s) * d1
-
-    def df(x: float) -> float:
-        return vy - g * x + w * (math.cos(w * x) * d0 - math.sin(w * x) * d1)
-
-    return newton_in_bracket(f, df, lo, hi)
-
-
-def _touchdown(G0y: np.ndarray, vGy: np.ndarray, w: np.ndarray, d: np.ndarray, tau: np.ndarray, g: float):
-    """First touch-down step per case on the flight grid ``tau`` (``free_flight``'s rule).
-
-    Returns (j (L,) int, -1 when none; toe (L,) int; tau_e (L,) float).
-    """
-    from flexspine.paper.freeflight import TOUCHDOWN_CLEARANCE
-
-    L = len(w)
-    N = len(tau)
-    j_out = np.full(L, -1)
-    toe_out = np.full(L, -1)
-    tau_e = np.full(L, float(tau[-1]))
-    fall = 0.5 * g * tau * tau
-    active = np.arange(L)
-    armed = np.zeros((L, 4), dtype=bool)
-    last = np.zeros((L, 4))
-    start = 0
-    while start < N and active.size:
-        stop = min(N, start + _BLOCK)
-        tb = tau[start:stop]
-        a = active
-        base = G0y[a, None] + vGy[a, None] * tb[None, :] - fall[None, start:stop]
-        wt = w[a, None] * tb[None, :]
-        s, c = np.sin(wt)[:, :, None], np.cos(wt)[:, :, None]
-        y = base[:, :, None] + s * d[a, None, :, 0] + c * d[a, None, :, 1]          # (A, S, 4)
-        if start > 0:
-            y = np.concatenate([last[a, None, :], y], axis=1)
-            arm = np.maximum.accumulate(y > TOUCHDOWN_CLEARANCE, axis=1) | armed[a, None, :]
-            first = start - 1
-        else:
-            arm = np.maximum.accumulate(y > TOUCHDOWN_CLEARANCE, axis=1)
-            first = 0
-        fire = arm[:, :-1] & (y[:, :-1] > 0.0) & (y[:, 1:] <= 0.0)                  # (A, S-1, 4)
-        any_step = fire.any(axis=2)
-        hit = any_step.any(axis=1)
-        for k in np.nonzero(hit)[0]:
-            jl = int(np.argmax(any_step[k]))
-            cand = np.nonzero(fire[k, jl])[0]
-            frac = y[k, jl, cand] / (y[k, jl, cand] - y[k, jl + 1, cand])
-            i = int(cand[int(np.argmin(frac))])
-            b = int(a[k])
-            j = first + jl
-            j_out[b], toe_out[b] = j, i
-            tau_e[b] = _root(float(G0y[b]), float(vGy[b]), g, float(w[b]), float(d[b, i, 0]), float(d[b, i, 1]),
-                             float(tau[j]), float(tau[j + 1]))
-        armed[a] = arm[:, -1]
-        last[a] = y[:, -1]
-        active = a[~hit]
-        start = stop
-    return j_out, toe_out, tau_e
 
 
 def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str], *,
@@ -462,7 +395,7 @@ def _flight(robot: Any, q_lo: np.ndarray, qd_after: np.ndarray, t_lo: float, lif
         e0 = robot._motion_samples(q0, qd0)                                     # one kinematics pass
         toes0, tc0 = e0["toe_positions"], e0["trunk_com"]
         d = toes0 - G0[:, None, :]
-        j, toe, tau_e = _touchdown(G0[:, 1], vG[:, 1], w, d, tau_grid, g)
+        j, toe, tau_e = touchdown_rows(G0[:, 1], vG[:, 1], w, d, tau_grid, g)
         for k, b in enumerate(L_idx):
             if j[k] >= 0:
                 res["end"][b], res["toe"][b] = "touchdown", _TOE_NAMES[int(toe[k])]
