@@ -27,14 +27,16 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from .claims import METHOD_TITLES, evaluate_claims, section7_findings
 from .verdicts import LOADED_SHARE, reason_names, short_reason
 
-__all__ = ["summary_markdown", "digest_lines", "write_summary", "PAPER_COLUMNS", "FULL_COLUMNS"]
+__all__ = ["summary_markdown", "digest_lines", "write_summary", "PAPER_COLUMNS", "FULL_COLUMNS", "SECTIONS",
+           "ReportContext"]
 
 #: (summary key, column header, scale, format) of the paper's-method table.
 PAPER_COLUMNS = (
@@ -310,45 +312,40 @@ def digest_lines(result: Any, claims: Optional[Sequence[Any]] = None,
     return lines
 
 
-def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, files: Sequence[str] = (),
-                     title: str = "flexspine reproduce: the flight-phase experiment of Jiang et al. (Table 5)") -> str:
-    """The whole summary as a Markdown string (see the module docstring).
+@dataclass(frozen=True)
+class ReportContext:
+    """What the sections of the summary read: the experiment, its claims and findings, the files.
 
-    Parameters
+    Attributes
     ----------
     result : flexspine.studies.reproduce.ExperimentResult
-        The experiment; every number of the summary is computed from it.
-    figures : dict of str to str, optional
-        Figure name -> path of the figures written beside the summary (listed under
-        "Files" by base name).
+        The experiment.
+    claims : list of ClaimResult
+        :func:`flexspine.studies.claims.evaluate_claims` of it.
+    findings : list of Finding
+        :func:`flexspine.studies.claims.section7_findings` of it.
+    figures : dict of str to str
+        Figure name -> path.
     files : sequence of str
-        Further files written beside the summary (listed under "Files" by base name).
-    title : str
-        The level-1 heading.
-
-    Returns
-    -------
-    str
-        The Markdown document (sections 1-7, section 8 when the experiment ran the
-        consistent method, and the files).
+        Further files written beside the summary.
 
     Examples
     --------
-    >>> import math
-    >>> from flexspine.paper import table5
-    >>> from flexspine.studies import experiment
-    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
-    ...                  compare_variants=False, consistent=False, workers=1)
-    >>> md = summary_markdown(res, files=["/tmp/out/runs.csv"], title="quick run")
-    >>> md.splitlines()[0]
-    '# quick run'
-    >>> "- `runs.csv`" in md
-    True
+    >>> [f.__name__ for f in SECTIONS][:2], SECTIONS[-1].__name__
+    (['_settings_section', '_paper_section'], '_files_section')
     """
-    claims = evaluate_claims(result)
-    findings = section7_findings(result)
-    lines: List[str] = [f"# {title}", ""]
-    lines += digest_lines(result, claims, findings)
+
+    result: Any
+    claims: Any
+    findings: Any
+    figures: Dict[str, str]
+    files: Sequence[str]
+
+
+def _settings_section(ctx: ReportContext) -> List[str]:
+    """The settings: cases, angles, step, spine and torques, run time; the two methods and the notation."""
+    result = ctx.result
+    lines: List[str] = []
     lines += ["## Settings", ""]
     speeds = ", ".join(result.case_name(c) for c in result.cases)
     angles = ", ".join(f"{math.degrees(a):g}" for a in result.spine_angles)
@@ -390,6 +387,13 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
         "",
     ]
 
+    return lines
+
+
+def _paper_section(ctx: ReportContext) -> List[str]:
+    """Section 1: the paper's method, one row per case and trunk."""
+    result = ctx.result
+    lines: List[str] = []
     lines += ["## 1. The paper's method (eq. 24-26 + eq. 9), one row per case and trunk", ""]
     header = ["v_STx [m/s]", "trunk", "k_s [N m/rad]"] + [c[1] for c in PAPER_COLUMNS]
     rows = []
@@ -402,6 +406,13 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
             notes.append((f"{result.case_name(r.case)} m/s, {_trunk(r)}", str(s.get("infeasible_reason", ""))))
     lines += _table(header, rows) + [""] + _footnotes(notes)
 
+    return lines
+
+
+def _full_section(ctx: ReportContext) -> List[str]:
+    """Section 2: the full model, one row per case and trunk."""
+    result = ctx.result
+    lines: List[str] = []
     lines += ["## 2. The full model, one row per case and trunk", ""]
     header = ["v_STx [m/s]", "trunk"] + [c[1] for c in FULL_COLUMNS] + ["flight end", "flags"]
     rows = []
@@ -417,6 +428,13 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
     lines += ["The full model's lift-off velocity is the trunk CoM's after the plastic impact; 'W spine' is the work of "
               "the prescribed spine's actuator (beyond the spring), 'spine torque' its peak. Held toes do no work.", ""]
 
+    return lines
+
+
+def _lambda_section(ctx: ReportContext) -> List[str]:
+    """Section 3: lambda_flex of the rigid-trunk simulation against lambda_rigid, and the paper's rigid reference."""
+    result = ctx.result
+    lines: List[str] = []
     lines += ["## 3. lambda_flex of the rigid-trunk simulation against the Fourier lambda_rigid", "",
               "The rigid trunk simulated exactly as the flexible ones (spine locked at 0) gives the full model's "
               "baseline force. Differences over the take-off, in m0 g, and the impulses [N s]:", ""]
@@ -465,6 +483,13 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
                               f"run(s) left out, {d.get('flex_runs', 0)} in the range ('-': none)"))
         lines += _table(header, rows) + [""] + _footnotes(notes)
 
+    return lines
+
+
+def _variants_section(ctx: ReportContext) -> List[str]:
+    """Section 4: the inverse-dynamics variants for u_rigid (when the experiment compared them)."""
+    result = ctx.result
+    lines: List[str] = []
     rows_v = result.variant_comparison()
     if rows_v:
         lines += ["## 4. Inverse-dynamics variants for u_rigid (rigid trunk, full model)", "",
@@ -483,6 +508,14 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
                 notes.append((f"{_speed(result, d)} m/s, {d['variant']}", str(d.get("infeasible_reason", ""))))
         lines += _table(header, rows) + [""] + _footnotes(notes)
 
+    return lines
+
+
+def _claims_section(ctx: ReportContext) -> List[str]:
+    """Section 5: the paper's claims, one column per method of the experiment."""
+    result = ctx.result
+    claims = ctx.claims
+    lines: List[str] = []
     lines += ["## 5. The paper's claims (sections 4.1-4.3 and 5)", "",
               "Each claim is tested as stated in the 'test' line, for both methods. 'borne out': holds in every case it "
               "speaks about; 'not borne out': in none; 'mixed': in some. Low speed: v_STx < 4.5 m/s.", ""]
@@ -503,6 +536,13 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
             lines += [f"  - {e}" for e in c.evidence[method]]
         lines += [""]
 
+    return lines
+
+
+def _section7_section(ctx: ReportContext) -> List[str]:
+    """Section 6: docs/model.md section 7 against our results."""
+    findings = ctx.findings
+    lines: List[str] = []
     lines += ["## 6. docs/model.md section 7 against our results", "",
               "Section 7's statements are about the methods themselves (is the reading well-posed, is u_rigid a "
               f"consistent feed-forward, where toes pass below the ground): they read every run, the infeasible ones "
@@ -516,6 +556,13 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
         if f.note:
             lines += ["", f"Note: {f.note}."]
         lines += [""]
+    return lines
+
+
+def _differences_section(ctx: ReportContext) -> List[str]:
+    """Section 7: where we differ from docs/model.md section 7."""
+    findings = ctx.findings
+    lines: List[str] = []
     differ = [f for f in findings if f.agrees != "yes"]
     lines += ["## 7. Where we differ from docs/model.md section 7", ""]
     if differ:
@@ -525,9 +572,23 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
         lines += ["Every statement of docs/model.md section 7 is reproduced in direction by this run (numbers above)."]
     lines += [""]
 
+    return lines
+
+
+def _consistent_part(ctx: ReportContext) -> List[str]:
+    """Section 8: the consistent take-off (when the experiment ran it)."""
+    result = ctx.result
+    lines: List[str] = []
     if getattr(result, "consistent", ()) or getattr(result, "consistent_failures", ()):
         lines += consistent_section(result)
 
+    return lines
+
+
+def _files_section(ctx: ReportContext) -> List[str]:
+    """The files written beside the summary."""
+    figures, files = ctx.figures, ctx.files
+    lines: List[str] = []
     if figures or files:
         lines += ["## Files", ""]
         for key, path in (figures or {}).items():
@@ -535,6 +596,60 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
         for path in files:
             lines += [f"- `{os.path.basename(path)}`"]
         lines += [""]
+    return lines
+
+
+#: The summary's sections after the digest, in order: each a function of the
+#: :class:`ReportContext` that gives its Markdown lines ([] to leave itself out).  A study adds
+#: its section by inserting its function here (before ``_files_section``, which ends the summary).
+SECTIONS: List[Callable[[ReportContext], List[str]]] = [
+    _settings_section, _paper_section, _full_section, _lambda_section, _variants_section, _claims_section,
+    _section7_section, _differences_section, _consistent_part, _files_section,
+]
+
+
+def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, files: Sequence[str] = (),
+                     title: str = "flexspine reproduce: the flight-phase experiment of Jiang et al. (Table 5)") -> str:
+    """The whole summary as a Markdown string (see the module docstring).
+
+    Parameters
+    ----------
+    result : flexspine.studies.reproduce.ExperimentResult
+        The experiment; every number of the summary is computed from it.
+    figures : dict of str to str, optional
+        Figure name -> path of the figures written beside the summary (listed under
+        "Files" by base name).
+    files : sequence of str
+        Further files written beside the summary (listed under "Files" by base name).
+    title : str
+        The level-1 heading.
+
+    Returns
+    -------
+    str
+        The Markdown document (sections 1-7, section 8 when the experiment ran the
+        consistent method, and the files).
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.paper import table5
+    >>> from flexspine.studies import experiment
+    >>> res = experiment(cases=[table5()[0]], spine_angles=[math.radians(-25)], dt=2e-3,
+    ...                  compare_variants=False, consistent=False, workers=1)
+    >>> md = summary_markdown(res, files=["/tmp/out/runs.csv"], title="quick run")
+    >>> md.splitlines()[0]
+    '# quick run'
+    >>> "- `runs.csv`" in md
+    True
+    """
+    claims = evaluate_claims(result)
+    findings = section7_findings(result)
+    ctx = ReportContext(result=result, claims=claims, findings=findings, figures=dict(figures or {}), files=files)
+    lines: List[str] = [f"# {title}", ""]
+    lines += digest_lines(result, claims, findings)
+    for section in SECTIONS:
+        lines += section(ctx)
     return "\n".join(lines)
 
 
