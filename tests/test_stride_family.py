@@ -114,3 +114,12 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="rows must hold"):
         write_family([], "x.parquet")
     assert np.isfinite(k_s_law(ROBOT, 5.2))
+
+
+def test_worker_processes_give_the_same_rows():
+    kw = dict(spine="passive", k_s_factors=[0.5, 2.0], max_iter=1)
+    serial = stride_family(ROBOT, [3.5], **kw)
+    parallel = stride_family(ROBOT, [3.5], workers=2, **kw)
+    assert [r["k_s"] for r in parallel] == [r["k_s"] for r in serial]
+    assert [r["status"] for r in parallel] == [r["status"] for r in serial]
+    assert [r["reason"] for r in parallel] == [r["reason"] for r in serial]

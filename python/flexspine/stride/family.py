@@ -28,6 +28,8 @@ all. Large grids run their k_s lines in worker processes (``workers``).
 from __future__ import annotations
 
 import math
+import multiprocessing
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Dict, List, Optional, Sequence, Tuple
@@ -40,6 +42,8 @@ from .periodic import DEFAULT_FREE, PERIODIC_SPINES, SPEED_RANGE, find_periodic_
 
 __all__ = ["stride_family", "write_family", "k_s_law", "FAMILY_SPINES", "FAMILY_COLUMNS", "MAP_QUANTITIES"]
 
+#: Environment of the worker processes (one thread each: the lines are the parallelism).
+WORKER_ENV = {"RAYON_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: The spines of a family.
 FAMILY_SPINES = ("rigid", "passive", "actuated")
 #: The columns of a family's table, with units.
@@ -274,12 +278,24 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
             out += rows
             seed = first if first is not None else seed
         return out
-    with ProcessPoolExecutor(max_workers=min(int(workers), len(lines))) as pool:
-        futures = [pool.submit(_line_rows, data, spine, speeds_list, ks_value, factors, opts)
-                   for ks_value, factors in lines]
-        out = []
-        for fut in futures:
-            out += fut.result()
+    # spawned (not forked) single-threaded workers, as the sweep's process pool: a fork of a process
+    # whose core has started its threads can deadlock
+    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+    os.environ.update(WORKER_ENV)
+    try:
+        with ProcessPoolExecutor(max_workers=min(int(workers), len(lines)),
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(_line_rows, data, spine, speeds_list, ks_value, factors, opts)
+                       for ks_value, factors in lines]
+            out = []
+            for fut in futures:
+                out += fut.result()
+    finally:
+        for key, old in saved.items():
+            if old is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = old
     return out
 
 
