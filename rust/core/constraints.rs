@@ -72,6 +72,11 @@ impl HermiteTable {
         Ok(HermiteTable { t, y, yd })
     }
 
+    /// The knots: times, angles and rates.
+    pub fn knots(&self) -> (&[f64], &[f64], &[f64]) {
+        (&self.t, &self.y, &self.yd)
+    }
+
     /// (angle, rate, acceleration) at time `s`.
     pub fn eval(&self, s: f64) -> (f64, f64, f64) {
         let n = self.t.len();
