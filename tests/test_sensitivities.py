@@ -284,12 +284,14 @@ def test_bad_arguments_raise_value_errors_naming_them(robot):
         robot.simulate_sensitivities(np.zeros((2, 11)), np.zeros((2, 11)), **kw)
     with pytest.raises(ValueError, match="dt"):
         robot.simulate_sensitivities(q0, qd0, **{**kw, "dt": -1.0})
-    held = takeoff(robot)
-    tab = JointTrajectory.table(3, t=np.array([0.0, 1.0]), angle=np.array([held[0][3]] * 2), rate=np.zeros(2))
-    cons = list(held[2]["constraints"])
-    cons[2] = tab
-    with pytest.raises(ValueError, match="constraints"):
-        robot.simulate_sensitivities(held[0], held[1], **{**held[2], "constraints": cons})
+    with pytest.raises(ValueError, match="torques"):
+        robot.simulate_sensitivities(q0, qd0, **{**kw, "torques": ("bogus", np.zeros((1, 8)))})
+    with pytest.raises(ValueError, match="torques"):                 # a per-stage table of the wrong length
+        robot.simulate_sensitivities(q0, qd0, **{**kw, "torques": ("stages", np.zeros((3, 8)))})
+    with pytest.raises(ValueError, match="record_every"):
+        robot.simulate(q0, qd0, record_every=2, sensitivities=("x0",), **kw)
+    with pytest.raises(ValueError, match="limits"):
+        robot.simulate(q0, qd0, limits=robot.limits, sensitivities=True, **kw)
 
 
 def test_a_run_that_leaves_the_model_is_marked_infeasible(robot):

@@ -159,7 +159,9 @@ def simulate_sensitivities(
     energy_tol: float = 1e-2,
     wrt: Optional[Sequence[str]] = None,
     impact: bool = False,
-) -> Union[Dict[str, Any], List[Dict[str, Any]]]: ...
+    drive: Optional[Tuple[Any, ...]] = None,
+    trajectory: bool = False,
+) -> Any: ...
 
 def impact_derivatives(
     model: Model,

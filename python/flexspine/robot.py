@@ -1125,7 +1125,7 @@ class Robot:
                  stabilization: Optional[float] = None, project: bool = True, record_every: int = 1,
                  constraint_tol: float = CONSTRAINT_TOL, energy_tol: float = ENERGY_TOL,
                  limits: Optional[Limits] = None, apply_limits: Sequence[str] = ("stops", "torques"),
-                 held_stops: Optional[Mapping[Any, str]] = None):
+                 held_stops: Optional[Mapping[Any, str]] = None, sensitivities=None):
         """Fixed-step RK4 of the constrained system (docs/model.md section 5), from ``t0`` to ``t_end``.
 
         Parameters
@@ -1185,11 +1185,19 @@ class Robot:
         held_stops : mapping, optional
             Joints (name or index 3..11) held at a stop, ``"lo"`` or ``"hi"``; each needs a
             :class:`~flexspine.constraints.JointLock` at exactly that end among ``constraints``.
+        sensitivities : True or sequence of str, optional
+            Also the exact derivatives of the run (:meth:`simulate_sensitivities`, the same
+            computation): True for every direction, or the directions of its ``wrt``. The
+            run is then recorded at every step (``record_every`` must be 1, no ``limits``),
+            and ``torques`` may also be a drive (per-stage torques or a toe-force law,
+            :func:`flexspine.stance.stance_drive`).
 
         Returns
         -------
         Trajectory or list of Trajectory
-            One per initial state.
+            One per initial state. With ``sensitivities``, the pair ``(trajectory,
+            RunSensitivities)`` (for a stack: the list of trajectories and the list of
+            records).
 
         Raises
         ------
@@ -1244,6 +1252,18 @@ class Robot:
         >>> sunk.event, sunk.feasible, sunk.infeasible_reason[:42]
         ('t_end', False, 'phase: toes FL, FR below the ground from t')
         """
+        if sensitivities is not None:
+            if limits is not None or held_stops:
+                raise ValueError("sensitivities: joint stops and motor envelopes (limits=, held_stops=) are not "
+                                 "differentiated; simulate without them")
+            if record_every != 1:
+                raise ValueError(f"record_every must be 1 with sensitivities (the run is replayed step by step), "
+                                 f"got {record_every!r}")
+            wrt = DIRECTIONS if sensitivities is True else sensitivities
+            return self._simulate_with_sensitivities(
+                q0, qd0, t_end=t_end, dt=dt, t0=t0, constraints=constraints, torques=torques, events=events,
+                event_toes=event_toes, stabilization=stabilization, project=project, constraint_tol=constraint_tol,
+                energy_tol=energy_tol, wrt=wrt, impact=False)
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         times, values = _torque_table(torques)
         cons = as_constraint_list(constraints)
@@ -1746,12 +1766,28 @@ class Robot:
         >>> s.event, bool(np.isclose(s.dt_event["x0"][1], -1.0 / s.qd[1]))
         ('touchdown', True)
         """
+        return self._simulate_with_sensitivities(
+            q0, qd0, t_end=t_end, dt=dt, t0=t0, constraints=constraints, torques=torques, events=events,
+            event_toes=event_toes, stabilization=stabilization, project=project, constraint_tol=constraint_tol,
+            energy_tol=energy_tol, wrt=wrt, impact=impact)[1]
+
+    def _simulate_with_sensitivities(self, q0, qd0, *, t_end, dt, t0, constraints, torques, events, event_toes,
+                                     stabilization, project, constraint_tol, energy_tol, wrt, impact):
+        """The run of :meth:`simulate` (recorded at every step) and its :class:`RunSensitivities`, from one
+        core call: ``(trajectory, record)``, or the two lists for a stack of start states."""
         events, stab, _ = _common_simulation_options(events, 1, stabilization)
         names = _names("wrt", wrt)
         for name in names:
             if name not in DIRECTIONS:
                 raise ValueError(f"wrt: unknown direction {name!r}; expected any of {', '.join(DIRECTIONS)}")
-        times, values = _torque_table(torques)
+        drive = None
+        if isinstance(torques, tuple) and torques and isinstance(torques[0], str):
+            if torques[0] not in ("stages", "toe_force"):
+                raise ValueError(f"torques: unknown drive {torques[0]!r}; a drive is ('stages', values (K, 8)) or a "
+                                 f"toe-force law (flexspine.stance.stance_drive)")
+            drive, times, values = torques, None, None
+        else:
+            times, values = _torque_table(torques)
         q0, qd0 = as_array("q0", q0), as_array("qd0", qd0)
         cons = as_constraint_list(constraints)
         out = _core.simulate_sensitivities(
@@ -1759,17 +1795,21 @@ class Robot:
             as_finite("t0", t0), as_finite("t_end", t_end), as_finite("dt", dt, positive=True), stab,
             "touchdown" in events, "liftoff" in events, _event_toes(event_toes), as_bool("project", project),
             as_tolerance("constraint_tol", constraint_tol), as_tolerance("energy_tol", energy_tol),
-            list(dict.fromkeys(names)), as_bool("impact", impact),
+            list(dict.fromkeys(names)), as_bool("impact", impact), drive, True,
         )
-        # the runs' validity as simulate records it (the same runs: a fraction of the cost)
-        tr = self.simulate(q0, qd0, t_end=t_end, dt=dt, t0=t0, constraints=cons, torques=torques, events=events,
-                           event_toes=event_toes, stabilization=stabilization, project=project,
-                           constraint_tol=constraint_tol, energy_tol=energy_tol)
+        toes = _event_toes(event_toes)
+
+        def one(pair: Any) -> Tuple[Trajectory, RunSensitivities]:
+            d, run = pair
+            tr = Trajectory._from_core(run, cons)
+            if "touchdown" in events:       # a free toe that never rose above the ground is not armed
+                tr = tr._checked_for_touchdown(self, toes)
+            return tr, RunSensitivities._from_core(d, tr.infeasible_reason, tr.ground_pulls)
+
         if isinstance(out, list):
-            trs = cast(List[Trajectory], tr)
-            return [RunSensitivities._from_core(d, t.infeasible_reason, t.ground_pulls) for d, t in zip(out, trs)]
-        one = cast(Trajectory, tr)
-        return RunSensitivities._from_core(out, one.infeasible_reason, one.ground_pulls)
+            pairs = [one(p) for p in out]
+            return [p[0] for p in pairs], [p[1] for p in pairs]
+        return one(out)
 
     def impact_derivatives(self, q, qd, constraints: Sequence[Constraint], t: float = 0.0,
                            tolerance: float = CONSTRAINT_TOL) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

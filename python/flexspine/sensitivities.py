@@ -16,7 +16,7 @@ from ._repr import short_repr
 __all__ = ["RunSensitivities", "ImpactSensitivities"]
 
 #: The directions a run can be differentiated along.
-DIRECTIONS = ("x0", "torques", "params", "points", "targets", "t_end")
+DIRECTIONS = ("x0", "torques", "params", "points", "targets", "law", "t_end")
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,13 @@ class RunSensitivities:
         the T held toes (``ToeContact`` in the order of the constraints), ``"targets"``
         (24, J) for the targets of the joint rows (in the order of the constraints: a
         ``JointLock``'s angle, a harmonic ``JointTrajectory``'s offset, amplitude, omega
-        and phase), ``"t_end"`` (24,).
+        and phase; a tabulated one's knot angles, then its knot rates), ``"t_end"`` (24,).
+        A toe-force law's own numbers (``"law"`` in ``wrt``) come as ``"law_sin"`` (24, H, 2)
+        and ``"law_cos"`` (24, H, 2), its force series' coefficients (harmonic, then x and
+        y), ``"law_r0"`` and ``"law_v0"`` (24, 2), the reference's start CoM and velocity,
+        and ``"law_gains"`` (24, 2), ``(k_p, k_d)``. For a per-stage torque table
+        ``"torques"`` is (24, K, 8) over its K rows, for a toe-force law its swing
+        feed-forward's table.
         Rows: the 12 coordinates, then the 12 rates.
     dt_event : dict of str to ndarray
         ``d event_time / d(direction)``, shaped as the direction (a float for ``"t_end"``):

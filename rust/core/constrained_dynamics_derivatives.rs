@@ -75,7 +75,7 @@ pub fn constrained_dynamics_derivatives(
     stabilization: f64,
     ws: &mut Workspace,
 ) -> Result<ConstrainedDerivatives> {
-    let sol = constrained_into(
+    constrained_derivatives_at(
         model,
         set,
         t,
@@ -83,8 +83,29 @@ pub fn constrained_dynamics_derivatives(
         qd,
         &generalized_torque(u),
         stabilization,
+        false,
         ws,
-    )?;
+    )
+    .map(|(d, _)| d)
+}
+
+/// [`constrained_dynamics_derivatives`] for the generalised force `tau` (the joint
+/// torques' `B u` plus any force on the other rows, e.g. a spine servo's on row 3): the
+/// `u` columns are the responses to `tau_4..tau_11`; with `row3`, also the response
+/// `(dqdd, dmu)/d tau_3` to a generalised force on the spine row (zeros otherwise).
+#[allow(clippy::too_many_arguments)]
+pub fn constrained_derivatives_at(
+    model: &Model,
+    set: &ConstraintSet,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    tau: &VecQ,
+    stabilization: f64,
+    row3: bool,
+    ws: &mut Workspace,
+) -> Result<(ConstrainedDerivatives, (VecQ, VecQ))> {
+    let sol = constrained_into(model, set, t, q, qd, tau, stabilization, ws)?;
     let n = sol.n;
     let w = stabilization;
     // the toe rows' multipliers are the toe forces of the Newton-Euler pass
@@ -121,7 +142,8 @@ pub fn constrained_dynamics_derivatives(
         mu_dqd: MatQ::zeros(),
         mu_du: MatQU::zeros(),
     };
-    for dir in 0..NDIR {
+    let mut spine = (VecQ::zeros(), VecQ::zeros());
+    for dir in 0..NDIR + usize::from(row3) {
         // right-hand sides of the linearised KKT system along this direction
         let mut r1 = VecQ::zeros();
         let mut r2 = VecQ::zeros();
@@ -155,8 +177,10 @@ pub fn constrained_dynamics_derivatives(
                 }
                 r += c.rows();
             }
-        } else {
+        } else if dir < NDIR {
             r1[4 + dir - NSTATE] = 1.0;
+        } else {
+            r1[3] = 1.0;
         }
         let mut dqdd = r1;
         solve_in_place(&factor, &mut dqdd);
@@ -169,6 +193,10 @@ pub fn constrained_dynamics_derivatives(
             for k in 0..n {
                 dqdd += x.column(k) * dmu[k];
             }
+        }
+        if dir == NDIR {
+            spine = (dqdd, dmu);
+            continue;
         }
         for i in 0..NQ {
             match dir {
@@ -185,7 +213,7 @@ pub fn constrained_dynamics_derivatives(
             }
         }
     }
-    Ok(out)
+    Ok((out, spine))
 }
 
 /// Write the first `rows` rows of a 12 x C matrix row-major into `out`.
@@ -263,7 +291,7 @@ pub fn constrained_dynamics_parameter_derivatives(
     stabilization: f64,
     ws: &mut Workspace,
 ) -> Result<(MatQP, MatQP)> {
-    let sol = constrained_into(
+    constrained_parameter_derivatives_at(
         model,
         set,
         t,
@@ -272,7 +300,23 @@ pub fn constrained_dynamics_parameter_derivatives(
         &generalized_torque(u),
         stabilization,
         ws,
-    )?;
+    )
+}
+
+/// [`constrained_dynamics_parameter_derivatives`] for the generalised force `tau` (held
+/// fixed).
+#[allow(clippy::too_many_arguments)]
+pub fn constrained_parameter_derivatives_at(
+    model: &Model,
+    set: &ConstraintSet,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    tau: &VecQ,
+    stabilization: f64,
+    ws: &mut Workspace,
+) -> Result<(MatQP, MatQP)> {
+    let sol = constrained_into(model, set, t, q, qd, tau, stabilization, ws)?;
     let n = sol.n;
     let w = stabilization;
     let mut forces = [V2::zeros(); NTOE];

@@ -111,6 +111,21 @@ impl ForceSeries {
         Ok(ForceSeries { omega, sin, cos })
     }
 
+    /// The fundamental angular frequency \[rad/s\].
+    pub fn omega(&self) -> f64 {
+        self.omega
+    }
+
+    /// The sine coefficients `s_n` (harmonic `n = 1, 2, ...`).
+    pub fn sin(&self) -> &[V2] {
+        &self.sin
+    }
+
+    /// The cosine coefficients `c_n`.
+    pub fn cos(&self) -> &[V2] {
+        &self.cos
+    }
+
     /// `(lambda(t), int_0^t lambda, int_0^t int_0^s lambda)`.
     pub fn eval(&self, t: f64) -> (V2, V2, V2) {
         let (mut f, mut f1, mut f2) = (V2::zeros(), V2::zeros(), V2::zeros());
@@ -414,6 +429,11 @@ impl ToeForceLaw {
     /// The planned CoM motion the law tracks.
     pub fn reference(&self) -> &ComReference {
         &self.reference
+    }
+
+    /// The CoM gains `(k_p, k_d)` \[1/s^2, 1/s\].
+    pub fn gains(&self) -> (f64, f64) {
+        (self.kp, self.kd)
     }
 
     /// The stance the law holds.

@@ -25,6 +25,7 @@
 //! | [`inverse_dynamics_derivatives`] | d tau / d(q, qd, qdd) and / d(parameters), by a tangent Newton-Euler pass | eq. 8 |
 //! | [`forward_dynamics_derivatives`] | d qdd / d(q, qd, u) and / d(parameters) | eq. 8 |
 //! | [`constrained_dynamics_derivatives`] | d(qdd, mu) / d(q, qd, u) of the KKT system | docs/model.md 5 |
+//! | [`drive_derivatives`] | the CoM, the toe-force law's desired force and a tabulated joint path in tangent numbers (for the run sensitivities) | docs/derivatives.md |
 //! | [`sensitivity`] | the Jacobian of a simulated phase's final state (start state, torques, parameters, end time), through events and a plastic impact | docs/derivatives.md |
 //! | [`tangent`] | forward-mode tangent numbers of the derivative passes | |
 //! | [`trig`] | vectorisable `sin_cos` for the kinematics | |
@@ -43,6 +44,7 @@ pub mod batch;
 pub mod bias;
 pub mod constrained_dynamics_derivatives;
 pub mod constraints;
+pub mod drive_derivatives;
 pub mod energy;
 pub mod error;
 pub mod force_control;

@@ -32,20 +32,31 @@
 
 use nalgebra::{Const, Dyn, OMatrix, RowDVector};
 
+use nalgebra::{Matrix4, Vector4};
+
 use crate::constrained_dynamics_derivatives::{
-    constrained_dynamics_derivatives, constrained_dynamics_parameter_derivatives,
+    constrained_derivatives_at, constrained_parameter_derivatives_at, ConstrainedDerivatives,
 };
+use crate::drive_derivatives::{
+    com_tangent, desired_force_partials, hermite_jerk, hermite_weights, law_directions,
+};
+use crate::force_control::ToeForceLaw;
 use crate::constraints::{Constraint, ConstraintSet, JointPath};
 use crate::error::{Error, Result};
-use crate::forward_dynamics::{impact, project_into, schur, VecU, Workspace};
-use crate::integrator::{simulate, Event, EventKind, SimOptions, Torques, MAX_PROJECTIONS};
+use crate::forward_dynamics::{
+    generalized_torque, impact, project_into, schur, VecU, Workspace,
+};
+use crate::integrator::{
+    simulate, Event, EventKind, SimOptions, Torques, Trajectory, MAX_PROJECTIONS,
+};
 use crate::inverse_dynamics_derivatives::{
-    mass_matrix_at, state_tangent_pass, tangent_pass, TangentModel, TangentTerms, NPARAM, NSTATE,
+    mass_matrix_at, seeded_state, state_tangent_pass, tangent_pass, TangentModel, TangentTerms,
+    NPARAM, NSTATE,
 };
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
 use crate::linalg::factor_in_place;
 use crate::mass_matrix::mass_matrix_into;
-use crate::model::{Model, NQ, NTOE, NU};
+use crate::model::{Model, NQ, NTOE, NU, TOE_NAMES};
 use crate::tangent::Tangent;
 
 /// 12 x P: the derivatives of 12 values along the P directions.
@@ -68,8 +79,13 @@ pub struct Wrt {
     /// in the order of the set).
     pub points: bool,
     /// The targets of the joint rows, in the order of the set: a [`Constraint::Lock`]'s
-    /// angle (1 column), a harmonic [`JointPath`]'s offset, amplitude, omega and phase (4).
+    /// angle (1 column), a harmonic [`JointPath`]'s offset, amplitude, omega and phase (4),
+    /// a tabulated one's knot angles then knot rates (2 per knot).
     pub targets: bool,
+    /// The numbers of a toe-force law ([`Torques::ToeForce`]): its force series' sine and
+    /// cosine coefficients, the reference's start CoM and velocity, the gains
+    /// ([`crate::drive_derivatives::law_directions`]); none for another drive.
+    pub law: bool,
     /// The end time `t_end` (1 column), at a fixed number of steps.
     pub t_end: bool,
 }
@@ -87,6 +103,8 @@ pub struct Columns {
     pub points: Option<(usize, usize)>,
     /// First column of the joint rows' targets and their number.
     pub targets: Option<(usize, usize)>,
+    /// First column of the toe-force law's numbers and their number.
+    pub law: Option<(usize, usize)>,
     /// The column of the end time.
     pub t_end: Option<usize>,
     /// Number of columns.
@@ -94,7 +112,7 @@ pub struct Columns {
 }
 
 impl Columns {
-    fn new(wrt: Wrt, n_torques: usize, n_points: usize, n_targets: usize) -> Self {
+    fn new(wrt: Wrt, n_torques: usize, n_points: usize, n_targets: usize, n_law: usize) -> Self {
         let mut k = 0;
         let mut take = |on: bool, n: usize| {
             if on {
@@ -109,6 +127,7 @@ impl Columns {
         let params = take(wrt.params, NPARAM);
         let points = take(wrt.points, n_points).map(|c| (c, n_points));
         let targets = take(wrt.targets, n_targets).map(|c| (c, n_targets));
+        let law = take(wrt.law, n_law).map(|c| (c, n_law));
         let t_end = take(wrt.t_end, 1);
         Columns {
             x0,
@@ -116,6 +135,7 @@ impl Columns {
             params,
             points,
             targets,
+            law,
             t_end,
             total: k,
         }
@@ -161,16 +181,22 @@ pub struct RunSensitivities {
     pub landing: Option<(V2, Vec<f64>)>,
 }
 
-/// The torque entries of `torques` that are directions, or an error for a torque law
-/// that is not a function of time alone.
-fn torque_entries(torques: &Torques) -> Result<usize> {
+/// The torque entries of `torques` that are directions: the values of a table, of a
+/// per-stage table, of a constant, or of a toe-force law's feed-forward; an error for
+/// applied toe forces.
+pub fn torque_entries(torques: &Torques) -> Result<usize> {
     match torques {
         Torques::Zero => Ok(0),
         Torques::Constant(_) => Ok(NU),
         Torques::Table { values, .. } => Ok(values.len() * NU),
-        _ => Err(Error::arg(
+        Torques::Stages(rows) => Ok(rows.len() * NU),
+        Torques::ToeForce(law) => match law.swing() {
+            None => Ok(0),
+            Some(sw) => torque_entries(sw.feedforward()),
+        },
+        Torques::Loaded(..) => Err(Error::arg(
             "torques",
-            "run sensitivities need zero, constant or tabulated joint torques (a function of time alone)",
+            "run sensitivities are not available with forces applied at the toes",
         )),
     }
 }
@@ -184,7 +210,10 @@ fn target_count(c: &Constraint) -> Option<usize> {
             path: JointPath::Harmonic { .. },
             ..
         } => Some(4),
-        Constraint::Path { .. } => Some(0),
+        Constraint::Path {
+            path: JointPath::Table(tab),
+            ..
+        } => Some(2 * tab.knots().0.len()),
     }
 }
 
@@ -222,7 +251,19 @@ fn target_terms(set: &ConstraintSet, off: usize, t: f64) -> Vec<(usize, usize, f
                 out.push((r, col + 3, -a * sn, -a * w * cs, a * w * w * sn));
                 col += 4;
             }
-            _ => {}
+            Constraint::Path {
+                path: JointPath::Table(tab),
+                ..
+            } => {
+                let n = tab.knots().0.len();
+                for (i, rate, w) in hermite_weights(tab, t) {
+                    if w != [0.0; 4] {
+                        out.push((r, col + i + if rate { n } else { 0 }, w[0], w[1], w[2]));
+                    }
+                }
+                col += 2 * n;
+            }
+            Constraint::Toe { .. } => {}
         }
         r += c.rows();
     }
@@ -262,6 +303,9 @@ struct Replay<'a> {
     p_state_inertial: TangentModel<NSTATE>,
     /// Parameter-seeded tangent models (when the parameters are directions).
     p_param: Option<(TangentModel<NPARAM>, TangentModel<NPARAM>)>,
+    /// Evaluations made (the row of a per-stage torque table), counted as the
+    /// integrator's stepper counts them.
+    evals: usize,
 }
 
 /// The outer product `col row`.
@@ -278,12 +322,13 @@ impl Replay<'_> {
         self.cols.total
     }
 
-    /// u(t) and du/d(directions), the stage time carrying derivatives `dt`.
-    fn torque_tangent(&self, t: f64, dt: &Row) -> (VecU, TanU) {
+    /// u(t) of the time-based torques `torques` (the phase's, or a swing law's
+    /// feed-forward) and du/d(directions), the stage time carrying derivatives `dt`.
+    fn torque_tangent(&self, torques: &Torques, t: f64, dt: &Row) -> (VecU, TanU) {
         let p = dt.len();
-        let u = self.torques.at(t);
+        let u = torques.at(t);
         let mut du = TanU::zeros(p);
-        let (slope, weights): (VecU, [(usize, f64); 2]) = match self.torques {
+        let (slope, weights): (VecU, [(usize, f64); 2]) = match torques {
             Torques::Constant(_) => (VecU::zeros(), [(0, 1.0), (0, 0.0)]),
             Torques::Table { times, values } => {
                 let n = times.len();
@@ -332,7 +377,7 @@ impl Replay<'_> {
                         phase,
                         ..
                     } => amplitude * omega * omega * omega * (omega * t + phase).sin(),
-                    JointPath::Table(_) => 0.0, // refused before the replay when t moves
+                    JointPath::Table(tab) => hermite_jerk(tab, t),
                 };
                 g[r] = thddd + 2.0 * self.w * thdd + self.w * self.w * thd;
                 any = true;
@@ -342,28 +387,101 @@ impl Replay<'_> {
         any.then_some(g)
     }
 
+    /// The torques of the evaluation at `s` that are not a toe-force law's own stance
+    /// torques, with their derivatives: `(u, du, d tau_S)` (`d tau_S`: a swing law's spine
+    /// servo, None without one). For a toe-force law `u` is not used (the law gives it).
+    fn given_torques(&self, s: &State) -> (VecU, TanU, Option<Row>) {
+        let p = self.p();
+        match self.torques {
+            Torques::Stages(rows) => {
+                let k = self.evals.min(rows.len() - 1);
+                let mut du = TanU::zeros(p);
+                if let Some((off, _)) = self.cols.torques {
+                    for j in 0..NU {
+                        du[(j, off + k * NU + j)] = 1.0;
+                    }
+                }
+                (VecU::from_column_slice(&rows[k]), du, None)
+            }
+            Torques::ToeForce(law) => match law.swing() {
+                None => (VecU::zeros(), TanU::zeros(p), None),
+                Some(sw) => {
+                    let (_, mut du) = self.torque_tangent(sw.feedforward(), s.t, &s.dt);
+                    let mut ds = Row::zeros(p);
+                    let mut spine = false;
+                    for sv in sw.servos() {
+                        // tau = k_p (theta(t) - q) + k_d (theta'(t) - qd)
+                        let (_, th1, th2) = sv.target.eval(s.t);
+                        let d: Row = -(s.dq.row(sv.dof) * sv.kp) - s.dqd.row(sv.dof) * sv.kd
+                            + &s.dt * (sv.kp * th1 + sv.kd * th2);
+                        if sv.dof == 3 {
+                            ds += d;
+                            spine = true;
+                        } else {
+                            let mut r = du.row_mut(sv.dof - 4);
+                            r += d;
+                        }
+                    }
+                    (VecU::zeros(), du, spine.then_some(ds))
+                }
+            },
+            other => {
+                let (u, du) = self.torque_tangent(other, s.t, &s.dt);
+                (u, du, None)
+            }
+        }
+    }
+
     fn eval(&mut self, s: &State) -> Result<Eval> {
-        let (u, du) = self.torque_tangent(s.t, &s.dt);
-        let d = constrained_dynamics_derivatives(
+        let (u_given, du, dspine) = self.given_torques(s);
+        self.evals += 1;
+        let law = match self.torques {
+            Torques::ToeForce(law) => Some(law.as_ref()),
+            _ => None,
+        };
+        // the value: the integrator's own evaluation
+        let (value, tau) = match law {
+            Some(law) => {
+                let (u, spine, acc) = law.evaluate_driven(
+                    self.model,
+                    self.set,
+                    s.t,
+                    &s.q,
+                    &s.qd,
+                    self.w,
+                    &mut self.ws,
+                )?;
+                let mut tau = generalized_torque(&u);
+                tau[3] = spine;
+                (Some((acc.qdd, acc.multipliers)), tau)
+            }
+            None => (None, generalized_torque(&u_given)),
+        };
+        let (d, row3) = constrained_derivatives_at(
             self.model,
             self.set,
             s.t,
             &s.q,
             &s.qd,
-            &u,
+            &tau,
             self.w,
+            dspine.is_some(),
             &mut self.ws,
         )?;
         let mut dqdd = d.qdd_dq * &s.dq + d.qdd_dqd * &s.dqd + d.qdd_du * &du;
         let mut dmu = d.mu_dq * &s.dq + d.mu_dqd * &s.dqd + d.mu_du * &du;
+        if let Some(ds) = &dspine {
+            dqdd += outer(&row3.0, ds);
+            dmu += outer(&row3.1, ds);
+        }
         if let Some(off) = self.cols.params {
-            let (a, b) = constrained_dynamics_parameter_derivatives(
+            let (a, b) = constrained_parameter_derivatives_at(
                 self.model,
                 self.set,
                 s.t,
                 &s.q,
                 &s.qd,
-                &u,
+                &tau,
                 self.w,
                 &mut self.ws,
             )?;
@@ -421,12 +539,94 @@ impl Replay<'_> {
                 }
             }
         }
+        if let Some(law) = law {
+            self.law_correction(law, s, &d, &mut dqdd, &mut dmu)?;
+        }
+        let (qdd, mu) = value.unwrap_or((d.qdd, d.multipliers));
         Ok(Eval {
-            qdd: d.qdd,
-            mu: d.multipliers,
+            qdd,
+            mu,
             dqdd,
             dmu,
         })
+    }
+
+    /// The toe-force law's stance torques `u_s` move with the directions so that the
+    /// stance rows' multipliers stay at the desired force, half on each toe:
+    /// `dmu_sel + (dmu/du_s)_sel du_s = d lambda_des / 2`, solved for `du_s` (4 x P), which
+    /// then moves `qdd` and `mu` through their `u` columns. `dqdd`, `dmu` come in at fixed
+    /// stance torques.
+    fn law_correction(
+        &self,
+        law: &ToeForceLaw,
+        s: &State,
+        d: &ConstrainedDerivatives,
+        dqdd: &mut TanQ,
+        dmu: &mut TanQ,
+    ) -> Result<()> {
+        let p = self.p();
+        let (toes, [ra, rb]) = law.stance_rows(self.set)?;
+        let cols = [
+            2 * toes[0],
+            2 * toes[0] + 1,
+            2 * toes[1],
+            2 * toes[1] + 1,
+        ];
+        let sel = [ra, ra + 1, rb, rb + 1];
+        let (kp, kd) = law.gains();
+        let m = law.reference().mass;
+        // d lambda_des: the CoM feedback -m (k_p dr_G + k_d dv_G), the time, the law's numbers
+        let (tq, tqd, _) = seeded_state(&s.q, &s.qd, &VecQ::zeros());
+        let (rg, vg) = com_tangent(&self.p_state, &tq, &tqd);
+        let qcols = |t: &Tangent<NSTATE>, from: usize| -> nalgebra::SMatrix<f64, 1, NQ> {
+            nalgebra::SMatrix::<f64, 1, NQ>::from_fn(|_, k| t.d[from + k])
+        };
+        let mut dl = [Row::zeros(p), Row::zeros(p)];
+        for a in 0..2 {
+            let dr = qcols(&rg[a], 0) * &s.dq;
+            let dv = qcols(&vg[a], 0) * &s.dq + qcols(&vg[a], NQ) * &s.dqd;
+            dl[a] = dr * (-m * kp) - dv * (m * kd);
+        }
+        let (r, v) = (V2::new(rg[0].v, rg[1].v), V2::new(vg[0].v, vg[1].v));
+        let (rate, own) = desired_force_partials(law, s.t, r, v);
+        for a in 0..2 {
+            dl[a] += &s.dt * rate[a];
+        }
+        if let Some((off, n)) = self.cols.law {
+            for (k, col) in own.iter().enumerate().take(n) {
+                dl[0][off + k] += col.x;
+                dl[1][off + k] += col.y;
+            }
+        }
+        if let (Some(off), Some((_, px))) = (self.cols.params, self.p_param.as_ref()) {
+            let cst = |v: &VecQ| -> [Tangent<NPARAM>; NQ] {
+                std::array::from_fn(|i| Tangent::constant(v[i]))
+            };
+            let (rp, vp) = com_tangent(px, &cst(&s.q), &cst(&s.qd));
+            for a in 0..2 {
+                for j in 0..NPARAM {
+                    dl[a][off + j] -= m * (kp * rp[a].d[j] + kd * vp[a].d[j]);
+                }
+            }
+        }
+        let dm = Matrix4::from_fn(|i, j| d.mu_du[(sel[i], cols[j])]);
+        let lu = dm.lu();
+        for col in 0..p {
+            let rhs = Vector4::from_fn(|i, _| 0.5 * dl[i % 2][col] - dmu[(sel[i], col)]);
+            let us = lu.solve(&rhs).filter(|x| x.iter().all(|v| v.is_finite())).ok_or_else(|| {
+                Error::SingularConstraints(format!(
+                    "at t = {:.6} s the stance legs ({}, {}) cannot set the toe forces (their Jacobian is singular: a straight knee?)",
+                    s.t, TOE_NAMES[toes[0]], TOE_NAMES[toes[1]]
+                ))
+            })?;
+            for (j, &c) in cols.iter().enumerate() {
+                for i in 0..NQ {
+                    dqdd[(i, col)] += d.qdd_du[(i, c)] * us[j];
+                    dmu[(i, col)] += d.mu_du[(i, c)] * us[j];
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The rows, the factored M and the Schur complement at `(t, q, qd)` of `set`.
@@ -621,6 +821,7 @@ impl Replay<'_> {
             && k < MAX_PROJECTIONS
         {
             self.project(s)?;
+            self.evals -= 1; // the integrator re-evaluates the same stage (uncount)
             a = self.eval(s)?;
             k += 1;
         }
@@ -760,51 +961,55 @@ pub fn simulate_sensitivities(
     wrt: Wrt,
     impact_on_touchdown: bool,
 ) -> Result<RunSensitivities> {
-    let n_torques = torque_entries(torques)?;
+    simulate_with_sensitivities(model, set, q0, qd0, torques, opts, wrt, impact_on_touchdown)
+        .map(|(s, _)| s)
+}
+
+/// [`simulate_sensitivities`] and the run itself as [`simulate`] records it at every step
+/// (whatever `opts.record_every`).
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_with_sensitivities(
+    model: &Model,
+    set: &ConstraintSet,
+    q0: &VecQ,
+    qd0: &VecQ,
+    torques: &Torques,
+    opts: &SimOptions,
+    wrt: Wrt,
+    impact_on_touchdown: bool,
+) -> Result<(RunSensitivities, Trajectory)> {
+    torque_entries(torques)?;
     let mut rec = opts.clone();
     rec.record_every = 1;
     let tr = simulate(model, set, q0, qd0, torques, &rec)?;
-    let events = opts.touchdown || opts.liftoff;
-    let time_moves = events || wrt.t_end;
-    if time_moves
-        && set.items().iter().any(|c| {
-            matches!(
-                c,
-                Constraint::Path {
-                    path: JointPath::Table(_),
-                    ..
-                }
-            )
-        })
-    {
-        return Err(Error::arg(
-            "constraints",
-            "run sensitivities with events or with respect to t_end need harmonic joint trajectories (not tabulated ones)",
-        ));
-    }
+    sensitivities_of(model, set, q0, qd0, torques, opts, wrt, impact_on_touchdown, tr)
+}
+
+/// The replay of the run `tr` (recorded at every step) with its derivatives.
+#[allow(clippy::too_many_arguments)]
+fn sensitivities_of(
+    model: &Model,
+    set: &ConstraintSet,
+    q0: &VecQ,
+    qd0: &VecQ,
+    torques: &Torques,
+    opts: &SimOptions,
+    wrt: Wrt,
+    impact_on_touchdown: bool,
+    tr: Trajectory,
+) -> Result<(RunSensitivities, Trajectory)> {
+    let n_torques = torque_entries(torques)?;
     let n_points = 2 * set
         .items()
         .iter()
         .filter(|c| matches!(c, Constraint::Toe { .. }))
         .count();
     let n_targets = set.items().iter().filter_map(target_count).sum();
-    if wrt.targets
-        && set.items().iter().any(|c| {
-            matches!(
-                c,
-                Constraint::Path {
-                    path: JointPath::Table(_),
-                    ..
-                }
-            )
-        })
-    {
-        return Err(Error::arg(
-            "constraints",
-            "run sensitivities with respect to the targets need locks and harmonic joint trajectories (not tabulated ones)",
-        ));
-    }
-    let cols = Columns::new(wrt, n_torques, n_points, n_targets);
+    let n_law = match torques {
+        Torques::ToeForce(law) => law_directions(law),
+        _ => 0,
+    };
+    let cols = Columns::new(wrt, n_torques, n_points, n_targets, n_law);
     let p = cols.total;
     let span = opts.t_end - opts.t0;
     let n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
@@ -833,6 +1038,7 @@ pub fn simulate_sensitivities(
         p_state: TangentModel::constant(model),
         p_state_inertial,
         p_param,
+        evals: 0,
     };
     // the start state: unit derivatives along its own columns
     let mut s = State {
@@ -1003,7 +1209,7 @@ pub fn simulate_sensitivities(
             out.qd = qd_plus;
         }
     }
-    Ok(out)
+    Ok((out, tr))
 }
 
 /// The plastic impact of [`impact`] and its exact derivatives with respect to the state
@@ -1064,11 +1270,12 @@ pub fn impact_derivatives(
         w: 0.0,
         tol: f64::INFINITY,
         project: false,
-        cols: Columns::new(x0, 0, 0, 0),
+        cols: Columns::new(x0, 0, 0, 0, 0),
         ws: Workspace::default(),
         p_state: TangentModel::constant(model),
         p_state_inertial,
         p_param: None,
+        evals: 0,
     };
     let p = 2 * NQ;
     let mut s = State {

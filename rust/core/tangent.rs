@@ -64,6 +64,17 @@ impl<const N: usize> Tangent<N> {
         (Tangent { v: s, d: ds }, Tangent { v: c, d: dc })
     }
 
+    /// `1 / x` with its derivatives `-dx / x^2`.
+    #[inline]
+    pub fn recip(&self) -> Self {
+        let r = 1.0 / self.v;
+        let mut d = self.d;
+        for x in d.iter_mut() {
+            *x *= -r * r;
+        }
+        Tangent { v: r, d }
+    }
+
     /// `self * s` for a plain number `s`.
     #[inline]
     pub fn scale(&self, s: f64) -> Self {
@@ -161,5 +172,7 @@ mod tests {
         let g = (x - y).scale(3.0) + 1.0;
         assert_eq!(g.d, [3.0, -3.0]);
         assert_eq!((-g).d, [-3.0, 3.0]);
+        let r = y.recip(); // d(1/y)/dy = -1/y^2
+        assert!((r.v + 1.0 / 1.3).abs() < 1e-15 && (r.d[1] + 1.0 / (1.3 * 1.3)).abs() < 1e-15);
     }
 }

@@ -1,11 +1,11 @@
 //! `flexspine._core.simulate_sensitivities`: argument parsing and the arrays of the run
 //! sensitivities; the derivatives are the core's (`flexspine_core::sensitivity`).
 
-use flexspine_core::integrator::{EventKind, SimOptions};
+use flexspine_core::integrator::{EventKind, SimOptions, Torques, Trajectory};
 use flexspine_core::inverse_dynamics_derivatives::NPARAM;
 use flexspine_core::sensitivity::{
-    impact_derivatives as impact_derivatives_core, simulate_sensitivities as core_sensitivities,
-    ImpactDerivatives, RunSensitivities, Wrt,
+    impact_derivatives as impact_derivatives_core, simulate_with_sensitivities, ImpactDerivatives,
+    RunSensitivities, Wrt,
 };
 use flexspine_core::{NQ, NU, TOE_NAMES};
 use numpy::PyArrayDyn;
@@ -16,7 +16,10 @@ use rayon::prelude::*;
 
 use crate::convert::{common_batch, to_numpy, StateArg};
 use crate::errors::{arg_error, guarded, to_py};
-use crate::{labelled, parse_constraints, parse_event_toes, parse_torques, row, PyModel};
+use crate::{
+    labelled, parse_constraints, parse_drive, parse_event_toes, parse_torques, row,
+    trajectory_dict, PyModel,
+};
 
 /// The number of entries of a direction of shape `tail`.
 fn n_of(tail: &[usize]) -> usize {
@@ -34,9 +37,12 @@ fn block(m: &[f64], rows: usize, p: usize, from: usize, n: usize) -> Vec<f64> {
 
 /// The exact derivatives of the final state of one simulated phase (see
 /// `flexspine.Robot.simulate_sensitivities`): a dict of arrays, or a list of them for a
-/// stack of start states (the runs in parallel).
+/// stack of start states (the runs in parallel). `drive` (a drive spec of
+/// `Model.simulate_driven`: per-stage torques or a toe-force law) replaces the torque
+/// table; with `trajectory`, each record is a pair `(record, run)`, `run` the dict of
+/// `Model.simulate` of the same run recorded at every step.
 #[pyfunction]
-#[pyo3(signature = (model, q0, qd0, constraints=None, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, touchdown=false, liftoff=false, event_toes=None, project=true, constraint_tol=1e-6, energy_tol=1e-2, wrt=None, impact=false))]
+#[pyo3(signature = (model, q0, qd0, constraints=None, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, touchdown=false, liftoff=false, event_toes=None, project=true, constraint_tol=1e-6, energy_tol=1e-2, wrt=None, impact=false, drive=None, trajectory=false))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn simulate_sensitivities<'py>(
     py: Python<'py>,
@@ -58,10 +64,20 @@ pub(crate) fn simulate_sensitivities<'py>(
     energy_tol: f64,
     wrt: Option<Vec<String>>,
     impact: bool,
+    drive: Option<&Bound<'py, PyAny>>,
+    trajectory: bool,
 ) -> PyResult<PyObject> {
     guarded(|| {
         let set = parse_constraints(constraints)?;
-        let torques = parse_torques(torque_times, torque_values)?;
+        let torques = match drive {
+            Some(d) if !d.is_none() => {
+                if torque_times.is_some() || torque_values.is_some() {
+                    return Err(arg_error("torques", "give a torque table or a drive, not both"));
+                }
+                parse_drive(d)?
+            }
+            _ => parse_torques(torque_times, torque_values)?,
+        };
         let toes = parse_event_toes(event_toes)?;
         let mut w = Wrt::default();
         for name in wrt.unwrap_or_else(|| {
@@ -71,6 +87,7 @@ pub(crate) fn simulate_sensitivities<'py>(
                 "params".into(),
                 "points".into(),
                 "targets".into(),
+                "law".into(),
                 "t_end".into(),
             ]
         }) {
@@ -80,8 +97,9 @@ pub(crate) fn simulate_sensitivities<'py>(
                 "params" => w.params = true,
                 "points" => w.points = true,
                 "targets" => w.targets = true,
+                "law" => w.law = true,
                 "t_end" => w.t_end = true,
-                other => return Err(arg_error("wrt", format!("unknown direction {other:?}; expected any of 'x0', 'torques', 'params', 'points', 'targets', 't_end'"))),
+                other => return Err(arg_error("wrt", format!("unknown direction {other:?}; expected any of 'x0', 'torques', 'params', 'points', 'targets', 'law', 't_end'"))),
             }
         }
         let opts = SimOptions {
@@ -104,11 +122,12 @@ pub(crate) fn simulate_sensitivities<'py>(
         let batch = common_batch(&[&qa, &va])?;
         let (qs, vs) = (qa.slice()?, va.slice()?);
         let m = &model.inner;
-        let runs: Vec<flexspine_core::Result<RunSensitivities>> = py.allow_threads(|| {
+        type Run = flexspine_core::Result<(RunSensitivities, Trajectory)>;
+        let runs: Vec<Run> = py.allow_threads(|| {
             (0..batch.unwrap_or(1))
                 .into_par_iter()
                 .map(|i| {
-                    core_sensitivities(
+                    simulate_with_sensitivities(
                         m,
                         &set,
                         &row(qs, i),
@@ -121,17 +140,24 @@ pub(crate) fn simulate_sensitivities<'py>(
                 })
                 .collect()
         });
+        let one = |(s, tr): (RunSensitivities, Trajectory)| -> PyResult<PyObject> {
+            let rec = record(py, s, "q0", &torques)?;
+            Ok(if trajectory {
+                (rec, trajectory_dict(py, tr)?).into_pyobject(py)?.into_any().unbind()
+            } else {
+                rec.into_any().unbind()
+            })
+        };
         if batch.is_none() {
             let s = runs.into_iter().next().expect("one run").map_err(to_py)?;
-            return Ok(record(py, s, "q0")?.into_any().unbind());
+            return one(s);
         }
         let list = PyList::empty(py);
         for (i, r) in runs.into_iter().enumerate() {
             let what = format!("initial state {i}");
             let s = r.map_err(|e| labelled(py, e, &what))?;
             list.append(
-                record(py, s, "q0")
-                    .map_err(|e| PyValueError::new_err(format!("{what}: {}", e.value(py))))?,
+                one(s).map_err(|e| PyValueError::new_err(format!("{what}: {}", e.value(py))))?,
             )?;
         }
         Ok(list.into_any().unbind())
@@ -139,7 +165,12 @@ pub(crate) fn simulate_sensitivities<'py>(
 }
 
 /// The dict of one run's sensitivities.
-fn record<'py>(py: Python<'py>, s: RunSensitivities, name: &str) -> PyResult<Bound<'py, PyDict>> {
+fn record<'py>(
+    py: Python<'py>,
+    s: RunSensitivities,
+    name: &str,
+    torques: &Torques,
+) -> PyResult<Bound<'py, PyDict>> {
     let p = s.columns.total;
     // row-major copies of the 24 x P Jacobians
     let flat = |x: &nalgebra::DMatrix<f64>| -> Vec<f64> {
@@ -198,6 +229,16 @@ fn record<'py>(py: Python<'py>, s: RunSensitivities, name: &str) -> PyResult<Bou
     }
     if let Some((o, n)) = c.targets {
         blocks.push(("targets", o, vec![n]));
+    }
+    if let (Some((o, _)), Torques::ToeForce(law)) = (c.law, torques) {
+        // the law's numbers: force series (sine, cosine: harmonics x (x, y)), r0, v0, gains
+        let f = &law.reference().force;
+        let (hs, hc) = (f.sin().len(), f.cos().len());
+        blocks.push(("law_sin", o, vec![hs, 2]));
+        blocks.push(("law_cos", o + 2 * hs, vec![hc, 2]));
+        blocks.push(("law_r0", o + 2 * (hs + hc), vec![2]));
+        blocks.push(("law_v0", o + 2 * (hs + hc) + 2, vec![2]));
+        blocks.push(("law_gains", o + 2 * (hs + hc) + 4, vec![2]));
     }
     if let Some(o) = c.t_end {
         blocks.push(("t_end", o, vec![]));
