@@ -12,6 +12,7 @@ import pytest
 
 import flexspine as fs
 from flexspine import JointLock, JointTrajectory, ToeContact
+from flexspine.stance import Servo, stance_drive
 
 RTOL = 1e-6
 PARAMS = fs._core.PARAMETER_NAMES
@@ -412,3 +413,202 @@ def test_impact_derivatives_match_central_differences_of_the_impact(robot):
     assert stacked[0].shape == (2, 12, 12) and np.array_equal(stacked[1][0], dv_dqd)
     with pytest.raises(fs.ConstraintError):
         robot.impact_derivatives(q + 0.01, qd, cons)          # q off the held toe's point
+
+
+# ------------------------------------------------------------------ drives and tabulated joint paths
+def fd_columns(final, n, h):
+    """Central differences of ``final(k, d)`` (the final state with direction k moved by d)."""
+    return np.array([(final(k, h) - final(k, -h)) / (2 * h) for k in range(n)]).T
+
+
+def law_takeoff(robot):
+    """The planner's drive: hind toes held under the toe-force law (CoM feedback on a
+    reference that is not the robot's own start), front legs locked, a harmonic spine."""
+    q0 = stance_pose(robot)
+    p = robot.toe_positions(q0)
+    cons = [ToeContact("BL", p[2]), ToeContact("BR", p[3])] + [JointLock(k, q0[k]) for k in range(4, 8)]
+    cons.append(JointTrajectory.harmonic(3, offset=q0[3] + 0.02, amplitude=-0.02, omega=12.0, phase=0.0))
+    m, g = robot.total_mass, robot.g
+    force = (9.0, [[150.0, 1.2 * m * g], [20.0, -30.0]], [[0.0, 0.0], [10.0, 5.0]])
+    drive = stance_drive(force, robot.com(q0) + np.array([0.003, -0.002]), [0.02, 0.0], 1.02 * m, g,
+                         stance=("BL", "BR"), kp=400.0, kd=30.0)
+    kw = dict(t_end=0.08, dt=2.1e-3, constraints=cons, torques=drive, constraint_tol=1e-3, energy_tol=np.inf)
+    return q0, np.zeros(12), kw
+
+
+def moved_drive(drive, block, k, d):
+    dr = list(drive)
+    sn, cs = np.array(dr[2], float), np.array(dr[3], float)
+    r0, v0 = np.array(dr[4], float), np.array(dr[5], float)
+    {"law_sin": sn, "law_cos": cs, "law_r0": r0, "law_v0": v0}.get(block, np.zeros(2)).flat[k] += d
+    dr[2], dr[3], dr[4], dr[5] = sn, cs, r0, v0
+    if block == "law_gains":
+        dr[8 + k] += d
+    return tuple(dr)
+
+
+def final_of(robot, q0, qd0, kw):
+    def final(**over):
+        return robot.simulate_sensitivities(q0, qd0, wrt=(), **{**kw, **over}).x
+    return final
+
+
+def central_t_end(final, t_end, h=1e-5):
+    """d final / d t_end by central differences (the runs keep their number of steps:
+    (t_end +- h) / dt stays off an integer, and no stage time crosses a table's knot)."""
+    return (final(t_end=t_end + h) - final(t_end=t_end - h)) / (2 * h)
+
+
+def test_a_takeoff_under_the_toe_force_law_matches_central_differences(robot):
+    q0, qd0, kw = law_takeoff(robot)
+    tr, s = robot.simulate(q0, qd0, sensitivities=True, **kw)
+    assert np.array_equal(s.x, np.concatenate([tr.q[-1], tr.qd[-1]]))       # the replay is the run, to the bit
+    assert np.allclose(tr.toe_forces[-1, 2:].sum(axis=0), tr.toe_forces[-1, 2] * 2)
+    final = final_of(robot, q0, qd0, kw)
+    h = 1e-6
+
+    def x0(k, d):
+        e = np.zeros(24)
+        e[k] = d
+        return final(q0=q0 + e[:12], qd0=qd0 + e[12:]) if False else \
+            robot.simulate_sensitivities(q0 + e[:12], qd0 + e[12:], wrt=(), **kw).x
+    assert rel(s.dx["x0"], fd_columns(x0, 24, h)) <= RTOL
+    drive = kw["torques"]
+    for block, n, step in (("law_sin", 4, 1e-4), ("law_cos", 4, 1e-4), ("law_r0", 2, 1e-6), ("law_v0", 2, 1e-6),
+                           ("law_gains", 2, 1e-4)):
+        fd = fd_columns(lambda k, d: final(torques=moved_drive(drive, block, k, d)), n, step)
+        assert rel(s.dx[block].reshape(24, n), fd) <= RTOL, block
+    p = robot.to_dict()
+
+    def param(k, d):
+        name = PARAMS[k]
+        step = 1e-6 * max(1.0, abs(p[name]))
+        return robot.replace(**{name: p[name] + d * step}).simulate_sensitivities(q0, qd0, wrt=(), **kw).x / step
+    assert rel(s.dx["params"], fd_columns(param, 18, 1.0)) <= RTOL
+    cons = kw["constraints"]
+
+    def point(k, d):
+        i, a = divmod(k, 2)
+        pt = np.array(cons[i].point, float)
+        pt[a] += d
+        return final(constraints=cons[:i] + [ToeContact(cons[i].toe, pt)] + cons[i + 1:])
+    assert rel(s.dx["points"].reshape(24, 4), fd_columns(point, 4, h)) <= RTOL
+    assert rel(s.dx["t_end"], central_t_end(final, kw["t_end"])) <= RTOL
+
+
+def swing_rows(q, qd, dofs, t1, span):
+    """Tabulated joint paths from (q, qd) at t = 0 to a bent pose at t1, held after: the
+    stride's swing legs (a knot inside the run)."""
+    out = []
+    for j in dofs:
+        out.append(JointTrajectory.table(j, [0.0, t1, t1 + span], [q[j], q[j] + 0.15, q[j] + 0.1],
+                                         [qd[j], 0.5, 0.0]))
+    return out
+
+
+def test_a_stride_stance_with_swing_paths_and_servos_matches_central_differences(robot):
+    """The front pair under the toe-force law, the BR leg on tabulated joint paths (a knot
+    inside the run), the BL leg and the spine on PD servos, a feed-forward table."""
+    q0 = np.array([0, .5, -0.05, 0.2, 10 * np.pi / 9, 7 * np.pi / 9, 10 * np.pi / 9, 7 * np.pi / 9,
+                   -1.9, -0.8, -1.9, -0.8])
+    q0[1] -= robot.toe_positions(q0)[0, 1]
+    qd0 = np.zeros(12)
+    qd0[[10, 11]] = [0.4, -0.3]
+    P = robot.toe_positions(q0)
+    cons = [ToeContact("FL", P[0]), ToeContact("FR", P[1])] + swing_rows(q0, qd0, (10, 11), 0.031, 0.2)
+    servos = [Servo(JointTrajectory.harmonic(3, offset=0.2, amplitude=0.05, omega=10.0), 80.0, 4.0),
+              Servo.hold(8, q0[8] + 0.05, 300.0, 10.0), Servo.hold(9, q0[9], 200.0, 8.0)]
+    ff = (np.array([0.0, 0.023, 0.1]), np.array([[0, 0, 0, 0, 1.0, -2.0, 0, 0], [0, 0, 0, 0, 3.0, 1.0, 0, 0],
+                                                  [0, 0, 0, 0, -1.0, 0.5, 0, 0]]))
+    m, g = robot.total_mass, robot.g
+    drive = stance_drive((8.0, [[-60.0, 1.1 * m * g]], [[5.0, 0.0]]), robot.com(q0), [0.1, 0.0], m, g,
+                         stance=("FL", "FR"), kp=100.0, kd=20.0, servos=servos, feedforward=ff)
+    kw = dict(t_end=0.06, dt=1.6e-3, constraints=cons, torques=drive, constraint_tol=1e-3, energy_tol=np.inf)
+    s = robot.simulate_sensitivities(q0, qd0, wrt=("x0", "torques", "targets", "t_end"), **kw)
+    assert s.dx["torques"].shape == (24, 3, 8) and s.dx["targets"].shape == (24, 12)
+    final = final_of(robot, q0, qd0, kw)
+
+    def x0(k, d):
+        e = np.zeros(24)
+        e[k] = d
+        return robot.simulate_sensitivities(q0 + e[:12], qd0 + e[12:], wrt=(), **kw).x
+    assert rel(s.dx["x0"], fd_columns(x0, 24, 1e-6)) <= RTOL
+
+    def ff_entry(k, d):                               # the BL, BR columns (the stance legs' are the law's own)
+        v = ff[1].copy()
+        v[k // 4, 4 + k % 4] += d
+        return final(torques=stance_drive((8.0, [[-60.0, 1.1 * m * g]], [[5.0, 0.0]]), robot.com(q0), [0.1, 0.0],
+                                          m, g, stance=("FL", "FR"), kp=100.0, kd=20.0, servos=servos,
+                                          feedforward=(ff[0], v)))
+    fd = fd_columns(ff_entry, 12, 1e-5).reshape(24, 3, 4)
+    assert rel(s.dx["torques"][:, :, 4:], fd) <= RTOL
+    assert np.abs(s.dx["torques"][:, :, :4]).max() <= 1e-9 * np.abs(fd).max()
+
+    def knot(k, d):
+        i, rest = divmod(k, 6)
+        c = cons[2 + i]
+        t, y, yd = (np.array(v, float) for v in c.params)
+        (y if rest < 3 else yd)[rest % 3] += d
+        return final(constraints=cons[:2 + i] + [JointTrajectory.table(c.joint, t, y, yd)] + cons[3 + i:])
+    assert rel(s.dx["targets"], fd_columns(knot, 12, 1e-6)) <= RTOL
+    assert rel(s.dx["t_end"], central_t_end(final, kw["t_end"])) <= RTOL
+
+
+def test_a_flight_on_tabulated_swing_paths_through_touchdown_and_impact(robot):
+    q0, qd0, kw = flight(robot)
+    cons = swing_rows(q0, qd0, (8, 9), 0.04, 0.3)
+    kw = {**kw, "constraints": cons, "constraint_tol": 1e-3}
+    s = robot.simulate_sensitivities(q0, qd0, impact=True, wrt=("x0", "targets", "t_end"), **kw)
+    assert s.event == "touchdown" and s.event_time > 0.04          # the run crosses the inner knot
+    fd = central(robot, q0, qd0, kw, impact=True, blocks=("x0", "t_end"), eps=1e-5)
+
+    def knot(k, d):
+        i, rest = divmod(k, 6)
+        c = cons[i]
+        t, y, yd = (np.array(v, float) for v in c.params)
+        (y if rest < 3 else yd)[rest % 3] += d
+        moved = cons[:i] + [JointTrajectory.table(c.joint, t, y, yd)] + cons[i + 1:]
+        tr = robot.simulate(q0, qd0, **{**kw, "constraints": moved})
+        toe = fs.constraints.toe_index(tr.event_toe)
+        landed = moved + [ToeContact(tr.event_toe, robot.toe_positions(tr.q[-1])[toe])]
+        ve = robot.impact(tr.q[-1], tr.qd[-1], landed, t=tr.event_time, tolerance=1e-3)
+        return np.concatenate([tr.q[-1], ve, [tr.event_time]])
+    both = fd_columns(knot, 12, 1e-6)
+    fd["targets"] = (both[:24], both[24])
+    check(s, fd, floors={"t_end": 1e-3})
+
+
+def test_a_per_stage_torque_table_replays_the_law_and_its_derivatives(robot):
+    """The take-off law's torques of every evaluation (stage_u) replayed open loop: the same
+    run, and the derivative along the stage table against central differences along a few
+    random directions of the (1 + 4 n) x 8 table."""
+    q0, qd0, kw = law_takeoff(robot)
+    tr, law = robot.simulate(q0, qd0, sensitivities=("x0",), **kw)
+    stages = tr.stage_u
+    kw2 = {**kw, "torques": ("stages", stages)}
+    tr2, s = robot.simulate(q0, qd0, sensitivities=("x0", "torques"), **kw2)
+    assert s.dx["torques"].shape == (24,) + stages.shape
+    assert np.allclose(s.x, law.x, rtol=0, atol=1e-9)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        e = rng.standard_normal(stages.shape)
+        h = 1e-4
+        fd = (final_of(robot, q0, qd0, kw2)(torques=("stages", stages + h * e))
+              - final_of(robot, q0, qd0, kw2)(torques=("stages", stages - h * e))) / (2 * h)
+        assert rel(np.tensordot(s.dx["torques"], e, axes=2), fd) <= RTOL
+    # open loop, the start state moves the run differently than under the feedback law
+    assert rel(s.dx["x0"], law.dx["x0"]) > 1e-3
+
+
+def test_the_law_run_maps_constraint_preserving_perturbations_to_constraint_preserving_ones(robot):
+    q0, qd0, kw = law_takeoff(robot)
+    kw = {**kw, "dt": 5e-4, "t_end": 0.04}
+    s = robot.simulate_sensitivities(q0, qd0, wrt=("x0",), **kw)
+    cons = kw["constraints"][:-1]                  # the rows of the toes and locks (the spine path moves in t)
+    c0 = linearised_constraints(robot, cons, q0, qd0)
+    c1 = linearised_constraints(robot, cons, s.q, s.qd)
+    _, sv, vt = np.linalg.svd(c0)
+    tangent = vt[len(sv[sv > 1e-9 * sv[0]]):].T
+    image = s.dx["x0"] @ tangent
+    worst = np.abs(c1 @ image).max(axis=0) / (np.linalg.norm(c1, 2) * np.linalg.norm(image, axis=0))
+    assert worst.max() <= 1e-9, worst.max()

@@ -1802,6 +1802,8 @@ class Robot:
         def one(pair: Any) -> Tuple[Trajectory, RunSensitivities]:
             d, run = pair
             tr = Trajectory._from_core(run, cons)
+            if len(run.get("stage_u", ())):  # a toe-force law's torques of every evaluation (as the take-off plan keeps them)
+                object.__setattr__(tr, "stage_u", run["stage_u"])
             if "touchdown" in events:       # a free toe that never rose above the ground is not armed
                 tr = tr._checked_for_touchdown(self, toes)
             return tr, RunSensitivities._from_core(d, tr.infeasible_reason, tr.ground_pulls)
