@@ -409,3 +409,54 @@ def test_constrained_parameter_derivatives_match_central_differences(w):
     st = robot.constrained_dynamics_parameter_derivatives(np.stack([q, q]), np.stack([qd, qd]), np.stack([u, u]), cons,
                                                           stabilization=w, tolerance=np.inf)
     assert np.array_equal(st[0][1], dqdd) and np.array_equal(st[1][0], dmu)
+
+
+def test_out_arrays_are_written_in_place_and_checked():
+    """``out=`` as numpy's: the caller's arrays hold the same bits as new ones and are the
+    ones returned; a wrong count, shape, dtype, layout or a shared array is a ValueError
+    naming it."""
+    from flexspine import ToeContact
+
+    robot = fs.Robot.bqr3(k_s=50.0)
+    rng = np.random.default_rng(11)
+    Q, V, A = (rng.uniform(-1, 1, (7, 12)) for _ in range(3))
+    U = rng.uniform(-10, 10, (7, 8))
+    q = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+    held = [ToeContact("BL", robot.toe_positions(q)[2])]
+    calls = [
+        (robot.inverse_dynamics_derivatives, (Q, V, A), {}),
+        (robot.forward_dynamics_derivatives, (Q, V, U), {}),
+        (robot.inverse_dynamics_parameter_derivatives, (Q, V, A), {}),
+        (robot.forward_dynamics_parameter_derivatives, (Q, V, U), {}),
+        (robot.mass_matrix_derivative, (Q, V), {}),
+        (robot.constrained_dynamics_derivatives, (q, V[0], U[0], held), {}),
+        (robot.constrained_dynamics_parameter_derivatives, (q, V[0], U[0], held), {}),
+    ]
+    for f, args, kw in calls:
+        new = f(*args, **kw)
+        many = isinstance(new, tuple)
+        outs = tuple(np.full_like(a, np.nan) for a in (new if many else (new,)))
+        got = f(*args, out=outs if many else outs[0], **kw)
+        for a, b, o in zip(got if many else (got,), new if many else (new,), outs):
+            assert a is o and np.array_equal(a, b), f.__name__
+        if many:
+            with pytest.raises(ValueError, match=r"out\[0\]"):          # float32
+                f(*args, out=(outs[0].astype(np.float32),) + outs[1:], **kw)
+            with pytest.raises(ValueError, match=r"out\[1\]"):          # one array twice
+                f(*args, out=(outs[0], outs[0]) + outs[2:], **kw)
+            with pytest.raises(ValueError, match="out"):
+                f(*args, out=outs[:-1], **kw)
+            with pytest.raises(ValueError, match="out"):
+                f(*args, out=outs[0], **kw)
+        else:
+            with pytest.raises(ValueError, match="out"):
+                f(*args, out=outs[0][..., :-1], **kw)
+            with pytest.raises(ValueError, match="out"):                # not C-contiguous
+                f(*args, out=np.asfortranarray(outs[0]) if outs[0].ndim > 1 and outs[0].shape[0] > 1
+                  else outs[0][::-1], **kw)
+    # an output that is also an input
+    big = np.zeros((7, 12, 12))
+    q_in = big.reshape(-1)[:84].reshape(7, 12)
+    q_in[:] = Q
+    with pytest.raises(ValueError, match="out"):
+        robot.mass_matrix_derivative(q_in, V, out=big)

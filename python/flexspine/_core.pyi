@@ -50,22 +50,23 @@ class Model:
         self, q: _Array, qd: _Array, u: _Array, toe_forces: Optional[_Array] = None, out: Optional[_Array] = None
     ) -> _Array: ...
     def inverse_dynamics_derivatives(
-        self, q: _Array, qd: _Array, qdd: _Array, toe_forces: Optional[_Array] = None
+        self, q: _Array, qd: _Array, qdd: _Array, toe_forces: Optional[_Array] = None, out: Any = None
     ) -> Tuple[_Array, _Array, _Array]: ...
     def forward_dynamics_derivatives(
-        self, q: _Array, qd: _Array, u: _Array, toe_forces: Optional[_Array] = None
+        self, q: _Array, qd: _Array, u: _Array, toe_forces: Optional[_Array] = None, out: Any = None
     ) -> Tuple[_Array, _Array, _Array]: ...
     def parameter_derivatives(
-        self, forward: bool, q: _Array, qd: _Array, x: _Array, toe_forces: Optional[_Array] = None
+        self, forward: bool, q: _Array, qd: _Array, x: _Array, toe_forces: Optional[_Array] = None,
+        out: Any = None,
     ) -> _Array: ...
-    def mass_matrix_derivative(self, q: _Array, v: _Array) -> _Array: ...
+    def mass_matrix_derivative(self, q: _Array, v: _Array, out: Any = None) -> _Array: ...
     def constrained_dynamics_parameter_derivatives(
         self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,
-        stabilization: float = 0.0, tolerance: float = 1e-6,
+        stabilization: float = 0.0, tolerance: float = 1e-6, out: Any = None,
     ) -> Tuple[_Array, _Array]: ...
     def constrained_dynamics_derivatives(
         self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,
-        stabilization: float = 0.0, tolerance: float = 1e-6,
+        stabilization: float = 0.0, tolerance: float = 1e-6, out: Any = None,
     ) -> Tuple[_Array, _Array, _Array, _Array, _Array, _Array]: ...
     def constrained_dynamics(
         self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,

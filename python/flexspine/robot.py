@@ -1368,7 +1368,9 @@ class Robot:
         return trajs
 
     # ----------------------------------------------------- exact derivatives (eq. 8)
-    def inverse_dynamics_derivatives(self, q, qd, qdd, toe_forces=None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def inverse_dynamics_derivatives(self, q, qd, qdd, toe_forces=None,
+                                     out: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+                                     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact derivatives of :meth:`inverse_dynamics`: ``d tau / d(q, qd, qdd)``.
 
         ``tau = M(q) qdd + C(q, qd) + G(q) - sum_i J_i(q)^T lambda_i``, the spine spring
@@ -1382,6 +1384,10 @@ class Robot:
             The state and accelerations, as for :meth:`inverse_dynamics`.
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N] (default: none).
+        out : tuple of 3 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1403,9 +1409,12 @@ class Robot:
         (True, False)
         """
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.inverse_dynamics_derivatives(as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f)
+        return self._model.inverse_dynamics_derivatives(as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f,
+                                                        out)
 
-    def forward_dynamics_derivatives(self, q, qd, u=None, toe_forces=None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def forward_dynamics_derivatives(self, q, qd, u=None, toe_forces=None,
+                                     out: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+                                     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact derivatives of :meth:`forward_dynamics`: ``d qdd / d(q, qd, u)``.
 
         From ``ID(q, qd, FD(q, qd, u)) = B u``: ``dqdd/dq = -M^-1 dtau/dq``,
@@ -1420,6 +1429,10 @@ class Robot:
             Joint torques [N m] (default: zero).
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N] (default: none).
+        out : tuple of 3 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1444,7 +1457,7 @@ class Robot:
         q_arr = as_array("q", q)
         u_arr = np.zeros(q_arr.shape[:-1] + (8,)) if u is None else as_array("u", u)
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.forward_dynamics_derivatives(q_arr, as_array("qd", qd), u_arr, f)
+        return self._model.forward_dynamics_derivatives(q_arr, as_array("qd", qd), u_arr, f, out)
 
     def bias_derivatives(self, q, qd) -> Tuple[np.ndarray, np.ndarray]:
         """Exact ``d(C + G)/dq`` and ``dC/dqd`` (the spine spring included in G).
@@ -1476,7 +1489,8 @@ class Robot:
         dq, dqd, _ = self._model.inverse_dynamics_derivatives(q_arr, as_array("qd", qd), np.zeros(q_arr.shape), None)
         return dq, dqd
 
-    def inverse_dynamics_parameter_derivatives(self, q, qd, qdd, toe_forces=None) -> np.ndarray:
+    def inverse_dynamics_parameter_derivatives(self, q, qd, qdd, toe_forces=None,
+                                               out: Optional[np.ndarray] = None) -> np.ndarray:
         """Exact ``d tau / d(parameters)`` of :meth:`inverse_dynamics` (toe forces fixed).
 
         Columns in the order of :meth:`to_dict`'s keys: m_bB, m_bF, m1, m2, l_bB, l_bF, l1,
@@ -1490,6 +1504,10 @@ class Robot:
             The state and accelerations.
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N].
+        out : ndarray, optional
+            A float64 C-contiguous writeable array of the shape returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout raises
+            ValueError naming ``out``.
 
         Returns
         -------
@@ -1508,9 +1526,11 @@ class Robot:
         0.2
         """
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.parameter_derivatives(False, as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f)
+        return self._model.parameter_derivatives(False, as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f,
+                                                 out)
 
-    def forward_dynamics_parameter_derivatives(self, q, qd, u=None, toe_forces=None) -> np.ndarray:
+    def forward_dynamics_parameter_derivatives(self, q, qd, u=None, toe_forces=None,
+                                               out: Optional[np.ndarray] = None) -> np.ndarray:
         """Exact ``d qdd / d(parameters)`` of :meth:`forward_dynamics`: ``-M^-1 d tau/d(parameters)``.
 
         Columns as in :meth:`inverse_dynamics_parameter_derivatives`.
@@ -1523,6 +1543,10 @@ class Robot:
             Joint torques [N m] (default: zero).
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N].
+        out : ndarray, optional
+            A float64 C-contiguous writeable array of the shape returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout raises
+            ValueError naming ``out``.
 
         Returns
         -------
@@ -1543,10 +1567,11 @@ class Robot:
         q_arr = as_array("q", q)
         u_arr = np.zeros(q_arr.shape[:-1] + (8,)) if u is None else as_array("u", u)
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.parameter_derivatives(True, q_arr, as_array("qd", qd), u_arr, f)
+        return self._model.parameter_derivatives(True, q_arr, as_array("qd", qd), u_arr, f, out)
 
     def constrained_dynamics_derivatives(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
-                                         stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL
+                                         stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL,
+                                         out: Optional[Tuple[np.ndarray, ...]] = None
                                          ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                                     np.ndarray]:
         """Exact derivatives of :meth:`constrained_dynamics`: ``d(qdd, mu) / d(q, qd, u)``.
@@ -1571,6 +1596,10 @@ class Robot:
             Baumgarte natural frequency [rad/s].
         tolerance : float, default 1e-6
             Largest constraint error accepted in ``q``; ``math.inf`` turns the check off.
+        out : tuple of 6 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1601,9 +1630,9 @@ class Robot:
         """
         return self._model.constrained_dynamics_derivatives(
             as_array("q", q), as_array("qd", qd), as_array("u", u), specs(constraints), as_finite("t", t),
-            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance))
+            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance), out)
 
-    def mass_matrix_derivative(self, q, v) -> np.ndarray:
+    def mass_matrix_derivative(self, q, v, out: Optional[np.ndarray] = None) -> np.ndarray:
         """Exact ``d(M(q) v)/dq``: the derivative of the mass matrix contracted with ``v``.
 
         ``[..., i, k] = sum_j dM_ij/dq_k v_j``; with ``v = qdd`` it is the ``M qdd`` part of
@@ -1616,6 +1645,10 @@ class Robot:
             Generalised coordinates [m, rad].
         v : array_like, shape of q
             The vector M is applied to.
+        out : ndarray, optional
+            A float64 C-contiguous writeable array of the shape returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout raises
+            ValueError naming ``out``.
 
         Returns
         -------
@@ -1633,10 +1666,11 @@ class Robot:
         >>> D.shape, bool(D[:, :2].any())                # M does not depend on x_hB, y_hB
         ((12, 12), False)
         """
-        return self._model.mass_matrix_derivative(as_array("q", q), as_array("v", v))
+        return self._model.mass_matrix_derivative(as_array("q", q), as_array("v", v), out)
 
     def constrained_dynamics_parameter_derivatives(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
-                                                   stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL
+                                                   stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL,
+                                                   out: Optional[Tuple[np.ndarray, np.ndarray]] = None
                                                    ) -> Tuple[np.ndarray, np.ndarray]:
         """Exact ``d(qdd, mu) / d(parameters)`` of :meth:`constrained_dynamics`.
 
@@ -1658,6 +1692,10 @@ class Robot:
             Baumgarte natural frequency [rad/s].
         tolerance : float, default 1e-6
             Largest constraint error accepted in ``q``; ``math.inf`` turns the check off.
+        out : tuple of 2 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1683,7 +1721,7 @@ class Robot:
         """
         return self._model.constrained_dynamics_parameter_derivatives(
             as_array("q", q), as_array("qd", qd), as_array("u", u), specs(constraints), as_finite("t", t),
-            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance))
+            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance), out)
 
     def simulate_sensitivities(self, q0, qd0, *, t_end: float, dt: float = 1e-4, t0: float = 0.0,
                                constraints: Sequence[Constraint] = (), torques=None,

@@ -13,7 +13,8 @@ use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 
 use crate::convert::{common_batch, to_numpy, StateArg};
-use crate::errors::{memory_error, to_py_rows};
+use crate::errors::{arg_error, memory_error, to_py_rows};
+use crate::{out_array, writable};
 
 type Arr<'py> = Bound<'py, PyArrayDyn<f64>>;
 
@@ -79,6 +80,93 @@ impl<'py> Args<'py> {
     }
 }
 
+/// Run `f` on `K` output slices with the GIL released and return the `K` arrays, each
+/// `(N,)? + tails[k]`: new arrays, or the caller's `out` (one float64 C-contiguous
+/// writeable array for `K = 1`, else a tuple or list of `K` of them, `out[k]` of the
+/// right shape, none sharing memory with an input or another output).
+fn with_outputs<'py, const K: usize, F>(
+    py: Python<'py>,
+    out: Option<&Bound<'py, PyAny>>,
+    batch: Option<usize>,
+    tails: [&[usize]; K],
+    f: F,
+) -> PyResult<[Arr<'py>; K]>
+where
+    F: FnOnce([&mut [f64]; K]) -> flexspine_core::error::Result<()> + Send,
+{
+    let n = batch.unwrap_or(1);
+    let arrays = |v: Vec<Arr<'py>>| -> PyResult<[Arr<'py>; K]> {
+        v.try_into()
+            .map_err(|_| pyo3::exceptions::PyRuntimeError::new_err("internal error: output count"))
+    };
+    let Some(o) = out.filter(|o| !o.is_none()) else {
+        let mut bufs = Vec::with_capacity(K);
+        for t in tails {
+            bufs.push(buffer(n * t.iter().product::<usize>())?);
+        }
+        {
+            let mut it = bufs.iter_mut();
+            let sl: [&mut [f64]; K] =
+                std::array::from_fn(|_| it.next().expect("K buffers").as_mut_slice());
+            py.allow_threads(|| f(sl))
+                .map_err(|e| to_py_rows(py, e, batch))?;
+        }
+        let mut v = Vec::with_capacity(K);
+        for (b, t) in bufs.into_iter().zip(tails) {
+            v.push(to_numpy(py, batch, t, b)?);
+        }
+        return arrays(v);
+    };
+    let names: Vec<String> = (0..K)
+        .map(|k| if K == 1 { "out".to_string() } else { format!("out[{k}]") })
+        .collect();
+    let is_array = o.downcast::<numpy::PyUntypedArray>().is_ok();
+    let items: Vec<Bound<'py, PyAny>> = if K == 1 && is_array {
+        vec![o.clone()]
+    } else if is_array {
+        return Err(arg_error(
+            "out",
+            format!("must be a tuple of {K} float64 numpy arrays (one per output), not one array"),
+        ));
+    } else {
+        let seq: Vec<Bound<'py, PyAny>> = o.extract().map_err(|_| {
+            arg_error(
+                "out",
+                format!("must be a tuple of {K} float64 numpy arrays (one per output)"),
+            )
+        })?;
+        if seq.len() != K {
+            return Err(arg_error(
+                "out",
+                format!("must hold {K} arrays (one per output), got {}", seq.len()),
+            ));
+        }
+        seq
+    };
+    let mut arrs = Vec::with_capacity(K);
+    for (k, (item, t)) in items.iter().zip(tails).enumerate() {
+        arrs.push(out_array(item, &names[k], batch, t)?);
+    }
+    {
+        let mut rws = Vec::with_capacity(K);
+        for (k, a) in arrs.iter().enumerate() {
+            rws.push(writable(a, &names[k])?);
+        }
+        let mut sls = Vec::with_capacity(K);
+        for (k, rw) in rws.iter_mut().enumerate() {
+            sls.push(
+                rw.as_slice_mut()
+                    .map_err(|_| arg_error(&names[k], "must be C-contiguous"))?,
+            );
+        }
+        let mut it = sls.into_iter();
+        let sl: [&mut [f64]; K] = std::array::from_fn(|_| it.next().expect("K outputs"));
+        py.allow_threads(|| f(sl))
+            .map_err(|e| to_py_rows(py, e, batch))?;
+    }
+    arrays(arrs)
+}
+
 /// A batched core derivative with three outputs: `(q, qd, x, toe forces) -> (d/dq, d/dqd, d/dx)`.
 type ThreeOutputs = fn(
     &Model,
@@ -99,22 +187,14 @@ fn three_outputs<'py>(
     a: &Args<'py>,
     x_cols: usize,
     f: ThreeOutputs,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Triple<'py>> {
     let (qs, vs, xs, fs) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?, a.forces()?);
-    let n = a.batch.unwrap_or(1);
-    let (mut dq, mut dqd, mut dx) = (
-        buffer(n * NQ * NQ)?,
-        buffer(n * NQ * NQ)?,
-        buffer(n * NQ * x_cols)?,
-    );
-    py.allow_threads(|| f(model, qs, vs, xs, fs, &mut dq, &mut dqd, &mut dx))
-        .map_err(|e| to_py_rows(py, e, a.batch))?;
     let t = [NQ, NQ];
-    Ok((
-        to_numpy(py, a.batch, &t, dq)?,
-        to_numpy(py, a.batch, &t, dqd)?,
-        to_numpy(py, a.batch, &[NQ, x_cols], dx)?,
-    ))
+    let [dq, dqd, dx] = with_outputs(py, out, a.batch, [&t, &t, &[NQ, x_cols]], |[o0, o1, o2]| {
+        f(model, qs, vs, xs, fs, o0, o1, o2)
+    })?;
+    Ok((dq, dqd, dx))
 }
 
 /// `(dtau/dq, dtau/dqd, dtau/dqdd)` of inverse dynamics, each `(N,)? + (12, 12)`.
@@ -125,9 +205,10 @@ pub fn inverse_dynamics_derivatives<'py>(
     qd: &Bound<'py, PyAny>,
     qdd: &Bound<'py, PyAny>,
     toe_forces: Option<&Bound<'py, PyAny>>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Triple<'py>> {
     let a = Args::new(q, qd, ("qdd", qdd, NQ), toe_forces)?;
-    three_outputs(py, model, &a, NQ, inverse_dynamics_derivatives_batch)
+    three_outputs(py, model, &a, NQ, inverse_dynamics_derivatives_batch, out)
 }
 
 /// `(dqdd/dq, dqdd/dqd, dqdd/du)` of forward dynamics: `(N,)? + (12, 12)`, `(12, 12)`, `(12, 8)`.
@@ -138,13 +219,15 @@ pub fn forward_dynamics_derivatives<'py>(
     qd: &Bound<'py, PyAny>,
     u: &Bound<'py, PyAny>,
     toe_forces: Option<&Bound<'py, PyAny>>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Triple<'py>> {
     let a = Args::new(q, qd, ("u", u, NU), toe_forces)?;
-    three_outputs(py, model, &a, NU, forward_dynamics_derivatives_batch)
+    three_outputs(py, model, &a, NU, forward_dynamics_derivatives_batch, out)
 }
 
 /// `d tau/d(parameters)` (`what == "inverse"`, `x` = qdd) or `d qdd/d(parameters)`
 /// (`what == "forward"`, `x` = u), `(N,)? + (12, 18)`.
+#[allow(clippy::too_many_arguments)]
 pub fn parameter_derivatives<'py>(
     py: Python<'py>,
     model: &Model,
@@ -153,6 +236,7 @@ pub fn parameter_derivatives<'py>(
     qd: &Bound<'py, PyAny>,
     x: &Bound<'py, PyAny>,
     toe_forces: Option<&Bound<'py, PyAny>>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Arr<'py>> {
     let spec = if forward {
         ("u", x, NU)
@@ -161,16 +245,14 @@ pub fn parameter_derivatives<'py>(
     };
     let a = Args::new(q, qd, spec, toe_forces)?;
     let (qs, vs, xs, fs) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?, a.forces()?);
-    let mut out = buffer(a.batch.unwrap_or(1) * NQ * NPARAM)?;
-    py.allow_threads(|| {
+    let [d] = with_outputs(py, out, a.batch, [&[NQ, NPARAM]], |[o]| {
         if forward {
-            forward_dynamics_parameter_derivatives_batch(model, qs, vs, xs, fs, &mut out)
+            forward_dynamics_parameter_derivatives_batch(model, qs, vs, xs, fs, o)
         } else {
-            inverse_dynamics_parameter_derivatives_batch(model, qs, vs, xs, fs, &mut out)
+            inverse_dynamics_parameter_derivatives_batch(model, qs, vs, xs, fs, o)
         }
-    })
-    .map_err(|e| to_py_rows(py, e, a.batch))?;
-    to_numpy(py, a.batch, &[NQ, NPARAM], out)
+    })?;
+    Ok(d)
 }
 
 /// The six derivative blocks of the constrained dynamics: `(dqdd/dq, dqdd/dqd,
@@ -187,39 +269,25 @@ pub fn constrained_dynamics_derivatives<'py>(
     t: f64,
     stabilization: f64,
     tolerance: f64,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Arr<'py>, Arr<'py>, Arr<'py>, Arr<'py>, Arr<'py>, Arr<'py>)> {
     let a = Args::new(q, qd, ("u", u, NU), None)?;
     let (qs, vs, us) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?);
-    let n = a.batch.unwrap_or(1);
     let m = set.n_rows();
-    let tails: [Vec<usize>; 6] = [
-        vec![NQ, NQ],
-        vec![NQ, NQ],
-        vec![NQ, NU],
-        vec![m, NQ],
-        vec![m, NQ],
-        vec![m, NU],
-    ];
-    let mut bufs: Vec<Vec<f64>> = Vec::with_capacity(6);
-    for tail in &tails {
-        bufs.push(buffer(n * tail.iter().product::<usize>())?);
-    }
-    {
-        let [b0, b1, b2, b3, b4, b5] = &mut bufs[..] else {
-            unreachable!("six outputs")
-        };
-        py.allow_threads(|| {
-            flexspine_core::constrained_dynamics_derivatives::constrained_dynamics_derivatives_batch(model, set, t, qs, vs, us, stabilization, tolerance, [b0, b1, b2, b3, b4, b5])
-        })
-        .map_err(|e| to_py_rows(py, e, a.batch))?;
-    }
-    let mut arrs = Vec::with_capacity(6);
-    for (buf, tail) in bufs.into_iter().zip(tails.iter()) {
-        arrs.push(to_numpy(py, a.batch, tail, buf)?);
-    }
-    let [x0, x1, x2, x3, x4, x5]: [Arr<'py>; 6] = arrs
-        .try_into()
-        .map_err(|_| pyo3::exceptions::PyRuntimeError::new_err("internal error: six outputs"))?;
+    let tails: [&[usize]; 6] = [&[NQ, NQ], &[NQ, NQ], &[NQ, NU], &[m, NQ], &[m, NQ], &[m, NU]];
+    let [x0, x1, x2, x3, x4, x5] = with_outputs(py, out, a.batch, tails, |outs| {
+        flexspine_core::constrained_dynamics_derivatives::constrained_dynamics_derivatives_batch(
+            model,
+            set,
+            t,
+            qs,
+            vs,
+            us,
+            stabilization,
+            tolerance,
+            outs,
+        )
+    })?;
     Ok((x0, x1, x2, x3, x4, x5))
 }
 
@@ -229,18 +297,17 @@ pub fn mass_matrix_derivative<'py>(
     model: &Model,
     q: &Bound<'py, PyAny>,
     v: &Bound<'py, PyAny>,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Arr<'py>> {
     let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("v", v, &[NQ])?);
     let batch = common_batch(&[&qa, &va])?;
     let (qs, vs) = (qa.slice()?, va.slice()?);
-    let mut out = buffer(batch.unwrap_or(1) * NQ * NQ)?;
-    py.allow_threads(|| {
+    let [d] = with_outputs(py, out, batch, [&[NQ, NQ]], |[o]| {
         flexspine_core::inverse_dynamics_derivatives::mass_matrix_contracted_derivative_batch(
-            model, qs, vs, &mut out,
+            model, qs, vs, o,
         )
-    })
-    .map_err(|e| to_py_rows(py, e, batch))?;
-    to_numpy(py, batch, &[NQ, NQ], out)
+    })?;
+    Ok(d)
 }
 
 /// `(dqdd/d(parameters), dmu/d(parameters))` of the constrained dynamics: `(N,)? + (12,
@@ -256,20 +323,15 @@ pub fn constrained_parameter_derivatives<'py>(
     t: f64,
     stabilization: f64,
     tolerance: f64,
+    out: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Pair<'py>> {
     let a = Args::new(q, qd, ("u", u, NU), None)?;
     let (qs, vs, us) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?);
-    let n = a.batch.unwrap_or(1);
     let m = set.n_rows();
-    let (mut dq, mut dmu) = (buffer(n * NQ * NPARAM)?, buffer(n * m * NPARAM)?);
-    py.allow_threads(|| {
+    let [dq, dmu] = with_outputs(py, out, a.batch, [&[NQ, NPARAM], &[m, NPARAM]], |outs| {
         flexspine_core::constrained_dynamics_derivatives::constrained_dynamics_parameter_derivatives_batch(
-            model, set, t, qs, vs, us, stabilization, tolerance, [&mut dq, &mut dmu],
+            model, set, t, qs, vs, us, stabilization, tolerance, outs,
         )
-    })
-    .map_err(|e| to_py_rows(py, e, a.batch))?;
-    Ok((
-        to_numpy(py, a.batch, &[NQ, NPARAM], dq)?,
-        to_numpy(py, a.batch, &[m, NPARAM], dmu)?,
-    ))
+    })?;
+    Ok((dq, dmu))
 }

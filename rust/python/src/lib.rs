@@ -1029,7 +1029,7 @@ impl PyModel {
     }
 
     /// (dtau/dq, dtau/dqd, dtau/dqdd) of inverse dynamics, toe forces held fixed.
-    #[pyo3(signature = (q, qd, qdd, toe_forces=None))]
+    #[pyo3(signature = (q, qd, qdd, toe_forces=None, out=None))]
     fn inverse_dynamics_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1037,14 +1037,15 @@ impl PyModel {
         qd: &Bound<'py, PyAny>,
         qdd: &Bound<'py, PyAny>,
         toe_forces: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Triple<'py>> {
         guarded(|| {
-            derivatives::inverse_dynamics_derivatives(py, &self.inner, q, qd, qdd, toe_forces)
+            derivatives::inverse_dynamics_derivatives(py, &self.inner, q, qd, qdd, toe_forces, out)
         })
     }
 
     /// (dqdd/dq, dqdd/dqd, dqdd/du) of unconstrained forward dynamics, toe forces held fixed.
-    #[pyo3(signature = (q, qd, u, toe_forces=None))]
+    #[pyo3(signature = (q, qd, u, toe_forces=None, out=None))]
     fn forward_dynamics_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1052,13 +1053,16 @@ impl PyModel {
         qd: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
         toe_forces: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Triple<'py>> {
-        guarded(|| derivatives::forward_dynamics_derivatives(py, &self.inner, q, qd, u, toe_forces))
+        guarded(|| {
+            derivatives::forward_dynamics_derivatives(py, &self.inner, q, qd, u, toe_forces, out)
+        })
     }
 
     /// d tau/d(parameters) (`forward=False`, `x` = qdd) or d qdd/d(parameters)
     /// (`forward=True`, `x` = u), columns in the order of `PARAMETER_NAMES`.
-    #[pyo3(signature = (forward, q, qd, x, toe_forces=None))]
+    #[pyo3(signature = (forward, q, qd, x, toe_forces=None, out=None))]
     fn parameter_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1067,27 +1071,29 @@ impl PyModel {
         qd: &Bound<'py, PyAny>,
         x: &Bound<'py, PyAny>,
         toe_forces: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> Out<'py> {
         guarded(|| {
-            derivatives::parameter_derivatives(py, &self.inner, forward, q, qd, x, toe_forces)
+            derivatives::parameter_derivatives(py, &self.inner, forward, q, qd, x, toe_forces, out)
         })
     }
 
     /// d(M(q) v)/dq.
-    #[pyo3(signature = (q, v))]
+    #[pyo3(signature = (q, v, out=None))]
     fn mass_matrix_derivative<'py>(
         &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> Out<'py> {
-        guarded(|| derivatives::mass_matrix_derivative(py, &self.inner, q, v))
+        guarded(|| derivatives::mass_matrix_derivative(py, &self.inner, q, v, out))
     }
 
     /// (dqdd/dq, dqdd/dqd, dqdd/du, dmu/dq, dmu/dqd, dmu/du) of the KKT solve of
     /// `constrained_dynamics`.
-    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6))]
-    #[allow(clippy::type_complexity)]
+    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6, out=None))]
+    #[allow(clippy::type_complexity, clippy::too_many_arguments)]
     fn constrained_dynamics_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1098,6 +1104,7 @@ impl PyModel {
         t: f64,
         stabilization: f64,
         tolerance: f64,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(
         Bound<'py, PyArrayDyn<f64>>,
         Bound<'py, PyArrayDyn<f64>>,
@@ -1125,12 +1132,13 @@ impl PyModel {
                 t,
                 stabilization,
                 tolerance,
+                out,
             )
         })
     }
 
     /// (dqdd/d(parameters), dmu/d(parameters)) of the KKT solve of `constrained_dynamics`.
-    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6))]
+    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6, out=None))]
     #[allow(clippy::too_many_arguments)]
     fn constrained_dynamics_parameter_derivatives<'py>(
         &self,
@@ -1142,6 +1150,7 @@ impl PyModel {
         t: f64,
         stabilization: f64,
         tolerance: f64,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Pair<'py>> {
         guarded(|| {
             let set = parse_constraints(Some(constraints))?;
@@ -1162,6 +1171,7 @@ impl PyModel {
                 t,
                 stabilization,
                 tolerance,
+                out,
             )
         })
     }
