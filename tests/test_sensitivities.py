@@ -470,8 +470,7 @@ def test_a_takeoff_under_the_toe_force_law_matches_central_differences(robot):
     def x0(k, d):
         e = np.zeros(24)
         e[k] = d
-        return final(q0=q0 + e[:12], qd0=qd0 + e[12:]) if False else \
-            robot.simulate_sensitivities(q0 + e[:12], qd0 + e[12:], wrt=(), **kw).x
+        return robot.simulate_sensitivities(q0 + e[:12], qd0 + e[12:], wrt=(), **kw).x
     assert rel(s.dx["x0"], fd_columns(x0, 24, h)) <= RTOL
     drive = kw["torques"]
     for block, n, step in (("law_sin", 4, 1e-4), ("law_cos", 4, 1e-4), ("law_r0", 2, 1e-6), ("law_v0", 2, 1e-6),
@@ -612,3 +611,51 @@ def test_the_law_run_maps_constraint_preserving_perturbations_to_constraint_pres
     image = s.dx["x0"] @ tangent
     worst = np.abs(c1 @ image).max(axis=0) / (np.linalg.norm(c1, 2) * np.linalg.norm(image, axis=0))
     assert worst.max() <= 1e-9, worst.max()
+
+
+# ------------------------------------------------------------------ the take-off plan
+def test_takeoff_plan_sensitivities_match_central_differences_of_replanned_takeoffs():
+    """d(v_G(LO), theta_LA)/d(c, impulses, spine law) of a plan (Table 5's first case, a
+    harmonic spine law) against central differences of re-planned take-offs: the back legs
+    placed again on the moved toe, the force fitted again to the moved impulses, the moved
+    spine law (the start state projected onto it), the same RK4 step, the lift-off lock."""
+    from flexspine.paper import rigid_flight, table5
+    from flexspine.paper.spine import flexible_start
+    from flexspine.takeoff.forces import planned_force
+    from flexspine.takeoff.liftoff import lock_at_liftoff
+    from flexspine.takeoff.pose import place_back_legs
+    from flexspine.takeoff.sensitivity import takeoff_sensitivities
+
+    rf = rigid_flight(table5()[0])
+    start = flexible_start(rf, None)
+    T = rf.T_TO
+    law = JointTrajectory.harmonic(3, offset=start.q[3] - 0.04, amplitude=0.04, omega=np.pi / T, phase=0.0)
+    plan = fs.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=T, frequency=rf.f, toe=0.16, spine=law)
+    s = takeoff_sensitivities(plan)
+    assert np.allclose(s.v_G, plan.liftoff.v_G, rtol=0, atol=1e-9) and abs(s.theta_LA - plan.liftoff.theta_LA) < 1e-9
+    robot, f = plan.robot, plan.planned.omega / (2 * np.pi)
+
+    def outcome(c, impulse, spine=law):
+        q0, qd0 = place_back_legs(robot, plan.q0, plan.qd0, c, plan.knee)
+        omega, sin, cos = planned_force(plan.force_shape, f, T, impulse).spec()
+        drive = ("toe_force", omega, sin, cos, robot.com(q0).tolist(), robot.com_velocity(q0, qd0).tolist(),
+                 robot.total_mass, float(robot.g), 0.0, 0.0)
+        rows = [ToeContact("BL", (c, 0.0)), ToeContact("BR", (c, 0.0))] + list(plan.constraints[2:-1]) + [spine]
+        run = robot.simulate_sensitivities(q0, qd0, t_end=T, dt=plan.dt, constraints=rows, torques=drive, wrt=(),
+                                           constraint_tol=1e-3)
+        lo = lock_at_liftoff(robot, T, run.q, run.qd, plan.flight_time)
+        return np.array([lo.v_G[0], lo.v_G[1], lo.theta_LA])
+
+    c, imp = plan.c, np.asarray(plan.planned.impulse, dtype=float)
+    h = 1e-6
+    assert rel(s.d["c"], (outcome(c + h, imp) - outcome(c - h, imp)) / (2 * h)) <= RTOL
+    fd = np.array([(outcome(c, imp + e) - outcome(c, imp - e)) / 2e-4 for e in 1e-4 * np.eye(2)]).T
+    assert rel(s.d["impulse"], fd) <= RTOL
+
+    def moved(k, d):
+        p = list(law.params)
+        p[k] += d
+        return JointTrajectory.harmonic(3, offset=p[0], amplitude=p[1], omega=p[2], phase=p[3])
+    fd = np.array([(outcome(c, imp, moved(k, h)) - outcome(c, imp, moved(k, -h))) / (2 * h) for k in range(4)]).T
+    assert s.d["spine"].shape == (3, 4) and rel(s.d["spine"], fd) <= RTOL
+    assert s.d["flight_time"][2] == plan.liftoff.omega

@@ -10,7 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import final
 
-__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives"]
+__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives", "liftoff_derivatives", "toe_velocity_derivative", "com_derivatives"]
 
 __version__: str
 NQ: int
@@ -172,3 +172,11 @@ def impact_derivatives(
     t: float = 0.0,
     tolerance: float = 1e-6,
 ) -> Tuple[_Array, _Array, _Array, _Array]: ...
+
+def liftoff_derivatives(
+    model: Model, q: _Array, qd: _Array, flight_time: float
+) -> Tuple[_Array, _Array, float, _Array, float]: ...
+
+def toe_velocity_derivative(model: Model, q: _Array, qd: _Array) -> _Array: ...
+
+def com_derivatives(model: Model, q: _Array, qd: _Array) -> Tuple[_Array, _Array]: ...

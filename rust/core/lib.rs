@@ -27,6 +27,7 @@
 //! | [`constrained_dynamics_derivatives`] | d(qdd, mu) / d(q, qd, u) of the KKT system | docs/model.md 5 |
 //! | [`drive_derivatives`] | the CoM, the toe-force law's desired force and a tabulated joint path in tangent numbers (for the run sensitivities) | docs/derivatives.md |
 //! | [`sensitivity`] | the Jacobian of a simulated phase's final state (start state, torques, parameters, end time), through events and a plastic impact | docs/derivatives.md |
+//! | [`takeoff_derivatives`] | the lift-off lock's v_G and landing attitude, and the toe velocities, with their derivatives (the chain rule through a take-off plan) | docs/derivatives.md |
 //! | [`tangent`] | forward-mode tangent numbers of the derivative passes | |
 //! | [`trig`] | vectorisable `sin_cos` for the kinematics | |
 //!
@@ -61,6 +62,7 @@ pub mod linalg;
 pub mod mass_matrix;
 pub mod model;
 pub mod sensitivity;
+pub mod takeoff_derivatives;
 pub mod tangent;
 pub mod trig;
 

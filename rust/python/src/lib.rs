@@ -1609,6 +1609,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_function(wrap_pyfunction!(sensitivity::simulate_sensitivities, m)?)?;
     m.add_function(wrap_pyfunction!(sensitivity::impact_derivatives, m)?)?;
+    m.add_function(wrap_pyfunction!(sensitivity::liftoff_derivatives, m)?)?;
+    m.add_function(wrap_pyfunction!(sensitivity::toe_velocity_derivative, m)?)?;
+    m.add_function(wrap_pyfunction!(sensitivity::com_derivatives, m)?)?;
     m.add("ConstraintError", py.get_type::<ConstraintError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
     m.add("NQ", NQ)?;

@@ -7,7 +7,8 @@ use flexspine_core::sensitivity::{
     impact_derivatives as impact_derivatives_core, simulate_with_sensitivities, ImpactDerivatives,
     RunSensitivities, Wrt,
 };
-use flexspine_core::{NQ, NU, TOE_NAMES};
+use flexspine_core::takeoff_derivatives;
+use flexspine_core::{VecQ, NQ, NTOE, NU, TOE_NAMES};
 use numpy::PyArrayDyn;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -404,5 +405,97 @@ pub(crate) fn impact_derivatives<'py>(
             to_numpy(py, batch, &[nr, NQ], c)?,
             to_numpy(py, batch, &[nr, NQ], e)?,
         ))
+    })
+}
+
+/// One state of shape (12,) from `q`, `qd`, or an error naming them.
+fn one_state(q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>) -> PyResult<(VecQ, VecQ)> {
+    let (qa, va) = (
+        StateArg::new("q", q, &[NQ])?,
+        StateArg::new("qd", qd, &[NQ])?,
+    );
+    if qa.batch.is_some() || va.batch.is_some() {
+        return Err(arg_error("q/qd", "one state of shape (12,)"));
+    }
+    Ok((row(qa.slice()?, 0), row(va.slice()?, 0)))
+}
+
+/// The lift-off lock at `(q, qd)` (joints 3..11 locked, a plastic impact) and its
+/// derivatives: `(qd_after (12,), v_G (2,), theta_LA, d (3, 24), d theta_LA/d T_FL)`,
+/// `d` the rows `(v_Gx, v_Gy, theta_LA)` over the columns `(q, qd)` before the lock.
+#[pyfunction]
+#[pyo3(signature = (model, q, qd, flight_time))]
+#[allow(clippy::type_complexity)]
+pub(crate) fn liftoff_derivatives<'py>(
+    py: Python<'py>,
+    model: PyRef<'py, PyModel>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+    flight_time: f64,
+) -> PyResult<(
+    Bound<'py, PyArrayDyn<f64>>,
+    Bound<'py, PyArrayDyn<f64>>,
+    f64,
+    Bound<'py, PyArrayDyn<f64>>,
+    f64,
+)> {
+    guarded(|| {
+        let (q, qd) = one_state(q, qd)?;
+        let d = takeoff_derivatives::liftoff_derivatives(&model.inner, &q, &qd, flight_time)
+            .map_err(to_py)?;
+        let rows: Vec<f64> = (0..3)
+            .flat_map(|r| (0..2 * NQ).map(move |k| (r, k)))
+            .map(|(r, k)| d.d[(r, k)])
+            .collect();
+        Ok((
+            to_numpy(py, None, &[NQ], d.qd_after.as_slice().to_vec())?,
+            to_numpy(py, None, &[2], vec![d.v_g.x, d.v_g.y])?,
+            d.theta_la,
+            to_numpy(py, None, &[3, 2 * NQ], rows)?,
+            d.d_flight_time,
+        ))
+    })
+}
+
+/// `d(J_i qd)/dq` of the toe velocities at one state: (4, 2, 12).
+#[pyfunction]
+#[pyo3(signature = (model, q, qd))]
+pub(crate) fn toe_velocity_derivative<'py>(
+    py: Python<'py>,
+    model: PyRef<'py, PyModel>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    guarded(|| {
+        let (q, qd) = one_state(q, qd)?;
+        let d = takeoff_derivatives::toe_velocity_derivative(&model.inner, &q, &qd);
+        let flat: Vec<f64> = d.iter().flatten().flatten().copied().collect();
+        if flat.iter().any(|v| !v.is_finite()) {
+            return Err(arg_error("q", "the toe velocities' derivative is not finite at this state"));
+        }
+        to_numpy(py, None, &[NTOE, 2, NQ], flat)
+    })
+}
+
+/// `(J_G, d v_G/dq)` of the whole-robot CoM at one state: (2, 12) each.
+#[pyfunction]
+#[pyo3(signature = (model, q, qd))]
+pub(crate) fn com_derivatives<'py>(
+    py: Python<'py>,
+    model: PyRef<'py, PyModel>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
+    guarded(|| {
+        let (q, qd) = one_state(q, qd)?;
+        let (j, dv) = takeoff_derivatives::com_derivatives(&model.inner, &q, &qd);
+        let flat = |m: &nalgebra::SMatrix<f64, 2, NQ>| -> Vec<f64> {
+            (0..2).flat_map(|a| (0..NQ).map(move |k| m[(a, k)])).collect()
+        };
+        let (a, b) = (flat(&j), flat(&dv));
+        if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
+            return Err(arg_error("q", "the CoM derivatives are not finite at this state"));
+        }
+        Ok((to_numpy(py, None, &[2, NQ], a)?, to_numpy(py, None, &[2, NQ], b)?))
     })
 }
