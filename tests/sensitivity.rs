@@ -14,6 +14,7 @@ const ALL: Wrt = Wrt {
     params: true,
     points: true,
     targets: true,
+    law: true,
     t_end: true,
 };
 

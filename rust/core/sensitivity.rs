@@ -306,6 +306,20 @@ struct Replay<'a> {
     /// Evaluations made (the row of a per-stage torque table), counted as the
     /// integrator's stepper counts them.
     evals: usize,
+    /// The torque entries that are directions of this replay (all of them, or a share of
+    /// them when the directions are split between threads; see [`Share`]).
+    torque_range: (usize, usize),
+}
+
+/// The share of the start-state and torque directions one replay computes: the replays of
+/// one run over disjoint shares give the columns of the whole Jacobian (every column of a
+/// forward-mode pass is independent of the others).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Share {
+    /// Start-state directions `lo..hi` (of 24).
+    x0: (usize, usize),
+    /// Torque entries `lo..hi`.
+    torques: (usize, usize),
 }
 
 /// The outer product `col row`.
@@ -348,10 +362,14 @@ impl Replay<'_> {
             _ => return (u, du),
         };
         if let Some((off, _)) = self.cols.torques {
+            let (lo, hi) = self.torque_range;
             for (row, wgt) in weights {
                 if wgt != 0.0 {
                     for j in 0..NU {
-                        du[(j, off + row * NU + j)] += wgt;
+                        let e = row * NU + j;
+                        if (lo..hi).contains(&e) {
+                            du[(j, off + e - lo)] += wgt;
+                        }
                     }
                 }
             }
@@ -397,8 +415,12 @@ impl Replay<'_> {
                 let k = self.evals.min(rows.len() - 1);
                 let mut du = TanU::zeros(p);
                 if let Some((off, _)) = self.cols.torques {
+                    let (lo, hi) = self.torque_range;
                     for j in 0..NU {
-                        du[(j, off + k * NU + j)] = 1.0;
+                        let e = k * NU + j;
+                        if (lo..hi).contains(&e) {
+                            du[(j, off + e - lo)] = 1.0;
+                        }
                     }
                 }
                 (VecU::from_column_slice(&rows[k]), du, None)
@@ -526,18 +548,12 @@ impl Replay<'_> {
             let mut factor = mass_matrix_at(self.model, &s.q);
             factor_in_place(&mut factor);
             let (x, cs) = schur(&factor, &self.ws.rows)?;
-            for col in 0..self.p() {
-                let mut m: VecQ = g.column(col).into_owned();
-                if m.iter().all(|v| *v == 0.0) {
-                    continue;
-                }
-                cs.solve_in_place(&mut m);
-                let dq = x * m;
-                for i in 0..NQ {
-                    dqdd[(i, col)] += dq[i];
-                    dmu[(i, col)] += m[i];
-                }
-            }
+            let n = self.ws.rows.n;
+            let (_, sinv) = dense_inverses(&factor, &cs, n);
+            let m = sinv.view((0, 0), (n, n)) * g.rows(0, n);
+            dqdd += x.columns(0, n) * &m;
+            let mut top = dmu.rows_mut(0, n);
+            top += m;
         }
         if let Some(law) = law {
             self.law_correction(law, s, &d, &mut dqdd, &mut dmu)?;
@@ -773,21 +789,17 @@ impl Replay<'_> {
                 r += c.rows();
             }
         }
-        // M dz - A^T dy = -r1, A dz = r2: dz = M^-1 (-r1) + X dy, dy = S^-1 (r2 - A M^-1 (-r1))
-        let mut dz = tan_zeros(p);
+        // M dz - A^T dy = -r1, A dz = r2: dz = M^-1 (-r1) + X dy, dy = S^-1 (r2 - A M^-1 (-r1)),
+        // all P directions at once through the dense M^-1 and S^-1 (matrix products)
+        let (minv, sinv) = dense_inverses(&self.ws.mass, &cs, n);
+        let a = -(minv * r1);
         let mut dy = tan_zeros(p);
-        for col in 0..p {
-            let mut a = -r1.column(col).into_owned();
-            crate::linalg::solve_in_place(&self.ws.mass, &mut a);
-            let mut m = VecQ::zeros();
-            for k in 0..n {
-                m[k] = r2[(k, col)] - rows.a.row(k).dot(&a.transpose());
-            }
-            cs.solve_in_place(&mut m);
-            let zc = a + x * m;
-            dz.set_column(col, &zc);
-            dy.set_column(col, &m);
+        if n > 0 {
+            let rhs = r2.rows(0, n) - rows.a.rows(0, n) * &a;
+            dy.rows_mut(0, n)
+                .copy_from(&(sinv.view((0, 0), (n, n)) * rhs));
         }
+        let dz = a + x.columns(0, n) * dy.rows(0, n);
         Ok((z, y, dz, dy))
     }
 
@@ -906,6 +918,26 @@ impl Replay<'_> {
     }
 }
 
+/// `M^-1` (from its `L^T D L` factor) and `S^-1` (the top-left `n x n` block, from the
+/// Cholesky factor of the Schur complement) as dense matrices, for the solves of many
+/// directions at once.
+fn dense_inverses(factor: &MatQ, cs: &crate::linalg::SmallCholesky, n: usize) -> (MatQ, MatQ) {
+    let mut minv = MatQ::identity();
+    for k in 0..NQ {
+        let mut c: VecQ = minv.column(k).into_owned();
+        crate::linalg::solve_in_place(factor, &mut c);
+        minv.set_column(k, &c);
+    }
+    let mut sinv = MatQ::zeros();
+    for k in 0..n {
+        let mut c = VecQ::zeros();
+        c[k] = 1.0;
+        cs.solve_in_place(&mut c);
+        sinv.set_column(k, &c);
+    }
+    (minv, sinv)
+}
+
 /// The position of toe `toe` at `q` and its derivatives (x and y rows): `J dq`, plus the
 /// lengths' share at a fixed `q` when the parameters are directions (from column `params`).
 fn toe_tangent(
@@ -978,11 +1010,146 @@ pub fn simulate_with_sensitivities(
     wrt: Wrt,
     impact_on_touchdown: bool,
 ) -> Result<(RunSensitivities, Trajectory)> {
-    torque_entries(torques)?;
+    let n_torques = torque_entries(torques)?;
     let mut rec = opts.clone();
     rec.record_every = 1;
     let tr = simulate(model, set, q0, qd0, torques, &rec)?;
-    sensitivities_of(model, set, q0, qd0, torques, opts, wrt, impact_on_touchdown, tr)
+    let run = |w: Wrt, share: Share| {
+        sensitivities_of(model, set, q0, qd0, torques, opts, w, impact_on_touchdown, &tr, share)
+    };
+    let n_x0 = if wrt.x0 { 2 * NQ } else { 0 };
+    let n_tq = if wrt.torques { n_torques } else { 0 };
+    let full = Share {
+        x0: (0, n_x0),
+        torques: (0, n_tq),
+    };
+    // many start-state and torque directions: half of them on another thread (the replays
+    // repeat the run's values, which cost little beside the directions' columns)
+    let others = run_others(set, torques, wrt);
+    let k = (n_x0 + n_tq + others) / 2;
+    if n_x0 + n_tq < MIN_SPLIT || rayon::current_num_threads() < 2 || k <= others {
+        let s = run(wrt, full)?;
+        return Ok((s, tr));
+    }
+    let k = k - others; // the first share: these many of the splittable directions
+    let kx = k.min(n_x0);
+    let kt = k - kx;
+    let a = Share {
+        x0: (0, kx),
+        torques: (0, kt),
+    };
+    let b = Share {
+        x0: (kx, n_x0),
+        torques: (kt, n_tq),
+    };
+    let wrt_b = Wrt {
+        x0: kx < n_x0,
+        torques: wrt.torques,
+        ..Wrt::default()
+    };
+    let wrt_a = Wrt {
+        x0: kx > 0,
+        torques: wrt.torques,
+        ..wrt
+    };
+    let (ra, rb) = rayon::join(|| run(wrt_a, a), || run(wrt_b, b));
+    let (ra, rb) = (ra?, rb?);
+    let s = merge_shares(set, torques, wrt, [(ra, a), (rb, b)]);
+    Ok((s, tr))
+}
+
+/// Fewest start-state and torque directions for which a run's directions are split
+/// between two threads.
+const MIN_SPLIT: usize = 32;
+
+/// Number of directions of `wrt` other than the start state and the torques.
+fn run_others(set: &ConstraintSet, torques: &Torques, wrt: Wrt) -> usize {
+    let (n_points, n_targets, n_law) = block_sizes(set, torques);
+    usize::from(wrt.params) * NPARAM
+        + usize::from(wrt.points) * n_points
+        + usize::from(wrt.targets) * n_targets
+        + usize::from(wrt.law) * n_law
+        + usize::from(wrt.t_end)
+}
+
+/// The numbers of ground-point, target and law directions of a phase.
+fn block_sizes(set: &ConstraintSet, torques: &Torques) -> (usize, usize, usize) {
+    let n_points = 2 * set
+        .items()
+        .iter()
+        .filter(|c| matches!(c, Constraint::Toe { .. }))
+        .count();
+    let n_targets = set.items().iter().filter_map(target_count).sum();
+    let n_law = match torques {
+        Torques::ToeForce(law) => law_directions(law),
+        _ => 0,
+    };
+    (n_points, n_targets, n_law)
+}
+
+/// The record of the whole set of directions `wrt` from the records of the shares (their
+/// columns scattered to the columns of the whole layout).
+fn merge_shares(
+    set: &ConstraintSet,
+    torques: &Torques,
+    wrt: Wrt,
+    parts: [(RunSensitivities, Share); 2],
+) -> RunSensitivities {
+    let (n_points, n_targets, n_law) = block_sizes(set, torques);
+    let n_torques = torque_entries(torques).unwrap_or(0);
+    let full = Columns::new(wrt, n_torques, n_points, n_targets, n_law);
+    let p = full.total;
+    let mut out = parts[0].0.clone();
+    out.columns = full;
+    out.dx = OMatrix::<f64, Dyn, Dyn>::zeros(2 * NQ, p);
+    out.dt_event = vec![0.0; p];
+    if let Some(im) = out.impact.as_mut() {
+        im.impulses_d = vec![0.0; im.impulses.len() * p];
+        im.dx_minus = OMatrix::<f64, Dyn, Dyn>::zeros(2 * NQ, p);
+    }
+    if let Some((_, d)) = out.landing.as_mut() {
+        *d = vec![0.0; 2 * p];
+    }
+    for (part, share) in &parts {
+        let c = part.columns;
+        // the column of the whole layout of each of this share's columns
+        let mut map = vec![usize::MAX; c.total];
+        let mut put = |from: Option<usize>, to: Option<usize>, n: usize, first: usize| {
+            if let (Some(f), Some(t)) = (from, to) {
+                for k in 0..n {
+                    map[f + k] = t + first + k;
+                }
+            }
+        };
+        put(c.x0, full.x0, share.x0.1 - share.x0.0, share.x0.0);
+        put(
+            c.torques.map(|t| t.0),
+            full.torques.map(|t| t.0),
+            share.torques.1 - share.torques.0,
+            share.torques.0,
+        );
+        put(c.params, full.params, NPARAM, 0);
+        put(c.points.map(|t| t.0), full.points.map(|t| t.0), n_points, 0);
+        put(c.targets.map(|t| t.0), full.targets.map(|t| t.0), n_targets, 0);
+        put(c.law.map(|t| t.0), full.law.map(|t| t.0), n_law, 0);
+        put(c.t_end, full.t_end, 1, 0);
+        for (k, &to) in map.iter().enumerate() {
+            out.dx.set_column(to, &part.dx.column(k));
+            out.dt_event[to] = part.dt_event[k];
+            if let (Some(im), Some(pim)) = (out.impact.as_mut(), part.impact.as_ref()) {
+                for r in 0..im.impulses.len() {
+                    im.impulses_d[r * p + to] = pim.impulses_d[r * c.total + k];
+                }
+                im.dx_minus.set_column(to, &pim.dx_minus.column(k));
+            }
+            if let (Some((_, d)), Some((_, pd))) = (out.landing.as_mut(), part.landing.as_ref()) {
+                for r in 0..2 {
+                    d[r * p + to] = pd[r * c.total + k];
+                }
+            }
+        }
+    }
+    out
 }
 
 /// The replay of the run `tr` (recorded at every step) with its derivatives.
@@ -996,20 +1163,32 @@ fn sensitivities_of(
     opts: &SimOptions,
     wrt: Wrt,
     impact_on_touchdown: bool,
-    tr: Trajectory,
-) -> Result<(RunSensitivities, Trajectory)> {
-    let n_torques = torque_entries(torques)?;
-    let n_points = 2 * set
-        .items()
-        .iter()
-        .filter(|c| matches!(c, Constraint::Toe { .. }))
-        .count();
-    let n_targets = set.items().iter().filter_map(target_count).sum();
-    let n_law = match torques {
-        Torques::ToeForce(law) => law_directions(law),
-        _ => 0,
-    };
-    let cols = Columns::new(wrt, n_torques, n_points, n_targets, n_law);
+    tr: &Trajectory,
+    share: Share,
+) -> Result<RunSensitivities> {
+    let (n_points, n_targets, n_law) = block_sizes(set, torques);
+    let mut cols = Columns::new(
+        wrt,
+        share.torques.1 - share.torques.0,
+        n_points,
+        n_targets,
+        n_law,
+    );
+    if let Some(off) = cols.x0 {
+        // a share of the start state's 24 directions: the columns after it move up
+        let n = share.x0.1 - share.x0.0;
+        let shift = 2 * NQ - n;
+        cols = Columns {
+            torques: cols.torques.map(|(c, m)| (c - shift, m)),
+            params: cols.params.map(|c| c - shift),
+            points: cols.points.map(|(c, m)| (c - shift, m)),
+            targets: cols.targets.map(|(c, m)| (c - shift, m)),
+            law: cols.law.map(|(c, m)| (c - shift, m)),
+            t_end: cols.t_end.map(|c| c - shift),
+            total: cols.total - shift,
+            x0: Some(off),
+        };
+    }
     let p = cols.total;
     let span = opts.t_end - opts.t0;
     let n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
@@ -1039,6 +1218,7 @@ fn sensitivities_of(
         p_state_inertial,
         p_param,
         evals: 0,
+        torque_range: share.torques,
     };
     // the start state: unit derivatives along its own columns
     let mut s = State {
@@ -1050,9 +1230,12 @@ fn sensitivities_of(
         dqd: tan_zeros(p),
     };
     if let Some(off) = cols.x0 {
-        for i in 0..NQ {
-            s.dq[(i, off + i)] = 1.0;
-            s.dqd[(i, off + NQ + i)] = 1.0;
+        for d in share.x0.0..share.x0.1 {
+            if d < NQ {
+                s.dq[(d, off + d - share.x0.0)] = 1.0;
+            } else {
+                s.dqd[(d - NQ, off + d - share.x0.0)] = 1.0;
+            }
         }
     }
     // the integrator projects a start state that is off the constraints by round-off or
@@ -1209,7 +1392,7 @@ fn sensitivities_of(
             out.qd = qd_plus;
         }
     }
-    Ok((out, tr))
+    Ok(out)
 }
 
 /// The plastic impact of [`impact`] and its exact derivatives with respect to the state
@@ -1276,6 +1459,7 @@ pub fn impact_derivatives(
         p_state_inertial,
         p_param: None,
         evals: 0,
+        torque_range: (0, 0),
     };
     let p = 2 * NQ;
     let mut s = State {
