@@ -101,6 +101,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--ramp", action="store_true",
                     help="instead of the comparison: time the 1st, 2nd, ... 10th back-to-back flexspine call "
                          "after 0.2 s idle (median over 15 repetitions), to show the cold-start cost")
+    ap.add_argument("--only", choices=("derivatives",), default=None,
+                    help="run only these rows: 'derivatives' = the per-state derivatives against Pinocchio's "
+                         "and the take-off run Jacobian against central differences")
     ap.add_argument("--json", type=Path, default=None, metavar="PATH",
                     help="also write the results as JSON to PATH")
     args = ap.parse_args(argv)
@@ -327,48 +330,7 @@ def bench_batched(robot, p, args) -> List[Dict[str, object]]:
     results.append(_row("forward_dynamics", "flexspine batched forward_dynamics",
                         f"pin.abaInParallel, {args.threads} threads", t_ours / n, t_pin / n, agree, n))
 
-    # 3b. exact derivatives: d tau/d(q, qd, qdd) and d qdd/d(q, qd, u), batched, against
-    # Pinocchio's analytical RNEA / ABA derivatives (no parallel variant: per state from
-    # Python, the results left in its data as in the strict M + C + G loop)
-    m_d = min(n, 5000)
-    Qd_, QDd_, QDDd_, Ud_ = Q[:m_d], QD[:m_d], QDD[:m_d], U[:m_d]
-    qs_d, vs_d, as_d = list(Qd_), list(QDd_), list(QDDd_)
-    taus_d = list((tau_fd - spring)[:m_d])
-
-    def ours_id_d():
-        return robot.inverse_dynamics_derivatives(Qd_, QDd_, QDDd_)
-
-    def pin_id_d():
-        for q, v, a in zip(qs_d, vs_d, as_d):
-            pin.computeRNEADerivatives(model, data, q, v, a)
-
-    def ours_fd_d():
-        return robot.forward_dynamics_derivatives(Qd_, QDd_, Ud_)
-
-    def pin_fd_d():
-        for q, v, t in zip(qs_d, vs_d, taus_d):
-            pin.computeABADerivatives(model, data, q, v, t)
-
-    (t_oid, t_pid, t_ofd, t_pfd), (id_d, _, fd_d, _) = best_times([ours_id_d, pin_id_d, ours_fd_d, pin_fd_d],
-                                                                  args.repeat)
-    # agreement on a sample of states (Pinocchio's spring-free derivatives plus the spring's)
-    sample = range(0, m_d, max(1, m_d // 200))
-    worst_id = worst_fd = 0.0
-    for i in sample:
-        dq, dv, da = (np.array(x) for x in pin.computeRNEADerivatives(model, data, qs_d[i], vs_d[i], as_d[i]))
-        dq[3, 3] += p["k_s"]
-        da = np.triu(da) + np.triu(da, 1).T
-        worst_id = max(worst_id, worst_rel(np.stack([id_d[0][i], id_d[1][i], id_d[2][i]]), np.stack([dq, dv, da])))
-        fq, fv, ft = (np.array(x) for x in pin.computeABADerivatives(model, data, qs_d[i], vs_d[i], taus_d[i]))
-        fq = fq - ft[:, 3:4] * p["k_s"] * np.eye(12)[3:4, :]
-        worst_fd = max(worst_fd, worst_rel(np.stack([fd_d[0][i], fd_d[1][i]]), np.stack([fq, fv])),
-                       worst_rel(fd_d[2][i][None], ft[:, 4:][None]))
-    results.append(_row("id_derivatives", "flexspine batched inverse_dynamics_derivatives",
-                        "pin.computeRNEADerivatives, per state from Python", t_oid / m_d, t_pid / m_d,
-                        worst_id, m_d))
-    results.append(_row("fd_derivatives", "flexspine batched forward_dynamics_derivatives",
-                        "pin.computeABADerivatives, per state from Python", t_ofd / m_d, t_pfd / m_d,
-                        worst_fd, m_d))
+    results += bench_derivatives(robot, p, args)
 
     # 4. single-state calls, one at a time from Python (per-call latency)
     m = min(n, 2000)
@@ -473,6 +435,71 @@ def bench_rollout(robot, p, args) -> List[Dict[str, object]]:
         "max_toe_drift_m": drift,
     })
     return rows
+
+
+def bench_derivatives(robot, p, args) -> List[Dict[str, object]]:
+    """The exact per-state derivatives, batched, against Pinocchio's analytical RNEA / ABA
+    derivatives on the same min(states, 5000) seeded states."""
+    import numpy as np
+    import pinocchio as pin
+
+    from reference import pinocchio_model as pinm
+    from reference import random_states
+
+    n = min(args.states, 5000)
+    Q, QD, QDD, U, _ = random_states(n, args.seed)
+    pm = pinm.get(p)
+    model, data = pm.model, pm.data
+    spring = np.zeros((n, 12))
+    spring[:, 3] = p["k_s"] * Q[:, 3]
+    tau_fd = np.zeros((n, 12))
+    tau_fd[:, 4:] = U
+    results: List[Dict[str, object]] = []
+
+    # 3b. exact derivatives: d tau/d(q, qd, qdd) and d qdd/d(q, qd, u), batched, against
+    # Pinocchio's analytical RNEA / ABA derivatives (no parallel variant: per state from
+    # Python, the results left in its data as in the strict M + C + G loop)
+    m_d = min(n, 5000)
+    Qd_, QDd_, QDDd_, Ud_ = Q[:m_d], QD[:m_d], QDD[:m_d], U[:m_d]
+    qs_d, vs_d, as_d = list(Qd_), list(QDd_), list(QDDd_)
+    taus_d = list((tau_fd - spring)[:m_d])
+
+    def ours_id_d():
+        return robot.inverse_dynamics_derivatives(Qd_, QDd_, QDDd_)
+
+    def pin_id_d():
+        for q, v, a in zip(qs_d, vs_d, as_d):
+            pin.computeRNEADerivatives(model, data, q, v, a)
+
+    def ours_fd_d():
+        return robot.forward_dynamics_derivatives(Qd_, QDd_, Ud_)
+
+    def pin_fd_d():
+        for q, v, t in zip(qs_d, vs_d, taus_d):
+            pin.computeABADerivatives(model, data, q, v, t)
+
+    (t_oid, t_pid, t_ofd, t_pfd), (id_d, _, fd_d, _) = best_times([ours_id_d, pin_id_d, ours_fd_d, pin_fd_d],
+                                                                  args.repeat)
+    # agreement on a sample of states (Pinocchio's spring-free derivatives plus the spring's)
+    sample = range(0, m_d, max(1, m_d // 200))
+    worst_id = worst_fd = 0.0
+    for i in sample:
+        dq, dv, da = (np.array(x) for x in pin.computeRNEADerivatives(model, data, qs_d[i], vs_d[i], as_d[i]))
+        dq[3, 3] += p["k_s"]
+        da = np.triu(da) + np.triu(da, 1).T
+        worst_id = max(worst_id, worst_rel(np.stack([id_d[0][i], id_d[1][i], id_d[2][i]]), np.stack([dq, dv, da])))
+        fq, fv, ft = (np.array(x) for x in pin.computeABADerivatives(model, data, qs_d[i], vs_d[i], taus_d[i]))
+        fq = fq - ft[:, 3:4] * p["k_s"] * np.eye(12)[3:4, :]
+        worst_fd = max(worst_fd, worst_rel(np.stack([fd_d[0][i], fd_d[1][i]]), np.stack([fq, fv])),
+                       worst_rel(fd_d[2][i][None], ft[:, 4:][None]))
+    results.append(_row("id_derivatives", "flexspine batched inverse_dynamics_derivatives",
+                        "pin.computeRNEADerivatives, per state from Python", t_oid / m_d, t_pid / m_d,
+                        worst_id, m_d))
+    results.append(_row("fd_derivatives", "flexspine batched forward_dynamics_derivatives",
+                        "pin.computeABADerivatives, per state from Python", t_ofd / m_d, t_pfd / m_d,
+                        worst_fd, m_d))
+
+    return results
 
 
 def bench_takeoff_jacobian(robot, p, args) -> List[Dict[str, object]]:
@@ -676,7 +703,10 @@ def main(argv=None) -> int:
         ramp(robot, args)
         return 0
     info = machine_info(args.threads)
-    rows = bench_batched(robot, p, args) + bench_rollout(robot, p, args) + bench_takeoff_jacobian(robot, p, args)
+    if args.only == "derivatives":
+        rows = bench_derivatives(robot, p, args) + bench_takeoff_jacobian(robot, p, args)
+    else:
+        rows = bench_batched(robot, p, args) + bench_rollout(robot, p, args) + bench_takeoff_jacobian(robot, p, args)
     info["loadavg_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     print_report(info, args, rows)
     if args.json is not None:
