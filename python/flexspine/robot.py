@@ -1746,16 +1746,21 @@ class Robot:
             The start state, or a stack of N start states (the runs in parallel; a list of
             records is returned).
         t_end, dt, t0, constraints, torques, events, event_toes, stabilization, project, constraint_tol, energy_tol : see simulate
-            As for :meth:`simulate`. ``torques`` is None (u = 0) or a table ``(times, values)``
-            (one row: constant torques).
-        wrt : sequence of str, default ("x0", "torques", "params", "points", "targets", "t_end")
+            As for :meth:`simulate`. ``torques`` is None (u = 0), a table ``(times, values)``
+            (one row: constant torques), or a drive: per-stage torques ``("stages", values)``
+            (``1 + 4 n`` rows, a phase without events) or a toe-force law
+            (:func:`flexspine.stance.stance_drive`, ``TakeoffPlan.drive()``).
+        wrt : sequence of str, default ("x0", "torques", "params", "points", "targets", "law", "t_end")
             The directions: the start state ``(q0, qd0)``, every entry of the torque table's
             values, the 18 robot parameters (``flexspine.PARAMETER_NAMES``), the ground
             points of the held toes (the ``ToeContact`` points, x and y, in the order of
             ``constraints``), the targets of the joint rows (a ``JointLock``'s angle, a
-            harmonic ``JointTrajectory``'s offset, amplitude, omega and phase, in the order
-            of ``constraints``), the end time (at a fixed number of steps: the step
-            ``h = (t_end - t0) / n`` stretches).
+            harmonic ``JointTrajectory``'s offset, amplitude, omega and phase, a tabulated
+            one's knot angles then knot rates, in the order of ``constraints``), a
+            toe-force law's numbers (``"law"``: its force series' coefficients, the
+            reference's start CoM and velocity, the gains), the end time (at a fixed
+            number of steps: the step ``h = (t_end - t0) / n`` stretches). With a drive,
+            ``"torques"`` are the per-stage table's entries or the law's feed-forward's.
         impact : bool, default False
             If the phase ends in a touchdown, follow it by the plastic impact
             (:meth:`impact`) onto ``constraints`` plus the landed toe held where it landed;
@@ -1772,11 +1777,8 @@ class Robot:
         Raises
         ------
         ValueError
-            As :meth:`simulate`; for torques that are not a table, an unknown direction in
-            ``wrt``; for a tabulated
-            :class:`~flexspine.constraints.JointTrajectory` with events, ``"t_end"`` or
-            ``"targets"`` (its acceleration has no time derivative here, its knots are not
-            directions: use a harmonic one).
+            As :meth:`simulate`; for an unknown drive or direction in ``wrt``, a per-stage
+            table of the wrong length or with events.
         flexspine.ConstraintError, flexspine.SimulationError
             As :meth:`simulate`, and a SimulationError for a grazing event (the event
             function does not change along the event step: its time is not differentiable).
