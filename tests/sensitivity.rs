@@ -543,7 +543,8 @@ fn touchdown_and_plastic_impact_match_central_differences() {
 }
 
 #[test]
-fn torques_that_are_not_a_function_of_time_and_tabulated_paths_with_moving_time_are_refused() {
+fn applied_toe_forces_are_refused_and_stage_tables_and_tabulated_paths_are_differentiated() {
+    use flexspine_core::applied_forces::AppliedToeForces;
     let m = model(30.0);
     let q0 = stance_pose();
     let opts = SimOptions {
@@ -551,54 +552,35 @@ fn torques_that_are_not_a_function_of_time_and_tabulated_paths_with_moving_time_
         dt: 1e-3,
         ..SimOptions::default()
     };
-    let all = ALL;
-    let stages = Torques::Stages(vec![[0.0; NU]; 41]);
-    let e = simulate_sensitivities(
-        &m,
-        &ConstraintSet::empty(),
-        &q0,
-        &VecQ::zeros(),
-        &stages,
-        &opts,
-        all,
-        false,
-    )
-    .unwrap_err();
+    let loads = Torques::Loaded(
+        Box::new(Torques::Zero),
+        AppliedToeForces::new(vec![0.0, 1.0], vec![[0.0; 8]; 2]).unwrap(),
+    );
+    let run = |set: &ConstraintSet, torques: &Torques, opts: &SimOptions| {
+        simulate_sensitivities(&m, set, &q0, &VecQ::zeros(), torques, opts, ALL, false)
+    };
+    let e = run(&ConstraintSet::empty(), &loads, &opts).unwrap_err();
     assert!(e.to_string().contains("torques"), "{e}");
+    // a per-stage table: one row per evaluation (1 + 4 x 10), each entry a direction
+    let stages = Torques::Stages(vec![[0.0; NU]; 41]);
+    let s = run(&ConstraintSet::empty(), &stages, &opts).unwrap();
+    assert_eq!(s.columns.torques.map(|t| t.1), Some(41 * NU));
+    let events = SimOptions {
+        touchdown: true,
+        ..opts.clone()
+    };
+    let e = run(&ConstraintSet::empty(), &stages, &events).unwrap_err();
+    assert!(e.to_string().contains("torques"), "{e}");
+    // a tabulated path with the end time moving: its knots are targets (2 per knot)
     let tab = HermiteTable::new(vec![0.0, 1.0], vec![q0[3]; 2], vec![0.0; 2]).unwrap();
     let set = ConstraintSet::new(vec![Constraint::Path {
         dof: 3,
         path: JointPath::Table(tab),
     }])
     .unwrap();
-    let e = simulate_sensitivities(
-        &m,
-        &set,
-        &q0,
-        &VecQ::zeros(),
-        &Torques::Zero,
-        &opts,
-        all,
-        false,
-    )
-    .unwrap_err();
-    assert!(e.to_string().contains("constraints"), "{e}");
-    // without the end time and events the tabulated path is fine
-    let x0 = Wrt {
-        x0: true,
-        ..Wrt::default()
-    };
-    simulate_sensitivities(
-        &m,
-        &set,
-        &q0,
-        &VecQ::zeros(),
-        &Torques::Zero,
-        &opts,
-        x0,
-        false,
-    )
-    .unwrap();
+    let s = run(&set, &Torques::Zero, &opts).unwrap();
+    assert_eq!(s.columns.targets.map(|t| t.1), Some(4));
+    assert!(s.dx.iter().all(|v| v.is_finite()));
 }
 
 #[test]

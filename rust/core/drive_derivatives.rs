@@ -59,10 +59,7 @@ pub fn com_tangent<const N: usize>(
         m += mb;
     }
     let inv = m.recip();
-    (
-        [r[0] * inv, r[1] * inv],
-        [v[0] * inv, v[1] * inv],
-    )
+    ([r[0] * inv, r[1] * inv], [v[0] * inv, v[1] * inv])
 }
 
 /// Number of the toe-force law's own directions: its force series' sine and cosine
@@ -265,7 +262,9 @@ mod tests {
             let (mut qp, mut qm) = (q, q);
             qp[k] += e;
             qm[k] -= e;
-            let fd = (Kinematics::at(&model, &qp).com(&model) - Kinematics::at(&model, &qm).com(&model)) / (2.0 * e);
+            let fd = (Kinematics::at(&model, &qp).com(&model)
+                - Kinematics::at(&model, &qm).com(&model))
+                / (2.0 * e);
             assert!((r[0].d[k] - fd.x).abs() < 1e-9 && (r[1].d[k] - fd.y).abs() < 1e-9);
         }
     }

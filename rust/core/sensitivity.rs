@@ -37,15 +37,13 @@ use nalgebra::{Matrix4, Vector4};
 use crate::constrained_dynamics_derivatives::{
     constrained_derivatives_at, constrained_parameter_derivatives_at, ConstrainedDerivatives,
 };
+use crate::constraints::{Constraint, ConstraintSet, JointPath};
 use crate::drive_derivatives::{
     com_tangent, desired_force_partials, hermite_jerk, hermite_weights, law_directions,
 };
-use crate::force_control::ToeForceLaw;
-use crate::constraints::{Constraint, ConstraintSet, JointPath};
 use crate::error::{Error, Result};
-use crate::forward_dynamics::{
-    generalized_torque, impact, project_into, schur, VecU, Workspace,
-};
+use crate::force_control::ToeForceLaw;
+use crate::forward_dynamics::{generalized_torque, impact, project_into, schur, VecU, Workspace};
 use crate::integrator::{
     simulate, Event, EventKind, SimOptions, Torques, Trajectory, MAX_PROJECTIONS,
 };
@@ -559,12 +557,7 @@ impl Replay<'_> {
             self.law_correction(law, s, &d, &mut dqdd, &mut dmu)?;
         }
         let (qdd, mu) = value.unwrap_or((d.qdd, d.multipliers));
-        Ok(Eval {
-            qdd,
-            mu,
-            dqdd,
-            dmu,
-        })
+        Ok(Eval { qdd, mu, dqdd, dmu })
     }
 
     /// The toe-force law's stance torques `u_s` move with the directions so that the
@@ -582,12 +575,7 @@ impl Replay<'_> {
     ) -> Result<()> {
         let p = self.p();
         let (toes, [ra, rb]) = law.stance_rows(self.set)?;
-        let cols = [
-            2 * toes[0],
-            2 * toes[0] + 1,
-            2 * toes[1],
-            2 * toes[1] + 1,
-        ];
+        let cols = [2 * toes[0], 2 * toes[0] + 1, 2 * toes[1], 2 * toes[1] + 1];
         let sel = [ra, ra + 1, rb, rb + 1];
         let (kp, kd) = law.gains();
         let m = law.reference().mass;
@@ -1015,7 +1003,18 @@ pub fn simulate_with_sensitivities(
     rec.record_every = 1;
     let tr = simulate(model, set, q0, qd0, torques, &rec)?;
     let run = |w: Wrt, share: Share| {
-        sensitivities_of(model, set, q0, qd0, torques, opts, w, impact_on_touchdown, &tr, share)
+        sensitivities_of(
+            model,
+            set,
+            q0,
+            qd0,
+            torques,
+            opts,
+            w,
+            impact_on_touchdown,
+            &tr,
+            share,
+        )
     };
     let n_x0 = if wrt.x0 { 2 * NQ } else { 0 };
     let n_tq = if wrt.torques { n_torques } else { 0 };
@@ -1130,7 +1129,12 @@ fn merge_shares(
         );
         put(c.params, full.params, NPARAM, 0);
         put(c.points.map(|t| t.0), full.points.map(|t| t.0), n_points, 0);
-        put(c.targets.map(|t| t.0), full.targets.map(|t| t.0), n_targets, 0);
+        put(
+            c.targets.map(|t| t.0),
+            full.targets.map(|t| t.0),
+            n_targets,
+            0,
+        );
         put(c.law.map(|t| t.0), full.law.map(|t| t.0), n_law, 0);
         put(c.t_end, full.t_end, 1, 0);
         for (k, &to) in map.iter().enumerate() {

@@ -16,9 +16,7 @@ use nalgebra::SMatrix;
 use crate::constraints::{Constraint, ConstraintSet};
 use crate::drive_derivatives::com_tangent;
 use crate::error::{check_finite, Error, Result};
-use crate::inverse_dynamics_derivatives::{
-    seeded_state, tangent_pass, TangentModel, NSTATE,
-};
+use crate::inverse_dynamics_derivatives::{seeded_state, tangent_pass, TangentModel, NSTATE};
 use crate::kinematics::{VecQ, V2};
 use crate::model::{Model, NQ, NTOE};
 use crate::sensitivity::impact_derivatives;
@@ -48,13 +46,13 @@ pub fn liftoff_derivatives(
     check_finite("q", q.as_slice())?;
     check_finite("qd", qd.as_slice())?;
     if !flight_time.is_finite() {
-        return Err(Error::arg("flight_time", format!("must be finite, got {flight_time}")));
+        return Err(Error::arg(
+            "flight_time",
+            format!("must be finite, got {flight_time}"),
+        ));
     }
     let locks = (3..NQ)
-        .map(|dof| Constraint::Lock {
-            dof,
-            angle: q[dof],
-        })
+        .map(|dof| Constraint::Lock { dof, angle: q[dof] })
         .collect();
     let set = ConstraintSet::new(locks)?;
     let imp = impact_derivatives(model, &set, 0.0, q, qd)?;
@@ -96,14 +94,21 @@ pub fn liftoff_derivatives(
         d_flight_time: qd_after[2],
     };
     if !(out.d.iter().all(|v| v.is_finite()) && out.theta_la.is_finite()) {
-        return Err(Error::arg("q", "the lift-off derivatives are not finite at this state"));
+        return Err(Error::arg(
+            "q",
+            "the lift-off derivatives are not finite at this state",
+        ));
     }
     Ok(out)
 }
 
 /// The whole-robot CoM Jacobian `J_G = d r_G/dq` and `d v_G/dq` of its velocity
 /// `v_G = J_G(q) qd` (2 x 12 each), from the tangent CoM pass.
-pub fn com_derivatives(model: &Model, q: &VecQ, qd: &VecQ) -> (SMatrix<f64, 2, NQ>, SMatrix<f64, 2, NQ>) {
+pub fn com_derivatives(
+    model: &Model,
+    q: &VecQ,
+    qd: &VecQ,
+) -> (SMatrix<f64, 2, NQ>, SMatrix<f64, 2, NQ>) {
     let p = TangentModel::<NSTATE>::constant(model);
     let (tq, tqd, _) = seeded_state(q, qd, &VecQ::zeros());
     let (rg, vg) = com_tangent(&p, &tq, &tqd);
@@ -129,10 +134,7 @@ mod tests {
 
     fn values(model: &Model, q: &VecQ, qd: &VecQ, tf: f64) -> [f64; 3] {
         let locks = (3..NQ)
-            .map(|dof| Constraint::Lock {
-                dof,
-                angle: q[dof],
-            })
+            .map(|dof| Constraint::Lock { dof, angle: q[dof] })
             .collect();
         let set = ConstraintSet::new(locks).unwrap();
         let (v, _) = impact(model, &set, 0.0, q, qd).unwrap();
@@ -166,7 +168,10 @@ mod tests {
             let (a, b) = (values(&model, &qp, &vp, tf), values(&model, &qm, &vm, tf));
             for r in 0..3 {
                 let fd = (a[r] - b[r]) / (2.0 * e);
-                assert!((d.d[(r, k)] - fd).abs() < 1e-7 * fd.abs().max(1.0), "{r} {k}");
+                assert!(
+                    (d.d[(r, k)] - fd).abs() < 1e-7 * fd.abs().max(1.0),
+                    "{r} {k}"
+                );
             }
         }
     }

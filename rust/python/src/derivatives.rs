@@ -118,7 +118,13 @@ where
         return arrays(v);
     };
     let names: Vec<String> = (0..K)
-        .map(|k| if K == 1 { "out".to_string() } else { format!("out[{k}]") })
+        .map(|k| {
+            if K == 1 {
+                "out".to_string()
+            } else {
+                format!("out[{k}]")
+            }
+        })
         .collect();
     let is_array = o.downcast::<numpy::PyUntypedArray>().is_ok();
     let items: Vec<Bound<'py, PyAny>> = if K == 1 && is_array {
@@ -274,7 +280,14 @@ pub fn constrained_dynamics_derivatives<'py>(
     let a = Args::new(q, qd, ("u", u, NU), None)?;
     let (qs, vs, us) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?);
     let m = set.n_rows();
-    let tails: [&[usize]; 6] = [&[NQ, NQ], &[NQ, NQ], &[NQ, NU], &[m, NQ], &[m, NQ], &[m, NU]];
+    let tails: [&[usize]; 6] = [
+        &[NQ, NQ],
+        &[NQ, NQ],
+        &[NQ, NU],
+        &[m, NQ],
+        &[m, NQ],
+        &[m, NU],
+    ];
     let [x0, x1, x2, x3, x4, x5] = with_outputs(py, out, a.batch, tails, |outs| {
         flexspine_core::constrained_dynamics_derivatives::constrained_dynamics_derivatives_batch(
             model,

@@ -73,7 +73,10 @@ pub(crate) fn simulate_sensitivities<'py>(
         let torques = match drive {
             Some(d) if !d.is_none() => {
                 if torque_times.is_some() || torque_values.is_some() {
-                    return Err(arg_error("torques", "give a torque table or a drive, not both"));
+                    return Err(arg_error(
+                        "torques",
+                        "give a torque table or a drive, not both",
+                    ));
                 }
                 parse_drive(d)?
             }
@@ -144,7 +147,10 @@ pub(crate) fn simulate_sensitivities<'py>(
         let one = |(s, tr): (RunSensitivities, Trajectory)| -> PyResult<PyObject> {
             let rec = record(py, s, "q0", &torques)?;
             Ok(if trajectory {
-                (rec, trajectory_dict(py, tr)?).into_pyobject(py)?.into_any().unbind()
+                (rec, trajectory_dict(py, tr)?)
+                    .into_pyobject(py)?
+                    .into_any()
+                    .unbind()
             } else {
                 rec.into_any().unbind()
             })
@@ -471,7 +477,10 @@ pub(crate) fn toe_velocity_derivative<'py>(
         let d = takeoff_derivatives::toe_velocity_derivative(&model.inner, &q, &qd);
         let flat: Vec<f64> = d.iter().flatten().flatten().copied().collect();
         if flat.iter().any(|v| !v.is_finite()) {
-            return Err(arg_error("q", "the toe velocities' derivative is not finite at this state"));
+            return Err(arg_error(
+                "q",
+                "the toe velocities' derivative is not finite at this state",
+            ));
         }
         to_numpy(py, None, &[NTOE, 2, NQ], flat)
     })
@@ -480,6 +489,7 @@ pub(crate) fn toe_velocity_derivative<'py>(
 /// `(J_G, d v_G/dq)` of the whole-robot CoM at one state: (2, 12) each.
 #[pyfunction]
 #[pyo3(signature = (model, q, qd))]
+#[allow(clippy::type_complexity)]
 pub(crate) fn com_derivatives<'py>(
     py: Python<'py>,
     model: PyRef<'py, PyModel>,
@@ -490,12 +500,20 @@ pub(crate) fn com_derivatives<'py>(
         let (q, qd) = one_state(q, qd)?;
         let (j, dv) = takeoff_derivatives::com_derivatives(&model.inner, &q, &qd);
         let flat = |m: &nalgebra::SMatrix<f64, 2, NQ>| -> Vec<f64> {
-            (0..2).flat_map(|a| (0..NQ).map(move |k| m[(a, k)])).collect()
+            (0..2)
+                .flat_map(|a| (0..NQ).map(move |k| m[(a, k)]))
+                .collect()
         };
         let (a, b) = (flat(&j), flat(&dv));
         if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
-            return Err(arg_error("q", "the CoM derivatives are not finite at this state"));
+            return Err(arg_error(
+                "q",
+                "the CoM derivatives are not finite at this state",
+            ));
         }
-        Ok((to_numpy(py, None, &[2, NQ], a)?, to_numpy(py, None, &[2, NQ], b)?))
+        Ok((
+            to_numpy(py, None, &[2, NQ], a)?,
+            to_numpy(py, None, &[2, NQ], b)?,
+        ))
     })
 }
