@@ -127,6 +127,21 @@ def takeoff_sensitivities(plan: Any) -> TakeoffSensitivities:
     of the lock: it agrees with central differences of re-planned take-offs (the toe
     placed again, the force fitted again, the same step count) to their own error
     (``tests/test_sensitivities.py``).
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> from flexspine.paper.spine import flexible_start
+    >>> rf = rigid_flight(table5()[0])
+    >>> start = flexible_start(rf, None)
+    >>> plan = flexspine.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=rf.T_TO, frequency=rf.f,
+    ...                               toe=0.16)
+    >>> s = takeoff_sensitivities(plan)
+    >>> s.d["c"].shape, s.d["impulse"].shape, s.d["spine"].shape     # rows v_Gx, v_Gy, theta_LA
+    ((3,), (3, 2), (3, 1))
+    >>> bool(abs(s.theta_LA - plan.liftoff.theta_LA) < 1e-12)
+    True
     """
     robot = plan.robot
     cons = list(plan.constraints)
