@@ -1,8 +1,9 @@
 //! Run sensitivities: the exact Jacobian of the final state of a simulated phase (the
 //! discrete RK4 map of [`crate::integrator::simulate`], projection included) with
-//! respect to the start state, the torque table, the robot parameters, the ground points
-//! of the held toes, the joint rows' targets and the end time, through the event that
-//! ends the phase and an optional plastic impact.
+//! respect to the start state, the torques (a table, a per-stage table, a toe-force law's
+//! feed-forward), the robot parameters, the ground points of the held toes, the joint
+//! rows' targets (tabulated paths' knots included), a toe-force law's numbers and the end
+//! time, through the event that ends the phase and an optional plastic impact.
 //!
 //! The run is first simulated as [`simulate`] does (its checks, its event search); then
 //! it is replayed step by step, each quantity carrying its derivatives along `P`
@@ -10,10 +11,11 @@
 //!
 //! - a stage evaluation `qdd = f(t, q, qd, u(t), p)` gets
 //!   `dqdd = f_q dq + f_qd dqd + f_u du + f_p dp + f_t dt` from
-//!   [`constrained_dynamics_derivatives`] and
-//!   [`constrained_dynamics_parameter_derivatives`] (Baumgarte terms included), `f_t` from
-//!   the slope of the torque table and, for a harmonic joint path, the time derivative of
-//!   its acceleration right-hand side;
+//!   [`constrained_derivatives_at`] and [`constrained_parameter_derivatives_at`] (Baumgarte
+//!   terms included), `f_t` from the slope of the torque table and the time derivative of
+//!   a joint path's acceleration right-hand side (a tabulated path's by its Hermite
+//!   weights, [`crate::drive_derivatives`]); a toe-force law's stance torques then move so
+//!   that the stance multipliers stay at the desired force (a 4 x 4 solve per direction);
 //! - the RK4 combinations are linear in the stage values, the step size `h` and the stage
 //!   times `t + c h` (the end time moves `h = (t_end - t0) / n` at a fixed step count `n`);
 //! - the projection of a step (`q <- q - z`, `qd <- qd - z_v`, where
@@ -966,10 +968,10 @@ fn stack(s: &State) -> OMatrix<f64, Dyn, Dyn> {
 /// followed by the plastic impact ([`impact`]) onto its constraint set plus the landed
 /// toe held where it landed, and the final rates and derivatives are those after it.
 ///
-/// The torques must be a function of time alone ([`Torques::Zero`], `Constant`, `Table`).
-/// A tabulated joint path ([`JointPath::Table`]) is refused when the time moves (an
-/// end-time direction or an event): the derivative of its acceleration right-hand side
-/// in time is not available.
+/// The torques may be zero, constant, a table, a per-stage table or a toe-force law (not
+/// forces applied at the toes). With 32 or more start-state and torque directions, the
+/// replay runs on two threads, each with a share of those directions. A tabulated joint
+/// path's time derivatives and knot weights come from its Hermite basis.
 #[allow(clippy::too_many_arguments)] // the arguments of simulate, the directions and the impact switch
 pub fn simulate_sensitivities(
     model: &Model,
