@@ -309,6 +309,8 @@ struct Replay<'a> {
     /// The torque entries that are directions of this replay (all of them, or a share of
     /// them when the directions are split between threads; see [`Share`]).
     torque_range: (usize, usize),
+    /// Whether the multipliers' derivatives are needed (a lift-off event).
+    need_mu: bool,
 }
 
 /// The share of the start-state and torque directions one replay computes: the replays of
@@ -491,10 +493,19 @@ impl Replay<'_> {
             &mut self.ws,
         )?;
         let mut dqdd = d.qdd_dq * &s.dq + d.qdd_dqd * &s.dqd + d.qdd_du * &du;
-        let mut dmu = d.mu_dq * &s.dq + d.mu_dqd * &s.dqd + d.mu_du * &du;
+        // the multipliers' derivatives are needed by a lift-off event and a toe-force law
+        // only (elsewhere they stay zero: two of the four products of every evaluation)
+        let need_mu = self.need_mu || law.is_some();
+        let mut dmu = if need_mu {
+            d.mu_dq * &s.dq + d.mu_dqd * &s.dqd + d.mu_du * &du
+        } else {
+            tan_zeros(self.p())
+        };
         if let Some(ds) = &dspine {
             dqdd += outer(&row3.0, ds);
-            dmu += outer(&row3.1, ds);
+            if need_mu {
+                dmu += outer(&row3.1, ds);
+            }
         }
         if let Some(off) = self.cols.params {
             let (a, b) = constrained_parameter_derivatives_at(
@@ -509,8 +520,10 @@ impl Replay<'_> {
             )?;
             let mut c = dqdd.fixed_columns_mut::<NPARAM>(off);
             c += a;
-            let mut c = dmu.fixed_columns_mut::<NPARAM>(off);
-            c += b;
+            if need_mu {
+                let mut c = dmu.fixed_columns_mut::<NPARAM>(off);
+                c += b;
+            }
         }
         // right-hand sides that move gamma alone: a harmonic path's time derivative along
         // the stage time, a held toe's ground point through the Baumgarte terms (w^2)
@@ -552,8 +565,10 @@ impl Replay<'_> {
             let (_, sinv) = dense_inverses(&factor, &cs, n);
             let m = sinv.view((0, 0), (n, n)) * g.rows(0, n);
             dqdd += x.columns(0, n) * &m;
-            let mut top = dmu.rows_mut(0, n);
-            top += m;
+            if need_mu {
+                let mut top = dmu.rows_mut(0, n);
+                top += m;
+            }
         }
         if let Some(law) = law {
             self.law_correction(law, s, &d, &mut dqdd, &mut dmu)?;
@@ -1225,6 +1240,7 @@ fn sensitivities_of(
         p_param,
         evals: 0,
         torque_range: share.torques,
+        need_mu: opts.liftoff,
     };
     // the start state: unit derivatives along its own columns
     let mut s = State {
@@ -1466,6 +1482,7 @@ pub fn impact_derivatives(
         p_param: None,
         evals: 0,
         torque_range: (0, 0),
+        need_mu: false,
     };
     let p = 2 * NQ;
     let mut s = State {
