@@ -71,8 +71,10 @@ class Robot:
         Joint ranges, motors and toe friction (docs/limits.md); None: no limits, which a
         robot made from its parameters alone has. ``Robot.bqr3()`` and robot files with a
         ``[limits]`` table carry theirs. Carried by ``replace`` and robot files, not
-        compared by ``==`` (compare ``a.limits == b.limits``): the dynamics M, C, G do not
-        depend on them. Nothing saturates or stops yet; :func:`flexspine.feasibility.check_feasibility`
+        compared by ``==`` (compare ``a.limits == b.limits``) except for the motors' rotor
+        inertias, which are dynamics: added to M's diagonal (:attr:`armature`, docs/limits.md
+        "Rotor inertia"), so two robots that differ in them differ. ``simulate(limits=...)``
+        applies the ranges and envelopes; :func:`flexspine.feasibility.check_feasibility`
         checks a run against them.
 
     Examples
@@ -106,6 +108,9 @@ class Robot:
     name: str = field(default="robot", compare=False)
     description: str = field(default="", repr=False, compare=False)
     limits: Optional[Limits] = field(default=None, repr=False, compare=False)
+    #: The nine joints' reflected rotor inertias [kg m^2] from ``limits`` (docs/limits.md,
+    #: "Rotor inertia"); they are dynamics, so they enter ``==``.
+    _armature: Tuple[float, ...] = field(default=(0.0,) * 9, init=False, repr=False, compare=True)
 
     def __post_init__(self) -> None:
         for key in ("name", "description"):
@@ -126,7 +131,13 @@ class Robot:
             object.__setattr__(self, c, length / 2 if cv is None else as_finite(c, cv))
             jv = getattr(self, j)
             object.__setattr__(self, j, mass * length * length / 12 if jv is None else as_finite(j, jv, positive=True))
-        model = _core.Model(**{k: getattr(self, k) for k in _PARAMETERS})
+        armature = (0.0,) * 9 if self.limits is None else tuple(float(a) for a in self.limits.rotor_inertia)
+        object.__setattr__(self, "_armature", armature)
+        params = {k: getattr(self, k) for k in _PARAMETERS}
+        if any(a != 0.0 for a in armature):
+            model = _core.Model(**params, armature=list(armature))
+        else:
+            model = _core.Model(**params)
         object.__setattr__(self, "_model", model)
 
     # ----------------------------------------------------------------- construction
@@ -396,6 +407,23 @@ class Robot:
         40.44
         """
         return self.m0 + 4 * (self.m1 + self.m2)
+
+    @property
+    def armature(self) -> np.ndarray:
+        """(12,) reflected rotor inertia of each coordinate [kg m^2], MuJoCo's ``armature``.
+
+        ``N^2 J_rotor`` of the motor of each joint (``robot.limits``,
+        :attr:`flexspine.limits.Motor.rotor_inertia`), 0 for the base coordinates, for a
+        passive joint and for a robot without limits. Added to the diagonal of M, so
+        inverse dynamics gains ``a_k qdd_k`` and the kinetic energy ``a_k qd_k^2 / 2``
+        (docs/limits.md, "Rotor inertia").
+
+        Examples
+        --------
+        >>> float(Robot.bqr3().armature.max())          # BQR3's default: no rotors (the paper's model)
+        0.0
+        """
+        return np.concatenate([np.zeros(3), np.asarray(self._armature, dtype=float)])
 
     @property
     def d_c(self) -> float:
@@ -1053,7 +1081,8 @@ class Robot:
         -------
         dict of str to float or ndarray
             ``translational``, ``rotational``, ``gravity``, ``spring`` [J]: floats for one state,
-            (N,) arrays for a stack.
+            (N,) arrays for a stack. ``rotational`` holds the rotors' ``a_k qd_k^2 / 2``
+            too (:attr:`armature`).
 
         Examples
         --------
@@ -1273,6 +1302,9 @@ class Robot:
             from .limits_sim import core_limit_args
 
             limit_args, held = core_limit_args(limits, apply_limits, held_stops)
+            if tuple(float(a) for a in limits.rotor_inertia) != self._armature:
+                raise ValueError("limits: its motors' rotor inertias differ from the robot's (robot.armature[3:]); "
+                                 "the rotors are the robot's dynamics: simulate robot.replace(limits=...) instead")
         elif held_stops:
             raise ValueError("held_stops needs limits= (the ranges of the stops)")
         out = self._model.simulate(
@@ -1297,7 +1329,8 @@ class Robot:
     def simulate_many(self, runs: Sequence[Dict[str, Any]], *, dt: float = 1e-4, events: Sequence[str] = (),
                       event_toes: Sequence = ("FL", "FR", "BL", "BR"), stabilization: Optional[float] = None,
                       project: bool = True, record_every: int = 1, constraint_tol: float = CONSTRAINT_TOL,
-                      energy_tol: float = ENERGY_TOL) -> List[Trajectory]:
+                      energy_tol: float = ENERGY_TOL, limits: Optional[Limits] = None,
+                      apply_limits: Sequence[str] = ("stops", "torques")) -> List[Trajectory]:
         """Independent simulations in parallel in Rust, each with its own constraints, torques, state and times.
 
         For parameter sweeps; the step, events and drift control are shared (see
@@ -1314,6 +1347,11 @@ class Robot:
             ``constraints`` (none) and ``torques`` (None).
         dt, events, event_toes, stabilization, project, record_every, constraint_tol, energy_tol : see :meth:`simulate`
             As in :meth:`simulate` (with its checks of every run).
+        limits, apply_limits : see :meth:`simulate`
+            With ``limits`` every run is :meth:`simulate` with them, one after the other
+            (the scalar integrator: stops are events, torques saturate), and returns a
+            :class:`flexspine.limits_sim.LimitedTrajectory`; chain a run through its stops
+            with :func:`flexspine.limits_sim.simulate_with_stops`.
 
         Returns
         -------
@@ -1337,11 +1375,16 @@ class Robot:
         >>> [round(float(tr.t[-1]), 6) for tr in robot.simulate_many(runs, dt=1e-3)]
         [0.01, 0.02]
         """
+        if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
+            raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
+        if limits is not None:
+            return self._simulate_many_limited(list(runs), dict(
+                dt=dt, events=events, event_toes=event_toes, stabilization=stabilization, project=project,
+                record_every=record_every, constraint_tol=constraint_tol, energy_tol=energy_tol, limits=limits,
+                apply_limits=apply_limits))
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
         packed, cons_per_run = [], []
-        if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
-            raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
         for i, run in enumerate(runs):
             if not isinstance(run, dict):
                 raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
@@ -1366,6 +1409,25 @@ class Robot:
             toes = _event_toes(event_toes)
             trajs = [tr._checked_for_touchdown(self, toes) for tr in trajs]
         return trajs
+
+    def _simulate_many_limited(self, runs: List[Any], options: Dict[str, Any]) -> List[Trajectory]:
+        """:meth:`simulate_many` with limits: each run by :meth:`simulate`, errors named by run."""
+        out: List[Trajectory] = []
+        allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
+        for i, run in enumerate(runs):
+            if not isinstance(run, dict):
+                raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
+            unknown, missing = set(run) - allowed, {"q0", "qd0", "t_end"} - set(run)
+            if unknown or missing:
+                raise ValueError(f"runs[{i}]: unknown keys {sorted(unknown)}, missing keys {sorted(missing)}"
+                                 if unknown else f"runs[{i}]: missing keys {sorted(missing)}")
+            try:
+                tr = self.simulate(run["q0"], run["qd0"], t_end=run["t_end"], t0=run.get("t0", 0.0),
+                                   constraints=run.get("constraints", ()), torques=run.get("torques"), **options)
+            except (TypeError, ValueError, _core.SimulationError) as exc:
+                raise type(exc)(f"runs[{i}]: {exc}") from None
+            out.append(cast(Trajectory, tr))
+        return out
 
     # ----------------------------------------------------- exact derivatives (eq. 8)
     def inverse_dynamics_derivatives(self, q, qd, qdd, toe_forces=None,
