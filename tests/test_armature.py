@@ -308,3 +308,26 @@ def test_zero_rotors_are_bit_identical_to_none(states):
     assert np.array_equal(a.mass_matrix(Q), b.mass_matrix(Q))
     assert np.array_equal(a.inverse_dynamics(Q, QD, QDD, F), b.inverse_dynamics(Q, QD, QDD, F))
     assert np.array_equal(a.forward_dynamics(Q, QD, U, F), b.forward_dynamics(Q, QD, U, F))
+
+
+def test_forward_dynamics_derivatives_hold_the_rotors(robot, states):
+    """d qdd/d(q, qd, u) with rotors against central differences of the forward dynamics
+    (the rotors enter through M's diagonal), 1e-6 relative per matrix."""
+    q, qd = states[0][:4], states[1][:4]
+    rng = np.random.default_rng(5)
+    u = rng.normal(0.0, 20.0, (len(q), 8))
+    dq, dqd, du = robot.forward_dynamics_derivatives(q, qd, u)
+    h = 1e-6
+    for i in range(len(q)):
+        fd_q, fd_qd = np.zeros((12, 12)), np.zeros((12, 12))
+        for j in range(12):
+            e = np.zeros(12)
+            e[j] = h
+            fd_q[:, j] = (robot.forward_dynamics(q[i] + e, qd[i], u[i])
+                          - robot.forward_dynamics(q[i] - e, qd[i], u[i])) / (2 * h)
+            fd_qd[:, j] = (robot.forward_dynamics(q[i], qd[i] + e, u[i])
+                           - robot.forward_dynamics(q[i], qd[i] - e, u[i])) / (2 * h)
+        assert rel(dq[i], fd_q) < 1e-6
+        assert rel(dqd[i], fd_qd) < 1e-6
+        m_inv_b = np.linalg.solve(robot.mass_matrix(q[i]), np.vstack([np.zeros((4, 8)), np.eye(8)]))
+        assert rel(du[i], m_inv_b) < 1e-12
