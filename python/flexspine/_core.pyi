@@ -4,13 +4,13 @@ Use :class:`flexspine.Robot`; ``Model`` is its engine. Every state method takes 
 state (``(12,)``) or a stack (``(N, 12)``) of C-contiguous float64 arrays.
 """
 
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
 from typing_extensions import final
 
-__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives"]
+__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives", "liftoff_derivatives", "toe_velocity_derivative", "com_derivatives"]
 
 __version__: str
 NQ: int
@@ -53,22 +53,23 @@ class Model:
         self, q: _Array, qd: _Array, u: _Array, toe_forces: Optional[_Array] = None, out: Optional[_Array] = None
     ) -> _Array: ...
     def inverse_dynamics_derivatives(
-        self, q: _Array, qd: _Array, qdd: _Array, toe_forces: Optional[_Array] = None
+        self, q: _Array, qd: _Array, qdd: _Array, toe_forces: Optional[_Array] = None, out: Any = None
     ) -> Tuple[_Array, _Array, _Array]: ...
     def forward_dynamics_derivatives(
-        self, q: _Array, qd: _Array, u: _Array, toe_forces: Optional[_Array] = None
+        self, q: _Array, qd: _Array, u: _Array, toe_forces: Optional[_Array] = None, out: Any = None
     ) -> Tuple[_Array, _Array, _Array]: ...
     def parameter_derivatives(
-        self, forward: bool, q: _Array, qd: _Array, x: _Array, toe_forces: Optional[_Array] = None
+        self, forward: bool, q: _Array, qd: _Array, x: _Array, toe_forces: Optional[_Array] = None,
+        out: Any = None,
     ) -> _Array: ...
-    def mass_matrix_derivative(self, q: _Array, v: _Array) -> _Array: ...
+    def mass_matrix_derivative(self, q: _Array, v: _Array, out: Any = None) -> _Array: ...
     def constrained_dynamics_parameter_derivatives(
         self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,
-        stabilization: float = 0.0, tolerance: float = 1e-6,
+        stabilization: float = 0.0, tolerance: float = 1e-6, out: Any = None,
     ) -> Tuple[_Array, _Array]: ...
     def constrained_dynamics_derivatives(
         self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,
-        stabilization: float = 0.0, tolerance: float = 1e-6,
+        stabilization: float = 0.0, tolerance: float = 1e-6, out: Any = None,
     ) -> Tuple[_Array, _Array, _Array, _Array, _Array, _Array]: ...
     def constrained_dynamics(
         self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,
@@ -167,7 +168,9 @@ def simulate_sensitivities(
     energy_tol: float = 1e-2,
     wrt: Optional[Sequence[str]] = None,
     impact: bool = False,
-) -> Union[Dict[str, Any], List[Dict[str, Any]]]: ...
+    drive: Optional[Tuple[Any, ...]] = None,
+    trajectory: bool = False,
+) -> Any: ...
 
 def impact_derivatives(
     model: Model,
@@ -177,3 +180,11 @@ def impact_derivatives(
     t: float = 0.0,
     tolerance: float = 1e-6,
 ) -> Tuple[_Array, _Array, _Array, _Array]: ...
+
+def liftoff_derivatives(
+    model: Model, q: _Array, qd: _Array, flight_time: float
+) -> Tuple[_Array, _Array, float, _Array, float]: ...
+
+def toe_velocity_derivative(model: Model, q: _Array, qd: _Array) -> _Array: ...
+
+def com_derivatives(model: Model, q: _Array, qd: _Array) -> Tuple[_Array, _Array]: ...

@@ -1154,7 +1154,7 @@ class Robot:
                  stabilization: Optional[float] = None, project: bool = True, record_every: int = 1,
                  constraint_tol: float = CONSTRAINT_TOL, energy_tol: float = ENERGY_TOL,
                  limits: Optional[Limits] = None, apply_limits: Sequence[str] = ("stops", "torques"),
-                 held_stops: Optional[Mapping[Any, str]] = None):
+                 held_stops: Optional[Mapping[Any, str]] = None, sensitivities=None):
         """Fixed-step RK4 of the constrained system (docs/model.md section 5), from ``t0`` to ``t_end``.
 
         Parameters
@@ -1214,11 +1214,19 @@ class Robot:
         held_stops : mapping, optional
             Joints (name or index 3..11) held at a stop, ``"lo"`` or ``"hi"``; each needs a
             :class:`~flexspine.constraints.JointLock` at exactly that end among ``constraints``.
+        sensitivities : True or sequence of str, optional
+            Also the exact derivatives of the run (:meth:`simulate_sensitivities`, the same
+            computation): True for every direction, or the directions of its ``wrt``. The
+            run is then recorded at every step (``record_every`` must be 1, no ``limits``),
+            and ``torques`` may also be a drive (per-stage torques or a toe-force law,
+            :func:`flexspine.stance.stance_drive`).
 
         Returns
         -------
         Trajectory or list of Trajectory
-            One per initial state.
+            One per initial state. With ``sensitivities``, the pair ``(trajectory,
+            RunSensitivities)`` (for a stack: the list of trajectories and the list of
+            records).
 
         Raises
         ------
@@ -1273,6 +1281,18 @@ class Robot:
         >>> sunk.event, sunk.feasible, sunk.infeasible_reason[:42]
         ('t_end', False, 'phase: toes FL, FR below the ground from t')
         """
+        if sensitivities is not None:
+            if limits is not None or held_stops:
+                raise ValueError("sensitivities: joint stops and motor envelopes (limits=, held_stops=) are not "
+                                 "differentiated; simulate without them")
+            if record_every != 1:
+                raise ValueError(f"record_every must be 1 with sensitivities (the run is replayed step by step), "
+                                 f"got {record_every!r}")
+            wrt = DIRECTIONS if sensitivities is True else sensitivities
+            return self._simulate_with_sensitivities(
+                q0, qd0, t_end=t_end, dt=dt, t0=t0, constraints=constraints, torques=torques, events=events,
+                event_toes=event_toes, stabilization=stabilization, project=project, constraint_tol=constraint_tol,
+                energy_tol=energy_tol, wrt=wrt, impact=False)
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         times, values = _torque_table(torques)
         cons = as_constraint_list(constraints)
@@ -1410,7 +1430,9 @@ class Robot:
         return out
 
     # ----------------------------------------------------- exact derivatives (eq. 8)
-    def inverse_dynamics_derivatives(self, q, qd, qdd, toe_forces=None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def inverse_dynamics_derivatives(self, q, qd, qdd, toe_forces=None,
+                                     out: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+                                     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact derivatives of :meth:`inverse_dynamics`: ``d tau / d(q, qd, qdd)``.
 
         ``tau = M(q) qdd + C(q, qd) + G(q) - sum_i J_i(q)^T lambda_i``, the spine spring
@@ -1424,6 +1446,10 @@ class Robot:
             The state and accelerations, as for :meth:`inverse_dynamics`.
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N] (default: none).
+        out : tuple of 3 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1445,9 +1471,12 @@ class Robot:
         (True, False)
         """
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.inverse_dynamics_derivatives(as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f)
+        return self._model.inverse_dynamics_derivatives(as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f,
+                                                        out)
 
-    def forward_dynamics_derivatives(self, q, qd, u=None, toe_forces=None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def forward_dynamics_derivatives(self, q, qd, u=None, toe_forces=None,
+                                     out: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+                                     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact derivatives of :meth:`forward_dynamics`: ``d qdd / d(q, qd, u)``.
 
         From ``ID(q, qd, FD(q, qd, u)) = B u``: ``dqdd/dq = -M^-1 dtau/dq``,
@@ -1462,6 +1491,10 @@ class Robot:
             Joint torques [N m] (default: zero).
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N] (default: none).
+        out : tuple of 3 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1486,7 +1519,7 @@ class Robot:
         q_arr = as_array("q", q)
         u_arr = np.zeros(q_arr.shape[:-1] + (8,)) if u is None else as_array("u", u)
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.forward_dynamics_derivatives(q_arr, as_array("qd", qd), u_arr, f)
+        return self._model.forward_dynamics_derivatives(q_arr, as_array("qd", qd), u_arr, f, out)
 
     def bias_derivatives(self, q, qd) -> Tuple[np.ndarray, np.ndarray]:
         """Exact ``d(C + G)/dq`` and ``dC/dqd`` (the spine spring included in G).
@@ -1518,7 +1551,8 @@ class Robot:
         dq, dqd, _ = self._model.inverse_dynamics_derivatives(q_arr, as_array("qd", qd), np.zeros(q_arr.shape), None)
         return dq, dqd
 
-    def inverse_dynamics_parameter_derivatives(self, q, qd, qdd, toe_forces=None) -> np.ndarray:
+    def inverse_dynamics_parameter_derivatives(self, q, qd, qdd, toe_forces=None,
+                                               out: Optional[np.ndarray] = None) -> np.ndarray:
         """Exact ``d tau / d(parameters)`` of :meth:`inverse_dynamics` (toe forces fixed).
 
         Columns in the order of :meth:`to_dict`'s keys: m_bB, m_bF, m1, m2, l_bB, l_bF, l1,
@@ -1532,6 +1566,10 @@ class Robot:
             The state and accelerations.
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N].
+        out : ndarray, optional
+            A float64 C-contiguous writeable array of the shape returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout raises
+            ValueError naming ``out``.
 
         Returns
         -------
@@ -1550,9 +1588,11 @@ class Robot:
         0.2
         """
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.parameter_derivatives(False, as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f)
+        return self._model.parameter_derivatives(False, as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f,
+                                                 out)
 
-    def forward_dynamics_parameter_derivatives(self, q, qd, u=None, toe_forces=None) -> np.ndarray:
+    def forward_dynamics_parameter_derivatives(self, q, qd, u=None, toe_forces=None,
+                                               out: Optional[np.ndarray] = None) -> np.ndarray:
         """Exact ``d qdd / d(parameters)`` of :meth:`forward_dynamics`: ``-M^-1 d tau/d(parameters)``.
 
         Columns as in :meth:`inverse_dynamics_parameter_derivatives`.
@@ -1565,6 +1605,10 @@ class Robot:
             Joint torques [N m] (default: zero).
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N].
+        out : ndarray, optional
+            A float64 C-contiguous writeable array of the shape returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout raises
+            ValueError naming ``out``.
 
         Returns
         -------
@@ -1585,10 +1629,11 @@ class Robot:
         q_arr = as_array("q", q)
         u_arr = np.zeros(q_arr.shape[:-1] + (8,)) if u is None else as_array("u", u)
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.parameter_derivatives(True, q_arr, as_array("qd", qd), u_arr, f)
+        return self._model.parameter_derivatives(True, q_arr, as_array("qd", qd), u_arr, f, out)
 
     def constrained_dynamics_derivatives(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
-                                         stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL
+                                         stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL,
+                                         out: Optional[Tuple[np.ndarray, ...]] = None
                                          ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                                     np.ndarray]:
         """Exact derivatives of :meth:`constrained_dynamics`: ``d(qdd, mu) / d(q, qd, u)``.
@@ -1613,6 +1658,10 @@ class Robot:
             Baumgarte natural frequency [rad/s].
         tolerance : float, default 1e-6
             Largest constraint error accepted in ``q``; ``math.inf`` turns the check off.
+        out : tuple of 6 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1643,9 +1692,9 @@ class Robot:
         """
         return self._model.constrained_dynamics_derivatives(
             as_array("q", q), as_array("qd", qd), as_array("u", u), specs(constraints), as_finite("t", t),
-            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance))
+            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance), out)
 
-    def mass_matrix_derivative(self, q, v) -> np.ndarray:
+    def mass_matrix_derivative(self, q, v, out: Optional[np.ndarray] = None) -> np.ndarray:
         """Exact ``d(M(q) v)/dq``: the derivative of the mass matrix contracted with ``v``.
 
         ``[..., i, k] = sum_j dM_ij/dq_k v_j``; with ``v = qdd`` it is the ``M qdd`` part of
@@ -1658,6 +1707,10 @@ class Robot:
             Generalised coordinates [m, rad].
         v : array_like, shape of q
             The vector M is applied to.
+        out : ndarray, optional
+            A float64 C-contiguous writeable array of the shape returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout raises
+            ValueError naming ``out``.
 
         Returns
         -------
@@ -1675,10 +1728,11 @@ class Robot:
         >>> D.shape, bool(D[:, :2].any())                # M does not depend on x_hB, y_hB
         ((12, 12), False)
         """
-        return self._model.mass_matrix_derivative(as_array("q", q), as_array("v", v))
+        return self._model.mass_matrix_derivative(as_array("q", q), as_array("v", v), out)
 
     def constrained_dynamics_parameter_derivatives(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
-                                                   stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL
+                                                   stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL,
+                                                   out: Optional[Tuple[np.ndarray, np.ndarray]] = None
                                                    ) -> Tuple[np.ndarray, np.ndarray]:
         """Exact ``d(qdd, mu) / d(parameters)`` of :meth:`constrained_dynamics`.
 
@@ -1700,6 +1754,10 @@ class Robot:
             Baumgarte natural frequency [rad/s].
         tolerance : float, default 1e-6
             Largest constraint error accepted in ``q``; ``math.inf`` turns the check off.
+        out : tuple of 2 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1725,7 +1783,7 @@ class Robot:
         """
         return self._model.constrained_dynamics_parameter_derivatives(
             as_array("q", q), as_array("qd", qd), as_array("u", u), specs(constraints), as_finite("t", t),
-            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance))
+            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance), out)
 
     def simulate_sensitivities(self, q0, qd0, *, t_end: float, dt: float = 1e-4, t0: float = 0.0,
                                constraints: Sequence[Constraint] = (), torques=None,
@@ -1750,16 +1808,21 @@ class Robot:
             The start state, or a stack of N start states (the runs in parallel; a list of
             records is returned).
         t_end, dt, t0, constraints, torques, events, event_toes, stabilization, project, constraint_tol, energy_tol : see simulate
-            As for :meth:`simulate`. ``torques`` is None (u = 0) or a table ``(times, values)``
-            (one row: constant torques).
-        wrt : sequence of str, default ("x0", "torques", "params", "points", "targets", "t_end")
+            As for :meth:`simulate`. ``torques`` is None (u = 0), a table ``(times, values)``
+            (one row: constant torques), or a drive: per-stage torques ``("stages", values)``
+            (``1 + 4 n`` rows, a phase without events) or a toe-force law
+            (:func:`flexspine.stance.stance_drive`, ``TakeoffPlan.drive()``).
+        wrt : sequence of str, default ("x0", "torques", "params", "points", "targets", "law", "t_end")
             The directions: the start state ``(q0, qd0)``, every entry of the torque table's
             values, the 18 robot parameters (``flexspine.PARAMETER_NAMES``), the ground
             points of the held toes (the ``ToeContact`` points, x and y, in the order of
             ``constraints``), the targets of the joint rows (a ``JointLock``'s angle, a
-            harmonic ``JointTrajectory``'s offset, amplitude, omega and phase, in the order
-            of ``constraints``), the end time (at a fixed number of steps: the step
-            ``h = (t_end - t0) / n`` stretches).
+            harmonic ``JointTrajectory``'s offset, amplitude, omega and phase, a tabulated
+            one's knot angles then knot rates, in the order of ``constraints``), a
+            toe-force law's numbers (``"law"``: its force series' coefficients, the
+            reference's start CoM and velocity, the gains), the end time (at a fixed
+            number of steps: the step ``h = (t_end - t0) / n`` stretches). With a drive,
+            ``"torques"`` are the per-stage table's entries or the law's feed-forward's.
         impact : bool, default False
             If the phase ends in a touchdown, follow it by the plastic impact
             (:meth:`impact`) onto ``constraints`` plus the landed toe held where it landed;
@@ -1776,11 +1839,8 @@ class Robot:
         Raises
         ------
         ValueError
-            As :meth:`simulate`; for torques that are not a table, an unknown direction in
-            ``wrt``; for a tabulated
-            :class:`~flexspine.constraints.JointTrajectory` with events, ``"t_end"`` or
-            ``"targets"`` (its acceleration has no time derivative here, its knots are not
-            directions: use a harmonic one).
+            As :meth:`simulate`; for an unknown drive or direction in ``wrt``, a per-stage
+            table of the wrong length or with events.
         flexspine.ConstraintError, flexspine.SimulationError
             As :meth:`simulate`, and a SimulationError for a grazing event (the event
             function does not change along the event step: its time is not differentiable).
@@ -1808,12 +1868,28 @@ class Robot:
         >>> s.event, bool(np.isclose(s.dt_event["x0"][1], -1.0 / s.qd[1]))
         ('touchdown', True)
         """
+        return self._simulate_with_sensitivities(
+            q0, qd0, t_end=t_end, dt=dt, t0=t0, constraints=constraints, torques=torques, events=events,
+            event_toes=event_toes, stabilization=stabilization, project=project, constraint_tol=constraint_tol,
+            energy_tol=energy_tol, wrt=wrt, impact=impact)[1]
+
+    def _simulate_with_sensitivities(self, q0, qd0, *, t_end, dt, t0, constraints, torques, events, event_toes,
+                                     stabilization, project, constraint_tol, energy_tol, wrt, impact):
+        """The run of :meth:`simulate` (recorded at every step) and its :class:`RunSensitivities`, from one
+        core call: ``(trajectory, record)``, or the two lists for a stack of start states."""
         events, stab, _ = _common_simulation_options(events, 1, stabilization)
         names = _names("wrt", wrt)
         for name in names:
             if name not in DIRECTIONS:
                 raise ValueError(f"wrt: unknown direction {name!r}; expected any of {', '.join(DIRECTIONS)}")
-        times, values = _torque_table(torques)
+        drive = None
+        if isinstance(torques, tuple) and torques and isinstance(torques[0], str):
+            if torques[0] not in ("stages", "toe_force"):
+                raise ValueError(f"torques: unknown drive {torques[0]!r}; a drive is ('stages', values (K, 8)) or a "
+                                 f"toe-force law (flexspine.stance.stance_drive)")
+            drive, times, values = torques, None, None
+        else:
+            times, values = _torque_table(torques)
         q0, qd0 = as_array("q0", q0), as_array("qd0", qd0)
         cons = as_constraint_list(constraints)
         out = _core.simulate_sensitivities(
@@ -1821,17 +1897,23 @@ class Robot:
             as_finite("t0", t0), as_finite("t_end", t_end), as_finite("dt", dt, positive=True), stab,
             "touchdown" in events, "liftoff" in events, _event_toes(event_toes), as_bool("project", project),
             as_tolerance("constraint_tol", constraint_tol), as_tolerance("energy_tol", energy_tol),
-            list(dict.fromkeys(names)), as_bool("impact", impact),
+            list(dict.fromkeys(names)), as_bool("impact", impact), drive, True,
         )
-        # the runs' validity as simulate records it (the same runs: a fraction of the cost)
-        tr = self.simulate(q0, qd0, t_end=t_end, dt=dt, t0=t0, constraints=cons, torques=torques, events=events,
-                           event_toes=event_toes, stabilization=stabilization, project=project,
-                           constraint_tol=constraint_tol, energy_tol=energy_tol)
+        toes = _event_toes(event_toes)
+
+        def one(pair: Any) -> Tuple[Trajectory, RunSensitivities]:
+            d, run = pair
+            tr = Trajectory._from_core(run, cons)
+            if len(run.get("stage_u", ())):  # a toe-force law's torques of every evaluation (as the take-off plan keeps them)
+                object.__setattr__(tr, "stage_u", run["stage_u"])
+            if "touchdown" in events:       # a free toe that never rose above the ground is not armed
+                tr = tr._checked_for_touchdown(self, toes)
+            return tr, RunSensitivities._from_core(d, tr.infeasible_reason, tr.ground_pulls)
+
         if isinstance(out, list):
-            trs = cast(List[Trajectory], tr)
-            return [RunSensitivities._from_core(d, t.infeasible_reason, t.ground_pulls) for d, t in zip(out, trs)]
-        one = cast(Trajectory, tr)
-        return RunSensitivities._from_core(out, one.infeasible_reason, one.ground_pulls)
+            pairs = [one(p) for p in out]
+            return [p[0] for p in pairs], [p[1] for p in pairs]
+        return one(out)
 
     def impact_derivatives(self, q, qd, constraints: Sequence[Constraint], t: float = 0.0,
                            tolerance: float = CONSTRAINT_TOL) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -1,8 +1,9 @@
 //! Run sensitivities: the exact Jacobian of the final state of a simulated phase (the
 //! discrete RK4 map of [`crate::integrator::simulate`], projection included) with
-//! respect to the start state, the torque table, the robot parameters, the ground points
-//! of the held toes, the joint rows' targets and the end time, through the event that
-//! ends the phase and an optional plastic impact.
+//! respect to the start state, the torques (a table, a per-stage table, a toe-force law's
+//! feed-forward), the robot parameters, the ground points of the held toes, the joint
+//! rows' targets (tabulated paths' knots included), a toe-force law's numbers and the end
+//! time, through the event that ends the phase and an optional plastic impact.
 //!
 //! The run is first simulated as [`simulate`] does (its checks, its event search); then
 //! it is replayed step by step, each quantity carrying its derivatives along `P`
@@ -10,10 +11,11 @@
 //!
 //! - a stage evaluation `qdd = f(t, q, qd, u(t), p)` gets
 //!   `dqdd = f_q dq + f_qd dqd + f_u du + f_p dp + f_t dt` from
-//!   [`constrained_dynamics_derivatives`] and
-//!   [`constrained_dynamics_parameter_derivatives`] (Baumgarte terms included), `f_t` from
-//!   the slope of the torque table and, for a harmonic joint path, the time derivative of
-//!   its acceleration right-hand side;
+//!   [`constrained_derivatives_at`] and [`constrained_parameter_derivatives_at`] (Baumgarte
+//!   terms included), `f_t` from the slope of the torque table and the time derivative of
+//!   a joint path's acceleration right-hand side (a tabulated path's by its Hermite
+//!   weights, [`crate::drive_derivatives`]); a toe-force law's stance torques then move so
+//!   that the stance multipliers stay at the desired force (a 4 x 4 solve per direction);
 //! - the RK4 combinations are linear in the stage values, the step size `h` and the stage
 //!   times `t + c h` (the end time moves `h = (t_end - t0) / n` at a fixed step count `n`);
 //! - the projection of a step (`q <- q - z`, `qd <- qd - z_v`, where
@@ -32,20 +34,29 @@
 
 use nalgebra::{Const, Dyn, OMatrix, RowDVector};
 
+use nalgebra::{Matrix4, Vector4};
+
 use crate::constrained_dynamics_derivatives::{
-    constrained_dynamics_derivatives, constrained_dynamics_parameter_derivatives,
+    constrained_derivatives_at, constrained_parameter_derivatives_at, ConstrainedDerivatives,
 };
 use crate::constraints::{Constraint, ConstraintSet, JointPath};
+use crate::drive_derivatives::{
+    com_tangent, desired_force_partials, hermite_jerk, hermite_weights, law_directions,
+};
 use crate::error::{Error, Result};
-use crate::forward_dynamics::{impact, project_into, schur, VecU, Workspace};
-use crate::integrator::{simulate, Event, EventKind, SimOptions, Torques, MAX_PROJECTIONS};
+use crate::force_control::ToeForceLaw;
+use crate::forward_dynamics::{generalized_torque, impact, project_into, schur, VecU, Workspace};
+use crate::integrator::{
+    simulate, Event, EventKind, SimOptions, Torques, Trajectory, MAX_PROJECTIONS,
+};
 use crate::inverse_dynamics_derivatives::{
-    mass_matrix_at, state_tangent_pass, tangent_pass, TangentModel, TangentTerms, NPARAM, NSTATE,
+    mass_matrix_at, seeded_state, state_tangent_pass, tangent_pass, TangentModel, TangentTerms,
+    NPARAM, NSTATE,
 };
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
 use crate::linalg::factor_in_place;
 use crate::mass_matrix::mass_matrix_into;
-use crate::model::{Model, NQ, NTOE, NU};
+use crate::model::{Model, NQ, NTOE, NU, TOE_NAMES};
 use crate::tangent::Tangent;
 
 /// 12 x P: the derivatives of 12 values along the P directions.
@@ -68,8 +79,13 @@ pub struct Wrt {
     /// in the order of the set).
     pub points: bool,
     /// The targets of the joint rows, in the order of the set: a [`Constraint::Lock`]'s
-    /// angle (1 column), a harmonic [`JointPath`]'s offset, amplitude, omega and phase (4).
+    /// angle (1 column), a harmonic [`JointPath`]'s offset, amplitude, omega and phase (4),
+    /// a tabulated one's knot angles then knot rates (2 per knot).
     pub targets: bool,
+    /// The numbers of a toe-force law ([`Torques::ToeForce`]): its force series' sine and
+    /// cosine coefficients, the reference's start CoM and velocity, the gains
+    /// ([`crate::drive_derivatives::law_directions`]); none for another drive.
+    pub law: bool,
     /// The end time `t_end` (1 column), at a fixed number of steps.
     pub t_end: bool,
 }
@@ -87,6 +103,8 @@ pub struct Columns {
     pub points: Option<(usize, usize)>,
     /// First column of the joint rows' targets and their number.
     pub targets: Option<(usize, usize)>,
+    /// First column of the toe-force law's numbers and their number.
+    pub law: Option<(usize, usize)>,
     /// The column of the end time.
     pub t_end: Option<usize>,
     /// Number of columns.
@@ -94,7 +112,7 @@ pub struct Columns {
 }
 
 impl Columns {
-    fn new(wrt: Wrt, n_torques: usize, n_points: usize, n_targets: usize) -> Self {
+    fn new(wrt: Wrt, n_torques: usize, n_points: usize, n_targets: usize, n_law: usize) -> Self {
         let mut k = 0;
         let mut take = |on: bool, n: usize| {
             if on {
@@ -109,6 +127,7 @@ impl Columns {
         let params = take(wrt.params, NPARAM);
         let points = take(wrt.points, n_points).map(|c| (c, n_points));
         let targets = take(wrt.targets, n_targets).map(|c| (c, n_targets));
+        let law = take(wrt.law, n_law).map(|c| (c, n_law));
         let t_end = take(wrt.t_end, 1);
         Columns {
             x0,
@@ -116,6 +135,7 @@ impl Columns {
             params,
             points,
             targets,
+            law,
             t_end,
             total: k,
         }
@@ -161,16 +181,22 @@ pub struct RunSensitivities {
     pub landing: Option<(V2, Vec<f64>)>,
 }
 
-/// The torque entries of `torques` that are directions, or an error for a torque law
-/// that is not a function of time alone.
-fn torque_entries(torques: &Torques) -> Result<usize> {
+/// The torque entries of `torques` that are directions: the values of a table, of a
+/// per-stage table, of a constant, or of a toe-force law's feed-forward; an error for
+/// applied toe forces.
+pub fn torque_entries(torques: &Torques) -> Result<usize> {
     match torques {
         Torques::Zero => Ok(0),
         Torques::Constant(_) => Ok(NU),
         Torques::Table { values, .. } => Ok(values.len() * NU),
-        _ => Err(Error::arg(
+        Torques::Stages(rows) => Ok(rows.len() * NU),
+        Torques::ToeForce(law) => match law.swing() {
+            None => Ok(0),
+            Some(sw) => torque_entries(sw.feedforward()),
+        },
+        Torques::Loaded(..) => Err(Error::arg(
             "torques",
-            "run sensitivities need zero, constant or tabulated joint torques (a function of time alone)",
+            "run sensitivities are not available with forces applied at the toes",
         )),
     }
 }
@@ -184,7 +210,10 @@ fn target_count(c: &Constraint) -> Option<usize> {
             path: JointPath::Harmonic { .. },
             ..
         } => Some(4),
-        Constraint::Path { .. } => Some(0),
+        Constraint::Path {
+            path: JointPath::Table(tab),
+            ..
+        } => Some(2 * tab.knots().0.len()),
     }
 }
 
@@ -222,7 +251,19 @@ fn target_terms(set: &ConstraintSet, off: usize, t: f64) -> Vec<(usize, usize, f
                 out.push((r, col + 3, -a * sn, -a * w * cs, a * w * w * sn));
                 col += 4;
             }
-            _ => {}
+            Constraint::Path {
+                path: JointPath::Table(tab),
+                ..
+            } => {
+                let n = tab.knots().0.len();
+                for (i, rate, w) in hermite_weights(tab, t) {
+                    if w != [0.0; 4] {
+                        out.push((r, col + i + if rate { n } else { 0 }, w[0], w[1], w[2]));
+                    }
+                }
+                col += 2 * n;
+            }
+            Constraint::Toe { .. } => {}
         }
         r += c.rows();
     }
@@ -262,6 +303,25 @@ struct Replay<'a> {
     p_state_inertial: TangentModel<NSTATE>,
     /// Parameter-seeded tangent models (when the parameters are directions).
     p_param: Option<(TangentModel<NPARAM>, TangentModel<NPARAM>)>,
+    /// Evaluations made (the row of a per-stage torque table), counted as the
+    /// integrator's stepper counts them.
+    evals: usize,
+    /// The torque entries that are directions of this replay (all of them, or a share of
+    /// them when the directions are split between threads; see [`Share`]).
+    torque_range: (usize, usize),
+    /// Whether the multipliers' derivatives are needed (a lift-off event).
+    need_mu: bool,
+}
+
+/// The share of the start-state and torque directions one replay computes: the replays of
+/// one run over disjoint shares give the columns of the whole Jacobian (every column of a
+/// forward-mode pass is independent of the others).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Share {
+    /// Start-state directions `lo..hi` (of 24).
+    x0: (usize, usize),
+    /// Torque entries `lo..hi`.
+    torques: (usize, usize),
 }
 
 /// The outer product `col row`.
@@ -278,12 +338,13 @@ impl Replay<'_> {
         self.cols.total
     }
 
-    /// u(t) and du/d(directions), the stage time carrying derivatives `dt`.
-    fn torque_tangent(&self, t: f64, dt: &Row) -> (VecU, TanU) {
+    /// u(t) of the time-based torques `torques` (the phase's, or a swing law's
+    /// feed-forward) and du/d(directions), the stage time carrying derivatives `dt`.
+    fn torque_tangent(&self, torques: &Torques, t: f64, dt: &Row) -> (VecU, TanU) {
         let p = dt.len();
-        let u = self.torques.at(t);
+        let u = torques.at(t);
         let mut du = TanU::zeros(p);
-        let (slope, weights): (VecU, [(usize, f64); 2]) = match self.torques {
+        let (slope, weights): (VecU, [(usize, f64); 2]) = match torques {
             Torques::Constant(_) => (VecU::zeros(), [(0, 1.0), (0, 0.0)]),
             Torques::Table { times, values } => {
                 let n = times.len();
@@ -303,10 +364,14 @@ impl Replay<'_> {
             _ => return (u, du),
         };
         if let Some((off, _)) = self.cols.torques {
+            let (lo, hi) = self.torque_range;
             for (row, wgt) in weights {
                 if wgt != 0.0 {
                     for j in 0..NU {
-                        du[(j, off + row * NU + j)] += wgt;
+                        let e = row * NU + j;
+                        if (lo..hi).contains(&e) {
+                            du[(j, off + e - lo)] += wgt;
+                        }
                     }
                 }
             }
@@ -332,7 +397,7 @@ impl Replay<'_> {
                         phase,
                         ..
                     } => amplitude * omega * omega * omega * (omega * t + phase).sin(),
-                    JointPath::Table(_) => 0.0, // refused before the replay when t moves
+                    JointPath::Table(tab) => hermite_jerk(tab, t),
                 };
                 g[r] = thddd + 2.0 * self.w * thdd + self.w * self.w * thd;
                 any = true;
@@ -342,35 +407,123 @@ impl Replay<'_> {
         any.then_some(g)
     }
 
+    /// The torques of the evaluation at `s` that are not a toe-force law's own stance
+    /// torques, with their derivatives: `(u, du, d tau_S)` (`d tau_S`: a swing law's spine
+    /// servo, None without one). For a toe-force law `u` is not used (the law gives it).
+    fn given_torques(&self, s: &State) -> (VecU, TanU, Option<Row>) {
+        let p = self.p();
+        match self.torques {
+            Torques::Stages(rows) => {
+                let k = self.evals.min(rows.len() - 1);
+                let mut du = TanU::zeros(p);
+                if let Some((off, _)) = self.cols.torques {
+                    let (lo, hi) = self.torque_range;
+                    for j in 0..NU {
+                        let e = k * NU + j;
+                        if (lo..hi).contains(&e) {
+                            du[(j, off + e - lo)] = 1.0;
+                        }
+                    }
+                }
+                (VecU::from_column_slice(&rows[k]), du, None)
+            }
+            Torques::ToeForce(law) => match law.swing() {
+                None => (VecU::zeros(), TanU::zeros(p), None),
+                Some(sw) => {
+                    let (_, mut du) = self.torque_tangent(sw.feedforward(), s.t, &s.dt);
+                    let mut ds = Row::zeros(p);
+                    let mut spine = false;
+                    for sv in sw.servos() {
+                        // tau = k_p (theta(t) - q) + k_d (theta'(t) - qd)
+                        let (_, th1, th2) = sv.target.eval(s.t);
+                        let d: Row = -(s.dq.row(sv.dof) * sv.kp) - s.dqd.row(sv.dof) * sv.kd
+                            + &s.dt * (sv.kp * th1 + sv.kd * th2);
+                        if sv.dof == 3 {
+                            ds += d;
+                            spine = true;
+                        } else {
+                            let mut r = du.row_mut(sv.dof - 4);
+                            r += d;
+                        }
+                    }
+                    (VecU::zeros(), du, spine.then_some(ds))
+                }
+            },
+            other => {
+                let (u, du) = self.torque_tangent(other, s.t, &s.dt);
+                (u, du, None)
+            }
+        }
+    }
+
     fn eval(&mut self, s: &State) -> Result<Eval> {
-        let (u, du) = self.torque_tangent(s.t, &s.dt);
-        let d = constrained_dynamics_derivatives(
+        let (u_given, du, dspine) = self.given_torques(s);
+        self.evals += 1;
+        let law = match self.torques {
+            Torques::ToeForce(law) => Some(law.as_ref()),
+            _ => None,
+        };
+        // the value: the integrator's own evaluation
+        let (value, tau) = match law {
+            Some(law) => {
+                let (u, spine, acc) = law.evaluate_driven(
+                    self.model,
+                    self.set,
+                    s.t,
+                    &s.q,
+                    &s.qd,
+                    self.w,
+                    &mut self.ws,
+                )?;
+                let mut tau = generalized_torque(&u);
+                tau[3] = spine;
+                (Some((acc.qdd, acc.multipliers)), tau)
+            }
+            None => (None, generalized_torque(&u_given)),
+        };
+        let (d, row3) = constrained_derivatives_at(
             self.model,
             self.set,
             s.t,
             &s.q,
             &s.qd,
-            &u,
+            &tau,
             self.w,
+            dspine.is_some(),
             &mut self.ws,
         )?;
         let mut dqdd = d.qdd_dq * &s.dq + d.qdd_dqd * &s.dqd + d.qdd_du * &du;
-        let mut dmu = d.mu_dq * &s.dq + d.mu_dqd * &s.dqd + d.mu_du * &du;
+        // the multipliers' derivatives are needed by a lift-off event and a toe-force law
+        // only (elsewhere they stay zero: two of the four products of every evaluation)
+        let need_mu = self.need_mu || law.is_some();
+        let mut dmu = if need_mu {
+            d.mu_dq * &s.dq + d.mu_dqd * &s.dqd + d.mu_du * &du
+        } else {
+            tan_zeros(self.p())
+        };
+        if let Some(ds) = &dspine {
+            dqdd += outer(&row3.0, ds);
+            if need_mu {
+                dmu += outer(&row3.1, ds);
+            }
+        }
         if let Some(off) = self.cols.params {
-            let (a, b) = constrained_dynamics_parameter_derivatives(
+            let (a, b) = constrained_parameter_derivatives_at(
                 self.model,
                 self.set,
                 s.t,
                 &s.q,
                 &s.qd,
-                &u,
+                &tau,
                 self.w,
                 &mut self.ws,
             )?;
             let mut c = dqdd.fixed_columns_mut::<NPARAM>(off);
             c += a;
-            let mut c = dmu.fixed_columns_mut::<NPARAM>(off);
-            c += b;
+            if need_mu {
+                let mut c = dmu.fixed_columns_mut::<NPARAM>(off);
+                c += b;
+            }
         }
         // right-hand sides that move gamma alone: a harmonic path's time derivative along
         // the stage time, a held toe's ground point through the Baumgarte terms (w^2)
@@ -408,25 +561,93 @@ impl Replay<'_> {
             let mut factor = mass_matrix_at(self.model, &s.q);
             factor_in_place(&mut factor);
             let (x, cs) = schur(&factor, &self.ws.rows)?;
-            for col in 0..self.p() {
-                let mut m: VecQ = g.column(col).into_owned();
-                if m.iter().all(|v| *v == 0.0) {
-                    continue;
-                }
-                cs.solve_in_place(&mut m);
-                let dq = x * m;
-                for i in 0..NQ {
-                    dqdd[(i, col)] += dq[i];
-                    dmu[(i, col)] += m[i];
+            let n = self.ws.rows.n;
+            let (_, sinv) = dense_inverses(&factor, &cs, n);
+            let m = sinv.view((0, 0), (n, n)) * g.rows(0, n);
+            dqdd += x.columns(0, n) * &m;
+            if need_mu {
+                let mut top = dmu.rows_mut(0, n);
+                top += m;
+            }
+        }
+        if let Some(law) = law {
+            self.law_correction(law, s, &d, &mut dqdd, &mut dmu)?;
+        }
+        let (qdd, mu) = value.unwrap_or((d.qdd, d.multipliers));
+        Ok(Eval { qdd, mu, dqdd, dmu })
+    }
+
+    /// The toe-force law's stance torques `u_s` move with the directions so that the
+    /// stance rows' multipliers stay at the desired force, half on each toe:
+    /// `dmu_sel + (dmu/du_s)_sel du_s = d lambda_des / 2`, solved for `du_s` (4 x P), which
+    /// then moves `qdd` and `mu` through their `u` columns. `dqdd`, `dmu` come in at fixed
+    /// stance torques.
+    fn law_correction(
+        &self,
+        law: &ToeForceLaw,
+        s: &State,
+        d: &ConstrainedDerivatives,
+        dqdd: &mut TanQ,
+        dmu: &mut TanQ,
+    ) -> Result<()> {
+        let p = self.p();
+        let (toes, [ra, rb]) = law.stance_rows(self.set)?;
+        let cols = [2 * toes[0], 2 * toes[0] + 1, 2 * toes[1], 2 * toes[1] + 1];
+        let sel = [ra, ra + 1, rb, rb + 1];
+        let (kp, kd) = law.gains();
+        let m = law.reference().mass;
+        // d lambda_des: the CoM feedback -m (k_p dr_G + k_d dv_G), the time, the law's numbers
+        let (tq, tqd, _) = seeded_state(&s.q, &s.qd, &VecQ::zeros());
+        let (rg, vg) = com_tangent(&self.p_state, &tq, &tqd);
+        let qcols = |t: &Tangent<NSTATE>, from: usize| -> nalgebra::SMatrix<f64, 1, NQ> {
+            nalgebra::SMatrix::<f64, 1, NQ>::from_fn(|_, k| t.d[from + k])
+        };
+        let mut dl = [Row::zeros(p), Row::zeros(p)];
+        for a in 0..2 {
+            let dr = qcols(&rg[a], 0) * &s.dq;
+            let dv = qcols(&vg[a], 0) * &s.dq + qcols(&vg[a], NQ) * &s.dqd;
+            dl[a] = dr * (-m * kp) - dv * (m * kd);
+        }
+        let (r, v) = (V2::new(rg[0].v, rg[1].v), V2::new(vg[0].v, vg[1].v));
+        let (rate, own) = desired_force_partials(law, s.t, r, v);
+        for a in 0..2 {
+            dl[a] += &s.dt * rate[a];
+        }
+        if let Some((off, n)) = self.cols.law {
+            for (k, col) in own.iter().enumerate().take(n) {
+                dl[0][off + k] += col.x;
+                dl[1][off + k] += col.y;
+            }
+        }
+        if let (Some(off), Some((_, px))) = (self.cols.params, self.p_param.as_ref()) {
+            let cst = |v: &VecQ| -> [Tangent<NPARAM>; NQ] {
+                std::array::from_fn(|i| Tangent::constant(v[i]))
+            };
+            let (rp, vp) = com_tangent(px, &cst(&s.q), &cst(&s.qd));
+            for a in 0..2 {
+                for j in 0..NPARAM {
+                    dl[a][off + j] -= m * (kp * rp[a].d[j] + kd * vp[a].d[j]);
                 }
             }
         }
-        Ok(Eval {
-            qdd: d.qdd,
-            mu: d.multipliers,
-            dqdd,
-            dmu,
-        })
+        let dm = Matrix4::from_fn(|i, j| d.mu_du[(sel[i], cols[j])]);
+        let lu = dm.lu();
+        for col in 0..p {
+            let rhs = Vector4::from_fn(|i, _| 0.5 * dl[i % 2][col] - dmu[(sel[i], col)]);
+            let us = lu.solve(&rhs).filter(|x| x.iter().all(|v| v.is_finite())).ok_or_else(|| {
+                Error::SingularConstraints(format!(
+                    "at t = {:.6} s the stance legs ({}, {}) cannot set the toe forces (their Jacobian is singular: a straight knee?)",
+                    s.t, TOE_NAMES[toes[0]], TOE_NAMES[toes[1]]
+                ))
+            })?;
+            for (j, &c) in cols.iter().enumerate() {
+                for i in 0..NQ {
+                    dqdd[(i, col)] += d.qdd_du[(i, c)] * us[j];
+                    dmu[(i, col)] += d.mu_du[(i, c)] * us[j];
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The rows, the factored M and the Schur complement at `(t, q, qd)` of `set`.
@@ -573,21 +794,17 @@ impl Replay<'_> {
                 r += c.rows();
             }
         }
-        // M dz - A^T dy = -r1, A dz = r2: dz = M^-1 (-r1) + X dy, dy = S^-1 (r2 - A M^-1 (-r1))
-        let mut dz = tan_zeros(p);
+        // M dz - A^T dy = -r1, A dz = r2: dz = M^-1 (-r1) + X dy, dy = S^-1 (r2 - A M^-1 (-r1)),
+        // all P directions at once through the dense M^-1 and S^-1 (matrix products)
+        let (minv, sinv) = dense_inverses(&self.ws.mass, &cs, n);
+        let a = -(minv * r1);
         let mut dy = tan_zeros(p);
-        for col in 0..p {
-            let mut a = -r1.column(col).into_owned();
-            crate::linalg::solve_in_place(&self.ws.mass, &mut a);
-            let mut m = VecQ::zeros();
-            for k in 0..n {
-                m[k] = r2[(k, col)] - rows.a.row(k).dot(&a.transpose());
-            }
-            cs.solve_in_place(&mut m);
-            let zc = a + x * m;
-            dz.set_column(col, &zc);
-            dy.set_column(col, &m);
+        if n > 0 {
+            let rhs = r2.rows(0, n) - rows.a.rows(0, n) * &a;
+            dy.rows_mut(0, n)
+                .copy_from(&(sinv.view((0, 0), (n, n)) * rhs));
         }
+        let dz = a + x.columns(0, n) * dy.rows(0, n);
         Ok((z, y, dz, dy))
     }
 
@@ -621,6 +838,7 @@ impl Replay<'_> {
             && k < MAX_PROJECTIONS
         {
             self.project(s)?;
+            self.evals -= 1; // the integrator re-evaluates the same stage (uncount)
             a = self.eval(s)?;
             k += 1;
         }
@@ -705,6 +923,26 @@ impl Replay<'_> {
     }
 }
 
+/// `M^-1` (from its `L^T D L` factor) and `S^-1` (the top-left `n x n` block, from the
+/// Cholesky factor of the Schur complement) as dense matrices, for the solves of many
+/// directions at once.
+fn dense_inverses(factor: &MatQ, cs: &crate::linalg::SmallCholesky, n: usize) -> (MatQ, MatQ) {
+    let mut minv = MatQ::identity();
+    for k in 0..NQ {
+        let mut c: VecQ = minv.column(k).into_owned();
+        crate::linalg::solve_in_place(factor, &mut c);
+        minv.set_column(k, &c);
+    }
+    let mut sinv = MatQ::zeros();
+    for k in 0..n {
+        let mut c = VecQ::zeros();
+        c[k] = 1.0;
+        cs.solve_in_place(&mut c);
+        sinv.set_column(k, &c);
+    }
+    (minv, sinv)
+}
+
 /// The position of toe `toe` at `q` and its derivatives (x and y rows): `J dq`, plus the
 /// lengths' share at a fixed `q` when the parameters are directions (from column `params`).
 fn toe_tangent(
@@ -745,10 +983,10 @@ fn stack(s: &State) -> OMatrix<f64, Dyn, Dyn> {
 /// followed by the plastic impact ([`impact`]) onto its constraint set plus the landed
 /// toe held where it landed, and the final rates and derivatives are those after it.
 ///
-/// The torques must be a function of time alone ([`Torques::Zero`], `Constant`, `Table`).
-/// A tabulated joint path ([`JointPath::Table`]) is refused when the time moves (an
-/// end-time direction or an event): the derivative of its acceleration right-hand side
-/// in time is not available.
+/// The torques may be zero, constant, a table, a per-stage table or a toe-force law (not
+/// forces applied at the toes). With 32 or more start-state and torque directions, the
+/// replay runs on two threads, each with a share of those directions. A tabulated joint
+/// path's time derivatives and knot weights come from its Hermite basis.
 #[allow(clippy::too_many_arguments)] // the arguments of simulate, the directions and the impact switch
 pub fn simulate_sensitivities(
     model: &Model,
@@ -760,51 +998,218 @@ pub fn simulate_sensitivities(
     wrt: Wrt,
     impact_on_touchdown: bool,
 ) -> Result<RunSensitivities> {
+    simulate_with_sensitivities(model, set, q0, qd0, torques, opts, wrt, impact_on_touchdown)
+        .map(|(s, _)| s)
+}
+
+/// [`simulate_sensitivities`] and the run itself as [`simulate`] records it at every step
+/// (whatever `opts.record_every`).
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_with_sensitivities(
+    model: &Model,
+    set: &ConstraintSet,
+    q0: &VecQ,
+    qd0: &VecQ,
+    torques: &Torques,
+    opts: &SimOptions,
+    wrt: Wrt,
+    impact_on_touchdown: bool,
+) -> Result<(RunSensitivities, Trajectory)> {
     let n_torques = torque_entries(torques)?;
     let mut rec = opts.clone();
     rec.record_every = 1;
     let tr = simulate(model, set, q0, qd0, torques, &rec)?;
-    let events = opts.touchdown || opts.liftoff;
-    let time_moves = events || wrt.t_end;
-    if time_moves
-        && set.items().iter().any(|c| {
-            matches!(
-                c,
-                Constraint::Path {
-                    path: JointPath::Table(_),
-                    ..
-                }
-            )
-        })
-    {
-        return Err(Error::arg(
-            "constraints",
-            "run sensitivities with events or with respect to t_end need harmonic joint trajectories (not tabulated ones)",
-        ));
+    let run = |w: Wrt, share: Share| {
+        sensitivities_of(
+            model,
+            set,
+            q0,
+            qd0,
+            torques,
+            opts,
+            w,
+            impact_on_touchdown,
+            &tr,
+            share,
+        )
+    };
+    let n_x0 = if wrt.x0 { 2 * NQ } else { 0 };
+    let n_tq = if wrt.torques { n_torques } else { 0 };
+    let full = Share {
+        x0: (0, n_x0),
+        torques: (0, n_tq),
+    };
+    // many start-state and torque directions: half of them on another thread (the replays
+    // repeat the run's values, which cost little beside the directions' columns)
+    let others = run_others(set, torques, wrt);
+    let k = (n_x0 + n_tq + others) / 2;
+    if n_x0 + n_tq < MIN_SPLIT || rayon::current_num_threads() < 2 || k <= others {
+        let s = run(wrt, full)?;
+        return Ok((s, tr));
     }
+    let k = k - others; // the first share: these many of the splittable directions
+    let kx = k.min(n_x0);
+    let kt = k - kx;
+    let a = Share {
+        x0: (0, kx),
+        torques: (0, kt),
+    };
+    let b = Share {
+        x0: (kx, n_x0),
+        torques: (kt, n_tq),
+    };
+    let wrt_b = Wrt {
+        x0: kx < n_x0,
+        torques: wrt.torques,
+        ..Wrt::default()
+    };
+    let wrt_a = Wrt {
+        x0: kx > 0,
+        torques: wrt.torques,
+        ..wrt
+    };
+    let (ra, rb) = rayon::join(|| run(wrt_a, a), || run(wrt_b, b));
+    let (ra, rb) = (ra?, rb?);
+    let s = merge_shares(set, torques, wrt, [(ra, a), (rb, b)]);
+    Ok((s, tr))
+}
+
+/// Fewest start-state and torque directions for which a run's directions are split
+/// between two threads.
+const MIN_SPLIT: usize = 32;
+
+/// Number of directions of `wrt` other than the start state and the torques.
+fn run_others(set: &ConstraintSet, torques: &Torques, wrt: Wrt) -> usize {
+    let (n_points, n_targets, n_law) = block_sizes(set, torques);
+    usize::from(wrt.params) * NPARAM
+        + usize::from(wrt.points) * n_points
+        + usize::from(wrt.targets) * n_targets
+        + usize::from(wrt.law) * n_law
+        + usize::from(wrt.t_end)
+}
+
+/// The numbers of ground-point, target and law directions of a phase.
+fn block_sizes(set: &ConstraintSet, torques: &Torques) -> (usize, usize, usize) {
     let n_points = 2 * set
         .items()
         .iter()
         .filter(|c| matches!(c, Constraint::Toe { .. }))
         .count();
     let n_targets = set.items().iter().filter_map(target_count).sum();
-    if wrt.targets
-        && set.items().iter().any(|c| {
-            matches!(
-                c,
-                Constraint::Path {
-                    path: JointPath::Table(_),
-                    ..
-                }
-            )
-        })
-    {
-        return Err(Error::arg(
-            "constraints",
-            "run sensitivities with respect to the targets need locks and harmonic joint trajectories (not tabulated ones)",
-        ));
+    let n_law = match torques {
+        Torques::ToeForce(law) => law_directions(law),
+        _ => 0,
+    };
+    (n_points, n_targets, n_law)
+}
+
+/// The record of the whole set of directions `wrt` from the records of the shares (their
+/// columns scattered to the columns of the whole layout).
+fn merge_shares(
+    set: &ConstraintSet,
+    torques: &Torques,
+    wrt: Wrt,
+    parts: [(RunSensitivities, Share); 2],
+) -> RunSensitivities {
+    let (n_points, n_targets, n_law) = block_sizes(set, torques);
+    let n_torques = torque_entries(torques).unwrap_or(0);
+    let full = Columns::new(wrt, n_torques, n_points, n_targets, n_law);
+    let p = full.total;
+    let mut out = parts[0].0.clone();
+    out.columns = full;
+    out.dx = OMatrix::<f64, Dyn, Dyn>::zeros(2 * NQ, p);
+    out.dt_event = vec![0.0; p];
+    if let Some(im) = out.impact.as_mut() {
+        im.impulses_d = vec![0.0; im.impulses.len() * p];
+        im.dx_minus = OMatrix::<f64, Dyn, Dyn>::zeros(2 * NQ, p);
     }
-    let cols = Columns::new(wrt, n_torques, n_points, n_targets);
+    if let Some((_, d)) = out.landing.as_mut() {
+        *d = vec![0.0; 2 * p];
+    }
+    for (part, share) in &parts {
+        let c = part.columns;
+        // the column of the whole layout of each of this share's columns
+        let mut map = vec![usize::MAX; c.total];
+        let mut put = |from: Option<usize>, to: Option<usize>, n: usize, first: usize| {
+            if let (Some(f), Some(t)) = (from, to) {
+                for k in 0..n {
+                    map[f + k] = t + first + k;
+                }
+            }
+        };
+        put(c.x0, full.x0, share.x0.1 - share.x0.0, share.x0.0);
+        put(
+            c.torques.map(|t| t.0),
+            full.torques.map(|t| t.0),
+            share.torques.1 - share.torques.0,
+            share.torques.0,
+        );
+        put(c.params, full.params, NPARAM, 0);
+        put(c.points.map(|t| t.0), full.points.map(|t| t.0), n_points, 0);
+        put(
+            c.targets.map(|t| t.0),
+            full.targets.map(|t| t.0),
+            n_targets,
+            0,
+        );
+        put(c.law.map(|t| t.0), full.law.map(|t| t.0), n_law, 0);
+        put(c.t_end, full.t_end, 1, 0);
+        for (k, &to) in map.iter().enumerate() {
+            out.dx.set_column(to, &part.dx.column(k));
+            out.dt_event[to] = part.dt_event[k];
+            if let (Some(im), Some(pim)) = (out.impact.as_mut(), part.impact.as_ref()) {
+                for r in 0..im.impulses.len() {
+                    im.impulses_d[r * p + to] = pim.impulses_d[r * c.total + k];
+                }
+                im.dx_minus.set_column(to, &pim.dx_minus.column(k));
+            }
+            if let (Some((_, d)), Some((_, pd))) = (out.landing.as_mut(), part.landing.as_ref()) {
+                for r in 0..2 {
+                    d[r * p + to] = pd[r * c.total + k];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The replay of the run `tr` (recorded at every step) with its derivatives.
+#[allow(clippy::too_many_arguments)]
+fn sensitivities_of(
+    model: &Model,
+    set: &ConstraintSet,
+    q0: &VecQ,
+    qd0: &VecQ,
+    torques: &Torques,
+    opts: &SimOptions,
+    wrt: Wrt,
+    impact_on_touchdown: bool,
+    tr: &Trajectory,
+    share: Share,
+) -> Result<RunSensitivities> {
+    let (n_points, n_targets, n_law) = block_sizes(set, torques);
+    let mut cols = Columns::new(
+        wrt,
+        share.torques.1 - share.torques.0,
+        n_points,
+        n_targets,
+        n_law,
+    );
+    if let Some(off) = cols.x0 {
+        // a share of the start state's 24 directions: the columns after it move up
+        let n = share.x0.1 - share.x0.0;
+        let shift = 2 * NQ - n;
+        cols = Columns {
+            torques: cols.torques.map(|(c, m)| (c - shift, m)),
+            params: cols.params.map(|c| c - shift),
+            points: cols.points.map(|(c, m)| (c - shift, m)),
+            targets: cols.targets.map(|(c, m)| (c - shift, m)),
+            law: cols.law.map(|(c, m)| (c - shift, m)),
+            t_end: cols.t_end.map(|c| c - shift),
+            total: cols.total - shift,
+            x0: Some(off),
+        };
+    }
     let p = cols.total;
     let span = opts.t_end - opts.t0;
     let n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
@@ -833,6 +1238,9 @@ pub fn simulate_sensitivities(
         p_state: TangentModel::constant(model),
         p_state_inertial,
         p_param,
+        evals: 0,
+        torque_range: share.torques,
+        need_mu: opts.liftoff,
     };
     // the start state: unit derivatives along its own columns
     let mut s = State {
@@ -844,9 +1252,12 @@ pub fn simulate_sensitivities(
         dqd: tan_zeros(p),
     };
     if let Some(off) = cols.x0 {
-        for i in 0..NQ {
-            s.dq[(i, off + i)] = 1.0;
-            s.dqd[(i, off + NQ + i)] = 1.0;
+        for d in share.x0.0..share.x0.1 {
+            if d < NQ {
+                s.dq[(d, off + d - share.x0.0)] = 1.0;
+            } else {
+                s.dqd[(d - NQ, off + d - share.x0.0)] = 1.0;
+            }
         }
     }
     // the integrator projects a start state that is off the constraints by round-off or
@@ -1064,11 +1475,14 @@ pub fn impact_derivatives(
         w: 0.0,
         tol: f64::INFINITY,
         project: false,
-        cols: Columns::new(x0, 0, 0, 0),
+        cols: Columns::new(x0, 0, 0, 0, 0),
         ws: Workspace::default(),
         p_state: TangentModel::constant(model),
         p_state_inertial,
         p_param: None,
+        evals: 0,
+        torque_range: (0, 0),
+        need_mu: false,
     };
     let p = 2 * NQ;
     let mut s = State {

@@ -1047,7 +1047,7 @@ impl PyModel {
     }
 
     /// (dtau/dq, dtau/dqd, dtau/dqdd) of inverse dynamics, toe forces held fixed.
-    #[pyo3(signature = (q, qd, qdd, toe_forces=None))]
+    #[pyo3(signature = (q, qd, qdd, toe_forces=None, out=None))]
     fn inverse_dynamics_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1055,14 +1055,15 @@ impl PyModel {
         qd: &Bound<'py, PyAny>,
         qdd: &Bound<'py, PyAny>,
         toe_forces: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Triple<'py>> {
         guarded(|| {
-            derivatives::inverse_dynamics_derivatives(py, &self.inner, q, qd, qdd, toe_forces)
+            derivatives::inverse_dynamics_derivatives(py, &self.inner, q, qd, qdd, toe_forces, out)
         })
     }
 
     /// (dqdd/dq, dqdd/dqd, dqdd/du) of unconstrained forward dynamics, toe forces held fixed.
-    #[pyo3(signature = (q, qd, u, toe_forces=None))]
+    #[pyo3(signature = (q, qd, u, toe_forces=None, out=None))]
     fn forward_dynamics_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1070,13 +1071,16 @@ impl PyModel {
         qd: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
         toe_forces: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Triple<'py>> {
-        guarded(|| derivatives::forward_dynamics_derivatives(py, &self.inner, q, qd, u, toe_forces))
+        guarded(|| {
+            derivatives::forward_dynamics_derivatives(py, &self.inner, q, qd, u, toe_forces, out)
+        })
     }
 
     /// d tau/d(parameters) (`forward=False`, `x` = qdd) or d qdd/d(parameters)
     /// (`forward=True`, `x` = u), columns in the order of `PARAMETER_NAMES`.
-    #[pyo3(signature = (forward, q, qd, x, toe_forces=None))]
+    #[pyo3(signature = (forward, q, qd, x, toe_forces=None, out=None))]
     fn parameter_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1085,27 +1089,29 @@ impl PyModel {
         qd: &Bound<'py, PyAny>,
         x: &Bound<'py, PyAny>,
         toe_forces: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> Out<'py> {
         guarded(|| {
-            derivatives::parameter_derivatives(py, &self.inner, forward, q, qd, x, toe_forces)
+            derivatives::parameter_derivatives(py, &self.inner, forward, q, qd, x, toe_forces, out)
         })
     }
 
     /// d(M(q) v)/dq.
-    #[pyo3(signature = (q, v))]
+    #[pyo3(signature = (q, v, out=None))]
     fn mass_matrix_derivative<'py>(
         &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> Out<'py> {
-        guarded(|| derivatives::mass_matrix_derivative(py, &self.inner, q, v))
+        guarded(|| derivatives::mass_matrix_derivative(py, &self.inner, q, v, out))
     }
 
     /// (dqdd/dq, dqdd/dqd, dqdd/du, dmu/dq, dmu/dqd, dmu/du) of the KKT solve of
     /// `constrained_dynamics`.
-    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6))]
-    #[allow(clippy::type_complexity)]
+    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6, out=None))]
+    #[allow(clippy::type_complexity, clippy::too_many_arguments)]
     fn constrained_dynamics_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1116,6 +1122,7 @@ impl PyModel {
         t: f64,
         stabilization: f64,
         tolerance: f64,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(
         Bound<'py, PyArrayDyn<f64>>,
         Bound<'py, PyArrayDyn<f64>>,
@@ -1143,12 +1150,13 @@ impl PyModel {
                 t,
                 stabilization,
                 tolerance,
+                out,
             )
         })
     }
 
     /// (dqdd/d(parameters), dmu/d(parameters)) of the KKT solve of `constrained_dynamics`.
-    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6))]
+    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6, out=None))]
     #[allow(clippy::too_many_arguments)]
     fn constrained_dynamics_parameter_derivatives<'py>(
         &self,
@@ -1160,6 +1168,7 @@ impl PyModel {
         t: f64,
         stabilization: f64,
         tolerance: f64,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Pair<'py>> {
         guarded(|| {
             let set = parse_constraints(Some(constraints))?;
@@ -1180,6 +1189,7 @@ impl PyModel {
                 t,
                 stabilization,
                 tolerance,
+                out,
             )
         })
     }
@@ -1627,6 +1637,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_function(wrap_pyfunction!(sensitivity::simulate_sensitivities, m)?)?;
     m.add_function(wrap_pyfunction!(sensitivity::impact_derivatives, m)?)?;
+    m.add_function(wrap_pyfunction!(sensitivity::liftoff_derivatives, m)?)?;
+    m.add_function(wrap_pyfunction!(sensitivity::toe_velocity_derivative, m)?)?;
+    m.add_function(wrap_pyfunction!(sensitivity::com_derivatives, m)?)?;
     m.add("ConstraintError", py.get_type::<ConstraintError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
     m.add("NQ", NQ)?;
