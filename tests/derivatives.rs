@@ -13,6 +13,7 @@ use flexspine_core::inverse_dynamics_derivatives::{
     inverse_dynamics_parameter_derivatives, PARAMETER_NAMES,
 };
 use flexspine_core::*;
+use nalgebra::SMatrix;
 
 /// splitmix64, as in tests/core.rs.
 struct Rng(u64);
@@ -180,8 +181,127 @@ fn parameter_derivatives_match_central_differences() {
     assert_eq!(did.column(9).into_owned(), e3);
 }
 
+/// Largest `||a - b||_F / ||b||_F` of row-major 12 x C blocks of `a` against `b`.
+fn worst_block<const C: usize>(a: &[f64], b: &[SMatrix<f64, NQ, C>]) -> f64 {
+    let mut worst: f64 = 0.0;
+    for (i, m) in b.iter().enumerate() {
+        let mut num = 0.0;
+        for r in 0..NQ {
+            for k in 0..C {
+                num += (a[i * NQ * C + r * C + k] - m[(r, k)]).powi(2);
+            }
+        }
+        worst = worst.max(num.sqrt() / m.norm().max(f64::MIN_POSITIVE));
+    }
+    worst
+}
+
+/// The batched derivatives (four states at a time, analytical recursion) agree with the
+/// single-state tangent pass to 1e-13 relative per block, with and without toe forces,
+/// spring and rotor inertias, at every block remainder (n = 1..5 and a parallel batch);
+/// a row's bits do not depend on the rows it shares its block with.
 #[test]
-fn batches_give_the_single_state_bits_and_name_bad_rows() {
+fn batches_match_the_single_state_path_and_name_bad_rows() {
+    let rotors = model()
+        .with_armature([
+            0.02, 0.004, 0.003, 0.0045, 0.0025, 0.005, 0.002, 0.0035, 0.001,
+        ])
+        .unwrap();
+    for (mi, m) in [model(), rotors].iter().enumerate() {
+        for (n, with_forces) in [(1, true), (2, false), (3, true), (5, false), (70, true)] {
+            let mut rng = Rng(14 + n as u64 + 100 * mi as u64);
+            let (mut q, mut qd, mut qdd, mut f) = (vec![], vec![], vec![], vec![]);
+            let mut fs = vec![];
+            for _ in 0..n {
+                q.extend_from_slice(rng.vec(3.0).as_slice());
+                qd.extend_from_slice(rng.vec(5.0).as_slice());
+                qdd.extend_from_slice(rng.vec(20.0).as_slice());
+                let ff = forces(&mut rng);
+                f.extend(ff.iter().flat_map(|v| [v.x, v.y]));
+                fs.push(ff);
+            }
+            let u: Vec<f64> = (0..n * NU)
+                .map(|_| 50.0 * (2.0 * rng.next() - 1.0))
+                .collect();
+            let fo = with_forces.then_some(f.as_slice());
+            let (mut a, mut b, mut c) =
+                (vec![0.0; n * 144], vec![0.0; n * 144], vec![0.0; n * 144]);
+            inverse_dynamics_derivatives_batch(m, &q, &qd, &qdd, fo, &mut a, &mut b, &mut c)
+                .unwrap();
+            let (mut fa, mut fb, mut fc) =
+                (vec![0.0; n * 144], vec![0.0; n * 144], vec![0.0; n * 96]);
+            forward_dynamics_derivatives_batch(m, &q, &qd, &u, fo, &mut fa, &mut fb, &mut fc)
+                .unwrap();
+            let row = |x: &[f64], i: usize| VecQ::from_column_slice(&x[i * NQ..(i + 1) * NQ]);
+            let (mut ids, mut mms, mut fds) = (vec![], vec![], vec![]);
+            for i in 0..n {
+                let fi = with_forces.then_some(&fs[i]);
+                ids.push(inverse_dynamics_derivatives(
+                    m,
+                    &row(&q, i),
+                    &row(&qd, i),
+                    &row(&qdd, i),
+                    fi,
+                ));
+                mms.push(mass_matrix(m, &Kinematics::at(m, &row(&q, i))));
+                let ui = VecU::from_column_slice(&u[i * NU..(i + 1) * NU]);
+                fds.push(
+                    forward_dynamics_derivatives(m, &row(&q, i), &row(&qd, i), &ui, fi).unwrap(),
+                );
+            }
+            let dq: Vec<MatQ> = ids.iter().map(|d| d.dq).collect();
+            let dqd: Vec<MatQ> = ids.iter().map(|d| d.dqd).collect();
+            let fdq: Vec<MatQ> = fds.iter().map(|d| d.dq).collect();
+            let fdqd: Vec<MatQ> = fds.iter().map(|d| d.dqd).collect();
+            let fdu: Vec<SMatrix<f64, NQ, NU>> = fds.iter().map(|d| d.du).collect();
+            for (what, e) in [
+                ("dtau/dq", worst_block(&a, &dq)),
+                ("dtau/dqd", worst_block(&b, &dqd)),
+                ("M", worst_block(&c, &mms)),
+                ("dqdd/dq", worst_block(&fa, &fdq)),
+                ("dqdd/dqd", worst_block(&fb, &fdqd)),
+                ("dqdd/du", worst_block(&fc, &fdu)),
+            ] {
+                assert!(e <= 1e-13, "{what}, n = {n}, model {mi}: {e:e}");
+            }
+            // the last row alone gives the bits it had in its block
+            let k = n - 1;
+            let (r0, r1) = (k * NQ, n * NQ);
+            let f1 = fo.map(|f| &f[k * 8..n * 8]);
+            let (mut a1, mut b1, mut c1) = (vec![0.0; 144], vec![0.0; 144], vec![0.0; 144]);
+            inverse_dynamics_derivatives_batch(
+                m,
+                &q[r0..r1],
+                &qd[r0..r1],
+                &qdd[r0..r1],
+                f1,
+                &mut a1,
+                &mut b1,
+                &mut c1,
+            )
+            .unwrap();
+            assert_eq!(
+                (&a[k * 144..], &b[k * 144..], &c[k * 144..]),
+                (&a1[..], &b1[..], &c1[..])
+            );
+            let (mut fa1, mut fb1, mut fc1) = (vec![0.0; 144], vec![0.0; 144], vec![0.0; 96]);
+            forward_dynamics_derivatives_batch(
+                m,
+                &q[r0..r1],
+                &qd[r0..r1],
+                &u[k * NU..],
+                f1,
+                &mut fa1,
+                &mut fb1,
+                &mut fc1,
+            )
+            .unwrap();
+            assert_eq!(
+                (&fa[k * 144..], &fb[k * 144..], &fc[k * 96..]),
+                (&fa1[..], &fb1[..], &fc1[..])
+            );
+        }
+    }
     let m = model();
     let mut rng = Rng(14);
     let n = 70; // above the parallel threshold
@@ -197,34 +317,7 @@ fn batches_give_the_single_state_bits_and_name_bad_rows() {
         .map(|_| 50.0 * (2.0 * rng.next() - 1.0))
         .collect();
     let (mut a, mut b, mut c) = (vec![0.0; n * 144], vec![0.0; n * 144], vec![0.0; n * 144]);
-    inverse_dynamics_derivatives_batch(&m, &q, &qd, &qdd, None, &mut a, &mut b, &mut c).unwrap();
     let (mut fa, mut fb, mut fc) = (vec![0.0; n * 144], vec![0.0; n * 144], vec![0.0; n * 96]);
-    forward_dynamics_derivatives_batch(&m, &q, &qd, &u, None, &mut fa, &mut fb, &mut fc).unwrap();
-    for i in [0, 33, n - 1] {
-        let row = |x: &[f64]| VecQ::from_column_slice(&x[i * NQ..(i + 1) * NQ]);
-        let d = inverse_dynamics_derivatives(&m, &row(&q), &row(&qd), &row(&qdd), None);
-        let mm = mass_matrix(&m, &Kinematics::at(&m, &row(&q)));
-        let uf = forward_dynamics_derivatives(
-            &m,
-            &row(&q),
-            &row(&qd),
-            &VecU::from_column_slice(&u[i * NU..(i + 1) * NU]),
-            None,
-        )
-        .unwrap();
-        for r in 0..NQ {
-            for k in 0..NQ {
-                assert_eq!(a[i * 144 + r * 12 + k], d.dq[(r, k)]);
-                assert_eq!(b[i * 144 + r * 12 + k], d.dqd[(r, k)]);
-                assert_eq!(c[i * 144 + r * 12 + k], mm[(r, k)]);
-                assert_eq!(fa[i * 144 + r * 12 + k], uf.dq[(r, k)]);
-                assert_eq!(fb[i * 144 + r * 12 + k], uf.dqd[(r, k)]);
-            }
-            for k in 0..NU {
-                assert_eq!(fc[i * 96 + r * 8 + k], uf.du[(r, k)]);
-            }
-        }
-    }
     // a row that overflows is named; mismatched inputs are errors, not panics
     qd[40 * NQ + 2] = 1e200;
     let e = inverse_dynamics_derivatives_batch(&m, &q, &qd, &qdd, None, &mut a, &mut b, &mut c)

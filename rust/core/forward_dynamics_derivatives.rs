@@ -108,7 +108,9 @@ pub fn forward_dynamics_parameter_derivatives(
 }
 
 /// [`forward_dynamics_derivatives`] for each row of `(N, 12)` stacks (`u`: `N x 8`,
-/// `forces`: `N x 8`), in parallel: `dq`, `dqd` are `N x 144` (12 x 12 blocks,
+/// `forces`: `N x 8`), in parallel and [`crate::lanes::LANES`] states at a time
+/// ([`crate::lanes::derivatives`]: the analytical recursion and one tree-sparse
+/// factorisation of M per state; equal to the single-state path to round-off): `dq`, `dqd` are `N x 144` (12 x 12 blocks,
 /// row-major), `du` is `N x 96` (12 x 8 blocks, row-major).
 #[allow(clippy::too_many_arguments)]
 pub fn forward_dynamics_derivatives_batch(
@@ -126,24 +128,42 @@ pub fn forward_dynamics_derivatives_batch(
     if let Some(f) = forces {
         same_rows(n, &[("toe_forces", f, 2 * NTOE)])?;
     }
-    for_each_row_of(
+    crate::lanes::derivatives::for_each_block3(
         "the forward-dynamics derivatives",
         [dq, dqd, du],
         [NQ * NQ, NQ * NQ, NQ * NU],
         n,
-        |i, o| {
-            let ui = VecU::from_column_slice(&u[i * NU..(i + 1) * NU]);
-            let fi = toe_forces_row(forces, i);
-            let d = forward_dynamics_derivatives(
+        |i, w, [a, b, c]| {
+            let (r0, r1) = (i * NQ, (i + w) * NQ);
+            let f = forces.map(|f| &f[i * 2 * NTOE..(i + w) * 2 * NTOE]);
+            let bad = crate::lanes::derivatives::forward_dynamics_derivatives_lanes(
                 model,
-                &state_row(q, i),
-                &state_row(qd, i),
-                &ui,
-                fi.as_ref(),
-            )?;
-            write_row_major(&d.dq, o[0]);
-            write_row_major(&d.dqd, o[1]);
-            write_row_major(&d.du, o[2]);
+                &q[r0..r1],
+                &qd[r0..r1],
+                &u[i * NU..(i + w) * NU],
+                f,
+                a,
+                b,
+                c,
+            );
+            // a state whose M the kernel finds not positive definite: the scalar path
+            // decides (and names the error)
+            for l in (0..w).filter(|l| bad & (1 << l) != 0) {
+                let k = i + l;
+                let uk = VecU::from_column_slice(&u[k * NU..(k + 1) * NU]);
+                let fk = toe_forces_row(forces, k);
+                let d = forward_dynamics_derivatives(
+                    model,
+                    &state_row(q, k),
+                    &state_row(qd, k),
+                    &uk,
+                    fk.as_ref(),
+                )
+                .map_err(|e| (k, e))?;
+                write_row_major(&d.dq, &mut a[l * NQ * NQ..(l + 1) * NQ * NQ]);
+                write_row_major(&d.dqd, &mut b[l * NQ * NQ..(l + 1) * NQ * NQ]);
+                write_row_major(&d.du, &mut c[l * NQ * NU..(l + 1) * NQ * NU]);
+            }
             Ok(())
         },
     )

@@ -539,7 +539,9 @@ pub(crate) fn write_row_major<const C: usize>(m: &SMatrix<f64, NQ, C>, out: &mut
     }
 }
 
-/// [`inverse_dynamics_derivatives`] for each row of `(N, 12)` stacks, in parallel:
+/// [`inverse_dynamics_derivatives`] for each row of `(N, 12)` stacks, in parallel and
+/// [`crate::lanes::LANES`] states at a time by the analytical recursion of
+/// [`crate::lanes::derivatives`] (equal to the single-state tangent pass to round-off):
 /// `dq`, `dqd`, `dqdd` are `N x 144`, each 12 x 12 block row-major (`[i * 12 + k] =
 /// d tau_i / d x_k`); `forces` is `N x 8` (toes FL, FR, BL, BR, each (x, y)).
 #[allow(clippy::too_many_arguments)]
@@ -558,23 +560,24 @@ pub fn inverse_dynamics_derivatives_batch(
     if let Some(f) = forces {
         same_rows(n, &[("toe_forces", f, 2 * NTOE)])?;
     }
-    for_each_row_of(
+    crate::lanes::derivatives::for_each_block3(
         "the inverse-dynamics derivatives",
         [dq, dqd, dqdd],
         [NQ * NQ; 3],
         n,
-        |i, o| {
-            let (qi, fi) = (state_row(q, i), toe_forces_row(forces, i));
-            let d = inverse_dynamics_derivatives(
+        |i, w, [a, b, c]| {
+            let (r0, r1) = (i * NQ, (i + w) * NQ);
+            let f = forces.map(|f| &f[i * 2 * NTOE..(i + w) * 2 * NTOE]);
+            crate::lanes::derivatives::inverse_dynamics_derivatives_lanes(
                 model,
-                &qi,
-                &state_row(qd, i),
-                &state_row(qdd, i),
-                fi.as_ref(),
+                &q[r0..r1],
+                &qd[r0..r1],
+                &qdd[r0..r1],
+                f,
+                a,
+                b,
+                c,
             );
-            write_row_major(&d.dq, o[0]);
-            write_row_major(&d.dqd, o[1]);
-            write_row_major(&mass_matrix_at(model, &qi), o[2]);
             Ok(())
         },
     )

@@ -9,6 +9,7 @@
 //! | [`dynamics_terms`](mod@dynamics_terms) | M, C and G in one pass | [`crate::batch::dynamics_terms_batch`] |
 //! | [`inverse_dynamics`](mod@inverse_dynamics) | recursive Newton-Euler | [`crate::batch::inverse_dynamics_batch`] |
 //! | [`forward_dynamics`](mod@forward_dynamics) | M, C, G, then the tree-sparse `L^T D L` factorisation and solve | [`crate::batch::forward_dynamics_batch`] |
+//! | [`derivatives`](mod@derivatives) | `dtau/d(q, qd, qdd)` and `dqdd/d(q, qd, u)` by an analytical recursion, one factorisation of M for all columns | [`crate::inverse_dynamics_derivatives::inverse_dynamics_derivatives_batch`], [`crate::forward_dynamics_derivatives::forward_dynamics_derivatives_batch`] |
 //! | `constrained` | constrained forward dynamics and the projection, joint rows eliminated | the four-run integrator |
 //! | `integrator` | RK4 of four runs at a time, each with its own constraint set, torques and times | [`crate::batch::simulate_batch`], [`crate::batch::simulate_runs`] |
 //!
@@ -18,6 +19,7 @@
 //! `tests/core.rs` checks each at random states and at remainder counts (n = 1, 3, 5, ...).
 
 pub(crate) mod constrained;
+pub mod derivatives;
 pub mod dynamics_terms;
 pub mod forward_dynamics;
 pub(crate) mod integrator;

@@ -81,7 +81,8 @@ impl<'py> Args<'py> {
 }
 
 /// Run `f` on `K` output slices with the GIL released and return the `K` arrays, each
-/// `(N,)? + tails[k]`: new arrays, or the caller's `out` (one float64 C-contiguous
+/// `(N,)? + tails[k]`: new arrays (with `pooled`, over recycled memory of
+/// [`crate::pool`], for an `f` that writes every entry; else zeroed), or the caller's `out` (one float64 C-contiguous
 /// writeable array for `K = 1`, else a tuple or list of `K` of them, `out[k]` of the
 /// right shape, none sharing memory with an input or another output).
 fn with_outputs<'py, const K: usize, F>(
@@ -89,6 +90,7 @@ fn with_outputs<'py, const K: usize, F>(
     out: Option<&Bound<'py, PyAny>>,
     batch: Option<usize>,
     tails: [&[usize]; K],
+    pooled: bool,
     f: F,
 ) -> PyResult<[Arr<'py>; K]>
 where
@@ -102,7 +104,12 @@ where
     let Some(o) = out.filter(|o| !o.is_none()) else {
         let mut bufs = Vec::with_capacity(K);
         for t in tails {
-            bufs.push(buffer(n * t.iter().product::<usize>())?);
+            let len = n * t.iter().product::<usize>();
+            bufs.push(if pooled {
+                crate::pool::take(len)?
+            } else {
+                buffer(len)?
+            });
         }
         {
             let mut it = bufs.iter_mut();
@@ -113,7 +120,11 @@ where
         }
         let mut v = Vec::with_capacity(K);
         for (b, t) in bufs.into_iter().zip(tails) {
-            v.push(to_numpy(py, batch, t, b)?);
+            v.push(if pooled {
+                crate::pool::into_numpy(py, batch, t, b)?
+            } else {
+                to_numpy(py, batch, t, b)?
+            });
         }
         return arrays(v);
     };
@@ -197,9 +208,15 @@ fn three_outputs<'py>(
 ) -> PyResult<Triple<'py>> {
     let (qs, vs, xs, fs) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?, a.forces()?);
     let t = [NQ, NQ];
-    let [dq, dqd, dx] = with_outputs(py, out, a.batch, [&t, &t, &[NQ, x_cols]], |[o0, o1, o2]| {
-        f(model, qs, vs, xs, fs, o0, o1, o2)
-    })?;
+    // the batched kernels write every entry of the three outputs
+    let [dq, dqd, dx] = with_outputs(
+        py,
+        out,
+        a.batch,
+        [&t, &t, &[NQ, x_cols]],
+        true,
+        |[o0, o1, o2]| f(model, qs, vs, xs, fs, o0, o1, o2),
+    )?;
     Ok((dq, dqd, dx))
 }
 
@@ -251,7 +268,7 @@ pub fn parameter_derivatives<'py>(
     };
     let a = Args::new(q, qd, spec, toe_forces)?;
     let (qs, vs, xs, fs) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?, a.forces()?);
-    let [d] = with_outputs(py, out, a.batch, [&[NQ, NPARAM]], |[o]| {
+    let [d] = with_outputs(py, out, a.batch, [&[NQ, NPARAM]], false, |[o]| {
         if forward {
             forward_dynamics_parameter_derivatives_batch(model, qs, vs, xs, fs, o)
         } else {
@@ -288,7 +305,7 @@ pub fn constrained_dynamics_derivatives<'py>(
         &[m, NQ],
         &[m, NU],
     ];
-    let [x0, x1, x2, x3, x4, x5] = with_outputs(py, out, a.batch, tails, |outs| {
+    let [x0, x1, x2, x3, x4, x5] = with_outputs(py, out, a.batch, tails, false, |outs| {
         flexspine_core::constrained_dynamics_derivatives::constrained_dynamics_derivatives_batch(
             model,
             set,
@@ -315,7 +332,7 @@ pub fn mass_matrix_derivative<'py>(
     let (qa, va) = (StateArg::new("q", q, &[NQ])?, StateArg::new("v", v, &[NQ])?);
     let batch = common_batch(&[&qa, &va])?;
     let (qs, vs) = (qa.slice()?, va.slice()?);
-    let [d] = with_outputs(py, out, batch, [&[NQ, NQ]], |[o]| {
+    let [d] = with_outputs(py, out, batch, [&[NQ, NQ]], false, |[o]| {
         flexspine_core::inverse_dynamics_derivatives::mass_matrix_contracted_derivative_batch(
             model, qs, vs, o,
         )
@@ -341,10 +358,17 @@ pub fn constrained_parameter_derivatives<'py>(
     let a = Args::new(q, qd, ("u", u, NU), None)?;
     let (qs, vs, us) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?);
     let m = set.n_rows();
-    let [dq, dmu] = with_outputs(py, out, a.batch, [&[NQ, NPARAM], &[m, NPARAM]], |outs| {
-        flexspine_core::constrained_dynamics_derivatives::constrained_dynamics_parameter_derivatives_batch(
+    let [dq, dmu] = with_outputs(
+        py,
+        out,
+        a.batch,
+        [&[NQ, NPARAM], &[m, NPARAM]],
+        false,
+        |outs| {
+            flexspine_core::constrained_dynamics_derivatives::constrained_dynamics_parameter_derivatives_batch(
             model, set, t, qs, vs, us, stabilization, tolerance, outs,
         )
-    })?;
+        },
+    )?;
     Ok((dq, dmu))
 }
