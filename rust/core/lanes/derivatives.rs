@@ -57,10 +57,8 @@ struct Sweep {
     /// `w = a_O + g e_y`.
     wx: [F; NB],
     wy: [F; NB],
-    mass: [f64; NB],
     hx: [F; NB],
     hy: [F; NB],
-    second: [F; NB],
     px: [F; NB],
     py: [F; NB],
     k: [F; NB],
@@ -115,7 +113,7 @@ fn sweep(
     }
     // each body's own terms about its origin (its CoM at c e_b: K_b = 0)
     let mut mass = model.mass;
-    let (mut hx, mut hy, mut second, mut px, mut py) = (z, z, z, z, z);
+    let (mut hx, mut hy, mut px, mut py) = (z, z, z, z);
     let (mut k, mut rx, mut ry, mut lam) = (z, z, z, z);
     let (mut lx, mut ly) = (z, z);
     for b in 0..NB {
@@ -125,7 +123,6 @@ fn sweep(
             let (cx, cy) = (c * ex, c * ey);
             hx[b][l] = m * cx;
             hy[b][l] = m * cy;
-            second[b][l] = m * (cx * cx + cy * cy) + model.inertia[b];
             let mcw = m * c * w;
             px[b][l] = -(mcw * ey);
             py[b][l] = mcw * ex;
@@ -157,9 +154,6 @@ fn sweep(
                 + (hx[b][l] * vdx + hy[b][l] * vdy)
                 + (ddx * px[b][l] + ddy * py[b][l])
                 + mb * (ddx * vdx + ddy * vdy);
-            second[p][l] += second[b][l]
-                + 2.0 * (ddx * hx[b][l] + ddy * hy[b][l])
-                + mb * (ddx * ddx + ddy * ddy);
             px[p][l] += px[b][l] + mb * vdx;
             py[p][l] += py[b][l] + mb * vdy;
             hx[p][l] += hx[b][l] + mb * ddx;
@@ -178,10 +172,8 @@ fn sweep(
         vy,
         wx,
         wy,
-        mass,
         hx,
         hy,
-        second,
         px,
         py,
         k,
@@ -262,46 +254,11 @@ fn store_columns<const C: usize>(x: &[[F; NQ]; C], n: usize, out: &mut [f64]) {
     }
 }
 
-/// Write M of lanes `0..n` (row-major 144 blocks) from the sweep's moments.
-#[inline(always)]
-fn store_mass_matrix(model: &Model, s: &Sweep, n: usize, out: &mut [f64]) {
-    for l in 0..n {
-        let mo = &mut out[l * NQ * NQ..(l + 1) * NQ * NQ];
-        mo.fill(0.0);
-        mo[0] = s.mass[0];
-        mo[NQ + 1] = s.mass[0];
-        for j in 0..NB {
-            let dj = Model::dof_of_body(j);
-            mo[dj * NQ] = -s.hy[j][l];
-            mo[dj] = -s.hy[j][l];
-            mo[dj * NQ + 1] = s.hx[j][l];
-            mo[NQ + dj] = s.hx[j][l];
-        }
-        macro_rules! couple {
-            ($(($i:literal, $j:literal)),*) => { $(
-                {
-                    const DI: usize = Model::dof_of_body($i);
-                    const DJ: usize = Model::dof_of_body($j);
-                    let v = s.second[$j][l]
-                        + (s.ox[$j][l] - s.ox[$i][l]) * s.hx[$j][l]
-                        + (s.oy[$j][l] - s.oy[$i][l]) * s.hy[$j][l];
-                    mo[DJ * NQ + DI] = v;
-                    mo[DI * NQ + DJ] = v;
-                }
-            )* };
-        }
-        with_ancestor_pairs!(couple);
-        for k in 3..NQ {
-            mo[k * NQ + k] += model.armature[k];
-        }
-    }
-}
-
 super::dispatch! {
-    /// `dtau/dq`, `dtau/dqd`, `dtau/dqdd = M` for `n <= LANES` states: `q`, `qd`, `qdd`
-    /// hold `n` rows of 12, `forces` (if given) `n` rows of 8; `dq`, `dqd`, `dqdd` get `n`
-    /// row-major 12 x 12 blocks.
-    pub fn inverse_dynamics_derivatives_lanes => id_kernel(model: &Model, q: &[f64], qd: &[f64], qdd: &[f64], forces: Option<&[f64]>, dq: &mut [f64], dqd: &mut [f64], dqdd: &mut [f64]) -> ()
+    /// `dtau/dq`, `dtau/dqd` for `n <= LANES` states: `q`, `qd`, `qdd` hold `n` rows of
+    /// 12, `forces` (if given) `n` rows of 8; `dq`, `dqd` get `n` row-major 12 x 12 blocks
+    /// (`dtau/dqdd` is M, [`crate::mass_matrix`](mod@crate::mass_matrix)).
+    pub fn inverse_dynamics_derivatives_lanes => id_kernel(model: &Model, q: &[f64], qd: &[f64], qdd: &[f64], forces: Option<&[f64]>, dq: &mut [f64], dqd: &mut [f64]) -> ()
 }
 
 #[inline(always)]
@@ -314,7 +271,6 @@ fn id_kernel(
     forces: Option<&[f64]>,
     dq: &mut [f64],
     dqd: &mut [f64],
-    dqdd: &mut [f64],
 ) {
     let n = q.len() / NQ;
     debug_assert!((1..=LANES).contains(&n));
@@ -326,7 +282,6 @@ fn id_kernel(
     let c = columns(model, &s);
     store_columns(&c.dq, n, dq);
     store_columns(&c.dqd, n, dqd);
-    store_mass_matrix(model, &s, n, dqdd);
 }
 
 super::dispatch! {
