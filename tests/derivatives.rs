@@ -197,7 +197,8 @@ fn worst_block<const C: usize>(a: &[f64], b: &[SMatrix<f64, NQ, C>]) -> f64 {
 }
 
 /// The batched derivatives (four states at a time, analytical recursion) agree with the
-/// single-state tangent pass to 1e-13 relative per block, with and without toe forces,
+/// single-state tangent pass to 1e-13 relative per block (`dtau/dqdd = M` to the bit),
+/// with and without toe forces,
 /// spring and rotor inertias, at every block remainder (n = 1..5 and a parallel batch);
 /// a row's bits do not depend on the rows it shares its block with.
 #[test]
@@ -257,12 +258,19 @@ fn batches_match_the_single_state_path_and_name_bad_rows() {
             for (what, e) in [
                 ("dtau/dq", worst_block(&a, &dq)),
                 ("dtau/dqd", worst_block(&b, &dqd)),
-                ("M", worst_block(&c, &mms)),
                 ("dqdd/dq", worst_block(&fa, &fdq)),
                 ("dqdd/dqd", worst_block(&fb, &fdqd)),
                 ("dqdd/du", worst_block(&fc, &fdu)),
             ] {
                 assert!(e <= 1e-13, "{what}, n = {n}, model {mi}: {e:e}");
+            }
+            // dtau/dqdd is M with its bits
+            for (i, mm) in mms.iter().enumerate() {
+                for r in 0..NQ {
+                    for k in 0..NQ {
+                        assert_eq!(c[i * 144 + r * 12 + k], mm[(r, k)]);
+                    }
+                }
             }
             // the last row alone gives the bits it had in its block
             let k = n - 1;

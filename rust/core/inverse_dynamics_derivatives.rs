@@ -21,7 +21,7 @@ use rayon::prelude::*;
 
 use crate::error::{check_result, try_vec, Error, Result};
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
-use crate::mass_matrix::{mass_matrix_into, mass_matrix_into_slice};
+use crate::mass_matrix::mass_matrix_into;
 use crate::model::{Model, NB, NQ, NTOE, PARENT, ROOT};
 use crate::tangent::Tangent;
 
@@ -576,13 +576,8 @@ pub fn inverse_dynamics_derivatives_batch(
                 f,
                 a,
                 b,
+                c,
             );
-            // M by the single-state pass: the bits of `mass_matrix`
-            let mut kin = Kinematics::default();
-            for l in 0..w {
-                kin.update_positions(model, &state_row(q, i + l));
-                mass_matrix_into_slice(model, &kin, &mut c[l * NQ * NQ..(l + 1) * NQ * NQ]);
-            }
             Ok(())
         },
     )

@@ -50,6 +50,8 @@ use crate::model::{with_ancestor_pairs, Model, NB, NQ, NTOE, NU, PARENT, ROOT};
 /// The quantities of one forward and one backward sweep of the lanes (origins and
 /// velocities relative to the base joint; subtree sums about each joint).
 struct Sweep {
+    sn: [F; NB],
+    cs: [F; NB],
     ox: [F; NB],
     oy: [F; NB],
     vx: [F; NB],
@@ -166,6 +168,8 @@ fn sweep(
         }
     }
     Sweep {
+        sn,
+        cs,
         ox,
         oy,
         vx,
@@ -254,11 +258,76 @@ fn store_columns<const C: usize>(x: &[[F; NQ]; C], n: usize, out: &mut [f64]) {
     }
 }
 
+/// Write M of lanes `0..n` (row-major 144 blocks) with the operations of
+/// [`crate::mass_matrix::mass_matrix_into_slice`] on the positions of
+/// [`crate::kinematics::Kinematics::update_positions`] (the CoM offset as `com - origin`,
+/// absolute origins), so that every entry has the bits of the single-state M.
+#[inline(always)]
+fn store_mass_matrix(model: &Model, qv: &[F; NQ], s: &Sweep, n: usize, out: &mut [f64]) {
+    let (ox, oy) = super::origins(model, qv, &s.sn, &s.cs);
+    let z = [splat(0.0); NB];
+    let (mut hx, mut hy, mut second) = (z, z, z);
+    for b in 0..NB {
+        let (m, c) = (model.mass[b], model.com_offset[b]);
+        for l in 0..LANES {
+            let rx = (ox[b][l] + c * s.cs[b][l]) - ox[b][l];
+            let ry = (oy[b][l] + c * s.sn[b][l]) - oy[b][l];
+            hx[b][l] = m * rx;
+            hy[b][l] = m * ry;
+            second[b][l] = m * (rx * rx + ry * ry) + model.inertia[b];
+        }
+    }
+    let mut mass = model.mass;
+    for b in (1..NB).rev() {
+        let p = PARENT[b];
+        let mb = mass[b];
+        mass[p] += mb;
+        for l in 0..LANES {
+            let dx = ox[b][l] - ox[p][l];
+            let dy = oy[b][l] - oy[p][l];
+            second[p][l] +=
+                second[b][l] + 2.0 * (dx * hx[b][l] + dy * hy[b][l]) + mb * (dx * dx + dy * dy);
+            hx[p][l] += hx[b][l] + mb * dx;
+            hy[p][l] += hy[b][l] + mb * dy;
+        }
+    }
+    for l in 0..n {
+        let mo = &mut out[l * NQ * NQ..(l + 1) * NQ * NQ];
+        mo.fill(0.0);
+        mo[0] = mass[0];
+        mo[NQ + 1] = mass[0];
+        for j in 0..NB {
+            let dj = Model::dof_of_body(j);
+            mo[dj * NQ] = -hy[j][l];
+            mo[dj] = -hy[j][l];
+            mo[dj * NQ + 1] = hx[j][l];
+            mo[NQ + dj] = hx[j][l];
+        }
+        macro_rules! couple {
+            ($(($i:literal, $j:literal)),*) => { $(
+                {
+                    const DI: usize = Model::dof_of_body($i);
+                    const DJ: usize = Model::dof_of_body($j);
+                    let v = second[$j][l]
+                        + (ox[$j][l] - ox[$i][l]) * hx[$j][l]
+                        + (oy[$j][l] - oy[$i][l]) * hy[$j][l];
+                    mo[DJ * NQ + DI] = v;
+                    mo[DI * NQ + DJ] = v;
+                }
+            )* };
+        }
+        with_ancestor_pairs!(couple);
+        for k in 3..NQ {
+            mo[k * NQ + k] += model.armature[k];
+        }
+    }
+}
+
 super::dispatch! {
-    /// `dtau/dq`, `dtau/dqd` for `n <= LANES` states: `q`, `qd`, `qdd` hold `n` rows of
-    /// 12, `forces` (if given) `n` rows of 8; `dq`, `dqd` get `n` row-major 12 x 12 blocks
-    /// (`dtau/dqdd` is M, [`crate::mass_matrix`](mod@crate::mass_matrix)).
-    pub fn inverse_dynamics_derivatives_lanes => id_kernel(model: &Model, q: &[f64], qd: &[f64], qdd: &[f64], forces: Option<&[f64]>, dq: &mut [f64], dqd: &mut [f64]) -> ()
+    /// `dtau/dq`, `dtau/dqd`, `dtau/dqdd = M` for `n <= LANES` states: `q`, `qd`, `qdd`
+    /// hold `n` rows of 12, `forces` (if given) `n` rows of 8; `dq`, `dqd`, `dqdd` get `n`
+    /// row-major 12 x 12 blocks (M with the bits of [`crate::mass_matrix()`]).
+    pub fn inverse_dynamics_derivatives_lanes => id_kernel(model: &Model, q: &[f64], qd: &[f64], qdd: &[f64], forces: Option<&[f64]>, dq: &mut [f64], dqd: &mut [f64], dqdd: &mut [f64]) -> ()
 }
 
 #[inline(always)]
@@ -271,6 +340,7 @@ fn id_kernel(
     forces: Option<&[f64]>,
     dq: &mut [f64],
     dqd: &mut [f64],
+    dqdd: &mut [f64],
 ) {
     let n = q.len() / NQ;
     debug_assert!((1..=LANES).contains(&n));
@@ -282,6 +352,7 @@ fn id_kernel(
     let c = columns(model, &s);
     store_columns(&c.dq, n, dq);
     store_columns(&c.dqd, n, dqd);
+    store_mass_matrix(model, &qv, &s, n, dqdd);
 }
 
 super::dispatch! {
