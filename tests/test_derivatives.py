@@ -460,3 +460,30 @@ def test_out_arrays_are_written_in_place_and_checked():
     q_in[:] = Q
     with pytest.raises(ValueError, match="out"):
         robot.mass_matrix_derivative(q_in, V, out=big)
+
+
+def test_batched_derivatives_match_the_single_state_kkt_path_with_rotors():
+    """The batched derivatives (four states at a time by the analytical recursion,
+    rust/core/lanes/derivatives.rs) against the tangent pass of the constrained-dynamics
+    derivatives with no constraints (one state at a time, KKT solve), rotor inertias on:
+    <= 1e-13 relative per state; and ``dtau/d(q, qd)`` through the identity
+    ``dqdd/dx = -M^-1 dtau/dx`` at the state's qdd."""
+    from flexspine.limits import cheetah3_rotor_inertias
+
+    base = fs.Robot.bqr3(k_s=90.0)
+    robot = base.replace(limits=base.limits.with_rotor_inertia(cheetah3_rotor_inertias()))
+    assert robot.armature[3:].min() > 0.0
+    n = 37                                        # parallel, and a remainder block of one
+    Q, QD, _, U, _ = random_states(n, seed=21)
+    fq, fqd, fu = robot.forward_dynamics_derivatives(Q, QD, U)
+    QDD = robot.forward_dynamics(Q, QD, U)
+    iq, iqd, iqdd = robot.inverse_dynamics_derivatives(Q, QD, QDD)
+    worst = dict.fromkeys(("fq", "fqd", "fu", "iq", "iqd"), 0.0)
+    for i in range(n):
+        free = robot.constrained_dynamics_derivatives(Q[i], QD[i], U[i], [])
+        assert np.array_equal(iqdd[i], robot.mass_matrix(Q[i]))
+        for key, a, b in (("fq", fq[i], free[0]), ("fqd", fqd[i], free[1]), ("fu", fu[i], free[2]),
+                          ("iq", -np.linalg.solve(iqdd[i], iq[i]), free[0]),
+                          ("iqd", -np.linalg.solve(iqdd[i], iqd[i]), free[1])):
+            worst[key] = max(worst[key], rel_err(a, b))
+    assert max(worst.values()) <= 1e-13, worst
