@@ -39,6 +39,10 @@
 //! (`m_b`, `lambda_b`: the subtree's mass and toe-force sum). The results agree with the
 //! tangent pass of the scalar path to round-off; `tests/derivatives.rs` checks it.
 
+// index-heavy numeric kernels (the index form follows the equations); the kernels take
+// the three outputs as separate slices
+#![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+
 use rayon::prelude::*;
 
 use super::dynamics_terms::terms;
@@ -70,7 +74,6 @@ struct Sweep {
 }
 
 #[inline(always)]
-#[allow(clippy::needless_range_loop)] // index-heavy numeric kernel: the index form follows the equations
 fn sweep(
     model: &Model,
     qv: &[F; NQ],
@@ -331,7 +334,6 @@ super::dispatch! {
 }
 
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn id_kernel(
     model: &Model,
     q: &[f64],
@@ -364,7 +366,6 @@ super::dispatch! {
 }
 
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn fd_kernel(
     model: &Model,
     q: &[f64],
