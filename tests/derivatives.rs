@@ -437,11 +437,35 @@ fn avx2_and_baseline_builds_of_the_derivative_pass_give_the_same_bits() {
             })
             .collect()
     };
+    // the four-state batched kernels (inverse and forward dynamics derivatives), with a
+    // remainder block
+    let n = states.len() - 1;
+    let flat = |k: usize| -> Vec<f64> {
+        states[..n]
+            .iter()
+            .flat_map(|s| [s.0, s.1, s.2][k].as_slice().to_vec())
+            .collect()
+    };
+    let (q, qd, qdd) = (flat(0), flat(1), flat(2));
+    let u: Vec<f64> = qdd.chunks(NQ).flat_map(|r| r[4..].to_vec()).collect();
+    let forces: Vec<f64> = (0..n * 8).map(|k| 10.0 * (k % 7) as f64 - 30.0).collect();
+    let batches = || -> Vec<Vec<f64>> {
+        let mut o: Vec<Vec<f64>> = [144, 144, 144, 144, 144, 96]
+            .iter()
+            .map(|w| vec![0.0; n * w])
+            .collect();
+        let [a, b, c, d, e, f] = &mut o[..] else {
+            unreachable!()
+        };
+        inverse_dynamics_derivatives_batch(&m, &q, &qd, &qdd, Some(&forces), a, b, c).unwrap();
+        forward_dynamics_derivatives_batch(&m, &q, &qd, &u, Some(&forces), d, e, f).unwrap();
+        o
+    };
     let default = lanes::wide_vectors();
     lanes::set_wide_vectors(false);
-    let baseline = run();
+    let baseline = (run(), batches());
     lanes::set_wide_vectors(true);
-    let wide = run();
+    let wide = (run(), batches());
     lanes::set_wide_vectors(default);
     assert_eq!(baseline, wide);
 }
