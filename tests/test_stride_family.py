@@ -123,3 +123,21 @@ def test_worker_processes_give_the_same_rows():
     assert [r["k_s"] for r in parallel] == [r["k_s"] for r in serial]
     assert [r["status"] for r in parallel] == [r["status"] for r in serial]
     assert [r["reason"] for r in parallel] == [r["reason"] for r in serial]
+
+
+def test_section_with_a_given_guess_finds_the_passive_bound():
+    """The passive spine at eq. 21's k_s, 3.5 m/s, from a start near its orbit (an extended-spine branch):
+    the touch-down spine angle it arrives at, +15.3 deg, lies outside the paper's -55 .. -5 deg."""
+    from flexspine.stride import SectionState, StrideParams
+    from flexspine.studies.stride_section import stride_section
+
+    near = (SectionState.from_vector([0.1044, 0.2674, 4.1495, 1.9051, -0.7702, -1.3934, 3.0188, 1.5395, 0, 0,
+                                      -2.8672, -10.0415]),
+            StrideParams.from_vector([0.0995, 8.9929, 79.4321, 0.0969, -8.9865, 79.6247, 5.0, 4.1495, 1.0421,
+                                      -0.7582, -1.3934, 0.1702, 0.2839, 0.8631, 0.9096]))
+    lines, rows = stride_section(ROBOT, [3.5], spines=("passive", "actuated"), guesses={"passive": near})
+    passive = rows[0]
+    assert passive["status"] == "ok" and passive["residual"] < 1e-9
+    assert 10.0 < passive["phi_s0_deg"] < 20.0
+    assert passive["spring_energy"] > 0.0
+    assert "outside the paper's range" in lines[1] and "actuated spine: no periodic stride" in lines[1]

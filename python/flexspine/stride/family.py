@@ -133,7 +133,7 @@ def _warm(make: Any, spine: str, v_from: float, orbit: Any, v_to: float, options
 
 
 def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
-          options: Dict[str, Any], seed: Any = None) -> Tuple[List[Dict[str, Any]], Any]:
+          options: Dict[str, Any], seed: Any = None, guess: Any = None) -> Tuple[List[Dict[str, Any]], Any]:
     """One line of the grid: the speeds in order at one stiffness (or one factor of eq. 21).
 
     Returns the rows and the orbit of the line's first speed (the next line's seed), or None."""
@@ -166,6 +166,11 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
                 row["warm_start"] = True
             except _SOLVE_ERRORS as exc:
                 row["reason"] = f"{type(exc).__name__}: {exc}"
+        if orbit is None and guess is not None and k == 0:
+            try:
+                orbit = find_periodic_stride(robot, speed, spine=spine, guess=guess, **options)
+            except _SOLVE_ERRORS as exc:
+                row["reason"] = f"from the given guess: {type(exc).__name__}: {exc}"
         if orbit is None:
             try:
                 orbit = _solve(robot, spine, speed, None, options)
@@ -198,7 +203,7 @@ def _line_rows(*args: Any) -> List[Dict[str, Any]]:
 
 def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence[float]] = None,
                   k_s_factors: Optional[Sequence[float]] = None, spine: str = "passive", workers: int = 1,
-                  n_returns: int = 1, **options: Any) -> List[Dict[str, Any]]:
+                  n_returns: int = 1, guess: Any = None, **options: Any) -> List[Dict[str, Any]]:
     """Periodic strides over a (speed, k_s) grid by natural-parameter continuation.
 
     Parameters
@@ -218,6 +223,9 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
         Processes for the k_s lines (1: this process).
     n_returns : int
         Strides re-simulated per orbit for the observed growth (``find_periodic_stride``).
+    guess : optional
+        A start for the first point of the first line (``find_periodic_stride``'s ``guess``: a
+        PeriodicStride or a (SectionState, StrideParams) pair), tried before the designed guess.
     **options
         Passed to :func:`~flexspine.stride.find_periodic_stride` (``dt``, ``tol``, ...).
 
@@ -274,7 +282,8 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
         out: List[Dict[str, Any]] = []
         seed = None
         for ks_value, factors in lines:
-            rows, first = _line(data, spine, speeds_list, ks_value, factors, opts, seed)
+            rows, first = _line(data, spine, speeds_list, ks_value, factors, opts, seed, guess if seed is None
+                                else None)
             out += rows
             seed = first if first is not None else seed
         return out

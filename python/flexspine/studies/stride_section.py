@@ -40,7 +40,9 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
     speeds : sequence of float
         Average speeds [m/s] (default Table 5's).
     **options
-        Passed to :func:`flexspine.stride.family.stride_family` (``dt``, ``workers``, ...).
+        Passed to :func:`flexspine.stride.family.stride_family` (``dt``, ``workers``, ...);
+        ``spines`` (default rigid, passive, actuated) and ``guesses``: a dict spine -> a start for
+        that spine's first speed (``stride_family``'s ``guess``).
 
     Returns
     -------
@@ -57,9 +59,12 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
     ('actuated', 'infeasible')
     """
     spines = tuple(options.pop("spines", ("rigid", "passive", "actuated")))
+    guesses = dict(options.pop("guesses", {}) or {})
     records: List[Dict[str, Any]] = []
     for spine in spines:
         kw = dict(options)
+        if spine in guesses:
+            kw["guess"] = guesses[spine]
         if spine != "rigid":
             kw["k_s_factors"] = [1.0]
         records += stride_family(robot, speeds, spine=spine, **kw)
@@ -75,9 +80,12 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
             if r["status"] == "ok":
                 inside = lo <= r["phi_s0_deg"] <= hi
                 where = "locked" if r["spine"] == "rigid" else ("inside" if inside else "outside") + " the paper's range"
+                flags = [f for f in str(r["flags"]).split("; ") if f]
                 parts.append(f"{name}: periodic, phi_s0 = {r['phi_s0_deg']:.3g} deg ({where}), CoT "
                              f"{r['cost_of_transport']:.3g}, largest |multiplier| {r['spectral_radius']:.3g}"
-                             f"{'' if r['stable'] else ' (unstable open loop)'}")
+                             f"{'' if r['stable'] else ' (unstable open loop)'}"
+                             + (f", beyond the robot's limits: {_short(flags[0], 120)}"
+                                + (f" and {len(flags) - 1} more" if len(flags) > 1 else "") if flags else ""))
             else:
                 parts.append(f"{name}: no periodic stride ({_short(r['reason'])})")
         lines.append(f"- {v:g} m/s: " + "; ".join(parts) + ".")
