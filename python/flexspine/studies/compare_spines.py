@@ -536,7 +536,7 @@ def equal_limits_verdicts(table: Any, *, speeds_high: float = 4.5) -> Dict[str, 
 # ----------------------------------------------------------------------------- outputs
 def _answer(table: Any, diffs: Any) -> str:
     """The summary's opening: a plain answer with the numbers and the conditions."""
-    tk = diffs[diffs["problem"] == "takeoff"] if len(diffs) else diffs
+    tk = diffs[(diffs["problem"] == "takeoff") & (diffs["pairs"] > 0)] if len(diffs) else diffs
     if len(tk) == 0:
         return ("**Does a flexible spine help the flight phase?** Not answerable from this run: no flexible design "
                 "and rigid trunk both reached a feasible, converged optimum.")
@@ -546,11 +546,21 @@ def _answer(table: Any, diffs: Any) -> str:
         better = [f"{r.speed:g} m/s: {100 * r.mean_relative:+.1f} % (CI {100 * r.relative_ci_low:+.1f} .. "
                   f"{100 * r.relative_ci_high:+.1f} %, P(better) {r.p_better:.2f}, {r.pairs} robots)"
                   for r in d.itertuples()]
-        parts.append(f"the {design} spine's longest flight against the rigid trunk's: " + "; ".join(better))
+        parts.append(f"The {design} spine's longest flight against the rigid trunk's: " + "; ".join(better))
     helps = tk["mean_relative"] > 0.0
     lead = ("yes, under these limits" if bool(helps.all()) else "no, not under these limits" if not bool(helps.any())
             else "it depends on the design and the speed")
     n_ok = int(table["ok"].astype(bool).sum())
+    take = table[table["problem"] == "takeoff"]
+    alone = []
+    for speed, grp in take.groupby("speed"):
+        ok = sorted(set(grp[grp["ok"].astype(bool)]["design"]))
+        if "rigid" not in ok:
+            alone.append(f"at {speed:g} m/s the rigid trunk has no feasible take-off"
+                         + (f", the {' and '.join(ok)} design{'s' if len(ok) > 1 else ''} {'do' if len(ok) > 1 else 'does'}"
+                            if ok else ", nor does any design"))
+    if alone:
+        parts.append("; ".join(alone).capitalize() + " (no pair: these speeds enter no difference)")
     return (f"**Does a flexible spine help the flight phase?** For the take-off's longest flight from a touch-down "
             f"of equal total energy, each design with its own best motion under BQR3's limits (MIT Cheetah 3 "
             f"motors, mu = 0.8, joint ranges; docs/limits.md): {lead}. " + ". ".join(parts) + ". "
