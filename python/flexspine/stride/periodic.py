@@ -479,6 +479,22 @@ class _RecordingMap:
 
 
 
+class _ExactMap(_RecordingMap):
+    """The recording map with ``jacobian(z, p)``: ``dP/dz`` exact (stride/jacobian.py), the
+    columns of the free parameters (:attr:`columns`, set by the solve) by central differences;
+    the other parameter columns are not computed (zero) and not read by the solves."""
+
+    def __init__(self, inner: StrideMap, fd_step: float):
+        super().__init__(inner)
+        self.fd_step = fd_step
+        self.columns: Tuple[str, ...] = tuple(inner.parameters)
+
+    def jacobian(self, z: np.ndarray, p: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        from .jacobian import stride_jacobian
+
+        return stride_jacobian(self.inner, z, p, parameters=self.columns, fd_step=self.fd_step)
+
+
 class _Homotopy:
     """The map and extra equations of the Newton homotopy ``F(x) - (1 - s) F(x0) = 0``,
     with ``s`` appended to the parameters (``"homotopy_s"``): at ``s = 0`` the guess
@@ -499,7 +515,7 @@ class _Homotopy:
 
 def _solve(rmap: _RecordingMap, z0: np.ndarray, p0: np.ndarray, free: Tuple[str, ...],
            extra: Callable[[np.ndarray, np.ndarray], np.ndarray], tol: float, max_iter: int, fd_step: float,
-           homotopy_steps: int, what: str) -> PeriodicOrbit:
+           homotopy_steps: int, what: str, jacobian: str = "central") -> PeriodicOrbit:
     """Shooting from the guess; if it fails, the Newton homotopy from the guess (s = 0) to
     the stride problem (s = 1), followed by pseudo-arclength continuation in s (folds of
     the path in s are passed), each point corrected to 1e-8, at most ``homotopy_steps``
@@ -507,7 +523,7 @@ def _solve(rmap: _RecordingMap, z0: np.ndarray, p0: np.ndarray, free: Tuple[str,
     from ..numerics.continuation import continue_orbits
 
     try:
-        return find_periodic_orbit(rmap, z0, p0, free=free, constraints=extra, jacobian="central", tol=tol,
+        return find_periodic_orbit(rmap, z0, p0, free=free, constraints=extra, jacobian=jacobian, tol=tol,
                                    max_iter=max_iter, fd_step=fd_step)
     except PeriodicOrbitError as exc:
         first = exc
@@ -538,7 +554,7 @@ def _solve(rmap: _RecordingMap, z0: np.ndarray, p0: np.ndarray, free: Tuple[str,
                 continue
             z, p, s_now = step.z, step.p, target
             if s_now == 1.0:
-                return find_periodic_orbit(rmap, z, p[:-1], free=free, constraints=extra, jacobian="central",
+                return find_periodic_orbit(rmap, z, p[:-1], free=free, constraints=extra, jacobian=jacobian,
                                            tol=tol, max_iter=max_iter, fd_step=fd_step)
             target = 1.0
         reason = error.reason if error is not None else "too many steps"
@@ -592,9 +608,11 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     guess : None, PeriodicStride or (SectionState, StrideParams)
         The starting point; None: ``design_guess(robot, speed, swing=swing)``. A
         PeriodicStride warm-starts.
-    jacobian : {"central", "auto"}
-        Central differences (the stride map has no exact derivatives yet; ``"exact"`` is
-        refused with a ValueError).
+    jacobian : {"central", "auto", "exact"}
+        ``"central"`` (and ``"auto"``): central differences of the map. ``"exact"``: ``dP/dz``
+        chained from the core's run sensitivities (:mod:`flexspine.stride.jacobian`), the
+        free parameters' columns by central differences (docs/stride.md, "Exact Jacobian");
+        a homotopy, if shooting fails, iterates with central differences.
     free : sequence of str, default :data:`DEFAULT_FREE`
         StrideParams fields solved for in the square problem.
     equations : sequence of names or mapping, default :data:`DEFAULT_EQUATIONS`
@@ -678,12 +696,11 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     v = _speed(speed)
     mode = _spine(spine)
     law = spine if mode == "actuated" else None
-    if jacobian == "exact":
-        raise ValueError("jacobian='exact': the stride map has no exact derivatives yet (the core's run sensitivities "
-                         "cover the flights, not the driven stances under the toe-force law nor the touch-down "
-                         "impacts); use jacobian='central'")
-    if jacobian not in ("central", "auto"):
-        raise ValueError(f"jacobian must be 'central' or 'auto', got {jacobian!r}")
+    if not isinstance(jacobian, str) or jacobian not in ("central", "auto", "exact"):
+        raise ValueError(f"jacobian must be 'central', 'auto' or 'exact', got {jacobian!r}")
+    # "exact": dP/dz chained from the core's run sensitivities (stride/jacobian.py), the free
+    # parameters' columns by central differences; "auto" stays central
+    jmethod = "exact" if jacobian == "exact" else "central"
     if not isinstance(method, str) or method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if not isinstance(swing, str) or swing not in SWING_LAWS:
@@ -730,7 +747,9 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     inner = StrideMap(robot, spine=map_spine, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
                       lift=lift)
     inner.book = False      # the solves iterate without the energy book; the orbit is re-evaluated with it
-    rmap = _RecordingMap(inner)
+    rmap = _RecordingMap(inner) if jmethod == "central" else _ExactMap(inner, step)
+    if isinstance(rmap, _ExactMap):
+        rmap.columns = tuple(dict.fromkeys(tuple(wide) + tuple(names)))
     i_pitch = rmap.fields.index("phi_B")
     what = f"no periodic {mode} stride at {v:g} m/s (free {names}, equations {tuple(eqs)})"
 
@@ -761,7 +780,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         try:
             # the search stops at SEARCH_TOL; the square problem's Newton step finishes the job
             search = find_periodic_orbit(rmap, zv, pv, free=free_all, constraints=extra_for(first),
-                                         jacobian="central", tol=max(tolerance, SEARCH_TOL), max_iter=max_iter, fd_step=step,
+                                         jacobian=jmethod, tol=max(tolerance, SEARCH_TOL), max_iter=max_iter, fd_step=step,
                                          minimum_norm=True, scale=_scale(rmap.fields, free_all), update=update)
         except PeriodicOrbitError as exc:
             raise PeriodicOrbitError(f"{what}: the minimum-norm search from the guess failed: {exc.reason}", z=exc.z,
@@ -771,7 +790,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
             eqs = {k: (float(zv[i_pitch]) if k == "section_pitch" else t) for k, t in eqs.items()}
         extra = extra_for(eqs)
         try:
-            orbit = find_periodic_orbit(rmap, zv, pv, free=names, constraints=extra, jacobian="central",
+            orbit = find_periodic_orbit(rmap, zv, pv, free=names, constraints=extra, jacobian=jmethod,
                                         tol=tolerance, max_iter=max_iter, fd_step=step)
         except PeriodicOrbitError as exc:
             raise PeriodicOrbitError(f"{what}: the square problem from the search's orbit failed: {exc.reason}",
@@ -779,7 +798,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                                      iterations=exc.iterations) from exc
     else:
         extra = extra_for(eqs)
-        orbit = _solve(rmap, zv, pv, names, extra, tolerance, max_iter, step, homotopy_steps, what)
+        orbit = _solve(rmap, zv, pv, names, extra, tolerance, max_iter, step, homotopy_steps, what, jmethod)
     z_star, p_star = inner.state(orbit.z), StrideParams.from_vector(orbit.p)
     z1, rec = stride_map(robot, z_star, p_star, spine=map_spine, dt=dt, swing=swing, retraction=retraction,
                          half_wave=bool(half_wave), lift=inner.lift)

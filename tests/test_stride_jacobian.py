@@ -1,0 +1,132 @@
+"""The exact Jacobian of the stride map (docs/stride.md, "Exact Jacobian").
+
+``dP/dz`` is chained from the core's run sensitivities and impact derivatives; it is
+checked against central differences of whole stride maps (which it did not compute), at
+the 3.5 m/s rigid orbit of find_periodic_stride (the default "retract" swing law, half-wave
+force shapes) and on the "hermite" swing law of a hand-made stride, with a rigid and with a
+passive spine (its spring's angle and rate free at the section). Per block (section angles and rates, rows and columns):
+``||exact - central|| / ||central|| <= 1e-6``, the differences Richardson-extrapolated from
+relative steps 1e-6 and 5e-7 (plain central differences at 1e-6 are off by 3.6e-5 on the
+passive spine, shrinking as h^2: their truncation error, not the Jacobian's).
+"""
+
+import numpy as np
+import pytest
+
+import flexspine as fs
+from flexspine.stride import SectionState, StrideMap, StrideParams, find_periodic_stride
+from flexspine.stride.jacobian import stride_jacobian, stride_state_jacobian
+
+ROBOT = fs.Robot.bqr3()
+# the hand-made stride of stride_map's example (Table 5 case 2's take-off), "hermite" swing law
+HAND_Z = SectionState(0.0, 0.0, 3.4907, 2.4435, -0.0724, -1.4564, 0.0, 0.0, 0.0, 0.0, 2.7466, -11.286)
+HAND_P = StrideParams(0.1714, 51.9702, 160.3628, 0.074, -15.724, 88.707, 2.2686, 4.312, 1.725,
+                      -0.0724, -1.4564, 0.31, 0.397, 1.027, 0.951)
+
+
+@pytest.fixture(scope="module")
+def orbit():
+    return find_periodic_stride(ROBOT, 3.5)
+
+
+def _central(m, z, p, step=1e-6):
+    """Central differences at steps h and h / 2, Richardson-extrapolated (the h^2 term of the
+    truncation error removed: a touch-down's event time curves the map strongly)."""
+    C = np.zeros((2, len(z), len(z)))
+    for k, s in enumerate((step, 0.5 * step)):
+        for j in range(len(z)):
+            h = s * max(1.0, abs(z[j]))
+            a, b = z.copy(), z.copy()
+            a[j] += h
+            b[j] -= h
+            C[k, :, j] = (m(a, p) - m(b, p)) / (2.0 * h)
+    return (4.0 * C[1] - C[0]) / 3.0
+
+
+def _blocks(m, A, C):
+    ang = [k for k, f in enumerate(m.fields) if not f.startswith("d")]
+    rat = [k for k, f in enumerate(m.fields) if f.startswith("d")]
+    out = {}
+    for rn, r in (("angles", ang), ("rates", rat)):
+        for cn, c in (("angles", ang), ("rates", rat)):
+            ref = C[np.ix_(r, c)]
+            out[(rn, cn)] = float(np.linalg.norm(A[np.ix_(r, c)] - ref) / max(np.linalg.norm(ref), 1e-12))
+    return out
+
+
+def _check(m, z, p):
+    m.book = False
+    P, A = stride_state_jacobian(m, z, p)
+    assert np.array_equal(P, m(z, p))                   # the replay's value is the map's
+    C = _central(m, z, p)
+    err = _blocks(m, A, C)
+    assert max(err.values()) <= 1e-6, err
+    return A, C
+
+
+def test_exact_state_jacobian_matches_central_differences_at_the_rigid_orbit(orbit):
+    m = StrideMap(ROBOT, spine="rigid", swing=orbit.swing, retraction=orbit.retraction, half_wave=orbit.half_wave,
+                  lift=orbit.lift)
+    A, _ = _check(m, m.vector(orbit.state), orbit.params.to_vector())
+    # the multipliers the solve reports (central differences) are those of the exact Jacobian
+    lam = np.sort_complex(np.linalg.eigvals(A))
+    assert np.allclose(lam, np.sort_complex(orbit.multipliers), rtol=0, atol=1e-5)
+
+
+def test_exact_state_jacobian_on_a_passive_spine():
+    # a stiff spring (k_s = 1000 N m/rad) keeps the hand-made stride below feasible on a free spine
+    m = StrideMap(fs.Robot.bqr3(k_s=1000.0), spine="passive")
+    assert len(m.fields) == 12           # phi_S and its rate are free: the spring's columns
+    _check(m, m.vector(HAND_Z), HAND_P.to_vector())
+
+
+def test_exact_state_jacobian_on_the_hermite_swing_law():
+    m = StrideMap(ROBOT, spine="rigid")
+    _check(m, m.vector(HAND_Z), HAND_P.to_vector())
+
+
+def test_parameter_columns_are_central_differences_of_the_named_fields(orbit):
+    m = StrideMap(ROBOT, spine="rigid", swing=orbit.swing, half_wave=orbit.half_wave)
+    m.book = False
+    z, p = m.vector(orbit.state), orbit.params.to_vector()
+    _, B = stride_jacobian(m, z, p, parameters=("front_impulse_y",))
+    j = StrideParams.FIELDS.index("front_impulse_y")
+    h = 1e-6 * abs(p[j])
+    pp, pm = p.copy(), p.copy()
+    pp[j] += h
+    pm[j] -= h
+    assert np.array_equal(B[:, j], (m(z, pp) - m(z, pm)) / (2 * h))
+    assert not np.any(np.delete(B, j, axis=1))
+
+
+def test_exact_and_central_shooting_find_the_same_orbit(orbit):
+    # shooting (the square problem: one root) from a guess moved off the orbit
+    z = orbit.state.to_vector()
+    z[2] += 2e-3
+    z[8] -= 5e-2
+    guess = (SectionState.from_vector(z), orbit.params)
+    kw = dict(method="homotopy", guess=guess, homotopy_steps=0)
+    ex = find_periodic_stride(ROBOT, 3.5, jacobian="exact", **kw)
+    ce = find_periodic_stride(ROBOT, 3.5, jacobian="central", **kw)
+    assert ex.orbit.jacobian_method == "exact" and ce.orbit.jacobian_method == "central"
+    assert np.max(np.abs(ex.state.to_vector() - ce.state.to_vector())) <= 1e-9
+    scale = np.maximum(1.0, np.abs(ce.params.to_vector()))
+    assert np.max(np.abs(ex.params.to_vector() - ce.params.to_vector()) / scale) <= 1e-9
+    assert ex.residual <= 1e-9 and ce.residual <= 1e-9
+
+
+def test_bad_arguments_raise_errors_naming_them(orbit):
+    m = StrideMap(ROBOT, spine="rigid")
+    z, p = m.vector(orbit.state), orbit.params.to_vector()
+    with pytest.raises(ValueError, match="jacobian"):
+        find_periodic_stride(ROBOT, 3.5, jacobian="complex-step")
+    with pytest.raises(ValueError, match="parameters"):
+        stride_jacobian(m, z, p, parameters=("stance_time",))
+    with pytest.raises(ValueError, match="fd_step"):
+        stride_jacobian(m, z, p, fd_step=0.5)
+    with pytest.raises(TypeError, match="smap"):
+        stride_state_jacobian(lambda z, p: z, z, p)
+    with pytest.raises(ValueError, match="z must have shape"):
+        stride_state_jacobian(m, z[:5], p)
+    with pytest.raises(ValueError, match="p must have shape"):
+        stride_state_jacobian(m, z, p[:3])
