@@ -87,7 +87,7 @@ def test_homotopy_map_starts_at_the_guess(robot, guess):
     (dict(speed=float("nan")), "speed must be in"),
     (dict(speed="fast"), "speed must be a number"),
     (dict(spine="actuated"), "spine must be one of"),
-    (dict(jacobian="exact"), "no exact derivatives"),
+    (dict(jacobian="complex-step"), "jacobian must be"),
     (dict(jacobian="forward"), "jacobian must be"),
     (dict(free=("not_a_field",)), "not a StrideParams field"),
     (dict(free=("back_impulse_x",)), "the problem must be square"),
