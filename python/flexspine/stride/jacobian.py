@@ -30,14 +30,19 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .. import _core
-from ..constraints import JointLock, JointTrajectory, ToeContact, coordinate_index
+from ..constraints import ToeContact
 from ..numerics.periodic import InfeasibleStep
 from ..takeoff.forces import planned_force
-from .map import (_KNOT_MERGE, _PAIR_JOINTS, _PAIR_TOES, _TOE_NAMES, FLIGHT_CAP, StrideMap, _knots, _Lift, _Path,
-                  _Piece, _Reach, _retraction_rate, _spine_for)
+from .map import (_KNOT_MERGE, _PAIR_TOES, _TOE_NAMES, FLIGHT_CAP, StrideMap, _knots, _Lift, _Piece, _Reach,
+                  _retraction_rate, _spine_for)
 from .state import SectionState, StrideParams
 
-__all__ = ["stride_state_jacobian", "stride_jacobian"]
+__all__ = ["stride_state_jacobian", "stride_jacobian", "REPLAY_TOL"]
+
+#: Largest difference [rad, rad/s] between the replay's next section state and the map's (the
+#: replay runs the same rows, drives and knots; the core's sensitivity runs repeat the plain
+#: runs to round-off).
+REPLAY_TOL = 1e-9
 
 
 # --------------------------------------------------------------------------- Hermite algebra
@@ -248,17 +253,18 @@ def _run(robot: Any, q: np.ndarray, qd: np.ndarray, X: np.ndarray, a: float, b: 
         wrt.append("points")
     if drive is not None:
         wrt.append("law")
+    from .. import ConstraintError, SimulationError
+
     try:
         s = robot.simulate_sensitivities(q, qd, t0=a, t_end=b, dt=dt, constraints=rows, torques=drive,
                                          events=tuple(events), wrt=tuple(wrt))
-    except Exception as exc:     # the map ran this run: a failure here is the derivative's
+    except (ConstraintError, SimulationError) as exc:   # e.g. a grazing touch-down: no derivative
         raise InfeasibleStep(f"the run [{a:.6g}, {b:.6g}] s cannot be differentiated: {exc}") from None
     dx, dte = s.dx, s.dt_event
-    # the run's response to a unit time shift of its inputs, less the end-time move
+    # dF/da by the shift identity: the response to a unit time shift of the run's inputs, less
+    # dF/db; an event time also moves one for one with the shift (t_end runs end at b)
     shift_x = -dx["t_end"].copy()
-    shift_t = -float(dte["t_end"]) + (1.0 if s.event != "t_end" else 0.0)
-    if s.event == "t_end":
-        shift_t = 0.0
+    shift_t = 1.0 - float(dte["t_end"])
     out = dx["x0"] @ X + np.outer(dx["t_end"], db)
     tout = np.asarray(dte["x0"]) @ X + float(dte["t_end"]) * db
     if targ_t.shape[0]:
@@ -443,7 +449,14 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
     TypeError, ValueError
         For a map that is not a StrideMap, or z, p of the wrong shape or out of range.
     flexspine.numerics.periodic.InfeasibleStep
-        Where the map itself is infeasible (the map is evaluated first).
+        Where the map itself is infeasible (the map is evaluated first), a run has no
+        derivative (a grazing touch-down), or the replay does not end within
+        :data:`REPLAY_TOL` of the map.
+
+    Notes
+    -----
+    ``_trace``, a list, receives ``(phase, (q, qd), d(q, qd)/dz)`` after each phase (for checks
+    phase by phase).
     """
     if not isinstance(smap, StrideMap):
         raise TypeError(f"smap must be a flexspine.stride.StrideMap, got {type(smap).__name__}")
@@ -531,9 +544,13 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
     if _trace is not None:
         _trace.append(('impact_b', np.concatenate([q, qd]), X.copy()))
     sel = [2, 3, 4, 5, 8, 9, 14, 15, 16, 17, 20, 21]
-    D = X[sel]
     idx = [SectionState.FIELDS.index(n) for n in smap.fields]
-    return value, D[idx]
+    replayed = np.concatenate([q, qd])[sel][idx]
+    gap = float(np.max(np.abs(replayed - value)))
+    if not gap <= REPLAY_TOL:
+        raise InfeasibleStep(f"the replay of the stride ends {gap:.3g} from the map's next section state (more than "
+                             f"{REPLAY_TOL:g}): its derivative would not be the map's")
+    return value, X[sel][idx]
 
 
 def stride_jacobian(smap: StrideMap, z: Any, p: Any, *, parameters: Optional[Sequence[str]] = None,

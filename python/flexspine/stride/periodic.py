@@ -6,8 +6,9 @@ from. :func:`find_periodic_stride` (default ``method="minimum_norm"``) first sea
 orbit nearest the guess with most parameters free and the average speed as the one extra
 equation (the minimum-norm Gauss-Newton step of
 :func:`flexspine.numerics.periodic.find_periodic_orbit`, Broyden-updated), then solves the
-square problem by Newton from there, with the Jacobian by central differences (the stride
-map has no exact derivatives yet):
+square problem by Newton from there, with the Jacobian by central differences (or, with
+``jacobian="exact"``, ``dP/dz`` chained from the core's run sensitivities by
+:mod:`flexspine.stride.jacobian`):
 
 * unknowns: the section state's fields (ten for a rigid trunk or an actuated spine, twelve
   for a passive spine) and the free parameters (default :data:`DEFAULT_FREE`: the back
