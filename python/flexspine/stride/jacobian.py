@@ -453,6 +453,20 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
         derivative (a grazing touch-down), or the replay does not end within
         :data:`REPLAY_TOL` of the map.
 
+    Examples
+    --------
+    The hand-made stride of :func:`flexspine.stride.stride_map`'s example, rigid trunk:
+
+    >>> import flexspine
+    >>> from flexspine.stride import SectionState, StrideParams
+    >>> z = SectionState(0.0, 0.0, 3.4907, 2.4435, -0.0724, -1.4564, 0.0, 0.0, 0.0, 0.0, 2.7466, -11.286)
+    >>> p = StrideParams(0.1714, 51.9702, 160.3628, 0.074, -15.724, 88.707, 2.2686, 4.312, 1.725,
+    ...                  -0.0724, -1.4564, 0.31, 0.397, 1.027, 0.951)
+    >>> m = StrideMap(flexspine.Robot.bqr3(), spine="rigid")
+    >>> P, A = stride_state_jacobian(m, m.vector(z), p.to_vector())
+    >>> A.shape, bool(np.array_equal(P, m(m.vector(z), p.to_vector())))
+    ((10, 10), True)
+
     Notes
     -----
     ``_trace``, a list, receives ``(phase, (q, qd), d(q, qd)/dz)`` after each phase (for checks
@@ -579,6 +593,18 @@ def stride_jacobian(smap: StrideMap, z: Any, p: Any, *, parameters: Optional[Seq
     ------
     ValueError
         For an unknown parameter name or a step out of range.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.stride import SectionState, StrideParams
+    >>> z = SectionState(0.0, 0.0, 3.4907, 2.4435, -0.0724, -1.4564, 0.0, 0.0, 0.0, 0.0, 2.7466, -11.286)
+    >>> p = StrideParams(0.1714, 51.9702, 160.3628, 0.074, -15.724, 88.707, 2.2686, 4.312, 1.725,
+    ...                  -0.0724, -1.4564, 0.31, 0.397, 1.027, 0.951)
+    >>> m = StrideMap(flexspine.Robot.bqr3(), spine="rigid")
+    >>> A, B = stride_jacobian(m, m.vector(z), p.to_vector(), parameters=("front_impulse_y",))
+    >>> B.shape, int(np.count_nonzero(np.any(B != 0.0, axis=0)))
+    ((10, 15), 1)
     """
     names = StrideParams.FIELDS if parameters is None else tuple(parameters)
     for nm in names:
