@@ -455,7 +455,7 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
 
     Examples
     --------
-    The hand-made stride of :func:`flexspine.stride.stride_map`'s example, rigid trunk:
+    The hand-made stride of :func:`flexspine.stride.map.stride_map`'s example, rigid trunk:
 
     >>> import flexspine
     >>> from flexspine.stride import SectionState, StrideParams
