@@ -15,7 +15,8 @@ import pytest
 
 import flexspine as fs
 from flexspine.stride import SectionState, StrideMap, StrideParams, find_periodic_stride
-from flexspine.stride.jacobian import stride_jacobian, stride_state_jacobian
+from flexspine.stride.jacobian import exact_parameters, stride_jacobian, stride_state_jacobian
+from flexspine.takeoff.forces import planned_force
 
 ROBOT = fs.Robot.bqr3()
 # the hand-made stride of stride_map's example (Table 5 case 2's take-off), "hermite" swing law
@@ -85,13 +86,67 @@ def test_exact_state_jacobian_on_the_hermite_swing_law():
     _check(m, m.vector(HAND_Z), HAND_P.to_vector())
 
 
-def test_parameter_columns_are_central_differences_of_the_named_fields(orbit):
+def _central_p(m, z, p, names, step):
+    C = np.zeros((2, len(z), len(names)))
+    for k, s in enumerate((step, 0.5 * step)):
+        for c, nm in enumerate(names):
+            j = StrideParams.FIELDS.index(nm)
+            h = s * max(1.0, abs(p[j]))
+            a, b = p.copy(), p.copy()
+            a[j] += h
+            b[j] -= h
+            C[k, :, c] = (m(z, a) - m(z, b)) / (2.0 * h)
+    return (4.0 * C[1] - C[0]) / 3.0
+
+
+@pytest.mark.parametrize("case", ["orbit", "hermite"])
+def test_exact_parameter_columns_match_central_differences(orbit, case):
+    """The parameter columns chained exactly (impulses, touch-down angles, swing times, folds),
+    against central differences at relative steps 1e-4 and 5e-5, Richardson-extrapolated
+    (measured: 4e-11 to 1.5e-10, and 1.8e-7 for the swing times at the hermite stride). Not
+    smaller steps: a swing time moves the knots that split the runs, and a run's step count
+    (its length over dt, rounded up) makes the map jump by ~1e-11 there, which smaller steps
+    amplify (plain central differences of the hermite stride's swing time: 1.3e-6 at 1e-5,
+    1.3e-5 at 1e-6, 1.3e-4 at 1e-7)."""
+    if case == "orbit":
+        m = StrideMap(ROBOT, spine="rigid", swing=orbit.swing, half_wave=orbit.half_wave)
+        z, p = m.vector(orbit.state), orbit.params.to_vector()
+    else:
+        m = StrideMap(ROBOT, spine="rigid")
+        z, p = m.vector(HAND_Z), HAND_P.to_vector()
+    m.book = False
+    names = exact_parameters(m)
+    assert len(names) == 12 and not {"back_duration", "front_duration", "frequency"} & set(names)
+    _, B = stride_jacobian(m, z, p, parameters=names)
+    cols = [StrideParams.FIELDS.index(nm) for nm in names]
+    C = _central_p(m, z, p, names, 1e-4)
+    ang = [k for k, f in enumerate(m.fields) if not f.startswith("d")]
+    rat = [k for k, f in enumerate(m.fields) if f.startswith("d")]
+    for group in (("impulse",), ("_td",), ("swing_time", "swing_fold")):
+        c = [k for k, nm in enumerate(names) if any(g in nm for g in group)]
+        for rows in (ang, rat):
+            ref = C[np.ix_(rows, c)]
+            err = np.linalg.norm(B[:, cols][np.ix_(rows, c)] - ref) / np.linalg.norm(ref)
+            assert err <= 1e-6, (group, err)
+
+
+def test_the_planned_force_is_linear_in_the_impulse():
+    # what the impulse columns' chain rests on
+    for shape in ("proportional", "fourier"):
+        one = planned_force(shape, 2.2686, 0.1714, [51.97, 160.36]).spec()
+        two = planned_force(shape, 2.2686, 0.1714, [2 * 51.97, 2 * 160.36]).spec()
+        assert one[0] == two[0]
+        for a, b in zip(one[1:], two[1:]):
+            assert np.allclose(2 * np.asarray(a), b, rtol=1e-12, atol=1e-9)
+
+
+def test_other_parameter_columns_are_central_differences_and_unnamed_ones_zero(orbit):
     m = StrideMap(ROBOT, spine="rigid", swing=orbit.swing, half_wave=orbit.half_wave)
     m.book = False
     z, p = m.vector(orbit.state), orbit.params.to_vector()
-    _, B = stride_jacobian(m, z, p, parameters=("front_impulse_y",))
-    j = StrideParams.FIELDS.index("front_impulse_y")
-    h = 1e-6 * abs(p[j])
+    _, B = stride_jacobian(m, z, p, parameters=("front_duration",))
+    j = StrideParams.FIELDS.index("front_duration")
+    h = 1e-6
     pp, pm = p.copy(), p.copy()
     pp[j] += h
     pm[j] -= h

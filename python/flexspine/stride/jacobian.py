@@ -18,9 +18,10 @@ Jacobians, with the derivatives of the map's own parametrisations:
   (``u'`` the time derivative of the run's inputs: the paths' tables and the force
   law's series, both exactly representable in the core's directions).
 
-The columns of ``dP/dp`` (the stride's parameters) are central differences of the map:
-the parameters enter through the planned force's fit, the stance durations and the
-swing pieces' knot times, whose chain is not implemented here.
+The columns of ``dP/dp`` are chained the same way for the impulses (the planned force's
+series is linear in them), the touch-down angles, the swing times and the folds (the swing
+pieces' data and knot times); the stance durations and the frequency, which enter through the
+planned force's fit and the phases' end times, are central differences of the map.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from .map import (_KNOT_MERGE, _PAIR_TOES, _TOE_NAMES, FLIGHT_CAP, StrideMap, _k
                   _retraction_rate, _spine_for)
 from .state import SectionState, StrideParams
 
-__all__ = ["stride_state_jacobian", "stride_jacobian", "REPLAY_TOL"]
+__all__ = ["stride_state_jacobian", "stride_jacobian", "exact_parameters", "REPLAY_TOL"]
 
 #: Largest difference [rad, rad/s] between the replay's next section state and the map's (the
 #: replay runs the same rows, drives and knots; the core's sensitivity runs repeat the plain
@@ -186,34 +187,56 @@ class _SpineT:
 
 
 def _piece_t(path: Any, q: np.ndarray, qd: np.ndarray, dX: np.ndarray, dt0: np.ndarray,
-             end_rate_t: Optional[Dict[int, np.ndarray]] = None) -> _PathT:
+             end_rate_t: Optional[Dict[int, np.ndarray]] = None, dth: Optional[Tuple[np.ndarray, np.ndarray]] = None,
+             ds: Optional[np.ndarray] = None, dfold: Optional[np.ndarray] = None) -> _PathT:
     """Tangents of a swing piece built from the state (q, qd) with tangent dX (24, nz) at a
-    start time moving by dt0: the start knot takes the state's angle and rate; the hermite
-    piece's mid-point is the mean of the start and target angles, its rate (th - a) / s;
-    the other knots' data are fixed (a reach's end hip rate: ``end_rate_t``). All knot times
-    move with the start time (the swing time is a parameter)."""
+    start time moving by dt0, with touch-down angles (hip, knee), swing time and fold moving
+    by ``dth``, ``ds``, ``dfold``: the start knot takes the state's angle and rate; the
+    hermite piece's mid-point is ``(a + th) / 2`` (+ the fold on a knee), its rate
+    ``(th - a) / s``; the end knot the target at rest (a reach's end hip rate:
+    ``end_rate_t``); a lift piece's knee the target plus the fold. The knots lie at fixed
+    fractions of the swing time after the start."""
     K = len(path.t)
     nz = dX.shape[1]
+    zero = np.zeros(nz)
+    dth = (zero, zero) if dth is None else dth
+    ds = zero if ds is None else ds
+    dfold = zero if dfold is None else dfold
+    s = float(path.t[-1] - path.t[0])
     J = len(path.dofs)
     dy = np.zeros((J, K, nz))
     dyd = np.zeros((J, K, nz))
     for k, j in enumerate(path.dofs):
         da, dw = dX[j], dX[12 + j]
+        knee = k % 2 == 1
+        sign = 1.0 if np.sin(float(q[j])) >= 0.0 else -1.0
+        d_target = dth[k % 2]
+        th = float(path.y[k][-1])
         dy[k, 0], dyd[k, 0] = da, dw
         if isinstance(path, _Piece):
-            s = float(path.t[-1] - path.t[0])
-            dy[k, 1] = 0.5 * da
-            dyd[k, 1] = -da / s
-        elif isinstance(path, _Lift) and K == 3 and k % 2 == 0:
-            # the hip's interior knot lies on the one cubic from (a, w) at t0 to (th, 0) at t0 + s
-            t0, t2 = float(path.t[0]), float(path.t[2])
-            tm = float(path.t[1])
-            zero = np.zeros(nz)
-            dy[k, 1] = _herm(t0, t2, da, zero, dw, zero, tm, 0)
-            dyd[k, 1] = _herm(t0, t2, da, zero, dw, zero, tm, 1)
+            a = float(q[j])
+            dy[k, 1] = 0.5 * (da + d_target) + (sign * dfold if knee else 0.0)
+            dyd[k, 1] = (d_target - da) / s - (th - a) * ds / s**2
+            dy[k, 2] = d_target
+        elif isinstance(path, _Lift):
+            if knee:
+                dy[k, 1:] = d_target + sign * dfold
+            elif K == 3:
+                # the hip's interior knot lies on the one cubic from (a, w) at t0 to (th, 0) at t0 + s
+                t0, t2 = float(path.t[0]), float(path.t[2])
+                tm = float(path.t[1])
+                dy[k, 1] = _herm(t0, t2, da, d_target, dw, zero, tm, 0)
+                dyd[k, 1] = _herm(t0, t2, da, d_target, dw, zero, tm, 1)
+                dy[k, 2] = d_target
+            else:
+                dy[k, 1] = d_target
+        else:   # _Reach
+            dy[k, 1] = d_target
         if end_rate_t is not None and k in end_rate_t:
             dyd[k, -1] = end_rate_t[k]
-    return _PathT(path, np.tile(dt0, (K, 1)), dy, dyd)
+    frac = (np.asarray(path.t, dtype=float) - float(path.t[0])) / s
+    dt = np.stack([dt0 + f * ds for f in frac])
+    return _PathT(path, dt, dy, dyd)
 
 
 # --------------------------------------------------------------------------- section
@@ -342,7 +365,7 @@ def _phase(robot: Any, t_start: float, dt_start: np.ndarray, q: np.ndarray, qd: 
     if stance is not None:
         from ..stance import stance_drive
 
-        pair, force, _ = stance
+        pair, force, dforce = stance
         toes = _PAIR_TOES[pair]
         Pt = np.asarray(robot.toe_positions(q))
         contacts = [ToeContact(_TOE_NAMES[i], point=(float(Pt[i, 0]), 0.0)) for i in toes]
@@ -362,7 +385,7 @@ def _phase(robot: Any, t_start: float, dt_start: np.ndarray, q: np.ndarray, qd: 
         drive = stance_drive((omega, S, C), r0, v0, m, g, stance=tuple(_TOE_NAMES[i] for i in toes))
         jg, dvg = (np.asarray(a, dtype=float) for a in _core.com_derivatives(robot._model, q, qd))
         w = (np.arange(H) + 1.0)[:, None] * omega
-        law_t = {"law_sin": np.zeros((2 * H, nz)), "law_cos": np.zeros((2 * H, nz)),
+        law_t = {"law_sin": dforce[0][:H].reshape(2 * H, nz), "law_cos": dforce[1][:H].reshape(2 * H, nz),
                  "law_r0": jg @ X[:12], "law_v0": jg @ X[12:] + dvg @ X[:12]}
         law_s = {"law_sin": (-w * C).reshape(-1), "law_cos": (w * S).reshape(-1), "law_r0": v0.copy(),
                  "law_v0": C.sum(axis=0) / m - np.array([0.0, g])}
@@ -423,6 +446,41 @@ def _impact(robot: Any, pair: str, t: float, dt_: np.ndarray, q: np.ndarray, qd:
     return qd_plus, Y
 
 
+def _force_tangent(shape: str, frequency: float, duration: float, force: Any, ex: np.ndarray,
+                   ey: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Tangents (H, 2, nz) of the planned force's sine and cosine coefficients (padded to one
+    length H) along the impulse seeds ``ex``, ``ey``: the fit is linear in the impulse
+    (each axis's series scales with its impulse; checked in tests/test_stride_jacobian.py),
+    so the derivative along I_x is the plan of the impulse moved by a step, less the plan,
+    over the step."""
+    _, sin, cos = force.spec()
+    H = max(len(sin), len(cos))
+    nz = ex.shape[0]
+    dS = np.zeros((H, 2, nz))
+    dC = np.zeros((H, 2, nz))
+    if not (np.any(ex) or np.any(ey)):
+        return dS, dC
+
+    def pad(rows: Any) -> np.ndarray:
+        out = np.zeros((H, 2))
+        a = np.asarray(rows, dtype=float).reshape(-1, 2)
+        out[:len(a)] = a
+        return out
+
+    S0, C0 = pad(sin), pad(cos)
+    imp = np.asarray(force.impulse, dtype=float)
+    for k, e in ((0, ex), (1, ey)):
+        if not np.any(e):
+            continue
+        h = max(1.0, abs(float(imp[k])))
+        moved = imp.copy()
+        moved[k] += h
+        _, s1, c1 = planned_force(shape, frequency, duration, moved).spec()
+        dS += ((pad(s1) - S0) / h)[:, :, None] * e
+        dC += ((pad(c1) - C0) / h)[:, :, None] * e
+    return dS, dC
+
+
 # --------------------------------------------------------------------------- the map
 def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list] = None) -> Tuple[np.ndarray, np.ndarray]:
     """``P(z, p)`` and the exact ``dP/dz`` of a :class:`StrideMap` (docs/stride.md, "Exact
@@ -472,6 +530,13 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
     ``_trace``, a list, receives ``(phase, (q, qd), d(q, qd)/dz)`` after each phase (for checks
     phase by phase).
     """
+    value, D = _replay(smap, z, p, (), _trace)
+    return value, D
+
+
+def _replay(smap: StrideMap, z: Any, p: Any, _params: Sequence[str], _trace: Optional[list]
+            ) -> Tuple[np.ndarray, np.ndarray]:
+    """The replay of the map: ``P`` and ``d P / d(fields, params)`` (n, n + len(params))."""
     if not isinstance(smap, StrideMap):
         raise TypeError(f"smap must be a flexspine.stride.StrideMap, got {type(smap).__name__}")
     zv = np.asarray(z, dtype=float)
@@ -479,25 +544,40 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
     robot, dt = smap.robot, smap.dt
     zs = smap.state(zv)
     prm = StrideParams.from_vector(p)
-    q0, qd0, X = _section_tangent(robot, zs, smap)
+    q0, qd0, Xz = _section_tangent(robot, zs, smap)
+    names = tuple(_params)
+    X = np.hstack([Xz, np.zeros((24, len(names)))])
     nz = X.shape[1]
     zero = np.zeros(nz)
+
+    def seed(name: str) -> np.ndarray:
+        e = np.zeros(nz)
+        if name in names:
+            e[Xz.shape[1] + names.index(name)] = 1.0
+        return e
     spine = _SpineT(_spine_for(smap.spine, zs), nz)
     retract = smap.swing == "retract"
     front_td = (prm.a_hF_td, prm.a_kF_td)
     back_td = (prm.a_hB_td, prm.a_kB_td)
 
+    def seeds(pair: str) -> Tuple[Tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+        c = "F" if pair == "front" else "B"
+        return ((seed(f"a_h{c}_td"), seed(f"a_k{c}_td")), seed(f"{pair}_swing_time"), seed(f"{pair}_swing_fold"))
+
     def lift_piece(pair: str, t0: float, dt0: np.ndarray, q: np.ndarray, qd: np.ndarray, Xs: np.ndarray) -> _PathT:
         td, s, fold = (front_td, prm.front_swing_time, prm.front_swing_fold) if pair == "front" else \
             (back_td, prm.back_swing_time, prm.back_swing_fold)
         path = _Piece(pair, t0, q, qd, td, s, fold) if not retract else _Lift(pair, t0, q, qd, td, s, fold, smap.lift)
-        return _piece_t(path, q, qd, Xs, dt0)
+        dth, ds, dfold = seeds(pair)
+        return _piece_t(path, q, qd, Xs, dt0, None, dth, ds, dfold)
 
     def reach(pair: str, t0: float, dt0: np.ndarray, q: np.ndarray, qd: np.ndarray, Xs: np.ndarray,
               impulse_x: float) -> _PathT:
         td, s = (front_td, prm.front_swing_time) if pair == "front" else (back_td, prm.back_swing_time)
+        dth, ds, _ = seeds(pair)
+        dimp = seed("back_impulse_x" if pair == "front" else "front_impulse_x")
         if not retract:
-            return _piece_t(_Piece(pair, t0, q, qd, td, s), q, qd, Xs, dt0)
+            return _piece_t(_Piece(pair, t0, q, qd, td, s), q, qd, Xs, dt0, None, dth, ds)
         rate = _retraction_rate(robot, pair, q, qd, td, impulse_x, smap.retraction)
         path = _Reach(pair, t0, q, qd, td, s, rate)
         end: Dict[int, np.ndarray] = {}
@@ -505,7 +585,7 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
         if kappa != 0.0:
             jg, dvg = (np.asarray(a, dtype=float) for a in _core.com_derivatives(robot._model, q, qd))
             v = float(np.asarray(robot.com_velocity(q, qd))[0]) + impulse_x / float(robot.total_mass)
-            dv = jg[0] @ Xs[12:] + dvg[0] @ Xs[:12]
+            dv = jg[0] @ Xs[12:] + dvg[0] @ Xs[:12] + dimp / float(robot.total_mass)
             front = pair == "front"
             pitch = float(q[2] + (q[3] if front else 0.0))
             dpitch = Xs[2] + (Xs[3] if front else 0.0)
@@ -513,10 +593,11 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
             psi1 = pitch + float(td[0])
             psi2 = psi1 + float(td[1])
             ry = float(robot.l1) * np.sin(psi1) + float(robot.l2) * np.sin(psi2)
-            dry = (float(robot.l1) * np.cos(psi1) + float(robot.l2) * np.cos(psi2)) * dpitch
+            dry = ((float(robot.l1) * np.cos(psi1) + float(robot.l2) * np.cos(psi2)) * (dpitch + dth[0])
+                   + float(robot.l2) * np.cos(psi2) * dth[1])
             dw = kappa * (dv / ry - v * dry / ry**2) + drate
             end = {0: dw, 2: dw}
-        return _piece_t(path, q, qd, Xs, dt0, end)
+        return _piece_t(path, q, qd, Xs, dt0, end, dth, ds)
 
     half = smap.half_wave
     freq_b = 0.5 / prm.back_duration if half else prm.frequency
@@ -525,7 +606,9 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
     f1 = reach("front", 0.0, zero, q0, qd0, X, prm.back_impulse_x)
     force_b = planned_force(smap.force_shape, freq_b, prm.back_duration, [prm.back_impulse_x, prm.back_impulse_y])
     q, qd, X, _, _ = _phase(robot, 0.0, zero, q0, qd0, X, [f1, spine], prm.back_duration, dt,
-                            stance=("back", force_b, smap.force_shape))
+                            stance=("back", force_b, _force_tangent(smap.force_shape, freq_b, prm.back_duration,
+                                                                    force_b, seed("back_impulse_x"),
+                                                                    seed("back_impulse_y"))))
     t = float(prm.back_duration)
     if _trace is not None:
         _trace.append(('stance_b', np.concatenate([q, qd]), X.copy()))
@@ -543,7 +626,9 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
     b2 = reach("back", t_f, dt_f, q, qd, X, prm.front_impulse_x) if retract else b1
     force_f = planned_force(smap.force_shape, freq_f, prm.front_duration, [prm.front_impulse_x, prm.front_impulse_y])
     q, qd, X, _, _ = _phase(robot, t_f, dt_f, q, qd, X, [b2, spine], prm.front_duration, dt,
-                            stance=("front", force_f, smap.force_shape))
+                            stance=("front", force_f, _force_tangent(smap.force_shape, freq_f, prm.front_duration,
+                                                                     force_f, seed("front_impulse_x"),
+                                                                     seed("front_impulse_y"))))
     t_lo, dt_lo = t_f + float(prm.front_duration), dt_f
     if _trace is not None:
         _trace.append(('stance_f', np.concatenate([q, qd]), X.copy()))
@@ -567,11 +652,42 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
     return value, X[sel][idx]
 
 
+def exact_parameters(smap: StrideMap) -> Tuple[str, ...]:
+    """The ``StrideParams.FIELDS`` whose columns of ``dP/dp`` :func:`stride_jacobian` chains
+    exactly for this map: the four impulses, the touch-down angles, the swing times (not for
+    the ``"retract"`` law with ``lift < 1``) and the folds. The stance durations and the
+    frequency (the planned force's fit in them) are central differences.
+
+    Parameters
+    ----------
+    smap : StrideMap
+        The map.
+
+    Returns
+    -------
+    tuple of str
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> m = StrideMap(flexspine.Robot.bqr3(), spine="rigid")
+    >>> len(exact_parameters(m)), "back_duration" in exact_parameters(m)
+    (12, False)
+    """
+    if not isinstance(smap, StrideMap):
+        raise TypeError(f"smap must be a flexspine.stride.StrideMap, got {type(smap).__name__}")
+    out = [n for n in StrideParams.FIELDS if n not in ("back_duration", "front_duration", "frequency")]
+    if smap.swing == "retract" and smap.lift < 1.0:
+        out = [n for n in out if not n.endswith("swing_time")]
+    return tuple(out)
+
+
 def stride_jacobian(smap: StrideMap, z: Any, p: Any, *, parameters: Optional[Sequence[str]] = None,
                     fd_step: float = 1e-6) -> Tuple[np.ndarray, np.ndarray]:
-    """``(dP/dz, dP/dp)`` of a :class:`StrideMap`: ``dP/dz`` exact
-    (:func:`stride_state_jacobian`), the columns of ``dP/dp`` named in ``parameters``
-    (default all) by central differences of the map, the others zero.
+    """``(dP/dz, dP/dp)`` of a :class:`StrideMap`: ``dP/dz`` exact, the columns of ``dP/dp``
+    named in ``parameters`` (default all) exact for :func:`exact_parameters`, by central
+    differences of the map for the others (the stance durations, the frequency); the columns
+    not named are zero.
 
     Parameters
     ----------
@@ -612,11 +728,20 @@ def stride_jacobian(smap: StrideMap, z: Any, p: Any, *, parameters: Optional[Seq
             raise ValueError(f"parameters: unknown field {nm!r}; fields: {StrideParams.FIELDS}")
     if isinstance(fd_step, bool) or not isinstance(fd_step, (int, float)) or not 0.0 < float(fd_step) <= 0.1:
         raise ValueError(f"fd_step must be a number in (0, 0.1], got {fd_step!r}")
+    if not isinstance(smap, StrideMap):
+        raise TypeError(f"smap must be a flexspine.stride.StrideMap, got {type(smap).__name__}")
     pv = np.asarray(p, dtype=float)
-    _, A = stride_state_jacobian(smap, z, pv)
-    B = np.zeros((A.shape[0], len(StrideParams.FIELDS)))
+    exact = tuple(nm for nm in exact_parameters(smap) if nm in names)
+    _, D = _replay(smap, z, pv, exact, None)
+    n = len(smap.fields)
+    A = D[:, :n]
+    B = np.zeros((n, len(StrideParams.FIELDS)))
+    for c, nm in enumerate(exact):
+        B[:, StrideParams.FIELDS.index(nm)] = D[:, n + c]
     zv = np.asarray(z, dtype=float)
     for nm in names:
+        if nm in exact:
+            continue
         j = StrideParams.FIELDS.index(nm)
         h = float(fd_step) * max(1.0, abs(float(pv[j])))
         pp, pm = pv.copy(), pv.copy()
