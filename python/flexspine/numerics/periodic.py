@@ -462,7 +462,16 @@ class _Shooting:
                 raise ValueError(f"map.jacobian returned non-finite derivatives at z={z}, p={p}")
             J[:n, :n] = a - np.eye(n)
             J[:n, n:] = b[:, cols]
-            if k:   # the extra equations: central differences (they are cheap, algebraic)
+            ejac = getattr(self.constraints, "jacobian", None)
+            if k and callable(ejac):   # the extra equations' own derivatives (dh/dz, dh/dp)
+                ez, ep = (np.asarray(v, dtype=float) for v in ejac(z.copy(), p.copy()))
+                if ez.shape != (k, n) or ep.shape != (k, len(self.p)) or not (np.all(np.isfinite(ez))
+                                                                            and np.all(np.isfinite(ep))):
+                    raise ValueError(f"constraints.jacobian returned shapes {ez.shape}, {ep.shape} (or non-finite "
+                                     f"values); expected finite ({k}, {n}) and ({k}, {len(self.p)})")
+                J[n:, :n] = ez
+                J[n:, n:] = ep[:, cols]
+            elif k:   # the extra equations: central differences (they are cheap, algebraic)
                 for j in range(n + len(cols)):
                     J[n:, j] = self._central(lambda zz, pp: self.extra(zz, pp), z, p, j, cols)
             return J, a
