@@ -530,13 +530,15 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
     ``_trace``, a list, receives ``(phase, (q, qd), d(q, qd)/dz)`` after each phase (for checks
     phase by phase).
     """
-    value, D = _replay(smap, z, p, (), _trace)
+    value, D, _, _ = _replay(smap, z, p, (), _trace)
     return value, D
 
 
 def _replay(smap: StrideMap, z: Any, p: Any, _params: Sequence[str], _trace: Optional[list]
-            ) -> Tuple[np.ndarray, np.ndarray]:
-    """The replay of the map: ``P`` and ``d P / d(fields, params)`` (n, n + len(params))."""
+            ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The replay of the map: ``P``, ``d P / d(fields, params)`` (n, n + len(params)) and the
+    tangents of the stride time and of the stride length (the back toe's landing x; the
+    section's toe is at x = 0)."""
     if not isinstance(smap, StrideMap):
         raise TypeError(f"smap must be a flexspine.stride.StrideMap, got {type(smap).__name__}")
     zv = np.asarray(z, dtype=float)
@@ -649,7 +651,8 @@ def _replay(smap: StrideMap, z: Any, p: Any, _params: Sequence[str], _trace: Opt
     if not gap <= REPLAY_TOL:
         raise InfeasibleStep(f"the replay of the stride ends {gap:.3g} from the map's next section state (more than "
                              f"{REPLAY_TOL:g}): its derivative would not be the map's")
-    return value, X[sel][idx]
+    d_length = np.asarray(robot.toe_jacobians(q), dtype=float)[2, 0] @ X[:12]
+    return value, X[sel][idx], dt_b, d_length
 
 
 def exact_parameters(smap: StrideMap) -> Tuple[str, ...]:
@@ -730,22 +733,42 @@ def stride_jacobian(smap: StrideMap, z: Any, p: Any, *, parameters: Optional[Seq
         raise ValueError(f"fd_step must be a number in (0, 0.1], got {fd_step!r}")
     if not isinstance(smap, StrideMap):
         raise TypeError(f"smap must be a flexspine.stride.StrideMap, got {type(smap).__name__}")
+    A, B, _, _ = _stride_jacobian(smap, z, p, names, float(fd_step))
+    return A, B
+
+
+def _stride_jacobian(smap: StrideMap, z: Any, p: Any, names: Sequence[str], fd_step: float
+                     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`stride_jacobian` and the gradients (n + 15,) of the stride time and length
+    (the same columns: exact, or central differences of the records of the same runs)."""
     pv = np.asarray(p, dtype=float)
     exact = tuple(nm for nm in exact_parameters(smap) if nm in names)
-    _, D = _replay(smap, z, pv, exact, None)
+    _, D, dT, dL = _replay(smap, z, pv, exact, None)
     n = len(smap.fields)
+    m = len(StrideParams.FIELDS)
     A = D[:, :n]
-    B = np.zeros((n, len(StrideParams.FIELDS)))
+    B = np.zeros((n, m))
+    gT, gL = np.zeros(n + m), np.zeros(n + m)
+    gT[:n], gL[:n] = dT[:n], dL[:n]
     for c, nm in enumerate(exact):
-        B[:, StrideParams.FIELDS.index(nm)] = D[:, n + c]
+        j = StrideParams.FIELDS.index(nm)
+        B[:, j] = D[:, n + c]
+        gT[n + j], gL[n + j] = dT[n + c], dL[n + c]
     zv = np.asarray(z, dtype=float)
     for nm in names:
         if nm in exact:
             continue
         j = StrideParams.FIELDS.index(nm)
-        h = float(fd_step) * max(1.0, abs(float(pv[j])))
+        h = fd_step * max(1.0, abs(float(pv[j])))
         pp, pm = pv.copy(), pv.copy()
         pp[j] += h
         pm[j] -= h
-        B[:, j] = (smap(zv, pp) - smap(zv, pm)) / (2.0 * h)
-    return A, B
+        up = smap(zv, pp)
+        rp = smap.last_record
+        down = smap(zv, pm)
+        rm = smap.last_record
+        assert rp is not None and rm is not None
+        B[:, j] = (up - down) / (2.0 * h)
+        gT[n + j] = (rp.stride_time - rm.stride_time) / (2.0 * h)
+        gL[n + j] = (rp.stride_length - rm.stride_length) / (2.0 * h)
+    return A, B, gT, gL

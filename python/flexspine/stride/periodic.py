@@ -491,9 +491,36 @@ class _ExactMap(_RecordingMap):
         self.columns: Tuple[str, ...] = tuple(inner.parameters)
 
     def jacobian(self, z: np.ndarray, p: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-        from .jacobian import stride_jacobian
+        from .jacobian import _stride_jacobian
 
-        return stride_jacobian(self.inner, z, p, parameters=self.columns, fd_step=self.fd_step)
+        A, B, gT, gL = _stride_jacobian(self.inner, z, p, self.columns, self.fd_step)
+        self._grads = (np.asarray(z, dtype=float).tobytes(), np.asarray(p, dtype=float).tobytes(), gT, gL)
+        return A, B
+
+    def extra_jacobian(self, z: np.ndarray, p: np.ndarray, targets: Mapping[str, float],
+                       i_pitch: int) -> Tuple[np.ndarray, np.ndarray]:
+        """``(dh/dz, dh/dp)`` of the extra equations ``targets`` at the point of the last
+        :meth:`jacobian` (average speed L / T, section pitch, stride time)."""
+        key = (np.asarray(z, dtype=float).tobytes(), np.asarray(p, dtype=float).tobytes())
+        grads = getattr(self, "_grads", None)
+        if grads is None or grads[:2] != key:
+            self.jacobian(z, p)
+            grads = self._grads
+        gT, gL = grads[2], grads[3]
+        rec = self.record(z, p)
+        n = len(self.fields)
+        rows = []
+        for name in targets:
+            if name == "average_speed":
+                rows.append(gL / rec.stride_time - rec.stride_length * gT / rec.stride_time ** 2)
+            elif name == "section_pitch":
+                e = np.zeros(len(gT))
+                e[i_pitch] = 1.0
+                rows.append(e)
+            else:
+                rows.append(gT.copy())
+        g = np.array(rows).reshape(len(rows), len(gT))
+        return g[:, :n], g[:, n:]
 
 
 class _Homotopy:
@@ -766,6 +793,12 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                 else:
                     out.append(rec.stride_time - target)
             return np.array(out)
+        if isinstance(rmap, _ExactMap):
+            ex = rmap
+
+            def extra_jacobian(z: np.ndarray, p: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+                return ex.extra_jacobian(z, p, targets, i_pitch)
+            extra.jacobian = extra_jacobian  # type: ignore[attr-defined]
         return extra
 
     search: Optional[PeriodicOrbit] = None
