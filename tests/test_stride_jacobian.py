@@ -15,7 +15,7 @@ import pytest
 
 import flexspine as fs
 from flexspine.stride import SectionState, StrideMap, StrideParams, find_periodic_stride
-from flexspine.stride.jacobian import exact_parameters, stride_jacobian, stride_state_jacobian
+from flexspine.stride.jacobian import _stride_jacobian, exact_parameters, stride_jacobian, stride_state_jacobian
 from flexspine.takeoff.forces import planned_force
 
 ROBOT = fs.Robot.bqr3()
@@ -152,6 +152,29 @@ def test_other_parameter_columns_are_central_differences_and_unnamed_ones_zero(o
     pm[j] -= h
     assert np.array_equal(B[:, j], (m(z, pp) - m(z, pm)) / (2 * h))
     assert not np.any(np.delete(B, j, axis=1))
+
+
+def test_the_stride_time_and_length_gradients_match_central_differences(orbit):
+    # the extra equations' derivatives of find_periodic_stride(jacobian="exact")
+    m = StrideMap(ROBOT, spine="rigid", swing=orbit.swing, half_wave=orbit.half_wave)
+    m.book = False
+    z, p = m.vector(orbit.state), orbit.params.to_vector()
+    _, _, gT, gL = _stride_jacobian(m, z, p, StrideParams.FIELDS, 1e-6)
+    x, n = np.r_[z, p], len(z)
+
+    def time_length(v):
+        m(v[:n], v[n:])
+        return np.array([m.last_record.stride_time, m.last_record.stride_length])
+
+    C = np.zeros((2, len(x)))
+    for j in range(len(x)):
+        h = 1e-5 * max(1.0, abs(x[j]))
+        a, b = x.copy(), x.copy()
+        a[j] += h
+        b[j] -= h
+        C[:, j] = (time_length(a) - time_length(b)) / (2 * h)
+    for g, c in ((gT, C[0]), (gL, C[1])):
+        assert np.linalg.norm(g - c) <= 1e-6 * np.linalg.norm(c)        # measured 3e-7, 7e-8
 
 
 def test_exact_and_central_shooting_find_the_same_orbit(orbit):
