@@ -7,7 +7,7 @@ orbit nearest the guess with most parameters free and the average speed as the o
 equation (the minimum-norm Gauss-Newton step of
 :func:`flexspine.numerics.periodic.find_periodic_orbit`, Broyden-updated), then solves the
 square problem by Newton from there, with the Jacobian by central differences (or, with
-``jacobian="exact"``, ``dP/dz`` chained from the core's run sensitivities by
+``jacobian="exact"``, chained from the core's run sensitivities by
 :mod:`flexspine.stride.jacobian`):
 
 * unknowns: the section state's fields (ten for a rigid trunk or an actuated spine, twelve
@@ -481,9 +481,9 @@ class _RecordingMap:
 
 
 class _ExactMap(_RecordingMap):
-    """The recording map with ``jacobian(z, p)``: ``dP/dz`` exact (stride/jacobian.py), the
-    columns of the free parameters (:attr:`columns`, set by the solve) by central differences;
-    the other parameter columns are not computed (zero) and not read by the solves."""
+    """The recording map with ``jacobian(z, p)`` (stride/jacobian.py): ``dP/dz`` and the
+    columns of the free parameters (:attr:`columns`, set by the solve); the other parameter
+    columns are not computed (zero) and not read by the solves."""
 
     def __init__(self, inner: StrideMap, fd_step: float):
         super().__init__(inner)
@@ -638,9 +638,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         PeriodicStride warm-starts.
     jacobian : {"central", "auto", "exact"}
         ``"central"`` (and ``"auto"``): central differences of the map. ``"exact"``: ``dP/dz``
-        chained from the core's run sensitivities (:mod:`flexspine.stride.jacobian`), the
-        free parameters' columns by central differences (docs/stride.md, "Exact Jacobian");
-        a homotopy, if shooting fails, iterates with central differences.
+        and the free parameters' columns chained from the core's run sensitivities
+        (:mod:`flexspine.stride.jacobian`; the stance durations' and the frequency's columns
+        by central differences), with the extra equations' derivatives (docs/stride.md,
+        "Exact Jacobian"); a homotopy, if shooting fails, iterates with central differences.
     free : sequence of str, default :data:`DEFAULT_FREE`
         StrideParams fields solved for in the square problem.
     equations : sequence of names or mapping, default :data:`DEFAULT_EQUATIONS`
