@@ -10,10 +10,13 @@ relative steps 1e-6 and 5e-7 (plain central differences at 1e-6 are off by 3.6e-
 passive spine, shrinking as h^2: their truncation error, not the Jacobian's).
 """
 
+import math
+
 import numpy as np
 import pytest
 
 import flexspine as fs
+from flexspine import JointTrajectory
 from flexspine.stride import SectionState, StrideMap, StrideParams, find_periodic_stride
 from flexspine.stride.jacobian import _stride_jacobian, exact_parameters, stride_jacobian, stride_state_jacobian
 from flexspine.takeoff.forces import planned_force
@@ -78,6 +81,14 @@ def test_exact_state_jacobian_on_a_passive_spine():
     # a stiff spring (k_s = 1000 N m/rad) keeps the hand-made stride below feasible on a free spine
     m = StrideMap(fs.Robot.bqr3(k_s=1000.0), spine="passive")
     assert len(m.fields) == 12           # phi_S and its rate are free: the spring's columns
+    _check(m, m.vector(HAND_Z), HAND_P.to_vector())
+
+
+def test_exact_state_jacobian_on_an_actuated_spine():
+    # a harmonic spine law in stride time (its phase moves with each phase's start)
+    law = JointTrajectory.harmonic("phi_S", amplitude=0.05, omega=2 * math.pi / 0.7, phase=-math.pi / 2)
+    m = StrideMap(ROBOT, spine=law)
+    assert len(m.fields) == 10
     _check(m, m.vector(HAND_Z), HAND_P.to_vector())
 
 
