@@ -5,7 +5,8 @@ at every point of a (speed, k_s) grid by natural-parameter continuation: along e
 line the speeds are taken in increasing order and every solve starts from the previous
 point's orbit (``guess=orbit``: the search starts at it, with the square problem's two
 free parameters, at most WARM_MAX_ITER iterations); a step that fails is halved (up to
-MAX_HALVINGS times: the branch is followed through intermediate speeds that are not rows),
+MAX_HALVINGS times, in speed and k_s together: the branch is followed through intermediate
+points that are not rows),
 and when that fails too the point is solved again from the designed guess. The first point
 of a line starts from the previous line's first orbit (continuation in k_s, in one
 process), else from the designed guess. A point whose solves all fail is a row with
@@ -117,19 +118,20 @@ MAX_HALVINGS = 2
 _SOLVE_ERRORS = (PeriodicOrbitError, InfeasibleStep, ValueError)
 
 
-def _warm(make: Any, spine: str, v_from: float, orbit: Any, v_to: float, options: Dict[str, Any],
-          depth: int = 0) -> Any:
-    """Continue ``orbit`` (at v_from) to v_to: one warm solve, else through the midpoint (halved steps)."""
+def _warm(make: Any, spine: str, start: Tuple[float, float], orbit: Any, end: Tuple[float, float],
+          options: Dict[str, Any], depth: int = 0) -> Any:
+    """Continue ``orbit`` at start = (speed, k_s) to end: one warm solve, else through the midpoint of both
+    (halved steps, MAX_HALVINGS times)."""
     opts = dict(options)
     opts["max_iter"] = min(int(opts.get("max_iter", 40)), WARM_MAX_ITER)
     try:
-        return _solve(make(v_to), spine, v_to, orbit, opts)
+        return _solve(make(*end), spine, end[0], orbit, opts)
     except _SOLVE_ERRORS:
         if depth >= MAX_HALVINGS:
             raise
-    mid = 0.5 * (v_from + v_to)
-    between = _warm(make, spine, v_from, orbit, mid, options, depth + 1)
-    return _warm(make, spine, mid, between, v_to, options, depth + 1)
+    mid = (0.5 * (start[0] + end[0]), 0.5 * (start[1] + end[1]))
+    between = _warm(make, spine, start, orbit, mid, options, depth + 1)
+    return _warm(make, spine, mid, between, end, options, depth + 1)
 
 
 def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
@@ -141,13 +143,11 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
 
     base = Robot.from_dict(robot_dict)
     rows = []
-    previous: Any = seed          # (speed, orbit) to continue from
+    previous: Any = seed          # (speed, k_s, orbit) to continue from
     first: Any = None
 
-    def make(v: float, factor: float) -> Any:
-        if spine == "rigid":
-            return base
-        return base.replace(k_s=float(k_s) if math.isnan(factor) else factor * k_s_law(base, v))
+    def make(v: float, ks_value: float) -> Any:
+        return base if spine == "rigid" else base.replace(k_s=ks_value)
 
     for k, (speed, factor) in enumerate(zip(speeds, factors)):
         ks = float(k_s) if math.isnan(factor) else factor * k_s_law(base, speed)
@@ -157,12 +157,12 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
                              f"{PERIODIC_SPINES}")
             rows.append(row)
             continue
-        robot = make(speed, factor)
+        robot = make(speed, ks)
         t0 = time.perf_counter()
         orbit = None
         if previous is not None:
             try:
-                orbit = _warm(lambda v, f=factor: make(v, f), spine, previous[0], previous[1], speed, options)
+                orbit = _warm(make, spine, (previous[0], previous[1]), previous[2], (speed, ks), options)
                 row["warm_start"] = True
             except _SOLVE_ERRORS as exc:
                 row["reason"] = f"{type(exc).__name__}: {exc}"
@@ -176,14 +176,14 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
                 orbit = _solve(robot, spine, speed, None, options)
             except _SOLVE_ERRORS as exc:
                 cold = f"{type(exc).__name__}: {exc}"
-                row["reason"] = (f"continued from {previous[0]:g} m/s: {row['reason']}; from the designed guess: {cold}"
-                                 if previous is not None else cold)
+                row["reason"] = (f"continued from {previous[0]:g} m/s, k_s = {previous[1]:.4g} N m/rad: {row['reason']}; "
+                                 f"from the designed guess: {cold}" if previous is not None else cold)
         row["solve_time"] = time.perf_counter() - t0
         if orbit is None:
             previous = None
             rows.append(row)
             continue
-        previous = (speed, orbit)
+        previous = (speed, ks if spine != "rigid" else 0.0, orbit)
         if k == 0:
             first = previous
         row.update(status="ok", reason="", average_speed=orbit.average_speed, stride_length=orbit.stride_length,
