@@ -320,8 +320,14 @@ def fig_family_maps(rows: Sequence[Dict[str, Any]], *, title: str = "") -> Figur
             a.scatter(speed[~ok], y[~ok], marker="x", color="0.6", s=30, label="no periodic stride")
             fig.colorbar(sc, ax=a, shrink=0.8)
             a.set_ylabel(ylabel)
-            if use_factor:
+            finite = y[np.isfinite(y) & (y > 0)]
+            if use_factor and finite.size and float(finite.max() / finite.min()) > 3.0:
+                from matplotlib.ticker import FuncFormatter, NullFormatter
+
                 a.set_yscale("log")
+                a.set_yticks(lines)
+                a.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+                a.yaxis.set_minor_formatter(NullFormatter())
             a.set_title(label, fontsize=8)
         a.set_xlabel("speed [m/s]")
         a.grid(alpha=0.3)
