@@ -17,6 +17,7 @@
 //! | [`applied_forces`] | forces applied at the toes from outside, `sum J_i^T f_i(t)` | eq. 7-8, section 2.1 |
 //! | [`force_control`] | stance-leg torques that set a held toe pair's forces (any pair), PD swing of the other joints; the CoM law of the consistent take-off and of a stride's stances | MODEL.md 8, 9 |
 //! | [`integrator`] | fixed-step RK4 with events | MODEL.md 5-6 |
+//! | [`friction`] | unilateral toes with Coulomb friction: contact modes, their selection, frictional impacts, the run with mode events | docs/contact.md |
 //! | [`joint_limits`] | joint stops (events, held stops) and motor torque-speed envelopes in a simulation | docs/model.md 10 |
 //! | [`batch`] | the above over stacks of states, on all cores | |
 //! | [`lanes`] | four-state kernels (structure of arrays): M + C + G, inverse, forward and constrained dynamics, RK4 of four runs | eq. 8, MODEL.md 5 |
@@ -48,6 +49,7 @@ pub mod error;
 pub mod force_control;
 pub mod forward_dynamics;
 pub mod forward_dynamics_derivatives;
+pub mod friction;
 pub mod integrator;
 pub mod inverse_dynamics;
 pub mod inverse_dynamics_derivatives;

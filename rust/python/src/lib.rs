@@ -13,6 +13,7 @@
 mod convert;
 mod derivatives;
 mod errors;
+mod friction;
 mod pool;
 mod sensitivity;
 
@@ -1599,6 +1600,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_function(wrap_pyfunction!(sensitivity::simulate_sensitivities, m)?)?;
     m.add_function(wrap_pyfunction!(sensitivity::impact_derivatives, m)?)?;
+    m.add_function(wrap_pyfunction!(friction::simulate_friction, m)?)?;
+    m.add_function(wrap_pyfunction!(friction::contact_modes, m)?)?;
+    m.add_function(wrap_pyfunction!(friction::friction_impact, m)?)?;
+    m.add("ContactError", py.get_type::<friction::ContactError>())?;
     m.add("ConstraintError", py.get_type::<ConstraintError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
     m.add("NQ", NQ)?;

@@ -1,0 +1,270 @@
+//! Binding of the friction contact (`flexspine_core::friction`): a run with unilateral
+//! Coulomb toes, the mode selection at one state and the frictional impact. A contact
+//! problem without a unique answer raises `flexspine.ContactError` (a
+//! `flexspine.SimulationError`) carrying `kind`, `t`, `toe`, `q`, `qd`, `modes` and
+//! `candidates`.
+
+use flexspine_core::friction::{
+    simulate_friction as core_simulate, Contact, ContactError as CoreContactError, ContactState,
+    FrictionError, Mode, Solver,
+};
+use flexspine_core::integrator::SimOptions;
+use flexspine_core::{VecQ, VecU, NQ, NTOE, NU, TOE_NAMES};
+use pyo3::create_exception;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use crate::convert::to_numpy;
+use crate::errors::{arg_error, guarded, to_py, SimulationError};
+use crate::{parse_constraints, parse_torques, PyModel};
+
+create_exception!(
+    _core,
+    ContactError,
+    SimulationError,
+    "A contact problem without a unique consistent answer: no consistent contact mode (Painleve's \
+     inconsistency), several (ambiguity), no consistent frictional impact, or chattering contacts. \
+     Attributes: kind, t, toe, q, qd, modes, candidates."
+);
+
+fn modes_list(m: &[Mode; NTOE]) -> Vec<&'static str> {
+    m.iter().map(|x| x.name()).collect()
+}
+
+fn contact_err(py: Python<'_>, c: &CoreContactError) -> PyErr {
+    let err = ContactError::new_err(c.to_string());
+    let v = err.value(py);
+    let set = || -> PyResult<()> {
+        v.setattr("kind", c.kind.name())?;
+        v.setattr("t", c.t)?;
+        v.setattr("toe", c.toe.map(|k| TOE_NAMES[k]))?;
+        v.setattr("q", to_numpy(py, None, &[NQ], c.q.as_slice().to_vec())?)?;
+        v.setattr("qd", to_numpy(py, None, &[NQ], c.qd.as_slice().to_vec())?)?;
+        v.setattr("modes", modes_list(&c.modes))?;
+        let cands: Vec<Vec<&'static str>> = c.candidates.iter().map(modes_list).collect();
+        v.setattr("candidates", cands)?;
+        Ok(())
+    };
+    match set() {
+        Ok(()) => err,
+        Err(e) => e,
+    }
+}
+
+fn fr_err(py: Python<'_>, e: FrictionError) -> PyErr {
+    match e {
+        FrictionError::Core(e) => to_py(e),
+        FrictionError::Contact(c) => contact_err(py, &c),
+    }
+}
+
+fn parse_contact(toes: Vec<usize>, mu: f64) -> PyResult<Contact> {
+    let mut set = [false; NTOE];
+    for t in toes {
+        if t >= NTOE {
+            return Err(arg_error("toes", format!("toe index {t} out of range 0..4")));
+        }
+        set[t] = true;
+    }
+    Contact::new(set, mu).map_err(to_py)
+}
+
+fn parse_modes(modes: Option<Vec<String>>, points: Option<Vec<f64>>) -> PyResult<ContactState> {
+    let mut cs = ContactState::free();
+    if let Some(m) = modes {
+        if m.len() != NTOE {
+            return Err(arg_error("modes", format!("needs {NTOE} entries (FL, FR, BL, BR)")));
+        }
+        for (k, name) in m.iter().enumerate() {
+            cs.modes[k] = match name.as_str() {
+                "free" => Mode::Free,
+                "stick" => Mode::Stick,
+                "slip+" => Mode::SlipForward,
+                "slip-" => Mode::SlipBackward,
+                other => {
+                    return Err(arg_error(
+                        "modes",
+                        format!("entry {k} is {other:?}; modes are 'free', 'stick', 'slip+', 'slip-'"),
+                    ))
+                }
+            };
+        }
+    }
+    if let Some(p) = points {
+        if p.len() != NTOE || p.iter().any(|v| !v.is_finite()) {
+            return Err(arg_error("points", format!("needs {NTOE} finite ground points x [m]")));
+        }
+        cs.points.copy_from_slice(&p);
+    }
+    Ok(cs)
+}
+
+fn vec12(name: &str, v: Vec<f64>) -> PyResult<VecQ> {
+    if v.len() != NQ {
+        return Err(arg_error(name, format!("must have {NQ} entries, got {}", v.len())));
+    }
+    Ok(VecQ::from_column_slice(&v))
+}
+
+/// A run with friction contact; a dict of arrays (`t`, `q`, `qd`, `qdd`, `u`, `forces`
+/// (n, 4, 2), `modes` (n, 4) codes 0 free / 1 stick / 2 slip+ / 3 slip-, `base` (n, nb),
+/// `events` (a list of dicts), `h`).
+#[pyfunction]
+#[pyo3(signature = (model, q0, qd0, constraints, toes, mu, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, record_every=1, project=true, constraint_tol=1e-6, energy_tol=1e-2, max_events=1000))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_friction<'py>(
+    py: Python<'py>,
+    model: &Bound<'py, PyModel>,
+    q0: Vec<f64>,
+    qd0: Vec<f64>,
+    constraints: Option<&Bound<'py, PyAny>>,
+    toes: Vec<usize>,
+    mu: f64,
+    torque_times: Option<&Bound<'py, PyAny>>,
+    torque_values: Option<&Bound<'py, PyAny>>,
+    t0: f64,
+    t_end: f64,
+    dt: f64,
+    stabilization: Option<f64>,
+    record_every: usize,
+    project: bool,
+    constraint_tol: f64,
+    energy_tol: f64,
+    max_events: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    guarded(|| {
+        let set = parse_constraints(constraints)?;
+        let torques = parse_torques(torque_times, torque_values)?;
+        let contact = parse_contact(toes, mu)?;
+        let (q0, qd0) = (vec12("q0", q0)?, vec12("qd0", qd0)?);
+        let opts = SimOptions {
+            t0,
+            t_end,
+            dt,
+            stabilization,
+            project,
+            record_every,
+            constraint_tolerance: constraint_tol,
+            energy_tolerance: energy_tol,
+            ..SimOptions::default()
+        };
+        let m = &model.get().inner;
+        let tr = py
+            .allow_threads(|| core_simulate(m, &set, &contact, &q0, &qd0, &torques, &opts, max_events))
+            .map_err(|e| fr_err(py, e))?;
+        let n = tr.t.len();
+        let d = PyDict::new(py);
+        d.set_item("t", to_numpy(py, None, &[n], tr.t)?)?;
+        d.set_item("q", to_numpy(py, None, &[n, NQ], tr.q)?)?;
+        d.set_item("qd", to_numpy(py, None, &[n, NQ], tr.qd)?)?;
+        d.set_item("qdd", to_numpy(py, None, &[n, NQ], tr.qdd)?)?;
+        d.set_item("u", to_numpy(py, None, &[n, NU], tr.u)?)?;
+        d.set_item("forces", to_numpy(py, None, &[n, NTOE, 2], tr.forces)?)?;
+        let modes: Vec<f64> = tr.modes.iter().map(|&c| f64::from(c)).collect();
+        d.set_item("modes", to_numpy(py, None, &[n, NTOE], modes)?)?;
+        d.set_item("base", to_numpy(py, None, &[n, tr.nb], tr.base)?)?;
+        d.set_item("h", tr.h)?;
+        let events = PyList::empty(py);
+        for e in &tr.events {
+            let ed = PyDict::new(py);
+            ed.set_item("t", e.t)?;
+            ed.set_item("kind", e.kind.name())?;
+            ed.set_item("toe", e.toe.map(|k| TOE_NAMES[k]))?;
+            ed.set_item("before", modes_list(&e.before))?;
+            ed.set_item("after", modes_list(&e.after))?;
+            ed.set_item("impact_loss", e.impact_loss)?;
+            let imp: Vec<f64> = e.impulses.iter().flat_map(|p| [p.x, p.y]).collect();
+            ed.set_item("impulses", to_numpy(py, None, &[NTOE, 2], imp)?)?;
+            events.append(ed)?;
+        }
+        d.set_item("events", events)?;
+        Ok(d)
+    })
+}
+
+/// The contact modes at one state: `(modes, forces (4, 2), qdd (12,))` chosen by the
+/// complementarity conditions, from the current `modes` and stick `points`.
+#[pyfunction]
+#[pyo3(signature = (model, q, qd, u, constraints, toes, mu, modes=None, points=None, t=0.0, y_tol=1e-6))]
+#[allow(clippy::too_many_arguments)]
+pub fn contact_modes<'py>(
+    py: Python<'py>,
+    model: &Bound<'py, PyModel>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    u: Vec<f64>,
+    constraints: Option<&Bound<'py, PyAny>>,
+    toes: Vec<usize>,
+    mu: f64,
+    modes: Option<Vec<String>>,
+    points: Option<Vec<f64>>,
+    t: f64,
+    y_tol: f64,
+) -> PyResult<PyObject> {
+    guarded(|| {
+        let set = parse_constraints(constraints)?;
+        let contact = parse_contact(toes, mu)?;
+        let cs = parse_modes(modes, points)?;
+        let (q, qd) = (vec12("q", q)?, vec12("qd", qd)?);
+        if u.len() != NU || u.iter().any(|v| !v.is_finite()) {
+            return Err(arg_error("u", format!("needs {NU} finite joint torques")));
+        }
+        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
+            return Err(arg_error("q, qd", "every entry must be finite"));
+        }
+        let u = VecU::from_column_slice(&u);
+        let m = &model.get().inner;
+        let mut solver = Solver::new(m, &set, &contact, 0.0).map_err(to_py)?;
+        let (cs, ev) = solver
+            .select(t, &q, &qd, &u, &cs, None, y_tol)
+            .map_err(|e| fr_err(py, e))?;
+        let f: Vec<f64> = ev.force.iter().flat_map(|p| [p.x, p.y]).collect();
+        let out = (
+            modes_list(&cs.modes),
+            to_numpy(py, None, &[NTOE, 2], f)?,
+            to_numpy(py, None, &[NQ], ev.qdd.as_slice().to_vec())?,
+        );
+        Ok(out.into_pyobject(py)?.into_any().unbind())
+    })
+}
+
+/// The frictional plastic impact at one state: `(qd+, modes of the impact, impulses (4, 2),
+/// kinetic energy lost)`.
+#[pyfunction]
+#[pyo3(signature = (model, q, qd, constraints, toes, mu, modes=None, t=0.0, y_tol=1e-6))]
+#[allow(clippy::too_many_arguments)]
+pub fn friction_impact<'py>(
+    py: Python<'py>,
+    model: &Bound<'py, PyModel>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    constraints: Option<&Bound<'py, PyAny>>,
+    toes: Vec<usize>,
+    mu: f64,
+    modes: Option<Vec<String>>,
+    t: f64,
+    y_tol: f64,
+) -> PyResult<PyObject> {
+    guarded(|| {
+        let set = parse_constraints(constraints)?;
+        let contact = parse_contact(toes, mu)?;
+        let cs = parse_modes(modes, None)?;
+        let (q, qd) = (vec12("q", q)?, vec12("qd", qd)?);
+        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
+            return Err(arg_error("q, qd", "every entry must be finite"));
+        }
+        let m = &model.get().inner;
+        let mut solver = Solver::new(m, &set, &contact, 0.0).map_err(to_py)?;
+        let (qd_plus, cs, imp, loss) = solver
+            .impact(t, &q, &qd, &cs, y_tol)
+            .map_err(|e| fr_err(py, e))?;
+        let p: Vec<f64> = imp.iter().flat_map(|v| [v.x, v.y]).collect();
+        let out = (
+            to_numpy(py, None, &[NQ], qd_plus.as_slice().to_vec())?,
+            modes_list(&cs.modes),
+            to_numpy(py, None, &[NTOE, 2], p)?,
+            loss,
+        );
+        Ok(out.into_pyobject(py)?.into_any().unbind())
+    })
+}
