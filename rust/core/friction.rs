@@ -36,7 +36,7 @@ use crate::constraints::{ConstraintRows, ConstraintSet};
 use crate::energy::energy_terms;
 use crate::error::{check_finite, try_vec, Error, Result};
 use crate::forward_dynamics::{generalized_torque, VecU};
-use crate::integrator::{SimOptions, Torques, MAX_PROJECTIONS, MAX_STATE};
+use crate::integrator::{SimOptions, Torques, MAX_PROJECTIONS, MAX_STATE, TOUCHDOWN_CLEARANCE};
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
 use crate::linalg::{factor_in_place, solve_in_place};
 use crate::mass_matrix::mass_matrix_into;
@@ -651,6 +651,24 @@ impl<'a> Solver<'a> {
         exclude: Option<(usize, Mode)>,
         y_tol: f64,
     ) -> FResult<(ContactState, ContactEval)> {
+        let mut group = self.select_group(t, q, qd, u, current, exclude, y_tol)?;
+        Ok(group.swap_remove(0))
+    }
+
+    /// [`Solver::select`], returning every candidate of the one consistent motion, the
+    /// weakest contacts first (several where candidates coincide at a mode boundary: a
+    /// run then keeps the first one that persists over the next step).
+    #[allow(clippy::too_many_arguments)]
+    pub fn select_group(
+        &mut self,
+        t: f64,
+        q: &VecQ,
+        qd: &VecQ,
+        u: &VecU,
+        current: &ContactState,
+        exclude: Option<(usize, Mode)>,
+        y_tol: f64,
+    ) -> FResult<Vec<(ContactState, ContactEval)>> {
         let h = self.prepare(t, q, qd)?;
         let ground = self.at_ground(current, y_tol);
         let mut options: [[Option<Mode>; 4]; NTOE] = [[None; 4]; NTOE];
@@ -680,7 +698,7 @@ impl<'a> Solver<'a> {
         let counts: [usize; NTOE] =
             std::array::from_fn(|k| options[k].iter().filter(|m| m.is_some()).count());
         let total: usize = counts.iter().product();
-        let mut groups: Vec<(ContactState, ContactEval, u32)> = Vec::new();
+        let mut groups: Vec<Vec<(ContactState, ContactEval, u32)>> = Vec::new();
         let mut reasons: Vec<String> = Vec::new();
         let mut last_error: Option<Error> = None;
         for idx in 0..total {
@@ -717,16 +735,11 @@ impl<'a> Solver<'a> {
                 .map(|k| cs.modes[k].rank())
                 .sum();
             let scale = 1.0 + ev.qdd.amax();
-            match groups
-                .iter_mut()
-                .find(|g| (g.1.qdd - ev.qdd).amax() <= SAME_MOTION * scale.max(1.0 + g.1.qdd.amax()))
-            {
-                Some(g) => {
-                    if rank < g.2 {
-                        *g = (cs, ev, rank);
-                    }
-                }
-                None => groups.push((cs, ev, rank)),
+            match groups.iter_mut().find(|g| {
+                (g[0].1.qdd - ev.qdd).amax() <= SAME_MOTION * scale.max(1.0 + g[0].1.qdd.amax())
+            }) {
+                Some(g) => g.push((cs, ev, rank)),
+                None => groups.push(vec![(cs, ev, rank)]),
             }
         }
         let toe = exclude
@@ -734,8 +747,9 @@ impl<'a> Solver<'a> {
             .or_else(|| (0..NTOE).find(|&k| ground[k]));
         match groups.len() {
             1 => {
-                let (cs, ev, _) = groups.pop().expect("one group");
-                Ok((cs, ev))
+                let mut g = groups.pop().expect("one group");
+                g.sort_by_key(|m| m.2);
+                Ok(g.into_iter().map(|(cs, ev, _)| (cs, ev)).collect())
             }
             0 => {
                 if reasons.iter().all(|r| r.ends_with("singular")) {
@@ -760,7 +774,7 @@ impl<'a> Solver<'a> {
                 ))
             }
             _ => {
-                let cands: Vec<[Mode; NTOE]> = groups.iter().map(|g| g.0.modes).collect();
+                let cands: Vec<[Mode; NTOE]> = groups.iter().map(|g| g[0].0.modes).collect();
                 let list: Vec<String> = cands
                     .iter()
                     .map(|m| format!("[{}]", describe(m, self.contact)))
@@ -1124,7 +1138,19 @@ pub struct FrictionTrajectory {
 /// Watched functions: three per toe.
 const NW: usize = 3 * NTOE;
 
-fn watch_values(cs: &ContactState, ev: &ContactEval, contact: &Contact) -> [f64; NW] {
+/// Depth \[m\] a free toe that has not yet risen above [`TOUCHDOWN_CLEARANCE`] (one that
+/// just left the ground) must sink before its touch-down fires: round-off-level heights of
+/// a toe at the ground do not make impacts.
+pub const GRAZING_DEPTH: f64 = 1e-10;
+
+/// The watched functions: per toe (a free toe) its height, (a sticking toe) `lambda_n`,
+/// `mu lambda_n + lambda_t`, `mu lambda_n - lambda_t`, (a slipping toe) `lambda_n`, `s v_t`.
+fn watch_values(
+    cs: &ContactState,
+    ev: &ContactEval,
+    contact: &Contact,
+    armed: &[bool; NTOE],
+) -> [f64; NW] {
     let mut v = [f64::NAN; NW];
     for k in 0..NTOE {
         if !contact.toes[k] {
@@ -1132,7 +1158,9 @@ fn watch_values(cs: &ContactState, ev: &ContactEval, contact: &Contact) -> [f64;
         }
         let f = ev.force[k];
         match cs.modes[k] {
-            Mode::Free => v[3 * k] = ev.toe[k].y,
+            Mode::Free => {
+                v[3 * k] = ev.toe[k].y + if armed[k] { 0.0 } else { GRAZING_DEPTH }
+            }
             Mode::Stick => {
                 v[3 * k] = f.y;
                 v[3 * k + 1] = contact.mu * f.y + f.x;
@@ -1453,10 +1481,11 @@ pub fn simulate_friction(
         start.impulses = imp;
     }
     let u0 = run.u(t);
-    let (new_cs, _) = run
+    let group = run
         .solver
-        .select(t, &q, &qd, &u0, &cs, None, y_tol.max(tol))?;
-    cs = new_cs;
+        .select_group(t, &q, &qd, &u0, &cs, None, y_tol.max(tol))?;
+    let mut armed = [false; NTOE];
+    cs = persistent(&mut run, t, &q, &qd, group, h, &armed)?;
     if opts.project && cs.modes.iter().any(|&m| m != Mode::Free) {
         run.solver.project(t, &mut q, &mut qd, &cs)?;
     }
@@ -1465,18 +1494,26 @@ pub fn simulate_friction(
     rec.tr.events.push(start);
     rec.push(t, &q, &qd, &u0, &cs, &ev);
     let mut book = Book::new(&ev, opts.energy_tolerance);
-    let mut vals = watch_values(&cs, &ev, contact);
+    let rise = |armed: &mut [bool; NTOE], cs: &ContactState, ev: &ContactEval| {
+        for k in 0..NTOE {
+            armed[k] = cs.modes[k] == Mode::Free && (armed[k] || ev.toe[k].y > TOUCHDOWN_CLEARANCE);
+        }
+    };
+    rise(&mut armed, &cs, &ev);
+    let mut vals = watch_values(&cs, &ev, contact, &armed);
     arm(&mut vals);
     let mut k = 0usize;
     let mut n_events = 0usize;
     while k < n_steps {
         let t_new = opts.t0 + (k + 1) as f64 * h;
         let (qn, vn, evn) = run.step(t, &q, &qd, &ev.qdd, t_new - t, &cs)?;
-        let vals_new = watch_values(&cs, &evn, contact);
+        let vals_new = watch_values(&cs, &evn, contact, &armed);
         let Some(idx) = fired(&vals, &vals_new) else {
             book.step(t_new, t_new - t, &evn)?;
             k += 1;
-            (t, q, qd, ev, vals) = (t_new, qn, vn, evn, vals_new);
+            (t, q, qd, ev) = (t_new, qn, vn, evn);
+            rise(&mut armed, &cs, &ev);
+            vals = watch_values(&cs, &ev, contact, &armed);
             if k % opts.record_every == 0 || k == n_steps {
                 let u = run.u(t);
                 rec.push(t, &q, &qd, &u, &cs, &ev);
@@ -1487,6 +1524,7 @@ pub fn simulate_friction(
         let (s, qe, ve, ee) = refine(
             &mut run,
             &cs,
+            &armed,
             idx,
             t,
             &q,
@@ -1544,8 +1582,10 @@ pub fn simulate_friction(
         } else {
             Some((toe, old))
         };
-        let (new_cs, _) = run.solver.select(t, &q, &qd, &u, &cs, exclude, y_tol)?;
-        cs = new_cs;
+        let group = run
+            .solver
+            .select_group(t, &q, &qd, &u, &cs, exclude, y_tol)?;
+        cs = persistent(&mut run, t, &q, &qd, group, (t_new - t).max(1e-3 * h), &armed)?;
         if opts.project {
             run.solver.project(t, &mut q, &mut qd, &cs)?;
         }
@@ -1554,14 +1594,57 @@ pub fn simulate_friction(
         rec.tr.events.push(event);
         rec.push(t, &q, &qd, &u, &cs, &ev);
         book = Book::new(&ev, opts.energy_tolerance);
-        vals = watch_values(&cs, &ev, contact);
+        rise(&mut armed, &cs, &ev);
+        vals = watch_values(&cs, &ev, contact, &armed);
         arm(&mut vals);
-        if t_new - t <= 1e-12 * h {
+        if t_new - t <= 1e-9 * h {
             // the event sat on the step's end: the step is done
             k += 1;
         }
     }
     Ok(rec.tr)
+}
+
+/// Of the candidates of one motion (a mode boundary, where they coincide), the first
+/// (weakest contacts first) that persists over a trial step of size `h`: none of its
+/// watched functions crosses zero. If none persists, the one whose first crossing comes
+/// latest.
+fn persistent(
+    run: &mut Run<'_>,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    group: Vec<(ContactState, ContactEval)>,
+    h: f64,
+    armed: &[bool; NTOE],
+) -> Result<ContactState> {
+    if group.len() == 1 {
+        return Ok(group[0].0);
+    }
+    let mut best: Option<(ContactState, f64)> = None;
+    for (cs, ev) in &group {
+        let mut v0 = watch_values(cs, ev, run.solver.contact, armed);
+        arm(&mut v0);
+        let (mut qp, mut vp) = (*q, *qd);
+        if run.project {
+            run.solver.project(t, &mut qp, &mut vp, cs)?;
+        }
+        let e0 = run.eval(t, &qp, &vp, cs)?;
+        let frac = match run.step(t, &qp, &vp, &e0.qdd, h, cs) {
+            Ok((_, _, e1)) => {
+                let v1 = watch_values(cs, &e1, run.solver.contact, armed);
+                match fired(&v0, &v1) {
+                    None => return Ok(*cs),
+                    Some(k) => v0[k] / (v0[k] - v1[k]),
+                }
+            }
+            Err(_) => -1.0,
+        };
+        if best.map_or(true, |b| frac > b.1) {
+            best = Some((*cs, frac));
+        }
+    }
+    Ok(best.expect("a non-empty group").0)
 }
 
 /// The step size `s` in (0, h] at which watched function `idx` reaches zero (Illinois
@@ -1570,6 +1653,7 @@ pub fn simulate_friction(
 fn refine(
     run: &mut Run<'_>,
     cs: &ContactState,
+    armed: &[bool; NTOE],
     idx: usize,
     t: f64,
     q: &VecQ,
@@ -1592,7 +1676,7 @@ fn refine(
         };
         let s = if s > lo && s < hi { s } else { 0.5 * (lo + hi) };
         let (qn, vn, ev) = run.step(t, q, qd, a0, s, cs)?;
-        let f = watch_values(cs, &ev, run.solver.contact)[idx];
+        let f = watch_values(cs, &ev, run.solver.contact, armed)[idx];
         best = Some((s, qn, vn, ev));
         if f.abs() < tol || (hi - lo) < 1e-15 * h.max(1e-300) {
             break;
