@@ -21,8 +21,8 @@ it. Importing the package loads none of them and changes nothing in the host pro
 (no matplotlib backend switch, no signal handler).
 """
 
-from ._core import ConstraintError, SimulationError, __version__
-from .constraints import COORDINATE_NAMES, TOE_NAMES, JointLock, JointTrajectory, ToeContact
+from ._core import ConstraintError, ContactError, SimulationError, __version__
+from .constraints import COORDINATE_NAMES, TOE_NAMES, FrictionContact, JointLock, JointTrajectory, ToeContact
 from .robot import BQR3, Robot
 from .trajectory import Trajectory
 from .takeoff import TakeoffPlan, TakeoffRun, open_loop_takeoff, plan_takeoff, track_takeoff
@@ -39,7 +39,7 @@ BODY_NAMES = ("bB", "bF", "thigh_FL", "shank_FL", "thigh_FR", "shank_FR",
               "thigh_BL", "shank_BL", "thigh_BR", "shank_BR")
 
 __all__ = [
-    "Robot", "BQR3", "Trajectory", "ToeContact", "JointLock", "JointTrajectory",
+    "Robot", "BQR3", "Trajectory", "ToeContact", "JointLock", "JointTrajectory", "FrictionContact", "ContactError",
     "ConstraintError", "SimulationError", "COORDINATE_NAMES", "TOE_NAMES", "BODY_NAMES",
     "__version__", "sweep", "sweep_grid", "plot_sweep", "plan_takeoff", "plan_takeoff_for_case",
     "track_takeoff", "open_loop_takeoff", "TakeoffPlan", "TakeoffRun",

@@ -10,7 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import final
 
-__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives"]
+__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives", "ContactError", "simulate_friction", "contact_modes", "friction_impact"]
 
 __version__: str
 NQ: int
@@ -24,6 +24,14 @@ _Array = npt.NDArray[np.float64]
 
 class ConstraintError(ValueError): ...
 class SimulationError(RuntimeError): ...
+class ContactError(SimulationError):
+    kind: str
+    t: float
+    toe: Optional[str]
+    q: _Array
+    qd: _Array
+    modes: List[str]
+    candidates: List[List[str]]
 
 @final
 class Model:
@@ -169,3 +177,47 @@ def impact_derivatives(
     t: float = 0.0,
     tolerance: float = 1e-6,
 ) -> Tuple[_Array, _Array, _Array, _Array]: ...
+
+def simulate_friction(
+    model: Model,
+    q0: Sequence[float],
+    qd0: Sequence[float],
+    constraints: Optional[Sequence[Tuple[Any, ...]]],
+    toes: Sequence[int],
+    mu: float,
+    torque_times: Optional[_Array] = None,
+    torque_values: Optional[_Array] = None,
+    t0: float = 0.0,
+    t_end: float = 1.0,
+    dt: float = 1e-4,
+    stabilization: Optional[float] = None,
+    record_every: int = 1,
+    project: bool = True,
+    constraint_tol: float = 1e-6,
+    energy_tol: float = 1e-2,
+    max_events: int = 1000,
+) -> Dict[str, Any]: ...
+def contact_modes(
+    model: Model,
+    q: Sequence[float],
+    qd: Sequence[float],
+    u: Sequence[float],
+    constraints: Optional[Sequence[Tuple[Any, ...]]],
+    toes: Sequence[int],
+    mu: float,
+    modes: Optional[Sequence[str]] = None,
+    points: Optional[Sequence[float]] = None,
+    t: float = 0.0,
+    y_tol: float = 1e-6,
+) -> Tuple[List[str], _Array, _Array]: ...
+def friction_impact(
+    model: Model,
+    q: Sequence[float],
+    qd: Sequence[float],
+    constraints: Optional[Sequence[Tuple[Any, ...]]],
+    toes: Sequence[int],
+    mu: float,
+    modes: Optional[Sequence[str]] = None,
+    t: float = 0.0,
+    y_tol: float = 1e-6,
+) -> Tuple[_Array, List[str], _Array, float]: ...

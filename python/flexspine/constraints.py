@@ -399,6 +399,187 @@ class JointTrajectory:
         raise ValueError(f"unknown JointTrajectory kind {self.kind!r}")
 
 
+
+#: Contact modes of a :class:`FrictionContact` toe, in the order of their codes 0..3.
+CONTACT_MODES: Tuple[str, ...] = ("free", "stick", "slip+", "slip-")
+
+
+@dataclass(frozen=True)
+class FrictionContact:
+    """Toes in unilateral contact with Coulomb friction on the ground y = 0 (docs/contact.md).
+
+    Not a row of the constraint set: given to :meth:`flexspine.Robot.simulate` as
+    ``contact=``. Each toe of ``toes`` is free, sticking, slipping forward (``"slip+"``)
+    or backward (``"slip-"``), as the complementarity conditions choose: lambda_y >= 0,
+    ``abs(lambda_x) <= mu lambda_y``, a slipping toe's friction ``-s mu lambda_y`` against
+    its sliding direction s; touch-downs are frictional plastic impacts. The bilateral
+    :class:`ToeContact` stays the model of a toe pinned to the ground.
+
+    Checked on construction (``ValueError`` naming the argument).
+
+    Attributes
+    ----------
+    toes : sequence of str or int
+        The toes in contact with the ground (names FL, FR, BL, BR or indices 0..3), at
+        least one, each once.
+    mu : float
+        Coulomb friction coefficient, finite and >= 0.
+    max_events : int, default 1000
+        Most contact mode changes of one run; more raise :class:`flexspine.ContactError`
+        (chattering contacts).
+
+    Examples
+    --------
+    >>> FrictionContact(("BL", "BR"), mu=0.8)
+    FrictionContact(toes=('BL', 'BR'), mu=0.8, max_events=1000)
+    >>> FrictionContact(("BL",), mu=-0.1)
+    Traceback (most recent call last):
+    ...
+    ValueError: FrictionContact mu must be finite and >= 0, got -0.1
+    """
+
+    toes: Tuple[Toe, ...]
+    mu: float
+    max_events: int = 1000
+
+    def __post_init__(self) -> None:
+        toes = self.toes
+        if isinstance(toes, (str, int, np.integer)):
+            toes = (toes,)
+        if toes is None or not hasattr(toes, "__iter__"):
+            raise ValueError(f"FrictionContact toes must be a sequence of toes (FL, FR, BL, BR), got {toes!r}")
+        names = []
+        for t in toes:
+            try:
+                names.append(TOE_NAMES[toe_index(t)])
+            except ValueError as err:
+                raise ValueError(f"FrictionContact toes: {err}") from None
+        if not names:
+            raise ValueError("FrictionContact toes must name at least one toe (FL, FR, BL, BR)")
+        if len(set(names)) != len(names):
+            raise ValueError(f"FrictionContact toes: a toe is given twice in {tuple(names)}")
+        object.__setattr__(self, "toes", tuple(names))
+        mu = self.mu
+        if isinstance(mu, (bool, np.bool_)) or not isinstance(mu, (int, float, np.integer, np.floating)):
+            raise ValueError(f"FrictionContact mu must be a real number >= 0, got {mu!r}")
+        if not (np.isfinite(mu) and mu >= 0.0):
+            raise ValueError(f"FrictionContact mu must be finite and >= 0, got {mu!r}")
+        object.__setattr__(self, "mu", float(mu))
+        me = self.max_events
+        if isinstance(me, (bool, np.bool_)) or not isinstance(me, (int, np.integer)) or me < 0:
+            raise ValueError(f"FrictionContact max_events must be an integer >= 0, got {me!r}")
+
+    @property
+    def toe_indices(self) -> Tuple[int, ...]:
+        """The toes as indices 0..3."""
+        return tuple(TOE_NAMES.index(t) for t in self.toes)
+
+    def modes(self, robot, q, qd, u=None, constraints: Sequence["Constraint"] = (), current=None,
+              points=None, t: float = 0.0):
+        """The contact modes at one state, chosen by the complementarity conditions.
+
+        Every combination of candidate modes of the toes at the ground is solved (the KKT
+        system with ``constraints`` and the contact rows) and checked; exactly one
+        consistent motion must remain (docs/contact.md).
+
+        Parameters
+        ----------
+        robot : flexspine.Robot
+        q, qd : array_like, shape (12,)
+        u : array_like, shape (8,), optional
+            Joint torques (default 0).
+        constraints : sequence of Constraint, default ()
+            Rows held besides the contact (locks, paths, other toes held bilaterally).
+        current : sequence of 4 str, optional
+            The toes' present modes (default all free: a toe at the ground is enumerated).
+        points : sequence of 4 float, optional
+            Ground points x [m] of the toes in ``current`` "stick".
+        t : float, default 0
+
+        Returns
+        -------
+        (tuple of str, ndarray (4, 2), ndarray (12,))
+            The modes of FL, FR, BL, BR, the ground force on each toe [N], qdd.
+
+        Raises
+        ------
+        flexspine.ContactError
+            No consistent combination (Painleve's inconsistency) or several (ambiguity).
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> robot = flexspine.Robot.bqr3()
+        >>> q = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+        >>> q[1] -= robot.toe_positions(q)[2, 1]          # back toes on the ground
+        >>> modes, force, qdd = FrictionContact(("BL", "BR"), 3.0).modes(robot, q, np.zeros(12))
+        >>> modes, bool(force[2, 1] > 0)                  # held: |lambda_x| = 1.27 lambda_y
+        (('free', 'free', 'stick', 'stick'), True)
+        >>> FrictionContact(("BL", "BR"), 1.0).modes(robot, q, np.zeros(12))[0]   # mu = 1: they slide back
+        ('free', 'free', 'slip-', 'slip-')
+        """
+        from . import _core
+
+        uu = np.zeros(8) if u is None else as_array("u", u)
+        out = _core.contact_modes(robot._model, list(as_array("q", q)), list(as_array("qd", qd)), list(uu),
+                                  specs(constraints), list(self.toe_indices), self.mu,
+                                  None if current is None else list(current),
+                                  None if points is None else [float(p) for p in points], as_finite("t", t))
+        modes, force, qdd = out
+        return tuple(modes), np.asarray(force), np.asarray(qdd)
+
+    def impact(self, robot, q, qd, constraints: Sequence["Constraint"] = (), current=None, t: float = 0.0):
+        """The frictional plastic impact of the toes at the ground (docs/contact.md).
+
+        The toes at the ground (in a contact mode of ``current``, or free at height <=
+        1e-6 m) receive impulses that end their approach: stick (at rest after, the
+        impulse inside the friction cone), or slide (no normal velocity after, the
+        tangential impulse ``-s mu`` times the normal one, s the sliding direction,
+        unchanged through the impact), or none (a toe that leaves). Exactly one
+        consistent combination must exist; the kinetic energy never grows.
+
+        Parameters
+        ----------
+        robot : flexspine.Robot
+        q, qd : array_like, shape (12,)
+            The state just before the impact.
+        constraints : sequence of Constraint, default ()
+            Rows held through the impact (locks, paths, bilateral toes).
+        current : sequence of 4 str, optional
+            The toes' modes before the impact (default all free).
+        t : float, default 0
+
+        Returns
+        -------
+        (ndarray (12,), tuple of str, ndarray (4, 2), float)
+            qd after, each toe's mode during the impact, the impulses [N s], the kinetic
+            energy lost [J] (>= 0).
+
+        Raises
+        ------
+        flexspine.ContactError
+            No consistent frictional impact, or several.
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> robot = flexspine.Robot.bqr3()
+        >>> q = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+        >>> q[1] -= robot.toe_positions(q)[2, 1]
+        >>> qd = np.zeros(12); qd[0], qd[1] = 1.0, -1.0        # landing, moving forward
+        >>> qd_plus, modes, impulse, loss = FrictionContact(("BL", "BR"), 0.2).impact(robot, q, qd)
+        >>> modes[2:], bool(loss > 0), bool(abs(robot.toe_velocities(q, qd_plus)[2, 1]) < 1e-12)
+        (('slip+', 'slip+'), True, True)
+        """
+        from . import _core
+
+        out = _core.friction_impact(robot._model, list(as_array("q", q)), list(as_array("qd", qd)),
+                                    specs(constraints), list(self.toe_indices), self.mu,
+                                    None if current is None else list(current), as_finite("t", t))
+        qd_plus, modes, imp, loss = out
+        return np.asarray(qd_plus), tuple(modes), np.asarray(imp), float(loss)
+
+
 Constraint = Union[ToeContact, JointLock, JointTrajectory]
 
 

@@ -1125,7 +1125,7 @@ class Robot:
                  stabilization: Optional[float] = None, project: bool = True, record_every: int = 1,
                  constraint_tol: float = CONSTRAINT_TOL, energy_tol: float = ENERGY_TOL,
                  limits: Optional[Limits] = None, apply_limits: Sequence[str] = ("stops", "torques"),
-                 held_stops: Optional[Mapping[Any, str]] = None):
+                 held_stops: Optional[Mapping[Any, str]] = None, contact: Any = None):
         """Fixed-step RK4 of the constrained system (docs/model.md section 5), from ``t0`` to ``t_end``.
 
         Parameters
@@ -1185,6 +1185,16 @@ class Robot:
         held_stops : mapping, optional
             Joints (name or index 3..11) held at a stop, ``"lo"`` or ``"hi"``; each needs a
             :class:`~flexspine.constraints.JointLock` at exactly that end among ``constraints``.
+        contact : FrictionContact, optional
+            Toes in unilateral contact with Coulomb friction on the ground y = 0
+            (docs/contact.md): each is free, sticking or slipping as the complementarity
+            conditions choose, with lift-off, stick-slip, slip-stick and touch-down (a
+            frictional plastic impact) as events refined in time; the run goes on through
+            them to ``t_end`` and returns a ``ContactTrajectory`` (per-state ``modes``,
+            ``toe_forces``, ``contact_events``). One start state; torques a time table or
+            None; not with ``events``, ``limits`` or a ``ToeContact`` of the same toe. A
+            contact problem without a unique answer (Painleve's paradox, chattering)
+            raises :class:`flexspine.ContactError`.
 
         Returns
         -------
@@ -1248,6 +1258,9 @@ class Robot:
         times, values = _torque_table(torques)
         cons = as_constraint_list(constraints)
         spec = specs(cons)
+        if contact is not None:
+            return self._simulate_contact(q0, qd0, contact, t_end, dt, t0, cons, (times, values), events, stab,
+                                          project, record_every, constraint_tol, energy_tol, limits, held_stops)
         limit_args: Dict[str, Any] = {}
         if limits is not None:
             from .limits_sim import core_limit_args
@@ -1273,6 +1286,28 @@ class Robot:
             toes = _event_toes(event_toes)
             trajs = [tr._checked_for_touchdown(self, toes) for tr in trajs]
         return trajs if isinstance(out, list) else trajs[0]
+
+    def _simulate_contact(self, q0, qd0, contact, t_end, dt, t0, cons, torques, events, stab, project, record_every,
+                          constraint_tol, energy_tol, limits, held_stops):
+        """:meth:`simulate` with ``contact=`` (flexspine._contact)."""
+        from ._contact import simulate_contact
+        from .constraints import FrictionContact
+
+        if not isinstance(contact, FrictionContact):
+            raise InputTypeError(f"contact must be a flexspine.FrictionContact or None, got {type(contact).__name__}")
+        if events:
+            raise ValueError("events: a run with contact= watches its contact events itself (touch-down, lift-off, "
+                             "slip, stick) and goes on through them; pass events=()")
+        if limits is not None or held_stops:
+            raise ValueError("limits: joint stops and motor envelopes are not applied in a run with contact=")
+        q, qd = as_array("q0", q0), as_array("qd0", qd0)
+        if q.shape != (12,) or qd.shape != (12,):
+            raise ValueError(f"q0 and qd0 must have shape (12,) with contact= (one run), got {q.shape} and {qd.shape}")
+        return simulate_contact(self, q, qd, contact, t_end=as_finite("t_end", t_end),
+                                dt=as_finite("dt", dt, positive=True), t0=as_finite("t0", t0), constraints=cons,
+                                torques=torques, stabilization=stab, project=as_bool("project", project),
+                                record_every=record_every, constraint_tol=as_tolerance("constraint_tol", constraint_tol),
+                                energy_tol=as_tolerance("energy_tol", energy_tol))
 
     def simulate_many(self, runs: Sequence[Dict[str, Any]], *, dt: float = 1e-4, events: Sequence[str] = (),
                       event_toes: Sequence = ("FL", "FR", "BL", "BR"), stabilization: Optional[float] = None,
