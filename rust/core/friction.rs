@@ -856,16 +856,28 @@ impl<'a> Solver<'a> {
         None
     }
 
-    /// The frictional plastic impact at `(t, q, qd)`: the toes at the ground (a contact
-    /// mode, or free at height `<= y_tol` and moving down) receive impulses `P` that end
-    /// their normal approach. Per toe the candidates are: stick (the toe at rest after,
-    /// `P_n >= 0`, `|P_t| <= mu P_n`), slide `s` (`v_n+ = 0`, `P_t = -s mu P_n`, `P_n >= 0`,
-    /// `s v_t >= 0` before and after the impact, so that the friction opposes the sliding
-    /// all through it) and free (no impulse, `v_n+ >= 0`); the locks and paths of the
-    /// base set take their impulses too. The consistent combinations are grouped by the
-    /// rates after the impact; exactly one motion must remain. Returns `(qd+, modes of
-    /// the impact, impulses per toe, kinetic energy lost)`; the loss is >= 0 (a gain
-    /// beyond round-off would be an error).
+    /// The frictional plastic impact at `(t, q, qd)` (docs/contact.md): the toes at the
+    /// ground (a contact mode, or free at height `<= y_tol`) receive impulses `P` that
+    /// end their normal approach, with the locks and paths of the base set taking theirs.
+    ///
+    /// The impact is a process in the impulse (Darboux-Keller, ended at the end of
+    /// compression: plastic). Along a segment the toes' modes are fixed and the impulse
+    /// grows along a straight line `tau P*`, `tau` in \[0, 1\], `P*` the impulse that ends
+    /// the segment's targets (`v_n = 0` of the stick and slide toes, `v_t = 0` of the
+    /// stick toes); the velocities change linearly in `tau`. Per toe the candidates are:
+    /// stick (`P_n >= 0`, `|P_t| <= mu P_n`), slide `s` (`P_t = -s mu P_n`, `P_n >= 0`, `s` the
+    /// sliding direction at the segment's start) and free (no impulse, `v_n >= 0` after).
+    /// A combination is consistent when these hold and no sliding toe's tangential velocity
+    /// reaches zero before `tau = 1`; then the impact ends. If none is, the combination
+    /// whose sliding toe stops first (`v_t = 0` at `tau_1 < 1`) is followed to `tau_1` and
+    /// the modes are chosen anew there (stick, or sliding the other way). Friction then
+    /// always opposes the sliding, and the normal impulses act while the toes approach:
+    /// the kinetic energy never grows (a gain beyond round-off would be an error). For
+    /// one toe this is the exact Darboux-Keller impact; for several toes arriving together
+    /// their normal approaches end together along each segment.
+    ///
+    /// Returns `(qd+, modes of the impact's last segment, impulses per toe, kinetic energy
+    /// lost)`.
     pub fn impact(
         &mut self,
         t: f64,
@@ -878,187 +890,256 @@ impl<'a> Solver<'a> {
         let ground: [bool; NTOE] = std::array::from_fn(|k| {
             self.contact.toes[k] && (current.modes[k] != Mode::Free || self.kin.toe[k].y <= y_tol)
         });
-        let v_minus = self.kin.v_toe;
         let t_minus = energy_terms(self.model, &self.kin, q[3]).kinetic();
         let mut momentum_scale: f64 = 0.0;
         for k in 0..NQ {
             momentum_scale = momentum_scale.max((self.mass.row(k) * qd)[0].abs());
         }
         let p_tol = FORCE_TOLERANCE * (1.0 + momentum_scale);
-        let mut options: [[Option<Mode>; 4]; NTOE] = [[None; 4]; NTOE];
-        for k in 0..NTOE {
-            if !ground[k] {
-                options[k][0] = Some(Mode::Free);
-                continue;
-            }
-            let vt = v_minus[k].x;
-            let mut n = 0;
-            for m in [Mode::Stick, Mode::SlipForward, Mode::SlipBackward, Mode::Free] {
-                let ok = match m {
-                    Mode::SlipForward => vt >= -VELOCITY_TOLERANCE,
-                    Mode::SlipBackward => vt <= VELOCITY_TOLERANCE,
-                    _ => true,
-                };
-                if ok {
-                    options[k][n] = Some(m);
-                    n += 1;
-                }
-            }
-        }
-        let counts: [usize; NTOE] =
-            std::array::from_fn(|k| options[k].iter().filter(|m| m.is_some()).count());
-        let total: usize = counts.iter().product();
-        let mut groups: Vec<(ContactState, VecQ, [V2; NTOE], u32)> = Vec::new();
-        let mut reasons: Vec<String> = Vec::new();
-        for idx in 0..total {
-            let mut rest = idx;
-            let mut cs = ContactState::free();
-            for k in 0..NTOE {
-                let m = options[k][rest % counts[k].max(1)].unwrap_or(Mode::Free);
-                rest /= counts[k].max(1);
-                cs.modes[k] = m;
-                cs.points[k] = if m == Mode::Stick { self.kin.toe[k].x } else { 0.0 };
-            }
-            let Ok(sys) = self.system(&cs) else { continue };
-            let (x, sm) = self.schur(&sys);
-            let mut rhs = VecQ::zeros();
-            for k in 0..sys.n {
-                rhs[k] = -sys.err_rate[k];
-            }
-            let Some(p) = solve_small(&sm, sys.n, &rhs) else {
-                reasons.push(format!("[{}] singular", describe(&cs.modes, self.contact)));
-                continue;
-            };
-            let mut qd_plus = *qd;
-            for k in 0..sys.n {
-                qd_plus += x.column(k) * p[k];
-            }
-            let mut imp = [V2::zeros(); NTOE];
-            let mut v_plus = [V2::zeros(); NTOE];
-            for toe in 0..NTOE {
-                let j = self.kin.toe_jacobian(self.model, toe);
-                v_plus[toe] = j * qd_plus;
-                if let Some(r) = sys.row[toe] {
-                    imp[toe] = if cs.modes[toe] == Mode::Stick {
-                        V2::new(p[r], p[r + 1])
-                    } else {
-                        V2::new(-cs.modes[toe].slip_sign() * self.contact.mu * p[r], p[r])
-                    };
-                }
-            }
-            let mut why = None;
-            for k in (0..NTOE).filter(|&k| ground[k]) {
-                let (pi, vp, vm) = (imp[k], v_plus[k], v_minus[k]);
-                let name = TOE_NAMES[k];
-                match cs.modes[k] {
-                    Mode::Free => {
-                        if vp.y < -VELOCITY_TOLERANCE {
-                            why = Some(format!("{name} free would sink (v_n+ = {:.3e} m/s)", vp.y));
-                        }
-                    }
-                    Mode::Stick => {
-                        if pi.y < -p_tol || pi.x.abs() > self.contact.mu * pi.y + p_tol {
-                            why = Some(format!(
-                                "{name} stick impulse ({:.4e}, {:.4e}) N s outside the cone",
-                                pi.x, pi.y
-                            ));
-                        }
-                    }
-                    m => {
-                        let s = m.slip_sign();
-                        if pi.y < -p_tol {
-                            why = Some(format!("{name} {} pulls", m.name()));
-                        } else if s * vp.x < -VELOCITY_TOLERANCE || s * vm.x < -VELOCITY_TOLERANCE {
-                            why = Some(format!(
-                                "{name} {} reverses the sliding (v_t {:.3e} -> {:.3e} m/s)",
-                                m.name(),
-                                vm.x,
-                                vp.x
-                            ));
-                        }
-                    }
-                }
-                if why.is_some() {
-                    break;
-                }
-            }
-            if let Some(w) = why {
-                reasons.push(format!("[{}] {w}", describe(&cs.modes, self.contact)));
-                continue;
-            }
-            let rank: u32 = (0..NTOE)
-                .filter(|&k| ground[k])
-                .map(|k| 2 - cs.modes[k].rank())
-                .sum();
-            let scale = 1.0 + qd_plus.amax();
-            match groups
-                .iter_mut()
-                .find(|g| (g.1 - qd_plus).amax() <= SAME_MOTION * scale)
-            {
-                Some(g) => {
-                    if rank < g.3 {
-                        *g = (cs, qd_plus, imp, rank);
-                    }
-                }
-                None => groups.push((cs, qd_plus, imp, rank)),
-            }
-        }
         let toe = (0..NTOE).find(|&k| ground[k] && current.modes[k] == Mode::Free);
-        if groups.len() != 1 {
-            let kind = if groups.is_empty() {
-                ContactFailure::Impact
-            } else {
-                ContactFailure::Ambiguous
-            };
-            let cands: Vec<[Mode; NTOE]> = groups.iter().map(|g| g.0.modes).collect();
-            let message = if groups.is_empty() {
-                format!(
-                    "no consistent frictional plastic impact with mu = {} (each candidate leaves the friction cone, \
-                     pulls, or reverses the sliding during the impact): {}",
-                    self.contact.mu,
-                    reasons.join("; ")
-                )
-            } else {
+        let jac: [crate::kinematics::Jac2; NTOE] =
+            std::array::from_fn(|k| self.kin.toe_jacobian(self.model, k));
+        let mut qd_s = *qd;
+        let mut total = [V2::zeros(); NTOE];
+        let mut last = ContactState::free();
+        for _segment in 0..MAX_IMPACT_SEGMENTS {
+            let v_s: [V2; NTOE] = std::array::from_fn(|k| jac[k] * qd_s);
+            let mut options: [[Option<Mode>; 4]; NTOE] = [[None; 4]; NTOE];
+            for k in 0..NTOE {
+                if !ground[k] {
+                    options[k][0] = Some(Mode::Free);
+                    continue;
+                }
+                let vt = v_s[k].x;
+                let mut n = 0;
+                for m in [Mode::Stick, Mode::SlipForward, Mode::SlipBackward, Mode::Free] {
+                    let ok = match m {
+                        Mode::SlipForward => vt >= -VELOCITY_TOLERANCE,
+                        Mode::SlipBackward => vt <= VELOCITY_TOLERANCE,
+                        _ => true,
+                    };
+                    if ok {
+                        options[k][n] = Some(m);
+                        n += 1;
+                    }
+                }
+            }
+            let counts: [usize; NTOE] =
+                std::array::from_fn(|k| options[k].iter().filter(|m| m.is_some()).count());
+            let n_comb: usize = counts.iter().product();
+            // (state, qd at the segment's end, impulses of the segment, rank)
+            let mut complete: Vec<(ContactState, VecQ, [V2; NTOE], u32)> = Vec::new();
+            // (state, qd at tau_1, impulses up to tau_1, tau_1)
+            let mut partial: Vec<(ContactState, VecQ, [V2; NTOE], f64)> = Vec::new();
+            let mut reasons: Vec<String> = Vec::new();
+            for idx in 0..n_comb {
+                let mut rest = idx;
+                let mut cs = ContactState::free();
+                for k in 0..NTOE {
+                    let m = options[k][rest % counts[k].max(1)].unwrap_or(Mode::Free);
+                    rest /= counts[k].max(1);
+                    cs.modes[k] = m;
+                    cs.points[k] = if m == Mode::Stick { self.kin.toe[k].x } else { 0.0 };
+                }
+                let label = describe(&cs.modes, self.contact);
+                let Ok(sys) = self.system(&cs) else { continue };
+                let (x, sm) = self.schur(&sys);
+                // the rows' rates at the segment's start (the base rows' stay as they are)
+                let mut rhs = VecQ::zeros();
+                for r in 0..sys.n {
+                    rhs[r] = -(sys.a.row(r) * qd_s)[0];
+                    if r < self.base.n_rows() {
+                        rhs[r] = -(sys.a.row(r) * qd_s)[0] + (sys.a.row(r) * qd)[0] - sys.err_rate[r];
+                    }
+                }
+                let Some(p) = solve_small(&sm, sys.n, &rhs) else {
+                    reasons.push(format!("[{label}] singular"));
+                    continue;
+                };
+                let mut qd_end = qd_s;
+                for r in 0..sys.n {
+                    qd_end += x.column(r) * p[r];
+                }
+                let mut imp = [V2::zeros(); NTOE];
+                for k in 0..NTOE {
+                    if let Some(r) = sys.row[k] {
+                        imp[k] = if cs.modes[k] == Mode::Stick {
+                            V2::new(p[r], p[r + 1])
+                        } else {
+                            V2::new(-cs.modes[k].slip_sign() * self.contact.mu * p[r], p[r])
+                        };
+                    }
+                }
+                let v_end: [V2; NTOE] = std::array::from_fn(|k| jac[k] * qd_end);
+                let mut why = None;
+                let mut tau1: f64 = 1.0;
+                for k in (0..NTOE).filter(|&k| ground[k]) {
+                    let (pi, ve, vs) = (imp[k], v_end[k], v_s[k]);
+                    let name = TOE_NAMES[k];
+                    match cs.modes[k] {
+                        Mode::Free => {
+                            if ve.y < -VELOCITY_TOLERANCE {
+                                why = Some(format!("{name} free would sink (v_n = {:.3e} m/s)", ve.y));
+                            }
+                        }
+                        Mode::Stick => {
+                            if pi.y < -p_tol || pi.x.abs() > self.contact.mu * pi.y + p_tol {
+                                why = Some(format!(
+                                    "{name} stick impulse ({:.4e}, {:.4e}) N s outside the cone",
+                                    pi.x, pi.y
+                                ));
+                            }
+                        }
+                        m => {
+                            let sg = m.slip_sign();
+                            if pi.y < -p_tol {
+                                why = Some(format!("{name} {} pulls", m.name()));
+                            } else if sg * ve.x < -VELOCITY_TOLERANCE {
+                                if sg * vs.x > VELOCITY_TOLERANCE {
+                                    // the sliding stops within the segment, at tau_1
+                                    tau1 = tau1.min(vs.x / (vs.x - ve.x));
+                                } else {
+                                    why = Some(format!(
+                                        "{name} {} would slide the other way (v_t {:.3e} -> {:.3e} m/s)",
+                                        m.name(),
+                                        vs.x,
+                                        ve.x
+                                    ));
+                                }
+                            }
+                        }
+                    }
+                    if why.is_some() {
+                        break;
+                    }
+                }
+                if let Some(w) = why {
+                    reasons.push(format!("[{label}] {w}"));
+                    continue;
+                }
+                if tau1 < 1.0 {
+                    let qd_mid = qd_s + (qd_end - qd_s) * tau1;
+                    let imp_mid: [V2; NTOE] = std::array::from_fn(|k| imp[k] * tau1);
+                    partial.push((cs, qd_mid, imp_mid, tau1));
+                    continue;
+                }
+                let rank: u32 = (0..NTOE)
+                    .filter(|&k| ground[k])
+                    .map(|k| 2 - cs.modes[k].rank())
+                    .sum();
+                let scale = 1.0 + qd_end.amax();
+                match complete
+                    .iter_mut()
+                    .find(|g| (g.1 - qd_end).amax() <= SAME_MOTION * scale)
+                {
+                    Some(g) => {
+                        if rank < g.3 {
+                            *g = (cs, qd_end, imp, rank);
+                        }
+                    }
+                    None => complete.push((cs, qd_end, imp, rank)),
+                }
+            }
+            if complete.len() == 1 {
+                let (cs, qd_end, imp, _) = complete.pop().expect("one");
+                for k in 0..NTOE {
+                    total[k] += imp[k];
+                }
+                qd_s = qd_end;
+                self.kin.update_velocities(self.model, &qd_s);
+                let t_plus = energy_terms(self.model, &self.kin, q[3]).kinetic();
+                let loss = t_minus - t_plus;
+                if loss < -1e-9 * t_minus.max(1e-3) {
+                    return Err(contact_error(
+                        ContactFailure::Impact,
+                        t,
+                        toe,
+                        q,
+                        qd,
+                        current.modes,
+                        vec![cs.modes],
+                        format!("the frictional impact would gain {:.3e} J of kinetic energy", -loss),
+                    ));
+                }
+                return Ok((qd_s, cs, total, loss));
+            }
+            if complete.len() > 1 {
+                let cands: Vec<[Mode; NTOE]> = complete.iter().map(|g| g.0.modes).collect();
                 let list: Vec<String> = cands
                     .iter()
                     .map(|m| format!("[{}]", describe(m, self.contact)))
                     .collect();
-                format!(
-                    "{} frictional impacts are consistent and differ: {}",
-                    groups.len(),
-                    list.join(", ")
-                )
-            };
-            return Err(contact_error(
-                kind,
-                t,
-                toe,
-                q,
-                qd,
-                current.modes,
-                cands,
-                message,
-            ));
+                return Err(contact_error(
+                    ContactFailure::Ambiguous,
+                    t,
+                    toe,
+                    q,
+                    qd,
+                    current.modes,
+                    cands,
+                    format!(
+                        "{} frictional impacts are consistent and differ: {}",
+                        complete.len(),
+                        list.join(", ")
+                    ),
+                ));
+            }
+            // no combination ends the impact: follow the one whose sliding stops first
+            partial.sort_by(|a, b| a.3.total_cmp(&b.3));
+            let distinct = partial
+                .iter()
+                .filter(|c| (c.1 - partial[0].1).amax() > SAME_MOTION * (1.0 + c.1.amax()))
+                .count();
+            if partial.is_empty() || distinct > 0 {
+                let message = if partial.is_empty() {
+                    format!(
+                        "no consistent frictional plastic impact with mu = {}: {}",
+                        self.contact.mu,
+                        reasons.join("; ")
+                    )
+                } else {
+                    format!(
+                        "{} segments of the frictional impact are consistent and differ",
+                        partial.len()
+                    )
+                };
+                let cands = partial.iter().map(|c| c.0.modes).collect();
+                return Err(contact_error(
+                    ContactFailure::Impact,
+                    t,
+                    toe,
+                    q,
+                    qd,
+                    current.modes,
+                    cands,
+                    message,
+                ));
+            }
+            let (cs, qd_mid, imp_mid, _) = partial.swap_remove(0);
+            for k in 0..NTOE {
+                total[k] += imp_mid[k];
+            }
+            qd_s = qd_mid;
+            last = cs;
         }
-        let (cs, qd_plus, imp, _) = groups.pop().expect("one group");
-        self.kin.update_velocities(self.model, &qd_plus);
-        let t_plus = energy_terms(self.model, &self.kin, q[3]).kinetic();
-        let loss = t_minus - t_plus;
-        if loss < -1e-9 * t_minus.max(1e-3) {
-            return Err(contact_error(
-                ContactFailure::Impact,
-                t,
-                toe,
-                q,
-                qd,
-                current.modes,
-                vec![cs.modes],
-                format!("the frictional impact would gain {:.3e} J of kinetic energy", -loss),
-            ));
-        }
-        Ok((qd_plus, cs, imp, loss))
+        Err(contact_error(
+            ContactFailure::Impact,
+            t,
+            toe,
+            q,
+            qd,
+            current.modes,
+            vec![last.modes],
+            format!(
+                "the frictional impact did not end in {MAX_IMPACT_SEGMENTS} segments of sliding and sticking"
+            ),
+        ))
     }
 }
+
+/// Most segments (a sliding toe that stops, then sticks or slides the other way) of one
+/// frictional impact.
+pub const MAX_IMPACT_SEGMENTS: usize = 16;
 
 /// Kind of a mode change of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
