@@ -891,14 +891,16 @@ impl<'a> Solver<'a> {
             self.contact.toes[k] && (current.modes[k] != Mode::Free || self.kin.toe[k].y <= y_tol)
         });
         let t_minus = energy_terms(self.model, &self.kin, q[3]).kinetic();
-        let mut momentum_scale: f64 = 0.0;
-        for k in 0..NQ {
-            momentum_scale = momentum_scale.max((self.mass.row(k) * qd)[0].abs());
-        }
-        let p_tol = FORCE_TOLERANCE * (1.0 + momentum_scale);
         let toe = (0..NTOE).find(|&k| ground[k] && current.modes[k] == Mode::Free);
         let jac: [crate::kinematics::Jac2; NTOE] =
             std::array::from_fn(|k| self.kin.toe_jacobian(self.model, k));
+        // velocities and impulses are compared relative to the approach: a grazing
+        // impact's are tiny
+        let approach = (0..NTOE)
+            .filter(|&k| ground[k])
+            .fold(0.0f64, |m, k| m.max((jac[k] * qd).amax()));
+        let vtol = IMPACT_VELOCITY_TOLERANCE * approach + 1e-15;
+        let p_tol = IMPACT_VELOCITY_TOLERANCE * self.model.total_mass() * approach + 1e-15;
         let mut qd_s = *qd;
         let mut total = [V2::zeros(); NTOE];
         let mut last = ContactState::free();
@@ -914,8 +916,8 @@ impl<'a> Solver<'a> {
                 let mut n = 0;
                 for m in [Mode::Stick, Mode::SlipForward, Mode::SlipBackward, Mode::Free] {
                     let ok = match m {
-                        Mode::SlipForward => vt >= -VELOCITY_TOLERANCE,
-                        Mode::SlipBackward => vt <= VELOCITY_TOLERANCE,
+                        Mode::SlipForward => vt >= -vtol,
+                        Mode::SlipBackward => vt <= vtol,
                         _ => true,
                     };
                     if ok {
@@ -978,7 +980,7 @@ impl<'a> Solver<'a> {
                     let name = TOE_NAMES[k];
                     match cs.modes[k] {
                         Mode::Free => {
-                            if ve.y < -VELOCITY_TOLERANCE {
+                            if ve.y < -vtol {
                                 why = Some(format!("{name} free would sink (v_n = {:.3e} m/s)", ve.y));
                             }
                         }
@@ -994,8 +996,8 @@ impl<'a> Solver<'a> {
                             let sg = m.slip_sign();
                             if pi.y < -p_tol {
                                 why = Some(format!("{name} {} pulls", m.name()));
-                            } else if sg * ve.x < -VELOCITY_TOLERANCE {
-                                if sg * vs.x > VELOCITY_TOLERANCE {
+                            } else if sg * ve.x < -vtol {
+                                if sg * vs.x > vtol {
                                     // the sliding stops within the segment, at tau_1
                                     tau1 = tau1.min(vs.x / (vs.x - ve.x));
                                 } else {
@@ -1136,6 +1138,9 @@ impl<'a> Solver<'a> {
         ))
     }
 }
+
+/// Tolerance of the impact's velocity tests, relative to the fastest approach of a toe.
+pub const IMPACT_VELOCITY_TOLERANCE: f64 = 1e-9;
 
 /// Most segments (a sliding toe that stops, then sticks or slides the other way) of one
 /// frictional impact.
@@ -1566,7 +1571,7 @@ pub fn simulate_friction(
         .solver
         .select_group(t, &q, &qd, &u0, &cs, None, y_tol.max(tol))?;
     let mut armed = [false; NTOE];
-    cs = persistent(&mut run, t, &q, &qd, group, h, &armed)?;
+    cs = persistent(&mut run, t, &q, &qd, group, LOOK_AHEAD * h, &armed)?;
     if opts.project && cs.modes.iter().any(|&m| m != Mode::Free) {
         run.solver.project(t, &mut q, &mut qd, &cs)?;
     }
@@ -1666,7 +1671,7 @@ pub fn simulate_friction(
         let group = run
             .solver
             .select_group(t, &q, &qd, &u, &cs, exclude, y_tol)?;
-        cs = persistent(&mut run, t, &q, &qd, group, (t_new - t).max(1e-3 * h), &armed)?;
+        cs = persistent(&mut run, t, &q, &qd, group, LOOK_AHEAD * h, &armed)?;
         if opts.project {
             run.solver.project(t, &mut q, &mut qd, &cs)?;
         }
@@ -1685,6 +1690,11 @@ pub fn simulate_friction(
     }
     Ok(rec.tr)
 }
+
+/// Length of the trial step that decides between candidates of one motion, relative to
+/// the run's step: short, so that a mode that holds only for a moment after the boundary
+/// (a force ratio that starts above mu and falls below it within the step) is seen.
+pub const LOOK_AHEAD: f64 = 1e-3;
 
 /// Of the candidates of one motion (a mode boundary, where they coincide), the first
 /// (weakest contacts first) that persists over a trial step of size `h`: none of its
