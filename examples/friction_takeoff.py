@@ -11,10 +11,13 @@ Coulomb contact (``flexspine.FrictionContact``, docs/contact.md), and reports pe
 * the slide threshold: the smallest mu from which the whole-robot CoM velocity at T_TO is
   within 1 % of the planned lift-off velocity (the criterion of
   ``examples/mujoco_takeoff.py --scan``), found by bisection to 1e-3, beside MuJoCo's
-  thresholds of that scan (0.44 / 0.85 / 0.90 / 0.90, grid values of its scanned mu).
+  (soft contact, 1 mm toe spheres): the grid values of that scan (0.44 / 0.85 / 0.90 /
+  0.90: the smallest scanned mu that lifts off as planned) and the same criterion bisected
+  in MuJoCo to 0.003 (``MUJOCO_BISECTED``; ``--mujoco`` recomputes it).
 
 Run:  python examples/friction_takeoff.py               (four cases, dt = 1e-4 s)
       python examples/friction_takeoff.py --case 3 --dt 2e-4
+      python examples/friction_takeoff.py --mujoco      (also bisect MuJoCo's threshold; needs mujoco)
 """
 
 from __future__ import annotations
@@ -31,8 +34,12 @@ from flexspine.constraints import JointLock
 #: MuJoCo's slide thresholds of the consistent plans (examples/mujoco_takeoff.py --scan):
 #: the smallest scanned mu from which every larger one lifts off within 1 % of the plan.
 MUJOCO_THRESHOLDS = {1: 0.44, 2: 0.85, 3: 0.90, 4: 0.90}
-#: The scanned mu just below each MuJoCo threshold (MuJoCo's true threshold lies between).
+#: The scanned mu just below each MuJoCo threshold.
 MUJOCO_BELOW = {1: 0.40, 2: 0.80, 3: 0.85, 4: 0.85}
+#: MuJoCo's threshold of the same criterion bisected to 0.003 (``mujoco_threshold``, dt = 1e-4 s,
+#: examples/mujoco_takeoff.py's model: contact time constant 2 steps, 1 mm toe spheres):
+#: the midpoints of the brackets (0.3969, 0.4), (0.8031, 0.8063), (0.8688, 0.8719), (0.8438, 0.8469).
+MUJOCO_BISECTED = {1: 0.398, 2: 0.805, 3: 0.870, 4: 0.845}
 #: Lift-off within this fraction of the planned v_G counts as "as planned".
 TOLERANCE = 0.01
 
@@ -138,12 +145,40 @@ def slide_threshold(setup: Dict[str, Any], lo: float = 0.2, hi: float = 3.0, tol
     return hi, tried
 
 
-def report(cases: Sequence[int], dt: float) -> str:
+def mujoco_threshold(case_index: int, lo: float, hi: float, tol: float = 0.004, dt: float = 1e-4) -> Tuple[float, float]:
+    """MuJoCo's slide threshold of the same criterion, bracketed by bisection in [lo, hi].
+
+    Uses ``examples/mujoco_takeoff.py`` (``run_mujoco``); needs the ``mujoco`` package.
+
+    Returns
+    -------
+    (float, float)
+        The bracket: ``lo`` fails (or is the given lower end), ``hi`` lifts off within 1 %.
+    """
+    import mujoco_takeoff as mt   # examples/mujoco_takeoff.py, beside this file
+
+    plan = flexspine.plan_takeoff_for_case(paper.table5()[case_index - 1], dt=dt)
+    target = np.asarray(plan.v_G_liftoff, dtype=float)
+
+    def ok(mu: float) -> bool:
+        r = mt.run_mujoco(plan.robot, plan, mu, timestep=dt)
+        return float(np.linalg.norm(r["v_G"] - target) / np.linalg.norm(target)) <= TOLERANCE
+
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if ok(mid):
+            hi = mid
+        else:
+            lo = mid
+    return lo, hi
+
+
+def report(cases: Sequence[int], dt: float, mujoco: bool = False) -> str:
     lines = ["Consistent rigid-trunk plans, open loop, back toes in exact Coulomb contact (flexspine.FrictionContact), "
              f"RK4 step {dt:g} s.", "",
-             "| case | mu needed (sup) | (lambda_y >= peak/2) | slide threshold (1 % of v_G) | MuJoCo | "
-             "first slide at mu = 0.8 [s] | plan's ratio reaches 0.8 [s] |",
-             "|---|---|---|---|---|---|---|"]
+             "| case | mu needed (sup) | (lambda_y >= peak/2) | slide threshold (1 % of v_G) | MuJoCo scan | "
+             "MuJoCo bisected | first slide at mu = 0.8 [s] | plan's ratio reaches 0.8 [s] |",
+             "|---|---|---|---|---|---|---|---|"]
     for c in cases:
         setup = takeoff_setup(c, dt)
         d = setup["plan"].diagnostics
@@ -151,8 +186,13 @@ def report(cases: Sequence[int], dt: float) -> str:
         run = run_with_friction(setup, 0.8, dt)
         slip = run.first_event("slip")
         cross = plan_ratio_crossing(setup, 0.8)
+        if mujoco:
+            a, b = mujoco_threshold(c, mu_star - 0.1, mu_star + 0.1, dt=dt)
+            mj = f"({a:.4f}, {b:.4f})"
+        else:
+            mj = f"{MUJOCO_BISECTED[c]:.3f}"
         lines.append(f"| {c} | {d.mu_needed:.3f} | {d.mu_high_force:.3f} | {mu_star:.3f} | "
-                     f"{MUJOCO_THRESHOLDS[c]:.2f} (> {MUJOCO_BELOW[c]:.2f}) | "
+                     f"{MUJOCO_THRESHOLDS[c]:.2f} (> {MUJOCO_BELOW[c]:.2f}) | {mj} | "
                      f"{'-' if slip is None else f'{slip.t:.9f}'} | {'-' if cross is None else f'{cross:.9f}'} |")
     return "\n".join(lines)
 
@@ -161,10 +201,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--case", type=int, nargs="+", default=[1, 2, 3, 4], choices=(1, 2, 3, 4))
     parser.add_argument("--dt", type=float, default=1e-4, help="RK4 step [s]")
+    parser.add_argument("--mujoco", action="store_true", help="also bisect MuJoCo's threshold (needs mujoco)")
     args = parser.parse_args()
     if not (0.0 < args.dt <= 1e-3):
         parser.error(f"--dt must be in (0, 1e-3] s, got {args.dt:g}")
-    print(report(args.case, args.dt))
+    print(report(args.case, args.dt, args.mujoco))
 
 
 if __name__ == "__main__":
