@@ -1691,6 +1691,11 @@ pub fn simulate_friction(
     Ok(rec.tr)
 }
 
+/// Speed \[m/s\] into the ground above which a free toe at the ground counts as sinking
+/// at the end of the trial step of [`persistent`] (far above the round-off of a rate,
+/// far below the `a tau^2` of a toe pushed into the ground over the trial step).
+pub const SINKING_SPEED: f64 = 1e-12;
+
 /// Length of the trial step that decides between candidates of one motion, relative to
 /// the run's step: short, so that a mode that holds only for a moment after the boundary
 /// (a force ratio that starts above mu and falls below it within the step) is seen.
@@ -1724,8 +1729,17 @@ fn persistent(
         let frac = match run.step(t, &qp, &vp, &e0.qdd, h, cs) {
             Ok((_, _, e1)) => {
                 let v1 = watch_values(cs, &e1, run.solver.contact, armed);
+                // a free toe at the ground persists only if it does not start to move down
+                let sinks = (0..NTOE).any(|k| {
+                    run.solver.contact.toes[k]
+                        && cs.modes[k] == Mode::Free
+                        && !armed[k]
+                        && e1.toe[k].y < TOUCHDOWN_CLEARANCE
+                        && e1.v_toe[k].y < -SINKING_SPEED
+                });
                 match fired(&v0, &v1) {
-                    None => return Ok(*cs),
+                    None if !sinks => return Ok(*cs),
+                    None => 0.0,
                     Some(k) => v0[k] / (v0[k] - v1[k]),
                 }
             }
