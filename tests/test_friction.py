@@ -19,7 +19,6 @@ from hypothesis import strategies as st
 
 import flexspine
 from flexspine import ContactError, FrictionContact, JointLock, Robot, SimulationError, ToeContact
-from flexspine import paper
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 import friction_takeoff as ft  # noqa: E402  (examples/friction_takeoff.py)

@@ -145,7 +145,7 @@ class ContactTrajectory(Trajectory):
         text = "Contact" + super().__repr__()[:-1]
         kinds = [e.kind for e in self.contact_events[1:]]
         if self.contact is not None:
-            text += f", friction mu = {self.contact.mu:g} on {', '.join(self.contact.toes)}"
+            text += f", friction mu = {self.contact.mu:g} on {', '.join(str(t) for t in self.contact.toes)}"
         if kinds:
             text += ", events " + ", ".join(f"{k} x{kinds.count(k)}" for k in dict.fromkeys(kinds))
         return text + ")"

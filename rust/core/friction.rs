@@ -1106,8 +1106,13 @@ impl<'a> Solver<'a> {
                     )
                 };
                 let cands = partial.iter().map(|c| c.0.modes).collect();
+                let kind = if partial.is_empty() {
+                    ContactFailure::Impact
+                } else {
+                    ContactFailure::Ambiguous
+                };
                 return Err(contact_error(
-                    ContactFailure::Impact,
+                    kind,
                     t,
                     toe,
                     q,
