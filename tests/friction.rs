@@ -86,16 +86,15 @@ fn large_mu_is_the_bilateral_run() {
     };
     let bil = simulate(&m, &bil_set, &q, &VecQ::zeros(), &Torques::Zero, &opts).unwrap();
     let c = Contact::new([false, false, true, true], 100.0).unwrap();
-    let fr = simulate_friction(&m, &base, &c, &q, &VecQ::zeros(), &Torques::Zero, &opts, 10)
-        .unwrap();
+    let fr =
+        simulate_friction(&m, &base, &c, &q, &VecQ::zeros(), &Torques::Zero, &opts, 10).unwrap();
     assert_eq!(fr.events.len(), 1, "{:?}", fr.events);
     assert_eq!(fr.events[0].after[2], Mode::Stick);
     assert_eq!(fr.t, bil.t);
-    let dq = fr
-        .q
-        .iter()
-        .zip(&bil.q)
-        .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+    let dq =
+        fr.q.iter()
+            .zip(&bil.q)
+            .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
     assert!(dq < 1e-12, "{dq}");
     // toe forces: the bilateral multipliers of the toe rows (0..4)
     let n = bil.len();
@@ -134,7 +133,15 @@ fn painleve_inconsistency_is_an_error() {
     for (f, ok) in [(0.98, true), (1.02, false)] {
         let c = Contact::new([false, false, true, false], f * mu_p).unwrap();
         let mut s = Solver::new(&m, &set, &c, 0.0).unwrap();
-        let r = s.select(0.0, &q, &qd, &VecU::zeros(), &ContactState::free(), None, 1e-6);
+        let r = s.select(
+            0.0,
+            &q,
+            &qd,
+            &VecU::zeros(),
+            &ContactState::free(),
+            None,
+            1e-6,
+        );
         match (r, ok) {
             (Ok((cs, _)), true) => assert_eq!(cs.modes[2], Mode::SlipBackward),
             (Err(FrictionError::Contact(e)), false) => {

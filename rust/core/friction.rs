@@ -558,7 +558,10 @@ impl<'a> Solver<'a> {
                 force[toe] = if cs.modes[toe] == Mode::Stick {
                     V2::new(lam[r], lam[r + 1])
                 } else {
-                    V2::new(-cs.modes[toe].slip_sign() * self.contact.mu * lam[r], lam[r])
+                    V2::new(
+                        -cs.modes[toe].slip_sign() * self.contact.mu * lam[r],
+                        lam[r],
+                    )
                 };
             }
         }
@@ -679,7 +682,12 @@ impl<'a> Solver<'a> {
             }
             let vt = self.kin.v_toe[k].x;
             let mut n = 0;
-            for m in [Mode::Free, Mode::Stick, Mode::SlipForward, Mode::SlipBackward] {
+            for m in [
+                Mode::Free,
+                Mode::Stick,
+                Mode::SlipForward,
+                Mode::SlipBackward,
+            ] {
                 if exclude == Some((k, m)) {
                     continue;
                 }
@@ -914,7 +922,12 @@ impl<'a> Solver<'a> {
                 }
                 let vt = v_s[k].x;
                 let mut n = 0;
-                for m in [Mode::Stick, Mode::SlipForward, Mode::SlipBackward, Mode::Free] {
+                for m in [
+                    Mode::Stick,
+                    Mode::SlipForward,
+                    Mode::SlipBackward,
+                    Mode::Free,
+                ] {
                     let ok = match m {
                         Mode::SlipForward => vt >= -vtol,
                         Mode::SlipBackward => vt <= vtol,
@@ -941,7 +954,11 @@ impl<'a> Solver<'a> {
                     let m = options[k][rest % counts[k].max(1)].unwrap_or(Mode::Free);
                     rest /= counts[k].max(1);
                     cs.modes[k] = m;
-                    cs.points[k] = if m == Mode::Stick { self.kin.toe[k].x } else { 0.0 };
+                    cs.points[k] = if m == Mode::Stick {
+                        self.kin.toe[k].x
+                    } else {
+                        0.0
+                    };
                 }
                 let label = describe(&cs.modes, self.contact);
                 let Ok(sys) = self.system(&cs) else { continue };
@@ -951,7 +968,8 @@ impl<'a> Solver<'a> {
                 for r in 0..sys.n {
                     rhs[r] = -(sys.a.row(r) * qd_s)[0];
                     if r < self.base.n_rows() {
-                        rhs[r] = -(sys.a.row(r) * qd_s)[0] + (sys.a.row(r) * qd)[0] - sys.err_rate[r];
+                        rhs[r] =
+                            -(sys.a.row(r) * qd_s)[0] + (sys.a.row(r) * qd)[0] - sys.err_rate[r];
                     }
                 }
                 let Some(p) = solve_small(&sm, sys.n, &rhs) else {
@@ -981,7 +999,10 @@ impl<'a> Solver<'a> {
                     match cs.modes[k] {
                         Mode::Free => {
                             if ve.y < -vtol {
-                                why = Some(format!("{name} free would sink (v_n = {:.3e} m/s)", ve.y));
+                                why = Some(format!(
+                                    "{name} free would sink (v_n = {:.3e} m/s)",
+                                    ve.y
+                                ));
                             }
                         }
                         Mode::Stick => {
@@ -1060,7 +1081,10 @@ impl<'a> Solver<'a> {
                         qd,
                         current.modes,
                         vec![cs.modes],
-                        format!("the frictional impact would gain {:.3e} J of kinetic energy", -loss),
+                        format!(
+                            "the frictional impact would gain {:.3e} J of kinetic energy",
+                            -loss
+                        ),
                     ));
                 }
                 return Ok((qd_s, cs, total, loss));
@@ -1249,9 +1273,7 @@ fn watch_values(
         }
         let f = ev.force[k];
         match cs.modes[k] {
-            Mode::Free => {
-                v[3 * k] = ev.toe[k].y + if armed[k] { 0.0 } else { GRAZING_DEPTH }
-            }
+            Mode::Free => v[3 * k] = ev.toe[k].y + if armed[k] { 0.0 } else { GRAZING_DEPTH },
             Mode::Stick => {
                 v[3 * k] = f.y;
                 v[3 * k + 1] = contact.mu * f.y + f.x;
@@ -1385,9 +1407,7 @@ impl Book {
         self.p_prev = ev.power;
         let de = ev.energy - self.e0;
         let dv = de - (ev.kinetic - self.k0);
-        self.scale = self
-            .scale
-            .max(ev.kinetic + self.abs_work + dv.abs() + 1e-3);
+        self.scale = self.scale.max(ev.kinetic + self.abs_work + dv.abs() + 1e-3);
         let res = de - self.work;
         if !(res.abs() <= self.tol * self.scale) {
             return Err(Error::Unstable {

@@ -62,7 +62,10 @@ fn parse_contact(toes: Vec<usize>, mu: f64) -> PyResult<Contact> {
     let mut set = [false; NTOE];
     for t in toes {
         if t >= NTOE {
-            return Err(arg_error("toes", format!("toe index {t} out of range 0..4")));
+            return Err(arg_error(
+                "toes",
+                format!("toe index {t} out of range 0..4"),
+            ));
         }
         set[t] = true;
     }
@@ -73,26 +76,33 @@ fn parse_modes(modes: Option<Vec<String>>, points: Option<Vec<f64>>) -> PyResult
     let mut cs = ContactState::free();
     if let Some(m) = modes {
         if m.len() != NTOE {
-            return Err(arg_error("modes", format!("needs {NTOE} entries (FL, FR, BL, BR)")));
+            return Err(arg_error(
+                "modes",
+                format!("needs {NTOE} entries (FL, FR, BL, BR)"),
+            ));
         }
         for (k, name) in m.iter().enumerate() {
-            cs.modes[k] = match name.as_str() {
-                "free" => Mode::Free,
-                "stick" => Mode::Stick,
-                "slip+" => Mode::SlipForward,
-                "slip-" => Mode::SlipBackward,
-                other => {
-                    return Err(arg_error(
+            cs.modes[k] =
+                match name.as_str() {
+                    "free" => Mode::Free,
+                    "stick" => Mode::Stick,
+                    "slip+" => Mode::SlipForward,
+                    "slip-" => Mode::SlipBackward,
+                    other => return Err(arg_error(
                         "modes",
-                        format!("entry {k} is {other:?}; modes are 'free', 'stick', 'slip+', 'slip-'"),
-                    ))
-                }
-            };
+                        format!(
+                            "entry {k} is {other:?}; modes are 'free', 'stick', 'slip+', 'slip-'"
+                        ),
+                    )),
+                };
         }
     }
     if let Some(p) = points {
         if p.len() != NTOE || p.iter().any(|v| !v.is_finite()) {
-            return Err(arg_error("points", format!("needs {NTOE} finite ground points x [m]")));
+            return Err(arg_error(
+                "points",
+                format!("needs {NTOE} finite ground points x [m]"),
+            ));
         }
         cs.points.copy_from_slice(&p);
     }
@@ -101,7 +111,10 @@ fn parse_modes(modes: Option<Vec<String>>, points: Option<Vec<f64>>) -> PyResult
 
 fn vec12(name: &str, v: Vec<f64>) -> PyResult<VecQ> {
     if v.len() != NQ {
-        return Err(arg_error(name, format!("must have {NQ} entries, got {}", v.len())));
+        return Err(arg_error(
+            name,
+            format!("must have {NQ} entries, got {}", v.len()),
+        ));
     }
     Ok(VecQ::from_column_slice(&v))
 }
@@ -150,7 +163,9 @@ pub fn simulate_friction<'py>(
         };
         let m = &model.get().inner;
         let tr = py
-            .allow_threads(|| core_simulate(m, &set, &contact, &q0, &qd0, &torques, &opts, max_events))
+            .allow_threads(|| {
+                core_simulate(m, &set, &contact, &q0, &qd0, &torques, &opts, max_events)
+            })
             .map_err(|e| fr_err(py, e))?;
         let n = tr.t.len();
         let d = PyDict::new(py);
