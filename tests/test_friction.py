@@ -314,6 +314,18 @@ def test_liftoff_and_stick_events_sit_on_their_roots():
             assert abs(ROBOT.toe_velocities(run.q[k], run.qd[k])[TOE(e.toe), 0]) < 1e-9
 
 
+def test_simulate_many_takes_the_contact():
+    q = on_ground(STAND)
+    c = FrictionContact(("BL",), 0.3)
+    runs = [dict(q0=q, qd0=np.zeros(12), t_end=0.02), dict(q0=q, qd0=np.zeros(12), t_end=0.03)]
+    out = ROBOT.simulate_many(runs, dt=1e-3, contact=c)
+    one = ROBOT.simulate(q, np.zeros(12), t_end=0.03, dt=1e-3, contact=c)
+    assert [round(float(tr.t[-1]), 9) for tr in out] == [0.02, 0.03]
+    np.testing.assert_array_equal(out[1].q, one.q)
+    with pytest.raises(ValueError, match=r"runs\[1\]"):
+        ROBOT.simulate_many([runs[0], dict(q0=q, t_end=0.1)], dt=1e-3, contact=c)
+
+
 def test_energy_balance_of_a_slide():
     """Sliding toes dissipate mu lambda_n |v_t|: the energy lost equals that work."""
     q = on_ground(STAND)

@@ -1312,7 +1312,7 @@ class Robot:
     def simulate_many(self, runs: Sequence[Dict[str, Any]], *, dt: float = 1e-4, events: Sequence[str] = (),
                       event_toes: Sequence = ("FL", "FR", "BL", "BR"), stabilization: Optional[float] = None,
                       project: bool = True, record_every: int = 1, constraint_tol: float = CONSTRAINT_TOL,
-                      energy_tol: float = ENERGY_TOL) -> List[Trajectory]:
+                      energy_tol: float = ENERGY_TOL, contact: Any = None) -> List[Trajectory]:
         """Independent simulations in parallel in Rust, each with its own constraints, torques, state and times.
 
         For parameter sweeps; the step, events and drift control are shared (see
@@ -1329,6 +1329,9 @@ class Robot:
             ``constraints`` (none) and ``torques`` (None).
         dt, events, event_toes, stabilization, project, record_every, constraint_tol, energy_tol : see :meth:`simulate`
             As in :meth:`simulate` (with its checks of every run).
+        contact : FrictionContact, optional
+            Unilateral Coulomb toes for every run, as in :meth:`simulate` (docs/contact.md);
+            the runs are then simulated one after the other (each a ``ContactTrajectory``).
 
         Returns
         -------
@@ -1352,6 +1355,23 @@ class Robot:
         >>> [round(float(tr.t[-1]), 6) for tr in robot.simulate_many(runs, dt=1e-3)]
         [0.01, 0.02]
         """
+        if contact is not None:
+            if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
+                raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
+            out: List[Trajectory] = []
+            for i, run in enumerate(runs):
+                if not isinstance(run, dict) or {"q0", "qd0", "t_end"} - set(run) or \
+                        set(run) - {"q0", "qd0", "t_end", "t0", "constraints", "torques"}:
+                    raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
+                try:
+                    out.append(self.simulate(run["q0"], run["qd0"], t_end=run["t_end"], dt=dt, t0=run.get("t0", 0.0),
+                                             constraints=run.get("constraints", ()), torques=run.get("torques"),
+                                             events=events, event_toes=event_toes, stabilization=stabilization,
+                                             project=project, record_every=record_every, constraint_tol=constraint_tol,
+                                             energy_tol=energy_tol, contact=contact))
+                except (TypeError, ValueError) as exc:
+                    raise type(exc)(f"runs[{i}]: {exc}") from None
+            return out
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
         packed, cons_per_run = [], []

@@ -31,6 +31,10 @@
 //! ([`Solver::select`]). None consistent (Painleve's inconsistency) and several distinct
 //! ones (ambiguity) are a [`ContactError`], never a guess.
 
+// per-toe loops index several arrays of the toes at once (modes, forces, rows, names):
+// the index form follows the equations
+#![allow(clippy::needless_range_loop)]
+
 use crate::bias::bias_from_kinematics;
 use crate::constraints::{ConstraintRows, ConstraintSet};
 use crate::energy::energy_terms;
@@ -306,6 +310,7 @@ pub struct Solver<'a> {
     acc_tol: f64,
 }
 
+#[allow(clippy::too_many_arguments)] // the fields of the error
 fn contact_error(
     kind: ContactFailure,
     t: f64,
