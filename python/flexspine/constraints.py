@@ -485,7 +485,9 @@ class FrictionContact:
         Parameters
         ----------
         robot : flexspine.Robot
+            The robot.
         q, qd : array_like, shape (12,)
+            The state [m, rad; m/s, rad/s].
         u : array_like, shape (8,), optional
             Joint torques (default 0).
         constraints : sequence of Constraint, default ()
@@ -495,6 +497,7 @@ class FrictionContact:
         points : sequence of 4 float, optional
             Ground points x [m] of the toes in ``current`` "stick".
         t : float, default 0
+            Time [s] (of the paths among ``constraints``).
 
         Returns
         -------
@@ -541,6 +544,7 @@ class FrictionContact:
         Parameters
         ----------
         robot : flexspine.Robot
+            The robot.
         q, qd : array_like, shape (12,)
             The state just before the impact.
         constraints : sequence of Constraint, default ()
@@ -548,6 +552,7 @@ class FrictionContact:
         current : sequence of 4 str, optional
             The toes' modes before the impact (default all free).
         t : float, default 0
+            Time [s] (of the paths among ``constraints``).
 
         Returns
         -------

@@ -1538,6 +1538,19 @@ pub fn simulate_friction(
     let tol = opts.constraint_tolerance;
     let y_tol = tol.min(1e-6);
     let cap = n_steps / opts.record_every + 2;
+    let bytes = cap as f64 * (1 + 3 * NQ + NU + 3 * NTOE + base.n_rows()) as f64 * 8.0;
+    if bytes > crate::integrator::MAX_RECORD_BYTES {
+        return Err(Error::arg(
+            "record_every",
+            format!(
+                "recording {cap} states would need {:.1} GB (more than {:.0} GB); record fewer states (a larger \
+                 record_every) or use a larger dt",
+                bytes / 1e9,
+                crate::integrator::MAX_RECORD_BYTES / 1e9
+            ),
+        )
+        .into());
+    }
     let what = "simulation record";
     let nb = base.n_rows();
     let mut rec = Recorder {
