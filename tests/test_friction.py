@@ -129,6 +129,26 @@ def test_a_plan_starts_to_slide_where_its_force_ratio_reaches_mu(setups):
     assert run.slip_distance(ROBOT)[2] > 1e-3
 
 
+def test_the_tracker_drive_runs_under_friction(setups):
+    """The take-off tracker's toe-force law (TakeoffPlan.drive) drives a friction run: with mu
+    large it is track_takeoff's bilateral run to round-off; with mu = 0.8 the toes slide."""
+    from flexspine._contact import simulate_contact
+    from flexspine.takeoff.track import _world
+
+    plan = setups[2]["plan"]
+    world, q, qd, rows = _world(plan, None, None, None, "prescribed")
+    ref = flexspine.track_takeoff(plan, flight=False).takeoff_trajectory
+    drive = plan.drive(25.0 ** 2, 2 * 25.0)
+    common = dict(t_end=float(plan.duration), dt=plan.dt, t0=0.0, constraints=rows[2:], torques=(None, None),
+                  stabilization=None, project=True, record_every=1, constraint_tol=1e-6, energy_tol=1e-2, drive=drive)
+    run = simulate_contact(world, q, qd, FrictionContact(("BL", "BR"), 1e3), **common)
+    assert len(run.contact_events) == 1 and len(run) == len(ref)
+    assert np.max(np.abs(run.q - ref.q)) < 1e-9                     # measured 1.5e-14
+    assert np.max(np.abs(run.u - ref.u)) < 1e-9 * np.max(np.abs(ref.u))
+    slid = simulate_contact(world, q, qd, FrictionContact(("BL", "BR"), 0.8), **common)
+    assert [e.kind for e in slid.contact_events][1] == "slip" and slid.slipped
+
+
 # ------------------------------------------------------------------ MuJoCo's thresholds
 @pytest.mark.parametrize("case", [1, 2, 3, 4])
 def test_mujoco_slide_thresholds_reproduced_within_0_03(setups, case):

@@ -153,7 +153,8 @@ class ContactTrajectory(Trajectory):
 
 def simulate_contact(robot: Any, q0: Any, qd0: Any, contact: FrictionContact, *, t_end: float, dt: float,
                      t0: float, constraints: Sequence[Any], torques: Any, stabilization: Optional[float],
-                     project: bool, record_every: int, constraint_tol: float, energy_tol: float) -> ContactTrajectory:
+                     project: bool, record_every: int, constraint_tol: float, energy_tol: float,
+                     drive: Optional[tuple] = None) -> ContactTrajectory:
     """The run of :meth:`flexspine.Robot.simulate` with ``contact=`` (arguments validated there).
 
     Parameters
@@ -168,6 +169,9 @@ def simulate_contact(robot: Any, q0: Any, qd0: Any, contact: FrictionContact, *,
         The rows held throughout (validated).
     torques : tuple
         ``(times, values)`` or ``(None, None)``.
+    drive : tuple, optional
+        Instead of ``torques``: a toe-force law's drive spec (``TakeoffPlan.drive(kp, kd)``),
+        evaluated at every RK4 stage as if every contact toe were held where it is.
 
     Returns
     -------
@@ -179,7 +183,7 @@ def simulate_contact(robot: Any, q0: Any, qd0: Any, contact: FrictionContact, *,
     times, values = torques
     d = _core.simulate_friction(robot._model, list(q0), list(qd0), specs(constraints), list(contact.toe_indices),
                                 contact.mu, times, values, t0, t_end, dt, stabilization, record_every, project,
-                                constraint_tol, energy_tol, int(contact.max_events))
+                                constraint_tol, energy_tol, int(contact.max_events), drive)
     events = tuple(ContactEvent(float(e["t"]), e["kind"], e["toe"], tuple(e["before"]), tuple(e["after"]),
                                 float(e["impact_loss"]), np.asarray(e["impulses"])) for e in d["events"])
     return ContactTrajectory(

@@ -196,6 +196,7 @@ def simulate_friction(
     constraint_tol: float = 1e-6,
     energy_tol: float = 1e-2,
     max_events: int = 1000,
+    drive: Optional[Tuple[Any, ...]] = None,
 ) -> Dict[str, Any]: ...
 def contact_modes(
     model: Model,

@@ -259,6 +259,8 @@ impl ContactState {
 pub struct ContactEval {
     /// Accelerations.
     pub qdd: VecQ,
+    /// The joint torques of the evaluation.
+    pub u: VecU,
     /// Multipliers of the rows of the base constraint set (first `nb`).
     pub base: VecQ,
     /// Number of base rows.
@@ -308,6 +310,9 @@ pub struct Solver<'a> {
     rows: ConstraintRows,
     force_tol: f64,
     acc_tol: f64,
+    /// A generalised torque on the spine row (a toe-force law's spine servo) added to every
+    /// evaluation \[N m\].
+    pub spine: f64,
 }
 
 #[allow(clippy::too_many_arguments)] // the fields of the error
@@ -403,6 +408,7 @@ impl<'a> Solver<'a> {
             rows: ConstraintRows::default(),
             force_tol: FORCE_TOLERANCE * weight,
             acc_tol: ACCELERATION_TOLERANCE * model.params.g.abs().max(1.0),
+            spine: 0.0,
         })
     }
 
@@ -534,7 +540,8 @@ impl<'a> Solver<'a> {
         h: VecQ,
     ) -> Result<ContactEval> {
         let s = self.system(cs)?;
-        let tau = generalized_torque(u);
+        let mut tau = generalized_torque(u);
+        tau[3] += self.spine;
         let mut qdd = tau - h;
         solve_in_place(&self.ldl, &mut qdd);
         let mut lam = VecQ::zeros();
@@ -574,6 +581,7 @@ impl<'a> Solver<'a> {
         for k in 0..NU {
             power += u[k] * qd[4 + k];
         }
+        power += self.spine * qd[3];
         for k in 0..s.n {
             power += lam[k] * s.w.row(k).dot(&qd.transpose());
         }
@@ -583,6 +591,7 @@ impl<'a> Solver<'a> {
         base.rows_mut(0, nb).copy_from(&lam.rows(0, nb));
         Ok(ContactEval {
             qdd,
+            u: *u,
             base,
             nb,
             force,
@@ -1321,17 +1330,42 @@ fn arm(v: &mut [f64; NW]) {
 struct Run<'a> {
     solver: Solver<'a>,
     torques: &'a Torques,
+    /// Scratch space of a toe-force law.
+    ws: crate::forward_dynamics::Workspace,
     project: bool,
     tol: f64,
 }
 
 impl Run<'_> {
-    fn u(&self, t: f64) -> VecU {
-        self.torques.at(t)
+    /// The joint torques at `(t, q, qd)` (and the spine servo's torque, set on the solver):
+    /// a function of time, or a toe-force law evaluated as if every contact toe were held
+    /// where it is (the law's own model of the stance).
+    fn controls(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<VecU> {
+        self.solver.spine = 0.0;
+        let Torques::ToeForce(law) = self.torques else {
+            return Ok(self.torques.at(t));
+        };
+        let model = self.solver.model;
+        let kin = Kinematics::at(model, q);
+        let mut items: Vec<crate::constraints::Constraint> = Vec::with_capacity(NQ);
+        for k in 0..NTOE {
+            if self.solver.contact.toes[k] {
+                items.push(crate::constraints::Constraint::Toe {
+                    toe: k,
+                    point: kin.toe[k],
+                });
+            }
+        }
+        items.extend(self.solver.base.items().iter().cloned());
+        let set = ConstraintSet::new(items)?;
+        let (u, spine, _) =
+            law.evaluate_driven(model, &set, t, q, qd, self.solver.w, &mut self.ws)?;
+        self.solver.spine = spine;
+        Ok(u)
     }
 
     fn eval(&mut self, t: f64, q: &VecQ, qd: &VecQ, cs: &ContactState) -> Result<ContactEval> {
-        let u = self.u(t);
+        let u = self.controls(t, q, qd)?;
         self.solver.eval(t, q, qd, &u, cs)
     }
 
@@ -1433,13 +1467,13 @@ struct Recorder {
 }
 
 impl Recorder {
-    fn push(&mut self, t: f64, q: &VecQ, qd: &VecQ, u: &VecU, cs: &ContactState, ev: &ContactEval) {
+    fn push(&mut self, t: f64, q: &VecQ, qd: &VecQ, cs: &ContactState, ev: &ContactEval) {
         let tr = &mut self.tr;
         tr.t.push(t);
         tr.q.extend_from_slice(q.as_slice());
         tr.qd.extend_from_slice(qd.as_slice());
         tr.qdd.extend_from_slice(ev.qdd.as_slice());
-        tr.u.extend_from_slice(u.as_slice());
+        tr.u.extend_from_slice(ev.u.as_slice());
         for k in 0..NTOE {
             tr.forces.push(ev.force[k].x);
             tr.forces.push(ev.force[k].y);
@@ -1521,11 +1555,12 @@ pub fn simulate_friction(
     check_finite("qd0", qd0.as_slice())?;
     if !matches!(
         torques,
-        Torques::Zero | Torques::Constant(_) | Torques::Table { .. }
+        Torques::Zero | Torques::Constant(_) | Torques::Table { .. } | Torques::ToeForce(_)
     ) {
         return Err(Error::arg(
             "torques",
-            "a run with friction contact takes torques that are a function of time (none, a constant, a time table)",
+            "a run with friction contact takes torques that are a function of time (none, a constant, a time \
+             table) or a toe-force law",
         )
         .into());
     }
@@ -1571,6 +1606,7 @@ pub fn simulate_friction(
     let mut run = Run {
         solver: Solver::new(model, base, contact, w)?,
         torques,
+        ws: crate::forward_dynamics::Workspace::default(),
         project: opts.project,
         tol,
     };
@@ -1609,7 +1645,7 @@ pub fn simulate_friction(
         start.impact_loss = loss;
         start.impulses = imp;
     }
-    let u0 = run.u(t);
+    let u0 = run.controls(t, &q, &qd)?;
     let group = run
         .solver
         .select_group(t, &q, &qd, &u0, &cs, None, y_tol.max(tol))?;
@@ -1621,7 +1657,7 @@ pub fn simulate_friction(
     let mut ev = run.eval(t, &q, &qd, &cs)?;
     start.after = cs.modes;
     rec.tr.events.push(start);
-    rec.push(t, &q, &qd, &u0, &cs, &ev);
+    rec.push(t, &q, &qd, &cs, &ev);
     let mut book = Book::new(&ev, opts.energy_tolerance);
     let rise = |armed: &mut [bool; NTOE], cs: &ContactState, ev: &ContactEval| {
         for k in 0..NTOE {
@@ -1644,8 +1680,7 @@ pub fn simulate_friction(
             rise(&mut armed, &cs, &ev);
             vals = watch_values(&cs, &ev, contact, &armed);
             if k % opts.record_every == 0 || k == n_steps {
-                let u = run.u(t);
-                rec.push(t, &q, &qd, &u, &cs, &ev);
+                rec.push(t, &q, &qd, &cs, &ev);
             }
             continue;
         };
@@ -1666,8 +1701,7 @@ pub fn simulate_friction(
         book.step(t + s, s, &ee)?;
         t += s;
         (q, qd) = (qe, ve);
-        let u = run.u(t);
-        rec.push(t, &q, &qd, &u, &cs, &ee);
+        rec.push(t, &q, &qd, &cs, &ee);
         n_events += 1;
         if n_events > max_events {
             return Err(contact_error(
@@ -1711,6 +1745,7 @@ pub fn simulate_friction(
         } else {
             Some((toe, old))
         };
+        let u = run.controls(t, &q, &qd)?;
         let group = run
             .solver
             .select_group(t, &q, &qd, &u, &cs, exclude, y_tol)?;
@@ -1721,7 +1756,7 @@ pub fn simulate_friction(
         ev = run.eval(t, &q, &qd, &cs)?;
         event.after = cs.modes;
         rec.tr.events.push(event);
-        rec.push(t, &q, &qd, &u, &cs, &ev);
+        rec.push(t, &q, &qd, &cs, &ev);
         book = Book::new(&ev, opts.energy_tolerance);
         rise(&mut armed, &cs, &ev);
         vals = watch_values(&cs, &ev, contact, &armed);

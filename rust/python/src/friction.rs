@@ -16,7 +16,7 @@ use pyo3::types::{PyDict, PyList};
 
 use crate::convert::to_numpy;
 use crate::errors::{arg_error, guarded, to_py, SimulationError};
-use crate::{parse_constraints, parse_torques, PyModel};
+use crate::{parse_constraints, parse_drive, parse_torques, PyModel};
 
 create_exception!(
     _core,
@@ -82,19 +82,20 @@ fn parse_modes(modes: Option<Vec<String>>, points: Option<Vec<f64>>) -> PyResult
             ));
         }
         for (k, name) in m.iter().enumerate() {
-            cs.modes[k] =
-                match name.as_str() {
-                    "free" => Mode::Free,
-                    "stick" => Mode::Stick,
-                    "slip+" => Mode::SlipForward,
-                    "slip-" => Mode::SlipBackward,
-                    other => return Err(arg_error(
+            cs.modes[k] = match name.as_str() {
+                "free" => Mode::Free,
+                "stick" => Mode::Stick,
+                "slip+" => Mode::SlipForward,
+                "slip-" => Mode::SlipBackward,
+                other => {
+                    return Err(arg_error(
                         "modes",
                         format!(
                             "entry {k} is {other:?}; modes are 'free', 'stick', 'slip+', 'slip-'"
                         ),
-                    )),
-                };
+                    ))
+                }
+            };
         }
     }
     if let Some(p) = points {
@@ -119,11 +120,12 @@ fn vec12(name: &str, v: Vec<f64>) -> PyResult<VecQ> {
     Ok(VecQ::from_column_slice(&v))
 }
 
-/// A run with friction contact; a dict of arrays (`t`, `q`, `qd`, `qdd`, `u`, `forces`
+/// A run with friction contact (torques a time table, or a toe-force `drive` spec as
+/// `Model.simulate_driven` takes it); a dict of arrays (`t`, `q`, `qd`, `qdd`, `u`, `forces`
 /// (n, 4, 2), `modes` (n, 4) codes 0 free / 1 stick / 2 slip+ / 3 slip-, `base` (n, nb),
 /// `events` (a list of dicts), `h`).
 #[pyfunction]
-#[pyo3(signature = (model, q0, qd0, constraints, toes, mu, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, record_every=1, project=true, constraint_tol=1e-6, energy_tol=1e-2, max_events=1000))]
+#[pyo3(signature = (model, q0, qd0, constraints, toes, mu, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, record_every=1, project=true, constraint_tol=1e-6, energy_tol=1e-2, max_events=1000, drive=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_friction<'py>(
     py: Python<'py>,
@@ -144,10 +146,22 @@ pub fn simulate_friction<'py>(
     constraint_tol: f64,
     energy_tol: f64,
     max_events: usize,
+    drive: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     guarded(|| {
         let set = parse_constraints(constraints)?;
-        let torques = parse_torques(torque_times, torque_values)?;
+        let torques = match drive {
+            None => parse_torques(torque_times, torque_values)?,
+            Some(d) => {
+                if torque_times.is_some() || torque_values.is_some() {
+                    return Err(arg_error(
+                        "drive",
+                        "give a torque table or a drive, not both",
+                    ));
+                }
+                parse_drive(d)?
+            }
+        };
         let contact = parse_contact(toes, mu)?;
         let (q0, qd0) = (vec12("q0", q0)?, vec12("qd0", qd0)?);
         let opts = SimOptions {
