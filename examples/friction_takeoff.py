@@ -185,6 +185,8 @@ def report(cases: Sequence[int], dt: float, mujoco: bool = False) -> str:
         mu_star, _ = slide_threshold(setup, dt=dt)
         run = run_with_friction(setup, 0.8, dt)
         slip = run.first_event("slip")
+        if slip is not None and slip.t > float(setup["plan"].duration) - 1e-6:
+            slip = None     # in the last microsecond, where the force is the torque table's round-off
         cross = plan_ratio_crossing(setup, 0.8)
         if mujoco:
             a, b = mujoco_threshold(c, mu_star - 0.1, mu_star + 0.1, dt=dt)
