@@ -12,6 +12,7 @@ import pytest
 
 import flexspine as fs
 from flexspine import JointLock, JointTrajectory, ToeContact
+from flexspine.stance import Servo, stance_drive
 
 RTOL = 1e-6
 PARAMS = fs._core.PARAMETER_NAMES
@@ -284,12 +285,14 @@ def test_bad_arguments_raise_value_errors_naming_them(robot):
         robot.simulate_sensitivities(np.zeros((2, 11)), np.zeros((2, 11)), **kw)
     with pytest.raises(ValueError, match="dt"):
         robot.simulate_sensitivities(q0, qd0, **{**kw, "dt": -1.0})
-    held = takeoff(robot)
-    tab = JointTrajectory.table(3, t=np.array([0.0, 1.0]), angle=np.array([held[0][3]] * 2), rate=np.zeros(2))
-    cons = list(held[2]["constraints"])
-    cons[2] = tab
-    with pytest.raises(ValueError, match="constraints"):
-        robot.simulate_sensitivities(held[0], held[1], **{**held[2], "constraints": cons})
+    with pytest.raises(ValueError, match="torques"):
+        robot.simulate_sensitivities(q0, qd0, **{**kw, "torques": ("bogus", np.zeros((1, 8)))})
+    with pytest.raises(ValueError, match="torques"):                 # a per-stage table of the wrong length
+        robot.simulate_sensitivities(q0, qd0, **{**kw, "torques": ("stages", np.zeros((3, 8)))})
+    with pytest.raises(ValueError, match="record_every"):
+        robot.simulate(q0, qd0, record_every=2, sensitivities=("x0",), **kw)
+    with pytest.raises(ValueError, match="limits"):
+        robot.simulate(q0, qd0, limits=robot.limits, sensitivities=True, **kw)
 
 
 def test_a_run_that_leaves_the_model_is_marked_infeasible(robot):
@@ -410,3 +413,249 @@ def test_impact_derivatives_match_central_differences_of_the_impact(robot):
     assert stacked[0].shape == (2, 12, 12) and np.array_equal(stacked[1][0], dv_dqd)
     with pytest.raises(fs.ConstraintError):
         robot.impact_derivatives(q + 0.01, qd, cons)          # q off the held toe's point
+
+
+# ------------------------------------------------------------------ drives and tabulated joint paths
+def fd_columns(final, n, h):
+    """Central differences of ``final(k, d)`` (the final state with direction k moved by d)."""
+    return np.array([(final(k, h) - final(k, -h)) / (2 * h) for k in range(n)]).T
+
+
+def law_takeoff(robot):
+    """The planner's drive: hind toes held under the toe-force law (CoM feedback on a
+    reference that is not the robot's own start), front legs locked, a harmonic spine."""
+    q0 = stance_pose(robot)
+    p = robot.toe_positions(q0)
+    cons = [ToeContact("BL", p[2]), ToeContact("BR", p[3])] + [JointLock(k, q0[k]) for k in range(4, 8)]
+    cons.append(JointTrajectory.harmonic(3, offset=q0[3] + 0.02, amplitude=-0.02, omega=12.0, phase=0.0))
+    m, g = robot.total_mass, robot.g
+    force = (9.0, [[150.0, 1.2 * m * g], [20.0, -30.0]], [[0.0, 0.0], [10.0, 5.0]])
+    drive = stance_drive(force, robot.com(q0) + np.array([0.003, -0.002]), [0.02, 0.0], 1.02 * m, g,
+                         stance=("BL", "BR"), kp=400.0, kd=30.0)
+    kw = dict(t_end=0.08, dt=2.1e-3, constraints=cons, torques=drive, constraint_tol=1e-3, energy_tol=np.inf)
+    return q0, np.zeros(12), kw
+
+
+def moved_drive(drive, block, k, d):
+    dr = list(drive)
+    sn, cs = np.array(dr[2], float), np.array(dr[3], float)
+    r0, v0 = np.array(dr[4], float), np.array(dr[5], float)
+    {"law_sin": sn, "law_cos": cs, "law_r0": r0, "law_v0": v0}.get(block, np.zeros(2)).flat[k] += d
+    dr[2], dr[3], dr[4], dr[5] = sn, cs, r0, v0
+    if block == "law_gains":
+        dr[8 + k] += d
+    return tuple(dr)
+
+
+def final_of(robot, q0, qd0, kw):
+    def final(**over):
+        return robot.simulate_sensitivities(q0, qd0, wrt=(), **{**kw, **over}).x
+    return final
+
+
+def central_t_end(final, t_end, h=1e-5):
+    """d final / d t_end by central differences (the runs keep their number of steps:
+    (t_end +- h) / dt stays off an integer, and no stage time crosses a table's knot)."""
+    return (final(t_end=t_end + h) - final(t_end=t_end - h)) / (2 * h)
+
+
+def test_a_takeoff_under_the_toe_force_law_matches_central_differences(robot):
+    q0, qd0, kw = law_takeoff(robot)
+    tr, s = robot.simulate(q0, qd0, sensitivities=True, **kw)
+    assert np.array_equal(s.x, np.concatenate([tr.q[-1], tr.qd[-1]]))       # the replay is the run, to the bit
+    assert np.allclose(tr.toe_forces[-1, 2:].sum(axis=0), tr.toe_forces[-1, 2] * 2)
+    final = final_of(robot, q0, qd0, kw)
+    h = 1e-6
+
+    def x0(k, d):
+        e = np.zeros(24)
+        e[k] = d
+        return robot.simulate_sensitivities(q0 + e[:12], qd0 + e[12:], wrt=(), **kw).x
+    assert rel(s.dx["x0"], fd_columns(x0, 24, h)) <= RTOL
+    drive = kw["torques"]
+    for block, n, step in (("law_sin", 4, 1e-4), ("law_cos", 4, 1e-4), ("law_r0", 2, 1e-6), ("law_v0", 2, 1e-6),
+                           ("law_gains", 2, 1e-4)):
+        fd = fd_columns(lambda k, d: final(torques=moved_drive(drive, block, k, d)), n, step)
+        assert rel(s.dx[block].reshape(24, n), fd) <= RTOL, block
+    p = robot.to_dict()
+
+    def param(k, d):
+        name = PARAMS[k]
+        step = 1e-6 * max(1.0, abs(p[name]))
+        return robot.replace(**{name: p[name] + d * step}).simulate_sensitivities(q0, qd0, wrt=(), **kw).x / step
+    assert rel(s.dx["params"], fd_columns(param, 18, 1.0)) <= RTOL
+    cons = kw["constraints"]
+
+    def point(k, d):
+        i, a = divmod(k, 2)
+        pt = np.array(cons[i].point, float)
+        pt[a] += d
+        return final(constraints=cons[:i] + [ToeContact(cons[i].toe, pt)] + cons[i + 1:])
+    assert rel(s.dx["points"].reshape(24, 4), fd_columns(point, 4, h)) <= RTOL
+    assert rel(s.dx["t_end"], central_t_end(final, kw["t_end"])) <= RTOL
+
+
+def swing_rows(q, qd, dofs, t1, span):
+    """Tabulated joint paths from (q, qd) at t = 0 to a bent pose at t1, held after: the
+    stride's swing legs (a knot inside the run)."""
+    out = []
+    for j in dofs:
+        out.append(JointTrajectory.table(j, [0.0, t1, t1 + span], [q[j], q[j] + 0.15, q[j] + 0.1],
+                                         [qd[j], 0.5, 0.0]))
+    return out
+
+
+def test_a_stride_stance_with_swing_paths_and_servos_matches_central_differences(robot):
+    """The front pair under the toe-force law, the BR leg on tabulated joint paths (a knot
+    inside the run), the BL leg and the spine on PD servos, a feed-forward table."""
+    q0 = np.array([0, .5, -0.05, 0.2, 10 * np.pi / 9, 7 * np.pi / 9, 10 * np.pi / 9, 7 * np.pi / 9,
+                   -1.9, -0.8, -1.9, -0.8])
+    q0[1] -= robot.toe_positions(q0)[0, 1]
+    qd0 = np.zeros(12)
+    qd0[[10, 11]] = [0.4, -0.3]
+    P = robot.toe_positions(q0)
+    cons = [ToeContact("FL", P[0]), ToeContact("FR", P[1])] + swing_rows(q0, qd0, (10, 11), 0.031, 0.2)
+    servos = [Servo(JointTrajectory.harmonic(3, offset=0.2, amplitude=0.05, omega=10.0), 80.0, 4.0),
+              Servo.hold(8, q0[8] + 0.05, 300.0, 10.0), Servo.hold(9, q0[9], 200.0, 8.0)]
+    ff = (np.array([0.0, 0.023, 0.1]), np.array([[0, 0, 0, 0, 1.0, -2.0, 0, 0], [0, 0, 0, 0, 3.0, 1.0, 0, 0],
+                                                  [0, 0, 0, 0, -1.0, 0.5, 0, 0]]))
+    m, g = robot.total_mass, robot.g
+    drive = stance_drive((8.0, [[-60.0, 1.1 * m * g]], [[5.0, 0.0]]), robot.com(q0), [0.1, 0.0], m, g,
+                         stance=("FL", "FR"), kp=100.0, kd=20.0, servos=servos, feedforward=ff)
+    kw = dict(t_end=0.06, dt=1.6e-3, constraints=cons, torques=drive, constraint_tol=1e-3, energy_tol=np.inf)
+    s = robot.simulate_sensitivities(q0, qd0, wrt=("x0", "torques", "targets", "t_end"), **kw)
+    assert s.dx["torques"].shape == (24, 3, 8) and s.dx["targets"].shape == (24, 12)
+    final = final_of(robot, q0, qd0, kw)
+
+    def x0(k, d):
+        e = np.zeros(24)
+        e[k] = d
+        return robot.simulate_sensitivities(q0 + e[:12], qd0 + e[12:], wrt=(), **kw).x
+    assert rel(s.dx["x0"], fd_columns(x0, 24, 1e-6)) <= RTOL
+
+    def ff_entry(k, d):                               # the BL, BR columns (the stance legs' are the law's own)
+        v = ff[1].copy()
+        v[k // 4, 4 + k % 4] += d
+        return final(torques=stance_drive((8.0, [[-60.0, 1.1 * m * g]], [[5.0, 0.0]]), robot.com(q0), [0.1, 0.0],
+                                          m, g, stance=("FL", "FR"), kp=100.0, kd=20.0, servos=servos,
+                                          feedforward=(ff[0], v)))
+    fd = fd_columns(ff_entry, 12, 1e-5).reshape(24, 3, 4)
+    assert rel(s.dx["torques"][:, :, 4:], fd) <= RTOL
+    assert np.abs(s.dx["torques"][:, :, :4]).max() <= 1e-9 * np.abs(fd).max()
+
+    def knot(k, d):
+        i, rest = divmod(k, 6)
+        c = cons[2 + i]
+        t, y, yd = (np.array(v, float) for v in c.params)
+        (y if rest < 3 else yd)[rest % 3] += d
+        return final(constraints=cons[:2 + i] + [JointTrajectory.table(c.joint, t, y, yd)] + cons[3 + i:])
+    assert rel(s.dx["targets"], fd_columns(knot, 12, 1e-6)) <= RTOL
+    assert rel(s.dx["t_end"], central_t_end(final, kw["t_end"])) <= RTOL
+
+
+def test_a_flight_on_tabulated_swing_paths_through_touchdown_and_impact(robot):
+    q0, qd0, kw = flight(robot)
+    cons = swing_rows(q0, qd0, (8, 9), 0.04, 0.3)
+    kw = {**kw, "constraints": cons, "constraint_tol": 1e-3}
+    s = robot.simulate_sensitivities(q0, qd0, impact=True, wrt=("x0", "targets", "t_end"), **kw)
+    assert s.event == "touchdown" and s.event_time > 0.04          # the run crosses the inner knot
+    fd = central(robot, q0, qd0, kw, impact=True, blocks=("x0", "t_end"), eps=1e-5)
+
+    def knot(k, d):
+        i, rest = divmod(k, 6)
+        c = cons[i]
+        t, y, yd = (np.array(v, float) for v in c.params)
+        (y if rest < 3 else yd)[rest % 3] += d
+        moved = cons[:i] + [JointTrajectory.table(c.joint, t, y, yd)] + cons[i + 1:]
+        tr = robot.simulate(q0, qd0, **{**kw, "constraints": moved})
+        toe = fs.constraints.toe_index(tr.event_toe)
+        landed = moved + [ToeContact(tr.event_toe, robot.toe_positions(tr.q[-1])[toe])]
+        ve = robot.impact(tr.q[-1], tr.qd[-1], landed, t=tr.event_time, tolerance=1e-3)
+        return np.concatenate([tr.q[-1], ve, [tr.event_time]])
+    both = fd_columns(knot, 12, 1e-6)
+    fd["targets"] = (both[:24], both[24])
+    check(s, fd, floors={"t_end": 1e-3})
+
+
+def test_a_per_stage_torque_table_replays_the_law_and_its_derivatives(robot):
+    """The take-off law's torques of every evaluation (stage_u) replayed open loop: the same
+    run, and the derivative along the stage table against central differences along a few
+    random directions of the (1 + 4 n) x 8 table."""
+    q0, qd0, kw = law_takeoff(robot)
+    tr, law = robot.simulate(q0, qd0, sensitivities=("x0",), **kw)
+    stages = tr.stage_u
+    kw2 = {**kw, "torques": ("stages", stages)}
+    tr2, s = robot.simulate(q0, qd0, sensitivities=("x0", "torques"), **kw2)
+    assert s.dx["torques"].shape == (24,) + stages.shape
+    assert np.allclose(s.x, law.x, rtol=0, atol=1e-9)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        e = rng.standard_normal(stages.shape)
+        h = 1e-4
+        fd = (final_of(robot, q0, qd0, kw2)(torques=("stages", stages + h * e))
+              - final_of(robot, q0, qd0, kw2)(torques=("stages", stages - h * e))) / (2 * h)
+        assert rel(np.tensordot(s.dx["torques"], e, axes=2), fd) <= RTOL
+    # open loop, the start state moves the run differently than under the feedback law
+    assert rel(s.dx["x0"], law.dx["x0"]) > 1e-3
+
+
+def test_the_law_run_maps_constraint_preserving_perturbations_to_constraint_preserving_ones(robot):
+    q0, qd0, kw = law_takeoff(robot)
+    kw = {**kw, "dt": 5e-4, "t_end": 0.04}
+    s = robot.simulate_sensitivities(q0, qd0, wrt=("x0",), **kw)
+    cons = kw["constraints"][:-1]                  # the rows of the toes and locks (the spine path moves in t)
+    c0 = linearised_constraints(robot, cons, q0, qd0)
+    c1 = linearised_constraints(robot, cons, s.q, s.qd)
+    _, sv, vt = np.linalg.svd(c0)
+    tangent = vt[len(sv[sv > 1e-9 * sv[0]]):].T
+    image = s.dx["x0"] @ tangent
+    worst = np.abs(c1 @ image).max(axis=0) / (np.linalg.norm(c1, 2) * np.linalg.norm(image, axis=0))
+    assert worst.max() <= 1e-9, worst.max()
+
+
+# ------------------------------------------------------------------ the take-off plan
+def test_takeoff_plan_sensitivities_match_central_differences_of_replanned_takeoffs():
+    """d(v_G(LO), theta_LA)/d(c, impulses, spine law) of a plan (Table 5's first case, a
+    harmonic spine law) against central differences of re-planned take-offs: the back legs
+    placed again on the moved toe, the force fitted again to the moved impulses, the moved
+    spine law (the start state projected onto it), the same RK4 step, the lift-off lock."""
+    from flexspine.paper import rigid_flight, table5
+    from flexspine.paper.spine import flexible_start
+    from flexspine.takeoff.forces import planned_force
+    from flexspine.takeoff.liftoff import lock_at_liftoff
+    from flexspine.takeoff.pose import place_back_legs
+    from flexspine.takeoff.sensitivity import takeoff_sensitivities
+
+    rf = rigid_flight(table5()[0])
+    start = flexible_start(rf, None)
+    T = rf.T_TO
+    law = JointTrajectory.harmonic(3, offset=start.q[3] - 0.04, amplitude=0.04, omega=np.pi / T, phase=0.0)
+    plan = fs.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=T, frequency=rf.f, toe=0.16, spine=law)
+    s = takeoff_sensitivities(plan)
+    assert np.allclose(s.v_G, plan.liftoff.v_G, rtol=0, atol=1e-9) and abs(s.theta_LA - plan.liftoff.theta_LA) < 1e-9
+    robot, f = plan.robot, plan.planned.omega / (2 * np.pi)
+
+    def outcome(c, impulse, spine=law):
+        q0, qd0 = place_back_legs(robot, plan.q0, plan.qd0, c, plan.knee)
+        omega, sin, cos = planned_force(plan.force_shape, f, T, impulse).spec()
+        drive = ("toe_force", omega, sin, cos, robot.com(q0).tolist(), robot.com_velocity(q0, qd0).tolist(),
+                 robot.total_mass, float(robot.g), 0.0, 0.0)
+        rows = [ToeContact("BL", (c, 0.0)), ToeContact("BR", (c, 0.0))] + list(plan.constraints[2:-1]) + [spine]
+        run = robot.simulate_sensitivities(q0, qd0, t_end=T, dt=plan.dt, constraints=rows, torques=drive, wrt=(),
+                                           constraint_tol=1e-3)
+        lo = lock_at_liftoff(robot, T, run.q, run.qd, plan.flight_time)
+        return np.array([lo.v_G[0], lo.v_G[1], lo.theta_LA])
+
+    c, imp = plan.c, np.asarray(plan.planned.impulse, dtype=float)
+    h = 1e-6
+    assert rel(s.d["c"], (outcome(c + h, imp) - outcome(c - h, imp)) / (2 * h)) <= RTOL
+    fd = np.array([(outcome(c, imp + e) - outcome(c, imp - e)) / 2e-4 for e in 1e-4 * np.eye(2)]).T
+    assert rel(s.d["impulse"], fd) <= RTOL
+
+    def moved(k, d):
+        p = list(law.params)
+        p[k] += d
+        return JointTrajectory.harmonic(3, offset=p[0], amplitude=p[1], omega=p[2], phase=p[3])
+    fd = np.array([(outcome(c, imp, moved(k, h)) - outcome(c, imp, moved(k, -h))) / (2 * h) for k in range(4)]).T
+    assert s.d["spine"].shape == (3, 4) and rel(s.d["spine"], fd) <= RTOL
+    assert s.d["flight_time"][2] == plan.liftoff.omega

@@ -4,13 +4,13 @@ Use :class:`flexspine.Robot`; ``Model`` is its engine. Every state method takes 
 state (``(12,)``) or a stack (``(N, 12)``) of C-contiguous float64 arrays.
 """
 
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
 from typing_extensions import final
 
-__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives", "ContactError", "simulate_friction", "contact_modes", "friction_impact"]
+__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives", "liftoff_derivatives", "toe_velocity_derivative", "com_derivatives", "ContactError", "simulate_friction", "contact_modes", "friction_impact"]
 
 __version__: str
 NQ: int
@@ -41,9 +41,12 @@ class Model:
         m_bB: float, m_bF: float, m1: float, m2: float, l_bB: float, l_bF: float,
         l1: float, l2: float, g: float, k_s: float, c_bB: float, c_bF: float,
         c1: float, c2: float, J_bB: float, J_bF: float, J1: float, J2: float,
+        armature: Optional[Sequence[float]] = None,
     ) -> "Model": ...
     @property
     def total_mass(self) -> float: ...
+    @property
+    def armature(self) -> List[float]: ...
     def mass_matrix(self, q: _Array, out: Optional[_Array] = None) -> _Array: ...
     def coriolis(self, q: _Array, qd: _Array, out: Optional[_Array] = None) -> _Array: ...
     def gravity(self, q: _Array, out: Optional[_Array] = None) -> _Array: ...
@@ -58,22 +61,23 @@ class Model:
         self, q: _Array, qd: _Array, u: _Array, toe_forces: Optional[_Array] = None, out: Optional[_Array] = None
     ) -> _Array: ...
     def inverse_dynamics_derivatives(
-        self, q: _Array, qd: _Array, qdd: _Array, toe_forces: Optional[_Array] = None
+        self, q: _Array, qd: _Array, qdd: _Array, toe_forces: Optional[_Array] = None, out: Any = None
     ) -> Tuple[_Array, _Array, _Array]: ...
     def forward_dynamics_derivatives(
-        self, q: _Array, qd: _Array, u: _Array, toe_forces: Optional[_Array] = None
+        self, q: _Array, qd: _Array, u: _Array, toe_forces: Optional[_Array] = None, out: Any = None
     ) -> Tuple[_Array, _Array, _Array]: ...
     def parameter_derivatives(
-        self, forward: bool, q: _Array, qd: _Array, x: _Array, toe_forces: Optional[_Array] = None
+        self, forward: bool, q: _Array, qd: _Array, x: _Array, toe_forces: Optional[_Array] = None,
+        out: Any = None,
     ) -> _Array: ...
-    def mass_matrix_derivative(self, q: _Array, v: _Array) -> _Array: ...
+    def mass_matrix_derivative(self, q: _Array, v: _Array, out: Any = None) -> _Array: ...
     def constrained_dynamics_parameter_derivatives(
         self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,
-        stabilization: float = 0.0, tolerance: float = 1e-6,
+        stabilization: float = 0.0, tolerance: float = 1e-6, out: Any = None,
     ) -> Tuple[_Array, _Array]: ...
     def constrained_dynamics_derivatives(
         self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,
-        stabilization: float = 0.0, tolerance: float = 1e-6,
+        stabilization: float = 0.0, tolerance: float = 1e-6, out: Any = None,
     ) -> Tuple[_Array, _Array, _Array, _Array, _Array, _Array]: ...
     def constrained_dynamics(
         self, q: _Array, qd: _Array, u: _Array, constraints: Sequence[tuple], t: float = 0.0,
@@ -115,8 +119,13 @@ class Model:
         dt: float,
         stabilization: Optional[float] = None,
         project: bool = True,
+        motors: Optional[Sequence[Optional[Tuple[float, float, Optional[float]]]]] = None,
     ) -> dict[str, Any]:
         """One phase under ``drive`` (no events); the dict has ``stage_u`` too.
+
+        With ``motors`` (eight entries as in ``simulate``) every evaluation clips the
+        torques to the envelopes; the dict then has ``u_demand``, ``saturated`` and
+        ``saturation_time``.
 
         ``drive`` is one of
 
@@ -167,7 +176,9 @@ def simulate_sensitivities(
     energy_tol: float = 1e-2,
     wrt: Optional[Sequence[str]] = None,
     impact: bool = False,
-) -> Union[Dict[str, Any], List[Dict[str, Any]]]: ...
+    drive: Optional[Tuple[Any, ...]] = None,
+    trajectory: bool = False,
+) -> Any: ...
 
 def impact_derivatives(
     model: Model,
@@ -222,3 +233,11 @@ def friction_impact(
     t: float = 0.0,
     y_tol: float = 1e-6,
 ) -> Tuple[_Array, List[str], _Array, float]: ...
+
+def liftoff_derivatives(
+    model: Model, q: _Array, qd: _Array, flight_time: float
+) -> Tuple[_Array, _Array, float, _Array, float]: ...
+
+def toe_velocity_derivative(model: Model, q: _Array, qd: _Array) -> _Array: ...
+
+def com_derivatives(model: Model, q: _Array, qd: _Array) -> Tuple[_Array, _Array]: ...

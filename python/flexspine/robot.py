@@ -71,8 +71,10 @@ class Robot:
         Joint ranges, motors and toe friction (docs/limits.md); None: no limits, which a
         robot made from its parameters alone has. ``Robot.bqr3()`` and robot files with a
         ``[limits]`` table carry theirs. Carried by ``replace`` and robot files, not
-        compared by ``==`` (compare ``a.limits == b.limits``): the dynamics M, C, G do not
-        depend on them. Nothing saturates or stops yet; :func:`flexspine.feasibility.check_feasibility`
+        compared by ``==`` (compare ``a.limits == b.limits``) except for the motors' rotor
+        inertias, which are dynamics: added to M's diagonal (:attr:`armature`, docs/limits.md
+        "Rotor inertia"), so two robots that differ in them differ. ``simulate(limits=...)``
+        applies the ranges and envelopes; :func:`flexspine.feasibility.check_feasibility`
         checks a run against them.
 
     Examples
@@ -106,6 +108,9 @@ class Robot:
     name: str = field(default="robot", compare=False)
     description: str = field(default="", repr=False, compare=False)
     limits: Optional[Limits] = field(default=None, repr=False, compare=False)
+    #: The nine joints' reflected rotor inertias [kg m^2] from ``limits`` (docs/limits.md,
+    #: "Rotor inertia"); they are dynamics, so they enter ``==``.
+    _armature: Tuple[float, ...] = field(default=(0.0,) * 9, init=False, repr=False, compare=True)
 
     def __post_init__(self) -> None:
         for key in ("name", "description"):
@@ -126,7 +131,13 @@ class Robot:
             object.__setattr__(self, c, length / 2 if cv is None else as_finite(c, cv))
             jv = getattr(self, j)
             object.__setattr__(self, j, mass * length * length / 12 if jv is None else as_finite(j, jv, positive=True))
-        model = _core.Model(**{k: getattr(self, k) for k in _PARAMETERS})
+        armature = (0.0,) * 9 if self.limits is None else tuple(float(a) for a in self.limits.rotor_inertia)
+        object.__setattr__(self, "_armature", armature)
+        params = {k: getattr(self, k) for k in _PARAMETERS}
+        if any(a != 0.0 for a in armature):
+            model = _core.Model(**params, armature=list(armature))
+        else:
+            model = _core.Model(**params)
         object.__setattr__(self, "_model", model)
 
     # ----------------------------------------------------------------- construction
@@ -396,6 +407,23 @@ class Robot:
         40.44
         """
         return self.m0 + 4 * (self.m1 + self.m2)
+
+    @property
+    def armature(self) -> np.ndarray:
+        """(12,) reflected rotor inertia of each coordinate [kg m^2], MuJoCo's ``armature``.
+
+        ``N^2 J_rotor`` of the motor of each joint (``robot.limits``,
+        :attr:`flexspine.limits.Motor.rotor_inertia`), 0 for the base coordinates, for a
+        passive joint and for a robot without limits. Added to the diagonal of M, so
+        inverse dynamics gains ``a_k qdd_k`` and the kinetic energy ``a_k qd_k^2 / 2``
+        (docs/limits.md, "Rotor inertia").
+
+        Examples
+        --------
+        >>> float(Robot.bqr3().armature.max())          # BQR3's default: no rotors (the paper's model)
+        0.0
+        """
+        return np.concatenate([np.zeros(3), np.asarray(self._armature, dtype=float)])
 
     @property
     def d_c(self) -> float:
@@ -1053,7 +1081,8 @@ class Robot:
         -------
         dict of str to float or ndarray
             ``translational``, ``rotational``, ``gravity``, ``spring`` [J]: floats for one state,
-            (N,) arrays for a stack.
+            (N,) arrays for a stack. ``rotational`` holds the rotors' ``a_k qd_k^2 / 2``
+            too (:attr:`armature`).
 
         Examples
         --------
@@ -1125,7 +1154,7 @@ class Robot:
                  stabilization: Optional[float] = None, project: bool = True, record_every: int = 1,
                  constraint_tol: float = CONSTRAINT_TOL, energy_tol: float = ENERGY_TOL,
                  limits: Optional[Limits] = None, apply_limits: Sequence[str] = ("stops", "torques"),
-                 held_stops: Optional[Mapping[Any, str]] = None, contact: Any = None):
+                 held_stops: Optional[Mapping[Any, str]] = None, contact: Any = None, sensitivities=None):
         """Fixed-step RK4 of the constrained system (docs/model.md section 5), from ``t0`` to ``t_end``.
 
         Parameters
@@ -1195,11 +1224,19 @@ class Robot:
             None; not with ``events``, ``limits`` or a ``ToeContact`` of the same toe. A
             contact problem without a unique answer (Painleve's paradox, chattering)
             raises :class:`flexspine.ContactError`.
+        sensitivities : True or sequence of str, optional
+            Also the exact derivatives of the run (:meth:`simulate_sensitivities`, the same
+            computation): True for every direction, or the directions of its ``wrt``. The
+            run is then recorded at every step (``record_every`` must be 1, no ``limits``),
+            and ``torques`` may also be a drive (per-stage torques or a toe-force law,
+            :func:`flexspine.stance.stance_drive`).
 
         Returns
         -------
         Trajectory or list of Trajectory
-            One per initial state.
+            One per initial state. With ``sensitivities``, the pair ``(trajectory,
+            RunSensitivities)`` (for a stack: the list of trajectories and the list of
+            records).
 
         Raises
         ------
@@ -1254,6 +1291,21 @@ class Robot:
         >>> sunk.event, sunk.feasible, sunk.infeasible_reason[:42]
         ('t_end', False, 'phase: toes FL, FR below the ground from t')
         """
+        if sensitivities is not None:
+            if contact is not None:
+                raise ValueError("sensitivities: a run with friction contact (contact=) is not differentiated (its "
+                                 "mode changes are not); simulate it without sensitivities")
+            if limits is not None or held_stops:
+                raise ValueError("sensitivities: joint stops and motor envelopes (limits=, held_stops=) are not "
+                                 "differentiated; simulate without them")
+            if record_every != 1:
+                raise ValueError(f"record_every must be 1 with sensitivities (the run is replayed step by step), "
+                                 f"got {record_every!r}")
+            wrt = DIRECTIONS if sensitivities is True else sensitivities
+            return self._simulate_with_sensitivities(
+                q0, qd0, t_end=t_end, dt=dt, t0=t0, constraints=constraints, torques=torques, events=events,
+                event_toes=event_toes, stabilization=stabilization, project=project, constraint_tol=constraint_tol,
+                energy_tol=energy_tol, wrt=wrt, impact=False)
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         times, values = _torque_table(torques)
         cons = as_constraint_list(constraints)
@@ -1266,6 +1318,9 @@ class Robot:
             from .limits_sim import core_limit_args
 
             limit_args, held = core_limit_args(limits, apply_limits, held_stops)
+            if tuple(float(a) for a in limits.rotor_inertia) != self._armature:
+                raise ValueError("limits: its motors' rotor inertias differ from the robot's (robot.armature[3:]); "
+                                 "the rotors are the robot's dynamics: simulate robot.replace(limits=...) instead")
         elif held_stops:
             raise ValueError("held_stops needs limits= (the ranges of the stops)")
         out = self._model.simulate(
@@ -1312,7 +1367,9 @@ class Robot:
     def simulate_many(self, runs: Sequence[Dict[str, Any]], *, dt: float = 1e-4, events: Sequence[str] = (),
                       event_toes: Sequence = ("FL", "FR", "BL", "BR"), stabilization: Optional[float] = None,
                       project: bool = True, record_every: int = 1, constraint_tol: float = CONSTRAINT_TOL,
-                      energy_tol: float = ENERGY_TOL, contact: Any = None) -> List[Trajectory]:
+                      energy_tol: float = ENERGY_TOL, limits: Optional[Limits] = None,
+                      apply_limits: Sequence[str] = ("stops", "torques"), contact: Any = None
+                      ) -> List[Trajectory]:
         """Independent simulations in parallel in Rust, each with its own constraints, torques, state and times.
 
         For parameter sweeps; the step, events and drift control are shared (see
@@ -1329,6 +1386,11 @@ class Robot:
             ``constraints`` (none) and ``torques`` (None).
         dt, events, event_toes, stabilization, project, record_every, constraint_tol, energy_tol : see :meth:`simulate`
             As in :meth:`simulate` (with its checks of every run).
+        limits, apply_limits : see :meth:`simulate`
+            With ``limits`` every run is :meth:`simulate` with them, one after the other
+            (the scalar integrator: stops are events, torques saturate), and returns a
+            :class:`flexspine.limits_sim.LimitedTrajectory`; chain a run through its stops
+            with :func:`flexspine.limits_sim.simulate_with_stops`.
         contact : FrictionContact, optional
             Unilateral Coulomb toes for every run, as in :meth:`simulate` (docs/contact.md);
             the runs are then simulated one after the other (each a ``ContactTrajectory``).
@@ -1355,9 +1417,17 @@ class Robot:
         >>> [round(float(tr.t[-1]), 6) for tr in robot.simulate_many(runs, dt=1e-3)]
         [0.01, 0.02]
         """
+        if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
+            raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
+        if contact is not None and limits is not None:
+            raise ValueError("contact and limits cannot be combined in one run (a friction run has no joint "
+                             "stops): give one of them")
+        if limits is not None:
+            return self._simulate_many_limited(list(runs), dict(
+                dt=dt, events=events, event_toes=event_toes, stabilization=stabilization, project=project,
+                record_every=record_every, constraint_tol=constraint_tol, energy_tol=energy_tol, limits=limits,
+                apply_limits=apply_limits))
         if contact is not None:
-            if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
-                raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
             out: List[Trajectory] = []
             for i, run in enumerate(runs):
                 if not isinstance(run, dict) or {"q0", "qd0", "t_end"} - set(run) or \
@@ -1375,8 +1445,6 @@ class Robot:
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
         packed, cons_per_run = [], []
-        if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
-            raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
         for i, run in enumerate(runs):
             if not isinstance(run, dict):
                 raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
@@ -1402,8 +1470,29 @@ class Robot:
             trajs = [tr._checked_for_touchdown(self, toes) for tr in trajs]
         return trajs
 
+    def _simulate_many_limited(self, runs: List[Any], options: Dict[str, Any]) -> List[Trajectory]:
+        """:meth:`simulate_many` with limits: each run by :meth:`simulate`, errors named by run."""
+        out: List[Trajectory] = []
+        allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
+        for i, run in enumerate(runs):
+            if not isinstance(run, dict):
+                raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
+            unknown, missing = set(run) - allowed, {"q0", "qd0", "t_end"} - set(run)
+            if unknown or missing:
+                raise ValueError(f"runs[{i}]: unknown keys {sorted(unknown)}, missing keys {sorted(missing)}"
+                                 if unknown else f"runs[{i}]: missing keys {sorted(missing)}")
+            try:
+                tr = self.simulate(run["q0"], run["qd0"], t_end=run["t_end"], t0=run.get("t0", 0.0),
+                                   constraints=run.get("constraints", ()), torques=run.get("torques"), **options)
+            except (TypeError, ValueError, _core.SimulationError) as exc:
+                raise type(exc)(f"runs[{i}]: {exc}") from None
+            out.append(cast(Trajectory, tr))
+        return out
+
     # ----------------------------------------------------- exact derivatives (eq. 8)
-    def inverse_dynamics_derivatives(self, q, qd, qdd, toe_forces=None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def inverse_dynamics_derivatives(self, q, qd, qdd, toe_forces=None,
+                                     out: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+                                     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact derivatives of :meth:`inverse_dynamics`: ``d tau / d(q, qd, qdd)``.
 
         ``tau = M(q) qdd + C(q, qd) + G(q) - sum_i J_i(q)^T lambda_i``, the spine spring
@@ -1417,6 +1506,10 @@ class Robot:
             The state and accelerations, as for :meth:`inverse_dynamics`.
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N] (default: none).
+        out : tuple of 3 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1438,9 +1531,12 @@ class Robot:
         (True, False)
         """
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.inverse_dynamics_derivatives(as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f)
+        return self._model.inverse_dynamics_derivatives(as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f,
+                                                        out)
 
-    def forward_dynamics_derivatives(self, q, qd, u=None, toe_forces=None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def forward_dynamics_derivatives(self, q, qd, u=None, toe_forces=None,
+                                     out: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+                                     ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Exact derivatives of :meth:`forward_dynamics`: ``d qdd / d(q, qd, u)``.
 
         From ``ID(q, qd, FD(q, qd, u)) = B u``: ``dqdd/dq = -M^-1 dtau/dq``,
@@ -1455,6 +1551,10 @@ class Robot:
             Joint torques [N m] (default: zero).
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N] (default: none).
+        out : tuple of 3 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1479,7 +1579,7 @@ class Robot:
         q_arr = as_array("q", q)
         u_arr = np.zeros(q_arr.shape[:-1] + (8,)) if u is None else as_array("u", u)
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.forward_dynamics_derivatives(q_arr, as_array("qd", qd), u_arr, f)
+        return self._model.forward_dynamics_derivatives(q_arr, as_array("qd", qd), u_arr, f, out)
 
     def bias_derivatives(self, q, qd) -> Tuple[np.ndarray, np.ndarray]:
         """Exact ``d(C + G)/dq`` and ``dC/dqd`` (the spine spring included in G).
@@ -1511,7 +1611,8 @@ class Robot:
         dq, dqd, _ = self._model.inverse_dynamics_derivatives(q_arr, as_array("qd", qd), np.zeros(q_arr.shape), None)
         return dq, dqd
 
-    def inverse_dynamics_parameter_derivatives(self, q, qd, qdd, toe_forces=None) -> np.ndarray:
+    def inverse_dynamics_parameter_derivatives(self, q, qd, qdd, toe_forces=None,
+                                               out: Optional[np.ndarray] = None) -> np.ndarray:
         """Exact ``d tau / d(parameters)`` of :meth:`inverse_dynamics` (toe forces fixed).
 
         Columns in the order of :meth:`to_dict`'s keys: m_bB, m_bF, m1, m2, l_bB, l_bF, l1,
@@ -1525,6 +1626,10 @@ class Robot:
             The state and accelerations.
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N].
+        out : ndarray, optional
+            A float64 C-contiguous writeable array of the shape returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout raises
+            ValueError naming ``out``.
 
         Returns
         -------
@@ -1543,9 +1648,11 @@ class Robot:
         0.2
         """
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.parameter_derivatives(False, as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f)
+        return self._model.parameter_derivatives(False, as_array("q", q), as_array("qd", qd), as_array("qdd", qdd), f,
+                                                 out)
 
-    def forward_dynamics_parameter_derivatives(self, q, qd, u=None, toe_forces=None) -> np.ndarray:
+    def forward_dynamics_parameter_derivatives(self, q, qd, u=None, toe_forces=None,
+                                               out: Optional[np.ndarray] = None) -> np.ndarray:
         """Exact ``d qdd / d(parameters)`` of :meth:`forward_dynamics`: ``-M^-1 d tau/d(parameters)``.
 
         Columns as in :meth:`inverse_dynamics_parameter_derivatives`.
@@ -1558,6 +1665,10 @@ class Robot:
             Joint torques [N m] (default: zero).
         toe_forces : array_like, shape (4, 2) or (N, 4, 2), optional
             Ground forces on the toes FL, FR, BL, BR [N].
+        out : ndarray, optional
+            A float64 C-contiguous writeable array of the shape returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout raises
+            ValueError naming ``out``.
 
         Returns
         -------
@@ -1578,10 +1689,11 @@ class Robot:
         q_arr = as_array("q", q)
         u_arr = np.zeros(q_arr.shape[:-1] + (8,)) if u is None else as_array("u", u)
         f = None if toe_forces is None else as_array("toe_forces", toe_forces)
-        return self._model.parameter_derivatives(True, q_arr, as_array("qd", qd), u_arr, f)
+        return self._model.parameter_derivatives(True, q_arr, as_array("qd", qd), u_arr, f, out)
 
     def constrained_dynamics_derivatives(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
-                                         stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL
+                                         stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL,
+                                         out: Optional[Tuple[np.ndarray, ...]] = None
                                          ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                                     np.ndarray]:
         """Exact derivatives of :meth:`constrained_dynamics`: ``d(qdd, mu) / d(q, qd, u)``.
@@ -1606,6 +1718,10 @@ class Robot:
             Baumgarte natural frequency [rad/s].
         tolerance : float, default 1e-6
             Largest constraint error accepted in ``q``; ``math.inf`` turns the check off.
+        out : tuple of 6 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1636,9 +1752,9 @@ class Robot:
         """
         return self._model.constrained_dynamics_derivatives(
             as_array("q", q), as_array("qd", qd), as_array("u", u), specs(constraints), as_finite("t", t),
-            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance))
+            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance), out)
 
-    def mass_matrix_derivative(self, q, v) -> np.ndarray:
+    def mass_matrix_derivative(self, q, v, out: Optional[np.ndarray] = None) -> np.ndarray:
         """Exact ``d(M(q) v)/dq``: the derivative of the mass matrix contracted with ``v``.
 
         ``[..., i, k] = sum_j dM_ij/dq_k v_j``; with ``v = qdd`` it is the ``M qdd`` part of
@@ -1651,6 +1767,10 @@ class Robot:
             Generalised coordinates [m, rad].
         v : array_like, shape of q
             The vector M is applied to.
+        out : ndarray, optional
+            A float64 C-contiguous writeable array of the shape returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout raises
+            ValueError naming ``out``.
 
         Returns
         -------
@@ -1668,10 +1788,11 @@ class Robot:
         >>> D.shape, bool(D[:, :2].any())                # M does not depend on x_hB, y_hB
         ((12, 12), False)
         """
-        return self._model.mass_matrix_derivative(as_array("q", q), as_array("v", v))
+        return self._model.mass_matrix_derivative(as_array("q", q), as_array("v", v), out)
 
     def constrained_dynamics_parameter_derivatives(self, q, qd, u, constraints: Sequence[Constraint], t: float = 0.0,
-                                                   stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL
+                                                   stabilization: float = 0.0, tolerance: float = CONSTRAINT_TOL,
+                                                   out: Optional[Tuple[np.ndarray, np.ndarray]] = None
                                                    ) -> Tuple[np.ndarray, np.ndarray]:
         """Exact ``d(qdd, mu) / d(parameters)`` of :meth:`constrained_dynamics`.
 
@@ -1693,6 +1814,10 @@ class Robot:
             Baumgarte natural frequency [rad/s].
         tolerance : float, default 1e-6
             Largest constraint error accepted in ``q``; ``math.inf`` turns the check off.
+        out : tuple of 2 ndarray, optional
+            Float64 C-contiguous writeable arrays of the shapes returned, written in place
+            and returned (numpy's ``out=``); a wrong shape, dtype or layout, or an array
+            shared with an input or another output, raises ValueError naming ``out[k]``.
 
         Returns
         -------
@@ -1718,7 +1843,7 @@ class Robot:
         """
         return self._model.constrained_dynamics_parameter_derivatives(
             as_array("q", q), as_array("qd", qd), as_array("u", u), specs(constraints), as_finite("t", t),
-            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance))
+            as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance), out)
 
     def simulate_sensitivities(self, q0, qd0, *, t_end: float, dt: float = 1e-4, t0: float = 0.0,
                                constraints: Sequence[Constraint] = (), torques=None,
@@ -1743,16 +1868,21 @@ class Robot:
             The start state, or a stack of N start states (the runs in parallel; a list of
             records is returned).
         t_end, dt, t0, constraints, torques, events, event_toes, stabilization, project, constraint_tol, energy_tol : see simulate
-            As for :meth:`simulate`. ``torques`` is None (u = 0) or a table ``(times, values)``
-            (one row: constant torques).
-        wrt : sequence of str, default ("x0", "torques", "params", "points", "targets", "t_end")
+            As for :meth:`simulate`. ``torques`` is None (u = 0), a table ``(times, values)``
+            (one row: constant torques), or a drive: per-stage torques ``("stages", values)``
+            (``1 + 4 n`` rows, a phase without events) or a toe-force law
+            (:func:`flexspine.stance.stance_drive`, ``TakeoffPlan.drive()``).
+        wrt : sequence of str, default ("x0", "torques", "params", "points", "targets", "law", "t_end")
             The directions: the start state ``(q0, qd0)``, every entry of the torque table's
             values, the 18 robot parameters (``flexspine.PARAMETER_NAMES``), the ground
             points of the held toes (the ``ToeContact`` points, x and y, in the order of
             ``constraints``), the targets of the joint rows (a ``JointLock``'s angle, a
-            harmonic ``JointTrajectory``'s offset, amplitude, omega and phase, in the order
-            of ``constraints``), the end time (at a fixed number of steps: the step
-            ``h = (t_end - t0) / n`` stretches).
+            harmonic ``JointTrajectory``'s offset, amplitude, omega and phase, a tabulated
+            one's knot angles then knot rates, in the order of ``constraints``), a
+            toe-force law's numbers (``"law"``: its force series' coefficients, the
+            reference's start CoM and velocity, the gains), the end time (at a fixed
+            number of steps: the step ``h = (t_end - t0) / n`` stretches). With a drive,
+            ``"torques"`` are the per-stage table's entries or the law's feed-forward's.
         impact : bool, default False
             If the phase ends in a touchdown, follow it by the plastic impact
             (:meth:`impact`) onto ``constraints`` plus the landed toe held where it landed;
@@ -1769,11 +1899,8 @@ class Robot:
         Raises
         ------
         ValueError
-            As :meth:`simulate`; for torques that are not a table, an unknown direction in
-            ``wrt``; for a tabulated
-            :class:`~flexspine.constraints.JointTrajectory` with events, ``"t_end"`` or
-            ``"targets"`` (its acceleration has no time derivative here, its knots are not
-            directions: use a harmonic one).
+            As :meth:`simulate`; for an unknown drive or direction in ``wrt``, a per-stage
+            table of the wrong length or with events.
         flexspine.ConstraintError, flexspine.SimulationError
             As :meth:`simulate`, and a SimulationError for a grazing event (the event
             function does not change along the event step: its time is not differentiable).
@@ -1801,12 +1928,28 @@ class Robot:
         >>> s.event, bool(np.isclose(s.dt_event["x0"][1], -1.0 / s.qd[1]))
         ('touchdown', True)
         """
+        return self._simulate_with_sensitivities(
+            q0, qd0, t_end=t_end, dt=dt, t0=t0, constraints=constraints, torques=torques, events=events,
+            event_toes=event_toes, stabilization=stabilization, project=project, constraint_tol=constraint_tol,
+            energy_tol=energy_tol, wrt=wrt, impact=impact)[1]
+
+    def _simulate_with_sensitivities(self, q0, qd0, *, t_end, dt, t0, constraints, torques, events, event_toes,
+                                     stabilization, project, constraint_tol, energy_tol, wrt, impact):
+        """The run of :meth:`simulate` (recorded at every step) and its :class:`RunSensitivities`, from one
+        core call: ``(trajectory, record)``, or the two lists for a stack of start states."""
         events, stab, _ = _common_simulation_options(events, 1, stabilization)
         names = _names("wrt", wrt)
         for name in names:
             if name not in DIRECTIONS:
                 raise ValueError(f"wrt: unknown direction {name!r}; expected any of {', '.join(DIRECTIONS)}")
-        times, values = _torque_table(torques)
+        drive = None
+        if isinstance(torques, tuple) and torques and isinstance(torques[0], str):
+            if torques[0] not in ("stages", "toe_force"):
+                raise ValueError(f"torques: unknown drive {torques[0]!r}; a drive is ('stages', values (K, 8)) or a "
+                                 f"toe-force law (flexspine.stance.stance_drive)")
+            drive, times, values = torques, None, None
+        else:
+            times, values = _torque_table(torques)
         q0, qd0 = as_array("q0", q0), as_array("qd0", qd0)
         cons = as_constraint_list(constraints)
         out = _core.simulate_sensitivities(
@@ -1814,17 +1957,23 @@ class Robot:
             as_finite("t0", t0), as_finite("t_end", t_end), as_finite("dt", dt, positive=True), stab,
             "touchdown" in events, "liftoff" in events, _event_toes(event_toes), as_bool("project", project),
             as_tolerance("constraint_tol", constraint_tol), as_tolerance("energy_tol", energy_tol),
-            list(dict.fromkeys(names)), as_bool("impact", impact),
+            list(dict.fromkeys(names)), as_bool("impact", impact), drive, True,
         )
-        # the runs' validity as simulate records it (the same runs: a fraction of the cost)
-        tr = self.simulate(q0, qd0, t_end=t_end, dt=dt, t0=t0, constraints=cons, torques=torques, events=events,
-                           event_toes=event_toes, stabilization=stabilization, project=project,
-                           constraint_tol=constraint_tol, energy_tol=energy_tol)
+        toes = _event_toes(event_toes)
+
+        def one(pair: Any) -> Tuple[Trajectory, RunSensitivities]:
+            d, run = pair
+            tr = Trajectory._from_core(run, cons)
+            if len(run.get("stage_u", ())):  # a toe-force law's torques of every evaluation (as the take-off plan keeps them)
+                object.__setattr__(tr, "stage_u", run["stage_u"])
+            if "touchdown" in events:       # a free toe that never rose above the ground is not armed
+                tr = tr._checked_for_touchdown(self, toes)
+            return tr, RunSensitivities._from_core(d, tr.infeasible_reason, tr.ground_pulls)
+
         if isinstance(out, list):
-            trs = cast(List[Trajectory], tr)
-            return [RunSensitivities._from_core(d, t.infeasible_reason, t.ground_pulls) for d, t in zip(out, trs)]
-        one = cast(Trajectory, tr)
-        return RunSensitivities._from_core(out, one.infeasible_reason, one.ground_pulls)
+            pairs = [one(p) for p in out]
+            return [p[0] for p in pairs], [p[1] for p in pairs]
+        return one(out)
 
     def impact_derivatives(self, q, qd, constraints: Sequence[Constraint], t: float = 0.0,
                            tolerance: float = CONSTRAINT_TOL) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -31,15 +31,16 @@ from typing import Any, Dict, List, Sequence, Tuple
 
 import numpy as np
 
-from ..numerics.roots import newton_in_bracket
+from ..paper.energy import dot_rows, full_model_energy_rows
+from ..paper.freeflight import touchdown_rows
+from ..paper.fullmodel import TAKEOFF_ROWS
+from ..paper.flexible import summary_columns, summary_rows, synthesis_rows, synthesis_summaries
+from ..paper.records import FullModelSummary
 
 __all__ = ["finish_group", "cumulative_integral_rows", "BatchUnsupported"]
 
 _LOCKED = tuple(range(3, 12))
 _TOE_NAMES = ("FL", "FR", "BL", "BR")
-#: Flight grid steps evaluated per pass of the touch-down search (the search stops at the
-#: first block in which every case has touched down).
-_BLOCK = 512
 
 
 class BatchUnsupported(Exception):
@@ -76,101 +77,21 @@ def cumulative_integral_rows(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     >>> bool(np.array_equal(out[1], cumulative_integral(t, y[1])))
     True
     """
-    from flexspine.numerics.integrals import _cubic_weights
+    from flexspine.numerics.integrals import cumulative_integral_rows as rows
 
     t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
     h = np.diff(t)
     if t.ndim != 1 or len(t) < 3 or not np.all(h > 0.0):
         raise BatchUnsupported("the take-off grid must have >= 3 increasing samples")
-    nodes, w = _cubic_weights(t)
-    pieces = np.empty((y.shape[0], len(h)))
-    for r in range(y.shape[0]):            # the per-case call's einsum on each row (same summation)
-        pieces[r] = np.einsum("ij,ij->i", w, y[r][nodes])
-    out = np.zeros(y.shape)
-    out[:, 1:] = np.cumsum(h * pieces, axis=1)
-    return out
+    return rows(t, y)
 
 
-def _dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``einsum("ij,ij->i")`` over the last axis of stacks of any shape.
-
-    The stacks are flattened to two contiguous (N, m) operands, the layout of the
-    per-case calls, so that einsum sums in the same order (bit for bit).
-    """
-    m = a.shape[-1]
-    shape = np.broadcast_shapes(a.shape, b.shape)
-    a2 = np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, m)
-    b2 = np.ascontiguousarray(np.broadcast_to(b, shape)).reshape(-1, m)
-    return np.einsum("ij,ij->i", a2, b2).reshape(shape[:-1])
-
-
-def _root(y0: float, vy: float, g: float, w: float, d0: float, d1: float, lo: float, hi: float) -> float:
-    """``freeflight``'s touch-down root (:func:`~flexspine.numerics.roots.newton_in_bracket`) on the
-    closed-form toe height (scalar arithmetic)."""
-    def f(s: float) -> float:
-        return y0 + vy * s - 0.5 * g * s * s + math.sin(w * s) * d0 + math.cos(w * s) * d1
-
-    def df(x: float) -> float:
-        return vy - g * x + w * (math.cos(w * x) * d0 - math.sin(w * x) * d1)
-
-    return newton_in_bracket(f, df, lo, hi)
-
-
-def _touchdown(G0y: np.ndarray, vGy: np.ndarray, w: np.ndarray, d: np.ndarray, tau: np.ndarray, g: float):
-    """First touch-down step per case on the flight grid ``tau`` (``free_flight``'s rule).
-
-    Returns (j (L,) int, -1 when none; toe (L,) int; tau_e (L,) float).
-    """
-    from flexspine.paper.freeflight import TOUCHDOWN_CLEARANCE
-
-    L = len(w)
-    N = len(tau)
-    j_out = np.full(L, -1)
-    toe_out = np.full(L, -1)
-    tau_e = np.full(L, float(tau[-1]))
-    fall = 0.5 * g * tau * tau
-    active = np.arange(L)
-    armed = np.zeros((L, 4), dtype=bool)
-    last = np.zeros((L, 4))
-    start = 0
-    while start < N and active.size:
-        stop = min(N, start + _BLOCK)
-        tb = tau[start:stop]
-        a = active
-        base = G0y[a, None] + vGy[a, None] * tb[None, :] - fall[None, start:stop]
-        wt = w[a, None] * tb[None, :]
-        s, c = np.sin(wt)[:, :, None], np.cos(wt)[:, :, None]
-        y = base[:, :, None] + s * d[a, None, :, 0] + c * d[a, None, :, 1]          # (A, S, 4)
-        if start > 0:
-            y = np.concatenate([last[a, None, :], y], axis=1)
-            arm = np.maximum.accumulate(y > TOUCHDOWN_CLEARANCE, axis=1) | armed[a, None, :]
-            first = start - 1
-        else:
-            arm = np.maximum.accumulate(y > TOUCHDOWN_CLEARANCE, axis=1)
-            first = 0
-        fire = arm[:, :-1] & (y[:, :-1] > 0.0) & (y[:, 1:] <= 0.0)                  # (A, S-1, 4)
-        any_step = fire.any(axis=2)
-        hit = any_step.any(axis=1)
-        for k in np.nonzero(hit)[0]:
-            jl = int(np.argmax(any_step[k]))
-            cand = np.nonzero(fire[k, jl])[0]
-            frac = y[k, jl, cand] / (y[k, jl, cand] - y[k, jl + 1, cand])
-            i = int(cand[int(np.argmin(frac))])
-            b = int(a[k])
-            j = first + jl
-            j_out[b], toe_out[b] = j, i
-            tau_e[b] = _root(float(G0y[b]), float(vGy[b]), g, float(w[b]), float(d[b, i, 0]), float(d[b, i, 1]),
-                             float(tau[j]), float(tau[j + 1]))
-        armed[a] = arm[:, -1]
-        last[a] = y[:, -1]
-        active = a[~hit]
-        start = stop
-    return j_out, toe_out, tau_e
+#: ``einsum("ij,ij->i")`` over the last axis of stacks, each row as the 2-D call (bit for bit).
+_dot_rows = dot_rows
 
 
 def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str], *,
-                 flight_cap: float) -> List[Dict[str, Tuple[Dict[str, Any], str, str]]]:
+                 flight_cap: float) -> List[Dict[str, Tuple[Any, str, str]]]:
     """The ``"paper"`` and ``"full"`` rows of cases sharing one take-off grid and robot.
 
     Parameters
@@ -208,8 +129,6 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
     from flexspine import JointLock
     from flexspine.ground import BELOW_GROUND_TOL
     from flexspine.paper.fullmodel import _FRONT_TOES, _crossing_time
-    from flexspine.paper.rigid import trunk_inertia
-    from flexspine.paper.spine import spine_inertia
 
     from .methods import run_verdict, takeoff_verdict
 
@@ -257,32 +176,21 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
     grav = np.asarray(terms["gravity"], dtype=float).reshape(B, n)
     spring = 0.5 * k_s[:, None] * Q[:, :, 3] * Q[:, :, 3]                           # k_s phi_S^2 / 2, as the core
 
-    # energy books (energy.full_model_energy), rows: toes BL x, BL y, BR x, BR y, joints 4..7, spine
-    power_u = _dot_rows(U, QD[:, :, 4:])
-    power_c = np.zeros((B, n))
-    for k, (toe, ax) in enumerate(((2, 0), (2, 1), (3, 0), (3, 1))):
-        power_c += M[:, :, k] * toe_vel[:, :, toe, ax]
-    for k in range(4, 8):
-        power_c += M[:, :, k] * QD[:, :, k]
-    power_c = np.where(has_row[:, None], power_c + M[:, :, 8] * QD[:, :, 3], power_c)
-
-    # every cumulative integral on the take-off grid in one pass
+    # the energy books of the take-off (energy.full_model_energy_rows, the per-case function's own), rows:
+    # toes BL x, BL y, BR x, BR y, joints 4..7 and the spine where it is held
+    present = np.ones((B, 9), dtype=bool)
+    present[:, 8] = has_row
+    books = full_model_energy_rows(t, QD, U, M, TAKEOFF_ROWS, present=present, toe_velocities=toe_vel,
+                                   terms={"translational": trans, "rotational": rot, "gravity": grav, "spring": spring})
+    w_u, w_c = books["work_torques"], books["work_constraints"]
+    total, residual_to = books["total"], books["residual"]
+    kin = trans + rot
+    impulse = cumulative_integral_rows(t, np.concatenate([force[:, :, 0], force[:, :, 1]]))[:, -1]
     want_paper = "paper" in names
     flex = [b for b in range(B) if ctxs[b].phi is not None]
-    rows = [power_u, power_c, force[:, :, 0], force[:, :, 1]]
     m0, g = float(robot.m0), float(robot.g)
     if want_paper and flex:
-        P = _paper_takeoff(ctxs, flex, t, force, robot)
-        rows += [P["acc"][:, :, 0], P["acc"][:, :, 1]]
-    ints = cumulative_integral_rows(t, np.concatenate(rows, axis=0))
-    w_u, w_c = 0.0 + ints[0:B], 0.0 + ints[B:2 * B]
-    impulse = ints[2 * B:4 * B, -1]
-
-    kin = trans + rot
-    total = kin + (grav + spring)
-    total0 = trans[:, 0] + rot[:, 0] + grav[:, 0] + spring[:, 0]
-    reference = total0 - 0.0 - 0.0
-    residual_to = total - reference[:, None] - ((0.0 + w_u) + w_c)
+        P = _paper_takeoff(ctxs, flex, t)
 
     # --- lift-off: lock joints 3..11 (a plastic impact), release the toes
     q_lo, qd_before = Q[:, -1].copy(), QD[:, -1].copy()
@@ -316,23 +224,9 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
     last = fl["last"]                                                  # index of the last flight sample
     ar = np.arange(B)
 
-    # --- shared take-off scalars (method_summary of the full model)
-    wgt = m0 * g
-    fy, fx = force[:, :, 1], force[:, :, 0]
-    pos = fy > 0.0
-    ratio = np.max(np.where(pos, np.abs(fx) / np.where(pos, fy, 1.0), -np.inf), axis=1)
-    ratio = np.where(pos.any(axis=1), ratio, np.nan)
-    top = np.max(fy, axis=1)
-    keep = fy >= (0.1 * top)[:, None]
-    loaded = np.max(np.where(keep, np.abs(fx) / np.where(keep, fy, 1.0), -np.inf), axis=1)
-    loaded = np.where(top > 0.0, loaded, np.nan)
-    fnorm = np.max(np.linalg.norm(force, axis=2), axis=1) / wgt
-    force_stats = {"peak_lambda_x_pos": np.max(fx, axis=1) / wgt, "peak_lambda_x_neg": np.min(fx, axis=1) / wgt,
-                   "peak_lambda_y": np.max(fy, axis=1) / wgt, "min_lambda_y": np.min(fy, axis=1) / wgt,
-                   "impulse_x": impulse[:B], "impulse_y": impulse[B:], "friction_ratio": ratio,
-                   "friction_ratio_loaded": loaded, "peak_force_norm": fnorm}
+    impulse_xy = np.stack([impulse[:B], impulse[B:]], axis=1)                      # (B, 2) [N s]
 
-    out: List[Dict[str, Tuple[Dict[str, Any], str, str]]] = [dict() for _ in range(B)]
+    out: List[Dict[str, Tuple[Any, str, str]]] = [dict() for _ in range(B)]
     if "full" in names:
         front_h = toes[:, :, list(_FRONT_TOES), 1]                    # (B, n, 2)
         front_below = np.min(front_h, axis=2) < -BELOW_GROUND_TOL
@@ -341,7 +235,6 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
         dx = back[..., 0] - c_toe[:, None, None]
         dy = back[..., 1] - 0.0
         drift = np.max(np.sqrt(dx * dx + dy * dy).reshape(B, -1), axis=1)
-        vmin = np.min(com_vel[:, :, 0], axis=1)
         # spine error against eq. 22 (prescribed), 0 (locked); nan when passive
         target = np.zeros((B, n))
         for b, p in enumerate(plans):
@@ -352,23 +245,16 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
                                 for p in plans], spine_error, np.nan)
         kb = last
         y_lo = com[:, -1, 1]
-        values = {
-            "T_TO": np.full(B, t[-1] - t[0]),
-            "x_ST": com[:, 0, 0], "y_ST": com[:, 0, 1], "x_LO": com[:, -1, 0], "y_LO": y_lo,
-            "v_LOx": fl["com_vel0"][:, 0], "v_LOy": fl["com_vel0"][:, 1],
-            "apex_height": np.maximum(np.max(com[:, :, 1], axis=1), fl["com_y_max"]),
-            "takeoff_distance": com[:, -1, 0] - com[:, 0, 0],
-            "flight_distance": fl["com_x"][ar, kb] - fl["com_x"][:, 0],
-            "flight_duration": fl["t"][ar, kb] - fl["t"][:, 0],
-            "landing_x": fl["com_x"][ar, kb], "landing_y": fl["com_y"][ar, kb],
-            **force_stats,
-            "min_vx_takeoff": vmin,
-            "vx_dip": np.maximum(0.0, com_vel[:, 0, 0] - vmin),
-            "peak_vy_takeoff": np.max(com_vel[:, :, 1], axis=1),
-            "E_kin_ST": kin[:, 0], "E_kin_LO": kin[:, -1], "E_total_ST": total[:, 0], "E_total_LO": total[:, -1],
-            "E_total_end": fl_total[ar, kb], "E_spring_ST": spring[:, 0],
-            "W_torques": w_u[:, -1], "W_constraints": w_c[:, -1], "W_ground": np.zeros(B),
-            "energy_residual_LO": residual_to[:, -1],
+        # the summary's definitions (flexible.summary_columns), then the full model's own scalars
+        values = summary_columns(
+            t, {"com": com, "com_vel": com_vel, "force": force, "impulse": impulse_xy, "phi_B_LO": Q[:, -1, 2],
+                "kinetic": kin, "total": total, "residual": residual_to, "spring_ST": spring[:, 0],
+                "work_torques": w_u[:, -1], "work_constraints": w_c[:, -1], "work_ground": np.zeros(B)},
+            {"t": fl["t"], "com_x": fl["com_x"], "com_y": fl["com_y"], "residual": fl_res, "valid": valid,
+             "last": kb, "com_vel0": fl["com_vel0"], "phi_B_end": fl["phi_B"][ar, kb], "phi_F_end": fl["phi_F"][ar, kb],
+             "total_end": fl_total[ar, kb]}, m0=m0, g=g)
+        values.update({
+            "spine_angle_LO_deg": np.degrees(Q[:, -1, 3]),
             "v_LOx_before_impact": com_vel[:, -1, 0], "v_LOy_before_impact": com_vel[:, -1, 1],
             "impact_energy_loss": loss,
             "touchdown_time": np.asarray(fl["t_td"], dtype=float),
@@ -380,29 +266,24 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
             "energy_residual_max": energy_residual,
             "peak_back_hip_torque": np.max(np.abs(U[:, :, [4, 6]]).reshape(B, -1), axis=1),
             "peak_back_knee_torque": np.max(np.abs(U[:, :, [5, 7]]).reshape(B, -1), axis=1),
-        }
-        lists = {k: np.asarray(v, dtype=float).tolist() for k, v in values.items()}
+        })
+        summaries = summary_rows(values)
         flags = {"front_toe_below": np.any(front_below, axis=1).tolist(),
                  "front_toe_below_at_start": front_below[:, 0].tolist(),
                  "front_toe_below_at_liftoff": front_below[:, -1].tolist(),
                  "front_toe_below_flight": fl["front_below"].tolist(), "left_ground": lifts.tolist()}
-        phi_b_end, phi_f_end = fl["phi_B"][ar, kb].tolist(), fl["phi_F"][ar, kb].tolist()
-        phi_b_lo, phi_s_lo = Q[:, -1, 2].tolist(), Q[:, -1, 3].tolist()
         for b in range(B):
             p = plans[b]
-            s = {k: v[b] for k, v in lists.items()}
-            s.update({k: v[b] for k, v in flags.items()})
             k1 = int(kb[b]) + 1
-            s.update({
-                "infeasible_reason": run_verdict(t, toes[b, :, :, 1], fl["end"][b], float(back_vy[b]),
-                                                 fl["t"][b, :k1], fl["toe_y"][b, :k1]),
-                "landing_phi_B_deg": math.degrees(phi_b_end[b]), "landing_phi_F_deg": math.degrees(phi_f_end[b]),
-                "liftoff_phi_B_deg": math.degrees(phi_b_lo[b]), "spine_angle_LO_deg": math.degrees(phi_s_lo[b]),
-                "flight_end": fl["end"][b], "touchdown_toe": fl["toe"][b],
-                "com_criterion_time": _crossing_time(fl["t"][b, :k1], fl["com_y"][b, :k1],
-                                                     float(y_lo[b]) + float(ctxs[b].case.y_LA)),
-                "spine": p.spine, "torques": p.torques,
-            })
+            row = summaries[b]
+            s = FullModelSummary(
+                **row, **{k: v[b] for k, v in flags.items()},
+                infeasible_reason=run_verdict(t, toes[b, :, :, 1], fl["end"][b], float(back_vy[b]),
+                                              fl["t"][b, :k1], fl["toe_y"][b, :k1]),
+                flight_end=fl["end"][b], touchdown_toe=fl["toe"][b],
+                com_criterion_time=_crossing_time(fl["t"][b, :k1], fl["com_y"][b, :k1],
+                                                  float(y_lo[b]) + float(ctxs[b].case.y_LA)),
+                spine=p.spine, torques=p.torques)
             if lifts[b]:
                 out[b]["full"] = (s, "ok", "")
             else:
@@ -415,12 +296,11 @@ def finish_group(ctxs: Sequence[Any], trajs: Sequence[Any], names: Sequence[str]
 
                 out[b]["paper"] = (METHODS["paper"].run(ctxs[b]), "ok", "")
         if flex:
-            _paper_finish(ctxs, flex, t, force, robot, P, ints[4 * B:], force_stats, out, m0, g,
-                          trunk_inertia(robot), spine_inertia(robot))
+            _paper_finish(ctxs, flex, t, force, robot, P, impulse_xy, out, m0, g)
             for b in flex:                  # the verdict of the take-off whose ground force it uses
                 metrics, status, _ = out[b]["paper"]
                 if status == "ok":
-                    metrics["infeasible_reason"] = takeoff_verdict(t, toes[b, :, :, 1])
+                    metrics.infeasible_reason = takeoff_verdict(t, toes[b, :, :, 1])
     return out
 
 
@@ -438,28 +318,24 @@ def _angles(motion: Any, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     return hit
 
 
-def _paper_takeoff(ctxs: Sequence[Any], flex: List[int], t: np.ndarray, force: np.ndarray, robot: Any) -> Dict[str, Any]:
-    """The parts of ``paper_synthesis`` before the first integrals (eq. 24's acceleration, eq. 22)."""
-    m0, g = float(robot.m0), float(robot.g)
-    lam = force[flex]
-    acc = lam / m0 - np.array([0.0, g])
+def _paper_takeoff(ctxs: Sequence[Any], flex: List[int], t: np.ndarray) -> Dict[str, Any]:
+    """Eq. 22 of the flexible cases ``flex`` on the take-off grid (kept per chunk, :func:`_angles`)."""
     phi_s, rate_s = [], []
     for b in flex:
         a, r = _angles(ctxs[b].plan.spine_motion, t)
         phi_s.append(a)
         rate_s.append(r)
-    return {"acc": acc, "phi_s": np.stack(phi_s), "rate_s": np.stack(rate_s)}
+    return {"phi_s": np.stack(phi_s), "rate_s": np.stack(rate_s)}
 
 
-def _paper_finish(ctxs, flex, t, force, robot, P, ints, force_stats, out, m0, g, J, J_S) -> None:
-    """``paper_synthesis`` and ``method_summary`` for the flexible cases ``flex`` of a group."""
+def _paper_finish(ctxs, flex, t, force, robot, P, impulse_xy, out, m0, g) -> None:
+    """The paper's method of the flexible cases ``flex`` of a group: ``flexible.synthesis_rows`` and
+    ``synthesis_summaries``, the functions ``paper_synthesis`` runs for one case."""
     from flexspine.numerics.integrals import cumulative_integral
     from flexspine.paper.torques import rigid_torques
 
-    F = len(flex)
     ctx0 = ctxs[flex[0]]
     rf, case = ctx0.rigid, ctx0.case
-    mB, mF, lF = float(robot.m_bB), float(robot.m_bF), float(robot.l_bF)
     lam = force[flex]
     torques = {ctxs[b].plan.torques for b in flex}
     grids = {}
@@ -475,118 +351,17 @@ def _paper_finish(ctxs, flex, t, force, robot, P, ints, force_stats, out, m0, g,
             ctx0.cache[wkey] = cumulative_integral(t, p_u)
         grids[tq] = (rg, ctx0.cache[wkey])
     rg = grids[ctx0.plan.torques][0]
-    phi_b = np.asarray(rg.q, dtype=float)[:, 2]
-    omega_b = np.asarray(rg.qd, dtype=float)[:, 2]
-    alpha_b = np.asarray(rg.qdd, dtype=float)[:, 2]
     w_u = np.stack([grids[ctxs[b].plan.torques][1] for b in flex])                 # (F, n)
-    phi_s, rate_s = P["phi_s"], P["rate_s"]
-    v_st = np.array([float(case.v_STx), float(case.v_STy)])
-    ia = ints                                                                       # acc x (F), acc y (F)
-    v_bB = v_st + np.stack([ia[0:F], ia[F:2 * F]], axis=-1)                         # (F, n, 2)
-    psi = phi_s + phi_b
-    v_star = 0.5 * rate_s[:, :, None] * lF * np.stack([-np.sin(psi), np.cos(psi)], axis=-1)
-    v_bF = v_bB + v_star
-    v_c = (mB * v_bB + mF * v_bF) / m0
-    ratio_mF = mF / m0
-    second = cumulative_integral_rows(t, np.concatenate([v_c[:, :, 0], v_c[:, :, 1],
-                                                         ratio_mF * v_star[:, :, 0], ratio_mF * v_star[:, :, 1]]))
     start_com = np.stack([np.asarray(ctxs[b].plan.start.com, dtype=float) for b in flex])
-    com = start_com[:, None, :] + np.stack([second[0:F], second[F:2 * F]], axis=-1)
-    shift_x, shift_y = second[2 * F:3 * F, -1], second[3 * F:4 * F, -1]
     k_s = np.array([float(ctxs[b].plan.spine_motion.k_s) for b in flex])
-    rot = 0.5 * J * omega_b ** 2 + 0.5 * J_S * rate_s ** 2
-    spring = 0.5 * k_s[:, None] * phi_s ** 2
-    # point_mass_energy of the take-off
-    trans = 0.5 * m0 * _dot_rows(v_c, v_c)
-    grav = m0 * g * com[:, :, 1]
-    power = _dot_rows(lam, v_c) + J * omega_b * alpha_b
-    w_g = 0.0 + cumulative_integral_rows(t, power)
-    total = (trans + rot) + (grav + spring)
-    ref = trans[:, 0] + rot[:, 0] + grav[:, 0] + spring[:, 0] - 0.0
-    res_to = total - ref[:, None] - (0.0 + w_g)
-
-    # eq. 9 from the synthesised lift-off state (flexible._ballistic), on padded flight grids
-    dt = float(ctx0.dt)
-    y_LA = float(case.y_LA)
-    vy = v_c[:, -1, 1]
-    vx = v_c[:, -1, 0]
-    disc = vy * vy - 2.0 * g * y_LA
-    errors: Dict[int, str] = {}
-    duration = np.full(F, np.nan)
-    for i in range(F):
-        if disc[i] < 0.0:
-            errors[i] = (f"ValueError: the trunk CoM never reaches y_LO + y_LA (v_LOy = {float(vy[i]):g} m/s, "
-                         f"y_LA = {y_LA:g} m)")
-            continue
-        d = (float(vy[i]) + math.sqrt(float(disc[i]))) / g
-        if d <= 0.0:
-            errors[i] = f"ValueError: y_LA = {y_LA:g} m must lie below the lift-off point (y_LA < 0 or v_LOy > 0)"
-            continue
-        duration[i] = d
-    ok = np.array([i not in errors for i in range(F)])
-    nfl = np.where(ok, np.maximum(2, np.ceil(np.where(ok, duration, 0.0) / dt - 1e-9).astype(int) + 1), 2)
-    K = int(np.max(nfl))
-    kk = np.arange(K, dtype=float)
-    dur = np.where(ok, duration, 1.0)
-    step = dur / (nfl - 1)
-    tau = kk[None, :] * step[:, None]                                   # numpy.linspace: k * step + 0, last = stop
-    tau[np.arange(F), nfl - 1] = dur
-    valid = kk[None, :] < nfl[:, None]
-    com_lo = com[:, -1, :]
-    f_x = com_lo[:, 0:1] + vx[:, None] * tau
-    f_y = com_lo[:, 1:2] + vy[:, None] * tau - 0.5 * g * tau ** 2
-    f_vy = vy[:, None] - g * tau
-    f_vx = np.broadcast_to(vx[:, None], tau.shape)
-    f_vel = np.stack([f_vx, f_vy], axis=-1)
-    e_trans = 0.5 * m0 * _dot_rows(f_vel, f_vel)
-    e_grav = m0 * g * f_y
-    e_rot = 0.5 * J * omega_b[-1] ** 2
-    phi_lock = phi_s[:, -1]
-    e_spring = 0.5 * k_s * phi_lock ** 2
-    work0 = w_g[:, -1]
-    e_total = (e_trans + e_rot) + (e_grav + e_spring[:, None])
-    res_fl = e_total - ref[:, None] - (0.0 + (work0[:, None] + 0.0))
-    res_fl_max = np.max(np.where(valid, np.abs(res_fl), -np.inf), axis=1)
-    fy_max = np.max(np.where(valid, f_y, -np.inf), axis=1)
-    speed_star = np.linalg.norm(v_star, axis=2)
-    vmin = np.min(v_c[:, :, 0], axis=1)
-    ai = np.arange(F)
-    kb = nfl - 1
-    theta_end = phi_b[-1] + omega_b[-1] * tau[ai, kb]
-    t_end = t[-1]
-    values = {
-        "T_TO": np.full(F, t[-1] - t[0]),
-        "x_ST": com[:, 0, 0], "y_ST": com[:, 0, 1], "x_LO": com[:, -1, 0], "y_LO": com[:, -1, 1],
-        "v_LOx": f_vx[:, 0], "v_LOy": f_vy[:, 0],
-        "apex_height": np.maximum(np.max(com[:, :, 1], axis=1), fy_max),
-        "takeoff_distance": com[:, -1, 0] - com[:, 0, 0],
-        "flight_distance": f_x[ai, kb] - f_x[:, 0],
-        "flight_duration": (t_end + tau[ai, kb]) - (t_end + tau[:, 0]),
-        "landing_x": f_x[ai, kb], "landing_y": f_y[ai, kb],
-        **{k: v[flex] for k, v in force_stats.items()},
-        "min_vx_takeoff": vmin,
-        "vx_dip": np.maximum(0.0, v_c[:, 0, 0] - vmin),
-        "peak_vy_takeoff": np.max(v_c[:, :, 1], axis=1),
-        "E_kin_ST": trans[:, 0] + rot[:, 0], "E_kin_LO": trans[:, -1] + rot[:, -1],
-        "E_total_ST": total[:, 0], "E_total_LO": total[:, -1], "E_total_end": e_total[ai, kb],
-        "E_spring_ST": spring[:, 0],
-        "W_torques": w_u[:, -1], "W_constraints": np.zeros(F), "W_ground": w_g[:, -1],
-        "energy_residual_LO": res_to[:, -1],
-        "energy_residual_max": np.maximum(np.max(np.abs(res_to), axis=1), res_fl_max),
-        "swing_momentum_peak": mF * np.max(speed_star, axis=1),
-        "swing_shift_x": shift_x, "swing_shift_y": shift_y,
-    }
-    lists = {k: np.asarray(v, dtype=float).tolist() for k, v in values.items()}
-    th, thf = theta_end.tolist(), (theta_end + phi_lock).tolist()
-    phi_b_lo = math.degrees(float(phi_b[-1]))
+    rows = synthesis_rows(t, lam, P["phi_s"], P["rate_s"], rg, w_u, start_com, k_s, case=case, dt=float(ctx0.dt),
+                          robot=robot)
+    summaries = synthesis_summaries(t, lam, rows, m0=m0, g=g, impulse=impulse_xy[flex])
     for i, b in enumerate(flex):
-        if i in errors:
-            out[b]["paper"] = ({}, "failed", errors[i])
-            continue
-        s = {k: v[i] for k, v in lists.items()}
-        s.update({"landing_phi_B_deg": math.degrees(th[i]), "landing_phi_F_deg": math.degrees(thf[i]),
-                  "liftoff_phi_B_deg": phi_b_lo, "flight_end": "com_criterion"})
-        out[b]["paper"] = (s, "ok", "")
+        if i in rows["errors"]:
+            out[b]["paper"] = ({}, "failed", f"ValueError: {rows['errors'][i]}")
+        else:
+            out[b]["paper"] = (summaries[i], "ok", "")
 
 
 def _flight(robot: Any, q_lo: np.ndarray, qd_after: np.ndarray, t_lo: float, lifts: np.ndarray, k_s: np.ndarray,
@@ -620,7 +395,7 @@ def _flight(robot: Any, q_lo: np.ndarray, qd_after: np.ndarray, t_lo: float, lif
         e0 = robot._motion_samples(q0, qd0)                                     # one kinematics pass
         toes0, tc0 = e0["toe_positions"], e0["trunk_com"]
         d = toes0 - G0[:, None, :]
-        j, toe, tau_e = _touchdown(G0[:, 1], vG[:, 1], w, d, tau_grid, g)
+        j, toe, tau_e = touchdown_rows(G0[:, 1], vG[:, 1], w, d, tau_grid, g)
         for k, b in enumerate(L_idx):
             if j[k] >= 0:
                 res["end"][b], res["toe"][b] = "touchdown", _TOE_NAMES[int(toe[k])]

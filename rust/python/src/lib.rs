@@ -654,7 +654,7 @@ struct PyModel {
 #[pymethods]
 impl PyModel {
     #[new]
-    #[pyo3(signature = (*, m_bB, m_bF, m1, m2, l_bB, l_bF, l1, l2, g, k_s, c_bB, c_bF, c1, c2, J_bB, J_bF, J1, J2))]
+    #[pyo3(signature = (*, m_bB, m_bF, m1, m2, l_bB, l_bF, l1, l2, g, k_s, c_bB, c_bF, c1, c2, J_bB, J_bF, J1, J2, armature=None))]
     fn new(
         m_bB: f64,
         m_bF: f64,
@@ -674,6 +674,7 @@ impl PyModel {
         J_bF: f64,
         J1: f64,
         J2: f64,
+        armature: Option<Vec<f64>>,
     ) -> PyResult<Self> {
         guarded(|| {
             let p = RobotParams {
@@ -696,9 +697,20 @@ impl PyModel {
                 J1,
                 J2,
             };
-            Ok(PyModel {
-                inner: Model::new(p).map_err(to_py)?,
-            })
+            let mut inner = Model::new(p).map_err(to_py)?;
+            if let Some(a) = armature {
+                let a = <[f64; NQ - 3]>::try_from(a.as_slice()).map_err(|_| {
+                    arg_error(
+                        "armature",
+                        format!(
+                            "expected 9 rotor inertias (joints phi_S .. a_kBR), got {}",
+                            a.len()
+                        ),
+                    )
+                })?;
+                inner = inner.with_armature(a).map_err(to_py)?;
+            }
+            Ok(PyModel { inner })
         })
     }
 
@@ -706,6 +718,12 @@ impl PyModel {
     #[getter]
     fn total_mass(&self) -> f64 {
         self.inner.total_mass()
+    }
+
+    /// The nine joints' reflected rotor inertias [kg m^2] (joints phi_S .. a_kBR).
+    #[getter]
+    fn armature(&self) -> Vec<f64> {
+        self.inner.armature[3..].to_vec()
     }
 
     #[pyo3(signature = (q, out=None))]
@@ -1030,7 +1048,7 @@ impl PyModel {
     }
 
     /// (dtau/dq, dtau/dqd, dtau/dqdd) of inverse dynamics, toe forces held fixed.
-    #[pyo3(signature = (q, qd, qdd, toe_forces=None))]
+    #[pyo3(signature = (q, qd, qdd, toe_forces=None, out=None))]
     fn inverse_dynamics_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1038,14 +1056,15 @@ impl PyModel {
         qd: &Bound<'py, PyAny>,
         qdd: &Bound<'py, PyAny>,
         toe_forces: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Triple<'py>> {
         guarded(|| {
-            derivatives::inverse_dynamics_derivatives(py, &self.inner, q, qd, qdd, toe_forces)
+            derivatives::inverse_dynamics_derivatives(py, &self.inner, q, qd, qdd, toe_forces, out)
         })
     }
 
     /// (dqdd/dq, dqdd/dqd, dqdd/du) of unconstrained forward dynamics, toe forces held fixed.
-    #[pyo3(signature = (q, qd, u, toe_forces=None))]
+    #[pyo3(signature = (q, qd, u, toe_forces=None, out=None))]
     fn forward_dynamics_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1053,13 +1072,16 @@ impl PyModel {
         qd: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
         toe_forces: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Triple<'py>> {
-        guarded(|| derivatives::forward_dynamics_derivatives(py, &self.inner, q, qd, u, toe_forces))
+        guarded(|| {
+            derivatives::forward_dynamics_derivatives(py, &self.inner, q, qd, u, toe_forces, out)
+        })
     }
 
     /// d tau/d(parameters) (`forward=False`, `x` = qdd) or d qdd/d(parameters)
     /// (`forward=True`, `x` = u), columns in the order of `PARAMETER_NAMES`.
-    #[pyo3(signature = (forward, q, qd, x, toe_forces=None))]
+    #[pyo3(signature = (forward, q, qd, x, toe_forces=None, out=None))]
     fn parameter_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1068,27 +1090,29 @@ impl PyModel {
         qd: &Bound<'py, PyAny>,
         x: &Bound<'py, PyAny>,
         toe_forces: Option<&Bound<'py, PyAny>>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> Out<'py> {
         guarded(|| {
-            derivatives::parameter_derivatives(py, &self.inner, forward, q, qd, x, toe_forces)
+            derivatives::parameter_derivatives(py, &self.inner, forward, q, qd, x, toe_forces, out)
         })
     }
 
     /// d(M(q) v)/dq.
-    #[pyo3(signature = (q, v))]
+    #[pyo3(signature = (q, v, out=None))]
     fn mass_matrix_derivative<'py>(
         &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> Out<'py> {
-        guarded(|| derivatives::mass_matrix_derivative(py, &self.inner, q, v))
+        guarded(|| derivatives::mass_matrix_derivative(py, &self.inner, q, v, out))
     }
 
     /// (dqdd/dq, dqdd/dqd, dqdd/du, dmu/dq, dmu/dqd, dmu/du) of the KKT solve of
     /// `constrained_dynamics`.
-    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6))]
-    #[allow(clippy::type_complexity)]
+    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6, out=None))]
+    #[allow(clippy::type_complexity, clippy::too_many_arguments)]
     fn constrained_dynamics_derivatives<'py>(
         &self,
         py: Python<'py>,
@@ -1099,6 +1123,7 @@ impl PyModel {
         t: f64,
         stabilization: f64,
         tolerance: f64,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(
         Bound<'py, PyArrayDyn<f64>>,
         Bound<'py, PyArrayDyn<f64>>,
@@ -1126,12 +1151,13 @@ impl PyModel {
                 t,
                 stabilization,
                 tolerance,
+                out,
             )
         })
     }
 
     /// (dqdd/d(parameters), dmu/d(parameters)) of the KKT solve of `constrained_dynamics`.
-    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6))]
+    #[pyo3(signature = (q, qd, u, constraints, t=0.0, stabilization=0.0, tolerance=1e-6, out=None))]
     #[allow(clippy::too_many_arguments)]
     fn constrained_dynamics_parameter_derivatives<'py>(
         &self,
@@ -1143,6 +1169,7 @@ impl PyModel {
         t: f64,
         stabilization: f64,
         tolerance: f64,
+        out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Pair<'py>> {
         guarded(|| {
             let set = parse_constraints(Some(constraints))?;
@@ -1163,6 +1190,7 @@ impl PyModel {
                 t,
                 stabilization,
                 tolerance,
+                out,
             )
         })
     }
@@ -1375,8 +1403,10 @@ impl PyModel {
     }
 
     /// RK4 simulation of one phase driven by a per-stage torque table or a toe-force law
-    /// (`parse_drive`); the dict has `stage_u`, the torques of every evaluation.
-    #[pyo3(signature = (q0, qd0, constraints, drive, t0, t_end, dt, stabilization=None, project=true))]
+    /// (`parse_drive`); the dict has `stage_u`, the torques of every evaluation. With
+    /// `motors` (as in `simulate`) every evaluation clips the torques to the envelopes
+    /// (a phase without events: no stops).
+    #[pyo3(signature = (q0, qd0, constraints, drive, t0, t_end, dt, stabilization=None, project=true, motors=None))]
     fn simulate_driven<'py>(
         &self,
         py: Python<'py>,
@@ -1389,10 +1419,12 @@ impl PyModel {
         dt: f64,
         stabilization: Option<f64>,
         project: bool,
+        motors: Option<Vec<MotorSpec>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         guarded(|| {
             let set = parse_constraints(Some(constraints))?;
             let torques = parse_drive(drive)?;
+            let limits = parse_limits(None, None, motors)?;
             let opts = SimOptions {
                 t0,
                 t_end,
@@ -1415,7 +1447,13 @@ impl PyModel {
             let (q, qd) = (row(qa.slice()?, 0), row(va.slice()?, 0));
             let m = &self.inner;
             let tr = py
-                .allow_threads(|| simulate(m, &set, &q, &qd, &torques, &opts))
+                .allow_threads(|| {
+                    if limits.is_empty() {
+                        simulate(m, &set, &q, &qd, &torques, &opts)
+                    } else {
+                        simulate_limited(m, &set, &q, &qd, &torques, &opts, &limits)
+                    }
+                })
                 .map_err(to_py)?;
             trajectory_dict(py, tr)
         })
@@ -1604,6 +1642,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(friction::contact_modes, m)?)?;
     m.add_function(wrap_pyfunction!(friction::friction_impact, m)?)?;
     m.add("ContactError", py.get_type::<friction::ContactError>())?;
+    m.add_function(wrap_pyfunction!(sensitivity::liftoff_derivatives, m)?)?;
+    m.add_function(wrap_pyfunction!(sensitivity::toe_velocity_derivative, m)?)?;
+    m.add_function(wrap_pyfunction!(sensitivity::com_derivatives, m)?)?;
     m.add("ConstraintError", py.get_type::<ConstraintError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
     m.add("NQ", NQ)?;
