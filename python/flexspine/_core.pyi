@@ -4,7 +4,7 @@ Use :class:`flexspine.Robot`; ``Model`` is its engine. Every state method takes 
 state (``(12,)``) or a stack (``(N, 12)``) of C-contiguous float64 arrays.
 """
 
-from typing import Any, List, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
