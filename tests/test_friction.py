@@ -344,6 +344,10 @@ def test_simulate_many_takes_the_contact():
     np.testing.assert_array_equal(out[1].q, one.q)
     with pytest.raises(ValueError, match=r"runs\[1\]"):
         ROBOT.simulate_many([runs[0], dict(q0=q, t_end=0.1)], dt=1e-3, contact=c)
+    with pytest.raises(ValueError, match="contact and limits cannot be combined"):
+        ROBOT.simulate_many(runs, dt=1e-3, contact=c, limits=ROBOT.limits)
+    with pytest.raises(ValueError, match="sensitivities: a run with friction contact"):
+        ROBOT.simulate(q, np.zeros(12), t_end=0.01, dt=1e-3, contact=c, sensitivities=True)
 
 
 def test_energy_balance_of_a_slide():
