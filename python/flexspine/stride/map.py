@@ -41,7 +41,7 @@ from .record import ACTUATORS, EnergyBook, ImpactRecord, PhaseRecord, StanceReco
 from .state import SectionState, StrideParams
 
 __all__ = ["stride_map", "StrideMap", "SPINE_MODES", "FLIGHT_CAP", "BELOW_GROUND_TOL", "DT_RANGE", "SWING_LAWS",
-           "RETRACTION_RANGE"]
+           "RETRACTION_RANGE", "CLEARANCE_RANGE", "LIFT_MIN_TIME"]
 
 #: Spine modes given by name (an actuated spine is given by its law, a JointTrajectory on phi_S).
 SPINE_MODES = ("passive", "rigid")
@@ -59,6 +59,10 @@ MIN_KNEE_SIN = 1e-3
 SWING_LAWS = ("hermite", "retract")
 #: Accepted range of the retraction factor kappa of the ``"retract"`` swing law.
 RETRACTION_RANGE = (0.0, 2.0)
+#: Accepted range of the lift-off clearance [m] of the ``"retract"`` swing law.
+CLEARANCE_RANGE = (1e-4, 0.1)
+#: Shortest knee-tuck time of a lift piece [s] (a clearance never asks for less).
+LIFT_MIN_TIME = 0.005
 
 #: Knots closer than this [s] to a run's boundary are merged with it.
 _KNOT_MERGE = 1e-9
@@ -146,13 +150,23 @@ class _Lift(_Path):
     reach the tucked angle (touch-down knee + fold, in the knee's bend direction) at rest at
     ``t0 + share s`` (``share`` in (0, 1]) and hold it, while the hips follow one C1 cubic
     from (angle, rate) at ``t0`` to their touch-down angle at rest at ``t0 + s`` (an interior
-    knot on the same cubic when ``share < 1``)."""
+    knot on the same cubic when ``share < 1``).
+
+    With a ``clearance`` c [m] (docs/stride.md, "Lift-off clearance"): the knees tuck by
+    ``t0 + tau_k`` (:func:`_tuck_time`: the leg lengthens by at most c), the hips first come
+    to rest relative to the trunk at ``t0 + tau_h``, ``a + w tau_h / 2``, with ``tau_h`` such
+    that their rotation lowers the toe by at most c, then follow a C1 cubic to the touch-down
+    angle at rest at ``t0 + s``."""
 
     def __init__(self, pair: str, t0: float, q: np.ndarray, qd: np.ndarray, target: Tuple[float, float], s: float,
-                 fold: float, share: float = 1.0):
+                 fold: float, share: float = 1.0, clearance: Optional[float] = None,
+                 legs: Tuple[float, float] = (1.0, 1.0)):
         self.pair = pair
         dofs = _PAIR_JOINTS[pair]
         s = float(s)
+        if clearance is not None:
+            self._cleared(pair, t0, q, qd, target, s, fold, share, clearance, legs)
+            return
         one = share >= 1.0
         y, yd = [], []
         for k, j in enumerate(dofs):
@@ -168,6 +182,77 @@ class _Lift(_Path):
                 yd.append((w, 0.0) if one else (w, 0.0, 0.0))
         knots = [float(t0), float(t0) + s] if one else [float(t0), float(t0) + share * s, float(t0) + s]
         super().__init__(dofs, knots, y, yd)
+
+    def _cleared(self, pair: str, t0: float, q: np.ndarray, qd: np.ndarray, target: Tuple[float, float], s: float,
+                 fold: float, share: float, clearance: float, legs: Tuple[float, float]) -> None:
+        dofs = _PAIR_JOINTS[pair]
+        l1, l2 = legs
+        floor = min(LIFT_MIN_TIME, 0.5 * s)
+        pitch = float(q[2] + (q[3] if pair == "front" else 0.0))
+        tables = []
+        for leg in range(2):
+            jh, jk = dofs[2 * leg], dofs[2 * leg + 1]
+            ah, wh, ak, wk = float(q[jh]), float(qd[jh]), float(q[jk]), float(qd[jk])
+            tuck = float(target[1]) + float(fold) * (1.0 if math.sin(ak) >= 0.0 else -1.0)
+            tau_k = min(share * s, max(_tuck_time(ak, wk, tuck, clearance, legs), floor))
+            # the toe's horizontal offset from the hip: the toe's height changes by r_x per rad of hip
+            psi1 = pitch + ah
+            rx = l1 * math.cos(psi1) + l2 * math.cos(psi1 + ak)
+            lowers = rx * wh < 0.0
+            tau_h = min(tau_k, max(2.0 * clearance / max(abs(rx * wh), 1e-12), floor)) if lowers else tau_k
+            hold = ah + 0.5 * wh * tau_h
+            th = float(target[0])
+            tables.append(([0.0, tau_h, s], [ah, hold, th], [wh, 0.0, 0.0]))
+            tables.append(([0.0, tau_k, s], [ak, tuck, tuck], [wk, 0.0, 0.0]))
+        self.tuck_time = max(tb[0][1] for tb in tables)
+        knots = sorted({float(v) for tb in tables for v in tb[0]})
+        merged: List[float] = []
+        for v in knots:
+            if not merged or v - merged[-1] > _KNOT_MERGE:
+                merged.append(v)
+        y, yd = [], []
+        for tk, yk, ydk in tables:
+            tt, yy, dd = np.array(tk), np.array(yk), np.array(ydk)
+            vals = [_hermite(tt, yy, dd, v) for v in merged]
+            y.append(tuple(val for val, _ in vals))
+            yd.append(tuple(rate for _, rate in vals))
+        _Path.__init__(self, dofs, [float(t0) + v for v in merged], y, yd)
+
+
+def _overshoot(u: float) -> float:
+    """Largest overshoot, in units of |D|, of the cubic Hermite on x in [0, 1] from (0, rate
+    -u |D|) to (D, 0) in the direction opposite D (u >= 0): at x* = u / (6 + 3 u) it is
+    ``u x* (1 - x*)^2 - x*^2 (3 - 2 x*)`` (increasing in u)."""
+    x = u / (6.0 + 3.0 * u)
+    return u * x * (1.0 - x) ** 2 - x * x * (3.0 - 2.0 * x)
+
+
+def _tuck_time(a: float, w: float, tuck: float, clearance: float, legs: Tuple[float, float]) -> float:
+    """The longest knee-tuck time tau of a lift piece whose knee cubic, from its lift-off
+    angle ``a`` and rate ``w`` to ``tuck`` at rest, overshoots ``a`` away from the tuck by at
+    most ``delta = clearance / |dL/da_k|`` (``L`` the hip-to-toe length of legs l1, l2, so
+    that the leg lengthens by at most ``clearance`` after the lift-off): a knee still
+    extending at lift-off keeps extending for a while on the cubic, and the toe goes back to
+    the ground (docs/stride.md, "The retract law"). inf when the knee does not overshoot."""
+    D = tuck - a
+    if w * D >= 0.0 or D == 0.0:
+        return math.inf
+    l1, l2 = legs
+    length = math.sqrt(l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * math.cos(a))
+    slope = max(l1 * l2 * abs(math.sin(a)) / length, 1e-9)
+    eps = clearance / slope / abs(D)
+    lo, hi = 0.0, 1.0
+    while _overshoot(hi) < eps:
+        hi *= 2.0
+        if hi > 1e6:
+            return math.inf
+    for _ in range(80):     # the overshoot is increasing in u: bisection to round-off
+        mid = 0.5 * (lo + hi)
+        if _overshoot(mid) < eps:
+            lo = mid
+        else:
+            hi = mid
+    return lo * abs(D) / abs(w)
 
 
 class _Reach(_Path):
@@ -583,6 +668,16 @@ def _check_lift(lift: Any) -> float:
     return float(lift)
 
 
+def _check_clearance(clearance: Any) -> Optional[float]:
+    if clearance is None:
+        return None
+    if isinstance(clearance, bool) or not isinstance(clearance, (int, float, np.floating, np.integer)) \
+            or not CLEARANCE_RANGE[0] <= float(clearance) <= CLEARANCE_RANGE[1]:
+        raise ValueError(f"clearance must be None or a number in [{CLEARANCE_RANGE[0]:g}, {CLEARANCE_RANGE[1]:g}] m "
+                         f"(the lifting leg's largest lengthening after its lift-off), got {clearance!r}")
+    return float(clearance)
+
+
 def _check_swing(swing: Any, retraction: Any) -> Tuple[str, float]:
     if not isinstance(swing, str) or swing not in SWING_LAWS:
         raise ValueError(f"swing must be one of {SWING_LAWS}, got {swing!r}")
@@ -643,7 +738,8 @@ def _as_params(p: Any) -> StrideParams:
 # --------------------------------------------------------------------------- the map
 def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force_shape: str = "proportional",
                dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
-               half_wave: bool = False, lift: float = 1.0) -> Tuple[SectionState, StrideRecord]:
+               half_wave: bool = False, lift: float = 1.0,
+               clearance: Optional[float] = None) -> Tuple[SectionState, StrideRecord]:
     """One stride from the section state ``z``: the next section state and the record.
 
     Parameters
@@ -684,6 +780,12 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
         ``"retract"`` only: the share (in (0, 1]) of the swing time at which a lift piece's
         knee is tucked (knee first: smaller values fold the knee faster after the lift-off,
         so that the toe clears the ground at once; 1: knee and hip on one cubic each).
+    clearance : float or None, default None
+        ``"retract"`` only, opt-in: a lift piece's knee-tuck time is shortened (below
+        ``lift`` times the swing time, to at least :data:`LIFT_MIN_TIME`) so that a knee
+        still extending at the lift-off overshoots its lift-off angle by no more than what
+        lengthens the leg by ``clearance`` [m] (in :data:`CLEARANCE_RANGE`; docs/stride.md,
+        "The retract law"). None: the tuck time is ``lift`` times the swing time.
 
     Returns
     -------
@@ -717,18 +819,21 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     True
     """
     return _stride_map(robot, z, params, spine=spine, force_shape=force_shape, dt=dt, swing=swing,
-                       retraction=retraction, half_wave=half_wave, lift=lift)
+                       retraction=retraction, half_wave=half_wave, lift=lift, clearance=clearance)
 
 
 def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", force_shape: str = "proportional",
                 dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
-                half_wave: bool = False, lift: float = 1.0, book: bool = True) -> Tuple[SectionState, StrideRecord]:
+                half_wave: bool = False, lift: float = 1.0, book: bool = True,
+                clearance: Optional[float] = None) -> Tuple[SectionState, StrideRecord]:
     """:func:`stride_map`; without ``book`` the energy book's work terms, the peak torques,
     the motor usage and the limit flags are left out (nan, no flags): the cheaper
     evaluation the periodic solves iterate on (their orbit is re-evaluated with the book)."""
     spine, force_shape, dt = _check_options(robot, spine, force_shape, dt)
     swing, kappa = _check_swing(swing, retraction)
     lift = _check_lift(lift)
+    clearance = _check_clearance(clearance)
+    legs = (float(robot.l1), float(robot.l2))
     z = _as_state(z)
     p = _as_params(params)
     spine_law = _spine_for(spine, z)
@@ -750,7 +855,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
             (back_td, p.back_swing_time, p.back_swing_fold)
         if not retract:
             return _Piece(pair, t0, q, qd, td, s, fold)
-        return _Lift(pair, t0, q, qd, td, s, fold, lift)
+        return _Lift(pair, t0, q, qd, td, s, fold, lift, clearance, legs)
 
     def reach(pair: str, t0: float, q: np.ndarray, qd: np.ndarray, impulse_x: float) -> _Path:
         td, s = (front_td, p.front_swing_time) if pair == "front" else (back_td, p.back_swing_time)
@@ -899,6 +1004,8 @@ class StrideMap:
         As in :func:`stride_map`.
     lift : float, default 1
         As in :func:`stride_map`.
+    clearance : float or None, default None
+        As in :func:`stride_map` [m].
 
     Attributes
     ----------
@@ -929,13 +1036,15 @@ class StrideMap:
     parameters = StrideParams.FIELDS
 
     def __init__(self, robot: Any, *, spine: Any = "passive", force_shape: str = "proportional", dt: float = 5e-4,
-                 swing: str = "hermite", retraction: float = 1.0, half_wave: bool = False, lift: float = 1.0):
+                 swing: str = "hermite", retraction: float = 1.0, half_wave: bool = False, lift: float = 1.0,
+                 clearance: Optional[float] = None):
         self.spine, self.force_shape, self.dt = _check_options(robot, spine, force_shape, dt)
         self.swing, self.retraction = _check_swing(swing, retraction)
         if not isinstance(half_wave, (bool, np.bool_)):
             raise ValueError(f"half_wave must be True or False, got {half_wave!r}")
         self.half_wave = bool(half_wave)
         self.lift = _check_lift(lift)
+        self.clearance = _check_clearance(clearance)
         #: Whether each evaluation computes the energy book and the limit flags (``last_record``);
         #: the periodic solves set it to False while they iterate (about a third cheaper).
         self.book = True
@@ -1004,7 +1113,8 @@ class StrideMap:
     def __call__(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
         z_next, rec = _stride_map(self.robot, self.state(z), StrideParams.from_vector(p), book=self.book,
                                  spine=self.spine, force_shape=self.force_shape, dt=self.dt, swing=self.swing,
-                                 retraction=self.retraction, half_wave=self.half_wave, lift=self.lift)
+                                 retraction=self.retraction, half_wave=self.half_wave, lift=self.lift,
+                                 clearance=self.clearance)
         self.last_record = rec
         return self.vector(z_next)
 

@@ -146,6 +146,8 @@ class PeriodicStride:
         The retract law's knee-first share of a lift piece.
     spine_law : JointTrajectory or None
         The actuated spine's harmonic law on phi_S (``spine == "actuated"``), else None.
+    clearance : float or None
+        The retract law's lift-off clearance [m] (``stride_map``'s ``clearance``), or None.
     """
 
     state: SectionState
@@ -181,6 +183,7 @@ class PeriodicStride:
     method: str = "homotopy"
     lift: float = 1.0
     spine_law: Any = None
+    clearance: Optional[float] = None
 
     @property
     def phi_s0(self) -> float:
@@ -190,8 +193,11 @@ class PeriodicStride:
     @property
     def map_options(self) -> Dict[str, Any]:
         """The keyword options of ``stride_map`` / ``StrideMap`` that reproduce this stride."""
-        return dict(spine=self.spine_law if self.spine_law is not None else self.spine, dt=self.dt, swing=self.swing,
-                    retraction=self.retraction, half_wave=self.half_wave, lift=self.lift)
+        out = dict(spine=self.spine_law if self.spine_law is not None else self.spine, dt=self.dt, swing=self.swing,
+                   retraction=self.retraction, half_wave=self.half_wave, lift=self.lift)
+        if self.clearance is not None:
+            out["clearance"] = self.clearance
+        return out
 
     def __repr__(self) -> str:
         growth = self.returns.growth_rate
@@ -232,15 +238,33 @@ _RETRACT_DESIGN = dict(pitch=0.1, reach=0.7, toe_angle=math.radians(-75.0), stan
                        back_ix=10.0 / 40.44, front_ix=-8.0 / 40.44, front_reach_extra=0.09, back_reach_extra=0.2)
 
 
-def _retract_guess(robot: Any, v: float) -> Tuple[SectionState, StrideParams]:
+#: How :func:`design_guess` times the retract bound's stances and flights.
+TIMINGS = ("sweep", "gait_laws")
+
+
+def _retract_guess(robot: Any, v: float, timing: str = "sweep") -> Tuple[SectionState, StrideParams]:
     """The designed bound for the ``"retract"`` swing law (docs/stride.md, "The designed guess")."""
     d = _RETRACT_DESIGN
     l1, l2 = float(robot.l1), float(robot.l2)
     m, g = float(robot.total_mass), float(robot.g)
     theta, flight, fold = d["pitch"], d["flight"], d["fold"]
-    # the stance: the toe sweeps about sweep = 0.35 m under the hip (a 0.7 m leg from 75 deg ahead to
-    # 75 deg behind): T = sweep / v, at most 0.1 s
-    stance = min(d["stance"], d["sweep"] / v)
+    front_extra, back_extra = d["front_reach_extra"], d["back_reach_extra"]
+    if timing == "gait_laws":
+        # the paper's gait laws (eq. 10, 11): stance T_TO(v), stride 1 / f(v), two equal
+        # stance + flight halves; the reach times scale with the flight
+        from ..gait import gait_laws
+
+        laws = gait_laws(v)
+        stance = float(laws.T_TO)
+        flight = 0.5 / float(laws.f) - stance
+        if flight < 0.01:
+            raise ValueError(f"speed: the gait laws at {v:g} m/s leave a flight of {flight:.4g} s per half stride "
+                             f"(stance {stance:.4g} s, stride {1.0 / float(laws.f):.4g} s); use timing='sweep'")
+        front_extra, back_extra = front_extra * flight / d["flight"], back_extra * flight / d["flight"]
+    else:
+        # the stance: the toe sweeps about sweep = 0.35 m under the hip (a 0.7 m leg from 75 deg ahead to
+        # 75 deg behind): T = sweep / v, at most 0.1 s
+        stance = min(d["stance"], d["sweep"] / v)
     psi_b, ak_b = _leg(l1, l2, d["toe_angle"], d["reach"], -1.0)     # back knee forward (a_k < 0)
     psi_f, ak_f = _leg(l1, l2, d["toe_angle"], d["reach"], +1.0)     # front knee backward (a_k > 0)
     ah_b = psi_b - theta
@@ -258,12 +282,12 @@ def _retract_guess(robot: Any, v: float) -> Tuple[SectionState, StrideParams]:
     z = SectionState(theta, 0.0, ah_f, ak_f + fold, ah_b, ak_b, omega, 0.0, 0.0, 0.0, float(dh), float(dk))
     iy = m * g * (stance + flight)
     p = StrideParams(stance, d["back_ix"] * m, iy, stance, d["front_ix"] * m, iy, 1.0 / (2.0 * stance), ah_f, ak_f,
-                     ah_b, ak_b, stance + d["front_reach_extra"], stance + d["back_reach_extra"], fold, fold)
+                     ah_b, ak_b, stance + front_extra, stance + back_extra, fold, fold)
     return z, p
 
 
 def design_guess(robot: Any, speed: float, *, spine: str = "rigid",
-                 swing: str = "hermite") -> Tuple[SectionState, StrideParams]:
+                 swing: str = "hermite", timing: str = "sweep") -> Tuple[SectionState, StrideParams]:
     """A designed bound near ``speed``: the starting point of :func:`find_periodic_stride`.
 
     The trunk pitches nose-up at the back touch-down (``pitch`` = 0.1 rad, rate
@@ -291,6 +315,11 @@ def design_guess(robot: Any, speed: float, *, spine: str = "rigid",
         ("The designed guess") for the retract law, both knees in the robot file's ranges
         (back knee forward), the front legs folded at the section, the reach pieces timed to
         end near the touch-downs, vertical impulses ``m g (T + flight)`` per stance.
+    timing : {"sweep", "gait_laws"}, default "sweep"
+        ``"retract"`` only: the stances last ``T = min(0.1 s, 0.35 m / speed)`` with 0.1 s
+        flights (``"sweep"``), or follow the paper's gait laws (``"gait_laws"``,
+        :func:`flexspine.gait.gait_laws`): ``T = T_TO(speed)``, the flight ``1 / (2 f) - T``,
+        the reach times scaled with the flight.
 
     Returns
     -------
@@ -310,8 +339,10 @@ def design_guess(robot: Any, speed: float, *, spine: str = "rigid",
     """
     v = _speed(speed)
     _spine(spine)
+    if not isinstance(timing, str) or timing not in TIMINGS:
+        raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
     if swing == "retract":
-        return _retract_guess(robot, v)
+        return _retract_guess(robot, v, timing)
     if swing != "hermite":
         raise ValueError(f"swing must be one of ('hermite', 'retract'), got {swing!r}")
     d = _DESIGN
@@ -569,7 +600,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                          perturbation: float = 1e-6, homotopy_steps: int = 60, method: str = "minimum_norm",
                          swing: str = "retract", retraction: float = 1.0, half_wave: bool = True,
                          search_free: Optional[Sequence[str]] = None, update: str = "broyden",
-                         lift: float = 1.0) -> PeriodicStride:
+                         lift: float = 1.0, clearance: Optional[float] = None) -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -640,6 +671,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         iterate (``"newton"``).
     lift : float, default 1
         The retract law's knee-first share of the lift piece (``stride_map``'s ``lift``).
+    clearance : float or None, default None
+        The retract law's lift-off clearance [m] (``stride_map``'s ``clearance``, opt-in):
+        the knee tucks fast enough that the lifting leg lengthens by at most this much after
+        its lift-off. Needed for the bounds above 4.2 m/s (docs/stride.md).
 
     Returns
     -------
@@ -728,7 +763,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
             raise ValueError("search_free: 'frequency' is not used with half_wave=True")
     map_spine = law if law is not None else mode
     inner = StrideMap(robot, spine=map_spine, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
-                      lift=lift)
+                      lift=lift, clearance=clearance)
     inner.book = False      # the solves iterate without the energy book; the orbit is re-evaluated with it
     rmap = _RecordingMap(inner)
     i_pitch = rmap.fields.index("phi_B")
@@ -782,7 +817,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         orbit = _solve(rmap, zv, pv, names, extra, tolerance, max_iter, step, homotopy_steps, what)
     z_star, p_star = inner.state(orbit.z), StrideParams.from_vector(orbit.p)
     z1, rec = stride_map(robot, z_star, p_star, spine=map_spine, dt=dt, swing=swing, retraction=retraction,
-                         half_wave=bool(half_wave), lift=inner.lift)
+                         half_wave=bool(half_wave), lift=inner.lift, clearance=inner.clearance)
     r = np.concatenate([inner.vector(z1) - orbit.z, extra(orbit.z, orbit.p)])
     residual = float(np.linalg.norm(r))
     if not residual <= tolerance:     # the solve's own check, repeated on the returned stride
@@ -803,4 +838,4 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                           spring_peak=float(max(spring)) if spring else 0.0, record=rec, flags=rec.flags,
                           returns=returns, orbit=orbit, fd_step=step, dt=float(dt), swing=swing,
                           retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method,
-                          lift=inner.lift, spine_law=law)
+                          lift=inner.lift, spine_law=law, clearance=inner.clearance)
