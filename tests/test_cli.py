@@ -419,7 +419,7 @@ def test_stride_commands_refuse_bad_input(argv, message, tmp_path, capsys):
 
 def test_stride_without_a_periodic_solve_writes_nothing(tmp_path, capsys):
     out = tmp_path / "stride"
-    assert main(["stride", "--spine", "actuated", "--out", str(out)]) == 1
+    assert main(["stride", "--speed", "9.5", "--spine", "rigid", "--out", str(out)]) == 1
     err = capsys.readouterr().err
     assert "no periodic stride" in err and "nothing was written" in err
     assert not out.exists()
@@ -428,10 +428,28 @@ def test_stride_without_a_periodic_solve_writes_nothing(tmp_path, capsys):
 def test_stride_map_writes_the_table_and_maps(tmp_path, capsys):
     pq = pytest.importorskip("pyarrow.parquet")
     out = tmp_path / "map"
-    assert main(["stride-map", "--speeds", "3.5,5.2", "--k-s", "1x,2x", "--spine", "actuated", "--out", str(out),
+    assert main(["stride-map", "--speeds", "9,9.5", "--k-s", "1x,2x", "--spine", "actuated", "--out", str(out),
                  "--dpi", "30"]) == 0
     assert "0 of 4 points periodic" in capsys.readouterr().out
     table = pq.read_table(str(out / "family.parquet")).to_pylist()
     assert len(table) == 4 and {r["status"] for r in table} == {"infeasible"}
     assert sorted({r["k_s_factor"] for r in table}) == [1.0, 2.0]
     assert (out / "maps_actuated.png").stat().st_size > 0 and (out / MARKER).exists()
+
+
+def test_reproduce_stride_section_reports_the_periodic_strides(tmp_path):
+    """--stride solves the periodic bounds at the cases' speeds: a summary section and strides.parquet."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--quick", "--speeds", "3.5", "--stride", "--no-progress", "--out", str(out)]) == 0
+    text = (out / "summary.md").read_text()
+    section = text.split("## A stride that repeats", 1)[1].split("\n## ", 1)[0]
+    assert "- 3.5 m/s: rigid trunk: periodic, phi_s0 = 0 deg (locked)" in section
+    assert "actuated spine: periodic" in section
+    rows = pq.read_table(str(out / "strides.parquet")).to_pylist()
+    assert {r["spine"] for r in rows} == {"rigid", "passive", "actuated"}
+    assert all((r["status"] == "ok") == (r["reason"] == "") for r in rows)
+    quick = tmp_path / "quick"
+    assert main(["reproduce", "--quick", "--speeds", "3.5", "--no-progress", "--out", str(quick)]) == 0
+    assert "A stride that repeats" not in (quick / "summary.md").read_text()
+    assert not (quick / "strides.parquet").exists()

@@ -44,8 +44,19 @@ def test_points_without_a_periodic_stride_are_rows_with_their_reason():
     assert r["status"] == "infeasible" and "PeriodicOrbitError" in r["reason"]
     assert all(math.isnan(r[c]) for c in ("cost_of_transport", "spectral_radius", "phi_s0", "friction_demand"))
     assert r["k_s"] == pytest.approx(k_s_law(ROBOT, 3.5), rel=1e-12)
-    act = stride_family(ROBOT, [3.5, 5.2], spine="actuated", k_s=[100.0])
-    assert [a["status"] for a in act] == ["infeasible"] * 2 and "actuated" in act[0]["reason"]
+    act = stride_family(ROBOT, [9.0, 9.5], spine="actuated", k_s=[100.0])
+    assert [a["status"] for a in act] == ["infeasible"] * 2 and "no periodic rigid stride" in act[0]["reason"]
+
+
+def test_actuated_family_point_follows_its_law_at_the_rigid_stride_time():
+    """The actuated spine: the rigid orbit first, then phi_S = A cos(2 pi t / T - pi / 2) with T its stride time."""
+    (rigid,) = stride_family(ROBOT, [3.5], spine="rigid")
+    (act,) = stride_family(ROBOT, [3.5], spine="actuated", k_s_factors=[1.0])
+    assert act["status"] == "ok" and act["residual"] < 1e-9
+    assert act["stride_time"] == pytest.approx(rigid["stride_time"], abs=1e-9)
+    assert act["phi_s0"] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="amplitude must be finite and in"):
+        stride_family(ROBOT, [3.5], spine="actuated", k_s_factors=[1.0], actuated_amplitude=2.0)
 
 
 def test_eq21_stiffness_is_the_paper_modules():
@@ -58,7 +69,7 @@ def test_eq21_stiffness_is_the_paper_modules():
 
 def test_parquet_table_round_trip(rigid_rows, tmp_path):
     pq = pytest.importorskip("pyarrow.parquet")
-    rows = rigid_rows + stride_family(ROBOT, [3.5], spine="actuated", k_s_factors=[0.5, 2.0])
+    rows = rigid_rows + stride_family(ROBOT, [9.5], spine="actuated", k_s_factors=[0.5, 2.0])
     path = str(tmp_path / "family.parquet")
     write_family(rows, path)
     table = pq.read_table(path)
@@ -140,4 +151,4 @@ def test_section_with_a_given_guess_finds_the_passive_bound():
     assert passive["status"] == "ok" and passive["residual"] < 1e-9
     assert 10.0 < passive["phi_s0_deg"] < 20.0
     assert passive["spring_energy"] > 0.0
-    assert "outside the paper's range" in lines[1] and "actuated spine: no periodic stride" in lines[1]
+    assert "outside the paper's range" in lines[1] and "actuated spine: periodic" in lines[1]

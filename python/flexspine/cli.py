@@ -191,12 +191,15 @@ class ReproduceSettings:
         As for ``flexspine.studies.experiment``.
     csv : bool
         Also write ``results.csv`` (the tidy table).
+    stride : bool
+        Also solve the periodic strides at the cases' speeds (rigid, passive with eq. 21's
+        k_s, actuated) for the summary's stride section and ``strides.parquet``.
     """
 
     def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
                  spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int],
                  robot: Any = None, robot_source: Optional[str] = None, animate: bool = False,
-                 force_shape: str = "fourier", csv: bool = False) -> None:
+                 force_shape: str = "fourier", csv: bool = False, stride: bool = False) -> None:
         self.out = out
         self.cases = cases
         self.spine_angles_deg = spine_angles_deg
@@ -211,6 +214,7 @@ class ReproduceSettings:
         self.robot_source = robot_source
         self.animate = animate
         self.csv = csv
+        self.stride = stride
         self.force_shape = force_shape
 
     def as_dict(self) -> Dict[str, Any]:
@@ -233,7 +237,7 @@ class ReproduceSettings:
                 "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
                 "torques": self.torques, "force_shape": self.force_shape, "dpi": self.dpi, "quick": self.quick,
                 "workers": self.workers, "robot": _robot_record(self.robot, self.robot_source), "animate": self.animate,
-                "csv": self.csv}
+                "csv": self.csv, "stride": self.stride}
 
 
 def _robot_record(robot: Any, source: Optional[str]) -> Optional[Dict[str, Any]]:
@@ -360,6 +364,10 @@ def build_parser() -> argparse.ArgumentParser:
                           "panel per trunk (rigid and every spine angle)")
     rep.add_argument("--csv", action="store_true", help="also write results.csv, the tidy table (one row per time "
                                                         "step; large: about 40 MB for the full run)")
+    rep.add_argument("--stride", action=argparse.BooleanOptionalAction, default=None,
+                     help="also solve the periodic strides at the speeds (rigid, passive with eq. 21's k_s, actuated; "
+                          "docs/stride.md) for the summary's stride section and strides.parquet (default: on, off "
+                          "with --quick)")
     _add_export_parser(sub)
     _add_animate_parser(sub)
     _add_sweep_parsers(sub)
@@ -885,7 +893,8 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
                              spine=args.spine, torques=args.torques, dpi=int(dpi), quick=bool(args.quick),
                              progress=not args.no_progress, workers=args.workers, robot=robot,
                              robot_source=getattr(args, "robot", None), animate=bool(getattr(args, "animate", False)),
-                             force_shape=args.force_shape, csv=bool(getattr(args, "csv", False)))
+                             force_shape=args.force_shape, csv=bool(getattr(args, "csv", False)),
+                             stride=bool(args.quick is False if getattr(args, "stride", None) is None else args.stride))
 
 
 def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -> Dict[str, Any]:
@@ -920,7 +929,7 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
     >>> with tempfile.TemporaryDirectory() as d:
     ...     s = validate(build_parser().parse_args(["reproduce", "--speeds", "2.5", "--spine-angles", "-25",
     ...                                             "--dt", "2e-3", "--dpi", "20", "--workers", "1",
-    ...                                             "--no-progress", "--out", os.path.join(d, "out")]))
+    ...                                             "--no-progress", "--no-stride", "--out", os.path.join(d, "out")]))
     ...     out = reproduce(s)
     ...     print(len(out["files"]), sorted(os.listdir(s.out))[-4:])
     13 ['fig13_ground_force_paper.png', 'results.npz', 'run.json', 'summary.md']
@@ -935,6 +944,7 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
 
     t0 = time.perf_counter()
     bar = ProgressBar(stream=stderr, enabled=settings.progress)
+    timings: Dict[str, float] = {}
     with atomic_output_dir(settings.out, what="flexspine reproduce") as tmp:
         bar.update(0.0, "starting")
         result = experiment(cases=settings.cases, spine_angles=[_math.radians(a) for a in settings.spine_angles_deg],
@@ -953,12 +963,24 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
         figures = plots.save_figures(result, tmp, dpi=settings.dpi, progress=bar.stage(0.35, 0.8 if settings.animate
                                                                                          else 0.95))
         t_fig = time.perf_counter()
+        stride_lines: Optional[List[str]] = None
+        if getattr(settings, "stride", False):
+            from flexspine.robot import Robot
+            from flexspine.stride.family import write_family
+            from flexspine.studies.stride_section import stride_section
+
+            bar.update(0.8, "solving the periodic strides")
+            stride_lines, stride_rows = stride_section(settings.robot if settings.robot is not None else Robot.bqr3(),
+                                                       sorted({c.v_STx for c in settings.cases}), max_iter=15)
+            write_family(stride_rows, os.path.join(tmp, "strides.parquet"))
+            data_files.append("strides.parquet")
+            timings["strides"] = time.perf_counter() - t_fig
         animations: List[str] = []
         if settings.animate:
             from flexspine.animation import save_case_animations
 
             animations = list(save_case_animations(result, tmp, progress=bar.stage(0.8, 0.95)).values())
-        timings = dict(result.timings)
+        timings.update(result.timings)
         timings.update({"data_files": t_data - t_exp, "figures": t_fig - t_data})
         if settings.animate:
             timings["animations"] = time.perf_counter() - t_fig
@@ -968,7 +990,7 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
         timings["run"] = time.perf_counter() - t0
         result.timings["run"] = timings["run"]
         write_summary(result, os.path.join(tmp, "summary.md"), figures=figures,
-                      files=[os.path.join(tmp, f) for f in data_files] + animations)
+                      files=[os.path.join(tmp, f) for f in data_files] + animations, stride_lines=stride_lines)
         with open(os.path.join(tmp, "run.json"), "w") as fh:
             json.dump(run, fh, indent=2)
         names = sorted(n for n in os.listdir(tmp) if n != MARKER)
@@ -1123,12 +1145,14 @@ def run_stride(args: argparse.Namespace) -> Dict[str, Any]:
         raise UsageError(f"--k-s: one stiffness for a single stride, got {len(values)} ({args.k_s!r})")
     check_output_dir(args.out, "--out")
     k_s = values[0] * k_s_law(robot, args.speed) if kind == "factor" else values[0]
-    if args.spine == "actuated":
-        raise RuntimeError("no periodic stride: find_periodic_stride solves rigid and passive spines; an actuated "
-                           "spine's periodic solve is not available")
     model = robot if args.spine == "rigid" else robot.replace(k_s=k_s)
     try:
-        orbit = find_periodic_stride(model, args.speed, spine=args.spine, dt=args.dt)
+        if args.spine == "actuated":
+            from flexspine.stride.family import actuated_stride
+
+            orbit = actuated_stride(model, args.speed, dt=args.dt)
+        else:
+            orbit = find_periodic_stride(model, args.speed, spine=args.spine, dt=args.dt)
     except PeriodicOrbitError as err:
         raise RuntimeError(f"no periodic stride at {args.speed:g} m/s ({args.spine} spine"
                            f"{'' if args.spine == 'rigid' else f', k_s = {k_s:.4g} N m/rad'}): {err}") from None

@@ -14,8 +14,13 @@ process), else from the designed guess. A point whose solves all fail is a row w
 again from the designed guess.
 
 The spine: ``"rigid"`` (k_s plays no part: one row per speed, ``k_s`` nan), ``"passive"``
-(the spring k_s of the grid), ``"actuated"`` (no periodic solve exists for an actuated spine
-yet: every row is infeasible and says so). The stiffness axis is given in N m / rad
+(the spring k_s of the grid), ``"actuated"`` (the spine driven by the harmonic law
+
+    phi_S(t) = A cos(2 pi t / T - pi / 2),   A = ``actuated_amplitude`` (default 0.05 rad),
+
+beside the spring k_s of the grid, with T the stride time of the rigid orbit at the same
+speed: the rigid orbit is solved first, and the actuated one from it with the stride time
+held at T, docs/stride.md). The stiffness axis is given in N m / rad
 (``k_s``) or as factors of eq. 21's stiffness at each speed (``k_s_factors``):
 
     k_s,law(v) = pi^2 J_S f(v)^2 / beta(v)^2,   J_S = J_bF + m_bF c_bF^2           (eq. 21)
@@ -33,15 +38,15 @@ import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple, cast
 
 import numpy as np
 
 from ..gait import gait_laws
 from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
-from .periodic import DEFAULT_FREE, PERIODIC_SPINES, SPEED_RANGE, find_periodic_stride
+from .periodic import DEFAULT_FREE, SPEED_RANGE, find_periodic_stride
 
-__all__ = ["stride_family", "write_family", "k_s_law", "FAMILY_SPINES", "FAMILY_COLUMNS", "MAP_QUANTITIES"]
+__all__ = ["stride_family", "write_family", "actuated_stride", "k_s_law", "FAMILY_SPINES", "FAMILY_COLUMNS", "MAP_QUANTITIES"]
 
 #: Environment of the worker processes (one thread each: the lines are the parallelism).
 WORKER_ENV = {"RAYON_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -134,6 +139,75 @@ def _warm(make: Any, spine: str, start: Tuple[float, float], orbit: Any, end: Tu
     return _warm(make, spine, mid, between, end, options, depth + 1)
 
 
+#: The default amplitude A of the actuated spine's harmonic law [rad].
+ACTUATED_AMPLITUDE = 0.05
+
+
+def actuated_stride(robot: Any, speed: float, *, amplitude: float = ACTUATED_AMPLITUDE, rigid: Any = None,
+                    **options: Any) -> Any:
+    """The periodic bound with the spine driven by ``phi_S(t) = A cos(2 pi t / T - pi / 2)``.
+
+    T is the stride time of the rigid orbit at ``speed`` (solved first, or ``rigid``), and
+    the actuated orbit is solved from it with the stride time held at T (the law repeats
+    only then; ``find_periodic_stride`` frees ``back_impulse_y`` for it, docs/stride.md).
+    The law starts at phi_S = 0 with the rate ``2 pi A / T`` at the section.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot (its spring k_s acts beside the law; the actuator gives the rest).
+    speed : float
+        Average speed [m/s].
+    amplitude : float
+        A [rad], in (0, 1).
+    rigid : PeriodicStride, optional
+        The rigid orbit at ``speed`` (default: solved here).
+    **options
+        Passed to :func:`flexspine.stride.find_periodic_stride`.
+
+    Returns
+    -------
+    PeriodicStride
+        The actuated orbit (``spine == "actuated"``, ``spine_law`` the law).
+
+    Raises
+    ------
+    ValueError
+        A bad amplitude.
+    flexspine.numerics.periodic.PeriodicOrbitError
+        No periodic stride (rigid or actuated), with the solver's reason.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> orbit = actuated_stride(flexspine.Robot.bqr3(), 3.5)
+    >>> orbit.spine, orbit.residual < 1e-9, round(orbit.stride_time, 3)
+    ('actuated', True, 0.434)
+    """
+    from ..constraints import JointTrajectory
+
+    amplitude = float(amplitude)
+    if not (math.isfinite(amplitude) and 0.0 < amplitude < 1.0):
+        raise ValueError(f"amplitude must be finite and in (0, 1) rad, got {amplitude!r}")
+    if rigid is None:
+        rigid = find_periodic_stride(robot, speed, spine="rigid", **options)
+    law = JointTrajectory.harmonic("phi_S", offset=0.0, amplitude=amplitude, omega=2.0 * math.pi / rigid.stride_time,
+                                   phase=-math.pi / 2)
+    return find_periodic_stride(robot, speed, spine=cast(Any, law), guess=rigid, **options)
+
+
+def _actuated(robot: Any, rigid_robot: Any, speed: float, previous: Any, options: Dict[str, Any]) -> Tuple[Any, Any]:
+    """The actuated orbit at ``speed`` for a family: the rigid orbit (warm from ``previous`` = (speed, rigid
+    orbit) if given, else cold), then :func:`actuated_stride` from it. Returns (actuated orbit, rigid orbit)."""
+    opts = dict(options)
+    amplitude = opts.pop("actuated_amplitude", ACTUATED_AMPLITUDE)
+    if previous is not None:
+        rigid = _warm(lambda v, ks: rigid_robot, "rigid", (previous[0], 0.0), previous[1], (speed, 0.0), opts)
+    else:
+        rigid = _solve(rigid_robot, "rigid", speed, None, opts)
+    return actuated_stride(robot, speed, amplitude=amplitude, rigid=rigid, **opts), rigid
+
+
 def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
           options: Dict[str, Any], seed: Any = None, guess: Any = None) -> Tuple[List[Dict[str, Any]], Any]:
     """One line of the grid: the speeds in order at one stiffness (or one factor of eq. 21).
@@ -152,15 +226,20 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
     for k, (speed, factor) in enumerate(zip(speeds, factors)):
         ks = float(k_s) if math.isnan(factor) else factor * k_s_law(base, speed)
         row = _row(spine, speed, ks if spine != "rigid" else math.nan, factor)
-        if spine == "actuated":
-            row["reason"] = ("no periodic solve for an actuated spine: find_periodic_stride solves the spines "
-                             f"{PERIODIC_SPINES}")
-            rows.append(row)
-            continue
         robot = make(speed, ks)
         t0 = time.perf_counter()
         orbit = None
-        if previous is not None:
+        if spine == "actuated":
+            try:
+                orbit, rigid = _actuated(robot, base, speed, None if previous is None else (previous[0], previous[3]),
+                                         options)
+            except _SOLVE_ERRORS as exc:
+                row["reason"] = f"{type(exc).__name__}: {exc}"
+                row["solve_time"] = time.perf_counter() - t0
+                previous = None
+                rows.append(row)
+                continue
+        elif previous is not None:
             try:
                 orbit = _warm(make, spine, (previous[0], previous[1]), previous[2], (speed, ks), options)
                 row["warm_start"] = True
@@ -183,7 +262,7 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
             previous = None
             rows.append(row)
             continue
-        previous = (speed, ks if spine != "rigid" else 0.0, orbit)
+        previous = (speed, ks if spine != "rigid" else 0.0, orbit) + ((rigid,) if spine == "actuated" else ())
         if k == 0:
             first = previous
         row.update(status="ok", reason="", average_speed=orbit.average_speed, stride_length=orbit.stride_length,
@@ -243,12 +322,18 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
     Examples
     --------
     >>> import flexspine
-    >>> rows = stride_family(flexspine.Robot.bqr3(), [3.5], spine="actuated", k_s_factors=[1.0])
-    >>> rows[0]["status"], rows[0]["reason"][:39]
-    ('infeasible', 'no periodic solve for an actuated spine')
+    >>> rows = stride_family(flexspine.Robot.bqr3(), [3.5], spine="passive", k_s_factors=[1.0], max_iter=1)
+    >>> rows[0]["status"], rows[0]["reason"][:18]
+    ('infeasible', 'PeriodicOrbitError')
     """
     if spine not in FAMILY_SPINES:
         raise ValueError(f"spine must be one of {FAMILY_SPINES}, got {spine!r}")
+    if "actuated_amplitude" in options:
+        amplitude = options["actuated_amplitude"]
+        if spine != "actuated":
+            raise ValueError(f"actuated_amplitude is an option of spine='actuated', not of spine={spine!r}")
+        if not (isinstance(amplitude, (int, float)) and math.isfinite(amplitude) and 0.0 < amplitude < 1.0):
+            raise ValueError(f"actuated_amplitude must be finite and in (0, 1) rad, got {amplitude!r}")
     if not hasattr(robot, "to_dict") or not hasattr(robot, "total_mass"):
         raise ValueError(f"robot must be a flexspine.Robot, got {type(robot).__name__}")
     try:
@@ -334,7 +419,7 @@ def write_family(rows: Sequence[Dict[str, Any]], path: str) -> str:
     --------
     >>> import os, tempfile, flexspine
     >>> import pyarrow.parquet as pq
-    >>> rows = stride_family(flexspine.Robot.bqr3(), [3.5], spine="actuated", k_s_factors=[1.0])
+    >>> rows = stride_family(flexspine.Robot.bqr3(), [3.5], spine="passive", k_s_factors=[1.0], max_iter=1)
     >>> path = write_family(rows, os.path.join(tempfile.mkdtemp(), "family.parquet"))
     >>> pq.read_table(path).column("status").to_pylist()
     ['infeasible']

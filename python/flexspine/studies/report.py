@@ -328,6 +328,9 @@ class ReportContext:
         Figure name -> path.
     files : sequence of str
         Further files written beside the summary.
+    stride_lines : sequence of str, optional
+        The periodic strides' lines
+        (:func:`flexspine.studies.stride_section.stride_section`), when they were solved.
 
     Examples
     --------
@@ -340,6 +343,7 @@ class ReportContext:
     findings: Any
     figures: Dict[str, str]
     files: Sequence[str]
+    stride_lines: Optional[Sequence[str]] = None
 
 
 def _settings_section(ctx: ReportContext) -> List[str]:
@@ -585,6 +589,14 @@ def _consistent_part(ctx: ReportContext) -> List[str]:
     return lines
 
 
+def _stride_part(ctx: ReportContext) -> List[str]:
+    """A stride that repeats: the touch-down spine angle the periodic bounds arrive at (docs/stride.md)."""
+    if ctx.stride_lines is None:
+        return []
+    return ["## A stride that repeats", ""] + list(ctx.stride_lines) + [
+        "", "The rows (status, reason, phi_s0, cost of transport, multipliers, flags) are in `strides.parquet`.", ""]
+
+
 def _files_section(ctx: ReportContext) -> List[str]:
     """The files written beside the summary."""
     figures, files = ctx.figures, ctx.files
@@ -604,12 +616,13 @@ def _files_section(ctx: ReportContext) -> List[str]:
 #: its section by inserting its function here (before ``_files_section``, which ends the summary).
 SECTIONS: List[Callable[[ReportContext], List[str]]] = [
     _settings_section, _paper_section, _full_section, _lambda_section, _variants_section, _claims_section,
-    _section7_section, _differences_section, _consistent_part, _files_section,
+    _section7_section, _differences_section, _consistent_part, _stride_part, _files_section,
 ]
 
 
 def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, files: Sequence[str] = (),
-                     title: str = "flexspine reproduce: the flight-phase experiment of Jiang et al. (Table 5)") -> str:
+                     title: str = "flexspine reproduce: the flight-phase experiment of Jiang et al. (Table 5)",
+                     stride_lines: Optional[Sequence[str]] = None) -> str:
     """The whole summary as a Markdown string (see the module docstring).
 
     Parameters
@@ -623,6 +636,9 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
         Further files written beside the summary (listed under "Files" by base name).
     title : str
         The level-1 heading.
+    stride_lines : sequence of str, optional
+        The periodic strides' section
+        (:func:`flexspine.studies.stride_section.stride_section`'s lines), if solved.
 
     Returns
     -------
@@ -645,7 +661,8 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
     """
     claims = evaluate_claims(result)
     findings = section7_findings(result)
-    ctx = ReportContext(result=result, claims=claims, findings=findings, figures=dict(figures or {}), files=files)
+    ctx = ReportContext(result=result, claims=claims, findings=findings, figures=dict(figures or {}), files=files,
+                        stride_lines=stride_lines)
     lines: List[str] = [f"# {title}", ""]
     lines += digest_lines(result, claims, findings)
     for section in SECTIONS:
