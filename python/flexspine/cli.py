@@ -38,6 +38,7 @@ import time
 from typing import Any, Dict, List, Optional, Sequence, TextIO, Tuple, overload
 
 from flexspine._atomic import cli_signal_handling
+from flexspine._progress import ProgressBar
 
 __all__ = ["main", "build_parser", "ReproduceSettings", "validate", "reproduce", "ProgressBar", "UsageError",
            "QUICK"]
@@ -54,110 +55,6 @@ OUTPUT_FILES = ("summary.md", "results.csv", "results.npz", "run.json")
 
 class UsageError(ValueError):
     """Bad command-line input (exit code 2)."""
-
-
-class ProgressBar:
-    """A small text progress bar on ``stream`` (stderr): ``[#####.....]  50% label``.
-
-    On a terminal it redraws one line; otherwise it prints a line whenever another tenth
-    is done, so logs stay short.  ``enabled=False`` prints nothing.
-
-    Parameters
-    ----------
-    stream : file-like, optional
-        Where to write (default ``sys.stderr``).
-    width : int
-        Characters of the bar.
-    enabled : bool
-        False: print nothing.
-
-    Examples
-    --------
-    >>> import io
-    >>> out = io.StringIO()
-    >>> bar = ProgressBar(stream=out, width=10)
-    >>> bar.update(0.5, "half")
-    >>> out.getvalue()
-    '[#####.....]  50% half\\n'
-    """
-
-    def __init__(self, stream: Optional[TextIO] = None, width: int = 30, enabled: bool = True) -> None:
-        self.stream = sys.stderr if stream is None else stream
-        self.width = width
-        self.enabled = enabled
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._last_tenth = -1
-        self._fraction = 0.0
-
-    def update(self, fraction: float, label: str = "") -> None:
-        """Show ``fraction`` (0..1) done with ``label``.
-
-        Parameters
-        ----------
-        fraction : float
-            Share done, clipped to [0, 1].
-        label : str
-            Text after the percentage (what is being done).
-
-        Examples
-        --------
-        Off a terminal, a line is printed only when another tenth is done:
-
-        >>> import io
-        >>> out = io.StringIO()
-        >>> bar = ProgressBar(stream=out, width=4)
-        >>> for f in (0.1, 0.12, 0.5, 1.0):
-        ...     bar.update(f, "run")
-        >>> print(out.getvalue(), end="")
-        [....]  10% run
-        [##..]  50% run
-        [####] 100% run
-        """
-        f = min(max(float(fraction), 0.0), 1.0)
-        self._fraction = f
-        if not self.enabled:
-            return
-        filled = int(round(f * self.width))
-        bar = "#" * filled + "." * (self.width - filled)
-        text = f"[{bar}] {100 * f:3.0f}% {label}"
-        if self.tty:
-            self.stream.write("\r" + text[:100].ljust(100))
-            if f >= 1.0:
-                self.stream.write("\n")
-            self.stream.flush()
-        else:
-            tenth = int(f * 10 + 1e-9)
-            if tenth > self._last_tenth:
-                self._last_tenth = tenth
-                self.stream.write(text + "\n")
-                self.stream.flush()
-
-    def stage(self, start: float, end: float):
-        """A callback ``(done, total, label)`` mapping a stage's progress onto [start, end].
-
-        Parameters
-        ----------
-        start, end : float
-            The share of the whole run (0..1) at the stage's beginning and end.
-
-        Returns
-        -------
-        callable
-            ``cb(done, total, label="")``: updates the bar to
-            ``start + (end - start) * done / total``.
-
-        Examples
-        --------
-        >>> import io
-        >>> out = io.StringIO()
-        >>> cb = ProgressBar(stream=out, width=10).stage(0.5, 1.0)
-        >>> cb(1, 2, "figures")
-        >>> out.getvalue()
-        '[########..]  75% figures\\n'
-        """
-        def cb(done: int, total: int, label: str = "") -> None:
-            self.update(start + (end - start) * (done / max(total, 1)), label)
-        return cb
 
 
 class ReproduceSettings:
