@@ -453,3 +453,17 @@ def test_reproduce_stride_section_reports_the_periodic_strides(tmp_path):
     assert main(["reproduce", "--quick", "--speeds", "3.5", "--no-progress", "--out", str(quick)]) == 0
     assert "A stride that repeats" not in (quick / "summary.md").read_text()
     assert not (quick / "strides.parquet").exists()
+
+
+def test_sweep_refuses_a_robot_file_with_rotor_inertias(tmp_path, capsys):
+    """The sweep runs a robot's parameters without rotors: a file with rotor inertias is refused, not dropped."""
+    from importlib.resources import files
+
+    text = files("flexspine").joinpath("robots/bqr3.toml").read_text()
+    head, tail = text.split("[limits.a_hFL]", 1)
+    path = tmp_path / "rotors.toml"
+    path.write_text(head + "[limits.a_hFL]\nrotor_inertia = \"0.06 kg m^2\"" + tail)
+    out = str(tmp_path / "sw")
+    assert main(["sweep", "--speeds", "7", "--spine-angles", "-25", "--robot", str(path), "--out", out,
+                 "--no-progress"]) == 2
+    assert "rotor inertias" in capsys.readouterr().err

@@ -613,7 +613,11 @@ def _sweep_command(args: argparse.Namespace) -> int:
             raise GridError("--scheduler needs --backend dask")
         robot_params = None
         if args.robot is not None:        # the file's parameters; the grid's robot axes override them
-            robot_params = {k: v for k, v in _robot_option(args).to_dict().items() if k != "k_s"}
+            file_robot = _robot_option(args)
+            if any(a != 0.0 for a in file_robot.armature):
+                raise UsageError(f"--robot {args.robot}: its motors have rotor inertias; the sweep runs a robot's "
+                                 "parameters without rotors, so sweep a robot file without rotor_inertia")
+            robot_params = {k: v for k, v in file_robot.to_dict().items() if k != "k_s"}
         print(f"flexspine sweep: {len(grid)} cases x {len(methods)} methods into {out}", file=sys.stderr)
         res = sweep(grid, methods=methods, out=out, scheduler=args.scheduler, backend=args.backend,
                     workers=args.workers, chunk_size=args.chunk_size, overwrite=args.overwrite, flight=args.flight,
