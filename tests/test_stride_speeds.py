@@ -46,3 +46,87 @@ def test_slower_bound_is_shorter(orbit):
     # the stride time stays near 0.43 s: the stride length carries the speed
     assert orbit.stride_time == pytest.approx(0.43, abs=0.03)
     assert orbit.stride_length == pytest.approx(2.5 * orbit.stride_time, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- faster bounds
+# 5.2 and 7.0 m/s (Table 5 cases 3 and 4), rigid trunk, the retract law with the lift-off
+# clearance (clearance=0.002 m, lift=0.5). 5.2 m/s was found from design_guess(...,
+# timing="gait_laws"), 7.0 m/s by warm starts from it (5.5, 5.95, 6.45, 6.95); the solves
+# below start from those orbits rounded to four decimals.
+FAST = {
+    5.2: ([0.0489, 0.0, 4.3186, 2.0926, -0.8455, -1.248, 3.7799, 0.0, -0.0, -0.0, -4.8608, -12.116],
+          [0.0685, 10.6942, 78.0343, 0.0754, -7.0057, 77.0404, 7.4286, 4.3186, 1.2066, -0.8293, -1.248, 0.1725,
+           0.3158, 0.886, 0.9051]),
+    7.0: ([0.0618, 0.0, 4.3289, 2.0972, -0.8466, -1.2339, 4.2377, 0.0, -0.0, -0.0, -6.8076, -14.2161],
+          [0.0676, 12.3013, 78.0965, 0.0676, -5.2921, 77.2383, 7.4286, 4.3289, 1.2104, -0.8258, -1.2339, 0.1648,
+           0.3121, 0.8868, 0.9168]),
+}
+CLEAR = dict(lift=0.5, clearance=0.002)
+
+
+@pytest.fixture(scope="module", params=sorted(FAST))
+def fast_orbit(request, robot):
+    z, p = FAST[request.param]
+    near = SectionState.from_vector(z), StrideParams.from_vector(p)
+    return request.param, find_periodic_stride(robot, request.param, spine="rigid", guess=near, **CLEAR)
+
+
+def test_fast_rigid_orbits(robot, fast_orbit):
+    speed, orbit = fast_orbit
+    assert orbit.residual < 1e-9
+    assert orbit.map_options["clearance"] == 0.002 and orbit.map_options["lift"] == 0.5
+    z1, rec = stride_map(robot, orbit.state, orbit.params, **orbit.map_options)
+    m = StrideMap(robot, spine="rigid")
+    assert np.max(np.abs(m.vector(z1) - m.vector(orbit.state))) < 1e-9
+    assert rec.average_speed == pytest.approx(speed, abs=1e-9)
+    assert abs(rec.energy.residual) <= 1e-6 * rec.energy.scale
+    assert orbit.returns.growth_rate == pytest.approx(orbit.spectral_radius, rel=0.10)
+    assert 10.0 < orbit.spectral_radius < 20.0
+    # every joint inside the robot file's range; the motors are not: flagged, not a stride the
+    # robot can run as computed
+    for ph in rec.phases:
+        for jl in robot.limits:
+            assert jl.lo <= ph.q[:, jl.index].min() and ph.q[:, jl.index].max() <= jl.hi, jl.joint
+    assert not any("range" in f for f in orbit.flags)
+    assert any("envelope" in f for f in orbit.flags)
+    assert all(st.friction.mu < robot.limits.mu for st in rec.stances)
+    # the stride time stays near 0.44 s: the stride length carries the speed
+    assert orbit.stride_time == pytest.approx(0.44, abs=0.01)
+
+
+def test_clearance_lifts_the_front_toes(robot):
+    # on the 5.2 m/s orbit's parameters: 5 ms after the front lift-off the front toes are
+    # higher with the clearance rule than with the tuck at lift x the swing time
+    z, p = FAST[5.2]
+    heights = []
+    for clearance in (None, 0.002):
+        _, rec = stride_map(robot, SectionState.from_vector(z), StrideParams.from_vector(p), spine="rigid",
+                            swing="retract", half_wave=True, lift=0.5, clearance=clearance)
+        ph = rec.phases[3]
+        h = np.asarray(robot.toe_positions(ph.q))[:, :2, 1].min(axis=1)
+        heights.append(float(np.interp(0.005, ph.t - ph.t[0], h)))
+    assert heights[1] > 0.005 > 3.0 * heights[0]
+
+
+def test_tuck_time_bounds_the_overshoot():
+    # the knee cubic with the rule's tuck time overshoots its lift-off angle by the delta
+    # that lengthens the leg by the clearance (dense sampling of the Hermite cubic)
+    from flexspine.stride.map import _hermite, _tuck_time
+
+    l1 = l2 = 0.42
+    a, w, tuck, c = 0.86, -15.0, 2.08, 0.002
+    tau = _tuck_time(a, w, tuck, c, (l1, l2))
+    t = np.linspace(0.0, tau, 20001)
+    q = np.array([_hermite(np.array([0.0, tau]), np.array([a, tuck]), np.array([w, 0.0]), s)[0] for s in t])
+    length = np.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * np.cos(a))
+    delta = c * length / (l1 * l2 * np.sin(a))
+    assert a - q.min() == pytest.approx(delta, rel=1e-6)
+    assert _tuck_time(a, -w, tuck, c, (l1, l2)) == np.inf      # a knee already tucking: no limit
+
+
+def test_clearance_is_checked(robot):
+    z, p = FAST[5.2]
+    for bad in (0.0, 1.0, True, "x"):
+        with pytest.raises(ValueError, match="clearance"):
+            stride_map(robot, SectionState.from_vector(z), StrideParams.from_vector(p), spine="rigid",
+                       swing="retract", clearance=bad)
