@@ -191,7 +191,7 @@ def test_bad_input():
     with pytest.raises(TypeError, match="robot must be a flexspine.Robot"):
         check_feasibility(None, traj)
     with pytest.raises(ValueError, match="kind must be one of"):
-        check_feasibility(ROBOT, traj).of_kind("slide")
+        check_feasibility(ROBOT, traj).of_kind("sliding")
 
 
 def test_simulated_free_fall_through_the_floor():
