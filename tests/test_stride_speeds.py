@@ -130,3 +130,5 @@ def test_clearance_is_checked(robot):
         with pytest.raises(ValueError, match="clearance"):
             stride_map(robot, SectionState.from_vector(z), StrideParams.from_vector(p), spine="rigid",
                        swing="retract", clearance=bad)
+    with pytest.raises(ValueError, match="retract"):
+        stride_map(robot, SectionState.from_vector(z), StrideParams.from_vector(p), spine="rigid", clearance=0.002)

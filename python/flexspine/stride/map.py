@@ -233,7 +233,7 @@ def _tuck_time(a: float, w: float, tuck: float, clearance: float, legs: Tuple[fl
     most ``delta = clearance / |dL/da_k|`` (``L`` the hip-to-toe length of legs l1, l2, so
     that the leg lengthens by at most ``clearance`` after the lift-off): a knee still
     extending at lift-off keeps extending for a while on the cubic, and the toe goes back to
-    the ground (docs/stride.md, "The retract law"). inf when the knee does not overshoot."""
+    the ground (docs/stride.md, "Lift-off clearance"). inf when the knee does not overshoot."""
     D = tuck - a
     if w * D >= 0.0 or D == 0.0:
         return math.inf
@@ -784,8 +784,9 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
         ``"retract"`` only, opt-in: a lift piece's knee-tuck time is shortened (below
         ``lift`` times the swing time, to at least :data:`LIFT_MIN_TIME`) so that a knee
         still extending at the lift-off overshoots its lift-off angle by no more than what
-        lengthens the leg by ``clearance`` [m] (in :data:`CLEARANCE_RANGE`; docs/stride.md,
-        "The retract law"). None: the tuck time is ``lift`` times the swing time.
+        lengthens the leg by ``clearance`` [m], and the hips first come to rest so that their
+        rotation lowers the toe by at most ``clearance`` (in :data:`CLEARANCE_RANGE`;
+        docs/stride.md, "Lift-off clearance"). None: the tuck time is ``lift`` times the swing time.
 
     Returns
     -------
@@ -833,6 +834,8 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     swing, kappa = _check_swing(swing, retraction)
     lift = _check_lift(lift)
     clearance = _check_clearance(clearance)
+    if clearance is not None and swing != "retract":
+        raise ValueError(f"clearance is an option of swing='retract' only, got swing={swing!r}")
     legs = (float(robot.l1), float(robot.l2))
     z = _as_state(z)
     p = _as_params(params)
@@ -1045,6 +1048,8 @@ class StrideMap:
         self.half_wave = bool(half_wave)
         self.lift = _check_lift(lift)
         self.clearance = _check_clearance(clearance)
+        if self.clearance is not None and self.swing != "retract":
+            raise ValueError(f"clearance is an option of swing='retract' only, got swing={self.swing!r}")
         #: Whether each evaluation computes the energy book and the limit flags (``last_record``);
         #: the periodic solves set it to False while they iterate (about a third cheaper).
         self.book = True
