@@ -16,6 +16,7 @@ joint_range    q_k < lo or q_k > hi                         farthest angle [rad]
 torque         abs(tau_k) > envelope(omega_k)               abs(tau_k) [N m]         bound [N m]
 ground_pulls   lambda_y < 0 on a held toe                   lowest lambda_y [N]      0
 friction       abs(lambda_x) > mu lambda_y on a held toe    abs(lambda_x) / lambda_y mu
+slide          a Coulomb toe slips and travels > SLIDE_TOL  distance slid [m]        0
 below_ground   a toe's height < -BELOW_GROUND_TOL           lowest height [m]        0
 non_finite     a NaN or infinite state, torque or force     nan                      nan
 ============== ============================================ ======================== =============
@@ -33,6 +34,15 @@ spring torque ``k_s phi_S`` is in G, not an actuator's.
 
 Held toes are those of the phase's ``ToeContact`` rows. A friction ratio where lambda_y
 is 0 but lambda_x is not is infinite: the friction the run needs there is unbounded.
+
+A phase run with unilateral Coulomb toes (a :class:`~flexspine._contact.ContactTrajectory`,
+``contact=FrictionContact(...)``, docs/contact.md) has no held toes: its ground cannot
+pull and its friction stays in the cone by construction. What it can do is slide: a toe
+whose mode is ``slip+`` or ``slip-`` at some sample, and whose horizontal travel from
+where it first touched the ground exceeds :data:`SLIDE_TOL` (a slip shorter than the
+ground's tolerance, e.g. at the instant the normal force vanishes, moves nothing), is a
+``slide``: the run no longer performs the stance it was planned on (the toe does not stay
+where the plan put it).
 """
 
 from __future__ import annotations
@@ -48,21 +58,25 @@ from .constraints import TOE_NAMES, JointLock, JointTrajectory, ToeContact, coor
 from .ground import BELOW_GROUND_TOL
 from .limits import JOINT_NAMES, Limits
 
-__all__ = ["Feasibility", "Violation", "JointDemand", "check_feasibility", "KINDS", "LOCK_OPTIONS", "ANGLE_TOL",
-           "FORCE_RTOL"]
+__all__ = ["Feasibility", "Violation", "JointDemand", "check_feasibility", "slide_reason", "KINDS", "LOCK_OPTIONS",
+           "ANGLE_TOL", "FORCE_RTOL", "SLIDE_TOL"]
 
 #: The kinds of reason, in the order reasons are listed.
-KINDS: Tuple[str, ...] = ("non_finite", "joint_range", "below_ground", "ground_pulls", "friction", "torque")
+KINDS: Tuple[str, ...] = ("non_finite", "joint_range", "below_ground", "ground_pulls", "friction", "slide",
+                          "torque")
 #: How a JointLock's torque counts: "motor" (held by the joint's motor, if it has one) or "rigid" (structural).
 LOCK_OPTIONS: Tuple[str, ...] = ("motor", "rigid")
 #: Default tolerance of a joint range [rad].
 ANGLE_TOL = 1e-9
 #: Default relative tolerance of forces and torques (of the run's largest ground force or torque).
 FORCE_RTOL = 1e-9
+#: A slipping Coulomb toe that travels more than this [m] from where it first touched the ground slides
+#: (the ground's tolerance, flexspine.ground.BELOW_GROUND_TOL).
+SLIDE_TOL = BELOW_GROUND_TOL
 
 _WHAT = {"joint_range": "out of its range", "torque": "torque beyond its motor's envelope",
          "ground_pulls": "the ground pulls", "friction": "friction beyond mu", "below_ground": "below the ground",
-         "non_finite": "not finite"}
+         "non_finite": "not finite", "slide": "slides on the ground"}
 
 
 @dataclass(frozen=True)
@@ -116,7 +130,7 @@ class Violation:
             return math.inf if self.limit <= 0.0 else abs(self.value) / self.limit
         if self.kind in ("ground_pulls", "below_ground"):
             return -self.value
-        if self.kind == "friction":
+        if self.kind in ("friction", "slide"):
             return self.value
         return math.inf
 
@@ -146,6 +160,8 @@ class Violation:
             what = f"|lambda_x| / lambda_y {self.value:.4g} > mu {self.limit:.4g}"
         elif self.kind == "below_ground":
             what = f"{-self.value:.4g} m deep"
+        elif self.kind == "slide":
+            what = f"slid {self.value:.4g} m"
         else:
             what = "a NaN or infinite value"
         return f"{self.kind} {self.where}: {what}, {when}"
@@ -315,6 +331,7 @@ class _Phase:
     constraints: tuple
     event: str
     held_stops: Tuple[Tuple[str, str], ...] = ()
+    mode_codes: Optional[np.ndarray] = None     # (n, 4) Coulomb toe modes of a ContactTrajectory
 
 
 def _phase(obj: Any, k: int) -> _Phase:
@@ -343,8 +360,13 @@ def _phase(obj: Any, k: int) -> _Phase:
         raise ValueError(f"run phase {k}: held_stops must be a mapping joint -> 'lo' or 'hi', got "
                          f"{type(held).__name__}")
     held_stops = tuple((str(j), str(e)) for j, e in held.items())
+    codes = getattr(obj, "mode_codes", None)
+    if codes is not None:
+        codes = np.asarray(codes)
+        if codes.shape != (n, 4):
+            raise ValueError(f"run phase {k}: mode_codes must have shape ({n}, 4), got {codes.shape}")
     return _Phase(t=t, multipliers=mult, constraints=constraints, event=str(getattr(obj, "event", "")),
-                  held_stops=held_stops, **out)
+                  held_stops=held_stops, mode_codes=codes, **out)
 
 
 def _phases(run: Any) -> List[_Phase]:
@@ -365,6 +387,73 @@ def _phases(run: Any) -> List[_Phase]:
         return out
     raise InputTypeError(f"run must be a flexspine.Trajectory, a take-off run (flexspine.track_takeoff / "
                          f"open_loop_takeoff) or a non-empty sequence of them, got {type(run).__name__}")
+
+
+def _slides(robot: Any, q: np.ndarray, codes: np.ndarray) -> List[Tuple[int, np.ndarray, np.ndarray]]:
+    """Per toe that slides (docs/contact.md modes, module docstring): (toe index, the samples at
+    which it slips, its horizontal travel [m] from where it first touched the ground at every sample)."""
+    codes = np.asarray(codes)
+    out: List[Tuple[int, np.ndarray, np.ndarray]] = []
+    if not np.any(codes >= 2):
+        return out
+    x = np.asarray(robot.toe_positions(q), dtype=float).reshape(len(q), 4, 2)[:, :, 0]
+    for i in range(4):
+        on, slips = codes[:, i] > 0, codes[:, i] >= 2
+        if not slips.any():
+            continue
+        first = int(np.argmax(on))
+        travel = np.where(np.arange(len(q)) >= first, np.abs(x[:, i] - x[first, i]), 0.0)
+        if float(np.max(np.where(on, travel, 0.0))) > SLIDE_TOL:
+            out.append((i, slips, travel))
+    return out
+
+
+def slide_reason(robot: Any, traj: Any, where: str = "") -> str:
+    """Why a run with Coulomb toes is infeasible because it slid, or "" (module docstring).
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot that ran.
+    traj : flexspine._contact.ContactTrajectory or flexspine.Trajectory
+        The run (a Trajectory without ``mode_codes`` held its toes: it never slides).
+    where : str
+        The phase's name for the text (``"take-off"``), or "".
+
+    Returns
+    -------
+    str
+        ``"slide BL, BR: ..."`` naming the toes, the first time a toe slipped, the farthest
+        travel and its toe, or "" if no toe slid more than :data:`SLIDE_TOL`.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> robot = flexspine.Robot.bqr3()
+    >>> q = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+    >>> q[1] -= robot.toe_positions(q)[2, 1]
+    >>> locks = [flexspine.JointLock(k, q[k]) for k in range(3, 12)]
+    >>> qd = np.zeros(12); qd[0] = 1.0
+    >>> run = robot.simulate(q, qd, t_end=0.3, dt=1e-4, constraints=locks,
+    ...                      contact=flexspine.FrictionContact(("BL",), mu=0.3))
+    >>> slide_reason(robot, run)
+    'slide BL: Coulomb toe slips (mu = 0.3) from t = 0 s, slid 0.1... m (BL) by t = 0.3 s'
+    """
+    codes = getattr(traj, "mode_codes", None)
+    if codes is None:
+        return ""
+    t = np.asarray(traj.t, dtype=float)
+    slid = _slides(robot, np.asarray(traj.q, dtype=float), codes)
+    if not slid:
+        return ""
+    names = ", ".join(TOE_NAMES[i] for i, _, _ in slid)
+    start = min(float(t[np.argmax(m)]) for _, m, _ in slid)
+    far, i_far = max((float(np.max(d)), i) for i, _, d in slid)
+    contact = getattr(traj, "contact", None)
+    mu = f" (mu = {contact.mu:g})" if contact is not None else ""
+    phase = f" in the {where}" if where else ""
+    return (f"slide {names}: Coulomb toe slips{mu}{phase} from t = {start:.4g} s, slid {far:.4g} m "
+            f"({TOE_NAMES[i_far]}) by t = {float(t[-1]):.4g} s")
 
 
 def _weights(t: np.ndarray) -> np.ndarray:
@@ -550,6 +639,10 @@ def check_feasibility(robot: Any, run: Any, *, limits: Optional[Limits] = None, 
                 ratio = np.where(fy > 0.0, np.abs(fx) / fy, np.inf)
             slips = ok & ~pulls & (np.abs(fx) > lim.mu * np.maximum(fy, 0.0) + f_tol)
             found.add("friction", TOE_NAMES[i], "", t, w, slips, ratio, np.full(n, lim.mu), ratio)
+        if ph.mode_codes is not None and np.any(ok):
+            q_ok = np.where(ok[:, None], ph.q, ph.q[ok][0])
+            for i, slipping, travel in _slides(robot, q_ok, ph.mode_codes):
+                found.add("slide", TOE_NAMES[i], "", t, w, ok & slipping, travel, np.zeros(n), travel)
         # motors
         for k, j in enumerate(lim.joints):
             tk, om = tau[:, k], ph.qd[:, k + 3]

@@ -33,9 +33,17 @@ at every RK4 evaluation of the plan (the per-stage table ``plan.stage_u``), thro
 same integrator: on the plan's own robot and state it reproduces the plan to round-off.
 
 Both end at T_TO with the plastic lock (:mod:`flexspine.takeoff.liftoff`) and the locked
-flight until the first toe reaches the ground. The ground is bilateral during the take-off
-(the toes are held until T_TO); ``diagnostics.pull_time`` and ``max_pull`` report where a
-real ground would have let go (lambda_y < 0).
+flight until the first toe reaches the ground. By default the ground is bilateral during
+the take-off (the toes are held until T_TO); ``diagnostics.pull_time`` and ``max_pull``
+report where a real ground would have let go (lambda_y < 0).
+
+With ``contact=FrictionContact(("BL", "BR"), mu)`` the back toes are instead in unilateral
+Coulomb contact (docs/contact.md, "Friction in the take-off"): the run is
+:func:`flexspine._contact.simulate_contact` with the front-leg locks and the spine row, the
+open loop replaying the plan's torque table ``(plan.t, plan.u_ff)`` (the per-stage table
+cannot take contact events), the tracker its toe-force law. A run in which a back toe
+slides (:func:`flexspine.feasibility.slide_reason`) is marked infeasible with reason
+``slide``.
 """
 
 from __future__ import annotations
@@ -46,7 +54,8 @@ from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..constraints import JointLock, ToeContact, specs
+from ..constraints import FrictionContact, JointLock, ToeContact, specs
+from ..feasibility import slide_reason
 from ..ground import InfeasibleRunError, below_ground
 from ..numerics.integrals import cumulative_integral
 from .forces import FrictionDemand, sampled_friction_demand
@@ -182,6 +191,12 @@ class TakeoffRun:
         raises :class:`InfeasibleRunError` with it.
     pitch_loop : PitchLoop or None
         The pitch loop's record (``track_takeoff(..., pitch=True)``), else None.
+    contact : FrictionContact or None
+        The back toes' Coulomb contact of the take-off, or None (held toes). With it
+        ``takeoff_trajectory`` is a :class:`flexspine._contact.ContactTrajectory` (its
+        ``modes``, ``contact_events``) and ``constraints`` are its rows (the front-leg
+        locks and the spine row: the toes are not rows); a run whose toes slide has an
+        ``infeasible_reason`` starting ``"slide"``.
 
     Examples
     --------
@@ -220,6 +235,7 @@ class TakeoffRun:
     flight_end: Optional[str] = None
     infeasible_reason: str = ""
     pitch_loop: Optional["PitchLoop"] = None
+    contact: Optional[FrictionContact] = None
 
     def __repr__(self) -> str:
         from .._repr import short_repr
@@ -314,13 +330,39 @@ def _gains(gains: Any) -> Tuple[float, float]:
     return wn, zeta
 
 
+def _contact_check(contact: Any) -> Optional[FrictionContact]:
+    """``contact`` validated: None, or a FrictionContact on the back toes BL and BR."""
+    if contact is None:
+        return None
+    if not isinstance(contact, FrictionContact):
+        raise ValueError(f"contact must be None or a flexspine.FrictionContact on the back toes (BL, BR), "
+                         f"got {type(contact).__name__}")
+    if set(contact.toes) != {"BL", "BR"}:
+        raise ValueError(f"contact must be a FrictionContact on the back toes BL and BR (the take-off's stance), "
+                         f"got toes {contact.toes}")
+    return contact
+
+
+def _simulate_contact(world: Any, q: np.ndarray, qd: np.ndarray, rows: Sequence[Any], contact: FrictionContact,
+                      T: float, step: float, torques: Any, drive: Optional[tuple]) -> Any:
+    """The take-off with the back toes in Coulomb contact: the rows after the two toe rows."""
+    from .._contact import simulate_contact
+
+    return simulate_contact(world, q, qd, contact, t_end=float(T), dt=float(step), t0=0.0, constraints=list(rows[2:]),
+                            torques=torques, drive=drive, stabilization=None, project=True, record_every=1,
+                            constraint_tol=1e-6, energy_tol=1e-2)
+
+
 def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[float, float]], spine: Any, tr: Any,
-            rows: Sequence[Any], dt: float, flight: bool, pitch_loop: Optional["PitchLoop"] = None) -> TakeoffRun:
+            rows: Sequence[Any], dt: float, flight: bool, pitch_loop: Optional["PitchLoop"] = None,
+            contact: Optional[FrictionContact] = None) -> TakeoffRun:
     t, q, qd, qdd = tr.t, tr.q, tr.qd, tr.qdd
     n = t.size
     force = tr.toe_forces.sum(axis=1)
     has_spine_row = len(rows) > _SPINE_ITEM
-    spine_torque = tr.multipliers[:, 8].copy() if has_spine_row else np.zeros(n)
+    # the spine row's multiplier: after 2 toes (4 rows) and 4 locks, or after the locks alone with contact
+    spine_col = 4 if contact is not None else 8
+    spine_torque = tr.multipliers[:, spine_col].copy() if has_spine_row else np.zeros(n)
     r_G = np.asarray(world.com(q), dtype=float)
     v_G = np.asarray(world.com_velocity(q, qd), dtype=float)
     r_ref, v_ref = plan.reference(t)
@@ -332,6 +374,9 @@ def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[floa
     take = below_ground(t, toes[:, :, 1], "take-off", (0, 1))
     if take:
         reasons.append(take)
+    slid = slide_reason(world, tr, "take-off") if contact is not None else ""
+    if slid:
+        reasons.append(slid)
     back_vy = float(np.max(np.asarray(world.toe_velocities(lo.q, lo.qd), dtype=float)[2:4, 1]))
     lifts = back_vy > 0.0
     if not lifts:
@@ -358,9 +403,10 @@ def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[floa
         theta_td, phi_b_td = float(chord_angle(world, fl.q[-1])), float(fl.q[-1][2])
     ly = force[:, 1]
     neg = ly < 0.0
+    once = np.concatenate([[True], np.diff(t) > 0.0])   # a contact run records a mode change twice
     dts = np.gradient(t) if n > 1 else np.zeros(n)
     diag = RunDiagnostics(
-        friction=sampled_friction_demand(t, force),
+        friction=sampled_friction_demand(t[once], force[once]),
         min_lambda_y=float(np.min(ly)),
         pull_time=float(np.sum(dts[neg])),
         max_pull=float(max(0.0, -np.min(ly))),
@@ -383,8 +429,8 @@ def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[floa
                       u=tr.u.copy(), toe_forces=tr.toe_forces.copy(), force=force, spine_torque=spine_torque,
                       r_G=r_G, v_G=v_G, r_G_plan=r_ref, v_G_plan=v_ref, L_G=mom[:, 2].copy(), liftoff=lo, flight=fl,
                       touchdown_time=td_time, touchdown_toe=td_toe, diagnostics=diag, takeoff_trajectory=tr,
-                      constraints=tuple(rows), flight_end=end, infeasible_reason="; ".join(reasons),
-                      pitch_loop=pitch_loop)
+                      constraints=tuple(rows[2:] if contact is not None else rows), flight_end=end,
+                      infeasible_reason="; ".join(reasons), pitch_loop=pitch_loop, contact=contact)
 
 
 # ----------------------------------------------------------------------------- the pitch loop
@@ -715,7 +761,8 @@ def _pitch_track(plan: TakeoffPlan, world: Any, q: np.ndarray, qd: np.ndarray, r
 
 def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: Any = None,
                   gains: Sequence[float] = DEFAULT_GAINS, spine: Any = "prescribed", dt: Optional[float] = None,
-                  flight: bool = True, pitch: bool = False, pitch_updates: int = DEFAULT_PITCH_UPDATES) -> TakeoffRun:
+                  flight: bool = True, pitch: bool = False, pitch_updates: int = DEFAULT_PITCH_UPDATES,
+                  contact: Optional[FrictionContact] = None) -> TakeoffRun:
     """Simulate a take-off plan with feedback on the whole-robot CoM (docs/model.md section 8).
 
     The back-leg torques are chosen at every RK4 stage so that the toe force equals the
@@ -751,6 +798,11 @@ def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: 
     pitch_updates : int
         Number of pitch-loop updates, at t = k T_TO / n (k = 0 .. n - 1), 1 to
         MAX_PITCH_UPDATES (64).
+    contact : FrictionContact, optional
+        The back toes BL, BR in unilateral Coulomb contact instead of held (module
+        docstring; docs/contact.md): the law is evaluated at every stage as if the
+        contact toes were held where they are, its torques act on the toes as they are. A
+        run whose toes slide is marked infeasible (reason ``slide``). Not with ``pitch``.
 
     Returns
     -------
@@ -761,7 +813,12 @@ def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: 
     ValueError
         A malformed plan, robot, state, gain or spine option; a non-finite input; a ``dt``
         outside [T_TO / MAX_TAKEOFF_STEPS, T_TO / 50]; ``flight`` or ``pitch`` not a bool;
-        ``pitch_updates`` not an integer in [1, 64].
+        ``pitch_updates`` not an integer in [1, 64]; ``contact`` not a FrictionContact on
+        BL and BR, or given with ``pitch=True`` (the pitch loop's predictions and its
+        segment restarts hold the toes).
+    flexspine.ContactError
+        With ``contact``: a contact state the rigid model does not decide (docs/contact.md,
+        mode selection), e.g. both back toes reaching lambda_n = 0 together in mid-stance.
 
     A run that leaves the model's validity is returned marked (``feasible`` False,
     ``infeasible_reason``; :meth:`TakeoffRun.require_feasible` raises).
@@ -788,15 +845,24 @@ def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: 
         raise ValueError(f"dt must be finite and in [T_TO / {MAX_TAKEOFF_STEPS}, T_TO / 50] = [{lo_dt:.3g}, "
                          f"{plan.duration / 50:.3g}] s (MAX_TAKEOFF_STEPS to 50 RK4 steps), got {dt!r}")
     use_pitch, updates = _pitch_check(pitch, pitch_updates)
+    contact = _contact_check(contact)
     if use_pitch:
+        if contact is not None:
+            raise ValueError("contact (Coulomb toes) is not available with pitch=True: the pitch loop predicts and "
+                             "restarts the stance with held toes; give pitch=False or contact=None")
         tr, loop = _pitch_track(plan, world, q, qd, rows, wn * wn, 2.0 * zeta * wn, step, updates)
         return _finish("tracked", plan, world, (wn, zeta), spine, tr, rows, step, flight, loop)
-    tr = _simulate(world, q, qd, rows, plan.drive(wn * wn, 2.0 * zeta * wn), plan.duration, step)
+    drive = plan.drive(wn * wn, 2.0 * zeta * wn)
+    if contact is not None:
+        tr = _simulate_contact(world, q, qd, rows, contact, plan.duration, step, (None, None), drive)
+        return _finish("tracked", plan, world, (wn, zeta), spine, tr, rows, step, flight, contact=contact)
+    tr = _simulate(world, q, qd, rows, drive, plan.duration, step)
     return _finish("tracked", plan, world, (wn, zeta), spine, tr, rows, step, flight)
 
 
 def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: Any = None,
-                      spine: Any = "prescribed", flight: bool = True) -> TakeoffRun:
+                      spine: Any = "prescribed", flight: bool = True,
+                      contact: Optional[FrictionContact] = None) -> TakeoffRun:
     """Apply the plan's feed-forward torques open loop (at the plan's RK4 stages and step).
 
     Parameters
@@ -811,6 +877,13 @@ def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, q
         As in :func:`track_takeoff`.
     flight : bool
         Also simulate the locked flight until a toe reaches the ground.
+    contact : FrictionContact, optional
+        The back toes BL, BR in unilateral Coulomb contact instead of held (module
+        docstring; docs/contact.md). The torques are then the plan's torque table
+        ``(plan.t, plan.u_ff)``, linear between the plan's steps, not its per-stage
+        table (which cannot take contact events): on the plan's own robot with a large mu
+        the run is the plan to the table's interpolation error (O(dt^2)). A run whose toes
+        slide is marked infeasible (reason ``slide``).
 
     Returns
     -------
@@ -819,7 +892,11 @@ def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, q
     Raises
     ------
     ValueError
-        A malformed plan, robot, state or spine option; a non-finite input; ``flight`` not a bool.
+        A malformed plan, robot, state or spine option; a non-finite input; ``flight`` not a
+        bool; ``contact`` not a FrictionContact on BL and BR.
+    flexspine.ContactError
+        With ``contact``: a contact state the rigid model does not decide (docs/contact.md,
+        mode selection), e.g. both back toes reaching lambda_n = 0 together in mid-stance.
 
     A run that leaves the model's validity is returned marked (``feasible`` False,
     ``infeasible_reason``; :meth:`TakeoffRun.require_feasible` raises).
@@ -835,5 +912,9 @@ def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, q
     """
     flight = _flag("flight", flight)
     world, q, qd, rows = _world(plan, robot, q0, qd0, spine)
+    contact = _contact_check(contact)
+    if contact is not None:
+        tr = _simulate_contact(world, q, qd, rows, contact, plan.duration, plan.dt, (plan.t, plan.u_ff), None)
+        return _finish("open_loop", plan, world, None, spine, tr, rows, plan.dt, flight, contact=contact)
     tr = _simulate(world, q, qd, rows, ("stages", plan.stage_u.tolist()), plan.duration, plan.dt)
     return _finish("open_loop", plan, world, None, spine, tr, rows, plan.dt, flight)
