@@ -35,7 +35,7 @@ spring torque ``k_s phi_S`` is in G, not an actuator's.
 Held toes are those of the phase's ``ToeContact`` rows. A friction ratio where lambda_y
 is 0 but lambda_x is not is infinite: the friction the run needs there is unbounded.
 
-A phase run with unilateral Coulomb toes (a :class:`~flexspine._contact.ContactTrajectory`,
+A phase run with unilateral Coulomb toes (a ``ContactTrajectory`` (``flexspine._contact``),
 ``contact=FrictionContact(...)``, docs/contact.md) has no held toes: its ground cannot
 pull and its friction stays in the cone by construction. What it can do is slide: a toe
 whose mode is ``slip+`` or ``slip-`` at some sample, and whose horizontal travel from

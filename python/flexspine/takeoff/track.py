@@ -39,7 +39,7 @@ report where a real ground would have let go (lambda_y < 0).
 
 With ``contact=FrictionContact(("BL", "BR"), mu)`` the back toes are instead in unilateral
 Coulomb contact (docs/contact.md, "Friction in the take-off"): the run is
-:func:`flexspine._contact.simulate_contact` with the front-leg locks and the spine row, the
+``flexspine._contact.simulate_contact`` with the front-leg locks and the spine row, the
 open loop replaying the plan's torque table ``(plan.t, plan.u_ff)`` (the per-stage table
 cannot take contact events), the tracker its toe-force law. A run in which a back toe
 slides (:func:`flexspine.feasibility.slide_reason`) is marked infeasible with reason
@@ -193,7 +193,7 @@ class TakeoffRun:
         The pitch loop's record (``track_takeoff(..., pitch=True)``), else None.
     contact : FrictionContact or None
         The back toes' Coulomb contact of the take-off, or None (held toes). With it
-        ``takeoff_trajectory`` is a :class:`flexspine._contact.ContactTrajectory` (its
+        ``takeoff_trajectory`` is a ``flexspine._contact.ContactTrajectory`` (its
         ``modes``, ``contact_events``) and ``constraints`` are its rows (the front-leg
         locks and the spine row: the toes are not rows); a run whose toes slide has an
         ``infeasible_reason`` starting ``"slide"``.
