@@ -132,3 +132,22 @@ def test_clearance_is_checked(robot):
                        swing="retract", clearance=bad)
     with pytest.raises(ValueError, match="retract"):
         stride_map(robot, SectionState.from_vector(z), StrideParams.from_vector(p), spine="rigid", clearance=0.002)
+
+
+def test_gait_law_guess(robot):
+    from flexspine.gait import gait_laws
+    from flexspine.stride import design_guess
+
+    laws = gait_laws(5.2)
+    z, p = design_guess(robot, 5.2, swing="retract", timing="gait_laws")
+    stance = min(laws.T_TO, 0.35 / 5.2)
+    flight = 0.5 / laws.f - stance
+    assert p.back_duration == pytest.approx(stance, rel=1e-12) and p.front_duration == p.back_duration
+    # each stance carries the weight over half a stride of the gait laws
+    assert p.back_impulse_y == pytest.approx(robot.total_mass * robot.g / (2.0 * laws.f), rel=1e-12)
+    assert z.dphi_B == pytest.approx(0.2 / flight, rel=1e-12)
+    assert design_guess(robot, 5.2, swing="retract") != (z, p)
+    with pytest.raises(ValueError, match="timing"):
+        design_guess(robot, 5.2, swing="retract", timing="paper")
+    with pytest.raises(ValueError, match="timing"):
+        design_guess(robot, 5.2, swing="hermite", timing="gait_laws")

@@ -250,12 +250,13 @@ def _retract_guess(robot: Any, v: float, timing: str = "sweep") -> Tuple[Section
     theta, flight, fold = d["pitch"], d["flight"], d["fold"]
     front_extra, back_extra = d["front_reach_extra"], d["back_reach_extra"]
     if timing == "gait_laws":
-        # the paper's gait laws (eq. 10, 11): stance T_TO(v), stride 1 / f(v), two equal
-        # stance + flight halves; the reach times scale with the flight
+        # the paper's gait laws (eq. 10, 11): stride 1 / f(v) in two equal stance + flight
+        # halves, the stance T_TO(v) unless the toe would sweep more than 0.35 m under the hip
+        # (the legs' reach: T_TO v is 0.6 m at 3.5 m/s); the reach times scale with the flight
         from ..gait import gait_laws
 
         laws = gait_laws(v)
-        stance = float(laws.T_TO)
+        stance = min(float(laws.T_TO), d["sweep"] / v)
         flight = 0.5 / float(laws.f) - stance
         if flight < 0.01:
             raise ValueError(f"speed: the gait laws at {v:g} m/s leave a flight of {flight:.4g} s per half stride "
@@ -317,9 +318,9 @@ def design_guess(robot: Any, speed: float, *, spine: str = "rigid",
         end near the touch-downs, vertical impulses ``m g (T + flight)`` per stance.
     timing : {"sweep", "gait_laws"}, default "sweep"
         ``"retract"`` only: the stances last ``T = min(0.1 s, 0.35 m / speed)`` with 0.1 s
-        flights (``"sweep"``), or follow the paper's gait laws (``"gait_laws"``,
-        :func:`flexspine.gait.gait_laws`): ``T = T_TO(speed)``, the flight ``1 / (2 f) - T``,
-        the reach times scaled with the flight.
+        flights (``"sweep"``), or the stride follows the paper's gait laws (``"gait_laws"``,
+        :func:`flexspine.gait.gait_laws`): ``T = min(T_TO(speed), 0.35 m / speed)``, the
+        flight ``1 / (2 f) - T``, the reach times scaled with the flight.
 
     Returns
     -------
@@ -343,6 +344,8 @@ def design_guess(robot: Any, speed: float, *, spine: str = "rigid",
         raise ValueError(f"timing must be one of {TIMINGS}, got {timing!r}")
     if swing == "retract":
         return _retract_guess(robot, v, timing)
+    if timing != "sweep":
+        raise ValueError(f"timing={timing!r} is an option of swing='retract' only")
     if swing != "hermite":
         raise ValueError(f"swing must be one of ('hermite', 'retract'), got {swing!r}")
     d = _DESIGN
