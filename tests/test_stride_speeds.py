@@ -151,3 +151,32 @@ def test_gait_law_guess(robot):
         design_guess(robot, 5.2, swing="retract", timing="paper")
     with pytest.raises(ValueError, match="timing"):
         design_guess(robot, 5.2, swing="hermite", timing="gait_laws")
+
+
+# passive spine at eq. 21's k_s, 4.0 m/s, with the lift-off clearance: found by warm starts in
+# speed (3.5, 3.7, 4.0) from the 3.5 m/s passive orbit; the solve starts from it rounded
+Z_PASSIVE_4 = [0.1881, 0.2031, 4.2908, 1.841, -0.799, -1.4222, 3.6424, 0.5129, 0.365, -0.0, -3.989, -10.5593]
+P_PASSIVE_4 = [0.1216, 8.9728, 79.2226, 0.0959, -8.6763, 79.8428, 5.0, 4.2917, 0.9956, -0.7534, -1.4222, 0.1731,
+               0.2589, 0.8454, 0.8539]
+
+
+def test_passive_orbit_at_4_m_s(robot):
+    from flexspine.gait import gait_laws
+    from flexspine.paper.spine import spine_stiffness
+
+    laws = gait_laws(4.0)
+    springy = robot.replace(k_s=spine_stiffness(laws.f, laws.beta, robot))
+    assert springy.k_s == pytest.approx(295.8, abs=0.1)
+    near = SectionState.from_vector(Z_PASSIVE_4), StrideParams.from_vector(P_PASSIVE_4)
+    orbit = find_periodic_stride(springy, 4.0, spine="passive", guess=near, **CLEAR)
+    assert orbit.residual < 1e-9
+    z1, rec = stride_map(springy, orbit.state, orbit.params, **orbit.map_options)
+    assert np.max(np.abs(z1.to_vector() - orbit.state.to_vector())) < 1e-9
+    assert rec.average_speed == pytest.approx(4.0, abs=1e-9)
+    assert abs(rec.energy.residual) <= 1e-6 * rec.energy.scale
+    # the spine arrives extended, as at 3.5 m/s; the spring's energy is re-stored by the stride
+    assert 0.15 < orbit.phi_s0 < 0.25
+    assert orbit.spring_restored == pytest.approx(orbit.spring_energy, abs=1e-6)
+    assert orbit.spectral_radius > 1.0
+    assert not any("range" in f for f in orbit.flags)
+    assert any("envelope" in f for f in orbit.flags)
