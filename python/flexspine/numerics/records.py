@@ -240,15 +240,15 @@ def record_columns(classes: Sequence[Type[SummaryRecord]], column: Any = True) -
     return out
 
 
-def field_table(cls: Type[SummaryRecord], *, own: bool = False) -> List[str]:
+def field_table(record: Type[SummaryRecord], *, own: bool = False) -> List[str]:
     """Markdown table rows ``| name | unit | meaning |`` of a record's fields (docs/outputs.md).
 
     Parameters
     ----------
-    cls : SummaryRecord subclass
+    record : SummaryRecord subclass
         The record.
     own : bool
-        Only the fields ``cls`` declares beyond its bases.
+        Only the fields ``record`` declares beyond its bases.
 
     Returns
     -------
@@ -262,11 +262,11 @@ def field_table(cls: Type[SummaryRecord], *, own: bool = False) -> List[str]:
     """
     inherited = set()
     if own:
-        for base in cls.__mro__[1:]:
+        for base in record.__mro__[1:]:
             if dataclasses.is_dataclass(base):
                 inherited |= {f.name for f in dataclasses.fields(base)}
     rows = ["| field | unit | meaning |", "|---|---|---|"]
-    for f in dataclasses.fields(cls):
+    for f in dataclasses.fields(record):
         if f.name not in inherited:
             rows.append(f"| `{f.name}` | {f.metadata['unit'] or '-'} | {f.metadata['doc']} |")
     return rows
