@@ -180,3 +180,32 @@ def test_passive_orbit_at_4_m_s(robot):
     assert orbit.spectral_radius > 1.0
     assert not any("range" in f for f in orbit.flags)
     assert any("envelope" in f for f in orbit.flags)
+
+
+# passive spine at eq. 21's k_s, 2.5 m/s (Table 5 case 1), with the lift-off clearance: found by
+# warm starts in speed down from 3.7 m/s (3.5, 3.2, 3.0, 2.7, 2.5); the solve starts from it rounded
+Z_PASSIVE_25 = [0.2996, 0.0183, 3.9586, 1.871, -0.8541, -1.5013, 3.1438, 0.9325, -0.0, 0.0, -2.2615, -8.6912]
+P_PASSIVE_25 = [0.1078, 8.1739, 79.955, 0.0962, -9.2591, 79.9354, 5.0, 3.9586, 1.0321, -0.8604, -1.5013, 0.1693,
+                0.2812, 0.8389, 0.9897]
+
+
+def test_passive_orbit_at_2_5_m_s(robot):
+    from flexspine.gait import gait_laws
+    from flexspine.paper.spine import spine_stiffness
+
+    laws = gait_laws(2.5)
+    springy = robot.replace(k_s=spine_stiffness(laws.f, laws.beta, robot))
+    assert springy.k_s == pytest.approx(131.4, abs=0.1)
+    near = SectionState.from_vector(Z_PASSIVE_25), StrideParams.from_vector(P_PASSIVE_25)
+    orbit = find_periodic_stride(springy, 2.5, spine="passive", guess=near, **CLEAR)
+    assert orbit.residual < 1e-9
+    z1, rec = stride_map(springy, orbit.state, orbit.params, **orbit.map_options)
+    assert np.max(np.abs(z1.to_vector() - orbit.state.to_vector())) < 1e-9
+    assert rec.average_speed == pytest.approx(2.5, abs=1e-9)
+    assert abs(rec.energy.residual) <= 1e-6 * rec.energy.scale
+    assert 0.0 < orbit.phi_s0 < 0.05          # extended, by about a degree
+    assert orbit.spring_restored == pytest.approx(orbit.spring_energy, abs=1e-6)
+    assert orbit.spectral_radius > 1.0
+    assert not any("range" in f for f in orbit.flags)
+    # only the knees are past their motors (their no-load speed): the hips stay inside
+    assert orbit.flags and all(f.startswith("a_k") for f in orbit.flags)
