@@ -97,7 +97,9 @@ class RunDiagnostics:
     v_G(LO) - planned target; ``spine_range`` (2,) [rad] min and max phi_S over the take-off;
     ``theta_TD``, ``phi_B_TD`` [rad] chord angle and rear-trunk pitch at the real touch-down
     (the first toe to reach the ground in the simulated flight; nan without a flight or a
-    touch-down); ``peak_leg_torque`` [N m] largest |u| of the back-leg joints.
+    touch-down); ``peak_leg_torque`` [N m] largest |u| of the back-leg joints;
+    ``stop_impact_loss`` [J] kinetic energy the joint stops' plastic impacts dissipated
+    (``open_loop_takeoff(..., stops=True)``; 0 otherwise).
     """
 
     friction: FrictionDemand
@@ -118,6 +120,7 @@ class RunDiagnostics:
     theta_TD: float = float("nan")
     phi_B_TD: float = float("nan")
     peak_leg_torque: float = float("nan")
+    stop_impact_loss: float = 0.0
 
     @property
     def mu_needed(self) -> float:
@@ -197,6 +200,10 @@ class TakeoffRun:
         ``modes``, ``contact_events``) and ``constraints`` are its rows (the front-leg
         locks and the spine row: the toes are not rows); a run whose toes slide has an
         ``infeasible_reason`` starting ``"slide"``.
+    stops : tuple of flexspine.limits_sim.StopInterval
+        With ``open_loop_takeoff(..., stops=True)``: the joint stops the take-off reached
+        (joint, end, impact time, release, the impact's kinetic-energy loss), in time
+        order; () otherwise. ``diagnostics.stop_impact_loss`` is their total loss.
 
     Examples
     --------
@@ -236,6 +243,7 @@ class TakeoffRun:
     infeasible_reason: str = ""
     pitch_loop: Optional["PitchLoop"] = None
     contact: Optional[FrictionContact] = None
+    stops: Tuple[Any, ...] = ()
 
     def __repr__(self) -> str:
         from .._repr import short_repr
@@ -353,9 +361,33 @@ def _simulate_contact(world: Any, q: np.ndarray, qd: np.ndarray, rows: Sequence[
                             constraint_tol=1e-6, energy_tol=1e-2)
 
 
+def _simulate_stops(world: Any, q: np.ndarray, qd: np.ndarray, rows: Sequence[Any], plan: TakeoffPlan) -> Tuple[Any, Any]:
+    """The open loop with the world robot's joint ranges as stops (the plan's torque table).
+
+    Returns the phases joined into one Trajectory over ``rows`` (the stops' own lock rows
+    left out: a held stop's lock is structural, docs/limits.md) and the StopRun."""
+    from ..limits import Limits
+    from ..limits_sim import simulate_with_stops
+    from ..trajectory import Trajectory
+
+    if not isinstance(getattr(world, "limits", None), Limits):
+        raise ValueError("stops=True needs a robot with limits (its joint ranges are the stops): the world robot "
+                         "has limits=None; give robot=flexspine.Robot.bqr3() or robot.replace(limits=...)")
+    run = simulate_with_stops(world, q, qd, t_end=float(plan.duration), dt=plan.dt, constraints=list(rows),
+                              torques=(plan.t, plan.u_ff), limits=world.limits, saturate=False, stabilization=None,
+                              project=True)
+    m = sum(int(r.rows) for r in rows)
+    ph = run.phases
+    tr = Trajectory(t=run.t, q=run.q, qd=run.qd, qdd=np.concatenate([p.qdd for p in ph]), u=run.u,
+                    multipliers=np.concatenate([p.multipliers[:, :m] for p in ph]),
+                    toe_forces=np.concatenate([p.toe_forces for p in ph]), event="t_end", event_toe=None,
+                    event_time=float(ph[-1].t[-1]), h=float(ph[-1].h), constraints=tuple(rows))
+    return tr, run
+
+
 def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[float, float]], spine: Any, tr: Any,
             rows: Sequence[Any], dt: float, flight: bool, pitch_loop: Optional["PitchLoop"] = None,
-            contact: Optional[FrictionContact] = None) -> TakeoffRun:
+            contact: Optional[FrictionContact] = None, stops: Tuple[Any, ...] = ()) -> TakeoffRun:
     t, q, qd, qdd = tr.t, tr.q, tr.qd, tr.qdd
     n = t.size
     force = tr.toe_forces.sum(axis=1)
@@ -424,13 +456,15 @@ def _finish(mode: str, plan: TakeoffPlan, world: Any, gains: Optional[Tuple[floa
         theta_TD=theta_td,
         phi_B_TD=phi_b_td,
         peak_leg_torque=float(np.max(np.abs(tr.u[:, 4:8]))),
+        stop_impact_loss=float(sum(st.impact_loss for st in stops)),
     )
     return TakeoffRun(mode=mode, plan=plan, robot=world, gains=gains, spine=spine, t=t, q=q, qd=qd, qdd=qdd,
                       u=tr.u.copy(), toe_forces=tr.toe_forces.copy(), force=force, spine_torque=spine_torque,
                       r_G=r_G, v_G=v_G, r_G_plan=r_ref, v_G_plan=v_ref, L_G=mom[:, 2].copy(), liftoff=lo, flight=fl,
                       touchdown_time=td_time, touchdown_toe=td_toe, diagnostics=diag, takeoff_trajectory=tr,
                       constraints=tuple(rows[2:] if contact is not None else rows), flight_end=end,
-                      infeasible_reason="; ".join(reasons), pitch_loop=pitch_loop, contact=contact)
+                      infeasible_reason="; ".join(reasons), pitch_loop=pitch_loop, contact=contact,
+                      stops=tuple(stops))
 
 
 # ----------------------------------------------------------------------------- the pitch loop
@@ -862,7 +896,7 @@ def track_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: 
 
 def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, qd0: Any = None,
                       spine: Any = "prescribed", flight: bool = True,
-                      contact: Optional[FrictionContact] = None) -> TakeoffRun:
+                      contact: Optional[FrictionContact] = None, stops: bool = False) -> TakeoffRun:
     """Apply the plan's feed-forward torques open loop (at the plan's RK4 stages and step).
 
     Parameters
@@ -884,6 +918,15 @@ def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, q
         table (which cannot take contact events): on the plan's own robot with a large mu
         the run is the plan to the table's interpolation error (O(dt^2)). A run whose toes
         slide is marked infeasible (reason ``slide``).
+    stops : bool
+        The world robot's joint ranges (``robot.limits``) as unilateral stops during the
+        take-off (:func:`flexspine.limits_sim.simulate_with_stops`): a joint reaching an end
+        of its range takes the plastic impact onto it (its kinetic-energy loss in
+        ``run.stops`` and ``diagnostics.stop_impact_loss``), is held there while the stop
+        pushes and released when it would pull. The torques are then the plan's torque
+        table as with ``contact`` (the per-stage table cannot take the stops' events), not
+        clipped to the motors (``check_feasibility`` reads their envelopes). Not with
+        ``contact``.
 
     Returns
     -------
@@ -893,7 +936,8 @@ def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, q
     ------
     ValueError
         A malformed plan, robot, state or spine option; a non-finite input; ``flight`` not a
-        bool; ``contact`` not a FrictionContact on BL and BR.
+        bool; ``contact`` not a FrictionContact on BL and BR; ``stops`` not a bool, with
+        ``contact``, or with a world robot without limits; a joint starting outside its range.
     flexspine.ContactError
         With ``contact``: a contact state the rigid model does not decide (docs/contact.md,
         mode selection), e.g. both back toes reaching lambda_n = 0 together in mid-stance.
@@ -911,8 +955,15 @@ def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, q
     True
     """
     flight = _flag("flight", flight)
+    use_stops = _flag("stops", stops)
     world, q, qd, rows = _world(plan, robot, q0, qd0, spine)
     contact = _contact_check(contact)
+    if use_stops:
+        if contact is not None:
+            raise ValueError("stops=True is not available with contact (Coulomb toes): the contact run takes no "
+                             "joint limits; give one of them")
+        tr, stop_run = _simulate_stops(world, q, qd, rows, plan)
+        return _finish("open_loop", plan, world, None, spine, tr, rows, plan.dt, flight, stops=stop_run.stops)
     if contact is not None:
         tr = _simulate_contact(world, q, qd, rows, contact, plan.duration, plan.dt, (plan.t, plan.u_ff), None)
         return _finish("open_loop", plan, world, None, spine, tr, rows, plan.dt, flight, contact=contact)
