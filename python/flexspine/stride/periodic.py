@@ -37,7 +37,7 @@ from .record import StrideRecord
 from .state import SectionState, StrideParams
 
 __all__ = ["PeriodicStride", "find_periodic_stride", "design_guess", "DEFAULT_FREE", "DEFAULT_EQUATIONS",
-           "EQUATIONS", "PERIODIC_SPINES", "SPEED_RANGE", "DEFAULT_SEARCH_FREE", "METHODS"]
+           "EQUATIONS", "PERIODIC_SPINES", "SPEED_RANGE", "DEFAULT_SEARCH_FREE", "METHODS", "TIMINGS"]
 
 #: The default free parameters of :func:`find_periodic_stride` (one per extra equation).
 DEFAULT_FREE = ("back_impulse_x", "front_impulse_y")
