@@ -13,6 +13,7 @@
 mod convert;
 mod derivatives;
 mod errors;
+mod friction;
 mod pool;
 mod sensitivity;
 
@@ -1637,6 +1638,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyModel>()?;
     m.add_function(wrap_pyfunction!(sensitivity::simulate_sensitivities, m)?)?;
     m.add_function(wrap_pyfunction!(sensitivity::impact_derivatives, m)?)?;
+    m.add_function(wrap_pyfunction!(friction::simulate_friction, m)?)?;
+    m.add_function(wrap_pyfunction!(friction::contact_modes, m)?)?;
+    m.add_function(wrap_pyfunction!(friction::friction_impact, m)?)?;
+    m.add("ContactError", py.get_type::<friction::ContactError>())?;
     m.add_function(wrap_pyfunction!(sensitivity::liftoff_derivatives, m)?)?;
     m.add_function(wrap_pyfunction!(sensitivity::toe_velocity_derivative, m)?)?;
     m.add_function(wrap_pyfunction!(sensitivity::com_derivatives, m)?)?;
