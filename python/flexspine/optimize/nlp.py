@@ -7,7 +7,7 @@ stride) once. The solver is IPOPT, bundled with CasADi: ``f`` and ``g`` enter Ca
 model is never re-derived symbolically; CasADi only hands numbers between IPOPT and
 flexspine. The Hessian of the Lagrangian is IPOPT's limited-memory (L-BFGS) approximation.
 
-Gradients are pluggable (:class:`GradientSource`): ``"central"`` differences of the whole
+Gradients are pluggable: ``"central"`` differences of the whole
 run (one evaluation per stencil point, both f and g at once) or a callable returning
 ``(grad f, jac g)`` from exact derivatives (e.g. :meth:`flexspine.Robot.simulate_sensitivities`).
 
@@ -142,7 +142,7 @@ def central_differences(evaluate: Callable[[np.ndarray], Tuple[float, np.ndarray
     lo, hi : numpy.ndarray
         (n,) bounds of y.
     step : float, optional
-        Relative step (default :data:`FD_STEP`).
+        Relative step (default ``FD_STEP`` = 1e-5).
 
     Returns
     -------

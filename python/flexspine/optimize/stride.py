@@ -127,7 +127,7 @@ class StrideProblem:
         Parameters
         ----------
         x : array_like
-            The variables in :attr:`names` order.
+            The variables in ``names`` order.
 
         Returns
         -------

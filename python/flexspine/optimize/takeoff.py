@@ -274,7 +274,7 @@ class TakeoffProblem:
         Parameters
         ----------
         x : array_like
-            The variables in :attr:`names` order.
+            The variables in ``names`` order.
 
         Returns
         -------
@@ -330,7 +330,7 @@ class TakeoffProblem:
         Returns
         -------
         q0, qd0 : numpy.ndarray
-            (12,) the touch-down state; its total energy is :attr:`energy`.
+            (12,) the touch-down state; its total energy is ``energy``.
 
         Raises
         ------
@@ -570,7 +570,7 @@ class TakeoffProblem:
         Returns
         -------
         numpy.ndarray
-            The start, in :attr:`names` order, inside the bounds.
+            The start, in ``names`` order, inside the bounds.
 
         Examples
         --------

@@ -494,6 +494,9 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
         The section coordinates.
     p : array_like, shape (15,)
         The parameters in ``StrideParams.FIELDS`` order.
+    _trace : list, optional
+        Receives ``(phase, (q, qd), d(q, qd)/dz)`` after each phase (for checks phase by
+        phase).
 
     Returns
     -------
@@ -525,10 +528,6 @@ def stride_state_jacobian(smap: StrideMap, z: Any, p: Any, _trace: Optional[list
     >>> A.shape, bool(np.array_equal(P, m(m.vector(z), p.to_vector())))
     ((10, 10), True)
 
-    Notes
-    -----
-    ``_trace``, a list, receives ``(phase, (q, qd), d(q, qd)/dz)`` after each phase (for checks
-    phase by phase).
     """
     value, D, _, _ = _replay(smap, z, p, (), _trace)
     return value, D

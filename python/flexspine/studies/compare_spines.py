@@ -327,7 +327,7 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     base : flexspine.Robot, optional
         The robot drawn around (default BQR3).
     passive_free, passive_grid : bool, sequence of float
-        How the passive spine is solved (:func:`solve_robot`).
+        How the passive spine is solved (``solve_robot``).
 
     Returns
     -------
@@ -570,7 +570,7 @@ def _answer(table: Any, diffs: Any) -> str:
 
 def write_outputs(table: Any, out: str, *, seed: int = 0, dpi: int = 120) -> List[str]:
     """Write results.csv (+ .parquet), differences.csv, summary.md and the figures into ``out``
-    (replaced whole: :func:`flexspine._atomic.atomic_output_dir`).
+    (replaced whole or not at all).
 
     Parameters
     ----------
