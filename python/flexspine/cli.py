@@ -38,6 +38,7 @@ import time
 from typing import Any, Dict, List, Optional, Sequence, TextIO, Tuple, overload
 
 from flexspine._atomic import cli_signal_handling
+from flexspine._progress import ProgressBar
 
 __all__ = ["main", "build_parser", "ReproduceSettings", "validate", "reproduce", "ProgressBar", "UsageError",
            "QUICK"]
@@ -54,110 +55,6 @@ OUTPUT_FILES = ("summary.md", "results.csv", "results.npz", "run.json")
 
 class UsageError(ValueError):
     """Bad command-line input (exit code 2)."""
-
-
-class ProgressBar:
-    """A small text progress bar on ``stream`` (stderr): ``[#####.....]  50% label``.
-
-    On a terminal it redraws one line; otherwise it prints a line whenever another tenth
-    is done, so logs stay short.  ``enabled=False`` prints nothing.
-
-    Parameters
-    ----------
-    stream : file-like, optional
-        Where to write (default ``sys.stderr``).
-    width : int
-        Characters of the bar.
-    enabled : bool
-        False: print nothing.
-
-    Examples
-    --------
-    >>> import io
-    >>> out = io.StringIO()
-    >>> bar = ProgressBar(stream=out, width=10)
-    >>> bar.update(0.5, "half")
-    >>> out.getvalue()
-    '[#####.....]  50% half\\n'
-    """
-
-    def __init__(self, stream: Optional[TextIO] = None, width: int = 30, enabled: bool = True) -> None:
-        self.stream = sys.stderr if stream is None else stream
-        self.width = width
-        self.enabled = enabled
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._last_tenth = -1
-        self._fraction = 0.0
-
-    def update(self, fraction: float, label: str = "") -> None:
-        """Show ``fraction`` (0..1) done with ``label``.
-
-        Parameters
-        ----------
-        fraction : float
-            Share done, clipped to [0, 1].
-        label : str
-            Text after the percentage (what is being done).
-
-        Examples
-        --------
-        Off a terminal, a line is printed only when another tenth is done:
-
-        >>> import io
-        >>> out = io.StringIO()
-        >>> bar = ProgressBar(stream=out, width=4)
-        >>> for f in (0.1, 0.12, 0.5, 1.0):
-        ...     bar.update(f, "run")
-        >>> print(out.getvalue(), end="")
-        [....]  10% run
-        [##..]  50% run
-        [####] 100% run
-        """
-        f = min(max(float(fraction), 0.0), 1.0)
-        self._fraction = f
-        if not self.enabled:
-            return
-        filled = int(round(f * self.width))
-        bar = "#" * filled + "." * (self.width - filled)
-        text = f"[{bar}] {100 * f:3.0f}% {label}"
-        if self.tty:
-            self.stream.write("\r" + text[:100].ljust(100))
-            if f >= 1.0:
-                self.stream.write("\n")
-            self.stream.flush()
-        else:
-            tenth = int(f * 10 + 1e-9)
-            if tenth > self._last_tenth:
-                self._last_tenth = tenth
-                self.stream.write(text + "\n")
-                self.stream.flush()
-
-    def stage(self, start: float, end: float):
-        """A callback ``(done, total, label)`` mapping a stage's progress onto [start, end].
-
-        Parameters
-        ----------
-        start, end : float
-            The share of the whole run (0..1) at the stage's beginning and end.
-
-        Returns
-        -------
-        callable
-            ``cb(done, total, label="")``: updates the bar to
-            ``start + (end - start) * done / total``.
-
-        Examples
-        --------
-        >>> import io
-        >>> out = io.StringIO()
-        >>> cb = ProgressBar(stream=out, width=10).stage(0.5, 1.0)
-        >>> cb(1, 2, "figures")
-        >>> out.getvalue()
-        '[########..]  75% figures\\n'
-        """
-        def cb(done: int, total: int, label: str = "") -> None:
-            self.update(start + (end - start) * (done / max(total, 1)), label)
-        return cb
 
 
 class ReproduceSettings:
@@ -191,12 +88,15 @@ class ReproduceSettings:
         As for ``flexspine.studies.experiment``.
     csv : bool
         Also write ``results.csv`` (the tidy table).
+    stride : bool
+        Also solve the periodic strides at the cases' speeds (rigid, passive with eq. 21's
+        k_s, actuated) for the summary's stride section and ``strides.parquet``.
     """
 
     def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
                  spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int],
                  robot: Any = None, robot_source: Optional[str] = None, animate: bool = False,
-                 force_shape: str = "fourier", csv: bool = False) -> None:
+                 force_shape: str = "fourier", csv: bool = False, stride: bool = False) -> None:
         self.out = out
         self.cases = cases
         self.spine_angles_deg = spine_angles_deg
@@ -211,6 +111,7 @@ class ReproduceSettings:
         self.robot_source = robot_source
         self.animate = animate
         self.csv = csv
+        self.stride = stride
         self.force_shape = force_shape
 
     def as_dict(self) -> Dict[str, Any]:
@@ -233,7 +134,7 @@ class ReproduceSettings:
                 "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
                 "torques": self.torques, "force_shape": self.force_shape, "dpi": self.dpi, "quick": self.quick,
                 "workers": self.workers, "robot": _robot_record(self.robot, self.robot_source), "animate": self.animate,
-                "csv": self.csv}
+                "csv": self.csv, "stride": self.stride}
 
 
 def _robot_record(robot: Any, source: Optional[str]) -> Optional[Dict[str, Any]]:
@@ -360,6 +261,10 @@ def build_parser() -> argparse.ArgumentParser:
                           "panel per trunk (rigid and every spine angle)")
     rep.add_argument("--csv", action="store_true", help="also write results.csv, the tidy table (one row per time "
                                                         "step; large: about 40 MB for the full run)")
+    rep.add_argument("--stride", action=argparse.BooleanOptionalAction, default=None,
+                     help="also solve the periodic strides at the speeds (rigid, passive with eq. 21's k_s, actuated; "
+                          "docs/stride.md) for the summary's stride section and strides.parquet (default: on, off "
+                          "with --quick)")
     _add_export_parser(sub)
     _add_animate_parser(sub)
     _add_sweep_parsers(sub)
@@ -708,7 +613,11 @@ def _sweep_command(args: argparse.Namespace) -> int:
             raise GridError("--scheduler needs --backend dask")
         robot_params = None
         if args.robot is not None:        # the file's parameters; the grid's robot axes override them
-            robot_params = {k: v for k, v in _robot_option(args).to_dict().items() if k != "k_s"}
+            file_robot = _robot_option(args)
+            if any(a != 0.0 for a in file_robot.armature):
+                raise UsageError(f"--robot {args.robot}: its motors have rotor inertias; the sweep runs a robot's "
+                                 "parameters without rotors, so sweep a robot file without rotor_inertia")
+            robot_params = {k: v for k, v in file_robot.to_dict().items() if k != "k_s"}
         print(f"flexspine sweep: {len(grid)} cases x {len(methods)} methods into {out}", file=sys.stderr)
         res = sweep(grid, methods=methods, out=out, scheduler=args.scheduler, backend=args.backend,
                     workers=args.workers, chunk_size=args.chunk_size, overwrite=args.overwrite, flight=args.flight,
@@ -885,7 +794,8 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
                              spine=args.spine, torques=args.torques, dpi=int(dpi), quick=bool(args.quick),
                              progress=not args.no_progress, workers=args.workers, robot=robot,
                              robot_source=getattr(args, "robot", None), animate=bool(getattr(args, "animate", False)),
-                             force_shape=args.force_shape, csv=bool(getattr(args, "csv", False)))
+                             force_shape=args.force_shape, csv=bool(getattr(args, "csv", False)),
+                             stride=bool(args.quick is False if getattr(args, "stride", None) is None else args.stride))
 
 
 def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -> Dict[str, Any]:
@@ -920,7 +830,7 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
     >>> with tempfile.TemporaryDirectory() as d:
     ...     s = validate(build_parser().parse_args(["reproduce", "--speeds", "2.5", "--spine-angles", "-25",
     ...                                             "--dt", "2e-3", "--dpi", "20", "--workers", "1",
-    ...                                             "--no-progress", "--out", os.path.join(d, "out")]))
+    ...                                             "--no-progress", "--no-stride", "--out", os.path.join(d, "out")]))
     ...     out = reproduce(s)
     ...     print(len(out["files"]), sorted(os.listdir(s.out))[-4:])
     13 ['fig13_ground_force_paper.png', 'results.npz', 'run.json', 'summary.md']
@@ -935,6 +845,7 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
 
     t0 = time.perf_counter()
     bar = ProgressBar(stream=stderr, enabled=settings.progress)
+    timings: Dict[str, float] = {}
     with atomic_output_dir(settings.out, what="flexspine reproduce") as tmp:
         bar.update(0.0, "starting")
         result = experiment(cases=settings.cases, spine_angles=[_math.radians(a) for a in settings.spine_angles_deg],
@@ -953,12 +864,24 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
         figures = plots.save_figures(result, tmp, dpi=settings.dpi, progress=bar.stage(0.35, 0.8 if settings.animate
                                                                                          else 0.95))
         t_fig = time.perf_counter()
+        stride_lines: Optional[List[str]] = None
+        if getattr(settings, "stride", False):
+            from flexspine.robot import Robot
+            from flexspine.stride.family import write_family
+            from flexspine.studies.stride_section import stride_section
+
+            bar.update(0.8, "solving the periodic strides")
+            stride_lines, stride_rows = stride_section(settings.robot if settings.robot is not None else Robot.bqr3(),
+                                                       sorted({c.v_STx for c in settings.cases}), max_iter=15)
+            write_family(stride_rows, os.path.join(tmp, "strides.parquet"))
+            data_files.append("strides.parquet")
+            timings["strides"] = time.perf_counter() - t_fig
         animations: List[str] = []
         if settings.animate:
             from flexspine.animation import save_case_animations
 
             animations = list(save_case_animations(result, tmp, progress=bar.stage(0.8, 0.95)).values())
-        timings = dict(result.timings)
+        timings.update(result.timings)
         timings.update({"data_files": t_data - t_exp, "figures": t_fig - t_data})
         if settings.animate:
             timings["animations"] = time.perf_counter() - t_fig
@@ -968,7 +891,7 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
         timings["run"] = time.perf_counter() - t0
         result.timings["run"] = timings["run"]
         write_summary(result, os.path.join(tmp, "summary.md"), figures=figures,
-                      files=[os.path.join(tmp, f) for f in data_files] + animations)
+                      files=[os.path.join(tmp, f) for f in data_files] + animations, stride_lines=stride_lines)
         with open(os.path.join(tmp, "run.json"), "w") as fh:
             json.dump(run, fh, indent=2)
         names = sorted(n for n in os.listdir(tmp) if n != MARKER)
@@ -1123,12 +1046,14 @@ def run_stride(args: argparse.Namespace) -> Dict[str, Any]:
         raise UsageError(f"--k-s: one stiffness for a single stride, got {len(values)} ({args.k_s!r})")
     check_output_dir(args.out, "--out")
     k_s = values[0] * k_s_law(robot, args.speed) if kind == "factor" else values[0]
-    if args.spine == "actuated":
-        raise RuntimeError("no periodic stride: find_periodic_stride solves rigid and passive spines; an actuated "
-                           "spine's periodic solve is not available")
     model = robot if args.spine == "rigid" else robot.replace(k_s=k_s)
     try:
-        orbit = find_periodic_stride(model, args.speed, spine=args.spine, dt=args.dt)
+        if args.spine == "actuated":
+            from flexspine.stride.family import actuated_stride
+
+            orbit = actuated_stride(model, args.speed, dt=args.dt)
+        else:
+            orbit = find_periodic_stride(model, args.speed, spine=args.spine, dt=args.dt)
     except PeriodicOrbitError as err:
         raise RuntimeError(f"no periodic stride at {args.speed:g} m/s ({args.spine} spine"
                            f"{'' if args.spine == 'rigid' else f', k_s = {k_s:.4g} N m/rad'}): {err}") from None
