@@ -467,3 +467,15 @@ def test_sweep_refuses_a_robot_file_with_rotor_inertias(tmp_path, capsys):
     assert main(["sweep", "--speeds", "7", "--spine-angles", "-25", "--robot", str(path), "--out", out,
                  "--no-progress"]) == 2
     assert "rotor inertias" in capsys.readouterr().err
+
+
+def test_compare_spines_command_is_wired(tmp_path, capsys):
+    """flexspine compare-spines: its parser is the CLI's, bad input exits 2 naming the option, nothing written."""
+    from flexspine.cli import build_parser
+
+    args = build_parser().parse_args(["compare-spines", "--speeds", "2.5,7", "-o", str(tmp_path / "cs")])
+    assert args.speeds == [2.5, 7.0] and args.out == str(tmp_path / "cs")
+    out = tmp_path / "bad"
+    assert main(["compare-spines", "--speeds", "2.5", "--robots", "0", "--out", str(out)]) == 2
+    assert "robots" in capsys.readouterr().err
+    assert not out.exists()

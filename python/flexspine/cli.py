@@ -269,6 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_animate_parser(sub)
     _add_sweep_parsers(sub)
     _add_stride_parsers(sub)
+    from flexspine.studies.compare_spines import add_parser as _add_compare_spines_parser
+
+    _add_compare_spines_parser(sub)
     parser.subcommands = dict(sub.choices)          # type: ignore[attr-defined]  # for main's required-option check
     return parser
 
@@ -945,6 +948,29 @@ def _add_stride_parsers(sub: Any) -> None:
     add_robot_argument(sm)
 
 
+def _compare_spines_command(args: argparse.Namespace) -> int:
+    """``flexspine compare-spines``: exit 0 written, 2 bad input, 1 failed, 130 interrupted (nothing written)."""
+    from flexspine._atomic import Terminated
+    from flexspine.studies.compare_spines import run
+
+    try:
+        files = run(args)
+    except (UsageError, ValueError) as err:
+        print(f"flexspine compare-spines: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("flexspine compare-spines: interrupted; nothing was written", file=sys.stderr)
+        return 130
+    except Terminated as err:
+        print(f"flexspine compare-spines: terminated by signal {err.signum}; nothing was written", file=sys.stderr)
+        return 128 + err.signum
+    except Exception as err:
+        print(f"flexspine compare-spines: failed: {type(err).__name__}: {err}", file=sys.stderr)
+        return 1
+    print(f"wrote {len(files)} files to {args.out}: {', '.join(os.path.basename(f) for f in files)}")
+    return 0
+
+
 def parse_k_s(text: str, option: str = "--k-s") -> Tuple[str, List[float]]:
     """``("factor", [...])`` (of eq. 21) or ``("absolute", [...])`` [N m/rad] from a --k-s value.
 
@@ -1214,6 +1240,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return _sweep_plot_command(args)
     if args.command in ("stride", "stride-map"):
         return _stride_command(args)
+    if args.command == "compare-spines":
+        return _compare_spines_command(args)
     if args.command == "export":
         from flexspine._atomic import Terminated
 

@@ -744,7 +744,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="fixed k_s [N m/rad] at which the passive spine is also solved (comma list; default 1000,10000)")
     p.add_argument("--no-passive-free", action="store_true", help="do not solve the passive spine with k_s free")
     p.add_argument("--dpi", type=int, default=120, help="figure resolution")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (replaced whole)")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (replaced whole or not at all)")
     p.set_defaults(func=run)
     return p
 
