@@ -27,7 +27,7 @@ except ImportError:  # Python < 3.11
 #: Blocks the optional modules in a child interpreter, as if only numpy were installed.
 _WITHOUT_EXTRAS = textwrap.dedent("""
     import sys, importlib.abc
-    BLOCKED = {"matplotlib", "PIL", "pandas", "pyarrow", "dask", "distributed", "scipy"}
+    BLOCKED = {"matplotlib", "PIL", "pandas", "pyarrow", "dask", "distributed", "scipy", "casadi"}
     class Block(importlib.abc.MetaPathFinder):
         def find_spec(self, name, path=None, target=None):
             if name.split(".")[0] in BLOCKED:
@@ -113,6 +113,18 @@ def test_require_names_the_extra_and_keeps_other_import_errors(tmp_path, monkeyp
     assert p.stdout.splitlines() == ["flexspine needs Pillow: pip install 'flexspine[plot]'",
                                      "flexspine needs pyarrow: pip install 'flexspine[sweep]'",
                                      "flexspine needs dask[distributed]: pip install 'flexspine[sweep]'"]
+    p = _run(_WITHOUT_EXTRAS + textwrap.dedent("""
+        import flexspine
+        from flexspine.optimize.nlp import NLProblem, solve_nlp
+        try:
+            import numpy as np
+            prob = NLProblem(names=("x",), lower=np.array([-1.0]), upper=np.array([1.0]), scale=np.array([1.0]),
+                             evaluate=lambda x: (float(x[0] ** 2), x[:0]), g_lower=np.zeros(0), g_upper=np.zeros(0))
+            solve_nlp(prob, [0.5])
+        except ImportError as err:
+            print(err)
+    """))
+    assert p.stdout.splitlines() == ["flexspine.optimize needs casadi: pip install 'flexspine[optimize]'"]
     # a module that is there but fails inside (a dependency of its own missing) keeps its error
     (tmp_path / "flexspine_broken_pkg").mkdir()
     (tmp_path / "flexspine_broken_pkg" / "__init__.py").write_text("import flexspine_missing_dependency\n")

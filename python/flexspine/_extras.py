@@ -21,6 +21,7 @@ EXTRAS = {
     "distributed": "sweep",
     "pyarrow": "sweep",
     "pandas": "sweep",
+    "casadi": "optimize",
 }
 
 #: The distribution name pip installs, where it differs from the module's.

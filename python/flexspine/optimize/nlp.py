@@ -253,7 +253,9 @@ class _Model:
 
 
 def _callbacks(model: _Model) -> Tuple[Any, Any, List[Any]]:
-    import casadi as ca
+    from .._extras import require
+
+    ca: Any = require("casadi", user="flexspine.optimize")
 
     n, m = model.p.n, model.p.m
     keep: List[Any] = []
@@ -366,7 +368,9 @@ def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
     >>> sol.success, np.round(sol.x, 6).tolist(), sol.kkt_residual < 1e-6
     (True, [0.707107, 0.707107], True)
     """
-    import casadi as ca
+    from .._extras import require
+
+    ca: Any = require("casadi", user="flexspine.optimize")
 
     x0 = np.asarray(start, dtype=float).reshape(-1)
     if x0.shape != (problem.n,) or not np.all(np.isfinite(x0)):
