@@ -479,3 +479,32 @@ def test_compare_spines_command_is_wired(tmp_path, capsys):
     assert main(["compare-spines", "--speeds", "2.5", "--robots", "0", "--out", str(out)]) == 2
     assert "robots" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_reproduce_equal_limits_column_from_a_compare_spines_folder(tmp_path, capsys):
+    """--equal-limits DIR: the claims table's 'equal limits' column and the summary's opening answer come from the
+    study's optima; a folder without results.parquet is refused; without it the column says 'not run'."""
+    pd = pytest.importorskip("pandas")
+    pytest.importorskip("pyarrow")
+    study = tmp_path / "cs"
+    study.mkdir()
+    pd.DataFrame({"problem": "takeoff", "robot_id": 0, "speed": 7.0, "design": ["rigid", "actuated"], "ok": True,
+                  "value": [2.0, 2.4], "flight_distance": [2.0, 2.4], "y_G_ST": 0.5, "apex_G": [0.7, 0.8],
+                  "v_GLOx": 7.0, "peak_force": [1000.0, 900.0]}).to_parquet(study / "results.parquet")
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--quick", "--speeds", "7", "--equal-limits", str(study), "--no-progress",
+                 "--out", str(out)]) == 0
+    text = (out / "summary.md").read_text()
+    assert text.split("\n## ")[1].startswith("Under equal limits") and "Does a flexible spine help" in text
+    table = text.split("## 5. The paper's claims", 1)[1]
+    header = next(line for line in table.splitlines() if line.startswith("| claim"))
+    assert header.rstrip(" |").endswith("equal limits")
+    row = next(line for line in table.splitlines() if line.startswith("| 4.1f"))
+    assert row.rstrip(" |").endswith("borne out")
+    assert "- equal limits: **borne out**" in table and "7 m/s actuated: 2.4 vs rigid 2" in table
+    assert main(["reproduce", "--quick", "--equal-limits", str(tmp_path), "--out", str(tmp_path / "x")]) == 2
+    assert "--equal-limits must be a flexspine compare-spines output folder" in capsys.readouterr().err
+    plain = tmp_path / "plain"
+    assert main(["reproduce", "--quick", "--speeds", "7", "--no-progress", "--out", str(plain)]) == 0
+    row = next(line for line in (plain / "summary.md").read_text().splitlines() if line.startswith("| 4.1f"))
+    assert row.rstrip(" |").endswith("not run")

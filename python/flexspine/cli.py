@@ -91,12 +91,16 @@ class ReproduceSettings:
     stride : bool
         Also solve the periodic strides at the cases' speeds (rigid, passive with eq. 21's
         k_s, actuated) for the summary's stride section and ``strides.parquet``.
+    equal_limits : str, optional
+        A ``flexspine compare-spines`` output folder (its ``results.parquet``) for the claims'
+        "equal limits" column.
     """
 
     def __init__(self, out: str, cases: Tuple[Any, ...], spine_angles_deg: Tuple[float, ...], dt: float,
                  spine: str, torques: str, dpi: int, quick: bool, progress: bool, workers: Optional[int],
                  robot: Any = None, robot_source: Optional[str] = None, animate: bool = False,
-                 force_shape: str = "fourier", csv: bool = False, stride: bool = False) -> None:
+                 force_shape: str = "fourier", csv: bool = False, stride: bool = False,
+                 equal_limits: Optional[str] = None) -> None:
         self.out = out
         self.cases = cases
         self.spine_angles_deg = spine_angles_deg
@@ -112,6 +116,7 @@ class ReproduceSettings:
         self.animate = animate
         self.csv = csv
         self.stride = stride
+        self.equal_limits = equal_limits
         self.force_shape = force_shape
 
     def as_dict(self) -> Dict[str, Any]:
@@ -134,7 +139,7 @@ class ReproduceSettings:
                 "spine_angles_deg": list(self.spine_angles_deg), "dt": self.dt, "spine": self.spine,
                 "torques": self.torques, "force_shape": self.force_shape, "dpi": self.dpi, "quick": self.quick,
                 "workers": self.workers, "robot": _robot_record(self.robot, self.robot_source), "animate": self.animate,
-                "csv": self.csv, "stride": self.stride}
+                "csv": self.csv, "stride": self.stride, "equal_limits": self.equal_limits}
 
 
 def _robot_record(robot: Any, source: Optional[str]) -> Optional[Dict[str, Any]]:
@@ -261,6 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "panel per trunk (rigid and every spine angle)")
     rep.add_argument("--csv", action="store_true", help="also write results.csv, the tidy table (one row per time "
                                                         "step; large: about 40 MB for the full run)")
+    rep.add_argument("--equal-limits", metavar="DIR",
+                     help="a flexspine compare-spines output folder: its optima give the claims table's 'equal "
+                          "limits' column and open the summary with its answer")
     rep.add_argument("--stride", action=argparse.BooleanOptionalAction, default=None,
                      help="also solve the periodic strides at the speeds (rigid, passive with eq. 21's k_s, actuated; "
                           "docs/stride.md) for the summary's stride section and strides.parquet (default: on, off "
@@ -798,7 +806,8 @@ def validate(args: argparse.Namespace) -> ReproduceSettings:
                              progress=not args.no_progress, workers=args.workers, robot=robot,
                              robot_source=getattr(args, "robot", None), animate=bool(getattr(args, "animate", False)),
                              force_shape=args.force_shape, csv=bool(getattr(args, "csv", False)),
-                             stride=bool(args.quick is False if getattr(args, "stride", None) is None else args.stride))
+                             stride=bool(args.quick is False if getattr(args, "stride", None) is None else args.stride),
+                             equal_limits=_equal_limits_folder(getattr(args, "equal_limits", None)))
 
 
 def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -> Dict[str, Any]:
@@ -893,8 +902,18 @@ def reproduce(settings: ReproduceSettings, *, stderr: Optional[TextIO] = None) -
         bar.update(0.95, "writing summary.md")
         timings["run"] = time.perf_counter() - t0
         result.timings["run"] = timings["run"]
+        eq_verdicts, eq_answer = None, None
+        eq_folder: Optional[str] = getattr(settings, "equal_limits", None)
+        if eq_folder:
+            from flexspine._extras import require
+            from flexspine.studies.compare_spines import equal_limits_verdicts, plain_answer
+
+            table = require("pandas", user="reproduce --equal-limits").read_parquet(
+                os.path.join(eq_folder, "results.parquet"))
+            eq_verdicts, eq_answer = equal_limits_verdicts(table), plain_answer(table)
         write_summary(result, os.path.join(tmp, "summary.md"), figures=figures,
-                      files=[os.path.join(tmp, f) for f in data_files] + animations, stride_lines=stride_lines)
+                      files=[os.path.join(tmp, f) for f in data_files] + animations, stride_lines=stride_lines,
+                      equal_limits=eq_verdicts, equal_limits_answer=eq_answer)
         with open(os.path.join(tmp, "run.json"), "w") as fh:
             json.dump(run, fh, indent=2)
         names = sorted(n for n in os.listdir(tmp) if n != MARKER)
@@ -946,6 +965,16 @@ def _add_stride_parsers(sub: Any) -> None:
     sm.add_argument("--dt", type=float, default=5e-4, help="RK4 step [s] (default 5e-4)")
     sm.add_argument("--dpi", type=int, default=DEFAULT_DPI, help=f"figure resolution (default {DEFAULT_DPI})")
     add_robot_argument(sm)
+
+
+def _equal_limits_folder(folder: Optional[str]) -> Optional[str]:
+    """``--equal-limits DIR``: a compare-spines output folder with its results.parquet (UsageError otherwise)."""
+    if folder is None:
+        return None
+    if not os.path.isfile(os.path.join(folder, "results.parquet")):
+        raise UsageError(f"--equal-limits must be a flexspine compare-spines output folder (with results.parquet), "
+                         f"got {folder!r}")
+    return folder
 
 
 def _compare_spines_command(args: argparse.Namespace) -> int:

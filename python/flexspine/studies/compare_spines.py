@@ -35,7 +35,7 @@ from ..optimize.takeoff import DESIGNS, optimize_takeoff
 from ..robot import Robot
 
 __all__ = ["compare_spines", "random_robots", "paired_differences", "bootstrap_mean_ci", "equal_limits_verdicts",
-           "add_parser", "run", "RANDOM_RANGES", "SPEEDS", "write_outputs"]
+           "add_parser", "run", "RANDOM_RANGES", "SPEEDS", "write_outputs", "plain_answer"]
 
 #: The Table 5 speeds v_STx [m/s].
 SPEEDS = (2.5, 3.5, 5.2, 7.0)
@@ -534,6 +534,24 @@ def equal_limits_verdicts(table: Any, *, speeds_high: float = 4.5) -> Dict[str, 
 
 
 # ----------------------------------------------------------------------------- outputs
+def plain_answer(table: Any, *, seed: int = 0) -> str:
+    """A plain answer to "does a flexible spine help the flight phase", with the numbers and conditions.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        The study's table (:func:`compare_spines`, or its ``results.parquet``).
+    seed : int
+        Seed of the bootstrap (:func:`paired_differences`).
+
+    Returns
+    -------
+    str
+        One Markdown paragraph (the opening of the study's summary).
+    """
+    return _answer(table, paired_differences(table, seed=seed))
+
+
 def _answer(table: Any, diffs: Any) -> str:
     """The summary's opening: a plain answer with the numbers and the conditions."""
     tk = diffs[(diffs["problem"] == "takeoff") & (diffs["pairs"] > 0)] if len(diffs) else diffs

@@ -331,6 +331,12 @@ class ReportContext:
     stride_lines : sequence of str, optional
         The periodic strides' lines
         (:func:`flexspine.studies.stride_section.stride_section`), when they were solved.
+    equal_limits : dict of str to (str, str), optional
+        Claim id -> (verdict, evidence) on the equal-limits optima
+        (:func:`flexspine.studies.compare_spines.equal_limits_verdicts`), when given.
+    equal_limits_answer : str, optional
+        The equal-limits study's plain answer
+        (:func:`flexspine.studies.compare_spines.plain_answer`), opening the digest.
 
     Examples
     --------
@@ -344,6 +350,8 @@ class ReportContext:
     figures: Dict[str, str]
     files: Sequence[str]
     stride_lines: Optional[Sequence[str]] = None
+    equal_limits: Optional[Dict[str, Tuple[str, str]]] = None
+    equal_limits_answer: Optional[str] = None
 
 
 def _settings_section(ctx: ReportContext) -> List[str]:
@@ -524,8 +532,14 @@ def _claims_section(ctx: ReportContext) -> List[str]:
               "Each claim is tested as stated in the 'test' line, for both methods. 'borne out': holds in every case it "
               "speaks about; 'not borne out': in none; 'mixed': in some. Low speed: v_STx < 4.5 m/s.", ""]
     methods = [m for m in getattr(result, "methods", ("paper", "full"))]
-    lines += _table(["claim", "section"] + [METHOD_TITLES.get(m, m) for m in methods],
-                    [[f"{c.id}: {c.claim}", c.section] + [c.verdicts[m] for m in methods] for c in claims])
+    eq = ctx.equal_limits
+    lines += _table(["claim", "section"] + [METHOD_TITLES.get(m, m) for m in methods] + ["equal limits"],
+                    [[f"{c.id}: {c.claim}", c.section] + [c.verdicts[m] for m in methods]
+                     + [eq[c.id][0] if eq is not None and c.id in eq else "not run"] for c in claims])
+    lines += ["", "'equal limits': the claim tested on each design's best take-off under the same motors, ranges and "
+              "ground, from touch-down states of equal total energy (docs/optimize.md; `flexspine compare-spines`)"
+              + (", the same test where it applies." if eq is not None else
+                 ": not run here (`flexspine compare-spines --out DIR`, then `flexspine reproduce --equal-limits DIR`).")]
     if len(methods) > 2:
         lines += ["", "The last columns are the consistent take-off (docs/model.md section 8, section 8 below): 'same CoM "
                   "plan' plans and tracks every trunk to the same lift-off velocity; 'same leg torques' drives every "
@@ -538,6 +552,8 @@ def _claims_section(ctx: ReportContext) -> List[str]:
             label = METHOD_TITLES.get(method, method)
             lines += [f"- {label}: **{c.verdicts[method]}**"]
             lines += [f"  - {e}" for e in c.evidence[method]]
+        if eq is not None and c.id in eq:
+            lines += [f"- equal limits: **{eq[c.id][0]}**", f"  - {eq[c.id][1]}"]
         lines += [""]
 
     return lines
@@ -622,7 +638,9 @@ SECTIONS: List[Callable[[ReportContext], List[str]]] = [
 
 def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, files: Sequence[str] = (),
                      title: str = "flexspine reproduce: the flight-phase experiment of Jiang et al. (Table 5)",
-                     stride_lines: Optional[Sequence[str]] = None) -> str:
+                     stride_lines: Optional[Sequence[str]] = None,
+                     equal_limits: Optional[Dict[str, Tuple[str, str]]] = None,
+                     equal_limits_answer: Optional[str] = None) -> str:
     """The whole summary as a Markdown string (see the module docstring).
 
     Parameters
@@ -639,6 +657,8 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
     stride_lines : sequence of str, optional
         The periodic strides' section
         (:func:`flexspine.studies.stride_section.stride_section`'s lines), if solved.
+    equal_limits, equal_limits_answer : optional
+        The equal-limits verdicts and plain answer (:class:`ReportContext`), if given.
 
     Returns
     -------
@@ -662,8 +682,10 @@ def summary_markdown(result: Any, *, figures: Optional[Dict[str, str]] = None, f
     claims = evaluate_claims(result)
     findings = section7_findings(result)
     ctx = ReportContext(result=result, claims=claims, findings=findings, figures=dict(figures or {}), files=files,
-                        stride_lines=stride_lines)
+                        stride_lines=stride_lines, equal_limits=equal_limits, equal_limits_answer=equal_limits_answer)
     lines: List[str] = [f"# {title}", ""]
+    if equal_limits_answer:
+        lines += ["## Under equal limits", "", equal_limits_answer, ""]
     lines += digest_lines(result, claims, findings)
     for section in SECTIONS:
         lines += section(ctx)
