@@ -241,3 +241,12 @@ def liftoff_derivatives(
 def toe_velocity_derivative(model: Model, q: _Array, qd: _Array) -> _Array: ...
 
 def com_derivatives(model: Model, q: _Array, qd: _Array) -> Tuple[_Array, _Array]: ...
+def law_dynamics_derivatives(
+    model: Model,
+    q: _Array,
+    qd: _Array,
+    drive: Tuple[Any, ...],
+    constraints: Sequence[Tuple[Any, ...]],
+    t: float = 0.0,
+    stabilization: float = 0.0,
+) -> Tuple[_Array, _Array, _Array, _Array, _Array, _Array, _Array, _Array]: ...

@@ -1754,6 +1754,58 @@ class Robot:
             as_array("q", q), as_array("qd", qd), as_array("u", u), specs(constraints), as_finite("t", t),
             as_finite("stabilization", stabilization, nonnegative=True), as_tolerance("tolerance", tolerance), out)
 
+    def drive_dynamics_derivatives(self, q, qd, drive, constraints: Sequence[Constraint], t: float = 0.0,
+                                   stabilization: float = 0.0) -> Tuple[np.ndarray, ...]:
+        """A toe-force law's torques and constrained accelerations at a state, with their exact derivatives.
+
+        The law (``ToeForceLaw``: docs/derivatives.md, "The toe-force law at one state")
+        sets the stance torques ``u_s`` so that the KKT solution's stance-toe multipliers
+        equal ``lambda_des / 2`` each, ``lambda_des = lambda(t) + m (k_p (r_ref - r_G) +
+        k_d (v_ref - v_G))``, on top of its swing servos and feed-forward ``u_g``. This is
+        the evaluation of one RK4 stage of ``simulate(..., torques=drive)`` and the same
+        derivative the run sensitivities take per stage.
+
+        Parameters
+        ----------
+        q, qd : array_like, shape (12,) or (N, 12)
+            State(s).
+        drive : tuple
+            A toe-force law, as ``simulate(..., torques=drive)`` takes it:
+            :func:`flexspine.stance.stance_drive` or a take-off plan's ``plan.drive(kp, kd)``.
+        constraints : sequence of Constraint
+            The rows (they must hold the law's stance toes).
+        t : float, default 0
+            Time on the law's clock [s].
+        stabilization : float, default 0
+            Baumgarte natural frequency [rad/s].
+
+        Returns
+        -------
+        u : ndarray, shape (8,) or (N, 8)
+            Joint torques ``u_g + u_s`` [N m] (a swing law's spine servo acts on
+            ``phi_S`` and is not among them).
+        qdd : ndarray, shape (12,) or (N, 12)
+        du_dq, du_dqd : ndarray, shape (8, 12) or (N, 8, 12)
+        dqdd_dq, dqdd_dqd : ndarray, shape (12, 12) or (N, 12, 12)
+        du_dt : ndarray, shape (8,) or (N, 8)
+        dqdd_dt : ndarray, shape (12,) or (N, 12)
+            Derivatives in ``t`` at a fixed state.
+
+        Raises
+        ------
+        ValueError
+            For a malformed argument (naming it), a drive that is not a toe-force law, or
+            constraints that do not hold the law's stance toes.
+        flexspine.ConstraintError
+            Where the stance legs cannot set the toe forces (a singular stance Jacobian).
+        """
+        if not (isinstance(drive, tuple) and drive and drive[0] == "toe_force"):
+            raise ValueError("drive must be a toe-force law ('toe_force', ...): flexspine.stance.stance_drive(...) "
+                             f"or a take-off plan's plan.drive(kp, kd); got {type(drive).__name__}")
+        return tuple(_core.law_dynamics_derivatives(
+            self._model, as_array("q", q), as_array("qd", qd), drive, specs(as_constraint_list(constraints)),
+            as_finite("t", t), as_finite("stabilization", stabilization, nonnegative=True)))
+
     def mass_matrix_derivative(self, q, v, out: Optional[np.ndarray] = None) -> np.ndarray:
         """Exact ``d(M(q) v)/dq``: the derivative of the mass matrix contracted with ``v``.
 

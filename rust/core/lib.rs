@@ -47,6 +47,7 @@ pub mod bias;
 pub mod constrained_dynamics_derivatives;
 pub mod constraints;
 pub mod drive_derivatives;
+pub mod drive_dynamics_derivatives;
 pub mod energy;
 pub mod error;
 pub mod force_control;

@@ -276,7 +276,12 @@ struct Eval {
     mu: VecQ,
     dqdd: TanQ,
     dmu: TanQ,
+    /// A toe-force law's stance torques' derivatives (4 x P) and their torque indices.
+    stance: Option<(StanceTan, [usize; 4])>,
 }
+
+/// 4 x P: the derivatives of the four stance torques.
+type StanceTan = OMatrix<f64, Const<4>, Dyn>;
 
 /// A state with its derivatives.
 #[derive(Clone)]
@@ -570,18 +575,25 @@ impl Replay<'_> {
                 top += m;
             }
         }
-        if let Some(law) = law {
-            self.law_correction(law, s, &d, &mut dqdd, &mut dmu)?;
-        }
+        let stance = match law {
+            Some(law) => Some(self.law_correction(law, s, &d, &mut dqdd, &mut dmu)?),
+            None => None,
+        };
         let (qdd, mu) = value.unwrap_or((d.qdd, d.multipliers));
-        Ok(Eval { qdd, mu, dqdd, dmu })
+        Ok(Eval {
+            qdd,
+            mu,
+            dqdd,
+            dmu,
+            stance,
+        })
     }
 
     /// The toe-force law's stance torques `u_s` move with the directions so that the
     /// stance rows' multipliers stay at the desired force, half on each toe:
     /// `dmu_sel + (dmu/du_s)_sel du_s = d lambda_des / 2`, solved for `du_s` (4 x P), which
     /// then moves `qdd` and `mu` through their `u` columns. `dqdd`, `dmu` come in at fixed
-    /// stance torques.
+    /// stance torques. Returns `du_s` and the stance torques' indices in `u`.
     fn law_correction(
         &self,
         law: &ToeForceLaw,
@@ -589,7 +601,7 @@ impl Replay<'_> {
         d: &ConstrainedDerivatives,
         dqdd: &mut TanQ,
         dmu: &mut TanQ,
-    ) -> Result<()> {
+    ) -> Result<(StanceTan, [usize; 4])> {
         let p = self.p();
         let (toes, [ra, rb]) = law.stance_rows(self.set)?;
         let cols = [2 * toes[0], 2 * toes[0] + 1, 2 * toes[1], 2 * toes[1] + 1];
@@ -632,6 +644,7 @@ impl Replay<'_> {
         }
         let dm = Matrix4::from_fn(|i, j| d.mu_du[(sel[i], cols[j])]);
         let lu = dm.lu();
+        let mut dus = StanceTan::zeros(p);
         for col in 0..p {
             let rhs = Vector4::from_fn(|i, _| 0.5 * dl[i % 2][col] - dmu[(sel[i], col)]);
             let us = lu.solve(&rhs).filter(|x| x.iter().all(|v| v.is_finite())).ok_or_else(|| {
@@ -641,13 +654,14 @@ impl Replay<'_> {
                 ))
             })?;
             for (j, &c) in cols.iter().enumerate() {
+                dus[(j, col)] = us[j];
                 for i in 0..NQ {
                     dqdd[(i, col)] += d.qdd_du[(i, c)] * us[j];
                     dmu[(i, col)] += d.mu_du[(i, c)] * us[j];
                 }
             }
         }
-        Ok(())
+        Ok((dus, cols))
     }
 
     /// The rows, the factored M and the Schur complement at `(t, q, qd)` of `set`.
@@ -1304,6 +1318,7 @@ fn sensitivities_of(
             mu: a.mu,
             dqdd: widen(&a.dqdd),
             dmu: widen(&a.dmu),
+            stance: None,
         };
         rp.cols.total = pa;
         let mut unit = Row::zeros(pa);
@@ -1508,4 +1523,73 @@ pub fn impact_derivatives(
         }
     }
     Ok(out)
+}
+
+/// A toe-force law's per-state dynamics and their exact derivatives (the evaluation of
+/// one RK4 stage of [`simulate_with_sensitivities`], seeded with the state and the time):
+/// `(u, qdd, du/d(q, qd, t), dqdd/d(q, qd, t))`, the derivatives `8 x 25` and `12 x 25`
+/// (columns `q`, then `qd`, then `t`). `u` holds the eight joint torques `u_g + u_s`
+/// (a swing law's spine servo, if any, acts on row 3 and is not among them). An error
+/// when `torques` is not a toe-force law. See [`crate::drive_dynamics_derivatives`].
+pub(crate) fn law_state_derivatives(
+    model: &Model,
+    set: &ConstraintSet,
+    torques: &Torques,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    stabilization: f64,
+) -> Result<(VecU, VecQ, TanU, TanQ)> {
+    let Torques::ToeForce(law) = torques else {
+        return Err(Error::arg("drive", "must be a toe-force law"));
+    };
+    let wrt = Wrt {
+        x0: true,
+        t_end: true,
+        ..Wrt::default()
+    };
+    let cols = Columns::new(wrt, 0, 0, 0, 0);
+    let p = cols.total;
+    let mut p_state_inertial = TangentModel::<NSTATE>::constant(model);
+    p_state_inertial.g = Tangent::constant(0.0);
+    p_state_inertial.k_s = Tangent::constant(0.0);
+    let mut rp = Replay {
+        model,
+        set,
+        torques,
+        w: stabilization,
+        tol: 0.0,
+        project: false,
+        cols,
+        ws: Workspace::default(),
+        p_state: TangentModel::constant(model),
+        p_state_inertial,
+        p_param: None,
+        evals: 0,
+        torque_range: (0, 0),
+        need_mu: false,
+    };
+    let mut s = State {
+        t,
+        q: *q,
+        qd: *qd,
+        dt: Row::zeros(p),
+        dq: tan_zeros(p),
+        dqd: tan_zeros(p),
+    };
+    for k in 0..NQ {
+        s.dq[(k, k)] = 1.0;
+        s.dqd[(k, NQ + k)] = 1.0;
+    }
+    s.dt[2 * NQ] = 1.0;
+    let (_, mut du, _) = rp.given_torques(&s);
+    let e = rp.eval(&s)?;
+    if let Some((dus, idx)) = &e.stance {
+        for (j, &c) in idx.iter().enumerate() {
+            let mut r = du.row_mut(c);
+            r += dus.row(j);
+        }
+    }
+    let (u, _, _) = law.evaluate_driven(model, set, t, q, qd, stabilization, &mut rp.ws)?;
+    Ok((u, e.qdd, du, e.dqdd))
 }

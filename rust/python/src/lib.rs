@@ -12,6 +12,7 @@
 
 mod convert;
 mod derivatives;
+mod drive_dynamics;
 mod errors;
 mod friction;
 mod pool;
@@ -1637,6 +1638,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     init_thread_pool();
     m.add_class::<PyModel>()?;
     m.add_function(wrap_pyfunction!(sensitivity::simulate_sensitivities, m)?)?;
+    m.add_function(wrap_pyfunction!(
+        drive_dynamics::law_dynamics_derivatives,
+        m
+    )?)?;
     m.add_function(wrap_pyfunction!(sensitivity::impact_derivatives, m)?)?;
     m.add_function(wrap_pyfunction!(friction::simulate_friction, m)?)?;
     m.add_function(wrap_pyfunction!(friction::contact_modes, m)?)?;
