@@ -1798,6 +1798,17 @@ class Robot:
             constraints that do not hold the law's stance toes.
         flexspine.ConstraintError
             Where the stance legs cannot set the toe forces (a singular stance Jacobian).
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.paper import table5
+        >>> plan = flexspine.plan_takeoff_for_case(table5()[1])
+        >>> k = 100
+        >>> u, qdd, du_dq, *rest = plan.robot.drive_dynamics_derivatives(
+        ...     plan.q[k], plan.qd[k], plan.drive(625.0, 50.0), plan.constraints, t=float(plan.t[k]))
+        >>> u.shape, qdd.shape, du_dq.shape, [x.shape for x in rest]
+        ((8,), (12,), (8, 12), [(8, 12), (12, 12), (12, 12), (8,), (12,)])
         """
         if not (isinstance(drive, tuple) and drive and drive[0] == "toe_force"):
             raise ValueError("drive must be a toe-force law ('toe_force', ...): flexspine.stance.stance_drive(...) "
