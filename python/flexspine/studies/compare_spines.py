@@ -548,6 +548,14 @@ def plain_answer(table: Any, *, seed: int = 0) -> str:
     -------
     str
         One Markdown paragraph (the opening of the study's summary).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> t = pd.DataFrame({"problem": "takeoff", "speed": 2.5, "robot_id": 0,
+    ...                   "design": ["rigid", "actuated"], "value": [1.0, 1.5], "ok": True})
+    >>> plain_answer(t).startswith("**Does a flexible spine help the flight phase?**")
+    True
     """
     return _answer(table, paired_differences(table, seed=seed))
 
