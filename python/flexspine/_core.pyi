@@ -10,7 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import final
 
-__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives", "liftoff_derivatives", "toe_velocity_derivative", "com_derivatives", "ContactError", "simulate_friction", "contact_modes", "friction_impact"]
+__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives", "liftoff_derivatives", "toe_velocity_derivative", "com_derivatives", "ContactError", "simulate_friction", "contact_modes", "friction_impact", "law_dynamics_derivatives"]
 
 __version__: str
 NQ: int
