@@ -79,9 +79,10 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
                     "actuated": "actuated spine"}[r["spine"]]
             if r["status"] == "ok":
                 inside = lo <= r["phi_s0_deg"] <= hi
-                where = "locked" if r["spine"] == "rigid" else ("inside" if inside else "outside") + " the paper's range"
+                where = ("locked" if r["spine"] == "rigid" else "set by its law" if r["spine"] == "actuated"
+                         else ("inside" if inside else "outside") + " the paper's range")
                 flags = [f for f in str(r["flags"]).split("; ") if f]
-                parts.append(f"{name}: periodic, phi_s0 = {r['phi_s0_deg']:.3g} deg ({where}), CoT "
+                parts.append(f"{name}: periodic, phi_s0 = {round(r['phi_s0_deg'], 6) + 0.0:.3g} deg ({where}), CoT "
                              f"{r['cost_of_transport']:.3g}, largest |multiplier| {r['spectral_radius']:.3g}"
                              f"{'' if r['stable'] else ' (unstable open loop)'}"
                              + (f", beyond the robot's limits: {_short(flags[0], 120)}"
@@ -89,11 +90,12 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
             else:
                 parts.append(f"{name}: no periodic stride ({_short(r['reason'])})")
         lines.append(f"- {v:g} m/s: " + "; ".join(parts) + ".")
-    found = [r for r in records if r["status"] == "ok" and r["spine"] != "rigid"]
+    found = [r for r in records if r["status"] == "ok" and r["spine"] == "passive"]
     if not found:
-        lines.append("No periodic stride with a moving spine was found at these speeds, so the paper's phi_s0 has no "
-                     "periodic counterpart here yet.")
+        lines.append("No periodic stride with a passive spine was found at these speeds from the designed starts, so "
+                     "the paper's phi_s0 has no periodic counterpart here (an actuated spine's phi_s0 is its law's).")
     else:
         vals = [r["phi_s0_deg"] for r in found]
-        lines.append(f"The moving spines arrive at phi_s0 from {min(vals):.3g} to {max(vals):.3g} deg.")
+        lines.append(f"The passive spine arrives at phi_s0 from {min(vals):+.3g} to {max(vals):+.3g} deg (an actuated "
+                     "spine's phi_s0 is its law's).")
     return lines, records
