@@ -1830,8 +1830,8 @@ fn persistent(
     Ok(best.expect("a non-empty group").0)
 }
 
-/// The step size `s` in (0, h] at which watched function `idx` reaches zero (Illinois
-/// regula falsi on `s`, each trial one projected RK4 step), as the core's integrator.
+/// The step size `s` in (0, h] at which watched function `idx` reaches zero
+/// ([`crate::integrator::illinois_step`], each trial one projected RK4 step).
 #[allow(clippy::too_many_arguments)]
 fn refine(
     run: &mut Run<'_>,
@@ -1846,39 +1846,10 @@ fn refine(
     f_lo: f64,
     f_hi: f64,
 ) -> Result<(f64, VecQ, VecQ, ContactEval)> {
-    let (mut lo, mut hi) = (0.0, h);
-    let (mut flo, mut fhi) = (f_lo, f_hi);
-    let mut side = 0i8;
-    let tol = 1e-13 * f_lo.abs().max(1.0);
-    let mut best = None;
-    for _ in 0..100 {
-        let s = if fhi != flo {
-            (lo * fhi - hi * flo) / (fhi - flo)
-        } else {
-            0.5 * (lo + hi)
-        };
-        let s = if s > lo && s < hi { s } else { 0.5 * (lo + hi) };
+    let (s, (qn, vn, ev)) = crate::integrator::illinois_step(h, f_lo, f_hi, |s| {
         let (qn, vn, ev) = run.step(t, q, qd, a0, s, cs)?;
         let f = watch_values(cs, &ev, run.solver.contact, armed)[idx];
-        best = Some((s, qn, vn, ev));
-        if f.abs() < tol || (hi - lo) < 1e-15 * h.max(1e-300) {
-            break;
-        }
-        if f > 0.0 {
-            lo = s;
-            flo = f;
-            if side == 1 {
-                fhi *= 0.5;
-            }
-            side = 1;
-        } else {
-            hi = s;
-            fhi = f;
-            if side == -1 {
-                flo *= 0.5;
-            }
-            side = -1;
-        }
-    }
-    Ok(best.expect("at least one refinement trial ran"))
+        Ok((f, (qn, vn, ev)))
+    })?;
+    Ok((s, qn, vn, ev))
 }

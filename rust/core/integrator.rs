@@ -1345,21 +1345,17 @@ impl<'a> Phase<'a> {
     }
 }
 
-/// Find the step size `s` in (0, h] at which watched function `idx` reaches zero, by the
-/// Illinois variant of regula falsi on `s` (each trial is one RK4 step of size s).
-#[allow(clippy::too_many_arguments)]
-fn refine(
-    st: &mut Stepper<'_>,
-    watch: &Watch,
-    idx: usize,
-    t: f64,
-    q: &VecQ,
-    qd: &VecQ,
-    a0: &VecQ,
+/// The Illinois variant of regula falsi for the step size `s` in (0, h] at which a watched
+/// function reaches zero: `trial(s)` takes one step of size s and returns the function's
+/// value there with what the step produced; the bracket starts at `(0, f_lo)`, `(h, f_hi)`.
+/// Returns the last trial's `s` and its product (|f| below 1e-13 of the start's scale, or a
+/// bracket below 1e-15 h). Shared by every event location of the core.
+pub(crate) fn illinois_step<T>(
     h: f64,
     f_lo: f64,
     f_hi: f64,
-) -> Result<(f64, VecQ, VecQ, ConstrainedAcceleration)> {
+    mut trial: impl FnMut(f64) -> Result<(f64, T)>,
+) -> Result<(f64, T)> {
     let (mut lo, mut hi) = (0.0, h);
     let (mut flo, mut fhi) = (f_lo, f_hi);
     let mut side = 0i8;
@@ -1372,11 +1368,8 @@ fn refine(
             0.5 * (lo + hi)
         };
         let s = if s > lo && s < hi { s } else { 0.5 * (lo + hi) };
-        let (mut qn, mut vn) = st.step(t, q, qd, a0, s)?;
-        let an = st.eval_projected(t + s, &mut qn, &mut vn)?;
-        let toe_y = std::array::from_fn(|k| st.ws.kin.toe[k].y);
-        let f = watch.values(&toe_y, &qn, &an)[idx];
-        best = Some((s, qn, vn, an));
+        let (f, product) = trial(s)?;
+        best = Some((s, product));
         if f.abs() < tol || (hi - lo) < 1e-15 * h.max(1e-300) {
             break;
         }
@@ -1397,4 +1390,29 @@ fn refine(
         }
     }
     Ok(best.expect("at least one refinement trial ran"))
+}
+
+/// Find the step size `s` in (0, h] at which watched function `idx` reaches zero, by the
+/// Illinois variant of regula falsi on `s` (each trial is one RK4 step of size s).
+#[allow(clippy::too_many_arguments)]
+fn refine(
+    st: &mut Stepper<'_>,
+    watch: &Watch,
+    idx: usize,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    a0: &VecQ,
+    h: f64,
+    f_lo: f64,
+    f_hi: f64,
+) -> Result<(f64, VecQ, VecQ, ConstrainedAcceleration)> {
+    let (s, (qn, vn, an)) = illinois_step(h, f_lo, f_hi, |s| {
+        let (mut qn, mut vn) = st.step(t, q, qd, a0, s)?;
+        let an = st.eval_projected(t + s, &mut qn, &mut vn)?;
+        let toe_y = std::array::from_fn(|k| st.ws.kin.toe[k].y);
+        let f = watch.values(&toe_y, &qn, &an)[idx];
+        Ok((f, (qn, vn, an)))
+    })?;
+    Ok((s, qn, vn, an))
 }
