@@ -243,7 +243,7 @@ def test_stride_problem_rows_at_a_designed_bound():
     ({"speed": "fast"}, "speed must be a number"),
     ({"objective": "distance"}, "objective must be one of"),
     ({"design": "bent"}, "design must be one of"),
-    ({"design": "actuated"}, "periodic in the stride time"),
+    ({"design": "actuated"}, "amplitude and period as variables"),
     ({"starts": 0}, "starts must be an int"),
     ({"max_iter": 1.5}, "max_iter must be an int"),
     ({"limits": 0.8}, "limits must be a flexspine.limits.Limits"),

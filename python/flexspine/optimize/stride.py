@@ -362,8 +362,9 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
             raise ValueError(f"limits must be a flexspine.limits.Limits, got {type(limits).__name__}")
         robot = robot.replace(limits=limits)
     if design == "actuated":
-        raise ValueError("design 'actuated': the stride of an actuated spine needs a spine law periodic in the "
-                         "stride time, which the stride map does not pose yet (docs/optimize.md)")
+        raise ValueError("design 'actuated': optimize_stride does not take a spine law's amplitude and period as "
+                         "variables; a periodic actuated stride on a harmonic law is "
+                         "flexspine.stride.family.actuated_stride (docs/optimize.md)")
     design_robot(robot, design)                      # the robot and its limits are checked here
     t0 = time.perf_counter()
     if orbit is None:
