@@ -9,11 +9,24 @@ Terms (all [J], arrays of shape (n,) on the phase's time grid ``t``):
   (held toes and locked joints do none; a prescribed spine does; the plastic impact at
   lift-off is booked here as the negative work -Delta T),
 * ``work_ground`` = the ground force's work on the paper's trunk model (its CoM moves,
-  the toe does not); 0 in the full model, whose toes are held.
+  the toe does not); 0 in the full model, whose toes are held,
+* ``work_impacts`` = the energy changes at the impacts inside a phase (a joint reaching its
+  stop, ``open_loop_takeoff(..., stops=True)``): the sum of E(t_k+) - E(t_k-) over the
+  impacts up to t, i.e. minus their plastic-impact kinetic-energy losses; 0 without impacts.
+
+Impacts: a trajectory whose run took impacts records each one as a repeated time, the
+state before and the state after (same q, rates projected by the impact).  The phase is
+then a chain of smooth pieces: each piece's powers are integrated on its own samples (a
+quadrature across the velocity jump would fit one cubic through two motions), the works
+carried from one piece to the next, and each impact's jump E(t_k+) - E(t_k-) (the kinetic
+energy the impulse removes; q does not jump, so the potential energy does not) booked
+in ``work_impacts`` and listed in ``impacts`` as (time, loss).  A repeated time without a
+velocity jump (a stop's release) books its round-off jump the same way.  The balance then
+closes over the whole phase to the quadrature's and the integrator's error (docs/energy.md).
 
 Balance (checked by the tests): ``total - reference - sum(works in in_balance) = residual``,
 with ``in_balance = ("work_torques", "work_constraints")`` for the full model (eq. 8:
-dE/dt = qd . (B u + sum A_k^T mu_k)) and ``("work_ground",)`` for the paper's trunk model
+dE/dt = qd . (B u + sum A_k^T mu_k); ``"work_impacts"`` added where the phase had impacts) and ``("work_ground",)`` for the paper's trunk model
 (point mass m0 with the rigid body's rotation: dE/dt = lambda . v_c + M omega).  The paper's
 flexible synthesis (eq. 24-26) does not close that balance: its residual is the energy of
 the momentum eq. 26 adds without an impulse, and is reported as such.
@@ -32,7 +45,8 @@ import numpy as np
 
 from ..numerics.integrals import cumulative_integral_rows
 
-__all__ = ["EnergySeries", "full_model_energy", "point_mass_energy", "point_mass_energy_rows", "full_model_energy_rows", "dot_rows"]
+__all__ = ["EnergySeries", "full_model_energy", "point_mass_energy", "point_mass_energy_rows", "full_model_energy_rows",
+           "dot_rows", "impact_samples", "piecewise_integral_rows"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +67,12 @@ class EnergySeries:
         a flight continues its take-off's books) [J].
     in_balance : tuple of str
         The works that close the balance; ``residual`` = total - reference - those works.
+    work_impacts : ndarray, shape (n,), optional
+        The energy changes at the phase's impacts since the books began (minus their
+        kinetic-energy losses) [J]; default zeros (no impact).
+    impacts : tuple of (float, float)
+        (time [s], kinetic-energy loss [J]) of each impact inside the phase, in time order
+        (repeated times of the grid); () without impacts.
 
     Examples
     --------
@@ -74,6 +94,33 @@ class EnergySeries:
     work_ground: np.ndarray
     reference: float
     in_balance: Tuple[str, ...]
+    work_impacts: Optional[np.ndarray] = None
+    impacts: Tuple[Tuple[float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.work_impacts is None:
+            object.__setattr__(self, "work_impacts", np.zeros(np.shape(self.t), dtype=float))
+
+    @property
+    def impact_loss(self) -> float:
+        """Total kinetic energy the phase's impacts dissipated [J] (0 without impacts).
+
+        Returns
+        -------
+        float
+
+        Examples
+        --------
+        >>> t = np.array([0.0, 0.5, 0.5, 1.0])
+        >>> e = EnergySeries(t=t, translational=np.array([2.0, 2.0, 0.5, 0.5]), rotational=np.zeros(4),
+        ...                  gravity=np.zeros(4), spring=np.zeros(4), work_torques=np.zeros(4),
+        ...                  work_constraints=np.zeros(4), work_ground=np.zeros(4), reference=2.0,
+        ...                  in_balance=("work_torques", "work_constraints", "work_impacts"),
+        ...                  work_impacts=np.array([0.0, 0.0, -1.5, -1.5]), impacts=((0.5, 1.5),))
+        >>> e.impact_loss, e.residual.tolist()
+        (1.5, [0.0, 0.0, 0.0, 0.0])
+        """
+        return float(sum(loss for _, loss in self.impacts))
 
     @property
     def kinetic(self) -> np.ndarray:
@@ -180,7 +227,7 @@ class EnergySeries:
         -------
         dict of str to ndarray
             ``E_translational``, ``E_rotational``, ``E_gravity``, ``E_spring``, ``E_total``,
-            ``W_torques``, ``W_constraints``, ``W_ground``, ``E_residual``, each (n,).
+            ``W_torques``, ``W_constraints``, ``W_ground``, ``W_impacts``, ``E_residual``, each (n,).
 
         Examples
         --------
@@ -195,13 +242,13 @@ class EnergySeries:
             "E_translational": self.translational, "E_rotational": self.rotational,
             "E_gravity": self.gravity, "E_spring": self.spring, "E_total": self.total,
             "W_torques": self.work_torques, "W_constraints": self.work_constraints,
-            "W_ground": self.work_ground, "E_residual": self.residual,
+            "W_ground": self.work_ground, "W_impacts": self.work_impacts, "E_residual": self.residual,
         }
 
 
 def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, u: np.ndarray,
                       multipliers: np.ndarray, rows: Sequence[Tuple[str, Any]],
-                      work0: Tuple[float, float] = (0.0, 0.0), terms: Optional[dict] = None,
+                      work0: Sequence[float] = (0.0, 0.0), terms: Optional[dict] = None,
                       toe_velocities: Optional[np.ndarray] = None) -> EnergySeries:
     """Energy terms of a full-model phase from its recorded states.
 
@@ -221,7 +268,9 @@ def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, 
         What each multiplier column is: ("toe", (toe index, axis)) or ("joint", coordinate
         index).
     work0 : tuple of float, default (0, 0)
-        (work of torques, work of constraints) already done at ``t[0]`` [J].
+        (work of torques, work of constraints) already done at ``t[0]`` [J], or (torques,
+        constraints, impacts) where the books before ``t[0]`` had impacts (a flight after a
+        take-off that reached a joint stop).
     terms : dict, optional
         ``robot.energy_terms(q, qd)`` if the caller has it.
     toe_velocities : array_like, shape (n, 4, 2), optional
@@ -230,12 +279,16 @@ def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, 
     Returns
     -------
     EnergySeries
-        Balanced by ``work_torques`` and ``work_constraints``.
+        Balanced by ``work_torques`` and ``work_constraints``; on a grid with repeated times
+        (impacts, :func:`impact_samples`) also by ``work_impacts``, each smooth piece
+        integrated on its own (:func:`piecewise_integral_rows`) and each impact's
+        kinetic-energy loss in ``impacts``.
 
     Raises
     ------
     ValueError
-        If ``rows`` does not name every multiplier, or names an unknown kind.
+        If ``rows`` does not name every multiplier, or names an unknown kind; a ``work0``
+        of neither 2 nor 3 numbers.
 
     Examples
     --------
@@ -260,21 +313,27 @@ def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, 
     if toe_vel is None and any(kind == "toe" for kind, _ in rows):
         toe_vel = np.asarray(robot.toe_velocities(q, qd), dtype=float).reshape(n, 4, 2)
     parts = {k: np.asarray(terms[k], dtype=float).reshape(n) for k in ("translational", "rotational", "gravity", "spring")}
+    w0 = [float(w) for w in work0]
+    if len(w0) not in (2, 3):
+        raise ValueError(f"work0 must be (torques, constraints) or (torques, constraints, impacts) [J], got {work0!r}")
     books = full_model_energy_rows(np.asarray(t, dtype=float), qd[None], np.asarray(u, dtype=float).reshape(1, n, 8),
                                    mult[None], rows, terms={k: v[None] for k, v in parts.items()},
                                    toe_velocities=None if toe_vel is None else toe_vel[None],
-                                   work0=np.array([[float(work0[0]), float(work0[1])]]))
+                                   work0=np.array([w0]))
+    balance: Tuple[str, ...] = ("work_torques", "work_constraints")
+    if books["with_impacts"]:
+        balance += ("work_impacts",)
     return EnergySeries(t=np.asarray(t, dtype=float), translational=parts["translational"],
                         rotational=parts["rotational"], gravity=parts["gravity"], spring=parts["spring"],
                         work_torques=books["work_torques"][0], work_constraints=books["work_constraints"][0],
                         work_ground=np.zeros(n), reference=float(books["reference"][0]),
-                        in_balance=("work_torques", "work_constraints"))
+                        in_balance=balance, work_impacts=books["work_impacts"][0], impacts=books["impacts"][0])
 
 
 def full_model_energy_rows(t: np.ndarray, qd: np.ndarray, u: np.ndarray, multipliers: np.ndarray,
                            rows: Sequence[Tuple[str, Any]], *, terms: Mapping[str, np.ndarray],
                            toe_velocities: Optional[np.ndarray] = None, present: Optional[np.ndarray] = None,
-                           work0: Optional[np.ndarray] = None) -> Dict[str, np.ndarray]:
+                           work0: Optional[np.ndarray] = None) -> Dict[str, Any]:
     """:func:`full_model_energy`'s books of B runs on one grid: the one implementation of them.
 
     Parameters
@@ -295,20 +354,25 @@ def full_model_energy_rows(t: np.ndarray, qd: np.ndarray, u: np.ndarray, multipl
         Needed where ``rows`` has toe rows.
     present : ndarray of bool, shape (B, m), optional
         Which columns each run has (the others, zero-padded, add nothing); default all.
-    work0 : ndarray, shape (B, 2), optional
-        (torques, constraints) work done before ``t[0]`` [J]; default 0.
+    work0 : ndarray, shape (B, 2) or (B, 3), optional
+        (torques, constraints[, impacts]) work done before ``t[0]`` [J]; default 0.
 
     Returns
     -------
-    dict of str to ndarray
-        ``work_torques``, ``work_constraints``, ``total``, ``residual`` (B, n) and
-        ``reference`` (B,); row b equals :func:`full_model_energy` of run b bit for bit
-        (``total`` and ``residual`` as ``EnergySeries`` forms them).
+    dict
+        ``work_torques``, ``work_constraints``, ``work_impacts``, ``total``, ``residual``
+        (B, n) and ``reference`` (B,); ``impacts``, per run a tuple of (time [s], kinetic-
+        energy loss [J]) at each repeated time of ``t``; ``with_impacts`` (bool) whether
+        ``work_impacts`` is in the balance (a grid with repeated times, or a 3-column
+        ``work0``). Row b equals :func:`full_model_energy` of run b bit for bit (``total``
+        and ``residual`` as ``EnergySeries`` forms them); on a strictly increasing grid
+        with a 2-column ``work0`` the books are those of the smooth phase alone.
 
     Raises
     ------
     ValueError
-        For an unknown row kind, or toe rows without ``toe_velocities``.
+        For an unknown row kind, toe rows without ``toe_velocities``, or a ``work0`` of
+        neither 2 nor 3 columns.
 
     Examples
     --------
@@ -337,18 +401,112 @@ def full_model_energy_rows(t: np.ndarray, qd: np.ndarray, u: np.ndarray, multipl
         else:
             raise ValueError(f"unknown constraint row kind {kind!r}")
         power_c = power_c + term if present is None else np.where(present[:, k, None], power_c + term, power_c)
-    w0 = np.zeros((B, 2)) if work0 is None else np.asarray(work0, dtype=float)
-    ints = cumulative_integral_rows(t, np.concatenate([power_u, power_c]))
+    w0 = np.zeros((B, 2)) if work0 is None else np.asarray(work0, dtype=float).reshape(B, -1)
+    if w0.shape[1] not in (2, 3):
+        raise ValueError(f"work0 must hold (torques, constraints) or (torques, constraints, impacts) per run, "
+                         f"got shape {w0.shape}")
+    breaks = impact_samples(t)
+    stacked = np.concatenate([power_u, power_c])
+    ints = cumulative_integral_rows(t, stacked) if breaks.size == 0 else piecewise_integral_rows(t, stacked, breaks)
     w_u = w0[:, 0:1] + ints[0:B]
     w_c = w0[:, 1:2] + ints[B:2 * B]
     trans, rot, grav, spring = (np.asarray(terms[k], dtype=float) for k in ("translational", "rotational", "gravity",
                                                                              "spring"))
     total0 = trans[:, 0] + rot[:, 0] + grav[:, 0] + spring[:, 0]
-    ref = total0 - w0[:, 0] - w0[:, 1]
-    # EnergySeries.total and .residual (kinetic + potential; total - reference - (0 + w_u + w_c))
+    # EnergySeries.total and .residual (kinetic + potential; total - reference - (0 + w_u + w_c [+ w_i]))
     total = (trans + rot) + (grav + spring)
-    residual = total - ref[:, None] - ((0.0 + w_u) + w_c)
-    return {"work_torques": w_u, "work_constraints": w_c, "total": total, "residual": residual, "reference": ref}
+    if breaks.size == 0 and w0.shape[1] == 2:
+        ref = total0 - w0[:, 0] - w0[:, 1]
+        residual = total - ref[:, None] - ((0.0 + w_u) + w_c)
+        return {"work_torques": w_u, "work_constraints": w_c, "work_impacts": np.zeros((B, n)), "total": total,
+                "residual": residual, "reference": ref, "impacts": [() for _ in range(B)], "with_impacts": False}
+    w_i0 = w0[:, 2] if w0.shape[1] == 3 else np.zeros(B)
+    jumps = total[:, breaks + 1] - total[:, breaks]             # (B, k): E(t_k+) - E(t_k-) at each impact
+    steps = np.zeros((B, n))
+    steps[:, breaks + 1] = jumps
+    w_i = w_i0[:, None] + np.cumsum(steps, axis=1)
+    ref = total0 - w0[:, 0] - w0[:, 1] - w_i0
+    residual = total - ref[:, None] - (((0.0 + w_u) + w_c) + w_i)
+    impacts = [tuple((float(t[k]), float(-jumps[b, j])) for j, k in enumerate(breaks)) for b in range(B)]
+    return {"work_torques": w_u, "work_constraints": w_c, "work_impacts": w_i, "total": total, "residual": residual,
+            "reference": ref, "impacts": impacts, "with_impacts": True}
+
+
+def impact_samples(t: np.ndarray) -> np.ndarray:
+    """The samples k after which a trajectory's grid repeats its time (t[k + 1] == t[k]): its impacts.
+
+    A run that takes impacts (joint stops) records each as the state before (sample k) and
+    after (k + 1) at the same time; the smooth pieces of the phase lie between them.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Non-decreasing times [s].
+
+    Returns
+    -------
+    ndarray of int
+        The indices k, increasing; empty on a strictly increasing grid.
+
+    Raises
+    ------
+    ValueError
+        If ``t`` decreases.
+
+    Examples
+    --------
+    >>> impact_samples(np.array([0.0, 0.1, 0.2, 0.2, 0.3])).tolist()
+    [2]
+    """
+    t = np.asarray(t, dtype=float)
+    h = np.diff(t)
+    if np.any(h < 0.0):
+        raise ValueError("t must not decrease")
+    return np.flatnonzero(h == 0.0)
+
+
+def piecewise_integral_rows(t: np.ndarray, y: np.ndarray, breaks: np.ndarray) -> np.ndarray:
+    """Cumulative integral of each row of ``y``, piece by piece between repeated times.
+
+    Each piece (the samples between two impacts, :func:`impact_samples`) is integrated on
+    its own samples (:func:`~flexspine.numerics.integrals.cumulative_integral_rows`, fourth
+    order), the running integral carried across the impact (whose duration is zero): no
+    quadrature spans a jump of the integrand.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Non-decreasing times [s].
+    y : ndarray, shape (r, n)
+        Samples, one quantity per row.
+    breaks : ndarray of int
+        The samples k with t[k + 1] == t[k].
+
+    Returns
+    -------
+    ndarray, shape (r, n)
+        The integral from ``t[0]`` to each sample; equal at the two samples of an impact.
+
+    Examples
+    --------
+    A power that jumps at t = 0.5 integrates exactly on each side (cubics are exact):
+
+    >>> t = np.concatenate([np.linspace(0.0, 0.5, 6), np.linspace(0.5, 1.0, 6)])
+    >>> y = np.where(np.arange(12) < 6, t ** 2, 1.0 + t)[None]
+    >>> out = piecewise_integral_rows(t, y, impact_samples(t))
+    >>> round(float(out[0, -1]), 12) == round(0.5 ** 3 / 3 + 0.5 + (1.0 - 0.25) / 2, 12)
+    True
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    out = np.zeros(y.shape)
+    starts = np.concatenate([[0], np.asarray(breaks, dtype=int) + 1])
+    ends = np.concatenate([np.asarray(breaks, dtype=int) + 1, [len(t)]])
+    carry = np.zeros(y.shape[0])
+    for a, b in zip(starts, ends):
+        out[:, a:b] = carry[:, None] + cumulative_integral_rows(t[a:b], y[:, a:b])
+        carry = out[:, b - 1]
+    return out
 
 
 def point_mass_energy(t: np.ndarray, com: np.ndarray, com_vel: np.ndarray, force: np.ndarray, *, m0: float,

@@ -577,7 +577,7 @@ class FullModelResult:
         return peak_friction_ratio(self.takeoff.force)[0]
 
 
-def _record(robot: Any, traj: Any, k_s: float, spine_row: Optional[int], work0: Tuple[float, float] = (0.0, 0.0),
+def _record(robot: Any, traj: Any, k_s: float, spine_row: Optional[int], work0: Sequence[float] = (0.0, 0.0),
             constraint_rows: Sequence[Tuple[str, Any]] = ()) -> FullPhase:
     t = np.asarray(traj.t, dtype=float)
     q = np.asarray(traj.q, dtype=float)

@@ -8,7 +8,13 @@ really performs (:mod:`flexspine.takeoff`), two ways per Table 5 case:
   feedback (:func:`flexspine.track_takeoff`; spine on eq. 22 for a flexed trunk);
 * ``same_legs`` / ``same_legs_passive`` ("same leg torques"): the rigid trunk's consistent
   feed-forward applied open loop to every flexed trunk (:func:`flexspine.open_loop_takeoff`),
-  spine on eq. 22 (its actuator), or passive (the eq.-21 spring alone).
+  spine on eq. 22 (its actuator), or passive (the eq.-21 spring alone). The passive spine
+  runs against the robot's joint ranges as stops (``open_loop_takeoff(..., stops=True)``
+  where the robot has limits): a joint that reaches an end of its range takes the plastic
+  impact onto it and is held there, so the run ends at the stop, not beyond it. Its energy
+  books carry each stop's kinetic-energy loss as their own line (``W_impacts``,
+  :mod:`flexspine.paper.energy`), its summary the stops (``stop_count``,
+  ``stop_impact_loss``, ``stop_events``).
 
 Each run becomes a :class:`~flexspine.paper.flexible.MethodResult` with the full model's
 phases (:class:`~flexspine.paper.fullmodel.FullPhase`: trunk CoM, forces, toes, energy
@@ -130,7 +136,9 @@ def consistent_method(name: str, run: Any, *, m0: float, g: float) -> MethodResu
     takeoff = _record(robot, run.takeoff_trajectory, k_s, 8 if has_spine else None, constraint_rows=rows)
     lo = run.liftoff
     e = takeoff.energy
-    work0 = (float(e.work_torques[-1]), float(e.work_constraints[-1]) - lo.energy_loss)
+    work0: Tuple[float, ...] = (float(e.work_torques[-1]), float(e.work_constraints[-1]) - lo.energy_loss)
+    if "work_impacts" in e.in_balance:          # the take-off reached joint stops: the flight carries their loss
+        work0 += (float(np.asarray(e.work_impacts)[-1]),)
     flight = _record(robot, run.flight, k_s, None, work0=work0, constraint_rows=_FLIGHT_ROWS)
     s = ConsistentSummary(**method_summary(takeoff, flight, m0=m0, g=g))
     d = run.diagnostics
@@ -161,6 +169,10 @@ def consistent_method(name: str, run: Any, *, m0: float, g: float) -> MethodResu
         "left_ground": run.flight_end != "no_liftoff", "feasible": bool(run.feasible),
         "infeasible_reason": run.infeasible_reason,
     })
+    stops = tuple(getattr(run, "stops", ()))
+    if stops or "work_impacts" in e.in_balance:
+        s.update({"stop_count": len(stops), "stop_impact_loss": float(d.stop_impact_loss),
+                  "stop_events": stop_events_text(stops)})
     return MethodResult(method=name, label=CONSISTENT_LABELS[name], takeoff=takeoff, flight=flight, summary=s,
                         detail=run)
 
@@ -171,7 +183,8 @@ def consistent_methods(case: Any, rigid_flight: Any, phi: Optional[float], rigid
 
     Rigid trunk (``phi`` None): the tracked rigid plan (``consistent_same_com``). Flexed
     trunk: its own plan tracked (``consistent_same_com``), and the rigid plan's feed-forward
-    open loop with the spine on eq. 22 and passive (``consistent_same_legs[_passive]``).
+    open loop with the spine on eq. 22 and passive (``consistent_same_legs[_passive]``; the
+    passive run against the robot's joint stops where it has limits).
 
     Parameters
     ----------
@@ -224,10 +237,41 @@ def consistent_methods(case: Any, rigid_flight: Any, phi: Optional[float], rigid
     start = flexible_start(rigid_flight, phi, robot=robot, knee=knee)
     motion = spine_motion(case, start.phi_s0, robot=robot)
     world = robot.replace(k_s=motion.k_s)
-    for name, spine in (("consistent_same_legs", motion), ("consistent_same_legs_passive", "passive")):
-        run = open_loop_takeoff(rigid_plan, robot=world, q0=start.q, qd0=start.qd, spine=spine)
-        out.append(consistent_method(name, run, m0=m0, g=g))
+    run = open_loop_takeoff(rigid_plan, robot=world, q0=start.q, qd0=start.qd, spine=motion)
+    out.append(consistent_method("consistent_same_legs", run, m0=m0, g=g))
+    # the passive spine against its joint stops (a robot with ranges): it ends at the stop, not beyond it
+    stops = getattr(world, "limits", None) is not None
+    run = open_loop_takeoff(rigid_plan, robot=world, q0=start.q, qd0=start.qd, spine="passive", stops=stops)
+    out.append(consistent_method("consistent_same_legs_passive", run, m0=m0, g=g))
     return tuple(out)
+
+
+def stop_events_text(stops: Any) -> str:
+    """The joint stops of a run as one text cell: "joint end at t s (loss J)", "; "-separated.
+
+    Parameters
+    ----------
+    stops : sequence of flexspine.limits_sim.StopInterval
+        The stops the run reached, in time order.
+
+    Returns
+    -------
+    str
+        "" without stops.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexspine.limits_sim import StopInterval
+    >>> stop_events_text([StopInterval("phi_S", "lo", -math.pi / 3, 0.0858, 0.1505, True, -3.0, 65.7, 4.0)])
+    'phi_S lo (-60 deg) at 0.0858 s, loss 65.7 J, released at 0.1505 s'
+    """
+    parts = []
+    for st in stops:
+        end = f"released at {st.t_end:.4g} s" if st.released else "held to the end"
+        parts.append(f"{st.joint} {st.end} ({math.degrees(st.angle):.4g} deg) at {st.t_start:.4g} s, "
+                     f"loss {st.impact_loss:.4g} J, {end}")
+    return "; ".join(parts)
 
 
 def consistent_findings(rows: List[Dict[str, Any]]) -> Dict[str, Any]:

@@ -53,3 +53,6 @@ class ConsistentSummary(FullModelSummary):
     spine_max_deg: float = quantity("deg", "largest spine angle of the take-off", column=False)
     plan_mu_needed: float = quantity("1", "the plan's exact friction demand", column=False)
     plan_mu_high_force: float = quantity("1", "the plan's friction demand over the high-force part", column=False)
+    stop_count: int = quantity("1", "joint-stop impacts of the take-off (open loop against the stops)", column=False)
+    stop_impact_loss: float = quantity("J", "kinetic energy the joint-stop impacts dissipated", column=False)
+    stop_events: str = quantity("", "the joint stops reached: joint, end, time, loss, release", column=False)
