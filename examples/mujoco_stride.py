@@ -660,7 +660,7 @@ def resimulate_stride(robot: Any, record: Any, following: Any, *, timestep: floa
     return {"phases": phases, "touchdown": touch, "post_impact": post, "end": post["back"], "toe_drift": sim.drift}
 
 
-def impact_from_mujoco(robot: Any, impact: Any, *, spine: str) -> Dict[str, np.ndarray]:
+def impact_from_mujoco(robot: Any, impact: Any, *, spine: str, servos: bool = True) -> Dict[str, np.ndarray]:
     """The plastic impact from MuJoCo's mass matrix and toe Jacobians, solved with numpy.
 
     At the impact's configuration, with MuJoCo's ``M = mj_fullM`` and the arriving toes' ``J = mj_jac``
@@ -676,6 +676,8 @@ def impact_from_mujoco(robot: Any, impact: Any, *, spine: str) -> Dict[str, np.n
     impact : flexspine.stride.record.ImpactRecord
     spine : str
         The stride's spine mode.
+    servos : bool
+        Hold the other pair's swing joints (flexspine's impact does); False drops their rows.
 
     Returns
     -------
@@ -698,7 +700,8 @@ def impact_from_mujoco(robot: Any, impact: Any, *, spine: str) -> Dict[str, np.n
         jacp, jacr = np.zeros((3, nv)), np.zeros((3, nv))
         mujoco.mj_jac(m, d, jacp, jacr, d.site_xpos[site], m.site_bodyid[site])
         rows += [jacp[0], jacp[2]]
-    held = list(PAIR_DOFS["back" if impact.pair == "front" else "front"]) + ([] if spine == "passive" else [3])
+    held = (list(PAIR_DOFS["back" if impact.pair == "front" else "front"]) if servos else []) \
+        + ([] if spine == "passive" else [3])
     for j in held:
         e = np.zeros(nv)
         e[j] = 1.0
