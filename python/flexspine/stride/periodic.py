@@ -149,6 +149,8 @@ class PeriodicStride:
         The actuated spine's harmonic law on phi_S (``spine == "actuated"``), else None.
     clearance : float or None
         The retract law's lift-off clearance [m] (``stride_map``'s ``clearance``), or None.
+    motor_margin : float or None
+        The motor-aware swing's share of the motors (``stride_map``'s ``motor_margin``), or None.
     """
 
     state: SectionState
@@ -185,6 +187,7 @@ class PeriodicStride:
     lift: float = 1.0
     spine_law: Any = None
     clearance: Optional[float] = None
+    motor_margin: Optional[float] = None
 
     @property
     def phi_s0(self) -> float:
@@ -198,6 +201,8 @@ class PeriodicStride:
                    retraction=self.retraction, half_wave=self.half_wave, lift=self.lift)
         if self.clearance is not None:
             out["clearance"] = self.clearance
+        if self.motor_margin is not None:
+            out["motor_margin"] = self.motor_margin
         return out
 
     def __repr__(self) -> str:
@@ -647,7 +652,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                          perturbation: float = 1e-6, homotopy_steps: int = 60, method: str = "minimum_norm",
                          swing: str = "retract", retraction: float = 1.0, half_wave: bool = True,
                          search_free: Optional[Sequence[str]] = None, update: str = "broyden",
-                         lift: float = 1.0, clearance: Optional[float] = None) -> PeriodicStride:
+                         lift: float = 1.0, clearance: Optional[float] = None,
+                         initial_jacobian: Any = None, motor_margin: Optional[float] = None) -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -725,6 +731,20 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         The retract law's lift-off clearance [m] (``stride_map``'s ``clearance``, opt-in):
         the knee tucks fast enough that the lifting leg lengthens by at most this much after
         its lift-off. Needed for the bounds above 4.2 m/s (docs/stride.md).
+    motor_margin : float or None, default None
+        The motor-aware swing (``stride_map``'s ``motor_margin``, opt-in): the lift pieces
+        brake and move the swinging joints inside this share of the motors' peak torque and
+        no-load speed, the retraction rate inside this share of the hip's no-load speed
+        (docs/stride.md, "The motor-aware swing"). Not with ``jacobian="exact"`` (the
+        replay differentiates the lift pieces of ``clearance=None``).
+    initial_jacobian : array_like, optional
+        ``method="minimum_norm"`` only: the square problem's Jacobian (eq. 7: rows the section
+        fields then ``equations`` in order, columns the fields then ``free``) at or near the
+        guess, e.g. ``orbit.orbit.shooting_jacobian`` of a neighbouring orbit (natural
+        continuation, docs/stride-families.md). The search starts from its rows and columns
+        (when its equations and free parameters are the square problem's) and the square
+        Newton from all of it, both Broyden-updated instead of differenced; the orbit's
+        Jacobian and multipliers are evaluated at the root as without it.
 
     Returns
     -------
@@ -812,7 +832,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
             raise ValueError("search_free: 'frequency' is not used with half_wave=True")
     map_spine = law if law is not None else mode
     inner = StrideMap(robot, spine=map_spine, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
-                      lift=lift, clearance=clearance)
+                      lift=lift, clearance=clearance, motor_margin=motor_margin)
+    if jmethod == "exact" and (inner.clearance is not None or inner.motor_margin is not None):
+        raise ValueError("jacobian='exact' differentiates the lift piece without clearance or motor_margin; use "
+                         "jacobian='central' with them")
     inner.book = False      # the solves iterate without the energy book; the orbit is re-evaluated with it
     rmap = _RecordingMap(inner) if jmethod == "central" else _ExactMap(inner, step)
     if isinstance(rmap, _ExactMap):
@@ -842,6 +865,11 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
 
     search: Optional[PeriodicOrbit] = None
     zv, pv = inner.vector(z0), p0.to_vector()
+    n_z = len(rmap.fields)
+    J0 = None if initial_jacobian is None else np.asarray(initial_jacobian, dtype=float)
+    if J0 is not None and (method != "minimum_norm" or J0.shape != (n_z + len(eqs), n_z + len(names))):
+        raise ValueError(f"initial_jacobian: method='minimum_norm' and shape ({n_z + len(eqs)}, {n_z + len(names)}) "
+                         f"(the square problem's), got method={method!r}, shape {J0.shape}")
     if method == "minimum_norm":
         # the search: every parameter of `wide` free, the equations without the section pitch
         # (unless its target was given)
@@ -850,11 +878,17 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         if "average_speed" not in first:
             first = {"average_speed": v, **first}
         free_all = tuple(dict.fromkeys(tuple(wide) + tuple(names)))
+        warm: Dict[str, Any] = {}
+        if J0 is not None and update == "broyden" and set(free_all) <= set(names) and set(first) <= set(eqs):
+            rows = list(range(n_z)) + [n_z + list(eqs).index(k) for k in first]
+            cols = list(range(n_z)) + [n_z + names.index(f) for f in free_all]
+            warm = dict(initial_jacobian=J0[np.ix_(rows, cols)], root_jacobian=False)
         try:
             # the search stops at SEARCH_TOL; the square problem's Newton step finishes the job
             search = find_periodic_orbit(rmap, zv, pv, free=free_all, constraints=extra_for(first),
                                          jacobian=jmethod, tol=max(tolerance, SEARCH_TOL), max_iter=max_iter, fd_step=step,
-                                         minimum_norm=True, scale=_scale(rmap.fields, free_all), update=update)
+                                         minimum_norm=True, scale=_scale(rmap.fields, free_all), update=update,
+                                         **warm)
         except PeriodicOrbitError as exc:
             raise PeriodicOrbitError(f"{what}: the minimum-norm search from the guess failed: {exc.reason}", z=exc.z,
                                      p=exc.p, residual_norm=exc.residual_norm, iterations=exc.iterations) from exc
@@ -864,7 +898,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         extra = extra_for(eqs)
         try:
             orbit = find_periodic_orbit(rmap, zv, pv, free=names, constraints=extra, jacobian=jmethod,
-                                        tol=tolerance, max_iter=max_iter, fd_step=step)
+                                        tol=tolerance, max_iter=max_iter, fd_step=step,
+                                        **({} if J0 is None else dict(initial_jacobian=J0, update="broyden")))
         except PeriodicOrbitError as exc:
             raise PeriodicOrbitError(f"{what}: the square problem from the search's orbit failed: {exc.reason}",
                                      z=exc.z, p=exc.p, residual_norm=exc.residual_norm,
@@ -874,7 +909,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         orbit = _solve(rmap, zv, pv, names, extra, tolerance, max_iter, step, homotopy_steps, what, jmethod)
     z_star, p_star = inner.state(orbit.z), StrideParams.from_vector(orbit.p)
     z1, rec = stride_map(robot, z_star, p_star, spine=map_spine, dt=dt, swing=swing, retraction=retraction,
-                         half_wave=bool(half_wave), lift=inner.lift, clearance=inner.clearance)
+                         half_wave=bool(half_wave), lift=inner.lift, clearance=inner.clearance,
+                         motor_margin=inner.motor_margin)
     r = np.concatenate([inner.vector(z1) - orbit.z, extra(orbit.z, orbit.p)])
     residual = float(np.linalg.norm(r))
     if not residual <= tolerance:     # the solve's own check, repeated on the returned stride
@@ -895,4 +931,5 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                           spring_peak=float(max(spring)) if spring else 0.0, record=rec, flags=rec.flags,
                           returns=returns, orbit=orbit, fd_step=step, dt=float(dt), swing=swing,
                           retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method,
-                          lift=inner.lift, spine_law=law, clearance=inner.clearance)
+                          lift=inner.lift, spine_law=law, clearance=inner.clearance,
+                          motor_margin=inner.motor_margin)
