@@ -30,7 +30,7 @@ from .._validate import as_count, as_finite
 from .periodic import (InfeasibleStep, PeriodicOrbit, PeriodicOrbitError, _free_indices, _jacobian_method,
                        _lm_solve, _orbit, _parameter_index, _Shooting, _vector, find_periodic_orbit)
 
-__all__ = ["OrbitFamily", "continue_orbits", "CONTINUATION_METHODS"]
+__all__ = ["OrbitFamily", "continue_orbits", "crossings", "CONTINUATION_METHODS"]
 
 #: The continuation methods of :func:`continue_orbits`.
 CONTINUATION_METHODS = ("natural", "arclength")
@@ -102,7 +102,7 @@ def continue_orbits(map: Any, orbit: PeriodicOrbit, parameter: Any, values: Any,
                     jacobian: str = "auto", free: Any = None, constraints: Optional[Callable] = None,
                     tol: Optional[float] = None, max_iter: int = 30, step: Optional[float] = None,
                     min_step: Optional[float] = None, max_step: Optional[float] = None,
-                    max_points: int = 200) -> OrbitFamily:
+                    max_points: int = 200, update: str = "newton") -> OrbitFamily:
     """Follow a periodic orbit as one parameter changes (docs/periodic-orbits.md, eq. 11-14).
 
     Parameters
@@ -140,6 +140,13 @@ def continue_orbits(map: Any, orbit: PeriodicOrbit, parameter: Any, values: Any,
         ``8 step``).
     max_points : int
         Arclength: the most orbits computed after the first, 1 to 100000.
+    update : {"newton", "broyden"}, default "newton"
+        ``"newton"``: every corrector iteration evaluates the Jacobian. ``"broyden"``: each
+        corrector starts from the previous orbit's Jacobian (arclength: bordered by the new
+        tangent; natural: the orbit's ``shooting_jacobian``) and corrects it by Broyden's
+        rank-one update; the Jacobian is evaluated once at each converged orbit (its
+        tangent and multipliers are exact as with ``"newton"``). About one Jacobian per
+        orbit instead of one per iteration.
 
     Returns
     -------
@@ -185,8 +192,11 @@ def continue_orbits(map: Any, orbit: PeriodicOrbit, parameter: Any, values: Any,
     mode = _jacobian_method(map, jacobian)
     tolerance = orbit.tol if tol is None else as_finite("tol", tol, positive=True)
     iters = as_count("max_iter", max_iter, lo=1, hi=10000)
+    if not isinstance(update, str) or update not in ("newton", "broyden"):
+        raise ValueError(f"update must be 'newton' or 'broyden', got {update!r}")
+    broyden = update == "broyden"
     if method == "natural":
-        return _natural(map, orbit, k_par, vals, mode, free_idx, constraints, tolerance, iters)
+        return _natural(map, orbit, k_par, vals, mode, free_idx, constraints, tolerance, iters, broyden)
     if vals.size < 2 or float(np.max(vals) - np.min(vals)) <= 0.0:
         raise ValueError(f"values must give a window of two distinct parameter values for arclength, got {vals}")
     lo, hi = float(np.min(vals)), float(np.max(vals))
@@ -201,11 +211,74 @@ def continue_orbits(map: Any, orbit: PeriodicOrbit, parameter: Any, values: Any,
         raise ValueError(f"the orbit's {name} = {lam0} lies outside the window values = [{lo}, {hi}]")
     target = float(vals[-1]) if float(vals[-1]) != lam0 else float(vals[0])
     return _arclength(map, orbit, k_par, (lo, hi), math.copysign(1.0, target - lam0), mode, free_idx,
-                      constraints, tolerance, iters, ds, ds_min, ds_max, points)
+                      constraints, tolerance, iters, ds, ds_min, ds_max, points, broyden)
+
+
+def crossings(family: OrbitFamily, value: float) -> List[Tuple[int, float, np.ndarray, np.ndarray]]:
+    """Where a family passes its parameter ``lambda = value``, in the family's order.
+
+    A family followed through folds (arclength) may pass one value several times: once on
+    each sheet between folds. Between orbits ``i`` and ``i + 1`` with ``lambda_i`` and
+    ``lambda_{i+1}`` on either side of ``value`` (or ``lambda_i = value``), the linear
+    interpolation of the unknowns
+
+        w = (value - lambda_i) / (lambda_{i+1} - lambda_i),
+        (z, p) = (1 - w) (z_i, p_i) + w (z_{i+1}, p_{i+1}),   p[lambda] = value,
+
+    is a start for the shooting solve at ``lambda = value`` (the error of the start is
+    O(h^2) in the step h between the orbits).
+
+    Parameters
+    ----------
+    family : OrbitFamily
+        From :func:`continue_orbits`.
+    value : float
+        The parameter value, finite.
+
+    Returns
+    -------
+    list of (int, float, ndarray, ndarray)
+        ``(i, w, z, p)`` per crossing, ``0 <= w < 1`` (``w = 0``: orbit i is at the value).
+
+    Raises
+    ------
+    ValueError
+        A non-finite value or not an OrbitFamily.
+
+    Examples
+    --------
+    The fixed points of ``z -> z^2 + c`` are ``(1 -+ sqrt(1 - 4 c)) / 2``: followed past the
+    fold at c = 1/4, the family passes c = 0.2 twice.
+
+    >>> from flexspine.numerics import as_return_map, find_periodic_orbit
+    >>> m = as_return_map(lambda z, p: z**2 + p[0], fields=("x",), parameters=("c",))
+    >>> fam = continue_orbits(m, find_periodic_orbit(m, [0.0], [0.0]), "c", [0.0, 0.5], method="arclength",
+    ...                       step=0.05)
+    >>> [round(float(z[0]), 1) for _, _, z, _ in crossings(fam, 0.2)]
+    [0.3, 0.7]
+    """
+    if not isinstance(family, OrbitFamily):
+        raise ValueError(f"family must be an OrbitFamily (from continue_orbits), got {type(family).__name__}")
+    v = as_finite("value", value)
+    orbits = family.orbits
+    k = orbits[0].parameters.index(family.parameter)
+    lam = [float(o.p[k]) for o in orbits]
+    out: List[Tuple[int, float, np.ndarray, np.ndarray]] = []
+    for i, li in enumerate(lam):
+        if li == v:
+            out.append((i, 0.0, orbits[i].z.copy(), orbits[i].p.copy()))
+            continue
+        if i + 1 < len(lam) and lam[i + 1] != v and (li - v) * (lam[i + 1] - v) < 0.0:
+            w = (v - li) / (lam[i + 1] - li)
+            z = (1.0 - w) * orbits[i].z + w * orbits[i + 1].z
+            p = (1.0 - w) * orbits[i].p + w * orbits[i + 1].p
+            p[k] = v
+            out.append((i, w, z, p))
+    return out
 
 
 def _natural(rmap: Any, orbit: PeriodicOrbit, k_par: int, vals: np.ndarray, mode: str, free_idx: List[int],
-             constraints: Optional[Callable], tol: float, iters: int) -> OrbitFamily:
+             constraints: Optional[Callable], tol: float, iters: int, broyden: bool = False) -> OrbitFamily:
     params = orbit.parameters
     name = params[k_par]
     orbits = [orbit]
@@ -231,9 +304,12 @@ def _natural(rmap: Any, orbit: PeriodicOrbit, k_par: int, vals: np.ndarray, mode
             p[k_par] = float(v)
             n = len(last.z)
             p[free_idx] = guess[n:]
+            warm: Dict[str, Any] = {}
+            if broyden and last.shooting_jacobian is not None:
+                warm = dict(update="broyden", initial_jacobian=last.shooting_jacobian)
             try:
                 new = find_periodic_orbit(rmap, guess[:n], p, free=free_names, constraints=constraints,
-                                          jacobian=mode, tol=tol, max_iter=iters, fd_step=last.fd_step)
+                                          jacobian=mode, tol=tol, max_iter=iters, fd_step=last.fd_step, **warm)
             except PeriodicOrbitError as exc:
                 error = exc
                 continue
@@ -257,7 +333,7 @@ def _tangent(J: np.ndarray, previous: Optional[np.ndarray]) -> np.ndarray:
 
 def _arclength(rmap: Any, orbit: PeriodicOrbit, k_par: int, window: Tuple[float, float], direction: float,
                mode: str, free_idx: List[int], constraints: Optional[Callable], tol: float, iters: int,
-               ds: float, ds_min: float, ds_max: float, points: int) -> OrbitFamily:
+               ds: float, ds_min: float, ds_max: float, points: int, broyden: bool = False) -> OrbitFamily:
     params = orbit.parameters
     name = params[k_par]
     n = len(orbit.z)
@@ -286,6 +362,7 @@ def _arclength(rmap: Any, orbit: PeriodicOrbit, k_par: int, window: Tuple[float,
     folds: List[int] = []
     stop, completed = f"completed: max_points = {points} orbits", True
     h = ds
+    J_base = J0
     while len(orbits) <= points:
         evaluations, infeasible = shooting.evaluations, shooting.infeasible
         predicted = y + h * t
@@ -298,8 +375,17 @@ def _arclength(rmap: Any, orbit: PeriodicOrbit, k_par: int, window: Tuple[float,
             return np.vstack([base_jacobian(x, r[:-1]), _t[None, :]])
 
         try:
-            y_new, r_new, J_new, it = _lm_solve(residual, jac, predicted, tol, iters,
-                                                lambda x: dict(zip(("z", "p"), shooting.split(x))))
+            describe = lambda x: dict(zip(("z", "p"), shooting.split(x)))      # noqa: E731
+            if broyden:     # from the last orbit's Jacobian bordered by the new tangent; evaluated at the root
+                y_new, r_new, _, it = _lm_solve(residual, jac, predicted, tol, iters, describe, broyden=True,
+                                                initial=np.vstack([J_base, tan[None, :]]))
+                try:
+                    J_new = jac(y_new, r_new)
+                except InfeasibleStep as exc:
+                    raise PeriodicOrbitError(f"the Jacobian cannot be evaluated at the corrected orbit: {exc.reason}",
+                                             **describe(y_new)) from exc
+            else:
+                y_new, r_new, J_new, it = _lm_solve(residual, jac, predicted, tol, iters, describe)
         except PeriodicOrbitError as exc:
             if h / 2.0 < ds_min:
                 stop, completed = (f"the corrector failed after {name} = {float(y[-1]):g} with the step halved "
@@ -320,9 +406,9 @@ def _arclength(rmap: Any, orbit: PeriodicOrbit, k_par: int, window: Tuple[float,
         shooting_view.infeasible = shooting.infeasible - infeasible
         r_orbit = np.concatenate([r_new[:n], r_new[n:-1]])
         orbits.append(_orbit(shooting_view, shooting_view.join(z_new, p_new), r_orbit, held["a"], it, tol,
-                             orbit.fields, params, tuple(params[i] for i in free_idx)))
+                             orbit.fields, params, tuple(params[i] for i in free_idx), full=J_new[:-1, :-1]))
         s_list.append(s_list[-1] + float(np.linalg.norm(y_new - y)))
-        y, t = y_new, t_new
+        y, t, J_base = y_new, t_new, J_new[:-1]
         if it <= 3:
             h = min(1.5 * h, ds_max)
     return OrbitFamily(orbits, name, "arclength", _table(orbits, s_list), folds, stop, completed)

@@ -514,12 +514,19 @@ class _Shooting:
 def _lm_solve(residual: Callable[[np.ndarray], np.ndarray],
               jacobian: Callable[[np.ndarray, np.ndarray], np.ndarray],
               x0: np.ndarray, tol: float, max_iter: int,
-              describe: Callable[[np.ndarray], Dict[str, Any]]) -> Tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+              describe: Callable[[np.ndarray], Dict[str, Any]], broyden: bool = False,
+              initial: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray, Any, int]:
     """Damped Newton / Levenberg-Marquardt on ``F(x) = 0`` (docs/periodic-orbits.md, eq. 8).
 
     Returns ``(x, r, J, iterations)`` with ``|r| <= tol`` and ``J`` the Jacobian at
     ``x``; raises PeriodicOrbitError otherwise. A trial point that raises InfeasibleStep
     or does not reduce ``|r|`` is rejected: the damping grows and a shorter step is tried.
+
+    With ``broyden`` the Jacobian (``initial`` if given, else evaluated at ``x0``) is
+    corrected by Broyden's rank-one update after each trial step, as in
+    :func:`_min_norm_solve` (evaluated again when no step reduces ``|r|`` or the accepted one
+    reduces it by less than a factor 2); the returned ``J`` is then the last updated one,
+    not evaluated at the root.
     """
     x = x0.copy()
     try:
@@ -530,12 +537,22 @@ def _lm_solve(residual: Callable[[np.ndarray], np.ndarray],
     mu = 0.0
     it = 0
     infeasible, last_reason = 0, ""
+    Jb: Optional[np.ndarray] = None if initial is None else np.array(initial, dtype=float)
+    fresh = False
     while True:
-        try:
-            J = jacobian(x, r)
-        except InfeasibleStep as exc:
-            raise PeriodicOrbitError(f"the Jacobian cannot be evaluated: {exc.reason}", **describe(x),
-                                     residual_norm=norm, iterations=it) from exc
+        if broyden and norm <= tol:
+            return x, r, Jb, it
+        if broyden and Jb is not None:
+            J = Jb
+        else:
+            try:
+                J = jacobian(x, r)
+            except InfeasibleStep as exc:
+                raise PeriodicOrbitError(f"the Jacobian cannot be evaluated: {exc.reason}", **describe(x),
+                                         residual_norm=norm, iterations=it) from exc
+            fresh = True
+            if broyden:
+                Jb = J
         if norm <= tol:
             return x, r, J, it
         if it >= max_iter:
@@ -567,12 +584,21 @@ def _lm_solve(residual: Callable[[np.ndarray], np.ndarray],
                 mu = max(10.0 * mu, 1e-3 * scale)
                 continue
             n_new = float(np.linalg.norm(r_new))
+            if broyden:
+                J = J + np.outer(r_new - r - J @ delta, delta) / float(delta @ delta)
+                Jb, fresh = J, False
+                JtJ, g = J.T @ J, J.T @ r
             if n_new < norm:
+                if broyden and n_new > 0.5 * norm:
+                    Jb = None   # a poor step: evaluate the Jacobian again at the new point
                 x, r, norm = trial, r_new, n_new
                 mu = 0.0 if mu <= 1e-6 * scale else mu / 10.0
                 accepted = True
                 break
             mu = max(10.0 * mu, 1e-3 * scale)
+        if broyden and not accepted and not fresh:
+            Jb, mu = None, 0.0      # no step with the updated Jacobian: evaluate it again
+            continue
         if not accepted:
             why = (f"the last shorter step was infeasible: {last_infeasible}" if last_infeasible
                    else "no step reduces the residual: a local minimum of |r| that is not a root, or a tolerance "
@@ -694,12 +720,19 @@ class PeriodicOrbit:
     stable : bool
         Every multiplier strictly inside the unit circle.
     jacobian_method : str
-        ``"exact"`` or ``"central"``.
+        ``"exact"`` or ``"central"``; ``"broyden"`` when the solve was asked not to evaluate
+        the Jacobian at the root (``root_jacobian=False``): ``jacobian`` is then the last
+        Broyden-updated approximation and the multipliers are approximate.
     infeasible_trials : int
         Trial points of the solve at which the map raised :class:`InfeasibleStep` (each
         rejected, the step shortened).
     converged : bool
         Always True: a solve that does not converge raises :class:`PeriodicOrbitError`.
+    shooting_jacobian : ndarray or None
+        J of eq. 7 evaluated at the root (rows: the fields, then the extra equations;
+        columns: the fields, then ``free``), by ``jacobian_method``: a start for the solve of
+        a neighbouring orbit (``find_periodic_orbit(initial_jacobian=...)``). None when it
+        was not evaluated there (a Broyden-updated minimum-norm solve).
     """
 
     z: np.ndarray
@@ -720,6 +753,7 @@ class PeriodicOrbit:
     converged: bool = True
     map: Any = dataclasses.field(default=None, repr=False, compare=False)
     fd_step: float = dataclasses.field(default=1e-6, repr=False, compare=False)
+    shooting_jacobian: Optional[np.ndarray] = dataclasses.field(default=None, repr=False, compare=False)
 
     def __repr__(self) -> str:
         from .._repr import short_repr
@@ -876,22 +910,26 @@ def _free_indices(free: Any, parameters: Tuple[str, ...]) -> List[int]:
 
 
 def _orbit(shooting: _Shooting, x: np.ndarray, r: np.ndarray, a: np.ndarray, it: int, tol: float,
-           fields: Tuple[str, ...], params: Tuple[str, ...], free_names: Tuple[str, ...]) -> PeriodicOrbit:
+           fields: Tuple[str, ...], params: Tuple[str, ...], free_names: Tuple[str, ...],
+           full: Optional[np.ndarray] = None, method: Optional[str] = None) -> PeriodicOrbit:
     z, p = shooting.split(x)
     lam = floquet_multipliers(a)
     rho = float(np.max(np.abs(lam)))
     return PeriodicOrbit(z=z, p=p, fields=fields, parameters=params, free=free_names,
                          residual_norm=float(np.linalg.norm(r)), tol=tol, iterations=it,
                          evaluations=shooting.evaluations, jacobian=a.copy(), multipliers=lam,
-                         spectral_radius=rho, stable=bool(rho < 1.0), jacobian_method=shooting.method,
-                         infeasible_trials=shooting.infeasible, map=shooting.map, fd_step=shooting.fd_step)
+                         spectral_radius=rho, stable=bool(rho < 1.0),
+                         jacobian_method=shooting.method if method is None else method,
+                         infeasible_trials=shooting.infeasible, map=shooting.map, fd_step=shooting.fd_step,
+                         shooting_jacobian=None if full is None else full.copy())
 
 
 def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
                     jacobian: Callable[[np.ndarray, np.ndarray], np.ndarray],
                     x0: np.ndarray, scale: np.ndarray, tol: float, max_iter: int,
                     describe: Callable[[np.ndarray], Dict[str, Any]],
-                    broyden: bool = False) -> Tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+                    broyden: bool = False, initial: Optional[np.ndarray] = None
+                    ) -> Tuple[np.ndarray, np.ndarray, Any, int]:
     """Minimum-norm Gauss-Newton / Levenberg-Marquardt on an underdetermined ``F(x) = 0``
     (docs/periodic-orbits.md, eq. 8b): in the scaled unknowns ``y = x / D`` the step is
 
@@ -906,8 +944,9 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
     update after each accepted step, ``J += (r_new - r - J delta) delta^T / (delta^T delta)``
     (one map evaluation per iteration instead of one per unknown, superlinear convergence);
     it is evaluated again when no damped step reduces ``|r|`` or a step reduces it by less
-    than a factor 10. The returned Jacobian is then
-    the last updated one (not evaluated at the root): ``None`` is returned in its place."""
+    than a factor 10; ``initial``, if given, is the Jacobian it starts from instead of the
+    first evaluation. The returned Jacobian is then the last updated one (not evaluated at
+    the root)."""
     x = x0.copy()
     try:
         r = residual(x)
@@ -917,11 +956,11 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
     mu = 0.0
     it = 0
     infeasible, last_reason = 0, ""
-    J: Optional[np.ndarray] = None
+    J: Optional[np.ndarray] = None if initial is None or not broyden else np.array(initial, dtype=float)
     fresh = False
     while True:
         if broyden and norm <= tol:
-            return x, r, None, it   # type: ignore[return-value]
+            return x, r, J, it
         if J is None or not broyden:
             try:
                 J = jacobian(x, r)
@@ -987,7 +1026,8 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
 def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), constraints: Optional[Callable] = None,
                         jacobian: str = "auto", tol: float = 1e-10, max_iter: int = 50,
                         fd_step: float = 1e-6, minimum_norm: bool = False, scale: Any = None,
-                        update: str = "newton") -> PeriodicOrbit:
+                        update: str = "newton", initial_jacobian: Any = None,
+                        root_jacobian: bool = True) -> PeriodicOrbit:
     """A fixed point ``z* = P(z*, p)`` of a return map by Newton / Levenberg-Marquardt
     shooting (docs/periodic-orbits.md, eq. 2, 6-8), with its Floquet multipliers.
 
@@ -1031,6 +1071,21 @@ def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), const
         rank-one update after each step (evaluated again only when a step does not reduce
         ``|r|`` tenfold), about one map evaluation per iteration; the returned
         orbit's ``jacobian`` (and multipliers) are then evaluated once at the root.
+        Without ``minimum_norm`` (the square problem), with ``initial_jacobian``: damped
+        Newton from that Jacobian, Broyden-updated (evaluated again when a step reduces
+        ``|r|`` by less than half), the Jacobian of eq. 7 evaluated once at the root
+        (``shooting_jacobian``).
+    initial_jacobian : array_like, shape (n + k, n + len(free)), optional
+        Only with ``update="broyden"``: the Jacobian of eq. 7 (rows: the fields, then the k
+        extra equations; columns: the fields, then ``free``) the iteration starts from
+        instead of evaluating it at ``z0``, e.g. the ``shooting_jacobian`` of a
+        neighbouring orbit (natural continuation). It only steers the iteration: the root
+        is checked against ``tol`` as always.
+    root_jacobian : bool, default True
+        Only with ``update="broyden"``: False skips the evaluation at the root; the orbit's
+        ``jacobian`` is then the Broyden-updated approximation (``jacobian_method =
+        "broyden"``, approximate multipliers), for an intermediate solve whose multipliers
+        are not read.
 
     Returns
     -------
@@ -1108,17 +1163,49 @@ def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), const
 
     if not isinstance(update, str) or update not in ("newton", "broyden"):
         raise ValueError(f"update must be 'newton' or 'broyden', got {update!r}")
-    if update == "broyden" and not wide:
-        raise ValueError("update='broyden' is used only with minimum_norm=True")
+    if update == "broyden" and not wide and initial_jacobian is None:
+        raise ValueError("update='broyden' is used only with minimum_norm=True, or with an initial_jacobian for the "
+                         "square problem")
+    broyden = update == "broyden"
+    at_root = as_bool("root_jacobian", root_jacobian)
+    J0: Optional[np.ndarray] = None
+    if initial_jacobian is not None:
+        if not broyden:
+            raise ValueError("initial_jacobian is used only with update='broyden'")
+        k = len(idx) if n_eq is None else n_eq
+        J0 = as_array("initial_jacobian", initial_jacobian)
+        if J0.shape != (z.size + k, z.size + len(idx)) or not np.all(np.isfinite(J0)):
+            raise ValueError(f"initial_jacobian must be a finite array of shape ({z.size + k}, {z.size + len(idx)}) "
+                             f"(rows: {z.size} fields and {k} extra equations; columns: the fields and the free "
+                             f"parameters), got shape {J0.shape}")
+    if not at_root and not broyden:
+        raise ValueError("root_jacobian=False is used only with update='broyden'")
+    full: Optional[np.ndarray] = None
+    label: Optional[str] = None
     if wide:
         first = jac if update == "newton" or method == "exact" else (lambda xx, rr: shooting.forward_jacobian(xx, rr))
-        x, r, _, it = _min_norm_solve(shooting.residual, first, shooting.join(z, pv), D, tolerance, iters, describe,
-                                      broyden=update == "broyden")
-        if update == "broyden":     # dP/dz at the root (z columns only), for the multipliers
+        x, r, Jw, it = _min_norm_solve(shooting.residual, first, shooting.join(z, pv), D, tolerance, iters, describe,
+                                       broyden=broyden, initial=J0)
+        if broyden and (at_root or Jw is None):     # dP/dz at the root (z columns only), for the multipliers
             zr, pr = shooting.split(x)
-            at_root = _Shooting(map, pr, [], None, method, step, z.size, equations=0)
-            held["a"] = at_root.jacobian(zr, r[:z.size])[1]
-            shooting.evaluations += at_root.evaluations
+            root = _Shooting(map, pr, [], None, method, step, z.size, equations=0)
+            held["a"] = root.jacobian(zr, r[:z.size])[1]
+            shooting.evaluations += root.evaluations
+        elif broyden:
+            held["a"], label = Jw[:z.size, :z.size] + np.eye(z.size), "broyden"
+        else:
+            full = Jw
     else:
-        x, r, _, it = _lm_solve(shooting.residual, jac, shooting.join(z, pv), tolerance, iters, describe)
-    return _orbit(shooting, x, r, held["a"], it, tolerance, fields, params, free_names)
+        x, r, Jl, it = _lm_solve(shooting.residual, jac, shooting.join(z, pv), tolerance, iters, describe,
+                                 broyden=broyden, initial=J0)
+        if not broyden:
+            full = Jl
+        elif at_root or Jl is None:     # J of eq. 7 at the root, for the multipliers (and the next solve)
+            try:
+                full = jac(x, r)
+            except InfeasibleStep as exc:
+                raise PeriodicOrbitError(f"the Jacobian cannot be evaluated at the root: {exc.reason}", **describe(x),
+                                         residual_norm=float(np.linalg.norm(r)), iterations=it) from exc
+        else:
+            held["a"], label = Jl[:z.size, :z.size] + np.eye(z.size), "broyden"
+    return _orbit(shooting, x, r, held["a"], it, tolerance, fields, params, free_names, full=full, method=label)

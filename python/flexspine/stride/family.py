@@ -58,7 +58,7 @@ FAMILY_COLUMNS = {
     "warm_start": "", "average_speed": "m/s", "stride_length": "m", "stride_time": "s", "residual": "",
     "cost_of_transport": "1", "spectral_radius": "1", "stable": "", "phi_s0": "rad", "phi_s0_deg": "deg",
     "phi_B": "rad", "spring_energy": "J", "spring_peak": "J", "peak_ground_force": "N",
-    "peak_ground_force_weights": "1", "friction_demand": "1", "flags": "", "solve_time": "s",
+    "peak_ground_force_weights": "1", "friction_demand": "1", "flags": "", "solve_time": "s", "sheet": "",
 }
 #: The quantities of the family's maps (column, label).
 MAP_QUANTITIES = (("cost_of_transport", "cost of transport"), ("spectral_radius", "largest |multiplier|"),
@@ -103,19 +103,26 @@ def _stance_peaks(orbit: Any, robot: Any) -> Dict[str, float]:
 def _row(spine: str, speed: float, k_s: float, factor: float) -> Dict[str, Any]:
     row: Dict[str, Any] = {c: math.nan for c in FAMILY_COLUMNS}
     row.update(spine=spine, speed=float(speed), k_s=float(k_s), k_s_factor=float(factor), status="infeasible",
-               reason="", warm_start=False, stable=False, flags="")
+               reason="", warm_start=False, stable=False, flags="", sheet=0)
     return row
 
 
-def _solve(robot: Any, spine: str, speed: float, guess: Any, options: Dict[str, Any]) -> Any:
+def _solve(robot: Any, spine: str, speed: float, guess: Any, options: Dict[str, Any], reuse: bool = False) -> Any:
     """A cold solve from the designed guess, or a warm one from the previous orbit: then the search's free
     parameters are the square problem's (DEFAULT_FREE), the step of natural-parameter continuation."""
     opts = dict(options)
     if guess is not None:
         opts.setdefault("search_free", DEFAULT_FREE)
+        J = getattr(getattr(guess, "orbit", None), "shooting_jacobian", None)
+        if reuse and J is not None and tuple(guess.free) == tuple(opts.get("free", DEFAULT_FREE)) \
+                and guess.spine == spine and opts.get("method", "minimum_norm") == "minimum_norm":
+            # the neighbouring orbit's square-problem Jacobian: the warm solves Broyden-update it
+            opts.setdefault("initial_jacobian", J)
     return find_periodic_stride(robot, speed, spine=spine, guess=guess, **opts)
 
 
+#: The continuation methods of :func:`stride_family`.
+CONTINUATIONS = ("natural", "arclength")
 #: Iterations of a warm solve (a continuation step converges in a few; a failing one is cut short).
 WARM_MAX_ITER = 12
 #: Times a failed continuation step is halved (speed steps down to 1/4) before the cold solve.
@@ -124,19 +131,19 @@ _SOLVE_ERRORS = (PeriodicOrbitError, InfeasibleStep, ValueError)
 
 
 def _warm(make: Any, spine: str, start: Tuple[float, float], orbit: Any, end: Tuple[float, float],
-          options: Dict[str, Any], depth: int = 0) -> Any:
+          options: Dict[str, Any], depth: int = 0, reuse: bool = True) -> Any:
     """Continue ``orbit`` at start = (speed, k_s) to end: one warm solve, else through the midpoint of both
     (halved steps, MAX_HALVINGS times)."""
     opts = dict(options)
     opts["max_iter"] = min(int(opts.get("max_iter", 40)), WARM_MAX_ITER)
     try:
-        return _solve(make(*end), spine, end[0], orbit, opts)
+        return _solve(make(*end), spine, end[0], orbit, opts, reuse)
     except _SOLVE_ERRORS:
         if depth >= MAX_HALVINGS:
             raise
     mid = (0.5 * (start[0] + end[0]), 0.5 * (start[1] + end[1]))
-    between = _warm(make, spine, start, orbit, mid, options, depth + 1)
-    return _warm(make, spine, mid, between, end, options, depth + 1)
+    between = _warm(make, spine, start, orbit, mid, options, depth + 1, reuse)
+    return _warm(make, spine, mid, between, end, options, depth + 1, reuse)
 
 
 #: The default amplitude A of the actuated spine's harmonic law [rad].
@@ -196,13 +203,15 @@ def actuated_stride(robot: Any, speed: float, *, amplitude: float = ACTUATED_AMP
     return find_periodic_stride(robot, speed, spine=cast(Any, law), guess=rigid, **options)
 
 
-def _actuated(robot: Any, rigid_robot: Any, speed: float, previous: Any, options: Dict[str, Any]) -> Tuple[Any, Any]:
+def _actuated(robot: Any, rigid_robot: Any, speed: float, previous: Any, options: Dict[str, Any],
+              reuse: bool = True) -> Tuple[Any, Any]:
     """The actuated orbit at ``speed`` for a family: the rigid orbit (warm from ``previous`` = (speed, rigid
     orbit) if given, else cold), then :func:`actuated_stride` from it. Returns (actuated orbit, rigid orbit)."""
     opts = dict(options)
     amplitude = opts.pop("actuated_amplitude", ACTUATED_AMPLITUDE)
     if previous is not None:
-        rigid = _warm(lambda v, ks: rigid_robot, "rigid", (previous[0], 0.0), previous[1], (speed, 0.0), opts)
+        rigid = _warm(lambda v, ks: rigid_robot, "rigid", (previous[0], 0.0), previous[1], (speed, 0.0), opts,
+                      reuse=reuse)
     else:
         rigid = _solve(rigid_robot, "rigid", speed, None, opts)
     return actuated_stride(robot, speed, amplitude=amplitude, rigid=rigid, **opts), rigid
@@ -216,6 +225,10 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
     from ..robot import Robot
 
     base = Robot.from_dict(robot_dict)
+    options = dict(options)
+    reuse = bool(options.pop("reuse_jacobian", True))
+    if options.pop("continuation", "natural") == "arclength":
+        return _arclength_line(base, spine, speeds, k_s, factors, options, guess, reuse), None
     rows = []
     previous: Any = seed          # (speed, k_s, orbit) to continue from
     first: Any = None
@@ -232,7 +245,7 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
         if spine == "actuated":
             try:
                 orbit, rigid = _actuated(robot, base, speed, None if previous is None else (previous[0], previous[3]),
-                                         options)
+                                         options, reuse)
             except _SOLVE_ERRORS as exc:
                 row["reason"] = f"{type(exc).__name__}: {exc}"
                 row["solve_time"] = time.perf_counter() - t0
@@ -241,7 +254,7 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
                 continue
         elif previous is not None:
             try:
-                orbit = _warm(make, spine, (previous[0], previous[1]), previous[2], (speed, ks), options)
+                orbit = _warm(make, spine, (previous[0], previous[1]), previous[2], (speed, ks), options, reuse=reuse)
                 row["warm_start"] = True
             except _SOLVE_ERRORS as exc:
                 row["reason"] = f"{type(exc).__name__}: {exc}"
@@ -265,14 +278,165 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
         previous = (speed, ks if spine != "rigid" else 0.0, orbit) + ((rigid,) if spine == "actuated" else ())
         if k == 0:
             first = previous
-        row.update(status="ok", reason="", average_speed=orbit.average_speed, stride_length=orbit.stride_length,
-                   stride_time=orbit.stride_time, residual=orbit.residual, cost_of_transport=orbit.cost_of_transport,
-                   spectral_radius=orbit.spectral_radius, stable=bool(orbit.stable), phi_s0=orbit.phi_s0,
-                   phi_s0_deg=math.degrees(orbit.phi_s0), phi_B=float(orbit.state.phi_B),
-                   spring_energy=orbit.spring_energy, spring_peak=orbit.spring_peak,
-                   flags="; ".join(orbit.flags), **_stance_peaks(orbit, robot))
+        _fill(row, orbit, robot)
         rows.append(row)
     return rows, first
+
+
+class _SpeedMap:
+    """The stride map with the average speed appended to its parameters (``"speed"``), and the
+    square problem's extra equations with the speed as their target: a return map whose
+    continuation parameter is the speed. On a line of eq.-21 factors the spring follows the
+    speed, ``k_s = factor k_s,law(v)`` (one StrideMap per speed, the last few kept)."""
+
+    def __init__(self, base: Any, spine: str, k_s: float, factor: float, map_options: Dict[str, Any],
+                 pitch: float, speed: float):
+        from .map import StrideMap
+        from .state import StrideParams
+
+        self._make = StrideMap
+        self.base, self.spine, self.k_s, self.factor, self.options = base, spine, float(k_s), float(factor), map_options
+        self.pitch = float(pitch)
+        self.parameters = tuple(StrideParams.FIELDS) + ("speed",)
+        self._maps: Dict[float, Any] = {}
+        self.fields = self._map(speed).fields
+        self._i_pitch = self.fields.index("phi_B")
+        self._key: Any = None
+        self._rec: Any = None
+
+    def robot(self, v: float) -> Any:
+        if self.spine == "rigid":
+            return self.base
+        return self.base.replace(k_s=self.k_s if math.isnan(self.factor) else self.factor * k_s_law(self.base, v))
+
+    def _map(self, v: float) -> Any:
+        key = math.nan if (self.spine == "rigid" or math.isnan(self.factor)) else float(v)
+        for k, m in self._maps.items():
+            if k == key or (math.isnan(k) and math.isnan(key)):
+                return m
+        if len(self._maps) > 8:
+            self._maps.pop(next(iter(self._maps)))
+        m = self._make(self.robot(v), **self.options)
+        m.book = False
+        self._maps[key] = m
+        return m
+
+    def __call__(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
+        inner = self._map(float(p[-1]))
+        out = inner(z, p[:-1])
+        self._key, self._rec = (z.tobytes(), p.tobytes()), inner.last_record
+        return out
+
+    def extra(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
+        if self._key != (z.tobytes(), p.tobytes()):
+            self(z, p)
+        return np.array([self._rec.average_speed - float(p[-1]), float(z[self._i_pitch]) - self.pitch])
+
+
+def _arclength_line(base: Any, spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
+                    options: Dict[str, Any], guess: Any, reuse: bool) -> List[Dict[str, Any]]:
+    """One line by pseudo-arclength continuation in the speed (docs/stride-families.md): the first
+    periodic stride of the line (cold, in speed order), then the branch of the square problem with the
+    section pitch held at that orbit's, followed through folds across the line's speeds; each crossing of
+    a grid speed is a row, corrected at that speed; a speed the branch does not reach is a row with the
+    branch's stop reason."""
+    from ..numerics.continuation import continue_orbits, crossings
+    from ..numerics.periodic import find_periodic_orbit
+    from .state import StrideParams
+
+    factor = float(factors[0])
+    t0 = time.perf_counter()
+    first, k0, reasons = None, 0, []
+    for k0, v in enumerate(speeds):
+        robot = base if spine == "rigid" else base.replace(k_s=k_s if math.isnan(factor) else factor * k_s_law(base, v))
+        try:
+            first = (find_periodic_stride(robot, v, spine=spine, guess=guess, **options) if guess is not None and k0 == 0
+                     else _solve(robot, spine, v, None, options))
+            break
+        except _SOLVE_ERRORS as exc:
+            reasons.append(f"{type(exc).__name__}: {exc}")
+    out_rows: List[Dict[str, Any]] = []
+    for j in range(len(reasons)):
+        v = speeds[j]
+        ks = (k_s if math.isnan(factor) else factor * k_s_law(base, v)) if spine != "rigid" else math.nan
+        row = _row(spine, v, ks, factor)
+        row["reason"] = reasons[j]
+        out_rows.append(row)
+    if first is None:
+        return out_rows
+    v0 = float(speeds[k0])
+    wmap = _SpeedMap(base, spine, k_s, factor, first.map_options, float(first.state.phi_B), v0)
+    tol = float(first.tol)
+    start = find_periodic_orbit(wmap, first.orbit.z, np.r_[first.orbit.p, v0], free=DEFAULT_FREE,
+                                constraints=wmap.extra, tol=tol, fd_step=first.fd_step, update="broyden",
+                                initial_jacobian=first.orbit.shooting_jacobian)
+    rest = [float(v) for v in speeds[k0:]]
+    family = None
+    if len(rest) > 1:
+        # the step: about one grid spacing in speed along the branch's tangent (J's speed column is
+        # -1 in the speed equation; the map's own dependence on the speed, through k_s, is left out)
+        J = np.asarray(start.shooting_jacobian)
+        col = np.zeros((J.shape[0], 1))
+        col[len(wmap.fields)] = -1.0
+        tangent = np.linalg.svd(np.hstack([J, col]))[2][-1]
+        dv = float(np.min(np.diff(rest)))
+        ds = dv / max(abs(float(tangent[-1])), 1e-6)
+        # the window reaches one spacing past the line's ends, so the branch's last points bracket them
+        window = [max(SPEED_RANGE[0], v0 - dv), min(SPEED_RANGE[1], rest[-1] + dv)]
+        family = continue_orbits(wmap, start, "speed", window, method="arclength", free=DEFAULT_FREE,
+                                 constraints=wmap.extra, tol=tol, step=ds, min_step=ds / 64.0, max_step=2.0 * ds,
+                                 max_points=8 * len(rest) + 20, max_iter=WARM_MAX_ITER,
+                                 update="broyden" if reuse else "newton")
+    wanted = dict(options)
+    wanted.update(search_free=DEFAULT_FREE)
+    for v in rest:
+        ks = (k_s if math.isnan(factor) else factor * k_s_law(base, v)) if spine != "rigid" else math.nan
+        if v == v0:
+            hits: List[Any] = [(0, 0.0, None, None)]
+        else:
+            hits = crossings(family, v) if family is not None else []
+        if not hits:
+            row = _row(spine, v, ks, factor)
+            row["reason"] = (f"the arclength branch from {v0:g} m/s does not reach {v:g} m/s: "
+                             f"{family.stop_reason if family is not None else 'no branch'}")
+            row["solve_time"] = 0.0
+            out_rows.append(row)
+            continue
+        for i, w, z, p in hits:
+            row = _row(spine, v, ks, factor)
+            folds = sum(1 for f in (family.folds if family is not None else []) if f < i)
+            t1 = time.perf_counter()
+            if z is None:
+                orbit, row["solve_time"] = first, time.perf_counter() - t0
+            else:
+                near = family.orbits[i if w < 0.5 else i + 1]   # type: ignore[union-attr]
+                opts = dict(wanted, equations={"average_speed": v, "section_pitch": wmap.pitch})
+                if reuse and near.shooting_jacobian is not None:
+                    opts["initial_jacobian"] = near.shooting_jacobian
+                try:
+                    orbit = find_periodic_stride(wmap.robot(v), v, spine=spine,
+                                                 guess=(wmap._map(v).state(z), StrideParams.from_vector(p[:-1])),
+                                                 **opts)
+                except _SOLVE_ERRORS as exc:
+                    row["reason"] = f"on the arclength branch (sheet {folds}): {type(exc).__name__}: {exc}"
+                    row["solve_time"] = time.perf_counter() - t1
+                    out_rows.append(row)
+                    continue
+                row["warm_start"] = True
+                row["solve_time"] = time.perf_counter() - t1
+            row["sheet"] = folds
+            _fill(row, orbit, wmap.robot(v))
+            out_rows.append(row)
+    return out_rows
+
+
+def _fill(row: Dict[str, Any], orbit: Any, robot: Any) -> None:
+    row.update(status="ok", reason="", average_speed=orbit.average_speed, stride_length=orbit.stride_length,
+               stride_time=orbit.stride_time, residual=orbit.residual, cost_of_transport=orbit.cost_of_transport,
+               spectral_radius=orbit.spectral_radius, stable=bool(orbit.stable), phi_s0=orbit.phi_s0,
+               phi_s0_deg=math.degrees(orbit.phi_s0), phi_B=float(orbit.state.phi_B),
+               spring_energy=orbit.spring_energy, spring_peak=orbit.spring_peak,
+               flags="; ".join(orbit.flags), **_stance_peaks(orbit, robot))
 
 
 def _line_rows(*args: Any) -> List[Dict[str, Any]]:
@@ -282,7 +446,8 @@ def _line_rows(*args: Any) -> List[Dict[str, Any]]:
 
 def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence[float]] = None,
                   k_s_factors: Optional[Sequence[float]] = None, spine: str = "passive", workers: int = 1,
-                  n_returns: int = 1, guess: Any = None, **options: Any) -> List[Dict[str, Any]]:
+                  n_returns: int = 1, guess: Any = None, reuse_jacobian: bool = True,
+                  continuation: str = "natural", **options: Any) -> List[Dict[str, Any]]:
     """Periodic strides over a (speed, k_s) grid by natural-parameter continuation.
 
     Parameters
@@ -305,6 +470,11 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
     guess : optional
         A start for the first point of the first line (``find_periodic_stride``'s ``guess``: a
         PeriodicStride or a (SectionState, StrideParams) pair), tried before the designed guess.
+    reuse_jacobian : bool, default True
+        A warm step starts its solves from the previous orbit's square-problem Jacobian
+        (``find_periodic_stride(initial_jacobian=...)``), Broyden-updated, instead of
+        differencing the map at its first iterate (docs/stride-families.md); False
+        differences it (as a cold solve does).
     **options
         Passed to :func:`~flexspine.stride.find_periodic_stride` (``dt``, ``tol``, ...).
 
@@ -328,6 +498,8 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
     """
     if spine not in FAMILY_SPINES:
         raise ValueError(f"spine must be one of {FAMILY_SPINES}, got {spine!r}")
+    if not isinstance(continuation, str) or continuation not in CONTINUATIONS:
+        raise ValueError(f"continuation must be one of {CONTINUATIONS}, got {continuation!r}")
     if "actuated_amplitude" in options:
         amplitude = options["actuated_amplitude"]
         if spine != "actuated":
@@ -360,7 +532,12 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
         if ks.size == 0 or not np.all(np.isfinite(ks)) or np.any(ks < 0.0):
             raise ValueError(f"k_s must be finite stiffnesses >= 0 N m/rad, at least one, got {k_s!r}")
         lines += [(float(x), [math.nan] * v.size) for x in ks]
-    opts = dict(options, n_returns=n_returns)
+    if not isinstance(reuse_jacobian, (bool, np.bool_)):
+        raise ValueError(f"reuse_jacobian must be True or False, got {reuse_jacobian!r}")
+    if continuation == "arclength" and spine == "actuated":
+        raise ValueError("continuation='arclength' follows the rigid and passive spines (an actuated spine's law "
+                         "is timed by the rigid orbit at each speed); use continuation='natural'")
+    opts = dict(options, n_returns=n_returns, reuse_jacobian=bool(reuse_jacobian), continuation=continuation)
     speeds_list = [float(x) for x in v]
     data = robot.to_dict()
     if int(workers) == 1 or len(lines) == 1:
