@@ -128,3 +128,59 @@ def test_the_command_parser():
 def test_compare_spines_refuses_bad_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
         cs.compare_spines(**kwargs)
+
+
+def _fake_case(calls):
+    def solve_case(robot_id, robot, speed, designs, **options):
+        calls.append((robot_id, speed))
+        return [{"robot_id": robot_id, "speed": speed, "design": d, "problem": "takeoff", "ok": True,
+                 "value": 1.0 + 0.01 * robot_id + (0.1 if d == "actuated" else 0.0), "reason": "",
+                 "seconds": 0.0} for d in ("rigid",) + tuple(x for x in designs if x != "rigid")]
+    return solve_case
+
+
+def test_cases_are_journalled_and_resumed(tmp_path, monkeypatch):
+    """Each (robot, speed) case is one line of the journal; a second run with the same settings
+    runs only the cases that are missing, and a run with other settings is refused."""
+    import io
+
+    calls = []
+    monkeypatch.setattr(cs, "solve_case", _fake_case(calls))
+    journal = str(tmp_path / "j.jsonl")
+    log = io.StringIO()
+    first = cs.compare_spines([2.5, 3.5], ["rigid", "actuated"], robots=2, starts=1, journal=journal, log=log)
+    assert calls == [(0, 2.5), (0, 3.5), (1, 2.5), (1, 3.5)]
+    assert len(first) == 8 and log.getvalue().count("\n") == 4 and "[4/4] robot 1 3.5 m/s" in log.getvalue()
+    lines = open(journal).read().splitlines()
+    assert len(lines) == 5 and "settings" in lines[0]
+    # a run cut short: its last case (and a torn last line) are missing
+    with open(journal, "w") as fh:
+        fh.write("\n".join(lines[:4]) + "\n" + lines[4][:20])
+    calls.clear()
+    again = cs.compare_spines([2.5, 3.5], ["rigid", "actuated"], robots=2, starts=1, journal=journal)
+    assert calls == [(1, 3.5)]
+    assert again.equals(first)
+    assert len(cs.table_from_journal(journal)) == 8
+    with pytest.raises(ValueError, match="other settings"):
+        cs.compare_spines([2.5, 3.5], ["rigid", "actuated"], robots=3, starts=1, journal=journal)
+
+
+def test_cases_on_a_process_pool_keep_their_reasons(tmp_path):
+    """On spawned processes: a robot without limits gives every case's rows with the reason, none lost."""
+    base = flexspine.Robot.bqr3().replace(limits=None)
+    t = cs.compare_spines([2.5, 3.5], ["rigid", "passive"], robots=2, starts=1, workers=2, base=base)
+    assert sorted(zip(t["robot_id"], t["speed"], t["design"])) == sorted(
+        (r, s, d) for r in (0, 1) for s in (2.5, 3.5) for d in ("rigid", "passive"))
+    assert not t["ok"].any() and t["reason"].str.contains("no limits").all()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"backend": "threads"}, "backend must be one of"),
+    ({"scheduler": "tcp://127.0.0.1:8786"}, "scheduler needs backend='dask'"),
+    ({"steps": 10}, "steps must be an int >= 50"),
+    ({"flex_starts": 0}, "flex_starts must be an int"),
+    ({"gradient": "exact"}, "gradient must be one of"),
+])
+def test_compare_spines_refuses_bad_options(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        cs.compare_spines([2.5], ["rigid"], **kwargs)

@@ -162,6 +162,20 @@ def test_the_rigid_optimum_converges_and_resimulates(touchdown):
     assert "OptimizationResult(" in repr(r) and len(repr(r)) < 1200
 
 
+def test_own_start_first_and_the_default_only_when_it_fails(touchdown):
+    """``start=`` is solved first; with one start the default start follows only if it does not
+    converge (one IPOPT iteration converges nowhere here: both are tried); with two starts, the own
+    start and the default one."""
+    x = [3.0, 1.4, 0.2284, 0.4596, 0.1777]
+    one = optimize_takeoff(ROBOT, touchdown, design="rigid", starts=1, start=x, max_iter=1)
+    sols = one.detail["solutions"]
+    assert not one.converged and len(sols) == 2
+    assert np.allclose(sols[0].start, x) and not np.allclose(sols[1].start, x)
+    two = optimize_takeoff(ROBOT, touchdown, design="rigid", starts=2, start=x, max_iter=1)
+    assert len(two.detail["solutions"]) == 2 and np.allclose(two.detail["solutions"][0].start, x)
+    assert np.allclose(two.detail["solutions"][1].start, sols[1].start)      # the default start
+
+
 def test_design_robot():
     assert design_robot(ROBOT, "rigid").limits["phi_S"].motor is None
     assert design_robot(ROBOT, "passive", k_s=300.0).k_s == 300.0

@@ -60,10 +60,12 @@ from .nlp import NLProblem, NLPSolution, OptimizationError, solve_nlp
 from .result import KKT_TOLERANCE, START_AGREEMENT, VIOLATION_TOLERANCE, OptimizationResult
 
 __all__ = ["optimize_takeoff", "TakeoffProblem", "DESIGNS", "TAKEOFF_OBJECTIVES", "K_S_BOUNDS",
-           "DEFAULT_STEPS", "design_robot"]
+           "DEFAULT_STEPS", "design_robot", "GRADIENTS"]
 
 #: The trunk designs.
 DESIGNS = ("rigid", "passive", "actuated")
+#: Gradient sources of :func:`optimize_takeoff` by name.
+GRADIENTS = ("central",)
 #: Objectives of a take-off.
 TAKEOFF_OBJECTIVES = ("distance", "apex", "speed")
 #: Bounds of a passive spine's stiffness k_s [N m/rad] (the variable is log10 k_s).
@@ -781,7 +783,9 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
     max_iter : int
         IPOPT's iteration limit per start.
     start : sequence of float, optional
-        One start of your own (the variables of docs/optimize.md in order) before the others.
+        One start of your own (the variables of docs/optimize.md in order) before the
+        ``starts - 1`` others; with ``starts=1``, the default start is solved only if this
+        one does not converge.
 
     Returns
     -------
@@ -815,20 +819,27 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
                              energy=energy, steps=steps, k_s=k_s, spine_motor_mass=spine_motor_mass)
     nlp = problem.nlp(gradient)
     t0 = time.perf_counter()
-    points = problem.starts(int(starts), int(seed))
     if start is not None:
         s = np.asarray(start, dtype=float).reshape(-1)
         if s.shape != (len(problem.names),) or not np.all(np.isfinite(s)):
             raise ValueError(f"start must be {len(problem.names)} finite numbers ({', '.join(problem.names)})")
-        points = [s] + points[: max(1, int(starts) - 1)]
+        points = [s] + (problem.starts(int(starts) - 1, int(seed)) if int(starts) > 1 else [])
+    else:
+        points = problem.starts(int(starts), int(seed))
     sols: List[Optional[NLPSolution]] = []
     reasons: List[str] = []
-    for p in points:
+
+    def solve(p: np.ndarray) -> None:
         try:
             sols.append(solve_nlp(nlp, p, max_iter=int(max_iter)))
         except OptimizationError as exc:
             sols.append(None)
             reasons.append(str(exc))
+
+    for p in points:
+        solve(p)
+    if start is not None and int(starts) == 1 and not (sols[0] is not None and _converged(sols[0])):
+        solve(problem.default_start())          # the own start failed: the default one as well
     values = tuple(-s.f if s is not None and _converged(s) else math.nan for s in sols)
     seconds = time.perf_counter() - t0
     good = [s for s in sols if s is not None and _converged(s)]

@@ -31,11 +31,12 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..optimize.result import OptimizationResult
-from ..optimize.takeoff import DESIGNS, optimize_takeoff
+from ..optimize.takeoff import DEFAULT_STEPS, DESIGNS, optimize_takeoff
 from ..robot import Robot
 
 __all__ = ["compare_spines", "random_robots", "paired_differences", "bootstrap_mean_ci", "equal_limits_verdicts",
-           "add_parser", "run", "RANDOM_RANGES", "SPEEDS", "write_outputs", "plain_answer"]
+           "add_parser", "run", "RANDOM_RANGES", "SPEEDS", "write_outputs", "plain_answer", "solve_case",
+           "solve_robot", "read_journal", "table_from_journal", "BACKENDS"]
 
 #: The Table 5 speeds v_STx [m/s].
 SPEEDS = (2.5, 3.5, 5.2, 7.0)
@@ -178,10 +179,126 @@ def _from_rigid(res: OptimizationResult, design: str, names: Sequence[str]) -> O
     return np.array([v[n] for n in names])
 
 
+def _failed(robot_id: int, speed: float, design: str, reason: str, seconds: float = math.nan,
+            problem: str = "takeoff") -> Dict[str, Any]:
+    return {"robot_id": robot_id, "speed": speed, "design": design, "problem": problem, "ok": False,
+            "converged": False, "feasible": False, "reason": reason, "value": math.nan, "flight_distance": math.nan,
+            "cot": math.nan, "seconds": seconds}
+
+
+def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *, starts: int = 3,
+               flex_starts: Optional[int] = None, seed: int = 0, stride: bool = False, max_iter: int = 300,
+               passive_free: bool = True, passive_grid: Sequence[float] = PASSIVE_GRID,
+               gradient: str = "central", steps: int = DEFAULT_STEPS) -> List[Dict[str, Any]]:
+    """Every design's problem of one robot at one speed, as table rows (failures included, with their reason).
+
+    The rigid trunk is solved first; each flexible design starts from its optimum (a stiff
+    passive spine, a spine law at rest), then from ``flex_starts - 1`` more starts of its
+    own. The passive spine is solved at each fixed k_s of ``passive_grid``, then with k_s
+    free from the best of those optima.
+
+    Parameters
+    ----------
+    robot_id : int
+        The robot's number in the table (0: BQR3).
+    robot : flexspine.Robot
+        The robot, with limits.
+    speed : float
+        A Table 5 speed [m/s].
+    designs : sequence of str
+        Designs; the rigid trunk is always solved.
+    starts : int, optional
+        Starts of the rigid problem.
+    flex_starts : int, optional
+        Starts of each flexible problem, the rigid optimum first (default ``starts``).
+    seed : int, optional
+        Seed of the perturbed starts.
+    stride : bool, optional
+        Also the least-cost periodic stride.
+    max_iter : int, optional
+        IPOPT iterations per start.
+    passive_free : bool, optional
+        Also solve the passive spine with k_s a variable.
+    passive_grid : sequence of float, optional
+        Fixed k_s [N m/rad] at which the passive spine is solved; the passive row is the best
+        ``ok`` of these problems (``k_s_mode`` "free" or "fixed").
+    gradient : "central" or callable
+        The take-off's gradient source (:func:`flexspine.optimize.optimize_takeoff`).
+    steps : int, optional
+        RK4 steps per take-off (:func:`flexspine.optimize.optimize_takeoff`).
+
+    Returns
+    -------
+    list of dict
+        One row per design (and stride problem).
+
+    Examples
+    --------
+    >>> rows = solve_case(0, Robot.bqr3(), 2.5, ["rigid"], starts=1)   # doctest: +SKIP
+    >>> rows[0]["design"], rows[0]["ok"]                                # doctest: +SKIP
+    ('rigid', True)
+    """
+    from ..optimize.takeoff import TakeoffProblem
+
+    n_flex = starts if flex_starts is None else flex_starts
+    rows: List[Dict[str, Any]] = []
+    try:
+        td = touchdown_state(robot, speed)
+    except ValueError as exc:
+        return [_failed(robot_id, speed, d, f"no touch-down: {exc}") for d in designs]
+    energy = float(sum(robot.energy(*td)))
+    rigid: Optional[OptimizationResult] = None
+    for design in ("rigid",) + tuple(d for d in designs if d != "rigid"):
+        t0 = time.perf_counter()
+        try:
+            variants: List[Optional[float]] = [None]
+            if design == "passive":
+                variants = [float(k) for k in passive_grid] + ([None] if passive_free else [])
+                if not variants:
+                    raise ValueError("passive: neither a free k_s nor a grid of k_s to solve")
+            found: List[Tuple[OptimizationResult, Optional[float]]] = []
+            for k in variants:
+                start = None
+                names = TakeoffProblem(robot, td, design=design, k_s=k, steps=steps).names
+                good = [f for f in found if f[0].converged and f[1] is not None]
+                if k is None and good:
+                    # the free k_s from the best fixed-k_s optimum
+                    best, k_best = max(good, key=lambda f: f[0].value)
+                    v = dict(best.variables, log10_k_s=math.log10(float(k_best or 1e3)))
+                    start = np.array([v[n] for n in names])
+                elif design != "rigid" and rigid is not None:
+                    start = _from_rigid(rigid, design, names)
+                found.append((optimize_takeoff(robot, td, design=design, energy=energy,
+                                               starts=starts if design == "rigid" else n_flex, seed=seed,
+                                               start=start, max_iter=max_iter, k_s=k, gradient=gradient,
+                                               steps=steps), k))
+            good = [f for f in found if f[0].ok]
+            res, k_fixed = max(good, key=lambda f: f[0].value) if good else found[0]
+        except ValueError as exc:
+            rows.append(_failed(robot_id, speed, design, str(exc), time.perf_counter() - t0))
+            continue
+        if design == "rigid":
+            rigid = res
+        row = _row(robot_id, speed, res, robot, td)
+        row["seconds"] = time.perf_counter() - t0
+        if design == "passive":
+            row["k_s_mode"] = "free" if k_fixed is None else "fixed"
+            if k_fixed is not None:
+                row["k_s"] = k_fixed
+            row["passive_tried"] = "; ".join(
+                f"{'free' if k is None else f'k_s={k:g}'}: {r.value:.5g}{'' if r.ok else ' (not ok: ' + r.status + ')'}"
+                for r, k in found)
+        rows.append(row)
+    if stride:
+        rows += _stride_rows(robot_id, robot, speed, designs, max_iter=max_iter)
+    return rows
+
+
 def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Sequence[str], *, starts: int = 3,
                 seed: int = 0, stride: bool = False, max_iter: int = 300, passive_free: bool = True,
-                passive_grid: Sequence[float] = PASSIVE_GRID) -> List[Dict[str, Any]]:
-    """Every (speed, design) problem of one robot, as table rows (failures included, with their reason).
+                passive_grid: Sequence[float] = PASSIVE_GRID, flex_starts: Optional[int] = None,
+                gradient: str = "central", steps: int = DEFAULT_STEPS) -> List[Dict[str, Any]]:
+    """Every (speed, design) problem of one robot, as table rows: :func:`solve_case` per speed.
 
     Parameters
     ----------
@@ -192,20 +309,9 @@ def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Seq
     speeds : sequence of float
         Table 5 speeds [m/s].
     designs : sequence of str
-        Designs; the rigid trunk is always solved (the flexible designs also start from its optimum).
-    starts : int, optional
-        Starts per problem.
-    seed : int, optional
-        Seed of the perturbed starts.
-    stride : bool, optional
-        Also the least-cost periodic stride.
-    max_iter : int, optional
-        IPOPT iterations per start.
-    passive_free : bool, optional
-        Solve the passive spine with k_s a variable.
-    passive_grid : sequence of float, optional
-        Also solve it at each of these fixed k_s [N m/rad]; the passive row is the best
-        ``ok`` of these problems (``k_s_mode`` "free" or "fixed").
+        Designs; the rigid trunk is always solved.
+    starts, seed, stride, max_iter, passive_free, passive_grid, flex_starts, gradient, steps
+        As for :func:`solve_case`.
 
     Returns
     -------
@@ -218,58 +324,11 @@ def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Seq
     >>> rows[0]["design"], rows[0]["ok"]                                   # doctest: +SKIP
     ('rigid', True)
     """
-    from ..optimize.takeoff import TakeoffProblem
-
     rows: List[Dict[str, Any]] = []
     for speed in speeds:
-        try:
-            td = touchdown_state(robot, speed)
-        except ValueError as exc:
-            for design in designs:
-                rows.append({"robot_id": robot_id, "speed": speed, "design": design, "problem": "takeoff",
-                             "ok": False, "converged": False, "feasible": False, "reason": f"no touch-down: {exc}",
-                             "value": math.nan, "flight_distance": math.nan, "cot": math.nan})
-            continue
-        energy = float(sum(robot.energy(*td)))
-        rigid: Optional[OptimizationResult] = None
-        for design in ("rigid",) + tuple(d for d in designs if d != "rigid"):
-            t0 = time.perf_counter()
-            try:
-                variants: List[Optional[float]] = [None]
-                if design == "passive":
-                    variants = ([None] if passive_free else []) + [float(k) for k in passive_grid]
-                    if not variants:
-                        raise ValueError("passive: neither a free k_s nor a grid of k_s to solve")
-                found: List[Tuple[OptimizationResult, Optional[float]]] = []
-                for k in variants:
-                    start = None
-                    if design != "rigid" and rigid is not None:
-                        names = TakeoffProblem(robot, td, design=design, k_s=k).names
-                        start = _from_rigid(rigid, design, names)
-                    found.append((optimize_takeoff(robot, td, design=design, energy=energy, starts=starts, seed=seed,
-                                                   start=start, max_iter=max_iter, k_s=k), k))
-                good = [f for f in found if f[0].ok]
-                res, k_fixed = max(good, key=lambda f: f[0].value) if good else found[0]
-            except ValueError as exc:
-                rows.append({"robot_id": robot_id, "speed": speed, "design": design, "problem": "takeoff",
-                             "ok": False, "converged": False, "feasible": False, "reason": str(exc),
-                             "value": math.nan, "flight_distance": math.nan, "cot": math.nan,
-                             "seconds": time.perf_counter() - t0})
-                continue
-            if design == "rigid":
-                rigid = res
-            row = _row(robot_id, speed, res, robot, td)
-            row["seconds"] = time.perf_counter() - t0
-            if design == "passive":
-                row["k_s_mode"] = "free" if k_fixed is None else "fixed"
-                if k_fixed is not None:
-                    row["k_s"] = k_fixed
-                row["passive_tried"] = "; ".join(
-                    f"{'free' if k is None else f'k_s={k:g}'}: {r.value:.5g}{'' if r.ok else ' (not ok: ' + r.status + ')'}"
-                    for r, k in found)
-            rows.append(row)
-        if stride:
-            rows += _stride_rows(robot_id, robot, speed, designs, max_iter=max_iter)
+        rows += solve_case(robot_id, robot, speed, designs, starts=starts, flex_starts=flex_starts, seed=seed,
+                           stride=stride, max_iter=max_iter, passive_free=passive_free, passive_grid=passive_grid,
+                           gradient=gradient, steps=steps)
     return rows
 
 
@@ -282,28 +341,147 @@ def _stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str]
         try:
             res = optimize_stride(robot, speed, design=design, max_iter=max_iter)
         except ValueError as exc:
-            rows.append({"robot_id": robot_id, "speed": speed, "design": design, "problem": "stride", "ok": False,
-                         "converged": False, "feasible": False, "reason": str(exc), "value": math.nan,
-                         "flight_distance": math.nan, "cot": math.nan, "seconds": time.perf_counter() - t0})
+            rows.append(_failed(robot_id, speed, design, str(exc), time.perf_counter() - t0, problem="stride"))
             continue
         row = _row(robot_id, speed, res, robot, (np.zeros(12), np.zeros(12)))
         row["phi_s0_deg"] = math.degrees(res.variables.get("phi_S", 0.0))
+        row["seconds"] = time.perf_counter() - t0
         rows.append(row)
     return rows
 
 
-def _task(args: Tuple[Any, ...]) -> List[Dict[str, Any]]:
-    robot_id, params, limits, speeds, designs, starts, seed, stride, max_iter, passive_free, passive_grid = args
+#: The study's backends: in this process, a pool of spawned processes, Dask.
+BACKENDS = ("processes", "dask")
+
+
+def _task(args: Tuple[Any, ...]) -> Tuple[int, float, List[Dict[str, Any]]]:
+    """One (robot, speed) case in a worker: ``(robot_id, speed, rows)``."""
+    robot_id, params, limits, speed, designs, options = args
     robot = Robot.from_dict(params).replace(limits=limits)
-    return solve_robot(robot_id, robot, speeds, designs, starts=starts, seed=seed, stride=stride, max_iter=max_iter,
-                       passive_free=passive_free, passive_grid=passive_grid)
+    try:
+        rows = solve_case(robot_id, robot, speed, designs, **options)
+    except Exception as exc:  # noqa: BLE001 - a case that breaks is a row with its reason, the study goes on
+        rows = [_failed(robot_id, speed, d, f"the case failed: {type(exc).__name__}: {exc}") for d in designs]
+    return robot_id, speed, rows
+
+
+def _journal_key(robot_id: int, speed: float) -> str:
+    return f"{int(robot_id)}@{float(speed)!r}"
+
+
+def read_journal(path: str, settings: Optional[Dict[str, Any]] = None) -> Tuple[Dict[str, List[Dict[str, Any]]], Dict[str, Any]]:
+    """The cases a study has finished, from its journal (JSON lines: a settings line, then one line per case).
+
+    Parameters
+    ----------
+    path : str
+        The journal file (``compare_spines(journal=...)``, ``--journal``).
+    settings : dict, optional
+        The settings of the run that resumes: a journal written with other settings raises.
+
+    Returns
+    -------
+    cases : dict of str to list of dict
+        ``"robot_id@speed"`` -> the case's rows.
+    settings : dict
+        The journal's settings ({} for a missing or empty file).
+
+    Raises
+    ------
+    ValueError
+        A journal of other settings, or a line that is not JSON.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> read_journal(os.path.join(tempfile.mkdtemp(), "none.jsonl"))
+    ({}, {})
+    """
+    import json
+
+    cases: Dict[str, List[Dict[str, Any]]] = {}
+    found: Dict[str, Any] = {}
+    if not os.path.exists(path):
+        return cases, found
+    with open(path) as fh:
+        for n, line in enumerate(fh, 1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                entry = json.loads(line)
+            except ValueError:
+                if n > 1:          # a last line cut by a killed run: the case is run again
+                    continue
+                raise ValueError(f"journal {path!r}: line {n} is not JSON") from None
+            if "settings" in entry:
+                found = entry["settings"]
+                if settings is not None and found != settings:
+                    raise ValueError(f"journal {path!r} was written with other settings ({found}); "
+                                     f"give another --journal file or the same settings ({settings})")
+                continue
+            cases[_journal_key(entry["robot_id"], entry["speed"])] = entry["rows"]
+    return cases, found
+
+
+def table_from_journal(path: str) -> Any:
+    """The study's table from a journal's finished cases (a run cut short, or a finished one).
+
+    Parameters
+    ----------
+    path : str
+        The journal file.
+
+    Returns
+    -------
+    pandas.DataFrame
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> len(table_from_journal(os.path.join(tempfile.mkdtemp(), "none.jsonl")))
+    0
+    """
+    import pandas as pd
+
+    cases, _ = read_journal(path)
+    rows = [r for key in sorted(cases, key=lambda k: (int(k.split("@")[0]), float(k.split("@")[1]))) for r in cases[key]]
+    return pd.DataFrame(rows)
+
+
+class _Log:
+    """One line per finished case: counts, the case's time, elapsed and remaining time."""
+
+    def __init__(self, total: int, done: int, stream: Any) -> None:
+        self.total, self.done, self.new, self.stream = total, done, 0, stream
+        self.t0 = time.perf_counter()
+
+    def __call__(self, robot_id: int, speed: float, rows: List[Dict[str, Any]]) -> None:
+        self.done += 1
+        self.new += 1
+        if self.stream is None:
+            return
+        el = time.perf_counter() - self.t0
+        eta = el / self.new * (self.total - self.done)
+        ok = ",".join(f"{r['design']}{'+' if r.get('ok') else '-'}" for r in rows)
+        secs = sum(float(r.get("seconds", 0.0) or 0.0) for r in rows if r.get("seconds") == r.get("seconds"))
+        self.stream.write(f"[{self.done}/{self.total}] robot {robot_id} {speed:g} m/s: {ok} ({secs:.1f} s); "
+                          f"elapsed {el:.0f} s, eta {eta:.0f} s\n")
+        self.stream.flush()
 
 
 def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DESIGNS, *, robots: int = 1,
                    seed: int = 0, starts: int = 3, workers: int = 1, stride: bool = False, max_iter: int = 300,
                    base: Optional[Any] = None, passive_free: bool = True,
-                   passive_grid: Sequence[float] = PASSIVE_GRID) -> Any:
+                   passive_grid: Sequence[float] = PASSIVE_GRID, flex_starts: Optional[int] = None,
+                   gradient: str = "central", backend: str = "processes", scheduler: Optional[str] = None,
+                   journal: Optional[str] = None, log: Any = None, steps: int = DEFAULT_STEPS) -> Any:
     """The study's table: one row per robot, speed, design and problem (module docstring).
+
+    Each (robot, speed) is one case (:func:`solve_case`): the cases run in parallel on
+    ``workers`` spawned processes (``backend="processes"``; each dies with this process) or
+    on Dask (``backend="dask"``: a ``LocalCluster`` of ``workers`` processes, or the
+    cluster at ``scheduler``).
 
     Parameters
     ----------
@@ -317,9 +495,9 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     seed : int
         Seed of the random robots and of the perturbed starts.
     starts : int
-        Starts per problem (>= 3 for the agreement check).
+        Starts of the rigid problem (>= 3 for the agreement check).
     workers : int
-        Processes (spawned) over robots; 1: in this process.
+        Processes; 1 with the process backend: in this process.
     stride : bool
         Also the least-cost periodic stride per speed and design.
     max_iter : int
@@ -327,7 +505,22 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     base : flexspine.Robot, optional
         The robot drawn around (default BQR3).
     passive_free, passive_grid : bool, sequence of float
-        How the passive spine is solved (``solve_robot``).
+        How the passive spine is solved (:func:`solve_case`).
+    flex_starts : int, optional
+        Starts of each flexible problem, the rigid optimum first (default ``starts``).
+    gradient : "central"
+        The take-off's gradient source (:data:`flexspine.optimize.takeoff.GRADIENTS`).
+    backend : {"processes", "dask"}
+        Where the cases run.
+    scheduler : str, optional
+        A Dask scheduler's address (``tcp://host:8786``; ``backend="dask"`` only).
+    journal : str, optional
+        A JSON-lines file: each finished case is appended, and the cases it holds already
+        (written with the same settings) are not run again.
+    log : file-like, optional
+        One line per finished case (counts, time, remaining time).
+    steps : int
+        RK4 steps per take-off (50 .. 20000; default :data:`flexspine.optimize.takeoff.DEFAULT_STEPS`).
 
     Returns
     -------
@@ -336,7 +529,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     Raises
     ------
     ValueError
-        A speed that is not a Table 5 speed, an unknown design, bad counts.
+        A speed that is not a Table 5 speed, an unknown design, bad counts, an unknown
+        backend, a journal of other settings.
 
     Examples
     --------
@@ -344,6 +538,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     >>> sorted(table["design"])                                           # doctest: +SKIP
     ['actuated', 'rigid']
     """
+    import json
+
     import pandas as pd
 
     speeds = [float(v) for v in speeds]
@@ -355,24 +551,166 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
             raise ValueError(f"designs: {d!r} is not one of {DESIGNS}")
     if not designs or not speeds:
         raise ValueError("speeds and designs must not be empty")
-    for name, value, low in (("workers", workers, 1), ("starts", starts, 1), ("max_iter", max_iter, 1)):
+    for name, value, low in (("workers", workers, 1), ("starts", starts, 1), ("max_iter", max_iter, 1), ("steps", steps, 50),
+                             ("flex_starts", 1 if flex_starts is None else flex_starts, 1)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
-    bots = random_robots(robots, seed=seed, base=base)
-    tasks = [(i, r.to_dict(), r.limits, speeds, designs, starts, seed, bool(stride), max_iter, bool(passive_free),
-              tuple(float(k) for k in passive_grid)) for i, r in enumerate(bots)]
-    rows: List[Dict[str, Any]] = []
-    if workers == 1 or len(tasks) == 1:
-        for t in tasks:
-            rows += _task(t)
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if scheduler is not None and backend != "dask":
+        raise ValueError("scheduler needs backend='dask'")
+    from ..optimize.takeoff import GRADIENTS
 
-        with ProcessPoolExecutor(max_workers=int(workers), mp_context=multiprocessing.get_context("spawn")) as pool:
-            for part in pool.map(_task, tasks):
-                rows += part
+    if gradient not in GRADIENTS:
+        raise ValueError(f"gradient must be one of {GRADIENTS}, got {gradient!r}")
+    bots = random_robots(robots, seed=seed, base=base)
+    options = {"starts": int(starts), "flex_starts": None if flex_starts is None else int(flex_starts),
+               "seed": int(seed), "stride": bool(stride), "max_iter": int(max_iter),
+               "passive_free": bool(passive_free), "passive_grid": tuple(float(k) for k in passive_grid),
+               "gradient": gradient, "steps": int(steps)}
+    settings = {"robots": int(robots), "base": bots[0].to_dict(), "speeds": speeds, "designs": designs,
+                **{k: list(v) if isinstance(v, tuple) else v for k, v in options.items()}}
+    done: Dict[str, List[Dict[str, Any]]] = {}
+    if journal is not None:
+        done, found = read_journal(journal, settings)
+        with open(journal, "a+") as fh:
+            if fh.tell() > 0:
+                fh.seek(fh.tell() - 1)
+                if fh.read(1) != "\n":
+                    fh.write("\n")             # a line torn by a killed run stays apart from the next
+            if not found:
+                fh.write(json.dumps({"settings": settings}) + "\n")
+    tasks = [(i, r.to_dict(), r.limits, s, designs, options) for i, r in enumerate(bots) for s in speeds
+             if _journal_key(i, s) not in done]
+    results: Dict[str, List[Dict[str, Any]]] = dict(done)
+    report = _Log(len(bots) * len(speeds), len(done), log)
+
+    def finish(robot_id: int, speed: float, rows: List[Dict[str, Any]]) -> None:
+        results[_journal_key(robot_id, speed)] = rows
+        if journal is not None:
+            with open(journal, "a") as fh:
+                fh.write(json.dumps({"robot_id": robot_id, "speed": speed, "rows": rows}, default=_jsonable) + "\n")
+        report(robot_id, speed, rows)
+
+    if backend == "dask":
+        _run_dask(tasks, finish, workers, scheduler)
+    elif workers == 1 or len(tasks) <= 1:
+        for t in tasks:
+            finish(*_task(t))
+    else:
+        _run_pool(tasks, finish, workers)
+    rows = [r for i in range(len(bots)) for s in speeds for r in results.get(_journal_key(i, s), [])]
     return pd.DataFrame(rows)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return str(value)
+
+
+def _run_pool(tasks: List[Tuple[Any, ...]], finish: Any, workers: int) -> None:
+    """The cases on spawned processes that die with this one (the sweep's pool initializer); a case
+    whose worker dies is run once more alone, then given its reason."""
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    from ..sweep.runner import _spawn_environ, _worker_init
+
+    ctx = multiprocessing.get_context("spawn")
+    pending = list(tasks)
+    attempts = {id(t): 0 for t in tasks}
+    while pending:
+        suspects = [t for t in pending if attempts[id(t)] > 0]
+        batch, size = (suspects[:1], 1) if suspects else (list(pending), int(workers))
+        with _spawn_environ():
+            pool = ProcessPoolExecutor(max_workers=size, mp_context=ctx, initializer=_worker_init,
+                                       initargs=(os.getpid(),))
+        try:
+            queue, broken = list(batch), False
+            running: Dict[Any, Tuple[Any, ...]] = {}
+            while (queue or running) and not broken:
+                while queue and len(running) < 2 * size:
+                    t = queue.pop(0)
+                    running[pool.submit(_task, t)] = t
+                finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    t = running.pop(fut)
+                    try:
+                        out = fut.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        attempts[id(t)] += 1
+                        continue
+                    finish(*out)
+                    pending.remove(t)
+            if broken:
+                for fut, t in running.items():
+                    fut.cancel()
+                    attempts[id(t)] += 1
+        except BaseException:
+            # interrupted or terminated: no new case starts, and the running ones are not waited
+            # for (their workers die with this process)
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+        for t in list(pending):
+            if attempts[id(t)] >= 2:
+                finish(t[0], t[3], [_failed(t[0], t[3], d, f"worker process died {attempts[id(t)]} times on this case")
+                                    for d in t[4]])
+                pending.remove(t)
+
+
+def _run_dask(tasks: List[Tuple[Any, ...]], finish: Any, workers: int, scheduler: Optional[str]) -> None:
+    """The cases on Dask: a LocalCluster of ``workers`` single-threaded processes, or the cluster at ``scheduler``."""
+    from .._extras import require
+
+    require("distributed", "sweep", user="flexspine compare-spines")
+    import dask
+    from distributed import Client, LocalCluster, as_completed
+    from distributed.scheduler import KilledWorker
+
+    from ..sweep.runner import WORKER_DASK_CONFIG, WORKER_ENV, _spawn_environ
+
+    own: List[Any] = []
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        with dask.config.set(WORKER_DASK_CONFIG), _spawn_environ():
+            cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", env=dict(WORKER_ENV), silence_logs=40)
+        own.append(cluster)
+        client = Client(cluster)
+    own.insert(0, client)
+    try:
+        n = max(1, len(client.scheduler_info().get("workers", {})) or int(workers))
+        queue = list(tasks)
+        futures = as_completed()
+        keys: Dict[Any, Tuple[Any, ...]] = {}
+
+        def submit(t: Tuple[Any, ...]) -> None:
+            fut = client.submit(_task, t, pure=False, key=f"flexspine-case-{t[0]}-{t[3]}-{os.getpid()}-{time.monotonic_ns()}")
+            keys[fut.key] = t
+            futures.add(fut)
+
+        for _ in range(min(2 * n, len(queue))):
+            submit(queue.pop(0))
+        for fut in futures:
+            t = keys.pop(fut.key)
+            try:
+                out = fut.result()
+            except KilledWorker as err:
+                out = (t[0], t[3], [_failed(t[0], t[3], d, f"the Dask worker died on this case: {err}") for d in t[4]])
+            finish(*out)
+            fut.release()
+            if queue:
+                submit(queue.pop(0))
+    finally:
+        for obj in own:
+            obj.close()
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -769,6 +1107,16 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--passive-grid", type=_floats, default=list(PASSIVE_GRID),
                    help="fixed k_s [N m/rad] at which the passive spine is also solved (comma list; default 1000,10000)")
     p.add_argument("--no-passive-free", action="store_true", help="do not solve the passive spine with k_s free")
+    p.add_argument("--flex-starts", type=int, default=None,
+                   help="starts of each flexible problem, the rigid optimum first (default --starts)")
+    p.add_argument("--backend", choices=BACKENDS, default="processes",
+                   help="processes (default; --workers spawned processes) or dask (a LocalCluster of --workers, "
+                        "or --scheduler)")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None, help="Dask scheduler, tcp://host:8786")
+    p.add_argument("--journal", metavar="FILE", default=None,
+                   help="append each finished case to FILE (JSON lines) and skip the cases it holds")
+    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"RK4 steps per take-off (default {DEFAULT_STEPS})")
+    p.add_argument("--quiet", action="store_true", help="no line per finished case on stderr")
     p.add_argument("--dpi", type=int, default=120, help="figure resolution")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (replaced whole or not at all)")
     p.set_defaults(func=run)
@@ -796,7 +1144,13 @@ def run(args: argparse.Namespace) -> List[str]:
     >>> run(args)                                                     # doctest: +SKIP
     ['results.csv', 'results.parquet', 'differences.csv', 'takeoff_flight_distance.png', 'summary.md']
     """
+    import sys
+
     table = compare_spines(args.speeds, args.designs, robots=args.robots, seed=args.seed, starts=args.starts,
                            workers=args.workers, stride=args.stride, max_iter=args.max_iter,
-                           passive_free=not args.no_passive_free, passive_grid=args.passive_grid)
+                           passive_free=not args.no_passive_free, passive_grid=args.passive_grid,
+                           flex_starts=getattr(args, "flex_starts", None),
+                           backend=getattr(args, "backend", "processes"), scheduler=getattr(args, "scheduler", None),
+                           journal=getattr(args, "journal", None), steps=getattr(args, "steps", DEFAULT_STEPS),
+                           log=None if getattr(args, "quiet", False) else sys.stderr)
     return write_outputs(table, args.out, seed=args.seed, dpi=args.dpi)
