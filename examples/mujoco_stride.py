@@ -184,6 +184,8 @@ SERVO_WINDOW = 40.0
 IMPACT_TIMECONST = 2.5e-7
 #: Time after a touch-down at which the state is compared with flexspine's post-impact state [s].
 PROBE = 2e-3
+#: How long a MuJoCo flight may outlast flexspine's before the run stops without a touch-down [s].
+FLIGHT_OVERRUN = 0.05
 #: Solver settings of the impact runs (MuJoCo's Newton solver, converged far below the step's error).
 SOLVER_TOLERANCE = 1e-12
 
@@ -513,8 +515,9 @@ def _phase_errors(sim: StrideSim, ph: Any, t0: float, *, held: Sequence[int], x_
             break
         if arriving is None and k >= len(tr):
             break
+        if k >= len(tr) and local > tr[-1] + FLIGHT_OVERRUN:    # no touch-down: the caller says so
+            break
     return {"q_error": q_err[:n_cmp], "qd_error": qd_err[:n_cmp], "t": tr[:n_cmp], "touchdown": touchdown}
-
 
 
 def following_stride(robot: Any, orbit: Any) -> Any:
@@ -627,7 +630,8 @@ def resimulate_stride(robot: Any, record: Any, following: Any, *, timestep: floa
 
     def touchdown(pair: str, res: Dict[str, Any]) -> float:
         if res["touchdown"] is None:
-            raise RuntimeError(f"MuJoCo's {pair} toes did not reach the ground")
+            raise RuntimeError(f"MuJoCo's {pair} toes did not reach the ground within {FLIGHT_OVERRUN:g} s of "
+                               f"flexspine's touch-down")
         i = imp[pair]
         touch[pair] = {"dt": float(res["touchdown"] - i.t), "q": float(np.max(np.abs(sim.q - i.q))),
                        "qd": float(np.max(np.abs(sim.qd - i.qd_minus)))}
