@@ -152,3 +152,54 @@ def test_section_with_a_given_guess_finds_the_passive_bound():
     assert 10.0 < passive["phi_s0_deg"] < 20.0
     assert passive["spring_energy"] > 0.0
     assert "outside the paper's range" in lines[1] and "actuated spine: periodic" in lines[1]
+
+
+def test_warm_steps_from_the_previous_jacobian_give_the_same_rows(rigid_rows, monkeypatch):
+    """A warm step Broyden-updates the previous orbit's square-problem Jacobian instead of differencing
+    the map: the same statuses and the same orbits (to 1e-6: the warm search's first Jacobian is the
+    previous orbit's central one instead of forward differences, so it lands on the manifold of orbits
+    that nearby), each periodic to 1e-9, in fewer map evaluations."""
+    from flexspine.stride import map as stride_map_module
+
+    count = [0]
+    plain = stride_map_module.StrideMap.__call__
+
+    def counted(self, *args, **kw):
+        count[0] += 1
+        return plain(self, *args, **kw)
+
+    monkeypatch.setattr(stride_map_module.StrideMap, "__call__", counted)
+    fresh = stride_family(ROBOT, [3.5, 3.52, 3.54], spine="rigid", reuse_jacobian=False)
+    differenced = count[0]
+    count[0] = 0
+    reused = stride_family(ROBOT, [3.5, 3.52, 3.54], spine="rigid")
+    assert [r["status"] for r in reused] == [r["status"] for r in fresh] == ["ok"] * 3
+    for a, b in zip(reused, fresh):
+        assert a["warm_start"] == b["warm_start"]
+        assert a["residual"] < 1e-9 and b["residual"] < 1e-9
+        for c in ("phi_B", "stride_time", "stride_length", "cost_of_transport", "friction_demand"):
+            assert a[c] == pytest.approx(b[c], abs=1e-6), c
+        assert a["spectral_radius"] == pytest.approx(b["spectral_radius"], rel=1e-6)
+    assert reused[0]["phi_B"] == fresh[0]["phi_B"] == rigid_rows[0]["phi_B"]   # the cold point: the same solve
+    assert count[0] < differenced - 80                              # two warm steps' Jacobians saved
+    with pytest.raises(ValueError, match="reuse_jacobian must be"):
+        stride_family(ROBOT, [3.5], spine="rigid", reuse_jacobian="yes")
+
+
+def test_arclength_line_holds_the_section_pitch(rigid_rows):
+    """continuation='arclength': the branch of the square problem in the speed with the section pitch
+    held at the first orbit's, corrected at each grid speed."""
+    rows = stride_family(ROBOT, [3.5, 3.52, 3.54], spine="rigid", continuation="arclength")
+    assert [r["speed"] for r in rows] == [3.5, 3.52, 3.54]
+    assert all(r["status"] == "ok" for r in rows), [r["reason"] for r in rows]
+    assert [r["warm_start"] for r in rows] == [False, True, True] and all(r["sheet"] == 0 for r in rows)
+    for r in rows:
+        assert r["residual"] < 1e-9 and abs(r["average_speed"] - r["speed"]) < 1e-9
+        assert r["phi_B"] == pytest.approx(rows[0]["phi_B"], abs=1e-9)
+    for c in ("phi_B", "stride_time", "cost_of_transport"):                 # the same cold start as natural
+        assert rows[0][c] == rigid_rows[0][c]
+    assert rows[1]["stride_time"] != rows[0]["stride_time"]
+    with pytest.raises(ValueError, match="continuation must be one of"):
+        stride_family(ROBOT, [3.5], spine="rigid", continuation="pseudo")
+    with pytest.raises(ValueError, match="continuation='arclength' follows the rigid and passive"):
+        stride_family(ROBOT, [3.5], spine="actuated", continuation="arclength")
