@@ -375,7 +375,9 @@ def _arclength(rmap: Any, orbit: PeriodicOrbit, k_par: int, window: Tuple[float,
             return np.vstack([base_jacobian(x, r[:-1]), _t[None, :]])
 
         try:
-            describe = lambda x: dict(zip(("z", "p"), shooting.split(x)))      # noqa: E731
+            def describe(x: np.ndarray) -> Dict[str, Any]:
+                return dict(zip(("z", "p"), shooting.split(x)))
+
             if broyden:     # from the last orbit's Jacobian bordered by the new tangent; evaluated at the root
                 y_new, r_new, _, it = _lm_solve(residual, jac, predicted, tol, iters, describe, broyden=True,
                                                 initial=np.vstack([J_base, tan[None, :]]))

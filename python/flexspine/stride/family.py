@@ -410,7 +410,7 @@ def _arclength_line(base: Any, spine: str, speeds: Sequence[float], k_s: float, 
                 orbit, row["solve_time"] = first, time.perf_counter() - t0
             else:
                 near = family.orbits[i if w < 0.5 else i + 1]   # type: ignore[union-attr]
-                opts = dict(wanted, equations={"average_speed": v, "section_pitch": wmap.pitch})
+                opts: Dict[str, Any] = dict(wanted, equations={"average_speed": v, "section_pitch": wmap.pitch})
                 if reuse and near.shooting_jacobian is not None:
                     opts["initial_jacobian"] = near.shooting_jacobian
                 try:
