@@ -41,7 +41,7 @@ from .record import ACTUATORS, EnergyBook, ImpactRecord, PhaseRecord, StanceReco
 from .state import SectionState, StrideParams
 
 __all__ = ["stride_map", "StrideMap", "SPINE_MODES", "FLIGHT_CAP", "BELOW_GROUND_TOL", "DT_RANGE", "SWING_LAWS",
-           "RETRACTION_RANGE", "CLEARANCE_RANGE", "LIFT_MIN_TIME"]
+           "RETRACTION_RANGE", "CLEARANCE_RANGE", "LIFT_MIN_TIME", "MOTOR_MARGIN_RANGE"]
 
 #: Spine modes given by name (an actuated spine is given by its law, a JointTrajectory on phi_S).
 SPINE_MODES = ("passive", "rigid")
@@ -63,6 +63,9 @@ RETRACTION_RANGE = (0.0, 2.0)
 CLEARANCE_RANGE = (1e-4, 0.1)
 #: Shortest knee-tuck time of a lift piece [s] (a clearance never asks for less).
 LIFT_MIN_TIME = 0.005
+#: Accepted range of the motor margin m of the motor-aware swing (the share of a motor's
+#: no-load speed and peak torque a swing path may use).
+MOTOR_MARGIN_RANGE = (0.1, 1.0)
 
 #: Knots closer than this [s] to a run's boundary are merged with it.
 _KNOT_MERGE = 1e-9
@@ -160,10 +163,13 @@ class _Lift(_Path):
 
     def __init__(self, pair: str, t0: float, q: np.ndarray, qd: np.ndarray, target: Tuple[float, float], s: float,
                  fold: float, share: float = 1.0, clearance: Optional[float] = None,
-                 legs: Tuple[float, float] = (1.0, 1.0)):
+                 legs: Tuple[float, float] = (1.0, 1.0), motor: Optional["_SwingMotors"] = None):
         self.pair = pair
         dofs = _PAIR_JOINTS[pair]
         s = float(s)
+        if motor is not None:
+            self._motored(pair, t0, q, qd, target, s, fold, clearance, legs, motor)
+            return
         if clearance is not None:
             self._cleared(pair, t0, q, qd, target, s, fold, share, clearance, legs)
             return
@@ -205,6 +211,40 @@ class _Lift(_Path):
             tables.append(([0.0, tau_h, s], [ah, hold, th], [wh, 0.0, 0.0]))
             tables.append(([0.0, tau_k, s], [ak, tuck, tuck], [wk, 0.0, 0.0]))
         self.tuck_time = max(tb[0][1] for tb in tables)
+        self._join(dofs, t0, tables)
+
+    def _motored(self, pair: str, t0: float, q: np.ndarray, qd: np.ndarray, target: Tuple[float, float], s: float,
+                 fold: float, clearance: Optional[float], legs: Tuple[float, float], motor: "_SwingMotors") -> None:
+        """The motor-aware lift piece (docs/stride.md, "The motor-aware swing"): each joint
+        first brakes to rest at a constant deceleration no larger than the motor's share
+        allows (a joint already moving toward its end angle is not braked), then a rest-to-rest
+        cubic takes it to its end angle (the knee's tuck, the hip's touch-down angle) no faster
+        than ``m`` times the no-load speed and with its acceleration inside the same bound."""
+        dofs = _PAIR_JOINTS[pair]
+        l1, l2 = legs
+        tables = []
+        for leg in range(2):
+            jh, jk = dofs[2 * leg], dofs[2 * leg + 1]
+            ah, wh, ak, wk = float(q[jh]), float(qd[jh]), float(q[jk]), float(qd[jk])
+            tuck = float(target[1]) + float(fold) * (1.0 if math.sin(ak) >= 0.0 else -1.0)
+            alpha_h, alpha_k = motor.accelerations(ak)
+            # the knee brakes in the shortest time its motor allows, or gentler when the clearance lets it
+            # (a constant deceleration from w over tau overshoots by |w| tau / 2: at most the clearance's delta)
+            brake_k = abs(wk) / alpha_k
+            if clearance is not None and wk * (tuck - ak) < 0.0:
+                eps = clearance * math.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * math.cos(ak)) / \
+                    max(l1 * l2 * abs(math.sin(ak)), 1e-9)
+                brake_k = max(brake_k, 2.0 * eps / max(abs(wk), 1e-12))
+            knee = _brake_then_move(ak, wk, tuck, brake_k, motor.knee_speed, alpha_k)
+            th = float(target[0])
+            tables.append(_brake_then_move(ah, wh, th, abs(wh) / alpha_h, motor.hip_speed, alpha_h, s))
+            tables.append(knee)
+        self.tuck_time = max(tb[0][-1] for tb in tables[1::2])
+        self._join(dofs, t0, tables)
+
+    def _join(self, dofs: Tuple[int, ...], t0: float, tables: List[Any]) -> None:
+        """One path of the pair through the union of its joints' knots (each joint's own cubics re-sampled
+        there exactly); ``tables`` in ``dofs`` order."""
         knots = sorted({float(v) for tb in tables for v in tb[0]})
         merged: List[float] = []
         for v in knots:
@@ -213,10 +253,77 @@ class _Lift(_Path):
         y, yd = [], []
         for tk, yk, ydk in tables:
             tt, yy, dd = np.array(tk), np.array(yk), np.array(ydk)
-            vals = [_hermite(tt, yy, dd, v) for v in merged]
+            # after a table's last knot the joint is held there (its last rate is 0)
+            vals = [_hermite(tt, yy, dd, v) if v <= tt[-1] + _KNOT_MERGE else (float(yy[-1]), 0.0) for v in merged]
             y.append(tuple(val for val, _ in vals))
             yd.append(tuple(rate for _, rate in vals))
         _Path.__init__(self, dofs, [float(t0) + v for v in merged], y, yd)
+
+
+class _SwingMotors:
+    """The bounds of the motor-aware swing (docs/stride.md, "The motor-aware swing"): a share
+    ``m`` of each leg motor's no-load speed and of the acceleration its peak torque gives the
+    swinging segments, estimated on the leg alone (a fixed hip):
+
+        alpha_k = m min(tau_peak,k / I_k, tau_peak,h / (2 C_hk)),   alpha_h = m tau_peak,h / (2 I_h)
+
+    with I_k = J2 + m2 c2^2 the shank about the knee, I_h = J1 + m1 c1^2 + J2 + m2 (l1^2 + c2^2
+    + 2 l1 c2 cos a_k) the leg about the hip and C_hk = J2 + m2 (c2^2 + l1 c2 |cos a_k|) their
+    coupling (the knee's braking torque reacts on the hip, which keeps half of its peak for
+    its own joint). The map's limit flags check the torques the stride then really asks."""
+
+    def __init__(self, robot: Any, margin: float):
+        lim = getattr(robot, "limits", None)
+        if lim is None or lim["a_hFL"].motor is None or lim["a_kFL"].motor is None:
+            raise ValueError("motor_margin needs the robot's leg motors (its limits), and this robot has none")
+        hip, knee = lim["a_hFL"].motor, lim["a_kFL"].motor
+        self.margin = float(margin)
+        self.hip_speed = self.margin * float(hip.no_load_speed)
+        self.knee_speed = self.margin * float(knee.no_load_speed)
+        self._tau = (float(hip.peak_torque), float(knee.peak_torque))
+        d = robot.to_dict()
+        self._m = (float(d["m1"]), float(d["m2"]), float(d["c1"]), float(d["c2"]), float(d["J1"]), float(d["J2"]),
+                   float(d["l1"]))
+
+    def accelerations(self, a_k: float) -> Tuple[float, float]:
+        """(alpha_h, alpha_k) [rad/s^2] with the knee at ``a_k``."""
+        m1, m2, c1, c2, J1, J2, l1 = self._m
+        Ik = J2 + m2 * c2 * c2
+        Ih = J1 + m1 * c1 * c1 + J2 + m2 * (l1 * l1 + c2 * c2 + 2.0 * l1 * c2 * math.cos(a_k))
+        C = J2 + m2 * (c2 * c2 + l1 * c2 * abs(math.cos(a_k)))
+        th, tk = self._tau
+        return self.margin * th / (2.0 * Ih), self.margin * min(tk / Ik, th / (2.0 * C))
+
+
+def _brake_then_move(a: float, w: float, end: float, brake: float, speed: float, alpha: float,
+                     at_least: float = 0.0) -> Tuple[List[float], List[float], List[float]]:
+    """A joint's table (times from the lift-off, angles, rates) of the motor-aware lift piece.
+
+    Moving away from ``end`` (or faster toward it than ``speed``), the joint first brakes at a
+    constant deceleration to rest over ``brake`` seconds (the cubic from (a, w) to
+    (a + w brake / 2, 0) is that parabola); then a rest-to-rest cubic to ``end`` over
+    ``tau = max(1.5 |D| / speed, sqrt(6 |D| / alpha))`` (its largest rate 1.5 |D| / tau, its
+    largest acceleration 6 |D| / tau^2), ending no earlier than ``at_least``. Moving toward
+    ``end`` slower than ``speed``, one cubic from (a, w) to (end, 0) whose largest rate and
+    starting acceleration keep inside the bounds (its time grown by 5 % until they do)."""
+    toward = w * (end - a) > 0.0
+    if toward and abs(w) <= speed:
+        tau = max(1.5 * abs(end - a) / speed, 1e-3)
+        x = np.linspace(0.0, 1.0, 65)
+        for _ in range(200):
+            rate = (6 * x * x - 6 * x) * (a - end) / tau + (3 * x * x - 4 * x + 1) * w
+            acc0 = abs(6.0 * (end - a) / tau ** 2 - 4.0 * w / tau)
+            if np.max(np.abs(rate)) <= speed and acc0 <= alpha:
+                break
+            tau *= 1.05
+        tau = max(tau, at_least)
+        return [0.0, tau], [a, end], [w, 0.0]
+    brake = max(float(brake), 1e-4)
+    rest = a + 0.5 * w * brake
+    D = abs(end - rest)
+    tau = max(1.5 * D / speed, math.sqrt(6.0 * D / alpha), 1e-3)
+    t_end = max(brake + tau, at_least)
+    return [0.0, brake, t_end], [a, rest, end], [w, 0.0, 0.0]
 
 
 def _overshoot(u: float) -> float:
@@ -273,7 +380,7 @@ class _Reach(_Path):
 
 
 def _retraction_rate(robot: Any, pair: str, q: np.ndarray, qd: np.ndarray, target: Tuple[float, float],
-                     impulse_x: float, kappa: float) -> float:
+                     impulse_x: float, kappa: float, limit: Optional[float] = None) -> float:
     """The hip rate at the end of a reach piece (the ``"retract"`` law, docs/stride.md):
     the leg at its touch-down angles, turning about its hip at the absolute rate
     ``w = kappa v_x / r_y`` (``r`` the toe from the hip at the trunk pitch of the reach's
@@ -281,7 +388,8 @@ def _retraction_rate(robot: Any, pair: str, q: np.ndarray, qd: np.ndarray, targe
     horizontal velocity at the reach's start plus ``impulse_x / m_tot``, the planned horizontal
     impulse of the stance in between. The hip rate is ``w`` less the trunk segment's pitch rate
     predicted at the touch-down, ``-omega_0``: a bound's pitch rate reverses between consecutive
-    touch-downs (nose up at the back one, nose down at the front one)."""
+    touch-downs (nose up at the back one, nose down at the front one). With ``limit`` (the
+    motor-aware swing) the rate is clipped to +-limit."""
     if kappa == 0.0:
         return 0.0
     v = float(np.asarray(robot.com_velocity(q, qd))[0]) + impulse_x / float(robot.total_mass)
@@ -294,7 +402,8 @@ def _retraction_rate(robot: Any, pair: str, q: np.ndarray, qd: np.ndarray, targe
     if ry > -1e-3:
         raise InfeasibleStep(f"the {pair} leg's touch-down angles do not put the toe below the hip "
                              f"(toe {ry:.4g} m from the hip vertically): no retraction can be planned")
-    return kappa * v / ry + rate
+    out = kappa * v / ry + rate
+    return out if limit is None else max(-limit, min(limit, out))
 
 
 class _Spine:
@@ -678,6 +787,26 @@ def _check_clearance(clearance: Any) -> Optional[float]:
     return float(clearance)
 
 
+def _check_motor_margin(margin: Any) -> Optional[float]:
+    if margin is None:
+        return None
+    if isinstance(margin, bool) or not isinstance(margin, (int, float, np.floating, np.integer)) \
+            or not MOTOR_MARGIN_RANGE[0] <= float(margin) <= MOTOR_MARGIN_RANGE[1]:
+        raise ValueError(f"motor_margin must be None or a number in [{MOTOR_MARGIN_RANGE[0]:g}, "
+                         f"{MOTOR_MARGIN_RANGE[1]:g}] (the share of the motors' no-load speed and peak torque a "
+                         f"swing may use), got {margin!r}")
+    return float(margin)
+
+
+def _swing_motors(robot: Any, margin: Any, swing: str) -> Optional[_SwingMotors]:
+    margin = _check_motor_margin(margin)
+    if margin is None:
+        return None
+    if swing != "retract":
+        raise ValueError(f"motor_margin is an option of swing='retract' only, got swing={swing!r}")
+    return _SwingMotors(robot, margin)
+
+
 def _check_swing(swing: Any, retraction: Any) -> Tuple[str, float]:
     if not isinstance(swing, str) or swing not in SWING_LAWS:
         raise ValueError(f"swing must be one of {SWING_LAWS}, got {swing!r}")
@@ -739,7 +868,8 @@ def _as_params(p: Any) -> StrideParams:
 def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force_shape: str = "proportional",
                dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
                half_wave: bool = False, lift: float = 1.0,
-               clearance: Optional[float] = None) -> Tuple[SectionState, StrideRecord]:
+               clearance: Optional[float] = None,
+               motor_margin: Optional[float] = None) -> Tuple[SectionState, StrideRecord]:
     """One stride from the section state ``z``: the next section state and the record.
 
     Parameters
@@ -787,6 +917,13 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
         lengthens the leg by ``clearance`` [m], and the hips first come to rest so that their
         rotation lowers the toe by at most ``clearance`` (in :data:`CLEARANCE_RANGE`;
         docs/stride.md, "Lift-off clearance"). None: the tuck time is ``lift`` times the swing time.
+    motor_margin : float or None, default None
+        The motor-aware swing (``swing="retract"`` only, opt-in; in :data:`MOTOR_MARGIN_RANGE`):
+        a lift piece brakes each joint to rest no faster than this share of its motor's peak
+        torque allows and then moves it at most at this share of the no-load speed; the
+        reach's retraction rate is clipped to the same share of the hip's no-load speed
+        (docs/stride.md, "The motor-aware swing"). Needs the robot's leg motors. With a
+        ``clearance`` the knee brakes no faster than the clearance asks.
 
     Returns
     -------
@@ -820,13 +957,15 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     True
     """
     return _stride_map(robot, z, params, spine=spine, force_shape=force_shape, dt=dt, swing=swing,
-                       retraction=retraction, half_wave=half_wave, lift=lift, clearance=clearance)
+                       retraction=retraction, half_wave=half_wave, lift=lift, clearance=clearance,
+                       motor_margin=motor_margin)
 
 
 def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", force_shape: str = "proportional",
                 dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
                 half_wave: bool = False, lift: float = 1.0, book: bool = True,
-                clearance: Optional[float] = None) -> Tuple[SectionState, StrideRecord]:
+                clearance: Optional[float] = None,
+                motor_margin: Optional[float] = None) -> Tuple[SectionState, StrideRecord]:
     """:func:`stride_map`; without ``book`` the energy book's work terms, the peak torques,
     the motor usage and the limit flags are left out (nan, no flags): the cheaper
     evaluation the periodic solves iterate on (their orbit is re-evaluated with the book)."""
@@ -836,6 +975,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     clearance = _check_clearance(clearance)
     if clearance is not None and swing != "retract":
         raise ValueError(f"clearance is an option of swing='retract' only, got swing={swing!r}")
+    motor = _swing_motors(robot, motor_margin, swing)
     legs = (float(robot.l1), float(robot.l2))
     z = _as_state(z)
     p = _as_params(params)
@@ -858,13 +998,14 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
             (back_td, p.back_swing_time, p.back_swing_fold)
         if not retract:
             return _Piece(pair, t0, q, qd, td, s, fold)
-        return _Lift(pair, t0, q, qd, td, s, fold, lift, clearance, legs)
+        return _Lift(pair, t0, q, qd, td, s, fold, lift, clearance, legs, motor)
 
     def reach(pair: str, t0: float, q: np.ndarray, qd: np.ndarray, impulse_x: float) -> _Path:
         td, s = (front_td, p.front_swing_time) if pair == "front" else (back_td, p.back_swing_time)
         if not retract:
             return _Piece(pair, t0, q, qd, td, s)
-        return _Reach(pair, t0, q, qd, td, s, _retraction_rate(robot, pair, q, qd, td, impulse_x, kappa))
+        limit = None if motor is None else motor.hip_speed
+        return _Reach(pair, t0, q, qd, td, s, _retraction_rate(robot, pair, q, qd, td, impulse_x, kappa, limit))
 
     # 1. back stance
     if not isinstance(half_wave, (bool, np.bool_)):
@@ -1009,6 +1150,8 @@ class StrideMap:
         As in :func:`stride_map`.
     clearance : float or None, default None
         As in :func:`stride_map` [m].
+    motor_margin : float or None, default None
+        As in :func:`stride_map`.
 
     Attributes
     ----------
@@ -1040,7 +1183,7 @@ class StrideMap:
 
     def __init__(self, robot: Any, *, spine: Any = "passive", force_shape: str = "proportional", dt: float = 5e-4,
                  swing: str = "hermite", retraction: float = 1.0, half_wave: bool = False, lift: float = 1.0,
-                 clearance: Optional[float] = None):
+                 clearance: Optional[float] = None, motor_margin: Optional[float] = None):
         self.spine, self.force_shape, self.dt = _check_options(robot, spine, force_shape, dt)
         self.swing, self.retraction = _check_swing(swing, retraction)
         if not isinstance(half_wave, (bool, np.bool_)):
@@ -1050,6 +1193,8 @@ class StrideMap:
         self.clearance = _check_clearance(clearance)
         if self.clearance is not None and self.swing != "retract":
             raise ValueError(f"clearance is an option of swing='retract' only, got swing={self.swing!r}")
+        _swing_motors(robot, motor_margin, self.swing)
+        self.motor_margin = _check_motor_margin(motor_margin)
         #: Whether each evaluation computes the energy book and the limit flags (``last_record``);
         #: the periodic solves set it to False while they iterate (about a third cheaper).
         self.book = True
@@ -1119,7 +1264,7 @@ class StrideMap:
         z_next, rec = _stride_map(self.robot, self.state(z), StrideParams.from_vector(p), book=self.book,
                                  spine=self.spine, force_shape=self.force_shape, dt=self.dt, swing=self.swing,
                                  retraction=self.retraction, half_wave=self.half_wave, lift=self.lift,
-                                 clearance=self.clearance)
+                                 clearance=self.clearance, motor_margin=self.motor_margin)
         self.last_record = rec
         return self.vector(z_next)
 

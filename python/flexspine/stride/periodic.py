@@ -149,6 +149,8 @@ class PeriodicStride:
         The actuated spine's harmonic law on phi_S (``spine == "actuated"``), else None.
     clearance : float or None
         The retract law's lift-off clearance [m] (``stride_map``'s ``clearance``), or None.
+    motor_margin : float or None
+        The motor-aware swing's share of the motors (``stride_map``'s ``motor_margin``), or None.
     """
 
     state: SectionState
@@ -185,6 +187,7 @@ class PeriodicStride:
     lift: float = 1.0
     spine_law: Any = None
     clearance: Optional[float] = None
+    motor_margin: Optional[float] = None
 
     @property
     def phi_s0(self) -> float:
@@ -198,6 +201,8 @@ class PeriodicStride:
                    retraction=self.retraction, half_wave=self.half_wave, lift=self.lift)
         if self.clearance is not None:
             out["clearance"] = self.clearance
+        if self.motor_margin is not None:
+            out["motor_margin"] = self.motor_margin
         return out
 
     def __repr__(self) -> str:
@@ -648,7 +653,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                          swing: str = "retract", retraction: float = 1.0, half_wave: bool = True,
                          search_free: Optional[Sequence[str]] = None, update: str = "broyden",
                          lift: float = 1.0, clearance: Optional[float] = None,
-                         initial_jacobian: Any = None) -> PeriodicStride:
+                         initial_jacobian: Any = None, motor_margin: Optional[float] = None) -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -726,6 +731,12 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         The retract law's lift-off clearance [m] (``stride_map``'s ``clearance``, opt-in):
         the knee tucks fast enough that the lifting leg lengthens by at most this much after
         its lift-off. Needed for the bounds above 4.2 m/s (docs/stride.md).
+    motor_margin : float or None, default None
+        The motor-aware swing (``stride_map``'s ``motor_margin``, opt-in): the lift pieces
+        brake and move the swinging joints inside this share of the motors' peak torque and
+        no-load speed, the retraction rate inside this share of the hip's no-load speed
+        (docs/stride.md, "The motor-aware swing"). Not with ``jacobian="exact"`` (the
+        replay differentiates the lift pieces of ``clearance=None``).
     initial_jacobian : array_like, optional
         ``method="minimum_norm"`` only: the square problem's Jacobian (eq. 7: rows the section
         fields then ``equations`` in order, columns the fields then ``free``) at or near the
@@ -821,7 +832,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
             raise ValueError("search_free: 'frequency' is not used with half_wave=True")
     map_spine = law if law is not None else mode
     inner = StrideMap(robot, spine=map_spine, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
-                      lift=lift, clearance=clearance)
+                      lift=lift, clearance=clearance, motor_margin=motor_margin)
+    if jmethod == "exact" and (inner.clearance is not None or inner.motor_margin is not None):
+        raise ValueError("jacobian='exact' differentiates the lift piece without clearance or motor_margin; use "
+                         "jacobian='central' with them")
     inner.book = False      # the solves iterate without the energy book; the orbit is re-evaluated with it
     rmap = _RecordingMap(inner) if jmethod == "central" else _ExactMap(inner, step)
     if isinstance(rmap, _ExactMap):
@@ -895,7 +909,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         orbit = _solve(rmap, zv, pv, names, extra, tolerance, max_iter, step, homotopy_steps, what, jmethod)
     z_star, p_star = inner.state(orbit.z), StrideParams.from_vector(orbit.p)
     z1, rec = stride_map(robot, z_star, p_star, spine=map_spine, dt=dt, swing=swing, retraction=retraction,
-                         half_wave=bool(half_wave), lift=inner.lift, clearance=inner.clearance)
+                         half_wave=bool(half_wave), lift=inner.lift, clearance=inner.clearance,
+                         motor_margin=inner.motor_margin)
     r = np.concatenate([inner.vector(z1) - orbit.z, extra(orbit.z, orbit.p)])
     residual = float(np.linalg.norm(r))
     if not residual <= tolerance:     # the solve's own check, repeated on the returned stride
@@ -916,4 +931,5 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                           spring_peak=float(max(spring)) if spring else 0.0, record=rec, flags=rec.flags,
                           returns=returns, orbit=orbit, fd_step=step, dt=float(dt), swing=swing,
                           retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method,
-                          lift=inner.lift, spine_law=law, clearance=inner.clearance)
+                          lift=inner.lift, spine_law=law, clearance=inner.clearance,
+                          motor_margin=inner.motor_margin)

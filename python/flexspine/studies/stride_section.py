@@ -7,18 +7,49 @@ experiment) with the spring's energy given for free. In a periodic stride
 passive spine with eq. 21's k_s, and of the actuated spine, and reports the phi_s0 each
 arrives at beside the paper's range, or why no periodic stride was found
 (docs/stride-families.md).
+
+Below :data:`FAST_SPEED` the bounds are the family's (the default swing law). From it on
+(Table 5's 5.2 and 7 m/s) the default lift piece finds none (its front toe re-touches the
+ground), and the section solves as docs/stride.md does: the rigid bound with the lift-off
+clearance (:data:`CLEARANCE_OPTIONS`) from the gait-law designed guess at the first such speed
+and by continuation in speed after it, then the motor-aware swing (:data:`MOTOR_OPTIONS`)
+from that orbit; the passive and actuated spines start from the rigid orbit. A periodic
+stride beyond the robot's limits (a motor's envelope, a joint range, the toes' mu) is not a
+stride the robot can run as computed: its row is ``"infeasible"`` with the limit that binds
+as the reason (:func:`flexspine.stride.motors.binding_limit`), its numbers kept beside it.
 """
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Sequence, Tuple
+import math
+import time
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
-from ..stride.family import stride_family
+from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
+from ..stride.family import FAMILY_COLUMNS, actuated_stride, k_s_law, stride_family
+from ..stride.motors import binding_limit
+from ..stride.periodic import DEFAULT_FREE, design_guess, find_periodic_stride
 
-__all__ = ["stride_section", "PAPER_PHI_S0_RANGE_DEG"]
+__all__ = ["stride_section", "PAPER_PHI_S0_RANGE_DEG", "FAST_SPEED", "CLEARANCE_OPTIONS", "MOTOR_OPTIONS"]
 
 #: The start spine angles of the paper's experiment [deg] (Table 5 x these, docs/model.md 6).
 PAPER_PHI_S0_RANGE_DEG = (-55.0, -5.0)
+#: From this speed [m/s] on the section solves with the lift-off clearance and the motor-aware swing.
+FAST_SPEED = 4.2
+#: The options that find the rigid bounds from FAST_SPEED on (docs/stride.md, "Lift-off clearance").
+CLEARANCE_OPTIONS: Dict[str, Any] = {"lift": 0.5, "clearance": 0.002}
+#: The motor-aware swing, solved from the clearance orbit (docs/stride.md, "The motor-aware swing").
+MOTOR_OPTIONS: Dict[str, Any] = {"lift": 0.5, "motor_margin": 0.9}
+#: Iterations of the first solve from the gait-law designed guess, and of a continuation step.
+FAST_MAX_ITER = 40
+STEP_MAX_ITER = 12
+#: Iterations of the passive spine's search from the rigid orbit at a fast speed (docs/stride.md has the
+#: longer attempts: none reaches a passive orbit at 5.2 or 7 m/s; the section keeps its time short).
+PASSIVE_MAX_ITER = 4
+#: Largest speed step [m/s] of the rigid continuation between the fast speeds.
+MAX_SPEED_STEP = 0.5
+
+_ERRORS = (PeriodicOrbitError, InfeasibleStep, ValueError)
 
 
 def _short(reason: str, n: int = 200) -> str:
@@ -27,6 +58,115 @@ def _short(reason: str, n: int = 200) -> str:
     if "failed: " in reason:
         reason = reason.rsplit("failed: ", 1)[1]
     return reason if len(reason) <= n else reason[: n - 3] + "..."
+
+
+def _with(options: Dict[str, Any], **more: Any) -> Dict[str, Any]:
+    out: Dict[str, Any] = dict(options)
+    out.update(more)
+    return out
+
+
+def _row(spine: str, speed: float, k_s: float, factor: float) -> Dict[str, Any]:
+    row: Dict[str, Any] = {c: math.nan for c in FAMILY_COLUMNS}
+    row.update(spine=spine, speed=float(speed), k_s=float(k_s), k_s_factor=float(factor), status="infeasible",
+               reason="", warm_start=False, stable=False, flags="")
+    return row
+
+
+def _fill(row: Dict[str, Any], orbit: Any, robot: Any) -> None:
+    """A family row's values from a periodic stride (status "ok" until its limits are looked at)."""
+    stances = orbit.record.stances
+    peak = max(float(st.peak_normal_force) for st in stances)
+    row.update(status="ok", reason="", average_speed=orbit.average_speed, stride_length=orbit.stride_length,
+               stride_time=orbit.stride_time, residual=orbit.residual, cost_of_transport=orbit.cost_of_transport,
+               spectral_radius=orbit.spectral_radius, stable=bool(orbit.stable), phi_s0=orbit.phi_s0,
+               phi_s0_deg=math.degrees(orbit.phi_s0), phi_B=float(orbit.state.phi_B),
+               spring_energy=orbit.spring_energy, spring_peak=orbit.spring_peak, flags="; ".join(orbit.flags),
+               peak_ground_force=peak, peak_ground_force_weights=peak / (float(robot.total_mass) * float(robot.g)),
+               friction_demand=max(float(st.friction.mu) for st in stances))
+    if orbit.flags:
+        limit = binding_limit(robot, orbit.record) or orbit.flags[0]
+        row.update(status="infeasible", reason=f"periodic, but beyond the robot's limits: {limit}")
+
+
+def _continued(robot: Any, v0: float, orbit: Any, v1: float, options: Dict[str, Any], depth: int = 0) -> Any:
+    """The rigid clearance orbit at v0 continued to v1 (warm starts, the step halved twice at most)."""
+    if v1 - v0 > MAX_SPEED_STEP and depth == 0:
+        mid = 0.5 * (v0 + v1)
+        return _continued(robot, mid, _continued(robot, v0, orbit, mid, options), v1, options)
+    try:
+        return find_periodic_stride(robot, v1, spine="rigid", guess=orbit, search_free=DEFAULT_FREE,
+                                    **_with(options, max_iter=STEP_MAX_ITER))
+    except _ERRORS:
+        if depth >= 2:
+            raise
+    mid = 0.5 * (v0 + v1)
+    return _continued(robot, mid, _continued(robot, v0, orbit, mid, options, depth + 1), v1, options, depth + 1)
+
+
+def _fast_rows(robot: Any, speeds: Sequence[float], spines: Sequence[str], guesses: Dict[str, Any],
+               options: Dict[str, Any]) -> List[Dict[str, Any]]:
+    """The rows from FAST_SPEED on: rigid (clearance, then motor-aware), passive at eq. 21, actuated."""
+    base: Dict[str, Any] = {k: val for k, val in options.items() if k in ("dt", "tol", "n_returns", "fd_step")}
+    base.setdefault("n_returns", 1)
+    clear_opts = _with(base, **CLEARANCE_OPTIONS)
+    motor_opts = _with(base, **MOTOR_OPTIONS)
+    max_iter = int(options.get("max_iter", 15))
+    rows: Dict[Tuple[str, float], Dict[str, Any]] = {}
+    previous: Optional[Tuple[float, Any]] = None
+    for v in sorted(float(x) for x in speeds):
+        t0 = time.perf_counter()
+        rigid_row = _row("rigid", v, math.nan, math.nan)
+        clear = motor = None
+        why = ""
+        try:
+            if previous is None:
+                start = guesses.get("rigid") or design_guess(robot, v, swing="retract", timing="gait_laws")
+                clear = find_periodic_stride(robot, v, spine="rigid", guess=start,
+                                             **_with(clear_opts, max_iter=FAST_MAX_ITER))
+            else:
+                clear = _continued(robot, previous[0], previous[1], v, clear_opts)
+                rigid_row["warm_start"] = True
+        except _ERRORS as exc:
+            why = f"with the lift-off clearance: {type(exc).__name__}: {exc}"
+        previous = (v, clear) if clear is not None else None
+        if clear is not None:
+            try:
+                motor = find_periodic_stride(robot, v, spine="rigid", guess=clear, **_with(motor_opts, max_iter=max_iter))
+            except _ERRORS as exc:
+                why = f"the motor-aware swing from the clearance orbit: {type(exc).__name__}: {exc}"
+        best = motor if motor is not None else clear
+        rigid_row["solve_time"] = time.perf_counter() - t0
+        if best is not None:
+            _fill(rigid_row, best, robot)
+            if motor is None and rigid_row["status"] != "ok":
+                rigid_row["reason"] += f" (no periodic stride with {_short(why, 160)})"
+        else:
+            rigid_row["reason"] = why
+        rows[("rigid", v)] = rigid_row
+        start_opts = motor_opts if motor is not None else clear_opts
+        for spine in spines:
+            if spine == "rigid":
+                continue
+            t1 = time.perf_counter()
+            ks = k_s_law(robot, v) if spine == "passive" else float(robot.k_s)
+            row = _row(spine, v, ks, 1.0 if spine == "passive" else math.nan)
+            if best is None:
+                row["reason"] = f"no rigid orbit to start from ({_short(why, 160)})"
+            else:
+                try:
+                    if spine == "passive":
+                        orbit = find_periodic_stride(robot.replace(k_s=ks), v, spine="passive",
+                                                     guess=guesses.get("passive") or best,
+                                                     **_with(start_opts, max_iter=PASSIVE_MAX_ITER))
+                    else:
+                        orbit = actuated_stride(robot, v, rigid=best, **_with(start_opts, max_iter=max_iter))
+                    _fill(row, orbit, robot.replace(k_s=ks) if spine == "passive" else robot)
+                except _ERRORS as exc:
+                    row["reason"] = f"from the rigid orbit: {type(exc).__name__}: {exc}"
+            row["solve_time"] = time.perf_counter() - t1
+            rows[(spine, v)] = row
+    return [rows[(sp, float(v))] for sp in spines for v in sorted(float(x) for x in speeds)]
 
 
 def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), **options: Any
@@ -60,14 +200,25 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
     """
     spines = tuple(options.pop("spines", ("rigid", "passive", "actuated")))
     guesses = dict(options.pop("guesses", {}) or {})
+    slow = [float(v) for v in speeds if float(v) < FAST_SPEED]
+    fast = [float(v) for v in speeds if float(v) >= FAST_SPEED]
     records: List[Dict[str, Any]] = []
     for spine in spines:
+        if not slow:
+            break
         kw = dict(options)
         if spine in guesses:
             kw["guess"] = guesses[spine]
         if spine != "rigid":
             kw["k_s_factors"] = [1.0]
-        records += stride_family(robot, speeds, spine=spine, **kw)
+        rows = stride_family(robot, slow, spine=spine, **kw)
+        for r in rows:
+            if r["status"] == "ok" and r["flags"]:
+                r.update(status="infeasible", reason="periodic, but beyond the robot's limits: "
+                         + str(r["flags"]).split("; ")[0])
+        records += rows
+    if fast:
+        records += _fast_rows(robot, fast, spines, {k: g for k, g in guesses.items() if not slow}, options)
     lo, hi = PAPER_PHI_S0_RANGE_DEG
     lines = [f"Periodic bounds (section just after the back touch-down, docs/model.md 9): the touch-down spine angle "
              f"phi_s0 each arrives at, beside the paper's start angles {lo:g} to {hi:g} deg (chosen there, with the "
@@ -77,20 +228,21 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
         for r in (r for r in records if float(r["speed"]) == v):
             name = {"rigid": "rigid trunk", "passive": f"passive spine (k_s = {r['k_s']:.4g} N m/rad, eq. 21)",
                     "actuated": "actuated spine"}[r["spine"]]
-            if r["status"] == "ok":
+            limited = r["status"] != "ok" and str(r["reason"]).startswith("periodic, but")
+            if r["status"] == "ok" or limited:
                 inside = lo <= r["phi_s0_deg"] <= hi
                 where = ("locked" if r["spine"] == "rigid" else "set by its law" if r["spine"] == "actuated"
                          else ("inside" if inside else "outside") + " the paper's range")
-                flags = [f for f in str(r["flags"]).split("; ") if f]
-                parts.append(f"{name}: periodic, phi_s0 = {round(r['phi_s0_deg'], 6) + 0.0:.3g} deg ({where}), CoT "
+                parts.append(f"{name}: {'no stride the robot can run: ' if limited else ''}periodic, phi_s0 = "
+                             f"{round(r['phi_s0_deg'], 6) + 0.0:.3g} deg ({where}), CoT "
                              f"{r['cost_of_transport']:.3g}, largest |multiplier| {r['spectral_radius']:.3g}"
                              f"{'' if r['stable'] else ' (unstable open loop)'}"
-                             + (f", beyond the robot's limits: {_short(flags[0], 120)}"
-                                + (f" and {len(flags) - 1} more" if len(flags) > 1 else "") if flags else ""))
+                             + (f", {_short(str(r['reason']).split('periodic, but ', 1)[1], 260)}" if limited else ""))
             else:
                 parts.append(f"{name}: no periodic stride ({_short(r['reason'])})")
         lines.append(f"- {v:g} m/s: " + "; ".join(parts) + ".")
-    found = [r for r in records if r["status"] == "ok" and r["spine"] == "passive"]
+    found = [r for r in records if r["spine"] == "passive" and (r["status"] == "ok"
+                                                                 or str(r["reason"]).startswith("periodic, but"))]
     if not found:
         lines.append("No periodic stride with a passive spine was found at these speeds from the designed starts, so "
                      "the paper's phi_s0 has no periodic counterpart here (an actuated spine's phi_s0 is its law's).")
