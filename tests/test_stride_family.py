@@ -203,3 +203,27 @@ def test_arclength_line_holds_the_section_pitch(rigid_rows):
         stride_family(ROBOT, [3.5], spine="rigid", continuation="pseudo")
     with pytest.raises(ValueError, match="continuation='arclength' follows the rigid and passive"):
         stride_family(ROBOT, [3.5], spine="actuated", continuation="arclength")
+
+
+def test_dask_backend_gives_the_same_rows():
+    """backend='dask': the k_s lines as tasks on a LocalCluster started here (two single-threaded
+    worker processes) or on a given client: the rows of the serial family, in its order."""
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+
+    kw = dict(spine="passive", k_s_factors=[0.5, 2.0], max_iter=1)
+    serial = stride_family(ROBOT, [3.5], **kw)
+    on_cluster = stride_family(ROBOT, [3.5], workers=2, backend="dask", **kw)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as cluster, \
+            Client(cluster) as client:
+        on_client = stride_family(ROBOT, [3.5], backend="dask", client=client, **kw)
+    for rows in (on_cluster, on_client):
+        assert [r["k_s"] for r in rows] == [r["k_s"] for r in serial]
+        assert [r["status"] for r in rows] == [r["status"] for r in serial]
+        assert [r["reason"] for r in rows] == [r["reason"] for r in serial]
+    with pytest.raises(ValueError, match="backend must be one of"):
+        stride_family(ROBOT, [3.5], backend="threads")
+    with pytest.raises(ValueError, match="client and scheduler are options of backend='dask'"):
+        stride_family(ROBOT, [3.5], scheduler="tcp://localhost:8786")
+    with pytest.raises(ValueError, match="scheduler must be an address"):
+        stride_family(ROBOT, [3.5], backend="dask", scheduler="")

@@ -33,12 +33,13 @@ all. Large grids run their k_s lines in worker processes (``workers``).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from typing import Any, Dict, List, Optional, Sequence, Tuple, cast
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple, cast
 
 import numpy as np
 
@@ -50,6 +51,13 @@ __all__ = ["stride_family", "write_family", "actuated_stride", "k_s_law", "FAMIL
 
 #: Environment of the worker processes (one thread each: the lines are the parallelism).
 WORKER_ENV = {"RAYON_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: How the k_s lines of a family run in parallel (:func:`stride_family`'s ``backend``).
+BACKENDS = ("processes", "dask")
+#: Dask configuration of a LocalCluster the family starts itself: no statistical profiler and slower
+#: monitors (the tasks are long; the sweep's LocalCluster does the same).
+DASK_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+               "distributed.worker.memory.monitor-interval": "1s",
+               "distributed.admin.system-monitor.interval": "5s"}
 #: The spines of a family.
 FAMILY_SPINES = ("rigid", "passive", "actuated")
 #: The columns of a family's table, with units.
@@ -447,7 +455,8 @@ def _line_rows(*args: Any) -> List[Dict[str, Any]]:
 def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence[float]] = None,
                   k_s_factors: Optional[Sequence[float]] = None, spine: str = "passive", workers: int = 1,
                   n_returns: int = 1, guess: Any = None, reuse_jacobian: bool = True,
-                  continuation: str = "natural", **options: Any) -> List[Dict[str, Any]]:
+                  continuation: str = "natural", backend: str = "processes", client: Any = None,
+                  scheduler: Optional[str] = None, **options: Any) -> List[Dict[str, Any]]:
     """Periodic strides over a (speed, k_s) grid by natural-parameter continuation.
 
     Parameters
@@ -464,7 +473,17 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
     spine : {"rigid", "passive", "actuated"}
         The spine (:data:`FAMILY_SPINES`).
     workers : int
-        Processes for the k_s lines (1: this process).
+        Processes for the k_s lines (1: this process, unless a Dask ``client`` or
+        ``scheduler`` is given).
+    backend : {"processes", "dask"}, default "processes"
+        How the lines run in parallel: a spawned process pool of ``workers``, or Dask
+        (``client``, else a scheduler at ``scheduler``, else a ``distributed.LocalCluster``
+        of ``workers`` single-threaded worker processes started and closed here; the
+        ``sweep`` extra). Each line is one task; the rows come back in the grid's order.
+    client : distributed.Client, optional
+        ``backend="dask"``: run on this client.
+    scheduler : str, optional
+        ``backend="dask"``: the address of a running scheduler (``tcp://host:8786``).
     n_returns : int
         Strides re-simulated per orbit for the observed growth (``find_periodic_stride``).
     guess : optional
@@ -519,6 +538,12 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
         raise ValueError("give k_s or k_s_factors, not both")
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not 1 <= int(workers) <= 256:
         raise ValueError(f"workers must be an integer in [1, 256], got {workers!r}")
+    if not isinstance(backend, str) or backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend != "dask" and (client is not None or scheduler is not None):
+        raise ValueError("client and scheduler are options of backend='dask'")
+    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler):
+        raise ValueError(f"scheduler must be an address such as 'tcp://host:8786', got {scheduler!r}")
     lines: List[tuple] = []
     if spine == "rigid":
         lines.append((math.nan, [math.nan] * v.size))
@@ -540,6 +565,9 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
     opts = dict(options, n_returns=n_returns, reuse_jacobian=bool(reuse_jacobian), continuation=continuation)
     speeds_list = [float(x) for x in v]
     data = robot.to_dict()
+    dask_given = backend == "dask" and (client is not None or scheduler is not None)
+    if backend == "dask" and len(lines) > 1 and (int(workers) > 1 or dask_given):
+        return _dask_lines(data, spine, speeds_list, lines, opts, int(workers), client, scheduler)
     if int(workers) == 1 or len(lines) == 1:
         out: List[Dict[str, Any]] = []
         seed = None
@@ -551,9 +579,7 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
         return out
     # spawned (not forked) single-threaded workers, as the sweep's process pool: a fork of a process
     # whose core has started its threads can deadlock
-    saved = {k: os.environ.get(k) for k in WORKER_ENV}
-    os.environ.update(WORKER_ENV)
-    try:
+    with _worker_environ():
         with ProcessPoolExecutor(max_workers=min(int(workers), len(lines)),
                                  mp_context=multiprocessing.get_context("spawn")) as pool:
             futures = [pool.submit(_line_rows, data, spine, speeds_list, ks_value, factors, opts)
@@ -561,13 +587,57 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
             out = []
             for fut in futures:
                 out += fut.result()
+    return out
+
+
+@contextlib.contextmanager
+def _worker_environ() -> Iterator[None]:
+    """``os.environ`` with WORKER_ENV while worker processes are spawned (they inherit it before they
+    import numpy or start the core's threads); restored afterwards."""
+    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+    os.environ.update(WORKER_ENV)
+    try:
+        yield
     finally:
         for key, old in saved.items():
             if old is None:
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = old
-    return out
+
+
+def _dask_lines(data: Dict[str, Any], spine: str, speeds: List[float], lines: List[tuple], opts: Dict[str, Any],
+                workers: int, client: Any, scheduler: Optional[str]) -> List[Dict[str, Any]]:
+    """The lines as Dask tasks (one per line): on ``client``, a scheduler at ``scheduler``, or a
+    LocalCluster of ``workers`` single-threaded processes started (and closed) here."""
+    from .._extras import require
+
+    require("distributed", "sweep", user="flexspine.stride.family")
+    from distributed import Client, LocalCluster
+
+    own: List[Any] = []
+    if client is None:
+        if scheduler is not None:
+            client = Client(scheduler)
+        else:
+            import dask
+
+            with dask.config.set(DASK_CONFIG), _worker_environ():
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=":0", env=dict(WORKER_ENV), silence_logs=40)
+                own.append(cluster)
+                client = Client(cluster)
+        own.insert(0, client)
+    try:
+        futures = [client.submit(_line_rows, data, spine, speeds, ks_value, factors, opts, pure=False)
+                   for ks_value, factors in lines]
+        out: List[Dict[str, Any]] = []
+        for fut in futures:
+            out += fut.result()
+        return out
+    finally:
+        for obj in own:
+            obj.close()
 
 
 def write_family(rows: Sequence[Dict[str, Any]], path: str) -> str:
