@@ -63,8 +63,8 @@ def main(argv: Any = None) -> None:
         a, b = out[0]["rows"], out[1]["rows"]
         diff = {c: max(abs(x[c] - y[c]) for x, y in zip(a, b) if x["status"] == y["status"] == "ok")
                 for c in ("phi_B", "stride_time", "cost_of_transport", "spectral_radius")}
-        same = [x["status"] for x in a] == [y["status"] for y in b]
-        print(json.dumps({"statuses_equal": same, "largest_row_difference": diff}))
+        same = [(x["status"], x["warm_start"]) for x in a] == [(y["status"], y["warm_start"]) for y in b]
+        print(json.dumps({"statuses_and_starts_equal": same, "largest_row_difference": diff}))
     for rec in out:
         rec.pop("rows")
         print(json.dumps(rec))

@@ -7,7 +7,10 @@ point's orbit (``guess=orbit``: the search starts at it, with the square problem
 free parameters, at most WARM_MAX_ITER iterations); a step that fails is halved (up to
 MAX_HALVINGS times, in speed and k_s together: the branch is followed through intermediate
 points that are not rows),
-and when that fails too the point is solved again from the designed guess. The first point
+and when that fails too the point is solved again from the designed guess. A warm solve starts
+from the previous orbit's square-problem Jacobian (``PeriodicOrbit.shooting_jacobian``) and
+Broyden-updates it (``find_periodic_stride(initial_jacobian=...)``), evaluating the Jacobian
+only at the new root (``reuse_jacobian=False``: differenced at the first iterate). The first point
 of a line starts from the previous line's first orbit (continuation in k_s, in one
 process), else from the designed guess. A point whose solves all fail is a row with
 ``status = "infeasible"`` and the solver's reason, never values; the next point then starts
@@ -28,7 +31,13 @@ held at T, docs/stride.md). The stiffness axis is given in N m / rad
 with f, beta the gait laws (eq. 10) at the speed.
 
 :func:`write_family` writes the rows as one Parquet file (pyarrow), replaced whole or not at
-all. Large grids run their k_s lines in worker processes (``workers``).
+all. Large grids run their k_s lines in worker processes (``workers``) or as Dask tasks
+(``backend="dask"``).
+
+``continuation="arclength"`` follows each line's branch by pseudo-arclength continuation in the
+speed instead (:mod:`flexspine.numerics.continuation`): the speed a parameter of the map, the
+section pitch held at the line's first orbit's, folds passed; every crossing of a grid speed is a
+row (``sheet``: the folds before it).
 """
 
 from __future__ import annotations
@@ -47,7 +56,8 @@ from ..gait import gait_laws
 from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
 from .periodic import DEFAULT_FREE, SPEED_RANGE, find_periodic_stride
 
-__all__ = ["stride_family", "write_family", "actuated_stride", "k_s_law", "FAMILY_SPINES", "FAMILY_COLUMNS", "MAP_QUANTITIES"]
+__all__ = ["stride_family", "write_family", "actuated_stride", "k_s_law", "FAMILY_SPINES", "FAMILY_COLUMNS", "MAP_QUANTITIES",
+           "CONTINUATIONS", "BACKENDS"]
 
 #: Environment of the worker processes (one thread each: the lines are the parallelism).
 WORKER_ENV = {"RAYON_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -489,6 +499,11 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
     guess : optional
         A start for the first point of the first line (``find_periodic_stride``'s ``guess``: a
         PeriodicStride or a (SectionState, StrideParams) pair), tried before the designed guess.
+    continuation : {"natural", "arclength"}, default "natural"
+        Natural-parameter continuation along each line (one row per grid point), or
+        pseudo-arclength in the speed (rigid and passive spines; the branch with the section
+        pitch held at the line's first orbit's, through folds: one row per crossing of a grid
+        speed, ``sheet`` the folds before it; docs/stride-families.md).
     reuse_jacobian : bool, default True
         A warm step starts its solves from the previous orbit's square-problem Jacobian
         (``find_periodic_stride(initial_jacobian=...)``), Broyden-updated, instead of
