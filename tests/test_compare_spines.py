@@ -165,10 +165,15 @@ def test_cases_are_journalled_and_resumed(tmp_path, monkeypatch):
         cs.compare_spines([2.5, 3.5], ["rigid", "actuated"], robots=3, starts=1, journal=journal)
 
 
-def test_cases_on_a_process_pool_keep_their_reasons(tmp_path):
-    """On spawned processes: a robot without limits gives every case's rows with the reason, none lost."""
+@pytest.mark.parametrize("backend", ["processes", "dask"])
+def test_cases_on_workers_keep_their_reasons(backend):
+    """On spawned processes and on a Dask LocalCluster: a robot without limits gives every case's rows
+    with the reason, none lost."""
+    if backend == "dask":
+        pytest.importorskip("distributed")
     base = flexspine.Robot.bqr3().replace(limits=None)
-    t = cs.compare_spines([2.5, 3.5], ["rigid", "passive"], robots=2, starts=1, workers=2, base=base)
+    t = cs.compare_spines([2.5, 3.5], ["rigid", "passive"], robots=2, starts=1, workers=2 if backend == "processes" else 1,
+                          base=base, backend=backend)
     assert sorted(zip(t["robot_id"], t["speed"], t["design"])) == sorted(
         (r, s, d) for r in (0, 1) for s in (2.5, 3.5) for d in ("rigid", "passive"))
     assert not t["ok"].any() and t["reason"].str.contains("no limits").all()
