@@ -152,7 +152,8 @@ def _row(robot_id: int, speed: float, res: OptimizationResult, robot: Any, td: T
         "constraint_violation": res.constraint_violation, "start_spread": res.start_spread,
         "starts_agree": res.starts_agree, "resimulated": res.resimulated,
         "resimulation_error": res.resimulation_error, "energy": res.energy, "seconds": res.seconds,
-        "iterations": res.iterations, "reason": res.infeasible_reason,
+        "iterations": res.iterations, "reason": res.infeasible_reason, "starts": len(res.start_values),
+        "gradient": res.gradient,
         "k_s": 10.0 ** v["log10_k_s"] if "log10_k_s" in v else (float(robot.k_s) if res.design != "rigid" else math.nan),
         "phi_s0_deg": math.degrees(v.get("phi_s0", float(td[0][3]))),
     }
@@ -981,10 +982,26 @@ def write_outputs(table: Any, out: str, *, seed: int = 0, dpi: int = 120) -> Lis
     return written
 
 
+def _starts_note(table: Any) -> str:
+    """The starts solved per problem, from the table's ``starts`` column (the flexible designs' first
+    start is the rigid optimum)."""
+    if "starts" not in table or not len(table):
+        return "the starts of each problem as run"
+    parts = []
+    for label, sub in (("rigid trunk", table[table["design"] == "rigid"]),
+                       ("each flexible design", table[table["design"] != "rigid"])):
+        n = sub["starts"].dropna().astype(int) if len(sub) else sub
+        if len(n):
+            lo, hi = int(n.min()), int(n.max())
+            parts.append(f"{label} {lo if lo == hi else f'{lo}-{hi}'} start{'s' if hi > 1 else ''}")
+    return ("starts per problem: " + ", ".join(parts) + " (a flexible design's first start is the rigid optimum; "
+            "a second one only where that did not converge)") if parts else "the starts of each problem as run"
+
+
 def _summary(table: Any, diffs: Any) -> str:
     lines = ["# Rigid, passive and actuated trunks under equal limits", "", _answer(table, diffs), "",
              "Each number is an optimum of docs/optimize.md: IPOPT (CasADi), KKT residual <= 1e-6, constraint "
-             "violation <= 1e-8, at least three starts, the optimum re-simulated by the CoM tracker to 1e-3 and its "
+             f"violation <= 1e-8, {_starts_note(table)}, the optimum re-simulated by the CoM tracker to 1e-3 and its "
              "open-loop run checked against every limit (flexspine.feasibility).", ""]
     if len(diffs):
         lines += ["## Paired differences against the rigid trunk", "",
