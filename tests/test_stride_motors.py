@@ -1,0 +1,133 @@
+"""The motor-aware swing and which motor limit a stride exceeds (docs/stride.md, "The motor-aware swing").
+
+The 5.2 m/s rigid bound of the lift-off clearance (Table 5 case 3) drives the tucking knees
+at 58-91 rad/s (their no-load speed is 13.81 rad/s) and the hips to 3-16x their envelope in
+the flights. The motor-aware swing (``motor_margin``) brakes and moves the swinging joints
+inside the motors; its periodic bound at 5.2 m/s (found from the clearance orbit; the solve
+below starts from it rounded to four decimals) keeps every flight inside every motor, and
+what is left beyond them is the stances' (the knees' extension rate at the lift-offs).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import flexspine
+from flexspine.stride import SectionState, StrideParams, find_periodic_stride, stride_map
+from flexspine.stride.map import MOTOR_MARGIN_RANGE, _brake_then_move, _hermite, _SwingMotors
+from flexspine.stride.motors import binding_limit, motor_exceedances
+from flexspine.stride.record import ACTUATORS
+
+# the clearance law's 5.2 m/s orbit rounded (tests/test_stride_speeds.py)
+Z_CLEAR = [0.0489, 0.0, 4.3186, 2.0926, -0.8455, -1.248, 3.7799, 0.0, -0.0, -0.0, -4.8608, -12.116]
+P_CLEAR = [0.0685, 10.6942, 78.0343, 0.0754, -7.0057, 77.0404, 7.4286, 4.3186, 1.2066, -0.8293, -1.248, 0.1725,
+           0.3158, 0.886, 0.9051]
+# the motor-aware swing's 5.2 m/s orbit (motor_margin=0.9, lift=0.5) rounded
+Z_MOTOR = [0.0832, 0.0, 4.253, 2.1052, -0.8586, -1.2615, 3.6745, 0.0, 0.0, 0.0, -4.6984, -12.1719]
+P_MOTOR = [0.0569, 11.4418, 78.3907, 0.0756, -5.9715, 77.2147, 7.4286, 4.253, 1.218, -0.8644, -1.2615, 0.1676,
+           0.3076, 0.8872, 0.9096]
+MOTOR = dict(lift=0.5, motor_margin=0.9)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return flexspine.Robot.bqr3()
+
+
+def _flight_usage(robot, rec):
+    """The largest envelope usage of each leg motor over the two flights (computed here from the record)."""
+    out = np.zeros(8)
+    for ph in rec.phases:
+        if not ph.name.startswith("flight"):
+            continue
+        for k, name in enumerate(ACTUATORS[:8]):
+            motor = robot.limits[name].motor
+            out[k] = max(out[k], float(np.max(motor.usage(ph.torques[:, k], ph.qd[:, 4 + k]))))
+    return out
+
+
+def _table_extremes(table):
+    """Largest |rate| and |acceleration| of a Hermite table, sampled densely (independent of its closed forms)."""
+    t, y, yd = (np.array(v) for v in table)
+    s = np.linspace(t[0], t[-1], 40001)
+    vals = np.array([_hermite(t, y, yd, x) for x in s])
+    acc = np.gradient(vals[:, 1], s)
+    return vals, np.max(np.abs(vals[:, 1])), np.max(np.abs(acc[5:-5]))
+
+
+def test_brake_then_move_respects_its_bounds():
+    # a knee extending at 20 rad/s at the lift-off, tucked by 1.3 rad: brake at alpha, then move at most at speed
+    speed, alpha = 12.0, 3000.0
+    a, w, end = -0.9, 20.0, -2.2
+    table = _brake_then_move(a, w, end, abs(w) / alpha, speed, alpha)
+    vals, _, acc = _table_extremes(table)
+    t_brake = table[0][1]
+    after = np.linspace(table[0][0], table[0][-1], 40001) >= t_brake
+    assert np.max(np.abs(vals[after, 1])) <= speed * (1 + 1e-9)
+    assert acc <= alpha * (1 + 1e-3)
+    assert vals[-1, 0] == pytest.approx(end, abs=1e-12) and vals[-1, 1] == pytest.approx(0.0, abs=1e-12)
+    # the overshoot of the brake is the parabola's w^2 / (2 alpha)
+    assert np.max(vals[:, 0]) - a == pytest.approx(w * w / (2 * alpha), rel=1e-6)
+    # moving toward the end slower than the bound: one cubic inside both bounds
+    table = _brake_then_move(0.0, 2.0, 1.0, 0.0, speed, alpha)
+    vals, rate, acc = _table_extremes(table)
+    assert len(table[0]) == 2 and rate <= speed * (1 + 1e-6) and acc <= alpha
+
+
+def test_swing_motors_accelerations(robot):
+    sm = _SwingMotors(robot, 0.9)
+    d = robot.to_dict()
+    alpha_h, alpha_k = sm.accelerations(math.pi / 2)
+    Ik = d["J2"] + d["m2"] * d["c2"] ** 2
+    knee = robot.limits["a_kFL"].motor.peak_torque
+    hip = robot.limits["a_hFL"].motor.peak_torque
+    assert alpha_k == pytest.approx(0.9 * min(knee / Ik, hip / (2 * (d["J2"] + d["m2"] * d["c2"] ** 2))), rel=1e-12)
+    Ih = d["J1"] + d["m1"] * d["c1"] ** 2 + d["J2"] + d["m2"] * (d["l1"] ** 2 + d["c2"] ** 2)
+    assert alpha_h == pytest.approx(0.9 * hip / (2 * Ih), rel=1e-12)
+    assert sm.knee_speed == pytest.approx(0.9 * robot.limits["a_kFL"].motor.no_load_speed, rel=1e-15)
+
+
+def test_motor_aware_swing_keeps_the_flights_inside_the_motors(robot):
+    z, p = SectionState.from_vector(Z_CLEAR), StrideParams.from_vector(P_CLEAR)
+    opts = dict(spine="rigid", swing="retract", half_wave=True, lift=0.5)
+    _, clear = stride_map(robot, z, p, clearance=0.002, **opts)
+    _, motor = stride_map(robot, z, p, motor_margin=0.9, **opts)
+    assert np.all(_flight_usage(robot, clear)[1::2] > 1.0)          # the clearance's tuck: knees past no-load
+    assert np.all(_flight_usage(robot, motor) <= 1.0)               # every flight inside every motor
+    worst = motor_exceedances(robot, clear)[0]
+    assert worst.kind == "speed" and worst.phase.startswith("flight") and worst.speed_share > 3.0
+    assert all(e.phase.endswith("stance") for e in motor_exceedances(robot, motor))
+    assert binding_limit(robot, clear).startswith(worst.actuator + " drives at")
+
+
+def test_motor_aware_orbit_at_5_2_m_s(robot):
+    near = SectionState.from_vector(Z_MOTOR), StrideParams.from_vector(P_MOTOR)
+    orbit = find_periodic_stride(robot, 5.2, spine="rigid", guess=near, n_returns=5, **MOTOR)
+    assert orbit.residual < 1e-9
+    assert orbit.map_options["motor_margin"] == 0.9 and "clearance" not in orbit.map_options
+    z1, rec = stride_map(robot, orbit.state, orbit.params, **orbit.map_options)
+    assert rec.average_speed == pytest.approx(5.2, abs=1e-9)
+    assert abs(rec.energy.residual) <= 1e-6 * rec.energy.scale
+    assert 10.0 < orbit.spectral_radius < 20.0
+    assert orbit.returns.growth_rate == pytest.approx(orbit.spectral_radius, rel=0.10)
+    # a third of the clearance orbit's cost of transport (0.899), and the flights inside the motors
+    assert orbit.cost_of_transport < 0.35
+    assert np.all(_flight_usage(robot, rec) <= 1.0)
+    # still flagged: the stances' knees (their extension rate at the lift-offs; the knee torque in the stance)
+    found = motor_exceedances(robot, rec)
+    assert orbit.flags and found and all(e.actuator.startswith("a_k") and e.phase.endswith("stance") for e in found)
+    assert max(e.speed_share for e in found if e.kind == "speed") < 1.1
+
+
+def test_motor_margin_is_checked(robot):
+    z, p = SectionState.from_vector(Z_CLEAR), StrideParams.from_vector(P_CLEAR)
+    for bad in (0.0, 1.5, True, "x", MOTOR_MARGIN_RANGE[0] / 2):
+        with pytest.raises(ValueError, match="motor_margin"):
+            stride_map(robot, z, p, spine="rigid", swing="retract", motor_margin=bad)
+    with pytest.raises(ValueError, match="retract"):
+        stride_map(robot, z, p, spine="rigid", motor_margin=0.9)
+    with pytest.raises(ValueError, match="motors"):
+        stride_map(robot.replace(limits=None), z, p, spine="rigid", swing="retract", motor_margin=0.9)
+    with pytest.raises(ValueError, match="exact"):
+        find_periodic_stride(robot, 5.2, guess=(z, p), jacobian="exact", **MOTOR)
