@@ -1,55 +1,86 @@
-"""The periodic stride of least cost of transport under the limits (docs/optimize.md, docs/model.md 9, 10).
+"""The periodic stride of least cost of transport (or of highest speed) under the limits
+(docs/optimize.md, docs/model.md 9, 10).
 
-Variables: the section state's free fields ``z`` (ten for the rigid trunk, twelve for a
-passive spine), the stride's parameters ``p`` (:class:`flexspine.stride.StrideParams`, all
-but the frequency, which a half-wave stance takes from its own duration) and, for the passive
-spine, ``log10 k_s``. They move in a box around the warm start (a periodic orbit of
-:func:`flexspine.stride.find_periodic_stride`): ``|x - x0| <= max(0.5 |x0|, scale)``.
+Reduced-space formulation. The NLP's variables are the stride's parameters ``p``
+(:class:`flexspine.stride.StrideParams` but the frequency, which a half-wave stance takes from
+its own duration, and the swing folds) and, for a passive spine with free stiffness,
+``log10 k_s``. The section state is not a variable: every evaluation solves the periodic orbit
+``z*(p)``, ``P(z*, p) = z*``, by Newton's method on ``I - dP/dz`` (the exact ``dP/dz`` of
+:mod:`flexspine.stride.jacobian`, reused as a chord while it contracts, warm-started from the
+last orbit and its tangent). The derivatives follow from the implicit function theorem::
 
-Constraints: periodicity ``P(z, p) - z = 0`` (the stride map, :func:`flexspine.stride.stride_map`);
-the average speed ``L / T = speed``; each stance's friction demand ``<= mu`` (exact); every
-motor's torque inside its envelope (per motor the largest of ``|tau| / tau_p`` and of the two
-voltage-line rows of docs/optimize.md over the stride's samples); every joint inside
-its range over the stride (the spine too). The footfall order, toes below the ground, a
-ground that pulls and a straight knee make the map raise
-:class:`~flexspine.numerics.periodic.InfeasibleStep`: the NLP sees no value there and
-IPOPT's line search backs off.
+    dz*/dp = (I - dP/dz)^-1 dP/dp,    d c(z*(p), p)/dp_j = c_z dz*/dp_j + c_p e_j
 
-Objective: the cost of transport, positive actuator work per stride over ``m_tot g L``.
+where ``c`` is the objective or a constraint row; the directional derivative along the orbit's
+tangent ``(dz*/dp_j, e_j)`` is a central difference of the stride map (no orbit solve inside).
 
-The optimum is re-simulated with the stride map at half the RK4 step: its cost of
-transport must agree to 1e-3, and that stride must be periodic (to 1e-6) and keep every
-limit (no ``StrideRecord.flags``).
+Rows (all smooth, docs/optimize.md): the average speed ``L / T = speed`` (not with
+``objective="speed"``); each stance's exact friction demand ``<= mu``; per motor one
+Kreisselmeier-Steinhauser aggregate, over the stride's samples with trapezoid weights, of its
+four envelope lines (``|tau| <= tau_p``, the two voltage lines); per joint one aggregate of its
+range's two sides. The aggregate lies within ``log(n_eff) / rho`` above the sampled maximum; the
+optimum's sampled limits are checked afterwards (``StrideRecord.flags`` of the re-simulation).
+
+Objective: the cost of transport (positive actuator work / (m_tot g L)), optimised as the
+trapezoid sum of a C1 ramp of each actuator's power (exact outside ``0 < P < POWER_RAMP``); the
+reported value is the stride map's own cost of transport. ``objective="speed"``: the highest
+average speed of a periodic stride under the limits.
+
+The optimum is re-solved with the stride map at half the RK4 step (a periodic orbit of the finer
+map at the same parameters): its objective must agree to 1e-3, and it must keep every limit.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..limits import Limits
-from ..numerics.periodic import InfeasibleStep
+from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
+from ..stride.jacobian import _stride_jacobian, exact_parameters, stride_state_jacobian
 from ..stride.map import StrideMap
 from ..stride.periodic import find_periodic_stride
-from ..stride.record import ACTUATORS
-from ..stride.state import StrideParams
-from .nlp import NLProblem, NLPSolution, OptimizationError, solve_nlp
+from ..stride.record import ACTUATORS, StrideRecord
+from ..stride.state import SectionState, StrideParams
+from .nlp import NLProblem, NLPSolution, OptimizationError, central_differences, solve_nlp
 from .result import KKT_TOLERANCE, START_AGREEMENT, VIOLATION_TOLERANCE, OptimizationResult
 from .takeoff import DESIGNS, K_S_BOUNDS, design_robot
 
-__all__ = ["optimize_stride", "StrideProblem", "STRIDE_DESIGNS", "STRIDE_OBJECTIVES"]
+__all__ = ["optimize_stride", "StrideProblem", "STRIDE_DESIGNS", "STRIDE_OBJECTIVES", "STRIDE_GRADIENTS",
+           "ks_aggregate", "positive_ramp", "KS_RHO", "POWER_RAMP", "ORBIT_TOL"]
 
 #: Designs whose stride is posed (an actuated spine needs a law periodic in the stride time).
 STRIDE_DESIGNS = ("rigid", "passive")
-#: Objectives of a stride.
-STRIDE_OBJECTIVES = ("cot",)
+#: Objectives of a stride: least cost of transport at a speed, or the highest speed.
+STRIDE_OBJECTIVES = ("cot", "speed")
+#: Gradient sources: ``"implicit"`` (the implicit function theorem on the exact ``dP/dz``) or
+#: ``"central"`` (central differences of the reduced functions, an orbit solve per stencil point).
+STRIDE_GRADIENTS = ("implicit", "central")
 #: Largest periodicity residual of the half-step re-simulation.
 PERIODIC_RESIM_TOL = 1e-6
+#: The Kreisselmeier-Steinhauser parameter of the limit rows [1/unit of the row: 1, rad].
+KS_RHO = 200.0
+#: Width of the C1 ramp that replaces max(0, P) in the optimised positive work [W].
+POWER_RAMP = 1.0
+#: Width of the C1 ramp that replaces max(0, 1 -+ omega / omega_0) in the voltage lines.
+SPEED_RAMP = 0.02
+#: Gain of the voltage lines' factor beyond 0.95 omega_0 (module docstring).
+OVERSPEED_GAIN = 50.0
+#: The orbit solve's tolerance on ``|P(z, p) - z|_inf`` [rad, rad/s].
+ORBIT_TOL = 1e-11
+#: Clearance [m] the swinging toes keep from the ground (after a lift-off it builds up as
+#: ``c (1 - 1.5 exp(-s / TOE_RISE))``, s the time since the lift-off: -c / 2 at the lift-off).
+TOE_CLEARANCE = 2e-3
+#: Time constant of the clearance after a lift-off [s].
+TOE_RISE = 0.02
+#: Relative step of the derivatives along the orbit's tangent (in the O(1)-scaled variables).
+TANGENT_STEP = 1e-5
 _FIXED = ("frequency", "front_swing_fold", "back_swing_fold")
+_ORBIT_ITER = 40
 
 
 def _scale(name: str) -> float:
@@ -62,31 +93,113 @@ def _scale(name: str) -> float:
     return 1.0
 
 
+def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
+    """Trapezoid weights of samples ``t`` (repeated samples at run boundaries get 0 length)."""
+    h = np.diff(t)
+    w = np.zeros(len(t))
+    w[:-1] += 0.5 * h
+    w[1:] += 0.5 * h
+    return w
+
+
+def ks_aggregate(values: np.ndarray, weights: np.ndarray, rho: float, unit_weight: float) -> float:
+    """The Kreisselmeier-Steinhauser aggregate ``g_max + log(sum w_i exp(rho (g_i - g_max)) / w_0) / rho``.
+
+    With trapezoid weights ``w_i`` and ``w_0`` the RK4 step, it is a smooth function of the samples,
+    continuous when a sample is added at a run's end (its weight starts at 0; samples of weight 0
+    do not count), and lies above the
+    sampled maximum of a smooth interior peak (by about ``log(n_eff) / rho``, n_eff the samples
+    within ``1 / rho`` of the peak).
+
+    Parameters
+    ----------
+    values : numpy.ndarray
+        (n, k) samples of k rows (aggregated together).
+    weights : numpy.ndarray
+        (n,) quadrature weights [s].
+    rho : float
+        > 0.
+    unit_weight : float
+        ``w_0`` [s].
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 1001)
+    >>> g = -(t - 0.5) ** 2
+    >>> agg = ks_aggregate(g[:, None], _trapezoid_weights(t), 1000.0, 1e-3)
+    >>> bool(0.0 <= agg <= 0.004)
+    True
+    """
+    v = np.asarray(values, dtype=float)
+    w = np.asarray(weights, dtype=float)
+    top = float(np.max(v[w > 0.0])) if np.any(w > 0.0) else float(np.max(v))
+    pos = w > 0.0
+    s = float(np.sum(w[pos, None] * np.exp(rho * (v[pos] - top)))) / unit_weight
+    return top + math.log(s) / rho
+
+
+def positive_ramp(power: np.ndarray, width: float = POWER_RAMP) -> np.ndarray:
+    """A C1 ramp: 0 for P <= 0, P for P >= width, ``2 P^2 / w - P^3 / w^2`` between.
+
+    Parameters
+    ----------
+    power : numpy.ndarray
+        [W].
+    width : float
+        [W], > 0.
+
+    Returns
+    -------
+    numpy.ndarray
+
+    Examples
+    --------
+    >>> positive_ramp(np.array([-1.0, 0.0, 0.5, 1.0, 3.0])).tolist()
+    [0.0, 0.0, 0.375, 1.0, 3.0]
+    """
+    p = np.asarray(power, dtype=float)
+    mid = (2.0 * p * p / width - p ** 3 / width ** 2)
+    return np.where(p <= 0.0, 0.0, np.where(p >= width, p, mid))
+
+
 class StrideProblem:
-    """The stride NLP of one design at one speed from a warm start (module docstring).
+    """The reduced-space stride NLP of one design at one speed (module docstring).
 
     Parameters
     ----------
     robot : flexspine.Robot
         The robot with limits.
     speed : float
-        Average speed [m/s].
+        Average speed [m/s] (with ``objective="speed"``: the warm start's).
     orbit : flexspine.stride.PeriodicStride or (SectionState, StrideParams)
         The warm start (a rigid-trunk orbit also starts a passive spine: phi_S = 0 at rest).
     design : {"rigid", "passive"}
         The trunk.
     k_s : float, optional
-        Fix the passive spine's k_s (default: a variable).
+        Fix the passive spine's k_s (default: ``log10 k_s`` is a variable).
     map_options : dict, optional
         ``StrideMap`` options for a (state, params) start (a PeriodicStride carries its own).
+    objective : {"cot", "speed"}
+        The objective.
+    fixed : sequence of str, optional
+        More StrideParams fields held at the warm start's values.
     """
 
     def __init__(self, robot: Any, speed: float, orbit: Any, *, design: str = "rigid", k_s: Optional[float] = None,
-                 map_options: Optional[Dict[str, Any]] = None):
+                 map_options: Optional[Dict[str, Any]] = None, objective: str = "cot", fixed: Sequence[str] = ()):
         if design not in STRIDE_DESIGNS:
             raise ValueError(f"design must be one of {STRIDE_DESIGNS} for a stride (an actuated spine's law must be "
                              f"periodic in the stride time, which the stride map does not pose yet), got {design!r}")
-        self.design, self.speed = design, float(speed)
+        if objective not in STRIDE_OBJECTIVES:
+            raise ValueError(f"objective must be one of {STRIDE_OBJECTIVES} for a stride, got {objective!r}")
+        for name in fixed:
+            if name not in StrideParams.FIELDS:
+                raise ValueError(f"fixed: unknown StrideParams field {name!r}; fields: {StrideParams.FIELDS}")
+        self.design, self.speed, self.objective = design, float(speed), objective
         self.robot = design_robot(robot, design)
         if isinstance(orbit, tuple) and len(orbit) == 2:
             state, params = orbit
@@ -95,32 +208,49 @@ class StrideProblem:
             state, params = orbit.state, orbit.params
             self.options = dict(orbit.map_options)
         self.options["spine"] = design
-        self.k_fixed = k_s
-        self.map = StrideMap(self.robot, **self.options)
-        z0 = state.to_vector()
-        full = dict(zip(state.FIELDS, z0))
-        self.z_names = self.map.fields
-        self.p_names = tuple(n for n in StrideParams.FIELDS if n not in _FIXED)
+        if design == "passive" and k_s is not None:
+            if isinstance(k_s, bool) or not isinstance(k_s, (int, float)) or not (math.isfinite(k_s) and k_s > 0.0):
+                raise ValueError(f"k_s must be a positive finite stiffness [N m/rad], got {k_s!r}")
+        self.k_fixed = float(k_s) if (k_s is not None and design == "passive") else None
+        self._maps: Dict[Tuple[float, Optional[float]], StrideMap] = {}
+        m0 = self._map_k(self._k_of(None), None)
+        self.z_names = m0.fields
+        self.p_names = tuple(n for n in StrideParams.FIELDS if n not in _FIXED and n not in fixed)
         self.p_fixed = params
-        names = list(self.z_names) + list(self.p_names)
-        x0 = [full[n] for n in self.z_names] + [float(getattr(params, n)) for n in self.p_names]
-        if design == "passive" and k_s is None:
+        names = list(self.p_names)
+        x0 = [float(getattr(params, n)) for n in self.p_names]
+        if design == "passive" and self.k_fixed is None:
             names.append("log10_k_s")
             x0.append(4.0)
         self.names = tuple(names)
         self.x0 = np.array(x0, dtype=float)
-        self.scale = np.array([_scale(n) if n != "log10_k_s" else 1.0 for n in names])
+        self.scale = np.array([max(_scale(n), abs(v)) if n != "log10_k_s" else 1.0 for n, v in zip(names, x0)])
+        #: The aggregates' rho (KS_RHO).
+        self.rho = KS_RHO
         width = np.maximum(0.5 * np.abs(self.x0), self.scale)
         self.lower, self.upper = self.x0 - width, self.x0 + width
+        for n in ("back_duration", "front_duration", "front_swing_time", "back_swing_time"):
+            if n in names:
+                i = names.index(n)
+                self.lower[i] = max(self.lower[i], 0.2 * self.x0[i])
         if "log10_k_s" in names:
             i = names.index("log10_k_s")
             self.lower[i], self.upper[i] = math.log10(K_S_BOUNDS[0]), math.log10(K_S_BOUNDS[1])
+        full = state.to_vector()
+        self.z_start = np.array([full[SectionState.FIELDS.index(n)] for n in self.z_names])
         lim = self.robot.limits
         self.mu = float(lim.mu)
         self.joints = list(lim)
         self.motors = [k for k, a in enumerate(ACTUATORS) if a != "phi_S" and lim[a].motor is not None]
-        self.evaluations = 0
+        self.evaluations = 0        # stride maps run
+        self.orbit_solves = 0
+        self.orbit_failures = 0
+        self._lin: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = None   # x, z, S, (I - A)^-1
+        self._orbits: Dict[bytes, np.ndarray] = {}
+        self._known: List[Tuple[np.ndarray, np.ndarray]] = []
+        self._rows: Dict[bytes, Tuple[float, np.ndarray]] = {}
 
+    # ------------------------------------------------------------------ pieces
     def unpack(self, x: ArrayLike) -> Dict[str, float]:
         """The variables by name.
 
@@ -140,107 +270,218 @@ class StrideProblem:
         >>> robot = flexspine.Robot.bqr3()
         >>> problem = StrideProblem(robot, 3.5, design_guess(robot, 3.5, spine="rigid"))
         >>> list(problem.unpack(problem.x0))[:3]
-        ['phi_B', 'a_hF', 'a_kF']
+        ['back_duration', 'back_impulse_x', 'back_impulse_y']
         """
         return dict(zip(self.names, np.asarray(x, dtype=float).reshape(-1).tolist()))
 
-    def _map(self, v: Dict[str, float], dt: Optional[float] = None) -> StrideMap:
-        robot = self.robot
-        if self.design == "passive":
-            robot = robot.replace(k_s=float(self.k_fixed if self.k_fixed is not None else 10.0 ** v["log10_k_s"]))
-        if robot is self.robot and dt is None:
-            return self.map
-        opts = dict(self.options)
-        if dt is not None:
-            opts["dt"] = dt
-        return StrideMap(robot, **opts)
+    def _k_of(self, x: Optional[np.ndarray]) -> float:
+        if self.design != "passive":
+            return float(self.robot.k_s)
+        if self.k_fixed is not None:
+            return self.k_fixed
+        if x is None:
+            return 1e4
+        return float(10.0 ** float(x[self.names.index("log10_k_s")]))
 
-    def stride(self, x: ArrayLike, dt: Optional[float] = None) -> Tuple[np.ndarray, Any, Any]:
-        """(z_next - z, record, map) of one stride at x.
+    def _map_k(self, k: float, dt: Optional[float]) -> StrideMap:
+        key = (k, dt)
+        m = self._maps.get(key)
+        if m is None:
+            robot = self.robot.replace(k_s=k) if self.design == "passive" else self.robot
+            opts = dict(self.options)
+            if dt is not None:
+                opts["dt"] = dt
+            m = StrideMap(robot, **opts)
+            m.book = False
+            if len(self._maps) > 8:
+                self._maps.clear()
+            self._maps[key] = m
+        return m
+
+    def map_for(self, x: Optional[ArrayLike] = None, dt: Optional[float] = None) -> StrideMap:
+        """The stride map of the design at x (its k_s) and RK4 step ``dt`` (default the orbit's).
+
+        Parameters
+        ----------
+        x : array_like, optional
+            The variables (default: the warm start's k_s).
+        dt : float, optional
+            [s].
+
+        Returns
+        -------
+        flexspine.stride.StrideMap
+        """
+        return self._map_k(self._k_of(None if x is None else np.asarray(x, dtype=float)), dt)
+
+    def params(self, x: ArrayLike) -> np.ndarray:
+        """The 15 stride parameters at x.
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+
+        Returns
+        -------
+        numpy.ndarray
+            (15,) in ``StrideParams.FIELDS`` order.
+        """
+        v = self.unpack(x)
+        return self.p_fixed.replace(**{n: v[n] for n in self.p_names}).to_vector()
+
+    def _run(self, m: StrideMap, z: np.ndarray, p: np.ndarray) -> np.ndarray:
+        self.evaluations += 1
+        return m(z, p)
+
+    def solve_orbit(self, x: ArrayLike, dt: Optional[float] = None, z_guess: Optional[np.ndarray] = None) -> np.ndarray:
+        """The periodic orbit ``z*(p)`` at x: Newton on ``I - dP/dz`` (a chord while it contracts).
 
         Parameters
         ----------
         x : array_like
             The variables.
         dt : float, optional
-            Another RK4 step [s] (the re-simulation's).
+            Another RK4 step [s].
+        z_guess : numpy.ndarray, optional
+            The first iterate (default: the last linearisation's prediction).
 
         Returns
         -------
-        residual : numpy.ndarray
-            ``P(z, p) - z`` over the free section fields.
-        record : flexspine.stride.StrideRecord
-        stride_map : flexspine.stride.StrideMap
+        numpy.ndarray
+            z* over ``z_names``, ``|P(z*, p) - z*|_inf <= ORBIT_TOL``.
 
         Raises
         ------
-        ValueError
-            An infeasible stride (the map's :class:`~flexspine.numerics.periodic.InfeasibleStep`).
-
-        Examples
-        --------
-        >>> import flexspine
-        >>> from flexspine.stride.periodic import design_guess
-        >>> robot = flexspine.Robot.bqr3()
-        >>> problem = StrideProblem(robot, 3.5, design_guess(robot, 3.5, spine="rigid"))
-        >>> residual, record, _ = problem.stride(problem.x0)
-        >>> residual.shape, record.stride_length > 0
-        ((10,), True)
+        flexspine.numerics.periodic.InfeasibleStep
+            No orbit (an infeasible stride on the way, or no convergence).
         """
-        v = self.unpack(x)
-        m = self._map(v, dt)
-        z = np.array([v[n] for n in self.z_names])
-        p = self.p_fixed.replace(**{n: v[n] for n in self.p_names}).to_vector()
-        try:
-            z_next = m(z, p)
-        except InfeasibleStep as exc:
-            raise ValueError(f"infeasible stride: {exc}") from None
-        return z_next - z, m.last_record, m
+        x = np.asarray(x, dtype=float)
+        m = self._map_k(self._k_of(x), dt)
+        p = self.params(x)
+        self.orbit_solves += 1
+        inv: Optional[np.ndarray] = None
+        if z_guess is not None:
+            z = np.asarray(z_guess, dtype=float).copy()
+        elif self._lin is not None:
+            xl, zl, S, inv = self._lin
+            z = zl + S @ (x - xl)
+        elif self._known:
+            z = min(self._known, key=lambda kz: float(np.max(np.abs((kz[0] - x) / self.scale))))[1].copy()
+        else:
+            z = self.z_start.copy()
+        if self._lin is not None and dt is None:
+            inv = self._lin[3]
+        fresh = 0
+        last = math.inf
+        for _ in range(_ORBIT_ITER):
+            try:
+                r = self._run(m, z, p) - z
+            except InfeasibleStep:
+                if self._lin is not None and fresh == 0 and z_guess is None and not np.allclose(z, self._lin[1]):
+                    z = self._lin[1].copy()          # the prediction left the feasible set: the last orbit
+                    continue
+                self.orbit_failures += 1
+                raise
+            res = float(np.max(np.abs(r)))
+            if res <= ORBIT_TOL:
+                return z
+            if inv is None or not res <= 0.3 * last:
+                if fresh >= 6:
+                    break
+                _, A = stride_state_jacobian(m, z, p)
+                self.evaluations += 1
+                inv = np.linalg.inv(np.eye(len(z)) - A)
+                fresh += 1
+            last = res
+            z = z + inv @ r
+        self.orbit_failures += 1
+        raise InfeasibleStep(f"no periodic orbit at these parameters (residual {last:.3g} after the Newton steps)")
 
-    def evaluate(self, x: ArrayLike) -> Tuple[float, np.ndarray]:
-        """(cost of transport, constraint rows) at x.
+    def record(self, x: ArrayLike, z: np.ndarray, dt: Optional[float] = None, book: bool = False) -> StrideRecord:
+        """The stride record from section state z at x.
 
         Parameters
         ----------
         x : array_like
             The variables.
+        z : numpy.ndarray
+            The section state over ``z_names``.
+        dt : float, optional
+            Another RK4 step [s].
+        book : bool
+            With the energy book and the limit flags.
 
         Returns
         -------
-        cot : float
-            Positive actuator work / (m_tot g L).
-        g : numpy.ndarray
-            The constraint rows (bounds: :meth:`bounds_of_g`).
-
-        Examples
-        --------
-        >>> import flexspine
-        >>> from flexspine.stride.periodic import design_guess
-        >>> robot = flexspine.Robot.bqr3()
-        >>> problem = StrideProblem(robot, 3.5, design_guess(robot, 3.5, spine="rigid"))
-        >>> cot, g = problem.evaluate(problem.x0)
-        >>> bool(cot > 0), g.shape == problem.bounds_of_g()[0].shape
-        (True, True)
+        flexspine.stride.StrideRecord
         """
-        self.evaluations += 1
-        resid, rec, _ = self.stride(x)
-        rows = [resid / np.array([_scale(n) for n in self.z_names]), [rec.average_speed - self.speed]]
-        rows.append([st.friction.mu for st in rec.stances])
+        m = self._map_k(self._k_of(np.asarray(x, dtype=float)), dt)
+        m.book = bool(book)
+        try:
+            self._run(m, np.asarray(z, dtype=float), self.params(x))
+        finally:
+            m.book = False
+        rec = m.last_record
+        assert rec is not None
+        return rec
+
+    def rows(self, rec: StrideRecord) -> Tuple[float, np.ndarray]:
+        """(objective, constraint rows) of one stride record (module docstring).
+
+        Parameters
+        ----------
+        rec : flexspine.stride.StrideRecord
+            The stride.
+
+        Returns
+        -------
+        f : float
+            The smoothed cost of transport, or minus the average speed.
+        g : numpy.ndarray
+            The rows (bounds: :meth:`bounds_of_g`).
+        """
+        t = [ph.t for ph in rec.phases]
+        w = np.concatenate([_trapezoid_weights(tt) for tt in t])
         q = np.vstack([ph.q for ph in rec.phases])
         qd = np.vstack([ph.qd for ph in rec.phases])
         tau = np.vstack([ph.torques for ph in rec.phases])
-        grow = 1.0 + 1e-6
+        rates = np.concatenate([qd[:, 4:12], qd[:, 3:4]], axis=1)
+        dt0 = float(rec.dt)
+        out: List[float] = []
+        if self.objective == "cot":
+            out.append(rec.average_speed - self.speed)
+        out += [float(st.friction.mu) for st in rec.stances]
         for k in self.motors:
             motor = self.robot.limits[ACTUATORS[k]].motor
-            j = self.robot.limits[ACTUATORS[k]].index
-            t_k, w = tau[:, k], qd[:, j]
             stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
-            rows.append([float(np.max(np.abs(t_k))) / motor.peak_torque,
-                         float(np.max(grow * t_k - stall * np.maximum(0.0, 1.0 - w / motor.no_load_speed))) / motor.peak_torque,
-                         float(np.max(-grow * t_k - stall * np.maximum(0.0, 1.0 + w / motor.no_load_speed))) / motor.peak_torque])
-        rows.append([float(np.min(q[:, j.index])) for j in self.joints])
-        rows.append([float(np.max(q[:, j.index])) for j in self.joints])
-        return float(rec.energy.cost_of_transport), np.concatenate([np.asarray(r, dtype=float) for r in rows])
+            tk, wk = tau[:, k], rates[:, k]
+            u = wk / motor.no_load_speed
+            # the voltage lines, times a factor > 0 that grows past 0.95 omega_0: the same zero set,
+            # but a braking torque beyond the no-load speed keeps a margin of its own size
+            fp = 1.0 + OVERSPEED_GAIN * positive_ramp(u - 0.95, 0.05)
+            fm = 1.0 + OVERSPEED_GAIN * positive_ramp(-u - 0.95, 0.05)
+            lines = np.stack([tk / motor.peak_torque - 1.0, -tk / motor.peak_torque - 1.0,
+                              fp * (tk - stall * positive_ramp(1.0 - u, SPEED_RAMP)) / motor.peak_torque,
+                              fm * (-tk - stall * positive_ramp(1.0 + u, SPEED_RAMP)) / motor.peak_torque], axis=1)
+            out.append(ks_aggregate(lines, w, self.rho, dt0))
+        for j in self.joints:
+            col = q[:, j.index]
+            out.append(ks_aggregate(np.stack([col - j.hi, j.lo - col], axis=1), w, self.rho, dt0))
+        for ph, toes, lifted in zip(rec.phases, ((0, 1), (2, 3), (2, 3), (0, 1)), (False, True, False, True)):
+            h = np.asarray(self.robot.toe_positions(ph.q))[:, toes, 1]
+            need = np.full(len(ph.t), TOE_CLEARANCE)
+            if lifted:
+                need = TOE_CLEARANCE * (1.0 - 1.5 * np.exp(-(ph.t - ph.t[0]) / TOE_RISE))
+            out.append(ks_aggregate((need[:, None] - h) / TOE_CLEARANCE, _trapezoid_weights(ph.t), self.rho, dt0))
+        if self.objective == "cot":
+            work = float(np.sum(w[:, None] * positive_ramp(tau * rates)))
+            length = float(rec.stride_length)
+            weight = float(self.robot.total_mass) * float(self.robot.g)
+            f = work / (weight * length) if length > 0.0 else math.inf
+        else:
+            f = -float(rec.average_speed)
+        return f, np.asarray(out, dtype=float)
 
     def bounds_of_g(self) -> Tuple[np.ndarray, np.ndarray]:
         """(g_lower, g_upper) of :meth:`evaluate`'s rows.
@@ -256,23 +497,218 @@ class StrideProblem:
         >>> robot = flexspine.Robot.bqr3()
         >>> problem = StrideProblem(robot, 3.5, design_guess(robot, 3.5, spine="rigid"))
         >>> lo, hi = problem.bounds_of_g()
-        >>> float(hi[len(problem.z_names) + 1])                     # the back stance's friction: mu
+        >>> float(hi[1])                     # the back stance's friction: mu
         0.8
         """
-        nz, nj = len(self.z_names), len(self.joints)
-        nm = len(self.motors)
-        lo = np.concatenate([np.zeros(nz + 1), np.full(2, -np.inf), np.full(3 * nm, -np.inf),
-                             [j.lo + 1e-7 for j in self.joints], np.full(nj, -np.inf)])
-        hi = np.concatenate([np.zeros(nz + 1), np.full(2, self.mu), np.tile([1.0 - 1e-6, 0.0, 0.0], nm),
-                             np.full(nj, np.inf), [j.hi - 1e-7 for j in self.joints]])
+        ns = 1 if self.objective == "cot" else 0
+        nrest = len(self.motors) + len(self.joints) + 4
+        lo = np.concatenate([np.zeros(ns), np.full(2, -np.inf), np.full(nrest, -np.inf)])
+        hi = np.concatenate([np.zeros(ns), np.full(2, self.mu), np.zeros(nrest)])
         return lo, hi
 
-    def nlp(self, gradient: Any = "central") -> NLProblem:
+    @property
+    def row_names(self) -> Tuple[str, ...]:
+        """Names of the constraint rows."""
+        out = ["average_speed"] if self.objective == "cot" else []
+        out += ["mu_back", "mu_front"] + [f"motor_{ACTUATORS[k]}" for k in self.motors]
+        out += [f"range_{j.joint}" for j in self.joints]
+        return tuple(out + ["toes_back_stance", "toes_flight_a", "toes_front_stance", "toes_flight_b"])
+
+    # ------------------------------------------------------------------ the NLP's functions
+    def orbit_at(self, x: ArrayLike) -> np.ndarray:
+        """The cached periodic orbit z*(x) (:meth:`solve_orbit`).
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+
+        Returns
+        -------
+        numpy.ndarray
+        """
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        z = self._orbits.get(key)
+        if z is None:
+            try:
+                z = self.solve_orbit(x)
+            except InfeasibleStep:
+                z = self.orbit_by_continuation(x, steps=4)
+            self._remember(x, z)
+        return z
+
+    def _remember(self, x: np.ndarray, z: np.ndarray) -> None:
+        if len(self._orbits) > 64:
+            self._orbits.clear()
+            self._known = self._known[-8:]
+        self._orbits[x.tobytes()] = z
+        self._known.append((x.copy(), z.copy()))
+
+    def orbit_by_continuation(self, x: ArrayLike, dt: Optional[float] = None, steps: int = 16) -> np.ndarray:
+        """z*(x) by continuation from the nearest orbit solved so far (in the scaled variables):
+        the parameters move along the segment in up to ``steps`` steps, each solve warm-started
+        by the last.
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+        dt : float, optional
+            Another RK4 step [s].
+        steps : int
+            Most steps.
+
+        Returns
+        -------
+        numpy.ndarray
+
+        Raises
+        ------
+        flexspine.numerics.periodic.InfeasibleStep
+            When a step of the path has no orbit.
+        """
+        x = np.asarray(x, dtype=float)
+        if dt is None and x.tobytes() in self._orbits:
+            return self._orbits[x.tobytes()]
+        known = self._known or [(self.x0, self.z_start)]
+        xa, za = min(known, key=lambda kz: float(np.max(np.abs((kz[0] - x) / self.scale))))
+        try:
+            return self.solve_orbit(x, dt=dt, z_guess=za)
+        except InfeasibleStep:
+            pass
+        z = za
+        for s in np.linspace(0.0, 1.0, steps + 1)[1:]:
+            z = self.solve_orbit(xa + s * (x - xa), dt=dt, z_guess=z)
+        return z
+
+    def evaluate(self, x: ArrayLike) -> Tuple[float, np.ndarray]:
+        """(objective, constraint rows) at x, on the periodic orbit z*(x).
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+
+        Returns
+        -------
+        f : float
+            Smoothed cost of transport (or minus the average speed).
+        g : numpy.ndarray
+            The rows (bounds: :meth:`bounds_of_g`).
+
+        Raises
+        ------
+        ValueError
+            No periodic orbit at x (:class:`~flexspine.numerics.periodic.InfeasibleStep`).
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.stride.periodic import find_periodic_stride
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = StrideProblem(robot, 3.5, find_periodic_stride(robot, 3.5))
+        >>> cot, g = problem.evaluate(problem.x0)
+        >>> bool(0.0 < cot < 1.0), abs(g[0]) < 1e-8, g.shape == problem.bounds_of_g()[0].shape
+        (True, True, True)
+        """
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        hit = self._rows.get(key)
+        if hit is not None:
+            return hit
+        z = self.orbit_at(x)
+        val = self.rows(self.record(x, z))
+        if len(self._rows) > 64:
+            self._rows.clear()
+        self._rows[key] = val
+        return val
+
+    def gradient(self, x: ArrayLike) -> Tuple[np.ndarray, np.ndarray]:
+        """(grad f, jac g) at x by the implicit function theorem (module docstring).
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+
+        Returns
+        -------
+        grad : numpy.ndarray
+            (n,).
+        jac : numpy.ndarray
+            (m, n).
+        """
+        try:
+            return self._gradient(np.asarray(x, dtype=float))
+        except InfeasibleStep:
+            n = len(self.names)
+            return np.full(n, math.nan), np.full((self.bounds_of_g()[0].size, n), math.nan)
+
+    def _gradient(self, x: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        z = self.orbit_at(x)
+        m = self._map_k(self._k_of(x), None)
+        p = self.params(x)
+        exact = [n for n in self.p_names if n in exact_parameters(m)]
+        A, B, _, _ = _stride_jacobian(m, z, p, exact, 1e-6)
+        self.evaluations += 1
+        inv = np.linalg.inv(np.eye(len(z)) - A)
+        n = len(self.names)
+        dPdx = np.zeros((len(z), n))
+        for c, name in enumerate(self.p_names):
+            j = StrideParams.FIELDS.index(name)
+            if name in exact:
+                dPdx[:, c] = B[:, j]
+                continue
+            h = 1e-6 * max(1.0, abs(float(p[j])))
+            dPdx[:, c] = _difference(lambda d, j=j: self._run(m, z, _shift(p, j, d)), h)
+        if "log10_k_s" in self.names:
+            c = self.names.index("log10_k_s")
+            h = 1e-4
+            xp, xm = x.copy(), x.copy()
+            xp[c] += h
+            xm[c] -= h
+            dPdx[:, c] = _difference(lambda d: self._run(self._map_k(self._k_of(_shift(x, c, d)), None), z, p), h)
+        S = inv @ dPdx
+        self._lin = (x.copy(), z.copy(), S, inv)
+        f0, g0 = self.evaluate(x)
+        grad = np.zeros(n)
+        jac = np.zeros((g0.size, n))
+        for c in range(n):
+            h = TANGENT_STEP * max(self.scale[c], abs(x[c]))
+            vals: List[Optional[Tuple[float, np.ndarray]]] = []
+            for sgn in (1.0, -1.0, 2.0, -2.0):
+                xs = x.copy()
+                xs[c] += sgn * h
+                if not self.lower[c] - 1e-12 <= xs[c] <= self.upper[c] + 1e-12 and abs(sgn) == 1.0:
+                    vals.append(None)
+                    continue
+                try:
+                    vals.append(self.rows(self.record(xs, z + sgn * h * S[:, c])))
+                except (InfeasibleStep, ValueError):
+                    vals.append(None)
+                if abs(sgn) == 1.0 and len(vals) == 2 and vals[0] is not None and vals[1] is not None:
+                    break
+            if len(vals) >= 2 and vals[0] is not None and vals[1] is not None:
+                grad[c] = (vals[0][0] - vals[1][0]) / (2.0 * h)
+                jac[:, c] = (vals[0][1] - vals[1][1]) / (2.0 * h)
+            elif vals[0] is not None and len(vals) > 2 and vals[2] is not None:      # one-sided, forward
+                grad[c] = (-3.0 * f0 + 4.0 * vals[0][0] - vals[2][0]) / (2.0 * h)
+                jac[:, c] = (-3.0 * g0 + 4.0 * vals[0][1] - vals[2][1]) / (2.0 * h)
+            elif vals[1] is not None and len(vals) > 3 and vals[3] is not None:      # one-sided, backward
+                grad[c] = -(-3.0 * f0 + 4.0 * vals[1][0] - vals[3][0]) / (2.0 * h)
+                jac[:, c] = -(-3.0 * g0 + 4.0 * vals[1][1] - vals[3][1]) / (2.0 * h)
+            else:
+                grad[c] = math.nan
+                jac[:, c] = math.nan
+        return grad, jac
+
+    def nlp(self, gradient: Any = "implicit") -> NLProblem:
         """The problem in :func:`flexspine.optimize.nlp.solve_nlp`'s form.
 
         Parameters
         ----------
-        gradient : "central" or callable
+        gradient : "implicit", "central" or callable
             The gradient source.
 
         Returns
@@ -289,7 +725,87 @@ class StrideProblem:
         True
         """
         lo, hi = self.bounds_of_g()
-        return NLProblem(self.names, self.lower, self.upper, self.scale, self.evaluate, lo, hi, gradient=gradient)
+        grad: Any = gradient
+        if isinstance(gradient, str):
+            if gradient not in STRIDE_GRADIENTS:
+                raise ValueError(f"gradient must be one of {STRIDE_GRADIENTS} or a callable, got {gradient!r}")
+            grad = self.gradient if gradient == "implicit" else self._central
+        return NLProblem(self.names, self.lower, self.upper, self.scale, self._checked, lo, hi, gradient=grad,
+                         constraint_names=self.row_names)
+
+    def _checked(self, x: np.ndarray) -> Tuple[float, np.ndarray]:
+        try:
+            return self.evaluate(x)
+        except InfeasibleStep as exc:
+            raise ValueError(f"infeasible stride: {exc}") from None
+
+    def _central(self, x: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        def fun(y: np.ndarray) -> Tuple[float, np.ndarray]:
+            try:
+                return self.evaluate(y * self.scale)
+            except (InfeasibleStep, ValueError):
+                return math.nan, np.full(self.bounds_of_g()[0].size, math.nan)
+        gy, jy = central_differences(fun, np.asarray(x) / self.scale, self.lower / self.scale, self.upper / self.scale)
+        return gy / self.scale, jy / self.scale[None, :]
+
+    def stride(self, x: ArrayLike, dt: Optional[float] = None) -> Tuple[np.ndarray, Any, Any]:
+        """(P(z*) - z*, record, map) of the periodic stride at x (solved at step ``dt``).
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+        dt : float, optional
+            Another RK4 step [s] (the re-simulation's): the orbit is re-solved with it.
+
+        Returns
+        -------
+        residual : numpy.ndarray
+            ``P(z*, p) - z*`` over the free section fields.
+        record : flexspine.stride.StrideRecord
+            With the energy book and the limit flags.
+        stride_map : flexspine.stride.StrideMap
+
+        Raises
+        ------
+        ValueError
+            No periodic orbit (:class:`~flexspine.numerics.periodic.InfeasibleStep`).
+        """
+        x = np.asarray(x, dtype=float)
+        try:
+            if x.tobytes() not in self._orbits:
+                self._remember(x, self.orbit_by_continuation(x))
+            z = self.orbit_at(x) if dt is None else self.solve_orbit(x, dt=dt, z_guess=self.orbit_at(x))
+            rec = self.record(x, z, dt=dt, book=True)
+        except InfeasibleStep as exc:
+            raise ValueError(f"infeasible stride: {exc}") from None
+        m = self._map_k(self._k_of(x), dt)
+        return m.vector(rec.z_end) - z, rec, m
+
+
+def _shift(v: np.ndarray, j: int, d: float) -> np.ndarray:
+    out = np.array(v, dtype=float)
+    out[j] += d
+    return out
+
+
+def _difference(fun: Any, h: float) -> np.ndarray:
+    """``d fun(d) / dd`` at 0: central, else one-sided second order (where one side is infeasible)."""
+    vals: Dict[float, Any] = {}
+
+    def at(d: float) -> Any:
+        if d not in vals:
+            try:
+                vals[d] = np.asarray(fun(d), dtype=float)
+            except (InfeasibleStep, ValueError):
+                vals[d] = None
+        return vals[d]
+    if at(h) is not None and at(-h) is not None:
+        return (at(h) - at(-h)) / (2.0 * h)
+    for sgn in (1.0, -1.0):
+        if at(sgn * h) is not None and at(2.0 * sgn * h) is not None and at(0.0) is not None:
+            return sgn * (-3.0 * at(0.0) + 4.0 * at(sgn * h) - at(2.0 * sgn * h)) / (2.0 * h)
+    raise InfeasibleStep("no derivative: the stride is infeasible on both sides of the point")
 
 
 def _speed(speed: Any) -> float:
@@ -301,41 +817,84 @@ def _speed(speed: Any) -> float:
     return v
 
 
+def _starts(problem: StrideProblem, starts: int, seed: int) -> List[np.ndarray]:
+    rng = np.random.default_rng(int(seed))
+    points = [problem.x0.copy()]
+    for _ in range(int(starts) - 1):
+        x = problem.x0.copy()
+        k = len(problem.p_names)
+        x[:k] *= rng.uniform(0.98, 1.02, size=k)
+        if "log10_k_s" in problem.names:
+            i = problem.names.index("log10_k_s")
+            x[i] = float(np.clip(x[i] + rng.uniform(-0.5, 0.5), problem.lower[i], problem.upper[i]))
+        points.append(np.clip(x, problem.lower, problem.upper))
+    return points
+
+
+def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -> None:
+    """Make the problem's first orbit solve succeed: Newton from the warm start, else (a passive
+    spine far from the rigid orbit) find_periodic_stride with the spine's own stiffness."""
+    try:
+        problem._lin = None
+        z = problem.solve_orbit(problem.x0)
+    except InfeasibleStep:
+        if problem.design != "passive":
+            raise
+        opts = {k: v for k, v in problem.options.items() if k != "spine"}
+        ps = find_periodic_stride(problem.robot.replace(k_s=problem._k_of(problem.x0)), speed, spine="passive",
+                                  guess=(orbit.state, orbit.params) if not isinstance(orbit, tuple) else orbit, **opts)
+        problem.p_fixed = ps.params
+        problem.x0[:len(problem.p_names)] = [float(getattr(ps.params, n)) for n in problem.p_names]
+        problem.z_start = problem._map_k(problem._k_of(problem.x0), None).vector(ps.state)
+        z = problem.solve_orbit(problem.x0, z_guess=problem.z_start)
+    problem.z_start = z
+    problem._remember(problem.x0, z)
+
+
 def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objective: str = "cot",
                     limits: Optional[Limits] = None, orbit: Any = None, starts: int = 3, seed: int = 0,
-                    k_s: Optional[float] = None, max_iter: int = 100, gradient: Any = "central") -> OptimizationResult:
-    """The periodic stride of ``design`` at ``speed`` with the least cost of transport under the limits.
+                    k_s: Optional[float] = None, max_iter: int = 100, gradient: Any = "implicit",
+                    fixed: Sequence[str] = (), tol: float = 1e-8) -> OptimizationResult:
+    """The periodic stride of ``design`` with the least cost of transport at ``speed`` (or the
+    highest speed) under the limits.
 
     Parameters
     ----------
     robot : flexspine.Robot
         The robot, with limits.
     speed : float
-        Average speed [m/s], 0.5 .. 10.
+        Average speed [m/s], 0.5 .. 10 (with ``objective="speed"``: the warm start's).
     design : {"rigid", "passive"}
-        The trunk (an actuated spine's stride is refused: its law must be periodic in the
-        stride time, not posed yet).
-    objective : {"cot"}
-        Cost of transport (positive actuator work / (m_tot g L)).
+        The trunk (an actuated spine's stride is refused: its law's amplitude and period are
+        not variables).
+    objective : {"cot", "speed"}
+        Cost of transport (positive actuator work / (m_tot g L)) at ``speed``, or the highest
+        average speed.
     limits : flexspine.limits.Limits, optional
         Other limits than ``robot.limits``.
     orbit : flexspine.stride.PeriodicStride, optional
         The warm start; default ``find_periodic_stride(robot, speed, spine="rigid")``.
     starts : int
-        Starts (>= 1): the orbit and seeded perturbations of its parameters (+-2 %).
+        Starts (>= 1): the orbit and seeded perturbations of its parameters (+-2 %; log10 k_s
+        +-0.5).
     seed : int
         Seed of the perturbations.
     k_s : float, optional
-        Fix a passive spine's k_s [N m/rad].
+        Fix a passive spine's k_s [N m/rad] (default: log10 k_s free in :data:`K_S_BOUNDS`).
     max_iter : int
         IPOPT iterations per start.
-    gradient : "central" or callable
-        Gradient source.
+    gradient : "implicit", "central" or callable
+        Gradient source (module docstring).
+    fixed : sequence of str
+        StrideParams fields held at the warm start's values.
+    tol : float
+        IPOPT's tolerance.
 
     Returns
     -------
     OptimizationResult
-        ``detail``: ``{"record", "resimulated_record", "solutions", "problem", "orbit"}``.
+        ``detail``: ``{"record", "resimulated_record", "solutions", "problem", "orbit",
+        "smoothed", "active_bounds", "sampled_usage"}``.
 
     Raises
     ------
@@ -354,9 +913,11 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
         raise ValueError(f"objective must be one of {STRIDE_OBJECTIVES} for a stride, got {objective!r}")
     if design not in DESIGNS:
         raise ValueError(f"design must be one of {DESIGNS}, got {design!r}")
-    for name, value in (("starts", starts), ("max_iter", max_iter)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+    for name, count in (("starts", starts), ("max_iter", max_iter)):
+        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {count!r}")
+    if isinstance(gradient, str) and gradient not in STRIDE_GRADIENTS:
+        raise ValueError(f"gradient must be one of {STRIDE_GRADIENTS} or a callable, got {gradient!r}")
     if limits is not None:
         if not isinstance(limits, Limits):
             raise ValueError(f"limits must be a flexspine.limits.Limits, got {type(limits).__name__}")
@@ -368,25 +929,28 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     design_robot(robot, design)                      # the robot and its limits are checked here
     t0 = time.perf_counter()
     if orbit is None:
-        orbit = find_periodic_stride(robot.replace(limits=robot.limits), v, spine="rigid")
-    problem = StrideProblem(robot, v, orbit, design=design, k_s=k_s)
+        orbit = find_periodic_stride(robot, v, spine="rigid")
+    problem = StrideProblem(robot, v, orbit, design=design, k_s=k_s, objective=objective, fixed=fixed)
+    try:
+        _first_orbit(problem, robot, v, orbit)
+    except (InfeasibleStep, PeriodicOrbitError) as exc:
+        raise PeriodicOrbitError(f"no periodic {design} orbit at the warm start's parameters: {exc}") from None
     nlp = problem.nlp(gradient)
-    rng = np.random.default_rng(int(seed))
-    points = [problem.x0]
-    for _ in range(int(starts) - 1):
-        x = problem.x0.copy()
-        k = len(problem.z_names)
-        x[k:k + len(problem.p_names)] *= rng.uniform(0.98, 1.02, size=len(problem.p_names))
-        points.append(x)
     sols: List[Optional[NLPSolution]] = []
-    for p in points:
+    home = (problem.x0.copy(), problem.z_start.copy())
+    for p in _starts(problem, starts, seed):
+        problem._lin = None
+        problem.z_start = home[1].copy()
         try:
-            sols.append(solve_nlp(nlp, p, max_iter=int(max_iter)))
-        except OptimizationError:
+            if p.tobytes() not in problem._orbits:
+                problem._remember(p, problem.orbit_by_continuation(p))
+            sols.append(solve_nlp(nlp, p, max_iter=int(max_iter), tol=float(tol)))
+        except (OptimizationError, InfeasibleStep, ValueError):
             sols.append(None)
     good = [s for s in sols if s is not None and s.success and s.kkt_residual <= KKT_TOLERANCE
             and s.constraint_violation <= VIOLATION_TOLERANCE]
-    values = tuple(s.f if s in good else math.nan for s in sols if s is not None)
+    sign = -1.0 if objective == "speed" else 1.0
+    values = tuple(sign * s.f if s in good else math.nan for s in sols if s is not None)
     seconds = time.perf_counter() - t0
     if not good:
         tried = [s for s in sols if s is not None]
@@ -403,25 +967,35 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
             energy=math.nan, gradient=str(gradient), seconds=seconds,
             detail={"solutions": sols, "problem": problem, "orbit": orbit})
     best = min(good, key=lambda s: s.f)
-    finite = [x for x in values if math.isfinite(x)]
-    spread = (max(finite) - min(finite)) / max(abs(best.f), 1e-12) if len(finite) > 1 else 0.0
+    finite = [val for val in values if math.isfinite(val)]
     _, rec, m = problem.stride(best.x)
+    value = float(rec.energy.cost_of_transport) if objective == "cot" else float(rec.average_speed)
+    spread = (max(finite) - min(finite)) / max(abs(value), 1e-12) if len(finite) > 1 else 0.0
     reason = ""
     try:
         resid2, rec2, _ = problem.stride(best.x, dt=0.5 * float(problem.options.get("dt", 5e-4)))
-        resim = float(rec2.energy.cost_of_transport)
+        resim = float(rec2.energy.cost_of_transport) if objective == "cot" else float(rec2.average_speed)
         if float(np.max(np.abs(resid2))) > PERIODIC_RESIM_TOL:
             reason = f"not periodic at half the step: residual {float(np.max(np.abs(resid2))):.3g}"
         if rec2.flags:
             reason = "; ".join([reason] + list(rec2.flags)) if reason else "; ".join(rec2.flags)
     except ValueError as exc:
         rec2, resim, reason = None, math.nan, f"half-step re-simulation: {exc}"
+    if rec.flags:
+        reason = "; ".join([reason] + list(rec.flags)) if reason else "; ".join(rec.flags)
     kin, pot = (float(e) for e in m.robot.energy(*rec.z_start.to_q(m.robot)))
+    yb = best.x / problem.scale
+    active = tuple(n for n, y, lo, hi in zip(problem.names, yb, problem.lower / problem.scale,
+                                            problem.upper / problem.scale) if min(y - lo, hi - y) < 1e-6)
+    detail = {"record": rec, "resimulated_record": rec2, "solutions": sols, "problem": problem, "orbit": orbit,
+              "smoothed": sign * best.f, "active_bounds": active, "sampled_usage": rec.torque_usage,
+              "section_state": rec.z_start, "k_s": float(m.robot.k_s)}
     return OptimizationResult(
-        problem="stride", design=design, objective=objective, value=best.f, variables=problem.unpack(best.x),
+        problem="stride", design=design, objective=objective, value=value, variables=problem.unpack(best.x),
         status=best.status, converged=True, kkt_residual=best.kkt_residual,
         constraint_violation=best.constraint_violation, iterations=best.iterations, evaluations=problem.evaluations,
         start_values=values, start_spread=spread, starts_agree=spread <= START_AGREEMENT, resimulated=resim,
-        resimulation_error=abs(resim - best.f) / max(abs(best.f), 1e-12) if math.isfinite(resim) else math.inf,
-        feasible=not reason, infeasible_reason=reason, energy=kin + pot, gradient=str(gradient), seconds=seconds,
-        detail={"record": rec, "resimulated_record": rec2, "solutions": sols, "problem": problem, "orbit": orbit})
+        resimulation_error=abs(resim - value) / max(abs(value), 1e-12) if math.isfinite(resim) else math.inf,
+        feasible=not reason, infeasible_reason=reason, energy=kin + pot, gradient=str(gradient),
+        seconds=seconds, detail=detail)
+

@@ -1,0 +1,166 @@
+"""flexspine.optimize.stride: the reduced-space stride NLP (docs/optimize.md, "The stride").
+
+Checked against things the NLP does not compute itself: the rows against the stride record's
+own samples and energy book, the implicit-function-theorem gradient against central
+differences through full orbit solves, and a two-variable optimum against a brute-force scan
+of the feasible curve around it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import flexspine
+from flexspine.optimize.nlp import solve_nlp
+from flexspine.optimize.result import KKT_TOLERANCE, VIOLATION_TOLERANCE
+from flexspine.optimize.stride import (ORBIT_TOL, STRIDE_OBJECTIVES, StrideProblem, _trapezoid_weights,
+                                       ks_aggregate, optimize_stride, positive_ramp)
+from flexspine.stride.periodic import design_guess, find_periodic_stride
+from flexspine.stride.state import StrideParams
+
+pytest.importorskip("casadi")
+
+ROBOT = flexspine.Robot.bqr3()
+#: Two free parameters: the back stance's horizontal impulse (it sets the speed) and the back
+#: legs' swing time (the cost of transport varies along the speed row's curve; no limit binds).
+TWO = ("back_impulse_x", "back_swing_time")
+
+
+@pytest.fixture(scope="module")
+def orbit():
+    return find_periodic_stride(ROBOT, 3.5, spine="rigid")
+
+
+def _problem(orbit, free, **kw):
+    fixed = tuple(n for n in StrideParams.FIELDS if n not in free)
+    return StrideProblem(ROBOT, 3.5, orbit, fixed=fixed, **kw)
+
+
+# ----------------------------------------------------------------------------- smooth pieces
+def test_ks_aggregate_bounds_the_sampled_maximum_and_is_continuous():
+    t = np.linspace(0.0, 0.2, 401)
+    g = np.sin(40.0 * t) - 0.3
+    w = _trapezoid_weights(t)
+    agg = ks_aggregate(g[:, None], w, 200.0, t[1] - t[0])
+    assert g.max() <= agg <= g.max() + math.log(len(t)) / 200.0
+    # a sample born at a run's end (zero weight, the end's value) leaves the aggregate unchanged
+    t2 = np.append(t, t[-1])
+    g2 = np.append(g, g[-1])
+    assert ks_aggregate(g2[:, None], _trapezoid_weights(t2), 200.0, t[1] - t[0]) == pytest.approx(agg, abs=1e-14)
+
+
+def test_positive_ramp_is_c1_and_exact_outside_its_width():
+    p = np.linspace(-2.0, 3.0, 50001)
+    r = positive_ramp(p, 1.0)
+    assert np.array_equal(r[p <= 0.0], np.zeros(int(np.sum(p <= 0.0))))
+    assert np.array_equal(r[p >= 1.0], p[p >= 1.0])
+    slope = np.diff(r) / np.diff(p)
+    assert float(np.max(np.abs(np.diff(slope)))) < 1e-3         # no jump in the slope
+    assert slope.min() >= -1e-12
+
+
+# ----------------------------------------------------------------------------- the rows
+def test_rows_at_the_orbit_are_the_records_quantities(orbit):
+    problem = StrideProblem(ROBOT, 3.5, orbit)
+    assert "frequency" not in problem.names and len(problem.names) == 12
+    f, g = problem.evaluate(problem.x0)
+    z = problem.orbit_at(problem.x0)
+    resid, rec, _ = problem.stride(problem.x0)
+    assert float(np.max(np.abs(resid))) <= ORBIT_TOL
+    names = problem.row_names
+    assert len(names) == g.size == problem.bounds_of_g()[0].size
+    assert g[names.index("average_speed")] == pytest.approx(rec.average_speed - 3.5, abs=1e-12)
+    assert abs(g[names.index("average_speed")]) < 1e-8          # the warm start is the orbit at 3.5 m/s
+    assert g[names.index("mu_back")] == pytest.approx(rec.stances[0].friction.mu)
+    # the smoothed objective is the map's cost of transport to its quadrature (cubic against trapezoid)
+    assert f == pytest.approx(rec.energy.cost_of_transport, rel=1e-4)
+    # each motor's aggregate lies above the largest (|tau| - the envelope's bound) / tau_peak of its
+    # samples (Motor.torque_limit) and within log(n) / rho (and 0.02 for the speed ramps) of it
+    n = sum(len(ph.t) for ph in rec.phases)
+    tau = np.vstack([ph.torques for ph in rec.phases])
+    qd = np.vstack([ph.qd for ph in rec.phases])
+    for k, a in enumerate(flexspine.stride.record.ACTUATORS[:8]):
+        motor = ROBOT.limits[a].motor
+        w = qd[:, 4 + k]
+        sampled = float(np.max((np.abs(tau[:, k]) - motor.torque_limit(w, tau[:, k])) / motor.peak_torque))
+        agg = g[names.index(f"motor_{a}")]
+        assert sampled - 1e-12 <= agg <= sampled + math.log(n) / problem.rho + 0.02
+        assert (sampled <= 0.0) == (rec.torque_usage[k] <= 1.0)
+    assert np.allclose(z, problem.map_for().vector(orbit.state), atol=1e-9)
+
+
+def test_implicit_gradient_matches_central_differences_through_orbit_solves(orbit):
+    problem = _problem(orbit, TWO + ("front_impulse_y",))
+    x = problem.x0 * np.array([1.01, 0.99, 1.0])
+    grad, jac = problem.gradient(x)
+    gc, jc = problem._central(x)
+    assert np.max(np.abs(grad - gc)) <= 1e-6 * max(1.0, np.max(np.abs(gc)))
+    assert np.max(np.abs(jac - jc)) <= 1e-6 * max(1.0, np.max(np.abs(jc)))
+
+
+# ----------------------------------------------------------------------------- a small optimum
+def test_two_variable_optimum_is_a_local_minimum_of_the_feasible_curve(orbit):
+    """IPOPT's optimum over (I_Bx, T_swing,B) at 3.5 m/s against a scan: along the speed row's
+    curve (T_swing,B moved, I_Bx re-solved by secant steps for the speed) the cost of transport
+    rises on both sides."""
+    problem = _problem(orbit, TWO)
+    problem.orbit_at(problem.x0)
+    sol = solve_nlp(problem.nlp(), problem.x0, max_iter=60)
+    assert sol.success and sol.kkt_residual <= KKT_TOLERANCE and sol.constraint_violation <= VIOLATION_TOLERANCE
+    hi = problem.bounds_of_g()[1]
+    assert np.all(sol.g[1:] < hi[1:] - 1e-4)                   # an interior optimum on the speed row
+    assert sol.f < problem.evaluate(problem.x0)[0]
+
+    def on_curve(swing: float) -> float:
+        x = sol.x.copy()
+        x[1] = swing
+        for _ in range(10):
+            _, g0 = problem.evaluate(x)
+            if abs(g0[0]) < 1e-12:
+                break
+            h = 1e-4
+            _, g1 = problem.evaluate(x + np.array([h, 0.0]))
+            x[0] -= g0[0] * h / (g1[0] - g0[0])
+        f, g = problem.evaluate(x)
+        assert abs(g[0]) < 1e-10
+        return f
+
+    for d in (1e-3, -1e-3):
+        assert on_curve(sol.x[1] + d) > sol.f
+
+
+# ----------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("kwargs, match", [
+    ({"speed": 0.1}, "speed must lie in 0.5 .. 10"),
+    ({"speed": "fast"}, "speed must be a number"),
+    ({"objective": "distance"}, "objective must be one of"),
+    ({"design": "bent"}, "design must be one of"),
+    ({"design": "actuated"}, "amplitude and period as variables"),
+    ({"starts": 0}, "starts must be an int"),
+    ({"max_iter": 1.5}, "max_iter must be an int"),
+    ({"limits": 0.8}, "limits must be a flexspine.limits.Limits"),
+    ({"gradient": "forward"}, "gradient must be one of"),
+])
+def test_optimize_stride_refuses_bad_input(kwargs, match):
+    args = {"speed": 3.5, **kwargs}
+    speed = args.pop("speed")
+    with pytest.raises(ValueError, match=match):
+        optimize_stride(ROBOT, speed, **args)
+
+
+def test_stride_problem_refuses_bad_options():
+    guess = design_guess(ROBOT, 3.5, spine="rigid")
+    with pytest.raises(ValueError, match="fixed: unknown StrideParams field"):
+        StrideProblem(ROBOT, 3.5, guess, fixed=("stance",))
+    with pytest.raises(ValueError, match="k_s must be a positive finite"):
+        StrideProblem(ROBOT, 3.5, guess, design="passive", k_s=-1.0)
+    with pytest.raises(ValueError, match="objective must be one of"):
+        StrideProblem(ROBOT, 3.5, guess, objective="apex")
+    assert STRIDE_OBJECTIVES == ("cot", "speed")
+    speed = StrideProblem(ROBOT, 3.5, guess, objective="speed")
+    assert "average_speed" not in speed.row_names
+    passive = StrideProblem(ROBOT, 3.5, guess, design="passive")
+    assert len(passive.z_names) == 12 and passive.names[-1] == "log10_k_s"
