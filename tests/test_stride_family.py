@@ -227,3 +227,21 @@ def test_dask_backend_gives_the_same_rows():
         stride_family(ROBOT, [3.5], scheduler="tcp://localhost:8786")
     with pytest.raises(ValueError, match="scheduler must be an address"):
         stride_family(ROBOT, [3.5], backend="dask", scheduler="")
+
+
+def test_arclength_line_restarts_cold_where_its_branch_ends(monkeypatch):
+    """Where the branch's corrector fails, the first speed it did not reach is solved from the designed
+    guess and a new branch starts there (as the natural continuation's cold solve)."""
+    from flexspine.numerics import continuation
+
+    def ended(map, orbit, parameter, values, **kw):
+        return continuation.OrbitFamily([orbit], "speed", "arclength", {}, [], "the corrector failed (test)", False)
+
+    monkeypatch.setattr(continuation, "continue_orbits", ended)
+    rows = stride_family(ROBOT, [3.5, 3.52], spine="rigid", continuation="arclength")
+    assert [r["status"] for r in rows] == ["ok", "ok"] and [r["warm_start"] for r in rows] == [False, False]
+    assert rows[1]["residual"] < 1e-9 and abs(rows[1]["average_speed"] - 3.52) < 1e-9
+    rows = stride_family(ROBOT, [3.5, 9.5], spine="rigid", continuation="arclength")
+    assert rows[0]["status"] == "ok" and rows[1]["status"] == "infeasible"
+    assert rows[1]["reason"].startswith("the arclength branch from 3.5 m/s ended before 9.5 m/s: the corrector "
+                                        "failed (test); from the designed guess: ")

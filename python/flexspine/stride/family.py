@@ -356,8 +356,24 @@ def _arclength_line(base: Any, spine: str, speeds: Sequence[float], k_s: float, 
     """One line by pseudo-arclength continuation in the speed (docs/stride-families.md): the first
     periodic stride of the line (cold, in speed order), then the branch of the square problem with the
     section pitch held at that orbit's, followed through folds across the line's speeds; each crossing of
-    a grid speed is a row, corrected at that speed; a speed the branch does not reach is a row with the
-    branch's stop reason."""
+    a grid speed is a row, corrected at that speed. Where the branch ends (its corrector fails) the first
+    speed it did not reach is solved cold and a new branch starts there; a speed without a periodic
+    stride is a row with the reasons."""
+    rows: List[Dict[str, Any]] = []
+    todo, why = [float(v) for v in speeds], ""
+    while todo:
+        part, todo, why = _arclength_segment(base, spine, todo, k_s, factors, options, guess if not rows else None,
+                                             reuse, why)
+        rows += part
+    return rows
+
+
+def _arclength_segment(base: Any, spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
+                       options: Dict[str, Any], guess: Any, reuse: bool, why: str
+                       ) -> Tuple[List[Dict[str, Any]], List[float], str]:
+    """The first periodic stride among ``speeds`` (cold; ``why`` prefixes the reasons of those that
+    fail) and its branch: the rows of the speeds up to where the branch ends, the speeds after it, and
+    why it ended ("" when it left the line)."""
     from ..numerics.continuation import continue_orbits, crossings
     from ..numerics.periodic import find_periodic_orbit
     from .state import StrideParams
@@ -367,12 +383,19 @@ def _arclength_line(base: Any, spine: str, speeds: Sequence[float], k_s: float, 
     first, k0, reasons = None, 0, []
     for k0, v in enumerate(speeds):
         robot = base if spine == "rigid" else base.replace(k_s=k_s if math.isnan(factor) else factor * k_s_law(base, v))
+        tried = ""
+        if guess is not None and k0 == 0:
+            try:
+                first = find_periodic_stride(robot, v, spine=spine, guess=guess, **options)
+                break
+            except _SOLVE_ERRORS as exc:
+                tried = f"from the given guess: {type(exc).__name__}: {exc}; "
         try:
-            first = (find_periodic_stride(robot, v, spine=spine, guess=guess, **options) if guess is not None and k0 == 0
-                     else _solve(robot, spine, v, None, options))
+            first = _solve(robot, spine, v, None, options)
             break
         except _SOLVE_ERRORS as exc:
-            reasons.append(f"{type(exc).__name__}: {exc}")
+            reasons.append(f"{why}{tried}{'from the designed guess: ' if why or tried else ''}"
+                           f"{type(exc).__name__}: {exc}")
     out_rows: List[Dict[str, Any]] = []
     for j in range(len(reasons)):
         v = speeds[j]
@@ -381,7 +404,7 @@ def _arclength_line(base: Any, spine: str, speeds: Sequence[float], k_s: float, 
         row["reason"] = reasons[j]
         out_rows.append(row)
     if first is None:
-        return out_rows
+        return out_rows, [], ""
     v0 = float(speeds[k0])
     wmap = _SpeedMap(base, spine, k_s, factor, first.map_options, float(first.state.phi_B), v0)
     tol = float(first.tol)
@@ -407,16 +430,18 @@ def _arclength_line(base: Any, spine: str, speeds: Sequence[float], k_s: float, 
                                  update="broyden" if reuse else "newton")
     wanted = dict(options)
     wanted.update(search_free=DEFAULT_FREE)
-    for v in rest:
+    for n_done, v in enumerate(rest):
         ks = (k_s if math.isnan(factor) else factor * k_s_law(base, v)) if spine != "rigid" else math.nan
         if v == v0:
             hits: List[Any] = [(0, 0.0, None, None)]
         else:
             hits = crossings(family, v) if family is not None else []
         if not hits:
+            stop = family.stop_reason if family is not None else "no branch"
+            if family is not None and not family.completed:     # the branch ended: a new one from v, cold
+                return out_rows, rest[n_done:], f"the arclength branch from {v0:g} m/s ended before {v:g} m/s: {stop}; "
             row = _row(spine, v, ks, factor)
-            row["reason"] = (f"the arclength branch from {v0:g} m/s does not reach {v:g} m/s: "
-                             f"{family.stop_reason if family is not None else 'no branch'}")
+            row["reason"] = f"the arclength branch from {v0:g} m/s does not reach {v:g} m/s: {stop}"
             row["solve_time"] = 0.0
             out_rows.append(row)
             continue
@@ -445,7 +470,7 @@ def _arclength_line(base: Any, spine: str, speeds: Sequence[float], k_s: float, 
             row["sheet"] = folds
             _fill(row, orbit, wmap.robot(v))
             out_rows.append(row)
-    return out_rows
+    return out_rows, [], ""
 
 
 def _fill(row: Dict[str, Any], orbit: Any, robot: Any) -> None:
