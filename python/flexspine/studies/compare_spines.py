@@ -933,7 +933,7 @@ def _answer(table: Any, diffs: Any) -> str:
             "listed below and excluded.")
 
 
-def write_outputs(table: Any, out: str, *, seed: int = 0, dpi: int = 120) -> List[str]:
+def write_outputs(table: Any, out: str, *, seed: int = 0, dpi: int = 120, note: str = "") -> List[str]:
     """Write results.csv (+ .parquet), differences.csv, summary.md and the figures into ``out``
     (replaced whole or not at all).
 
@@ -947,6 +947,8 @@ def write_outputs(table: Any, out: str, *, seed: int = 0, dpi: int = 120) -> Lis
         Seed of the bootstrap.
     dpi : int, optional
         Figure resolution.
+    note : str, optional
+        A paragraph for the summary after its opening (how the run was made, where it stopped).
 
     Returns
     -------
@@ -977,7 +979,7 @@ def write_outputs(table: Any, out: str, *, seed: int = 0, dpi: int = 120) -> Lis
         written.append("differences.csv")
         written += _figures(table, tmp, dpi=dpi, seed=seed)
         with open(os.path.join(tmp, "summary.md"), "w") as fh:
-            fh.write(_summary(table, diffs))
+            fh.write(_summary(table, diffs, note))
         written.append("summary.md")
     return written
 
@@ -998,8 +1000,9 @@ def _starts_note(table: Any) -> str:
             "a second one only where that did not converge)") if parts else "the starts of each problem as run"
 
 
-def _summary(table: Any, diffs: Any) -> str:
+def _summary(table: Any, diffs: Any, note: str = "") -> str:
     lines = ["# Rigid, passive and actuated trunks under equal limits", "", _answer(table, diffs), "",
+             *([note.strip(), ""] if note.strip() else []),
              "Each number is an optimum of docs/optimize.md: IPOPT (CasADi), KKT residual <= 1e-6, constraint "
              f"violation <= 1e-8, {_starts_note(table)}, the optimum re-simulated by the CoM tracker to 1e-3 and its "
              "open-loop run checked against every limit (flexspine.feasibility).", ""]
