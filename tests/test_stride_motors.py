@@ -131,3 +131,18 @@ def test_motor_margin_is_checked(robot):
         stride_map(robot.replace(limits=None), z, p, spine="rigid", swing="retract", motor_margin=0.9)
     with pytest.raises(ValueError, match="exact"):
         find_periodic_stride(robot, 5.2, guess=(z, p), jacobian="exact", **MOTOR)
+
+
+def test_section_marks_the_fast_rigid_bound_beyond_the_motors(robot):
+    """reproduce's section at 5.2 m/s: the clearance orbit, then the motor-aware one from it; beyond the
+    motors (a stance knee), so "infeasible" with the limit that binds, its numbers beside it."""
+    from flexspine.studies.stride_section import stride_section
+
+    near = SectionState.from_vector(Z_CLEAR), StrideParams.from_vector(P_CLEAR)
+    lines, rows = stride_section(robot, [5.2], spines=("rigid", "actuated"), guesses={"rigid": near})
+    rigid, actuated = rows
+    assert rigid["spine"] == "rigid" and rigid["status"] == "infeasible"
+    assert rigid["reason"].startswith("periodic, but beyond the robot's limits: a_k")
+    assert rigid["residual"] < 1e-9 and rigid["cost_of_transport"] < 0.35     # the motor-aware orbit's
+    assert actuated["status"] == "infeasible" and actuated["reason"].startswith("not solved")
+    assert "- 5.2 m/s: rigid trunk: no stride the robot can run: periodic" in lines[1]

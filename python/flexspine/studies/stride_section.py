@@ -45,9 +45,9 @@ FAST_MAX_ITER = 40
 STEP_MAX_ITER = 12
 #: Iterations of the passive spine's search from the rigid orbit at a fast speed (docs/stride.md has the
 #: longer attempts: none reaches a passive orbit at 5.2 or 7 m/s; the section keeps its time short).
-PASSIVE_MAX_ITER = 4
+PASSIVE_MAX_ITER = 3
 #: Largest speed step [m/s] of the rigid continuation between the fast speeds.
-MAX_SPEED_STEP = 0.5
+MAX_SPEED_STEP = 0.9
 
 _ERRORS = (PeriodicOrbitError, InfeasibleStep, ValueError)
 
@@ -128,21 +128,21 @@ def _fast_rows(robot: Any, speeds: Sequence[float], spines: Sequence[str], guess
                 clear = _continued(robot, previous[0], previous[1], v, clear_opts)
                 rigid_row["warm_start"] = True
         except _ERRORS as exc:
-            why = f"with the lift-off clearance: {type(exc).__name__}: {exc}"
+            why = f"{type(exc).__name__}: {exc}"
         previous = (v, clear) if clear is not None else None
         if clear is not None:
             try:
                 motor = find_periodic_stride(robot, v, spine="rigid", guess=clear, **_with(motor_opts, max_iter=max_iter))
             except _ERRORS as exc:
-                why = f"the motor-aware swing from the clearance orbit: {type(exc).__name__}: {exc}"
+                why = f"{type(exc).__name__}: {exc}"
         best = motor if motor is not None else clear
         rigid_row["solve_time"] = time.perf_counter() - t0
         if best is not None:
             _fill(rigid_row, best, robot)
             if motor is None and rigid_row["status"] != "ok":
-                rigid_row["reason"] += f" (no periodic stride with {_short(why, 160)})"
+                rigid_row["reason"] += f"; the motor-aware swing finds no periodic stride from it ({_short(why, 120)})"
         else:
-            rigid_row["reason"] = why
+            rigid_row["reason"] = f"with the lift-off clearance: {why}"
         rows[("rigid", v)] = rigid_row
         start_opts = motor_opts if motor is not None else clear_opts
         for spine in spines:
@@ -153,6 +153,11 @@ def _fast_rows(robot: Any, speeds: Sequence[float], spines: Sequence[str], guess
             row = _row(spine, v, ks, 1.0 if spine == "passive" else math.nan)
             if best is None:
                 row["reason"] = f"no rigid orbit to start from ({_short(why, 160)})"
+            elif spine == "actuated" and best.flags:
+                # the actuated law is solved from the rigid orbit at its stride time: from one beyond the
+                # motors it is not attempted here (docs/stride.md has the actuated orbits)
+                row["reason"] = ("not solved: its start, the rigid orbit, is beyond the robot's limits ("
+                                 + _short(binding_limit(robot, best.record) or best.flags[0], 160) + ")")
             else:
                 try:
                     if spine == "passive":
@@ -237,7 +242,9 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
                              f"{round(r['phi_s0_deg'], 6) + 0.0:.3g} deg ({where}), CoT "
                              f"{r['cost_of_transport']:.3g}, largest |multiplier| {r['spectral_radius']:.3g}"
                              f"{'' if r['stable'] else ' (unstable open loop)'}"
-                             + (f", {_short(str(r['reason']).split('periodic, but ', 1)[1], 260)}" if limited else ""))
+                             + (f", {_short(str(r['reason']).split('periodic, but ', 1)[1], 400)}" if limited else ""))
+            elif str(r["reason"]).startswith("not solved"):
+                parts.append(f"{name}: {_short(r['reason'], 260)}")
             else:
                 parts.append(f"{name}: no periodic stride ({_short(r['reason'])})")
         lines.append(f"- {v:g} m/s: " + "; ".join(parts) + ".")
