@@ -189,3 +189,12 @@ def test_cases_on_workers_keep_their_reasons(backend):
 def test_compare_spines_refuses_bad_options(kwargs, match):
     with pytest.raises(ValueError, match=match):
         cs.compare_spines([2.5], ["rigid"], **kwargs)
+
+
+def test_give_up_is_a_positive_violation():
+    from flexspine.optimize import optimize_takeoff
+
+    robot = flexspine.Robot.bqr3()
+    with pytest.raises(ValueError, match="give_up must be > 0"):
+        optimize_takeoff(robot, cs.touchdown_state(robot, 2.5), starts=1, give_up=-1.0)
+    assert cs.GIVE_UP > 0.0

@@ -747,7 +747,7 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
                      energy: Optional[float] = None, starts: int = 3, seed: int = 0, steps: int = DEFAULT_STEPS,
                      k_s: Optional[float] = None, spine_motor_mass: float = 0.0,
                      gradient: Union[str, Callable[..., Any]] = "central", max_iter: int = 300,
-                     start: Optional[ArrayLike] = None) -> OptimizationResult:
+                     start: Optional[ArrayLike] = None, give_up: Optional[float] = None) -> OptimizationResult:
     """The consistent take-off of ``design`` that maximises ``objective`` under the limits.
 
     Parameters
@@ -786,6 +786,11 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
         One start of your own (the variables of docs/optimize.md in order) before the
         ``starts - 1`` others; with ``starts=1``, the default start is solved only if this
         one does not converge.
+    give_up : float, optional
+        Solve no further start once one ends with IPOPT's certificate of local infeasibility
+        (``Infeasible_Problem_Detected``: a stationary point of the constraint violation) at a
+        violation above ``give_up`` (in the rows' units: rad, m, torque over peak torque).
+        Default None: every start is solved.
 
     Returns
     -------
@@ -836,9 +841,20 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
             sols.append(None)
             reasons.append(str(exc))
 
+    if give_up is not None and not (_real("give_up", give_up) > 0.0):
+        raise ValueError(f"give_up must be > 0 (a constraint violation), got {give_up!r}")
+
+    def hopeless() -> bool:
+        last = sols[-1] if sols else None
+        return bool(give_up is not None and last is not None and last.status == "Infeasible_Problem_Detected"
+                    and last.constraint_violation > float(give_up))
+
     for p in points:
         solve(p)
-    if start is not None and int(starts) == 1 and not (sols[0] is not None and _converged(sols[0])):
+        if hopeless():
+            break
+    if (start is not None and int(starts) == 1 and not (sols[0] is not None and _converged(sols[0]))
+            and not hopeless()):
         solve(problem.default_start())          # the own start failed: the default one as well
     values = tuple(-s.f if s is not None and _converged(s) else math.nan for s in sols)
     seconds = time.perf_counter() - t0
@@ -850,6 +866,8 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
         status = best_try.status if best_try is not None else "; ".join(reasons)
         why = (f"no start converged ({status}; smallest violation "
                f"{best_try.constraint_violation:.3g})" if best_try is not None else f"no start could be evaluated: {status}")
+        if hopeless() and len(sols) < len(points) + (1 if start is not None and int(starts) == 1 else 0):
+            why += f"; the other starts not solved (locally infeasible at a violation above give_up = {give_up:g})"
         return OptimizationResult(
             problem="takeoff", design=design, objective=objective, value=math.nan,
             variables=problem.unpack(best_try.x) if best_try is not None else {}, status=status, converged=False,

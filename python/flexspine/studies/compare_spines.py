@@ -47,6 +47,10 @@ _BODIES = (("bB", "m_bB", "l_bB"), ("bF", "m_bF", "l_bF"), ("1", "m1", "l1"), ("
 #: Fixed stiffnesses [N m/rad] at which the passive spine is also solved (the free-k_s problem
 #: converges slowly where the flight distance hardly changes with a stiff k_s).
 PASSIVE_GRID = (1e3, 1e4)
+#: A problem's remaining starts are skipped once one is locally infeasible (IPOPT's certificate) at a
+#: constraint violation above this (rows in rad, m, torque over peak torque): BQR3's 5.2 and 7 m/s rigid
+#: trunks are locally infeasible from each of three starts, the smallest violations 0.67 and 1.12.
+GIVE_UP = 0.1
 #: Bootstrap resamples.
 BOOTSTRAP = 2000
 #: Objectives: name -> (column, +1 if larger is better).
@@ -272,7 +276,7 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
                 found.append((optimize_takeoff(robot, td, design=design, energy=energy,
                                                starts=starts if design == "rigid" else n_flex, seed=seed,
                                                start=start, max_iter=max_iter, k_s=k, gradient=gradient,
-                                               steps=steps), k))
+                                               steps=steps, give_up=GIVE_UP), k))
             good = [f for f in found if f[0].ok]
             res, k_fixed = max(good, key=lambda f: f[0].value) if good else found[0]
         except ValueError as exc:
