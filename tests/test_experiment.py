@@ -116,9 +116,18 @@ def test_tidy_csv_opens_in_pandas(result, tmp_path):
     assert set(df.loc[df["trunk"] == "flexible", "phi_s0"].round(6)) == {-15.0, -55.0}
     assert set(df.loc[df["trunk"] == "rigid", "spine"]) == {"locked"}
     assert set(df["torques"]) == {"fourier", "consistent"}
-    # one row per case, trunk, method, phase and time step
+    # one row per case, trunk, method, phase and time step; an impact inside a phase (a joint stop of the
+    # passive open loop) is recorded at its time before and after (flexspine.paper.energy): only those repeat
     keys = ["case", "trunk", "phi_s0", "method", "phase", "t"]
-    assert not df.duplicated(keys).any()
+    impacts = {(r.case.index, 0.0 if r.phi_s0 is None else round(math.degrees(r.phi_s0), 6), m.method, name): t
+               for r in result.runs for m in result.method_results(r)
+               for name, ph in (("takeoff", m.takeoff), ("flight", m.flight))
+               for t in [np.array([t_k for t_k, _ in ph.energy.impacts])] if t.size}
+    repeated = df[df.duplicated(keys, keep=False)]
+    assert set(repeated["method"]) <= {"consistent_same_legs_passive"}
+    for row in repeated.itertuples():
+        times = impacts[(row.case, round(row.phi_s0, 6), row.method, row.phase)]
+        assert np.min(np.abs(times - row.t)) <= 1e-9, row      # the CSV's 10 digits; the steps are 1e-3 s apart
     # values are the result's: lift-off height and velocity of a run
     r = result.run(4, QUICK_ANGLES[1])
     sel = df[(df.case == 4) & (df.phi_s0.round(6) == -55.0) & (df.method == "full") & (df.phase == "takeoff")]
@@ -789,9 +798,12 @@ def test_every_run_carries_its_verdict_and_reason(result):
     assert by[("1", 0.0, "paper")]["feasible"]                               # the rigid plan: within every limit
     assert "friction" in by[("4", 0.0, "paper")]["infeasible_reason"]        # its 7 m/s force needs mu 2.1 > 0.8
     assert "ground_pulls" in by[("1", 0.0, "full")]["infeasible_reason"]     # u_rigid on the whole robot pulls
-    # the same leg torques with a passive spine run its spine beyond the range and leave the ground below it
-    passive = by[("1", -15.0, "consistent_same_legs_passive")]["infeasible_reason"]
-    assert "joint_range phi_S" in passive and "no lift-off" in passive
+    # the same leg torques with a passive spine: the spine ends at its -60 deg stop (a joint stop, not a range
+    # exit), and the robot still does not leave the ground
+    row = by[("1", -15.0, "consistent_same_legs_passive")]
+    passive = row["infeasible_reason"]
+    assert "joint_range" not in passive and "no lift-off" in passive
+    assert row["stop_events"].startswith("phi_S lo (-60 deg)") and row["spine_min_deg"] == pytest.approx(-60.0)
     # the tracked consistent plans ask more of the hips than the robot's motors have
     assert "torque a_hBL" in by[("1", 0.0, "consistent_same_com")]["infeasible_reason"]
     # the full model's front toes below the ground at -55 deg are a reason (before: a flag only)
