@@ -896,10 +896,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         if "section_pitch" in eqs and not explicit:
             eqs = {k: (float(zv[i_pitch]) if k == "section_pitch" else t) for k, t in eqs.items()}
         extra = extra_for(eqs)
+        square_warm: Dict[str, Any] = {} if J0 is None else {"initial_jacobian": J0, "update": "broyden"}
         try:
             orbit = find_periodic_orbit(rmap, zv, pv, free=names, constraints=extra, jacobian=jmethod,
-                                        tol=tolerance, max_iter=max_iter, fd_step=step,
-                                        **({} if J0 is None else dict(initial_jacobian=J0, update="broyden")))
+                                        tol=tolerance, max_iter=max_iter, fd_step=step, **square_warm)
         except PeriodicOrbitError as exc:
             raise PeriodicOrbitError(f"{what}: the square problem from the search's orbit failed: {exc.reason}",
                                      z=exc.z, p=exc.p, residual_norm=exc.residual_norm,
