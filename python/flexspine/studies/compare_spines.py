@@ -1065,6 +1065,7 @@ def _figures(table: Any, out: str, *, dpi: int, seed: int) -> List[str]:
         ax.legend()
         fig.savefig(os.path.join(out, fname), dpi=dpi, bbox_inches="tight")
         files.append(fname)
+    files += _difference_figure(table, out, dpi=dpi, seed=seed)
     pas = ok[(ok["design"] == "passive")] if len(ok) else ok
     if len(pas) and "k_s" in pas:
         fig = Figure(figsize=(6, 4))
@@ -1077,6 +1078,46 @@ def _figures(table: Any, out: str, *, dpi: int, seed: int) -> List[str]:
         fig.savefig(os.path.join(out, "optimal_k_s.png"), dpi=dpi, bbox_inches="tight")
         files.append("optimal_k_s.png")
     return files
+
+
+def _difference_figure(table: Any, out: str, *, dpi: int, seed: int) -> List[str]:
+    """Per flexible design and speed: each robot's relative flight-distance difference to its rigid trunk,
+    with the mean and its 95 % bootstrap interval."""
+    from matplotlib.figure import Figure
+
+    if not len(table) or "problem" not in table:
+        return []
+    take = table[(table["problem"] == "takeoff") & table["ok"].astype(bool)]
+    rig = take[take["design"] == "rigid"].set_index(["robot_id", "speed"])["value"]
+    flex = take[take["design"] != "rigid"]
+    pts = []
+    for r in flex.itertuples():
+        key = (r.robot_id, r.speed)
+        if key in rig.index:
+            pts.append((r.design, float(r.speed), float(r.value) / float(rig.loc[key]) - 1.0))
+    if not pts:
+        return []
+    fig = Figure(figsize=(6.5, 4))
+    ax = fig.subplots()
+    colours = {"passive": "tab:blue", "actuated": "tab:red"}
+    designs = sorted({p[0] for p in pts})
+    for j, design in enumerate(designs):
+        for speed in sorted({p[1] for p in pts if p[0] == design}):
+            rel = np.array([p[2] for p in pts if p[0] == design and p[1] == speed])
+            x = speed + (j - (len(designs) - 1) / 2) * 0.25
+            jitter = np.random.default_rng(seed).uniform(-0.05, 0.05, rel.size)
+            ax.plot(x + jitter, 100 * rel, ".", color=colours.get(design, "grey"), alpha=0.5,
+                    label=design if speed == min(p[1] for p in pts if p[0] == design) else None)
+            m, lo, hi = bootstrap_mean_ci(rel, seed=seed)
+            ax.errorbar([x + 0.09], [100 * m], yerr=[[100 * (m - lo)], [100 * (hi - m)]], fmt="o", color="black",
+                        capsize=3, markersize=4)
+    ax.axhline(0.0, color="grey", linewidth=0.8)
+    ax.set_xlabel("touch-down speed v_STx [m/s]")
+    ax.set_ylabel("flight distance against the rigid trunk [%]")
+    ax.set_title("per robot (dots); mean and 95 % bootstrap interval (black)")
+    ax.legend()
+    fig.savefig(os.path.join(out, "paired_differences.png"), dpi=dpi, bbox_inches="tight")
+    return ["paired_differences.png"]
 
 
 # ----------------------------------------------------------------------------- command line
