@@ -51,7 +51,8 @@ def run(name, spec, orbits):
                k_s=res.detail.get("k_s") if res.detail else None, value=res.value, ok=res.ok,
                kkt=res.kkt_residual, violation=res.constraint_violation, resimulation_error=res.resimulation_error,
                start_values=list(res.start_values), start_spread=res.start_spread, iterations=res.iterations,
-               seconds=time.perf_counter() - t0, status=res.status, reason=res.infeasible_reason)
+               seconds=time.perf_counter() - t0, status=res.status, reason=res.infeasible_reason,
+               start_errors=(res.detail or {}).get("start_errors"))
     if res.converged:
         rec = res.detail["record"]
         row.update(stride_length=rec.stride_length, stride_time=rec.stride_time, average_speed=rec.average_speed,
@@ -70,7 +71,10 @@ def main(argv):
     names = argv or list(table)
     orbits = {}
     for name in names:
-        row = run(name, table[name], orbits)
+        try:
+            row = run(name, table[name], orbits)
+        except (ValueError, RuntimeError) as exc:
+            row = dict(case=name, error=f"{type(exc).__name__}: {exc}")
         line = json.dumps(row)
         print(line, flush=True)
         if out:

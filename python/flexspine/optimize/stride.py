@@ -929,8 +929,12 @@ def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -
         if problem.design != "passive":
             raise
         opts = {k: v for k, v in problem.options.items() if k != "spine"}
-        ps = find_periodic_stride(problem.robot.replace(k_s=problem._k_of(problem.x0)), speed, spine="passive",
-                                  guess=(orbit.state, orbit.params) if not isinstance(orbit, tuple) else orbit, **opts)
+        stiff = problem.robot.replace(k_s=problem._k_of(problem.x0))
+        rigid = (orbit.state, orbit.params) if not isinstance(orbit, tuple) else orbit
+        try:
+            ps = find_periodic_stride(stiff, speed, spine="passive", guess=rigid, **opts)
+        except (PeriodicOrbitError, ValueError):
+            ps = find_periodic_stride(stiff, speed, spine="passive", **opts)      # the designed guess
         problem.p_fixed = ps.params
         problem.x0[:len(problem.p_names)] = [float(getattr(ps.params, n)) for n in problem.p_names]
         problem.z_start = problem._map_k(problem._k_of(problem.x0), None).vector(ps.state)
@@ -941,7 +945,7 @@ def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -
 
 def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objective: str = "cot",
                     limits: Optional[Limits] = None, orbit: Any = None, starts: int = 3, seed: int = 0,
-                    k_s: Optional[float] = None, max_iter: int = 100, gradient: Any = "implicit",
+                    k_s: Optional[float] = None, max_iter: int = 300, gradient: Any = "implicit",
                     fixed: Sequence[str] = (), tol: float = 1e-8) -> OptimizationResult:
     """The periodic stride of ``design`` with the least cost of transport at ``speed`` (or the
     highest speed) under the limits.
@@ -987,8 +991,9 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     Raises
     ------
     ValueError
-        Bad arguments; :class:`flexspine.numerics.PeriodicOrbitError` (a ValueError) when no
-        periodic orbit warm-starts the problem.
+        Bad arguments.
+    flexspine.numerics.periodic.PeriodicOrbitError
+        No periodic orbit of the design at the warm start's parameters.
 
     Examples
     --------
@@ -1025,16 +1030,20 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
         raise PeriodicOrbitError(f"no periodic {design} orbit at the warm start's parameters: {exc}") from None
     nlp = problem.nlp(gradient)
     sols: List[Optional[NLPSolution]] = []
+    errors: List[str] = []
     home = (problem.x0.copy(), problem.z_start.copy())
     for p in _starts(problem, starts, seed):
         problem._lin = None
-        problem.z_start = home[1].copy()
+        problem._known = [(home[0].copy(), home[1].copy())]
+        problem._orbits = {home[0].tobytes(): home[1].copy()}
         try:
             if p.tobytes() not in problem._orbits:
                 problem._remember(p, problem.orbit_by_continuation(p))
             sols.append(solve_nlp(nlp, p, max_iter=int(max_iter), tol=float(tol)))
-        except (OptimizationError, InfeasibleStep, ValueError):
+            errors.append("")
+        except (OptimizationError, InfeasibleStep, ValueError) as exc:
             sols.append(None)
+            errors.append(str(exc))
     good = [s for s in sols if s is not None and s.success and s.kkt_residual <= KKT_TOLERANCE
             and s.constraint_violation <= VIOLATION_TOLERANCE]
     sign = -1.0 if objective == "speed" else 1.0
@@ -1053,7 +1062,7 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
             start_values=values, start_spread=math.nan, starts_agree=False, resimulated=math.nan,
             resimulation_error=math.inf, feasible=False, infeasible_reason=f"no start converged ({status})",
             energy=math.nan, gradient=str(gradient), seconds=seconds,
-            detail={"solutions": sols, "problem": problem, "orbit": orbit})
+            detail={"solutions": sols, "problem": problem, "orbit": orbit, "start_errors": errors})
     best = min(good, key=lambda s: s.f)
     finite = [val for val in values if math.isfinite(val)]
     _, rec, m = problem.stride(best.x)
@@ -1077,7 +1086,7 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
                                             problem.upper / problem.scale) if min(y - lo, hi - y) < 1e-6)
     detail = {"record": rec, "resimulated_record": rec2, "solutions": sols, "problem": problem, "orbit": orbit,
               "smoothed": sign * best.f, "active_bounds": active, "sampled_usage": rec.torque_usage,
-              "section_state": rec.z_start, "k_s": float(m.robot.k_s)}
+              "section_state": rec.z_start, "k_s": float(m.robot.k_s), "start_errors": errors}
     return OptimizationResult(
         problem="stride", design=design, objective=objective, value=value, variables=problem.unpack(best.x),
         status=best.status, converged=True, kkt_residual=best.kkt_residual,
