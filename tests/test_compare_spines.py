@@ -94,7 +94,7 @@ def test_outputs_open_with_the_answer(tmp_path):
     vals[(2, 3.5, "passive")] = math.nan
     out = str(tmp_path / "cmp")
     files = cs.write_outputs(_table(vals), out)
-    for name in ("results.csv", "differences.csv", "summary.md", "takeoff_flight_distance.png"):
+    for name in ("results.csv", "differences.csv", "summary.md", "takeoff_flight_distance.png", "paired_differences.png"):
         assert name in files and os.path.exists(os.path.join(out, name))
     text = open(os.path.join(out, "summary.md")).read()
     first = text.split("\n\n")[1]
