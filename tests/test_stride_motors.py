@@ -146,3 +146,38 @@ def test_section_marks_the_fast_rigid_bound_beyond_the_motors(robot):
     assert rigid["residual"] < 1e-9 and rigid["cost_of_transport"] < 0.35     # the motor-aware orbit's
     assert actuated["status"] == "infeasible" and actuated["reason"].startswith("not solved")
     assert "- 5.2 m/s: rigid trunk: no stride the robot can run: periodic" in lines[1]
+
+
+# the passive spine at eq. 21's k_s, 2.5 m/s (Table 5 case 1), with the motor-aware swing: found from
+# the clearance law's passive orbit (tests/test_stride_speeds.py) with motor_margin=0.9; rounded here
+Z_PASSIVE_25 = [0.2534, 0.1366, 3.9664, 1.8443, -0.812, -1.5054, 2.7777, 1.2629, 0.0, 0.0, -2.0197, -8.5213]
+P_PASSIVE_25 = [0.1004, 8.3645, 80.0008, 0.0899, -9.0176, 79.9725, 5.0, 3.9664, 1.011, -0.8149, -1.5054, 0.1671,
+                0.2825, 0.8333, 0.9829]
+
+
+def test_passive_orbit_inside_the_motors_at_2_5_m_s(robot):
+    from flexspine.stride.family import k_s_law
+
+    springy = robot.replace(k_s=k_s_law(robot, 2.5))
+    assert springy.k_s == pytest.approx(131.4, abs=0.1)
+    near = SectionState.from_vector(Z_PASSIVE_25), StrideParams.from_vector(P_PASSIVE_25)
+    orbit = find_periodic_stride(springy, 2.5, spine="passive", guess=near, n_returns=5, **MOTOR)
+    assert orbit.residual < 1e-9
+    z1, rec = stride_map(springy, orbit.state, orbit.params, **orbit.map_options)
+    assert np.max(np.abs(z1.to_vector() - orbit.state.to_vector())) < 1e-9
+    assert rec.average_speed == pytest.approx(2.5, abs=1e-9)
+    assert abs(rec.energy.residual) <= 1e-6 * rec.energy.scale
+    assert orbit.spring_restored == pytest.approx(orbit.spring_energy, abs=1e-6)
+    # inside every limit of the robot file: no flag, and every leg motor inside its envelope over the
+    # whole stride (computed here from the record), every joint inside its range
+    assert orbit.flags == ()
+    for ph in rec.phases:
+        for k, name in enumerate(ACTUATORS[:8]):
+            assert np.all(robot.limits[name].motor.usage(ph.torques[:, k], ph.qd[:, 4 + k]) <= 1.0), name
+        for jl in robot.limits:
+            assert jl.lo <= ph.q[:, jl.index].min() and ph.q[:, jl.index].max() <= jl.hi, jl.joint
+    assert all(st.friction.mu < robot.limits.mu for st in rec.stances)
+    # the spine arrives extended (about +8 deg), outside the paper's -55 .. -5 deg
+    assert 0.10 < orbit.phi_s0 < 0.18
+    assert orbit.spectral_radius > 1.0
+    assert orbit.returns.growth_rate == pytest.approx(orbit.spectral_radius, rel=0.10)
