@@ -245,3 +245,24 @@ def test_arclength_line_restarts_cold_where_its_branch_ends(monkeypatch):
     assert rows[0]["status"] == "ok" and rows[1]["status"] == "infeasible"
     assert rows[1]["reason"].startswith("the arclength branch from 3.5 m/s ended before 9.5 m/s: the corrector "
                                         "failed (test); from the designed guess: ")
+
+
+def test_arclength_seeds_a_passive_line_by_continuation_in_k_s():
+    """A passive line's first speed continued from the previous line's first orbit by pseudo-arclength in
+    k_s (the section pitch held), corrected at the line's stiffness; where that branch does not reach the
+    next stiffness, the row says so and the designed guess is tried."""
+    from flexspine.stride import SectionState, StrideParams
+
+    near = (SectionState.from_vector([0.1044, 0.2674, 4.1495, 1.9051, -0.7702, -1.3934, 3.0188, 1.5395, 0, 0,
+                                      -2.8672, -10.0415]),
+            StrideParams.from_vector([0.0995, 8.9929, 79.4321, 0.0969, -8.9865, 79.6247, 5.0, 4.1495, 1.0421,
+                                      -0.7582, -1.3934, 0.1702, 0.2839, 0.8631, 0.9096]))
+    rows = stride_family(ROBOT, [3.5], spine="passive", k_s_factors=[1.0, 1.01], guess=near,
+                         continuation="arclength")
+    assert [r["status"] for r in rows] == ["ok", "ok"], [r["reason"] for r in rows]
+    assert [r["warm_start"] for r in rows] == [False, True]
+    assert rows[1]["k_s"] == pytest.approx(1.01 * k_s_law(ROBOT, 3.5), rel=1e-12)
+    for r in rows:
+        assert r["residual"] < 1e-9 and abs(r["average_speed"] - 3.5) < 1e-9
+    assert rows[1]["phi_B"] == pytest.approx(rows[0]["phi_B"], abs=1e-9)        # the pitch held along k_s
+    assert rows[1]["phi_s0"] != rows[0]["phi_s0"]

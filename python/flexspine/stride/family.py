@@ -246,7 +246,7 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
     options = dict(options)
     reuse = bool(options.pop("reuse_jacobian", True))
     if options.pop("continuation", "natural") == "arclength":
-        return _arclength_line(base, spine, speeds, k_s, factors, options, guess, reuse), None
+        return _arclength_line(base, spine, speeds, k_s, factors, options, guess, reuse, seed)
     rows = []
     previous: Any = seed          # (speed, k_s, orbit) to continue from
     first: Any = None
@@ -327,8 +327,14 @@ class _SpeedMap:
             return self.base
         return self.base.replace(k_s=self.k_s if math.isnan(self.factor) else self.factor * k_s_law(self.base, v))
 
+    def _cache_key(self, v: float) -> float:
+        return math.nan if (self.spine == "rigid" or math.isnan(self.factor)) else float(v)
+
+    def _target(self, p: np.ndarray) -> float:
+        return float(p[-1])
+
     def _map(self, v: float) -> Any:
-        key = math.nan if (self.spine == "rigid" or math.isnan(self.factor)) else float(v)
+        key = self._cache_key(v)
         for k, m in self._maps.items():
             if k == key or (math.isnan(k) and math.isnan(key)):
                 return m
@@ -348,42 +354,118 @@ class _SpeedMap:
     def extra(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
         if self._key != (z.tobytes(), p.tobytes()):
             self(z, p)
-        return np.array([self._rec.average_speed - float(p[-1]), float(z[self._i_pitch]) - self.pitch])
+        return np.array([self._rec.average_speed - self._target(p), float(z[self._i_pitch]) - self.pitch])
+
+
+class _StiffnessMap(_SpeedMap):
+    """The passive spine's stride map with the spring appended to its parameters (``"k_s"``), the
+    square problem's extra equations at the fixed speed ``speed``: a return map whose continuation
+    parameter is k_s (one StrideMap per k_s, the last few kept)."""
+
+    def __init__(self, base: Any, map_options: Dict[str, Any], pitch: float, speed: float, k_s: float):
+        self.speed = float(speed)
+        super().__init__(base, "passive", k_s, math.nan, map_options, pitch, k_s)
+        self.parameters = self.parameters[:-1] + ("k_s",)
+
+    def robot(self, v: float) -> Any:
+        return self.base.replace(k_s=float(v))
+
+    def _cache_key(self, v: float) -> float:
+        return float(v)
+
+    def _target(self, p: np.ndarray) -> float:
+        return self.speed
+
+    def __call__(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
+        if not float(p[-1]) >= 0.0:
+            raise InfeasibleStep(f"k_s = {float(p[-1]):.6g} N m/rad < 0")
+        return super().__call__(z, p)
+
+
+def _seed_in_k_s(base: Any, seed: Any, k_s: float, options: Dict[str, Any], reuse: bool) -> Any:
+    """The orbit at spring ``k_s`` on the branch through ``seed = (speed, k_s0, orbit)``: pseudo-arclength
+    continuation in k_s at the seed's speed (its section pitch held; folds in k_s passed), corrected at
+    ``k_s`` on the first crossing. Raises PeriodicOrbitError (or InfeasibleStep) where there is none."""
+    from ..numerics.continuation import continue_orbits, crossings
+    from ..numerics.periodic import find_periodic_orbit
+    from .state import StrideParams
+
+    v, k0, orbit = float(seed[0]), float(seed[1]), seed[2]
+    smap = _StiffnessMap(base, orbit.map_options, float(orbit.state.phi_B), v, k0)
+    start = find_periodic_orbit(smap, orbit.orbit.z, np.r_[orbit.orbit.p, k0], free=DEFAULT_FREE,
+                                constraints=smap.extra, tol=float(orbit.tol), fd_step=orbit.fd_step, update="broyden",
+                                initial_jacobian=orbit.orbit.shooting_jacobian)
+    span = abs(float(k_s) - k0)
+    if span == 0.0:
+        return orbit
+    margin = span / 2.0            # the largest step: a point past k_s is still inside the window
+    window = [k0 - math.copysign(margin, k_s - k0), float(k_s) + math.copysign(margin, k_s - k0)]
+    if window[0] < 0.0:
+        window[0] = 0.0 if k0 > 0.0 else window[0]
+    family = continue_orbits(smap, start, "k_s", window, method="arclength", free=DEFAULT_FREE,
+                             constraints=smap.extra, tol=float(orbit.tol), step=span / 4.0, min_step=span / 256.0,
+                             max_step=span / 2.0, max_points=40, max_iter=WARM_MAX_ITER,
+                             update="broyden" if reuse else "newton")
+    hits = crossings(family, float(k_s))
+    if not hits:
+        raise PeriodicOrbitError(f"the arclength branch in k_s from {k0:.4g} N m/rad does not reach {float(k_s):.4g} "
+                                 f"N m/rad: {family.stop_reason}")
+    i, w, z, p = hits[0]
+    near = family.orbits[i if w < 0.5 else min(i + 1, len(family.orbits) - 1)]
+    opts: Dict[str, Any] = dict(options, search_free=DEFAULT_FREE,
+                                equations={"average_speed": v, "section_pitch": smap.pitch})
+    if reuse and near.shooting_jacobian is not None:
+        opts["initial_jacobian"] = near.shooting_jacobian
+    return find_periodic_stride(smap.robot(float(k_s)), v, spine="passive",
+                                guess=(smap._map(float(k_s)).state(z), StrideParams.from_vector(p[:-1])), **opts)
 
 
 def _arclength_line(base: Any, spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
-                    options: Dict[str, Any], guess: Any, reuse: bool) -> List[Dict[str, Any]]:
+                    options: Dict[str, Any], guess: Any, reuse: bool, seed: Any = None
+                    ) -> Tuple[List[Dict[str, Any]], Any]:
     """One line by pseudo-arclength continuation in the speed (docs/stride-families.md): the first
-    periodic stride of the line (cold, in speed order), then the branch of the square problem with the
+    periodic stride of the line (a passive line's first speed continued in k_s from ``seed`` =
+    (speed, k_s, orbit) of the previous line if given, else cold, in speed order), then the branch of the square problem with the
     section pitch held at that orbit's, followed through folds across the line's speeds; each crossing of
     a grid speed is a row, corrected at that speed. Where the branch ends (its corrector fails) the first
     speed it did not reach is solved cold and a new branch starts there; a speed without a periodic
-    stride is a row with the reasons."""
+    stride is a row with the reasons. Returns the rows and (speed, k_s, orbit) of the line's first speed
+    (the next line's seed), or None."""
     rows: List[Dict[str, Any]] = []
-    todo, why = [float(v) for v in speeds], ""
+    todo, why, first = [float(v) for v in speeds], "", None
     while todo:
-        part, todo, why = _arclength_segment(base, spine, todo, k_s, factors, options, guess if not rows else None,
-                                             reuse, why)
+        part, todo, why, start = _arclength_segment(base, spine, todo, k_s, factors, options,
+                                                    guess if not rows else None, reuse, why,
+                                                    seed if not rows else None)
+        if not rows and start is not None and start[0] == float(speeds[0]):
+            first = start
         rows += part
-    return rows
+    return rows, first
 
 
 def _arclength_segment(base: Any, spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
-                       options: Dict[str, Any], guess: Any, reuse: bool, why: str
-                       ) -> Tuple[List[Dict[str, Any]], List[float], str]:
-    """The first periodic stride among ``speeds`` (cold; ``why`` prefixes the reasons of those that
-    fail) and its branch: the rows of the speeds up to where the branch ends, the speeds after it, and
-    why it ended ("" when it left the line)."""
+                       options: Dict[str, Any], guess: Any, reuse: bool, why: str, seed: Any = None
+                       ) -> Tuple[List[Dict[str, Any]], List[float], str, Any]:
+    """The first periodic stride among ``speeds`` (the first speed continued in k_s from ``seed``, or from
+    ``guess``, else cold; ``why`` prefixes the reasons of those that fail) and its branch: the rows of
+    the speeds up to where the branch ends, the speeds after it, why it ended ("" when it left the
+    line), and (speed, k_s, orbit) of the branch's first orbit (None without one)."""
     from ..numerics.continuation import continue_orbits, crossings
     from ..numerics.periodic import find_periodic_orbit
     from .state import StrideParams
 
     factor = float(factors[0])
     t0 = time.perf_counter()
-    first, k0, reasons = None, 0, []
+    first, k0, reasons, seeded = None, 0, [], False
     for k0, v in enumerate(speeds):
         robot = base if spine == "rigid" else base.replace(k_s=k_s if math.isnan(factor) else factor * k_s_law(base, v))
         tried = ""
+        if seed is not None and k0 == 0 and spine == "passive" and float(seed[0]) == float(v):
+            try:
+                first, seeded = _seed_in_k_s(base, seed, float(robot.k_s), options, reuse), True
+                break
+            except _SOLVE_ERRORS as exc:
+                tried = f"continued in k_s from {float(seed[1]):.4g} N m/rad: {type(exc).__name__}: {exc}; "
         if guess is not None and k0 == 0:
             try:
                 first = find_periodic_stride(robot, v, spine=spine, guess=guess, **options)
@@ -404,8 +486,9 @@ def _arclength_segment(base: Any, spine: str, speeds: Sequence[float], k_s: floa
         row["reason"] = reasons[j]
         out_rows.append(row)
     if first is None:
-        return out_rows, [], ""
+        return out_rows, [], "", None
     v0 = float(speeds[k0])
+    start_info = (v0, float(_line_k_s(base, spine, k_s, factor, v0)), first)
     wmap = _SpeedMap(base, spine, k_s, factor, first.map_options, float(first.state.phi_B), v0)
     tol = float(first.tol)
     start = find_periodic_orbit(wmap, first.orbit.z, np.r_[first.orbit.p, v0], free=DEFAULT_FREE,
@@ -422,8 +505,9 @@ def _arclength_segment(base: Any, spine: str, speeds: Sequence[float], k_s: floa
         tangent = np.linalg.svd(np.hstack([J, col]))[2][-1]
         dv = float(np.min(np.diff(rest)))
         ds = dv / max(abs(float(tangent[-1])), 1e-6)
-        # the window reaches one spacing past the line's ends, so the branch's last points bracket them
-        window = [max(SPEED_RANGE[0], v0 - dv), min(SPEED_RANGE[1], rest[-1] + dv)]
+        # the window reaches the largest step past the line's ends (the speed moves by at most the step),
+        # so the branch's last points bracket them
+        window = [max(SPEED_RANGE[0], v0 - 2.0 * ds), min(SPEED_RANGE[1], rest[-1] + 2.0 * ds)]
         family = continue_orbits(wmap, start, "speed", window, method="arclength", free=DEFAULT_FREE,
                                  constraints=wmap.extra, tol=tol, step=ds, min_step=ds / 64.0, max_step=2.0 * ds,
                                  max_points=8 * len(rest) + 20, max_iter=WARM_MAX_ITER,
@@ -439,7 +523,8 @@ def _arclength_segment(base: Any, spine: str, speeds: Sequence[float], k_s: floa
         if not hits:
             stop = family.stop_reason if family is not None else "no branch"
             if family is not None and not family.completed:     # the branch ended: a new one from v, cold
-                return out_rows, rest[n_done:], f"the arclength branch from {v0:g} m/s ended before {v:g} m/s: {stop}; "
+                return (out_rows, rest[n_done:], f"the arclength branch from {v0:g} m/s ended before {v:g} m/s: "
+                        f"{stop}; ", start_info)
             row = _row(spine, v, ks, factor)
             row["reason"] = f"the arclength branch from {v0:g} m/s does not reach {v:g} m/s: {stop}"
             row["solve_time"] = 0.0
@@ -451,6 +536,7 @@ def _arclength_segment(base: Any, spine: str, speeds: Sequence[float], k_s: floa
             t1 = time.perf_counter()
             if z is None:
                 orbit, row["solve_time"] = first, time.perf_counter() - t0
+                row["warm_start"] = seeded
             else:
                 near = family.orbits[i if w < 0.5 else i + 1]   # type: ignore[union-attr]
                 opts: Dict[str, Any] = dict(wanted, equations={"average_speed": v, "section_pitch": wmap.pitch})
@@ -470,7 +556,14 @@ def _arclength_segment(base: Any, spine: str, speeds: Sequence[float], k_s: floa
             row["sheet"] = folds
             _fill(row, orbit, wmap.robot(v))
             out_rows.append(row)
-    return out_rows, [], ""
+    return out_rows, [], "", start_info
+
+
+def _line_k_s(base: Any, spine: str, k_s: float, factor: float, v: float) -> float:
+    """The spring of a line's robot at speed ``v`` [N m / rad] (0 for a rigid trunk)."""
+    if spine == "rigid":
+        return 0.0
+    return float(k_s) if math.isnan(factor) else float(factor) * k_s_law(base, v)
 
 
 def _fill(row: Dict[str, Any], orbit: Any, robot: Any) -> None:
