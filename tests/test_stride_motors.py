@@ -139,7 +139,7 @@ def test_section_marks_the_fast_rigid_bound_beyond_the_motors(robot):
     from flexspine.studies.stride_section import stride_section
 
     near = SectionState.from_vector(Z_CLEAR), StrideParams.from_vector(P_CLEAR)
-    lines, rows = stride_section(robot, [5.2], spines=("rigid", "actuated"), guesses={"rigid": near})
+    lines, rows = stride_section(robot, [5.2], spines=("rigid", "actuated"), guesses={"rigid": near}, motor_starts={})
     rigid, actuated = rows
     assert rigid["spine"] == "rigid" and rigid["status"] == "infeasible"
     assert rigid["reason"].startswith("periodic, but beyond the robot's limits: a_k")
@@ -180,4 +180,31 @@ def test_passive_orbit_inside_the_motors_at_2_5_m_s(robot):
     # the spine arrives extended (about +8 deg), outside the paper's -55 .. -5 deg
     assert 0.10 < orbit.phi_s0 < 0.18
     assert orbit.spectral_radius > 1.0
+    assert orbit.returns.growth_rate == pytest.approx(orbit.spectral_radius, rel=0.10)
+
+
+def test_rigid_orbit_inside_the_motors_at_5_2_m_s(robot):
+    """The 5.2 m/s rigid bound inside every motor (Table 5 case 3): the motor-aware swing with eight
+    parameters set by a Nelder-Mead search on the largest motor usage (docs/stride.md); the solve starts
+    from it rounded to six decimals (the front toe clears the ground by only ~13 um in flight B, so
+    coarser rounding puts it back on the ground)."""
+    from flexspine.studies.stride_section import MOTOR_STARTS
+
+    z, p = MOTOR_STARTS[5.2]
+    orbit = find_periodic_stride(robot, 5.2, spine="rigid", guess=(SectionState.from_vector(z),
+                                                                   StrideParams.from_vector(p)), n_returns=5, **MOTOR)
+    assert orbit.residual < 1e-9
+    z1, rec = stride_map(robot, orbit.state, orbit.params, **orbit.map_options)
+    assert rec.average_speed == pytest.approx(5.2, abs=1e-9)
+    assert abs(rec.energy.residual) <= 1e-6 * rec.energy.scale
+    assert orbit.flags == ()
+    for ph in rec.phases:
+        for k, name in enumerate(ACTUATORS[:8]):
+            assert np.all(robot.limits[name].motor.usage(ph.torques[:, k], ph.qd[:, 4 + k]) <= 1.0), name
+        for jl in robot.limits:
+            assert jl.lo <= ph.q[:, jl.index].min() and ph.q[:, jl.index].max() <= jl.hi, jl.joint
+    assert all(st.friction.mu < robot.limits.mu for st in rec.stances)
+    assert orbit.cost_of_transport < 0.35
+    # a flip instability (largest multiplier -7.2) that 5 renormalised strides observe
+    assert orbit.multipliers[0].real < -1.0
     assert orbit.returns.growth_rate == pytest.approx(orbit.spectral_radius, rel=0.10)

@@ -29,8 +29,10 @@ from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
 from ..stride.family import FAMILY_COLUMNS, actuated_stride, k_s_law, stride_family
 from ..stride.motors import binding_limit
 from ..stride.periodic import DEFAULT_FREE, design_guess, find_periodic_stride
+from ..stride.state import SectionState, StrideParams
 
-__all__ = ["stride_section", "PAPER_PHI_S0_RANGE_DEG", "FAST_SPEED", "CLEARANCE_OPTIONS", "MOTOR_OPTIONS"]
+__all__ = ["stride_section", "PAPER_PHI_S0_RANGE_DEG", "FAST_SPEED", "CLEARANCE_OPTIONS", "MOTOR_OPTIONS",
+           "MOTOR_STARTS"]
 
 #: The start spine angles of the paper's experiment [deg] (Table 5 x these, docs/model.md 6).
 PAPER_PHI_S0_RANGE_DEG = (-55.0, -5.0)
@@ -48,6 +50,16 @@ STEP_MAX_ITER = 12
 PASSIVE_MAX_ITER = 3
 #: Largest speed step [m/s] of the rigid continuation between the fast speeds.
 MAX_SPEED_STEP = 0.9
+
+#: Stored starts of the motor-aware rigid bound (speed -> section state and parameters as vectors): the
+#: 5.2 m/s orbit inside every motor that a Nelder-Mead search over eight held parameters found
+#: (docs/stride.md, "The motor-aware swing"), rounded to six decimals; the section solves from it
+#: (``motor_starts`` replaces them, ``{}`` solves without).
+MOTOR_STARTS: Dict[float, Tuple[Tuple[float, ...], Tuple[float, ...]]] = {
+    5.2: ((0.181219, 0.0, 4.11799, 2.160347, -0.703338, -1.484037, 3.26832, 0.0, 0.0, 0.0, -4.59058, -11.666849),
+          (0.092281, 14.075045, 76.858738, 0.075673, -6.713033, 78.338033, 7.4286, 4.11799, 1.342625, -0.942806,
+           -1.450378, 0.153412, 0.284385, 0.817723, 0.919849)),
+}
 
 _ERRORS = (PeriodicOrbitError, InfeasibleStep, ValueError)
 
@@ -105,7 +117,7 @@ def _continued(robot: Any, v0: float, orbit: Any, v1: float, options: Dict[str, 
 
 
 def _fast_rows(robot: Any, speeds: Sequence[float], spines: Sequence[str], guesses: Dict[str, Any],
-               options: Dict[str, Any]) -> List[Dict[str, Any]]:
+               options: Dict[str, Any], motor_starts: Dict[float, Any]) -> List[Dict[str, Any]]:
     """The rows from FAST_SPEED on: rigid (clearance, then motor-aware), passive at eq. 21, actuated."""
     base: Dict[str, Any] = {k: val for k, val in options.items() if k in ("dt", "tol", "n_returns", "fd_step")}
     base.setdefault("n_returns", 1)
@@ -130,7 +142,17 @@ def _fast_rows(robot: Any, speeds: Sequence[float], spines: Sequence[str], guess
         except _ERRORS as exc:
             why = f"{type(exc).__name__}: {exc}"
         previous = (v, clear) if clear is not None else None
-        if clear is not None:
+        stored = motor_starts.get(v)
+        if stored is not None:
+            try:
+                start_zp = (SectionState.from_vector(stored[0]), StrideParams.from_vector(stored[1]))
+                motor = find_periodic_stride(robot, v, spine="rigid", guess=start_zp,
+                                             **_with(motor_opts, max_iter=max_iter))
+                if motor.flags:
+                    motor = None
+            except _ERRORS:
+                motor = None
+        if clear is not None and motor is None:
             try:
                 motor = find_periodic_stride(robot, v, spine="rigid", guess=clear, **_with(motor_opts, max_iter=max_iter))
             except _ERRORS as exc:
@@ -186,8 +208,10 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
         Average speeds [m/s] (default Table 5's).
     **options
         Passed to :func:`flexspine.stride.family.stride_family` (``dt``, ``workers``, ...);
-        ``spines`` (default rigid, passive, actuated) and ``guesses``: a dict spine -> a start for
-        that spine's first speed (``stride_family``'s ``guess``).
+        ``spines`` (default rigid, passive, actuated), ``guesses``: a dict spine -> a start for
+        that spine's first speed (``stride_family``'s ``guess``), and ``motor_starts``: speed ->
+        (section state, parameters) vectors, starts of the motor-aware rigid bound tried first at
+        the speeds from :data:`FAST_SPEED` on (default :data:`MOTOR_STARTS`; ``{}``: none).
 
     Returns
     -------
@@ -205,6 +229,7 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
     """
     spines = tuple(options.pop("spines", ("rigid", "passive", "actuated")))
     guesses = dict(options.pop("guesses", {}) or {})
+    starts = {float(k): val for k, val in dict(options.pop("motor_starts", MOTOR_STARTS) or {}).items()}
     slow = [float(v) for v in speeds if float(v) < FAST_SPEED]
     fast = [float(v) for v in speeds if float(v) >= FAST_SPEED]
     records: List[Dict[str, Any]] = []
@@ -223,7 +248,8 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
                          + str(r["flags"]).split("; ")[0])
         records += rows
     if fast:
-        records += _fast_rows(robot, fast, spines, {k: g for k, g in guesses.items() if not slow}, options)
+        records += _fast_rows(robot, fast, spines, {k: g for k, g in guesses.items() if not slow}, options,
+                              starts)
     lo, hi = PAPER_PHI_S0_RANGE_DEG
     lines = [f"Periodic bounds (section just after the back touch-down, docs/model.md 9): the touch-down spine angle "
              f"phi_s0 each arrives at, beside the paper's start angles {lo:g} to {hi:g} deg (chosen there, with the "
