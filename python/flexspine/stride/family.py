@@ -491,12 +491,16 @@ def _arclength_segment(base: Any, spine: str, speeds: Sequence[float], k_s: floa
     start_info = (v0, float(_line_k_s(base, spine, k_s, factor, v0)), first)
     wmap = _SpeedMap(base, spine, k_s, factor, first.map_options, float(first.state.phi_B), v0)
     tol = float(first.tol)
-    start = find_periodic_orbit(wmap, first.orbit.z, np.r_[first.orbit.p, v0], free=DEFAULT_FREE,
-                                constraints=wmap.extra, tol=tol, fd_step=first.fd_step, update="broyden",
-                                initial_jacobian=first.orbit.shooting_jacobian)
     rest = [float(v) for v in speeds[k0:]]
-    family = None
-    if len(rest) > 1:
+    family: Any = None
+    branch_error = ""
+    try:
+        start = find_periodic_orbit(wmap, first.orbit.z, np.r_[first.orbit.p, v0], free=DEFAULT_FREE,
+                                    constraints=wmap.extra, tol=tol, fd_step=first.fd_step, update="broyden",
+                                    initial_jacobian=first.orbit.shooting_jacobian)
+    except _SOLVE_ERRORS as exc:
+        branch_error = f"the branch's first orbit: {type(exc).__name__}: {exc}"
+    if len(rest) > 1 and not branch_error:
         # the step: about one grid spacing in speed along the branch's tangent (J's speed column is
         # -1 in the speed equation; the map's own dependence on the speed, through k_s, is left out)
         J = np.asarray(start.shooting_jacobian)
@@ -508,21 +512,23 @@ def _arclength_segment(base: Any, spine: str, speeds: Sequence[float], k_s: floa
         # the window reaches the largest step past the line's ends (the speed moves by at most the step),
         # so the branch's last points bracket them
         window = [max(SPEED_RANGE[0], v0 - 2.0 * ds), min(SPEED_RANGE[1], rest[-1] + 2.0 * ds)]
-        family = continue_orbits(wmap, start, "speed", window, method="arclength", free=DEFAULT_FREE,
-                                 constraints=wmap.extra, tol=tol, step=ds, min_step=ds / 64.0, max_step=2.0 * ds,
-                                 max_points=8 * len(rest) + 20, max_iter=WARM_MAX_ITER,
-                                 update="broyden" if reuse else "newton")
+        try:
+            family = continue_orbits(wmap, start, "speed", window, method="arclength", free=DEFAULT_FREE,
+                                     constraints=wmap.extra, tol=tol, step=ds, min_step=ds / 64.0,
+                                     max_step=2.0 * ds, max_points=8 * len(rest) + 20, max_iter=WARM_MAX_ITER,
+                                     update="broyden" if reuse else "newton")
+        except _SOLVE_ERRORS as exc:
+            branch_error = f"{type(exc).__name__}: {exc}"
     wanted = dict(options)
     wanted.update(search_free=DEFAULT_FREE)
     for n_done, v in enumerate(rest):
         ks = (k_s if math.isnan(factor) else factor * k_s_law(base, v)) if spine != "rigid" else math.nan
-        if v == v0:
-            hits: List[Any] = [(0, 0.0, None, None)]
-        else:
-            hits = crossings(family, v) if family is not None else []
+        hits: List[Any] = [(0, 0.0, None, None)] if v == v0 else []
+        if family is not None:      # the start itself is not a crossing; after a fold v0 may be crossed again
+            hits += [h for h in crossings(family, v) if h[0] > 0 or h[1] > 0.0]
         if not hits:
-            stop = family.stop_reason if family is not None else "no branch"
-            if family is not None and not family.completed:     # the branch ended: a new one from v, cold
+            stop = family.stop_reason if family is not None else (branch_error or "no branch")
+            if branch_error or (family is not None and not family.completed):   # ended: a new branch from v, cold
                 return (out_rows, rest[n_done:], f"the arclength branch from {v0:g} m/s ended before {v:g} m/s: "
                         f"{stop}; ", start_info)
             row = _row(spine, v, ks, factor)
