@@ -44,7 +44,13 @@ def run(name, spec, orbits):
     spec = dict(spec)
     v = spec.pop("speed")
     if v not in orbits:
-        orbits[v] = find_periodic_stride(ROBOT, v, spine="rigid")
+        try:
+            orbits[v] = find_periodic_stride(ROBOT, v, spine="rigid")
+        except RuntimeError:            # from the designed guess it fails: continue from 3.5 m/s
+            guess = orbits.get(3.5) or find_periodic_stride(ROBOT, 3.5, spine="rigid")
+            for u in np.linspace(3.5, v, 1 + int(round(abs(3.5 - v) / 0.5)))[1:]:
+                guess = find_periodic_stride(ROBOT, float(u), spine="rigid", guess=guess)
+            orbits[v] = guess
     t0 = time.perf_counter()
     res = flexspine.optimize_stride(ROBOT, v, orbit=orbits[v], starts=spec.pop("starts", 3), **spec)
     row = dict(case=name, speed=v, design=res.design, objective=res.objective,

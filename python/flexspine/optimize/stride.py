@@ -50,7 +50,7 @@ from .nlp import NLProblem, NLPSolution, OptimizationError, central_differences,
 from .result import KKT_TOLERANCE, START_AGREEMENT, VIOLATION_TOLERANCE, OptimizationResult
 from .takeoff import DESIGNS, K_S_BOUNDS, design_robot
 
-__all__ = ["optimize_stride", "StrideProblem", "STRIDE_DESIGNS", "STRIDE_OBJECTIVES", "STRIDE_GRADIENTS",
+__all__ = ["optimize_stride", "StrideProblem", "STRIDE_DESIGNS", "STRIDE_OBJECTIVES", "STRIDE_GRADIENTS", "warm_start_orbit",
            "ks_aggregate", "positive_ramp", "KS_RHO", "POWER_RAMP", "ORBIT_TOL"]
 
 #: Designs whose stride is posed (an actuated spine needs a law periodic in the stride time).
@@ -919,6 +919,49 @@ def _starts(problem: StrideProblem, starts: int, seed: int) -> List[np.ndarray]:
     return points
 
 
+def warm_start_orbit(robot: Any, speed: float, *, anchor: float = 3.5, step: float = 0.5) -> Any:
+    """The rigid trunk's periodic orbit at ``speed``: ``find_periodic_stride`` from its designed
+    guess, else by continuation in the speed from the orbit at ``anchor`` m/s (steps of at most
+    ``step`` m/s, each warm-started by the last).
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot.
+    speed : float
+        [m/s].
+    anchor : float
+        The speed whose designed guess converges [m/s].
+    step : float
+        Largest speed step of the continuation [m/s].
+
+    Returns
+    -------
+    flexspine.stride.PeriodicStride
+
+    Raises
+    ------
+    flexspine.numerics.periodic.PeriodicOrbitError
+        When neither finds the orbit.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> warm_start_orbit(flexspine.Robot.bqr3(), 2.5).average_speed          # doctest: +SKIP
+    2.5
+    """
+    try:
+        return find_periodic_stride(robot, speed, spine="rigid")
+    except PeriodicOrbitError:
+        if speed == anchor:
+            raise
+    guess = find_periodic_stride(robot, anchor, spine="rigid")
+    n = max(1, int(math.ceil(abs(speed - anchor) / step - 1e-9)))
+    for u in np.linspace(anchor, speed, n + 1)[1:]:
+        guess = find_periodic_stride(robot, float(u), spine="rigid", guess=guess)
+    return guess
+
+
 def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -> None:
     """Make the problem's first orbit solve succeed: Newton from the warm start, else (a passive
     spine far from the rigid orbit) find_periodic_stride with the spine's own stiffness."""
@@ -965,7 +1008,7 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     limits : flexspine.limits.Limits, optional
         Other limits than ``robot.limits``.
     orbit : flexspine.stride.PeriodicStride, optional
-        The warm start; default ``find_periodic_stride(robot, speed, spine="rigid")``.
+        The warm start; default :func:`warm_start_orbit` (the rigid orbit at ``speed``).
     starts : int
         Starts (>= 1): the orbit and seeded perturbations of its parameters (+-2 %; log10 k_s
         +-0.5).
@@ -1022,7 +1065,7 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     design_robot(robot, design)                      # the robot and its limits are checked here
     t0 = time.perf_counter()
     if orbit is None:
-        orbit = find_periodic_stride(robot, v, spine="rigid")
+        orbit = warm_start_orbit(robot, v)
     problem = StrideProblem(robot, v, orbit, design=design, k_s=k_s, objective=objective, fixed=fixed)
     try:
         _first_orbit(problem, robot, v, orbit)
