@@ -67,7 +67,19 @@ class MotorExceedance:
     speed_share: float
 
     def describe(self) -> str:
-        """One sentence on the exceedance."""
+        """One sentence on the exceedance.
+
+        Returns
+        -------
+        str
+            What exceeds the envelope, by how much, where and when.
+
+        Examples
+        --------
+        >>> e = MotorExceedance("a_kFL", "front_stance", 0.066, 14.2, -0.17, 13.81, 240.6, math.inf, "speed", 1.03)
+        >>> e.describe().split(", in ")[0]
+        "a_kFL drives at 14.2 rad/s, past its motor's no-load speed 13.81 rad/s (1.03 x; torque -0.17 N m)"
+        """
         where = f"in the {_PHASE_WORDS.get(self.phase, self.phase)}, {1e3 * self.time:.0f} ms in"
         if self.kind == "speed":
             return (f"{self.actuator} drives at {abs(self.rate):.3g} rad/s, past its motor's no-load speed "

@@ -731,12 +731,6 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         The retract law's lift-off clearance [m] (``stride_map``'s ``clearance``, opt-in):
         the knee tucks fast enough that the lifting leg lengthens by at most this much after
         its lift-off. Needed for the bounds above 4.2 m/s (docs/stride.md).
-    motor_margin : float or None, default None
-        The motor-aware swing (``stride_map``'s ``motor_margin``, opt-in): the lift pieces
-        brake and move the swinging joints inside this share of the motors' peak torque and
-        no-load speed, the retraction rate inside this share of the hip's no-load speed
-        (docs/stride.md, "The motor-aware swing"). Not with ``jacobian="exact"`` (the
-        replay differentiates the lift pieces of ``clearance=None``).
     initial_jacobian : array_like, optional
         ``method="minimum_norm"`` only: the square problem's Jacobian (eq. 7: rows the section
         fields then ``equations`` in order, columns the fields then ``free``) at or near the
@@ -745,6 +739,12 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         (when its equations and free parameters are the square problem's) and the square
         Newton from all of it, both Broyden-updated instead of differenced; the orbit's
         Jacobian and multipliers are evaluated at the root as without it.
+    motor_margin : float or None, default None
+        The motor-aware swing (``stride_map``'s ``motor_margin``, opt-in): the lift pieces
+        brake and move the swinging joints inside this share of the motors' peak torque and
+        no-load speed, the retraction rate inside this share of the hip's no-load speed
+        (docs/stride.md, "The motor-aware swing"). Not with ``jacobian="exact"`` (the
+        replay differentiates the lift pieces of ``clearance=None``).
 
     Returns
     -------
