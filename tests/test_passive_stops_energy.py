@@ -20,7 +20,7 @@ import pytest
 import flexspine
 from flexspine.numerics.integrals import cumulative_integral_rows
 from flexspine.paper import rigid_flight, table5
-from flexspine.paper.energy import full_model_energy, impact_samples, piecewise_integral_rows
+from flexspine.paper.energy import full_model_energy, impact_samples, piecewise_integral_rows, table_work
 from flexspine.paper.spine import flexible_start, spine_motion
 from flexspine.studies.consistent import consistent_method, consistent_methods, rigid_consistent_plan
 
@@ -80,9 +80,9 @@ def test_the_energy_book_closes_with_the_stop_loss_booked(phi_deg):
         assert abs(loss - carnot) <= 1e-9 * max(1.0, abs(carnot)), (t_k, loss, carnot)
     assert abs(e.impact_loss - sum(st.impact_loss for st in run.stops)) < 1e-9 * e.impact_loss
     assert abs(float(e.work_impacts[-1]) + e.impact_loss) < 1e-9 * e.impact_loss
-    # the book closes: |residual| / E(touch-down) below 1e-4 at dt = 1e-3 (measured 9e-6 and 3.5e-5) ...
+    # the book closes: |residual| / E(touch-down) below 2e-5 at dt = 1e-3 (measured 3.9e-6 and 4.6e-6) ...
     rel = float(np.max(np.abs(e.residual))) / float(e.total[0])
-    assert rel < 1e-4, rel
+    assert rel < 2e-5, rel
     # ... where, without the impact line, the stop's whole loss would be missing
     unbooked = e.total - e.reference - (e.work_torques + e.work_constraints)
     assert abs(float(unbooked[-1]) + e.impact_loss) < 1e-3 * e.impact_loss
@@ -90,10 +90,40 @@ def test_the_energy_book_closes_with_the_stop_loss_booked(phi_deg):
     fe = passive.flight.energy
     assert np.all(fe.work_impacts == e.work_impacts[-1])
     assert float(np.max(np.abs(fe.residual))) < 1e-8 * float(e.total[0])
-    # the residual is the integration's: halving the step shrinks it about fourfold
+    # the residual is the integration's: halving the step shrinks it (measured 3.6x and 6.6x)
     _, _, _, _, fine = _rows(phi_deg, 5e-4)
     rel_fine = float(np.max(np.abs(fine[2].takeoff.energy.residual))) / float(e.total[0])
-    assert rel_fine < rel / 3.0, (rel, rel_fine)
+    assert rel_fine < rel / 2.5, (rel, rel_fine)
+
+
+def test_the_work_of_a_torque_table_is_exact_across_its_knots():
+    # qd a cubic in t on every joint, u linear between knots that fall inside the sample intervals, and an
+    # impact (a repeated time) where qd jumps: W is the exact integral, by numpy's polynomial algebra
+    P = np.polynomial.Polynomial
+    rng = np.random.default_rng(3)
+    t = np.concatenate([np.linspace(0.0, 0.45, 7), np.linspace(0.45, 1.0, 9)])
+    knots = np.array([0.0, 0.13, 0.37, 0.52, 0.81, 1.0])
+    values = rng.normal(size=(knots.size, 8))
+    before = [P(rng.normal(size=4)) for _ in range(8)]
+    after = [P(rng.normal(size=4)) for _ in range(8)]
+    qd, qdd = np.zeros((t.size, 12)), np.zeros((t.size, 12))
+    for j in range(8):
+        law = [before[j] if k < 7 else after[j] for k in range(t.size)]
+        qd[:, 4 + j] = [p(x) for p, x in zip(law, t)]
+        qdd[:, 4 + j] = [p.deriv()(x) for p, x in zip(law, t)]
+    w = table_work(t, qd, qdd, knots, values)
+    exact = 0.0
+    for a, b in zip(knots[:-1], knots[1:]):
+        for j in range(8):
+            u = P.fit([a, b], values[[np.searchsorted(knots, a), np.searchsorted(knots, b)], j], 1).convert()
+            for lo, hi, law in ((a, min(b, 0.45), before[j]), (max(a, 0.45), b, after[j])):
+                if hi > lo:
+                    F = (u * law).integ()
+                    exact += F(hi) - F(lo)
+    assert abs(w[-1] - exact) < 1e-12 * max(1.0, abs(exact)), (w[-1], exact)
+    assert w[6] == w[7]                                 # the impact takes no time
+    with pytest.raises(ValueError, match="torque table"):
+        table_work(t, qd, qdd, knots[::-1], values)
 
 
 def test_a_jump_in_the_power_is_integrated_piece_by_piece():

@@ -38,6 +38,7 @@ simulation, not the quadrature (:func:`flexspine.numerics.integrals.cumulative_i
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
@@ -46,7 +47,7 @@ import numpy as np
 from ..numerics.integrals import cumulative_integral_rows
 
 __all__ = ["EnergySeries", "full_model_energy", "point_mass_energy", "point_mass_energy_rows", "full_model_energy_rows",
-           "dot_rows", "impact_samples", "piecewise_integral_rows"]
+           "dot_rows", "impact_samples", "piecewise_integral_rows", "table_work"]
 
 
 @dataclass(frozen=True)
@@ -249,7 +250,8 @@ class EnergySeries:
 def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, u: np.ndarray,
                       multipliers: np.ndarray, rows: Sequence[Tuple[str, Any]],
                       work0: Sequence[float] = (0.0, 0.0), terms: Optional[dict] = None,
-                      toe_velocities: Optional[np.ndarray] = None) -> EnergySeries:
+                      toe_velocities: Optional[np.ndarray] = None,
+                      torque_table: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None) -> EnergySeries:
     """Energy terms of a full-model phase from its recorded states.
 
     Parameters
@@ -275,6 +277,11 @@ def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, 
         ``robot.energy_terms(q, qd)`` if the caller has it.
     toe_velocities : array_like, shape (n, 4, 2), optional
         If the caller has them.
+    torque_table : (knots, values, qdd), optional
+        The torques were a table linear between ``knots`` (k,) [s] with ``values`` (k, 8)
+        [N m] (``robot.simulate(torques=(t, u))``), ``qdd`` (n, 12) the recorded
+        accelerations: ``work_torques`` is then :func:`table_work` (exact for the table's
+        kinks, which a step may straddle) instead of the quadrature of the sampled power.
 
     Returns
     -------
@@ -316,10 +323,14 @@ def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, 
     w0 = [float(w) for w in work0]
     if len(w0) not in (2, 3):
         raise ValueError(f"work0 must be (torques, constraints) or (torques, constraints, impacts) [J], got {work0!r}")
+    tw = None
+    if torque_table is not None:
+        knots, values, qdd = torque_table
+        tw = table_work(np.asarray(t, dtype=float), qd, np.asarray(qdd, dtype=float), knots, values)[None]
     books = full_model_energy_rows(np.asarray(t, dtype=float), qd[None], np.asarray(u, dtype=float).reshape(1, n, 8),
                                    mult[None], rows, terms={k: v[None] for k, v in parts.items()},
                                    toe_velocities=None if toe_vel is None else toe_vel[None],
-                                   work0=np.array([w0]))
+                                   work0=np.array([w0]), torque_work=tw)
     balance: Tuple[str, ...] = ("work_torques", "work_constraints")
     if books["with_impacts"]:
         balance += ("work_impacts",)
@@ -333,7 +344,8 @@ def full_model_energy(robot: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, 
 def full_model_energy_rows(t: np.ndarray, qd: np.ndarray, u: np.ndarray, multipliers: np.ndarray,
                            rows: Sequence[Tuple[str, Any]], *, terms: Mapping[str, np.ndarray],
                            toe_velocities: Optional[np.ndarray] = None, present: Optional[np.ndarray] = None,
-                           work0: Optional[np.ndarray] = None) -> Dict[str, Any]:
+                           work0: Optional[np.ndarray] = None,
+                           torque_work: Optional[np.ndarray] = None) -> Dict[str, Any]:
     """:func:`full_model_energy`'s books of B runs on one grid: the one implementation of them.
 
     Parameters
@@ -356,6 +368,9 @@ def full_model_energy_rows(t: np.ndarray, qd: np.ndarray, u: np.ndarray, multipl
         Which columns each run has (the others, zero-padded, add nothing); default all.
     work0 : ndarray, shape (B, 2) or (B, 3), optional
         (torques, constraints[, impacts]) work done before ``t[0]`` [J]; default 0.
+    torque_work : ndarray, shape (B, n), optional
+        The torques' work from ``t[0]`` computed by the caller (:func:`table_work`) in place
+        of the quadrature of u . qd.
 
     Returns
     -------
@@ -408,7 +423,7 @@ def full_model_energy_rows(t: np.ndarray, qd: np.ndarray, u: np.ndarray, multipl
     breaks = impact_samples(t)
     stacked = np.concatenate([power_u, power_c])
     ints = cumulative_integral_rows(t, stacked) if breaks.size == 0 else piecewise_integral_rows(t, stacked, breaks)
-    w_u = w0[:, 0:1] + ints[0:B]
+    w_u = w0[:, 0:1] + (ints[0:B] if torque_work is None else np.asarray(torque_work, dtype=float).reshape(B, n))
     w_c = w0[:, 1:2] + ints[B:2 * B]
     trans, rot, grav, spring = (np.asarray(terms[k], dtype=float) for k in ("translational", "rotational", "gravity",
                                                                              "spring"))
@@ -430,6 +445,85 @@ def full_model_energy_rows(t: np.ndarray, qd: np.ndarray, u: np.ndarray, multipl
     impacts = [tuple((float(t[k]), float(-jumps[b, j])) for j, k in enumerate(breaks)) for b in range(B)]
     return {"work_torques": w_u, "work_constraints": w_c, "work_impacts": w_i, "total": total, "residual": residual,
             "reference": ref, "impacts": impacts, "with_impacts": True}
+
+
+#: Gauss-Legendre nodes and weights on [-1, 1], three points (exact to degree 5).
+_GAUSS3 = (np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)]), np.array([5.0, 8.0, 5.0]) / 9.0)
+
+
+def table_work(t: np.ndarray, qd: np.ndarray, qdd: np.ndarray, knots: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """The work of joint torques given as a table linear between knots, along a recorded motion.
+
+    W(t) = integral of u(t) . qd_joints(t) dt, with u linear between ``knots`` (the torque
+    table a run interpolates) and qd on each sample interval the cubic Hermite of its two
+    ends (qd and qdd there, fourth order). Each interval is cut at the knots inside it and
+    every piece integrated by three-point Gauss-Legendre, exact for the linear-times-cubic
+    integrand: a knot inside a step (the grid after an event is not the table's) costs no
+    order, where the quadrature of the sampled power would fit one cubic across the kink.
+    An interval of zero length (an impact, :func:`impact_samples`) adds nothing.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Non-decreasing sample times [s].
+    qd, qdd : ndarray, shape (n, 12)
+        Recorded rates and accelerations.
+    knots : ndarray, shape (k,)
+        Increasing table times [s].
+    values : ndarray, shape (k, 8)
+        Torques of joints 4..11 at the knots [N m].
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The work from ``t[0]`` to each sample [J].
+
+    Raises
+    ------
+    ValueError
+        For shapes that do not match, a decreasing ``t`` or knots that do not increase.
+
+    Examples
+    --------
+    A joint turning at a constant rate under a torque ramp: W = integral of t dt.
+
+    >>> t = np.linspace(0.0, 1.0, 4)
+    >>> qd = np.zeros((4, 12)); qd[:, 4] = 1.0
+    >>> w = table_work(t, qd, np.zeros((4, 12)), np.array([0.0, 0.5, 1.0]), np.outer([0.0, 0.5, 1.0], np.eye(8)[0]))
+    >>> round(float(w[-1]), 12)
+    0.5
+    """
+    t = np.asarray(t, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    qdd = np.asarray(qdd, dtype=float)
+    knots = np.asarray(knots, dtype=float)
+    values = np.asarray(values, dtype=float)
+    n = t.size
+    if qd.shape != (n, 12) or qdd.shape != (n, 12):
+        raise ValueError(f"qd and qdd must be ({n}, 12) for t of {n} samples, got {qd.shape} and {qdd.shape}")
+    if knots.ndim != 1 or values.shape != (knots.size, 8) or knots.size < 2 or np.any(np.diff(knots) <= 0.0):
+        raise ValueError(f"the torque table must be increasing knots (k >= 2,) and values (k, 8), got "
+                         f"{knots.shape} and {values.shape}")
+    impact_samples(t)                                   # t must not decrease
+    out = np.zeros(n)
+    if n < 2:
+        return out
+    inner = knots[(knots > t[0]) & (knots < t[-1])]
+    cuts = np.union1d(t, inner)
+    a, b = cuts[:-1], cuts[1:]
+    i = np.clip(np.searchsorted(t, a, side="right") - 1, 0, n - 2)     # the sample interval of each piece
+    h = t[i + 1] - t[i]
+    x, w = _GAUSS3
+    tt = 0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * x[None, :]   # (p, 3)
+    s = (tt - t[i][:, None]) / h[:, None]
+    h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
+    h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2
+    v = (h00[..., None] * qd[i, None, 4:] + (h10 * h[:, None])[..., None] * qdd[i, None, 4:]
+         + h01[..., None] * qd[i + 1, None, 4:] + (h11 * h[:, None])[..., None] * qdd[i + 1, None, 4:])
+    u = np.stack([np.interp(tt, knots, values[:, j]) for j in range(8)], axis=-1)   # (p, 3, 8)
+    piece = 0.5 * (b - a) * np.einsum("g,pgj,pgj->p", w, u, v)
+    out[1:] = np.cumsum(np.bincount(i, weights=piece, minlength=n - 1))
+    return out
 
 
 def impact_samples(t: np.ndarray) -> np.ndarray:

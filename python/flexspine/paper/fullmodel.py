@@ -578,7 +578,10 @@ class FullModelResult:
 
 
 def _record(robot: Any, traj: Any, k_s: float, spine_row: Optional[int], work0: Sequence[float] = (0.0, 0.0),
-            constraint_rows: Sequence[Tuple[str, Any]] = ()) -> FullPhase:
+            constraint_rows: Sequence[Tuple[str, Any]] = (),
+            torque_table: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> FullPhase:
+    """One phase's recorded series and energy books (``torque_table`` (knots, values): the torques were that
+    linear table, its work integrated exactly, :func:`flexspine.paper.energy.table_work`)."""
     t = np.asarray(traj.t, dtype=float)
     q = np.asarray(traj.q, dtype=float)
     qd = np.asarray(traj.qd, dtype=float)
@@ -596,8 +599,9 @@ def _record(robot: Any, traj: Any, k_s: float, spine_row: Optional[int], work0: 
         toes = np.asarray(robot.toe_positions(q), dtype=float)
         terms, toe_vel = None, None
     spine_torque = mult[:, spine_row] if spine_row is not None else np.zeros(len(t))
+    table = None if torque_table is None else (torque_table[0], torque_table[1], qdd)
     energy = full_model_energy(robot, t, q, qd, u, mult, constraint_rows, work0=work0, terms=terms,
-                               toe_velocities=toe_vel)
+                               toe_velocities=toe_vel, torque_table=table)
     return FullPhase(
         t=t, q=q, qd=qd, qdd=qdd, u=u, com=com, com_vel=com_vel,
         phi_B=q[:, 2].copy(), phi_F=q[:, 2] + q[:, 3], omega_B=qd[:, 2].copy(),

@@ -96,7 +96,7 @@ def rigid_consistent_plan(case: Any, *, robot: Any, dt: float, knee: str = "forw
     return plan_takeoff_for_case(case, None, robot=robot, knee=knee, dt=dt, force_shape=force_shape)
 
 
-def consistent_method(name: str, run: Any, *, m0: float, g: float) -> MethodResult:
+def consistent_method(name: str, run: Any, *, m0: float, g: float, torque_table: bool = False) -> MethodResult:
     """One :class:`~flexspine.takeoff.TakeoffRun` as a MethodResult (full-model phases and summary).
 
     Parameters
@@ -109,13 +109,24 @@ def consistent_method(name: str, run: Any, *, m0: float, g: float) -> MethodResu
         Trunk mass [kg] (the summaries' normalisation, as for the other methods).
     g : float
         Gravity [m/s^2].
+    torque_table : bool
+        The run applied the plan's torque table ``(plan.t, plan.u_ff)``, linear between its
+        knots (``open_loop_takeoff(..., stops=True)``): the torques' work is integrated
+        exactly for that table (:func:`flexspine.paper.energy.table_work`).
 
     Returns
     -------
     flexspine.paper.flexible.MethodResult
         Take-off and flight phases of the full model; the summary adds ``v_GLOx``,
         ``v_GLOy`` [m/s], ``toe_c`` [m], ``theta_LA_deg``, the exact friction demand
-        and the plan's diagnostics.
+        and the plan's diagnostics; for a run that reached joint stops ``stop_count``,
+        ``stop_impact_loss`` [J] and ``stop_events``.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``name``; ``torque_table`` True for a run whose torques are not the
+        plan's table.
 
     Examples
     --------
@@ -133,7 +144,17 @@ def consistent_method(name: str, run: Any, *, m0: float, g: float) -> MethodResu
     has_spine = len(run.constraints) > 6
     rows = _TAKEOFF_ROWS + ([("joint", 3)] if has_spine else [])
     k_s = float(robot.k_s)
-    takeoff = _record(robot, run.takeoff_trajectory, k_s, 8 if has_spine else None, constraint_rows=rows)
+    table = None
+    if torque_table:
+        knots, values = np.asarray(run.plan.t, dtype=float), np.asarray(run.plan.u_ff, dtype=float)
+        u = np.asarray(run.takeoff_trajectory.u, dtype=float)
+        at = np.column_stack([np.interp(run.takeoff_trajectory.t, knots, values[:, j]) for j in range(values.shape[1])])
+        if not np.allclose(at, u, rtol=1e-12, atol=1e-9 * max(1.0, float(np.max(np.abs(values))))):
+            raise ValueError("torque_table=True, but the run's torques are not the plan's table (plan.t, plan.u_ff): "
+                             "give it only for open_loop_takeoff(..., stops=True) runs")
+        table = (knots, values)
+    takeoff = _record(robot, run.takeoff_trajectory, k_s, 8 if has_spine else None, constraint_rows=rows,
+                      torque_table=table)
     lo = run.liftoff
     e = takeoff.energy
     work0: Tuple[float, ...] = (float(e.work_torques[-1]), float(e.work_constraints[-1]) - lo.energy_loss)
@@ -242,7 +263,7 @@ def consistent_methods(case: Any, rigid_flight: Any, phi: Optional[float], rigid
     # the passive spine against its joint stops (a robot with ranges): it ends at the stop, not beyond it
     stops = getattr(world, "limits", None) is not None
     run = open_loop_takeoff(rigid_plan, robot=world, q0=start.q, qd0=start.qd, spine="passive", stops=stops)
-    out.append(consistent_method("consistent_same_legs_passive", run, m0=m0, g=g))
+    out.append(consistent_method("consistent_same_legs_passive", run, m0=m0, g=g, torque_table=stops))
     return tuple(out)
 
 
