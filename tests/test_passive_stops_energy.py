@@ -169,3 +169,17 @@ def test_the_rigid_and_actuated_rows_are_those_without_stops(phi_deg):
     assert np.array_equal(again.residual, e.residual)
     power_u = np.einsum("ij,ij->i", tk.u, tk.qd[:, 4:])
     assert np.array_equal(cumulative_integral_rows(tk.t, power_u[None])[0], e.work_torques)
+
+
+def test_a_start_beyond_the_stop_runs_without_stops_and_is_named_infeasible():
+    # phi_s0 = -65 deg lies beyond the spine's -60 deg end: no stop to run against; the case keeps its rows,
+    # the passive one without stops, and the range check names what it leaves
+    from flexspine.feasibility import check_feasibility
+
+    robot, case, plan, rf, _ = _rows(-15.0)
+    out = consistent_methods(case, rf, math.radians(-65.0), plan, robot=robot, dt=1e-3)
+    passive = out[2]
+    assert [r.method for r in out] == ["consistent_same_com", "consistent_same_legs", "consistent_same_legs_passive"]
+    assert passive.detail.stops == () and "stop_count" not in passive.summary
+    assert "work_impacts" not in passive.takeoff.energy.in_balance
+    assert check_feasibility(passive.detail.robot, passive.detail).of_kind("joint_range")

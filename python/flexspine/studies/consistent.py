@@ -260,11 +260,27 @@ def consistent_methods(case: Any, rigid_flight: Any, phi: Optional[float], rigid
     world = robot.replace(k_s=motion.k_s)
     run = open_loop_takeoff(rigid_plan, robot=world, q0=start.q, qd0=start.qd, spine=motion)
     out.append(consistent_method("consistent_same_legs", run, m0=m0, g=g))
-    # the passive spine against its joint stops (a robot with ranges): it ends at the stop, not beyond it
-    stops = getattr(world, "limits", None) is not None
+    # the passive spine against its joint stops (a robot with ranges): it ends at the stop, not beyond it.
+    # A start outside a range (phi_s0 beyond the spine's end) has no stop to run against: that run goes
+    # without stops, and its verdict names the range it leaves (joint_range).
+    stops = _starts_in_range(world, rigid_plan, start.q, start.qd)
     run = open_loop_takeoff(rigid_plan, robot=world, q0=start.q, qd0=start.qd, spine="passive", stops=stops)
     out.append(consistent_method("consistent_same_legs_passive", run, m0=m0, g=g, torque_table=stops))
     return tuple(out)
+
+
+def _starts_in_range(world: Any, plan: Any, q: np.ndarray, qd: np.ndarray) -> bool:
+    """Whether the world robot has ranges and the take-off's start (back legs on the plan's toe) lies in them."""
+    from ..limits_sim import RANGE_TOLERANCE
+    from ..takeoff.pose import place_back_legs
+
+    lim = getattr(world, "limits", None)
+    if lim is None:
+        return False
+    q0, _ = place_back_legs(world, q, qd, plan.c, plan.knee)
+    joints = np.asarray(q0, dtype=float)[3:12]
+    return bool(np.all(joints >= np.asarray(lim.lo) - RANGE_TOLERANCE)
+                and np.all(joints <= np.asarray(lim.hi) + RANGE_TOLERANCE))
 
 
 def stop_events_text(stops: Any) -> str:
