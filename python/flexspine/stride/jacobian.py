@@ -540,6 +540,9 @@ def _replay(smap: StrideMap, z: Any, p: Any, _params: Sequence[str], _trace: Opt
     section's toe is at x = 0)."""
     if not isinstance(smap, StrideMap):
         raise TypeError(f"smap must be a flexspine.stride.StrideMap, got {type(smap).__name__}")
+    if smap.contact != "bilateral":
+        raise ValueError(f"smap: the exact Jacobian chains the held toes' runs and the pinned impacts; a StrideMap "
+                         f"with contact={smap.contact!r} is differentiated by central differences")
     zv = np.asarray(z, dtype=float)
     value = smap(zv, p)                     # the map's own checks (feasibility, footfall)
     robot, dt = smap.robot, smap.dt

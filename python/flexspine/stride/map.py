@@ -500,7 +500,7 @@ def _check_phase(robot: Any, ph: PhaseRecord, signs: np.ndarray, phase: str, toe
 
 def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarray, duration: float,
             impulse: np.ndarray, frequency: float, shape: str, swing: "_Path", spine: "_Spine",
-            dt: float) -> Tuple[_Segments, StanceRecord]:
+            dt: float, mu: Optional[float] = None) -> Tuple[_Segments, StanceRecord]:
     from .. import ConstraintError, SimulationError
     from ..stance import stance_drive
 
@@ -527,12 +527,16 @@ def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarr
     q, qd = np.ascontiguousarray(q0, dtype=float), np.ascontiguousarray(qd0, dtype=float)
     for a, b in zip(bounds[:-1], bounds[1:]):
         rows = contacts + swing.rows(t_start, t_start + a) + spine.rows(t_start, t_start + a)
-        try:
-            # the law's clock is the stance's: a run from a knot starts at t0 = a
-            d = robot._model.simulate_driven(q, qd, specs(rows), drive, a, b, float(dt), None, True)
-        except (ConstraintError, SimulationError) as exc:
-            raise InfeasibleStep(f"the {phase} cannot be simulated under the planned force: {exc}") from None
-        tr = Trajectory._from_core(d, rows)
+        if mu is not None:
+            # Coulomb toes instead of the two ToeContact rows (docs/stride.md, "Ground contact")
+            tr = _coulomb_run(robot, phase, toes, q, qd, rows[len(contacts):], drive, a, b, dt, mu, t_start, duration)
+        else:
+            try:
+                # the law's clock is the stance's: a run from a knot starts at t0 = a
+                d = robot._model.simulate_driven(q, qd, specs(rows), drive, a, b, float(dt), None, True)
+            except (ConstraintError, SimulationError) as exc:
+                raise InfeasibleStep(f"the {phase} cannot be simulated under the planned force: {exc}") from None
+            tr = Trajectory._from_core(d, rows)
         seg.add(tr)
         q, qd = np.ascontiguousarray(tr.q[-1]), np.ascontiguousarray(tr.qd[-1])
         pulls = tr.pulling_toes
@@ -540,10 +544,86 @@ def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarr
             k = int(np.argmin(tr.toe_forces[:, list(toes), 1].min(axis=1)))
             raise InfeasibleStep(f"a ground that pulls: toe(s) {', '.join(pulls)} in the {phase} (lambda_y = "
                                  f"{tr.toe_forces[k, list(toes), 1].min():.4g} N at t = {t_start + tr.t[k]:.6g} s)")
+    demand, t_demand = _measured_demand(seg, toes)
     rec = StanceRecord(pair=pair, t_touchdown=float(t_start), t_liftoff=float(t_start + seg.last.t[-1]),
                        impulse=np.asarray(impulse, dtype=float).copy(), planned=force,
-                       friction=_friction(force, duration, t_peak), peak_normal_force=float(peak))
+                       friction=_friction(force, duration, t_peak), peak_normal_force=float(peak),
+                       contact="bilateral" if mu is None else "friction", demand=demand,
+                       t_demand=float(t_start + t_demand), stuck=None if mu is None else _stuck(seg, toes))
     return seg, rec
+
+
+#: Ground contact models of the stance toes and the touch-down impacts (docs/stride.md,
+#: "Ground contact"): ``"bilateral"`` (the pair held by ToeContact rows, the touch-down a
+#: plastic impact onto two pins) and ``"friction"`` (unilateral Coulomb toes of
+#: ``robot.limits.mu``, the touch-down the frictional plastic impact).
+STRIDE_CONTACTS = ("bilateral", "friction")
+#: A stance toe that lifts off earlier than this before the planned end [s] makes the stride infeasible.
+LIFTOFF_TOL = 1e-6
+#: A toe whose normal force is below this share of the stance's largest is not counted in the
+#: measured friction demand (its ratio is round-off over round-off as the force ends).
+DEMAND_FLOOR = 1e-6
+
+
+def _measured_demand(seg: _Segments, toes: Sequence[int]) -> Tuple[float, float]:
+    """The largest |lambda_x| / lambda_y of the stance toes over the recorded states (the
+    force the ground gave, held or Coulomb) and its time (stance time) [s]."""
+    t = seg.cat("t")
+    f = seg.cat("toe_forces")[:, list(toes), :]
+    fy, fx = f[:, :, 1], f[:, :, 0]
+    floor = DEMAND_FLOOR * max(float(np.max(fy)), 0.0)
+    on = fy > floor
+    if not np.any(on):
+        return math.nan, math.nan
+    ratio = np.where(on, np.abs(fx) / np.where(on, fy, 1.0), -1.0)
+    k = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    return float(ratio[k]), float(t[k[0]])
+
+
+def _stuck(seg: _Segments, toes: Sequence[int]) -> bool:
+    """True if every stance toe was in the stick mode at every recorded state at which the
+    ground pushed it (the last state of the stance, at lambda_y = 0, not counted)."""
+    codes = np.concatenate([np.asarray(tr.mode_codes) for tr in seg.runs], axis=0)[:, list(toes)]  # type: ignore[attr-defined]
+    fy = seg.cat("toe_forces")[:, list(toes), 1]
+    floor = DEMAND_FLOOR * max(float(np.max(fy)), 0.0)
+    pushed = fy > floor
+    return bool(np.all(codes[pushed] == 1))
+
+
+def _coulomb_run(robot: Any, phase: str, toes: Sequence[int], q: np.ndarray, qd: np.ndarray, rows: List[Any],
+                 drive: tuple, a: float, b: float, dt: float, mu: float, t_start: float, duration: float) -> Any:
+    """One run of a stance from stance time ``a`` to ``b`` with the pair's toes in unilateral
+    Coulomb contact (``rust/core/friction.rs``) under the toe-force law ``drive`` (evaluated
+    as if the toes were held where they are): InfeasibleStep if a toe slides
+    (:func:`flexspine.feasibility.slide_reason`), lifts off more than :data:`LIFTOFF_TOL`
+    before the planned end, touches down again, or if the rigid contact problem has no
+    unique answer (Painleve's cases, chattering)."""
+    from .. import ConstraintError, ContactError, SimulationError
+    from .._contact import simulate_contact
+    from ..constraints import FrictionContact
+    from ..feasibility import slide_reason
+
+    contact = FrictionContact(tuple(_TOE_NAMES[i] for i in toes), float(mu))
+    try:
+        tr = simulate_contact(robot, q, qd, contact, t_end=float(b), dt=float(dt), t0=float(a), constraints=rows,
+                              torques=(None, None), stabilization=None, project=True, record_every=1,
+                              constraint_tol=1e-6, energy_tol=1e-2, drive=drive)
+    except ContactError as exc:
+        raise InfeasibleStep(f"painleve: the {phase}'s Coulomb contact (mu = {mu:g}) has no unique answer "
+                             f"({exc.kind}) at t = {t_start + float(exc.t):.6g} s: {exc}") from None
+    except (ConstraintError, SimulationError) as exc:
+        raise InfeasibleStep(f"the {phase} cannot be simulated under the planned force: {exc}") from None
+    slid = slide_reason(robot, tr, phase)
+    if slid:
+        raise InfeasibleStep(f"{slid} (stance time; the stance starts at t = {t_start:.6g} s of the stride)")
+    for e in tr.contact_events[1:]:
+        if e.kind == "liftoff" and e.t < duration - LIFTOFF_TOL:
+            raise InfeasibleStep(f"lift-off: toe {e.toe} leaves the ground in the {phase} at t = {t_start + e.t:.6g} s, "
+                                 f"{duration - e.t:.4g} s before the planned lift-off (mu = {mu:g})")
+        if e.kind == "touchdown":
+            raise InfeasibleStep(f"lift-off: toe {e.toe} left the ground and touches down again in the {phase} at "
+                                 f"t = {t_start + e.t:.6g} s (mu = {mu:g})")
+    return tr
 
 
 def _friction(force: Any, duration: float, t_peak: float) -> Any:
@@ -597,7 +677,7 @@ def _flight(robot: Any, name: str, arriving: str, t_start: float, q0: np.ndarray
 
 
 def _impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarray, pieces: Sequence[_Path],
-            spine: "_Spine") -> ImpactRecord:
+            spine: "_Spine", mu: Optional[float] = None) -> ImpactRecord:
     from .. import ConstraintError
 
     toes = _PAIR_TOES[pair]
@@ -610,6 +690,10 @@ def _impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarray, piec
         qd_plus = np.asarray(robot.impact(q, qd, rows, t=0.0), dtype=float)
     except ConstraintError as exc:
         raise InfeasibleStep(f"the {pair} touch-down impact at t = {t:.6g} s cannot be made: {exc}") from None
+    coulomb: Optional[Tuple[np.ndarray, Tuple[str, ...], bool]] = None
+    if mu is not None:
+        coulomb = _coulomb_impact(robot, pair, t, q, qd, rows[len(toes):], mu, qd_plus)
+        qd_plus = coulomb[0]
     # impulses: M (qd+ - qd-) = A^T Lambda
     M = np.asarray(robot.mass_matrix(q), dtype=float)
     J = np.asarray(robot.toe_jacobians(q), dtype=float)
@@ -632,10 +716,57 @@ def _impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarray, piec
     if toe_imp[1] < 0.0:
         raise InfeasibleStep(f"a ground that pulls: the {pair} touch-down impulse is {toe_imp[1]:.4g} N s "
                              f"upwards at t = {t:.6g} s")
+    if coulomb is not None and dE - servo > IMPACT_GAIN_TOL * max(float(kin0), 1.0):
+        # the ground's impulses never do positive work (docs/contact.md, "Energy"): a gain is an error of the solve
+        raise RuntimeError(f"the frictional {pair} touch-down impact at t = {t:.6g} s gains {dE - servo:.4g} J "
+                           f"from the ground (kinetic energy {float(kin0):.6g} J before)")
+    extra: dict = {} if coulomb is None else dict(contact="friction", modes=coulomb[1], slid=coulomb[2])
     return ImpactRecord(pair=pair, t=float(t), q=np.asarray(q, dtype=float).copy(), qd_minus=np.asarray(qd).copy(),
                         qd_plus=qd_plus, toe_impulse=toe_imp, energy_change=dE, toe_work=dE - servo,
                         servo_work=servo, friction_ratio=float(abs(toe_imp[0]) / toe_imp[1]) if toe_imp[1] > 0
-                        else math.inf)
+                        else math.inf, **extra)
+
+
+#: A toe slower than this [m/s] along the ground after a frictional touch-down is at rest (the
+#: friction run's tangential rest threshold, docs/contact.md "Mode selection"; the section's tolerance).
+REST_SPEED = 1e-7
+#: The largest work [J] of the ground impulses of a frictional touch-down accepted as round-off,
+#: relative to the kinetic energy before it (the ground never gives energy).
+IMPACT_GAIN_TOL = 1e-9
+
+
+def _coulomb_impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarray, rows: List[Any], mu: float,
+                    pinned: np.ndarray) -> Tuple[np.ndarray, Tuple[str, ...], bool]:
+    """The arriving pair's frictional plastic impact (``FrictionContact.impact``, the one
+    the core's friction run makes at a touch-down; docs/contact.md) with the other rows of
+    the impact (the swing servos, the spine): the velocities after it, the pair's modes in
+    the impact's last segment, and whether the toes slid during it (the result differs from
+    the pinned impact ``pinned``, whose impulse the cone does not hold). InfeasibleStep if
+    a toe of the pair takes no impulse, the impact has no unique answer, or the toes still
+    slide at its end faster than :data:`REST_SPEED` (the stance would start sliding)."""
+    from .. import ConstraintError, ContactError
+    from ..constraints import FrictionContact
+
+    toes = _PAIR_TOES[pair]
+    contact = FrictionContact(tuple(_TOE_NAMES[i] for i in toes), float(mu))
+    try:
+        qd_plus, modes, _, _ = contact.impact(robot, q, qd, constraints=rows, t=0.0)
+    except ContactError as exc:
+        raise InfeasibleStep(f"painleve: the {pair} touch-down's frictional impact (mu = {mu:g}) has no unique "
+                             f"answer ({exc.kind}) at t = {t:.6g} s: {exc}") from None
+    except ConstraintError as exc:
+        raise InfeasibleStep(f"the {pair} touch-down impact at t = {t:.6g} s cannot be made: {exc}") from None
+    qd_plus = np.asarray(qd_plus, dtype=float)
+    pair_modes = tuple(modes[i] for i in toes)
+    if "free" in pair_modes:
+        raise InfeasibleStep(f"wrong footfall: a {pair} toe takes no impulse at the frictional touch-down at "
+                             f"t = {t:.6g} s (modes {pair_modes})")
+    v = np.asarray(robot.toe_velocities(q, qd_plus), dtype=float)[list(toes), 0]
+    if float(np.max(np.abs(v))) > REST_SPEED:
+        raise InfeasibleStep(f"slide: the {pair} toes still slide at {float(np.max(np.abs(v))):.4g} m/s at the end of "
+                             f"their frictional touch-down at t = {t:.6g} s (mu = {mu:g}; modes {pair_modes})")
+    slid = bool(np.max(np.abs(qd_plus - pinned)) > 1e-9 * (1.0 + float(np.max(np.abs(pinned)))))
+    return qd_plus, pair_modes, slid
 
 
 # --------------------------------------------------------------------------- validation
@@ -676,6 +807,19 @@ def _check_clearance(clearance: Any) -> Optional[float]:
         raise ValueError(f"clearance must be None or a number in [{CLEARANCE_RANGE[0]:g}, {CLEARANCE_RANGE[1]:g}] m "
                          f"(the lifting leg's largest lengthening after its lift-off), got {clearance!r}")
     return float(clearance)
+
+
+def _check_contact(robot: Any, contact: Any) -> Tuple[str, Optional[float]]:
+    """``contact`` checked, and the toes' mu of ``"friction"`` (``robot.limits.mu``; None for ``"bilateral"``)."""
+    if not isinstance(contact, str) or contact not in STRIDE_CONTACTS:
+        raise ValueError(f"contact must be one of {STRIDE_CONTACTS}, got {contact!r}")
+    if contact == "bilateral":
+        return contact, None
+    lim = getattr(robot, "limits", None)
+    if lim is None:
+        raise ValueError("contact='friction' takes the toes' mu from robot.limits, but the robot has no limits "
+                         "(give it limits, e.g. flexspine.Limits.uniform(..., mu=0.8))")
+    return contact, float(lim.mu)
 
 
 def _check_swing(swing: Any, retraction: Any) -> Tuple[str, float]:
@@ -739,7 +883,7 @@ def _as_params(p: Any) -> StrideParams:
 def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force_shape: str = "proportional",
                dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
                half_wave: bool = False, lift: float = 1.0,
-               clearance: Optional[float] = None) -> Tuple[SectionState, StrideRecord]:
+               clearance: Optional[float] = None, contact: str = "bilateral") -> Tuple[SectionState, StrideRecord]:
     """One stride from the section state ``z``: the next section state and the record.
 
     Parameters
@@ -787,6 +931,14 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
         lengthens the leg by ``clearance`` [m], and the hips first come to rest so that their
         rotation lowers the toe by at most ``clearance`` (in :data:`CLEARANCE_RANGE`;
         docs/stride.md, "Lift-off clearance"). None: the tuck time is ``lift`` times the swing time.
+    contact : {"bilateral", "friction"}, default "bilateral"
+        The ground (:data:`STRIDE_CONTACTS`, docs/stride.md "Ground contact"):
+        ``"bilateral"`` holds each stance's toes with ToeContact rows and makes the
+        touch-downs plastic impacts onto two pins; ``"friction"`` runs the stances with
+        unilateral Coulomb toes of ``robot.limits.mu`` (``FrictionContact``) under the same
+        toe-force law and makes the touch-downs the frictional plastic impact. A toe that
+        slides, lifts off before the planned end, or a contact without a unique answer
+        (Painleve) makes such a stride infeasible.
 
     Returns
     -------
@@ -801,7 +953,9 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     flexspine.numerics.periodic.InfeasibleStep
         If the stride leaves the model's validity: a wrong footfall, a toe below the
         ground, a ground that pulls (planned, simulated or at an impact), a knee past
-        straight, no touch-down, a stance the toe-force law cannot hold. ``reason`` says which.
+        straight, no touch-down, a stance the toe-force law cannot hold; with
+        ``contact="friction"`` also a slide (reason ``"slide ..."``), an early lift-off
+        (``"lift-off ..."``) or Painleve's cases (``"painleve ..."``). ``reason`` says which.
 
     Examples
     --------
@@ -820,13 +974,13 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     True
     """
     return _stride_map(robot, z, params, spine=spine, force_shape=force_shape, dt=dt, swing=swing,
-                       retraction=retraction, half_wave=half_wave, lift=lift, clearance=clearance)
+                       retraction=retraction, half_wave=half_wave, lift=lift, clearance=clearance, contact=contact)
 
 
 def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", force_shape: str = "proportional",
                 dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
                 half_wave: bool = False, lift: float = 1.0, book: bool = True,
-                clearance: Optional[float] = None) -> Tuple[SectionState, StrideRecord]:
+                clearance: Optional[float] = None, contact: str = "bilateral") -> Tuple[SectionState, StrideRecord]:
     """:func:`stride_map`; without ``book`` the energy book's work terms, the peak torques,
     the motor usage and the limit flags are left out (nan, no flags): the cheaper
     evaluation the periodic solves iterate on (their orbit is re-evaluated with the book)."""
@@ -836,6 +990,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     clearance = _check_clearance(clearance)
     if clearance is not None and swing != "retract":
         raise ValueError(f"clearance is an option of swing='retract' only, got swing={swing!r}")
+    contact, mu = _check_contact(robot, contact)
     legs = (float(robot.l1), float(robot.l2))
     z = _as_state(z)
     p = _as_params(params)
@@ -873,7 +1028,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     freq_f = 0.5 / p.front_duration if half_wave else p.frequency
     f1 = reach("front", 0.0, q0, qd0, p.back_impulse_x)
     s1, st_b = _stance(robot, "back", 0.0, q0, qd0, p.back_duration, np.array([p.back_impulse_x, p.back_impulse_y]),
-                       freq_b, force_shape, f1, spine_law, dt)
+                       freq_b, force_shape, f1, spine_law, dt, mu)
     ph1, *w1 = _phase(robot, "back_stance", 0.0, s1, spine_law.mode, book)
     _check_phase(robot, ph1, signs, "back stance", _PAIR_TOES["front"], touching_is_footfall=True)
     t = float(ph1.t[-1])
@@ -885,11 +1040,11 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     _check_phase(robot, ph2, signs, "flight A", (), touching_is_footfall=False)
     t = float(ph2.t[-1])
     # 3. front touch-down
-    imp_f = _impact(robot, "front", t, ph2.q[-1], ph2.qd[-1], (b1,), spine_law)
+    imp_f = _impact(robot, "front", t, ph2.q[-1], ph2.qd[-1], (b1,), spine_law, mu)
     # 4. front stance (with "retract", the back legs' reach piece starts at the front touch-down)
     b2 = reach("back", t, imp_f.q, imp_f.qd_plus, p.front_impulse_x) if retract else b1
     s3, st_f = _stance(robot, "front", t, imp_f.q, imp_f.qd_plus, p.front_duration,
-                       np.array([p.front_impulse_x, p.front_impulse_y]), freq_f, force_shape, b2, spine_law, dt)
+                       np.array([p.front_impulse_x, p.front_impulse_y]), freq_f, force_shape, b2, spine_law, dt, mu)
     ph3, *w3 = _phase(robot, "front_stance", t, s3, spine_law.mode, book)
     _check_phase(robot, ph3, signs, "front stance", _PAIR_TOES["back"], touching_is_footfall=True)
     t = float(ph3.t[-1])
@@ -901,7 +1056,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     _check_phase(robot, ph4, signs, "flight B", (), touching_is_footfall=False)
     t = float(ph4.t[-1])
     # 6. back touch-down: the next section
-    imp_b = _impact(robot, "back", t, ph4.q[-1], ph4.qd[-1], (f2,), spine_law)
+    imp_b = _impact(robot, "back", t, ph4.q[-1], ph4.qd[-1], (f2,), spine_law, mu)
     try:
         z_next = SectionState.from_q(robot, imp_b.q, imp_b.qd_plus)
     except ValueError as exc:
@@ -920,7 +1075,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
         return z_next, StrideRecord(z_start=z, z_end=z_next, phases=phases, impacts=(imp_f, imp_b),
                                     stances=(st_b, st_f), energy=light, stride_length=length, stride_time=T,
                                     average_speed=length / T, peak_torques=np.full(9, nan), spine=spine_law.mode,
-                                    dt=dt, torque_usage=np.full(9, nan), flags=())
+                                    dt=dt, torque_usage=np.full(9, nan), flags=(), contact=contact)
     work = np.sum([ph.work for ph in phases], axis=0)
     pos_abs = [w1, w2, w3, w4]
     kin0, pot0 = robot.energy(q0, qd0)
@@ -973,7 +1128,8 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
                              f"{lo:.4g} .. {hi:.4g} rad)")
     rec = StrideRecord(z_start=z, z_end=z_next, phases=phases, impacts=(imp_f, imp_b), stances=(st_b, st_f),
                        energy=energy_book, stride_length=length, stride_time=T, average_speed=length / T,
-                       peak_torques=peak, spine=spine_law.mode, dt=dt, torque_usage=usage, flags=tuple(flags))
+                       peak_torques=peak, spine=spine_law.mode, dt=dt, torque_usage=usage, flags=tuple(flags),
+                       contact=contact)
     return z_next, rec
 
 
@@ -1009,6 +1165,8 @@ class StrideMap:
         As in :func:`stride_map`.
     clearance : float or None, default None
         As in :func:`stride_map` [m].
+    contact : {"bilateral", "friction"}, default "bilateral"
+        As in :func:`stride_map`.
 
     Attributes
     ----------
@@ -1024,6 +1182,8 @@ class StrideMap:
         The force shape.
     dt : float
         The RK4 step [s].
+    contact : str
+        The ground of the stances and touch-downs.
     last_record : StrideRecord or None
         The record of the last successful evaluation.
 
@@ -1040,8 +1200,9 @@ class StrideMap:
 
     def __init__(self, robot: Any, *, spine: Any = "passive", force_shape: str = "proportional", dt: float = 5e-4,
                  swing: str = "hermite", retraction: float = 1.0, half_wave: bool = False, lift: float = 1.0,
-                 clearance: Optional[float] = None):
+                 clearance: Optional[float] = None, contact: str = "bilateral"):
         self.spine, self.force_shape, self.dt = _check_options(robot, spine, force_shape, dt)
+        self.contact = _check_contact(robot, contact)[0]
         self.swing, self.retraction = _check_swing(swing, retraction)
         if not isinstance(half_wave, (bool, np.bool_)):
             raise ValueError(f"half_wave must be True or False, got {half_wave!r}")
@@ -1119,7 +1280,7 @@ class StrideMap:
         z_next, rec = _stride_map(self.robot, self.state(z), StrideParams.from_vector(p), book=self.book,
                                  spine=self.spine, force_shape=self.force_shape, dt=self.dt, swing=self.swing,
                                  retraction=self.retraction, half_wave=self.half_wave, lift=self.lift,
-                                 clearance=self.clearance)
+                                 clearance=self.clearance, contact=self.contact)
         self.last_record = rec
         return self.vector(z_next)
 

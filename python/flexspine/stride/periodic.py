@@ -149,6 +149,8 @@ class PeriodicStride:
         The actuated spine's harmonic law on phi_S (``spine == "actuated"``), else None.
     clearance : float or None
         The retract law's lift-off clearance [m] (``stride_map``'s ``clearance``), or None.
+    contact : str
+        The ground of the stances and touch-downs (``stride_map``'s ``contact``).
     """
 
     state: SectionState
@@ -185,6 +187,7 @@ class PeriodicStride:
     lift: float = 1.0
     spine_law: Any = None
     clearance: Optional[float] = None
+    contact: str = "bilateral"
 
     @property
     def phi_s0(self) -> float:
@@ -198,6 +201,8 @@ class PeriodicStride:
                    retraction=self.retraction, half_wave=self.half_wave, lift=self.lift)
         if self.clearance is not None:
             out["clearance"] = self.clearance
+        if self.contact != "bilateral":
+            out["contact"] = self.contact
         return out
 
     def __repr__(self) -> str:
@@ -647,7 +652,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                          perturbation: float = 1e-6, homotopy_steps: int = 60, method: str = "minimum_norm",
                          swing: str = "retract", retraction: float = 1.0, half_wave: bool = True,
                          search_free: Optional[Sequence[str]] = None, update: str = "broyden",
-                         lift: float = 1.0, clearance: Optional[float] = None) -> PeriodicStride:
+                         lift: float = 1.0, clearance: Optional[float] = None,
+                         contact: str = "bilateral") -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -725,6 +731,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         The retract law's lift-off clearance [m] (``stride_map``'s ``clearance``, opt-in):
         the knee tucks fast enough that the lifting leg lengthens by at most this much after
         its lift-off. Needed for the bounds above 4.2 m/s (docs/stride.md).
+    contact : {"bilateral", "friction"}, default "bilateral"
+        The ground of the stances and touch-downs (``stride_map``'s ``contact``):
+        ``"friction"`` solves for an orbit with unilateral Coulomb toes of
+        ``robot.limits.mu``, a trial that slides or lifts off early being infeasible.
 
     Returns
     -------
@@ -768,6 +778,9 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     # "exact": dP/dz chained from the core's run sensitivities (stride/jacobian.py), the free
     # parameters' columns by central differences; "auto" stays central
     jmethod = "exact" if jacobian == "exact" else "central"
+    if jmethod == "exact" and contact != "bilateral":
+        raise ValueError(f"jacobian='exact' chains the held toes' runs and the pinned impacts: with "
+                         f"contact={contact!r} use jacobian='central'")
     if not isinstance(method, str) or method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if not isinstance(swing, str) or swing not in SWING_LAWS:
@@ -812,7 +825,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
             raise ValueError("search_free: 'frequency' is not used with half_wave=True")
     map_spine = law if law is not None else mode
     inner = StrideMap(robot, spine=map_spine, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
-                      lift=lift, clearance=clearance)
+                      lift=lift, clearance=clearance, contact=contact)
     inner.book = False      # the solves iterate without the energy book; the orbit is re-evaluated with it
     rmap = _RecordingMap(inner) if jmethod == "central" else _ExactMap(inner, step)
     if isinstance(rmap, _ExactMap):
@@ -874,7 +887,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         orbit = _solve(rmap, zv, pv, names, extra, tolerance, max_iter, step, homotopy_steps, what, jmethod)
     z_star, p_star = inner.state(orbit.z), StrideParams.from_vector(orbit.p)
     z1, rec = stride_map(robot, z_star, p_star, spine=map_spine, dt=dt, swing=swing, retraction=retraction,
-                         half_wave=bool(half_wave), lift=inner.lift, clearance=inner.clearance)
+                         half_wave=bool(half_wave), lift=inner.lift, clearance=inner.clearance,
+                         contact=inner.contact)
     r = np.concatenate([inner.vector(z1) - orbit.z, extra(orbit.z, orbit.p)])
     residual = float(np.linalg.norm(r))
     if not residual <= tolerance:     # the solve's own check, repeated on the returned stride
@@ -895,4 +909,4 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                           spring_peak=float(max(spring)) if spring else 0.0, record=rec, flags=rec.flags,
                           returns=returns, orbit=orbit, fd_step=step, dt=float(dt), swing=swing,
                           retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method,
-                          lift=inner.lift, spine_law=law, clearance=inner.clearance)
+                          lift=inner.lift, spine_law=law, clearance=inner.clearance, contact=inner.contact)

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Dict, Tuple
+import math
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -77,6 +78,14 @@ class ImpactRecord:
         through the impact) [J].
     friction_ratio : float
         |toe impulse x| / toe impulse y.
+    contact : str, default "bilateral"
+        The impact's ground: ``"bilateral"`` (two pins) or ``"friction"`` (the frictional
+        plastic impact, docs/stride.md "Ground contact").
+    modes : tuple of str, default ()
+        ``"friction"``: the pair's modes in the impact's last segment (``"stick"``).
+    slid : bool or None, default None
+        ``"friction"``: True if the toes slid during the impact (the pinned impact's impulse
+        is outside the friction cone, and the result differs from it); None for pins.
     """
 
     pair: str
@@ -89,6 +98,9 @@ class ImpactRecord:
     toe_work: float
     servo_work: float
     friction_ratio: float
+    contact: str = "bilateral"
+    modes: Tuple[str, ...] = ()
+    slid: Optional[bool] = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,6 +122,17 @@ class StanceRecord:
         Exact friction demand of the planned force.
     peak_normal_force : float
         Largest planned lambda_y [N].
+    contact : str, default "bilateral"
+        The stance toes' ground: ``"bilateral"`` (held by ToeContact rows) or
+        ``"friction"`` (unilateral Coulomb toes, docs/stride.md "Ground contact").
+    demand : float, default nan
+        The friction demand as run: the largest ``|lambda_x| / lambda_y`` of the pair's toes
+        over the recorded states (forces below 1e-6 of the largest left out).
+    t_demand : float, default nan
+        Stride time of ``demand`` [s].
+    stuck : bool or None, default None
+        ``"friction"``: True if the pair's toes were in the stick mode at every recorded
+        state at which the ground pushed them; None for held toes.
     """
 
     pair: str
@@ -119,6 +142,10 @@ class StanceRecord:
     planned: Any
     friction: Any
     peak_normal_force: float
+    contact: str = "bilateral"
+    demand: float = math.nan
+    t_demand: float = math.nan
+    stuck: Optional[bool] = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,6 +244,8 @@ class StrideRecord:
         Limits the stride exceeds (a friction demand beyond the robot's toe mu, a torque
         beyond a motor's envelope, a joint beyond its range: the model does not saturate
         or stop, so such a stride is reported, not limited) and other notes.
+    contact : str, default "bilateral"
+        The ground of the stances and touch-downs (``stride_map``'s ``contact``).
     """
 
     z_start: Any
@@ -233,6 +262,16 @@ class StrideRecord:
     dt: float
     torque_usage: np.ndarray
     flags: Tuple[str, ...]
+    contact: str = "bilateral"
+
+    @property
+    def friction_demand(self) -> float:
+        """The stride's friction demand: the largest of the stances' run demand
+        (``StanceRecord.demand``) and the touch-down impulses' ``|P_x| / P_y``
+        (``ImpactRecord.friction_ratio``). Under ``contact="friction"`` a pinned stride runs
+        unchanged on toes of any mu above it (docs/stride.md, "Ground contact")."""
+        values = [st.demand for st in self.stances] + [im.friction_ratio for im in self.impacts]
+        return float(max(v for v in values if not math.isnan(v)))
 
     @property
     def t_liftoff_back(self) -> float:
