@@ -6,6 +6,7 @@ model's own complementarity (docs/contact.md): a toe whose demand exceeds mu sli
 """
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -143,3 +144,32 @@ def test_bad_contact_is_named(orbit35):
     smap = StrideMap(ROBOT, **orbit35.map_options, contact="friction")
     with pytest.raises(ValueError, match="central differences"):
         stride_state_jacobian(smap, smap.vector(orbit35.state), orbit35.params.to_vector())
+
+
+def test_early_liftoff_is_infeasible(orbit35):
+    """A planned force whose normal part reaches zero mid-stance (a full sine wave): the
+    Coulomb toes let go there, before the planned end: infeasible, "lift-off"."""
+    from flexspine.constraints import JointLock
+    from flexspine.stance import stance_drive
+    from flexspine.stride.map import _coulomb_run
+    from flexspine.takeoff.forces import planned_force
+
+    q0, qd0 = orbit35.state.to_q(ROBOT)
+    T = orbit35.params.back_duration
+    force = planned_force("proportional", 0.7 / T, T, [orbit35.params.back_impulse_x, orbit35.params.back_impulse_y])
+    drive = stance_drive(force, ROBOT.com(q0), ROBOT.com_velocity(q0, qd0), ROBOT.total_mass, ROBOT.g,
+                         stance=("BL", "BR"))
+    rows = [JointLock(k, float(q0[k])) for k in range(3, 8)]
+    with pytest.raises(InfeasibleStep) as err:
+        # the run goes past the planned normal force's zero; the stance would last T
+        _coulomb_run(ROBOT, "back stance", (2, 3), q0, qd0, rows, drive, 0.0, 0.75 * T, 5e-4, 1e3, 0.0, T)
+    assert err.value.reason.startswith("lift-off: toe B")
+    # where the planned lambda_y (the law's total normal force) crosses zero, found here by Brent's method
+    from scipy.optimize import brentq
+
+    grid = np.linspace(0.0, 0.75 * T, 400)
+    fy = np.array([float(force.y(t)) for t in grid])
+    k = int(np.argmax(fy < 0.0))
+    t_zero = brentq(lambda t: float(force.y(t)), grid[k - 1], grid[k], xtol=1e-14)
+    t_off = float(re.search(r"at t = ([0-9.e-]+) s", err.value.reason).group(1))
+    assert abs(t_off - t_zero) < 1e-6

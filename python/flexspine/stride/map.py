@@ -616,10 +616,14 @@ def _coulomb_run(robot: Any, phase: str, toes: Sequence[int], q: np.ndarray, qd:
     slid = slide_reason(robot, tr, phase)
     if slid:
         raise InfeasibleStep(f"{slid} (stance time; the stance starts at t = {t_start:.6g} s of the stride)")
+    # a toe free before the planned end: a lift-off event, or a run (from a knot) that starts with it free
+    free = np.any(np.asarray(tr.mode_codes)[:, list(toes)] == 0, axis=1) & (np.asarray(tr.t) < duration - LIFTOFF_TOL)
+    if np.any(free):
+        k = int(np.argmax(free))
+        toe = _TOE_NAMES[toes[int(np.argmax(np.asarray(tr.mode_codes)[k, list(toes)] == 0))]]
+        raise InfeasibleStep(f"lift-off: toe {toe} leaves the ground in the {phase} at t = {t_start + tr.t[k]:.6g} s, "
+                             f"{duration - tr.t[k]:.4g} s before the planned lift-off (mu = {mu:g})")
     for e in tr.contact_events[1:]:
-        if e.kind == "liftoff" and e.t < duration - LIFTOFF_TOL:
-            raise InfeasibleStep(f"lift-off: toe {e.toe} leaves the ground in the {phase} at t = {t_start + e.t:.6g} s, "
-                                 f"{duration - e.t:.4g} s before the planned lift-off (mu = {mu:g})")
         if e.kind == "touchdown":
             raise InfeasibleStep(f"lift-off: toe {e.toe} left the ground and touches down again in the {phase} at "
                                  f"t = {t_start + e.t:.6g} s (mu = {mu:g})")
