@@ -173,3 +173,30 @@ def test_early_liftoff_is_infeasible(orbit35):
     t_zero = brentq(lambda t: float(force.y(t)), grid[k - 1], grid[k], xtol=1e-14)
     t_off = float(re.search(r"at t = ([0-9.e-]+) s", err.value.reason).group(1))
     assert abs(t_off - t_zero) < 1e-6
+
+
+def test_painleve_is_infeasible():
+    """docs/contact.md's classic case: the locked robot sliding backward on one toe has no
+    consistent contact mode above mu_P = (I_G / m + r_x^2) / (r_x r_y) (computed here from
+    the robot's momentum): a stance run there is infeasible, "painleve"; just below it slides."""
+    from flexspine import JointLock
+    from flexspine.stride.map import _coulomb_run
+
+    q = np.array([0, .5, 0, 0, 3.49, 2.44, 3.49, 2.44, -1.9, -.8, -1.9, -.8])
+    q[1] -= ROBOT.toe_positions(q)[2, 1]
+    locks = [JointLock(k, q[k]) for k in range(3, 12)]
+    spin = np.zeros(12)
+    spin[2] = 1.0
+    G = ROBOT.com(q)
+    spin[0:2] = (-(q[1] - G[1]), q[0] - G[0])
+    I_G = ROBOT.momentum(q, spin)[2]
+    r = ROBOT.toe_positions(q)[2] - G
+    mu_P = (I_G / ROBOT.total_mass + r[0] ** 2) / (r[0] * r[1])
+    back = np.zeros(12)
+    back[0] = -1.0
+    with pytest.raises(InfeasibleStep) as err:
+        _coulomb_run(ROBOT, "back stance", (2,), q, back, locks, None, 0.0, 0.01, 1e-4, 1.01 * mu_P, 0.0, 0.01)
+    assert err.value.reason.startswith("painleve") and "inconsistent" in err.value.reason
+    with pytest.raises(InfeasibleStep) as err:
+        _coulomb_run(ROBOT, "back stance", (2,), q, back, locks, None, 0.0, 0.01, 1e-4, 0.99 * mu_P, 0.0, 0.01)
+    assert err.value.reason.startswith("slide BL")
