@@ -591,11 +591,12 @@ def _stuck(seg: _Segments, toes: Sequence[int]) -> bool:
 
 
 def _coulomb_run(robot: Any, phase: str, toes: Sequence[int], q: np.ndarray, qd: np.ndarray, rows: List[Any],
-                 drive: tuple, a: float, b: float, dt: float, mu: float, t_start: float, duration: float) -> Any:
+                 drive: Optional[tuple], a: float, b: float, dt: float, mu: float, t_start: float,
+                 duration: float) -> Any:
     """One run of a stance from stance time ``a`` to ``b`` with the pair's toes in unilateral
     Coulomb contact (``rust/core/friction.rs``) under the toe-force law ``drive`` (evaluated
     as if the toes were held where they are): InfeasibleStep if a toe slides
-    (:func:`flexspine.feasibility.slide_reason`), lifts off more than :data:`LIFTOFF_TOL`
+    (:func:`flexspine.feasibility.slide_reason`), lifts off more than ``LIFTOFF_TOL``
     before the planned end, touches down again, or if the rigid contact problem has no
     unique answer (Painleve's cases, chattering)."""
     from .. import ConstraintError, ContactError, SimulationError
@@ -747,7 +748,7 @@ def _coulomb_impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarr
     the impact's last segment, and whether the toes slid during it (the result differs from
     the pinned impact ``pinned``, whose impulse the cone does not hold). InfeasibleStep if
     a toe of the pair takes no impulse, the impact has no unique answer, or the toes still
-    slide at its end faster than :data:`REST_SPEED` (the stance would start sliding)."""
+    slide at its end faster than ``REST_SPEED`` (the stance would start sliding)."""
     from .. import ConstraintError, ContactError
     from ..constraints import FrictionContact
 
@@ -936,7 +937,7 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
         rotation lowers the toe by at most ``clearance`` (in :data:`CLEARANCE_RANGE`;
         docs/stride.md, "Lift-off clearance"). None: the tuck time is ``lift`` times the swing time.
     contact : {"bilateral", "friction"}, default "bilateral"
-        The ground (:data:`STRIDE_CONTACTS`, docs/stride.md "Ground contact"):
+        The ground (``STRIDE_CONTACTS``, docs/stride.md "Ground contact"):
         ``"bilateral"`` holds each stance's toes with ToeContact rows and makes the
         touch-downs plastic impacts onto two pins; ``"friction"`` runs the stances with
         unilateral Coulomb toes of ``robot.limits.mu`` (``FrictionContact``) under the same
