@@ -151,6 +151,8 @@ class PeriodicStride:
         The retract law's lift-off clearance [m] (``stride_map``'s ``clearance``), or None.
     motor_margin : float or None
         The motor-aware swing's share of the motors (``stride_map``'s ``motor_margin``), or None.
+    contact : str
+        The ground of the stances and touch-downs (``stride_map``'s ``contact``).
     """
 
     state: SectionState
@@ -188,6 +190,7 @@ class PeriodicStride:
     spine_law: Any = None
     clearance: Optional[float] = None
     motor_margin: Optional[float] = None
+    contact: str = "bilateral"
 
     @property
     def phi_s0(self) -> float:
@@ -203,6 +206,8 @@ class PeriodicStride:
             out["clearance"] = self.clearance
         if self.motor_margin is not None:
             out["motor_margin"] = self.motor_margin
+        if self.contact != "bilateral":
+            out["contact"] = self.contact
         return out
 
     def __repr__(self) -> str:
@@ -653,7 +658,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                          swing: str = "retract", retraction: float = 1.0, half_wave: bool = True,
                          search_free: Optional[Sequence[str]] = None, update: str = "broyden",
                          lift: float = 1.0, clearance: Optional[float] = None,
-                         initial_jacobian: Any = None, motor_margin: Optional[float] = None) -> PeriodicStride:
+                         initial_jacobian: Any = None, motor_margin: Optional[float] = None,
+                         contact: str = "bilateral") -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -745,6 +751,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         no-load speed, the retraction rate inside this share of the hip's no-load speed
         (docs/stride.md, "The motor-aware swing"). Not with ``jacobian="exact"`` (the
         replay differentiates the lift pieces of ``clearance=None``).
+    contact : {"bilateral", "friction"}, default "bilateral"
+        The ground of the stances and touch-downs (``stride_map``'s ``contact``):
+        ``"friction"`` solves for an orbit with unilateral Coulomb toes of
+        ``robot.limits.mu``, a trial that slides or lifts off early being infeasible.
 
     Returns
     -------
@@ -788,6 +798,9 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     # "exact": dP/dz chained from the core's run sensitivities (stride/jacobian.py), the free
     # parameters' columns by central differences; "auto" stays central
     jmethod = "exact" if jacobian == "exact" else "central"
+    if jmethod == "exact" and contact != "bilateral":
+        raise ValueError(f"jacobian='exact' chains the held toes' runs and the pinned impacts: with "
+                         f"contact={contact!r} use jacobian='central'")
     if not isinstance(method, str) or method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if not isinstance(swing, str) or swing not in SWING_LAWS:
@@ -832,7 +845,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
             raise ValueError("search_free: 'frequency' is not used with half_wave=True")
     map_spine = law if law is not None else mode
     inner = StrideMap(robot, spine=map_spine, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
-                      lift=lift, clearance=clearance, motor_margin=motor_margin)
+                      lift=lift, clearance=clearance, motor_margin=motor_margin, contact=contact)
     if jmethod == "exact" and (inner.clearance is not None or inner.motor_margin is not None):
         raise ValueError("jacobian='exact' differentiates the lift piece without clearance or motor_margin; use "
                          "jacobian='central' with them")
@@ -910,7 +923,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     z_star, p_star = inner.state(orbit.z), StrideParams.from_vector(orbit.p)
     z1, rec = stride_map(robot, z_star, p_star, spine=map_spine, dt=dt, swing=swing, retraction=retraction,
                          half_wave=bool(half_wave), lift=inner.lift, clearance=inner.clearance,
-                         motor_margin=inner.motor_margin)
+                         motor_margin=inner.motor_margin, contact=inner.contact)
     r = np.concatenate([inner.vector(z1) - orbit.z, extra(orbit.z, orbit.p)])
     residual = float(np.linalg.norm(r))
     if not residual <= tolerance:     # the solve's own check, repeated on the returned stride
@@ -932,4 +945,4 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                           returns=returns, orbit=orbit, fd_step=step, dt=float(dt), swing=swing,
                           retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method,
                           lift=inner.lift, spine_law=law, clearance=inner.clearance,
-                          motor_margin=inner.motor_margin)
+                          motor_margin=inner.motor_margin, contact=inner.contact)
