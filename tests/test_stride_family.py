@@ -138,7 +138,8 @@ def test_worker_processes_give_the_same_rows():
 
 def test_section_with_a_given_guess_finds_the_passive_bound():
     """The passive spine at eq. 21's k_s, 3.5 m/s, from a start near its orbit (an extended-spine branch):
-    the touch-down spine angle it arrives at, +15.3 deg, lies outside the paper's -55 .. -5 deg."""
+    the touch-down spine angle it arrives at, +15.3 deg, lies outside the paper's -55 .. -5 deg, and the
+    robot's limits (carried into the section's solves) mark it infeasible."""
     from flexspine.stride import SectionState, StrideParams
     from flexspine.studies.stride_section import stride_section
 
@@ -148,7 +149,9 @@ def test_section_with_a_given_guess_finds_the_passive_bound():
                                       -0.7582, -1.3934, 0.1702, 0.2839, 0.8631, 0.9096]))
     lines, rows = stride_section(ROBOT, [3.5], spines=("passive", "actuated"), guesses={"passive": near})
     passive = rows[0]
-    assert passive["status"] == "ok" and passive["residual"] < 1e-9
+    # periodic, but its back hips pass their motors' no-load speed: a row the robot cannot run
+    assert passive["status"] == "infeasible" and passive["residual"] < 1e-9
+    assert "beyond the robot's limits" in passive["reason"] and "a_hB" in passive["flags"]
     assert 10.0 < passive["phi_s0_deg"] < 20.0
     assert passive["spring_energy"] > 0.0
     assert "outside the paper's range" in lines[1] and "actuated spine: periodic" in lines[1]

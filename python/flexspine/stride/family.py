@@ -242,7 +242,7 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
     Returns the rows and the orbit of the line's first speed (the next line's seed), or None."""
     from ..robot import Robot
 
-    base = Robot.from_dict(robot_dict)
+    base = Robot.from_dict(robot_dict["params"]).replace(limits=robot_dict["limits"])
     options = dict(options)
     reuse = bool(options.pop("reuse_jacobian", True))
     if options.pop("continuation", "natural") == "arclength":
@@ -703,7 +703,7 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
                          "is timed by the rigid orbit at each speed); use continuation='natural'")
     opts = dict(options, n_returns=n_returns, reuse_jacobian=bool(reuse_jacobian), continuation=continuation)
     speeds_list = [float(x) for x in v]
-    data = robot.to_dict()
+    data = {"params": robot.to_dict(), "limits": getattr(robot, "limits", None)}   # the limits flag the rows
     dask_given = backend == "dask" and (client is not None or scheduler is not None)
     if backend == "dask" and len(lines) > 1 and (int(workers) > 1 or dask_given):
         return _dask_lines(data, spine, speeds_list, lines, opts, int(workers), client, scheduler)
