@@ -709,6 +709,7 @@ CONSISTENT_COLUMNS = (
     ("spine_min_deg", "phi_S min [deg]", 1.0, ".0f"),
     ("spine_max_deg", "phi_S max [deg]", 1.0, ".0f"),
     ("impact_energy_loss", "lock loss [J]", 1.0, ".1f"),
+    ("stop_impact_loss", "stop loss [J]", 1.0, ".1f"),
 )
 
 _SHORT = {"consistent_same_com": "same CoM plan", "consistent_same_legs": "same legs, eq. 22",
@@ -875,16 +876,23 @@ def consistent_section(result: Any) -> List[str]:
     header = ["v_STx [m/s]", "trunk", "variant"] + [c[1] for c in CONSISTENT_COLUMNS] + ["flags"]
     rows = []
     notes: List[Tuple[str, str]] = []
+    stops: List[str] = []
     for r in result.runs:
         for m in result.method_results(r)[2:]:
             s = m.summary
-            cells = [_mu(s) if k == "friction_ratio" else _num(getattr(s, k), f) for k, _, _, f in CONSISTENT_COLUMNS]
+            cells = [_mu(s) if k == "friction_ratio" else _num(s.get(k, math.nan), f) for k, _, _, f in CONSISTENT_COLUMNS]
             rows.append([result.case_name(r.case), _trunk(r), _SHORT.get(m.method, m.method)]
                         + _marked(cells, _ok(s)) + [_consistent_flags(s)])
             if not _ok(s):
                 notes.append((f"{result.case_name(r.case)} m/s, {_trunk(r)}, {_SHORT.get(m.method, m.method)}",
                               str(s.get("infeasible_reason", ""))))
+            if s.get("stop_events"):
+                stops.append(f"- {result.case_name(r.case)} m/s, {_trunk(r)}, {_SHORT.get(m.method, m.method)}: "
+                             f"{s.get('stop_events')}")
     lines += _table(header, rows) + [""] + _footnotes(notes)
+    if stops:
+        lines += ["", "Joint stops reached (plastic impacts onto the range, each loss booked in the energy book, "
+                  "docs/energy.md):"] + stops
     return lines
 
 

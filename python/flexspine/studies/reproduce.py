@@ -77,7 +77,7 @@ TIDY_COLUMNS = (
     "t", "x", "y", "vx", "vy", "phi_B", "phi_F", "omega_B", "spine_angle",
     "lambda_x", "lambda_y", "lambda_x_norm", "lambda_y_norm",
     "E_translational", "E_rotational", "E_gravity", "E_spring", "E_total",
-    "W_torques", "W_constraints", "W_ground", "E_residual",
+    "W_torques", "W_constraints", "W_ground", "W_impacts", "E_residual",
     "spine_torque", "toe_height_FL", "toe_height_FR", "toe_height_BL", "toe_height_BR", "front_toe_below",
 )
 _TEXT = ("case_label", "trunk", "method", "phase", "spine", "torques", "feasible", "infeasible_reason")
@@ -949,7 +949,9 @@ def _set_friction(run: FlexibleFlightResult) -> None:
             rf = run.rigid
             d = friction_demand(rf.fit_x.series, rf.fit_y.series, float(rf.T_TO))
         else:
-            d = sampled_friction_demand(np.asarray(m.takeoff.t, dtype=float), np.asarray(m.takeoff.force, dtype=float))
+            t = np.asarray(m.takeoff.t, dtype=float)
+            once = np.r_[True, np.diff(t) > 0.0]         # a joint-stop impact repeats its time: one sample
+            d = sampled_friction_demand(t[once], np.asarray(m.takeoff.force, dtype=float)[once])
         m.summary.friction_ratio = float(d.mu)
         m.summary.friction_ratio_high = float(d.mu_high)
 
