@@ -315,8 +315,24 @@ def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Seq
         Table 5 speeds [m/s].
     designs : sequence of str
         Designs; the rigid trunk is always solved.
-    starts, seed, stride, max_iter, passive_free, passive_grid, flex_starts, gradient, steps
-        As for :func:`solve_case`.
+    starts : int, optional
+        Starts of the rigid problem.
+    seed : int, optional
+        Seed of the perturbed starts.
+    stride : bool, optional
+        Also the least-cost periodic stride.
+    max_iter : int, optional
+        IPOPT iterations per start.
+    passive_free : bool, optional
+        Also solve the passive spine with k_s a variable.
+    passive_grid : sequence of float, optional
+        Fixed k_s [N m/rad] of the passive spine.
+    flex_starts : int, optional
+        Starts of each flexible problem, the rigid optimum first (default ``starts``).
+    gradient : "central" or callable, optional
+        The take-off's gradient source.
+    steps : int, optional
+        RK4 steps per take-off.
 
     Returns
     -------
