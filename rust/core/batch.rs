@@ -407,8 +407,9 @@ fn lane_tasks(n: usize) -> usize {
 }
 
 /// Simulate one phase from each of N initial states (rows of `q0`, `qd0`), in parallel.
-/// With time-based torques ([`crate::integrator::time_based`]) the runs go four at a
-/// time through [`crate::lanes::integrator`] (each run's bits do not depend on the
+/// With time-based torques (a function of time and of the evaluation count alone: none,
+/// a constant, a time table, a per-stage table) the runs go four at a time through the
+/// four-lane integrator (`lanes::integrator`) (each run's bits do not depend on the
 /// others); otherwise one at a time.
 pub fn simulate_batch(
     model: &Model,
@@ -471,8 +472,8 @@ pub struct Run {
 }
 
 /// Simulate independent runs (each with its own constraints, torques and times), in
-/// parallel. Runs with time-based torques go four at a time through
-/// [`crate::lanes::integrator`] (runs of one constraint layout share the lanes; a run
+/// parallel. Runs with time-based torques go four at a time through the four-lane
+/// integrator (`lanes::integrator`; runs of one constraint layout share the lanes; a run
 /// gives the same bits whichever runs it shares them with, alone included); the others
 /// one at a time.
 pub fn simulate_runs(model: &Model, runs: &[Run]) -> Vec<Result<Trajectory>> {

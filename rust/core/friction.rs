@@ -1770,7 +1770,7 @@ pub fn simulate_friction(
 }
 
 /// Speed \[m/s\] into the ground above which a free toe at the ground counts as sinking
-/// at the end of the trial step of [`persistent`] (far above the round-off of a rate,
+/// at the end of the trial step that decides between candidates of one motion (far above the round-off of a rate,
 /// far below the `a tau^2` of a toe pushed into the ground over the trial step).
 pub const SINKING_SPEED: f64 = 1e-12;
 

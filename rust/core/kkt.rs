@@ -31,7 +31,7 @@
 //! toe rows before it: its Cholesky pivot against `tol * a^T M^-1 a`, and after a small
 //! pivot every pivot against its own round-off (see
 //! [`crate::linalg::SmallCholesky::factor_scaled`]). A set that fails is handed back to
-//! the general Schur complement of [`crate::forward_dynamics`], which reports the error
+//! the general Schur complement of [`crate::forward_dynamics`](mod@crate::forward_dynamics), which reports the error
 //! (or, near the threshold, solves it).
 
 use crate::constraints::{Constraint, ConstraintRows, ConstraintSet};

@@ -305,7 +305,7 @@ impl SmallCholesky {
     /// row eliminated before).
     ///
     /// When a pivot is small (`d_k < ROUNDOFF_GATE * S_kk`), every pivot is also
-    /// compared with its own round-off ([`pivot_roundoff_test`]): after a small pivot
+    /// compared with its own round-off (`pivot_roundoff_test`): after a small pivot
     /// the later ones carry errors of about `eps / sin^2` of it, which can make the zero
     /// pivot of an exactly dependent row look like an accepted one.
     #[inline]
