@@ -64,8 +64,9 @@ def test_bad_input_names_the_argument():
         ROBOT.simulate(q, np.zeros(12), t_end=0.01, dt=1e-3, contact=("BL", 0.8))
     with pytest.raises(ValueError, match="events"):
         ROBOT.simulate(q, np.zeros(12), t_end=0.01, dt=1e-3, contact=c, events=("touchdown",))
-    with pytest.raises(ValueError, match="limits"):
-        ROBOT.simulate(q, np.zeros(12), t_end=0.01, dt=1e-3, contact=c, limits=ROBOT.limits)
+    with pytest.raises(ValueError, match="held_stops: a run with contact= holds and releases its joint stops"):
+        ROBOT.simulate(q, np.zeros(12), t_end=0.01, dt=1e-3, contact=c, limits=ROBOT.limits,
+                       held_stops={"phi_S": "lo"})
     with pytest.raises(ValueError, match="shape"):
         ROBOT.simulate(np.stack([q, q]), np.zeros((2, 12)), t_end=0.01, dt=1e-3, contact=c)
     P = ROBOT.toe_positions(q)
@@ -344,8 +345,10 @@ def test_simulate_many_takes_the_contact():
     np.testing.assert_array_equal(out[1].q, one.q)
     with pytest.raises(ValueError, match=r"runs\[1\]"):
         ROBOT.simulate_many([runs[0], dict(q0=q, t_end=0.1)], dt=1e-3, contact=c)
-    with pytest.raises(ValueError, match="contact and limits cannot be combined"):
-        ROBOT.simulate_many(runs, dt=1e-3, contact=c, limits=ROBOT.limits)
+    limited = ROBOT.simulate_many(runs, dt=1e-3, contact=c, limits=ROBOT.limits)
+    alone = ROBOT.simulate(q, np.zeros(12), t_end=0.03, dt=1e-3, contact=c, limits=ROBOT.limits)
+    np.testing.assert_array_equal(limited[1].q, alone.q)
+    np.testing.assert_array_equal(limited[1].u_demand, alone.u_demand)
     with pytest.raises(ValueError, match="sensitivities: a run with friction contact"):
         ROBOT.simulate(q, np.zeros(12), t_end=0.01, dt=1e-3, contact=c, sensitivities=True)
 

@@ -10,7 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import final
 
-__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives", "liftoff_derivatives", "toe_velocity_derivative", "com_derivatives", "ContactError", "simulate_friction", "contact_modes", "friction_impact", "law_dynamics_derivatives"]
+__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives", "liftoff_derivatives", "toe_velocity_derivative", "com_derivatives", "ContactError", "simulate_friction", "simulate_friction_many", "contact_modes", "friction_impact", "law_dynamics_derivatives"]
 
 __version__: str
 NQ: int
@@ -208,7 +208,24 @@ def simulate_friction(
     energy_tol: float = 1e-2,
     max_events: int = 1000,
     drive: Optional[Tuple[Any, ...]] = None,
+    stop_ranges: Optional[Sequence[Sequence[float]]] = None,
+    motors: Optional[Sequence[Optional[Tuple[float, float, Optional[float]]]]] = None,
 ) -> Dict[str, Any]: ...
+def simulate_friction_many(
+    model: Model,
+    runs: Sequence[Tuple[Any, ...]],
+    toes: Sequence[int],
+    mu: float,
+    dt: float = 1e-4,
+    stabilization: Optional[float] = None,
+    record_every: int = 1,
+    project: bool = True,
+    constraint_tol: float = 1e-6,
+    energy_tol: float = 1e-2,
+    max_events: int = 1000,
+    stop_ranges: Optional[Sequence[Sequence[float]]] = None,
+    motors: Optional[Sequence[Optional[Tuple[float, float, Optional[float]]]]] = None,
+) -> List[Dict[str, Any]]: ...
 def contact_modes(
     model: Model,
     q: Sequence[float],

@@ -1221,9 +1221,14 @@ class Robot:
             frictional plastic impact) as events refined in time; the run goes on through
             them to ``t_end`` and returns a ``ContactTrajectory`` (per-state ``modes``,
             ``toe_forces``, ``contact_events``). One start state; torques a time table or
-            None; not with ``events``, ``limits`` or a ``ToeContact`` of the same toe. A
-            contact problem without a unique answer (Painleve's paradox, chattering)
-            raises :class:`flexspine.ContactError`.
+            None; not with ``events``, ``held_stops`` or a ``ToeContact`` of the same toe.
+            With ``limits`` the run also has the joint stops (a free joint reaching an end
+            of its range: the event ``"joint_stop"``, a plastic impact onto the stop, the
+            joint held while the stop pushes, ``"joint_release"`` when it would pull;
+            ``stops``, ``stop_torque``) and the motors' envelopes (``u_demand``,
+            ``saturation``), as ``limits`` alone gives them. A contact problem without a
+            unique answer (Painleve's paradox, chattering) raises
+            :class:`flexspine.ContactError`.
         sensitivities : True or sequence of str, optional
             Also the exact derivatives of the run (:meth:`simulate_sensitivities`, the same
             computation): True for every direction, or the directions of its ``wrt``. The
@@ -1312,7 +1317,8 @@ class Robot:
         spec = specs(cons)
         if contact is not None:
             return self._simulate_contact(q0, qd0, contact, t_end, dt, t0, cons, (times, values), events, stab,
-                                          project, record_every, constraint_tol, energy_tol, limits, held_stops)
+                                          project, record_every, constraint_tol, energy_tol, limits, held_stops,
+                                          apply_limits)
         limit_args: Dict[str, Any] = {}
         if limits is not None:
             from .limits_sim import core_limit_args
@@ -1343,7 +1349,7 @@ class Robot:
         return trajs if isinstance(out, list) else trajs[0]
 
     def _simulate_contact(self, q0, qd0, contact, t_end, dt, t0, cons, torques, events, stab, project, record_every,
-                          constraint_tol, energy_tol, limits, held_stops):
+                          constraint_tol, energy_tol, limits, held_stops, apply_limits=("stops", "torques")):
         """:meth:`simulate` with ``contact=`` (flexspine._contact)."""
         from ._contact import simulate_contact
         from .constraints import FrictionContact
@@ -1353,8 +1359,9 @@ class Robot:
         if events:
             raise ValueError("events: a run with contact= watches its contact events itself (touch-down, lift-off, "
                              "slip, stick) and goes on through them; pass events=()")
-        if limits is not None or held_stops:
-            raise ValueError("limits: joint stops and motor envelopes are not applied in a run with contact=")
+        if held_stops:
+            raise ValueError("held_stops: a run with contact= holds and releases its joint stops itself; start "
+                             "with every joint inside its range and pass held_stops=None")
         q, qd = as_array("q0", q0), as_array("qd0", qd0)
         if q.shape != (12,) or qd.shape != (12,):
             raise ValueError(f"q0 and qd0 must have shape (12,) with contact= (one run), got {q.shape} and {qd.shape}")
@@ -1362,7 +1369,8 @@ class Robot:
                                 dt=as_finite("dt", dt, positive=True), t0=as_finite("t0", t0), constraints=cons,
                                 torques=torques, stabilization=stab, project=as_bool("project", project),
                                 record_every=record_every, constraint_tol=as_tolerance("constraint_tol", constraint_tol),
-                                energy_tol=as_tolerance("energy_tol", energy_tol))
+                                energy_tol=as_tolerance("energy_tol", energy_tol), limits=limits,
+                                apply_limits=apply_limits)
 
     def simulate_many(self, runs: Sequence[Dict[str, Any]], *, dt: float = 1e-4, events: Sequence[str] = (),
                       event_toes: Sequence = ("FL", "FR", "BL", "BR"), stabilization: Optional[float] = None,
@@ -1390,10 +1398,12 @@ class Robot:
             With ``limits`` every run is :meth:`simulate` with them, one after the other
             (the scalar integrator: stops are events, torques saturate), and returns a
             :class:`flexspine.limits_sim.LimitedTrajectory`; chain a run through its stops
-            with :func:`flexspine.limits_sim.simulate_with_stops`.
+            with :func:`flexspine.limits_sim.simulate_with_stops`. With ``contact`` too,
+            every run is the friction run with stops and envelopes of :meth:`simulate`.
         contact : FrictionContact, optional
             Unilateral Coulomb toes for every run, as in :meth:`simulate` (docs/contact.md);
-            the runs are then simulated one after the other (each a ``ContactTrajectory``).
+            the runs are then simulated in parallel in Rust, one run per task (each a
+            ``ContactTrajectory``, the bits of the same run simulated alone).
 
         Returns
         -------
@@ -1419,29 +1429,16 @@ class Robot:
         """
         if runs is None or isinstance(runs, (dict, str, bytes)) or not hasattr(runs, "__iter__"):
             raise InputTypeError(f"runs must be a sequence of dicts (one per run), got {type(runs).__name__}")
-        if contact is not None and limits is not None:
-            raise ValueError("contact and limits cannot be combined in one run (a friction run has no joint "
-                             "stops): give one of them")
+        if contact is not None:
+            return self._simulate_many_contact(list(runs), contact, dt=dt, events=events, stabilization=stabilization,
+                                               project=project, record_every=record_every,
+                                               constraint_tol=constraint_tol, energy_tol=energy_tol, limits=limits,
+                                               apply_limits=apply_limits)
         if limits is not None:
             return self._simulate_many_limited(list(runs), dict(
                 dt=dt, events=events, event_toes=event_toes, stabilization=stabilization, project=project,
                 record_every=record_every, constraint_tol=constraint_tol, energy_tol=energy_tol, limits=limits,
                 apply_limits=apply_limits))
-        if contact is not None:
-            out: List[Trajectory] = []
-            for i, run in enumerate(runs):
-                if not isinstance(run, dict) or {"q0", "qd0", "t_end"} - set(run) or \
-                        set(run) - {"q0", "qd0", "t_end", "t0", "constraints", "torques"}:
-                    raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
-                try:
-                    out.append(self.simulate(run["q0"], run["qd0"], t_end=run["t_end"], dt=dt, t0=run.get("t0", 0.0),
-                                             constraints=run.get("constraints", ()), torques=run.get("torques"),
-                                             events=events, event_toes=event_toes, stabilization=stabilization,
-                                             project=project, record_every=record_every, constraint_tol=constraint_tol,
-                                             energy_tol=energy_tol, contact=contact))
-                except (TypeError, ValueError) as exc:
-                    raise type(exc)(f"runs[{i}]: {exc}") from None
-            return out
         events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
         allowed = {"q0", "qd0", "t_end", "t0", "constraints", "torques"}
         packed, cons_per_run = [], []
@@ -1469,6 +1466,40 @@ class Robot:
             toes = _event_toes(event_toes)
             trajs = [tr._checked_for_touchdown(self, toes) for tr in trajs]
         return trajs
+
+    def _simulate_many_contact(self, runs: List[Any], contact: Any, *, dt, events, stabilization, project,
+                               record_every, constraint_tol, energy_tol, limits, apply_limits) -> List[Trajectory]:
+        """:meth:`simulate_many` with ``contact=``: every run checked as :meth:`simulate` checks it, then all
+        in parallel in Rust (flexspine._contact.simulate_contact_many)."""
+        from ._contact import simulate_contact_many
+        from .constraints import FrictionContact
+
+        if not isinstance(contact, FrictionContact):
+            raise InputTypeError(f"contact must be a flexspine.FrictionContact or None, got {type(contact).__name__}")
+        events, stab, record_every = _common_simulation_options(events, record_every, stabilization)
+        if events:
+            raise ValueError("events: a run with contact= watches its contact events itself (touch-down, lift-off, "
+                             "slip, stick) and goes on through them; pass events=()")
+        packed = []
+        for i, run in enumerate(runs):
+            if not isinstance(run, dict) or {"q0", "qd0", "t_end"} - set(run) or \
+                    set(run) - {"q0", "qd0", "t_end", "t0", "constraints", "torques"}:
+                raise ValueError(f"runs[{i}] must be a dict with keys q0, qd0, t_end (and t0, constraints, torques)")
+            try:
+                times, values = _torque_table(run.get("torques"))
+                q, qd = as_array("q0", run["q0"]), as_array("qd0", run["qd0"])
+                if q.shape != (12,) or qd.shape != (12,):
+                    raise ValueError(f"q0 and qd0 must have shape (12,) with contact= (one run), got {q.shape} and "
+                                     f"{qd.shape}")
+                packed.append((q, qd, as_constraint_list(run.get("constraints", ())), times, values,
+                               as_finite("t0", run.get("t0", 0.0)), as_finite("t_end", run["t_end"])))
+            except (TypeError, ValueError) as exc:
+                raise type(exc)(f"runs[{i}]: {exc}") from None
+        return list(simulate_contact_many(
+            self, packed, contact, dt=as_finite("dt", dt, positive=True), stabilization=stab,
+            project=as_bool("project", project), record_every=record_every,
+            constraint_tol=as_tolerance("constraint_tol", constraint_tol),
+            energy_tol=as_tolerance("energy_tol", energy_tol), limits=limits, apply_limits=apply_limits))
 
     def _simulate_many_limited(self, runs: List[Any], options: Dict[str, Any]) -> List[Trajectory]:
         """:meth:`simulate_many` with limits: each run by :meth:`simulate`, errors named by run."""

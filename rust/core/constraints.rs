@@ -350,6 +350,28 @@ impl ConstraintSet {
         self.toe_row[toe]
     }
 
+    /// Move the ground point of the row holding toe `toe` to `point`, in place (the
+    /// layout of the rows is unchanged): a set whose toes follow a moving reference
+    /// without being rebuilt. An error if the toe is not held or `point` is not finite.
+    pub fn move_toe(&mut self, toe: usize, point: V2) -> Result<()> {
+        if !(point.x.is_finite() && point.y.is_finite()) {
+            return Err(Error::InvalidConstraint(format!(
+                "the ground point of toe {} must be finite",
+                TOE_NAMES[toe.min(NTOE - 1)]
+            )));
+        }
+        for c in self.items.iter_mut() {
+            if let Constraint::Toe { toe: k, point: p } = c {
+                if *k == toe {
+                    *p = point;
+                    return Ok(());
+                }
+            }
+        }
+        Err(Error::InvalidConstraint(format!(
+            "toe index {toe} is not held by the set"
+        )))
+    }
     /// A description of row `r`, e.g. `"row 1 (constraint 0: ToeContact BL, y)"`.
     pub fn row_label(&self, r: usize) -> String {
         let mut first = 0;

@@ -36,11 +36,12 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::bias::bias_from_kinematics;
-use crate::constraints::{ConstraintRows, ConstraintSet};
+use crate::constraints::{Constraint, ConstraintRows, ConstraintSet};
 use crate::energy::energy_terms;
 use crate::error::{check_finite, try_vec, Error, Result};
 use crate::forward_dynamics::{generalized_torque, VecU};
 use crate::integrator::{SimOptions, Torques, MAX_PROJECTIONS, MAX_STATE, TOUCHDOWN_CLEARANCE};
+use crate::joint_limits::{SimLimits, StopEnd, StopWatch, NJ, STOP_TOLERANCE};
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
 use crate::linalg::{factor_in_place, solve_in_place};
 use crate::mass_matrix::mass_matrix_into;
@@ -259,8 +260,14 @@ impl ContactState {
 pub struct ContactEval {
     /// Accelerations.
     pub qdd: VecQ,
-    /// The joint torques of the evaluation.
+    /// The joint torques of the evaluation (those applied: clipped to the motors'
+    /// envelopes in a run with motors).
     pub u: VecU,
+    /// The joint torques asked for before the motors' envelopes clipped them (= `u`
+    /// without motors).
+    pub u_demand: VecU,
+    /// The joints whose torque the envelopes clipped (bit k: `u[k]`).
+    pub saturated: u8,
     /// Multipliers of the rows of the base constraint set (first `nb`).
     pub base: VecQ,
     /// Number of base rows.
@@ -299,7 +306,8 @@ struct System {
 /// Evaluations of one run: its model, base constraints, contact and scratch space.
 pub struct Solver<'a> {
     model: &'a Model,
-    base: &'a ConstraintSet,
+    /// The base rows (owned: a run with joint stops adds and removes the stops' locks).
+    base: ConstraintSet,
     contact: &'a Contact,
     /// Baumgarte frequency \[rad/s\].
     w: f64,
@@ -336,6 +344,22 @@ fn contact_error(
         candidates,
         message,
     }))
+}
+
+/// A toe may be held by the base rows or be in the friction contact, not both.
+fn check_toes(base: &ConstraintSet, contact: &Contact) -> Result<()> {
+    for t in 0..NTOE {
+        if contact.toes[t] && base.toe_row(t).is_some() {
+            return Err(Error::arg(
+                "constraints",
+                format!(
+                    "toe {} is both held by a ToeContact and in the friction contact; give it to one of them",
+                    TOE_NAMES[t]
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn describe(modes: &[Mode; NTOE], contact: &Contact) -> String {
@@ -381,25 +405,15 @@ impl<'a> Solver<'a> {
     /// the contact `contact`; `w` is the Baumgarte frequency.
     pub fn new(
         model: &'a Model,
-        base: &'a ConstraintSet,
+        base: &ConstraintSet,
         contact: &'a Contact,
         w: f64,
     ) -> Result<Self> {
-        for t in 0..NTOE {
-            if contact.toes[t] && base.toe_row(t).is_some() {
-                return Err(Error::arg(
-                    "constraints",
-                    format!(
-                        "toe {} is both held by a ToeContact and in the friction contact; give it to one of them",
-                        TOE_NAMES[t]
-                    ),
-                ));
-            }
-        }
+        check_toes(base, contact)?;
         let weight = model.total_mass() * model.params.g.abs().max(1.0);
         Ok(Solver {
             model,
-            base,
+            base: base.clone(),
             contact,
             w,
             kin: Kinematics::default(),
@@ -410,6 +424,18 @@ impl<'a> Solver<'a> {
             acc_tol: ACCELERATION_TOLERANCE * model.params.g.abs().max(1.0),
             spine: 0.0,
         })
+    }
+
+    /// The base rows.
+    pub fn base(&self) -> &ConstraintSet {
+        &self.base
+    }
+
+    /// Replace the base rows (a joint stop's lock added or removed).
+    pub fn set_base(&mut self, base: ConstraintSet) -> Result<()> {
+        check_toes(&base, self.contact)?;
+        self.base = base;
+        Ok(())
     }
 
     /// Kinematics (positions, velocities, `Jdot qd`), bias, M and its factor, base rows.
@@ -592,6 +618,8 @@ impl<'a> Solver<'a> {
         Ok(ContactEval {
             qdd,
             u: *u,
+            u_demand: *u,
+            saturated: 0,
             base,
             nb,
             force,
@@ -908,7 +936,28 @@ impl<'a> Solver<'a> {
         current: &ContactState,
         y_tol: f64,
     ) -> FResult<(VecQ, ContactState, [V2; NTOE], f64)> {
+        let (qd_plus, cs, imp, _, loss) = self.impact_rows(t, q, qd, current, y_tol, 0.0)?;
+        Ok((qd_plus, cs, imp, loss))
+    }
+
+    /// [`Solver::impact`], also returning the impulses of the base rows (a joint stop's
+    /// lock among them: its angular impulse), with `rate_scale` \[m/s, rad/s\] a further
+    /// scale of the approach (the rate into a stop) for the velocity tolerances.
+    ///
+    /// Returns `(qd+, modes of the last segment, impulses per toe, base-row impulses,
+    /// kinetic energy lost)`.
+    #[allow(clippy::type_complexity)]
+    pub fn impact_rows(
+        &mut self,
+        t: f64,
+        q: &VecQ,
+        qd: &VecQ,
+        current: &ContactState,
+        y_tol: f64,
+        rate_scale: f64,
+    ) -> FResult<(VecQ, ContactState, [V2; NTOE], VecQ, f64)> {
         self.prepare(t, q, qd)?;
+        let nb = self.base.n_rows();
         let ground: [bool; NTOE] = std::array::from_fn(|k| {
             self.contact.toes[k] && (current.modes[k] != Mode::Free || self.kin.toe[k].y <= y_tol)
         });
@@ -920,11 +969,13 @@ impl<'a> Solver<'a> {
         // impact's are tiny
         let approach = (0..NTOE)
             .filter(|&k| ground[k])
-            .fold(0.0f64, |m, k| m.max((jac[k] * qd).amax()));
+            .fold(0.0f64, |m, k| m.max((jac[k] * qd).amax()))
+            .max(rate_scale);
         let vtol = IMPACT_VELOCITY_TOLERANCE * approach + 1e-15;
         let p_tol = IMPACT_VELOCITY_TOLERANCE * self.model.total_mass() * approach + 1e-15;
         let mut qd_s = *qd;
         let mut total = [V2::zeros(); NTOE];
+        let mut total_base = VecQ::zeros();
         let mut last = ContactState::free();
         for _segment in 0..MAX_IMPACT_SEGMENTS {
             let v_s: [V2; NTOE] = std::array::from_fn(|k| jac[k] * qd_s);
@@ -956,10 +1007,10 @@ impl<'a> Solver<'a> {
             let counts: [usize; NTOE] =
                 std::array::from_fn(|k| options[k].iter().filter(|m| m.is_some()).count());
             let n_comb: usize = counts.iter().product();
-            // (state, qd at the segment's end, impulses of the segment, rank)
-            let mut complete: Vec<(ContactState, VecQ, [V2; NTOE], u32)> = Vec::new();
-            // (state, qd at tau_1, impulses up to tau_1, tau_1)
-            let mut partial: Vec<(ContactState, VecQ, [V2; NTOE], f64)> = Vec::new();
+            // (state, qd at the segment's end, impulses of the segment, base-row impulses, rank)
+            let mut complete: Vec<(ContactState, VecQ, [V2; NTOE], VecQ, u32)> = Vec::new();
+            // (state, qd at tau_1, impulses up to tau_1, base-row impulses, tau_1)
+            let mut partial: Vec<(ContactState, VecQ, [V2; NTOE], VecQ, f64)> = Vec::new();
             let mut reasons: Vec<String> = Vec::new();
             for idx in 0..n_comb {
                 let mut rest = idx;
@@ -981,7 +1032,7 @@ impl<'a> Solver<'a> {
                 let mut rhs = VecQ::zeros();
                 for r in 0..sys.n {
                     rhs[r] = -(sys.a.row(r) * qd_s)[0];
-                    if r < self.base.n_rows() {
+                    if r < nb {
                         rhs[r] =
                             -(sys.a.row(r) * qd_s)[0] + (sys.a.row(r) * qd)[0] - sys.err_rate[r];
                     }
@@ -995,6 +1046,8 @@ impl<'a> Solver<'a> {
                     qd_end += x.column(r) * p[r];
                 }
                 let mut imp = [V2::zeros(); NTOE];
+                let mut imp_base = VecQ::zeros();
+                imp_base.rows_mut(0, nb).copy_from(&p.rows(0, nb));
                 for k in 0..NTOE {
                     if let Some(r) = sys.row[k] {
                         imp[k] = if cs.modes[k] == Mode::Stick {
@@ -1057,7 +1110,7 @@ impl<'a> Solver<'a> {
                 if tau1 < 1.0 {
                     let qd_mid = qd_s + (qd_end - qd_s) * tau1;
                     let imp_mid: [V2; NTOE] = std::array::from_fn(|k| imp[k] * tau1);
-                    partial.push((cs, qd_mid, imp_mid, tau1));
+                    partial.push((cs, qd_mid, imp_mid, imp_base * tau1, tau1));
                     continue;
                 }
                 let rank: u32 = (0..NTOE)
@@ -1070,18 +1123,19 @@ impl<'a> Solver<'a> {
                     .find(|g| (g.1 - qd_end).amax() <= SAME_MOTION * scale)
                 {
                     Some(g) => {
-                        if rank < g.3 {
-                            *g = (cs, qd_end, imp, rank);
+                        if rank < g.4 {
+                            *g = (cs, qd_end, imp, imp_base, rank);
                         }
                     }
-                    None => complete.push((cs, qd_end, imp, rank)),
+                    None => complete.push((cs, qd_end, imp, imp_base, rank)),
                 }
             }
             if complete.len() == 1 {
-                let (cs, qd_end, imp, _) = complete.pop().expect("one");
+                let (cs, qd_end, imp, imp_base, _) = complete.pop().expect("one");
                 for k in 0..NTOE {
                     total[k] += imp[k];
                 }
+                total_base += imp_base;
                 qd_s = qd_end;
                 self.kin.update_velocities(self.model, &qd_s);
                 let t_plus = energy_terms(self.model, &self.kin, q[3]).kinetic();
@@ -1101,7 +1155,7 @@ impl<'a> Solver<'a> {
                         ),
                     ));
                 }
-                return Ok((qd_s, cs, total, loss));
+                return Ok((qd_s, cs, total, total_base, loss));
             }
             if complete.len() > 1 {
                 let cands: Vec<[Mode; NTOE]> = complete.iter().map(|g| g.0.modes).collect();
@@ -1125,7 +1179,7 @@ impl<'a> Solver<'a> {
                 ));
             }
             // no combination ends the impact: follow the one whose sliding stops first
-            partial.sort_by(|a, b| a.3.total_cmp(&b.3));
+            partial.sort_by(|a, b| a.4.total_cmp(&b.4));
             let distinct = partial
                 .iter()
                 .filter(|c| (c.1 - partial[0].1).amax() > SAME_MOTION * (1.0 + c.1.amax()))
@@ -1160,10 +1214,11 @@ impl<'a> Solver<'a> {
                     message,
                 ));
             }
-            let (cs, qd_mid, imp_mid, _) = partial.swap_remove(0);
+            let (cs, qd_mid, imp_mid, imp_base, _) = partial.swap_remove(0);
             for k in 0..NTOE {
                 total[k] += imp_mid[k];
             }
+            total_base += imp_base;
             qd_s = qd_mid;
             last = cs;
         }
@@ -1202,10 +1257,16 @@ pub enum ContactEventKind {
     Slip,
     /// A slipping toe's sliding velocity reached zero.
     Stop,
+    /// A free joint reached an end of its range (a plastic impact onto the stop
+    /// followed; the joint is then held there).
+    JointStop,
+    /// The torque of a joint held at a stop reached zero: the stop would pull, the
+    /// joint is free again.
+    JointRelease,
 }
 
 impl ContactEventKind {
-    /// `start`, `touchdown`, `liftoff`, `slip`, `stop`.
+    /// `start`, `touchdown`, `liftoff`, `slip`, `stop`, `joint_stop`, `joint_release`.
     pub fn name(self) -> &'static str {
         match self {
             ContactEventKind::Start => "start",
@@ -1213,6 +1274,8 @@ impl ContactEventKind {
             ContactEventKind::Liftoff => "liftoff",
             ContactEventKind::Slip => "slip",
             ContactEventKind::Stop => "stop",
+            ContactEventKind::JointStop => "joint_stop",
+            ContactEventKind::JointRelease => "joint_release",
         }
     }
 }
@@ -1234,6 +1297,15 @@ pub struct ContactEvent {
     pub impact_loss: f64,
     /// Impulses of the impact per toe \[N s\] (zero otherwise).
     pub impulses: [V2; NTOE],
+    /// The joint of a joint stop or release: coordinate index 3..12.
+    pub joint: Option<usize>,
+    /// The end of its range.
+    pub end: Option<StopEnd>,
+    /// The joint's rate just before a joint stop's impact \[rad/s\] (0 otherwise).
+    pub rate_before: f64,
+    /// The stop's angular impulse on the joint in a joint stop's impact \[N m s\] (0
+    /// otherwise).
+    pub stop_impulse: f64,
 }
 
 /// The record of a run with friction contact, one row per recorded state (a state at a
@@ -1262,10 +1334,29 @@ pub struct FrictionTrajectory {
     pub events: Vec<ContactEvent>,
     /// Step size \[s\].
     pub h: f64,
+    /// `n x 9` torque of each joint's stop \[N m\] (the multiplier of its lock while
+    /// held, 0 while free), with joint ranges; empty otherwise.
+    pub stop_torque: Vec<f64>,
+    /// `n x 8` joint torques asked for before the motors' envelopes clipped them, with
+    /// motors; empty otherwise.
+    pub u_demand: Vec<f64>,
+    /// `n` bit sets of the joints clipped at the recorded evaluations, with motors;
+    /// empty otherwise.
+    pub saturated: Vec<u8>,
+    /// Per joint torque u\[k\], the total time \[s\] of the steps in which an
+    /// evaluation clipped it.
+    pub saturation_time: [f64; NU],
 }
 
-/// Watched functions: three per toe.
-const NW: usize = 3 * NTOE;
+/// Watched functions: three per toe, then the two ends of each joint's range, then the
+/// stop torque of each joint held at a stop.
+const NW: usize = 3 * NTOE + 3 * NJ;
+
+/// First index of the stop functions (joint j: `STOPS + 2 j` lower, `+ 1` upper end).
+const STOPS: usize = 3 * NTOE;
+
+/// First index of the release functions (joint j: `RELEASES + j`).
+const RELEASES: usize = 3 * NTOE + 2 * NJ;
 
 /// Depth \[m\] a free toe that has not yet risen above [`TOUCHDOWN_CLEARANCE`] (one that
 /// just left the ground) must sink before its touch-down fires: round-off-level heights of
@@ -1273,12 +1364,17 @@ const NW: usize = 3 * NTOE;
 pub const GRAZING_DEPTH: f64 = 1e-10;
 
 /// The watched functions: per toe (a free toe) its height, (a sticking toe) `lambda_n`,
-/// `mu lambda_n + lambda_t`, `mu lambda_n - lambda_t`, (a slipping toe) `lambda_n`, `s v_t`.
+/// `mu lambda_n + lambda_t`, `mu lambda_n - lambda_t`, (a slipping toe) `lambda_n`, `s v_t`;
+/// per joint (free, with a range) `q_j - lo_j` and `hi_j - q_j`, (held at a stop) the
+/// stop's torque `mu_j` at the lower end, `-mu_j` at the upper end (as the core's
+/// integrator watches them, [`crate::joint_limits`]).
 fn watch_values(
     cs: &ContactState,
     ev: &ContactEval,
     contact: &Contact,
     armed: &[bool; NTOE],
+    q: &VecQ,
+    stops: &[StopWatch; NJ],
 ) -> [f64; NW] {
     let mut v = [f64::NAN; NW];
     for k in 0..NTOE {
@@ -1296,6 +1392,19 @@ fn watch_values(
             m => {
                 v[3 * k] = f.y;
                 v[3 * k + 1] = m.slip_sign() * ev.v_toe[k].x;
+            }
+        }
+    }
+    for j in 0..NJ {
+        match stops[j] {
+            StopWatch::None => {}
+            StopWatch::Free { lo, hi } => {
+                v[STOPS + 2 * j] = q[3 + j] - lo;
+                v[STOPS + 2 * j + 1] = hi - q[3 + j];
+            }
+            StopWatch::Held { end, row } => {
+                let mu = ev.base[row];
+                v[RELEASES + j] = if end == StopEnd::Lo { mu } else { -mu };
             }
         }
     }
@@ -1327,46 +1436,211 @@ fn arm(v: &mut [f64; NW]) {
     }
 }
 
+/// The joint stops of a run: the ranges (and motors) applied, the joints held at a stop
+/// (in the order they reached it) and the watch of each joint.
+struct Stops {
+    /// Ranges and motors; `held` names the joints held now.
+    lim: SimLimits,
+    /// The caller's base rows (the stops' locks come after them).
+    user: ConstraintSet,
+    /// The joints (0..NJ) held at a stop, in the order they reached it.
+    order: Vec<usize>,
+    /// How each joint is watched.
+    watch: [StopWatch; NJ],
+}
+
+impl Stops {
+    fn new(lim: &SimLimits, user: &ConstraintSet) -> Result<Self> {
+        if let Some(j) = lim.held.iter().position(|h| h.is_some()) {
+            return Err(Error::arg(
+                "held",
+                format!(
+                    "{} is held at a stop: a run with friction contact holds and releases its stops itself; \
+                     start with every joint inside its range (or at an end, moving inwards)",
+                    crate::model::COORDINATE_NAMES[3 + j]
+                ),
+            ));
+        }
+        let watch = lim.watches(user)?;
+        Ok(Stops {
+            lim: lim.clone(),
+            user: user.clone(),
+            order: Vec::new(),
+            watch,
+        })
+    }
+
+    /// The base rows: the caller's, then a lock at the end of each held joint.
+    fn set(&self) -> Result<ConstraintSet> {
+        let mut items = self.user.items().to_vec();
+        for &j in &self.order {
+            let [lo, hi] = self.lim.ranges.expect("held joints have ranges")[j];
+            let angle = if self.lim.held[j] == Some(StopEnd::Lo) {
+                lo
+            } else {
+                hi
+            };
+            items.push(Constraint::Lock { dof: 3 + j, angle });
+        }
+        ConstraintSet::new(items)
+    }
+
+    /// Hold joint `j` at `end` (or release it: `None`); the new base rows.
+    fn change(&mut self, j: usize, end: Option<StopEnd>) -> Result<ConstraintSet> {
+        self.lim.held[j] = end;
+        self.order.retain(|&k| k != j);
+        if end.is_some() {
+            self.order.push(j);
+        }
+        let set = self.set()?;
+        self.watch = self.lim.watches(&set)?;
+        Ok(set)
+    }
+
+    /// The torque of each joint's stop in `ev` \[N m\] (0 for a free joint).
+    fn torques(&self, ev: &ContactEval) -> [f64; NJ] {
+        std::array::from_fn(|j| match self.watch[j] {
+            StopWatch::Held { row, .. } => ev.base[row],
+            _ => 0.0,
+        })
+    }
+
+    /// A stop event due at once at a phase's start (`vals` its watched values): a held
+    /// joint whose stop already pulls releases; a free joint at an end moving out of its
+    /// range (faster than [`VELOCITY_TOLERANCE`]) stops. A free joint beyond an end by
+    /// more than [`STOP_TOLERANCE`] is an error.
+    fn due(&self, t: f64, q: &VecQ, qd: &VecQ, vals: &[f64; NW]) -> Result<Option<usize>> {
+        for j in 0..NJ {
+            match self.watch[j] {
+                StopWatch::None => {}
+                StopWatch::Held { .. } => {
+                    if vals[RELEASES + j] <= 0.0 {
+                        return Ok(Some(RELEASES + j));
+                    }
+                }
+                StopWatch::Free { lo, hi } => {
+                    for (e, bound) in [(0, lo), (1, hi)] {
+                        let g = vals[STOPS + 2 * j + e];
+                        if g < -STOP_TOLERANCE {
+                            return Err(Error::arg(
+                                "q0",
+                                format!(
+                                    "{} = {} rad is outside its range [{lo}, {hi}] at t = {t} s (beyond {bound} by \
+                                     {:.3e} rad); start inside the range",
+                                    crate::model::COORDINATE_NAMES[3 + j],
+                                    q[3 + j],
+                                    -g
+                                ),
+                            ));
+                        }
+                        let out = if e == 0 { -qd[3 + j] } else { qd[3 + j] };
+                        if g <= 0.0 && out > VELOCITY_TOLERANCE {
+                            return Ok(Some(STOPS + 2 * j + e));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(None)
+    }
+}
+
 struct Run<'a> {
     solver: Solver<'a>,
     torques: &'a Torques,
     /// Scratch space of a toe-force law.
     ws: crate::forward_dynamics::Workspace,
+    /// A toe-force law's model of the stance (every contact toe held, then the base
+    /// rows), its toe points moved to the toes at every evaluation.
+    law_set: Option<ConstraintSet>,
+    stops: Stops,
+    /// Torques asked for at the latest evaluation, the joints the envelopes clipped
+    /// there, and at any evaluation since the last accepted step (bits).
+    u_demand: VecU,
+    sat_bits: u8,
+    sat_step: u8,
     project: bool,
     tol: f64,
 }
 
 impl Run<'_> {
-    /// The joint torques at `(t, q, qd)` (and the spine servo's torque, set on the solver):
-    /// a function of time, or a toe-force law evaluated as if every contact toe were held
-    /// where it is (the law's own model of the stance).
-    fn controls(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<VecU> {
-        self.solver.spine = 0.0;
-        let Torques::ToeForce(law) = self.torques else {
-            return Ok(self.torques.at(t));
-        };
-        let model = self.solver.model;
-        let kin = Kinematics::at(model, q);
-        let mut items: Vec<crate::constraints::Constraint> = Vec::with_capacity(NQ);
+    /// The law's set for the solver's base rows: the contact toes (held where they will
+    /// be moved to), then the base rows.
+    fn rebuild_law_set(&mut self) -> Result<()> {
+        if !matches!(self.torques, Torques::ToeForce(_)) {
+            return Ok(());
+        }
+        let mut items: Vec<Constraint> = Vec::with_capacity(NQ);
         for k in 0..NTOE {
             if self.solver.contact.toes[k] {
-                items.push(crate::constraints::Constraint::Toe {
+                items.push(Constraint::Toe {
                     toe: k,
-                    point: kin.toe[k],
+                    point: V2::zeros(),
                 });
             }
         }
         items.extend(self.solver.base.items().iter().cloned());
-        let set = ConstraintSet::new(items)?;
-        let (u, spine, _) =
-            law.evaluate_driven(model, &set, t, q, qd, self.solver.w, &mut self.ws)?;
-        self.solver.spine = spine;
+        self.law_set = Some(ConstraintSet::new(items)?);
+        Ok(())
+    }
+
+    /// Hold joint `j` at `end` (or release it: `None`): the solver's base rows and the
+    /// law's set follow.
+    fn change_stop(&mut self, j: usize, end: Option<StopEnd>) -> Result<()> {
+        let set = self.stops.change(j, end)?;
+        self.solver.set_base(set)?;
+        self.rebuild_law_set()
+    }
+
+    /// The joint torques at `(t, q, qd)` (and the spine servo's torque, set on the solver):
+    /// a function of time, or a toe-force law evaluated as if every contact toe were held
+    /// where it is (the law's own model of the stance); clipped to the motors' envelopes
+    /// at the joint speeds of `qd` in a run with motors.
+    fn controls(&mut self, t: f64, q: &VecQ, qd: &VecQ) -> Result<VecU> {
+        self.solver.spine = 0.0;
+        let mut u = match self.torques {
+            Torques::ToeForce(law) => {
+                let model = self.solver.model;
+                let kin = Kinematics::at(model, q);
+                let set = self
+                    .law_set
+                    .as_mut()
+                    .expect("a toe-force law's set is built with the run");
+                for k in 0..NTOE {
+                    if self.solver.contact.toes[k] {
+                        set.move_toe(k, kin.toe[k])?;
+                    }
+                }
+                let (u, spine, _) =
+                    law.evaluate_driven(model, set, t, q, qd, self.solver.w, &mut self.ws)?;
+                self.solver.spine = spine;
+                u
+            }
+            other => other.at(t),
+        };
+        self.u_demand = u;
+        self.sat_bits = self.stops.lim.saturate(&mut u, qd);
+        self.sat_step |= self.sat_bits;
         Ok(u)
     }
 
     fn eval(&mut self, t: f64, q: &VecQ, qd: &VecQ, cs: &ContactState) -> Result<ContactEval> {
         let u = self.controls(t, q, qd)?;
-        self.solver.eval(t, q, qd, &u, cs)
+        let mut ev = self.solver.eval(t, q, qd, &u, cs)?;
+        ev.u_demand = self.u_demand;
+        ev.saturated = self.sat_bits;
+        Ok(ev)
+    }
+
+    /// The watched functions at `(q, ev)` (the toes' and the joints').
+    fn watch(
+        &self,
+        cs: &ContactState,
+        ev: &ContactEval,
+        armed: &[bool; NTOE],
+        q: &VecQ,
+    ) -> [f64; NW] {
+        watch_values(cs, ev, self.solver.contact, armed, q, &self.stops.watch)
     }
 
     /// One RK4 step of size `h` from `(t, q, qd)` with derivative `a0`, projected.
@@ -1464,10 +1738,20 @@ impl Book {
 
 struct Recorder {
     tr: FrictionTrajectory,
+    stops: bool,
+    motors: bool,
 }
 
 impl Recorder {
-    fn push(&mut self, t: f64, q: &VecQ, qd: &VecQ, cs: &ContactState, ev: &ContactEval) {
+    fn push(
+        &mut self,
+        t: f64,
+        q: &VecQ,
+        qd: &VecQ,
+        cs: &ContactState,
+        ev: &ContactEval,
+        stops: &Stops,
+    ) {
         let tr = &mut self.tr;
         tr.t.push(t);
         tr.q.extend_from_slice(q.as_slice());
@@ -1479,7 +1763,28 @@ impl Recorder {
             tr.forces.push(ev.force[k].y);
             tr.modes.push(cs.modes[k].code());
         }
-        tr.base.extend_from_slice(&ev.base.as_slice()[..ev.nb]);
+        tr.base.extend_from_slice(&ev.base.as_slice()[..tr.nb]);
+        if self.stops {
+            tr.stop_torque.extend_from_slice(&stops.torques(ev));
+        }
+        if self.motors {
+            tr.u_demand.extend_from_slice(ev.u_demand.as_slice());
+            tr.saturated.push(ev.saturated);
+        }
+    }
+
+    /// Book the saturation of an accepted step of size `h` (a joint clipped at any
+    /// evaluation since the last accepted step counts the whole step, as the core's
+    /// integrator books it).
+    fn book_saturation(&mut self, run: &mut Run<'_>, h: f64) {
+        if self.motors {
+            for k in 0..NU {
+                if run.sat_step & (1 << k) != 0 {
+                    self.tr.saturation_time[k] += h;
+                }
+            }
+        }
+        run.sat_step = run.sat_bits;
     }
 }
 
@@ -1529,11 +1834,11 @@ fn validate(opts: &SimOptions) -> Result<()> {
 /// Simulate from `(q0, qd0)` at `opts.t0` to `opts.t_end` with the toes of `contact` in
 /// unilateral Coulomb contact with the ground `y = 0` and the rows of `base` (locks,
 /// paths, toes held bilaterally) held throughout; torques a function of time (`Zero`,
-/// `Constant`, `Table`). The step is `opts.dt` shrunk to end on `t_end`; `opts.project`,
-/// `stabilization`, `record_every`, `constraint_tolerance` and `energy_tolerance` as in
-/// [`crate::integrator::simulate`] (the energy is booked per phase, between mode changes);
-/// the touch-down and lift-off options of `opts` are not read (every contact event is
-/// watched). At most `max_events` mode changes.
+/// `Constant`, `Table`) or a toe-force law. The step is `opts.dt` shrunk to end on
+/// `t_end`; `opts.project`, `stabilization`, `record_every`, `constraint_tolerance` and
+/// `energy_tolerance` as in [`crate::integrator::simulate`] (the energy is booked per
+/// phase, between mode changes); the touch-down and lift-off options of `opts` are not
+/// read (every contact event is watched). At most `max_events` mode changes.
 ///
 /// At the start, a contact toe above the ground by more than the constraint tolerance is
 /// free; one at the ground moving down goes through the frictional impact first; the
@@ -1548,6 +1853,48 @@ pub fn simulate_friction(
     torques: &Torques,
     opts: &SimOptions,
     max_events: usize,
+) -> FResult<FrictionTrajectory> {
+    simulate_friction_limited(
+        model,
+        base,
+        contact,
+        q0,
+        qd0,
+        torques,
+        opts,
+        max_events,
+        &SimLimits::default(),
+    )
+}
+
+/// [`simulate_friction`] with the joint ranges of `limits` as unilateral stops and the
+/// torques clipped to its motors' envelopes (docs/contact.md, "Joint stops and motors in
+/// a friction run"; [`crate::joint_limits`]).
+///
+/// A free joint reaching an end of its range is an event (located like the contact
+/// events): the plastic impact onto the stop follows, the frictional impact of
+/// [`Solver::impact_rows`] with a lock at the end among the base rows (the joint's rate
+/// becomes zero, the toes at the ground take their impulses in their friction cones,
+/// kinetic energy is lost, never gained), and the joint is held by that lock while its
+/// multiplier (the stop's torque) pushes: `>= 0` at the lower end, `<= 0` at the upper
+/// end. When it would pull (a root of it) the joint is released and free again. The
+/// modes of the toes are selected anew after both. The locks come after the rows of
+/// `base`; the record keeps the multipliers of `base`'s rows and the stops' torques
+/// apart. Every evaluation clips the joint torques (a toe-force law's included) to the
+/// envelopes at its joint speeds. `limits.held` must be empty (the run holds its stops
+/// itself). Limits that apply nothing give [`simulate_friction`]'s bits; a run with
+/// ranges no joint reaches and torques inside the envelopes does too.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_friction_limited(
+    model: &Model,
+    base: &ConstraintSet,
+    contact: &Contact,
+    q0: &VecQ,
+    qd0: &VecQ,
+    torques: &Torques,
+    opts: &SimOptions,
+    max_events: usize,
+    limits: &SimLimits,
 ) -> FResult<FrictionTrajectory> {
     validate(opts)?;
     Contact::new(contact.toes, contact.mu)?;
@@ -1564,6 +1911,8 @@ pub fn simulate_friction(
         )
         .into());
     }
+    let stops = Stops::new(limits, base)?;
+    let (with_stops, with_motors) = (limits.ranges.is_some(), limits.motors.is_some());
     let span = opts.t_end - opts.t0;
     let n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
     let h = span / n_steps as f64;
@@ -1573,7 +1922,8 @@ pub fn simulate_friction(
     let tol = opts.constraint_tolerance;
     let y_tol = tol.min(1e-6);
     let cap = n_steps / opts.record_every + 2;
-    let bytes = cap as f64 * (1 + 3 * NQ + NU + 3 * NTOE + base.n_rows()) as f64 * 8.0;
+    let extra = if with_stops { NJ } else { 0 } + if with_motors { NU + 1 } else { 0 };
+    let bytes = cap as f64 * (1 + 3 * NQ + NU + 3 * NTOE + base.n_rows() + extra) as f64 * 8.0;
     if bytes > crate::integrator::MAX_RECORD_BYTES {
         return Err(Error::arg(
             "record_every",
@@ -1601,15 +1951,27 @@ pub fn simulate_friction(
             nb,
             events: Vec::new(),
             h,
+            stop_torque: try_vec(if with_stops { cap * NJ } else { 0 }, what)?,
+            u_demand: try_vec(if with_motors { cap * NU } else { 0 }, what)?,
+            saturated: try_vec(if with_motors { cap } else { 0 }, what)?,
+            saturation_time: [0.0; NU],
         },
+        stops: with_stops,
+        motors: with_motors,
     };
     let mut run = Run {
         solver: Solver::new(model, base, contact, w)?,
         torques,
         ws: crate::forward_dynamics::Workspace::default(),
+        law_set: None,
+        stops,
+        u_demand: VecU::zeros(),
+        sat_bits: 0,
+        sat_step: 0,
         project: opts.project,
         tol,
     };
+    run.rebuild_law_set()?;
     let (mut q, mut qd) = (*q0, *qd0);
     let mut t = opts.t0;
     // start: toes below the ground are an error; toes at the ground moving down impact
@@ -1636,6 +1998,10 @@ pub fn simulate_friction(
         after: cs.modes,
         impact_loss: 0.0,
         impulses: [V2::zeros(); NTOE],
+        joint: None,
+        end: None,
+        rate_before: 0.0,
+        stop_impulse: 0.0,
     };
     if (0..NTOE).any(|k| {
         contact.toes[k] && kin.toe[k].y <= y_tol.max(tol) && kin.v_toe[k].y < -VELOCITY_TOLERANCE
@@ -1657,7 +2023,8 @@ pub fn simulate_friction(
     let mut ev = run.eval(t, &q, &qd, &cs)?;
     start.after = cs.modes;
     rec.tr.events.push(start);
-    rec.push(t, &q, &qd, &cs, &ev);
+    rec.push(t, &q, &qd, &cs, &ev, &run.stops);
+    run.sat_step = run.sat_bits;
     let mut book = Book::new(&ev, opts.energy_tolerance);
     let rise = |armed: &mut [bool; NTOE], cs: &ContactState, ev: &ContactEval| {
         for k in 0..NTOE {
@@ -1665,85 +2032,139 @@ pub fn simulate_friction(
         }
     };
     rise(&mut armed, &cs, &ev);
-    let mut vals = watch_values(&cs, &ev, contact, &armed);
+    let mut vals = run.watch(&cs, &ev, &armed, &q);
+    let mut pending = run.stops.due(t, &q, &qd, &vals)?;
     arm(&mut vals);
     let mut k = 0usize;
     let mut n_events = 0usize;
-    while k < n_steps {
-        let t_new = opts.t0 + (k + 1) as f64 * h;
-        let (qn, vn, evn) = run.step(t, &q, &qd, &ev.qdd, t_new - t, &cs)?;
-        let vals_new = watch_values(&cs, &evn, contact, &armed);
-        let Some(idx) = fired(&vals, &vals_new) else {
-            book.step(t_new, t_new - t, &evn)?;
-            k += 1;
-            (t, q, qd, ev) = (t_new, qn, vn, evn);
-            rise(&mut armed, &cs, &ev);
-            vals = watch_values(&cs, &ev, contact, &armed);
-            if k % opts.record_every == 0 || k == n_steps {
-                rec.push(t, &q, &qd, &cs, &ev);
+    loop {
+        let (idx, t_new) = match pending.take() {
+            // a stop or release due at the state reached (no step)
+            Some(idx) => (idx, None),
+            None => {
+                if k >= n_steps {
+                    break;
+                }
+                let t_new = opts.t0 + (k + 1) as f64 * h;
+                let (qn, vn, evn) = run.step(t, &q, &qd, &ev.qdd, t_new - t, &cs)?;
+                let vals_new = run.watch(&cs, &evn, &armed, &qn);
+                let Some(idx) = fired(&vals, &vals_new) else {
+                    book.step(t_new, t_new - t, &evn)?;
+                    rec.book_saturation(&mut run, t_new - t);
+                    k += 1;
+                    (t, q, qd, ev) = (t_new, qn, vn, evn);
+                    rise(&mut armed, &cs, &ev);
+                    vals = run.watch(&cs, &ev, &armed, &q);
+                    if k % opts.record_every == 0 || k == n_steps {
+                        rec.push(t, &q, &qd, &cs, &ev, &run.stops);
+                    }
+                    continue;
+                };
+                // the event: the step re-taken to its root
+                let (s, qe, ve, ee) = refine(
+                    &mut run,
+                    &cs,
+                    &armed,
+                    idx,
+                    t,
+                    &q,
+                    &qd,
+                    &ev.qdd,
+                    t_new - t,
+                    vals[idx],
+                    vals_new[idx],
+                )?;
+                book.step(t + s, s, &ee)?;
+                rec.book_saturation(&mut run, s);
+                t += s;
+                (q, qd) = (qe, ve);
+                rec.push(t, &q, &qd, &cs, &ee, &run.stops);
+                (idx, Some(t_new))
             }
-            continue;
         };
-        // the event: the step re-taken to its root
-        let (s, qe, ve, ee) = refine(
-            &mut run,
-            &cs,
-            &armed,
-            idx,
-            t,
-            &q,
-            &qd,
-            &ev.qdd,
-            t_new - t,
-            vals[idx],
-            vals_new[idx],
-        )?;
-        book.step(t + s, s, &ee)?;
-        t += s;
-        (q, qd) = (qe, ve);
-        rec.push(t, &q, &qd, &cs, &ee);
         n_events += 1;
         if n_events > max_events {
             return Err(contact_error(
                 ContactFailure::Chatter,
                 t,
-                Some(idx / 3),
+                (idx < STOPS).then_some(idx / 3),
                 &q,
                 &qd,
                 cs.modes,
                 Vec::new(),
                 format!(
                     "more than max_events = {max_events} contact mode changes: the contacts chatter (a Zeno \
-                     sequence of impacts or stick-slip changes); use a smaller dt, other torques or another mu"
+                     sequence of impacts or stick-slip changes, or a joint bouncing at its stop); use a smaller \
+                     dt, other torques or another mu"
                 ),
             ));
         }
-        let toe = idx / 3;
-        let slot = idx % 3;
-        let old = cs.modes[toe];
-        let kind = match (old, slot) {
-            (Mode::Free, _) => ContactEventKind::Touchdown,
-            (_, 0) => ContactEventKind::Liftoff,
-            (Mode::Stick, _) => ContactEventKind::Slip,
-            _ => ContactEventKind::Stop,
-        };
         let mut event = ContactEvent {
             t,
-            kind,
-            toe: Some(toe),
+            kind: ContactEventKind::Start,
+            toe: None,
             before: cs.modes,
             after: cs.modes,
             impact_loss: 0.0,
             impulses: [V2::zeros(); NTOE],
+            joint: None,
+            end: None,
+            rate_before: 0.0,
+            stop_impulse: 0.0,
         };
-        let exclude = if kind == ContactEventKind::Touchdown {
-            let (qp, _, imp, loss) = run.solver.impact(t, &q, &qd, &cs, y_tol)?;
+        let exclude = if idx < STOPS {
+            let toe = idx / 3;
+            let slot = idx % 3;
+            let old = cs.modes[toe];
+            event.toe = Some(toe);
+            event.kind = match (old, slot) {
+                (Mode::Free, _) => ContactEventKind::Touchdown,
+                (_, 0) => ContactEventKind::Liftoff,
+                (Mode::Stick, _) => ContactEventKind::Slip,
+                _ => ContactEventKind::Stop,
+            };
+            if event.kind == ContactEventKind::Touchdown {
+                let (qp, _, imp, loss) = run.solver.impact(t, &q, &qd, &cs, y_tol)?;
+                qd = qp;
+                event.impact_loss = loss;
+                event.impulses = imp;
+                None
+            } else {
+                Some((toe, old))
+            }
+        } else if idx < RELEASES {
+            // a free joint reached an end: the plastic impact onto the stop, then held
+            let j = (idx - STOPS) / 2;
+            let end = if (idx - STOPS) % 2 == 0 {
+                StopEnd::Lo
+            } else {
+                StopEnd::Hi
+            };
+            event.kind = ContactEventKind::JointStop;
+            event.joint = Some(3 + j);
+            event.end = Some(end);
+            event.rate_before = qd[3 + j];
+            run.change_stop(j, Some(end))?;
+            let (qp, _, imp, pb, loss) =
+                run.solver
+                    .impact_rows(t, &q, &qd, &cs, y_tol, qd[3 + j].abs())?;
             qd = qp;
             event.impact_loss = loss;
             event.impulses = imp;
+            if let StopWatch::Held { row, .. } = run.stops.watch[j] {
+                event.stop_impulse = pb[row];
+            }
             None
         } else {
-            Some((toe, old))
+            // the stop of a held joint would pull: the joint is free again
+            let j = idx - RELEASES;
+            if let StopWatch::Held { end, .. } = run.stops.watch[j] {
+                event.end = Some(end);
+            }
+            event.kind = ContactEventKind::JointRelease;
+            event.joint = Some(3 + j);
+            run.change_stop(j, None)?;
+            None
         };
         let u = run.controls(t, &q, &qd)?;
         let group = run
@@ -1754,14 +2175,16 @@ pub fn simulate_friction(
             run.solver.project(t, &mut q, &mut qd, &cs)?;
         }
         ev = run.eval(t, &q, &qd, &cs)?;
+        run.sat_step = run.sat_bits;
         event.after = cs.modes;
         rec.tr.events.push(event);
-        rec.push(t, &q, &qd, &cs, &ev);
+        rec.push(t, &q, &qd, &cs, &ev, &run.stops);
         book = Book::new(&ev, opts.energy_tolerance);
         rise(&mut armed, &cs, &ev);
-        vals = watch_values(&cs, &ev, contact, &armed);
+        vals = run.watch(&cs, &ev, &armed, &q);
+        pending = run.stops.due(t, &q, &qd, &vals)?;
         arm(&mut vals);
-        if t_new - t <= 1e-9 * h {
+        if t_new.is_some_and(|t_new| t_new - t <= 1e-9 * h) {
             // the event sat on the step's end: the step is done
             k += 1;
         }
@@ -1797,7 +2220,7 @@ fn persistent(
     }
     let mut best: Option<(ContactState, f64)> = None;
     for (cs, ev) in &group {
-        let mut v0 = watch_values(cs, ev, run.solver.contact, armed);
+        let mut v0 = run.watch(cs, ev, armed, q);
         arm(&mut v0);
         let (mut qp, mut vp) = (*q, *qd);
         if run.project {
@@ -1805,8 +2228,8 @@ fn persistent(
         }
         let e0 = run.eval(t, &qp, &vp, cs)?;
         let frac = match run.step(t, &qp, &vp, &e0.qdd, h, cs) {
-            Ok((_, _, e1)) => {
-                let v1 = watch_values(cs, &e1, run.solver.contact, armed);
+            Ok((q1, _, e1)) => {
+                let v1 = run.watch(cs, &e1, armed, &q1);
                 // a free toe at the ground persists only if it does not start to move down
                 let sinks = (0..NTOE).any(|k| {
                     run.solver.contact.toes[k]
@@ -1848,7 +2271,7 @@ fn refine(
 ) -> Result<(f64, VecQ, VecQ, ContactEval)> {
     let (s, (qn, vn, ev)) = crate::integrator::illinois_step(h, f_lo, f_hi, |s| {
         let (qn, vn, ev) = run.step(t, q, qd, a0, s, cs)?;
-        let f = watch_values(cs, &ev, run.solver.contact, armed)[idx];
+        let f = run.watch(cs, &ev, armed, &qn)[idx];
         Ok((f, (qn, vn, ev)))
     })?;
     Ok((s, qn, vn, ev))

@@ -4,19 +4,25 @@
 //! `flexspine.SimulationError`) carrying `kind`, `t`, `toe`, `q`, `qd`, `modes` and
 //! `candidates`.
 
+use flexspine_core::constraints::ConstraintSet;
 use flexspine_core::friction::{
-    simulate_friction as core_simulate, Contact, ContactError as CoreContactError, ContactState,
-    FrictionError, Mode, Solver,
+    simulate_friction_limited as core_simulate, Contact, ContactError as CoreContactError,
+    ContactState, FResult, FrictionError, FrictionTrajectory, Mode, Solver,
 };
-use flexspine_core::integrator::SimOptions;
-use flexspine_core::{VecQ, VecU, NQ, NTOE, NU, TOE_NAMES};
+use flexspine_core::integrator::{SimOptions, Torques};
+use flexspine_core::joint_limits::{StopEnd, NJ};
+use flexspine_core::{VecQ, VecU, COORDINATE_NAMES, NQ, NTOE, NU, TOE_NAMES};
 use pyo3::create_exception;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::{PyDict, PyList, PyTuple};
+use rayon::prelude::*;
 
 use crate::convert::to_numpy;
-use crate::errors::{arg_error, guarded, to_py, SimulationError};
-use crate::{parse_constraints, parse_drive, parse_torques, PyModel};
+use crate::errors::{arg_error, guarded, to_py, ConstraintError, SimulationError};
+use crate::{
+    labelled, parse_constraints, parse_drive, parse_limits, parse_torques, MotorSpec, PyModel,
+};
 
 create_exception!(
     _core,
@@ -31,8 +37,12 @@ fn modes_list(m: &[Mode; NTOE]) -> Vec<&'static str> {
     m.iter().map(|x| x.name()).collect()
 }
 
-fn contact_err(py: Python<'_>, c: &CoreContactError) -> PyErr {
-    let err = ContactError::new_err(c.to_string());
+fn contact_err(py: Python<'_>, c: &CoreContactError, label: &str) -> PyErr {
+    let err = ContactError::new_err(if label.is_empty() {
+        c.to_string()
+    } else {
+        format!("{label}: {c}")
+    });
     let v = err.value(py);
     let set = || -> PyResult<()> {
         v.setattr("kind", c.kind.name())?;
@@ -54,7 +64,7 @@ fn contact_err(py: Python<'_>, c: &CoreContactError) -> PyErr {
 fn fr_err(py: Python<'_>, e: FrictionError) -> PyErr {
     match e {
         FrictionError::Core(e) => to_py(e),
-        FrictionError::Contact(c) => contact_err(py, &c),
+        FrictionError::Contact(c) => contact_err(py, &c, ""),
     }
 }
 
@@ -120,12 +130,115 @@ fn vec12(name: &str, v: Vec<f64>) -> PyResult<VecQ> {
     Ok(VecQ::from_column_slice(&v))
 }
 
+/// The torques of a friction run: a time table, or a toe-force `drive` spec.
+fn friction_torques(
+    torque_times: Option<&Bound<'_, PyAny>>,
+    torque_values: Option<&Bound<'_, PyAny>>,
+    drive: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Torques> {
+    match drive {
+        None => parse_torques(torque_times, torque_values),
+        Some(d) => {
+            if torque_times.is_some() || torque_values.is_some() {
+                return Err(arg_error(
+                    "drive",
+                    "give a torque table or a drive, not both",
+                ));
+            }
+            parse_drive(d)
+        }
+    }
+}
+
+/// The record of a friction run as a dict of arrays.
+fn friction_dict<'py>(py: Python<'py>, tr: FrictionTrajectory) -> PyResult<Bound<'py, PyDict>> {
+    let n = tr.t.len();
+    let d = PyDict::new(py);
+    d.set_item("t", to_numpy(py, None, &[n], tr.t)?)?;
+    d.set_item("q", to_numpy(py, None, &[n, NQ], tr.q)?)?;
+    d.set_item("qd", to_numpy(py, None, &[n, NQ], tr.qd)?)?;
+    d.set_item("qdd", to_numpy(py, None, &[n, NQ], tr.qdd)?)?;
+    d.set_item("u", to_numpy(py, None, &[n, NU], tr.u)?)?;
+    d.set_item("forces", to_numpy(py, None, &[n, NTOE, 2], tr.forces)?)?;
+    let modes: Vec<f64> = tr.modes.iter().map(|&c| f64::from(c)).collect();
+    d.set_item("modes", to_numpy(py, None, &[n, NTOE], modes)?)?;
+    d.set_item("base", to_numpy(py, None, &[n, tr.nb], tr.base)?)?;
+    d.set_item("h", tr.h)?;
+    if !tr.stop_torque.is_empty() {
+        d.set_item("stop_torque", to_numpy(py, None, &[n, NJ], tr.stop_torque)?)?;
+    }
+    if !tr.saturated.is_empty() {
+        d.set_item("u_demand", to_numpy(py, None, &[n, NU], tr.u_demand)?)?;
+        let bits: Vec<f64> = tr
+            .saturated
+            .iter()
+            .flat_map(|&b| (0..NU).map(move |k| f64::from((b >> k) & 1)))
+            .collect();
+        d.set_item("saturated", to_numpy(py, None, &[n, NU], bits)?)?;
+        d.set_item(
+            "saturation_time",
+            to_numpy(py, None, &[NU], tr.saturation_time.to_vec())?,
+        )?;
+    }
+    let events = PyList::empty(py);
+    for e in &tr.events {
+        let ed = PyDict::new(py);
+        ed.set_item("t", e.t)?;
+        ed.set_item("kind", e.kind.name())?;
+        ed.set_item("toe", e.toe.map(|k| TOE_NAMES[k]))?;
+        ed.set_item("before", modes_list(&e.before))?;
+        ed.set_item("after", modes_list(&e.after))?;
+        ed.set_item("impact_loss", e.impact_loss)?;
+        let imp: Vec<f64> = e.impulses.iter().flat_map(|p| [p.x, p.y]).collect();
+        ed.set_item("impulses", to_numpy(py, None, &[NTOE, 2], imp)?)?;
+        ed.set_item("joint", e.joint.map(|j| COORDINATE_NAMES[j]))?;
+        ed.set_item(
+            "end",
+            e.end
+                .map(|end| if end == StopEnd::Lo { "lo" } else { "hi" }),
+        )?;
+        ed.set_item("rate_before", e.rate_before)?;
+        ed.set_item("stop_impulse", e.stop_impulse)?;
+        events.append(ed)?;
+    }
+    d.set_item("events", events)?;
+    Ok(d)
+}
+
+/// The shared options of a friction run.
+#[allow(clippy::too_many_arguments)]
+fn friction_options(
+    t0: f64,
+    t_end: f64,
+    dt: f64,
+    stabilization: Option<f64>,
+    record_every: usize,
+    project: bool,
+    constraint_tol: f64,
+    energy_tol: f64,
+) -> SimOptions {
+    SimOptions {
+        t0,
+        t_end,
+        dt,
+        stabilization,
+        project,
+        record_every,
+        constraint_tolerance: constraint_tol,
+        energy_tolerance: energy_tol,
+        ..SimOptions::default()
+    }
+}
+
 /// A run with friction contact (torques a time table, or a toe-force `drive` spec as
 /// `Model.simulate_driven` takes it); a dict of arrays (`t`, `q`, `qd`, `qdd`, `u`, `forces`
 /// (n, 4, 2), `modes` (n, 4) codes 0 free / 1 stick / 2 slip+ / 3 slip-, `base` (n, nb),
-/// `events` (a list of dicts), `h`).
+/// `events` (a list of dicts), `h`). With `stop_ranges` ((9, 2) \[rad\] of q\[3..12\]) the
+/// ranges are stops (events `joint_stop`, `joint_release`; `stop_torque` (n, 9)); with
+/// `motors` (as `Model.simulate` takes them) the torques are clipped to the envelopes
+/// (`u_demand`, `saturated` (n, 8), `saturation_time` (8,)).
 #[pyfunction]
-#[pyo3(signature = (model, q0, qd0, constraints, toes, mu, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, record_every=1, project=true, constraint_tol=1e-6, energy_tol=1e-2, max_events=1000, drive=None))]
+#[pyo3(signature = (model, q0, qd0, constraints, toes, mu, torque_times=None, torque_values=None, t0=0.0, t_end=1.0, dt=1e-4, stabilization=None, record_every=1, project=true, constraint_tol=1e-6, energy_tol=1e-2, max_events=1000, drive=None, stop_ranges=None, motors=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_friction<'py>(
     py: Python<'py>,
@@ -147,68 +260,148 @@ pub fn simulate_friction<'py>(
     energy_tol: f64,
     max_events: usize,
     drive: Option<&Bound<'py, PyAny>>,
+    stop_ranges: Option<Vec<Vec<f64>>>,
+    motors: Option<Vec<MotorSpec>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     guarded(|| {
         let set = parse_constraints(constraints)?;
-        let torques = match drive {
-            None => parse_torques(torque_times, torque_values)?,
-            Some(d) => {
-                if torque_times.is_some() || torque_values.is_some() {
-                    return Err(arg_error(
-                        "drive",
-                        "give a torque table or a drive, not both",
-                    ));
-                }
-                parse_drive(d)?
-            }
-        };
+        let torques = friction_torques(torque_times, torque_values, drive)?;
         let contact = parse_contact(toes, mu)?;
+        let limits = parse_limits(stop_ranges, None, motors)?;
         let (q0, qd0) = (vec12("q0", q0)?, vec12("qd0", qd0)?);
-        let opts = SimOptions {
+        let opts = friction_options(
             t0,
             t_end,
             dt,
             stabilization,
-            project,
             record_every,
-            constraint_tolerance: constraint_tol,
-            energy_tolerance: energy_tol,
-            ..SimOptions::default()
-        };
+            project,
+            constraint_tol,
+            energy_tol,
+        );
         let m = &model.get().inner;
         let tr = py
             .allow_threads(|| {
-                core_simulate(m, &set, &contact, &q0, &qd0, &torques, &opts, max_events)
+                core_simulate(
+                    m, &set, &contact, &q0, &qd0, &torques, &opts, max_events, &limits,
+                )
             })
             .map_err(|e| fr_err(py, e))?;
-        let n = tr.t.len();
-        let d = PyDict::new(py);
-        d.set_item("t", to_numpy(py, None, &[n], tr.t)?)?;
-        d.set_item("q", to_numpy(py, None, &[n, NQ], tr.q)?)?;
-        d.set_item("qd", to_numpy(py, None, &[n, NQ], tr.qd)?)?;
-        d.set_item("qdd", to_numpy(py, None, &[n, NQ], tr.qdd)?)?;
-        d.set_item("u", to_numpy(py, None, &[n, NU], tr.u)?)?;
-        d.set_item("forces", to_numpy(py, None, &[n, NTOE, 2], tr.forces)?)?;
-        let modes: Vec<f64> = tr.modes.iter().map(|&c| f64::from(c)).collect();
-        d.set_item("modes", to_numpy(py, None, &[n, NTOE], modes)?)?;
-        d.set_item("base", to_numpy(py, None, &[n, tr.nb], tr.base)?)?;
-        d.set_item("h", tr.h)?;
-        let events = PyList::empty(py);
-        for e in &tr.events {
-            let ed = PyDict::new(py);
-            ed.set_item("t", e.t)?;
-            ed.set_item("kind", e.kind.name())?;
-            ed.set_item("toe", e.toe.map(|k| TOE_NAMES[k]))?;
-            ed.set_item("before", modes_list(&e.before))?;
-            ed.set_item("after", modes_list(&e.after))?;
-            ed.set_item("impact_loss", e.impact_loss)?;
-            let imp: Vec<f64> = e.impulses.iter().flat_map(|p| [p.x, p.y]).collect();
-            ed.set_item("impulses", to_numpy(py, None, &[NTOE, 2], imp)?)?;
-            events.append(ed)?;
-        }
-        d.set_item("events", events)?;
-        Ok(d)
+        friction_dict(py, tr)
     })
+}
+
+/// Independent friction runs in parallel (rayon), each a tuple (q0, qd0, constraints,
+/// torque_times, torque_values, t0, t_end); the contact, step, options and limits are
+/// shared. Each run is the one `simulate_friction` gives (the same bits); a failed run
+/// raises its error, named `runs[i]`, the first in the order of `runs`.
+#[pyfunction]
+#[pyo3(signature = (model, runs, toes, mu, dt=1e-4, stabilization=None, record_every=1, project=true, constraint_tol=1e-6, energy_tol=1e-2, max_events=1000, stop_ranges=None, motors=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_friction_many<'py>(
+    py: Python<'py>,
+    model: &Bound<'py, PyModel>,
+    runs: &Bound<'py, PyAny>,
+    toes: Vec<usize>,
+    mu: f64,
+    dt: f64,
+    stabilization: Option<f64>,
+    record_every: usize,
+    project: bool,
+    constraint_tol: f64,
+    energy_tol: f64,
+    max_events: usize,
+    stop_ranges: Option<Vec<Vec<f64>>>,
+    motors: Option<Vec<MotorSpec>>,
+) -> PyResult<Bound<'py, PyList>> {
+    guarded(|| {
+        let contact = parse_contact(toes, mu)?;
+        let limits = parse_limits(stop_ranges, None, motors)?;
+        let items: Vec<Bound<'py, PyAny>> = runs
+            .extract()
+            .map_err(|_| arg_error("runs", "expected a sequence of run tuples"))?;
+        let mut parsed = Vec::with_capacity(items.len());
+        for (i, item) in items.iter().enumerate() {
+            let run = (|| -> PyResult<FrictionRun> {
+                let tup = item
+                    .downcast::<PyTuple>()
+                    .map_err(|_| arg_error("runs", "each run must be a tuple"))?;
+                if tup.len() != 7 {
+                    return Err(arg_error(
+                        "runs",
+                        format!("a run tuple has 7 entries, got {}", tup.len()),
+                    ));
+                }
+                let q0: Vec<f64> = tup.get_item(0)?.extract()?;
+                let qd0: Vec<f64> = tup.get_item(1)?.extract()?;
+                let cons = tup.get_item(2)?;
+                let (tt, tv) = (tup.get_item(3)?, tup.get_item(4)?);
+                let set = parse_constraints(Some(&cons))?;
+                let torques = parse_torques(
+                    if tt.is_none() { None } else { Some(&tt) },
+                    if tv.is_none() { None } else { Some(&tv) },
+                )?;
+                let (t0, t_end): (f64, f64) =
+                    (tup.get_item(5)?.extract()?, tup.get_item(6)?.extract()?);
+                Ok(FrictionRun {
+                    set,
+                    q0: vec12("q0", q0)?,
+                    qd0: vec12("qd0", qd0)?,
+                    torques,
+                    opts: friction_options(
+                        t0,
+                        t_end,
+                        dt,
+                        stabilization,
+                        record_every,
+                        project,
+                        constraint_tol,
+                        energy_tol,
+                    ),
+                })
+            })()
+            .map_err(|e| {
+                let msg = format!("runs[{i}]: {}", e.value(py));
+                if e.is_instance_of::<ConstraintError>(py) {
+                    ConstraintError::new_err(msg)
+                } else {
+                    PyValueError::new_err(msg)
+                }
+            })?;
+            parsed.push(run);
+        }
+        let m = &model.get().inner;
+        let results: Vec<FResult<FrictionTrajectory>> = py.allow_threads(|| {
+            parsed
+                .par_iter()
+                .map(|r| {
+                    core_simulate(
+                        m, &r.set, &contact, &r.q0, &r.qd0, &r.torques, &r.opts, max_events,
+                        &limits,
+                    )
+                })
+                .collect()
+        });
+        let list = PyList::empty(py);
+        for (i, r) in results.into_iter().enumerate() {
+            let label = format!("runs[{i}]");
+            let tr = r.map_err(|e| match e {
+                FrictionError::Core(e) => labelled(py, e, &label),
+                FrictionError::Contact(c) => contact_err(py, &c, &label),
+            })?;
+            list.append(friction_dict(py, tr)?)?;
+        }
+        Ok(list)
+    })
+}
+
+/// One run of `simulate_friction_many`, parsed.
+struct FrictionRun {
+    set: ConstraintSet,
+    q0: VecQ,
+    qd0: VecQ,
+    torques: Torques,
+    opts: SimOptions,
 }
 
 /// The contact modes at one state: `(modes, forces (4, 2), qdd (12,))` chosen by the

@@ -1644,6 +1644,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?)?;
     m.add_function(wrap_pyfunction!(sensitivity::impact_derivatives, m)?)?;
     m.add_function(wrap_pyfunction!(friction::simulate_friction, m)?)?;
+    m.add_function(wrap_pyfunction!(friction::simulate_friction_many, m)?)?;
     m.add_function(wrap_pyfunction!(friction::contact_modes, m)?)?;
     m.add_function(wrap_pyfunction!(friction::friction_impact, m)?)?;
     m.add("ContactError", py.get_type::<friction::ContactError>())?;
