@@ -1878,7 +1878,9 @@ pub fn simulate_friction(
 /// kinetic energy is lost, never gained), and the joint is held by that lock while its
 /// multiplier (the stop's torque) pushes: `>= 0` at the lower end, `<= 0` at the upper
 /// end. When it would pull (a root of it) the joint is released and free again. The
-/// modes of the toes are selected anew after both. The locks come after the rows of
+/// modes of the toes are selected anew after both, and the run goes on with a new grid of
+/// whole steps (of at most `opts.dt`) from the event to `t_end`, as the next phase of the
+/// limits run (`flexspine.limits_sim.simulate_with_stops`) does. The locks come after the rows of
 /// `base`; the record keeps the multipliers of `base`'s rows and the stops' torques
 /// apart. Every evaluation clips the joint torques (a toe-force law's included) to the
 /// envelopes at its joint speeds. `limits.held` must be empty (the run holds its stops
@@ -1914,8 +1916,8 @@ pub fn simulate_friction_limited(
     let stops = Stops::new(limits, base)?;
     let (with_stops, with_motors) = (limits.ranges.is_some(), limits.motors.is_some());
     let span = opts.t_end - opts.t0;
-    let n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
-    let h = span / n_steps as f64;
+    let mut n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
+    let mut h = span / n_steps as f64;
     let w = opts
         .stabilization
         .unwrap_or_else(|| SimOptions::default_stabilization(h, opts.project));
@@ -2036,6 +2038,9 @@ pub fn simulate_friction_limited(
     let mut pending = run.stops.due(t, &q, &qd, &vals)?;
     arm(&mut vals);
     let mut k = 0usize;
+    // the start of the step grid (a joint stop or release starts a new one, as a phase of
+    // the limits run does)
+    let mut grid0 = opts.t0;
     let mut n_events = 0usize;
     loop {
         let (idx, t_new) = match pending.take() {
@@ -2045,7 +2050,7 @@ pub fn simulate_friction_limited(
                 if k >= n_steps {
                     break;
                 }
-                let t_new = opts.t0 + (k + 1) as f64 * h;
+                let t_new = grid0 + (k + 1) as f64 * h;
                 let (qn, vn, evn) = run.step(t, &q, &qd, &ev.qdd, t_new - t, &cs)?;
                 let vals_new = run.watch(&cs, &evn, &armed, &qn);
                 let Some(idx) = fired(&vals, &vals_new) else {
@@ -2166,10 +2171,19 @@ pub fn simulate_friction_limited(
             run.change_stop(j, None)?;
             None
         };
+        // after an impact, a toe it sent up off the ground is free
+        let current = if matches!(
+            event.kind,
+            ContactEventKind::Touchdown | ContactEventKind::JointStop
+        ) {
+            left_ground(model, contact, &q, &qd, &cs)
+        } else {
+            cs
+        };
         let u = run.controls(t, &q, &qd)?;
         let group = run
             .solver
-            .select_group(t, &q, &qd, &u, &cs, exclude, y_tol)?;
+            .select_group(t, &q, &qd, &u, &current, exclude, y_tol)?;
         cs = persistent(&mut run, t, &q, &qd, group, LOOK_AHEAD * h, &armed)?;
         if opts.project {
             run.solver.project(t, &mut q, &mut qd, &cs)?;
@@ -2184,12 +2198,43 @@ pub fn simulate_friction_limited(
         vals = run.watch(&cs, &ev, &armed, &q);
         pending = run.stops.due(t, &q, &qd, &vals)?;
         arm(&mut vals);
-        if t_new.is_some_and(|t_new| t_new - t <= 1e-9 * h) {
+        if idx >= STOPS {
+            // after a joint stop or release the run goes on as the next phase of the limits
+            // run: a new grid of whole steps from the event to t_end
+            let rest = opts.t_end - t;
+            if rest <= 1e-12 * opts.t_end.abs().max(1.0) {
+                break;
+            }
+            grid0 = t;
+            k = 0;
+            n_steps = (rest / opts.dt - 1e-9).ceil().max(1.0) as usize;
+            h = rest / n_steps as f64;
+        } else if t_new.is_some_and(|t_new| t_new - t <= 1e-9 * h) {
             // the event sat on the step's end: the step is done
             k += 1;
         }
     }
     Ok(rec.tr)
+}
+
+/// `cs` with the toes that move up off the ground at `(q, qd)` (faster than
+/// [`VELOCITY_TOLERANCE`]: an impact sent them up) free.
+fn left_ground(
+    model: &Model,
+    contact: &Contact,
+    q: &VecQ,
+    qd: &VecQ,
+    cs: &ContactState,
+) -> ContactState {
+    let kin = Kinematics::at_velocity(model, q, qd);
+    let mut out = *cs;
+    for k in 0..NTOE {
+        if contact.toes[k] && out.modes[k] != Mode::Free && kin.v_toe[k].y > VELOCITY_TOLERANCE {
+            out.modes[k] = Mode::Free;
+            out.points[k] = 0.0;
+        }
+    }
+    out
 }
 
 /// Speed \[m/s\] into the ground above which a free toe at the ground counts as sinking
