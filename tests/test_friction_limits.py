@@ -216,3 +216,24 @@ def test_simulate_many_with_contact_is_the_serial_loop():
                             contact=FrictionContact(BACK, 2.0))
     with pytest.raises(ValueError, match=r"runs\[0\]: q0 and qd0 must have shape"):
         ROBOT.simulate_many([dict(q0=q[:6], qd0=np.zeros(12), t_end=0.01)], dt=1e-3, contact=FrictionContact(BACK, 2.0))
+
+
+def test_open_loop_takeoff_with_contact_and_stops(passive):
+    """``open_loop_takeoff(contact=, stops=True)``: the friction run with the stops; with a
+    large mu it is the held-toe run with stops (``stops=True`` alone) until the first slip."""
+    case = table5()[0]
+    plan = rigid_consistent_plan(case, robot=ROBOT, dt=5e-4)
+    start = flexible_start(rigid_flight(case, ROBOT), math.radians(-20), robot=ROBOT, knee="forward")
+    world = passive[1]
+    kw = dict(robot=world, q0=start.q, qd0=start.qd, spine="passive", flight=False)
+    held = flexspine.open_loop_takeoff(plan, stops=True, **kw)
+    run = flexspine.open_loop_takeoff(plan, stops=True, contact=FrictionContact(BACK, 1e3), **kw)
+    assert [(s.joint, s.end) for s in run.stops] == [(s.joint, s.end) for s in held.stops] == [("phi_S", "lo")]
+    assert run.stops[0].impact_loss == pytest.approx(held.stops[0].impact_loss, rel=1e-9)
+    assert run.diagnostics.stop_impact_loss == pytest.approx(held.diagnostics.stop_impact_loss, rel=1e-9)
+    tr = run.takeoff_trajectory
+    t_toe = min([e.t for e in tr.contact_events if e.kind in ("slip", "liftoff")] + [np.inf])
+    n = int(np.sum(run.t < t_toe))
+    assert n == int(np.sum(held.t < t_toe)) > 300
+    assert np.max(np.abs(run.q[:n] - held.q[:n])) < 1e-9
+    assert run.diagnostics.spine_range[0] >= world.limits["phi_S"].lo - 1e-9

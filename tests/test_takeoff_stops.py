@@ -116,8 +116,9 @@ def test_bad_stops_are_refused(passive):
     plan, world, kw = passive
     with pytest.raises(ValueError, match="stops must be True or False"):
         flexspine.open_loop_takeoff(plan, stops="yes", **kw)
-    with pytest.raises(ValueError, match="not available with contact"):
-        flexspine.open_loop_takeoff(plan, stops=True, contact=flexspine.FrictionContact(("BL", "BR"), 0.8), **kw)
+    with pytest.raises(ValueError, match="stops=True needs a robot with limits"):
+        flexspine.open_loop_takeoff(plan, stops=True, contact=flexspine.FrictionContact(("BL", "BR"), 0.8),
+                                    **{**kw, "robot": world.replace(limits=None)})
     unlimited = dict(kw, robot=world.replace(limits=None))
     with pytest.raises(ValueError, match="stops=True needs a robot with limits"):
         flexspine.open_loop_takeoff(plan, stops=True, **unlimited)

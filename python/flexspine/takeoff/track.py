@@ -352,13 +352,14 @@ def _contact_check(contact: Any) -> Optional[FrictionContact]:
 
 
 def _simulate_contact(world: Any, q: np.ndarray, qd: np.ndarray, rows: Sequence[Any], contact: FrictionContact,
-                      T: float, step: float, torques: Any, drive: Optional[tuple]) -> Any:
-    """The take-off with the back toes in Coulomb contact: the rows after the two toe rows."""
+                      T: float, step: float, torques: Any, drive: Optional[tuple], limits: Any = None) -> Any:
+    """The take-off with the back toes in Coulomb contact: the rows after the two toe rows
+    (with ``limits``, their joint ranges as stops)."""
     from .._contact import simulate_contact
 
     return simulate_contact(world, q, qd, contact, t_end=float(T), dt=float(step), t0=0.0, constraints=list(rows[2:]),
                             torques=torques, drive=drive, stabilization=None, project=True, record_every=1,
-                            constraint_tol=1e-6, energy_tol=1e-2)
+                            constraint_tol=1e-6, energy_tol=1e-2, limits=limits, apply_limits=("stops",))
 
 
 def _simulate_stops(world: Any, q: np.ndarray, qd: np.ndarray, rows: Sequence[Any], plan: TakeoffPlan) -> Tuple[Any, Any]:
@@ -925,8 +926,9 @@ def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, q
         ``run.stops`` and ``diagnostics.stop_impact_loss``), is held there while the stop
         pushes and released when it would pull. The torques are then the plan's torque
         table as with ``contact`` (the per-stage table cannot take the stops' events), not
-        clipped to the motors (``check_feasibility`` reads their envelopes). Not with
-        ``contact``.
+        clipped to the motors (``check_feasibility`` reads their envelopes). With
+        ``contact`` the stops are those of the friction run (docs/contact.md, "Joint stops
+        and motors in a friction run"; the events in ``run.takeoff_trajectory.contact_events``).
 
     Returns
     -------
@@ -936,8 +938,8 @@ def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, q
     ------
     ValueError
         A malformed plan, robot, state or spine option; a non-finite input; ``flight`` not a
-        bool; ``contact`` not a FrictionContact on BL and BR; ``stops`` not a bool, with
-        ``contact``, or with a world robot without limits; a joint starting outside its range.
+        bool; ``contact`` not a FrictionContact on BL and BR; ``stops`` not a bool or with a
+        world robot without limits; a joint starting outside its range.
     flexspine.ContactError
         With ``contact``: a contact state the rigid model does not decide (docs/contact.md,
         mode selection), e.g. both back toes reaching lambda_n = 0 together in mid-stance.
@@ -960,8 +962,15 @@ def open_loop_takeoff(plan: TakeoffPlan, *, robot: Any = None, q0: Any = None, q
     contact = _contact_check(contact)
     if use_stops:
         if contact is not None:
-            raise ValueError("stops=True is not available with contact (Coulomb toes): the contact run takes no "
-                             "joint limits; give one of them")
+            from ..limits import Limits
+
+            if not isinstance(getattr(world, "limits", None), Limits):
+                raise ValueError("stops=True needs a robot with limits (its joint ranges are the stops): the world "
+                                 "robot has limits=None; give robot=flexspine.Robot.bqr3() or robot.replace(limits=...)")
+            tr = _simulate_contact(world, q, qd, rows, contact, plan.duration, plan.dt, (plan.t, plan.u_ff), None,
+                                   limits=world.limits)
+            return _finish("open_loop", plan, world, None, spine, tr, rows, plan.dt, flight, contact=contact,
+                           stops=tr.stops)
         tr, stop_run = _simulate_stops(world, q, qd, rows, plan)
         return _finish("open_loop", plan, world, None, spine, tr, rows, plan.dt, flight, stops=stop_run.stops)
     if contact is not None:
