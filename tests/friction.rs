@@ -207,3 +207,115 @@ fn impacts_never_gain_energy() {
     eprintln!("{done} of 300 impacts solved (the others: ambiguous two-toe impacts)");
     assert!(done > 250, "{done}");
 }
+
+/// Joint ranges and motors in a friction run (`simulate_friction_limited`): limits that
+/// nothing reaches give the bits of the run without; a spine range it reaches is a stop
+/// with a plastic impact (kinetic energy lost, never gained), the spine then held at its
+/// end at rest while the stop pushes.
+#[test]
+fn joint_stops_in_a_friction_run() {
+    use flexspine_core::friction::{simulate_friction_limited, ContactEventKind};
+    use flexspine_core::joint_limits::{Motor, SimLimits, NJ};
+    let m = Model::bqr3();
+    let q = stand();
+    let base = ConstraintSet::new(
+        (4..8)
+            .map(|dof| Constraint::Lock { dof, angle: q[dof] })
+            .collect(),
+    )
+    .unwrap();
+    let opts = SimOptions {
+        t_end: 0.05,
+        dt: 1e-4,
+        ..SimOptions::default()
+    };
+    // (with a large mu the stop's frictional impact on the resting toes is ambiguous: the
+    // stick and the free toes both consistent, a ContactError by design)
+    let c = Contact::new([false, false, true, true], 0.8).unwrap();
+    let run = |lim: &SimLimits| {
+        simulate_friction_limited(
+            &m,
+            &base,
+            &c,
+            &q,
+            &VecQ::zeros(),
+            &Torques::Zero,
+            &opts,
+            10,
+            lim,
+        )
+        .unwrap()
+    };
+    let plain =
+        simulate_friction(&m, &base, &c, &q, &VecQ::zeros(), &Torques::Zero, &opts, 10).unwrap();
+    let motor = Motor::new(1e4, 1e3, None).unwrap();
+    let wide = SimLimits {
+        ranges: Some([[-10.0, 10.0]; NJ]),
+        motors: Some([Some(motor); NU]),
+        ..SimLimits::default()
+    };
+    for lim in [SimLimits::default(), wide] {
+        let tr = run(&lim);
+        assert_eq!((&tr.t, &tr.q, &tr.qd), (&plain.t, &plain.q, &plain.qd));
+        assert_eq!((&tr.forces, &tr.base), (&plain.forces, &plain.base));
+        assert_eq!(tr.events.len(), plain.events.len());
+    }
+    // the spine sags under the robot's weight: a range of +-0.5 mrad stops it
+    let spine = plain.q.chunks(NQ).fold(0.0f64, |a, r| a.max(r[3].abs()));
+    assert!(spine > 1e-3, "{spine}");
+    let mut ranges = [[-10.0, 10.0]; NJ];
+    ranges[0] = [-5e-4, 5e-4];
+    let tr = run(&SimLimits {
+        ranges: Some(ranges),
+        ..SimLimits::default()
+    });
+    let (k, stop) = tr
+        .events
+        .iter()
+        .enumerate()
+        .find(|(_, e)| e.kind == ContactEventKind::JointStop)
+        .expect("a joint stop");
+    assert_eq!(stop.joint, Some(3));
+    assert!(
+        stop.impact_loss >= 0.0 && stop.rate_before != 0.0,
+        "{stop:?}"
+    );
+    let end = if stop.rate_before < 0.0 { -5e-4 } else { 5e-4 };
+    // the state after the impact: held at the end, at rest
+    let i = tr.t.iter().position(|&t| t == stop.t).unwrap() + 1;
+    assert!((tr.q[i * NQ + 3] - end).abs() < 1e-12);
+    assert!(tr.qd[i * NQ + 3].abs() < 1e-12);
+    assert_eq!(tr.stop_torque.len(), tr.t.len() * NJ);
+    // while held, the stop pushes
+    let last = tr.events.get(k + 1).map_or(f64::INFINITY, |e| e.t);
+    let sign = if end < 0.0 { 1.0 } else { -1.0 };
+    for (r, &t) in tr.t.iter().enumerate() {
+        if t > stop.t && t < last {
+            assert!(sign * tr.stop_torque[r * NJ] >= 0.0, "{t}");
+            assert!((tr.q[r * NQ + 3] - end).abs() < 1e-9);
+        }
+    }
+}
+
+#[test]
+fn move_toe_moves_the_point_in_place() {
+    let mut set = ConstraintSet::new(vec![
+        Constraint::Lock { dof: 3, angle: 0.1 },
+        Constraint::Toe {
+            toe: 2,
+            point: V2::new(0.0, 0.0),
+        },
+    ])
+    .unwrap();
+    set.move_toe(2, V2::new(0.3, -0.1)).unwrap();
+    assert_eq!(
+        set.items()[1],
+        Constraint::Toe {
+            toe: 2,
+            point: V2::new(0.3, -0.1)
+        }
+    );
+    assert_eq!((set.n_rows(), set.toe_row(2)), (3, Some(1)));
+    assert!(set.move_toe(1, V2::zeros()).is_err());
+    assert!(set.move_toe(2, V2::new(f64::NAN, 0.0)).is_err());
+}
