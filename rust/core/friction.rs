@@ -30,6 +30,13 @@
 //! modes, solving each one's KKT system and keeping the consistent ones
 //! ([`Solver::select`]). None consistent (Painleve's inconsistency) and several distinct
 //! ones (ambiguity) are a [`ContactError`], never a guess.
+//!
+//! With joint ranges and motors ([`simulate_friction_limited`], docs/contact.md "Joint
+//! stops and motors in a friction run") a free joint reaching an end of its range is an
+//! event too: the frictional plastic impact with a lock at the end among the base rows,
+//! the joint then held by that lock while its multiplier pushes and released when it
+//! would pull, as the limits run of [`crate::joint_limits`] does; every evaluation clips
+//! the torques to the motors' envelopes.
 
 // per-toe loops index several arrays of the toes at once (modes, forces, rows, names):
 // the index form follows the equations
