@@ -24,6 +24,7 @@ Checked against what the friction run does not compute itself:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -237,3 +238,42 @@ def test_open_loop_takeoff_with_contact_and_stops(passive):
     assert n == int(np.sum(held.t < t_toe)) > 300
     assert np.max(np.abs(run.q[:n] - held.q[:n])) < 1e-9
     assert run.diagnostics.spine_range[0] >= world.limits["phi_S"].lo - 1e-9
+
+
+def test_a_toe_force_law_is_clipped_and_bad_starts_are_refused():
+    """The tracker's law under Coulomb toes with the motors: every stage's torques clipped;
+    a motor envelope far above the law's torques leaves every bit; a joint starting outside
+    its range is refused, naming q0."""
+    from flexspine._contact import simulate_contact
+    from flexspine.takeoff.track import DEFAULT_GAINS
+
+    plan = flexspine.plan_takeoff_for_case(table5()[1])
+    world, q, qd, rows = _world(plan, None, None, None, "prescribed")
+    wn, zeta = DEFAULT_GAINS
+    drive = plan.drive(wn * wn, 2.0 * zeta * wn)
+    kw = dict(t_end=float(plan.duration), dt=plan.dt, t0=0.0, constraints=list(rows[2:]), torques=(None, None),
+              drive=drive, stabilization=None, project=True, record_every=1, constraint_tol=1e-6, energy_tol=1e-2)
+    c = FrictionContact(BACK, 1e3)
+    plain = simulate_contact(world, q, qd, c, **kw)
+    half = world.limits
+    for j in half.joints[1:]:
+        half = half.replace_joint(j.joint, motor=dataclasses.replace(j.motor, peak_torque=0.5 * j.motor.peak_torque,
+                                                                     stall_torque=0.5 * j.motor.stall_torque))
+    clipped = simulate_contact(world, q, qd, c, limits=half, apply_limits=("torques",), **kw)
+    assert clipped.saturation.saturated and clipped.stops == ()
+    for k, j in enumerate(half.joints[1:]):
+        bound = j.motor.torque_limit(clipped.qd[:, 4 + k], clipped.u_demand[:, k])
+        assert np.all(np.abs(clipped.u[:, k]) <= bound * (1 + 1e-12) + 1e-12), j.joint
+    assert np.max(np.abs(clipped.q[-1] - plain.q[-1])) > 1e-6
+    big = world.limits
+    for j in big.joints[1:]:
+        big = big.replace_joint(j.joint, motor=dataclasses.replace(j.motor, peak_torque=1e6, stall_torque=1e6,
+                                                                   no_load_speed=1e6))
+    same = simulate_contact(world, q, qd, c, limits=big, apply_limits=("torques",), **kw)
+    assert not same.saturation.saturated
+    np.testing.assert_array_equal(same.q, plain.q)
+    np.testing.assert_array_equal(same.u, plain.u)
+    out = _on_back_toes(STAND)
+    out[5] = 3.0                                           # the front-left knee beyond its upper end (160 deg)
+    with pytest.raises(ValueError, match=r"argument q0: a_kFL = 3 rad is outside its range"):
+        ROBOT.simulate(_on_back_toes(out), np.zeros(12), t_end=0.01, dt=1e-3, contact=c, limits=ROBOT.limits)
