@@ -18,7 +18,8 @@ Checked against what the friction run does not compute itself:
   sticking toes it holds both ways to 3e-5 of the scale (measured 8.9e-3 J: the trapezoid
   rule on the recorded torque power);
 - the motors: every applied torque within the envelope of ``flexspine.limits.Motor`` at the
-  recorded joint speed;
+  recorded joint speed, a take-off tracker's toe-force law's included (envelopes far above
+  its torques: its bits);
 - ``simulate_many(contact=)`` in parallel: each run the bits of the serial loop.
 """
 
