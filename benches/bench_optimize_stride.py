@@ -3,7 +3,7 @@
 Per case: the least cost of transport of a periodic stride under BQR3's limits (or the highest
 speed), its KKT residual, constraint violation, half-step re-simulation error, the spread of
 the starts and the wall time. Cases: the rigid trunk and the passive spine (eq. 21's k_s, 1e4,
-free) at 2.5 and 3.5 m/s, the rigid limit (k_s = 1e5, 1e6) and the highest speed.
+free) at 2.5 and 3.5 m/s, the rigid limit (k_s = 3e4) and the highest speed.
 
     python3 benches/bench_optimize_stride.py            # every case (many minutes)
     python3 benches/bench_optimize_stride.py rigid-3.5  # one case (names below)
@@ -21,7 +21,7 @@ import numpy as np
 
 import flexspine
 from flexspine.stride.family import k_s_law
-from flexspine.stride.periodic import find_periodic_stride
+from flexspine.optimize.stride import warm_start_orbit
 
 ROBOT = flexspine.Robot.bqr3()
 
@@ -32,8 +32,8 @@ def cases():
         out[f"rigid-{v}"] = dict(speed=v, design="rigid")
         out[f"passive-law-{v}"] = dict(speed=v, design="passive", k_s=k_s_law(ROBOT, v))
         out[f"passive-1e4-{v}"] = dict(speed=v, design="passive", k_s=1e4)
-    out["passive-1e5-3.5"] = dict(speed=3.5, design="passive", k_s=1e5, starts=1)
-    out["passive-1e6-3.5"] = dict(speed=3.5, design="passive", k_s=1e6, starts=1)
+    # the stiffest spring the RK4 step 5e-4 s takes (h omega <= 0.25): about 3.3e4 N m/rad
+    out["passive-3e4-3.5"] = dict(speed=3.5, design="passive", k_s=3e4, starts=1)
     out["passive-free-3.5"] = dict(speed=3.5, design="passive", starts=1)
     out["speed-rigid"] = dict(speed=3.5, design="rigid", objective="speed", starts=1)
     out["speed-passive-1e4"] = dict(speed=3.5, design="passive", k_s=1e4, objective="speed", starts=1)
@@ -44,13 +44,7 @@ def run(name, spec, orbits):
     spec = dict(spec)
     v = spec.pop("speed")
     if v not in orbits:
-        try:
-            orbits[v] = find_periodic_stride(ROBOT, v, spine="rigid")
-        except RuntimeError:            # from the designed guess it fails: continue from 3.5 m/s
-            guess = orbits.get(3.5) or find_periodic_stride(ROBOT, 3.5, spine="rigid")
-            for u in np.linspace(3.5, v, 1 + int(round(abs(3.5 - v) / 0.5)))[1:]:
-                guess = find_periodic_stride(ROBOT, float(u), spine="rigid", guess=guess)
-            orbits[v] = guess
+        orbits[v] = warm_start_orbit(ROBOT, v)
     t0 = time.perf_counter()
     res = flexspine.optimize_stride(ROBOT, v, orbit=orbits[v], starts=spec.pop("starts", 3), **spec)
     row = dict(case=name, speed=v, design=res.design, objective=res.objective,

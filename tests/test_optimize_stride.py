@@ -78,7 +78,9 @@ def test_rows_at_the_orbit_are_the_records_quantities(orbit):
     # the smoothed objective is the map's cost of transport to its quadrature (cubic against trapezoid)
     assert f == pytest.approx(rec.energy.cost_of_transport, rel=1e-4)
     # each motor's aggregate lies above the largest (|tau| - the envelope's bound) / tau_peak of its
-    # samples (Motor.torque_limit) and within log(n) / rho (and 0.02 for the speed ramps) of it
+    # samples (Motor.torque_limit), and at most log(n) / rho (and 0.02 for the speed ramps) above it
+    # or above 0 (a voltage line reads a braking torque beyond the no-load speed as its margin:
+    # small torques there crowd the line at 0)
     n = sum(len(ph.t) for ph in rec.phases)
     tau = np.vstack([ph.torques for ph in rec.phases])
     qd = np.vstack([ph.qd for ph in rec.phases])
@@ -87,7 +89,7 @@ def test_rows_at_the_orbit_are_the_records_quantities(orbit):
         w = qd[:, 4 + k]
         sampled = float(np.max((np.abs(tau[:, k]) - motor.torque_limit(w, tau[:, k])) / motor.peak_torque))
         agg = g[names.index(f"motor_{a}")]
-        assert sampled - 1e-12 <= agg <= sampled + math.log(n) / problem.rho + 0.02
+        assert sampled - 1e-12 <= agg <= max(sampled, 0.0) + math.log(n) / problem.rho + 0.02
         assert (sampled <= 0.0) == (rec.torque_usage[k] <= 1.0)
     assert np.allclose(z, problem.map_for().vector(orbit.state), atol=1e-9)
 

@@ -68,8 +68,6 @@ KS_RHO = 200.0
 POWER_RAMP = 1.0
 #: Width of the C1 ramp that replaces max(0, 1 -+ omega / omega_0) in the voltage lines.
 SPEED_RAMP = 0.02
-#: Gain of the voltage lines' factor beyond 0.95 omega_0 (module docstring).
-OVERSPEED_GAIN = 50.0
 #: The orbit solve's tolerance on ``|P(z, p) - z|_inf`` [rad, rad/s].
 ORBIT_TOL = 1e-11
 #: Clearance [m] the swinging toes keep from the ground (after a lift-off it builds up as
@@ -416,7 +414,7 @@ class StrideProblem:
             if res <= ORBIT_TOL:
                 return z
             if inv is None or not res <= 0.3 * last:
-                if fresh >= 6:
+                if fresh >= 3:
                     break
                 _, A = stride_state_jacobian(m, z, p)
                 self.evaluations += 1
@@ -506,13 +504,9 @@ class StrideProblem:
             stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
             tk, wk = tau[:, k], rates[:, k]
             u = wk / motor.no_load_speed
-            # the voltage lines, times a factor > 0 that grows past 0.95 omega_0: the same zero set,
-            # but a braking torque beyond the no-load speed keeps a margin of its own size
-            fp = 1.0 + OVERSPEED_GAIN * positive_ramp(u - 0.95, 0.05)
-            fm = 1.0 + OVERSPEED_GAIN * positive_ramp(-u - 0.95, 0.05)
             lines = np.stack([tk / motor.peak_torque - 1.0, -tk / motor.peak_torque - 1.0,
-                              fp * (tk - stall * positive_ramp(1.0 - u, SPEED_RAMP)) / motor.peak_torque,
-                              fm * (-tk - stall * positive_ramp(1.0 + u, SPEED_RAMP)) / motor.peak_torque], axis=1)
+                              (tk - stall * positive_ramp(1.0 - u, SPEED_RAMP)) / motor.peak_torque,
+                              (-tk - stall * positive_ramp(1.0 + u, SPEED_RAMP)) / motor.peak_torque], axis=1)
             out.append(ks_aggregate(lines, w, self.rho, dt0))
         for j in self.joints:
             col = q[:, j.index]
@@ -592,7 +586,7 @@ class StrideProblem:
             try:
                 z = self.solve_orbit(x)
             except InfeasibleStep:
-                z = self.orbit_by_continuation(x, steps=4)
+                z = self.orbit_by_continuation(x, steps=2)
             self._remember(x, z)
         return z
 
@@ -962,6 +956,30 @@ def warm_start_orbit(robot: Any, speed: float, *, anchor: float = 3.5, step: flo
     return guess
 
 
+def _stiffness_path(problem: StrideProblem, stiff: float = 1e4, per_decade: int = 8) -> np.ndarray:
+    """The passive orbit at the warm start's parameters by continuation in k_s from a stiff
+    spine (``stiff`` N m/rad, next to the rigid orbit) to the problem's k_s, log-spaced."""
+    x = problem.x0.copy()
+    target = problem._k_of(x)
+    n = max(1, int(math.ceil(abs(math.log10(stiff / target)) * per_decade)))
+    fixed = problem.k_fixed
+    z = problem.z_start.copy()
+    try:
+        for k in np.logspace(math.log10(stiff), math.log10(target), n + 1):
+            if "log10_k_s" in problem.names:
+                x[problem.names.index("log10_k_s")] = math.log10(float(k))
+            else:
+                problem.k_fixed = float(k)
+            try:
+                z = problem.solve_orbit(x, z_guess=z)
+            except ValueError as exc:       # the core's refusal of a step too large for the spring
+                raise InfeasibleStep(str(exc)) from None
+    finally:
+        problem.k_fixed = fixed
+        problem._lin = None
+    return z
+
+
 def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -> None:
     """Make the problem's first orbit solve succeed: Newton from the warm start, else (a passive
     spine far from the rigid orbit) find_periodic_stride with the spine's own stiffness."""
@@ -971,6 +989,13 @@ def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -
     except InfeasibleStep:
         if problem.design != "passive":
             raise
+        try:
+            z = _stiffness_path(problem)
+            problem.z_start = z
+            problem._remember(problem.x0, z)
+            return
+        except InfeasibleStep:
+            pass
         opts = {k: v for k, v in problem.options.items() if k != "spine"}
         stiff = problem.robot.replace(k_s=problem._k_of(problem.x0))
         rigid = (orbit.state, orbit.params) if not isinstance(orbit, tuple) else orbit
@@ -1082,11 +1107,12 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
         try:
             if p.tobytes() not in problem._orbits:
                 problem._remember(p, problem.orbit_by_continuation(p))
+            ts = time.perf_counter()
             sols.append(solve_nlp(nlp, p, max_iter=int(max_iter), tol=float(tol)))
-            errors.append("")
+            errors.append(f"{time.perf_counter() - ts:.1f} s")
         except (OptimizationError, InfeasibleStep, ValueError) as exc:
             sols.append(None)
-            errors.append(str(exc))
+            errors.append(f"error: {exc}")
     good = [s for s in sols if s is not None and s.success and s.kkt_residual <= KKT_TOLERANCE
             and s.constraint_violation <= VIOLATION_TOLERANCE]
     sign = -1.0 if objective == "speed" else 1.0
