@@ -588,9 +588,9 @@ def _line_rows(*args: Any) -> List[Dict[str, Any]]:
 
 def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence[float]] = None,
                   k_s_factors: Optional[Sequence[float]] = None, spine: str = "passive", workers: int = 1,
-                  n_returns: int = 1, guess: Any = None, reuse_jacobian: bool = True,
-                  continuation: str = "natural", backend: str = "processes", client: Any = None,
-                  scheduler: Optional[str] = None, **options: Any) -> List[Dict[str, Any]]:
+                  backend: str = "processes", client: Any = None, scheduler: Optional[str] = None,
+                  n_returns: int = 1, guess: Any = None, continuation: str = "natural",
+                  reuse_jacobian: bool = True, **options: Any) -> List[Dict[str, Any]]:
     """Periodic strides over a (speed, k_s) grid by natural-parameter continuation.
 
     Parameters
