@@ -414,7 +414,7 @@ class StrideProblem:
             if res <= ORBIT_TOL:
                 return z
             if inv is None or not res <= 0.3 * last:
-                if fresh >= 3:
+                if fresh >= 6:
                     break
                 _, A = stride_state_jacobian(m, z, p)
                 self.evaluations += 1
@@ -583,10 +583,7 @@ class StrideProblem:
         key = x.tobytes()
         z = self._orbits.get(key)
         if z is None:
-            try:
-                z = self.solve_orbit(x)
-            except InfeasibleStep:
-                z = self.orbit_by_continuation(x, steps=2)
+            z = self.solve_orbit(x)
             self._remember(x, z)
         return z
 
