@@ -64,7 +64,8 @@ def test_dependencies_are_numpy_alone_and_the_extras_are_split():
 
 def test_the_readme_commands_install_every_extra_they_need():
     readme = (ROOT / "README.md").read_text()
-    assert 'python3 -m pip install ".[all]" && flexspine reproduce --out flexspine-out' in readme
+    assert ('python3 -m pip install ".[all]" && flexspine reproduce --equal-limits results/compare-spines-100-robots '
+            '--out flexspine-out') in readme
     assert 'python3 -m pip install ".[all,test,docs,dist]" && cargo test' in readme
 
 

@@ -1031,6 +1031,9 @@ def _summary(table: Any, diffs: Any, note: str = "") -> str:
                   "| problem | speed [m/s] | design | pairs | mean difference | 95 % CI | relative | P(better) |",
                   "|---|---|---|---|---|---|---|---|"]
         for r in diffs.itertuples():
+            if not r.pairs:
+                lines.append(f"| {r.problem} | {r.speed:g} | {r.design} | 0 | - | - | - | - |")
+                continue
             lines.append(f"| {r.problem} | {r.speed:g} | {r.design} | {r.pairs} | {r.mean_difference:.4g} | "
                          f"{r.ci_low:.4g} .. {r.ci_high:.4g} | {100 * r.mean_relative:+.2f} % | {r.p_better:.2f} |")
         lines.append("")
