@@ -9,6 +9,7 @@ of the feasible curve around it.
 from __future__ import annotations
 
 import math
+from typing import Tuple
 
 import numpy as np
 import pytest
@@ -75,6 +76,8 @@ def test_rows_at_the_orbit_are_the_records_quantities(orbit):
     assert g[names.index("average_speed")] == pytest.approx(rec.average_speed - 3.5, abs=1e-12)
     assert abs(g[names.index("average_speed")]) < 1e-8          # the warm start is the orbit at 3.5 m/s
     assert g[names.index("mu_back")] == pytest.approx(rec.stances[0].friction.mu)
+    assert g[names.index("mu_touchdown_front")] == pytest.approx(rec.impacts[0].friction_ratio)
+    assert g[names.index("mu_touchdown_back")] == pytest.approx(rec.impacts[1].friction_ratio)
     # the smoothed objective is the map's cost of transport to its quadrature (cubic against trapezoid)
     assert f == pytest.approx(rec.energy.cost_of_transport, rel=1e-4)
     # each motor's aggregate lies above the largest (|tau| - the envelope's bound) / tau_peak of its
@@ -107,16 +110,18 @@ def test_implicit_gradient_matches_central_differences_through_orbit_solves(orbi
 def test_two_variable_optimum_is_a_local_minimum_of_the_feasible_curve(orbit):
     """IPOPT's optimum over (I_Bx, T_swing,B) at 3.5 m/s against a scan: along the speed row's
     curve (T_swing,B moved, I_Bx re-solved by secant steps for the speed) the cost of transport
-    rises on both sides."""
+    rises on each side that keeps every row, and a side where it falls breaks a row (the optimum
+    then lies on that bound: flight B's toe clearance)."""
     problem = _problem(orbit, TWO)
     problem.orbit_at(problem.x0)
     sol = solve_nlp(problem.nlp(), problem.x0, max_iter=60)
     assert sol.success and sol.kkt_residual <= KKT_TOLERANCE and sol.constraint_violation <= VIOLATION_TOLERANCE
-    hi = problem.bounds_of_g()[1]
-    assert np.all(sol.g[1:] < hi[1:] - 1e-4)                   # an interior optimum on the speed row
+    lo, hi = problem.bounds_of_g()
+    active = [n for n, g, u in zip(problem.row_names[1:], sol.g[1:], hi[1:]) if g > u - 1e-4]
+    assert set(active) <= {"toes_flight_b"}                      # only the clearance may bind
     assert sol.f < problem.evaluate(problem.x0)[0]
 
-    def on_curve(swing: float) -> float:
+    def on_curve(swing: float) -> Tuple[float, bool]:
         x = sol.x.copy()
         x[1] = swing
         for _ in range(10):
@@ -128,10 +133,13 @@ def test_two_variable_optimum_is_a_local_minimum_of_the_feasible_curve(orbit):
             x[0] -= g0[0] * h / (g1[0] - g0[0])
         f, g = problem.evaluate(x)
         assert abs(g[0]) < 1e-10
-        return f
+        return f, bool(np.all(g[1:] <= hi[1:] + 1e-9) and np.all(g[1:] >= lo[1:] - 1e-9))
 
-    for d in (1e-3, -1e-3):
-        assert on_curve(sol.x[1] + d) > sol.f
+    sides = [on_curve(sol.x[1] + d) for d in (1e-3, -1e-3)]
+    assert any(ok for _, ok in sides)
+    for f, ok in sides:
+        assert f > sol.f or not ok
+    assert all(ok for _, ok in sides) == (not active)
 
 
 # ----------------------------------------------------------------------------- bad input

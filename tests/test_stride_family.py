@@ -154,7 +154,8 @@ def test_section_with_a_given_guess_finds_the_passive_bound():
     assert "beyond the robot's limits" in passive["reason"] and "a_hB" in passive["flags"]
     assert 10.0 < passive["phi_s0_deg"] < 20.0
     assert passive["spring_energy"] > 0.0
-    assert "outside the paper's range" in lines[1] and "actuated spine: periodic" in lines[1]
+    assert "outside the paper's range" in lines[1] and "actuated spine: no stride the robot can run" in lines[1]
+    assert "touch-down impulse needs mu" in lines[1]
 
 
 def test_warm_steps_from_the_previous_jacobian_give_the_same_rows(rigid_rows, monkeypatch):

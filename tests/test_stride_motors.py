@@ -170,7 +170,8 @@ def test_passive_orbit_inside_the_motors_at_2_5_m_s(robot):
     assert orbit.spring_restored == pytest.approx(orbit.spring_energy, abs=1e-6)
     # inside every limit of the robot file: no flag, and every leg motor inside its envelope over the
     # whole stride (computed here from the record), every joint inside its range
-    assert orbit.flags == ()
+    # inside every motor and range; its pinned touch-downs' impulses leave BQR3's friction cone (mu 0.8)
+    assert orbit.flags and all("touch-down impulse needs mu" in f for f in orbit.flags)
     for ph in rec.phases:
         for k, name in enumerate(ACTUATORS[:8]):
             assert np.all(robot.limits[name].motor.usage(ph.torques[:, k], ph.qd[:, 4 + k]) <= 1.0), name
@@ -184,7 +185,8 @@ def test_passive_orbit_inside_the_motors_at_2_5_m_s(robot):
 
 
 def test_rigid_orbit_inside_the_motors_at_5_2_m_s(robot):
-    """The 5.2 m/s rigid bound inside every motor (Table 5 case 3): the motor-aware swing with eight
+    """The 5.2 m/s rigid bound inside every motor and range (Table 5 case 3), flagged only for its
+    touch-down impulses, which ask more friction than BQR3's ground has: the motor-aware swing with eight
     parameters set by a Nelder-Mead search on the largest motor usage (docs/stride.md); the solve starts
     from it rounded to six decimals (the front toe clears the ground by only ~13 um in flight B, so
     coarser rounding puts it back on the ground)."""
@@ -197,7 +199,8 @@ def test_rigid_orbit_inside_the_motors_at_5_2_m_s(robot):
     z1, rec = stride_map(robot, orbit.state, orbit.params, **orbit.map_options)
     assert rec.average_speed == pytest.approx(5.2, abs=1e-9)
     assert abs(rec.energy.residual) <= 1e-6 * rec.energy.scale
-    assert orbit.flags == ()
+    # inside every motor and range; its pinned touch-downs' impulses leave BQR3's friction cone (mu 0.8)
+    assert orbit.flags and all("touch-down impulse needs mu" in f for f in orbit.flags)
     for ph in rec.phases:
         for k, name in enumerate(ACTUATORS[:8]):
             assert np.all(robot.limits[name].motor.usage(ph.torques[:, k], ph.qd[:, 4 + k]) <= 1.0), name

@@ -15,7 +15,8 @@ where ``c`` is the objective or a constraint row; the directional derivative alo
 tangent ``(dz*/dp_j, e_j)`` is a central difference of the stride map (no orbit solve inside).
 
 Rows (all smooth, docs/optimize.md): the average speed ``L / T = speed`` (not with
-``objective="speed"``); each stance's exact friction demand ``<= mu``; per motor one
+``objective="speed"``); each stance's exact friction demand ``<= mu`` and each touch-down
+impulse's ratio ``|P_x| / P_y <= mu`` (a pinned impact outside the cone slides); per motor one
 Kreisselmeier-Steinhauser aggregate, over the stride's samples with trapezoid weights, of its
 four envelope lines (``|tau| <= tau_p``, the two voltage lines); per joint one aggregate of its
 range's two sides. The aggregate lies within ``log(n_eff) / rho`` above the sampled maximum; the
@@ -517,6 +518,7 @@ class StrideProblem:
             if lifted:
                 need = TOE_CLEARANCE * (1.0 - 1.5 * np.exp(-(ph.t - ph.t[0]) / TOE_RISE))
             out.append(ks_aggregate((need[:, None] - h) / TOE_CLEARANCE, _trapezoid_weights(ph.t), self.rho, dt0))
+        out += [float(im.friction_ratio) for im in rec.impacts]     # the pinned touch-downs' |P_x| / P_y
         if self.objective == "cot":
             work = float(np.sum(w[:, None] * positive_ramp(tau * rates)))
             length = float(rec.stride_length)
@@ -545,8 +547,8 @@ class StrideProblem:
         """
         ns = 1 if self.objective == "cot" else 0
         nrest = len(self.motors) + len(self.joints) + 4
-        lo = np.concatenate([np.zeros(ns), np.full(2, -np.inf), np.full(nrest, -np.inf)])
-        hi = np.concatenate([np.zeros(ns), np.full(2, self.mu), np.zeros(nrest)])
+        lo = np.concatenate([np.zeros(ns), np.full(2, -np.inf), np.full(nrest, -np.inf), np.full(2, -np.inf)])
+        hi = np.concatenate([np.zeros(ns), np.full(2, self.mu), np.zeros(nrest), np.full(2, self.mu)])
         return lo, hi
 
     @property
@@ -555,7 +557,8 @@ class StrideProblem:
         out = ["average_speed"] if self.objective == "cot" else []
         out += ["mu_back", "mu_front"] + [f"motor_{ACTUATORS[k]}" for k in self.motors]
         out += [f"range_{j.joint}" for j in self.joints]
-        return tuple(out + ["toes_back_stance", "toes_flight_a", "toes_front_stance", "toes_flight_b"])
+        return tuple(out + ["toes_back_stance", "toes_flight_a", "toes_front_stance", "toes_flight_b",
+                            "mu_touchdown_front", "mu_touchdown_back"])
 
     # ------------------------------------------------------------------ the NLP's functions
     def orbit_at(self, x: ArrayLike) -> np.ndarray:

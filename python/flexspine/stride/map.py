@@ -1250,6 +1250,10 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
         for st in (st_b, st_f):
             if st.friction.mu > mu:
                 flags.append(f"{st.pair} stance needs mu = {st.friction.mu:.3g} > the toes' mu = {mu:.3g}")
+        for im in (imp_f, imp_b):        # a pinned touch-down's impulse outside the cone: the toes would slide
+            if contact == "bilateral" and im.friction_ratio > mu:
+                flags.append(f"{im.pair} touch-down impulse needs mu = {im.friction_ratio:.3g} > the toes' "
+                             f"mu = {mu:.3g}")
     if length <= 0.0:
         flags.append(f"the stride does not advance (length {length:.4g} m)")
     usage = np.full(9, math.nan)
