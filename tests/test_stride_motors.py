@@ -168,10 +168,11 @@ def test_passive_orbit_inside_the_motors_at_2_5_m_s(robot):
     assert rec.average_speed == pytest.approx(2.5, abs=1e-9)
     assert abs(rec.energy.residual) <= 1e-6 * rec.energy.scale
     assert orbit.spring_restored == pytest.approx(orbit.spring_energy, abs=1e-6)
-    # inside every limit of the robot file: no flag, and every leg motor inside its envelope over the
-    # whole stride (computed here from the record), every joint inside its range
-    # inside every motor and range; its pinned touch-downs' impulses leave BQR3's friction cone (mu 0.8)
-    assert orbit.flags and all("touch-down impulse needs mu" in f for f in orbit.flags)
+    # inside every limit of the robot file: no flag (the touch-down impulses inside the friction cone
+    # too), and every leg motor inside its envelope over the whole stride (computed here from the
+    # record), every joint inside its range
+    assert orbit.flags == ()
+    assert all(im.friction_ratio < robot.limits.mu for im in rec.impacts)
     for ph in rec.phases:
         for k, name in enumerate(ACTUATORS[:8]):
             assert np.all(robot.limits[name].motor.usage(ph.torques[:, k], ph.qd[:, 4 + k]) <= 1.0), name
