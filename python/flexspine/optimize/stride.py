@@ -1116,7 +1116,7 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     good = [s for s in sols if s is not None and s.success and s.kkt_residual <= KKT_TOLERANCE
             and s.constraint_violation <= VIOLATION_TOLERANCE]
     sign = -1.0 if objective == "speed" else 1.0
-    values = tuple(sign * s.f if s in good else math.nan for s in sols if s is not None)
+    values = tuple(sign * s.f if any(s is g for g in good) else math.nan for s in sols if s is not None)
     seconds = time.perf_counter() - t0
     if not good:
         tried = [s for s in sols if s is not None]

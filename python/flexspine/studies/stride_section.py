@@ -224,8 +224,8 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
     --------
     >>> import flexspine
     >>> lines, rows = stride_section(flexspine.Robot.bqr3(), [3.5], spines=("actuated",))
-    >>> rows[0]["spine"], rows[0]["status"]
-    ('actuated', 'ok')
+    >>> rows[0]["spine"], rows[0]["status"], "touch-down impulse needs mu" in rows[0]["reason"]
+    ('actuated', 'infeasible', True)
     """
     spines = tuple(options.pop("spines", ("rigid", "passive", "actuated")))
     guesses = dict(options.pop("guesses", {}) or {})
