@@ -174,3 +174,12 @@ def test_stride_problem_refuses_bad_options():
     assert "average_speed" not in speed.row_names
     passive = StrideProblem(ROBOT, 3.5, guess, design="passive")
     assert len(passive.z_names) == 12 and passive.names[-1] == "log10_k_s"
+
+
+def test_several_starts_are_solved_and_compared(orbit):
+    """Two starts of the two-variable problem: both converge to the same optimum, whose value they report."""
+    fixed = tuple(n for n in StrideParams.FIELDS if n not in TWO)
+    res = flexspine.optimize_stride(ROBOT, 3.5, orbit=orbit, fixed=fixed, starts=2, max_iter=60)
+    assert res.converged and len(res.start_values) == 2
+    assert all(math.isfinite(v) for v in res.start_values)
+    assert res.starts_agree and res.start_spread <= 0.01
