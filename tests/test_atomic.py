@@ -127,9 +127,10 @@ def test_library_installs_no_signal_handler(tmp_path):
     import subprocess
     import sys
 
-    code = ("import signal, flexspine, flexspine._atomic, flexspine.export, flexspine.cli; "
-            "print(signal.getsignal(signal.SIGTERM) is signal.SIG_DFL and signal.getsignal(signal.SIGHUP) "
-            "is signal.SIG_DFL)")
+    # the handlers as inherited (SIG_IGN for SIGHUP under nohup), then after the imports: unchanged
+    code = ("import signal; before = (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGHUP)); "
+            "import flexspine, flexspine._atomic, flexspine.export, flexspine.cli; "
+            "print((signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGHUP)) == before)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.stdout.strip() == "True", res.stderr                   # nothing installed on import
 
