@@ -280,7 +280,12 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
         lines.append("No periodic stride with a passive spine was found at these speeds from the designed starts, so "
                      "the paper's phi_s0 has no periodic counterpart here (an actuated spine's phi_s0 is its law's).")
     else:
-        vals = [r["phi_s0_deg"] for r in found]
-        lines.append(f"The passive spine arrives at phi_s0 from {min(vals):+.3g} to {max(vals):+.3g} deg (an actuated "
-                     "spine's phi_s0 is its law's).")
+        valid = [r["phi_s0_deg"] for r in found if r["status"] == "ok"]
+        limited = [r["phi_s0_deg"] for r in found if r["status"] != "ok"]
+        text = (f"Inside every limit the passive spine arrives at phi_s0 from {min(valid):+.3g} to {max(valid):+.3g} deg"
+                if valid else "No periodic passive stride here is inside every limit")
+        if limited:
+            text += (f"; the periodic strides beyond the robot's limits (not strides it can run) arrive at "
+                     f"{min(limited):+.3g} to {max(limited):+.3g} deg")
+        lines.append(text + " (an actuated spine's phi_s0 is its law's).")
     return lines, records
