@@ -1054,7 +1054,8 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     -------
     OptimizationResult
         ``detail``: ``{"record", "resimulated_record", "solutions", "problem", "orbit",
-        "smoothed", "active_bounds", "sampled_usage"}``.
+        "smoothed", "active_bounds", "sampled_usage", "section_state", "k_s", "start_errors"}``
+        (a start that did not converge: ``{"solutions", "problem", "orbit", "start_errors"}``).
 
     Raises
     ------
@@ -1066,8 +1067,9 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     Examples
     --------
     >>> import flexspine
-    >>> best = flexspine.optimize_stride(flexspine.Robot.bqr3(), 3.5, design="rigid")   # doctest: +SKIP
-    >>> best.ok, round(best.value, 3)                                                     # doctest: +SKIP
+    >>> best = flexspine.optimize_stride(flexspine.Robot.bqr3(), 2.5, starts=1)   # doctest: +SKIP
+    >>> best.ok, round(best.value, 3)                                            # doctest: +SKIP
+    (True, 0.142)
     """
     v = _speed(speed)
     if objective not in STRIDE_OBJECTIVES:

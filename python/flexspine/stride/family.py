@@ -239,7 +239,8 @@ def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: 
           options: Dict[str, Any], seed: Any = None, guess: Any = None) -> Tuple[List[Dict[str, Any]], Any]:
     """One line of the grid: the speeds in order at one stiffness (or one factor of eq. 21).
 
-    Returns the rows and the orbit of the line's first speed (the next line's seed), or None."""
+    ``robot_dict`` is ``{"params": Robot.to_dict(), "limits": Limits or None}`` (picklable for the
+    workers; the limits make the rows' flags). Returns the rows and the orbit of the line's first speed (the next line's seed), or None."""
     from ..robot import Robot
 
     base = Robot.from_dict(robot_dict["params"]).replace(limits=robot_dict["limits"])

@@ -53,8 +53,9 @@ MAX_SPEED_STEP = 0.9
 
 #: Stored starts of the motor-aware rigid bound (speed -> section state and parameters as vectors): the
 #: 5.2 m/s orbit inside every motor that a Nelder-Mead search over eight held parameters found
-#: (docs/stride.md, "The motor-aware swing"), rounded to six decimals; the section solves from it
-#: (``motor_starts`` replaces them, ``{}`` solves without).
+#: (docs/stride.md, "The motor-aware swing"), rounded to six decimals; the section solves from it and
+#: keeps it only when it is inside every limit (its touch-downs ask mu = 0.895 > BQR3's 0.8, so it is
+#: not kept for BQR3) (``motor_starts`` replaces them, ``{}`` solves without).
 MOTOR_STARTS: Dict[float, Tuple[Tuple[float, ...], Tuple[float, ...]]] = {
     5.2: ((0.181219, 0.0, 4.11799, 2.160347, -0.703338, -1.484037, 3.26832, 0.0, 0.0, 0.0, -4.59058, -11.666849),
           (0.092281, 14.075045, 76.858738, 0.075673, -6.713033, 78.338033, 7.4286, 4.11799, 1.342625, -0.942806,
