@@ -419,3 +419,15 @@ def test_integer_beyond_the_float_range_is_a_value_error():
         Robot.bqr3(m_bB=10**400)
     with pytest.raises(ValueError, match=r"k_s must be finite, got -inf"):
         Robot.bqr3(k_s=-(10**400))
+
+
+def test_a_robot_pickles_whole():
+    """Worker processes and Dask tasks receive the robot itself: parameters, name, description and limits."""
+    import pickle
+
+    robot = flexspine.Robot.bqr3(k_s=120.0)
+    again = pickle.loads(pickle.dumps(robot))
+    assert again == robot and again.limits == robot.limits and again.limits is not None
+    assert (again.name, again.description) == (robot.name, robot.description)
+    q = np.linspace(-0.3, 0.4, 12)
+    assert np.array_equal(again.mass_matrix(q), robot.mass_matrix(q))

@@ -140,6 +140,11 @@ class Robot:
             model = _core.Model(**params)
         object.__setattr__(self, "_model", model)
 
+    def __reduce__(self) -> Tuple[Any, Tuple[Any, ...]]:
+        """Pickled as its parameters, name, description and limits; the core model is built anew
+        (worker processes and Dask tasks receive the whole robot, its limits included)."""
+        return (_rebuild, (self.to_dict(), self.name, self.description, self.limits))
+
     # ----------------------------------------------------------------- construction
     @classmethod
     def bqr3(cls, *, limits: Any = _FILE_LIMITS, **overrides: float) -> "Robot":
@@ -2160,3 +2165,8 @@ def _torque_table(torques):
     if times.ndim != 1 or values.shape != (times.shape[0], 8):
         raise ValueError(f"torques: times must be (K,) and values (K, 8); got {times.shape} and {values.shape}")
     return times, values
+
+
+def _rebuild(params: Dict[str, float], name: str, description: str, limits: Optional[Limits]) -> Robot:
+    """:meth:`Robot.__reduce__`'s inverse."""
+    return Robot(**cast(Dict[str, Any], params), name=name, description=description, limits=limits)

@@ -235,15 +235,12 @@ def _actuated(robot: Any, rigid_robot: Any, speed: float, previous: Any, options
     return actuated_stride(robot, speed, amplitude=amplitude, rigid=rigid, **opts), rigid
 
 
-def _line(robot_dict: Dict[str, Any], spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
+def _line(base: Any, spine: str, speeds: Sequence[float], k_s: float, factors: Sequence[float],
           options: Dict[str, Any], seed: Any = None, guess: Any = None) -> Tuple[List[Dict[str, Any]], Any]:
     """One line of the grid: the speeds in order at one stiffness (or one factor of eq. 21).
 
-    ``robot_dict`` is ``{"params": Robot.to_dict(), "limits": Limits or None}`` (picklable for the
-    workers; the limits make the rows' flags). Returns the rows and the orbit of the line's first speed (the next line's seed), or None."""
-    from ..robot import Robot
-
-    base = Robot.from_dict(robot_dict["params"]).replace(limits=robot_dict["limits"])
+    ``base`` is the robot (pickled whole for the workers, its limits, which make the rows' flags,
+    included). Returns the rows and the orbit of the line's first speed (the next line's seed), or None."""
     options = dict(options)
     reuse = bool(options.pop("reuse_jacobian", True))
     if options.pop("continuation", "natural") == "arclength":
@@ -704,15 +701,14 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
                          "is timed by the rigid orbit at each speed); use continuation='natural'")
     opts = dict(options, n_returns=n_returns, reuse_jacobian=bool(reuse_jacobian), continuation=continuation)
     speeds_list = [float(x) for x in v]
-    data = {"params": robot.to_dict(), "limits": getattr(robot, "limits", None)}   # the limits flag the rows
     dask_given = backend == "dask" and (client is not None or scheduler is not None)
     if backend == "dask" and len(lines) > 1 and (int(workers) > 1 or dask_given):
-        return _dask_lines(data, spine, speeds_list, lines, opts, int(workers), client, scheduler)
+        return _dask_lines(robot, spine, speeds_list, lines, opts, int(workers), client, scheduler)
     if int(workers) == 1 or len(lines) == 1:
         out: List[Dict[str, Any]] = []
         seed = None
         for ks_value, factors in lines:
-            rows, first = _line(data, spine, speeds_list, ks_value, factors, opts, seed, guess if seed is None
+            rows, first = _line(robot, spine, speeds_list, ks_value, factors, opts, seed, guess if seed is None
                                 else None)
             out += rows
             seed = first if first is not None else seed
@@ -722,7 +718,7 @@ def stride_family(robot: Any, speeds: Sequence[float], *, k_s: Optional[Sequence
     with _worker_environ():
         with ProcessPoolExecutor(max_workers=min(int(workers), len(lines)),
                                  mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = [pool.submit(_line_rows, data, spine, speeds_list, ks_value, factors, opts)
+            futures = [pool.submit(_line_rows, robot, spine, speeds_list, ks_value, factors, opts)
                        for ks_value, factors in lines]
             out = []
             for fut in futures:
@@ -746,7 +742,7 @@ def _worker_environ() -> Iterator[None]:
                 os.environ[key] = old
 
 
-def _dask_lines(data: Dict[str, Any], spine: str, speeds: List[float], lines: List[tuple], opts: Dict[str, Any],
+def _dask_lines(robot: Any, spine: str, speeds: List[float], lines: List[tuple], opts: Dict[str, Any],
                 workers: int, client: Any, scheduler: Optional[str]) -> List[Dict[str, Any]]:
     """The lines as Dask tasks (one per line): on ``client``, a scheduler at ``scheduler``, or a
     LocalCluster of ``workers`` single-threaded processes started (and closed) here."""
@@ -769,7 +765,7 @@ def _dask_lines(data: Dict[str, Any], spine: str, speeds: List[float], lines: Li
                 client = Client(cluster)
         own.insert(0, client)
     try:
-        futures = [client.submit(_line_rows, data, spine, speeds, ks_value, factors, opts, pure=False)
+        futures = [client.submit(_line_rows, robot, spine, speeds, ks_value, factors, opts, pure=False)
                    for ks_value, factors in lines]
         out: List[Dict[str, Any]] = []
         for fut in futures:
