@@ -377,8 +377,7 @@ BACKENDS = ("processes", "dask")
 
 def _task(args: Tuple[Any, ...]) -> Tuple[int, float, List[Dict[str, Any]]]:
     """One (robot, speed) case in a worker: ``(robot_id, speed, rows)``."""
-    robot_id, params, limits, speed, designs, options = args
-    robot = Robot.from_dict(params).replace(limits=limits)
+    robot_id, robot, speed, designs, options = args
     try:
         rows = solve_case(robot_id, robot, speed, designs, **options)
     except Exception as exc:  # noqa: BLE001 - a case that breaks is a row with its reason, the study goes on
@@ -601,7 +600,7 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
                     fh.write("\n")             # a line torn by a killed run stays apart from the next
             if not found:
                 fh.write(json.dumps({"settings": settings}) + "\n")
-    tasks = [(i, r.to_dict(), r.limits, s, designs, options) for i, r in enumerate(bots) for s in speeds
+    tasks = [(i, r, s, designs, options) for i, r in enumerate(bots) for s in speeds
              if _journal_key(i, s) not in done]
     results: Dict[str, List[Dict[str, Any]]] = dict(done)
     report = _Log(len(bots) * len(speeds), len(done), log)
@@ -680,8 +679,8 @@ def _run_pool(tasks: List[Tuple[Any, ...]], finish: Any, workers: int) -> None:
         pool.shutdown(wait=True)
         for t in list(pending):
             if attempts[id(t)] >= 2:
-                finish(t[0], t[3], [_failed(t[0], t[3], d, f"worker process died {attempts[id(t)]} times on this case")
-                                    for d in t[4]])
+                finish(t[0], t[2], [_failed(t[0], t[2], d, f"worker process died {attempts[id(t)]} times on this case")
+                                    for d in t[3]])
                 pending.remove(t)
 
 
@@ -713,7 +712,7 @@ def _run_dask(tasks: List[Tuple[Any, ...]], finish: Any, workers: int, scheduler
         keys: Dict[Any, Tuple[Any, ...]] = {}
 
         def submit(t: Tuple[Any, ...]) -> None:
-            fut = client.submit(_task, t, pure=False, key=f"flexspine-case-{t[0]}-{t[3]}-{os.getpid()}-{time.monotonic_ns()}")
+            fut = client.submit(_task, t, pure=False, key=f"flexspine-case-{t[0]}-{t[2]}-{os.getpid()}-{time.monotonic_ns()}")
             keys[fut.key] = t
             futures.add(fut)
 
@@ -724,7 +723,7 @@ def _run_dask(tasks: List[Tuple[Any, ...]], finish: Any, workers: int, scheduler
             try:
                 out = fut.result()
             except KilledWorker as err:
-                out = (t[0], t[3], [_failed(t[0], t[3], d, f"the Dask worker died on this case: {err}") for d in t[4]])
+                out = (t[0], t[2], [_failed(t[0], t[2], d, f"the Dask worker died on this case: {err}") for d in t[3]])
             finish(*out)
             fut.release()
             if queue:
