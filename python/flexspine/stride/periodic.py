@@ -32,13 +32,15 @@ from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from .._validate import as_count, as_finite
-from ..numerics.periodic import PeriodicOrbit, PeriodicOrbitError, ReturnSimulation, find_periodic_orbit
+from ..numerics.periodic import (InfeasibleStep, PeriodicOrbit, PeriodicOrbitError, ReturnSimulation,
+                                 find_periodic_orbit)
 from .map import StrideMap, stride_map
 from .record import StrideRecord
 from .state import SectionState, StrideParams
 
-__all__ = ["PeriodicStride", "find_periodic_stride", "design_guess", "DEFAULT_FREE", "DEFAULT_EQUATIONS",
-           "EQUATIONS", "PERIODIC_SPINES", "SPEED_RANGE", "DEFAULT_SEARCH_FREE", "METHODS", "TIMINGS"]
+__all__ = ["PeriodicStride", "InfeasibleStride", "find_periodic_stride", "design_guess", "DEFAULT_FREE", "DEFAULT_EQUATIONS",
+           "EQUATIONS", "PERIODIC_SPINES", "SPEED_RANGE", "DEFAULT_SEARCH_FREE", "METHODS", "TIMINGS",
+           "CONE_EQUATIONS", "CONE_FREE", "CONE_MARGIN"]
 
 #: The default free parameters of :func:`find_periodic_stride` (one per extra equation).
 DEFAULT_FREE = ("back_impulse_x", "front_impulse_y")
@@ -61,8 +63,27 @@ METHODS = ("minimum_norm", "homotopy")
 
 #: The extra equations :func:`find_periodic_stride` knows: ``"average_speed"`` (stride
 #: length / stride time = ``speed`` [m/s]), ``"section_pitch"`` (phi_B at the section = its
-#: target [rad]), ``"stride_time"`` (= its target [s]).
-EQUATIONS = ("average_speed", "section_pitch", "stride_time")
+#: target [rad]), ``"stride_time"`` (= its target [s]), ``"front_touchdown_ratio"`` and
+#: ``"back_touchdown_ratio"`` (the pinned touch-down impulse's ``|P_x| / P_y`` at that pair's
+#: touch-down = its target [-]; docs/stride.md, "Strides inside the touch-down cone").
+EQUATIONS = ("average_speed", "section_pitch", "stride_time", "front_touchdown_ratio", "back_touchdown_ratio")
+
+#: The touch-down cone's extra equation per arriving pair (``within_limits=True``).
+CONE_EQUATIONS = {"front": "front_touchdown_ratio", "back": "back_touchdown_ratio"}
+
+#: The parameter freed with a pair's cone equation: the arriving pair's hip angle at its
+#: touch-down, which sets the leg's direction when it lands and with it the direction of the
+#: plastic impact's impulse (docs/stride.md, "Strides inside the touch-down cone").
+CONE_FREE = {"front": "a_hF_td", "back": "a_hB_td"}
+
+#: The default share of mu kept free by an active cone equation: ``|P_x| / P_y = mu (1 - margin)``.
+CONE_MARGIN = 0.01
+
+#: Largest number of halvings of the cone continuation's step in its target ratio.
+CONE_HALVINGS = 4
+
+#: The index in ``StrideRecord.impacts`` of each cone equation's touch-down.
+_CONE_IMPACT = {"front_touchdown_ratio": 0, "back_touchdown_ratio": 1}
 
 #: The spine modes of a periodic stride.
 PERIODIC_SPINES = ("rigid", "passive")
@@ -153,6 +174,12 @@ class PeriodicStride:
         The motor-aware swing's share of the motors (``stride_map``'s ``motor_margin``), or None.
     contact : str
         The ground of the stances and touch-downs (``stride_map``'s ``contact``).
+    within_limits : bool
+        Solved with ``within_limits=True``: the stride is inside every limit of the robot
+        (no flag), the touch-down cones held by the active cone equations in ``equations``.
+    plain_flags : tuple of str
+        With ``within_limits=True``: the flags of the plain orbit (the default square problem)
+        the active-set rule answered; ``()`` when that orbit was inside every limit already.
     """
 
     state: SectionState
@@ -191,11 +218,18 @@ class PeriodicStride:
     clearance: Optional[float] = None
     motor_margin: Optional[float] = None
     contact: str = "bilateral"
+    within_limits: bool = False
+    plain_flags: Tuple[str, ...] = ()
 
     @property
     def phi_s0(self) -> float:
         """The spine angle at the touch-down (the section) [rad]: the paper's phi_s0, a result."""
         return float(self.state.phi_S)
+
+    @property
+    def touchdown_ratios(self) -> Tuple[float, float]:
+        """The pinned touch-down impulses' ``|P_x| / P_y`` (front, back) [-], against the toes' mu."""
+        return (float(self.record.impacts[0].friction_ratio), float(self.record.impacts[1].friction_ratio))
 
     @property
     def map_options(self) -> Dict[str, Any]:
@@ -219,6 +253,30 @@ class PeriodicStride:
                 f"observed growth {growth:.4g} over {self.returns.returns} strides, "
                 f"CoT={self.cost_of_transport:.4g}, spring {self.spring_energy:.4g} J -> {self.spring_restored:.4g} J, "
                 f"{len(self.flags)} limit flag(s))")
+
+
+class InfeasibleStride(PeriodicOrbitError):
+    """No periodic stride inside every limit of the robot was found (``within_limits=True``).
+
+    Attributes
+    ----------
+    limit : str
+        The binding limit in words: the touch-down cone whose equation the solve could not
+        meet, or the first limit the stride found exceeds (a motor's envelope in
+        :func:`flexspine.stride.motors.binding_limit`'s words, a joint range, a stance's mu).
+    stride : PeriodicStride or None
+        The periodic stride computed beyond that limit (the plain orbit, or the orbit with the
+        cone equations held), with its numbers and flags; None when none was found.
+    reason, z, p, residual_norm, iterations
+        As :class:`~flexspine.numerics.periodic.PeriodicOrbitError` (the last iterate).
+    """
+
+    def __init__(self, reason: str, *, limit: str, stride: Optional["PeriodicStride"] = None,
+                 z: Optional[np.ndarray] = None, p: Optional[np.ndarray] = None, residual_norm: float = math.nan,
+                 iterations: int = 0):
+        super().__init__(reason, z=z, p=p, residual_norm=residual_norm, iterations=iterations)
+        self.limit = str(limit)
+        self.stride = stride
 
 
 # --------------------------------------------------------------------------- the guess
@@ -488,6 +546,8 @@ def _equations(equations: Any, speed: float, z: SectionState, n_free: int) -> Di
         if isinstance(target, bool) or not isinstance(target, (int, float, np.integer, np.floating)) \
                 or not math.isfinite(float(target)):
             raise ValueError(f"equations[{name!r}] must be a finite number, got {target!r}")
+        if name in _CONE_IMPACT and not float(target) > 0.0:
+            raise ValueError(f"equations[{name!r}]: a touch-down's |P_x| / P_y target must be > 0, got {target!r}")
         out[name] = float(target)
     if "average_speed" in out and out["average_speed"] != speed:
         raise ValueError(f"equations: the average_speed target {out['average_speed']} differs from speed = {speed}")
@@ -561,10 +621,42 @@ class _ExactMap(_RecordingMap):
                 e = np.zeros(len(gT))
                 e[i_pitch] = 1.0
                 rows.append(e)
-            else:
+            elif name == "stride_time":
                 rows.append(gT.copy())
+            else:
+                rows.append(self._ratio_row(z, p, _CONE_IMPACT[name], len(gT)))
         g = np.array(rows).reshape(len(rows), len(gT))
+        self.record(z, p)           # the differences below leave another record behind
         return g[:, :n], g[:, n:]
+
+    def _ratio_row(self, z: np.ndarray, p: np.ndarray, impact: int, width: int) -> np.ndarray:
+        """``d(|P_x| / P_y)`` of touch-down ``impact`` by central differences of step
+        ``fd_step * max(1, |x_j|)`` over the section fields and the free columns (the other
+        parameter columns zero, as in :meth:`jacobian`)."""
+        z = np.asarray(z, dtype=float)
+        p = np.asarray(p, dtype=float)
+        n = len(self.fields)
+        row = np.zeros(width)
+
+        def ratio(zz: np.ndarray, pp: np.ndarray) -> float:
+            self(zz, pp)
+            assert self._rec is not None
+            return float(self._rec.impacts[impact].friction_ratio)
+
+        for j in range(n):
+            h = self.fd_step * max(1.0, abs(float(z[j])))
+            zp, zm = z.copy(), z.copy()
+            zp[j] += h
+            zm[j] -= h
+            row[j] = (ratio(zp, p) - ratio(zm, p)) / (2.0 * h)
+        for name in self.columns:
+            c = self.parameters.index(name)
+            h = self.fd_step * max(1.0, abs(float(p[c])))
+            pp, pm = p.copy(), p.copy()
+            pp[c] += h
+            pm[c] -= h
+            row[n + c] = (ratio(z, pp) - ratio(z, pm)) / (2.0 * h)
+        return row
 
 
 class _Homotopy:
@@ -659,7 +751,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                          search_free: Optional[Sequence[str]] = None, update: str = "broyden",
                          lift: float = 1.0, clearance: Optional[float] = None,
                          initial_jacobian: Any = None, motor_margin: Optional[float] = None,
-                         contact: str = "bilateral") -> PeriodicStride:
+                         contact: str = "bilateral", within_limits: bool = False,
+                         cone_margin: float = CONE_MARGIN) -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -790,6 +883,16 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     started = time.perf_counter()
     if not isinstance(robot, Robot):
         raise TypeError(f"robot must be a flexspine.Robot, got {type(robot).__name__}")
+    if not isinstance(within_limits, (bool, np.bool_)):
+        raise ValueError(f"within_limits must be True or False, got {within_limits!r}")
+    if within_limits:
+        options = dict(spine=spine, fixed=fixed, guess=guess, jacobian=jacobian, free=free, equations=equations,
+                       tol=tol, max_iter=max_iter, fd_step=fd_step, dt=dt, n_returns=n_returns,
+                       perturbation=perturbation, homotopy_steps=homotopy_steps, method=method, swing=swing,
+                       retraction=retraction, half_wave=half_wave, search_free=search_free, update=update, lift=lift,
+                       clearance=clearance, initial_jacobian=initial_jacobian, motor_margin=motor_margin,
+                       contact=contact)
+        return _within_limits(robot, speed, options, cone_margin)
     v = _speed(speed)
     mode = _spine(spine)
     law = spine if mode == "actuated" else None
@@ -865,8 +968,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                     out.append(rec.average_speed - target)
                 elif name == "section_pitch":
                     out.append(float(z[i_pitch]) - target)
-                else:
+                elif name == "stride_time":
                     out.append(rec.stride_time - target)
+                else:       # a touch-down's |P_x| / P_y (impacts: front, then back)
+                    out.append(rec.impacts[_CONE_IMPACT[name]].friction_ratio - target)
             return np.array(out)
         if isinstance(rmap, _ExactMap):
             ex = rmap
@@ -946,3 +1051,112 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                           retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method,
                           lift=inner.lift, spine_law=law, clearance=inner.clearance,
                           motor_margin=inner.motor_margin, contact=inner.contact)
+
+
+# --------------------------------------------------------------------------- inside every limit
+def _cone_checks(robot: Any, options: Mapping[str, Any], margin: Any) -> Tuple[float, float]:
+    """``within_limits``' input checked: the toes' mu and the margin."""
+    lim = getattr(robot, "limits", None)
+    if lim is None:
+        raise ValueError("within_limits=True measures the stride against robot.limits, but the robot has none "
+                         "(give it limits, e.g. flexspine.Limits.uniform(..., mu=0.8))")
+    m = as_finite("cone_margin", margin)
+    if not 0.0 <= m < 1.0:
+        raise ValueError(f"cone_margin must be in [0, 1) (the share of mu kept free), got {margin!r}")
+    names = (options["free"],) if isinstance(options["free"], str) else tuple(options["free"])
+    held = _fixed(options["fixed"])
+    for pair, name in CONE_FREE.items():
+        if name in names or name in held:
+            raise ValueError(f"within_limits=True frees {name!r} when the {pair} touch-down's cone binds: it cannot "
+                             f"be in {'free' if name in names else 'fixed'} too")
+    if isinstance(options["equations"], Mapping):
+        given = set(options["equations"])
+    else:
+        given = {options["equations"]} if isinstance(options["equations"], str) else set(options["equations"])
+    clash = given & set(CONE_EQUATIONS.values())
+    if clash:
+        raise ValueError(f"within_limits=True adds the touch-down cone equations itself; equations names {sorted(clash)}")
+    if options["initial_jacobian"] is not None:
+        raise ValueError("initial_jacobian is not used with within_limits=True (the cone solves change the square "
+                         "problem's shape)")
+    return float(lim.mu), m
+
+
+def _within_limits(robot: Any, speed: Any, options: Dict[str, Any], margin: Any) -> PeriodicStride:
+    """The active-set rule of ``within_limits=True`` (docs/stride.md, "Strides inside the touch-down cone")."""
+    mu, m = _cone_checks(robot, options, margin)
+    target = mu * (1.0 - m)
+    plain = find_periodic_stride(robot, speed, **options)
+    orbit = plain
+    active: Dict[str, float] = {}
+    if options["contact"] == "bilateral":
+        # at most one activation per touch-down: a pair whose pinned impulse leaves the cone gets its equation
+        for _ in range(len(CONE_EQUATIONS)):
+            over = [pair for pair, ratio in zip(("front", "back"), orbit.touchdown_ratios)
+                    if ratio > mu and pair not in active]
+            if not over:
+                break
+            active.update({pair: target for pair in over})
+            orbit = _cone_solve(robot, speed, orbit, plain, active, options, mu)
+    if orbit.flags:
+        from .motors import binding_limit
+
+        limit = binding_limit(robot, orbit.record) or orbit.flags[0]
+        held = f" with the touch-down cone{'s' if len(active) > 1 else ''} held ({', '.join(active)})" if active else ""
+        raise InfeasibleStride(f"no periodic {orbit.spine} stride at {orbit.speed:g} m/s inside every limit: the "
+                               f"periodic stride{held} exceeds {limit}", limit=limit, stride=orbit,
+                               z=orbit.orbit.z, p=orbit.orbit.p, residual_norm=orbit.residual,
+                               iterations=orbit.orbit.iterations)
+    return dataclasses.replace(orbit, within_limits=True, plain_flags=plain.flags)
+
+
+def _cone_solve(robot: Any, speed: Any, orbit: PeriodicStride, plain: PeriodicStride, active: Mapping[str, float],
+                options: Mapping[str, Any], mu: float) -> PeriodicStride:
+    """The orbit with the cone equations of ``active`` (pair -> target ratio) held, from ``orbit``.
+
+    ``method="minimum_norm"`` from ``orbit``: the search (the search's parameters and the cone
+    parameters :data:`CONE_FREE` free; the average speed, ``plain``'s other equations but the
+    section pitch, and the cone equations) goes to the orbit nearest ``orbit`` on which the
+    cones hold; the square problem (``plain``'s free parameters and the cone parameters; its
+    equations, the section pitch at the search's, and the cone equations) by Newton from
+    there. The targets are approached from ``orbit``'s ratios by natural continuation, the
+    step halved on a failure (at most :data:`CONE_HALVINGS` times)."""
+    index = {"front": 0, "back": 1}
+    start = {pair: orbit.touchdown_ratios[index[pair]] for pair in active}
+    cone_free = tuple(CONE_FREE[pair] for pair in ("front", "back") if pair in active)
+    free = tuple(plain.free) + cone_free
+    given = options["equations"]
+    explicit = isinstance(given, Mapping) and given.get("section_pitch") is not None
+    base: Dict[str, Any] = {k: t for k, t in plain.equations.items() if k != "section_pitch" or explicit}
+    if "section_pitch" in plain.equations and not explicit:
+        base["section_pitch"] = None        # the search's pitch
+    kw = dict(options)
+    search_free = options["search_free"]
+    if search_free is not None:
+        search_free = tuple((search_free,) if isinstance(search_free, str) else search_free) + cone_free
+    kw.update(method="minimum_norm", search_free=search_free, initial_jacobian=None, free=free)
+    done, step, halvings, current = 0.0, 1.0, 0, orbit
+    while True:
+        s = min(1.0, done + step)
+        eqs = dict(base)
+        eqs.update({CONE_EQUATIONS[pair]: start[pair] + s * (t - start[pair]) for pair, t in active.items()})
+        kw.update(guess=current, equations=eqs, n_returns=options["n_returns"] if s == 1.0 else 1)
+        try:
+            current = find_periodic_stride(robot, speed, **kw)
+        except (PeriodicOrbitError, InfeasibleStep, ValueError) as exc:
+            halvings += 1
+            if halvings > CONE_HALVINGS:
+                which = " and ".join(f"the {pair} touch-down's |P_x| / P_y <= {t:.4g}" for pair, t in active.items())
+                limit = (f"the touch-down cone (mu = {mu:g}): {which} "
+                         f"(reached {done:.3g} of the way from {', '.join(f'{r:.4g}' for r in start.values())})")
+                reason = getattr(exc, "reason", str(exc))
+                raise InfeasibleStride(f"no periodic {plain.spine} stride at {plain.speed:g} m/s inside every limit: "
+                                       f"{limit}; the last solve: {reason}", limit=limit, stride=orbit,
+                                       z=getattr(exc, "z", None), p=getattr(exc, "p", None),
+                                       residual_norm=getattr(exc, "residual_norm", math.nan),
+                                       iterations=getattr(exc, "iterations", 0)) from exc
+            step *= 0.5
+            continue
+        done = s
+        if done == 1.0:
+            return current
