@@ -198,3 +198,197 @@ def test_give_up_is_a_positive_violation():
     with pytest.raises(ValueError, match="give_up must be > 0"):
         optimize_takeoff(robot, cs.touchdown_state(robot, 2.5), starts=1, give_up=-1.0)
     assert cs.GIVE_UP > 0.0
+
+
+# ----------------------------------------------------------------------------- the stride rows
+def _result(design, value, *, ok=True, objective="cot", k_s=None, reason=""):
+    """An OptimizationResult as optimize_stride returns it (detail: the section state, the orbit)."""
+    from flexspine.optimize.result import OptimizationResult
+    from flexspine.stride.state import SectionState, StrideParams
+
+    params = StrideParams(*([0.05] * 13))
+    detail = {"section_state": SectionState.from_vector(np.full(12, 0.1 if design != "rigid" else 0.0)),
+              "orbit": cs.WarmOrbit(SectionState.from_vector(np.zeros(12)), params, {"dt": 5e-4}),
+              "k_s": float(k_s if k_s is not None else 1e4)}
+    return OptimizationResult(
+        problem="stride", design=design, objective=objective, value=value if ok else math.nan,
+        variables={"back_duration": 0.06}, status="Solve_Succeeded" if ok else "Maximum_Iterations_Exceeded",
+        converged=ok, kkt_residual=1e-9 if ok else 1e-2, constraint_violation=1e-12, iterations=10, evaluations=10,
+        start_values=(value,), start_spread=0.0, starts_agree=True, resimulated=value,
+        resimulation_error=1e-5 if ok else math.inf, feasible=ok, infeasible_reason=reason, energy=300.0,
+        gradient="implicit", seconds=1.0, detail=detail)
+
+
+def _fake_stride(calls, *, free_ok=True, actuated=None, orbitless=False):
+    """optimize_stride's stand-in: records (design, objective, k_s, warm) and answers by design."""
+    from flexspine.numerics.periodic import PeriodicOrbitError
+
+    def optimize_stride(robot, speed, *, design="rigid", objective="cot", orbit=None, k_s=None, **kw):
+        calls.append((design, objective, k_s, orbit is not None))
+        if design == "actuated":
+            if actuated is None:
+                raise ValueError("design 'actuated': the spine law's amplitude and period are not variables")
+            return _result("actuated", actuated)
+        if orbitless and orbit is not None:
+            raise PeriodicOrbitError("Newton did not converge")
+        if objective == "speed":
+            return _result(design, 4.0 if design == "rigid" else 3.8, objective="speed", k_s=k_s)
+        if design == "passive":
+            if k_s is None:
+                return _result("passive", 0.2, ok=free_ok, k_s=450.0,
+                               reason="" if free_ok else "no start converged (Maximum_Iterations_Exceeded)")
+            return _result("passive", {1e3: 0.18, 1e4: 0.21}[k_s], k_s=k_s)
+        return _result("rigid", 0.15)
+    return optimize_stride
+
+
+def test_stride_rows_actuated_not_available_and_the_passive_fallback(monkeypatch):
+    """An actuated stride the optimiser does not pose is a row "not available" with its reason and no
+    value; a passive spine whose free-k_s problem is not ok takes the best ok k_s of the grid."""
+    import flexspine.optimize.stride as st
+
+    calls = []
+    monkeypatch.setattr(st, "optimize_stride", _fake_stride(calls, free_ok=False))
+    rows = cs.stride_rows(0, flexspine.Robot.bqr3(), 2.5, ["rigid", "passive", "actuated"], top_speed=True)
+    by = {(r["problem"], r["design"]): r for r in rows}
+    act = by[("stride", "actuated")]
+    assert not act["ok"] and math.isnan(act["value"]) and act["reason"].startswith(cs.NOT_AVAILABLE + ":")
+    pas = by[("stride", "passive")]
+    assert pas["ok"] and pas["k_s_mode"] == "fixed" and pas["k_s"] == 1e3 and pas["value"] == 0.18
+    assert "free: " in pas["passive_tried"] and "not ok" in pas["passive_tried"] and "k_s=10000: 0.21" in pas["passive_tried"]
+    assert by[("stride", "rigid")]["value"] == 0.15 and by[("stride", "rigid")]["_orbit"] is not None
+    # the passive spine starts from the rigid optimum's orbit; the highest speed from each least-cost stride
+    assert ("passive", "cot", None, True) in calls
+    assert by[("top_speed", "rigid")]["value"] == 4.0 and by[("top_speed", "passive")]["top_speed"] == 3.8
+    assert ("passive", "speed", 1e3, True) in calls                 # at the least-cost k_s of the grid
+    assert ("top_speed", "actuated") not in by                      # no least-cost stride, no highest speed
+
+
+def test_stride_rows_fall_back_to_the_default_start(monkeypatch):
+    """A warm start that has no orbit for this robot is replaced by optimize_stride's default start, and
+    the row says so."""
+    import flexspine.optimize.stride as st
+
+    calls = []
+    monkeypatch.setattr(st, "optimize_stride", _fake_stride(calls, orbitless=True))
+    warm = {"rigid": cs.WarmOrbit.from_json(_result("rigid", 0.1).detail["orbit"].to_json()).to_json()}
+    rows = cs.stride_rows(1, flexspine.Robot.bqr3(), 3.0, ["rigid"], warm=warm)
+    assert calls == [("rigid", "cot", None, True), ("rigid", "cot", None, False)]
+    assert rows[0]["ok"] and rows[0]["start"].startswith("default start (the warm start has no orbit")
+
+
+def test_warm_orbit_round_trip():
+    from flexspine.stride.state import SectionState, StrideParams
+
+    z = SectionState.from_vector(np.linspace(-0.3, 0.4, 12))
+    p = StrideParams(*np.linspace(0.05, 0.5, 13))
+    w = cs.WarmOrbit.from_json(cs.WarmOrbit(z, p, {"dt": 2.5e-4, "swing": "retract", "law": object()}).to_json())
+    assert np.array_equal(w.state.to_vector(), z.to_vector()) and np.array_equal(w.params.to_vector(), p.to_vector())
+    assert w.map_options == {"dt": 2.5e-4, "swing": "retract"}        # only plain options are journalled
+
+
+def test_stride_cases_warm_start_in_order_and_resume(tmp_path, monkeypatch):
+    """BQR3 at each speed from its optimum at the lower speed, every other robot from BQR3's at the
+    same speed; the orbits ride in the journal (a resumed run finds them) and stay out of the table."""
+    calls = []
+
+    def solve_case(robot_id, robot, speed, designs, **options):
+        calls.append((robot_id, speed, dict(options.get("stride_warm") or {}), options.get("top_speed")))
+        return [{"robot_id": robot_id, "speed": speed, "design": "rigid", "problem": "stride", "ok": True,
+                 "value": 0.1 + speed / 100 + robot_id / 1000, "reason": "", "seconds": 0.0,
+                 "_orbit": {"from": [robot_id, speed]}}]
+
+    monkeypatch.setattr(cs, "solve_case", solve_case)
+    journal = str(tmp_path / "s.jsonl")
+    t = cs.compare_spines([3.0, 2.5], ["rigid"], robots=2, stride=True, takeoff=False, journal=journal)
+    assert [c[:2] for c in calls] == [(0, 2.5), (0, 3.0), (1, 2.5), (1, 3.0)]
+    assert calls[0][2] == {} and calls[1][2] == {"rigid": {"from": [0, 2.5]}}
+    assert calls[2][2] == {"rigid": {"from": [0, 2.5]}} and calls[3][2] == {"rigid": {"from": [0, 3.0]}}
+    assert [c[3] for c in calls] == [False, True, False, True]      # the highest speed from the top speed's case
+    assert "_orbit" not in t.columns and len(t) == 4
+    lines = open(journal).read().splitlines()
+    with open(journal, "w") as fh:
+        fh.write("\n".join(lines[:3]) + "\n")                       # BQR3's two cases done
+    calls.clear()
+    cs.compare_spines([2.5, 3.0], ["rigid"], robots=2, stride=True, takeoff=False, journal=journal)
+    assert [c[:2] for c in calls] == [(1, 2.5), (1, 3.0)] and calls[1][2] == {"rigid": {"from": [0, 3.0]}}
+    with pytest.raises(ValueError, match="needs stride=True"):
+        cs.compare_spines([2.5], ["rigid"], takeoff=False)
+    with pytest.raises(ValueError, match="0.5 .. 10"):
+        cs.compare_spines([12.0], ["rigid"], takeoff=False, stride=True)
+    with pytest.raises(ValueError, match="stride_grid"):
+        cs.compare_spines([2.5], ["rigid"], takeoff=False, stride=True, stride_grid=[-1.0])
+
+
+def _stride_table():
+    rows = []
+    for rid in range(4):
+        for speed in (2.5, 3.0):
+            base = 0.14 + 0.02 * (speed - 2.5) + 0.005 * rid
+            rows.append({"robot_id": rid, "speed": speed, "design": "rigid", "problem": "stride", "ok": True,
+                         "value": base, "cot": base, "reason": ""})
+            ok = not (rid == 3 and speed == 3.0)
+            rows.append({"robot_id": rid, "speed": speed, "design": "passive", "problem": "stride", "ok": ok,
+                         # a value that is not ok (here one far below every ok one) must enter nothing
+                         "value": base * 1.1 if ok else 0.01, "cot": base * 1.1, "k_s": 300.0 * (1 + rid) * speed,
+                         "k_s_mode": "free" if rid else "fixed", "reason": "" if ok else "not periodic at half the step"})
+            rows.append({"robot_id": rid, "speed": speed, "design": "actuated", "problem": "stride", "ok": False,
+                         "value": math.nan, "cot": math.nan, "reason": "not available: the spine law is not posed"})
+        for design, v in (("rigid", 4.0), ("passive", 3.7)):
+            rows.append({"robot_id": rid, "speed": 3.0, "design": design, "problem": "top_speed", "ok": True,
+                         "value": v + 0.01 * rid, "top_speed": v + 0.01 * rid, "reason": ""})
+    return pd.DataFrame(rows)
+
+
+def test_a_row_that_is_not_ok_never_enters_a_difference_or_a_band():
+    t = _stride_table()
+    d = cs.paired_differences(t).set_index(["problem", "speed", "design"])
+    assert d.loc[("stride", 3.0, "passive"), "pairs"] == 3 and d.loc[("stride", 3.0, "passive"), "excluded"] == 1
+    assert d.loc[("stride", 3.0, "passive"), "mean_relative"] == pytest.approx(0.1)
+    assert d.loc[("stride", 3.0, "passive"), "p_better"] == 0.0          # costlier: not better
+    assert d.loc[("stride", 2.5, "actuated"), "pairs"] == 0
+    assert d.loc[("top_speed", 3.0, "passive"), "p_better"] == 0.0       # slower: not better
+    from flexspine.studies.compare_plots import design_bands
+
+    b = design_bands(t).set_index(["design", "speed"])
+    assert b.loc[("passive", 3.0), "robots"] == 3 and b.loc[("passive", 3.0), "excluded"] == 1
+    assert b.loc[("passive", 3.0), "low"] > 0.1                          # the 0.01 of the row not ok is out
+    assert b.loc[("actuated", 2.5), "robots"] == 0 and math.isnan(b.loc[("actuated", 2.5), "mean"])
+
+
+def test_the_bootstrap_band_against_a_hand_computed_case():
+    """Four robots with CoT 0, 0, 0, 1: a resample's mean is k/4 with k ~ Binomial(4, 1/4), so
+    P(mean = 0) = 81/256 > 2.5 % and P(mean >= 3/4) = 13/256 = 5.1 % > 2.5 % > P(mean = 1) = 1/256:
+    the 95 % percentile band is [0, 3/4] about the mean 1/4. Two robots (a, b): the band is [a, b]."""
+    from flexspine.studies.compare_plots import design_bands
+
+    t = pd.DataFrame({"problem": "stride", "speed": 2.5, "design": "rigid", "robot_id": range(4), "ok": True,
+                      "value": [0.0, 0.0, 0.0, 1.0]})
+    b = design_bands(t, seed=3).iloc[0]
+    assert (b["robots"], b["mean"], b["low"], b["high"]) == (4, 0.25, 0.0, 0.75)
+    t2 = pd.DataFrame({"problem": "stride", "speed": 2.5, "design": "rigid", "robot_id": [0, 1], "ok": True,
+                       "value": [0.12, 0.2]})
+    b2 = design_bands(t2, seed=5).iloc[0]
+    assert b2["low"] == pytest.approx(0.12) and b2["high"] == pytest.approx(0.2) and b2["mean"] == pytest.approx(0.16)
+
+
+def test_stride_outputs_and_figures(tmp_path):
+    t = _stride_table()
+    out = str(tmp_path / "stride")
+    files = cs.write_outputs(t, out, dpi=30)
+    for name in ("cot_vs_speed.png", "optimal_k_s.png", "top_speed.png", "summary.md", "differences.csv"):
+        assert name in files and os.path.getsize(os.path.join(out, name)) > 0
+    assert "takeoff_flight_distance.png" not in files                    # no take-off row to draw
+    text = open(os.path.join(out, "summary.md")).read()
+    assert "not available: the spine law is not posed" in text and "not periodic at half the step" in text
+    from flexspine.studies import compare_plots as cp
+
+    fig = cp.fig_cot_vs_speed(t)
+    labels = [x.get_text() for x in fig.axes[0].get_legend().get_texts()]
+    assert any(lab.startswith("rigid (robots per speed: 4, 4)") for lab in labels)
+    assert any(lab.startswith("passive (robots per speed: 4, 3)") for lab in labels)
+    assert "actuated: no ok stride" in labels
+    with pytest.raises(ValueError, match="dpi"):
+        cp.save_compare_figures(t, out, dpi=0)
+    with pytest.raises(ValueError, match="out_dir"):
+        cp.save_compare_figures(t, str(tmp_path / "none"))

@@ -51,6 +51,10 @@ PASSIVE_GRID = (1e3, 1e4)
 #: constraint violation above this (rows in rad, m, torque over peak torque): BQR3's 5.2 and 7 m/s rigid
 #: trunks are locally infeasible from each of three starts, the smallest violations 0.67 and 1.12.
 GIVE_UP = 0.1
+#: Fixed stiffnesses [N m/rad] at which the passive stride is solved where the free-k_s problem is not ok.
+STRIDE_GRID = (1e3, 1e4)
+#: A stride row whose optimiser cannot pose the design gives this reason's prefix (and no value).
+NOT_AVAILABLE = "not available"
 #: Bootstrap resamples.
 BOOTSTRAP = 2000
 #: Objectives: name -> (column, +1 if larger is better).
@@ -194,7 +198,10 @@ def _failed(robot_id: int, speed: float, design: str, reason: str, seconds: floa
 def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *, starts: int = 3,
                flex_starts: Optional[int] = None, seed: int = 0, stride: bool = False, max_iter: int = 300,
                passive_free: bool = True, passive_grid: Sequence[float] = PASSIVE_GRID,
-               gradient: str = "central", steps: int = DEFAULT_STEPS) -> List[Dict[str, Any]]:
+               gradient: str = "central", steps: int = DEFAULT_STEPS, takeoff: bool = True,
+               stride_warm: Optional[Dict[str, Any]] = None, stride_max_iter: int = 200, stride_starts: int = 1,
+               stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False,
+               precheck: bool = True) -> List[Dict[str, Any]]:
     """Every design's problem of one robot at one speed, as table rows (failures included, with their reason).
 
     The rigid trunk is solved first; each flexible design starts from its optimum (a stiff
@@ -231,6 +238,13 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
         The take-off's gradient source (:func:`flexspine.optimize.optimize_takeoff`).
     steps : int, optional
         RK4 steps per take-off (:func:`flexspine.optimize.optimize_takeoff`).
+    takeoff : bool, optional
+        Solve the take-off problems (False: the stride rows only).
+    stride_warm, stride_max_iter, stride_starts, stride_grid, top_speed
+        The stride rows' warm starts, IPOPT iterations, starts, passive k_s fallback grid and
+        highest-speed problems (:func:`stride_rows`).
+    precheck : bool, optional
+        Skip a take-off that :func:`takeoff_precheck` proves infeasible (a row with its reason).
 
     Returns
     -------
@@ -243,9 +257,23 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
     >>> rows[0]["design"], rows[0]["ok"]                                # doctest: +SKIP
     ('rigid', True)
     """
+    n_flex = starts if flex_starts is None else flex_starts
+    rows: List[Dict[str, Any]] = []
+    if takeoff:
+        rows += _takeoff_rows(robot_id, robot, speed, designs, starts=starts, n_flex=n_flex, seed=seed,
+                              max_iter=max_iter, passive_free=passive_free, passive_grid=passive_grid,
+                              gradient=gradient, steps=steps, precheck=precheck)
+    if stride:
+        rows += stride_rows(robot_id, robot, speed, designs, warm=stride_warm, max_iter=stride_max_iter,
+                            starts=stride_starts, grid=stride_grid, top_speed=top_speed, seed=seed)
+    return rows
+
+
+def _takeoff_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *, starts: int, n_flex: int,
+                  seed: int, max_iter: int, passive_free: bool, passive_grid: Sequence[float], gradient: str,
+                  steps: int, precheck: bool) -> List[Dict[str, Any]]:
     from ..optimize.takeoff import TakeoffProblem
 
-    n_flex = starts if flex_starts is None else flex_starts
     rows: List[Dict[str, Any]] = []
     try:
         td = touchdown_state(robot, speed)
@@ -294,8 +322,6 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
                 f"{'free' if k is None else f'k_s={k:g}'}: {r.value:.5g}{'' if r.ok else ' (not ok: ' + r.status + ')'}"
                 for r, k in found)
         rows.append(row)
-    if stride:
-        rows += _stride_rows(robot_id, robot, speed, designs, max_iter=max_iter)
     return rows
 
 
@@ -353,21 +379,224 @@ def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Seq
     return rows
 
 
-def _stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *, max_iter: int) -> List[Dict[str, Any]]:
+
+
+class WarmOrbit:
+    """The orbit of a stride optimum as a warm start of another problem: what
+    :func:`flexspine.optimize.optimize_stride` reads of a ``PeriodicStride`` (``state``,
+    ``params``, ``map_options``), kept as plain numbers for the study's journal.
+
+    Parameters
+    ----------
+    state : flexspine.stride.SectionState
+        The section state.
+    params : flexspine.stride.StrideParams
+        The stride's parameters.
+    map_options : dict
+        The stride map's options (``dt``, ``swing``, ...).
+
+    Examples
+    --------
+    >>> from flexspine.stride.state import SectionState, StrideParams
+    >>> w = WarmOrbit(SectionState.from_vector([0.0] * 12), StrideParams(*([1.0] * 13)), {"dt": 5e-4})
+    >>> WarmOrbit.from_json(w.to_json()).map_options
+    {'dt': 0.0005}
+    """
+
+    def __init__(self, state: Any, params: Any, map_options: Dict[str, Any]):
+        self.state, self.params, self.map_options = state, params, dict(map_options)
+
+    def to_json(self) -> Dict[str, Any]:
+        """The orbit as a JSON-able dict (vectors in their classes' FIELDS order; options that are
+        numbers, strings, booleans or None)."""
+        opts = {k: v for k, v in self.map_options.items()
+                if v is None or isinstance(v, (bool, int, float, str, np.floating, np.integer))}
+        return {"state": [float(x) for x in self.state.to_vector()],
+                "params": [float(x) for x in self.params.to_vector()],
+                "map_options": {k: v.item() if isinstance(v, (np.floating, np.integer)) else v for k, v in opts.items()}}
+
+    @classmethod
+    def from_json(cls, data: Dict[str, Any]) -> "WarmOrbit":
+        """The orbit from :meth:`to_json`'s dict."""
+        from ..stride.state import SectionState, StrideParams
+
+        return cls(SectionState.from_vector(data["state"]), StrideParams.from_vector(data["params"]),
+                   dict(data.get("map_options", {})))
+
+
+def _optimum_orbit(res: OptimizationResult) -> Optional[Dict[str, Any]]:
+    """The JSON warm start at a converged stride optimum (None where it cannot be read)."""
+    detail = res.detail if isinstance(res.detail, dict) else {}
+    if not res.converged or "section_state" not in detail:
+        return None
+    problem = detail.get("problem")
+    base = getattr(problem, "p_fixed", None)
+    if base is None:
+        base = getattr(detail.get("orbit"), "params", None)
+    if base is None:
+        return None
+    try:
+        fields = set(type(base).FIELDS)
+        params = base.replace(**{k: float(v) for k, v in res.variables.items() if k in fields})
+        opts = dict(getattr(problem, "options", None) or getattr(detail.get("orbit"), "map_options", {}) or {})
+        return WarmOrbit(detail["section_state"], params, opts).to_json()
+    except (AttributeError, TypeError, ValueError):
+        return None
+
+
+def _stride_row(robot_id: int, speed: float, res: OptimizationResult, robot: Any) -> Dict[str, Any]:
+    row = _row(robot_id, speed, res, robot, (np.zeros(12), np.zeros(12)))
+    detail = res.detail if isinstance(res.detail, dict) else {}
+    state = detail.get("section_state")
+    row["phi_s0_deg"] = math.degrees(float(state.phi_S)) if state is not None and res.design != "rigid" else math.nan
+    if res.design == "passive":
+        row["k_s"] = float(detail.get("k_s", row.get("k_s", math.nan)))
+    if res.objective == "speed":
+        row["problem"] = "top_speed"
+        row["top_speed"] = res.value if res.ok else math.nan
+        row["cot"] = math.nan
+    row["_orbit"] = _optimum_orbit(res)
+    return row
+
+
+def _stride_solve(robot: Any, speed: float, design: str, warm: Optional[Dict[str, Any]], *, objective: str = "cot",
+                  k_s: Optional[float] = None, starts: int = 1, max_iter: int = 200,
+                  seed: int = 0) -> Tuple[OptimizationResult, str]:
+    """One stride optimum from ``warm`` (a :class:`WarmOrbit` dict); where that orbit cannot start the
+    problem (no periodic orbit of this robot at its parameters), from ``optimize_stride``'s default start.
+    Returns the result and where it started."""
+    from ..numerics.periodic import PeriodicOrbitError
     from ..optimize.stride import optimize_stride
 
-    rows = []
-    for design in designs:
+    kw: Dict[str, Any] = dict(design=design, objective=objective, starts=int(starts), max_iter=int(max_iter),
+                              seed=int(seed))
+    if design == "passive" and k_s is not None:
+        kw["k_s"] = float(k_s)
+    if warm is not None:
+        try:
+            return optimize_stride(robot, speed, orbit=WarmOrbit.from_json(warm), **kw), "warm"
+        except PeriodicOrbitError as exc:
+            note = f"default start (the warm start has no orbit: {str(exc)[:120]})"
+            return optimize_stride(robot, speed, **kw), note
+    return optimize_stride(robot, speed, **kw), "default"
+
+
+def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *,
+                warm: Optional[Dict[str, Any]] = None, max_iter: int = 200, starts: int = 1,
+                grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False, seed: int = 0) -> List[Dict[str, Any]]:
+    """The stride rows of one robot at one speed: per design the least cost of transport of a periodic
+    stride under the limits (:func:`flexspine.optimize.optimize_stride`), and with ``top_speed`` the
+    highest average speed the limits allow (``objective="speed"``, from that optimum).
+
+    The rigid trunk starts from ``warm["rigid"]`` (another robot's or speed's optimum) or the default
+    orbit. The passive spine is solved with k_s free from ``warm["passive"]`` (else from this case's
+    rigid optimum: phi_S = 0 at rest); where that is not ``ok``, at each fixed k_s of ``grid`` and the
+    best ``ok`` one is its row (``k_s_mode`` "free" or "fixed", ``passive_tried`` lists them all). A
+    design the optimiser does not pose (its ``ValueError``) gives a row "not available" with the reason,
+    never a value. Each converged row carries ``_orbit`` (:class:`WarmOrbit` JSON) for the next case.
+
+    Parameters
+    ----------
+    robot_id : int
+        The robot's number (0: BQR3).
+    robot : flexspine.Robot
+        The robot, with limits.
+    speed : float
+        Average speed [m/s] (0.5 .. 10).
+    designs : sequence of str
+        Designs; the rigid trunk is always solved.
+    warm : dict, optional
+        Design -> a :class:`WarmOrbit` JSON dict (or None).
+    max_iter : int, optional
+        IPOPT iterations per start.
+    starts : int, optional
+        Starts per problem (the warm orbit first).
+    grid : sequence of float, optional
+        Fixed k_s [N m/rad] of the passive fallback.
+    top_speed : bool, optional
+        Also each design's highest speed.
+    seed : int, optional
+        Seed of the perturbed starts.
+
+    Returns
+    -------
+    list of dict
+        Rows with ``problem`` "stride" (value: the cost of transport) and "top_speed" (value [m/s]).
+
+    Examples
+    --------
+    >>> rows = stride_rows(0, Robot.bqr3(), 2.5, ["rigid", "actuated"])   # doctest: +SKIP
+    >>> [(r["design"], r["ok"]) for r in rows]                             # doctest: +SKIP
+    [('rigid', True), ('actuated', False)]
+    """
+    from ..numerics.periodic import PeriodicOrbitError
+
+    warm = dict(warm or {})
+    rows: List[Dict[str, Any]] = []
+    best: Dict[str, Tuple[OptimizationResult, Optional[float]]] = {}
+    for design in ("rigid",) + tuple(d for d in designs if d != "rigid"):
         t0 = time.perf_counter()
         try:
-            res = optimize_stride(robot, speed, design=design, max_iter=max_iter)
+            if design == "passive":
+                w = warm.get("passive") or (_optimum_orbit(best["rigid"][0]) if "rigid" in best else None) \
+                    or warm.get("rigid")
+                found: List[Tuple[OptimizationResult, Optional[float], str]] = []
+                res, where = _stride_solve(robot, speed, design, w, starts=starts, max_iter=max_iter, seed=seed)
+                found.append((res, None, where))
+                if not res.ok:
+                    for k in grid:
+                        try:
+                            r_k, where_k = _stride_solve(robot, speed, design, w, k_s=float(k), starts=starts,
+                                                         max_iter=max_iter, seed=seed)
+                        except PeriodicOrbitError as exc:
+                            rows_note = f"k_s={float(k):g}: no orbit ({str(exc)[:100]})"
+                            found.append((None, float(k), rows_note))   # type: ignore[arg-type]
+                            continue
+                        found.append((r_k, float(k), where_k))
+                good = [f for f in found if f[0] is not None and f[0].ok]
+                res, k_fixed, where = min(good, key=lambda f: f[0].value) if good else found[0]
+                row = _stride_row(robot_id, speed, res, robot)
+                row["k_s_mode"] = "free" if k_fixed is None else "fixed"
+                row["passive_tried"] = "; ".join(
+                    (f"{'free' if k is None else f'k_s={k:g}'}: " + (n if r is None else f"{r.value:.5g}"
+                     + ("" if r.ok else f" (not ok: {r.infeasible_reason or r.status})")))
+                    for r, k, n in found)
+            else:
+                res, where = _stride_solve(robot, speed, design, warm.get(design), starts=starts,
+                                           max_iter=max_iter, seed=seed)
+                row = _stride_row(robot_id, speed, res, robot)
+                k_fixed = None
         except ValueError as exc:
-            rows.append(_failed(robot_id, speed, design, str(exc), time.perf_counter() - t0, problem="stride"))
+            text = str(exc)
+            reason = f"{NOT_AVAILABLE}: {text}" if design == "actuated" else text
+            rows.append(_failed(robot_id, speed, design, reason, time.perf_counter() - t0, problem="stride"))
             continue
-        row = _row(robot_id, speed, res, robot, (np.zeros(12), np.zeros(12)))
-        row["phi_s0_deg"] = math.degrees(res.variables.get("phi_S", 0.0))
+        except PeriodicOrbitError as exc:
+            rows.append(_failed(robot_id, speed, design, f"no periodic orbit to start from: {exc}",
+                                time.perf_counter() - t0, problem="stride"))
+            continue
+        row["start"] = where
         row["seconds"] = time.perf_counter() - t0
         rows.append(row)
+        best[design] = (res, k_fixed)
+    if top_speed:
+        for design, (res, k_fixed) in best.items():
+            t0 = time.perf_counter()
+            w = _optimum_orbit(res)
+            if w is None:
+                rows.append(_failed(robot_id, speed, design, "no converged least-cost stride to start the highest "
+                                    "speed from", problem="top_speed"))
+                continue
+            try:
+                top, where = _stride_solve(robot, speed, design, w, objective="speed", k_s=k_fixed, starts=starts,
+                                           max_iter=max_iter, seed=seed)
+            except (ValueError, PeriodicOrbitError) as exc:
+                rows.append(_failed(robot_id, speed, design, str(exc), time.perf_counter() - t0, problem="top_speed"))
+                continue
+            row = _stride_row(robot_id, speed, top, robot)
+            row["start"] = f"the least-cost stride at {speed:g} m/s" + ("" if where == "warm" else f" ({where})")
+            row["seconds"] = time.perf_counter() - t0
+            rows.append(row)
     return rows
 
 
@@ -495,7 +724,9 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
                    base: Optional[Any] = None, passive_free: bool = True,
                    passive_grid: Sequence[float] = PASSIVE_GRID, flex_starts: Optional[int] = None,
                    gradient: str = "central", backend: str = "processes", scheduler: Optional[str] = None,
-                   journal: Optional[str] = None, log: Any = None, steps: int = DEFAULT_STEPS) -> Any:
+                   journal: Optional[str] = None, log: Any = None, steps: int = DEFAULT_STEPS,
+                   takeoff: bool = True, stride_max_iter: int = 200, stride_starts: int = 1,
+                   stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = True) -> Any:
     """The study's table: one row per robot, speed, design and problem (module docstring).
 
     Each (robot, speed) is one case (:func:`solve_case`): the cases run in parallel on
@@ -541,6 +772,20 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
         One line per finished case (counts, time, remaining time).
     steps : int
         RK4 steps per take-off (50 .. 20000; default :data:`flexspine.optimize.takeoff.DEFAULT_STEPS`).
+    takeoff : bool
+        Solve the take-off problems (False with ``stride=True``: the stride rows alone; the speeds
+        then need not be Table 5 speeds).
+    stride_max_iter, stride_starts, stride_grid : int, int, sequence of float
+        IPOPT iterations and starts per stride problem; the passive stride's fixed k_s where the
+        free-k_s problem is not ok (:func:`stride_rows`).
+    top_speed : bool
+        With ``stride``: each design's highest speed, from its least-cost stride at the highest
+        of ``speeds``.
+
+    The stride problems warm-start one another: BQR3 (robot 0) at each speed from its optimum at
+    the next lower speed (the lowest from ``optimize_stride``'s default orbit), every other robot
+    from BQR3's optimum at the same speed; BQR3's cases run first, one speed after the other, then
+    the other robots' cases, robot by robot.
 
     Returns
     -------
@@ -560,11 +805,16 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     """
     import json
 
-    import pandas as pd
 
     speeds = [float(v) for v in speeds]
+    if not takeoff and not stride:
+        raise ValueError("takeoff=False needs stride=True: there is no problem to solve")
     for v in speeds:
-        _case(v)
+        if takeoff:
+            _case(v)
+        elif not (math.isfinite(v) and 0.5 <= v <= 10.0):
+            raise ValueError(f"speeds: a stride's speed must lie in 0.5 .. 10 m/s, got {v:g}")
+    speeds = sorted(set(speeds)) if stride else speeds
     designs = list(designs)
     for d in designs:
         if d not in DESIGNS:
@@ -572,7 +822,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     if not designs or not speeds:
         raise ValueError("speeds and designs must not be empty")
     for name, value, low in (("workers", workers, 1), ("starts", starts, 1), ("max_iter", max_iter, 1), ("steps", steps, 50),
-                             ("flex_starts", 1 if flex_starts is None else flex_starts, 1)):
+                             ("flex_starts", 1 if flex_starts is None else flex_starts, 1),
+                             ("stride_max_iter", stride_max_iter, 1), ("stride_starts", stride_starts, 1)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     if backend not in BACKENDS:
@@ -584,10 +835,18 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     if gradient not in GRADIENTS:
         raise ValueError(f"gradient must be one of {GRADIENTS}, got {gradient!r}")
     bots = random_robots(robots, seed=seed, base=base)
-    options = {"starts": int(starts), "flex_starts": None if flex_starts is None else int(flex_starts),
+    options: Dict[str, Any] = {"starts": int(starts), "flex_starts": None if flex_starts is None else int(flex_starts),
                "seed": int(seed), "stride": bool(stride), "max_iter": int(max_iter),
                "passive_free": bool(passive_free), "passive_grid": tuple(float(k) for k in passive_grid),
                "gradient": gradient, "steps": int(steps)}
+    if not takeoff:
+        options["takeoff"] = False
+    if stride:
+        for k in stride_grid:
+            if not (isinstance(k, (int, float, np.floating)) and math.isfinite(float(k)) and float(k) > 0.0):
+                raise ValueError(f"stride_grid: each k_s must be a positive finite stiffness [N m/rad], got {k!r}")
+        options.update(stride_max_iter=int(stride_max_iter), stride_starts=int(stride_starts),
+                       stride_grid=tuple(float(k) for k in stride_grid), top_speed=bool(top_speed))
     settings = {"robots": int(robots), "base": bots[0].to_dict(), "speeds": speeds, "designs": designs,
                 **{k: list(v) if isinstance(v, tuple) else v for k, v in options.items()}}
     done: Dict[str, List[Dict[str, Any]]] = {}
@@ -600,8 +859,6 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
                     fh.write("\n")             # a line torn by a killed run stays apart from the next
             if not found:
                 fh.write(json.dumps({"settings": settings}) + "\n")
-    tasks = [(i, r, s, designs, options) for i, r in enumerate(bots) for s in speeds
-             if _journal_key(i, s) not in done]
     results: Dict[str, List[Dict[str, Any]]] = dict(done)
     report = _Log(len(bots) * len(speeds), len(done), log)
 
@@ -612,15 +869,59 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
                 fh.write(json.dumps({"robot_id": robot_id, "speed": speed, "rows": rows}, default=_jsonable) + "\n")
         report(robot_id, speed, rows)
 
-    if backend == "dask":
-        _run_dask(tasks, finish, workers, scheduler)
-    elif workers == 1 or len(tasks) <= 1:
-        for t in tasks:
-            finish(*_task(t))
-    else:
-        _run_pool(tasks, finish, workers)
+    for wave in _waves(len(bots), speeds, stride):
+        tasks = []
+        for i, s in wave:
+            if _journal_key(i, s) in done:
+                continue
+            opts = dict(options)
+            if stride:
+                opts["stride_warm"] = _warm_from(results, i, s, speeds)
+                opts["top_speed"] = bool(top_speed) and s == speeds[-1]
+            tasks.append((i, bots[i], s, designs, opts))
+        if backend == "dask" and tasks:
+            _run_dask(tasks, finish, workers, scheduler)
+        elif workers == 1 or len(tasks) <= 1:
+            for t in tasks:
+                finish(*_task(t))
+        else:
+            _run_pool(tasks, finish, workers)
     rows = [r for i in range(len(bots)) for s in speeds for r in results.get(_journal_key(i, s), [])]
-    return pd.DataFrame(rows)
+    return _table(rows)
+
+
+def _table(rows: List[Dict[str, Any]]) -> Any:
+    """The study's DataFrame from its rows (the warm-start orbits, keys starting with ``_``, left out)."""
+    import pandas as pd
+
+    return pd.DataFrame([{k: v for k, v in r.items() if not k.startswith("_")} for r in rows])
+
+
+def _waves(n_robots: int, speeds: Sequence[float], stride: bool) -> List[List[Tuple[int, float]]]:
+    """The cases in the order their warm starts need: without strides one wave; with them, BQR3 at
+    each speed in turn (each from the last), then every other robot at every speed, robot by robot
+    (a study cut short holds whole robots)."""
+    cases = [(i, float(s)) for i in range(n_robots) for s in speeds]
+    if not stride:
+        return [cases]
+    waves: List[List[Tuple[int, float]]] = [[(0, float(s))] for s in speeds]
+    rest = [c for c in cases if c[0] != 0]
+    return waves + ([rest] if rest else [])
+
+
+def _warm_from(results: Dict[str, List[Dict[str, Any]]], robot_id: int, speed: float,
+               speeds: Sequence[float]) -> Dict[str, Any]:
+    """Per design the warm-start orbit of a stride case: BQR3's optimum at the next lower speed
+    (robot 0) or at the same speed (the others); {} where there is none."""
+    k = list(speeds).index(speed)
+    if robot_id == 0:
+        if k == 0:
+            return {}
+        source = _journal_key(0, speeds[k - 1])
+    else:
+        source = _journal_key(0, speed)
+    return {r["design"]: r["_orbit"] for r in results.get(source, [])
+            if r.get("problem") == "stride" and r.get("_orbit")}
 
 
 def _jsonable(value: Any) -> Any:
@@ -1059,83 +1360,10 @@ def _summary(table: Any, diffs: Any, note: str = "") -> str:
 
 
 def _figures(table: Any, out: str, *, dpi: int, seed: int) -> List[str]:
-    from matplotlib.figure import Figure
+    """The study's figures (:func:`flexspine.studies.compare_plots.save_compare_figures`)."""
+    from .compare_plots import save_compare_figures
 
-    files = []
-    ok = table[table["ok"].astype(bool)] if len(table) else table
-    colours = {"rigid": "black", "passive": "tab:blue", "actuated": "tab:red"}
-    for problem, column, label, fname in (("takeoff", "flight_distance", "longest flight distance [m]",
-                                           "takeoff_flight_distance.png"),
-                                          ("stride", "cot", "least cost of transport", "cot_vs_speed.png")):
-        sub = ok[ok["problem"] == problem] if len(ok) else ok
-        if len(sub) == 0:
-            continue
-        fig = Figure(figsize=(6, 4))
-        ax = fig.subplots()
-        for design, grp in sub.groupby("design"):
-            stats = [(s,) + bootstrap_mean_ci(g[column].to_numpy(), seed=seed) for s, g in grp.groupby("speed")]
-            s, m, lo, hi = (np.array(c) for c in zip(*stats))
-            ax.plot(s, m, "o-", color=colours.get(design), label=design)
-            ax.fill_between(s, lo, hi, color=colours.get(design), alpha=0.2, linewidth=0)
-        ax.set_xlabel("touch-down speed v_STx [m/s]")
-        ax.set_ylabel(label)
-        ax.set_title("mean over robots, 95 % bootstrap band" if table["robot_id"].nunique() > 1 else "BQR3")
-        ax.legend()
-        fig.savefig(os.path.join(out, fname), dpi=dpi, bbox_inches="tight")
-        files.append(fname)
-    files += _difference_figure(table, out, dpi=dpi, seed=seed)
-    pas = ok[(ok["design"] == "passive")] if len(ok) else ok
-    if len(pas) and "k_s" in pas:
-        fig = Figure(figsize=(6, 4))
-        ax = fig.subplots()
-        for problem, grp in pas.groupby("problem"):
-            ax.semilogy(grp["speed"], grp["k_s"], "o", label=problem, alpha=0.6)
-        ax.set_xlabel("touch-down speed v_STx [m/s]")
-        ax.set_ylabel("optimal passive k_s [N m/rad]")
-        ax.legend()
-        fig.savefig(os.path.join(out, "optimal_k_s.png"), dpi=dpi, bbox_inches="tight")
-        files.append("optimal_k_s.png")
-    return files
-
-
-def _difference_figure(table: Any, out: str, *, dpi: int, seed: int) -> List[str]:
-    """Per flexible design and speed: each robot's relative flight-distance difference to its rigid trunk,
-    with the mean and its 95 % bootstrap interval."""
-    from matplotlib.figure import Figure
-
-    if not len(table) or "problem" not in table:
-        return []
-    take = table[(table["problem"] == "takeoff") & table["ok"].astype(bool)]
-    rig = take[take["design"] == "rigid"].set_index(["robot_id", "speed"])["value"]
-    flex = take[take["design"] != "rigid"]
-    pts = []
-    for r in flex.itertuples():
-        key = (r.robot_id, r.speed)
-        if key in rig.index:
-            pts.append((r.design, float(r.speed), float(r.value) / float(rig.loc[key]) - 1.0))
-    if not pts:
-        return []
-    fig = Figure(figsize=(6.5, 4))
-    ax = fig.subplots()
-    colours = {"passive": "tab:blue", "actuated": "tab:red"}
-    designs = sorted({p[0] for p in pts})
-    for j, design in enumerate(designs):
-        for speed in sorted({p[1] for p in pts if p[0] == design}):
-            rel = np.array([p[2] for p in pts if p[0] == design and p[1] == speed])
-            x = speed + (j - (len(designs) - 1) / 2) * 0.25
-            jitter = np.random.default_rng(seed).uniform(-0.05, 0.05, rel.size)
-            ax.plot(x + jitter, 100 * rel, ".", color=colours.get(design, "grey"), alpha=0.5,
-                    label=design if speed == min(p[1] for p in pts if p[0] == design) else None)
-            m, lo, hi = bootstrap_mean_ci(rel, seed=seed)
-            ax.errorbar([x + 0.09], [100 * m], yerr=[[100 * (m - lo)], [100 * (hi - m)]], fmt="o", color="black",
-                        capsize=3, markersize=4)
-    ax.axhline(0.0, color="grey", linewidth=0.8)
-    ax.set_xlabel("touch-down speed v_STx [m/s]")
-    ax.set_ylabel("flight distance against the rigid trunk [%]")
-    ax.set_title("per robot (dots); mean and 95 % bootstrap interval (black)")
-    ax.legend()
-    fig.savefig(os.path.join(out, "paired_differences.png"), dpi=dpi, bbox_inches="tight")
-    return ["paired_differences.png"]
+    return save_compare_figures(table, out, dpi=dpi, seed=seed)
 
 
 # ----------------------------------------------------------------------------- command line
@@ -1199,6 +1427,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--journal", metavar="FILE", default=None,
                    help="append each finished case to FILE (JSON lines) and skip the cases it holds")
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"RK4 steps per take-off (default {DEFAULT_STEPS})")
+    p.add_argument("--no-takeoff", action="store_true",
+                   help="with --stride: the stride rows alone (the speeds need not be Table 5 speeds)")
+    p.add_argument("--stride-max-iter", type=int, default=200, help="IPOPT iterations per stride start (default 200)")
+    p.add_argument("--stride-starts", type=int, default=1,
+                   help="starts per stride problem, the warm start first (default 1)")
+    p.add_argument("--stride-grid", type=_floats, default=list(STRIDE_GRID),
+                   help="fixed k_s [N m/rad] of the passive stride where k_s free is not ok (default 1000,10000)")
+    p.add_argument("--no-top-speed", action="store_true", help="with --stride: not the highest speed per design")
     p.add_argument("--quiet", action="store_true", help="no line per finished case on stderr")
     p.add_argument("--dpi", type=int, default=120, help="figure resolution")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (replaced whole or not at all)")
@@ -1235,5 +1471,10 @@ def run(args: argparse.Namespace) -> List[str]:
                            flex_starts=getattr(args, "flex_starts", None),
                            backend=getattr(args, "backend", "processes"), scheduler=getattr(args, "scheduler", None),
                            journal=getattr(args, "journal", None), steps=getattr(args, "steps", DEFAULT_STEPS),
+                           takeoff=not getattr(args, "no_takeoff", False),
+                           stride_max_iter=getattr(args, "stride_max_iter", 200),
+                           stride_starts=getattr(args, "stride_starts", 1),
+                           stride_grid=getattr(args, "stride_grid", STRIDE_GRID),
+                           top_speed=not getattr(args, "no_top_speed", False),
                            log=None if getattr(args, "quiet", False) else sys.stderr)
     return write_outputs(table, args.out, seed=args.seed, dpi=args.dpi)
