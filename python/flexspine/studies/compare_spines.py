@@ -36,7 +36,8 @@ from ..robot import Robot
 
 __all__ = ["compare_spines", "random_robots", "paired_differences", "bootstrap_mean_ci", "equal_limits_verdicts",
            "add_parser", "run", "RANDOM_RANGES", "SPEEDS", "write_outputs", "plain_answer", "solve_case",
-           "solve_robot", "read_journal", "table_from_journal", "BACKENDS"]
+           "solve_robot", "read_journal", "table_from_journal", "BACKENDS", "stride_rows", "stride_answer",
+           "WarmOrbit", "STRIDE_GRID", "NOT_AVAILABLE"]
 
 #: The Table 5 speeds v_STx [m/s].
 SPEEDS = (2.5, 3.5, 5.2, 7.0)
@@ -1320,12 +1321,88 @@ def _starts_note(table: Any) -> str:
             "a second one only where that did not converge)") if parts else "the starts of each problem as run"
 
 
+def _problems(table: Any) -> set:
+    return set(table["problem"]) if len(table) and "problem" in table else set()
+
+
+def stride_answer(table: Any, *, seed: int = 0) -> str:
+    """The stride rows in plain words: per speed each design's least cost of transport (mean over the
+    robots where it is ok, 95 % bootstrap interval), the paired difference to the rigid trunk, the
+    passive spine's optimal k_s, each design's highest speed, and the designs not available.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        The study's table.
+    seed : int
+        Seed of the bootstrap.
+
+    Returns
+    -------
+    str
+        One Markdown paragraph ("" without stride rows).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> t = pd.DataFrame({"problem": "stride", "speed": 2.5, "robot_id": 0, "design": ["rigid", "passive"],
+    ...                   "value": [0.14, 0.15], "ok": True, "k_s": [float("nan"), 500.0]})
+    >>> stride_answer(t).startswith("**Periodic strides under equal limits.**")
+    True
+    """
+    from .compare_plots import design_bands
+
+    if "stride" not in _problems(table):
+        return ""
+    diffs = paired_differences(table, seed=seed)
+    bands = design_bands(table, "stride", seed=seed)
+    parts = []
+    for speed, grp in bands.groupby("speed"):
+        each = [f"{r.design} {r.mean:.4g} (CI {r.low:.4g} .. {r.high:.4g}, {r.robots} robot{'s' if r.robots != 1 else ''})"
+                for r in grp.itertuples() if r.robots > 0]
+        d = diffs[(diffs["problem"] == "stride") & (diffs["speed"] == speed) & (diffs["pairs"] > 0)] if len(diffs) else diffs
+        pair = [f"{r.design} against rigid {100 * r.mean_relative:+.1f} % (CI {100 * r.relative_ci_low:+.1f} .. "
+                f"{100 * r.relative_ci_high:+.1f} %, P(cheaper) {r.p_better:.2f}, {r.pairs} pairs)" for r in d.itertuples()]
+        parts.append(f"{speed:g} m/s: " + ("; ".join(each) if each else "no ok stride") + (". " + "; ".join(pair) if pair else ""))
+    text = ("**Periodic strides under equal limits.** The least cost of transport of a periodic stride, each design "
+            "with its own best stride parameters: " + ". ".join(parts) + ".")
+    pas = table[(table["problem"] == "stride") & (table["design"] == "passive") & table["ok"].astype(bool)]
+    if len(pas) and "k_s" in pas:
+        med = pas.groupby("speed")["k_s"].median()
+        modes = pas["k_s_mode"].value_counts().to_dict() if "k_s_mode" in pas else {}
+        text += (" The passive spine's least-cost k_s (median over robots): "
+                 + ", ".join(f"{v:g} m/s {k:.3g} N m/rad" for v, k in med.items())
+                 + (f" ({', '.join(f'{n} {m}' for m, n in sorted(modes.items()))})" if modes else "") + ".")
+    top = design_bands(table, "top_speed", seed=seed)
+    top = top[top["robots"] > 0]
+    if len(top):
+        text += (" The highest speed of a periodic stride the limits allow: "
+                 + "; ".join(f"{r.design} {r.mean:.4g} m/s (CI {r.low:.4g} .. {r.high:.4g}, {r.robots} robots)"
+                             for r in top.itertuples()) + ".")
+    st = table[table["problem"] == "stride"]
+    na = st[st["reason"].astype(str).str.startswith(NOT_AVAILABLE)] if "reason" in st else st.iloc[0:0]
+    if len(na):
+        first = str(na.iloc[0]["reason"])[len(NOT_AVAILABLE) + 2:]
+        text += (f" Not available: the {', '.join(sorted(set(na['design'])))} stride ({first.rstrip('.')}); "
+                 "these rows carry no value.")
+    return text
+
+
 def _summary(table: Any, diffs: Any, note: str = "") -> str:
-    lines = ["# Rigid, passive and actuated trunks under equal limits", "", _answer(table, diffs), "",
+    problems = _problems(table)
+    opening = _answer(table, diffs) if "takeoff" in problems or "stride" not in problems else ""
+    checks = []
+    if "takeoff" in problems or not problems:
+        checks.append("a take-off's optimum is re-simulated by the CoM tracker to 1e-3 and its open-loop run checked "
+                      "against every limit (flexspine.feasibility)")
+    if "stride" in problems:
+        checks.append("a stride's optimum is re-solved at half the RK4 step (its value within 1e-3, periodic to 1e-6) "
+                      "and its sampled limits checked (StrideRecord.flags)")
+    lines = ["# Rigid, passive and actuated trunks under equal limits", "",
+             *([opening, ""] if opening else []), *([stride_answer(table), ""] if "stride" in problems else []),
              *([note.strip(), ""] if note.strip() else []),
              "Each number is an optimum of docs/optimize.md: IPOPT (CasADi), KKT residual <= 1e-6, constraint "
-             f"violation <= 1e-8, {_starts_note(table)}, the optimum re-simulated by the CoM tracker to 1e-3 and its "
-             "open-loop run checked against every limit (flexspine.feasibility).", ""]
+             f"violation <= 1e-8, {_starts_note(table)}; " + "; ".join(checks) + ".", ""]
     if len(diffs):
         lines += ["## Paired differences against the rigid trunk", "",
                   "| problem | speed [m/s] | design | pairs | mean difference | 95 % CI | relative | P(better) |",
