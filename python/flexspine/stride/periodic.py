@@ -752,7 +752,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                          lift: float = 1.0, clearance: Optional[float] = None,
                          initial_jacobian: Any = None, motor_margin: Optional[float] = None,
                          contact: str = "bilateral", within_limits: bool = False,
-                         cone_margin: float = CONE_MARGIN) -> PeriodicStride:
+                         cone_margin: float = CONE_MARGIN, cone_halvings: int = CONE_HALVINGS) -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -848,6 +848,23 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         The ground of the stances and touch-downs (``stride_map``'s ``contact``):
         ``"friction"`` solves for an orbit with unilateral Coulomb toes of
         ``robot.limits.mu``, a trial that slides or lifts off early being infeasible.
+    within_limits : bool, default False
+        Return only a stride inside every limit of the robot (``robot.limits`` required), by
+        the active-set rule of docs/stride.md ("Strides inside the touch-down cone"): the
+        plain orbit is solved as without it; for each touch-down whose pinned impulse has
+        ``|P_x| / P_y > mu`` the cone equation ``|P_x| / P_y = mu (1 - cone_margin)``
+        (:data:`CONE_EQUATIONS`) is added with the arriving pair's touch-down hip angle freed
+        (:data:`CONE_FREE`), and the orbit is solved again from the plain one (the minimum-norm
+        search to the nearest orbit on the cone's boundary, then the square problem; the
+        ratio's target approached by natural continuation if the direct solve fails); a pair
+        whose ratio leaves the cone only then is activated after it. A stride still flagged
+        raises :class:`InfeasibleStride` naming the binding limit. With
+        ``contact="friction"`` the impacts are Coulomb's already and only the flags are checked.
+    cone_margin : float, default :data:`CONE_MARGIN`
+        The share of mu an active cone equation keeps free, in [0, 1).
+    cone_halvings : int, default :data:`CONE_HALVINGS`
+        How often the cone continuation's step in the target ratio is halved after a failed
+        solve before :class:`InfeasibleStride` is raised, 0 to 20.
 
     Returns
     -------
@@ -856,7 +873,13 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     Raises
     ------
     TypeError, ValueError
-        For bad input (named, with its valid range).
+        For bad input (named, with its valid range); with ``within_limits=True``: a robot
+        without limits, a cone parameter in ``free`` or ``fixed``, a cone equation in
+        ``equations``, an ``initial_jacobian``.
+    InfeasibleStride
+        ``within_limits=True`` and no stride inside every limit found: ``limit`` names the
+        binding limit, ``stride`` holds the periodic stride beyond it (a subclass of
+        PeriodicOrbitError).
     flexspine.numerics.periodic.PeriodicOrbitError
         If the guess is infeasible or the shooting does not converge to ``tol``: the
         message says why (the map's reason for an infeasible guess, the iteration limit,
@@ -885,6 +908,10 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
         raise TypeError(f"robot must be a flexspine.Robot, got {type(robot).__name__}")
     if not isinstance(within_limits, (bool, np.bool_)):
         raise ValueError(f"within_limits must be True or False, got {within_limits!r}")
+    margin = as_finite("cone_margin", cone_margin)
+    if not 0.0 <= margin < 1.0:
+        raise ValueError(f"cone_margin must be in [0, 1) (the share of mu kept free), got {cone_margin!r}")
+    halvings = as_count("cone_halvings", cone_halvings, lo=0, hi=20)
     if within_limits:
         options = dict(spine=spine, fixed=fixed, guess=guess, jacobian=jacobian, free=free, equations=equations,
                        tol=tol, max_iter=max_iter, fd_step=fd_step, dt=dt, n_returns=n_returns,
@@ -892,7 +919,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                        retraction=retraction, half_wave=half_wave, search_free=search_free, update=update, lift=lift,
                        clearance=clearance, initial_jacobian=initial_jacobian, motor_margin=motor_margin,
                        contact=contact)
-        return _within_limits(robot, speed, options, cone_margin)
+        return _within_limits(robot, speed, options, margin, halvings)
     v = _speed(speed)
     mode = _spine(spine)
     law = spine if mode == "actuated" else None
@@ -1054,15 +1081,13 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
 
 
 # --------------------------------------------------------------------------- inside every limit
-def _cone_checks(robot: Any, options: Mapping[str, Any], margin: Any) -> Tuple[float, float]:
+def _cone_checks(robot: Any, options: Mapping[str, Any], margin: float) -> Tuple[float, float]:
     """``within_limits``' input checked: the toes' mu and the margin."""
     lim = getattr(robot, "limits", None)
     if lim is None:
         raise ValueError("within_limits=True measures the stride against robot.limits, but the robot has none "
                          "(give it limits, e.g. flexspine.Limits.uniform(..., mu=0.8))")
-    m = as_finite("cone_margin", margin)
-    if not 0.0 <= m < 1.0:
-        raise ValueError(f"cone_margin must be in [0, 1) (the share of mu kept free), got {margin!r}")
+    m = float(margin)
     names = (options["free"],) if isinstance(options["free"], str) else tuple(options["free"])
     held = _fixed(options["fixed"])
     for pair, name in CONE_FREE.items():
@@ -1082,7 +1107,7 @@ def _cone_checks(robot: Any, options: Mapping[str, Any], margin: Any) -> Tuple[f
     return float(lim.mu), m
 
 
-def _within_limits(robot: Any, speed: Any, options: Dict[str, Any], margin: Any) -> PeriodicStride:
+def _within_limits(robot: Any, speed: Any, options: Dict[str, Any], margin: float, halvings: int) -> PeriodicStride:
     """The active-set rule of ``within_limits=True`` (docs/stride.md, "Strides inside the touch-down cone")."""
     mu, m = _cone_checks(robot, options, margin)
     target = mu * (1.0 - m)
@@ -1097,7 +1122,7 @@ def _within_limits(robot: Any, speed: Any, options: Dict[str, Any], margin: Any)
             if not over:
                 break
             active.update({pair: target for pair in over})
-            orbit = _cone_solve(robot, speed, orbit, plain, active, options, mu)
+            orbit = _cone_solve(robot, speed, orbit, plain, active, options, mu, halvings)
     if orbit.flags:
         from .motors import binding_limit
 
@@ -1111,7 +1136,7 @@ def _within_limits(robot: Any, speed: Any, options: Dict[str, Any], margin: Any)
 
 
 def _cone_solve(robot: Any, speed: Any, orbit: PeriodicStride, plain: PeriodicStride, active: Mapping[str, float],
-                options: Mapping[str, Any], mu: float) -> PeriodicStride:
+                options: Mapping[str, Any], mu: float, max_halvings: int = CONE_HALVINGS) -> PeriodicStride:
     """The orbit with the cone equations of ``active`` (pair -> target ratio) held, from ``orbit``.
 
     ``method="minimum_norm"`` from ``orbit``: the search (the search's parameters and the cone
@@ -1120,7 +1145,7 @@ def _cone_solve(robot: Any, speed: Any, orbit: PeriodicStride, plain: PeriodicSt
     cones hold; the square problem (``plain``'s free parameters and the cone parameters; its
     equations, the section pitch at the search's, and the cone equations) by Newton from
     there. The targets are approached from ``orbit``'s ratios by natural continuation, the
-    step halved on a failure (at most :data:`CONE_HALVINGS` times)."""
+    step halved on a failure (at most ``max_halvings`` times)."""
     index = {"front": 0, "back": 1}
     start = {pair: orbit.touchdown_ratios[index[pair]] for pair in active}
     cone_free = tuple(CONE_FREE[pair] for pair in ("front", "back") if pair in active)
@@ -1145,7 +1170,7 @@ def _cone_solve(robot: Any, speed: Any, orbit: PeriodicStride, plain: PeriodicSt
             current = find_periodic_stride(robot, speed, **kw)
         except (PeriodicOrbitError, InfeasibleStep, ValueError) as exc:
             halvings += 1
-            if halvings > CONE_HALVINGS:
+            if halvings > max_halvings:
                 which = " and ".join(f"the {pair} touch-down's |P_x| / P_y <= {t:.4g}" for pair, t in active.items())
                 limit = (f"the touch-down cone (mu = {mu:g}): {which} "
                          f"(reached {done:.3g} of the way from {', '.join(f'{r:.4g}' for r in start.values())})")
