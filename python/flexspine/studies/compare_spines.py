@@ -408,8 +408,21 @@ class WarmOrbit:
         self.state, self.params, self.map_options = state, params, dict(map_options)
 
     def to_json(self) -> Dict[str, Any]:
-        """The orbit as a JSON-able dict (vectors in their classes' FIELDS order; options that are
-        numbers, strings, booleans or None)."""
+        """The orbit as a JSON-able dict.
+
+        Returns
+        -------
+        dict
+            ``state`` and ``params`` (lists in their classes' ``FIELDS`` order) and
+            ``map_options`` (the options that are numbers, strings, booleans or None).
+
+        Examples
+        --------
+        >>> from flexspine.stride.state import SectionState, StrideParams
+        >>> w = WarmOrbit(SectionState.from_vector([0.0] * 12), StrideParams(*([1.0] * 13)), {"dt": 5e-4})
+        >>> len(w.to_json()["params"])
+        15
+        """
         opts = {k: v for k, v in self.map_options.items()
                 if v is None or isinstance(v, (bool, int, float, str, np.floating, np.integer))}
         return {"state": [float(x) for x in self.state.to_vector()],
@@ -418,7 +431,24 @@ class WarmOrbit:
 
     @classmethod
     def from_json(cls, data: Dict[str, Any]) -> "WarmOrbit":
-        """The orbit from :meth:`to_json`'s dict."""
+        """The orbit from :meth:`to_json`'s dict.
+
+        Parameters
+        ----------
+        data : dict
+            ``state``, ``params`` and (optionally) ``map_options``.
+
+        Returns
+        -------
+        WarmOrbit
+
+        Examples
+        --------
+        >>> from flexspine.stride.state import SectionState, StrideParams
+        >>> w = WarmOrbit(SectionState.from_vector([0.0] * 12), StrideParams(*([1.0] * 13)), {})
+        >>> WarmOrbit.from_json(w.to_json()).params == w.params
+        True
+        """
         from ..stride.state import SectionState, StrideParams
 
         return cls(SectionState.from_vector(data["state"]), StrideParams.from_vector(data["params"]),
@@ -490,7 +520,7 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
     highest average speed the limits allow (``objective="speed"``, from that optimum).
 
     The rigid trunk starts from ``warm["rigid"]`` (another robot's or speed's optimum) or the default
-    orbit. The passive spine is solved with k_s free from ``warm["passive"]`` (else from this case's
+    orbit; an actuated spine from this case's rigid optimum (phi_S = 0 at rest). The passive spine is solved with k_s free from ``warm["passive"]`` (else from this case's
     rigid optimum: phi_S = 0 at rest); where that is not ``ok``, at each fixed k_s of ``grid`` and the
     best ``ok`` one is its row (``k_s_mode`` "free" or "fixed", ``passive_tried`` lists them all). A
     design the optimiser does not pose (its ``ValueError``) gives a row "not available" with the reason,
@@ -563,8 +593,12 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
                      + ("" if r.ok else f" (not ok: {r.infeasible_reason or r.status})")))
                     for r, k, n in found)
             else:
-                res, where = _stride_solve(robot, speed, design, warm.get(design), starts=starts,
-                                           max_iter=max_iter, seed=seed)
+                w = warm.get(design)
+                if design == "actuated":
+                    # an actuated stride starts from a rigid orbit (phi_S = 0 at rest): a journalled orbit
+                    # keeps no spine law
+                    w = (_optimum_orbit(best["rigid"][0]) if "rigid" in best else None) or warm.get("rigid")
+                res, where = _stride_solve(robot, speed, design, w, starts=starts, max_iter=max_iter, seed=seed)
                 row = _stride_row(robot_id, speed, res, robot)
                 k_fixed = None
         except ValueError as exc:
