@@ -381,6 +381,9 @@ def test_stride_outputs_and_figures(tmp_path):
     assert "takeoff_flight_distance.png" not in files                    # no take-off row to draw
     text = open(os.path.join(out, "summary.md")).read()
     assert "not available: the spine law is not posed" in text and "not periodic at half the step" in text
+    answer = cs.plain_answer(t)
+    assert answer.startswith("**Periodic strides under equal limits.**") and "+10.0 %" in answer
+    assert "rigid 4.015 m/s" in answer and "Not available: the actuated stride" in answer
     from flexspine.studies import compare_plots as cp
 
     fig = cp.fig_cot_vs_speed(t)

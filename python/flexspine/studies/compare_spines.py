@@ -1241,7 +1241,9 @@ def plain_answer(table: Any, *, seed: int = 0) -> str:
     Returns
     -------
     str
-        One Markdown paragraph (the opening of the study's summary).
+        One Markdown paragraph (the opening of the study's summary) on the take-off; with stride
+        rows, a second one on the strides (:func:`stride_answer`); a table of stride rows alone
+        gives that one only.
 
     Examples
     --------
@@ -1251,7 +1253,13 @@ def plain_answer(table: Any, *, seed: int = 0) -> str:
     >>> plain_answer(t).startswith("**Does a flexible spine help the flight phase?**")
     True
     """
-    return _answer(table, paired_differences(table, seed=seed))
+    problems = _problems(table)
+    parts = []
+    if "takeoff" in problems or "stride" not in problems:
+        parts.append(_answer(table, paired_differences(table, seed=seed)))
+    if "stride" in problems:
+        parts.append(stride_answer(table, seed=seed))
+    return "\n\n".join(parts)
 
 
 def _answer(table: Any, diffs: Any) -> str:
