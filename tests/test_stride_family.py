@@ -154,8 +154,14 @@ def test_section_with_a_given_guess_finds_the_passive_bound():
     assert "beyond the robot's limits" in passive["reason"] and "a_hB" in passive["flags"]
     assert 10.0 < passive["phi_s0_deg"] < 20.0
     assert passive["spring_energy"] > 0.0
-    assert "outside the paper's range" in lines[1] and "actuated spine: no stride the robot can run" in lines[1]
-    assert "touch-down impulse needs mu" in lines[1]
+    assert "outside the paper's range" in lines[1]
+    # the actuated spine, started from the rigid stride held inside the touch-down cone, runs: no flag, both
+    # touch-downs' pinned impulses inside BQR3's mu = 0.8
+    actuated = rows[1]
+    assert actuated["spine"] == "actuated" and actuated["status"] == "ok" and actuated["flags"] == ""
+    assert actuated["residual"] < 1e-9
+    assert actuated["touchdown_ratio_front"] <= 0.8 and actuated["touchdown_ratio_back"] <= 0.8
+    assert "actuated spine: runnable, phi_s0 = 0 deg (set by its law)" in lines[1]
     # the closing summary never counts the flagged stride as one the robot can run
     assert lines[-1].startswith("No periodic passive stride here is inside every limit")
     assert "beyond the robot's limits (not strides it can run) arrive at +15.3 to +15.3 deg" in lines[-1]
