@@ -444,9 +444,11 @@ def test_reproduce_stride_section_reports_the_periodic_strides(tmp_path):
     assert main(["reproduce", "--quick", "--speeds", "3.5", "--stride", "--no-progress", "--out", str(out)]) == 0
     text = (out / "summary.md").read_text()
     section = text.split("## A stride that repeats", 1)[1].split("\n## ", 1)[0]
-    # periodic, but the pinned front touch-down's impulse leaves BQR3's friction cone (mu 0.866 > 0.8)
-    assert "- 3.5 m/s: rigid trunk: no stride the robot can run: periodic, phi_s0 = 0 deg (locked)" in section
-    assert "actuated spine: no stride the robot can run: periodic" in section
+    # the plain orbit's pinned front touch-down impulse leaves BQR3's friction cone (mu 0.866 > 0.8): the
+    # section reports the stride solved with that cone held, which runs, and the plain orbit's flag beside it
+    assert "- 3.5 m/s: rigid trunk: runnable, phi_s0 = 0 deg (locked)" in section
+    assert "touch-down |P_x| / P_y 0.792 / " in section and "front cone held" in section
+    assert "actuated spine: runnable" in section
     assert "touch-down impulse needs mu = 0.866 > the toes' mu = 0.8" in section
     rows = pq.read_table(str(out / "strides.parquet")).to_pylist()
     assert {r["spine"] for r in rows} == {"rigid", "passive", "actuated"}
