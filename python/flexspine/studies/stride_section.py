@@ -36,7 +36,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
 from ..stride.family import FAMILY_COLUMNS, actuated_stride, k_s_law
 from ..stride.motors import binding_limit
-from ..stride.periodic import DEFAULT_FREE, InfeasibleStride, design_guess, find_periodic_stride
+from ..stride.periodic import DEFAULT_FREE, SPEED_RANGE, InfeasibleStride, design_guess, find_periodic_stride
 from ..stride.state import SectionState, StrideParams
 
 __all__ = ["stride_section", "PAPER_PHI_S0_RANGE_DEG", "FAST_SPEED", "CLEARANCE_OPTIONS", "MOTOR_OPTIONS",
@@ -386,7 +386,8 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
     robot : flexspine.Robot
         The robot.
     speeds : sequence of float
-        Average speeds [m/s] (default Table 5's).
+        Average speeds [m/s] (default Table 5's), each in
+        :data:`flexspine.stride.periodic.SPEED_RANGE` (duplicates solved once).
     **options
         ``dt``, ``tol``, ``max_iter``, ``fd_step``, ``n_returns`` (default 1), ``perturbation``,
         ``jacobian``: passed to :func:`flexspine.stride.find_periodic_stride` (others, e.g.
@@ -403,6 +404,11 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
     -------
     lines : list of str
         Markdown lines: a heading sentence, one line per speed, a closing note.
+
+    Raises
+    ------
+    ValueError
+        Speeds outside the range, no speed, a spine not of the three.
     records : list of dict
         The rows (:data:`flexspine.stride.family.FAMILY_COLUMNS` and :data:`SECTION_COLUMNS`) of
         the spines, ordered by spine then speed.
@@ -417,6 +423,17 @@ def stride_section(robot: Any, speeds: Sequence[float] = (2.5, 3.5, 5.2, 7.0), *
     True
     """
     spines = tuple(options.pop("spines", ("rigid", "passive", "actuated")))
+    if not spines or any(sp not in ("rigid", "passive", "actuated") for sp in spines) or len(set(spines)) != len(spines):
+        raise ValueError(f"spines must be distinct names of ('rigid', 'passive', 'actuated'), got {spines!r}")
+    try:
+        values = [float(v) for v in speeds]
+    except (TypeError, ValueError):
+        raise ValueError(f"speeds must be a sequence of numbers in [{SPEED_RANGE[0]}, {SPEED_RANGE[1]}] m/s, "
+                         f"got {speeds!r}") from None
+    if not values or not all(math.isfinite(v) and SPEED_RANGE[0] <= v <= SPEED_RANGE[1] for v in values):
+        raise ValueError(f"speeds must be a non-empty sequence of numbers in [{SPEED_RANGE[0]}, {SPEED_RANGE[1]}] m/s, "
+                         f"got {speeds!r}")
+    speeds = sorted(set(values))
     guesses = dict(options.pop("guesses", {}) or {})
     starts = {float(k): val for k, val in dict(options.pop("motor_starts", MOTOR_STARTS) or {}).items()}
     passive_starts = {float(k): val for k, val in dict(options.pop("passive_starts", PASSIVE_STARTS) or {}).items()}
