@@ -21,6 +21,12 @@ The default guess (:func:`design_guess`) is a designed bound whose every toe and
 above the ground (docs/stride.md, "Periodic strides"). A solve that does not reach the
 tolerance raises :class:`~flexspine.numerics.periodic.PeriodicOrbitError` with its reason
 and last iterate: nothing is returned as periodic unless its residual is below ``tol``.
+
+With ``within_limits=True`` only a stride inside every limit of the robot is returned: a
+touch-down whose pinned impulse leaves the friction cone on the plain orbit gets the equation
+``|P_x| / P_y = mu (1 - cone_margin)`` with its pair's touch-down hip angle freed, solved from
+the plain orbit (an active-set rule, docs/stride.md "Strides inside the touch-down cone"); a
+stride still beyond a limit raises :class:`InfeasibleStride` naming it.
 """
 
 from __future__ import annotations
