@@ -88,6 +88,10 @@ CONE_MARGIN = 0.01
 #: Largest number of halvings of the cone continuation's step in its target ratio.
 CONE_HALVINGS = 4
 
+#: The cone continuation's first step in the target ratio: the target is approached in equal steps of
+#: at most this much.
+CONE_STEP = 0.25
+
 #: The index in ``StrideRecord.impacts`` of each cone equation's touch-down.
 _CONE_IMPACT = {"front_touchdown_ratio": 0, "back_touchdown_ratio": 1}
 
@@ -857,15 +861,16 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     within_limits : bool, default False
         Return only a stride inside every limit of the robot (``robot.limits`` required), by
         the active-set rule of docs/stride.md ("Strides inside the touch-down cone"): the
-        plain orbit is solved as without it; for each touch-down whose pinned impulse has
-        ``|P_x| / P_y > mu`` the cone equation ``|P_x| / P_y = mu (1 - cone_margin)``
-        (:data:`CONE_EQUATIONS`) is added with the arriving pair's touch-down hip angle freed
-        (:data:`CONE_FREE`), and the orbit is solved again from the plain one (the minimum-norm
-        search to the nearest orbit on the cone's boundary, then the square problem; the
-        ratio's target approached by natural continuation if the direct solve fails); a pair
-        whose ratio leaves the cone only then is activated after it. A stride still flagged
-        raises :class:`InfeasibleStride` naming the binding limit. With
-        ``contact="friction"`` the impacts are Coulomb's already and only the flags are checked.
+        plain orbit is solved as without it; the touch-down whose pinned impulse is furthest
+        outside the friction cone (``|P_x| / P_y > mu``) gets the cone equation
+        ``|P_x| / P_y = mu (1 - cone_margin)`` (:data:`CONE_EQUATIONS`) with the arriving
+        pair's touch-down hip angle freed (:data:`CONE_FREE`), and the orbit is solved again
+        from the plain one (the minimum-norm search to the nearest orbit on the cone's
+        boundary, then the square problem; the ratio's target approached by natural
+        continuation in steps of at most :data:`CONE_STEP`); then the other touch-down, if it
+        is outside its cone, the first one's equation kept. A stride still flagged raises
+        :class:`InfeasibleStride` naming the binding limit. With ``contact="friction"`` the
+        impacts are Coulomb's already and only the flags are checked.
     cone_margin : float, default :data:`CONE_MARGIN`
         The share of mu an active cone equation keeps free, in [0, 1).
     cone_halvings : int, default :data:`CONE_HALVINGS`
@@ -1121,13 +1126,14 @@ def _within_limits(robot: Any, speed: Any, options: Dict[str, Any], margin: floa
     orbit = plain
     active: Dict[str, float] = {}
     if options["contact"] == "bilateral":
-        # at most one activation per touch-down: a pair whose pinned impulse leaves the cone gets its equation
+        # at most one activation per touch-down, the one furthest outside its cone first: its equation is
+        # added (the active ones kept) and the orbit solved again; then the other, if it is outside now
         for _ in range(len(CONE_EQUATIONS)):
-            over = [pair for pair, ratio in zip(("front", "back"), orbit.touchdown_ratios)
+            over = [(ratio, pair) for pair, ratio in zip(("front", "back"), orbit.touchdown_ratios)
                     if ratio > mu and pair not in active]
             if not over:
                 break
-            active.update({pair: target for pair in over})
+            active[max(over)[1]] = target
             orbit = _cone_solve(robot, speed, orbit, plain, active, options, mu, halvings)
     if orbit.flags:
         from .motors import binding_limit
@@ -1150,8 +1156,9 @@ def _cone_solve(robot: Any, speed: Any, orbit: PeriodicStride, plain: PeriodicSt
     section pitch, and the cone equations) goes to the orbit nearest ``orbit`` on which the
     cones hold; the square problem (``plain``'s free parameters and the cone parameters; its
     equations, the section pitch at the search's, and the cone equations) by Newton from
-    there. The targets are approached from ``orbit``'s ratios by natural continuation, the
-    step halved on a failure (at most ``max_halvings`` times)."""
+    there. The targets are approached from ``orbit``'s ratios by natural continuation in equal
+    steps of at most :data:`CONE_STEP` in the ratio, the step halved on a failure (at most
+    ``max_halvings`` times)."""
     index = {"front": 0, "back": 1}
     start = {pair: orbit.touchdown_ratios[index[pair]] for pair in active}
     cone_free = tuple(CONE_FREE[pair] for pair in ("front", "back") if pair in active)
@@ -1166,7 +1173,8 @@ def _cone_solve(robot: Any, speed: Any, orbit: PeriodicStride, plain: PeriodicSt
     if search_free is not None:
         search_free = tuple((search_free,) if isinstance(search_free, str) else search_free) + cone_free
     kw.update(method="minimum_norm", search_free=search_free, initial_jacobian=None, free=free)
-    done, step, halvings, current = 0.0, 1.0, 0, orbit
+    span = max(abs(t - start[pair]) for pair, t in active.items())
+    done, step, halvings, current = 0.0, 1.0 / max(1, math.ceil(span / CONE_STEP)), 0, orbit
     while True:
         s = min(1.0, done + step)
         eqs = dict(base)
@@ -1177,9 +1185,12 @@ def _cone_solve(robot: Any, speed: Any, orbit: PeriodicStride, plain: PeriodicSt
         except (PeriodicOrbitError, InfeasibleStep, ValueError) as exc:
             halvings += 1
             if halvings > max_halvings:
-                which = " and ".join(f"the {pair} touch-down's |P_x| / P_y <= {t:.4g}" for pair, t in active.items())
-                limit = (f"the touch-down cone (mu = {mu:g}): {which} "
-                         f"(reached {done:.3g} of the way from {', '.join(f'{r:.4g}' for r in start.values())})")
+                moved = [pair for pair, t in active.items() if abs(start[pair] - t) > 1e-6]
+                held = [pair for pair in active if pair not in moved]
+                which = " and ".join(f"the {pair} touch-down's |P_x| / P_y <= {active[pair]:.4g}" for pair in moved)
+                limit = (f"the touch-down cone (mu = {mu:g}): {which} (reached {done:.3g} of the way from "
+                         f"{', '.join(f'{start[pair]:.4g}' for pair in moved)}"
+                         + (f"; the {' and '.join(held)} touch-down's cone held" if held else "") + ")")
                 reason = getattr(exc, "reason", str(exc))
                 raise InfeasibleStride(f"no periodic {plain.spine} stride at {plain.speed:g} m/s inside every limit: "
                                        f"{limit}; the last solve: {reason}", limit=limit, stride=orbit,
