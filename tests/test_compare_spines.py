@@ -395,3 +395,17 @@ def test_stride_outputs_and_figures(tmp_path):
         cp.save_compare_figures(t, out, dpi=0)
     with pytest.raises(ValueError, match="out_dir"):
         cp.save_compare_figures(t, str(tmp_path / "none"))
+
+
+def test_a_case_waits_for_its_warm_start():
+    """The pool starts the first case whose warm-start case has finished, in the study's order."""
+    queue = [(0, None, 3.0), (1, None, 2.5), (1, None, 3.0)]
+    done = {"0@2.5"}
+    ready = lambda t: t[0] != 0 and f"0@{t[2]!r}" in done or t[0] == 0     # noqa: E731
+    assert cs._next_ready(queue, ready) == 0
+    done.clear()
+    assert cs._next_ready(queue[1:], lambda t: f"0@{t[2]!r}" in done) is None
+    done.add("0@2.5")
+    assert cs._next_ready(queue[1:], lambda t: f"0@{t[2]!r}" in done) == 0
+    assert cs._warm_source(0, 2.5, [2.5, 3.0]) is None and cs._warm_source(0, 3.0, [2.5, 3.0]) == "0@2.5"
+    assert cs._warm_source(4, 3.0, [2.5, 3.0]) == "0@3.0"

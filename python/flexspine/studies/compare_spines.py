@@ -904,23 +904,34 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
                 fh.write(json.dumps({"robot_id": robot_id, "speed": speed, "rows": rows}, default=_jsonable) + "\n")
         report(robot_id, speed, rows)
 
-    for wave in _waves(len(bots), speeds, stride):
-        tasks = []
-        for i, s in wave:
-            if _journal_key(i, s) in done:
-                continue
-            opts = dict(options)
-            if stride:
-                opts["stride_warm"] = _warm_from(results, i, s, speeds)
-                opts["top_speed"] = bool(top_speed) and s == speeds[-1]
-            tasks.append((i, bots[i], s, designs, opts))
-        if backend == "dask" and tasks:
-            _run_dask(tasks, finish, workers, scheduler)
-        elif workers == 1 or len(tasks) <= 1:
-            for t in tasks:
-                finish(*_task(t))
-        else:
-            _run_pool(tasks, finish, workers)
+    def prepare(t: Tuple[Any, ...]) -> None:
+        # the warm starts are read when the case starts: its source case has finished by then
+        if stride:
+            t[4]["stride_warm"] = _warm_from(results, t[0], t[2], speeds)
+
+    def ready(t: Tuple[Any, ...]) -> bool:
+        source = _warm_source(t[0], t[2], speeds) if stride else None
+        return source is None or source in results
+
+    waves = _waves(len(bots), speeds, stride)
+    order = [c for w in waves for c in w]
+    tasks = [(i, bots[i], s, designs, dict(options, **({"top_speed": bool(top_speed) and s == speeds[-1]}
+                                                       if stride else {})))
+             for i, s in order if _journal_key(i, s) not in done]
+    if backend == "dask":
+        for wave in waves:                 # Dask: wave by wave
+            keys = set(wave)
+            batch = [t for t in tasks if (t[0], t[2]) in keys]
+            for t in batch:
+                prepare(t)
+            if batch:
+                _run_dask(batch, finish, workers, scheduler)
+    elif workers == 1 or len(tasks) <= 1:
+        for t in tasks:
+            prepare(t)
+            finish(*_task(t))
+    else:
+        _run_pool(tasks, finish, workers, ready=ready, prepare=prepare)
     rows = [r for i in range(len(bots)) for s in speeds for r in results.get(_journal_key(i, s), [])]
     return _table(rows)
 
@@ -944,17 +955,21 @@ def _waves(n_robots: int, speeds: Sequence[float], stride: bool) -> List[List[Tu
     return waves + ([rest] if rest else [])
 
 
-def _warm_from(results: Dict[str, List[Dict[str, Any]]], robot_id: int, speed: float,
-               speeds: Sequence[float]) -> Dict[str, Any]:
-    """Per design the warm-start orbit of a stride case: BQR3's optimum at the next lower speed
-    (robot 0) or at the same speed (the others); {} where there is none."""
+def _warm_source(robot_id: int, speed: float, speeds: Sequence[float]) -> Optional[str]:
+    """The journal key of the case whose optima start a stride case: BQR3's at the next lower speed
+    (robot 0; None at the lowest) or at the same speed (the others)."""
     k = list(speeds).index(speed)
     if robot_id == 0:
-        if k == 0:
-            return {}
-        source = _journal_key(0, speeds[k - 1])
-    else:
-        source = _journal_key(0, speed)
+        return None if k == 0 else _journal_key(0, speeds[k - 1])
+    return _journal_key(0, speed)
+
+
+def _warm_from(results: Dict[str, List[Dict[str, Any]]], robot_id: int, speed: float,
+               speeds: Sequence[float]) -> Dict[str, Any]:
+    """Per design the warm-start orbit of a stride case (:func:`_warm_source`); {} where there is none."""
+    source = _warm_source(robot_id, speed, speeds)
+    if source is None:
+        return {}
     return {r["design"]: r["_orbit"] for r in results.get(source, [])
             if r.get("problem") == "stride" and r.get("_orbit")}
 
@@ -967,9 +982,19 @@ def _jsonable(value: Any) -> Any:
     return str(value)
 
 
-def _run_pool(tasks: List[Tuple[Any, ...]], finish: Any, workers: int) -> None:
+def _next_ready(queue: List[Tuple[Any, ...]], ready: Any) -> Optional[int]:
+    """The index of the first case of ``queue`` whose warm start is ready (None: none is)."""
+    for n, t in enumerate(queue):
+        if ready is None or ready(t):
+            return n
+    return None
+
+
+def _run_pool(tasks: List[Tuple[Any, ...]], finish: Any, workers: int, *, ready: Any = None,
+              prepare: Any = None) -> None:
     """The cases on spawned processes that die with this one (the sweep's pool initializer); a case
-    whose worker dies is run once more alone, then given its reason."""
+    whose worker dies is run once more alone, then given its reason. A case starts once ``ready(case)``
+    (its warm start's case has finished; the first in order when nothing runs), after ``prepare(case)``."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -990,7 +1015,12 @@ def _run_pool(tasks: List[Tuple[Any, ...]], finish: Any, workers: int) -> None:
             running: Dict[Any, Tuple[Any, ...]] = {}
             while (queue or running) and not broken:
                 while queue and len(running) < 2 * size:
-                    t = queue.pop(0)
+                    n = _next_ready(queue, ready)
+                    if n is None and running:
+                        break                       # wait for a running case to finish
+                    t = queue.pop(0 if n is None else n)
+                    if prepare is not None:
+                        prepare(t)
                     running[pool.submit(_task, t)] = t
                 finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
                 for fut in finished:
