@@ -146,3 +146,4 @@ def test_no_stride_in_a_cone_too_narrow_is_raised_with_the_binding_limit(robot, 
     assert exc.limit.startswith("the touch-down cone (mu = 0.2)")
     assert "no periodic rigid stride at 3.5 m/s inside every limit" in exc.reason
     assert exc.stride is not None and exc.stride.flags and exc.stride.residual < 1e-9
+    assert exc.stride.plain_flags == exc.stride.flags and "front touch-down impulse needs mu" in exc.stride.flags[0]

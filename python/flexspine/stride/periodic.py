@@ -276,7 +276,8 @@ class InfeasibleStride(PeriodicOrbitError):
         :func:`flexspine.stride.motors.binding_limit`'s words, a joint range, a stance's mu).
     stride : PeriodicStride or None
         The periodic stride computed beyond that limit (the plain orbit, or the orbit with the
-        cone equations held), with its numbers and flags; None when none was found.
+        cone equations held), with its numbers, flags and ``plain_flags``; None when none was
+        found.
     reason, z, p, residual_norm, iterations
         As :class:`~flexspine.numerics.periodic.PeriodicOrbitError` (the last iterate).
     """
@@ -1141,7 +1142,8 @@ def _within_limits(robot: Any, speed: Any, options: Dict[str, Any], margin: floa
         limit = binding_limit(robot, orbit.record) or orbit.flags[0]
         held = f" with the touch-down cone{'s' if len(active) > 1 else ''} held ({', '.join(active)})" if active else ""
         raise InfeasibleStride(f"no periodic {orbit.spine} stride at {orbit.speed:g} m/s inside every limit: the "
-                               f"periodic stride{held} exceeds {limit}", limit=limit, stride=orbit,
+                               f"periodic stride{held} exceeds {limit}", limit=limit,
+                               stride=dataclasses.replace(orbit, plain_flags=plain.flags),
                                z=orbit.orbit.z, p=orbit.orbit.p, residual_norm=orbit.residual,
                                iterations=orbit.orbit.iterations)
     return dataclasses.replace(orbit, within_limits=True, plain_flags=plain.flags)
@@ -1193,7 +1195,8 @@ def _cone_solve(robot: Any, speed: Any, orbit: PeriodicStride, plain: PeriodicSt
                          + (f"; the {' and '.join(held)} touch-down's cone held" if held else "") + ")")
                 reason = getattr(exc, "reason", str(exc))
                 raise InfeasibleStride(f"no periodic {plain.spine} stride at {plain.speed:g} m/s inside every limit: "
-                                       f"{limit}; the last solve: {reason}", limit=limit, stride=orbit,
+                                       f"{limit}; the last solve: {reason}", limit=limit,
+                                       stride=dataclasses.replace(orbit, plain_flags=plain.flags),
                                        z=getattr(exc, "z", None), p=getattr(exc, "p", None),
                                        residual_norm=getattr(exc, "residual_norm", math.nan),
                                        iterations=getattr(exc, "iterations", 0)) from exc

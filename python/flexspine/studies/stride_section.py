@@ -467,7 +467,7 @@ def _lines(records: Sequence[Dict[str, Any]]) -> List[str]:
                 where = ("locked" if r["spine"] == "rigid" else "set by its law" if r["spine"] == "actuated"
                          else ("inside" if inside else "outside") + " the paper's range")
                 ratios = f"touch-down |P_x| / P_y {r['touchdown_ratio_front']:.3g} / {r['touchdown_ratio_back']:.3g}"
-                if r["status"] == "ok" and r.get("cone"):
+                if r.get("cone"):
                     ratios += (f" ({r['cone']} cone held; the plain orbit: "
                                f"{_short(str(r['plain_flags']), 200)})")
                 parts.append(f"{name}: {'no stride the robot can run: periodic' if limited else 'runnable'}, phi_s0 = "
