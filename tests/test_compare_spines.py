@@ -306,6 +306,7 @@ def test_stride_cases_warm_start_in_order_and_resume(tmp_path, monkeypatch):
     assert calls[2][2] == {"rigid": {"from": [0, 2.5]}} and calls[3][2] == {"rigid": {"from": [0, 3.0]}}
     assert [c[3] for c in calls] == [False, True, False, True]      # the highest speed from the top speed's case
     assert "_orbit" not in t.columns and len(t) == 4
+    assert "_orbit" not in cs.table_from_journal(journal).columns
     lines = open(journal).read().splitlines()
     with open(journal, "w") as fh:
         fh.write("\n".join(lines[:3]) + "\n")                       # BQR3's two cases done

@@ -726,11 +726,10 @@ def table_from_journal(path: str) -> Any:
     >>> len(table_from_journal(os.path.join(tempfile.mkdtemp(), "none.jsonl")))
     0
     """
-    import pandas as pd
 
     cases, _ = read_journal(path)
     rows = [r for key in sorted(cases, key=lambda k: (int(k.split("@")[0]), float(k.split("@")[1]))) for r in cases[key]]
-    return pd.DataFrame(rows)
+    return _table(rows)
 
 
 class _Log:
