@@ -46,7 +46,7 @@ from .state import SectionState, StrideParams
 
 __all__ = ["PeriodicStride", "InfeasibleStride", "find_periodic_stride", "design_guess", "DEFAULT_FREE", "DEFAULT_EQUATIONS",
            "EQUATIONS", "PERIODIC_SPINES", "SPEED_RANGE", "DEFAULT_SEARCH_FREE", "METHODS", "TIMINGS",
-           "CONE_EQUATIONS", "CONE_FREE", "CONE_MARGIN"]
+           "CONE_EQUATIONS", "CONE_FREE", "CONE_MARGIN", "CONE_HALVINGS", "CONE_STEP"]
 
 #: The default free parameters of :func:`find_periodic_stride` (one per extra equation).
 DEFAULT_FREE = ("back_impulse_x", "front_impulse_y")

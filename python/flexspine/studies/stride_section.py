@@ -40,7 +40,8 @@ from ..stride.periodic import DEFAULT_FREE, SPEED_RANGE, InfeasibleStride, desig
 from ..stride.state import SectionState, StrideParams
 
 __all__ = ["stride_section", "PAPER_PHI_S0_RANGE_DEG", "FAST_SPEED", "CLEARANCE_OPTIONS", "MOTOR_OPTIONS",
-           "MOTOR_STARTS", "PASSIVE_STARTS", "CONE_HALVINGS_SLOW", "CONE_HALVINGS_FAST", "SECTION_COLUMNS"]
+           "MOTOR_STARTS", "PASSIVE_STARTS", "CONE_HALVINGS_SLOW", "CONE_HALVINGS_FAST", "SECTION_COLUMNS",
+           "MAX_SPEED_STEP"]
 
 #: The start spine angles of the paper's experiment [deg] (Table 5 x these, docs/model.md 6).
 PAPER_PHI_S0_RANGE_DEG = (-55.0, -5.0)
@@ -235,7 +236,7 @@ def _slow_rows(robot: Any, speeds: Sequence[float], spines: Sequence[str], guess
                options: Dict[str, Any], passive_starts: Dict[float, Any]) -> List[Dict[str, Any]]:
     """The rows below FAST_SPEED, from the highest speed down: the rigid orbit (the given or designed
     guess, then continuation in speed), the actuated one from the rigid stride at its speed, the passive
-    one (:func:`_passive`); each solved again inside the touch-down cone where that is its only limit."""
+    one (``_passive``); each solved again inside the touch-down cone where that is its only limit."""
     base = _solve_options(options)
     rows: Dict[Tuple[str, float], Dict[str, Any]] = {}
     previous: Optional[Tuple[float, Any]] = None
