@@ -5,8 +5,11 @@ Per speed (a Table 5 case's touch-down) and design (rigid, passive, actuated):
 * the take-off's longest flight (:func:`flexspine.optimize.optimize_takeoff`, objective
   ``"distance"``) from touch-down states of equal total energy: every design starts from the
   rigid trunk's Table 5 touch-down energy (kinetic + potential + spring);
-* with ``stride=True``: the least cost of transport of a periodic stride
-  (:func:`flexspine.optimize.optimize_stride`), where a periodic orbit exists.
+* with ``stride=True`` (:func:`stride_rows`): the least cost of transport of a periodic stride
+  (:func:`flexspine.optimize.optimize_stride`; the passive spine with k_s re-optimised per speed,
+  else the best of a k_s grid), and each design's highest stride speed under the limits; a design
+  the optimiser does not pose is a row "not available" with the reason. ``takeoff=False``: the
+  stride rows alone, at any speed in 0.5 .. 10 m/s. The figures: :mod:`flexspine.studies.compare_plots`.
 
 Over random robots (parameters drawn uniformly around BQR3 within :data:`RANDOM_RANGES`,
 seeded; BQR3's limits kept) the paired difference of each flexible design against the rigid
@@ -768,6 +771,11 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     on Dask (``backend="dask"``: a ``LocalCluster`` of ``workers`` processes, or the
     cluster at ``scheduler``).
 
+    The stride problems warm-start one another: BQR3 (robot 0) at each speed from its optimum at
+    the next lower speed (the lowest from ``optimize_stride``'s default orbit), every other robot
+    from BQR3's optimum at the same speed; a case starts once the case it starts from has
+    finished (the other robots robot by robot, so a study cut short holds whole robots).
+
     Parameters
     ----------
     speeds : sequence of float
@@ -816,10 +824,6 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
         With ``stride``: each design's highest speed, from its least-cost stride at the highest
         of ``speeds``.
 
-    The stride problems warm-start one another: BQR3 (robot 0) at each speed from its optimum at
-    the next lower speed (the lowest from ``optimize_stride``'s default orbit), every other robot
-    from BQR3's optimum at the same speed; BQR3's cases run first, one speed after the other, then
-    the other robots' cases, robot by robot.
 
     Returns
     -------
