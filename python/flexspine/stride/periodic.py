@@ -275,8 +275,9 @@ class InfeasibleStride(PeriodicOrbitError):
         meet, or the first limit the stride found exceeds (a motor's envelope in
         :func:`flexspine.stride.motors.binding_limit`'s words, a joint range, a stance's mu).
     stride : PeriodicStride or None
-        The periodic stride computed beyond that limit (the plain orbit, or the orbit with the
-        cone equations held), with its numbers, flags and ``plain_flags``; None when none was
+        The periodic stride computed beyond that limit (the plain orbit, the orbit with the cone
+        equations held, or the last point the cone continuation reached, whose ``returns``
+        cover one stride), with its numbers, flags and ``plain_flags``; None when none was
         found.
     reason, z, p, residual_norm, iterations
         As :class:`~flexspine.numerics.periodic.PeriodicOrbitError` (the last iterate).
@@ -1196,7 +1197,7 @@ def _cone_solve(robot: Any, speed: Any, orbit: PeriodicStride, plain: PeriodicSt
                 reason = getattr(exc, "reason", str(exc))
                 raise InfeasibleStride(f"no periodic {plain.spine} stride at {plain.speed:g} m/s inside every limit: "
                                        f"{limit}; the last solve: {reason}", limit=limit,
-                                       stride=dataclasses.replace(orbit, plain_flags=plain.flags),
+                                       stride=dataclasses.replace(current, plain_flags=plain.flags),
                                        z=getattr(exc, "z", None), p=getattr(exc, "p", None),
                                        residual_norm=getattr(exc, "residual_norm", math.nan),
                                        iterations=getattr(exc, "iterations", 0)) from exc
