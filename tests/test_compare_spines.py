@@ -219,7 +219,7 @@ def _result(design, value, *, ok=True, objective="cot", k_s=None, reason=""):
         gradient="implicit", seconds=1.0, detail=detail)
 
 
-def _fake_stride(calls, *, free_ok=True, actuated=None, orbitless=False):
+def _fake_stride(calls, *, free_ok=True, actuated=None, orbitless=False, warm_stalls=False):
     """optimize_stride's stand-in: records (design, objective, k_s, warm) and answers by design."""
     from flexspine.numerics.periodic import PeriodicOrbitError
 
@@ -231,6 +231,8 @@ def _fake_stride(calls, *, free_ok=True, actuated=None, orbitless=False):
             return _result("actuated", actuated)
         if orbitless and orbit is not None:
             raise PeriodicOrbitError("Newton did not converge")
+        if warm_stalls and orbit is not None:
+            return _result(design, 0.15, ok=False, reason="no start converged (Maximum_Iterations_Exceeded)")
         if objective == "speed":
             return _result(design, 4.0 if design == "rigid" else 3.8, objective="speed", k_s=k_s)
         if design == "passive":
@@ -410,3 +412,15 @@ def test_a_case_waits_for_its_warm_start():
     assert cs._next_ready(queue[1:], lambda t: f"0@{t[2]!r}" in done) == 0
     assert cs._warm_source(0, 2.5, [2.5, 3.0]) is None and cs._warm_source(0, 3.0, [2.5, 3.0]) == "0@2.5"
     assert cs._warm_source(4, 3.0, [2.5, 3.0]) == "0@3.0"
+
+
+def test_a_warm_start_that_does_not_converge_is_followed_by_the_default_start(monkeypatch):
+    import flexspine.optimize.stride as st
+
+    calls = []
+    monkeypatch.setattr(st, "optimize_stride", _fake_stride(calls, warm_stalls=True))
+    warm = {"rigid": _result("rigid", 0.1).detail["orbit"].to_json()}
+    rows = cs.stride_rows(2, flexspine.Robot.bqr3(), 3.0, ["rigid"], warm=warm)
+    assert calls == [("rigid", "cot", None, True), ("rigid", "cot", None, False)]
+    assert rows[0]["ok"] and rows[0]["value"] == 0.15
+    assert rows[0]["start"] == "default start (from the warm start: Maximum_Iterations_Exceeded)"

@@ -497,8 +497,9 @@ def _stride_solve(robot: Any, speed: float, design: str, warm: Optional[Dict[str
                   k_s: Optional[float] = None, starts: int = 1, max_iter: int = 200,
                   seed: int = 0) -> Tuple[OptimizationResult, str]:
     """One stride optimum from ``warm`` (a :class:`WarmOrbit` dict); where that orbit cannot start the
-    problem (no periodic orbit of this robot at its parameters), from ``optimize_stride``'s default start.
-    Returns the result and where it started."""
+    problem (no periodic orbit of this robot at its parameters), or its solve does not converge, from
+    ``optimize_stride``'s default start too (the converged one kept). Returns the result and where it
+    started."""
     from ..numerics.periodic import PeriodicOrbitError
     from ..optimize.stride import optimize_stride
 
@@ -508,10 +509,20 @@ def _stride_solve(robot: Any, speed: float, design: str, warm: Optional[Dict[str
         kw["k_s"] = float(k_s)
     if warm is not None:
         try:
-            return optimize_stride(robot, speed, orbit=WarmOrbit.from_json(warm), **kw), "warm"
+            res = optimize_stride(robot, speed, orbit=WarmOrbit.from_json(warm), **kw)
         except PeriodicOrbitError as exc:
             note = f"default start (the warm start has no orbit: {str(exc)[:120]})"
             return optimize_stride(robot, speed, **kw), note
+        if res.converged:
+            return res, "warm"
+        # a warm start that did not converge is not the last word: the default start too, the better kept
+        try:
+            again = optimize_stride(robot, speed, **kw)
+        except PeriodicOrbitError:
+            return res, "warm (the default start has no orbit)"
+        if again.ok or (again.converged and not res.ok):
+            return again, f"default start (from the warm start: {res.status})"
+        return res, f"warm (from the default start: {again.status})"
     return optimize_stride(robot, speed, **kw), "default"
 
 
