@@ -8,12 +8,12 @@ and back touch-down to the next section state, with the stride's record.
 periodic stride (a fixed point of the map) at a given average speed.
 """
 
-from .periodic import DEFAULT_EQUATIONS, DEFAULT_FREE, PeriodicStride, design_guess, find_periodic_stride
+from .periodic import DEFAULT_EQUATIONS, DEFAULT_FREE, InfeasibleStride, PeriodicStride, design_guess, find_periodic_stride
 from .map import BELOW_GROUND_TOL, DT_RANGE, FLIGHT_CAP, SPINE_MODES, StrideMap, stride_map
 from .record import ACTUATORS, EnergyBook, ImpactRecord, PhaseRecord, StanceRecord, StrideRecord
 from .state import SECTION_TOL, SectionState, StrideParams
 
 __all__ = ["stride_map", "StrideMap", "SectionState", "StrideParams", "StrideRecord", "PhaseRecord",
            "ImpactRecord", "StanceRecord", "EnergyBook", "ACTUATORS", "SPINE_MODES", "FLIGHT_CAP",
-           "BELOW_GROUND_TOL", "DT_RANGE", "SECTION_TOL", "find_periodic_stride", "PeriodicStride", "design_guess",
+           "BELOW_GROUND_TOL", "DT_RANGE", "SECTION_TOL", "find_periodic_stride", "PeriodicStride", "InfeasibleStride", "design_guess",
            "DEFAULT_FREE", "DEFAULT_EQUATIONS"]
