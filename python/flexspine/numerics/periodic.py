@@ -27,8 +27,9 @@ integrate with SciPy).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 from typing import Protocol, runtime_checkable
 
@@ -560,51 +561,115 @@ def _lm_solve(residual: Callable[[np.ndarray], np.ndarray],
             raise PeriodicOrbitError(f"no convergence to tol = {tol:g} in max_iter = {max_iter} iterations{seen}",
                                      **describe(x), residual_norm=norm, iterations=it)
         it += 1
-        JtJ = J.T @ J
-        g = J.T @ r
-        scale = max(float(np.max(np.diag(JtJ))), 1e-300)
-        last_infeasible: Optional[str] = None
-        accepted = False
-        for _ in range(40):
-            if mu == 0.0:
-                delta = np.linalg.lstsq(J, -r, rcond=None)[0]
-            else:
-                delta = np.linalg.solve(JtJ + mu * np.diag(np.maximum(np.diag(JtJ), 1e-12 * scale)), -g)
-            if not np.all(np.isfinite(delta)):
-                mu = max(10.0 * mu, 1e-3 * scale)
-                continue
-            if float(np.linalg.norm(delta)) <= 1e-15 * max(1.0, float(np.linalg.norm(x))):
-                break       # the step vanished: damping cannot help any more
-            trial = x + delta
-            try:
-                r_new = residual(trial)
-            except InfeasibleStep as exc:
-                last_infeasible = last_reason = exc.reason
-                infeasible += 1
-                mu = max(10.0 * mu, 1e-3 * scale)
-                continue
-            n_new = float(np.linalg.norm(r_new))
-            if broyden:
-                J = J + np.outer(r_new - r - J @ delta, delta) / float(delta @ delta)
-                Jb, fresh = J, False
-                JtJ, g = J.T @ J, J.T @ r
-            if n_new < norm:
-                if broyden and n_new > 0.5 * norm:
-                    Jb = None   # a poor step: evaluate the Jacobian again at the new point
-                x, r, norm = trial, r_new, n_new
-                mu = 0.0 if mu <= 1e-6 * scale else mu / 10.0
-                accepted = True
-                break
-            mu = max(10.0 * mu, 1e-3 * scale)
-        if broyden and not accepted and not fresh:
+        scale = max(float(np.max(np.diag(J.T @ J))), 1e-300)
+        t = _damped_trials(residual, x, r, norm, J, mu, functools.partial(_square_step, scale=scale), 1e-3, 1e-6,
+                           broyden)
+        infeasible += t.infeasible
+        if t.last_infeasible is not None:
+            last_reason = t.last_infeasible
+        J, mu = t.J, t.mu
+        if t.updated:
+            Jb, fresh = J, False
+        if t.accepted:
+            if broyden and t.norm > 0.5 * norm:
+                Jb = None   # a poor step: evaluate the Jacobian again at the new point
+            x, r, norm = t.x, t.r, t.norm
+        if broyden and not t.accepted and not fresh:
             Jb, mu = None, 0.0      # no step with the updated Jacobian: evaluate it again
             continue
-        if not accepted:
-            why = (f"the last shorter step was infeasible: {last_infeasible}" if last_infeasible
-                   else "no step reduces the residual: a local minimum of |r| that is not a root, or a tolerance "
-                        "below the map's round-off")
-            raise PeriodicOrbitError(f"the iteration stalled ({why})", **describe(x), residual_norm=norm,
-                                     iterations=it)
+        if not t.accepted:
+            raise _stalled(t.last_infeasible, describe(x), norm, it)
+
+
+def _square_step(J: np.ndarray, r: np.ndarray, mu: float, scale: float) -> Tuple[np.ndarray, float]:
+    """The damped Newton step of the square solve (docs/periodic-orbits.md, eq. 8): least
+    squares at ``mu = 0``, else ``(J^T J + mu diag(max(diag(J^T J), 1e-12 scale))) delta =
+    -J^T r``; the damping is measured in ``scale`` (the largest diagonal entry of ``J^T J``
+    at the iteration's start)."""
+    if mu == 0.0:
+        return np.linalg.lstsq(J, -r, rcond=None)[0], scale
+    JtJ = J.T @ J
+    return np.linalg.solve(JtJ + mu * np.diag(np.maximum(np.diag(JtJ), 1e-12 * scale)), -(J.T @ r)), scale
+
+
+def _min_norm_step(J: np.ndarray, r: np.ndarray, mu: float, scale: np.ndarray) -> Tuple[np.ndarray, float]:
+    """The damped minimum-norm step in the unknowns scaled by ``scale`` (docs/periodic-orbits.md,
+    eq. 8b): ``delta = D delta_y``, ``delta_y = -J_D^T (J_D J_D^T + mu I)^{-1} r`` (least
+    squares at ``mu = 0``); the damping is measured in the largest diagonal entry of
+    ``J_D J_D^T``."""
+    JD = J * scale
+    G = JD @ JD.T
+    big = max(float(np.max(np.diag(G))), 1e-300)
+    if mu == 0.0:
+        dy = np.linalg.lstsq(JD, -r, rcond=None)[0]
+    else:
+        dy = -JD.T @ np.linalg.solve(G + mu * np.eye(len(r)), r)
+    return scale * dy, big
+
+
+class _Trials(NamedTuple):
+    """What the trial steps of one damped iteration (:func:`_damped_trials`) reached."""
+
+    #: A trial point reduced ``|r|``: ``(x, r, norm)`` are that point, else the start.
+    accepted: bool
+    x: np.ndarray
+    r: np.ndarray
+    norm: float
+    #: The Jacobian (Broyden-updated after each feasible trial when ``updated``).
+    J: np.ndarray
+    updated: bool
+    #: The damping to go on with.
+    mu: float
+    #: Infeasible trial points met, and the reason of the last one (None: none).
+    infeasible: int
+    last_infeasible: Optional[str]
+
+
+def _damped_trials(residual: Callable[[np.ndarray], np.ndarray], x: np.ndarray, r: np.ndarray, norm: float,
+                   J: np.ndarray, mu: float, step: Callable[[np.ndarray, np.ndarray, float], Tuple[np.ndarray, float]],
+                   floor: float, reset: float, broyden: bool) -> _Trials:
+    """The trial steps of one Levenberg-Marquardt iteration from ``x`` (docs/periodic-orbits.md,
+    eq. 8 and 8b), at most 40: ``step(J, r, mu)`` gives the damped step and the scale ``big`` the
+    damping is measured in. A step that is not finite, whose trial point is infeasible
+    (InfeasibleStep) or does not reduce ``|r|`` raises the damping to
+    ``max(10 mu, floor big)`` and is tried again; a step that vanishes (below 1e-15 of
+    ``max(1, |x|)``) ends the trials unaccepted. The first trial point that reduces ``|r|``
+    is accepted, the damping then divided by 10 (0 once it is at most ``reset big``). With
+    ``broyden`` each feasible trial corrects the Jacobian by Broyden's rank-one update
+    ``J += (r_new - r - J delta) delta^T / (delta^T delta)``."""
+    infeasible, last_infeasible, updated = 0, None, False
+    for _ in range(40):
+        delta, big = step(J, r, mu)
+        if not np.all(np.isfinite(delta)):
+            mu = max(10.0 * mu, floor * big)
+            continue
+        if float(np.linalg.norm(delta)) <= 1e-15 * max(1.0, float(np.linalg.norm(x))):
+            break       # the step vanished: damping cannot help any more
+        trial = x + delta
+        try:
+            r_new = residual(trial)
+        except InfeasibleStep as exc:
+            last_infeasible = exc.reason
+            infeasible += 1
+            mu = max(10.0 * mu, floor * big)
+            continue
+        n_new = float(np.linalg.norm(r_new))
+        if broyden:
+            J = J + np.outer(r_new - r - J @ delta, delta) / float(delta @ delta)
+            updated = True
+        if n_new < norm:
+            return _Trials(True, trial, r_new, n_new, J, updated, 0.0 if mu <= reset * big else mu / 10.0,
+                           infeasible, last_infeasible)
+        mu = max(10.0 * mu, floor * big)
+    return _Trials(False, x, r, norm, J, updated, mu, infeasible, last_infeasible)
+
+
+def _stalled(last_infeasible: Optional[str], described: Dict[str, Any], norm: float, it: int) -> PeriodicOrbitError:
+    """The error of an iteration no trial step of which reduced ``|r|``."""
+    why = (f"the last shorter step was infeasible: {last_infeasible}" if last_infeasible
+           else "no step reduces the residual: a local minimum of |r| that is not a root, or a tolerance "
+                "below the map's round-off")
+    return PeriodicOrbitError(f"the iteration stalled ({why})", **described, residual_norm=norm, iterations=it)
 
 
 # ---------------------------------------------------------------------------------- results
@@ -975,52 +1040,24 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
             raise PeriodicOrbitError(f"no convergence to tol = {tol:g} in max_iter = {max_iter} iterations{seen}",
                                      **describe(x), residual_norm=norm, iterations=it)
         it += 1
-        last_infeasible: Optional[str] = None
-        accepted = False
-        for _ in range(40):
-            JD = J * scale
-            G = JD @ JD.T
-            big = max(float(np.max(np.diag(G))), 1e-300)
-            if mu == 0.0:
-                dy = np.linalg.lstsq(JD, -r, rcond=None)[0]
-            else:
-                dy = -JD.T @ np.linalg.solve(G + mu * np.eye(len(r)), r)
-            delta = scale * dy
-            if not np.all(np.isfinite(delta)):
-                mu = max(10.0 * mu, 1e-6 * big)
-                continue
-            if float(np.linalg.norm(delta)) <= 1e-15 * max(1.0, float(np.linalg.norm(x))):
-                break
-            trial = x + delta
-            try:
-                r_new = residual(trial)
-            except InfeasibleStep as exc:
-                last_infeasible = last_reason = exc.reason
-                infeasible += 1
-                mu = max(10.0 * mu, 1e-6 * big)
-                continue
-            n_new = float(np.linalg.norm(r_new))
-            if broyden:
-                J = J + np.outer(r_new - r - J @ delta, delta) / float(delta @ delta)
-                fresh = False
-            if n_new < norm:
-                if broyden and n_new > 0.1 * norm:
-                    J = None    # a poor step: the updated Jacobian is not good enough, evaluate it again
-                x, r, norm = trial, r_new, n_new
-                mu = 0.0 if mu <= 1e-9 * big else mu / 10.0
-                accepted = True
-                break
-            mu = max(10.0 * mu, 1e-6 * big)
-        if broyden and not accepted and not fresh:
+        t = _damped_trials(residual, x, r, norm, J, mu, functools.partial(_min_norm_step, scale=scale), 1e-6, 1e-9,
+                           broyden)
+        infeasible += t.infeasible
+        if t.last_infeasible is not None:
+            last_reason = t.last_infeasible
+        J, mu = t.J, t.mu
+        if t.updated:
+            fresh = False
+        if t.accepted:
+            if broyden and t.norm > 0.1 * norm:
+                J = None    # a poor step: the updated Jacobian is not good enough, evaluate it again
+            x, r, norm = t.x, t.r, t.norm
+        if broyden and not t.accepted and not fresh:
             J = None        # no step with the updated Jacobian: evaluate it again
             mu = 0.0
             continue
-        if not accepted:
-            why = (f"the last shorter step was infeasible: {last_infeasible}" if last_infeasible
-                   else "no step reduces the residual: a local minimum of |r| that is not a root, or a tolerance "
-                        "below the map's round-off")
-            raise PeriodicOrbitError(f"the iteration stalled ({why})", **describe(x), residual_norm=norm,
-                                     iterations=it)
+        if not t.accepted:
+            raise _stalled(t.last_infeasible, describe(x), norm, it)
 
 
 def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), constraints: Optional[Callable] = None,
