@@ -59,8 +59,20 @@ def _shade(ax: Any, record: Any) -> None:
             ax.axvspan(float(ph.t[0]), float(ph.t[-1]), color=_PHASE_COLORS[ph.name], zorder=0, lw=0)
 
 
-def _title(fig: Figure, text: str) -> None:
+def _finish_axes(axes: Any, xlabel: str = "stride time [s]", record: Any = None) -> None:
+    """Each axis's finish: the stances of ``record`` shaded (if given), the x label and a light grid."""
+    for a in axes:
+        if record is not None:
+            _shade(a, record)
+        a.set_xlabel(xlabel)
+        a.grid(alpha=0.3)
+
+
+def _finish(fig: Figure, text: str, top: float) -> Figure:
+    """The figure's title and its layout below ``top`` (a fraction of its height)."""
     fig.suptitle(text, fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, top))
+    return fig
 
 
 def _record(stride: Any) -> Any:
@@ -128,13 +140,8 @@ def fig_stride_state(stride: Any, robot: Any) -> Figure:
         a.plot(t, np.degrees(q[:, j]), label=name)
     a.set_ylabel("leg joint [deg]")
     a.legend(fontsize=7, ncol=2)
-    for a in ax.ravel():
-        _shade(a, rec)
-        a.set_xlabel("stride time [s]")
-        a.grid(alpha=0.3)
-    _title(fig, _describe(stride) + " (stances shaded: back blue, front orange)")
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
-    return fig
+    _finish_axes(ax.ravel(), record=rec)
+    return _finish(fig, _describe(stride) + " (stances shaded: back blue, front orange)", 0.95)
 
 
 def fig_spine(stride: Any, robot: Any) -> Figure:
@@ -169,15 +176,10 @@ def fig_spine(stride: Any, robot: Any) -> Figure:
     ax[0, 0].set_ylabel("phi_S [deg]")
     ax[1, 0].plot(t, 0.5 * float(robot.k_s) * phi ** 2, color="tab:purple")
     ax[1, 0].set_ylabel("spring energy [J]")
-    for a in ax.ravel():
-        _shade(a, rec)
-        a.set_xlabel("stride time [s]")
-        a.grid(alpha=0.3)
-    _title(fig, f"spine over the stride: phi_s0 at touch-down {math.degrees(float(phi[0])):.3g} deg, "
-                f"spring {rec.energy.spring_start:.3g} J at the section, {rec.energy.spring_end:.3g} J at the next, "
-                f"k_s = {float(robot.k_s):.4g} N m/rad")
-    fig.tight_layout(rect=(0, 0, 1, 0.94))
-    return fig
+    _finish_axes(ax.ravel(), record=rec)
+    return _finish(fig, f"spine over the stride: phi_s0 at touch-down {math.degrees(float(phi[0])):.3g} deg, "
+                        f"spring {rec.energy.spring_start:.3g} J at the section, {rec.energy.spring_end:.3g} J at the "
+                        f"next, k_s = {float(robot.k_s):.4g} N m/rad", 0.94)
 
 
 def fig_ground_forces(stride: Any, robot: Any) -> Figure:
@@ -219,15 +221,12 @@ def fig_ground_forces(stride: Any, robot: Any) -> Figure:
                        label=f"friction cone mu = {mu:g}")
         a.set_ylabel(f"{pair} pair force [N]")
         a.legend(fontsize=7)
-        a.grid(alpha=0.3)
-        a.set_xlabel("stride time [s]")
         sec = a.secondary_yaxis("right", functions=(lambda x: x / weight, lambda x: x * weight))
         sec.set_ylabel("[weights]")
+    _finish_axes(ax[:, 0])
     demand = max(float(st.friction.mu) for st in rec.stances)
-    _title(fig, f"ground forces: friction demand {demand:.3g} (planned, exact), peak "
-                f"{max(float(st.peak_normal_force) for st in rec.stances) / weight:.3g} weights")
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
-    return fig
+    return _finish(fig, f"ground forces: friction demand {demand:.3g} (planned, exact), peak "
+                        f"{max(float(st.peak_normal_force) for st in rec.stances) / weight:.3g} weights", 0.95)
 
 
 def fig_energy_book(stride: Any) -> Figure:
@@ -268,10 +267,8 @@ def fig_energy_book(stride: Any) -> Figure:
     a.axhline(0.0, color="k", lw=0.6)
     a.set_ylabel("work per stride [J]")
     a.grid(alpha=0.3, axis="y")
-    _title(fig, f"energy book: positive work {book.positive_work:.4g} J, CoT {book.cost_of_transport:.3g}, "
-                f"residual {book.residual:.2g} J of {book.scale:.3g} J")
-    fig.tight_layout(rect=(0, 0, 1, 0.93))
-    return fig
+    return _finish(fig, f"energy book: positive work {book.positive_work:.4g} J, CoT {book.cost_of_transport:.3g}, "
+                        f"residual {book.residual:.2g} J of {book.scale:.3g} J", 0.93)
 
 
 def fig_family_maps(rows: Sequence[Dict[str, Any]], *, title: str = "") -> Figure:
@@ -329,12 +326,9 @@ def fig_family_maps(rows: Sequence[Dict[str, Any]], *, title: str = "") -> Figur
                 a.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
                 a.yaxis.set_minor_formatter(NullFormatter())
             a.set_title(label, fontsize=8)
-        a.set_xlabel("speed [m/s]")
-        a.grid(alpha=0.3)
+    _finish_axes(ax[0], "speed [m/s]")
     ax[0, 0].legend(fontsize=7, loc="best")
-    _title(fig, title or f"family of periodic strides: {int(ok.sum())} of {len(rows)} points periodic")
-    fig.tight_layout(rect=(0, 0, 1, 0.9))
-    return fig
+    return _finish(fig, title or f"family of periodic strides: {int(ok.sum())} of {len(rows)} points periodic", 0.9)
 
 
 def stride_animation(robot: Any, records: Sequence[Any], path: str, *, fps: float = 25.0, speed: float = 0.25,
