@@ -236,7 +236,7 @@ def test_limits_are_reported_not_hidden(robot, z0, p0, stride):
     # BQR3's MIT Cheetah 3 motors: the back hips are driven beyond the no-load speed
     assert rec.torque_usage.shape == (9,) and math.isnan(rec.torque_usage[8])
     assert rec.torque_usage[4] == math.inf and rec.torque_usage[6] == math.inf
-    assert any("a_hBL asks inf x its motor" in f for f in rec.flags)
+    assert any("a_hBL drives past its motor's no-load speed" in f for f in rec.flags)
     assert rec.energy.electrical_work > rec.energy.positive_work     # the winding heat comes on top
     assert rec.energy.cost_of_transport_electrical == pytest.approx(
         rec.energy.electrical_work / (robot.total_mass * robot.g * rec.stride_length))
