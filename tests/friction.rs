@@ -88,8 +88,8 @@ fn large_mu_is_the_bilateral_run() {
     let c = Contact::new([false, false, true, true], 100.0).unwrap();
     let fr =
         simulate_friction(&m, &base, &c, &q, &VecQ::zeros(), &Torques::Zero, &opts, 10).unwrap();
-    assert_eq!(fr.events.len(), 1, "{:?}", fr.events);
-    assert_eq!(fr.events[0].after[2], Mode::Stick);
+    assert_eq!(fr.ext.events.len(), 1, "{:?}", fr.ext.events);
+    assert_eq!(fr.ext.events[0].after[2], Mode::Stick);
     assert_eq!(fr.t, bil.t);
     let dq =
         fr.q.iter()
@@ -100,7 +100,7 @@ fn large_mu_is_the_bilateral_run() {
     let n = bil.len();
     for k in 0..n {
         for j in 0..4 {
-            let f = fr.forces[k * 8 + 4 + j];
+            let f = fr.ext.forces[k * 8 + 4 + j];
             let b = bil.multipliers[k * bil.rows + j];
             assert!((f - b).abs() < 1e-9 * 400.0, "{k} {j}: {f} {b}");
         }
@@ -257,8 +257,11 @@ fn joint_stops_in_a_friction_run() {
     for lim in [SimLimits::default(), wide] {
         let tr = run(&lim);
         assert_eq!((&tr.t, &tr.q, &tr.qd), (&plain.t, &plain.q, &plain.qd));
-        assert_eq!((&tr.forces, &tr.base), (&plain.forces, &plain.base));
-        assert_eq!(tr.events.len(), plain.events.len());
+        assert_eq!(
+            (&tr.ext.forces, &tr.multipliers),
+            (&plain.ext.forces, &plain.multipliers)
+        );
+        assert_eq!(tr.ext.events.len(), plain.ext.events.len());
     }
     // the spine sags under the robot's weight: a range of +-0.5 mrad stops it
     let spine = plain.q.chunks(NQ).fold(0.0f64, |a, r| a.max(r[3].abs()));
@@ -270,6 +273,7 @@ fn joint_stops_in_a_friction_run() {
         ..SimLimits::default()
     });
     let (k, stop) = tr
+        .ext
         .events
         .iter()
         .enumerate()
@@ -285,13 +289,13 @@ fn joint_stops_in_a_friction_run() {
     let i = tr.t.iter().position(|&t| t == stop.t).unwrap() + 1;
     assert!((tr.q[i * NQ + 3] - end).abs() < 1e-12);
     assert!(tr.qd[i * NQ + 3].abs() < 1e-12);
-    assert_eq!(tr.stop_torque.len(), tr.t.len() * NJ);
+    assert_eq!(tr.ext.stop_torque.len(), tr.t.len() * NJ);
     // while held, the stop pushes
-    let last = tr.events.get(k + 1).map_or(f64::INFINITY, |e| e.t);
+    let last = tr.ext.events.get(k + 1).map_or(f64::INFINITY, |e| e.t);
     let sign = if end < 0.0 { 1.0 } else { -1.0 };
     for (r, &t) in tr.t.iter().enumerate() {
         if t > stop.t && t < last {
-            assert!(sign * tr.stop_torque[r * NJ] >= 0.0, "{t}");
+            assert!(sign * tr.ext.stop_torque[r * NJ] >= 0.0, "{t}");
             assert!((tr.q[r * NQ + 3] - end).abs() < 1e-9);
         }
     }

@@ -47,7 +47,9 @@ use crate::constraints::{Constraint, ConstraintRows, ConstraintSet};
 use crate::energy::energy_terms;
 use crate::error::{check_finite, try_vec, Error, Result};
 use crate::forward_dynamics::{generalized_torque, VecU};
-use crate::integrator::{SimOptions, Torques, MAX_PROJECTIONS, MAX_STATE, TOUCHDOWN_CLEARANCE};
+use crate::integrator::{
+    SimOptions, Torques, Trajectory, MAX_PROJECTIONS, MAX_STATE, TOUCHDOWN_CLEARANCE,
+};
 use crate::joint_limits::{SimLimits, StopEnd, StopWatch, NJ, STOP_TOLERANCE};
 use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
 use crate::linalg::{factor_in_place, solve_in_place};
@@ -1316,43 +1318,25 @@ pub struct ContactEvent {
 }
 
 /// The record of a run with friction contact, one row per recorded state (a state at a
-/// mode change appears twice: the end of the old phase and the start of the new one).
-#[derive(Debug, Clone, PartialEq)]
-pub struct FrictionTrajectory {
-    /// Times, `n`.
-    pub t: Vec<f64>,
-    /// `n x 12`.
-    pub q: Vec<f64>,
-    /// `n x 12`.
-    pub qd: Vec<f64>,
-    /// `n x 12`.
-    pub qdd: Vec<f64>,
-    /// `n x 8` joint torques.
-    pub u: Vec<f64>,
+/// mode change appears twice: the end of the old phase and the start of the new one): the
+/// states, torques and saturation as a phase of the core's integrator records them, the
+/// multipliers those of the base rows (`multipliers`, `n x rows`), the event the end at
+/// `t_end` (the mode changes are in `ext.events`), no per-stage torques; what friction
+/// adds is [`FrictionRecord`].
+pub type FrictionTrajectory = Trajectory<FrictionRecord>;
+
+/// What a run with friction contact records besides the states ([`FrictionTrajectory`]).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FrictionRecord {
     /// `n x 4 x 2` ground force per toe \[N\].
     pub forces: Vec<f64>,
     /// `n x 4` mode codes ([`Mode::code`]).
     pub modes: Vec<u8>,
-    /// `n x nb` multipliers of the base rows.
-    pub base: Vec<f64>,
-    /// Number of base rows.
-    pub nb: usize,
     /// The mode changes, in time order.
     pub events: Vec<ContactEvent>,
-    /// Step size \[s\].
-    pub h: f64,
     /// `n x 9` torque of each joint's stop \[N m\] (the multiplier of its lock while
     /// held, 0 while free), with joint ranges; empty otherwise.
     pub stop_torque: Vec<f64>,
-    /// `n x 8` joint torques asked for before the motors' envelopes clipped them, with
-    /// motors; empty otherwise.
-    pub u_demand: Vec<f64>,
-    /// `n` bit sets of the joints clipped at the recorded evaluations, with motors;
-    /// empty otherwise.
-    pub saturated: Vec<u8>,
-    /// Per joint torque u\[k\], the total time \[s\] of the steps in which an
-    /// evaluation clipped it.
-    pub saturation_time: [f64; NU],
 }
 
 /// Watched functions: three per toe, then the two ends of each joint's range, then the
@@ -1760,23 +1744,23 @@ impl Recorder {
         stops: &Stops,
     ) {
         let tr = &mut self.tr;
-        tr.t.push(t);
-        tr.q.extend_from_slice(q.as_slice());
-        tr.qd.extend_from_slice(qd.as_slice());
-        tr.qdd.extend_from_slice(ev.qdd.as_slice());
-        tr.u.extend_from_slice(ev.u.as_slice());
+        tr.push_state(
+            t,
+            q,
+            qd,
+            &ev.qdd,
+            &ev.u,
+            &ev.base.as_slice()[..tr.rows],
+            self.motors.then_some((&ev.u_demand, ev.saturated)),
+        );
+        let ext = &mut tr.ext;
         for k in 0..NTOE {
-            tr.forces.push(ev.force[k].x);
-            tr.forces.push(ev.force[k].y);
-            tr.modes.push(cs.modes[k].code());
+            ext.forces.push(ev.force[k].x);
+            ext.forces.push(ev.force[k].y);
+            ext.modes.push(cs.modes[k].code());
         }
-        tr.base.extend_from_slice(&ev.base.as_slice()[..tr.nb]);
         if self.stops {
-            tr.stop_torque.extend_from_slice(&stops.torques(ev));
-        }
-        if self.motors {
-            tr.u_demand.extend_from_slice(ev.u_demand.as_slice());
-            tr.saturated.push(ev.saturated);
+            ext.stop_torque.extend_from_slice(&stops.torques(ev));
         }
     }
 
@@ -1785,11 +1769,7 @@ impl Recorder {
     /// integrator books it).
     fn book_saturation(&mut self, run: &mut Run<'_>, h: f64) {
         if self.motors {
-            for k in 0..NU {
-                if run.sat_step & (1 << k) != 0 {
-                    self.tr.saturation_time[k] += h;
-                }
-            }
+            self.tr.book_saturation(run.sat_step, h);
         }
         run.sat_step = run.sat_bits;
     }
@@ -1933,38 +1913,16 @@ pub fn simulate_friction_limited(
     let cap = n_steps / opts.record_every + 2;
     let extra = if with_stops { NJ } else { 0 } + if with_motors { NU + 1 } else { 0 };
     let bytes = cap as f64 * (1 + 3 * NQ + NU + 3 * NTOE + base.n_rows() + extra) as f64 * 8.0;
-    if bytes > crate::integrator::MAX_RECORD_BYTES {
-        return Err(Error::arg(
-            "record_every",
-            format!(
-                "recording {cap} states would need {:.1} GB (more than {:.0} GB); record fewer states (a larger \
-                 record_every) or use a larger dt",
-                bytes / 1e9,
-                crate::integrator::MAX_RECORD_BYTES / 1e9
-            ),
-        )
-        .into());
-    }
+    crate::integrator::check_state_budget(cap, bytes)?;
     let what = "simulation record";
-    let nb = base.n_rows();
+    let ext = FrictionRecord {
+        forces: try_vec(cap * 2 * NTOE, what)?,
+        modes: try_vec(cap * NTOE, what)?,
+        events: Vec::new(),
+        stop_torque: try_vec(if with_stops { cap * NJ } else { 0 }, what)?,
+    };
     let mut rec = Recorder {
-        tr: FrictionTrajectory {
-            t: try_vec(cap, what)?,
-            q: try_vec(cap * NQ, what)?,
-            qd: try_vec(cap * NQ, what)?,
-            qdd: try_vec(cap * NQ, what)?,
-            u: try_vec(cap * NU, what)?,
-            forces: try_vec(cap * 2 * NTOE, what)?,
-            modes: try_vec(cap * NTOE, what)?,
-            base: try_vec(cap * nb, what)?,
-            nb,
-            events: Vec::new(),
-            h,
-            stop_torque: try_vec(if with_stops { cap * NJ } else { 0 }, what)?,
-            u_demand: try_vec(if with_motors { cap * NU } else { 0 }, what)?,
-            saturated: try_vec(if with_motors { cap } else { 0 }, what)?,
-            saturation_time: [0.0; NU],
-        },
+        tr: Trajectory::with_capacity(cap, base.n_rows(), with_motors, h, opts.t_end, ext)?,
         stops: with_stops,
         motors: with_motors,
     };
@@ -2031,7 +1989,7 @@ pub fn simulate_friction_limited(
     }
     let mut ev = run.eval(t, &q, &qd, &cs)?;
     start.after = cs.modes;
-    rec.tr.events.push(start);
+    rec.tr.ext.events.push(start);
     rec.push(t, &q, &qd, &cs, &ev, &run.stops);
     run.sat_step = run.sat_bits;
     let mut book = Book::new(&ev, opts.energy_tolerance);
@@ -2198,7 +2156,7 @@ pub fn simulate_friction_limited(
         ev = run.eval(t, &q, &qd, &cs)?;
         run.sat_step = run.sat_bits;
         event.after = cs.modes;
-        rec.tr.events.push(event);
+        rec.tr.ext.events.push(event);
         rec.push(t, &q, &qd, &cs, &ev, &run.stops);
         book = Book::new(&ev, opts.energy_tolerance);
         rise(&mut armed, &cs, &ev);

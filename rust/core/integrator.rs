@@ -294,9 +294,11 @@ impl SimOptions {
     }
 }
 
-/// A recorded phase. Arrays are row-major, one row per recorded state.
+/// A recorded run, one row per recorded state (arrays row-major): a phase of the core's
+/// integrator (`X = ()`), or, with what it records besides in `ext`, a run with friction
+/// contact ([`crate::friction::FrictionTrajectory`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Trajectory {
+pub struct Trajectory<X = ()> {
     /// Times, `n`.
     pub t: Vec<f64>,
     /// `n x 12`.
@@ -328,9 +330,84 @@ pub struct Trajectory {
     /// Per joint torque u\[k\], the total time \[s\] of the steps in which an evaluation
     /// clipped it.
     pub saturation_time: [f64; NU],
+    /// What the kind of run records besides (nothing for a phase).
+    pub ext: X,
 }
 
-impl Trajectory {
+impl<X> Trajectory<X> {
+    /// An empty record with room for `cap` states of `rows` multipliers (and, `motors`, of
+    /// the torques asked for and the clipped joints), of step `h`, ending at `t_end` unless
+    /// an event comes first.
+    pub(crate) fn with_capacity(
+        cap: usize,
+        rows: usize,
+        motors: bool,
+        h: f64,
+        t_end: f64,
+        ext: X,
+    ) -> Result<Self> {
+        let what = "simulation record";
+        Ok(Trajectory {
+            t: try_vec(cap, what)?,
+            q: try_vec(cap * NQ, what)?,
+            qd: try_vec(cap * NQ, what)?,
+            qdd: try_vec(cap * NQ, what)?,
+            u: try_vec(cap * NU, what)?,
+            multipliers: try_vec(cap * rows, what)?,
+            rows,
+            event: Event {
+                kind: EventKind::End,
+                toe: None,
+                t: t_end,
+                joint: None,
+                end: None,
+            },
+            h,
+            stage_u: Vec::new(),
+            u_demand: try_vec(if motors { cap * NU } else { 0 }, what)?,
+            saturated: try_vec(if motors { cap } else { 0 }, what)?,
+            saturation_time: [0.0; NU],
+            ext,
+        })
+    }
+
+    /// Record a state `(t, q, qd)`, its accelerations, the torques applied, the `rows`
+    /// multipliers and, with motors, the torques asked for and the clipped joints.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn push_state(
+        &mut self,
+        t: f64,
+        q: &VecQ,
+        qd: &VecQ,
+        qdd: &VecQ,
+        u: &VecU,
+        multipliers: &[f64],
+        motors: Option<(&VecU, u8)>,
+    ) {
+        self.t.push(t);
+        self.q.extend_from_slice(q.as_slice());
+        self.qd.extend_from_slice(qd.as_slice());
+        self.qdd.extend_from_slice(qdd.as_slice());
+        self.u.extend_from_slice(u.as_slice());
+        self.multipliers.extend_from_slice(multipliers);
+        if let Some((u_demand, bits)) = motors {
+            self.u_demand.extend_from_slice(u_demand.as_slice());
+            self.saturated.push(bits);
+        }
+    }
+
+    /// Book an accepted step of size `h` in which the evaluations clipped the joints of
+    /// `bits` (bit k: u\[k\]): each counts the whole step.
+    pub(crate) fn book_saturation(&mut self, bits: u8, h: f64) {
+        if bits != 0 {
+            for k in 0..NU {
+                if bits & (1 << k) != 0 {
+                    self.saturation_time[k] += h;
+                }
+            }
+        }
+    }
+
     /// Number of recorded states.
     pub fn len(&self) -> usize {
         self.t.len()
@@ -955,6 +1032,22 @@ pub fn record_bytes(set: &ConstraintSet, opts: &SimOptions) -> f64 {
     cap * (1 + 3 * NQ + NU + set.n_rows()) as f64 * 8.0
 }
 
+/// Check that a record of `cap` states taking `bytes` fits under [`MAX_RECORD_BYTES`].
+pub(crate) fn check_state_budget(cap: usize, bytes: f64) -> Result<()> {
+    if bytes > MAX_RECORD_BYTES {
+        return Err(Error::arg(
+            "record_every",
+            format!(
+                "recording {cap} states would need {:.1} GB (more than {:.0} GB); record fewer states \
+                 (a larger record_every) or use a larger dt",
+                bytes / 1e9,
+                MAX_RECORD_BYTES / 1e9
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Check that `n` records of this size fit under [`MAX_RECORD_BYTES`] together.
 pub fn check_record_budget(total_bytes: f64, runs: usize) -> Result<()> {
     if total_bytes > MAX_RECORD_BYTES {
@@ -1115,48 +1208,8 @@ impl<'a> Phase<'a> {
         } else {
             None
         };
-        let bytes = record_bytes(set, opts);
-        if bytes > MAX_RECORD_BYTES {
-            return Err(Error::arg(
-                "record_every",
-                format!(
-                    "recording {cap} states would need {:.1} GB (more than {:.0} GB); record fewer states \
-                     (a larger record_every) or use a larger dt",
-                    bytes / 1e9,
-                    MAX_RECORD_BYTES / 1e9
-                ),
-            ));
-        }
-        let what = "simulation record";
-        let tr = Trajectory {
-            t: try_vec(cap, what)?,
-            q: try_vec(cap * NQ, what)?,
-            qd: try_vec(cap * NQ, what)?,
-            qdd: try_vec(cap * NQ, what)?,
-            u: try_vec(cap * NU, what)?,
-            multipliers: try_vec(cap * rows, what)?,
-            rows,
-            event: Event {
-                kind: EventKind::End,
-                toe: None,
-                t: opts.t_end,
-                joint: None,
-                end: None,
-            },
-            h,
-            stage_u: Vec::new(),
-            u_demand: if motors.is_some() {
-                try_vec(cap * NU, what)?
-            } else {
-                Vec::new()
-            },
-            saturated: if motors.is_some() {
-                try_vec(cap, what)?
-            } else {
-                Vec::new()
-            },
-            saturation_time: [0.0; NU],
-        };
+        check_state_budget(cap, record_bytes(set, opts))?;
+        let tr = Trajectory::with_capacity(cap, rows, motors.is_some(), h, opts.t_end, ())?;
         let mut st = Stepper {
             model,
             set,
@@ -1244,31 +1297,21 @@ impl<'a> Phase<'a> {
 
     fn record_state(&mut self) {
         let st = &self.st;
-        let tr = &mut self.tr;
-        tr.t.push(self.t);
-        tr.q.extend_from_slice(self.q.as_slice());
-        tr.qd.extend_from_slice(self.qd.as_slice());
-        tr.qdd.extend_from_slice(self.acc.qdd.as_slice());
-        tr.u.extend_from_slice(st.u.as_slice());
-        tr.multipliers
-            .extend_from_slice(&self.acc.multipliers.as_slice()[..self.acc.n]);
-        if st.motors.is_some() {
-            tr.u_demand.extend_from_slice(st.u_demand.as_slice());
-            tr.saturated.push(st.sat_bits);
-        }
+        self.tr.push_state(
+            self.t,
+            &self.q,
+            &self.qd,
+            &self.acc.qdd,
+            &st.u,
+            &self.acc.multipliers.as_slice()[..self.acc.n],
+            st.motors.map(|_| (&st.u_demand, st.sat_bits)),
+        );
     }
 
     /// Book the saturation of the step of size `h` just accepted: a joint clipped at any
     /// evaluation since the last accepted step counts the whole step.
     fn book_saturation(&mut self, h: f64) {
-        let bits = self.st.sat_step;
-        if bits != 0 {
-            for k in 0..NU {
-                if bits & (1 << k) != 0 {
-                    self.tr.saturation_time[k] += h;
-                }
-            }
-        }
+        self.tr.book_saturation(self.st.sat_step, h);
         self.st.sat_step = self.st.sat_bits;
     }
 

@@ -13,15 +13,15 @@ use flexspine_core::integrator::{SimOptions, Torques};
 use flexspine_core::joint_limits::{StopEnd, NJ};
 use flexspine_core::{VecQ, VecU, COORDINATE_NAMES, NQ, NTOE, NU, TOE_NAMES};
 use pyo3::create_exception;
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyTuple};
+use pyo3::types::{PyDict, PyList};
 use rayon::prelude::*;
 
 use crate::convert::to_numpy;
-use crate::errors::{arg_error, guarded, to_py, ConstraintError, SimulationError};
+use crate::errors::{arg_error, guarded, to_py, SimulationError};
 use crate::{
-    labelled, parse_constraints, parse_drive, parse_limits, parse_torques, MotorSpec, PyModel,
+    labelled, parse_constraints, parse_drive, parse_limits, parse_runs, parse_torques,
+    saturation_into, states_into, MotorSpec, PyModel,
 };
 
 create_exception!(
@@ -151,37 +151,25 @@ fn friction_torques(
 }
 
 /// The record of a friction run as a dict of arrays.
-fn friction_dict<'py>(py: Python<'py>, tr: FrictionTrajectory) -> PyResult<Bound<'py, PyDict>> {
-    let n = tr.t.len();
+fn friction_dict<'py>(py: Python<'py>, mut tr: FrictionTrajectory) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("t", to_numpy(py, None, &[n], tr.t)?)?;
-    d.set_item("q", to_numpy(py, None, &[n, NQ], tr.q)?)?;
-    d.set_item("qd", to_numpy(py, None, &[n, NQ], tr.qd)?)?;
-    d.set_item("qdd", to_numpy(py, None, &[n, NQ], tr.qdd)?)?;
-    d.set_item("u", to_numpy(py, None, &[n, NU], tr.u)?)?;
-    d.set_item("forces", to_numpy(py, None, &[n, NTOE, 2], tr.forces)?)?;
-    let modes: Vec<f64> = tr.modes.iter().map(|&c| f64::from(c)).collect();
+    let n = states_into(py, &d, &mut tr)?;
+    let ext = std::mem::take(&mut tr.ext);
+    d.set_item("forces", to_numpy(py, None, &[n, NTOE, 2], ext.forces)?)?;
+    let modes: Vec<f64> = ext.modes.iter().map(|&c| f64::from(c)).collect();
     d.set_item("modes", to_numpy(py, None, &[n, NTOE], modes)?)?;
-    d.set_item("base", to_numpy(py, None, &[n, tr.nb], tr.base)?)?;
+    let base = std::mem::take(&mut tr.multipliers);
+    d.set_item("base", to_numpy(py, None, &[n, tr.rows], base)?)?;
     d.set_item("h", tr.h)?;
-    if !tr.stop_torque.is_empty() {
-        d.set_item("stop_torque", to_numpy(py, None, &[n, NJ], tr.stop_torque)?)?;
-    }
-    if !tr.saturated.is_empty() {
-        d.set_item("u_demand", to_numpy(py, None, &[n, NU], tr.u_demand)?)?;
-        let bits: Vec<f64> = tr
-            .saturated
-            .iter()
-            .flat_map(|&b| (0..NU).map(move |k| f64::from((b >> k) & 1)))
-            .collect();
-        d.set_item("saturated", to_numpy(py, None, &[n, NU], bits)?)?;
+    if !ext.stop_torque.is_empty() {
         d.set_item(
-            "saturation_time",
-            to_numpy(py, None, &[NU], tr.saturation_time.to_vec())?,
+            "stop_torque",
+            to_numpy(py, None, &[n, NJ], ext.stop_torque)?,
         )?;
     }
+    saturation_into(py, &d, n, &mut tr)?;
     let events = PyList::empty(py);
-    for e in &tr.events {
+    for e in &ext.events {
         let ed = PyDict::new(py);
         ed.set_item("t", e.t)?;
         ed.set_item("kind", e.kind.name())?;
@@ -317,32 +305,11 @@ pub fn simulate_friction_many<'py>(
     guarded(|| {
         let contact = parse_contact(toes, mu)?;
         let limits = parse_limits(stop_ranges, None, motors)?;
-        let items: Vec<Bound<'py, PyAny>> = runs
-            .extract()
-            .map_err(|_| arg_error("runs", "expected a sequence of run tuples"))?;
-        let mut parsed = Vec::with_capacity(items.len());
-        for (i, item) in items.iter().enumerate() {
-            let run = (|| -> PyResult<FrictionRun> {
-                let tup = item
-                    .downcast::<PyTuple>()
-                    .map_err(|_| arg_error("runs", "each run must be a tuple"))?;
-                if tup.len() != 7 {
-                    return Err(arg_error(
-                        "runs",
-                        format!("a run tuple has 7 entries, got {}", tup.len()),
-                    ));
-                }
-                let q0: Vec<f64> = tup.get_item(0)?.extract()?;
-                let qd0: Vec<f64> = tup.get_item(1)?.extract()?;
-                let cons = tup.get_item(2)?;
-                let (tt, tv) = (tup.get_item(3)?, tup.get_item(4)?);
-                let set = parse_constraints(Some(&cons))?;
-                let torques = parse_torques(
-                    if tt.is_none() { None } else { Some(&tt) },
-                    if tv.is_none() { None } else { Some(&tv) },
-                )?;
-                let (t0, t_end): (f64, f64) =
-                    (tup.get_item(5)?.extract()?, tup.get_item(6)?.extract()?);
+        let parsed = parse_runs(
+            py,
+            runs,
+            |q0, qd0| -> PyResult<(Vec<f64>, Vec<f64>)> { Ok((q0.extract()?, qd0.extract()?)) },
+            |(q0, qd0), set, torques, t0, t_end| {
                 Ok(FrictionRun {
                     set,
                     q0: vec12("q0", q0)?,
@@ -359,17 +326,8 @@ pub fn simulate_friction_many<'py>(
                         energy_tol,
                     ),
                 })
-            })()
-            .map_err(|e| {
-                let msg = format!("runs[{i}]: {}", e.value(py));
-                if e.is_instance_of::<ConstraintError>(py) {
-                    ConstraintError::new_err(msg)
-                } else {
-                    PyValueError::new_err(msg)
-                }
-            })?;
-            parsed.push(run);
-        }
+            },
+        )?;
         let m = &model.get().inner;
         let results: Vec<FResult<FrictionTrajectory>> = py.allow_threads(|| {
             parsed

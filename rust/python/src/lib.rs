@@ -358,17 +358,55 @@ fn parse_limits(
     Ok(lim)
 }
 
-fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, PyDict>> {
+/// The states of a record into `d`: `t` (n,), `q`, `qd`, `qdd` (n, 12) and `u` (n, 8)
+/// (moved out of `tr`); returns n.
+fn states_into<X>(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    tr: &mut Trajectory<X>,
+) -> PyResult<usize> {
     let n = tr.len();
+    let take = std::mem::take::<Vec<f64>>;
+    d.set_item("t", to_numpy(py, None, &[n], take(&mut tr.t))?)?;
+    d.set_item("q", to_numpy(py, None, &[n, NQ], take(&mut tr.q))?)?;
+    d.set_item("qd", to_numpy(py, None, &[n, NQ], take(&mut tr.qd))?)?;
+    d.set_item("qdd", to_numpy(py, None, &[n, NQ], take(&mut tr.qdd))?)?;
+    d.set_item("u", to_numpy(py, None, &[n, NU], take(&mut tr.u))?)?;
+    Ok(n)
+}
+
+/// With motors (a record of the clipped joints), `saturated` (n, 8) of 0/1, `u_demand`
+/// (n, 8) and `saturation_time` (8,) into `d` (moved out of `tr`); nothing otherwise.
+fn saturation_into<X>(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    n: usize,
+    tr: &mut Trajectory<X>,
+) -> PyResult<()> {
+    if tr.saturated.is_empty() {
+        return Ok(());
+    }
+    let sat: Vec<f64> = tr
+        .saturated
+        .iter()
+        .flat_map(|b| (0..NU).map(move |k| f64::from((b >> k) & 1)))
+        .collect();
+    d.set_item("saturated", to_numpy(py, None, &[n, NU], sat)?)?;
+    let u_demand = std::mem::take(&mut tr.u_demand);
+    d.set_item("u_demand", to_numpy(py, None, &[n, NU], u_demand)?)?;
+    d.set_item(
+        "saturation_time",
+        to_numpy(py, None, &[NU], tr.saturation_time.to_vec())?,
+    )
+}
+
+fn trajectory_dict<'py>(py: Python<'py>, mut tr: Trajectory) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("t", to_numpy(py, None, &[n], tr.t)?)?;
-    d.set_item("q", to_numpy(py, None, &[n, NQ], tr.q)?)?;
-    d.set_item("qd", to_numpy(py, None, &[n, NQ], tr.qd)?)?;
-    d.set_item("qdd", to_numpy(py, None, &[n, NQ], tr.qdd)?)?;
-    d.set_item("u", to_numpy(py, None, &[n, NU], tr.u)?)?;
+    let n = states_into(py, &d, &mut tr)?;
+    let multipliers = std::mem::take(&mut tr.multipliers);
     d.set_item(
         "multipliers",
-        to_numpy(py, None, &[n, tr.rows], tr.multipliers)?,
+        to_numpy(py, None, &[n, tr.rows], multipliers)?,
     )?;
     let kind = match tr.event.kind {
         EventKind::End => "t_end",
@@ -389,19 +427,7 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, 
                 .map(|e| if e == StopEnd::Lo { "lo" } else { "hi" }),
         )?;
     }
-    if !tr.saturated.is_empty() {
-        let sat: Vec<f64> = tr
-            .saturated
-            .iter()
-            .flat_map(|b| (0..NU).map(move |k| f64::from((b >> k) & 1)))
-            .collect();
-        d.set_item("saturated", to_numpy(py, None, &[n, NU], sat)?)?;
-        d.set_item("u_demand", to_numpy(py, None, &[n, NU], tr.u_demand)?)?;
-        d.set_item(
-            "saturation_time",
-            to_numpy(py, None, &[NU], tr.saturation_time.to_vec())?,
-        )?;
-    }
+    saturation_into(py, &d, n, &mut tr)?;
     d.set_item("h", tr.h)?;
     let ns = tr.stage_u.len() / NU;
     d.set_item("stage_u", to_numpy(py, None, &[ns, NU], tr.stage_u)?)?;
@@ -1438,14 +1464,7 @@ impl PyModel {
                 record_every: 1,
                 ..SimOptions::default()
             };
-            let (qa, va) = (
-                StateArg::new("q0", q0, &[NQ])?,
-                StateArg::new("qd0", qd0, &[NQ])?,
-            );
-            if qa.batch.is_some() || va.batch.is_some() {
-                return Err(arg_error("q0/qd0", "one initial state of shape (12,)"));
-            }
-            let (q, qd) = (row(qa.slice()?, 0), row(va.slice()?, 0));
+            let (q, qd) = one_state(q0, qd0, "one initial state of shape (12,)")?;
             let m = &self.inner;
             let tr = py
                 .allow_threads(|| {
@@ -1479,41 +1498,11 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyList>> {
         guarded(|| {
             let toes = parse_event_toes(event_toes)?;
-            let items: Vec<Bound<'py, PyAny>> = runs
-                .extract()
-                .map_err(|_| arg_error("runs", "expected a sequence of run tuples"))?;
-            let mut parsed = Vec::with_capacity(items.len());
-            for (i, item) in items.iter().enumerate() {
-                let run = (|| -> PyResult<batch::Run> {
-                    let tup = item
-                        .downcast::<PyTuple>()
-                        .map_err(|_| arg_error("runs", "each run must be a tuple"))?;
-                    if tup.len() != 7 {
-                        return Err(arg_error(
-                            "runs",
-                            format!("a run tuple has 7 entries, got {}", tup.len()),
-                        ));
-                    }
-                    let (q0, qd0) = (tup.get_item(0)?, tup.get_item(1)?);
-                    let (qa, va) = (
-                        StateArg::new("q0", &q0, &[NQ])?,
-                        StateArg::new("qd0", &qd0, &[NQ])?,
-                    );
-                    if qa.batch.is_some() || va.batch.is_some() {
-                        return Err(arg_error(
-                            "q0/qd0",
-                            "each run has one initial state of shape (12,)",
-                        ));
-                    }
-                    let cons = tup.get_item(2)?;
-                    let (tt, tv) = (tup.get_item(3)?, tup.get_item(4)?);
-                    let set = parse_constraints(Some(&cons))?;
-                    let torques = parse_torques(
-                        if tt.is_none() { None } else { Some(&tt) },
-                        if tv.is_none() { None } else { Some(&tv) },
-                    )?;
-                    let (t0, t_end): (f64, f64) =
-                        (tup.get_item(5)?.extract()?, tup.get_item(6)?.extract()?);
+            let parsed = parse_runs(
+                py,
+                runs,
+                |q0, qd0| one_state(q0, qd0, "each run has one initial state of shape (12,)"),
+                |(q0, qd0), set, torques, t0, t_end| {
                     let opts = SimOptions {
                         t0,
                         t_end,
@@ -1529,22 +1518,13 @@ impl PyModel {
                     };
                     Ok(batch::Run {
                         set,
-                        q0: row(qa.slice()?, 0),
-                        qd0: row(va.slice()?, 0),
+                        q0,
+                        qd0,
                         torques,
                         opts,
                     })
-                })()
-                .map_err(|e| {
-                    let msg = format!("runs[{i}]: {}", e.value(py));
-                    if e.is_instance_of::<ConstraintError>(py) {
-                        ConstraintError::new_err(msg)
-                    } else {
-                        PyValueError::new_err(msg)
-                    }
-                })?;
-                parsed.push(run);
-            }
+                },
+            )?;
             let m = &self.inner;
             let results = py.allow_threads(|| batch::simulate_runs(m, &parsed));
             let list = PyList::empty(py);
@@ -1555,6 +1535,69 @@ impl PyModel {
             Ok(list)
         })
     }
+}
+
+/// One initial state `(q0, qd0)` of shape (12,) each (`what` the error otherwise).
+fn one_state(q0: &Bound<'_, PyAny>, qd0: &Bound<'_, PyAny>, what: &str) -> PyResult<(VecQ, VecQ)> {
+    let (qa, va) = (
+        StateArg::new("q0", q0, &[NQ])?,
+        StateArg::new("qd0", qd0, &[NQ])?,
+    );
+    if qa.batch.is_some() || va.batch.is_some() {
+        return Err(arg_error("q0/qd0", what));
+    }
+    Ok((row(qa.slice()?, 0), row(va.slice()?, 0)))
+}
+
+/// The run tuples `(q0, qd0, constraints, torque_times, torque_values, t0, t_end)` of a
+/// `*_many` call, in order: `states` reads `(q0, qd0)`, then the constraints, the torque
+/// table (None, None: none) and the times are read, and `make` builds the run of them. An
+/// error names its run, `runs[i]: ...` (a `ConstraintError` stays one, any other error is
+/// a `ValueError`).
+fn parse_runs<'py, S, T>(
+    py: Python<'py>,
+    runs: &Bound<'py, PyAny>,
+    mut states: impl FnMut(&Bound<'py, PyAny>, &Bound<'py, PyAny>) -> PyResult<S>,
+    mut make: impl FnMut(S, ConstraintSet, Torques, f64, f64) -> PyResult<T>,
+) -> PyResult<Vec<T>> {
+    let items: Vec<Bound<'py, PyAny>> = runs
+        .extract()
+        .map_err(|_| arg_error("runs", "expected a sequence of run tuples"))?;
+    let mut parsed = Vec::with_capacity(items.len());
+    for (i, item) in items.iter().enumerate() {
+        let run = (|| -> PyResult<T> {
+            let tup = item
+                .downcast::<PyTuple>()
+                .map_err(|_| arg_error("runs", "each run must be a tuple"))?;
+            if tup.len() != 7 {
+                return Err(arg_error(
+                    "runs",
+                    format!("a run tuple has 7 entries, got {}", tup.len()),
+                ));
+            }
+            let st = states(&tup.get_item(0)?, &tup.get_item(1)?)?;
+            let cons = tup.get_item(2)?;
+            let (tt, tv) = (tup.get_item(3)?, tup.get_item(4)?);
+            let set = parse_constraints(Some(&cons))?;
+            let torques = parse_torques(
+                if tt.is_none() { None } else { Some(&tt) },
+                if tv.is_none() { None } else { Some(&tv) },
+            )?;
+            let (t0, t_end): (f64, f64) =
+                (tup.get_item(5)?.extract()?, tup.get_item(6)?.extract()?);
+            make(st, set, torques, t0, t_end)
+        })()
+        .map_err(|e| {
+            let msg = format!("runs[{i}]: {}", e.value(py));
+            if e.is_instance_of::<ConstraintError>(py) {
+                ConstraintError::new_err(msg)
+            } else {
+                PyValueError::new_err(msg)
+            }
+        })?;
+        parsed.push(run);
+    }
+    Ok(parsed)
 }
 
 fn check_tolerance(name: &str, v: f64) -> PyResult<()> {
