@@ -21,7 +21,7 @@ use crate::convert::to_numpy;
 use crate::errors::{arg_error, guarded, to_py, SimulationError};
 use crate::{
     labelled, parse_constraints, parse_drive, parse_limits, parse_runs, parse_torques,
-    saturation_into, states_into, MotorSpec, PyModel,
+    saturation_into, states_into, toe_set, MotorSpec, PyModel,
 };
 
 create_exception!(
@@ -69,17 +69,7 @@ fn fr_err(py: Python<'_>, e: FrictionError) -> PyErr {
 }
 
 fn parse_contact(toes: Vec<usize>, mu: f64) -> PyResult<Contact> {
-    let mut set = [false; NTOE];
-    for t in toes {
-        if t >= NTOE {
-            return Err(arg_error(
-                "toes",
-                format!("toe index {t} out of range 0..4"),
-            ));
-        }
-        set[t] = true;
-    }
-    Contact::new(set, mu).map_err(to_py)
+    Contact::new(toe_set("toes", &toes)?, mu).map_err(to_py)
 }
 
 fn parse_modes(modes: Option<Vec<String>>, points: Option<Vec<f64>>) -> PyResult<ContactState> {
@@ -362,6 +352,55 @@ struct FrictionRun {
     opts: SimOptions,
 }
 
+/// A contact problem at one state, parsed ([`at_state`]).
+struct AtState {
+    set: ConstraintSet,
+    contact: Contact,
+    cs: ContactState,
+    q: VecQ,
+    qd: VecQ,
+    /// The joint torques (zero when none were given).
+    u: VecU,
+}
+
+/// The arguments of a contact problem at one state, in order: the rows held, the contact,
+/// the current modes and stick points, `q` and `qd` (12 entries each), the joint torques
+/// `u` if given (8 finite entries), then every entry of `q` and `qd` finite.
+#[allow(clippy::too_many_arguments)]
+fn at_state(
+    constraints: Option<&Bound<'_, PyAny>>,
+    toes: Vec<usize>,
+    mu: f64,
+    modes: Option<Vec<String>>,
+    points: Option<Vec<f64>>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    u: Option<Vec<f64>>,
+) -> PyResult<AtState> {
+    let set = parse_constraints(constraints)?;
+    let contact = parse_contact(toes, mu)?;
+    let cs = parse_modes(modes, points)?;
+    let (q, qd) = (vec12("q", q)?, vec12("qd", qd)?);
+    let u = match u {
+        Some(u) if u.len() != NU || u.iter().any(|v| !v.is_finite()) => {
+            return Err(arg_error("u", format!("needs {NU} finite joint torques")));
+        }
+        Some(u) => VecU::from_column_slice(&u),
+        None => VecU::zeros(),
+    };
+    if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
+        return Err(arg_error("q, qd", "every entry must be finite"));
+    }
+    Ok(AtState {
+        set,
+        contact,
+        cs,
+        q,
+        qd,
+        u,
+    })
+}
+
 /// The contact modes at one state: `(modes, forces (4, 2), qdd (12,))` chosen by the
 /// complementarity conditions, from the current `modes` and stick `points`.
 #[pyfunction]
@@ -382,17 +421,14 @@ pub fn contact_modes<'py>(
     y_tol: f64,
 ) -> PyResult<PyObject> {
     guarded(|| {
-        let set = parse_constraints(constraints)?;
-        let contact = parse_contact(toes, mu)?;
-        let cs = parse_modes(modes, points)?;
-        let (q, qd) = (vec12("q", q)?, vec12("qd", qd)?);
-        if u.len() != NU || u.iter().any(|v| !v.is_finite()) {
-            return Err(arg_error("u", format!("needs {NU} finite joint torques")));
-        }
-        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
-            return Err(arg_error("q, qd", "every entry must be finite"));
-        }
-        let u = VecU::from_column_slice(&u);
+        let AtState {
+            set,
+            contact,
+            cs,
+            q,
+            qd,
+            u,
+        } = at_state(constraints, toes, mu, modes, points, q, qd, Some(u))?;
         let m = &model.get().inner;
         let mut solver = Solver::new(m, &set, &contact, 0.0).map_err(to_py)?;
         let (cs, ev) = solver
@@ -426,13 +462,14 @@ pub fn friction_impact<'py>(
     y_tol: f64,
 ) -> PyResult<PyObject> {
     guarded(|| {
-        let set = parse_constraints(constraints)?;
-        let contact = parse_contact(toes, mu)?;
-        let cs = parse_modes(modes, None)?;
-        let (q, qd) = (vec12("q", q)?, vec12("qd", qd)?);
-        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
-            return Err(arg_error("q, qd", "every entry must be finite"));
-        }
+        let AtState {
+            set,
+            contact,
+            cs,
+            q,
+            qd,
+            ..
+        } = at_state(constraints, toes, mu, modes, None, q, qd, None)?;
         let m = &model.get().inner;
         let mut solver = Solver::new(m, &set, &contact, 0.0).map_err(to_py)?;
         let (qd_plus, cs, imp, loss) = solver

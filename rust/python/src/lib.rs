@@ -1610,20 +1610,24 @@ fn check_tolerance(name: &str, v: f64) -> PyResult<()> {
     Ok(())
 }
 
-fn parse_event_toes(event_toes: Option<Vec<usize>>) -> PyResult<[bool; NTOE]> {
-    let mut toes = [event_toes.is_none(); NTOE];
-    if let Some(list) = event_toes {
-        for t in list {
-            if t >= NTOE {
-                return Err(arg_error(
-                    "event_toes",
-                    format!("toe index {t} out of range 0..4"),
-                ));
-            }
-            toes[t] = true;
+/// The toes of a list of indices 0..4 as a set (`name` in the error of one out of range).
+fn toe_set(name: &str, toes: &[usize]) -> PyResult<[bool; NTOE]> {
+    let mut set = [false; NTOE];
+    for &t in toes {
+        if t >= NTOE {
+            return Err(arg_error(name, format!("toe index {t} out of range 0..4")));
         }
+        set[t] = true;
     }
-    Ok(toes)
+    Ok(set)
+}
+
+/// The toes whose events are watched: all of them when none are named.
+fn parse_event_toes(event_toes: Option<Vec<usize>>) -> PyResult<[bool; NTOE]> {
+    match event_toes {
+        None => Ok([true; NTOE]),
+        Some(list) => toe_set("event_toes", &list),
+    }
 }
 
 /// A core error as its Python exception, its message prefixed with `what`.
