@@ -34,16 +34,16 @@ fn buffer(len: usize) -> PyResult<Vec<f64>> {
 
 /// The three state arguments `(q, qd, x)` (`x`: qdd of width 12 or u of width 8) and the
 /// optional toe forces, checked, with their common batch.
-struct Args<'py> {
-    q: StateArg<'py>,
-    qd: StateArg<'py>,
-    x: StateArg<'py>,
-    forces: Option<StateArg<'py>>,
-    batch: Option<usize>,
+pub(crate) struct Args<'py> {
+    pub(crate) q: StateArg<'py>,
+    pub(crate) qd: StateArg<'py>,
+    pub(crate) x: StateArg<'py>,
+    pub(crate) forces: Option<StateArg<'py>>,
+    pub(crate) batch: Option<usize>,
 }
 
 impl<'py> Args<'py> {
-    fn new(
+    pub(crate) fn new(
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
         x: (&'static str, &Bound<'py, PyAny>, usize),
@@ -72,7 +72,7 @@ impl<'py> Args<'py> {
         })
     }
 
-    fn forces(&self) -> PyResult<Option<&[f64]>> {
+    pub(crate) fn forces(&self) -> PyResult<Option<&[f64]>> {
         match &self.forces {
             Some(f) => Ok(Some(f.slice()?)),
             None => Ok(None),

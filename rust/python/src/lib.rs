@@ -1011,27 +1011,10 @@ impl PyModel {
         out: Option<&Bound<'py, PyAny>>,
     ) -> Out<'py> {
         guarded(|| {
-            let (qa, va, aa) = (
-                StateArg::new("q", q, &[NQ])?,
-                StateArg::new("qd", qd, &[NQ])?,
-                StateArg::new("qdd", qdd, &[NQ])?,
-            );
-            let fa = match toe_forces {
-                Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
-                None => None,
-            };
-            let (qs, vs, as_) = (qa.slice()?, va.slice()?, aa.slice()?);
-            let fs = match &fa {
-                Some(f) => Some(f.slice()?),
-                None => None,
-            };
-            let mut args = vec![&qa, &va, &aa];
-            if let Some(f) = &fa {
-                args.push(f);
-            }
-            let bt = common_batch(&args)?;
+            let a = derivatives::Args::new(q, qd, ("qdd", qdd, NQ), toe_forces)?;
+            let (qs, vs, as_, fs) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?, a.forces()?);
             let m = &self.inner;
-            into_out(py, out, "out", bt, &[NQ], |o| {
+            into_out(py, out, "out", a.batch, &[NQ], |o| {
                 batch::inverse_dynamics_batch(m, qs, vs, as_, fs, o)
             })
         })
@@ -1048,27 +1031,10 @@ impl PyModel {
         out: Option<&Bound<'py, PyAny>>,
     ) -> Out<'py> {
         guarded(|| {
-            let (qa, va, ua) = (
-                StateArg::new("q", q, &[NQ])?,
-                StateArg::new("qd", qd, &[NQ])?,
-                StateArg::new("u", u, &[NU])?,
-            );
-            let fa = match toe_forces {
-                Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
-                None => None,
-            };
-            let mut args = vec![&qa, &va, &ua];
-            if let Some(f) = &fa {
-                args.push(f);
-            }
-            let batch = common_batch(&args)?;
-            let (qs, vs, us) = (qa.slice()?, va.slice()?, ua.slice()?);
-            let fs = match &fa {
-                Some(f) => Some(f.slice()?),
-                None => None,
-            };
+            let a = derivatives::Args::new(q, qd, ("u", u, NU), toe_forces)?;
+            let (qs, vs, us, fs) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?, a.forces()?);
             let m = &self.inner;
-            into_out(py, out, "out", batch, &[NQ], |o| {
+            into_out(py, out, "out", a.batch, &[NQ], |o| {
                 batch::forward_dynamics_batch(m, qs, vs, us, fs, o)
             })
         })
@@ -1160,14 +1126,7 @@ impl PyModel {
         Bound<'py, PyArrayDyn<f64>>,
     )> {
         guarded(|| {
-            let set = parse_constraints(Some(constraints))?;
-            if !t.is_finite() {
-                return Err(arg_error("t", "must be finite"));
-            }
-            if !(stabilization.is_finite() && stabilization >= 0.0) {
-                return Err(arg_error("stabilization", "must be finite and >= 0"));
-            }
-            check_tolerance("tolerance", tolerance)?;
+            let set = kkt_args(constraints, t, Some(stabilization), tolerance)?;
             derivatives::constrained_dynamics_derivatives(
                 py,
                 &self.inner,
@@ -1199,14 +1158,7 @@ impl PyModel {
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Pair<'py>> {
         guarded(|| {
-            let set = parse_constraints(Some(constraints))?;
-            if !t.is_finite() {
-                return Err(arg_error("t", "must be finite"));
-            }
-            if !(stabilization.is_finite() && stabilization >= 0.0) {
-                return Err(arg_error("stabilization", "must be finite and >= 0"));
-            }
-            check_tolerance("tolerance", tolerance)?;
+            let set = kkt_args(constraints, t, Some(stabilization), tolerance)?;
             derivatives::constrained_parameter_derivatives(
                 py,
                 &self.inner,
@@ -1236,14 +1188,7 @@ impl PyModel {
         tolerance: f64,
     ) -> Out2<'py> {
         guarded(|| {
-            let set = parse_constraints(Some(constraints))?;
-            if !t.is_finite() {
-                return Err(arg_error("t", "must be finite"));
-            }
-            if !(stabilization.is_finite() && stabilization >= 0.0) {
-                return Err(arg_error("stabilization", "must be finite and >= 0"));
-            }
-            check_tolerance("tolerance", tolerance)?;
+            let set = kkt_args(constraints, t, Some(stabilization), tolerance)?;
             let (qa, va, ua) = (
                 StateArg::new("q", q, &[NQ])?,
                 StateArg::new("qd", qd, &[NQ])?,
@@ -1298,11 +1243,7 @@ impl PyModel {
         tolerance: f64,
     ) -> Out2<'py> {
         guarded(|| {
-            let set = parse_constraints(Some(constraints))?;
-            if !t.is_finite() {
-                return Err(arg_error("t", "must be finite"));
-            }
-            check_tolerance("tolerance", tolerance)?;
+            let set = kkt_args(constraints, t, None, tolerance)?;
             let (qa, va) = (
                 StateArg::new("q", q, &[NQ])?,
                 StateArg::new("qd", qd, &[NQ])?,
@@ -1598,6 +1539,28 @@ fn parse_runs<'py, S, T>(
         parsed.push(run);
     }
     Ok(parsed)
+}
+
+/// The arguments of a solve onto a constraint set at given states, checked in order: the
+/// set, the time `t` (finite), the Baumgarte `stabilization` (finite and >= 0; None: the
+/// solve takes none) and the `tolerance` ([`check_tolerance`]).
+fn kkt_args(
+    constraints: &Bound<'_, PyAny>,
+    t: f64,
+    stabilization: Option<f64>,
+    tolerance: f64,
+) -> PyResult<ConstraintSet> {
+    let set = parse_constraints(Some(constraints))?;
+    if !t.is_finite() {
+        return Err(arg_error("t", "must be finite"));
+    }
+    if let Some(w) = stabilization {
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(arg_error("stabilization", "must be finite and >= 0"));
+        }
+    }
+    check_tolerance("tolerance", tolerance)?;
+    Ok(set)
 }
 
 fn check_tolerance(name: &str, v: f64) -> PyResult<()> {
