@@ -529,6 +529,24 @@ def _lm_solve(residual: Callable[[np.ndarray], np.ndarray],
     reduces it by less than a factor 2); the returned ``J`` is then the last updated one,
     not evaluated at the root.
     """
+    return _damped_solve(residual, jacobian, x0, tol, max_iter, describe, broyden, initial,
+                         _square_steps, floor=1e-3, reset=1e-6, poor=0.5)
+
+
+def _damped_solve(residual: Callable[[np.ndarray], np.ndarray],
+                  jacobian: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                  x0: np.ndarray, tol: float, max_iter: int,
+                  describe: Callable[[np.ndarray], Dict[str, Any]], broyden: bool, initial: Optional[np.ndarray],
+                  steps: Callable[[np.ndarray], Callable[[np.ndarray, np.ndarray, float], Tuple[np.ndarray, float]]],
+                  floor: float, reset: float, poor: float) -> Tuple[np.ndarray, np.ndarray, Any, int]:
+    """The damped iteration of :func:`_lm_solve` and :func:`_min_norm_solve`: at each
+    iterate the Jacobian (evaluated, or with ``broyden`` the updated one), then the trial
+    steps of :func:`_damped_trials` with the step ``steps(J)`` and the damping's ``floor``
+    and ``reset``. With ``broyden`` the Jacobian starts from ``initial`` (if given) and is
+    evaluated again when no step reduces ``|r|`` or the accepted one leaves more than
+    ``poor`` of it. Returns ``(x, r, J, iterations)`` with ``|r| <= tol``; raises
+    PeriodicOrbitError otherwise (an infeasible start or Jacobian, ``max_iter`` reached, a
+    stall)."""
     x = x0.copy()
     try:
         r = residual(x)
@@ -538,22 +556,18 @@ def _lm_solve(residual: Callable[[np.ndarray], np.ndarray],
     mu = 0.0
     it = 0
     infeasible, last_reason = 0, ""
-    Jb: Optional[np.ndarray] = None if initial is None else np.array(initial, dtype=float)
+    J: Optional[np.ndarray] = None if initial is None or not broyden else np.array(initial, dtype=float)
     fresh = False
     while True:
         if broyden and norm <= tol:
-            return x, r, Jb, it
-        if broyden and Jb is not None:
-            J = Jb
-        else:
+            return x, r, J, it
+        if J is None or not broyden:
             try:
                 J = jacobian(x, r)
             except InfeasibleStep as exc:
                 raise PeriodicOrbitError(f"the Jacobian cannot be evaluated: {exc.reason}", **describe(x),
                                          residual_norm=norm, iterations=it) from exc
             fresh = True
-            if broyden:
-                Jb = J
         if norm <= tol:
             return x, r, J, it
         if it >= max_iter:
@@ -561,24 +575,28 @@ def _lm_solve(residual: Callable[[np.ndarray], np.ndarray],
             raise PeriodicOrbitError(f"no convergence to tol = {tol:g} in max_iter = {max_iter} iterations{seen}",
                                      **describe(x), residual_norm=norm, iterations=it)
         it += 1
-        scale = max(float(np.max(np.diag(J.T @ J))), 1e-300)
-        t = _damped_trials(residual, x, r, norm, J, mu, functools.partial(_square_step, scale=scale), 1e-3, 1e-6,
-                           broyden)
+        t = _damped_trials(residual, x, r, norm, J, mu, steps(J), floor, reset, broyden)
         infeasible += t.infeasible
         if t.last_infeasible is not None:
             last_reason = t.last_infeasible
         J, mu = t.J, t.mu
         if t.updated:
-            Jb, fresh = J, False
+            fresh = False
         if t.accepted:
-            if broyden and t.norm > 0.5 * norm:
-                Jb = None   # a poor step: evaluate the Jacobian again at the new point
+            if broyden and t.norm > poor * norm:
+                J = None    # a poor step: the updated Jacobian is not good enough, evaluate it again
             x, r, norm = t.x, t.r, t.norm
         if broyden and not t.accepted and not fresh:
-            Jb, mu = None, 0.0      # no step with the updated Jacobian: evaluate it again
+            J, mu = None, 0.0       # no step with the updated Jacobian: evaluate it again
             continue
         if not t.accepted:
             raise _stalled(t.last_infeasible, describe(x), norm, it)
+
+
+def _square_steps(J: np.ndarray) -> Callable[[np.ndarray, np.ndarray, float], Tuple[np.ndarray, float]]:
+    """The damped Newton step of an iteration of the square solve from the Jacobian ``J``
+    at its start (:func:`_square_step` with the damping measured in ``J``'s scale)."""
+    return functools.partial(_square_step, scale=max(float(np.max(np.diag(J.T @ J))), 1e-300))
 
 
 def _square_step(J: np.ndarray, r: np.ndarray, mu: float, scale: float) -> Tuple[np.ndarray, float]:
@@ -1012,52 +1030,8 @@ def _min_norm_solve(residual: Callable[[np.ndarray], np.ndarray],
     than a factor 10; ``initial``, if given, is the Jacobian it starts from instead of the
     first evaluation. The returned Jacobian is then the last updated one (not evaluated at
     the root)."""
-    x = x0.copy()
-    try:
-        r = residual(x)
-    except InfeasibleStep as exc:
-        raise PeriodicOrbitError(f"the initial guess is infeasible: {exc.reason}", **describe(x)) from exc
-    norm = float(np.linalg.norm(r))
-    mu = 0.0
-    it = 0
-    infeasible, last_reason = 0, ""
-    J: Optional[np.ndarray] = None if initial is None or not broyden else np.array(initial, dtype=float)
-    fresh = False
-    while True:
-        if broyden and norm <= tol:
-            return x, r, J, it
-        if J is None or not broyden:
-            try:
-                J = jacobian(x, r)
-            except InfeasibleStep as exc:
-                raise PeriodicOrbitError(f"the Jacobian cannot be evaluated: {exc.reason}", **describe(x),
-                                         residual_norm=norm, iterations=it) from exc
-            fresh = True
-        if norm <= tol:
-            return x, r, J, it
-        if it >= max_iter:
-            seen = (f"; {infeasible} trial points were infeasible (the last: {last_reason})" if infeasible else "")
-            raise PeriodicOrbitError(f"no convergence to tol = {tol:g} in max_iter = {max_iter} iterations{seen}",
-                                     **describe(x), residual_norm=norm, iterations=it)
-        it += 1
-        t = _damped_trials(residual, x, r, norm, J, mu, functools.partial(_min_norm_step, scale=scale), 1e-6, 1e-9,
-                           broyden)
-        infeasible += t.infeasible
-        if t.last_infeasible is not None:
-            last_reason = t.last_infeasible
-        J, mu = t.J, t.mu
-        if t.updated:
-            fresh = False
-        if t.accepted:
-            if broyden and t.norm > 0.1 * norm:
-                J = None    # a poor step: the updated Jacobian is not good enough, evaluate it again
-            x, r, norm = t.x, t.r, t.norm
-        if broyden and not t.accepted and not fresh:
-            J = None        # no step with the updated Jacobian: evaluate it again
-            mu = 0.0
-            continue
-        if not t.accepted:
-            raise _stalled(t.last_infeasible, describe(x), norm, it)
+    return _damped_solve(residual, jacobian, x0, tol, max_iter, describe, broyden, initial,
+                         lambda J: functools.partial(_min_norm_step, scale=scale), floor=1e-6, reset=1e-9, poor=0.1)
 
 
 def find_periodic_orbit(map: Any, z0: Any, p: Any = (), *, free: Any = (), constraints: Optional[Callable] = None,
