@@ -11,7 +11,7 @@ use flexspine_core::friction::{
 };
 use flexspine_core::integrator::{SimOptions, Torques};
 use flexspine_core::joint_limits::{StopEnd, NJ};
-use flexspine_core::{VecQ, VecU, COORDINATE_NAMES, NQ, NTOE, NU, TOE_NAMES};
+use flexspine_core::{VecQ, VecU, COORDINATE_NAMES, NQ, NTOE, NU, TOE_NAMES, V2};
 use pyo3::create_exception;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -32,6 +32,11 @@ create_exception!(
      inconsistency), several (ambiguity), no consistent frictional impact, or chattering contacts. \
      Attributes: kind, t, toe, q, qd, modes, candidates."
 );
+
+/// The (x, y) of each vector, in one flat list.
+fn flat(v: &[V2]) -> Vec<f64> {
+    v.iter().flat_map(|p| [p.x, p.y]).collect()
+}
 
 fn modes_list(m: &[Mode; NTOE]) -> Vec<&'static str> {
     m.iter().map(|x| x.name()).collect()
@@ -167,8 +172,10 @@ fn friction_dict<'py>(py: Python<'py>, mut tr: FrictionTrajectory) -> PyResult<B
         ed.set_item("before", modes_list(&e.before))?;
         ed.set_item("after", modes_list(&e.after))?;
         ed.set_item("impact_loss", e.impact_loss)?;
-        let imp: Vec<f64> = e.impulses.iter().flat_map(|p| [p.x, p.y]).collect();
-        ed.set_item("impulses", to_numpy(py, None, &[NTOE, 2], imp)?)?;
+        ed.set_item(
+            "impulses",
+            to_numpy(py, None, &[NTOE, 2], flat(&e.impulses))?,
+        )?;
         ed.set_item("joint", e.joint.map(|j| COORDINATE_NAMES[j]))?;
         ed.set_item(
             "end",
@@ -421,23 +428,15 @@ pub fn contact_modes<'py>(
     y_tol: f64,
 ) -> PyResult<PyObject> {
     guarded(|| {
-        let AtState {
-            set,
-            contact,
-            cs,
-            q,
-            qd,
-            u,
-        } = at_state(constraints, toes, mu, modes, points, q, qd, Some(u))?;
+        let a = at_state(constraints, toes, mu, modes, points, q, qd, Some(u))?;
         let m = &model.get().inner;
-        let mut solver = Solver::new(m, &set, &contact, 0.0).map_err(to_py)?;
+        let mut solver = Solver::new(m, &a.set, &a.contact, 0.0).map_err(to_py)?;
         let (cs, ev) = solver
-            .select(t, &q, &qd, &u, &cs, None, y_tol)
+            .select(t, &a.q, &a.qd, &a.u, &a.cs, None, y_tol)
             .map_err(|e| fr_err(py, e))?;
-        let f: Vec<f64> = ev.force.iter().flat_map(|p| [p.x, p.y]).collect();
         let out = (
             modes_list(&cs.modes),
-            to_numpy(py, None, &[NTOE, 2], f)?,
+            to_numpy(py, None, &[NTOE, 2], flat(&ev.force))?,
             to_numpy(py, None, &[NQ], ev.qdd.as_slice().to_vec())?,
         );
         Ok(out.into_pyobject(py)?.into_any().unbind())
@@ -462,24 +461,16 @@ pub fn friction_impact<'py>(
     y_tol: f64,
 ) -> PyResult<PyObject> {
     guarded(|| {
-        let AtState {
-            set,
-            contact,
-            cs,
-            q,
-            qd,
-            ..
-        } = at_state(constraints, toes, mu, modes, None, q, qd, None)?;
+        let a = at_state(constraints, toes, mu, modes, None, q, qd, None)?;
         let m = &model.get().inner;
-        let mut solver = Solver::new(m, &set, &contact, 0.0).map_err(to_py)?;
+        let mut solver = Solver::new(m, &a.set, &a.contact, 0.0).map_err(to_py)?;
         let (qd_plus, cs, imp, loss) = solver
-            .impact(t, &q, &qd, &cs, y_tol)
+            .impact(t, &a.q, &a.qd, &a.cs, y_tol)
             .map_err(|e| fr_err(py, e))?;
-        let p: Vec<f64> = imp.iter().flat_map(|v| [v.x, v.y]).collect();
         let out = (
             to_numpy(py, None, &[NQ], qd_plus.as_slice().to_vec())?,
             modes_list(&cs.modes),
-            to_numpy(py, None, &[NTOE, 2], p)?,
+            to_numpy(py, None, &[NTOE, 2], flat(&imp))?,
             loss,
         );
         Ok(out.into_pyobject(py)?.into_any().unbind())
