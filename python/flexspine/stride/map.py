@@ -1265,8 +1265,9 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
             if mo is None:
                 continue
             usage[k] = float(np.max(mo.usage(tau_all[:, k], rate_all[:, k])))
-            if math.isinf(usage[k]):     # driving at or past the no-load speed: the envelope is zero there
-                flags.append(f"{ACTUATORS[k]} drives past its motor's no-load speed {mo.no_load_speed:.4g} rad/s")
+            if math.isinf(usage[k]):     # driving at or past the no-load speed
+                flags.append(f"{ACTUATORS[k]} drives past its motor's no-load speed {mo.no_load_speed:.4g} rad/s, "
+                             "where its torque-speed envelope is zero")
             elif usage[k] > 1.0:
                 flags.append(f"{ACTUATORS[k]} asks {usage[k]:.4g} x its motor's torque-speed envelope")
     lim = getattr(robot, "limits", None)
