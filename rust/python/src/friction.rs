@@ -11,17 +11,17 @@ use flexspine_core::friction::{
 };
 use flexspine_core::integrator::{SimOptions, Torques};
 use flexspine_core::joint_limits::{StopEnd, NJ};
-use flexspine_core::{VecQ, VecU, COORDINATE_NAMES, NQ, NTOE, NU, TOE_NAMES};
+use flexspine_core::{VecQ, VecU, COORDINATE_NAMES, NQ, NTOE, NU, TOE_NAMES, V2};
 use pyo3::create_exception;
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyTuple};
+use pyo3::types::{PyDict, PyList};
 use rayon::prelude::*;
 
 use crate::convert::to_numpy;
-use crate::errors::{arg_error, guarded, to_py, ConstraintError, SimulationError};
+use crate::errors::{arg_error, guarded, to_py, SimulationError};
 use crate::{
-    labelled, parse_constraints, parse_drive, parse_limits, parse_torques, MotorSpec, PyModel,
+    labelled, parse_constraints, parse_drive, parse_limits, parse_runs, parse_torques,
+    saturation_into, states_into, toe_set, MotorSpec, PyModel,
 };
 
 create_exception!(
@@ -32,6 +32,11 @@ create_exception!(
      inconsistency), several (ambiguity), no consistent frictional impact, or chattering contacts. \
      Attributes: kind, t, toe, q, qd, modes, candidates."
 );
+
+/// The (x, y) of each vector, in one flat list.
+fn flat(v: &[V2]) -> Vec<f64> {
+    v.iter().flat_map(|p| [p.x, p.y]).collect()
+}
 
 fn modes_list(m: &[Mode; NTOE]) -> Vec<&'static str> {
     m.iter().map(|x| x.name()).collect()
@@ -69,17 +74,7 @@ fn fr_err(py: Python<'_>, e: FrictionError) -> PyErr {
 }
 
 fn parse_contact(toes: Vec<usize>, mu: f64) -> PyResult<Contact> {
-    let mut set = [false; NTOE];
-    for t in toes {
-        if t >= NTOE {
-            return Err(arg_error(
-                "toes",
-                format!("toe index {t} out of range 0..4"),
-            ));
-        }
-        set[t] = true;
-    }
-    Contact::new(set, mu).map_err(to_py)
+    Contact::new(toe_set("toes", &toes)?, mu).map_err(to_py)
 }
 
 fn parse_modes(modes: Option<Vec<String>>, points: Option<Vec<f64>>) -> PyResult<ContactState> {
@@ -151,37 +146,25 @@ fn friction_torques(
 }
 
 /// The record of a friction run as a dict of arrays.
-fn friction_dict<'py>(py: Python<'py>, tr: FrictionTrajectory) -> PyResult<Bound<'py, PyDict>> {
-    let n = tr.t.len();
+fn friction_dict<'py>(py: Python<'py>, mut tr: FrictionTrajectory) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("t", to_numpy(py, None, &[n], tr.t)?)?;
-    d.set_item("q", to_numpy(py, None, &[n, NQ], tr.q)?)?;
-    d.set_item("qd", to_numpy(py, None, &[n, NQ], tr.qd)?)?;
-    d.set_item("qdd", to_numpy(py, None, &[n, NQ], tr.qdd)?)?;
-    d.set_item("u", to_numpy(py, None, &[n, NU], tr.u)?)?;
-    d.set_item("forces", to_numpy(py, None, &[n, NTOE, 2], tr.forces)?)?;
-    let modes: Vec<f64> = tr.modes.iter().map(|&c| f64::from(c)).collect();
+    let n = states_into(py, &d, &mut tr)?;
+    let ext = std::mem::take(&mut tr.ext);
+    d.set_item("forces", to_numpy(py, None, &[n, NTOE, 2], ext.forces)?)?;
+    let modes: Vec<f64> = ext.modes.iter().map(|&c| f64::from(c)).collect();
     d.set_item("modes", to_numpy(py, None, &[n, NTOE], modes)?)?;
-    d.set_item("base", to_numpy(py, None, &[n, tr.nb], tr.base)?)?;
+    let base = std::mem::take(&mut tr.multipliers);
+    d.set_item("base", to_numpy(py, None, &[n, tr.rows], base)?)?;
     d.set_item("h", tr.h)?;
-    if !tr.stop_torque.is_empty() {
-        d.set_item("stop_torque", to_numpy(py, None, &[n, NJ], tr.stop_torque)?)?;
-    }
-    if !tr.saturated.is_empty() {
-        d.set_item("u_demand", to_numpy(py, None, &[n, NU], tr.u_demand)?)?;
-        let bits: Vec<f64> = tr
-            .saturated
-            .iter()
-            .flat_map(|&b| (0..NU).map(move |k| f64::from((b >> k) & 1)))
-            .collect();
-        d.set_item("saturated", to_numpy(py, None, &[n, NU], bits)?)?;
+    if !ext.stop_torque.is_empty() {
         d.set_item(
-            "saturation_time",
-            to_numpy(py, None, &[NU], tr.saturation_time.to_vec())?,
+            "stop_torque",
+            to_numpy(py, None, &[n, NJ], ext.stop_torque)?,
         )?;
     }
+    saturation_into(py, &d, n, &mut tr)?;
     let events = PyList::empty(py);
-    for e in &tr.events {
+    for e in &ext.events {
         let ed = PyDict::new(py);
         ed.set_item("t", e.t)?;
         ed.set_item("kind", e.kind.name())?;
@@ -189,8 +172,10 @@ fn friction_dict<'py>(py: Python<'py>, tr: FrictionTrajectory) -> PyResult<Bound
         ed.set_item("before", modes_list(&e.before))?;
         ed.set_item("after", modes_list(&e.after))?;
         ed.set_item("impact_loss", e.impact_loss)?;
-        let imp: Vec<f64> = e.impulses.iter().flat_map(|p| [p.x, p.y]).collect();
-        ed.set_item("impulses", to_numpy(py, None, &[NTOE, 2], imp)?)?;
+        ed.set_item(
+            "impulses",
+            to_numpy(py, None, &[NTOE, 2], flat(&e.impulses))?,
+        )?;
         ed.set_item("joint", e.joint.map(|j| COORDINATE_NAMES[j]))?;
         ed.set_item(
             "end",
@@ -317,32 +302,11 @@ pub fn simulate_friction_many<'py>(
     guarded(|| {
         let contact = parse_contact(toes, mu)?;
         let limits = parse_limits(stop_ranges, None, motors)?;
-        let items: Vec<Bound<'py, PyAny>> = runs
-            .extract()
-            .map_err(|_| arg_error("runs", "expected a sequence of run tuples"))?;
-        let mut parsed = Vec::with_capacity(items.len());
-        for (i, item) in items.iter().enumerate() {
-            let run = (|| -> PyResult<FrictionRun> {
-                let tup = item
-                    .downcast::<PyTuple>()
-                    .map_err(|_| arg_error("runs", "each run must be a tuple"))?;
-                if tup.len() != 7 {
-                    return Err(arg_error(
-                        "runs",
-                        format!("a run tuple has 7 entries, got {}", tup.len()),
-                    ));
-                }
-                let q0: Vec<f64> = tup.get_item(0)?.extract()?;
-                let qd0: Vec<f64> = tup.get_item(1)?.extract()?;
-                let cons = tup.get_item(2)?;
-                let (tt, tv) = (tup.get_item(3)?, tup.get_item(4)?);
-                let set = parse_constraints(Some(&cons))?;
-                let torques = parse_torques(
-                    if tt.is_none() { None } else { Some(&tt) },
-                    if tv.is_none() { None } else { Some(&tv) },
-                )?;
-                let (t0, t_end): (f64, f64) =
-                    (tup.get_item(5)?.extract()?, tup.get_item(6)?.extract()?);
+        let parsed = parse_runs(
+            py,
+            runs,
+            |q0, qd0| -> PyResult<(Vec<f64>, Vec<f64>)> { Ok((q0.extract()?, qd0.extract()?)) },
+            |(q0, qd0), set, torques, t0, t_end| {
                 Ok(FrictionRun {
                     set,
                     q0: vec12("q0", q0)?,
@@ -359,17 +323,8 @@ pub fn simulate_friction_many<'py>(
                         energy_tol,
                     ),
                 })
-            })()
-            .map_err(|e| {
-                let msg = format!("runs[{i}]: {}", e.value(py));
-                if e.is_instance_of::<ConstraintError>(py) {
-                    ConstraintError::new_err(msg)
-                } else {
-                    PyValueError::new_err(msg)
-                }
-            })?;
-            parsed.push(run);
-        }
+            },
+        )?;
         let m = &model.get().inner;
         let results: Vec<FResult<FrictionTrajectory>> = py.allow_threads(|| {
             parsed
@@ -404,6 +359,55 @@ struct FrictionRun {
     opts: SimOptions,
 }
 
+/// A contact problem at one state, parsed ([`at_state`]).
+struct AtState {
+    set: ConstraintSet,
+    contact: Contact,
+    cs: ContactState,
+    q: VecQ,
+    qd: VecQ,
+    /// The joint torques (zero when none were given).
+    u: VecU,
+}
+
+/// The arguments of a contact problem at one state, in order: the rows held, the contact,
+/// the current modes and stick points, `q` and `qd` (12 entries each), the joint torques
+/// `u` if given (8 finite entries), then every entry of `q` and `qd` finite.
+#[allow(clippy::too_many_arguments)]
+fn at_state(
+    constraints: Option<&Bound<'_, PyAny>>,
+    toes: Vec<usize>,
+    mu: f64,
+    modes: Option<Vec<String>>,
+    points: Option<Vec<f64>>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    u: Option<Vec<f64>>,
+) -> PyResult<AtState> {
+    let set = parse_constraints(constraints)?;
+    let contact = parse_contact(toes, mu)?;
+    let cs = parse_modes(modes, points)?;
+    let (q, qd) = (vec12("q", q)?, vec12("qd", qd)?);
+    let u = match u {
+        Some(u) if u.len() != NU || u.iter().any(|v| !v.is_finite()) => {
+            return Err(arg_error("u", format!("needs {NU} finite joint torques")));
+        }
+        Some(u) => VecU::from_column_slice(&u),
+        None => VecU::zeros(),
+    };
+    if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
+        return Err(arg_error("q, qd", "every entry must be finite"));
+    }
+    Ok(AtState {
+        set,
+        contact,
+        cs,
+        q,
+        qd,
+        u,
+    })
+}
+
 /// The contact modes at one state: `(modes, forces (4, 2), qdd (12,))` chosen by the
 /// complementarity conditions, from the current `modes` and stick `points`.
 #[pyfunction]
@@ -424,26 +428,15 @@ pub fn contact_modes<'py>(
     y_tol: f64,
 ) -> PyResult<PyObject> {
     guarded(|| {
-        let set = parse_constraints(constraints)?;
-        let contact = parse_contact(toes, mu)?;
-        let cs = parse_modes(modes, points)?;
-        let (q, qd) = (vec12("q", q)?, vec12("qd", qd)?);
-        if u.len() != NU || u.iter().any(|v| !v.is_finite()) {
-            return Err(arg_error("u", format!("needs {NU} finite joint torques")));
-        }
-        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
-            return Err(arg_error("q, qd", "every entry must be finite"));
-        }
-        let u = VecU::from_column_slice(&u);
+        let a = at_state(constraints, toes, mu, modes, points, q, qd, Some(u))?;
         let m = &model.get().inner;
-        let mut solver = Solver::new(m, &set, &contact, 0.0).map_err(to_py)?;
+        let mut solver = Solver::new(m, &a.set, &a.contact, 0.0).map_err(to_py)?;
         let (cs, ev) = solver
-            .select(t, &q, &qd, &u, &cs, None, y_tol)
+            .select(t, &a.q, &a.qd, &a.u, &a.cs, None, y_tol)
             .map_err(|e| fr_err(py, e))?;
-        let f: Vec<f64> = ev.force.iter().flat_map(|p| [p.x, p.y]).collect();
         let out = (
             modes_list(&cs.modes),
-            to_numpy(py, None, &[NTOE, 2], f)?,
+            to_numpy(py, None, &[NTOE, 2], flat(&ev.force))?,
             to_numpy(py, None, &[NQ], ev.qdd.as_slice().to_vec())?,
         );
         Ok(out.into_pyobject(py)?.into_any().unbind())
@@ -468,23 +461,16 @@ pub fn friction_impact<'py>(
     y_tol: f64,
 ) -> PyResult<PyObject> {
     guarded(|| {
-        let set = parse_constraints(constraints)?;
-        let contact = parse_contact(toes, mu)?;
-        let cs = parse_modes(modes, None)?;
-        let (q, qd) = (vec12("q", q)?, vec12("qd", qd)?);
-        if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
-            return Err(arg_error("q, qd", "every entry must be finite"));
-        }
+        let a = at_state(constraints, toes, mu, modes, None, q, qd, None)?;
         let m = &model.get().inner;
-        let mut solver = Solver::new(m, &set, &contact, 0.0).map_err(to_py)?;
+        let mut solver = Solver::new(m, &a.set, &a.contact, 0.0).map_err(to_py)?;
         let (qd_plus, cs, imp, loss) = solver
-            .impact(t, &q, &qd, &cs, y_tol)
+            .impact(t, &a.q, &a.qd, &a.cs, y_tol)
             .map_err(|e| fr_err(py, e))?;
-        let p: Vec<f64> = imp.iter().flat_map(|v| [v.x, v.y]).collect();
         let out = (
             to_numpy(py, None, &[NQ], qd_plus.as_slice().to_vec())?,
             modes_list(&cs.modes),
-            to_numpy(py, None, &[NTOE, 2], p)?,
+            to_numpy(py, None, &[NTOE, 2], flat(&imp))?,
             loss,
         );
         Ok(out.into_pyobject(py)?.into_any().unbind())

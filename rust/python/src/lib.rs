@@ -358,17 +358,55 @@ fn parse_limits(
     Ok(lim)
 }
 
-fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, PyDict>> {
+/// The states of a record into `d`: `t` (n,), `q`, `qd`, `qdd` (n, 12) and `u` (n, 8)
+/// (moved out of `tr`); returns n.
+fn states_into<X>(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    tr: &mut Trajectory<X>,
+) -> PyResult<usize> {
     let n = tr.len();
+    let take = std::mem::take::<Vec<f64>>;
+    d.set_item("t", to_numpy(py, None, &[n], take(&mut tr.t))?)?;
+    d.set_item("q", to_numpy(py, None, &[n, NQ], take(&mut tr.q))?)?;
+    d.set_item("qd", to_numpy(py, None, &[n, NQ], take(&mut tr.qd))?)?;
+    d.set_item("qdd", to_numpy(py, None, &[n, NQ], take(&mut tr.qdd))?)?;
+    d.set_item("u", to_numpy(py, None, &[n, NU], take(&mut tr.u))?)?;
+    Ok(n)
+}
+
+/// With motors (a record of the clipped joints), `saturated` (n, 8) of 0/1, `u_demand`
+/// (n, 8) and `saturation_time` (8,) into `d` (moved out of `tr`); nothing otherwise.
+fn saturation_into<X>(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    n: usize,
+    tr: &mut Trajectory<X>,
+) -> PyResult<()> {
+    if tr.saturated.is_empty() {
+        return Ok(());
+    }
+    let sat: Vec<f64> = tr
+        .saturated
+        .iter()
+        .flat_map(|b| (0..NU).map(move |k| f64::from((b >> k) & 1)))
+        .collect();
+    d.set_item("saturated", to_numpy(py, None, &[n, NU], sat)?)?;
+    let u_demand = std::mem::take(&mut tr.u_demand);
+    d.set_item("u_demand", to_numpy(py, None, &[n, NU], u_demand)?)?;
+    d.set_item(
+        "saturation_time",
+        to_numpy(py, None, &[NU], tr.saturation_time.to_vec())?,
+    )
+}
+
+fn trajectory_dict<'py>(py: Python<'py>, mut tr: Trajectory) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("t", to_numpy(py, None, &[n], tr.t)?)?;
-    d.set_item("q", to_numpy(py, None, &[n, NQ], tr.q)?)?;
-    d.set_item("qd", to_numpy(py, None, &[n, NQ], tr.qd)?)?;
-    d.set_item("qdd", to_numpy(py, None, &[n, NQ], tr.qdd)?)?;
-    d.set_item("u", to_numpy(py, None, &[n, NU], tr.u)?)?;
+    let n = states_into(py, &d, &mut tr)?;
+    let multipliers = std::mem::take(&mut tr.multipliers);
     d.set_item(
         "multipliers",
-        to_numpy(py, None, &[n, tr.rows], tr.multipliers)?,
+        to_numpy(py, None, &[n, tr.rows], multipliers)?,
     )?;
     let kind = match tr.event.kind {
         EventKind::End => "t_end",
@@ -389,19 +427,7 @@ fn trajectory_dict<'py>(py: Python<'py>, tr: Trajectory) -> PyResult<Bound<'py, 
                 .map(|e| if e == StopEnd::Lo { "lo" } else { "hi" }),
         )?;
     }
-    if !tr.saturated.is_empty() {
-        let sat: Vec<f64> = tr
-            .saturated
-            .iter()
-            .flat_map(|b| (0..NU).map(move |k| f64::from((b >> k) & 1)))
-            .collect();
-        d.set_item("saturated", to_numpy(py, None, &[n, NU], sat)?)?;
-        d.set_item("u_demand", to_numpy(py, None, &[n, NU], tr.u_demand)?)?;
-        d.set_item(
-            "saturation_time",
-            to_numpy(py, None, &[NU], tr.saturation_time.to_vec())?,
-        )?;
-    }
+    saturation_into(py, &d, n, &mut tr)?;
     d.set_item("h", tr.h)?;
     let ns = tr.stage_u.len() / NU;
     d.set_item("stage_u", to_numpy(py, None, &[ns, NU], tr.stage_u)?)?;
@@ -985,27 +1011,10 @@ impl PyModel {
         out: Option<&Bound<'py, PyAny>>,
     ) -> Out<'py> {
         guarded(|| {
-            let (qa, va, aa) = (
-                StateArg::new("q", q, &[NQ])?,
-                StateArg::new("qd", qd, &[NQ])?,
-                StateArg::new("qdd", qdd, &[NQ])?,
-            );
-            let fa = match toe_forces {
-                Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
-                None => None,
-            };
-            let (qs, vs, as_) = (qa.slice()?, va.slice()?, aa.slice()?);
-            let fs = match &fa {
-                Some(f) => Some(f.slice()?),
-                None => None,
-            };
-            let mut args = vec![&qa, &va, &aa];
-            if let Some(f) = &fa {
-                args.push(f);
-            }
-            let bt = common_batch(&args)?;
+            let a = derivatives::Args::new(q, qd, ("qdd", qdd, NQ), toe_forces)?;
+            let (qs, vs, as_, fs) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?, a.forces()?);
             let m = &self.inner;
-            into_out(py, out, "out", bt, &[NQ], |o| {
+            into_out(py, out, "out", a.batch, &[NQ], |o| {
                 batch::inverse_dynamics_batch(m, qs, vs, as_, fs, o)
             })
         })
@@ -1022,27 +1031,10 @@ impl PyModel {
         out: Option<&Bound<'py, PyAny>>,
     ) -> Out<'py> {
         guarded(|| {
-            let (qa, va, ua) = (
-                StateArg::new("q", q, &[NQ])?,
-                StateArg::new("qd", qd, &[NQ])?,
-                StateArg::new("u", u, &[NU])?,
-            );
-            let fa = match toe_forces {
-                Some(f) => Some(StateArg::new("toe_forces", f, &[NTOE, 2])?),
-                None => None,
-            };
-            let mut args = vec![&qa, &va, &ua];
-            if let Some(f) = &fa {
-                args.push(f);
-            }
-            let batch = common_batch(&args)?;
-            let (qs, vs, us) = (qa.slice()?, va.slice()?, ua.slice()?);
-            let fs = match &fa {
-                Some(f) => Some(f.slice()?),
-                None => None,
-            };
+            let a = derivatives::Args::new(q, qd, ("u", u, NU), toe_forces)?;
+            let (qs, vs, us, fs) = (a.q.slice()?, a.qd.slice()?, a.x.slice()?, a.forces()?);
             let m = &self.inner;
-            into_out(py, out, "out", batch, &[NQ], |o| {
+            into_out(py, out, "out", a.batch, &[NQ], |o| {
                 batch::forward_dynamics_batch(m, qs, vs, us, fs, o)
             })
         })
@@ -1134,14 +1126,7 @@ impl PyModel {
         Bound<'py, PyArrayDyn<f64>>,
     )> {
         guarded(|| {
-            let set = parse_constraints(Some(constraints))?;
-            if !t.is_finite() {
-                return Err(arg_error("t", "must be finite"));
-            }
-            if !(stabilization.is_finite() && stabilization >= 0.0) {
-                return Err(arg_error("stabilization", "must be finite and >= 0"));
-            }
-            check_tolerance("tolerance", tolerance)?;
+            let set = kkt_args(constraints, t, Some(stabilization), tolerance)?;
             derivatives::constrained_dynamics_derivatives(
                 py,
                 &self.inner,
@@ -1173,14 +1158,7 @@ impl PyModel {
         out: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<derivatives::Pair<'py>> {
         guarded(|| {
-            let set = parse_constraints(Some(constraints))?;
-            if !t.is_finite() {
-                return Err(arg_error("t", "must be finite"));
-            }
-            if !(stabilization.is_finite() && stabilization >= 0.0) {
-                return Err(arg_error("stabilization", "must be finite and >= 0"));
-            }
-            check_tolerance("tolerance", tolerance)?;
+            let set = kkt_args(constraints, t, Some(stabilization), tolerance)?;
             derivatives::constrained_parameter_derivatives(
                 py,
                 &self.inner,
@@ -1210,14 +1188,7 @@ impl PyModel {
         tolerance: f64,
     ) -> Out2<'py> {
         guarded(|| {
-            let set = parse_constraints(Some(constraints))?;
-            if !t.is_finite() {
-                return Err(arg_error("t", "must be finite"));
-            }
-            if !(stabilization.is_finite() && stabilization >= 0.0) {
-                return Err(arg_error("stabilization", "must be finite and >= 0"));
-            }
-            check_tolerance("tolerance", tolerance)?;
+            let set = kkt_args(constraints, t, Some(stabilization), tolerance)?;
             let (qa, va, ua) = (
                 StateArg::new("q", q, &[NQ])?,
                 StateArg::new("qd", qd, &[NQ])?,
@@ -1272,11 +1243,7 @@ impl PyModel {
         tolerance: f64,
     ) -> Out2<'py> {
         guarded(|| {
-            let set = parse_constraints(Some(constraints))?;
-            if !t.is_finite() {
-                return Err(arg_error("t", "must be finite"));
-            }
-            check_tolerance("tolerance", tolerance)?;
+            let set = kkt_args(constraints, t, None, tolerance)?;
             let (qa, va) = (
                 StateArg::new("q", q, &[NQ])?,
                 StateArg::new("qd", qd, &[NQ])?,
@@ -1438,14 +1405,7 @@ impl PyModel {
                 record_every: 1,
                 ..SimOptions::default()
             };
-            let (qa, va) = (
-                StateArg::new("q0", q0, &[NQ])?,
-                StateArg::new("qd0", qd0, &[NQ])?,
-            );
-            if qa.batch.is_some() || va.batch.is_some() {
-                return Err(arg_error("q0/qd0", "one initial state of shape (12,)"));
-            }
-            let (q, qd) = (row(qa.slice()?, 0), row(va.slice()?, 0));
+            let (q, qd) = one_state(q0, qd0, "one initial state of shape (12,)")?;
             let m = &self.inner;
             let tr = py
                 .allow_threads(|| {
@@ -1479,41 +1439,11 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyList>> {
         guarded(|| {
             let toes = parse_event_toes(event_toes)?;
-            let items: Vec<Bound<'py, PyAny>> = runs
-                .extract()
-                .map_err(|_| arg_error("runs", "expected a sequence of run tuples"))?;
-            let mut parsed = Vec::with_capacity(items.len());
-            for (i, item) in items.iter().enumerate() {
-                let run = (|| -> PyResult<batch::Run> {
-                    let tup = item
-                        .downcast::<PyTuple>()
-                        .map_err(|_| arg_error("runs", "each run must be a tuple"))?;
-                    if tup.len() != 7 {
-                        return Err(arg_error(
-                            "runs",
-                            format!("a run tuple has 7 entries, got {}", tup.len()),
-                        ));
-                    }
-                    let (q0, qd0) = (tup.get_item(0)?, tup.get_item(1)?);
-                    let (qa, va) = (
-                        StateArg::new("q0", &q0, &[NQ])?,
-                        StateArg::new("qd0", &qd0, &[NQ])?,
-                    );
-                    if qa.batch.is_some() || va.batch.is_some() {
-                        return Err(arg_error(
-                            "q0/qd0",
-                            "each run has one initial state of shape (12,)",
-                        ));
-                    }
-                    let cons = tup.get_item(2)?;
-                    let (tt, tv) = (tup.get_item(3)?, tup.get_item(4)?);
-                    let set = parse_constraints(Some(&cons))?;
-                    let torques = parse_torques(
-                        if tt.is_none() { None } else { Some(&tt) },
-                        if tv.is_none() { None } else { Some(&tv) },
-                    )?;
-                    let (t0, t_end): (f64, f64) =
-                        (tup.get_item(5)?.extract()?, tup.get_item(6)?.extract()?);
+            let parsed = parse_runs(
+                py,
+                runs,
+                |q0, qd0| one_state(q0, qd0, "each run has one initial state of shape (12,)"),
+                |(q0, qd0), set, torques, t0, t_end| {
                     let opts = SimOptions {
                         t0,
                         t_end,
@@ -1529,22 +1459,13 @@ impl PyModel {
                     };
                     Ok(batch::Run {
                         set,
-                        q0: row(qa.slice()?, 0),
-                        qd0: row(va.slice()?, 0),
+                        q0,
+                        qd0,
                         torques,
                         opts,
                     })
-                })()
-                .map_err(|e| {
-                    let msg = format!("runs[{i}]: {}", e.value(py));
-                    if e.is_instance_of::<ConstraintError>(py) {
-                        ConstraintError::new_err(msg)
-                    } else {
-                        PyValueError::new_err(msg)
-                    }
-                })?;
-                parsed.push(run);
-            }
+                },
+            )?;
             let m = &self.inner;
             let results = py.allow_threads(|| batch::simulate_runs(m, &parsed));
             let list = PyList::empty(py);
@@ -1557,6 +1478,91 @@ impl PyModel {
     }
 }
 
+/// One initial state `(q0, qd0)` of shape (12,) each (`what` the error otherwise).
+fn one_state(q0: &Bound<'_, PyAny>, qd0: &Bound<'_, PyAny>, what: &str) -> PyResult<(VecQ, VecQ)> {
+    let (qa, va) = (
+        StateArg::new("q0", q0, &[NQ])?,
+        StateArg::new("qd0", qd0, &[NQ])?,
+    );
+    if qa.batch.is_some() || va.batch.is_some() {
+        return Err(arg_error("q0/qd0", what));
+    }
+    Ok((row(qa.slice()?, 0), row(va.slice()?, 0)))
+}
+
+/// The run tuples `(q0, qd0, constraints, torque_times, torque_values, t0, t_end)` of a
+/// `*_many` call, in order: `states` reads `(q0, qd0)`, then the constraints, the torque
+/// table (None, None: none) and the times are read, and `make` builds the run of them. An
+/// error names its run, `runs[i]: ...` (a `ConstraintError` stays one, any other error is
+/// a `ValueError`).
+fn parse_runs<'py, S, T>(
+    py: Python<'py>,
+    runs: &Bound<'py, PyAny>,
+    mut states: impl FnMut(&Bound<'py, PyAny>, &Bound<'py, PyAny>) -> PyResult<S>,
+    mut make: impl FnMut(S, ConstraintSet, Torques, f64, f64) -> PyResult<T>,
+) -> PyResult<Vec<T>> {
+    let items: Vec<Bound<'py, PyAny>> = runs
+        .extract()
+        .map_err(|_| arg_error("runs", "expected a sequence of run tuples"))?;
+    let mut parsed = Vec::with_capacity(items.len());
+    for (i, item) in items.iter().enumerate() {
+        let run = (|| -> PyResult<T> {
+            let tup = item
+                .downcast::<PyTuple>()
+                .map_err(|_| arg_error("runs", "each run must be a tuple"))?;
+            if tup.len() != 7 {
+                return Err(arg_error(
+                    "runs",
+                    format!("a run tuple has 7 entries, got {}", tup.len()),
+                ));
+            }
+            let st = states(&tup.get_item(0)?, &tup.get_item(1)?)?;
+            let cons = tup.get_item(2)?;
+            let (tt, tv) = (tup.get_item(3)?, tup.get_item(4)?);
+            let set = parse_constraints(Some(&cons))?;
+            let torques = parse_torques(
+                if tt.is_none() { None } else { Some(&tt) },
+                if tv.is_none() { None } else { Some(&tv) },
+            )?;
+            let (t0, t_end): (f64, f64) =
+                (tup.get_item(5)?.extract()?, tup.get_item(6)?.extract()?);
+            make(st, set, torques, t0, t_end)
+        })()
+        .map_err(|e| {
+            let msg = format!("runs[{i}]: {}", e.value(py));
+            if e.is_instance_of::<ConstraintError>(py) {
+                ConstraintError::new_err(msg)
+            } else {
+                PyValueError::new_err(msg)
+            }
+        })?;
+        parsed.push(run);
+    }
+    Ok(parsed)
+}
+
+/// The arguments of a solve onto a constraint set at given states, checked in order: the
+/// set, the time `t` (finite), the Baumgarte `stabilization` (finite and >= 0; None: the
+/// solve takes none) and the `tolerance` ([`check_tolerance`]).
+fn kkt_args(
+    constraints: &Bound<'_, PyAny>,
+    t: f64,
+    stabilization: Option<f64>,
+    tolerance: f64,
+) -> PyResult<ConstraintSet> {
+    let set = parse_constraints(Some(constraints))?;
+    if !t.is_finite() {
+        return Err(arg_error("t", "must be finite"));
+    }
+    if let Some(w) = stabilization {
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(arg_error("stabilization", "must be finite and >= 0"));
+        }
+    }
+    check_tolerance("tolerance", tolerance)?;
+    Ok(set)
+}
+
 fn check_tolerance(name: &str, v: f64) -> PyResult<()> {
     if !(v > 0.0) {
         return Err(arg_error(
@@ -1567,20 +1573,24 @@ fn check_tolerance(name: &str, v: f64) -> PyResult<()> {
     Ok(())
 }
 
-fn parse_event_toes(event_toes: Option<Vec<usize>>) -> PyResult<[bool; NTOE]> {
-    let mut toes = [event_toes.is_none(); NTOE];
-    if let Some(list) = event_toes {
-        for t in list {
-            if t >= NTOE {
-                return Err(arg_error(
-                    "event_toes",
-                    format!("toe index {t} out of range 0..4"),
-                ));
-            }
-            toes[t] = true;
+/// The toes of a list of indices 0..4 as a set (`name` in the error of one out of range).
+fn toe_set(name: &str, toes: &[usize]) -> PyResult<[bool; NTOE]> {
+    let mut set = [false; NTOE];
+    for &t in toes {
+        if t >= NTOE {
+            return Err(arg_error(name, format!("toe index {t} out of range 0..4")));
         }
+        set[t] = true;
     }
-    Ok(toes)
+    Ok(set)
+}
+
+/// The toes whose events are watched: all of them when none are named.
+fn parse_event_toes(event_toes: Option<Vec<usize>>) -> PyResult<[bool; NTOE]> {
+    match event_toes {
+        None => Ok([true; NTOE]),
+        Some(list) => toe_set("event_toes", &list),
+    }
 }
 
 /// A core error as its Python exception, its message prefixed with `what`.
