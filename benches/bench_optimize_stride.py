@@ -2,8 +2,9 @@
 
 Per case: the least cost of transport of a periodic stride under BQR3's limits (or the highest
 speed), its KKT residual, constraint violation, half-step re-simulation error, the spread of
-the starts and the wall time. Cases: the rigid trunk and the passive spine (eq. 21's k_s, 1e4,
-free) at 2.5 and 3.5 m/s, the rigid limit (k_s = 3e4) and the highest speed.
+the starts and the wall time. Cases: the rigid trunk, the actuated spine (from the rigid optimum) and
+the passive spine (eq. 21's k_s, 1e4, free) at 2.5 and 3.5 m/s, the stiff passive spine from the
+rigid optimum (k_s = 1e5, 1e6 at dt = 5e-5 s; the rigid limit), and the highest speed.
 
     python3 benches/bench_optimize_stride.py            # every case (many minutes)
     python3 benches/bench_optimize_stride.py rigid-3.5  # one case (names below)
@@ -14,6 +15,7 @@ One JSON line per case is printed (and appended to ``--out FILE`` when given).
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -21,43 +23,71 @@ import numpy as np
 
 import flexspine
 from flexspine.stride.family import k_s_law
-from flexspine.optimize.stride import warm_start_orbit
+from flexspine.optimize.stride import SPINE_LAW_FIELDS, StrideOrbit, warm_start_orbit
 
 ROBOT = flexspine.Robot.bqr3()
+#: RK4 step of the stiff passive cases [s]: 5e-4 s takes k_s up to about 3.3e4 N m/rad (h omega <= 0.25).
+STIFF_DT = 5e-5
 
 
 def cases():
     out = {}
     for v in (3.5, 2.5):
         out[f"rigid-{v}"] = dict(speed=v, design="rigid")
+        # the actuated spine from the rigid optimum (its law at rest), then its own starts
+        out[f"actuated-{v}"] = dict(speed=v, design="actuated", warm=f"rigid-{v}")
         out[f"passive-law-{v}"] = dict(speed=v, design="passive", k_s=k_s_law(ROBOT, v))
         out[f"passive-1e4-{v}"] = dict(speed=v, design="passive", k_s=1e4)
     # the stiffest spring the RK4 step 5e-4 s takes (h omega <= 0.25): about 3.3e4 N m/rad
     out["passive-3e4-3.5"] = dict(speed=3.5, design="passive", k_s=3e4, starts=1)
     out["passive-free-3.5"] = dict(speed=3.5, design="passive", starts=1)
+    # the stiff passive spine warm-started from the rigid optimum (docs/optimize.md: the rigid limit)
+    for k in (1e5, 1e6):
+        out[f"passive-{k:.0e}-2.5-from-rigid"] = dict(speed=2.5, design="passive", k_s=k, starts=1, warm="rigid-2.5",
+                                                      dt=STIFF_DT)
     out["speed-rigid"] = dict(speed=3.5, design="rigid", objective="speed", starts=1)
+    out["speed-rigid-from-2.5"] = dict(speed=2.5, design="rigid", objective="speed", starts=1, warm="rigid-2.5")
     out["speed-passive-1e4"] = dict(speed=3.5, design="passive", k_s=1e4, objective="speed", starts=1)
     return out
 
 
-def run(name, spec, orbits):
+def run(name, spec, orbits, optima=None):
     spec = dict(spec)
+    optima = {} if optima is None else optima
     v = spec.pop("speed")
-    if v not in orbits:
-        orbits[v] = warm_start_orbit(ROBOT, v)
+    warm = spec.pop("warm", None)
+    dt = spec.pop("dt", None)
+    if warm is not None:
+        if warm not in optima:
+            print(json.dumps(run(warm, cases()[warm], orbits, optima)), flush=True)
+        if warm not in optima:
+            raise RuntimeError(f"the warm start {warm!r} did not converge")
+        orbit = optima[warm]
+    else:
+        if v not in orbits:
+            orbits[v] = warm_start_orbit(ROBOT, v)
+        orbit = orbits[v]
+    if dt is not None:
+        orbit = StrideOrbit(orbit.state, orbit.params, {**orbit.map_options, "dt": dt}, orbit.stride_time)
     t0 = time.perf_counter()
-    res = flexspine.optimize_stride(ROBOT, v, orbit=orbits[v], starts=spec.pop("starts", 3), **spec)
+    res = flexspine.optimize_stride(ROBOT, v, orbit=orbit, starts=spec.pop("starts", 3), **spec)
+    if res.converged:
+        optima[name] = res.detail["optimum_orbit"]
     row = dict(case=name, speed=v, design=res.design, objective=res.objective,
                k_s=res.detail.get("k_s") if res.detail else None, value=res.value, ok=res.ok,
                kkt=res.kkt_residual, violation=res.constraint_violation, resimulation_error=res.resimulation_error,
                start_values=list(res.start_values), start_spread=res.start_spread, iterations=res.iterations,
                seconds=time.perf_counter() - t0, status=res.status, reason=res.infeasible_reason,
-               start_errors=(res.detail or {}).get("start_errors"))
+               start_errors=(res.detail or {}).get("start_errors"), evaluations=res.evaluations,
+               load=os.getloadavg()[0])
     if res.converged:
         rec = res.detail["record"]
         row.update(stride_length=rec.stride_length, stride_time=rec.stride_time, average_speed=rec.average_speed,
                    phi_s0=float(rec.z_start.phi_S), usage=np.round(rec.torque_usage[:8], 4).tolist(),
                    active_bounds=list(res.detail["active_bounds"]), smoothed=res.detail["smoothed"])
+        if res.design == "actuated":
+            row.update(spine_law={n: res.variables.get(n) for n in SPINE_LAW_FIELDS},
+                       spine_work=float(rec.energy.actuator_work[8]))
     return row
 
 
@@ -69,10 +99,10 @@ def main(argv):
         argv = argv[:i] + argv[i + 2:]
     table = cases()
     names = argv or list(table)
-    orbits = {}
+    orbits, optima = {}, {}
     for name in names:
         try:
-            row = run(name, table[name], orbits)
+            row = run(name, table[name], orbits, optima)
         except (ValueError, RuntimeError) as exc:
             row = dict(case=name, error=f"{type(exc).__name__}: {exc}")
         line = json.dumps(row)

@@ -17,8 +17,9 @@ import pytest
 import flexspine
 from flexspine.optimize.nlp import solve_nlp
 from flexspine.optimize.result import KKT_TOLERANCE, VIOLATION_TOLERANCE
-from flexspine.optimize.stride import (ORBIT_TOL, STRIDE_OBJECTIVES, StrideProblem, _trapezoid_weights,
-                                       ks_aggregate, optimize_stride, positive_ramp)
+from flexspine.optimize.stride import (ORBIT_TOL, SPINE_LAW_FIELDS, STRIDE_OBJECTIVES, StrideProblem,
+                                       _trapezoid_weights, ks_aggregate, optimize_stride, positive_ramp, spine_law,
+                                       stiff_spine_gap)
 from flexspine.stride.periodic import design_guess, find_periodic_stride
 from flexspine.stride.state import StrideParams
 
@@ -148,7 +149,7 @@ def test_two_variable_optimum_is_a_local_minimum_of_the_feasible_curve(orbit):
     ({"speed": "fast"}, "speed must be a number"),
     ({"objective": "distance"}, "objective must be one of"),
     ({"design": "bent"}, "design must be one of"),
-    ({"design": "actuated"}, "amplitude and period as variables"),
+    ({"restarts": -1}, "restarts must be an int"),
     ({"starts": 0}, "starts must be an int"),
     ({"max_iter": 1.5}, "max_iter must be an int"),
     ({"limits": 0.8}, "limits must be a flexspine.limits.Limits"),
@@ -183,3 +184,83 @@ def test_several_starts_are_solved_and_compared(orbit):
     assert res.converged and len(res.start_values) == 2
     assert all(math.isfinite(v) for v in res.start_values)
     assert res.starts_agree and res.start_spread <= 0.01
+
+
+# ----------------------------------------------------------------------------- the actuated spine
+#: The small actuated problem: the back impulse (the speed), the law's sine coefficient and its
+#: period (the row T_stride = T_law); the rest of the stride and the law held.
+ACT = ("back_impulse_x", "back_swing_time")
+ACT_LAW_FIXED = ("spine_offset", "spine_cos")
+
+
+def test_actuated_spine_at_rest_is_the_rigid_trunk_and_its_law_enters_rows_and_work(orbit):
+    """From the rigid orbit the law starts at rest (period = the stride time): every row and the
+    objective are the rigid trunk's (and the spine's period row is 0); with a law, the spine's
+    motor row and its positive work are the record's."""
+    rigid = StrideProblem(ROBOT, 3.5, orbit)
+    act = StrideProblem(ROBOT, 3.5, orbit, design="actuated")
+    assert act.names[-4:] == SPINE_LAW_FIELDS and act.x0[-1] == pytest.approx(orbit.stride_time, rel=1e-12)
+    fr, gr = rigid.evaluate(rigid.x0)
+    fa, ga = act.evaluate(act.x0)
+    names = act.row_names
+    assert names[-1] == "spine_period" and "motor_phi_S" in names and "motor_phi_S" not in rigid.row_names
+    assert fa == pytest.approx(fr, rel=1e-9)
+    shared = [names.index(n) for n in rigid.row_names]
+    assert np.allclose(ga[shared], gr, atol=1e-9) and abs(ga[-1]) < 1e-9
+    x = act.x0.copy()
+    x[act.names.index("spine_sin")] = -0.05                 # phi_S = 0.05 sin(2 pi t / T)
+    f, g = act.evaluate(x)
+    _, rec, m = act.stride(x)
+    assert m.spine == spine_law(0.0, 0.0, -0.05, x[-1]) and rec.spine == "actuated"
+    assert abs(g[-1] - (rec.stride_time - x[-1])) < 1e-12
+    tau = np.vstack([ph.torques for ph in rec.phases])[:, 8]
+    rate = np.vstack([ph.qd for ph in rec.phases])[:, 3]
+    assert float(np.max(np.abs(rate))) == pytest.approx(0.05 * 2.0 * math.pi / x[-1], rel=1e-3)
+    assert rec.energy.actuator_work[8] != 0.0 and float(np.max(np.abs(tau))) > 1.0
+    assert f == pytest.approx(rec.energy.cost_of_transport, rel=1e-4)       # the spine's work is in it
+    motor = act.robot.limits["phi_S"].motor
+    sampled = float(np.max((np.abs(tau) - motor.torque_limit(rate, tau)) / motor.peak_torque))
+    assert sampled - 1e-12 <= g[names.index("motor_phi_S")]
+
+
+def test_actuated_law_gradient_matches_central_differences(orbit):
+    fixed = tuple(n for n in StrideParams.FIELDS if n not in ACT)
+    problem = StrideProblem(ROBOT, 3.5, orbit, design="actuated", fixed=fixed)
+    x = problem.x0.copy()
+    x[problem.names.index("spine_sin")] = -0.03
+    x[problem.names.index("spine_cos")] = 0.02
+    problem._remember(x, problem.orbit_by_continuation(x))
+    grad, jac = problem.gradient(x)
+    gc, jc = problem._central(x)
+    assert np.max(np.abs(grad - gc)) <= 1e-6 * max(1.0, np.max(np.abs(gc)))
+    assert np.max(np.abs(jac - jc)) <= 1e-6 * max(1.0, np.max(np.abs(jc)))
+
+
+def test_small_actuated_optimum_meets_the_targets_and_beats_its_start(orbit):
+    """The law's sine coefficient and period with the back impulse and swing time free: IPOPT's
+    optimum meets the KKT and violation targets, holds T_stride = T_law and the speed, and
+    costs less than the trunk at rest it started from."""
+    fixed = tuple(n for n in StrideParams.FIELDS if n not in ACT) + ACT_LAW_FIXED
+    res = optimize_stride(ROBOT, 3.5, design="actuated", orbit=orbit, fixed=fixed, starts=1, max_iter=80)
+    assert res.converged and res.kkt_residual <= KKT_TOLERANCE and res.constraint_violation <= VIOLATION_TOLERANCE
+    rec = res.detail["record"]
+    law = res.detail["spine_law"]
+    assert abs(rec.stride_time - 2.0 * math.pi / law.params[2]) < 1e-7
+    assert abs(rec.average_speed - 3.5) < 1e-7
+    rigid_cot = orbit.record.energy.cost_of_transport
+    assert res.value < rigid_cot
+    assert res.resimulation_error <= 1e-3
+
+
+# ----------------------------------------------------------------------------- the stiff passive spine
+def test_stiff_passive_spine_keeps_the_touch_downs_spine_vibration(orbit):
+    """At the rigid orbit's parameters the stiff passive spine bends little (|phi_S| at the section
+    ~ 2e-3 rad at k_s = 3e4 and 1e4) but keeps a spine rate of order 0.1 rad/s and a cost of
+    transport 0.9-5 % from the rigid trunk's: the plastic touch-down is instantaneous, so the
+    spring gives no impulse there and the spine's rate jumps whatever k_s; the vibration it starts
+    is undamped (docs/optimize.md, "The rigid limit")."""
+    rows = stiff_spine_gap(ROBOT, orbit, [3e4, 1e4])        # a continuation from the stiffer
+    assert rows[0]["cot_rigid"] == pytest.approx(orbit.record.energy.cost_of_transport, rel=1e-8)
+    for row in rows:
+        assert "error" not in row and abs(row["phi_s0"]) < 3e-3
+        assert abs(row["dphi_s0"]) > 0.02 and row["cot_gap"] > 1e-3

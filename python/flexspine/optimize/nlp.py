@@ -330,7 +330,8 @@ def _violation(problem: NLProblem, x: np.ndarray, g: np.ndarray) -> float:
 
 
 def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
-              max_iter: int = DEFAULT_MAX_ITER, print_level: int = 0, options: Optional[Dict[str, Any]] = None) -> NLPSolution:
+              max_iter: int = DEFAULT_MAX_ITER, print_level: int = 0, options: Optional[Dict[str, Any]] = None,
+              warm: Optional[NLPSolution] = None) -> NLPSolution:
     """Solve ``problem`` from ``start`` with CasADi's IPOPT (module docstring).
 
     Parameters
@@ -347,6 +348,10 @@ def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
         IPOPT's print level (0: silent).
     options : dict, optional
         More IPOPT options (``{"ipopt.xxx": ...}`` keys without the prefix).
+    warm : NLPSolution, optional
+        A solution of this problem whose multipliers start IPOPT (``warm_start_init_point``,
+        with ``mu_init`` 1e-6): a restart from a point where IPOPT stopped, with a fresh
+        limited-memory Hessian. ``start`` is still the primal start.
 
     Returns
     -------
@@ -397,11 +402,20 @@ def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
         "ipopt.limited_memory_max_history": 30, "ipopt.limited_memory_initialization": "scalar2",
         "ipopt.mu_init": 1e-2,
     }
+    args: Dict[str, Any] = {}
+    if warm is not None:
+        if warm.lam_g.shape != (problem.m,) or warm.lam_x.shape != (problem.n,):
+            raise OptimizationError(f"warm: multipliers of shapes {warm.lam_g.shape}, {warm.lam_x.shape}; the problem "
+                                    f"has {problem.m} rows and {problem.n} variables")
+        opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6,
+                     "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
+                     "ipopt.warm_start_slack_bound_push": 1e-9})
+        args = {"lam_g0": warm.lam_g, "lam_x0": warm.lam_x}
     for k, v in (options or {}).items():
         opts[f"ipopt.{k}"] = v
     solver = ca.nlpsol("flexspine_nlp", "ipopt", nlp, opts)
     keep.append(solver)
-    res = solver(x0=y0, lbx=model.lo, ubx=model.hi, lbg=problem.g_lower, ubg=problem.g_upper)
+    res = solver(x0=y0, lbx=model.lo, ubx=model.hi, lbg=problem.g_lower, ubg=problem.g_upper, **args)
     stats = solver.stats()
     ys = np.asarray(res["x"], dtype=float).reshape(-1)
     lam_g = np.asarray(res["lam_g"], dtype=float).reshape(-1)

@@ -4,7 +4,9 @@
 Reduced-space formulation. The NLP's variables are the stride's parameters ``p``
 (:class:`flexspine.stride.StrideParams` but the frequency, which a half-wave stance takes from
 its own duration, and the swing folds) and, for a passive spine with free stiffness,
-``log10 k_s``. The section state is not a variable: every evaluation solves the periodic orbit
+``log10 k_s``, for an actuated spine the four coefficients of its law
+``phi_S(t) = offset + a cos(2 pi t / T) - b sin(2 pi t / T)`` (stride time, t = 0 at the section;
+:data:`SPINE_LAW_FIELDS`). The section state is not a variable: every evaluation solves the periodic orbit
 ``z*(p)``, ``P(z*, p) = z*``, by Newton's method on ``I - dP/dz`` (the exact ``dP/dz`` of
 :mod:`flexspine.stride.jacobian`, reused as a chord while it contracts, warm-started from the
 last orbit and its tangent). The derivatives follow from the implicit function theorem::
@@ -19,10 +21,11 @@ Rows (all smooth, docs/optimize.md): the average speed ``L / T = speed`` (not wi
 impulse's ratio ``|P_x| / P_y <= mu`` (a pinned impact outside the cone slides); per motor one
 Kreisselmeier-Steinhauser aggregate, over the stride's samples with trapezoid weights, of its
 four envelope lines (``|tau| <= tau_p``, the two voltage lines); per joint one aggregate of its
-range's two sides. The aggregate lies within ``log(n_eff) / rho`` above the sampled maximum; the
+range's two sides; an actuated spine adds its motor's aggregate and the row ``T_stride - T = 0``
+(its law repeats with the stride). The aggregate lies within ``log(n_eff) / rho`` above the sampled maximum; the
 optimum's sampled limits are checked afterwards (``StrideRecord.flags`` of the re-simulation).
 
-Objective: the cost of transport (positive actuator work / (m_tot g L)), optimised as the
+Objective: the cost of transport (positive actuator work, the spine's actuator included, / (m_tot g L)), optimised as the
 trapezoid sum of a C1 ramp of each actuator's power (exact outside ``0 < P < POWER_RAMP``); the
 reported value is the stride map's own cost of transport. ``objective="speed"``: the highest
 average speed of a periodic stride under the limits.
@@ -33,6 +36,7 @@ map at the same parameters): its objective must agree to 1e-3, and it must keep 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
@@ -51,11 +55,19 @@ from .nlp import NLProblem, NLPSolution, OptimizationError, central_differences,
 from .result import KKT_TOLERANCE, START_AGREEMENT, VIOLATION_TOLERANCE, OptimizationResult
 from .takeoff import DESIGNS, K_S_BOUNDS, design_robot
 
-__all__ = ["optimize_stride", "StrideProblem", "STRIDE_DESIGNS", "STRIDE_OBJECTIVES", "STRIDE_GRADIENTS", "warm_start_orbit",
+__all__ = ["optimize_stride", "StrideProblem", "StrideOrbit", "stiff_spine_gap", "STRIDE_DESIGNS", "SPINE_LAW_FIELDS", "SPINE_LAW_BOUNDS", "spine_law", "STRIDE_OBJECTIVES", "STRIDE_GRADIENTS", "warm_start_orbit",
            "ks_aggregate", "positive_ramp", "KS_RHO", "POWER_RAMP", "ORBIT_TOL"]
 
-#: Designs whose stride is posed (an actuated spine needs a law periodic in the stride time).
-STRIDE_DESIGNS = ("rigid", "passive")
+#: Designs whose stride is posed.
+STRIDE_DESIGNS = ("rigid", "passive", "actuated")
+#: The actuated spine's law ``phi_S(t) = offset + a cos(2 pi t / T) - b sin(2 pi t / T)`` in stride
+#: time (t = 0 at the section): its variables, in this order.
+SPINE_LAW_FIELDS = ("spine_offset", "spine_cos", "spine_sin", "spine_period")
+#: Bounds of the law's angles [rad]: the offset, a and b within +-pi/2, a box wider than the spine's
+#: range (+-60 deg on BQR3), whose row keeps the offset and the amplitude together inside it.
+SPINE_LAW_BOUNDS = {"spine_offset": 0.5 * math.pi, "spine_cos": 0.5 * math.pi, "spine_sin": 0.5 * math.pi}
+#: The law's period T [s] within this factor of the warm start's stride time (either way).
+SPINE_PERIOD_FACTOR = 3.0
 #: Objectives of a stride: least cost of transport at a speed, or the highest speed.
 STRIDE_OBJECTIVES = ("cot", "speed")
 #: Gradient sources: ``"implicit"`` (the implicit function theorem on the exact ``dP/dz``) or
@@ -78,11 +90,15 @@ TOE_CLEARANCE = 2e-3
 TOE_RISE = 0.02
 #: Relative step of the derivatives along the orbit's tangent (in the O(1)-scaled variables).
 TANGENT_STEP = 1e-5
+#: A start stopped short of the targets is restarted when its violation is at most this.
+RESTART_VIOLATION = 1e-6
 _FIXED = ("frequency", "front_swing_fold", "back_swing_fold")
 _ORBIT_ITER = 40
 
 
 def _scale(name: str) -> float:
+    if name.startswith("spine_"):
+        return 0.1
     if name.startswith("d"):
         return 10.0
     if "impulse" in name:
@@ -90,6 +106,66 @@ def _scale(name: str) -> float:
     if "duration" in name or "time" in name:
         return 0.1
     return 1.0
+
+
+def spine_law(offset: float, a: float, b: float, period: float) -> Any:
+    """The actuated spine's harmonic law ``phi_S(t) = offset + a cos(w t) - b sin(w t)``, ``w = 2 pi / period``.
+
+    Parameters
+    ----------
+    offset, a, b : float
+        [rad].
+    period : float
+        [s], > 0.
+
+    Returns
+    -------
+    flexspine.constraints.JointTrajectory
+        ``harmonic("phi_S", offset, amplitude=hypot(a, b), omega=w, phase=atan2(b, a))``.
+
+    Examples
+    --------
+    >>> law = spine_law(0.0, 0.0, 0.05, 0.43)
+    >>> round(law.params[1], 6), round(law.params[3], 6)            # amplitude, phase (-b sin: rate -w b at 0)
+    (0.05, 1.570796)
+    """
+    from ..constraints import JointTrajectory
+
+    if not (math.isfinite(period) and period > 0.0):
+        raise ValueError(f"spine_period must be a positive finite time [s], got {period!r}")
+    return JointTrajectory.harmonic("phi_S", offset=float(offset), amplitude=math.hypot(a, b),
+                                    omega=2.0 * math.pi / float(period), phase=math.atan2(b, a))
+
+
+def _law_of_orbit(orbit: Any) -> Optional[Tuple[float, float, float, float]]:
+    """(offset, a, b, period) of a harmonic actuated orbit's law, else None."""
+    law = orbit.map_options.get("spine") if hasattr(orbit, "map_options") else None
+    if law is None or isinstance(law, str) or getattr(law, "kind", None) != "harmonic":
+        return None
+    off, amp, om, ph = (float(v) for v in law.params)
+    return off, amp * math.cos(ph), amp * math.sin(ph), 2.0 * math.pi / om
+
+
+@dataclasses.dataclass(frozen=True)
+class StrideOrbit:
+    """A periodic stride as a warm start (what :func:`optimize_stride` reads of a
+    ``PeriodicStride``): the section state, the parameters, the stride map's options (an actuated
+    spine's law as ``map_options["spine"]``) and the stride time [s]."""
+
+    state: SectionState
+    params: StrideParams
+    map_options: Dict[str, Any]
+    stride_time: float
+
+
+def _stride_time(robot: Any, state: SectionState, params: StrideParams, options: Dict[str, Any]) -> float:
+    """The stride time [s] of the rigid trunk's stride from (state, params)."""
+    opts = {k: v for k, v in options.items() if k != "spine"}
+    m = StrideMap(design_robot(robot, "rigid"), spine="rigid", **opts)
+    m.book = False
+    m(m.vector(state), params.to_vector())
+    assert m.last_record is not None
+    return float(m.last_record.stride_time)
 
 
 def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
@@ -176,8 +252,11 @@ class StrideProblem:
         Average speed [m/s] (with ``objective="speed"``: the warm start's).
     orbit : flexspine.stride.PeriodicStride or (SectionState, StrideParams)
         The warm start (a rigid-trunk orbit also starts a passive spine: phi_S = 0 at rest).
-    design : {"rigid", "passive"}
-        The trunk.
+    design : {"rigid", "passive", "actuated"}
+        The trunk. An actuated spine follows :func:`spine_law` (variables :data:`SPINE_LAW_FIELDS`,
+        bounds :data:`SPINE_LAW_BOUNDS`, the period within :data:`SPINE_PERIOD_FACTOR` of the
+        warm start's stride time); a rigid orbit starts it at rest (its period the stride time),
+        an actuated orbit on a harmonic law at that law.
     k_s : float, optional
         Fix the passive spine's k_s (default: ``log10 k_s`` is a variable).
     map_options : dict, optional
@@ -185,35 +264,36 @@ class StrideProblem:
     objective : {"cot", "speed"}
         The objective.
     fixed : sequence of str, optional
-        More StrideParams fields held at the warm start's values.
+        More StrideParams fields (and, actuated, :data:`SPINE_LAW_FIELDS`) held at the warm
+        start's values.
     """
 
     def __init__(self, robot: Any, speed: float, orbit: Any, *, design: str = "rigid", k_s: Optional[float] = None,
                  map_options: Optional[Dict[str, Any]] = None, objective: str = "cot", fixed: Sequence[str] = ()):
         if design not in STRIDE_DESIGNS:
-            raise ValueError(f"design must be one of {STRIDE_DESIGNS} for a stride (an actuated spine's law must be "
-                             f"periodic in the stride time, which the stride map does not pose yet), got {design!r}")
+            raise ValueError(f"design must be one of {STRIDE_DESIGNS} for a stride, got {design!r}")
         if objective not in STRIDE_OBJECTIVES:
             raise ValueError(f"objective must be one of {STRIDE_OBJECTIVES} for a stride, got {objective!r}")
         for name in fixed:
-            if name not in StrideParams.FIELDS:
-                raise ValueError(f"fixed: unknown StrideParams field {name!r}; fields: {StrideParams.FIELDS}")
+            if name not in StrideParams.FIELDS and not (design == "actuated" and name in SPINE_LAW_FIELDS):
+                more = f" or (actuated) {SPINE_LAW_FIELDS}" if design == "actuated" else ""
+                raise ValueError(f"fixed: unknown StrideParams field {name!r}; fields: {StrideParams.FIELDS}{more}")
         self.design, self.speed, self.objective = design, float(speed), objective
         self.robot = design_robot(robot, design)
         if isinstance(orbit, tuple) and len(orbit) == 2:
             state, params = orbit
             self.options = dict(map_options or {})
+            law0 = None
         else:
             state, params = orbit.state, orbit.params
             self.options = dict(orbit.map_options)
+            law0 = _law_of_orbit(orbit)
         self.options["spine"] = design
         if design == "passive" and k_s is not None:
             if isinstance(k_s, bool) or not isinstance(k_s, (int, float)) or not (math.isfinite(k_s) and k_s > 0.0):
                 raise ValueError(f"k_s must be a positive finite stiffness [N m/rad], got {k_s!r}")
         self.k_fixed = float(k_s) if (k_s is not None and design == "passive") else None
-        self._maps: Dict[Tuple[float, Optional[float]], StrideMap] = {}
-        m0 = self._map_k(self._k_of(None), None)
-        self.z_names = m0.fields
+        self._maps: Dict[Tuple[Any, ...], StrideMap] = {}
         self.p_names = tuple(n for n in StrideParams.FIELDS if n not in _FIXED and n not in fixed)
         self.p_fixed = params
         names = list(self.p_names)
@@ -221,8 +301,24 @@ class StrideProblem:
         if design == "passive" and self.k_fixed is None:
             names.append("log10_k_s")
             x0.append(4.0)
+        period0 = 0.0
+        if design == "actuated":
+            if law0 is None:
+                # a rigid orbit (phi_S = 0 at rest) starts the law at rest, its period the stride's time
+                if abs(float(state.phi_S)) > 1e-12 or abs(float(state.dphi_S)) > 1e-12:
+                    raise ValueError("an actuated stride starts from a rigid orbit (phi_S = 0 at rest) or from an "
+                                     "actuated orbit on a harmonic law (flexspine.stride.family.actuated_stride)")
+                period = _stride_time(robot, state, params, self.options)
+                law0 = (0.0, 0.0, 0.0, period)
+            names += [n for n in SPINE_LAW_FIELDS if n not in fixed]
+            x0 += [v for n, v in zip(SPINE_LAW_FIELDS, law0) if n not in fixed]
+            period0 = law0[3]
+        #: The actuated spine's law at the warm start (offset, a, b, period); its fixed fields stay there.
+        self.law0 = law0 if design == "actuated" else None
         self.names = tuple(names)
         self.x0 = np.array(x0, dtype=float)
+        m0 = self._map_x(self.x0, None)
+        self.z_names = m0.fields
         self.scale = np.array([max(_scale(n), abs(v)) if n != "log10_k_s" else 1.0 for n, v in zip(names, x0)])
         #: The aggregates' rho (KS_RHO).
         self.rho = KS_RHO
@@ -235,12 +331,21 @@ class StrideProblem:
         if "log10_k_s" in names:
             i = names.index("log10_k_s")
             self.lower[i], self.upper[i] = math.log10(K_S_BOUNDS[0]), math.log10(K_S_BOUNDS[1])
+        for n, bound in SPINE_LAW_BOUNDS.items():
+            if n in names:
+                i = names.index(n)
+                self.lower[i], self.upper[i] = -bound, bound
+                self.x0[i] = float(np.clip(self.x0[i], -bound, bound))
+        if "spine_period" in names:
+            i = names.index("spine_period")
+            self.lower[i], self.upper[i] = period0 / SPINE_PERIOD_FACTOR, period0 * SPINE_PERIOD_FACTOR
         full = state.to_vector()
         self.z_start = np.array([full[SectionState.FIELDS.index(n)] for n in self.z_names])
         lim = self.robot.limits
         self.mu = float(lim.mu)
         self.joints = list(lim)
-        self.motors = [k for k, a in enumerate(ACTUATORS) if a != "phi_S" and lim[a].motor is not None]
+        self.motors = [k for k, a in enumerate(ACTUATORS)
+                       if lim[a].motor is not None and (a != "phi_S" or design == "actuated")]
         self.evaluations = 0        # stride maps run
         self.orbit_solves = 0
         self.orbit_failures = 0
@@ -282,17 +387,45 @@ class StrideProblem:
             return 1e4
         return float(10.0 ** float(x[self.names.index("log10_k_s")]))
 
-    def _map_k(self, k: float, dt: Optional[float]) -> StrideMap:
-        key = (k, dt)
+    def _law_of(self, x: Optional[np.ndarray]) -> Optional[Tuple[float, float, float, float]]:
+        if self.design != "actuated":
+            return None
+        v = self.x0 if x is None else np.asarray(x, dtype=float)
+        assert self.law0 is not None
+        out = [float(v[self.names.index(n)]) if n in self.names else float(w) for n, w in zip(SPINE_LAW_FIELDS, self.law0)]
+        return out[0], out[1], out[2], out[3]
+
+    def law(self, x: ArrayLike) -> Any:
+        """The actuated spine's law at x (:func:`spine_law`; None for another design).
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+
+        Returns
+        -------
+        flexspine.constraints.JointTrajectory or None
+        """
+        key = self._law_of(np.asarray(x, dtype=float))
+        return None if key is None else spine_law(*key)
+
+    def _map_x(self, x: Optional[np.ndarray], dt: Optional[float]) -> StrideMap:
+        return self._map_k(self._k_of(x), dt, self._law_of(x))
+
+    def _map_k(self, k: float, dt: Optional[float], law: Optional[Tuple[float, ...]] = None) -> StrideMap:
+        key = (k, dt, law)
         m = self._maps.get(key)
         if m is None:
             robot = self.robot.replace(k_s=k) if self.design == "passive" else self.robot
             opts = dict(self.options)
+            if law is not None:
+                opts["spine"] = spine_law(*law)
             if dt is not None:
                 opts["dt"] = dt
             m = StrideMap(robot, **opts)
             m.book = False
-            if len(self._maps) > 8:
+            if len(self._maps) > 16:
                 self._maps.clear()
             self._maps[key] = m
         return m
@@ -320,7 +453,7 @@ class StrideProblem:
         >>> problem.map_for().fields == problem.z_names, problem.map_for(dt=2.5e-4).dt
         (True, 0.00025)
         """
-        return self._map_k(self._k_of(None if x is None else np.asarray(x, dtype=float)), dt)
+        return self._map_x(None if x is None else np.asarray(x, dtype=float), dt)
 
     def params(self, x: ArrayLike) -> np.ndarray:
         """The 15 stride parameters at x.
@@ -385,7 +518,7 @@ class StrideProblem:
         True
         """
         x = np.asarray(x, dtype=float)
-        m = self._map_k(self._k_of(x), dt)
+        m = self._map_x(x, dt)
         p = self.params(x)
         self.orbit_solves += 1
         inv: Optional[np.ndarray] = None
@@ -454,7 +587,7 @@ class StrideProblem:
         >>> rec.stride_length > 0, len(rec.phases)
         (True, 4)
         """
-        m = self._map_k(self._k_of(np.asarray(x, dtype=float)), dt)
+        m = self._map_x(np.asarray(x, dtype=float), dt)
         m.book = bool(book)
         try:
             self._run(m, np.asarray(z, dtype=float), self.params(x))
@@ -464,13 +597,16 @@ class StrideProblem:
         assert rec is not None
         return rec
 
-    def rows(self, rec: StrideRecord) -> Tuple[float, np.ndarray]:
+    def rows(self, rec: StrideRecord, x: Optional[ArrayLike] = None) -> Tuple[float, np.ndarray]:
         """(objective, constraint rows) of one stride record (module docstring).
 
         Parameters
         ----------
         rec : flexspine.stride.StrideRecord
             The stride.
+        x : array_like, optional
+            The variables (an actuated spine's law period enters the row ``T - T_law = 0``;
+            default the warm start's).
 
         Returns
         -------
@@ -519,6 +655,10 @@ class StrideProblem:
                 need = TOE_CLEARANCE * (1.0 - 1.5 * np.exp(-(ph.t - ph.t[0]) / TOE_RISE))
             out.append(ks_aggregate((need[:, None] - h) / TOE_CLEARANCE, _trapezoid_weights(ph.t), self.rho, dt0))
         out += [float(im.friction_ratio) for im in rec.impacts]     # the pinned touch-downs' |P_x| / P_y
+        if self.design == "actuated":       # the law repeats with the stride: T = T_law
+            law = self._law_of(None if x is None else np.asarray(x, dtype=float))
+            assert law is not None
+            out.append(float(rec.stride_time) - law[3])
         if self.objective == "cot":
             work = float(np.sum(w[:, None] * positive_ramp(tau * rates)))
             length = float(rec.stride_length)
@@ -547,8 +687,10 @@ class StrideProblem:
         """
         ns = 1 if self.objective == "cot" else 0
         nrest = len(self.motors) + len(self.joints) + 4
-        lo = np.concatenate([np.zeros(ns), np.full(2, -np.inf), np.full(nrest, -np.inf), np.full(2, -np.inf)])
-        hi = np.concatenate([np.zeros(ns), np.full(2, self.mu), np.zeros(nrest), np.full(2, self.mu)])
+        na = 1 if self.design == "actuated" else 0
+        lo = np.concatenate([np.zeros(ns), np.full(2, -np.inf), np.full(nrest, -np.inf), np.full(2, -np.inf),
+                             np.zeros(na)])
+        hi = np.concatenate([np.zeros(ns), np.full(2, self.mu), np.zeros(nrest), np.full(2, self.mu), np.zeros(na)])
         return lo, hi
 
     @property
@@ -557,8 +699,9 @@ class StrideProblem:
         out = ["average_speed"] if self.objective == "cot" else []
         out += ["mu_back", "mu_front"] + [f"motor_{ACTUATORS[k]}" for k in self.motors]
         out += [f"range_{j.joint}" for j in self.joints]
-        return tuple(out + ["toes_back_stance", "toes_flight_a", "toes_front_stance", "toes_flight_b",
-                            "mu_touchdown_front", "mu_touchdown_back"])
+        out += ["toes_back_stance", "toes_flight_a", "toes_front_stance", "toes_flight_b",
+                "mu_touchdown_front", "mu_touchdown_back"]
+        return tuple(out + (["spine_period"] if self.design == "actuated" else []))
 
     # ------------------------------------------------------------------ the NLP's functions
     def orbit_at(self, x: ArrayLike) -> np.ndarray:
@@ -680,7 +823,7 @@ class StrideProblem:
         if hit is not None:
             return hit
         z = self.orbit_at(x)
-        val = self.rows(self.record(x, z))
+        val = self.rows(self.record(x, z), x)
         if len(self._rows) > 64:
             self._rows.clear()
         self._rows[key] = val
@@ -719,7 +862,7 @@ class StrideProblem:
 
     def _gradient(self, x: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         z = self.orbit_at(x)
-        m = self._map_k(self._k_of(x), None)
+        m = self._map_x(x, None)
         p = self.params(x)
         exact = [n for n in self.p_names if n in exact_parameters(m)]
         A, B, _, _ = _stride_jacobian(m, z, p, exact, 1e-6)
@@ -740,7 +883,11 @@ class StrideProblem:
             xp, xm = x.copy(), x.copy()
             xp[c] += h
             xm[c] -= h
-            dPdx[:, c] = _difference(lambda d: self._run(self._map_k(self._k_of(_shift(x, c, d)), None), z, p), h)
+            dPdx[:, c] = _difference(lambda d: self._run(self._map_x(_shift(x, c, d), None), z, p), h)
+        for name in (n for n in SPINE_LAW_FIELDS if n in self.names):
+            c = self.names.index(name)
+            h = 1e-6 * max(self.scale[c], abs(float(x[c])))
+            dPdx[:, c] = _difference(lambda d, c=c: self._run(self._map_x(_shift(x, c, d), None), z, p), h)
         S = inv @ dPdx
         self._lin = (x.copy(), z.copy(), S, inv)
         f0, g0 = self.evaluate(x)
@@ -756,7 +903,7 @@ class StrideProblem:
                     vals.append(None)
                     continue
                 try:
-                    vals.append(self.rows(self.record(xs, z + sgn * h * S[:, c])))
+                    vals.append(self.rows(self.record(xs, z + sgn * h * S[:, c]), xs))
                 except (InfeasibleStep, ValueError):
                     vals.append(None)
                 if abs(sgn) == 1.0 and len(vals) == 2 and vals[0] is not None and vals[1] is not None:
@@ -861,7 +1008,7 @@ class StrideProblem:
             rec = self.record(x, z, dt=dt, book=True)
         except InfeasibleStep as exc:
             raise ValueError(f"infeasible stride: {exc}") from None
-        m = self._map_k(self._k_of(x), dt)
+        m = self._map_x(x, dt)
         return m.vector(rec.z_end) - z, rec, m
 
 
@@ -909,8 +1056,127 @@ def _starts(problem: StrideProblem, starts: int, seed: int) -> List[np.ndarray]:
         if "log10_k_s" in problem.names:
             i = problem.names.index("log10_k_s")
             x[i] = float(np.clip(x[i] + rng.uniform(-0.5, 0.5), problem.lower[i], problem.upper[i]))
+        for name in ("spine_cos", "spine_sin"):
+            if name in problem.names:
+                x[problem.names.index(name)] += rng.uniform(-0.02, 0.02)
         points.append(np.clip(x, problem.lower, problem.upper))
     return points
+
+
+def _map_options(m: StrideMap) -> Dict[str, Any]:
+    """The options of a stride map (but its spine), as ``StrideMap(robot, **options)`` takes them."""
+    return {"dt": m.dt, "force_shape": m.force_shape, "swing": m.swing, "retraction": m.retraction,
+            "half_wave": m.half_wave, "lift": m.lift, "clearance": m.clearance, "motor_margin": m.motor_margin,
+            "contact": m.contact}
+
+
+def _good(sol: NLPSolution) -> bool:
+    return bool(sol.success and sol.kkt_residual <= KKT_TOLERANCE and sol.constraint_violation <= VIOLATION_TOLERANCE)
+
+
+def _solve_with_restarts(problem: StrideProblem, nlp: NLProblem, start: np.ndarray, max_iter: int, tol: float,
+                         restarts: int) -> Tuple[NLPSolution, str]:
+    """IPOPT from ``start``; while it stops short of the targets at a nearly feasible point, again from
+    there (its multipliers warm, a fresh L-BFGS memory). The iterations of every run are summed.
+    Returns the best run (the targets met, else the least KKT residual) and a note of the runs
+    (IPOPT's status and the KKT residual of each)."""
+    sol = solve_nlp(nlp, start, max_iter=max_iter, tol=tol)
+    total, done = sol.iterations, 0
+    best = sol
+    notes = [f"{sol.status} at KKT {sol.kkt_residual:.2g}"]
+    while done < restarts and not _good(best) and best.constraint_violation <= RESTART_VIOLATION \
+            and np.all(np.isfinite(best.x)):
+        problem._lin = None
+        done += 1
+        again = solve_nlp(nlp, best.x, max_iter=max_iter, tol=tol, warm=best)
+        total += again.iterations
+        notes.append(f"restart: {again.status} at KKT {again.kkt_residual:.2g}")
+        if _good(again) or again.kkt_residual < best.kkt_residual:
+            best = again
+        else:
+            break
+    return dataclasses.replace(best, iterations=total), "; ".join(notes)
+
+
+def stiff_spine_gap(robot: Any, orbit: Any, k_s: Sequence[float], *, dt: Optional[float] = None) -> List[Dict[str, float]]:
+    """How far the passive spine's periodic stride lies from the rigid trunk's at the same parameters,
+    per stiffness: the rigid limit of docs/optimize.md ("The stride").
+
+    At the parameters of ``orbit`` (a rigid orbit), the rigid orbit z_R is solved at the RK4 step
+    ``dt``, then the passive orbit z_P(k) for each k_s in the given order (each Newton solve
+    warm-started by the last, the first by z_R with phi_S = 0 at rest, solved first at the orbit's
+    own step when the spring allows it), at the same step: a continuation in k_s.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot, with limits.
+    orbit : flexspine.stride.PeriodicStride or StrideOrbit
+        The rigid orbit (its parameters and map options are used).
+    k_s : sequence of float
+        Stiffnesses [N m/rad], each > 0; ``h omega <= 0.25`` must hold at ``dt`` (the core refuses
+        a stiffer spring; about 3.3e4 N m/rad at 5e-4 s, scaling as 1 / dt^2).
+    dt : float, optional
+        The RK4 step [s] (default the orbit's).
+
+    Returns
+    -------
+    list of dict
+        Per k_s: ``k_s``, ``cot_gap`` (``|CoT_P / CoT_R - 1|``), ``state_gap`` (largest difference of
+        the ten shared section coordinates [rad, rad/s]), ``phi_s0`` and ``dphi_s0`` (the passive
+        section's spine angle [rad] and rate [rad/s]), ``cot`` and ``cot_rigid``; a k_s whose orbit
+        the continuation does not reach has nan there and its reason as ``error``.
+
+    Raises
+    ------
+    ValueError
+        A bad k_s, or no orbit (with the solver's reason).
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.stride.periodic import find_periodic_stride
+    >>> robot = flexspine.Robot.bqr3()
+    >>> rows = stiff_spine_gap(robot, find_periodic_stride(robot, 3.5), [1e4, 3e4])      # doctest: +SKIP
+    >>> rows[1]["cot_gap"] < rows[0]["cot_gap"]                                          # doctest: +SKIP
+    True
+    """
+    ks = [float(k) for k in k_s]
+    if not ks or not all(math.isfinite(k) and k > 0.0 for k in ks):
+        raise ValueError(f"k_s must be positive finite stiffnesses [N m/rad], got {k_s!r}")
+    speed = float(getattr(orbit, "speed", 1.0))
+    rigid = StrideProblem(robot, speed, orbit, design="rigid")
+    passive = StrideProblem(robot, speed, orbit, design="passive", k_s=ks[0])
+    try:
+        zr = rigid.solve_orbit(rigid.x0, dt=dt, z_guess=rigid.z_start)
+        rec_r = rigid.record(rigid.x0, zr, dt=dt, book=True)
+        idx = [passive.z_names.index(n) for n in rigid.z_names]
+        z = np.zeros(len(passive.z_names))
+        z[idx] = zr
+        out = []
+        for i, k in enumerate(ks):
+            passive.k_fixed, passive._lin = k, None
+            if i == 0 and dt is not None:       # the first at the orbit's own step, then at dt from there
+                try:
+                    z = passive.solve_orbit(passive.x0, z_guess=z)
+                except ValueError:               # a spring too stiff for the orbit's step
+                    pass
+            try:
+                zk = passive.solve_orbit(passive.x0, dt=dt, z_guess=z)
+            except InfeasibleStep as exc:     # this k_s has no orbit near the last one: say so, go on
+                out.append({"k_s": k, "cot_gap": math.nan, "state_gap": math.nan, "phi_s0": math.nan,
+                            "dphi_s0": math.nan, "cot": math.nan, "cot_rigid": float(rec_r.energy.cost_of_transport),
+                            "error": str(exc)})
+                continue
+            z = zk
+            rec = passive.record(passive.x0, z, dt=dt, book=True)
+            cot, cot_r = float(rec.energy.cost_of_transport), float(rec_r.energy.cost_of_transport)
+            out.append({"k_s": k, "cot_gap": abs(cot / cot_r - 1.0), "state_gap": float(np.max(np.abs(z[idx] - zr))),
+                        "phi_s0": float(z[passive.z_names.index("phi_S")]),
+                        "dphi_s0": float(z[passive.z_names.index("dphi_S")]), "cot": cot, "cot_rigid": cot_r})
+    except InfeasibleStep as exc:
+        raise ValueError(f"no periodic orbit: {exc}") from None
+    return out
 
 
 def warm_start_orbit(robot: Any, speed: float, *, anchor: float = 3.5, step: float = 0.5) -> Any:
@@ -1005,7 +1271,7 @@ def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -
             ps = find_periodic_stride(stiff, speed, spine="passive", **opts)      # the designed guess
         problem.p_fixed = ps.params
         problem.x0[:len(problem.p_names)] = [float(getattr(ps.params, n)) for n in problem.p_names]
-        problem.z_start = problem._map_k(problem._k_of(problem.x0), None).vector(ps.state)
+        problem.z_start = problem._map_x(problem.x0, None).vector(ps.state)
         z = problem.solve_orbit(problem.x0, z_guess=problem.z_start)
     problem.z_start = z
     problem._remember(problem.x0, z)
@@ -1014,7 +1280,7 @@ def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -
 def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objective: str = "cot",
                     limits: Optional[Limits] = None, orbit: Any = None, starts: int = 3, seed: int = 0,
                     k_s: Optional[float] = None, max_iter: int = 300, gradient: Any = "implicit",
-                    fixed: Sequence[str] = (), tol: float = 1e-8) -> OptimizationResult:
+                    fixed: Sequence[str] = (), tol: float = 1e-8, restarts: int = 2) -> OptimizationResult:
     """The periodic stride of ``design`` with the least cost of transport at ``speed`` (or the
     highest speed) under the limits.
 
@@ -1024,9 +1290,11 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
         The robot, with limits.
     speed : float
         Average speed [m/s], 0.5 .. 10 (with ``objective="speed"``: the warm start's).
-    design : {"rigid", "passive"}
-        The trunk (an actuated spine's stride is refused: its law's amplitude and period are
-        not variables).
+    design : {"rigid", "passive", "actuated"}
+        The trunk. An actuated spine follows ``phi_S(t) = offset + a cos(2 pi t / T) - b sin(2 pi t / T)``
+        (:func:`spine_law`; offset, a, b, T are variables, :data:`SPINE_LAW_BOUNDS`), with
+        the row ``T_stride = T`` (the law repeats with the stride), its motor's envelope row and
+        its positive work in the cost of transport; from a rigid orbit it starts at rest.
     objective : {"cot", "speed"}
         Cost of transport (positive actuator work / (m_tot g L)) at ``speed``, or the highest
         average speed.
@@ -1046,15 +1314,21 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     gradient : "implicit", "central" or callable
         Gradient source (module docstring).
     fixed : sequence of str
-        StrideParams fields held at the warm start's values.
+        StrideParams fields (and, actuated, :data:`SPINE_LAW_FIELDS`) held at the warm start's values.
     tol : float
         IPOPT's tolerance.
+    restarts : int
+        Restarts (>= 0) of a start that IPOPT stops short of the KKT and violation targets at a
+        point within :data:`RESTART_VIOLATION` of feasible: IPOPT again from that point, its
+        multipliers as a warm start and a fresh limited-memory Hessian (docs/optimize.md).
 
     Returns
     -------
     OptimizationResult
         ``detail``: ``{"record", "resimulated_record", "solutions", "problem", "orbit",
-        "smoothed", "active_bounds", "sampled_usage", "section_state", "k_s", "start_errors"}``
+        "smoothed", "active_bounds", "sampled_usage", "section_state", "k_s", "start_errors",
+        "spine_law", "optimum_orbit"}`` (``spine_law``: the actuated spine's JointTrajectory, else None;
+        ``optimum_orbit``: the optimum as a :class:`StrideOrbit`, a warm start of another problem)
         (a start that did not converge: ``{"solutions", "problem", "orbit", "start_errors"}``).
 
     Raises
@@ -1079,16 +1353,14 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     for name, count in (("starts", starts), ("max_iter", max_iter)):
         if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
             raise ValueError(f"{name} must be an int >= 1, got {count!r}")
+    if isinstance(restarts, bool) or not isinstance(restarts, (int, np.integer)) or restarts < 0:
+        raise ValueError(f"restarts must be an int >= 0, got {restarts!r}")
     if isinstance(gradient, str) and gradient not in STRIDE_GRADIENTS:
         raise ValueError(f"gradient must be one of {STRIDE_GRADIENTS} or a callable, got {gradient!r}")
     if limits is not None:
         if not isinstance(limits, Limits):
             raise ValueError(f"limits must be a flexspine.limits.Limits, got {type(limits).__name__}")
         robot = robot.replace(limits=limits)
-    if design == "actuated":
-        raise ValueError("design 'actuated': optimize_stride does not take a spine law's amplitude and period as "
-                         "variables; a periodic actuated stride on a harmonic law is "
-                         "flexspine.stride.family.actuated_stride (docs/optimize.md)")
     design_robot(robot, design)                      # the robot and its limits are checked here
     t0 = time.perf_counter()
     if orbit is None:
@@ -1110,8 +1382,9 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
             if p.tobytes() not in problem._orbits:
                 problem._remember(p, problem.orbit_by_continuation(p))
             ts = time.perf_counter()
-            sols.append(solve_nlp(nlp, p, max_iter=int(max_iter), tol=float(tol)))
-            errors.append(f"{time.perf_counter() - ts:.1f} s")
+            sol, note = _solve_with_restarts(problem, nlp, p, int(max_iter), float(tol), int(restarts))
+            sols.append(sol)
+            errors.append(f"{time.perf_counter() - ts:.1f} s: {note}")
         except (OptimizationError, InfeasibleStep, ValueError) as exc:
             sols.append(None)
             errors.append(f"error: {exc}")
@@ -1143,6 +1416,10 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     try:
         resid2, rec2, _ = problem.stride(best.x, dt=0.5 * float(problem.options.get("dt", 5e-4)))
         resim = float(rec2.energy.cost_of_transport) if objective == "cot" else float(rec2.average_speed)
+        if design == "actuated":            # the spine's law repeats only if T = T_law
+            law = problem._law_of(best.x)
+            assert law is not None
+            resid2 = np.append(resid2, rec2.stride_time - law[3])
         if float(np.max(np.abs(resid2))) > PERIODIC_RESIM_TOL:
             reason = f"not periodic at half the step: residual {float(np.max(np.abs(resid2))):.3g}"
         if rec2.flags:
@@ -1157,7 +1434,10 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
                                             problem.upper / problem.scale) if min(y - lo, hi - y) < 1e-6)
     detail = {"record": rec, "resimulated_record": rec2, "solutions": sols, "problem": problem, "orbit": orbit,
               "smoothed": sign * best.f, "active_bounds": active, "sampled_usage": rec.torque_usage,
-              "section_state": rec.z_start, "k_s": float(m.robot.k_s), "start_errors": errors}
+              "section_state": rec.z_start, "k_s": float(m.robot.k_s), "start_errors": errors,
+              "spine_law": problem.law(best.x),
+              "optimum_orbit": StrideOrbit(rec.z_start, StrideParams.from_vector(problem.params(best.x)),
+                                           {**_map_options(m), "spine": m.spine}, float(rec.stride_time))}
     return OptimizationResult(
         problem="stride", design=design, objective=objective, value=value, variables=problem.unpack(best.x),
         status=best.status, converged=True, kkt_residual=best.kkt_residual,
