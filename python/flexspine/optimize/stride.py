@@ -1098,7 +1098,7 @@ def _solve_with_restarts(problem: StrideProblem, nlp: NLProblem, start: np.ndarr
     return dataclasses.replace(best, iterations=total), "; ".join(notes)
 
 
-def stiff_spine_gap(robot: Any, orbit: Any, k_s: Sequence[float], *, dt: Optional[float] = None) -> List[Dict[str, float]]:
+def stiff_spine_gap(robot: Any, orbit: Any, k_s: Sequence[float], *, dt: Optional[float] = None) -> List[Dict[str, Any]]:
     """How far the passive spine's periodic stride lies from the rigid trunk's at the same parameters,
     per stiffness: the rigid limit of docs/optimize.md ("The stride").
 
