@@ -35,7 +35,8 @@ def cases():
     for v in (3.5, 2.5):
         out[f"rigid-{v}"] = dict(speed=v, design="rigid")
         # the actuated spine from the rigid optimum (its law at rest), then its own starts
-        out[f"actuated-{v}"] = dict(speed=v, design="actuated", warm=f"rigid-{v}")
+        # (the static flex it ends in is 1 rad away: 300 iterations do not reach it)
+        out[f"actuated-{v}"] = dict(speed=v, design="actuated", warm=f"rigid-{v}", starts=1, max_iter=1000)
         out[f"passive-law-{v}"] = dict(speed=v, design="passive", k_s=k_s_law(ROBOT, v))
         out[f"passive-1e4-{v}"] = dict(speed=v, design="passive", k_s=1e4)
     # the stiffest spring the RK4 step 5e-4 s takes (h omega <= 0.25): about 3.3e4 N m/rad

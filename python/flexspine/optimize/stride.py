@@ -93,6 +93,7 @@ TANGENT_STEP = 1e-5
 #: A start stopped short of the targets is restarted when its violation is at most this.
 RESTART_VIOLATION = 1e-6
 _FIXED = ("frequency", "front_swing_fold", "back_swing_fold")
+_TWINS = {"a_hFR": "a_hFL", "a_kFR": "a_kFL", "a_hBR": "a_hBL", "a_kBR": "a_kBL"}
 _ORBIT_ITER = 40
 
 
@@ -343,9 +344,14 @@ class StrideProblem:
         self.z_start = np.array([full[SectionState.FIELDS.index(n)] for n in self.z_names])
         lim = self.robot.limits
         self.mu = float(lim.mu)
-        self.joints = list(lim)
+        #: The right legs whose rows are their left twin's: the stride map moves a pair's two legs
+        #: alike, so with equal limits their rows are the same functions, and a duplicated active
+        #: row makes IPOPT's KKT matrix singular (``Error_In_Step_Computation``).
+        self.twins = {right: left for right, left in _TWINS.items()
+                      if (lim[right].lo, lim[right].hi, lim[right].motor) == (lim[left].lo, lim[left].hi, lim[left].motor)}
+        self.joints = [j for j in lim if j.joint not in self.twins]
         self.motors = [k for k, a in enumerate(ACTUATORS)
-                       if lim[a].motor is not None and (a != "phi_S" or design == "actuated")]
+                       if lim[a].motor is not None and (a != "phi_S" or design == "actuated") and a not in self.twins]
         self.evaluations = 0        # stride maps run
         self.orbit_solves = 0
         self.orbit_failures = 0
@@ -1077,7 +1083,8 @@ def _good(sol: NLPSolution) -> bool:
 def _solve_with_restarts(problem: StrideProblem, nlp: NLProblem, start: np.ndarray, max_iter: int, tol: float,
                          restarts: int) -> Tuple[NLPSolution, str]:
     """IPOPT from ``start``; while it stops short of the targets at a nearly feasible point, again from
-    there (its multipliers warm, a fresh L-BFGS memory). The iterations of every run are summed.
+    there (its multipliers warm, a fresh L-BFGS memory, a third of the iterations). The iterations of
+    every run are summed.
     Returns the best run (the targets met, else the least KKT residual) and a note of the runs
     (IPOPT's status and the KKT residual of each)."""
     sol = solve_nlp(nlp, start, max_iter=max_iter, tol=tol)
@@ -1088,7 +1095,7 @@ def _solve_with_restarts(problem: StrideProblem, nlp: NLProblem, start: np.ndarr
             and np.all(np.isfinite(best.x)):
         problem._lin = None
         done += 1
-        again = solve_nlp(nlp, best.x, max_iter=max_iter, tol=tol, warm=best)
+        again = solve_nlp(nlp, best.x, max_iter=max(20, max_iter // 3), tol=tol, warm=best)
         total += again.iterations
         notes.append(f"restart: {again.status} at KKT {again.kkt_residual:.2g}")
         if _good(again) or again.kkt_residual < best.kkt_residual:
