@@ -272,3 +272,27 @@ def test_stiff_passive_spine_keeps_the_touch_downs_spine_vibration(orbit):
     for row in rows:
         assert "error" not in row and abs(row["phi_s0"]) < 3e-3
         assert abs(row["dphi_s0"]) > 0.02 and row["cot_gap"] > 1e-3
+
+
+# ----------------------------------------------------------------------------- the end game's Hessian
+def test_solve_nlp_with_a_finite_difference_hessian_reaches_a_known_optimum():
+    """Rosenbrock's valley inside the disc x^2 + y^2 <= 2.5 (its minimum (1, 1) lies inside): IPOPT
+    with the Hessian by central differences of the exact gradient reaches it in fewer iterations
+    than with L-BFGS; a bad name is refused."""
+    from flexspine.optimize.nlp import NLProblem, OptimizationError
+
+    def fg(x):
+        return float(100.0 * (x[1] - x[0] ** 2) ** 2 + (1.0 - x[0]) ** 2), np.array([x @ x])
+
+    def grad(x):
+        gx = np.array([-400.0 * x[0] * (x[1] - x[0] ** 2) - 2.0 * (1.0 - x[0]), 200.0 * (x[1] - x[0] ** 2)])
+        return gx, (2.0 * x).reshape(1, 2)
+
+    prob = NLProblem(("x", "y"), np.array([-2.0, -2.0]), np.array([2.0, 2.0]), np.ones(2), fg,
+                     np.array([-np.inf]), np.array([2.5]), gradient=grad)
+    exact = solve_nlp(prob, [-1.2, 1.0], hessian="finite-differences")
+    bfgs = solve_nlp(prob, [-1.2, 1.0])
+    assert exact.success and exact.kkt_residual <= 1e-8 and np.allclose(exact.x, [1.0, 1.0], atol=1e-7)
+    assert exact.iterations < bfgs.iterations
+    with pytest.raises(OptimizationError, match="hessian must be one of"):
+        solve_nlp(prob, [0.0, 0.0], hessian="bfgs")

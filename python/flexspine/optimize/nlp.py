@@ -39,6 +39,10 @@ DEFAULT_TOL = 1e-8
 DEFAULT_MAX_ITER = 300
 #: Relative step of the central differences (in the scaled variables, O(1)).
 FD_STEP = 1e-5
+#: Step of the finite-difference Hessian (scaled variables) of ``solve_nlp(hessian="finite-differences")``.
+HESSIAN_FD_STEP = 1e-4
+#: IPOPT's Hessian sources of :func:`solve_nlp`.
+HESSIANS = ("limited-memory", "finite-differences")
 
 
 class OptimizationError(ValueError):
@@ -252,7 +256,7 @@ class _Model:
         return self.value(y) if np.asarray(y).tobytes() == self._key else self.raw(y)
 
 
-def _callbacks(model: _Model) -> Tuple[Any, Any, List[Any]]:
+def _callbacks(model: _Model, fd_hessian: bool = False) -> Tuple[Any, Any, List[Any]]:
     from .._extras import require
 
     ca: Any = require("casadi", user="flexspine.optimize")
@@ -265,7 +269,10 @@ def _callbacks(model: _Model) -> Tuple[Any, Any, List[Any]]:
             ca.Callback.__init__(self)
             self.which = which
             self.rows = 1 if which == "f" else m
-            self.construct(name, {})
+            # with fd_hessian, CasADi differentiates these Jacobians by central differences
+            # (IPOPT's exact-Hessian mode on the Hessian of the Lagrangian they give)
+            self.construct(name, {"enable_fd": True, "fd_method": "central", "fd_options": {"h": HESSIAN_FD_STEP}}
+                           if fd_hessian else {})
 
         def get_n_in(self) -> int:
             return 2
@@ -331,7 +338,7 @@ def _violation(problem: NLProblem, x: np.ndarray, g: np.ndarray) -> float:
 
 def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
               max_iter: int = DEFAULT_MAX_ITER, print_level: int = 0, options: Optional[Dict[str, Any]] = None,
-              warm: Optional[NLPSolution] = None) -> NLPSolution:
+              warm: Optional[NLPSolution] = None, hessian: str = "limited-memory") -> NLPSolution:
     """Solve ``problem`` from ``start`` with CasADi's IPOPT (module docstring).
 
     Parameters
@@ -352,6 +359,10 @@ def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
         A solution of this problem whose multipliers start IPOPT (``warm_start_init_point``,
         with ``mu_init`` 1e-6): a restart from a point where IPOPT stopped, with a fresh
         limited-memory Hessian. ``start`` is still the primal start.
+    hessian : {"limited-memory", "finite-differences"}, optional
+        IPOPT's L-BFGS approximation (default), or the Hessian of the Lagrangian by central
+        differences of the gradient source (step :data:`HESSIAN_FD_STEP` in the scaled variables;
+        2 n gradient evaluations an iteration): an end game where L-BFGS stalls.
 
     Returns
     -------
@@ -390,7 +401,9 @@ def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
     if not (math.isfinite(f0) and np.all(np.isfinite(g0))):
         raise OptimizationError(f"the start {dict(zip(problem.names, (y0 * problem.scale).round(6).tolist()))} "
                                 "cannot be evaluated: the model does not run there")
-    fcb, gcb, keep = _callbacks(model)
+    if hessian not in HESSIANS:
+        raise OptimizationError(f"hessian must be one of {HESSIANS}, got {hessian!r}")
+    fcb, gcb, keep = _callbacks(model, fd_hessian=hessian == "finite-differences")
     y = ca.MX.sym("y", problem.n)
     nlp = {"x": y, "f": fcb(y), "g": gcb(y)}
     opts: Dict[str, Any] = {
@@ -411,6 +424,8 @@ def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
                      "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
                      "ipopt.warm_start_slack_bound_push": 1e-9})
         args = {"lam_g0": warm.lam_g, "lam_x0": warm.lam_x}
+    if hessian == "finite-differences":
+        opts["ipopt.hessian_approximation"] = "exact"
     for k, v in (options or {}).items():
         opts[f"ipopt.{k}"] = v
     solver = ca.nlpsol("flexspine_nlp", "ipopt", nlp, opts)

@@ -1083,8 +1083,8 @@ def _good(sol: NLPSolution) -> bool:
 def _solve_with_restarts(problem: StrideProblem, nlp: NLProblem, start: np.ndarray, max_iter: int, tol: float,
                          restarts: int) -> Tuple[NLPSolution, str]:
     """IPOPT from ``start``; while it stops short of the targets at a nearly feasible point, again from
-    there (its multipliers warm, a fresh L-BFGS memory, a third of the iterations). The iterations of
-    every run are summed.
+    there with the Hessian of the Lagrangian by central differences of the IFT gradients (a third of
+    the iterations). The iterations of every run are summed.
     Returns the best run (the targets met, else the least KKT residual) and a note of the runs
     (IPOPT's status and the KKT residual of each)."""
     sol = solve_nlp(nlp, start, max_iter=max_iter, tol=tol)
@@ -1095,7 +1095,7 @@ def _solve_with_restarts(problem: StrideProblem, nlp: NLProblem, start: np.ndarr
             and np.all(np.isfinite(best.x)):
         problem._lin = None
         done += 1
-        again = solve_nlp(nlp, best.x, max_iter=max(20, max_iter // 3), tol=tol, warm=best)
+        again = solve_nlp(nlp, best.x, max_iter=max(20, max_iter // 3), tol=tol, hessian="finite-differences")
         total += again.iterations
         notes.append(f"restart: {again.status} at KKT {again.kkt_residual:.2g}")
         if _good(again) or again.kkt_residual < best.kkt_residual:
@@ -1326,8 +1326,9 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
         IPOPT's tolerance.
     restarts : int
         Restarts (>= 0) of a start that IPOPT stops short of the KKT and violation targets at a
-        point within :data:`RESTART_VIOLATION` of feasible: IPOPT again from that point, its
-        multipliers as a warm start and a fresh limited-memory Hessian (docs/optimize.md).
+        point within :data:`RESTART_VIOLATION` of feasible: IPOPT again from that point with the
+        Hessian of the Lagrangian by central differences of the gradients instead of L-BFGS
+        (``solve_nlp(hessian="finite-differences")``, docs/optimize.md).
 
     Returns
     -------
