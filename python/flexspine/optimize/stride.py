@@ -1083,8 +1083,8 @@ def _good(sol: NLPSolution) -> bool:
 def _solve_with_restarts(problem: StrideProblem, nlp: NLProblem, start: np.ndarray, max_iter: int, tol: float,
                          restarts: int) -> Tuple[NLPSolution, str]:
     """IPOPT from ``start``; while it stops short of the targets at a nearly feasible point, again from
-    there with the Hessian of the Lagrangian by central differences of the IFT gradients (a third of
-    the iterations). The iterations of every run are summed.
+    there with the Hessian of the Lagrangian by central differences of the IFT gradients (a tenth of
+    the iterations, at least 20). The iterations of every run are summed.
     Returns the best run (the targets met, else the least KKT residual) and a note of the runs
     (IPOPT's status and the KKT residual of each)."""
     sol = solve_nlp(nlp, start, max_iter=max_iter, tol=tol)
@@ -1095,7 +1095,7 @@ def _solve_with_restarts(problem: StrideProblem, nlp: NLProblem, start: np.ndarr
             and np.all(np.isfinite(best.x)):
         problem._lin = None
         done += 1
-        again = solve_nlp(nlp, best.x, max_iter=max(20, max_iter // 3), tol=tol, hessian="finite-differences")
+        again = solve_nlp(nlp, best.x, max_iter=max(20, max_iter // 10), tol=tol, hessian="finite-differences")
         total += again.iterations
         notes.append(f"restart: {again.status} at KKT {again.kkt_residual:.2g}")
         if _good(again) or again.kkt_residual < best.kkt_residual:
@@ -1287,7 +1287,7 @@ def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -
 def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objective: str = "cot",
                     limits: Optional[Limits] = None, orbit: Any = None, starts: int = 3, seed: int = 0,
                     k_s: Optional[float] = None, max_iter: int = 300, gradient: Any = "implicit",
-                    fixed: Sequence[str] = (), tol: float = 1e-8, restarts: int = 2) -> OptimizationResult:
+                    fixed: Sequence[str] = (), tol: float = 1e-8, restarts: int = 0) -> OptimizationResult:
     """The periodic stride of ``design`` with the least cost of transport at ``speed`` (or the
     highest speed) under the limits.
 
@@ -1328,7 +1328,8 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
         Restarts (>= 0) of a start that IPOPT stops short of the KKT and violation targets at a
         point within :data:`RESTART_VIOLATION` of feasible: IPOPT again from that point with the
         Hessian of the Lagrangian by central differences of the gradients instead of L-BFGS
-        (``solve_nlp(hessian="finite-differences")``, docs/optimize.md).
+        (``solve_nlp(hessian="finite-differences")``, a tenth of ``max_iter``, at least 20;
+        each iteration costs 2 n gradients; docs/optimize.md). Default 0.
 
     Returns
     -------
