@@ -16,6 +16,7 @@ const ALL: Wrt = Wrt {
     targets: true,
     law: true,
     t_end: true,
+    omega: false,
 };
 
 fn model(k_s: f64) -> Model {

@@ -114,6 +114,42 @@ pub fn desired_force_partials(law: &ToeForceLaw, t: f64, r: V2, v: V2) -> (V2, V
     (dt, out)
 }
 
+/// `d lambda_des / d omega` at time `t` (state fixed): the law's desired force
+/// `lambda(t) + m (k_p (r_ref(t) - r_G) + k_d (v_ref(t) - v_G))` along the base frequency
+/// of its series, every harmonic `n omega` and the reference's integrals
+/// (`r_ref = r0 + v0 t + int int lambda / m - g t^2 / 2`, `v_ref = v0 + int lambda / m - g t`)
+/// moving with it. Harmonic `n` (`w = n omega`) contributes `n` times, for a sine
+/// coefficient `a`, `a t cos wt + k_p a (2 sin wt / w^3 - t (1 + cos wt) / w^2)
+/// + k_d a (t sin wt / w - (1 - cos wt) / w^2)`, and for a cosine coefficient `b`,
+/// `-b t sin wt + k_p b (t sin wt / w^2 - 2 (1 - cos wt) / w^3) + k_d b (t cos wt / w - sin wt / w^2)`.
+pub fn desired_force_omega(law: &ToeForceLaw, t: f64) -> V2 {
+    let series = &law.reference().force;
+    let (kp, kd) = law.gains();
+    let w0 = series.omega();
+    let mut out = V2::zeros();
+    for (k, a) in series.sin().iter().enumerate() {
+        let n = (k + 1) as f64;
+        let w = n * w0;
+        let (s, c) = (w * t).sin_cos();
+        let (w2, w3) = (w * w, w * w * w);
+        let f = t * c;
+        let f1 = t * s / w - (1.0 - c) / w2;
+        let f2 = 2.0 * s / w3 - t * (1.0 + c) / w2;
+        out += a * (n * (f + kp * f2 + kd * f1));
+    }
+    for (k, b) in series.cos().iter().enumerate() {
+        let n = (k + 1) as f64;
+        let w = n * w0;
+        let (s, c) = (w * t).sin_cos();
+        let (w2, w3) = (w * w, w * w * w);
+        let f = -t * s;
+        let f1 = t * c / w - s / w2;
+        let f2 = t * s / w2 - 2.0 * (1.0 - c) / w3;
+        out += b * (n * (f + kp * f2 + kd * f1));
+    }
+    out
+}
+
 /// A knot value of a table: `(index, is_rate)` (an angle `y[index]` or a rate
 /// `yd[index]`) and its weights in `(theta, theta', theta'', theta''')`.
 pub type KnotWeight = (usize, bool, [f64; 4]);

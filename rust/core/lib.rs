@@ -64,6 +64,7 @@ pub mod lanes;
 pub mod linalg;
 pub mod mass_matrix;
 pub mod model;
+pub mod seeded_sensitivity;
 pub mod sensitivity;
 pub mod takeoff_derivatives;
 pub mod tangent;

@@ -41,7 +41,8 @@ use crate::constrained_dynamics_derivatives::{
 };
 use crate::constraints::{Constraint, ConstraintSet, JointPath};
 use crate::drive_derivatives::{
-    com_tangent, desired_force_partials, hermite_jerk, hermite_weights, law_directions,
+    com_tangent, desired_force_omega, desired_force_partials, hermite_jerk, hermite_weights,
+    law_directions,
 };
 use crate::error::{Error, Result};
 use crate::force_control::ToeForceLaw;
@@ -57,6 +58,7 @@ use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
 use crate::linalg::factor_in_place;
 use crate::mass_matrix::mass_matrix_into;
 use crate::model::{Model, NQ, NTOE, NU, TOE_NAMES};
+use crate::seeded_sensitivity::StepTangent;
 use crate::tangent::Tangent;
 
 /// 12 x P: the derivatives of 12 values along the P directions.
@@ -88,6 +90,10 @@ pub struct Wrt {
     pub law: bool,
     /// The end time `t_end` (1 column), at a fixed number of steps.
     pub t_end: bool,
+    /// The base frequency `omega` of a toe-force law's force series (1 column; none for
+    /// another drive): the series' every harmonic `n omega` and the reference's integrals
+    /// move with it.
+    pub omega: bool,
 }
 
 /// Where each block of directions starts among the columns (None: not asked for).
@@ -107,12 +113,20 @@ pub struct Columns {
     pub law: Option<(usize, usize)>,
     /// The column of the end time.
     pub t_end: Option<usize>,
+    /// The column of the toe-force law's frequency `omega`.
+    pub omega: Option<usize>,
     /// Number of columns.
     pub total: usize,
 }
 
 impl Columns {
-    fn new(wrt: Wrt, n_torques: usize, n_points: usize, n_targets: usize, n_law: usize) -> Self {
+    pub(crate) fn new(
+        wrt: Wrt,
+        n_torques: usize,
+        n_points: usize,
+        n_targets: usize,
+        n_law: usize,
+    ) -> Self {
         let mut k = 0;
         let mut take = |on: bool, n: usize| {
             if on {
@@ -129,6 +143,7 @@ impl Columns {
         let targets = take(wrt.targets, n_targets).map(|c| (c, n_targets));
         let law = take(wrt.law, n_law).map(|c| (c, n_law));
         let t_end = take(wrt.t_end, 1);
+        let omega = take(wrt.omega && n_law > 0, 1);
         Columns {
             x0,
             torques,
@@ -137,6 +152,7 @@ impl Columns {
             targets,
             law,
             t_end,
+            omega,
             total: k,
         }
     }
@@ -316,17 +332,26 @@ struct Replay<'a> {
     torque_range: (usize, usize),
     /// Whether the multipliers' derivatives are needed (a lift-off event).
     need_mu: bool,
+    /// A seed matrix (`cols.total x n`, rows in the layout of `cols`): the replay then
+    /// carries its `n` columns, the input directions entering as the seed's rows.
+    seed: Option<&'a Mat>,
+    /// Number of columns carried (`cols.total`, or the seed's `n`; one more inside an
+    /// event step).
+    width: usize,
 }
+
+/// A dense matrix (the seeds and the Jacobians' layout).
+pub(crate) type Mat = OMatrix<f64, Dyn, Dyn>;
 
 /// The share of the start-state and torque directions one replay computes: the replays of
 /// one run over disjoint shares give the columns of the whole Jacobian (every column of a
 /// forward-mode pass is independent of the others).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Share {
+pub(crate) struct Share {
     /// Start-state directions `lo..hi` (of 24).
-    x0: (usize, usize),
+    pub(crate) x0: (usize, usize),
     /// Torque entries `lo..hi`.
-    torques: (usize, usize),
+    pub(crate) torques: (usize, usize),
 }
 
 /// The outer product `col row`.
@@ -340,7 +365,47 @@ fn tan_zeros(p: usize) -> TanQ {
 
 impl Replay<'_> {
     fn p(&self) -> usize {
-        self.cols.total
+        self.width
+    }
+
+    /// `m[(r, .)] += v e_col`: the input direction `col` of the layout (its seed row when
+    /// seeded; an event step's extra column is no input and has no seed entry).
+    fn put(&self, m: &mut TanQ, r: usize, col: usize, v: f64) {
+        match self.seed {
+            None => m[(r, col)] += v,
+            Some(sd) => {
+                for j in 0..sd.ncols() {
+                    m[(r, j)] += v * sd[(col, j)];
+                }
+            }
+        }
+    }
+
+    /// `row += v e_col` (see [`Replay::put`]).
+    fn put_row(&self, row: &mut Row, col: usize, v: f64) {
+        match self.seed {
+            None => row[col] += v,
+            Some(sd) => {
+                for j in 0..sd.ncols() {
+                    row[j] += v * sd[(col, j)];
+                }
+            }
+        }
+    }
+
+    /// `m += a E`, `E` the unit columns `off..off + NPARAM` (their seed rows when seeded).
+    fn put_params(&self, m: &mut TanQ, off: usize, a: &crate::inverse_dynamics_derivatives::MatQP) {
+        match self.seed {
+            None => {
+                let mut c = m.fixed_columns_mut::<NPARAM>(off);
+                c += a;
+            }
+            Some(sd) => {
+                let k = sd.ncols();
+                let mut c = m.columns_mut(0, k);
+                c += a * sd.rows(off, NPARAM);
+            }
+        }
     }
 
     /// u(t) of the time-based torques `torques` (the phase's, or a swing law's
@@ -523,11 +588,9 @@ impl Replay<'_> {
                 self.w,
                 &mut self.ws,
             )?;
-            let mut c = dqdd.fixed_columns_mut::<NPARAM>(off);
-            c += a;
+            self.put_params(&mut dqdd, off, &a);
             if need_mu {
-                let mut c = dmu.fixed_columns_mut::<NPARAM>(off);
-                c += b;
+                self.put_params(&mut dmu, off, &b);
             }
         }
         // right-hand sides that move gamma alone: a harmonic path's time derivative along
@@ -546,7 +609,7 @@ impl Replay<'_> {
             for c in self.set.items() {
                 if let Constraint::Toe { .. } = c {
                     for a in 0..2 {
-                        g[(r + a, off + 2 * k + a)] += self.w * self.w;
+                        self.put(&mut g, r + a, off + 2 * k + a, self.w * self.w);
                     }
                     k += 1;
                     any = true;
@@ -558,7 +621,7 @@ impl Replay<'_> {
             let w = self.w;
             for (r, col, th, thd, thdd) in target_terms(self.set, off, s.t) {
                 // gamma = theta'' - 2 w (qd - theta') - w^2 (q - theta)
-                g[(r, col)] += thdd + 2.0 * w * thd + w * w * th;
+                self.put(&mut g, r, col, thdd + 2.0 * w * thd + w * w * th);
                 any = true;
             }
         }
@@ -627,9 +690,14 @@ impl Replay<'_> {
         }
         if let Some((off, n)) = self.cols.law {
             for (k, col) in own.iter().enumerate().take(n) {
-                dl[0][off + k] += col.x;
-                dl[1][off + k] += col.y;
+                self.put_row(&mut dl[0], off + k, col.x);
+                self.put_row(&mut dl[1], off + k, col.y);
             }
+        }
+        if let Some(c) = self.cols.omega {
+            let dw = desired_force_omega(law, s.t);
+            self.put_row(&mut dl[0], c, dw.x);
+            self.put_row(&mut dl[1], c, dw.y);
         }
         if let (Some(off), Some((_, px))) = (self.cols.params, self.p_param.as_ref()) {
             let cst = |v: &VecQ| -> [Tangent<NPARAM>; NQ] {
@@ -638,7 +706,8 @@ impl Replay<'_> {
             let (rp, vp) = com_tangent(px, &cst(&s.q), &cst(&s.qd));
             for a in 0..2 {
                 for j in 0..NPARAM {
-                    dl[a][off + j] -= m * (kp * rp[a].d[j] + kd * vp[a].d[j]);
+                    let v = -m * (kp * rp[a].d[j] + kd * vp[a].d[j]);
+                    self.put_row(&mut dl[a], off + j, v);
                 }
             }
         }
@@ -742,7 +811,7 @@ impl Replay<'_> {
                     if let (false, Some((off, _))) = (rate, self.cols.points) {
                         // Phi = P(q) - point (only the positions see the point)
                         for k in 0..2 {
-                            r2[(r + k, off + 2 * n_toes + k)] -= 1.0;
+                            self.put(&mut r2, r + k, off + 2 * n_toes + k, -1.0);
                         }
                     }
                     n_toes += 1;
@@ -763,7 +832,7 @@ impl Replay<'_> {
         if let Some((off, _)) = self.cols.targets {
             // Phi = q - theta(t), dPhi/dt = qd - theta'(t) of the joint rows
             for (r, col, th, thd, _) in target_terms(set, off, s.t) {
-                r2[(r, col)] -= if rate { thd } else { th };
+                self.put(&mut r2, r, col, -(if rate { thd } else { th }));
             }
         }
         if let (Some(off), Some((pz, px))) = (self.cols.params, self.p_param.as_ref()) {
@@ -788,7 +857,7 @@ impl Replay<'_> {
             );
             for i in 0..NQ {
                 for j in 0..NPARAM {
-                    r1[(i, off + j)] += tz.tau[i].d[j];
+                    self.put(&mut r1, i, off + j, tz.tau[i].d[j]);
                 }
             }
             let mut r = 0;
@@ -801,7 +870,8 @@ impl Replay<'_> {
                             &tx.p_toe[*toe][k]
                         };
                         for j in 0..NPARAM {
-                            r2[(r + k, off + j)] += e.d[j] - tz.a_toe[*toe][k].d[j];
+                            let v = e.d[j] - tz.a_toe[*toe][k].d[j];
+                            self.put(&mut r2, r + k, off + j, v);
                         }
                     }
                 }
@@ -963,6 +1033,7 @@ fn toe_tangent(
     model: &Model,
     px: Option<&TangentModel<NPARAM>>,
     params: Option<usize>,
+    seed: Option<&Mat>,
     q: &VecQ,
     dq: &TanQ,
     toe: usize,
@@ -976,7 +1047,15 @@ fn toe_tangent(
         let tx = tangent_pass(px, &cst, &zero, &zero, None, true);
         for (a, row) in rows.iter_mut().enumerate() {
             for k in 0..NPARAM {
-                row[off + k] += tx.p_toe[toe][a].d[k];
+                let v = tx.p_toe[toe][a].d[k];
+                match seed {
+                    None => row[off + k] += v,
+                    Some(sd) => {
+                        for j in 0..sd.ncols() {
+                            row[j] += v * sd[(off + k, j)];
+                        }
+                    }
+                }
             }
         }
     }
@@ -1045,6 +1124,8 @@ pub fn simulate_with_sensitivities(
             impact_on_touchdown,
             &tr,
             share,
+            None,
+            None,
         )
     };
     let n_x0 = if wrt.x0 { 2 * NQ } else { 0 };
@@ -1100,10 +1181,11 @@ fn run_others(set: &ConstraintSet, torques: &Torques, wrt: Wrt) -> usize {
         + usize::from(wrt.targets) * n_targets
         + usize::from(wrt.law) * n_law
         + usize::from(wrt.t_end)
+        + usize::from(wrt.omega && n_law > 0)
 }
 
 /// The numbers of ground-point, target and law directions of a phase.
-fn block_sizes(set: &ConstraintSet, torques: &Torques) -> (usize, usize, usize) {
+pub(crate) fn block_sizes(set: &ConstraintSet, torques: &Torques) -> (usize, usize, usize) {
     let n_points = 2 * set
         .items()
         .iter()
@@ -1168,6 +1250,7 @@ fn merge_shares(
         );
         put(c.law.map(|t| t.0), full.law.map(|t| t.0), n_law, 0);
         put(c.t_end, full.t_end, 1, 0);
+        put(c.omega, full.omega, 1, 0);
         for (k, &to) in map.iter().enumerate() {
             out.dx.set_column(to, &part.dx.column(k));
             out.dt_event[to] = part.dt_event[k];
@@ -1187,9 +1270,12 @@ fn merge_shares(
     out
 }
 
-/// The replay of the run `tr` (recorded at every step) with its derivatives.
+/// The replay of the run `tr` (recorded at every step) with its derivatives: along the
+/// unit directions of `wrt` (those of `share`), or along the `n` columns of `seed`
+/// (`Columns::new(wrt, ..).total x n`, the whole layout), and with `steps_out` the
+/// tangent at every recorded step.
 #[allow(clippy::too_many_arguments)]
-fn sensitivities_of(
+pub(crate) fn sensitivities_of(
     model: &Model,
     set: &ConstraintSet,
     q0: &VecQ,
@@ -1200,6 +1286,8 @@ fn sensitivities_of(
     impact_on_touchdown: bool,
     tr: &Trajectory,
     share: Share,
+    seed: Option<&Mat>,
+    mut steps_out: Option<&mut Vec<StepTangent>>,
 ) -> Result<RunSensitivities> {
     let (n_points, n_targets, n_law) = block_sizes(set, torques);
     let mut cols = Columns::new(
@@ -1220,11 +1308,12 @@ fn sensitivities_of(
             targets: cols.targets.map(|(c, m)| (c - shift, m)),
             law: cols.law.map(|(c, m)| (c - shift, m)),
             t_end: cols.t_end.map(|c| c - shift),
+            omega: cols.omega.map(|c| c - shift),
             total: cols.total - shift,
             x0: Some(off),
         };
     }
-    let p = cols.total;
+    let p = seed.map_or(cols.total, |sd| sd.ncols());
     let span = opts.t_end - opts.t0;
     let n_steps = (span / opts.dt - 1e-9).ceil().max(1.0) as usize;
     let h = span / n_steps as f64;
@@ -1254,7 +1343,9 @@ fn sensitivities_of(
         p_param,
         evals: 0,
         torque_range: share.torques,
-        need_mu: opts.liftoff,
+        need_mu: opts.liftoff || steps_out.is_some(),
+        seed,
+        width: p,
     };
     // the start state: unit derivatives along its own columns
     let mut s = State {
@@ -1265,7 +1356,10 @@ fn sensitivities_of(
         dq: tan_zeros(p),
         dqd: tan_zeros(p),
     };
-    if let Some(off) = cols.x0 {
+    if let (Some(off), Some(sd)) = (cols.x0, seed) {
+        s.dq.copy_from(&sd.rows(off, NQ));
+        s.dqd.copy_from(&sd.rows(off + NQ, NQ));
+    } else if let Some(off) = cols.x0 {
         for d in share.x0.0..share.x0.1 {
             if d < NQ {
                 s.dq[(d, off + d - share.x0.0)] = 1.0;
@@ -1283,8 +1377,20 @@ fn sensitivities_of(
     let mut a = rp.eval(&s)?;
     let mut dh = Row::zeros(p);
     if let Some(c) = cols.t_end {
-        dh[c] = 1.0 / n_steps as f64;
+        rp.put_row(&mut dh, c, 1.0 / n_steps as f64);
     }
+    let mut record = |s: &State, a: &Eval| {
+        if let Some(out) = steps_out.as_deref_mut() {
+            out.push(StepTangent::of(
+                s.t,
+                s.dt.as_slice(),
+                stack(s),
+                &a.dqdd,
+                &a.dmu,
+            ));
+        }
+    };
+    record(&s, &a);
     let n_rec = tr.len();
     let ended_on_event = tr.event.kind != EventKind::End;
     let regular = if ended_on_event {
@@ -1298,6 +1404,7 @@ fn sensitivities_of(
         let (sn, en) = rp.step(&s, &a, hk, &dh, t_new)?;
         s = sn;
         a = en;
+        record(&s, &a);
     }
     let mut steps = regular;
     if ended_on_event && n_rec >= 2 {
@@ -1320,11 +1427,11 @@ fn sensitivities_of(
             dmu: widen(&a.dmu),
             stance: None,
         };
-        rp.cols.total = pa;
+        rp.width = pa;
         let mut unit = Row::zeros(pa);
         unit[p] = 1.0;
         let (sn, en) = rp.step(&sa, &aa, se, &unit, sa.t + se)?;
-        rp.cols.total = p;
+        rp.width = p;
         sa = sn;
         let g: Row = match (tr.event.kind, tr.event.toe) {
             (EventKind::Liftoff, Some(toe)) => {
@@ -1333,7 +1440,7 @@ fn sensitivities_of(
             }
             (EventKind::Touchdown, Some(toe)) => {
                 let px = rp.p_param.as_ref().map(|p| &p.1);
-                let (_, rows) = toe_tangent(model, px, cols.params, &sa.q, &sa.dq, toe);
+                let (_, rows) = toe_tangent(model, px, cols.params, seed, &sa.q, &sa.dq, toe);
                 rows[1].clone()
             }
             _ => {
@@ -1367,19 +1474,28 @@ fn sensitivities_of(
             dq: fin(&sa.dq),
             dqd: fin(&sa.dqd),
         };
+        let at_event = Eval {
+            qdd: en.qdd,
+            mu: en.mu,
+            dqdd: fin(&en.dqdd),
+            dmu: fin(&en.dmu),
+            stance: None,
+        };
+        record(&s, &at_event);
         steps += 1;
     }
     let mut dt_event: Vec<f64> = s.dt.iter().copied().collect();
     if !ended_on_event {
-        dt_event = vec![0.0; p];
+        let mut end = Row::zeros(p);
         if let Some(c) = cols.t_end {
-            dt_event[c] = 1.0;
+            rp.put_row(&mut end, c, 1.0);
         }
+        dt_event = end.iter().copied().collect();
     }
     let landing = match (tr.event.kind, tr.event.toe) {
         (EventKind::Touchdown, Some(toe)) => {
             let px = rp.p_param.as_ref().map(|p| &p.1);
-            let (point, rows) = toe_tangent(model, px, cols.params, &s.q, &s.dq, toe);
+            let (point, rows) = toe_tangent(model, px, cols.params, seed, &s.q, &s.dq, toe);
             let d: Vec<f64> = rows.iter().flat_map(|r| r.iter().copied()).collect();
             Some((point, d))
         }
@@ -1498,6 +1614,8 @@ pub fn impact_derivatives(
         evals: 0,
         torque_range: (0, 0),
         need_mu: false,
+        seed: None,
+        width: 2 * NQ,
     };
     let p = 2 * NQ;
     let mut s = State {
@@ -1568,6 +1686,8 @@ pub(crate) fn law_state_derivatives(
         evals: 0,
         torque_range: (0, 0),
         need_mu: false,
+        seed: None,
+        width: p,
     };
     let mut s = State {
         t,
