@@ -10,7 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import final
 
-__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "impact_derivatives", "liftoff_derivatives", "toe_velocity_derivative", "com_derivatives", "ContactError", "simulate_friction", "simulate_friction_many", "contact_modes", "friction_impact", "law_dynamics_derivatives"]
+__all__ = ["Model", "ConstraintError", "SimulationError", "NQ", "NU", "COORDINATE_NAMES", "BODY_NAMES", "TOE_NAMES", "PARAMETER_NAMES", "__version__", "simulate_sensitivities", "simulate_seeded", "impact_derivatives", "liftoff_derivatives", "toe_velocity_derivative", "com_derivatives", "ContactError", "simulate_friction", "simulate_friction_many", "contact_modes", "friction_impact", "law_dynamics_derivatives"]
 
 __version__: str
 NQ: int
@@ -179,6 +179,23 @@ def simulate_sensitivities(
     drive: Optional[Tuple[Any, ...]] = None,
     trajectory: bool = False,
 ) -> Any: ...
+
+def simulate_seeded(
+    model: Model,
+    q0: _Array,
+    qd0: _Array,
+    constraints: Optional[Sequence[Tuple[Any, ...]]],
+    drive: Tuple[Any, ...],
+    seed: Dict[str, Any],
+    t0: float = 0.0,
+    t_end: float = 1.0,
+    dt: float = 1e-4,
+    stabilization: Optional[float] = None,
+    project: bool = True,
+    constraint_tol: float = 1e-6,
+    energy_tol: float = 1e-2,
+    every_step: bool = True,
+) -> Dict[str, Any]: ...
 
 def impact_derivatives(
     model: Model,

@@ -20,14 +20,22 @@
 
 use nalgebra::{Dyn, OMatrix};
 
-use crate::constraints::ConstraintSet;
+use crate::constrained_dynamics_derivatives::ConstrainedDerivatives;
+use crate::constraints::{Constraint, ConstraintSet};
 use crate::error::{Error, Result};
+use crate::forward_dynamics::{constrained_into, schur, Workspace};
+use crate::forward_dynamics_derivatives::MatQU;
 use crate::integrator::{simulate, SimOptions, Torques, Trajectory};
-use crate::kinematics::VecQ;
-use crate::model::{Model, NQ};
+use crate::inverse_dynamics_derivatives::{
+    mass_matrix_at, state_tangent_pass, TangentModel, NSTATE,
+};
+use crate::kinematics::{MatQ, VecQ, V2};
+use crate::linalg::{factor_in_place, solve_in_place};
+use crate::model::{Model, NQ, NTOE, NU};
 use crate::sensitivity::{
     block_sizes, sensitivities_of, torque_entries, Columns, RunSensitivities, Share, TanQ, Wrt,
 };
+use crate::tangent::Tangent;
 
 /// A dense matrix.
 pub type Mat = OMatrix<f64, Dyn, Dyn>;
@@ -169,4 +177,126 @@ pub fn simulate_seeded(
         steps,
         trajectory: tr,
     })
+}
+
+/// The constrained dynamics at `(t, q, qd)` under the generalised force `tau` (held fixed)
+/// and their derivatives along the `P` state directions `(dq, dqd)` (12 x P each) and
+/// along the eight joint torques: the linearised KKT system of
+/// [`crate::constrained_dynamics_derivatives::constrained_derivatives_at`] with its
+/// right-hand sides combined along the directions first (`P + 8` solves instead of
+/// `24 + 8`). Returns the record with the torque columns filled (the state blocks zero)
+/// and `(dqdd, dmu)` along the directions.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn constrained_along(
+    model: &Model,
+    set: &ConstraintSet,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    tau: &VecQ,
+    stabilization: f64,
+    dq: &TanQ,
+    dqd: &TanQ,
+    ws: &mut Workspace,
+) -> Result<(ConstrainedDerivatives, TanQ, TanQ)> {
+    let sol = constrained_into(model, set, t, q, qd, tau, stabilization, ws)?;
+    let n = sol.n;
+    let w = stabilization;
+    let p = dq.ncols();
+    let mut forces = [V2::zeros(); NTOE];
+    let mut r = 0;
+    for c in set.items() {
+        if let Constraint::Toe { toe, .. } = c {
+            forces[*toe] = V2::new(sol.multipliers[r], sol.multipliers[r + 1]);
+        }
+        r += c.rows();
+    }
+    let tm = TangentModel::<NSTATE>::constant(model);
+    let terms = state_tangent_pass(&tm, q, qd, &sol.qdd, Some(&forces), w != 0.0);
+    let mut factor = mass_matrix_at(model, q);
+    if !factor_in_place(&mut factor) {
+        return Err(Error::arg(
+            "q",
+            "the mass matrix is not positive definite at this state (check the robot parameters)",
+        ));
+    }
+    let schur_parts = if n > 0 {
+        Some(schur(&factor, &ws.rows)?)
+    } else {
+        None
+    };
+    // the right-hand sides along the directions: R = -(d terms / d state) [dq; dqd]
+    let jac = |v: &Tangent<NSTATE>| -> nalgebra::SMatrix<f64, 1, NSTATE> {
+        nalgebra::SMatrix::<f64, 1, NSTATE>::from_fn(|_, k| v.d[k])
+    };
+    let along = |row: nalgebra::SMatrix<f64, 1, NSTATE>| -> nalgebra::RowDVector<f64> {
+        row.fixed_columns::<NQ>(0) * dq + row.fixed_columns::<NQ>(NQ) * dqd
+    };
+    let mut r1 = TanQ::zeros(p);
+    for i in 0..NQ {
+        r1.row_mut(i).copy_from(&(-along(jac(&terms.tau[i]))));
+    }
+    let mut r2 = TanQ::zeros(p);
+    let mut r = 0;
+    for c in set.items() {
+        match c {
+            Constraint::Toe { toe, .. } => {
+                for k in 0..2 {
+                    let mut dc = jac(&terms.a_toe[*toe][k]);
+                    if w != 0.0 {
+                        dc += jac(&terms.v_toe[*toe][k]) * (2.0 * w)
+                            + jac(&terms.p_toe[*toe][k]) * (w * w);
+                    }
+                    r2.row_mut(r + k).copy_from(&(-along(dc)));
+                }
+            }
+            Constraint::Lock { dof, .. } | Constraint::Path { dof, .. } => {
+                if w != 0.0 {
+                    let row = -(dq.row(*dof) * (w * w) + dqd.row(*dof) * (2.0 * w));
+                    r2.row_mut(r).copy_from(&row);
+                }
+            }
+        }
+        r += c.rows();
+    }
+    let mut out = ConstrainedDerivatives {
+        qdd: sol.qdd,
+        multipliers: sol.multipliers,
+        n,
+        qdd_dq: MatQ::zeros(),
+        qdd_dqd: MatQ::zeros(),
+        qdd_du: MatQU::zeros(),
+        mu_dq: MatQ::zeros(),
+        mu_dqd: MatQ::zeros(),
+        mu_du: MatQU::zeros(),
+    };
+    let solve = |r1: VecQ, r2: &VecQ| -> (VecQ, VecQ) {
+        let mut dqdd = r1;
+        solve_in_place(&factor, &mut dqdd);
+        let mut dmu = VecQ::zeros();
+        if let Some((x, cs)) = &schur_parts {
+            for k in 0..n {
+                dmu[k] = r2[k] - ws.rows.a.row(k).dot(&dqdd.transpose());
+            }
+            cs.solve_in_place(&mut dmu);
+            for k in 0..n {
+                dqdd += x.column(k) * dmu[k];
+            }
+        }
+        (dqdd, dmu)
+    };
+    let (mut dqdd, mut dmu) = (TanQ::zeros(p), TanQ::zeros(p));
+    for j in 0..p {
+        let (a, b) = solve(r1.column(j).into_owned(), &r2.column(j).into_owned());
+        dqdd.set_column(j, &a);
+        dmu.set_column(j, &b);
+    }
+    for k in 0..NU {
+        let mut e = VecQ::zeros();
+        e[4 + k] = 1.0;
+        let (a, b) = solve(e, &VecQ::zeros());
+        out.qdd_du.set_column(k, &a);
+        out.mu_du.set_column(k, &b);
+    }
+    Ok((out, dqdd, dmu))
 }

@@ -58,7 +58,7 @@ use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
 use crate::linalg::factor_in_place;
 use crate::mass_matrix::mass_matrix_into;
 use crate::model::{Model, NQ, NTOE, NU, TOE_NAMES};
-use crate::seeded_sensitivity::StepTangent;
+use crate::seeded_sensitivity::{constrained_along, StepTangent};
 use crate::tangent::Tangent;
 
 /// 12 x P: the derivatives of 12 values along the P directions.
@@ -551,25 +551,45 @@ impl Replay<'_> {
             }
             None => (None, generalized_torque(&u_given)),
         };
-        let (d, row3) = constrained_derivatives_at(
-            self.model,
-            self.set,
-            s.t,
-            &s.q,
-            &s.qd,
-            &tau,
-            self.w,
-            dspine.is_some(),
-            &mut self.ws,
-        )?;
-        let mut dqdd = d.qdd_dq * &s.dq + d.qdd_dqd * &s.dqd + d.qdd_du * &du;
         // the multipliers' derivatives are needed by a lift-off event and a toe-force law
         // only (elsewhere they stay zero: two of the four products of every evaluation)
         let need_mu = self.need_mu || law.is_some();
-        let mut dmu = if need_mu {
-            d.mu_dq * &s.dq + d.mu_dqd * &s.dqd + d.mu_du * &du
+        let (d, row3, mut dqdd, mut dmu) = if self.seed.is_some() && dspine.is_none() {
+            // few seeded columns: the linearised KKT system solved along them directly
+            let (d, a, b) = constrained_along(
+                self.model,
+                self.set,
+                s.t,
+                &s.q,
+                &s.qd,
+                &tau,
+                self.w,
+                &s.dq,
+                &s.dqd,
+                &mut self.ws,
+            )?;
+            let dqdd = a + d.qdd_du * &du;
+            let dmu = b + d.mu_du * &du;
+            (d, (VecQ::zeros(), VecQ::zeros()), dqdd, dmu)
         } else {
-            tan_zeros(self.p())
+            let (d, row3) = constrained_derivatives_at(
+                self.model,
+                self.set,
+                s.t,
+                &s.q,
+                &s.qd,
+                &tau,
+                self.w,
+                dspine.is_some(),
+                &mut self.ws,
+            )?;
+            let dqdd = d.qdd_dq * &s.dq + d.qdd_dqd * &s.dqd + d.qdd_du * &du;
+            let dmu = if need_mu {
+                d.mu_dq * &s.dq + d.mu_dqd * &s.dqd + d.mu_du * &du
+            } else {
+                tan_zeros(self.p())
+            };
+            (d, row3, dqdd, dmu)
         };
         if let Some(ds) = &dspine {
             dqdd += outer(&row3.0, ds);
@@ -625,7 +645,7 @@ impl Replay<'_> {
                 any = true;
             }
         }
-        if any {
+        if any && g.iter().any(|v| *v != 0.0) {
             let mut factor = mass_matrix_at(self.model, &s.q);
             factor_in_place(&mut factor);
             let (x, cs) = schur(&factor, &self.ws.rows)?;

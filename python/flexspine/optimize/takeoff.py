@@ -47,16 +47,20 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..constraints import JointTrajectory
+from .. import _core
+from ..constraints import JointLock, JointTrajectory, specs, toe_rows
 from ..feasibility import check_feasibility
 from ..gait import gait_laws
 from ..limits import Limits
+from ..numerics.fourier import fit_lambda_y
 from ..takeoff.forces import series_minimum
 from ..takeoff.plan import TakeoffPlan, plan_takeoff
 from ..takeoff.plan import _run as _single_plan
-from ..takeoff.pose import knee_branch, place_back_legs
+from ..takeoff.liftoff import LOCKED_IN_FLIGHT
+from ..takeoff.pose import BACK_LEGS, knee_branch, place_back_legs
+from ..takeoff.sensitivity import seeded_sensitivities
 from ..takeoff.track import open_loop_takeoff, track_takeoff
-from .nlp import NLProblem, NLPSolution, OptimizationError, solve_nlp
+from .nlp import FD_STEP, NLProblem, NLPSolution, OptimizationError, solve_nlp
 from .result import KKT_TOLERANCE, START_AGREEMENT, VIOLATION_TOLERANCE, OptimizationResult
 
 __all__ = ["optimize_takeoff", "TakeoffProblem", "DESIGNS", "TAKEOFF_OBJECTIVES", "K_S_BOUNDS",
@@ -64,8 +68,9 @@ __all__ = ["optimize_takeoff", "TakeoffProblem", "DESIGNS", "TAKEOFF_OBJECTIVES"
 
 #: The trunk designs.
 DESIGNS = ("rigid", "passive", "actuated")
-#: Gradient sources of :func:`optimize_takeoff` by name.
-GRADIENTS = ("central",)
+#: Gradient sources of :func:`optimize_takeoff` by name: the core's exact run derivatives chained
+#: through every row (:meth:`TakeoffProblem.exact_derivatives`), or central differences of whole runs.
+GRADIENTS = ("exact", "central")
 #: Objectives of a take-off.
 TAKEOFF_OBJECTIVES = ("distance", "apex", "speed")
 #: Bounds of a passive spine's stiffness k_s [N m/rad] (the variable is log10 k_s).
@@ -484,6 +489,245 @@ class TakeoffProblem:
             value = float(lo.v_G[0])
         return _Eval(run=run, robot=robot, value=value, g=g, touchdown_time=t_td)
 
+    # ------------------------------------------------------------------ exact derivatives
+    def _touchdown_tangent(self, v: Dict[str, float], robot: Any) -> Tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                                             np.ndarray]:
+        """The touch-down state of :meth:`touchdown_state` and its derivatives ``(12, n)`` in the variables.
+
+        The back legs' placement is the implicit function ``p_toe(q) = (c, 0)``, ``J_toe(q) qd = 0``
+        of each back leg (the core's toe Jacobians and toe velocities' derivative); the rates'
+        scale ``s = sqrt((E - V(q)) / T(q, qd))`` is differentiated through ``dV/dq`` (the
+        inverse dynamics at rest: gravity and spring), ``dV/dk_s = phi_S^2 / 2`` and
+        ``dT = qd^T M dqd + qd^T (dM/dq dq) qd / 2`` (the core's mass-matrix derivative)."""
+        n = len(self.names)
+        idx = {k: i for i, k in enumerate(self.names)}
+        q = self.q0.copy()
+        if "phi_s0" in v:
+            q[3] = v["phi_s0"]
+        qp, qdp = place_back_legs(robot, q, self.qd0, v["c"], self.knee)
+        model = robot._model
+        jac = np.asarray(robot.toe_jacobians(qp), dtype=float)
+        dvd = np.asarray(_core.toe_velocity_derivative(model, qp, qdp), dtype=float)
+        dq, dqd = np.zeros((12, n)), np.zeros((12, n))
+        moves: List[Tuple[int, np.ndarray]] = [(idx["c"], np.zeros(12))]
+        if "phi_s0" in idx:
+            e3 = np.zeros(12)
+            e3[3] = 1.0
+            moves.append((idx["phi_s0"], e3))
+        for col, free in moves:
+            d = free.copy()
+            for toe, (hip, knee) in zip((2, 3), BACK_LEGS):
+                legs = [hip, knee]
+                want = (np.array([1.0, 0.0]) if col == idx["c"] else np.zeros(2)) - jac[toe] @ free
+                d[legs] = np.linalg.solve(jac[toe][:, legs], want)
+            dv = np.zeros(12)
+            for toe, (hip, knee) in zip((2, 3), BACK_LEGS):
+                legs = [hip, knee]
+                dv[legs] = np.linalg.solve(jac[toe][:, legs], -(dvd[toe] @ d))
+            dq[:, col], dqd[:, col] = d, dv
+        kin, pot = (float(e) for e in robot.energy(qp, qdp))
+        scale = math.sqrt((self.energy - pot) / kin)
+        mass = np.asarray(robot.mass_matrix(qp), dtype=float)
+        dmass = np.asarray(robot.mass_matrix_derivative(qp, qdp), dtype=float)
+        dpot = np.asarray(robot.inverse_dynamics(qp, np.zeros(12), np.zeros(12)), dtype=float)
+        dkin_q = 0.5 * qdp @ dmass                          # d T / dq
+        dkin = dkin_q @ dq + (mass @ qdp) @ dqd
+        dv_pot = dpot @ dq
+        if "log10_k_s" in idx:
+            dv_pot[idx["log10_k_s"]] += 0.5 * qp[3] ** 2 * float(robot.k_s) * math.log(10.0)
+        dscale = scale * (-0.5 * dv_pot / (self.energy - pot) - 0.5 * dkin / kin)
+        return qp, qdp * scale, dq, np.outer(qdp, dscale) + scale * dqd
+
+    def exact_derivatives(self, x: ArrayLike) -> Tuple[np.ndarray, np.ndarray]:
+        """d(value)/dx and d(g)/dx at x by the chain rule through the core's exact run derivatives.
+
+        The core replays the take-off along the variables' own directions (the seed ``dz/dx``
+        of its inputs: the touch-down state, the force law's coefficients, its frequency
+        ``omega = 2 pi beta / T``, the toe points, the spine law's knots, k_s, the end time
+        ``T`` with the step ``T / steps``) and returns the tangent at every RK4 sample
+        (:func:`flexspine.takeoff.sensitivity.seeded_sensitivities`); every row follows by
+        the chain rule: the toe Jacobians (front-toe heights), the inverse dynamics'
+        derivatives and the toe forces' (motor torques), the lift-off lock's and the landing
+        attitude's (:func:`flexspine._core.liftoff_derivatives`, the lock's impact
+        derivatives), the touch-down time's implicit function (flight distance). The fit of
+        the planned force's two coefficients to ``(beta, T)`` (a 3 x 3 linear solve, no model)
+        is differentiated by central differences. With an actuated spine the T column is a
+        central difference of whole runs: T also moves the spine table's end knot, which is
+        no direction of the core.
+
+        Parameters
+        ----------
+        x : array_like
+            The variables.
+
+        Returns
+        -------
+        dvalue : numpy.ndarray
+            (n,) derivative of the objective (the maximised value).
+        dg : numpy.ndarray
+            (m, n) derivative of :meth:`evaluate`'s rows.
+
+        Raises
+        ------
+        ValueError
+            Where the model cannot run (as :meth:`evaluate`).
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.studies.compare_spines import touchdown_state
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = TakeoffProblem(robot, touchdown_state(robot, 2.5), design="rigid")
+        >>> dv, dg = problem.exact_derivatives([3.0, 1.4, 0.2284, 0.4596, 0.1777])
+        >>> dv.shape, dg.shape == (problem.bounds_of_g()[0].size, 5)
+        ((5,), True)
+        """
+        x = np.asarray(x, dtype=float).reshape(-1)
+        v = self.unpack(x)
+        names = self.names
+        n = len(names)
+        idx = {k: i for i, k in enumerate(names)}
+        robot = self.robot_at(v)
+        model = robot._model
+        m_tot, g_acc = float(robot.total_mass), float(robot.g)
+        T, beta = v["T"], v["beta"]
+        unit = np.zeros((n, n))
+        np.fill_diagonal(unit, 1.0)
+        q0, qd0, dq0, dqd0 = self._touchdown_tangent(v, robot)
+        run, _ = self._motion(x)
+        # the law's inputs: impulses, coefficients, reference start, frequency
+        jg0, dvg0 = (np.asarray(a, dtype=float) for a in _core.com_derivatives(model, run.q0, run.qd0))
+        dr0, dv0 = jg0 @ dq0, dvg0 @ dq0 + jg0 @ dqd0
+        imp = np.asarray(run.planned.impulse, dtype=float)
+        d_imp = -m_tot * dv0
+        d_imp[0] += m_tot * unit[idx["v_x"]]
+        d_imp[1] += m_tot * unit[idx["v_y"]]
+        d_imp[1] += m_tot * g_acc * unit[idx["T"]]
+        a_unit, da_unit = _unit_fit(beta, T, idx, n)
+        sin = np.asarray(run.planned.sin, dtype=float)
+        cos = np.asarray(run.planned.cos, dtype=float)
+        harm = sin.shape[0]
+        if not np.allclose(sin, np.outer(a_unit, imp), rtol=1e-9, atol=1e-9 * float(np.abs(sin).max())):
+            raise ValueError("plan: the proportional force is not I a(beta, T) (an unknown force shape)")
+        d_sin = np.zeros((harm, 2, n))
+        for axis in (0, 1):
+            d_sin[:, axis, :] = np.outer(a_unit, d_imp[axis]) + imp[axis] * da_unit
+        law = np.concatenate([d_sin.reshape(2 * harm, n), np.zeros((cos.size, n)), dr0, dv0, np.zeros((2, n))])
+        omega = float(run.planned.omega)
+        d_omega = 2.0 * math.pi * (unit[idx["beta"]] / T - beta * unit[idx["T"]] / (T * T))
+        points = np.zeros((4, n))
+        points[0] = points[2] = unit[idx["c"]]
+        targets: List[np.ndarray] = []
+        for con in run.constraints:
+            if isinstance(con, JointLock):
+                targets.append(np.zeros((1, n)))     # the front legs' and a rigid spine's angles: given
+            elif isinstance(con, JointTrajectory):
+                # the actuated spine's table: angles (phi_s0, phi_LO), then rates (phi_S'(0), phi_LO_rate)
+                knots = np.zeros((4, n))
+                knots[0], knots[2] = dq0[3], dqd0[3]
+                knots[1], knots[3] = unit[idx["phi_LO"]], unit[idx["phi_LO_rate"]]
+                targets.append(knots)
+        seed: Dict[str, Any] = {"x0": np.concatenate([dq0, dqd0]), "law": law, "omega": d_omega[None, :],
+                                "points": points, "t_end": unit[idx["T"]][None, :]}
+        if targets:
+            seed["targets"] = np.concatenate(targets)
+        if "log10_k_s" in idx:
+            params = np.zeros((len(_core.PARAMETER_NAMES), n))
+            params[list(_core.PARAMETER_NAMES).index("k_s")] = float(robot.k_s) * math.log(10.0) * unit[idx["log10_k_s"]]
+            seed["params"] = params
+        drive = ("toe_force", omega, sin.tolist(), cos.tolist(), run.r0.tolist(), run.v0.tolist(), m_tot, g_acc,
+                 0.0, 0.0)
+        sens = seeded_sensitivities(robot, run.q0, run.qd0, run.constraints, drive, seed, t_end=T, dt=T / self.steps)
+        tr = sens.trajectory
+        if tr.q.shape[0] != self.steps + 1:
+            raise ValueError(f"the take-off took {tr.q.shape[0] - 1} steps, not {self.steps}")
+        q_t, qd_t = tr.q[-1], tr.qd[-1]
+        dq_t, dqd_t = sens.dx[:12], sens.dx[12:]
+        # the lift-off lock and the landing attitude
+        v_y = v["v_y"]
+        root = math.sqrt(v_y * v_y - 2.0 * g_acc * Y_LA)
+        flight_time = (v_y + root) / g_acc
+        d_flight = (1.0 + v_y / root) / g_acc * unit[idx["v_y"]]
+        _, v_g, _, d_lo, d_tf = _core.liftoff_derivatives(model, q_t, qd_t, flight_time)
+        d_lo = np.asarray(d_lo, dtype=float)
+        d_vg = d_lo[:2] @ sens.dx
+        locks = [JointLock(i, angle=float(q_t[i])) for i in LOCKED_IN_FLIGHT]
+        ddq, ddqd, _, _ = _core.impact_derivatives(model, q_t, qd_t, specs(locks))
+        qd_lo = np.asarray(robot.impact(q_t, qd_t, locks), dtype=float)
+        dqd_lo = np.asarray(ddq, dtype=float) @ dq_t + np.asarray(ddqd, dtype=float) @ dqd_t
+        rows: List[np.ndarray] = []
+        if self.theta_la is not None:
+            rows.append((d_lo[2] @ sens.dx + float(d_tf) * d_flight)[None, :])
+        rows.append(((d_imp[0] * imp[1] - imp[0] * d_imp[1]) / imp[1] ** 2)[None, :])
+        rows.append(_series_minimum_derivative(run.planned, imp, d_imp, a_unit, da_unit, d_omega)[None, :]
+                    / (m_tot * g_acc))
+        jac_t = np.asarray(robot.toe_jacobians(q_t), dtype=float)
+        dvd_t = np.asarray(_core.toe_velocity_derivative(model, q_t, qd_lo), dtype=float)
+        back_vy = (jac_t[:, 1, :] @ qd_lo)[2:4]
+        toe = 2 + int(np.argmin(back_vy))
+        rows.append((jac_t[toe, 1] @ dqd_lo + dvd_t[toe, 1] @ dq_t)[None, :])
+        # per-sample rows: front-toe height, joint ranges, motor torques
+        dq_k, dqd_k = sens.dx_steps[:, :12, :], sens.dx_steps[:, 12:, :]
+        jac_k = np.asarray(robot.toe_jacobians(tr.q), dtype=float)
+        rows.append(np.einsum("kj,kjn->kn", jac_k[:, 0, 1, :], dq_k))
+        for _, k, _j in self._moving:
+            rows.append(dq_k[:, k, :])
+        motors = self._motor_rows(robot)
+        if motors:
+            id_q, id_qd, id_qdd = (np.asarray(a, dtype=float) for a in
+                                   robot.inverse_dynamics_derivatives(tr.q, tr.qd, tr.qdd, tr.toe_forces))
+            dtau = (np.einsum("kij,kjn->kin", id_q, dq_k) + np.einsum("kij,kjn->kin", id_qd, dqd_k)
+                    + np.einsum("kij,kjn->kin", id_qdd, sens.dqdd))
+            for t_i, r in toe_rows(run.constraints).items():
+                # tau = ... - J_i^T lambda_i: the toe forces are the toe rows' multipliers
+                dtau -= np.einsum("kai,kan->kin", jac_k[:, t_i], sens.dmu[:, r:r + 2, :])
+            for _name, k, motor in motors:
+                w, d_t, d_w = tr.qd[:, k], dtau[:, k, :], dqd_k[:, k, :]
+                stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
+                p = motor.peak_torque
+                grow = 1.0 + TORQUE_MARGIN
+                w0 = motor.no_load_speed
+                rows.append(d_t / p)
+                rows.append((grow * d_t + (stall / w0) * ((1.0 - w / w0) > 0.0)[:, None] * d_w) / p)
+                rows.append((-grow * d_t - (stall / w0) * ((1.0 + w / w0) > 0.0)[:, None] * d_w) / p)
+        dg = np.concatenate(rows)
+        # the objective
+        lo = run.liftoff
+        if self.objective == "distance":
+            t_td, i = _first_touchdown(robot, lo)
+            jg_t = np.asarray(_core.com_derivatives(model, q_t, qd_lo)[0], dtype=float)
+            d = np.asarray(robot.toe_positions(q_t), dtype=float)[i] - lo.r_G
+            om = float(lo.omega)
+            sn, cs = math.sin(om * t_td), math.cos(om * t_td)
+            rate = float(lo.v_G[1]) - g_acc * t_td + om * (d[0] * cs - d[1] * sn)
+            dh = (jg_t[1] @ dq_t + t_td * d_vg[1] + t_td * (d[0] * cs - d[1] * sn) * dqd_lo[2]
+                  + sn * ((jac_t[i, 0] - jg_t[0]) @ dq_t) + cs * ((jac_t[i, 1] - jg_t[1]) @ dq_t))
+            dvalue = d_vg[0] * t_td + float(v_g[0]) * (-dh / rate)
+        elif self.objective == "apex":
+            jg_t = np.asarray(_core.com_derivatives(model, q_t, qd_lo)[0], dtype=float)
+            dvalue = jg_t[1] @ dq_t + (max(0.0, float(v_g[1])) / g_acc) * d_vg[1]
+        else:
+            dvalue = d_vg[0]
+        if self.design == "actuated":
+            # T moves the spine table's end knot too: that column by central differences of whole runs
+            col = idx["T"]
+            fv, fg = self._central_column(x, col)
+            dvalue[col], dg[:, col] = fv, fg
+        return np.asarray(dvalue, dtype=float), dg
+
+    def _central_column(self, x: np.ndarray, col: int) -> Tuple[float, np.ndarray]:
+        """d(value, g)/dx_col by the central stencil of :func:`flexspine.optimize.nlp.central_differences`."""
+        h = FD_STEP * max(1.0, abs(x[col] / self.scale[col])) * self.scale[col]
+        e = np.zeros_like(x)
+        e[col] = h
+        if x[col] - h >= self.lower[col] and x[col] + h <= self.upper[col]:
+            p, m = self.evaluate(x + e), self.evaluate(x - e)
+            return (p.value - m.value) / (2.0 * h), (p.g - m.g) / (2.0 * h)
+        sgn = 1.0 if x[col] + 2.0 * h <= self.upper[col] else -1.0
+        e0, e1, e2 = self.evaluate(x), self.evaluate(x + sgn * e), self.evaluate(x + 2.0 * sgn * e)
+        return (sgn * (-3.0 * e0.value + 4.0 * e1.value - e2.value) / (2.0 * h),
+                sgn * (-3.0 * e0.g + 4.0 * e1.g - e2.g) / (2.0 * h))
+
     def _motor_rows(self, robot: Any) -> List[Tuple[str, int, Any]]:
         lim = robot.limits
         out = [(name, k, lim[name].motor) for name, k in _MOTOR_JOINTS if lim[name].motor is not None]
@@ -535,13 +779,14 @@ class TakeoffProblem:
             add(f"driving_{name}", n, -math.inf, 0.0)
         return np.concatenate(lo), np.concatenate(hi), tuple(names)
 
-    def nlp(self, gradient: Union[str, Callable[..., Any]] = "central") -> NLProblem:
+    def nlp(self, gradient: Union[str, Callable[..., Any]] = "exact") -> NLProblem:
         """The problem in :func:`flexspine.optimize.nlp.solve_nlp`'s form (objective: minus the value).
 
         Parameters
         ----------
-        gradient : "central" or callable
-            The gradient source (:class:`~flexspine.optimize.nlp.NLProblem`).
+        gradient : "exact", "central" or callable
+            ``"exact"``: :meth:`exact_derivatives`; ``"central"``: central differences of whole
+            runs; or a callable (:class:`~flexspine.optimize.nlp.NLProblem`).
 
         Returns
         -------
@@ -562,7 +807,18 @@ class TakeoffProblem:
             ev = self.evaluate(x)
             return -ev.value, ev.g
 
-        return NLProblem(self.names, self.lower, self.upper, self.scale, fun, glo, ghi, gradient=gradient,
+        def exact(x: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+            try:
+                dv, dg = self.exact_derivatives(x)
+            except (ValueError, ArithmeticError, _core.SimulationError):
+                # where the model cannot run (the value is nan there too): IPOPT backs off
+                return np.full(len(self.names), math.nan), np.full((glo.size, len(self.names)), math.nan)
+            return -dv, dg
+
+        if isinstance(gradient, str) and gradient not in GRADIENTS:
+            raise ValueError(f"gradient must be one of {GRADIENTS} or a callable, got {gradient!r}")
+        source: Union[str, Callable[..., Any]] = exact if gradient == "exact" else gradient
+        return NLProblem(self.names, self.lower, self.upper, self.scale, fun, glo, ghi, gradient=source,
                          constraint_names=gnames)
 
     def default_start(self) -> np.ndarray:
@@ -696,7 +952,12 @@ class TakeoffProblem:
 
 
 def _touchdown_time(robot: Any, lo: Any) -> float:
-    """First time after lift-off at which a toe of the locked (rigid) robot reaches the ground.
+    """First time after lift-off at which a toe of the locked (rigid) robot reaches the ground (:func:`_touchdown`)."""
+    return _first_touchdown(robot, lo)[0]
+
+
+def _first_touchdown(robot: Any, lo: Any) -> Tuple[float, int]:
+    """First time after lift-off at which a toe of the locked (rigid) robot reaches the ground, and that toe.
 
     G flies ballistically, every body turns at omega: toe i's height is
     ``y_G + v_y t - g t^2 / 2 + d_x sin(omega t) + d_y cos(omega t)`` with d its offset from G
@@ -713,7 +974,7 @@ def _touchdown_time(robot: Any, lo: Any) -> float:
 
     cap = 2.0 * (vy + math.sqrt(vy * vy + 2.0 * g * max(yg, 0.0) + 1e-12)) / g + 0.5
     t = np.linspace(0.0, cap, 1201)
-    best = math.inf
+    best, first = math.inf, -1
     for i in range(4):
         h = height(t, i)
         up = np.nonzero(h > 1e-6)[0]
@@ -725,10 +986,45 @@ def _touchdown_time(robot: Any, lo: Any) -> float:
             continue
         k = k0 + int(down[0])
         root = float(brentq(lambda s, i=i: float(height(np.array(s), i)), t[k - 1], t[k], xtol=1e-15, rtol=1e-15))
-        best = min(best, root)
+        if root < best:
+            best, first = root, i
     if not math.isfinite(best):
         raise ValueError("the locked robot does not land within the flight cap")
-    return best
+    return best, first
+
+
+#: Relative step of the central differences of the force fit's coefficients in (beta, T).
+FIT_STEP = 1e-6
+
+
+def _unit_fit(beta: float, T: float, idx: Dict[str, int], n: int) -> Tuple[np.ndarray, np.ndarray]:
+    """eq. 14's coefficients per unit vertical impulse at (beta, T) and their derivatives (2, n) in the variables.
+
+    The fit (:func:`flexspine.numerics.fourier.fit_lambda_y`, a 3 x 3 linear solve of the
+    plan's force, no model) is differentiated by central differences of relative step
+    FIT_STEP (truncation ~1e-12, round-off ~1e-10 of the coefficients)."""
+    def coef(b: float, t: float) -> np.ndarray:
+        return np.asarray(fit_lambda_y(b / t, t, 1.0).coefficients, dtype=float)
+
+    a = coef(beta, T)
+    out = np.zeros((a.size, n))
+    hb, ht = FIT_STEP * beta, FIT_STEP * T
+    out[:, idx["beta"]] = (coef(beta + hb, T) - coef(beta - hb, T)) / (2.0 * hb)
+    out[:, idx["T"]] = (coef(beta, T + ht) - coef(beta, T - ht)) / (2.0 * ht)
+    return a, out
+
+
+def _series_minimum_derivative(planned: Any, imp: np.ndarray, d_imp: np.ndarray, a_unit: np.ndarray,
+                               da_unit: np.ndarray, d_omega: np.ndarray) -> np.ndarray:
+    """d(min lambda_y over the open stance) in the variables: ``lambda_y = I_y sum a_h sin(h omega t)`` at the
+    minimum's time t* (an interior stationary point: t* does not enter to first order)."""
+    t_min = float(series_minimum(planned.y, planned.duration, interior=True)[1])
+    w = float(planned.omega)
+    harm = np.arange(1, a_unit.size + 1, dtype=float)
+    sn, cs = np.sin(harm * w * t_min), np.cos(harm * w * t_min)
+    lam_unit = float(a_unit @ sn)
+    out: np.ndarray = d_imp[1] * lam_unit + imp[1] * (sn @ da_unit) + imp[1] * float(a_unit @ (harm * t_min * cs)) * d_omega
+    return out
 
 
 def _spread(values: Sequence[float]) -> float:
@@ -746,7 +1042,7 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
                      limits: Optional[Limits] = None, theta_la: Optional[float] = math.radians(-15.0),
                      energy: Optional[float] = None, starts: int = 3, seed: int = 0, steps: int = DEFAULT_STEPS,
                      k_s: Optional[float] = None, spine_motor_mass: float = 0.0,
-                     gradient: Union[str, Callable[..., Any]] = "central", max_iter: int = 300,
+                     gradient: Union[str, Callable[..., Any]] = "exact", max_iter: int = 300,
                      start: Optional[ArrayLike] = None, give_up: Optional[float] = None) -> OptimizationResult:
     """The consistent take-off of ``design`` that maximises ``objective`` under the limits.
 
@@ -778,8 +1074,10 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
         Fix the passive spine's k_s [N m/rad] (default: a variable in :data:`K_S_BOUNDS`).
     spine_motor_mass : float
         Mass of the actuated design's spine motor [kg] (:func:`design_robot`).
-    gradient : "central" or callable
-        The gradient source (:class:`flexspine.optimize.nlp.NLProblem`).
+    gradient : "exact", "central" or callable
+        The gradient source: ``"exact"`` (default), the core's run derivatives chained through
+        every row (:meth:`TakeoffProblem.exact_derivatives`); ``"central"``, central differences
+        of whole runs; or a callable (:class:`flexspine.optimize.nlp.NLProblem`).
     max_iter : int
         IPOPT's iteration limit per start.
     start : sequence of float, optional

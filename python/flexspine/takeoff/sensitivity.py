@@ -27,11 +27,16 @@ from typing import Any, Dict
 import numpy as np
 
 from .. import _core
-from ..constraints import JointLock, JointTrajectory, coordinate_index
+from ..constraints import JointLock, JointTrajectory, coordinate_index, specs
+from ..trajectory import Trajectory
 from .forces import planned_force
 from .pose import BACK_LEGS
 
-__all__ = ["TakeoffSensitivities", "takeoff_sensitivities"]
+__all__ = ["TakeoffSensitivities", "takeoff_sensitivities", "SeededSensitivities", "seeded_sensitivities",
+           "SEED_BLOCKS"]
+
+#: The blocks of a seed (:func:`seeded_sensitivities`) and their rows.
+SEED_BLOCKS = ("x0", "params", "points", "targets", "law", "t_end", "omega")
 
 #: The rows of the derivatives: v_G(LO) x and y [m/s], theta_LA [rad].
 OUTPUTS = ("v_Gx", "v_Gy", "theta_LA")
@@ -180,3 +185,121 @@ def takeoff_sensitivities(plan: Any) -> TakeoffSensitivities:
     d = {name: dl @ v for name, v in dx_T.items()}
     d["flight_time"] = np.array([0.0, 0.0, float(d_tf)])
     return TakeoffSensitivities(v_G=np.asarray(v_g), theta_LA=float(theta_la), d=d, x_T=s.x, dx_T=dx_T)
+
+
+@dataclass(frozen=True)
+class SeededSensitivities:
+    """A run and its exact derivatives along the n columns of a seed, at every step.
+
+    Attributes
+    ----------
+    x : ndarray, shape (24,)
+        The final state (q, qd).
+    dx : ndarray, shape (24, n)
+        Its derivatives along the seed's columns.
+    t : ndarray, shape (K,)
+        The recorded steps' times (K = steps + 1: the start, then every step's end).
+    dt : ndarray, shape (K, n)
+        ``d t_k``: the samples move with the end time (``"t_end"``).
+    dx_steps : ndarray, shape (K, 24, n)
+        ``d (q_k, qd_k)`` at every step.
+    dqdd : ndarray, shape (K, 12, n)
+        ``d qdd_k`` of the evaluation at every step (the recorded accelerations').
+    dmu : ndarray, shape (K, rows, n)
+        ``d mu_k`` of the constraint rows' multipliers (the recorded ones'; a held toe's
+        two rows are its ground force).
+    layout : dict of str to (int, int)
+        Each direction block's first row and row count in the core's layout.
+    trajectory : flexspine.Trajectory
+        The run, recorded at every step.
+    """
+
+    x: np.ndarray
+    dx: np.ndarray
+    t: np.ndarray
+    dt: np.ndarray
+    dx_steps: np.ndarray
+    dqdd: np.ndarray
+    dmu: np.ndarray
+    layout: Dict[str, Any]
+    trajectory: Trajectory
+
+
+def seeded_sensitivities(robot: Any, q0: Any, qd0: Any, constraints: Any, drive: tuple, seed: Dict[str, Any], *,
+                         t_end: float, dt: float, t0: float = 0.0) -> SeededSensitivities:
+    """A driven run (``Robot``'s toe-force law or per-stage torques) and its exact derivatives along a seed.
+
+    The core replays the run carrying the seed's ``n`` columns (``rust/core/seeded_sensitivity.rs``):
+    the derivative of the run with respect to ``n`` variables ``y`` whose inputs move by
+    ``dz/dy = seed``, at every recorded step, for the cost of one run plus ``n`` tangent columns
+    (not one column per input). docs/derivatives.md, "Seeds and the tangent at every step".
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot.
+    q0, qd0 : array_like, shape (12,)
+        The start state.
+    constraints : sequence of flexspine constraints
+        The phase's constraint set.
+    drive : tuple
+        A drive spec (:meth:`flexspine.takeoff.TakeoffPlan.drive`, ``("stages", values)``).
+    seed : dict of str to array_like
+        Blocks of ``dz/dy``, each ``(rows, n)``: ``"x0"`` (24: q0 then qd0), ``"params"`` (18,
+        ``flexspine._core.PARAMETER_NAMES``), ``"points"`` (2 per held toe, x then y, in the
+        set's order), ``"targets"`` (the joint rows' targets, as ``Robot.simulate_sensitivities``
+        orders them), ``"law"`` (the toe-force law's numbers: sine then cosine coefficients,
+        harmonic by harmonic, x then y; r_G0; v_G0; k_p, k_d), ``"t_end"`` (1, at a fixed step
+        count), ``"omega"`` (1: the law's base frequency). Blocks left out are zero.
+    t_end, dt : float
+        End time and step [s].
+    t0 : float, optional
+        Start time [s].
+
+    Returns
+    -------
+    SeededSensitivities
+
+    Raises
+    ------
+    ValueError
+        A seed block that is unknown, not a direction of this run, of the wrong shape or not
+        finite; more than 64 columns; a run the model cannot take.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.paper import rigid_flight, table5
+    >>> from flexspine.paper.spine import flexible_start
+    >>> rf = rigid_flight(table5()[0])
+    >>> start = flexible_start(rf, None)
+    >>> plan = flexspine.plan_takeoff(rf.robot, start.q, start.qd, rf.v_LO, duration=rf.T_TO, frequency=rf.f,
+    ...                               toe=0.16)
+    >>> s = seeded_sensitivities(plan.robot, plan.q0, plan.qd0, plan.constraints, plan.drive(),
+    ...                          {"omega": [[1.0]], "t_end": [[0.0]]}, t_end=plan.duration, dt=plan.dt)
+    >>> s.dx.shape, s.dx_steps.shape[1:], len(s.t) == len(plan.t)
+    ((24, 1), (24, 1), True)
+    """
+    if not isinstance(seed, dict) or not seed:
+        raise ValueError("seed must be a non-empty dict of blocks (" + ", ".join(SEED_BLOCKS) + ")")
+    blocks: Dict[str, list] = {}
+    n = None
+    for name, value in seed.items():
+        if name not in SEED_BLOCKS:
+            raise ValueError(f"seed: unknown block {name!r}; expected any of {', '.join(SEED_BLOCKS)}")
+        a = np.asarray(value, dtype=float)
+        if a.ndim != 2 or not np.all(np.isfinite(a)):
+            raise ValueError(f"seed[{name!r}] must be a finite 2-d array (rows, n), got shape {a.shape}")
+        if n is not None and a.shape[1] != n:
+            raise ValueError(f"seed[{name!r}] has {a.shape[1]} columns, the other blocks {n}")
+        n = a.shape[1]
+        blocks[name] = a.tolist()
+    cons = list(constraints)
+    d = _core.simulate_seeded(robot._model, np.ascontiguousarray(q0, dtype=float), np.ascontiguousarray(qd0, dtype=float),
+                              specs(cons), drive, blocks, float(t0), float(t_end), float(dt), None, True)
+    tr = Trajectory._from_core(d["trajectory"], cons)
+    if len(d["trajectory"].get("stage_u", ())):
+        object.__setattr__(tr, "stage_u", d["trajectory"]["stage_u"])
+    e = d["every_step"]
+    return SeededSensitivities(x=np.concatenate([d["q"], d["qd"]]), dx=d["dx"], t=e["t"], dt=e["dt"],
+                               dx_steps=e["dx"], dqdd=e["dqdd"], dmu=e["dmu"], layout=dict(d["layout"]), trajectory=tr)

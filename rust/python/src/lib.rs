@@ -16,6 +16,7 @@ mod drive_dynamics;
 mod errors;
 mod friction;
 mod pool;
+mod seeded;
 mod sensitivity;
 
 use flexspine_core::applied_forces::AppliedToeForces;
@@ -1643,6 +1644,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m
     )?)?;
     m.add_function(wrap_pyfunction!(sensitivity::impact_derivatives, m)?)?;
+    m.add_function(wrap_pyfunction!(seeded::simulate_seeded, m)?)?;
     m.add_function(wrap_pyfunction!(friction::simulate_friction, m)?)?;
     m.add_function(wrap_pyfunction!(friction::simulate_friction_many, m)?)?;
     m.add_function(wrap_pyfunction!(friction::contact_modes, m)?)?;

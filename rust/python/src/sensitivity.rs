@@ -103,7 +103,8 @@ pub(crate) fn simulate_sensitivities<'py>(
                 "targets" => w.targets = true,
                 "law" => w.law = true,
                 "t_end" => w.t_end = true,
-                other => return Err(arg_error("wrt", format!("unknown direction {other:?}; expected any of 'x0', 'torques', 'params', 'points', 'targets', 'law', 't_end'"))),
+                "omega" => w.omega = true,
+                other => return Err(arg_error("wrt", format!("unknown direction {other:?}; expected any of 'x0', 'torques', 'params', 'points', 'targets', 'law', 't_end', 'omega'"))),
             }
         }
         let opts = SimOptions {
@@ -249,6 +250,9 @@ fn record<'py>(
     }
     if let Some(o) = c.t_end {
         blocks.push(("t_end", o, vec![]));
+    }
+    if let Some(o) = c.omega {
+        blocks.push(("omega", o, vec![]));
     }
     let jac = PyDict::new(py);
     let dte = PyDict::new(py);
