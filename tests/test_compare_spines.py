@@ -184,7 +184,7 @@ def test_cases_on_workers_keep_their_reasons(backend):
     ({"scheduler": "tcp://127.0.0.1:8786"}, "scheduler needs backend='dask'"),
     ({"steps": 10}, "steps must be an int >= 50"),
     ({"flex_starts": 0}, "flex_starts must be an int"),
-    ({"gradient": "exact"}, "gradient must be one of"),
+    ({"gradient": "forward"}, "gradient must be one of"),
 ])
 def test_compare_spines_refuses_bad_options(kwargs, match):
     with pytest.raises(ValueError, match=match):

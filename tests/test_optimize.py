@@ -208,7 +208,7 @@ def test_design_robot():
     ({"design": "passive", "k_s": -1.0}, "k_s must be > 0"),
     ({"limits": "mu=0.8"}, "limits must be a flexspine.limits.Limits"),
     ({"spine_motor_mass": -2.0, "design": "actuated"}, "spine_motor_mass"),
-    ({"gradient": "exact"}, "gradient must be one of"),
+    ({"gradient": "forward"}, "gradient must be one of"),
     ({"start": [1.0, 2.0]}, "start must be 5 finite numbers"),
 ])
 def test_optimize_takeoff_refuses_bad_input(touchdown, kwargs, match):

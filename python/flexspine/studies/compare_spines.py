@@ -194,7 +194,7 @@ def _failed(robot_id: int, speed: float, design: str, reason: str, seconds: floa
 def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *, starts: int = 3,
                flex_starts: Optional[int] = None, seed: int = 0, stride: bool = False, max_iter: int = 300,
                passive_free: bool = True, passive_grid: Sequence[float] = PASSIVE_GRID,
-               gradient: str = "central", steps: int = DEFAULT_STEPS) -> List[Dict[str, Any]]:
+               gradient: str = "exact", steps: int = DEFAULT_STEPS) -> List[Dict[str, Any]]:
     """Every design's problem of one robot at one speed, as table rows (failures included, with their reason).
 
     The rigid trunk is solved first; each flexible design starts from its optimum (a stiff
@@ -227,7 +227,7 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
     passive_grid : sequence of float, optional
         Fixed k_s [N m/rad] at which the passive spine is solved; the passive row is the best
         ``ok`` of these problems (``k_s_mode`` "free" or "fixed").
-    gradient : "central" or callable
+    gradient : "exact", "central" or callable
         The take-off's gradient source (:func:`flexspine.optimize.optimize_takeoff`).
     steps : int, optional
         RK4 steps per take-off (:func:`flexspine.optimize.optimize_takeoff`).
@@ -302,7 +302,7 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
 def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Sequence[str], *, starts: int = 3,
                 seed: int = 0, stride: bool = False, max_iter: int = 300, passive_free: bool = True,
                 passive_grid: Sequence[float] = PASSIVE_GRID, flex_starts: Optional[int] = None,
-                gradient: str = "central", steps: int = DEFAULT_STEPS) -> List[Dict[str, Any]]:
+                gradient: str = "exact", steps: int = DEFAULT_STEPS) -> List[Dict[str, Any]]:
     """Every (speed, design) problem of one robot, as table rows: :func:`solve_case` per speed.
 
     Parameters
@@ -329,7 +329,7 @@ def solve_robot(robot_id: int, robot: Any, speeds: Sequence[float], designs: Seq
         Fixed k_s [N m/rad] of the passive spine.
     flex_starts : int, optional
         Starts of each flexible problem, the rigid optimum first (default ``starts``).
-    gradient : "central" or callable, optional
+    gradient : "exact", "central" or callable, optional
         The take-off's gradient source.
     steps : int, optional
         RK4 steps per take-off.
@@ -494,7 +494,7 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
                    seed: int = 0, starts: int = 3, workers: int = 1, stride: bool = False, max_iter: int = 300,
                    base: Optional[Any] = None, passive_free: bool = True,
                    passive_grid: Sequence[float] = PASSIVE_GRID, flex_starts: Optional[int] = None,
-                   gradient: str = "central", backend: str = "processes", scheduler: Optional[str] = None,
+                   gradient: str = "exact", backend: str = "processes", scheduler: Optional[str] = None,
                    journal: Optional[str] = None, log: Any = None, steps: int = DEFAULT_STEPS) -> Any:
     """The study's table: one row per robot, speed, design and problem (module docstring).
 
@@ -528,7 +528,7 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
         How the passive spine is solved (:func:`solve_case`).
     flex_starts : int, optional
         Starts of each flexible problem, the rigid optimum first (default ``starts``).
-    gradient : "central"
+    gradient : "exact" or "central"
         The take-off's gradient source (:data:`flexspine.optimize.takeoff.GRADIENTS`).
     backend : {"processes", "dask"}
         Where the cases run.
