@@ -31,7 +31,7 @@ use crate::inverse_dynamics_derivatives::{
 };
 use crate::kinematics::{MatQ, VecQ, V2};
 use crate::linalg::{factor_in_place, solve_in_place};
-use crate::model::{Model, NQ, NTOE, NU};
+use crate::model::{Model, NQ, NTOE};
 use crate::sensitivity::{
     block_sizes, sensitivities_of, torque_entries, Columns, RunSensitivities, Share, TanQ, Wrt,
 };
@@ -181,11 +181,11 @@ pub fn simulate_seeded(
 
 /// The constrained dynamics at `(t, q, qd)` under the generalised force `tau` (held fixed)
 /// and their derivatives along the `P` state directions `(dq, dqd)` (12 x P each) and
-/// along the eight joint torques: the linearised KKT system of
+/// along the joint torques `u_cols` (indices into the eight): the linearised KKT system of
 /// [`crate::constrained_dynamics_derivatives::constrained_derivatives_at`] with its
 /// right-hand sides combined along the directions first (`P + 8` solves instead of
-/// `24 + 8`). Returns the record with the torque columns filled (the state blocks zero)
-/// and `(dqdd, dmu)` along the directions.
+/// `24 + 8`). Returns the record with the torque columns `u_cols` filled (the others and
+/// the state blocks zero) and `(dqdd, dmu)` along the directions.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn constrained_along(
     model: &Model,
@@ -197,6 +197,7 @@ pub(crate) fn constrained_along(
     stabilization: f64,
     dq: &TanQ,
     dqd: &TanQ,
+    u_cols: &[usize],
     ws: &mut Workspace,
 ) -> Result<(ConstrainedDerivatives, TanQ, TanQ)> {
     let sol = constrained_into(model, set, t, q, qd, tau, stabilization, ws)?;
@@ -291,7 +292,7 @@ pub(crate) fn constrained_along(
         dqdd.set_column(j, &a);
         dmu.set_column(j, &b);
     }
-    for k in 0..NU {
+    for &k in u_cols {
         let mut e = VecQ::zeros();
         e[4 + k] = 1.0;
         let (a, b) = solve(e, &VecQ::zeros());

@@ -555,7 +555,16 @@ impl Replay<'_> {
         // only (elsewhere they stay zero: two of the four products of every evaluation)
         let need_mu = self.need_mu || law.is_some();
         let (d, row3, mut dqdd, mut dmu) = if self.seed.is_some() && dspine.is_none() {
-            // few seeded columns: the linearised KKT system solved along them directly
+            // few seeded columns: the linearised KKT system solved along them directly, and
+            // along the torques that move (all of them, or a toe-force law's stance torques)
+            let u_cols: Vec<usize> = if du.iter().any(|v| *v != 0.0) {
+                (0..NU).collect()
+            } else if let Some(law) = law {
+                let (toes, _) = law.stance_rows(self.set)?;
+                vec![2 * toes[0], 2 * toes[0] + 1, 2 * toes[1], 2 * toes[1] + 1]
+            } else {
+                Vec::new()
+            };
             let (d, a, b) = constrained_along(
                 self.model,
                 self.set,
@@ -566,6 +575,7 @@ impl Replay<'_> {
                 self.w,
                 &s.dq,
                 &s.dqd,
+                &u_cols,
                 &mut self.ws,
             )?;
             let dqdd = a + d.qdd_du * &du;
@@ -770,16 +780,33 @@ impl Replay<'_> {
     /// The derivatives of `z` of the KKT system `[M -A^T; A 0] [z; y] = [0; e]` at the
     /// rows in `self.ws` (set `set`, state `s`): `e` is `Phi` (`rate` false) or
     /// `A qd - b'` (`rate` true). Returns `(z, y, dz, dy)`.
+    /// What the position and the rate systems of [`Replay::kkt_tangent`] share at the rows
+    /// in `self.ws` (state `s`): the Schur complement, the state's tangent pass (toe points
+    /// and rates) and the dense `M^-1`, `S^-1`.
+    fn kkt_parts(&self, s: &State) -> Result<KktParts> {
+        let (x, cs) = schur(&self.ws.mass, &self.ws.rows)?;
+        let pass_x = state_tangent_pass(&self.p_state, &s.q, &s.qd, &VecQ::zeros(), None, true);
+        let (minv, sinv) = dense_inverses(&self.ws.mass, &cs, self.ws.rows.n);
+        Ok(KktParts {
+            x,
+            cs,
+            pass_x,
+            minv,
+            sinv,
+        })
+    }
+
     fn kkt_tangent(
         &self,
         set: &ConstraintSet,
         s: &State,
         rate: bool,
+        parts: &KktParts,
     ) -> Result<(VecQ, VecQ, TanQ, TanQ)> {
         let p = self.p();
         let rows = &self.ws.rows;
         let n = rows.n;
-        let (x, cs) = schur(&self.ws.mass, rows)?;
+        let (x, cs) = (parts.x, &parts.cs);
         let mut y = VecQ::zeros();
         for k in 0..n {
             y[k] = if rate { rows.err_rate[k] } else { rows.err[k] };
@@ -803,7 +830,7 @@ impl Replay<'_> {
             Some(&forces),
             false,
         );
-        let pass_x = state_tangent_pass(&self.p_state, &s.q, &s.qd, &VecQ::zeros(), None, true);
+        let pass_x = &parts.pass_x;
         let qcols = |t: &Tangent<NSTATE>, from: usize| -> nalgebra::SMatrix<f64, 1, NQ> {
             nalgebra::SMatrix::<f64, 1, NQ>::from_fn(|_, k| t.d[from + k])
         };
@@ -900,7 +927,7 @@ impl Replay<'_> {
         }
         // M dz - A^T dy = -r1, A dz = r2: dz = M^-1 (-r1) + X dy, dy = S^-1 (r2 - A M^-1 (-r1)),
         // all P directions at once through the dense M^-1 and S^-1 (matrix products)
-        let (minv, sinv) = dense_inverses(&self.ws.mass, &cs, n);
+        let (minv, sinv) = (parts.minv, parts.sinv);
         let a = -(minv * r1);
         let mut dy = tan_zeros(p);
         if n > 0 {
@@ -920,8 +947,9 @@ impl Replay<'_> {
         let before = s.clone();
         project_into(self.model, self.set, s.t, &mut s.q, &mut s.qd, &mut self.ws)?;
         self.rows_at(self.set, before.t, &before.q, &before.qd)?;
-        let (_, _, dz, _) = self.kkt_tangent(self.set, &before, false)?;
-        let (_, _, dzv, _) = self.kkt_tangent(self.set, &before, true)?;
+        let parts = self.kkt_parts(&before)?;
+        let (_, _, dz, _) = self.kkt_tangent(self.set, &before, false, &parts)?;
+        let (_, _, dzv, _) = self.kkt_tangent(self.set, &before, true, &parts)?;
         s.dq = &before.dq - dz;
         s.dqd = &before.dqd - dzv;
         Ok(())
@@ -1025,6 +1053,15 @@ impl Replay<'_> {
         let en = self.eval_projected(&mut sn)?;
         Ok((sn, en))
     }
+}
+
+/// The shared parts of the position and rate systems of a projection.
+struct KktParts {
+    x: MatQ,
+    cs: crate::linalg::SmallCholesky,
+    pass_x: TangentTerms<NSTATE>,
+    minv: MatQ,
+    sinv: MatQ,
 }
 
 /// `M^-1` (from its `L^T D L` factor) and `S^-1` (the top-left `n x n` block, from the
@@ -1544,7 +1581,8 @@ pub(crate) fn sensitivities_of(
             let landed = ConstraintSet::new(items)?;
             let (qd_plus, imp) = impact(model, &landed, s.t, &s.q, &s.qd)?;
             rp.rows_at(&landed, s.t, &s.q, &s.qd)?;
-            let (_, _, dzv, dyv) = rp.kkt_tangent(&landed, &s, true)?;
+            let parts = rp.kkt_parts(&s)?;
+            let (_, _, dzv, dyv) = rp.kkt_tangent(&landed, &s, true, &parts)?;
             let m = landed.n_rows();
             let mut impulses_d = Vec::with_capacity(m * p);
             for r in 0..m {
@@ -1651,7 +1689,8 @@ pub fn impact_derivatives(
         s.dqd[(i, NQ + i)] = 1.0;
     }
     rp.rows_at(set, t, q, qd)?;
-    let (_, _, dzv, dyv) = rp.kkt_tangent(set, &s, true)?;
+    let parts = rp.kkt_parts(&s)?;
+    let (_, _, dzv, dyv) = rp.kkt_tangent(set, &s, true, &parts)?;
     for i in 0..NQ {
         for k in 0..NQ {
             out.qd_dq[(i, k)] = -dzv[(i, k)];
