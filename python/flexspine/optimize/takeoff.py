@@ -35,6 +35,11 @@ height), ``"apex"`` the CoM's apex height, ``"speed"`` the lift-off CoM speed v_
 The optimum is re-simulated by :func:`flexspine.takeoff.track_takeoff` (the full model under
 CoM feedback, the core's RK4 flight to the touch-down event) and checked by
 :func:`flexspine.feasibility.check_feasibility`.
+
+Gradients (``gradient="exact"``, the default): :meth:`TakeoffProblem.exact_derivatives`, the
+core's run derivatives along the variables' own directions at every RK4 sample
+(:func:`flexspine.takeoff.sensitivity.seeded_sensitivities`) chained through every row;
+``gradient="central"``: central differences of whole runs.
 """
 
 from __future__ import annotations
