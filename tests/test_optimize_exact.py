@@ -104,3 +104,21 @@ def test_seeded_sensitivities_refuse_bad_seeds():
                         ({"x0": np.zeros((23, 1))}, "shape"), ({"omega": np.ones((1, 65))}, "1 .. 64")]:
         with pytest.raises(ValueError, match=match):
             seeded_sensitivities(*args, seed, **kw)
+
+
+def test_omega_is_a_direction_of_the_unseeded_run_sensitivities_too():
+    """The core binding's unseeded ``wrt=[..., "omega"]`` column equals the seeded run along omega."""
+    from flexspine import _core
+    from flexspine.constraints import specs
+
+    problem = TakeoffProblem(ROBOT, TD, design="rigid", energy=ENERGY)
+    plan = problem.plan(problem.default_start())[0]
+    cons = list(plan.constraints)
+    full = _core.simulate_sensitivities(ROBOT._model, plan.q0, plan.qd0, specs(cons), t_end=plan.duration,
+                                        dt=plan.dt, wrt=["law", "omega"], drive=plan.drive())
+    seeded = seeded_sensitivities(ROBOT, plan.q0, plan.qd0, cons, plan.drive(), {"omega": [[1.0]]},
+                                  t_end=plan.duration, dt=plan.dt)
+    col = full["dx"]["omega"]
+    assert col.shape == (24,)
+    assert np.max(np.abs(col - seeded.dx[:, 0])) <= 1e-12 * max(1.0, float(np.max(np.abs(col))))
+    assert float(np.max(np.abs(col))) > 1e-3                                  # omega moves the run
