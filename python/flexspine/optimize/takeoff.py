@@ -553,7 +553,7 @@ class TakeoffProblem:
         (:func:`flexspine.takeoff.sensitivity.seeded_sensitivities`); every row follows by
         the chain rule: the toe Jacobians (front-toe heights), the inverse dynamics'
         derivatives and the toe forces' (motor torques), the lift-off lock's and the landing
-        attitude's (:func:`flexspine._core.liftoff_derivatives`, the lock's impact
+        attitude's (the core's ``liftoff_derivatives``, the lock's impact
         derivatives), the touch-down time's implicit function (flight distance). The fit of
         the planned force's two coefficients to ``(beta, T)`` (a 3 x 3 linear solve, no model)
         is differentiated by central differences. With an actuated spine the T column is a
