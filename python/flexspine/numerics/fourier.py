@@ -542,15 +542,27 @@ def _system(component: str, w: float, T: float) -> Tuple[np.ndarray, int]:
         A = np.zeros((3, 3))
         A[0, :2] = _sin_rows(2, w, 0.4 * T)
         A[0, 2] = -1.0
-        A[1, :2] = _sin_rows(2, w, T)
+        A[1, :2] = _end_row(2, w, T)
         A[2, :2] = _sin_int(2, w, T)
         return A, 2
     A = np.zeros((5, 5))
     for row, (frac, val) in enumerate(LAMBDA_X_POINTS[1:]):
-        A[row, :4] = _sin_rows(4, w, frac * T)
+        A[row, :4] = _end_row(4, w, T) if frac == 1.0 else _sin_rows(4, w, frac * T)
         A[row, 4] = -val  # lambda(t) - val * lambda_x* = 0
     A[4, :4] = _sin_int(4, w, T)
     return A, 4
+
+
+def _end_row(n_harm: int, w: float, T: float) -> np.ndarray:
+    """The row of lambda(T) = 0: ``sin(n w T)``; where every entry is round-off (beta = w T /
+    (2 pi) a half-integer, e.g. a half-wave stance's f = 1 / (2 T)) the condition holds by
+    itself and the row is its limit as beta tends there, ``sin(n w T) / (w T - k pi) ->
+    n cos(n w T)`` (lambda'(T) = 0), which the equilibration would otherwise take from the
+    round-off of each ``sin(n w T)``."""
+    row = _sin_rows(n_harm, w, T)
+    if float(np.max(np.abs(row))) <= 64.0 * n_harm * np.finfo(float).eps * max(1.0, abs(w * T)):
+        return np.array([n * math.cos(n * w * T) for n in range(1, n_harm + 1)])
+    return row
 
 
 def _equilibrated(A: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
