@@ -8,6 +8,10 @@ passive spine (its spring's angle and rate free at the section). Per block (sect
 ``||exact - central|| / ||central|| <= 1e-6``, the differences Richardson-extrapolated from
 relative steps 1e-6 and 5e-7 (plain central differences at 1e-6 are off by 3.6e-5 on the
 passive spine, shrinking as h^2: their truncation error, not the Jacobian's).
+
+The columns of ``dP/dp`` are checked the same way (Richardson-extrapolated central differences
+of whole maps), the stance durations' and the frequency's among them for both force shapes,
+half-wave and not, at the rigid orbit and at a passive one (eq. 21's spring).
 """
 
 import math
@@ -17,8 +21,11 @@ import pytest
 
 import flexspine as fs
 from flexspine import JointTrajectory
+from flexspine.gait import gait_laws
+from flexspine.paper.spine import spine_stiffness
 from flexspine.stride import SectionState, StrideMap, StrideParams, find_periodic_stride
-from flexspine.stride.jacobian import _stride_jacobian, exact_parameters, stride_jacobian, stride_state_jacobian
+from flexspine.stride.jacobian import (_force_tangent, _stride_jacobian, exact_parameters, stride_jacobian,
+                                       stride_state_jacobian)
 from flexspine.takeoff.forces import planned_force
 
 ROBOT = fs.Robot.bqr3()
@@ -127,13 +134,19 @@ def test_exact_parameter_columns_match_central_differences(orbit, case):
         z, p = m.vector(HAND_Z), HAND_P.to_vector()
     m.book = False
     names = exact_parameters(m)
-    assert len(names) == 12 and not {"back_duration", "front_duration", "frequency"} & set(names)
+    assert names == StrideParams.FIELDS
     _, B = stride_jacobian(m, z, p, parameters=names)
     cols = [StrideParams.FIELDS.index(nm) for nm in names]
     C = _central_p(m, z, p, names, 1e-4)
     ang = [k for k, f in enumerate(m.fields) if not f.startswith("d")]
     rat = [k for k, f in enumerate(m.fields) if f.startswith("d")]
-    for group in (("impulse",), ("_td",), ("swing_time", "swing_fold")):
+    groups = [("impulse",), ("_td",), ("swing_time", "swing_fold"), ("duration",)]
+    if m.half_wave:     # the half-wave stances do not read the frequency: its column is zero
+        j = StrideParams.FIELDS.index("frequency")
+        assert not np.any(B[:, j]) and not np.any(C[:, names.index("frequency")])
+    else:
+        groups[-1] = ("duration", "frequency")
+    for group in groups:
         c = [k for k, nm in enumerate(names) if any(g in nm for g in group)]
         for rows in (ang, rat):
             ref = C[np.ix_(rows, c)]
@@ -152,17 +165,126 @@ def test_the_planned_force_is_linear_in_the_impulse():
 
 
 def test_other_parameter_columns_are_central_differences_and_unnamed_ones_zero(orbit):
-    m = StrideMap(ROBOT, spine="rigid", swing=orbit.swing, half_wave=orbit.half_wave)
+    # the "retract" swing law with lift < 1: its swing times are central differences
+    m = StrideMap(ROBOT, spine="rigid", swing="retract", half_wave=orbit.half_wave, lift=0.5)
     m.book = False
+    assert "back_swing_time" not in exact_parameters(m) and "back_duration" in exact_parameters(m)
     z, p = m.vector(orbit.state), orbit.params.to_vector()
-    _, B = stride_jacobian(m, z, p, parameters=("front_duration",))
-    j = StrideParams.FIELDS.index("front_duration")
+    _, B = stride_jacobian(m, z, p, parameters=("back_swing_time",))
+    j = StrideParams.FIELDS.index("back_swing_time")
     h = 1e-6
     pp, pm = p.copy(), p.copy()
     pp[j] += h
     pm[j] -= h
     assert np.array_equal(B[:, j], (m(z, pp) - m(z, pm)) / (2 * h))
     assert not np.any(np.delete(B, j, axis=1))
+
+
+# --------------------------------------------------------------------------- durations, frequency
+_TIMES = ("back_duration", "front_duration", "frequency")
+# the passive orbit of tests/test_stride_passive.py, rounded to four decimals, its back stance
+# moved by 1.3e-4 s off 199 steps of dt = 5e-4 s (at a whole number of steps the map has a kink
+# in the duration: a run's step count is its length over dt rounded up)
+_Z_PASSIVE = [0.1044, 0.2674, 4.1495, 1.9051, -0.7702, -1.3934, 3.0188, 1.5395, 0.0, -0.0, -2.8672, -10.0415]
+_P_PASSIVE = [0.0995 - 1.3e-4, 8.9929, 79.4321, 0.0969, -8.9865, 79.6247, 5.0, 4.1495, 1.0421, -0.7582, -1.3934,
+              0.1702, 0.2839, 0.8631, 0.9096]
+
+
+def _timing_case(orbit, case):
+    spine, shape, half = case
+    if spine == "rigid":
+        m = StrideMap(ROBOT, spine="rigid", swing=orbit.swing, retraction=orbit.retraction, half_wave=half,
+                      lift=orbit.lift, force_shape=shape)
+        z, p = m.vector(orbit.state), orbit.params.to_vector()
+        if not half:    # a frequency whose two stances are feasible (beta 0.41-0.48)
+            p[StrideParams.FIELDS.index("frequency")] = 4.4 if shape == "proportional" else 4.55
+    else:
+        laws = gait_laws(3.5)
+        robot = ROBOT.replace(k_s=spine_stiffness(laws.f, laws.beta, ROBOT))
+        m = StrideMap(robot, spine="passive", swing="retract", half_wave=half, force_shape=shape)
+        z, p = m.vector(SectionState.from_vector(_Z_PASSIVE)), np.array(_P_PASSIVE)
+        if not half:
+            p[StrideParams.FIELDS.index("frequency")] = 4.9
+    m.book = False
+    return m, z, p
+
+
+@pytest.mark.parametrize("case", [("rigid", "proportional", True), ("rigid", "fourier", True),
+                                  ("rigid", "proportional", False), ("rigid", "fourier", False),
+                                  ("passive", "proportional", True), ("passive", "proportional", False)])
+def test_duration_and_frequency_columns_match_central_differences(orbit, case):
+    """The stance durations' and the frequency's columns (the law's omega direction, the
+    planned force's fit, the stance's end time, the later events' shift) against central
+    differences at relative steps 1e-4 and 5e-5, Richardson-extrapolated; each column on its
+    own: ``||exact - central|| / ||central|| <= 1e-6`` (measured 7e-12 to 6e-9; plain central
+    differences at 1e-4 are off by 7e-8 to 4e-5, shrinking as h^2). The frequency is a
+    half-wave map's dead parameter: its column is zero, and so are its differences."""
+    m, z, p = _timing_case(orbit, case)
+    _, B = stride_jacobian(m, z, p, parameters=_TIMES)
+    C = _central_p(m, z, p, _TIMES, 1e-4)
+    for c, nm in enumerate(_TIMES):
+        col = B[:, StrideParams.FIELDS.index(nm)]
+        if m.half_wave and nm == "frequency":
+            assert not np.any(col) and not np.any(C[:, c])
+            continue
+        ref = C[:, c]
+        assert np.linalg.norm(ref) > 1.0
+        err = np.linalg.norm(col - ref) / np.linalg.norm(ref)
+        assert err <= 1e-6, (case, nm, err)
+
+
+def test_duration_columns_with_the_lifted_retract_law(orbit):
+    # lift < 1: the lift pieces' interior knots, which the durations shift as a whole
+    m = StrideMap(ROBOT, spine="rigid", swing="retract", half_wave=True, lift=0.5)
+    m.book = False
+    z, p = m.vector(orbit.state), orbit.params.to_vector()
+    names = ("back_duration", "front_duration")
+    _, B = stride_jacobian(m, z, p, parameters=names)
+    C = _central_p(m, z, p, names, 1e-4)
+    for c, nm in enumerate(names):
+        ref = C[:, c]
+        assert np.linalg.norm(B[:, StrideParams.FIELDS.index(nm)] - ref) <= 1e-6 * np.linalg.norm(ref), nm
+
+
+@pytest.mark.parametrize("shape", ["proportional", "fourier"])
+@pytest.mark.parametrize("half", [True, False])
+def test_the_planned_force_tangent_in_duration_and_frequency(shape, half):
+    # the fit's derivatives (its linear conditions differentiated) against central differences
+    # of planned_force; a half-wave stance's series scales as 1 / T with omega = pi / T
+    T, f, imp = 0.1714, 2.2686, np.array([51.97, 160.36])
+    freq = (lambda T, f: 0.5 / T) if half else (lambda T, f: f)
+    e = np.eye(2)
+    zero = np.zeros(2)
+    force = planned_force(shape, freq(T, f), T, imp)
+    dS, dC, dw = _force_tangent(shape, freq(T, f), T, force, zero, zero, e[0], e[1], half)
+    for k, (dT, df) in enumerate(((1.0, 0.0), (0.0, 1.0))):
+        h = 1e-6
+        up = planned_force(shape, freq(T + h * dT, f + h * df), T + h * dT, imp).spec()
+        down = planned_force(shape, freq(T - h * dT, f - h * df), T - h * dT, imp).spec()
+        ref = (np.asarray(up[1]) - np.asarray(down[1])) / (2 * h)
+        assert np.max(np.abs(dS[:len(ref), :, k] - ref)) <= 1e-7 * np.max(np.abs(ref)) if np.any(ref) else \
+            not np.any(dS[:, :, k])
+        assert dw[k] == pytest.approx((up[0] - down[0]) / (2 * h), rel=1e-8, abs=1e-9)
+        assert not np.any(dC[:, :, k])      # eq. 15's cosine term is 0 (b5 = 0)
+    if half:
+        assert dw[0] == pytest.approx(-math.pi / T**2, rel=1e-14) and dw[1] == 0.0
+    else:
+        assert dw[0] == 0.0 and dw[1] == pytest.approx(2 * math.pi, rel=1e-14)
+
+
+def test_the_half_wave_fourier_force_is_smooth_in_the_duration():
+    # at beta = 1/2 the lambda(T) = 0 row of eq. 15's fit is its limit lambda'(T) = 0: the
+    # series times T is the same at every duration (it depended on sin(n pi)'s round-off),
+    # and tends to it as beta -> 1/2
+    ref = None
+    for T in np.linspace(0.08, 0.2, 13):
+        s = np.asarray(planned_force("fourier", 0.5 / T, T, [10.0, 50.0]).spec()[1]) * T
+        ref = s if ref is None else ref
+        assert np.allclose(s, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+    T = 0.15
+    for d in (1e-6, -1e-6, 1e-9):
+        s = np.asarray(planned_force("fourier", (0.5 + d) / T, T, [10.0, 50.0]).spec()[1]) * T
+        assert np.max(np.abs(s - ref)) <= 10 * abs(d) * np.max(np.abs(ref))
 
 
 def test_the_stride_time_and_length_gradients_match_central_differences(orbit):

@@ -20,8 +20,13 @@ Jacobians, with the derivatives of the map's own parametrisations:
 
 The columns of ``dP/dp`` are chained the same way for the impulses (the planned force's
 series is linear in them), the touch-down angles, the swing times and the folds (the swing
-pieces' data and knot times); the stance durations and the frequency, which enter through the
-planned force's fit and the phases' end times, are central differences of the map.
+pieces' data and knot times), and for the stance durations and the frequency: a stance's
+duration T moves the toe-force law's frequency omega (a direction of the core's law; a
+half-wave stance has ``omega = pi / T``), the planned force's coefficients (the fit's
+conditions differentiated, or ``-coefficients / T`` at the half-wave's fixed ``beta = 1/2``),
+the stance's end time (the run's ``t_end`` direction) and every later event time (the next
+phase starts at the moving lift-off); the frequency of a stance that is not half-wave moves
+omega by ``2 pi`` per hertz and the fit's coefficients.
 """
 
 from __future__ import annotations
@@ -31,7 +36,10 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .. import _core
-from ..constraints import ToeContact
+from ..constraints import ToeContact, as_constraint_list, specs
+from ..numerics.fourier import LAMBDA_X_POINTS
+from ..robot import CONSTRAINT_TOL, ENERGY_TOL, _event_toes
+from ..sensitivities import RunSensitivities
 from ..numerics.periodic import InfeasibleStep
 from ..takeoff.forces import planned_force
 from .map import (_KNOT_MERGE, _PAIR_TOES, _TOE_NAMES, FLIGHT_CAP, StrideMap, _knots, _Lift, _Piece, _Reach,
@@ -262,13 +270,27 @@ def _section_tangent(robot: Any, z: SectionState, smap: StrideMap) -> Tuple[np.n
 
 
 # --------------------------------------------------------------------------- runs
+def _stance_sensitivities(robot: Any, q: np.ndarray, qd: np.ndarray, a: float, b: float, dt: float,
+                          rows: List[Any], drive: Any, wrt: Sequence[str]) -> RunSensitivities:
+    """A stance run (no events) under the toe-force law differentiated along ``wrt`` with the
+    law's frequency ``"omega"`` among them (the core binding's direction, which
+    :meth:`flexspine.Robot.simulate_sensitivities` does not list): the same core call, the
+    same run, the same defaults (stabilisation, projection, tolerances) as that method."""
+    d, _ = _core.simulate_sensitivities(
+        robot._model, np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(qd, dtype=float),
+        specs(as_constraint_list(rows)), None, None, float(a), float(b), float(dt), None, False, False,
+        _event_toes(_TOE_NAMES), True, CONSTRAINT_TOL, ENERGY_TOL, list(wrt), False, drive, True)
+    return RunSensitivities._from_core(d)
+
+
 def _run(robot: Any, q: np.ndarray, qd: np.ndarray, X: np.ndarray, a: float, b: float, da: np.ndarray,
          db: np.ndarray, rows: List[Any], targ_t: np.ndarray, targ_s: np.ndarray, dt: float, *,
          drive: Any = None, law_t: Optional[Dict[str, np.ndarray]] = None,
          law_s: Optional[Dict[str, np.ndarray]] = None, points_t: Optional[np.ndarray] = None,
-         events: Sequence[str] = ()) -> Tuple[Any, np.ndarray, np.ndarray]:
+         omega_t: Optional[np.ndarray] = None, events: Sequence[str] = ()) -> Tuple[Any, np.ndarray, np.ndarray]:
     """One core run from local time ``a`` to ``b`` and the tangents of its end state (24, nz)
-    and of its end time (nz,)."""
+    and of its end time (nz,); ``omega_t`` (nz,) the tangent of the toe-force law's
+    frequency (a stance's duration or the frequency moving)."""
     wrt = ["x0", "t_end"]
     if targ_t.shape[0]:
         wrt.append("targets")
@@ -276,11 +298,15 @@ def _run(robot: Any, q: np.ndarray, qd: np.ndarray, X: np.ndarray, a: float, b: 
         wrt.append("points")
     if drive is not None:
         wrt.append("law")
+    with_omega = drive is not None and omega_t is not None and bool(np.any(omega_t)) and not events
     from .. import ConstraintError, SimulationError
 
     try:
-        s = robot.simulate_sensitivities(q, qd, t0=a, t_end=b, dt=dt, constraints=rows, torques=drive,
-                                         events=tuple(events), wrt=tuple(wrt))
+        if with_omega:
+            s = _stance_sensitivities(robot, q, qd, a, b, dt, rows, drive, wrt + ["omega"])
+        else:
+            s = robot.simulate_sensitivities(q, qd, t0=a, t_end=b, dt=dt, constraints=rows, torques=drive,
+                                             events=tuple(events), wrt=tuple(wrt))
     except (ConstraintError, SimulationError) as exc:   # e.g. a grazing touch-down: no derivative
         raise InfeasibleStep(f"the run [{a:.6g}, {b:.6g}] s cannot be differentiated: {exc}") from None
     dx, dte = s.dx, s.dt_event
@@ -309,6 +335,9 @@ def _run(robot: Any, q: np.ndarray, qd: np.ndarray, X: np.ndarray, a: float, b: 
             shift_x = shift_x + D @ law_s[key]
             if s.event != "t_end":
                 shift_t += float(De @ law_s[key])
+    if with_omega:
+        assert omega_t is not None
+        out = out + np.outer(np.asarray(dx["omega"], dtype=float).reshape(24), omega_t)
     out = out + np.outer(shift_x, da)
     if s.event != "t_end":
         tout = tout + shift_t * da
@@ -336,11 +365,11 @@ def _rows_and_tangents(parts: Sequence[Any], shift: float, dshift: np.ndarray, a
 
 
 def _phase(robot: Any, t_start: float, dt_start: np.ndarray, q: np.ndarray, qd: np.ndarray, X: np.ndarray,
-           parts: Sequence[Any], end: float, dt: float, *, stance: Optional[Tuple[str, Any, Any]] = None
-           ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
-    """A stance (``stance = (pair, force, shape)``: fixed duration ``end``) or a flight
-    (until a touch-down) in runs from knot to knot, as the map runs it: the end state, its
-    tangent, the phase's local end time and its tangent."""
+           parts: Sequence[Any], end: float, dt: float, *, stance: Optional[Tuple[str, Any, Any]] = None,
+           dend: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
+    """A stance (``stance = (pair, force, (dsin, dcos, domega))``: fixed duration ``end``,
+    moving by ``dend``) or a flight (until a touch-down) in runs from knot to knot, as the map
+    runs it: the end state, its tangent, the phase's local end time and its tangent."""
     nz = X.shape[1]
     pieces = [pt.path for pt in parts if isinstance(pt, _PathT)] + [pt.spine for pt in parts
                                                                    if isinstance(pt, _SpineT)]
@@ -354,13 +383,15 @@ def _phase(robot: Any, t_start: float, dt_start: np.ndarray, q: np.ndarray, qd: 
     zero = np.zeros(nz)
 
     def dbound(v: float) -> np.ndarray:
+        if v == float(end) and dend is not None:
+            return dend
         if v == 0.0 or v == float(end):
             return zero
         best = min(dknot, key=lambda k: abs(k - v))
         return dknot[best]
 
     drive = law_t = law_s = None
-    points_t = None
+    points_t = omega_t = None
     contacts: List[Any] = []
     if stance is not None:
         from ..stance import stance_drive
@@ -385,6 +416,7 @@ def _phase(robot: Any, t_start: float, dt_start: np.ndarray, q: np.ndarray, qd: 
         drive = stance_drive((omega, S, C), r0, v0, m, g, stance=tuple(_TOE_NAMES[i] for i in toes))
         jg, dvg = (np.asarray(a, dtype=float) for a in _core.com_derivatives(robot._model, q, qd))
         w = (np.arange(H) + 1.0)[:, None] * omega
+        omega_t = dforce[2]
         law_t = {"law_sin": dforce[0][:H].reshape(2 * H, nz), "law_cos": dforce[1][:H].reshape(2 * H, nz),
                  "law_r0": jg @ X[:12], "law_v0": jg @ X[12:] + dvg @ X[:12]}
         law_s = {"law_sin": (-w * C).reshape(-1), "law_cos": (w * S).reshape(-1), "law_r0": v0.copy(),
@@ -395,7 +427,7 @@ def _phase(robot: Any, t_start: float, dt_start: np.ndarray, q: np.ndarray, qd: 
     for a, b in zip(bounds[:-1], bounds[1:]):
         rows, tt, ts = _rows_and_tangents(parts, t_start, dt_start, t_start + a, nz)
         s, X, dte = _run(robot, q, qd, X, a, b, dbound(a), dbound(b), contacts + rows, tt, ts, dt, drive=drive,
-                         law_t=law_t, law_s=law_s, points_t=points_t,
+                         law_t=law_t, law_s=law_s, points_t=points_t, omega_t=omega_t,
                          events=() if stance is not None else ("touchdown",))
         q, qd = np.ascontiguousarray(s.q), np.ascontiguousarray(s.qd)
         t_end = float(s.event_time)
@@ -446,20 +478,73 @@ def _impact(robot: Any, pair: str, t: float, dt_: np.ndarray, q: np.ndarray, qd:
     return qd_plus, Y
 
 
+def _fit_rows(component: str, w: float, T: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The planned force's fit ``A x = (0, ..., 0, I)`` (eq. 14 ``"y"``: x = (a1, a2,
+    lambda_y*); eq. 15 ``"x"``: x = (b1..b4, lambda_x*), b5 = 0; the conditions of
+    :func:`flexspine.numerics.fourier.fit_lambda_y` and ``fit_lambda_x``) and its
+    derivatives ``dA/dw``, ``dA/dT``: a point row ``sin(n w c T)`` gives ``n c T cos(n w c T)``
+    and ``n w c cos(n w c T)``, the impulse row ``(1 - cos(n w T)) / (n w)`` gives
+    ``T sin(n w T) / w - (1 - cos(n w T)) / (n w^2)`` and ``sin(n w T)``."""
+    points: Tuple[Tuple[float, float], ...] = ((0.4, 1.0), (1.0, 0.0)) if component == "y" else \
+        tuple(LAMBDA_X_POINTS[1:])
+    H = 2 if component == "y" else 4
+    n = np.arange(1, H + 1, dtype=float)
+    A = np.zeros((H + 1, H + 1))
+    Aw = np.zeros_like(A)
+    AT = np.zeros_like(A)
+    for r, (c, v) in enumerate(points):
+        A[r, :H] = np.sin(n * w * c * T)
+        A[r, H] = -v
+        Aw[r, :H] = n * c * T * np.cos(n * w * c * T)
+        AT[r, :H] = n * w * c * np.cos(n * w * c * T)
+    A[H, :H] = (1.0 - np.cos(n * w * T)) / (n * w)
+    Aw[H, :H] = T * np.sin(n * w * T) / w - (1.0 - np.cos(n * w * T)) / (n * w * w)
+    AT[H, :H] = np.sin(n * w * T)
+    return A, Aw, AT
+
+
+def _fit_derivatives(component: str, w: float, T: float, impulse: float) -> Tuple[np.ndarray, np.ndarray]:
+    """``d(coefficients)/dw`` and ``d(coefficients)/dT`` of a fit (the sine coefficients of
+    eq. 14 or 15 for ``impulse``): ``dx = -A^-1 (dA x)`` of its linear conditions."""
+    A, Aw, AT = _fit_rows(component, w, T)
+    H = A.shape[0] - 1
+    end = H - 1                             # the last point's row: lambda(T) = 0
+    if float(np.max(np.abs(A[end, :H]))) <= 64.0 * H * np.finfo(float).eps * max(1.0, abs(w * T)):
+        raise InfeasibleStep(f"the planned force's fit at beta = f T = {w * T / (2 * np.pi):.12g} (a half-integer) "
+                             f"takes lambda'(T) = 0 for lambda(T) = 0: its derivative in f is not that of the "
+                             f"fit's conditions (a half-wave stance is half_wave=True)")
+    r = np.max(np.abs(A), axis=1)           # the rows equilibrated, as the fit solves them
+    A, Aw, AT = A / r[:, None], Aw / r[:, None], AT / r[:, None]
+    rhs = np.zeros(A.shape[0])
+    rhs[-1] = impulse / r[-1]
+    x = np.linalg.solve(A, rhs)
+    return -np.linalg.solve(A, Aw @ x)[:-1], -np.linalg.solve(A, AT @ x)[:-1]
+
+
 def _force_tangent(shape: str, frequency: float, duration: float, force: Any, ex: np.ndarray,
-                   ey: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+                   ey: np.ndarray, eT: Optional[np.ndarray] = None, ef: Optional[np.ndarray] = None,
+                   half_wave: bool = False) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tangents (H, 2, nz) of the planned force's sine and cosine coefficients (padded to one
-    length H) along the impulse seeds ``ex``, ``ey``: the fit is linear in the impulse
-    (each axis's series scales with its impulse; checked in tests/test_stride_jacobian.py),
-    so the derivative along I_x is the plan of the impulse moved by a step, less the plan,
-    over the step."""
-    _, sin, cos = force.spec()
+    length H) and (nz,) of its frequency omega, along the impulse seeds ``ex``, ``ey``, the
+    duration's ``eT`` and the frequency's ``ef``.
+
+    The fit is linear in the impulse (each axis's series scales with its impulse; checked in
+    tests/test_stride_jacobian.py), so the derivative along I_x is the plan of the impulse
+    moved by a step, less the plan, over the step. The fit's conditions lie at fixed
+    fractions of T and the impulse is an integral over [0, T], so the coefficients are
+    ``(I / T) c(beta)`` with ``beta = f T``: for a half-wave stance (``f = 1 / (2 T)``,
+    ``beta = 1/2`` whatever T) ``d coefficients / dT = -coefficients / T`` and
+    ``d omega / dT = -omega / T``; otherwise ``omega = 2 pi f`` and the coefficients'
+    derivatives in ``w = 2 pi f`` and T are those of the fit's linear conditions
+    (:func:`_fit_derivatives`)."""
+    omega, sin, cos = force.spec()
     H = max(len(sin), len(cos))
     nz = ex.shape[0]
     dS = np.zeros((H, 2, nz))
     dC = np.zeros((H, 2, nz))
-    if not (np.any(ex) or np.any(ey)):
-        return dS, dC
+    dw = np.zeros(nz)
+    eT = np.zeros(nz) if eT is None else eT
+    ef = np.zeros(nz) if ef is None else ef
 
     def pad(rows: Any) -> np.ndarray:
         out = np.zeros((H, 2))
@@ -478,7 +563,27 @@ def _force_tangent(shape: str, frequency: float, duration: float, force: Any, ex
         _, s1, c1 = planned_force(shape, frequency, duration, moved).spec()
         dS += ((pad(s1) - S0) / h)[:, :, None] * e
         dC += ((pad(c1) - C0) / h)[:, :, None] * e
-    return dS, dC
+    T = float(duration)
+    if half_wave:
+        if np.any(eT):
+            dS -= (S0 / T)[:, :, None] * eT
+            dC -= (C0 / T)[:, :, None] * eT
+            dw -= float(omega) / T * eT
+        return dS, dC, dw
+    if not (np.any(eT) or np.any(ef)):
+        return dS, dC, dw
+    w = 2.0 * np.pi * float(frequency)
+    dw += 2.0 * np.pi * ef
+    ay_w, ay_T = _fit_derivatives("y", w, T, float(imp[1]))
+    if shape == "fourier":
+        bx_w, bx_T = _fit_derivatives("x", w, T, float(imp[0]))
+    else:
+        ratio = float(imp[0] / imp[1])
+        bx_w, bx_T = ratio * ay_w, ratio * ay_T
+    for col, (cw, cT) in ((0, (bx_w, bx_T)), (1, (ay_w, ay_T))):
+        m = len(cw)
+        dS[:m, col] += np.outer(cw, 2.0 * np.pi * ef) + np.outer(cT, eT)
+    return dS, dC, dw
 
 
 # --------------------------------------------------------------------------- the map
@@ -606,20 +711,22 @@ def _replay(smap: StrideMap, z: Any, p: Any, _params: Sequence[str], _trace: Opt
     half = smap.half_wave
     freq_b = 0.5 / prm.back_duration if half else prm.frequency
     freq_f = 0.5 / prm.front_duration if half else prm.frequency
+    dTb, dTf, df = seed("back_duration"), seed("front_duration"), seed("frequency")
     # 1. back stance
     f1 = reach("front", 0.0, zero, q0, qd0, X, prm.back_impulse_x)
     force_b = planned_force(smap.force_shape, freq_b, prm.back_duration, [prm.back_impulse_x, prm.back_impulse_y])
     q, qd, X, _, _ = _phase(robot, 0.0, zero, q0, qd0, X, [f1, spine], prm.back_duration, dt,
                             stance=("back", force_b, _force_tangent(smap.force_shape, freq_b, prm.back_duration,
                                                                     force_b, seed("back_impulse_x"),
-                                                                    seed("back_impulse_y"))))
+                                                                    seed("back_impulse_y"), dTb, df, half)),
+                            dend=dTb)
     t = float(prm.back_duration)
     if _trace is not None:
         _trace.append(('stance_b', np.concatenate([q, qd]), X.copy()))
     # 2. flight A
-    b1 = lift_piece("back", t, zero, q, qd, X)
-    q, qd, X, te, dte = _phase(robot, t, zero, q, qd, X, [f1, b1, spine], FLIGHT_CAP, dt)
-    t_f, dt_f = t + te, dte
+    b1 = lift_piece("back", t, dTb, q, qd, X)
+    q, qd, X, te, dte = _phase(robot, t, dTb, q, qd, X, [f1, b1, spine], FLIGHT_CAP, dt)
+    t_f, dt_f = t + te, dTb + dte
     if _trace is not None:
         _trace.append(('flight_a', np.concatenate([q, qd]), X.copy()))
     # 3. front touch-down
@@ -632,8 +739,9 @@ def _replay(smap: StrideMap, z: Any, p: Any, _params: Sequence[str], _trace: Opt
     q, qd, X, _, _ = _phase(robot, t_f, dt_f, q, qd, X, [b2, spine], prm.front_duration, dt,
                             stance=("front", force_f, _force_tangent(smap.force_shape, freq_f, prm.front_duration,
                                                                      force_f, seed("front_impulse_x"),
-                                                                     seed("front_impulse_y"))))
-    t_lo, dt_lo = t_f + float(prm.front_duration), dt_f
+                                                                     seed("front_impulse_y"), dTf, df, half)),
+                            dend=dTf)
+    t_lo, dt_lo = t_f + float(prm.front_duration), dt_f + dTf
     if _trace is not None:
         _trace.append(('stance_f', np.concatenate([q, qd]), X.copy()))
     # 5. flight B
@@ -659,9 +767,10 @@ def _replay(smap: StrideMap, z: Any, p: Any, _params: Sequence[str], _trace: Opt
 
 def exact_parameters(smap: StrideMap) -> Tuple[str, ...]:
     """The ``StrideParams.FIELDS`` whose columns of ``dP/dp`` :func:`stride_jacobian` chains
-    exactly for this map: the four impulses, the touch-down angles, the swing times (not for
-    the ``"retract"`` law with ``lift < 1``) and the folds. The stance durations and the
-    frequency (the planned force's fit in them) are central differences.
+    exactly for this map: every field (the stance durations, the four impulses, the frequency,
+    the touch-down angles, the swing times and the folds) but the swing times of the
+    ``"retract"`` law with ``lift < 1``, which are central differences. A half-wave map does
+    not read the frequency: its column is exactly zero.
 
     Parameters
     ----------
@@ -677,11 +786,13 @@ def exact_parameters(smap: StrideMap) -> Tuple[str, ...]:
     >>> import flexspine
     >>> m = StrideMap(flexspine.Robot.bqr3(), spine="rigid")
     >>> len(exact_parameters(m)), "back_duration" in exact_parameters(m)
-    (12, False)
+    (15, True)
+    >>> len(exact_parameters(StrideMap(flexspine.Robot.bqr3(), spine="rigid", swing="retract", lift=0.5)))
+    13
     """
     if not isinstance(smap, StrideMap):
         raise TypeError(f"smap must be a flexspine.stride.StrideMap, got {type(smap).__name__}")
-    out = [n for n in StrideParams.FIELDS if n not in ("back_duration", "front_duration", "frequency")]
+    out = list(StrideParams.FIELDS)
     if smap.swing == "retract" and smap.lift < 1.0:
         out = [n for n in out if not n.endswith("swing_time")]
     return tuple(out)
@@ -691,8 +802,8 @@ def stride_jacobian(smap: StrideMap, z: Any, p: Any, *, parameters: Optional[Seq
                     fd_step: float = 1e-6) -> Tuple[np.ndarray, np.ndarray]:
     """``(dP/dz, dP/dp)`` of a :class:`StrideMap`: ``dP/dz`` exact, the columns of ``dP/dp``
     named in ``parameters`` (default all) exact for :func:`exact_parameters`, by central
-    differences of the map for the others (the stance durations, the frequency); the columns
-    not named are zero.
+    differences of the map for the others (the swing times of the ``"retract"`` law with
+    ``lift < 1``); the columns not named are zero.
 
     Parameters
     ----------
