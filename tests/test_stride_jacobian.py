@@ -310,13 +310,17 @@ def test_the_stride_time_and_length_gradients_match_central_differences(orbit):
         assert np.linalg.norm(g - c) <= 1e-6 * np.linalg.norm(c)        # measured 3e-7, 7e-8
 
 
-def test_exact_and_central_shooting_find_the_same_orbit(orbit):
-    # shooting (the square problem: one root) from a guess moved off the orbit
+@pytest.mark.parametrize("free", [None, ("back_duration", "front_duration")])
+def test_exact_and_central_shooting_find_the_same_orbit(orbit, free):
+    # shooting (the square problem: one root) from a guess moved off the orbit; with the stance
+    # durations free their exact columns carry the Newton steps
     z = orbit.state.to_vector()
     z[2] += 2e-3
     z[8] -= 5e-2
     guess = (SectionState.from_vector(z), orbit.params)
     kw = dict(method="homotopy", guess=guess, homotopy_steps=0)
+    if free is not None:
+        kw["free"] = free
     ex = find_periodic_stride(ROBOT, 3.5, jacobian="exact", **kw)
     ce = find_periodic_stride(ROBOT, 3.5, jacobian="central", **kw)
     assert ex.orbit.jacobian_method == "exact" and ce.orbit.jacobian_method == "central"
