@@ -198,6 +198,11 @@ def _timing_case(orbit, case):
         z, p = m.vector(orbit.state), orbit.params.to_vector()
         if not half:    # a frequency whose two stances are feasible (beta 0.41-0.48)
             p[StrideParams.FIELDS.index("frequency")] = 4.4 if shape == "proportional" else 4.55
+    elif spine == "actuated":     # the hand-made hermite stride under a harmonic spine law in stride time
+        law = JointTrajectory.harmonic("phi_S", amplitude=0.05, omega=2 * math.pi / 0.7, phase=-math.pi / 2)
+        m = StrideMap(ROBOT, spine=law, force_shape=shape)
+        z, p = m.vector(HAND_Z), HAND_P.to_vector()
+        p[StrideParams.FIELDS.index("front_duration")] += 1.3e-4     # off 148 steps of dt
     else:
         laws = gait_laws(3.5)
         robot = ROBOT.replace(k_s=spine_stiffness(laws.f, laws.beta, ROBOT))
@@ -211,12 +216,13 @@ def _timing_case(orbit, case):
 
 @pytest.mark.parametrize("case", [("rigid", "proportional", True), ("rigid", "fourier", True),
                                   ("rigid", "proportional", False), ("rigid", "fourier", False),
-                                  ("passive", "proportional", True), ("passive", "proportional", False)])
+                                  ("passive", "proportional", True), ("passive", "proportional", False),
+                                  ("actuated", "proportional", False)])
 def test_duration_and_frequency_columns_match_central_differences(orbit, case):
     """The stance durations' and the frequency's columns (the law's omega direction, the
     planned force's fit, the stance's end time, the later events' shift) against central
     differences at relative steps 1e-4 and 5e-5, Richardson-extrapolated; each column on its
-    own: ``||exact - central|| / ||central|| <= 1e-6`` (measured 7e-12 to 6e-9; plain central
+    own: ``||exact - central|| / ||central|| <= 1e-6`` (measured 7e-12 to 3e-8; plain central
     differences at 1e-4 are off by 7e-8 to 4e-5, shrinking as h^2). The frequency is a
     half-wave map's dead parameter: its column is zero, and so are its differences."""
     m, z, p = _timing_case(orbit, case)
