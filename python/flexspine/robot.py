@@ -17,7 +17,7 @@ from . import _core, robot_file
 from ._validate import InputTypeError, as_array, as_bool, as_count, as_finite, as_tolerance
 from .constraints import Constraint, as_constraint_list, specs, toe_index
 from .limits import Limits
-from .sensitivities import DIRECTIONS, RunSensitivities
+from .sensitivities import ALL_DIRECTIONS, DIRECTIONS, RunSensitivities
 from .trajectory import Trajectory
 
 _PARAMETERS = ("m_bB", "m_bF", "m1", "m2", "l_bB", "l_bF", "l1", "l2", "g", "k_s",
@@ -1982,6 +1982,8 @@ class Robot:
             reference's start CoM and velocity, the gains), the end time (at a fixed
             number of steps: the step ``h = (t_end - t0) / n`` stretches). With a drive,
             ``"torques"`` are the per-stage table's entries or the law's feed-forward's.
+            ``"omega"`` (not among the defaults): a toe-force law's frequency, its force
+            series' ``omega`` (docs/derivatives.md).
         impact : bool, default False
             If the phase ends in a touchdown, follow it by the plastic impact
             (:meth:`impact`) onto ``constraints`` plus the landed toe held where it landed;
@@ -2039,8 +2041,8 @@ class Robot:
         events, stab, _ = _common_simulation_options(events, 1, stabilization)
         names = _names("wrt", wrt)
         for name in names:
-            if name not in DIRECTIONS:
-                raise ValueError(f"wrt: unknown direction {name!r}; expected any of {', '.join(DIRECTIONS)}")
+            if name not in ALL_DIRECTIONS:
+                raise ValueError(f"wrt: unknown direction {name!r}; expected any of {', '.join(ALL_DIRECTIONS)}")
         drive = None
         if isinstance(torques, tuple) and torques and isinstance(torques[0], str):
             if torques[0] not in ("stages", "toe_force"):

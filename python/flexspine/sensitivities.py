@@ -13,10 +13,13 @@ import numpy as np
 
 from ._repr import short_repr
 
-__all__ = ["RunSensitivities", "ImpactSensitivities"]
+__all__ = ["RunSensitivities", "ImpactSensitivities", "DIRECTIONS", "ALL_DIRECTIONS"]
 
-#: The directions a run can be differentiated along.
+#: The directions a run is differentiated along by default.
 DIRECTIONS = ("x0", "torques", "params", "points", "targets", "law", "t_end")
+#: Every direction a run can be differentiated along: the defaults and a toe-force law's
+#: frequency ``"omega"`` (docs/derivatives.md), asked for by name only.
+ALL_DIRECTIONS = DIRECTIONS + ("omega",)
 
 
 @dataclass(frozen=True)

@@ -36,10 +36,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .. import _core
-from ..constraints import ToeContact, as_constraint_list, specs
+from ..constraints import ToeContact
 from ..numerics.fourier import LAMBDA_X_POINTS
-from ..robot import CONSTRAINT_TOL, ENERGY_TOL, _event_toes
-from ..sensitivities import RunSensitivities
 from ..numerics.periodic import InfeasibleStep
 from ..takeoff.forces import planned_force
 from .map import (_KNOT_MERGE, _PAIR_TOES, _TOE_NAMES, FLIGHT_CAP, StrideMap, _knots, _Lift, _Piece, _Reach,
@@ -270,19 +268,6 @@ def _section_tangent(robot: Any, z: SectionState, smap: StrideMap) -> Tuple[np.n
 
 
 # --------------------------------------------------------------------------- runs
-def _stance_sensitivities(robot: Any, q: np.ndarray, qd: np.ndarray, a: float, b: float, dt: float,
-                          rows: List[Any], drive: Any, wrt: Sequence[str]) -> RunSensitivities:
-    """A stance run (no events) under the toe-force law differentiated along ``wrt`` with the
-    law's frequency ``"omega"`` among them (the core binding's direction, which
-    :meth:`flexspine.Robot.simulate_sensitivities` does not list): the same core call, the
-    same run, the same defaults (stabilisation, projection, tolerances) as that method."""
-    d, _ = _core.simulate_sensitivities(
-        robot._model, np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(qd, dtype=float),
-        specs(as_constraint_list(rows)), None, None, float(a), float(b), float(dt), None, False, False,
-        _event_toes(_TOE_NAMES), True, CONSTRAINT_TOL, ENERGY_TOL, list(wrt), False, drive, True)
-    return RunSensitivities._from_core(d)
-
-
 def _run(robot: Any, q: np.ndarray, qd: np.ndarray, X: np.ndarray, a: float, b: float, da: np.ndarray,
          db: np.ndarray, rows: List[Any], targ_t: np.ndarray, targ_s: np.ndarray, dt: float, *,
          drive: Any = None, law_t: Optional[Dict[str, np.ndarray]] = None,
@@ -302,11 +287,8 @@ def _run(robot: Any, q: np.ndarray, qd: np.ndarray, X: np.ndarray, a: float, b: 
     from .. import ConstraintError, SimulationError
 
     try:
-        if with_omega:
-            s = _stance_sensitivities(robot, q, qd, a, b, dt, rows, drive, wrt + ["omega"])
-        else:
-            s = robot.simulate_sensitivities(q, qd, t0=a, t_end=b, dt=dt, constraints=rows, torques=drive,
-                                             events=tuple(events), wrt=tuple(wrt))
+        s = robot.simulate_sensitivities(q, qd, t0=a, t_end=b, dt=dt, constraints=rows, torques=drive,
+                                         events=tuple(events), wrt=tuple(wrt + ["omega"] if with_omega else wrt))
     except (ConstraintError, SimulationError) as exc:   # e.g. a grazing touch-down: no derivative
         raise InfeasibleStep(f"the run [{a:.6g}, {b:.6g}] s cannot be differentiated: {exc}") from None
     dx, dte = s.dx, s.dt_event
