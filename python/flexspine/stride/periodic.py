@@ -790,8 +790,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     jacobian : {"central", "auto", "exact"}
         ``"central"`` (and ``"auto"``): central differences of the map. ``"exact"``: ``dP/dz``
         and the free parameters' columns chained from the core's run sensitivities
-        (:mod:`flexspine.stride.jacobian`; the stance durations' and the frequency's columns
-        by central differences), with the extra equations' derivatives (docs/stride.md,
+        (:mod:`flexspine.stride.jacobian`; every column exact but the retract law's swing
+        times with ``lift < 1``), with the extra equations' derivatives (docs/stride.md,
         "Exact Jacobian"); a homotopy, if shooting fails, iterates with central differences.
     free : sequence of str, default :data:`DEFAULT_FREE`
         StrideParams fields solved for in the square problem.
@@ -938,8 +938,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     law = spine if mode == "actuated" else None
     if not isinstance(jacobian, str) or jacobian not in ("central", "auto", "exact"):
         raise ValueError(f"jacobian must be 'central', 'auto' or 'exact', got {jacobian!r}")
-    # "exact": dP/dz chained from the core's run sensitivities (stride/jacobian.py), the free
-    # parameters' columns by central differences; "auto" stays central
+    # "exact": dP/dz and dP/dp chained from the core's run sensitivities (stride/jacobian.py,
+    # exact_parameters); "auto" stays central
     jmethod = "exact" if jacobian == "exact" else "central"
     if jmethod == "exact" and contact != "bilateral":
         raise ValueError(f"jacobian='exact' chains the held toes' runs and the pinned impacts: with "
