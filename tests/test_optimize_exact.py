@@ -122,3 +122,12 @@ def test_omega_is_a_direction_of_the_unseeded_run_sensitivities_too():
     assert col.shape == (24,)
     assert np.max(np.abs(col - seeded.dx[:, 0])) <= 1e-12 * max(1.0, float(np.max(np.abs(col))))
     assert float(np.max(np.abs(col))) > 1e-3                                  # omega moves the run
+    # the public method takes "omega" by name (not among its defaults) and gives the same column
+    public = ROBOT.simulate_sensitivities(plan.q0, plan.qd0, t_end=plan.duration, dt=plan.dt, constraints=cons,
+                                          torques=plan.drive(), wrt=("law", "omega"))
+    assert np.array_equal(public.dx["omega"], col)
+    from flexspine.sensitivities import DIRECTIONS
+    assert "omega" not in DIRECTIONS
+    with pytest.raises(ValueError, match="omega"):                             # the error lists it
+        ROBOT.simulate_sensitivities(plan.q0, plan.qd0, t_end=plan.duration, dt=plan.dt, constraints=cons,
+                                     torques=plan.drive(), wrt=("frequency",))
