@@ -88,19 +88,11 @@ def test_rows_at_the_orbit_are_the_records_quantities(orbit):
     n = sum(len(ph.t) for ph in rec.phases)
     tau = np.vstack([ph.torques for ph in rec.phases])
     qd = np.vstack([ph.qd for ph in rec.phases])
-    acts = flexspine.stride.record.ACTUATORS
-    assert problem.twins == {"a_hFR": "a_hFL", "a_kFR": "a_kFL", "a_hBR": "a_hBL", "a_kBR": "a_kBL"}
-    for k, a in enumerate(acts[:8]):
+    for k, a in enumerate(flexspine.stride.record.ACTUATORS[:8]):
         motor = ROBOT.limits[a].motor
         w = qd[:, 4 + k]
         sampled = float(np.max((np.abs(tau[:, k]) - motor.torque_limit(w, tau[:, k])) / motor.peak_torque))
-        twin = problem.twins.get(a, a)          # a right leg's row is its left twin's: the pair moves alike
-        if twin != a:
-            assert f"motor_{a}" not in names and f"range_{a}" not in names
-            j = acts.index(twin)
-            assert np.allclose(tau[:, k], tau[:, j], rtol=0.0, atol=1e-9 * motor.peak_torque)
-            assert np.allclose(qd[:, 4 + k], qd[:, 4 + j], rtol=0.0, atol=1e-9)
-        agg = g[names.index(f"motor_{twin}")]
+        agg = g[names.index(f"motor_{a}")]
         assert sampled - 1e-12 <= agg <= max(sampled, 0.0) + math.log(n) / problem.rho + 0.02
         assert (sampled <= 0.0) == (rec.torque_usage[k] <= 1.0)
     assert np.allclose(z, problem.map_for().vector(orbit.state), atol=1e-9)

@@ -93,7 +93,6 @@ TANGENT_STEP = 1e-5
 #: A start stopped short of the targets is restarted when its violation is at most this.
 RESTART_VIOLATION = 1e-6
 _FIXED = ("frequency", "front_swing_fold", "back_swing_fold")
-_TWINS = {"a_hFR": "a_hFL", "a_kFR": "a_kFL", "a_hBR": "a_hBL", "a_kBR": "a_kBL"}
 _ORBIT_ITER = 40
 
 
@@ -344,14 +343,9 @@ class StrideProblem:
         self.z_start = np.array([full[SectionState.FIELDS.index(n)] for n in self.z_names])
         lim = self.robot.limits
         self.mu = float(lim.mu)
-        #: The right legs whose rows are their left twin's: the stride map moves a pair's two legs
-        #: alike, so with equal limits their rows are the same functions, and a duplicated active
-        #: row makes IPOPT's KKT matrix singular (``Error_In_Step_Computation``).
-        self.twins = {right: left for right, left in _TWINS.items()
-                      if (lim[right].lo, lim[right].hi, lim[right].motor) == (lim[left].lo, lim[left].hi, lim[left].motor)}
-        self.joints = [j for j in lim if j.joint not in self.twins]
+        self.joints = list(lim)
         self.motors = [k for k, a in enumerate(ACTUATORS)
-                       if lim[a].motor is not None and (a != "phi_S" or design == "actuated") and a not in self.twins]
+                       if lim[a].motor is not None and (a != "phi_S" or design == "actuated")]
         self.evaluations = 0        # stride maps run
         self.orbit_solves = 0
         self.orbit_failures = 0
