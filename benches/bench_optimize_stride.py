@@ -3,8 +3,9 @@
 Per case: the least cost of transport of a periodic stride under BQR3's limits (or the highest
 speed), its KKT residual, constraint violation, half-step re-simulation error, the spread of
 the starts and the wall time. Cases: the rigid trunk, the actuated spine (from the rigid optimum) and
-the passive spine (eq. 21's k_s, 1e4, free) at 2.5 and 3.5 m/s, the stiff passive spine from the
-rigid optimum (k_s = 1e5, 1e6 at dt = 5e-5 s; the rigid limit), and the highest speed.
+the passive spine (eq. 21's k_s, 1e4, free) at 2.5 and 3.5 m/s, the rigid limit (the stiff
+passive orbit against the rigid one at the 3.5 m/s orbit's parameters, k_s 3e4..8e5 at 1e-4 s),
+and the highest speed.
 
     python3 benches/bench_optimize_stride.py            # every case (many minutes)
     python3 benches/bench_optimize_stride.py rigid-3.5  # one case (names below)
@@ -23,11 +24,14 @@ import numpy as np
 
 import flexspine
 from flexspine.stride.family import k_s_law
-from flexspine.optimize.stride import SPINE_LAW_FIELDS, StrideOrbit, warm_start_orbit
+from flexspine.optimize.stride import SPINE_LAW_FIELDS, StrideOrbit, stiff_spine_gap, warm_start_orbit
 
 ROBOT = flexspine.Robot.bqr3()
-#: RK4 step of the stiff passive cases [s]: 5e-4 s takes k_s up to about 3.3e4 N m/rad (h omega <= 0.25).
-STIFF_DT = 5e-5
+#: RK4 step of the rigid-limit case [s]: 5e-4 s takes k_s up to about 3.3e4 N m/rad (h omega <= 0.25),
+#: 1e-4 s up to about 8e5.
+STIFF_DT = 1e-4
+#: Its stiffnesses [N m/rad], a continuation in this order.
+STIFF_K_S = (3e4, 3.3e4, 3.6e4, 4e4, 4.5e4, 5e4, 6e4, 7e4, 8e4, 1e5, 1.2e5, 1.5e5, 2e5, 3e5, 5e5, 8e5)
 
 
 def cases():
@@ -42,10 +46,8 @@ def cases():
     # the stiffest spring the RK4 step 5e-4 s takes (h omega <= 0.25): about 3.3e4 N m/rad
     out["passive-3e4-3.5"] = dict(speed=3.5, design="passive", k_s=3e4, starts=1)
     out["passive-free-3.5"] = dict(speed=3.5, design="passive", starts=1)
-    # the stiff passive spine warm-started from the rigid optimum (docs/optimize.md: the rigid limit)
-    for k in (1e5, 1e6):
-        out[f"passive-{k:.0e}-2.5-from-rigid"] = dict(speed=2.5, design="passive", k_s=k, starts=1, warm="rigid-2.5",
-                                                      dt=STIFF_DT)
+    # the rigid limit: the stiff passive orbit against the rigid one at the 3.5 m/s orbit's parameters
+    out["rigid-limit-3.5"] = dict(speed=3.5, gap=STIFF_K_S, dt=STIFF_DT)
     out["speed-rigid"] = dict(speed=3.5, design="rigid", objective="speed", starts=1)
     out["speed-rigid-from-2.5"] = dict(speed=2.5, design="rigid", objective="speed", starts=1, warm="rigid-2.5")
     out["speed-passive-1e4"] = dict(speed=3.5, design="passive", k_s=1e4, objective="speed", starts=1)
@@ -58,6 +60,12 @@ def run(name, spec, orbits, optima=None):
     v = spec.pop("speed")
     warm = spec.pop("warm", None)
     dt = spec.pop("dt", None)
+    if "gap" in spec:
+        if v not in orbits:
+            orbits[v] = warm_start_orbit(ROBOT, v)
+        t0 = time.perf_counter()
+        rows = stiff_spine_gap(ROBOT, orbits[v], spec["gap"], dt=dt)
+        return dict(case=name, speed=v, dt=dt, rows=rows, seconds=time.perf_counter() - t0, load=os.getloadavg()[0])
     if warm is not None:
         if warm not in optima:
             print(json.dumps(run(warm, cases()[warm], orbits, optima)), flush=True)
