@@ -1376,6 +1376,7 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     nlp = problem.nlp(gradient)
     sols: List[Optional[NLPSolution]] = []
     errors: List[str] = []
+    solved: Dict[int, np.ndarray] = {}
     home = (problem.x0.copy(), problem.z_start.copy())
     for p in _starts(problem, starts, seed):
         problem._lin = None
@@ -1388,6 +1389,9 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
             sol, note = _solve_with_restarts(problem, nlp, p, int(max_iter), float(tol), int(restarts))
             sols.append(sol)
             errors.append(f"{time.perf_counter() - ts:.1f} s: {note}")
+            z_sol = problem._orbits.get(np.asarray(sol.x, dtype=float).tobytes())
+            if z_sol is not None:           # the next start resets the cache: keep each solution's orbit
+                solved[id(sol)] = z_sol.copy()
         except (OptimizationError, InfeasibleStep, ValueError) as exc:
             sols.append(None)
             errors.append(f"error: {exc}")
@@ -1412,6 +1416,8 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
             detail={"solutions": sols, "problem": problem, "orbit": orbit, "start_errors": errors})
     best = min(good, key=lambda s: s.f)
     finite = [val for val in values if math.isfinite(val)]
+    if id(best) in solved:                  # its own orbit, not a continuation from another start's
+        problem._remember(np.asarray(best.x, dtype=float), solved[id(best)])
     _, rec, m = problem.stride(best.x)
     value = float(rec.energy.cost_of_transport) if objective == "cot" else float(rec.average_speed)
     spread = (max(finite) - min(finite)) / max(abs(value), 1e-12) if len(finite) > 1 else 0.0
