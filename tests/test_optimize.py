@@ -227,3 +227,32 @@ def test_optimize_takeoff_refuses_bad_robot_and_touchdown(touchdown):
         optimize_takeoff(ROBOT, (np.zeros(12), np.full(12, math.nan)))
     with pytest.raises(ValueError, match="no limits"):
         optimize_takeoff(ROBOT.replace(limits=None), touchdown)
+
+
+@pytest.mark.parametrize("where", ["value", "gradient"])
+def test_an_interruption_inside_ipopt_stops_the_solve(where):
+    """Ctrl-C (or the command line's exception for SIGTERM) raised inside a callback is not
+    taken by IPOPT for a failed evaluation: the solve stops and raises it again."""
+    calls = {"f": 0, "g": 0}
+
+    def evaluate(x):
+        calls["f"] += 1
+        if where == "value" and calls["f"] == 3:
+            raise KeyboardInterrupt
+        return -(x[0] + x[1]), np.array([x @ x])
+
+    def gradient(x):
+        calls["g"] += 1
+        if where == "gradient" and calls["g"] == 3:
+            raise KeyboardInterrupt
+        return -np.ones(2), (2.0 * x).reshape(1, 2)
+
+    prob = NLProblem(("x", "y"), np.array([-2.0, -2.0]), np.array([2.0, 2.0]), np.ones(2), evaluate,
+                     np.array([-np.inf]), np.array([1.0]), gradient=gradient)
+    with pytest.raises(KeyboardInterrupt):
+        solve_nlp(prob, [0.1, 0.2])
+    n_f, n_g = calls["f"], calls["g"]
+    assert n_f <= 4 and n_g <= 4                     # nothing evaluated after the interruption
+    ok = NLProblem(("x", "y"), np.array([-2.0, -2.0]), np.array([2.0, 2.0]), np.ones(2),
+                   lambda x: (-(x[0] + x[1]), np.array([x @ x])), np.array([-np.inf]), np.array([1.0]))
+    assert solve_nlp(ok, [0.1, 0.2]).success        # an uninterrupted solve as before

@@ -214,8 +214,17 @@ class _Model:
         self._dkey: Optional[bytes] = None
         self._dval: Tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros((0, 0)))
         self.evaluations = 0
+        #: An interruption (KeyboardInterrupt, a signal's exception) raised inside IPOPT's
+        #: callbacks: CasADi reports it to IPOPT as a failed evaluation, so it is kept here,
+        #: every later evaluation raises it again at once, and solve_nlp re-raises it.
+        self.interrupted: Optional[BaseException] = None
+
+    def guard(self) -> None:
+        if self.interrupted is not None:
+            raise self.interrupted
 
     def raw(self, y: np.ndarray) -> Tuple[float, np.ndarray]:
+        self.guard()
         self.evaluations += 1
         try:
             f, g = self.p.evaluate(np.asarray(y, dtype=float) * self.p.scale)
@@ -238,6 +247,7 @@ class _Model:
         return self._val
 
     def derivatives(self, y: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        self.guard()
         y = np.asarray(y, dtype=float)
         key = y.tobytes()
         if key != self._dkey:
@@ -254,6 +264,18 @@ class _Model:
 
     def value_or_raw(self, y: np.ndarray) -> Tuple[float, np.ndarray]:
         return self.value(y) if np.asarray(y).tobytes() == self._key else self.raw(y)
+
+
+def _kept(model: _Model, call: Any, y: np.ndarray) -> Any:
+    """``call(y)``, keeping an interruption (any exception that is not an ``Exception``) on ``model``."""
+    try:
+        return call(y)
+    except Exception:
+        raise
+    except BaseException as exc:
+        if model.interrupted is None:
+            model.interrupted = exc
+        raise
 
 
 def _callbacks(model: _Model, fd_hessian: bool = False) -> Tuple[Any, Any, List[Any]]:
@@ -287,7 +309,7 @@ def _callbacks(model: _Model, fd_hessian: bool = False) -> Tuple[Any, Any, List[
             return ca.Sparsity.dense(self.rows, n)
 
         def eval(self, arg: Sequence[Any]) -> List[Any]:
-            grad, jac = model.derivatives(np.asarray(arg[0], dtype=float).reshape(-1))
+            grad, jac = _kept(model, model.derivatives, np.asarray(arg[0], dtype=float).reshape(-1))
             return [ca.DM(grad.reshape(1, n)) if self.which == "f" else ca.DM(jac)]
 
     class _Fun(ca.Callback):
@@ -310,7 +332,7 @@ def _callbacks(model: _Model, fd_hessian: bool = False) -> Tuple[Any, Any, List[
             return ca.Sparsity.dense(self.rows, 1)
 
         def eval(self, arg: Sequence[Any]) -> List[Any]:
-            f, g = model.value(np.asarray(arg[0], dtype=float).reshape(-1))
+            f, g = _kept(model, model.value, np.asarray(arg[0], dtype=float).reshape(-1))
             return [ca.DM(f) if self.which == "f" else ca.DM(g.reshape(m, 1))]
 
         def has_jacobian(self) -> bool:
@@ -373,6 +395,10 @@ def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
     OptimizationError
         A start of the wrong shape or outside the bounds' box by more than clipping can
         mend (non-finite), or a start the model cannot evaluate.
+    KeyboardInterrupt
+        An interruption during the solve (Ctrl-C; and so the command line's exception for
+        SIGTERM or SIGHUP) stops it and is raised again here: IPOPT would take it for a
+        failed evaluation and go on.
 
     Examples
     --------
@@ -430,7 +456,12 @@ def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
         opts[f"ipopt.{k}"] = v
     solver = ca.nlpsol("flexspine_nlp", "ipopt", nlp, opts)
     keep.append(solver)
-    res = solver(x0=y0, lbx=model.lo, ubx=model.hi, lbg=problem.g_lower, ubg=problem.g_upper, **args)
+    try:
+        res = solver(x0=y0, lbx=model.lo, ubx=model.hi, lbg=problem.g_lower, ubg=problem.g_upper, **args)
+    except Exception:
+        model.guard()                   # an interruption inside a callback comes first
+        raise
+    model.guard()                       # IPOPT took an interruption for a failed evaluation: stop here
     stats = solver.stats()
     ys = np.asarray(res["x"], dtype=float).reshape(-1)
     lam_g = np.asarray(res["lam_g"], dtype=float).reshape(-1)
