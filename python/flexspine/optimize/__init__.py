@@ -13,8 +13,8 @@
 from .nlp import NLProblem, NLPSolution, OptimizationError, solve_nlp
 from .result import OptimizationResult
 from .takeoff import DESIGNS, TAKEOFF_OBJECTIVES, TakeoffProblem, design_robot, optimize_takeoff
-from .stride import STRIDE_DESIGNS, StrideProblem, optimize_stride
+from .stride import STRIDE_DESIGNS, StrideOrbit, StrideProblem, optimize_stride, spine_law, stiff_spine_gap
 
 __all__ = ["NLProblem", "NLPSolution", "OptimizationError", "solve_nlp", "OptimizationResult", "DESIGNS",
            "TAKEOFF_OBJECTIVES", "TakeoffProblem", "design_robot", "optimize_takeoff", "STRIDE_DESIGNS", "StrideProblem",
-           "optimize_stride"]
+           "optimize_stride", "StrideOrbit", "spine_law", "stiff_spine_gap"]
