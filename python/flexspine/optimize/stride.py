@@ -289,6 +289,12 @@ class StrideProblem:
             self.options = dict(orbit.map_options)
             law0 = _law_of_orbit(orbit)
         self.options["spine"] = design
+        for name in ("clearance", "motor_margin"):
+            if self.options.get(name) is not None:
+                # the orbit's Newton steps and the gradient use the stride's exact Jacobian, which
+                # differentiates the lift piece without them (stride.jacobian)
+                raise ValueError(f"the warm start's map option {name}={self.options[name]!r} is not taken by "
+                                 "the stride's exact Jacobian: start from an orbit of the map without it")
         if design == "passive" and k_s is not None:
             if isinstance(k_s, bool) or not isinstance(k_s, (int, float)) or not (math.isfinite(k_s) and k_s > 0.0):
                 raise ValueError(f"k_s must be a positive finite stiffness [N m/rad], got {k_s!r}")
