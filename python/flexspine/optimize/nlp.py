@@ -383,7 +383,7 @@ def solve_nlp(problem: NLProblem, start: ArrayLike, *, tol: float = DEFAULT_TOL,
         limited-memory Hessian. ``start`` is still the primal start.
     hessian : {"limited-memory", "finite-differences"}, optional
         IPOPT's L-BFGS approximation (default), or the Hessian of the Lagrangian by central
-        differences of the gradient source (step :data:`HESSIAN_FD_STEP` in the scaled variables;
+        differences of the gradient source (step ``HESSIAN_FD_STEP`` in the scaled variables;
         2 n gradient evaluations an iteration): an end game where L-BFGS stalls.
 
     Returns

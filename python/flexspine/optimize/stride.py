@@ -254,7 +254,7 @@ class StrideProblem:
         The warm start (a rigid-trunk orbit also starts a passive spine: phi_S = 0 at rest).
     design : {"rigid", "passive", "actuated"}
         The trunk. An actuated spine follows :func:`spine_law` (variables :data:`SPINE_LAW_FIELDS`,
-        bounds :data:`SPINE_LAW_BOUNDS`, the period within :data:`SPINE_PERIOD_FACTOR` of the
+        bounds :data:`SPINE_LAW_BOUNDS`, the period within ``SPINE_PERIOD_FACTOR`` of the
         warm start's stride time); a rigid orbit starts it at rest (its period the stride time),
         an actuated orbit on a harmonic law at that law.
     k_s : float, optional
@@ -412,6 +412,15 @@ class StrideProblem:
         Returns
         -------
         flexspine.constraints.JointTrajectory or None
+
+        Examples
+        --------
+        >>> import flexspine
+        >>> from flexspine.stride.periodic import find_periodic_stride
+        >>> robot = flexspine.Robot.bqr3()
+        >>> problem = StrideProblem(robot, 3.5, find_periodic_stride(robot, 3.5))   # a rigid trunk
+        >>> problem.law(problem.x0) is None
+        True
         """
         key = self._law_of(np.asarray(x, dtype=float))
         return None if key is None else spine_law(*key)
@@ -1326,7 +1335,7 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
         IPOPT's tolerance.
     restarts : int
         Restarts (>= 0) of a start that IPOPT stops short of the KKT and violation targets at a
-        point within :data:`RESTART_VIOLATION` of feasible: IPOPT again from that point with the
+        point within ``RESTART_VIOLATION`` of feasible: IPOPT again from that point with the
         Hessian of the Lagrangian by central differences of the gradients instead of L-BFGS
         (``solve_nlp(hessian="finite-differences")``, a tenth of ``max_iter``, at least 20;
         each iteration costs 2 n gradients; docs/optimize.md). Default 0.

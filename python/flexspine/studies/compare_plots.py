@@ -431,7 +431,7 @@ def fig_top_speed(table: Any, *, seed: int = 0) -> Optional[Figure]:
 
 def save_compare_figures(table: Any, out_dir: str, *, dpi: int = 120, seed: int = 0) -> List[str]:
     """The study's figures that the table has data for, as PNG into ``out_dir`` (each file replaced
-    whole or not at all, :func:`flexspine._atomic.atomic_write_file`).
+    whole or not at all, ``flexspine._atomic.atomic_write_file``).
 
     Parameters
     ----------

@@ -204,8 +204,7 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
                passive_free: bool = True, passive_grid: Sequence[float] = PASSIVE_GRID,
                gradient: str = "exact", steps: int = DEFAULT_STEPS, takeoff: bool = True,
                stride_warm: Optional[Dict[str, Any]] = None, stride_max_iter: int = 200, stride_starts: int = 1,
-               stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False,
-               precheck: bool = True) -> List[Dict[str, Any]]:
+               stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False) -> List[Dict[str, Any]]:
     """Every design's problem of one robot at one speed, as table rows (failures included, with their reason).
 
     The rigid trunk is solved first; each flexible design starts from its optimum (a stiff
@@ -244,11 +243,16 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
         RK4 steps per take-off (:func:`flexspine.optimize.optimize_takeoff`).
     takeoff : bool, optional
         Solve the take-off problems (False: the stride rows only).
-    stride_warm, stride_max_iter, stride_starts, stride_grid, top_speed
-        The stride rows' warm starts, IPOPT iterations, starts, passive k_s fallback grid and
-        highest-speed problems (:func:`stride_rows`).
-    precheck : bool, optional
-        Skip a take-off that :func:`takeoff_precheck` proves infeasible (a row with its reason).
+    stride_warm : dict, optional
+        The stride rows' warm-start orbits per design (:func:`stride_rows`).
+    stride_max_iter : int, optional
+        IPOPT iterations per stride start.
+    stride_starts : int, optional
+        Starts per stride problem, the warm start first.
+    stride_grid : sequence of float, optional
+        Fixed k_s [N m/rad] of the passive stride where k_s free is not ok.
+    top_speed : bool, optional
+        Also the highest speed per design (:func:`stride_rows`).
 
     Returns
     -------
@@ -266,7 +270,7 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
     if takeoff:
         rows += _takeoff_rows(robot_id, robot, speed, designs, starts=starts, n_flex=n_flex, seed=seed,
                               max_iter=max_iter, passive_free=passive_free, passive_grid=passive_grid,
-                              gradient=gradient, steps=steps, precheck=precheck)
+                              gradient=gradient, steps=steps)
     if stride:
         rows += stride_rows(robot_id, robot, speed, designs, warm=stride_warm, max_iter=stride_max_iter,
                             starts=stride_starts, grid=stride_grid, top_speed=top_speed, seed=seed)
@@ -275,7 +279,7 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
 
 def _takeoff_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *, starts: int, n_flex: int,
                   seed: int, max_iter: int, passive_free: bool, passive_grid: Sequence[float], gradient: str,
-                  steps: int, precheck: bool) -> List[Dict[str, Any]]:
+                  steps: int) -> List[Dict[str, Any]]:
     from ..optimize.takeoff import TakeoffProblem
 
     rows: List[Dict[str, Any]] = []
