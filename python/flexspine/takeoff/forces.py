@@ -435,7 +435,9 @@ def sampled_friction_demand(t: np.ndarray, force: np.ndarray, share: float = HIG
         r[mask] = np.abs(f[mask, 0]) / f[mask, 1]
         i = int(np.argmax(r))
         best, tb = float(r[i]), float(t[i])
-        if 0 < i < t.size - 1 and mask[i - 1] and mask[i + 1]:
+        # the parabola through the peak and its neighbours (three distinct sample times: a
+        # record repeats the time of an event's sample)
+        if 0 < i < t.size - 1 and mask[i - 1] and mask[i + 1] and t[i - 1] < t[i] < t[i + 1]:
             y0, y1, y2 = r[i - 1], r[i], r[i + 1]
             x0, x1, x2 = t[i - 1], t[i], t[i + 1]
             denom = (x0 - x1) * (x0 - x2) * (x1 - x2)
