@@ -3,7 +3,8 @@
 Per case: the least cost of transport of a periodic stride under BQR3's limits (or the highest
 speed), its KKT residual, constraint violation, half-step re-simulation error, the spread of
 the starts and the wall time. Cases: the rigid trunk, the actuated spine (from the rigid optimum) and
-the passive spine (eq. 21's k_s, 1e4, free) at 2.5 and 3.5 m/s, the rigid limit (the stiff
+the passive spine (eq. 21's k_s, 1e4, free) at 2.5 and 3.5 m/s (eq. 21's k_s at 2.5 m/s also from
+the section's passive bound), the rigid limit (the stiff
 passive orbit against the rigid one at the 3.5 m/s orbit's parameters, k_s 3e4..8e5 at 1e-4 s),
 and the highest speed.
 
@@ -25,6 +26,9 @@ import numpy as np
 import flexspine
 from flexspine.stride.family import k_s_law
 from flexspine.optimize.stride import SPINE_LAW_FIELDS, StrideOrbit, stiff_spine_gap, warm_start_orbit
+from flexspine.stride.periodic import find_periodic_stride
+from flexspine.stride.state import SectionState, StrideParams
+from flexspine.studies.stride_section import PASSIVE_STARTS
 
 ROBOT = flexspine.Robot.bqr3()
 #: RK4 step of the rigid-limit case [s]: 5e-4 s takes k_s up to about 3.3e4 N m/rad (h omega <= 0.25),
@@ -43,6 +47,10 @@ def cases():
         out[f"actuated-{v}"] = dict(speed=v, design="actuated", warm=f"rigid-{v}", starts=1, max_iter=1000)
         out[f"passive-law-{v}"] = dict(speed=v, design="passive", k_s=k_s_law(ROBOT, v))
         out[f"passive-1e4-{v}"] = dict(speed=v, design="passive", k_s=1e4)
+    # eq. 21's k_s from the section's passive bound (its stored start, solved on the map without the
+    # motor-aware swing, which the stride's exact Jacobian does not take)
+    out["passive-law-2.5-bound"] = dict(speed=2.5, design="passive", k_s=k_s_law(ROBOT, 2.5), bound=True, starts=1,
+                                        max_iter=600)
     # the stiffest spring the RK4 step 5e-4 s takes (h omega <= 0.25): about 3.3e4 N m/rad
     out["passive-3e4-3.5"] = dict(speed=3.5, design="passive", k_s=3e4, starts=1)
     out["passive-free-3.5"] = dict(speed=3.5, design="passive", starts=1)
@@ -54,11 +62,21 @@ def cases():
     return out
 
 
+def passive_bound(v):
+    """The passive orbit at eq. 21's k_s from the section's stored start at v (the lift piece of the
+    start's swing, without its motor-aware swing and clearance)."""
+    z, p, swing = PASSIVE_STARTS[v]
+    opts = {k: val for k, val in swing.items() if k not in ("motor_margin", "clearance")}
+    return find_periodic_stride(ROBOT.replace(k_s=k_s_law(ROBOT, v)), v, spine="passive",
+                                guess=(SectionState.from_vector(z), StrideParams.from_vector(p)), n_returns=1, **opts)
+
+
 def run(name, spec, orbits, optima=None):
     spec = dict(spec)
     optima = {} if optima is None else optima
     v = spec.pop("speed")
     warm = spec.pop("warm", None)
+    bound = spec.pop("bound", False)
     dt = spec.pop("dt", None)
     if "gap" in spec:
         if v not in orbits:
@@ -72,6 +90,8 @@ def run(name, spec, orbits, optima=None):
         if warm not in optima:
             raise RuntimeError(f"the warm start {warm!r} did not converge")
         orbit = optima[warm]
+    elif bound:
+        orbit = passive_bound(v)
     else:
         if v not in orbits:
             orbits[v] = warm_start_orbit(ROBOT, v)
