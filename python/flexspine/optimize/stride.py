@@ -90,6 +90,13 @@ TOE_CLEARANCE = 2e-3
 TOE_RISE = 0.02
 #: Relative step of the derivatives along the orbit's tangent (in the O(1)-scaled variables).
 TANGENT_STEP = 1e-5
+#: The parameters whose columns of dP/dp the gradient takes as central differences of the map,
+#: although :func:`flexspine.stride.jacobian.exact_parameters` has them exact (to 2e-8 of
+#: each other): the stance durations and the frequency. The end game of these problems is
+#: degenerate (docs/optimize.md), so IPOPT's path depends on the gradients' last digits:
+#: with the exact columns the rigid 2.5 m/s problem from its default start stops at KKT
+#: 1.7e-4 (``Error_In_Step_Computation``), with these it converges (4.8e-9) to the same value.
+TANGENT_CENTRAL = ("back_duration", "front_duration", "frequency")
 #: A start stopped short of the targets is restarted when its violation is at most this.
 RESTART_VIOLATION = 1e-6
 _FIXED = ("frequency", "front_swing_fold", "back_swing_fold")
@@ -879,7 +886,7 @@ class StrideProblem:
         z = self.orbit_at(x)
         m = self._map_x(x, None)
         p = self.params(x)
-        exact = [n for n in self.p_names if n in exact_parameters(m)]
+        exact = [n for n in self.p_names if n in exact_parameters(m) and n not in TANGENT_CENTRAL]
         A, B, _, _ = _stride_jacobian(m, z, p, exact, 1e-6)
         self.evaluations += 1
         inv = np.linalg.inv(np.eye(len(z)) - A)
