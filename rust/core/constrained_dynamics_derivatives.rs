@@ -89,6 +89,32 @@ pub fn constrained_dynamics_derivatives(
     .map(|(d, _)| d)
 }
 
+/// The toe forces a set's multipliers hold (each toe row's pair), zero for the toes not held.
+pub(crate) fn toe_forces(set: &ConstraintSet, multipliers: &VecQ) -> [V2; NTOE] {
+    let mut forces = [V2::zeros(); NTOE];
+    let mut r = 0;
+    for c in set.items() {
+        if let Constraint::Toe { toe, .. } = c {
+            forces[*toe] = V2::new(multipliers[r], multipliers[r + 1]);
+        }
+        r += c.rows();
+    }
+    forces
+}
+
+/// The mass matrix at `q` in its factored form (`factor_in_place`), or the error for a
+/// matrix that is not positive definite.
+pub(crate) fn factored_mass_matrix(model: &Model, q: &VecQ) -> Result<MatQ> {
+    let mut factor = mass_matrix_at(model, q);
+    if !factor_in_place(&mut factor) {
+        return Err(Error::arg(
+            "q",
+            "the mass matrix is not positive definite at this state (check the robot parameters)",
+        ));
+    }
+    Ok(factor)
+}
+
 /// [`constrained_dynamics_derivatives`] for the generalised force `tau` (the joint
 /// torques' `B u` plus any force on the other rows, e.g. a spine servo's on row 3): the
 /// `u` columns are the responses to `tau_4..tau_11`; with `row3`, also the response
@@ -109,23 +135,10 @@ pub fn constrained_derivatives_at(
     let n = sol.n;
     let w = stabilization;
     // the toe rows' multipliers are the toe forces of the Newton-Euler pass
-    let mut forces = [V2::zeros(); NTOE];
-    let mut r = 0;
-    for c in set.items() {
-        if let Constraint::Toe { toe, .. } = c {
-            forces[*toe] = V2::new(sol.multipliers[r], sol.multipliers[r + 1]);
-        }
-        r += c.rows();
-    }
+    let forces = toe_forces(set, &sol.multipliers);
     let p = TangentModel::<NSTATE>::constant(model);
     let terms = state_tangent_pass(&p, q, qd, &sol.qdd, Some(&forces), w != 0.0);
-    let mut factor = mass_matrix_at(model, q);
-    if !factor_in_place(&mut factor) {
-        return Err(Error::arg(
-            "q",
-            "the mass matrix is not positive definite at this state (check the robot parameters)",
-        ));
-    }
+    let factor = factored_mass_matrix(model, q)?;
     let schur_parts = if n > 0 {
         Some(schur(&factor, &ws.rows)?)
     } else {
@@ -319,25 +332,12 @@ pub fn constrained_parameter_derivatives_at(
     let sol = constrained_into(model, set, t, q, qd, tau, stabilization, ws)?;
     let n = sol.n;
     let w = stabilization;
-    let mut forces = [V2::zeros(); NTOE];
-    let mut r = 0;
-    for c in set.items() {
-        if let Constraint::Toe { toe, .. } = c {
-            forces[*toe] = V2::new(sol.multipliers[r], sol.multipliers[r + 1]);
-        }
-        r += c.rows();
-    }
+    let forces = toe_forces(set, &sol.multipliers);
     let p = TangentModel::seeded(model);
     let c =
         |x: &VecQ| -> [Tangent<NPARAM>; NQ] { std::array::from_fn(|i| Tangent::constant(x[i])) };
     let terms = rnea_tangent_with_points(&p, &c(q), &c(qd), &c(&sol.qdd), Some(&forces), w != 0.0);
-    let mut factor = mass_matrix_at(model, q);
-    if !factor_in_place(&mut factor) {
-        return Err(Error::arg(
-            "q",
-            "the mass matrix is not positive definite at this state (check the robot parameters)",
-        ));
-    }
+    let factor = factored_mass_matrix(model, q)?;
     let schur_parts = if n > 0 {
         Some(schur(&factor, &ws.rows)?)
     } else {

@@ -20,18 +20,18 @@
 
 use nalgebra::{Dyn, OMatrix};
 
-use crate::constrained_dynamics_derivatives::ConstrainedDerivatives;
+use crate::constrained_dynamics_derivatives::{
+    factored_mass_matrix, toe_forces, ConstrainedDerivatives,
+};
 use crate::constraints::{Constraint, ConstraintSet};
 use crate::error::{Error, Result};
 use crate::forward_dynamics::{constrained_into, schur, Workspace};
 use crate::forward_dynamics_derivatives::MatQU;
 use crate::integrator::{simulate, SimOptions, Torques, Trajectory};
-use crate::inverse_dynamics_derivatives::{
-    mass_matrix_at, state_tangent_pass, TangentModel, NSTATE,
-};
-use crate::kinematics::{MatQ, VecQ, V2};
-use crate::linalg::{factor_in_place, solve_in_place};
-use crate::model::{Model, NQ, NTOE};
+use crate::inverse_dynamics_derivatives::{state_tangent_pass, TangentModel, NSTATE};
+use crate::kinematics::{MatQ, VecQ};
+use crate::linalg::solve_in_place;
+use crate::model::{Model, NQ};
 use crate::sensitivity::{
     block_sizes, sensitivities_of, torque_entries, Columns, RunSensitivities, Share, TanQ, Wrt,
 };
@@ -204,23 +204,10 @@ pub(crate) fn constrained_along(
     let n = sol.n;
     let w = stabilization;
     let p = dq.ncols();
-    let mut forces = [V2::zeros(); NTOE];
-    let mut r = 0;
-    for c in set.items() {
-        if let Constraint::Toe { toe, .. } = c {
-            forces[*toe] = V2::new(sol.multipliers[r], sol.multipliers[r + 1]);
-        }
-        r += c.rows();
-    }
+    let forces = toe_forces(set, &sol.multipliers);
     let tm = TangentModel::<NSTATE>::constant(model);
     let terms = state_tangent_pass(&tm, q, qd, &sol.qdd, Some(&forces), w != 0.0);
-    let mut factor = mass_matrix_at(model, q);
-    if !factor_in_place(&mut factor) {
-        return Err(Error::arg(
-            "q",
-            "the mass matrix is not positive definite at this state (check the robot parameters)",
-        ));
-    }
+    let factor = factored_mass_matrix(model, q)?;
     let schur_parts = if n > 0 {
         Some(schur(&factor, &ws.rows)?)
     } else {
