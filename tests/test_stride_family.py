@@ -164,7 +164,7 @@ def test_section_with_a_given_guess_finds_the_passive_bound():
     assert "actuated spine: runnable, phi_s0 = 0 deg (set by its law)" in lines[1]
     # the closing summary never counts the flagged stride as one the robot can run
     assert lines[-1].startswith("No periodic passive stride here is inside every limit")
-    assert "beyond the robot's limits (not strides it can run) arrive at +15.3 to +15.3 deg" in lines[-1]
+    assert "beyond the robot's limits (not strides it can run) arrive at +15.3 deg" in lines[-1]
 
 
 def test_warm_steps_from_the_previous_jacobian_give_the_same_rows(rigid_rows, monkeypatch):

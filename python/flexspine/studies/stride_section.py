@@ -489,10 +489,15 @@ def _lines(records: Sequence[Dict[str, Any]]) -> List[str]:
     else:
         valid = [r["phi_s0_deg"] for r in found if r["status"] == "ok"]
         limited = [r["phi_s0_deg"] for r in found if r["status"] != "ok"]
-        text = (f"Inside every limit the passive spine arrives at phi_s0 from {min(valid):+.3g} to {max(valid):+.3g} deg"
+
+        def span(values: List[float]) -> str:
+            lo_, hi_ = min(values), max(values)
+            return f"{lo_:+.3g} deg" if f"{lo_:+.3g}" == f"{hi_:+.3g}" else f"{lo_:+.3g} to {hi_:+.3g} deg"
+
+        text = (f"Inside every limit the passive spine arrives at phi_s0 = {span(valid)}"
                 if valid else "No periodic passive stride here is inside every limit")
         if limited:
             text += (f"; the periodic strides beyond the robot's limits (not strides it can run) arrive at "
-                     f"{min(limited):+.3g} to {max(limited):+.3g} deg")
+                     f"{span(limited)}")
         lines.append(text + " (an actuated spine's phi_s0 is its law's).")
     return lines
