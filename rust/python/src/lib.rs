@@ -29,7 +29,7 @@ use flexspine_core::force_control::{
 };
 use flexspine_core::forward_dynamics::{constrained_into, generalized_torque, impact, Workspace};
 use flexspine_core::integrator::{
-    simulate, simulate_limited, EventKind, SimOptions, Torques, Trajectory,
+    simulate, simulate_limited, Event, EventKind, SimOptions, Torques, Trajectory,
 };
 use flexspine_core::joint_limits::{Motor, SimLimits, StopEnd, NJ};
 use flexspine_core::COORDINATE_NAMES;
@@ -401,6 +401,21 @@ fn saturation_into<X>(
     )
 }
 
+/// The `event`, `event_toe` and `event_time` items of a run's dict: the event that ended it.
+pub(crate) fn event_items(d: &Bound<'_, PyDict>, event: &Event) -> PyResult<()> {
+    let kind = match event.kind {
+        EventKind::End => "t_end",
+        EventKind::Touchdown => "touchdown",
+        EventKind::Liftoff => "liftoff",
+        EventKind::Stop => "stop",
+        EventKind::Release => "release",
+    };
+    d.set_item("event", kind)?;
+    d.set_item("event_toe", event.toe.map(|t| TOE_NAMES[t]))?;
+    d.set_item("event_time", event.t)?;
+    Ok(())
+}
+
 fn trajectory_dict<'py>(py: Python<'py>, mut tr: Trajectory) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let n = states_into(py, &d, &mut tr)?;
@@ -409,16 +424,7 @@ fn trajectory_dict<'py>(py: Python<'py>, mut tr: Trajectory) -> PyResult<Bound<'
         "multipliers",
         to_numpy(py, None, &[n, tr.rows], multipliers)?,
     )?;
-    let kind = match tr.event.kind {
-        EventKind::End => "t_end",
-        EventKind::Touchdown => "touchdown",
-        EventKind::Liftoff => "liftoff",
-        EventKind::Stop => "stop",
-        EventKind::Release => "release",
-    };
-    d.set_item("event", kind)?;
-    d.set_item("event_toe", tr.event.toe.map(|t| TOE_NAMES[t]))?;
-    d.set_item("event_time", tr.event.t)?;
+    event_items(&d, &tr.event)?;
     if let Some(j) = tr.event.joint {
         d.set_item("event_joint", COORDINATE_NAMES[j])?;
         d.set_item(

@@ -2,17 +2,17 @@
 //! tangent at every step (`flexspine_core::seeded_sensitivity`); argument parsing and the
 //! arrays only.
 
-use flexspine_core::integrator::{EventKind, SimOptions, Torques};
+use flexspine_core::integrator::{SimOptions, Torques};
 use flexspine_core::inverse_dynamics_derivatives::NPARAM;
 use flexspine_core::seeded_sensitivity::{seed_layout, simulate_seeded as seeded_core, Mat};
 use flexspine_core::sensitivity::{Columns, Wrt};
-use flexspine_core::{NQ, TOE_NAMES};
+use flexspine_core::NQ;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::convert::{common_batch, to_numpy, StateArg};
 use crate::errors::{arg_error, guarded, to_py};
-use crate::{parse_constraints, parse_drive, row, trajectory_dict, PyModel};
+use crate::{event_items, parse_constraints, parse_drive, row, trajectory_dict, PyModel};
 
 /// The seed blocks by name: the direction flag they set and their place in the layout
 /// `(first row, rows)`.
@@ -190,16 +190,7 @@ pub(crate) fn simulate_seeded<'py>(
         d.set_item("dt_event", to_numpy(py, None, &[n], s.dt_event.clone())?)?;
         d.set_item("h", s.h)?;
         d.set_item("steps", s.steps)?;
-        let kind = match s.event.kind {
-            EventKind::End => "t_end",
-            EventKind::Touchdown => "touchdown",
-            EventKind::Liftoff => "liftoff",
-            EventKind::Stop => "stop",
-            EventKind::Release => "release",
-        };
-        d.set_item("event", kind)?;
-        d.set_item("event_toe", s.event.toe.map(|t| TOE_NAMES[t]))?;
-        d.set_item("event_time", s.event.t)?;
+        event_items(&d, &s.event)?;
         let lay = PyDict::new(py);
         for (name, place) in &places {
             if let Some((first, count)) = place {

@@ -1,14 +1,14 @@
 //! `flexspine._core.simulate_sensitivities`: argument parsing and the arrays of the run
 //! sensitivities; the derivatives are the core's (`flexspine_core::sensitivity`).
 
-use flexspine_core::integrator::{EventKind, SimOptions, Torques, Trajectory};
+use flexspine_core::integrator::{SimOptions, Torques, Trajectory};
 use flexspine_core::inverse_dynamics_derivatives::NPARAM;
 use flexspine_core::sensitivity::{
     impact_derivatives as impact_derivatives_core, simulate_with_sensitivities, ImpactDerivatives,
     RunSensitivities, Wrt,
 };
 use flexspine_core::takeoff_derivatives;
-use flexspine_core::{VecQ, NQ, NTOE, NU, TOE_NAMES};
+use flexspine_core::{VecQ, NQ, NTOE, NU};
 use numpy::PyArrayDyn;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use crate::convert::{common_batch, to_numpy, StateArg};
 use crate::errors::{arg_error, guarded, to_py};
 use crate::{
-    labelled, parse_constraints, parse_drive, parse_event_toes, parse_torques, row,
+    event_items, labelled, parse_constraints, parse_drive, parse_event_toes, parse_torques, row,
     trajectory_dict, PyModel,
 };
 
@@ -209,16 +209,7 @@ fn record<'py>(
     let d = PyDict::new(py);
     d.set_item("q", to_numpy(py, None, &[NQ], s.q.as_slice().to_vec())?)?;
     d.set_item("qd", to_numpy(py, None, &[NQ], s.qd.as_slice().to_vec())?)?;
-    let kind = match s.event.kind {
-        EventKind::End => "t_end",
-        EventKind::Touchdown => "touchdown",
-        EventKind::Liftoff => "liftoff",
-        EventKind::Stop => "stop",
-        EventKind::Release => "release",
-    };
-    d.set_item("event", kind)?;
-    d.set_item("event_toe", s.event.toe.map(|t| TOE_NAMES[t]))?;
-    d.set_item("event_time", s.event.t)?;
+    event_items(&d, &s.event)?;
     d.set_item("h", s.h)?;
     d.set_item("steps", s.steps)?;
     let c = s.columns;
