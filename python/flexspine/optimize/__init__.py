@@ -7,6 +7,8 @@
   total energy, for the rigid, passive and actuated trunks
 - :mod:`~flexspine.optimize.stride` - :func:`optimize_stride`: the periodic stride
   (docs/model.md 9) of least cost of transport at a speed
+- :mod:`~flexspine.optimize.top_speed` - :func:`top_speed`: the highest speed of a periodic stride
+  inside every limit, by continuation in the speed (docs/top-speed.md)
 - :mod:`~flexspine.optimize.result` - :class:`OptimizationResult`, the one result record
 """
 
@@ -14,7 +16,8 @@ from .nlp import NLProblem, NLPSolution, OptimizationError, solve_nlp
 from .result import OptimizationResult
 from .takeoff import DESIGNS, TAKEOFF_OBJECTIVES, TakeoffProblem, design_robot, optimize_takeoff
 from .stride import STRIDE_DESIGNS, StrideOrbit, StrideProblem, optimize_stride, spine_law, stiff_spine_gap
+from .top_speed import TopSpeed, top_speed
 
 __all__ = ["NLProblem", "NLPSolution", "OptimizationError", "solve_nlp", "OptimizationResult", "DESIGNS",
            "TAKEOFF_OBJECTIVES", "TakeoffProblem", "design_robot", "optimize_takeoff", "STRIDE_DESIGNS", "StrideProblem",
-           "optimize_stride", "StrideOrbit", "spine_law", "stiff_spine_gap"]
+           "optimize_stride", "StrideOrbit", "spine_law", "stiff_spine_gap", "TopSpeed", "top_speed"]
