@@ -131,6 +131,10 @@ def _band_axis(ax: Any, table: Any, problem: str, column: str, seed: int, ylabel
         n = ", ".join(str(int(k)) for k in b["robots"])
         ax.plot(b["speed"], b["mean"], "o-", color=colour, label=f"{design} (robots per speed: {n})")
         ax.fill_between(b["speed"], b["low"], b["high"], color=colour, alpha=0.2, linewidth=0)
+        m = b["mean"].to_numpy(dtype=float)
+        # the interval as a bar at each speed too: a band over a single speed has no width
+        ax.errorbar(b["speed"].to_numpy(dtype=float), m, yerr=[m - b["low"].to_numpy(dtype=float),
+                    b["high"].to_numpy(dtype=float) - m], fmt="none", ecolor=colour, capsize=4, linewidth=1.0)
         pts = ok[ok["design"] == design]
         if len(pts) > len(b):
             ax.plot(pts["speed"].to_numpy(dtype=float) + rng.uniform(-0.02, 0.02, len(pts)),
@@ -421,6 +425,15 @@ def fig_top_speed(table: Any, *, seed: int = 0) -> Optional[Figure]:
         ax.errorbar([j], [m], yerr=[[m - lo], [hi - m]], color="black", capsize=4)
         ax.plot(j + rng.uniform(-0.15, 0.15, x.size), x, ".", color=colour)
         ax.text(j, m, f" {m:.3g}\n n={x.size}", ha="left", va="bottom", fontsize=7)
+    from .compare_spines import paired_differences
+
+    diffs = paired_differences(table, seed=seed)
+    pairs = diffs[(diffs["problem"] == "top_speed") & (diffs["pairs"] > 0)] if len(diffs) else diffs
+    for r in pairs.itertuples():
+        if r.design in names:
+            ax.text(names.index(r.design), 0.02, f"vs rigid {r.mean_difference:+.2f} m/s\n"
+                    f"[{r.ci_low:+.2f}, {r.ci_high:+.2f}], {r.pairs} pairs", ha="center", va="bottom", fontsize=7,
+                    transform=ax.get_xaxis_transform())
     ax.set_xticks(range(len(names)))
     ax.set_xticklabels(names)
     ax.set_ylabel("highest stride speed [m/s]")

@@ -26,6 +26,7 @@ and enters no difference.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import time
@@ -40,7 +41,7 @@ from ..robot import Robot
 __all__ = ["compare_spines", "random_robots", "paired_differences", "bootstrap_mean_ci", "equal_limits_verdicts",
            "add_parser", "run", "RANDOM_RANGES", "SPEEDS", "write_outputs", "plain_answer", "solve_case",
            "solve_robot", "read_journal", "table_from_journal", "BACKENDS", "stride_rows", "stride_answer",
-           "WarmOrbit", "STRIDE_GRID", "NOT_AVAILABLE"]
+           "WarmOrbit", "STRIDE_GRID", "NOT_AVAILABLE", "actuated_stride", "top_speed_solve", "ACTUATED_OFFSET_PATH"]
 
 #: The Table 5 speeds v_STx [m/s].
 SPEEDS = (2.5, 3.5, 5.2, 7.0)
@@ -57,6 +58,11 @@ PASSIVE_GRID = (1e3, 1e4)
 GIVE_UP = 0.1
 #: Fixed stiffnesses [N m/rad] at which the passive stride is solved where the free-k_s problem is not ok.
 STRIDE_GRID = (1e3, 1e4)
+#: The actuated stride's continuation in the box of its spine law's offset [rad]: the problem is
+#: solved with |offset| <= each bound in turn, each from the last one's optimum, and then in the
+#: optimiser's own box (``SPINE_LAW_BOUNDS["spine_offset"]``, pi/2): the path on which
+#: ``optimize_stride(design="actuated")`` reaches BQR3's 2.5 m/s optimum (docs/optimize.md).
+ACTUATED_OFFSET_PATH = (0.35, 1.0)
 #: A stride row whose optimiser cannot pose the design gives this reason's prefix (and no value).
 NOT_AVAILABLE = "not available"
 #: Bootstrap resamples.
@@ -204,7 +210,8 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
                passive_free: bool = True, passive_grid: Sequence[float] = PASSIVE_GRID,
                gradient: str = "exact", steps: int = DEFAULT_STEPS, takeoff: bool = True,
                stride_warm: Optional[Dict[str, Any]] = None, stride_max_iter: int = 200, stride_starts: int = 1,
-               stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False) -> List[Dict[str, Any]]:
+               stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False,
+               actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH) -> List[Dict[str, Any]]:
     """Every design's problem of one robot at one speed, as table rows (failures included, with their reason).
 
     The rigid trunk is solved first; each flexible design starts from its optimum (a stiff
@@ -253,6 +260,8 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
         Fixed k_s [N m/rad] of the passive stride where k_s free is not ok.
     top_speed : bool, optional
         Also the highest speed per design (:func:`stride_rows`).
+    actuated_path : sequence of float, optional
+        The actuated stride's offset-box continuation (:func:`actuated_stride`).
 
     Returns
     -------
@@ -273,7 +282,8 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
                               gradient=gradient, steps=steps)
     if stride:
         rows += stride_rows(robot_id, robot, speed, designs, warm=stride_warm, max_iter=stride_max_iter,
-                            starts=stride_starts, grid=stride_grid, top_speed=top_speed, seed=seed)
+                            starts=stride_starts, grid=stride_grid, top_speed=top_speed, seed=seed,
+                            actuated_path=actuated_path)
     return rows
 
 
@@ -497,10 +507,11 @@ def _stride_row(robot_id: int, speed: float, res: OptimizationResult, robot: Any
     return row
 
 
-def _stride_solve(robot: Any, speed: float, design: str, warm: Optional[Dict[str, Any]], *, objective: str = "cot",
+def _stride_solve(robot: Any, speed: float, design: str, warm: Any, *, objective: str = "cot",
                   k_s: Optional[float] = None, starts: int = 1, max_iter: int = 200,
                   seed: int = 0) -> Tuple[OptimizationResult, str]:
-    """One stride optimum from ``warm`` (a :class:`WarmOrbit` dict); where that orbit cannot start the
+    """One stride optimum from ``warm`` (a :class:`WarmOrbit` dict, or an orbit object such as an
+    optimum's ``StrideOrbit``, which keeps an actuated spine's law); where that orbit cannot start the
     problem (no periodic orbit of this robot at its parameters), or its solve does not converge, from
     ``optimize_stride``'s default start too (the converged one kept). Returns the result and where it
     started."""
@@ -513,7 +524,8 @@ def _stride_solve(robot: Any, speed: float, design: str, warm: Optional[Dict[str
         kw["k_s"] = float(k_s)
     if warm is not None:
         try:
-            res = optimize_stride(robot, speed, orbit=WarmOrbit.from_json(warm), **kw)
+            res = optimize_stride(robot, speed, orbit=WarmOrbit.from_json(warm) if isinstance(warm, dict) else warm,
+                                  **kw)
         except PeriodicOrbitError as exc:
             note = f"default start (the warm start has no orbit: {str(exc)[:120]})"
             return optimize_stride(robot, speed, **kw), note
@@ -530,15 +542,145 @@ def _stride_solve(robot: Any, speed: float, design: str, warm: Optional[Dict[str
     return optimize_stride(robot, speed, **kw), "default"
 
 
+@contextlib.contextmanager
+def _law_offset_box(bound: float) -> Any:
+    """Inside the block, a stride problem bounds its spine law's offset by ``+-bound`` [rad] (the
+    optimiser reads ``SPINE_LAW_BOUNDS`` when it poses a problem); restored on leaving it."""
+    from ..optimize import stride as st
+
+    old = st.SPINE_LAW_BOUNDS["spine_offset"]
+    st.SPINE_LAW_BOUNDS["spine_offset"] = float(bound)
+    try:
+        yield
+    finally:
+        st.SPINE_LAW_BOUNDS["spine_offset"] = old
+
+
+def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequence[float] = ACTUATED_OFFSET_PATH,
+                    starts: int = 1, max_iter: int = 200, seed: int = 0) -> Tuple[OptimizationResult, str]:
+    """The actuated spine's least-cost stride by a continuation in the box of its law's offset.
+
+    From a rigid orbit (the law at rest) the least-cost stride is solved with ``|offset| <= b`` for
+    each ``b`` of ``path`` in turn, each from the last one's optimum (its orbit and law,
+    ``detail["optimum_orbit"]``), and finally in the optimiser's own box
+    (``SPINE_LAW_BOUNDS["spine_offset"]``). Only that last problem's optimum is the result: a box
+    optimum is a start, never a row. Where a step does not converge (or has no orbit to hand on),
+    the continuation stops and its result is returned with the reason naming the step.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot, with limits.
+    speed : float
+        Average speed [m/s] (0.5 .. 10).
+    warm : dict or orbit, optional
+        The rigid orbit to start from (a :class:`WarmOrbit` dict or an orbit object); default
+        ``optimize_stride``'s default orbit.
+    path : sequence of float
+        The intermediate bounds of the offset [rad], each positive and below the optimiser's own.
+    starts, max_iter, seed : int
+        Per step, as :func:`flexspine.optimize.optimize_stride`.
+
+    Returns
+    -------
+    result : OptimizationResult
+        The last step's result (``iterations``: summed over the steps).
+    path : str
+        The steps: each bound and its cost of transport or IPOPT's status.
+
+    Raises
+    ------
+    ValueError
+        A bound of ``path`` that is not in (0, the optimiser's bound); the optimiser's own refusals.
+    flexspine.numerics.periodic.PeriodicOrbitError
+        No periodic orbit at the start's parameters.
+
+    Examples
+    --------
+    >>> res, steps = actuated_stride(Robot.bqr3(), 2.5)            # doctest: +SKIP
+    >>> res.ok, round(res.value, 4), steps                          # doctest: +SKIP
+    (True, 0.1411, 'offset box 0.35 rad: 0.142; 1 rad: 0.1412; 1.571 rad: 0.1411')
+    """
+    import dataclasses
+
+    from ..optimize.stride import SPINE_LAW_BOUNDS, optimize_stride
+
+    full = float(SPINE_LAW_BOUNDS["spine_offset"])
+    for b in path:
+        if isinstance(b, bool) or not isinstance(b, (int, float, np.floating)) or not 0.0 < float(b) < full:
+            raise ValueError(f"path: each offset bound must lie in (0, {full:.4g}) rad, got {b!r}")
+    boxes = sorted(float(b) for b in path) + [full]
+    orbit = WarmOrbit.from_json(warm) if isinstance(warm, dict) else warm
+    notes: List[str] = []
+    iterations = 0
+    res: Optional[OptimizationResult] = None
+    for k, bound in enumerate(boxes):
+        with _law_offset_box(bound):
+            res = optimize_stride(robot, speed, design="actuated", orbit=orbit, starts=int(starts),
+                                  max_iter=int(max_iter), seed=int(seed))
+        iterations += int(res.iterations)
+        notes.append(f"{bound:.4g} rad: " + (f"{res.value:.5g}" if res.converged else str(res.status)))
+        nxt = res.detail.get("optimum_orbit") if isinstance(res.detail, dict) else None
+        if k < len(boxes) - 1 and (not res.converged or nxt is None):
+            why = res.infeasible_reason or res.status
+            res = dataclasses.replace(res, converged=False, feasible=False, value=math.nan,
+                                      infeasible_reason=f"the offset-box continuation stopped at +-{bound:.4g} rad: {why}")
+            break
+        orbit = nxt
+    assert res is not None
+    return dataclasses.replace(res, iterations=iterations), "offset box " + "; ".join(notes)
+
+
+def top_speed_solve(robot: Any, speed: float, design: str, orbit: Any, *, k_s: Optional[float] = None,
+                    starts: int = 1, max_iter: int = 200, seed: int = 0) -> Tuple[OptimizationResult, str]:
+    """A design's highest stride speed under the limits, from its least-cost stride ``orbit`` at ``speed``.
+
+    Today ``optimize_stride(objective="speed")`` from that orbit (:func:`_stride_solve`, the default
+    start where it fails). This is the study's one place for the highest-speed problem: a
+    continuation in the speed row replaces this body, and every ``top_speed`` row follows.
+
+    Parameters
+    ----------
+    robot : flexspine.Robot
+        The robot, with limits.
+    speed : float
+        The least-cost stride's speed [m/s].
+    design : str
+        The trunk.
+    orbit : dict or orbit
+        The least-cost stride's orbit (an optimum's ``StrideOrbit`` keeps an actuated law).
+    k_s : float, optional
+        The passive spine's k_s where its least-cost stride had it fixed.
+    starts, max_iter, seed : int
+        As :func:`flexspine.optimize.optimize_stride`.
+
+    Returns
+    -------
+    result : OptimizationResult
+        ``objective="speed"``; its value the highest average speed [m/s].
+    start : str
+        Where it started.
+
+    Examples
+    --------
+    >>> top, where = top_speed_solve(Robot.bqr3(), 2.5, "rigid", orbit)   # doctest: +SKIP
+    """
+    return _stride_solve(robot, speed, design, orbit, objective="speed", k_s=k_s, starts=starts,
+                         max_iter=max_iter, seed=seed)
+
+
 def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *,
                 warm: Optional[Dict[str, Any]] = None, max_iter: int = 200, starts: int = 1,
-                grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False, seed: int = 0) -> List[Dict[str, Any]]:
+                grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False, seed: int = 0,
+                actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH) -> List[Dict[str, Any]]:
     """The stride rows of one robot at one speed: per design the least cost of transport of a periodic
     stride under the limits (:func:`flexspine.optimize.optimize_stride`), and with ``top_speed`` the
     highest average speed the limits allow (``objective="speed"``, from that optimum).
 
     The rigid trunk starts from ``warm["rigid"]`` (another robot's or speed's optimum) or the default
-    orbit; an actuated spine from this case's rigid optimum (phi_S = 0 at rest). The passive spine is solved with k_s free from ``warm["passive"]`` (else from this case's
+    orbit; an actuated spine from this case's rigid optimum (phi_S = 0 at rest), by the continuation
+    in its law's offset box (:func:`actuated_stride`, ``actuated_path``; the row's ``start`` lists
+    the steps). The passive spine is solved with k_s free from ``warm["passive"]`` (else from this case's
     rigid optimum: phi_S = 0 at rest); where that is not ``ok``, at each fixed k_s of ``grid`` and the
     best ``ok`` one is its row (``k_s_mode`` "free" or "fixed", ``passive_tried`` lists them all). A
     design the optimiser does not pose (its ``ValueError``) gives a row "not available" with the reason,
@@ -566,6 +708,9 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
         Also each design's highest speed.
     seed : int, optional
         Seed of the perturbed starts.
+    actuated_path : sequence of float, optional
+        The actuated stride's intermediate offset bounds [rad] (:func:`actuated_stride`; empty: the
+        optimiser's own box at once).
 
     Returns
     -------
@@ -611,12 +756,17 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
                      + ("" if r.ok else f" (not ok: {r.infeasible_reason or r.status})")))
                     for r, k, n in found)
             else:
-                w = warm.get(design)
                 if design == "actuated":
-                    # an actuated stride starts from a rigid orbit (phi_S = 0 at rest): a journalled orbit
-                    # keeps no spine law
+                    # from a rigid orbit (phi_S = 0 at rest; a journalled orbit keeps no spine law), by the
+                    # continuation in the law's offset box
                     w = (_optimum_orbit(best["rigid"][0]) if "rigid" in best else None) or warm.get("rigid")
-                res, where = _stride_solve(robot, speed, design, w, starts=starts, max_iter=max_iter, seed=seed)
+                    res, where = actuated_stride(robot, speed, w, path=actuated_path, starts=starts,
+                                                 max_iter=max_iter, seed=seed)
+                    where = ("this case's rigid optimum" if "rigid" in best and best["rigid"][0].converged
+                             else "warm rigid orbit" if w is not None else "default orbit") + ", " + where
+                else:
+                    res, where = _stride_solve(robot, speed, design, warm.get(design), starts=starts,
+                                               max_iter=max_iter, seed=seed)
                 row = _stride_row(robot_id, speed, res, robot)
                 k_fixed = None
         except ValueError as exc:
@@ -635,14 +785,15 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
     if top_speed:
         for design, (res, k_fixed) in best.items():
             t0 = time.perf_counter()
-            w = _optimum_orbit(res)
+            w = res.detail.get("optimum_orbit") if isinstance(res.detail, dict) and res.converged else None
+            w = w if w is not None else _optimum_orbit(res)
             if w is None:
                 rows.append(_failed(robot_id, speed, design, "no converged least-cost stride to start the highest "
                                     "speed from", problem="top_speed"))
                 continue
             try:
-                top, where = _stride_solve(robot, speed, design, w, objective="speed", k_s=k_fixed, starts=starts,
-                                           max_iter=max_iter, seed=seed)
+                top, where = top_speed_solve(robot, speed, design, w, k_s=k_fixed, starts=starts,
+                                             max_iter=max_iter, seed=seed)
             except (ValueError, PeriodicOrbitError) as exc:
                 rows.append(_failed(robot_id, speed, design, str(exc), time.perf_counter() - t0, problem="top_speed"))
                 continue
@@ -778,7 +929,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
                    gradient: str = "exact", backend: str = "processes", scheduler: Optional[str] = None,
                    journal: Optional[str] = None, log: Any = None, steps: int = DEFAULT_STEPS,
                    takeoff: bool = True, stride_max_iter: int = 200, stride_starts: int = 1,
-                   stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = True) -> Any:
+                   stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = True,
+                   actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH) -> Any:
     """The study's table: one row per robot, speed, design and problem (module docstring).
 
     Each (robot, speed) is one case (:func:`solve_case`): the cases run in parallel on
@@ -838,6 +990,9 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     top_speed : bool
         With ``stride``: each design's highest speed, from its least-cost stride at the highest
         of ``speeds``.
+    actuated_path : sequence of float
+        With ``stride``: the actuated stride's intermediate offset bounds [rad]
+        (:func:`actuated_stride`; default :data:`ACTUATED_OFFSET_PATH`).
 
 
     Returns
@@ -898,8 +1053,16 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
         for k in stride_grid:
             if not (isinstance(k, (int, float, np.floating)) and math.isfinite(float(k)) and float(k) > 0.0):
                 raise ValueError(f"stride_grid: each k_s must be a positive finite stiffness [N m/rad], got {k!r}")
+        from ..optimize.stride import SPINE_LAW_BOUNDS
+
+        full = float(SPINE_LAW_BOUNDS["spine_offset"])
+        for b in actuated_path:
+            if isinstance(b, bool) or not isinstance(b, (int, float, np.floating)) or not 0.0 < float(b) < full:
+                raise ValueError(f"actuated_path: each offset bound must lie in (0, {full:.4g}) rad, got {b!r}")
         options.update(stride_max_iter=int(stride_max_iter), stride_starts=int(stride_starts),
                        stride_grid=tuple(float(k) for k in stride_grid), top_speed=bool(top_speed))
+        if "actuated" in designs:
+            options["actuated_path"] = tuple(sorted(float(b) for b in actuated_path))
     settings = {"robots": int(robots), "base": bots[0].to_dict(), "speeds": speeds, "designs": designs,
                 **{k: list(v) if isinstance(v, tuple) else v for k, v in options.items()}}
     done: Dict[str, List[Dict[str, Any]]] = {}
@@ -1450,9 +1613,11 @@ def stride_answer(table: Any, *, seed: int = 0) -> str:
     for speed, grp in bands.groupby("speed"):
         each = [f"{r.design} {r.mean:.4g} (CI {r.low:.4g} .. {r.high:.4g}, {r.robots} robot{'s' if r.robots != 1 else ''})"
                 for r in grp.itertuples() if r.robots > 0]
-        d = diffs[(diffs["problem"] == "stride") & (diffs["speed"] == speed) & (diffs["pairs"] > 0)] if len(diffs) else diffs
-        pair = [f"{r.design} against rigid {100 * r.mean_relative:+.1f} % (CI {100 * r.relative_ci_low:+.1f} .. "
-                f"{100 * r.relative_ci_high:+.1f} %, P(cheaper) {r.p_better:.2f}, {r.pairs} pairs)" for r in d.itertuples()]
+        d = diffs[(diffs["problem"] == "stride") & (diffs["speed"] == speed)] if len(diffs) else diffs
+        pair = [(f"{r.design} against rigid {100 * r.mean_relative:+.1f} % (CI {100 * r.relative_ci_low:+.1f} .. "
+                 f"{100 * r.relative_ci_high:+.1f} %, P(cheaper) {r.p_better:.2f}, {r.pairs} pair{'s' if r.pairs != 1 else ''}"
+                 + (f", {r.excluded} excluded" if r.excluded else "") + ")") if r.pairs
+                else f"{r.design} against rigid: no pair (no robot with both strides ok)" for r in d.itertuples()]
         parts.append(f"{speed:g} m/s: " + ("; ".join(each) if each else "no ok stride") + (". " + "; ".join(pair) if pair else ""))
     text = ("**Periodic strides under equal limits.** The least cost of transport of a periodic stride, each design "
             "with its own best stride parameters: " + ". ".join(parts) + ".")
@@ -1469,6 +1634,11 @@ def stride_answer(table: Any, *, seed: int = 0) -> str:
         text += (" The highest speed of a periodic stride the limits allow: "
                  + "; ".join(f"{r.design} {r.mean:.4g} m/s (CI {r.low:.4g} .. {r.high:.4g}, {r.robots} robots)"
                              for r in top.itertuples()) + ".")
+        dt = diffs[(diffs["problem"] == "top_speed") & (diffs["pairs"] > 0)] if len(diffs) else diffs
+        if len(dt):
+            text += (" Paired: " + "; ".join(
+                f"{r.design} against rigid {r.mean_difference:+.3g} m/s (CI {r.ci_low:+.3g} .. {r.ci_high:+.3g}, "
+                f"P(faster) {r.p_better:.2f}, {r.pairs} pair{'s' if r.pairs != 1 else ''})" for r in dt.itertuples()) + ".")
     st = table[table["problem"] == "stride"]
     na = st[st["reason"].astype(str).str.startswith(NOT_AVAILABLE)] if "reason" in st else st.iloc[0:0]
     if len(na):
@@ -1602,6 +1772,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--stride-grid", type=_floats, default=list(STRIDE_GRID),
                    help="fixed k_s [N m/rad] of the passive stride where k_s free is not ok (default 1000,10000)")
     p.add_argument("--no-top-speed", action="store_true", help="with --stride: not the highest speed per design")
+    p.add_argument("--actuated-path", type=_floats, default=list(ACTUATED_OFFSET_PATH),
+                   help="with --stride: the actuated stride's continuation, the bounds [rad] of its law's offset "
+                        "solved in turn before the full box (comma list; default 0.35,1)")
     p.add_argument("--quiet", action="store_true", help="no line per finished case on stderr")
     p.add_argument("--dpi", type=int, default=120, help="figure resolution")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (replaced whole or not at all)")
@@ -1643,5 +1816,6 @@ def run(args: argparse.Namespace) -> List[str]:
                            stride_starts=getattr(args, "stride_starts", 1),
                            stride_grid=getattr(args, "stride_grid", STRIDE_GRID),
                            top_speed=not getattr(args, "no_top_speed", False),
+                           actuated_path=getattr(args, "actuated_path", ACTUATED_OFFSET_PATH),
                            log=None if getattr(args, "quiet", False) else sys.stderr)
     return write_outputs(table, args.out, seed=args.seed, dpi=args.dpi)
