@@ -423,10 +423,13 @@ def _phase(robot: Any, t_start: float, dt_start: np.ndarray, q: np.ndarray, qd: 
 
 
 def _impact(robot: Any, pair: str, t: float, dt_: np.ndarray, q: np.ndarray, qd: np.ndarray, X: np.ndarray,
-            parts: Sequence[Any]) -> Tuple[np.ndarray, np.ndarray]:
+            parts: Sequence[Any], locked: bool = False) -> Tuple[np.ndarray, np.ndarray]:
     """The plastic touch-down impact of the map and the tangent of (q, qd+): the core's
     ``d qd+/d(q, qd-)`` at fixed rows, and the rows' rate targets moving (the servos' path
-    rates at the moving touch-down time) through ``d qd+/d b' = (I - d qd+/d qd-) A^+``."""
+    rates at the moving touch-down time) through ``d qd+/d b' = (I - d qd+/d qd-) A^+``.
+    With ``locked`` a passive spine's lock ``qd_3+ = 0`` is one of the rows (the map's
+    ``impact_spine="locked"``): its target is 0 whatever z, and its angle, the spine's own
+    at the impact, enters no velocity row."""
     toes = _PAIR_TOES[pair]
     P = np.asarray(robot.toe_positions(q))
     rows: List[Any] = [ToeContact(_TOE_NAMES[i], point=(float(P[i, 0]), 0.0)) for i in toes]
@@ -442,10 +445,10 @@ def _impact(robot: Any, pair: str, t: float, dt_: np.ndarray, q: np.ndarray, qd:
                 e[0, j] = 1.0
                 A_rows.append(e)
         else:
-            r = pt.spine.rows(t)
+            r = pt.spine.impact_rows(t, q, locked)
             rows += r
             if r:
-                dbp.append(pt.rate_tangent(t, dt_))
+                dbp.append(np.zeros(nz) if pt.spine.mode == "passive" else pt.rate_tangent(t, dt_))
                 e = np.zeros((1, 12))
                 e[0, 3] = 1.0
                 A_rows.append(e)
@@ -647,6 +650,7 @@ def _replay(smap: StrideMap, z: Any, p: Any, _params: Sequence[str], _trace: Opt
             e[Xz.shape[1] + names.index(name)] = 1.0
         return e
     spine = _SpineT(_spine_for(smap.spine, zs), nz)
+    locked = smap.impact_spine == "locked"
     retract = smap.swing == "retract"
     front_td = (prm.a_hF_td, prm.a_kF_td)
     back_td = (prm.a_hB_td, prm.a_kB_td)
@@ -712,7 +716,7 @@ def _replay(smap: StrideMap, z: Any, p: Any, _params: Sequence[str], _trace: Opt
     if _trace is not None:
         _trace.append(('flight_a', np.concatenate([q, qd]), X.copy()))
     # 3. front touch-down
-    qd, X = _impact(robot, "front", t_f, dt_f, q, qd, X, [b1, spine])
+    qd, X = _impact(robot, "front", t_f, dt_f, q, qd, X, [b1, spine], locked)
     if _trace is not None:
         _trace.append(('impact_f', np.concatenate([q, qd]), X.copy()))
     # 4. front stance
@@ -733,7 +737,7 @@ def _replay(smap: StrideMap, z: Any, p: Any, _params: Sequence[str], _trace: Opt
     if _trace is not None:
         _trace.append(('flight_b', np.concatenate([q, qd]), X.copy()))
     # 6. back touch-down
-    qd, X = _impact(robot, "back", t_b, dt_b, q, qd, X, [f2, spine])
+    qd, X = _impact(robot, "back", t_b, dt_b, q, qd, X, [f2, spine], locked)
     if _trace is not None:
         _trace.append(('impact_b', np.concatenate([q, qd]), X.copy()))
     sel = [2, 3, 4, 5, 8, 9, 14, 15, 16, 17, 20, 21]

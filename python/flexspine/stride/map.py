@@ -41,10 +41,15 @@ from .record import ACTUATORS, EnergyBook, ImpactRecord, PhaseRecord, StanceReco
 from .state import SectionState, StrideParams
 
 __all__ = ["stride_map", "StrideMap", "SPINE_MODES", "FLIGHT_CAP", "BELOW_GROUND_TOL", "DT_RANGE", "SWING_LAWS",
-           "RETRACTION_RANGE", "CLEARANCE_RANGE", "LIFT_MIN_TIME", "MOTOR_MARGIN_RANGE"]
+           "RETRACTION_RANGE", "CLEARANCE_RANGE", "LIFT_MIN_TIME", "MOTOR_MARGIN_RANGE", "IMPACT_SPINE"]
 
 #: Spine modes given by name (an actuated spine is given by its law, a JointTrajectory on phi_S).
 SPINE_MODES = ("passive", "rigid")
+#: The passive spine in the touch-down impacts (docs/stride.md, "The spine in the impacts"):
+#: ``"free"`` (no spine row: the spring gives no impulse, the spine's rate jumps with the
+#: impact) and ``"locked"`` (a velocity row ``qd_3+ = 0`` in the impact's set, as the rigid
+#: trunk's lock is: the stiff spine with a damper faster than the impact).
+IMPACT_SPINE = ("free", "locked")
 #: Longest flight [s] before the stride is infeasible (no touch-down).
 FLIGHT_CAP = 2.0
 #: A toe lower than this [m] is below the ground.
@@ -435,6 +440,18 @@ class _Spine:
         off, amp, om, ph = self.law.params
         return [JointTrajectory.harmonic("phi_S", offset=off, amplitude=amp, omega=om, phase=ph + om * shift)]
 
+    def impact_rows(self, t: float, q: np.ndarray, locked: bool) -> List[Any]:
+        """The spine's rows of a touch-down impact at stride time ``t`` and configuration ``q``:
+        its stride rows, and for a passive spine with ``locked`` the lock of its rate
+        (``JointLock`` at its angle: ``qd_3+ = 0``)."""
+        if self.mode == "passive":
+            return [JointLock("phi_S", angle=float(q[3]))] if locked else []
+        return self.rows(t)
+
+    def impact_dofs(self, locked: bool) -> Tuple[int, ...]:
+        """The coordinates of :meth:`impact_rows`."""
+        return (3,) if (locked or self.mode != "passive") else ()
+
     def start(self) -> Tuple[float, float]:
         """Angle and rate of the law at t = 0."""
         if self.path is not None:
@@ -791,7 +808,9 @@ def _flight(robot: Any, name: str, arriving: str, t_start: float, q0: np.ndarray
 
 
 def _impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarray, pieces: Sequence[_Path],
-            spine: "_Spine", mu: Optional[float] = None) -> ImpactRecord:
+            spine: "_Spine", mu: Optional[float] = None, locked: bool = False) -> ImpactRecord:
+    """The plastic touch-down impact onto the arriving pair, with the swing servos' rows and the
+    spine's (:meth:`_Spine.impact_rows`; ``locked``: a passive spine's rate is stopped)."""
     from .. import ConstraintError
 
     toes = _PAIR_TOES[pair]
@@ -799,7 +818,7 @@ def _impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarray, piec
     rows: List[Any] = [ToeContact(_TOE_NAMES[i], point=(float(P[i, 0]), 0.0)) for i in toes]
     for pc in pieces:
         rows += pc.rows(t)
-    rows += spine.rows(t)
+    rows += spine.impact_rows(t, q, locked)
     try:
         qd_plus = np.asarray(robot.impact(q, qd, rows, t=0.0), dtype=float)
     except ConstraintError as exc:
@@ -815,7 +834,8 @@ def _impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarray, piec
     dofs = []
     for pc in pieces:
         dofs += list(pc.dofs)
-    dofs += list(spine.dofs)
+    n_servo = len(dofs)
+    dofs += list(spine.impact_dofs(locked))
     for j in dofs:
         e = np.zeros((1, 12))
         e[0, j] = 1.0
@@ -826,18 +846,25 @@ def _impact(robot: Any, pair: str, t: float, q: np.ndarray, qd: np.ndarray, piec
     kin0, pot0 = robot.energy(q, qd)
     kin1, pot1 = robot.energy(q, qd_plus)
     dE = float(kin1 - kin0)
-    servo = float(sum(lam[4 + k] * qd_plus[j] for k, j in enumerate(dofs)))
+    # each row's impulse does lam (v- + v+) / 2 (the impact's energy identity): a servo holds
+    # its rate (lam v+), a ground pin and a passive spine's lock stop theirs (lam v- / 2)
+    servo = float(sum(lam[4 + k] * qd_plus[j] for k, j in enumerate(dofs[:n_servo])))
+    lock = 0.0
+    if spine.mode == "passive" and locked:
+        lock = float(0.5 * lam[4 + n_servo] * (qd[3] + qd_plus[3]))
+    elif spine.mode != "passive":
+        servo += float(lam[4 + n_servo] * qd_plus[3])
     if toe_imp[1] < 0.0:
         raise InfeasibleStep(f"a ground that pulls: the {pair} touch-down impulse is {toe_imp[1]:.4g} N s "
                              f"upwards at t = {t:.6g} s")
-    if coulomb is not None and dE - servo > IMPACT_GAIN_TOL * max(float(kin0), 1.0):
+    if coulomb is not None and dE - servo - lock > IMPACT_GAIN_TOL * max(float(kin0), 1.0):
         # the ground's impulses never do positive work (docs/contact.md, "Energy"): a gain is an error of the solve
-        raise RuntimeError(f"the frictional {pair} touch-down impact at t = {t:.6g} s gains {dE - servo:.4g} J "
+        raise RuntimeError(f"the frictional {pair} touch-down impact at t = {t:.6g} s gains {dE - servo - lock:.4g} J "
                            f"from the ground (kinetic energy {float(kin0):.6g} J before)")
     extra: dict = {} if coulomb is None else dict(contact="friction", modes=coulomb[1], slid=coulomb[2])
     return ImpactRecord(pair=pair, t=float(t), q=np.asarray(q, dtype=float).copy(), qd_minus=np.asarray(qd).copy(),
-                        qd_plus=qd_plus, toe_impulse=toe_imp, energy_change=dE, toe_work=dE - servo,
-                        servo_work=servo, friction_ratio=float(abs(toe_imp[0]) / toe_imp[1]) if toe_imp[1] > 0
+                        qd_plus=qd_plus, toe_impulse=toe_imp, energy_change=dE, toe_work=dE - servo - lock,
+                        servo_work=servo, spine_work=lock, friction_ratio=float(abs(toe_imp[0]) / toe_imp[1]) if toe_imp[1] > 0
                         else math.inf, **extra)
 
 
@@ -956,6 +983,17 @@ def _check_contact(robot: Any, contact: Any) -> Tuple[str, Optional[float]]:
     return contact, float(lim.mu)
 
 
+def _check_impact_spine(impact_spine: Any, spine: Any) -> str:
+    """``impact_spine`` checked against the spine (an actuated spine's law sets its rate through the impacts)."""
+    if not isinstance(impact_spine, str) or impact_spine not in IMPACT_SPINE:
+        raise ValueError(f"impact_spine must be one of {IMPACT_SPINE} (the passive spine in the touch-down impacts), "
+                         f"got {impact_spine!r}")
+    if impact_spine != "free" and isinstance(spine, JointTrajectory):
+        raise ValueError(f"impact_spine={impact_spine!r} is an option of a passive (or rigid) spine: an actuated "
+                         "spine's law holds its rate through the impacts (impact_spine='free')")
+    return impact_spine
+
+
 def _check_swing(swing: Any, retraction: Any) -> Tuple[str, float]:
     if not isinstance(swing, str) or swing not in SWING_LAWS:
         raise ValueError(f"swing must be one of {SWING_LAWS}, got {swing!r}")
@@ -1018,7 +1056,8 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
                dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
                half_wave: bool = False, lift: float = 1.0,
                clearance: Optional[float] = None,
-               motor_margin: Optional[float] = None, contact: str = "bilateral") -> Tuple[SectionState, StrideRecord]:
+               motor_margin: Optional[float] = None, contact: str = "bilateral",
+               impact_spine: str = "free") -> Tuple[SectionState, StrideRecord]:
     """One stride from the section state ``z``: the next section state and the record.
 
     Parameters
@@ -1081,6 +1120,14 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
         toe-force law and makes the touch-downs the frictional plastic impact. A toe that
         slides, lifts off before the planned end, or a contact without a unique answer
         (Painleve) makes such a stride infeasible.
+    impact_spine : {"free", "locked"}, default "free"
+        The passive spine in the two touch-down impacts (:data:`IMPACT_SPINE`, docs/stride.md
+        "The spine in the impacts"): ``"free"``, no spine row (the spring gives no impulse, the
+        spine's rate jumps with the impact); ``"locked"``, the row ``qd_3+ = 0`` is part of
+        each impact's set, as the rigid trunk's lock is (a stiff spine whose damper is faster
+        than the impact; the spine's stopped motion is impact loss). A rigid spine's impacts
+        are the same under both; an actuated spine's law holds its rate through the impacts
+        and takes ``"free"`` only.
 
     Returns
     -------
@@ -1117,14 +1164,15 @@ def stride_map(robot: Any, z: Any, params: Any, *, spine: str = "passive", force
     """
     return _stride_map(robot, z, params, spine=spine, force_shape=force_shape, dt=dt, swing=swing,
                        retraction=retraction, half_wave=half_wave, lift=lift, clearance=clearance,
-                       motor_margin=motor_margin, contact=contact)
+                       motor_margin=motor_margin, contact=contact, impact_spine=impact_spine)
 
 
 def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", force_shape: str = "proportional",
                 dt: float = 5e-4, swing: str = "hermite", retraction: float = 1.0,
                 half_wave: bool = False, lift: float = 1.0, book: bool = True,
                 clearance: Optional[float] = None,
-                motor_margin: Optional[float] = None, contact: str = "bilateral") -> Tuple[SectionState, StrideRecord]:
+                motor_margin: Optional[float] = None, contact: str = "bilateral",
+                impact_spine: str = "free") -> Tuple[SectionState, StrideRecord]:
     """:func:`stride_map`; without ``book`` the energy book's work terms, the peak torques,
     the motor usage and the limit flags are left out (nan, no flags): the cheaper
     evaluation the periodic solves iterate on (their orbit is re-evaluated with the book)."""
@@ -1136,6 +1184,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
         raise ValueError(f"clearance is an option of swing='retract' only, got swing={swing!r}")
     motor = _swing_motors(robot, motor_margin, swing)
     contact, mu = _check_contact(robot, contact)
+    locked = _check_impact_spine(impact_spine, spine) == "locked"
     legs = (float(robot.l1), float(robot.l2))
     z = _as_state(z)
     p = _as_params(params)
@@ -1186,7 +1235,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     _check_phase(robot, ph2, signs, "flight A", (), touching_is_footfall=False)
     t = float(ph2.t[-1])
     # 3. front touch-down
-    imp_f = _impact(robot, "front", t, ph2.q[-1], ph2.qd[-1], (b1,), spine_law, mu)
+    imp_f = _impact(robot, "front", t, ph2.q[-1], ph2.qd[-1], (b1,), spine_law, mu, locked)
     # 4. front stance (with "retract", the back legs' reach piece starts at the front touch-down)
     b2 = reach("back", t, imp_f.q, imp_f.qd_plus, p.front_impulse_x) if retract else b1
     s3, st_f = _stance(robot, "front", t, imp_f.q, imp_f.qd_plus, p.front_duration,
@@ -1202,7 +1251,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     _check_phase(robot, ph4, signs, "flight B", (), touching_is_footfall=False)
     t = float(ph4.t[-1])
     # 6. back touch-down: the next section
-    imp_b = _impact(robot, "back", t, ph4.q[-1], ph4.qd[-1], (f2,), spine_law, mu)
+    imp_b = _impact(robot, "back", t, ph4.q[-1], ph4.qd[-1], (f2,), spine_law, mu, locked)
     try:
         z_next = SectionState.from_q(robot, imp_b.q, imp_b.qd_plus)
     except ValueError as exc:
@@ -1215,9 +1264,11 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
         nan = math.nan
         light = EnergyBook(E_start=nan, E_end=nan, actuator_work=np.full(9, nan), positive_work=nan, absolute_work=nan,
                            impact_servo_work=float(imp_f.servo_work + imp_b.servo_work),
-                           impact_loss=float(imp_f.toe_work + imp_b.toe_work), damping=0.0, spring_start=nan,
+                           impact_loss=float(imp_f.toe_work + imp_b.toe_work + imp_f.spine_work + imp_b.spine_work),
+                           damping=0.0, spring_start=nan,
                            spring_end=nan, residual=nan, cost_of_transport=nan, cost_of_transport_absolute=nan,
-                           electrical_work=nan, cost_of_transport_electrical=nan)
+                           electrical_work=nan, cost_of_transport_electrical=nan,
+                           impact_spine_loss=float(imp_f.spine_work + imp_b.spine_work))
         return z_next, StrideRecord(z_start=z, z_end=z_next, phases=phases, impacts=(imp_f, imp_b),
                                     stances=(st_b, st_f), energy=light, stride_length=length, stride_time=T,
                                     average_speed=length / T, peak_torques=np.full(9, nan), spine=spine_law.mode,
@@ -1228,7 +1279,8 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     kin1, pot1 = robot.energy(imp_b.q, imp_b.qd_plus)
     E0, E1 = float(kin0 + pot0), float(kin1 + pot1)
     servo = imp_f.servo_work + imp_b.servo_work
-    loss = imp_f.toe_work + imp_b.toe_work
+    spine_loss = imp_f.spine_work + imp_b.spine_work
+    loss = imp_f.toe_work + imp_b.toe_work + spine_loss
     spring = lambda phi: 0.5 * float(robot.k_s) * phi * phi  # noqa: E731
     weight = float(robot.total_mass) * float(robot.g)
     pos = float(sum(w[0] for w in pos_abs))
@@ -1242,7 +1294,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
                       spring_start=spring(z.phi_S), spring_end=spring(z_next.phi_S),
                       residual=float(E1 - E0 - (float(np.sum(work)) + servo + loss)),
                       cost_of_transport=cot, cost_of_transport_absolute=cot_abs, electrical_work=el,
-                      cost_of_transport_electrical=cot_el)
+                      cost_of_transport_electrical=cot_el, impact_spine_loss=float(spine_loss))
     peak = np.max(np.abs(np.vstack([ph.torques for ph in phases])), axis=0)
     flags: List[str] = []
     mu = getattr(getattr(robot, "limits", None), "mu", None)
@@ -1322,6 +1374,8 @@ class StrideMap:
         As in :func:`stride_map`.
     contact : {"bilateral", "friction"}, default "bilateral"
         As in :func:`stride_map`.
+    impact_spine : {"free", "locked"}, default "free"
+        As in :func:`stride_map`.
 
     Attributes
     ----------
@@ -1339,6 +1393,8 @@ class StrideMap:
         The RK4 step [s].
     contact : str
         The ground of the stances and touch-downs.
+    impact_spine : str
+        The passive spine in the touch-down impacts.
     last_record : StrideRecord or None
         The record of the last successful evaluation.
 
@@ -1356,9 +1412,10 @@ class StrideMap:
     def __init__(self, robot: Any, *, spine: Any = "passive", force_shape: str = "proportional", dt: float = 5e-4,
                  swing: str = "hermite", retraction: float = 1.0, half_wave: bool = False, lift: float = 1.0,
                  clearance: Optional[float] = None, motor_margin: Optional[float] = None,
-                 contact: str = "bilateral"):
+                 contact: str = "bilateral", impact_spine: str = "free"):
         self.spine, self.force_shape, self.dt = _check_options(robot, spine, force_shape, dt)
         self.contact = _check_contact(robot, contact)[0]
+        self.impact_spine = _check_impact_spine(impact_spine, self.spine)
         self.swing, self.retraction = _check_swing(swing, retraction)
         if not isinstance(half_wave, (bool, np.bool_)):
             raise ValueError(f"half_wave must be True or False, got {half_wave!r}")
@@ -1438,10 +1495,12 @@ class StrideMap:
         z_next, rec = _stride_map(self.robot, self.state(z), StrideParams.from_vector(p), book=self.book,
                                  spine=self.spine, force_shape=self.force_shape, dt=self.dt, swing=self.swing,
                                  retraction=self.retraction, half_wave=self.half_wave, lift=self.lift,
-                                 clearance=self.clearance, motor_margin=self.motor_margin, contact=self.contact)
+                                 clearance=self.clearance, motor_margin=self.motor_margin, contact=self.contact,
+                                 impact_spine=self.impact_spine)
         self.last_record = rec
         return self.vector(z_next)
 
     def __repr__(self) -> str:
         return (f"StrideMap(robot={self.robot.name!r}, spine={self.spine!r}, force_shape={self.force_shape!r}, "
-                f"dt={self.dt:g}, swing={self.swing!r}, retraction={self.retraction:g})")
+                f"dt={self.dt:g}, swing={self.swing!r}, retraction={self.retraction:g}"
+                + (f", impact_spine={self.impact_spine!r})" if self.impact_spine != "free" else ")"))

@@ -184,6 +184,8 @@ class PeriodicStride:
         The motor-aware swing's share of the motors (``stride_map``'s ``motor_margin``), or None.
     contact : str
         The ground of the stances and touch-downs (``stride_map``'s ``contact``).
+    impact_spine : str
+        The passive spine in the touch-down impacts (``stride_map``'s ``impact_spine``).
     within_limits : bool
         Solved with ``within_limits=True``: the stride is inside every limit of the robot
         (no flag), the touch-down cones held by the active cone equations in ``equations``.
@@ -230,6 +232,7 @@ class PeriodicStride:
     contact: str = "bilateral"
     within_limits: bool = False
     plain_flags: Tuple[str, ...] = ()
+    impact_spine: str = "free"
 
     @property
     def phi_s0(self) -> float:
@@ -252,6 +255,8 @@ class PeriodicStride:
             out["motor_margin"] = self.motor_margin
         if self.contact != "bilateral":
             out["contact"] = self.contact
+        if self.impact_spine != "free":
+            out["impact_spine"] = self.impact_spine
         return out
 
     def __repr__(self) -> str:
@@ -764,7 +769,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                          lift: float = 1.0, clearance: Optional[float] = None,
                          initial_jacobian: Any = None, motor_margin: Optional[float] = None,
                          contact: str = "bilateral", within_limits: bool = False,
-                         cone_margin: float = CONE_MARGIN, cone_halvings: int = CONE_HALVINGS) -> PeriodicStride:
+                         cone_margin: float = CONE_MARGIN, cone_halvings: int = CONE_HALVINGS,
+                         impact_spine: str = "free") -> PeriodicStride:
     """A periodic bound of the planar model at average speed ``speed`` (docs/stride.md).
 
     Parameters
@@ -878,6 +884,11 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     cone_halvings : int, default :data:`CONE_HALVINGS`
         How often the cone continuation's step in the target ratio is halved after a failed
         solve before :class:`InfeasibleStride` is raised, 0 to 20.
+    impact_spine : {"free", "locked"}, default "free"
+        The passive spine in the touch-down impacts (``stride_map``'s ``impact_spine``,
+        docs/stride.md "The spine in the impacts"): ``"locked"`` stops the spine's relative
+        rate at each impact (``qd_3+ = 0``, the section's ``dphi_S`` is 0), the stiff spine's
+        limit; both Jacobians (central and exact) take it.
 
     Returns
     -------
@@ -931,7 +942,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                        perturbation=perturbation, homotopy_steps=homotopy_steps, method=method, swing=swing,
                        retraction=retraction, half_wave=half_wave, search_free=search_free, update=update, lift=lift,
                        clearance=clearance, initial_jacobian=initial_jacobian, motor_margin=motor_margin,
-                       contact=contact)
+                       contact=contact, impact_spine=impact_spine)
         return _within_limits(robot, speed, options, margin, halvings)
     v = _speed(speed)
     mode = _spine(spine)
@@ -988,7 +999,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
             raise ValueError("search_free: 'frequency' is not used with half_wave=True")
     map_spine = law if law is not None else mode
     inner = StrideMap(robot, spine=map_spine, dt=dt, swing=swing, retraction=retraction, half_wave=bool(half_wave),
-                      lift=lift, clearance=clearance, motor_margin=motor_margin, contact=contact)
+                      lift=lift, clearance=clearance, motor_margin=motor_margin, contact=contact,
+                      impact_spine=impact_spine)
     if jmethod == "exact" and (inner.clearance is not None or inner.motor_margin is not None):
         raise ValueError("jacobian='exact' differentiates the lift piece without clearance or motor_margin; use "
                          "jacobian='central' with them")
@@ -1068,7 +1080,7 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
     z_star, p_star = inner.state(orbit.z), StrideParams.from_vector(orbit.p)
     z1, rec = stride_map(robot, z_star, p_star, spine=map_spine, dt=dt, swing=swing, retraction=retraction,
                          half_wave=bool(half_wave), lift=inner.lift, clearance=inner.clearance,
-                         motor_margin=inner.motor_margin, contact=inner.contact)
+                         motor_margin=inner.motor_margin, contact=inner.contact, impact_spine=inner.impact_spine)
     r = np.concatenate([inner.vector(z1) - orbit.z, extra(orbit.z, orbit.p)])
     residual = float(np.linalg.norm(r))
     if not residual <= tolerance:     # the solve's own check, repeated on the returned stride
@@ -1090,7 +1102,8 @@ def find_periodic_stride(robot: Any, speed: float, *, spine: str = "rigid", fixe
                           returns=returns, orbit=orbit, fd_step=step, dt=float(dt), swing=swing,
                           retraction=float(retraction), half_wave=bool(half_wave), search=search, method=method,
                           lift=inner.lift, spine_law=law, clearance=inner.clearance,
-                          motor_margin=inner.motor_margin, contact=inner.contact)
+                          motor_margin=inner.motor_margin, contact=inner.contact,
+                          impact_spine=inner.impact_spine)
 
 
 # --------------------------------------------------------------------------- inside every limit

@@ -70,12 +70,12 @@ class ImpactRecord:
     toe_impulse : ndarray, shape (2,)
         Impulse of the ground on the pair (sum of its two toes) [N s]; y >= 0.
     energy_change : float
-        E+ - E- [J] (= ``toe_work + servo_work``).
+        E+ - E- [J] (= ``toe_work + servo_work + spine_work``).
     toe_work : float
         Work of the ground impulses [J], <= 0: the impact loss.
     servo_work : float
         Work of the swing joints' impulsive torques (the ideal servos hold their rates
-        through the impact) [J].
+        through the impact; a rigid or an actuated spine's row is counted here too) [J].
     friction_ratio : float
         |toe impulse x| / toe impulse y.
     contact : str, default "bilateral"
@@ -86,6 +86,11 @@ class ImpactRecord:
     slid : bool or None, default None
         ``"friction"``: True if the toes slid during the impact (the pinned impact's impulse
         is outside the friction cone, and the result differs from it); None for pins.
+    spine_work : float, default 0
+        ``impact_spine="locked"``: work of the passive spine's locking impulse,
+        ``Lambda_S (qd_3- + qd_3+) / 2 = Lambda_S qd_3- / 2`` [J] (the spine's stopped relative
+        motion, an impact loss beside the ground's; docs/stride.md "The spine in the
+        impacts"); 0 with a free spine.
     """
 
     pair: str
@@ -101,6 +106,7 @@ class ImpactRecord:
     contact: str = "bilateral"
     modes: Tuple[str, ...] = ()
     slid: Optional[bool] = None
+    spine_work: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -163,7 +169,8 @@ class EnergyBook:
     impact_servo_work : float
         Work of the swing joints' impulsive torques at the two impacts [J].
     impact_loss : float
-        Work of the ground impulses at the two impacts [J], <= 0.
+        Work of the ground impulses at the two impacts [J], <= 0, and, with
+        ``impact_spine="locked"``, of the passive spine's locking impulses (``impact_spine_loss``).
     damping : float
         Work of dampers [J] (0: the model has no damper).
     spring_start, spring_end : float
@@ -179,6 +186,9 @@ class EnergyBook:
         has no limits or a leg motor has no electrical model.
     cost_of_transport_electrical : float
         ``electrical_work / (m_tot g L)`` (nan as above).
+    impact_spine_loss : float, default 0
+        The share of ``impact_loss`` that the passive spine's locking impulses do at the two
+        impacts (``ImpactRecord.spine_work``) [J]; 0 with a free spine.
     """
 
     E_start: float
@@ -196,6 +206,7 @@ class EnergyBook:
     cost_of_transport_absolute: float
     electrical_work: float
     cost_of_transport_electrical: float
+    impact_spine_loss: float = 0.0
 
     @property
     def work_by_actuator(self) -> Dict[str, float]:
