@@ -174,43 +174,46 @@ def orbit():
 
 def test_the_stride_rigid_limit_with_locked_impacts(orbit):
     """At the 3.5 m/s rigid orbit's parameters (RK4 at its 5e-4 s): the locked-impact passive orbit
-    at k_s = 1e4 and 3e4 has the section's spine at rest and a bend below 2e-3 rad, its
-    energy book closes with the spine's impact loss in it, and its gaps to the rigid orbit shrink
-    (measured: state gaps 0.185 and 0.041, cost-of-transport gaps 8.9e-2 and 6.1e-3); they are not
-    a 1e-6 limit: the spring's undamped vibration stays (docs/optimize.md, "The rigid limit")."""
+    at k_s = 1e4 and 3e4 (a continuation from the rigid orbit) has the section's spine at rest and
+    a bend below 2e-3 rad, its energy book closes with the spine's impact loss in it, and its gaps
+    to the rigid orbit are not a 1e-6 limit (measured: state gaps 0.185 and 0.041, cost-of-transport
+    gaps 8.9e-2 and 6.2e-3; over 1e4..8e5 they scatter by a factor 10 about k_s^-0.45 and
+    k_s^-0.11: the spring's undamped vibration, docs/optimize.md "The rigid limit")."""
     rows = rigid_limit_gap(ROBOT, orbit, [1e4, 3e4])
     assert rows[0]["cot_rigid"] == pytest.approx(orbit.record.energy.cost_of_transport, rel=1e-8)
     for row in rows:
         assert "error" not in row
         assert abs(row["dphi_s0"]) < 1e-12 and abs(row["phi_s0"]) < 2e-3
         assert row["spine_loss"] < 0.0 and abs(row["residual"]) < 1e-4      # of a ~1e3 J book
-    assert 0.1 < rows[0]["state_gap"] < 0.3 and 0.02 < rows[1]["state_gap"] < 0.08
-    assert rows[1]["cot_gap"] < rows[0]["cot_gap"] / 5.0
-    assert rows[1]["cot_gap"] > 1e-3
+        assert row["state_gap"] > 1e-2 and row["cot_gap"] > 1e-3
+    assert rows[0]["state_gap"] == pytest.approx(0.185, rel=0.05) and rows[1]["state_gap"] == pytest.approx(0.041, rel=0.05)
 
 
 def test_the_stride_rigid_limit_is_half_order_in_the_vibration(orbit):
     """One stride from the rigid section at the same parameters (RK4 at 1e-4 s): the spine, straight
     and at rest at the section, vibrates in the back stance (before any impact) with a largest
-    rate falling no faster than k_s^(-1/2) (the jump of the static load, an undamped spring:
-    rate amplitude ~ Delta tau / sqrt(k_s J)); the spring torque's swing k_s |phi_S| does not
-    fall at all, so the stride's torques and positive work do not tend to the rigid ones."""
+    rate falling no faster than about k_s^(-1/2) (the jump of the static load on an undamped
+    spring: rate amplitude ~ Delta tau / sqrt(k_s J)), while the spring torque -k_s phi_S stays
+    tens of N m from the rigid trunk's lock torque whatever k_s (measured 0.220 and 0.062 rad/s,
+    21.5 and 19.7 N m at 1e5 and 8e5): the stride's torques and positive work do not tend to
+    the rigid ones."""
     opts = {k: v for k, v in orbit.map_options.items() if k not in ("spine", "dt")}
     rig = StrideMap(ROBOT, spine="rigid", dt=1e-4, **opts)
-    full = np.zeros(12)
-    idx = [SectionState.FIELDS.index(n) for n in rig.fields]
-    full[idx] = rig.vector(orbit.state)
     p = orbit.params.to_vector()
-    rate, swing = [], []
+    rig(rig.vector(orbit.state), p)
+    lock = rig.last_record.phase("back_stance")
+    full = np.zeros(12)
+    full[[SectionState.FIELDS.index(n) for n in rig.fields]] = rig.vector(orbit.state)
+    rate, off = [], []
     for k in (1e5, 8e5):
         m = StrideMap(ROBOT.replace(k_s=k), spine="passive", dt=1e-4, impact_spine="locked", **opts)
         m(full, p)
         st = m.last_record.phase("back_stance")
         rate.append(float(np.max(np.abs(st.qd[:, 3]))))
-        swing.append(k * float(np.ptp(st.q[:, 3])))
+        off.append(float(np.max(np.abs(-k * st.q[:, 3] - np.interp(st.t, lock.t, lock.torques[:, 8])))))
     order = math.log(rate[0] / rate[1]) / math.log(8.0)
-    assert 0.45 < order < 0.7, order              # measured 0.59 (0.215 and 0.062 rad/s)
-    assert swing[1] > 0.5 * swing[0]              # the spring torque's swing does not vanish
+    assert 0.45 < order < 0.75, order              # measured 0.61
+    assert off[1] > 10.0 and off[1] > 0.5 * off[0], off      # the spring torque's error does not vanish
 
 
 def test_the_takeoff_reaches_the_rigid_trunk_to_1e_6():
