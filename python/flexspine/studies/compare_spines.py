@@ -211,7 +211,8 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
                gradient: str = "exact", steps: int = DEFAULT_STEPS, takeoff: bool = True,
                stride_warm: Optional[Dict[str, Any]] = None, stride_max_iter: int = 200, stride_starts: int = 1,
                stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False,
-               actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH) -> List[Dict[str, Any]]:
+               actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH,
+               stride_restarts: int = 0) -> List[Dict[str, Any]]:
     """Every design's problem of one robot at one speed, as table rows (failures included, with their reason).
 
     The rigid trunk is solved first; each flexible design starts from its optimum (a stiff
@@ -262,6 +263,8 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
         Also the highest speed per design (:func:`stride_rows`).
     actuated_path : sequence of float, optional
         The actuated stride's offset-box continuation (:func:`actuated_stride`).
+    stride_restarts : int, optional
+        Restarts of a stalled stride start (:func:`stride_rows`).
 
     Returns
     -------
@@ -283,7 +286,7 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
     if stride:
         rows += stride_rows(robot_id, robot, speed, designs, warm=stride_warm, max_iter=stride_max_iter,
                             starts=stride_starts, grid=stride_grid, top_speed=top_speed, seed=seed,
-                            actuated_path=actuated_path)
+                            actuated_path=actuated_path, restarts=stride_restarts)
     return rows
 
 
@@ -509,7 +512,7 @@ def _stride_row(robot_id: int, speed: float, res: OptimizationResult, robot: Any
 
 def _stride_solve(robot: Any, speed: float, design: str, warm: Any, *, objective: str = "cot",
                   k_s: Optional[float] = None, starts: int = 1, max_iter: int = 200,
-                  seed: int = 0) -> Tuple[OptimizationResult, str]:
+                  seed: int = 0, restarts: int = 0) -> Tuple[OptimizationResult, str]:
     """One stride optimum from ``warm`` (a :class:`WarmOrbit` dict, or an orbit object such as an
     optimum's ``StrideOrbit``, which keeps an actuated spine's law); where that orbit cannot start the
     problem (no periodic orbit of this robot at its parameters), or its solve does not converge, from
@@ -520,6 +523,8 @@ def _stride_solve(robot: Any, speed: float, design: str, warm: Any, *, objective
 
     kw: Dict[str, Any] = dict(design=design, objective=objective, starts=int(starts), max_iter=int(max_iter),
                               seed=int(seed))
+    if restarts:
+        kw["restarts"] = int(restarts)
     if design == "passive" and k_s is not None:
         kw["k_s"] = float(k_s)
     if warm is not None:
@@ -557,7 +562,8 @@ def _law_offset_box(bound: float) -> Any:
 
 
 def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequence[float] = ACTUATED_OFFSET_PATH,
-                    starts: int = 1, max_iter: int = 200, seed: int = 0) -> Tuple[OptimizationResult, str]:
+                    starts: int = 1, max_iter: int = 200, seed: int = 0,
+                    restarts: int = 0) -> Tuple[OptimizationResult, str]:
     """The actuated spine's least-cost stride by a continuation in the box of its law's offset.
 
     From a rigid orbit (the law at rest) the least-cost stride is solved with ``|offset| <= b`` for
@@ -578,7 +584,7 @@ def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequenc
         ``optimize_stride``'s default orbit.
     path : sequence of float
         The intermediate bounds of the offset [rad], each positive and below the optimiser's own.
-    starts, max_iter, seed : int
+    starts, max_iter, seed, restarts : int
         Per step, as :func:`flexspine.optimize.optimize_stride`.
 
     Returns
@@ -610,14 +616,16 @@ def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequenc
         if isinstance(b, bool) or not isinstance(b, (int, float, np.floating)) or not 0.0 < float(b) < full:
             raise ValueError(f"path: each offset bound must lie in (0, {full:.4g}) rad, got {b!r}")
     boxes = sorted(float(b) for b in path) + [full]
+    kw: Dict[str, Any] = dict(starts=int(starts), max_iter=int(max_iter), seed=int(seed))
+    if restarts:
+        kw["restarts"] = int(restarts)
     orbit = WarmOrbit.from_json(warm) if isinstance(warm, dict) else warm
     notes: List[str] = []
     iterations = 0
     res: Optional[OptimizationResult] = None
     for k, bound in enumerate(boxes):
         with _law_offset_box(bound):
-            res = optimize_stride(robot, speed, design="actuated", orbit=orbit, starts=int(starts),
-                                  max_iter=int(max_iter), seed=int(seed))
+            res = optimize_stride(robot, speed, design="actuated", orbit=orbit, **kw)
         iterations += int(res.iterations)
         notes.append(f"{bound:.4g} rad: " + (f"{res.value:.5g}" if res.converged else str(res.status)))
         nxt = res.detail.get("optimum_orbit") if isinstance(res.detail, dict) else None
@@ -632,7 +640,8 @@ def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequenc
 
 
 def top_speed_solve(robot: Any, speed: float, design: str, orbit: Any, *, k_s: Optional[float] = None,
-                    starts: int = 1, max_iter: int = 200, seed: int = 0) -> Tuple[OptimizationResult, str]:
+                    starts: int = 1, max_iter: int = 200, seed: int = 0,
+                    restarts: int = 0) -> Tuple[OptimizationResult, str]:
     """A design's highest stride speed under the limits, from its least-cost stride ``orbit`` at ``speed``.
 
     Today ``optimize_stride(objective="speed")`` from that orbit (:func:`_stride_solve`, the default
@@ -651,7 +660,7 @@ def top_speed_solve(robot: Any, speed: float, design: str, orbit: Any, *, k_s: O
         The least-cost stride's orbit (an optimum's ``StrideOrbit`` keeps an actuated law).
     k_s : float, optional
         The passive spine's k_s where its least-cost stride had it fixed.
-    starts, max_iter, seed : int
+    starts, max_iter, seed, restarts : int
         As :func:`flexspine.optimize.optimize_stride`.
 
     Returns
@@ -666,13 +675,13 @@ def top_speed_solve(robot: Any, speed: float, design: str, orbit: Any, *, k_s: O
     >>> top, where = top_speed_solve(Robot.bqr3(), 2.5, "rigid", orbit)   # doctest: +SKIP
     """
     return _stride_solve(robot, speed, design, orbit, objective="speed", k_s=k_s, starts=starts,
-                         max_iter=max_iter, seed=seed)
+                         max_iter=max_iter, seed=seed, restarts=restarts)
 
 
 def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *,
                 warm: Optional[Dict[str, Any]] = None, max_iter: int = 200, starts: int = 1,
                 grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False, seed: int = 0,
-                actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH) -> List[Dict[str, Any]]:
+                actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH, restarts: int = 0) -> List[Dict[str, Any]]:
     """The stride rows of one robot at one speed: per design the least cost of transport of a periodic
     stride under the limits (:func:`flexspine.optimize.optimize_stride`), and with ``top_speed`` the
     highest average speed the limits allow (``objective="speed"``, from that optimum).
@@ -711,6 +720,9 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
     actuated_path : sequence of float, optional
         The actuated stride's intermediate offset bounds [rad] (:func:`actuated_stride`; empty: the
         optimiser's own box at once).
+    restarts : int, optional
+        Restarts of a stalled start (``optimize_stride(restarts=...)``: the finite-difference
+        Hessian end game), per problem.
 
     Returns
     -------
@@ -735,13 +747,13 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
                 w = warm.get("passive") or (_optimum_orbit(best["rigid"][0]) if "rigid" in best else None) \
                     or warm.get("rigid")
                 found: List[Tuple[OptimizationResult, Optional[float], str]] = []
-                res, where = _stride_solve(robot, speed, design, w, starts=starts, max_iter=max_iter, seed=seed)
+                res, where = _stride_solve(robot, speed, design, w, starts=starts, max_iter=max_iter, seed=seed, restarts=restarts)
                 found.append((res, None, where))
                 if not res.ok:
                     for k in grid:
                         try:
                             r_k, where_k = _stride_solve(robot, speed, design, w, k_s=float(k), starts=starts,
-                                                         max_iter=max_iter, seed=seed)
+                                                         max_iter=max_iter, seed=seed, restarts=restarts)
                         except PeriodicOrbitError as exc:
                             rows_note = f"k_s={float(k):g}: no orbit ({str(exc)[:100]})"
                             found.append((None, float(k), rows_note))   # type: ignore[arg-type]
@@ -761,12 +773,12 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
                     # continuation in the law's offset box
                     w = (_optimum_orbit(best["rigid"][0]) if "rigid" in best else None) or warm.get("rigid")
                     res, where = actuated_stride(robot, speed, w, path=actuated_path, starts=starts,
-                                                 max_iter=max_iter, seed=seed)
+                                                 max_iter=max_iter, seed=seed, restarts=restarts)
                     where = ("this case's rigid optimum" if "rigid" in best and best["rigid"][0].converged
                              else "warm rigid orbit" if w is not None else "default orbit") + ", " + where
                 else:
                     res, where = _stride_solve(robot, speed, design, warm.get(design), starts=starts,
-                                               max_iter=max_iter, seed=seed)
+                                               max_iter=max_iter, seed=seed, restarts=restarts)
                 row = _stride_row(robot_id, speed, res, robot)
                 k_fixed = None
         except ValueError as exc:
@@ -793,7 +805,7 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
                 continue
             try:
                 top, where = top_speed_solve(robot, speed, design, w, k_s=k_fixed, starts=starts,
-                                             max_iter=max_iter, seed=seed)
+                                             max_iter=max_iter, seed=seed, restarts=restarts)
             except (ValueError, PeriodicOrbitError) as exc:
                 rows.append(_failed(robot_id, speed, design, str(exc), time.perf_counter() - t0, problem="top_speed"))
                 continue
@@ -930,7 +942,7 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
                    journal: Optional[str] = None, log: Any = None, steps: int = DEFAULT_STEPS,
                    takeoff: bool = True, stride_max_iter: int = 200, stride_starts: int = 1,
                    stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = True,
-                   actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH) -> Any:
+                   actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH, stride_restarts: int = 0) -> Any:
     """The study's table: one row per robot, speed, design and problem (module docstring).
 
     Each (robot, speed) is one case (:func:`solve_case`): the cases run in parallel on
@@ -993,6 +1005,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
     actuated_path : sequence of float
         With ``stride``: the actuated stride's intermediate offset bounds [rad]
         (:func:`actuated_stride`; default :data:`ACTUATED_OFFSET_PATH`).
+    stride_restarts : int
+        With ``stride``: restarts of a stalled stride start (``optimize_stride(restarts=...)``).
 
 
     Returns
@@ -1031,7 +1045,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
         raise ValueError("speeds and designs must not be empty")
     for name, value, low in (("workers", workers, 1), ("starts", starts, 1), ("max_iter", max_iter, 1), ("steps", steps, 50),
                              ("flex_starts", 1 if flex_starts is None else flex_starts, 1),
-                             ("stride_max_iter", stride_max_iter, 1), ("stride_starts", stride_starts, 1)):
+                             ("stride_max_iter", stride_max_iter, 1), ("stride_starts", stride_starts, 1),
+                             ("stride_restarts", stride_restarts, 0)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     if backend not in BACKENDS:
@@ -1063,6 +1078,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
                        stride_grid=tuple(float(k) for k in stride_grid), top_speed=bool(top_speed))
         if "actuated" in designs:
             options["actuated_path"] = tuple(sorted(float(b) for b in actuated_path))
+        if stride_restarts:
+            options["stride_restarts"] = int(stride_restarts)
     settings = {"robots": int(robots), "base": bots[0].to_dict(), "speeds": speeds, "designs": designs,
                 **{k: list(v) if isinstance(v, tuple) else v for k, v in options.items()}}
     done: Dict[str, List[Dict[str, Any]]] = {}
@@ -1775,6 +1792,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--actuated-path", type=_floats, default=list(ACTUATED_OFFSET_PATH),
                    help="with --stride: the actuated stride's continuation, the bounds [rad] of its law's offset "
                         "solved in turn before the full box (comma list; default 0.35,1)")
+    p.add_argument("--stride-restarts", type=int, default=0,
+                   help="with --stride: restarts of a stalled stride start with the finite-difference Hessian "
+                        "(default 0)")
     p.add_argument("--quiet", action="store_true", help="no line per finished case on stderr")
     p.add_argument("--dpi", type=int, default=120, help="figure resolution")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (replaced whole or not at all)")
@@ -1817,5 +1837,6 @@ def run(args: argparse.Namespace) -> List[str]:
                            stride_grid=getattr(args, "stride_grid", STRIDE_GRID),
                            top_speed=not getattr(args, "no_top_speed", False),
                            actuated_path=getattr(args, "actuated_path", ACTUATED_OFFSET_PATH),
+                           stride_restarts=getattr(args, "stride_restarts", 0),
                            log=None if getattr(args, "quiet", False) else sys.stderr)
     return write_outputs(table, args.out, seed=args.seed, dpi=args.dpi)
