@@ -9,6 +9,8 @@
   (docs/model.md 9) of least cost of transport at a speed
 - :mod:`~flexspine.optimize.top_speed` - :func:`top_speed`: the highest speed of a periodic stride
   inside every limit, by continuation in the speed (docs/top-speed.md)
+- :mod:`~flexspine.optimize.rigid_limit` - :func:`rigid_limit_gap`: the rigid trunk as the
+  limit of a stiff passive spine, for the periodic stride
 - :mod:`~flexspine.optimize.result` - :class:`OptimizationResult`, the one result record
 """
 
@@ -16,8 +18,10 @@ from .nlp import NLProblem, NLPSolution, OptimizationError, solve_nlp
 from .result import OptimizationResult
 from .takeoff import DESIGNS, TAKEOFF_OBJECTIVES, TakeoffProblem, design_robot, optimize_takeoff
 from .stride import STRIDE_DESIGNS, StrideOrbit, StrideProblem, optimize_stride, spine_law, stiff_spine_gap
+from .rigid_limit import rigid_limit_gap, rigid_limit_order
 from .top_speed import TopSpeed, top_speed
 
 __all__ = ["NLProblem", "NLPSolution", "OptimizationError", "solve_nlp", "OptimizationResult", "DESIGNS",
            "TAKEOFF_OBJECTIVES", "TakeoffProblem", "design_robot", "optimize_takeoff", "STRIDE_DESIGNS", "StrideProblem",
-           "optimize_stride", "StrideOrbit", "spine_law", "stiff_spine_gap", "TopSpeed", "top_speed"]
+           "optimize_stride", "StrideOrbit", "spine_law", "stiff_spine_gap", "TopSpeed", "top_speed",
+           "rigid_limit_gap", "rigid_limit_order"]

@@ -4,14 +4,15 @@
 At a rigid orbit's parameters p the rigid orbit z_R(p) is solved at an RK4 step h, then the
 passive orbit z_P(p, k_s) at the same step for each stiffness k_s of a list (a continuation
 in k_s), each by Newton on ``z - P(z, p) = 0`` with the stride's exact Jacobian
-(:func:`flexspine.stride.jacobian.stride_state_jacobian`). The gaps
+(:func:`flexspine.stride.jacobian.stride_state_jacobian`). The gaps::
 
     cot_gap(k_s) = |CoT_P / CoT_R - 1|,    state_gap(k_s) = max_i |z_P,i - z_R,i|
 
 (the ten section coordinates the two share) measure how far the stiff passive spine is from
 the rigid trunk. With the touch-downs' spine free (``impact_spine="free"``, the map's default)
-they do not tend to zero; with it locked (``"locked"``) they fall like ``C / k_s``
-(:func:`rigid_limit_order` fits the order).
+they do not tend to zero; with it locked (``"locked"``) the section state's falls like
+``C / k_s^0.45`` at the 3.5 m/s orbit of BQR3, the cost of transport's hardly at all (the
+spring's undamped vibration inside the phases; :func:`rigid_limit_order` fits the order).
 """
 
 from __future__ import annotations
