@@ -169,6 +169,8 @@ def test_bad_input_types(robot):
         top_speed_fn("bqr3")
     with pytest.raises(TypeError, match="nlp must be True or False"):
         top_speed_fn(robot, nlp="yes")
+    with pytest.raises(ValueError, match=r"warm_max_iter must be an integer in \[1, 10000\]"):
+        top_speed_fn(robot, warm_max_iter=0)
     with pytest.raises(TypeError, match="nlp_max_iter must be an integer"):
         top_speed_fn(robot, nlp_max_iter=1.5)
     with pytest.raises(ValueError, match="no limits|has none"):

@@ -209,9 +209,10 @@ def _options(options: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
 class _Continuation:
     """One design's stride at a speed, warm-started from the last (the rigid orbit beside an actuated one)."""
 
-    def __init__(self, robot: Any, design: str, k_s: Optional[float], amplitude: float, options: Dict[str, Any]):
+    def __init__(self, robot: Any, design: str, k_s: Optional[float], amplitude: float, options: Dict[str, Any],
+                 warm_max_iter: int = 0):
         self.robot, self.design, self.k_fixed, self.amplitude = robot, design, k_s, amplitude
-        self.options = options
+        self.options, self.warm_max_iter = options, warm_max_iter
         self.rigid: Any = None          # the actuated design's rigid orbit at the last speed reached
 
     def k_s(self, v: float) -> float:
@@ -222,7 +223,7 @@ class _Continuation:
     def _opts(self, warm: bool) -> Dict[str, Any]:
         opts = dict(self.options)
         if warm:
-            opts["max_iter"] = min(int(opts.get("max_iter", 40)), WARM_MAX_ITER)
+            opts["max_iter"] = self.warm_max_iter
         return opts
 
     def solve(self, v: float, guess: Any, warm: bool) -> Tuple[Any, Any]:
@@ -242,7 +243,7 @@ class _Continuation:
 def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, step: float = DEFAULT_STEP,
               min_step: float = DEFAULT_MIN_STEP, max_speed: float = SPEED_RANGE[1], k_s: Optional[float] = None,
               orbit: Any = None, options: Optional[Mapping[str, Any]] = None, amplitude: float = ACTUATED_AMPLITUDE,
-              nlp: bool = False, nlp_max_iter: int = 150,
+              warm_max_iter: int = WARM_MAX_ITER, nlp: bool = False, nlp_max_iter: int = 150,
               progress: Optional[Callable[..., None]] = None) -> TopSpeed:
     """The highest average speed of ``design``'s periodic stride inside every limit (module docstring).
 
@@ -272,8 +273,9 @@ def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, st
     options : mapping, optional
         Keyword options of :func:`flexspine.stride.find_periodic_stride` for every solve (the swing
         law: ``lift``, ``clearance``, ``motor_margin``; ``dt``, ``tol``, ``max_iter``, ``cone_halvings``,
-        ``n_returns``, ...); not :data:`FIXED_OPTIONS`. The warm steps take at most
-        :data:`WARM_MAX_ITER` iterations.
+        ``n_returns``, ...); not :data:`FIXED_OPTIONS`. Its ``max_iter`` is the first solve's.
+    warm_max_iter : int
+        Iterations of each warm solve (``find_periodic_stride``'s ``max_iter`` for the steps), 1 to 10000.
     amplitude : float
         The actuated spine's law's amplitude A [rad].
     nlp : bool
@@ -330,12 +332,13 @@ def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, st
     amp = as_finite("amplitude", amplitude)
     if not 0.0 < amp < 1.0:
         raise ValueError(f"amplitude must lie in (0, 1) rad, got {amp:g}")
+    warm_iter = as_count("warm_max_iter", warm_max_iter, lo=1, hi=10000)
     use_nlp = as_bool("nlp", nlp)
     nlp_iter = as_count("nlp_max_iter", nlp_max_iter, lo=1, hi=100000)
     if progress is not None and not callable(progress):
         raise ValueError(f"progress must be None or a callable progress(done, total, label), got {progress!r}")
     opts = _options(options)
-    run = _Continuation(robot, design, k_fixed, amp, opts)
+    run = _Continuation(robot, design, k_fixed, amp, opts, warm_iter)
     # the continuation ends when the step falls below min_step: its halvings are the progress
     total = int(math.floor(math.log2(h0 / h_min) + 1e-9)) + 1
     halvings = 0
