@@ -123,22 +123,28 @@ def _band_axis(ax: Any, table: Any, problem: str, column: str, seed: int, ylabel
     bands = design_bands(table, problem, column, seed=seed)
     ok = _ok(table, problem)
     rng = np.random.default_rng(seed)
-    for design in _designs(bands["design"]):
+    designs = _designs(bands["design"])
+    for j, design in enumerate(designs):
         b = bands[(bands["design"] == design) & (bands["robots"] > 0)].sort_values("speed")
         if not len(b):
             continue
         colour = COLOURS.get(design, "grey")
         n = ", ".join(str(int(k)) for k in b["robots"])
-        ax.plot(b["speed"], b["mean"], "o-", color=colour, label=f"{design} (robots per speed: {n})")
-        ax.fill_between(b["speed"], b["low"], b["high"], color=colour, alpha=0.2, linewidth=0)
         m = b["mean"].to_numpy(dtype=float)
-        # the interval as a bar at each speed too: a band over a single speed has no width
-        ax.errorbar(b["speed"].to_numpy(dtype=float), m, yerr=[m - b["low"].to_numpy(dtype=float),
-                    b["high"].to_numpy(dtype=float) - m], fmt="none", ecolor=colour, capsize=4, linewidth=1.0)
+        # the interval as a bar at each speed too (a band over a single speed has no width); the
+        # designs a hundredth of a m/s apart so that the bars do not hide one another
+        x = b["speed"].to_numpy(dtype=float) + (j - (len(designs) - 1) / 2) * 0.01
+        ax.plot(x, m, "o-", color=colour, label=f"{design} (robots per speed: {n})")
+        ax.fill_between(x, b["low"], b["high"], color=colour, alpha=0.2, linewidth=0)
+        ax.errorbar(x, m, yerr=[m - b["low"].to_numpy(dtype=float), b["high"].to_numpy(dtype=float) - m],
+                    fmt="none", ecolor=colour, capsize=4, linewidth=1.0)
         pts = ok[ok["design"] == design]
         if len(pts) > len(b):
             ax.plot(pts["speed"].to_numpy(dtype=float) + rng.uniform(-0.02, 0.02, len(pts)),
                     pts[column].to_numpy(dtype=float), ".", color=colour, alpha=0.35, markersize=4)
+    speeds = sorted(set(bands["speed"])) if len(bands) else []
+    if len(speeds) == 1:
+        ax.set_xlim(speeds[0] - 0.1, speeds[0] + 0.1)
     ax.set_xlabel(_SPEED_LABEL)
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
@@ -172,6 +178,9 @@ def _relative_axis(ax: Any, table: Any, problem: str, seed: int, ylabel: str) ->
         ax.errorbar(x, m, yerr=[m - lo, hi - m], fmt="o-", color=COLOURS.get(design, "grey"), capsize=3,
                     label=f"{design} (pairs: {', '.join(str(int(k)) for k in r['pairs'])})")
     ax.axhline(0.0, color="grey", linewidth=0.8)
+    speeds = sorted(set(d["speed"]))
+    if len(speeds) == 1:
+        ax.set_xlim(speeds[0] - 0.1, speeds[0] + 0.1)
     ax.set_xlabel(_SPEED_LABEL)
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
