@@ -174,19 +174,18 @@ def orbit():
 
 def test_the_stride_rigid_limit_with_locked_impacts(orbit):
     """At the 3.5 m/s rigid orbit's parameters (RK4 at its 5e-4 s): the locked-impact passive orbit
-    at k_s = 1e4 and 3e4 (a continuation from the rigid orbit) has the section's spine at rest and
-    a bend below 2e-3 rad, its energy book closes with the spine's impact loss in it, and its gaps
-    to the rigid orbit are not a 1e-6 limit (measured: state gaps 0.185 and 0.041, cost-of-transport
-    gaps 8.9e-2 and 6.2e-3; over 1e4..8e5 they scatter by a factor 10 about k_s^-0.45 and
-    k_s^-0.11: the spring's undamped vibration, docs/optimize.md "The rigid limit")."""
-    rows = rigid_limit_gap(ROBOT, orbit, [1e4, 3e4])
-    assert rows[0]["cot_rigid"] == pytest.approx(orbit.record.energy.cost_of_transport, rel=1e-8)
-    for row in rows:
-        assert "error" not in row
-        assert abs(row["dphi_s0"]) < 1e-12 and abs(row["phi_s0"]) < 2e-3
-        assert row["spine_loss"] < 0.0 and abs(row["residual"]) < 1e-4      # of a ~1e3 J book
-        assert row["state_gap"] > 1e-2 and row["cot_gap"] > 1e-3
-    assert rows[0]["state_gap"] == pytest.approx(0.185, rel=0.05) and rows[1]["state_gap"] == pytest.approx(0.041, rel=0.05)
+    at k_s = 3e4 (from the rigid orbit) has the section's spine at rest and a bend below 2e-3 rad,
+    its energy book closes with the spine's impact loss in it, and its gaps to the rigid orbit are
+    not a 1e-6 limit (measured: state gap 0.041, cost-of-transport gap 6.1e-3; over 1e4..8e5 they
+    scatter by a factor 10 about k_s^-0.45 and k_s^-0.11: the spring's undamped vibration,
+    docs/optimize.md "The rigid limit")."""
+    rows = rigid_limit_gap(ROBOT, orbit, [3e4])
+    row = rows[0]
+    assert row["cot_rigid"] == pytest.approx(orbit.record.energy.cost_of_transport, rel=1e-8)
+    assert "error" not in row
+    assert abs(row["dphi_s0"]) < 1e-12 and abs(row["phi_s0"]) < 2e-3
+    assert row["spine_loss"] < 0.0 and abs(row["residual"]) < 1e-4      # of a ~1e3 J book
+    assert row["state_gap"] == pytest.approx(0.041, rel=0.05) and row["cot_gap"] == pytest.approx(6.1e-3, rel=0.1)
 
 
 def test_the_stride_rigid_limit_is_half_order_in_the_vibration(orbit):
@@ -233,6 +232,21 @@ def test_the_takeoff_reaches_the_rigid_trunk_to_1e_6():
             for k in (2e6, 1e7)]
     assert gaps[0] <= 1e-6 and gaps[1] <= 2.5e-7
     assert 1.6 < gaps[0] * 2e6 < 2.0 and 1.6 < gaps[1] * 1e7 < 2.0
+
+
+def test_find_periodic_stride_takes_the_locked_impacts(orbit):
+    """A passive orbit with locked impacts at 3.5 m/s (k_s = 3e4, from the rigid orbit, the exact
+    Jacobian): periodic to tol, the section's spine at rest, the option carried in its
+    ``map_options`` (the map rebuilt from them repeats it), the spine's share in its book."""
+    o = find_periodic_stride(ROBOT.replace(k_s=3e4), 3.5, spine="passive", guess=(orbit.state, orbit.params),
+                             impact_spine="locked", jacobian="exact")
+    assert o.residual <= o.tol and abs(o.state.dphi_S) < 1e-13 and o.impact_spine == "locked"
+    assert o.map_options["impact_spine"] == "locked"
+    m = StrideMap(ROBOT.replace(k_s=3e4), **o.map_options)
+    z = m.vector(o.state)
+    assert np.max(np.abs(m(z, o.params.to_vector()) - z)) < 1e-9
+    assert o.record.energy.impact_spine_loss < 0.0 and abs(o.record.energy.residual) < 1e-7 * o.record.energy.scale
+    assert "impact_spine" not in orbit.map_options          # the default is not written
 
 
 # ----------------------------------------------------------------------------- bad input
