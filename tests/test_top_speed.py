@@ -97,6 +97,24 @@ def test_max_speed_reached_and_no_orbit(robot, monkeypatch):
     assert "no convergence" in top.reason
 
 
+def test_start_orbit_carries_its_map_options(robot, monkeypatch):
+    from flexspine.optimize.stride import StrideOrbit
+
+    seen = []
+
+    def solve(self, v, guess, warm):
+        seen.append((dict(self.options), guess))
+        return _Fake(v), None
+
+    monkeypatch.setattr(_Continuation, "solve", solve)
+    near = (SectionState.from_vector(Z_NEAR), StrideParams.from_vector(P_NEAR))
+    start = StrideOrbit(near[0], near[1], {"spine": "rigid", "lift": 0.5, "motor_margin": 0.9, "dt": 5e-4}, 0.43)
+    top_speed_fn(robot, orbit=start, max_speed=3.5, options={"lift": 0.4})
+    opts, guess = seen[0]
+    assert opts == {"lift": 0.4, "motor_margin": 0.9, "dt": 5e-4}          # the given options win; no spine
+    assert guess == near
+
+
 def test_start_that_fails(robot, monkeypatch):
     _fake_solver(monkeypatch, limit_at=3.0)
     top = top_speed_fn(robot, start_speed=3.5)
@@ -158,6 +176,7 @@ def test_bqr3_no_orbit_at_the_start(robot):
     (dict(options={"within_limits": False}), "set by top_speed itself"),
     (dict(options=[1, 2]), "options must be a mapping"),
     (dict(progress=3), "progress must be None or a callable"),
+    (dict(orbit="fast"), "orbit must be None, a PeriodicStride"),
 ])
 def test_bad_input(robot, kwargs, match):
     with pytest.raises(ValueError, match=match):

@@ -37,7 +37,7 @@ from .._repr import short_repr
 from .._validate import as_bool, as_count, as_finite
 from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
 from ..stride.family import ACTUATED_AMPLITUDE, actuated_stride, k_s_law
-from ..stride.periodic import SPEED_RANGE, InfeasibleStride, find_periodic_stride
+from ..stride.periodic import SPEED_RANGE, InfeasibleStride, PeriodicStride, find_periodic_stride
 from .result import OptimizationResult
 from .stride import optimize_stride
 
@@ -194,6 +194,24 @@ def _k_s(design: str, k_s: Any) -> Optional[float]:
     return as_finite("k_s", k_s, positive=True)
 
 
+#: The stride map's options a start orbit carries (``map_options``) that its continuation keeps.
+_MAP_KEYS = ("dt", "swing", "retraction", "half_wave", "lift", "clearance", "motor_margin", "contact")
+
+
+def _start(orbit: Any, opts: Dict[str, Any]) -> Any:
+    """The first solve's guess from ``orbit``; a start that carries its stride map's options
+    (a PeriodicStride, an optimum's StrideOrbit) fills those not in ``opts`` (in place)."""
+    if orbit is None or isinstance(orbit, tuple):
+        return orbit
+    if not all(hasattr(orbit, a) for a in ("state", "params", "map_options")):
+        raise ValueError(f"orbit must be None, a PeriodicStride, a StrideOrbit or a (SectionState, StrideParams) "
+                         f"pair, got {type(orbit).__name__}")
+    for key, value in dict(orbit.map_options).items():
+        if key in _MAP_KEYS:
+            opts.setdefault(key, value)
+    return orbit if isinstance(orbit, PeriodicStride) else (orbit.state, orbit.params)
+
+
 def _options(options: Optional[Mapping[str, Any]]) -> Dict[str, Any]:
     if options is None:
         return {}
@@ -268,8 +286,11 @@ def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, st
     k_s : float, optional
         The passive spine's fixed k_s [N m/rad], > 0 (the RK4 step ``dt`` of ``options`` must resolve
         its spring: the core refuses ``dt omega > 0.25``); only with ``design="passive"``.
-    orbit : PeriodicStride or (SectionState, StrideParams), optional
-        The start speed's guess (default the designed guess; an actuated design's: the rigid one).
+    orbit : PeriodicStride, StrideOrbit or (SectionState, StrideParams), optional
+        The start speed's guess (default the designed guess; an actuated design's: a rigid one). A
+        PeriodicStride or an optimum's :class:`~flexspine.optimize.stride.StrideOrbit`
+        (``optimize_stride``'s ``detail["optimum_orbit"]``) also gives the stride map's options
+        (swing law, ``dt``, ...) that ``options`` does not.
     options : mapping, optional
         Keyword options of :func:`flexspine.stride.find_periodic_stride` for every solve (the swing
         law: ``lift``, ``clearance``, ``motor_margin``; ``dt``, ``tol``, ``max_iter``, ``cone_halvings``,
@@ -338,6 +359,7 @@ def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, st
     if progress is not None and not callable(progress):
         raise ValueError(f"progress must be None or a callable progress(done, total, label), got {progress!r}")
     opts = _options(options)
+    orbit = _start(orbit, opts)
     run = _Continuation(robot, design, k_fixed, amp, opts, warm_iter)
     # the continuation ends when the step falls below min_step: its halvings are the progress
     total = int(math.floor(math.log2(h0 / h_min) + 1e-9)) + 1
