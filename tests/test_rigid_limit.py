@@ -215,6 +215,42 @@ def test_the_stride_rigid_limit_is_half_order_in_the_vibration(orbit):
     assert off[1] > 10.0 and off[1] > 0.5 * off[0], off      # the spring torque's error does not vanish
 
 
+def test_a_spine_damper_gives_the_first_order_limit_in_a_stance(orbit, monkeypatch):
+    """What the stride lacks, shown on its back stance (the one phase whose runs take a torque law:
+    the core's toe-force drive with a spine servo of k_p = 0, a damper): from the rigid section,
+    with a damper of fixed damping ratio (c = 2 zeta sqrt(k_s J), zeta = 0.5, J = 0.1 kg m^2) the
+    stance's end state approaches the rigid stance's as 1 / k_s (measured 5.41e-3 and 1.40e-3 at
+    2e5 and 8e5, order 0.97); undamped, it does not (4.70e-2 and 2.98e-2, the vibration's phase)."""
+    import flexspine.stance as stance_module
+    from flexspine.stance import Servo
+    from flexspine.stride.map import _Reach, _retraction_rate, _stance
+
+    pp, z = orbit.params, orbit.state
+    original = stance_module.stance_drive
+
+    def back_stance(robot, spine, c):
+        q0, qd0 = z.to_q(robot)
+        td = (pp.a_hF_td, pp.a_kF_td)
+        reach = _Reach("front", 0.0, q0, qd0, td, pp.front_swing_time,
+                       _retraction_rate(robot, "front", q0, qd0, td, pp.back_impulse_x, 1.0))
+
+        def damped(*args, **kw):
+            return original(*args, **{**kw, "servos": list(kw.get("servos", ())) + [Servo.hold("phi_S", 0.0, 0.0, c)]})
+        monkeypatch.setattr(stance_module, "stance_drive", damped if c > 0.0 else original)
+        seg, _ = _stance(robot, "back", 0.0, q0, qd0, pp.back_duration, np.array([pp.back_impulse_x, pp.back_impulse_y]),
+                         0.5 / pp.back_duration, "proportional", reach, _Spine(spine), 1e-4)
+        return np.concatenate([np.delete(seg.last.q[-1], 3), np.delete(seg.last.qd[-1], 3)])
+
+    rigid = back_stance(ROBOT, "rigid", 0.0)
+    gaps = {}
+    for zeta in (0.0, 0.5):
+        gaps[zeta] = [float(np.max(np.abs(back_stance(ROBOT.replace(k_s=k), "passive", 2 * zeta * math.sqrt(k * 0.1))
+                                          - rigid))) for k in (2e5, 8e5)]
+    order = math.log(gaps[0.5][0] / gaps[0.5][1]) / math.log(4.0)
+    assert 0.9 < order < 1.1, gaps
+    assert gaps[0.5][1] < 2e-3 and gaps[0.0][1] > 10.0 * gaps[0.5][1], gaps
+
+
 def test_the_takeoff_reaches_the_rigid_trunk_to_1e_6():
     """The take-off's passive flight distance at the same motion variables is within 1e-6 m of
     the rigid one's from k_s = 2e6 N m/rad on, and the gap falls as 1.8 / k_s (measured 9.0e-7 at
