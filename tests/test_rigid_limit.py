@@ -8,7 +8,8 @@ between the free and the locked impact of the same state (two M-orthogonal proje
 nested affine sets), the rigid trunk's own impact at a straight spine at rest, central
 differences of whole stride maps for the exact Jacobian, and the energy book's closure. The
 rigid limit: the take-off's gap falls as 1.8 / k_s (1e-6 reached at k_s = 2e6); the stride's
-does not (measured, with the locked impacts too: the undamped spring's vibration).
+does not (measured, with the locked impacts too: the undamped spring's vibration), while a
+stance with a spine damper of fixed damping ratio does, to first order. About 7 s of CPU.
 """
 
 from __future__ import annotations
