@@ -295,10 +295,10 @@ def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, st
         Keyword options of :func:`flexspine.stride.find_periodic_stride` for every solve (the swing
         law: ``lift``, ``clearance``, ``motor_margin``; ``dt``, ``tol``, ``max_iter``, ``cone_halvings``,
         ``n_returns``, ...); not :data:`FIXED_OPTIONS`. Its ``max_iter`` is the first solve's.
-    warm_max_iter : int
-        Iterations of each warm solve (``find_periodic_stride``'s ``max_iter`` for the steps), 1 to 10000.
     amplitude : float
         The actuated spine's law's amplitude A [rad].
+    warm_max_iter : int
+        Iterations of each warm solve (``find_periodic_stride``'s ``max_iter`` for the steps), 1 to 10000.
     nlp : bool
         Also the speed NLP (``optimize_stride(..., objective="speed")``) from the last stride
         inside every limit; taken only when ``ok`` and faster than that stride.
