@@ -126,7 +126,7 @@ def rigid_limit_gap(robot: Any, orbit: Any, k_s: Sequence[float], *, dt: Optiona
     if getattr(orbit, "spine", None) != "rigid" or not hasattr(orbit, "map_options"):
         raise ValueError(f"orbit must be a rigid PeriodicStride (find_periodic_stride(..., spine='rigid')), got "
                          f"{type(orbit).__name__} with spine {getattr(orbit, 'spine', None)!r}")
-    opts = {k: v for k, v in orbit.map_options.items() if k not in ("spine", "dt")}
+    opts = {k: v for k, v in orbit.map_options.items() if k not in ("spine", "dt", "impact_spine")}
     own = float(orbit.dt)
     if dt is None:
         step = own
