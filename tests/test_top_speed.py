@@ -8,6 +8,7 @@ checked against what the stride map itself says: the last stride is re-simulated
 ``binding_limit`` sentence of the periodic stride beyond it, whose record carries the flags.
 """
 
+import json
 import math
 
 import numpy as np
@@ -47,7 +48,7 @@ class _Fake:
     """A stand-in stride: what top_speed reads of one."""
 
     def __init__(self, v):
-        self.average_speed, self.flags, self.cost_of_transport = v, (), 0.3
+        self.average_speed, self.flags, self.cost_of_transport, self.phi_s0 = v, (), 0.3, 0.0
 
 
 def _fake_solver(monkeypatch, limit_at, no_orbit_at=None):
@@ -83,6 +84,11 @@ def test_halving_sequence(robot, monkeypatch):
     assert top.failure == "limit" and top.limit == "a motor at 4.125 m/s"
     assert [t.status for t in top.trials].count("ok") == 5
     assert all(t.status in TRIAL_STATUSES for t in top.trials)
+    row = top.summary()
+    json.dumps(row)                                      # plain values
+    assert row["value"] == 4.09375 and row["limit"] == top.limit and len(row["trials"]) == len(expected)
+    t3 = row["trials"][3]
+    assert (t3["speed"], t3["status"], t3["limit"], t3["start"]) == (4.25, "limit", "a motor at 4.25 m/s", 4.0)
 
 
 def test_max_speed_reached_and_no_orbit(robot, monkeypatch):

@@ -182,6 +182,37 @@ class TopSpeed:
         that ended it."""
         return (self.speed, self.failed_speed)
 
+    def summary(self) -> Dict[str, Any]:
+        """The record as plain values (JSON-ready): a study's row or a command's output.
+
+        Returns
+        -------
+        dict
+            ``design``, ``k_s``, ``ok``, ``value``, ``source``, ``speed``, ``failed_speed``,
+            ``failure``, ``limit``, ``reason``, the stride's ``cost_of_transport`` and ``phi_s0_deg``,
+            the NLP's ``nlp_status`` / ``nlp_ok`` ("" / False without it), the settings, ``seconds``,
+            and ``trials``: one dict per speed tried (the :class:`SpeedTrial` fields).
+
+        Examples
+        --------
+        >>> empty = TopSpeed("rigid", "", math.nan, "", math.nan, math.nan, "start", "", "no orbit", None, None,
+        ...                  (), None, 3.5, 0.25, 0.03125, 10.0, 0.0)
+        >>> row = empty.summary()
+        >>> row["ok"], row["failure"], row["trials"]
+        (False, 'start', [])
+        """
+        s = self.stride
+        opt = self.optimum
+        return {"design": self.design, "k_s": self.k_s, "ok": self.ok, "value": self.value, "source": self.source,
+                "speed": self.speed, "failed_speed": self.failed_speed, "failure": self.failure, "limit": self.limit,
+                "reason": self.reason,
+                "cost_of_transport": float(s.cost_of_transport) if s is not None else math.nan,
+                "phi_s0_deg": math.degrees(float(s.phi_s0)) if s is not None else math.nan,
+                "nlp_status": opt.status if opt is not None else "", "nlp_ok": bool(opt is not None and opt.ok),
+                "start_speed": self.start_speed, "step": self.step, "min_step": self.min_step,
+                "max_speed": self.max_speed, "seconds": self.seconds,
+                "trials": [dataclasses.asdict(t) for t in self.trials]}
+
     def __repr__(self) -> str:
         return short_repr(self, ok=self.ok)
 
