@@ -8,6 +8,7 @@ checked against what the stride map itself says: the last stride is re-simulated
 ``binding_limit`` sentence of the periodic stride beyond it, whose record carries the flags.
 """
 
+import importlib
 import json
 import math
 
@@ -119,6 +120,51 @@ def test_start_orbit_carries_its_map_options(robot, monkeypatch):
     opts, guess = seen[0]
     assert opts == {"lift": 0.4, "motor_margin": 0.9, "dt": 5e-4}          # the given options win; no spine
     assert guess == near
+
+
+def _optimum(value, ok=True, flags=()):
+    """A stand-in speed NLP result (what the acceptance rule reads of one)."""
+    from flexspine.optimize import OptimizationResult
+
+    class _Rec:
+        pass
+
+    rec = _Rec()
+    rec.flags = flags
+    return OptimizationResult(problem="stride", design="rigid", objective="speed", value=value, variables={},
+                              status="Solve_Succeeded", converged=ok, kkt_residual=1e-9, constraint_violation=0.0,
+                              iterations=10, evaluations=20, start_values=(value,), start_spread=0.0, starts_agree=True,
+                              resimulated=value, resimulation_error=0.0, feasible=ok, infeasible_reason="",
+                              energy=0.0, gradient="implicit", seconds=1.0, detail={"record": rec})
+
+
+@pytest.mark.parametrize("optimum, source, value", [
+    (_optimum(4.3), "optimisation", 4.3),                      # ok, inside every limit, faster: taken
+    (_optimum(4.05), "continuation", 4.09375),                 # ok but slower than the continuation's stride
+    (_optimum(4.3, ok=False), "continuation", 4.09375),        # not converged
+    (_optimum(4.3, flags=("a_kFL beyond",)), "continuation", 4.09375),   # its record is flagged
+])
+def test_the_speed_nlp_is_taken_only_when_ok(robot, monkeypatch, optimum, source, value):
+    module = importlib.import_module("flexspine.optimize.top_speed")    # the package's top_speed is the function
+
+    _fake_solver(monkeypatch, limit_at=4.1)
+    monkeypatch.setattr(module, "_speed_nlp", lambda *args: optimum)
+    top = top_speed_fn(robot, nlp=True)
+    assert top.source == source and top.value == value and top.optimum is optimum
+    assert top.bracket == (4.09375, 4.125)                    # the bracket is the continuation's either way
+
+
+def test_the_speed_nlp_that_does_not_start(robot, monkeypatch):
+    module = importlib.import_module("flexspine.optimize.top_speed")    # the package's top_speed is the function
+
+    def fail(*args):
+        raise PeriodicOrbitError("no periodic rigid orbit at the warm start's parameters (stand-in)")
+
+    _fake_solver(monkeypatch, limit_at=4.1)
+    monkeypatch.setattr(module, "_speed_nlp", fail)
+    top = top_speed_fn(robot, nlp=True)
+    assert top.optimum is None and top.source == "continuation" and "did not start" in top.nlp_note
+    assert top.summary()["nlp_status"] == top.nlp_note and not top.summary()["nlp_ok"]
 
 
 def test_start_that_fails(robot, monkeypatch):

@@ -149,6 +149,8 @@ class TopSpeed:
         The continuation's settings [m/s].
     seconds : float
         Wall time of the continuation and the NLP [s].
+    nlp_note : str
+        With ``nlp=True``: why the NLP did not start ("" when it ran; its record says how it ended).
     """
 
     design: str
@@ -169,6 +171,7 @@ class TopSpeed:
     min_step: float
     max_speed: float
     seconds: float
+    nlp_note: str = ""
 
     @property
     def ok(self) -> bool:
@@ -190,7 +193,7 @@ class TopSpeed:
         dict
             ``design``, ``k_s``, ``ok``, ``value``, ``source``, ``speed``, ``failed_speed``,
             ``failure``, ``limit``, ``reason``, the stride's ``cost_of_transport`` and ``phi_s0_deg``,
-            the NLP's ``nlp_status`` / ``nlp_ok`` ("" / False without it), the settings, ``seconds``,
+            the NLP's ``nlp_status`` (IPOPT's, or ``nlp_note``) / ``nlp_ok``, the settings, ``seconds``,
             and ``trials``: one dict per speed tried (the :class:`SpeedTrial` fields).
 
         Examples
@@ -208,7 +211,7 @@ class TopSpeed:
                 "reason": self.reason,
                 "cost_of_transport": float(s.cost_of_transport) if s is not None else math.nan,
                 "phi_s0_deg": math.degrees(float(s.phi_s0)) if s is not None else math.nan,
-                "nlp_status": opt.status if opt is not None else "", "nlp_ok": bool(opt is not None and opt.ok),
+                "nlp_status": opt.status if opt is not None else self.nlp_note, "nlp_ok": bool(opt is not None and opt.ok),
                 "start_speed": self.start_speed, "step": self.step, "min_step": self.min_step,
                 "max_speed": self.max_speed, "seconds": self.seconds,
                 "trials": [dataclasses.asdict(t) for t in self.trials]}
@@ -443,11 +446,15 @@ def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, st
             halvings += 1
     if lo >= v_max:         # reached: earlier failures below it are in the trials
         hi, failed_err = math.inf, None
-    optimum = None
+    optimum, note = None, ""
     if use_nlp:
-        optimum = _speed_nlp(robot, design, best, lo, k_fixed, run, nlp_iter, progress, total)
-    return _result(design, k_fixed, lo, hi, "", failed_err if math.isfinite(hi) else None, best, trials, optimum,
-                   v0, h0, h_min, v_max, time.perf_counter() - t0, progress, total)
+        try:
+            optimum = _speed_nlp(robot, design, best, lo, k_fixed, run, nlp_iter, progress, total)
+        except (PeriodicOrbitError, ValueError) as exc:     # no orbit at the start's parameters, a design not posed
+            note = f"the speed NLP did not start: {type(exc).__name__}: {exc}"
+    out = _result(design, k_fixed, lo, hi, "", failed_err if math.isfinite(hi) else None, best, trials, optimum,
+                  v0, h0, h_min, v_max, time.perf_counter() - t0, progress, total)
+    return dataclasses.replace(out, nlp_note=note) if note else out
 
 
 def _speed_nlp(robot: Any, design: str, best: Any, v: float, k_fixed: Optional[float], run: _Continuation,
