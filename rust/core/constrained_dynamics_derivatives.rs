@@ -22,16 +22,20 @@
 //! Baumgarte terms included; a joint row's `dc/dq_k = w^2`, `dc/dqd_k = 2 w`. The 32
 //! systems are solved through the Schur complement `S = A M^-1 A^T`.
 
-use crate::constraints::{Constraint, ConstraintSet};
+use nalgebra::SMatrix;
+
+use crate::constraints::{Constraint, ConstraintRows, ConstraintSet};
 use crate::error::{Error, Result};
-use crate::forward_dynamics::{constrained_into, generalized_torque, schur, VecU, Workspace};
+use crate::forward_dynamics::{
+    constrained_into, generalized_torque, schur, ConstrainedAcceleration, VecU, Workspace,
+};
 use crate::forward_dynamics_derivatives::MatQU;
 use crate::inverse_dynamics_derivatives::{
     for_each_row_of, mass_matrix_at, rnea_tangent_with_points, rows_of, same_rows, state_row,
-    state_tangent_pass, MatQP, TangentModel, NPARAM, NSTATE,
+    state_tangent_pass, MatQP, TangentModel, TangentTerms, NPARAM, NSTATE,
 };
 use crate::kinematics::{MatQ, VecQ, V2};
-use crate::linalg::{factor_in_place, solve_in_place};
+use crate::linalg::{factor_in_place, solve_in_place, SmallCholesky};
 use crate::model::{Model, NQ, NTOE, NU};
 use crate::tangent::Tangent;
 
@@ -56,6 +60,23 @@ pub struct ConstrainedDerivatives {
     pub mu_dqd: MatQ,
     /// `dmu/du` (rows `0..n`).
     pub mu_du: MatQU,
+}
+
+impl ConstrainedDerivatives {
+    /// The record of a solution, its derivatives still zero.
+    pub(crate) fn of(sol: &ConstrainedAcceleration) -> Self {
+        ConstrainedDerivatives {
+            qdd: sol.qdd,
+            multipliers: sol.multipliers,
+            n: sol.n,
+            qdd_dq: MatQ::zeros(),
+            qdd_dqd: MatQ::zeros(),
+            qdd_du: MatQU::zeros(),
+            mu_dq: MatQ::zeros(),
+            mu_dqd: MatQ::zeros(),
+            mu_du: MatQU::zeros(),
+        }
+    }
 }
 
 /// Number of directions: `q` (12), `qd` (12), `u` (8).
@@ -115,6 +136,117 @@ pub(crate) fn factored_mass_matrix(model: &Model, q: &VecQ) -> Result<MatQ> {
     Ok(factor)
 }
 
+/// The KKT matrix `[M -A^T; A 0]` of one constrained evaluation in factored form, shared by
+/// every right-hand side of its linearised system: `M`'s factor and, with rows, the Schur
+/// complement's parts `X = M^-1 A^T` and the Cholesky factor of `S = A X`.
+pub(crate) struct KktFactor<'a> {
+    factor: MatQ,
+    rows: &'a ConstraintRows,
+    /// The set's row count (`rows` is read only when it is > 0).
+    n: usize,
+    schur: Option<(MatQ, SmallCholesky)>,
+}
+
+impl<'a> KktFactor<'a> {
+    /// The factored KKT matrix at `q` with the `n` rows `rows` evaluated there.
+    pub(crate) fn at(model: &Model, q: &VecQ, rows: &'a ConstraintRows, n: usize) -> Result<Self> {
+        let factor = factored_mass_matrix(model, q)?;
+        let schur = if n > 0 {
+            Some(schur(&factor, rows)?)
+        } else {
+            None
+        };
+        Ok(KktFactor {
+            factor,
+            rows,
+            n,
+            schur,
+        })
+    }
+
+    /// `(x, y)` of `[M -A^T; A 0] [x; y] = [r1; r2]`: `S y = r2 - A M^-1 r1`,
+    /// `x = M^-1 r1 + X y` (`y`'s rows past the set's count zero).
+    pub(crate) fn solve(&self, r1: VecQ, r2: &VecQ) -> (VecQ, VecQ) {
+        let mut x = r1;
+        solve_in_place(&self.factor, &mut x);
+        let mut y = VecQ::zeros();
+        if let Some((xm, cs)) = &self.schur {
+            for k in 0..self.n {
+                y[k] = r2[k] - self.rows.a.row(k).dot(&x.transpose());
+            }
+            cs.solve_in_place(&mut y);
+            for k in 0..self.n {
+                x += xm.column(k) * y[k];
+            }
+        }
+        (x, y)
+    }
+}
+
+/// A constrained evaluation and its linearisation along the 24 state directions: the
+/// solution, the tangent Newton-Euler terms at it (the toe rows' multipliers as the toe
+/// forces; the toe velocities and positions too under Baumgarte stabilisation) and the
+/// factored KKT matrix.
+pub(crate) struct StateLinearisation<'a> {
+    pub(crate) sol: ConstrainedAcceleration,
+    pub(crate) terms: TangentTerms<NSTATE>,
+    pub(crate) kkt: KktFactor<'a>,
+}
+
+/// The solve of [`constrained_into`] at `(t, q, qd)` under `tau` and its linearisation
+/// ([`StateLinearisation`]); the constraint rows stay in `ws`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn linearised_at<'a>(
+    model: &Model,
+    set: &ConstraintSet,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    tau: &VecQ,
+    stabilization: f64,
+    ws: &'a mut Workspace,
+) -> Result<StateLinearisation<'a>> {
+    let sol = constrained_into(model, set, t, q, qd, tau, stabilization, ws)?;
+    let ws: &'a Workspace = ws;
+    let forces = toe_forces(set, &sol.multipliers);
+    let p = TangentModel::<NSTATE>::constant(model);
+    let terms = state_tangent_pass(&p, q, qd, &sol.qdd, Some(&forces), stabilization != 0.0);
+    let kkt = KktFactor::at(model, q, &ws.rows, sol.n)?;
+    Ok(StateLinearisation { sol, terms, kkt })
+}
+
+/// The derivatives of the toe rows' acceleration-level constraint with its Baumgarte
+/// terms, `d (a + 2 w v + w^2 p)` (toe acceleration, velocity, position: x then y of each
+/// held toe), along the pass's `N` directions, by row of the set (the joint rows zero).
+pub(crate) fn toe_row_rates<const N: usize>(
+    set: &ConstraintSet,
+    terms: &TangentTerms<N>,
+    w: f64,
+) -> SMatrix<f64, NQ, N> {
+    let mut rates = SMatrix::<f64, NQ, N>::zeros();
+    let mut r = 0;
+    for c in set.items() {
+        if let Constraint::Toe { toe, .. } = c {
+            for k in 0..2 {
+                let (a, v, p) = (
+                    &terms.a_toe[*toe][k],
+                    &terms.v_toe[*toe][k],
+                    &terms.p_toe[*toe][k],
+                );
+                for dir in 0..N {
+                    let mut dc = a.d[dir];
+                    if w != 0.0 {
+                        dc += 2.0 * w * v.d[dir] + w * w * p.d[dir];
+                    }
+                    rates[(r + k, dir)] = dc;
+                }
+            }
+        }
+        r += c.rows();
+    }
+    rates
+}
+
 /// [`constrained_dynamics_derivatives`] for the generalised force `tau` (the joint
 /// torques' `B u` plus any force on the other rows, e.g. a spine servo's on row 3): the
 /// `u` columns are the responses to `tau_4..tau_11`; with `row3`, also the response
@@ -131,30 +263,11 @@ pub fn constrained_derivatives_at(
     row3: bool,
     ws: &mut Workspace,
 ) -> Result<(ConstrainedDerivatives, (VecQ, VecQ))> {
-    let sol = constrained_into(model, set, t, q, qd, tau, stabilization, ws)?;
-    let n = sol.n;
+    let lin = linearised_at(model, set, t, q, qd, tau, stabilization, ws)?;
+    let n = lin.sol.n;
     let w = stabilization;
-    // the toe rows' multipliers are the toe forces of the Newton-Euler pass
-    let forces = toe_forces(set, &sol.multipliers);
-    let p = TangentModel::<NSTATE>::constant(model);
-    let terms = state_tangent_pass(&p, q, qd, &sol.qdd, Some(&forces), w != 0.0);
-    let factor = factored_mass_matrix(model, q)?;
-    let schur_parts = if n > 0 {
-        Some(schur(&factor, &ws.rows)?)
-    } else {
-        None
-    };
-    let mut out = ConstrainedDerivatives {
-        qdd: sol.qdd,
-        multipliers: sol.multipliers,
-        n,
-        qdd_dq: MatQ::zeros(),
-        qdd_dqd: MatQ::zeros(),
-        qdd_du: MatQU::zeros(),
-        mu_dq: MatQ::zeros(),
-        mu_dqd: MatQ::zeros(),
-        mu_du: MatQU::zeros(),
-    };
+    let rates = toe_row_rates(set, &lin.terms, w);
+    let mut out = ConstrainedDerivatives::of(&lin.sol);
     let mut spine = (VecQ::zeros(), VecQ::zeros());
     for dir in 0..NDIR + usize::from(row3) {
         // right-hand sides of the linearised KKT system along this direction
@@ -162,19 +275,14 @@ pub fn constrained_derivatives_at(
         let mut r2 = VecQ::zeros();
         if dir < NSTATE {
             for i in 0..NQ {
-                r1[i] = -terms.tau[i].d[dir];
+                r1[i] = -lin.terms.tau[i].d[dir];
             }
             let mut r = 0;
             for c in set.items() {
                 match c {
-                    Constraint::Toe { toe, .. } => {
+                    Constraint::Toe { .. } => {
                         for k in 0..2 {
-                            let mut dc = terms.a_toe[*toe][k].d[dir];
-                            if w != 0.0 {
-                                dc += 2.0 * w * terms.v_toe[*toe][k].d[dir]
-                                    + w * w * terms.p_toe[*toe][k].d[dir];
-                            }
-                            r2[r + k] = -dc;
+                            r2[r + k] = -rates[(r + k, dir)];
                         }
                     }
                     Constraint::Lock { dof, .. } | Constraint::Path { dof, .. } => {
@@ -195,18 +303,7 @@ pub fn constrained_derivatives_at(
         } else {
             r1[3] = 1.0;
         }
-        let mut dqdd = r1;
-        solve_in_place(&factor, &mut dqdd);
-        let mut dmu = VecQ::zeros();
-        if let Some((x, cs)) = &schur_parts {
-            for k in 0..n {
-                dmu[k] = r2[k] - ws.rows.a.row(k).dot(&dqdd.transpose());
-            }
-            cs.solve_in_place(&mut dmu);
-            for k in 0..n {
-                dqdd += x.column(k) * dmu[k];
-            }
-        }
+        let (dqdd, dmu) = lin.kkt.solve(r1, &r2);
         if dir == NDIR {
             spine = (dqdd, dmu);
             continue;
@@ -337,41 +434,22 @@ pub fn constrained_parameter_derivatives_at(
     let c =
         |x: &VecQ| -> [Tangent<NPARAM>; NQ] { std::array::from_fn(|i| Tangent::constant(x[i])) };
     let terms = rnea_tangent_with_points(&p, &c(q), &c(qd), &c(&sol.qdd), Some(&forces), w != 0.0);
-    let factor = factored_mass_matrix(model, q)?;
-    let schur_parts = if n > 0 {
-        Some(schur(&factor, &ws.rows)?)
-    } else {
-        None
-    };
+    let rates = toe_row_rates(set, &terms, w);
+    let kkt = KktFactor::at(model, q, &ws.rows, n)?;
     let (mut dqdd_dp, mut dmu_dp) = (MatQP::zeros(), MatQP::zeros());
     for dir in 0..NPARAM {
-        let mut dqdd = VecQ::from_fn(|i, _| -terms.tau[i].d[dir]);
+        let r1 = VecQ::from_fn(|i, _| -terms.tau[i].d[dir]);
         let mut r2 = VecQ::zeros();
         let mut r = 0;
         for c in set.items() {
-            if let Constraint::Toe { toe, .. } = c {
+            if let Constraint::Toe { .. } = c {
                 for k in 0..2 {
-                    let mut dc = terms.a_toe[*toe][k].d[dir];
-                    if w != 0.0 {
-                        dc += 2.0 * w * terms.v_toe[*toe][k].d[dir]
-                            + w * w * terms.p_toe[*toe][k].d[dir];
-                    }
-                    r2[r + k] = -dc;
+                    r2[r + k] = -rates[(r + k, dir)];
                 }
             }
             r += c.rows();
         }
-        solve_in_place(&factor, &mut dqdd);
-        let mut dmu = VecQ::zeros();
-        if let Some((x, cs)) = &schur_parts {
-            for k in 0..n {
-                dmu[k] = r2[k] - ws.rows.a.row(k).dot(&dqdd.transpose());
-            }
-            cs.solve_in_place(&mut dmu);
-            for k in 0..n {
-                dqdd += x.column(k) * dmu[k];
-            }
-        }
+        let (dqdd, dmu) = kkt.solve(r1, &r2);
         dqdd_dp.set_column(dir, &dqdd);
         dmu_dp.set_column(dir, &dmu);
     }

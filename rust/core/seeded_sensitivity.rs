@@ -18,24 +18,21 @@
 //!
 //! docs/derivatives.md (section "Seeds and the tangent at every step") writes it out.
 
-use nalgebra::{Dyn, OMatrix};
+use nalgebra::{Dyn, OMatrix, RowDVector, SMatrix};
 
 use crate::constrained_dynamics_derivatives::{
-    factored_mass_matrix, toe_forces, ConstrainedDerivatives,
+    linearised_at, toe_row_rates, ConstrainedDerivatives,
 };
 use crate::constraints::{Constraint, ConstraintSet};
 use crate::error::{Error, Result};
-use crate::forward_dynamics::{constrained_into, schur, Workspace};
-use crate::forward_dynamics_derivatives::MatQU;
+use crate::forward_dynamics::Workspace;
 use crate::integrator::{simulate, SimOptions, Torques, Trajectory};
-use crate::inverse_dynamics_derivatives::{state_tangent_pass, TangentModel, NSTATE};
-use crate::kinematics::{MatQ, VecQ};
-use crate::linalg::solve_in_place;
+use crate::inverse_dynamics_derivatives::NSTATE;
+use crate::kinematics::VecQ;
 use crate::model::{Model, NQ};
 use crate::sensitivity::{
     block_sizes, sensitivities_of, torque_entries, Columns, RunSensitivities, Share, TanQ, Wrt,
 };
-use crate::tangent::Tangent;
 
 /// A dense matrix.
 pub type Mat = OMatrix<f64, Dyn, Dyn>;
@@ -179,13 +176,80 @@ pub fn simulate_seeded(
     })
 }
 
+/// The buffers of [`constrained_along`] for a replay of `P` columns: the right-hand sides
+/// of the linearised KKT system along the directions and its solution. A replay holds one
+/// (as Pinocchio's `Data` beside its `Model`): sized at its first evaluation (again only
+/// if the column count changes: an event step's one extra column) and overwritten at
+/// every evaluation, so that the stages of the replay allocate none of them.
+#[derive(Debug, Clone)]
+pub(crate) struct AlongWorkspace {
+    /// `R1 = -(d tau / d x) [dq; dqd]` (12 x P): the equations of motion's rows.
+    r1: TanQ,
+    /// `R2 = -(d c / d x) [dq; dqd]` (12 x P; rows past the set's count zero): the set's
+    /// rows at acceleration level.
+    r2: TanQ,
+    /// The velocity part of one right-hand-side row (1 x P).
+    row: RowDVector<f64>,
+    /// `d qdd` along the directions (12 x P), written by [`constrained_along`].
+    pub(crate) dqdd: TanQ,
+    /// `d mu` along the directions (12 x P; rows past the set's count zero), written by
+    /// [`constrained_along`].
+    pub(crate) dmu: TanQ,
+}
+
+impl Default for AlongWorkspace {
+    fn default() -> Self {
+        Self::new(0)
+    }
+}
+
+impl AlongWorkspace {
+    /// Buffers for `p` columns.
+    pub(crate) fn new(p: usize) -> Self {
+        AlongWorkspace {
+            r1: TanQ::zeros(p),
+            r2: TanQ::zeros(p),
+            row: RowDVector::zeros(p),
+            dqdd: TanQ::zeros(p),
+            dmu: TanQ::zeros(p),
+        }
+    }
+
+    /// Sized for `p` columns (allocating only when the count changes).
+    fn fit(&mut self, p: usize) {
+        if self.r1.ncols() != p {
+            *self = Self::new(p);
+        }
+    }
+}
+
+/// `m[(i, .)] = -(j_q dq + j_qd dqd)`: one row `j = (j_q, j_qd)` (1 x 24) of a right-hand
+/// side's state Jacobian along the directions, written in place (`tmp` holds the velocity
+/// part; the same products and sums as the allocating expression).
+fn minus_along(
+    m: &mut TanQ,
+    i: usize,
+    j: &SMatrix<f64, 1, NSTATE>,
+    dq: &TanQ,
+    dqd: &TanQ,
+    tmp: &mut RowDVector<f64>,
+) {
+    let mut out = m.row_mut(i);
+    j.fixed_columns::<NQ>(0).mul_to(dq, &mut out);
+    j.fixed_columns::<NQ>(NQ).mul_to(dqd, tmp);
+    for (o, b) in out.iter_mut().zip(tmp.iter()) {
+        *o = -(*o + *b);
+    }
+}
+
 /// The constrained dynamics at `(t, q, qd)` under the generalised force `tau` (held fixed)
 /// and their derivatives along the `P` state directions `(dq, dqd)` (12 x P each) and
 /// along the joint torques `u_cols` (indices into the eight): the linearised KKT system of
-/// [`crate::constrained_dynamics_derivatives::constrained_derivatives_at`] with its
-/// right-hand sides combined along the directions first (`P + 8` solves instead of
-/// `24 + 8`). Returns the record with the torque columns `u_cols` filled (the others and
-/// the state blocks zero) and `(dqdd, dmu)` along the directions.
+/// [`crate::constrained_dynamics_derivatives::constrained_derivatives_at`] (the same set-up,
+/// toe rows' rates and solve) with its right-hand sides combined along the directions
+/// first (`P + 8` solves instead of `24 + 8`). Returns the record with the torque columns
+/// `u_cols` filled (the others and the state blocks zero) and writes `(dqdd, dmu)` along
+/// the directions into `along` (sized here for `P` columns).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn constrained_along(
     model: &Model,
@@ -199,92 +263,59 @@ pub(crate) fn constrained_along(
     dqd: &TanQ,
     u_cols: &[usize],
     ws: &mut Workspace,
-) -> Result<(ConstrainedDerivatives, TanQ, TanQ)> {
-    let sol = constrained_into(model, set, t, q, qd, tau, stabilization, ws)?;
-    let n = sol.n;
+    along: &mut AlongWorkspace,
+) -> Result<ConstrainedDerivatives> {
     let w = stabilization;
     let p = dq.ncols();
-    let forces = toe_forces(set, &sol.multipliers);
-    let tm = TangentModel::<NSTATE>::constant(model);
-    let terms = state_tangent_pass(&tm, q, qd, &sol.qdd, Some(&forces), w != 0.0);
-    let factor = factored_mass_matrix(model, q)?;
-    let schur_parts = if n > 0 {
-        Some(schur(&factor, &ws.rows)?)
-    } else {
-        None
-    };
+    along.fit(p);
+    let lin = linearised_at(model, set, t, q, qd, tau, w, ws)?;
+    let rates = toe_row_rates(set, &lin.terms, w);
+    let AlongWorkspace {
+        r1,
+        r2,
+        row,
+        dqdd,
+        dmu,
+    } = along;
     // the right-hand sides along the directions: R = -(d terms / d state) [dq; dqd]
-    let jac = |v: &Tangent<NSTATE>| -> nalgebra::SMatrix<f64, 1, NSTATE> {
-        nalgebra::SMatrix::<f64, 1, NSTATE>::from_fn(|_, k| v.d[k])
-    };
-    let along = |row: nalgebra::SMatrix<f64, 1, NSTATE>| -> nalgebra::RowDVector<f64> {
-        row.fixed_columns::<NQ>(0) * dq + row.fixed_columns::<NQ>(NQ) * dqd
-    };
-    let mut r1 = TanQ::zeros(p);
     for i in 0..NQ {
-        r1.row_mut(i).copy_from(&(-along(jac(&terms.tau[i]))));
+        let jac = SMatrix::<f64, 1, NSTATE>::from_fn(|_, k| lin.terms.tau[i].d[k]);
+        minus_along(r1, i, &jac, dq, dqd, row);
     }
-    let mut r2 = TanQ::zeros(p);
+    r2.fill(0.0);
     let mut r = 0;
     for c in set.items() {
         match c {
-            Constraint::Toe { toe, .. } => {
+            Constraint::Toe { .. } => {
                 for k in 0..2 {
-                    let mut dc = jac(&terms.a_toe[*toe][k]);
-                    if w != 0.0 {
-                        dc += jac(&terms.v_toe[*toe][k]) * (2.0 * w)
-                            + jac(&terms.p_toe[*toe][k]) * (w * w);
-                    }
-                    r2.row_mut(r + k).copy_from(&(-along(dc)));
+                    let jac = rates.fixed_rows::<1>(r + k).into_owned();
+                    minus_along(r2, r + k, &jac, dq, dqd, row);
                 }
             }
             Constraint::Lock { dof, .. } | Constraint::Path { dof, .. } => {
                 if w != 0.0 {
-                    let row = -(dq.row(*dof) * (w * w) + dqd.row(*dof) * (2.0 * w));
-                    r2.row_mut(r).copy_from(&row);
+                    for j in 0..p {
+                        r2[(r, j)] = -(dq[(*dof, j)] * (w * w) + dqd[(*dof, j)] * (2.0 * w));
+                    }
                 }
             }
         }
         r += c.rows();
     }
-    let mut out = ConstrainedDerivatives {
-        qdd: sol.qdd,
-        multipliers: sol.multipliers,
-        n,
-        qdd_dq: MatQ::zeros(),
-        qdd_dqd: MatQ::zeros(),
-        qdd_du: MatQU::zeros(),
-        mu_dq: MatQ::zeros(),
-        mu_dqd: MatQ::zeros(),
-        mu_du: MatQU::zeros(),
-    };
-    let solve = |r1: VecQ, r2: &VecQ| -> (VecQ, VecQ) {
-        let mut dqdd = r1;
-        solve_in_place(&factor, &mut dqdd);
-        let mut dmu = VecQ::zeros();
-        if let Some((x, cs)) = &schur_parts {
-            for k in 0..n {
-                dmu[k] = r2[k] - ws.rows.a.row(k).dot(&dqdd.transpose());
-            }
-            cs.solve_in_place(&mut dmu);
-            for k in 0..n {
-                dqdd += x.column(k) * dmu[k];
-            }
-        }
-        (dqdd, dmu)
-    };
-    let (mut dqdd, mut dmu) = (TanQ::zeros(p), TanQ::zeros(p));
+    let mut out = ConstrainedDerivatives::of(&lin.sol);
     for j in 0..p {
-        let (a, b) = solve(r1.column(j).into_owned(), &r2.column(j).into_owned());
+        let (a, b) = lin
+            .kkt
+            .solve(r1.column(j).into_owned(), &r2.column(j).into_owned());
         dqdd.set_column(j, &a);
         dmu.set_column(j, &b);
     }
     for &k in u_cols {
         let mut e = VecQ::zeros();
         e[4 + k] = 1.0;
-        let (a, b) = solve(e, &VecQ::zeros());
+        let (a, b) = lin.kkt.solve(e, &VecQ::zeros());
         out.qdd_du.set_column(k, &a);
         out.mu_du.set_column(k, &b);
     }
-    Ok((out, dqdd, dmu))
+    Ok(out)
 }

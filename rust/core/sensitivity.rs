@@ -58,7 +58,7 @@ use crate::kinematics::{Kinematics, MatQ, VecQ, V2};
 use crate::linalg::factor_in_place;
 use crate::mass_matrix::mass_matrix_into;
 use crate::model::{Model, NQ, NTOE, NU, TOE_NAMES};
-use crate::seeded_sensitivity::{constrained_along, StepTangent};
+use crate::seeded_sensitivity::{constrained_along, AlongWorkspace, StepTangent};
 use crate::tangent::Tangent;
 
 /// 12 x P: the derivatives of 12 values along the P directions.
@@ -319,6 +319,8 @@ struct Replay<'a> {
     project: bool,
     cols: Columns,
     ws: Workspace,
+    /// The buffers of the evaluations along a seed's columns ([`constrained_along`]).
+    along: AlongWorkspace,
     /// Constant tangent model; the same with neither gravity nor spring.
     p_state: TangentModel<NSTATE>,
     p_state_inertial: TangentModel<NSTATE>,
@@ -565,7 +567,7 @@ impl Replay<'_> {
             } else {
                 Vec::new()
             };
-            let (d, a, b) = constrained_along(
+            let d = constrained_along(
                 self.model,
                 self.set,
                 s.t,
@@ -577,9 +579,10 @@ impl Replay<'_> {
                 &s.dqd,
                 &u_cols,
                 &mut self.ws,
+                &mut self.along,
             )?;
-            let dqdd = a + d.qdd_du * &du;
-            let dmu = b + d.mu_du * &du;
+            let dqdd = &self.along.dqdd + d.qdd_du * &du;
+            let dmu = &self.along.dmu + d.mu_du * &du;
             (d, (VecQ::zeros(), VecQ::zeros()), dqdd, dmu)
         } else {
             let (d, row3) = constrained_derivatives_at(
@@ -1395,6 +1398,7 @@ pub(crate) fn sensitivities_of(
         project: opts.project,
         cols,
         ws: Workspace::default(),
+        along: AlongWorkspace::default(),
         p_state: TangentModel::constant(model),
         p_state_inertial,
         p_param,
@@ -1666,6 +1670,7 @@ pub fn impact_derivatives(
         project: false,
         cols: Columns::new(x0, 0, 0, 0, 0),
         ws: Workspace::default(),
+        along: AlongWorkspace::default(),
         p_state: TangentModel::constant(model),
         p_state_inertial,
         p_param: None,
@@ -1739,6 +1744,7 @@ pub(crate) fn law_state_derivatives(
         project: false,
         cols,
         ws: Workspace::default(),
+        along: AlongWorkspace::default(),
         p_state: TangentModel::constant(model),
         p_state_inertial,
         p_param: None,
