@@ -18,6 +18,7 @@ mod friction;
 mod pool;
 mod seeded;
 mod sensitivity;
+mod sensitivity_args;
 
 use flexspine_core::applied_forces::AppliedToeForces;
 use flexspine_core::batch::{self, try_for_each_row};

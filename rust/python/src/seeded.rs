@@ -2,7 +2,7 @@
 //! tangent at every step (`flexspine_core::seeded_sensitivity`); argument parsing and the
 //! arrays only.
 
-use flexspine_core::integrator::{SimOptions, Torques};
+use flexspine_core::integrator::Torques;
 use flexspine_core::inverse_dynamics_derivatives::NPARAM;
 use flexspine_core::seeded_sensitivity::{seed_layout, simulate_seeded as seeded_core, Mat};
 use flexspine_core::sensitivity::{Columns, Wrt};
@@ -10,9 +10,12 @@ use flexspine_core::NQ;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{common_batch, to_numpy, StateArg};
+use crate::convert::to_numpy;
 use crate::errors::{arg_error, guarded, to_py};
-use crate::{event_items, parse_constraints, parse_drive, row, trajectory_dict, PyModel};
+use crate::sensitivity_args::{
+    add_direction, finite_derivatives, one_start_state, replay_options, row_major,
+};
+use crate::{event_items, parse_constraints, parse_drive, trajectory_dict, PyModel};
 
 /// The seed blocks by name: the direction flag they set and their place in the layout
 /// `(first row, rows)`.
@@ -26,25 +29,6 @@ fn blocks(c: &Columns) -> Vec<(&'static str, Option<(usize, usize)>)> {
         ("t_end", c.t_end.map(|o| (o, 1))),
         ("omega", c.omega.map(|o| (o, 1))),
     ]
-}
-
-fn flag(w: &mut Wrt, name: &str) -> PyResult<()> {
-    match name {
-        "x0" => w.x0 = true,
-        "params" => w.params = true,
-        "points" => w.points = true,
-        "targets" => w.targets = true,
-        "law" => w.law = true,
-        "t_end" => w.t_end = true,
-        "omega" => w.omega = true,
-        other => {
-            return Err(arg_error(
-                "seed",
-                format!("unknown block {other:?}; expected any of 'x0', 'params', 'points', 'targets', 'law', 't_end', 'omega'"),
-            ))
-        }
-    }
-    Ok(())
 }
 
 /// The run of `Model.simulate_driven` (a drive spec) and its exact derivatives along the
@@ -84,7 +68,7 @@ pub(crate) fn simulate_seeded<'py>(
             let name: String = k
                 .extract()
                 .map_err(|_| arg_error("seed", "its keys must be block names"))?;
-            flag(&mut w, &name)?;
+            add_direction(&mut w, &name, "seed", "block", false)?;
             let rows: Vec<Vec<f64>> = v.extract().map_err(|_| {
                 arg_error(
                     "seed",
@@ -132,26 +116,16 @@ pub(crate) fn simulate_seeded<'py>(
                 }
             }
         }
-        let opts = SimOptions {
+        let opts = replay_options(
             t0,
             t_end,
             dt,
             stabilization,
             project,
-            record_every: 1,
-            constraint_tolerance: constraint_tol,
-            energy_tolerance: energy_tol,
-            ..SimOptions::default()
-        };
-        let (qa, va) = (
-            StateArg::new("q0", q0, &[NQ])?,
-            StateArg::new("qd0", qd0, &[NQ])?,
+            constraint_tol,
+            energy_tol,
         );
-        if common_batch(&[&qa, &va])?.is_some() {
-            return Err(arg_error("q0", "one start state (12,), not a stack"));
-        }
-        let (qs, vs) = (qa.slice()?, va.slice()?);
-        let (q, qd) = (row(qs, 0), row(vs, 0));
+        let (q, qd) = one_start_state(q0, qd0)?;
         let inner = &model.inner;
         let out = py
             .allow_threads(|| {
@@ -170,19 +144,8 @@ pub(crate) fn simulate_seeded<'py>(
             })
             .map_err(to_py)?;
         let s = &out.run;
-        let flat = |x: &Mat| -> Vec<f64> {
-            (0..x.nrows())
-                .flat_map(|i| (0..x.ncols()).map(move |j| x[(i, j)]))
-                .collect()
-        };
-        let dx = flat(&s.dx);
-        if let Some(k) = dx
-            .iter()
-            .chain(s.dt_event.iter())
-            .position(|v| !v.is_finite())
-        {
-            return Err(arg_error("q0", format!("the run's derivatives are not finite (entry {k}): the run is too sensitive to be differentiated in float64")));
-        }
+        let dx = row_major(&s.dx);
+        finite_derivatives("q0", dx.iter().chain(s.dt_event.iter()))?;
         let d = PyDict::new(py);
         d.set_item("q", to_numpy(py, None, &[NQ], s.q.as_slice().to_vec())?)?;
         d.set_item("qd", to_numpy(py, None, &[NQ], s.qd.as_slice().to_vec())?)?;
@@ -210,9 +173,9 @@ pub(crate) fn simulate_seeded<'py>(
             for st in &out.steps {
                 t.push(st.t);
                 dts.extend_from_slice(&st.dt);
-                dxs.extend(flat(&st.dx));
-                dqdd.extend(flat(&st.dqdd));
-                dmu.extend(flat(&st.dmu.rows(0, rows).into_owned()));
+                dxs.extend(row_major(&st.dx));
+                dqdd.extend(row_major(&st.dqdd));
+                dmu.extend(row_major(&st.dmu.rows(0, rows).into_owned()));
             }
             if let Some(i) = dxs
                 .iter()

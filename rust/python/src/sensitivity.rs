@@ -17,6 +17,9 @@ use rayon::prelude::*;
 
 use crate::convert::{common_batch, to_numpy, StateArg};
 use crate::errors::{arg_error, guarded, to_py};
+use crate::sensitivity_args::{
+    add_direction, finite_derivatives, replay_options, row_major, start_states,
+};
 use crate::{
     event_items, labelled, parse_constraints, parse_drive, parse_event_toes, parse_torques, row,
     trajectory_dict, PyModel,
@@ -95,36 +98,23 @@ pub(crate) fn simulate_sensitivities<'py>(
                 "t_end".into(),
             ]
         }) {
-            match name.as_str() {
-                "x0" => w.x0 = true,
-                "torques" => w.torques = true,
-                "params" => w.params = true,
-                "points" => w.points = true,
-                "targets" => w.targets = true,
-                "law" => w.law = true,
-                "t_end" => w.t_end = true,
-                "omega" => w.omega = true,
-                other => return Err(arg_error("wrt", format!("unknown direction {other:?}; expected any of 'x0', 'torques', 'params', 'points', 'targets', 'law', 't_end', 'omega'"))),
-            }
+            add_direction(&mut w, &name, "wrt", "direction", true)?;
         }
         let opts = SimOptions {
-            t0,
-            t_end,
-            dt,
-            stabilization,
-            project,
             touchdown,
             liftoff,
             event_toes: toes,
-            record_every: 1,
-            constraint_tolerance: constraint_tol,
-            energy_tolerance: energy_tol,
+            ..replay_options(
+                t0,
+                t_end,
+                dt,
+                stabilization,
+                project,
+                constraint_tol,
+                energy_tol,
+            )
         };
-        let (qa, va) = (
-            StateArg::new("q0", q0, &[NQ])?,
-            StateArg::new("qd0", qd0, &[NQ])?,
-        );
-        let batch = common_batch(&[&qa, &va])?;
+        let (qa, va, batch) = start_states(q0, qd0)?;
         let (qs, vs) = (qa.slice()?, va.slice()?);
         let m = &model.inner;
         type Run = flexspine_core::Result<(RunSensitivities, Trajectory)>;
@@ -181,12 +171,7 @@ fn record<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let p = s.columns.total;
     // row-major copies of the 24 x P Jacobians
-    let flat = |x: &nalgebra::DMatrix<f64>| -> Vec<f64> {
-        (0..x.nrows())
-            .flat_map(|i| (0..p).map(move |j| x[(i, j)]))
-            .collect()
-    };
-    let dx = flat(&s.dx);
+    let dx = row_major(&s.dx);
     let extra: Vec<f64> = s
         .impact
         .iter()
@@ -198,14 +183,7 @@ fn record<'py>(
         })
         .chain(s.landing.iter().flat_map(|(_, d)| d.iter().copied()))
         .collect();
-    if let Some(k) = dx
-        .iter()
-        .chain(s.dt_event.iter())
-        .chain(extra.iter())
-        .position(|v| !v.is_finite())
-    {
-        return Err(arg_error(name, format!("the run's derivatives are not finite (entry {k}): the run is too sensitive to be differentiated in float64")));
-    }
+    finite_derivatives(name, dx.iter().chain(s.dt_event.iter()).chain(extra.iter()))?;
     let d = PyDict::new(py);
     d.set_item("q", to_numpy(py, None, &[NQ], s.q.as_slice().to_vec())?)?;
     d.set_item("qd", to_numpy(py, None, &[NQ], s.qd.as_slice().to_vec())?)?;
@@ -286,7 +264,7 @@ fn record<'py>(
                     py,
                     None,
                     &shape,
-                    block(&flat(&im.dx_minus), 2 * NQ, p, *o, n),
+                    block(&row_major(&im.dx_minus), 2 * NQ, p, *o, n),
                 )?,
             )?;
         }
