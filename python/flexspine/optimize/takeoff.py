@@ -192,6 +192,29 @@ class _Eval:
     touchdown_time: float
 
 
+@dataclass(frozen=True)
+class _Tangents:
+    """What the rows' and the objective's derivatives are chained from, each ``(..., n)`` in the
+    variables (:meth:`TakeoffProblem.exact_derivatives`): the seeded replay of the take-off and the
+    lift-off lock at its end."""
+    sens: Any               # the seeded replay (flexspine.takeoff.sensitivity.SeededSensitivities)
+    imp: np.ndarray         # (2,) the planned impulse I
+    d_imp: np.ndarray       # (2, n) dI
+    a_unit: np.ndarray      # eq. 14's coefficients per unit vertical impulse
+    da_unit: np.ndarray     # (harmonics, n) their derivatives
+    d_omega: np.ndarray     # (n,) d omega of the force law
+    q_t: np.ndarray         # (12,) the take-off's last state, before the lock
+    dq_t: np.ndarray        # (12, n)
+    qd_lo: np.ndarray       # (12,) the rates after the lift-off lock
+    dqd_lo: np.ndarray      # (12, n)
+    d_lo: np.ndarray        # (3, 24) d(v_Gx, v_Gy, theta_LA) / d(q, qd) before the lock
+    d_vg: np.ndarray        # (2, n) d v_G
+    v_g: np.ndarray         # (2,) v_G after the lock
+    d_tf: float             # d theta_LA / d T_FL
+    d_flight: np.ndarray    # (n,) d T_FL
+    jac_t: np.ndarray       # (4, 2, 12) the toe Jacobians at q_t
+
+
 class TakeoffProblem:
     """The take-off NLP of one design from one touch-down state (module docstring).
 
@@ -453,46 +476,113 @@ class TakeoffProblem:
         """
         self.evaluations += 1
         run, robot = self._motion(x)
+        g, _ = self._rows(run, robot)
+        value, t_td, _ = self._objective(run, robot)
+        return _Eval(run=run, robot=robot, value=value, g=g, touchdown_time=t_td)
+
+    def _rows(self, run: Any, robot: Any, tan: Optional[_Tangents] = None) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """The constraint rows at the planner's motion ``run`` (:meth:`bounds_of_g`'s order) and, with
+        ``tan``, their derivatives ``(m, n)`` in the variables, each row's value beside its derivative
+        by the chain rule (:meth:`exact_derivatives`); the derivatives read the seeded replay's run."""
         lo = run.liftoff
         tr = run.traj
         m_tot = float(robot.total_mass)
         g_acc = float(robot.g)
         rows: List[np.ndarray] = []
+        drows: List[np.ndarray] = []
         if self.theta_la is not None:
             rows.append(np.array([lo.theta_LA - self.theta_la]))
+            if tan is not None:
+                drows.append((tan.d_lo[2] @ tan.sens.dx + float(tan.d_tf) * tan.d_flight)[None, :])
         imp = run.planned.impulse
         rows.append(np.array([imp[0] / imp[1]]))
+        if tan is not None:
+            drows.append(((tan.d_imp[0] * tan.imp[1] - tan.imp[0] * tan.d_imp[1]) / tan.imp[1] ** 2)[None, :])
         lmin = series_minimum(run.planned.y, run.planned.duration, interior=True)[0]
         rows.append(np.array([lmin / (m_tot * g_acc)]))
+        if tan is not None:
+            drows.append(_series_minimum_derivative(run.planned, tan.imp, tan.d_imp, tan.a_unit, tan.da_unit,
+                                                    tan.d_omega)[None, :] / (m_tot * g_acc))
         back_vy = np.asarray(robot.toe_velocities(lo.q, lo.qd), dtype=float)[2:4, 1]
         rows.append(np.array([float(np.min(back_vy))]))
+        if tan is not None:
+            dvd_t = np.asarray(_core.toe_velocity_derivative(robot._model, tan.q_t, tan.qd_lo), dtype=float)
+            toe = 2 + int(np.argmin((tan.jac_t[:, 1, :] @ tan.qd_lo)[2:4]))
+            drows.append((tan.jac_t[toe, 1] @ tan.dqd_lo + dvd_t[toe, 1] @ tan.dq_t)[None, :])
         q, qd = tr.q, tr.qd
         if q.shape[0] != self.steps + 1:
             raise ValueError(f"the take-off took {q.shape[0] - 1} steps, not {self.steps}")
+        # per-sample rows: front-toe height, joint ranges, motor torques
+        if tan is not None:
+            ts = tan.sens.trajectory
+            dq_k, dqd_k = tan.sens.dx_steps[:, :12, :], tan.sens.dx_steps[:, 12:, :]
+            jac_k = np.asarray(robot.toe_jacobians(ts.q), dtype=float)
         toes = np.asarray(robot.toe_positions(q), dtype=float)
         rows.append(toes[:, 0, 1])
+        if tan is not None:
+            drows.append(np.einsum("kj,kjn->kn", jac_k[:, 0, 1, :], dq_k))
         for _, k, _j in self._moving:
             rows.append(q[:, k])
+            if tan is not None:
+                drows.append(dq_k[:, k, :])
+        motors = self._motor_rows(robot)
         tau = np.asarray(robot.inverse_dynamics(q, qd, tr.qdd, tr.toe_forces), dtype=float)
-        for row in self._motor_rows(robot):
-            name, k, motor = row
+        if motors and tan is not None:
+            id_q, id_qd, id_qdd = (np.asarray(a, dtype=float) for a in
+                                   robot.inverse_dynamics_derivatives(ts.q, ts.qd, ts.qdd, ts.toe_forces))
+            dtau = (np.einsum("kij,kjn->kin", id_q, dq_k) + np.einsum("kij,kjn->kin", id_qd, dqd_k)
+                    + np.einsum("kij,kjn->kin", id_qdd, tan.sens.dqdd))
+            for t_i, r in toe_rows(run.constraints).items():
+                # tau = ... - J_i^T lambda_i: the toe forces are the toe rows' multipliers
+                dtau -= np.einsum("kai,kan->kin", jac_k[:, t_i], tan.sens.dmu[:, r:r + 2, :])
+        for _name, k, motor in motors:
             t_k, w = tau[:, k], qd[:, k]
             stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
             p = motor.peak_torque
-            rows.append(t_k / p)
             grow = 1.0 + TORQUE_MARGIN
+            rows.append(t_k / p)
             rows.append((grow * t_k - stall * np.maximum(0.0, 1.0 - w / motor.no_load_speed)) / p)
             rows.append((-grow * t_k - stall * np.maximum(0.0, 1.0 + w / motor.no_load_speed)) / p)
-        g = np.concatenate(rows)
+            if tan is not None:
+                w_s, d_t, d_w = ts.qd[:, k], dtau[:, k, :], dqd_k[:, k, :]
+                w0 = motor.no_load_speed
+                drows.append(d_t / p)
+                drows.append((grow * d_t + (stall / w0) * ((1.0 - w_s / w0) > 0.0)[:, None] * d_w) / p)
+                drows.append((-grow * d_t - (stall / w0) * ((1.0 + w_s / w0) > 0.0)[:, None] * d_w) / p)
+        return np.concatenate(rows), (np.concatenate(drows) if tan is not None else None)
+
+    def _objective(self, run: Any, robot: Any, tan: Optional[_Tangents] = None) -> Tuple[float, float,
+                                                                                         Optional[np.ndarray]]:
+        """The objective (maximised) at the planner's motion ``run``, the touch-down time (the distance
+        objective's; nan otherwise) and, with ``tan``, d(objective)/dx ``(n,)`` (:meth:`exact_derivatives`)."""
+        lo = run.liftoff
+        g_acc = float(robot.g)
         t_td = math.nan
+        dvalue: Optional[np.ndarray] = None
         if self.objective == "distance":
-            t_td = _touchdown_time(robot, lo)
+            t_td, i = _first_touchdown(robot, lo)
             value = float(lo.v_G[0]) * t_td
+            if tan is not None:
+                # the touch-down time's implicit function: toe i's height is zero there
+                jg_t = np.asarray(_core.com_derivatives(robot._model, tan.q_t, tan.qd_lo)[0], dtype=float)
+                d = np.asarray(robot.toe_positions(tan.q_t), dtype=float)[i] - lo.r_G
+                om = float(lo.omega)
+                sn, cs = math.sin(om * t_td), math.cos(om * t_td)
+                rate = float(lo.v_G[1]) - g_acc * t_td + om * (d[0] * cs - d[1] * sn)
+                dq_t, jac_t = tan.dq_t, tan.jac_t
+                dh = (jg_t[1] @ dq_t + t_td * tan.d_vg[1] + t_td * (d[0] * cs - d[1] * sn) * tan.dqd_lo[2]
+                      + sn * ((jac_t[i, 0] - jg_t[0]) @ dq_t) + cs * ((jac_t[i, 1] - jg_t[1]) @ dq_t))
+                dvalue = tan.d_vg[0] * t_td + float(tan.v_g[0]) * (-dh / rate)
         elif self.objective == "apex":
             value = float(lo.r_G[1]) + max(0.0, float(lo.v_G[1])) ** 2 / (2.0 * g_acc)
+            if tan is not None:
+                jg_t = np.asarray(_core.com_derivatives(robot._model, tan.q_t, tan.qd_lo)[0], dtype=float)
+                dvalue = jg_t[1] @ tan.dq_t + (max(0.0, float(tan.v_g[1])) / g_acc) * tan.d_vg[1]
         else:
             value = float(lo.v_G[0])
-        return _Eval(run=run, robot=robot, value=value, g=g, touchdown_time=t_td)
+            if tan is not None:
+                dvalue = tan.d_vg[0]
+        return value, t_td, dvalue
 
     # ------------------------------------------------------------------ exact derivatives
     def _touchdown_tangent(self, v: Dict[str, float], robot: Any) -> Tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -655,64 +745,17 @@ class TakeoffProblem:
         d_flight = (1.0 + v_y / root) / g_acc * unit[idx["v_y"]]
         _, v_g, _, d_lo, d_tf = _core.liftoff_derivatives(model, q_t, qd_t, flight_time)
         d_lo = np.asarray(d_lo, dtype=float)
-        d_vg = d_lo[:2] @ sens.dx
         locks = [JointLock(i, angle=float(q_t[i])) for i in LOCKED_IN_FLIGHT]
         ddq, ddqd, _, _ = _core.impact_derivatives(model, q_t, qd_t, specs(locks))
         qd_lo = np.asarray(robot.impact(q_t, qd_t, locks), dtype=float)
         dqd_lo = np.asarray(ddq, dtype=float) @ dq_t + np.asarray(ddqd, dtype=float) @ dqd_t
-        rows: List[np.ndarray] = []
-        if self.theta_la is not None:
-            rows.append((d_lo[2] @ sens.dx + float(d_tf) * d_flight)[None, :])
-        rows.append(((d_imp[0] * imp[1] - imp[0] * d_imp[1]) / imp[1] ** 2)[None, :])
-        rows.append(_series_minimum_derivative(run.planned, imp, d_imp, a_unit, da_unit, d_omega)[None, :]
-                    / (m_tot * g_acc))
-        jac_t = np.asarray(robot.toe_jacobians(q_t), dtype=float)
-        dvd_t = np.asarray(_core.toe_velocity_derivative(model, q_t, qd_lo), dtype=float)
-        back_vy = (jac_t[:, 1, :] @ qd_lo)[2:4]
-        toe = 2 + int(np.argmin(back_vy))
-        rows.append((jac_t[toe, 1] @ dqd_lo + dvd_t[toe, 1] @ dq_t)[None, :])
-        # per-sample rows: front-toe height, joint ranges, motor torques
-        dq_k, dqd_k = sens.dx_steps[:, :12, :], sens.dx_steps[:, 12:, :]
-        jac_k = np.asarray(robot.toe_jacobians(tr.q), dtype=float)
-        rows.append(np.einsum("kj,kjn->kn", jac_k[:, 0, 1, :], dq_k))
-        for _, k, _j in self._moving:
-            rows.append(dq_k[:, k, :])
-        motors = self._motor_rows(robot)
-        if motors:
-            id_q, id_qd, id_qdd = (np.asarray(a, dtype=float) for a in
-                                   robot.inverse_dynamics_derivatives(tr.q, tr.qd, tr.qdd, tr.toe_forces))
-            dtau = (np.einsum("kij,kjn->kin", id_q, dq_k) + np.einsum("kij,kjn->kin", id_qd, dqd_k)
-                    + np.einsum("kij,kjn->kin", id_qdd, sens.dqdd))
-            for t_i, r in toe_rows(run.constraints).items():
-                # tau = ... - J_i^T lambda_i: the toe forces are the toe rows' multipliers
-                dtau -= np.einsum("kai,kan->kin", jac_k[:, t_i], sens.dmu[:, r:r + 2, :])
-            for _name, k, motor in motors:
-                w, d_t, d_w = tr.qd[:, k], dtau[:, k, :], dqd_k[:, k, :]
-                stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
-                p = motor.peak_torque
-                grow = 1.0 + TORQUE_MARGIN
-                w0 = motor.no_load_speed
-                rows.append(d_t / p)
-                rows.append((grow * d_t + (stall / w0) * ((1.0 - w / w0) > 0.0)[:, None] * d_w) / p)
-                rows.append((-grow * d_t - (stall / w0) * ((1.0 + w / w0) > 0.0)[:, None] * d_w) / p)
-        dg = np.concatenate(rows)
-        # the objective
-        lo = run.liftoff
-        if self.objective == "distance":
-            t_td, i = _first_touchdown(robot, lo)
-            jg_t = np.asarray(_core.com_derivatives(model, q_t, qd_lo)[0], dtype=float)
-            d = np.asarray(robot.toe_positions(q_t), dtype=float)[i] - lo.r_G
-            om = float(lo.omega)
-            sn, cs = math.sin(om * t_td), math.cos(om * t_td)
-            rate = float(lo.v_G[1]) - g_acc * t_td + om * (d[0] * cs - d[1] * sn)
-            dh = (jg_t[1] @ dq_t + t_td * d_vg[1] + t_td * (d[0] * cs - d[1] * sn) * dqd_lo[2]
-                  + sn * ((jac_t[i, 0] - jg_t[0]) @ dq_t) + cs * ((jac_t[i, 1] - jg_t[1]) @ dq_t))
-            dvalue = d_vg[0] * t_td + float(v_g[0]) * (-dh / rate)
-        elif self.objective == "apex":
-            jg_t = np.asarray(_core.com_derivatives(model, q_t, qd_lo)[0], dtype=float)
-            dvalue = jg_t[1] @ dq_t + (max(0.0, float(v_g[1])) / g_acc) * d_vg[1]
-        else:
-            dvalue = d_vg[0]
+        tan = _Tangents(sens=sens, imp=imp, d_imp=d_imp, a_unit=a_unit, da_unit=da_unit, d_omega=d_omega, q_t=q_t,
+                        dq_t=dq_t, qd_lo=qd_lo, dqd_lo=dqd_lo, d_lo=d_lo, d_vg=d_lo[:2] @ sens.dx, v_g=v_g,
+                        d_tf=float(d_tf), d_flight=d_flight, jac_t=np.asarray(robot.toe_jacobians(q_t), dtype=float))
+        _, dg = self._rows(run, robot, tan)
+        _, _, dvalue = self._objective(run, robot, tan)
+        if dg is None or dvalue is None:
+            raise RuntimeError("the rows' derivatives were not formed")     # unreachable: tan is given
         if self.design == "actuated":
             # T moves the spine table's end knot too: that column by central differences of whole runs
             col = idx["T"]
@@ -954,11 +997,6 @@ class TakeoffProblem:
         if self.objective == "apex":
             return float(np.max(com[:, 1]))
         return float(run.v_G_liftoff[0])
-
-
-def _touchdown_time(robot: Any, lo: Any) -> float:
-    """First time after lift-off at which a toe of the locked (rigid) robot reaches the ground (:func:`_touchdown`)."""
-    return _first_touchdown(robot, lo)[0]
 
 
 def _first_touchdown(robot: Any, lo: Any) -> Tuple[float, int]:
