@@ -160,3 +160,20 @@ def test_paired_stride_differences_in_the_answer_the_summary_and_the_figures(tmp
     assert any("vs rigid" in x.get_text() for x in top.axes[0].texts)
     ks = cp.fig_optimal_k_s(t)
     assert ks is not None and len(ks.axes[0].lines[0].get_xdata()) == 5
+
+
+def test_an_interrupted_pool_stops_its_running_cases():
+    """An interruption while a case runs (here raised when the next case is prepared) stops the
+    running case's worker at once: nothing is left running to hold the process at its exit."""
+    import multiprocessing
+
+    task = (0, flexspine.Robot.bqr3(), 2.5, ["rigid"], {"takeoff": False, "stride": True})
+
+    def prepare(t):
+        if t is tasks[1]:
+            raise KeyboardInterrupt
+
+    tasks = [task, task[:4] + (dict(task[4]),)]                       # two distinct cases
+    with pytest.raises(KeyboardInterrupt):
+        cs._run_pool(tasks, lambda *a: None, 1, prepare=prepare)
+    assert multiprocessing.active_children() == []

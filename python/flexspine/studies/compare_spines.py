@@ -1236,9 +1236,14 @@ def _run_pool(tasks: List[Tuple[Any, ...]], finish: Any, workers: int, *, ready:
                     fut.cancel()
                     attempts[id(t)] += 1
         except BaseException:
-            # interrupted or terminated: no new case starts, and the running ones are not waited
-            # for (their workers die with this process)
+            # interrupted or terminated: no new case starts, and the running ones are stopped here
+            # (the executor's exit hook would otherwise wait for each running case to finish)
+            workers_now = list((getattr(pool, "_processes", None) or {}).values())
             pool.shutdown(wait=False, cancel_futures=True)
+            for proc in workers_now:
+                proc.terminate()
+            for proc in workers_now:
+                proc.join(timeout=10)
             raise
         pool.shutdown(wait=True)
         for t in list(pending):
