@@ -17,9 +17,9 @@ import pytest
 import flexspine
 from flexspine.optimize.nlp import solve_nlp
 from flexspine.optimize.result import KKT_TOLERANCE, VIOLATION_TOLERANCE
-from flexspine.optimize.stride import (ORBIT_TOL, SPINE_LAW_FIELDS, STRIDE_OBJECTIVES, StrideProblem,
-                                       _trapezoid_weights, ks_aggregate, optimize_stride, positive_ramp, spine_law,
-                                       stiff_spine_gap)
+from flexspine.optimize.stride import (DENSE_PER_STEP, ORBIT_TOL, SPINE_LAW_FIELDS, STRIDE_OBJECTIVES, StrideProblem,
+                                       _trapezoid_weights, dense_resampling, ks_aggregate, optimize_stride, positive_ramp,
+                                       spine_law, stiff_spine_gap)
 from flexspine.stride.periodic import design_guess, find_periodic_stride
 from flexspine.stride.state import StrideParams
 
@@ -52,6 +52,23 @@ def test_ks_aggregate_bounds_the_sampled_maximum_and_is_continuous():
     t2 = np.append(t, t[-1])
     g2 = np.append(g, g[-1])
     assert ks_aggregate(g2[:, None], _trapezoid_weights(t2), 200.0, t[1] - t[0]) == pytest.approx(agg, abs=1e-14)
+
+
+def test_dense_resampling_reproduces_cubics_per_run_and_weights_a_vanishing_step_zero():
+    # two runs joined at a repeated time (0.3), uneven steps, a last step of 1e-9 s
+    t = np.array([0.0, 0.1, 0.2, 0.3, 0.3, 0.35, 0.45, 0.5, 0.5 + 1e-9])
+    y = np.where(np.arange(t.size) < 4, t ** 3 - t, 2.0 * t ** 2)    # another cubic on the second run
+    times, nodes, coef = dense_resampling(t, 5)
+    vals = np.sum(coef * y[nodes], axis=1)
+    first = np.arange(times.size) < 16                               # 3 steps x 5 points + the run's end
+    assert times.size == 16 + 4 * 5 + 1 and np.count_nonzero(np.diff(times) == 0.0) == 1
+    assert np.allclose(vals[first], times[first] ** 3 - times[first], atol=1e-14)
+    assert np.allclose(vals[~first], 2.0 * times[~first] ** 2, atol=1e-12)
+    w = _trapezoid_weights(times)
+    assert float(np.sum(w)) == pytest.approx(0.5 + 1e-9, abs=1e-15)
+    assert float(np.max(w[-5:])) <= 1.01e-9 / 5                       # the vanishing step's points
+    one = dense_resampling(t, 1)                                      # one point per step: the samples
+    assert np.array_equal(one[0], t) and np.allclose(np.sum(one[2] * y[one[1]], axis=1), y, atol=1e-15)
 
 
 def test_positive_ramp_is_c1_and_exact_outside_its_width():
@@ -92,10 +109,48 @@ def test_rows_at_the_orbit_are_the_records_quantities(orbit):
         motor = ROBOT.limits[a].motor
         w = qd[:, 4 + k]
         sampled = float(np.max((np.abs(tau[:, k]) - motor.torque_limit(w, tau[:, k])) / motor.peak_torque))
-        agg = g[names.index(f"motor_{a}")]
+        agg = g[names.index(f"motor_{a[:-1]}")]              # one row per leg pair (a_hFL, a_hFR: a_hF)
         assert sampled - 1e-12 <= agg <= max(sampled, 0.0) + math.log(n) / problem.rho + 0.02
         assert (sampled <= 0.0) == (rec.torque_usage[k] <= 1.0)
     assert np.allclose(z, problem.map_for().vector(orbit.state), atol=1e-9)
+
+
+def test_pair_rows_are_each_legs_own_rows(orbit):
+    """The map moves a pair's legs alike: the left and right legs' rows agree, and the pair's row
+    (both legs' samples at half weight) is each of them."""
+    pairs = StrideProblem(ROBOT, 3.5, orbit)
+    legs = StrideProblem(ROBOT, 3.5, orbit, pair_rows=False)
+    _, gp = pairs.evaluate(pairs.x0)
+    _, gl = legs.evaluate(legs.x0)
+    assert len(legs.row_names) == len(pairs.row_names) + 8
+    for kind in ("motor", "range"):
+        for joint in ("a_hF", "a_kF", "a_hB", "a_kB"):
+            left, right = (gl[legs.row_names.index(f"{kind}_{joint}{side}")] for side in "LR")
+            assert abs(left - right) <= 1e-9 and abs(gp[pairs.row_names.index(f"{kind}_{joint}")] - left) <= 1e-9
+    shared = [n for n in pairs.row_names if n in legs.row_names]
+    assert np.array_equal(gp[[pairs.row_names.index(n) for n in shared]], gl[[legs.row_names.index(n) for n in shared]])
+
+
+def test_rows_on_the_resampling_are_smooth_in_a_stance_duration(orbit):
+    """Along the back stance's duration (steps of 1e-4 s, across changes of the runs' numbers of
+    RK4 steps) the rows on the cubic resampling follow a cubic to 2e-7; on the samples alone
+    the back knees' motor row and the smoothed work jump by more than 1e-6."""
+    resid = {}
+    for per_step in (DENSE_PER_STEP, 1):
+        problem = StrideProblem(ROBOT, 3.5, orbit)
+        problem.per_step = per_step
+        c, k = problem.names.index("back_duration"), problem.row_names.index("motor_a_kB")
+        d = np.linspace(-1e-3, 1e-3, 21)
+        vals = []
+        for dd in d:
+            x = problem.x0.copy()
+            x[c] += dd
+            f, g = problem.evaluate(x)
+            vals.append((f, g[k]))
+        v = np.array(vals)
+        resid[per_step] = [float(np.max(np.abs(col - np.polyval(np.polyfit(d, col, 3), d)))) for col in v.T]
+    assert max(resid[DENSE_PER_STEP]) <= 2e-7
+    assert min(resid[1]) >= 1e-6
 
 
 def test_implicit_gradient_matches_central_differences_through_orbit_solves(orbit):

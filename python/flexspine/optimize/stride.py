@@ -56,7 +56,7 @@ from .result import KKT_TOLERANCE, START_AGREEMENT, VIOLATION_TOLERANCE, Optimiz
 from .takeoff import DESIGNS, K_S_BOUNDS, design_robot
 
 __all__ = ["optimize_stride", "StrideProblem", "StrideOrbit", "stiff_spine_gap", "STRIDE_DESIGNS", "SPINE_LAW_FIELDS", "SPINE_LAW_BOUNDS", "spine_law", "STRIDE_OBJECTIVES", "STRIDE_GRADIENTS", "warm_start_orbit",
-           "ks_aggregate", "positive_ramp", "KS_RHO", "POWER_RAMP", "ORBIT_TOL"]
+           "ks_aggregate", "positive_ramp", "dense_resampling", "KS_RHO", "POWER_RAMP", "ORBIT_TOL", "DENSE_PER_STEP"]
 
 #: Designs whose stride is posed.
 STRIDE_DESIGNS = ("rigid", "passive", "actuated")
@@ -97,6 +97,9 @@ TANGENT_STEP = 1e-5
 #: with the exact columns the rigid 2.5 m/s problem from its default start stops at KKT
 #: 1.7e-4 (``Error_In_Step_Computation``), with these it converges (4.8e-9) to the same value.
 TANGENT_CENTRAL = ("back_duration", "front_duration", "frequency")
+#: Points per RK4 step of the cubic resampling the aggregates and the smoothed work are taken
+#: over (:func:`dense_resampling`; 1: the samples themselves).
+DENSE_PER_STEP = 8
 #: A start stopped short of the targets is restarted when its violation is at most this.
 RESTART_VIOLATION = 1e-6
 _FIXED = ("frequency", "front_swing_fold", "back_swing_fold")
@@ -175,6 +178,22 @@ def _stride_time(robot: Any, state: SectionState, params: StrideParams, options:
     return float(m.last_record.stride_time)
 
 
+def _row_groups(items: Sequence[Tuple[str, Any]], pairs: bool) -> List[Tuple[str, Tuple[Any, ...]]]:
+    """Rows of named items: one per item, or (``pairs``) one per leg pair, the left and right
+    leg's items (names ending in ``FL``/``FR`` or ``BL``/``BR``) together under the name
+    without the side (``a_hFL``, ``a_hFR`` -> ``a_hF``)."""
+    out: List[Tuple[str, List[Any]]] = []
+    for name, item in items:
+        key = name[:-1] if pairs and name[-2:] in ("FL", "FR", "BL", "BR") else name
+        for row in out:
+            if row[0] == key:
+                row[1].append(item)
+                break
+        else:
+            out.append((key, [item]))
+    return [(key, tuple(group)) for key, group in out]
+
+
 def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
     """Trapezoid weights of samples ``t`` (repeated samples at run boundaries get 0 length)."""
     h = np.diff(t)
@@ -182,6 +201,87 @@ def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
     w[:-1] += 0.5 * h
     w[1:] += 0.5 * h
     return w
+
+
+def dense_resampling(t: np.ndarray, per_step: int = DENSE_PER_STEP) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cubic resampling of one phase's samples onto ``per_step`` points per RK4 step.
+
+    Each step ``[t_i, t_i+1]`` of a run (the phase is cut at repeated times, the runs' joints)
+    carries the cubic through four neighbouring samples (``i-1 .. i+2``, one-sided at a run's
+    ends; three samples: the quadratic, two: the line), evaluated at ``t_i + k h_i / per_step``,
+    ``k = 0 .. per_step - 1``, and at the run's last sample. The resampled values are linear in
+    the samples with coefficients that are smooth in the sample times, and a step that shrinks to
+    zero length (a sample born at a moving event) contributes points of vanishing weight, so
+    quantities of the resampled signal (the aggregates, the smoothed work) keep the samples'
+    smoothness in the parameters; on the samples alone they change by the sampling's
+    quadrature error whenever a run's number of steps changes or a peak slides between samples
+    (docs/optimize.md, "Rows").
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (n,) non-decreasing sample times [s] of one phase.
+    per_step : int
+        Points per step (>= 1; 1 gives the samples themselves).
+
+    Returns
+    -------
+    times : numpy.ndarray
+        (N,) the resampled times (repeated at the runs' joints, like ``t``).
+    nodes : numpy.ndarray
+        (N, 4) sample indices of each point's cubic (repeated where a run has fewer samples).
+    coef : numpy.ndarray
+        (N, 4) their Lagrange coefficients: ``values = sum(coef[..., None] * y[nodes], axis=1)``.
+
+    Examples
+    --------
+    A cubic is reproduced between its samples:
+
+    >>> t = np.array([0.0, 0.1, 0.25, 0.3, 0.5])
+    >>> times, nodes, coef = dense_resampling(t, 4)
+    >>> bool(np.allclose(np.sum(coef * (t ** 3)[nodes], axis=1), times ** 3))
+    True
+    """
+    t = np.asarray(t, dtype=float)
+    cuts = np.flatnonzero(np.diff(t) <= 0.0) + 1
+    times: List[np.ndarray] = []
+    nodes: List[np.ndarray] = []
+    coef: List[np.ndarray] = []
+    for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(t)]])):
+        tr = t[a:b]
+        n = len(tr)
+        if n == 1:
+            times.append(tr.copy())
+            nodes.append(np.full((1, 4), a))
+            coef.append(np.array([[1.0, 0.0, 0.0, 0.0]]))
+            continue
+        m = min(n, 4)
+        i = np.repeat(np.arange(n - 1), per_step)
+        s = np.tile(np.arange(per_step) / per_step, n - 1)
+        ti = np.append(tr[i] + s * (tr[i + 1] - tr[i]), tr[-1])
+        i = np.append(i, n - 2)
+        first = np.clip(i - (m // 2 - 1), 0, n - m)
+        nd = first[:, None] + np.arange(m)[None, :]                  # (N, m) in the run
+        tn = tr[nd]
+        c = np.ones_like(tn)
+        for j in range(m):
+            for k in range(m):
+                if k != j:
+                    c[:, j] *= (ti - tn[:, k]) / (tn[:, j] - tn[:, k])
+        if m < 4:
+            nd = np.concatenate([nd, np.repeat(nd[:, :1], 4 - m, axis=1)], axis=1)
+            c = np.concatenate([c, np.zeros((len(ti), 4 - m))], axis=1)
+        times.append(ti)
+        nodes.append(nd + a)
+        coef.append(c)
+    return np.concatenate(times), np.concatenate(nodes), np.concatenate(coef)
+
+
+def _resampled(grid: Tuple[np.ndarray, np.ndarray, np.ndarray], y: np.ndarray) -> np.ndarray:
+    """Samples ``y`` (n, k) on a :func:`dense_resampling` grid (N, k)."""
+    _, nodes, coef = grid
+    y = np.asarray(y, dtype=float)
+    return np.einsum("nj,njk->nk", coef, y[nodes])
 
 
 def ks_aggregate(values: np.ndarray, weights: np.ndarray, rho: float, unit_weight: float) -> float:
@@ -273,10 +373,17 @@ class StrideProblem:
     fixed : sequence of str, optional
         More StrideParams fields (and, actuated, :data:`SPINE_LAW_FIELDS`) held at the warm
         start's values.
+    pair_rows : bool, optional
+        One motor row and one range row per leg pair (default): the aggregate over both legs'
+        samples with half the weights, which is each leg's own aggregate when the map moves
+        the pair alike (it does: the section state has one hip and knee per pair), so the
+        right legs' rows are not repeated (a repeated active row makes the constraint
+        Jacobian rank-deficient). False: one row per motor and per joint.
     """
 
     def __init__(self, robot: Any, speed: float, orbit: Any, *, design: str = "rigid", k_s: Optional[float] = None,
-                 map_options: Optional[Dict[str, Any]] = None, objective: str = "cot", fixed: Sequence[str] = ()):
+                 map_options: Optional[Dict[str, Any]] = None, objective: str = "cot", fixed: Sequence[str] = (),
+                 pair_rows: bool = True):
         if design not in STRIDE_DESIGNS:
             raise ValueError(f"design must be one of {STRIDE_DESIGNS} for a stride, got {design!r}")
         if objective not in STRIDE_OBJECTIVES:
@@ -335,6 +442,8 @@ class StrideProblem:
         self.scale = np.array([max(_scale(n), abs(v)) if n != "log10_k_s" else 1.0 for n, v in zip(names, x0)])
         #: The aggregates' rho (KS_RHO).
         self.rho = KS_RHO
+        #: Points per RK4 step of the rows' resampling (DENSE_PER_STEP).
+        self.per_step = DENSE_PER_STEP
         width = np.maximum(0.5 * np.abs(self.x0), self.scale)
         self.lower, self.upper = self.x0 - width, self.x0 + width
         for n in ("back_duration", "front_duration", "front_swing_time", "back_swing_time"):
@@ -359,6 +468,9 @@ class StrideProblem:
         self.joints = list(lim)
         self.motors = [k for k, a in enumerate(ACTUATORS)
                        if lim[a].motor is not None and (a != "phi_S" or design == "actuated")]
+        self.pair_rows = bool(pair_rows)
+        self.motor_rows = _row_groups([(ACTUATORS[k], k) for k in self.motors], self.pair_rows)
+        self.joint_rows = _row_groups([(j.joint, j) for j in self.joints], self.pair_rows)
         self.evaluations = 0        # stride maps run
         self.orbit_solves = 0
         self.orbit_failures = 0
@@ -647,35 +759,42 @@ class StrideProblem:
         >>> g.shape == problem.bounds_of_g()[0].shape
         True
         """
-        t = [ph.t for ph in rec.phases]
-        w = np.concatenate([_trapezoid_weights(tt) for tt in t])
-        q = np.vstack([ph.q for ph in rec.phases])
-        qd = np.vstack([ph.qd for ph in rec.phases])
-        tau = np.vstack([ph.torques for ph in rec.phases])
+        # every sampled signal on its cubic resampling (dense_resampling), per phase
+        grids = [dense_resampling(ph.t, self.per_step) for ph in rec.phases]
+        w = np.concatenate([_trapezoid_weights(grid[0]) for grid in grids])
+        q = np.vstack([_resampled(grid, ph.q) for grid, ph in zip(grids, rec.phases)])
+        qd = np.vstack([_resampled(grid, ph.qd) for grid, ph in zip(grids, rec.phases)])
+        tau = np.vstack([_resampled(grid, ph.torques) for grid, ph in zip(grids, rec.phases)])
         rates = np.concatenate([qd[:, 4:12], qd[:, 3:4]], axis=1)
         dt0 = float(rec.dt)
         out: List[float] = []
         if self.objective == "cot":
             out.append(rec.average_speed - self.speed)
         out += [float(st.friction.mu) for st in rec.stances]
-        for k in self.motors:
-            motor = self.robot.limits[ACTUATORS[k]].motor
-            stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
-            tk, wk = tau[:, k], rates[:, k]
-            u = wk / motor.no_load_speed
-            lines = np.stack([tk / motor.peak_torque - 1.0, -tk / motor.peak_torque - 1.0,
-                              (tk - stall * positive_ramp(1.0 - u, SPEED_RAMP)) / motor.peak_torque,
-                              (-tk - stall * positive_ramp(1.0 + u, SPEED_RAMP)) / motor.peak_torque], axis=1)
-            out.append(ks_aggregate(lines, w, self.rho, dt0))
-        for j in self.joints:
-            col = q[:, j.index]
-            out.append(ks_aggregate(np.stack([col - j.hi, j.lo - col], axis=1), w, self.rho, dt0))
-        for ph, toes, lifted in zip(rec.phases, ((0, 1), (2, 3), (2, 3), (0, 1)), (False, True, False, True)):
-            h = np.asarray(self.robot.toe_positions(ph.q))[:, toes, 1]
-            need = np.full(len(ph.t), TOE_CLEARANCE)
+        for _, group in self.motor_rows:        # one row per motor, or per leg pair (pair_rows)
+            lines = []
+            for k in group:
+                motor = self.robot.limits[ACTUATORS[k]].motor
+                stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
+                tk, wk = tau[:, k], rates[:, k]
+                u = wk / motor.no_load_speed
+                lines += [tk / motor.peak_torque - 1.0, -tk / motor.peak_torque - 1.0,
+                          (tk - stall * positive_ramp(1.0 - u, SPEED_RAMP)) / motor.peak_torque,
+                          (-tk - stall * positive_ramp(1.0 + u, SPEED_RAMP)) / motor.peak_torque]
+            out.append(ks_aggregate(np.stack(lines, axis=1), w / len(group), self.rho, dt0))
+        for _, joints in self.joint_rows:
+            sides = []
+            for j in joints:
+                col = q[:, j.index]
+                sides += [col - j.hi, j.lo - col]
+            out.append(ks_aggregate(np.stack(sides, axis=1), w / len(joints), self.rho, dt0))
+        for ph, grid, toes, lifted in zip(rec.phases, grids, ((0, 1), (2, 3), (2, 3), (0, 1)),
+                                          (False, True, False, True)):
+            tt, h = grid[0], _resampled(grid, np.asarray(self.robot.toe_positions(ph.q))[:, toes, 1])
+            need = np.full(len(tt), TOE_CLEARANCE)
             if lifted:
-                need = TOE_CLEARANCE * (1.0 - 1.5 * np.exp(-(ph.t - ph.t[0]) / TOE_RISE))
-            out.append(ks_aggregate((need[:, None] - h) / TOE_CLEARANCE, _trapezoid_weights(ph.t), self.rho, dt0))
+                need = TOE_CLEARANCE * (1.0 - 1.5 * np.exp(-(tt - tt[0]) / TOE_RISE))
+            out.append(ks_aggregate((need[:, None] - h) / TOE_CLEARANCE, _trapezoid_weights(tt), self.rho, dt0))
         out += [float(im.friction_ratio) for im in rec.impacts]     # the pinned touch-downs' |P_x| / P_y
         if self.design == "actuated":       # the law repeats with the stride: T = T_law
             law = self._law_of(None if x is None else np.asarray(x, dtype=float))
@@ -708,7 +827,7 @@ class StrideProblem:
         0.8
         """
         ns = 1 if self.objective == "cot" else 0
-        nrest = len(self.motors) + len(self.joints) + 4
+        nrest = len(self.motor_rows) + len(self.joint_rows) + 4
         na = 1 if self.design == "actuated" else 0
         lo = np.concatenate([np.zeros(ns), np.full(2, -np.inf), np.full(nrest, -np.inf), np.full(2, -np.inf),
                              np.zeros(na)])
@@ -719,8 +838,8 @@ class StrideProblem:
     def row_names(self) -> Tuple[str, ...]:
         """Names of the constraint rows."""
         out = ["average_speed"] if self.objective == "cot" else []
-        out += ["mu_back", "mu_front"] + [f"motor_{ACTUATORS[k]}" for k in self.motors]
-        out += [f"range_{j.joint}" for j in self.joints]
+        out += ["mu_back", "mu_front"] + [f"motor_{name}" for name, _ in self.motor_rows]
+        out += [f"range_{name}" for name, _ in self.joint_rows]
         out += ["toes_back_stance", "toes_flight_a", "toes_front_stance", "toes_flight_b",
                 "mu_touchdown_front", "mu_touchdown_back"]
         return tuple(out + (["spine_period"] if self.design == "actuated" else []))
