@@ -433,7 +433,7 @@ def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, st
     lo, h = v0, h0
     run.rigid = rigid
     while h >= h_min and lo < v_max:
-        v = min(lo + h, v_max)
+        v = min(round(lo + h, 12), v_max)      # 3.7 + 0.1 is tried as 3.8
         report(f"{design}: {lo:g} m/s reached" + (f", {hi:g} failed" if math.isfinite(hi) else "") + f", trying {v:g}")
         stride, rigid, err = attempt(v, best, True, lo)
         if stride is not None:
