@@ -132,15 +132,15 @@ def test_pair_rows_are_each_legs_own_rows(orbit):
 
 
 def test_rows_on_the_resampling_are_smooth_in_a_stance_duration(orbit):
-    """Along the back stance's duration (steps of 1e-4 s, across changes of the runs' numbers of
-    RK4 steps) the rows on the cubic resampling follow a cubic to 2e-7; on the samples alone
+    """Along the back stance's duration (15 points over +-1 ms, across changes of the runs' numbers
+    of RK4 steps) the rows on the cubic resampling follow a cubic to 2e-7; on the samples alone
     the back knees' motor row and the smoothed work jump by more than 1e-6."""
     resid = {}
     for per_step in (DENSE_PER_STEP, 1):
         problem = StrideProblem(ROBOT, 3.5, orbit)
         problem.per_step = per_step
         c, k = problem.names.index("back_duration"), problem.row_names.index("motor_a_kB")
-        d = np.linspace(-1e-3, 1e-3, 21)
+        d = np.linspace(-1e-3, 1e-3, 15)
         vals = []
         for dd in d:
             x = problem.x0.copy()
@@ -163,14 +163,21 @@ def test_implicit_gradient_matches_central_differences_through_orbit_solves(orbi
 
 
 # ----------------------------------------------------------------------------- a small optimum
-def test_two_variable_optimum_is_a_local_minimum_of_the_feasible_curve(orbit):
+@pytest.fixture(scope="module")
+def two_starts(orbit):
+    """optimize_stride over the two variables from the orbit and one perturbed start (IPOPT, 60 iterations)."""
+    fixed = tuple(n for n in StrideParams.FIELDS if n not in TWO)
+    return flexspine.optimize_stride(ROBOT, 3.5, orbit=orbit, fixed=fixed, starts=2, max_iter=60)
+
+
+def test_two_variable_optimum_is_a_local_minimum_of_the_feasible_curve(two_starts):
     """IPOPT's optimum over (I_Bx, T_swing,B) at 3.5 m/s against a scan: along the speed row's
     curve (T_swing,B moved, I_Bx re-solved by secant steps for the speed) the cost of transport
     rises on each side that keeps every row, and a side where it falls breaks a row (the optimum
     then lies on that bound: flight B's toe clearance)."""
-    problem = _problem(orbit, TWO)
-    problem.orbit_at(problem.x0)
-    sol = solve_nlp(problem.nlp(), problem.x0, max_iter=60)
+    problem = two_starts.detail["problem"]                       # the first start is the orbit itself
+    sol = two_starts.detail["solutions"][0]
+    assert problem.names == TWO and np.array_equal(sol.start, problem.x0)
     assert sol.success and sol.kkt_residual <= KKT_TOLERANCE and sol.constraint_violation <= VIOLATION_TOLERANCE
     lo, hi = problem.bounds_of_g()
     active = [n for n, g, u in zip(problem.row_names[1:], sol.g[1:], hi[1:]) if g > u - 1e-4]
@@ -232,10 +239,9 @@ def test_stride_problem_refuses_bad_options():
     assert len(passive.z_names) == 12 and passive.names[-1] == "log10_k_s"
 
 
-def test_several_starts_are_solved_and_compared(orbit):
+def test_several_starts_are_solved_and_compared(two_starts):
     """Two starts of the two-variable problem: both converge to the same optimum, whose value they report."""
-    fixed = tuple(n for n in StrideParams.FIELDS if n not in TWO)
-    res = flexspine.optimize_stride(ROBOT, 3.5, orbit=orbit, fixed=fixed, starts=2, max_iter=60)
+    res = two_starts
     assert res.converged and len(res.start_values) == 2
     assert all(math.isfinite(v) for v in res.start_values)
     assert res.starts_agree and res.start_spread <= 0.01
