@@ -177,3 +177,51 @@ def test_an_interrupted_pool_stops_its_running_cases():
     with pytest.raises(KeyboardInterrupt):
         cs._run_pool(tasks, lambda *a: None, 1, prepare=prepare)
     assert multiprocessing.active_children() == []
+
+
+def test_a_stalled_step_is_solved_again_from_its_last_iterate(monkeypatch):
+    """A step that stops short nearly feasible is solved again from the orbit at its last iterate
+    (its state, parameters and law); one that stops far from feasible is not."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from flexspine.stride.state import SectionState, StrideParams
+
+    law = st.spine_law(-0.2, 0.0, 0.0, 0.2)
+
+    class Problem:
+        options = {"dt": 5e-4, "spine": "actuated"}
+
+        def stride(self, x):
+            rec = SimpleNamespace(z_start=SectionState.from_vector(np.full(12, float(x[0]))), stride_time=0.2)
+            return None, rec, SimpleNamespace(spine=law)
+
+        def params(self, x):
+            return np.full(15, 0.05)
+
+    def stalled(violation):
+        res = _result("actuated", math.nan, ok=False)
+        sol = SimpleNamespace(x=np.array([0.3]), constraint_violation=violation)
+        return dataclasses.replace(res, detail={**res.detail, "problem": Problem(), "solutions": [sol]})
+
+    calls = []
+
+    def optimize_stride(robot, speed, *, design="rigid", orbit=None, **kw):
+        calls.append((st.SPINE_LAW_BOUNDS["spine_offset"], orbit))
+        if len(calls) == 1:
+            return stalled(1e-12)
+        return _result("actuated", 0.14, orbit=("optimum", len(calls)))
+
+    monkeypatch.setattr(st, "optimize_stride", optimize_stride)
+    res, steps = cs.actuated_stride(flexspine.Robot.bqr3(), 2.5, path=[0.35])
+    assert [c[0] for c in calls] == [0.35, 0.35, FULL] and res.ok and res.value == 0.14
+    again = calls[1][1]
+    assert isinstance(again, st.StrideOrbit) and again.map_options == {"dt": 5e-4, "spine": law}
+    assert again.state.to_vector()[0] == 0.3 and again.params == StrideParams.from_vector(np.full(15, 0.05))
+    assert steps == "offset box 0.35 rad: Error_In_Step_Computation, again from its last iterate: 0.14; 1.571 rad: 0.14"
+    calls.clear()
+    monkeypatch.setattr(st, "optimize_stride", lambda robot, speed, **kw: calls.append(1) or stalled(1e-3))
+    res, steps = cs.actuated_stride(flexspine.Robot.bqr3(), 2.5, path=[0.35])
+    assert len(calls) == 1 and not res.ok and "stopped at +-0.35 rad" in res.infeasible_reason
+    with pytest.raises(ValueError, match="again"):
+        cs.actuated_stride(flexspine.Robot.bqr3(), 2.5, again=-1)

@@ -561,17 +561,48 @@ def _law_offset_box(bound: float) -> Any:
         st.SPINE_LAW_BOUNDS["spine_offset"] = old
 
 
+def _iterate_orbit(res: OptimizationResult) -> Any:
+    """The orbit at the last iterate of a stride problem that stopped short of the targets (its
+    section state, parameters and, actuated, its spine law, as ``optimize_stride`` keeps an
+    optimum's), as the start of the same problem again; None where the iterate is not within
+    ``RESTART_VIOLATION`` of feasible or its orbit cannot be re-run."""
+    from ..numerics.periodic import PeriodicOrbitError
+    from ..optimize.stride import RESTART_VIOLATION, StrideOrbit
+    from ..stride.state import StrideParams
+
+    detail = res.detail if isinstance(res.detail, dict) else {}
+    problem = detail.get("problem")
+    tried = [sol for sol in detail.get("solutions", ()) if sol is not None]
+    if problem is None or not tried:
+        return None
+    last = min(tried, key=lambda sol: sol.constraint_violation)
+    x = np.asarray(last.x, dtype=float)
+    if not (last.constraint_violation <= RESTART_VIOLATION and np.all(np.isfinite(x))):
+        return None
+    try:
+        _, rec, m = problem.stride(x)
+    except (ValueError, PeriodicOrbitError):
+        return None
+    return StrideOrbit(rec.z_start, StrideParams.from_vector(problem.params(x)), {**problem.options, "spine": m.spine},
+                       float(rec.stride_time))
+
+
 def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequence[float] = ACTUATED_OFFSET_PATH,
-                    starts: int = 1, max_iter: int = 200, seed: int = 0,
-                    restarts: int = 0) -> Tuple[OptimizationResult, str]:
+                    starts: int = 1, max_iter: int = 200, seed: int = 0, restarts: int = 0,
+                    again: int = 1) -> Tuple[OptimizationResult, str]:
     """The actuated spine's least-cost stride by a continuation in the box of its law's offset.
 
     From a rigid orbit (the law at rest) the least-cost stride is solved with ``|offset| <= b`` for
     each ``b`` of ``path`` in turn, each from the last one's optimum (its orbit and law,
     ``detail["optimum_orbit"]``), and finally in the optimiser's own box
     (``SPINE_LAW_BOUNDS["spine_offset"]``). Only that last problem's optimum is the result: a box
-    optimum is a start, never a row. Where a step does not converge (or has no orbit to hand on),
-    the continuation stops and its result is returned with the reason naming the step.
+    optimum is a start, never a row. A step that stops short of the targets at a nearly feasible
+    point is solved again from its last iterate (:func:`_iterate_orbit`: a fresh L-BFGS memory),
+    up to ``again`` times: IPOPT's path here is sensitive to the start's last digits (the same
+    BQR3 problem from two rigid optima equal to 1e-9 converged from one and stopped at
+    ``Error_In_Step_Computation`` from the other). Where a step still does not converge (or has
+    no orbit to hand on), the continuation stops and its result is returned with the reason
+    naming the step.
 
     Parameters
     ----------
@@ -586,6 +617,8 @@ def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequenc
         The intermediate bounds of the offset [rad], each positive and below the optimiser's own.
     starts, max_iter, seed, restarts : int
         Per step, as :func:`flexspine.optimize.optimize_stride`.
+    again : int
+        Solves of a step again from its last iterate where it stopped short (>= 0).
 
     Returns
     -------
@@ -623,11 +656,21 @@ def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequenc
     notes: List[str] = []
     iterations = 0
     res: Optional[OptimizationResult] = None
+    if isinstance(again, bool) or not isinstance(again, (int, np.integer)) or again < 0:
+        raise ValueError(f"again must be an int >= 0, got {again!r}")
     for k, bound in enumerate(boxes):
         with _law_offset_box(bound):
             res = optimize_stride(robot, speed, design="actuated", orbit=orbit, **kw)
-        iterations += int(res.iterations)
-        notes.append(f"{bound:.4g} rad: " + (f"{res.value:.5g}" if res.converged else str(res.status)))
+            iterations += int(res.iterations)
+            note = f"{bound:.4g} rad: " + (f"{res.value:.5g}" if res.converged else str(res.status))
+            for _ in range(int(again)):
+                restart = None if res.converged else _iterate_orbit(res)
+                if restart is None:
+                    break
+                res = optimize_stride(robot, speed, design="actuated", orbit=restart, **kw)
+                iterations += int(res.iterations)
+                note += ", again from its last iterate: " + (f"{res.value:.5g}" if res.converged else str(res.status))
+        notes.append(note)
         nxt = res.detail.get("optimum_orbit") if isinstance(res.detail, dict) else None
         if k < len(boxes) - 1 and (not res.converged or nxt is None):
             why = res.infeasible_reason or res.status
