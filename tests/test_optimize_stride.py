@@ -154,8 +154,8 @@ def test_rows_on_the_resampling_are_smooth_in_a_stance_duration(orbit):
 
 
 def test_implicit_gradient_matches_central_differences_through_orbit_solves(orbit):
-    problem = _problem(orbit, TWO + ("front_impulse_y",))
-    x = problem.x0 * np.array([1.01, 0.99, 1.0])
+    problem = _problem(orbit, ("back_duration",) + TWO + ("front_impulse_y",))     # the duration's exact column
+    x = problem.x0 * np.array([1.0, 1.01, 0.99, 1.0])
     grad, jac = problem.gradient(x)
     gc, jc = problem._central(x)
     assert np.max(np.abs(grad - gc)) <= 1e-6 * max(1.0, np.max(np.abs(gc)))

@@ -18,10 +18,12 @@ tangent ``(dz*/dp_j, e_j)`` is a central difference of the stride map (no orbit 
 
 Rows (all smooth, docs/optimize.md): the average speed ``L / T = speed`` (not with
 ``objective="speed"``); each stance's exact friction demand ``<= mu`` and each touch-down
-impulse's ratio ``|P_x| / P_y <= mu`` (a pinned impact outside the cone slides); per motor one
-Kreisselmeier-Steinhauser aggregate, over the stride's samples with trapezoid weights, of its
-four envelope lines (``|tau| <= tau_p``, the two voltage lines); per joint one aggregate of its
-range's two sides; an actuated spine adds its motor's aggregate and the row ``T_stride - T = 0``
+impulse's ratio ``|P_x| / P_y <= mu`` (a pinned impact outside the cone slides); per leg pair's
+motor one Kreisselmeier-Steinhauser aggregate of its four envelope lines (``|tau| <= tau_p``, the
+two voltage lines), over the cubic resampling of the stride's samples (:func:`dense_resampling`,
+trapezoid weights; on the samples alone the rows jump whenever a run's number of steps changes);
+per leg pair's joint one aggregate of its range's two sides (the pair moves alike, so one row
+stands for both legs); an actuated spine adds its motor's aggregate and the row ``T_stride - T = 0``
 (its law repeats with the stride). The aggregate lies within ``log(n_eff) / rho`` above the sampled maximum; the
 optimum's sampled limits are checked afterwards (``StrideRecord.flags`` of the re-simulation).
 
@@ -90,13 +92,12 @@ TOE_CLEARANCE = 2e-3
 TOE_RISE = 0.02
 #: Relative step of the derivatives along the orbit's tangent (in the O(1)-scaled variables).
 TANGENT_STEP = 1e-5
-#: The parameters whose columns of dP/dp the gradient takes as central differences of the map,
-#: although :func:`flexspine.stride.jacobian.exact_parameters` has them exact (to 2e-8 of
-#: each other): the stance durations and the frequency. The end game of these problems is
-#: degenerate (docs/optimize.md), so IPOPT's path depends on the gradients' last digits:
-#: with the exact columns the rigid 2.5 m/s problem from its default start stops at KKT
-#: 1.7e-4 (``Error_In_Step_Computation``), with these it converges (4.8e-9) to the same value.
-TANGENT_CENTRAL = ("back_duration", "front_duration", "frequency")
+#: The parameters whose columns of dP/dp the gradient takes as central differences of the map
+#: although :func:`flexspine.stride.jacobian.exact_parameters` has them exact: none. (On the
+#: rows' samples alone the end game was rough enough that the stance durations' exact columns,
+#: 2e-8 from the central ones, moved the rigid 2.5 m/s problem off its convergence; on the
+#: resampled rows both converge, docs/optimize.md.)
+TANGENT_CENTRAL: Tuple[str, ...] = ()
 #: Points per RK4 step of the cubic resampling the aggregates and the smoothed work are taken
 #: over (:func:`dense_resampling`; 1: the samples themselves).
 DENSE_PER_STEP = 8
