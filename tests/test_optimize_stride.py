@@ -133,8 +133,9 @@ def test_pair_rows_are_each_legs_own_rows(orbit):
 
 def test_rows_on_the_resampling_are_smooth_in_a_stance_duration(orbit):
     """Along the back stance's duration (15 points over +-1 ms, across changes of the runs' numbers
-    of RK4 steps) the rows on the cubic resampling follow a cubic to 2e-7; on the samples alone
-    the back knees' motor row and the smoothed work jump by more than 1e-6."""
+    of RK4 steps; one stride from the orbit's section state) the rows on the cubic resampling
+    follow a cubic to 2e-7; on the samples alone the back knees' motor row and the smoothed work
+    jump by more than 1e-6."""
     resid = {}
     for per_step in (DENSE_PER_STEP, 1):
         problem = StrideProblem(ROBOT, 3.5, orbit)
@@ -142,10 +143,10 @@ def test_rows_on_the_resampling_are_smooth_in_a_stance_duration(orbit):
         c, k = problem.names.index("back_duration"), problem.row_names.index("motor_a_kB")
         d = np.linspace(-1e-3, 1e-3, 15)
         vals = []
-        for dd in d:
+        for dd in d:                                                 # one stride from the orbit's section
             x = problem.x0.copy()
             x[c] += dd
-            f, g = problem.evaluate(x)
+            f, g = problem.rows(problem.record(x, problem.z_start), x)
             vals.append((f, g[k]))
         v = np.array(vals)
         resid[per_step] = [float(np.max(np.abs(col - np.polyval(np.polyfit(d, col, 3), d)))) for col in v.T]
