@@ -225,3 +225,15 @@ def test_a_stalled_step_is_solved_again_from_its_last_iterate(monkeypatch):
     assert len(calls) == 1 and not res.ok and "stopped at +-0.35 rad" in res.infeasible_reason
     with pytest.raises(ValueError, match="again"):
         cs.actuated_stride(flexspine.Robot.bqr3(), 2.5, again=-1)
+
+
+def test_an_actuated_start_the_model_cannot_run_is_not_called_not_available(monkeypatch):
+    def refuse(robot, speed, *, design="rigid", **kw):
+        if design == "actuated":
+            raise ValueError("a ground that pulls: the back touch-down impulse is -3.9 N s upwards")
+        return _result(design, 0.14)
+
+    monkeypatch.setattr(st, "optimize_stride", refuse)
+    rows = cs.stride_rows(3, flexspine.Robot.bqr3(), 2.5, ["rigid", "actuated"])
+    act = [r for r in rows if r["design"] == "actuated"][0]
+    assert not act["ok"] and act["reason"].startswith("a ground that pulls")

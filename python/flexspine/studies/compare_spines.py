@@ -826,7 +826,9 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
                 k_fixed = None
         except ValueError as exc:
             text = str(exc)
-            reason = f"{NOT_AVAILABLE}: {text}" if design == "actuated" else text
+            # "not available" only where the optimiser refuses the design itself (its message opens
+            # with "design"); any other refusal (a start the model cannot run) is that reason
+            reason = f"{NOT_AVAILABLE}: {text}" if design == "actuated" and text.startswith("design") else text
             rows.append(_failed(robot_id, speed, design, reason, time.perf_counter() - t0, problem="stride"))
             continue
         except PeriodicOrbitError as exc:
