@@ -7,7 +7,8 @@
 //! `a_k` is joint k's reflected rotor inertia ([`Model::armature`], the diagonal it adds
 //! to M), so `T = qd^T M qd / 2` still. The momenta are the bodies' alone (MuJoCo's
 //! armature carries no momentum of its own): the base rows 0..2 of M have no armature, so
-//! the momenta that flight conserves are unchanged.
+//! the momenta that flight conserves are unchanged. The spine damper (`c_s`) stores no
+//! energy: it dissipates `c_s qd_3^2` ([`damper_dissipation`]).
 
 use crate::kinematics::{cross, Kinematics, V2};
 use crate::model::{Model, NB, PARENT};
@@ -57,6 +58,19 @@ pub fn energy_terms(model: &Model, kin: &Kinematics, phi_s: f64) -> EnergyTerms 
     }
     e.spring = 0.5 * model.params.k_s * phi_s * phi_s;
     e
+}
+
+/// The power the spine damper dissipates, `c_s qd_3^2` \[W\] (`qd_3` the spine's rate):
+/// with the damper, `dE/dt = P_applied - c_s qd_3^2` (docs/damper.md). Exactly zero for
+/// `c_s = 0`.
+#[inline]
+pub fn damper_dissipation(model: &Model, spine_rate: f64) -> f64 {
+    let c = model.params.c_s;
+    if c == 0.0 {
+        0.0
+    } else {
+        c * spine_rate * spine_rate
+    }
 }
 
 /// Linear momentum `(p_x, p_y)` and angular momentum about the whole-robot CoM.

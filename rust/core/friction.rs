@@ -620,6 +620,7 @@ impl<'a> Solver<'a> {
         for k in 0..s.n {
             power += lam[k] * s.w.row(k).dot(&qd.transpose());
         }
+        power -= crate::energy::damper_dissipation(self.model, qd[3]);
         let e = energy_terms(self.model, kin, q[3]);
         let nb = self.base.n_rows();
         let mut base = VecQ::zeros();

@@ -463,7 +463,8 @@ pub(crate) struct EvalInfo {
     pub(crate) toe_y: [f64; NTOE],
     /// Mechanical energy T + V \[J\].
     pub(crate) energy: f64,
-    /// Power of the joint torques, applied toe forces and constraint forces \[W\].
+    /// Power of the joint torques, applied toe forces, constraint forces and the spine
+    /// damper \[W\].
     pub(crate) power: f64,
     /// Kinetic energy T \[J\].
     pub(crate) kinetic: f64,
@@ -635,8 +636,9 @@ impl Stepper<'_> {
     }
 
     /// [`EvalInfo`] of the state last evaluated: the toe heights, the mechanical energy
-    /// T + V, the power `u . qd_joints + f_applied . qd + mu . (A qd)` of the joint
-    /// torques, the applied toe forces and the constraint forces there, and T.
+    /// T + V, the power `u . qd_joints + f_applied . qd + mu . (A qd) - c_s qd_3^2` of the
+    /// joint torques, the applied toe forces, the constraint forces and the spine damper
+    /// there, and T.
     pub(crate) fn info(&self, q: &VecQ, qd: &VecQ, a: &ConstrainedAcceleration) -> EvalInfo {
         let e = energy_terms(self.model, &self.ws.kin, q[3]);
         let u = self.u;
@@ -648,6 +650,7 @@ impl Stepper<'_> {
         for r in 0..a.n {
             p += a.multipliers[r] * self.ws.rows.a.row(r).dot(&qd.transpose());
         }
+        p -= crate::energy::damper_dissipation(self.model, qd[3]);
         let toe_y = std::array::from_fn(|t| self.ws.kin.toe[t].y);
         EvalInfo {
             toe_y,
@@ -752,6 +755,7 @@ fn stability_guard(
     #[derive(Clone, Copy)]
     enum Rate {
         Spring,
+        Damper,
         Baumgarte,
         Path(usize),
         Body(usize),
@@ -762,9 +766,19 @@ fn stability_guard(
             fastest = Some((omega, what));
         }
     };
-    if model.params.k_s > 0.0 {
-        let c = constrained_compliance(ws, 3)?;
-        consider((model.params.k_s * c.max(0.0)).sqrt(), Rate::Spring);
+    let (k_s, c_s) = (model.params.k_s, model.params.c_s);
+    if k_s > 0.0 || c_s > 0.0 {
+        // the spine's oscillator J qdd + c_s qd + k_s phi = 0 (1/J the constrained
+        // compliance): its fastest rate is omega = sqrt(k_s / J) when underdamped, else
+        // the larger |eigenvalue| a + sqrt(a^2 - omega^2), a = c_s / (2 J) (c_s / J for k_s = 0)
+        let c = constrained_compliance(ws, 3)?.max(0.0);
+        let omega = (k_s * c).sqrt();
+        let a = 0.5 * c_s * c;
+        if a > omega {
+            consider(a + (a * a - omega * omega).sqrt(), Rate::Damper);
+        } else {
+            consider(omega, Rate::Spring);
+        }
     }
     if set.n_rows() > 0 {
         consider(w, Rate::Baumgarte);
@@ -797,6 +811,10 @@ fn stability_guard(
             Rate::Spring => format!(
                 "the spine spring k_s = {} N m/rad against the spine's inertia",
                 model.params.k_s
+            ),
+            Rate::Damper => format!(
+                "the spine damper c_s = {} N m s/rad (with k_s = {} N m/rad) against the spine's inertia",
+                model.params.c_s, model.params.k_s
             ),
             Rate::Baumgarte => "the Baumgarte stabilization frequency".to_string(),
             Rate::Path(d) => format!(

@@ -8,7 +8,8 @@
 //! applied at P_i is subtracted. Backward sweep: subtree force `F^c` and moment about
 //! each joint `N^c_j = sum (r_k - O_j) x F_k + n_k`; then `tau_0, tau_1 = F^c_root`,
 //! `tau_angle(j) = N^c_j` (the planar `J^T F` with Jacobian columns `perp(r - O_j)`),
-//! and the spine spring adds `k_s phi_S` to row 3 (`G = dV/dq`). A joint's reflected
+//! the spine spring adds `k_s phi_S` to row 3 (`G = dV/dq`) and the spine damper
+//! `c_s qd_3` (docs/damper.md). A joint's reflected
 //! rotor inertia `a_k` ([`Model::armature`], the diagonal it adds to M) adds `a_k qdd_k`
 //! to row k ([`inverse_dynamics`]; the pass itself is the bodies' part).
 
@@ -20,7 +21,8 @@ use crate::model::{Model, NB, NQ, NTOE, PARENT, ROOT};
 pub struct RneaTerms {
     /// Include gravity (the `m g y` part of G).
     pub gravity: bool,
-    /// Include the spine spring (`k_s phi_S` in row 3 of G).
+    /// Include the spine spring (`k_s phi_S` in row 3 of G) and damper (`c_s qd_3` in
+    /// row 3, from the kinematics' [`Kinematics::spine_rate`]).
     pub spring: bool,
 }
 
@@ -81,11 +83,22 @@ pub fn rnea_from_kinematics(
     }
     if terms.spring {
         tau[3] += model.params.k_s * phi_s;
+        add_damper_torque(model, kin.spine_rate, &mut tau[3]);
     }
     tau
 }
 
-/// `tau = M qdd + C + G - sum J_i^T lambda_i` at `(q, qd, qdd)`.
+/// Add the spine damper's generalised force `c_s qd_3` to row 3 (`tau3`). A zero `c_s`
+/// adds nothing (not even a signed zero), so a model without damper keeps every bit.
+#[inline]
+pub fn add_damper_torque(model: &Model, spine_rate: f64, tau3: &mut f64) {
+    let c = model.params.c_s;
+    if c != 0.0 {
+        *tau3 += c * spine_rate;
+    }
+}
+
+/// `tau = M qdd + C + G + c_s qd_3 e_3 - sum J_i^T lambda_i` at `(q, qd, qdd)`.
 pub fn inverse_dynamics(
     model: &Model,
     q: &VecQ,

@@ -9,7 +9,8 @@
 //! position and velocity drop out of the generalised force). The result is
 //! `dtau/dq` and `dtau/dqd` exactly (to round-off); `dtau/dqdd = M(q)` is the mass
 //! matrix of [`crate::mass_matrix`](mod@crate::mass_matrix). The toe forces are held fixed: `dtau/dq` includes
-//! `-sum_i (dJ_i/dq)^T lambda_i`. The spine spring adds `k_s` to `dtau_3/dq_3`.
+//! `-sum_i (dJ_i/dq)^T lambda_i`. The spine spring adds `k_s` to `dtau_3/dq_3`, the
+//! spine damper `c_s` to `dtau_3/dqd_3`.
 //!
 //! The same pass, with the robot's parameters as the seed directions, gives
 //! `dtau/d(parameters)` ([`inverse_dynamics_parameter_derivatives`]).
@@ -61,6 +62,8 @@ pub struct TangentModel<const N: usize> {
     pub g: T<N>,
     /// Spine stiffness.
     pub k_s: T<N>,
+    /// Spine damper (a constant: not among the parameter directions).
+    pub c_s: T<N>,
 }
 
 impl<const N: usize> TangentModel<N> {
@@ -75,6 +78,7 @@ impl<const N: usize> TangentModel<N> {
             toe_offset: std::array::from_fn(|t| T::constant(model.toe_offset[t])),
             g: T::constant(model.params.g),
             k_s: T::constant(model.params.k_s),
+            c_s: T::constant(model.params.c_s),
         }
     }
 }
@@ -101,6 +105,7 @@ impl TangentModel<NPARAM> {
             toe_offset: [l2; NTOE],
             g,
             k_s,
+            c_s: T::constant(p.c_s),
         }
     }
 }
@@ -261,6 +266,10 @@ pub fn rnea_tangent_with_points<const N: usize>(
         tau[Model::dof_of_body(b)] = n[b];
     }
     tau[3] += p.k_s * q[3];
+    if p.c_s.v != 0.0 {
+        // the spine damper c_s qd_3 (skipped when zero, as the scalar pass does)
+        tau[3] += p.c_s * qd[3];
+    }
     TangentTerms {
         tau,
         a_toe,
@@ -392,6 +401,7 @@ pub fn mass_matrix_contracted_derivative(model: &Model, q: &VecQ, v: &VecQ) -> M
     let mut p = TangentModel::<NSTATE>::constant(model);
     p.g = T::constant(0.0);
     p.k_s = T::constant(0.0);
+    p.c_s = T::constant(0.0);
     let (tq, tqd, tqdd) = seeded_state(q, &VecQ::zeros(), v);
     let r = rnea_tangent(&p, &tq, &tqd, &tqdd, None);
     MatQ::from_fn(|i, k| r.tau[i].d[k])

@@ -76,6 +76,8 @@ pub struct Kinematics {
     pub a_com: [V2; NB],
     /// Toe accelerations (with `qdd = 0` these are the Jdot qd terms).
     pub a_toe: [V2; NTOE],
+    /// The spine's rate `qd_3` (the spine damper's velocity, [`Model`]'s `c_s`).
+    pub spine_rate: f64,
 }
 
 impl Default for Kinematics {
@@ -95,6 +97,7 @@ impl Default for Kinematics {
             a_origin: [z; NB],
             a_com: [z; NB],
             a_toe: [z; NTOE],
+            spine_rate: 0.0,
         }
     }
 }
@@ -153,6 +156,7 @@ impl Kinematics {
     /// Fill angular velocities and point velocities (positions must be current).
     #[inline]
     pub fn update_velocities(&mut self, model: &Model, qd: &VecQ) {
+        self.spine_rate = qd[3];
         for b in 0..NB {
             let p = PARENT[b];
             let (vx, vy) = if p == ROOT {

@@ -69,7 +69,7 @@ pub const ARMATURE_NAMES: [&str; NQ - 3] = [
 pub const ARMATURE_MAX: f64 = 1e12;
 
 /// Valid range `[lo, hi]` of each robot parameter, and the range in words.
-pub const PARAMETER_RANGES: [(&[&str], f64, f64, &str); 6] = [
+pub const PARAMETER_RANGES: [(&[&str], f64, f64, &str); 7] = [
     (
         &["m_bB", "m_bF", "m1", "m2"],
         f64::MIN_POSITIVE,
@@ -96,6 +96,7 @@ pub const PARAMETER_RANGES: [(&[&str], f64, f64, &str); 6] = [
     ),
     (&["g"], -1e3, 1e3, "a gravity in [-1e3, 1e3] m/s^2"),
     (&["k_s"], 0.0, 1e12, "a stiffness in [0, 1e12] N m/rad"),
+    (&["c_s"], 0.0, 1e12, "a damping in [0, 1e12] N m s/rad"),
 ];
 
 /// Physical parameters of the robot. Names follow the paper (Table 4, eq. 17, Appendix A).
@@ -122,6 +123,10 @@ pub struct RobotParams {
     pub g: f64,
     /// Spine torsion-spring stiffness k_s \[N m/rad\] (potential k_s phi_S^2 / 2).
     pub k_s: f64,
+    /// Spine damper c_s \[N m s/rad\]: the generalised force `c_s qd_3` in row 3 beside
+    /// the spring's `k_s phi_S` (dissipated power `c_s qd_3^2`; docs/damper.md). Not
+    /// among the 18 parameters of the parameter derivatives.
+    pub c_s: f64,
     /// CoM distance of the rear trunk from H_B along its axis \[m\] (default l_bB / 2).
     pub c_bB: f64,
     /// CoM distance of the front trunk from S \[m\] (default l_bF / 2).
@@ -166,6 +171,7 @@ impl RobotParams {
             l2,
             g,
             k_s,
+            c_s: 0.0,
             c_bB: l_bB / 2.0,
             c_bF: l_bF / 2.0,
             c1: l1 / 2.0,
@@ -177,7 +183,7 @@ impl RobotParams {
         }
     }
 
-    /// BQR3 of the paper's Table 4, g = 9.81, k_s = 0.
+    /// BQR3 of the paper's Table 4, g = 9.81, k_s = 0, c_s = 0.
     pub fn bqr3() -> Self {
         Self::uniform_rods(10.72, 16.08, 2.6, 0.81, 0.24, 0.36, 0.42, 0.42, 9.81, 0.0)
     }
@@ -205,6 +211,7 @@ impl RobotParams {
             ("c2", self.c2),
             ("g", self.g),
             ("k_s", self.k_s),
+            ("c_s", self.c_s),
         ];
         for (name, value) in values {
             let range = PARAMETER_RANGES

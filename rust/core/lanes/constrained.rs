@@ -252,13 +252,13 @@ fn kernel_rows<const NG: usize>(
     if layout.n == 0 {
         // free dynamics: nothing else needs M, so it is factored in place and the
         // right-hand side solved where it is written
-        out.x = bias_rhs(model, &tm, q, &inp.tau);
+        out.x = bias_rhs(model, &tm, q, qd, &inp.tau);
         out.bad = m.factor() | forced_bad();
         m.solve(&mut out.x);
         return;
     }
     let r = match mode {
-        Mode::Dynamics | Mode::Stage => bias_rhs(model, &tm, q, &inp.tau),
+        Mode::Dynamics | Mode::Stage => bias_rhs(model, &tm, q, qd, &inp.tau),
         Mode::Projection => [splat(0.0); NQ],
     };
     rows_and_solve::<NG>(model, layout, inp, mode, &tm, &m, &toe_x, &r, out);

@@ -240,9 +240,15 @@ fn columns(model: &Model, s: &Sweep) -> Columns {
         )* };
     }
     with_ancestor_pairs!(pairs);
-    let k_s = model.params.k_s;
+    let (k_s, c_s) = (model.params.k_s, model.params.c_s);
     for l in 0..LANES {
         dq[3][3][l] += k_s;
+    }
+    if c_s != 0.0 {
+        // the spine damper c_s qd_3
+        for l in 0..LANES {
+            dqd[3][3][l] += c_s;
+        }
     }
     Columns { dq, dqd }
 }

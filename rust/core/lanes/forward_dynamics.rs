@@ -201,10 +201,16 @@ impl LaneLdl {
     }
 }
 
-/// `tau - C - G` of the lanes from their [`Terms`] (G: `m_tot g` for y_hB, `g h_b.x` per
-/// angle, `k_s phi_S` in row 3).
+/// `tau - C - G - c_s qd_3 e_3` of the lanes from their [`Terms`] (G: `m_tot g` for y_hB,
+/// `g h_b.x` per angle, `k_s phi_S` in row 3; the spine damper `c_s qd_3`).
 #[inline(always)]
-pub(crate) fn bias_rhs(model: &Model, t: &Terms, qv: &[F; NQ], tau: &[F; NQ]) -> [F; NQ] {
+pub(crate) fn bias_rhs(
+    model: &Model,
+    t: &Terms,
+    qv: &[F; NQ],
+    vv: &[F; NQ],
+    tau: &[F; NQ],
+) -> [F; NQ] {
     let g = model.params.g;
     let mut rhs = [splat(0.0); NQ];
     for ln in 0..LANES {
@@ -219,6 +225,12 @@ pub(crate) fn bias_rhs(model: &Model, t: &Terms, qv: &[F; NQ], tau: &[F; NQ]) ->
     }
     for ln in 0..LANES {
         rhs[3][ln] -= model.params.k_s * qv[3][ln];
+    }
+    let c_s = model.params.c_s;
+    if c_s != 0.0 {
+        for ln in 0..LANES {
+            rhs[3][ln] -= c_s * vv[3][ln];
+        }
     }
     rhs
 }
@@ -236,7 +248,7 @@ pub(crate) fn accelerations(
     fv: Option<&[F; 2 * NTOE]>,
 ) -> ([F; NQ], u32, Terms) {
     let t = terms(model, qv, vv);
-    let mut rhs = bias_rhs(model, &t, qv, tau);
+    let mut rhs = bias_rhs(model, &t, qv, vv, tau);
     if let Some(f) = fv {
         // J_i^T lambda_i: (lambda_x, lambda_y) on the base rows, perp(P_i - O_a) . lambda_i
         // on the angle of every body a on the path to the toe's shank

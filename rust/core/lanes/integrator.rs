@@ -400,6 +400,7 @@ fn step_kernel<'s>(
             for r in 0..n {
                 power += acc.multipliers[r] * ev.a_qd[r][l];
             }
+            power -= crate::energy::damper_dissipation(model, vl[3]);
             let toe_y: [f64; NTOE] = std::array::from_fn(|k| ev.toe_y[k][l]);
             let info = EvalInfo {
                 toe_y,

@@ -106,6 +106,13 @@ fn kernel(
     for l in 0..LANES {
         tau[3][l] += k_s * qv[3][l];
     }
+    // the spine damper c_s qd_3 (skipped when zero, as the scalar pass does)
+    let c_s = model.params.c_s;
+    if c_s != 0.0 {
+        for l in 0..LANES {
+            tau[3][l] += c_s * vv[3][l];
+        }
+    }
     // rotor inertias: a_k qdd_k (skipped when zero, as the scalar pass does)
     for k in 3..NQ {
         let a = model.armature[k];

@@ -688,7 +688,7 @@ struct PyModel {
 #[pymethods]
 impl PyModel {
     #[new]
-    #[pyo3(signature = (*, m_bB, m_bF, m1, m2, l_bB, l_bF, l1, l2, g, k_s, c_bB, c_bF, c1, c2, J_bB, J_bF, J1, J2, armature=None))]
+    #[pyo3(signature = (*, m_bB, m_bF, m1, m2, l_bB, l_bF, l1, l2, g, k_s, c_bB, c_bF, c1, c2, J_bB, J_bF, J1, J2, armature=None, c_s=0.0))]
     fn new(
         m_bB: f64,
         m_bF: f64,
@@ -709,6 +709,7 @@ impl PyModel {
         J1: f64,
         J2: f64,
         armature: Option<Vec<f64>>,
+        c_s: f64,
     ) -> PyResult<Self> {
         guarded(|| {
             let p = RobotParams {
@@ -722,6 +723,7 @@ impl PyModel {
                 l2,
                 g,
                 k_s,
+                c_s,
                 c_bB,
                 c_bF,
                 c1,
@@ -752,6 +754,12 @@ impl PyModel {
     #[getter]
     fn total_mass(&self) -> f64 {
         self.inner.total_mass()
+    }
+
+    /// The spine damper c_s [N m s/rad] (generalised force c_s qd_3 in row 3).
+    #[getter]
+    fn c_s(&self) -> f64 {
+        self.inner.params.c_s
     }
 
     /// The nine joints' reflected rotor inertias [kg m^2] (joints phi_S .. a_kBR).
