@@ -39,7 +39,8 @@ The spine spring is the MJCF joint ``stiffness`` k_s with ``springref = 0``: MuJ
 reports it in ``qfrc_passive = -k_s phi_S`` (not in ``qfrc_bias``), so the model's
 G = ``qfrc_bias - qfrc_passive`` (at zero velocity). URDF has no springs: the spine's
 stiffness is written in a comment and tools reading URDF must add ``k_s phi_S`` to row
-3 of G themselves.
+3 of G themselves. A spine damper ``c_s`` (docs/damper.md) is the MJCF joint's
+``damping`` (``qfrc_passive = -k_s phi_S - c_s qd_3``); in URDF, a comment.
 
 Limits and rotors
 -----------------
@@ -379,6 +380,8 @@ def to_urdf(robot: "Robot", *, limits: bool = True) -> str:
                    "angles equal the model's. Joint qNN is generalised coordinate NN of the model. "
                    f"Spine spring (not expressible in URDF): k_s = {_f(p['k_s'])} N m/rad on q03_phi_S, "
                    "potential k_s phi_S^2 / 2. " + (
+                       f"Spine damper: c_s = {_f(p['c_s'])} N m s/rad on q03_phi_S, generalised force "
+                       "c_s qd_3. " if p.get("c_s", 0.0) != 0.0 else "") + (
                        "Joints q03 .. q11: the robot's ranges [rad], peak torques (effort) [N m] and no-load speeds "
                        "(velocity) [rad/s] at the joint; the base's limits are placeholders. "
                        f"Toe friction mu = {_f(lim.mu)}." if lim is not None else
@@ -539,7 +542,9 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: Optional[float] =
     _comment(root, "The model's plane x-y (y up) is the x-z plane here; hinges turn about -y, so qpos, qvel and "
                    "generalised forces are the model's coordinates in docs/model.md order "
                    "(joint qNN = coordinate NN). "
-                   "Spine spring: joint stiffness (qfrc_passive = -k_s phi_S). ctrl of u_* = joint torque [N m]." + (
+                   "Spine spring: joint stiffness (qfrc_passive = -k_s phi_S" + (
+                       ", with the damper's -c_s qd_3: joint damping" if p.get("c_s", 0.0) != 0.0 else "")
+                   + "). ctrl of u_* = joint torque [N m]." + (
                        " Joint ranges [rad] and the motors' peak torques (ctrlrange, forcerange) are the robot's "
                        "limits; MuJoCo has no torque-speed line." if lim is not None else "") + (
                        " " + _rotor_comment(robot) if armature.any() else ""))
@@ -566,7 +571,8 @@ def to_mjcf(robot: "Robot", ground: bool = False, *, friction: Optional[float] =
     inertial(bB, p["m_bB"], p["c_bB"], p["J_bB"])
     capsule(bB, "bB", p["l_bB"], TRUNK_RADIUS, "0.5 0.5 0.5 1")
     bF = _sub(bB, "body", name="bF", pos=f"{_f(p['l_bB'])} 0 0")
-    hinge(bF, 3, stiffness=_f(p["k_s"]), springref="0")
+    damper = {"damping": _f(p["c_s"])} if p.get("c_s", 0.0) != 0.0 else {}
+    hinge(bF, 3, stiffness=_f(p["k_s"]), springref="0", **damper)
     inertial(bF, p["m_bF"], p["c_bF"], p["J_bF"])
     capsule(bF, "bF", p["l_bF"], TRUNK_RADIUS, "0.6 0.6 0.6 1")
     leg(bF, "FL", 4, p["l_bF"])

@@ -22,6 +22,10 @@ from .trajectory import Trajectory
 
 _PARAMETERS = ("m_bB", "m_bF", "m1", "m2", "l_bB", "l_bF", "l1", "l2", "g", "k_s",
                "c_bB", "c_bF", "c1", "c2", "J_bB", "J_bF", "J1", "J2")
+#: Parameters beyond the eighteen of Table 4 and of the parameter derivatives: the spine
+#: damper ``c_s`` (docs/damper.md). ``to_dict`` lists one only when it is not zero.
+_OPTIONAL_PARAMETERS = ("c_s",)
+_ALL_PARAMETERS = _PARAMETERS + _OPTIONAL_PARAMETERS
 
 #: Default largest constraint error of a state given to the constrained dynamics
 #: [m for toe rows, rad for joint rows; per second for the rates].
@@ -65,6 +69,11 @@ class Robot:
         the length, a uniform rod).
     J_bB, J_bF, J1, J2 : float, optional
         Inertia about the CoM [kg m^2] (default ``m l^2 / 12``).
+    c_s : float, default 0
+        Spine damper [N m s / rad]: the generalised force ``c_s qd_3`` in row 3 beside the
+        spring's ``k_s phi_S``, dissipating ``c_s qd_3^2`` (docs/damper.md). Not among the
+        eighteen parameters of the parameter derivatives; :meth:`to_dict` lists it only
+        when it is not zero.
     name, description : str, optional
         Text carried into robot files and URDF / MJCF exports (not compared).
     limits : flexspine.limits.Limits or None, default None
@@ -104,6 +113,7 @@ class Robot:
     J_bF: Optional[float] = None
     J1: Optional[float] = None
     J2: Optional[float] = None
+    c_s: float = 0.0
     _model: Any = field(default=None, init=False, repr=False, compare=False)
     name: str = field(default="robot", compare=False)
     description: str = field(default="", repr=False, compare=False)
@@ -123,6 +133,7 @@ class Robot:
             object.__setattr__(self, name, as_finite(name, getattr(self, name), positive=True))
         object.__setattr__(self, "g", as_finite("g", self.g))
         object.__setattr__(self, "k_s", as_finite("k_s", self.k_s, nonnegative=True))
+        object.__setattr__(self, "c_s", as_finite("c_s", self.c_s, nonnegative=True))
         pairs = (("c_bB", "J_bB", "m_bB", "l_bB"), ("c_bF", "J_bF", "m_bF", "l_bF"),
                  ("c1", "J1", "m1", "l1"), ("c2", "J2", "m2", "l2"))
         for c, j, m, l in pairs:
@@ -133,7 +144,7 @@ class Robot:
             object.__setattr__(self, j, mass * length * length / 12 if jv is None else as_finite(j, jv, positive=True))
         armature = (0.0,) * 9 if self.limits is None else tuple(float(a) for a in self.limits.rotor_inertia)
         object.__setattr__(self, "_armature", armature)
-        params = {k: getattr(self, k) for k in _PARAMETERS}
+        params = {k: getattr(self, k) for k in _ALL_PARAMETERS}
         if any(a != 0.0 for a in armature):
             model = _core.Model(**params, armature=list(armature))
         else:
@@ -159,7 +170,8 @@ class Robot:
             Default: the robot file's. None: no limits (unlimited, the explicit choice);
             or other Limits.
         **overrides : float
-            Any of the eighteen parameters of :class:`Robot` (e.g. ``k_s=120.0``).
+            Any of the eighteen parameters of :class:`Robot` (e.g. ``k_s=120.0``), or the
+            spine damper ``c_s``.
 
         Returns
         -------
@@ -176,9 +188,9 @@ class Robot:
         >>> robot.m_bB, robot.l_bF, robot.k_s
         (10.72, 0.36, 120.0)
         """
-        unknown = set(overrides) - set(_PARAMETERS)
+        unknown = set(overrides) - set(_ALL_PARAMETERS)
         if unknown:
-            raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_PARAMETERS}")
+            raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_ALL_PARAMETERS}")
         params, name, description = _BQR3_FILE
         chosen = _BQR3_LIMITS if limits is _FILE_LIMITS else limits
         return cls(**{**params, **overrides}, name=name, description=description, limits=chosen)
@@ -332,17 +344,17 @@ class Robot:
         bad = [k for k in d if not isinstance(k, str)]
         if bad:
             raise InputTypeError(f"d: parameter names must be strings, got {bad[0]!r}; valid: {_PARAMETERS}")
-        unknown = set(d) - set(_PARAMETERS)
+        unknown = set(d) - set(_ALL_PARAMETERS)
         if unknown:
-            raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_PARAMETERS}")
+            raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_ALL_PARAMETERS}")
         missing = [k for k in _PARAMETERS[:8] if k not in d]
         if missing:
             raise ValueError(f"d: missing required Robot parameter(s) {missing}; required: {_PARAMETERS[:8]}, "
-                             f"optional: {_PARAMETERS[8:]}")
+                             f"optional: {_ALL_PARAMETERS[8:]}")
         return cls(**cast(Dict[str, Any], d))
 
     def to_dict(self) -> Dict[str, float]:
-        """All eighteen parameters, defaults resolved.
+        """All eighteen parameters, defaults resolved, and the spine damper ``c_s`` when it is not zero.
 
         Returns
         -------
@@ -353,8 +365,14 @@ class Robot:
         >>> d = Robot.bqr3().to_dict()
         >>> len(d), d["c_bB"], round(d["J_bB"], 6)
         (18, 0.12, 0.051456)
+        >>> Robot.bqr3(c_s=2.0).to_dict()["c_s"]
+        2.0
         """
-        return {k: getattr(self, k) for k in _PARAMETERS}
+        d = {k: getattr(self, k) for k in _PARAMETERS}
+        for k in _OPTIONAL_PARAMETERS:
+            if getattr(self, k) != 0.0:
+                d[k] = getattr(self, k)
+        return d
 
     def replace(self, **changes: Any) -> "Robot":
         """A copy with some parameters (or the limits) changed; name, description and limits kept.
@@ -384,9 +402,9 @@ class Robot:
         >>> Robot.bqr3().replace(limits=None).limits is None
         True
         """
-        unknown = set(changes) - set(_PARAMETERS) - {"limits"}
+        unknown = set(changes) - set(_ALL_PARAMETERS) - {"limits"}
         if unknown:
-            raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_PARAMETERS} and limits")
+            raise ValueError(f"unknown Robot parameter(s) {sorted(unknown)}; valid: {_ALL_PARAMETERS} and limits")
         limits = changes.pop("limits", self.limits)
         return Robot(**{**self.to_dict(), **changes}, name=self.name, description=self.description, limits=limits)
 
