@@ -641,3 +641,124 @@ fn impact_derivatives_match_central_differences_of_the_impact() {
     assert!(e < 1e-8, "relative error {e:.3e}");
     assert_eq!(d.qd_plus, impact(&m, &set, 0.0, &q, &qd).unwrap().0);
 }
+
+/// The model with a spine spring `k_s` and damper `c_s`.
+fn damped(k_s: f64, c_s: f64) -> Model {
+    Model::new(RobotParams {
+        k_s,
+        c_s,
+        ..RobotParams::bqr3()
+    })
+    .unwrap()
+}
+
+#[test]
+fn a_spine_damper_is_differentiated_in_flight_in_stance_and_through_a_touchdown() {
+    // flight: the spine free, its rate damped
+    let mut qd0 = VecQ::zeros();
+    for (k, v) in qd0.iter_mut().enumerate() {
+        *v = 0.3 * ((k as f64) * 1.7).sin();
+    }
+    qd0[3] = 1.5;
+    let mut q_air = stance_pose();
+    q_air[1] = 1.0;
+    let flight = Case {
+        model: damped(40.0, 6.0),
+        set: ConstraintSet::empty(),
+        q0: q_air,
+        qd0,
+        torques: table(),
+        opts: SimOptions {
+            t_end: 0.04,
+            dt: 1.3e-3,
+            ..SimOptions::default()
+        },
+        impact: false,
+    };
+    let s = flight.check(1e-6);
+    let tr = simulate(
+        &flight.model,
+        &flight.set,
+        &flight.q0,
+        &flight.qd0,
+        &flight.torques,
+        &flight.opts,
+    )
+    .unwrap();
+    assert_eq!(
+        (s.q, s.qd),
+        tr.last_state(),
+        "the replay gives the bits of simulate"
+    );
+    // stance: both hind toes held, the spine free (its damper against the legs)
+    let m = damped(40.0, 6.0);
+    let q0 = stance_pose();
+    let kin = Kinematics::at(&m, &q0);
+    let set = ConstraintSet::new(vec![
+        Constraint::Toe {
+            toe: 2,
+            point: kin.toe[2],
+        },
+        Constraint::Toe {
+            toe: 3,
+            point: kin.toe[3],
+        },
+    ])
+    .unwrap();
+    for project in [true, false] {
+        Case {
+            model: m.clone(),
+            set: set.clone(),
+            q0,
+            qd0: {
+                let mut v = VecQ::zeros();
+                v[3] = 2.0;
+                v
+            },
+            torques: table(),
+            opts: SimOptions {
+                t_end: 0.03,
+                dt: 1.1e-3,
+                project,
+                constraint_tolerance: 1e-3,
+                ..SimOptions::default()
+            },
+            impact: false,
+        }
+        .check(1e-6);
+    }
+    // a touchdown and its plastic impact with the spine free and damped
+    let mut q0 = stance_pose();
+    q0[1] = 0.9;
+    q0[10] += 0.05;
+    let set = ConstraintSet::new(
+        (4..NQ)
+            .map(|d| Constraint::Lock {
+                dof: d,
+                angle: q0[d],
+            })
+            .collect(),
+    )
+    .unwrap();
+    let mut qd0 = VecQ::zeros();
+    qd0[0] = 1.0;
+    qd0[2] = 0.4;
+    qd0[3] = -1.0;
+    let case = Case {
+        model: damped(30.0, 4.0),
+        set,
+        q0,
+        qd0,
+        torques: Torques::Zero,
+        opts: SimOptions {
+            t_end: 1.0,
+            dt: 1.3e-3,
+            touchdown: true,
+            constraint_tolerance: 1e-3,
+            ..SimOptions::default()
+        },
+        impact: true,
+    };
+    let s = case.check(1e-6);
+    assert_eq!(s.event.kind, EventKind::Touchdown);
+}
