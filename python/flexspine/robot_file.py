@@ -30,6 +30,7 @@ quantity is a string ``"<number> <unit>"``, so a file says what its numbers mean
 
     [spine]                         # optional table
     stiffness = "0 N m/rad"         # k_s, potential k_s phi_S^2 / 2
+    # damping = "0 N m s/rad"       # optional: c_s, generalised force c_s qd_3 (default 0)
 
 An optional ``[limits]`` table holds the robot's limits (docs/limits.md,
 :class:`flexspine.limits.Limits`): ``mu`` (a bare number), ``source``, and one table per
@@ -39,7 +40,7 @@ and, for an actuated joint, ``peak_torque``, ``no_load_speed`` and optionally
 a ``note``. Without the table the robot has no limits (``Robot.limits`` is None).
 
 Units: mass ``kg``, ``g``; length ``m``, ``cm``, ``mm``; inertia ``kg m^2``, ``g cm^2``;
-stiffness ``N m/rad``; gravity ``m/s^2``; angle ``rad``, ``deg``; torque ``N m``; speed
+stiffness ``N m/rad``; damping ``N m s/rad``; gravity ``m/s^2``; angle ``rad``, ``deg``; torque ``N m``; speed
 ``rad/s``, ``deg/s``, ``rpm``; torque constant ``N m/A``; resistance ``ohm``, ``mohm``
 (spaces and ``*`` between unit factors are optional, ``m2`` and ``m^2`` are the same). :func:`dumps` writes SI units with the
 numbers in ``repr`` form, so ``loads(dumps(robot)) == robot`` exactly.
@@ -47,7 +48,7 @@ numbers in ``repr`` form, so ``loads(dumps(robot)) == robot`` exactly.
 A bad file raises :class:`RobotFileError` naming the file, the line and the key:
 unknown tables or keys, missing keys, a number without a unit or with the wrong one,
 a value of the wrong type, or a non-physical value (mass, length or inertia <= 0,
-stiffness or gravity < 0, a range with lo >= hi, a motor's torque or speed <= 0, mu <= 0,
+stiffness, damping or gravity < 0, a range with lo >= hi, a motor's torque or speed <= 0, mu <= 0,
 anything not finite). The TOML itself is read by ``tomllib``
 (``tomli`` before Python 3.11); the writer below is small because the format is.
 
@@ -129,6 +130,7 @@ _UNITS: Dict[str, Tuple[str, Dict[str, float]]] = {
     "length": ("m", {"m": 1.0, "cm": 1e-2, "mm": 1e-3}),
     "inertia": ("kg m^2", {"kgm^2": 1.0, "gcm^2": 1e-7}),
     "stiffness": ("N m/rad", {"nm/rad": 1.0}),
+    "damping": ("N m s/rad", {"nms/rad": 1.0}),
     "gravity": ("m/s^2", {"m/s^2": 1.0}),
     "angle": ("rad", {"rad": 1.0, "deg": math.pi / 180.0, "\u00b0": math.pi / 180.0}),
     "torque": ("N m", {"nm": 1.0}),
@@ -137,7 +139,7 @@ _UNITS: Dict[str, Tuple[str, Dict[str, float]]] = {
     "resistance": ("ohm", {"ohm": 1.0, "\u03c9": 1.0, "mohm": 1e-3}),
 }
 _KIND_OF_KEY = {"mass": "mass", "length": "length", "com_offset": "length", "inertia": "inertia",
-                "stiffness": "stiffness", "gravity": "gravity", "range": "angle",
+                "stiffness": "stiffness", "damping": "damping", "gravity": "gravity", "range": "angle",
                 "peak_torque": "torque", "stall_torque": "torque",
                 "no_load_speed": "speed", "rotor_inertia": "inertia", "torque_constant": "torque_constant",
                 "winding_resistance": "resistance"}
@@ -299,10 +301,13 @@ class _Reader:
             if not isinstance(spine, dict):
                 raise self.error("spine", f"expected a table [spine], got {type(spine).__name__}")
             for key in spine:
-                if key != "stiffness":
-                    raise self.error(f"spine.{key}", f"unknown key {_show(key)} in [spine]; valid keys: stiffness")
+                if key not in ("stiffness", "damping"):
+                    raise self.error(f"spine.{key}", f"unknown key {_show(key)} in [spine]; valid keys: "
+                                                     "stiffness, damping")
             if "stiffness" in spine:
                 params["k_s"] = self.quantity("spine.stiffness", spine["stiffness"], nonnegative=True)
+            if "damping" in spine:
+                params["c_s"] = self.quantity("spine.damping", spine["damping"], nonnegative=True)
         if "gravity" in doc:
             params["g"] = self.quantity("gravity", doc["gravity"], nonnegative=True)
         self.limits = self.read_limits() if "limits" in doc else None
@@ -403,7 +408,7 @@ def _normalise_unit(unit: str) -> str:
 
 def _accepted_spellings(kind: str) -> List[str]:
     return {"mass": ["kg", "g"], "length": ["m", "cm", "mm"], "inertia": ["kg m^2", "g cm^2"],
-            "stiffness": ["N m/rad"], "gravity": ["m/s^2"], "angle": ["rad", "deg"], "torque": ["N m"],
+            "stiffness": ["N m/rad"], "damping": ["N m s/rad"], "gravity": ["m/s^2"], "angle": ["rad", "deg"], "torque": ["N m"],
             "speed": ["rad/s", "deg/s", "rpm"], "torque_constant": ["N m/A"], "resistance": ["ohm", "mohm"]}[kind]
 
 
@@ -704,6 +709,8 @@ def _key_of_parameter(message: str) -> Optional[str]:
                 return f"{table}.{key}"
     if re.search(r"\bk_s\b", message):
         return "spine.stiffness"
+    if re.search(r"\bc_s\b", message):
+        return "spine.damping"
     if re.search(r"\bg\b", message):
         return "gravity"
     return None
@@ -797,7 +804,10 @@ def dumps(robot: "Robot", *, name: Optional[str] = None, description: Optional[s
         if getattr(robot, j) != mass * length ** 2 / 12:
             lines.append(f"inertia = {_quantity(getattr(robot, j), 'inertia')}")
     lines += ["", "[spine]".ljust(16) + f"# {_TABLE_COMMENTS['spine']}",
-              f"stiffness = {_quantity(robot.k_s, 'stiffness')}", ""]
+              f"stiffness = {_quantity(robot.k_s, 'stiffness')}"]
+    if robot.c_s != 0.0:
+        lines.append(f"damping = {_quantity(robot.c_s, 'damping')}")
+    lines.append("")
     if robot.limits is not None:
         lines += _limits_lines(robot.limits)
     return "\n".join(lines)

@@ -1,0 +1,120 @@
+"""The spine damper ``c_s`` (docs/damper.md) against what flexspine did not write.
+
+* MuJoCo: the MJCF export gives the spine joint ``damping = c_s``; MuJoCo's forward
+  dynamics ``qacc`` (its passive force ``qfrc_passive = -k_s phi_S - c_s qd_3``) and
+  inverse dynamics ``qfrc_inverse`` equal flexspine's ``forward_dynamics`` and
+  ``inverse_dynamics`` to 1e-12 relative (the same quantity by two algorithms differs by
+  ~1e-14) at random states, with the spring and without.
+* A conservation law: with the damper, ``E(t) - E(0) + int_0^t c_s qd_3^2 dt = 0``. The
+  integral is Simpson's rule on the RK4 steps (fourth order, like RK4), so the residual
+  of a run is RK4's truncation error and halves its step 16-fold: the measured ratios
+  (free flight, and a stance with both hind toes held and projected) are 16.0-16.3;
+  asserted in [14, 18].
+* The API: ``Robot(c_s=...)``, ``replace``, ``to_dict`` / ``from_dict``, robot files and
+  the range errors; c_s = 0 gives the bits of the model without the damper.
+"""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from flexspine import Robot
+from flexspine.constraints import ToeContact
+from flexspine.robot_file import dumps, loads
+from reference import random_states
+
+RTOL = 1e-12
+
+
+def rel(a, b):
+    return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / np.linalg.norm(b))
+
+
+@pytest.mark.parametrize("k_s,c_s", [(0.0, 5.0), (120.0, 7.5), (120.0, 300.0)])
+def test_forward_and_inverse_dynamics_match_mujoco_joint_damping(k_s, c_s):
+    robot = Robot.bqr3(k_s=k_s, c_s=c_s, limits=None)
+    xml = robot.to_mjcf()
+    assert f'damping="{c_s!r}"' in xml
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    assert m.dof_damping[3] == c_s and not np.delete(m.dof_damping, 3).any()
+    Q, QD, QDD, _, _ = random_states(20, seed=7)
+    U = np.random.default_rng(3).uniform(-50.0, 50.0, (20, 8))
+    worst_fd = worst_id = 0.0
+    for q, qd, qdd, u in zip(Q, QD, QDD, U):
+        d.qpos[:], d.qvel[:], d.ctrl[:] = q, qd, np.r_[0.0, u]
+        mujoco.mj_forward(m, d)
+        assert d.qfrc_passive[3] == pytest.approx(-k_s * q[3] - c_s * qd[3], rel=1e-14, abs=1e-12)
+        worst_fd = max(worst_fd, rel(robot.forward_dynamics(q, qd, u), d.qacc))
+        d.qacc[:] = qdd
+        mujoco.mj_inverse(m, d)
+        worst_id = max(worst_id, rel(robot.inverse_dynamics(q, qd, qdd), d.qfrc_inverse))
+    assert worst_fd <= RTOL and worst_id <= RTOL, (worst_fd, worst_id)
+
+
+POSE = np.array([0.0, 0.5, 0.1, 0.05, 3.49, 2.44, 3.49, 2.44, -1.9, -0.8, -1.9, -0.8])
+
+
+def _balance(robot, q0, qd0, constraints, dt, t_end=0.256):
+    """E(t_end) - E(0) + int c_s qd_3^2 dt (Simpson on the steps), and the integral."""
+    tr = robot.simulate(q0, qd0, t_end=t_end, dt=dt, constraints=constraints)
+    kinetic, potential = robot.energy(tr.q, tr.qd)
+    e = kinetic + potential
+    f = robot.c_s * tr.qd[:, 3] ** 2
+    n = len(f) - 1
+    assert n % 2 == 0 and np.allclose(np.diff(tr.t), dt, rtol=1e-9)
+    w = np.ones(n + 1)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    dissipated = dt / 3.0 * float(w @ f)
+    return e[-1] - e[0] + dissipated, dissipated
+
+
+@pytest.mark.parametrize("phase", ["flight", "stance"])
+def test_energy_plus_dissipation_is_conserved_to_fourth_order(phase):
+    robot = Robot.bqr3(k_s=300.0, c_s=4.0, limits=None)
+    q0 = POSE.copy()
+    qd0 = np.zeros(12)
+    qd0[3] = 3.0
+    constraints = ()
+    if phase == "flight":
+        q0[1] = 1.0
+        qd0[0], qd0[2] = 1.0, 0.5
+    else:
+        toes = robot.toe_positions(q0)
+        constraints = (ToeContact("BL", tuple(toes[2])), ToeContact("BR", tuple(toes[3])))
+    res = [_balance(robot, q0, qd0, constraints, dt) for dt in (3.2e-3, 1.6e-3, 8e-4)]
+    # the damper dissipates a large share of the spine's energy: the balance needs it
+    assert res[-1][1] > 0.1
+    assert abs(res[-1][0]) < 1e-3 * res[-1][1]
+    ratios = [res[i][0] / res[i + 1][0] for i in range(len(res) - 1)]
+    assert all(14.0 <= r <= 18.0 for r in ratios), ratios
+
+
+def test_c_s_flows_through_the_robot_api_and_robot_files():
+    r = Robot.bqr3(k_s=50.0, c_s=2.5)
+    assert r.c_s == 2.5 and r._model.c_s == 2.5
+    assert r.to_dict()["c_s"] == 2.5 and "c_s" not in Robot.bqr3().to_dict()
+    assert Robot.from_dict(r.to_dict()) == r.replace(limits=None)
+    assert r.replace(c_s=0.0) == Robot.bqr3(k_s=50.0) and r != Robot.bqr3(k_s=50.0)
+    back = loads(dumps(r))
+    assert back.c_s == 2.5 and back == r
+    assert "damping" not in dumps(Robot.bqr3())
+    for bad in (-1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="c_s"):
+            Robot.bqr3(c_s=bad)
+    with pytest.raises(ValueError, match=r"c_s.*\[0, 1e12\] N m s/rad"):
+        Robot.bqr3(c_s=2e12)
+
+
+def test_zero_damping_keeps_every_bit():
+    q, qd, qdd, _, _ = random_states(8, seed=5)
+    u = np.random.default_rng(4).uniform(-50.0, 50.0, (8, 8))
+    a, b = Robot.bqr3(k_s=80.0), Robot.bqr3(k_s=80.0, c_s=0.0)
+    assert np.array_equal(a.forward_dynamics(q, qd, u), b.forward_dynamics(q, qd, u))
+    assert np.array_equal(a.inverse_dynamics(q, qd, qdd), b.inverse_dynamics(q, qd, qdd))
+    damped = Robot.bqr3(k_s=80.0, c_s=3.0)
+    diff = damped.inverse_dynamics(q, qd, qdd) - a.inverse_dynamics(q, qd, qdd)
+    assert np.allclose(diff[:, 3], 3.0 * qd[:, 3], rtol=1e-12, atol=1e-10)
+    assert np.abs(np.delete(diff, 3, axis=1)).max() <= 1e-10
