@@ -143,8 +143,10 @@ def _line_of(text, needle):
 @pytest.mark.parametrize("old,new,key,needle,problem", [
     ('mass = "2.6 kg"', 'mass = "2.6 kg"\nwidth = "0.1 m"', "thigh.width", "width", "unknown key 'width'"),
     ('name = "test robot"', 'name = "test robot"\ncolour = "red"', "colour", "colour", "unknown key 'colour'"),
-    ('[spine]\nstiffness = "12.5 N m/rad"', '[spine]\nstiffness = "12.5 N m/rad"\ndamping = "1 N m s/rad"',
-     "spine.damping", "damping", "unknown key 'damping'"),
+    ('[spine]\nstiffness = "12.5 N m/rad"', '[spine]\nstiffness = "12.5 N m/rad"\nfriction = "1 N m"',
+     "spine.friction", "friction", "unknown key 'friction'"),
+    ('[spine]\nstiffness = "12.5 N m/rad"', '[spine]\nstiffness = "12.5 N m/rad"\ndamping = "-1 N m s/rad"',
+     "spine.damping", "damping", "damping"),
     ('[shank]\nmass = "0.81 kg"\n', '[shank]\n', "shank.mass", "[shank]", "missing key 'mass'"),
     ('"10.72 kg"', '"10.72 lb"', "rear_trunk.mass", "10.72 lb", "wrong unit 'lb'"),
     ('length = "0.36 m"', 'length = "0.36 kg"', "front_trunk.length", "0.36 kg", "wrong unit 'kg'"),
