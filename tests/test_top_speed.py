@@ -8,6 +8,8 @@ checked against what the stride map itself says: the last stride is re-simulated
 ``binding_limit`` sentence of the periodic stride beyond it, whose record carries the flags.
 """
 
+import importlib
+import json
 import math
 
 import numpy as np
@@ -47,7 +49,7 @@ class _Fake:
     """A stand-in stride: what top_speed reads of one."""
 
     def __init__(self, v):
-        self.average_speed, self.flags, self.cost_of_transport = v, (), 0.3
+        self.average_speed, self.flags, self.cost_of_transport, self.phi_s0 = v, (), 0.3, 0.0
 
 
 def _fake_solver(monkeypatch, limit_at, no_orbit_at=None):
@@ -83,6 +85,11 @@ def test_halving_sequence(robot, monkeypatch):
     assert top.failure == "limit" and top.limit == "a motor at 4.125 m/s"
     assert [t.status for t in top.trials].count("ok") == 5
     assert all(t.status in TRIAL_STATUSES for t in top.trials)
+    row = top.summary()
+    json.dumps(row)                                      # plain values
+    assert row["value"] == 4.09375 and row["limit"] == top.limit and len(row["trials"]) == len(expected)
+    t3 = row["trials"][3]
+    assert (t3["speed"], t3["status"], t3["limit"], t3["start"]) == (4.25, "limit", "a motor at 4.25 m/s", 4.0)
 
 
 def test_max_speed_reached_and_no_orbit(robot, monkeypatch):
@@ -113,6 +120,51 @@ def test_start_orbit_carries_its_map_options(robot, monkeypatch):
     opts, guess = seen[0]
     assert opts == {"lift": 0.4, "motor_margin": 0.9, "dt": 5e-4}          # the given options win; no spine
     assert guess == near
+
+
+def _optimum(value, ok=True, flags=()):
+    """A stand-in speed NLP result (what the acceptance rule reads of one)."""
+    from flexspine.optimize import OptimizationResult
+
+    class _Rec:
+        pass
+
+    rec = _Rec()
+    rec.flags = flags
+    return OptimizationResult(problem="stride", design="rigid", objective="speed", value=value, variables={},
+                              status="Solve_Succeeded", converged=ok, kkt_residual=1e-9, constraint_violation=0.0,
+                              iterations=10, evaluations=20, start_values=(value,), start_spread=0.0, starts_agree=True,
+                              resimulated=value, resimulation_error=0.0, feasible=ok, infeasible_reason="",
+                              energy=0.0, gradient="implicit", seconds=1.0, detail={"record": rec})
+
+
+@pytest.mark.parametrize("optimum, source, value", [
+    (_optimum(4.3), "optimisation", 4.3),                      # ok, inside every limit, faster: taken
+    (_optimum(4.05), "continuation", 4.09375),                 # ok but slower than the continuation's stride
+    (_optimum(4.3, ok=False), "continuation", 4.09375),        # not converged
+    (_optimum(4.3, flags=("a_kFL beyond",)), "continuation", 4.09375),   # its record is flagged
+])
+def test_the_speed_nlp_is_taken_only_when_ok(robot, monkeypatch, optimum, source, value):
+    module = importlib.import_module("flexspine.optimize.top_speed")    # the package's top_speed is the function
+
+    _fake_solver(monkeypatch, limit_at=4.1)
+    monkeypatch.setattr(module, "_speed_nlp", lambda *args: optimum)
+    top = top_speed_fn(robot, nlp=True)
+    assert top.source == source and top.value == value and top.optimum is optimum
+    assert top.bracket == (4.09375, 4.125)                    # the bracket is the continuation's either way
+
+
+def test_the_speed_nlp_that_does_not_start(robot, monkeypatch):
+    module = importlib.import_module("flexspine.optimize.top_speed")    # the package's top_speed is the function
+
+    def fail(*args):
+        raise PeriodicOrbitError("no periodic rigid orbit at the warm start's parameters (stand-in)")
+
+    _fake_solver(monkeypatch, limit_at=4.1)
+    monkeypatch.setattr(module, "_speed_nlp", fail)
+    top = top_speed_fn(robot, nlp=True)
+    assert top.optimum is None and top.source == "continuation" and "did not start" in top.nlp_note
+    assert top.summary()["nlp_status"] == top.nlp_note and not top.summary()["nlp_ok"]
 
 
 def test_start_that_fails(robot, monkeypatch):

@@ -149,6 +149,8 @@ class TopSpeed:
         The continuation's settings [m/s].
     seconds : float
         Wall time of the continuation and the NLP [s].
+    nlp_note : str
+        With ``nlp=True``: why the NLP did not start ("" when it ran; its record says how it ended).
     """
 
     design: str
@@ -169,6 +171,7 @@ class TopSpeed:
     min_step: float
     max_speed: float
     seconds: float
+    nlp_note: str = ""
 
     @property
     def ok(self) -> bool:
@@ -181,6 +184,37 @@ class TopSpeed:
         """``(speed, failed_speed)`` [m/s]: the continuation's highest feasible speed and the failed one
         that ended it."""
         return (self.speed, self.failed_speed)
+
+    def summary(self) -> Dict[str, Any]:
+        """The record as plain values (JSON-ready): a study's row or a command's output.
+
+        Returns
+        -------
+        dict
+            ``design``, ``k_s``, ``ok``, ``value``, ``source``, ``speed``, ``failed_speed``,
+            ``failure``, ``limit``, ``reason``, the stride's ``cost_of_transport`` and ``phi_s0_deg``,
+            the NLP's ``nlp_status`` (IPOPT's, or ``nlp_note``) / ``nlp_ok``, the settings, ``seconds``,
+            and ``trials``: one dict per speed tried (the :class:`SpeedTrial` fields).
+
+        Examples
+        --------
+        >>> empty = TopSpeed("rigid", "", math.nan, "", math.nan, math.nan, "start", "", "no orbit", None, None,
+        ...                  (), None, 3.5, 0.25, 0.03125, 10.0, 0.0)
+        >>> row = empty.summary()
+        >>> row["ok"], row["failure"], row["trials"]
+        (False, 'start', [])
+        """
+        s = self.stride
+        opt = self.optimum
+        return {"design": self.design, "k_s": self.k_s, "ok": self.ok, "value": self.value, "source": self.source,
+                "speed": self.speed, "failed_speed": self.failed_speed, "failure": self.failure, "limit": self.limit,
+                "reason": self.reason,
+                "cost_of_transport": float(s.cost_of_transport) if s is not None else math.nan,
+                "phi_s0_deg": math.degrees(float(s.phi_s0)) if s is not None else math.nan,
+                "nlp_status": opt.status if opt is not None else self.nlp_note, "nlp_ok": bool(opt is not None and opt.ok),
+                "start_speed": self.start_speed, "step": self.step, "min_step": self.min_step,
+                "max_speed": self.max_speed, "seconds": self.seconds,
+                "trials": [dataclasses.asdict(t) for t in self.trials]}
 
     def __repr__(self) -> str:
         return short_repr(self, ok=self.ok)
@@ -295,10 +329,10 @@ def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, st
         Keyword options of :func:`flexspine.stride.find_periodic_stride` for every solve (the swing
         law: ``lift``, ``clearance``, ``motor_margin``; ``dt``, ``tol``, ``max_iter``, ``cone_halvings``,
         ``n_returns``, ...); not :data:`FIXED_OPTIONS`. Its ``max_iter`` is the first solve's.
-    warm_max_iter : int
-        Iterations of each warm solve (``find_periodic_stride``'s ``max_iter`` for the steps), 1 to 10000.
     amplitude : float
         The actuated spine's law's amplitude A [rad].
+    warm_max_iter : int
+        Iterations of each warm solve (``find_periodic_stride``'s ``max_iter`` for the steps), 1 to 10000.
     nlp : bool
         Also the speed NLP (``optimize_stride(..., objective="speed")``) from the last stride
         inside every limit; taken only when ``ok`` and faster than that stride.
@@ -399,7 +433,7 @@ def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, st
     lo, h = v0, h0
     run.rigid = rigid
     while h >= h_min and lo < v_max:
-        v = min(lo + h, v_max)
+        v = min(round(lo + h, 12), v_max)      # 3.7 + 0.1 is tried as 3.8
         report(f"{design}: {lo:g} m/s reached" + (f", {hi:g} failed" if math.isfinite(hi) else "") + f", trying {v:g}")
         stride, rigid, err = attempt(v, best, True, lo)
         if stride is not None:
@@ -412,11 +446,15 @@ def top_speed(robot: Any, *, design: str = "rigid", start_speed: float = 3.5, st
             halvings += 1
     if lo >= v_max:         # reached: earlier failures below it are in the trials
         hi, failed_err = math.inf, None
-    optimum = None
+    optimum, note = None, ""
     if use_nlp:
-        optimum = _speed_nlp(robot, design, best, lo, k_fixed, run, nlp_iter, progress, total)
-    return _result(design, k_fixed, lo, hi, "", failed_err if math.isfinite(hi) else None, best, trials, optimum,
-                   v0, h0, h_min, v_max, time.perf_counter() - t0, progress, total)
+        try:
+            optimum = _speed_nlp(robot, design, best, lo, k_fixed, run, nlp_iter, progress, total)
+        except (PeriodicOrbitError, ValueError) as exc:     # no orbit at the start's parameters, a design not posed
+            note = f"the speed NLP did not start: {type(exc).__name__}: {exc}"
+    out = _result(design, k_fixed, lo, hi, "", failed_err if math.isfinite(hi) else None, best, trials, optimum,
+                  v0, h0, h_min, v_max, time.perf_counter() - t0, progress, total)
+    return dataclasses.replace(out, nlp_note=note) if note else out
 
 
 def _speed_nlp(robot: Any, design: str, best: Any, v: float, k_fixed: Optional[float], run: _Continuation,
