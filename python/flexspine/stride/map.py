@@ -545,17 +545,19 @@ def _electrical(robot: Any, spine_mode: str, t: np.ndarray, tau: np.ndarray, ome
 
 
 def _phase(robot: Any, name: str, t0: float, seg: _Segments, spine_mode: str,
-           book: bool = True) -> Tuple[PhaseRecord, float, float, float]:
-    """The phase record, its positive, absolute and electrical actuator work [J]. Without
-    ``book`` (a solver's evaluation, docs/stride.md) the work and energy are nan."""
-    taus, works, pos, ab, el = [], [], 0.0, 0.0, 0.0
+           book: bool = True) -> Tuple[PhaseRecord, float, float, float, float]:
+    """The phase record, its positive, absolute and electrical actuator work and the spine
+    damper's work ``-int c_s qd_3^2 dt`` (docs/damper.md) [J]. Without ``book`` (a solver's
+    evaluation, docs/stride.md) the work and energy are nan."""
+    taus, works, pos, ab, el, damp = [], [], 0.0, 0.0, 0.0, 0.0
+    c_s = float(getattr(robot, "c_s", 0.0))
     if not book:
         q, qd = seg.cat("q"), seg.cat("qd")
         nan = math.nan
         rec = PhaseRecord(name=name, t=t0 + seg.cat("t"), q=q, qd=qd,
                           torques=np.concatenate([_torques(tr) for tr in seg.runs], axis=0),
                           toe_forces=seg.cat("toe_forces"), energy=np.full(len(q), nan), work=np.full(9, nan))
-        return rec, nan, nan, nan
+        return rec, nan, nan, nan, nan
     for tr in seg.runs:
         tau = _torques(tr)
         rates = _rates(tr.qd)
@@ -565,12 +567,14 @@ def _phase(robot: Any, name: str, t0: float, seg: _Segments, spine_mode: str,
         pos += float(np.sum(_work(tr.t, np.maximum(power, 0.0))))
         ab += float(np.sum(_work(tr.t, np.abs(power))))
         el += _electrical(robot, spine_mode, tr.t, tau, rates)
+        if c_s != 0.0:
+            damp -= float(_work(tr.t, c_s * np.asarray(tr.qd)[:, 3:4] ** 2)[0])
     q, qd = seg.cat("q"), seg.cat("qd")
     kin, pot = robot.energy(q, qd)
     rec = PhaseRecord(name=name, t=t0 + seg.cat("t"), q=q, qd=qd, torques=np.concatenate(taus, axis=0),
                       toe_forces=seg.cat("toe_forces"), energy=np.asarray(kin) + np.asarray(pot),
                       work=np.sum(works, axis=0))
-    return rec, pos, ab, el
+    return rec, pos, ab, el, damp
 
 
 def _check_heights(robot: Any, q: np.ndarray, t: np.ndarray, toes: Sequence[int], phase: str,
@@ -1286,13 +1290,14 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     pos = float(sum(w[0] for w in pos_abs))
     ab = float(sum(w[1] for w in pos_abs))
     el = float(sum(w[2] for w in pos_abs))
+    damping = float(sum(w[3] for w in pos_abs))
     cot = pos / (weight * length) if length > 0 else math.inf
     cot_abs = ab / (weight * length) if length > 0 else math.inf
     cot_el = (el / (weight * length) if length > 0 else math.inf) if math.isfinite(el) else math.nan
     energy_book = EnergyBook(E_start=E0, E_end=E1, actuator_work=work, positive_work=pos, absolute_work=ab,
-                      impact_servo_work=float(servo), impact_loss=float(loss), damping=0.0,
+                      impact_servo_work=float(servo), impact_loss=float(loss), damping=damping,
                       spring_start=spring(z.phi_S), spring_end=spring(z_next.phi_S),
-                      residual=float(E1 - E0 - (float(np.sum(work)) + servo + loss)),
+                      residual=float(E1 - E0 - (float(np.sum(work)) + servo + loss + damping)),
                       cost_of_transport=cot, cost_of_transport_absolute=cot_abs, electrical_work=el,
                       cost_of_transport_electrical=cot_el, impact_spine_loss=float(spine_loss))
     peak = np.max(np.abs(np.vstack([ph.torques for ph in phases])), axis=0)

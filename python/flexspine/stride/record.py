@@ -172,7 +172,8 @@ class EnergyBook:
         Work of the ground impulses at the two impacts [J], <= 0, and, with
         ``impact_spine="locked"``, of the passive spine's locking impulses (``impact_spine_loss``).
     damping : float
-        Work of dampers [J] (0: the model has no damper).
+        Work of the spine damper over the four phases, ``-int c_s qd_3^2 dt`` [J] (<= 0;
+        0 without a damper, ``c_s = 0``; docs/damper.md).
     spring_start, spring_end : float
         Spring energy k_s phi_S^2 / 2 at the two sections [J].
     residual : float
