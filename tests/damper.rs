@@ -74,10 +74,14 @@ fn the_damper_adds_c_s_qd3_to_row_3_and_nothing_else() {
     let mut rng = Rng(1);
     for _ in 0..10 {
         let (q, qd, qdd) = (rng.vec(3.0), rng.vec(5.0), rng.vec(20.0));
-        let d = inverse_dynamics(&m1, &q, &qd, &qdd, None) - inverse_dynamics(&m0, &q, &qd, &qdd, None);
+        let d =
+            inverse_dynamics(&m1, &q, &qd, &qdd, None) - inverse_dynamics(&m0, &q, &qd, &qdd, None);
         let mut expected = VecQ::zeros();
         expected[3] = C_S * qd[3];
-        assert!((d - expected).norm() <= 1e-12 * (1.0 + expected.norm()), "{d}");
+        assert!(
+            (d - expected).norm() <= 1e-12 * (1.0 + expected.norm()),
+            "{d}"
+        );
         // forward dynamics: M (qdd1 - qdd0) = -c_s qd_3 e_3
         let u = VecU::from_fn(|_, _| 50.0 * (2.0 * rng.next() - 1.0));
         let a0 = forward_dynamics(&m0, &q, &qd, &u, None).unwrap();
@@ -100,7 +104,11 @@ fn inverse_and_forward_dynamics_derivatives_with_a_damper_match_central_differen
         let dq = central(|x| inverse_dynamics(&m, x, &qd, &qdd, None), &q);
         let dqd = central(|x| inverse_dynamics(&m, &q, x, &qdd, None), &qd);
         assert!(rel(&d.dq, &dq) < FD_RTOL, "dtau/dq {}", rel(&d.dq, &dq));
-        assert!(rel(&d.dqd, &dqd) < FD_RTOL, "dtau/dqd {}", rel(&d.dqd, &dqd));
+        assert!(
+            rel(&d.dqd, &dqd) < FD_RTOL,
+            "dtau/dqd {}",
+            rel(&d.dqd, &dqd)
+        );
         let d0 = inverse_dynamics_derivatives(&model(0.0), &q, &qd, &qdd, None);
         assert!((d.dqd[(3, 3)] - d0.dqd[(3, 3)] - C_S).abs() <= 1e-12 * C_S);
         let u = VecU::from_fn(|_, _| 50.0 * (2.0 * rng.next() - 1.0));
@@ -108,7 +116,11 @@ fn inverse_and_forward_dynamics_derivatives_with_a_damper_match_central_differen
         let fq = central(|x| forward_dynamics(&m, x, &qd, &u, None).unwrap(), &q);
         let fqd = central(|x| forward_dynamics(&m, &q, x, &u, None).unwrap(), &qd);
         assert!(rel(&f.dq, &fq) < FD_RTOL, "dqdd/dq {}", rel(&f.dq, &fq));
-        assert!(rel(&f.dqd, &fqd) < FD_RTOL, "dqdd/dqd {}", rel(&f.dqd, &fqd));
+        assert!(
+            rel(&f.dqd, &fqd) < FD_RTOL,
+            "dqdd/dqd {}",
+            rel(&f.dqd, &fqd)
+        );
     }
 }
 
