@@ -554,7 +554,9 @@ class Robot:
                        ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(M, C, G) of eq. 8 in one pass.
 
-        Kinematics once, four states at a time in Rust: the fastest way to get all three for a
+        C and G are those of eq. 8 alone: a spine damper's ``c_s qd_3`` (:attr:`c_s`,
+        docs/damper.md) is in neither, so ``M qdd + C + G + c_s qd_3 e_3`` is the generalised
+        force of :meth:`inverse_dynamics`. Kinematics once, four states at a time in Rust: the fastest way to get all three for a
         stack. Equal to the separate calls to round-off (the sums are grouped differently).
 
         Parameters
@@ -588,7 +590,7 @@ class Robot:
         return self._model.dynamics_terms(as_array("q", q), as_array("qd", qd), out)
 
     def inverse_dynamics(self, q, qd, qdd, toe_forces=None, out: Optional[np.ndarray] = None) -> np.ndarray:
-        """Generalised force ``M qdd + C + G - sum_i J_i^T lambda_i`` (eq. 8).
+        """Generalised force ``M qdd + C + G - sum_i J_i^T lambda_i`` (eq. 8), plus ``c_s qd_3`` in row 3 with a spine damper.
 
         Parameters
         ----------
