@@ -10,6 +10,8 @@
   of a run is RK4's truncation error and halves its step 16-fold: the measured ratios
   (free flight, and a stance with both hind toes held and projected) are 16.0-16.3;
   asserted in [14, 18].
+* The stride: a damped passive stride's energy book holds the damper's work and closes; the
+  damped map's exact Jacobian against central differences.
 * The API: ``Robot(c_s=...)``, ``replace``, ``to_dict`` / ``from_dict``, robot files and
   the range errors; c_s = 0 gives the bits of the model without the damper.
 """
