@@ -763,9 +763,9 @@ class StrideProblem:
         # every sampled signal on its cubic resampling (dense_resampling), per phase
         grids = [dense_resampling(ph.t, self.per_step) for ph in rec.phases]
         w = np.concatenate([_trapezoid_weights(grid[0]) for grid in grids])
-        q = np.vstack([_resampled(grid, ph.q) for grid, ph in zip(grids, rec.phases)])
-        qd = np.vstack([_resampled(grid, ph.qd) for grid, ph in zip(grids, rec.phases)])
-        tau = np.vstack([_resampled(grid, ph.torques) for grid, ph in zip(grids, rec.phases)])
+        nq = rec.phases[0].q.shape[1]
+        both = np.vstack([_resampled(grid, np.hstack([ph.q, ph.qd, ph.torques])) for grid, ph in zip(grids, rec.phases)])
+        q, qd, tau = both[:, :nq], both[:, nq:2 * nq], both[:, 2 * nq:]
         rates = np.concatenate([qd[:, 4:12], qd[:, 3:4]], axis=1)
         dt0 = float(rec.dt)
         out: List[float] = []
