@@ -244,13 +244,30 @@ def _fake_stride(calls, *, free_ok=True, actuated=None, orbitless=False, warm_st
     return optimize_stride
 
 
+def _fake_top(calls, values, where=lambda design, orbit, k_s: (design, "speed", k_s, orbit is not None)):
+    """flexspine.optimize.top_speed's stand-in: records ``where(...)``; from the designed guess (no
+    orbit) 0.1 m/s slower than from the least-cost stride."""
+    import types
+
+    def top_speed(robot, *, design="rigid", start_speed=3.5, orbit=None, k_s=None, **kw):
+        calls.append(where(design, orbit, k_s))
+        return types.SimpleNamespace(ok=True, value=values[design] - (0.1 if orbit is None else 0.0),
+                                     source="continuation", failed_speed=values[design] + 0.03, failure="limit",
+                                     limit="a_kFL past its no-load speed", reason="", k_s="fixed")
+    return top_speed
+
+
 def test_stride_rows_actuated_not_available_and_the_passive_fallback(monkeypatch):
     """An actuated stride the optimiser does not pose is a row "not available" with its reason and no
     value; a passive spine whose free-k_s problem is not ok takes the best ok k_s of the grid."""
     import flexspine.optimize.stride as st
 
     calls = []
+    import importlib
+
     monkeypatch.setattr(st, "optimize_stride", _fake_stride(calls, free_ok=False))
+    monkeypatch.setattr(importlib.import_module("flexspine.optimize.top_speed"), "top_speed",
+                        _fake_top(calls, {"rigid": 4.0, "passive": 3.8}))
     rows = cs.stride_rows(0, flexspine.Robot.bqr3(), 2.5, ["rigid", "passive", "actuated"], top_speed=True)
     by = {(r["problem"], r["design"]): r for r in rows}
     act = by[("stride", "actuated")]
@@ -262,7 +279,11 @@ def test_stride_rows_actuated_not_available_and_the_passive_fallback(monkeypatch
     # the passive spine starts from the rigid optimum's orbit; the highest speed from each least-cost stride
     assert ("passive", "cot", None, True) in calls
     assert by[("top_speed", "rigid")]["value"] == 4.0 and by[("top_speed", "passive")]["top_speed"] == 3.8
+    assert by[("top_speed", "rigid")]["top_speed_source"] == "continuation"   # a lower bound, said so
+    assert by[("top_speed", "rigid")]["start"] == "the least-cost stride at 2.5 m/s"  # the higher of the two starts
+    assert by[("top_speed", "rigid")]["top_speed_failed"] == pytest.approx(4.03)
     assert ("passive", "speed", 1e3, True) in calls                 # at the least-cost k_s of the grid
+    assert ("passive", "speed", 1e3, False) in calls                # and from the designed guess
     assert ("top_speed", "actuated") not in by                      # no least-cost stride, no highest speed
 
 

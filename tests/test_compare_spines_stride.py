@@ -58,8 +58,19 @@ def _fake(calls, *, actuated=(0.1420, 0.1412, 0.1411), fail_at=None):
 def test_the_actuated_stride_follows_the_offset_box_continuation(monkeypatch):
     """0.35 rad, then 1 rad, then the optimiser's own box, each from the last optimum's orbit; only the
     last is the row, the box restored after; the highest speed starts from the optimum's own orbit."""
+    import importlib
+    import types
+
     calls = []
+
+    def top_speed(robot, *, design="rigid", orbit=None, **kw):
+        calls.append((design, "speed", st.SPINE_LAW_BOUNDS["spine_offset"], orbit))
+        return types.SimpleNamespace(ok=orbit is not None, value={"rigid": 4.0, "actuated": 4.2}[design],
+                                     source="continuation", failed_speed=4.3, failure="limit", limit="cone",
+                                     reason="", k_s="")
+
     monkeypatch.setattr(st, "optimize_stride", _fake(calls))
+    monkeypatch.setattr(importlib.import_module("flexspine.optimize.top_speed"), "top_speed", top_speed)
     rows = cs.stride_rows(0, flexspine.Robot.bqr3(), 2.5, ["rigid", "actuated"], top_speed=True)
     assert st.SPINE_LAW_BOUNDS["spine_offset"] == FULL
     act_calls = [c for c in calls if c[0] == "actuated" and c[1] == "cot"]
@@ -72,7 +83,8 @@ def test_the_actuated_stride_follows_the_offset_box_continuation(monkeypatch):
     assert act["start"] == ("this case's rigid optimum, offset box 0.35 rad: 0.142; 1 rad: 0.1412; "
                             "1.571 rad: 0.1411")
     top = [c for c in calls if c[1] == "speed"]
-    assert ("actuated", "speed", FULL, ("actuated optimum", 2)) in top     # the law rides along
+    # the actuated continuation's law goes beside the rigid orbit: both start from the rigid optimum
+    assert ("actuated", "speed", FULL, ("rigid optimum",)) in top
     assert ("rigid", "speed", FULL, ("rigid optimum",)) in top
     assert by[("top_speed", "actuated")]["value"] == 4.2
 

@@ -682,43 +682,76 @@ def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequenc
     return dataclasses.replace(res, iterations=iterations), "offset box " + "; ".join(notes)
 
 
-def top_speed_solve(robot: Any, speed: float, design: str, orbit: Any, *, k_s: Optional[float] = None,
-                    starts: int = 1, max_iter: int = 200, seed: int = 0,
-                    restarts: int = 0) -> Tuple[OptimizationResult, str]:
-    """A design's highest stride speed under the limits, from its least-cost stride ``orbit`` at ``speed``.
+def top_speed_solve(robot_id: int, robot: Any, speed: float, design: str, orbit: Any, *,
+                    k_s: Optional[float] = None) -> Dict[str, Any]:
+    """A design's highest stride speed under the limits: the row of :func:`flexspine.optimize.top_speed`.
 
-    Today ``optimize_stride(objective="speed")`` from that orbit (:func:`_stride_solve`, the default
-    start where it fails). This is the study's one place for the highest-speed problem: a
-    continuation in the speed row replaces this body, and every ``top_speed`` row follows.
+    The continuation in speed (docs/top-speed.md) runs twice: from the design's least-cost stride
+    ``orbit`` at ``speed`` and from the designed guess at 3.5 m/s; the row is the higher ``ok`` one
+    (``start`` says which). Its value is a lower bound of the design's highest speed (a stride inside
+    every limit exists there: ``top_speed_source`` "continuation"), with the bracket's failed speed
+    and the limit that binds there (``top_speed_failed``, ``reason``). The actuated spine is continued
+    on :func:`flexspine.stride.family.actuated_stride`'s harmonic law beside the rigid orbit (its start
+    is the rigid trunk's orbit); the passive spine at the k_s of its least-cost stride when that had
+    it fixed, else at eq. 21's law at each speed.
 
     Parameters
     ----------
+    robot_id : int
+        The robot's number (0: BQR3).
     robot : flexspine.Robot
         The robot, with limits.
     speed : float
         The least-cost stride's speed [m/s].
     design : str
         The trunk.
-    orbit : dict or orbit
-        The least-cost stride's orbit (an optimum's ``StrideOrbit`` keeps an actuated law).
+    orbit : orbit or None
+        The least-cost stride's orbit (an optimum's ``StrideOrbit``; for the actuated spine the rigid
+        trunk's), or None for the designed guess alone.
     k_s : float, optional
-        The passive spine's k_s where its least-cost stride had it fixed.
-    starts, max_iter, seed, restarts : int
-        As :func:`flexspine.optimize.optimize_stride`.
+        The passive spine's fixed k_s [N m/rad].
 
     Returns
     -------
-    result : OptimizationResult
-        ``objective="speed"``; its value the highest average speed [m/s].
-    start : str
-        Where it started.
+    dict
+        A row with ``problem`` "top_speed": ``value`` and ``top_speed`` [m/s] (nan unless ok),
+        ``top_speed_source``, ``top_speed_failed``, ``top_speed_failure``, ``reason``, ``start``,
+        ``seconds``.
 
     Examples
     --------
-    >>> top, where = top_speed_solve(Robot.bqr3(), 2.5, "rigid", orbit)   # doctest: +SKIP
+    >>> row = top_speed_solve(0, Robot.bqr3(), 2.5, "rigid", None)        # doctest: +SKIP
+    >>> row["problem"], row["top_speed_source"]                            # doctest: +SKIP
+    ('top_speed', 'continuation')
     """
-    return _stride_solve(robot, speed, design, orbit, objective="speed", k_s=k_s, starts=starts,
-                         max_iter=max_iter, seed=seed, restarts=restarts)
+    from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
+    from ..optimize.top_speed import top_speed
+
+    t0 = time.perf_counter()
+    tries: List[Tuple[str, Any]] = []
+    starts = ([(f"the least-cost stride at {speed:g} m/s", orbit, float(speed))] if orbit is not None else [])
+    starts.append(("the designed guess at 3.5 m/s", None, 3.5))
+    for where, o, v0 in starts:
+        try:
+            tries.append((where, top_speed(robot, design=design, start_speed=v0, orbit=o, k_s=k_s,
+                                           options={"n_returns": 1})))
+        except (ValueError, PeriodicOrbitError, InfeasibleStep) as exc:
+            tries.append((where, str(exc)))
+    good = [(w, t) for w, t in tries if not isinstance(t, str) and t.ok]
+    row = _failed(robot_id, speed, design, "; ".join(f"from {w}: {t if isinstance(t, str) else (t.limit or t.reason)}"
+                                                    for w, t in tries), problem="top_speed")
+    row.update({"top_speed": math.nan, "top_speed_source": "", "top_speed_failed": math.nan, "top_speed_failure": ""})
+    if good:
+        where, top = max(good, key=lambda wt: wt[1].value)
+        row.update({"ok": True, "converged": True, "feasible": True, "value": top.value, "top_speed": top.value,
+                    "top_speed_source": top.source, "top_speed_failed": top.failed_speed,
+                    "top_speed_failure": top.failure, "reason": top.limit or top.reason, "status": top.failure,
+                    "k_s": math.nan if k_s is None else float(k_s), "k_s_mode": top.k_s})
+        row["start"] = where
+    else:
+        row["start"] = "; ".join(w for w, _ in tries)
+    row["seconds"] = time.perf_counter() - t0
+    return row
 
 
 def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *,
@@ -841,23 +874,14 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
         best[design] = (res, k_fixed)
     if top_speed:
         for design, (res, k_fixed) in best.items():
-            t0 = time.perf_counter()
-            w = res.detail.get("optimum_orbit") if isinstance(res.detail, dict) and res.converged else None
-            w = w if w is not None else _optimum_orbit(res)
-            if w is None:
-                rows.append(_failed(robot_id, speed, design, "no converged least-cost stride to start the highest "
-                                    "speed from", problem="top_speed"))
-                continue
-            try:
-                top, where = top_speed_solve(robot, speed, design, w, k_s=k_fixed, starts=starts,
-                                             max_iter=max_iter, seed=seed, restarts=restarts)
-            except (ValueError, PeriodicOrbitError) as exc:
-                rows.append(_failed(robot_id, speed, design, str(exc), time.perf_counter() - t0, problem="top_speed"))
-                continue
-            row = _stride_row(robot_id, speed, top, robot)
-            row["start"] = f"the least-cost stride at {speed:g} m/s" + ("" if where == "warm" else f" ({where})")
-            row["seconds"] = time.perf_counter() - t0
-            rows.append(row)
+            # the continuation's actuated law goes beside the rigid orbit: it starts from the rigid optimum
+            src = best.get("rigid", (None, None))[0] if design == "actuated" else res
+            w = None
+            if src is not None and src.converged:
+                w = src.detail.get("optimum_orbit") if isinstance(src.detail, dict) else None
+                w = w if w is not None else _optimum_orbit(src)
+                w = WarmOrbit.from_json(w) if isinstance(w, dict) else w
+            rows.append(top_speed_solve(robot_id, robot, speed, design, w, k_s=k_fixed))
     return rows
 
 
@@ -1698,8 +1722,11 @@ def stride_answer(table: Any, *, seed: int = 0) -> str:
     top = design_bands(table, "top_speed", seed=seed)
     top = top[top["robots"] > 0]
     if len(top):
-        text += (" The highest speed of a periodic stride the limits allow: "
-                 + "; ".join(f"{r.design} {r.mean:.4g} m/s (CI {r.low:.4g} .. {r.high:.4g}, {r.robots} robots)"
+        lower = ("top_speed_source" not in table or not (table[table["problem"] == "top_speed"]["top_speed_source"]
+                                                          .astype(str) == "optimisation").any())
+        text += (" The highest speed of a periodic stride the limits allow"
+                 + (" (at least: a continuation in speed found strides inside every limit up to it)" if lower else "")
+                 + ": " + "; ".join(f"{r.design} {r.mean:.4g} m/s (CI {r.low:.4g} .. {r.high:.4g}, {r.robots} robots)"
                              for r in top.itertuples()) + ".")
         dt = diffs[(diffs["problem"] == "top_speed") & (diffs["pairs"] > 0)] if len(diffs) else diffs
         if len(dt):
