@@ -25,7 +25,8 @@ import numpy as np
 
 import flexspine
 from flexspine.stride.family import k_s_law
-from flexspine.optimize.stride import SPINE_LAW_FIELDS, StrideOrbit, stiff_spine_gap, warm_start_orbit
+from flexspine.optimize.rigid_limit import rigid_limit_gap
+from flexspine.optimize.stride import SPINE_LAW_FIELDS, StrideOrbit, warm_start_orbit
 from flexspine.stride.periodic import find_periodic_stride
 from flexspine.stride.state import SectionState, StrideParams
 from flexspine.studies.stride_section import PASSIVE_STARTS
@@ -82,7 +83,7 @@ def run(name, spec, orbits, optima=None):
         if v not in orbits:
             orbits[v] = warm_start_orbit(ROBOT, v)
         t0 = time.perf_counter()
-        rows = stiff_spine_gap(ROBOT, orbits[v], spec["gap"], dt=dt)
+        rows = rigid_limit_gap(ROBOT, orbits[v], spec["gap"], dt=dt, impact_spine=spec.get("impact_spine", "locked"))
         return dict(case=name, speed=v, dt=dt, rows=rows, seconds=time.perf_counter() - t0, load=os.getloadavg()[0])
     if warm is not None:
         if warm not in optima:

@@ -19,7 +19,7 @@ from flexspine.optimize.nlp import solve_nlp
 from flexspine.optimize.result import KKT_TOLERANCE, VIOLATION_TOLERANCE
 from flexspine.optimize.stride import (DENSE_PER_STEP, ORBIT_TOL, SPINE_LAW_FIELDS, STRIDE_OBJECTIVES, StrideProblem,
                                        _trapezoid_weights, dense_resampling, ks_aggregate, optimize_stride, positive_ramp,
-                                       spine_law, stiff_spine_gap)
+                                       spine_law)
 from flexspine.stride.periodic import design_guess, find_periodic_stride
 from flexspine.stride.state import StrideParams
 
@@ -321,7 +321,9 @@ def test_stiff_passive_spine_keeps_the_touch_downs_spine_vibration(orbit):
     transport 0.9-5 % from the rigid trunk's: the plastic touch-down is instantaneous, so the
     spring gives no impulse there and the spine's rate jumps whatever k_s; the vibration it starts
     is undamped (docs/optimize.md, "The rigid limit")."""
-    rows = stiff_spine_gap(ROBOT, orbit, [3e4, 1e4])        # a continuation from the stiffer
+    from flexspine.optimize.rigid_limit import rigid_limit_gap
+
+    rows = rigid_limit_gap(ROBOT, orbit, [3e4, 1e4], impact_spine="free")     # a continuation from the stiffer
     assert rows[0]["cot_rigid"] == pytest.approx(orbit.record.energy.cost_of_transport, rel=1e-8)
     for row in rows:
         assert "error" not in row and abs(row["phi_s0"]) < 3e-3

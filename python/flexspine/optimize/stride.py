@@ -57,7 +57,7 @@ from .nlp import NLProblem, NLPSolution, OptimizationError, central_differences,
 from .result import KKT_TOLERANCE, START_AGREEMENT, VIOLATION_TOLERANCE, OptimizationResult
 from .takeoff import DESIGNS, K_S_BOUNDS, design_robot
 
-__all__ = ["optimize_stride", "StrideProblem", "StrideOrbit", "stiff_spine_gap", "STRIDE_DESIGNS", "SPINE_LAW_FIELDS", "SPINE_LAW_BOUNDS", "spine_law", "STRIDE_OBJECTIVES", "STRIDE_GRADIENTS", "warm_start_orbit",
+__all__ = ["optimize_stride", "StrideProblem", "StrideOrbit", "STRIDE_DESIGNS", "SPINE_LAW_FIELDS", "SPINE_LAW_BOUNDS", "spine_law", "STRIDE_OBJECTIVES", "STRIDE_GRADIENTS", "warm_start_orbit",
            "ks_aggregate", "positive_ramp", "dense_resampling", "KS_RHO", "POWER_RAMP", "ORBIT_TOL", "DENSE_PER_STEP"]
 
 #: Designs whose stride is posed.
@@ -1209,7 +1209,7 @@ def _map_options(m: StrideMap) -> Dict[str, Any]:
     """The options of a stride map (but its spine), as ``StrideMap(robot, **options)`` takes them."""
     return {"dt": m.dt, "force_shape": m.force_shape, "swing": m.swing, "retraction": m.retraction,
             "half_wave": m.half_wave, "lift": m.lift, "clearance": m.clearance, "motor_margin": m.motor_margin,
-            "contact": m.contact}
+            "contact": m.contact, **({} if m.impact_spine == "free" else {"impact_spine": m.impact_spine})}
 
 
 def _good(sol: NLPSolution) -> bool:
@@ -1239,87 +1239,6 @@ def _solve_with_restarts(problem: StrideProblem, nlp: NLProblem, start: np.ndarr
         else:
             break
     return dataclasses.replace(best, iterations=total), "; ".join(notes)
-
-
-def stiff_spine_gap(robot: Any, orbit: Any, k_s: Sequence[float], *, dt: Optional[float] = None) -> List[Dict[str, Any]]:
-    """How far the passive spine's periodic stride lies from the rigid trunk's at the same parameters,
-    per stiffness: the rigid limit of docs/optimize.md ("The stride").
-
-    At the parameters of ``orbit`` (a rigid orbit), the rigid orbit z_R is solved at the RK4 step
-    ``dt``, then the passive orbit z_P(k) for each k_s in the given order (each Newton solve
-    warm-started by the last, the first by z_R with phi_S = 0 at rest, solved first at the orbit's
-    own step when the spring allows it), at the same step: a continuation in k_s.
-
-    Parameters
-    ----------
-    robot : flexspine.Robot
-        The robot, with limits.
-    orbit : flexspine.stride.PeriodicStride or StrideOrbit
-        The rigid orbit (its parameters and map options are used).
-    k_s : sequence of float
-        Stiffnesses [N m/rad], each > 0; ``h omega <= 0.25`` must hold at ``dt`` (the core refuses
-        a stiffer spring; about 3.3e4 N m/rad at 5e-4 s, scaling as 1 / dt^2).
-    dt : float, optional
-        The RK4 step [s] (default the orbit's).
-
-    Returns
-    -------
-    list of dict
-        Per k_s: ``k_s``, ``cot_gap`` (``|CoT_P / CoT_R - 1|``), ``state_gap`` (largest difference of
-        the ten shared section coordinates [rad, rad/s]), ``phi_s0`` and ``dphi_s0`` (the passive
-        section's spine angle [rad] and rate [rad/s]), ``cot`` and ``cot_rigid``; a k_s whose orbit
-        the continuation does not reach has nan there and its reason as ``error``.
-
-    Raises
-    ------
-    ValueError
-        A bad k_s, or no orbit (with the solver's reason).
-
-    Examples
-    --------
-    >>> import flexspine
-    >>> from flexspine.stride.periodic import find_periodic_stride
-    >>> robot = flexspine.Robot.bqr3()
-    >>> rows = stiff_spine_gap(robot, find_periodic_stride(robot, 3.5), [1e4, 3e4])      # doctest: +SKIP
-    >>> rows[1]["cot_gap"] < rows[0]["cot_gap"]                                          # doctest: +SKIP
-    True
-    """
-    ks = [float(k) for k in k_s]
-    if not ks or not all(math.isfinite(k) and k > 0.0 for k in ks):
-        raise ValueError(f"k_s must be positive finite stiffnesses [N m/rad], got {k_s!r}")
-    speed = float(getattr(orbit, "speed", 1.0))
-    rigid = StrideProblem(robot, speed, orbit, design="rigid")
-    passive = StrideProblem(robot, speed, orbit, design="passive", k_s=ks[0])
-    try:
-        zr = rigid.solve_orbit(rigid.x0, dt=dt, z_guess=rigid.z_start)
-        rec_r = rigid.record(rigid.x0, zr, dt=dt, book=True)
-        idx = [passive.z_names.index(n) for n in rigid.z_names]
-        z = np.zeros(len(passive.z_names))
-        z[idx] = zr
-        out = []
-        for i, k in enumerate(ks):
-            passive.k_fixed, passive._lin = k, None
-            if i == 0 and dt is not None:       # the first at the orbit's own step, then at dt from there
-                try:
-                    z = passive.solve_orbit(passive.x0, z_guess=z)
-                except ValueError:               # a spring too stiff for the orbit's step
-                    pass
-            try:
-                zk = passive.solve_orbit(passive.x0, dt=dt, z_guess=z)
-            except InfeasibleStep as exc:     # this k_s has no orbit near the last one: say so, go on
-                out.append({"k_s": k, "cot_gap": math.nan, "state_gap": math.nan, "phi_s0": math.nan,
-                            "dphi_s0": math.nan, "cot": math.nan, "cot_rigid": float(rec_r.energy.cost_of_transport),
-                            "error": str(exc)})
-                continue
-            z = zk
-            rec = passive.record(passive.x0, z, dt=dt, book=True)
-            cot, cot_r = float(rec.energy.cost_of_transport), float(rec_r.energy.cost_of_transport)
-            out.append({"k_s": k, "cot_gap": abs(cot / cot_r - 1.0), "state_gap": float(np.max(np.abs(z[idx] - zr))),
-                        "phi_s0": float(z[passive.z_names.index("phi_S")]),
-                        "dphi_s0": float(z[passive.z_names.index("dphi_S")]), "cot": cot, "cot_rigid": cot_r})
-    except InfeasibleStep as exc:
-        raise ValueError(f"no periodic orbit: {exc}") from None
-    return out
 
 
 def warm_start_orbit(robot: Any, speed: float, *, anchor: float = 3.5, step: float = 0.5) -> Any:
