@@ -597,7 +597,7 @@ def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequenc
     ``detail["optimum_orbit"]``), and finally in the optimiser's own box
     (``SPINE_LAW_BOUNDS["spine_offset"]``). Only that last problem's optimum is the result: a box
     optimum is a start, never a row. A step that stops short of the targets at a nearly feasible
-    point is solved again from its last iterate (:func:`_iterate_orbit`: a fresh L-BFGS memory),
+    point is solved again from its last iterate (its last iterate's orbit and law: a fresh L-BFGS memory),
     up to ``again`` times: IPOPT's path here is sensitive to the start's last digits (the same
     BQR3 problem from two rigid optima equal to 1e-9 converged from one and stopped at
     ``Error_In_Step_Computation`` from the other). Where a step still does not converge (or has
