@@ -144,6 +144,61 @@ def spine_law(offset: float, a: float, b: float, period: float) -> Any:
                                     omega=2.0 * math.pi / float(period), phase=math.atan2(b, a))
 
 
+# ---------------------------------------------------------------------- the passive spine's start
+#: log10 k_s [N m/rad] where a free stiffness starts when the warm start does not carry one.
+LOG10_K_S_START = 4.0
+#: Smallest |phi_S| [rad] at the section from which a passive orbit's k_s is read off its spring energy.
+_PHI_FOR_K_S = 1e-3
+
+
+def _orbit_stiffness(orbit: Any) -> Optional[float]:
+    """The passive spine's k_s [N m/rad] on a warm-start orbit, or None when it does not carry one.
+
+    A :class:`StrideOrbit` carries it (``k_s``); a passive ``PeriodicStride`` gives it through its
+    section's spring energy, ``k_s = 2 E_spring / phi_S^2`` (exact to round-off when
+    ``|phi_S| >= 1e-3`` rad at the section, else None); a rigid or actuated orbit, or a
+    (state, params) pair, has none.
+
+    Parameters
+    ----------
+    orbit : flexspine.stride.PeriodicStride, StrideOrbit or tuple
+        The warm start.
+
+    Returns
+    -------
+    float or None
+
+    Examples
+    --------
+    >>> _orbit_stiffness(StrideOrbit(SectionState.from_vector([0.0] * 12), StrideParams.from_vector([1.0] * 15),
+    ...                             {}, 0.3, k_s=131.4))
+    131.4
+    """
+    k = getattr(orbit, "k_s", None)
+    if k is not None:
+        k = float(k)
+        return k if math.isfinite(k) and k > 0.0 else None
+    if getattr(orbit, "spine", None) != "passive":
+        return None
+    energy = getattr(orbit, "spring_energy", None)
+    phi = float(getattr(getattr(orbit, "state", None), "phi_S", 0.0))
+    if energy is None or abs(phi) < _PHI_FOR_K_S:
+        return None
+    k = 2.0 * float(energy) / phi ** 2
+    return k if math.isfinite(k) and k > 0.0 else None
+
+
+def _log10_k_s_start(orbit: Any) -> float:
+    """Where a free log10 k_s starts: the warm start's own stiffness (a passive orbit), clipped into
+    :data:`K_S_BOUNDS`, else :data:`LOG10_K_S_START`. Starting a soft spine's orbit at 1e4 N m/rad
+    puts the first orbit solve far from it and the first iterates where the stride's cost of
+    transport is rough in k_s (docs/optimize-passive.md)."""
+    k = _orbit_stiffness(orbit)
+    if k is None:
+        return LOG10_K_S_START
+    return float(np.clip(math.log10(k), math.log10(K_S_BOUNDS[0]), math.log10(K_S_BOUNDS[1])))
+
+
 def _law_of_orbit(orbit: Any) -> Optional[Tuple[float, float, float, float]]:
     """(offset, a, b, period) of a harmonic actuated orbit's law, else None."""
     law = orbit.map_options.get("spine") if hasattr(orbit, "map_options") else None
@@ -157,12 +212,15 @@ def _law_of_orbit(orbit: Any) -> Optional[Tuple[float, float, float, float]]:
 class StrideOrbit:
     """A periodic stride as a warm start (what :func:`optimize_stride` reads of a
     ``PeriodicStride``): the section state, the parameters, the stride map's options (an actuated
-    spine's law as ``map_options["spine"]``) and the stride time [s]."""
+    spine's law as ``map_options["spine"]``), the stride time [s] and a passive spine's k_s
+    [N m/rad] (where a free ``log10 k_s`` starts)."""
 
     state: SectionState
     params: StrideParams
     map_options: Dict[str, Any]
     stride_time: float
+    #: A passive spine's stiffness [N m/rad] on this orbit (None: a rigid or actuated trunk, or unknown).
+    k_s: Optional[float] = None
 
 
 def _stride_time(robot: Any, state: SectionState, params: StrideParams, options: Dict[str, Any]) -> float:
@@ -265,7 +323,8 @@ class StrideProblem:
         warm start's stride time); a rigid orbit starts it at rest (its period the stride time),
         an actuated orbit on a harmonic law at that law.
     k_s : float, optional
-        Fix the passive spine's k_s (default: ``log10 k_s`` is a variable).
+        Fix the passive spine's k_s (default: ``log10 k_s`` is a variable, starting at the warm
+        start's own k_s when it is a passive orbit, else at ``LOG10_K_S_START``).
     map_options : dict, optional
         ``StrideMap`` options for a (state, params) start (a PeriodicStride carries its own).
     objective : {"cot", "speed"}
@@ -313,7 +372,7 @@ class StrideProblem:
         x0 = [float(getattr(params, n)) for n in self.p_names]
         if design == "passive" and self.k_fixed is None:
             names.append("log10_k_s")
-            x0.append(4.0)
+            x0.append(_log10_k_s_start(orbit))
         period0 = 0.0
         if design == "actuated":
             if law0 is None:
@@ -1331,7 +1390,8 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     seed : int
         Seed of the perturbations.
     k_s : float, optional
-        Fix a passive spine's k_s [N m/rad] (default: log10 k_s free in :data:`K_S_BOUNDS`).
+        Fix a passive spine's k_s [N m/rad] (default: log10 k_s free in :data:`K_S_BOUNDS`, from the
+        warm start's own k_s when it is a passive orbit).
     max_iter : int
         IPOPT iterations per start.
     gradient : "implicit", "central" or callable
@@ -1468,7 +1528,8 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
               "section_state": rec.z_start, "k_s": float(m.robot.k_s), "start_errors": errors,
               "spine_law": problem.law(best.x),
               "optimum_orbit": StrideOrbit(rec.z_start, StrideParams.from_vector(problem.params(best.x)),
-                                           {**_map_options(m), "spine": m.spine}, float(rec.stride_time))}
+                                           {**_map_options(m), "spine": m.spine}, float(rec.stride_time),
+                                           k_s=float(m.robot.k_s) if design == "passive" else None)}
     return OptimizationResult(
         problem="stride", design=design, objective=objective, value=value, variables=problem.unpack(best.x),
         status=best.status, converged=True, kkt_residual=best.kkt_residual,
