@@ -10,14 +10,16 @@ compute them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 import flexspine
+from flexspine.optimize.result import KKT_TOLERANCE, VIOLATION_TOLERANCE
 from flexspine.optimize.stride import (LOG10_K_S_START, StrideOrbit, StrideProblem, _first_orbit,
-                                       _orbit_stiffness)
+                                       _orbit_stiffness, optimize_stride)
 from flexspine.optimize.takeoff import K_S_BOUNDS
 from flexspine.stride.family import k_s_law
 from flexspine.stride.periodic import find_periodic_stride
@@ -66,3 +68,31 @@ def test_a_free_stiffness_starts_at_the_warm_starts_own(bound):
     assert StrideProblem(ROBOT, 2.5, stiff, design="passive").x0[-1] == math.log10(K_S_BOUNDS[1])
     rigid = StrideProblem(ROBOT, 2.5, (bound.state, bound.params), design="passive", map_options={"lift": 0.5})
     assert rigid.x0[-1] == LOG10_K_S_START
+
+
+def _front_knees_faster(factor: float):
+    """BQR3's limits with the front knees' no-load speed times ``factor`` (the bound above drives
+    them at 1.41 times theirs in flight B: a start outside the limits that two free parameters of
+    the back leg cannot mend)."""
+    lim = ROBOT.limits
+    for joint in ("a_kFL", "a_kFR"):
+        motor = lim[joint].motor
+        lim = lim.replace_joint(joint, motor=dataclasses.replace(motor, no_load_speed=motor.no_load_speed * factor))
+    return lim
+
+
+def test_small_passive_optimum_at_eq21_meets_the_targets(bound):
+    """Eq. 21's k_s at 2.5 m/s, the back impulse (the speed) and the back swing time free, the front
+    knees' no-load speed 1.5 times BQR3's: IPOPT's optimum meets the KKT and violation targets,
+    keeps the speed, re-simulates at half the step to 1e-3, is inside every (relaxed) limit and
+    costs less than the bound it starts from."""
+    fixed = tuple(n for n in StrideParams.FIELDS if n not in ("back_impulse_x", "back_swing_time"))
+    res = optimize_stride(ROBOT, 2.5, design="passive", k_s=K_LAW, orbit=bound, limits=_front_knees_faster(1.5),
+                          fixed=fixed, starts=1, max_iter=60)
+    assert res.converged and res.kkt_residual <= KKT_TOLERANCE and res.constraint_violation <= VIOLATION_TOLERANCE
+    assert res.ok and res.feasible and res.resimulation_error <= 1e-3
+    assert res.detail["k_s"] == pytest.approx(K_LAW, rel=1e-12)
+    rec = res.detail["record"]
+    assert abs(rec.average_speed - 2.5) < 1e-7
+    assert res.value < bound.record.energy.cost_of_transport
+    assert res.detail["optimum_orbit"].k_s == pytest.approx(K_LAW, rel=1e-12)
