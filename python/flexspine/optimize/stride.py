@@ -1305,8 +1305,9 @@ def warm_start_orbit(robot: Any, speed: float, *, anchor: float = 3.5, step: flo
 
 
 def _stiffness_path(problem: StrideProblem, stiff: float = 1e4, per_decade: int = 8) -> np.ndarray:
-    """The passive orbit at the warm start's parameters by continuation in k_s from a stiff
-    spine (``stiff`` N m/rad, next to the rigid orbit) to the problem's k_s, log-spaced."""
+    """The passive orbit at the warm start's parameters by continuation in k_s from ``stiff``
+    N m/rad (a stiff spine next to the rigid orbit, or a passive warm start's own k_s) to the
+    problem's k_s, log-spaced."""
     x = problem.x0.copy()
     target = problem._k_of(x)
     n = max(1, int(math.ceil(abs(math.log10(stiff / target)) * per_decade)))
@@ -1330,7 +1331,9 @@ def _stiffness_path(problem: StrideProblem, stiff: float = 1e4, per_decade: int 
 
 def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -> None:
     """Make the problem's first orbit solve succeed: Newton from the warm start, else (a passive
-    spine far from the rigid orbit) find_periodic_stride with the spine's own stiffness."""
+    spine far from the warm start's) a continuation in k_s at the warm start's parameters from its
+    own stiffness (a passive orbit, :func:`_orbit_stiffness`) or from a stiff spine next to the rigid
+    orbit, else find_periodic_stride with the spine's own stiffness."""
     try:
         problem._lin = None
         z = problem.solve_orbit(problem.x0)
@@ -1338,7 +1341,7 @@ def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -
         if problem.design != "passive":
             raise
         try:
-            z = _stiffness_path(problem)
+            z = _stiffness_path(problem, stiff=_orbit_stiffness(orbit) or 1e4)
             problem.z_start = z
             problem._remember(problem.x0, z)
             return
