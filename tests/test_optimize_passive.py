@@ -75,8 +75,10 @@ def _front_knees_faster(factor: float):
     them at 1.41 times theirs in flight B: a start outside the limits that two free parameters of
     the back leg cannot mend)."""
     lim = ROBOT.limits
+    assert lim is not None
     for joint in ("a_kFL", "a_kFR"):
         motor = lim[joint].motor
+        assert motor is not None
         lim = lim.replace_joint(joint, motor=dataclasses.replace(motor, no_load_speed=motor.no_load_speed * factor))
     return lim
 
