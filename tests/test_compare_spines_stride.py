@@ -249,3 +249,16 @@ def test_an_actuated_start_the_model_cannot_run_is_not_called_not_available(monk
     rows = cs.stride_rows(3, flexspine.Robot.bqr3(), 2.5, ["rigid", "actuated"])
     act = [r for r in rows if r["design"] == "actuated"][0]
     assert not act["ok"] and act["reason"].startswith("a ground that pulls")
+
+
+def test_a_passive_optimum_s_warm_orbit_carries_its_k_s():
+    """The journalled warm start of a passive optimum keeps its k_s, so a free k_s starts there
+    (optimize_stride reads it off the orbit) and not at the stiff default."""
+    from flexspine.stride.state import SectionState, StrideParams
+
+    w = cs.WarmOrbit(SectionState.from_vector(np.zeros(12)), StrideParams(*([0.05] * 13)), {"dt": 5e-4}, 131.4)
+    back = cs.WarmOrbit.from_json(w.to_json())
+    assert back.k_s == 131.4 and st._orbit_stiffness(back) == 131.4
+    rigid = cs.WarmOrbit.from_json(cs.WarmOrbit(w.state, w.params, {}).to_json())
+    assert rigid.k_s is None and "k_s" not in rigid.to_json() and st._orbit_stiffness(rigid) is None
+    assert st._log10_k_s_start(back) == pytest.approx(np.log10(131.4))

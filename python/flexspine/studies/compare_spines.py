@@ -415,6 +415,8 @@ class WarmOrbit:
         The stride's parameters.
     map_options : dict
         The stride map's options (``dt``, ``swing``, ...).
+    k_s : float, optional
+        A passive optimum's spine stiffness [N m/rad] (a free k_s starts there).
 
     Examples
     --------
@@ -424,8 +426,9 @@ class WarmOrbit:
     {'dt': 0.0005}
     """
 
-    def __init__(self, state: Any, params: Any, map_options: Dict[str, Any]):
+    def __init__(self, state: Any, params: Any, map_options: Dict[str, Any], k_s: Optional[float] = None):
         self.state, self.params, self.map_options = state, params, dict(map_options)
+        self.k_s = None if k_s is None else float(k_s)
 
     def to_json(self) -> Dict[str, Any]:
         """The orbit as a JSON-able dict.
@@ -434,7 +437,8 @@ class WarmOrbit:
         -------
         dict
             ``state`` and ``params`` (lists in their classes' ``FIELDS`` order) and
-            ``map_options`` (the options that are numbers, strings, booleans or None).
+            ``map_options`` (the options that are numbers, strings, booleans or None) and, for a
+            passive optimum, ``k_s``.
 
         Examples
         --------
@@ -447,7 +451,8 @@ class WarmOrbit:
                 if v is None or isinstance(v, (bool, int, float, str, np.floating, np.integer))}
         return {"state": [float(x) for x in self.state.to_vector()],
                 "params": [float(x) for x in self.params.to_vector()],
-                "map_options": {k: v.item() if isinstance(v, (np.floating, np.integer)) else v for k, v in opts.items()}}
+                "map_options": {k: v.item() if isinstance(v, (np.floating, np.integer)) else v for k, v in opts.items()},
+                **({} if self.k_s is None else {"k_s": self.k_s})}
 
     @classmethod
     def from_json(cls, data: Dict[str, Any]) -> "WarmOrbit":
@@ -456,7 +461,7 @@ class WarmOrbit:
         Parameters
         ----------
         data : dict
-            ``state``, ``params`` and (optionally) ``map_options``.
+            ``state``, ``params`` and (optionally) ``map_options`` and ``k_s``.
 
         Returns
         -------
@@ -472,7 +477,7 @@ class WarmOrbit:
         from ..stride.state import SectionState, StrideParams
 
         return cls(SectionState.from_vector(data["state"]), StrideParams.from_vector(data["params"]),
-                   dict(data.get("map_options", {})))
+                   dict(data.get("map_options", {})), data.get("k_s"))
 
 
 def _optimum_orbit(res: OptimizationResult) -> Optional[Dict[str, Any]]:
@@ -490,7 +495,8 @@ def _optimum_orbit(res: OptimizationResult) -> Optional[Dict[str, Any]]:
         fields = set(type(base).FIELDS)
         params = base.replace(**{k: float(v) for k, v in res.variables.items() if k in fields})
         opts = dict(getattr(problem, "options", None) or getattr(detail.get("orbit"), "map_options", {}) or {})
-        return WarmOrbit(detail["section_state"], params, opts).to_json()
+        k_s = float(detail["k_s"]) if res.design == "passive" and "k_s" in detail else None
+        return WarmOrbit(detail["section_state"], params, opts, k_s).to_json()
     except (AttributeError, TypeError, ValueError):
         return None
 
