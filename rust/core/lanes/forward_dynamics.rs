@@ -226,13 +226,20 @@ pub(crate) fn bias_rhs(
     for ln in 0..LANES {
         rhs[3][ln] -= model.params.k_s * qv[3][ln];
     }
-    let c_s = model.params.c_s;
-    if c_s != 0.0 {
-        for ln in 0..LANES {
-            rhs[3][ln] -= c_s * vv[3][ln];
-        }
+    if model.params.c_s != 0.0 {
+        damper_rhs(model.params.c_s, vv, &mut rhs);
     }
     rhs
+}
+
+/// The spine damper's part of [`bias_rhs`], `-c_s qd_3` in row 3: out of line, so that the
+/// undamped model's hot kernels (`c_s = 0`) keep their code and registers.
+#[cold]
+#[inline(never)]
+fn damper_rhs(c_s: f64, vv: &[F; NQ], rhs: &mut [F; NQ]) {
+    for ln in 0..LANES {
+        rhs[3][ln] -= c_s * vv[3][ln];
+    }
 }
 
 /// qdd of the lanes `qv`, `vv` (coordinate-major) for the generalised input force `tau`
