@@ -227,19 +227,25 @@ pub(crate) fn bias_rhs(
         rhs[3][ln] -= model.params.k_s * qv[3][ln];
     }
     if model.params.c_s != 0.0 {
-        damper_rhs(model.params.c_s, vv, &mut rhs);
+        let d = damper_lanes(model.params.c_s, vv[3]);
+        for ln in 0..LANES {
+            rhs[3][ln] -= d[ln];
+        }
     }
     rhs
 }
 
-/// The spine damper's part of [`bias_rhs`], `-c_s qd_3` in row 3: out of line, so that the
-/// undamped model's hot kernels (`c_s = 0`) keep their code and registers.
+/// The spine damper's force `c_s qd_3` of the lanes (`v3`: their spine rates), out of line
+/// and by value: the undamped model's hot kernels (`c_s = 0`) keep their code, and no array
+/// of theirs escapes to memory.
 #[cold]
 #[inline(never)]
-fn damper_rhs(c_s: f64, vv: &[F; NQ], rhs: &mut [F; NQ]) {
+pub(crate) fn damper_lanes(c_s: f64, v3: F) -> F {
+    let mut d = splat(0.0);
     for ln in 0..LANES {
-        rhs[3][ln] -= c_s * vv[3][ln];
+        d[ln] = c_s * v3[ln];
     }
+    d
 }
 
 /// qdd of the lanes `qv`, `vv` (coordinate-major) for the generalised input force `tau`

@@ -108,7 +108,10 @@ fn kernel(
     }
     // the spine damper c_s qd_3 (skipped when zero, as the scalar pass does)
     if model.params.c_s != 0.0 {
-        damper_torque(model.params.c_s, &vv, &mut tau);
+        let d = super::forward_dynamics::damper_lanes(model.params.c_s, vv[3]);
+        for l in 0..LANES {
+            tau[3][l] += d[l];
+        }
     }
     // rotor inertias: a_k qdd_k (skipped when zero, as the scalar pass does)
     for k in 3..NQ {
@@ -120,14 +123,4 @@ fn kernel(
         }
     }
     super::store(&tau, n, out);
-}
-
-/// The spine damper's row-3 torque `c_s qd_3` of the lanes: out of line, so that the
-/// undamped model's kernel (`c_s = 0`) keeps its code and registers.
-#[cold]
-#[inline(never)]
-fn damper_torque(c_s: f64, vv: &[F; NQ], tau: &mut [F; NQ]) {
-    for l in 0..LANES {
-        tau[3][l] += c_s * vv[3][l];
-    }
 }
