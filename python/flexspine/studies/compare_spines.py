@@ -766,7 +766,8 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
                 actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH, restarts: int = 0) -> List[Dict[str, Any]]:
     """The stride rows of one robot at one speed: per design the least cost of transport of a periodic
     stride under the limits (:func:`flexspine.optimize.optimize_stride`), and with ``top_speed`` the
-    highest average speed the limits allow (``objective="speed"``, from that optimum).
+    highest average speed the limits allow (:func:`top_speed_solve`: the continuation in speed of
+    :func:`flexspine.optimize.top_speed` from that optimum and from the designed guess, a lower bound).
 
     The rigid trunk starts from ``warm["rigid"]`` (another robot's or speed's optimum) or the default
     orbit; an actuated spine from this case's rigid optimum (phi_S = 0 at rest), by the continuation
@@ -1075,8 +1076,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
         IPOPT iterations and starts per stride problem; the passive stride's fixed k_s where the
         free-k_s problem is not ok (:func:`stride_rows`).
     top_speed : bool
-        With ``stride``: each design's highest speed, from its least-cost stride at the highest
-        of ``speeds``.
+        With ``stride``: each design's highest speed (:func:`top_speed_solve`), from its least-cost
+        stride at the highest of ``speeds``.
     actuated_path : sequence of float
         With ``stride``: the actuated stride's intermediate offset bounds [rad]
         (:func:`actuated_stride`; default :data:`ACTUATED_OFFSET_PATH`).
