@@ -239,6 +239,8 @@ def _fake_stride(calls, *, free_ok=True, actuated=None, orbitless=False, warm_st
             if k_s is None:
                 return _result("passive", 0.2, ok=free_ok, k_s=450.0,
                                reason="" if free_ok else "no start converged (Maximum_Iterations_Exceeded)")
+            if k_s not in (1e3, 1e4):           # eq. 21's k_s: not ok here
+                return _result("passive", 0.3, ok=False, k_s=k_s, reason="no start converged (Restoration_Failed)")
             return _result("passive", {1e3: 0.18, 1e4: 0.21}[k_s], k_s=k_s)
         return _result("rigid", 0.15)
     return optimize_stride
@@ -265,9 +267,12 @@ def test_stride_rows_actuated_not_available_and_the_passive_fallback(monkeypatch
     calls = []
     import importlib
 
+    from flexspine.stride.family import k_s_law
+
     monkeypatch.setattr(st, "optimize_stride", _fake_stride(calls, free_ok=False))
     monkeypatch.setattr(importlib.import_module("flexspine.optimize.top_speed"), "top_speed",
                         _fake_top(calls, {"rigid": 4.0, "passive": 3.8}))
+    monkeypatch.setattr(cs, "_section_bound", lambda robot, speed: None)      # no stored bound: the rigid optimum
     rows = cs.stride_rows(0, flexspine.Robot.bqr3(), 2.5, ["rigid", "passive", "actuated"], top_speed=True)
     by = {(r["problem"], r["design"]): r for r in rows}
     act = by[("stride", "actuated")]
@@ -276,14 +281,17 @@ def test_stride_rows_actuated_not_available_and_the_passive_fallback(monkeypatch
     assert pas["ok"] and pas["k_s_mode"] == "fixed" and pas["k_s"] == 1e3 and pas["value"] == 0.18
     assert "free: " in pas["passive_tried"] and "not ok" in pas["passive_tried"] and "k_s=10000: 0.21" in pas["passive_tried"]
     assert by[("stride", "rigid")]["value"] == 0.15 and by[("stride", "rigid")]["_orbit"] is not None
-    # the passive spine starts from the rigid optimum's orbit; the highest speed from each least-cost stride
-    assert ("passive", "cot", None, True) in calls
+    # the passive spine starts from the rigid optimum's orbit at eq. 21's k_s (not ok: no free k_s from it);
+    # the highest speed from each least-cost stride
+    assert ("passive", "cot", k_s_law(flexspine.Robot.bqr3(), 2.5), True) in calls
+    assert ("passive", "cot", None, True) not in calls and "free: not tried" in pas["passive_tried"]
     assert by[("top_speed", "rigid")]["value"] == 4.0 and by[("top_speed", "passive")]["top_speed"] == 3.8
     assert by[("top_speed", "rigid")]["top_speed_source"] == "continuation"   # a lower bound, said so
     assert by[("top_speed", "rigid")]["start"] == "the least-cost stride at 2.5 m/s"  # the higher of the two starts
     assert by[("top_speed", "rigid")]["top_speed_failed"] == pytest.approx(4.03)
     assert ("passive", "speed", 1e3, True) in calls                 # at the least-cost k_s of the grid
-    assert ("passive", "speed", 1e3, False) in calls                # and from the designed guess
+    # the first bracket ended at a binding limit: the designed guess is not run
+    assert ("passive", "speed", 1e3, False) not in calls and ("rigid", "speed", None, False) not in calls
     assert ("top_speed", "actuated") not in by                      # no least-cost stride, no highest speed
 
 

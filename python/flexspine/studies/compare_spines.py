@@ -212,7 +212,7 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
                stride_warm: Optional[Dict[str, Any]] = None, stride_max_iter: int = 200, stride_starts: int = 1,
                stride_grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False,
                actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH,
-               stride_restarts: int = 0) -> List[Dict[str, Any]]:
+               stride_restarts: int = 0, stride_warm_robot: Optional[Any] = None) -> List[Dict[str, Any]]:
     """Every design's problem of one robot at one speed, as table rows (failures included, with their reason).
 
     The rigid trunk is solved first; each flexible design starts from its optimum (a stiff
@@ -265,6 +265,9 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
         The actuated stride's offset-box continuation (:func:`actuated_stride`).
     stride_restarts : int, optional
         Restarts of a stalled stride start (:func:`stride_rows`).
+    stride_warm_robot : flexspine.Robot, optional
+        The robot whose optima ``stride_warm`` holds, where it is another one (:func:`stride_rows`'s
+        ``warm_robot``).
 
     Returns
     -------
@@ -286,7 +289,7 @@ def solve_case(robot_id: int, robot: Any, speed: float, designs: Sequence[str], 
     if stride:
         rows += stride_rows(robot_id, robot, speed, designs, warm=stride_warm, max_iter=stride_max_iter,
                             starts=stride_starts, grid=stride_grid, top_speed=top_speed, seed=seed,
-                            actuated_path=actuated_path, restarts=stride_restarts)
+                            actuated_path=actuated_path, restarts=stride_restarts, warm_robot=stride_warm_robot)
     return rows
 
 
@@ -518,12 +521,13 @@ def _stride_row(robot_id: int, speed: float, res: OptimizationResult, robot: Any
 
 def _stride_solve(robot: Any, speed: float, design: str, warm: Any, *, objective: str = "cot",
                   k_s: Optional[float] = None, starts: int = 1, max_iter: int = 200,
-                  seed: int = 0, restarts: int = 0) -> Tuple[OptimizationResult, str]:
+                  seed: int = 0, restarts: int = 0, fallback: bool = True) -> Tuple[OptimizationResult, str]:
     """One stride optimum from ``warm`` (a :class:`WarmOrbit` dict, or an orbit object such as an
     optimum's ``StrideOrbit``, which keeps an actuated spine's law); where that orbit cannot start the
     problem (no periodic orbit of this robot at its parameters), or its solve does not converge, from
-    ``optimize_stride``'s default start too (the converged one kept). Returns the result and where it
-    started."""
+    ``optimize_stride``'s default start too (the converged one kept), unless ``fallback`` is False (then
+    the warm start's result is returned, and its PeriodicOrbitError raised). Returns the result and
+    where it started."""
     from ..numerics.periodic import PeriodicOrbitError
     from ..optimize.stride import optimize_stride
 
@@ -538,9 +542,11 @@ def _stride_solve(robot: Any, speed: float, design: str, warm: Any, *, objective
             res = optimize_stride(robot, speed, orbit=WarmOrbit.from_json(warm) if isinstance(warm, dict) else warm,
                                   **kw)
         except PeriodicOrbitError as exc:
+            if not fallback:
+                raise
             note = f"default start (the warm start has no orbit: {str(exc)[:120]})"
             return optimize_stride(robot, speed, **kw), note
-        if res.converged:
+        if res.converged or not fallback:
             return res, "warm"
         # a warm start that did not converge is not the last word: the default start too, the better kept
         try:
@@ -688,13 +694,20 @@ def actuated_stride(robot: Any, speed: float, warm: Any = None, *, path: Sequenc
     return dataclasses.replace(res, iterations=iterations), "offset box " + "; ".join(notes)
 
 
+def _at_a_limit(top: Any) -> bool:
+    """A highest-speed continuation that ended where a limit binds (or at its ``max_speed``): ok, its
+    failed speed a ``"limit"`` (not ``"no orbit"``, nor an error, nor the start speed failing)."""
+    return not isinstance(top, str) and bool(top.ok) and str(top.failure) in ("limit", "max_speed")
+
+
 def top_speed_solve(robot_id: int, robot: Any, speed: float, design: str, orbit: Any, *,
                     k_s: Optional[float] = None) -> Dict[str, Any]:
     """A design's highest stride speed under the limits: the row of :func:`flexspine.optimize.top_speed`.
 
-    The continuation in speed (docs/top-speed.md) runs twice: from the design's least-cost stride
-    ``orbit`` at ``speed`` and from the designed guess at 3.5 m/s; the row is the higher ``ok`` one
-    (``start`` says which). Its value is a lower bound of the design's highest speed (a stride inside
+    The continuation in speed (docs/top-speed.md) runs from the design's least-cost stride ``orbit``
+    at ``speed``, and from the designed guess at 3.5 m/s only where that first bracket did not end at a
+    binding limit (it is not ok, raised, or its failed speed had no orbit: ``failure`` "no orbit"); the
+    row is the higher ``ok`` one (``start`` says which). Its value is a lower bound of the design's highest speed (a stride inside
     every limit exists there: ``top_speed_source`` "continuation"), with the bracket's failed speed
     and the limit that binds there (``top_speed_failed``, ``reason``). The actuated spine is continued
     on :func:`flexspine.stride.family.actuated_stride`'s harmonic law beside the rigid orbit (its start
@@ -738,6 +751,8 @@ def top_speed_solve(robot_id: int, robot: Any, speed: float, design: str, orbit:
     starts = ([(f"the least-cost stride at {speed:g} m/s", orbit, float(speed))] if orbit is not None else [])
     starts.append(("the designed guess at 3.5 m/s", None, 3.5))
     for where, o, v0 in starts:
+        if tries and _at_a_limit(tries[-1][1]):
+            break           # the first bracket ends at a binding limit (or max_speed): no second start
         try:
             tries.append((where, top_speed(robot, design=design, start_speed=v0, orbit=o, k_s=k_s,
                                            options={"n_returns": 1})))
@@ -760,10 +775,113 @@ def top_speed_solve(robot_id: int, robot: Any, speed: float, design: str, orbit:
     return row
 
 
+def _section_bound(robot: Any, speed: float) -> Any:
+    """The stride section's stored passive bound (:data:`flexspine.studies.stride_section.PASSIVE_STARTS`)
+    made periodic at eq. 21's k_s, for BQR3 at a speed that has one (its map without the motor-aware
+    swing, which the optimiser's exact Jacobian does not take); None for another robot or speed. Raises
+    PeriodicOrbitError where the stored start does not converge."""
+    from ..stride.family import k_s_law
+    from ..stride.periodic import find_periodic_stride
+    from ..stride.state import SectionState, StrideParams
+    from .stride_section import PASSIVE_STARTS
+
+    key = next((v for v in PASSIVE_STARTS if abs(float(v) - float(speed)) < 1e-9), None)
+    if key is None or robot.replace(k_s=0.0) != Robot.bqr3():
+        return None
+    z, p, opts = PASSIVE_STARTS[key]
+    opts = {k: v for k, v in opts.items() if k not in ("motor_margin", "clearance")}
+    return find_periodic_stride(robot.replace(k_s=k_s_law(robot, speed)), float(speed), spine="passive",
+                                guess=(SectionState.from_vector(z), StrideParams.from_vector(p)), n_returns=1, **opts)
+
+
+def _passive_start(robot: Any, speed: float, warm: Any, warm_robot: Any, rigid_orbit: Any
+                   ) -> Tuple[Any, str, bool, List[str]]:
+    """The passive stride's start, by the ladder of :func:`stride_rows`: (orbit, where, whether it is a
+    passive start of the ladder, notes on the rungs that gave none)."""
+    from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
+    from ..stride.family import k_s_law
+    from ..stride.robot_path import robot_continuation
+
+    notes: List[str] = []
+    same = warm_robot is None or warm_robot == robot
+    if warm is not None and same:
+        return (WarmOrbit.from_json(warm) if isinstance(warm, dict) else warm), "the warm passive orbit", True, notes
+    if same:
+        try:
+            bound = _section_bound(robot, speed)
+        except (PeriodicOrbitError, InfeasibleStep) as exc:
+            bound = None
+            notes.append(f"the stored section bound: no orbit ({str(exc)[:120]})")
+        if bound is not None:
+            return bound, "the stored section bound at eq. 21's k_s", True, notes
+    elif warm is not None:
+        orbit = WarmOrbit.from_json(warm) if isinstance(warm, dict) else warm
+        robot_a = warm_robot if getattr(orbit, "k_s", None) is not None \
+            else warm_robot.replace(k_s=k_s_law(warm_robot, speed))
+        try:
+            cont = robot_continuation(robot_a, robot, orbit, speed, design="passive")
+            return cont, "robot 0's passive optimum continued to this robot (eq. 21's k_s)", True, notes
+        except (PeriodicOrbitError, InfeasibleStep) as exc:
+            notes.append(f"the robot continuation from robot 0: {str(exc)[:160]}")
+    else:
+        notes.append("no passive optimum of robot 0 at this speed to continue (its case had none)")
+    where = "this case's rigid optimum (phi_S = 0 at rest)" if rigid_orbit is not None else "the default orbit"
+    return rigid_orbit, where, False, notes
+
+
+def _passive_ladder(robot_id: int, robot: Any, speed: float, warm: Any, warm_robot: Any, rigid_orbit: Any, *,
+                    grid: Sequence[float], starts: int, max_iter: int, seed: int, restarts: int) -> Any:
+    """The passive stride's row (:func:`stride_rows`): from the ladder's start at eq. 21's k_s fixed,
+    then k_s free from that optimum's orbit, then the fixed grid where neither is ``ok``. Returns
+    (result, its fixed k_s or None, row, where) or, where no problem could start, the failed row."""
+    from ..numerics.periodic import PeriodicOrbitError
+    from ..stride.family import k_s_law
+
+    start, where0, ladder, notes = _passive_start(robot, speed, warm, warm_robot, rigid_orbit)
+    k21 = k_s_law(robot, speed)
+    kw: Dict[str, Any] = dict(starts=starts, max_iter=max_iter, seed=seed, restarts=restarts)
+    found: List[Tuple[Optional[OptimizationResult], Optional[float], str, str]] = []
+
+    def attempt(orbit: Any, k: Optional[float], label: str, fallback: bool) -> Optional[OptimizationResult]:
+        try:
+            r, w = _stride_solve(robot, speed, "passive", orbit, k_s=k, fallback=fallback, **kw)
+        except PeriodicOrbitError as exc:
+            found.append((None, k, label, f"no orbit ({str(exc)[:100]})"))
+            return None
+        found.append((r, k, label, w))
+        return r
+
+    fixed = attempt(start, k21, f"k_s={k21:.4g} (eq. 21)", not ladder)
+    nxt = fixed.detail.get("optimum_orbit") if fixed is not None and isinstance(fixed.detail, dict) else None
+    if fixed is not None and fixed.converged and nxt is not None:
+        attempt(nxt, None, "free", False)
+    else:
+        found.append((None, None, "free", "not tried (the eq. 21 solve did not converge)"))
+    if not any(r is not None and r.ok for r, *_ in found):
+        for k in grid:
+            attempt(start, float(k), f"k_s={float(k):g}", True)
+    tried = "; ".join([*notes, f"start: {where0}"] + [
+        f"{label}: " + (note if r is None else f"{r.value:.5g}" + ("" if r.ok else f" (not ok: {r.infeasible_reason or r.status})"))
+        for r, _, label, note in found])
+    good = [f for f in found if f[0] is not None and f[0].ok]
+    ran = [f for f in found if f[0] is not None]
+    if not ran:
+        row = _failed(robot_id, speed, "passive", f"no periodic passive orbit to start from: {tried}", problem="stride")
+        row.update(passive_tried=tried, start=where0)
+        return row
+    res, k_fixed, _, where = min(good, key=lambda f: f[0].value) if good else ran[0]   # type: ignore[union-attr]
+    assert res is not None
+    row = _stride_row(robot_id, speed, res, robot)
+    row["k_s_mode"] = "free" if k_fixed is None else "fixed"
+    row["passive_tried"] = tried
+    return res, k_fixed, row, f"{where0}, {where}"
+
+
 def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str], *,
                 warm: Optional[Dict[str, Any]] = None, max_iter: int = 200, starts: int = 1,
                 grid: Sequence[float] = STRIDE_GRID, top_speed: bool = False, seed: int = 0,
-                actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH, restarts: int = 0) -> List[Dict[str, Any]]:
+                actuated_path: Sequence[float] = ACTUATED_OFFSET_PATH, restarts: int = 0,
+                warm_robot: Optional[Any] = None) -> List[Dict[str, Any]]:
     """The stride rows of one robot at one speed: per design the least cost of transport of a periodic
     stride under the limits (:func:`flexspine.optimize.optimize_stride`), and with ``top_speed`` the
     highest average speed the limits allow (:func:`top_speed_solve`: the continuation in speed of
@@ -772,9 +890,17 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
     The rigid trunk starts from ``warm["rigid"]`` (another robot's or speed's optimum) or the default
     orbit; an actuated spine from this case's rigid optimum (phi_S = 0 at rest), by the continuation
     in its law's offset box (:func:`actuated_stride`, ``actuated_path``; the row's ``start`` lists
-    the steps). The passive spine is solved with k_s free from ``warm["passive"]`` (else from this case's
-    rigid optimum: phi_S = 0 at rest); where that is not ``ok``, at each fixed k_s of ``grid`` and the
-    best ``ok`` one is its row (``k_s_mode`` "free" or "fixed", ``passive_tried`` lists them all). A
+    the steps). The passive spine starts from the first rung of a ladder that has an orbit: (a)
+    ``warm["passive"]``, a passive optimum of this robot (at the next lower speed; its orbit carries its
+    k_s); (b) else, for BQR3 at a speed of the stride section's stored passive bounds
+    (:data:`flexspine.studies.stride_section.PASSIVE_STARTS`), that bound made periodic at eq. 21's
+    k_s; (c) else, for another robot (``warm_robot`` given: the warm orbits are robot 0's), robot 0's
+    passive optimum at this speed carried to this robot by
+    :func:`flexspine.stride.robot_path.robot_continuation` (eq. 21's k_s along the path); else this
+    case's rigid optimum (phi_S = 0 at rest). From that start the stride is solved at eq. 21's k_s
+    fixed, then with k_s free from that optimum's orbit; the row is the better ``ok`` one
+    (``k_s_mode`` "fixed" or "free"), and where neither is ``ok`` the best ``ok`` one of ``grid``'s
+    fixed k_s; ``passive_tried`` lists the start and every attempt with its value or reason. A
     design the optimiser does not pose (its ``ValueError``) gives a row "not available" with the reason,
     never a value. Each converged row carries ``_orbit`` (:class:`WarmOrbit` JSON) for the next case.
 
@@ -806,6 +932,9 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
     restarts : int, optional
         Restarts of a stalled start (``optimize_stride(restarts=...)``: the finite-difference
         Hessian end game), per problem.
+    warm_robot : flexspine.Robot, optional
+        The robot whose optima the ``warm`` orbits are, where it is not this one (the study: robot 0):
+        its passive optimum reaches this robot by the robot continuation (rung c).
 
     Returns
     -------
@@ -827,29 +956,14 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
         t0 = time.perf_counter()
         try:
             if design == "passive":
-                w = warm.get("passive") or (_optimum_orbit(best["rigid"][0]) if "rigid" in best else None) \
-                    or warm.get("rigid")
-                found: List[Tuple[OptimizationResult, Optional[float], str]] = []
-                res, where = _stride_solve(robot, speed, design, w, starts=starts, max_iter=max_iter, seed=seed, restarts=restarts)
-                found.append((res, None, where))
-                if not res.ok:
-                    for k in grid:
-                        try:
-                            r_k, where_k = _stride_solve(robot, speed, design, w, k_s=float(k), starts=starts,
-                                                         max_iter=max_iter, seed=seed, restarts=restarts)
-                        except PeriodicOrbitError as exc:
-                            rows_note = f"k_s={float(k):g}: no orbit ({str(exc)[:100]})"
-                            found.append((None, float(k), rows_note))   # type: ignore[arg-type]
-                            continue
-                        found.append((r_k, float(k), where_k))
-                good = [f for f in found if f[0] is not None and f[0].ok]
-                res, k_fixed, where = min(good, key=lambda f: f[0].value) if good else found[0]
-                row = _stride_row(robot_id, speed, res, robot)
-                row["k_s_mode"] = "free" if k_fixed is None else "fixed"
-                row["passive_tried"] = "; ".join(
-                    (f"{'free' if k is None else f'k_s={k:g}'}: " + (n if r is None else f"{r.value:.5g}"
-                     + ("" if r.ok else f" (not ok: {r.infeasible_reason or r.status})")))
-                    for r, k, n in found)
+                rigid_orbit = (_optimum_orbit(best["rigid"][0]) if "rigid" in best else None) or warm.get("rigid")
+                out = _passive_ladder(robot_id, robot, speed, warm.get("passive"), warm_robot, rigid_orbit,
+                                      grid=grid, starts=starts, max_iter=max_iter, seed=seed, restarts=restarts)
+                if isinstance(out, dict):
+                    out["seconds"] = time.perf_counter() - t0
+                    rows.append(out)
+                    continue
+                res, k_fixed, row, where = out
             else:
                 if design == "actuated":
                     # from a rigid orbit (phi_S = 0 at rest; a journalled orbit keeps no spine law), by the
@@ -1182,6 +1296,8 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
         # the warm starts are read when the case starts: its source case has finished by then
         if stride:
             t[4]["stride_warm"] = _warm_from(results, t[0], t[2], speeds)
+            if t[0] != 0:           # robot 0's optima at this speed: its passive one is continued across robots
+                t[4]["stride_warm_robot"] = bots[0]
 
     def ready(t: Tuple[Any, ...]) -> bool:
         source = _warm_source(t[0], t[2], speeds) if stride else None
