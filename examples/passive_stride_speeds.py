@@ -598,6 +598,18 @@ def _moved(robot: Any, speed: float, orbit: Any, design: str, from_speed: float,
     return guess
 
 
+def _plain(orbit: Any) -> Any:
+    """A ``StrideOrbit`` without the map option ``force_shape`` where it is the stride map's default:
+    ``optimize_stride``'s last-resort orbit search passes the warm start's map options on to
+    ``find_periodic_stride``, which does not take that option."""
+    from flexspine.optimize.stride import StrideOrbit
+
+    if isinstance(orbit, StrideOrbit) and orbit.map_options.get("force_shape") == "proportional":
+        return dataclasses.replace(orbit, map_options={k: v for k, v in orbit.map_options.items()
+                                                       if k != "force_shape"})
+    return orbit
+
+
 def _bound(robot: Any, speed: float, k: float) -> Any:
     """The section's stored passive bound at ``speed`` (without the motor-aware swing, which
     StrideProblem does not take), periodic at ``k``."""
@@ -659,6 +671,7 @@ def solve(robot: Any, speed: float, problem: str, prev: Optional[float], orbits:
             tried.append(f"{label}: no orbit ({str(exc)[:80]})")
             log(f"{speed:g} m/s {problem}: start '{label}' gave no orbit: {str(exc)[:120]}")
             continue
+        orbit = _plain(orbit)
         log(f"{speed:g} m/s {problem}: optimising from {label}")
         kw: Dict[str, Any] = {"k_s": k_law} if mode == "eq21" else {}
         try:
