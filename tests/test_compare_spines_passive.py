@@ -92,7 +92,7 @@ def continuation(monkeypatch):
 
     def robot_continuation(robot_a, robot_b, orbit, speed, **kw):
         seen.append((robot_a, robot_b, orbit, speed, kw))
-        if state["fail"]:
+        if state["fail"] is True or (callable(state["fail"]) and state["fail"](orbit)):
             raise PeriodicOrbitError("the robot continuation reached s = 0.4375 of 1 (a stand-in)")
         return marker
     monkeypatch.setattr(importlib.import_module("flexspine.stride.robot_path"), "robot_continuation",
@@ -145,7 +145,8 @@ def test_another_robot_continues_robot_0_s_passive_optimum(monkeypatch, bound, c
     seen, marker, _ = continuation
     assert len(seen) == 1
     robot_a, robot_b, orbit, speed, kw = seen[0]
-    assert robot_a is BQR3 and robot_b is OTHER and speed == 2.5 and kw == {"design": "passive"}
+    assert robot_a == BQR3.replace(k_s=131.4) and robot_b is OTHER and speed == 2.5   # at the orbit's own k_s
+    assert kw == {"design": "passive", "jacobian": "exact"}
     assert isinstance(orbit, cs.WarmOrbit) and orbit.k_s == 131.4
     passive = [c for c in calls if c[0] == "passive"]
     assert passive[0][1:] == (k_s_law(OTHER, 2.5), marker)      # eq. 21 of this robot, from the continued orbit
@@ -170,7 +171,10 @@ def test_a_failed_continuation_falls_back_to_the_rigid_optimum_and_says_so(monke
     # from this case's rigid optimum (its journalled form: phi_S = 0 at rest) at eq. 21's k_s of this robot
     assert passive[0][1] == k_s_law(OTHER, 2.5) and isinstance(passive[0][2], cs.WarmOrbit)
     assert passive[0][2].state.phi_S == 0.0 and passive[0][2].k_s is None
-    assert pas["passive_tried"].startswith("the robot continuation from robot 0: the robot continuation reached s = 0.4375")
+    assert pas["passive_tried"].startswith("the robot continuation of robot 0's passive optimum: the robot "
+                                           "continuation reached s = 0.4375")
+    assert "the robot continuation of robot 0's stored section bound: the robot continuation reached" \
+        in pas["passive_tried"]
     assert "start: this case's rigid optimum (phi_S = 0 at rest)" in pas["passive_tried"]
     assert "free: not tried (the eq. 21 solve did not converge)" in pas["passive_tried"]
     # the grid comes last, from the same start, and gives the row
@@ -178,11 +182,31 @@ def test_a_failed_continuation_falls_back_to_the_rigid_optimum_and_says_so(monke
     assert pas["ok"] and pas["k_s_mode"] == "fixed" and pas["k_s"] == 1e3 and pas["value"] == 0.18
 
 
+def test_where_the_optimum_does_not_continue_robot_0_s_stored_bound_does(monkeypatch, bound, continuation):
+    calls = []
+    seen, marker, state = continuation
+    state["fail"] = lambda orbit: isinstance(orbit, cs.WarmOrbit)       # the optimum's continuation stops
+    monkeypatch.setattr(st, "optimize_stride", _fake(calls))
+    pas = _passive(cs.stride_rows(1, OTHER, 2.5, ["rigid", "passive"], warm={"passive": _warm_passive()},
+                                  warm_robot=BQR3))
+    assert [type(o) for _, _, o, _, _ in seen] == [cs.WarmOrbit, types.SimpleNamespace]
+    robot_a, robot_b, orbit, _, _ = seen[1]
+    assert orbit is bound[1] and robot_a.k_s == pytest.approx(k_s_law(BQR3, 2.5)) and robot_b is OTHER
+    assert bound[0] == [(BQR3, 2.5)]                             # robot 0's bound, not this robot's
+    assert [c[1:] for c in calls if c[0] == "passive"][0] == (k_s_law(OTHER, 2.5), marker)
+    assert pas["ok"] and pas["start"].startswith("robot 0's stored section bound continued to this robot")
+
+
 def test_robot_0_without_a_passive_optimum_leaves_the_row_without_that_start(monkeypatch, bound, continuation):
     calls = []
     monkeypatch.setattr(st, "optimize_stride", _fake(calls))
     pas = _passive(cs.stride_rows(1, OTHER, 2.5, ["rigid", "passive"], warm={}, warm_robot=BQR3))
-    assert continuation[0] == []
+    assert [o for _, _, o, _, _ in continuation[0]] == [bound[1]]     # robot 0's stored bound continued instead
+    assert pas["passive_tried"].startswith("no passive optimum of robot 0 at this speed to continue")
+    assert pas["start"].startswith("robot 0's stored section bound continued")
+    # at a speed without a stored bound: this case's rigid optimum, and the row says why
+    pas = _passive(cs.stride_rows(1, OTHER, 3.0, ["rigid", "passive"], warm={}, warm_robot=BQR3))
+    assert len(continuation[0]) == 1 and pas["start"].startswith("this case's rigid optimum")
     assert pas["passive_tried"].startswith("no passive optimum of robot 0 at this speed to continue")
 
 

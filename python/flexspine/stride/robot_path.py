@@ -143,6 +143,9 @@ def _orbit_parts(orbit: Any, design: Optional[str], options: Mapping[str, Any]
                          "flexspine.stride.family.actuated_stride); this orbit carries none")
     if design is not None and design != name:
         raise ValueError(f"design: the orbit is a {name} orbit, not {design!r} (a robot continuation keeps the design)")
+    if opts.get("force_shape", "proportional") != "proportional":
+        raise ValueError(f"orbit: its map's force_shape {opts['force_shape']!r} is not find_periodic_stride's "
+                         "('proportional'): the orbit cannot be continued on its own map")
     opts = {k: v for k, v in opts.items() if k in MAP_OPTIONS and v is not None}
     opts.update({k: v for k, v in options.items()})
     if k_own is not None:

@@ -63,6 +63,9 @@ STRIDE_GRID = (1e3, 1e4)
 #: optimiser's own box (``SPINE_LAW_BOUNDS["spine_offset"]``, pi/2): the path on which
 #: ``optimize_stride(design="actuated")`` reaches BQR3's 2.5 m/s optimum (docs/optimize.md).
 ACTUATED_OFFSET_PATH = (0.35, 1.0)
+#: The Jacobian of the robot continuation's solves (``find_periodic_stride(jacobian=...)``): the exact one
+#: (the optimiser's orbits carry neither a lift-off clearance nor the motor-aware swing, which it refuses).
+CONTINUATION_JACOBIAN = "exact"
 #: A stride row whose optimiser cannot pose the design gives this reason's prefix (and no value).
 NOT_AVAILABLE = "not available"
 #: Bootstrap resamples.
@@ -814,17 +817,30 @@ def _passive_start(robot: Any, speed: float, warm: Any, warm_robot: Any, rigid_o
             notes.append(f"the stored section bound: no orbit ({str(exc)[:120]})")
         if bound is not None:
             return bound, "the stored section bound at eq. 21's k_s", True, notes
-    elif warm is not None:
-        orbit = WarmOrbit.from_json(warm) if isinstance(warm, dict) else warm
-        robot_a = warm_robot if getattr(orbit, "k_s", None) is not None \
-            else warm_robot.replace(k_s=k_s_law(warm_robot, speed))
-        try:
-            cont = robot_continuation(robot_a, robot, orbit, speed, design="passive")
-            return cont, "robot 0's passive optimum continued to this robot (eq. 21's k_s)", True, notes
-        except (PeriodicOrbitError, InfeasibleStep) as exc:
-            notes.append(f"the robot continuation from robot 0: {str(exc)[:160]}")
     else:
-        notes.append("no passive optimum of robot 0 at this speed to continue (its case had none)")
+        # another robot: robot 0's passive optimum at this speed, else robot 0's stored section bound,
+        # carried to this robot along the straight path of the parameters (eq. 21's k_s on the way)
+        sources: List[Tuple[str, Any]] = []
+        if warm is not None:
+            orbit = WarmOrbit.from_json(warm) if isinstance(warm, dict) else warm
+            k_a = getattr(orbit, "k_s", None)
+            sources.append(("robot 0's passive optimum", (orbit, warm_robot.replace(
+                k_s=float(k_a) if k_a is not None else k_s_law(warm_robot, speed)))))
+        else:
+            notes.append("no passive optimum of robot 0 at this speed to continue (its case had none)")
+        sources.append(("robot 0's stored section bound", None))
+        for what, src in sources:
+            try:
+                if src is None:
+                    bound = _section_bound(warm_robot, speed)
+                    if bound is None:
+                        break
+                    src = (bound, warm_robot.replace(k_s=k_s_law(warm_robot, speed)))
+                cont = robot_continuation(src[1], robot, src[0], speed, design="passive",
+                                          jacobian=CONTINUATION_JACOBIAN)
+                return cont, f"{what} continued to this robot (eq. 21's k_s)", True, notes
+            except (PeriodicOrbitError, InfeasibleStep, ValueError) as exc:
+                notes.append(f"the robot continuation of {what}: {str(exc)[:160]}")
     where = "this case's rigid optimum (phi_S = 0 at rest)" if rigid_orbit is not None else "the default orbit"
     return rigid_orbit, where, False, notes
 
@@ -896,8 +912,9 @@ def stride_rows(robot_id: int, robot: Any, speed: float, designs: Sequence[str],
     (:data:`flexspine.studies.stride_section.PASSIVE_STARTS`), that bound made periodic at eq. 21's
     k_s; (c) else, for another robot (``warm_robot`` given: the warm orbits are robot 0's), robot 0's
     passive optimum at this speed carried to this robot by
-    :func:`flexspine.stride.robot_path.robot_continuation` (eq. 21's k_s along the path); else this
-    case's rigid optimum (phi_S = 0 at rest). From that start the stride is solved at eq. 21's k_s
+    :func:`flexspine.stride.robot_path.robot_continuation` (eq. 21's k_s along the path), and where
+    that continuation stops, robot 0's stored section bound (rung b's orbit) carried the same way;
+    else this case's rigid optimum (phi_S = 0 at rest). From that start the stride is solved at eq. 21's k_s
     fixed, then with k_s free from that optimum's orbit; the row is the better ``ok`` one
     (``k_s_mode`` "fixed" or "free"), and where neither is ``ok`` the best ``ok`` one of ``grid``'s
     fixed k_s; ``passive_tried`` lists the start and every attempt with its value or reason. A
