@@ -23,7 +23,7 @@ import pytest
 
 import flexspine as fs
 from flexspine import JointLock, JointTrajectory, ToeContact
-from flexspine.optimize.rigid_limit import rigid_limit_gap, rigid_limit_order
+from flexspine.optimize.rigid_limit import SOLVERS, rigid_limit_gap, rigid_limit_order, rigid_limit_stiffness
 from flexspine.stride import SectionState, StrideMap, StrideParams, find_periodic_stride, stride_map
 from flexspine.stride.jacobian import stride_jacobian, stride_state_jacobian
 from flexspine.stride.map import IMPACT_SPINE, _impact, _Spine
@@ -252,6 +252,35 @@ def test_a_spine_damper_gives_the_first_order_limit_in_a_stance(orbit, monkeypat
     assert gaps[0.5][1] < 2e-3 and gaps[0.0][1] > 10.0 * gaps[0.5][1], gaps
 
 
+def test_the_damped_stride_reaches_the_rigid_trunk_to_1e_6(orbit):
+    """With the locked impacts and a spine damper at damping ratio 1 (``c_s = 2 sqrt(k_s J)``,
+    J = 0.1 kg m^2), the passive orbit at the 3.5 m/s rigid orbit's parameters (RK4 at 5e-6 s for
+    both, the core's bound ``h omega <= 0.25`` allowing 5.2e-6 s at 3e8 N m/rad; every orbit to
+    ``|P(z) - z| <= 1e-11`` by the chord iteration) approaches the rigid one to first order in
+    1 / k_s: section state gap 2.00e-6 and 6.67e-7 at 1e8 and 3e8 (order 0.999, ~200 / k_s; the
+    same to 5 digits at 7.2e-6 and 4.2e-6 s, docs/optimize.md "The rigid limit"), within 1e-6 at
+    3e8; the net actuator work's first order too (3.09e-6, 1.02e-6), the cost of transport's
+    half order (1.27e-4, 7.41e-5: ``max(P, 0)`` where a jump of the load changes the power's
+    sign, smeared over 1 / omega). The section's spine is at rest and bent by its static
+    deflection (3.24 / k_s rad), the books close with the damper's work in them."""
+    rows = rigid_limit_gap(ROBOT, orbit, [1e8, 3e8], dt=5e-6, zeta=1.0, solver="chord")
+    assert all("error" not in r for r in rows), rows
+    n, C = rigid_limit_order(rows)
+    assert 0.97 < n < 1.03 and 150.0 < C < 250.0, (n, C)
+    assert rows[1]["state_gap"] <= 1e-6 < rows[0]["state_gap"]
+    assert rigid_limit_stiffness(rows) == 3e8 and rigid_limit_stiffness(rows, tol=1e-7) is None
+    n_w, _ = rigid_limit_order(rows, "work_gap")
+    n_c, _ = rigid_limit_order(rows, "cot_gap")
+    assert 0.9 < n_w < 1.1 and 0.4 < n_c < 0.6, (n_w, n_c)
+    assert rows[1]["work_gap"] < 2e-6 and rows[1]["cot_gap"] > 10.0 * rows[1]["state_gap"]
+    for r in rows:
+        assert r["dt"] == 5e-6 and r["c_s"] == pytest.approx(2.0 * math.sqrt(0.1 * r["k_s"]), rel=1e-12)
+        assert abs(r["dphi_s0"]) < 1e-12 and 3.0 < r["phi_s0"] * r["k_s"] < 3.5
+        assert r["damping"] < 0.0 and abs(r["residual"]) < 1e-6        # of a ~1e3 J book
+        # the rigid orbit re-solved at 5e-6 s: its cost of transport 3.4e-5 from the one at 5e-4 s
+        assert r["cot_rigid"] == pytest.approx(orbit.record.energy.cost_of_transport, rel=1e-4)
+
+
 def test_the_takeoff_reaches_the_rigid_trunk_to_1e_6():
     """The take-off's passive flight distance at the same motion variables is within 1e-6 m of
     the rigid one's from k_s = 2e6 N m/rad on, and the gap falls as 1.8 / k_s (measured 9.0e-7 at
@@ -309,6 +338,24 @@ def test_bad_impact_spine_is_refused_naming_it(orbit):
         rigid_limit_gap(ROBOT, orbit, [1e4], dt=1.0)
     with pytest.raises(ValueError, match="orbit must be a rigid PeriodicStride"):
         rigid_limit_gap(ROBOT, (orbit.state, orbit.params), [1e4])
+    with pytest.raises(ValueError, match="dt must be None, a number .* or one such number per k_s"):
+        rigid_limit_gap(ROBOT, orbit, [1e4, 2e4], dt=[1e-4])
+    with pytest.raises(ValueError, match="dt must be"):
+        rigid_limit_gap(ROBOT, orbit, [1e4], dt=[0.0])
+    for bad in (0.0, -1.0, math.nan, True, "1"):
+        with pytest.raises(ValueError, match="zeta must be None or a positive finite damping ratio"):
+            rigid_limit_gap(ROBOT, orbit, [1e4], zeta=bad)
+    with pytest.raises(ValueError, match=r"solver must be one of \('newton', 'chord'\)"):
+        rigid_limit_gap(ROBOT, orbit, [1e4], solver="broyden")
+    assert SOLVERS == ("newton", "chord")
+    for bad in (0.0, -1e-6, math.inf, True):
+        with pytest.raises(ValueError, match="tol must be a positive finite gap"):
+            rigid_limit_stiffness([{"k_s": 1e4, "state_gap": 1e-3}], tol=bad)
+    with pytest.raises(ValueError, match="at least one row"):
+        rigid_limit_stiffness([])
+    with pytest.raises(ValueError, match="key must be"):
+        rigid_limit_stiffness([{"k_s": 1e4, "state_gap": 1e-3}], key="gap")
+    assert rigid_limit_stiffness([{"k_s": 1e4, "state_gap": 1e-7}, {"k_s": 2e4, "state_gap": math.nan}]) is None
     with pytest.raises(ValueError, match="at least two rows"):
         rigid_limit_order([{"k_s": 1e4, "state_gap": math.nan}, {"k_s": 2e4, "state_gap": 1e-3}])
     with pytest.raises(ValueError, match="key must be"):
