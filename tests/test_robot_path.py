@@ -105,10 +105,11 @@ def test_no_orbit_and_no_robot_are_refused():
         rp.interpolate_robot(a, b, 2.0)
 
 
-def _stand_in(monkeypatch, fails, calls, iterations=5):
+def _stand_in(monkeypatch, fails, calls, iterations=5, options_seen=None):
     """find_periodic_stride and family's step solve replaced: a step to s in ``fails(s, h)`` raises."""
     a, b = random_robots(2, seed=0)
     state = {"s": 0.0}
+    calls_options = options_seen if options_seen is not None else []
 
     def orbit(robot):
         return types.SimpleNamespace(search=None, orbit=types.SimpleNamespace(iterations=iterations), robot=robot)
@@ -118,6 +119,7 @@ def _stand_in(monkeypatch, fails, calls, iterations=5):
         return orbit(robot)
 
     def step(robot, spine, speed, guess, options, reuse=False):
+        calls_options.append(dict(options))
         s = round((robot.m_bF - a.m_bF) / (b.m_bF - a.m_bF), 12)       # the fraction, from one mass
         assert robot == rp.interpolate_robot(a, b, s, k_s=robot.k_s)
         calls.append((s, float(robot.k_s)))
@@ -135,7 +137,7 @@ def test_a_failed_step_is_halved_and_an_easy_one_grows(monkeypatch):
     calls = []
     # every step longer than 0.1 fails: 0.25 -> 0.125 -> 0.0625 (ok, hard: stays), ...
     a, b = _stand_in(monkeypatch, lambda s, h: h > 0.1, calls)
-    rp.robot_continuation(a, b, (np.zeros(12), np.full(15, 0.05)), SPEED, design="rigid")
+    rp.robot_continuation(a, b, (np.zeros(12), np.full(15, 0.05)), SPEED, design="rigid", widen=False)
     s_tried = [c[0] for c in calls]
     assert s_tried[:4] == [0.0, 0.25, 0.125, 0.0625]
     assert s_tried[-1] == 1.0 and all(abs(y - x - 0.0625) < 1e-12 for x, y in zip(s_tried[3:], s_tried[4:]))
@@ -149,9 +151,33 @@ def test_a_continuation_that_stops_names_the_fraction_reached(monkeypatch):
     calls = []
     a, b = _stand_in(monkeypatch, lambda s, h: s > 0.52, calls)
     with pytest.raises(PeriodicOrbitError, match=r"reached s = 0\.5 of 1 .*a stand-in failure"):
-        rp.robot_continuation(a, b, (np.zeros(12), np.full(15, 0.05)), SPEED, design="rigid", min_step=1 / 16)
+        rp.robot_continuation(a, b, (np.zeros(12), np.full(15, 0.05)), SPEED, design="rigid", min_step=1 / 16,
+                              widen=False)
     # halved from 0.25 to 1/16 before it gives up: s = 0.75, 0.625, 0.5625 tried after 0.5
     assert [c[0] for c in calls][-3:] == [0.75, 0.625, 0.5625]
+
+
+def test_a_failed_step_is_widened_before_it_is_halved(monkeypatch):
+    from flexspine.stride.periodic import DEFAULT_SEARCH_FREE
+
+    calls, options = [], []
+    # the narrow search (the square problem's two parameters) fails at s = 0.25; the wide one does not
+    a, b = _stand_in(monkeypatch, lambda s, h: False, calls, options_seen=options)
+    inner = rp._solve
+
+    def narrow_fails(robot, spine, speed, guess, opts, reuse=False):
+        if "search_free" not in opts and not calls[1:]:
+            calls.append(("narrow failed",))
+            raise PeriodicOrbitError("a stand-in failure")
+        return inner(robot, spine, speed, guess, opts, reuse)
+    monkeypatch.setattr(rp, "_solve", narrow_fails)
+    path = []
+    rp.robot_continuation(a, b, (np.zeros(12), np.full(15, 0.05)), SPEED, design="rigid", path=path)
+    assert calls[1] == ("narrow failed",) and calls[2][0] == 0.25
+    assert options[0]["search_free"] == DEFAULT_SEARCH_FREE and "search_free" not in options[1]
+    assert path[1] == {"s": 0.25, "failed": "a stand-in failure", "widen": True} and path[2]["s"] == 0.25
+    with pytest.raises(ValueError, match="widen must be True or False"):
+        rp.robot_continuation(a, b, (np.zeros(12), np.full(15, 0.05)), SPEED, design="rigid", widen=1)
 
 
 def test_the_passive_spring_follows_eq_21_along_the_path(monkeypatch):

@@ -18,7 +18,8 @@ a given ``k_s``, the line ``(1 - s) k_s,A + s k_s``. At each step the orbit is s
 free parameters in the search, the previous orbit's Jacobian as Broyden's start: the pieces of
 :mod:`flexspine.stride.family`'s continuation in speed and k_s). A step that fails is halved; a
 step that converges in at most :data:`EASY_ITERATIONS` iterations doubles the next one (up to
-``max_step``). Where the step falls below ``min_step`` the continuation stops with a
+``max_step``); a failed step is first tried once more with every parameter free in the search
+(``widen``). Where the step falls below ``min_step`` the continuation stops with a
 :class:`~flexspine.numerics.periodic.PeriodicOrbitError` naming the fraction reached.
 """
 
@@ -31,7 +32,7 @@ import numpy as np
 
 from ..numerics.periodic import PeriodicOrbitError
 from .family import _SOLVE_ERRORS, WARM_MAX_ITER, _solve, k_s_law
-from .periodic import SPEED_RANGE, PeriodicStride, find_periodic_stride
+from .periodic import DEFAULT_SEARCH_FREE, SPEED_RANGE, PeriodicStride, find_periodic_stride
 from .state import SectionState, StrideParams
 
 __all__ = ["interpolate_robot", "robot_continuation", "EASY_ITERATIONS", "MAP_OPTIONS"]
@@ -157,8 +158,8 @@ def _orbit_parts(orbit: Any, design: Optional[str], options: Mapping[str, Any]
 
 def robot_continuation(robot_a: Any, robot_b: Any, orbit: Any, speed: float, *, design: Optional[str] = None,
                        k_s: Optional[float] = None, to: float = 1.0, step: float = 0.25, min_step: float = 1.0 / 64.0,
-                       max_step: float = 0.5, max_iter: int = WARM_MAX_ITER, path: Optional[List[Dict[str, Any]]] = None,
-                       **options: Any) -> PeriodicStride:
+                       max_step: float = 0.5, max_iter: int = WARM_MAX_ITER, widen: bool = True,
+                       path: Optional[List[Dict[str, Any]]] = None, **options: Any) -> PeriodicStride:
     """Continue a periodic stride of ``robot_a`` to ``robot_b`` along the straight path of their parameters.
 
     Parameters
@@ -183,6 +184,10 @@ def robot_continuation(robot_a: Any, robot_b: Any, orbit: Any, speed: float, *, 
         The first, smallest and largest step in s, with 0 < min_step <= step <= max_step <= 1.
     max_iter : int
         Iterations of each step's solve (the first solve on ``robot_a`` takes at least 40).
+    widen : bool
+        A failed step is solved once more with every parameter of
+        :data:`~flexspine.stride.periodic.DEFAULT_SEARCH_FREE` free in the minimum-norm search before it
+        is halved (unless ``search_free`` is given).
     path : list, optional
         If given, one dict per converged point is appended (``s``, ``k_s``, ``iterations``) and one per
         failed step (``s``, ``failed``: the reason).
@@ -236,6 +241,9 @@ def robot_continuation(robot_a: Any, robot_b: Any, orbit: Any, speed: float, *, 
     for key in ("spine", "guess", "max_iter"):
         if key in options:
             raise ValueError(f"{key} is set by the continuation (the orbit's spine, the previous point, max_iter)")
+    if not isinstance(widen, (bool, np.bool_)):
+        raise ValueError(f"widen must be True or False, got {widen!r}")
+    wide = bool(widen) and "search_free" not in options
     guess, spine, opts, k_own = _orbit_parts(orbit, design, options)
     name = spine if isinstance(spine, str) else "actuated"
     passive = name == "passive"
@@ -274,7 +282,15 @@ def robot_continuation(robot_a: Any, robot_b: Any, orbit: Any, speed: float, *, 
         t = min(target, s + h)
         r_t, k_t = robot_at(t)
         try:
-            nxt = _solve(r_t, spine, v, current, steps, reuse=True)
+            try:
+                nxt = _solve(r_t, spine, v, current, steps, reuse=True)
+            except _SOLVE_ERRORS as exc:
+                if not wide:
+                    raise
+                record({"s": t, "failed": getattr(exc, "reason", str(exc)), "widen": True})
+                # once more with every parameter free in the minimum-norm search: the nearest orbit may
+                # move a touch-down angle or a swing time where the square problem's two cannot
+                nxt = _solve(r_t, spine, v, current, dict(steps, search_free=DEFAULT_SEARCH_FREE), reuse=False)
         except _SOLVE_ERRORS as exc:
             why = getattr(exc, "reason", str(exc))
             record({"s": t, "failed": why})
