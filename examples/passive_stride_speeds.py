@@ -77,6 +77,12 @@ BOOLEAN = ("converged", "ok", "feasible")
 BINDING_TOL = 1e-6
 #: Largest speed step [m/s] of moving a neighbour's orbit to the next speed (find_periodic_stride).
 MOVE_STEP = 0.125
+#: Smallest such step before the move is given up [m/s].
+MIN_MOVE_STEP = 1.0 / 32.0
+#: Stages of the continuation (an optimum at the speed a move reached) at most per speed, and the
+#: least progress [m/s] a move must make for its end to become a stage.
+MAX_STAGES = 3
+MIN_STAGE = 0.05
 
 
 def log(message: str) -> None:
@@ -579,22 +585,38 @@ def load_resume(folders: Sequence[str]) -> Tuple[Dict[str, Dict[str, Any]], Dict
 
 
 # ---------------------------------------------------------------------------- solving
-def _moved(robot: Any, speed: float, orbit: Any, design: str, from_speed: float, step: Optional[float] = None) -> Any:
+def _moved(robot: Any, speed: float, orbit: Any, design: str, from_speed: float, step: Optional[float] = None,
+           k_of: Any = None) -> Any:
     """The neighbour's orbit (at ``from_speed``) moved to ``speed`` by find_periodic_stride (the square
-    problem: the back horizontal and front vertical impulses solved for periodicity at the speed) in
-    steps of at most ``step`` m/s (default :data:`MOVE_STEP`), each from the last, at the orbit's
-    own k_s (``optimize_stride`` then continues the orbit in k_s to the problem's)."""
+    problem: the back horizontal and front vertical impulses solved for periodicity at the speed),
+    in steps of at most ``step`` m/s (default :data:`MOVE_STEP`), each from the last, a failed step
+    halved down to :data:`MIN_MOVE_STEP`. A passive spine's k_s follows ``k_of(speed)`` on the way
+    (eq. 21's law for the eq. 21 problem), else stays the orbit's own."""
+    from flexspine.numerics.periodic import PeriodicOrbitError
     from flexspine.stride.periodic import find_periodic_stride
 
-    step = MOVE_STEP if step is None else float(step)
+    h = MOVE_STEP if step is None else float(step)
     accepted = inspect.signature(find_periodic_stride).parameters
     opts = {k: v for k, v in orbit.map_options.items()
             if k in accepted and k not in ("spine", "motor_margin") and v is not None}
-    r = robot.replace(k_s=float(orbit.k_s)) if (design == "passive" and orbit.k_s) else robot
     guess: Any = (orbit.state, orbit.params)
-    n = max(1, int(math.ceil(abs(speed - from_speed) / step - 1e-9)))
-    for u in np.linspace(from_speed, speed, n + 1)[1:]:
-        guess = find_periodic_stride(r, float(u), spine=design, guess=guess, **opts)
+    u, sign = float(from_speed), (1.0 if speed >= from_speed else -1.0)
+    while abs(speed - u) > 1e-12:
+        nxt = speed if abs(speed - u) <= h + 1e-12 else u + sign * h
+        r = robot
+        if design == "passive":
+            r = robot.replace(k_s=float(k_of(nxt)) if k_of is not None else float(orbit.k_s))
+        try:
+            guess = find_periodic_stride(r, float(nxt), spine=design, guess=guess, **opts)
+        except (PeriodicOrbitError, ValueError) as exc:
+            h *= 0.5
+            if h < MIN_MOVE_STEP:
+                reached = guess if abs(u - from_speed) > 1e-12 else None
+                raise MoveStopped(f"moving the orbit from {from_speed:g} to {speed:g} m/s stopped at "
+                                  f"{u:.4g} m/s: {str(exc)[:160]}", reached, u, from_speed) from None
+            log(f"  moving to {speed:g} m/s: step to {nxt:.4g} failed, halved to {h:.4g} m/s")
+            continue
+        u = float(nxt)
     return guess
 
 
@@ -641,8 +663,9 @@ def candidate_starts(robot: Any, speed: float, problem: str, prev: Optional[floa
             nb = orbits.get(_key(prev, src))
             if nb is None:
                 continue
+            law = (lambda u: k_s_law(robot, u)) if problem == "eq21" else None
             out.append((f"{src} optimum at {prev:g} m/s moved to {speed:g} (find_periodic_stride)",
-                        lambda nb=nb: _moved(robot, speed, nb, design, prev)))
+                        lambda nb=nb, law=law: _moved(robot, speed, nb, design, prev, k_of=law)))
             out.append((f"{src} optimum at {prev:g} m/s", lambda nb=nb: nb))
     if design == "passive" and any(abs(speed - s) < 1e-9 for s in PASSIVE_STARTS):
         s = next(s for s in PASSIVE_STARTS if abs(speed - s) < 1e-9)
@@ -652,62 +675,102 @@ def candidate_starts(robot: Any, speed: float, problem: str, prev: Optional[floa
     return out
 
 
-def solve(robot: Any, speed: float, problem: str, prev: Optional[float], orbits: Dict[str, Any],
-          settings: Settings) -> Dict[str, Any]:
-    """One problem at one speed: the first start that gives an orbit, optimised; its row (the
-    optimum's orbit stored in ``orbits``)."""
+class MoveStopped(ValueError):
+    """The move of an orbit to a new speed stopped short: ``orbit`` is periodic at ``speed``
+    (reached from ``from_speed``), or None when not one step succeeded."""
+
+    def __init__(self, message: str, orbit: Any, speed: float, from_speed: float) -> None:
+        super().__init__(message)
+        self.orbit, self.speed, self.from_speed = orbit, float(speed), float(from_speed)
+
+
+def optimise(robot: Any, speed: float, problem: str, orbit: Any, settings: Settings, label: str,
+             orbits: Dict[str, Any]) -> Tuple[Dict[str, Any], Any]:
+    """``optimize_stride`` of one problem at one speed from ``orbit``: its row and its optimum's
+    orbit (None when it did not converge; else stored in ``orbits``). PeriodicOrbitError and
+    ValueError (no orbit at the warm start's parameters) pass through."""
     import flexspine
-    from flexspine.numerics.periodic import PeriodicOrbitError
     from flexspine.stride.family import k_s_law
 
     design, mode = PROBLEM_DESIGN[problem]
     k_law = k_s_law(robot, speed)
+    t0 = time.time()
+    log(f"{speed:g} m/s {problem}: optimising from {label}")
+    kw: Dict[str, Any] = {"k_s": k_law} if mode == "eq21" else {}
+    r = flexspine.optimize_stride(robot, speed, design=design, orbit=_plain(orbit), starts=settings.starts,
+                                  max_iter=settings.max_iter, restarts=settings.restarts, **kw)
+    row = row_from_result(speed, problem, r, k_law, time.time() - t0,
+                          f"{label} ({settings.starts} start{'s' if settings.starts > 1 else ''})")
+    opt = r.detail.get("optimum_orbit")
+    if opt is not None:
+        orbits[_key(speed, problem)] = opt
+        try:
+            row["binding"] = binding_rows(robot, speed, opt, problem)
+        except Exception as exc:     # noqa: BLE001  a report column: say why it is missing
+            row["binding"] = f"(not evaluated: {str(exc)[:60]})"
+    log(f"{speed:g} m/s {problem}: {r.status}, ok {r.ok}, CoT {row['value']:.5g}, KKT {row['kkt']:.2g}, "
+        f"k_s {row['k_s']:.4g}, {row['seconds']:.0f} s")
+    return row, opt
+
+
+def solve(robot: Any, speed: float, problem: str, prev: Optional[float], orbits: Dict[str, Any],
+          settings: Settings) -> List[Dict[str, Any]]:
+    """One problem at one speed: the first start that gives an orbit, optimised. Where moving the
+    neighbour's optimum to the speed stops short (:class:`MoveStopped`), the problem is optimised
+    at the speed reached (a stage of the continuation, its own row) and the move goes on from that
+    optimum, at most :data:`MAX_STAGES` times. Returns the stages' rows and, last, the speed's row
+    (the optima's orbits stored in ``orbits``)."""
+    from flexspine.numerics.periodic import PeriodicOrbitError
+    from flexspine.stride.family import k_s_law
+
+    design, mode = PROBLEM_DESIGN[problem]
+    law = (lambda u: k_s_law(robot, u)) if mode == "eq21" else None
     tried: List[str] = []
+    out: List[Dict[str, Any]] = []
     for label, make in candidate_starts(robot, speed, problem, prev, orbits):
-        t0 = time.time()
         try:
-            orbit = make()
-        except (PeriodicOrbitError, ValueError) as exc:
-            tried.append(f"{label}: no orbit ({str(exc)[:80]})")
-            log(f"{speed:g} m/s {problem}: start '{label}' gave no orbit: {str(exc)[:120]}")
-            continue
-        orbit = _plain(orbit)
-        log(f"{speed:g} m/s {problem}: optimising from {label}")
-        kw: Dict[str, Any] = {"k_s": k_law} if mode == "eq21" else {}
-        try:
-            r = flexspine.optimize_stride(robot, speed, design=design, orbit=orbit, starts=settings.starts,
-                                          max_iter=settings.max_iter, restarts=settings.restarts, **kw)
-        except (PeriodicOrbitError, ValueError) as exc:
-            tried.append(f"{label}: {str(exc)[:80]}")
-            log(f"{speed:g} m/s {problem}: from '{label}': {str(exc)[:120]}")
-            continue
-        row = row_from_result(speed, problem, r, k_law, time.time() - t0,
-                              "; ".join(tried + [label]) + f" ({settings.starts} start{'s' if settings.starts > 1 else ''})")
-        opt = r.detail.get("optimum_orbit")
-        if opt is not None:
-            orbits[_key(speed, problem)] = opt
             try:
-                row["binding"] = binding_rows(robot, speed, opt, problem)
-            except Exception as exc:     # noqa: BLE001  a report column: say why it is missing
-                row["binding"] = f"(not evaluated: {str(exc)[:60]})"
-        log(f"{speed:g} m/s {problem}: {r.status}, ok {r.ok}, CoT {row['value']:.5g}, KKT {row['kkt']:.2g}, "
-            f"k_s {row['k_s']:.4g}, {row['seconds']:.0f} s")
-        return row
+                orbit = make()
+            except MoveStopped as stop:
+                cur: Optional[MoveStopped] = stop
+                stages = 0
+                while cur is not None:
+                    if cur.orbit is None or abs(cur.speed - cur.from_speed) < MIN_STAGE or stages >= MAX_STAGES:
+                        raise cur from None
+                    stages += 1
+                    mid = round(cur.speed, 4)
+                    row, opt = optimise(robot, mid, problem, cur.orbit, settings,
+                                        f"continuation stage {stages} ({label}, moved to {mid:g} m/s)", orbits)
+                    out.append(row)
+                    if opt is None:
+                        raise MoveStopped(f"the stage at {mid:g} m/s did not converge ({row['status']})", None,
+                                          mid, mid) from None
+                    try:
+                        orbit = _moved(robot, speed, opt, design, mid, k_of=law)
+                        label = f"{label}, via the stage optima at {mid:g} m/s"
+                        cur = None
+                    except MoveStopped as again:
+                        cur = again
+            row, _ = optimise(robot, speed, problem, orbit, settings, "; ".join(tried + [label]), orbits)
+            return out + [row]
+        except (PeriodicOrbitError, ValueError) as exc:
+            tried.append(f"{label}: {str(exc)[:100]}")
+            log(f"{speed:g} m/s {problem}: start '{label}' failed: {str(exc)[:160]}")
     row = empty_row(speed, problem)
-    row.update(k_s_law=k_law, status="no start", reason="; ".join(tried) or "no start for this problem",
+    row.update(k_s_law=k_s_law(robot, speed), status="no start", reason="; ".join(tried) or "no start for this problem",
                start="; ".join(tried))
-    return row
+    return out + [row]
 
 
 def run(settings: Settings) -> List[Dict[str, Any]]:
     import flexspine
-    from flexspine.stride.family import k_s_law
     from flexspine.studies.stride_section import PASSIVE_STARTS
 
     robot = flexspine.Robot.bqr3()
     os.makedirs(settings.out, exist_ok=True)
     rows, orbits = load_resume(settings.resume)
-    rows = {k: r for k, r in rows.items() if any(abs(float(r["speed"]) - v) < 1e-9 for v in settings.speeds)}
+    lo, hi = min(settings.speeds) - 1e-9, max(settings.speeds) + 1e-9      # stages between the speeds are kept
+    rows = {k: r for k, r in rows.items() if lo <= float(r["speed"]) <= hi}
     src_rows, src_orbits = load_sources(settings.sources, settings.speeds)
     rows.update(src_rows)
     orbits.update(src_orbits)
@@ -722,8 +785,7 @@ def run(settings: Settings) -> List[Dict[str, Any]]:
     def flush() -> None:
         table = sorted(rows.values(), key=lambda r: (float(r["speed"]), PROBLEMS.index(r["problem"])))
         write_csv(table, os.path.join(settings.out, "results.csv"))
-        write_json({"orbits": {k: orbit_to_json(o) for k, o in orbits.items()
-                               if any(abs(float(k.split('|')[0]) - v) < 1e-9 for v in settings.speeds)}},
+        write_json({"orbits": {k: orbit_to_json(o) for k, o in orbits.items() if k in rows}},
                    os.path.join(settings.out, "orbits.json"))
         write_summary(table, os.path.join(settings.out, "summary.md"), notes)
         write_figures(table, settings.out, robot)
@@ -740,9 +802,8 @@ def run(settings: Settings) -> List[Dict[str, Any]]:
             if key in rows:
                 log(f"{v:g} m/s {problem}: taken from {rows[key].get('start') or 'an earlier run'}")
                 continue
-            rows[key] = solve(robot, v, problem, prev, orbits, settings)
-            if not rows[key]["start"].startswith("reused"):
-                rows[key]["k_s_law"] = k_s_law(robot, v)
+            for row in solve(robot, v, problem, prev, orbits, settings):
+                rows[_key(row["speed"], row["problem"])] = row
             flush()
     flush()
     return sorted(rows.values(), key=lambda r: (float(r["speed"]), PROBLEMS.index(r["problem"])))
