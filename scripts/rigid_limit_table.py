@@ -82,6 +82,7 @@ def phases(zeta: float, ks: list) -> None:
         full[[F.index(n) for n in rig.fields]] = z
         m(full, p)
         rp = m.last_record
+        assert rr is not None and rp is not None
         row = {"k_s": k, "dt": dt}
         for a, b in zip(rr.phases, rp.phases):
             row[a.name] = [float(np.max(np.abs(a.q[-1][keep] - b.q[-1][keep]))),

@@ -8,8 +8,10 @@ between the free and the locked impact of the same state (two M-orthogonal proje
 nested affine sets), the rigid trunk's own impact at a straight spine at rest, central
 differences of whole stride maps for the exact Jacobian, and the energy book's closure. The
 rigid limit: the take-off's gap falls as 1.8 / k_s (1e-6 reached at k_s = 2e6); the stride's
-does not (measured, with the locked impacts too: the undamped spring's vibration), while a
-stance with a spine damper of fixed damping ratio does, to first order. About 7 s of CPU.
+does not without a damper (measured, with the locked impacts too: the undamped spring's
+vibration), while with a spine damper of fixed damping ratio a stance and the whole stride do,
+to first order (the stride's section state within 1e-6 at 3e8 N m/rad; its cost of transport
+to half order). About 13 s of CPU.
 """
 
 from __future__ import annotations

@@ -16,10 +16,11 @@ spring's undamped vibration inside the phases; :func:`rigid_limit_order` fits th
 
 With a spine damper of fixed damping ratio (``zeta=``, ``c_s = 2 zeta sqrt(k_s J)``,
 docs/damper.md) and the locked impacts, the section state's gap is first order, ``~ 200 / k_s``
-beyond about 3e7 N m/rad (1e-6 from 2e8; ``solver="chord"`` reaches the steps this needs), the
-cost of transport's half order (``~ 1.3 / sqrt(k_s)``: the positive part ``max(P, 0)`` of a
-power whose sign a jump of the load changes, smeared over ``1 / omega``), the net actuator
-work's first order (docs/optimize.md, "The rigid limit").
+from about 1e8 N m/rad (measured within 1e-6 from 3e8, RK4 steps of a few microseconds that
+``solver="chord"`` makes affordable), the net actuator work's first order too, the cost of
+transport's half order (``~ 1.1 / sqrt(k_s)``: the positive part ``max(P, 0)`` of a power whose
+sign a jump of the rigid trunk's lock torque flips, smeared over ``1 / omega``; docs/damper.md,
+"The stride's rigid limit with the damper").
 """
 
 from __future__ import annotations
