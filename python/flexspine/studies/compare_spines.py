@@ -6,8 +6,9 @@ Per speed (a Table 5 case's touch-down) and design (rigid, passive, actuated):
   ``"distance"``) from touch-down states of equal total energy: every design starts from the
   rigid trunk's Table 5 touch-down energy (kinetic + potential + spring);
 * with ``stride=True`` (:func:`stride_rows`): the least cost of transport of a periodic stride
-  (:func:`flexspine.optimize.optimize_stride`; the passive spine with k_s re-optimised per speed,
-  else the best of a k_s grid), and each design's highest stride speed under the limits; a design
+  (:func:`flexspine.optimize.optimize_stride`; the passive spine at eq. 21's k_s and with k_s
+  re-optimised per speed from that optimum, else the best of a k_s grid), and each design's
+  highest stride speed under the limits; a design
   the optimiser does not pose is a row "not available" with the reason. ``takeoff=False``: the
   stride rows alone, at any speed in 0.5 .. 10 m/s. The figures: :mod:`flexspine.studies.compare_plots`.
 
@@ -1159,8 +1160,9 @@ def compare_spines(speeds: Sequence[float] = SPEEDS, designs: Sequence[str] = DE
 
     The stride problems warm-start one another: BQR3 (robot 0) at each speed from its optimum at
     the next lower speed (the lowest from ``optimize_stride``'s default orbit), every other robot
-    from BQR3's optimum at the same speed; a case starts once the case it starts from has
-    finished (the other robots robot by robot, so a study cut short holds whole robots).
+    from BQR3's optimum at the same speed (the passive one carried to it by the robot continuation,
+    :func:`stride_rows`); a case starts once the case it starts from has finished (the other robots
+    robot by robot, so a study cut short holds whole robots).
 
     Parameters
     ----------
