@@ -283,6 +283,39 @@ def test_the_damped_stride_reaches_the_rigid_trunk_to_1e_6(orbit):
         assert r["cot_rigid"] == pytest.approx(orbit.record.energy.cost_of_transport, rel=1e-4)
 
 
+def test_the_damped_stride_gap_is_a_static_deflection_and_a_transient(orbit):
+    """Where the damped stride's gap comes from (docs/damper.md, "Where the gap comes from"): one
+    stride from the rigid section (the spine straight and at rest), zeta = 1, locked impacts, at
+    k_s = 1e6 and 1e7 (RK4 at 7e-5 and 2.2e-5 s, the rigid stride at the same step): the first
+    three phases' end states differ from the rigid ones by the static deflection's share, a
+    factor 10 per decade (measured 9.76 .. 9.94); the spine's rate before the front touch-down is
+    the quasi-static ``-220 / k_s``; before the back touch-down, 1.9 ms after a jump of the lock
+    torque, it is a transient's, falling faster than any first order (by 52, less its
+    quasi-static ``33 / k_s``: measured 52.2)."""
+    opts = {k: v for k, v in orbit.map_options.items() if k not in ("spine", "dt")}
+    p = orbit.params.to_vector()
+    keep = [i for i in range(12) if i not in (0, 3)]
+    ends, front, back = [], [], []
+    for k, h in ((1e6, 7e-5), (1e7, 2.2e-5)):
+        rig = StrideMap(ROBOT, spine="rigid", dt=h, **opts)
+        z = rig.vector(orbit.state)
+        rig(z, p)
+        full = np.zeros(12)
+        full[[SectionState.FIELDS.index(n) for n in rig.fields]] = z
+        m = StrideMap(ROBOT.replace(k_s=k, c_s=2.0 * math.sqrt(0.1 * k)), spine="passive", dt=h,
+                      impact_spine="locked", **opts)
+        m(full, p)
+        ends.append([max(float(np.max(np.abs(a.q[-1][keep] - b.q[-1][keep]))),
+                         float(np.max(np.abs(a.qd[-1][keep] - b.qd[-1][keep]))))
+                     for a, b in zip(rig.last_record.phases[:3], m.last_record.phases[:3])])
+        front.append(m.last_record.impacts[0].qd_minus[3] * k)
+        back.append(m.last_record.impacts[1].qd_minus[3] - 33.0 / k)
+    for a, b in zip(*ends):
+        assert 9.0 < a / b < 11.0, ends
+    assert all(-235.0 < f < -205.0 for f in front), front
+    assert abs(back[0] / back[1]) > 30.0, back
+
+
 def test_the_takeoff_reaches_the_rigid_trunk_to_1e_6():
     """The take-off's passive flight distance at the same motion variables is within 1e-6 m of
     the rigid one's from k_s = 2e6 N m/rad on, and the gap falls as 1.8 / k_s (measured 9.0e-7 at
