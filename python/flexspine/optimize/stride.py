@@ -79,6 +79,13 @@ STRIDE_GRADIENTS = ("implicit", "central")
 PERIODIC_RESIM_TOL = 1e-6
 #: The Kreisselmeier-Steinhauser parameter of the limit rows [1/unit of the row: 1, rad].
 KS_RHO = 200.0
+#: The aggregates' rho for their samples' maximum (to about ``log(n) / PEAK_RHO``): the optimum's check.
+PEAK_RHO = 1e6
+#: Margin below the bound by which a row whose samples break its limit is lowered, on top of the
+#: aggregate's shortfall (the rows' units: a share of the peak torque, rad, a share of the clearance).
+TIGHTEN_MARGIN = 1e-4
+#: At most this many re-solves with lowered rows.
+TIGHTEN_ROUNDS = 3
 #: Width of the C1 ramp that replaces max(0, P) in the optimised positive work [W].
 POWER_RAMP = 1.0
 #: Width of the C1 ramp that replaces max(0, 1 -+ omega / omega_0) in the voltage lines.
@@ -502,6 +509,9 @@ class StrideProblem:
         self.scale = np.array([max(_scale(n), abs(v)) if n != "log10_k_s" else 1.0 for n, v in zip(names, x0)])
         #: The aggregates' rho (KS_RHO).
         self.rho = KS_RHO
+        #: Amounts by which the rows' upper bounds are lowered (None: not at all); set where an
+        #: optimum's samples break a limit its aggregate row keeps (:data:`PEAK_RHO`).
+        self.row_tightening: Optional[np.ndarray] = None
         #: Points per RK4 step of the rows' resampling (DENSE_PER_STEP).
         self.per_step = DENSE_PER_STEP
         width = np.maximum(0.5 * np.abs(self.x0), self.scale)
@@ -892,6 +902,8 @@ class StrideProblem:
         lo = np.concatenate([np.zeros(ns), np.full(2, -np.inf), np.full(nrest, -np.inf), np.full(2, -np.inf),
                              np.zeros(na)])
         hi = np.concatenate([np.zeros(ns), np.full(2, self.mu), np.zeros(nrest), np.full(2, self.mu), np.zeros(na)])
+        if self.row_tightening is not None:      # the rows' upper bounds lowered (_tighten_sampled_peaks)
+            hi = hi - self.row_tightening
         return lo, hi
 
     @property
@@ -1275,6 +1287,71 @@ def _good(sol: NLPSolution) -> bool:
     return bool(sol.success and sol.kkt_residual <= KKT_TOLERANCE and sol.constraint_violation <= VIOLATION_TOLERANCE)
 
 
+def _row_peaks(problem: StrideProblem, x: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """The rows at ``x`` and the same rows with every aggregate at :data:`PEAK_RHO` (their samples'
+    maximum on the resampling, to ``log(n) / PEAK_RHO``)."""
+    _, rec, _ = problem.stride(x)
+    g = problem.rows(rec, x)[1]
+    rho = problem.rho
+    try:
+        problem.rho = PEAK_RHO
+        peaks = problem.rows(rec, x)[1]
+    finally:
+        problem.rho = rho
+    return g, peaks
+
+
+def _tighten_sampled_peaks(problem: StrideProblem, best: NLPSolution, gradient: Any, max_iter: int, tol: float,
+                           restarts: int, notes: List[str]) -> Tuple[NLPSolution, Dict[str, float]]:
+    """``best`` again with lowered row bounds where its record's samples break a limit that its
+    aggregate row keeps (rows and module docstring).
+
+    The aggregate ``g_max + log(sum w_i exp(rho (g_i - g_max)) / w_0) / rho`` lies below the samples'
+    maximum where a peak is narrower than about ``w_0 = dt`` (its few points weigh less than one step):
+    an optimum may then sit on a row whose samples exceed the limit by up to ``log(w_0 / w_peak) / rho``
+    (a few per mille at rho = 200), and its record is flagged. Only then (the record has flags), each
+    row whose samples' maximum (the aggregate at :data:`PEAK_RHO`) exceeds its bound has the bound
+    lowered by the aggregate's shortfall ``peak - g`` plus :data:`TIGHTEN_MARGIN`, and IPOPT starts
+    again from ``best`` (at most :data:`TIGHTEN_ROUNDS` times). The new optimum replaces ``best`` only
+    if it meets the targets; ``problem.row_tightening`` keeps the bounds used. Returns the solution and
+    the lowered rows ``{name: amount}`` (empty where nothing was lowered)."""
+    _, rec, _ = problem.stride(best.x)
+    if not rec.flags:
+        return best, {}
+    lo, hi0 = problem.bounds_of_g()
+    names = problem.row_names
+    aggregate = np.array([n.startswith(("motor_", "range_", "toes_")) for n in names])
+    tight = np.zeros(hi0.size)
+    for _ in range(TIGHTEN_ROUNDS):
+        g, peaks = _row_peaks(problem, np.asarray(best.x, dtype=float))
+        over = aggregate & (peaks > hi0 - tight)
+        if not np.any(over):
+            break
+        tight = np.where(over, np.maximum(tight, np.maximum(peaks - g, 0.0) + TIGHTEN_MARGIN), tight)
+        problem.row_tightening = tight.copy()
+        problem._lin = None
+        ts = time.perf_counter()
+        try:
+            sol, note = _solve_with_restarts(problem, problem.nlp(gradient), np.asarray(best.x, dtype=float),
+                                             max_iter, tol, restarts)
+        except (OptimizationError, InfeasibleStep, ValueError) as exc:
+            notes.append(f"rows lowered ({_lowered(names, tight)}): error: {exc}")
+            break
+        notes.append(f"{time.perf_counter() - ts:.1f} s: rows lowered ({_lowered(names, tight)}): {note}")
+        if not _good(sol):
+            break
+        best = dataclasses.replace(sol, iterations=best.iterations + sol.iterations)
+        if not problem.stride(best.x)[1].flags:
+            break
+    used = {n: float(t) for n, t in zip(names, tight) if t > 0.0}
+    problem.row_tightening = tight if used else None
+    return best, used if used and _good(best) else {}
+
+
+def _lowered(names: Sequence[str], tight: np.ndarray) -> str:
+    return ", ".join(f"{n} by {t:.2g}" for n, t in zip(names, tight) if t > 0.0)
+
+
 def _solve_with_restarts(problem: StrideProblem, nlp: NLProblem, start: np.ndarray, max_iter: int, tol: float,
                          restarts: int) -> Tuple[NLPSolution, str]:
     """IPOPT from ``start``; while it stops short of the targets at a nearly feasible point, again from
@@ -1386,7 +1463,12 @@ def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -
             return
         except InfeasibleStep:
             pass
-        opts = {k: v for k, v in problem.options.items() if k != "spine"}
+        opts = {k: v for k, v in problem.options.items() if k not in ("spine", "force_shape")}
+        if problem.options.get("force_shape", "proportional") != "proportional":
+            # find_periodic_stride runs the map's default toe-force shape only
+            raise PeriodicOrbitError(f"no periodic passive orbit at the warm start's parameters, and the orbit search "
+                                     f"takes force_shape='proportional' only (the warm start's: "
+                                     f"{problem.options.get('force_shape')!r})") from None
         stiff = problem.robot.replace(k_s=problem._k_of(problem.x0))
         rigid = (orbit.state, orbit.params) if not isinstance(orbit, tuple) else orbit
         try:
@@ -1542,6 +1624,7 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     finite = [val for val in values if math.isfinite(val)]
     if id(best) in solved:                  # its own orbit, not a continuation from another start's
         problem._remember(np.asarray(best.x, dtype=float), solved[id(best)])
+    best, tightened = _tighten_sampled_peaks(problem, best, gradient, int(max_iter), float(tol), int(restarts), errors)
     _, rec, m = problem.stride(best.x)
     value = float(rec.energy.cost_of_transport) if objective == "cot" else float(rec.average_speed)
     spread = (max(finite) - min(finite)) / max(abs(value), 1e-12) if len(finite) > 1 else 0.0
@@ -1568,7 +1651,7 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     detail = {"record": rec, "resimulated_record": rec2, "solutions": sols, "problem": problem, "orbit": orbit,
               "smoothed": sign * best.f, "active_bounds": active, "sampled_usage": rec.torque_usage,
               "section_state": rec.z_start, "k_s": float(m.robot.k_s), "start_errors": errors,
-              "spine_law": problem.law(best.x),
+              "spine_law": problem.law(best.x), "tightened_rows": tightened,
               "optimum_orbit": StrideOrbit(rec.z_start, StrideParams.from_vector(problem.params(best.x)),
                                            {**_map_options(m), "spine": m.spine}, float(rec.stride_time),
                                            k_s=float(m.robot.k_s) if design == "passive" else None)}
