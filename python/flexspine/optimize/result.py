@@ -9,7 +9,7 @@ from typing import Any, Dict, Tuple
 from .._repr import short_repr
 
 __all__ = ["OptimizationResult", "KKT_TOLERANCE", "VIOLATION_TOLERANCE", "RESIMULATION_TOLERANCE",
-           "START_AGREEMENT"]
+           "START_AGREEMENT", "REAL_CONTACT", "real_contact_reason"]
 
 #: Largest relative KKT residual of an accepted optimum.
 KKT_TOLERANCE = 1e-6
@@ -19,6 +19,9 @@ VIOLATION_TOLERANCE = 1e-8
 RESIMULATION_TOLERANCE = 1e-3
 #: Starts whose optima lie within this relative spread agree.
 START_AGREEMENT = 0.01
+#: The real-contact model every optimum is re-simulated on: unilateral Coulomb toes of the
+#: robot's ``limits.mu`` with frictional plastic touch-downs (docs/contact.md, docs/optimize.md).
+REAL_CONTACT = "friction"
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,22 @@ class OptimizationResult:
         the model's validity).
     infeasible_reason : str
         Why not ("" when feasible; the solver's reason when no start converged).
+    contact_value : float
+        The objective of the optimum run once more on the real-contact model
+        (:data:`REAL_CONTACT`: Coulomb toes of ``limits.mu``; docs/optimize.md, "Re-simulation on
+        the real contact"); nan when it was not run (no start converged) or did not finish.
+    contact_error : float
+        ``|contact_value - value| / max(|value|, 1e-12)`` (inf when the real-contact run did not
+        finish, nan when it was not run).
+    contact_residual : float
+        A stride's periodicity on the real contact, ``|P_friction(z*) - z*|_inf`` from the pinned
+        optimum's section state z* (nan for a take-off, and when not run).
+    contact_event : str
+        What the real contact raised ("" for none): a toe that slides, lifts off early, or a
+        contact without a unique answer. It makes the optimum infeasible (a reason in
+        ``infeasible_reason``, beside a disagreement of the objective beyond
+        :data:`RESIMULATION_TOLERANCE`) where the pinned model's own rows put it inside mu
+        (:func:`real_contact_reason`); outside, the pinned model's rows or flags already do.
     energy : float
         Touch-down (or section) total energy, kinetic + potential + spring [J].
     gradient : str
@@ -93,6 +112,10 @@ class OptimizationResult:
     energy: float
     gradient: str
     seconds: float
+    contact_value: float = math.nan
+    contact_error: float = math.nan
+    contact_residual: float = math.nan
+    contact_event: str = ""
     detail: Any = field(default=None, repr=False, compare=False)
 
     @property
@@ -104,3 +127,57 @@ class OptimizationResult:
 
     def __repr__(self) -> str:
         return short_repr(self, ok=self.ok)
+
+
+def real_contact_reason(*, inside: bool, event: str, error: float, residual: float = math.nan,
+                        residual_tolerance: float = math.inf) -> str:
+    """Why the real-contact re-simulation makes an optimum infeasible, or "" (docs/optimize.md,
+    "Re-simulation on the real contact").
+
+    The optimum was found on held toes and pinned touch-downs, whose rows keep every friction
+    demand inside mu. Where those rows say it is inside (``inside``), the Coulomb toes must give
+    the same motion: an event of the real contact, an objective that differs by more than
+    :data:`RESIMULATION_TOLERANCE`, or (a stride) a periodicity residual above
+    ``residual_tolerance`` is a disagreement of the two models, and the reason. Where the rows
+    say it is outside, the pinned model's own rows or flags mark the optimum already, and the
+    real contact's event is reported only (``OptimizationResult.contact_event``).
+
+    Parameters
+    ----------
+    inside : bool
+        The pinned model's friction rows (stances and touch-down impulses) are within mu and
+        its normal forces push.
+    event : str
+        The real contact's event ("" for none).
+    error : float
+        The relative difference of the real-contact objective to the reported one (inf or nan:
+        the real-contact run did not finish).
+    residual : float
+        A stride's periodicity residual on the real contact (nan: none).
+    residual_tolerance : float
+        Its largest accepted value.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> real_contact_reason(inside=True, event="", error=1e-12)
+    ''
+    >>> real_contact_reason(inside=True, event="slide BL, BR: ...", error=0.2)
+    'real contact (mu inside the pinned rows): slide BL, BR: ...'
+    >>> real_contact_reason(inside=False, event="slide BL, BR: ...", error=0.2)
+    ''
+    """
+    if not inside:
+        return ""
+    if event:
+        return f"real contact (mu inside the pinned rows): {event}"
+    if not (error <= RESIMULATION_TOLERANCE):
+        return (f"real contact (mu inside the pinned rows): the objective differs from the pinned model's "
+                f"by {error:.3g} (relative; tolerance {RESIMULATION_TOLERANCE:g})")
+    if residual > residual_tolerance:
+        return (f"real contact (mu inside the pinned rows): not periodic, residual {residual:.3g} "
+                f"> {residual_tolerance:g}")
+    return ""

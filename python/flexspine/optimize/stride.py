@@ -34,6 +34,10 @@ average speed of a periodic stride under the limits.
 
 The optimum is re-solved with the stride map at half the RK4 step (a periodic orbit of the finer
 map at the same parameters): its objective must agree to 1e-3, and it must keep every limit.
+Its stride is run once more from its section state on the real contact, Coulomb toes with
+frictional touch-downs (:func:`stride_on_real_contact`): where the pinned rows are inside mu,
+a slide, an early lift-off, an objective off by more than 1e-3 or a periodicity residual above
+1e-6 makes the optimum infeasible.
 """
 
 from __future__ import annotations
@@ -1401,6 +1405,95 @@ def _first_orbit(problem: StrideProblem, robot: Any, speed: float, orbit: Any) -
     problem._remember(problem.x0, z)
 
 
+def stride_on_real_contact(problem: StrideProblem, x: ArrayLike, z: ArrayLike, record: StrideRecord, *,
+                           mu: Optional[float] = None) -> Dict[str, Any]:
+    """The stride at x run once more from the section state z on the real contact: unilateral
+    Coulomb toes of ``mu`` and frictional plastic touch-downs (``contact="friction"``,
+    docs/stride.md "Ground contact"), the same parameters and map options (docs/optimize.md,
+    "Re-simulation on the real contact").
+
+    Parameters
+    ----------
+    problem : StrideProblem
+        The problem whose stride it is.
+    x : array_like
+        The variables.
+    z : array_like
+        The section state over ``problem.z_names`` (the pinned orbit z*).
+    record : flexspine.stride.StrideRecord
+        The pinned stride from z at x (its friction rows say whether it is inside mu).
+    mu : float, optional
+        The toes' friction coefficient (default ``robot.limits.mu``, the NLP's).
+
+    Returns
+    -------
+    dict
+        ``"value"`` the objective on the real contact (nan if the run raised), ``"error"`` its
+        relative difference to the pinned record's (inf if it raised), ``"residual"``
+        ``|P_friction(z) - z|_inf`` (with an actuated spine's ``T - T_law``; nan if it raised),
+        ``"event"`` what the real contact raised (``InfeasibleStep.reason``: ``slide``,
+        ``lift-off``, ``painleve``, or another; "" for none), ``"inside"`` the pinned record's
+        stance demands and touch-down ratios within mu (to :data:`VIOLATION_TOLERANCE`),
+        ``"demand"`` the largest of them, ``"mu"``, ``"record"`` the real-contact StrideRecord
+        (None if it raised), ``"reason"`` :func:`flexspine.optimize.result.real_contact_reason`.
+
+    Raises
+    ------
+    ValueError
+        ``mu`` not a positive finite number.
+
+    Examples
+    --------
+    >>> import flexspine
+    >>> from flexspine.stride.periodic import find_periodic_stride
+    >>> robot = flexspine.Robot.bqr3()
+    >>> problem = StrideProblem(robot, 3.0, find_periodic_stride(robot, 3.0))        # doctest: +SKIP
+    >>> z = problem.solve_orbit(problem.x0)                                          # doctest: +SKIP
+    >>> real = stride_on_real_contact(problem, problem.x0, z, problem.record(problem.x0, z, book=True))  # doctest: +SKIP
+    >>> real["event"], real["error"] < 1e-9, real["residual"] < 1e-9                # doctest: +SKIP
+    ('', True, True)
+    """
+    from .result import real_contact_reason
+
+    x = np.asarray(x, dtype=float)
+    z = np.asarray(z, dtype=float)
+    pinned = problem.map_for(x)
+    robot = pinned.robot
+    if mu is None:
+        mu_v = float(robot.limits.mu)
+    else:
+        if isinstance(mu, bool) or not isinstance(mu, (int, float, np.integer, np.floating)) or \
+                not (math.isfinite(float(mu)) and float(mu) > 0.0):
+            raise ValueError(f"mu must be a positive finite friction coefficient, got {mu!r}")
+        mu_v = float(mu)
+        robot = robot.replace(limits=dataclasses.replace(robot.limits, mu=mu_v))
+    demand = max([float(st.friction.mu) for st in record.stances] + [float(im.friction_ratio) for im in record.impacts])
+    inside = bool(demand <= mu_v + VIOLATION_TOLERANCE)
+    pinned_value = (float(record.energy.cost_of_transport) if problem.objective == "cot"
+                    else float(record.average_speed))
+    real = StrideMap(robot, **{**_map_options(pinned), "spine": pinned.spine, "contact": "friction"})
+    real.book = True
+    value, error, residual, event, rec = math.nan, math.inf, math.nan, "", None
+    try:
+        z1 = real(z, problem.params(x))
+        rec = real.last_record
+        assert rec is not None
+        value = float(rec.energy.cost_of_transport) if problem.objective == "cot" else float(rec.average_speed)
+        error = abs(value - pinned_value) / max(abs(pinned_value), 1e-12) if math.isfinite(value) else math.inf
+        gap = np.abs(np.asarray(z1, dtype=float) - z)
+        if problem.design == "actuated":
+            law = problem._law_of(x)
+            assert law is not None
+            gap = np.append(gap, abs(float(rec.stride_time) - law[3]))
+        residual = float(np.max(gap))
+    except InfeasibleStep as exc:
+        event = exc.reason
+    reason = real_contact_reason(inside=inside, event=event, error=error, residual=residual,
+                                 residual_tolerance=PERIODIC_RESIM_TOL)
+    return {"value": value, "error": error, "residual": residual, "event": event, "inside": inside,
+            "demand": demand, "mu": mu_v, "record": rec, "reason": reason}
+
+
 def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objective: str = "cot",
                     limits: Optional[Limits] = None, orbit: Any = None, starts: int = 3, seed: int = 0,
                     k_s: Optional[float] = None, max_iter: int = 300, gradient: Any = "implicit",
@@ -1452,9 +1545,12 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     Returns
     -------
     OptimizationResult
+        ``contact_value``, ``contact_error``, ``contact_residual``, ``contact_event``: the optimum's
+        stride from its section state on the real contact (:func:`stride_on_real_contact`).
         ``detail``: ``{"record", "resimulated_record", "solutions", "problem", "orbit",
         "smoothed", "active_bounds", "sampled_usage", "section_state", "k_s", "start_errors",
-        "spine_law", "optimum_orbit"}`` (``spine_law``: the actuated spine's JointTrajectory, else None;
+        "spine_law", "optimum_orbit", "real_contact"}`` (``spine_law``: the actuated spine's JointTrajectory, else None;
+        ``real_contact``: :func:`stride_on_real_contact`'s dict;
         ``optimum_orbit``: the optimum as a :class:`StrideOrbit`, a warm start of another problem)
         (a start that did not converge: ``{"solutions", "problem", "orbit", "start_errors"}``).
 
@@ -1561,6 +1657,10 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
         rec2, resim, reason = None, math.nan, f"half-step re-simulation: {exc}"
     if rec.flags:
         reason = "; ".join([reason] + list(rec.flags)) if reason else "; ".join(rec.flags)
+    # the same stride from the same section state on Coulomb toes with frictional touch-downs
+    real = stride_on_real_contact(problem, best.x, problem.orbit_at(best.x), rec)
+    if real["reason"]:
+        reason = "; ".join([reason, real["reason"]]) if reason else real["reason"]
     kin, pot = (float(e) for e in m.robot.energy(*rec.z_start.to_q(m.robot)))
     yb = best.x / problem.scale
     active = tuple(n for n, y, lo, hi in zip(problem.names, yb, problem.lower / problem.scale,
@@ -1568,7 +1668,7 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
     detail = {"record": rec, "resimulated_record": rec2, "solutions": sols, "problem": problem, "orbit": orbit,
               "smoothed": sign * best.f, "active_bounds": active, "sampled_usage": rec.torque_usage,
               "section_state": rec.z_start, "k_s": float(m.robot.k_s), "start_errors": errors,
-              "spine_law": problem.law(best.x),
+              "spine_law": problem.law(best.x), "real_contact": real,
               "optimum_orbit": StrideOrbit(rec.z_start, StrideParams.from_vector(problem.params(best.x)),
                                            {**_map_options(m), "spine": m.spine}, float(rec.stride_time),
                                            k_s=float(m.robot.k_s) if design == "passive" else None)}
@@ -1579,5 +1679,6 @@ def optimize_stride(robot: Any, speed: float, *, design: str = "rigid", objectiv
         start_values=values, start_spread=spread, starts_agree=spread <= START_AGREEMENT, resimulated=resim,
         resimulation_error=abs(resim - value) / max(abs(value), 1e-12) if math.isfinite(resim) else math.inf,
         feasible=not reason, infeasible_reason=reason, energy=kin + pot, gradient=str(gradient),
-        seconds=seconds, detail=detail)
+        seconds=seconds, contact_value=real["value"], contact_error=real["error"], contact_residual=real["residual"],
+        contact_event=real["event"], detail=detail)
 

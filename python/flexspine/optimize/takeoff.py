@@ -34,7 +34,9 @@ height), ``"apex"`` the CoM's apex height, ``"speed"`` the lift-off CoM speed v_
 
 The optimum is re-simulated by :func:`flexspine.takeoff.track_takeoff` (the full model under
 CoM feedback, the core's RK4 flight to the touch-down event) and checked by
-:func:`flexspine.feasibility.check_feasibility`.
+:func:`flexspine.feasibility.check_feasibility`; the tracker runs it once more with the back
+toes in unilateral Coulomb contact of ``limits.mu``: where the plan is inside mu, a slide, an
+early lift-off or an objective off by more than 1e-3 makes the optimum infeasible.
 
 Gradients (``gradient="exact"``, the default): :meth:`TakeoffProblem.exact_derivatives`, the
 core's run derivatives along the variables' own directions at every RK4 sample
@@ -955,23 +957,39 @@ class TakeoffProblem:
             out.append(self._with_solved_toe(v))
         return out
 
-    def resimulate(self, x: ArrayLike) -> Dict[str, Any]:
-        """The optimum run again, two ways, each with its own flight (the core's RK4 to the
+    def resimulate(self, x: ArrayLike, mu: Optional[float] = None) -> Dict[str, Any]:
+        """The optimum run again, three ways, each with its own flight (the core's RK4 to the
         touch-down event): the full model under the plan's feed-forward torques at every RK4
         stage (:func:`flexspine.takeoff.open_loop_takeoff`), checked against the limits by
-        :func:`flexspine.feasibility.check_feasibility`; and the CoM tracker
+        :func:`flexspine.feasibility.check_feasibility`; the CoM tracker
         (:func:`flexspine.takeoff.track_takeoff`), whose objective is the reported
-        re-simulation.
+        re-simulation; and the same tracker on the real contact, the back toes in unilateral
+        Coulomb contact of ``mu`` (``contact=FrictionContact(("BL", "BR"), mu)``, docs/contact.md
+        "Friction in the take-off"; docs/optimize.md "Re-simulation on the real contact").
 
         Parameters
         ----------
         x : array_like
             The variables.
+        mu : float, optional
+            The real contact's friction coefficient (default the robot's ``limits.mu``, the NLP's).
 
         Returns
         -------
         dict
-            ``{"value", "open_loop_value", "run", "tracked", "feasibility", "tracked_feasibility"}``.
+            ``{"value", "open_loop_value", "run", "tracked", "feasibility", "tracked_feasibility",
+            "contact_run", "contact_value", "contact_event", "contact_inside", "contact_mu"}``:
+            ``contact_run`` the real-contact TakeoffRun (None when the contact has no unique
+            answer), ``contact_value`` its objective (nan then), ``contact_event`` what the real
+            contact raised ("" for none): ``slide ...`` (:func:`flexspine.feasibility.slide_reason`),
+            ``lift-off ...`` (a back toe free more than ``LIFTOFF_TOL`` before T_TO) or
+            ``painleve ...`` (:class:`flexspine.ContactError`); ``contact_inside`` the plan's
+            friction demand within mu (to ``VIOLATION_TOLERANCE``) and its normal force >= 0.
+
+        Raises
+        ------
+        ValueError
+            ``mu`` not a positive finite number.
 
         Examples
         --------
@@ -982,13 +1000,48 @@ class TakeoffProblem:
         >>> again = problem.resimulate([3.0, 1.4, 0.2284, 0.4596, 0.1777])
         >>> bool(abs(again["value"] - problem.evaluate([3.0, 1.4, 0.2284, 0.4596, 0.1777]).value) < 1e-3)
         True
+        >>> again["contact_event"], bool(abs(again["contact_value"] - again["value"]) < 1e-9)
+        ('', True)
         """
+        from .. import ContactError
+        from ..constraints import FrictionContact
+        from ..feasibility import slide_reason
+        from ..stride.map import LIFTOFF_TOL
+
         plan, robot = self.plan(x)
+        if mu is None:
+            mu_v = float(robot.limits.mu)
+        else:
+            if isinstance(mu, bool) or not isinstance(mu, (int, float, np.integer, np.floating)) or \
+                    not (math.isfinite(float(mu)) and float(mu) > 0.0):
+                raise ValueError(f"mu must be a positive finite friction coefficient, got {mu!r}")
+            mu_v = float(mu)
         run = open_loop_takeoff(plan)
         tracked = track_takeoff(plan)
+        inside = bool(plan.diagnostics.mu_needed <= mu_v + VIOLATION_TOLERANCE
+                      and plan.diagnostics.min_lambda_y >= -VIOLATION_TOLERANCE * float(robot.total_mass) * float(robot.g))
+        real: Optional[Any] = None
+        real_value, event = math.nan, ""
+        try:
+            real = track_takeoff(plan, contact=FrictionContact(("BL", "BR"), mu_v))
+        except ContactError as exc:
+            event = f"painleve: the back toes' Coulomb contact (mu = {mu_v:g}) in the take-off: {exc}"
+        if real is not None:
+            real_value = self._run_value(robot, real)
+            tr = real.takeoff_trajectory
+            events = [slide_reason(robot, tr, "take-off")]
+            codes = np.asarray(tr.mode_codes)[:, 2:4]
+            early = np.any(codes == 0, axis=1) & (np.asarray(tr.t) < plan.duration - LIFTOFF_TOL)
+            if np.any(early):
+                k = int(np.argmax(early))
+                toe = ("BL", "BR")[int(np.argmax(codes[k] == 0))]
+                events.append(f"lift-off: toe {toe} leaves the ground in the take-off at t = {float(tr.t[k]):.6g} s, "
+                              f"{plan.duration - float(tr.t[k]):.4g} s before T_TO (mu = {mu_v:g})")
+            event = "; ".join(e for e in events if e)
         return {"value": self._run_value(robot, tracked), "open_loop_value": self._run_value(robot, run),
                 "run": run, "tracked": tracked, "feasibility": check_feasibility(robot, run),
-                "tracked_feasibility": check_feasibility(robot, tracked)}
+                "tracked_feasibility": check_feasibility(robot, tracked), "contact_run": real,
+                "contact_value": real_value, "contact_event": event, "contact_inside": inside, "contact_mu": mu_v}
 
     def _run_value(self, robot: Any, run: Any) -> float:
         com = np.asarray(robot.com(run.flight.q), dtype=float)
@@ -1139,7 +1192,11 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
         ``variables``, ``value``, the checks (KKT, violation, starts, re-simulation,
         feasibility); ``detail``: ``"plan"`` (the optimal :class:`~flexspine.takeoff.TakeoffPlan`),
         ``"run"`` / ``"feasibility"`` (open loop), ``"tracked"`` / ``"tracked_feasibility"``
-        (CoM tracker), ``"open_loop_value"``, ``"solutions"`` (per start), ``"problem"``.
+        (CoM tracker), ``"open_loop_value"``, ``"solutions"`` (per start), ``"problem"``, and the
+        real-contact re-simulation's ``"contact_run"``, ``"contact_value"``, ``"contact_event"``,
+        ``"contact_inside"``, ``"contact_mu"`` (:meth:`TakeoffProblem.resimulate`); its objective,
+        relative difference and event are also ``contact_value``, ``contact_error``,
+        ``contact_event``.
 
     Raises
     ------
@@ -1227,11 +1284,19 @@ def optimize_takeoff(robot: Any, touchdown: Any, *, design: str = "rigid", objec
     run, feas, resim = again["run"], again["feasibility"], again["value"]
     value = ev.value
     reason = "" if feas.feasible and run.feasible else "; ".join(r for r in (run.infeasible_reason, feas.summary()) if r)
+    from .result import real_contact_reason
+
+    c_value = again["contact_value"]
+    c_error = abs(c_value - value) / max(abs(value), 1e-12) if math.isfinite(c_value) else math.inf
+    real = real_contact_reason(inside=again["contact_inside"], event=again["contact_event"], error=c_error)
+    if real:
+        reason = "; ".join([reason, real]) if reason else real
     return OptimizationResult(
         problem="takeoff", design=design, objective=objective, value=value, variables=problem.unpack(best.x),
         status=best.status, converged=True, kkt_residual=best.kkt_residual,
         constraint_violation=best.constraint_violation, iterations=best.iterations, evaluations=problem.evaluations,
         start_values=values, start_spread=spread, starts_agree=spread <= START_AGREEMENT, resimulated=resim,
-        resimulation_error=abs(resim - value) / max(abs(value), 1e-12), feasible=bool(feas.feasible and run.feasible),
-        infeasible_reason=reason, energy=problem.energy, gradient=gname, seconds=seconds,
-        detail={"plan": plan, "solutions": sols, "problem": problem, **again})
+        resimulation_error=abs(resim - value) / max(abs(value), 1e-12),
+        feasible=bool(feas.feasible and run.feasible and not real), infeasible_reason=reason, energy=problem.energy,
+        gradient=gname, seconds=seconds, contact_value=c_value, contact_error=c_error,
+        contact_event=again["contact_event"], detail={"plan": plan, "solutions": sols, "problem": problem, **again})
