@@ -62,7 +62,8 @@ from .result import KKT_TOLERANCE, START_AGREEMENT, VIOLATION_TOLERANCE, Optimiz
 from .takeoff import DESIGNS, K_S_BOUNDS, design_robot
 
 __all__ = ["optimize_stride", "StrideProblem", "StrideOrbit", "STRIDE_DESIGNS", "SPINE_LAW_FIELDS", "SPINE_LAW_BOUNDS", "spine_law", "STRIDE_OBJECTIVES", "STRIDE_GRADIENTS", "warm_start_orbit",
-           "ks_aggregate", "positive_ramp", "dense_resampling", "KS_RHO", "POWER_RAMP", "ORBIT_TOL", "DENSE_PER_STEP"]
+           "ks_aggregate", "positive_ramp", "dense_resampling", "KS_RHO", "POWER_RAMP", "ORBIT_TOL", "DENSE_PER_STEP",
+           "stride_on_real_contact"]
 
 #: Designs whose stride is posed.
 STRIDE_DESIGNS = ("rigid", "passive", "actuated")
@@ -1433,7 +1434,8 @@ def stride_on_real_contact(problem: StrideProblem, x: ArrayLike, z: ArrayLike, r
         ``|P_friction(z) - z|_inf`` (with an actuated spine's ``T - T_law``; nan if it raised),
         ``"event"`` what the real contact raised (``InfeasibleStep.reason``: ``slide``,
         ``lift-off``, ``painleve``, or another; "" for none), ``"inside"`` the pinned record's
-        stance demands and touch-down ratios within mu (to :data:`VIOLATION_TOLERANCE`),
+        stance demands and touch-down ratios within mu (to
+        :data:`flexspine.optimize.result.VIOLATION_TOLERANCE`),
         ``"demand"`` the largest of them, ``"mu"``, ``"record"`` the real-contact StrideRecord
         (None if it raised), ``"reason"`` :func:`flexspine.optimize.result.real_contact_reason`.
 
