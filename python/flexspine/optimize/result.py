@@ -62,7 +62,8 @@ class OptimizationResult:
         ``|resimulated - value| / max(|value|, 1e-12)``.
     feasible : bool
         The re-simulated run passes :func:`flexspine.feasibility.check_feasibility` (and
-        the model's validity).
+        the model's validity), and the real-contact re-simulation agrees with it where the
+        pinned rows are inside mu (:func:`real_contact_reason`).
     infeasible_reason : str
         Why not ("" when feasible; the solver's reason when no start converged).
     contact_value : float
