@@ -157,3 +157,47 @@ def test_takeoff_with_mu_below_its_demand_slides(takeoff_optimum):
     assert real_contact_reason(inside=again["contact_inside"], event=again["contact_event"], error=error) == ""
     with pytest.raises(ValueError, match="mu must be a positive finite"):
         problem.resimulate(x, mu=math.inf)
+
+
+def test_a_takeoff_whose_real_contact_disagrees_is_not_ok(monkeypatch):
+    """The verdict's wiring in optimize_takeoff: the real contact run at a mu below the plan's demand
+    while the rows are taken as inside mu makes the optimum infeasible with the slide as its reason."""
+    from flexspine.optimize.takeoff import TakeoffProblem
+    from flexspine.paper import rigid_flight, table5
+    from flexspine.paper.spine import flexible_start
+
+    original = TakeoffProblem.resimulate
+
+    def disagreeing(self, x, mu=None):
+        plan, _ = self.plan(x)
+        again = original(self, x, mu=0.9 * plan.diagnostics.mu_needed)
+        return {**again, "contact_inside": True}
+
+    monkeypatch.setattr(TakeoffProblem, "resimulate", disagreeing)
+    touchdown = flexible_start(rigid_flight(table5()[0], ROBOT), None, robot=ROBOT)
+    res = optimize_takeoff(ROBOT, touchdown, design="rigid", starts=1, start=TAKEOFF_X, max_iter=300)
+    assert res.converged and res.resimulation_error <= RESIMULATION_TOLERANCE
+    assert res.contact_event.startswith("slide BL, BR") and res.contact_error > RESIMULATION_TOLERANCE
+    assert not res.feasible and not res.ok
+    assert res.infeasible_reason.startswith("real contact (mu inside the pinned rows): slide BL, BR")
+
+
+def test_actuated_spine_at_rest_on_coulomb_toes_is_the_rigid_trunks():
+    """The actuated stride whose law holds the spine at rest is the rigid trunk's stride: on Coulomb
+    toes too (the objective to 1e-12), and its residual holds the law's period row T - T_law."""
+    from flexspine.optimize.stride import StrideProblem, _first_orbit
+
+    orbit = StrideOrbit(SectionState.from_vector(STRIDE_STATE), StrideParams.from_vector(STRIDE_PARAMS),
+                        dict(STRIDE_OPTIONS), 0.4328697389111581)
+    fixed = tuple(n for n in StrideParams.FIELDS if n not in TWO)
+    found = {}
+    for design in ("rigid", "actuated"):
+        problem = StrideProblem(ROBOT, 3.5, orbit, design=design, fixed=fixed)
+        _first_orbit(problem, ROBOT, 3.5, orbit)
+        z = problem.orbit_at(problem.x0)
+        found[design] = stride_on_real_contact(problem, problem.x0, z, problem.record(problem.x0, z, book=True))
+    real, rigid = found["actuated"], found["rigid"]
+    assert real["event"] == "" and real["inside"] and real["reason"] == ""
+    assert abs(real["value"] - rigid["value"]) <= 1e-12 * rigid["value"]
+    assert real["residual"] <= 1e-9 and real["error"] <= 1e-12
+    assert real["record"].contact == "friction"
