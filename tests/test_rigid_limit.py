@@ -264,8 +264,10 @@ def test_the_damped_stride_reaches_the_rigid_trunk_to_1e_6(orbit):
     3e8; the net actuator work's first order too (3.09e-6, 1.02e-6), the cost of transport's
     half order (1.27e-4, 7.41e-5: ``max(P, 0)`` where a jump of the load changes the power's
     sign, smeared over 1 / omega). The section's spine is at rest and bent by its static
-    deflection (3.24 / k_s rad), the books close with the damper's work in them."""
+    deflection ``-tau_L / k_s``, tau_L the rigid trunk's lock torque at the back touch-down
+    (-3.2431 N m; measured 3.2410 and 3.2419 / k_s, 6e-4 and 3e-4 off), the books close with the damper's work in them."""
     rows = rigid_limit_gap(ROBOT, orbit, [1e8, 3e8], dt=5e-6, zeta=1.0, solver="chord")
+    tau_td = float(orbit.record.phase("flight_b").torques[-1, 8])      # -3.243 N m
     assert all("error" not in r for r in rows), rows
     n, C = rigid_limit_order(rows)
     assert 0.97 < n < 1.03 and 150.0 < C < 250.0, (n, C)
@@ -277,7 +279,8 @@ def test_the_damped_stride_reaches_the_rigid_trunk_to_1e_6(orbit):
     assert rows[1]["work_gap"] < 2e-6 and rows[1]["cot_gap"] > 10.0 * rows[1]["state_gap"]
     for r in rows:
         assert r["dt"] == 5e-6 and r["c_s"] == pytest.approx(2.0 * math.sqrt(0.1 * r["k_s"]), rel=1e-12)
-        assert abs(r["dphi_s0"]) < 1e-12 and 3.0 < r["phi_s0"] * r["k_s"] < 3.5
+        # the bend is the spring carrying the rigid lock torque at the back touch-down: phi = -tau_L / k_s
+        assert abs(r["dphi_s0"]) < 1e-12 and r["phi_s0"] * r["k_s"] == pytest.approx(-tau_td, rel=2e-3)
         assert r["damping"] < 0.0 and abs(r["residual"]) < 1e-6        # of a ~1e3 J book
         # the rigid orbit re-solved at 5e-6 s: its cost of transport 3.4e-5 from the one at 5e-4 s
         assert r["cot_rigid"] == pytest.approx(orbit.record.energy.cost_of_transport, rel=1e-4)
@@ -289,7 +292,9 @@ def test_the_damped_stride_gap_is_a_static_deflection_and_a_transient(orbit):
     k_s = 1e6 and 1e7 (RK4 at 7e-5 and 2.2e-5 s, the rigid stride at the same step): the first
     three phases' end states differ from the rigid ones by the static deflection's share, a
     factor 10 per decade (measured 9.76 .. 9.94); the spine's rate before the front touch-down is
-    the quasi-static ``-220 / k_s``; before the back touch-down, 1.9 ms after a jump of the lock
+    the quasi-static ``-tau_L' / k_s`` (about -220 / k_s, tau_L the rigid trunk's lock torque,
+    its rate from the rigid stride's last two samples of flight A; measured 0.985 and 0.995 of
+    it); before the back touch-down, 1.9 ms after a jump of the lock
     torque, it is a transient's, falling faster than any first order (by 52, less its
     quasi-static ``33 / k_s``: measured 52.2)."""
     opts = {k: v for k, v in orbit.map_options.items() if k not in ("spine", "dt")}
@@ -308,11 +313,13 @@ def test_the_damped_stride_gap_is_a_static_deflection_and_a_transient(orbit):
         ends.append([max(float(np.max(np.abs(a.q[-1][keep] - b.q[-1][keep]))),
                          float(np.max(np.abs(a.qd[-1][keep] - b.qd[-1][keep]))))
                      for a, b in zip(rig.last_record.phases[:3], m.last_record.phases[:3])])
-        front.append(m.last_record.impacts[0].qd_minus[3] * k)
+        fa = rig.last_record.phase("flight_a")            # the lock torque's rate before the front touch-down
+        rate = (fa.torques[-1, 8] - fa.torques[-2, 8]) / (fa.t[-1] - fa.t[-2])
+        front.append(m.last_record.impacts[0].qd_minus[3] * k / -rate)
         back.append(m.last_record.impacts[1].qd_minus[3] - 33.0 / k)
     for a, b in zip(*ends):
         assert 9.0 < a / b < 11.0, ends
-    assert all(-235.0 < f < -205.0 for f in front), front
+    assert all(abs(f - 1.0) < 0.03 for f in front), front
     assert abs(back[0] / back[1]) > 30.0, back
 
 
