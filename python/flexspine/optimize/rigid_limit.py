@@ -81,20 +81,22 @@ def _chord(m: StrideMap, z: np.ndarray, p: np.ndarray, A: np.ndarray) -> Tuple[n
     lu = np.eye(len(z)) - A
     last = math.inf
     m.book = True
+    n = 0
     try:
-        for _ in range(_CHORD_STEPS):
+        while n < _CHORD_STEPS:
+            n += 1
             r = m(z, p) - z
             res = float(np.max(np.abs(r)))
             if res <= LIMIT_ORBIT_TOL:
                 return z, m.last_record
-            if not res < 0.5 * last and res > 1e-6:
+            if not math.isfinite(res) or (not res < 0.5 * last and res > 1e-6):
                 break
             last = res
             z = z + np.linalg.solve(lu, r)
     finally:
         m.book = False
-    raise InfeasibleStep(f"no periodic orbit at these parameters (chord residual {res:.3g} after "
-                         f"{_CHORD_STEPS} steps at most)")
+    raise InfeasibleStep(f"no periodic orbit at these parameters (chord residual {res:.3g} after {n} map "
+                         "evaluations: the rigid orbit's Jacobian is too far from this map's)")
 
 
 def _book(m: StrideMap, z: np.ndarray, p: np.ndarray) -> Any:
@@ -148,7 +150,8 @@ def rigid_limit_gap(robot: Any, orbit: Any, k_s: Sequence[float], *,
         ``dt``, so steps of a few microseconds (k_s to 1e9) cost seconds where an exact
         Jacobian costs minutes. It converges when the stiff passive map's Jacobian is near the
         rigid one (a stiff spine with locked impacts, damped); an orbit it does not reach gets
-        its ``error``.
+        its ``error`` (so do the touch-downs' free spine, whose section rate is no lock's, and
+        an undamped spine, measured).
 
     Returns
     -------
