@@ -537,8 +537,9 @@ def test_part_metadata_summarises_a_long_axis(tmp_path, client):
     from flexspine.sweep.grid import parse_range
 
     speeds = parse_range("2.5:7:0.004", "speed")                  # 1,126 values
+    # one chunk of 8 cases is run: the parts' metadata describes the whole grid whatever a chunk holds
     res = flexspine.sweep({"speed": speeds, "phi_s0": [-25]}, methods=["paper"], out=str(tmp_path / "l"),
-                          client=client, progress=False, max_chunks=1)
+                          client=client, progress=False, max_chunks=1, chunk_size=8)
     info = json.loads(pq.read_schema(res.files[0]).metadata[b"flexspine.sweep"])
     assert info["grid"]["axes"]["speed"] == {"n_values": 1126, "first": 2.5, "last": 7.0, "values": "in _sweep.json"}
     assert info["grid"]["axes"]["phi_s0"] == [-25.0] and res.manifest["grid"]["axes"]["speed"] == list(speeds)
