@@ -295,6 +295,8 @@ def _steps(dt: Any, own: float, n: int) -> List[float]:
         return float(v)
     if dt is None:
         return [own] * n
+    if isinstance(dt, np.ndarray) and dt.ndim == 0:
+        return [one(dt.item())] * n
     if isinstance(dt, (list, tuple, np.ndarray)):
         if len(dt) != n:
             raise ValueError(f"dt must be None, a number in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] s or one such "
