@@ -260,12 +260,13 @@ def test_the_damped_stride_reaches_the_rigid_trunk_to_1e_6(orbit):
     both, the core's bound ``h omega <= 0.25`` allowing 5.2e-6 s at 3e8 N m/rad; every orbit to
     ``|P(z) - z| <= 1e-11`` by the chord iteration) approaches the rigid one to first order in
     1 / k_s: section state gap 2.00e-6 and 6.67e-7 at 1e8 and 3e8 (order 0.999, ~200 / k_s; the
-    same to 5 digits at 7.2e-6 and 4.2e-6 s, docs/optimize.md "The rigid limit"), within 1e-6 at
+    same to 4-5 digits at 4e-6 .. 7.2e-6 s, docs/damper.md "The stride's rigid limit"), within 1e-6 at
     3e8; the net actuator work's first order too (3.09e-6, 1.02e-6), the cost of transport's
     half order (1.27e-4, 7.41e-5: ``max(P, 0)`` where a jump of the load changes the power's
     sign, smeared over 1 / omega). The section's spine is at rest and bent by its static
     deflection ``-tau_L / k_s``, tau_L the rigid trunk's lock torque at the back touch-down
-    (-3.2431 N m; measured 3.2410 and 3.2419 / k_s, 6e-4 and 3e-4 off), the books close with the damper's work in them."""
+    (-3.2431 N m; measured 3.2410 and 3.2419 / k_s, 6e-4 and 3e-4 off), the books close with
+    the damper's work in them."""
     rows = rigid_limit_gap(ROBOT, orbit, [1e8, 3e8], dt=5e-6, zeta=1.0, solver="chord")
     tau_td = float(orbit.record.phase("flight_b").torques[-1, 8])      # -3.243 N m
     assert all("error" not in r for r in rows), rows
