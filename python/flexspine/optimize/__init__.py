@@ -18,10 +18,10 @@ from .nlp import NLProblem, NLPSolution, OptimizationError, solve_nlp
 from .result import OptimizationResult
 from .takeoff import DESIGNS, TAKEOFF_OBJECTIVES, TakeoffProblem, design_robot, optimize_takeoff
 from .stride import STRIDE_DESIGNS, StrideOrbit, StrideProblem, optimize_stride, spine_law
-from .rigid_limit import rigid_limit_gap, rigid_limit_order
+from .rigid_limit import rigid_limit_gap, rigid_limit_order, rigid_limit_stiffness
 from .top_speed import TopSpeed, top_speed
 
 __all__ = ["NLProblem", "NLPSolution", "OptimizationError", "solve_nlp", "OptimizationResult", "DESIGNS",
            "TAKEOFF_OBJECTIVES", "TakeoffProblem", "design_robot", "optimize_takeoff", "STRIDE_DESIGNS", "StrideProblem",
            "optimize_stride", "StrideOrbit", "spine_law", "TopSpeed", "top_speed",
-           "rigid_limit_gap", "rigid_limit_order"]
+           "rigid_limit_gap", "rigid_limit_order", "rigid_limit_stiffness"]

@@ -62,7 +62,7 @@ from .result import KKT_TOLERANCE, START_AGREEMENT, VIOLATION_TOLERANCE, Optimiz
 from .takeoff import DESIGNS, K_S_BOUNDS, design_robot
 
 __all__ = ["optimize_stride", "StrideProblem", "StrideOrbit", "STRIDE_DESIGNS", "SPINE_LAW_FIELDS", "SPINE_LAW_BOUNDS", "spine_law", "STRIDE_OBJECTIVES", "STRIDE_GRADIENTS", "warm_start_orbit",
-           "ks_aggregate", "positive_ramp", "dense_resampling", "KS_RHO", "POWER_RAMP", "ORBIT_TOL", "DENSE_PER_STEP",
+           "ks_aggregate", "positive_ramp", "dense_resampling", "KS_RHO", "PEAK_RHO", "TIGHTEN_MARGIN", "TIGHTEN_ROUNDS", "POWER_RAMP", "ORBIT_TOL", "DENSE_PER_STEP",
            "stride_on_real_contact"]
 
 #: Designs whose stride is posed.
