@@ -83,6 +83,8 @@ MIN_MOVE_STEP = 1.0 / 32.0
 #: least progress [m/s] a move must make for its end to become a stage.
 MAX_STAGES = 3
 MIN_STAGE = 0.05
+#: The part of a stopped move's progress a stage backs off from its edge.
+BACK_OFF = 0.25
 
 
 def log(message: str) -> None:
@@ -600,6 +602,7 @@ def _moved(robot: Any, speed: float, orbit: Any, design: str, from_speed: float,
     opts = {k: v for k, v in orbit.map_options.items()
             if k in accepted and k not in ("spine", "motor_margin") and v is not None}
     guess: Any = (orbit.state, orbit.params)
+    path: List[Tuple[float, Any]] = []          # the periodic orbits the move went through
     u, sign = float(from_speed), (1.0 if speed >= from_speed else -1.0)
     while abs(speed - u) > 1e-12:
         nxt = speed if abs(speed - u) <= h + 1e-12 else u + sign * h
@@ -611,12 +614,17 @@ def _moved(robot: Any, speed: float, orbit: Any, design: str, from_speed: float,
         except (PeriodicOrbitError, ValueError) as exc:
             h *= 0.5
             if h < MIN_MOVE_STEP:
-                reached = guess if abs(u - from_speed) > 1e-12 else None
+                # the stage backs off from the edge where the move stopped: the last orbit at least
+                # BACK_OFF of the way back towards the start (an orbit at the edge has its tangent
+                # stencils leave the feasible set), else the last one
+                back = [(w, o) for w, o in path if abs(w - from_speed) <= (1.0 - BACK_OFF) * abs(u - from_speed)]
+                w, reached = (back[-1] if back else path[-1]) if path else (u, None)
                 raise MoveStopped(f"moving the orbit from {from_speed:g} to {speed:g} m/s stopped at "
-                                  f"{u:.4g} m/s: {str(exc)[:160]}", reached, u, from_speed) from None
+                                  f"{u:.4g} m/s: {str(exc)[:160]}", reached, w, from_speed) from None
             log(f"  moving to {speed:g} m/s: step to {nxt:.4g} failed, halved to {h:.4g} m/s")
             continue
         u = float(nxt)
+        path.append((u, guess))
     return guess
 
 
@@ -714,12 +722,12 @@ def optimise(robot: Any, speed: float, problem: str, orbit: Any, settings: Setti
 
 
 def solve(robot: Any, speed: float, problem: str, prev: Optional[float], orbits: Dict[str, Any],
-          settings: Settings) -> List[Dict[str, Any]]:
+          settings: Settings, on_row: Any = None) -> List[Dict[str, Any]]:
     """One problem at one speed: the first start that gives an orbit, optimised. Where moving the
     neighbour's optimum to the speed stops short (:class:`MoveStopped`), the problem is optimised
     at the speed reached (a stage of the continuation, its own row) and the move goes on from that
     optimum, at most :data:`MAX_STAGES` times. Returns the stages' rows and, last, the speed's row
-    (the optima's orbits stored in ``orbits``)."""
+    (the optima's orbits stored in ``orbits``; ``on_row(row)`` is called with each stage's row)."""
     from flexspine.numerics.periodic import PeriodicOrbitError
     from flexspine.stride.family import k_s_law
 
@@ -742,6 +750,8 @@ def solve(robot: Any, speed: float, problem: str, prev: Optional[float], orbits:
                     row, opt = optimise(robot, mid, problem, cur.orbit, settings,
                                         f"continuation stage {stages} ({label}, moved to {mid:g} m/s)", orbits)
                     out.append(row)
+                    if on_row is not None:
+                        on_row(row)            # a stage's row is written at once
                     if opt is None:
                         raise MoveStopped(f"the stage at {mid:g} m/s did not converge ({row['status']})", None,
                                           mid, mid) from None
@@ -802,7 +812,11 @@ def run(settings: Settings) -> List[Dict[str, Any]]:
             if key in rows:
                 log(f"{v:g} m/s {problem}: taken from {rows[key].get('start') or 'an earlier run'}")
                 continue
-            for row in solve(robot, v, problem, prev, orbits, settings):
+            def stage(row: Dict[str, Any]) -> None:
+                rows[_key(row["speed"], row["problem"])] = row
+                flush()
+
+            for row in solve(robot, v, problem, prev, orbits, settings, on_row=stage):
                 rows[_key(row["speed"], row["problem"])] = row
             flush()
     flush()
