@@ -10,8 +10,6 @@ import inspect
 import os
 import pkgutil
 import re
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 from typing import List, Optional, Tuple
@@ -34,16 +32,12 @@ def public_modules() -> List[str]:
 
 
 @pytest.fixture(scope="module")
-def html(tmp_path_factory) -> Path:
-    """Build the docs (html) from a copy of docs/ (the API pages are generated into it)."""
-    base = tmp_path_factory.mktemp("docs")
-    shutil.copytree(ROOT / "docs", base / "docs", ignore=shutil.ignore_patterns("_build", "generated"))
-    shutil.copy(ROOT / "CHANGELOG.md", base / "CHANGELOG.md")
-    out = base / "html"
-    p = subprocess.run([sys.executable, "-m", "sphinx", "-W", "-n", "--keep-going", "-q", "-b", "html",
-                        "-d", str(base / "doctrees"), str(base / "docs"), str(out)],
-                       capture_output=True, text=True, timeout=600, cwd=base)
-    assert p.returncode == 0, f"sphinx-build -W -n failed:\n{p.stderr[-20000:]}"
+def html(docs_build) -> Path:
+    """The docs (html) built from a copy of docs/ (the API pages are generated into it):
+    ``sphinx-build -W -n --keep-going -b html`` in a child process started at collection
+    (tests/conftest.py, ``DocsBuild``)."""
+    returncode, stderr, out = docs_build
+    assert returncode == 0, f"sphinx-build -W -n failed:\n{stderr[-20000:]}"
     return out
 
 
