@@ -146,6 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--from", dest="sources", action="append", default=[], metavar="PICKLE|JSON",
                    help="warm orbits: an orbits.json of an earlier run, or a pickled optimize_stride summary "
                         "(its row is reused); may be given more than once")
+    p.add_argument("--no-solve", action="store_true",
+                   help="solve nothing: write the outputs of the rows --from / --resume give (the others "
+                        "marked not run)")
     p.add_argument("--resume", action="append", default=[], metavar="DIR",
                    help="take the rows (and orbits) already in DIR's results.csv / orbits.json; "
                         "may be given more than once (DIR may be --out itself)")
@@ -164,6 +167,7 @@ class Settings:
     problems: List[str]
     sources: List[str]
     resume: List[str]
+    no_solve: bool = False
 
 
 def check_args(ns: argparse.Namespace) -> Settings:
@@ -185,7 +189,8 @@ def check_args(ns: argparse.Namespace) -> Settings:
     for folder in ns.resume:
         if not os.path.isdir(folder):
             raise ValueError(f"--resume: no such folder {folder!r}")
-    return Settings(speeds, ns.out, max_iter, starts, restarts, problems, list(ns.sources), list(ns.resume))
+    return Settings(speeds, ns.out, max_iter, starts, restarts, problems, list(ns.sources), list(ns.resume),
+                    bool(getattr(ns, "no_solve", False)))
 
 
 # ---------------------------------------------------------------------------- the continuation
@@ -421,6 +426,8 @@ def summary_text(rows: Sequence[Mapping[str, Any]], notes: Sequence[str] = ()) -
              "positive actuator work / (m_tot g L). `ok`: IPOPT converged to KKT <= 1e-6 and violation <= 1e-8, the",
              "half-step re-simulation within 1e-3 and no limit flag in either record. Rows not ok are no result:",
              "they are listed below with their reason and enter no difference, figure line or claim.",
+             "One start per problem unless the start column says otherwise; the start column says how each",
+             "problem was started (the continuation in speed: docs/optimize-passive.md).",
              "", f"{len(ok)} of {len(rows)} rows ok.", "",
              "| speed [m/s] | problem | ok | CoT | k_s [N m/rad] | eq. 21 k_s | KKT | violation | iterations "
              "| phi_S at section [deg] | stride T [s], L [m] | binding | start |",
@@ -812,6 +819,12 @@ def run(settings: Settings) -> List[Dict[str, Any]]:
             if key in rows:
                 log(f"{v:g} m/s {problem}: taken from {rows[key].get('start') or 'an earlier run'}")
                 continue
+            if settings.no_solve:
+                row = empty_row(v, problem)
+                row.update(status="not run", reason="not run (--no-solve)")
+                rows[key] = row
+                continue
+
             def stage(row: Dict[str, Any]) -> None:
                 rows[_key(row["speed"], row["problem"])] = row
                 flush()
