@@ -182,3 +182,25 @@ def test_candidate_starts_follow_the_neighbour():
     assert [lbl for lbl, _ in pss.candidate_starts(robot, 2.0, "rigid", None, {})] == [
         "the rigid orbit (warm_start_orbit)"]
     assert pss.candidate_starts(robot, 2.0, "eq21", None, {}) == []
+
+
+def test_no_solve_writes_what_it_is_given_and_marks_the_rest(tmp_path):
+    from flexspine.optimize.stride import StrideOrbit
+    from flexspine.stride.state import SectionState, StrideParams
+    from flexspine.studies.stride_section import PASSIVE_STARTS
+
+    z, p, _ = PASSIVE_STARTS[2.5]
+    orbit = StrideOrbit(SectionState.from_vector(z), StrideParams.from_vector(p), {"dt": 5e-4, "spine": "rigid"}, 0.2)
+    given = tmp_path / "given"
+    given.mkdir()
+    pss.write_csv([_row(2.5, "rigid", True, 0.1422), _row(2.125, "eq21", True, 0.1109, 100.3)],
+                  str(given / "results.csv"))
+    pss.write_json({"orbits": {"2.5|rigid": pss.orbit_to_json(orbit)}}, str(given / "orbits.json"))
+    out = tmp_path / "out"
+    assert pss.main(["--speeds", "2.0,2.5", "--no-solve", "--resume", str(given), "--out", str(out)]) == 0
+    rows = {(r["speed"], r["problem"]): r for r in pss.read_csv(str(out / "results.csv"))}
+    assert rows[(2.5, "rigid")]["ok"] and rows[(2.125, "eq21")]["ok"]          # a stage between the speeds is kept
+    assert rows[(2.0, "eq21")]["status"] == "not run" and not rows[(2.0, "eq21")]["ok"]
+    assert len(rows) == 2 + 5
+    assert "2 of 7 rows ok." in (out / "summary.md").read_text()
+    assert "2.5|rigid" in (out / "orbits.json").read_text()
