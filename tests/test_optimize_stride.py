@@ -20,7 +20,7 @@ from flexspine.optimize.result import KKT_TOLERANCE, VIOLATION_TOLERANCE
 from flexspine.optimize.stride import (DENSE_PER_STEP, ORBIT_TOL, SPINE_LAW_FIELDS, STRIDE_OBJECTIVES, StrideProblem,
                                        _trapezoid_weights, dense_resampling, ks_aggregate, optimize_stride, positive_ramp,
                                        spine_law)
-from flexspine.stride.periodic import design_guess, find_periodic_stride
+from flexspine.stride.periodic import design_guess
 from flexspine.stride.state import StrideParams
 
 pytest.importorskip("casadi")
@@ -32,8 +32,8 @@ TWO = ("back_impulse_x", "back_swing_time")
 
 
 @pytest.fixture(scope="module")
-def orbit():
-    return find_periodic_stride(ROBOT, 3.5, spine="rigid")
+def orbit(bqr3_orbit_3_5):
+    return bqr3_orbit_3_5          # find_periodic_stride(ROBOT, 3.5, spine="rigid"), solved once (conftest.py)
 
 
 def _problem(orbit, free, **kw):

@@ -18,7 +18,6 @@ import pytest
 
 import flexspine
 from flexspine.numerics.feedback import feedback_returns
-from flexspine.stride import find_periodic_stride
 from flexspine.stride.feedback import run_strides, stride_controller, touchdown_faster
 from flexspine.stride.state import SectionState
 
@@ -26,8 +25,8 @@ ROBOT = flexspine.Robot.bqr3()
 
 
 @pytest.fixture(scope="module")
-def orbit():
-    return find_periodic_stride(ROBOT, 3.5, spine="rigid")
+def orbit(bqr3_orbit_3_5):
+    return bqr3_orbit_3_5          # find_periodic_stride(ROBOT, 3.5, spine="rigid"), solved once (conftest.py)
 
 
 @pytest.fixture(scope="module")

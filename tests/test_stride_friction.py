@@ -24,9 +24,9 @@ def with_mu(mu):
 
 
 @pytest.fixture(scope="module")
-def orbit35():
-    """The default rigid orbit at 3.5 m/s on held toes."""
-    return find_periodic_stride(ROBOT, 3.5)
+def orbit35(bqr3_orbit_3_5):
+    """The default rigid orbit at 3.5 m/s on held toes (find_periodic_stride(ROBOT, 3.5), solved once: conftest.py)."""
+    return bqr3_orbit_3_5
 
 
 @pytest.fixture(scope="module")

@@ -36,8 +36,8 @@ HAND_P = StrideParams(0.1714, 51.9702, 160.3628, 0.074, -15.724, 88.707, 2.2686,
 
 
 @pytest.fixture(scope="module")
-def orbit():
-    return find_periodic_stride(ROBOT, 3.5)
+def orbit(bqr3_orbit_3_5):
+    return bqr3_orbit_3_5          # find_periodic_stride(ROBOT, 3.5), solved once (conftest.py)
 
 
 def _central(m, z, p, step=1e-6):

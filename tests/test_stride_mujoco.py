@@ -49,9 +49,9 @@ def stride():
 
 
 @pytest.fixture(scope="module")
-def orbit():
+def orbit(bqr3_orbit_3_5):
     robot = flexspine.Robot.bqr3()
-    orb = flexspine.find_periodic_stride(robot, 3.5, spine="rigid")
+    orb = bqr3_orbit_3_5           # flexspine.find_periodic_stride(robot, 3.5, spine="rigid"), solved once (conftest.py)
     assert orb.residual < 1e-9
     return robot, orb.record, mujoco_stride.following_stride(robot, orb)
 
