@@ -4,31 +4,16 @@ example run as a doctest against the installed package."""
 
 from __future__ import annotations
 
-import doctest
 import importlib
 import inspect
 import os
-import pkgutil
-import re
 import sys
 from pathlib import Path
-from typing import List, Optional, Tuple
 
-import numpy as np
 import pytest
-
-import flexspine
+from _doc_examples import markdown_pages, module_examples, page_blocks, public_modules, python_blocks
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def public_modules() -> List[str]:
-    """Every public module of the installed package (no name part starting with ``_``)."""
-    names = ["flexspine"]
-    for info in pkgutil.walk_packages(flexspine.__path__, prefix="flexspine."):
-        if not any(part.startswith("_") for part in info.name.split(".")):
-            names.append(info.name)
-    return sorted(names)
 
 
 @pytest.fixture(scope="module")
@@ -82,64 +67,15 @@ def test_api_md_is_gone():
 
 
 @pytest.mark.parametrize("modname", public_modules())
-def test_docstring_examples(modname):
-    """The examples of every public docstring of the module run and print what they say."""
-    module = importlib.import_module(modname)
-    finder = doctest.DocTestFinder(exclude_empty=True)
-    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    # as pytest --doctest-modules: the module's namespace (with numpy as np)
-    tests = [t for t in finder.find(module, modname, extraglobs={"np": np, "flexspine": flexspine})
-             if t.name.startswith(modname) and t.examples]
-    old = np.get_printoptions()
-    cwd = os.getcwd()
-    report: List[str] = []
-    try:
-        np.set_printoptions(precision=6, suppress=True)
-        os.chdir(ROOT / "tests")           # examples that write files use temporary folders
-        for test in tests:
-            runner.run(test, out=report.append)
-    finally:
-        np.set_printoptions(**old)
-        os.chdir(cwd)
-    if runner.failures:
-        pytest.fail(f"{runner.failures} doctest failure(s) in {modname}:\n" + "".join(report)[:8000])
+def test_docstring_examples(modname, doc_examples):
+    """The examples of every public docstring of the module run and print what they say
+    (tests/_doc_examples.py: in the examples' child process, else here)."""
+    failure = doc_examples.outcome("module", modname) if doc_examples is not None else module_examples(modname)
+    if failure is not None:
+        pytest.fail(failure)
 
 
 # ------------------------------------------------------------------ code blocks of the pages
-#: Put on the line before a ```python block that cannot run as a test, with its reason.
-NO_TEST = re.compile(r"<!--\s*no-test:\s*(?P<reason>[^>]*?)\s*-->\s*$")
-_FENCE = re.compile(r"^(?P<indent>[ \t]*)(?P<fence>`{3,}|~{3,})\s*(?P<lang>[^\s`]*)")
-
-
-def python_blocks(text: str) -> List[Tuple[int, str, Optional[str]]]:
-    """The ```python blocks of a Markdown text: (first line number, code, no-test reason or None)."""
-    blocks = []
-    lines = text.splitlines()
-    i = 0
-    while i < len(lines):
-        m = _FENCE.match(lines[i])
-        if not m:
-            i += 1
-            continue
-        fence, lang, indent = m.group("fence"), m.group("lang").lower(), len(m.group("indent"))
-        start = i + 1
-        j = start
-        while j < len(lines) and not lines[j].strip().startswith(fence):
-            j += 1
-        if lang in ("python", "py", "python3"):
-            prev = next((lines[k] for k in range(i - 1, -1, -1) if lines[k].strip()), "")
-            skip = NO_TEST.search(prev)
-            code = "\n".join(line[indent:] for line in lines[start:j])
-            blocks.append((start + 1, code, skip.group("reason") if skip else None))
-        i = j + 1
-    return blocks
-
-
-def markdown_pages() -> List[Path]:
-    """README.md and every Markdown page of docs/."""
-    return [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md"))
-
-
 def test_python_blocks_are_found():
     text = ("a\n```python\nx = 1\n```\n\n<!-- no-test: needs a robot on the bench -->\n\n```python\ny = 2\n```\n"
             "```\nnot python\n```\n- item\n\n  ```python\n  z = 3\n  ```\n")
@@ -151,22 +87,13 @@ def test_python_blocks_are_found():
 
 @pytest.mark.parametrize("page", [p.relative_to(ROOT).as_posix() for p in markdown_pages()
                                   if python_blocks(p.read_text())])
-def test_markdown_python_blocks_run(page, tmp_path, monkeypatch):
+def test_markdown_python_blocks_run(page, tmp_path, doc_examples):
     """Every ```python block of the page runs, in order and in one namespace (as a notebook
-    would), in an empty working folder; a block marked ``<!-- no-test: reason -->`` is skipped."""
-    monkeypatch.chdir(tmp_path)
-    namespace: dict = {"__name__": "__main__"}
-    ran = 0
-    for line, code, skip in python_blocks((ROOT / page).read_text()):
-        if skip is not None:
-            assert skip, f"{page}:{line}: a no-test marker needs its reason"
-            continue
-        try:
-            exec(compile(code, f"{page}:{line}", "exec"), namespace)
-        except BaseException as err:
-            pytest.fail(f"the python block at {page}:{line} raised {type(err).__name__}: {err}")
-        ran += 1
-    assert ran, f"{page}: every python block is marked no-test"
+    would), in an empty working folder; a block marked ``<!-- no-test: reason -->`` is skipped
+    (tests/_doc_examples.py: in the examples' child process, else here in tmp_path)."""
+    failure = doc_examples.outcome("page", page) if doc_examples is not None else page_blocks(page, tmp_path)
+    if failure is not None:
+        pytest.fail(failure)
 
 
 def _conf():
