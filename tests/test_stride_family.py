@@ -48,9 +48,9 @@ def test_points_without_a_periodic_stride_are_rows_with_their_reason():
     assert [a["status"] for a in act] == ["infeasible"] * 2 and "no periodic rigid stride" in act[0]["reason"]
 
 
-def test_actuated_family_point_follows_its_law_at_the_rigid_stride_time():
+def test_actuated_family_point_follows_its_law_at_the_rigid_stride_time(rigid_rows):
     """The actuated spine: the rigid orbit first, then phi_S = A cos(2 pi t / T - pi / 2) with T its stride time."""
-    (rigid,) = stride_family(ROBOT, [3.5], spine="rigid")
+    rigid = rigid_rows[0]           # 3.5 m/s, the rigid family's cold solve (as stride_family(ROBOT, [3.5], spine="rigid"))
     (act,) = stride_family(ROBOT, [3.5], spine="actuated", k_s_factors=[1.0])
     assert act["status"] == "ok" and act["residual"] < 1e-9
     assert act["stride_time"] == pytest.approx(rigid["stride_time"], abs=1e-9)
