@@ -5,7 +5,7 @@ order, in one namespace, in an empty working folder).
 tests/test_docs.py asserts on the outcomes. They are computed here, in a child process that
 tests/conftest.py starts at collection (``python tests/_doc_examples.py OUT --module M ...
 --page P ...``), so the examples run beside the rest of the suite; each outcome is appended to
-OUT as one JSON line as soon as it is known.
+OUT as one JSON line (with the CPU seconds it took in this process) as soon as it is known.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import re
 import shutil
 import sys
 import tempfile
+import time
 import traceback
 from pathlib import Path
 from typing import List, Optional, Tuple
@@ -133,6 +134,7 @@ def main(argv: List[str]) -> int:
     jobs = [(rest[k], rest[k + 1]) for k in range(0, len(rest), 2)]
     with open(out, "a") as fh:
         for kind, name in jobs:
+            start = time.process_time()
             try:
                 if kind == "--module":
                     failure = module_examples(name)
@@ -145,7 +147,8 @@ def main(argv: List[str]) -> int:
             except BaseException:
                 failure = f"{name}: the examples' runner raised\n{traceback.format_exc()[-8000:]}"
             _close_figures()
-            fh.write(json.dumps({"kind": kind[2:], "name": name, "failure": failure}) + "\n")
+            fh.write(json.dumps({"kind": kind[2:], "name": name, "failure": failure,
+                                 "cpu_seconds": round(time.process_time() - start, 3)}) + "\n")
             fh.flush()
     return 0
 
