@@ -149,6 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-solve", action="store_true",
                    help="solve nothing: write the outputs of the rows --from / --resume give (the others "
                         "marked not run)")
+    p.add_argument("--retry", action="store_true",
+                   help="solve again the --resume rows that did not converge (e.g. with --restarts 1)")
     p.add_argument("--resume", action="append", default=[], metavar="DIR",
                    help="take the rows (and orbits) already in DIR's results.csv / orbits.json; "
                         "may be given more than once (DIR may be --out itself)")
@@ -168,6 +170,7 @@ class Settings:
     sources: List[str]
     resume: List[str]
     no_solve: bool = False
+    retry: bool = False
 
 
 def check_args(ns: argparse.Namespace) -> Settings:
@@ -190,7 +193,7 @@ def check_args(ns: argparse.Namespace) -> Settings:
         if not os.path.isdir(folder):
             raise ValueError(f"--resume: no such folder {folder!r}")
     return Settings(speeds, ns.out, max_iter, starts, restarts, problems, list(ns.sources), list(ns.resume),
-                    bool(getattr(ns, "no_solve", False)))
+                    bool(getattr(ns, "no_solve", False)), bool(getattr(ns, "retry", False)))
 
 
 # ---------------------------------------------------------------------------- the continuation
@@ -281,6 +284,15 @@ def _record_fields(rec: Any) -> Dict[str, Any]:
             "cone_front": ratios[0] if ratios else math.nan, "cone_back": ratios[1] if len(ratios) > 1 else math.nan}
 
 
+def _unique(reason: str) -> str:
+    """A reason without repeated parts (the record and its half-step re-simulation flag alike).
+
+    >>> _unique("a; b; a")
+    'a; b'
+    """
+    return "; ".join(dict.fromkeys(p for p in str(reason).split("; ") if p))
+
+
 def row_from_result(speed: float, problem: str, result: Any, k_law: float, seconds: float, start: str) -> Dict[str, Any]:
     """One results.csv row of an ``OptimizationResult``."""
     row = empty_row(speed, problem)
@@ -289,7 +301,7 @@ def row_from_result(speed: float, problem: str, result: Any, k_law: float, secon
                k_s_law=k_law, value=_num(result.value), smoothed=_num(det.get("smoothed")),
                kkt=_num(result.kkt_residual), violation=_num(result.constraint_violation),
                iterations=_num(result.iterations), status=str(result.status), converged=bool(result.converged),
-               ok=bool(result.ok), feasible=bool(result.feasible), reason=str(result.infeasible_reason or ""),
+               ok=bool(result.ok), feasible=bool(result.feasible), reason=_unique(result.infeasible_reason or ""),
                resim_error=_num(result.resimulation_error), seconds=float(seconds), start=start)
     if not result.ok and not row["reason"]:
         row["reason"] = f"half-step re-simulation off by {row['resim_error']:.2g}"
@@ -304,7 +316,7 @@ def row_from_pickle(d: Mapping[str, Any], speed: float, problem: str, k_law: flo
     ratios = list(d.get("ratios") or [])
     nstarts = len(d.get("start_values") or ()) or 1
     ok = bool(d.get("ok"))
-    reason = str(d.get("reason") or "")
+    reason = _unique(d.get("reason") or "")
     if not ok and not reason:
         reason = f"{d.get('status')}, KKT {_num(d.get('kkt')):.2g}"
     row.update(k_s=_num(d.get("k_s")) if PROBLEM_DESIGN[problem][0] == "passive" else math.nan, k_s_law=k_law,
@@ -374,6 +386,7 @@ def read_csv(path: str) -> List[Dict[str, Any]]:
                 row[c] = _num(raw.get(c)) if raw.get(c) not in (None, "") else math.nan
             for c in BOOLEAN:
                 row[c] = raw.get(c) == "true"
+            row["reason"] = _unique(raw.get("reason") or "")
             out.append(row)
     return out
 
@@ -787,7 +800,8 @@ def run(settings: Settings) -> List[Dict[str, Any]]:
     os.makedirs(settings.out, exist_ok=True)
     rows, orbits = load_resume(settings.resume)
     lo, hi = min(settings.speeds) - 1e-9, max(settings.speeds) + 1e-9      # stages between the speeds are kept
-    rows = {k: r for k, r in rows.items() if lo <= float(r["speed"]) <= hi}
+    rows = {k: r for k, r in rows.items() if lo <= float(r["speed"]) <= hi
+            and not (settings.retry and not r["converged"] and r["problem"] in settings.problems)}
     src_rows, src_orbits = load_sources(settings.sources, settings.speeds)
     rows.update(src_rows)
     orbits.update(src_orbits)
