@@ -12,8 +12,9 @@ from .periodic import DEFAULT_EQUATIONS, DEFAULT_FREE, InfeasibleStride, Periodi
 from .map import BELOW_GROUND_TOL, DT_RANGE, FLIGHT_CAP, SPINE_MODES, StrideMap, stride_map
 from .record import ACTUATORS, EnergyBook, ImpactRecord, PhaseRecord, StanceRecord, StrideRecord
 from .state import SECTION_TOL, SectionState, StrideParams
+from .robot_path import interpolate_robot, robot_continuation
 
 __all__ = ["stride_map", "StrideMap", "SectionState", "StrideParams", "StrideRecord", "PhaseRecord",
            "ImpactRecord", "StanceRecord", "EnergyBook", "ACTUATORS", "SPINE_MODES", "FLIGHT_CAP",
            "BELOW_GROUND_TOL", "DT_RANGE", "SECTION_TOL", "find_periodic_stride", "PeriodicStride", "InfeasibleStride", "design_guess",
-           "DEFAULT_FREE", "DEFAULT_EQUATIONS"]
+           "DEFAULT_FREE", "DEFAULT_EQUATIONS", "robot_continuation", "interpolate_robot"]

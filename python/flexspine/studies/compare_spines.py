@@ -175,7 +175,8 @@ def _row(robot_id: int, speed: float, res: OptimizationResult, robot: Any, td: T
         "starts_agree": res.starts_agree, "resimulated": res.resimulated,
         "resimulation_error": res.resimulation_error, "energy": res.energy, "seconds": res.seconds,
         "iterations": res.iterations, "reason": res.infeasible_reason, "starts": len(res.start_values),
-        "gradient": res.gradient,
+        "gradient": res.gradient, "contact_value": res.contact_value, "contact_error": res.contact_error,
+        "contact_event": res.contact_event,
         "k_s": 10.0 ** v["log10_k_s"] if "log10_k_s" in v else (float(robot.k_s) if res.design != "rigid" else math.nan),
         "phi_s0_deg": math.degrees(v.get("phi_s0", float(td[0][3]))),
     }
