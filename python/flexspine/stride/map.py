@@ -628,6 +628,33 @@ def _check_phase(robot: Any, ph: PhaseRecord, signs: np.ndarray, phase: str, toe
     _check_attitude(ph.q, ph.t, phase)
 
 
+#: Most force plans :func:`_planned` keeps.
+_PLAN_CACHE_SIZE = 64
+_plans: "dict[Tuple[str, bytes], Tuple[Any, float, float, float, Any]]" = {}
+
+
+def _planned(shape: str, frequency: float, duration: float, impulse: np.ndarray) -> Tuple[Any, float, float, float, Any]:
+    """A stance's force plan: the planned force (:func:`planned_force`), the least normal force
+    inside the stance and its time, the peak normal force and the friction demand.
+
+    They depend on the shape and on (f, T_TO, I_x, I_y) alone, so they are kept by the exact
+    bits of those numbers (a stride's tangent records and finite differences change one
+    parameter at a time: the other stance's plan is the same). A plan that cannot be made is
+    not kept (its ValueError is raised each time)."""
+    key = (str(shape), np.array([frequency, duration, impulse[0], impulse[1]], dtype=float).tobytes())
+    hit = _plans.get(key)
+    if hit is not None:
+        return hit
+    force = planned_force(shape, frequency, duration, impulse)
+    lmin, tmin = series_minimum(force.y, duration, interior=True)
+    top, t_peak = series_minimum(-force.y, duration)
+    out = (force, lmin, tmin, -top, _friction(force, duration, t_peak))
+    if len(_plans) >= _PLAN_CACHE_SIZE:
+        _plans.pop(next(iter(_plans)))          # the oldest
+    _plans[key] = out
+    return out
+
+
 def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarray, duration: float,
             impulse: np.ndarray, frequency: float, shape: str, swing: "_Path", spine: "_Spine",
             dt: float, mu: Optional[float] = None) -> Tuple[_Segments, StanceRecord]:
@@ -636,12 +663,9 @@ def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarr
 
     phase = f"{pair} stance"
     try:
-        force = planned_force(shape, frequency, duration, impulse)
+        force, lmin, tmin, peak, friction = _planned(shape, frequency, duration, impulse)
     except ValueError as exc:
         raise InfeasibleStep(f"the {phase}'s force cannot be planned: {exc}") from None
-    lmin, tmin = series_minimum(force.y, duration, interior=True)
-    top, t_peak = series_minimum(-force.y, duration)
-    peak = -top
     if lmin < -1e-9 * peak:
         raise InfeasibleStep(f"a ground that pulls: the {phase}'s planned normal force is {lmin:.4g} N at "
                              f"t = {t_start + tmin:.6g} s")
@@ -677,7 +701,7 @@ def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarr
     demand, t_demand = _measured_demand(seg, toes)
     rec = StanceRecord(pair=pair, t_touchdown=float(t_start), t_liftoff=float(t_start + seg.last.t[-1]),
                        impulse=np.asarray(impulse, dtype=float).copy(), planned=force,
-                       friction=_friction(force, duration, t_peak), peak_normal_force=float(peak),
+                       friction=friction, peak_normal_force=float(peak),
                        contact="bilateral" if mu is None else "friction", demand=demand,
                        t_demand=float(t_start + t_demand), stuck=None if mu is None else _stuck(seg, toes))
     return seg, rec
