@@ -377,9 +377,21 @@ def ks_aggregate(values: np.ndarray, weights: np.ndarray, rho: float, unit_weigh
     """
     v = np.asarray(values, dtype=float)
     w = np.asarray(weights, dtype=float)
-    top = float(np.max(v[w > 0.0])) if np.any(w > 0.0) else float(np.max(v))
     pos = w > 0.0
-    s = float(np.sum(w[pos, None] * np.exp(rho * (v[pos] - top)))) / unit_weight
+    if pos.all():
+        vp, wp = v, w
+    elif pos.any():
+        vp, wp = v[pos], w[pos]
+    else:
+        vp, wp = v[pos], w[pos]
+        top = float(np.max(v))
+        return top + math.log(float(np.sum(wp[:, None] * np.exp(rho * (vp - top)))) / unit_weight) / rho
+    top = float(np.max(vp))
+    e = vp - top
+    e *= rho
+    np.exp(e, out=e)
+    e *= wp[:, None]
+    s = float(np.sum(e)) / unit_weight
     return top + math.log(s) / rho
 
 
@@ -403,8 +415,13 @@ def positive_ramp(power: np.ndarray, width: float = POWER_RAMP) -> np.ndarray:
     [0.0, 0.0, 0.375, 1.0, 3.0]
     """
     p = np.asarray(power, dtype=float)
-    mid = (2.0 * p * p / width - p ** 3 / width ** 2)
-    return np.where(p <= 0.0, 0.0, np.where(p >= width, p, mid))
+    low = p <= 0.0
+    out = np.where(low, 0.0, p)
+    between = ~(low | (p >= width))          # NaN too: it stays NaN
+    if between.any():
+        pm = p[between]
+        out[between] = 2.0 * pm * pm / width - pm ** 3 / width ** 2
+    return out
 
 
 class StrideProblem:
