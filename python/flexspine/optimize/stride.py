@@ -253,6 +253,11 @@ def _row_groups(items: Sequence[Tuple[str, Any]], pairs: bool) -> List[Tuple[str
     return [(key, tuple(group)) for key, group in out]
 
 
+#: The toes of each phase's clearance row (the swing pair's: front in the back stance, back in
+#: flight A and the front stance, front in flight B).
+_CLEARANCE_TOES = ((0, 1), (2, 3), (2, 3), (0, 1))
+
+
 def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
     """Trapezoid weights of samples ``t`` (repeated samples at run boundaries get 0 length)."""
     h = np.diff(t)
@@ -555,6 +560,7 @@ class StrideProblem:
         self._orbits: Dict[bytes, np.ndarray] = {}
         self._known: List[Tuple[np.ndarray, np.ndarray]] = []
         self._rows: Dict[bytes, Tuple[float, np.ndarray]] = {}
+        self._grids: Dict[Tuple[int, bytes], Tuple[Tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]] = {}
 
     # ------------------------------------------------------------------ pieces
     def unpack(self, x: ArrayLike) -> Dict[str, float]:
@@ -836,11 +842,16 @@ class StrideProblem:
         >>> g.shape == problem.bounds_of_g()[0].shape
         True
         """
-        # every sampled signal on its cubic resampling (dense_resampling), per phase
-        grids = [dense_resampling(ph.t, self.per_step) for ph in rec.phases]
-        w = np.concatenate([_trapezoid_weights(grid[0]) for grid in grids])
+        # every sampled signal on its cubic resampling (dense_resampling), per phase; the toes'
+        # heights of the clearance rows on the same grid
+        grids = [self._grid(ph.t) for ph in rec.phases]
+        w = np.concatenate([gw for _, gw in grids])
         nq = rec.phases[0].q.shape[1]
-        both = np.vstack([_resampled(grid, np.hstack([ph.q, ph.qd, ph.torques])) for grid, ph in zip(grids, rec.phases)])
+        width = 2 * nq + rec.phases[0].torques.shape[1]
+        parts = [_resampled(grid, np.hstack([ph.q, ph.qd, ph.torques,
+                                             np.asarray(self.robot.toe_positions(ph.q))[:, toes, 1]]))
+                 for (grid, _), ph, toes in zip(grids, rec.phases, _CLEARANCE_TOES)]
+        both = np.vstack([part[:, :width] for part in parts])
         q, qd, tau = both[:, :nq], both[:, nq:2 * nq], both[:, 2 * nq:]
         rates = np.concatenate([qd[:, 4:12], qd[:, 3:4]], axis=1)
         dt0 = float(rec.dt)
@@ -848,30 +859,31 @@ class StrideProblem:
         if self.objective == "cot":
             out.append(rec.average_speed - self.speed)
         out += [float(st.friction.mu) for st in rec.stances]
+        # the four envelope lines of every motor at once: +-tau / tau_peak - 1 and the
+        # torque-speed lines (tau -+ tau_stall ramp(1 -+ omega / omega_0)) / tau_peak
+        motors = [self.robot.limits[ACTUATORS[k]].motor for k in self.motors]
+        if motors:
+            peak = np.array([mo.peak_torque for mo in motors])
+            stall = np.array([mo.stall_torque if mo.stall_torque is not None else mo.peak_torque for mo in motors])
+            tk, u = tau[:, self.motors], rates[:, self.motors] / np.array([mo.no_load_speed for mo in motors])
+            lines = (tk / peak - 1.0, -tk / peak - 1.0, (tk - stall * positive_ramp(1.0 - u, SPEED_RAMP)) / peak,
+                     (-tk - stall * positive_ramp(1.0 + u, SPEED_RAMP)) / peak)
         for _, group in self.motor_rows:        # one row per motor, or per leg pair (pair_rows)
-            lines = []
-            for k in group:
-                motor = self.robot.limits[ACTUATORS[k]].motor
-                stall = motor.stall_torque if motor.stall_torque is not None else motor.peak_torque
-                tk, wk = tau[:, k], rates[:, k]
-                u = wk / motor.no_load_speed
-                lines += [tk / motor.peak_torque - 1.0, -tk / motor.peak_torque - 1.0,
-                          (tk - stall * positive_ramp(1.0 - u, SPEED_RAMP)) / motor.peak_torque,
-                          (-tk - stall * positive_ramp(1.0 + u, SPEED_RAMP)) / motor.peak_torque]
-            out.append(ks_aggregate(np.stack(lines, axis=1), w / len(group), self.rho, dt0))
+            cols = [self.motors.index(k) for k in group]
+            block = np.stack([line[:, c] for c in cols for line in lines], axis=1)
+            out.append(ks_aggregate(block, w / len(group), self.rho, dt0))
         for _, joints in self.joint_rows:
             sides = []
             for j in joints:
                 col = q[:, j.index]
                 sides += [col - j.hi, j.lo - col]
             out.append(ks_aggregate(np.stack(sides, axis=1), w / len(joints), self.rho, dt0))
-        for ph, grid, toes, lifted in zip(rec.phases, grids, ((0, 1), (2, 3), (2, 3), (0, 1)),
-                                          (False, True, False, True)):
-            tt, h = grid[0], _resampled(grid, np.asarray(self.robot.toe_positions(ph.q))[:, toes, 1])
+        for (grid, gw), part, lifted in zip(grids, parts, (False, True, False, True)):
+            tt, h = grid[0], part[:, width:]
             need = np.full(len(tt), TOE_CLEARANCE)
             if lifted:
                 need = TOE_CLEARANCE * (1.0 - 1.5 * np.exp(-(tt - tt[0]) / TOE_RISE))
-            out.append(ks_aggregate((need[:, None] - h) / TOE_CLEARANCE, _trapezoid_weights(tt), self.rho, dt0))
+            out.append(ks_aggregate((need[:, None] - h) / TOE_CLEARANCE, gw, self.rho, dt0))
         out += [float(im.friction_ratio) for im in rec.impacts]     # the pinned touch-downs' |P_x| / P_y
         if self.design == "actuated":       # the law repeats with the stride: T = T_law
             law = self._law_of(None if x is None else np.asarray(x, dtype=float))
@@ -885,6 +897,20 @@ class StrideProblem:
         else:
             f = -float(rec.average_speed)
         return f, np.asarray(out, dtype=float)
+
+    def _grid(self, t: np.ndarray) -> Tuple[Tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+        """The resampling grid of sample times ``t`` and its trapezoid weights, kept by the
+        exact bits of ``t`` (a phase whose samples do not move, like the back stance of the
+        tangent strides of most parameters, reuses its grid)."""
+        key = (int(self.per_step), np.asarray(t, dtype=float).tobytes())
+        hit = self._grids.get(key)
+        if hit is None:
+            grid = dense_resampling(t, self.per_step)
+            hit = (grid, _trapezoid_weights(grid[0]))
+            if len(self._grids) >= 16:
+                self._grids.pop(next(iter(self._grids)))       # the oldest
+            self._grids[key] = hit
+        return hit
 
     def bounds_of_g(self) -> Tuple[np.ndarray, np.ndarray]:
         """(g_lower, g_upper) of :meth:`evaluate`'s rows.
