@@ -1367,6 +1367,10 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     return z_next, rec
 
 
+#: Strides a :class:`StrideMap` keeps (by the exact bits of z, p and its options).
+_MEMO_SIZE = 4
+
+
 class StrideMap:
     """The stride map as a :class:`flexspine.numerics.periodic.ReturnMap`.
 
@@ -1460,6 +1464,7 @@ class StrideMap:
         self.book = True
         self.robot = robot
         self.last_record: Optional[StrideRecord] = None
+        self._memo: "dict[tuple, Tuple[np.ndarray, StrideRecord]]" = {}
         if isinstance(self.spine, str) and self.spine == "passive":
             self._spine_start: Optional[Tuple[float, float]] = None
         elif isinstance(self.spine, str):
@@ -1521,13 +1526,26 @@ class StrideMap:
         return z.to_vector()[self._index]
 
     def __call__(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
+        # the same (z, p) and options again (a periodic solve's last iterate, then its record
+        # and its Jacobian's replay) give the same stride: kept by their exact bits
+        key = (np.asarray(z, dtype=float).tobytes(), np.asarray(p, dtype=float).tobytes(), bool(self.book),
+               self.dt, self.force_shape, self.swing, self.retraction, self.half_wave, self.lift, self.clearance,
+               self.motor_margin, self.contact, self.impact_spine, id(self.spine), id(self.robot))
+        hit = self._memo.get(key)
+        if hit is not None:
+            self.last_record = hit[1]
+            return hit[0].copy()
         z_next, rec = _stride_map(self.robot, self.state(z), StrideParams.from_vector(p), book=self.book,
                                  spine=self.spine, force_shape=self.force_shape, dt=self.dt, swing=self.swing,
                                  retraction=self.retraction, half_wave=self.half_wave, lift=self.lift,
                                  clearance=self.clearance, motor_margin=self.motor_margin, contact=self.contact,
                                  impact_spine=self.impact_spine)
         self.last_record = rec
-        return self.vector(z_next)
+        out = self.vector(z_next)
+        if len(self._memo) >= _MEMO_SIZE:
+            self._memo.pop(next(iter(self._memo)))     # the oldest
+        self._memo[key] = (out.copy(), rec)
+        return out
 
     def __repr__(self) -> str:
         return (f"StrideMap(robot={self.robot.name!r}, spine={self.spine!r}, force_shape={self.force_shape!r}, "
