@@ -622,9 +622,12 @@ def _check_knees(q: np.ndarray, signs: np.ndarray, phase: str, t: np.ndarray) ->
 
 
 def _check_phase(robot: Any, ph: PhaseRecord, signs: np.ndarray, phase: str, toes: Sequence[int],
-                 touching_is_footfall: bool) -> None:
+                 touching_is_footfall: bool, heights: bool = True) -> None:
+    """The knees, the heights (unless ``heights`` is False: a flight's own check,
+    :func:`_flight`, covered every toe and joint at these states) and the attitude."""
     _check_knees(ph.q, signs, phase, ph.t)
-    _check_heights(robot, ph.q, ph.t, toes, phase, touching_is_footfall)
+    if heights:
+        _check_heights(robot, ph.q, ph.t, toes, phase, touching_is_footfall)
     _check_attitude(ph.q, ph.t, phase)
 
 
@@ -1260,7 +1263,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     b1 = lift_piece("back", t, qa, qda)
     s2 = _flight(robot, "A", "front", t, qa, qda, (f1, b1), spine_law, dt)
     ph2, *w2 = _phase(robot, "flight_a", t, s2, spine_law.mode, book)
-    _check_phase(robot, ph2, signs, "flight A", (), touching_is_footfall=False)
+    _check_phase(robot, ph2, signs, "flight A", (), touching_is_footfall=False, heights=False)
     t = float(ph2.t[-1])
     # 3. front touch-down
     imp_f = _impact(robot, "front", t, ph2.q[-1], ph2.qd[-1], (b1,), spine_law, mu, locked)
@@ -1276,7 +1279,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     f2 = lift_piece("front", t, qb, qdb)
     s4 = _flight(robot, "B", "back", t, qb, qdb, (b2, f2), spine_law, dt)
     ph4, *w4 = _phase(robot, "flight_b", t, s4, spine_law.mode, book)
-    _check_phase(robot, ph4, signs, "flight B", (), touching_is_footfall=False)
+    _check_phase(robot, ph4, signs, "flight B", (), touching_is_footfall=False, heights=False)
     t = float(ph4.t[-1])
     # 6. back touch-down: the next section
     imp_b = _impact(robot, "back", t, ph4.q[-1], ph4.qd[-1], (f2,), spine_law, mu, locked)
