@@ -49,7 +49,7 @@ from numpy.typing import ArrayLike
 from ..limits import Limits
 from ..numerics.periodic import InfeasibleStep, PeriodicOrbitError
 from ..stride.jacobian import _stride_jacobian, exact_parameters, stride_state_jacobian
-from ..stride.map import StrideMap
+from ..stride.map import _forget_oldest, StrideMap
 from ..stride.periodic import find_periodic_stride
 from ..stride.record import ACTUATORS, StrideRecord
 from ..stride.state import SectionState, StrideParams
@@ -908,7 +908,7 @@ class StrideProblem:
             grid = dense_resampling(t, self.per_step)
             hit = (grid, _trapezoid_weights(grid[0]))
             if len(self._grids) >= 16:
-                self._grids.pop(next(iter(self._grids)))       # the oldest
+                _forget_oldest(self._grids)
             self._grids[key] = hit
         return hit
 

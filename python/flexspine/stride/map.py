@@ -636,6 +636,14 @@ _PLAN_CACHE_SIZE = 64
 _plans: "dict[Tuple[str, bytes], Tuple[Any, float, float, float, Any]]" = {}
 
 
+def _forget_oldest(store: dict) -> None:
+    """Drop the oldest entry of an insertion-ordered store (nothing if another thread emptied it)."""
+    try:
+        store.pop(next(iter(store)), None)
+    except (StopIteration, RuntimeError):
+        pass
+
+
 def _planned(shape: str, frequency: float, duration: float, impulse: np.ndarray) -> Tuple[Any, float, float, float, Any]:
     """A stance's force plan: the planned force (:func:`planned_force`), the least normal force
     inside the stance and its time, the peak normal force and the friction demand.
@@ -653,7 +661,7 @@ def _planned(shape: str, frequency: float, duration: float, impulse: np.ndarray)
     top, t_peak = series_minimum(-force.y, duration)
     out = (force, lmin, tmin, -top, _friction(force, duration, t_peak))
     if len(_plans) >= _PLAN_CACHE_SIZE:
-        _plans.pop(next(iter(_plans)))          # the oldest
+        _forget_oldest(_plans)
     _plans[key] = out
     return out
 
@@ -1546,7 +1554,7 @@ class StrideMap:
         self.last_record = rec
         out = self.vector(z_next)
         if len(self._memo) >= _MEMO_SIZE:
-            self._memo.pop(next(iter(self._memo)))     # the oldest
+            _forget_oldest(self._memo)
         self._memo[key] = (out.copy(), rec)
         return out
 
