@@ -43,7 +43,7 @@ def _ks_reference(values: np.ndarray, weights: np.ndarray, rho: float, unit_weig
 
 
 def _rows_reference(problem: StrideProblem, rec) -> Tuple[float, np.ndarray]:
-    """The rows of a cost-of-transport problem of a rigid or passive trunk, evaluated row by row."""
+    """The rows of a cost-of-transport problem, evaluated row by row."""
     grids = [dense_resampling(ph.t, problem.per_step) for ph in rec.phases]
     w = np.concatenate([_trapezoid_weights(grid[0]) for grid in grids])
     nq = rec.phases[0].q.shape[1]
@@ -78,6 +78,10 @@ def _rows_reference(problem: StrideProblem, rec) -> Tuple[float, np.ndarray]:
             need = TOE_CLEARANCE * (1.0 - 1.5 * np.exp(-(tt - tt[0]) / TOE_RISE))
         out.append(_ks_reference((need[:, None] - h) / TOE_CLEARANCE, _trapezoid_weights(tt), problem.rho, dt0))
     out += [float(im.friction_ratio) for im in rec.impacts]
+    if problem.design == "actuated":
+        law = problem._law_of(None)
+        assert law is not None
+        out.append(float(rec.stride_time) - law[3])
     work = float(np.sum(w[:, None] * _ramp_reference(tau * rates, 1.0)))
     f = work / (float(problem.robot.total_mass) * float(problem.robot.g) * float(rec.stride_length))
     return f, np.asarray(out, dtype=float)
@@ -152,7 +156,11 @@ def test_map_keeps_its_last_strides_to_the_bit(problem):
     assert m.last_record is not rec
 
 
-def test_rows_are_the_row_by_row_evaluation_to_the_bit(problem):
+@pytest.mark.parametrize("design", ["rigid", "actuated"])
+def test_rows_are_the_row_by_row_evaluation_to_the_bit(problem, design):
+    if design != "rigid":                                                 # the spine's motor row too
+        problem = StrideProblem(ROBOT, 3.5, design_guess(ROBOT, 3.5, spine="rigid"), design=design)
+        assert 8 in problem.motors
     rec = problem.record(problem.x0, problem.z_start)
     f, g = problem.rows(rec)
     f0, g0 = _rows_reference(problem, rec)
