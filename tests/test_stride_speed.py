@@ -42,9 +42,45 @@ def _ks_reference(values: np.ndarray, weights: np.ndarray, rho: float, unit_weig
     return top + math.log(s) / rho
 
 
+def _resampling_reference(t: np.ndarray, per_step: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t = np.asarray(t, dtype=float)
+    cuts = np.flatnonzero(np.diff(t) <= 0.0) + 1
+    times: List[np.ndarray] = []
+    nodes: List[np.ndarray] = []
+    coef: List[np.ndarray] = []
+    for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(t)]])):
+        tr = t[a:b]
+        n = len(tr)
+        if n == 1:
+            times.append(tr.copy())
+            nodes.append(np.full((1, 4), a))
+            coef.append(np.array([[1.0, 0.0, 0.0, 0.0]]))
+            continue
+        m = min(n, 4)
+        i = np.repeat(np.arange(n - 1), per_step)
+        s = np.tile(np.arange(per_step) / per_step, n - 1)
+        ti = np.append(tr[i] + s * (tr[i + 1] - tr[i]), tr[-1])
+        i = np.append(i, n - 2)
+        first = np.clip(i - (m // 2 - 1), 0, n - m)
+        nd = first[:, None] + np.arange(m)[None, :]
+        tn = tr[nd]
+        c = np.ones_like(tn)
+        for j in range(m):
+            for k in range(m):
+                if k != j:
+                    c[:, j] *= (ti - tn[:, k]) / (tn[:, j] - tn[:, k])
+        if m < 4:
+            nd = np.concatenate([nd, np.repeat(nd[:, :1], 4 - m, axis=1)], axis=1)
+            c = np.concatenate([c, np.zeros((len(ti), 4 - m))], axis=1)
+        times.append(ti)
+        nodes.append(nd + a)
+        coef.append(c)
+    return np.concatenate(times), np.concatenate(nodes), np.concatenate(coef)
+
+
 def _rows_reference(problem: StrideProblem, rec) -> Tuple[float, np.ndarray]:
     """The rows of a cost-of-transport problem, evaluated row by row."""
-    grids = [dense_resampling(ph.t, problem.per_step) for ph in rec.phases]
+    grids = [_resampling_reference(ph.t, problem.per_step) for ph in rec.phases]
     w = np.concatenate([_trapezoid_weights(grid[0]) for grid in grids])
     nq = rec.phases[0].q.shape[1]
     both = np.vstack([_resampled(grid, np.hstack([ph.q, ph.qd, ph.torques])) for grid, ph in zip(grids, rec.phases)])
@@ -112,6 +148,24 @@ def test_aggregate_is_the_masked_formula_to_the_bit():
     assert ks_aggregate(v, w, 200.0, 5e-4) == _ks_reference(v, w, 200.0, 5e-4)
     with pytest.raises(ValueError):                                       # no weight at all: log(0), as before
         ks_aggregate(v, np.zeros(3000), 200.0, 5e-4)
+
+
+def test_resampling_is_the_column_by_column_product_to_the_bit():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        runs = []
+        t0 = 0.0
+        for n in rng.choice([1, 2, 3, 4, 5, 40], size=int(rng.integers(1, 6))):
+            tr = t0 + np.concatenate([[0.0], np.cumsum(rng.uniform(1e-4, 1e-3, int(n) - 1))])
+            if n > 1 and rng.uniform() < 0.3:
+                tr[-1] = tr[-2] + 1e-15                                   # a step born at an event
+            runs.append(tr)
+            t0 = float(tr[-1])                                            # the joint: a repeated time
+        t = np.concatenate(runs)
+        assert np.sum(np.diff(t) <= 0.0) >= len(runs) - 1                # the runs' joints
+        per_step = int(rng.choice([1, 3, 8]))
+        for got, want in zip(dense_resampling(t, per_step), _resampling_reference(t, per_step)):
+            assert got.dtype == want.dtype and np.array_equal(got, want)
 
 
 @pytest.mark.parametrize("shape", ["proportional", "fourier"])

@@ -326,12 +326,15 @@ def dense_resampling(t: np.ndarray, per_step: int = DENSE_PER_STEP) -> Tuple[np.
         i = np.append(i, n - 2)
         first = np.clip(i - (m // 2 - 1), 0, n - m)
         nd = first[:, None] + np.arange(m)[None, :]                  # (N, m) in the run
-        tn = tr[nd]
-        c = np.ones_like(tn)
-        for j in range(m):
+        tn = [tr[nd[:, k]] for k in range(m)]                        # the nodes' times
+        dn = [ti - tk for tk in tn]
+        c = np.empty((len(ti), m))
+        for j in range(m):      # prod_{k != j} (t - t_k) / (t_j - t_k), the factors in k order
+            cj = np.ones(len(ti))
             for k in range(m):
                 if k != j:
-                    c[:, j] *= (ti - tn[:, k]) / (tn[:, j] - tn[:, k])
+                    cj *= dn[k] / (tn[j] - tn[k])
+            c[:, j] = cj
         if m < 4:
             nd = np.concatenate([nd, np.repeat(nd[:, :1], 4 - m, axis=1)], axis=1)
             c = np.concatenate([c, np.zeros((len(ti), 4 - m))], axis=1)
