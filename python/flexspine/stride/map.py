@@ -622,10 +622,48 @@ def _check_knees(q: np.ndarray, signs: np.ndarray, phase: str, t: np.ndarray) ->
 
 
 def _check_phase(robot: Any, ph: PhaseRecord, signs: np.ndarray, phase: str, toes: Sequence[int],
-                 touching_is_footfall: bool) -> None:
+                 touching_is_footfall: bool, heights: bool = True) -> None:
+    """The knees, the heights (unless ``heights`` is False: a flight's own check,
+    :func:`_flight`, covered every toe and joint at these states) and the attitude."""
     _check_knees(ph.q, signs, phase, ph.t)
-    _check_heights(robot, ph.q, ph.t, toes, phase, touching_is_footfall)
+    if heights:
+        _check_heights(robot, ph.q, ph.t, toes, phase, touching_is_footfall)
     _check_attitude(ph.q, ph.t, phase)
+
+
+#: Most force plans :func:`_planned` keeps.
+_PLAN_CACHE_SIZE = 64
+_plans: "dict[Tuple[str, bytes], Tuple[Any, float, float, float, Any]]" = {}
+
+
+def _forget_oldest(store: dict) -> None:
+    """Drop the oldest entry of an insertion-ordered store (nothing if another thread emptied it)."""
+    try:
+        store.pop(next(iter(store)), None)
+    except (StopIteration, RuntimeError):
+        pass
+
+
+def _planned(shape: str, frequency: float, duration: float, impulse: np.ndarray) -> Tuple[Any, float, float, float, Any]:
+    """A stance's force plan: the planned force (:func:`planned_force`), the least normal force
+    inside the stance and its time, the peak normal force and the friction demand.
+
+    They depend on the shape and on (f, T_TO, I_x, I_y) alone, so they are kept by the exact
+    bits of those numbers (a stride's tangent records and finite differences change one
+    parameter at a time: the other stance's plan is the same). A plan that cannot be made is
+    not kept (its ValueError is raised each time)."""
+    key = (str(shape), np.array([frequency, duration, impulse[0], impulse[1]], dtype=float).tobytes())
+    hit = _plans.get(key)
+    if hit is not None:
+        return hit
+    force = planned_force(shape, frequency, duration, impulse)
+    lmin, tmin = series_minimum(force.y, duration, interior=True)
+    top, t_peak = series_minimum(-force.y, duration)
+    out = (force, lmin, tmin, -top, _friction(force, duration, t_peak))
+    if len(_plans) >= _PLAN_CACHE_SIZE:
+        _forget_oldest(_plans)
+    _plans[key] = out
+    return out
 
 
 def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarray, duration: float,
@@ -636,12 +674,9 @@ def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarr
 
     phase = f"{pair} stance"
     try:
-        force = planned_force(shape, frequency, duration, impulse)
+        force, lmin, tmin, peak, friction = _planned(shape, frequency, duration, impulse)
     except ValueError as exc:
         raise InfeasibleStep(f"the {phase}'s force cannot be planned: {exc}") from None
-    lmin, tmin = series_minimum(force.y, duration, interior=True)
-    top, t_peak = series_minimum(-force.y, duration)
-    peak = -top
     if lmin < -1e-9 * peak:
         raise InfeasibleStep(f"a ground that pulls: the {phase}'s planned normal force is {lmin:.4g} N at "
                              f"t = {t_start + tmin:.6g} s")
@@ -677,7 +712,7 @@ def _stance(robot: Any, pair: str, t_start: float, q0: np.ndarray, qd0: np.ndarr
     demand, t_demand = _measured_demand(seg, toes)
     rec = StanceRecord(pair=pair, t_touchdown=float(t_start), t_liftoff=float(t_start + seg.last.t[-1]),
                        impulse=np.asarray(impulse, dtype=float).copy(), planned=force,
-                       friction=_friction(force, duration, t_peak), peak_normal_force=float(peak),
+                       friction=friction, peak_normal_force=float(peak),
                        contact="bilateral" if mu is None else "friction", demand=demand,
                        t_demand=float(t_start + t_demand), stuck=None if mu is None else _stuck(seg, toes))
     return seg, rec
@@ -1236,7 +1271,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     b1 = lift_piece("back", t, qa, qda)
     s2 = _flight(robot, "A", "front", t, qa, qda, (f1, b1), spine_law, dt)
     ph2, *w2 = _phase(robot, "flight_a", t, s2, spine_law.mode, book)
-    _check_phase(robot, ph2, signs, "flight A", (), touching_is_footfall=False)
+    _check_phase(robot, ph2, signs, "flight A", (), touching_is_footfall=False, heights=False)
     t = float(ph2.t[-1])
     # 3. front touch-down
     imp_f = _impact(robot, "front", t, ph2.q[-1], ph2.qd[-1], (b1,), spine_law, mu, locked)
@@ -1252,7 +1287,7 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
     f2 = lift_piece("front", t, qb, qdb)
     s4 = _flight(robot, "B", "back", t, qb, qdb, (b2, f2), spine_law, dt)
     ph4, *w4 = _phase(robot, "flight_b", t, s4, spine_law.mode, book)
-    _check_phase(robot, ph4, signs, "flight B", (), touching_is_footfall=False)
+    _check_phase(robot, ph4, signs, "flight B", (), touching_is_footfall=False, heights=False)
     t = float(ph4.t[-1])
     # 6. back touch-down: the next section
     imp_b = _impact(robot, "back", t, ph4.q[-1], ph4.qd[-1], (f2,), spine_law, mu, locked)
@@ -1341,6 +1376,10 @@ def _stride_map(robot: Any, z: Any, params: Any, *, spine: Any = "passive", forc
                        peak_torques=peak, spine=spine_law.mode, dt=dt, torque_usage=usage, flags=tuple(flags),
                        contact=contact)
     return z_next, rec
+
+
+#: Strides a :class:`StrideMap` keeps (by the exact bits of z, p and its options).
+_MEMO_SIZE = 4
 
 
 class StrideMap:
@@ -1436,6 +1475,7 @@ class StrideMap:
         self.book = True
         self.robot = robot
         self.last_record: Optional[StrideRecord] = None
+        self._memo: "dict[tuple, Tuple[np.ndarray, StrideRecord]]" = {}
         if isinstance(self.spine, str) and self.spine == "passive":
             self._spine_start: Optional[Tuple[float, float]] = None
         elif isinstance(self.spine, str):
@@ -1497,13 +1537,26 @@ class StrideMap:
         return z.to_vector()[self._index]
 
     def __call__(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
+        # the same (z, p) and options again (a periodic solve's last iterate, then its record
+        # and its Jacobian's replay) give the same stride: kept by their exact bits
+        key = (np.asarray(z, dtype=float).tobytes(), np.asarray(p, dtype=float).tobytes(), bool(self.book),
+               self.dt, self.force_shape, self.swing, self.retraction, self.half_wave, self.lift, self.clearance,
+               self.motor_margin, self.contact, self.impact_spine, id(self.spine), id(self.robot))
+        hit = self._memo.get(key)
+        if hit is not None:
+            self.last_record = hit[1]
+            return hit[0].copy()
         z_next, rec = _stride_map(self.robot, self.state(z), StrideParams.from_vector(p), book=self.book,
                                  spine=self.spine, force_shape=self.force_shape, dt=self.dt, swing=self.swing,
                                  retraction=self.retraction, half_wave=self.half_wave, lift=self.lift,
                                  clearance=self.clearance, motor_margin=self.motor_margin, contact=self.contact,
                                  impact_spine=self.impact_spine)
         self.last_record = rec
-        return self.vector(z_next)
+        out = self.vector(z_next)
+        if len(self._memo) >= _MEMO_SIZE:
+            _forget_oldest(self._memo)
+        self._memo[key] = (out.copy(), rec)
+        return out
 
     def __repr__(self) -> str:
         return (f"StrideMap(robot={self.robot.name!r}, spine={self.spine!r}, force_shape={self.force_shape!r}, "
