@@ -2,7 +2,7 @@
 //!
 //! Groups: `kinematics`, `mass_matrix`, `bias`, `inverse_dynamics`, `forward_dynamics`,
 //! `constrained_dynamics`, `rk4` (free and constrained rollouts), `batch` (stacks of
-//! states on all cores). Inputs are seeded pseudo-random states (base in [-1, 1] m,
+//! states on all cores), `sensitivity` (the replay of a take-off with its derivatives). Inputs are seeded pseudo-random states (base in [-1, 1] m,
 //! angles in [-pi, pi], rates in [-5, 5]); all setup happens outside the timed loop.
 //! Each bench runs ~1 s (0.3 s warm-up) so that `cargo bench` finishes in about a
 //! minute or two. The peer comparison (Pinocchio, MuJoCo) is `benches/compare_peers.py`.
@@ -584,6 +584,82 @@ fn bench_batch(c: &mut Criterion) {
     g.finish();
 }
 
+fn bench_sensitivity(c: &mut Criterion) {
+    use flexspine_core::seeded_sensitivity::{simulate_seeded, Mat};
+    use flexspine_core::sensitivity::{simulate_sensitivities, Wrt};
+    let m = model();
+    let steps = 100usize;
+    let opts = SimOptions {
+        t_end: steps as f64 * 1e-4,
+        dt: 1e-4,
+        ..SimOptions::default()
+    };
+    let (q_to, set_to) = takeoff(&m);
+    let qd_to = impact(&m, &set_to, 0.0, &q_to, &VecQ::zeros())
+        .expect("impact")
+        .0;
+    let torques = Torques::table(
+        vec![0.0, 0.02],
+        vec![[0.0, 0.0, 0.0, 0.0, 60.0, 0.0, 60.0, 0.0], [0.0; NU]],
+    )
+    .expect("torque table");
+    let x0 = Wrt {
+        x0: true,
+        ..Wrt::default()
+    };
+    let x0_params = Wrt {
+        x0: true,
+        params: true,
+        targets: true,
+        t_end: true,
+        ..Wrt::default()
+    };
+    // eight seed columns over the 24 start-state directions
+    let seed = Mat::from_fn(2 * NQ, 8, |i, j| if i % 8 == j { 1.0 } else { 0.1 });
+    let mut g = c.benchmark_group("sensitivity");
+    configure(&mut g);
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(steps as u64));
+    g.bench_function("takeoff_x0_100_steps", |b| {
+        b.iter(|| {
+            black_box(
+                simulate_sensitivities(&m, &set_to, &q_to, &qd_to, &torques, &opts, x0, false)
+                    .expect("run sensitivities"),
+            )
+        })
+    });
+    g.bench_function("takeoff_x0_params_targets_t_end_100_steps", |b| {
+        b.iter(|| {
+            black_box(
+                simulate_sensitivities(
+                    &m, &set_to, &q_to, &qd_to, &torques, &opts, x0_params, false,
+                )
+                .expect("run sensitivities"),
+            )
+        })
+    });
+    g.bench_function("takeoff_seeded_8_100_steps", |b| {
+        b.iter(|| {
+            black_box(
+                simulate_seeded(
+                    &m,
+                    &set_to,
+                    &q_to,
+                    &qd_to,
+                    &torques,
+                    &opts,
+                    x0,
+                    Some(&seed),
+                    false,
+                    false,
+                )
+                .expect("seeded run"),
+            )
+        })
+    });
+    g.finish();
+}
+
 criterion_group!(
     benches,
     bench_kinematics,
@@ -593,6 +669,7 @@ criterion_group!(
     bench_forward_dynamics,
     bench_constrained_dynamics,
     bench_rk4,
-    bench_batch
+    bench_batch,
+    bench_sensitivity
 );
 criterion_main!(benches);
