@@ -183,20 +183,26 @@ impl<'a> KktFactor<'a> {
     }
 }
 
-/// A constrained evaluation and its linearisation along the 24 state directions: the
-/// solution, the tangent Newton-Euler terms at it (the toe rows' multipliers as the toe
-/// forces; the toe velocities and positions too under Baumgarte stabilisation) and the
-/// factored KKT matrix.
-pub(crate) struct StateLinearisation<'a> {
+/// A constrained evaluation and its linearisation along the `N` directions of a tangent
+/// pass (the 24 state directions, or the 18 parameters): the solution, the tangent
+/// Newton-Euler terms at it (the toe rows' multipliers as the toe forces; the toe
+/// velocities and positions too under Baumgarte stabilisation) and the factored KKT
+/// matrix.
+pub(crate) struct Linearisation<'a, const N: usize> {
     pub(crate) sol: ConstrainedAcceleration,
-    pub(crate) terms: TangentTerms<NSTATE>,
+    pub(crate) terms: TangentTerms<N>,
     pub(crate) kkt: KktFactor<'a>,
 }
 
-/// The solve of [`constrained_into`] at `(t, q, qd)` under `tau` and its linearisation
-/// ([`StateLinearisation`]); the constraint rows stay in `ws`.
+/// The linearisation along the 24 state directions.
+pub(crate) type StateLinearisation<'a> = Linearisation<'a, NSTATE>;
+
+/// The solve of [`constrained_into`] at `(t, q, qd)` under `tau` and its linearisation by
+/// `pass` (given `qdd`, the toe forces and whether the toe points and rates are needed:
+/// under Baumgarte stabilisation); the constraint rows stay in `ws`. Both the state and
+/// the parameter derivatives set up their KKT systems here.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn linearised_at<'a>(
+fn linearise<'a, const N: usize>(
     model: &Model,
     set: &ConstraintSet,
     t: f64,
@@ -205,14 +211,72 @@ pub(crate) fn linearised_at<'a>(
     tau: &VecQ,
     stabilization: f64,
     ws: &'a mut Workspace,
-) -> Result<StateLinearisation<'a>> {
+    pass: impl FnOnce(&VecQ, &[V2; NTOE], bool) -> TangentTerms<N>,
+) -> Result<Linearisation<'a, N>> {
     let sol = constrained_into(model, set, t, q, qd, tau, stabilization, ws)?;
     let ws: &'a Workspace = ws;
     let forces = toe_forces(set, &sol.multipliers);
-    let p = TangentModel::<NSTATE>::constant(model);
-    let terms = state_tangent_pass(&p, q, qd, &sol.qdd, Some(&forces), stabilization != 0.0);
+    let terms = pass(&sol.qdd, &forces, stabilization != 0.0);
     let kkt = KktFactor::at(model, q, &ws.rows, sol.n)?;
-    Ok(StateLinearisation { sol, terms, kkt })
+    Ok(Linearisation { sol, terms, kkt })
+}
+
+/// [`linearise`] along the state directions, `p` the constant tangent model of `model`
+/// ([`TangentModel::constant`]; a replay keeps one for the whole run).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn linearised_at<'a>(
+    model: &Model,
+    p: &TangentModel<NSTATE>,
+    set: &ConstraintSet,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    tau: &VecQ,
+    stabilization: f64,
+    ws: &'a mut Workspace,
+) -> Result<StateLinearisation<'a>> {
+    linearise(
+        model,
+        set,
+        t,
+        q,
+        qd,
+        tau,
+        stabilization,
+        ws,
+        |qdd, forces, points| state_tangent_pass(p, q, qd, qdd, Some(forces), points),
+    )
+}
+
+/// [`linearise`] along the 18 parameters (the tangent model seeded with them; the state a
+/// constant).
+#[allow(clippy::too_many_arguments)]
+fn parameter_linearisation<'a>(
+    model: &Model,
+    set: &ConstraintSet,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    tau: &VecQ,
+    stabilization: f64,
+    ws: &'a mut Workspace,
+) -> Result<Linearisation<'a, NPARAM>> {
+    let p = TangentModel::seeded(model);
+    let c =
+        |x: &VecQ| -> [Tangent<NPARAM>; NQ] { std::array::from_fn(|i| Tangent::constant(x[i])) };
+    linearise(
+        model,
+        set,
+        t,
+        q,
+        qd,
+        tau,
+        stabilization,
+        ws,
+        |qdd, forces, points| {
+            rnea_tangent_with_points(&p, &c(q), &c(qd), &c(qdd), Some(forces), points)
+        },
+    )
 }
 
 /// The derivatives of the toe rows' acceleration-level constraint with its Baumgarte
@@ -263,7 +327,25 @@ pub fn constrained_derivatives_at(
     row3: bool,
     ws: &mut Workspace,
 ) -> Result<(ConstrainedDerivatives, (VecQ, VecQ))> {
-    let lin = linearised_at(model, set, t, q, qd, tau, stabilization, ws)?;
+    let p = TangentModel::<NSTATE>::constant(model);
+    constrained_derivatives_with(&p, model, set, t, q, qd, tau, stabilization, row3, ws)
+}
+
+/// [`constrained_derivatives_at`] with the constant tangent model `p` of `model` given.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn constrained_derivatives_with(
+    p: &TangentModel<NSTATE>,
+    model: &Model,
+    set: &ConstraintSet,
+    t: f64,
+    q: &VecQ,
+    qd: &VecQ,
+    tau: &VecQ,
+    stabilization: f64,
+    row3: bool,
+    ws: &mut Workspace,
+) -> Result<(ConstrainedDerivatives, (VecQ, VecQ))> {
+    let lin = linearised_at(model, p, set, t, q, qd, tau, stabilization, ws)?;
     let n = lin.sol.n;
     let w = stabilization;
     let rates = toe_row_rates(set, &lin.terms, w);
@@ -426,16 +508,9 @@ pub fn constrained_parameter_derivatives_at(
     stabilization: f64,
     ws: &mut Workspace,
 ) -> Result<(MatQP, MatQP)> {
-    let sol = constrained_into(model, set, t, q, qd, tau, stabilization, ws)?;
-    let n = sol.n;
-    let w = stabilization;
-    let forces = toe_forces(set, &sol.multipliers);
-    let p = TangentModel::seeded(model);
-    let c =
-        |x: &VecQ| -> [Tangent<NPARAM>; NQ] { std::array::from_fn(|i| Tangent::constant(x[i])) };
-    let terms = rnea_tangent_with_points(&p, &c(q), &c(qd), &c(&sol.qdd), Some(&forces), w != 0.0);
-    let rates = toe_row_rates(set, &terms, w);
-    let kkt = KktFactor::at(model, q, &ws.rows, n)?;
+    let lin = parameter_linearisation(model, set, t, q, qd, tau, stabilization, ws)?;
+    let (terms, kkt) = (&lin.terms, &lin.kkt);
+    let rates = toe_row_rates(set, terms, stabilization);
     let (mut dqdd_dp, mut dmu_dp) = (MatQP::zeros(), MatQP::zeros());
     for dir in 0..NPARAM {
         let r1 = VecQ::from_fn(|i, _| -terms.tau[i].d[dir]);

@@ -27,7 +27,7 @@ use crate::constraints::{Constraint, ConstraintSet};
 use crate::error::{Error, Result};
 use crate::forward_dynamics::Workspace;
 use crate::integrator::{simulate, SimOptions, Torques, Trajectory};
-use crate::inverse_dynamics_derivatives::NSTATE;
+use crate::inverse_dynamics_derivatives::{TangentModel, NSTATE};
 use crate::kinematics::VecQ;
 use crate::model::{Model, NQ};
 use crate::sensitivity::{
@@ -247,7 +247,8 @@ fn minus_along(
 /// along the joint torques `u_cols` (indices into the eight): the linearised KKT system of
 /// [`crate::constrained_dynamics_derivatives::constrained_derivatives_at`] (the same set-up,
 /// toe rows' rates and solve) with its right-hand sides combined along the directions
-/// first (`P + 8` solves instead of `24 + 8`). Returns the record with the torque columns
+/// first (`P + 8` solves instead of `24 + 8`); `p_state` is the constant tangent model of
+/// `model`. Returns the record with the torque columns
 /// `u_cols` filled (the others and the state blocks zero) and writes `(dqdd, dmu)` along
 /// the directions into `along` (sized here for `P` columns).
 #[allow(clippy::too_many_arguments)]
@@ -262,13 +263,14 @@ pub(crate) fn constrained_along(
     dq: &TanQ,
     dqd: &TanQ,
     u_cols: &[usize],
+    p_state: &TangentModel<NSTATE>,
     ws: &mut Workspace,
     along: &mut AlongWorkspace,
 ) -> Result<ConstrainedDerivatives> {
     let w = stabilization;
     let p = dq.ncols();
     along.fit(p);
-    let lin = linearised_at(model, set, t, q, qd, tau, w, ws)?;
+    let lin = linearised_at(model, p_state, set, t, q, qd, tau, w, ws)?;
     let rates = toe_row_rates(set, &lin.terms, w);
     let AlongWorkspace {
         r1,

@@ -37,7 +37,7 @@ use nalgebra::{Const, Dyn, OMatrix, RowDVector};
 use nalgebra::{Matrix4, Vector4};
 
 use crate::constrained_dynamics_derivatives::{
-    constrained_derivatives_at, constrained_parameter_derivatives_at, ConstrainedDerivatives,
+    constrained_derivatives_with, constrained_parameter_derivatives_at, ConstrainedDerivatives,
 };
 use crate::constraints::{Constraint, ConstraintSet, JointPath};
 use crate::drive_derivatives::{
@@ -233,10 +233,14 @@ fn target_count(c: &Constraint) -> Option<usize> {
     }
 }
 
+/// One target direction of a joint row: `(row, column, d theta, d theta', d theta'')`.
+type TargetTerm = (usize, usize, f64, f64, f64);
+
 /// The target directions of the joint rows of `set` at time `t`, the first at column
-/// `off`: `(row, column, d theta, d theta', d theta'')` of each.
-fn target_terms(set: &ConstraintSet, off: usize, t: f64) -> Vec<(usize, usize, f64, f64, f64)> {
-    let mut out = Vec::new();
+/// `off`, written into `out` (cleared first; a replay keeps its capacity from one
+/// evaluation to the next).
+fn target_terms(set: &ConstraintSet, off: usize, t: f64, out: &mut Vec<TargetTerm>) {
+    out.clear();
     let (mut r, mut col) = (0, off);
     for c in set.items() {
         match c {
@@ -283,17 +287,39 @@ fn target_terms(set: &ConstraintSet, off: usize, t: f64) -> Vec<(usize, usize, f
         }
         r += c.rows();
     }
-    out
 }
 
-/// One evaluation with its derivatives.
+/// One evaluation with its derivatives (written in place by [`Replay::eval`]).
 struct Eval {
     qdd: VecQ,
     mu: VecQ,
     dqdd: TanQ,
     dmu: TanQ,
-    /// A toe-force law's stance torques' derivatives (4 x P) and their torque indices.
-    stance: Option<(StanceTan, [usize; 4])>,
+    /// A toe-force law's stance torques' derivatives (4 x P; written when `stance` is set).
+    dus: StanceTan,
+    /// A toe-force law's stance torques' indices in `u` (None: not a toe-force law).
+    stance: Option<[usize; 4]>,
+}
+
+impl Eval {
+    /// An evaluation of `p` columns, all zero.
+    fn new(p: usize) -> Self {
+        Eval {
+            qdd: VecQ::zeros(),
+            mu: VecQ::zeros(),
+            dqdd: tan_zeros(p),
+            dmu: tan_zeros(p),
+            dus: StanceTan::zeros(p),
+            stance: None,
+        }
+    }
+
+    /// Sized for `p` columns (allocating only when the count changes).
+    fn fit(&mut self, p: usize) {
+        if self.dqdd.ncols() != p {
+            *self = Self::new(p);
+        }
+    }
 }
 
 /// 4 x P: the derivatives of the four stance torques.
@@ -308,6 +334,174 @@ struct State {
     dt: Row,
     dq: TanQ,
     dqd: TanQ,
+}
+
+impl State {
+    /// The state `(0, 0, 0)` with `p` zero derivative columns.
+    fn new(p: usize) -> Self {
+        State {
+            t: 0.0,
+            q: VecQ::zeros(),
+            qd: VecQ::zeros(),
+            dt: Row::zeros(p),
+            dq: tan_zeros(p),
+            dqd: tan_zeros(p),
+        }
+    }
+}
+
+/// The buffers of one evaluation ([`Replay::eval`]) along `P` columns.
+struct EvalBuffers {
+    /// `du` of the given torques (8 x P).
+    du: TanU,
+    /// The slope term of a torque table (8 x P).
+    du_slope: TanU,
+    /// `d tau_S` of a swing law's spine servo (1 x P).
+    spine: Row,
+    /// One servo's torque derivative (1 x P).
+    servo: Row,
+    /// One 12 x P product.
+    prod: TanQ,
+    /// The right-hand sides that move gamma alone (12 x P).
+    g: TanQ,
+    /// `S^-1 g` (rows `0..n`).
+    sg: TanQ,
+    /// The joint rows' target directions at the stage time.
+    targets: Vec<TargetTerm>,
+    /// `d lambda_des` of a toe-force law (x then y, 1 x P each).
+    dl: [Row; 2],
+    /// Three row products (1 x P).
+    rows: [Row; 3],
+}
+
+impl EvalBuffers {
+    fn new(p: usize) -> Self {
+        EvalBuffers {
+            du: TanU::zeros(p),
+            du_slope: TanU::zeros(p),
+            spine: Row::zeros(p),
+            servo: Row::zeros(p),
+            prod: tan_zeros(p),
+            g: tan_zeros(p),
+            sg: tan_zeros(p),
+            targets: Vec::new(),
+            dl: [Row::zeros(p), Row::zeros(p)],
+            rows: [Row::zeros(p), Row::zeros(p), Row::zeros(p)],
+        }
+    }
+
+    fn fit(&mut self, p: usize) {
+        if self.du.ncols() != p {
+            let targets = std::mem::take(&mut self.targets);
+            *self = Self::new(p);
+            self.targets = targets;
+        }
+    }
+}
+
+impl Default for EvalBuffers {
+    fn default() -> Self {
+        Self::new(0)
+    }
+}
+
+/// The buffers of the KKT systems of a projection or an impact
+/// ([`Replay::kkt_tangent`]) along `P` columns.
+struct KktBuffers {
+    /// The right-hand sides: `r1` (the equations of motion), `r2` (the set's rows).
+    r1: TanQ,
+    r2: TanQ,
+    /// `-M^-1 r1`.
+    a: TanQ,
+    /// `r2 - A (-M^-1 r1)` (rows `0..n`).
+    rhs: TanQ,
+    /// The solution `dz`, `dy` (the rows of `dy` past the set's count zero).
+    dz: TanQ,
+    dy: TanQ,
+    /// A projection's position solution `dz`, kept while its rate system is solved.
+    dz_position: TanQ,
+    /// Three row products (1 x P).
+    rows: [Row; 3],
+    /// The joint rows' target directions.
+    targets: Vec<TargetTerm>,
+}
+
+impl KktBuffers {
+    fn new(p: usize) -> Self {
+        KktBuffers {
+            r1: tan_zeros(p),
+            r2: tan_zeros(p),
+            a: tan_zeros(p),
+            rhs: tan_zeros(p),
+            dz: tan_zeros(p),
+            dy: tan_zeros(p),
+            dz_position: tan_zeros(p),
+            rows: [Row::zeros(p), Row::zeros(p), Row::zeros(p)],
+            targets: Vec::new(),
+        }
+    }
+
+    fn fit(&mut self, p: usize) {
+        if self.r1.ncols() != p {
+            let targets = std::mem::take(&mut self.targets);
+            *self = Self::new(p);
+            self.targets = targets;
+        }
+    }
+}
+
+impl Default for KktBuffers {
+    fn default() -> Self {
+        Self::new(0)
+    }
+}
+
+/// The buffers of one RK4 step ([`Replay::step`]) along `P` columns: `dh / 2`, `dh / 6`,
+/// the three inner stage states and their evaluations, the step's end and its evaluation.
+struct StepBuffers {
+    half: Row,
+    sixth: Row,
+    stages: [State; 3],
+    evals: [Eval; 3],
+    end: State,
+    end_eval: Eval,
+}
+
+impl StepBuffers {
+    fn new(p: usize) -> Self {
+        StepBuffers {
+            half: Row::zeros(p),
+            sixth: Row::zeros(p),
+            stages: std::array::from_fn(|_| State::new(p)),
+            evals: std::array::from_fn(|_| Eval::new(p)),
+            end: State::new(p),
+            end_eval: Eval::new(p),
+        }
+    }
+
+    fn fit(&mut self, p: usize) {
+        if self.half.ncols() != p {
+            *self = Self::new(p);
+        }
+    }
+}
+
+impl Default for StepBuffers {
+    fn default() -> Self {
+        Self::new(0)
+    }
+}
+
+/// The workspace of a replay: the buffers of its steps, evaluations and projections,
+/// sized at the first use (again only if the column count changes: an event step's one
+/// extra column) and overwritten in place, so that a step allocates none of them (as the
+/// integrator's [`Workspace`] and the lanes' workspaces). Each part is moved out of the
+/// replay while it is in use (a move of the buffers' handles, not of their contents).
+#[derive(Default)]
+struct ReplayWorkspace {
+    eval: EvalBuffers,
+    kkt: KktBuffers,
+    step: StepBuffers,
 }
 
 struct Replay<'a> {
@@ -340,6 +534,8 @@ struct Replay<'a> {
     /// Number of columns carried (`cols.total`, or the seed's `n`; one more inside an
     /// event step).
     width: usize,
+    /// The buffers of the steps, evaluations and projections.
+    rw: ReplayWorkspace,
 }
 
 /// A dense matrix (the seeds and the Jacobians' layout).
@@ -395,8 +591,15 @@ impl Replay<'_> {
         }
     }
 
-    /// `m += a E`, `E` the unit columns `off..off + NPARAM` (their seed rows when seeded).
-    fn put_params(&self, m: &mut TanQ, off: usize, a: &crate::inverse_dynamics_derivatives::MatQP) {
+    /// `m += a E`, `E` the unit columns `off..off + NPARAM` (their seed rows when seeded;
+    /// `tmp` holds the product).
+    fn put_params(
+        &self,
+        m: &mut TanQ,
+        off: usize,
+        a: &crate::inverse_dynamics_derivatives::MatQP,
+        tmp: &mut TanQ,
+    ) {
         match self.seed {
             None => {
                 let mut c = m.fixed_columns_mut::<NPARAM>(off);
@@ -404,18 +607,26 @@ impl Replay<'_> {
             }
             Some(sd) => {
                 let k = sd.ncols();
+                a.mul_to(&sd.rows(off, NPARAM), &mut tmp.columns_mut(0, k));
                 let mut c = m.columns_mut(0, k);
-                c += a * sd.rows(off, NPARAM);
+                c += tmp.columns(0, k);
             }
         }
     }
 
     /// u(t) of the time-based torques `torques` (the phase's, or a swing law's
-    /// feed-forward) and du/d(directions), the stage time carrying derivatives `dt`.
-    fn torque_tangent(&self, torques: &Torques, t: f64, dt: &Row) -> (VecU, TanU) {
-        let p = dt.len();
+    /// feed-forward), and du/d(directions) written into `du`, the stage time carrying
+    /// derivatives `dt` (`slope`: the buffer of a table's slope term).
+    fn torque_tangent(
+        &self,
+        torques: &Torques,
+        t: f64,
+        dt: &Row,
+        du: &mut TanU,
+        slope_du: &mut TanU,
+    ) -> VecU {
         let u = torques.at(t);
-        let mut du = TanU::zeros(p);
+        du.fill(0.0);
         let (slope, weights): (VecU, [(usize, f64); 2]) = match torques {
             Torques::Constant(_) => (VecU::zeros(), [(0, 1.0), (0, 0.0)]),
             Torques::Table { times, values } => {
@@ -433,7 +644,7 @@ impl Replay<'_> {
                     ((b - a) / span, [(k, 1.0 - s), (k + 1, s)])
                 }
             }
-            _ => return (u, du),
+            _ => return u,
         };
         if let Some((off, _)) = self.cols.torques {
             let (lo, hi) = self.torque_range;
@@ -449,9 +660,10 @@ impl Replay<'_> {
             }
         }
         if slope.iter().any(|v| *v != 0.0) {
-            du += slope * dt;
+            slope.mul_to(dt, slope_du);
+            *du += &*slope_du;
         }
-        (u, du)
+        u
     }
 
     /// `d gamma / dt` of the rows (harmonic paths only; the others do not depend on t).
@@ -480,56 +692,73 @@ impl Replay<'_> {
     }
 
     /// The torques of the evaluation at `s` that are not a toe-force law's own stance
-    /// torques, with their derivatives: `(u, du, d tau_S)` (`d tau_S`: a swing law's spine
-    /// servo, None without one). For a toe-force law `u` is not used (the law gives it).
-    fn given_torques(&self, s: &State) -> (VecU, TanU, Option<Row>) {
-        let p = self.p();
+    /// torques: `u`, with `du` written into `eb.du` and a swing law's spine servo's
+    /// `d tau_S` into `eb.spine` (the flag: whether there is one). For a toe-force law `u`
+    /// is not used (the law gives it).
+    fn given_torques(&self, s: &State, eb: &mut EvalBuffers) -> (VecU, bool) {
         match self.torques {
             Torques::Stages(rows) => {
                 let k = self.evals.min(rows.len() - 1);
-                let mut du = TanU::zeros(p);
+                eb.du.fill(0.0);
                 if let Some((off, _)) = self.cols.torques {
                     let (lo, hi) = self.torque_range;
                     for j in 0..NU {
                         let e = k * NU + j;
                         if (lo..hi).contains(&e) {
-                            du[(j, off + e - lo)] = 1.0;
+                            eb.du[(j, off + e - lo)] = 1.0;
                         }
                     }
                 }
-                (VecU::from_column_slice(&rows[k]), du, None)
+                (VecU::from_column_slice(&rows[k]), false)
             }
             Torques::ToeForce(law) => match law.swing() {
-                None => (VecU::zeros(), TanU::zeros(p), None),
+                None => {
+                    eb.du.fill(0.0);
+                    (VecU::zeros(), false)
+                }
                 Some(sw) => {
-                    let (_, mut du) = self.torque_tangent(sw.feedforward(), s.t, &s.dt);
-                    let mut ds = Row::zeros(p);
+                    self.torque_tangent(sw.feedforward(), s.t, &s.dt, &mut eb.du, &mut eb.du_slope);
+                    eb.spine.fill(0.0);
                     let mut spine = false;
                     for sv in sw.servos() {
                         // tau = k_p (theta(t) - q) + k_d (theta'(t) - qd)
                         let (_, th1, th2) = sv.target.eval(s.t);
-                        let d: Row = -(s.dq.row(sv.dof) * sv.kp) - s.dqd.row(sv.dof) * sv.kd
-                            + &s.dt * (sv.kp * th1 + sv.kd * th2);
+                        let rate = sv.kp * th1 + sv.kd * th2;
+                        for j in 0..s.dt.len() {
+                            eb.servo[j] = -(s.dq[(sv.dof, j)] * sv.kp) - s.dqd[(sv.dof, j)] * sv.kd
+                                + s.dt[j] * rate;
+                        }
                         if sv.dof == 3 {
-                            ds += d;
+                            eb.spine += &eb.servo;
                             spine = true;
                         } else {
-                            let mut r = du.row_mut(sv.dof - 4);
-                            r += d;
+                            let mut r = eb.du.row_mut(sv.dof - 4);
+                            r += &eb.servo;
                         }
                     }
-                    (VecU::zeros(), du, spine.then_some(ds))
+                    (VecU::zeros(), spine)
                 }
             },
             other => {
-                let (u, du) = self.torque_tangent(other, s.t, &s.dt);
-                (u, du, None)
+                let u = self.torque_tangent(other, s.t, &s.dt, &mut eb.du, &mut eb.du_slope);
+                (u, false)
             }
         }
     }
 
-    fn eval(&mut self, s: &State) -> Result<Eval> {
-        let (u_given, du, dspine) = self.given_torques(s);
+    /// The evaluation at `s` with its derivatives, written into `out`.
+    fn eval(&mut self, s: &State, out: &mut Eval) -> Result<()> {
+        let mut eb = std::mem::take(&mut self.rw.eval);
+        let done = self.eval_with(s, out, &mut eb);
+        self.rw.eval = eb;
+        done
+    }
+
+    fn eval_with(&mut self, s: &State, out: &mut Eval, eb: &mut EvalBuffers) -> Result<()> {
+        let p = self.p();
+        eb.fit(p);
+        out.fit(p);
+        let (u_given, spine) = self.given_torques(s, eb);
         self.evals += 1;
         let law = match self.torques {
             Torques::ToeForce(law) => Some(law.as_ref()),
@@ -556,16 +785,24 @@ impl Replay<'_> {
         // the multipliers' derivatives are needed by a lift-off event and a toe-force law
         // only (elsewhere they stay zero: two of the four products of every evaluation)
         let need_mu = self.need_mu || law.is_some();
-        let (d, row3, mut dqdd, mut dmu) = if self.seed.is_some() && dspine.is_none() {
+        let (d, row3) = if self.seed.is_some() && !spine {
             // few seeded columns: the linearised KKT system solved along them directly, and
             // along the torques that move (all of them, or a toe-force law's stance torques)
-            let u_cols: Vec<usize> = if du.iter().any(|v| *v != 0.0) {
-                (0..NU).collect()
+            let mut u_cols = [0usize; NU];
+            let n_cols = if eb.du.iter().any(|v| *v != 0.0) {
+                u_cols = std::array::from_fn(|k| k);
+                NU
             } else if let Some(law) = law {
                 let (toes, _) = law.stance_rows(self.set)?;
-                vec![2 * toes[0], 2 * toes[0] + 1, 2 * toes[1], 2 * toes[1] + 1]
+                u_cols[..4].copy_from_slice(&[
+                    2 * toes[0],
+                    2 * toes[0] + 1,
+                    2 * toes[1],
+                    2 * toes[1] + 1,
+                ]);
+                4
             } else {
-                Vec::new()
+                0
             };
             let d = constrained_along(
                 self.model,
@@ -577,15 +814,19 @@ impl Replay<'_> {
                 self.w,
                 &s.dq,
                 &s.dqd,
-                &u_cols,
+                &u_cols[..n_cols],
+                &self.p_state,
                 &mut self.ws,
                 &mut self.along,
             )?;
-            let dqdd = &self.along.dqdd + d.qdd_du * &du;
-            let dmu = &self.along.dmu + d.mu_du * &du;
-            (d, (VecQ::zeros(), VecQ::zeros()), dqdd, dmu)
+            d.qdd_du.mul_to(&eb.du, &mut out.dqdd);
+            out.dqdd += &self.along.dqdd;
+            d.mu_du.mul_to(&eb.du, &mut out.dmu);
+            out.dmu += &self.along.dmu;
+            (d, (VecQ::zeros(), VecQ::zeros()))
         } else {
-            let (d, row3) = constrained_derivatives_at(
+            let (d, row3) = constrained_derivatives_with(
+                &self.p_state,
                 self.model,
                 self.set,
                 s.t,
@@ -593,21 +834,32 @@ impl Replay<'_> {
                 &s.qd,
                 &tau,
                 self.w,
-                dspine.is_some(),
+                spine,
                 &mut self.ws,
             )?;
-            let dqdd = d.qdd_dq * &s.dq + d.qdd_dqd * &s.dqd + d.qdd_du * &du;
-            let dmu = if need_mu {
-                d.mu_dq * &s.dq + d.mu_dqd * &s.dqd + d.mu_du * &du
-            } else {
-                tan_zeros(self.p())
-            };
-            (d, row3, dqdd, dmu)
-        };
-        if let Some(ds) = &dspine {
-            dqdd += outer(&row3.0, ds);
+            // (f_q dq + f_qd dqd) + f_u du, each product into its buffer
+            d.qdd_dq.mul_to(&s.dq, &mut out.dqdd);
+            d.qdd_dqd.mul_to(&s.dqd, &mut eb.prod);
+            out.dqdd += &eb.prod;
+            d.qdd_du.mul_to(&eb.du, &mut eb.prod);
+            out.dqdd += &eb.prod;
             if need_mu {
-                dmu += outer(&row3.1, ds);
+                d.mu_dq.mul_to(&s.dq, &mut out.dmu);
+                d.mu_dqd.mul_to(&s.dqd, &mut eb.prod);
+                out.dmu += &eb.prod;
+                d.mu_du.mul_to(&eb.du, &mut eb.prod);
+                out.dmu += &eb.prod;
+            } else {
+                out.dmu.fill(0.0);
+            }
+            (d, row3)
+        };
+        if spine {
+            row3.0.mul_to(&eb.spine, &mut eb.prod);
+            out.dqdd += &eb.prod;
+            if need_mu {
+                row3.1.mul_to(&eb.spine, &mut eb.prod);
+                out.dmu += &eb.prod;
             }
         }
         if let Some(off) = self.cols.params {
@@ -621,18 +873,19 @@ impl Replay<'_> {
                 self.w,
                 &mut self.ws,
             )?;
-            self.put_params(&mut dqdd, off, &a);
+            self.put_params(&mut out.dqdd, off, &a, &mut eb.prod);
             if need_mu {
-                self.put_params(&mut dmu, off, &b);
+                self.put_params(&mut out.dmu, off, &b, &mut eb.prod);
             }
         }
         // right-hand sides that move gamma alone: a harmonic path's time derivative along
         // the stage time, a held toe's ground point through the Baumgarte terms (w^2)
-        let mut g = tan_zeros(self.p());
+        eb.g.fill(0.0);
         let mut any = false;
         if s.dt.iter().any(|v| *v != 0.0) {
             if let Some(rate) = self.gamma_rate(s.t) {
-                g += outer(&rate, &s.dt);
+                rate.mul_to(&s.dt, &mut eb.prod);
+                eb.g += &eb.prod;
                 any = true;
             }
         }
@@ -642,7 +895,7 @@ impl Replay<'_> {
             for c in self.set.items() {
                 if let Constraint::Toe { .. } = c {
                     for a in 0..2 {
-                        self.put(&mut g, r + a, off + 2 * k + a, self.w * self.w);
+                        self.put(&mut eb.g, r + a, off + 2 * k + a, self.w * self.w);
                     }
                     k += 1;
                     any = true;
@@ -652,52 +905,51 @@ impl Replay<'_> {
         }
         if let Some((off, _)) = self.cols.targets {
             let w = self.w;
-            for (r, col, th, thd, thdd) in target_terms(self.set, off, s.t) {
+            target_terms(self.set, off, s.t, &mut eb.targets);
+            for &(r, col, th, thd, thdd) in &eb.targets {
                 // gamma = theta'' - 2 w (qd - theta') - w^2 (q - theta)
-                self.put(&mut g, r, col, thdd + 2.0 * w * thd + w * w * th);
+                self.put(&mut eb.g, r, col, thdd + 2.0 * w * thd + w * w * th);
                 any = true;
             }
         }
-        if any && g.iter().any(|v| *v != 0.0) {
+        if any && eb.g.iter().any(|v| *v != 0.0) {
             let mut factor = mass_matrix_at(self.model, &s.q);
             factor_in_place(&mut factor);
             let (x, cs) = schur(&factor, &self.ws.rows)?;
             let n = self.ws.rows.n;
             let (_, sinv) = dense_inverses(&factor, &cs, n);
-            let m = sinv.view((0, 0), (n, n)) * g.rows(0, n);
-            dqdd += x.columns(0, n) * &m;
+            sinv.view((0, 0), (n, n))
+                .mul_to(&eb.g.rows(0, n), &mut eb.sg.rows_mut(0, n));
+            x.columns(0, n).mul_to(&eb.sg.rows(0, n), &mut eb.prod);
+            out.dqdd += &eb.prod;
             if need_mu {
-                let mut top = dmu.rows_mut(0, n);
-                top += m;
+                let mut top = out.dmu.rows_mut(0, n);
+                top += eb.sg.rows(0, n);
             }
         }
-        let stance = match law {
-            Some(law) => Some(self.law_correction(law, s, &d, &mut dqdd, &mut dmu)?),
+        out.stance = match law {
+            Some(law) => Some(self.law_correction(law, s, &d, out, eb)?),
             None => None,
         };
         let (qdd, mu) = value.unwrap_or((d.qdd, d.multipliers));
-        Ok(Eval {
-            qdd,
-            mu,
-            dqdd,
-            dmu,
-            stance,
-        })
+        out.qdd = qdd;
+        out.mu = mu;
+        Ok(())
     }
 
     /// The toe-force law's stance torques `u_s` move with the directions so that the
     /// stance rows' multipliers stay at the desired force, half on each toe:
-    /// `dmu_sel + (dmu/du_s)_sel du_s = d lambda_des / 2`, solved for `du_s` (4 x P), which
-    /// then moves `qdd` and `mu` through their `u` columns. `dqdd`, `dmu` come in at fixed
-    /// stance torques. Returns `du_s` and the stance torques' indices in `u`.
+    /// `dmu_sel + (dmu/du_s)_sel du_s = d lambda_des / 2`, solved for `du_s` (4 x P, into
+    /// `e.dus`), which then moves `qdd` and `mu` through their `u` columns. `e.dqdd`,
+    /// `e.dmu` come in at fixed stance torques. Returns the stance torques' indices in `u`.
     fn law_correction(
         &self,
         law: &ToeForceLaw,
         s: &State,
         d: &ConstrainedDerivatives,
-        dqdd: &mut TanQ,
-        dmu: &mut TanQ,
-    ) -> Result<(StanceTan, [usize; 4])> {
+        e: &mut Eval,
+        eb: &mut EvalBuffers,
+    ) -> Result<[usize; 4]> {
         let p = self.p();
         let (toes, [ra, rb]) = law.stance_rows(self.set)?;
         let cols = [2 * toes[0], 2 * toes[0] + 1, 2 * toes[1], 2 * toes[1] + 1];
@@ -710,16 +962,25 @@ impl Replay<'_> {
         let qcols = |t: &Tangent<NSTATE>, from: usize| -> nalgebra::SMatrix<f64, 1, NQ> {
             nalgebra::SMatrix::<f64, 1, NQ>::from_fn(|_, k| t.d[from + k])
         };
-        let mut dl = [Row::zeros(p), Row::zeros(p)];
+        let EvalBuffers { dl, rows, .. } = eb;
+        let [dr, dv, dv2] = rows;
         for a in 0..2 {
-            let dr = qcols(&rg[a], 0) * &s.dq;
-            let dv = qcols(&vg[a], 0) * &s.dq + qcols(&vg[a], NQ) * &s.dqd;
-            dl[a] = dr * (-m * kp) - dv * (m * kd);
+            // dr = dr_G dq, dv = dv_G/dq dq + dv_G/dqd dqd
+            qcols(&rg[a], 0).mul_to(&s.dq, dr);
+            qcols(&vg[a], 0).mul_to(&s.dq, dv);
+            qcols(&vg[a], NQ).mul_to(&s.dqd, dv2);
+            *dv += &*dv2;
+            let (cr, cv) = (-m * kp, m * kd);
+            for j in 0..p {
+                dl[a][j] = dr[j] * cr - dv[j] * cv;
+            }
         }
         let (r, v) = (V2::new(rg[0].v, rg[1].v), V2::new(vg[0].v, vg[1].v));
         let (rate, own) = desired_force_partials(law, s.t, r, v);
         for a in 0..2 {
-            dl[a] += &s.dt * rate[a];
+            for j in 0..p {
+                dl[a][j] += s.dt[j] * rate[a];
+            }
         }
         if let Some((off, n)) = self.cols.law {
             for (k, col) in own.iter().enumerate().take(n) {
@@ -746,9 +1007,8 @@ impl Replay<'_> {
         }
         let dm = Matrix4::from_fn(|i, j| d.mu_du[(sel[i], cols[j])]);
         let lu = dm.lu();
-        let mut dus = StanceTan::zeros(p);
         for col in 0..p {
-            let rhs = Vector4::from_fn(|i, _| 0.5 * dl[i % 2][col] - dmu[(sel[i], col)]);
+            let rhs = Vector4::from_fn(|i, _| 0.5 * dl[i % 2][col] - e.dmu[(sel[i], col)]);
             let us = lu.solve(&rhs).filter(|x| x.iter().all(|v| v.is_finite())).ok_or_else(|| {
                 Error::SingularConstraints(format!(
                     "at t = {:.6} s the stance legs ({}, {}) cannot set the toe forces (their Jacobian is singular: a straight knee?)",
@@ -756,14 +1016,14 @@ impl Replay<'_> {
                 ))
             })?;
             for (j, &c) in cols.iter().enumerate() {
-                dus[(j, col)] = us[j];
+                e.dus[(j, col)] = us[j];
                 for i in 0..NQ {
-                    dqdd[(i, col)] += d.qdd_du[(i, c)] * us[j];
-                    dmu[(i, col)] += d.mu_du[(i, c)] * us[j];
+                    e.dqdd[(i, col)] += d.qdd_du[(i, c)] * us[j];
+                    e.dmu[(i, col)] += d.mu_du[(i, c)] * us[j];
                 }
             }
         }
-        Ok((dus, cols))
+        Ok(cols)
     }
 
     /// The rows, the factored M and the Schur complement at `(t, q, qd)` of `set`.
@@ -799,14 +1059,18 @@ impl Replay<'_> {
         })
     }
 
+    /// The derivatives of `z` of the KKT system `[M -A^T; A 0] [z; y] = [0; e]` at the
+    /// rows in `self.ws` (set `set`, state `s`): `e` is `Phi` (`rate` false) or
+    /// `A qd - b'` (`rate` true). Returns `(z, y)` and writes `dz`, `dy` into `kb`.
     fn kkt_tangent(
         &self,
         set: &ConstraintSet,
         s: &State,
         rate: bool,
         parts: &KktParts,
-    ) -> Result<(VecQ, VecQ, TanQ, TanQ)> {
-        let p = self.p();
+        kb: &mut KktBuffers,
+    ) -> Result<(VecQ, VecQ)> {
+        kb.fit(self.p());
         let rows = &self.ws.rows;
         let n = rows.n;
         let (x, cs) = (parts.x, &parts.cs);
@@ -837,31 +1101,44 @@ impl Replay<'_> {
         let qcols = |t: &Tangent<NSTATE>, from: usize| -> nalgebra::SMatrix<f64, 1, NQ> {
             nalgebra::SMatrix::<f64, 1, NQ>::from_fn(|_, k| t.d[from + k])
         };
-        let mut r1 = tan_zeros(p);
+        let KktBuffers {
+            r1,
+            r2,
+            a,
+            rhs,
+            dz,
+            dy,
+            rows: prods,
+            targets,
+            ..
+        } = kb;
         for i in 0..NQ {
-            let row = qcols(&pass_z.tau[i], 0) * &s.dq;
-            r1.row_mut(i).copy_from(&row);
+            qcols(&pass_z.tau[i], 0).mul_to(&s.dq, &mut r1.row_mut(i));
         }
-        let mut r2 = tan_zeros(p);
+        r2.fill(0.0);
+        let [e, e2, az] = prods;
         let mut r = 0;
         let mut n_toes = 0;
         for c in set.items() {
             match c {
                 Constraint::Toe { toe, .. } => {
                     for k in 0..2 {
-                        let e = if rate {
-                            qcols(&pass_x.v_toe[*toe][k], 0) * &s.dq
-                                + qcols(&pass_x.v_toe[*toe][k], NQ) * &s.dqd
+                        if rate {
+                            qcols(&pass_x.v_toe[*toe][k], 0).mul_to(&s.dq, e);
+                            qcols(&pass_x.v_toe[*toe][k], NQ).mul_to(&s.dqd, e2);
+                            *e += &*e2;
                         } else {
-                            qcols(&pass_x.p_toe[*toe][k], 0) * &s.dq
-                        };
-                        let az = qcols(&pass_z.a_toe[*toe][k], 0) * &s.dq;
-                        r2.row_mut(r + k).copy_from(&(e - az));
+                            qcols(&pass_x.p_toe[*toe][k], 0).mul_to(&s.dq, e);
+                        }
+                        qcols(&pass_z.a_toe[*toe][k], 0).mul_to(&s.dq, az);
+                        for j in 0..e.len() {
+                            r2[(r + k, j)] = e[j] - az[j];
+                        }
                     }
                     if let (false, Some((off, _))) = (rate, self.cols.points) {
                         // Phi = P(q) - point (only the positions see the point)
                         for k in 0..2 {
-                            self.put(&mut r2, r + k, off + 2 * n_toes + k, -1.0);
+                            self.put(r2, r + k, off + 2 * n_toes + k, -1.0);
                         }
                     }
                     n_toes += 1;
@@ -873,16 +1150,18 @@ impl Replay<'_> {
                 Constraint::Path { dof, path } => {
                     let (_, thd, thdd) = path.eval(s.t);
                     let (src, b) = if rate { (&s.dqd, thdd) } else { (&s.dq, thd) };
-                    let row = src.row(*dof) - &s.dt * b;
-                    r2.row_mut(r).copy_from(&row);
+                    for j in 0..s.dt.len() {
+                        r2[(r, j)] = src[(*dof, j)] - s.dt[j] * b;
+                    }
                 }
             }
             r += c.rows();
         }
         if let Some((off, _)) = self.cols.targets {
             // Phi = q - theta(t), dPhi/dt = qd - theta'(t) of the joint rows
-            for (r, col, th, thd, _) in target_terms(set, off, s.t) {
-                self.put(&mut r2, r, col, -(if rate { thd } else { th }));
+            target_terms(set, off, s.t, targets);
+            for &(r, col, th, thd, _) in targets.iter() {
+                self.put(r2, r, col, -(if rate { thd } else { th }));
             }
         }
         if let (Some(off), Some((pz, px))) = (self.cols.params, self.p_param.as_ref()) {
@@ -907,7 +1186,7 @@ impl Replay<'_> {
             );
             for i in 0..NQ {
                 for j in 0..NPARAM {
-                    self.put(&mut r1, i, off + j, tz.tau[i].d[j]);
+                    self.put(r1, i, off + j, tz.tau[i].d[j]);
                 }
             }
             let mut r = 0;
@@ -921,7 +1200,7 @@ impl Replay<'_> {
                         };
                         for j in 0..NPARAM {
                             let v = e.d[j] - tz.a_toe[*toe][k].d[j];
-                            self.put(&mut r2, r + k, off + j, v);
+                            self.put(r2, r + k, off + j, v);
                         }
                     }
                 }
@@ -931,15 +1210,21 @@ impl Replay<'_> {
         // M dz - A^T dy = -r1, A dz = r2: dz = M^-1 (-r1) + X dy, dy = S^-1 (r2 - A M^-1 (-r1)),
         // all P directions at once through the dense M^-1 and S^-1 (matrix products)
         let (minv, sinv) = (parts.minv, parts.sinv);
-        let a = -(minv * r1);
-        let mut dy = tan_zeros(p);
+        minv.mul_to(&*r1, a);
+        a.neg_mut();
+        dy.fill(0.0);
         if n > 0 {
-            let rhs = r2.rows(0, n) - rows.a.rows(0, n) * &a;
-            dy.rows_mut(0, n)
-                .copy_from(&(sinv.view((0, 0), (n, n)) * rhs));
+            let mut top = rhs.rows_mut(0, n);
+            rows.a.rows(0, n).mul_to(&*a, &mut top);
+            for (o, v) in top.iter_mut().zip(r2.rows(0, n).iter()) {
+                *o = *v - *o;
+            }
+            sinv.view((0, 0), (n, n))
+                .mul_to(&rhs.rows(0, n), &mut dy.rows_mut(0, n));
         }
-        let dz = a + x.columns(0, n) * dy.rows(0, n);
-        Ok((z, y, dz, dy))
+        x.columns(0, n).mul_to(&dy.rows(0, n), dz);
+        *dz += &*a;
+        Ok((z, y))
     }
 
     /// [`project_into`] of the state with its derivatives.
@@ -947,23 +1232,35 @@ impl Replay<'_> {
         if self.set.n_rows() == 0 {
             return Ok(());
         }
-        let before = s.clone();
+        let mut kb = std::mem::take(&mut self.rw.kkt);
+        let done = self.project_with(s, &mut kb);
+        self.rw.kkt = kb;
+        done
+    }
+
+    fn project_with(&mut self, s: &mut State, kb: &mut KktBuffers) -> Result<()> {
+        // the derivatives are those of the state before the projection
+        let (q, qd) = (s.q, s.qd);
         project_into(self.model, self.set, s.t, &mut s.q, &mut s.qd, &mut self.ws)?;
-        self.rows_at(self.set, before.t, &before.q, &before.qd)?;
-        let parts = self.kkt_parts(&before)?;
-        let (_, _, dz, _) = self.kkt_tangent(self.set, &before, false, &parts)?;
-        let (_, _, dzv, _) = self.kkt_tangent(self.set, &before, true, &parts)?;
-        s.dq = &before.dq - dz;
-        s.dqd = &before.dqd - dzv;
+        let (q_new, qd_new) = (s.q, s.qd);
+        (s.q, s.qd) = (q, qd);
+        self.rows_at(self.set, s.t, &q, &qd)?;
+        let parts = self.kkt_parts(s)?;
+        self.kkt_tangent(self.set, s, false, &parts, kb)?;
+        std::mem::swap(&mut kb.dz, &mut kb.dz_position);
+        self.kkt_tangent(self.set, s, true, &parts, kb)?;
+        (s.q, s.qd) = (q_new, qd_new);
+        s.dq -= &kb.dz_position;
+        s.dqd -= &kb.dz;
         Ok(())
     }
 
     /// The evaluation at the end of a step, re-projected as the integrator does
-    /// ([`crate::integrator`]: at most [`MAX_PROJECTIONS`] projections in all).
-    fn eval_projected(&mut self, s: &mut State) -> Result<Eval> {
-        let mut a = self.eval(s)?;
+    /// ([`crate::integrator`]: at most [`MAX_PROJECTIONS`] projections in all), into `out`.
+    fn eval_projected(&mut self, s: &mut State, out: &mut Eval) -> Result<()> {
+        self.eval(s, out)?;
         if !self.project || self.set.n_rows() == 0 {
-            return Ok(a);
+            return Ok(());
         }
         let mut k = 1;
         while self
@@ -974,87 +1271,117 @@ impl Replay<'_> {
         {
             self.project(s)?;
             self.evals -= 1; // the integrator re-evaluates the same stage (uncount)
-            a = self.eval(s)?;
+            self.eval(s, out)?;
             k += 1;
         }
-        Ok(a)
+        Ok(())
     }
 
-    /// One RK4 step of size `h` (derivatives `dh`) from `s` whose evaluation is `a0`, as
-    /// [`crate::integrator`] takes it; returns the new state and its evaluation.
-    fn step(
+    /// One RK4 step of size `h` (derivatives `dh`) from `s` whose evaluation is `a`, as
+    /// [`crate::integrator`] takes it: `s` and `a` become the new state and its
+    /// evaluation (the stages in the replay's buffers).
+    fn step(&mut self, s: &mut State, a: &mut Eval, h: f64, dh: &Row, t_new: f64) -> Result<()> {
+        let mut sb = std::mem::take(&mut self.rw.step);
+        let done = self.step_with(s, a, h, dh, t_new, &mut sb);
+        self.rw.step = sb;
+        done
+    }
+
+    fn step_with(
         &mut self,
-        s: &State,
-        a0: &Eval,
+        s: &mut State,
+        a0: &mut Eval,
         h: f64,
         dh: &Row,
         t_new: f64,
-    ) -> Result<(State, Eval)> {
+        sb: &mut StepBuffers,
+    ) -> Result<()> {
+        let p = self.p();
+        sb.fit(p);
         let (q, qd) = (s.q, s.qd);
-        let at = |t: f64, dt: Row, q: VecQ, qd: VecQ, dq: TanQ, dqd: TanQ| State {
-            t,
-            q,
-            qd,
-            dt,
-            dq,
-            dqd,
-        };
-        let half = dh * 0.5;
+        for j in 0..p {
+            sb.half[j] = dh[j] * 0.5;
+        }
+        let half = &sb.half;
+        let [s2, s3, s4] = &mut sb.stages;
+        let [e2, e3, e4] = &mut sb.evals;
+        // k1 = (qd, qdd(s)), its derivatives (s.dqd, a0.dqdd)
         let (k1q, k1v) = (qd, a0.qdd);
-        let (dk1q, dk1v) = (s.dqd.clone(), a0.dqdd.clone());
         let q2 = q + k1q * (h / 2.0);
         let v2 = qd + k1v * (h / 2.0);
-        let s2 = at(
-            s.t + h / 2.0,
-            &s.dt + &half,
-            q2,
-            v2,
-            &s.dq + &dk1q * (h / 2.0) + outer(&k1q, &half),
-            &s.dqd + &dk1v * (h / 2.0) + outer(&k1v, &half),
-        );
-        let e2 = self.eval(&s2)?;
-        let (k2q, k2v, dk2q, dk2v) = (v2, e2.qdd, s2.dqd.clone(), e2.dqdd);
+        stage_into(s2, s, s.t + h / 2.0, half, q2, v2);
+        stage_tangent(&mut s2.dq, &s.dq, &s.dqd, h / 2.0, &k1q, half);
+        stage_tangent(&mut s2.dqd, &s.dqd, &a0.dqdd, h / 2.0, &k1v, half);
+        self.eval(s2, e2)?;
+        let (k2q, k2v) = (v2, e2.qdd);
         let q3 = q + k2q * (h / 2.0);
         let v3 = qd + k2v * (h / 2.0);
-        let s3 = at(
-            s.t + h / 2.0,
-            &s.dt + &half,
-            q3,
-            v3,
-            &s.dq + &dk2q * (h / 2.0) + outer(&k2q, &half),
-            &s.dqd + &dk2v * (h / 2.0) + outer(&k2v, &half),
-        );
-        let e3 = self.eval(&s3)?;
-        let (k3q, k3v, dk3q, dk3v) = (v3, e3.qdd, s3.dqd.clone(), e3.dqdd);
+        stage_into(s3, s, s.t + h / 2.0, half, q3, v3);
+        stage_tangent(&mut s3.dq, &s.dq, &s2.dqd, h / 2.0, &k2q, half);
+        stage_tangent(&mut s3.dqd, &s.dqd, &e2.dqdd, h / 2.0, &k2v, half);
+        self.eval(s3, e3)?;
+        let (k3q, k3v) = (v3, e3.qdd);
         let q4 = q + k3q * h;
         let v4 = qd + k3v * h;
-        let s4 = at(
-            s.t + h,
-            &s.dt + dh,
-            q4,
-            v4,
-            &s.dq + &dk3q * h + outer(&k3q, dh),
-            &s.dqd + &dk3v * h + outer(&k3v, dh),
-        );
-        let e4 = self.eval(&s4)?;
-        let (k4q, k4v, dk4q, dk4v) = (v4, e4.qdd, s4.dqd.clone(), e4.dqdd);
+        stage_into(s4, s, s.t + h, dh, q4, v4);
+        stage_tangent(&mut s4.dq, &s.dq, &s3.dqd, h, &k3q, dh);
+        stage_tangent(&mut s4.dqd, &s.dqd, &e3.dqdd, h, &k3v, dh);
+        self.eval(s4, e4)?;
+        let (k4q, k4v) = (v4, e4.qdd);
         let sq = k1q + k2q * 2.0 + k3q * 2.0 + k4q;
         let sv = k1v + k2v * 2.0 + k3v * 2.0 + k4v;
-        let sixth = dh * (1.0 / 6.0);
-        let dqn =
-            &s.dq + (&dk1q + &dk2q * 2.0 + &dk3q * 2.0 + &dk4q) * (h / 6.0) + outer(&sq, &sixth);
-        let dvn =
-            &s.dqd + (&dk1v + &dk2v * 2.0 + &dk3v * 2.0 + &dk4v) * (h / 6.0) + outer(&sv, &sixth);
+        for j in 0..p {
+            sb.sixth[j] = dh[j] * (1.0 / 6.0);
+        }
         let qn = q + (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
         let vn = qd + (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
         // projected at t + h as in the step, evaluated at the integrator's clock t_new
-        let mut sn = at(s.t + h, &s.dt + dh, qn, vn, dqn, dvn);
+        let sn = &mut sb.end;
+        stage_into(sn, s, s.t + h, dh, qn, vn);
+        let k_q = [&s.dqd, &s2.dqd, &s3.dqd, &s4.dqd];
+        combine_tangent(&mut sn.dq, &s.dq, k_q, h / 6.0, &sq, &sb.sixth);
+        let k_v = [&a0.dqdd, &e2.dqdd, &e3.dqdd, &e4.dqdd];
+        combine_tangent(&mut sn.dqd, &s.dqd, k_v, h / 6.0, &sv, &sb.sixth);
         if self.project {
-            self.project(&mut sn)?;
+            self.project(sn)?;
         }
         sn.t = t_new;
-        let en = self.eval_projected(&mut sn)?;
-        Ok((sn, en))
+        self.eval_projected(sn, &mut sb.end_eval)?;
+        std::mem::swap(s, sn);
+        std::mem::swap(a0, &mut sb.end_eval);
+        Ok(())
+    }
+}
+
+/// A stage state's values: time `t`, `dt = s.dt + dts`, `(q, qd)`.
+fn stage_into(out: &mut State, s: &State, t: f64, dts: &Row, q: VecQ, qd: VecQ) {
+    out.t = t;
+    out.q = q;
+    out.qd = qd;
+    for j in 0..dts.len() {
+        out.dt[j] = s.dt[j] + dts[j];
+    }
+}
+
+/// A stage's tangent `out = base + dk c + k dts` (the stage's `x + c k` along the
+/// directions, `k`'s value times the stage time's derivatives), element by element as
+/// the expression `&base + &dk * c + outer(&k, &dts)` sums.
+fn stage_tangent(out: &mut TanQ, base: &TanQ, dk: &TanQ, c: f64, k: &VecQ, dts: &Row) {
+    for j in 0..dts.len() {
+        for i in 0..NQ {
+            out[(i, j)] = (base[(i, j)] + dk[(i, j)] * c) + k[i] * dts[j];
+        }
+    }
+}
+
+/// The step's tangent `out = base + (dk1 + 2 dk2 + 2 dk3 + dk4) c + k dts`, element by
+/// element as the RK4 expression sums.
+fn combine_tangent(out: &mut TanQ, base: &TanQ, dk: [&TanQ; 4], c: f64, k: &VecQ, dts: &Row) {
+    for j in 0..dts.len() {
+        for i in 0..NQ {
+            let sum = dk[0][(i, j)] + dk[1][(i, j)] * 2.0 + dk[2][(i, j)] * 2.0 + dk[3][(i, j)];
+            out[(i, j)] = (base[(i, j)] + sum * c) + k[i] * dts[j];
+        }
     }
 }
 
@@ -1407,6 +1734,7 @@ pub(crate) fn sensitivities_of(
         need_mu: opts.liftoff || steps_out.is_some(),
         seed,
         width: p,
+        rw: ReplayWorkspace::default(),
     };
     // the start state: unit derivatives along its own columns
     let mut s = State {
@@ -1435,7 +1763,8 @@ pub(crate) fn sensitivities_of(
     if set.n_rows() > 0 && opts.project {
         rp.project(&mut s)?;
     }
-    let mut a = rp.eval(&s)?;
+    let mut a = Eval::new(p);
+    rp.eval(&s, &mut a)?;
     let mut dh = Row::zeros(p);
     if let Some(c) = cols.t_end {
         rp.put_row(&mut dh, c, 1.0 / n_steps as f64);
@@ -1462,9 +1791,7 @@ pub(crate) fn sensitivities_of(
     for k in 0..regular {
         let t_new = opts.t0 + (k + 1) as f64 * h;
         let hk = t_new - s.t;
-        let (sn, en) = rp.step(&s, &a, hk, &dh, t_new)?;
-        s = sn;
-        a = en;
+        rp.step(&mut s, &mut a, hk, &dh, t_new)?;
         record(&s, &a);
     }
     let mut steps = regular;
@@ -1481,19 +1808,20 @@ pub(crate) fn sensitivities_of(
             dq: widen(&s.dq),
             dqd: widen(&s.dqd),
         };
-        let aa = Eval {
+        let mut en = Eval {
             qdd: a.qdd,
             mu: a.mu,
             dqdd: widen(&a.dqdd),
             dmu: widen(&a.dmu),
+            dus: StanceTan::zeros(pa),
             stance: None,
         };
         rp.width = pa;
         let mut unit = Row::zeros(pa);
         unit[p] = 1.0;
-        let (sn, en) = rp.step(&sa, &aa, se, &unit, sa.t + se)?;
+        let t_step = sa.t + se;
+        rp.step(&mut sa, &mut en, se, &unit, t_step)?;
         rp.width = p;
-        sa = sn;
         let g: Row = match (tr.event.kind, tr.event.toe) {
             (EventKind::Liftoff, Some(toe)) => {
                 let r = set.toe_row(toe).expect("a lift-off toe is held") + 1;
@@ -1540,6 +1868,7 @@ pub(crate) fn sensitivities_of(
             mu: en.mu,
             dqdd: fin(&en.dqdd),
             dmu: fin(&en.dmu),
+            dus: StanceTan::zeros(p),
             stance: None,
         };
         record(&s, &at_event);
@@ -1586,7 +1915,9 @@ pub(crate) fn sensitivities_of(
             let (qd_plus, imp) = impact(model, &landed, s.t, &s.q, &s.qd)?;
             rp.rows_at(&landed, s.t, &s.q, &s.qd)?;
             let parts = rp.kkt_parts(&s)?;
-            let (_, _, dzv, dyv) = rp.kkt_tangent(&landed, &s, true, &parts)?;
+            let mut kb = KktBuffers::default();
+            rp.kkt_tangent(&landed, &s, true, &parts, &mut kb)?;
+            let (dzv, dyv) = (&kb.dz, &kb.dy);
             let m = landed.n_rows();
             let mut impulses_d = Vec::with_capacity(m * p);
             for r in 0..m {
@@ -1679,6 +2010,7 @@ pub fn impact_derivatives(
         need_mu: false,
         seed: None,
         width: 2 * NQ,
+        rw: ReplayWorkspace::default(),
     };
     let p = 2 * NQ;
     let mut s = State {
@@ -1695,7 +2027,9 @@ pub fn impact_derivatives(
     }
     rp.rows_at(set, t, q, qd)?;
     let parts = rp.kkt_parts(&s)?;
-    let (_, _, dzv, dyv) = rp.kkt_tangent(set, &s, true, &parts)?;
+    let mut kb = KktBuffers::default();
+    rp.kkt_tangent(set, &s, true, &parts, &mut kb)?;
+    let (dzv, dyv) = (&kb.dz, &kb.dy);
     for i in 0..NQ {
         for k in 0..NQ {
             out.qd_dq[(i, k)] = -dzv[(i, k)];
@@ -1753,6 +2087,7 @@ pub(crate) fn law_state_derivatives(
         need_mu: false,
         seed: None,
         width: p,
+        rw: ReplayWorkspace::default(),
     };
     let mut s = State {
         t,
@@ -1767,12 +2102,15 @@ pub(crate) fn law_state_derivatives(
         s.dqd[(k, NQ + k)] = 1.0;
     }
     s.dt[2 * NQ] = 1.0;
-    let (_, mut du, _) = rp.given_torques(&s);
-    let e = rp.eval(&s)?;
-    if let Some((dus, idx)) = &e.stance {
+    let mut eb = EvalBuffers::new(p);
+    rp.given_torques(&s, &mut eb);
+    let mut du = eb.du;
+    let mut e = Eval::new(p);
+    rp.eval(&s, &mut e)?;
+    if let Some(idx) = &e.stance {
         for (j, &c) in idx.iter().enumerate() {
             let mut r = du.row_mut(c);
-            r += dus.row(j);
+            r += e.dus.row(j);
         }
     }
     let (u, _, _) = law.evaluate_driven(model, set, t, q, qd, stabilization, &mut rp.ws)?;
