@@ -19,6 +19,7 @@ use rayon::prelude::*;
 
 use crate::convert::to_numpy;
 use crate::errors::{arg_error, guarded, to_py, SimulationError};
+use crate::sensitivity_args::one_start_state;
 use crate::{
     labelled, parse_constraints, parse_drive, parse_limits, parse_runs, parse_torques,
     saturation_into, states_into, toe_set, MotorSpec, PyModel,
@@ -113,16 +114,6 @@ fn parse_modes(modes: Option<Vec<String>>, points: Option<Vec<f64>>) -> PyResult
         cs.points.copy_from_slice(&p);
     }
     Ok(cs)
-}
-
-fn vec12(name: &str, v: Vec<f64>) -> PyResult<VecQ> {
-    if v.len() != NQ {
-        return Err(arg_error(
-            name,
-            format!("must have {NQ} entries, got {}", v.len()),
-        ));
-    }
-    Ok(VecQ::from_column_slice(&v))
 }
 
 /// The torques of a friction run: a time table, or a toe-force `drive` spec.
@@ -228,8 +219,8 @@ fn friction_options(
 pub fn simulate_friction<'py>(
     py: Python<'py>,
     model: &Bound<'py, PyModel>,
-    q0: Vec<f64>,
-    qd0: Vec<f64>,
+    q0: &Bound<'py, PyAny>,
+    qd0: &Bound<'py, PyAny>,
     constraints: Option<&Bound<'py, PyAny>>,
     toes: Vec<usize>,
     mu: f64,
@@ -253,7 +244,7 @@ pub fn simulate_friction<'py>(
         let torques = friction_torques(torque_times, torque_values, drive)?;
         let contact = parse_contact(toes, mu)?;
         let limits = parse_limits(stop_ranges, None, motors)?;
-        let (q0, qd0) = (vec12("q0", q0)?, vec12("qd0", qd0)?);
+        let (q0, qd0) = one_start_state(q0, qd0, ("q0", "qd0"))?;
         let opts = friction_options(
             t0,
             t_end,
@@ -305,12 +296,12 @@ pub fn simulate_friction_many<'py>(
         let parsed = parse_runs(
             py,
             runs,
-            |q0, qd0| -> PyResult<(Vec<f64>, Vec<f64>)> { Ok((q0.extract()?, qd0.extract()?)) },
+            |q0, qd0| one_start_state(q0, qd0, ("q0", "qd0")),
             |(q0, qd0), set, torques, t0, t_end| {
                 Ok(FrictionRun {
                     set,
-                    q0: vec12("q0", q0)?,
-                    qd0: vec12("qd0", qd0)?,
+                    q0,
+                    qd0,
                     torques,
                     opts: friction_options(
                         t0,
@@ -371,8 +362,8 @@ struct AtState {
 }
 
 /// The arguments of a contact problem at one state, in order: the rows held, the contact,
-/// the current modes and stick points, `q` and `qd` (12 entries each), the joint torques
-/// `u` if given (8 finite entries), then every entry of `q` and `qd` finite.
+/// the current modes and stick points, `q` and `qd` (12 finite entries each, read as a
+/// start state is: [`one_start_state`]), the joint torques `u` if given (8 finite entries).
 #[allow(clippy::too_many_arguments)]
 fn at_state(
     constraints: Option<&Bound<'_, PyAny>>,
@@ -380,14 +371,14 @@ fn at_state(
     mu: f64,
     modes: Option<Vec<String>>,
     points: Option<Vec<f64>>,
-    q: Vec<f64>,
-    qd: Vec<f64>,
+    q: &Bound<'_, PyAny>,
+    qd: &Bound<'_, PyAny>,
     u: Option<Vec<f64>>,
 ) -> PyResult<AtState> {
     let set = parse_constraints(constraints)?;
     let contact = parse_contact(toes, mu)?;
     let cs = parse_modes(modes, points)?;
-    let (q, qd) = (vec12("q", q)?, vec12("qd", qd)?);
+    let (q, qd) = one_start_state(q, qd, ("q", "qd"))?;
     let u = match u {
         Some(u) if u.len() != NU || u.iter().any(|v| !v.is_finite()) => {
             return Err(arg_error("u", format!("needs {NU} finite joint torques")));
@@ -395,9 +386,6 @@ fn at_state(
         Some(u) => VecU::from_column_slice(&u),
         None => VecU::zeros(),
     };
-    if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
-        return Err(arg_error("q, qd", "every entry must be finite"));
-    }
     Ok(AtState {
         set,
         contact,
@@ -416,8 +404,8 @@ fn at_state(
 pub fn contact_modes<'py>(
     py: Python<'py>,
     model: &Bound<'py, PyModel>,
-    q: Vec<f64>,
-    qd: Vec<f64>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
     u: Vec<f64>,
     constraints: Option<&Bound<'py, PyAny>>,
     toes: Vec<usize>,
@@ -451,8 +439,8 @@ pub fn contact_modes<'py>(
 pub fn friction_impact<'py>(
     py: Python<'py>,
     model: &Bound<'py, PyModel>,
-    q: Vec<f64>,
-    qd: Vec<f64>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
     constraints: Option<&Bound<'py, PyAny>>,
     toes: Vec<usize>,
     mu: f64,

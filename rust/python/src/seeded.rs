@@ -125,7 +125,7 @@ pub(crate) fn simulate_seeded<'py>(
             constraint_tol,
             energy_tol,
         );
-        let (q, qd) = one_start_state(q0, qd0)?;
+        let (q, qd) = one_start_state(q0, qd0, ("q0", "qd0"))?;
         let inner = &model.inner;
         let out = py
             .allow_threads(|| {

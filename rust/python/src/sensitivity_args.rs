@@ -2,11 +2,13 @@
 //! shape: `simulate_sensitivities` (every unit direction, `sensitivity.rs`) and
 //! `simulate_seeded` (a seed's columns, `seeded.rs`) name their directions, read their
 //! start state and build the replay's options the same way, and refuse derivatives that
-//! are not finite with the same error.
+//! are not finite with the same error. The friction bindings read their one start state
+//! (or state) with the same parser ([`one_start_state`]).
 
 use flexspine_core::integrator::SimOptions;
 use flexspine_core::sensitivity::Wrt;
 use flexspine_core::{VecQ, NQ};
+use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 
 use crate::convert::{common_batch, StateArg};
@@ -96,17 +98,53 @@ pub(crate) fn start_states<'py>(
     Ok((qa, va, batch))
 }
 
-/// One start state `(q0, qd0)` of shape (12,) each ([`start_states`], a stack refused).
+/// One start state `(q, qd)` of 12 entries each, every entry finite, the errors naming
+/// `names` (`("q0", "qd0")` for a run, `("q", "qd")` for a state): float64 numpy arrays of
+/// shape (12,) ([`start_states`], a stack refused) or sequences of 12 numbers (a list, an
+/// array of another dtype).
 pub(crate) fn one_start_state(
     q0: &Bound<'_, PyAny>,
     qd0: &Bound<'_, PyAny>,
+    names: (&'static str, &'static str),
 ) -> PyResult<(VecQ, VecQ)> {
-    let (qa, va, batch) = start_states(q0, qd0)?;
-    if batch.is_some() {
-        return Err(arg_error("q0", "one start state (12,), not a stack"));
+    let is_array = |x: &Bound<'_, PyAny>| x.downcast::<PyArrayDyn<f64>>().is_ok();
+    if is_array(q0) && is_array(qd0) {
+        let (qa, va) = (
+            StateArg::new(names.0, q0, &[NQ])?,
+            StateArg::new(names.1, qd0, &[NQ])?,
+        );
+        if common_batch(&[&qa, &va])?.is_some() {
+            return Err(arg_error(names.0, "one start state (12,), not a stack"));
+        }
+        let (qs, vs) = (qa.slice()?, va.slice()?);
+        return Ok((row(qs, 0), row(vs, 0)));
     }
-    let (qs, vs) = (qa.slice()?, va.slice()?);
-    Ok((row(qs, 0), row(vs, 0)))
+    Ok((state_vector(names.0, q0)?, state_vector(names.1, qd0)?))
+}
+
+/// A sequence of 12 finite numbers (the argument `name`).
+fn state_vector(name: &str, v: &Bound<'_, PyAny>) -> PyResult<VecQ> {
+    let v: Vec<f64> = v.extract().map_err(|_| {
+        arg_error(
+            name,
+            format!(
+                "expected a float64 numpy array of shape ({NQ},) or a sequence of {NQ} numbers"
+            ),
+        )
+    })?;
+    if v.len() != NQ {
+        return Err(arg_error(
+            name,
+            format!("must have {NQ} entries, got {}", v.len()),
+        ));
+    }
+    if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+        return Err(arg_error(
+            name,
+            format!("entry {k} is {} (every entry must be finite)", v[k]),
+        ));
+    }
+    Ok(VecQ::from_column_slice(&v))
 }
 
 /// The refusal of a run's derivatives that are not all finite (`name` the argument the
