@@ -7,6 +7,10 @@
 
 use flexspine_core::*;
 
+mod common;
+
+use common::stance_pose;
+
 /// Small deterministic generator (splitmix64) so the tests need no extra crate.
 struct Rng(u64);
 impl Rng {
@@ -285,24 +289,6 @@ fn free_flight_keeps_horizontal_and_angular_momentum() {
         );
     }
     assert!((t_end - 0.5).abs() < 1e-12);
-}
-
-fn stance_pose() -> VecQ {
-    use std::f64::consts::PI;
-    VecQ::from_column_slice(&[
-        0.0,
-        0.5,
-        0.05,
-        -0.3,
-        10.0 * PI / 9.0,
-        7.0 * PI / 9.0,
-        10.0 * PI / 9.0,
-        7.0 * PI / 9.0,
-        -1.9,
-        -0.8,
-        -1.9,
-        -0.8,
-    ])
 }
 
 #[test]

@@ -17,7 +17,10 @@ use flexspine_core::inverse_dynamics_derivatives::{
 };
 use flexspine_core::*;
 
-const EPS: f64 = 1e-6;
+mod common;
+
+use common::{central, rel};
+
 const FD_RTOL: f64 = 1e-7;
 const C_S: f64 = 7.5;
 
@@ -46,20 +49,6 @@ fn model(c_s: f64) -> Model {
         ..RobotParams::bqr3()
     })
     .unwrap()
-}
-
-fn central(f: impl Fn(&VecQ) -> VecQ, x: &VecQ) -> MatQ {
-    let mut out = MatQ::zeros();
-    for k in 0..NQ {
-        let mut e = VecQ::zeros();
-        e[k] = EPS;
-        out.set_column(k, &((f(&(x + e)) - f(&(x - e))) / (2.0 * EPS)));
-    }
-    out
-}
-
-fn rel(a: &MatQ, b: &MatQ) -> f64 {
-    (a - b).norm() / b.norm()
 }
 
 fn stance_pose() -> VecQ {

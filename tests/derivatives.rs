@@ -15,6 +15,10 @@ use flexspine_core::inverse_dynamics_derivatives::{
 use flexspine_core::*;
 use nalgebra::SMatrix;
 
+mod common;
+
+use common::{central, rel, EPS};
+
 /// splitmix64, as in tests/core.rs.
 struct Rng(u64);
 impl Rng {
@@ -31,7 +35,6 @@ impl Rng {
     }
 }
 
-const EPS: f64 = 1e-6;
 const FD_RTOL: f64 = 1e-7;
 
 fn model() -> Model {
@@ -51,21 +54,6 @@ fn forces(rng: &mut Rng) -> [V2; NTOE] {
             300.0 * (2.0 * rng.next() - 1.0),
         )
     })
-}
-
-/// Central differences of `f` along the unit vectors of a 12-vector.
-fn central(f: impl Fn(&VecQ) -> VecQ, x: &VecQ) -> MatQ {
-    let mut out = MatQ::zeros();
-    for k in 0..NQ {
-        let mut e = VecQ::zeros();
-        e[k] = EPS;
-        out.set_column(k, &((f(&(x + e)) - f(&(x - e))) / (2.0 * EPS)));
-    }
-    out
-}
-
-fn rel(a: &MatQ, b: &MatQ) -> f64 {
-    (a - b).norm() / b.norm()
 }
 
 #[test]

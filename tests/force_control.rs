@@ -8,6 +8,11 @@
 use flexspine_core::force_control::{ComReference, ForceSeries, ToeForceLaw};
 use flexspine_core::*;
 
+#[path = "common/counting.rs"]
+mod counting;
+
+use counting::allocations;
+
 fn crouched() -> (Model, ConstraintSet, VecQ, VecQ) {
     let m = Model::bqr3();
     let mut q = VecQ::zeros();
@@ -507,37 +512,6 @@ fn stance_and_swing_arguments_are_checked() {
 }
 
 // ----------------------------------------------------------------------------- no allocation
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-struct Counting;
-
-thread_local! {
-    // allocations of this thread only: the test harness's own threads allocate too
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(|c| c.get())
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        System.alloc(layout)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        System.realloc(ptr, layout, new_size)
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 #[test]
 fn a_stance_with_a_swing_law_allocates_nothing_inside_a_step() {

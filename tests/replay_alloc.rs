@@ -9,104 +9,16 @@
 //! products any other way would change their summation order (the replay's results are
 //! kept to the bit).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use flexspine_core::seeded_sensitivity::{simulate_seeded, Mat};
 use flexspine_core::sensitivity::{simulate_sensitivities, Wrt};
 use flexspine_core::*;
 
-struct Counting;
+mod common;
+#[path = "common/counting.rs"]
+mod counting;
 
-thread_local! {
-    // Allocations of this thread only: the test harness's own threads allocate too.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(|c| c.get())
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        System.alloc(layout)
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        System.dealloc(ptr, layout)
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        System.realloc(ptr, layout, new_size)
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// A take-off phase: back toes held, front legs locked, the spine on a Hermite table, a
-/// torque table; `steps` steps of 1e-4 s (no event within them).
-fn takeoff(steps: usize) -> (Model, ConstraintSet, VecQ, Torques, SimOptions) {
-    use std::f64::consts::PI;
-    let model = Model::bqr3();
-    let q0 = VecQ::from_column_slice(&[
-        0.0,
-        0.5,
-        0.05,
-        -0.3,
-        10.0 * PI / 9.0,
-        7.0 * PI / 9.0,
-        10.0 * PI / 9.0,
-        7.0 * PI / 9.0,
-        -1.9,
-        -0.8,
-        -1.9,
-        -0.8,
-    ]);
-    let kin = Kinematics::at(&model, &q0);
-    let mut items = vec![
-        Constraint::Toe {
-            toe: 2,
-            point: kin.toe[2],
-        },
-        Constraint::Toe {
-            toe: 3,
-            point: kin.toe[3],
-        },
-    ];
-    for d in 4..8 {
-        items.push(Constraint::Lock {
-            dof: d,
-            angle: q0[d],
-        });
-    }
-    let table = HermiteTable::new(
-        vec![0.0, 0.05, 0.1],
-        vec![-0.3, 0.0, 0.3],
-        vec![0.0, 6.0, 0.0],
-    )
-    .unwrap();
-    items.push(Constraint::Path {
-        dof: 3,
-        path: JointPath::Table(table),
-    });
-    let set = ConstraintSet::new(items).unwrap();
-    let torques = Torques::table(
-        vec![0.0, 0.1],
-        vec![[0.0, 0.0, 0.0, 0.0, 30.0, 10.0, 30.0, 10.0]; 2],
-    )
-    .unwrap();
-    let opts = SimOptions {
-        t_end: steps as f64 * 1e-4,
-        dt: 1e-4,
-        ..SimOptions::default()
-    };
-    (model, set, q0, torques, opts)
-}
+use common::takeoff;
+use counting::allocations;
 
 /// Allocations of the replay along `wrt` (or along `seed`) over `steps` steps, the
 /// simulation that precedes it included.

@@ -8,6 +8,10 @@
 use flexspine_core::sensitivity::{simulate_sensitivities, RunSensitivities, Wrt};
 use flexspine_core::*;
 
+mod common;
+
+use common::stance_pose;
+
 const ALL: Wrt = Wrt {
     x0: true,
     torques: true,
@@ -25,24 +29,6 @@ fn model(k_s: f64) -> Model {
         ..RobotParams::bqr3()
     })
     .unwrap()
-}
-
-fn stance_pose() -> VecQ {
-    use std::f64::consts::PI;
-    VecQ::from_column_slice(&[
-        0.0,
-        0.5,
-        0.05,
-        -0.3,
-        10.0 * PI / 9.0,
-        7.0 * PI / 9.0,
-        10.0 * PI / 9.0,
-        7.0 * PI / 9.0,
-        -1.9,
-        -0.8,
-        -1.9,
-        -0.8,
-    ])
 }
 
 /// The parameter `k` (order of `PARAMETER_NAMES`) moved by `d`.
