@@ -977,9 +977,9 @@ impl Replay<'_> {
         }
         let (r, v) = (V2::new(rg[0].v, rg[1].v), V2::new(vg[0].v, vg[1].v));
         let (rate, own) = desired_force_partials(law, s.t, r, v);
-        for a in 0..2 {
-            for j in 0..p {
-                dl[a][j] += s.dt[j] * rate[a];
+        for (row, rate) in dl.iter_mut().zip(rate.iter()) {
+            for (o, t) in row.iter_mut().zip(s.dt.iter()) {
+                *o += t * rate;
             }
         }
         if let Some((off, n)) = self.cols.law {
@@ -1007,6 +1007,8 @@ impl Replay<'_> {
         }
         let dm = Matrix4::from_fn(|i, j| d.mu_du[(sel[i], cols[j])]);
         let lu = dm.lu();
+        #[allow(clippy::needless_range_loop)]
+        // `col` indexes both rows of `dl`, `e.dmu` and `e.dus`
         for col in 0..p {
             let rhs = Vector4::from_fn(|i, _| 0.5 * dl[i % 2][col] - e.dmu[(sel[i], col)]);
             let us = lu.solve(&rhs).filter(|x| x.iter().all(|v| v.is_finite())).ok_or_else(|| {
