@@ -149,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-solve", action="store_true",
                    help="solve nothing: write the outputs of the rows --from / --resume give (the others "
                         "marked not run)")
+    p.add_argument("--note", action="append", default=[], help="a line for the summary's notes (repeatable)")
     p.add_argument("--retry", action="store_true",
                    help="solve again the --resume rows that did not converge (e.g. with --restarts 1)")
     p.add_argument("--resume", action="append", default=[], metavar="DIR",
@@ -171,6 +172,7 @@ class Settings:
     resume: List[str]
     no_solve: bool = False
     retry: bool = False
+    notes: List[str] = dataclasses.field(default_factory=list)
 
 
 def check_args(ns: argparse.Namespace) -> Settings:
@@ -193,7 +195,8 @@ def check_args(ns: argparse.Namespace) -> Settings:
         if not os.path.isdir(folder):
             raise ValueError(f"--resume: no such folder {folder!r}")
     return Settings(speeds, ns.out, max_iter, starts, restarts, problems, list(ns.sources), list(ns.resume),
-                    bool(getattr(ns, "no_solve", False)), bool(getattr(ns, "retry", False)))
+                    bool(getattr(ns, "no_solve", False)), bool(getattr(ns, "retry", False)),
+                    [str(n) for n in getattr(ns, "note", [])])
 
 
 # ---------------------------------------------------------------------------- the continuation
@@ -525,7 +528,8 @@ def write_figures(rows: Sequence[Mapping[str, Any]], out: str, robot: Any = None
     ax.set_ylabel("passive k_s [N m/rad]")
     ax.set_title("BQR3: the least-cost stride's k_s against speed", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
     path = os.path.join(out, "optimal_k_s.png")
     with atomic_write_file(path) as tmp:
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
@@ -548,7 +552,8 @@ def write_figures(rows: Sequence[Mapping[str, Any]], out: str, robot: Any = None
     ax.set_ylabel("cost of transport")
     ax.set_title("BQR3: least cost of transport of a periodic stride (one start each)", fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
     path = os.path.join(out, "cot_vs_speed.png")
     with atomic_write_file(path) as tmp:
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
@@ -805,7 +810,7 @@ def run(settings: Settings) -> List[Dict[str, Any]]:
     src_rows, src_orbits = load_sources(settings.sources, settings.speeds)
     rows.update(src_rows)
     orbits.update(src_orbits)
-    notes = [f"reused from {os.path.basename(p)}" for p in settings.sources]
+    notes = [f"reused from {os.path.basename(p)}" for p in settings.sources] + list(settings.notes)
     known = set(PASSIVE_STARTS) | {float(k.split("|")[0]) for k in orbits}
     if settings.problems == ["rigid"]:
         known |= set(settings.speeds)
