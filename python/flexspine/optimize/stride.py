@@ -1338,15 +1338,42 @@ def _good(sol: NLPSolution) -> bool:
     return bool(sol.success and sol.kkt_residual <= KKT_TOLERANCE and sol.constraint_violation <= VIOLATION_TOLERANCE)
 
 
+def _aggregate_rows(problem: StrideProblem) -> np.ndarray:
+    """Which of the problem's rows are aggregates (motor, range, toes' clearance)."""
+    return np.array([n.startswith(("motor_", "range_", "toes_")) for n in problem.row_names])
+
+
+def _half_step(problem: StrideProblem) -> float:
+    """The half-step re-simulation's RK4 step [s]."""
+    return 0.5 * float(problem.options.get("dt", 5e-4))
+
+
+def _flagged(problem: StrideProblem, x: np.ndarray) -> bool:
+    """Whether the stride at ``x`` or its half-step re-simulation has a flag (a sampled limit broken)."""
+    if problem.stride(x)[1].flags:
+        return True
+    try:
+        return bool(problem.stride(x, dt=_half_step(problem))[1].flags)
+    except ValueError:
+        return False
+
+
 def _row_peaks(problem: StrideProblem, x: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """The rows at ``x`` and the same rows with every aggregate at :data:`PEAK_RHO` (their samples'
-    maximum on the resampling, to ``log(n) / PEAK_RHO``)."""
+    maximum on the resampling, to ``log(n) / PEAK_RHO``), the larger of the stride's and its
+    half-step re-simulation's."""
     _, rec, _ = problem.stride(x)
     g = problem.rows(rec, x)[1]
     rho = problem.rho
     try:
         problem.rho = PEAK_RHO
         peaks = problem.rows(rec, x)[1]
+        try:
+            half = problem.stride(x, dt=_half_step(problem))[1]
+            agg = _aggregate_rows(problem)
+            peaks = np.where(agg, np.maximum(peaks, problem.rows(half, x)[1]), peaks)
+        except ValueError:
+            pass
     finally:
         problem.rho = rho
     return g, peaks
@@ -1362,16 +1389,16 @@ def _tighten_sampled_peaks(problem: StrideProblem, best: NLPSolution, gradient: 
     an optimum may then sit on a row whose samples exceed the limit by up to ``log(w_0 / w_peak) / rho``
     (a few per mille at rho = 200), and its record is flagged. Only then (the record has flags), each
     row whose samples' maximum (the aggregate at :data:`PEAK_RHO`) exceeds its bound has the bound
-    lowered by the aggregate's shortfall ``peak - g`` plus :data:`TIGHTEN_MARGIN`, and IPOPT starts
+    lowered by the aggregate's shortfall ``peak - g`` plus :data:`TIGHTEN_MARGIN` (the peak: the larger
+    of the stride's and its half-step re-simulation's, whose flags count too), and IPOPT starts
     again from ``best`` (at most :data:`TIGHTEN_ROUNDS` times). The new optimum replaces ``best`` only
     if it meets the targets; ``problem.row_tightening`` keeps the bounds used. Returns the solution and
     the lowered rows ``{name: amount}`` (empty where nothing was lowered)."""
-    _, rec, _ = problem.stride(best.x)
-    if not rec.flags:
+    if not _flagged(problem, np.asarray(best.x, dtype=float)):
         return best, {}
     lo, hi0 = problem.bounds_of_g()
     names = problem.row_names
-    aggregate = np.array([n.startswith(("motor_", "range_", "toes_")) for n in names])
+    aggregate = _aggregate_rows(problem)
     tight = np.zeros(hi0.size)
     for _ in range(TIGHTEN_ROUNDS):
         g, peaks = _row_peaks(problem, np.asarray(best.x, dtype=float))
@@ -1392,7 +1419,7 @@ def _tighten_sampled_peaks(problem: StrideProblem, best: NLPSolution, gradient: 
         if not _good(sol):
             break
         best = dataclasses.replace(sol, iterations=best.iterations + sol.iterations)
-        if not problem.stride(best.x)[1].flags:
+        if not _flagged(problem, np.asarray(best.x, dtype=float)):
             break
     used = {n: float(t) for n, t in zip(names, tight) if t > 0.0}
     problem.row_tightening = tight if used else None
