@@ -11,7 +11,7 @@
 //!
 //! - a stage evaluation `qdd = f(t, q, qd, u(t), p)` gets
 //!   `dqdd = f_q dq + f_qd dqd + f_u du + f_p dp + f_t dt` from
-//!   [`constrained_derivatives_at`] and [`constrained_parameter_derivatives_at`] (Baumgarte
+//!   [`constrained_derivatives_at`](crate::constrained_dynamics_derivatives::constrained_derivatives_at) and [`constrained_parameter_derivatives_at`] (Baumgarte
 //!   terms included), `f_t` from the slope of the torque table and the time derivative of
 //!   a joint path's acceleration right-hand side (a tabulated path's by its Hermite
 //!   weights, [`crate::drive_derivatives`]); a toe-force law's stance torques then move so
