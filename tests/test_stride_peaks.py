@@ -129,3 +129,37 @@ def test_no_flags_no_re_solve(problem, monkeypatch):
     sol = _solution(problem.x0)
     best, used = st._tighten_sampled_peaks(problem, sol, "implicit", 50, 1e-8, 0, [])
     assert best is sol and used == {} and problem.row_tightening is None
+
+
+def test_a_tangent_column_that_fails_at_its_step_on_both_sides_is_taken_at_a_smaller_step(problem, monkeypatch):
+    # the stride fails (InfeasibleStep) wherever a variable moves by more than half the tangent step
+    # on either side: the column comes from the first shrunk stencil instead of being nan
+    x = np.asarray(problem.x0, dtype=float)
+    grad0, jac0 = problem.gradient(x)
+    assert np.all(np.isfinite(grad0)) and np.all(np.isfinite(jac0))
+    real = problem.record
+    h_full = st.TANGENT_STEP * np.maximum(problem.scale, np.abs(x))
+
+    def edge(xs, zs, *a, **k):
+        if np.any(np.abs(np.asarray(xs) - x) > 0.5 * h_full):
+            raise st.InfeasibleStep("beyond the edge")
+        return real(xs, zs, *a, **k)
+
+    monkeypatch.setattr(problem, "record", edge)
+    problem._lin = None
+    grad, jac = problem.gradient(x)
+    assert np.all(np.isfinite(grad)) and np.all(np.isfinite(jac))
+    # a central difference at an eighth of the step: the same derivative to the stencils' error
+    scale = np.maximum(np.abs(jac0), 1e-3)
+    assert np.max(np.abs(jac - jac0) / scale) < 1e-3
+    assert np.max(np.abs(grad - grad0) / np.maximum(np.abs(grad0), 1e-6)) < 1e-3
+
+    def wall(xs, zs, *a, **k):
+        if np.any(np.asarray(xs) != x):
+            raise st.InfeasibleStep("every step fails")
+        return real(xs, zs, *a, **k)
+
+    monkeypatch.setattr(problem, "record", wall)
+    problem._lin = None
+    grad, jac = problem.gradient(x)
+    assert np.all(np.isnan(grad)) and np.all(np.isnan(jac))        # nothing runs: nan, as IPOPT must see it

@@ -104,6 +104,10 @@ TOE_CLEARANCE = 2e-3
 TOE_RISE = 0.02
 #: Relative step of the derivatives along the orbit's tangent (in the O(1)-scaled variables).
 TANGENT_STEP = 1e-5
+#: The tangent stencil's step is shrunk by these factors, in turn, where the stride fails on both
+#: sides of a variable (a point within a step of the stride's feasible set's edge): a column is nan
+#: only if every one fails, and IPOPT stops at a nan (``Invalid_Number_Detected``).
+TANGENT_SHRINK = (1.0, 0.125, 0.015625)
 #: The parameters whose columns of dP/dp the gradient takes as central differences of the map
 #: although :func:`flexspine.stride.jacobian.exact_parameters` has them exact: none. (On the
 #: rows' samples alone the end game was rough enough that the stance durations' exact columns,
@@ -1158,33 +1162,43 @@ class StrideProblem:
         grad = np.zeros(n)
         jac = np.zeros((g0.size, n))
         for c in range(n):
-            h = TANGENT_STEP * max(self.scale[c], abs(x[c]))
-            vals: List[Optional[Tuple[float, np.ndarray]]] = []
-            for sgn in (1.0, -1.0, 2.0, -2.0):
-                xs = x.copy()
-                xs[c] += sgn * h
-                if not self.lower[c] - 1e-12 <= xs[c] <= self.upper[c] + 1e-12 and abs(sgn) == 1.0:
-                    vals.append(None)
-                    continue
-                try:
-                    vals.append(self.rows(self.record(xs, z + sgn * h * S[:, c]), xs))
-                except (InfeasibleStep, ValueError):
-                    vals.append(None)
-                if abs(sgn) == 1.0 and len(vals) == 2 and vals[0] is not None and vals[1] is not None:
+            for shrink in TANGENT_SHRINK:        # a smaller stencil where the stride fails on both sides
+                col = self._tangent_column(x, z, S, c, shrink * TANGENT_STEP * max(self.scale[c], abs(x[c])), f0, g0)
+                if col is not None:
+                    grad[c], jac[:, c] = col
                     break
-            if len(vals) >= 2 and vals[0] is not None and vals[1] is not None:
-                grad[c] = (vals[0][0] - vals[1][0]) / (2.0 * h)
-                jac[:, c] = (vals[0][1] - vals[1][1]) / (2.0 * h)
-            elif vals[0] is not None and len(vals) > 2 and vals[2] is not None:      # one-sided, forward
-                grad[c] = (-3.0 * f0 + 4.0 * vals[0][0] - vals[2][0]) / (2.0 * h)
-                jac[:, c] = (-3.0 * g0 + 4.0 * vals[0][1] - vals[2][1]) / (2.0 * h)
-            elif vals[1] is not None and len(vals) > 3 and vals[3] is not None:      # one-sided, backward
-                grad[c] = -(-3.0 * f0 + 4.0 * vals[1][0] - vals[3][0]) / (2.0 * h)
-                jac[:, c] = -(-3.0 * g0 + 4.0 * vals[1][1] - vals[3][1]) / (2.0 * h)
             else:
                 grad[c] = math.nan
                 jac[:, c] = math.nan
         return grad, jac
+
+    def _tangent_column(self, x: np.ndarray, z: np.ndarray, S: np.ndarray, c: int, h: float, f0: float,
+                        g0: np.ndarray) -> Optional[Tuple[float, np.ndarray]]:
+        """Column ``c`` of (grad f, jac g) along the orbit's tangent ``(S[:, c], e_c)`` at step ``h``: the
+        central difference, else the second-order one-sided one on the side where the stride runs
+        (``x + h``, ``x + 2h`` or ``x - h``, ``x - 2h``), else None (no side runs at this step)."""
+        vals: List[Optional[Tuple[float, np.ndarray]]] = []
+        for sgn in (1.0, -1.0, 2.0, -2.0):
+            xs = x.copy()
+            xs[c] += sgn * h
+            if not self.lower[c] - 1e-12 <= xs[c] <= self.upper[c] + 1e-12 and abs(sgn) == 1.0:
+                vals.append(None)
+                continue
+            try:
+                vals.append(self.rows(self.record(xs, z + sgn * h * S[:, c]), xs))
+            except (InfeasibleStep, ValueError):
+                vals.append(None)
+            if abs(sgn) == 1.0 and len(vals) == 2 and vals[0] is not None and vals[1] is not None:
+                break
+        if len(vals) >= 2 and vals[0] is not None and vals[1] is not None:
+            return (vals[0][0] - vals[1][0]) / (2.0 * h), (vals[0][1] - vals[1][1]) / (2.0 * h)
+        if vals[0] is not None and len(vals) > 2 and vals[2] is not None:      # one-sided, forward
+            return ((-3.0 * f0 + 4.0 * vals[0][0] - vals[2][0]) / (2.0 * h),
+                    (-3.0 * g0 + 4.0 * vals[0][1] - vals[2][1]) / (2.0 * h))
+        if vals[1] is not None and len(vals) > 3 and vals[3] is not None:      # one-sided, backward
+            return (-(-3.0 * f0 + 4.0 * vals[1][0] - vals[3][0]) / (2.0 * h),
+                    -(-3.0 * g0 + 4.0 * vals[1][1] - vals[3][1]) / (2.0 * h))
+        return None
 
     def nlp(self, gradient: Any = "implicit") -> NLProblem:
         """The problem in :func:`flexspine.optimize.nlp.solve_nlp`'s form.
