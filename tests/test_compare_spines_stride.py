@@ -5,6 +5,7 @@ The optimiser is replaced by a stand-in that records the box it was posed in (fa
 """
 
 import math
+import time
 import os
 
 import numpy as np
@@ -188,6 +189,10 @@ def test_an_interrupted_pool_stops_its_running_cases():
     tasks = [task, task[:4] + (dict(task[4]),)]                       # two distinct cases
     with pytest.raises(KeyboardInterrupt):
         cs._run_pool(tasks, lambda *a: None, 1, prepare=prepare)
+    # a terminated worker may take a moment to be reaped (a loaded machine): at most 5 s
+    deadline = time.monotonic() + 5.0
+    while multiprocessing.active_children() and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert multiprocessing.active_children() == []
 
 

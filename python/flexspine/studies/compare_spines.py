@@ -1456,6 +1456,12 @@ def _run_pool(tasks: List[Tuple[Any, ...]], finish: Any, workers: int, *, ready:
                 proc.terminate()
             for proc in workers_now:
                 proc.join(timeout=10)
+            # a worker the executor started while it was shut down (not in the first list)
+            late = [p for p in list((getattr(pool, "_processes", None) or {}).values()) if p not in workers_now]
+            for proc in late:
+                proc.terminate()
+            for proc in late:
+                proc.join(timeout=10)
             raise
         pool.shutdown(wait=True)
         for t in list(pending):
